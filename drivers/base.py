@@ -1,0 +1,163 @@
+"""The one interface every robot backend implements (MuJoCo simulation, Zenoh-remote Baxter).
+
+Modelled on LeRobot's ``Robot`` (connect / observe / act / disconnect, used as a context manager)
+and ros2_control's split into *state* (``read_joint_state``, ``observe``) and *command*
+(``send_joint_trajectory``, ``command_gripper``, ``stop``) interfaces with explicit lifecycle
+states. A failed read or command puts the driver in ``ERROR``: it refuses everything but
+``close`` instead of carrying on with a robot in an unknown state.
+
+The learning side only needs ``observe``, ``perform`` and ``reset_puck``.
+"""
+
+from __future__ import annotations
+
+import enum
+from abc import ABC, abstractmethod
+
+from drivers.errors import CommandRefusedError, DriverError, NotConnectedError
+from drivers.types import ActionOutcome, GripperCommand, JointState, JointTrajectory, Observation
+from lfp.grid import GRID, Action, Cell
+
+
+class Lifecycle(str, enum.Enum):
+    CONFIGURED = "configured"  # built from its config, not yet talking to the robot
+    ACTIVE = "active"  # connected, accepting commands
+    ERROR = "error"  # a read or command failed; only close() is allowed
+    CLOSED = "closed"
+
+
+class RobotDriver(ABC):
+    """A Baxter (or a stand-in) behind the table-top grid.
+
+    Subclasses implement the ``_``-prefixed hooks; the public methods check the lifecycle and the
+    input first, and move the driver to ``ERROR`` when a hook raises a ``DriverError``.
+    """
+
+    grid = GRID
+
+    def __init__(self) -> None:
+        self._state = Lifecycle.CONFIGURED
+        self._error: BaseException | None = None
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    @property
+    def state(self) -> Lifecycle:
+        return self._state
+
+    @property
+    def last_error(self) -> BaseException | None:
+        return self._error
+
+    def connect(self) -> "RobotDriver":
+        if self._state is Lifecycle.ACTIVE:
+            return self
+        if self._state is not Lifecycle.CONFIGURED:
+            raise NotConnectedError(f"cannot connect a driver that is {self._state.value}")
+        self._guarded(self._connect)
+        self._state = Lifecycle.ACTIVE
+        return self
+
+    def close(self) -> None:
+        if self._state is Lifecycle.CLOSED:
+            return
+        try:
+            self._close()
+        finally:
+            self._state = Lifecycle.CLOSED
+
+    def __enter__(self) -> "RobotDriver":
+        return self.connect()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _require_active(self) -> None:
+        if self._state is not Lifecycle.ACTIVE:
+            reason = f" ({self._error})" if self._state is Lifecycle.ERROR and self._error else ""
+            raise NotConnectedError(f"driver is {self._state.value}, not active{reason}")
+
+    def _guarded(self, hook, *args):
+        try:
+            return hook(*args)
+        except DriverError as error:
+            # Input refusals leave the robot as it was; anything else is a fault.
+            if not isinstance(error, CommandRefusedError):
+                self._state = Lifecycle.ERROR
+                self._error = error
+            raise
+
+    def _call(self, hook, *args):
+        self._require_active()
+        return self._guarded(hook, *args)
+
+    # -- the learning side's interface ---------------------------------------------------------
+    def observe(self) -> Observation:
+        """The overhead image (robot arm removed), its capture time and the joint state."""
+        return self._call(self._observe)
+
+    def perform(self, action: Action | str) -> ActionOutcome:
+        """Move the puck one cell with the arm. A move off the grid is blocked: nothing moves."""
+        self._require_active()
+        try:
+            parsed = Action.parse(action)
+        except ValueError as error:
+            raise CommandRefusedError(str(error)) from None
+        return self._guarded(self._perform, parsed)
+
+    def reset_puck(self, cell: Cell) -> None:
+        """Put the puck at ``cell`` (the sim places it; a real robot carries it there)."""
+        self._require_active()
+        try:
+            self.grid.require(cell)
+        except (TypeError, ValueError) as error:
+            raise CommandRefusedError(str(error)) from None
+        self._guarded(self._reset_puck, cell)
+
+    @property
+    @abstractmethod
+    def puck_cell(self) -> Cell:
+        """The cell the driver believes the puck is in."""
+
+    # -- what a real Baxter needs --------------------------------------------------------------
+    def read_joint_state(self) -> JointState:
+        return self._call(self._read_joint_state)
+
+    def send_joint_trajectory(self, trajectory: JointTrajectory) -> None:
+        """Execute a timed trajectory of the arm's joints; returns when it has finished."""
+        self._call(self._send_joint_trajectory, trajectory)
+
+    def command_gripper(self, command: GripperCommand) -> None:
+        self._call(self._command_gripper, command)
+
+    def stop(self) -> None:
+        """Stop the arm and hold position. Allowed in ERROR too: stopping is always safe."""
+        if self._state in (Lifecycle.ACTIVE, Lifecycle.ERROR):
+            self._stop()
+
+    # -- hooks ---------------------------------------------------------------------------------
+    @abstractmethod
+    def _connect(self) -> None: ...
+
+    @abstractmethod
+    def _close(self) -> None: ...
+
+    @abstractmethod
+    def _observe(self) -> Observation: ...
+
+    @abstractmethod
+    def _perform(self, action: Action) -> ActionOutcome: ...
+
+    @abstractmethod
+    def _reset_puck(self, cell: Cell) -> None: ...
+
+    @abstractmethod
+    def _read_joint_state(self) -> JointState: ...
+
+    @abstractmethod
+    def _send_joint_trajectory(self, trajectory: JointTrajectory) -> None: ...
+
+    @abstractmethod
+    def _command_gripper(self, command: GripperCommand) -> None: ...
+
+    @abstractmethod
+    def _stop(self) -> None: ...

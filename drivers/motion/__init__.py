@@ -1,0 +1,1 @@
+"""Motion generation for the arms: jerk-limited joint trajectories."""

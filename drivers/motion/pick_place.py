@@ -1,0 +1,113 @@
+"""A grid action as a pick-and-place motion of Baxter's arm: gripper waypoints, IK, trajectory.
+
+One action from cell A to cell B, starting wherever the arm rests (normally the retract pose of
+the previous action):
+
+  above A  ->  grasp A  [close]  ->  above B  ->  place B  [open]  ->  retract from B
+
+The carry goes straight from the grasp to above B (lift and shift in one segment) and the
+retract lifts while pulling back towards the robot, so the arm ends clear of the puck and the
+overhead camera sees it. Shared by every backend: the sim executes the trajectory in physics,
+the Zenoh client sends it to the bridge.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
+from drivers.motion.trajectory import JointLimits, PlannedMotion, plan_through_waypoints
+from drivers.types import JointTrajectory
+from lfp.grid import Cell
+
+
+@dataclass(frozen=True)
+class GraspGeometry:
+    """Heights (above the table top) and offsets of the gripper frame's waypoints, metres."""
+
+    grasp_height: float = 0.010  # gripper frame (finger tips) at the grasp
+    place_height: float = 0.011  # a millimetre higher: the puck drops onto the table, never into it
+    hover_height: float = 0.035
+    retract_height: float = 0.060
+    retract_back: float = 0.080  # towards the robot (base -x), out of the puck's line of sight
+    dwell_s: float = 0.06  # gripper closing / opening time at the grasp and the release
+
+
+@dataclass(frozen=True)
+class PickPlacePlan:
+    start: Cell
+    target: Cell
+    motion: PlannedMotion
+    waypoint_names: tuple[str, ...]
+    grasp_time: float  # the gripper closes here (trajectory time)
+    release_time: float  # and opens here
+
+    @property
+    def duration(self) -> float:
+        return self.motion.trajectory.duration
+
+
+class PickPlacePlanner:
+    def __init__(self, ik: ArmIK, limits: JointLimits, workspace, geometry: GraspGeometry | None = None,
+                 sample_dt: float = 0.002) -> None:
+        self.ik = ik
+        self.limits = limits
+        self.workspace = workspace
+        self.geometry = geometry or GraspGeometry()
+        self.sample_dt = sample_dt
+
+    def gripper_point(self, cell: Cell, height: float, back: float = 0.0) -> np.ndarray:
+        x, y = self.workspace.cell_centre_xy(cell)
+        return np.array([x - back, y, self.workspace.table_top_z + height])
+
+    def retract_pose(self, cell: Cell, seed: np.ndarray | None = None) -> np.ndarray:
+        g = self.geometry
+        return self.ik.solve(self.gripper_point(cell, g.retract_height, g.retract_back),
+                             TOP_GRASP_ROTATION, seed)
+
+    def plan(self, q_now: np.ndarray, start: Cell, target: Cell) -> PickPlacePlan:
+        g = self.geometry
+        points = {
+            "above_start": self.gripper_point(start, g.hover_height),
+            "grasp": self.gripper_point(start, g.grasp_height),
+            "above_target": self.gripper_point(target, g.hover_height),
+            "place": self.gripper_point(target, g.place_height),
+            "retract": self.gripper_point(target, g.retract_height, g.retract_back),
+        }
+        q = np.asarray(q_now, dtype=float)
+        joint_waypoints = [q]
+        for point in points.values():
+            q = self.ik.solve(point, TOP_GRASP_ROTATION, seed=q)
+            joint_waypoints.append(q)
+        names = ("now", *points)
+        grasp_index, place_index = names.index("grasp"), names.index("place")
+        motion = plan_through_waypoints(joint_waypoints, self.limits, sample_dt=self.sample_dt)
+        # Pause at the grasp and at the place while the fingers close / open.
+        times = motion.waypoint_times
+        motion = _with_dwells(motion, [times[grasp_index], times[place_index]], g.dwell_s)
+        times = motion.waypoint_times
+        return PickPlacePlan(
+            start=start, target=target, motion=motion, waypoint_names=names,
+            grasp_time=float(times[grasp_index]), release_time=float(times[place_index]) + g.dwell_s,
+        )
+
+
+def _with_dwells(motion: PlannedMotion, at_times, dwell: float) -> PlannedMotion:
+    """Insert a pause of ``dwell`` seconds (the arm at rest) at each of ``at_times``."""
+    traj = motion.trajectory
+    times, positions = traj.times.copy(), traj.positions
+    velocities, accelerations = traj.velocities, traj.accelerations
+    waypoint_times = motion.waypoint_times.copy()
+    for k, t_pause in enumerate(sorted(at_times)):
+        t_pause = t_pause + k * dwell  # earlier dwells shifted it
+        i = int(np.searchsorted(times, t_pause - 1e-9))
+        hold_t = times[i] + dwell
+        times = np.concatenate([times[: i + 1], [hold_t], times[i + 1 :] + dwell])
+        positions = np.insert(positions, i + 1, positions[i], axis=0)
+        velocities = np.insert(velocities, i + 1, 0.0, axis=0)
+        accelerations = np.insert(accelerations, i + 1, 0.0, axis=0)
+        waypoint_times = np.where(waypoint_times > t_pause + 1e-9, waypoint_times + dwell, waypoint_times)
+    trajectory = JointTrajectory(traj.joint_names, times, positions, velocities, accelerations)
+    return PlannedMotion(trajectory=trajectory, waypoint_times=waypoint_times)

@@ -1,0 +1,48 @@
+"""The overhead camera of the simulation: offscreen MuJoCo renders of chosen geom groups."""
+
+from __future__ import annotations
+
+import enum
+
+import mujoco
+import numpy as np
+
+from robots.scene import GROUP_HUMAN, GROUP_ROBOT, GROUP_WORLD, Scene
+
+
+class View(str, enum.Enum):
+    """What a render shows. The robot's own images never show the robot (see ``ROBOT``)."""
+
+    ROBOT = "robot"  # table and puck; robot hidden (stand-in for arm removal until calibration lands)
+    HUMAN = "human"  # table, puck and the human demonstrator's arm
+    FULL = "full"  # everything, robot included
+
+
+_GROUPS = {
+    View.ROBOT: (GROUP_WORLD,),
+    View.HUMAN: (GROUP_WORLD, GROUP_HUMAN),
+    View.FULL: (GROUP_WORLD, GROUP_ROBOT, GROUP_HUMAN),
+}
+
+
+class SimCamera:
+    def __init__(self, scene: Scene) -> None:
+        cam = scene.workspace.camera
+        self.scene = scene
+        self.height, self.width = cam.height, cam.width
+        self._renderer = mujoco.Renderer(scene.model, height=cam.height, width=cam.width)
+        self._options = {}
+        for view, groups in _GROUPS.items():
+            option = mujoco.MjvOption()
+            option.geomgroup[:] = 0
+            for group in groups:
+                option.geomgroup[group] = 1
+            self._options[view] = option
+
+    def render(self, data: mujoco.MjData, view: View = View.ROBOT) -> np.ndarray:
+        """An RGB uint8 image (H x W x 3) of the current state."""
+        self._renderer.update_scene(data, camera=self.scene.camera, scene_option=self._options[View(view)])
+        return self._renderer.render().copy()
+
+    def close(self) -> None:
+        self._renderer.close()

@@ -1,0 +1,285 @@
+"""The MuJoCo simulation of the Baxter table-top world behind the driver interface.
+
+By default a grid action is a real pick-and-place of the right arm: gripper waypoints solved by
+mink IK, joined by ruckig jerk-limited trajectories, tracked by position servos in MuJoCo physics.
+The fingers close on the puck and a weld constraint holds it while carried (the grasp centres
+the puck in the gripper, as parallel jaws do); released, it drops and settles by physics.
+
+``SimConfig(motion="kinematic")`` instead places the puck directly, with no arm motion: a fast
+mode for experiments only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from drivers.base import RobotDriver
+from drivers.errors import CommandRefusedError, MotionError
+from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
+from drivers.motion.pick_place import PickPlacePlanner
+from drivers.motion.trajectory import JointLimits, check_trajectory_within_limits
+from drivers.mujoco_sim.camera import SimCamera, View
+from drivers.types import ActionOutcome, GripperCommand, JointState, JointTrajectory, Observation
+from lfp.grid import Action, Cell
+from robots.baxter import model as baxter
+from robots.scene import Scene, build_scene
+from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
+
+MOTIONS = ("arm", "kinematic")
+_FINGER_OPEN, _FINGER_CLOSED = 0.020833, 0.0
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    workspace_file: Path = DEFAULT_WORKSPACE_FILE
+    motion: str = "arm"
+    start_cell: Cell = field(default_factory=lambda: Cell(0, 0))
+    placement_tolerance_m: float = 0.005  # the puck must rest this close to the cell centre
+    max_settle_s: float = 0.6  # after a motion, wait at most this long for the puck to rest
+    trajectory_start_tolerance_rad: float = 0.02  # a commanded trajectory must start here
+
+    def __post_init__(self) -> None:
+        if self.motion not in MOTIONS:
+            raise ValueError(f"unknown motion mode {self.motion!r}; expected one of {MOTIONS}")
+
+
+def arm_joint_limits(workspace, model: mujoco.MjModel, joints=baxter.RIGHT_ARM_JOINTS) -> JointLimits:
+    """Baxter's arm limits: URDF positions and velocities, workspace acceleration and jerk."""
+    velocity = baxter.urdf_velocity_limits(joints)
+    n = len(joints)
+    return JointLimits(
+        names=tuple(joints),
+        lower=np.array([model.joint(j).range[0] for j in joints]),
+        upper=np.array([model.joint(j).range[1] for j in joints]),
+        velocity=np.array([velocity[j] for j in joints]),
+        acceleration=np.full(n, float(workspace.robot["acceleration_rad_s2"])),
+        jerk=np.full(n, float(workspace.robot["jerk_rad_s3"])),
+    )
+
+
+class MujocoSimDriver(RobotDriver):
+    name = "sim"
+
+    def __init__(self, config: SimConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or SimConfig()
+        self.workspace = load_workspace(self.config.workspace_file)
+        self.grid.require(self.config.start_cell)
+        self.scene: Scene | None = None
+        self.data: mujoco.MjData | None = None
+        self.camera: SimCamera | None = None
+        self._puck_cell = self.config.start_cell
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    def _connect(self) -> None:
+        scene = build_scene(self.workspace)
+        self.scene, self.data = scene, mujoco.MjData(scene.model)
+        arm_model = baxter.load_arm_model(scene.arm_joints)
+        self.limits = arm_joint_limits(self.workspace, arm_model, scene.arm_joints)
+        self.ik = ArmIK(arm_model, np.array(self.workspace.robot["right_untucked"]))
+        self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace)
+        self._joint_ids = [j for j in range(scene.model.njnt)
+                           if scene.model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE]
+        self.joint_names = tuple(scene.model.joint(j).name for j in self._joint_ids)
+        self._kp = scene.model.actuator_gainprm[scene.arm_actuators, 0]
+        self._kv = -scene.model.actuator_biasprm[scene.arm_actuators, 2]
+        self._set_home(self.config.start_cell)
+        self.camera = SimCamera(scene)
+
+    def _close(self) -> None:
+        if self.camera is not None:
+            self.camera.close()
+            self.camera = None
+
+    def _set_home(self, cell: Cell) -> None:
+        """Left arm tucked, right arm at the retract pose of ``cell``, puck in ``cell``, at rest."""
+        m, d, s = self.scene.model, self.data, self.scene
+        mujoco.mj_resetData(m, d)
+        left = np.array(self.workspace.robot["left_tucked"])
+        for joint, q in zip(baxter.LEFT_ARM_JOINTS, left):
+            d.qpos[m.joint(joint).qposadr[0]] = q
+        d.ctrl[s.left_actuators] = left
+        self._set_arm(self.planner.retract_pose(cell))
+        d.ctrl[s.gripper_actuator] = _FINGER_OPEN
+        self._place_puck(cell)
+
+    def _set_arm(self, q: np.ndarray) -> None:
+        d, s = self.data, self.scene
+        d.qpos[s.arm_qpos_adr] = q
+        d.qvel[s.arm_dof_adr] = 0.0
+        d.ctrl[s.arm_actuators] = q
+        mujoco.mj_forward(s.model, d)
+
+    # -- ground truth (the sim knows where the puck really is) ----------------------------------
+    @property
+    def puck_cell(self) -> Cell:
+        return self._puck_cell
+
+    def puck_position(self) -> np.ndarray:
+        return self.data.xpos[self.scene.puck_body].copy()
+
+    def true_puck_cell(self) -> tuple[Cell, float]:
+        """The cell nearest to the puck's simulated position, and the distance to its centre."""
+        return self.workspace.nearest_cell(self.puck_position()[:2])
+
+    def arm_positions(self) -> np.ndarray:
+        return self.data.qpos[self.scene.arm_qpos_adr].copy()
+
+    def gripper_position(self) -> np.ndarray:
+        return self.data.xpos[self.scene.gripper_body].copy()
+
+    def render(self, view: View | str = View.ROBOT) -> np.ndarray:
+        self._require_active()
+        return self.camera.render(self.data, View(view))
+
+    # -- hooks ---------------------------------------------------------------------------------
+    def _observe(self) -> Observation:
+        image = self.camera.render(self.data, View.ROBOT)
+        return Observation(image=image, stamp=float(self.data.time), joint_state=self._read_joint_state())
+
+    def _read_joint_state(self) -> JointState:
+        m, d = self.scene.model, self.data
+        qpos = np.array([d.qpos[m.jnt_qposadr[j]] for j in self._joint_ids])
+        qvel = np.array([d.qvel[m.jnt_dofadr[j]] for j in self._joint_ids])
+        return JointState(self.joint_names, qpos, qvel, float(d.time))
+
+    def _reset_puck(self, cell: Cell) -> None:
+        self._release()
+        self._place_puck(cell)
+
+    def _place_puck(self, cell: Cell) -> None:
+        m, d, s = self.scene.model, self.data, self.scene
+        d.qpos[s.puck_qpos_adr : s.puck_qpos_adr + 3] = self.workspace.puck_rest_position(cell)
+        d.qpos[s.puck_qpos_adr + 3 : s.puck_qpos_adr + 7] = [1.0, 0.0, 0.0, 0.0]
+        d.qvel[s.puck_dof_adr : s.puck_dof_adr + 6] = 0.0
+        mujoco.mj_forward(m, d)
+        self._puck_cell = cell
+
+    def _perform(self, action: Action) -> ActionOutcome:
+        start = self._puck_cell
+        target, moved = self.grid.step(start, action)
+        if not moved:
+            return ActionOutcome(action, start, start, moved=False, duration_s=0.0,
+                                 detail={"reason": f"{action.value} from {start} leaves the grid"})
+        t0 = float(self.data.time)
+        if self.config.motion == "kinematic":
+            self._place_puck(target)
+            return ActionOutcome(action, start, target, moved=True, duration_s=0.0,
+                                 detail={"motion": "kinematic"})
+        plan = self.planner.plan(self.arm_positions(), start, target)
+        trajectory = plan.motion.trajectory
+        self._execute(trajectory, events=[(plan.grasp_time, self._grasp),
+                                          (plan.release_time, self._release)])
+        self._settle()
+        cell, error = self.true_puck_cell()
+        if cell != target or error > self.config.placement_tolerance_m:
+            raise MotionError(
+                f"{action.value} from {start}: the puck came to rest {error * 1000:.1f} mm from the "
+                f"centre of {cell}, not within {self.config.placement_tolerance_m * 1000:.0f} mm of {target}"
+            )
+        self._puck_cell = target
+        return ActionOutcome(action, start, target, moved=True, duration_s=float(self.data.time) - t0,
+                             detail={"motion": "arm", "placement_error_m": error,
+                                     "trajectory_s": trajectory.duration})
+
+    def _send_joint_trajectory(self, trajectory: JointTrajectory) -> None:
+        self.check_trajectory(trajectory)
+        self._execute(trajectory, events=[])
+
+    def check_trajectory(self, trajectory: JointTrajectory) -> None:
+        """Refuse a trajectory this arm must not execute, saying why."""
+        if not isinstance(trajectory, JointTrajectory):
+            raise CommandRefusedError(f"expected a JointTrajectory, got {type(trajectory).__name__}")
+        if tuple(trajectory.joint_names) != self.scene.arm_joints:
+            raise CommandRefusedError(
+                f"trajectory joints {trajectory.joint_names} are not the arm's joints {self.scene.arm_joints}")
+        for point in trajectory.positions:
+            self.limits.check_positions(point, "trajectory point")
+        try:
+            check_trajectory_within_limits(trajectory, self.limits)
+        except MotionError as error:
+            raise CommandRefusedError(str(error)) from None
+        jump = np.abs(trajectory.positions[0] - self.arm_positions())
+        if jump.max() > self.config.trajectory_start_tolerance_rad:
+            joint = self.scene.arm_joints[int(jump.argmax())]
+            raise CommandRefusedError(
+                f"trajectory starts {jump.max():.3f} rad from the current position of {joint} "
+                f"(at most {self.config.trajectory_start_tolerance_rad} rad allowed)")
+
+    def _command_gripper(self, command: GripperCommand) -> None:
+        if command.closed:
+            self._grasp()
+        else:
+            self._release()
+        self._step_for(0.06)
+
+    def _stop(self) -> None:
+        self.data.ctrl[self.scene.arm_actuators] = self.arm_positions()
+
+    # -- physics -------------------------------------------------------------------------------
+    def _execute(self, trajectory: JointTrajectory, events) -> None:
+        """Track ``trajectory`` with the arm's servos, firing ``events`` (time, callback)."""
+        m, d, s = self.scene.model, self.data, self.scene
+        dt = m.opt.timestep
+        steps = int(math.ceil(trajectory.duration / dt)) + 1
+        t = np.minimum(np.arange(1, steps + 1) * dt, trajectory.duration)
+        targets = np.column_stack([np.interp(t, trajectory.times, trajectory.positions[:, j])
+                                   for j in range(len(s.arm_joints))])
+        velocities = np.column_stack([np.interp(t, trajectory.times, trajectory.velocities[:, j])
+                                      for j in range(len(s.arm_joints))])
+        # Velocity feed-forward cancels the servos' damping lag: ctrl = q + (kv / kp) qdot.
+        controls = targets + velocities * (self._kv / self._kp)
+        pending = sorted(events, key=lambda e: e[0])
+        for k in range(steps):
+            while pending and pending[0][0] <= t[k] - dt:
+                pending.pop(0)[1]()
+            d.ctrl[s.arm_actuators] = controls[k]
+            mujoco.mj_step(m, d)
+        for _, callback in pending:
+            callback()
+        error = np.abs(self.arm_positions() - trajectory.positions[-1]).max()
+        if not np.isfinite(error) or error > 0.2:
+            raise MotionError(f"the arm did not follow its trajectory (error {error:.3f} rad at the end)")
+
+    def _step_for(self, seconds: float) -> None:
+        for _ in range(int(round(seconds / self.scene.model.opt.timestep))):
+            mujoco.mj_step(self.scene.model, self.data)
+
+    def _settle(self) -> None:
+        """Step until the puck and the arm are at rest (or ``max_settle_s`` has passed)."""
+        m, d, s = self.scene.model, self.data, self.scene
+        for _ in range(int(self.config.max_settle_s / m.opt.timestep)):
+            puck_speed = np.abs(d.qvel[s.puck_dof_adr : s.puck_dof_adr + 6]).max()
+            arm_speed = np.abs(d.qvel[s.arm_dof_adr]).max()
+            if puck_speed < 2e-3 and arm_speed < 2e-3:
+                return
+            mujoco.mj_step(m, d)
+
+    def _grasp(self) -> None:
+        """Close the fingers; if the puck lies between them, weld it (centred) to the gripper."""
+        m, d, s = self.scene.model, self.data, self.scene
+        d.ctrl[s.gripper_actuator] = _FINGER_CLOSED
+        offset = self.puck_position() - self.gripper_position()
+        if np.linalg.norm(offset[:2]) > 0.012 or abs(offset[2]) > 0.02:
+            raise MotionError(f"grasp missed the puck (it is {np.round(offset * 1000, 1).tolist()} mm away)")
+        # Weld pose of the puck in the gripper frame: centred under the finger tips, upright.
+        g = self.planner.geometry
+        puck_below_tips = g.grasp_height - self.workspace.puck_height / 2.0
+        relpos = np.array([0.0, 0.0, puck_below_tips])  # gripper z points down
+        relquat = np.zeros(4)
+        mujoco.mju_mat2Quat(relquat, TOP_GRASP_ROTATION.T.flatten())
+        eq = s.grasp_weld
+        m.eq_data[eq, 0:3] = 0.0
+        m.eq_data[eq, 3:6] = relpos
+        m.eq_data[eq, 6:10] = relquat
+        m.eq_data[eq, 10] = 1.0
+        d.eq_active[eq] = 1
+
+    def _release(self) -> None:
+        self.data.ctrl[self.scene.gripper_actuator] = _FINGER_OPEN
+        self.data.eq_active[self.scene.grasp_weld] = 0

@@ -1,0 +1,136 @@
+"""Plain data that crosses the driver interface: states, commands and outcomes.
+
+No simulator or transport types appear here, so the learning side (``lfp/``) and remote peers can
+use them without importing MuJoCo or Zenoh.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lfp.grid import Action, Cell
+
+
+def _as_float_array(name: str, values, shape=None) -> np.ndarray:
+    array = np.asarray(values, dtype=float)
+    if shape is not None and array.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    return array
+
+
+@dataclass(frozen=True)
+class JointState:
+    """Measured joint positions and velocities at ``stamp`` (seconds on the driver's clock)."""
+
+    names: tuple[str, ...]
+    position: np.ndarray
+    velocity: np.ndarray
+    stamp: float
+
+    def __post_init__(self) -> None:
+        n = len(self.names)
+        object.__setattr__(self, "position", _as_float_array("position", self.position, (n,)))
+        object.__setattr__(self, "velocity", _as_float_array("velocity", self.velocity, (n,)))
+
+    def select(self, names) -> np.ndarray:
+        index = {name: i for i, name in enumerate(self.names)}
+        missing = [name for name in names if name not in index]
+        if missing:
+            raise KeyError(f"joint state has no joints {missing}")
+        return self.position[[index[name] for name in names]]
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the robot sees and feels at one instant.
+
+    ``image`` is the overhead RGB image (H x W x 3, uint8) as the robot's pipeline produces it: with
+    the robot's own arm removed. ``stamp`` is the capture time on the driver's clock.
+    """
+
+    image: np.ndarray
+    stamp: float
+    joint_state: JointState
+
+    def __post_init__(self) -> None:
+        image = self.image
+        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+            raise ValueError(f"image must be H x W x 3 uint8, got {image.shape} {image.dtype}")
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """A timed joint trajectory, as a FollowJointTrajectory goal carries it.
+
+    ``times`` start at 0 and increase strictly; ``positions``, ``velocities`` and ``accelerations``
+    are (len(times), len(joint_names)).
+    """
+
+    joint_names: tuple[str, ...]
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+
+    def __post_init__(self) -> None:
+        times = _as_float_array("times", self.times)
+        if times.ndim != 1 or len(times) < 1:
+            raise ValueError("times must be a non-empty 1-D array")
+        if abs(times[0]) > 1e-9 or np.any(np.diff(times) <= 0):
+            raise ValueError("times must start at 0 and increase strictly")
+        shape = (len(times), len(self.joint_names))
+        object.__setattr__(self, "times", times)
+        for name in ("positions", "velocities", "accelerations"):
+            object.__setattr__(self, name, _as_float_array(name, getattr(self, name), shape))
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1])
+
+    def sample(self, t: float) -> np.ndarray:
+        """Positions at time ``t`` (linear between points, held after the end)."""
+        t = min(max(t, 0.0), self.duration)
+        i = int(np.searchsorted(self.times, t, side="right")) - 1
+        if i >= len(self.times) - 1:
+            return self.positions[-1].copy()
+        t0, t1 = self.times[i], self.times[i + 1]
+        w = (t - t0) / (t1 - t0)
+        return (1.0 - w) * self.positions[i] + w * self.positions[i + 1]
+
+
+@dataclass(frozen=True)
+class GripperCommand:
+    """Open or close the gripper. ``position`` in [0 (closed), 1 (open)]."""
+
+    position: float
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.position, (int, float)) and math.isfinite(self.position)):
+            raise ValueError(f"gripper position must be a finite number, got {self.position!r}")
+        if not 0.0 <= self.position <= 1.0:
+            raise ValueError(f"gripper position must lie in [0, 1], got {self.position}")
+
+    @property
+    def closed(self) -> bool:
+        return self.position < 0.5
+
+
+@dataclass(frozen=True)
+class ActionOutcome:
+    """The result of one grid action: where the puck was, where it is, and whether it moved."""
+
+    action: Action
+    start: Cell
+    cell: Cell
+    moved: bool
+    duration_s: float = 0.0  # robot time the action took (simulated or real)
+    detail: dict = field(default_factory=dict)
+
+    @property
+    def blocked(self) -> bool:
+        return not self.moved

@@ -1,0 +1,294 @@
+"""Recorded episodes on disk: one folder per episode, PNG frames plus a JSON manifest.
+
+Layout::
+
+    ROOT/<episode name>/manifest.json
+    ROOT/<episode name>/frame_0000.png, frame_0001.png, ...
+
+An episode is written into a hidden ``ROOT/.partial-<name>-<random>`` folder and renamed into
+place only once its manifest (written last, fsynced) is there, so a folder is complete exactly
+when its manifest parses, has the current ``FORMAT_VERSION`` and names frame files that exist.
+A killed writer leaves only ``.partial-*`` folders, which ``discard_partials`` removes.
+Images in memory are RGB uint8 arrays of shape (H, W, 3).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from lfp.grid import Action, Cell
+from lfp.tasks import EpisodeSpec, check_episode_name
+
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+PARTIAL_PREFIX = ".partial-"
+
+_REQUIRED_KEYS = (
+    "format_version", "name", "task", "kind", "split", "action", "cells", "actions",
+    "frames", "timestamps", "image_size", "camera", "source", "created_utc",
+)
+
+
+class EpisodeFormatError(ValueError):
+    """An episode on disk is missing, incomplete, of another format version, or corrupt."""
+
+
+def frame_file_name(index: int) -> str:
+    return f"frame_{index:04d}.png"
+
+
+@dataclass
+class Episode:
+    """A complete episode on disk; frames are read from their PNG files on demand."""
+
+    path: Path
+    manifest: dict
+
+    @property
+    def name(self) -> str:
+        return self.manifest["name"]
+
+    @property
+    def task(self) -> str:
+        return self.manifest["task"]
+
+    @property
+    def kind(self) -> str:
+        return self.manifest["kind"]
+
+    @property
+    def split(self) -> str:
+        return self.manifest["split"]
+
+    @property
+    def cells(self) -> tuple[Cell, ...]:
+        return tuple(Cell.from_sequence(c) for c in self.manifest["cells"])
+
+    @property
+    def actions(self) -> tuple[Action, ...]:
+        return tuple(Action.parse(a) for a in self.manifest["actions"])
+
+    @property
+    def timestamps(self) -> tuple[float, ...]:
+        return tuple(float(t) for t in self.manifest["timestamps"])
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        height, width = self.manifest["image_size"]
+        return int(height), int(width)
+
+    def __len__(self) -> int:
+        return len(self.manifest["frames"])
+
+    def frame(self, index: int) -> np.ndarray:
+        """Frame ``index`` as an RGB uint8 array of shape (H, W, 3)."""
+        path = self.path / self.manifest["frames"][index]
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise EpisodeFormatError(f"{path}: frame file is missing or not a readable image")
+        if bgr.shape[:2] != self.image_size:
+            raise EpisodeFormatError(
+                f"{path}: frame is {bgr.shape[0]}x{bgr.shape[1]}, manifest says "
+                f"{self.image_size[0]}x{self.image_size[1]}"
+            )
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+    def frames(self) -> np.ndarray:
+        """All frames as one (T, H, W, 3) RGB uint8 array."""
+        return np.stack([self.frame(i) for i in range(len(self))])
+
+
+class EpisodeStore:
+    """The episodes under one root folder."""
+
+    def __init__(self, root: Path | str) -> None:
+        self.root = Path(root)
+
+    def path(self, name: str) -> Path:
+        return self.root / check_episode_name(name)
+
+    def complete(self, name: str) -> bool:
+        try:
+            self._read_manifest(self.path(name))
+        except EpisodeFormatError:
+            return False
+        return True
+
+    def names(self) -> list[str]:
+        """Names of the complete episodes, sorted."""
+        if not self.root.is_dir():
+            return []
+        return sorted(
+            p.name for p in self.root.iterdir()
+            if p.is_dir() and not p.name.startswith(".") and self.complete(p.name)
+        )
+
+    def load(self, name: str) -> Episode:
+        path = self.path(name)
+        return Episode(path=path, manifest=self._read_manifest(path))
+
+    def write(
+        self,
+        spec: EpisodeSpec,
+        frames: Sequence[np.ndarray],
+        timestamps: Sequence[float],
+        camera: dict,
+        source: dict,
+    ) -> Path:
+        """Write one episode atomically, replacing any episode of that name; return its folder."""
+        final = self.path(spec.name)
+        _check_episode_data(spec, frames, timestamps)
+        manifest = {
+            "format_version": FORMAT_VERSION,
+            "name": spec.name,
+            "task": spec.task,
+            "kind": spec.kind,
+            "split": spec.split,
+            "action": spec.action,
+            "cells": [c.as_list() for c in spec.cells],
+            "actions": [a.value for a in spec.actions],
+            "frames": [frame_file_name(i) for i in range(len(frames))],
+            "timestamps": [float(t) for t in timestamps],
+            "image_size": list(frames[0].shape[:2]),
+            "camera": camera,
+            "source": source,
+            "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        }
+        # Serialise first so a camera/source dict that JSON cannot hold fails before any I/O.
+        manifest_text = json.dumps(manifest, indent=2, allow_nan=False)
+
+        self.root.mkdir(parents=True, exist_ok=True)
+        partial = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{spec.name}-", dir=self.root))
+        try:
+            for file_name, frame in zip(manifest["frames"], frames):
+                bgr = cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
+                if not cv2.imwrite(str(partial / file_name), bgr):
+                    raise OSError(f"{partial / file_name}: cv2.imwrite failed")
+            with open(partial / MANIFEST, "w", encoding="utf-8") as f:
+                f.write(manifest_text)
+                f.flush()
+                os.fsync(f.fileno())
+            self._move_into_place(partial, final)
+        except BaseException:
+            shutil.rmtree(partial, ignore_errors=True)
+            raise
+        return final
+
+    def discard_partials(self) -> int:
+        """Remove ``.partial-*`` folders left by killed writers; return how many."""
+        if not self.root.is_dir():
+            return 0
+        partials = [
+            p for p in self.root.iterdir() if p.is_dir() and p.name.startswith(PARTIAL_PREFIX)
+        ]
+        for p in partials:
+            shutil.rmtree(p)
+        return len(partials)
+
+    def _move_into_place(self, partial: Path, final: Path) -> None:
+        # A directory cannot be renamed over a non-empty one, so an old folder is first moved
+        # aside under a partial name: a crash in between leaves only discardable partials.
+        old = None
+        if final.exists():
+            old = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{final.name}-old-", dir=self.root))
+            os.rename(final, old / final.name)
+        os.rename(partial, final)
+        _fsync_dir(self.root)
+        if old is not None:
+            shutil.rmtree(old)
+
+    @staticmethod
+    def _read_manifest(path: Path) -> dict:
+        """The manifest of the complete episode at ``path``, else an EpisodeFormatError."""
+        manifest_path = path / MANIFEST
+        if not path.is_dir():
+            raise EpisodeFormatError(f"{path}: no such episode folder")
+        if not manifest_path.is_file():
+            raise EpisodeFormatError(f"{manifest_path}: missing (episode incomplete)")
+        try:
+            manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise EpisodeFormatError(f"{manifest_path}: unreadable manifest: {e}") from e
+        if not isinstance(manifest, dict):
+            raise EpisodeFormatError(f"{manifest_path}: manifest is not a JSON object")
+        if manifest.get("format_version") != FORMAT_VERSION:
+            raise EpisodeFormatError(
+                f"{manifest_path}: format_version {manifest.get('format_version')!r}, "
+                f"this code reads {FORMAT_VERSION}"
+            )
+        missing = [k for k in _REQUIRED_KEYS if k not in manifest]
+        if missing:
+            raise EpisodeFormatError(f"{manifest_path}: missing keys {', '.join(missing)}")
+        if manifest["name"] != path.name:
+            raise EpisodeFormatError(f"{manifest_path}: names episode {manifest['name']!r}")
+        counts = {k: len(manifest[k]) for k in ("frames", "cells", "timestamps")}
+        if len(set(counts.values())) != 1 or counts["cells"] != len(manifest["actions"]) + 1:
+            raise EpisodeFormatError(
+                f"{manifest_path}: inconsistent lengths {counts}, "
+                f"actions {len(manifest['actions'])}"
+            )
+        for file_name in manifest["frames"]:
+            if not (path / file_name).is_file():
+                raise EpisodeFormatError(f"{path / file_name}: frame file missing")
+        return manifest
+
+
+def load_episodes(root: Path | str, names: Sequence[str] | None = None) -> list[Episode]:
+    """Load the named episodes under ``root`` (default: every complete one, sorted by name)."""
+    store = EpisodeStore(root)
+    return [store.load(name) for name in (store.names() if names is None else names)]
+
+
+def _check_episode_data(
+    spec: EpisodeSpec, frames: Sequence[np.ndarray], timestamps: Sequence[float]
+) -> None:
+    if not len(frames) == len(spec.cells) == len(timestamps):
+        raise ValueError(
+            f"episode {spec.name}: {len(frames)} frames, {len(spec.cells)} cells and "
+            f"{len(timestamps)} timestamps; they must be equal"
+        )
+    shape = None
+    for i, frame in enumerate(frames):
+        if not isinstance(frame, np.ndarray):
+            raise ValueError(
+                f"episode {spec.name}: frame {i} is a {type(frame).__name__}, need a numpy array"
+            )
+        if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+            raise ValueError(
+                f"episode {spec.name}: frame {i} is a {frame.dtype} array of shape {frame.shape}, "
+                "need uint8 HxWx3"
+            )
+        if shape is None:
+            shape = frame.shape
+        elif frame.shape != shape:
+            raise ValueError(
+                f"episode {spec.name}: frame {i} has shape {frame.shape}, frame 0 {shape}"
+            )
+    values = [float(t) for t in timestamps]
+    for i, t in enumerate(values):
+        if not math.isfinite(t):
+            raise ValueError(f"episode {spec.name}: timestamp {i} is {t}, not finite")
+        if i and t < values[i - 1]:
+            raise ValueError(
+                f"episode {spec.name}: timestamp {i} ({t}) is before timestamp {i - 1}"
+            )
+
+
+def _fsync_dir(path: Path) -> None:
+    # Makes the rename itself durable, not just the files' contents.
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

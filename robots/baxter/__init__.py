@@ -1,0 +1,1 @@
+"""Baxter, from example-robot-data's URDF and meshes."""

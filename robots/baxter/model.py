@@ -1,0 +1,173 @@
+"""Baxter as shipped by example-robot-data, made loadable by MuJoCo.
+
+MuJoCo reads neither COLLADA (.DAE) meshes nor ``package://`` paths, so the visual meshes are
+converted once to STL (trimesh + pycollada) into ``robots/baxter/_generated/`` and the URDF is
+rewritten to point at them. The cache is regenerated whenever it is missing or was written by an
+older converter; it is never committed.
+
+Collision elements are dropped for MuJoCo: the arm does not collide with anything in this scene
+(the puck is carried by a weld, see drivers/mujoco_sim), so they would only cost physics time.
+Inertials come from the URDF, so dropping them changes no dynamics.
+
+The world frame of every scene built on this model is Baxter's ``base`` frame, as in pinocchio.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+from functools import lru_cache
+from pathlib import Path
+
+import example_robot_data
+
+RIGHT_ARM_JOINTS: tuple[str, ...] = tuple(
+    f"right_{name}" for name in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")
+)
+LEFT_ARM_JOINTS: tuple[str, ...] = tuple(name.replace("right_", "left_") for name in RIGHT_ARM_JOINTS)
+GRIPPER_FRAMES = ("right_gripper", "left_gripper")
+
+#: Height of Baxter's base frame above the floor on its pedestal.
+BASE_HEIGHT_M = 0.93
+
+_CONVERTER_VERSION = "1"  # bump to force regeneration of the mesh cache
+_GENERATED_DIR = Path(__file__).resolve().parent / "_generated"
+
+
+def description_dir() -> Path:
+    root = Path(example_robot_data.getModelPath("baxter_description/urdf/baxter.urdf"))
+    return root / "baxter_description"
+
+
+def urdf_path() -> Path:
+    return description_dir() / "urdf" / "baxter.urdf"
+
+
+def _package_to_path(filename: str) -> Path:
+    prefix = "package://example-robot-data/robots/baxter_description/"
+    if not filename.startswith(prefix):
+        raise ValueError(f"unexpected mesh path in Baxter URDF: {filename}")
+    return description_dir() / filename[len(prefix) :]
+
+
+def _stl_name(dae: Path) -> str:
+    rel = dae.relative_to(description_dir() / "meshes")
+    return str(rel.with_suffix(".stl")).replace(os.sep, "__")
+
+
+def _convert_mesh(dae: Path, stl: Path) -> None:
+    import trimesh  # only needed when the cache is built
+
+    mesh = trimesh.load(str(dae), force="mesh")
+    fd, tmp = tempfile.mkstemp(dir=stl.parent, suffix=".stl.tmp")
+    os.close(fd)
+    try:
+        mesh.export(tmp, file_type="stl")
+        os.replace(tmp, stl)  # atomic: a killed conversion never leaves a half-written mesh
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _visual_meshes(root: ET.Element) -> list[ET.Element]:
+    return [m for m in root.iter("mesh") if m.get("filename", "").lower().endswith(".dae")]
+
+
+def mesh_cache_dir() -> Path:
+    """Convert the visual DAE meshes to STL once; return the folder that holds them."""
+    stamp_text = f"{_CONVERTER_VERSION}:{urdf_path().stat().st_mtime_ns}"
+    mesh_dir = _GENERATED_DIR / "meshes"
+    stamp = mesh_dir / "STAMP"
+    if stamp.exists() and stamp.read_text() == stamp_text:
+        return mesh_dir
+    mesh_dir.mkdir(parents=True, exist_ok=True)
+    root = _strip_collisions(ET.parse(urdf_path()).getroot())
+    for dae in sorted({_package_to_path(m.get("filename")) for m in _visual_meshes(root)}):
+        target = mesh_dir / _stl_name(dae)
+        if not target.exists():
+            _convert_mesh(dae, target)
+    stamp.write_text(stamp_text)
+    return mesh_dir
+
+
+def _strip_collisions(root: ET.Element) -> ET.Element:
+    for link in root.iter("link"):
+        for collision in link.findall("collision"):
+            link.remove(collision)
+    return root
+
+
+@lru_cache(maxsize=1)
+def mujoco_urdf() -> str:
+    """The Baxter URDF rewritten for MuJoCo's importer (STL meshes, gripper frames kept)."""
+    mesh_dir = mesh_cache_dir()
+    root = _strip_collisions(ET.parse(urdf_path()).getroot())
+    for mesh in _visual_meshes(root):
+        mesh.set("filename", _stl_name(_package_to_path(mesh.get("filename"))))
+    # fusestatic="false" keeps massless frames such as right_gripper as bodies.
+    extension = ET.SubElement(root, "mujoco")
+    ET.SubElement(
+        extension,
+        "compiler",
+        meshdir=str(mesh_dir),
+        balanceinertia="true",
+        discardvisual="false",
+        fusestatic="false",
+    )
+    return ET.tostring(root, encoding="unicode")
+
+
+def load_pinocchio_model():
+    """pinocchio's model of the same URDF (19 joints: head pan, 7 per arm, 2 fingers each)."""
+    import pinocchio
+
+    return pinocchio.buildModelFromUrdf(str(urdf_path()))
+
+
+def mesh_fingerprint() -> str:
+    """Short digest of the URDF, so derived artefacts can tell which model made them."""
+    return hashlib.sha256(urdf_path().read_bytes()).hexdigest()[:12]
+
+
+def clear_mesh_cache() -> None:
+    shutil.rmtree(_GENERATED_DIR, ignore_errors=True)
+    mujoco_urdf.cache_clear()
+
+
+def load_arm_model(arm_joints: tuple[str, ...] = RIGHT_ARM_JOINTS):
+    """A MuJoCo model of Baxter in which only ``arm_joints`` move (for IK and planning).
+
+    Every other joint is removed (its bodies stay, fixed at the joint's zero); the arm's
+    kinematics do not depend on them, so IK on this small model holds for the full robot.
+    """
+    import mujoco
+
+    spec = mujoco.MjSpec.from_string(mujoco_urdf())
+    for equality in list(spec.equalities):
+        spec.delete(equality)  # the finger mimic constraints refer to removed joints
+    for joint in list(spec.joints):
+        if joint.name not in arm_joints:
+            spec.delete(joint)
+    model = spec.compile()
+    names = tuple(model.joint(i).name for i in range(model.njnt))
+    if names != tuple(arm_joints):
+        raise RuntimeError(f"arm model joints {names} differ from {tuple(arm_joints)}")
+    return model
+
+
+def urdf_velocity_limits(joints: tuple[str, ...]) -> dict[str, float]:
+    """Joint velocity limits (rad/s) as the URDF states them."""
+    root = ET.parse(urdf_path()).getroot()
+    limits = {}
+    for joint in root.iter("joint"):
+        limit = joint.find("limit")
+        if joint.get("name") in joints and limit is not None:
+            limits[joint.get("name")] = float(limit.get("velocity"))
+    missing = set(joints) - set(limits)
+    if missing:
+        raise KeyError(f"the Baxter URDF gives no velocity limit for {sorted(missing)}")
+    return limits

@@ -1,0 +1,84 @@
+"""The simulated human demonstrator's arm: upper arm, forearm and hand, placed by two-link IK.
+
+The human reaches in from the far side of the table and holds the puck with the hand resting on
+its far rim, so the puck stays visible, as in the paper's demonstration images. Pure geometry:
+the scene turns these poses into mocap bodies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+SEGMENTS = ("upper_arm", "forearm", "hand")
+
+
+@dataclass(frozen=True)
+class SegmentPose:
+    name: str
+    start: np.ndarray
+    end: np.ndarray
+
+    @property
+    def centre(self) -> np.ndarray:
+        return (self.start + self.end) / 2.0
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(self.end - self.start))
+
+    @property
+    def quat(self) -> np.ndarray:
+        """Unit quaternion (w, x, y, z) turning +z onto the segment's direction."""
+        return quat_z_to(self.end - self.start)
+
+
+def quat_z_to(direction) -> np.ndarray:
+    d = np.asarray(direction, dtype=float)
+    d = d / np.linalg.norm(d)
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(z, d)
+    s = np.linalg.norm(axis)
+    c = float(z @ d)
+    if s < 1e-12:
+        return np.array([1.0, 0.0, 0.0, 0.0]) if c > 0 else np.array([0.0, 1.0, 0.0, 0.0])
+    angle = np.arctan2(s, c)
+    axis = axis / s
+    return np.concatenate([[np.cos(angle / 2.0)], np.sin(angle / 2.0) * axis])
+
+
+def human_arm_pose(
+    shoulder, puck_centre, puck_radius: float, puck_height: float,
+    upper_arm: float, forearm: float, hand: float,
+) -> tuple[SegmentPose, SegmentPose, SegmentPose]:
+    """Segment poses for a hand holding the puck whose centre is ``puck_centre``.
+
+    Raises ValueError when the puck is out of the arm's reach.
+    """
+    shoulder = np.asarray(shoulder, dtype=float)
+    puck = np.asarray(puck_centre, dtype=float)
+    towards_human = shoulder[:2] - puck[:2]
+    towards_human /= np.linalg.norm(towards_human)
+    # Fingertips over the puck's far rim, the wrist further back and a little higher.
+    tip = np.array([*(puck[:2] + 0.55 * puck_radius * towards_human), puck[2] + puck_height / 2 + 0.012])
+    wrist = tip + np.array([*(hand * towards_human), 0.025])
+    reach = wrist - shoulder
+    distance = float(np.linalg.norm(reach))
+    if distance >= upper_arm + forearm or distance <= abs(upper_arm - forearm):
+        raise ValueError(
+            f"the human arm cannot reach the puck at {puck.round(3).tolist()} "
+            f"(needs {distance:.3f} m, arm spans {upper_arm + forearm:.3f} m)"
+        )
+    along = reach / distance
+    # Elbow raised: in the plane of the reach and the vertical, on the upper side.
+    up = np.array([0.0, 0.0, 1.0])
+    normal = up - (up @ along) * along
+    normal /= np.linalg.norm(normal)
+    cos_a = (upper_arm**2 + distance**2 - forearm**2) / (2 * upper_arm * distance)
+    elbow = shoulder + upper_arm * (cos_a * along + np.sqrt(1 - cos_a**2) * normal)
+    return (
+        SegmentPose("upper_arm", shoulder, elbow),
+        SegmentPose("forearm", elbow, wrist),
+        SegmentPose("hand", wrist, tip),
+    )

@@ -1,0 +1,187 @@
+"""The simulated table-top world: Baxter, the table with its 15 x 9 grid, the puck, the overhead
+camera, lights tuned so the puck reads dark, and the human demonstrator's arm.
+
+Everything is built with ``mujoco.MjSpec`` from ``robots/workspace.toml`` and Baxter's URDF;
+nothing is hand-written MJCF. World frame = Baxter's base frame.
+
+Geom groups (used to choose what a render shows):
+  0 table, grid, puck, floor · 1 robot (URDF visuals) · 2 human arm
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from robots.baxter import model as baxter
+from robots.human_arm import SEGMENTS
+from robots.workspace import Workspace, load_workspace
+
+GROUP_WORLD, GROUP_ROBOT, GROUP_HUMAN = 0, 1, 2
+
+CAMERA = "overhead"
+PUCK = "puck"
+GRASP_WELD = "grasp_weld"
+GRIPPER_BODY = "right_gripper"
+GRIPPER_FINGER = "r_gripper_l_finger_joint"
+HUMAN_BODY = "human_{}"
+
+# Servo gains of the position actuators (per joint group). With gravity compensation on the arm,
+# these track the planned trajectories to well under a millimetre at the gripper.
+_ARM_KP = {"s0": 1500.0, "s1": 3000.0, "e0": 1000.0, "e1": 1500.0, "w0": 300.0, "w1": 300.0, "w2": 100.0}
+_DAMPING_RATIO = 1.0
+PHYSICS_TIMESTEP = 0.004
+
+
+@dataclass(frozen=True)
+class Scene:
+    model: mujoco.MjModel
+    workspace: Workspace
+    arm_joints: tuple[str, ...]
+    arm_qpos_adr: np.ndarray
+    arm_dof_adr: np.ndarray
+    arm_actuators: np.ndarray
+    left_actuators: np.ndarray
+    gripper_actuator: int
+    puck_body: int
+    puck_qpos_adr: int
+    puck_dof_adr: int
+    gripper_body: int
+    grasp_weld: int
+    camera: int
+    human_mocap: dict[str, int]
+
+
+def _add_table(spec: mujoco.MjSpec, ws: Workspace) -> None:
+    world = spec.worldbody
+    floor_z = -baxter.BASE_HEIGHT_M
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1],
+                   pos=[0, 0, floor_z], rgba=[0.5, 0.5, 0.52, 1], group=GROUP_WORLD)
+    half = ws.table_thickness / 2.0
+    world.add_geom(
+        name="table", type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[ws.table_size_xy[0] / 2, ws.table_size_xy[1] / 2, half],
+        pos=[*ws.table_centre_xy, ws.table_top_z - half], rgba=ws.table_rgba,
+        friction=[0.8, 0.005, 0.0001], group=GROUP_WORLD,
+    )
+    # Grid lines: thin painted strips just above the table, never in contact with anything.
+    grid, cs, lw = ws.grid, ws.cell_size, ws.line_width
+    width, height = grid.columns * cs, grid.rows * cs
+    z = ws.table_top_z + 0.0002
+    centre = ws.grid_centre_xy
+    for i in range(grid.columns + 1):  # lines between columns: run along the rows axis (base x)
+        offset = (i - grid.columns / 2.0) * cs
+        pos = centre + offset * ws.column_axis
+        world.add_geom(name=f"grid_col_line_{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                       size=[height / 2 + lw / 2, lw / 2, 0.0002], pos=[*pos, z],
+                       rgba=ws.line_rgba, contype=0, conaffinity=0, group=GROUP_WORLD)
+    for j in range(grid.rows + 1):  # lines between rows: run along the columns axis (base y)
+        offset = (j - grid.rows / 2.0) * cs
+        pos = centre + offset * ws.row_axis
+        world.add_geom(name=f"grid_row_line_{j}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                       size=[lw / 2, width / 2 + lw / 2, 0.0002], pos=[*pos, z],
+                       rgba=ws.line_rgba, contype=0, conaffinity=0, group=GROUP_WORLD)
+
+
+def _add_puck(spec: mujoco.MjSpec, ws: Workspace) -> None:
+    from lfp.grid import Cell
+
+    body = spec.worldbody.add_body(name=PUCK, pos=ws.puck_rest_position(Cell(0, 0)))
+    body.add_freejoint(name="puck_free")
+    body.add_geom(name="puck", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                  size=[ws.puck_diameter / 2, ws.puck_height / 2, 0], mass=ws.puck_mass,
+                  rgba=ws.puck_rgba, friction=[0.8, 0.005, 0.0001], condim=4, group=GROUP_WORLD)
+
+
+def _add_camera_and_lights(spec: mujoco.MjSpec, ws: Workspace) -> None:
+    cam = ws.camera
+    camera = spec.worldbody.add_camera(name=CAMERA, pos=cam.position, fovy=cam.fovy_deg)
+    camera.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
+    camera.alt.xyaxes = cam.xyaxes
+    # A dim headlight without specular highlights keeps the black puck dark (a bright one turns
+    # it mid-grey); one light from above gives the scene its shading. No shadows: they cost
+    # 5-10x on a software renderer and would move with the arm.
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
+    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
+    spec.worldbody.add_light(name="top", pos=[*ws.grid_centre_xy, 2.0], dir=[0, 0, -1],
+                             diffuse=[0.45, 0.45, 0.45], specular=[0, 0, 0], castshadow=False)
+    spec.visual.quality.shadowsize = 0
+    spec.visual.quality.offsamples = 0
+    spec.visual.global_.offwidth = max(cam.width, 640)
+    spec.visual.global_.offheight = max(cam.height, 480)
+
+
+def _add_human(spec: mujoco.MjSpec, ws: Workspace) -> None:
+    h = ws.human
+    lengths = {"upper_arm": h["upper_arm_m"], "forearm": h["forearm_m"], "hand": h["hand_m"]}
+    for segment in SEGMENTS:
+        body = spec.worldbody.add_body(name=HUMAN_BODY.format(segment), mocap=True,
+                                       pos=[2.0, 0.0, -0.5])  # parked out of view
+        radius = h["radius_m"] * (0.7 if segment == "hand" else 1.0)
+        if segment == "hand":
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[radius * 1.2, radius * 0.45, lengths[segment] / 2],
+                          rgba=h["rgba"], contype=0, conaffinity=0, group=GROUP_HUMAN)
+        else:
+            body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[radius, lengths[segment] / 2, 0],
+                          rgba=h["rgba"], contype=0, conaffinity=0, group=GROUP_HUMAN)
+
+
+def _add_actuators(spec: mujoco.MjSpec, arm_joints, left_joints) -> None:
+    for joint in (*arm_joints, *left_joints, "head_pan"):
+        short = joint.split("_", 1)[1] if "_" in joint else joint
+        kp = _ARM_KP.get(short, 500.0)
+        act = spec.add_actuator(name=f"{joint}_servo", target=joint,
+                                trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=kp, dampratio=_DAMPING_RATIO)
+    act = spec.add_actuator(name="right_gripper_servo", target=GRIPPER_FINGER,
+                            trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    act.set_to_position(kp=200.0, dampratio=1.0)
+
+
+def build_spec(workspace: Workspace | None = None) -> tuple[mujoco.MjSpec, Workspace]:
+    ws = workspace or load_workspace()
+    spec = mujoco.MjSpec.from_string(baxter.mujoco_urdf())
+    spec.option.timestep = PHYSICS_TIMESTEP
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    for body in spec.bodies:
+        if body.name and body.name != "world":
+            body.gravcomp = 1.0  # Baxter's controllers compensate gravity; so does the sim
+    for joint in spec.joints:
+        joint.armature = max(joint.armature, 0.05)
+        joint.damping[0] = max(joint.damping[0], 0.5)
+    _add_table(spec, ws)
+    _add_puck(spec, ws)
+    _add_camera_and_lights(spec, ws)
+    _add_human(spec, ws)
+    _add_actuators(spec, baxter.RIGHT_ARM_JOINTS, baxter.LEFT_ARM_JOINTS)
+    spec.add_equality(name=GRASP_WELD, type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                      name1=GRIPPER_BODY, name2=PUCK, active=False)
+    return spec, ws
+
+
+def build_scene(workspace: Workspace | None = None) -> Scene:
+    spec, ws = build_spec(workspace)
+    model = spec.compile()
+    arm = baxter.RIGHT_ARM_JOINTS
+    actuator = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)  # noqa: E731
+    puck_joint = model.body(PUCK).jntadr[0]
+    return Scene(
+        model=model,
+        workspace=ws,
+        arm_joints=arm,
+        arm_qpos_adr=np.array([model.joint(j).qposadr[0] for j in arm]),
+        arm_dof_adr=np.array([model.joint(j).dofadr[0] for j in arm]),
+        arm_actuators=np.array([actuator(f"{j}_servo") for j in arm]),
+        left_actuators=np.array([actuator(f"{j}_servo") for j in baxter.LEFT_ARM_JOINTS]),
+        gripper_actuator=actuator("right_gripper_servo"),
+        puck_body=model.body(PUCK).id,
+        puck_qpos_adr=int(model.jnt_qposadr[puck_joint]),
+        puck_dof_adr=int(model.jnt_dofadr[puck_joint]),
+        gripper_body=model.body(GRIPPER_BODY).id,
+        grasp_weld=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, GRASP_WELD),
+        camera=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA),
+        human_mocap={s: int(model.body_mocapid[model.body(HUMAN_BODY.format(s)).id]) for s in SEGMENTS},
+    )
