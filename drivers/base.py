@@ -26,6 +26,29 @@ class Lifecycle(str, enum.Enum):
     CLOSED = "closed"
 
 
+class Demonstrator(ABC):
+    """The human who demonstrates a task by moving the puck one cell per step, in view.
+
+    The camera is the robot's; the images keep the human's arm (the paper does not remove it).
+    """
+
+    @abstractmethod
+    def start(self, cell: Cell) -> None:
+        """The human takes the puck at ``cell``."""
+
+    @abstractmethod
+    def move(self, action: Action) -> ActionOutcome:
+        """The human moves the puck one cell (a move off the grid is blocked)."""
+
+    @abstractmethod
+    def observe(self) -> Observation:
+        """The overhead image with the human's arm in view."""
+
+    @abstractmethod
+    def finish(self) -> None:
+        """The human lets go and steps out of view."""
+
+
 class RobotDriver(ABC):
     """A Baxter (or a stand-in) behind the table-top grid.
 
@@ -117,6 +140,14 @@ class RobotDriver(ABC):
     @abstractmethod
     def puck_cell(self) -> Cell:
         """The cell the driver believes the puck is in."""
+
+    def describe(self) -> dict:
+        """What produced the data: backend, mode and camera (stored with recorded episodes)."""
+        return {"backend": type(self).__name__}
+
+    def human_demonstrator(self) -> Demonstrator:
+        """The human demonstrator seen by this robot's camera, where the backend has one."""
+        raise DriverError(f"{type(self).__name__} has no human demonstrator")
 
     # -- what a real Baxter needs --------------------------------------------------------------
     def read_joint_state(self) -> JointState:

@@ -5,18 +5,24 @@ the previous action):
 
   above A  ->  grasp A  [close]  ->  above B  ->  place B  [open]  ->  retract from B
 
-The carry goes straight from the grasp to above B (lift and shift in one segment) and the
-retract lifts while pulling back towards the robot, so the arm ends clear of the puck and the
-overhead camera sees it. Shared by every backend: the sim executes the trajectory in physics,
-the Zenoh client sends it to the bridge.
+The carry goes straight from the grasp to above B (lift and shift in one segment). The retract
+must leave the puck in the overhead camera's view: Baxter's elbow rides high, close to the
+camera, and hides much of the grid from most poses near the puck. So each cell gets the first
+retract point, from a short list ordered by travel time, from which a ``puck_visible(cell, q)``
+check says the camera sees the puck (the sim answers it by rendering; the real robot by the
+model-based robot mask). The next action starts from there, so the arm never travels far.
+Shared by every backend: the sim executes the trajectory in physics, the Zenoh client sends it
+to the bridge.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
+from drivers.errors import MotionError
 from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
 from drivers.motion.trajectory import JointLimits, PlannedMotion, plan_through_waypoints
 from drivers.types import JointTrajectory
@@ -30,9 +36,15 @@ class GraspGeometry:
     grasp_height: float = 0.010  # gripper frame (finger tips) at the grasp
     place_height: float = 0.011  # a millimetre higher: the puck drops onto the table, never into it
     hover_height: float = 0.035
-    retract_height: float = 0.060
-    retract_back: float = 0.080  # towards the robot (base -x), out of the puck's line of sight
     dwell_s: float = 0.06  # gripper closing / opening time at the grasp and the release
+    # Retract points (dx, dy, height) relative to the cell centre in the base frame, most
+    # preferred first (measured: one of the first five serves most cells in ~0.45 s).
+    retract_candidates: tuple[tuple[float, float, float], ...] = (
+        (0.0, -0.08, 0.06), (0.0, 0.08, 0.06), (-0.08, 0.0, 0.06), (-0.08, 0.08, 0.06),
+        (-0.08, -0.08, 0.06), (0.0, -0.16, 0.06), (0.0, 0.16, 0.06), (0.0, 0.08, 0.14),
+        (0.0, -0.08, 0.14), (-0.08, 0.08, 0.14), (-0.08, -0.16, 0.06), (-0.08, -0.16, 0.14),
+        (-0.16, 0.0, 0.14), (-0.16, -0.16, 0.14),
+    )
 
 
 @dataclass(frozen=True)
@@ -49,23 +61,52 @@ class PickPlacePlan:
         return self.motion.trajectory.duration
 
 
+PuckVisible = Callable[[Cell, np.ndarray], bool]
+
+
 class PickPlacePlanner:
     def __init__(self, ik: ArmIK, limits: JointLimits, workspace, geometry: GraspGeometry | None = None,
-                 sample_dt: float = 0.002) -> None:
+                 puck_visible: PuckVisible | None = None, sample_dt: float = 0.002) -> None:
         self.ik = ik
         self.limits = limits
         self.workspace = workspace
         self.geometry = geometry or GraspGeometry()
+        self.puck_visible = puck_visible
         self.sample_dt = sample_dt
+        self._retracts: dict[Cell, np.ndarray] = {}
 
-    def gripper_point(self, cell: Cell, height: float, back: float = 0.0) -> np.ndarray:
+    def gripper_point(self, cell: Cell, height: float, dx: float = 0.0, dy: float = 0.0) -> np.ndarray:
         x, y = self.workspace.cell_centre_xy(cell)
-        return np.array([x - back, y, self.workspace.table_top_z + height])
+        return np.array([x + dx, y + dy, self.workspace.table_top_z + height])
+
+    def retract_point(self, cell: Cell) -> np.ndarray:
+        """Where the gripper waits after placing the puck in ``cell`` (chosen once per cell)."""
+        if cell not in self._retracts:
+            above = self.ik.solve(self.gripper_point(cell, self.geometry.hover_height))
+            chosen = None
+            for dx, dy, height in self.geometry.retract_candidates:
+                point = self.gripper_point(cell, height, dx, dy)
+                try:
+                    q = self.ik.solve(point, TOP_GRASP_ROTATION, seed=above)
+                except MotionError:
+                    continue
+                if self.puck_visible is None or self.puck_visible(cell, q):
+                    chosen = point
+                    break
+            if chosen is None:
+                raise MotionError(f"no retract point leaves the puck in {cell} visible to the camera")
+            self._retracts[cell] = chosen
+        return self._retracts[cell]
+
+    def known_retracts(self) -> dict[Cell, np.ndarray]:
+        return dict(self._retracts)
+
+    def add_known_retracts(self, retracts: dict[Cell, np.ndarray]) -> None:
+        """Reuse retract points chosen earlier (they depend only on the workspace and model)."""
+        self._retracts.update({cell: np.asarray(p, dtype=float) for cell, p in retracts.items()})
 
     def retract_pose(self, cell: Cell, seed: np.ndarray | None = None) -> np.ndarray:
-        g = self.geometry
-        return self.ik.solve(self.gripper_point(cell, g.retract_height, g.retract_back),
-                             TOP_GRASP_ROTATION, seed)
+        return self.ik.solve(self.retract_point(cell), TOP_GRASP_ROTATION, seed)
 
     def plan(self, q_now: np.ndarray, start: Cell, target: Cell) -> PickPlacePlan:
         g = self.geometry
@@ -74,7 +115,7 @@ class PickPlacePlanner:
             "grasp": self.gripper_point(start, g.grasp_height),
             "above_target": self.gripper_point(target, g.hover_height),
             "place": self.gripper_point(target, g.place_height),
-            "retract": self.gripper_point(target, g.retract_height, g.retract_back),
+            "retract": self.retract_point(target),
         }
         q = np.asarray(q_now, dtype=float)
         joint_waypoints = [q]

@@ -31,6 +31,7 @@ class SimCamera:
         self.scene = scene
         self.height, self.width = cam.height, cam.width
         self._renderer = mujoco.Renderer(scene.model, height=cam.height, width=cam.width)
+        self._segmenter: mujoco.Renderer | None = None
         self._options = {}
         for view, groups in _GROUPS.items():
             option = mujoco.MjvOption()
@@ -44,5 +45,26 @@ class SimCamera:
         self._renderer.update_scene(data, camera=self.scene.camera, scene_option=self._options[View(view)])
         return self._renderer.render().copy()
 
+    def visible_fraction(self, data: mujoco.MjData, body: int) -> float:
+        """Share of ``body``'s pixels that the robot does not hide (quarter resolution)."""
+        if self._segmenter is None:
+            self._segmenter = mujoco.Renderer(self.scene.model, self.height // 2, self.width // 2)
+            self._segmenter.enable_segmentation_rendering()
+        model = self.scene.model
+        body_geoms = np.flatnonzero(model.geom_bodyid == body)
+        counts = []
+        for view in (View.FULL, View.ROBOT):
+            option = mujoco.MjvOption()
+            option.geomgroup[:] = self._options[view].geomgroup
+            option.geomgroup[GROUP_HUMAN] = 0
+            self._segmenter.update_scene(data, camera=self.scene.camera, scene_option=option)
+            seg = self._segmenter.render()
+            is_geom = seg[:, :, 1] == mujoco.mjtObj.mjOBJ_GEOM
+            counts.append(np.count_nonzero(is_geom & np.isin(seg[:, :, 0], body_geoms)))
+        seen, unoccluded = counts
+        return seen / unoccluded if unoccluded else 0.0
+
     def close(self) -> None:
         self._renderer.close()
+        if self._segmenter is not None:
+            self._segmenter.close()

@@ -11,7 +11,11 @@ mode for experiments only.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +31,7 @@ from drivers.mujoco_sim.camera import SimCamera, View
 from drivers.types import ActionOutcome, GripperCommand, JointState, JointTrajectory, Observation
 from lfp.grid import Action, Cell
 from robots.baxter import model as baxter
+from robots.cache import cache_dir
 from robots.scene import Scene, build_scene
 from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
 
@@ -62,6 +67,36 @@ def arm_joint_limits(workspace, model: mujoco.MjModel, joints=baxter.RIGHT_ARM_J
     )
 
 
+class RetractCache:
+    """Retract points found by rendering, kept on disk so each cell is searched only once.
+
+    Keyed by the workspace file, the candidate list and the Baxter model; written atomically.
+    """
+
+    def __init__(self, workspace_file: Path, geometry) -> None:
+        key = hashlib.sha256(
+            Path(workspace_file).read_bytes() + repr(geometry).encode() + baxter.mesh_fingerprint().encode()
+        ).hexdigest()[:16]
+        self.path = cache_dir() / f"retracts-{key}.json"
+
+    def load(self) -> dict[Cell, np.ndarray]:
+        try:
+            raw = json.loads(self.path.read_text())
+            return {Cell(int(x), int(y)): np.array(p, dtype=float) for x, y, p in raw["retracts"]}
+        except (OSError, ValueError, KeyError, TypeError):
+            return {}  # no cache yet, or a damaged one: search again
+
+    def save(self, retracts: dict[Cell, np.ndarray]) -> None:
+        if not retracts or retracts.keys() == self.load().keys():
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        payload = {"retracts": [[c.x, c.y, p.tolist()] for c, p in sorted(retracts.items())]}
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump(payload, f)
+        os.replace(tmp, self.path)
+
+
 class MujocoSimDriver(RobotDriver):
     name = "sim"
 
@@ -82,16 +117,21 @@ class MujocoSimDriver(RobotDriver):
         arm_model = baxter.load_arm_model(scene.arm_joints)
         self.limits = arm_joint_limits(self.workspace, arm_model, scene.arm_joints)
         self.ik = ArmIK(arm_model, np.array(self.workspace.robot["right_untucked"]))
-        self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace)
+        self.camera = SimCamera(scene)
+        self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace,
+                                        puck_visible=self._puck_visible)
         self._joint_ids = [j for j in range(scene.model.njnt)
                            if scene.model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE]
         self.joint_names = tuple(scene.model.joint(j).name for j in self._joint_ids)
         self._kp = scene.model.actuator_gainprm[scene.arm_actuators, 0]
         self._kv = -scene.model.actuator_biasprm[scene.arm_actuators, 2]
+        self._retract_cache = RetractCache(self.config.workspace_file, self.planner.geometry)
+        self.planner.add_known_retracts(self._retract_cache.load())
         self._set_home(self.config.start_cell)
-        self.camera = SimCamera(scene)
 
     def _close(self) -> None:
+        if self.scene is not None:
+            self._retract_cache.save(self.planner.known_retracts())
         if self.camera is not None:
             self.camera.close()
             self.camera = None
@@ -137,6 +177,17 @@ class MujocoSimDriver(RobotDriver):
         self._require_active()
         return self.camera.render(self.data, View(view))
 
+    def describe(self) -> dict:
+        return {"backend": "mujoco_sim", "motion": self.config.motion,
+                "robot_in_images": "hidden by the renderer",
+                "camera": self.workspace.camera.as_dict()}
+
+    def human_demonstrator(self):
+        from drivers.mujoco_sim.human import SimHumanDemonstrator
+
+        self._require_active()
+        return SimHumanDemonstrator(self)
+
     # -- hooks ---------------------------------------------------------------------------------
     def _observe(self) -> Observation:
         image = self.camera.render(self.data, View.ROBOT)
@@ -149,8 +200,21 @@ class MujocoSimDriver(RobotDriver):
         return JointState(self.joint_names, qpos, qvel, float(d.time))
 
     def _reset_puck(self, cell: Cell) -> None:
+        # As if the arm had just placed it there: the puck in ``cell``, the arm retracted.
         self._release()
+        self._set_arm(self.planner.retract_pose(cell, seed=self.arm_positions()))
         self._place_puck(cell)
+
+    def _puck_visible(self, cell: Cell, arm_q: np.ndarray) -> bool:
+        """Does the camera see (nearly) all of a puck in ``cell`` with the arm at ``arm_q``?"""
+        s = self.scene
+        probe = mujoco.MjData(s.model)
+        probe.qpos[:] = self.data.qpos
+        probe.qpos[s.arm_qpos_adr] = arm_q
+        probe.qpos[s.puck_qpos_adr : s.puck_qpos_adr + 3] = self.workspace.puck_rest_position(cell)
+        probe.qpos[s.puck_qpos_adr + 3 : s.puck_qpos_adr + 7] = [1.0, 0.0, 0.0, 0.0]
+        mujoco.mj_kinematics(s.model, probe)
+        return self.camera.visible_fraction(probe, s.puck_body) >= 0.99
 
     def _place_puck(self, cell: Cell) -> None:
         m, d, s = self.scene.model, self.data, self.scene

@@ -1,7 +1,7 @@
 """Baxter as shipped by example-robot-data, made loadable by MuJoCo.
 
 MuJoCo reads neither COLLADA (.DAE) meshes nor ``package://`` paths, so the visual meshes are
-converted once to STL (trimesh + pycollada) into ``robots/baxter/_generated/`` and the URDF is
+converted once to STL (trimesh + pycollada) into the cache folder (``robots.cache``) and the URDF is
 rewritten to point at them. The cache is regenerated whenever it is missing or was written by an
 older converter; it is never committed.
 
@@ -25,6 +25,8 @@ from pathlib import Path
 
 import example_robot_data
 
+from robots.cache import cache_dir
+
 RIGHT_ARM_JOINTS: tuple[str, ...] = tuple(
     f"right_{name}" for name in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")
 )
@@ -35,7 +37,6 @@ GRIPPER_FRAMES = ("right_gripper", "left_gripper")
 BASE_HEIGHT_M = 0.93
 
 _CONVERTER_VERSION = "1"  # bump to force regeneration of the mesh cache
-_GENERATED_DIR = Path(__file__).resolve().parent / "_generated"
 
 
 def description_dir() -> Path:
@@ -80,7 +81,7 @@ def _visual_meshes(root: ET.Element) -> list[ET.Element]:
 def mesh_cache_dir() -> Path:
     """Convert the visual DAE meshes to STL once; return the folder that holds them."""
     stamp_text = f"{_CONVERTER_VERSION}:{urdf_path().stat().st_mtime_ns}"
-    mesh_dir = _GENERATED_DIR / "meshes"
+    mesh_dir = cache_dir() / "baxter_meshes"
     stamp = mesh_dir / "STAMP"
     if stamp.exists() and stamp.read_text() == stamp_text:
         return mesh_dir
@@ -134,7 +135,7 @@ def mesh_fingerprint() -> str:
 
 
 def clear_mesh_cache() -> None:
-    shutil.rmtree(_GENERATED_DIR, ignore_errors=True)
+    shutil.rmtree(cache_dir() / "baxter_meshes", ignore_errors=True)
     mujoco_urdf.cache_clear()
 
 

@@ -1,0 +1,71 @@
+"""The simulated human demonstrator: an arm that reaches in from the far side and moves the puck.
+
+The human holds the puck, so its moves are kinematic (the puck goes where the hand goes); the
+arm stays in view in every demonstration image, as in the paper.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from drivers.base import Demonstrator
+from drivers.errors import CommandRefusedError
+from drivers.mujoco_sim.camera import View
+from drivers.types import ActionOutcome, Observation
+from lfp.grid import Action, Cell
+from robots.human_arm import human_arm_pose
+
+HUMAN_STEP_S = 1.0  # time a human takes for one move (only the timestamps see it)
+_PARKED = np.array([2.0, 0.0, -0.5])
+
+
+class SimHumanDemonstrator(Demonstrator):
+    def __init__(self, driver) -> None:
+        self.driver = driver
+        self.cell: Cell | None = None
+
+    def start(self, cell: Cell) -> None:
+        self.driver.reset_puck(cell)
+        self.cell = cell
+        self._hold(cell)
+
+    def move(self, action: Action | str) -> ActionOutcome:
+        if self.cell is None:
+            raise CommandRefusedError("the human holds no puck: call start(cell) first")
+        action = Action.parse(action)
+        start = self.cell
+        target, moved = self.driver.grid.step(start, action)
+        if moved:
+            self.driver.reset_puck(target)
+            self.cell = target
+            self._hold(target)
+        self.driver.data.time += HUMAN_STEP_S
+        return ActionOutcome(action, start, target if moved else start, moved, HUMAN_STEP_S)
+
+    def observe(self) -> Observation:
+        driver = self.driver
+        driver._require_active()
+        return Observation(image=driver.camera.render(driver.data, View.HUMAN),
+                           stamp=float(driver.data.time), joint_state=driver.read_joint_state())
+
+    def finish(self) -> None:
+        self.cell = None
+        self._park()
+
+    def _hold(self, cell: Cell) -> None:
+        d, s, ws = self.driver.data, self.driver.scene, self.driver.workspace
+        h = ws.human
+        poses = human_arm_pose(h["shoulder_m"], ws.puck_rest_position(cell), ws.puck_diameter / 2,
+                               ws.puck_height, h["upper_arm_m"], h["forearm_m"], h["hand_m"])
+        for pose in poses:
+            mocap = s.human_mocap[pose.name]
+            d.mocap_pos[mocap] = pose.centre
+            d.mocap_quat[mocap] = pose.quat
+        mujoco.mj_forward(s.model, d)
+
+    def _park(self) -> None:
+        d, s = self.driver.data, self.driver.scene
+        for mocap in s.human_mocap.values():
+            d.mocap_pos[mocap] = _PARKED
+        mujoco.mj_forward(s.model, d)
