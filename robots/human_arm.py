@@ -62,7 +62,10 @@ def human_arm_pose(
     towards_human /= np.linalg.norm(towards_human)
     # Fingertips over the puck's far rim, the wrist further back and a little higher.
     tip = np.array([*(puck[:2] + 0.55 * puck_radius * towards_human), puck[2] + puck_height / 2 + 0.012])
-    wrist = tip + np.array([*(hand * towards_human), 0.025])
+    # The hand segment is exactly ``hand`` long: rise 2.5 cm (at most the hand's length), the rest
+    # of it horizontal.
+    rise = min(0.025, hand)
+    wrist = tip + np.array([*(np.sqrt(hand**2 - rise**2) * towards_human), rise])
     reach = wrist - shoulder
     distance = float(np.linalg.norm(reach))
     if distance >= upper_arm + forearm or distance <= abs(upper_arm - forearm):

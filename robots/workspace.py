@@ -35,9 +35,14 @@ class CameraConfig:
 
     @property
     def intrinsics(self) -> np.ndarray:
-        """Pinhole matrix K of the ideal (undistorted) camera, OpenCV convention."""
+        """Pinhole matrix K of the ideal (undistorted) camera, OpenCV convention.
+
+        OpenCV puts pixel centres at integer coordinates, so the optical axis of a centred camera
+        (between the two middle pixels of an even-sized image) is at ((w - 1) / 2, (h - 1) / 2).
+        """
         f = self.focal_px
-        return np.array([[f, 0.0, self.width / 2.0], [0.0, f, self.height / 2.0], [0.0, 0.0, 1.0]])
+        cx, cy = (self.width - 1) / 2.0, (self.height - 1) / 2.0
+        return np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
 
     @property
     def rotation_base_from_optical(self) -> np.ndarray:

@@ -36,6 +36,7 @@ from robots.scene import Scene, build_scene
 from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
 
 MOTIONS = ("arm", "kinematic")
+_RETRACT_SEARCH_VERSION = "2"  # bump when the visibility check changes
 _FINGER_OPEN, _FINGER_CLOSED = 0.020833, 0.0
 
 
@@ -75,7 +76,7 @@ class RetractCache:
 
     def __init__(self, workspace_file: Path, geometry) -> None:
         key = hashlib.sha256(
-            Path(workspace_file).read_bytes() + repr(geometry).encode() + baxter.mesh_fingerprint().encode()
+            _RETRACT_SEARCH_VERSION.encode() + Path(workspace_file).read_bytes() + repr(geometry).encode() + baxter.mesh_fingerprint().encode()
         ).hexdigest()[:16]
         self.path = cache_dir() / f"retracts-{key}.json"
 
@@ -214,6 +215,7 @@ class MujocoSimDriver(RobotDriver):
         probe.qpos[s.puck_qpos_adr : s.puck_qpos_adr + 3] = self.workspace.puck_rest_position(cell)
         probe.qpos[s.puck_qpos_adr + 3 : s.puck_qpos_adr + 7] = [1.0, 0.0, 0.0, 0.0]
         mujoco.mj_kinematics(s.model, probe)
+        mujoco.mj_camlight(s.model, probe)  # the camera's pose, which mj_kinematics leaves out
         return self.camera.visible_fraction(probe, s.puck_body) >= 0.99
 
     def _place_puck(self, cell: Cell) -> None:

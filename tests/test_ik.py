@@ -1,0 +1,128 @@
+"""drivers/motion/ik.py: top grasps over every cell of the grid, cold and warm started."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drivers.errors import MotionError
+from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
+from drivers.motion.pick_place import GraspGeometry
+from lfp.grid import Cell
+from robots.baxter import model as baxter
+from robots.workspace import load_workspace
+
+POSITION_TOL = 5e-4  # m
+ANGLE_TOL = np.radians(0.5)
+GEOMETRY = GraspGeometry()
+HEIGHTS = {"grasp": GEOMETRY.grasp_height, "hover": GEOMETRY.hover_height}
+
+
+@pytest.fixture(scope="module")
+def ws():
+    return load_workspace()
+
+
+@pytest.fixture(scope="module")
+def arm_model():
+    return baxter.load_arm_model()
+
+
+@pytest.fixture(scope="module")
+def ik(ws, arm_model):
+    return ArmIK(arm_model, np.array(ws.robot["right_untucked"]))
+
+
+def target(ws, cell, height: float) -> np.ndarray:
+    return np.array([*ws.cell_centre_xy(cell), ws.table_top_z + height])
+
+
+def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    cos = (np.trace(R_a.T @ R_b) - 1.0) / 2.0
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def assert_reaches(ik, arm_model, q, point) -> None:
+    assert q.shape == (arm_model.nq,) and np.all(np.isfinite(q))
+    lower, upper = arm_model.jnt_range[:, 0], arm_model.jnt_range[:, 1]
+    assert np.all(q >= lower) and np.all(q <= upper), f"joints outside their limits: {q}"
+    pose = ik.forward(q)
+    error = np.linalg.norm(pose.translation() - point)
+    assert error < POSITION_TOL, f"{error * 1000:.2f} mm from {point}"
+    angle = rotation_angle(pose.rotation().as_matrix(), TOP_GRASP_ROTATION)
+    assert angle < ANGLE_TOL, f"{np.degrees(angle):.2f} deg off the top grasp at {point}"
+
+
+def test_top_grasp_rotation_points_down():
+    R = TOP_GRASP_ROTATION
+    np.testing.assert_allclose(R.T @ R, np.eye(3))
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(R[:, 2], [0, 0, -1])  # gripper z (approach) straight down
+
+
+@pytest.mark.parametrize("height", HEIGHTS, ids=str)
+def test_every_cell_cold_start(ws, ik, arm_model, height):
+    cells = list(ws.grid.cells())
+    assert len(cells) == 135
+    for cell in cells:
+        point = target(ws, cell, HEIGHTS[height])
+        assert_reaches(ik, arm_model, ik.solve(point), point)
+
+
+def test_warm_started_chain(ws, ik, arm_model):
+    """Row by row, alternating direction, grasp then hover at each cell, each seeded by the last."""
+    q = np.array(ws.robot["right_untucked"])
+    count = 0
+    for y in range(ws.grid.rows):
+        xs = range(ws.grid.columns) if y % 2 == 0 else reversed(range(ws.grid.columns))
+        for x in xs:
+            cell = Cell(x, y)
+            for height in (GEOMETRY.hover_height, GEOMETRY.grasp_height, GEOMETRY.hover_height):
+                point = target(ws, cell, height)
+                q = ik.solve(point, seed=q)
+                assert_reaches(ik, arm_model, q, point)
+                count += 1
+    assert count == 3 * 135
+
+
+def test_warm_start_across_the_grid(ws, ik, arm_model):
+    """Seeds from far-away cells (corner to opposite corner) still converge."""
+    grid = ws.grid
+    corners = [(0, 0), (grid.columns - 1, grid.rows - 1), (grid.columns - 1, 0), (0, grid.rows - 1), (7, 4)]
+    cells = [Cell(x, y) for x, y in corners]
+    q = None
+    for _ in range(2):
+        for cell in cells:
+            point = target(ws, cell, GEOMETRY.grasp_height)
+            q = ik.solve(point, seed=q)
+            assert_reaches(ik, arm_model, q, point)
+
+
+def test_solutions_keep_clear_of_limits(ws, ik, arm_model):
+    """Results lie inside the limits minus the solver's margin (clipped, never past it)."""
+    q = ik.solve(target(ws, Cell(14, 8), GEOMETRY.grasp_height))
+    assert np.all(q >= ik.lower - 1e-12) and np.all(q <= ik.upper + 1e-12)
+    np.testing.assert_allclose(ik.lower, arm_model.jnt_range[:, 0] + ik.settings.limit_margin_rad)
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0.0, 0.0], [0.6, np.inf, 0.0], [0.6, -0.2]])
+def test_bad_target_raises(ik, bad):
+    with pytest.raises(MotionError, match="3 finite numbers"):
+        ik.solve(bad)
+
+
+def test_unreachable_target_raises(ws, ik):
+    far = np.array([2.6, -0.26, ws.table_top_z])  # 2 m beyond the grid
+    with pytest.raises(MotionError, match=r"no solution .* best error") as info:
+        ik.solve(far)
+    message = str(info.value)
+    assert "right_gripper" in message and "mm" in message
+    # The solver still works afterwards.
+    point = target(ws, Cell(7, 4), GEOMETRY.grasp_height)
+    assert np.linalg.norm(ik.forward(ik.solve(point)).translation() - point) < POSITION_TOL
+
+
+@pytest.mark.parametrize("size", [6, 8])
+def test_posture_of_wrong_size(arm_model, size):
+    with pytest.raises(ValueError, match="posture must have 7 joints"):
+        ArmIK(arm_model, np.zeros(size))
