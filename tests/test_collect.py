@@ -1,0 +1,107 @@
+"""``lfp collect``: episodes recorded through the sim driver, written whole, resumed after a kill."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp.collect import CollectError, collect
+from lfp.episodes import EpisodeStore
+from lfp.grid import Cell
+from lfp.tasks import all_episodes, get_episode
+
+DEMO = "movetopos-demo-val-01-x12y4"  # 6 human moves
+PRIMITIVE = "primitive-up-val-col7"  # 8 robot moves
+
+
+def _skin_pixels(image):
+    r, g, b = (image[..., i].astype(int) for i in range(3))
+    return int(np.count_nonzero((r > 150) & (r - b > 40) & (g > 100)))
+
+
+def test_collect_records_demos_with_the_human_and_primitives_with_the_arm(tmp_path):
+    store = EpisodeStore(tmp_path)
+    specs = [get_episode(DEMO), get_episode(PRIMITIVE)]
+    with MujocoSimDriver() as driver:
+        report = collect(driver, store, specs, progress=False)
+        assert report.recorded == [DEMO, PRIMITIVE] and report.skipped == []
+        # The puck really travelled by arm: the sim's own puck ends at the episode's last cell.
+        assert driver.true_puck_cell()[0] == specs[1].cells[-1]
+    demo, primitive = store.load(DEMO), store.load(PRIMITIVE)
+    assert demo.cells == specs[0].cells and primitive.actions == specs[1].actions
+    assert len(demo) == 7 and len(primitive) == 9
+    assert all(_skin_pixels(f) > 2000 for f in demo.frames())  # the human arm stays in view
+    assert all(_skin_pixels(f) == 0 for f in primitive.frames())  # no human, no robot
+    assert primitive.manifest["source"]["motion"] == "arm"
+    assert primitive.manifest["camera"]["width"] == 640
+    stamps = primitive.timestamps
+    assert all(b - a > 0.5 for a, b in zip(stamps, stamps[1:]))  # each frame after a real motion
+    # Consecutive primitive frames differ exactly where the puck moved.
+    frames = primitive.frames().astype(int)
+    assert all(np.abs(b - a).max() > 100 for a, b in zip(frames, frames[1:]))
+
+    again = collect(MujocoSimDriver(SimConfig(motion="kinematic")).connect(), store, specs, progress=False)
+    assert again.recorded == [] and again.skipped == [DEMO, PRIMITIVE]
+
+
+def test_an_interrupted_episode_leaves_nothing_and_is_redone(tmp_path):
+    store = EpisodeStore(tmp_path)
+    specs = [get_episode("primitive-right-val-row4"), get_episode(PRIMITIVE)]
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        real_perform, calls = driver.perform, []
+
+        def perform_then_die(action):
+            calls.append(action)
+            if len(calls) == 20:  # in the middle of the second episode
+                raise KeyboardInterrupt
+            return real_perform(action)
+
+        driver.perform = perform_then_die
+        with pytest.raises(KeyboardInterrupt):
+            collect(driver, store, specs, progress=False)
+        assert store.names() == [specs[0].name]
+        assert [p.name for p in tmp_path.iterdir()] == [specs[0].name]  # no half episode
+        driver.perform = real_perform
+        report = collect(driver, store, specs, progress=False)
+    assert report.recorded == [PRIMITIVE] and report.skipped == [specs[0].name]
+    assert len(store.load(PRIMITIVE)) == 9
+
+
+def test_collect_refuses_an_episode_whose_puck_goes_astray(tmp_path):
+    store = EpisodeStore(tmp_path)
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        driver.perform = lambda action: type("Outcome", (), {"cell": Cell(0, 0), "start": Cell(7, 0)})()
+        with pytest.raises(CollectError, match="expected"):
+            collect(driver, store, [get_episode(PRIMITIVE)], progress=False)
+    assert store.names() == []
+
+
+def test_lfp_collect_killed_midway_resumes_to_the_full_data_set(tmp_path):
+    out = tmp_path / "data"
+    command = [sys.executable, "-m", "lfp.cli", "collect", "--out", str(out), "--driver", "sim+kinematic",
+               "--no-progress"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    store = EpisodeStore(out)
+    deadline = time.monotonic() + 120
+    while len(store.names()) < 3 and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    first = store.names()
+    assert 3 <= len(first) < len(all_episodes())
+    for name in first:  # whatever survived the kill is whole
+        episode = store.load(name)
+        assert len(episode.frames()) == len(get_episode(name).cells)
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert f"{len(first)} already complete" in result.stdout
+    assert store.names() == sorted(spec.name for spec in all_episodes())
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    manifest = json.loads((out / PRIMITIVE / "manifest.json").read_text())
+    assert manifest["format_version"] == 1 and manifest["image_size"] == [480, 640]
