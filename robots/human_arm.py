@@ -60,8 +60,9 @@ def human_arm_pose(
     puck = np.asarray(puck_centre, dtype=float)
     towards_human = shoulder[:2] - puck[:2]
     towards_human /= np.linalg.norm(towards_human)
-    # Fingertips over the puck's far rim, the wrist further back and a little higher.
-    tip = np.array([*(puck[:2] + 0.55 * puck_radius * towards_human), puck[2] + puck_height / 2 + 0.012])
+    # Fingertips on the puck's rim nearest the human (the hand hides little of the puck), the
+    # wrist further back and a little higher.
+    tip = np.array([*(puck[:2] + 0.85 * puck_radius * towards_human), puck[2] + puck_height / 2 + 0.012])
     # The hand segment is exactly ``hand`` long: rise 2.5 cm (at most the hand's length), the rest
     # of it horizontal.
     rise = min(0.025, hand)
@@ -74,9 +75,10 @@ def human_arm_pose(
             f"(needs {distance:.3f} m, arm spans {upper_arm + forearm:.3f} m)"
         )
     along = reach / distance
-    # Elbow raised: in the plane of the reach and the vertical, on the upper side.
-    up = np.array([0.0, 0.0, 1.0])
-    normal = up - (up @ along) * along
+    # Elbow out to the human's right (+y: they face the robot, -x) and a little raised, as a
+    # person leaning over a table holds it; straight up it would tower towards the camera.
+    out = np.array([0.0, 1.0, 0.5])
+    normal = out - (out @ along) * along
     normal /= np.linalg.norm(normal)
     cos_a = (upper_arm**2 + distance**2 - forearm**2) / (2 * upper_arm * distance)
     elbow = shoulder + upper_arm * (cos_a * along + np.sqrt(1 - cos_a**2) * normal)

@@ -46,9 +46,10 @@ def test_arm_holds_the_puck(cell):
     assert np.linalg.norm(tip[:2] - puck[:2]) < PUCK_RADIUS  # over the puck
     puck_top = puck[2] + WS.puck_height / 2
     assert 0.0 < tip[2] - puck_top < 0.03  # just above its top, not in it
-    # The elbow rides above the straight shoulder-wrist line (raised, not dropped).
+    # The elbow bends out to the human's right (+y) and stays well above the table.
     mid = (upper.start + forearm.end) / 2
-    assert upper.end[2] > mid[2]
+    assert upper.end[1] > mid[1] + 0.05
+    assert upper.end[2] > WS.table_top_z + 0.05
     # Each segment's quaternion turns +z onto the segment.
     for segment in segments:
         direction = (segment.end - segment.start) / segment.length

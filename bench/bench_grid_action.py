@@ -1,0 +1,112 @@
+"""Wall time of one grid action in the default mode (IK + trajectory + physics + render) and the
+simulated duration of the move, on a random walk over the grid.
+
+    python bench/bench_grid_action.py [--actions 100] [--seed 0]
+
+Writes the "Grid action (sim, real arm motion)" section of docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from bench.report import machine, write_section  # noqa: E402
+from lfp.grid import ACTIONS, GRID, Cell  # noqa: E402
+
+GOAL_WALL_S, GOAL_SIM_S = 0.100, 2.5
+
+
+def random_walk(driver, rng, count, time_planning=False):
+    """Perform ``count`` random non-blocked actions; per action: (wall s, sim s, plan s, observe s)."""
+    rows = []
+    for _ in range(count):
+        cell = driver.puck_cell
+        action = next(ACTIONS[i] for i in rng.permutation(len(ACTIONS)) if GRID.step(cell, ACTIONS[i])[1])
+        plan_s = np.nan
+        if time_planning:  # the same plan perform() is about to make, timed on its own
+            plan_t0 = time.perf_counter()
+            driver.planner.plan(driver.arm_positions(), cell, GRID.step(cell, action)[0])
+            plan_s = time.perf_counter() - plan_t0
+        t0 = time.perf_counter()
+        outcome = driver.perform(action)
+        obs_t0 = time.perf_counter()
+        driver.observe()
+        done = time.perf_counter()
+        rows.append((done - t0, outcome.duration_s, plan_s, done - obs_t0))
+    return np.array(rows)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--actions", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-write", action="store_true", help="print only")
+    args = parser.parse_args()
+
+    from drivers.mujoco_sim import MujocoSimDriver
+
+    rng = np.random.default_rng(args.seed)
+    with tempfile.TemporaryDirectory() as cold_cache:
+        os.environ["LFP_CACHE_DIR"] = cold_cache  # first visits: meshes converted, retracts searched
+        t0 = time.perf_counter()
+        driver = MujocoSimDriver().connect()
+        connect_cold = time.perf_counter() - t0
+        cold = random_walk(driver, rng, args.actions)
+        searched_rest = len(list(GRID.cells())) - len(driver.planner.known_retracts())
+        t0 = time.perf_counter()
+        for cell in GRID.cells():  # the rest of the grid, so the warm walk never searches
+            driver.planner.retract_point(cell)
+        search_rest = time.perf_counter() - t0
+        driver.close()
+        t0 = time.perf_counter()
+        driver = MujocoSimDriver().connect()  # the same cache, now warm
+        connect_warm = time.perf_counter() - t0
+        driver.reset_puck(Cell(7, 4))
+        warm = random_walk(driver, rng, args.actions, time_planning=True)
+        driver.close()
+
+    def stats(column):
+        return f"{np.median(column) * 1000:.1f} / {np.percentile(column, 95) * 1000:.1f} / {column.max() * 1000:.1f}"
+
+    wall_med, sim_med, sim_max = np.median(warm[:, 0]), np.median(warm[:, 1]), warm[:, 1].max()
+    body = f"""
+Command: `python bench/bench_grid_action.py --actions {args.actions} --seed {args.seed}` ({machine()}, CPU only,
+MuJoCo rendering through EGL/llvmpipe). A random walk of {args.actions} actions (blocked moves skipped),
+default mode: mink IK for the waypoints, ruckig trajectories, MuJoCo physics at 4 ms steps, and one
+480 x 640 observation render after each action. Wall time per action includes that render.
+
+| figure | median / p95 / max | goal |
+|---|---|---|
+| wall time per grid action, warm cache (ms) | {stats(warm[:, 0])} | <= {GOAL_WALL_S * 1000:.0f} ms |
+| simulated duration of the move (s) | {np.median(warm[:, 1]):.2f} / {np.percentile(warm[:, 1], 95):.2f} / {sim_max:.2f} | <= {GOAL_SIM_S} s |
+| of which: planning, IK + ruckig (ms) | {stats(warm[:, 2])} | |
+| of which: observation render (ms) | {stats(warm[:, 3])} | |
+| wall time per grid action, first visit of each cell (ms) | {stats(cold[:, 0])} | |
+
+The first time the arm places the puck in a cell, the driver searches for a retract point from
+which the camera sees the puck (two segmentation renders per candidate, the robot included); the
+choice is cached on disk (`$LFP_CACHE_DIR`, default `~/.cache/lfp-baxter`), so this cost is paid once
+per cell and workspace (searching the {searched_rest} cells the cold walk had not visited took
+{search_rest:.1f} s, {search_rest / max(searched_rest, 1) * 1000:.0f} ms a cell). Driver start-up: {connect_cold:.2f} s cold (meshes converted), {connect_warm:.2f} s warm.
+
+Goals: wall {'met' if wall_med <= GOAL_WALL_S else 'MISSED'} (median {wall_med * 1000:.0f} ms);
+simulated duration {'met' if sim_max <= GOAL_SIM_S else f'met at the median ({sim_med:.2f} s), not for every move (max {sim_max:.2f} s)' if sim_med <= GOAL_SIM_S else 'MISSED'}.
+"""
+    print(body)
+    if not args.no_write:
+        write_section("Grid action (sim, real arm motion)", body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

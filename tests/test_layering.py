@@ -1,0 +1,50 @@
+"""The learning side never touches simulators or transports; drivers never touch torch."""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+HARDWARE_SIDE = {"mujoco", "zenoh", "pinocchio", "mink", "ruckig", "robots", "calibration"}
+LEARNING_SIDE = {"torch", "lfp.prednet"}
+
+
+def _imports(path: Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+    return names
+
+
+def _offenders(package: str, forbidden: set[str], allowed_files: set[str] = frozenset()) -> dict:
+    found = {}
+    for path in sorted((ROOT / package).rglob("*.py")):
+        if path.name in allowed_files:
+            continue
+        bad = {n for n in _imports(path) if n.split(".")[0] in forbidden or n in forbidden}
+        if bad:
+            found[str(path.relative_to(ROOT))] = sorted(bad)
+    return found
+
+
+def test_lfp_imports_no_simulator_or_transport():
+    # cli.py picks a backend by name at start-up (drivers.registry), importing it lazily.
+    assert _offenders("lfp", HARDWARE_SIDE) == {}
+
+
+def test_drivers_import_no_torch():
+    assert _offenders("drivers", {"torch"}) == {}
+
+
+def test_loading_episodes_and_tasks_pulls_in_no_simulator():
+    code = (
+        "import sys, lfp.episodes, lfp.tasks, lfp.collect, lfp.cli, drivers.base, drivers.registry\n"
+        "bad = sorted(m for m in ('mujoco', 'zenoh', 'pinocchio', 'mink', 'ruckig', 'torch') if m in sys.modules)\n"
+        "print(','.join(bad))\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert result.stdout.strip() == ""
