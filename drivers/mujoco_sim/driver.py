@@ -138,14 +138,15 @@ class MujocoSimDriver(RobotDriver):
             self.camera = None
 
     def _set_home(self, cell: Cell) -> None:
-        """Left arm tucked, right arm at the retract pose of ``cell``, puck in ``cell``, at rest."""
+        """Left arm tucked, right arm retracted from ``cell`` (or clear of the camera's view in
+        kinematic mode), puck in ``cell``, everything at rest."""
         m, d, s = self.scene.model, self.data, self.scene
         mujoco.mj_resetData(m, d)
         left = np.array(self.workspace.robot["left_tucked"])
         for joint, q in zip(baxter.LEFT_ARM_JOINTS, left):
             d.qpos[m.joint(joint).qposadr[0]] = q
         d.ctrl[s.left_actuators] = left
-        self._set_arm(self.planner.retract_pose(cell))
+        self._set_arm(self._rest_pose(cell))
         d.ctrl[s.gripper_actuator] = _FINGER_OPEN
         self._place_puck(cell)
 
@@ -203,8 +204,13 @@ class MujocoSimDriver(RobotDriver):
     def _reset_puck(self, cell: Cell) -> None:
         # As if the arm had just placed it there: the puck in ``cell``, the arm retracted.
         self._release()
-        self._set_arm(self.planner.retract_pose(cell, seed=self.arm_positions()))
+        self._set_arm(self._rest_pose(cell))
         self._place_puck(cell)
+
+    def _rest_pose(self, cell: Cell) -> np.ndarray:
+        if self.config.motion == "kinematic":
+            return np.array(self.workspace.robot["right_clear"], dtype=float)
+        return self.planner.retract_pose(cell, seed=self.arm_positions())
 
     def _puck_visible(self, cell: Cell, arm_q: np.ndarray) -> bool:
         """Does the camera see (nearly) all of a puck in ``cell`` with the arm at ``arm_q``?"""
