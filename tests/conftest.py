@@ -2,3 +2,28 @@ import os
 
 # MuJoCo picks its GL backend at import time; the tests render offscreen through EGL (Mesa).
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def ws():
+    from robots.workspace import load_workspace
+
+    return load_workspace()
+
+
+@pytest.fixture(scope="session")
+def arm_model():
+    from robots.baxter import model as baxter
+
+    return baxter.load_arm_model()
+
+
+@pytest.fixture(scope="session")
+def ik(ws, arm_model):
+    from drivers.motion.ik import ArmIK
+
+    return ArmIK(arm_model, np.array(ws.robot["right_untucked"]))

@@ -41,7 +41,7 @@ def test_gripper_forward_kinematics_match_pinocchio(models):
     frame_ids = {f: pin.getFrameId(f) for f in baxter.GRIPPER_FRAMES}
     worst = 0.0
     for _ in range(100):
-        q_pin = pinocchio.randomConfiguration(pin, pin.lowerPositionLimit, pin.upperPositionLimit)
+        q_pin = rng.uniform(pin.lowerPositionLimit, pin.upperPositionLimit)
         for j in range(1, pin.njoints):
             name = pin.names[j]
             data.qpos[mj.joint(name).qposadr[0]] = q_pin[pin.joints[j].idx_q]

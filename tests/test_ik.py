@@ -9,28 +9,11 @@ from drivers.errors import MotionError
 from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
 from drivers.motion.pick_place import GraspGeometry
 from lfp.grid import Cell
-from robots.baxter import model as baxter
-from robots.workspace import load_workspace
 
 POSITION_TOL = 5e-4  # m
 ANGLE_TOL = np.radians(0.5)
 GEOMETRY = GraspGeometry()
 HEIGHTS = {"grasp": GEOMETRY.grasp_height, "hover": GEOMETRY.hover_height}
-
-
-@pytest.fixture(scope="module")
-def ws():
-    return load_workspace()
-
-
-@pytest.fixture(scope="module")
-def arm_model():
-    return baxter.load_arm_model()
-
-
-@pytest.fixture(scope="module")
-def ik(ws, arm_model):
-    return ArmIK(arm_model, np.array(ws.robot["right_untucked"]))
 
 
 def target(ws, cell, height: float) -> np.ndarray:

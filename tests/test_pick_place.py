@@ -6,13 +6,10 @@ import numpy as np
 import pytest
 
 from drivers.errors import MotionError
-from drivers.motion.ik import ArmIK
 from drivers.motion.pick_place import GraspGeometry, PickPlacePlanner
 from drivers.motion.trajectory import check_trajectory_within_limits
 from drivers.mujoco_sim.driver import arm_joint_limits
 from lfp.grid import Action, Cell
-from robots.baxter import model as baxter
-from robots.workspace import load_workspace
 
 GOAL_DURATION_S = 2.5  # the goal for an adjacent-cell action
 POINT_TOL = 1e-3  # m
@@ -27,21 +24,6 @@ MOVES = [
     (Cell(7, 4), Action.UP), (Cell(7, 4), Action.DOWN), (Cell(7, 4), Action.LEFT), (Cell(7, 4), Action.RIGHT),
     (Cell(3, 6), Action.RIGHT), (Cell(11, 2), Action.DOWN),
 ]
-
-
-@pytest.fixture(scope="module")
-def ws():
-    return load_workspace()
-
-
-@pytest.fixture(scope="module")
-def arm_model():
-    return baxter.load_arm_model()
-
-
-@pytest.fixture(scope="module")
-def ik(ws, arm_model):
-    return ArmIK(arm_model, np.array(ws.robot["right_untucked"]))
 
 
 @pytest.fixture(scope="module")
