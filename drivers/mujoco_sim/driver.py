@@ -109,6 +109,7 @@ class MujocoSimDriver(RobotDriver):
         self.scene: Scene | None = None
         self.data: mujoco.MjData | None = None
         self.camera: SimCamera | None = None
+        self._retract_cache: RetractCache | None = None
         self._puck_cell = self.config.start_cell
 
     # -- lifecycle -----------------------------------------------------------------------------
@@ -131,7 +132,7 @@ class MujocoSimDriver(RobotDriver):
         self._set_home(self.config.start_cell)
 
     def _close(self) -> None:
-        if self.scene is not None:
+        if getattr(self, "_retract_cache", None) is not None:
             self._retract_cache.save(self.planner.known_retracts())
         if self.camera is not None:
             self.camera.close()

@@ -1,0 +1,527 @@
+"""PredNet (Lotter, Kreiman & Cox 2016) in PyTorch, following the authors' Keras code.
+
+This is the hardware-independent learning core: it imports only torch, numpy, safetensors and
+the standard library, and never hard-codes a device (everything defaults to the CPU).
+
+What is faithful to the reference (coxlab/prednet ``prednet.py``, ``kitti_train.py``):
+
+* One time step runs the representation (R) units top-down, then predictions and errors
+  bottom-up. Layer l's ConvLSTM sees ``concat(R_l[t-1], E_l[t-1], upsample2x(R_{l+1}[t]))``
+  (no upsampled term on the top layer). Its gates i, f, o, c are separate 'same'-padded
+  convolutions; i, f, o use Keras' ``hard_sigmoid`` = clip(0.2 x + 0.5, 0, 1) (not
+  ``torch.nn.functional.hardsigmoid``, which is x/6 + 1/2), c uses tanh;
+  ``C = f*C[t-1] + i*tanh(conv_c)`` and ``R = o*tanh(C)``; no peepholes.
+* ``Ahat_l = relu(conv(R_l))``, clipped at ``pixel_max`` on layer 0 (the frame prediction);
+  ``E_l = concat(relu(Ahat_l - A_l), relu(A_l - Ahat_l))``;
+  ``A_{l+1} = maxpool2x2(relu(conv(E_l)))``; ``A_0`` is the frame scaled to [0, 1] ("rgb/255").
+* All states are zero at t = 0, so the output at t = 0 is the same blank prediction whatever the
+  input; the output at step t predicts frame t from frames 0..t-1. Predicting the next frame from
+  a single image therefore takes two steps (:meth:`StatefulPredictor.predict_single`).
+* The "error" output is the per-layer mean of the error units at each step; the training loss
+  (:func:`prednet_loss`) weights it by layer (default "L_0": (1, 0, ..., 0)) and by time
+  (1/(nt-1) for t >= 1, 0 at t = 0), averaged over the batch, as ``kitti_train.py`` does.
+* Extrapolation (``extrap_start_time = k``): from step k on, the prediction output at the
+  previous step is fed in place of the real frame (zeros before any step), exactly as the Keras
+  layer does; see coxlab/prednet issue #30 for the authors' reading of this.
+* Convolution weights are Glorot-uniform, biases zero (Keras' defaults).
+
+Deliberate differences, none of which changes the computation:
+
+* Filter sizes must be odd, so that 'same' padding is symmetric as in Keras (TensorFlow and
+  PyTorch pad even kernels differently).
+* The A convolution takes ``2 * stack_sizes[l]`` input channels (the actual size of E_l); the
+  Keras ``build`` sized it from ``R_stack_sizes``, which only agrees when both stacks are equal.
+
+Stack sizes and image size are configuration (:class:`PredNetConfig`): the KITTI recipe used
+(3, 48, 96, 192) at 128 x 160, which is far too slow for a small CPU, so the project's CPU default
+is chosen elsewhere by measurement.
+
+Checkpoints are a safetensors file of the state_dict plus a JSON sidecar (same name, ``.json``)
+recording the format version, architecture, image size, normalisation, a checksum of the weights
+and the caller's metadata; :func:`load_checkpoint` refuses anything inconsistent with a
+:class:`CheckpointError`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, NamedTuple, Sequence
+
+import numpy as np
+import safetensors
+import safetensors.torch
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+CHECKPOINT_FORMAT_VERSION = 1
+NORMALISATION = "rgb/255"  # A_0 = RGB uint8 / 255, in [0, 1]
+KITTI_STACK_SIZES = (3, 48, 96, 192)  # the reference recipe, for comparison only
+
+GATES = ("i", "f", "o", "c")
+
+
+def hard_sigmoid(x: Tensor) -> Tensor:
+    """Keras' hard_sigmoid, clip(0.2 x + 0.5, 0, 1); PyTorch's hardsigmoid has slope 1/6."""
+    return torch.clamp(0.2 * x + 0.5, 0.0, 1.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PredNetConfig:
+    """Architecture and input resolution of a PredNet.
+
+    ``stack_sizes[l]`` is the number of A / Ahat channels of layer l (``stack_sizes[0]`` is the
+    number of image channels), ``r_stack_sizes[l]`` that of its R units. ``height`` and
+    ``width`` are the model's resolution and must divide by 2**(layers - 1).
+    ``layer_loss_weights`` defaults to (1, 0, ..., 0) ("L_0").
+    """
+
+    channels: int = 3
+    height: int
+    width: int
+    stack_sizes: tuple[int, ...]
+    r_stack_sizes: tuple[int, ...]
+    a_filter_size: int = 3
+    ahat_filter_size: int = 3
+    r_filter_size: int = 3
+    pixel_max: float = 1.0
+    layer_loss_weights: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        # Accept lists (e.g. from JSON) but store tuples, so the config stays hashable.
+        object.__setattr__(self, "stack_sizes", tuple(self.stack_sizes))
+        object.__setattr__(self, "r_stack_sizes", tuple(self.r_stack_sizes))
+        layers = len(self.stack_sizes)
+        if self.layer_loss_weights is None:
+            object.__setattr__(self, "layer_loss_weights", (1.0,) + (0.0,) * (layers - 1))
+        else:
+            object.__setattr__(self, "layer_loss_weights", tuple(float(w) for w in self.layer_loss_weights))
+        self._validate()
+
+    def _validate(self) -> None:
+        layers = len(self.stack_sizes)
+        if layers < 1:
+            raise ValueError("stack_sizes must name at least one layer")
+        if len(self.r_stack_sizes) != layers:
+            raise ValueError(
+                f"r_stack_sizes has {len(self.r_stack_sizes)} entries but stack_sizes has {layers}; "
+                "there must be one per layer")
+        if len(self.layer_loss_weights) != layers:
+            raise ValueError(
+                f"layer_loss_weights has {len(self.layer_loss_weights)} entries, expected one per layer ({layers})")
+        sizes = (self.channels, self.height, self.width) + self.stack_sizes + self.r_stack_sizes
+        if not all(isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s > 0 for s in sizes):
+            raise ValueError(f"channels, height, width and stack sizes must be positive integers: {self}")
+        if self.stack_sizes[0] != self.channels:
+            raise ValueError(
+                f"stack_sizes[0] = {self.stack_sizes[0]} must equal the number of image channels ({self.channels})")
+        for name in ("a_filter_size", "ahat_filter_size", "r_filter_size"):
+            size = getattr(self, name)
+            if not isinstance(size, (int, np.integer)) or size < 1 or size % 2 == 0:
+                raise ValueError(f"{name} must be a positive odd integer (symmetric 'same' padding), got {size}")
+        factor = 2 ** (layers - 1)
+        if self.height % factor or self.width % factor:
+            raise ValueError(
+                f"image size {self.height}x{self.width} must divide by 2**(layers-1) = {factor} "
+                f"for {layers} layers")
+        if not self.pixel_max > 0:
+            raise ValueError(f"pixel_max must be positive, got {self.pixel_max}")
+
+    @property
+    def num_layers(self) -> int:
+        return len(self.stack_sizes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (tuples become lists); inverse of :meth:`from_dict`."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PredNetConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown PredNetConfig fields: {sorted(unknown)}")
+        return cls(**data)
+
+
+class PredNetState(NamedTuple):
+    """Recurrent state after a step: per layer R (ConvLSTM output), C (cell), E (error units)."""
+
+    r: list[Tensor]
+    c: list[Tensor]
+    e: list[Tensor]
+
+
+class _TopDown(NamedTuple):
+    """The part of a step that depends only on the previous state: new R, C and the prediction."""
+
+    r: list[Tensor]
+    c: list[Tensor]
+    prediction: Tensor
+
+
+def _conv(in_channels: int, out_channels: int, kernel: int) -> nn.Conv2d:
+    conv = nn.Conv2d(in_channels, out_channels, kernel, padding=kernel // 2)
+    nn.init.xavier_uniform_(conv.weight)  # Keras glorot_uniform
+    nn.init.zeros_(conv.bias)
+    return conv
+
+
+class PredNet(nn.Module):
+    """PredNet with the reference update; see the module docstring.
+
+    Frames are float tensors ``[B, T, C, H, W]`` in [0, 1] at the configured resolution.
+    """
+
+    def __init__(self, config: PredNetConfig):
+        super().__init__()
+        self.config = config
+        stack, r_stack, layers = config.stack_sizes, config.r_stack_sizes, config.num_layers
+        # Parameter names (gates.i.0.weight, ahat.0.weight, a.0.weight) are part of the checkpoint format.
+        self.gates = nn.ModuleDict()
+        for gate in GATES:
+            convs = []
+            for l in range(layers):
+                in_channels = r_stack[l] + 2 * stack[l] + (r_stack[l + 1] if l < layers - 1 else 0)
+                convs.append(_conv(in_channels, r_stack[l], config.r_filter_size))
+            self.gates[gate] = nn.ModuleList(convs)
+        self.ahat = nn.ModuleList(_conv(r_stack[l], stack[l], config.ahat_filter_size) for l in range(layers))
+        self.a = nn.ModuleList(_conv(2 * stack[l], stack[l + 1], config.a_filter_size) for l in range(layers - 1))
+
+    @property
+    def num_layers(self) -> int:
+        return self.config.num_layers
+
+    def initial_state(self, batch: int, device: torch.device | str = "cpu") -> PredNetState:
+        """All-zero state (the state before step 0)."""
+        cfg = self.config
+        dtype = self.ahat[0].weight.dtype
+        r, c, e = [], [], []
+        for l in range(cfg.num_layers):
+            h, w = cfg.height // 2**l, cfg.width // 2**l
+            r.append(torch.zeros(batch, cfg.r_stack_sizes[l], h, w, device=device, dtype=dtype))
+            c.append(torch.zeros(batch, cfg.r_stack_sizes[l], h, w, device=device, dtype=dtype))
+            e.append(torch.zeros(batch, 2 * cfg.stack_sizes[l], h, w, device=device, dtype=dtype))
+        return PredNetState(r, c, e)
+
+    def _top_down(self, state: PredNetState) -> _TopDown:
+        """ConvLSTM update from the top layer down, and the frame prediction Ahat_0.
+
+        Depends on the previous state only, never on this step's frame.
+        """
+        r_new: list[Tensor] = [None] * self.num_layers  # type: ignore[list-item]
+        c_new: list[Tensor] = [None] * self.num_layers  # type: ignore[list-item]
+        for l in reversed(range(self.num_layers)):
+            parts = [state.r[l], state.e[l]]
+            if l < self.num_layers - 1:
+                parts.append(F.interpolate(r_new[l + 1], scale_factor=2, mode="nearest"))
+            inputs = torch.cat(parts, dim=1)
+            i = hard_sigmoid(self.gates["i"][l](inputs))
+            f = hard_sigmoid(self.gates["f"][l](inputs))
+            o = hard_sigmoid(self.gates["o"][l](inputs))
+            c_new[l] = f * state.c[l] + i * torch.tanh(self.gates["c"][l](inputs))
+            r_new[l] = o * torch.tanh(c_new[l])
+        prediction = torch.clamp(F.relu(self.ahat[0](r_new[0])), max=self.config.pixel_max)
+        return _TopDown(r_new, c_new, prediction)
+
+    def _bottom_up(self, frame: Tensor, top_down: _TopDown) -> list[Tensor]:
+        """Error units of every layer, from the frame (A_0) and the new R units."""
+        errors = []
+        target = frame
+        for l in range(self.num_layers):
+            ahat = top_down.prediction if l == 0 else F.relu(self.ahat[l](top_down.r[l]))
+            errors.append(torch.cat([F.relu(ahat - target), F.relu(target - ahat)], dim=1))
+            if l < self.num_layers - 1:
+                target = F.max_pool2d(F.relu(self.a[l](errors[l])), 2)
+        return errors
+
+    def step(self, frame: Tensor, state: PredNetState) -> tuple[Tensor, PredNetState]:
+        """One time step: returns the prediction of ``frame`` (made from ``state`` alone) and the new state."""
+        top_down = self._top_down(state)
+        errors = self._bottom_up(frame, top_down)
+        return top_down.prediction, PredNetState(top_down.r, top_down.c, errors)
+
+    def predict_next(self, state: PredNetState) -> Tensor:
+        """The prediction the next step will output, i.e. of the next frame, given the state so far."""
+        return self._top_down(state).prediction
+
+    def check_frames(self, frames: Tensor, frame_dims: int = 3) -> None:
+        """Raise ValueError unless ``frames`` ends in (C, H, W) of this model and is floating point."""
+        cfg = self.config
+        expected = (cfg.channels, cfg.height, cfg.width)
+        if frames.ndim < frame_dims or tuple(frames.shape[-3:]) != expected:
+            raise ValueError(f"frames of shape {tuple(frames.shape)} do not end in (C, H, W) = {expected}")
+        if not frames.is_floating_point():
+            raise ValueError(f"frames must be floating point in [0, 1] ({NORMALISATION}), got {frames.dtype}")
+
+    def forward(self, frames: Tensor, extrap_start_time: int | None = None) -> tuple[Tensor, Tensor]:
+        """Run a sequence ``[B, T, C, H, W]``.
+
+        Returns ``(predictions [B, T, C, H, W], errors [B, T, L])``: the prediction of frame t from
+        frames 0..t-1, and each layer's mean error-unit value at each step. With
+        ``extrap_start_time = k``, steps t >= k are fed the previous step's prediction instead of
+        frame t (zeros at t = 0), so frames from k on are never read.
+        """
+        if frames.ndim != 5:
+            raise ValueError(f"frames must be [B, T, C, H, W], got shape {tuple(frames.shape)}")
+        self.check_frames(frames)
+        if extrap_start_time is not None and extrap_start_time < 0:
+            raise ValueError(f"extrap_start_time must be >= 0, got {extrap_start_time}")
+        batch, steps = frames.shape[:2]
+        state = self.initial_state(batch, frames.device)
+        previous_prediction = torch.zeros_like(frames[:, 0])
+        predictions, errors = [], []
+        for t in range(steps):
+            extrapolating = extrap_start_time is not None and t >= extrap_start_time
+            frame = previous_prediction if extrapolating else frames[:, t]
+            prediction, state = self.step(frame, state)
+            predictions.append(prediction)
+            errors.append(torch.stack([e.mean(dim=(1, 2, 3)) for e in state.e], dim=1))
+            previous_prediction = prediction
+        return torch.stack(predictions, dim=1), torch.stack(errors, dim=1)
+
+
+def default_time_loss_weights(steps: int) -> Tensor:
+    """Keras recipe: 0 at t = 0 (not a prediction), 1/(nt-1) for t >= 1."""
+    if steps < 2:
+        raise ValueError(f"the default time weights need at least 2 time steps, got {steps}")
+    weights = torch.full((steps,), 1.0 / (steps - 1))
+    weights[0] = 0.0
+    return weights
+
+
+def prednet_loss(errors: Tensor, layer_loss_weights: Sequence[float] | Tensor,
+                 time_loss_weights: Sequence[float] | Tensor | None = None) -> Tensor:
+    """Training loss from ``errors [B, T, L]``: sum over layers and times, weighted, mean over batch."""
+    if errors.ndim != 3:
+        raise ValueError(f"errors must be [B, T, L], got shape {tuple(errors.shape)}")
+    _, steps, layers = errors.shape
+    layer_w = torch.as_tensor(layer_loss_weights, dtype=errors.dtype, device=errors.device)
+    if time_loss_weights is None:
+        time_w = default_time_loss_weights(steps).to(errors.device, errors.dtype)
+    else:
+        time_w = torch.as_tensor(time_loss_weights, dtype=errors.dtype, device=errors.device)
+    if layer_w.shape != (layers,) or time_w.shape != (steps,):
+        raise ValueError(
+            f"need {layers} layer weights and {steps} time weights, got {tuple(layer_w.shape)} and {tuple(time_w.shape)}")
+    per_time = errors @ layer_w  # [B, T]
+    return (per_time @ time_w).mean()
+
+
+class StatefulPredictor:
+    """Inference wrapper that keeps the recurrent state between calls (eval mode, no grad).
+
+    The prediction of frame t+1 is the output of step t+1, which depends only on the state after
+    step t, i.e. on the top-down half of step t+1. So :meth:`observe` finishes step t with the
+    given frame (its bottom-up half), then runs the top-down half of step t+1 and keeps it
+    pending; the next :meth:`observe` completes that pending step with the real frame. Each frame
+    costs exactly one step, and the outputs equal ``PredNet.forward`` over the whole sequence.
+    """
+
+    def __init__(self, model: PredNet, device: torch.device | str | None = None):
+        self.model = model.eval()
+        if device is not None:
+            self.model.to(device)
+        self.device = self.model.ahat[0].weight.device
+        self.reset()
+
+    @torch.no_grad()
+    def reset(self, batch: int = 1) -> None:
+        """Start new trajectories (``batch`` of them); the next frame observed is step 0."""
+        self.batch = batch
+        self.steps_observed = 0
+        self._pending = self.model._top_down(self.model.initial_state(batch, self.device))
+
+    @property
+    def next_prediction(self) -> Tensor:
+        """Prediction of the next frame to be observed (the blank zero-state one before any frame)."""
+        return self._pending.prediction
+
+    def _as_batch(self, frames: Tensor) -> Tensor:
+        frames = torch.as_tensor(frames)
+        self.model.check_frames(frames)
+        if frames.ndim == 3:
+            frames = frames.unsqueeze(0)
+        if frames.ndim != 4:
+            raise ValueError(f"expected [C, H, W] or [N, C, H, W], got shape {tuple(frames.shape)}")
+        return frames.to(self.device, self.model.ahat[0].weight.dtype)
+
+    @torch.no_grad()
+    def observe(self, frame: Tensor) -> Tensor:
+        """Feed the next frame (``[C, H, W]`` or ``[batch, C, H, W]``); return the prediction of the one after.
+
+        The result has the same rank as ``frame``.
+        """
+        batch = self._as_batch(frame)
+        if batch.shape[0] != self.batch:
+            raise ValueError(f"predictor was reset for batch {self.batch}, got a frame batch of {batch.shape[0]}")
+        errors = self.model._bottom_up(batch, self._pending)
+        state = PredNetState(self._pending.r, self._pending.c, errors)
+        self._pending = self.model._top_down(state)
+        self.steps_observed += 1
+        prediction = self._pending.prediction
+        return prediction[0] if frame.ndim == 3 else prediction
+
+    @torch.no_grad()
+    def predict_single(self, frames: Tensor) -> Tensor:
+        """Next-frame prediction from each image alone, ``[N, C, H, W] -> [N, C, H, W]``.
+
+        Feeds each image at step 0 and reads the prediction made at step 1 (the output of step 1
+        does not depend on what step 1 is fed). Leaves the recurrent state untouched.
+        """
+        batch = self._as_batch(frames)
+        state = self.model.initial_state(batch.shape[0], self.device)
+        _, state = self.model.step(batch, state)
+        prediction = self.model.predict_next(state)
+        return prediction[0] if frames.ndim == 3 else prediction
+
+
+def images_to_frames(images: np.ndarray) -> Tensor:
+    """RGB uint8 images ``[..., H, W, 3]`` to float frames ``[..., 3, H, W]`` in [0, 1] (rgb/255)."""
+    if images.dtype != np.uint8:
+        raise ValueError(f"expected uint8 images, got {images.dtype}")
+    return torch.from_numpy(np.ascontiguousarray(np.moveaxis(images, -1, -3))).float() / 255.0
+
+
+# --- checkpoints -------------------------------------------------------------------------------
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, corrupt, of another format version, or not the expected model."""
+
+
+def sidecar_path(path: str | os.PathLike) -> Path:
+    return Path(path).with_suffix(".json")
+
+
+def _write_atomically(path: Path, data: bytes) -> None:
+    """Write to a temporary file in the same folder, fsync, then rename over ``path``."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_checkpoint(path: str | os.PathLike, model: PredNet, metadata: dict | None = None) -> Path:
+    """Write ``path`` (safetensors state_dict) and its ``.json`` sidecar, each atomically, sidecar last.
+
+    ``metadata`` (JSON-serialisable: data fingerprint, metrics, ...) is stored under "metadata".
+    Returns the sidecar path.
+    """
+    path = Path(path)
+    cfg = model.config
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    weights = safetensors.torch.save(state)
+    sidecar = {
+        "format_version": CHECKPOINT_FORMAT_VERSION,
+        "architecture": cfg.to_dict(),
+        "image_size": {"channels": cfg.channels, "height": cfg.height, "width": cfg.width},
+        "normalisation": NORMALISATION,
+        "weights_file": path.name,
+        "weights_bytes": len(weights),
+        "weights_sha256": hashlib.sha256(weights).hexdigest(),
+        "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "metadata": dict(metadata or {}),
+    }
+    # Serialise first so unserialisable metadata fails before anything is written.
+    sidecar_text = json.dumps(sidecar, indent=2, sort_keys=True) + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _write_atomically(path, weights)
+    # The sidecar goes last and records the weights' checksum: a crash in between leaves a pair
+    # that load_checkpoint rejects rather than a silently mismatched one.
+    _write_atomically(sidecar_path(path), sidecar_text.encode())
+    return sidecar_path(path)
+
+
+def _architecture_differences(found: PredNetConfig, expected: PredNetConfig) -> list[str]:
+    """Fields that decide the network's shape and outputs (not the image size or loss weights)."""
+    skip = {"height", "width", "layer_loss_weights"}
+    a, b = found.to_dict(), expected.to_dict()
+    return [f"{k} {a[k]} != expected {b[k]}" for k in a if k not in skip and a[k] != b[k]]
+
+
+def read_sidecar(path: str | os.PathLike) -> dict:
+    """The checked sidecar of checkpoint ``path`` (format version and fields), without loading weights."""
+    path = Path(path)
+    side = sidecar_path(path)
+    if not side.is_file():
+        raise CheckpointError(f"checkpoint {path}: sidecar {side} is missing")
+    try:
+        sidecar = json.loads(side.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"checkpoint {path}: sidecar {side} is corrupt: {exc}") from exc
+    if not isinstance(sidecar, dict):
+        raise CheckpointError(f"checkpoint {path}: sidecar {side} is corrupt: not a JSON object")
+    version = sidecar.get("format_version")
+    if version != CHECKPOINT_FORMAT_VERSION:
+        raise CheckpointError(
+            f"checkpoint {path}: format version {version!r} in {side}, this code reads {CHECKPOINT_FORMAT_VERSION}")
+    missing = [k for k in ("architecture", "image_size", "normalisation", "weights_bytes", "weights_sha256")
+               if k not in sidecar]
+    if missing:
+        raise CheckpointError(f"checkpoint {path}: sidecar {side} is corrupt: missing {missing}")
+    if sidecar["normalisation"] != NORMALISATION:
+        raise CheckpointError(
+            f"checkpoint {path}: normalisation {sidecar['normalisation']!r}, this code uses {NORMALISATION!r}")
+    return sidecar
+
+
+def load_checkpoint(path: str | os.PathLike, expect: PredNetConfig | None = None,
+                    map_location: torch.device | str = "cpu") -> tuple[PredNet, dict]:
+    """Load a checkpoint written by :func:`save_checkpoint`; returns ``(model, sidecar)``.
+
+    Raises :class:`CheckpointError` naming the file and the problem when the sidecar is missing or
+    corrupt, its format version differs, the architecture or image size differs from ``expect``,
+    or the weights are truncated, corrupt or do not fit the architecture.
+    """
+    path = Path(path)
+    sidecar = read_sidecar(path)
+    try:
+        config = PredNetConfig.from_dict(sidecar["architecture"])
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint {path}: architecture in sidecar is invalid: {exc}") from exc
+    image = sidecar["image_size"]
+    if image != {"channels": config.channels, "height": config.height, "width": config.width}:
+        raise CheckpointError(f"checkpoint {path}: sidecar image size {image} contradicts its architecture")
+    if expect is not None:
+        if (config.height, config.width) != (expect.height, expect.width):
+            raise CheckpointError(
+                f"checkpoint {path}: image size {config.height}x{config.width} differs from the expected "
+                f"{expect.height}x{expect.width}")
+        differences = _architecture_differences(config, expect)
+        if differences:
+            raise CheckpointError(f"checkpoint {path}: architecture differs: {'; '.join(differences)}")
+
+    try:
+        weights = path.read_bytes()
+    except OSError as exc:
+        raise CheckpointError(f"checkpoint {path}: cannot read the weights file: {exc}") from exc
+    if len(weights) != sidecar["weights_bytes"]:
+        raise CheckpointError(
+            f"checkpoint {path}: weights file is truncated or corrupt: {len(weights)} bytes, "
+            f"the sidecar records {sidecar['weights_bytes']}")
+    if hashlib.sha256(weights).hexdigest() != sidecar["weights_sha256"]:
+        raise CheckpointError(f"checkpoint {path}: weights file is corrupt: its sha256 differs from the sidecar's")
+    try:
+        state = safetensors.torch.load(weights)
+    except (safetensors.SafetensorError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(f"checkpoint {path}: weights file is corrupt (not safetensors): {exc}") from exc
+    model = PredNet(config)
+    try:
+        model.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        raise CheckpointError(f"checkpoint {path}: weights do not match the architecture: {exc}") from exc
+    return model.to(map_location), sidecar
