@@ -51,6 +51,15 @@ class CameraConfig:
         z_forward = np.cross(y_up, x_axis)  # the camera looks along -z of its (x, y_up) frame
         return np.column_stack([x_axis, -y_up, z_forward])
 
+    def project(self, points_base) -> np.ndarray:
+        """Pixel coordinates (u, v) of points given in the base frame (N x 3 -> N x 2)."""
+        points = np.atleast_2d(np.asarray(points_base, dtype=float))
+        in_camera = (points - self.position) @ self.rotation_base_from_optical
+        if np.any(in_camera[:, 2] <= 0):
+            raise ValueError("a point lies behind the camera")
+        uv1 = (in_camera / in_camera[:, 2:3]) @ self.intrinsics.T
+        return uv1[:, :2]
+
     def as_dict(self) -> dict:
         return {
             "width": self.width,
@@ -109,6 +118,12 @@ class Workspace:
         cell = Cell(int(round(gx)), int(round(gy)))
         distance = math.hypot(gx - cell.x, gy - cell.y) * self.cell_size
         return cell, distance
+
+    def grid_image_corners(self) -> np.ndarray:
+        """Pixel positions of the grid's outer corners, in the order of ``grid_corners_xy``
+        (bottom-left, bottom-right, top-right, top-left as the camera sees it)."""
+        corners = np.column_stack([self.grid_corners_xy(), np.full(4, self.table_top_z)])
+        return self.camera.project(corners)
 
     def grid_corners_xy(self) -> np.ndarray:
         """The four outer corners of the grid (base frame), for crops and calibration."""

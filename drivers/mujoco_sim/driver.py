@@ -183,7 +183,10 @@ class MujocoSimDriver(RobotDriver):
     def describe(self) -> dict:
         return {"backend": "mujoco_sim", "motion": self.config.motion,
                 "robot_in_images": "hidden by the renderer",
-                "camera": self.workspace.camera.as_dict()}
+                "camera": {**self.workspace.camera.as_dict(),
+                           # where the learning side finds the grid in the image (ideal camera;
+                           # calibration will measure it instead)
+                           "grid_corners_px": self.workspace.grid_image_corners().tolist()}}
 
     def human_demonstrator(self):
         from drivers.mujoco_sim.human import SimHumanDemonstrator

@@ -1,0 +1,66 @@
+"""The image the networks see: the overhead image rectified to exactly the 15 x 9 grid.
+
+One function for training and for the policy, so both see the same view. The grid's corners in
+the camera image come from the camera description a driver gives (``describe()["camera"]``,
+stored in every episode's manifest): the ideal camera model for now, the calibrated camera once
+calibration lands. A camera moved a little and recalibrated thus gives the same view.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from lfp.grid import GRID
+
+_SUPERSAMPLE = 4  # warp at 4x the model resolution, then area-average: no aliasing of grid lines
+
+
+@dataclass(frozen=True)
+class GridView:
+    """Maps an overhead RGB image (H x W x 3 uint8) to a float32 (3, height, width) array in [0, 1].
+
+    ``corners_px``: the grid's outer corners in the camera image, bottom-left, bottom-right,
+    top-right, top-left (as the camera sees it).
+    """
+
+    corners_px: tuple[tuple[float, float], ...]
+    height: int
+    width: int
+
+    def __post_init__(self) -> None:
+        corners = np.asarray(self.corners_px, dtype=float)
+        if corners.shape != (4, 2) or not np.all(np.isfinite(corners)):
+            raise ValueError(f"grid corners must be 4 finite (u, v) pairs, got {self.corners_px!r}")
+        if self.height <= 0 or self.width <= 0:
+            raise ValueError(f"view size must be positive, got {self.height} x {self.width}")
+        object.__setattr__(self, "corners_px", tuple(map(tuple, corners.tolist())))
+        big_h, big_w = self.height * _SUPERSAMPLE, self.width * _SUPERSAMPLE
+        # Pixel-edge convention: the grid's outer edge maps onto the outer edge of the view.
+        target = np.float32([[-0.5, big_h - 0.5], [big_w - 0.5, big_h - 0.5], [big_w - 0.5, -0.5], [-0.5, -0.5]])
+        object.__setattr__(self, "_homography", cv2.getPerspectiveTransform(np.float32(corners), target))
+
+    @classmethod
+    def from_camera(cls, camera: dict, height: int, width: int) -> "GridView":
+        try:
+            corners = camera["grid_corners_px"]
+        except (KeyError, TypeError):
+            raise ValueError("the camera description has no 'grid_corners_px' to find the grid by") from None
+        return cls(tuple(map(tuple, corners)), height, width)
+
+    @property
+    def cell_px(self) -> tuple[float, float]:
+        return self.height / GRID.rows, self.width / GRID.columns
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+            raise ValueError(f"expected an H x W x 3 uint8 image, got {image.shape} {image.dtype}")
+        big = cv2.warpPerspective(image, self._homography, (self.width * _SUPERSAMPLE, self.height * _SUPERSAMPLE),
+                                  flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        small = cv2.resize(big, (self.width, self.height), interpolation=cv2.INTER_AREA)
+        return np.ascontiguousarray(small.transpose(2, 0, 1), dtype=np.float32) / 255.0
+
+    def many(self, images) -> np.ndarray:
+        return np.stack([self(image) for image in images])
