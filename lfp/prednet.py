@@ -257,11 +257,11 @@ class PredNet(nn.Module):
         """The prediction the next step will output, i.e. of the next frame, given the state so far."""
         return self._top_down(state).prediction
 
-    def check_frames(self, frames: Tensor, frame_dims: int = 3) -> None:
+    def check_frames(self, frames: Tensor) -> None:
         """Raise ValueError unless ``frames`` ends in (C, H, W) of this model and is floating point."""
         cfg = self.config
         expected = (cfg.channels, cfg.height, cfg.width)
-        if frames.ndim < frame_dims or tuple(frames.shape[-3:]) != expected:
+        if frames.ndim < 3 or tuple(frames.shape[-3:]) != expected:
             raise ValueError(f"frames of shape {tuple(frames.shape)} do not end in (C, H, W) = {expected}")
         if not frames.is_floating_point():
             raise ValueError(f"frames must be floating point in [0, 1] ({NORMALISATION}), got {frames.dtype}")

@@ -1,0 +1,174 @@
+"""Training one predictor: the paper's recipe (Lotter et al.'s KITTI schedule as kept by Tow et al.)
+plus early stopping on the validation sequences.
+
+Defaults: batch 4, 64 samples per epoch, up to 500 epochs, Adam at 1e-3 dropping to 1e-4 halfway
+(KITTI: 75 of 150 epochs), L_0 loss with zero weight at t = 0; the weights that score best on
+validation (pixel MSE on t >= 1) are kept. Every figure is reported next to the copy-last-frame
+MSE on the same validation frames, and their ratio.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from lfp.prednet import PredNet, PredNetConfig, prednet_loss, save_checkpoint
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    batch_size: int = 4
+    samples_per_epoch: int = 64
+    max_epochs: int = 500
+    learning_rate: float = 1e-3
+    learning_rate_after_drop: float = 1e-4
+    drop_at_fraction: float = 0.5
+    patience_epochs: int = 60  # stop when validation has not improved for this long
+    seed: int = 0
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if self.batch_size < 1 or self.samples_per_epoch < self.batch_size or self.max_epochs < 1:
+            raise ValueError("batch_size, samples_per_epoch and max_epochs must be positive "
+                             "(and samples_per_epoch >= batch_size)")
+
+
+@dataclass
+class TrainResult:
+    predictor: str
+    val_mse: float
+    copy_last_mse: float
+    best_epoch: int
+    epochs_run: int
+    seconds: float
+    train_loss: list[float] = field(default_factory=list)
+    val_history: list[float] = field(default_factory=list)
+
+    @property
+    def ratio(self) -> float:
+        return self.val_mse / self.copy_last_mse if self.copy_last_mse > 0 else math.inf
+
+    def summary(self) -> dict:
+        return {"val_mse": self.val_mse, "copy_last_mse": self.copy_last_mse, "ratio": self.ratio,
+                "best_epoch": self.best_epoch, "epochs_run": self.epochs_run, "seconds": self.seconds}
+
+
+def copy_last_mse(sequences: np.ndarray) -> float:
+    """MSE of predicting each frame t >= 1 by frame t - 1 (the baseline every predictor must beat)."""
+    return float(np.mean((sequences[:, 1:] - sequences[:, :-1]) ** 2))
+
+
+@torch.no_grad()
+def validation_mse(model: PredNet, sequences: np.ndarray, device: str = "cpu", batch: int = 16) -> float:
+    """Pixel MSE of the model's predictions of frames t >= 1."""
+    model.eval()
+    total, count = 0.0, 0
+    for i in range(0, len(sequences), batch):
+        frames = torch.from_numpy(sequences[i : i + batch]).to(device)
+        predictions, _ = model(frames)
+        total += float(((predictions[:, 1:] - frames[:, 1:]) ** 2).sum())
+        count += frames[:, 1:].numel()
+    return total / count
+
+
+def data_fingerprint(sequences: np.ndarray) -> str:
+    return hashlib.sha256(np.ascontiguousarray(sequences).tobytes()).hexdigest()[:16]
+
+
+def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_config: PredNetConfig,
+                    config: TrainConfig = TrainConfig(), checkpoint: Path | None = None,
+                    progress: bool = True) -> tuple[PredNet, TrainResult]:
+    """Train one PredNet on windows ``train`` (N, nt, C, H, W), select it on ``val``."""
+    if train.ndim != 5 or val.ndim != 5 or train.shape[2:] != val.shape[2:]:
+        raise ValueError(f"train and val must be (N, nt, C, H, W) of one image size, got {train.shape} {val.shape}")
+    if train.shape[2:] != (model_config.channels, model_config.height, model_config.width):
+        raise ValueError(f"windows of {train.shape[2:]} do not fit a model of "
+                         f"{(model_config.channels, model_config.height, model_config.width)}")
+    started = time.perf_counter()
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    device = config.device
+    model = PredNet(model_config).to(device)
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    drop_epoch = int(config.max_epochs * config.drop_at_fraction)
+    iterations = config.samples_per_epoch // config.batch_size
+    result = TrainResult(predictor, math.inf, copy_last_mse(val), 0, 0, 0.0)
+    best_state = None
+    bar = tqdm(range(config.max_epochs), desc=f"train {predictor}", disable=not progress, unit="epoch")
+    for epoch in bar:
+        if epoch == drop_epoch:
+            for group in optimiser.param_groups:
+                group["lr"] = config.learning_rate_after_drop
+        model.train()
+        losses = []
+        for _ in range(iterations):
+            batch = torch.from_numpy(train[rng.integers(0, len(train), config.batch_size)]).to(device)
+            _, errors = model(batch)
+            loss = prednet_loss(errors, model_config.layer_loss_weights)
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            losses.append(loss.item())
+        result.train_loss.append(float(np.mean(losses)))
+        val_mse = validation_mse(model, val, device)
+        result.val_history.append(val_mse)
+        result.epochs_run = epoch + 1
+        if val_mse < result.val_mse:
+            result.val_mse, result.best_epoch = val_mse, epoch
+            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        bar.set_postfix(loss=f"{result.train_loss[-1]:.4f}", val=f"{val_mse:.5f}",
+                        ratio=f"{result.val_mse / max(result.copy_last_mse, 1e-12):.2f}")
+        if epoch - result.best_epoch >= config.patience_epochs:
+            break
+    bar.close()
+    model.load_state_dict(best_state)
+    model.eval()
+    result.seconds = time.perf_counter() - started
+    if checkpoint is not None:
+        save_checkpoint(checkpoint, model, {
+            "predictor": predictor, "train": asdict(config), "metrics": result.summary(),
+            "training_data": {"train_fingerprint": data_fingerprint(train), "val_fingerprint": data_fingerprint(val),
+                              "train_windows": int(len(train)), "val_windows": int(len(val)),
+                              "window_length": int(train.shape[1])},
+        })
+        write_loss_curve(result, Path(checkpoint).with_suffix(".loss.png"))
+        Path(checkpoint).with_suffix(".history.json").write_text(json.dumps(
+            {"train_loss": result.train_loss, "val_history": result.val_history, **result.summary()}))
+    return model, result
+
+
+def write_loss_curve(result: TrainResult, path: Path, size=(360, 640)) -> None:
+    """A small PNG of training loss and validation MSE per epoch (log scale), drawn with OpenCV."""
+    h, w = size
+    image = np.full((h, w, 3), 255, np.uint8)
+    margin = 40
+    series = [(np.array(result.train_loss), (200, 80, 30), "train loss"),
+              (np.array(result.val_history), (30, 30, 200), "val MSE"),
+              (np.full(len(result.val_history), result.copy_last_mse), (120, 120, 120), "copy-last MSE")]
+    values = np.concatenate([s[0] for s in series])
+    values = values[np.isfinite(values) & (values > 0)]
+    if len(values) == 0:
+        return
+    low, high = np.log10(values.min()), np.log10(values.max()) + 1e-9
+    n = max(len(result.train_loss), 2)
+    for data, colour, label in series:
+        points = [(int(margin + (w - 2 * margin) * i / (n - 1)),
+                   int(h - margin - (h - 2 * margin) * (np.log10(v) - low) / (high - low)))
+                  for i, v in enumerate(data) if v > 0]
+        if len(points) > 1:
+            cv2.polylines(image, [np.array(points, np.int32)], False, colour, 1, cv2.LINE_AA)
+    cv2.rectangle(image, (margin, margin), (w - margin, h - margin), (0, 0, 0), 1)
+    for k, (_, colour, label) in enumerate(series):
+        cv2.putText(image, label, (margin + 8 + 150 * k, margin - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1)
+    cv2.putText(image, f"{result.predictor}: best val {result.val_mse:.5f} = {result.ratio:.2f} x copy-last "
+                f"(epoch {result.best_epoch})", (margin, h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+    cv2.imwrite(str(path), image)

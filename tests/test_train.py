@@ -1,0 +1,66 @@
+import json
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from lfp.prednet import PredNetConfig, load_checkpoint
+from lfp.train import TrainConfig, copy_last_mse, train_predictor, validation_mse
+
+
+def _moving_dot(rows, frames=5, size=16):
+    """A blurred bright dot crossing a grey field 2 px per frame, one sequence per row."""
+    yy, xx = np.mgrid[:size, :size]
+    out = np.full((len(rows), frames, 3, size, size), 0.3, np.float32)
+    for i, row in enumerate(rows):
+        for t in range(frames):
+            dot = np.exp(-((yy - row) ** 2 + (xx - (2 + 2 * t)) ** 2) / 2.0)
+            out[i, t] = np.clip(0.3 + 0.7 * dot, 0, 1)
+    return out
+
+
+def test_copy_last_mse_is_the_mean_squared_frame_difference():
+    seq = np.zeros((1, 3, 1, 1, 2), np.float32)
+    seq[0, 1] = 1.0
+    assert copy_last_mse(seq) == pytest.approx(1.0)  # frames 0->1 differ by 1, 1->2 by 1
+
+
+def test_training_keeps_the_best_weights_and_writes_a_checkpoint(tmp_path):
+    torch.set_num_threads(1)
+    train, val = _moving_dot([3, 5, 7, 9, 11]), _moving_dot([4, 8, 12])
+    config = PredNetConfig(channels=3, height=16, width=16, stack_sizes=(3, 8), r_stack_sizes=(3, 8))
+    schedule = TrainConfig(max_epochs=12, samples_per_epoch=16, patience_epochs=100, seed=1)
+    model, result = train_predictor("up", train, val, config, schedule, tmp_path / "up.safetensors",
+                                    progress=False)
+    assert result.epochs_run == 12 and len(result.val_history) == 12
+    assert result.val_mse == min(result.val_history)
+    assert validation_mse(model, val) == pytest.approx(result.val_mse, rel=1e-5)  # the best, not the last
+    assert result.val_mse < 0.9 * result.val_history[0]  # it learnt (tests/test_prednet.py: how well)
+    assert result.ratio == pytest.approx(result.val_mse / copy_last_mse(val))
+    loaded, sidecar = load_checkpoint(tmp_path / "up.safetensors", expect=config)
+    assert sidecar["metadata"]["metrics"]["ratio"] == pytest.approx(result.ratio)
+    assert sidecar["metadata"]["training_data"]["window_length"] == 5
+    assert validation_mse(loaded, val) == pytest.approx(result.val_mse, rel=1e-6)
+    curve = cv2.imread(str(tmp_path / "up.loss.png"))
+    assert curve is not None and curve.shape == (360, 640, 3) and curve.min() < 100
+    history = json.loads((tmp_path / "up.history.json").read_text())
+    assert history["val_history"] == result.val_history and history["val_mse"] == result.val_mse
+
+
+def test_seeds_make_training_repeatable():
+    torch.set_num_threads(1)
+    train, val = _moving_dot([3, 7, 11]), _moving_dot([5])
+    config = PredNetConfig(channels=3, height=16, width=16, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+    schedule = TrainConfig(max_epochs=2, samples_per_epoch=8, seed=3)
+    _, first = train_predictor("up", train, val, config, schedule, progress=False)
+    _, second = train_predictor("up", train, val, config, schedule, progress=False)
+    assert first.val_history == second.val_history
+
+
+def test_mismatched_data_is_refused():
+    config = PredNetConfig(channels=3, height=16, width=16, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+    with pytest.raises(ValueError, match="do not fit a model"):
+        train_predictor("up", _moving_dot([3], size=8), _moving_dot([3], size=8), config, progress=False)
+    with pytest.raises(ValueError, match="samples_per_epoch"):
+        TrainConfig(samples_per_epoch=2, batch_size=4)
