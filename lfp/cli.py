@@ -1,4 +1,4 @@
-"""The ``lfp`` command line: ``lfp collect`` (more subcommands arrive with the learning core)."""
+"""The ``lfp`` command line: ``lfp collect``, ``lfp train`` (evaluation arrives with the policy)."""
 
 from __future__ import annotations
 
@@ -24,6 +24,58 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    import json
+
+    import torch
+
+    from lfp.episodes import EpisodeStore
+    from lfp.prednet import CheckpointError, PredNetConfig, load_checkpoint
+    from lfp.sequences import PREDICTORS, build_sequences, load_views, predictor_episodes
+    from lfp.train import TrainConfig, train_predictor
+
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"--device {args.device}: no CUDA device is available here")
+    torch.set_num_threads(args.threads)
+    predictors = PREDICTORS if args.predictors == ["all"] else tuple(args.predictors)
+    for name in predictors:
+        predictor_episodes(name, "train")  # unknown names fail here, before any work
+    stack = tuple(int(v) for v in args.stack.split(","))
+    model_config = PredNetConfig(channels=3, height=args.height, width=args.width,
+                                 stack_sizes=stack, r_stack_sizes=stack)
+    schedule = TrainConfig(max_epochs=args.epochs, samples_per_epoch=args.samples_per_epoch,
+                           patience_epochs=args.patience, seed=args.seed, device=args.device)
+    store = EpisodeStore(args.data)
+    needed = {s.name for p in predictors for split in ("train", "val") for s in predictor_episodes(p, split)}
+    missing = sorted(n for n in needed if not store.complete(n))
+    if missing:
+        raise ValueError(f"{len(missing)} episodes missing from {args.data}: {', '.join(missing)} "
+                         f"(record them with: lfp collect --out {args.data})")
+    views = load_views(store, sorted(needed), args.height, args.width)
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary = {}
+    for name in predictors:
+        checkpoint = args.out / f"{name}.safetensors"
+        if checkpoint.exists() and not args.force:
+            try:
+                _, sidecar = load_checkpoint(checkpoint, expect=model_config)
+                summary[name] = sidecar["metadata"]["metrics"]
+                print(f"train {name}: kept the existing checkpoint (use --force to retrain)")
+                continue
+            except CheckpointError as error:
+                print(f"train {name}: retraining, the existing checkpoint does not fit ({error})")
+        train = build_sequences(views, name, "train", args.window)
+        val = build_sequences(views, name, "val", args.window)
+        _, result = train_predictor(name, train.sequences, val.sequences, model_config, schedule,
+                                    checkpoint, progress=not args.no_progress)
+        summary[name] = result.summary()
+        print(f"train {name}: val MSE {result.val_mse:.5f}, copy-last {result.copy_last_mse:.5f}, "
+              f"ratio {result.ratio:.3f} (best epoch {result.best_epoch} of {result.epochs_run}, "
+              f"{result.seconds:.0f} s)")
+    (args.out / "training.json").write_text(json.dumps(summary, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lfp", description="Learning from Prediction on a Baxter")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -34,6 +86,25 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--only", nargs="+", metavar="EPISODE", help="record only these episodes (by name)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_collect)
+
+    t = sub.add_parser("train", help="train the expert and action predictors on collected episodes")
+    t.add_argument("--data", type=Path, required=True, help="folder written by lfp collect")
+    t.add_argument("--out", type=Path, required=True, help="folder for checkpoints and loss curves")
+    t.add_argument("--predictors", nargs="+", default=["all"],
+                   help="movetopos pushpull up down left right (default: all six)")
+    t.add_argument("--height", type=int, default=36, help="model image height (the grid's 9 rows)")
+    t.add_argument("--width", type=int, default=60, help="model image width (the grid's 15 columns)")
+    t.add_argument("--stack", default="3,16,32", help="PredNet stack sizes, comma separated")
+    t.add_argument("--window", type=int, default=5, help="frames per training sequence (nt)")
+    t.add_argument("--epochs", type=int, default=500)
+    t.add_argument("--samples-per-epoch", type=int, default=64)
+    t.add_argument("--patience", type=int, default=60, help="early stopping: epochs without improvement")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--device", default="cpu", help="cpu (default) or cuda")
+    t.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    t.add_argument("--force", action="store_true", help="retrain even where a fitting checkpoint exists")
+    t.add_argument("--no-progress", action="store_true")
+    t.set_defaults(func=_cmd_train)
     return parser
 
 

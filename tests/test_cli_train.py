@@ -1,0 +1,40 @@
+"""``lfp train`` end to end on episodes the sim records: checkpoints, curves, summary, resume."""
+
+import json
+
+from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp.cli import main
+from lfp.collect import collect
+from lfp.episodes import EpisodeStore
+from lfp.prednet import PredNetConfig, load_checkpoint
+from lfp.sequences import predictor_episodes
+
+
+def test_lfp_train_writes_a_checkpoint_per_predictor_and_keeps_fitting_ones(tmp_path, capsys):
+    data, models = tmp_path / "data", tmp_path / "models"
+    specs = [*predictor_episodes("up", "train"), *predictor_episodes("up", "val")]
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        collect(driver, EpisodeStore(data), specs, progress=False)
+    args = ["train", "--data", str(data), "--out", str(models), "--predictors", "up", "--height", "12",
+            "--width", "20", "--stack", "3,4", "--epochs", "2", "--samples-per-epoch", "8",
+            "--threads", "1", "--no-progress"]
+    assert main(args) == 0
+    expected = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+    _, sidecar = load_checkpoint(models / "up.safetensors", expect=expected)
+    summary = json.loads((models / "training.json").read_text())
+    assert summary["up"]["val_mse"] == sidecar["metadata"]["metrics"]["val_mse"]
+    assert summary["up"]["copy_last_mse"] > 0 and summary["up"]["ratio"] > 0
+    assert (models / "up.loss.png").stat().st_size > 0
+    assert "ratio" in capsys.readouterr().out
+    assert main(args) == 0  # a second run keeps the fitting checkpoint
+    assert "kept the existing checkpoint" in capsys.readouterr().out
+    assert main([*args[:-1], "--height", "16", "--no-progress"]) == 0  # another size: retrained
+    assert "does not fit" in capsys.readouterr().out
+
+
+def test_lfp_train_refuses_unknown_predictors_and_missing_data(tmp_path, capsys):
+    assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "m"), "--predictors", "jump"]) == 2
+    assert "unknown predictor 'jump'" in capsys.readouterr().err
+    assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "m"), "--predictors", "up"]) == 2
+    err = capsys.readouterr().err
+    assert "3 episodes missing" in err and "primitive-up-train-col3" in err and "lfp collect" in err
