@@ -1,0 +1,180 @@
+"""Scoring trajectories: run_trajectory and evaluate through the kinematic sim, and summarise."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp.evaluate import evaluate, summarise
+from lfp.grid import ACTIONS, GRID, Action, Cell
+from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy, TrajectoryResult
+from lfp.prednet import PredNet, PredNetConfig
+from lfp.tasks import TASKS
+from lfp.view import GridView
+
+RESULT_FIELDS = {"task", "mode", "metric", "start", "visited", "actions", "scores", "success", "steps",
+                 "ground_truth_length", "deviated", "extra_steps", "first_action_correct"}
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def sim():
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        yield driver
+
+
+def _decision(action: Action, metric: str) -> Decision:
+    empty = np.zeros((0,), dtype=np.float32)
+    scores = {metric: {a.value: (0.0 if a is action else 1.0) for a in ACTIONS}}
+    return Decision(action=action, scores_by_metric=scores, metric=metric,
+                    expert_prediction=empty, action_predictions=empty, state_view=empty)
+
+
+class OraclePolicy:
+    """Test double: the expert's action at the puck's true cell (sim ground truth)."""
+
+    mode = "single"
+    metric = "oracle"
+
+    def __init__(self, driver: MujocoSimDriver, task):
+        self.driver, self.task, self.resets = driver, task, 0
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def decide(self, image: np.ndarray) -> Decision:
+        assert image.dtype == np.uint8 and image.ndim == 3
+        return _decision(self.task.expert_action(self.driver.true_puck_cell()[0]), self.metric)
+
+
+class AlwaysUpPolicy:
+    mode = "sequence"
+    metric = "up"
+
+    def reset(self) -> None:
+        pass
+
+    def decide(self, image: np.ndarray) -> Decision:
+        return _decision(Action.UP, self.metric)
+
+
+def test_the_oracle_succeeds_without_deviation_and_is_logged(sim, tmp_path):
+    log = tmp_path / "runs" / "oracle.jsonl"
+    results = []
+    samples = {"movetopos": [Cell(0, 0), Cell(13, 8), Cell(14, 0), Cell(7, 4)],
+               "pushpull": [Cell(13, 1), Cell(0, 5), Cell(6, 8), Cell(1, 0)]}
+    for name, starts in samples.items():
+        task = TASKS[name]
+        oracle = OraclePolicy(sim, task)
+        found = evaluate(sim, oracle, task, starts=starts, jsonl_path=log, progress=False)
+        assert oracle.resets == len(starts)
+        for start, result in zip(starts, found):
+            assert result.start == start and result.success and not result.deviated
+            assert result.visited == list(task.expert_path(start))
+            assert result.steps == result.ground_truth_length == task.ground_truth_length(start)
+            assert result.extra_steps is None and result.first_action_correct
+        assert sim.true_puck_cell()[0] == found[-1].visited[-1]  # the sim agrees with the log
+        results += found
+    summary = summarise(results)
+    for name in samples:
+        figures = summary[name]["single"]
+        assert figures["trajectories"] == 4
+        assert figures["success_rate"] == 1.0 and figures["no_deviation_rate"] == 1.0
+        assert figures["extra_steps"] is None
+        assert figures["correct_single_image_action_rate"] == 1.0
+        assert figures["first_state"] == {"success_correct": 1.0, "success_incorrect": 0.0,
+                                          "failure_correct": None, "failure_incorrect": None}
+    lines = log.read_text().splitlines()
+    assert len(lines) == len(results)
+    for line, result in zip(lines, results):
+        data = json.loads(line)
+        assert set(data) == RESULT_FIELDS
+        assert data["start"] == result.start.as_list() and data["steps"] == result.steps
+        assert TrajectoryResult.from_dict(data) == result
+
+
+def test_always_up_fails_after_max_steps_counting_blocked_moves(sim):
+    task = TASKS["movetopos"]
+    for start in (Cell(0, 0), Cell(5, 7), Cell(13, 2)):
+        result = evaluate(sim, AlwaysUpPolicy(), task, starts=[start], max_steps=12, progress=False)[0]
+        assert not result.success and result.steps == 12 and len(result.visited) == 13
+        assert result.actions == [Action.UP] * 12
+        blocked = sum(a == b for a, b in zip(result.visited, result.visited[1:]))
+        assert blocked == 12 - (GRID.rows - 1 - start.y)
+        assert result.visited[-1] == Cell(start.x, GRID.rows - 1)
+        assert result.deviated and result.extra_steps is None and not result.first_action_correct
+    # Where "up" is the expert's action it reaches the goal and stops there.
+    result = evaluate(sim, AlwaysUpPolicy(), task, starts=[Cell(14, 3)], max_steps=12, progress=False)[0]
+    assert result.success and result.steps == 5 and not result.deviated and result.first_action_correct
+
+
+def test_the_real_policy_runs_through_the_sim(sim):
+    torch.manual_seed(0)
+    config = PredNetConfig(height=16, width=24, stack_sizes=(3, 4, 8), r_stack_sizes=(3, 4, 8))
+    view = GridView.from_camera(sim.describe()["camera"], 16, 24)
+    policy = LfPPolicy(PredNet(config), ActionPredictors([PredNet(config) for _ in ACTIONS]), view,
+                       mode="sequence")
+    result = evaluate(sim, policy, TASKS["pushpull"], starts=[Cell(5, 2)], max_steps=3, progress=False)[0]
+    assert result.steps == len(result.actions) == len(result.scores) <= 3
+    for cell, action, after in zip(result.visited, result.actions, result.visited[1:]):
+        assert GRID.step(cell, action)[0] == after
+    for step in result.scores:
+        assert set(step) == set(METRICS)
+        assert all(set(scores) == {a.value for a in ACTIONS} for scores in step.values())
+    assert (result.mode, result.metric) == ("sequence", "mse-minus-change")
+
+
+def _result(success: bool, deviated: bool, extra: int | None, first_correct: bool,
+            mode: str = "single", task: str = "movetopos", metric: str = "mse") -> TrajectoryResult:
+    return TrajectoryResult(task=task, mode=mode, metric=metric, start=Cell(0, 0), visited=[Cell(0, 0)],
+                            actions=[], scores=[], success=success, steps=22 + (extra or 0),
+                            ground_truth_length=22, deviated=deviated, extra_steps=extra,
+                            first_action_correct=first_correct)
+
+
+def test_summarise_matches_figures_computed_by_hand():
+    results = [
+        _result(True, False, None, True),
+        _result(True, True, 2, False),
+        _result(True, True, 5, True),
+        _result(True, True, 1, True),
+        _result(False, True, None, False),
+        _result(False, True, None, False, mode="sequence"),
+        _result(True, True, 1, True, mode="sequence"),
+        _result(True, True, 2, True, mode="sequence"),
+        _result(True, False, None, False, task="pushpull"),
+        _result(True, False, None, True, task="pushpull"),
+    ]
+    summary = summarise(results)
+    assert summary["movetopos"]["single"] == {
+        "trajectories": 5, "success_rate": 0.8, "no_deviation_rate": 0.25,
+        "extra_steps": {"median": 2, "max": 5, "min": 1},
+        "correct_single_image_action_rate": 0.6,
+        "first_state": {"success_correct": 0.75, "success_incorrect": 0.25,
+                        "failure_correct": 0.0, "failure_incorrect": 1.0},
+    }
+    assert summary["movetopos"]["sequence"] == {
+        "trajectories": 3, "success_rate": pytest.approx(2 / 3), "no_deviation_rate": 0.0,
+        "extra_steps": {"median": 1.5, "max": 2, "min": 1},
+    }
+    assert summary["pushpull"]["single"] == {
+        "trajectories": 2, "success_rate": 1.0, "no_deviation_rate": 1.0, "extra_steps": None,
+        "correct_single_image_action_rate": 0.5,
+        "first_state": {"success_correct": 0.5, "success_incorrect": 0.5,
+                        "failure_correct": None, "failure_incorrect": None},
+    }
+    failures_only = summarise([_result(False, True, None, True)])["movetopos"]["single"]
+    assert failures_only["no_deviation_rate"] is None and failures_only["extra_steps"] is None
+    assert failures_only["first_state"]["success_correct"] is None
+    assert failures_only["first_state"]["failure_correct"] == 1.0
+
+
+def test_summarise_refuses_mixed_metrics():
+    with pytest.raises(ValueError, match="metrics"):
+        summarise([_result(True, False, None, True), _result(True, False, None, True, metric="mse-minus-change")])

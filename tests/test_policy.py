@@ -1,0 +1,160 @@
+"""Algorithm 1's pieces: the metrics, the fused action predictors, and the policy's two modes."""
+
+import numpy as np
+import pytest
+import torch
+
+from lfp.grid import ACTIONS, Action
+from lfp.policy import METRICS, ActionPredictors, LfPPolicy, choose_action
+from lfp.prednet import PredNet, PredNetConfig, StatefulPredictor
+from lfp.view import GridView
+
+H, W = 16, 24
+CONFIG = PredNetConfig(height=H, width=W, stack_sizes=(3, 4, 8), r_stack_sizes=(3, 4, 8))
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    torch.set_num_threads(1)
+
+
+def random_prednet(seed: int) -> PredNet:
+    """A small PredNet whose biases are non-zero too, so a mixed-up bias would show."""
+    torch.manual_seed(seed)
+    model = PredNet(CONFIG)
+    with torch.no_grad():
+        for name, parameter in model.named_parameters():
+            if name.endswith("bias"):
+                parameter.uniform_(-0.3, 0.3)
+    return model.eval()
+
+
+def synthetic_images(count: int, seed: int = 0, size=(45, 72)) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return [rng.integers(0, 256, size=(*size, 3), dtype=np.uint8) for _ in range(count)]
+
+
+def full_image_view(size=(45, 72)) -> GridView:
+    h, w = size
+    return GridView(((-0.5, h - 0.5), (w - 0.5, h - 0.5), (w - 0.5, -0.5), (-0.5, -0.5)), H, W)
+
+
+# --- metrics -----------------------------------------------------------------------------------
+
+
+def _image(values) -> torch.Tensor:
+    """A 3 x 1 x len(values) image, all channels alike."""
+    return torch.tensor(values, dtype=torch.float32).reshape(1, 1, -1).expand(3, 1, -1).clone()
+
+
+def test_mse_picks_the_closest_prediction():
+    expert = _image([0.2, 0.8, 0.0])
+    state = _image([1.0, 0.0, 0.0])
+    actions = torch.stack([_image([0.0, 0.0, 1.0]), _image([0.3, 0.7, 0.0]),   # up, down (closest)
+                           _image([0.9, 0.1, 0.0]), _image([0.0, 1.0, 0.5])])  # left, right
+    scores = METRICS["mse"](expert, actions, state)
+    assert choose_action(scores.tolist()) is Action.DOWN
+    assert scores[1] == pytest.approx(((actions[1] - expert) ** 2).mean().item())
+
+
+def test_mse_minus_change_fixes_the_copy_like_failure():
+    # The notes' failure case: the expert prediction P is an imperfect half-move; "down" predicts a
+    # near copy of the state, "right" the full, correct move. Plain MSE prefers the near copy.
+    state = _image([1.0, 0.0, 0.0])
+    expert = _image([0.5, 0.5, 0.0])
+    actions = torch.stack([
+        _image([0.0, 0.0, 1.0]),  # up: a wrong move
+        _image([0.9, 0.05, 0.0]),  # down: nearly copies the state
+        _image([0.8, 0.0, 0.3]),  # left: something else
+        _image([0.0, 1.0, 0.0]),  # right: the move the expert makes
+    ])
+    assert choose_action(METRICS["mse"](expert, actions, state).tolist()) is Action.DOWN
+    scores = METRICS["mse-minus-change"](expert, actions, state)
+    assert choose_action(scores.tolist()) is Action.RIGHT
+    change = ((actions[3] - state) ** 2).mean()
+    assert scores[3].item() == pytest.approx((((actions[3] - expert) ** 2).mean() - change).item())
+
+
+def test_ties_go_to_the_earlier_action():
+    assert choose_action([0.5, 0.1, 0.1, 0.1]) is Action.DOWN
+    assert choose_action([0.0, 0.0, 0.0, 0.0]) is ACTIONS[0]
+
+
+# --- fused action predictors ---------------------------------------------------------------------
+
+
+def test_fused_action_predictors_equal_four_separate_networks():
+    models = {action: random_prednet(seed) for seed, action in enumerate(ACTIONS)}
+    fused = ActionPredictors(models)
+    torch.manual_seed(10)
+    views = torch.rand(2, 3, H, W)
+    separate = torch.stack([StatefulPredictor(models[a]).predict_single(views) for a in ACTIONS], dim=1)
+    assert separate.std(dim=1).mean() > 1e-3  # the four networks really differ
+    together = fused.predict(views)
+    assert together.shape == (2, 4, 3, H, W)
+    torch.testing.assert_close(together, separate, atol=1e-5, rtol=0)
+    single = fused.predict(views[1])
+    assert single.shape == (4, 3, H, W)
+    torch.testing.assert_close(single, separate[1], atol=1e-5, rtol=0)
+
+
+def test_action_predictors_need_all_four_actions():
+    with pytest.raises(ValueError, match="missing"):
+        ActionPredictors({Action.UP: random_prednet(0)})
+
+
+# --- the policy's two modes ----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def networks():
+    return random_prednet(100), ActionPredictors([random_prednet(seed) for seed in range(4)])
+
+
+def test_sequence_mode_predicts_from_the_whole_trajectory(networks):
+    expert, actions = networks
+    view = full_image_view()
+    policy = LfPPolicy(expert, actions, view, mode="sequence", metric="mse")
+    images = synthetic_images(6)
+    frames = torch.from_numpy(view.many(images))
+    with torch.no_grad():
+        reference = expert(frames[None])[0][0]  # [T, 3, H, W]; output t predicts frame t
+    policy.reset()
+    for t in range(5):
+        decision = policy.decide(images[t])
+        np.testing.assert_allclose(decision.expert_prediction, reference[t + 1].numpy(), atol=1e-5)
+        np.testing.assert_allclose(decision.state_view, frames[t].numpy())
+        np.testing.assert_allclose(decision.action_predictions, actions.predict(frames[t]).numpy(), atol=1e-6)
+        assert set(decision.scores_by_metric) == set(METRICS)
+        assert decision.scores == decision.scores_by_metric["mse"]
+        assert decision.action is choose_action([decision.scores[a.value] for a in ACTIONS])
+    assert not torch.is_inference_mode_enabled() and torch.is_grad_enabled()
+    # After a reset the history is gone: the first prediction is the single-image one again.
+    policy.reset()
+    again = policy.decide(images[3])
+    single = StatefulPredictor(expert).predict_single(frames[3])
+    np.testing.assert_allclose(again.expert_prediction, single.numpy(), atol=1e-5)
+    assert not np.allclose(reference[4].numpy(), single.numpy(), atol=1e-3)  # history mattered
+
+
+def test_single_mode_predicts_from_the_current_image_alone(networks):
+    expert, actions = networks
+    view = full_image_view()
+    policy = LfPPolicy(expert, actions, view, mode="single")
+    images = synthetic_images(3, seed=1)
+    policy.reset()
+    for image in images:
+        decision = policy.decide(image)
+        single = StatefulPredictor(expert).predict_single(torch.from_numpy(view(image)))
+        np.testing.assert_allclose(decision.expert_prediction, single.numpy(), atol=1e-5)
+        assert decision.scores == decision.scores_by_metric["mse-minus-change"]
+
+
+def test_policy_refuses_a_mismatched_view_or_unknown_settings(networks):
+    expert, actions = networks
+    with pytest.raises(ValueError, match="view"):
+        LfPPolicy(expert, actions, GridView(((0, 10), (10, 10), (10, 0), (0, 0)), 8, 8))
+    with pytest.raises(ValueError, match="mode"):
+        LfPPolicy(expert, actions, full_image_view(), mode="both")
+    with pytest.raises(ValueError, match="metric"):
+        LfPPolicy(expert, actions, full_image_view(), metric="cosine")
