@@ -1,4 +1,4 @@
-"""The ``lfp`` command line: ``lfp collect``, ``lfp train`` (evaluation arrives with the policy)."""
+"""The ``lfp`` command line: ``lfp collect``, ``lfp train``, ``lfp evaluate``."""
 
 from __future__ import annotations
 
@@ -76,6 +76,45 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    import torch
+
+    from drivers.registry import open_driver
+    from lfp.evaluate import evaluate, summarise
+    from lfp.grid import ACTIONS
+    from lfp.policy import ActionPredictors, LfPPolicy
+    from lfp.prednet import load_checkpoint
+    from lfp.tasks import TASKS, get_task
+    from lfp.view import GridView
+
+    torch.set_num_threads(args.threads)
+    tasks = list(TASKS) if args.task == "all" else [get_task(args.task).name]
+    modes = ["sequence", "single"] if args.mode == "both" else [args.mode]
+    actions = ActionPredictors([load_checkpoint(args.models / f"{a.value}.safetensors")[0] for a in ACTIONS])
+    experts = {t: load_checkpoint(args.models / f"{t}.safetensors", expect=actions.config)[0] for t in tasks}
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = []
+    with open_driver(args.driver) as driver:
+        view = GridView.from_camera(driver.describe()["camera"], actions.config.height, actions.config.width)
+        for name in tasks:
+            task = get_task(name)
+            starts = task.starts[:: max(1, len(task.starts) // args.sample)] if args.sample else task.starts
+            for mode in modes:
+                policy = LfPPolicy(experts[name], actions, view, mode=mode, metric=args.metric)
+                log = args.out / f"trajectories-{name}-{mode}.jsonl"
+                log.unlink(missing_ok=True)  # one file per evaluation, not appended across runs
+                results += evaluate(driver, policy, task, starts, args.max_steps, log, progress=not args.no_progress)
+    summary = summarise(results)
+    (args.out / "summary.json").write_text(json.dumps({"metric": args.metric, "tasks": summary}, indent=2))
+    for name, by_mode in summary.items():
+        for mode, figures in by_mode.items():
+            print(f"evaluate {name} {mode}: success {figures['success_rate']:.3f} over "
+                  f"{figures['trajectories']} starts, no deviation {figures['no_deviation_rate']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lfp", description="Learning from Prediction on a Baxter")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -105,6 +144,19 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--force", action="store_true", help="retrain even where a fitting checkpoint exists")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=_cmd_train)
+
+    e = sub.add_parser("evaluate", help="run the policy from every start of a task and score it")
+    e.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
+    e.add_argument("--out", type=Path, required=True, help="folder for trajectories (JSON lines) and summary.json")
+    e.add_argument("--task", choices=("all", "movetopos", "pushpull"), default="all")
+    e.add_argument("--mode", choices=("both", "sequence", "single"), default="both")
+    e.add_argument("--metric", default="mse-minus-change", help="mse (the paper's) or mse-minus-change")
+    e.add_argument("--driver", default="sim", help="robot backend: sim (default, real arm motion) or sim+kinematic")
+    e.add_argument("--sample", type=int, default=0, help="evaluate about this many evenly spread starts (0: all)")
+    e.add_argument("--max-steps", type=int, default=50)
+    e.add_argument("--threads", type=int, default=2)
+    e.add_argument("--no-progress", action="store_true")
+    e.set_defaults(func=_cmd_evaluate)
     return parser
 
 

@@ -1,0 +1,38 @@
+"""``lfp evaluate`` end to end: checkpoints -> policy -> sim driver -> JSON lines and summary."""
+
+import json
+
+import torch
+
+from lfp.cli import main
+from lfp.prednet import PredNet, PredNetConfig, save_checkpoint
+from lfp.sequences import PREDICTORS
+
+
+def test_lfp_evaluate_writes_trajectories_and_the_papers_figures(tmp_path, capsys):
+    torch.manual_seed(0)
+    config = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+    for name in PREDICTORS:  # untrained networks: the wiring is under test, not the skill
+        save_checkpoint(tmp_path / "models" / f"{name}.safetensors", PredNet(config), {"predictor": name})
+    out = tmp_path / "eval"
+    args = ["evaluate", "--models", str(tmp_path / "models"), "--out", str(out), "--task", "movetopos",
+            "--driver", "sim+kinematic", "--sample", "3", "--max-steps", "3", "--threads", "1", "--no-progress"]
+    assert main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["metric"] == "mse-minus-change"
+    figures = summary["tasks"]["movetopos"]
+    assert set(figures) == {"sequence", "single"}
+    assert "correct_single_image_action_rate" in figures["single"]
+    for mode in ("sequence", "single"):
+        lines = (out / f"trajectories-movetopos-{mode}.jsonl").read_text().splitlines()
+        assert len(lines) == figures[mode]["trajectories"] >= 3
+        first = json.loads(lines[0])
+        assert first["mode"] == mode and len(first["actions"]) <= 3 and len(first["scores"]) == len(first["actions"])
+    assert "evaluate movetopos single: success" in capsys.readouterr().out
+    assert main(args) == 0  # rerun: the logs are rewritten, not appended to
+    assert len((out / "trajectories-movetopos-single.jsonl").read_text().splitlines()) == figures["single"]["trajectories"]
+
+
+def test_lfp_evaluate_names_a_missing_checkpoint(tmp_path, capsys):
+    assert main(["evaluate", "--models", str(tmp_path), "--out", str(tmp_path / "e")]) == 2
+    assert "up.safetensors" in capsys.readouterr().err
