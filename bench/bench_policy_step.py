@@ -1,0 +1,100 @@
+"""Cost of one policy step (Algorithm 1: grid view + expert prediction + four action predictions
++ argmin) on the CPU, at step 1 and step 40 of a trajectory, in both modes.
+
+    python bench/bench_policy_step.py [--height 36 --width 60 --stack 3,16,32 --threads 2]
+
+Writes the "Policy step" section of docs/benchmarks.md. The networks are untrained: the cost
+does not depend on the weights.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from bench.report import machine, write_section  # noqa: E402
+from lfp.policy import ActionPredictors, LfPPolicy  # noqa: E402
+from lfp.prednet import PredNet, PredNetConfig  # noqa: E402
+from lfp.view import GridView  # noqa: E402
+
+GOAL_MS = 10.0
+
+
+def time_steps(policy: LfPPolicy, images: list[np.ndarray], repeats: int) -> dict[int, float]:
+    """Median wall time (ms) of decide() at each step index, over ``repeats`` trajectories."""
+    times = np.zeros((repeats, len(images)))
+    for r in range(repeats):
+        policy.reset()
+        for t, image in enumerate(images):
+            t0 = time.perf_counter()
+            policy.decide(image)
+            times[r, t] = (time.perf_counter() - t0) * 1000
+    return {t: float(np.median(times[:, t])) for t in range(len(images))}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--height", type=int, default=36)
+    parser.add_argument("--width", type=int, default=60)
+    parser.add_argument("--stack", default="3,16,32")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--no-write", action="store_true")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(0)
+    stack = tuple(int(v) for v in args.stack.split(","))
+    config = PredNetConfig(channels=3, height=args.height, width=args.width, stack_sizes=stack, r_stack_sizes=stack)
+    actions = ActionPredictors([PredNet(config).eval() for _ in range(4)])
+    view = GridView(((96.7, 373.2), (542.3, 373.2), (542.3, 105.8), (96.7, 105.8)), args.height, args.width)
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(40)]
+    rows = {}
+    for mode in ("sequence", "single"):
+        policy = LfPPolicy(PredNet(config).eval(), actions, view, mode=mode)
+        time_steps(policy, images[:3], 1)  # warm-up
+        per_step = time_steps(policy, images, args.repeats)
+        rows[mode] = (per_step[0], per_step[39])
+    t0 = time.perf_counter()
+    for image in images:
+        view(image)
+    view_ms = (time.perf_counter() - t0) / len(images) * 1000
+    with torch.inference_mode():
+        state = torch.from_numpy(view(images[0]))
+        actions.predict(state)
+        t0 = time.perf_counter()
+        for _ in range(20):
+            actions.predict(state)
+        actions_ms = (time.perf_counter() - t0) / 20 * 1000
+
+    worst = max(max(v) for v in rows.values())
+    body = f"""
+Command: `python bench/bench_policy_step.py --height {args.height} --width {args.width} --stack {args.stack} --threads {args.threads}`
+({machine()}, CPU, {args.threads} torch threads). One `LfPPolicy.decide` on a 480 x 640 image: the grid
+view, the expert's prediction, the four action predictions (one fused, grouped-convolution pass),
+both metrics and the argmin. Median of {args.repeats} trajectories of 40 steps.
+
+| mode | step 1 (ms) | step 40 (ms) | goal |
+|---|---|---|---|
+| sequence | {rows['sequence'][0]:.1f} | {rows['sequence'][1]:.1f} | <= {GOAL_MS:.0f} ms, flat |
+| single | {rows['single'][0]:.1f} | {rows['single'][1]:.1f} | <= {GOAL_MS:.0f} ms, flat |
+
+Of which: grid view {view_ms:.1f} ms; four action predictions {actions_ms:.1f} ms.
+Goal {'met' if worst <= GOAL_MS else f'MISSED by {worst - GOAL_MS:.1f} ms (worst {worst:.1f} ms)'}; the step does not grow with
+the trajectory's length (sequence mode keeps the expert's recurrent state: one PredNet step per frame).
+"""
+    print(body)
+    if not args.no_write:
+        write_section("Policy step", body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
