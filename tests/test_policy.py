@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from prednet_helpers import random_prednet as shared_random_prednet
 
 from lfp.grid import ACTIONS, Action
 from lfp.policy import METRICS, ActionPredictors, LfPPolicy, choose_action
@@ -19,14 +20,7 @@ def one_thread():
 
 
 def random_prednet(seed: int) -> PredNet:
-    """A small PredNet whose biases are non-zero too, so a mixed-up bias would show."""
-    torch.manual_seed(seed)
-    model = PredNet(CONFIG)
-    with torch.no_grad():
-        for name, parameter in model.named_parameters():
-            if name.endswith("bias"):
-                parameter.uniform_(-0.3, 0.3)
-    return model.eval()
+    return shared_random_prednet(CONFIG, seed, bias_range=0.3)
 
 
 def synthetic_images(count: int, seed: int = 0, size=(45, 72)) -> list[np.ndarray]:

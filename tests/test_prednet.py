@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from prednet_helpers import random_prednet
 
 from lfp.prednet import (
     CheckpointError,
@@ -23,6 +24,7 @@ from lfp.prednet import (
     sidecar_path,
 )
 
+
 @pytest.fixture(autouse=True, scope="module")
 def one_thread():
     """These tensors are tiny: a second intra-op thread gains nothing, and when another job
@@ -37,14 +39,7 @@ SMALL = PredNetConfig(height=8, width=12, stack_sizes=(3, 4, 6), r_stack_sizes=(
 
 
 def random_model(config: PredNetConfig = SMALL, seed: int = 0) -> PredNet:
-    """A PredNet with random biases too, so that no output is trivially zero."""
-    torch.manual_seed(seed)
-    model = PredNet(config)
-    with torch.no_grad():
-        for name, param in model.named_parameters():
-            if name.endswith("bias"):
-                param.uniform_(-0.5, 0.5)
-    return model.eval()
+    return random_prednet(config, seed)
 
 
 def random_frames(batch: int, steps: int, config: PredNetConfig = SMALL, seed: int = 1) -> torch.Tensor:
