@@ -63,8 +63,9 @@ def collect(driver: RobotDriver, store: EpisodeStore, episodes: Iterable[Episode
     started = time.perf_counter()
     report = CollectReport(discarded_partials=store.discard_partials())
     specs = list(all_episodes() if episodes is None else episodes)
-    todo = [s for s in specs if not store.complete(s.name)]
-    report.skipped = [s.name for s in specs if store.complete(s.name)]
+    done = {s.name for s in specs if store.complete(s.name)}  # each manifest read once
+    todo = [s for s in specs if s.name not in done]
+    report.skipped = [s.name for s in specs if s.name in done]
     description = driver.describe()
     bar = tqdm(total=sum(len(s.cells) for s in todo), unit="frame", desc="collect", disable=not progress)
     try:

@@ -99,8 +99,6 @@ class RetractCache:
 
 
 class MujocoSimDriver(RobotDriver):
-    name = "sim"
-
     def __init__(self, config: SimConfig | None = None) -> None:
         super().__init__()
         self.config = config or SimConfig()
