@@ -1,4 +1,4 @@
-"""The ``lfp`` command line: ``lfp collect``, ``lfp train``, ``lfp evaluate``."""
+"""The ``lfp`` command line: ``lfp collect``, ``lfp train``, ``lfp evaluate``, ``lfp reproduce``."""
 
 from __future__ import annotations
 
@@ -44,7 +44,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     model_config = PredNetConfig(channels=3, height=args.height, width=args.width,
                                  stack_sizes=stack, r_stack_sizes=stack)
     schedule = TrainConfig(max_epochs=args.epochs, samples_per_epoch=args.samples_per_epoch,
-                           patience_epochs=args.patience, seed=args.seed, device=args.device)
+                           patience_epochs=args.patience, seed=args.seed, device=args.device,
+                           window_lengths=_window_lengths(args.window_lengths))
     store = EpisodeStore(args.data)
     needed = {s.name for p in predictors for split in ("train", "val") for s in predictor_episodes(p, split)}
     missing = sorted(n for n in needed if not store.complete(n))
@@ -72,8 +73,31 @@ def _cmd_train(args: argparse.Namespace) -> int:
         print(f"train {name}: val MSE {result.val_mse:.5f}, copy-last {result.copy_last_mse:.5f}, "
               f"ratio {result.ratio:.3f} (best epoch {result.best_epoch} of {result.epochs_run}, "
               f"{result.seconds:.0f} s)")
-    (args.out / "training.json").write_text(json.dumps(summary, indent=2))
+    _merge_training_summary(args.out / "training.json", summary)
     return 0
+
+
+def _window_lengths(text: str) -> tuple[int, ...]:
+    if text in ("", "none"):
+        return ()
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--window-lengths must be comma-separated integers or 'none', got {text!r}") from None
+
+
+def _merge_training_summary(path: Path, summary: dict) -> None:
+    """Add this run's predictors to training.json (several ``lfp train`` may share one folder)."""
+    import json
+
+    from lfp.report import write_atomically
+
+    try:
+        merged = json.loads(path.read_text())
+    except (OSError, ValueError):
+        merged = {}
+    merged.update(summary)
+    write_atomically(path, json.dumps(merged, indent=2))
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -115,6 +139,29 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from lfp.reproduce import FULL, QUICK, reproduce
+
+    config = QUICK if args.quick else FULL
+    changes = {k: v for k, v in (("driver", args.driver), ("jobs", args.jobs)) if v is not None}
+    if args.epochs is not None:
+        changes["schedule"] = dataclasses.replace(config.schedule, max_epochs=args.epochs)
+    config = dataclasses.replace(config, **changes)
+    command = " ".join(["lfp", *sys.argv[1:]]) if sys.argv[0].endswith("lfp") else "lfp reproduce"
+    try:
+        metrics = reproduce(args.out, config, data=args.data, command=command)
+    except RuntimeError as error:  # a worker failed; its log says why
+        print(f"lfp reproduce: error: {error}", file=sys.stderr)
+        return 1
+    for task, figures in metrics["tasks"].items():
+        print(f"reproduce {task}: success {figures['sequence']['success_rate']:.3f} (sequence), "
+              f"{figures['single']['success_rate']:.3f} (single image)")
+    print(f"reproduce: {metrics['timing_s']['total'] / 60:.1f} min; report in {args.out / 'report.md'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lfp", description="Learning from Prediction on a Baxter")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -134,7 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--height", type=int, default=36, help="model image height (the grid's 9 rows)")
     t.add_argument("--width", type=int, default=60, help="model image width (the grid's 15 columns)")
     t.add_argument("--stack", default="3,16,32", help="PredNet stack sizes, comma separated")
-    t.add_argument("--window", type=int, default=5, help="frames per training sequence (nt)")
+    t.add_argument("--window", type=int, default=5, help="frames per training window (nt)")
+    t.add_argument("--window-lengths", default="none",
+                   help="train on sequences of these lengths in turn, cut from the windows (e.g. 2,3,5); "
+                        "none: the whole windows (the paper)")
     t.add_argument("--epochs", type=int, default=500)
     t.add_argument("--samples-per-epoch", type=int, default=64)
     t.add_argument("--patience", type=int, default=60, help="early stopping: epochs without improvement")
@@ -157,6 +207,15 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--threads", type=int, default=2)
     e.add_argument("--no-progress", action="store_true")
     e.set_defaults(func=_cmd_evaluate)
+
+    r = sub.add_parser("reproduce", help="the paper's experiment end to end: collect, train, evaluate, report")
+    r.add_argument("--out", type=Path, required=True, help="folder for data, models, evaluation and report.md")
+    r.add_argument("--quick", action="store_true", help="a smoke run of a few minutes (small networks, few starts)")
+    r.add_argument("--data", type=Path, help="episodes folder to use and complete (default: OUT/data)")
+    r.add_argument("--driver", help="robot backend (default: sim, real arm motion)")
+    r.add_argument("--jobs", type=int, help="worker processes for training and evaluation (default 2)")
+    r.add_argument("--epochs", type=int, help="override the training epochs per predictor")
+    r.set_defaults(func=_cmd_reproduce)
     return parser
 
 

@@ -35,11 +35,18 @@ class TrainConfig:
     patience_epochs: int = 60  # stop when validation has not improved for this long
     seed: int = 0
     device: str = "cpu"
+    # Lengths of the training sequences, taken in turn batch by batch, each cut at a random offset
+    # from the nt-frame windows; () means the whole windows only (the paper). Short ones train
+    # the first real prediction (t = 1, what a single image gives) as often as the later ones.
+    window_lengths: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.samples_per_epoch < self.batch_size or self.max_epochs < 1:
             raise ValueError("batch_size, samples_per_epoch and max_epochs must be positive "
                              "(and samples_per_epoch >= batch_size)")
+        object.__setattr__(self, "window_lengths", tuple(int(k) for k in self.window_lengths))
+        if any(k < 2 for k in self.window_lengths):
+            raise ValueError(f"training sequences need at least 2 frames, got window_lengths {self.window_lengths}")
 
 
 @dataclass
@@ -84,12 +91,25 @@ def data_fingerprint(sequences: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(sequences).tobytes()).hexdigest()[:16]
 
 
+def _draw_batch(train: np.ndarray, config: TrainConfig, iteration: int, rng: np.random.Generator) -> np.ndarray:
+    """``batch_size`` random windows, cut to this iteration's length at random offsets."""
+    picks = rng.integers(0, len(train), config.batch_size)
+    if not config.window_lengths:
+        return train[picks]
+    length = config.window_lengths[iteration % len(config.window_lengths)]
+    offsets = rng.integers(0, train.shape[1] - length + 1, config.batch_size)
+    return np.stack([train[p, o : o + length] for p, o in zip(picks, offsets)])
+
+
 def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_config: PredNetConfig,
                     config: TrainConfig = TrainConfig(), checkpoint: Path | None = None,
                     progress: bool = True) -> tuple[PredNet, TrainResult]:
     """Train one PredNet on windows ``train`` (N, nt, C, H, W), select it on ``val``."""
     if train.ndim != 5 or val.ndim != 5 or train.shape[2:] != val.shape[2:]:
         raise ValueError(f"train and val must be (N, nt, C, H, W) of one image size, got {train.shape} {val.shape}")
+    if max(config.window_lengths, default=2) > train.shape[1]:
+        raise ValueError(f"window_lengths {config.window_lengths} ask for more than the {train.shape[1]} "
+                         "frames of the training windows")
     if train.shape[2:] != (model_config.channels, model_config.height, model_config.width):
         raise ValueError(f"windows of {train.shape[2:]} do not fit a model of "
                          f"{(model_config.channels, model_config.height, model_config.width)}")
@@ -110,8 +130,8 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
                 group["lr"] = config.learning_rate_after_drop
         model.train()
         losses = []
-        for _ in range(iterations):
-            batch = torch.from_numpy(train[rng.integers(0, len(train), config.batch_size)]).to(device)
+        for iteration in range(iterations):
+            batch = torch.from_numpy(_draw_batch(train, config, iteration, rng)).to(device)
             _, errors = model(batch)
             loss = prednet_loss(errors, model_config.layer_loss_weights)
             optimiser.zero_grad()

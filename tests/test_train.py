@@ -64,3 +64,28 @@ def test_mismatched_data_is_refused():
         train_predictor("up", _moving_dot([3], size=8), _moving_dot([3], size=8), config, progress=False)
     with pytest.raises(ValueError, match="samples_per_epoch"):
         TrainConfig(samples_per_epoch=2, batch_size=4)
+
+
+def test_window_lengths_cut_contiguous_sequences_in_turn():
+    from lfp.train import _draw_batch
+
+    windows = np.arange(3 * 5, dtype=np.float32).reshape(3, 5, 1, 1, 1)  # frame value = 5 * window + t
+    config = TrainConfig(batch_size=4, samples_per_epoch=8, window_lengths=(2, 3, 5))
+    rng = np.random.default_rng(0)
+    for iteration, length in enumerate([2, 3, 5, 2]):
+        batch = _draw_batch(windows, config, iteration, rng)
+        assert batch.shape == (4, length, 1, 1, 1)
+        values = batch[:, :, 0, 0, 0]
+        assert (np.diff(values, axis=1) == 1).all()  # consecutive frames
+        assert ((values // 5) == (values[:, :1] // 5)).all()  # all from one window
+    paper = _draw_batch(windows, TrainConfig(batch_size=4, samples_per_epoch=8), 0, rng)
+    assert paper.shape == (4, 5, 1, 1, 1)
+
+
+def test_window_lengths_are_checked():
+    with pytest.raises(ValueError, match="at least 2 frames"):
+        TrainConfig(window_lengths=(1, 5))
+    config = PredNetConfig(channels=3, height=16, width=16, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+    with pytest.raises(ValueError, match="ask for more than the 5 frames"):
+        train_predictor("up", _moving_dot([3]), _moving_dot([3]), config, TrainConfig(window_lengths=(6,)),
+                        progress=False)

@@ -1,0 +1,75 @@
+"""``lfp reproduce --quick`` end to end on the MuJoCo sim (real arm motion): the smoke run CI makes."""
+
+import json
+
+import cv2
+import pytest
+
+from lfp.cli import main
+from lfp.reproduce import FULL, QUICK, ReproduceConfig
+from lfp.sequences import PREDICTORS
+from lfp.tasks import TASKS
+
+MODE_KEYS = {"trajectories", "success_rate", "no_deviation_rate", "extra_steps"}
+TASK_KEYS = {"sequence", "single", "correct_single_image_action_rate", "first_state"}
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    return out
+
+
+def test_metrics_json_has_the_issues_shape(quick_run):
+    metrics = json.loads((quick_run / "metrics.json").read_text())
+    assert {"tasks", "predictors", "timing_s", "config"} <= set(metrics)
+    assert set(metrics["tasks"]) == set(TASKS)
+    for task, figures in metrics["tasks"].items():
+        assert set(figures) == TASK_KEYS
+        for mode in ("sequence", "single"):
+            assert set(figures[mode]) == MODE_KEYS
+            assert 0.0 <= figures[mode]["success_rate"] <= 1.0
+            log = quick_run / "evaluation" / QUICK.metric / f"{task}-{mode}" / f"trajectories-{task}-{mode}.jsonl"
+            lines = [json.loads(line) for line in log.read_text().splitlines()]
+            assert len(lines) == figures[mode]["trajectories"] > 0
+            assert figures[mode]["success_rate"] == sum(line["success"] for line in lines) / len(lines)
+            assert all(len(line["actions"]) <= QUICK.max_steps for line in lines)
+        assert set(figures["first_state"]) == {"success_correct", "success_incorrect", "failure_correct",
+                                               "failure_incorrect"}
+    assert set(metrics["predictors"]) == set(PREDICTORS)
+    for figures in metrics["predictors"].values():
+        assert figures["ratio"] == pytest.approx(figures["val_mse"] / figures["copy_last_mse"])
+    timing = metrics["timing_s"]
+    assert {"collect", "train", "evaluate", "total"} <= set(timing)
+    assert timing["total"] >= timing["collect"] + timing["train"] + timing["evaluate"]
+    assert metrics["config"]["model"]["stack_sizes"] == list(QUICK.model.stack_sizes)
+    assert set(metrics["metric_comparison"]) == set(QUICK.compare_metrics)
+
+
+def test_report_and_pictures_are_written(quick_run):
+    report = (quick_run / "report.md").read_text()
+    assert "## Table I" in report and "## Table II" in report and "| 100.0 |" in report  # the paper's column
+    for task in TASKS:
+        for mode in ("sequence", "single"):
+            heatmap = cv2.imread(str(quick_run / f"heatmap-{task}-{mode}.png"))
+            assert heatmap is not None and heatmap.shape[1] == 15 * 40 + 1
+            assert f"(heatmap-{task}-{mode}.png)" in report
+    strips = sorted(quick_run.glob("strip-*.png"))
+    assert {p.name.split("-")[1] for p in strips} == set(TASKS)
+    for strip in strips:
+        assert cv2.imread(str(strip)) is not None and f"({strip.name})" in report
+
+
+def test_a_rerun_keeps_the_data_and_the_trained_predictors(quick_run, capsys):
+    checkpoints = {n: (quick_run / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in PREDICTORS}
+    assert main(["reproduce", "--quick", "--out", str(quick_run)]) == 0
+    assert {n: (quick_run / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in PREDICTORS} == checkpoints
+    assert "0 episodes recorded, 24 already complete" in capsys.readouterr().err
+
+
+def test_the_full_default_is_the_papers_window_on_the_cpu():
+    assert FULL.window == 5 and FULL.schedule.batch_size == 4 and FULL.schedule.samples_per_epoch == 64
+    assert FULL.starts_per_task == 0 and FULL.max_steps == 50 and FULL.driver == "sim"
+    with pytest.raises(ValueError, match="unknown metric"):
+        ReproduceConfig(model=FULL.model, schedule=FULL.schedule, metric="l1")
