@@ -88,8 +88,11 @@ class RetractCache:
             return {}  # no cache yet, or a damaged one: search again
 
     def save(self, retracts: dict[Cell, np.ndarray]) -> None:
-        if not retracts or retracts.keys() == self.load().keys():
+        on_disk = self.load()
+        if not retracts or retracts.keys() <= on_disk.keys():
             return
+        # Merge with what is on disk: several drivers (parallel evaluation workers) share one cache.
+        retracts = {**on_disk, **retracts}
         self.path.parent.mkdir(parents=True, exist_ok=True)
         payload = {"retracts": [[c.x, c.y, p.tolist()] for c, p in sorted(retracts.items())]}
         fd, tmp = tempfile.mkstemp(dir=self.path.parent, suffix=".tmp")
