@@ -27,6 +27,17 @@ from lfp.view import GridView  # noqa: E402
 GOAL_MS = 10.0
 
 
+def time_call(fn, repeats: int = 20) -> float:
+    """Median wall time (ms) of ``fn()``, after one warm-up call."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1000)
+    return float(np.median(times))
+
+
 def time_steps(policy: LfPPolicy, images: list[np.ndarray], repeats: int) -> dict[int, float]:
     """Median wall time (ms) of decide() at each step index, over ``repeats`` trajectories."""
     times = np.zeros((repeats, len(images)))
@@ -56,37 +67,35 @@ def main() -> int:
     view = GridView(((96.7, 373.2), (542.3, 373.2), (542.3, 105.8), (96.7, 105.8)), args.height, args.width)
     rng = np.random.default_rng(0)
     images = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(40)]
-    rows = {}
+    rows, policies = {}, {}
     for mode in ("sequence", "single"):
-        policy = LfPPolicy(PredNet(config).eval(), actions, view, mode=mode)
+        policy = policies[mode] = LfPPolicy(PredNet(config).eval(), actions, view, mode=mode)
         time_steps(policy, images[:3], 1)  # warm-up
         per_step = time_steps(policy, images, args.repeats)
         rows[mode] = (per_step[0], per_step[39])
-    t0 = time.perf_counter()
-    for image in images:
-        view(image)
-    view_ms = (time.perf_counter() - t0) / len(images) * 1000
+    view_ms = time_call(lambda: view(images[0]))
     with torch.inference_mode():
         state = torch.from_numpy(view(images[0]))
-        actions.predict(state)
-        t0 = time.perf_counter()
-        for _ in range(20):
-            actions.predict(state)
-        actions_ms = (time.perf_counter() - t0) / 20 * 1000
+        policies["sequence"].reset()
+        expert_ms = time_call(lambda: policies["sequence"].expert.observe(state))
+        actions_ms = time_call(lambda: actions.predict(state))
+        single_ms = time_call(lambda: policies["single"].predict(state))
 
     worst = max(max(v) for v in rows.values())
     body = f"""
 Command: `python bench/bench_policy_step.py --height {args.height} --width {args.width} --stack {args.stack} --threads {args.threads}`
 ({machine()}, CPU, {args.threads} torch threads). One `LfPPolicy.decide` on a 480 x 640 image: the grid
-view, the expert's prediction, the four action predictions (one fused, grouped-convolution pass),
-both metrics and the argmin. Median of {args.repeats} trajectories of 40 steps.
+view, the expert's prediction, the four action predictions (one grouped-convolution pass; in single
+mode one pass of all five networks), both metrics and the argmin. Median of {args.repeats} trajectories
+of 40 steps.
 
 | mode | step 1 (ms) | step 40 (ms) | goal |
 |---|---|---|---|
 | sequence | {rows['sequence'][0]:.1f} | {rows['sequence'][1]:.1f} | <= {GOAL_MS:.0f} ms, flat |
 | single | {rows['single'][0]:.1f} | {rows['single'][1]:.1f} | <= {GOAL_MS:.0f} ms, flat |
 
-Of which: grid view {view_ms:.1f} ms; four action predictions {actions_ms:.1f} ms.
+Of which: grid view {view_ms:.1f} ms; sequence mode: expert step {expert_ms:.1f} ms, four action predictions
+{actions_ms:.1f} ms; single mode: the five networks' single-image predictions {single_ms:.1f} ms.
 Goal {'met' if worst <= GOAL_MS else f'MISSED by {worst - GOAL_MS:.1f} ms (worst {worst:.1f} ms)'}; the step does not grow with
 the trajectory's length (sequence mode keeps the expert's recurrent state: one PredNet step per frame).
 """

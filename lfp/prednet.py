@@ -320,6 +320,133 @@ def prednet_loss(errors: Tensor, layer_loss_weights: Sequence[float] | Tensor,
     return (per_time @ time_w).mean()
 
 
+def _stacked_gates(model: PredNet, l: int) -> tuple[Tensor, Tensor]:
+    """Layer l's four gate convolutions as one (i, f, o, c stacked), as :meth:`PredNet._top_down` runs them."""
+    convs = [model.gates[gate][l] for gate in GATES]
+    return torch.cat([conv.weight for conv in convs]), torch.cat([conv.bias for conv in convs])
+
+
+def _upsampled_conv_as_transposed(weight: Tensor, groups: int) -> Tensor:
+    """Weights of the stride-2 transposed convolution (kernel k + 1, padding k // 2) of x that
+    equals the 'same' k x k convolution ``weight`` of x upsampled 2x by nearest neighbour.
+
+    Output pixel 2i + a (a = 0, 1) of that convolution reads its tap j from input pixel
+    i + (a + j - k // 2) // 2; in the transposed convolution's terms this is tap
+    a + k // 2 - 2 * ((a + j - k // 2) // 2), so each such tap sums the k x k taps that land on
+    it. Same result, (k + 1)^2 / (4 k^2) of the multiplications (4/9 for 3 x 3), no upsampled copy.
+    """
+    k = weight.shape[-1]
+    taps = torch.zeros(k + 1, k, dtype=weight.dtype, device=weight.device)
+    for j in range(k):
+        for a in (0, 1):
+            taps[a + k // 2 - 2 * ((a + j - k // 2) // 2), j] = 1
+    kernel = torch.einsum("ty,sx,oiyx->oits", taps, taps, weight)
+    # conv_transpose2d takes [in, out / groups, ...]: swap in and out within each group.
+    return kernel.unflatten(0, (groups, -1)).transpose(1, 2).flatten(0, 1)
+
+
+def _weights_version(model: nn.Module) -> tuple:
+    """A value that changes whenever a parameter is updated in place (optimiser step,
+    ``load_state_dict``), replaced, moved or cast, so caches derived from the weights can tell.
+    Writes through ``parameter.data`` bypass the version counter and go unseen."""
+    return tuple((p.data_ptr(), p._version, p.device, p.dtype) for p in model.parameters())
+
+
+class SingleImageReadout:
+    """Two-step single-image predictions of ``n`` PredNets of one architecture, for inference.
+
+    Equals feeding each image at step 0 from the all-zero state and reading the prediction made
+    at step 1 (``PredNet.forward`` on ``[image, anything]``), but skips what does not depend on
+    the image:
+
+    * step 0's top-down half starts from the zero state, so its R, C and Ahat of every layer are
+      constants of the weights, computed once here; step 0 then costs only its bottom-up half;
+    * of step 1 only the top-down half leads to the prediction, and its gates convolve
+      ``concat(R[0], E[0], upsampled R[1])`` where R[0] is one of those constants: convolution is
+      linear in its input channels, so the R[0] channels' share (plus the bias) is a constant too
+      and only E[0] and the upsampled R[1] are convolved per call, the latter as one transposed
+      convolution of R[1] (:func:`_upsampled_conv_as_transposed`).
+
+    Network k's channels form group k of every convolution (``groups=n``), so one pass gives all
+    n predictions. The weights are copied at construction: later changes to the models do not
+    reach this object (build a new one).
+    """
+
+    @torch.no_grad()
+    def __init__(self, models: Sequence[PredNet]):
+        if not models:
+            raise ValueError("need at least one PredNet")
+        config = models[0].config
+        for model in models[1:]:
+            if model.config != config:
+                raise ValueError(f"the PredNets must share one architecture: {model.config} != {config}")
+        self.config, self.n = config, len(models)
+        weight = models[0].ahat[0].weight
+        self.device, self.dtype = weight.device, weight.dtype
+        layers = config.num_layers
+        zero = [m._top_down(m.initial_state(1, self.device)) for m in models]
+        # Along the channels network after network, as the grouped convolutions need them.
+        self.zero_top_down = _TopDown([torch.cat([z.r[l] for z in zero], 1) for l in range(layers)],
+                                      [torch.cat([z.c[l] for z in zero], 1) for l in range(layers)],
+                                      torch.cat([z.prediction for z in zero], 1))
+        self._zero_ahat = [self.zero_top_down.prediction] + [
+            torch.cat([F.relu(m.ahat[l](z.r[l])) for m, z in zip(models, zero)], 1) for l in range(1, layers)]
+        # Weights in channels-last order: oneDNN then picks its faster NHWC kernels (about 12% on this CPU).
+        last = torch.channels_last
+        self._a = [(torch.cat([m.a[l].weight for m in models]).contiguous(memory_format=last),
+                    torch.cat([m.a[l].bias for m in models])) for l in range(layers - 1)]
+        self._ahat0 = (torch.cat([m.ahat[0].weight for m in models]).contiguous(memory_format=last),
+                       torch.cat([m.ahat[0].bias for m in models]))
+        # Gate weights by input: R[0] (folded into a constant), E[0], upsampled R[1] (if any).
+        self._gate_constant, self._gate_error_weight, self._gate_up_weight = [], [], []
+        for l in range(layers):
+            weight, bias = (torch.cat(parts) for parts in zip(*(_stacked_gates(m, l) for m in models)))
+            r, e = config.r_stack_sizes[l], 2 * config.stack_sizes[l]
+            self._gate_constant.append(self._conv(self.zero_top_down.r[l], weight[:, :r], bias))
+            self._gate_error_weight.append(weight[:, r : r + e].contiguous(memory_format=last))
+            if l < layers - 1:
+                up = _upsampled_conv_as_transposed(weight[:, r + e :], self.n)
+                self._gate_up_weight.append(up.contiguous(memory_format=last))
+
+    def _conv(self, x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
+        """Grouped 'same' convolution of ``x [B, n * C, h, w]``."""
+        return F.conv2d(x, weight, bias, padding=weight.shape[-1] // 2, groups=self.n)
+
+    def _grouped(self, x: Tensor) -> Tensor:
+        """``[B, n * C, h, w]`` as ``[B, n, C, h, w]``, to concatenate within each network."""
+        return x.unflatten(1, (self.n, -1))
+
+    def __call__(self, frames: Tensor) -> Tensor:
+        """``frames [B, n, C, H, W]`` (network k sees ``frames[:, k]``) -> predictions ``[B, n, C, H, W]``."""
+        layers = self.config.num_layers
+        # Step 0, bottom-up half: errors of the frame against the constant zero-state predictions.
+        errors, target = [], frames.flatten(1, 2)
+        for l in range(layers):
+            difference = self._grouped(self._zero_ahat[l] - target)
+            error = torch.cat([F.relu(difference), F.relu(-difference)], dim=2).flatten(1, 2)
+            errors.append(error.contiguous(memory_format=torch.channels_last))  # convolved twice
+            if l < layers - 1:
+                weight, bias = self._a[l]
+                target = F.max_pool2d(F.relu(self._conv(errors[l], weight, bias)), 2)
+        # Step 1, top-down half, from the constant R[0], C[0] and the new errors.
+        r = None
+        for l in reversed(range(layers)):
+            pre = self._conv(errors[l], self._gate_error_weight[l], None).add_(self._gate_constant[l])
+            if r is not None:
+                pre.add_(F.conv_transpose2d(r, self._gate_up_weight[l], stride=2,
+                                            padding=self.config.r_filter_size // 2, groups=self.n))
+            # The gate arithmetic in NCHW order: sliced per gate, channels-last tensors of few
+            # channels (3 on layer 0) give short strided runs that elementwise kernels do slowly.
+            pre = pre.contiguous().unflatten(1, (self.n, 4, -1))
+            gates = hard_sigmoid(pre[:, :, :3])  # i, f, o
+            c = gates[:, :, 1] * self._grouped(self.zero_top_down.c[l]) + gates[:, :, 0] * torch.tanh(pre[:, :, 3])
+            r = (gates[:, :, 2] * torch.tanh(c)).flatten(1, 2)
+        weight, bias = self._ahat0
+        prediction = torch.clamp(F.relu(self._conv(r, weight, bias)), max=self.config.pixel_max)
+        # Contiguous (not channels-last) so that callers' reductions over C, H, W run at full speed.
+        return self._grouped(prediction).contiguous()
+
+
 class StatefulPredictor:
     """Inference wrapper that keeps the recurrent state between calls (eval mode, no grad).
 
@@ -328,6 +455,9 @@ class StatefulPredictor:
     given frame (its bottom-up half), then runs the top-down half of step t+1 and keeps it
     pending; the next :meth:`observe` completes that pending step with the real frame. Each frame
     costs exactly one step, and the outputs equal ``PredNet.forward`` over the whole sequence.
+
+    The model's zero-state top-down pass and single-image read-out are cached
+    (:class:`SingleImageReadout`) and rebuilt when its weights change.
     """
 
     def __init__(self, model: PredNet, device: torch.device | str | None = None):
@@ -335,14 +465,30 @@ class StatefulPredictor:
         if device is not None:
             self.model.to(device)
         self.device = self.model.ahat[0].weight.device
+        self._readout: SingleImageReadout | None = None
+        self._readout_version: tuple | None = None
         self.reset()
+
+    def _single_image_readout(self) -> SingleImageReadout:
+        """The model's single-image read-out, rebuilt if its weights changed since the last call."""
+        version = _weights_version(self.model)
+        if version != self._readout_version:
+            self._readout, self._readout_version = SingleImageReadout([self.model]), version
+        return self._readout
+
+    @property
+    def frame_shape(self) -> tuple[int, int, int]:
+        cfg = self.model.config
+        return (cfg.channels, cfg.height, cfg.width)
 
     @torch.no_grad()
     def reset(self, batch: int = 1) -> None:
         """Start new trajectories (``batch`` of them); the next frame observed is step 0."""
         self.batch = batch
         self.steps_observed = 0
-        self._pending = self.model._top_down(self.model.initial_state(batch, self.device))
+        zero = self._single_image_readout().zero_top_down  # the top-down half of step 0, whatever the frames
+        repeat = lambda x: x.repeat(batch, 1, 1, 1)  # own copies: callers may keep next_prediction
+        self._pending = _TopDown([repeat(r) for r in zero.r], [repeat(c) for c in zero.c], repeat(zero.prediction))
 
     @property
     def next_prediction(self) -> Tensor:
@@ -381,10 +527,7 @@ class StatefulPredictor:
         Feeds each image at step 0 and reads the prediction made at step 1 (the output of step 1
         does not depend on what step 1 is fed). Leaves the recurrent state untouched.
         """
-        batch = self._as_batch(frames)
-        state = self.model.initial_state(batch.shape[0], self.device)
-        _, state = self.model.step(batch, state)
-        prediction = self.model.predict_next(state)
+        prediction = self._single_image_readout()(self._as_batch(frames).unsqueeze(1))[:, 0]
         return prediction[0] if frames.ndim == 3 else prediction
 
 

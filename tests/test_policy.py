@@ -7,7 +7,7 @@ from prednet_helpers import random_prednet as shared_random_prednet
 
 from lfp.grid import ACTIONS, Action
 from lfp.policy import METRICS, ActionPredictors, LfPPolicy, choose_action
-from lfp.prednet import PredNet, PredNetConfig, StatefulPredictor
+from lfp.prednet import PredNet, PredNetConfig
 from lfp.view import GridView
 
 H, W = 16, 24
@@ -26,6 +26,12 @@ def random_prednet(seed: int) -> PredNet:
 def synthetic_images(count: int, seed: int = 0, size=(45, 72)) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
     return [rng.integers(0, 256, size=(*size, 3), dtype=np.uint8) for _ in range(count)]
+
+
+def two_step_predictions(model: PredNet, images: torch.Tensor) -> torch.Tensor:
+    """The plain single-image read-out: PredNet.forward on [image, noise], output of step 1."""
+    with torch.no_grad():
+        return model(torch.stack([images, torch.rand_like(images)], dim=1))[0][:, 1]
 
 
 def full_image_view(size=(45, 72)) -> GridView:
@@ -82,7 +88,7 @@ def test_fused_action_predictors_equal_four_separate_networks():
     fused = ActionPredictors(models)
     torch.manual_seed(10)
     views = torch.rand(2, 3, H, W)
-    separate = torch.stack([StatefulPredictor(models[a]).predict_single(views) for a in ACTIONS], dim=1)
+    separate = torch.stack([two_step_predictions(models[a], views) for a in ACTIONS], dim=1)
     assert separate.std(dim=1).mean() > 1e-3  # the four networks really differ
     together = fused.predict(views)
     assert together.shape == (2, 4, 3, H, W)
@@ -90,6 +96,17 @@ def test_fused_action_predictors_equal_four_separate_networks():
     single = fused.predict(views[1])
     assert single.shape == (4, 3, H, W)
     torch.testing.assert_close(single, separate[1], atol=1e-5, rtol=0)
+
+
+def test_action_predictors_copy_the_weights():
+    models = [random_prednet(seed) for seed in range(4)]
+    actions = ActionPredictors(models)
+    view = torch.rand(3, H, W)
+    before = actions.predict(view)
+    with torch.no_grad():
+        models[2].ahat[0].bias.add_(0.5)  # e.g. training goes on after the policy was built
+    torch.testing.assert_close(actions.predict(view), before, atol=0, rtol=0)
+    assert not torch.allclose(two_step_predictions(models[2], view[None])[0], before[2], atol=1e-3)
 
 
 def test_action_predictors_need_all_four_actions():
@@ -126,7 +143,7 @@ def test_sequence_mode_predicts_from_the_whole_trajectory(networks):
     # After a reset the history is gone: the first prediction is the single-image one again.
     policy.reset()
     again = policy.decide(images[3])
-    single = StatefulPredictor(expert).predict_single(frames[3])
+    single = two_step_predictions(expert, frames[3:4])[0]
     np.testing.assert_allclose(again.expert_prediction, single.numpy(), atol=1e-5)
     assert not np.allclose(reference[4].numpy(), single.numpy(), atol=1e-3)  # history mattered
 
@@ -139,9 +156,12 @@ def test_single_mode_predicts_from_the_current_image_alone(networks):
     policy.reset()
     for image in images:
         decision = policy.decide(image)
-        single = StatefulPredictor(expert).predict_single(torch.from_numpy(view(image)))
-        np.testing.assert_allclose(decision.expert_prediction, single.numpy(), atol=1e-5)
+        frame = torch.from_numpy(view(image))[None]
+        np.testing.assert_allclose(decision.expert_prediction, two_step_predictions(expert, frame)[0].numpy(), atol=1e-5)
+        separate = torch.cat([two_step_predictions(model, frame) for model in actions.models])
+        np.testing.assert_allclose(decision.action_predictions, separate.numpy(), atol=1e-5)
         assert decision.scores == decision.scores_by_metric["mse-minus-change"]
+        assert decision.action is choose_action([decision.scores[a.value] for a in ACTIONS])
 
 
 def test_policy_refuses_a_mismatched_view_or_unknown_settings(networks):

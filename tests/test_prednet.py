@@ -8,13 +8,16 @@ from pathlib import Path
 
 import pytest
 import torch
+import torch.nn.functional as F
 from prednet_helpers import random_prednet
 
 from lfp.prednet import (
     CheckpointError,
     PredNet,
     PredNetConfig,
+    SingleImageReadout,
     StatefulPredictor,
+    _upsampled_conv_as_transposed,
     default_time_loss_weights,
     hard_sigmoid,
     images_to_frames,
@@ -309,6 +312,91 @@ def test_predict_single_is_step_1_of_a_two_frame_sequence():
     predictor.observe(frames[:, 0])
     predictor.predict_single(images)
     assert torch.allclose(predictor.observe(frames[:, 1]), sequence_predictions[:, 2], atol=1e-6)
+
+
+def two_step_predictions(model: PredNet, images: torch.Tensor) -> torch.Tensor:
+    """The plain single-image read-out: PredNet.forward on [image, noise], output of step 1."""
+    with torch.no_grad():
+        return model(torch.stack([images, torch.rand_like(images)], dim=1))[0][:, 1]
+
+
+# 5 x 5 gate filters and mixed filter sizes exercise the general cases of the read-out's algebra.
+READOUT_CONFIGS = [SMALL, PredNetConfig(height=8, width=12, stack_sizes=(3, 4), r_stack_sizes=(3, 5),
+                                        r_filter_size=5, ahat_filter_size=1, a_filter_size=5)]
+
+
+@pytest.mark.parametrize("config", READOUT_CONFIGS)
+@pytest.mark.parametrize("batch", [1, 3])
+def test_single_image_readout_equals_two_plain_steps(config, batch):
+    models = [random_model(config, seed) for seed in range(3)]
+    frames = random_frames(batch, 3, config)  # network k reads frames[:, k]
+    readout = SingleImageReadout(models)
+    together = readout(frames)
+    assert together.shape == frames.shape
+    for k, model in enumerate(models):
+        torch.testing.assert_close(together[:, k], two_step_predictions(model, frames[:, k]), atol=1e-5, rtol=0)
+    assert together[:, 0].sub(together[:, 1]).abs().max() > 1e-2  # the networks really differ
+    # Its cached step 0 is the zero-state top-down half of each network.
+    with torch.no_grad():
+        zero = models[1]._top_down(models[1].initial_state(1))
+    r = config.r_stack_sizes[0]
+    torch.testing.assert_close(readout.zero_top_down.r[0][:, r : 2 * r], zero.r[0], atol=0, rtol=0)
+    torch.testing.assert_close(readout.zero_top_down.prediction[:, 3:6], zero.prediction, atol=0, rtol=0)
+
+
+@pytest.mark.parametrize("kernel", [1, 3, 5])
+def test_convolution_of_an_upsampled_input_as_one_transposed_convolution(kernel):
+    torch.manual_seed(0)
+    x, weight = torch.rand(2, 6, 4, 5), torch.randn(8, 3, kernel, kernel)  # 2 groups
+    upsampled = F.interpolate(x, scale_factor=2, mode="nearest")
+    expected = F.conv2d(upsampled, weight, padding=kernel // 2, groups=2)
+    transposed = _upsampled_conv_as_transposed(weight, groups=2)
+    assert transposed.shape == (6, 4, kernel + 1, kernel + 1)
+    got = F.conv_transpose2d(x, transposed, stride=2, padding=kernel // 2, groups=2)
+    torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
+
+
+def test_single_image_readout_is_a_copy_of_the_weights():
+    model = random_model()
+    images = random_frames(2, 1)
+    readout = SingleImageReadout([model])
+    before = readout(images)
+    with torch.no_grad():
+        model.ahat[0].bias.add_(0.5)
+    torch.testing.assert_close(readout(images), before, atol=0, rtol=0)
+    assert not torch.allclose(two_step_predictions(model, images[:, 0]), before[:, 0], atol=1e-3)
+
+
+def test_stateful_predictor_follows_weight_changes():
+    model = random_model()
+    images = random_frames(2, 1)[:, 0]
+    predictor = StatefulPredictor(model)
+    before = predictor.predict_single(images)
+    # In place, as an optimiser step or load_state_dict does.
+    model.load_state_dict(random_model(seed=7).state_dict())
+    after = predictor.predict_single(images)
+    assert not torch.allclose(after, before, atol=1e-3)
+    torch.testing.assert_close(after, two_step_predictions(model, images), atol=1e-5, rtol=0)
+    predictor.reset(batch=2)
+    frames = random_frames(2, 2)
+    with torch.no_grad():
+        predictions, _ = model(frames)
+    torch.testing.assert_close(predictor.next_prediction, predictions[:, 0], atol=1e-6, rtol=0)
+    # Cast (a new tensor for every parameter): rebuilt in float64.
+    model.double()
+    assert predictor.predict_single(images).dtype == torch.float64
+    torch.testing.assert_close(predictor.predict_single(images), two_step_predictions(model, images.double()),
+                               atol=1e-6, rtol=0)
+
+
+def test_reset_hands_out_its_own_copy_of_the_zero_state():
+    model = random_model()
+    with torch.no_grad():
+        blank = model(random_frames(1, 1))[0][:, 0]
+    predictor = StatefulPredictor(model)
+    predictor.next_prediction.fill_(7.0)  # a caller scribbling on what it was given
+    predictor.reset()
+    torch.testing.assert_close(predictor.next_prediction, blank, atol=1e-6, rtol=0)
 
 
 # --- learning ------------------------------------------------------------------------------------
