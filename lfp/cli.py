@@ -34,8 +34,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from lfp.sequences import PREDICTORS, build_sequences, load_views, predictor_episodes
     from lfp.train import TrainConfig, train_predictor
 
-    if args.device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"--device {args.device}: no CUDA device is available here")
+    _check_device(args.device)
     torch.set_num_threads(args.threads)
     predictors = PREDICTORS if args.predictors == ["all"] else tuple(args.predictors)
     for name in predictors:
@@ -77,6 +76,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_device(device: str) -> None:
+    import torch
+
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"--device {device}: no CUDA device is available here")
+    if not (device == "cpu" or device.startswith("cuda")):
+        raise ValueError(f"--device must be cpu or cuda[:N], got {device!r}")
+
+
 def _window_lengths(text: str) -> tuple[int, ...]:
     if text in ("", "none"):
         return ()
@@ -113,11 +121,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from lfp.tasks import TASKS, get_task
     from lfp.view import GridView
 
+    _check_device(args.device)
     torch.set_num_threads(args.threads)
     tasks = list(TASKS) if args.task == "all" else [get_task(args.task).name]
     modes = ["sequence", "single"] if args.mode == "both" else [args.mode]
-    actions = ActionPredictors([load_checkpoint(args.models / f"{a.value}.safetensors")[0] for a in ACTIONS])
-    experts = {t: load_checkpoint(args.models / f"{t}.safetensors", expect=actions.config)[0] for t in tasks}
+    device = args.device
+    actions = ActionPredictors([load_checkpoint(args.models / f"{a.value}.safetensors", map_location=device)[0]
+                                for a in ACTIONS])
+    experts = {t: load_checkpoint(args.models / f"{t}.safetensors", expect=actions.config, map_location=device)[0]
+               for t in tasks}
     args.out.mkdir(parents=True, exist_ok=True)
     results = []
     with open_driver(args.driver) as driver:
@@ -145,9 +157,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from lfp.reproduce import FULL, QUICK, reproduce
 
     config = QUICK if args.quick else FULL
-    changes = {k: v for k, v in (("driver", args.driver), ("jobs", args.jobs)) if v is not None}
-    if args.epochs is not None:
-        changes["schedule"] = dataclasses.replace(config.schedule, max_epochs=args.epochs)
+    changes = {k: v for k, v in (("driver", args.driver), ("jobs", args.jobs), ("device", args.device))
+               if v is not None}
+    schedule = {k: v for k, v in (("max_epochs", args.epochs), ("device", args.device)) if v is not None}
+    if schedule:
+        changes["schedule"] = dataclasses.replace(config.schedule, **schedule)
+    if args.device is not None:
+        _check_device(args.device)
     config = dataclasses.replace(config, **changes)
     command = " ".join(["lfp", *sys.argv[1:]]) if sys.argv[0].endswith("lfp") else "lfp reproduce"
     try:
@@ -205,6 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--sample", type=int, default=0, help="evaluate about this many evenly spread starts (0: all)")
     e.add_argument("--max-steps", type=int, default=50)
     e.add_argument("--threads", type=int, default=2)
+    e.add_argument("--device", default="cpu", help="cpu (default) or cuda: where the networks run")
     e.add_argument("--no-progress", action="store_true")
     e.set_defaults(func=_cmd_evaluate)
 
@@ -215,6 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--driver", help="robot backend (default: sim, real arm motion)")
     r.add_argument("--jobs", type=int, help="worker processes for training and evaluation (default 2)")
     r.add_argument("--epochs", type=int, help="override the training epochs per predictor")
+    r.add_argument("--device", help="cpu (default; every published figure) or cuda, for training and evaluation")
     r.set_defaults(func=_cmd_reproduce)
     return parser
 

@@ -33,9 +33,18 @@ Deliberate differences, none of which changes the computation:
 * The A convolution takes ``2 * stack_sizes[l]`` input channels (the actual size of E_l); the
   Keras ``build`` sized it from ``R_stack_sizes``, which only agrees when both stacks are equal.
 
-Stack sizes and image size are configuration (:class:`PredNetConfig`): the KITTI recipe used
-(3, 48, 96, 192) at 128 x 160, which is far too slow for a small CPU, so the project's CPU default
-is chosen elsewhere by measurement.
+Stack sizes and image size are configuration (:class:`PredNetConfig`). The KITTI recipe used
+(3, 48, 96, 192) at 128 x 160; the project's CPU default (``lfp train``, ``lfp reproduce``) is
+(3, 16, 32) at 36 x 60, chosen by measurement on a 2-core CPU:
+
+* 36 x 60 is 4 pixels per grid cell, the puck about 4 x 4 pixels: enough to place it, and the
+  size must divide by 2**(layers - 1) = 4.
+* One training step (batch 4, nt = 5, forward + backward + Adam) costs 0.25 s on one thread at
+  (3, 16, 32), 0.45 s at (3, 24, 48), 0.71 s at (3, 32, 64); the KITTI sizes take seconds. Six
+  networks must train in about 18 of the reproduction's 30 minutes, which (3, 16, 32) allows for
+  80 epochs of the paper's 64 samples; the larger stacks would allow under 30.
+* Three layers (not four) because 36 does not divide by 8; the top layer at 9 x 15 still gives
+  the two-step read-out a receptive field of about +-15 pixels (nearly 4 cells).
 
 Checkpoints are a safetensors file of the state_dict plus a JSON sidecar (same name, ``.json``)
 recording the format version, architecture, image size, normalisation, a checksum of the weights

@@ -56,6 +56,7 @@ class ReproduceConfig:
     driver: str = "sim"
     jobs: int = 2
     threads_per_job: int = 1
+    device: str = "cpu"  # where the networks train and run (every published figure: the CPU)
     strip_starts: int = 2  # trajectories per task drawn as prediction strips
 
     def __post_init__(self) -> None:
@@ -149,7 +150,7 @@ def train_stage(data: Path, models: Path, config: ReproduceConfig) -> dict[str, 
               "--window-lengths", ",".join(map(str, s.window_lengths)) or "none",
               "--epochs", str(s.max_epochs), "--samples-per-epoch", str(s.samples_per_epoch),
               "--patience", str(s.patience_epochs), "--seed", str(s.seed), "--threads", str(config.threads_per_job),
-              "--no-progress"]
+              "--device", config.device, "--no-progress"]
     _run_workers([(f"train {name}", ["train", "--predictors", name, *common], models / f"{name}.log")
                   for name in PREDICTORS], config.jobs, config.threads_per_job)
     return {name: load_checkpoint(models / f"{name}.safetensors", expect=m)[1]["metadata"]["metrics"]
@@ -172,7 +173,8 @@ def evaluate_stage(models: Path, out: Path, config: ReproduceConfig) -> dict[str
                                  ["evaluate", "--models", str(models), "--out", str(folder), "--task", task,
                                   "--mode", mode, "--metric", metric, "--driver", config.driver,
                                   "--sample", str(starts), "--max-steps", str(config.max_steps),
-                                  "--threads", str(config.threads_per_job), "--no-progress"],
+                                  "--threads", str(config.threads_per_job), "--device", config.device,
+                                  "--no-progress"],
                                  folder / "evaluate.log"))
     _run_workers(commands, config.jobs, config.threads_per_job)
     results = {}
