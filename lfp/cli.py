@@ -44,6 +44,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                                  stack_sizes=stack, r_stack_sizes=stack)
     schedule = TrainConfig(max_epochs=args.epochs, samples_per_epoch=args.samples_per_epoch,
                            patience_epochs=args.patience, seed=args.seed, device=args.device,
+                           drop_at_fraction=args.drop_at,
                            window_lengths=_window_lengths(args.window_lengths))
     store = EpisodeStore(args.data)
     needed = {s.name for p in predictors for split in ("train", "val") for s in predictor_episodes(p, split)}
@@ -204,6 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--epochs", type=int, default=500)
     t.add_argument("--samples-per-epoch", type=int, default=64)
     t.add_argument("--patience", type=int, default=60, help="early stopping: epochs without improvement")
+    t.add_argument("--drop-at", type=float, default=0.5,
+                   help="fraction of the epochs after which the learning rate drops 1e-3 -> 1e-4 (KITTI: 0.5)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads")

@@ -77,11 +77,12 @@ def _model(stack: tuple[int, ...], height: int = 36, width: int = 60) -> PredNet
 
 
 #: The CPU default, chosen by measurement (docs/results/report.md): the paper's nt = 5 windows,
-#: batch 4 and 64 samples per epoch, but 80 epochs (learning-rate drop at 40) instead of up to 500,
-#: so that six predictors train in about 18 minutes on two cores.
+#: batch 4 and 64 samples per epoch, but 80 epochs instead of up to 500, so that six predictors
+#: train in about 18 minutes on two cores. With so few epochs the KITTI drop halfway costs more
+#: than it gives (the "right" predictor's ratio: 0.42 dropping at epoch 40, 0.23 at epoch 72).
 FULL = ReproduceConfig(
     model=_model((3, 16, 32)),
-    schedule=TrainConfig(max_epochs=80, patience_epochs=40),
+    schedule=TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9),
 )
 
 #: A smoke run of a few minutes (what CI runs): tiny networks, few epochs, a few starts.
@@ -149,7 +150,8 @@ def train_stage(data: Path, models: Path, config: ReproduceConfig) -> dict[str, 
               "--stack", ",".join(map(str, m.stack_sizes)), "--window", str(config.window),
               "--window-lengths", ",".join(map(str, s.window_lengths)) or "none",
               "--epochs", str(s.max_epochs), "--samples-per-epoch", str(s.samples_per_epoch),
-              "--patience", str(s.patience_epochs), "--seed", str(s.seed), "--threads", str(config.threads_per_job),
+              "--patience", str(s.patience_epochs), "--drop-at", str(s.drop_at_fraction), "--seed", str(s.seed),
+              "--threads", str(config.threads_per_job),
               "--device", config.device, "--no-progress"]
     _run_workers([(f"train {name}", ["train", "--predictors", name, *common], models / f"{name}.log")
                   for name in PREDICTORS], config.jobs, config.threads_per_job)

@@ -44,6 +44,8 @@ class TrainConfig:
         if self.batch_size < 1 or self.samples_per_epoch < self.batch_size or self.max_epochs < 1:
             raise ValueError("batch_size, samples_per_epoch and max_epochs must be positive "
                              "(and samples_per_epoch >= batch_size)")
+        if not 0.0 <= self.drop_at_fraction <= 1.0:
+            raise ValueError(f"drop_at_fraction must lie in [0, 1], got {self.drop_at_fraction}")
         object.__setattr__(self, "window_lengths", tuple(int(k) for k in self.window_lengths))
         if any(k < 2 for k in self.window_lengths):
             raise ValueError(f"training sequences need at least 2 frames, got window_lengths {self.window_lengths}")

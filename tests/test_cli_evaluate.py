@@ -36,3 +36,17 @@ def test_lfp_evaluate_writes_trajectories_and_the_papers_figures(tmp_path, capsy
 def test_lfp_evaluate_names_a_missing_checkpoint(tmp_path, capsys):
     assert main(["evaluate", "--models", str(tmp_path), "--out", str(tmp_path / "e")]) == 2
     assert "up.safetensors" in capsys.readouterr().err
+
+
+def test_lfp_evaluate_and_reproduce_refuse_a_device_that_is_not_there(tmp_path, capsys):
+    if torch.cuda.is_available():
+        bad = "tpu"
+        expected = "--device must be cpu or cuda"
+    else:
+        bad = "cuda"
+        expected = "no CUDA device is available here"
+    assert main(["evaluate", "--models", str(tmp_path), "--out", str(tmp_path / "e"), "--device", bad]) == 2
+    assert expected in capsys.readouterr().err
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--device", bad]) == 2
+    assert expected in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()  # refused before any work

@@ -61,6 +61,16 @@ def test_report_and_pictures_are_written(quick_run):
         assert cv2.imread(str(strip)) is not None and f"({strip.name})" in report
 
 
+def test_the_workers_train_with_the_reproductions_schedule(quick_run):
+    from dataclasses import asdict
+
+    from lfp.prednet import load_checkpoint
+
+    for name in PREDICTORS:
+        _, sidecar = load_checkpoint(quick_run / "models" / f"{name}.safetensors", expect=QUICK.model)
+        assert sidecar["metadata"]["train"] == {**asdict(QUICK.schedule), "window_lengths": []}
+
+
 def test_a_rerun_keeps_the_data_and_the_trained_predictors(quick_run, capsys):
     checkpoints = {n: (quick_run / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in PREDICTORS}
     assert main(["reproduce", "--quick", "--out", str(quick_run)]) == 0
