@@ -237,10 +237,24 @@ def predictors_table(predictors: Mapping[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def prediction_check_table(check: Mapping[str, Mapping]) -> str:
+    metrics = sorted({m for figures in check.values() for m in figures["first_action_correct"]})
+    lines = ["| task | P nearest the expert's true outcome % | Q(a) nearest its own true outcome % | "
+             + " | ".join(f"first action right, `{m}` %" for m in metrics) + " |",
+             "|---|---|---|" + "---|" * len(metrics)]
+    for task, figures in check.items():
+        lines.append(f"| {task} | {_pct(figures['expert_nearest_true_outcome'])} | "
+                     f"{_pct(figures['actions_nearest_own_outcome'])} | "
+                     + " | ".join(_pct(figures["first_action_correct"][m]) for m in metrics) + " |")
+    return "\n".join(lines)
+
+
 def report_markdown(metrics: Mapping, images: Mapping[str, Sequence[str]], command: str,
-                    comparison: Mapping[str, Mapping] | None = None, notes: Sequence[str] = ()) -> str:
+                    comparison: Mapping[str, Mapping] | None = None, notes: Sequence[str] = (),
+                    check: Mapping[str, Mapping] | None = None) -> str:
     """report.md from a metrics document; ``images``: section name -> relative PNG paths;
-    ``comparison``: other metric name -> its metrics document's ``tasks`` (same runs, other metric)."""
+    ``comparison``: other metric name -> its metrics document's ``tasks`` (same runs, other metric);
+    ``check``: the per-prediction check against the simulator's true images."""
     cfg = metrics["config"]
     timing = metrics["timing_s"]
     parts = [
@@ -262,6 +276,9 @@ def report_markdown(metrics: Mapping, images: Mapping[str, Sequence[str]], comma
     if comparison:
         for name, tasks in comparison.items():
             parts += ["", f"## The same evaluation with the `{name}` metric", "", table_i(tasks), "", table_ii(tasks)]
+    if check:
+        parts += ["", "## Each prediction on its own (single image, every start, against the simulator's true images)",
+                  "", prediction_check_table(check)]
     parts += ["", "## Predictors (validation MSE against copying the last frame)", "",
               predictors_table(metrics["predictors"]), "",
               "## Timing", "", "| stage | seconds |", "|---|---|"]

@@ -27,9 +27,10 @@ import numpy as np
 import torch
 
 from lfp.evaluate import summarise
-from lfp.grid import ACTIONS, Action
-from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy, TrajectoryResult, run_trajectory
-from lfp.prednet import PredNetConfig, load_checkpoint
+from lfp.grid import ACTIONS, GRID, Action
+from lfp.policy import (METRICS, ActionPredictors, Decision, LfPPolicy, TrajectoryResult, choose_action,
+                        run_trajectory)
+from lfp.prednet import PredNetConfig, StatefulPredictor, load_checkpoint
 from lfp.report import (StripStep, metrics_document, prediction_strip, report_markdown, success_heatmap,
                         write_atomically, write_png)
 from lfp.sequences import PREDICTORS
@@ -235,6 +236,53 @@ def strips_stage(models: Path, out: Path, config: ReproduceConfig) -> list[str]:
     return written
 
 
+def _nearest(truths: torch.Tensor, prediction: torch.Tensor) -> int:
+    return int(((truths - prediction) ** 2).mean(dim=(1, 2, 3)).argmin())
+
+
+def prediction_check_stage(models: Path, config: ReproduceConfig) -> dict:
+    """How good each prediction is on its own, from every start, against the simulator's true images.
+
+    Per task: the share of starts whose single-image expert prediction P lies nearest (MSE) the
+    true image after the expert's action, among the four actions' true outcomes; the share of
+    action predictions Q(a) nearest their own action's true outcome; and, per metric, the share
+    of starts where comparing P with the Q(a) picks the expert's action. It tells a failure of
+    the expert, of the action predictors and of the comparison apart.
+    """
+    from drivers.registry import open_driver
+
+    torch.set_num_threads(config.threads_per_job)
+    with open_driver(config.driver) as driver:
+        view = GridView.from_camera(driver.describe()["camera"], config.model.height, config.model.width)
+        images = {}
+        for cell in GRID.cells():
+            driver.reset_puck(cell)
+            images[cell] = torch.from_numpy(view(driver.observe().image))
+    actions = ActionPredictors([load_checkpoint(models / f"{a.value}.safetensors", expect=config.model)[0]
+                                for a in ACTIONS])
+    check = {}
+    for name, task in TASKS.items():
+        expert = StatefulPredictor(load_checkpoint(models / f"{name}.safetensors", expect=config.model)[0])
+        expert_hits, action_hits = 0, 0
+        chosen_right = dict.fromkeys(METRICS, 0)
+        with torch.inference_mode():
+            for start in task.starts:
+                state = images[start]
+                expert_prediction, action_predictions = expert.predict_single(state), actions.predict(state)
+                truths = torch.stack([images[GRID.step(start, a)[0]] for a in ACTIONS])
+                expert_action = task.expert_action(start)
+                expert_hits += ACTIONS[_nearest(truths, expert_prediction)] == expert_action
+                action_hits += sum(_nearest(truths, action_predictions[k]) == k for k in range(len(ACTIONS)))
+                for metric, score in METRICS.items():
+                    chosen = choose_action(score(expert_prediction, action_predictions, state).tolist())
+                    chosen_right[metric] += chosen == expert_action
+        n = len(task.starts)
+        check[name] = {"expert_nearest_true_outcome": expert_hits / n,
+                       "actions_nearest_own_outcome": action_hits / (len(ACTIONS) * n),
+                       "first_action_correct": {m: hits / n for m, hits in chosen_right.items()}}
+    return check
+
+
 def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, command: str = "lfp reproduce") -> dict:
     """Run the whole experiment into ``out``; return the metrics document also written to metrics.json."""
     out = Path(out)
@@ -247,6 +295,7 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     predictors = clock.run("train", train_stage, data, models, config)
     results = clock.run("evaluate", evaluate_stage, models, out, config)
     strips = clock.run("strips", strips_stage, models, out, config)
+    check = clock.run("prediction_check", prediction_check_stage, models, config)
     clock.timing_s["total"] = round(time.perf_counter() - started, 1)
 
     summaries = {metric: summarise(rs) for metric, rs in results.items()}
@@ -255,6 +304,7 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
                                 "cpu_count": os.cpu_count(), "torch": torch.__version__})
     comparison = {m: metrics_document(summaries[m], predictors, {}, {})["tasks"] for m in config.compare_metrics}
     metrics["metric_comparison"] = comparison
+    metrics["prediction_check"] = check
     heatmaps = []
     for task in TASKS:
         for mode in ("sequence", "single"):
@@ -267,5 +317,5 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
               "Loss curves": [os.path.relpath(models / f"{n}.loss.png", out) for n in PREDICTORS]}
     notes = [f"The `{m}` comparison ran on {config.compare_starts_per_task or 'all'} evenly spread starts per "
              "task, the same networks and driver." for m in config.compare_metrics]
-    write_atomically(out / "report.md", report_markdown(metrics, images, command, comparison, notes))
+    write_atomically(out / "report.md", report_markdown(metrics, images, command, comparison, notes, check))
     return metrics

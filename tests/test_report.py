@@ -8,8 +8,8 @@ import pytest
 from lfp.evaluate import summarise
 from lfp.grid import Action, Cell
 from lfp.policy import TrajectoryResult
-from lfp.report import (PAPER_FIGURES, StripStep, metrics_document, prediction_strip, report_markdown,
-                        success_heatmap, task_metrics, write_atomically)
+from lfp.report import (PAPER_FIGURES, StripStep, metrics_document, prediction_check_table, prediction_strip,
+                        report_markdown, success_heatmap, task_metrics, write_atomically)
 from lfp.tasks import TASKS
 
 
@@ -108,3 +108,11 @@ def test_atomic_write_leaves_no_partial_file(tmp_path):
     with pytest.raises(TypeError):
         write_atomically(target, 42)  # type: ignore[arg-type]
     assert target.read_text() == "{}" and [p.name for p in target.parent.iterdir()] == ["metrics.json"]
+
+
+def test_prediction_check_table_lists_every_metric():
+    check = {"movetopos": {"expert_nearest_true_outcome": 0.955, "actions_nearest_own_outcome": 0.98,
+                           "first_action_correct": {"mse": 0.5, "mse-minus-change": 0.25}}}
+    table = prediction_check_table(check)
+    assert "first action right, `mse` % | first action right, `mse-minus-change` %" in table
+    assert "| movetopos | 95.5 | 98.0 | 50.0 | 25.0 |" in table

@@ -45,6 +45,11 @@ def test_metrics_json_has_the_issues_shape(quick_run):
     assert timing["total"] >= timing["collect"] + timing["train"] + timing["evaluate"]
     assert metrics["config"]["model"]["stack_sizes"] == list(QUICK.model.stack_sizes)
     assert set(metrics["metric_comparison"]) == set(QUICK.compare_metrics)
+    for task, check in metrics["prediction_check"].items():
+        assert 0.0 <= check["expert_nearest_true_outcome"] <= 1.0
+        assert 0.0 <= check["actions_nearest_own_outcome"] <= 1.0
+        assert set(check["first_action_correct"]) == {QUICK.metric, *QUICK.compare_metrics}
+    assert set(metrics["prediction_check"]) == set(TASKS)
 
 
 def test_report_and_pictures_are_written(quick_run):
