@@ -28,11 +28,25 @@ import torch
 
 from lfp.evaluate import summarise
 from lfp.grid import ACTIONS, GRID, Action
-from lfp.policy import (METRICS, ActionPredictors, Decision, LfPPolicy, TrajectoryResult, choose_action,
-                        run_trajectory)
+from lfp.policy import (
+    METRICS,
+    ActionPredictors,
+    Decision,
+    LfPPolicy,
+    TrajectoryResult,
+    choose_action,
+    run_trajectory,
+)
 from lfp.prednet import PredNetConfig, StatefulPredictor, load_checkpoint
-from lfp.report import (StripStep, metrics_document, prediction_strip, report_markdown, success_heatmap,
-                        write_atomically, write_png)
+from lfp.report import (
+    StripStep,
+    metrics_document,
+    prediction_strip,
+    report_markdown,
+    success_heatmap,
+    write_atomically,
+    write_png,
+)
 from lfp.sequences import PREDICTORS
 from lfp.tasks import TASKS, all_episodes
 from lfp.train import TrainConfig
@@ -123,7 +137,7 @@ def _run_workers(commands: Sequence[tuple[str, list[str], Path]], jobs: int, thr
         started = time.perf_counter()
         with open(log, "w") as f:
             code = subprocess.run([sys.executable, "-m", "lfp.cli", *arguments], stdout=f, stderr=subprocess.STDOUT,
-                                  env=env).returncode
+                                  env=env, check=False).returncode
         lines = log.read_text().strip().splitlines()
         _say(f"{label}: {'done' if code == 0 else f'FAILED (exit {code})'} in {time.perf_counter() - started:.0f} s"
              f"{': ' + lines[-1] if lines else ''}")
