@@ -69,19 +69,19 @@ def _add_table(spec: mujoco.MjSpec, ws: Workspace) -> None:
     # Grid lines: thin painted strips just above the table, never in contact with anything.
     grid, cs, lw = ws.grid, ws.cell_size, ws.line_width
     width, height = grid.columns * cs, grid.rows * cs
-    z = ws.table_top_z + 0.0002
+    z = ws.table_top_z + ws.line_thickness / 2
     centre = ws.grid_centre_xy
     for i in range(grid.columns + 1):  # lines between columns: run along the rows axis (base x)
         offset = (i - grid.columns / 2.0) * cs
         pos = centre + offset * ws.column_axis
         world.add_geom(name=f"grid_col_line_{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                       size=[height / 2 + lw / 2, lw / 2, 0.0002], pos=[*pos, z],
+                       size=[height / 2 + lw / 2, lw / 2, ws.line_thickness / 2], pos=[*pos, z],
                        rgba=ws.line_rgba, contype=0, conaffinity=0, group=GROUP_WORLD)
     for j in range(grid.rows + 1):  # lines between rows: run along the columns axis (base y)
         offset = (j - grid.rows / 2.0) * cs
         pos = centre + offset * ws.row_axis
         world.add_geom(name=f"grid_row_line_{j}", type=mujoco.mjtGeom.mjGEOM_BOX,
-                       size=[lw / 2, width / 2 + lw / 2, 0.0002], pos=[*pos, z],
+                       size=[lw / 2, width / 2 + lw / 2, ws.line_thickness / 2], pos=[*pos, z],
                        rgba=ws.line_rgba, contype=0, conaffinity=0, group=GROUP_WORLD)
 
 

@@ -94,6 +94,17 @@ class Workspace:
     # The grid's image axes in the base frame (see workspace.toml).
     column_axis = np.array([0.0, -1.0])  # grid +x
     row_axis = np.array([1.0, 0.0])  # grid +y
+    line_thickness = 0.0004  # the grid lines are painted strips this thick on the table top
+
+    def grid_line_intersections(self) -> np.ndarray:
+        """Base-frame centres of the painted line crossings, ``[j, i]`` = column line i x row line j
+        (``(rows + 1) x (columns + 1) x 3``), at the paint's top surface: what a camera sees."""
+        i = np.arange(self.grid.columns + 1) - self.grid.columns / 2.0
+        j = np.arange(self.grid.rows + 1) - self.grid.rows / 2.0
+        xy = (self.grid_centre_xy + (i[None, :, None] * self.column_axis + j[:, None, None] * self.row_axis)
+              * self.cell_size)
+        z = np.full(xy.shape[:2] + (1,), self.table_top_z + self.line_thickness)
+        return np.concatenate([xy, z], axis=2)
 
     def cell_centre_xy(self, cell: Cell) -> np.ndarray:
         """Centre of ``cell`` on the table, in the base frame (x, y)."""

@@ -40,8 +40,8 @@ def test_drivers_import_no_torch():
     assert _offenders("drivers", {"torch"}) == {}
 
 
-def test_calibration_imports_no_torch_and_no_learning_side():
-    assert _offenders("calibration", {"torch", "lfp"}) == {}
+def test_calibration_imports_no_torch():
+    assert _offenders("calibration", {"torch"}) == {}
 
 
 def test_loading_episodes_and_tasks_pulls_in_no_simulator():

@@ -32,6 +32,7 @@ class SimCamera:
         self.height, self.width = cam.height, cam.width
         self._renderer = mujoco.Renderer(scene.model, height=cam.height, width=cam.width)
         self._segmenter: mujoco.Renderer | None = None
+        self._antialiased: mujoco.Renderer | None = None
         self._options = {}
         for view, groups in _GROUPS.items():
             option = mujoco.MjvOption()
@@ -40,10 +41,26 @@ class SimCamera:
                 option.geomgroup[group] = 1
             self._options[view] = option
 
-    def render(self, data: mujoco.MjData, view: View = View.ROBOT) -> np.ndarray:
-        """An RGB uint8 image (H x W x 3) of the current state."""
-        self._renderer.update_scene(data, camera=self.scene.camera, scene_option=self._options[View(view)])
-        return self._renderer.render().copy()
+    def render(self, data: mujoco.MjData, view: View = View.ROBOT, antialias: bool = False) -> np.ndarray:
+        """An RGB uint8 image (H x W x 3) of the current state.
+
+        ``antialias``: 4x multisampled, as a real lens blurs edges; several times slower on a
+        software renderer, so only for images measured to sub-pixel accuracy (calibration).
+        """
+        renderer = self._antialiased_renderer() if antialias else self._renderer
+        renderer.update_scene(data, camera=self.scene.camera, scene_option=self._options[View(view)])
+        return renderer.render().copy()
+
+    def _antialiased_renderer(self) -> mujoco.Renderer:
+        if self._antialiased is None:
+            # The sample count is read when a render context is made: make this one with 4.
+            quality = self.scene.model.vis.quality
+            saved, quality.offsamples = quality.offsamples, 4
+            try:
+                self._antialiased = mujoco.Renderer(self.scene.model, height=self.height, width=self.width)
+            finally:
+                quality.offsamples = saved
+        return self._antialiased
 
     def visible_fraction(self, data: mujoco.MjData, body: int) -> float:
         """Share of ``body``'s pixels that the robot does not hide (quarter resolution)."""
@@ -66,5 +83,6 @@ class SimCamera:
 
     def close(self) -> None:
         self._renderer.close()
-        if self._segmenter is not None:
-            self._segmenter.close()
+        for renderer in (self._segmenter, self._antialiased):
+            if renderer is not None:
+                renderer.close()

@@ -177,9 +177,9 @@ class MujocoSimDriver(RobotDriver):
     def gripper_position(self) -> np.ndarray:
         return self.data.xpos[self.scene.gripper_body].copy()
 
-    def render(self, view: View | str = View.ROBOT) -> np.ndarray:
+    def render(self, view: View | str = View.ROBOT, antialias: bool = False) -> np.ndarray:
         self._require_active()
-        return self.camera.render(self.data, View(view))
+        return self.camera.render(self.data, View(view), antialias=antialias)
 
     def describe(self) -> dict:
         return {"backend": "mujoco_sim", "motion": self.config.motion,
