@@ -15,7 +15,7 @@ import enum
 from abc import ABC, abstractmethod
 
 from drivers.errors import CommandRefusedError, DriverError, NotConnectedError
-from drivers.types import ActionOutcome, GripperCommand, JointState, JointTrajectory, Observation
+from drivers.types import ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation
 from lfp.grid import GRID, Action, Cell
 
 
@@ -144,6 +144,15 @@ class RobotDriver(ABC):
     def describe(self) -> dict:
         """What produced the data: backend, mode and camera (stored with recorded episodes)."""
         return {"backend": type(self).__name__}
+
+    def capture_empty_scene(self) -> EmptyScene:
+        """Move the arm clear of the camera's view and capture the empty workspace, for camera
+        calibration and as arm removal's background. A real robot's operator clears the table
+        first; the simulation takes the puck away and puts it back afterwards."""
+        return self._call(self._capture_empty_scene)
+
+    def _capture_empty_scene(self) -> EmptyScene:
+        raise DriverError(f"{type(self).__name__} cannot capture the empty scene")
 
     def human_demonstrator(self) -> Demonstrator:
         """The human demonstrator seen by this robot's camera, where the backend has one."""

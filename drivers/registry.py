@@ -1,24 +1,41 @@
 """Choose a robot backend at start-up from a short spec string.
 
-``sim`` (default)      the MuJoCo simulation, real arm motion
-``sim+kinematic``     the simulation with the puck placed directly (fast, experiments only)
+``sim`` (default)        the MuJoCo simulation: real arm motion, the arm removed from the
+                         robot's images by the robot model and the calibrated camera
+``sim+kinematic``        the puck placed directly, no arm motion (fast, experiments only)
+``sim+robot-hidden``     the robot hidden by the renderer instead of removed: the oracle that
+                         arm removal is checked against (combines with ``+kinematic``)
 
 Backends are imported only when chosen, so callers never pay for (or depend on) the others.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from drivers.base import RobotDriver
 
 DEFAULT_DRIVER = "sim"
-KNOWN_DRIVERS = ("sim", "sim+kinematic")
+KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robot-hidden")
+_SIM_OPTIONS = {"arm", "kinematic", "robot-hidden"}
 
 
-def open_driver(spec: str = DEFAULT_DRIVER) -> RobotDriver:
-    """A configured (not yet connected) driver for ``spec``."""
-    if spec in ("sim", "sim+arm", "sim+kinematic"):
+def open_driver(spec: str = DEFAULT_DRIVER, calibration_dir: str | Path | None = None) -> RobotDriver:
+    """A configured (not yet connected) driver for ``spec``.
+
+    ``calibration_dir``: a camera calibration written by ``lfp calibrate``; without one the
+    simulation calibrates its camera when it connects.
+    """
+    backend, *options = spec.split("+")
+    if backend == "sim":
+        unknown = set(options) - _SIM_OPTIONS
+        if unknown or {"arm", "kinematic"} <= set(options):
+            raise ValueError(f"bad sim options in {spec!r}; expected any of: {', '.join(KNOWN_DRIVERS)}")
         from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 
-        motion = "kinematic" if spec.endswith("+kinematic") else "arm"
-        return MujocoSimDriver(SimConfig(motion=motion))
+        return MujocoSimDriver(SimConfig(
+            motion="kinematic" if "kinematic" in options else "arm",
+            robot_images="hidden" if "robot-hidden" in options else "removed",
+            calibration_dir=Path(calibration_dir) if calibration_dir is not None else None,
+        ))
     raise ValueError(f"unknown driver {spec!r}; expected one of: {', '.join(KNOWN_DRIVERS)}")

@@ -50,17 +50,46 @@ class Observation:
     """What the robot sees and feels at one instant.
 
     ``image`` is the overhead RGB image (H x W x 3, uint8) as the robot's pipeline produces it: with
-    the robot's own arm removed. ``stamp`` is the capture time on the driver's clock.
+    the robot's own arm removed. ``raw_image``, where the backend keeps it, is the camera's frame
+    before removal (for debugging and recordings). ``stamp`` is the capture time on the driver's clock.
     """
 
     image: np.ndarray
     stamp: float
     joint_state: JointState
+    raw_image: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        image = self.image
-        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-            raise ValueError(f"image must be H x W x 3 uint8, got {image.shape} {image.dtype}")
+        _check_image("image", self.image)
+        if self.raw_image is not None:
+            _check_image("raw_image", self.raw_image)
+
+
+@dataclass(frozen=True)
+class EmptyScene:
+    """The workspace with the arm clear of the camera's view and nothing on the table.
+
+    ``grid_image`` is what the grid is found in to calibrate the camera: the sharpest still the
+    backend can give (the simulation renders it 4x multisampled, as a lens blurs edges; a real
+    camera would average frames). ``background`` is the same scene as the camera's ordinary
+    frames show it: what arm removal puts where the robot was.
+    """
+
+    grid_image: np.ndarray
+    background: np.ndarray
+    stamp: float
+
+    def __post_init__(self) -> None:
+        _check_image("grid_image", self.grid_image)
+        _check_image("background", self.background)
+        if self.grid_image.shape != self.background.shape:
+            raise ValueError(f"grid_image {self.grid_image.shape} and background {self.background.shape} differ in size")
+
+
+def _check_image(name: str, image) -> None:
+    if not isinstance(image, np.ndarray) or image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        shape = getattr(image, "shape", None)
+        raise ValueError(f"{name} must be H x W x 3 uint8, got {shape} {getattr(image, 'dtype', type(image).__name__)}")
 
 
 @dataclass(frozen=True)

@@ -46,8 +46,9 @@ def main() -> int:
         human.finish()
         driver.reset_puck(Cell(6, 3))
         driver.perform(Action.UP)
-        save(args.out / "robot_frame.png", driver.observe().image)
-        save(args.out / "robot_frame_with_arm.png", driver.render("full"))
+        observation = driver.observe()
+        save(args.out / "robot_frame.png", observation.image)  # the arm removed
+        save(args.out / "robot_frame_with_arm.png", observation.raw_image)  # the camera's frame
         renderer.close()
     return 0
 

@@ -17,7 +17,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     if args.kind != "all":
         specs = [s for s in specs if s.kind == args.kind]
     store = EpisodeStore(args.out)
-    with open_driver(args.driver) as driver:
+    with open_driver(args.driver, args.calibration) as driver:
         report = collect(driver, store, specs, progress=not args.no_progress)
     print(f"collect: {len(report.recorded)} episodes recorded, {len(report.skipped)} already complete, "
           f"{report.discarded_partials} partial episodes discarded, {report.seconds:.1f} s -> {args.out}")
@@ -133,7 +133,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                for t in tasks}
     args.out.mkdir(parents=True, exist_ok=True)
     results = []
-    with open_driver(args.driver) as driver:
+    with open_driver(args.driver, args.calibration) as driver:
         view = GridView.from_camera(driver.describe()["camera"], actions.config.height, actions.config.width)
         for name in tasks:
             task = get_task(name)
@@ -185,6 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("collect", help="record human demonstrations and robot primitive runs")
     c.add_argument("--out", type=Path, required=True, help="data folder (episodes are added or resumed)")
     c.add_argument("--driver", default="sim", help="robot backend: sim (default) or sim+kinematic")
+    c.add_argument("--calibration", type=Path, help="camera calibration folder (lfp calibrate); default: "
+                   "the sim calibrates its camera when it starts")
     c.add_argument("--kind", choices=("all", "demonstration", "primitive"), default="all")
     c.add_argument("--only", nargs="+", metavar="EPISODE", help="record only these episodes (by name)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -220,7 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--task", choices=("all", "movetopos", "pushpull"), default="all")
     e.add_argument("--mode", choices=("both", "sequence", "single"), default="both")
     e.add_argument("--metric", default="mse-minus-change", help="mse (the paper's) or mse-minus-change")
-    e.add_argument("--driver", default="sim", help="robot backend: sim (default, real arm motion) or sim+kinematic")
+    e.add_argument("--driver", default="sim", help="robot backend: sim (default: real arm motion, arm removal), "
+                   "sim+kinematic, sim+robot-hidden (the renderer hides the robot: the oracle)")
+    e.add_argument("--calibration", type=Path, help="camera calibration folder (lfp calibrate); default: "
+                   "the sim calibrates its camera when it starts")
     e.add_argument("--sample", type=int, default=0, help="evaluate about this many evenly spread starts (0: all)")
     e.add_argument("--max-steps", type=int, default=50)
     e.add_argument("--threads", type=int, default=2)

@@ -136,6 +136,13 @@ class Workspace:
         corners = np.column_stack([self.grid_corners_xy(), np.full(4, self.table_top_z)])
         return self.camera.project(corners)
 
+    def table_top_corners(self) -> np.ndarray:
+        """The table top's four corners (4 x 3, base frame), in order around it."""
+        half = self.table_size_xy / 2.0
+        c = self.table_centre_xy
+        xy = np.array([c + [-half[0], -half[1]], c + [half[0], -half[1]], c + [half[0], half[1]], c + [-half[0], half[1]]])
+        return np.column_stack([xy, np.full(4, self.table_top_z)])
+
     def grid_corners_xy(self) -> np.ndarray:
         """The four outer corners of the grid (base frame), for crops and calibration."""
         half_w = self.grid.columns * self.cell_size / 2.0

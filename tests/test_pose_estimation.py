@@ -27,7 +27,7 @@ def _pose_errors(found: CameraPose, true: CameraPose) -> tuple[float, float]:
 
 
 def test_detected_crossings_are_where_the_true_camera_sees_them(sim):
-    image = sim.render("robot", antialias=True)
+    image = sim.render("without-robot", antialias=True)
     found = detect_grid_intersections(image)
     expected = sim.workspace.camera.project(sim.workspace.grid_line_intersections().reshape(-1, 3))
     errors = np.linalg.norm(found.points.reshape(-1, 2) - expected, axis=1)
@@ -37,7 +37,7 @@ def test_detected_crossings_are_where_the_true_camera_sees_them(sim):
 
 def test_pose_from_the_true_camera_within_2_mm_and_0_2_degrees(sim):
     info, true_pose = workspace_camera(sim.workspace.camera)
-    result = calibrate_pose(sim.render("robot", antialias=True), info, sim.workspace)
+    result = calibrate_pose(sim.render("without-robot", antialias=True), info, sim.workspace)
     position_mm, angle_deg = _pose_errors(result.pose, true_pose)
     assert position_mm <= 2.0 and angle_deg <= 0.2, (position_mm, angle_deg)
     assert result.reprojection_rms_px <= 0.5 and result.points == 160
@@ -46,7 +46,7 @@ def test_pose_from_the_true_camera_within_2_mm_and_0_2_degrees(sim):
 def test_pose_survives_image_noise(sim):
     info, true_pose = workspace_camera(sim.workspace.camera)
     rng = np.random.default_rng(0)
-    noisy = np.clip(sim.render("robot", antialias=True) + rng.normal(0, 4.0, (info.height, info.width, 3)), 0, 255).astype(np.uint8)
+    noisy = np.clip(sim.render("without-robot", antialias=True) + rng.normal(0, 4.0, (info.height, info.width, 3)), 0, 255).astype(np.uint8)
     result = calibrate_pose(noisy, info, sim.workspace)
     position_mm, angle_deg = _pose_errors(result.pose, true_pose)
     assert position_mm <= 2.0 and angle_deg <= 0.2 and result.reprojection_rms_px <= 0.5
@@ -62,7 +62,7 @@ def test_a_shifted_camera_is_found_where_it_moved(sim):
         model.cam_pos[camera] = original + shift
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
-        result = calibrate_pose(sim.render("robot", antialias=True), info, sim.workspace)
+        result = calibrate_pose(sim.render("without-robot", antialias=True), info, sim.workspace)
         moved_position = data.cam_xpos[camera].copy()  # where the sim now renders from
     finally:
         model.cam_pos[camera] = original
@@ -80,7 +80,7 @@ def test_an_image_without_the_grid_is_refused(sim):
     table = np.full((info.height, info.width, 3), (120, 100, 80), np.uint8)
     with pytest.raises(GridNotFoundError, match="found 0 horizontal and 0 vertical"):
         calibrate_pose(table, info, sim.workspace)
-    half = sim.render("robot", antialias=True).copy()
+    half = sim.render("without-robot", antialias=True).copy()
     half[:, info.width // 2 :] = (120, 100, 80)  # the grid's right half out of view
     with pytest.raises(GridNotFoundError, match="expected 10 and 16"):
         calibrate_pose(half, info, sim.workspace)

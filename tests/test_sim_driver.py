@@ -82,13 +82,20 @@ def test_executed_motion_stays_within_joint_limits(driver):
     assert np.all(np.abs(velocities) <= 1.05 * limits.velocity)
 
 
-def test_observation_is_the_overhead_image_without_the_robot(driver):
+def test_observation_is_the_camera_frame_with_the_arm_removed(driver):
     driver.reset_puck(Cell(7, 4))
     before = driver.observe()
     h, w = driver.workspace.camera.height, driver.workspace.camera.width
     assert before.image.shape == (h, w, 3) and before.image.dtype == np.uint8
-    np.testing.assert_array_equal(before.image, driver.render("robot"))
-    assert not np.array_equal(before.image, driver.render("full"))  # the arm is in view
+    np.testing.assert_array_equal(before.raw_image, driver.render("camera"))
+    # Over the grid (what the learning side sees) the arm is in the camera's frame, not in the image.
+    corners = np.array(driver.describe()["camera"]["grid_corners_px"])
+    (u0, v0), (u1, v1) = np.floor(corners.min(axis=0)).astype(int), np.ceil(corners.max(axis=0)).astype(int)
+    oracle = driver.render("without-robot")[v0:v1, u0:u1]
+    arm = np.any(before.raw_image[v0:v1, u0:u1] != oracle, axis=2)
+    left = np.any(before.image[v0:v1, u0:u1] != oracle, axis=2)
+    assert arm.sum() > 5000
+    assert left.sum() < 0.01 * arm.sum()
     driver.perform(Action.UP)
     after = driver.observe()
     assert after.stamp > before.stamp
@@ -153,7 +160,8 @@ def test_human_demonstrator_moves_the_puck_in_view(driver):
         return int(np.count_nonzero((r > 150) & (r - b > 40) & (g > 100)))
 
     assert skin_pixels(image) > 2000
-    assert skin_pixels(driver.observe().image) == 0  # the robot's images never show the human
+    # One camera: while the human demonstrates, the robot's own images show them too.
+    assert skin_pixels(driver.observe().image) > 2000
     outcome = human.move(Action.RIGHT)
     assert outcome.moved and outcome.cell == Cell(4, 3)
     assert driver.true_puck_cell()[0] == Cell(4, 3)
@@ -161,6 +169,7 @@ def test_human_demonstrator_moves_the_puck_in_view(driver):
     assert blocked.moved and blocked.cell == Cell(4, 2)
     human.finish()
     assert skin_pixels(human.observe().image) == 0
+    assert skin_pixels(driver.observe().image) == 0
 
 
 def test_a_failed_motion_puts_the_driver_in_error():

@@ -56,9 +56,9 @@ def test_a_moved_and_recalibrated_camera_gives_the_same_grid_view(sim):
     # differently from another camera position, whatever the calibration.
     def calibrated_view(cell):
         sim.reset_puck(cell)
-        calibration = calibrate_pose(sim.render("robot", antialias=True), info, sim.workspace)
+        calibration = calibrate_pose(sim.render("without-robot", antialias=True), info, sim.workspace)
         view = GridView(tuple(map(tuple, grid_corners_px(info, calibration.pose, sim.workspace))), 36, 60)
-        return view(sim.render("robot", antialias=True))
+        return view(sim.render("without-robot", antialias=True))
 
     try:
         before = calibrated_view(Cell(3, 2))
@@ -67,7 +67,7 @@ def test_a_moved_and_recalibrated_camera_gives_the_same_grid_view(sim):
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
         after = calibrated_view(Cell(3, 2))
-        stale = nominal_view(sim.render("robot", antialias=True))  # the old crop on the moved camera's image
+        stale = nominal_view(sim.render("without-robot", antialias=True))  # the old crop on the moved camera's image
     finally:
         model.cam_pos[camera] = original
         mujoco.mj_kinematics(model, data)

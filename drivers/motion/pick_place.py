@@ -74,6 +74,7 @@ class PickPlacePlanner:
         self.puck_visible = puck_visible
         self.sample_dt = sample_dt
         self._retracts: dict[Cell, np.ndarray] = {}
+        self._retract_poses: dict[Cell, np.ndarray] = {}
 
     def gripper_point(self, cell: Cell, height: float, dx: float = 0.0, dy: float = 0.0) -> np.ndarray:
         x, y = self.workspace.cell_centre_xy(cell)
@@ -82,12 +83,11 @@ class PickPlacePlanner:
     def retract_point(self, cell: Cell) -> np.ndarray:
         """Where the gripper waits after placing the puck in ``cell`` (chosen once per cell)."""
         if cell not in self._retracts:
-            above = self.ik.solve(self.gripper_point(cell, self.geometry.hover_height))
             chosen = None
             for dx, dy, height in self.geometry.retract_candidates:
                 point = self.gripper_point(cell, height, dx, dy)
                 try:
-                    q = self.ik.solve(point, TOP_GRASP_ROTATION, seed=above)
+                    q = self._retract_solution(cell, point)
                 except MotionError:
                     continue
                 if self.puck_visible is None or self.puck_visible(cell, q):
@@ -105,8 +105,17 @@ class PickPlacePlanner:
         """Reuse retract points chosen earlier (they depend only on the workspace and model)."""
         self._retracts.update({cell: np.asarray(p, dtype=float) for cell, p in retracts.items()})
 
-    def retract_pose(self, cell: Cell, seed: np.ndarray | None = None) -> np.ndarray:
-        return self.ik.solve(self.retract_point(cell), TOP_GRASP_ROTATION, seed)
+    def retract_pose(self, cell: Cell) -> np.ndarray:
+        """The arm's joint positions at the retract point of ``cell``: exactly the configuration
+        whose view of the puck was checked. (The arm is redundant: solved from another seed, the
+        same gripper point can put the elbow over the puck.)"""
+        if cell not in self._retract_poses:
+            self._retract_poses[cell] = self._retract_solution(cell, self.retract_point(cell))
+        return self._retract_poses[cell].copy()
+
+    def _retract_solution(self, cell: Cell, point: np.ndarray) -> np.ndarray:
+        above = self.ik.solve(self.gripper_point(cell, self.geometry.hover_height))
+        return self.ik.solve(point, TOP_GRASP_ROTATION, seed=above)
 
     def plan(self, q_now: np.ndarray, start: Cell, target: Cell) -> PickPlacePlan:
         g = self.geometry
@@ -115,13 +124,14 @@ class PickPlacePlanner:
             "grasp": self.gripper_point(start, g.grasp_height),
             "above_target": self.gripper_point(target, g.hover_height),
             "place": self.gripper_point(target, g.place_height),
-            "retract": self.retract_point(target),
         }
         q = np.asarray(q_now, dtype=float)
         joint_waypoints = [q]
         for point in points.values():
             q = self.ik.solve(point, TOP_GRASP_ROTATION, seed=q)
             joint_waypoints.append(q)
+        joint_waypoints.append(self.retract_pose(target))  # the checked configuration, see there
+        points["retract"] = self.retract_point(target)
         names = ("now", *points)
         grasp_index, place_index = names.index("grasp"), names.index("place")
         motion = plan_through_waypoints(joint_waypoints, self.limits, sample_dt=self.sample_dt)

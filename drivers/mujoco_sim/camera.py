@@ -1,7 +1,14 @@
-"""The overhead camera of the simulation: offscreen MuJoCo renders of chosen geom groups."""
+"""The overhead camera of the simulation: offscreen MuJoCo renders of chosen geom groups.
+
+``View.CAMERA`` is what a real camera would see: everything, the robot included. The robot's
+images are made from it by model-based arm removal (``calibration.arm_removal``), as on the real
+robot. ``View.WITHOUT_ROBOT`` hides the robot in the renderer: the test oracle for that removal,
+and the quick look the planner takes to check that the arm leaves the puck in view.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import enum
 
 import mujoco
@@ -11,17 +18,15 @@ from robots.scene import GROUP_HUMAN, GROUP_ROBOT, GROUP_WORLD, Scene
 
 
 class View(str, enum.Enum):
-    """What a render shows. The robot's own images never show the robot (see ``ROBOT``)."""
+    """What a render shows."""
 
-    ROBOT = "robot"  # table and puck; robot hidden (stand-in for arm removal until calibration lands)
-    HUMAN = "human"  # table, puck and the human demonstrator's arm
-    FULL = "full"  # everything, robot included
+    CAMERA = "camera"  # everything in view: table, puck, robot, the human when present
+    WITHOUT_ROBOT = "without-robot"  # the same with the robot hidden (test oracle)
 
 
 _GROUPS = {
-    View.ROBOT: (GROUP_WORLD,),
-    View.HUMAN: (GROUP_WORLD, GROUP_HUMAN),
-    View.FULL: (GROUP_WORLD, GROUP_ROBOT, GROUP_HUMAN),
+    View.CAMERA: (GROUP_WORLD, GROUP_ROBOT, GROUP_HUMAN),
+    View.WITHOUT_ROBOT: (GROUP_WORLD, GROUP_HUMAN),
 }
 
 
@@ -33,6 +38,10 @@ class SimCamera:
         self._renderer = mujoco.Renderer(scene.model, height=cam.height, width=cam.width)
         self._segmenter: mujoco.Renderer | None = None
         self._antialiased: mujoco.Renderer | None = None
+        self._robot_geoms = np.flatnonzero(scene.model.geom_group == GROUP_ROBOT)
+        self._robot_alpha = scene.model.geom_rgba[self._robot_geoms, 3].copy()
+        aspect = cam.width / cam.height
+        self._tan_half_fov = np.array([aspect, 1.0]) * np.tan(np.radians(scene.model.cam_fovy[scene.camera]) / 2.0)
         self._options = {}
         for view, groups in _GROUPS.items():
             option = mujoco.MjvOption()
@@ -41,15 +50,36 @@ class SimCamera:
                 option.geomgroup[group] = 1
             self._options[view] = option
 
-    def render(self, data: mujoco.MjData, view: View = View.ROBOT, antialias: bool = False) -> np.ndarray:
+    def render(self, data: mujoco.MjData, view: View = View.CAMERA, antialias: bool = False) -> np.ndarray:
         """An RGB uint8 image (H x W x 3) of the current state.
 
         ``antialias``: 4x multisampled, as a real lens blurs edges; several times slower on a
         software renderer, so only for images measured to sub-pixel accuracy (calibration).
         """
         renderer = self._antialiased_renderer() if antialias else self._renderer
-        renderer.update_scene(data, camera=self.scene.camera, scene_option=self._options[View(view)])
+        with self._robot_outside_view_skipped(data):
+            renderer.update_scene(data, camera=self.scene.camera, scene_option=self._options[View(view)])
         return renderer.render().copy()
+
+    @contextlib.contextmanager
+    def _robot_outside_view_skipped(self, data: mujoco.MjData):
+        """Leave out robot geoms wholly outside the camera's view (MuJoCo skips alpha-0 geoms).
+
+        Frustum culling, as a GPU engine does: the pedestal, torso and tucked arm never reach
+        the image, yet drawing them would double the cost of a render on a software renderer.
+        """
+        model = self.scene.model
+        centre = data.geom_xpos[self._robot_geoms] - data.cam_xpos[self.scene.camera]
+        local = centre @ data.cam_xmat[self.scene.camera].reshape(3, 3)  # camera frame: looks along -z
+        depth = -local[:, 2]
+        radius = model.geom_rbound[self._robot_geoms]
+        slack = radius[:, None] * np.sqrt(1.0 + self._tan_half_fov**2)  # a sphere touching a side plane
+        inside = (depth + radius > 0) & np.all(np.abs(local[:, :2]) <= depth[:, None] * self._tan_half_fov + slack, axis=1)
+        model.geom_rgba[self._robot_geoms[~inside], 3] = 0.0
+        try:
+            yield
+        finally:
+            model.geom_rgba[self._robot_geoms, 3] = self._robot_alpha
 
     def _antialiased_renderer(self) -> mujoco.Renderer:
         if self._antialiased is None:
@@ -70,11 +100,12 @@ class SimCamera:
         model = self.scene.model
         body_geoms = np.flatnonzero(model.geom_bodyid == body)
         counts = []
-        for view in (View.FULL, View.ROBOT):
+        for view in (View.CAMERA, View.WITHOUT_ROBOT):
             option = mujoco.MjvOption()
             option.geomgroup[:] = self._options[view].geomgroup
             option.geomgroup[GROUP_HUMAN] = 0
-            self._segmenter.update_scene(data, camera=self.scene.camera, scene_option=option)
+            with self._robot_outside_view_skipped(data):
+                self._segmenter.update_scene(data, camera=self.scene.camera, scene_option=option)
             seg = self._segmenter.render()
             is_geom = seg[:, :, 1] == mujoco.mjtObj.mjOBJ_GEOM
             counts.append(np.count_nonzero(is_geom & np.isin(seg[:, :, 0], body_geoms)))

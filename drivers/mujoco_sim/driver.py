@@ -7,6 +7,12 @@ the puck in the gripper, as parallel jaws do); released, it drops and settles by
 
 ``SimConfig(motion="kinematic")`` instead places the puck directly, with no arm motion: a fast
 mode for experiments only.
+
+The robot's images are made as on the real robot: the camera's frame (robot and all) has the arm
+removed by the robot model and the calibrated camera (``calibration.arm_removal``). The camera is
+calibrated at connect from an image of the empty grid, as ``lfp calibrate`` does, unless
+``SimConfig.calibration_dir`` names a calibration written by it. ``robot_images="hidden"``
+instead hides the robot in the renderer: the oracle the removal is tested against.
 """
 
 from __future__ import annotations
@@ -22,13 +28,18 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from calibration.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
+from calibration.camera_calibration import CameraCalibration, calibrate_camera
+from calibration.camera_pose import workspace_camera
+from calibration.robot_silhouette import RobotSilhouette
+from calibration.table_view import undistort
 from drivers.base import RobotDriver
-from drivers.errors import CommandRefusedError, MotionError
+from drivers.errors import CommandRefusedError, DriverError, MotionError
 from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
 from drivers.motion.pick_place import PickPlacePlanner
 from drivers.motion.trajectory import JointLimits, check_trajectory_within_limits
 from drivers.mujoco_sim.camera import SimCamera, View
-from drivers.types import ActionOutcome, GripperCommand, JointState, JointTrajectory, Observation
+from drivers.types import ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation
 from lfp.grid import Action, Cell
 from robots.baxter import model as baxter
 from robots.cache import cache_dir
@@ -36,6 +47,7 @@ from robots.scene import Scene, build_scene
 from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
 
 MOTIONS = ("arm", "kinematic")
+ROBOT_IMAGES = ("removed", "hidden")  # arm removal (default), or the renderer's oracle
 _RETRACT_SEARCH_VERSION = "2"  # bump when the visibility check changes
 _FINGER_OPEN, _FINGER_CLOSED = 0.020833, 0.0
 
@@ -48,10 +60,15 @@ class SimConfig:
     placement_tolerance_m: float = 0.005  # the puck must rest this close to the cell centre
     max_settle_s: float = 0.6  # after a motion, wait at most this long for the puck to rest
     trajectory_start_tolerance_rad: float = 0.02  # a commanded trajectory must start here
+    robot_images: str = "removed"
+    calibration_dir: Path | None = None  # None: calibrate from the sim's camera at connect
+    arm_removal_margin_px: int = DEFAULT_MARGIN_PX
 
     def __post_init__(self) -> None:
         if self.motion not in MOTIONS:
             raise ValueError(f"unknown motion mode {self.motion!r}; expected one of {MOTIONS}")
+        if self.robot_images not in ROBOT_IMAGES:
+            raise ValueError(f"unknown robot_images {self.robot_images!r}; expected one of {ROBOT_IMAGES}")
 
 
 def arm_joint_limits(workspace, model: mujoco.MjModel, joints=baxter.RIGHT_ARM_JOINTS) -> JointLimits:
@@ -131,6 +148,24 @@ class MujocoSimDriver(RobotDriver):
         self._retract_cache = RetractCache(self.config.workspace_file, self.planner.geometry)
         self.planner.add_known_retracts(self._retract_cache.load())
         self._set_home(self.config.start_cell)
+        self.calibration = self._camera_calibration()
+        silhouette = RobotSilhouette(self.calibration.info, self.calibration.pose, self.workspace.table_top_corners())
+        self.arm_remover = ArmRemover(silhouette, self.calibration.background, self.config.arm_removal_margin_px)
+
+    def _camera_calibration(self) -> CameraCalibration:
+        """The calibration named in the config, else one made now from the empty scene, with the
+        intrinsics the workspace config gives (the sim's camera has no lens distortion)."""
+        cam = self.workspace.camera
+        if self.config.calibration_dir is not None:
+            calibration = CameraCalibration.load(self.config.calibration_dir)
+            if (calibration.info.width, calibration.info.height) != (cam.width, cam.height):
+                raise DriverError(f"the calibration in {self.config.calibration_dir} is for a "
+                                  f"{calibration.info.width} x {calibration.info.height} camera, "
+                                  f"this one is {cam.width} x {cam.height}")
+            return calibration
+        scene = self._capture_empty_scene()
+        info, _ = workspace_camera(cam)
+        return calibrate_camera(scene.grid_image, scene.background, info, self.workspace)
 
     def _close(self) -> None:
         if getattr(self, "_retract_cache", None) is not None:
@@ -177,17 +212,24 @@ class MujocoSimDriver(RobotDriver):
     def gripper_position(self) -> np.ndarray:
         return self.data.xpos[self.scene.gripper_body].copy()
 
-    def render(self, view: View | str = View.ROBOT, antialias: bool = False) -> np.ndarray:
+    def render(self, view: View | str = View.CAMERA, antialias: bool = False) -> np.ndarray:
+        """The camera's image of the current state (``View.WITHOUT_ROBOT``: the test oracle)."""
         self._require_active()
         return self.camera.render(self.data, View(view), antialias=antialias)
 
     def describe(self) -> dict:
-        return {"backend": "mujoco_sim", "motion": self.config.motion,
-                "robot_in_images": "hidden by the renderer",
-                "camera": {**self.workspace.camera.as_dict(),
-                           # where the learning side finds the grid in the image (ideal camera;
-                           # calibration will measure it instead)
-                           "grid_corners_px": self.workspace.grid_image_corners().tolist()}}
+        cal = self.calibration
+        removal = ("removed: robot model + calibrated camera + background (calibration/arm_removal.py)"
+                   if self.config.robot_images == "removed" else "hidden by the renderer (test oracle)")
+        return {"backend": "mujoco_sim", "motion": self.config.motion, "robot_in_images": removal,
+                "camera": {"width": cal.info.width, "height": cal.info.height, "K": cal.info.K.tolist(),
+                           "D": cal.info.D.tolist(), "distortion_model": cal.info.distortion_model,
+                           "position_m": cal.pose.position.tolist(),
+                           "rotation_base_from_optical": cal.pose.rotation_base_from_optical.tolist(),
+                           "calibration": {"source": str(self.config.calibration_dir or "calibrated at connect"),
+                                           **cal.report()},
+                           # where the learning side finds the grid in the image
+                           "grid_corners_px": cal.grid_corners_px(self.workspace).tolist()}}
 
     def human_demonstrator(self):
         from drivers.mujoco_sim.human import SimHumanDemonstrator
@@ -197,8 +239,35 @@ class MujocoSimDriver(RobotDriver):
 
     # -- hooks ---------------------------------------------------------------------------------
     def _observe(self) -> Observation:
-        image = self.camera.render(self.data, View.ROBOT)
-        return Observation(image=image, stamp=float(self.data.time), joint_state=self._read_joint_state())
+        # One image from the camera to the learning side: the frame, the arm removed from it by
+        # the robot model (or, as the oracle, hidden by the renderer), lens distortion undone.
+        raw = self.camera.render(self.data, View.CAMERA)
+        joint_state = self._read_joint_state()
+        if self.config.robot_images == "removed":
+            image = self.arm_remover(raw, joint_state).image
+        else:
+            image = self.camera.render(self.data, View.WITHOUT_ROBOT)
+        image = undistort(self.calibration.info, image)
+        return Observation(image=image, stamp=float(self.data.time), joint_state=joint_state, raw_image=raw)
+
+    def _capture_empty_scene(self) -> EmptyScene:
+        """The arm swung clear and the puck lifted off the table for two renders, then put back."""
+        d, s = self.data, self.scene
+        saved_qpos, saved_qvel, saved_ctrl = d.qpos.copy(), d.qvel.copy(), d.ctrl.copy()
+        try:
+            self.park_arm_clear()
+            d.qpos[s.puck_qpos_adr : s.puck_qpos_adr + 3] = [0.0, 3.0, -0.5]  # on the floor, out of view
+            mujoco.mj_forward(s.model, d)
+            grid_image = self.camera.render(d, View.CAMERA, antialias=True)
+            background = self.camera.render(d, View.CAMERA)
+        finally:
+            d.qpos[:], d.qvel[:], d.ctrl[:] = saved_qpos, saved_qvel, saved_ctrl
+            mujoco.mj_forward(s.model, d)
+        return EmptyScene(grid_image=grid_image, background=background, stamp=float(d.time))
+
+    def park_arm_clear(self) -> None:
+        """Swing the right arm out of the camera's view (where it waits while a human demonstrates)."""
+        self._set_arm(np.array(self.workspace.robot["right_clear"], dtype=float))
 
     def _read_joint_state(self) -> JointState:
         m, d = self.scene.model, self.data
@@ -215,7 +284,7 @@ class MujocoSimDriver(RobotDriver):
     def _rest_pose(self, cell: Cell) -> np.ndarray:
         if self.config.motion == "kinematic":
             return np.array(self.workspace.robot["right_clear"], dtype=float)
-        return self.planner.retract_pose(cell, seed=self.arm_positions())
+        return self.planner.retract_pose(cell)
 
     def _puck_visible(self, cell: Cell, arm_q: np.ndarray) -> bool:
         """Does the camera see (nearly) all of a puck in ``cell`` with the arm at ``arm_q``?"""

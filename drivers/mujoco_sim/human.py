@@ -1,7 +1,8 @@
 """The simulated human demonstrator: an arm that reaches in from the far side and moves the puck.
 
 The human holds the puck, so its moves are kinematic (the puck goes where the hand goes); the
-arm stays in view in every demonstration image, as in the paper.
+arm stays in view in every demonstration image, as in the paper. The robot waits with its arm
+swung clear of the camera's view; the images are the camera's frames, nothing removed.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ class SimHumanDemonstrator(Demonstrator):
 
     def start(self, cell: Cell) -> None:
         self.driver.reset_puck(cell)
+        self.driver.park_arm_clear()
         self.cell = cell
         self._hold(cell)
 
@@ -38,6 +40,7 @@ class SimHumanDemonstrator(Demonstrator):
         target, moved = self.driver.grid.step(start, action)
         if moved:
             self.driver.reset_puck(target)
+            self.driver.park_arm_clear()
             self.cell = target
             self._hold(target)
         self.driver.data.time += HUMAN_STEP_S
@@ -46,7 +49,7 @@ class SimHumanDemonstrator(Demonstrator):
     def observe(self) -> Observation:
         driver = self.driver
         driver._require_active()
-        return Observation(image=driver.camera.render(driver.data, View.HUMAN),
+        return Observation(image=driver.camera.render(driver.data, View.CAMERA),
                            stamp=float(driver.data.time), joint_state=driver.read_joint_state())
 
     def finish(self) -> None:

@@ -19,6 +19,7 @@ import os
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -126,6 +127,47 @@ def load_pinocchio_model():
     import pinocchio
 
     return pinocchio.buildModelFromUrdf(str(urdf_path()))
+
+
+@dataclass(frozen=True)
+class Visual:
+    """One ``<visual>`` of the URDF: what is drawn for a link, and where in the link's frame."""
+
+    link: str
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+    kind: str  # "mesh", "box", "cylinder" or "sphere"
+    size: tuple[float, ...]  # mesh scale (3), box size (3), cylinder (radius, length), sphere (radius,)
+    mesh_file: Path | None = None  # the converted STL (the same file MuJoCo renders)
+
+
+def _numbers(text: str | None, default: tuple[float, ...]) -> tuple[float, ...]:
+    return tuple(float(v) for v in text.split()) if text else default
+
+
+def visuals() -> list[Visual]:
+    """Every visual element of Baxter's URDF, meshes resolved to the converted STL files."""
+    mesh_dir = mesh_cache_dir()
+    found = []
+    for link in ET.parse(urdf_path()).getroot().iter("link"):
+        for visual in link.findall("visual"):
+            origin = visual.find("origin")
+            xyz = _numbers(origin.get("xyz") if origin is not None else None, (0.0, 0.0, 0.0))
+            rpy = _numbers(origin.get("rpy") if origin is not None else None, (0.0, 0.0, 0.0))
+            shape = visual.find("geometry")[0]
+            if shape.tag == "mesh":
+                stl = mesh_dir / _stl_name(_package_to_path(shape.get("filename")))
+                found.append(Visual(link.get("name"), xyz, rpy, "mesh", _numbers(shape.get("scale"), (1.0, 1.0, 1.0)), stl))
+            elif shape.tag == "box":
+                found.append(Visual(link.get("name"), xyz, rpy, "box", _numbers(shape.get("size"), ())))
+            elif shape.tag == "cylinder":
+                found.append(Visual(link.get("name"), xyz, rpy, "cylinder",
+                                    (float(shape.get("radius")), float(shape.get("length")))))
+            elif shape.tag == "sphere":
+                found.append(Visual(link.get("name"), xyz, rpy, "sphere", (float(shape.get("radius")),)))
+            else:
+                raise ValueError(f"Baxter URDF: link {link.get('name')} has an unknown visual <{shape.tag}>")
+    return found
 
 
 def mesh_fingerprint() -> str:
