@@ -35,7 +35,8 @@ def fill_triangles(triangles_uv: np.ndarray, height: int, width: int, out: np.nd
     us = np.ascontiguousarray(np.take_along_axis(tri[:, :, 0], order, axis=1).T)
     vs = np.ascontiguousarray(np.take_along_axis(tri[:, :, 1], order, axis=1).T)
     (u0, u1, u2), (v0, v1, v2) = us, vs
-    finite = np.isfinite(u0 + u1 + u2 + v0 + v1 + v2)
+    # Zero-area triangles cover nothing (a GPU skips them too).
+    finite = np.isfinite(u0 + u1 + u2 + v0 + v1 + v2) & ((u1 - u0) * (v2 - v0) != (v1 - v0) * (u2 - u0))
     v_first = np.maximum(np.ceil(v0), 0)
     v_last = np.minimum(np.floor(v2), height - 1)
     u_min, u_max = np.minimum(np.minimum(u0, u1), u2), np.maximum(np.maximum(u0, u1), u2)

@@ -1,4 +1,4 @@
-"""The ``lfp`` command line: ``lfp collect``, ``lfp train``, ``lfp evaluate``, ``lfp reproduce``."""
+"""The ``lfp`` command line: ``lfp collect``, ``train``, ``evaluate``, ``reproduce`` and ``calibrate``."""
 
 from __future__ import annotations
 
@@ -179,6 +179,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    # The composition root may reach the hardware side; it does so only here, lazily.
+    from calibration.command import run_calibrate
+
+    return run_calibrate(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lfp", description="Learning from Prediction on a Baxter")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -242,6 +249,19 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--epochs", type=int, help="override the training epochs per predictor")
     r.add_argument("--device", help="cpu (default; every published figure) or cuda, for training and evaluation")
     r.set_defaults(func=_cmd_reproduce)
+
+    k = sub.add_parser("calibrate", help="the overhead camera's pose (and intrinsics) from the empty grid")
+    k.add_argument("--out", type=Path, required=True, help="calibration folder to write (replaced whole)")
+    k.add_argument("--driver", default="sim", help="robot backend whose camera to calibrate (default: sim)")
+    k.add_argument("--workspace", type=Path, help="workspace config with the grid's geometry "
+                   "(default: robots/workspace.toml)")
+    source = k.add_mutually_exclusive_group()
+    source.add_argument("--camera-info", type=Path, help="known intrinsics, a ROS camera_info YAML")
+    source.add_argument("--intrinsics-images", type=Path,
+                        help="folder of >= 3 images of the whole grid from different tilts: calibrate K and D first")
+    k.add_argument("--max-rms", type=float, default=0.5,
+                   help="refuse a pose that fits the grid worse than this many pixels RMS (default 0.5)")
+    k.set_defaults(func=_cmd_calibrate)
     return parser
 
 

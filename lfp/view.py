@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from lfp.grid import GRID
+from lfp.grid import GRID, Cell
 
 _SUPERSAMPLE = 4  # warp at 4x the model resolution, then area-average: no aliasing of grid lines
 
@@ -64,3 +64,16 @@ class GridView:
 
     def many(self, images) -> np.ndarray:
         return np.stack([self(image) for image in images])
+
+
+def darkest_cell(view_image: np.ndarray) -> Cell:
+    """The grid cell whose mean brightness is lowest in a view image (3, H, W) from ``GridView``:
+    where the black puck lies. Row 0 of the grid is the view's bottom row."""
+    if view_image.ndim != 3 or view_image.shape[0] != 3:
+        raise ValueError(f"expected a (3, H, W) view image, got shape {view_image.shape}")
+    _, h, w = view_image.shape
+    if h % GRID.rows or w % GRID.columns:
+        raise ValueError(f"a {h} x {w} view does not split into the grid's {GRID.rows} x {GRID.columns} cells")
+    cells = view_image.mean(axis=0).reshape(GRID.rows, h // GRID.rows, GRID.columns, w // GRID.columns).mean(axis=(1, 3))
+    row, column = np.unravel_index(int(np.argmin(cells)), cells.shape)
+    return Cell(int(column), GRID.rows - 1 - int(row))

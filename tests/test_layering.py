@@ -20,12 +20,18 @@ def _imports(path: Path) -> set[str]:
     return names
 
 
+# The command line is the composition root: ``lfp calibrate`` runs calibration.command (lazily,
+# inside the command), as drivers.registry picks a backend. Nothing else in lfp/ may.
+ALLOWED = {"lfp/cli.py": {"calibration.command"}}
+
+
 def _offenders(package: str, forbidden: set[str], allowed_files: set[str] = frozenset()) -> dict:
     found = {}
     for path in sorted((ROOT / package).rglob("*.py")):
         if path.name in allowed_files:
             continue
-        bad = {n for n in _imports(path) if n.split(".")[0] in forbidden or n in forbidden}
+        allowed = ALLOWED.get(str(path.relative_to(ROOT)), set())
+        bad = {n for n in _imports(path) - allowed if n.split(".")[0] in forbidden or n in forbidden}
         if bad:
             found[str(path.relative_to(ROOT))] = sorted(bad)
     return found

@@ -1,0 +1,107 @@
+"""The robot's mask from its joint state and the calibrated camera, against MuJoCo's own
+segmentation of the robot in the same camera (which the mask never looks at)."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from calibration.robot_silhouette import JointStateError, RobotSilhouette
+from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from robots.scene import GROUP_ROBOT, GROUP_WORLD
+
+
+@pytest.fixture(scope="module")
+def sim():
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        yield driver
+
+
+@pytest.fixture(scope="module")
+def silhouette(sim):
+    cal = sim.calibration  # calibrated from the sim's image of the grid, not its true camera
+    return RobotSilhouette(cal.info, cal.pose, sim.workspace.table_top_corners())
+
+
+@pytest.fixture(scope="module")
+def segmenter(sim):
+    renderer = mujoco.Renderer(sim.scene.model, sim.workspace.camera.height, sim.workspace.camera.width)
+    renderer.enable_segmentation_rendering()
+    yield renderer
+    renderer.close()
+
+
+def _mujoco_robot_mask(sim, segmenter) -> np.ndarray:
+    model = sim.scene.model
+    option = mujoco.MjvOption()
+    option.geomgroup[:] = 0
+    option.geomgroup[GROUP_WORLD] = option.geomgroup[GROUP_ROBOT] = 1
+    segmenter.update_scene(sim.data, camera=sim.scene.camera, scene_option=option)
+    seg = segmenter.render()
+    robot_geoms = np.flatnonzero(model.geom_group == GROUP_ROBOT)
+    return (seg[:, :, 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(seg[:, :, 0], robot_geoms)
+
+
+def _random_poses_in_view(sim, segmenter, count, seed=0):
+    """Random joint states (both arms, fingers, head) whose right arm the camera sees."""
+    rng = np.random.default_rng(seed)
+    model, data, scene = sim.scene.model, sim.data, sim.scene
+    joints = [j for j in range(model.njnt) if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE]
+    untucked = np.array(sim.workspace.robot["right_untucked"])
+    base_only = None
+    while count:
+        for j in joints:
+            lo, hi = model.jnt_range[j]
+            data.qpos[model.jnt_qposadr[j]] = rng.uniform(lo, hi)
+        data.qpos[scene.arm_qpos_adr] = np.clip(untucked + rng.uniform(-0.9, 0.9, 7),
+                                                sim.limits.lower, sim.limits.upper)
+        mujoco.mj_forward(model, data)
+        truth = _mujoco_robot_mask(sim, segmenter)
+        if base_only is None:  # what the fixed base shows (part of the pedestal beside the table)
+            saved = data.qpos.copy()
+            data.qpos[scene.arm_qpos_adr] = sim.workspace.robot["right_clear"]
+            mujoco.mj_forward(model, data)
+            base_only = _mujoco_robot_mask(sim, segmenter).sum()
+            data.qpos[:] = saved
+            mujoco.mj_forward(model, data)
+        if truth.sum() < base_only + 3000:  # the arm itself must be in view
+            continue
+        count -= 1
+        yield sim.read_joint_state(), truth
+
+
+def test_mask_matches_mujoco_segmentation_over_50_random_poses(sim, silhouette, segmenter):
+    ious, sizes = [], []
+    try:
+        for joint_state, truth in _random_poses_in_view(sim, segmenter, 50):
+            mask = silhouette.mask(joint_state)
+            ious.append((mask & truth).sum() / (mask | truth).sum())
+            sizes.append(truth.sum())
+    finally:
+        sim.reset_puck(sim.puck_cell)  # back to the driver's own arm pose
+    assert len(ious) == 50
+    assert min(ious) >= 0.95, (min(ious), np.argmin(ious))
+    assert np.median(ious) > 0.99
+    assert min(sizes) > 3000 and max(sizes) > 40000  # small and large silhouettes were both seen
+
+
+def test_the_table_hides_the_pedestal(sim, silhouette):
+    cal = sim.calibration
+    no_table = RobotSilhouette(cal.info, cal.pose)
+    joint_state = sim.read_joint_state()
+    assert no_table.mask(joint_state).sum() > silhouette.mask(joint_state).sum() + 5000
+
+
+def test_bad_joint_states_are_refused_with_a_clear_error(sim, silhouette):
+    joint_state = sim.read_joint_state()
+    q = silhouette.joint_positions(joint_state)
+    assert q.shape == (19,)
+    with pytest.raises(JointStateError, match="19 joints.*shape \\(7,\\)"):
+        silhouette.mask(q[:7])
+    with pytest.raises(JointStateError, match="NaN or infinite positions for \\['right_e1'\\]"):
+        bad = dict(zip(joint_state.names, joint_state.position))
+        bad["right_e1"] = float("nan")
+        silhouette.mask(bad)
+    with pytest.raises(JointStateError, match="lacks 1 of Baxter's 19 joints: \\['head_pan'\\]"):
+        silhouette.mask({n: p for n, p in zip(joint_state.names, joint_state.position) if n != "head_pan"})
+    with pytest.raises(JointStateError, match="NaN"):
+        silhouette.mask(np.full(19, np.inf))
