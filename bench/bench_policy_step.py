@@ -19,23 +19,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from bench.report import machine, write_section  # noqa: E402
+from bench.report import machine, time_call, write_section  # noqa: E402
 from lfp.policy import ActionPredictors, LfPPolicy  # noqa: E402
 from lfp.prednet import PredNet, PredNetConfig  # noqa: E402
 from lfp.view import GridView  # noqa: E402
 
 GOAL_MS = 10.0
-
-
-def time_call(fn, repeats: int = 20) -> float:
-    """Median wall time (ms) of ``fn()``, after one warm-up call."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1000)
-    return float(np.median(times))
 
 
 def time_steps(policy: LfPPolicy, images: list[np.ndarray], repeats: int) -> dict[int, float]:

@@ -1,4 +1,4 @@
-"""Write one benchmark's section of docs/benchmarks.md, leaving the other sections as they are."""
+"""Timing, and writing one benchmark's section of docs/benchmarks.md (leaving the others as they are)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,10 @@ import os
 import platform
 import re
 import tempfile
+import time
 from pathlib import Path
+
+import numpy as np
 
 BENCHMARKS_MD = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
 _HEADER = "# Benchmarks\n\nEvery figure here was written by the script named in its section, on the machine it names.\n"
@@ -14,6 +17,17 @@ _HEADER = "# Benchmarks\n\nEvery figure here was written by the script named in 
 
 def machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def time_call(fn, repeats: int = 20) -> float:
+    """Median wall time (ms) of ``fn()``, after one warm-up call."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1000)
+    return float(np.median(times))
 
 
 def write_section(title: str, body: str, path: Path = BENCHMARKS_MD) -> None:

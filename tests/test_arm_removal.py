@@ -9,7 +9,9 @@ from drivers.mujoco_sim import MujocoSimDriver
 from lfp.grid import Cell
 from lfp.view import GridView, darkest_cell
 
-CELLS = [Cell(4, 0), Cell(8, 0), Cell(4, 2), Cell(10, 2), Cell(0, 4), Cell(6, 4), Cell(2, 6), Cell(6, 6), Cell(4, 8), Cell(12, 8)]
+# Cells whose retract pose leaves the arm over the grid (for some, e.g. (0, 0), it waits beside it).
+CELLS = [Cell(4, 0), Cell(8, 0), Cell(4, 2), Cell(10, 2), Cell(0, 4), Cell(6, 4), Cell(2, 6), Cell(6, 6), Cell(4, 8),
+         Cell(12, 8)]
 
 
 @pytest.fixture(scope="module")

@@ -241,12 +241,12 @@ class MujocoSimDriver(RobotDriver):
     def _observe(self) -> Observation:
         # One image from the camera to the learning side: the frame, the arm removed from it by
         # the robot model (or, as the oracle, hidden by the renderer), lens distortion undone.
-        raw = self.camera.render(self.data, View.CAMERA)
         joint_state = self._read_joint_state()
         if self.config.robot_images == "removed":
+            raw = self.camera.render(self.data, View.CAMERA)
             image = self.arm_remover(raw, joint_state).image
         else:
-            image = self.camera.render(self.data, View.WITHOUT_ROBOT)
+            raw, image = None, self.camera.render(self.data, View.WITHOUT_ROBOT)
         image = undistort(self.calibration.info, image)
         return Observation(image=image, stamp=float(self.data.time), joint_state=joint_state, raw_image=raw)
 

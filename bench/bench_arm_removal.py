@@ -1,0 +1,103 @@
+"""Cost of model-based arm removal per 480 x 640 image, and what it adds to one observation.
+
+    MUJOCO_GL=egl python bench/bench_arm_removal.py [--poses 40]
+
+The arm is posed where the driver's motions leave it (the retract poses of evenly spread cells)
+and at random poses in view; for each, the silhouette (pinocchio FK of Baxter's 38 visuals,
+projection, rasterisation), the 2 px dilation and the compositing are timed separately, then a
+whole ``observe()`` with removal against one with the robot hidden by the renderer (the oracle).
+Writes the "Arm removal" section of docs/benchmarks.md. Run it alone: the machine has 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bench.report import machine, time_call, write_section  # noqa: E402
+from drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
+from lfp.grid import GRID, Cell  # noqa: E402
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--poses", type=int, default=40, help="arm poses to time (half retract, half random)")
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    rows = {"silhouette": [], "dilate": [], "composite": [], "pixels": []}
+    observe = {"removed": [], "hidden": []}
+    cells = [Cell(x, y) for y in range(0, GRID.rows, 2) for x in range(0, GRID.columns, 2)]
+    cells = cells[:: max(1, len(cells) // (args.poses // 2))][: args.poses // 2]
+    with MujocoSimDriver() as sim, MujocoSimDriver(SimConfig(robot_images="hidden")) as oracle:
+        remover = sim.arm_remover
+        rng = np.random.default_rng(0)
+        untucked = np.array(sim.workspace.robot["right_untucked"])
+        poses = []
+        for cell in cells:
+            sim.reset_puck(cell)
+            poses.append(sim.arm_positions())
+        while len(poses) < args.poses:
+            poses.append(np.clip(untucked + rng.uniform(-0.7, 0.7, 7), sim.limits.lower, sim.limits.upper))
+        for q in poses:
+            for driver in (sim, oracle):
+                driver._set_arm(q)
+            joint_state = sim.read_joint_state()
+            raw = sim.render("camera")
+            silhouette = remover.silhouette.mask(joint_state)
+            rows["silhouette"].append(time_call(lambda: remover.silhouette.mask(joint_state), repeats=5))
+            rows["dilate"].append(time_call(lambda: cv2.dilate(silhouette.view(np.uint8), remover._grow), repeats=5))
+            mask = remover.mask(joint_state)
+
+            def composite():
+                out = raw.copy()
+                out[mask] = remover.background[mask]
+
+            rows["composite"].append(time_call(composite, repeats=5))
+            rows["pixels"].append(int(silhouette.sum()))
+            observe["removed"].append(time_call(sim.observe, repeats=3))
+            observe["hidden"].append(time_call(oracle.observe, repeats=3))
+    total = np.array(rows["silhouette"]) + np.array(rows["dilate"]) + np.array(rows["composite"])
+    med = {k: float(np.median(v)) for k, v in rows.items()}
+    lines = [
+        f"Written by `python bench/bench_arm_removal.py --poses {args.poses}` on {machine()}, one thread, "
+        f"{len(poses)} arm poses ({len(cells)} retract poses of evenly spread cells, the rest random in view); "
+        f"the robot covers {min(rows['pixels'])}-{max(rows['pixels'])} px (median {int(med['pixels'])}) of the "
+        "480 x 640 image. Median of 5 timed calls per pose, then median (and 90th percentile) over the poses.",
+        "",
+        "| step | median ms | p90 ms |",
+        "|---|---|---|",
+    ]
+    for key, label in (("silhouette", "silhouette: FK, projection, rasterisation"), ("dilate", "dilate by 2 px"),
+                       ("composite", "replace the masked pixels from the background")):
+        lines.append(f"| {label} | {np.median(rows[key]):.1f} | {np.percentile(rows[key], 90):.1f} |")
+    lines.append(f"| **arm removal per image** | **{np.median(total):.1f}** | {np.percentile(total, 90):.1f} |")
+    lines += [
+        "",
+        "A whole `observe()` (render, read the joints, make the robot's image):",
+        "",
+        "| robot's image made by | median ms | p90 ms |",
+        "|---|---|---|",
+        f"| arm removal (default): render the camera's frame with the robot, remove the arm | "
+        f"{np.median(observe['removed']):.1f} | {np.percentile(observe['removed'], 90):.1f} |",
+        f"| the renderer hiding the robot (test oracle) | {np.median(observe['hidden']):.1f} | "
+        f"{np.percentile(observe['hidden'], 90):.1f} |",
+        "",
+        "Rendering the robot is part of the difference: on this software renderer (llvmpipe) drawing the "
+        "arm's ~100k triangles costs as much as removing it again.",
+    ]
+    body = "\n".join(lines)
+    write_section("Arm removal", body)
+    print(body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

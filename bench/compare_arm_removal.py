@@ -1,0 +1,101 @@
+"""The learning core's evaluation with arm removal in the loop, against the renderer's oracle.
+
+    python bench/compare_arm_removal.py --models MODELS --out DIR [--jobs 2] [--publish docs/results/arm_removal.md]
+
+Runs ``lfp evaluate`` for both tasks in both modes twice with the same trained predictors: with
+the sim's default robot images (the arm removed by the robot model and the calibrated camera) and
+with ``--driver sim+robot-hidden`` (the robot hidden by the renderer). Evaluations already
+finished in DIR are kept. Writes DIR/comparison.md (and ``--publish``es it): success, no
+deviation and how many trajectories are the same start for start.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench.report import machine  # noqa: E402
+
+IMAGES = {"removed": "sim", "hidden": "sim+robot-hidden"}
+RUNS = [(task, mode) for task in ("movetopos", "pushpull") for mode in ("sequence", "single")]
+
+
+def _evaluate(models: Path, out: Path, images: str, task: str, mode: str) -> float:
+    folder = out / images / f"{task}-{mode}"
+    if (folder / "summary.json").exists():
+        return float("nan")
+    folder.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    with open(folder / "evaluate.log", "w") as log:
+        subprocess.run([sys.executable, "-m", "lfp.cli", "evaluate", "--models", str(models), "--out", str(folder),
+                        "--task", task, "--mode", mode, "--driver", IMAGES[images], "--threads", "1",
+                        "--no-progress"], stdout=log, stderr=subprocess.STDOUT, check=True, cwd=ROOT,
+                       env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+    return time.perf_counter() - start
+
+
+def _trajectories(folder: Path, task: str, mode: str) -> dict:
+    lines = (folder / f"trajectories-{task}-{mode}.jsonl").read_text().splitlines()
+    return {tuple(t["start"]): t for t in map(json.loads, lines)}
+
+
+def comparison(out: Path) -> str:
+    rows = ["| task | mode | starts | success %, arm removed | success %, robot hidden | no deviation %, removed "
+            "/ hidden | same trajectory |", "|---|---|---|---|---|---|---|"]
+    for task, mode in RUNS:
+        figures, runs = {}, {}
+        for images in IMAGES:
+            folder = out / images / f"{task}-{mode}"
+            figures[images] = json.loads((folder / "summary.json").read_text())["tasks"][task][mode]
+            runs[images] = _trajectories(folder, task, mode)
+        same = sum(runs["removed"][s]["visited"] == runs["hidden"][s]["visited"] for s in runs["hidden"])
+
+        def pct(value):
+            return "-" if value is None else f"{100 * value:.1f}"
+
+        removed, hidden = figures["removed"], figures["hidden"]
+        rows.append(f"| {task} | {mode} | {hidden['trajectories']} | {pct(removed['success_rate'])} | "
+                    f"{pct(hidden['success_rate'])} | {pct(removed.get('no_deviation_rate'))} / "
+                    f"{pct(hidden.get('no_deviation_rate'))} | {same} of {len(runs['hidden'])} |")
+    return "\n".join(rows)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--publish", type=Path, help="also write the comparison here")
+    args = parser.parse_args()
+    jobs = [(images, task, mode) for task, mode in RUNS for images in IMAGES]
+    with ThreadPoolExecutor(args.jobs) as pool:
+        list(pool.map(lambda job: _evaluate(args.models, args.out, *job), jobs))
+    text = "\n".join([
+        "# Arm removal in the loop",
+        "",
+        f"Written by `python bench/compare_arm_removal.py --models {args.models} --out {args.out}` on {machine()}.",
+        "The same trained predictors (the committed run's, [report.md](report.md)), the default metric, every start,",
+        "real arm motion; the robot's images made by model-based arm removal (the default) or by the renderer",
+        "hiding the robot (the oracle, `--driver sim+robot-hidden`).",
+        "",
+        comparison(args.out),
+        "",
+    ])
+    (args.out / "comparison.md").write_text(text)
+    if args.publish:
+        args.publish.write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
