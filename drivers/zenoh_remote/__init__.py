@@ -1,0 +1,1 @@
+"""Zenoh remote-robot backend: the wire protocol between the stack and a robot bridge."""
