@@ -67,7 +67,7 @@ def main() -> int:
     total = np.array(rows["silhouette"]) + np.array(rows["dilate"]) + np.array(rows["composite"])
     med = {k: float(np.median(v)) for k, v in rows.items()}
     lines = [
-        f"Written by `python bench/bench_arm_removal.py --poses {args.poses}` on {machine()}, one thread, "
+        f"Written by `python bench/bench_arm_removal.py --poses {args.poses}` on {machine()} (OpenCV on one thread), "
         f"{len(poses)} arm poses ({len(cells)} retract poses of evenly spread cells, the rest random in view); "
         f"the robot covers {min(rows['pixels'])}-{max(rows['pixels'])} px (median {int(med['pixels'])}) of the "
         "480 x 640 image. Median of 5 timed calls per pose, then median (and 90th percentile) over the poses.",
