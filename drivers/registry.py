@@ -5,6 +5,8 @@
 ``sim+kinematic``        the puck placed directly, no arm motion (fast, experiments only)
 ``sim+robot-hidden``     the robot hidden by the renderer instead of removed: the oracle that
                          arm removal is checked against (combines with ``+kinematic``)
+``zenoh://HOST:PORT[/ROBOT_ID]``  a Baxter (or ``lfp bridge``) behind a Zenoh bridge listening at
+                         tcp/HOST:PORT, robot id ``baxter`` unless given (docs/zenoh_protocol.md)
 
 Backends are imported only when chosen, so callers never pay for (or depend on) the others.
 """
@@ -16,7 +18,7 @@ from pathlib import Path
 from drivers.base import RobotDriver
 
 DEFAULT_DRIVER = "sim"
-KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robot-hidden")
+KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robot-hidden", "zenoh://HOST:PORT[/ROBOT_ID]")
 _SIM_OPTIONS = {"arm", "kinematic", "robot-hidden"}
 
 
@@ -26,6 +28,14 @@ def open_driver(spec: str = DEFAULT_DRIVER, calibration_dir: str | Path | None =
     ``calibration_dir``: a camera calibration written by ``lfp calibrate``; without one the
     simulation calibrates its camera when it connects.
     """
+    if spec.startswith("zenoh://"):
+        from drivers.zenoh_remote.driver import ZenohConfig, ZenohDriver
+
+        address, _, robot_id = spec.removeprefix("zenoh://").partition("/")
+        if not address or ":" not in address:
+            raise ValueError(f"bad driver {spec!r}; expected zenoh://HOST:PORT[/ROBOT_ID]")
+        return ZenohDriver(ZenohConfig(robot_id=robot_id or "baxter", endpoint=f"tcp/{address}",
+                                       calibration_dir=Path(calibration_dir) if calibration_dir is not None else None))
     backend, *options = spec.split("+")
     if backend == "sim":
         unknown = set(options) - _SIM_OPTIONS

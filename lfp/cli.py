@@ -186,6 +186,25 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return run_calibrate(args)
 
 
+def _cmd_bridge(args: argparse.Namespace) -> int:
+    import json
+
+    from drivers.registry import open_driver
+    from drivers.zenoh_remote.bridge import SimBridge
+
+    if args.backend != "sim":
+        raise ValueError(f"unknown bridge backend {args.backend!r}; this build serves 'sim' (the real Baxter's "
+                         "bridge speaks ROS: see docs/zenoh_protocol.md)")
+    with open_driver("sim") as driver:
+        bridge = SimBridge(driver, robot_id=args.robot_id, port=args.port,
+                           realtime_factor=args.realtime_factor)
+        with bridge:
+            print(json.dumps({"bridge": "sim", "robot_id": args.robot_id, "listen": f"tcp/127.0.0.1:{args.port}"}),
+                  flush=True)
+            bridge.serve_forever()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lfp", description="Learning from Prediction on a Baxter")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -262,6 +281,14 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--max-rms", type=float, default=0.5,
                    help="refuse a pose that fits the grid worse than this many pixels RMS (default 0.5)")
     k.set_defaults(func=_cmd_calibrate)
+
+    b = sub.add_parser("bridge", help="serve a robot over Zenoh (the simulation: the stand-in for the Baxter's bridge)")
+    b.add_argument("--backend", default="sim", help="what to serve: sim (the MuJoCo simulation)")
+    b.add_argument("--robot-id", default="baxter", help="namespace of every key: lfp/<robot-id>/...")
+    b.add_argument("--port", type=int, default=7447, help="listen on tcp/127.0.0.1:PORT (loopback only)")
+    b.add_argument("--realtime-factor", type=float, default=0.0,
+                   help="pace trajectories at this many x real time (default 0: as fast as the sim runs)")
+    b.set_defaults(func=_cmd_bridge)
     return parser
 
 

@@ -60,6 +60,24 @@ class PickPlacePlan:
     def duration(self) -> float:
         return self.motion.trajectory.duration
 
+    def segments(self) -> tuple[JointTrajectory, JointTrajectory, JointTrajectory]:
+        """The motion cut where the gripper acts (the arm is at rest there, in a dwell): to the
+        grasp, the carry to the release, and the retract; each timed from 0. A remote robot runs
+        them one by one, closing the gripper after the first and opening it after the second."""
+        traj = self.motion.trajectory
+        cuts = [0.0, self.grasp_time, self.release_time, traj.duration]
+        pieces = []
+        for t0, t1 in zip(cuts[:-1], cuts[1:]):
+            inside = (traj.times > t0 + 1e-9) & (traj.times < t1 - 1e-9)
+            times = np.concatenate([[t0], traj.times[inside], [t1]])
+            positions = np.array([traj.sample(t) for t in times])
+            velocities = np.vstack([np.zeros(len(traj.joint_names)), traj.velocities[inside],
+                                    np.zeros(len(traj.joint_names))])
+            accelerations = np.vstack([np.zeros(len(traj.joint_names)), traj.accelerations[inside],
+                                       np.zeros(len(traj.joint_names))])
+            pieces.append(JointTrajectory(traj.joint_names, times - t0, positions, velocities, accelerations))
+        return tuple(pieces)
+
 
 PuckVisible = Callable[[Cell, np.ndarray], bool]
 

@@ -22,6 +22,9 @@ import json
 import math
 import os
 import tempfile
+import time
+from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -391,6 +394,82 @@ class MujocoSimDriver(RobotDriver):
         error = np.abs(self.arm_positions() - trajectory.positions[-1]).max()
         if not np.isfinite(error) or error > 0.2:
             raise MotionError(f"the arm did not follow its trajectory (error {error:.3f} rad at the end)")
+
+    def follow(
+        self,
+        trajectory: JointTrajectory,
+        keep_going: Callable[[], bool],
+        check_every_s: float = 0.02,
+        realtime_factor: float = 0.0,
+        lock: AbstractContextManager | None = None,
+    ) -> bool:
+        """Track ``trajectory`` as ``send_joint_trajectory`` does, but interruptibly: for a bridge.
+
+        The same servo commands as ``_execute`` (interpolated positions plus the velocity
+        feed-forward, one per physics step), in chunks of ``check_every_s`` of simulated time.
+        Before each chunk ``keep_going()`` is called; when it returns False the arm is stopped:
+        the servos are commanded to the measured position (as ``stop``), the arm is stepped until
+        it is at rest there (at most 0.5 s of simulated time, not paced), and False is returned.
+        With ``realtime_factor`` > 0, simulated time advances at most ``realtime_factor`` x wall
+        time (sleeping between chunks); 0 runs as fast as the CPU allows. ``lock`` (any context
+        manager, e.g. a ``threading.Lock``) is held while the simulation steps and released
+        between chunks, while sleeping and while ``keep_going`` runs, so other threads can read
+        the simulation meanwhile. Returns True when the whole trajectory ran.
+
+        Beyond its joint names the trajectory is not checked here (``check_trajectory`` or the
+        bridge's safety check does that first). As ``_execute``: MotionError if the arm ends more than 0.2 rad from the
+        last point, which, like any DriverError, puts the driver in ERROR.
+        """
+        if not (math.isfinite(check_every_s) and check_every_s > 0):
+            raise ValueError(f"check_every_s must be a positive number of seconds, got {check_every_s!r}")
+        if not (math.isfinite(realtime_factor) and realtime_factor >= 0):
+            raise ValueError(f"realtime_factor must be a finite number >= 0, got {realtime_factor!r}")
+        guard = lock if lock is not None else nullcontext()
+        self._require_active()
+        if not isinstance(trajectory, JointTrajectory) or tuple(trajectory.joint_names) != self.scene.arm_joints:
+            raise CommandRefusedError(f"follow needs a JointTrajectory of the arm's joints {self.scene.arm_joints}")
+
+        def track() -> bool:
+            with guard:
+                m, d, s = self.scene.model, self.data, self.scene
+                dt = m.opt.timestep
+                # The servo commands of _execute, computed the same way.
+                steps = int(math.ceil(trajectory.duration / dt)) + 1
+                t = np.minimum(np.arange(1, steps + 1) * dt, trajectory.duration)
+                targets = np.column_stack([np.interp(t, trajectory.times, trajectory.positions[:, j])
+                                           for j in range(len(s.arm_joints))])
+                velocities = np.column_stack([np.interp(t, trajectory.times, trajectory.velocities[:, j])
+                                              for j in range(len(s.arm_joints))])
+                controls = targets + velocities * (self._kv / self._kp)
+            chunk = max(1, int(round(check_every_s / dt)))
+            wall_start = time.monotonic()
+            for first in range(0, steps, chunk):
+                if not keep_going():
+                    with guard:
+                        d.ctrl[s.arm_actuators] = self.arm_positions()  # hold where it is
+                        for _ in range(int(round(0.5 / dt))):
+                            if np.abs(d.qvel[s.arm_dof_adr]).max() < 1e-2:
+                                break
+                            mujoco.mj_step(m, d)
+                    return False
+                last = min(first + chunk, steps)
+                with guard:
+                    for k in range(first, last):
+                        d.ctrl[s.arm_actuators] = controls[k]
+                        mujoco.mj_step(m, d)
+                if realtime_factor > 0:
+                    ahead = wall_start + last * dt / realtime_factor - time.monotonic()
+                    if ahead > 0:
+                        time.sleep(ahead)
+                else:
+                    time.sleep(0)  # let threads waiting for the lock in
+            with guard:
+                error = np.abs(self.arm_positions() - trajectory.positions[-1]).max()
+            if not np.isfinite(error) or error > 0.2:
+                raise MotionError(f"the arm did not follow its trajectory (error {error:.3f} rad at the end)")
+            return True
+
+        return self._guarded(track)
 
     def _step_for(self, seconds: float) -> None:
         for _ in range(int(round(seconds / self.scene.model.opt.timestep))):
