@@ -1,0 +1,23 @@
+"""Baxter's arm limits as every backend plans with them: the URDF's positions and velocities,
+the workspace config's acceleration and jerk (the URDF gives none)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drivers.motion.trajectory import JointLimits
+from robots.baxter import model as baxter
+
+
+def arm_joint_limits(workspace, model, joints=baxter.RIGHT_ARM_JOINTS) -> JointLimits:
+    """``model``: a MuJoCo model of the arm (``robots.baxter.model.load_arm_model``)."""
+    velocity = baxter.urdf_velocity_limits(joints)
+    n = len(joints)
+    return JointLimits(
+        names=tuple(joints),
+        lower=np.array([model.joint(j).range[0] for j in joints]),
+        upper=np.array([model.joint(j).range[1] for j in joints]),
+        velocity=np.array([velocity[j] for j in joints]),
+        acceleration=np.full(n, float(workspace.robot["acceleration_rad_s2"])),
+        jerk=np.full(n, float(workspace.robot["jerk_rad_s3"])),
+    )

@@ -1,0 +1,366 @@
+"""The Zenoh-remote Baxter: the driver interface, with the robot behind a bridge (docs/zenoh_protocol.md).
+
+Everything but execution stays on this side, shared with the simulation backend: mink IK and
+ruckig planning (``drivers.motion``), the camera calibration and arm removal (``calibration``).
+The bridge next to the robot receives whole timed joint trajectories and gripper commands and
+streams joint states; it never plans.
+
+Nothing the bridge does can hang the caller: every query has a timeout, a result is awaited
+only while the bridge's liveliness token stands (a killed bridge is noticed within about a
+second), and a failure moves the driver to ERROR (``reconnect()`` brings it back once a bridge
+answers again).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from calibration.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
+from calibration.camera_calibration import CameraCalibration, calibrate_camera
+from calibration.camera_pose import project, workspace_camera
+from calibration.rasterize import fill_triangles
+from calibration.robot_silhouette import RobotSilhouette
+from calibration.table_view import undistort
+from drivers.base import Lifecycle, RobotDriver
+from drivers.errors import (
+    CommandRefusedError,
+    DriverError,
+    DriverTimeoutError,
+    MotionError,
+    NotConnectedError,
+    StaleFrameError,
+)
+from drivers.motion.ik import ArmIK
+from drivers.motion.limits import arm_joint_limits
+from drivers.motion.pick_place import PickPlacePlanner
+from drivers.types import ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation
+from drivers.zenoh_remote import protocol as wire
+from lfp.grid import Action, Cell
+from robots.baxter import model as baxter
+from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
+
+_FINGER_OPEN, _FINGER_CLOSED = GripperCommand(1.0), GripperCommand(0.0)
+
+
+class BridgeLostError(DriverError):
+    """The bridge's liveliness token went away (bridge stopped, killed or unreachable)."""
+
+
+@dataclass(frozen=True)
+class ZenohConfig:
+    robot_id: str = "baxter"
+    endpoint: str = "tcp/127.0.0.1:7447"  # where the bridge listens (loopback by default)
+    zenoh_config_file: Path | None = None  # a whole Zenoh JSON5 config instead (TLS, access control)
+    workspace_file: Path = DEFAULT_WORKSPACE_FILE
+    calibration_dir: Path | None = None  # None: calibrate from a simulation bridge's empty scene
+    start_cell: Cell = Cell(0, 0)  # where the puck is at connect (a sim bridge puts it there)
+    connect_timeout_s: float = 5.0
+    query_timeout_s: float = 1.0  # trajectory / camera / stop replies (docs/zenoh_protocol.md §6)
+    slow_query_timeout_s: float = 10.0  # gripper and simulation queries
+    result_margin_s: float = 5.0  # a trajectory's result may come this long after its duration
+    max_frame_age_s: float = 0.5
+    max_state_age_s: float = 0.5
+    heartbeat_period_s: float = 0.1
+    arm_removal_margin_px: int = DEFAULT_MARGIN_PX
+
+    def __post_init__(self) -> None:
+        wire.check_robot_id(self.robot_id)
+
+    def zenoh_config(self) -> zenoh.Config:
+        if self.zenoh_config_file is not None:
+            return zenoh.Config.from_file(str(self.zenoh_config_file))
+        host, _, port = self.endpoint.removeprefix("tcp/").rpartition(":")
+        try:
+            return zenoh.Config.from_json5(json.dumps(wire.zenoh_config("client", int(port), host=host)))
+        except ValueError as error:
+            raise ValueError(f"bad Zenoh endpoint {self.endpoint!r} (expected tcp/HOST:PORT): {error}") from None
+
+
+class ZenohDriver(RobotDriver):
+    def __init__(self, config: ZenohConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or ZenohConfig()
+        self.keys = wire.Keys(self.config.robot_id)
+        self.workspace = load_workspace(self.config.workspace_file)
+        self._session: zenoh.Session | None = None
+        self._alive = threading.Event()  # the bridge's liveliness token is up
+        self._lost = threading.Event()  # ... and went away since we last looked
+        self._state_lock = threading.Lock()
+        self._latest_state: tuple[JointState, float] | None = None  # (state, local arrival time)
+        self._results: dict[str, wire.TrajectoryResult] = {}
+        self._result_arrived = threading.Condition(self._state_lock)
+        self._stop_heartbeat = threading.Event()
+        self._declared = []
+        self._puck_cell = self.config.start_cell
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    def _connect(self) -> None:
+        cfg = self.config
+        try:
+            self._session = zenoh.open(cfg.zenoh_config())
+        except Exception as error:  # zenoh raises its own ZError
+            raise NotConnectedError(f"cannot open a Zenoh session for {cfg.endpoint}: {error}") from None
+        s, k = self._session, self.keys
+        self._declared = [
+            s.liveliness().declare_subscriber(k.alive, self._on_liveliness, history=True),
+            s.declare_subscriber(k.joint_states, self._on_joint_state),
+            s.declare_subscriber(k.trajectory_result, self._on_result),
+        ]
+        self._heartbeat = s.declare_publisher(k.heartbeat)
+        self._client_id = f"client-{s.zid()}"[:64].replace(":", "-")
+        self._stop_heartbeat.clear()
+        self._heartbeat_thread = threading.Thread(target=self._beat, name="lfp-heartbeat", daemon=True)
+        self._heartbeat_thread.start()
+        self._wait_for_bridge(cfg.connect_timeout_s)
+        arm_model = baxter.load_arm_model(baxter.RIGHT_ARM_JOINTS)
+        self.arm_joints = baxter.RIGHT_ARM_JOINTS
+        self.limits = arm_joint_limits(self.workspace, arm_model, self.arm_joints)
+        self.ik = ArmIK(arm_model, np.array(self.workspace.robot["right_untucked"]))
+        self.calibration = self._camera_calibration()
+        silhouette = RobotSilhouette(self.calibration.info, self.calibration.pose, self.workspace.table_top_corners())
+        self.arm_remover = ArmRemover(silhouette, self.calibration.background, cfg.arm_removal_margin_px)
+        self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace, puck_visible=self._puck_visible)
+
+    def _wait_for_bridge(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self._alive.is_set() and self._fresh_state(raise_if_stale=False) is not None:
+                self._lost.clear()
+                return
+            time.sleep(0.01)
+        what = "no liveliness token" if not self._alive.is_set() else "no joint states"
+        raise NotConnectedError(f"no bridge for robot {self.config.robot_id!r} at {self.config.endpoint}: "
+                                f"{what} within {timeout_s:.1f} s")
+
+    def reconnect(self, timeout_s: float | None = None) -> None:
+        """Back to ACTIVE from ERROR once a bridge answers again (e.g. after it restarted)."""
+        if self.state is not Lifecycle.ERROR:
+            raise NotConnectedError(f"reconnect() is for a driver in error, this one is {self.state.value}")
+        self._wait_for_bridge(self.config.connect_timeout_s if timeout_s is None else timeout_s)
+        self._state, self._error = Lifecycle.ACTIVE, None
+
+    def _close(self) -> None:
+        self._stop_heartbeat.set()
+        if self._session is not None:
+            try:
+                self._session.close()
+            except Exception:  # closing a session whose peer vanished must not raise
+                pass
+            self._session = None
+
+    def _camera_calibration(self) -> CameraCalibration:
+        cfg = self.config
+        if cfg.calibration_dir is not None:
+            return CameraCalibration.load(cfg.calibration_dir)
+        scene = self._capture_empty_scene()
+        info, _ = workspace_camera(self.workspace.camera)
+        return calibrate_camera(scene.grid_image, scene.background, info, self.workspace)
+
+    # -- what arrives from the bridge (Zenoh's threads) --------------------------------------
+    def _on_liveliness(self, sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._alive.set()
+        else:
+            self._alive.clear()
+            self._lost.set()
+            with self._result_arrived:
+                self._result_arrived.notify_all()
+
+    def _on_joint_state(self, sample) -> None:
+        try:
+            state = wire.decode_joint_state(sample.payload.to_bytes())
+        except wire.ProtocolError:
+            return  # a malformed state counts as missing (docs/zenoh_protocol.md §6)
+        with self._state_lock:
+            self._latest_state = (state, time.monotonic())
+
+    def _on_result(self, sample) -> None:
+        try:
+            result = wire.decode_trajectory_result(sample.payload.to_bytes())
+        except wire.ProtocolError:
+            return
+        with self._result_arrived:
+            self._results[result.id] = result
+            self._result_arrived.notify_all()
+
+    def _beat(self) -> None:
+        for seq in itertools.count():
+            if self._stop_heartbeat.wait(self.config.heartbeat_period_s):
+                return
+            try:
+                self._heartbeat.put(wire.encode_heartbeat(wire.Heartbeat(self._client_id, seq, time.time())))
+            except Exception:  # the session is closing
+                return
+
+    # -- queries ---------------------------------------------------------------------------------
+    def _require_bridge(self) -> None:
+        if self._lost.is_set() or not self._alive.is_set():
+            raise BridgeLostError(f"the bridge for robot {self.config.robot_id!r} is gone "
+                                  f"(its liveliness token {self.keys.alive} was withdrawn)")
+
+    def _query(self, key: str, payload: bytes, timeout_s: float) -> bytes:
+        self._require_bridge()
+        replies = self._session.get(key, payload=payload, timeout=timeout_s)
+        for reply in replies:
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes()
+            raise DriverError(f"{key}: the bridge answered with an error: {reply.err.payload.to_bytes()[:200]!r}")
+        self._require_bridge()
+        raise DriverTimeoutError(f"{key}: no reply from the bridge within {timeout_s:.1f} s")
+
+    @staticmethod
+    def _check_reply(answer, what: str) -> None:
+        if isinstance(answer, wire.Reply) and not answer.ok:
+            raise CommandRefusedError(f"{what} refused by the bridge: {answer.error}")
+
+    # -- state ---------------------------------------------------------------------------------
+    def _fresh_state(self, raise_if_stale: bool = True) -> JointState | None:
+        with self._state_lock:
+            latest = self._latest_state
+        if latest is None or time.monotonic() - latest[1] > self.config.max_state_age_s:
+            if raise_if_stale:
+                self._require_bridge()
+                raise StaleFrameError(f"no joint state from the bridge in the last {self.config.max_state_age_s} s")
+            return None
+        return latest[0]
+
+    def _bridge_now(self) -> float:
+        """The bridge's clock now: the newest state's stamp plus the time since it arrived."""
+        with self._state_lock:
+            state, arrived = self._latest_state
+        return state.stamp + (time.monotonic() - arrived)
+
+    def _read_joint_state(self) -> JointState:
+        return self._fresh_state()
+
+    def arm_positions(self) -> np.ndarray:
+        return self._fresh_state().select(self.arm_joints)
+
+    @property
+    def puck_cell(self) -> Cell:
+        return self._puck_cell
+
+    def read_frame(self, max_age_s: float | None = None) -> wire.Frame:
+        """The camera's latest frame; StaleFrameError if it is older than ``max_age_s``."""
+        self._require_active()
+        max_age = self.config.max_frame_age_s if max_age_s is None else max_age_s
+        answer = wire.decode_frame_answer(self._query(self.keys.camera, wire.encode_frame_request(),
+                                                      self.config.query_timeout_s))
+        self._check_reply(answer, "camera frame")
+        age = self._bridge_now() - answer.stamp
+        if age > max_age:
+            raise StaleFrameError(f"the camera frame is {age:.3f} s old (at most {max_age} s allowed)")
+        return answer
+
+    # -- hooks ---------------------------------------------------------------------------------
+    def _observe(self) -> Observation:
+        # The same path as the sim's: the camera's frame, the arm removed by the robot model.
+        frame = self.read_frame()
+        joint_state = self._fresh_state()
+        image = self.arm_remover(frame.image, joint_state).image
+        image = undistort(self.calibration.info, image)
+        return Observation(image=image, stamp=frame.stamp, joint_state=joint_state, raw_image=frame.image)
+
+    def _capture_empty_scene(self) -> EmptyScene:
+        answer = wire.decode_empty_scene_answer(self._query(self.keys.sim_empty_scene, wire.encode_empty_scene_request(),
+                                                            self.config.slow_query_timeout_s))
+        self._check_reply(answer, "empty scene capture")
+        return answer
+
+    def _reset_puck(self, cell: Cell) -> None:
+        answer = wire.decode_reply(self._query(self.keys.sim_reset_puck, wire.encode_reset_puck(cell),
+                                               self.config.slow_query_timeout_s))
+        self._check_reply(answer, f"reset_puck({cell})")
+        self._puck_cell = cell
+
+    def _perform(self, action: Action) -> ActionOutcome:
+        start = self._puck_cell
+        target, moved = self.grid.step(start, action)
+        if not moved:
+            return ActionOutcome(action, start, start, moved=False, duration_s=0.0,
+                                 detail={"reason": f"{action.value} from {start} leaves the grid"})
+        t0 = self._bridge_now()
+        plan = self.planner.plan(self.arm_positions(), start, target)
+        to_grasp, carry, retract = plan.segments()
+        self._run(to_grasp)
+        self._command_gripper(_FINGER_CLOSED)
+        self._run(carry)
+        self._command_gripper(_FINGER_OPEN)
+        self._run(retract)
+        self._puck_cell = target
+        return ActionOutcome(action, start, target, moved=True, duration_s=self._bridge_now() - t0,
+                             detail={"motion": "arm, over zenoh", "trajectory_s": plan.duration})
+
+    def _send_joint_trajectory(self, trajectory: JointTrajectory) -> None:
+        self._run(trajectory)
+
+    def _run(self, trajectory: JointTrajectory) -> None:
+        """Send one trajectory and wait for its result, for as long as the bridge lives."""
+        request_id = wire.new_request_id()
+        answer = wire.decode_trajectory_answer(self._query(self.keys.trajectory, wire.encode_trajectory(request_id, trajectory),
+                                                           self.config.query_timeout_s))
+        if not answer.ok:
+            raise CommandRefusedError(f"trajectory refused by the bridge: {answer.error}")
+        deadline = time.monotonic() + trajectory.duration + self.config.result_margin_s
+        with self._result_arrived:
+            while request_id not in self._results:
+                if self._lost.is_set():
+                    raise BridgeLostError(f"the bridge went away while executing trajectory {request_id}")
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise DriverTimeoutError(f"no result for trajectory {request_id} within "
+                                             f"{trajectory.duration + self.config.result_margin_s:.1f} s")
+                self._result_arrived.wait(min(left, 0.05))
+            result = self._results.pop(request_id)
+        if result.outcome != "succeeded":
+            raise MotionError(f"trajectory {request_id} {result.outcome}: {result.error}")
+
+    def _command_gripper(self, command: GripperCommand) -> None:
+        answer = wire.decode_reply(self._query(self.keys.gripper, wire.encode_gripper(command),
+                                               self.config.slow_query_timeout_s))
+        self._check_reply(answer, "gripper command")
+
+    def _stop(self) -> None:
+        try:
+            self._query(self.keys.stop, wire.encode_stop("client stop()"), self.config.query_timeout_s)
+        except DriverError:
+            pass  # stopping is best effort; the bridge's watchdog stops the arm without us
+
+    # -- the arm must leave the puck in view -----------------------------------------------------
+    def _puck_visible(self, cell: Cell, arm_q: np.ndarray) -> bool:
+        """Does the robot model, posed at ``arm_q``, leave the puck in ``cell`` (nearly) all in view?"""
+        state = self._fresh_state()
+        q = dict(zip(state.names, state.position))
+        q.update(zip(self.arm_joints, arm_q))
+        robot = self.arm_remover.mask(q)
+        puck = self._puck_mask(cell)
+        return puck.any() and np.count_nonzero(puck & ~robot) >= 0.99 * np.count_nonzero(puck)
+
+    def _puck_mask(self, cell: Cell) -> np.ndarray:
+        ws, info = self.workspace, self.calibration.info
+        centre = ws.puck_rest_position(cell) + [0.0, 0.0, ws.puck_height / 2]  # its top face
+        angles = np.linspace(0.0, 2 * np.pi, 33)[:-1]
+        rim = centre + ws.puck_diameter / 2 * np.column_stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)])
+        uv = project(info, self.calibration.pose, np.vstack([centre, rim]))
+        fan = np.stack([np.repeat(uv[:1], len(rim), axis=0), uv[1:], np.roll(uv[1:], -1, axis=0)], axis=1)
+        return fill_triangles(fan, info.height, info.width)
+
+    def describe(self) -> dict:
+        cal = self.calibration
+        return {"backend": "zenoh", "robot_id": self.config.robot_id, "endpoint": self.config.endpoint,
+                "robot_in_images": "removed: robot model + calibrated camera + background (calibration/arm_removal.py)",
+                "camera": {"width": cal.info.width, "height": cal.info.height, "K": cal.info.K.tolist(),
+                           "D": cal.info.D.tolist(), "distortion_model": cal.info.distortion_model,
+                           "position_m": cal.pose.position.tolist(),
+                           "rotation_base_from_optical": cal.pose.rotation_base_from_optical.tolist(),
+                           "calibration": {"source": str(self.config.calibration_dir or "calibrated at connect"),
+                                           **cal.report()},
+                           "grid_corners_px": cal.grid_corners_px(self.workspace).tolist()}}
