@@ -1,0 +1,765 @@
+"""The simulation bridge over real Zenoh sessions on loopback, driven by a raw Zenoh client.
+
+The client here is a bare Zenoh session speaking docs/zenoh_protocol.md through
+``drivers.zenoh_remote.protocol`` (not the stack's Zenoh driver), so what is tested is the wire.
+Measured figures (joint-state rate, fuzz throughput, watchdog reaction) are printed: run with -s.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from drivers.base import Lifecycle
+from drivers.motion.trajectory import plan_through_waypoints
+from drivers.mujoco_sim import MujocoSimDriver
+from drivers.types import GripperCommand, JointTrajectory
+from drivers.zenoh_remote import protocol as p
+from drivers.zenoh_remote.bridge import SimBridge
+from lfp.grid import Cell
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOT = "baxter"
+OTHER = "baxter_b"
+ARM = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def figure(name: str, value) -> None:
+    print(f"\nFIGURE {name}: {value}")
+
+
+def client_config(*ports: int) -> dict:
+    config = p.zenoh_config("client", ports[0])
+    config["connect"]["endpoints"] = [f"tcp/127.0.0.1:{port}" for port in ports]
+    return config
+
+
+class Peer:
+    """One robot as the raw client sees it: its publications, heartbeats and queries."""
+
+    def __init__(self, session: zenoh.Session, robot_id: str) -> None:
+        self.session, self.keys = session, p.Keys(robot_id)
+        self.joint_states: list[tuple[float, object]] = []  # (arrival, JointState)
+        self.statuses: list[tuple[float, p.Status]] = []
+        self.results: list[tuple[float, p.TrajectoryResult]] = []
+        self.bad: list[str] = []  # publications that did not decode
+        self._cond = threading.Condition()
+        k = self.keys
+        self._subs = [
+            session.declare_subscriber(k.joint_states, self._collect(self.joint_states, p.decode_joint_state)),
+            session.declare_subscriber(k.status, self._collect(self.statuses, p.decode_status)),
+            session.declare_subscriber(k.trajectory_result,
+                                       self._collect(self.results, p.decode_trajectory_result)),
+        ]
+        self.heartbeat_pub = session.declare_publisher(k.heartbeat)
+        self.client_id = uuid.uuid4().hex
+        self.seq = 0
+        self.last_heartbeat_sent = 0.0
+        self._beating = threading.Event()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+        self._thread.start()
+
+    def _collect(self, into: list, decoder):
+        def on_sample(sample):
+            arrived = time.monotonic()
+            try:
+                message = decoder(sample.payload.to_bytes())
+            except p.ProtocolError as error:
+                self.bad.append(str(error))
+                return
+            with self._cond:
+                into.append((arrived, message))
+                self._cond.notify_all()
+        return on_sample
+
+    # heartbeats, every 50 ms while on (the client's are every 100 ms; faster is allowed)
+    def heartbeats(self, on: bool) -> None:
+        if on and not self._beating.is_set():
+            self._send_heartbeat()
+        (self._beating.set if on else self._beating.clear)()
+
+    def _send_heartbeat(self) -> None:
+        self.heartbeat_pub.put(p.encode_heartbeat(p.Heartbeat(self.client_id, self.seq, time.time())))
+        self.last_heartbeat_sent = time.monotonic()
+        self.seq += 1
+
+    def _beat(self) -> None:
+        while True:
+            self._beating.wait()
+            time.sleep(0.05)
+            if self._beating.is_set():
+                try:
+                    self._send_heartbeat()
+                except zenoh.ZError:  # the session closed: the test is over
+                    return
+
+    # queries
+    def query(self, name: str, payload: bytes | None, timeout: float = 2.0) -> list[bytes]:
+        key = getattr(self.keys, name)
+        replies = self.session.get(key, payload=payload, timeout=timeout)
+        out = []
+        for reply in replies:
+            assert reply.ok is not None, f"reply_err on {key}: {reply.err}"
+            out.append(reply.ok.payload.to_bytes())
+        return out
+
+    def ask(self, name: str, payload: bytes | None, decoder=p.decode_reply, timeout: float = 2.0):
+        answers = self.query(name, payload, timeout)
+        assert len(answers) == 1, f"{name}: {len(answers)} replies"
+        return decoder(answers[0])
+
+    def send(self, trajectory: JointTrajectory, request_id: str | None = None):
+        request_id = request_id or p.new_request_id()
+        return request_id, self.ask("trajectory", p.encode_trajectory(request_id, trajectory),
+                                    p.decode_trajectory_answer)
+
+    def wait_result(self, request_id: str, timeout: float = 10.0) -> tuple[float, p.TrajectoryResult]:
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                for arrived, result in self.results:
+                    if result.id == request_id:
+                        return arrived, result
+                left = deadline - time.monotonic()
+                assert left > 0, f"no result for {request_id}"
+                self._cond.wait(left)
+
+    def wait_status(self, state: str, timeout: float = 3.0) -> p.Status:
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while not (self.statuses and self.statuses[-1][1].state == state):
+                left = deadline - time.monotonic()
+                assert left > 0, f"status {self.statuses[-1][1] if self.statuses else None}, not {state}"
+                self._cond.wait(left)
+            return self.statuses[-1][1]
+
+    def states_between(self, start: float, end: float):
+        with self._cond:
+            return [(t, s) for t, s in self.joint_states if start <= t <= end]
+
+    def alive(self) -> bool:
+        return any(r.ok is not None and str(r.ok.key_expr) == self.keys.alive
+                   for r in self.session.liveliness().get(self.keys.alive, timeout=1.0))
+
+    def wait_alive(self, timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not (self.alive() and self.joint_states):
+            assert time.monotonic() < deadline, f"bridge {self.keys.robot_id} not up"
+            time.sleep(0.05)
+
+
+# -- fixtures ----------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def driver():
+    with MujocoSimDriver() as d:
+        yield d
+
+
+@pytest.fixture(scope="module")
+def bridge(driver):
+    with SimBridge(driver, robot_id=ROBOT, port=free_port(), realtime_factor=1.0) as b:
+        yield b
+
+
+@pytest.fixture(scope="module")
+def session(bridge):
+    s = zenoh.open(zenoh.Config.from_json5(json.dumps(client_config(_port(bridge)))))
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def robot(session, bridge):
+    peer = Peer(session, ROBOT)
+    peer.wait_alive()
+    return peer
+
+
+@pytest.fixture
+def beating(robot, bridge):
+    """Heartbeats on, the bridge idle or holding (not executing) at the start of the test."""
+    robot.heartbeats(True)
+    time.sleep(0.12)
+    assert bridge.state in ("idle", "holding"), bridge.state
+    yield robot
+    robot.heartbeats(True)
+
+
+def _port(bridge: SimBridge) -> int:
+    return int(bridge.zenoh_config["listen"]["endpoints"][0].rsplit(":", 1)[1])
+
+
+# -- trajectories ------------------------------------------------------------------------------
+
+
+def planned_move(driver, delta) -> JointTrajectory:
+    """A ruckig move (the client's kind) from where the arm is, by ``delta`` rad."""
+    q0 = driver.arm_positions()
+    return plan_through_waypoints([q0, q0 + np.asarray(delta, dtype=float)], driver.limits).trajectory
+
+
+def smooth_move(q0, q1, duration: float, dt: float = 0.01) -> JointTrajectory:
+    """A rest-to-rest cosine move from q0 to q1 lasting ``duration``."""
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    t = np.linspace(0.0, duration, int(round(duration / dt)) + 1)
+    phase = np.pi * t / duration
+    d = q1 - q0
+    return JointTrajectory(
+        joint_names=ARM,
+        times=t,
+        positions=q0 + np.outer((1 - np.cos(phase)) / 2, d),
+        velocities=np.outer(np.sin(phase) * np.pi / (2 * duration), d),
+        accelerations=np.outer(np.cos(phase) * (np.pi / duration) ** 2 / 2, d),
+    )
+
+
+DELTA = np.array([0.25, 0.0, 0.0, 0.15, 0.0, 0.0, 0.0])
+
+
+# -- presence and streams ----------------------------------------------------------------------
+
+
+def test_liveliness_token_is_visible(robot, session):
+    assert robot.alive()
+    seen = []
+    sub = session.liveliness().declare_subscriber(robot.keys.alive, lambda s: seen.append(str(s.key_expr)),
+                                                  history=True)
+    deadline = time.monotonic() + 2.0
+    while not seen and time.monotonic() < deadline:
+        time.sleep(0.01)
+    sub.undeclare()
+    assert seen == [robot.keys.alive]
+
+
+def test_joint_states_stream_and_decode(robot, driver):
+    start = time.monotonic()
+    time.sleep(1.0)
+    states = robot.states_between(start, start + 1.0)
+    rate = len(states) / 1.0
+    figure("joint_state rate (Hz, 1 s window, idle)", f"{rate:.1f}")
+    assert rate >= 20
+    assert not robot.bad
+    _, last = states[-1]
+    assert set(driver.scene.arm_joints) <= set(last.names)
+    np.testing.assert_allclose(last.select(driver.scene.arm_joints), driver.arm_positions(), atol=1e-9)
+    gaps = np.diff([t for t, _ in states])
+    figure("joint_state largest gap (ms)", f"{gaps.max() * 1000:.1f}")
+
+
+def test_status_is_published_at_least_every_second(robot):
+    start = time.monotonic()
+    time.sleep(1.2)
+    with robot._cond:
+        recent = [s for t, s in robot.statuses if t >= start]
+    assert len(recent) >= 2
+    assert recent[-1].state in ("idle", "holding")
+
+
+def test_camera_frame_is_the_raw_camera_image(robot, bridge, driver):
+    frame = robot.ask("camera", p.encode_frame_request(), p.decode_frame_answer)
+    assert isinstance(frame, p.Frame), frame
+    cam = driver.workspace.camera
+    assert frame.image.shape == (cam.height, cam.width, 3) and frame.image.dtype == np.uint8
+    assert frame.stamp == pytest.approx(float(driver.data.time))
+    # The camera's frame, arm and all (arm removal is the client's job); rendered on the
+    # bridge's GL thread, the only one that may render while the bridge runs.
+    raw = bridge._on_gl(lambda: driver.render("camera"), 5.0)
+    np.testing.assert_array_equal(frame.image, raw)
+
+
+def test_simulation_queries(robot, driver, beating):
+    scene = robot.ask("sim_empty_scene", p.encode_empty_scene_request(), p.decode_empty_scene_answer, 10.0)
+    cam = driver.workspace.camera
+    assert scene.grid_image.shape == scene.background.shape == (cam.height, cam.width, 3)
+    reply = robot.ask("sim_reset_puck", p.encode_reset_puck(Cell(3, 4)), timeout=10.0)
+    assert reply.ok and reply.error is None
+    assert driver.puck_cell == Cell(3, 4)
+    off = robot.ask("sim_reset_puck", p.encode_reset_puck(Cell(15, 4)), timeout=10.0)
+    assert not off.ok and "15" in off.error
+    assert robot.ask("gripper", p.encode_gripper(GripperCommand(1.0))).ok
+
+
+# -- trajectories ------------------------------------------------------------------------------
+
+
+def test_follow_paces_to_the_wall_clock_and_stops_when_asked(driver, bridge):
+    """MujocoSimDriver.follow, the method the bridge's executor runs (here under its lock)."""
+    lock = bridge._sim_lock
+    q = driver.arm_positions()
+    there = smooth_move(q, q + [0.1, 0, 0, 0.05, 0, 0, 0], 0.4)
+    calls = []
+    wall = time.monotonic()
+    assert driver.follow(there, lambda: calls.append(driver.data.time) or True, check_every_s=0.02,
+                         realtime_factor=1.0, lock=lock)
+    wall = time.monotonic() - wall
+    assert 0.38 <= wall < 1.5  # simulated time ran no faster than wall time
+    steps = math.ceil(0.4 / driver.scene.model.opt.timestep) + 1
+    assert len(calls) == math.ceil(steps / 5)  # every 0.02 s of simulated time (5 steps)
+    np.testing.assert_allclose(np.diff(calls), 0.02, atol=1e-9)
+    np.testing.assert_allclose(driver.arm_positions(), there.positions[-1], atol=0.02)
+
+    back = smooth_move(driver.arm_positions(), q, 0.4)
+    answers = iter([True] * 5 + [False])
+    start = driver.data.time
+    assert not driver.follow(back, lambda: next(answers), lock=lock)
+    assert driver.data.time - start >= 5 * 0.02 - 1e-9
+    assert np.abs(driver.data.qvel[driver.scene.arm_dof_adr]).max() < 1e-2  # held, at rest
+    assert not np.allclose(driver.arm_positions(), q, atol=0.01)  # stopped on the way back
+    # back where the other tests expect the arm: at rest, where it started
+    assert driver.follow(smooth_move(driver.arm_positions(), q, 0.3), lambda: True, lock=lock)
+
+
+def test_valid_trajectory_succeeds_and_ends_at_its_last_point(robot, driver, beating):
+    trajectory = planned_move(driver, DELTA)
+    sent = time.monotonic()
+    request_id, reply = robot.send(trajectory)
+    latency = time.monotonic() - sent
+    assert reply == p.TrajectoryReply(request_id, True, None)
+    figure("trajectory reply latency (ms)", f"{latency * 1000:.1f}")
+    assert latency < 0.1
+    assert robot.wait_status("executing").detail == request_id
+    arrived, result = robot.wait_result(request_id, trajectory.duration + 5)
+    assert result.outcome == "succeeded" and result.error is None
+    assert result.joint_names == driver.scene.arm_joints
+    np.testing.assert_allclose(result.final_position, trajectory.positions[-1], atol=0.02)
+    np.testing.assert_allclose(driver.arm_positions(), trajectory.positions[-1], atol=0.02)
+    assert robot.wait_status("idle").state == "idle"
+    # with realtime_factor 1 the execution took about its duration in wall time
+    assert arrived - sent == pytest.approx(trajectory.duration, abs=0.5)
+
+
+def _body_offset(n: int, j: int, array: str, i: int, joint: int) -> int:
+    """Byte offset, in the message body, of value [i, joint] of one of the arrays (§5)."""
+    base = {"positions": n, "velocities": n + n * j, "accelerations": n + 2 * n * j}[array]
+    return 8 * (base + i * j + joint)
+
+
+def _with_value(message: bytes, n: int, j: int, array: str, i: int, joint: int, value: float) -> bytes:
+    (header_length,) = struct.unpack(">I", message[4:8])
+    offset = 8 + header_length + _body_offset(n, j, array, i, joint)
+    return message[:offset] + struct.pack("<d", value) + message[offset + 8:]
+
+
+def _raw(header: dict, body: bytes = b"") -> bytes:
+    text = json.dumps(header, separators=(",", ":")).encode()
+    return p.MAGIC + struct.pack(">I", len(text)) + text + body
+
+
+def test_refusals_say_why_and_move_nothing(robot, driver, bridge, beating):
+    q = driver.arm_positions()
+    good = planned_move(driver, DELTA)
+    n, j = len(good.times), len(good.joint_names)
+    good_bytes = p.encode_trajectory("refusal-test", good)
+    limits = driver.limits
+    beyond = q.copy()
+    beyond[3] = limits.upper[3] + 0.05
+    too_fast = smooth_move(q, q + [0.5, 0, 0, 0, 0, 0, 0], 0.1)
+    jumped = smooth_move(q + [0.1, 0, 0, 0, 0, 0, 0], q + [0.3, 0, 0, 0, 0, 0, 0], 1.0)
+    wrong_joints = JointTrajectory(tuple(reversed(good.joint_names)), good.times, good.positions,
+                                   good.velocities, good.accelerations)
+    cases = {
+        # name: (payload, expected answer kind, words the error must contain)
+        "malformed bytes": (b"\x00\x01garbage", p.Reply, ["magic"]),
+        "no payload": (None, p.Reply, ["truncated"]),
+        "wrong version": (_raw({"v": 2, "kind": "trajectory", "id": "x", "joint_names": ["a"], "points": 1}),
+                          p.Reply, ["version 2", "version 1"]),
+        "wrong kind": (p.encode_gripper(GripperCommand(1.0)), p.Reply, ["expected a 'trajectory'"]),
+        "NaN position": (_with_value(good_bytes, n, j, "positions", n // 2, 1, math.nan),
+                         p.TrajectoryReply, ["positions", "not a finite number"]),
+        "oversized": (good_bytes + bytes(p.max_message_bytes("trajectory")), p.Reply, ["over the limit"]),
+        "body length": (good_bytes[:-8], p.TrajectoryReply, ["body is"]),
+        "wrong joints": (p.encode_trajectory("x", wrong_joints), p.TrajectoryReply, ["not the arm's joints"]),
+        "out of joint limits": (p.encode_trajectory("x", smooth_move(q, beyond, 3.0)), p.TrajectoryReply,
+                                ["right_e1", "outside its limits"]),
+        "too fast": (p.encode_trajectory("x", too_fast), p.TrajectoryReply, ["velocity", "right_s0", "allowed"]),
+        "discontinuous first point": (p.encode_trajectory("x", jumped), p.TrajectoryReply,
+                                      ["discontinuous", "right_s0"]),
+    }
+    for name, (payload, kind, words) in cases.items():
+        answer = robot.ask("trajectory", payload, p.decode_trajectory_answer, timeout=5.0)
+        assert isinstance(answer, kind) and not answer.ok, (name, answer)
+        for word in words:
+            assert word in answer.error, (name, answer.error)
+        if kind is p.TrajectoryReply and name not in ("NaN position", "body length"):
+            assert answer.id == "x"
+    np.testing.assert_array_equal(driver.arm_positions(), q)  # nothing moved
+
+    robot.heartbeats(False)
+    time.sleep(bridge.watchdog_s + 0.1)
+    answer = robot.ask("trajectory", good_bytes, p.decode_trajectory_answer)
+    assert not answer.ok and "heartbeat" in answer.error and answer.id == "refusal-test"
+    # malformed heartbeats do not feed the watchdog
+    for bad in (_raw({"v": 1, "kind": "heartbeat", "client_id": "c", "seq": -1, "stamp": 0.0}),
+                _raw({"v": 2, "kind": "heartbeat", "client_id": "c", "seq": 1, "stamp": 0.0}), b"beat"):
+        robot.heartbeat_pub.put(bad)
+    time.sleep(0.05)
+    answer = robot.ask("trajectory", good_bytes, p.decode_trajectory_answer)
+    assert not answer.ok and "heartbeat" in answer.error
+    robot.heartbeats(True)
+    time.sleep(0.05)
+    # still serving: the same trajectory is accepted now
+    request_id, reply = robot.send(good)
+    assert reply.ok
+    assert robot.wait_result(request_id)[1].outcome == "succeeded"
+
+
+def test_busy_then_stop_then_a_new_trajectory(robot, driver, beating):
+    q = driver.arm_positions()
+    long = smooth_move(q, q + DELTA, 2.0)
+    first, reply = robot.send(long)
+    assert reply.ok
+    time.sleep(0.2)
+    _, busy = robot.send(planned_move(driver, DELTA))
+    assert not busy.ok and busy.error == f"busy: executing trajectory {first}"
+    assert not robot.ask("sim_reset_puck", p.encode_reset_puck(Cell(3, 4))).ok  # the arm is moving
+    assert robot.ask("gripper", p.encode_gripper(GripperCommand(1.0))).ok  # in every state but fault
+    sent = time.monotonic()
+    assert robot.ask("stop", p.encode_stop("operator"), timeout=0.5) == p.Reply(True, None)
+    figure("stop reply time while executing (ms)", f"{(time.monotonic() - sent) * 1000:.1f}")
+    _, result = robot.wait_result(first)
+    assert result.outcome == "stopped" and result.error == "stop requested: operator"
+    status = robot.wait_status("holding")
+    assert first in status.detail
+    stopped_at = driver.arm_positions()
+    assert not np.allclose(stopped_at, long.positions[-1], atol=0.02)  # stopped on the way
+    np.testing.assert_allclose(result.final_position, stopped_at, atol=1e-9)
+    # from holding, a trajectory from where the arm is
+    second, reply = robot.send(planned_move(driver, -DELTA / 2))
+    assert reply.ok
+    assert robot.wait_result(second)[1].outcome == "succeeded"
+    robot.wait_status("idle")
+    # stopping an idle arm is not an error; a malformed stop still stops, and says what was wrong
+    assert robot.ask("stop", p.encode_stop(""), timeout=0.5).ok
+    bad = robot.ask("stop", b"stop!", timeout=0.5)
+    assert not bad.ok and "magic" in bad.error and "stopped anyway" in bad.error
+
+
+def test_watchdog_stops_and_holds_the_arm(robot, driver, bridge, beating):
+    assert bridge.realtime_factor == 1.0
+    q = driver.arm_positions()
+    trajectory = smooth_move(q, q + [0.6, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0], 3.0)
+    sent = time.monotonic()
+    request_id, reply = robot.send(trajectory)
+    assert reply.ok
+    time.sleep(1.0)
+    moving = robot.states_between(sent, time.monotonic())
+    figure("joint_state rate while executing (Hz)", f"{len(moving) / (time.monotonic() - sent):.1f}")
+    robot.heartbeats(False)
+    time.sleep(0.06)  # let a heartbeat already on its way go out: then this is the last one
+    last_heartbeat = robot.last_heartbeat_sent
+    arrived, result = robot.wait_result(request_id, 3.0)
+    assert result.outcome == "stopped"
+    assert "client heartbeat lost" in result.error
+    deadline = last_heartbeat + bridge.watchdog_s
+    reaction = arrived - deadline
+    figure("watchdog: result after last heartbeat + watchdog (ms)", f"{reaction * 1000:.1f}")
+    assert reaction < 0.5
+    assert robot.wait_status("holding").detail.startswith(f"trajectory {request_id} stopped")
+    time.sleep(0.4)
+    # positions stop changing: the first joint state at the held position, and none moves after
+    states = robot.states_between(last_heartbeat, time.monotonic())
+    positions = np.array([s.select(driver.scene.arm_joints) for _, s in states])
+    times = np.array([t for t, _ in states])
+    moving = np.flatnonzero(np.abs(np.diff(positions, axis=0)).max(axis=1) > 1e-6)
+    still_from = times[moving[-1] + 1] if len(moving) else times[0]
+    figure("watchdog: arm still after last heartbeat + watchdog (ms)", f"{(still_from - deadline) * 1000:.1f}")
+    assert still_from - deadline < 0.5
+    assert times[-1] - still_from > 0.3  # and stays still
+    np.testing.assert_allclose(positions[-1], result.final_position, atol=1e-9)
+    assert not np.allclose(positions[-1], trajectory.positions[-1], atol=0.05)  # stopped on the way
+    # the held arm is at rest: velocities reported near zero
+    last = states[-1][1]
+    arm_velocity = last.velocity[[last.names.index(name) for name in ARM]]
+    assert np.abs(arm_velocity).max() < 0.02
+
+
+# -- fuzz --------------------------------------------------------------------------------------
+
+JSON_VALUES = [None, True, False, 0, -1, 1.5, 2**70, "", "x" * 5000, [], {}, [1, 2], "1", 1e300]
+LITERALS = [b"NaN", b"Infinity", b"-Infinity", b"1e999", b"1" * 40, b"1.0", b'"1"', b"true", b"null"]
+
+
+def _mutate(rng: np.random.Generator, seed: bytes) -> bytes | None:
+    """One mutant of a valid message: bytes, framing, header fields or the trajectory body."""
+    data = bytearray(seed)
+    op = rng.integers(12)
+    if op == 0:  # flip bits
+        for _ in range(rng.integers(1, 9)):
+            i = rng.integers(len(data))
+            data[i] ^= 1 << rng.integers(8)
+    elif op == 1:  # overwrite bytes
+        for _ in range(rng.integers(1, 9)):
+            data[rng.integers(len(data))] = rng.integers(256)
+    elif op == 2:  # truncate
+        data = data[: rng.integers(len(data))]
+    elif op == 3:  # append or insert junk
+        junk = rng.bytes(int(rng.integers(1, 64)))
+        i = rng.integers(len(data) + 1)
+        data[i:i] = junk
+    elif op == 4:  # header length field
+        data[4:8] = struct.pack(">I", int(rng.choice([0, 1, 7, len(data), len(data) + 1, 2**20 + 1, 2**32 - 1])))
+    elif op == 5:  # plain random bytes
+        return rng.bytes(int(rng.integers(0, 200)))
+    elif op == 6:  # a random magic-prefixed blob
+        body = rng.bytes(int(rng.integers(0, 100)))
+        return p.MAGIC + struct.pack(">I", len(body)) + body
+    else:  # header-level mutations
+        (h,) = struct.unpack(">I", seed[4:8])
+        header, body = json.loads(seed[8 : 8 + h]), seed[8 + h :]
+        keys = list(header)
+        key = keys[rng.integers(len(keys))]
+        if op == 7:  # a field's value of the wrong type or out of range
+            header[key] = JSON_VALUES[rng.integers(len(JSON_VALUES))]
+        elif op == 8:  # missing or unknown field
+            if rng.random() < 0.5:
+                del header[key]
+            else:
+                header["extra"] = 1
+        elif op == 9:  # a non-finite or overlong literal, a duplicate field, text junk
+            text = json.dumps(header).encode()
+            choice = rng.integers(3)
+            literal = LITERALS[rng.integers(len(LITERALS))]
+            if choice == 0:
+                text = text.replace(b'"v": 1', b'"v": ' + literal, 1) if rng.random() < 0.3 else \
+                    text[:-1] + b', "' + key.encode() + b'": ' + literal + b"}"
+            elif choice == 1:
+                text = text[:-1] + b', "' + key.encode() + b'": 0}'
+            else:
+                i = rng.integers(len(text))
+                text = text[:i] + rng.bytes(int(rng.integers(1, 4))) + text[i:]
+            return p.MAGIC + struct.pack(">I", len(text)) + text + body
+        elif op == 10:  # another kind
+            header["kind"] = p.KINDS[rng.integers(len(p.KINDS))]
+        elif op == 11 and body:  # trajectory body: one value replaced
+            values = bytearray(body)
+            i = 8 * rng.integers(len(body) // 8)
+            values[i:i + 8] = struct.pack("<d", float(rng.choice([math.nan, math.inf, -math.inf, 1e308, -3.5, 0.0,
+                                                                  rng.normal() * 4])))
+            body = bytes(values)
+        return _raw(header, body)
+    return bytes(data)
+
+
+def test_fuzz_leaves_the_bridge_up_and_consistent(robot, driver, bridge, beating):
+    rng = np.random.default_rng(20240605)
+    q = driver.arm_positions()
+    trajectory = planned_move(driver, DELTA)
+    short = smooth_move(q, q + [0.02, 0, 0, 0, 0, 0, 0], 0.05, 0.01)
+    seeds = {
+        "trajectory": [p.encode_trajectory("fuzz-1", trajectory), p.encode_trajectory("fuzz-2", short)],
+        "stop": [p.encode_stop("fuzz")],
+        "gripper": [p.encode_gripper(GripperCommand(1.0)), p.encode_gripper(GripperCommand(0.75))],
+        "camera": [p.encode_frame_request()],
+        "sim_reset_puck": [p.encode_reset_puck(Cell(3, 4))],
+        "sim_empty_scene": [p.encode_empty_scene_request()],
+    }
+    names = list(seeds)
+    weights = np.array([0.4, 0.1, 0.15, 0.1, 0.15, 0.1])
+    every_kind = [p.encode_heartbeat(p.Heartbeat("c", 1, 1.0)), p.encode_reply(True),
+                  p.encode_status(p.Status("idle", "", 1.0)), p.encode_trajectory_reply("x", True)]
+
+    corpus, skipped = [], 0
+    total = 10_000
+    while len(corpus) < total:
+        name = names[rng.choice(len(names), p=weights)]
+        pool = seeds[name]
+        roll = rng.random()
+        if roll < 0.03:
+            message = None  # no payload
+        elif roll < 0.06:
+            message = every_kind[rng.integers(len(every_kind))]  # a valid message of the wrong kind
+        else:
+            message = _mutate(rng, pool[rng.integers(len(pool))])
+        # Keep what must be refused; valid commands (but stops) are tested elsewhere and would
+        # move the arm (a close of the gripper away from the puck even faults the sim).
+        expect_ok = False
+        if message is not None:
+            try:
+                decoded = p.parse(message)
+                valid = p.decode(message).kind == {"trajectory": "trajectory", "stop": "stop",
+                                                   "gripper": "gripper", "camera": "frame_request",
+                                                   "sim_reset_puck": "reset_puck",
+                                                   "sim_empty_scene": "empty_scene_request"}[name]
+            except p.ProtocolError:
+                valid = False
+            if valid and name == "trajectory":
+                try:
+                    p.check_trajectory_command(decoded.trajectory, driver.limits, q, bridge.start_tolerance_rad)
+                except p.CommandRefused:
+                    valid = False  # well formed but unsafe: the bridge must refuse it
+            if valid and name == "stop":
+                expect_ok = True
+            elif valid:
+                skipped += 1
+                continue
+        corpus.append((name, message, expect_ok))
+
+    bad_heartbeats = [_mutate(rng, p.encode_heartbeat(p.Heartbeat("fuzzer", 7, 1.0))) for _ in range(1000)]
+    start = time.monotonic()
+    answered = refused_ok = 0
+    batch = 200
+    for first in range(0, total, batch):
+        pending = [(name, message, ok, robot.session.get(getattr(robot.keys, name), payload=message, timeout=10.0))
+                   for name, message, ok in corpus[first:first + batch]]
+        for message in bad_heartbeats[first // batch * 20:(first // batch + 1) * 20]:
+            robot.heartbeat_pub.put(message)
+        for name, message, expect_ok, replies in pending:
+            answers = [r.ok.payload.to_bytes() for r in replies]
+            assert len(answers) == 1, (name, message)
+            if name == "trajectory":
+                answer = p.decode_trajectory_answer(answers[0])
+            elif name == "camera":
+                answer = p.decode_frame_answer(answers[0])
+            elif name == "sim_empty_scene":
+                answer = p.decode_empty_scene_answer(answers[0])
+            else:
+                answer = p.decode_reply(answers[0])
+            assert answer.ok == expect_ok, (name, message, answer)
+            assert expect_ok or answer.error, (name, message)
+            answered += 1
+            refused_ok += not answer.ok
+    elapsed = time.monotonic() - start
+    figure("fuzz", f"{answered} queries ({refused_ok} refused, {skipped} valid mutants skipped) "
+                   f"+ 1000 bad heartbeats in {elapsed:.2f} s = {answered / elapsed:.0f} queries/s")
+    assert answered == total
+
+    # up and consistent: not in fault, streaming, the driver active, a valid trajectory accepted
+    time.sleep(0.1)
+    assert bridge.state in ("idle", "holding") and driver.state is Lifecycle.ACTIVE
+    assert robot.statuses[-1][1].state in ("idle", "holding")
+    start = time.monotonic()
+    time.sleep(0.5)
+    assert len(robot.states_between(start, start + 0.5)) >= 10
+    assert not robot.bad
+    request_id, reply = robot.send(planned_move(driver, -DELTA / 2))
+    assert reply.ok, reply
+    assert robot.wait_result(request_id)[1].outcome == "succeeded"
+
+
+# -- two robots, and a fault -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def other_driver():
+    with MujocoSimDriver() as d:
+        yield d
+
+
+@pytest.fixture(scope="module")
+def two(bridge, other_driver):
+    """Bridges ROBOT and OTHER on two ports, one client session connected to both."""
+    other = SimBridge(other_driver, robot_id=OTHER, port=free_port(), realtime_factor=1.0).start()
+    s = zenoh.open(zenoh.Config.from_json5(json.dumps(client_config(_port(bridge), _port(other)))))
+    a, b = Peer(s, ROBOT), Peer(s, OTHER)
+    a.wait_alive()
+    b.wait_alive()
+    yield a, b, other
+    a.heartbeats(False)
+    other.close()
+    s.close()
+
+
+def test_two_bridges_do_not_see_each_others_commands(two, driver, other_driver, robot):
+    a, b, _ = two
+    robot.heartbeats(False)  # only this session's heartbeats, and only to a
+    a.heartbeats(True)
+    time.sleep(0.15)
+    qa, qb = driver.arm_positions(), other_driver.arm_positions()
+    # b gets no heartbeat from a's: refused
+    _, refused = b.send(planned_move(other_driver, DELTA))
+    assert not refused.ok and "heartbeat" in refused.error
+    request_id, reply = a.send(smooth_move(qa, qa + DELTA, 1.0))
+    assert reply.ok
+    time.sleep(0.2)
+    assert b.ask("stop", p.encode_stop("b only"), timeout=0.5).ok  # stops b, not a
+    _, result = a.wait_result(request_id)
+    assert result.outcome == "succeeded"
+    assert not any(r.id == request_id for _, r in b.results)
+    np.testing.assert_array_equal(other_driver.arm_positions(), qb)
+    assert not np.allclose(driver.arm_positions(), qa, atol=0.05)
+    assert a.alive() and b.alive()
+    # each stream carries its own robot: b's joint states are b's
+    _, last_b = b.joint_states[-1]
+    np.testing.assert_allclose(last_b.select(other_driver.scene.arm_joints), qb, atol=1e-9)
+
+
+def test_a_sim_fault_turns_the_status_to_fault_and_the_bridge_keeps_serving(two, other_driver):
+    a, b, other = two
+    b.heartbeats(True)
+    time.sleep(0.1)
+    # Closing the gripper away from the puck (the arm is retracted from it) is a fault in the
+    # simulation: the driver goes to ERROR.
+    reply = b.ask("gripper", p.encode_gripper(GripperCommand(0.0)))
+    assert not reply.ok and "grasp missed the puck" in reply.error
+    assert other_driver.state is Lifecycle.ERROR
+    status = b.wait_status("fault")
+    assert "grasp missed the puck" in status.detail
+    _, refused = b.send(JointTrajectory(other_driver.scene.arm_joints, [0.0, 1.0], [other_driver.arm_positions()] * 2,
+                                        np.zeros((2, 7)), np.zeros((2, 7))))
+    assert not refused.ok and refused.error.startswith("bridge in fault")
+    assert not b.ask("gripper", p.encode_gripper(GripperCommand(1.0))).ok
+    frame = b.ask("camera", p.encode_frame_request(), p.decode_frame_answer)
+    assert isinstance(frame, p.Reply) and not frame.ok and "error" in frame.error
+    assert b.ask("stop", p.encode_stop("after fault"), timeout=0.5).ok  # stopping is always allowed
+    assert b.alive()
+    assert a.statuses[-1][1].state in ("idle", "holding")  # the other robot is not affected
+    # closing the bridge withdraws its token; the other stays
+    b.heartbeats(False)
+    other.close()
+    deadline = time.monotonic() + 2.0
+    while b.alive() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not b.alive() and a.alive()
+
+
+def test_serve_forever_as_a_program_stops_on_sigterm():
+    """``python -m drivers.zenoh_remote.bridge``: serve_forever in the main thread, SIGTERM ends it."""
+    port = free_port()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "drivers.zenoh_remote.bridge", "--robot-id", "program", "--port", str(port)],
+        cwd=ROOT, env={**os.environ, "MUJOCO_GL": "egl"}, stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(process.stderr), daemon=True)
+    reader.start()
+    session = None
+    try:
+        deadline = time.monotonic() + 60
+        while not any("serving on" in line for line in lines):
+            assert process.poll() is None and time.monotonic() < deadline, "".join(lines)
+            time.sleep(0.05)
+        session = zenoh.open(zenoh.Config.from_json5(json.dumps(client_config(port))))
+        peer = Peer(session, "program")
+        peer.wait_alive()
+        assert peer.wait_status("idle").state == "idle"
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(timeout=20) == 0, "".join(lines)
+        reader.join(timeout=5)
+        assert any("closed" in line for line in lines), "".join(lines)
+        assert not peer.alive()
+    finally:
+        if process.poll() is None:
+            process.kill()
+        if session is not None:
+            session.close()

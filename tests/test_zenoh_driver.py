@@ -1,0 +1,123 @@
+"""The Zenoh-remote driver against ``lfp bridge --backend sim``: real Zenoh sessions on loopback,
+the bridge a separate process (so it can be killed), the client the same driver interface the
+learning side uses in-process."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from drivers.errors import CommandRefusedError, DriverError, NotConnectedError
+from drivers.registry import open_driver
+from drivers.types import JointTrajectory
+from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
+from lfp.evaluate import evaluate
+from lfp.grid import Action, Cell
+from lfp.policy import ActionPredictors, LfPPolicy
+from lfp.prednet import PredNet, PredNetConfig
+from lfp.tasks import get_task
+from lfp.view import GridView, darkest_cell
+
+
+@pytest.fixture(scope="module")
+def bridge():
+    port = free_port()
+    proc = start_bridge(port, "remote1")
+    yield f"zenoh://127.0.0.1:{port}/remote1"
+    stop_bridge(proc)
+
+
+@pytest.fixture(scope="module")
+def remote(bridge):
+    with open_driver(bridge) as driver:
+        yield driver
+
+
+def test_the_remote_robot_observes_and_acts_like_the_sim(remote):
+    remote.reset_puck(Cell(7, 4))
+    view = GridView.from_camera(remote.describe()["camera"], 36, 60)
+    before = remote.observe()
+    assert before.image.shape == (480, 640, 3) and before.raw_image is not None
+    assert darkest_cell(view(before.image)) == Cell(7, 4)
+    outcome = remote.perform(Action.UP)
+    assert outcome.moved and outcome.cell == Cell(7, 5) and remote.puck_cell == Cell(7, 5)
+    after = remote.observe()
+    assert darkest_cell(view(after.image)) == Cell(7, 5)  # the puck really moved, seen by the camera
+    remote.reset_puck(Cell(0, 0))
+    blocked = remote.perform(Action.LEFT)  # off the grid: nothing moves, nothing is sent
+    assert not blocked.moved and blocked.cell == Cell(0, 0)
+
+
+def _policies(view):
+    torch.manual_seed(0)
+    config = PredNetConfig(channels=3, height=36, width=60, stack_sizes=(3, 4, 8), r_stack_sizes=(3, 4, 8))
+    actions = ActionPredictors([PredNet(config).eval() for _ in range(4)])
+    return LfPPolicy(PredNet(config).eval(), actions, view, mode="sequence")
+
+
+def test_the_same_trajectories_through_the_bridge_as_in_process(remote):
+    """Untrained but seeded networks: arbitrary, deterministic choices that any image difference
+    between the two paths would change."""
+    task, starts = get_task("movetopos"), [Cell(2, 1), Cell(12, 7), Cell(6, 3)]
+    view = GridView.from_camera(remote.describe()["camera"], 36, 60)
+    through_bridge = evaluate(remote, _policies(view), task, starts, max_steps=4, progress=False)
+    with open_driver("sim") as local:
+        in_process = evaluate(local, _policies(view), task, starts, max_steps=4, progress=False)
+    assert [r.visited for r in through_bridge] == [r.visited for r in in_process]
+    assert any(len(set(r.visited)) > 1 for r in in_process)  # the arm moved the puck
+
+
+def test_a_bad_trajectory_is_refused_and_the_driver_stays_active(remote):
+    q = remote.arm_positions()
+    names = remote.arm_joints
+    far = JointTrajectory(names, np.array([0.0, 1.0]), np.array([q + 0.3, q + 0.3]), np.zeros((2, 7)), np.zeros((2, 7)))
+    with pytest.raises(CommandRefusedError, match="refused by the bridge"):
+        remote.send_joint_trajectory(far)
+    assert remote.state.value == "active"
+    remote.read_joint_state()
+
+
+def test_no_bridge_is_a_clear_error_not_a_hang():
+    start = time.monotonic()
+    with pytest.raises(NotConnectedError, match="no bridge for robot 'nobody'"):
+        open_driver(f"zenoh://127.0.0.1:{free_port()}/nobody").connect()
+    assert time.monotonic() - start < 10
+
+
+def test_a_killed_bridge_is_noticed_within_a_second_and_a_restarted_one_serves_again():
+    port, robot_id = free_port(), "killed1"
+    proc = start_bridge(port, robot_id, "--realtime-factor", "1.0")
+    try:
+        driver = open_driver(f"zenoh://127.0.0.1:{port}/{robot_id}").connect()
+        q = driver.arm_positions()
+        times = np.linspace(0.0, 4.0, 201)
+        swing = q + np.outer(np.sin(np.pi * times / 4.0) ** 2, [0.3, 0, 0, 0, 0, 0, 0])
+        trajectory = JointTrajectory(driver.arm_joints, times, swing, np.gradient(swing, times, axis=0),
+                                     np.zeros_like(swing))
+        failure = {}
+
+        def run():
+            try:
+                driver.send_joint_trajectory(trajectory)
+            except DriverError as error:
+                failure["error"], failure["at"] = error, time.monotonic()
+
+        runner = threading.Thread(target=run)
+        runner.start()
+        time.sleep(1.0)
+        proc.kill()
+        killed = time.monotonic()
+        runner.join(10)
+        assert "error" in failure, "the client did not notice the bridge dying"
+        assert failure["at"] - killed < 1.0, failure["at"] - killed
+        assert driver.state.value == "error"
+        proc = start_bridge(port, robot_id)
+        driver.reconnect(timeout_s=30)
+        assert driver.state.value == "active"
+        driver.reset_puck(Cell(3, 3))
+        assert driver.observe().image.shape == (480, 640, 3)
+        driver.close()
+    finally:
+        stop_bridge(proc)
