@@ -5,8 +5,10 @@
 ``sim+kinematic``        the puck placed directly, no arm motion (fast, experiments only)
 ``sim+robot-hidden``     the robot hidden by the renderer instead of removed: the oracle that
                          arm removal is checked against (combines with ``+kinematic``)
-``zenoh://HOST:PORT[/ROBOT_ID]``  a Baxter (or ``lfp bridge``) behind a Zenoh bridge listening at
-                         tcp/HOST:PORT, robot id ``baxter`` unless given (docs/zenoh_protocol.md)
+``zenoh://HOST:PORT[/ROBOT_ID][?config=FILE]``  a Baxter (or ``lfp bridge``) behind a Zenoh
+                         bridge listening at tcp/HOST:PORT, robot id ``baxter`` unless given;
+                         ``config``: a whole Zenoh JSON5 config instead (TLS, access control;
+                         docs/zenoh_protocol.md)
 
 Backends are imported only when chosen, so callers never pay for (or depend on) the others.
 """
@@ -31,11 +33,15 @@ def open_driver(spec: str = DEFAULT_DRIVER, calibration_dir: str | Path | None =
     if spec.startswith("zenoh://"):
         from drivers.zenoh_remote.driver import ZenohConfig, ZenohDriver
 
-        address, _, robot_id = spec.removeprefix("zenoh://").partition("/")
-        if not address or ":" not in address:
-            raise ValueError(f"bad driver {spec!r}; expected zenoh://HOST:PORT[/ROBOT_ID]")
-        return ZenohDriver(ZenohConfig(robot_id=robot_id or "baxter", endpoint=f"tcp/{address}",
-                                       calibration_dir=Path(calibration_dir) if calibration_dir is not None else None))
+        location, _, query = spec.removeprefix("zenoh://").partition("?")
+        address, _, robot_id = location.partition("/")
+        options = dict(part.partition("=")[::2] for part in query.split("&") if part)
+        if not address or ":" not in address or set(options) - {"config"}:
+            raise ValueError(f"bad driver {spec!r}; expected zenoh://HOST:PORT[/ROBOT_ID][?config=FILE]")
+        return ZenohDriver(ZenohConfig(
+            robot_id=robot_id or "baxter", endpoint=f"tcp/{address}",
+            zenoh_config_file=Path(options["config"]) if "config" in options else None,
+            calibration_dir=Path(calibration_dir) if calibration_dir is not None else None))
     backend, *options = spec.split("+")
     if backend == "sim":
         unknown = set(options) - _SIM_OPTIONS

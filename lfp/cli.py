@@ -25,8 +25,6 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    import json
-
     import torch
 
     from lfp.episodes import EpisodeStore
@@ -196,11 +194,11 @@ def _cmd_bridge(args: argparse.Namespace) -> int:
         raise ValueError(f"unknown bridge backend {args.backend!r}; this build serves 'sim' (the real Baxter's "
                          "bridge speaks ROS: see docs/zenoh_protocol.md)")
     with open_driver("sim") as driver:
-        bridge = SimBridge(driver, robot_id=args.robot_id, port=args.port,
+        bridge = SimBridge(driver, robot_id=args.robot_id, port=args.port, config=args.zenoh_config,
                            realtime_factor=args.realtime_factor)
         with bridge:
-            print(json.dumps({"bridge": "sim", "robot_id": args.robot_id, "listen": f"tcp/127.0.0.1:{args.port}"}),
-                  flush=True)
+            listen = str(args.zenoh_config) if args.zenoh_config else f"tcp/127.0.0.1:{args.port}"
+            print(json.dumps({"bridge": "sim", "robot_id": args.robot_id, "listen": listen}), flush=True)
             bridge.serve_forever()
     return 0
 
@@ -286,6 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--backend", default="sim", help="what to serve: sim (the MuJoCo simulation)")
     b.add_argument("--robot-id", default="baxter", help="namespace of every key: lfp/<robot-id>/...")
     b.add_argument("--port", type=int, default=7447, help="listen on tcp/127.0.0.1:PORT (loopback only)")
+    b.add_argument("--zenoh-config", type=Path, help="a whole Zenoh JSON5 config instead (TLS, access control: "
+                   "docs/zenoh_protocol.md); --port is then ignored")
     b.add_argument("--realtime-factor", type=float, default=0.0,
                    help="pace trajectories at this many x real time (default 0: as fast as the sim runs)")
     b.set_defaults(func=_cmd_bridge)

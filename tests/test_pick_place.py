@@ -8,7 +8,7 @@ import pytest
 from drivers.errors import MotionError
 from drivers.motion.pick_place import GraspGeometry, PickPlacePlanner
 from drivers.motion.trajectory import check_trajectory_within_limits
-from drivers.mujoco_sim.driver import arm_joint_limits
+from drivers.motion.limits import arm_joint_limits
 from lfp.grid import Action, Cell
 
 GOAL_DURATION_S = 2.5  # the goal for an adjacent-cell action

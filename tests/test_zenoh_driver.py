@@ -2,6 +2,7 @@
 the bridge a separate process (so it can be killed), the client the same driver interface the
 learning side uses in-process."""
 
+import signal
 import threading
 import time
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from drivers.errors import CommandRefusedError, DriverError, NotConnectedError
+from drivers.errors import CommandRefusedError, DriverError, NotConnectedError, StaleFrameError
 from drivers.registry import open_driver
 from drivers.types import JointTrajectory
 from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
@@ -120,4 +121,32 @@ def test_a_killed_bridge_is_noticed_within_a_second_and_a_restarted_one_serves_a
         assert driver.observe().image.shape == (480, 640, 3)
         driver.close()
     finally:
+        stop_bridge(proc)
+
+
+def test_a_frame_older_than_the_set_age_is_refused(remote, monkeypatch):
+    assert remote.read_frame(max_age_s=0.5).image.shape == (480, 640, 3)
+    bridge_clock = remote._bridge_now
+    # As if the bridge's camera had stopped 2 s ago: its latest frame is 2 s behind the bridge's clock.
+    monkeypatch.setattr(remote, "_bridge_now", lambda: bridge_clock() + 2.0)
+    with pytest.raises(StaleFrameError, match=r"camera frame is 2\.\d+ s old \(at most 0.5 s"):
+        remote.read_frame(max_age_s=0.5)
+
+
+def test_a_frozen_bridge_gives_a_clear_error_not_a_hang():
+    port, robot_id = free_port(), "frozen1"
+    proc = start_bridge(port, robot_id)
+    try:
+        driver = open_driver(f"zenoh://127.0.0.1:{port}/{robot_id}").connect()
+        proc.send_signal(signal.SIGSTOP)  # alive (its socket open) but answering nothing
+        start = time.monotonic()
+        with pytest.raises(DriverError, match="no reply from the bridge|no joint state"):
+            driver.observe()
+        assert time.monotonic() - start < 2.0
+        proc.send_signal(signal.SIGCONT)
+        driver.reconnect(timeout_s=10)
+        assert driver.observe().image.shape == (480, 640, 3)
+        driver.close()
+    finally:
+        proc.send_signal(signal.SIGCONT)
         stop_bridge(proc)

@@ -39,8 +39,9 @@ from calibration.table_view import undistort
 from drivers.base import RobotDriver
 from drivers.errors import CommandRefusedError, DriverError, MotionError
 from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
+from drivers.motion.limits import arm_joint_limits
 from drivers.motion.pick_place import PickPlacePlanner
-from drivers.motion.trajectory import JointLimits, check_trajectory_within_limits
+from drivers.motion.trajectory import check_trajectory_within_limits
 from drivers.mujoco_sim.camera import SimCamera, View
 from drivers.types import ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation
 from lfp.grid import Action, Cell
@@ -72,20 +73,6 @@ class SimConfig:
             raise ValueError(f"unknown motion mode {self.motion!r}; expected one of {MOTIONS}")
         if self.robot_images not in ROBOT_IMAGES:
             raise ValueError(f"unknown robot_images {self.robot_images!r}; expected one of {ROBOT_IMAGES}")
-
-
-def arm_joint_limits(workspace, model: mujoco.MjModel, joints=baxter.RIGHT_ARM_JOINTS) -> JointLimits:
-    """Baxter's arm limits: URDF positions and velocities, workspace acceleration and jerk."""
-    velocity = baxter.urdf_velocity_limits(joints)
-    n = len(joints)
-    return JointLimits(
-        names=tuple(joints),
-        lower=np.array([model.joint(j).range[0] for j in joints]),
-        upper=np.array([model.joint(j).range[1] for j in joints]),
-        velocity=np.array([velocity[j] for j in joints]),
-        acceleration=np.full(n, float(workspace.robot["acceleration_rad_s2"])),
-        jerk=np.full(n, float(workspace.robot["jerk_rad_s3"])),
-    )
 
 
 class RetractCache:

@@ -124,7 +124,7 @@ class SimBridge:
         driver: MujocoSimDriver,
         robot_id: str = "baxter",
         port: int = 7447,
-        config: dict | None = None,
+        config: dict | str | os.PathLike | None = None,
         watchdog_s: float = 0.3,
         realtime_factor: float = 0.0,
         state_rate_hz: float = 50.0,
@@ -183,7 +183,7 @@ class SimBridge:
         self._shutdown.clear()
         self._closing = False
         try:
-            session = self._session = zenoh.open(zenoh.Config.from_json5(json.dumps(self.zenoh_config)))
+            session = self._session = zenoh.open(self._zenoh_config())
             k = self.keys
             self._joint_states = session.declare_publisher(k.joint_states)
             self._status_pub = session.declare_publisher(k.status)
@@ -205,9 +205,16 @@ class SimBridge:
         except BaseException:
             self.close()
             raise
-        log.info("bridge for robot %r serving on %s", self.keys.robot_id,
-                 self.zenoh_config.get("listen", {}).get("endpoints"))
+        log.info("bridge for robot %r serving (%s)", self.keys.robot_id,
+                 self.zenoh_config if isinstance(self.zenoh_config, (str, os.PathLike))
+                 else self.zenoh_config.get("listen", {}).get("endpoints"))
         return self
+
+    def _zenoh_config(self) -> zenoh.Config:
+        """A dict (as ``protocol.zenoh_config`` returns) or the path of a JSON5 file (TLS, ACL)."""
+        if isinstance(self.zenoh_config, (str, os.PathLike)):
+            return zenoh.Config.from_file(str(self.zenoh_config))
+        return zenoh.Config.from_json5(json.dumps(self.zenoh_config))
 
     def close(self) -> None:
         """Withdraw the token, stop a running trajectory (holding the arm), close the session."""

@@ -212,7 +212,11 @@ class ZenohDriver(RobotDriver):
         for reply in replies:
             if reply.ok is not None:
                 return reply.ok.payload.to_bytes()
-            raise DriverError(f"{key}: the bridge answered with an error: {reply.err.payload.to_bytes()[:200]!r}")
+            # The bridge never answers with an error (docs/zenoh_protocol.md §6): Zenoh does, on a timeout.
+            text = reply.err.payload.to_bytes()[:200].decode("utf-8", "replace")
+            if text.strip().lower() == "timeout":
+                break
+            raise DriverError(f"{key}: Zenoh answered with an error: {text}")
         self._require_bridge()
         raise DriverTimeoutError(f"{key}: no reply from the bridge within {timeout_s:.1f} s")
 
