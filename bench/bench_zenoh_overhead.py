@@ -23,13 +23,13 @@ import torch  # noqa: E402
 
 from bench.report import machine, write_section  # noqa: E402
 from drivers.registry import open_driver  # noqa: E402
+from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge  # noqa: E402
 from lfp.evaluate import evaluate  # noqa: E402
 from lfp.grid import Action, Cell  # noqa: E402
 from lfp.policy import ActionPredictors, LfPPolicy  # noqa: E402
 from lfp.prednet import PredNet, PredNetConfig  # noqa: E402
 from lfp.tasks import get_task  # noqa: E402
 from lfp.view import GridView  # noqa: E402
-from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge  # noqa: E402
 
 GOAL = 1.1
 STARTS = [Cell(2, 1), Cell(12, 7), Cell(6, 3), Cell(10, 2), Cell(1, 6), Cell(13, 4)]
@@ -79,6 +79,9 @@ def main() -> int:
             visited = {}
             for name, driver in (("in-process", local), ("remote", remote)):
                 view = GridView.from_camera(driver.describe()["camera"], 36, 60)
+                # A first pass finds the retract points of the cells visited (once per machine,
+                # cached on disk) so that the timed pass measures the loop, not that search.
+                evaluate(driver, _policy(view), task, STARTS, max_steps=args.max_steps, progress=False)
                 t0 = time.perf_counter()
                 results = evaluate(driver, _policy(view), task, STARTS, max_steps=args.max_steps, progress=False)
                 figures[name]["evaluate_s"] = time.perf_counter() - t0
@@ -95,13 +98,14 @@ def main() -> int:
     body = "\n".join([
         f"Written by `python bench/bench_zenoh_overhead.py --repeats {args.repeats}` on {machine()}: `lfp bridge "
         "--backend sim` in its own process, the client on loopback Zenoh, against the sim driver in-process, in "
-        f"the same run. Medians of {args.repeats} calls.",
+        f"the same run. Medians of {args.repeats} calls; the evaluation timed on its second pass (the first finds "
+        "and caches the retract points of the cells visited).",
         "",
         "| | in-process ms | through the bridge ms | ratio |",
         "|---|---|---|---|",
         *rows,
         f"| evaluation of {len(STARTS)} movetopos starts, {args.max_steps} steps at most (s) | "
-        f"{figures['in-process']['evaluate_s']:.1f} | {figures['remote']['evaluate_s']:.1f} | **{ratio:.2f}** |",
+        f"{figures['in-process']['evaluate_s']:.2f} | {figures['remote']['evaluate_s']:.2f} | **{ratio:.2f}** |",
         "",
         f"Goal: the remote evaluation <= {GOAL}x the in-process wall time: "
         f"{'met' if ratio <= GOAL else 'missed'}. The same trajectories both ways: {same} of {len(STARTS)}.",

@@ -15,7 +15,14 @@ import enum
 from abc import ABC, abstractmethod
 
 from drivers.errors import CommandRefusedError, DriverError, NotConnectedError
-from drivers.types import ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation
+from drivers.types import (
+    ActionOutcome,
+    EmptyScene,
+    GripperCommand,
+    JointState,
+    JointTrajectory,
+    Observation,
+)
 from lfp.grid import GRID, Action, Cell
 
 

@@ -11,7 +11,6 @@ import json
 import math
 import os
 import signal
-import socket
 import struct
 import subprocess
 import sys
@@ -30,18 +29,13 @@ from drivers.mujoco_sim import MujocoSimDriver
 from drivers.types import GripperCommand, JointTrajectory
 from drivers.zenoh_remote import protocol as p
 from drivers.zenoh_remote.bridge import SimBridge
+from drivers.zenoh_remote.process import free_port
 from lfp.grid import Cell
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = "baxter"
 OTHER = "baxter_b"
 ARM = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def figure(name: str, value) -> None:

@@ -10,7 +10,12 @@ import numpy as np
 import pytest
 import torch
 
-from drivers.errors import CommandRefusedError, DriverError, NotConnectedError, StaleFrameError
+from drivers.errors import (
+    CommandRefusedError,
+    DriverError,
+    NotConnectedError,
+    StaleFrameError,
+)
 from drivers.registry import open_driver
 from drivers.types import JointTrajectory
 from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge

@@ -70,7 +70,7 @@ class PickPlacePlan:
         for t0, t1 in zip(cuts[:-1], cuts[1:]):
             inside = (traj.times > t0 + 1e-9) & (traj.times < t1 - 1e-9)
             times = np.concatenate([[t0], traj.times[inside], [t1]])
-            positions = np.array([traj.sample(t) for t in times])
+            positions = np.vstack([traj.sample(t0), traj.positions[inside], traj.sample(t1)])
             velocities = np.vstack([np.zeros(len(traj.joint_names)), traj.velocities[inside],
                                     np.zeros(len(traj.joint_names))])
             accelerations = np.vstack([np.zeros(len(traj.joint_names)), traj.accelerations[inside],

@@ -17,11 +17,7 @@ instead hides the robot in the renderer: the oracle the removal is tested agains
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import os
-import tempfile
 import time
 from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
@@ -41,18 +37,24 @@ from drivers.errors import CommandRefusedError, DriverError, MotionError
 from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
 from drivers.motion.limits import arm_joint_limits
 from drivers.motion.pick_place import PickPlacePlanner
+from drivers.motion.retract_cache import RetractCache
 from drivers.motion.trajectory import check_trajectory_within_limits
 from drivers.mujoco_sim.camera import SimCamera, View
-from drivers.types import ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation
+from drivers.types import (
+    ActionOutcome,
+    EmptyScene,
+    GripperCommand,
+    JointState,
+    JointTrajectory,
+    Observation,
+)
 from lfp.grid import Action, Cell
 from robots.baxter import model as baxter
-from robots.cache import cache_dir
 from robots.scene import Scene, build_scene
 from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
 
 MOTIONS = ("arm", "kinematic")
 ROBOT_IMAGES = ("removed", "hidden")  # arm removal (default), or the renderer's oracle
-_RETRACT_SEARCH_VERSION = "2"  # bump when the visibility check changes
 _FINGER_OPEN, _FINGER_CLOSED = 0.020833, 0.0
 
 
@@ -73,39 +75,6 @@ class SimConfig:
             raise ValueError(f"unknown motion mode {self.motion!r}; expected one of {MOTIONS}")
         if self.robot_images not in ROBOT_IMAGES:
             raise ValueError(f"unknown robot_images {self.robot_images!r}; expected one of {ROBOT_IMAGES}")
-
-
-class RetractCache:
-    """Retract points found by rendering, kept on disk so each cell is searched only once.
-
-    Keyed by the workspace file, the candidate list and the Baxter model; written atomically.
-    """
-
-    def __init__(self, workspace_file: Path, geometry) -> None:
-        key = hashlib.sha256(
-            _RETRACT_SEARCH_VERSION.encode() + Path(workspace_file).read_bytes() + repr(geometry).encode() + baxter.mesh_fingerprint().encode()
-        ).hexdigest()[:16]
-        self.path = cache_dir() / f"retracts-{key}.json"
-
-    def load(self) -> dict[Cell, np.ndarray]:
-        try:
-            raw = json.loads(self.path.read_text())
-            return {Cell(int(x), int(y)): np.array(p, dtype=float) for x, y, p in raw["retracts"]}
-        except (OSError, ValueError, KeyError, TypeError):
-            return {}  # no cache yet, or a damaged one: search again
-
-    def save(self, retracts: dict[Cell, np.ndarray]) -> None:
-        on_disk = self.load()
-        if not retracts or retracts.keys() <= on_disk.keys():
-            return
-        # Merge with what is on disk: several drivers (parallel evaluation workers) share one cache.
-        retracts = {**on_disk, **retracts}
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        payload = {"retracts": [[c.x, c.y, p.tolist()] for c, p in sorted(retracts.items())]}
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump(payload, f)
-        os.replace(tmp, self.path)
 
 
 class MujocoSimDriver(RobotDriver):
@@ -135,7 +104,7 @@ class MujocoSimDriver(RobotDriver):
         self.joint_names = tuple(scene.model.joint(j).name for j in self._joint_ids)
         self._kp = scene.model.actuator_gainprm[scene.arm_actuators, 0]
         self._kv = -scene.model.actuator_biasprm[scene.arm_actuators, 2]
-        self._retract_cache = RetractCache(self.config.workspace_file, self.planner.geometry)
+        self._retract_cache = RetractCache(self.config.workspace_file, self.planner.geometry, "sim-segmentation-v2")
         self.planner.add_known_retracts(self._retract_cache.load())
         self._set_home(self.config.start_cell)
         self.calibration = self._camera_calibration()
@@ -358,18 +327,24 @@ class MujocoSimDriver(RobotDriver):
         self.data.ctrl[self.scene.arm_actuators] = self.arm_positions()
 
     # -- physics -------------------------------------------------------------------------------
+    def _servo_commands(self, trajectory: JointTrajectory) -> tuple[np.ndarray, np.ndarray]:
+        """The servo targets for every physics step of ``trajectory``: (times, controls)."""
+        dt = self.scene.model.opt.timestep
+        steps = int(math.ceil(trajectory.duration / dt)) + 1
+        t = np.minimum(np.arange(1, steps + 1) * dt, trajectory.duration)
+        targets = np.column_stack([np.interp(t, trajectory.times, trajectory.positions[:, j])
+                                   for j in range(len(self.scene.arm_joints))])
+        velocities = np.column_stack([np.interp(t, trajectory.times, trajectory.velocities[:, j])
+                                      for j in range(len(self.scene.arm_joints))])
+        # Velocity feed-forward cancels the servos' damping lag: ctrl = q + (kv / kp) qdot.
+        return t, targets + velocities * (self._kv / self._kp)
+
     def _execute(self, trajectory: JointTrajectory, events) -> None:
         """Track ``trajectory`` with the arm's servos, firing ``events`` (time, callback)."""
         m, d, s = self.scene.model, self.data, self.scene
         dt = m.opt.timestep
-        steps = int(math.ceil(trajectory.duration / dt)) + 1
-        t = np.minimum(np.arange(1, steps + 1) * dt, trajectory.duration)
-        targets = np.column_stack([np.interp(t, trajectory.times, trajectory.positions[:, j])
-                                   for j in range(len(s.arm_joints))])
-        velocities = np.column_stack([np.interp(t, trajectory.times, trajectory.velocities[:, j])
-                                      for j in range(len(s.arm_joints))])
-        # Velocity feed-forward cancels the servos' damping lag: ctrl = q + (kv / kp) qdot.
-        controls = targets + velocities * (self._kv / self._kp)
+        t, controls = self._servo_commands(trajectory)
+        steps = len(t)
         pending = sorted(events, key=lambda e: e[0])
         for k in range(steps):
             while pending and pending[0][0] <= t[k] - dt:
@@ -420,14 +395,8 @@ class MujocoSimDriver(RobotDriver):
             with guard:
                 m, d, s = self.scene.model, self.data, self.scene
                 dt = m.opt.timestep
-                # The servo commands of _execute, computed the same way.
-                steps = int(math.ceil(trajectory.duration / dt)) + 1
-                t = np.minimum(np.arange(1, steps + 1) * dt, trajectory.duration)
-                targets = np.column_stack([np.interp(t, trajectory.times, trajectory.positions[:, j])
-                                           for j in range(len(s.arm_joints))])
-                velocities = np.column_stack([np.interp(t, trajectory.times, trajectory.velocities[:, j])
-                                              for j in range(len(s.arm_joints))])
-                controls = targets + velocities * (self._kv / self._kp)
+                t, controls = self._servo_commands(trajectory)  # the same as _execute's
+                steps = len(t)
             chunk = max(1, int(round(check_every_s / dt)))
             wall_start = time.monotonic()
             for first in range(0, steps, chunk):

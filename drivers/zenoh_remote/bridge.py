@@ -205,7 +205,7 @@ class SimBridge:
         except BaseException:
             self.close()
             raise
-        log.info("bridge for robot %r serving (%s)", self.keys.robot_id,
+        log.info("bridge for robot %r serving on %s", self.keys.robot_id,
                  self.zenoh_config if isinstance(self.zenoh_config, (str, os.PathLike))
                  else self.zenoh_config.get("listen", {}).get("endpoints"))
         return self

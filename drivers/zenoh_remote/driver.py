@@ -41,7 +41,15 @@ from drivers.errors import (
 from drivers.motion.ik import ArmIK
 from drivers.motion.limits import arm_joint_limits
 from drivers.motion.pick_place import PickPlacePlanner
-from drivers.types import ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation
+from drivers.motion.retract_cache import RetractCache
+from drivers.types import (
+    ActionOutcome,
+    EmptyScene,
+    GripperCommand,
+    JointState,
+    JointTrajectory,
+    Observation,
+)
 from drivers.zenoh_remote import protocol as wire
 from lfp.grid import Action, Cell
 from robots.baxter import model as baxter
@@ -100,6 +108,7 @@ class ZenohDriver(RobotDriver):
         self._stop_heartbeat = threading.Event()
         self._declared = []
         self._puck_cell = self.config.start_cell
+        self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
 
     # -- lifecycle -----------------------------------------------------------------------------
     def _connect(self) -> None:
@@ -128,6 +137,9 @@ class ZenohDriver(RobotDriver):
         silhouette = RobotSilhouette(self.calibration.info, self.calibration.pose, self.workspace.table_top_corners())
         self.arm_remover = ArmRemover(silhouette, self.calibration.background, cfg.arm_removal_margin_px)
         self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace, puck_visible=self._puck_visible)
+        # Retract points chosen by the robot model's silhouette, searched once per cell per machine.
+        self._retract_cache = RetractCache(cfg.workspace_file, self.planner.geometry, "silhouette-v1")
+        self.planner.add_known_retracts(self._retract_cache.load())
 
     def _wait_for_bridge(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
@@ -149,6 +161,8 @@ class ZenohDriver(RobotDriver):
 
     def _close(self) -> None:
         self._stop_heartbeat.set()
+        if getattr(self, "_retract_cache", None) is not None:
+            self._retract_cache.save(self.planner.known_retracts())
         if self._session is not None:
             try:
                 self._session.close()
@@ -246,7 +260,32 @@ class ZenohDriver(RobotDriver):
         return self._fresh_state()
 
     def arm_positions(self) -> np.ndarray:
-        return self._fresh_state().select(self.arm_joints)
+        """Where the arm is: the newest joint state, or where the last command left it if that
+        is newer (a state published before the command can still be on its way)."""
+        state = self._fresh_state()
+        with self._state_lock:
+            arrived = self._latest_state[1]
+            after = self._arm_after_command
+        if after is not None and after[1] >= arrived:
+            return after[0].copy()
+        return state.select(self.arm_joints)
+
+    def _await_new_states(self, count: int = 2) -> None:
+        """Wait until ``count`` joint states have arrived from now on: the later ones were read
+        after whatever the bridge just did (its state thread and its handlers run apart)."""
+        with self._state_lock:
+            since = time.monotonic()
+        seen, last = 0, None
+        deadline = since + self.config.max_state_age_s
+        while seen < count:
+            if time.monotonic() > deadline:
+                self._require_bridge()
+                raise StaleFrameError(f"no joint state from the bridge in the last {self.config.max_state_age_s} s")
+            with self._state_lock:
+                arrived = self._latest_state[1] if self._latest_state else None
+            if arrived is not None and arrived > since and arrived != last:
+                seen, last = seen + 1, arrived
+            time.sleep(0.002)
 
     @property
     def puck_cell(self) -> Cell:
@@ -284,6 +323,7 @@ class ZenohDriver(RobotDriver):
                                                self.config.slow_query_timeout_s))
         self._check_reply(answer, f"reset_puck({cell})")
         self._puck_cell = cell
+        self._await_new_states()  # the sim moved the arm too: plan from where it is now
 
     def _perform(self, action: Action) -> ActionOutcome:
         start = self._puck_cell
@@ -324,6 +364,7 @@ class ZenohDriver(RobotDriver):
                                              f"{trajectory.duration + self.config.result_margin_s:.1f} s")
                 self._result_arrived.wait(min(left, 0.05))
             result = self._results.pop(request_id)
+            self._arm_after_command = (np.asarray(result.final_position, dtype=float), time.monotonic())
         if result.outcome != "succeeded":
             raise MotionError(f"trajectory {request_id} {result.outcome}: {result.error}")
 

@@ -1,0 +1,48 @@
+"""Retract points found by a visibility check, kept on disk so each cell is searched only once.
+
+Keyed by the workspace file, the candidate list, the Baxter model and the check that chose them
+(the sim's segmentation renders, or the robot model's silhouette on the remote client); written
+atomically and merged with what is there, as several drivers (parallel workers) share one file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from lfp.grid import Cell
+from robots.baxter import model as baxter
+from robots.cache import cache_dir
+
+
+class RetractCache:
+    def __init__(self, workspace_file: Path, geometry, check: str) -> None:
+        """``check`` names the visibility check (and its version: change it when the check changes)."""
+        key = hashlib.sha256(check.encode() + Path(workspace_file).read_bytes() + repr(geometry).encode()
+                             + baxter.mesh_fingerprint().encode()).hexdigest()[:16]
+        self.path = cache_dir() / f"retracts-{key}.json"
+
+    def load(self) -> dict[Cell, np.ndarray]:
+        try:
+            raw = json.loads(self.path.read_text())
+            return {Cell(int(x), int(y)): np.array(p, dtype=float) for x, y, p in raw["retracts"]}
+        except (OSError, ValueError, KeyError, TypeError):
+            return {}  # no cache yet, or a damaged one: search again
+
+    def save(self, retracts: dict[Cell, np.ndarray]) -> None:
+        on_disk = self.load()
+        if not retracts or retracts.keys() <= on_disk.keys():
+            return
+        # Merge with what is on disk: several drivers (parallel evaluation workers) share one cache.
+        retracts = {**on_disk, **retracts}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        payload = {"retracts": [[c.x, c.y, p.tolist()] for c, p in sorted(retracts.items())]}
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump(payload, f)
+        os.replace(tmp, self.path)
