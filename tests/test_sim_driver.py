@@ -215,15 +215,3 @@ def test_unknown_motion_mode_is_refused():
     with pytest.raises(ValueError, match="unknown motion mode 'teleport'"):
         SimConfig(motion="teleport")
 
-
-def test_retract_caches_of_parallel_drivers_merge_on_disk(tmp_path, monkeypatch):
-    from drivers.mujoco_sim.driver import RetractCache
-    from robots.workspace import DEFAULT_WORKSPACE_FILE as WORKSPACE_FILE
-
-    monkeypatch.setenv("LFP_CACHE_DIR", str(tmp_path))
-    first, second = RetractCache(WORKSPACE_FILE, "geometry"), RetractCache(WORKSPACE_FILE, "geometry")
-    first.save({Cell(0, 0): np.zeros(3)})
-    second.save({Cell(1, 0): np.ones(3)})  # another worker, which never saw (0, 0)
-    merged = RetractCache(WORKSPACE_FILE, "geometry").load()
-    assert set(merged) == {Cell(0, 0), Cell(1, 0)} and merged[Cell(1, 0)].tolist() == [1, 1, 1]
-    assert RetractCache(WORKSPACE_FILE, "other geometry").load() == {}  # keyed by what it depends on

@@ -1,0 +1,31 @@
+"""The on-disk cache of retract points, shared by parallel drivers and by both backends."""
+
+import numpy as np
+
+from drivers.motion.retract_cache import RetractCache
+from lfp.grid import Cell
+from robots.workspace import DEFAULT_WORKSPACE_FILE as WORKSPACE_FILE
+
+
+def test_caches_of_parallel_drivers_merge_on_disk(tmp_path, monkeypatch):
+    monkeypatch.setenv("LFP_CACHE_DIR", str(tmp_path))
+    first, second = (RetractCache(WORKSPACE_FILE, "geometry", "check-v1") for _ in range(2))
+    first.save({Cell(0, 0): np.zeros(3)})
+    second.save({Cell(1, 0): np.ones(3)})  # another worker, which never saw (0, 0)
+    merged = RetractCache(WORKSPACE_FILE, "geometry", "check-v1").load()
+    assert set(merged) == {Cell(0, 0), Cell(1, 0)} and merged[Cell(1, 0)].tolist() == [1, 1, 1]
+
+
+def test_keyed_by_what_the_choice_depends_on(tmp_path, monkeypatch):
+    monkeypatch.setenv("LFP_CACHE_DIR", str(tmp_path))
+    RetractCache(WORKSPACE_FILE, "geometry", "check-v1").save({Cell(0, 0): np.zeros(3)})
+    assert RetractCache(WORKSPACE_FILE, "other geometry", "check-v1").load() == {}
+    assert RetractCache(WORKSPACE_FILE, "geometry", "another-check").load() == {}  # sim vs remote client
+
+
+def test_a_damaged_file_means_searching_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("LFP_CACHE_DIR", str(tmp_path))
+    cache = RetractCache(WORKSPACE_FILE, "geometry", "check-v1")
+    cache.path.parent.mkdir(parents=True, exist_ok=True)
+    cache.path.write_text("{not json")
+    assert cache.load() == {}
