@@ -24,7 +24,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from calibration.camera_info import CameraInfo, read_camera_info, read_text, write_camera_info
+from calibration.camera_info import (
+    CameraInfo,
+    read_camera_info,
+    read_text,
+    write_camera_info,
+)
 from calibration.camera_pose import CameraPose, read_camera_pose, write_camera_pose
 from calibration.pose_estimation import calibrate_pose
 from calibration.table_view import grid_corners_px
@@ -54,6 +59,17 @@ class CameraCalibration:
     def grid_corners_px(self, workspace) -> np.ndarray:
         """The grid's outer corners in the (undistorted) image: where the learning side's view is."""
         return grid_corners_px(self.info, self.pose, workspace)
+
+    def camera_description(self, workspace, source: str) -> dict:
+        """The camera as a driver's ``describe()["camera"]`` gives it, stored with every episode:
+        intrinsics, pose, where the calibration came from, and where the grid is in the image."""
+        return {"width": self.info.width, "height": self.info.height, "K": self.info.K.tolist(),
+                "D": self.info.D.tolist(), "distortion_model": self.info.distortion_model,
+                "position_m": self.pose.position.tolist(),
+                "rotation_base_from_optical": self.pose.rotation_base_from_optical.tolist(),
+                "calibration": {"source": source, **self.report()},
+                # where the learning side finds the grid in the image
+                "grid_corners_px": self.grid_corners_px(workspace).tolist()}
 
     def report(self) -> dict:
         return {"reprojection_rms_px": self.reprojection_rms_px, "reprojection_max_px": self.reprojection_max_px,

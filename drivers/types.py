@@ -163,3 +163,9 @@ class ActionOutcome:
     @property
     def blocked(self) -> bool:
         return not self.moved
+
+    @classmethod
+    def off_the_grid(cls, action: Action, cell: Cell) -> "ActionOutcome":
+        """A move off the grid: blocked, nothing moves (every backend answers it the same)."""
+        return cls(action, cell, cell, moved=False, duration_s=0.0,
+                   detail={"reason": f"{action.value} from {cell} leaves the grid"})

@@ -181,14 +181,7 @@ class MujocoSimDriver(RobotDriver):
         removal = ("removed: robot model + calibrated camera + background (calibration/arm_removal.py)"
                    if self.config.robot_images == "removed" else "hidden by the renderer (test oracle)")
         return {"backend": "mujoco_sim", "motion": self.config.motion, "robot_in_images": removal,
-                "camera": {"width": cal.info.width, "height": cal.info.height, "K": cal.info.K.tolist(),
-                           "D": cal.info.D.tolist(), "distortion_model": cal.info.distortion_model,
-                           "position_m": cal.pose.position.tolist(),
-                           "rotation_base_from_optical": cal.pose.rotation_base_from_optical.tolist(),
-                           "calibration": {"source": str(self.config.calibration_dir or "calibrated at connect"),
-                                           **cal.report()},
-                           # where the learning side finds the grid in the image
-                           "grid_corners_px": cal.grid_corners_px(self.workspace).tolist()}}
+                "camera": cal.camera_description(self.workspace, str(self.config.calibration_dir or "calibrated at connect"))}
 
     def human_demonstrator(self):
         from drivers.mujoco_sim.human import SimHumanDemonstrator
@@ -269,8 +262,7 @@ class MujocoSimDriver(RobotDriver):
         start = self._puck_cell
         target, moved = self.grid.step(start, action)
         if not moved:
-            return ActionOutcome(action, start, start, moved=False, duration_s=0.0,
-                                 detail={"reason": f"{action.value} from {start} leaves the grid"})
+            return ActionOutcome.off_the_grid(action, start)
         t0 = float(self.data.time)
         if self.config.motion == "kinematic":
             self._place_puck(target)

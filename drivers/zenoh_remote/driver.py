@@ -329,8 +329,7 @@ class ZenohDriver(RobotDriver):
         start = self._puck_cell
         target, moved = self.grid.step(start, action)
         if not moved:
-            return ActionOutcome(action, start, start, moved=False, duration_s=0.0,
-                                 detail={"reason": f"{action.value} from {start} leaves the grid"})
+            return ActionOutcome.off_the_grid(action, start)
         t0 = self._bridge_now()
         plan = self.planner.plan(self.arm_positions(), start, target)
         to_grasp, carry, retract = plan.segments()
@@ -402,10 +401,4 @@ class ZenohDriver(RobotDriver):
         cal = self.calibration
         return {"backend": "zenoh", "robot_id": self.config.robot_id, "endpoint": self.config.endpoint,
                 "robot_in_images": "removed: robot model + calibrated camera + background (calibration/arm_removal.py)",
-                "camera": {"width": cal.info.width, "height": cal.info.height, "K": cal.info.K.tolist(),
-                           "D": cal.info.D.tolist(), "distortion_model": cal.info.distortion_model,
-                           "position_m": cal.pose.position.tolist(),
-                           "rotation_base_from_optical": cal.pose.rotation_base_from_optical.tolist(),
-                           "calibration": {"source": str(self.config.calibration_dir or "calibrated at connect"),
-                                           **cal.report()},
-                           "grid_corners_px": cal.grid_corners_px(self.workspace).tolist()}}
+                "camera": cal.camera_description(self.workspace, str(self.config.calibration_dir or "calibrated at connect"))}
