@@ -83,7 +83,13 @@ class RobotDriver(ABC):
             return self
         if self._state is not Lifecycle.CONFIGURED:
             raise NotConnectedError(f"cannot connect a driver that is {self._state.value}")
-        self._guarded(self._connect)
+        try:
+            self._guarded(self._connect)
+        except BaseException:
+            # A failed connect releases whatever it had opened (a live Zenoh session, for one,
+            # keeps the process from exiting), and leaves the driver CLOSED.
+            self.close()
+            raise
         self._state = Lifecycle.ACTIVE
         return self
 
