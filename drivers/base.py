@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import enum
 from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from drivers.errors import CommandRefusedError, DriverError, NotConnectedError
 from drivers.types import (
@@ -24,6 +27,9 @@ from drivers.types import (
     Observation,
 )
 from lfp.grid import GRID, Action, Cell
+
+if TYPE_CHECKING:  # a recorder is optional; rerun is imported only by whoever attaches one
+    from drivers.recording import RobotRecorder
 
 
 class Lifecycle(str, enum.Enum):
@@ -68,6 +74,7 @@ class RobotDriver(ABC):
     def __init__(self) -> None:
         self._state = Lifecycle.CONFIGURED
         self._error: BaseException | None = None
+        self._recorder: RobotRecorder | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
     @property
@@ -91,6 +98,8 @@ class RobotDriver(ABC):
             self.close()
             raise
         self._state = Lifecycle.ACTIVE
+        if self._recorder is not None:
+            self._log_setup()
         return self
 
     def close(self) -> None:
@@ -129,7 +138,10 @@ class RobotDriver(ABC):
     # -- the learning side's interface ---------------------------------------------------------
     def observe(self) -> Observation:
         """The overhead image (robot arm removed), its capture time and the joint state."""
-        return self._call(self._observe)
+        observation = self._call(self._observe)
+        if self._recorder is not None:
+            self._recorder.log_observation(observation)
+        return observation
 
     def perform(self, action: Action | str) -> ActionOutcome:
         """Move the puck one cell with the arm. A move off the grid is blocked: nothing moves."""
@@ -138,7 +150,11 @@ class RobotDriver(ABC):
             parsed = Action.parse(action)
         except ValueError as error:
             raise CommandRefusedError(str(error)) from None
-        return self._guarded(self._perform, parsed)
+        outcome = self._guarded(self._perform, parsed)
+        if self._recorder is not None:
+            self._recorder.log_outcome(outcome, self._clock())
+            self._log_true_puck()
+        return outcome
 
     def reset_puck(self, cell: Cell) -> None:
         """Put the puck at ``cell`` (the sim places it; a real robot carries it there)."""
@@ -148,6 +164,10 @@ class RobotDriver(ABC):
         except (TypeError, ValueError) as error:
             raise CommandRefusedError(str(error)) from None
         self._guarded(self._reset_puck, cell)
+        if self._recorder is not None:
+            self._recorder.log_reset(cell, self._clock())
+            self._recorder.log_joint_state(self._call(self._read_joint_state))
+            self._log_true_puck()
 
     @property
     @abstractmethod
@@ -170,6 +190,48 @@ class RobotDriver(ABC):
     def human_demonstrator(self) -> Demonstrator:
         """The human demonstrator seen by this robot's camera, where the backend has one."""
         raise DriverError(f"{type(self).__name__} has no human demonstrator")
+
+    # -- recording (drivers/recording.py) --------------------------------------------------------
+    def attach_recorder(self, recorder: RobotRecorder | None) -> None:
+        """Log what this driver sees and does into ``recorder`` (None: stop recording).
+
+        The robot model, the table and the calibrated camera are logged once (at connect, or now
+        if already connected); then every observation, reset and action, the arm's motion over
+        the driver's clock, and the puck's true position where the backend knows it.
+        """
+        self._recorder = recorder
+        if recorder is not None and self._state is Lifecycle.ACTIVE:
+            self._log_setup()
+
+    @property
+    def recorder(self) -> RobotRecorder | None:
+        return self._recorder
+
+    def _log_setup(self) -> None:
+        workspace, calibration = self._recording_scene()
+        self._recorder.log_setup(workspace, calibration)
+
+    def _recording_scene(self):
+        """(workspace, camera calibration) for a recording's static scene; None where unknown."""
+        return None, None
+
+    def _clock(self) -> float:
+        """Now, on the clock the driver stamps its states with."""
+        return self._call(self._read_joint_state).stamp
+
+    def _record_motion(self, names, stamps, positions) -> None:
+        """For backends: joint positions sampled while the arm moved."""
+        if self._recorder is not None and len(stamps):
+            self._recorder.log_motion(names, np.asarray(stamps), np.asarray(positions))
+
+    def _log_true_puck(self) -> None:
+        truth = self._true_puck()
+        if truth is not None:
+            self._recorder.log_true_puck(*truth)
+
+    def _true_puck(self):
+        """(position, cell, stamp, radius, height) of the real puck, where the backend knows it."""
+        return None
 
     # -- what a real Baxter needs --------------------------------------------------------------
     def read_joint_state(self) -> JointState:

@@ -1,4 +1,4 @@
-"""The ``lfp`` command line: ``lfp collect``, ``train``, ``evaluate``, ``reproduce`` and ``calibrate``."""
+"""The ``lfp`` command line: ``collect``, ``train``, ``evaluate``, ``reproduce``, ``calibrate``, ``bridge`` and ``view``."""
 
 from __future__ import annotations
 
@@ -17,11 +17,26 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     if args.kind != "all":
         specs = [s for s in specs if s.kind == args.kind]
     store = EpisodeStore(args.out)
-    with open_driver(args.driver, args.calibration) as driver:
-        report = collect(driver, store, specs, progress=not args.no_progress)
+    with _recording(args.record, f"lfp collect --out {args.out}") as recorder, \
+            open_driver(args.driver, args.calibration) as driver:
+        if recorder is not None:
+            recorder.attach(driver)
+        report = collect(driver, store, specs, progress=not args.no_progress, recorder=recorder)
     print(f"collect: {len(report.recorded)} episodes recorded, {len(report.skipped)} already complete, "
           f"{report.discarded_partials} partial episodes discarded, {report.seconds:.1f} s -> {args.out}")
     return 0
+
+
+def _recording(path: Path | None, name: str, metrics: tuple[str, ...] = ()):
+    """A LoopRecorder for ``--record PATH`` (opened now: a path that cannot be written fails
+    before the run), or a no-op context."""
+    from contextlib import nullcontext
+
+    if path is None:
+        return nullcontext(None)
+    from lfp.recording import LoopRecorder
+
+    return LoopRecorder.open(path, name, metrics=metrics)
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -131,7 +146,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                for t in tasks}
     args.out.mkdir(parents=True, exist_ok=True)
     results = []
-    with open_driver(args.driver, args.calibration) as driver:
+    with _recording(args.record, f"lfp evaluate {' '.join(tasks)} {'/'.join(modes)} ({args.metric})",
+                    (args.metric,)) as recorder, open_driver(args.driver, args.calibration) as driver:
+        if recorder is not None:
+            recorder.attach(driver)
         view = GridView.from_camera(driver.describe()["camera"], actions.config.height, actions.config.width)
         for name in tasks:
             task = get_task(name)
@@ -140,7 +158,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 policy = LfPPolicy(experts[name], actions, view, mode=mode, metric=args.metric)
                 log = args.out / f"trajectories-{name}-{mode}.jsonl"
                 log.unlink(missing_ok=True)  # one file per evaluation, not appended across runs
-                results += evaluate(driver, policy, task, starts, args.max_steps, log, progress=not args.no_progress)
+                results += evaluate(driver, policy, task, starts, args.max_steps, log, progress=not args.no_progress,
+                                    recorder=recorder)
     summary = summarise(results)
     (args.out / "summary.json").write_text(json.dumps({"metric": args.metric, "tasks": summary}, indent=2))
     for name, by_mode in summary.items():
@@ -166,7 +185,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     config = dataclasses.replace(config, **changes)
     command = " ".join(["lfp", *sys.argv[1:]]) if sys.argv[0].endswith("lfp") else "lfp reproduce"
     try:
-        metrics = reproduce(args.out, config, data=args.data, command=command)
+        metrics = reproduce(args.out, config, data=args.data, command=command, record=args.record)
     except RuntimeError as error:  # a worker failed; its log says why
         print(f"lfp reproduce: error: {error}", file=sys.stderr)
         return 1
@@ -186,6 +205,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
 def _cmd_bridge(args: argparse.Namespace) -> int:
     import json
+    from contextlib import nullcontext
 
     from drivers.registry import open_driver
     from drivers.zenoh_remote.bridge import SimBridge
@@ -193,13 +213,47 @@ def _cmd_bridge(args: argparse.Namespace) -> int:
     if args.backend != "sim":
         raise ValueError(f"unknown bridge backend {args.backend!r}; this build serves 'sim' (the real Baxter's "
                          "bridge speaks ROS: see docs/zenoh_protocol.md)")
-    with open_driver("sim") as driver:
+    recording = None
+    if args.record is not None:  # opened first: a path that cannot be written fails before serving
+        from drivers.recording import RecordingFile, RobotRecorder, bridge_blueprint
+
+        recording = RecordingFile(args.record, application_id="lfp-bridge", name=f"lfp bridge {args.robot_id}",
+                                  blueprint=bridge_blueprint())
+    with recording or nullcontext(), open_driver("sim") as driver:
         bridge = SimBridge(driver, robot_id=args.robot_id, port=args.port, config=args.zenoh_config,
-                           realtime_factor=args.realtime_factor)
+                           realtime_factor=args.realtime_factor,
+                           recorder=RobotRecorder(recording) if recording is not None else None)
         with bridge:
             listen = str(args.zenoh_config) if args.zenoh_config else f"tcp/127.0.0.1:{args.port}"
             print(json.dumps({"bridge": "sim", "robot_id": args.robot_id, "listen": listen}), flush=True)
             bridge.serve_forever()
+    return 0
+
+
+RECORD_HELP = ("write a Rerun recording of the loop to FILE.rrd (camera frames, arm removal, predictions, "
+               "scores, actions, the arm in 3D); open it with lfp view FILE.rrd")
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    import os
+    import shutil
+    import subprocess
+
+    from drivers.recording import summarise_recording
+
+    if not args.recording.is_file():
+        raise ValueError(f"no recording at {args.recording}")
+    has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform == "darwin"
+    viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    if not args.summary and has_display and Path(viewer).exists():
+        return subprocess.run([viewer, str(args.recording)], check=False).returncode
+    summary = summarise_recording(args.recording)
+    for entity, entry in summary.items():
+        kind = "static" if entry["static"] else ", ".join(entry["timelines"])
+        print(f"{entity:60s} {entry['rows']:8d} rows  {kind}")
+    if not args.summary:
+        print(f"lfp view: no display here; copy {args.recording} to a machine with one and run "
+              f"`rerun {args.recording.name}` (pip install rerun-sdk==0.41.0)", file=sys.stderr)
     return 0
 
 
@@ -214,6 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--kind", choices=("all", "demonstration", "primitive"), default="all")
     c.add_argument("--only", nargs="+", metavar="EPISODE", help="record only these episodes (by name)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.add_argument("--record", type=Path, metavar="FILE.rrd", help=RECORD_HELP)
     c.set_defaults(func=_cmd_collect)
 
     t = sub.add_parser("train", help="train the expert and action predictors on collected episodes")
@@ -255,6 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--threads", type=int, default=2)
     e.add_argument("--device", default="cpu", help="cpu (default) or cuda: where the networks run")
     e.add_argument("--no-progress", action="store_true")
+    e.add_argument("--record", type=Path, metavar="FILE.rrd", help=RECORD_HELP)
     e.set_defaults(func=_cmd_evaluate)
 
     r = sub.add_parser("reproduce", help="the paper's experiment end to end: collect, train, evaluate, report")
@@ -265,6 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--jobs", type=int, help="worker processes for training and evaluation (default 2)")
     r.add_argument("--epochs", type=int, help="override the training epochs per predictor")
     r.add_argument("--device", help="cpu (default; every published figure) or cuda, for training and evaluation")
+    r.add_argument("--record", type=Path, metavar="FILE.rrd",
+                   help=RECORD_HELP + "; the collection and every evaluation run, one recording each, in one file")
     r.set_defaults(func=_cmd_reproduce)
 
     k = sub.add_parser("calibrate", help="the overhead camera's pose (and intrinsics) from the empty grid")
@@ -288,7 +346,14 @@ def build_parser() -> argparse.ArgumentParser:
                    "docs/zenoh_protocol.md); --port is then ignored")
     b.add_argument("--realtime-factor", type=float, default=0.0,
                    help="pace trajectories at this many x real time (default 0: as fast as the sim runs)")
+    b.add_argument("--record", type=Path, metavar="FILE.rrd",
+                   help="write a Rerun recording of what the bridge serves: frames, motions, resets, refusals")
     b.set_defaults(func=_cmd_bridge)
+
+    v = sub.add_parser("view", help="open a Rerun recording in the viewer (or summarise it where there is none)")
+    v.add_argument("recording", type=Path, metavar="FILE.rrd")
+    v.add_argument("--summary", action="store_true", help="print the entities and rows instead of opening a viewer")
+    v.set_defaults(func=_cmd_view)
     return parser
 
 
@@ -296,7 +361,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ValueError, KeyError) as error:
+    except (ValueError, KeyError) as error:  # RecordingError is a ValueError
         print(f"lfp {args.command}: error: {error}", file=sys.stderr)
         return 2
 

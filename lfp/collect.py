@@ -30,8 +30,13 @@ class CollectReport:
     seconds: float = 0.0
 
 
-def record_episode(driver: RobotDriver, spec: EpisodeSpec):
-    """Run one episode on ``driver``: (frames, timestamps). Demonstrations use the human."""
+def record_episode(driver: RobotDriver, spec: EpisodeSpec, recorder=None):
+    """Run one episode on ``driver``: (frames, timestamps). Demonstrations use the human.
+
+    ``recorder`` (a :class:`lfp.recording.LoopRecorder` attached to ``driver``) logs each frame's
+    step: the driver logs the frame and the arm, this the action and the cell."""
+    if recorder is not None:
+        recorder.begin_trajectory(f"{spec.kind} {spec.name} from {spec.start}")
     if spec.kind == DEMONSTRATION:
         human = driver.human_demonstrator()
         human.start(spec.start)
@@ -40,9 +45,15 @@ def record_episode(driver: RobotDriver, spec: EpisodeSpec):
         driver.reset_puck(spec.start)
         observe, move, finish = driver.observe, driver.perform, None
     try:
+        if recorder is not None:
+            recorder.next_step()
         observation = observe()
         frames, stamps = [observation.image], [observation.stamp]
+        if recorder is not None:
+            recorder.log_episode_step(spec.name, 0, None, spec.start)
         for action, expected in zip(spec.actions, spec.cells[1:]):
+            if recorder is not None:
+                recorder.next_step()
             outcome = move(action)
             if outcome.cell != expected:
                 raise CollectError(
@@ -51,6 +62,8 @@ def record_episode(driver: RobotDriver, spec: EpisodeSpec):
             observation = observe()
             frames.append(observation.image)
             stamps.append(observation.stamp)
+            if recorder is not None:
+                recorder.log_episode_step(spec.name, len(frames) - 1, action, outcome.cell)
     finally:
         if finish is not None:
             finish()
@@ -58,8 +71,9 @@ def record_episode(driver: RobotDriver, spec: EpisodeSpec):
 
 
 def collect(driver: RobotDriver, store: EpisodeStore, episodes: Iterable[EpisodeSpec] | None = None,
-            progress: bool = True) -> CollectReport:
-    """Record every episode in ``episodes`` (default: all of the protocol's) not yet in ``store``."""
+            progress: bool = True, recorder=None) -> CollectReport:
+    """Record every episode in ``episodes`` (default: all of the protocol's) not yet in ``store``
+    (and, with ``recorder``, into a Rerun recording as they are recorded)."""
     started = time.perf_counter()
     report = CollectReport(discarded_partials=store.discard_partials())
     specs = list(all_episodes() if episodes is None else episodes)
@@ -71,7 +85,7 @@ def collect(driver: RobotDriver, store: EpisodeStore, episodes: Iterable[Episode
     try:
         for spec in todo:
             bar.set_postfix_str(spec.name)
-            frames, stamps = record_episode(driver, spec)
+            frames, stamps = record_episode(driver, spec, recorder)
             store.write(spec, frames, stamps, camera=description.get("camera", {}), source=description)
             report.recorded.append(spec.name)
             bar.update(len(frames))

@@ -22,15 +22,16 @@ from lfp.tasks import Task
 
 def evaluate(driver, policy: Policy, task: Task, starts: Sequence[Cell] | None = None,
              max_steps: int = 50, jsonl_path: str | Path | None = None,
-             progress: bool = True) -> list[TrajectoryResult]:
-    """One trajectory per start (default: all of ``task.starts``), logged to ``jsonl_path``."""
+             progress: bool = True, recorder=None) -> list[TrajectoryResult]:
+    """One trajectory per start (default: all of ``task.starts``), logged to ``jsonl_path``
+    (and, with ``recorder``, a :class:`lfp.recording.LoopRecorder`, to a Rerun recording)."""
     starts = task.starts if starts is None else tuple(starts)
     if jsonl_path is not None:
         Path(jsonl_path).parent.mkdir(parents=True, exist_ok=True)
     results = []
     with open(jsonl_path, "a", encoding="utf-8") if jsonl_path is not None else nullcontext() as log:
         for index, start in enumerate(starts, 1):
-            result = run_trajectory(driver, policy, task, start, max_steps=max_steps)
+            result = run_trajectory(driver, policy, task, start, max_steps=max_steps, recorder=recorder)
             results.append(result)
             if log is not None:  # append and flush per trajectory: a stopped run keeps its lines
                 log.write(result.to_json() + "\n")

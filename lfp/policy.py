@@ -36,6 +36,7 @@ from lfp.view import GridView
 
 if TYPE_CHECKING:  # only for type hints: the policy needs no particular backend
     from drivers.base import RobotDriver
+    from lfp.recording import LoopRecorder
 
 Mode = Literal["sequence", "single"]
 MODES: tuple[str, ...] = ("sequence", "single")
@@ -305,31 +306,42 @@ class TrajectoryResult:
 
 
 def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
-                   max_steps: int = 50) -> TrajectoryResult:
+                   max_steps: int = 50, recorder: LoopRecorder | None = None) -> TrajectoryResult:
     """Run ``policy`` from ``start`` until the puck reaches the start's own goal or ``max_steps``.
 
     The goal is ``task.expert_path(start)[-1]``; only this scoring uses it, never the policy.
     Blocked moves count as steps. The visited cells are the driver's outcomes' cells.
+    ``recorder`` (attached to ``driver``) logs every step: what the driver saw and did, and what
+    the policy predicted, scored and chose.
     """
     expert_path = task.expert_path(start)
     goal = expert_path[-1]
+    if recorder is not None:
+        recorder.begin_trajectory(f"{task.name}, {policy.mode} mode, {policy.metric}, from {start} (goal {goal})")
     driver.reset_puck(start)
     policy.reset()
     visited, actions, scores = [start], [], []
     success = start == goal
     while not success and len(actions) < max_steps:
+        if recorder is not None:
+            recorder.next_step()
         decision = policy.decide(driver.observe().image)
         outcome = driver.perform(decision.action)
+        if recorder is not None:
+            recorder.log_decision(decision, visited[-1], outcome.cell, len(actions))
         visited.append(outcome.cell)
         actions.append(Action.parse(decision.action))
         scores.append(decision.scores_by_metric)
         success = outcome.cell == goal
     steps = len(actions)
     deviated = tuple(visited) != expert_path
-    return TrajectoryResult(
+    result = TrajectoryResult(
         task=task.name, mode=policy.mode, metric=policy.metric, start=start,
         visited=visited, actions=actions, scores=scores, success=success, steps=steps,
         ground_truth_length=len(expert_path) - 1, deviated=deviated,
         extra_steps=steps - (len(expert_path) - 1) if success and deviated else None,
         first_action_correct=bool(actions) and actions[0] == task.expert_action(start),
     )
+    if recorder is not None:
+        recorder.log_result(result)
+    return result

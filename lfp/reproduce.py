@@ -9,12 +9,16 @@ Training and evaluation run as ``jobs`` worker processes side by side, each ``lf
 faster together than one on two threads (the convolutions are too small to split well). Workers
 write their own files (a checkpoint per predictor, a log per task and mode), so a stopped run
 is resumed by running it again: finished checkpoints are kept, evaluations rerun whole.
+
+With ``record``, the collection and every evaluation worker write a Rerun recording each
+(``OUT/recordings/``), merged at the end into one file with one recording per run.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -149,13 +153,19 @@ def _run_workers(commands: Sequence[tuple[str, list[str], Path]], jobs: int, thr
         raise RuntimeError("; ".join(f"{label} failed, see {log}" for label, log in failed))
 
 
-def collect_stage(data: Path, driver_name: str) -> None:
+def collect_stage(data: Path, driver_name: str, record: Path | None = None) -> None:
+    from contextlib import nullcontext
+
     from drivers.registry import open_driver  # the driver is chosen here, at start-up
     from lfp.collect import collect
     from lfp.episodes import EpisodeStore
+    from lfp.recording import LoopRecorder
 
-    with open_driver(driver_name) as driver:
-        report = collect(driver, EpisodeStore(data), list(all_episodes()), progress=False)
+    recording = LoopRecorder.open(record, f"lfp reproduce: collect into {data}") if record else nullcontext()
+    with recording as recorder, open_driver(driver_name) as driver:
+        if recorder is not None:
+            recorder.attach(driver)
+        report = collect(driver, EpisodeStore(data), list(all_episodes()), progress=False, recorder=recorder)
     _say(f"collect: {len(report.recorded)} episodes recorded, {len(report.skipped)} already complete")
 
 
@@ -178,7 +188,23 @@ def _evaluation_dir(out: Path, metric: str) -> Path:
     return out / "evaluation" / metric
 
 
-def evaluate_stage(models: Path, out: Path, config: ReproduceConfig) -> dict[str, list[TrajectoryResult]]:
+def _recording_part(parts: Path | None, name: str) -> list[str]:
+    return [] if parts is None else ["--record", str(parts / f"{name}.rrd")]
+
+
+def merge_recordings(parts: Sequence[Path], target: Path) -> None:
+    """Merge ``.rrd`` files into ``target`` (one recording each; Rerun's own ``rrd merge``),
+    written beside it and moved into place."""
+    partial = target.with_name(target.name + ".partial")
+    result = subprocess.run([sys.executable, "-m", "rerun", "rrd", "merge", *map(str, parts), "-o", str(partial)],
+                            capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        raise RuntimeError(f"merging the recordings into {target} failed: {result.stderr.strip()[-500:]}")
+    os.replace(partial, target)
+
+
+def evaluate_stage(models: Path, out: Path, config: ReproduceConfig,
+                   parts: Path | None = None) -> dict[str, list[TrajectoryResult]]:
     commands = []
     runs = [(config.metric, config.starts_per_task)] + [(m, config.compare_starts_per_task)
                                                         for m in config.compare_metrics]
@@ -191,7 +217,7 @@ def evaluate_stage(models: Path, out: Path, config: ReproduceConfig) -> dict[str
                                   "--mode", mode, "--metric", metric, "--driver", config.driver,
                                   "--sample", str(starts), "--max-steps", str(config.max_steps),
                                   "--threads", str(config.threads_per_job), "--device", config.device,
-                                  "--no-progress"],
+                                  "--no-progress", *_recording_part(parts, f"evaluate-{metric}-{task}-{mode}")],
                                  folder / "evaluate.log"))
     _run_workers(commands, config.jobs, config.threads_per_job)
     results = {}
@@ -297,17 +323,31 @@ def prediction_check_stage(models: Path, config: ReproduceConfig) -> dict:
     return check
 
 
-def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, command: str = "lfp reproduce") -> dict:
-    """Run the whole experiment into ``out``; return the metrics document also written to metrics.json."""
+def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, command: str = "lfp reproduce",
+              record: Path | None = None) -> dict:
+    """Run the whole experiment into ``out``; return the metrics document also written to metrics.json.
+
+    ``record``: also write a Rerun recording of the collection and of every evaluation run there.
+    """
     out = Path(out)
     data = Path(data) if data is not None else out / "data"
     models = out / "models"
+    parts = None
+    if record is not None:
+        from drivers.recording import check_recording_path
+
+        record = check_recording_path(record)  # before any work: a bad path fails now
+        parts = out / "recordings"
+        shutil.rmtree(parts, ignore_errors=True)  # parts of an earlier run would be merged too
+        parts.mkdir(parents=True)
     out.mkdir(parents=True, exist_ok=True)
     clock = Stopwatch()
     started = time.perf_counter()
-    clock.run("collect", collect_stage, data, config.driver)
+    clock.run("collect", collect_stage, data, config.driver, None if parts is None else parts / "collect.rrd")
     predictors = clock.run("train", train_stage, data, models, config)
-    results = clock.run("evaluate", evaluate_stage, models, out, config)
+    results = clock.run("evaluate", evaluate_stage, models, out, config, parts)
+    if parts is not None:
+        clock.run("merge_recordings", merge_recordings, sorted(parts.glob("*.rrd")), record)
     strips = clock.run("strips", strips_stage, models, out, config)
     check = clock.run("prediction_check", prediction_check_stage, models, config)
     clock.timing_s["total"] = round(time.perf_counter() - started, 1)

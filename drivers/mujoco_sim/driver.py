@@ -102,6 +102,7 @@ class MujocoSimDriver(RobotDriver):
         self._joint_ids = [j for j in range(scene.model.njnt)
                            if scene.model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE]
         self.joint_names = tuple(scene.model.joint(j).name for j in self._joint_ids)
+        self._joint_qpos_adr = np.array([scene.model.jnt_qposadr[j] for j in self._joint_ids])
         self._kp = scene.model.actuator_gainprm[scene.arm_actuators, 0]
         self._kv = -scene.model.actuator_biasprm[scene.arm_actuators, 2]
         self._retract_cache = RetractCache(self.config.workspace_file, self.planner.geometry, "sim-segmentation-v2")
@@ -183,6 +184,31 @@ class MujocoSimDriver(RobotDriver):
         return {"backend": "mujoco_sim", "motion": self.config.motion, "robot_in_images": removal,
                 "camera": cal.camera_description(self.workspace, str(self.config.calibration_dir or "calibrated at connect"))}
 
+    def _recording_scene(self):
+        return self.workspace, self.calibration
+
+    def _clock(self) -> float:
+        return float(self.data.time)
+
+    def _true_puck(self):
+        ws = self.workspace
+        return (self.puck_position(), self.true_puck_cell()[0], float(self.data.time),
+                ws.puck_diameter / 2.0, ws.puck_height)
+
+    def _motion_sampler(self):
+        """(every how many physics steps to sample, the list samples go to) for a recording;
+        (0, None) when nothing records, so an unrecorded run pays nothing."""
+        if self._recorder is None:
+            return 0, None
+        return max(1, int(round(self._recorder.motion_period_s / self.scene.model.opt.timestep))), []
+
+    def _sample(self, samples: list) -> None:
+        samples.append((float(self.data.time), self.data.qpos[self._joint_qpos_adr].copy()))
+
+    def _flush_samples(self, samples) -> None:
+        if samples:
+            self._record_motion(self.joint_names, [t for t, _ in samples], np.stack([q for _, q in samples]))
+
     def human_demonstrator(self):
         from drivers.mujoco_sim.human import SimHumanDemonstrator
 
@@ -223,7 +249,7 @@ class MujocoSimDriver(RobotDriver):
 
     def _read_joint_state(self) -> JointState:
         m, d = self.scene.model, self.data
-        qpos = np.array([d.qpos[m.jnt_qposadr[j]] for j in self._joint_ids])
+        qpos = d.qpos[self._joint_qpos_adr].copy()
         qvel = np.array([d.qvel[m.jnt_dofadr[j]] for j in self._joint_ids])
         return JointState(self.joint_names, qpos, qvel, float(d.time))
 
@@ -338,13 +364,17 @@ class MujocoSimDriver(RobotDriver):
         t, controls = self._servo_commands(trajectory)
         steps = len(t)
         pending = sorted(events, key=lambda e: e[0])
+        every, samples = self._motion_sampler()
         for k in range(steps):
             while pending and pending[0][0] <= t[k] - dt:
                 pending.pop(0)[1]()
             d.ctrl[s.arm_actuators] = controls[k]
             mujoco.mj_step(m, d)
+            if every and k % every == 0:
+                self._sample(samples)
         for _, callback in pending:
             callback()
+        self._flush_samples(samples)
         error = np.abs(self.arm_positions() - trajectory.positions[-1]).max()
         if not np.isfinite(error) or error > 0.2:
             raise MotionError(f"the arm did not follow its trajectory (error {error:.3f} rad at the end)")
@@ -390,6 +420,7 @@ class MujocoSimDriver(RobotDriver):
                 t, controls = self._servo_commands(trajectory)  # the same as _execute's
                 steps = len(t)
             chunk = max(1, int(round(check_every_s / dt)))
+            every, samples = self._motion_sampler()
             wall_start = time.monotonic()
             for first in range(0, steps, chunk):
                 if not keep_going():
@@ -399,18 +430,24 @@ class MujocoSimDriver(RobotDriver):
                             if np.abs(d.qvel[s.arm_dof_adr]).max() < 1e-2:
                                 break
                             mujoco.mj_step(m, d)
+                        if every:
+                            self._sample(samples)
+                    self._flush_samples(samples)
                     return False
                 last = min(first + chunk, steps)
                 with guard:
                     for k in range(first, last):
                         d.ctrl[s.arm_actuators] = controls[k]
                         mujoco.mj_step(m, d)
+                        if every and k % every == 0:
+                            self._sample(samples)
                 if realtime_factor > 0:
                     ahead = wall_start + last * dt / realtime_factor - time.monotonic()
                     if ahead > 0:
                         time.sleep(ahead)
                 else:
                     time.sleep(0)  # let threads waiting for the lock in
+            self._flush_samples(samples)
             with guard:
                 error = np.abs(self.arm_positions() - trajectory.positions[-1]).max()
             if not np.isfinite(error) or error > 0.2:

@@ -49,8 +49,12 @@ class SimHumanDemonstrator(Demonstrator):
     def observe(self) -> Observation:
         driver = self.driver
         driver._require_active()
-        return Observation(image=driver.camera.render(driver.data, View.CAMERA),
-                           stamp=float(driver.data.time), joint_state=driver.read_joint_state())
+        observation = Observation(image=driver.camera.render(driver.data, View.CAMERA),
+                                  stamp=float(driver.data.time), joint_state=driver.read_joint_state())
+        if driver.recorder is not None:  # the human's frames are camera frames: nothing is removed
+            driver.recorder.log_camera_frame(observation.image, observation.stamp)
+            driver.recorder.log_joint_state(observation.joint_state)
+        return observation
 
     def finish(self) -> None:
         self.cell = None

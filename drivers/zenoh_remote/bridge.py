@@ -68,6 +68,7 @@ from drivers.zenoh_remote.protocol import CommandRefused, ProtocolError
 
 if TYPE_CHECKING:
     from drivers.mujoco_sim import MujocoSimDriver
+    from drivers.recording import RobotRecorder
     from drivers.types import JointTrajectory
 
 log = logging.getLogger(__name__)
@@ -130,6 +131,7 @@ class SimBridge:
         state_rate_hz: float = 50.0,
         check_every_s: float = 0.02,
         status_period_s: float = 0.5,
+        recorder: RobotRecorder | None = None,
     ) -> None:
         for name, value in (("watchdog_s", watchdog_s), ("state_rate_hz", state_rate_hz),
                             ("check_every_s", check_every_s), ("status_period_s", status_period_s)):
@@ -139,6 +141,7 @@ class SimBridge:
                 and realtime_factor >= 0):
             raise ValueError(f"realtime_factor must be a finite number >= 0, got {realtime_factor!r}")
         self.driver = driver
+        self.recorder = recorder  # logs what is served: frames, motions, resets, refusals
         self.keys = protocol.Keys(robot_id)
         self.zenoh_config = config if config is not None else protocol.zenoh_config("bridge", port)
         self.watchdog_s = float(watchdog_s)
@@ -177,6 +180,8 @@ class SimBridge:
             return self
         if self.driver.state is not Lifecycle.ACTIVE:
             raise DriverError(f"the bridge needs a connected driver; this one is {self.driver.state.value}")
+        if self.recorder is not None:
+            self.driver.attach_recorder(self.recorder)  # the robot model, the table, the camera
         _release_gl_context()  # the GL worker renders from now on (see the module's docstring)
         self._gl = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"bridge-{self.keys.robot_id}-gl")
         self._stopping.clear()
@@ -362,7 +367,12 @@ class SimBridge:
 
     def _refused(self, answer: bytes, why: str) -> bytes:
         log.debug("refused: %s", why)
+        self._note(f"refused: {why}", warn=True)
         return answer
+
+    def _note(self, text: str, warn: bool = False) -> None:
+        if self.recorder is not None:
+            self.recorder.log_event(text, self._clock(), warn=warn)
 
     def _on_trajectory(self, data: bytes) -> bytes:
         """§5 trajectory: decode, run the checks of §8 in order, start the executor, reply."""
@@ -463,6 +473,8 @@ class SimBridge:
             image, stamp = self._on_gl(grab, CAMERA_TIMEOUT_S)
         except (DriverError, FutureTimeout) as error:
             return self._refused(_failed(f"no frame: {_describe(error)}"), str(error))
+        if self.recorder is not None:
+            self.recorder.log_camera_frame(image, stamp)
         return protocol.encode_frame(image, stamp)
 
     def _on_reset_puck(self, data: bytes) -> bytes:
@@ -551,6 +563,7 @@ class SimBridge:
         execution.thread.start()
         self._publish_status()
         log.info("executing trajectory %s (%.2f s)", request_id, trajectory.duration)
+        self._note(f"executing trajectory {request_id} ({trajectory.duration:.2f} s)")
 
     def _execute(self, execution: _Execution) -> None:
         """The executor: follow the trajectory on the sim's own clock, then publish the result."""

@@ -103,6 +103,7 @@ class ZenohDriver(RobotDriver):
         self._lost = threading.Event()  # ... and went away since we last looked
         self._state_lock = threading.Lock()
         self._latest_state: tuple[JointState, float] | None = None  # (state, local arrival time)
+        self._motion_states: list[JointState] | None = None  # states kept while a recorded motion runs
         self._results: dict[str, wire.TrajectoryResult] = {}
         self._result_arrived = threading.Condition(self._state_lock)
         self._stop_heartbeat = threading.Event()
@@ -195,6 +196,9 @@ class ZenohDriver(RobotDriver):
             return  # a malformed state counts as missing (docs/zenoh_protocol.md §6)
         with self._state_lock:
             self._latest_state = (state, time.monotonic())
+            kept = self._motion_states
+            if kept is not None and (not kept or state.stamp - kept[-1].stamp >= self._recorder.motion_period_s):
+                kept.append(state)
 
     def _on_result(self, sample) -> None:
         try:
@@ -258,6 +262,12 @@ class ZenohDriver(RobotDriver):
 
     def _read_joint_state(self) -> JointState:
         return self._fresh_state()
+
+    def _recording_scene(self):
+        return self.workspace, self.calibration
+
+    def _clock(self) -> float:
+        return self._bridge_now()
 
     def arm_positions(self) -> np.ndarray:
         """Where the arm is: the newest joint state, or where the last command left it if that
@@ -333,11 +343,20 @@ class ZenohDriver(RobotDriver):
         t0 = self._bridge_now()
         plan = self.planner.plan(self.arm_positions(), start, target)
         to_grasp, carry, retract = plan.segments()
-        self._run(to_grasp)
-        self._command_gripper(_FINGER_CLOSED)
-        self._run(carry)
-        self._command_gripper(_FINGER_OPEN)
-        self._run(retract)
+        if self._recorder is not None:  # keep the states the bridge streams while the arm moves
+            with self._state_lock:
+                self._motion_states = []
+        try:
+            self._run(to_grasp)
+            self._command_gripper(_FINGER_CLOSED)
+            self._run(carry)
+            self._command_gripper(_FINGER_OPEN)
+            self._run(retract)
+        finally:
+            with self._state_lock:
+                kept, self._motion_states = self._motion_states, None
+            if kept:
+                self._record_motion(kept[0].names, [k.stamp for k in kept], np.stack([k.position for k in kept]))
         self._puck_cell = target
         return ActionOutcome(action, start, target, moved=True, duration_s=self._bridge_now() - t0,
                              detail={"motion": "arm, over zenoh", "trajectory_s": plan.duration})

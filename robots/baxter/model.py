@@ -122,6 +122,23 @@ def mujoco_urdf() -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+def viewer_urdf_path() -> Path:
+    """The URDF rewritten for viewers (Rerun's URDF loader): absolute paths to the converted STL
+    meshes, no collision elements. Cached beside the meshes and rewritten when they change."""
+    mesh_dir = mesh_cache_dir()
+    root = _strip_collisions(ET.parse(urdf_path()).getroot())
+    for mesh in _visual_meshes(root):
+        mesh.set("filename", str(mesh_dir / _stl_name(_package_to_path(mesh.get("filename")))))
+    text = ET.tostring(root, encoding="unicode")
+    target = mesh_dir / "baxter_viewer.urdf"
+    if not target.exists() or target.read_text() != text:
+        fd, tmp = tempfile.mkstemp(dir=mesh_dir, suffix=".urdf.tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, target)  # atomic: a reader never sees half a URDF
+    return target
+
+
 def load_pinocchio_model():
     """pinocchio's model of the same URDF (19 joints: head pan, 7 per arm, 2 fingers each)."""
     import pinocchio
