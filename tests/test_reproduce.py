@@ -17,8 +17,24 @@ TASK_KEYS = {"sequence", "single", "correct_single_image_action_rate", "first_st
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    assert main(["reproduce", "--quick", "--out", str(out), "--record", str(out / "run.rrd")]) == 0
     return out
+
+
+def test_the_recording_holds_the_collection_and_every_evaluation_run(quick_run):
+    import rerun as rr
+
+    from drivers.recording import read_rows
+
+    path = quick_run / "run.rrd"
+    runs = 1 + len(TASKS) * 2 * (1 + len(QUICK.compare_metrics))  # collect + task x mode x metric
+    assert len(rr.chunk.RrdReader(path).recordings()) == runs
+    assert not (quick_run / "run.rrd.partial").exists()
+    # Every evaluated step is in it, as the JSON lines have it.
+    logs = sorted((quick_run / "evaluation").glob("*/*/trajectories-*.jsonl"))
+    actions = [a for log in logs for line in log.read_text().splitlines() for a in json.loads(line)["actions"]]
+    logged = [row["action"][0] for row in read_rows(path, "log/decision") if row.get("cell_before")]
+    assert sorted(logged) == sorted(actions) and len(actions) > 0
 
 
 def test_metrics_json_has_the_issues_shape(quick_run):
