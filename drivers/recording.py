@@ -212,7 +212,7 @@ class RobotRecorder:
     900 kB); motions are logged ``motion_rate_hz`` times per second of the driver's clock.
     """
 
-    def __init__(self, recording: RecordingFile, jpeg_quality: int = 90, motion_rate_hz: float = 25.0) -> None:
+    def __init__(self, recording: RecordingFile, jpeg_quality: int = 90, motion_rate_hz: float = 15.0) -> None:
         if not 1 <= int(jpeg_quality) <= 100:
             raise ValueError(f"jpeg_quality must lie in 1..100, got {jpeg_quality}")
         if not (math.isfinite(motion_rate_hz) and motion_rate_hz > 0):
@@ -274,12 +274,27 @@ class RobotRecorder:
 
     def log_motion(self, names: Sequence[str], stamps: np.ndarray, positions: np.ndarray) -> None:
         """Joint positions ``(n, len(names))`` at ``stamps`` (n,) on the driver's clock: the arm's
-        transforms and joint angles over ``sim_time``, under the current step and trajectory."""
+        transforms and joint angles over ``sim_time``, under the current step and trajectory.
+        Of several samples only the joints that moved are logged (a third of the size)."""
         stamps = np.asarray(stamps, dtype=float)
         positions = np.asarray(positions, dtype=float).reshape(len(stamps), len(names))
         if not len(stamps) or not self._joints:
             return
         known, models, arm = self._columns_for(names)
+        if len(stamps) > 1:  # a motion: only the joints that moved (the rest hold their last transform)
+            moved = [k for k, column in enumerate(known) if np.ptp(positions[:, column]) > 1e-9]
+            known, models = [known[k] for k in moved], [models[k] for k in moved]
+        n, j = len(stamps), len(models)
+        if j:
+            self._send_transforms(stamps, positions, known, models)
+        if arm:
+            self.stream.send_columns(
+                ARM_JOINTS,
+                indexes=[rr.TimeColumn(SIM_TIME, duration=stamps), *self.recording.step_indexes(n)],
+                columns=rr.Scalars.columns(scalars=positions[:, arm].reshape(-1)).partition([len(arm)] * n),
+            )
+
+    def _send_transforms(self, stamps, positions, known, models) -> None:
         n, j = len(stamps), len(models)
         translations, quaternions = np.empty((n, j, 3)), np.empty((n, j, 4))
         for k, (column, model) in enumerate(zip(known, models)):
@@ -294,12 +309,6 @@ class RobotRecorder:
                                            parent_frame=[m.parent for m in models] * n,
                                            child_frame=[m.child for m in models] * n),
         )
-        if arm:
-            self.stream.send_columns(
-                ARM_JOINTS,
-                indexes=[rr.TimeColumn(SIM_TIME, duration=stamps), *self.recording.step_indexes(n)],
-                columns=rr.Scalars.columns(scalars=positions[:, arm].reshape(-1)).partition([len(arm)] * n),
-            )
 
     def log_joint_state(self, state: JointState) -> None:
         self.log_motion(state.names, np.array([state.stamp]), state.position[None, :])

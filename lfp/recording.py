@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -62,6 +63,14 @@ def score_path(metric: str, action: Action | str) -> str:
 def _image(chw: np.ndarray) -> np.ndarray:
     """A (3, H, W) float view in [0, 1] as an H x W x 3 uint8 image."""
     return np.ascontiguousarray((np.clip(chw, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8).transpose(1, 2, 0))
+
+
+def _png(chw: np.ndarray) -> rr.EncodedImage:
+    """The view or a prediction, losslessly compressed (a third of the raw size)."""
+    ok, encoded = cv2.imencode(".png", _image(chw)[:, :, ::-1])
+    if not ok:
+        raise ValueError("could not PNG-encode an image")
+    return rr.EncodedImage(contents=encoded.tobytes(), media_type="image/png")
 
 
 def blueprint(metrics: tuple[str, ...] = ("mse",)) -> rrb.Blueprint:
@@ -166,10 +175,10 @@ class LoopRecorder:
     def log_decision(self, decision, before: Cell, after: Cell, step_in_trajectory: int) -> None:
         """One step of Algorithm 1: s_t, P, every Q(a), every metric's scores, the choice and the
         puck's cell before and after the action."""
-        self.stream.log(VIEW, rr.Image(_image(decision.state_view)))
-        self.stream.log(EXPERT, rr.Image(_image(decision.expert_prediction)))
+        self.stream.log(VIEW, _png(decision.state_view))
+        self.stream.log(EXPERT, _png(decision.expert_prediction))
         for k, a in enumerate(ACTIONS):
-            self.stream.log(prediction_path(a), rr.Image(_image(decision.action_predictions[k])))
+            self.stream.log(prediction_path(a), _png(decision.action_predictions[k]))
         for metric, scores in decision.scores_by_metric.items():
             self._declare_series(metric)
             for a in ACTIONS:

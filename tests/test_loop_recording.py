@@ -3,6 +3,7 @@ Rerun's reader: what it logged for each step must equal what the policy computed
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 import rerun as rr
@@ -79,14 +80,14 @@ def test_the_logged_mses_and_actions_are_what_the_policy_computed(recorded_loop)
 def test_the_images_are_the_policys_own_and_laid_out_with_a_blueprint(recorded_loop):
     path, results, decisions = recorded_loop
     first_step = read_rows(path, loop.DECISION)[0]["step"]
-    expert = [r for r in read_rows(path, loop.EXPERT) if r["step"] == first_step][0]
-    width, height = 60, 36
-    logged = np.frombuffer(bytes(expert["Image:buffer"][0]), np.uint8).reshape(height, width, 3)
-    assert np.array_equal(logged, loop._image(decisions[0].expert_prediction))
+    def image_at(entity):
+        row = [r for r in read_rows(path, entity) if r["step"] == first_step][0]
+        return cv2.imdecode(np.frombuffer(bytes(row["EncodedImage:blob"][0]), np.uint8), cv2.IMREAD_COLOR)[:, :, ::-1]
+
+    assert np.array_equal(image_at(loop.VIEW), loop._image(decisions[0].state_view))  # PNG: lossless
+    assert np.array_equal(image_at(loop.EXPERT), loop._image(decisions[0].expert_prediction))
     for k, action in enumerate(ACTIONS):
-        row = [r for r in read_rows(path, loop.prediction_path(action)) if r["step"] == first_step][0]
-        image = np.frombuffer(bytes(row["Image:buffer"][0]), np.uint8).reshape(height, width, 3)
-        assert np.array_equal(image, loop._image(decisions[0].action_predictions[k]))
+        assert np.array_equal(image_at(loop.prediction_path(action)), loop._image(decisions[0].action_predictions[k]))
     entities = summarise_recording(path)
     for entity in (robot.CAMERA, robot.ARM_REMOVED, loop.VIEW, robot.JOINTS, robot.PUCK, robot.ARM_JOINTS,
                    "/world/baxter/visual_geometries/right_wrist/visual_0"):

@@ -112,9 +112,9 @@ def test_the_sim_records_its_frames_arm_removal_motion_and_the_true_puck(recorde
         assert np.abs(image.astype(float) - observation.image).mean() < 2.0  # JPEG of the very frame
     for (_, image), observation in zip(frames, (before, after)):
         assert np.abs(image.astype(float) - observation.raw_image).mean() < 2.0
-    # The arm's motion: sampled at 25 Hz of simulated time while it follows its trajectory.
+    # The arm's motion: sampled at 15 Hz of simulated time while it follows its trajectory.
     motion = [r for r in read_rows(path, rec.ARM_JOINTS) if t0 < r["sim_time"] < t1 - 1e-9]
-    assert len(motion) == pytest.approx(outcome.detail["trajectory_s"] * 25, abs=3)
+    assert len(motion) == pytest.approx(outcome.detail["trajectory_s"] * 15, abs=3)
     assert all(r["step"] == 0 for r in motion)
     spread = np.ptp([r["Scalars:scalars"] for r in motion], axis=0)
     assert spread.max() > 0.1  # the arm really moved
@@ -158,7 +158,7 @@ def test_a_bridge_records_what_it_serves_and_the_remote_client_what_it_saw(tmp_p
     assert len(bridge_frames) >= 1 and bridge_frames[0][1].shape == (480, 640, 3)
     bridge_motion = read_rows(served, rec.ARM_JOINTS)
     client_motion = read_rows(tmp_path / "client.rrd", rec.ARM_JOINTS)
-    assert len(bridge_motion) > 20 and len(client_motion) > 20  # both saw the arm move
+    assert len(bridge_motion) > 20 and len(client_motion) > 10  # both saw the arm move (15 Hz, 2.2 s)
     # The client's states are the bridge's, streamed: the same clock, the same arm.
     span = (bridge_motion[0]["sim_time"], bridge_motion[-1]["sim_time"])
     inside = [r for r in client_motion if span[0] <= r["sim_time"] <= span[1]]

@@ -24,6 +24,7 @@ from functools import lru_cache
 from pathlib import Path
 
 import example_robot_data
+import numpy as np
 
 from robots.cache import cache_dir
 
@@ -122,21 +123,55 @@ def mujoco_urdf() -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+#: The viewer's meshes are simplified by merging vertices within cells this big: 260k triangles
+#: (13 MB) become about 63k, which every recording carries once.
+VIEWER_MESH_CELL_M = 0.008
+
+
+def _simplified(stl: Path, target: Path, cell: float) -> None:
+    """Vertex clustering: snap vertices to a ``cell`` grid, merge each cluster to its mean, drop
+    the triangles that collapse. Crude but enough for a debugging view of the arm."""
+    import trimesh
+
+    mesh = trimesh.load(str(stl), force="mesh")
+    _, cluster = np.unique(np.round(mesh.vertices / cell), axis=0, return_inverse=True)
+    cluster = cluster.ravel()
+    counts = np.bincount(cluster)
+    vertices = np.column_stack([np.bincount(cluster, weights=mesh.vertices[:, k]) for k in range(3)]) / counts[:, None]
+    faces = cluster[mesh.faces]
+    keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+    fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".glb.tmp")
+    os.close(fd)
+    try:  # glTF binary: indexed, a third of the size of STL's three vertices per triangle
+        trimesh.Trimesh(vertices, faces[keep], process=False).export(tmp, file_type="glb")
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def viewer_urdf_path() -> Path:
-    """The URDF rewritten for viewers (Rerun's URDF loader): absolute paths to the converted STL
-    meshes, no collision elements. Cached beside the meshes and rewritten when they change."""
+    """The URDF rewritten for viewers (Rerun's URDF loader): absolute paths to simplified copies
+    of the STL meshes (``VIEWER_MESH_CELL_M``), no collision elements. Cached beside the meshes
+    and rewritten when they change."""
     mesh_dir = mesh_cache_dir()
+    viewer_dir = mesh_dir / f"viewer-{VIEWER_MESH_CELL_M * 1000:g}mm"
+    viewer_dir.mkdir(exist_ok=True)
     root = _strip_collisions(ET.parse(urdf_path()).getroot())
     for mesh in _visual_meshes(root):
-        mesh.set("filename", str(mesh_dir / _stl_name(_package_to_path(mesh.get("filename")))))
+        name = _stl_name(_package_to_path(mesh.get("filename")))
+        target = viewer_dir / Path(name).with_suffix(".glb")
+        if not target.exists():
+            _simplified(mesh_dir / name, target, VIEWER_MESH_CELL_M)
+        mesh.set("filename", str(target))
     text = ET.tostring(root, encoding="unicode")
-    target = mesh_dir / "baxter_viewer.urdf"
-    if not target.exists() or target.read_text() != text:
-        fd, tmp = tempfile.mkstemp(dir=mesh_dir, suffix=".urdf.tmp")
+    urdf = viewer_dir / "baxter_viewer.urdf"
+    if not urdf.exists() or urdf.read_text() != text:
+        fd, tmp = tempfile.mkstemp(dir=viewer_dir, suffix=".urdf.tmp")
         with os.fdopen(fd, "w") as f:
             f.write(text)
-        os.replace(tmp, target)  # atomic: a reader never sees half a URDF
-    return target
+        os.replace(tmp, urdf)  # atomic: a reader never sees half a URDF
+    return urdf
 
 
 def load_pinocchio_model():
