@@ -180,18 +180,25 @@ class UrdfJointModel:
                    axis / np.linalg.norm(axis))
 
     def transforms(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Parent-from-child (translations (n, 3), quaternions (n, 4) xyzw) at joint ``values`` (n,).
+        """Parent-from-child (translations (n, 3), quaternions (n, 4) xyzw) at joint ``values`` (n,)."""
+        translations, quaternions = joint_transforms([self], np.asarray(values, dtype=float)[:, None])
+        return translations[:, 0], quaternions[:, 0]
 
-        Unclamped: a recording shows where the joint was, limits or not.
-        """
-        values = np.asarray(values, dtype=float)
-        n = len(values)
-        if self.prismatic:
-            offsets = values[:, None] * _rotate(self.origin_quaternion, self.axis)[None, :]
-            return self.origin_translation + offsets, np.tile(self.origin_quaternion, (n, 1))
-        half = values / 2.0
-        about_axis = np.column_stack([np.sin(half)[:, None] * self.axis, np.cos(half)])
-        return np.tile(self.origin_translation, (n, 1)), _quaternion_multiply(self.origin_quaternion, about_axis)
+
+def joint_transforms(joints: Sequence[UrdfJointModel], values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Parent-from-child transforms of ``joints`` at ``values`` (n, len(joints)): translations
+    (n, j, 3) and xyzw quaternions (n, j, 4), all at once. Unclamped: a recording shows where a
+    joint was, limits or not."""
+    origin_t = np.array([j.origin_translation for j in joints]).reshape(-1, 3)
+    origin_q = np.array([j.origin_quaternion for j in joints]).reshape(-1, 4)
+    axes = np.array([j.axis for j in joints]).reshape(-1, 3)
+    prismatic = np.array([j.prismatic for j in joints], dtype=bool)
+    values = np.asarray(values, dtype=float)
+    turn = np.where(prismatic, 0.0, values) / 2.0  # a prismatic joint turns nothing
+    about_axis = np.concatenate([np.sin(turn)[..., None] * axes, np.cos(turn)[..., None]], axis=-1)
+    slide = np.where(prismatic, values, 0.0)[..., None] * np.array([_rotate(q, a) for q, a in zip(origin_q, axes)]
+                                                                   ).reshape(-1, 3)
+    return origin_t + slide, _quaternion_multiply(origin_q, about_axis)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -199,7 +206,7 @@ class UrdfJointModel:
 
 
 def _jpeg(image: np.ndarray, quality: int) -> rr.EncodedImage:
-    ok, encoded = cv2.imencode(".jpg", np.ascontiguousarray(image[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    ok, encoded = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
         raise RecordingError("could not JPEG-encode a camera frame")
     return rr.EncodedImage(contents=encoded.tobytes(), media_type="image/jpeg")
@@ -296,9 +303,7 @@ class RobotRecorder:
 
     def _send_transforms(self, stamps, positions, known, models) -> None:
         n, j = len(stamps), len(models)
-        translations, quaternions = np.empty((n, j, 3)), np.empty((n, j, 4))
-        for k, (column, model) in enumerate(zip(known, models)):
-            translations[:, k], quaternions[:, k] = model.transforms(positions[:, column])
+        translations, quaternions = joint_transforms(models, positions[:, known])
         # One row per (time, joint): every joint's transform names its own frames.
         times = np.repeat(stamps, j)
         self.stream.send_columns(
