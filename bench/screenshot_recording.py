@@ -3,7 +3,7 @@
 Usage::
 
     python bench/screenshot_recording.py RECORDING.rrd OUT.png [--size 1600x900] [--timeout 180]
-                                         [--time last|first]
+                                         [--time last|first|N]
 
 What it does: starts the viewer that ships with the ``rerun-sdk`` wheel (``rerun --headless``,
 no window, driven by an offscreen egui harness) on a free localhost port, opens the recording
@@ -21,8 +21,8 @@ Needs a Vulkan driver for wgpu. On a headless CPU-only Debian 12 box that is Mes
 (The GL backend, Mesa llvmpipe via EGL, is found by the viewer but fails with
 "Failed to get render context" in rerun 0.41, so Vulkan it is.)
 
-Timing (rerun-sdk 0.41.0, lavapipe on 16 CPU cores, 1600x900): 2.5-4 s wall per PNG, for a
-200 kB and a 220 MB recording alike (viewer start ~0.3 s, each screenshot ~0.4-0.8 s).
+Timing (rerun-sdk 0.41.0, lavapipe, 1600x1000): 5-7 s wall per PNG on this project's 2-core
+machine, for a recording of a few MB (viewer start ~0.3 s, each screenshot ~1 s).
 
 Caveats: the viewer opens a local .rrd through its "viewer catalog" and fetches chunks on
 demand, so "nothing loading" means the index is in; the data for the shown time arrives
@@ -146,7 +146,10 @@ def screenshot(rrd: str, out: str, size: str, timeout: float, when: str) -> floa
             rec.timelines[0],
         )
         # `or 0`: the viewer's JSON omits a bound that is zero.
-        t = int((tl.end if when == "last" else tl.start) or 0)
+        if when.isdigit():  # a given time (a step on the step timeline)
+            t = int(when)
+        else:
+            t = int((tl.end if when == "last" else tl.start) or 0)
         if tl.time_type == "sequence":
             client.set_time(tl.name, sequence=t, play_state="paused")
         elif tl.time_type == "duration":
@@ -214,11 +217,13 @@ def main() -> None:
     ap.add_argument(
         "--time",
         dest="when",
-        choices=["last", "first"],
         default="last",
-        help="pause the time cursor at the last/first time of the active timeline (default last)",
+        help="pause the time cursor at the last or first time of the active timeline, or at this "
+        "number on it (a step on the step timeline); default last",
     )
     a = ap.parse_args()
+    if a.when not in ("last", "first") and not a.when.isdigit():
+        _fail(2, f"--time must be last, first or a whole number, got {a.when!r}")
     if not os.path.isfile(a.recording):
         _fail(2, f"no such file: {a.recording}")
     dt = screenshot(a.recording, a.out, a.size, a.timeout, a.when)
