@@ -2,7 +2,8 @@
 # Start the simulation bridge the way an operator starts the Baxter's: on the robot-side machine,
 # serving robot ROBOT_ID on loopback port PORT (docs/zenoh_protocol.md). Ctrl-C stops it.
 #
-#   launch_scripts/start_bridge.sh [ROBOT_ID] [PORT] [extra lfp bridge options, e.g. --zenoh-config tls.json5]
+#   launch_scripts/start_bridge.sh [ROBOT_ID] [PORT] [extra lfp bridge options, e.g. --zenoh-config tls.json5,
+#                                                  --record bridge.rrd for a Rerun recording of what it serves]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROBOT_ID=${1:-baxter}
