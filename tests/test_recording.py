@@ -2,6 +2,8 @@
 the file's lifecycle, the joint transforms against Rerun's URDF code, and what the simulation
 and a Zenoh bridge log while they observe and act."""
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -165,3 +167,28 @@ def test_a_bridge_records_what_it_serves_and_the_remote_client_what_it_saw(tmp_p
     assert len(inside) >= 0.8 * len(client_motion)
     log = [r["TextLog:text"][0] for r in read_rows(served, rec.ROBOT_LOG) if r.get("TextLog:text")]
     assert sum("executing trajectory" in line for line in log) == 3  # to the grasp, the carry, the retract
+
+
+def test_a_killed_run_leaves_a_partial_recording_that_reads_up_to_the_kill(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "killed.rrd"
+    child = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time, rerun as rr\n"
+        "from drivers.recording import RecordingFile\n"
+        f"r = RecordingFile({str(path)!r})\n"
+        "for i in range(300):\n"
+        "    r.set_step(i); r.stream.log('x', rr.Scalars(float(i)))\n"
+        "r.stream.flush()\n"
+        "print('flushed', flush=True)\n"
+        "time.sleep(60)\n")], stdout=subprocess.PIPE, text=True, cwd=str(Path(__file__).resolve().parents[1]))
+    try:
+        assert child.stdout.readline().strip() == "flushed"
+    finally:
+        child.kill()  # as a power cut would: no close, no rename
+        child.wait()
+    assert not path.exists()
+    with pytest.warns(Warning, match="no footer"):  # never finished, yet readable by a whole-file scan
+        rows = read_rows(path.with_name("killed.rrd.partial"), "x")
+    assert [r["step"] for r in rows] == list(range(300))
