@@ -150,7 +150,12 @@ class RobotDriver(ABC):
             parsed = Action.parse(action)
         except ValueError as error:
             raise CommandRefusedError(str(error)) from None
-        outcome = self._guarded(self._perform, parsed)
+        try:
+            outcome = self._guarded(self._perform, parsed)
+        except DriverError as error:
+            if self._recorder is not None:  # what went wrong belongs in the recording too
+                self._recorder.log_event(f"{parsed.value} failed: {type(error).__name__}: {error}", warn=True)
+            raise
         if self._recorder is not None:
             self._recorder.log_outcome(outcome, self._clock())
             self._log_true_puck()

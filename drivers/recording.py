@@ -337,9 +337,11 @@ class RobotRecorder:
         self.stream.log(ROBOT_LOG, rr.TextLog(f"{outcome.action.value}: {verb}, puck {outcome.start} -> {outcome.cell}"
                                               f" in {outcome.duration_s:.2f} s", level=rr.TextLogLevel.INFO))
 
-    def log_event(self, text: str, stamp: float, warn: bool = False) -> None:
-        """A line in the robot's log (a bridge's commands, refusals and faults)."""
-        self.recording.set_sim_time(stamp)
+    def log_event(self, text: str, stamp: float | None = None, warn: bool = False) -> None:
+        """A line in the robot's log (a bridge's commands, refusals and faults); ``stamp`` None:
+        at the calling thread's current time (a failed driver may have no clock to read)."""
+        if stamp is not None:
+            self.recording.set_sim_time(stamp)
         self.stream.log(ROBOT_LOG, rr.TextLog(text, level=rr.TextLogLevel.WARN if warn else rr.TextLogLevel.INFO))
 
     def log_reset(self, cell, stamp: float) -> None:

@@ -192,3 +192,17 @@ def test_a_killed_run_leaves_a_partial_recording_that_reads_up_to_the_kill(tmp_p
     with pytest.warns(Warning, match="no footer"):  # never finished, yet readable by a whole-file scan
         rows = read_rows(path.with_name("killed.rrd.partial"), "x")
     assert [r["step"] for r in rows] == list(range(300))
+
+
+def test_a_failed_action_is_in_the_recording(tmp_path):
+    from drivers.errors import MotionError
+
+    path = tmp_path / "failed.rrd"
+    with RecordingFile(path) as recording, MujocoSimDriver() as driver:
+        driver.attach_recorder(RobotRecorder(recording))
+        driver.reset_puck(Cell(7, 4))
+        driver.data.qpos[driver.scene.puck_qpos_adr] += 0.03  # someone nudged the puck: the grasp misses
+        with pytest.raises(MotionError):
+            driver.perform(Action.UP)
+    log = [r["TextLog:text"][0] for r in read_rows(path, rec.ROBOT_LOG) if r.get("TextLog:text")]
+    assert any(line.startswith("up failed: MotionError: grasp missed the puck") for line in log)
