@@ -179,11 +179,6 @@ class UrdfJointModel:
                    np.asarray(joint.origin_xyz, dtype=float), _rpy_quaternion(*joint.origin_rpy),
                    axis / np.linalg.norm(axis))
 
-    def transforms(self, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Parent-from-child (translations (n, 3), quaternions (n, 4) xyzw) at joint ``values`` (n,)."""
-        translations, quaternions = joint_transforms([self], np.asarray(values, dtype=float)[:, None])
-        return translations[:, 0], quaternions[:, 0]
-
 
 def joint_transforms(joints: Sequence[UrdfJointModel], values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Parent-from-child transforms of ``joints`` at ``values`` (n, len(joints)): translations

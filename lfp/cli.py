@@ -11,13 +11,15 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     from drivers.registry import open_driver
     from lfp.collect import collect
     from lfp.episodes import EpisodeStore
+    from lfp.recording import LoopRecorder
     from lfp.tasks import all_episodes, get_episode
 
     specs = [get_episode(name) for name in args.only] if args.only else list(all_episodes())
     if args.kind != "all":
         specs = [s for s in specs if s.kind == args.kind]
     store = EpisodeStore(args.out)
-    with _recording(args.record, f"lfp collect --out {args.out}") as recorder, \
+    # The recording is opened first: a path that cannot be written fails before the run.
+    with LoopRecorder.optional(args.record, f"lfp collect --out {args.out}") as recorder, \
             open_driver(args.driver, args.calibration) as driver:
         if recorder is not None:
             recorder.attach(driver)
@@ -25,18 +27,6 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     print(f"collect: {len(report.recorded)} episodes recorded, {len(report.skipped)} already complete, "
           f"{report.discarded_partials} partial episodes discarded, {report.seconds:.1f} s -> {args.out}")
     return 0
-
-
-def _recording(path: Path | None, name: str, metrics: tuple[str, ...] = ()):
-    """A LoopRecorder for ``--record PATH`` (opened now: a path that cannot be written fails
-    before the run), or a no-op context."""
-    from contextlib import nullcontext
-
-    if path is None:
-        return nullcontext(None)
-    from lfp.recording import LoopRecorder
-
-    return LoopRecorder.open(path, name, metrics=metrics)
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -132,6 +122,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from lfp.grid import ACTIONS
     from lfp.policy import ActionPredictors, LfPPolicy
     from lfp.prednet import load_checkpoint
+    from lfp.recording import LoopRecorder
     from lfp.tasks import TASKS, get_task
     from lfp.view import GridView
 
@@ -146,8 +137,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                for t in tasks}
     args.out.mkdir(parents=True, exist_ok=True)
     results = []
-    with _recording(args.record, f"lfp evaluate {' '.join(tasks)} {'/'.join(modes)} ({args.metric})",
-                    (args.metric,)) as recorder, open_driver(args.driver, args.calibration) as driver:
+    with LoopRecorder.optional(args.record, f"lfp evaluate {' '.join(tasks)} {'/'.join(modes)} ({args.metric})",
+                               (args.metric,)) as recorder, open_driver(args.driver, args.calibration) as driver:
         if recorder is not None:
             recorder.attach(driver)
         view = GridView.from_camera(driver.describe()["camera"], actions.config.height, actions.config.width)

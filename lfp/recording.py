@@ -29,6 +29,7 @@ No torch here: a decision's predictions arrive as numpy arrays.
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from pathlib import Path
 
 import cv2
@@ -139,6 +140,11 @@ class LoopRecorder:
         if driver is not None:
             recorder.attach(driver)
         return recorder
+
+    @classmethod
+    def optional(cls, path: str | Path | None, name: str, metrics: tuple[str, ...] = ("mse",)):
+        """``open(path, ...)`` for a ``--record PATH``, or a context giving None when there is none."""
+        return nullcontext(None) if path is None else cls.open(path, name, metrics=metrics)
 
     def attach(self, driver) -> None:
         """Let ``driver`` log the robot's side into this recording (until ``close``)."""

@@ -154,15 +154,13 @@ def _run_workers(commands: Sequence[tuple[str, list[str], Path]], jobs: int, thr
 
 
 def collect_stage(data: Path, driver_name: str, record: Path | None = None) -> None:
-    from contextlib import nullcontext
-
     from drivers.registry import open_driver  # the driver is chosen here, at start-up
     from lfp.collect import collect
     from lfp.episodes import EpisodeStore
     from lfp.recording import LoopRecorder
 
-    recording = LoopRecorder.open(record, f"lfp reproduce: collect into {data}") if record else nullcontext()
-    with recording as recorder, open_driver(driver_name) as driver:
+    with LoopRecorder.optional(record, f"lfp reproduce: collect into {data}") as recorder, \
+            open_driver(driver_name) as driver:
         if recorder is not None:
             recorder.attach(driver)
         report = collect(driver, EpisodeStore(data), list(all_episodes()), progress=False, recorder=recorder)

@@ -18,6 +18,7 @@ from drivers.recording import (
     RobotRecorder,
     UrdfJointModel,
     check_recording_path,
+    joint_transforms,
     read_rows,
     summarise_recording,
 )
@@ -35,14 +36,14 @@ def test_joint_transforms_equal_reruns_own_urdf_code():
     tree = UrdfTree.from_file_path(viewer_urdf_path())
     moving = [j for j in tree.joints() if j.joint_type != "fixed"]
     assert len(moving) == 19  # head pan, 7 per arm, 2 fingers per gripper
-    values = np.array([-1.3, -0.2, 0.0, 0.35, 1.9])
-    for joint in moving:
-        translations, quaternions = UrdfJointModel.from_rerun(joint).transforms(values)
-        for k, value in enumerate(values):
-            expected = joint.compute_transform(float(value), clamp=False)
-            assert np.allclose(translations[k], _batch(expected.translation), atol=1e-6), joint.name
+    values = np.linspace(-1.3, 1.9, 5 * len(moving)).reshape(5, len(moving))  # every joint, all at once
+    translations, quaternions = joint_transforms([UrdfJointModel.from_rerun(j) for j in moving], values)
+    for i, joint in enumerate(moving):
+        for k in range(len(values)):
+            expected = joint.compute_transform(float(values[k, i]), clamp=False)
+            assert np.allclose(translations[k, i], _batch(expected.translation), atol=1e-6), joint.name
             q = np.array(_batch(expected.quaternion))
-            assert min(np.abs(quaternions[k] - q).max(), np.abs(quaternions[k] + q).max()) < 1e-6, joint.name
+            assert min(np.abs(quaternions[k, i] - q).max(), np.abs(quaternions[k, i] + q).max()) < 1e-6, joint.name
 
 
 def test_a_path_that_cannot_be_written_is_refused_with_the_reason(tmp_path):

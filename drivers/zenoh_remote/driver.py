@@ -104,6 +104,7 @@ class ZenohDriver(RobotDriver):
         self._state_lock = threading.Lock()
         self._latest_state: tuple[JointState, float] | None = None  # (state, local arrival time)
         self._motion_states: list[JointState] | None = None  # states kept while a recorded motion runs
+        self._motion_period_s = 0.0  # ... at most one per this much of the bridge's clock
         self._results: dict[str, wire.TrajectoryResult] = {}
         self._result_arrived = threading.Condition(self._state_lock)
         self._stop_heartbeat = threading.Event()
@@ -197,7 +198,7 @@ class ZenohDriver(RobotDriver):
         with self._state_lock:
             self._latest_state = (state, time.monotonic())
             kept = self._motion_states
-            if kept is not None and (not kept or state.stamp - kept[-1].stamp >= self._recorder.motion_period_s):
+            if kept is not None and (not kept or state.stamp - kept[-1].stamp >= self._motion_period_s):
                 kept.append(state)
 
     def _on_result(self, sample) -> None:
@@ -345,7 +346,7 @@ class ZenohDriver(RobotDriver):
         to_grasp, carry, retract = plan.segments()
         if self._recorder is not None:  # keep the states the bridge streams while the arm moves
             with self._state_lock:
-                self._motion_states = []
+                self._motion_states, self._motion_period_s = [], self._recorder.motion_period_s
         try:
             self._run(to_grasp)
             self._command_gripper(_FINGER_CLOSED)
