@@ -58,6 +58,13 @@ class Demonstrator(ABC):
         """The overhead image with the human's arm in view."""
 
     @abstractmethod
+    def observe_withdrawn(self) -> Observation:
+        """The overhead image after the human has drawn the hand back out of view, the puck left
+        where the hand put it; the hand then takes the puck again. These frames show the scene as
+        the robot's arm-removed images do, which the expert predictors can train on beside the
+        paper's frames (``lfp train --human-arm``)."""
+
+    @abstractmethod
     def finish(self) -> None:
         """The human lets go and steps out of view."""
 
@@ -115,6 +122,21 @@ class RobotDriver(ABC):
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    def recover(self) -> None:
+        """Back from ERROR to ACTIVE once the fault is dealt with (the backend's ``_recover``:
+        the sim puts its arm back at rest, a remote robot waits for its bridge to answer).
+        Raises the backend's error if it cannot; a driver that is not in ERROR is left alone."""
+        if self._state is Lifecycle.ACTIVE:
+            return
+        if self._state is not Lifecycle.ERROR:
+            raise NotConnectedError(f"recover() is for a driver in error, this one is {self._state.value}")
+        self._recover()
+        self._state, self._error = Lifecycle.ACTIVE, None
+
+    def _recover(self) -> None:
+        raise NotConnectedError(f"{type(self).__name__} cannot recover from an error ({self._error}); "
+                                "close it and connect again")
 
     def _require_active(self) -> None:
         if self._state is not Lifecycle.ACTIVE:

@@ -33,22 +33,20 @@ def _cmd_train(args: argparse.Namespace) -> int:
     import torch
 
     from lfp.episodes import EpisodeStore
-    from lfp.prednet import CheckpointError, PredNetConfig, load_checkpoint
-    from lfp.sequences import PREDICTORS, build_sequences, load_views, predictor_episodes
-    from lfp.train import TrainConfig, train_predictor
+    from lfp.sequences import PREDICTORS, build_sequences, is_expert, load_views, predictor_episodes
+    from lfp.train import TrainConfig, checkpoint_mismatch, train_predictor
 
     _check_device(args.device)
     torch.set_num_threads(args.threads)
     predictors = PREDICTORS if args.predictors == ["all"] else tuple(args.predictors)
     for name in predictors:
         predictor_episodes(name, "train")  # unknown names fail here, before any work
-    stack = tuple(int(v) for v in args.stack.split(","))
-    model_config = PredNetConfig(channels=3, height=args.height, width=args.width,
-                                 stack_sizes=stack, r_stack_sizes=stack)
+    model_config = _model_config(args)
     schedule = TrainConfig(max_epochs=args.epochs, samples_per_epoch=args.samples_per_epoch,
                            patience_epochs=args.patience, seed=args.seed, device=args.device,
                            drop_at_fraction=args.drop_at,
-                           window_lengths=_window_lengths(args.window_lengths))
+                           window_lengths=_window_lengths(args.window_lengths),
+                           first_step_weight=args.first_step_weight)
     store = EpisodeStore(args.data)
     needed = {s.name for p in predictors for split in ("train", "val") for s in predictor_episodes(p, split)}
     missing = sorted(n for n in needed if not store.complete(n))
@@ -59,25 +57,39 @@ def _cmd_train(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {}
     for name in predictors:
+        human_arm = args.human_arm if is_expert(name) else "keep"
+        train = build_sequences(views, name, "train", args.window, human_arm)
+        # The policy sees arm-less images: an expert that trained on them is chosen on them too.
+        val = build_sequences(views, name, "val", args.window, "keep" if human_arm == "keep" else "remove")
         checkpoint = args.out / f"{name}.safetensors"
         if checkpoint.exists() and not args.force:
-            try:
-                _, sidecar = load_checkpoint(checkpoint, expect=model_config)
-                summary[name] = sidecar["metadata"]["metrics"]
-                print(f"train {name}: kept the existing checkpoint (use --force to retrain)")
+            why = checkpoint_mismatch(checkpoint, model_config, schedule, train.sequences, val.sequences, human_arm)
+            if why is None:
+                from lfp.prednet import read_sidecar
+
+                summary[name] = read_sidecar(checkpoint)["metadata"]["metrics"]
+                print(f"train {name}: kept the existing checkpoint (use --force to retrain)", flush=True)
                 continue
-            except CheckpointError as error:
-                print(f"train {name}: retraining, the existing checkpoint does not fit ({error})")
-        train = build_sequences(views, name, "train", args.window)
-        val = build_sequences(views, name, "val", args.window)
+            print(f"train {name}: training again: {why}", flush=True)
         _, result = train_predictor(name, train.sequences, val.sequences, model_config, schedule,
-                                    checkpoint, progress=not args.no_progress)
+                                    checkpoint, progress=not args.no_progress, human_arm=human_arm)
         summary[name] = result.summary()
         print(f"train {name}: val MSE {result.val_mse:.5f}, copy-last {result.copy_last_mse:.5f}, "
               f"ratio {result.ratio:.3f} (best epoch {result.best_epoch} of {result.epochs_run}, "
-              f"{result.seconds:.0f} s)")
+              f"{result.seconds:.0f} s)", flush=True)
     _merge_training_summary(args.out / "training.json", summary)
     return 0
+
+
+def _model_config(args: argparse.Namespace):
+    from lfp.prednet import PredNetConfig
+
+    try:
+        stack = tuple(int(v) for v in args.stack.split(","))
+    except ValueError:
+        raise ValueError(f"--stack must be comma-separated integers, got {args.stack!r}") from None
+    return PredNetConfig(channels=3, height=args.height, width=args.width, stack_sizes=stack, r_stack_sizes=stack,
+                         coordinate_channels=args.coordinates, top_dilation=args.top_dilation)
 
 
 def _check_device(device: str) -> None:
@@ -164,20 +176,20 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     import dataclasses
 
     from lfp.reproduce import FULL, QUICK, reproduce
+    from lfp.workers import WorkerError
 
     config = QUICK if args.quick else FULL
-    changes = {k: v for k, v in (("driver", args.driver), ("jobs", args.jobs), ("device", args.device))
-               if v is not None}
-    schedule = {k: v for k, v in (("max_epochs", args.epochs), ("device", args.device)) if v is not None}
-    if schedule:
-        changes["schedule"] = dataclasses.replace(config.schedule, **schedule)
+    changes = {k: v for k, v in (("driver", args.driver), ("jobs", args.jobs), ("device", args.device),
+                                 ("seed", args.seed)) if v is not None}
     if args.device is not None:
         _check_device(args.device)
     config = dataclasses.replace(config, **changes)
+    if args.epochs is not None:
+        config = config.with_schedule(max_epochs=args.epochs)
     command = " ".join(["lfp", *sys.argv[1:]]) if sys.argv[0].endswith("lfp") else "lfp reproduce"
     try:
         metrics = reproduce(args.out, config, data=args.data, command=command, record=args.record)
-    except RuntimeError as error:  # a worker failed; its log says why
+    except WorkerError as error:  # a worker failed; its log says why
         print(f"lfp reproduce: error: {error}", file=sys.stderr)
         return 1
     for task, figures in metrics["tasks"].items():
@@ -249,6 +261,8 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from lfp.sequences import HUMAN_ARM_OPTIONS
+
     parser = argparse.ArgumentParser(prog="lfp", description="Learning from Prediction on a Baxter")
     sub = parser.add_subparsers(dest="command", required=True)
     c = sub.add_parser("collect", help="record human demonstrations and robot primitive runs")
@@ -279,6 +293,15 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--patience", type=int, default=60, help="early stopping: epochs without improvement")
     t.add_argument("--drop-at", type=float, default=0.5,
                    help="fraction of the epochs after which the learning rate drops 1e-3 -> 1e-4 (KITTI: 0.5)")
+    t.add_argument("--coordinates", action="store_true",
+                   help="add x, y coordinate maps to every ConvLSTM input (CoordConv): position becomes learnable")
+    t.add_argument("--top-dilation", type=int, default=1, help="dilation of the top layer's gate convolutions")
+    t.add_argument("--human-arm", choices=HUMAN_ARM_OPTIONS, default="keep",
+                   help="the experts' training frames: keep (the paper's, arm in view), remove (the frames with "
+                        "the hand withdrawn, as the robot's images look), both")
+    t.add_argument("--first-step-weight", type=float, default=1.0,
+                   help="loss weight of the first prediction (t = 1, the single-image read-out) against each "
+                        "later one (default 1: uniform, the paper's)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads")
@@ -310,7 +333,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--data", type=Path, help="episodes folder to use and complete (default: OUT/data)")
     r.add_argument("--driver", help="robot backend (default: sim, real arm motion)")
     r.add_argument("--jobs", type=int, help="worker processes for training and evaluation (default 2)")
-    r.add_argument("--epochs", type=int, help="override the training epochs per predictor")
+    r.add_argument("--epochs", type=int, help="override the training epochs of every predictor")
+    r.add_argument("--seed", type=int, help="seed of every predictor's training (default 0)")
     r.add_argument("--device", help="cpu (default; every published figure) or cuda, for training and evaluation")
     r.add_argument("--record", type=Path, metavar="FILE.rrd",
                    help=RECORD_HELP + "; the collection and every evaluation run, one recording each, in one file")

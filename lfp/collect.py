@@ -2,11 +2,13 @@
 
 Works with any backend of the driver interface. Each episode is written whole (atomically) by the
 episode store, so an interrupted collect leaves only complete episodes, and a rerun resumes by
-skipping them.
+skipping them; an episode that no longer fits its spec or the driver (another format, other
+cells, another backend or image size) is recorded again, with a message saying why.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Iterable
@@ -14,7 +16,7 @@ from typing import Iterable
 from tqdm import tqdm
 
 from drivers.base import RobotDriver
-from lfp.episodes import EpisodeStore
+from lfp.episodes import EpisodeFormatError, EpisodeStore
 from lfp.tasks import DEMONSTRATION, EpisodeSpec, all_episodes
 
 
@@ -26,28 +28,41 @@ class CollectError(RuntimeError):
 class CollectReport:
     recorded: list[str] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
+    stale: dict[str, str] = field(default_factory=dict)  # name -> why it was recorded again
     discarded_partials: int = 0
     seconds: float = 0.0
 
 
 def record_episode(driver: RobotDriver, spec: EpisodeSpec, recorder=None):
-    """Run one episode on ``driver``: (frames, timestamps). Demonstrations use the human.
+    """Run one episode on ``driver``: (frames, timestamps, frames with the hand withdrawn).
+    Demonstrations use the human; they also capture a frame with the hand withdrawn after each
+    frame, where the spec asks for it (primitives: an empty list).
 
     ``recorder`` (a :class:`lfp.recording.LoopRecorder` attached to ``driver``) logs each frame's
     step: the driver logs the frame and the arm, this the action and the cell."""
     if recorder is not None:
         recorder.begin_trajectory(f"{spec.kind} {spec.name} from {spec.start}")
+    withdrawn = None
     if spec.kind == DEMONSTRATION:
         human = driver.human_demonstrator()
         human.start(spec.start)
         observe, move, finish = human.observe, human.move, human.finish
+        withdrawn = human.observe_withdrawn if spec.withdrawn_frames else None
     else:
         driver.reset_puck(spec.start)
         observe, move, finish = driver.observe, driver.perform, None
+    withdrawn_frames = []
+
+    def capture():
+        observation = observe()
+        if withdrawn is not None:
+            withdrawn_frames.append(withdrawn().image)
+        return observation
+
     try:
         if recorder is not None:
             recorder.next_step()
-        observation = observe()
+        observation = capture()
         frames, stamps = [observation.image], [observation.stamp]
         if recorder is not None:
             recorder.log_episode_step(spec.name, 0, None, spec.start)
@@ -59,7 +74,7 @@ def record_episode(driver: RobotDriver, spec: EpisodeSpec, recorder=None):
                 raise CollectError(
                     f"{spec.name}: {action.value} from {outcome.start} ended in {outcome.cell}, "
                     f"expected {expected}")
-            observation = observe()
+            observation = capture()
             frames.append(observation.image)
             stamps.append(observation.stamp)
             if recorder is not None:
@@ -67,7 +82,41 @@ def record_episode(driver: RobotDriver, spec: EpisodeSpec, recorder=None):
     finally:
         if finish is not None:
             finish()
-    return frames, stamps
+    return frames, stamps, withdrawn_frames
+
+
+#: What a kept episode's ``source`` must share with the driver's description to be reused.
+SOURCE_KEYS = ("backend", "motion", "robot_in_images")
+
+
+def stale_reason(store: EpisodeStore, spec: EpisodeSpec, description: dict) -> str | None:
+    """Why the episode of ``spec`` in ``store`` cannot be kept (None: it can).
+
+    It must be complete in this format, hold the spec's cells, actions and frames (with the
+    hand withdrawn where the spec asks for them), and come from a source like ``description``
+    (the same backend, motion and robot removal, images of the same size)."""
+    try:
+        episode = store.load(spec.name)
+    except EpisodeFormatError as error:
+        return str(error)
+    manifest = episode.manifest
+    if tuple(episode.cells) != spec.cells or tuple(episode.actions) != spec.actions:
+        return "its cells or actions differ from the episode's spec"
+    if (manifest["kind"], manifest["task"], manifest["split"], manifest["action"]) != \
+            (spec.kind, spec.task, spec.split, spec.action):
+        return "its kind, task, split or action differs from the episode's spec"
+    if episode.has_withdrawn_frames != spec.withdrawn_frames:
+        return "it lacks the frames with the hand withdrawn" if spec.withdrawn_frames else \
+            "it has frames with the hand withdrawn that the spec does not ask for"
+    source = manifest.get("source", {})
+    for key in SOURCE_KEYS:
+        if source.get(key) != description.get(key):
+            return f"it was recorded with {key} {source.get(key)!r}, the driver has {description.get(key)!r}"
+    camera = description.get("camera", {})
+    size = [camera.get("height"), camera.get("width")]
+    if None not in size and list(episode.image_size) != size:
+        return f"its images are {episode.image_size[0]}x{episode.image_size[1]}, the camera's {size[0]}x{size[1]}"
+    return None
 
 
 def collect(driver: RobotDriver, store: EpisodeStore, episodes: Iterable[EpisodeSpec] | None = None,
@@ -77,16 +126,26 @@ def collect(driver: RobotDriver, store: EpisodeStore, episodes: Iterable[Episode
     started = time.perf_counter()
     report = CollectReport(discarded_partials=store.discard_partials())
     specs = list(all_episodes() if episodes is None else episodes)
-    done = {s.name for s in specs if store.complete(s.name)}  # each manifest read once
-    todo = [s for s in specs if s.name not in done]
-    report.skipped = [s.name for s in specs if s.name in done]
     description = driver.describe()
+    todo = []
+    for spec in specs:
+        if not store.path(spec.name).exists():
+            todo.append(spec)
+            continue
+        reason = stale_reason(store, spec, description)
+        if reason is None:
+            report.skipped.append(spec.name)
+        else:
+            report.stale[spec.name] = reason
+            print(f"collect: recording {spec.name} again: {reason}", file=sys.stderr, flush=True)
+            todo.append(spec)
     bar = tqdm(total=sum(len(s.cells) for s in todo), unit="frame", desc="collect", disable=not progress)
     try:
         for spec in todo:
             bar.set_postfix_str(spec.name)
-            frames, stamps = record_episode(driver, spec, recorder)
-            store.write(spec, frames, stamps, camera=description.get("camera", {}), source=description)
+            frames, stamps, withdrawn = record_episode(driver, spec, recorder)
+            store.write(spec, frames, stamps, camera=description.get("camera", {}), source=description,
+                        withdrawn_frames=withdrawn)
             report.recorded.append(spec.name)
             bar.update(len(frames))
     finally:

@@ -4,6 +4,7 @@ Layout::
 
     ROOT/<episode name>/manifest.json
     ROOT/<episode name>/frame_0000.png, frame_0001.png, ...
+    ROOT/<episode name>/withdrawn_0000.png, ...   (demonstrations: the human's hand drawn back)
 
 An episode is written into a hidden ``ROOT/.partial-<name>-<random>`` folder and renamed into
 place only once its manifest (written last, fsynced) is there, so a folder is complete exactly
@@ -30,13 +31,13 @@ import numpy as np
 from lfp.grid import Action, Cell
 from lfp.tasks import EpisodeSpec, check_episode_name
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: demonstrations also hold frames with the human's hand withdrawn
 MANIFEST = "manifest.json"
 PARTIAL_PREFIX = ".partial-"
 
 _REQUIRED_KEYS = (
     "format_version", "name", "task", "kind", "split", "action", "cells", "actions",
-    "frames", "timestamps", "image_size", "camera", "source", "created_utc",
+    "frames", "withdrawn_frames", "timestamps", "image_size", "camera", "source", "created_utc",
 )
 
 
@@ -46,6 +47,10 @@ class EpisodeFormatError(ValueError):
 
 def frame_file_name(index: int) -> str:
     return f"frame_{index:04d}.png"
+
+
+def withdrawn_frame_file_name(index: int) -> str:
+    return f"withdrawn_{index:04d}.png"
 
 
 @dataclass
@@ -91,9 +96,16 @@ class Episode:
     def __len__(self) -> int:
         return len(self.manifest["frames"])
 
-    def frame(self, index: int) -> np.ndarray:
-        """Frame ``index`` as an RGB uint8 array of shape (H, W, 3)."""
-        path = self.path / self.manifest["frames"][index]
+    @property
+    def has_withdrawn_frames(self) -> bool:
+        return bool(self.manifest["withdrawn_frames"])
+
+    def frame(self, index: int, withdrawn: bool = False) -> np.ndarray:
+        """Frame ``index`` as an RGB uint8 array of shape (H, W, 3); with ``withdrawn``, the frame
+        taken after the human withdrew the hand (demonstrations only)."""
+        if withdrawn and not self.has_withdrawn_frames:
+            raise EpisodeFormatError(f"{self.path}: this episode has no frames with the hand withdrawn")
+        path = self.path / self.manifest["withdrawn_frames" if withdrawn else "frames"][index]
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
             raise EpisodeFormatError(f"{path}: frame file is missing or not a readable image")
@@ -104,9 +116,9 @@ class Episode:
             )
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
-    def frames(self) -> np.ndarray:
-        """All frames as one (T, H, W, 3) RGB uint8 array."""
-        return np.stack([self.frame(i) for i in range(len(self))])
+    def frames(self, withdrawn: bool = False) -> np.ndarray:
+        """All frames (or all frames with the hand withdrawn) as one (T, H, W, 3) RGB uint8 array."""
+        return np.stack([self.frame(i, withdrawn) for i in range(len(self))])
 
 
 class EpisodeStore:
@@ -145,10 +157,21 @@ class EpisodeStore:
         timestamps: Sequence[float],
         camera: dict,
         source: dict,
+        withdrawn_frames: Sequence[np.ndarray] = (),
     ) -> Path:
-        """Write one episode atomically, replacing any episode of that name; return its folder."""
+        """Write one episode atomically, replacing any episode of that name; return its folder.
+
+        ``withdrawn_frames``: one per frame, taken after the human withdrew the hand; required
+        exactly for the specs that ask for them (demonstrations)."""
         final = self.path(spec.name)
         _check_episode_data(spec, frames, timestamps)
+        if spec.withdrawn_frames and len(withdrawn_frames) != len(frames):
+            raise ValueError(f"episode {spec.name}: {len(withdrawn_frames)} frames with the hand withdrawn "
+                             f"for {len(frames)} frames; a demonstration needs one per frame")
+        if not spec.withdrawn_frames and len(withdrawn_frames):
+            raise ValueError(f"episode {spec.name}: a {spec.kind} episode has no frames with the hand withdrawn")
+        if len(withdrawn_frames):
+            _check_frames(spec, withdrawn_frames, frames[0].shape, "frame with the hand withdrawn")
         manifest = {
             "format_version": FORMAT_VERSION,
             "name": spec.name,
@@ -159,6 +182,7 @@ class EpisodeStore:
             "cells": [c.as_list() for c in spec.cells],
             "actions": [a.value for a in spec.actions],
             "frames": [frame_file_name(i) for i in range(len(frames))],
+            "withdrawn_frames": [withdrawn_frame_file_name(i) for i in range(len(withdrawn_frames))],
             "timestamps": [float(t) for t in timestamps],
             "image_size": list(frames[0].shape[:2]),
             "camera": camera,
@@ -171,7 +195,8 @@ class EpisodeStore:
         self.root.mkdir(parents=True, exist_ok=True)
         partial = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{spec.name}-", dir=self.root))
         try:
-            for file_name, frame in zip(manifest["frames"], frames):
+            for file_name, frame in [*zip(manifest["frames"], frames),
+                                     *zip(manifest["withdrawn_frames"], withdrawn_frames)]:
                 bgr = cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
                 if not cv2.imwrite(str(partial / file_name), bgr):
                     raise OSError(f"{partial / file_name}: cv2.imwrite failed")
@@ -238,7 +263,11 @@ class EpisodeStore:
                 f"{manifest_path}: inconsistent lengths {counts}, "
                 f"actions {len(manifest['actions'])}"
             )
-        for file_name in manifest["frames"]:
+        if manifest["withdrawn_frames"] and len(manifest["withdrawn_frames"]) != counts["frames"]:
+            raise EpisodeFormatError(
+                f"{manifest_path}: {len(manifest['withdrawn_frames'])} frames with the hand withdrawn "
+                f"for {counts['frames']} frames")
+        for file_name in manifest["frames"] + manifest["withdrawn_frames"]:
             if not (path / file_name).is_file():
                 raise EpisodeFormatError(f"{path / file_name}: frame file missing")
         return manifest
@@ -258,23 +287,7 @@ def _check_episode_data(
             f"episode {spec.name}: {len(frames)} frames, {len(spec.cells)} cells and "
             f"{len(timestamps)} timestamps; they must be equal"
         )
-    shape = None
-    for i, frame in enumerate(frames):
-        if not isinstance(frame, np.ndarray):
-            raise ValueError(
-                f"episode {spec.name}: frame {i} is a {type(frame).__name__}, need a numpy array"
-            )
-        if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
-            raise ValueError(
-                f"episode {spec.name}: frame {i} is a {frame.dtype} array of shape {frame.shape}, "
-                "need uint8 HxWx3"
-            )
-        if shape is None:
-            shape = frame.shape
-        elif frame.shape != shape:
-            raise ValueError(
-                f"episode {spec.name}: frame {i} has shape {frame.shape}, frame 0 {shape}"
-            )
+    _check_frames(spec, frames, None, "frame")
     values = [float(t) for t in timestamps]
     for i, t in enumerate(values):
         if not math.isfinite(t):
@@ -282,6 +295,25 @@ def _check_episode_data(
         if i and t < values[i - 1]:
             raise ValueError(
                 f"episode {spec.name}: timestamp {i} ({t}) is before timestamp {i - 1}"
+            )
+
+
+def _check_frames(spec: EpisodeSpec, frames: Sequence[np.ndarray], shape, what: str) -> None:
+    for i, frame in enumerate(frames):
+        if not isinstance(frame, np.ndarray):
+            raise ValueError(
+                f"episode {spec.name}: {what} {i} is a {type(frame).__name__}, need a numpy array"
+            )
+        if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+            raise ValueError(
+                f"episode {spec.name}: {what} {i} is a {frame.dtype} array of shape {frame.shape}, "
+                "need uint8 HxWx3"
+            )
+        if shape is None:
+            shape = frame.shape
+        elif frame.shape != shape:
+            raise ValueError(
+                f"episode {spec.name}: {what} {i} has shape {frame.shape}, frame 0 {shape}"
             )
 
 

@@ -1,6 +1,6 @@
 """Running a policy from every start of a task, and the paper's Table I and II figures.
 
-:func:`evaluate` runs :func:`lfp.policy.run_trajectory` from each start and appends one JSON line
+:func:`evaluate` runs :func:`lfp.trajectory.run_trajectory` from each start and appends one JSON line
 per trajectory to a log as it goes (so a long run that stops keeps what it finished).
 :func:`summarise` turns results into the figures ``shared/notes/protocol.md`` defines, as
 fractions in [0, 1], with None wherever a figure's group is empty.
@@ -16,7 +16,8 @@ from contextlib import nullcontext
 from pathlib import Path
 
 from lfp.grid import Cell
-from lfp.policy import Policy, TrajectoryResult, run_trajectory
+from lfp.policy import Policy
+from lfp.trajectory import TrajectoryResult, run_trajectory
 from lfp.tasks import Task
 
 
@@ -24,7 +25,10 @@ def evaluate(driver, policy: Policy, task: Task, starts: Sequence[Cell] | None =
              max_steps: int = 50, jsonl_path: str | Path | None = None,
              progress: bool = True, recorder=None) -> list[TrajectoryResult]:
     """One trajectory per start (default: all of ``task.starts``), logged to ``jsonl_path``
-    (and, with ``recorder``, a :class:`lfp.recording.LoopRecorder`, to a Rerun recording)."""
+    (and, with ``recorder``, a :class:`lfp.recording.LoopRecorder`, to a Rerun recording).
+
+    A trajectory that ends in a driver error counts as a failure with its reason
+    (``TrajectoryResult.error``); the driver is recovered and the next start runs."""
     starts = task.starts if starts is None else tuple(starts)
     if jsonl_path is not None:
         Path(jsonl_path).parent.mkdir(parents=True, exist_ok=True)
@@ -33,6 +37,12 @@ def evaluate(driver, policy: Policy, task: Task, starts: Sequence[Cell] | None =
         for index, start in enumerate(starts, 1):
             result = run_trajectory(driver, policy, task, start, max_steps=max_steps, recorder=recorder)
             results.append(result)
+            if result.error is not None:
+                # The trajectory failed with its reason; the robot is brought back to go on with
+                # the next start (a driver that cannot recover stops the evaluation here).
+                print(f"evaluate: {task.name} {result.mode} from {start}: {result.error}; recovering the driver",
+                      file=sys.stderr, flush=True)
+                driver.recover()
             if log is not None:  # append and flush per trajectory: a stopped run keeps its lines
                 log.write(result.to_json() + "\n")
                 log.flush()

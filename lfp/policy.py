@@ -12,31 +12,25 @@ Pieces:
 * :data:`METRICS` - how Q(a) is compared with P: the paper's ``"mse"``, and
   ``"mse-minus-change"``, which subtracts how little Q(a) changes the current state (plain MSE
   between two imperfect predictions favours the most copy-like one; ``shared/notes/prednet.md``).
-* :class:`LfPPolicy` - the policy; :func:`run_trajectory` - one scored trajectory on a driver.
+* :class:`LfPPolicy` - the policy: an image in, an action out.
 
-The policy never sees the goal; only :func:`run_trajectory`'s scoring does. This module imports
-no simulator or transport: a driver is anything with ``reset_puck``, ``observe`` and ``perform``.
+The policy only decides: it never sees the goal, a driver or a recorder. The closed loop that
+runs it on a robot and scores the trajectory is :mod:`lfp.trajectory`.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal, Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from lfp.grid import ACTIONS, Action, Cell
+from lfp.grid import ACTIONS, Action
 from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor
-from lfp.tasks import Task
 from lfp.view import GridView
-
-if TYPE_CHECKING:  # only for type hints: the policy needs no particular backend
-    from drivers.base import RobotDriver
-    from lfp.recording import LoopRecorder
 
 Mode = Literal["sequence", "single"]
 MODES: tuple[str, ...] = ("sequence", "single")
@@ -142,7 +136,8 @@ class Decision:
 
 
 class Policy(Protocol):
-    """What :func:`run_trajectory` needs of a policy (test doubles implement this too)."""
+    """What the closed loop (:func:`lfp.trajectory.run_trajectory`) needs of a policy (test
+    doubles implement this too)."""
 
     mode: str
     metric: str
@@ -251,97 +246,3 @@ class LfPPolicy:
             frames = state.to(self._single.device, self._single.dtype)
             predictions = self._single(frames.expand(1, self._single.n, *frames.shape))[0]
             return predictions[0], predictions[1:]
-
-
-# --------------------------------------------------------------------------------------------
-# One scored trajectory
-
-
-@dataclass
-class TrajectoryResult:
-    """One trajectory and how the scorer judged it (``shared/notes/protocol.md``)."""
-
-    task: str
-    mode: str
-    metric: str
-    start: Cell
-    visited: list[Cell]  # start first, then the cell after every step (blocked steps repeat it)
-    actions: list[Action]
-    scores: list[dict[str, dict[str, float]]]  # per step: metric -> action value -> score
-    success: bool
-    steps: int
-    ground_truth_length: int
-    deviated: bool
-    extra_steps: int | None  # steps - ground truth, only for successful deviated trajectories
-    first_action_correct: bool
-
-    def to_dict(self) -> dict:
-        return {
-            "task": self.task, "mode": self.mode, "metric": self.metric,
-            "start": self.start.as_list(),
-            "visited": [c.as_list() for c in self.visited],
-            "actions": [a.value for a in self.actions],
-            "scores": self.scores,
-            "success": self.success, "steps": self.steps,
-            "ground_truth_length": self.ground_truth_length,
-            "deviated": self.deviated, "extra_steps": self.extra_steps,
-            "first_action_correct": self.first_action_correct,
-        }
-
-    def to_json(self) -> str:
-        """One JSON line (no newline)."""
-        return json.dumps(self.to_dict(), separators=(",", ":"))
-
-    @classmethod
-    def from_dict(cls, data: dict) -> TrajectoryResult:
-        return cls(
-            task=data["task"], mode=data["mode"], metric=data["metric"],
-            start=Cell.from_sequence(data["start"]),
-            visited=[Cell.from_sequence(c) for c in data["visited"]],
-            actions=[Action.parse(a) for a in data["actions"]],
-            scores=data["scores"], success=data["success"], steps=data["steps"],
-            ground_truth_length=data["ground_truth_length"], deviated=data["deviated"],
-            extra_steps=data["extra_steps"], first_action_correct=data["first_action_correct"],
-        )
-
-
-def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
-                   max_steps: int = 50, recorder: LoopRecorder | None = None) -> TrajectoryResult:
-    """Run ``policy`` from ``start`` until the puck reaches the start's own goal or ``max_steps``.
-
-    The goal is ``task.expert_path(start)[-1]``; only this scoring uses it, never the policy.
-    Blocked moves count as steps. The visited cells are the driver's outcomes' cells.
-    ``recorder`` (attached to ``driver``) logs every step: what the driver saw and did, and what
-    the policy predicted, scored and chose.
-    """
-    expert_path = task.expert_path(start)
-    goal = expert_path[-1]
-    if recorder is not None:
-        recorder.begin_trajectory(f"{task.name}, {policy.mode} mode, {policy.metric}, from {start} (goal {goal})")
-    driver.reset_puck(start)
-    policy.reset()
-    visited, actions, scores = [start], [], []
-    success = start == goal
-    while not success and len(actions) < max_steps:
-        if recorder is not None:
-            recorder.next_step()
-        decision = policy.decide(driver.observe().image)
-        outcome = driver.perform(decision.action)
-        if recorder is not None:
-            recorder.log_decision(decision, visited[-1], outcome.cell, len(actions))
-        visited.append(outcome.cell)
-        actions.append(Action.parse(decision.action))
-        scores.append(decision.scores_by_metric)
-        success = outcome.cell == goal
-    steps = len(actions)
-    deviated = tuple(visited) != expert_path
-    result = TrajectoryResult(
-        task=task.name, mode=policy.mode, metric=policy.metric, start=start,
-        visited=visited, actions=actions, scores=scores, success=success, steps=steps,
-        ground_truth_length=len(expert_path) - 1, deviated=deviated,
-        extra_steps=steps - (len(expert_path) - 1) if success and deviated else None,
-        first_action_correct=bool(actions) and actions[0] == task.expert_action(start),
-    )
-    if recorder is not None:
-        recorder.log_result(result)
-    return result

@@ -76,6 +76,15 @@ NORMALISATION = "rgb/255"  # A_0 = RGB uint8 / 255, in [0, 1]
 KITTI_STACK_SIZES = (3, 48, 96, 192)  # the reference recipe, for comparison only
 
 GATES = ("i", "f", "o", "c")
+COORDINATE_CHANNELS = 2  # x and y
+
+
+def coordinate_maps(height: int, width: int, dtype: torch.dtype = torch.float32) -> Tensor:
+    """``[2, height, width]``: x from -1 (left) to 1 (right), y from -1 (top) to 1 (bottom),
+    at pixel centres."""
+    ys = torch.linspace(-1.0, 1.0, height, dtype=dtype) if height > 1 else torch.zeros(1, dtype=dtype)
+    xs = torch.linspace(-1.0, 1.0, width, dtype=dtype) if width > 1 else torch.zeros(1, dtype=dtype)
+    return torch.stack([xs.expand(height, width), ys[:, None].expand(height, width)])
 
 
 def hard_sigmoid(x: Tensor) -> Tensor:
@@ -103,6 +112,14 @@ class PredNetConfig:
     r_filter_size: int = 3
     pixel_max: float = 1.0
     layer_loss_weights: tuple[float, ...] | None = None
+    # Position made learnable (off: the reference computation, unchanged). With
+    # ``coordinate_channels`` every ConvLSTM input also gets two constant maps, x and y in [-1, 1]
+    # across the image (CoordConv, Liu et al. 2018): a convolution alone cannot tell one cell of a
+    # uniform grid from another, and the expert's rule depends on where the puck is.
+    coordinate_channels: bool = False
+    # Dilation of the top layer's ConvLSTM convolutions: widens what the read-out sees (at 2, a
+    # 3 x 3 gate on the 9 x 15 top layer spans 5 x 5 of its cells) at no extra cost.
+    top_dilation: int = 1
 
     def __post_init__(self) -> None:
         # Accept lists (e.g. from JSON) but store tuples, so the config stays hashable.
@@ -143,10 +160,24 @@ class PredNetConfig:
                 f"for {layers} layers")
         if not self.pixel_max > 0:
             raise ValueError(f"pixel_max must be positive, got {self.pixel_max}")
+        if not isinstance(self.coordinate_channels, bool):
+            raise ValueError(f"coordinate_channels must be true or false, got {self.coordinate_channels!r}")
+        if not isinstance(self.top_dilation, (int, np.integer)) or isinstance(self.top_dilation, bool) \
+                or self.top_dilation < 1:
+            raise ValueError(f"top_dilation must be a positive integer, got {self.top_dilation!r}")
 
     @property
     def num_layers(self) -> int:
         return len(self.stack_sizes)
+
+    @property
+    def coordinate_count(self) -> int:
+        """Channels of coordinate maps added to each ConvLSTM input (0 or 2)."""
+        return COORDINATE_CHANNELS if self.coordinate_channels else 0
+
+    def dilation(self, layer: int) -> int:
+        """Dilation of layer ``layer``'s gate convolutions."""
+        return self.top_dilation if layer == self.num_layers - 1 else 1
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (tuples become lists); inverse of :meth:`from_dict`."""
@@ -177,8 +208,8 @@ class _TopDown(NamedTuple):
     prediction: Tensor
 
 
-def _conv(in_channels: int, out_channels: int, kernel: int) -> nn.Conv2d:
-    conv = nn.Conv2d(in_channels, out_channels, kernel, padding=kernel // 2)
+def _conv(in_channels: int, out_channels: int, kernel: int, dilation: int = 1) -> nn.Conv2d:
+    conv = nn.Conv2d(in_channels, out_channels, kernel, padding=dilation * (kernel // 2), dilation=dilation)
     nn.init.xavier_uniform_(conv.weight)  # Keras glorot_uniform
     nn.init.zeros_(conv.bias)
     return conv
@@ -199,11 +230,23 @@ class PredNet(nn.Module):
         for gate in GATES:
             convs = []
             for l in range(layers):
-                in_channels = r_stack[l] + 2 * stack[l] + (r_stack[l + 1] if l < layers - 1 else 0)
-                convs.append(_conv(in_channels, r_stack[l], config.r_filter_size))
+                # Input order: R_l, E_l, upsampled R_{l+1} (not on the top layer), coordinates (if any).
+                in_channels = (r_stack[l] + 2 * stack[l] + (r_stack[l + 1] if l < layers - 1 else 0)
+                               + config.coordinate_count)
+                convs.append(_conv(in_channels, r_stack[l], config.r_filter_size, config.dilation(l)))
             self.gates[gate] = nn.ModuleList(convs)
         self.ahat = nn.ModuleList(_conv(r_stack[l], stack[l], config.ahat_filter_size) for l in range(layers))
         self.a = nn.ModuleList(_conv(2 * stack[l], stack[l + 1], config.a_filter_size) for l in range(layers - 1))
+        # Constants, not parameters: non-persistent buffers follow the module's device and dtype
+        # but stay out of the state_dict, so the checkpoint format is unchanged.
+        if config.coordinate_channels:
+            for l in range(layers):
+                self.register_buffer(f"coordinates_{l}", coordinate_maps(config.height // 2**l, config.width // 2**l),
+                                     persistent=False)
+
+    def coordinates(self, layer: int, batch: int) -> Tensor:
+        """Layer ``layer``'s coordinate maps for a batch, ``[batch, 2, h, w]``."""
+        return getattr(self, f"coordinates_{layer}").unsqueeze(0).expand(batch, -1, -1, -1)
 
     @property
     def num_layers(self) -> int:
@@ -232,12 +275,15 @@ class PredNet(nn.Module):
             parts = [state.r[l], state.e[l]]
             if l < self.num_layers - 1:
                 parts.append(F.interpolate(r_new[l + 1], scale_factor=2, mode="nearest"))
+            if self.config.coordinate_channels:
+                parts.append(self.coordinates(l, state.r[l].shape[0]))
             inputs = torch.cat(parts, dim=1)
             # The four gate convolutions run as one conv over their stacked weights: the same
             # result as four calls, about 20% faster on a CPU.
             convs = [self.gates[gate][l] for gate in GATES]
             pre = F.conv2d(inputs, torch.cat([conv.weight for conv in convs]),
-                           torch.cat([conv.bias for conv in convs]), padding=convs[0].padding)
+                           torch.cat([conv.bias for conv in convs]), padding=convs[0].padding,
+                           dilation=convs[0].dilation)
             pre_i, pre_f, pre_o, pre_c = pre.chunk(4, dim=1)
             i, f, o = hard_sigmoid(pre_i), hard_sigmoid(pre_f), hard_sigmoid(pre_o)
             c_new[l] = f * state.c[l] + i * torch.tanh(pre_c)
@@ -329,6 +375,11 @@ def prednet_loss(errors: Tensor, layer_loss_weights: Sequence[float] | Tensor,
     return (per_time @ time_w).mean()
 
 
+def _readout_shape(config: PredNetConfig) -> PredNetConfig:
+    """What two PredNets must share to run as one grouped read-out."""
+    return dataclasses.replace(config, coordinate_channels=False, layer_loss_weights=None)
+
+
 def _stacked_gates(model: PredNet, l: int) -> tuple[Tensor, Tensor]:
     """Layer l's four gate convolutions as one (i, f, o, c stacked), as :meth:`PredNet._top_down` runs them."""
     convs = [model.gates[gate][l] for gate in GATES]
@@ -387,7 +438,9 @@ class SingleImageReadout:
             raise ValueError("need at least one PredNet")
         config = models[0].config
         for model in models[1:]:
-            if model.config != config:
+            # Coordinate maps are constant inputs, folded into each network's own gate constant
+            # below, so networks with and without them fuse; everything else must agree.
+            if _readout_shape(model.config) != _readout_shape(config):
                 raise ValueError(f"the PredNets must share one architecture: {model.config} != {config}")
         self.config, self.n = config, len(models)
         weight = models[0].ahat[0].weight
@@ -406,20 +459,35 @@ class SingleImageReadout:
                     torch.cat([m.a[l].bias for m in models])) for l in range(layers - 1)]
         self._ahat0 = (torch.cat([m.ahat[0].weight for m in models]).contiguous(memory_format=last),
                        torch.cat([m.ahat[0].bias for m in models]))
-        # Gate weights by input: R[0] (folded into a constant), E[0], upsampled R[1] (if any).
+        # Gate weights by input: R[0] and the coordinate maps (folded into a constant per network),
+        # E[0], upsampled R[1] (if any).
         self._gate_constant, self._gate_error_weight, self._gate_up_weight = [], [], []
+        self._dilation = [config.dilation(l) for l in range(layers)]
         for l in range(layers):
-            weight, bias = (torch.cat(parts) for parts in zip(*(_stacked_gates(m, l) for m in models)))
             r, e = config.r_stack_sizes[l], 2 * config.stack_sizes[l]
-            self._gate_constant.append(self._conv(self.zero_top_down.r[l], weight[:, :r], bias))
-            self._gate_error_weight.append(weight[:, r : r + e].contiguous(memory_format=last))
+            up = config.r_stack_sizes[l + 1] if l < layers - 1 else 0
+            weights, constants = [], []
+            for model, z in zip(models, zero):
+                weight, bias = _stacked_gates(model, l)
+                inputs, taps = [z.r[l]], [weight[:, :r]]
+                if model.config.coordinate_channels:
+                    inputs.append(model.coordinates(l, 1))
+                    taps.append(weight[:, r + e + up :])
+                constants.append(F.conv2d(torch.cat(inputs, 1), torch.cat(taps, 1), bias,
+                                          padding=self._dilation[l] * (weight.shape[-1] // 2),
+                                          dilation=self._dilation[l]))
+                weights.append(weight[:, r : r + e + up])
+            weight = torch.cat(weights)
+            self._gate_constant.append(torch.cat(constants, 1))
+            self._gate_error_weight.append(weight[:, :e].contiguous(memory_format=last))
             if l < layers - 1:
-                up = _upsampled_conv_as_transposed(weight[:, r + e :], self.n)
-                self._gate_up_weight.append(up.contiguous(memory_format=last))
+                up_weight = _upsampled_conv_as_transposed(weight[:, e:], self.n)
+                self._gate_up_weight.append(up_weight.contiguous(memory_format=last))
 
-    def _conv(self, x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
+    def _conv(self, x: Tensor, weight: Tensor, bias: Tensor | None, dilation: int = 1) -> Tensor:
         """Grouped 'same' convolution of ``x [B, n * C, h, w]``."""
-        return F.conv2d(x, weight, bias, padding=weight.shape[-1] // 2, groups=self.n)
+        return F.conv2d(x, weight, bias, padding=dilation * (weight.shape[-1] // 2), dilation=dilation,
+                        groups=self.n)
 
     def _grouped(self, x: Tensor) -> Tensor:
         """``[B, n * C, h, w]`` as ``[B, n, C, h, w]``, to concatenate within each network."""
@@ -440,7 +508,7 @@ class SingleImageReadout:
         # Step 1, top-down half, from the constant R[0], C[0] and the new errors.
         r = None
         for l in reversed(range(layers)):
-            pre = self._conv(errors[l], self._gate_error_weight[l], None).add_(self._gate_constant[l])
+            pre = self._conv(errors[l], self._gate_error_weight[l], None, self._dilation[l]).add_(self._gate_constant[l])
             if r is not None:
                 pre.add_(F.conv_transpose2d(r, self._gate_up_weight[l], stride=2,
                                             padding=self.config.r_filter_size // 2, groups=self.n))

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from lfp.grid import GRID, Action
-from lfp.policy import TrajectoryResult
+from lfp.trajectory import TrajectoryResult
 from lfp.tasks import TASKS
 
 #: Tow et al. (2017): Table I (success in %, no deviation in %, extra steps) and Table II (in %).

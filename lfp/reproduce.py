@@ -4,11 +4,14 @@ Stages, each timed: collect the demonstrations and primitive runs (episodes alre
 kept), train the six predictors, evaluate both tasks in both modes through the driver (real arm
 motion in the default sim), then draw and write the results (:mod:`lfp.report`).
 
-Training and evaluation run as ``jobs`` worker processes side by side, each ``lfp train`` or
-``lfp evaluate`` with one torch thread: on a 2-core CPU, two single-threaded PredNets train
-faster together than one on two threads (the convolutions are too small to split well). Workers
-write their own files (a checkpoint per predictor, a log per task and mode), so a stopped run
-is resumed by running it again: finished checkpoints are kept, evaluations rerun whole.
+Training and evaluation run as ``jobs`` worker processes side by side (:mod:`lfp.workers`), each
+``lfp train`` or ``lfp evaluate`` with one torch thread: on a 2-core CPU, two single-threaded
+PredNets train faster together than one on two threads (the convolutions are too small to split
+well). A task's evaluations start as soon as its expert and the action predictors are trained.
+Workers write their own files (a checkpoint per predictor, a log per task and mode), so a
+stopped run is resumed by running it again: checkpoints that match what is asked (architecture,
+schedule, seed, training data) are kept, anything else is trained again; evaluations rerun whole.
+Every worker's progress is shown on the terminal as it goes.
 
 With ``record``, the collection and every evaluation worker write a Rerun recording each
 (``OUT/recordings/``), merged at the end into one file with one recording per run.
@@ -22,8 +25,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -32,16 +34,8 @@ import torch
 
 from lfp.evaluate import summarise
 from lfp.grid import ACTIONS, GRID, Action
-from lfp.policy import (
-    METRICS,
-    ActionPredictors,
-    Decision,
-    LfPPolicy,
-    TrajectoryResult,
-    choose_action,
-    run_trajectory,
-)
-from lfp.prednet import PredNetConfig, StatefulPredictor, load_checkpoint
+from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy, choose_action
+from lfp.prednet import PredNetConfig, StatefulPredictor, load_checkpoint, read_sidecar
 from lfp.report import (
     StripStep,
     metrics_document,
@@ -51,27 +45,52 @@ from lfp.report import (
     write_atomically,
     write_png,
 )
-from lfp.sequences import PREDICTORS
+from lfp.sequences import HUMAN_ARM_OPTIONS, PREDICTORS, is_expert
 from lfp.tasks import TASKS, all_episodes
 from lfp.train import TrainConfig
+from lfp.trajectory import TrajectoryResult, run_trajectory
 from lfp.view import GridView
+from lfp.workers import Job, run_jobs
 
 DEFAULT_METRIC = "mse-minus-change"
 PAPER_METRIC = "mse"
 
 
 @dataclass(frozen=True)
-class ReproduceConfig:
-    """Everything that decides a reproduction's figures (written into metrics.json)."""
+class Recipe:
+    """How one predictor is built and trained: its architecture, schedule and training windows."""
 
     model: PredNetConfig
     schedule: TrainConfig
-    window: int = 5  # nt of the training windows the paper cuts
+    window: int = 5  # nt of the training windows (the paper's 5)
+
+    def to_dict(self) -> dict:
+        return {"model": self.model.to_dict(), "schedule": json.loads(json.dumps(asdict(self.schedule))),
+                "window": self.window}
+
+    def train_arguments(self) -> list[str]:
+        """This recipe as ``lfp train`` options."""
+        m, s = self.model, self.schedule
+        return ["--height", str(m.height), "--width", str(m.width), "--stack", ",".join(map(str, m.stack_sizes)),
+                *(["--coordinates"] if m.coordinate_channels else []), "--top-dilation", str(m.top_dilation),
+                "--window", str(self.window), "--window-lengths", ",".join(map(str, s.window_lengths)) or "none",
+                "--epochs", str(s.max_epochs), "--samples-per-epoch", str(s.samples_per_epoch),
+                "--patience", str(s.patience_epochs), "--drop-at", str(s.drop_at_fraction),
+                "--first-step-weight", str(s.first_step_weight)]
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """Everything that decides a reproduction's figures (written into metrics.json)."""
+
+    recipes: Mapping[str, Recipe]  # one per predictor (PREDICTORS)
+    human_arm: str = "keep"  # the experts' training frames (lfp.sequences.HUMAN_ARM_OPTIONS)
+    seed: int = 0  # of every predictor's training (the sim and the collection are deterministic)
     starts_per_task: int = 0  # 0: every start of the task
     max_steps: int = 50
     metric: str = DEFAULT_METRIC
     compare_metrics: tuple[str, ...] = (PAPER_METRIC,)  # also evaluated, reported beside
-    compare_starts_per_task: int = 28  # the comparison runs on a spread sample (0: every start)
+    compare_starts_per_task: int = 0  # 0: every start
     driver: str = "sim"
     jobs: int = 2
     threads_per_job: int = 1
@@ -84,31 +103,59 @@ class ReproduceConfig:
                 raise ValueError(f"unknown metric {name!r}; expected one of {sorted(METRICS)}")
         if self.jobs < 1 or self.threads_per_job < 1:
             raise ValueError("jobs and threads_per_job must be at least 1")
+        if set(self.recipes) != set(PREDICTORS):
+            raise ValueError(f"need a recipe for each predictor {list(PREDICTORS)}, got {sorted(self.recipes)}")
+        if self.human_arm not in HUMAN_ARM_OPTIONS:
+            raise ValueError(f"unknown human-arm option {self.human_arm!r}; expected one of {HUMAN_ARM_OPTIONS}")
+        shapes = {(r.model.height, r.model.width) for r in self.recipes.values()}
+        if len(shapes) != 1:
+            raise ValueError(f"every predictor must see one view size, got {sorted(shapes)}")
+
+    @property
+    def view_size(self) -> tuple[int, int]:
+        return next(iter(self.recipes.values())).model.height, next(iter(self.recipes.values())).model.width
+
+    def with_seed(self, seed: int) -> ReproduceConfig:
+        return replace(self, seed=seed)
+
+    def with_schedule(self, **changes) -> ReproduceConfig:
+        """Every predictor's schedule with ``changes`` (e.g. ``max_epochs``, ``device``)."""
+        return replace(self, recipes={n: replace(r, schedule=replace(r.schedule, **changes))
+                                      for n, r in self.recipes.items()})
+
+    def schedule(self, predictor: str) -> TrainConfig:
+        """The schedule ``predictor`` trains with: its recipe's, with this run's seed and device."""
+        return replace(self.recipes[predictor].schedule, seed=self.seed, device=self.device)
 
     def to_dict(self) -> dict:
-        out = asdict(self)
-        out["model"] = self.model.to_dict()
+        out = {k: v for k, v in asdict(self).items() if k != "recipes"}
+        out["recipes"] = {name: recipe.to_dict() for name, recipe in self.recipes.items()}
         return out
 
 
-def _model(stack: tuple[int, ...], height: int = 36, width: int = 60) -> PredNetConfig:
-    return PredNetConfig(channels=3, height=height, width=width, stack_sizes=stack, r_stack_sizes=stack)
+def _model(stack: tuple[int, ...], height: int = 36, width: int = 60, **options) -> PredNetConfig:
+    return PredNetConfig(channels=3, height=height, width=width, stack_sizes=stack, r_stack_sizes=stack, **options)
 
 
-#: The CPU default, chosen by measurement (docs/results/report.md): the paper's nt = 5 windows,
+def _recipes(expert: Recipe, action: Recipe) -> dict[str, Recipe]:
+    return {name: expert if is_expert(name) else action for name in PREDICTORS}
+
+
+#: The CPU default, chosen by measurement (docs/results/findings.md): the paper's nt = 5 windows,
 #: batch 4 and 64 samples per epoch, but 80 epochs instead of up to 500, so that six predictors
 #: train in about 18 minutes on two cores. With so few epochs the KITTI drop halfway costs more
 #: than it gives (the "right" predictor's ratio: 0.42 dropping at epoch 40, 0.23 at epoch 72).
 FULL = ReproduceConfig(
-    model=_model((3, 16, 32)),
-    schedule=TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9),
+    recipes=_recipes(Recipe(_model((3, 16, 32)), TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9)),
+                     Recipe(_model((3, 16, 32)), TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9))),
 )
 
 #: A smoke run of a few minutes (what CI runs): tiny networks, few epochs, a few starts.
 QUICK = replace(
     FULL,
-    model=_model((3, 4, 8)),
-    schedule=TrainConfig(max_epochs=3, samples_per_epoch=16, patience_epochs=3),
+    recipes=_recipes(*[Recipe(replace(r.model, stack_sizes=(3, 4, 8), r_stack_sizes=(3, 4, 8)),
+                              TrainConfig(max_epochs=3, samples_per_epoch=16, patience_epochs=3), r.window)
+                       for r in (FULL.recipes[next(iter(TASKS))], FULL.recipes[ACTIONS[0].value])]),
     starts_per_task=4,
     compare_starts_per_task=3,
     max_steps=20,
@@ -131,28 +178,6 @@ def _say(message: str) -> None:
     print(f"reproduce: {message}", file=sys.stderr, flush=True)
 
 
-def _run_workers(commands: Sequence[tuple[str, list[str], Path]], jobs: int, threads: int) -> None:
-    """Run ``(label, lfp arguments, log file)`` commands, ``jobs`` at a time; raise if any fails."""
-    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-
-    def one(command):
-        label, arguments, log = command
-        log.parent.mkdir(parents=True, exist_ok=True)
-        started = time.perf_counter()
-        with open(log, "w") as f:
-            code = subprocess.run([sys.executable, "-m", "lfp.cli", *arguments], stdout=f, stderr=subprocess.STDOUT,
-                                  env=env, check=False).returncode
-        lines = log.read_text().strip().splitlines()
-        _say(f"{label}: {'done' if code == 0 else f'FAILED (exit {code})'} in {time.perf_counter() - started:.0f} s"
-             f"{': ' + lines[-1] if lines else ''}")
-        return label, code, log
-
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        failed = [(label, log) for label, code, log in pool.map(one, commands) if code != 0]
-    if failed:
-        raise RuntimeError("; ".join(f"{label} failed, see {log}" for label, log in failed))
-
-
 def collect_stage(data: Path, driver_name: str, record: Path | None = None) -> None:
     from drivers.registry import open_driver  # the driver is chosen here, at start-up
     from lfp.collect import collect
@@ -167,19 +192,16 @@ def collect_stage(data: Path, driver_name: str, record: Path | None = None) -> N
     _say(f"collect: {len(report.recorded)} episodes recorded, {len(report.skipped)} already complete")
 
 
-def train_stage(data: Path, models: Path, config: ReproduceConfig) -> dict[str, dict]:
-    m, s = config.model, config.schedule
-    common = ["--data", str(data), "--out", str(models), "--height", str(m.height), "--width", str(m.width),
-              "--stack", ",".join(map(str, m.stack_sizes)), "--window", str(config.window),
-              "--window-lengths", ",".join(map(str, s.window_lengths)) or "none",
-              "--epochs", str(s.max_epochs), "--samples-per-epoch", str(s.samples_per_epoch),
-              "--patience", str(s.patience_epochs), "--drop-at", str(s.drop_at_fraction), "--seed", str(s.seed),
-              "--threads", str(config.threads_per_job),
-              "--device", config.device, "--no-progress"]
-    _run_workers([(f"train {name}", ["train", "--predictors", name, *common], models / f"{name}.log")
-                  for name in PREDICTORS], config.jobs, config.threads_per_job)
-    return {name: load_checkpoint(models / f"{name}.safetensors", expect=m)[1]["metadata"]["metrics"]
-            for name in PREDICTORS}
+def _train_jobs(data: Path, models: Path, config: ReproduceConfig) -> list[Job]:
+    jobs = []
+    for name in PREDICTORS:
+        recipe = config.recipes[name]
+        jobs.append(Job(f"train {name}", ["train", "--data", str(data), "--out", str(models), "--predictors", name,
+                                          *recipe.train_arguments(), "--human-arm", config.human_arm,
+                                          "--seed", str(config.seed), "--threads", str(config.threads_per_job),
+                                          "--device", config.device],
+                        models / f"{name}.log"))
+    return jobs
 
 
 def _evaluation_dir(out: Path, metric: str) -> Path:
@@ -188,6 +210,69 @@ def _evaluation_dir(out: Path, metric: str) -> Path:
 
 def _recording_part(parts: Path | None, name: str) -> list[str]:
     return [] if parts is None else ["--record", str(parts / f"{name}.rrd")]
+
+
+def _evaluation_runs(config: ReproduceConfig) -> list[tuple[str, int]]:
+    """(metric, starts per task) of every evaluation: the default metric first."""
+    return [(config.metric, config.starts_per_task)] + [(m, config.compare_starts_per_task)
+                                                        for m in config.compare_metrics]
+
+
+def _evaluate_jobs(models: Path, out: Path, config: ReproduceConfig, parts: Path | None) -> list[Job]:
+    jobs = []
+    for metric, starts in _evaluation_runs(config):
+        for task in TASKS:
+            for mode in ("sequence", "single"):
+                folder = _evaluation_dir(out, metric) / f"{task}-{mode}"
+                jobs.append(Job(f"evaluate {task} {mode} ({metric})",
+                                ["evaluate", "--models", str(models), "--out", str(folder), "--task", task,
+                                 "--mode", mode, "--metric", metric, "--driver", config.driver,
+                                 "--sample", str(starts), "--max-steps", str(config.max_steps),
+                                 "--threads", str(config.threads_per_job), "--device", config.device,
+                                 *_recording_part(parts, f"evaluate-{metric}-{task}-{mode}")],
+                                folder / "evaluate.log",
+                                needs=(f"train {task}", *(f"train {a.value}" for a in ACTIONS))))
+    return jobs
+
+
+def train_and_evaluate_stage(data: Path, models: Path, out: Path, config: ReproduceConfig,
+                             parts: Path | None = None) -> tuple[dict[str, dict], dict[str, list[TrajectoryResult]],
+                                                                 dict[str, float]]:
+    """Train the six predictors and evaluate both tasks in both modes under every metric, as
+    worker processes: a task's evaluations start as soon as its expert and the four action
+    predictors are trained, while the other expert may still train. Returns the predictors'
+    training summaries, the trajectories by metric, and the stages' wall times (they overlap)."""
+    started = time.perf_counter()
+    finished: dict[str, float] = {}
+    begun: dict[str, float] = {}
+    train, evaluate = _train_jobs(data, models, config), _evaluate_jobs(models, out, config, parts)
+    for job in evaluate:  # an evaluation of this run must not be mistaken for an older one
+        for stale in job.log.parent.glob("trajectories-*.jsonl"):
+            stale.unlink()
+
+    def on_start(job: Job) -> None:
+        begun[job.label] = time.perf_counter() - started
+
+    def on_done(job: Job) -> None:
+        finished[job.label] = time.perf_counter() - started
+
+    # The longest first: the experts (the pushpull expert trains longest), then the action
+    # predictors; evaluations as their networks become ready.
+    order = sorted(train, key=lambda j: -config.recipes[j.label.split()[-1]].schedule.max_epochs
+                   * config.recipes[j.label.split()[-1]].window)
+    run_jobs([*order, *evaluate], config.jobs, config.threads_per_job, on_start=on_start, on_done=on_done)
+    predictors = {name: read_sidecar(models / f"{name}.safetensors")["metadata"]["metrics"] for name in PREDICTORS}
+    results = {}
+    for metric, _ in _evaluation_runs(config):
+        lines = []
+        for path in sorted(_evaluation_dir(out, metric).glob("*/trajectories-*.jsonl")):
+            lines += [TrajectoryResult.from_dict(json.loads(line)) for line in path.read_text().splitlines()]
+        results[metric] = lines
+    train_end = max(finished[j.label] for j in train)
+    evaluate_start = min(begun[j.label] for j in evaluate)
+    timing = {"train": round(train_end, 1), "evaluate": round(time.perf_counter() - started - evaluate_start, 1),
+              "train_and_evaluate": round(time.perf_counter() - started, 1)}
+    return predictors, results, timing
 
 
 def merge_recordings(parts: Sequence[Path], target: Path) -> None:
@@ -199,32 +284,6 @@ def merge_recordings(parts: Sequence[Path], target: Path) -> None:
     if result.returncode != 0:
         raise RuntimeError(f"merging the recordings into {target} failed: {result.stderr.strip()[-500:]}")
     os.replace(partial, target)
-
-
-def evaluate_stage(models: Path, out: Path, config: ReproduceConfig,
-                   parts: Path | None = None) -> dict[str, list[TrajectoryResult]]:
-    commands = []
-    runs = [(config.metric, config.starts_per_task)] + [(m, config.compare_starts_per_task)
-                                                        for m in config.compare_metrics]
-    for metric, starts in runs:
-        for task in sorted(TASKS, key=lambda t: len(TASKS[t].starts)):  # pushpull first: it fails longest
-            for mode in ("sequence", "single"):
-                folder = _evaluation_dir(out, metric) / f"{task}-{mode}"
-                commands.append((f"evaluate {task} {mode} ({metric})",
-                                 ["evaluate", "--models", str(models), "--out", str(folder), "--task", task,
-                                  "--mode", mode, "--metric", metric, "--driver", config.driver,
-                                  "--sample", str(starts), "--max-steps", str(config.max_steps),
-                                  "--threads", str(config.threads_per_job), "--device", config.device,
-                                  "--no-progress", *_recording_part(parts, f"evaluate-{metric}-{task}-{mode}")],
-                                 folder / "evaluate.log"))
-    _run_workers(commands, config.jobs, config.threads_per_job)
-    results = {}
-    for metric, _ in runs:
-        lines = []
-        for path in sorted(_evaluation_dir(out, metric).glob("*/trajectories-*.jsonl")):
-            lines += [TrajectoryResult.from_dict(json.loads(line)) for line in path.read_text().splitlines()]
-        results[metric] = lines
-    return results
 
 
 class _RecordingPolicy:
@@ -249,13 +308,12 @@ def strips_stage(models: Path, out: Path, config: ReproduceConfig) -> list[str]:
     from drivers.registry import open_driver
 
     torch.set_num_threads(config.threads_per_job)
-    actions = ActionPredictors([load_checkpoint(models / f"{a.value}.safetensors", expect=config.model)[0]
-                                for a in ACTIONS])
+    actions = ActionPredictors([_load(models, a.value, config) for a in ACTIONS])
     written = []
     with open_driver(config.driver) as driver:
-        view = GridView.from_camera(driver.describe()["camera"], config.model.height, config.model.width)
+        view = GridView.from_camera(driver.describe()["camera"], *config.view_size)
         for name, task in TASKS.items():
-            expert = load_checkpoint(models / f"{name}.safetensors", expect=config.model)[0]
+            expert = _load(models, name, config)
             policy = _RecordingPolicy(LfPPolicy(expert, actions, view, mode="sequence", metric=config.metric))
             count = max(1, config.strip_starts)
             for start in task.starts[len(task.starts) // (2 * count)::max(1, len(task.starts) // count)][:count]:
@@ -272,6 +330,10 @@ def strips_stage(models: Path, out: Path, config: ReproduceConfig) -> list[str]:
                 write_png(out / path, prediction_strip(title, steps))
                 written.append(path)
     return written
+
+
+def _load(models: Path, name: str, config: ReproduceConfig):
+    return load_checkpoint(models / f"{name}.safetensors", expect=config.recipes[name].model)[0]
 
 
 def _nearest(truths: torch.Tensor, prediction: torch.Tensor) -> int:
@@ -291,17 +353,16 @@ def prediction_check_stage(models: Path, config: ReproduceConfig) -> dict:
 
     torch.set_num_threads(config.threads_per_job)
     with open_driver(config.driver) as driver:
-        view = GridView.from_camera(driver.describe()["camera"], config.model.height, config.model.width)
+        view = GridView.from_camera(driver.describe()["camera"], *config.view_size)
         images = {}
         for cell in GRID.cells():
             driver.reset_puck(cell)
             images[cell] = torch.from_numpy(view(driver.observe().image))
-    actions = ActionPredictors([load_checkpoint(models / f"{a.value}.safetensors", expect=config.model)[0]
-                                for a in ACTIONS])
+    actions = ActionPredictors([_load(models, a.value, config) for a in ACTIONS])
     check = {}
     for name, task in TASKS.items():
-        expert = StatefulPredictor(load_checkpoint(models / f"{name}.safetensors", expect=config.model)[0])
-        expert_hits, action_hits = 0, 0
+        expert = StatefulPredictor(_load(models, name, config))
+        expert_hits, action_hits, by_row = 0, 0, {}
         chosen_right = dict.fromkeys(METRICS, 0)
         with torch.inference_mode():
             for start in task.starts:
@@ -309,13 +370,16 @@ def prediction_check_stage(models: Path, config: ReproduceConfig) -> dict:
                 expert_prediction, action_predictions = expert.predict_single(state), actions.predict(state)
                 truths = torch.stack([images[GRID.step(start, a)[0]] for a in ACTIONS])
                 expert_action = task.expert_action(start)
-                expert_hits += ACTIONS[_nearest(truths, expert_prediction)] == expert_action
+                hit = ACTIONS[_nearest(truths, expert_prediction)] == expert_action
+                expert_hits += hit
+                by_row.setdefault(start.y, []).append(hit)
                 action_hits += sum(_nearest(truths, action_predictions[k]) == k for k in range(len(ACTIONS)))
                 for metric, score in METRICS.items():
                     chosen = choose_action(score(expert_prediction, action_predictions, state).tolist())
                     chosen_right[metric] += chosen == expert_action
         n = len(task.starts)
         check[name] = {"expert_nearest_true_outcome": expert_hits / n,
+                       "expert_nearest_true_outcome_by_row": {str(y): sum(h) / len(h) for y, h in sorted(by_row.items())},
                        "actions_nearest_own_outcome": action_hits / (len(ACTIONS) * n),
                        "first_action_correct": {m: hits / n for m, hits in chosen_right.items()}}
     return check
@@ -342,11 +406,13 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     clock = Stopwatch()
     started = time.perf_counter()
     clock.run("collect", collect_stage, data, config.driver, None if parts is None else parts / "collect.rrd")
-    predictors = clock.run("train", train_stage, data, models, config)
-    results = clock.run("evaluate", evaluate_stage, models, out, config, parts)
+    predictors, results, stage_times = train_and_evaluate_stage(data, models, out, config, parts)
+    clock.timing_s.update(stage_times)
     if parts is not None:
         clock.run("merge_recordings", merge_recordings, sorted(parts.glob("*.rrd")), record)
+    _say("drawing prediction strips")
     strips = clock.run("strips", strips_stage, models, out, config)
+    _say("checking each prediction against the simulator's true images")
     check = clock.run("prediction_check", prediction_check_stage, models, config)
     clock.timing_s["total"] = round(time.perf_counter() - started, 1)
 
@@ -357,6 +423,10 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     comparison = {m: metrics_document(summaries[m], predictors, {}, {})["tasks"] for m in config.compare_metrics}
     metrics["metric_comparison"] = comparison
     metrics["prediction_check"] = check
+    # A trajectory the robot could not finish failed; what went wrong is kept, by trajectory.
+    metrics["errors"] = [{"metric": metric, "task": r.task, "mode": r.mode, "start": r.start.as_list(),
+                          "steps": r.steps, "error": r.error}
+                         for metric, rs in results.items() for r in rs if r.error is not None]
     heatmaps = []
     for task in TASKS:
         for mode in ("sequence", "single"):
@@ -367,7 +437,8 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     images = {"Success by start cell (label: extra steps; x: failed)": heatmaps,
               "Predicted vs actual images along a trajectory": strips,
               "Loss curves": [os.path.relpath(models / f"{n}.loss.png", out) for n in PREDICTORS]}
-    notes = [f"The `{m}` comparison ran on {config.compare_starts_per_task or 'all'} evenly spread starts per "
-             "task, the same networks and driver." for m in config.compare_metrics]
+    notes = [f"The `{m}` evaluation ran on {config.compare_starts_per_task or 'all'} "
+             f"{'evenly spread ' if config.compare_starts_per_task else ''}starts per task, with the same networks "
+             "and driver." for m in config.compare_metrics]
     write_atomically(out / "report.md", report_markdown(metrics, images, command, comparison, notes, check))
     return metrics

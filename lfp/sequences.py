@@ -56,20 +56,50 @@ class SequenceSet:
         return len(self.sequences)
 
 
-def load_views(store: EpisodeStore, names, height: int, width: int) -> dict[str, np.ndarray]:
-    """Each episode's frames seen through the grid view: name -> (T, 3, height, width)."""
+#: How the experts' training material treats the human's arm (``lfp train --human-arm``):
+#: ``keep`` the paper's frames, arm in view; ``remove`` the frames taken with the hand withdrawn
+#: (what the robot's arm-removed images look like); ``both`` the windows of each.
+HUMAN_ARM_OPTIONS: tuple[str, ...] = ("keep", "remove", "both")
+
+
+@dataclass(frozen=True)
+class EpisodeViews:
+    """One episode's frames through the grid view, (T, 3, H, W), and (demonstrations) the frames
+    with the hand withdrawn."""
+
+    frames: np.ndarray
+    withdrawn: np.ndarray | None = None
+
+
+def load_views(store: EpisodeStore, names, height: int, width: int) -> dict[str, EpisodeViews]:
+    """Each episode's frames seen through the grid view."""
     views = {}
     for name in names:
         episode: Episode = store.load(name)
         view = GridView.from_camera(episode.manifest["camera"], height, width)
-        views[name] = view.many(episode.frames())
+        withdrawn = view.many(episode.frames(withdrawn=True)) if episode.has_withdrawn_frames else None
+        views[name] = EpisodeViews(view.many(episode.frames()), withdrawn)
     return views
 
 
-def build_sequences(views: dict[str, np.ndarray], predictor: str, split: str, length: int) -> SequenceSet:
+def build_sequences(views: dict[str, EpisodeViews], predictor: str, split: str, length: int,
+                    human_arm: str = "keep") -> SequenceSet:
+    """The predictor's windows of ``length`` frames for ``split``; an expert's as ``human_arm`` says
+    (the action predictors' episodes have no human in them, so it does not apply to them)."""
+    if human_arm not in HUMAN_ARM_OPTIONS:
+        raise ValueError(f"unknown human-arm option {human_arm!r}; expected one of {', '.join(HUMAN_ARM_OPTIONS)}")
     names = tuple(spec.name for spec in predictor_episodes(predictor, split))
     missing = [n for n in names if n not in views]
     if missing:
         raise ValueError(f"{predictor} {split}: episodes not collected: {', '.join(missing)}")
-    cut = [windows(views[n], length) for n in names]
+    streams = ("frames",) if not is_expert(predictor) or human_arm == "keep" else \
+        ("withdrawn",) if human_arm == "remove" else ("frames", "withdrawn")
+    cut = []
+    for stream in streams:
+        for name in names:
+            frames = getattr(views[name], stream)
+            if frames is None:
+                raise ValueError(f"{predictor} {split}: episode {name} has no frames with the hand withdrawn "
+                                 f"(human-arm option {human_arm!r}); record it again with lfp collect")
+            cut.append(windows(frames, length))
     return SequenceSet(predictor, split, np.concatenate(cut), names)

@@ -173,6 +173,12 @@ class EpisodeSpec:
     def start(self) -> Cell:
         return self.cells[0]
 
+    @property
+    def withdrawn_frames(self) -> bool:
+        """Whether each frame also comes with one taken after the human withdrew the hand (the
+        demonstrations: arm-less copies of the human's frames for training the experts)."""
+        return self.kind == DEMONSTRATION
+
 
 # Human demonstrations: each episode is the expert path from its start.
 # pushpull: rows 1 and 3 right to left from x = 14, rows 5 and 7 left to right from x = 0;

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from lfp.prednet import PredNet, PredNetConfig, prednet_loss, save_checkpoint
+from lfp.prednet import PredNet, PredNetConfig, default_time_loss_weights, prednet_loss, save_checkpoint
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,9 @@ class TrainConfig:
     # from the nt-frame windows; () means the whole windows only (the paper). Short ones train
     # the first real prediction (t = 1, what a single image gives) as often as the later ones.
     window_lengths: tuple[int, ...] = ()
+    # Weight of the first real prediction (t = 1, made from one frame: what the single-image
+    # read-out gives) relative to each later one; 1 is the Keras recipe's uniform 1/(nt - 1).
+    first_step_weight: float = 1.0
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.samples_per_epoch < self.batch_size or self.max_epochs < 1:
@@ -49,6 +52,15 @@ class TrainConfig:
         object.__setattr__(self, "window_lengths", tuple(int(k) for k in self.window_lengths))
         if any(k < 2 for k in self.window_lengths):
             raise ValueError(f"training sequences need at least 2 frames, got window_lengths {self.window_lengths}")
+        if not (math.isfinite(self.first_step_weight) and self.first_step_weight > 0):
+            raise ValueError(f"first_step_weight must be a positive number, got {self.first_step_weight}")
+
+    def time_loss_weights(self, steps: int) -> torch.Tensor:
+        """Per-step loss weights for a sequence of ``steps`` frames: 0 at t = 0 (no prediction),
+        ``first_step_weight`` at t = 1 and 1 after, normalised to sum to 1."""
+        weights = default_time_loss_weights(steps)
+        weights[1] *= self.first_step_weight
+        return weights / weights.sum()
 
 
 @dataclass
@@ -103,10 +115,65 @@ def _draw_batch(train: np.ndarray, config: TrainConfig, iteration: int, rng: np.
     return np.stack([train[p, o : o + length] for p, o in zip(picks, offsets)])
 
 
+def training_metadata(predictor: str, config: TrainConfig, train: np.ndarray, val: np.ndarray,
+                      human_arm: str) -> dict:
+    """What a checkpoint's sidecar records about how it was trained, and on what."""
+    return {
+        "predictor": predictor, "train": json.loads(json.dumps(asdict(config))),
+        "training_data": {"train_fingerprint": data_fingerprint(train), "val_fingerprint": data_fingerprint(val),
+                          "train_windows": int(len(train)), "val_windows": int(len(val)),
+                          "window_length": int(train.shape[1]), "human_arm": human_arm},
+    }
+
+
+#: Settings that do not change what a training run computes, so a checkpoint trained with other
+#: values of them is still the one asked for.
+_RUNTIME_ONLY = ("device",)
+
+
+def checkpoint_mismatch(checkpoint: Path, model_config: PredNetConfig, config: TrainConfig, train: np.ndarray,
+                        val: np.ndarray, human_arm: str) -> str | None:
+    """Why the checkpoint at ``checkpoint`` is not what training ``model_config`` with ``config`` on
+    ``train`` / ``val`` would give (None: it is): a checkpoint that fails to load, another
+    architecture, another schedule or other training data."""
+    from lfp.prednet import CheckpointError, load_checkpoint
+
+    try:
+        _, sidecar = load_checkpoint(checkpoint, expect=model_config)
+    except CheckpointError as error:
+        return str(error)
+    found = sidecar.get("metadata", {})
+    if "metrics" not in found:
+        return "its sidecar records no validation metrics"
+    if found.get("predictor") != predictor_of(checkpoint):
+        return f"it was trained as {found.get('predictor')!r}"
+    wanted = training_metadata(predictor_of(checkpoint), config, train, val, human_arm)
+    old_schedule = {k: v for k, v in found.get("train", {}).items() if k not in _RUNTIME_ONLY}
+    new_schedule = {k: v for k, v in wanted["train"].items() if k not in _RUNTIME_ONLY}
+    if old_schedule != new_schedule:
+        changed = sorted(k for k in old_schedule.keys() | new_schedule.keys()
+                         if old_schedule.get(k) != new_schedule.get(k))
+        return "its schedule differs: " + ", ".join(
+            f"{k} {old_schedule.get(k)!r} -> {new_schedule.get(k)!r}" for k in changed)
+    old_data, new_data = found.get("training_data", {}), wanted["training_data"]
+    if old_data != new_data:
+        changed = sorted(k for k in old_data.keys() | new_data.keys() if old_data.get(k) != new_data.get(k))
+        return "its training data differ: " + ", ".join(
+            f"{k} {old_data.get(k)!r} -> {new_data.get(k)!r}" for k in changed)
+    return None
+
+
+def predictor_of(checkpoint: Path) -> str:
+    return Path(checkpoint).name.removesuffix(".safetensors")
+
+
 def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_config: PredNetConfig,
                     config: TrainConfig = TrainConfig(), checkpoint: Path | None = None,
-                    progress: bool = True) -> tuple[PredNet, TrainResult]:
-    """Train one PredNet on windows ``train`` (N, nt, C, H, W), select it on ``val``."""
+                    progress: bool = True, human_arm: str = "keep") -> tuple[PredNet, TrainResult]:
+    """Train one PredNet on windows ``train`` (N, nt, C, H, W), select it on ``val``.
+
+    ``human_arm`` only labels the data in the checkpoint's sidecar (which frames ``train`` holds).
+    """
     if train.ndim != 5 or val.ndim != 5 or train.shape[2:] != val.shape[2:]:
         raise ValueError(f"train and val must be (N, nt, C, H, W) of one image size, got {train.shape} {val.shape}")
     if max(config.window_lengths, default=2) > train.shape[1]:
@@ -123,6 +190,7 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
     optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
     drop_epoch = int(config.max_epochs * config.drop_at_fraction)
     iterations = config.samples_per_epoch // config.batch_size
+    time_weights = {n: config.time_loss_weights(n).to(device) for n in {train.shape[1], *config.window_lengths}}
     result = TrainResult(predictor, math.inf, copy_last_mse(val), 0, 0, 0.0)
     best_state = None
     bar = tqdm(range(config.max_epochs), desc=f"train {predictor}", disable=not progress, unit="epoch")
@@ -135,7 +203,7 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
         for iteration in range(iterations):
             batch = torch.from_numpy(_draw_batch(train, config, iteration, rng)).to(device)
             _, errors = model(batch)
-            loss = prednet_loss(errors, model_config.layer_loss_weights)
+            loss = prednet_loss(errors, model_config.layer_loss_weights, time_weights[batch.shape[1]])
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -156,12 +224,8 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
     model.eval()
     result.seconds = time.perf_counter() - started
     if checkpoint is not None:
-        save_checkpoint(checkpoint, model, {
-            "predictor": predictor, "train": asdict(config), "metrics": result.summary(),
-            "training_data": {"train_fingerprint": data_fingerprint(train), "val_fingerprint": data_fingerprint(val),
-                              "train_windows": int(len(train)), "val_windows": int(len(val)),
-                              "window_length": int(train.shape[1])},
-        })
+        save_checkpoint(checkpoint, model, {**training_metadata(predictor, config, train, val, human_arm),
+                                            "metrics": result.summary()})
         write_loss_curve(result, Path(checkpoint).with_suffix(".loss.png"))
         Path(checkpoint).with_suffix(".history.json").write_text(json.dumps(
             {"train_loss": result.train_loss, "val_history": result.val_history, **result.summary()}))

@@ -2,6 +2,8 @@
 
 import json
 
+import cv2
+
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp.cli import main
 from lfp.collect import collect
@@ -29,7 +31,37 @@ def test_lfp_train_writes_a_checkpoint_per_predictor_and_keeps_fitting_ones(tmp_
     assert main(args) == 0  # a second run keeps the fitting checkpoint
     assert "kept the existing checkpoint" in capsys.readouterr().out
     assert main([*args[:-1], "--height", "16", "--no-progress"]) == 0  # another size: retrained
-    assert "does not fit" in capsys.readouterr().out
+    assert "training again: " in (out := capsys.readouterr().out) and "differs from the expected 16x20" in out
+    args = [*args[:-1], "--height", "16", "--no-progress"]
+    assert main(args) == 0
+    assert "kept the existing checkpoint" in capsys.readouterr().out
+    # Another schedule, seed or architecture option asks for another network: trained again, saying why.
+    assert main([*args, "--epochs", "3"]) == 0
+    assert "its schedule differs: max_epochs 2 -> 3" in capsys.readouterr().out
+    assert main([*args, "--epochs", "3", "--seed", "4"]) == 0
+    assert "its schedule differs: seed 0 -> 4" in capsys.readouterr().out
+    assert main([*args, "--epochs", "3", "--seed", "4", "--coordinates"]) == 0
+    assert "coordinate_channels False != expected True" in capsys.readouterr().out
+    assert main([*args, "--epochs", "3", "--seed", "4", "--coordinates"]) == 0
+    assert "kept the existing checkpoint" in capsys.readouterr().out
+
+
+def test_lfp_train_trains_again_when_the_data_changed(tmp_path, capsys):
+    data, models = tmp_path / "data", tmp_path / "models"
+    specs = [*predictor_episodes("up", "train"), *predictor_episodes("up", "val")]
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        collect(driver, EpisodeStore(data), specs, progress=False)
+    args = ["train", "--data", str(data), "--out", str(models), "--predictors", "up", "--height", "12",
+            "--width", "20", "--stack", "3,4", "--epochs", "1", "--samples-per-epoch", "4", "--threads", "1",
+            "--no-progress"]
+    assert main(args) == 0
+    # One training frame altered (as if the episode had been recorded again, differently).
+    frame = data / specs[0].name / "frame_0002.png"
+    cv2.imwrite(str(frame), 255 - cv2.imread(str(frame)))
+    capsys.readouterr()
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "its training data differ: train_fingerprint" in out and "val_fingerprint" not in out
 
 
 def test_lfp_train_refuses_unknown_predictors_and_missing_data(tmp_path, capsys):

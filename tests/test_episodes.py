@@ -49,8 +49,9 @@ def test_round_trip(tmp_path):
     store = EpisodeStore(tmp_path)
     spec = get_episode("movetopos-demo-val-01-x12y4")
     frames = make_frames(len(spec.cells))
+    withdrawn = make_frames(len(spec.cells), seed=5)
     times = [1.5 + 0.1 * i for i in range(len(spec.cells))]
-    path = store.write(spec, frames, times, CAMERA, SOURCE)
+    path = store.write(spec, frames, times, CAMERA, SOURCE, withdrawn_frames=withdrawn)
 
     assert path == tmp_path / spec.name
     assert store.complete(spec.name)
@@ -67,6 +68,8 @@ def test_round_trip(tmp_path):
     np.testing.assert_array_equal(episode.frames(), np.stack(frames))
     np.testing.assert_array_equal(episode.frame(2), frames[2])
     assert episode.frame(0).dtype == np.uint8
+    assert episode.has_withdrawn_frames
+    np.testing.assert_array_equal(episode.frames(withdrawn=True), np.stack(withdrawn))
 
     manifest = json.loads((path / "manifest.json").read_text())
     assert manifest["format_version"] == FORMAT_VERSION
@@ -74,10 +77,35 @@ def test_round_trip(tmp_path):
     assert manifest["cells"][0] == [12, 4]
     assert manifest["actions"][0] == "right"
     assert manifest["frames"][:2] == ["frame_0000.png", "frame_0001.png"]
+    assert manifest["withdrawn_frames"][:2] == ["withdrawn_0000.png", "withdrawn_0001.png"]
     assert manifest["image_size"] == [H, W]
     assert manifest["camera"] == CAMERA and manifest["source"] == SOURCE
     assert manifest["created_utc"]
     assert sorted(p.name for p in tmp_path.iterdir()) == [spec.name]  # nothing left over
+
+
+def test_demonstrations_need_a_frame_with_the_hand_withdrawn_for_every_frame(tmp_path):
+    store = EpisodeStore(tmp_path)
+    demo = get_episode("movetopos-demo-val-01-x12y4")
+    n = len(demo.cells)
+    with pytest.raises(ValueError, match="6 frames with the hand withdrawn for 7 frames"):
+        store.write(demo, make_frames(n), timestamps(n), CAMERA, SOURCE, withdrawn_frames=make_frames(n - 1))
+    with pytest.raises(ValueError, match="a primitive episode has no frames with the hand withdrawn"):
+        store.write(make_spec(), make_frames(4), timestamps(4), CAMERA, SOURCE, withdrawn_frames=make_frames(4))
+    assert store.names() == []
+    primitive = store.load(write(store).name)
+    assert not primitive.has_withdrawn_frames
+    with pytest.raises(EpisodeFormatError, match="no frames with the hand withdrawn"):
+        primitive.frame(0, withdrawn=True)
+
+
+def test_a_missing_frame_with_the_hand_withdrawn_makes_the_episode_incomplete(tmp_path):
+    store = EpisodeStore(tmp_path)
+    demo = get_episode("movetopos-demo-val-01-x12y4")
+    n = len(demo.cells)
+    path = store.write(demo, make_frames(n), timestamps(n), CAMERA, SOURCE, withdrawn_frames=make_frames(n))
+    (path / "withdrawn_0003.png").unlink()
+    assert not store.complete(demo.name)
 
 
 def test_frames_are_stored_as_rgb_pngs(tmp_path):

@@ -9,7 +9,8 @@ import torch
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp.evaluate import evaluate, summarise
 from lfp.grid import ACTIONS, GRID, Action, Cell
-from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy, TrajectoryResult
+from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy
+from lfp.trajectory import TrajectoryResult
 from lfp.prednet import PredNet, PredNetConfig
 from lfp.tasks import TASKS
 from lfp.view import GridView

@@ -58,3 +58,10 @@ def test_loading_episodes_and_tasks_pulls_in_no_simulator():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert result.stdout.strip() == ""
+
+
+def test_the_policy_only_decides():
+    # Algorithm 1 takes an image and gives an action; the loop with a robot and a recorder is
+    # lfp/trajectory.py's.
+    imports = _imports(ROOT / "lfp" / "policy.py")
+    assert not {n for n in imports if n.split(".")[0] == "drivers" or n == "lfp.recording"}

@@ -15,7 +15,8 @@ from drivers.recording import read_rows, summarise_recording
 from lfp import recording as loop
 from lfp.cli import main
 from lfp.grid import ACTIONS, Cell
-from lfp.policy import ActionPredictors, LfPPolicy, run_trajectory
+from lfp.policy import ActionPredictors, LfPPolicy
+from lfp.trajectory import run_trajectory
 from lfp.prednet import PredNet, PredNetConfig, save_checkpoint
 from lfp.recording import LoopRecorder
 from lfp.sequences import PREDICTORS

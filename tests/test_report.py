@@ -7,7 +7,7 @@ import pytest
 
 from lfp.evaluate import summarise
 from lfp.grid import Action, Cell
-from lfp.policy import TrajectoryResult
+from lfp.trajectory import TrajectoryResult
 from lfp.report import (PAPER_FIGURES, StripStep, metrics_document, prediction_check_table, prediction_strip,
                         report_markdown, success_heatmap, task_metrics, write_atomically)
 from lfp.tasks import TASKS

@@ -253,6 +253,12 @@ class MujocoSimDriver(RobotDriver):
         qvel = np.array([d.qvel[m.jnt_dofadr[j]] for j in self._joint_ids])
         return JointState(self.joint_names, qpos, qvel, float(d.time))
 
+    def _recover(self) -> None:
+        # After a failed motion: let go of the puck where it is and put the arm back at rest,
+        # as an operator would; the next reset_puck places the puck again.
+        self._release()
+        self._set_arm(self._rest_pose(self._puck_cell))
+
     def _reset_puck(self, cell: Cell) -> None:
         # As if the arm had just placed it there: the puck in ``cell``, the arm retracted.
         self._release()

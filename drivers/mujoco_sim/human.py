@@ -1,7 +1,8 @@
 """The simulated human demonstrator: an arm that reaches in from the far side and moves the puck.
 
 The human holds the puck, so its moves are kinematic (the puck goes where the hand goes); the
-arm stays in view in every demonstration image, as in the paper. The robot waits with its arm
+arm stays in view in every demonstration image, as in the paper. After each move the human can
+also draw the hand back for a frame of the puck alone (``observe_withdrawn``). The robot waits with its arm
 swung clear of the camera's view; the images are the camera's frames, nothing removed.
 """
 
@@ -55,6 +56,15 @@ class SimHumanDemonstrator(Demonstrator):
             driver.recorder.log_camera_frame(observation.image, observation.stamp)
             driver.recorder.log_joint_state(observation.joint_state)
         return observation
+
+    def observe_withdrawn(self) -> Observation:
+        if self.cell is None:
+            raise CommandRefusedError("the human holds no puck: call start(cell) first")
+        self._park()  # the puck is placed kinematically: it stays where the hand left it
+        try:
+            return self.observe()
+        finally:
+            self._hold(self.cell)
 
     def finish(self) -> None:
         self.cell = None

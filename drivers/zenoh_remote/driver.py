@@ -161,6 +161,9 @@ class ZenohDriver(RobotDriver):
         self._wait_for_bridge(self.config.connect_timeout_s if timeout_s is None else timeout_s)
         self._state, self._error = Lifecycle.ACTIVE, None
 
+    def _recover(self) -> None:
+        self._wait_for_bridge(self.config.connect_timeout_s)
+
     def _close(self) -> None:
         self._stop_heartbeat.set()
         if getattr(self, "_retract_cache", None) is not None:

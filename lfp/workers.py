@@ -1,0 +1,165 @@
+"""Worker processes for ``lfp reproduce``: ``lfp`` commands run side by side, each as soon as the
+jobs it needs have finished, with their progress on the user's terminal the whole way.
+
+Each job is one ``lfp`` command (``python -m lfp.cli ...``) whose output goes to its own log
+file. The pool reads that output as it comes: the last line (or progress-bar update) of every
+running job is shown on one status line, rewritten in place on a terminal and printed every
+``every_s`` seconds otherwise (a log, CI), and each job's end is reported with its last line.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+@dataclass
+class Job:
+    """One ``lfp`` command: ``label`` names it, ``needs`` the labels of jobs that must finish first."""
+
+    label: str
+    arguments: list[str]
+    log: Path
+    needs: tuple[str, ...] = ()
+    status: str = field(default="", init=False)  # its latest line of output
+
+
+class WorkerError(RuntimeError):
+    """A worker failed; its log says why."""
+
+
+class _Status:
+    """The status line: what every running job printed last."""
+
+    def __init__(self, every_s: float, stream=None):
+        self.stream = stream or sys.stderr
+        self.every_s = every_s
+        self.interactive = self.stream.isatty()
+        self.running: dict[str, Job] = {}
+        self.started = time.perf_counter()
+        self.lock = threading.Lock()
+        self._shown = 0  # width of the line on screen (terminal only)
+
+    def line(self) -> str:
+        elapsed = time.perf_counter() - self.started
+        parts = [f"{job.label}: {job.status[-70:] if job.status else 'starting'}" for job in self.running.values()]
+        return f"[{elapsed / 60:4.1f} min] " + " | ".join(parts)
+
+    def show(self) -> None:
+        with self.lock:
+            if not self.running:
+                return
+            text = self.line()
+            if self.interactive:
+                width = max(20, _terminal_columns() - 1)
+                text = text[:width]
+                self.stream.write("\r" + text + " " * max(0, self._shown - len(text)))
+                self._shown = len(text)
+            else:
+                self.stream.write(f"reproduce: {text}\n")
+            self.stream.flush()
+
+    def message(self, text: str) -> None:
+        """A line of its own (a job's end), above the status line."""
+        with self.lock:
+            if self.interactive and self._shown:
+                self.stream.write("\r" + " " * self._shown + "\r")
+                self._shown = 0
+            self.stream.write(f"reproduce: {text}\n")
+            self.stream.flush()
+
+
+def _terminal_columns() -> int:
+    try:
+        return os.get_terminal_size(sys.stderr.fileno()).columns
+    except OSError:
+        return 120
+
+
+def _follow(process: subprocess.Popen, job: Job, log) -> None:
+    """Copy the job's output into its log, keeping its latest line (tqdm ends updates with \\r)."""
+    pending = b""
+    while True:
+        chunk = process.stdout.read1(4096) if hasattr(process.stdout, "read1") else process.stdout.read(4096)
+        if not chunk:
+            break
+        log.write(chunk)
+        log.flush()
+        pending += chunk
+        pieces = pending.replace(b"\r", b"\n").split(b"\n")
+        pending = pieces.pop()
+        for piece in reversed(pieces):
+            text = piece.decode(errors="replace").strip()
+            if text:
+                job.status = text
+                break
+
+
+def run_jobs(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 30.0,
+             on_start: Callable[[Job], None] | None = None, on_done: Callable[[Job], None] | None = None) -> None:
+    """Run ``jobs``, at most ``workers`` at a time, each once everything it ``needs`` has finished,
+    in the order given among those ready. Raises :class:`WorkerError` naming every failed job
+    (a job whose needs failed is not started)."""
+    labels = [job.label for job in jobs]
+    unknown = {need for job in jobs for need in job.needs if need not in labels}
+    if unknown or len(set(labels)) != len(labels):
+        raise ValueError(f"jobs must have unique labels and need only each other: unknown {sorted(unknown)}")
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads),
+           "PYTHONUNBUFFERED": "1"}
+    status = _Status(every_s if not sys.stderr.isatty() else 1.0)
+    waiting, running, done, failed = list(jobs), {}, set(), {}
+    last_shown = time.perf_counter()
+    try:
+        while waiting or running:
+            for job in [j for j in waiting if any(n in failed for n in j.needs)]:
+                waiting.remove(job)
+                failed[job.label] = job.log
+                status.message(f"{job.label}: not started, a job it needs failed")
+            while len(running) < workers:
+                ready = next((j for j in waiting if all(n in done for n in j.needs)), None)
+                if ready is None:
+                    break
+                waiting.remove(ready)
+                ready.log.parent.mkdir(parents=True, exist_ok=True)
+                log = open(ready.log, "wb")
+                process = subprocess.Popen([sys.executable, "-m", "lfp.cli", *ready.arguments], stdout=subprocess.PIPE,
+                                           stderr=subprocess.STDOUT, env=env)
+                reader = threading.Thread(target=_follow, args=(process, ready, log), daemon=True)
+                reader.start()
+                running[ready.label] = (ready, process, reader, log, time.perf_counter())
+                status.running[ready.label] = ready
+                if on_start is not None:
+                    on_start(ready)
+            for label, (job, process, reader, log, started) in list(running.items()):
+                if process.poll() is None:
+                    continue
+                reader.join()
+                log.close()
+                del running[label], status.running[label]
+                code = process.returncode
+                lines = job.log.read_text(errors="replace").replace("\r", "\n").strip().splitlines()
+                status.message(f"{label}: {'done' if code == 0 else f'FAILED (exit {code})'} in "
+                               f"{time.perf_counter() - started:.0f} s{': ' + lines[-1] if lines else ''}")
+                if code == 0:
+                    done.add(label)
+                    if on_done is not None:
+                        on_done(job)
+                else:
+                    failed[label] = job.log
+            if time.perf_counter() - last_shown >= status.every_s:
+                status.show()
+                last_shown = time.perf_counter()
+            time.sleep(0.2)
+    finally:
+        for job, process, _, log, _ in running.values():  # interrupted: stop the workers too
+            process.kill()
+            process.wait()
+            log.close()
+    if failed:
+        raise WorkerError("; ".join(f"{label} failed, see {log}" for label, log in failed.items()))
