@@ -36,10 +36,11 @@ PAPER_FIGURES: dict[str, dict] = {
                                  "failure_correct": 0.0, "failure_incorrect": 100.0}},
 }
 
-#: The issue's goals, as fractions: success (sequence, single) and no-deviation share.
+#: The project's goals, as fractions: success (sequence, single), the no-deviation share, the
+#: correct first single-image action, and P nearest the expert's true outcome.
 GOALS: dict[str, dict[str, float]] = {
-    "movetopos": {"sequence": 1.0, "single": 0.95, "no_deviation": 0.98},
-    "pushpull": {"sequence": 0.98, "single": 0.95, "no_deviation": 0.98},
+    "movetopos": {"sequence": 1.0, "single": 0.95, "no_deviation": 0.98, "first_action": 0.98, "expert_nearest": 0.98},
+    "pushpull": {"sequence": 0.98, "single": 0.95, "no_deviation": 0.98, "first_action": 0.98, "expert_nearest": 0.98},
 }
 RATIO_GOAL = 0.2
 
@@ -191,9 +192,29 @@ def _met(value: float | None, goal: float) -> str:
     return "" if value is None else " (met)" if value >= goal else f" (goal {100 * goal:.0f}: missed by {100 * (goal - value):.1f})"
 
 
-def table_i(tasks: Mapping[str, dict]) -> str:
-    lines = ["| figure | " + " | ".join(f"{t} paper | {t} ours" for t in tasks) + " |",
-             "|---|" + "---|---|" * len(tasks)]
+def _by_metric(tasks: Mapping[str, dict] | Mapping[str, Mapping[str, dict]]) -> Mapping[str, Mapping[str, dict]]:
+    """``{metric: {task: figures}}``; a bare ``{task: figures}`` is one unnamed metric's."""
+    if tasks and set(tasks) <= set(TASKS):
+        return {"ours": tasks}
+    return tasks
+
+
+def _columns(by_metric: Mapping[str, Mapping[str, dict]]) -> list[tuple[str, str | None]]:
+    """(task, metric) per column, the paper's first (metric None) for each task."""
+    task_names = [t for t in TASKS if any(t in tasks for tasks in by_metric.values())]
+    return [(t, m) for t in task_names for m in (None, *by_metric) if m is None or t in by_metric[m]]
+
+
+def _header(first: str, columns, by_metric) -> list[str]:
+    names = [f"{t} paper" if m is None else f"{t} {m if m == 'ours' else f'`{m}`'}" for t, m in columns]
+    return [f"| {first} | " + " | ".join(names) + " |", "|---|" + "---|" * len(columns)]
+
+
+def table_i(tasks: Mapping) -> str:
+    """Table I: the paper's figures beside ours, per task, under each difference metric
+    (``{metric: {task: figures}}``, or one metric's ``{task: figures}``)."""
+    by_metric = _by_metric(tasks)
+    columns = _columns(by_metric)
     rows = [
         ("success %, sequence", lambda t, m: _pct(m["sequence"]["success_rate"]) + _met(m["sequence"]["success_rate"], GOALS[t]["sequence"]),
          lambda p: f"{p['sequence_success']:.1f}"),
@@ -207,24 +228,33 @@ def table_i(tasks: Mapping[str, dict]) -> str:
          lambda p: _steps(p["extra_steps"])),
         ("extra steps median / max / min (single)", lambda t, m: _steps(m["single"]["extra_steps"]), lambda p: "-"),
     ]
+    lines = _header("figure", columns, by_metric)
     for name, ours, paper in rows:
-        lines.append(f"| {name} | " + " | ".join(f"{paper(PAPER_FIGURES[t])} | {ours(t, m)}" for t, m in tasks.items()) + " |")
+        cells = [paper(PAPER_FIGURES[t]) if m is None else ours(t, by_metric[m][t]) for t, m in columns]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-def table_ii(tasks: Mapping[str, dict]) -> str:
-    lines = ["| figure (single image) | " + " | ".join(f"{t} paper | {t} ours" for t in tasks) + " |",
-             "|---|" + "---|---|" * len(tasks)]
+def table_ii(tasks: Mapping) -> str:
+    """Table II (single image), laid out as :func:`table_i`."""
+    by_metric = _by_metric(tasks)
+    columns = _columns(by_metric)
     rows = [("correct first action %", "correct_single_image_action_rate", "correct_single_image_action", None)]
     rows += [(f"{'successful' if k.startswith('success') else 'failed'}: first action "
               f"{'correct' if k.endswith('_correct') else 'incorrect'} %", "first_state", "first_state", k)
              for k in ("success_correct", "success_incorrect", "failure_correct", "failure_incorrect")]
+    lines = _header("figure (single image)", columns, by_metric)
     for name, ours_key, paper_key, sub in rows:
         cells = []
-        for t, m in tasks.items():
-            paper = PAPER_FIGURES[t][paper_key] if sub is None else PAPER_FIGURES[t][paper_key][sub]
-            ours = m.get(ours_key) if sub is None else (m.get(ours_key) or {}).get(sub)
-            cells.append(f"{paper:.1f} | {_pct(ours)}")
+        for t, m in columns:
+            if m is None:
+                paper = PAPER_FIGURES[t][paper_key] if sub is None else PAPER_FIGURES[t][paper_key][sub]
+                cells.append(f"{paper:.1f}")
+            else:
+                figures = by_metric[m][t]
+                ours = figures.get(ours_key) if sub is None else (figures.get(ours_key) or {}).get(sub)
+                goal = GOALS[t]["first_action"] if sub is None else None
+                cells.append(_pct(ours) + ("" if goal is None else _met(ours, goal)))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -243,9 +273,21 @@ def prediction_check_table(check: Mapping[str, Mapping]) -> str:
              + " | ".join(f"first action right, `{m}` %" for m in metrics) + " |",
              "|---|---|---|" + "---|" * len(metrics)]
     for task, figures in check.items():
-        lines.append(f"| {task} | {_pct(figures['expert_nearest_true_outcome'])} | "
+        goals = GOALS.get(task, {})
+        lines.append(f"| {task} | {_pct(figures['expert_nearest_true_outcome'])}"
+                     f"{_met(figures['expert_nearest_true_outcome'], goals.get('expert_nearest', 0))} | "
                      f"{_pct(figures['actions_nearest_own_outcome'])} | "
-                     + " | ".join(_pct(figures["first_action_correct"][m]) for m in metrics) + " |")
+                     + " | ".join(_pct(figures["first_action_correct"][m])
+                                  + _met(figures["first_action_correct"][m], goals.get("first_action", 0))
+                                  for m in metrics) + " |")
+    rows = sorted({y for figures in check.values() for y in figures.get("expert_nearest_true_outcome_by_row", {})},
+                  key=int)
+    if rows:
+        lines += ["", "P nearest the expert's true outcome, % of each row's starts (row 0 at the bottom):", "",
+                  "| task | " + " | ".join(f"row {y}" for y in rows) + " |", "|---|" + "---|" * len(rows)]
+        for task, figures in check.items():
+            by_row = figures.get("expert_nearest_true_outcome_by_row", {})
+            lines.append(f"| {task} | " + " | ".join(_pct(by_row[y]) if y in by_row else "-" for y in rows) + " |")
     return "\n".join(lines)
 
 
@@ -257,6 +299,7 @@ def report_markdown(metrics: Mapping, images: Mapping[str, Sequence[str]], comma
     ``check``: the per-prediction check against the simulator's true images."""
     cfg = metrics["config"]
     timing = metrics["timing_s"]
+    by_metric = {cfg.get("metric", "ours"): metrics["tasks"], **(comparison or {})}
     parts = [
         "# Learning from Prediction: reproduction in simulation",
         "",
@@ -267,15 +310,15 @@ def report_markdown(metrics: Mapping, images: Mapping[str, Sequence[str]], comma
         "",
         "## Table I",
         "",
-        table_i(metrics["tasks"]),
+        f"Each of our columns is a full evaluation from every start{'' if not cfg.get('starts_per_task') else ' of the sample'} "
+        "with the same networks and driver; the metric that compared P with each Q(a) names it.",
+        "",
+        table_i(by_metric),
         "",
         "## Table II",
         "",
-        table_ii(metrics["tasks"]),
+        table_ii(by_metric),
     ]
-    if comparison:
-        for name, tasks in comparison.items():
-            parts += ["", f"## The same evaluation with the `{name}` metric", "", table_i(tasks), "", table_ii(tasks)]
     if check:
         parts += ["", "## Each prediction on its own (single image, every start, against the simulator's true images)",
                   "", prediction_check_table(check)]

@@ -50,7 +50,7 @@ from lfp.tasks import TASKS, all_episodes
 from lfp.train import TrainConfig
 from lfp.trajectory import TrajectoryResult, run_trajectory
 from lfp.view import GridView
-from lfp.workers import Job, run_jobs
+from lfp.workers import Job, lfp_command, run_jobs
 
 DEFAULT_METRIC = "mse-minus-change"
 PAPER_METRIC = "mse"
@@ -196,10 +196,11 @@ def _train_jobs(data: Path, models: Path, config: ReproduceConfig) -> list[Job]:
     jobs = []
     for name in PREDICTORS:
         recipe = config.recipes[name]
-        jobs.append(Job(f"train {name}", ["train", "--data", str(data), "--out", str(models), "--predictors", name,
-                                          *recipe.train_arguments(), "--human-arm", config.human_arm,
-                                          "--seed", str(config.seed), "--threads", str(config.threads_per_job),
-                                          "--device", config.device],
+        jobs.append(Job(f"train {name}",
+                        lfp_command("train", "--data", str(data), "--out", str(models), "--predictors", name,
+                                    *recipe.train_arguments(), "--human-arm", config.human_arm,
+                                    "--seed", str(config.seed), "--threads", str(config.threads_per_job),
+                                    "--device", config.device),
                         models / f"{name}.log"))
     return jobs
 
@@ -225,11 +226,11 @@ def _evaluate_jobs(models: Path, out: Path, config: ReproduceConfig, parts: Path
             for mode in ("sequence", "single"):
                 folder = _evaluation_dir(out, metric) / f"{task}-{mode}"
                 jobs.append(Job(f"evaluate {task} {mode} ({metric})",
-                                ["evaluate", "--models", str(models), "--out", str(folder), "--task", task,
-                                 "--mode", mode, "--metric", metric, "--driver", config.driver,
-                                 "--sample", str(starts), "--max-steps", str(config.max_steps),
-                                 "--threads", str(config.threads_per_job), "--device", config.device,
-                                 *_recording_part(parts, f"evaluate-{metric}-{task}-{mode}")],
+                                lfp_command("evaluate", "--models", str(models), "--out", str(folder), "--task", task,
+                                            "--mode", mode, "--metric", metric, "--driver", config.driver,
+                                            "--sample", str(starts), "--max-steps", str(config.max_steps),
+                                            "--threads", str(config.threads_per_job), "--device", config.device,
+                                            *_recording_part(parts, f"evaluate-{metric}-{task}-{mode}")),
                                 folder / "evaluate.log",
                                 needs=(f"train {task}", *(f"train {a.value}" for a in ACTIONS))))
     return jobs

@@ -1,8 +1,8 @@
-"""Worker processes for ``lfp reproduce``: ``lfp`` commands run side by side, each as soon as the
-jobs it needs have finished, with their progress on the user's terminal the whole way.
+"""Worker processes for ``lfp reproduce``: commands (``lfp train``, ``lfp evaluate``) run side by
+side, each as soon as the jobs it needs have finished, with their progress on the user's
+terminal the whole way.
 
-Each job is one ``lfp`` command (``python -m lfp.cli ...``) whose output goes to its own log
-file. The pool reads that output as it comes: the last line (or progress-bar update) of every
+Each job is one command whose output goes to its own log file. The pool reads that output as it comes: the last line (or progress-bar update) of every
 running job is shown on one status line, rewritten in place on a terminal and printed every
 ``every_s`` seconds otherwise (a log, CI), and each job's end is reported with its last line.
 """
@@ -19,12 +19,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 
+def lfp_command(*arguments: str) -> list[str]:
+    """The command line of ``lfp ARGUMENTS`` in this Python environment."""
+    return [sys.executable, "-m", "lfp.cli", *arguments]
+
+
 @dataclass
 class Job:
-    """One ``lfp`` command: ``label`` names it, ``needs`` the labels of jobs that must finish first."""
+    """One command: ``label`` names it, ``needs`` the labels of jobs that must finish first."""
 
     label: str
-    arguments: list[str]
+    command: list[str]
     log: Path
     needs: tuple[str, ...] = ()
     status: str = field(default="", init=False)  # its latest line of output
@@ -128,7 +133,7 @@ def run_jobs(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 3
                 waiting.remove(ready)
                 ready.log.parent.mkdir(parents=True, exist_ok=True)
                 log = open(ready.log, "wb")
-                process = subprocess.Popen([sys.executable, "-m", "lfp.cli", *ready.arguments], stdout=subprocess.PIPE,
+                process = subprocess.Popen(ready.command, stdout=subprocess.PIPE,
                                            stderr=subprocess.STDOUT, env=env)
                 reader = threading.Thread(target=_follow, args=(process, ready, log), daemon=True)
                 reader.start()

@@ -97,6 +97,20 @@ def test_report_puts_ours_beside_the_papers_figures(results):
     assert "![heatmap-movetopos-single](heatmap-movetopos-single.png)" in text
 
 
+def test_report_shows_every_metric_side_by_side(results):
+    predictors = {"up": {"val_mse": 0.1, "copy_last_mse": 0.4, "ratio": 0.25}}
+    default = metrics_document(summarise(results), predictors, {"total": 60.0},
+                               {"driver": "sim", "metric": "mse-minus-change", "max_steps": 50})
+    flipped = [_result(r.task, r.mode, r.start, not r.success, r.steps, r.ground_truth_length, r.deviated,
+                       r.first_action_correct) for r in results]
+    other = metrics_document(summarise(flipped), predictors, {}, {})["tasks"]
+    text = report_markdown(default, {}, "lfp reproduce --out x", comparison={"mse": other})
+    header = ("| figure | movetopos paper | movetopos `mse-minus-change` | movetopos `mse` | pushpull paper | "
+              "pushpull `mse-minus-change` | pushpull `mse` |")
+    assert header in text
+    assert "| success %, sequence | 100.0 | 100.0 (met) | 0.0 (goal 100: missed by 100.0) | 74.1 | 100.0 (met) | 0.0" in text
+
+
 def test_paper_figures_cover_every_task():
     assert set(PAPER_FIGURES) == set(TASKS)
 
@@ -112,7 +126,9 @@ def test_atomic_write_leaves_no_partial_file(tmp_path):
 
 def test_prediction_check_table_lists_every_metric():
     check = {"movetopos": {"expert_nearest_true_outcome": 0.955, "actions_nearest_own_outcome": 0.98,
-                           "first_action_correct": {"mse": 0.5, "mse-minus-change": 0.25}}}
+                           "expert_nearest_true_outcome_by_row": {"0": 1.0, "8": 0.5},
+                           "first_action_correct": {"mse": 0.5, "mse-minus-change": 0.99}}}
     table = prediction_check_table(check)
     assert "first action right, `mse` % | first action right, `mse-minus-change` %" in table
-    assert "| movetopos | 95.5 | 98.0 | 50.0 | 25.0 |" in table
+    assert "| movetopos | 95.5 (goal 98: missed by 2.5) | 98.0 | 50.0 (goal 98: missed by 48.0) | 99.0 (met) |" in table
+    assert "| task | row 0 | row 8 |" in table and "| movetopos | 100.0 | 50.0 |" in table
