@@ -46,7 +46,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
                            patience_epochs=args.patience, seed=args.seed, device=args.device,
                            drop_at_fraction=args.drop_at,
                            window_lengths=_window_lengths(args.window_lengths),
-                           first_step_weight=args.first_step_weight)
+                           first_step_weight=args.first_step_weight, change_weight=args.change_weight,
+                           learning_rate=args.learning_rate, learning_rate_after_drop=args.learning_rate / 10)
     store = EpisodeStore(args.data)
     needed = {s.name for p in predictors for split in ("train", "val") for s in predictor_episodes(p, split)}
     missing = sorted(n for n in needed if not store.complete(n))
@@ -145,8 +146,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     device = args.device
     actions = ActionPredictors([load_checkpoint(args.models / f"{a.value}.safetensors", map_location=device)[0]
                                 for a in ACTIONS])
-    experts = {t: load_checkpoint(args.models / f"{t}.safetensors", expect=actions.config, map_location=device)[0]
-               for t in tasks}
+    # The experts may be built otherwise than the action predictors; the policy checks that all
+    # of them see the same view.
+    experts = {t: load_checkpoint(args.models / f"{t}.safetensors", map_location=device)[0] for t in tasks}
     args.out.mkdir(parents=True, exist_ok=True)
     results = []
     with LoopRecorder.optional(args.record, f"lfp evaluate {' '.join(tasks)} {'/'.join(modes)} ({args.metric})",
@@ -291,6 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--epochs", type=int, default=500)
     t.add_argument("--samples-per-epoch", type=int, default=64)
     t.add_argument("--patience", type=int, default=60, help="early stopping: epochs without improvement")
+    t.add_argument("--learning-rate", type=float, default=1e-3,
+                   help="Adam's learning rate (default 1e-3, the reference's); a tenth of it after the drop")
     t.add_argument("--drop-at", type=float, default=0.5,
                    help="fraction of the epochs after which the learning rate drops 1e-3 -> 1e-4 (KITTI: 0.5)")
     t.add_argument("--coordinates", action="store_true",
@@ -302,6 +306,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--first-step-weight", type=float, default=1.0,
                    help="loss weight of the first prediction (t = 1, the single-image read-out) against each "
                         "later one (default 1: uniform, the paper's)")
+    t.add_argument("--change-weight", type=float, default=0.0,
+                   help="extra loss weight of the pixels that changed since the previous frame (default 0: the "
+                        "uniform L_0 loss of the reference PredNet)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads")

@@ -76,7 +76,8 @@ class Recipe:
                 "--window", str(self.window), "--window-lengths", ",".join(map(str, s.window_lengths)) or "none",
                 "--epochs", str(s.max_epochs), "--samples-per-epoch", str(s.samples_per_epoch),
                 "--patience", str(s.patience_epochs), "--drop-at", str(s.drop_at_fraction),
-                "--first-step-weight", str(s.first_step_weight)]
+                "--learning-rate", str(s.learning_rate),
+                "--first-step-weight", str(s.first_step_weight), "--change-weight", str(s.change_weight)]
 
 
 @dataclass(frozen=True)
@@ -141,24 +142,40 @@ def _recipes(expert: Recipe, action: Recipe) -> dict[str, Recipe]:
     return {name: expert if is_expert(name) else action for name in PREDICTORS}
 
 
-#: The CPU default, chosen by measurement (docs/results/findings.md): the paper's nt = 5 windows,
-#: batch 4 and 64 samples per epoch, but 80 epochs instead of up to 500, so that six predictors
-#: train in about 18 minutes on two cores. With so few epochs the KITTI drop halfway costs more
-#: than it gives (the "right" predictor's ratio: 0.42 dropping at epoch 40, 0.23 at epoch 72).
-FULL = ReproduceConfig(
-    recipes=_recipes(Recipe(_model((3, 16, 32)), TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9)),
-                     Recipe(_model((3, 16, 32)), TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9))),
-)
+#: The default, chosen by measurement on a 2-core CPU (docs/results/findings.md, the ablation):
+#:
+#: * experts: the reference PredNet (3, 16, 32) at 36 x 60 with coordinate channels (position
+#:   becomes learnable), trained on the paper's nt = 5 windows of the recorded demonstrations and
+#:   of their copies with the hand withdrawn (``human_arm="both"``: the robot's images have no
+#:   arm), the first prediction (the single-image read-out) weighted 4x, and the pixels that
+#:   change weighted 10x (the puck's move, about 1% of the image, decides the loss); 80 epochs of
+#:   the paper's 64 samples, the learning rate dropping for the last 10%.
+#: * action predictors: only ever asked for one step from one image, so they train on nt = 2
+#:   windows (the prediction the policy uses, at 2/5 of the cost of nt = 5), with (3, 8, 16) (a
+#:   quarter of the cost of (3, 16, 32)) at a learning rate of 3e-3 (the "down" predictor's
+#:   ratio after 80 epochs: 0.061, against 0.515 at 1e-3).
+EXPERT_RECIPE = Recipe(_model((3, 16, 32), coordinate_channels=True),
+                       TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9, first_step_weight=4.0,
+                                   change_weight=10.0), window=5)
+ACTION_RECIPE = Recipe(_model((3, 8, 16)), TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9,
+                                                     learning_rate=3e-3, learning_rate_after_drop=3e-3 / 10), window=2)
+FULL = ReproduceConfig(recipes=_recipes(EXPERT_RECIPE, ACTION_RECIPE), human_arm="both")
 
-#: A smoke run of a few minutes (what CI runs): tiny networks, few epochs, a few starts.
+#: A smoke run of a few minutes (what CI runs): small networks trained briefly at a higher rate,
+#: a few starts. Its action predictors still beat copying the last frame, and its movetopos
+#: expert reaches the goal from the start nearest it: a broken pipeline would not.
 QUICK = replace(
     FULL,
-    recipes=_recipes(*[Recipe(replace(r.model, stack_sizes=(3, 4, 8), r_stack_sizes=(3, 4, 8)),
-                              TrainConfig(max_epochs=3, samples_per_epoch=16, patience_epochs=3), r.window)
-                       for r in (FULL.recipes[next(iter(TASKS))], FULL.recipes[ACTIONS[0].value])]),
+    recipes=_recipes(
+        Recipe(replace(EXPERT_RECIPE.model, stack_sizes=(3, 8, 16), r_stack_sizes=(3, 8, 16)),
+               replace(EXPERT_RECIPE.schedule, max_epochs=25, samples_per_epoch=32, patience_epochs=25,
+                       learning_rate=5e-3, learning_rate_after_drop=5e-3 / 10), window=3),
+        Recipe(ACTION_RECIPE.model, replace(ACTION_RECIPE.schedule, max_epochs=25, samples_per_epoch=32,
+                                            patience_epochs=25, learning_rate=5e-3, learning_rate_after_drop=5e-3 / 10),
+               window=2)),
     starts_per_task=4,
     compare_starts_per_task=3,
-    max_steps=20,
+    max_steps=12,
     strip_starts=1,
 )
 
@@ -203,6 +220,12 @@ def _train_jobs(data: Path, models: Path, config: ReproduceConfig) -> list[Job]:
                                     "--device", config.device),
                         models / f"{name}.log"))
     return jobs
+
+
+def _training_cost(recipe: Recipe) -> float:
+    """Roughly proportional to a recipe's training time: frames through the network, times its width."""
+    s = recipe.schedule
+    return s.max_epochs * s.samples_per_epoch * recipe.window * sum(recipe.model.r_stack_sizes)
 
 
 def _evaluation_dir(out: Path, metric: str) -> Path:
@@ -259,8 +282,7 @@ def train_and_evaluate_stage(data: Path, models: Path, out: Path, config: Reprod
 
     # The longest first: the experts (the pushpull expert trains longest), then the action
     # predictors; evaluations as their networks become ready.
-    order = sorted(train, key=lambda j: -config.recipes[j.label.split()[-1]].schedule.max_epochs
-                   * config.recipes[j.label.split()[-1]].window)
+    order = sorted(train, key=lambda j: -_training_cost(config.recipes[j.label.split()[-1]]))
     run_jobs([*order, *evaluate], config.jobs, config.threads_per_job, on_start=on_start, on_done=on_done)
     predictors = {name: read_sidecar(models / f"{name}.safetensors")["metadata"]["metrics"] for name in PREDICTORS}
     results = {}
@@ -341,28 +363,33 @@ def _nearest(truths: torch.Tensor, prediction: torch.Tensor) -> int:
     return int(((truths - prediction) ** 2).mean(dim=(1, 2, 3)).argmin())
 
 
-def prediction_check_stage(models: Path, config: ReproduceConfig) -> dict:
-    """How good each prediction is on its own, from every start, against the simulator's true images.
-
-    Per task: the share of starts whose single-image expert prediction P lies nearest (MSE) the
-    true image after the expert's action, among the four actions' true outcomes; the share of
-    action predictions Q(a) nearest their own action's true outcome; and, per metric, the share
-    of starts where comparing P with the Q(a) picks the expert's action. It tells a failure of
-    the expert, of the action predictors and of the comparison apart.
-    """
+def cell_images(driver_name: str, height: int, width: int) -> dict:
+    """The robot's view (as the networks see it) of the puck in every cell: the simulator's true images."""
     from drivers.registry import open_driver
 
-    torch.set_num_threads(config.threads_per_job)
-    with open_driver(config.driver) as driver:
-        view = GridView.from_camera(driver.describe()["camera"], *config.view_size)
+    with open_driver(driver_name) as driver:
+        view = GridView.from_camera(driver.describe()["camera"], height, width)
         images = {}
         for cell in GRID.cells():
             driver.reset_puck(cell)
             images[cell] = torch.from_numpy(view(driver.observe().image))
-    actions = ActionPredictors([_load(models, a.value, config) for a in ACTIONS])
+    return images
+
+
+def prediction_check(checkpoints: Mapping[str, Path], images: Mapping) -> dict:
+    """How good each prediction is on its own, from every start, against the simulator's true images.
+
+    ``checkpoints``: predictor name -> checkpoint; ``images``: :func:`cell_images`. Per task: the
+    share of starts whose single-image expert prediction P lies nearest (MSE) the true image after
+    the expert's action, among the four actions' true outcomes (overall and by row); the share of
+    action predictions Q(a) nearest their own action's true outcome; and, per metric, the share
+    of starts where comparing P with the Q(a) picks the expert's action. It tells a failure of
+    the expert, of the action predictors and of the comparison apart.
+    """
+    actions = ActionPredictors([load_checkpoint(checkpoints[a.value])[0] for a in ACTIONS])
     check = {}
     for name, task in TASKS.items():
-        expert = StatefulPredictor(_load(models, name, config))
+        expert = StatefulPredictor(load_checkpoint(checkpoints[name])[0])
         expert_hits, action_hits, by_row = 0, 0, {}
         chosen_right = dict.fromkeys(METRICS, 0)
         with torch.inference_mode():
@@ -384,6 +411,13 @@ def prediction_check_stage(models: Path, config: ReproduceConfig) -> dict:
                        "actions_nearest_own_outcome": action_hits / (len(ACTIONS) * n),
                        "first_action_correct": {m: hits / n for m, hits in chosen_right.items()}}
     return check
+
+
+def prediction_check_stage(models: Path, config: ReproduceConfig) -> dict:
+    """:func:`prediction_check` of this run's six predictors."""
+    torch.set_num_threads(config.threads_per_job)
+    images = cell_images(config.driver, *config.view_size)
+    return prediction_check({name: models / f"{name}.safetensors" for name in PREDICTORS}, images)
 
 
 def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, command: str = "lfp reproduce",

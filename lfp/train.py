@@ -21,7 +21,14 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from lfp.prednet import PredNet, PredNetConfig, default_time_loss_weights, prednet_loss, save_checkpoint
+from lfp.prednet import (
+    PredNet,
+    PredNetConfig,
+    change_weighted_loss,
+    default_time_loss_weights,
+    prednet_loss,
+    save_checkpoint,
+)
 
 
 @dataclass(frozen=True)
@@ -42,6 +49,9 @@ class TrainConfig:
     # Weight of the first real prediction (t = 1, made from one frame: what the single-image
     # read-out gives) relative to each later one; 1 is the Keras recipe's uniform 1/(nt - 1).
     first_step_weight: float = 1.0
+    # Extra loss weight of the pixels that changed since the previous frame (0: the uniform L_0
+    # loss of the reference; see lfp.prednet.change_weighted_loss).
+    change_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.samples_per_epoch < self.batch_size or self.max_epochs < 1:
@@ -54,6 +64,8 @@ class TrainConfig:
             raise ValueError(f"training sequences need at least 2 frames, got window_lengths {self.window_lengths}")
         if not (math.isfinite(self.first_step_weight) and self.first_step_weight > 0):
             raise ValueError(f"first_step_weight must be a positive number, got {self.first_step_weight}")
+        if not (math.isfinite(self.change_weight) and self.change_weight >= 0):
+            raise ValueError(f"change_weight must be a number >= 0, got {self.change_weight}")
 
     def time_loss_weights(self, steps: int) -> torch.Tensor:
         """Per-step loss weights for a sequence of ``steps`` frames: 0 at t = 0 (no prediction),
@@ -182,6 +194,9 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
     if train.shape[2:] != (model_config.channels, model_config.height, model_config.width):
         raise ValueError(f"windows of {train.shape[2:]} do not fit a model of "
                          f"{(model_config.channels, model_config.height, model_config.width)}")
+    if config.change_weight > 0 and any(model_config.layer_loss_weights[1:]):
+        raise ValueError("change_weight weights layer 0's errors only; it needs layer_loss_weights (1, 0, ...), "
+                         f"got {model_config.layer_loss_weights}")
     started = time.perf_counter()
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
@@ -202,8 +217,11 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
         losses = []
         for iteration in range(iterations):
             batch = torch.from_numpy(_draw_batch(train, config, iteration, rng)).to(device)
-            _, errors = model(batch)
-            loss = prednet_loss(errors, model_config.layer_loss_weights, time_weights[batch.shape[1]])
+            predictions, errors = model(batch)
+            if config.change_weight > 0:
+                loss = change_weighted_loss(batch, predictions, time_weights[batch.shape[1]], config.change_weight)
+            else:
+                loss = prednet_loss(errors, model_config.layer_loss_weights, time_weights[batch.shape[1]])
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()

@@ -46,8 +46,45 @@ def test_collect_records_demos_with_the_human_and_primitives_with_the_arm(tmp_pa
     frames = primitive.frames().astype(int)
     assert all(np.abs(b - a).max() > 100 for a, b in zip(frames, frames[1:]))
 
-    again = collect(MujocoSimDriver(SimConfig(motion="kinematic")).connect(), store, specs, progress=False)
+    with MujocoSimDriver() as driver:
+        again = collect(driver, store, specs, progress=False)
     assert again.recorded == [] and again.skipped == [DEMO, PRIMITIVE]
+
+
+def test_demonstrations_also_hold_frames_with_the_hand_withdrawn(tmp_path):
+    from lfp.view import GridView
+
+    store = EpisodeStore(tmp_path)
+    with MujocoSimDriver() as driver:
+        collect(driver, store, [get_episode(DEMO)], progress=False)
+        demo = store.load(DEMO)
+        withdrawn = demo.frames(withdrawn=True)
+        assert len(withdrawn) == len(demo) and all(_skin_pixels(f) == 0 for f in withdrawn)
+        # What the expert trains on with the hand withdrawn is what the robot sees of that cell.
+        view = GridView.from_camera(demo.manifest["camera"], 36, 60)
+        for index in (0, 3, len(demo) - 1):
+            driver.reset_puck(demo.cells[index])
+            robot = view(driver.observe().image)
+            assert np.abs(view(withdrawn[index]) - robot).mean() < 1e-3
+            assert np.abs(view(demo.frame(index)) - robot).mean() > 1e-2  # the arm is in the recorded frame
+
+
+def test_an_episode_that_no_longer_fits_is_recorded_again_saying_why(tmp_path, capsys):
+    store = EpisodeStore(tmp_path)
+    spec = get_episode("primitive-right-val-row4")
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        collect(driver, store, [spec], progress=False)
+    with MujocoSimDriver() as driver:  # another motion mode: what was recorded is not what is asked
+        report = collect(driver, store, [spec], progress=False)
+    assert report.recorded == [spec.name] and "motion 'kinematic', the driver has 'arm'" in report.stale[spec.name]
+    assert f"recording {spec.name} again: it was recorded with motion" in capsys.readouterr().err
+    assert store.load(spec.name).manifest["source"]["motion"] == "arm"
+    # An episode of the previous format is recorded again too.
+    manifest = store.path(spec.name) / "manifest.json"
+    manifest.write_text(manifest.read_text().replace('"format_version": 2', '"format_version": 1'))
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        report = collect(driver, store, [spec], progress=False)
+    assert report.recorded == [spec.name] and "format_version 1, this code reads 2" in report.stale[spec.name]
 
 
 def test_an_interrupted_episode_leaves_nothing_and_is_redone(tmp_path):

@@ -16,7 +16,7 @@ from lfp.tasks import TASKS
 from lfp.view import GridView
 
 RESULT_FIELDS = {"task", "mode", "metric", "start", "visited", "actions", "scores", "success", "steps",
-                 "ground_truth_length", "deviated", "extra_steps", "first_action_correct"}
+                 "ground_truth_length", "deviated", "extra_steps", "first_action_correct", "error"}
 
 
 @pytest.fixture(autouse=True)
@@ -113,6 +113,23 @@ def test_always_up_fails_after_max_steps_counting_blocked_moves(sim):
     # Where "up" is the expert's action it reaches the goal and stops there.
     result = evaluate(sim, AlwaysUpPolicy(), task, starts=[Cell(14, 3)], max_steps=12, progress=False)[0]
     assert result.success and result.steps == 5 and not result.deviated and result.first_action_correct
+
+
+def test_a_trajectory_whose_motion_fails_is_a_failure_with_its_reason_and_the_run_goes_on(tmp_path):
+    # A sim that demands the puck land exactly on the cell centre: every real arm motion "misses".
+    task = TASKS["movetopos"]
+    starts = [Cell(12, 8), Cell(14, 6)]
+    with MujocoSimDriver(SimConfig(placement_tolerance_m=1e-9)) as driver:
+        results = evaluate(driver, OraclePolicy(driver, task), task, starts=starts, max_steps=5,
+                           jsonl_path=tmp_path / "log.jsonl", progress=False)
+        assert driver.state.value == "active"  # recovered after each failure
+    assert [r.start for r in results] == starts
+    for result in results:
+        assert not result.success and result.steps == 0 and result.visited == [result.start]
+        assert result.error.startswith("MotionError: ") and "not within 0 mm" in result.error
+    logged = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert [line["error"] for line in logged] == [r.error for r in results]
+    assert summarise(results)["movetopos"]["single"]["success_rate"] == 0.0
 
 
 def test_the_real_policy_runs_through_the_sim(sim):

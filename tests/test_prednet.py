@@ -18,6 +18,9 @@ from lfp.prednet import (
     SingleImageReadout,
     StatefulPredictor,
     _upsampled_conv_as_transposed,
+    change_weighted_loss,
+    changed_pixels,
+    coordinate_maps,
     default_time_loss_weights,
     hard_sigmoid,
     images_to_frames,
@@ -170,6 +173,101 @@ def test_images_to_frames_scales_rgb_by_255():
     assert abs(frames[1, 2, 3, 5].item() - images[1, 3, 5, 2] / 255.0) < 1e-7
     with pytest.raises(ValueError, match="uint8"):
         images_to_frames(images.astype("float32"))
+
+
+def test_change_weighted_loss_without_weight_is_the_reference_loss():
+    model, frames = random_model(), random_frames(3, 4)
+    predictions, errors = model(frames)
+    weights = default_time_loss_weights(4)
+    reference = prednet_loss(errors, (1.0, 0.0, 0.0), weights)
+    assert torch.allclose(change_weighted_loss(frames, predictions, weights, 0.0), reference, atol=1e-7)
+
+
+def test_change_weighted_loss_weighs_the_pixels_that_changed():
+    frames = torch.zeros(1, 2, 3, 8, 12)
+    frames[0, 1, :, 4, 6] = 1.0  # one pixel appears in frame 1
+    changed = changed_pixels(frames)
+    assert changed.shape == (1, 1, 1, 8, 12) and changed.sum() == 9  # grown to 3 x 3
+    predictions = torch.zeros_like(frames)  # misses the new pixel: error 1 there, 0 elsewhere
+    weights = torch.tensor([0.0, 1.0])
+    uniform = change_weighted_loss(frames, predictions, weights, 0.0)
+    assert torch.isclose(uniform, torch.tensor(0.5 / 96))
+    weighted = change_weighted_loss(frames, predictions, weights, 10.0)
+    assert torch.isclose(weighted, torch.tensor(0.5 * 11 / (87 + 9 * 11)))
+    predictions[0, 1, :, 0, 0] = 1.0  # an error where nothing changed counts less than before
+    assert change_weighted_loss(frames, predictions, weights, 10.0) - weighted < 0.5 / 96
+
+
+# --- position -----------------------------------------------------------------------------------
+
+
+def test_coordinate_maps_run_from_minus_one_to_one():
+    maps = coordinate_maps(4, 6)
+    assert maps.shape == (2, 4, 6)
+    assert torch.allclose(maps[0, 2], torch.linspace(-1, 1, 6)) and torch.allclose(maps[1, :, 3], torch.linspace(-1, 1, 4))
+
+
+def test_position_options_off_leave_the_computation_as_the_reference():
+    # Old checkpoints (no position fields) load as the reference network, bit for bit.
+    plain = random_model()
+    as_json = {k: v for k, v in SMALL.to_dict().items() if k not in ("coordinate_channels", "top_dilation")}
+    again = PredNetConfig.from_dict(as_json)
+    assert again == SMALL and not again.coordinate_channels and again.top_dilation == 1
+    copy = PredNet(again)
+    copy.load_state_dict(plain.state_dict())
+    frames = random_frames(2, 3)
+    with torch.no_grad():
+        assert torch.equal(copy(frames)[0], plain(frames)[0])
+        r, c, e = plain.initial_state(2)
+        for t in range(3):  # and the plain update written out still describes it
+            prediction, r, c, e = reference_step(plain, frames[:, t], r, c, e)
+        assert torch.allclose(plain(frames)[0][:, 2], prediction, atol=1e-6)
+
+
+def test_coordinate_channels_are_two_more_inputs_of_every_convlstm():
+    config = PredNetConfig(height=8, width=12, stack_sizes=(3, 4, 6), r_stack_sizes=(3, 5, 6), coordinate_channels=True)
+    model, plain = random_model(config), random_model(SMALL)
+    assert model.gates["i"][0].weight.shape[1] == 3 + 6 + 5 + 2  # R, E, upsampled R, then x and y
+    assert "coordinates_0" not in model.state_dict()  # constants, not part of the checkpoint
+    frames = random_frames(2, 3)
+    with torch.no_grad():
+        # The plain network's weights, and the coordinates' own taps set to zero: the plain output.
+        for name, parameter in model.named_parameters():
+            source = dict(plain.named_parameters())[name]
+            parameter.zero_()
+            parameter[tuple(slice(0, n) for n in source.shape)] = source
+        assert torch.allclose(model(frames)[0], plain(frames)[0], atol=1e-6)
+        model.gates["o"][1].weight[:, -2:] = 0.3  # taps on x and y: the output now depends on them
+        assert not torch.allclose(model(frames)[0], plain(frames)[0], atol=1e-4)
+
+
+@pytest.mark.parametrize("options", [dict(coordinate_channels=True), dict(top_dilation=2),
+                                     dict(coordinate_channels=True, top_dilation=2)])
+def test_position_options_keep_the_stateful_and_single_image_read_outs_exact(options):
+    config = PredNetConfig(height=8, width=12, stack_sizes=(3, 4, 6), r_stack_sizes=(3, 5, 6), **options)
+    model, frames = random_model(config), random_frames(2, 4, config)
+    with torch.no_grad():
+        predictions, _ = model(frames)
+        stateful = StatefulPredictor(model)
+        stateful.reset(2)
+        for t in range(3):
+            assert torch.allclose(stateful.observe(frames[:, t]), predictions[:, t + 1], atol=1e-6)
+        single = SingleImageReadout([model])(frames[:, :1])[:, 0]
+        assert torch.allclose(single, model(frames[:, :2])[0][:, 1], atol=1e-6)
+
+
+def test_networks_with_and_without_coordinates_share_one_grouped_read_out():
+    with_coordinates = PredNetConfig(height=8, width=12, stack_sizes=(3, 4, 6), r_stack_sizes=(3, 5, 6),
+                                     coordinate_channels=True)
+    models = [random_model(SMALL, seed=1), random_model(with_coordinates, seed=2)]
+    frames = random_frames(2, 2)
+    with torch.no_grad():
+        fused = SingleImageReadout(models)(frames[:, :1].expand(-1, 2, -1, -1, -1))
+        for k, model in enumerate(models):
+            assert torch.allclose(fused[:, k], model(frames)[0][:, 1], atol=1e-6)
+    dilated = PredNetConfig(height=8, width=12, stack_sizes=(3, 4, 6), r_stack_sizes=(3, 5, 6), top_dilation=2)
+    with pytest.raises(ValueError, match="share one architecture"):
+        SingleImageReadout([models[0], random_model(dilated)])
 
 
 # --- configuration -----------------------------------------------------------------------------

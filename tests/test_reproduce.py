@@ -57,15 +57,26 @@ def test_metrics_json_has_the_issues_shape(quick_run):
     for figures in metrics["predictors"].values():
         assert figures["ratio"] == pytest.approx(figures["val_mse"] / figures["copy_last_mse"])
     timing = metrics["timing_s"]
-    assert {"collect", "train", "evaluate", "total"} <= set(timing)
-    assert timing["total"] >= timing["collect"] + timing["train"] + timing["evaluate"]
-    assert metrics["config"]["model"]["stack_sizes"] == list(QUICK.model.stack_sizes)
+    assert {"collect", "train", "evaluate", "train_and_evaluate", "total"} <= set(timing)
+    assert timing["total"] >= timing["collect"] + timing["train_and_evaluate"]
+    assert timing["train_and_evaluate"] >= max(timing["train"], timing["evaluate"])
+    for name in PREDICTORS:
+        assert metrics["config"]["recipes"][name] == QUICK.recipes[name].to_dict()
+    assert metrics["errors"] == []
     assert set(metrics["metric_comparison"]) == set(QUICK.compare_metrics)
     for task, check in metrics["prediction_check"].items():
-        assert 0.0 <= check["expert_nearest_true_outcome"] <= 1.0
-        assert 0.0 <= check["actions_nearest_own_outcome"] <= 1.0
+        assert set(check["expert_nearest_true_outcome_by_row"]) == {str(c.y) for c in TASKS[task].starts}
         assert set(check["first_action_correct"]) == {QUICK.metric, *QUICK.compare_metrics}
     assert set(metrics["prediction_check"]) == set(TASKS)
+
+
+def test_even_the_smoke_runs_predictors_learn(quick_run):
+    # Floors a broken pipeline (data, training, read-out or policy) would miss.
+    metrics = json.loads((quick_run / "metrics.json").read_text())
+    for action in ("up", "down", "left", "right"):
+        assert metrics["predictors"][action]["ratio"] < 1.0, action  # better than copying the last frame
+    assert metrics["tasks"]["movetopos"]["sequence"]["success_rate"] > 0.0
+    assert metrics["prediction_check"]["movetopos"]["actions_nearest_own_outcome"] > 0.5
 
 
 def test_report_and_pictures_are_written(quick_run):
@@ -82,14 +93,28 @@ def test_report_and_pictures_are_written(quick_run):
         assert cv2.imread(str(strip)) is not None and f"({strip.name})" in report
 
 
-def test_the_workers_train_with_the_reproductions_schedule(quick_run):
-    from dataclasses import asdict
+def test_the_workers_train_with_the_reproductions_recipes(quick_run):
+    from dataclasses import asdict, replace
 
     from lfp.prednet import load_checkpoint
+    from lfp.sequences import is_expert
 
     for name in PREDICTORS:
-        _, sidecar = load_checkpoint(quick_run / "models" / f"{name}.safetensors", expect=QUICK.model)
-        assert sidecar["metadata"]["train"] == {**asdict(QUICK.schedule), "window_lengths": []}
+        recipe = QUICK.recipes[name]
+        _, sidecar = load_checkpoint(quick_run / "models" / f"{name}.safetensors", expect=recipe.model)
+        schedule = replace(recipe.schedule, seed=QUICK.seed)
+        assert sidecar["metadata"]["train"] == {**asdict(schedule), "window_lengths": []}
+        data = sidecar["metadata"]["training_data"]
+        assert data["window_length"] == recipe.window
+        assert data["human_arm"] == (QUICK.human_arm if is_expert(name) else "keep")
+
+
+def test_two_runs_with_one_seed_give_the_same_figures(quick_run, tmp_path):
+    again = tmp_path / "again"
+    assert main(["reproduce", "--quick", "--out", str(again), "--data", str(quick_run / "data")]) == 0
+    first, second = (json.loads((path / "metrics.json").read_text()) for path in (quick_run, again))
+    for key in ("tasks", "metric_comparison", "predictors", "prediction_check", "errors"):
+        assert first[key] == second[key], key
 
 
 def test_a_rerun_keeps_the_data_and_the_trained_predictors(quick_run, capsys):
@@ -99,8 +124,15 @@ def test_a_rerun_keeps_the_data_and_the_trained_predictors(quick_run, capsys):
     assert "0 episodes recorded, 24 already complete" in capsys.readouterr().err
 
 
-def test_the_full_default_is_the_papers_window_on_the_cpu():
-    assert FULL.window == 5 and FULL.schedule.batch_size == 4 and FULL.schedule.samples_per_epoch == 64
-    assert FULL.starts_per_task == 0 and FULL.max_steps == 50 and FULL.driver == "sim"
+def test_the_full_default_keeps_the_papers_protocol_on_the_cpu():
+    for name in ("movetopos", "pushpull"):  # the experts: the paper's nt = 5 windows, batch 4, 64 samples
+        recipe = FULL.recipes[name]
+        assert recipe.window == 5 and recipe.schedule.batch_size == 4 and recipe.schedule.samples_per_epoch == 64
+    assert FULL.starts_per_task == 0 and FULL.compare_starts_per_task == 0  # every start, both metrics
+    assert FULL.max_steps == 50 and FULL.driver == "sim" and FULL.compare_metrics == ("mse",)
     with pytest.raises(ValueError, match="unknown metric"):
-        ReproduceConfig(model=FULL.model, schedule=FULL.schedule, metric="l1")
+        ReproduceConfig(recipes=FULL.recipes, metric="l1")
+    with pytest.raises(ValueError, match="need a recipe for each predictor"):
+        ReproduceConfig(recipes={"up": FULL.recipes["up"]})
+    with pytest.raises(ValueError, match="unknown human-arm option"):
+        ReproduceConfig(recipes=FULL.recipes, human_arm="blur")

@@ -89,3 +89,30 @@ def test_window_lengths_are_checked():
     with pytest.raises(ValueError, match="ask for more than the 5 frames"):
         train_predictor("up", _moving_dot([3]), _moving_dot([3]), config, TrainConfig(window_lengths=(6,)),
                         progress=False)
+
+
+def test_the_first_prediction_can_weigh_more_and_weights_stay_normalised():
+    weights = TrainConfig(first_step_weight=4.0).time_loss_weights(5)
+    assert torch.allclose(weights, torch.tensor([0.0, 4.0, 1.0, 1.0, 1.0]) / 7)
+    assert torch.allclose(TrainConfig().time_loss_weights(5), torch.tensor([0.0, 0.25, 0.25, 0.25, 0.25]))
+    assert torch.allclose(TrainConfig(first_step_weight=3.0).time_loss_weights(2), torch.tensor([0.0, 1.0]))
+    with pytest.raises(ValueError, match="first_step_weight"):
+        TrainConfig(first_step_weight=0.0)
+    with pytest.raises(ValueError, match="change_weight"):
+        TrainConfig(change_weight=-1.0)
+
+
+def test_the_change_weighted_loss_trains_and_is_recorded(tmp_path):
+    torch.set_num_threads(1)
+    config = PredNetConfig(channels=3, height=16, width=16, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+    data = _moving_dot([4, 8, 12])
+    schedule = TrainConfig(max_epochs=3, samples_per_epoch=8, change_weight=10.0, first_step_weight=2.0)
+    _, result = train_predictor("up", data, data, config, schedule, tmp_path / "up.safetensors", progress=False)
+    assert len(result.train_loss) == 3 and all(np.isfinite(result.train_loss))
+    _, sidecar = load_checkpoint(tmp_path / "up.safetensors")
+    assert sidecar["metadata"]["train"]["change_weight"] == 10.0
+    assert sidecar["metadata"]["train"]["first_step_weight"] == 2.0
+    deeper = PredNetConfig(channels=3, height=16, width=16, stack_sizes=(3, 4), r_stack_sizes=(3, 4),
+                           layer_loss_weights=(1.0, 0.1))
+    with pytest.raises(ValueError, match="layer 0's errors only"):
+        train_predictor("up", data, data, deeper, schedule, progress=False)
