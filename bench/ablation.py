@@ -68,21 +68,26 @@ def variants() -> list[Variant]:
     faithful = _faithful()
     coordinates = replace(faithful, model=replace(faithful.model, coordinate_channels=True))
     dilated = replace(coordinates, model=replace(coordinates.model, top_dilation=2))
+    first_step = replace(coordinates, schedule=replace(coordinates.schedule, first_step_weight=4.0))
+    change = replace(first_step, schedule=replace(first_step.schedule, change_weight=10.0))
     default_expert = FULL.recipes[next(iter(TASKS))]
     default_actions = FULL.recipes["up"]
     return [
-        Variant("faithful", "faithful PredNet (3, 16, 32), nt = 5, 80 epochs, the human's frames as recorded",
-                faithful, faithful, "keep"),
+        Variant("faithful", "faithful PredNet (3, 16, 32), nt = 5, 80 epochs at 1e-3, the human's frames as recorded "
+                "(the project's previous default)", faithful, faithful, "keep"),
         Variant("coordinates", "+ coordinate channels (experts)", coordinates, faithful, "keep"),
-        Variant("dilation", "+ receptive field: top layer dilated 2 (experts)", dilated, faithful, "keep"),
-        Variant("remove", "+ coordinates, human arm `remove` (frames with the hand withdrawn only)",
+        Variant("dilation", "+ coordinates and the top layer dilated 2 (experts; a receptive-field remedy)",
+                dilated, faithful, "keep"),
+        Variant("remove", "+ coordinates, human arm `remove`: the frames with the hand withdrawn only",
                 coordinates, faithful, "remove"),
-        Variant("both", "+ coordinates, human arm `both` (the recorded frames and those with the hand withdrawn)",
+        Variant("both", "+ coordinates, human arm `both`: the recorded frames and those with the hand withdrawn",
                 coordinates, faithful, "both"),
-        Variant("schedule", "+ schedule: first-step weight, longer expert training (the default's experts)",
-                default_expert, faithful, FULL.human_arm),
-        Variant("default", "+ action predictors trained for one step (the default, `lfp reproduce`)",
-                default_expert, default_actions, FULL.human_arm),
+        Variant("first-step", "+ first prediction weighted 4x", first_step, faithful, "both"),
+        Variant("change", "+ changed pixels weighted 10x", change, faithful, "both"),
+        Variant("schedule", "+ learning rate 3e-3, 60 epochs: the default's experts", default_expert, faithful,
+                FULL.human_arm),
+        Variant("default", "+ action predictors for one step: nt = 2, (3, 8, 16), 3e-3 (the default, "
+                "`lfp reproduce`)", default_expert, default_actions, FULL.human_arm),
     ]
 
 

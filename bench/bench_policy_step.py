@@ -1,10 +1,11 @@
 """Cost of one policy step (Algorithm 1: grid view + expert prediction + four action predictions
 + argmin) on the CPU, at step 1 and step 40 of a trajectory, in both modes.
 
-    python bench/bench_policy_step.py [--height 36 --width 60 --stack 3,16,32 --threads 2]
+    python bench/bench_policy_step.py [--threads 2]
 
-Writes the "Policy step" section of docs/benchmarks.md. The networks are untrained: the cost
-does not depend on the weights.
+The networks are built as ``lfp reproduce``'s default recipes build them (``lfp.reproduce.FULL``:
+the expert and the action predictors may differ). Writes the "Policy step" section of
+docs/benchmarks.md. The networks are untrained: the cost does not depend on the weights.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ import torch  # noqa: E402
 
 from bench.report import machine, time_call, write_section  # noqa: E402
 from lfp.policy import ActionPredictors, LfPPolicy  # noqa: E402
-from lfp.prednet import PredNet, PredNetConfig  # noqa: E402
+from lfp.prednet import PredNet  # noqa: E402
+from lfp.reproduce import FULL  # noqa: E402
 from lfp.view import GridView  # noqa: E402
 
 GOAL_MS = 10.0
@@ -41,24 +43,21 @@ def time_steps(policy: LfPPolicy, images: list[np.ndarray], repeats: int) -> dic
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--height", type=int, default=36)
-    parser.add_argument("--width", type=int, default=60)
-    parser.add_argument("--stack", default="3,16,32")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
-    stack = tuple(int(v) for v in args.stack.split(","))
-    config = PredNetConfig(channels=3, height=args.height, width=args.width, stack_sizes=stack, r_stack_sizes=stack)
-    actions = ActionPredictors([PredNet(config).eval() for _ in range(4)])
-    view = GridView(((96.7, 373.2), (542.3, 373.2), (542.3, 105.8), (96.7, 105.8)), args.height, args.width)
+    expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
+    actions = ActionPredictors([PredNet(action_config).eval() for _ in range(4)])
+    height, width = FULL.view_size
+    view = GridView(((96.7, 373.2), (542.3, 373.2), (542.3, 105.8), (96.7, 105.8)), height, width)
     rng = np.random.default_rng(0)
     images = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(40)]
     rows, policies = {}, {}
     for mode in ("sequence", "single"):
-        policy = policies[mode] = LfPPolicy(PredNet(config).eval(), actions, view, mode=mode)
+        policy = policies[mode] = LfPPolicy(PredNet(expert_config).eval(), actions, view, mode=mode)
         time_steps(policy, images[:3], 1)  # warm-up
         per_step = time_steps(policy, images, args.repeats)
         rows[mode] = (per_step[0], per_step[39])
@@ -72,11 +71,12 @@ def main() -> int:
 
     worst = max(max(v) for v in rows.values())
     body = f"""
-Command: `python bench/bench_policy_step.py --height {args.height} --width {args.width} --stack {args.stack} --threads {args.threads}`
-({machine()}, CPU, {args.threads} torch threads). One `LfPPolicy.decide` on a 480 x 640 image: the grid
-view, the expert's prediction, the four action predictions (one grouped-convolution pass; in single
-mode one pass of all five networks), both metrics and the argmin. Median of {args.repeats} trajectories
-of 40 steps.
+Command: `python bench/bench_policy_step.py --threads {args.threads}`
+({machine()}, CPU, {args.threads} torch threads). The default networks: the expert
+{expert_config.stack_sizes} with coordinate channels, the action predictors {action_config.stack_sizes}, at
+{height} x {width}. One `LfPPolicy.decide` on a 480 x 640 image: the grid view, the expert's prediction,
+the four action predictions (one grouped-convolution pass; in single mode one pass of all five
+networks), both metrics and the argmin. Median of {args.repeats} trajectories of 40 steps.
 
 | mode | step 1 (ms) | step 40 (ms) | goal |
 |---|---|---|---|

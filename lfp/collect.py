@@ -139,7 +139,9 @@ def collect(driver: RobotDriver, store: EpisodeStore, episodes: Iterable[Episode
             report.stale[spec.name] = reason
             print(f"collect: recording {spec.name} again: {reason}", file=sys.stderr, flush=True)
             todo.append(spec)
-    bar = tqdm(total=sum(len(s.cells) for s in todo), unit="frame", desc="collect", disable=not progress)
+    # Redrawn in place on a terminal; in a log, a line every 30 s.
+    bar = tqdm(total=sum(len(s.cells) for s in todo), unit="frame", desc="collect", disable=not progress,
+               mininterval=1.0 if sys.stderr.isatty() else 30.0)
     try:
         for spec in todo:
             bar.set_postfix_str(spec.name)

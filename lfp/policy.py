@@ -29,7 +29,7 @@ import torch
 from torch import Tensor
 
 from lfp.grid import ACTIONS, Action
-from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor
+from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, share_one_readout
 from lfp.view import GridView
 
 Mode = Literal["sequence", "single"]
@@ -197,9 +197,11 @@ class LfPPolicy:
             raise ValueError(f"the view is {view.height}x{view.width} but the networks take {expected[1]}x{expected[2]}")
         self.actions = actions
         # In single mode P and every Q(a) come from the current view alone: one grouped read-out
-        # of all five networks gives them together, about 15% faster than two passes.
+        # of all five networks gives them together, about 15% faster than two passes, where they
+        # share one architecture.
         self._single = None
-        if mode == "single" and isinstance(self.expert, StatefulPredictor) and isinstance(actions, ActionPredictors):
+        if mode == "single" and isinstance(self.expert, StatefulPredictor) and isinstance(actions, ActionPredictors) \
+                and share_one_readout([self.expert.model, *actions.models]):
             self._single = SingleImageReadout([self.expert.model, *actions.models])
         self.view = view
         self.mode = mode

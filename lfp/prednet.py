@@ -414,6 +414,12 @@ def _readout_shape(config: PredNetConfig) -> PredNetConfig:
     return dataclasses.replace(config, coordinate_channels=False, layer_loss_weights=None)
 
 
+def share_one_readout(models: Sequence[PredNet]) -> bool:
+    """Whether ``models`` can run as one :class:`SingleImageReadout` (one architecture, coordinate
+    channels aside)."""
+    return len({_readout_shape(m.config) for m in models}) == 1
+
+
 def _stacked_gates(model: PredNet, l: int) -> tuple[Tensor, Tensor]:
     """Layer l's four gate convolutions as one (i, f, o, c stacked), as :meth:`PredNet._top_down` runs them."""
     convs = [model.gates[gate][l] for gate in GATES]

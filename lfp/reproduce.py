@@ -148,15 +148,16 @@ def _recipes(expert: Recipe, action: Recipe) -> dict[str, Recipe]:
 #:   becomes learnable), trained on the paper's nt = 5 windows of the recorded demonstrations and
 #:   of their copies with the hand withdrawn (``human_arm="both"``: the robot's images have no
 #:   arm), the first prediction (the single-image read-out) weighted 4x, and the pixels that
-#:   change weighted 10x (the puck's move, about 1% of the image, decides the loss); 80 epochs of
-#:   the paper's 64 samples, the learning rate dropping for the last 10%.
+#:   change weighted 10x (the puck's move, about 1% of the image, decides the loss); 60 epochs of
+#:   the paper's 64 samples at a learning rate of 3e-3, dropping tenfold for the last 10%.
 #: * action predictors: only ever asked for one step from one image, so they train on nt = 2
 #:   windows (the prediction the policy uses, at 2/5 of the cost of nt = 5), with (3, 8, 16) (a
 #:   quarter of the cost of (3, 16, 32)) at a learning rate of 3e-3 (the "down" predictor's
 #:   ratio after 80 epochs: 0.061, against 0.515 at 1e-3).
 EXPERT_RECIPE = Recipe(_model((3, 16, 32), coordinate_channels=True),
-                       TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9, first_step_weight=4.0,
-                                   change_weight=10.0), window=5)
+                       TrainConfig(max_epochs=60, patience_epochs=30, drop_at_fraction=0.9, first_step_weight=4.0,
+                                   change_weight=10.0, learning_rate=3e-3, learning_rate_after_drop=3e-3 / 10),
+                       window=5)
 ACTION_RECIPE = Recipe(_model((3, 8, 16)), TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9,
                                                      learning_rate=3e-3, learning_rate_after_drop=3e-3 / 10), window=2)
 FULL = ReproduceConfig(recipes=_recipes(EXPERT_RECIPE, ACTION_RECIPE), human_arm="both")
@@ -201,11 +202,13 @@ def collect_stage(data: Path, driver_name: str, record: Path | None = None) -> N
     from lfp.episodes import EpisodeStore
     from lfp.recording import LoopRecorder
 
+    _say(f"collect: recording the demonstrations and robot primitives into {data} (the robot model, camera "
+         "calibration and retract points are prepared first; on a new machine that takes a minute or two)")
     with LoopRecorder.optional(record, f"lfp reproduce: collect into {data}") as recorder, \
             open_driver(driver_name) as driver:
         if recorder is not None:
             recorder.attach(driver)
-        report = collect(driver, EpisodeStore(data), list(all_episodes()), progress=False, recorder=recorder)
+        report = collect(driver, EpisodeStore(data), list(all_episodes()), progress=True, recorder=recorder)
     _say(f"collect: {len(report.recorded)} episodes recorded, {len(report.skipped)} already complete")
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -88,9 +89,13 @@ def mesh_cache_dir() -> Path:
         return mesh_dir
     mesh_dir.mkdir(parents=True, exist_ok=True)
     root = _strip_collisions(ET.parse(urdf_path()).getroot())
-    for dae in sorted({_package_to_path(m.get("filename")) for m in _visual_meshes(root)}):
+    meshes = sorted({_package_to_path(m.get("filename")) for m in _visual_meshes(root)})
+    for index, dae in enumerate(meshes, 1):
         target = mesh_dir / _stl_name(dae)
         if not target.exists():
+            # Only the first run on a machine does this (about half a minute): say so.
+            print(f"robot model: converting Baxter's mesh {index}/{len(meshes)} ({dae.name}) into {mesh_dir}",
+                  file=sys.stderr, flush=True)
             _convert_mesh(dae, target)
     stamp.write_text(stamp_text)
     return mesh_dir
