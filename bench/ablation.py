@@ -68,8 +68,7 @@ def variants() -> list[Variant]:
     faithful = _faithful()
     coordinates = replace(faithful, model=replace(faithful.model, coordinate_channels=True))
     dilated = replace(coordinates, model=replace(coordinates.model, top_dilation=2))
-    first_step = replace(coordinates, schedule=replace(coordinates.schedule, first_step_weight=4.0))
-    change = replace(first_step, schedule=replace(first_step.schedule, change_weight=10.0))
+    weighted = replace(coordinates, schedule=replace(coordinates.schedule, first_step_weight=4.0, change_weight=10.0))
     default_expert = FULL.recipes[next(iter(TASKS))]
     default_actions = FULL.recipes["up"]
     return [
@@ -82,8 +81,8 @@ def variants() -> list[Variant]:
                 coordinates, faithful, "remove"),
         Variant("both", "+ coordinates, human arm `both`: the recorded frames and those with the hand withdrawn",
                 coordinates, faithful, "both"),
-        Variant("first-step", "+ first prediction weighted 4x", first_step, faithful, "both"),
-        Variant("change", "+ changed pixels weighted 10x", change, faithful, "both"),
+        Variant("weighted", "+ loss weights: the first prediction 4x, the changed pixels 10x", weighted, faithful,
+                "both"),
         Variant("schedule", "+ learning rate 3e-3, 60 epochs: the default's experts", default_expert, faithful,
                 FULL.human_arm),
         Variant("default", "+ action predictors for one step: nt = 2, (3, 8, 16), 3e-3 (the default, "

@@ -36,6 +36,7 @@ def main() -> int:
         human.start(Cell(4, 5))
         human.move(Action.RIGHT)
         save(args.out / "human_demo_frame.png", human.observe().image)
+        save(args.out / "human_demo_frame_withdrawn.png", human.observe_withdrawn().image)  # the hand drawn back
         # A view from the side: Baxter, the table, the grid, the puck held by the human.
         renderer = mujoco.Renderer(driver.scene.model, 480, 640)
         camera = mujoco.MjvCamera()

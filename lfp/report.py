@@ -326,6 +326,10 @@ def report_markdown(metrics: Mapping, images: Mapping[str, Sequence[str]], comma
               predictors_table(metrics["predictors"]), "",
               "## Timing", "", "| stage | seconds |", "|---|---|"]
     parts += [f"| {stage} | {seconds:.0f} |" for stage, seconds in timing.items()]
+    if "train_and_evaluate" in timing:
+        parts += ["", "Training and evaluation overlap: a task's evaluations start as soon as its expert and the "
+                      "action predictors are trained (`train`: until the last predictor was trained; `evaluate`: "
+                      "from the first evaluation's start to the last one's end)."]
     total = timing.get("total")
     if total is not None:
         verdict = "met" if total <= 1800 else f"missed by {(total - 1800) / 60:.1f} min"

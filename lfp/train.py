@@ -13,6 +13,7 @@ import hashlib
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -181,10 +182,13 @@ def predictor_of(checkpoint: Path) -> str:
 
 def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_config: PredNetConfig,
                     config: TrainConfig = TrainConfig(), checkpoint: Path | None = None,
-                    progress: bool = True, human_arm: str = "keep") -> tuple[PredNet, TrainResult]:
+                    progress: bool = True, human_arm: str = "keep",
+                    after_epoch: Callable[[int, PredNet], None] | None = None) -> tuple[PredNet, TrainResult]:
     """Train one PredNet on windows ``train`` (N, nt, C, H, W), select it on ``val``.
 
     ``human_arm`` only labels the data in the checkpoint's sidecar (which frames ``train`` holds).
+    ``after_epoch(epoch, model)`` is called after each epoch (learning curves; it must leave the
+    model as it found it).
     """
     if train.ndim != 5 or val.ndim != 5 or train.shape[2:] != val.shape[2:]:
         raise ValueError(f"train and val must be (N, nt, C, H, W) of one image size, got {train.shape} {val.shape}")
@@ -235,6 +239,8 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         bar.set_postfix(loss=f"{result.train_loss[-1]:.4f}", val=f"{val_mse:.5f}",
                         ratio=f"{result.val_mse / max(result.copy_last_mse, 1e-12):.2f}")
+        if after_epoch is not None:
+            after_epoch(epoch, model)
         if epoch - result.best_epoch >= config.patience_epochs:
             break
     bar.close()

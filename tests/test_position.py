@@ -3,8 +3,9 @@
 The puck moves right in the top half of the grid and left in the bottom half (pushpull's rule).
 A convolutional PredNet sees the same thing in every row of a uniform grid, except within its
 receptive field of the image's edge; with coordinate channels it can tell the rows apart. Both
-networks train the same way (the project's training code, a few seconds on one core); only the
-one with coordinates learns the rule in the middle rows.
+networks train the same way, with the project's training code, for a few seconds on one core:
+a one-layer PredNet on a 12 x 8 grid of 1-pixel cells (its receptive field reaches 2 pixels), so
+rows 3 to 8 are out of reach of an edge. Only the one with coordinates learns the rule there.
 """
 
 import numpy as np
@@ -14,14 +15,14 @@ import torch
 from lfp.prednet import PredNetConfig, StatefulPredictor
 from lfp.train import TrainConfig, train_predictor
 
-ROWS, COLUMNS, CELL = 12, 8, 2  # a 24 x 16 image
-HEIGHT, WIDTH = ROWS * CELL, COLUMNS * CELL
+ROWS, COLUMNS = 12, 8
+MIDDLE_ROWS = range(3, 9)  # more than the receptive field away from the top and bottom edges
 
 
 def _frame(x: int, y: int) -> np.ndarray:
-    """The puck (dark) in cell (x, y) of a light grid; row 0 at the bottom."""
-    frame = np.full((3, HEIGHT, WIDTH), 0.8, np.float32)
-    frame[:, (ROWS - 1 - y) * CELL : (ROWS - y) * CELL, x * CELL : (x + 1) * CELL] = 0.1
+    """The dark puck in cell (x, y) of a light grid; row 0 at the bottom."""
+    frame = np.full((3, ROWS, COLUMNS), 0.8, np.float32)
+    frame[:, ROWS - 1 - y, x] = 0.1
     return frame
 
 
@@ -29,52 +30,44 @@ def _direction(y: int) -> int:
     return 1 if y >= ROWS // 2 else -1
 
 
-def _pairs():
-    return [(x, y) for y in range(ROWS) for x in range(COLUMNS) if 0 <= x + _direction(y) < COLUMNS]
+def _training_windows() -> np.ndarray:
+    """Every move the rule makes, as a two-frame window."""
+    return np.stack([[_frame(x, y), _frame(x + _direction(y), y)] for y in range(ROWS) for x in range(COLUMNS)
+                     if 0 <= x + _direction(y) < COLUMNS])
 
 
-def _windows(pairs) -> np.ndarray:
-    return np.stack([[_frame(x, y), _frame(x + _direction(y), y)] for x, y in pairs])
-
-
-def _rule_followed(model, pairs) -> np.ndarray:
-    """Per start: is the predicted next frame darker in the cell the rule moves to than in the other one?"""
+def _rule_followed(model) -> np.ndarray:
+    """Per middle-row start with a cell on either side: is the single-image prediction darker in the
+    cell the rule moves to than in the one on the other side?"""
+    starts = [(x, y) for y in MIDDLE_ROWS for x in range(1, COLUMNS - 1)]
     with torch.no_grad():
-        predictions = StatefulPredictor(model).predict_single(torch.from_numpy(_windows(pairs)[:, 0])).numpy()
-
-    def darkness(k, x, y):
-        if not 0 <= x < COLUMNS:
-            return 0.0
-        return 1.0 - predictions[k, :, (ROWS - 1 - y) * CELL : (ROWS - y) * CELL, x * CELL : (x + 1) * CELL].mean()
-
-    return np.array([darkness(k, x + _direction(y), y) > darkness(k, x - _direction(y), y)
-                     for k, (x, y) in enumerate(pairs)])
+        frames = torch.from_numpy(np.stack([_frame(x, y) for x, y in starts]))
+        predictions = StatefulPredictor(model).predict_single(frames).numpy()
+    row = lambda y: ROWS - 1 - y  # noqa: E731
+    return np.array([predictions[k, :, row(y), x + _direction(y)].mean() < predictions[k, :, row(y), x - _direction(y)].mean()
+                     for k, (x, y) in enumerate(starts)])
 
 
 def _train(coordinates: bool):
     torch.set_num_threads(1)
-    config = PredNetConfig(height=HEIGHT, width=WIDTH, stack_sizes=(3, 6), r_stack_sizes=(3, 6),
+    config = PredNetConfig(height=ROWS, width=COLUMNS, stack_sizes=(3,), r_stack_sizes=(8,),
                            coordinate_channels=coordinates)
-    windows = _windows(_pairs())
-    schedule = TrainConfig(batch_size=8, samples_per_epoch=64, max_epochs=EPOCHS, patience_epochs=EPOCHS,
-                           learning_rate=5e-3, learning_rate_after_drop=5e-4, drop_at_fraction=0.9,
-                           change_weight=20.0)
+    schedule = TrainConfig(batch_size=8, samples_per_epoch=64, max_epochs=40, patience_epochs=40, learning_rate=1e-2,
+                           learning_rate_after_drop=1e-3, drop_at_fraction=0.9, change_weight=10.0)
+    windows = _training_windows()
     model, _ = train_predictor("rule", windows, windows, config, schedule, progress=False)
     return model
 
 
-EPOCHS = 25
-MIDDLE = [(x, y) for x, y in _pairs() if 3 <= y <= 8]  # rows out of the plain network's reach of an edge
-
-
 @pytest.fixture(scope="module")
-def learned():
-    return {coordinates: _rule_followed(_train(coordinates), MIDDLE) for coordinates in (False, True)}
+def followed():
+    return {coordinates: _rule_followed(_train(coordinates)) for coordinates in (False, True)}
 
 
-def test_with_coordinate_channels_the_position_rule_is_learned(learned):
-    assert learned[True].mean() >= 0.95
+def test_with_coordinate_channels_the_position_rule_is_learned(followed):
+    assert followed[True].mean() >= 0.95
 
 
-def test_without_them_the_middle_rows_are_a_guess(learned):
-    assert learned[False].mean() <= 0.8
+def test_without_them_the_middle_rows_are_a_guess(followed):
+    # Every middle row looks the same to it: it moves them all one way (half the starts right).
+    assert followed[False].mean() <= 0.6
