@@ -50,3 +50,20 @@ def test_lfp_evaluate_and_reproduce_refuse_a_device_that_is_not_there(tmp_path, 
     assert main(["reproduce", "--out", str(tmp_path / "r"), "--device", bad]) == 2
     assert expected in capsys.readouterr().err
     assert not (tmp_path / "r").exists()  # refused before any work
+
+
+def test_the_committed_predictors_run_right_after_setup(tmp_path, capsys):
+    # docs/results/models: the reference run's six checkpoints, shipped with the repository.
+    from pathlib import Path
+
+    models = Path(__file__).resolve().parents[1] / "docs" / "results" / "models"
+    out = tmp_path / "eval"
+    args = ["evaluate", "--models", str(models), "--out", str(out), "--task", "all", "--mode", "single",
+            "--driver", "sim+kinematic", "--sample", "6", "--max-steps", "30", "--threads", "1", "--no-progress"]
+    assert main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())["tasks"]
+    # A handful of starts, the puck placed without the arm: the reference predictors get every one right.
+    for task in ("movetopos", "pushpull"):
+        assert summary[task]["single"]["trajectories"] >= 6
+        assert summary[task]["single"]["success_rate"] == 1.0
+        assert summary[task]["single"]["correct_single_image_action_rate"] == 1.0
