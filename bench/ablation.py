@@ -1,7 +1,7 @@
 """The learning core's ablation: one row per variant of the predictors, same data and seed.
 
     python bench/ablation.py --data DATA --out DIR [--seed 0] [--jobs 2] [--evaluate ROW ...]
-                             [--publish docs/results/ablation.md]
+                             [--success-from ROW METRICS] [--publish docs/results/ablation.md]
 
 Each row changes one thing on the row before it, from the PredNet the project started with (the
 paper's recipe as the CPU allowed it) to the default of ``lfp reproduce`` (``lfp.reproduce.FULL``).
@@ -141,6 +141,19 @@ def _evaluate(out: Path, variant: Variant, seed: int, jobs: int) -> dict:
     return success
 
 
+def _success_from_metrics(path: Path, variant: Variant) -> dict:
+    """A row's success from a reproduction's metrics.json, refused unless it ran this row's recipes."""
+    metrics = json.loads(path.read_text())
+    config = metrics["config"]
+    asked = {n: (variant.expert if is_expert(n) else variant.actions).to_dict() for n in PREDICTORS}
+    if config["recipes"] != asked or config["human_arm"] != variant.human_arm:
+        raise SystemExit(f"{path}: its recipes or human-arm option are not row {variant.key!r}'s")
+    by_metric = {config["metric"]: metrics["tasks"], **metrics.get("metric_comparison", {})}
+    return {metric: {task: {mode: tasks[task][mode]["success_rate"] for mode in ("sequence", "single")}
+                     | {"no_deviation": tasks[task]["sequence"]["no_deviation_rate"]} for task in TASKS}
+            for metric, tasks in by_metric.items()}
+
+
 def _pct(value) -> str:
     return "-" if value is None else f"{100 * value:.1f}"
 
@@ -174,6 +187,9 @@ def main() -> int:
     parser.add_argument("--rows", nargs="+", help="only these rows (index or key); default all")
     parser.add_argument("--evaluate", nargs="+", default=[], help="rows (index or key) to run Algorithm 1 for")
     parser.add_argument("--publish", type=Path, help="also write the table here")
+    parser.add_argument("--success-from", nargs=2, metavar=("ROW", "METRICS"), action="append", default=[],
+                        help="take a row's success from an `lfp reproduce` metrics.json whose checkpoints are "
+                             "that row's (same data, seed and recipes), instead of evaluating it again")
     args = parser.parse_args()
     all_rows = variants()
 
@@ -196,8 +212,11 @@ def main() -> int:
         row = {"key": variant.key, "title": variant.title, "human_arm": variant.human_arm,
                "expert": variant.expert.to_dict(), "actions": variant.actions.to_dict(),
                "ratios": ratios, "check": prediction_check(checkpoints, images)}
+        reference = {key: Path(path) for key, path in args.success_from}
         if variant in pick(args.evaluate):
             row["success"] = _evaluate(args.out, variant, args.seed, args.jobs)
+        elif variant.key in reference:
+            row["success"] = _success_from_metrics(reference[variant.key], variant)
         elif variant.key in previous and "success" in previous[variant.key] \
                 and previous[variant.key]["expert"] == row["expert"] and previous[variant.key]["actions"] == row["actions"]:
             row["success"] = previous[variant.key]["success"]

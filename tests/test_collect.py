@@ -12,7 +12,7 @@ import pytest
 
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp.collect import CollectError, collect
-from lfp.episodes import EpisodeStore
+from lfp.episodes import FORMAT_VERSION, EpisodeStore
 from lfp.grid import Cell
 from lfp.tasks import all_episodes, get_episode
 
@@ -141,4 +141,4 @@ def test_lfp_collect_killed_midway_resumes_to_the_full_data_set(tmp_path):
     assert store.names() == sorted(spec.name for spec in all_episodes())
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
     manifest = json.loads((out / PRIMITIVE / "manifest.json").read_text())
-    assert manifest["format_version"] == 1 and manifest["image_size"] == [480, 640]
+    assert manifest["format_version"] == FORMAT_VERSION and manifest["image_size"] == [480, 640]

@@ -109,19 +109,29 @@ def test_the_workers_train_with_the_reproductions_recipes(quick_run):
         assert data["human_arm"] == (QUICK.human_arm if is_expert(name) else "keep")
 
 
-def test_two_runs_with_one_seed_give_the_same_figures(quick_run, tmp_path):
+def test_a_second_run_keeps_what_matches_and_gives_the_same_figures(quick_run, tmp_path, capsys):
+    # One more run does both checks: resuming (the data and the action predictors' checkpoints are
+    # there and match, so they are kept) and determinism (the experts train again with the same
+    # seed, and every figure, the evaluations' included, comes out the same).
+    import shutil
+
     again = tmp_path / "again"
+    (again / "models").mkdir(parents=True)
+    kept = [a for a in PREDICTORS if a in ("up", "down", "left", "right")]
+    for name in kept:
+        for path in (quick_run / "models").glob(f"{name}.*"):
+            shutil.copy2(path, again / "models" / path.name)
+    mtimes = {n: (again / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in kept}
+    capsys.readouterr()
     assert main(["reproduce", "--quick", "--out", str(again), "--data", str(quick_run / "data")]) == 0
+    err = capsys.readouterr().err
+    assert "0 episodes recorded, 24 already complete" in err
+    assert {n: (again / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in kept} == mtimes
+    assert all(f"train {n}: kept the existing checkpoint" in err for n in kept)
+    assert not any(f"train {n}: kept the existing checkpoint" in err for n in TASKS)  # trained again
     first, second = (json.loads((path / "metrics.json").read_text()) for path in (quick_run, again))
     for key in ("tasks", "metric_comparison", "predictors", "prediction_check", "errors"):
         assert first[key] == second[key], key
-
-
-def test_a_rerun_keeps_the_data_and_the_trained_predictors(quick_run, capsys):
-    checkpoints = {n: (quick_run / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in PREDICTORS}
-    assert main(["reproduce", "--quick", "--out", str(quick_run)]) == 0
-    assert {n: (quick_run / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in PREDICTORS} == checkpoints
-    assert "0 episodes recorded, 24 already complete" in capsys.readouterr().err
 
 
 def test_the_full_default_keeps_the_papers_protocol_on_the_cpu():
