@@ -174,8 +174,8 @@ QUICK = replace(
         Recipe(ACTION_RECIPE.model, replace(ACTION_RECIPE.schedule, max_epochs=25, samples_per_epoch=32,
                                             patience_epochs=25, learning_rate=5e-3, learning_rate_after_drop=5e-3 / 10),
                window=2)),
-    starts_per_task=4,
-    compare_starts_per_task=3,
+    starts_per_task=3,
+    compare_starts_per_task=2,
     max_steps=12,
     strip_starts=1,
 )

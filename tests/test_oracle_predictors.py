@@ -22,8 +22,11 @@ HEIGHT, WIDTH = 36, 60
 
 @pytest.fixture(scope="module")
 def world():
-    """A kinematic sim, its grid view, and the view of the puck in every cell (robot not shown)."""
-    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+    """A kinematic sim, its grid view, and the view of the puck in every cell (robot not shown).
+
+    The renderer hides the robot (no arm removal, a few ms an image instead of ~60): these tests
+    are about Algorithm 1 and the scoring, and the arm never moves in kinematic mode."""
+    with MujocoSimDriver(SimConfig(motion="kinematic", robot_images="hidden")) as driver:
         view = GridView.from_camera(driver.describe()["camera"], HEIGHT, WIDTH)
         images = {}
         for cell in GRID.cells():
