@@ -20,6 +20,7 @@ Writes DIR/ablation.json and DIR/ablation.md (and ``--publish``es the table).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import shutil
 import sys
@@ -31,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from bench.report import machine  # noqa: E402
 from lfp.evaluate import summarise  # noqa: E402
+from lfp.prednet import read_sidecar  # noqa: E402
 from lfp.reproduce import (  # noqa: E402
     FULL,
     Recipe,
@@ -93,8 +95,6 @@ def variants() -> list[Variant]:
 def _recipe_key(recipe: Recipe, human_arm: str | None) -> str:
     """A folder name per distinct recipe (and, for experts, human-arm option)."""
     text = json.dumps({"recipe": recipe.to_dict(), "human_arm": human_arm}, sort_keys=True)
-    import hashlib
-
     return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
@@ -141,13 +141,15 @@ def _evaluate(out: Path, variant: Variant, seed: int, jobs: int) -> dict:
     return success
 
 
-def _success_from_metrics(path: Path, variant: Variant) -> dict:
-    """A row's success from a reproduction's metrics.json, refused unless it ran this row's recipes."""
+def _success_from_metrics(path: Path, variant: Variant, seed: int) -> dict:
+    """A row's success from a reproduction's metrics.json, refused unless it ran this row's recipes
+    with this seed."""
     metrics = json.loads(path.read_text())
     config = metrics["config"]
     asked = {n: (variant.expert if is_expert(n) else variant.actions).to_dict() for n in PREDICTORS}
-    if config["recipes"] != asked or config["human_arm"] != variant.human_arm:
-        raise SystemExit(f"{path}: its recipes or human-arm option are not row {variant.key!r}'s")
+    if config["recipes"] != asked or config["human_arm"] != variant.human_arm or config["seed"] != seed:
+        raise SystemExit(f"{path}: its recipes, human-arm option or seed ({config['seed']}) are not "
+                         f"row {variant.key!r}'s with seed {seed}")
     by_metric = {config["metric"]: metrics["tasks"], **metrics.get("metric_comparison", {})}
     return {metric: {task: {mode: tasks[task][mode]["success_rate"] for mode in ("sequence", "single")}
                      | {"no_deviation": tasks[task]["sequence"]["no_deviation_rate"]} for task in TASKS}
@@ -203,20 +205,18 @@ def main() -> int:
     images = cell_images("sim", height, width)
     results_path = args.out / "ablation.json"
     previous = {r["key"]: r for r in json.loads(results_path.read_text())["rows"]} if results_path.exists() else {}
+    reference = {key: Path(path) for key, path in args.success_from}
     out_rows = []
     for variant in rows:
         checkpoints = _checkpoints(args.out, variant)
-        from lfp.prednet import read_sidecar
-
         ratios = {n: read_sidecar(p)["metadata"]["metrics"]["ratio"] for n, p in checkpoints.items()}
         row = {"key": variant.key, "title": variant.title, "human_arm": variant.human_arm,
                "expert": variant.expert.to_dict(), "actions": variant.actions.to_dict(),
                "ratios": ratios, "check": prediction_check(checkpoints, images)}
-        reference = {key: Path(path) for key, path in args.success_from}
         if variant in pick(args.evaluate):
             row["success"] = _evaluate(args.out, variant, args.seed, args.jobs)
         elif variant.key in reference:
-            row["success"] = _success_from_metrics(reference[variant.key], variant)
+            row["success"] = _success_from_metrics(reference[variant.key], variant, args.seed)
         elif variant.key in previous and "success" in previous[variant.key] \
                 and previous[variant.key]["expert"] == row["expert"] and previous[variant.key]["actions"] == row["actions"]:
             row["success"] = previous[variant.key]["success"]
