@@ -290,6 +290,22 @@ class MujocoSimDriver(RobotDriver):
         mujoco.mj_forward(m, d)
         self._puck_cell = cell
 
+    def move_puck_by_hand(self, xy) -> None:
+        """Put the puck down at ``xy`` (base frame, metres) as a person would: on the table,
+        upright, at rest, the arm left where it is and the driver told nothing. Tests use it to
+        move the puck behind the driver's back and to place it off a cell's centre."""
+        self._require_active()
+        xy = np.asarray(xy, dtype=float)
+        if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+            raise ValueError(f"xy must be two finite numbers (metres), got {xy!r}")
+        m, d, s = self.scene.model, self.data, self.scene
+        self._release()
+        z = self.workspace.table_top_z + self.workspace.puck_height / 2.0
+        d.qpos[s.puck_qpos_adr : s.puck_qpos_adr + 3] = [xy[0], xy[1], z]
+        d.qpos[s.puck_qpos_adr + 3 : s.puck_qpos_adr + 7] = [1.0, 0.0, 0.0, 0.0]
+        d.qvel[s.puck_dof_adr : s.puck_dof_adr + 6] = 0.0
+        mujoco.mj_forward(m, d)
+
     def _perform(self, action: Action) -> ActionOutcome:
         start = self._puck_cell
         target, moved = self.grid.step(start, action)

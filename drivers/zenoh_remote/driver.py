@@ -346,6 +346,14 @@ class ZenohDriver(RobotDriver):
             return ActionOutcome.off_the_grid(action, start)
         t0 = self._bridge_now()
         plan = self.planner.plan(self.arm_positions(), start, target)
+        self._execute_pick_place(plan)
+        self._puck_cell = target
+        return ActionOutcome(action, start, target, moved=True, duration_s=self._bridge_now() - t0,
+                             detail={"motion": "arm, over zenoh", "trajectory_s": plan.duration})
+
+    def _execute_pick_place(self, plan) -> dict:
+        """Run one pick-and-place plan on the robot: to the grasp, close, carry, open, retract.
+        Returns what the bridge reported about it (a detail for the outcome)."""
         to_grasp, carry, retract = plan.segments()
         if self._recorder is not None:  # keep the states the bridge streams while the arm moves
             with self._state_lock:
@@ -361,9 +369,7 @@ class ZenohDriver(RobotDriver):
                 kept, self._motion_states = self._motion_states, None
             if kept:
                 self._record_motion(kept[0].names, [k.stamp for k in kept], np.stack([k.position for k in kept]))
-        self._puck_cell = target
-        return ActionOutcome(action, start, target, moved=True, duration_s=self._bridge_now() - t0,
-                             detail={"motion": "arm, over zenoh", "trajectory_s": plan.duration})
+        return {}
 
     def _send_joint_trajectory(self, trajectory: JointTrajectory) -> None:
         self._run(trajectory)
