@@ -166,7 +166,11 @@ class RobotDriver(ABC):
         return observation
 
     def perform(self, action: Action | str) -> ActionOutcome:
-        """Move the puck one cell with the arm. A move off the grid is blocked: nothing moves."""
+        """Move the puck one cell with the arm. A move off the grid is blocked: nothing moves.
+
+        Closed through the camera (``drivers.closed_loop``): the puck is located in the image,
+        picked where it is seen and located again; ``ActionOutcome.cell`` is the cell the camera
+        sees it in afterwards, with the seen position and its error in the detail."""
         self._require_active()
         try:
             parsed = Action.parse(action)
@@ -199,7 +203,7 @@ class RobotDriver(ABC):
     @property
     @abstractmethod
     def puck_cell(self) -> Cell:
-        """The cell the driver believes the puck is in."""
+        """The cell the camera last saw the puck in (after the last action), or where it was reset."""
 
     def describe(self) -> dict:
         """What produced the data: backend, mode and camera (stored with recorded episodes)."""

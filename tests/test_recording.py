@@ -196,14 +196,18 @@ def test_a_killed_run_leaves_a_partial_recording_that_reads_up_to_the_kill(tmp_p
 
 
 def test_a_failed_action_is_in_the_recording(tmp_path):
+    import mujoco
+
     from drivers.errors import MotionError
 
     path = tmp_path / "failed.rrd"
     with RecordingFile(path) as recording, MujocoSimDriver() as driver:
         driver.attach_recorder(RobotRecorder(recording))
         driver.reset_puck(Cell(7, 4))
-        driver.data.qpos[driver.scene.puck_qpos_adr] += 0.03  # someone nudged the puck: the grasp misses
+        adr = driver.scene.puck_qpos_adr
+        driver.data.qpos[adr : adr + 3] = [0.0, 3.0, -0.5]  # someone took the puck away: nothing to pick
+        mujoco.mj_forward(driver.scene.model, driver.data)
         with pytest.raises(MotionError):
             driver.perform(Action.UP)
     log = [r["TextLog:text"][0] for r in read_rows(path, rec.ROBOT_LOG) if r.get("TextLog:text")]
-    assert any(line.startswith("up failed: MotionError: grasp missed the puck") for line in log)
+    assert any(line.startswith("up failed: MotionError: up: the camera does not see the puck") for line in log)

@@ -43,7 +43,7 @@ def test_a_run_of_actions_keeps_the_puck_on_the_cell_centres(driver):
         outcome = driver.perform(action)
         errors.append(outcome.detail["placement_error_m"])
     assert driver.true_puck_cell()[0] == Cell(7, 3)
-    assert max(errors) <= 0.005  # errors do not accumulate: each grasp recentres the puck
+    assert max(errors) <= 0.005  # errors do not accumulate: each pick aims where the puck is seen
 
 
 def test_blocked_moves_move_nothing(driver):
@@ -176,9 +176,9 @@ def test_a_failed_motion_puts_the_driver_in_error():
     with MujocoSimDriver() as d:
         d.reset_puck(Cell(2, 2))
         s = d.scene
-        d.data.qpos[s.puck_qpos_adr : s.puck_qpos_adr + 2] += 0.05  # someone moved the puck away
+        d.data.qpos[s.puck_qpos_adr : s.puck_qpos_adr + 3] = [0.0, 3.0, -0.5]  # someone took the puck away
         mujoco.mj_forward(s.model, d.data)
-        with pytest.raises(MotionError, match="grasp missed the puck"):
+        with pytest.raises(MotionError, match="the camera does not see the puck"):
             d.perform(Action.UP)
         assert d.state is Lifecycle.ERROR
         with pytest.raises(NotConnectedError, match="error"):

@@ -135,11 +135,27 @@ class PickPlacePlanner:
         above = self.ik.solve(self.gripper_point(cell, self.geometry.hover_height))
         return self.ik.solve(point, TOP_GRASP_ROTATION, seed=above)
 
-    def plan(self, q_now: np.ndarray, start: Cell, target: Cell) -> PickPlacePlan:
+    def clear_view_motion(self, q_now: np.ndarray) -> JointTrajectory:
+        """From ``q_now`` to the pose that hides no cell from the camera (the workspace's
+        ``right_clear``): where the arm goes when it may be hiding the puck."""
+        clear = np.asarray(self.workspace.robot["right_clear"], dtype=float)
+        return plan_through_waypoints([np.asarray(q_now, dtype=float), clear], self.limits,
+                                      sample_dt=self.sample_dt).trajectory
+
+    def plan(self, q_now: np.ndarray, start: Cell, target: Cell, grasp_xy=None) -> PickPlacePlan:
+        """From the arm at ``q_now``: take the puck in ``start`` and put it in the centre of
+        ``target``. ``grasp_xy`` (base frame, metres): where the puck was seen, if not at the
+        centre of ``start``; the gripper comes down there."""
         g = self.geometry
+        dx = dy = 0.0
+        if grasp_xy is not None:
+            grasp_xy = np.asarray(grasp_xy, dtype=float)
+            if grasp_xy.shape != (2,) or not np.all(np.isfinite(grasp_xy)):
+                raise ValueError(f"grasp_xy must be two finite numbers (metres), got {grasp_xy!r}")
+            dx, dy = grasp_xy - self.workspace.cell_centre_xy(start)
         points = {
-            "above_start": self.gripper_point(start, g.hover_height),
-            "grasp": self.gripper_point(start, g.grasp_height),
+            "above_start": self.gripper_point(start, g.hover_height, dx, dy),
+            "grasp": self.gripper_point(start, g.grasp_height, dx, dy),
             "above_target": self.gripper_point(target, g.hover_height),
             "place": self.gripper_point(target, g.place_height),
         }

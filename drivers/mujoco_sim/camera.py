@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import enum
+import hashlib
 
 import mujoco
 import numpy as np
@@ -42,6 +43,7 @@ class SimCamera:
         self._robot_alpha = scene.model.geom_rgba[self._robot_geoms, 3].copy()
         aspect = cam.width / cam.height
         self._tan_half_fov = np.array([aspect, 1.0]) * np.tan(np.radians(scene.model.cam_fovy[scene.camera]) / 2.0)
+        self._last: dict[tuple[View, bool], tuple[bytes, np.ndarray]] = {}  # the last render per kind
         self._options = {}
         for view, groups in _GROUPS.items():
             option = mujoco.MjvOption()
@@ -56,10 +58,27 @@ class SimCamera:
         ``antialias``: 4x multisampled, as a real lens blurs edges; several times slower on a
         software renderer, so only for images measured to sub-pixel accuracy (calibration).
         """
+        view = View(view)
+        # A software renderer takes tens of ms; the scene often has not moved since the last
+        # render (the policy looks right after the driver looked to locate the puck). What is
+        # drawn is fixed by the geoms' and the camera's poses: the same poses, the same image.
+        key = self.pose_key(data)
+        last = self._last.get((view, antialias))
+        if last is not None and last[0] == key:
+            return last[1].copy()
         renderer = self._antialiased_renderer() if antialias else self._renderer
         with self._robot_outside_view_skipped(data):
-            renderer.update_scene(data, camera=self.scene.camera, scene_option=self._options[View(view)])
-        return renderer.render().copy()
+            renderer.update_scene(data, camera=self.scene.camera, scene_option=self._options[view])
+        image = renderer.render().copy()
+        self._last[view, antialias] = (key, image)
+        return image.copy()
+
+    def pose_key(self, data: mujoco.MjData) -> bytes:
+        """A digest of everything that decides what the camera sees: equal keys, equal images."""
+        digest = hashlib.blake2b(digest_size=16)
+        for array in (data.geom_xpos, data.geom_xmat, data.cam_xpos, data.cam_xmat, self.scene.model.geom_rgba):
+            digest.update(np.ascontiguousarray(array).tobytes())
+        return digest.digest()
 
     @contextlib.contextmanager
     def _robot_outside_view_skipped(self, data: mujoco.MjData):

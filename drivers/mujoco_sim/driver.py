@@ -2,8 +2,13 @@
 
 By default a grid action is a real pick-and-place of the right arm: gripper waypoints solved by
 mink IK, joined by ruckig jerk-limited trajectories, tracked by position servos in MuJoCo physics.
-The fingers close on the puck and a weld constraint holds it while carried (the grasp centres
-the puck in the gripper, as parallel jaws do); released, it drops and settles by physics.
+The fingers close on the puck and a weld constraint holds it while carried, at the offset it
+had when the fingers closed (so a grasp off the puck's centre places it off centre); released, it
+drops and settles by physics. Fingers closed on nothing close on air: no fault.
+
+Every action is closed through the camera (``drivers.closed_loop``): the puck is located in the
+arm-removed image (``calibration.puck_locator``), picked where it is seen, and located again; the
+outcome reports the observed cell. The sim adds its truth (the puck's real position) beside it.
 
 ``SimConfig(motion="kinematic")`` instead places the puck directly, with no arm motion: a fast
 mode for experiments only.
@@ -17,6 +22,7 @@ instead hides the robot in the renderer: the oracle the removal is tested agains
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -30,11 +36,13 @@ import numpy as np
 from calibration.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
 from calibration.camera_calibration import CameraCalibration, calibrate_camera
 from calibration.camera_pose import workspace_camera
+from calibration.puck_locator import PuckLocator
 from calibration.robot_silhouette import RobotSilhouette
 from calibration.table_view import undistort
 from drivers.base import RobotDriver
+from drivers.closed_loop import perform_grid_action
 from drivers.errors import CommandRefusedError, DriverError, MotionError
-from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
+from drivers.motion.ik import ArmIK
 from drivers.motion.limits import arm_joint_limits
 from drivers.motion.pick_place import PickPlacePlanner
 from drivers.motion.retract_cache import RetractCache
@@ -88,6 +96,7 @@ class MujocoSimDriver(RobotDriver):
         self.camera: SimCamera | None = None
         self._retract_cache: RetractCache | None = None
         self._puck_cell = self.config.start_cell
+        self._last_view = None  # (pose key, raw frame, robot image) of the last observe
 
     # -- lifecycle -----------------------------------------------------------------------------
     def _connect(self) -> None:
@@ -111,6 +120,7 @@ class MujocoSimDriver(RobotDriver):
         self.calibration = self._camera_calibration()
         silhouette = RobotSilhouette(self.calibration.info, self.calibration.pose, self.workspace.table_top_corners())
         self.arm_remover = ArmRemover(silhouette, self.calibration.background, self.config.arm_removal_margin_px)
+        self.locator = PuckLocator(self.calibration, self.workspace)  # where the camera sees the puck
 
     def _camera_calibration(self) -> CameraCalibration:
         """The calibration named in the config, else one made now from the empty scene, with the
@@ -220,12 +230,20 @@ class MujocoSimDriver(RobotDriver):
         # One image from the camera to the learning side: the frame, the arm removed from it by
         # the robot model (or, as the oracle, hidden by the renderer), lens distortion undone.
         joint_state = self._read_joint_state()
-        if self.config.robot_images == "removed":
-            raw = self.camera.render(self.data, View.CAMERA)
-            image = self.arm_remover(raw, joint_state).image
+        # Rendering and removing the arm take tens of ms each on a software renderer, and the
+        # scene is often as it was at the last look (the policy looks right after the driver
+        # located the puck): the same poses of everything drawn give the same images.
+        key = self.camera.pose_key(self.data)
+        if self._last_view is not None and self._last_view[0] == key:
+            raw, image = (None if a is None else a.copy() for a in self._last_view[1:])
         else:
-            raw, image = None, self.camera.render(self.data, View.WITHOUT_ROBOT)
-        image = undistort(self.calibration.info, image)
+            if self.config.robot_images == "removed":
+                raw = self.camera.render(self.data, View.CAMERA)
+                image = self.arm_remover(raw, joint_state).image
+            else:
+                raw, image = None, self.camera.render(self.data, View.WITHOUT_ROBOT)
+            image = undistort(self.calibration.info, image)
+            self._last_view = (key, None if raw is None else raw.copy(), image.copy())
         return Observation(image=image, stamp=float(self.data.time), joint_state=joint_state, raw_image=raw)
 
     def _capture_empty_scene(self) -> EmptyScene:
@@ -307,30 +325,49 @@ class MujocoSimDriver(RobotDriver):
         mujoco.mj_forward(m, d)
 
     def _perform(self, action: Action) -> ActionOutcome:
-        start = self._puck_cell
-        target, moved = self.grid.step(start, action)
-        if not moved:
-            return ActionOutcome.off_the_grid(action, start)
+        # Closed through the camera (drivers/closed_loop.py): the puck is picked where the camera
+        # sees it and the outcome is where it sees it afterwards. The sim then adds its truth.
         t0 = float(self.data.time)
+        outcome = perform_grid_action(action, self.grid, self.workspace, self.config.placement_tolerance_m,
+                                      look=self.locate_puck, move=self._move_puck,
+                                      clear_view=self._clear_view if self.config.motion == "arm" else None)
+        self._puck_cell = outcome.cell
+        true_xy = self.puck_position()[:2]
+        true_cell, _ = self.true_puck_cell()
+        truth = {"true_position_xy": true_xy.tolist(), "true_cell": [true_cell.x, true_cell.y],
+                 # how far the puck really came to rest from the centre of the cell it is in
+                 "placement_error_m": float(np.linalg.norm(true_xy - self.workspace.cell_centre_xy(true_cell)))}
+        if "observed_position_xy" in outcome.detail:
+            truth["locator_error_m"] = float(np.linalg.norm(true_xy - np.asarray(outcome.detail["observed_position_xy"])))
+        return dataclasses.replace(outcome, duration_s=float(self.data.time) - t0,
+                                   detail={"motion": self.config.motion, **outcome.detail, **truth})
+
+    def locate_puck(self):
+        """Where the camera sees the puck now (``calibration.puck_locator.PuckSighting``)."""
+        return self.locator.locate(self._observe().image)
+
+    def _clear_view(self) -> None:
+        """Swing the arm (a planned, tracked motion) to where it hides nothing from the camera."""
+        self._execute(self.planner.clear_view_motion(self.arm_positions()), events=[])
+        self._settle()
+
+    def _move_puck(self, cell: Cell, grasp_xy: np.ndarray, target: Cell) -> dict:
+        """Pick the puck seen at ``grasp_xy`` (in ``cell``), place it at the centre of ``target``."""
         if self.config.motion == "kinematic":
             self._place_puck(target)
-            return ActionOutcome(action, start, target, moved=True, duration_s=0.0,
-                                 detail={"motion": "kinematic"})
-        plan = self.planner.plan(self.arm_positions(), start, target)
+            return {}
+        plan = self.planner.plan(self.arm_positions(), cell, target, grasp_xy=grasp_xy)
         trajectory = plan.motion.trajectory
-        self._execute(trajectory, events=[(plan.grasp_time, self._grasp),
+        held = []
+        # The fingers hold the puck once they have closed, at the end of the dwell at the grasp:
+        # by then the arm has settled where it was sent (at the dwell's start it still lags by
+        # a few millimetres, which the weld would carry to the place).
+        closed_time = plan.grasp_time + 0.9 * self.planner.geometry.dwell_s
+        self._execute(trajectory, events=[(plan.grasp_time, self._close_fingers),
+                                          (closed_time, lambda: held.append(self._grasp())),
                                           (plan.release_time, self._release)])
         self._settle()
-        cell, error = self.true_puck_cell()
-        if cell != target or error > self.config.placement_tolerance_m:
-            raise MotionError(
-                f"{action.value} from {start}: the puck came to rest {error * 1000:.1f} mm from the "
-                f"centre of {cell}, not within {self.config.placement_tolerance_m * 1000:.0f} mm of {target}"
-            )
-        self._puck_cell = target
-        return ActionOutcome(action, start, target, moved=True, duration_s=float(self.data.time) - t0,
-                             detail={"motion": "arm", "placement_error_m": error,
-                                     "trajectory_s": trajectory.duration})
+        return {"trajectory_s": trajectory.duration, "gripper_closed_on_puck": bool(held and held[0])}
 
     def _send_joint_trajectory(self, trajectory: JointTrajectory) -> None:
         self.check_trajectory(trajectory)
@@ -358,10 +395,12 @@ class MujocoSimDriver(RobotDriver):
 
     def _command_gripper(self, command: GripperCommand) -> None:
         if command.closed:
+            self._close_fingers()
+            self._step_for(0.06)  # the fingers close, the arm settles
             self._grasp()
         else:
             self._release()
-        self._step_for(0.06)
+            self._step_for(0.06)
 
     def _stop(self) -> None:
         self.data.ctrl[self.scene.arm_actuators] = self.arm_positions()
@@ -492,25 +531,36 @@ class MujocoSimDriver(RobotDriver):
                 return
             mujoco.mj_step(m, d)
 
-    def _grasp(self) -> None:
-        """Close the fingers; if the puck lies between them, weld it (centred) to the gripper."""
+    def _grasp(self) -> bool:
+        """Close the fingers. If the puck lies between them, weld it to the gripper where it is:
+        the offset measured now is kept, so a grasp off the puck's centre carries it off centre
+        and the placement error is what the motion really gives. With nothing between the
+        fingers they close on air, as a real gripper's do: no fault; returns whether it holds."""
         m, d, s = self.scene.model, self.data, self.scene
-        d.ctrl[s.gripper_actuator] = _FINGER_CLOSED
+        self._close_fingers()
         offset = self.puck_position() - self.gripper_position()
         if np.linalg.norm(offset[:2]) > 0.012 or abs(offset[2]) > 0.02:
-            raise MotionError(f"grasp missed the puck (it is {np.round(offset * 1000, 1).tolist()} mm away)")
-        # Weld pose of the puck in the gripper frame: centred under the finger tips, upright.
-        g = self.planner.geometry
-        puck_below_tips = g.grasp_height - self.workspace.puck_height / 2.0
-        relpos = np.array([0.0, 0.0, puck_below_tips])  # gripper z points down
-        relquat = np.zeros(4)
-        mujoco.mju_mat2Quat(relquat, TOP_GRASP_ROTATION.T.flatten())
+            return False
+        # The weld's target: the puck's pose in the gripper's frame, as it is at this instant.
+        gripper_rotation = d.xmat[s.gripper_body].reshape(3, 3)
+        relpos = gripper_rotation.T @ offset
+        gripper_inverse, relquat = np.zeros(4), np.zeros(4)
+        mujoco.mju_negQuat(gripper_inverse, d.xquat[s.gripper_body])
+        mujoco.mju_mulQuat(relquat, gripper_inverse, d.xquat[s.puck_body])
         eq = s.grasp_weld
         m.eq_data[eq, 0:3] = 0.0
         m.eq_data[eq, 3:6] = relpos
         m.eq_data[eq, 6:10] = relquat
         m.eq_data[eq, 10] = 1.0
         d.eq_active[eq] = 1
+        return True
+
+    def _close_fingers(self) -> None:
+        self.data.ctrl[self.scene.gripper_actuator] = _FINGER_CLOSED
+
+    def holding_puck(self) -> bool:
+        """Is the puck held by the gripper (welded to it) now?"""
+        return bool(self.data.eq_active[self.scene.grasp_weld])
 
     def _release(self) -> None:
         self.data.ctrl[self.scene.gripper_actuator] = _FINGER_OPEN

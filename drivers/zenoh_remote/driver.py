@@ -13,6 +13,7 @@ answers again).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import threading
@@ -26,10 +27,12 @@ import zenoh
 from calibration.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
 from calibration.camera_calibration import CameraCalibration, calibrate_camera
 from calibration.camera_pose import project, workspace_camera
+from calibration.puck_locator import PuckLocator
 from calibration.rasterize import fill_triangles
 from calibration.robot_silhouette import RobotSilhouette
 from calibration.table_view import undistort
 from drivers.base import Lifecycle, RobotDriver
+from drivers.closed_loop import perform_grid_action
 from drivers.errors import (
     CommandRefusedError,
     DriverError,
@@ -50,7 +53,10 @@ from drivers.types import (
     JointTrajectory,
     Observation,
 )
-from drivers.zenoh_remote import protocol as wire
+from drivers.zenoh_remote import messages as wire
+from drivers.zenoh_remote.errors import ProtocolError
+from drivers.zenoh_remote.keys import Keys, check_robot_id
+from drivers.zenoh_remote.keys import zenoh_config as default_zenoh_config
 from lfp.grid import Action, Cell
 from robots.baxter import model as baxter
 from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
@@ -74,20 +80,21 @@ class ZenohConfig:
     query_timeout_s: float = 1.0  # trajectory / camera / stop replies (docs/zenoh_protocol.md §6)
     slow_query_timeout_s: float = 10.0  # gripper and simulation queries
     result_margin_s: float = 5.0  # a trajectory's result may come this long after its duration
+    placement_tolerance_m: float = 0.005  # the puck must be seen this close to the target's centre
     max_frame_age_s: float = 0.5
     max_state_age_s: float = 0.5
     heartbeat_period_s: float = 0.1
     arm_removal_margin_px: int = DEFAULT_MARGIN_PX
 
     def __post_init__(self) -> None:
-        wire.check_robot_id(self.robot_id)
+        check_robot_id(self.robot_id)
 
     def zenoh_config(self) -> zenoh.Config:
         if self.zenoh_config_file is not None:
             return zenoh.Config.from_file(str(self.zenoh_config_file))
         host, _, port = self.endpoint.removeprefix("tcp/").rpartition(":")
         try:
-            return zenoh.Config.from_json5(json.dumps(wire.zenoh_config("client", int(port), host=host)))
+            return zenoh.Config.from_json5(json.dumps(default_zenoh_config("client", int(port), host=host)))
         except ValueError as error:
             raise ValueError(f"bad Zenoh endpoint {self.endpoint!r} (expected tcp/HOST:PORT): {error}") from None
 
@@ -96,7 +103,7 @@ class ZenohDriver(RobotDriver):
     def __init__(self, config: ZenohConfig | None = None) -> None:
         super().__init__()
         self.config = config or ZenohConfig()
-        self.keys = wire.Keys(self.config.robot_id)
+        self.keys = Keys(self.config.robot_id)
         self.workspace = load_workspace(self.config.workspace_file)
         self._session: zenoh.Session | None = None
         self._alive = threading.Event()  # the bridge's liveliness token is up
@@ -138,6 +145,7 @@ class ZenohDriver(RobotDriver):
         self.calibration = self._camera_calibration()
         silhouette = RobotSilhouette(self.calibration.info, self.calibration.pose, self.workspace.table_top_corners())
         self.arm_remover = ArmRemover(silhouette, self.calibration.background, cfg.arm_removal_margin_px)
+        self.locator = PuckLocator(self.calibration, self.workspace)  # where the camera sees the puck
         self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace, puck_visible=self._puck_visible)
         # Retract points chosen by the robot model's silhouette, searched once per cell per machine.
         self._retract_cache = RetractCache(cfg.workspace_file, self.planner.geometry, "silhouette-v1")
@@ -196,7 +204,7 @@ class ZenohDriver(RobotDriver):
     def _on_joint_state(self, sample) -> None:
         try:
             state = wire.decode_joint_state(sample.payload.to_bytes())
-        except wire.ProtocolError:
+        except ProtocolError:
             return  # a malformed state counts as missing (docs/zenoh_protocol.md §6)
         with self._state_lock:
             self._latest_state = (state, time.monotonic())
@@ -207,7 +215,7 @@ class ZenohDriver(RobotDriver):
     def _on_result(self, sample) -> None:
         try:
             result = wire.decode_trajectory_result(sample.payload.to_bytes())
-        except wire.ProtocolError:
+        except ProtocolError:
             return
         with self._result_arrived:
             self._results[result.id] = result
@@ -340,16 +348,27 @@ class ZenohDriver(RobotDriver):
         self._await_new_states()  # the sim moved the arm too: plan from where it is now
 
     def _perform(self, action: Action) -> ActionOutcome:
-        start = self._puck_cell
-        target, moved = self.grid.step(start, action)
-        if not moved:
-            return ActionOutcome.off_the_grid(action, start)
+        # Closed through the camera (drivers/closed_loop.py), as in the sim: the puck is picked
+        # where the camera sees it, and the outcome is where the camera sees it afterwards.
         t0 = self._bridge_now()
-        plan = self.planner.plan(self.arm_positions(), start, target)
-        self._execute_pick_place(plan)
-        self._puck_cell = target
-        return ActionOutcome(action, start, target, moved=True, duration_s=self._bridge_now() - t0,
-                             detail={"motion": "arm, over zenoh", "trajectory_s": plan.duration})
+        outcome = perform_grid_action(action, self.grid, self.workspace, self.config.placement_tolerance_m,
+                                      look=self.locate_puck, move=self._move_puck, clear_view=self._clear_view)
+        self._puck_cell = outcome.cell
+        return dataclasses.replace(outcome, duration_s=self._bridge_now() - t0,
+                                   detail={"motion": "arm, over zenoh", **outcome.detail})
+
+    def locate_puck(self):
+        """Where the camera sees the puck now (``calibration.puck_locator.PuckSighting``)."""
+        return self.locator.locate(self._observe().image)
+
+    def _clear_view(self) -> None:
+        """Swing the arm to where it hides nothing from the camera (one trajectory)."""
+        self._run(self.planner.clear_view_motion(self.arm_positions()))
+        self._await_new_states()  # the arm removal of the next look needs the arm's new pose
+
+    def _move_puck(self, cell: Cell, grasp_xy, target: Cell) -> dict:
+        plan = self.planner.plan(self.arm_positions(), cell, target, grasp_xy=grasp_xy)
+        return {"trajectory_s": plan.duration, **self._execute_pick_place(plan)}
 
     def _execute_pick_place(self, plan) -> dict:
         """Run one pick-and-place plan on the robot: to the grasp, close, carry, open, retract.
