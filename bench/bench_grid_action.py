@@ -27,7 +27,8 @@ GOAL_WALL_S, GOAL_SIM_S = 0.100, 2.5
 
 
 def random_walk(driver, rng, count, time_planning=False):
-    """Perform ``count`` random non-blocked actions; per action: (wall s, sim s, plan s, observe s)."""
+    """Perform ``count`` random non-blocked actions; per action: (wall s, sim s, plan s, observe s,
+    true placement error m, camera-vs-truth error m, re-grasps)."""
     rows = []
     for _ in range(count):
         cell = driver.puck_cell
@@ -42,7 +43,8 @@ def random_walk(driver, rng, count, time_planning=False):
         obs_t0 = time.perf_counter()
         driver.observe()
         done = time.perf_counter()
-        rows.append((done - t0, outcome.duration_s, plan_s, done - obs_t0))
+        rows.append((done - t0, outcome.duration_s, plan_s, done - obs_t0, outcome.detail["placement_error_m"],
+                     outcome.detail["locator_error_m"], outcome.detail["regrasps"]))
     return np.array(rows)
 
 
@@ -78,12 +80,15 @@ def main() -> int:
     def stats(column):
         return f"{np.median(column) * 1000:.1f} / {np.percentile(column, 95) * 1000:.1f} / {column.max() * 1000:.1f}"
 
+    both = np.vstack([cold, warm])  # placement does not depend on the cache
     wall_med, sim_med, sim_max = np.median(warm[:, 0]), np.median(warm[:, 1]), warm[:, 1].max()
     body = f"""
 Command: `python bench/bench_grid_action.py --actions {args.actions} --seed {args.seed}` ({machine()}, CPU only,
 MuJoCo rendering through EGL/llvmpipe). A random walk of {args.actions} actions (blocked moves skipped),
-default mode: mink IK for the waypoints, ruckig trajectories, MuJoCo physics at 4 ms steps, and one
-480 x 640 observation render after each action. Wall time per action includes that render.
+default mode: mink IK for the waypoints, ruckig trajectories, MuJoCo physics at 4 ms steps, every
+action closed through the camera (the puck located before and after the move, picked where it is
+seen; drivers/closed_loop.py), and one 480 x 640 observation after each action as the policy takes
+it. Wall time per action includes the looks. Placement errors over both walks ({2 * args.actions} actions).
 
 | figure | median / p95 / max | goal |
 |---|---|---|
@@ -92,6 +97,9 @@ default mode: mink IK for the waypoints, ruckig trajectories, MuJoCo physics at 
 | of which: planning, IK + ruckig (ms) | {stats(warm[:, 2])} | |
 | of which: observation render (ms) | {stats(warm[:, 3])} | |
 | wall time per grid action, first visit of each cell (ms) | {stats(cold[:, 0])} | |
+| placement error: the puck's true rest position to the target cell's centre (mm) | {stats(both[:, 4])} | driver enforces <= 5 (as seen) |
+| the camera's position of the puck vs the truth after the move (mm) | {stats(both[:, 5])} | <= 2 median, <= 4 worst |
+| actions that needed a re-grasp | {int(np.count_nonzero(both[:, 6]))} of {len(both)} | |
 
 The first time the arm places the puck in a cell, the driver searches for a retract point from
 which the camera sees the puck (two segmentation renders per candidate, the robot included); the
