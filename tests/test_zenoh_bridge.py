@@ -1,7 +1,8 @@
 """The simulation bridge over real Zenoh sessions on loopback, driven by a raw Zenoh client.
 
-The client here is a bare Zenoh session speaking docs/zenoh_protocol.md through
-``drivers.zenoh_remote.protocol`` (not the stack's Zenoh driver), so what is tested is the wire.
+The client here is a bare Zenoh session speaking docs/zenoh_protocol.md through the protocol's
+modules (``drivers.zenoh_remote.messages`` and its neighbours), not the stack's Zenoh driver, so
+what is tested is the wire.
 Measured figures (joint-state rate, fuzz throughput, watchdog reaction) are printed: run with -s.
 """
 
@@ -27,9 +28,12 @@ from drivers.base import Lifecycle
 from drivers.motion.trajectory import plan_through_waypoints
 from drivers.mujoco_sim import MujocoSimDriver
 from drivers.types import GripperCommand, JointTrajectory
-from drivers.zenoh_remote import protocol as p
+from drivers.zenoh_remote import framing, messages
 from drivers.zenoh_remote.bridge import SimBridge
+from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
+from drivers.zenoh_remote.keys import Keys, zenoh_config
 from drivers.zenoh_remote.process import free_port
+from drivers.zenoh_remote.safety import check_trajectory_command
 from lfp.grid import Cell
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +47,7 @@ def figure(name: str, value) -> None:
 
 
 def client_config(*ports: int) -> dict:
-    config = p.zenoh_config("client", ports[0])
+    config = zenoh_config("client", ports[0])
     config["connect"]["endpoints"] = [f"tcp/127.0.0.1:{port}" for port in ports]
     return config
 
@@ -52,18 +56,18 @@ class Peer:
     """One robot as the raw client sees it: its publications, heartbeats and queries."""
 
     def __init__(self, session: zenoh.Session, robot_id: str) -> None:
-        self.session, self.keys = session, p.Keys(robot_id)
+        self.session, self.keys = session, Keys(robot_id)
         self.joint_states: list[tuple[float, object]] = []  # (arrival, JointState)
-        self.statuses: list[tuple[float, p.Status]] = []
-        self.results: list[tuple[float, p.TrajectoryResult]] = []
+        self.statuses: list[tuple[float, messages.Status]] = []
+        self.results: list[tuple[float, messages.TrajectoryResult]] = []
         self.bad: list[str] = []  # publications that did not decode
         self._cond = threading.Condition()
         k = self.keys
         self._subs = [
-            session.declare_subscriber(k.joint_states, self._collect(self.joint_states, p.decode_joint_state)),
-            session.declare_subscriber(k.status, self._collect(self.statuses, p.decode_status)),
+            session.declare_subscriber(k.joint_states, self._collect(self.joint_states, messages.decode_joint_state)),
+            session.declare_subscriber(k.status, self._collect(self.statuses, messages.decode_status)),
             session.declare_subscriber(k.trajectory_result,
-                                       self._collect(self.results, p.decode_trajectory_result)),
+                                       self._collect(self.results, messages.decode_trajectory_result)),
         ]
         self.heartbeat_pub = session.declare_publisher(k.heartbeat)
         self.client_id = uuid.uuid4().hex
@@ -78,7 +82,7 @@ class Peer:
             arrived = time.monotonic()
             try:
                 message = decoder(sample.payload.to_bytes())
-            except p.ProtocolError as error:
+            except ProtocolError as error:
                 self.bad.append(str(error))
                 return
             with self._cond:
@@ -93,7 +97,7 @@ class Peer:
         (self._beating.set if on else self._beating.clear)()
 
     def _send_heartbeat(self) -> None:
-        self.heartbeat_pub.put(p.encode_heartbeat(p.Heartbeat(self.client_id, self.seq, time.time())))
+        self.heartbeat_pub.put(messages.encode_heartbeat(messages.Heartbeat(self.client_id, self.seq, time.time())))
         self.last_heartbeat_sent = time.monotonic()
         self.seq += 1
 
@@ -117,17 +121,17 @@ class Peer:
             out.append(reply.ok.payload.to_bytes())
         return out
 
-    def ask(self, name: str, payload: bytes | None, decoder=p.decode_reply, timeout: float = 2.0):
+    def ask(self, name: str, payload: bytes | None, decoder=messages.decode_reply, timeout: float = 2.0):
         answers = self.query(name, payload, timeout)
         assert len(answers) == 1, f"{name}: {len(answers)} replies"
         return decoder(answers[0])
 
     def send(self, trajectory: JointTrajectory, request_id: str | None = None):
-        request_id = request_id or p.new_request_id()
-        return request_id, self.ask("trajectory", p.encode_trajectory(request_id, trajectory),
-                                    p.decode_trajectory_answer)
+        request_id = request_id or messages.new_request_id()
+        return request_id, self.ask("trajectory", messages.encode_trajectory(request_id, trajectory),
+                                    messages.decode_trajectory_answer)
 
-    def wait_result(self, request_id: str, timeout: float = 10.0) -> tuple[float, p.TrajectoryResult]:
+    def wait_result(self, request_id: str, timeout: float = 10.0) -> tuple[float, messages.TrajectoryResult]:
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
@@ -138,7 +142,7 @@ class Peer:
                 assert left > 0, f"no result for {request_id}"
                 self._cond.wait(left)
 
-    def wait_status(self, state: str, timeout: float = 3.0) -> p.Status:
+    def wait_status(self, state: str, timeout: float = 3.0) -> messages.Status:
         deadline = time.monotonic() + timeout
         with self._cond:
             while not (self.statuses and self.statuses[-1][1].state == state):
@@ -272,8 +276,8 @@ def test_status_is_published_at_least_every_second(robot):
 
 
 def test_camera_frame_is_the_raw_camera_image(robot, bridge, driver):
-    frame = robot.ask("camera", p.encode_frame_request(), p.decode_frame_answer)
-    assert isinstance(frame, p.Frame), frame
+    frame = robot.ask("camera", messages.encode_frame_request(), messages.decode_frame_answer)
+    assert isinstance(frame, messages.Frame), frame
     cam = driver.workspace.camera
     assert frame.image.shape == (cam.height, cam.width, 3) and frame.image.dtype == np.uint8
     assert frame.stamp == pytest.approx(float(driver.data.time))
@@ -284,15 +288,15 @@ def test_camera_frame_is_the_raw_camera_image(robot, bridge, driver):
 
 
 def test_simulation_queries(robot, driver, beating):
-    scene = robot.ask("sim_empty_scene", p.encode_empty_scene_request(), p.decode_empty_scene_answer, 10.0)
+    scene = robot.ask("sim_empty_scene", messages.encode_empty_scene_request(), messages.decode_empty_scene_answer, 10.0)
     cam = driver.workspace.camera
     assert scene.grid_image.shape == scene.background.shape == (cam.height, cam.width, 3)
-    reply = robot.ask("sim_reset_puck", p.encode_reset_puck(Cell(3, 4)), timeout=10.0)
+    reply = robot.ask("sim_reset_puck", messages.encode_reset_puck(Cell(3, 4)), timeout=10.0)
     assert reply.ok and reply.error is None
     assert driver.puck_cell == Cell(3, 4)
-    off = robot.ask("sim_reset_puck", p.encode_reset_puck(Cell(15, 4)), timeout=10.0)
+    off = robot.ask("sim_reset_puck", messages.encode_reset_puck(Cell(15, 4)), timeout=10.0)
     assert not off.ok and "15" in off.error
-    assert robot.ask("gripper", p.encode_gripper(GripperCommand(1.0))).ok
+    assert robot.ask("gripper", messages.encode_gripper(GripperCommand(1.0))).ok
 
 
 # -- trajectories ------------------------------------------------------------------------------
@@ -330,7 +334,7 @@ def test_valid_trajectory_succeeds_and_ends_at_its_last_point(robot, driver, bea
     sent = time.monotonic()
     request_id, reply = robot.send(trajectory)
     latency = time.monotonic() - sent
-    assert reply == p.TrajectoryReply(request_id, True, None)
+    assert reply == messages.TrajectoryReply(request_id, True, None)
     figure("trajectory reply latency (ms)", f"{latency * 1000:.1f}")
     assert latency < 0.1
     assert robot.wait_status("executing").detail == request_id
@@ -358,14 +362,14 @@ def _with_value(message: bytes, n: int, j: int, array: str, i: int, joint: int, 
 
 def _raw(header: dict, body: bytes = b"") -> bytes:
     text = json.dumps(header, separators=(",", ":")).encode()
-    return p.MAGIC + struct.pack(">I", len(text)) + text + body
+    return framing.MAGIC + struct.pack(">I", len(text)) + text + body
 
 
 def test_refusals_say_why_and_move_nothing(robot, driver, bridge, beating):
     q = driver.arm_positions()
     good = planned_move(driver, DELTA)
     n, j = len(good.times), len(good.joint_names)
-    good_bytes = p.encode_trajectory("refusal-test", good)
+    good_bytes = messages.encode_trajectory("refusal-test", good)
     limits = driver.limits
     beyond = q.copy()
     beyond[3] = limits.upper[3] + 0.05
@@ -375,41 +379,41 @@ def test_refusals_say_why_and_move_nothing(robot, driver, bridge, beating):
                                    good.velocities, good.accelerations)
     cases = {
         # name: (payload, expected answer kind, words the error must contain)
-        "malformed bytes": (b"\x00\x01garbage", p.Reply, ["magic"]),
-        "no payload": (None, p.Reply, ["truncated"]),
+        "malformed bytes": (b"\x00\x01garbage", messages.Reply, ["magic"]),
+        "no payload": (None, messages.Reply, ["truncated"]),
         "wrong version": (_raw({"v": 2, "kind": "trajectory", "id": "x", "joint_names": ["a"], "points": 1}),
-                          p.Reply, ["version 2", "version 1"]),
-        "wrong kind": (p.encode_gripper(GripperCommand(1.0)), p.Reply, ["expected a 'trajectory'"]),
+                          messages.Reply, ["version 2", "version 1"]),
+        "wrong kind": (messages.encode_gripper(GripperCommand(1.0)), messages.Reply, ["expected a 'trajectory'"]),
         "NaN position": (_with_value(good_bytes, n, j, "positions", n // 2, 1, math.nan),
-                         p.TrajectoryReply, ["positions", "not a finite number"]),
-        "oversized": (good_bytes + bytes(p.max_message_bytes("trajectory")), p.Reply, ["over the limit"]),
-        "body length": (good_bytes[:-8], p.TrajectoryReply, ["body is"]),
-        "wrong joints": (p.encode_trajectory("x", wrong_joints), p.TrajectoryReply, ["not the arm's joints"]),
-        "out of joint limits": (p.encode_trajectory("x", smooth_move(q, beyond, 3.0)), p.TrajectoryReply,
+                         messages.TrajectoryReply, ["positions", "not a finite number"]),
+        "oversized": (good_bytes + bytes(framing.max_message_bytes("trajectory")), messages.Reply, ["over the limit"]),
+        "body length": (good_bytes[:-8], messages.TrajectoryReply, ["body is"]),
+        "wrong joints": (messages.encode_trajectory("x", wrong_joints), messages.TrajectoryReply, ["not the arm's joints"]),
+        "out of joint limits": (messages.encode_trajectory("x", smooth_move(q, beyond, 3.0)), messages.TrajectoryReply,
                                 ["right_e1", "outside its limits"]),
-        "too fast": (p.encode_trajectory("x", too_fast), p.TrajectoryReply, ["velocity", "right_s0", "allowed"]),
-        "discontinuous first point": (p.encode_trajectory("x", jumped), p.TrajectoryReply,
+        "too fast": (messages.encode_trajectory("x", too_fast), messages.TrajectoryReply, ["velocity", "right_s0", "allowed"]),
+        "discontinuous first point": (messages.encode_trajectory("x", jumped), messages.TrajectoryReply,
                                       ["discontinuous", "right_s0"]),
     }
     for name, (payload, kind, words) in cases.items():
-        answer = robot.ask("trajectory", payload, p.decode_trajectory_answer, timeout=5.0)
+        answer = robot.ask("trajectory", payload, messages.decode_trajectory_answer, timeout=5.0)
         assert isinstance(answer, kind) and not answer.ok, (name, answer)
         for word in words:
             assert word in answer.error, (name, answer.error)
-        if kind is p.TrajectoryReply and name not in ("NaN position", "body length"):
+        if kind is messages.TrajectoryReply and name not in ("NaN position", "body length"):
             assert answer.id == "x"
     np.testing.assert_array_equal(driver.arm_positions(), q)  # nothing moved
 
     robot.heartbeats(False)
     time.sleep(bridge.watchdog_s + 0.1)
-    answer = robot.ask("trajectory", good_bytes, p.decode_trajectory_answer)
+    answer = robot.ask("trajectory", good_bytes, messages.decode_trajectory_answer)
     assert not answer.ok and "heartbeat" in answer.error and answer.id == "refusal-test"
     # malformed heartbeats do not feed the watchdog
     for bad in (_raw({"v": 1, "kind": "heartbeat", "client_id": "c", "seq": -1, "stamp": 0.0}),
                 _raw({"v": 2, "kind": "heartbeat", "client_id": "c", "seq": 1, "stamp": 0.0}), b"beat"):
         robot.heartbeat_pub.put(bad)
     time.sleep(0.05)
-    answer = robot.ask("trajectory", good_bytes, p.decode_trajectory_answer)
+    answer = robot.ask("trajectory", good_bytes, messages.decode_trajectory_answer)
     assert not answer.ok and "heartbeat" in answer.error
     robot.heartbeats(True)
     time.sleep(0.05)
@@ -427,10 +431,10 @@ def test_busy_then_stop_then_a_new_trajectory(robot, driver, beating):
     time.sleep(0.2)
     _, busy = robot.send(planned_move(driver, DELTA))
     assert not busy.ok and busy.error == f"busy: executing trajectory {first}"
-    assert not robot.ask("sim_reset_puck", p.encode_reset_puck(Cell(3, 4))).ok  # the arm is moving
-    assert robot.ask("gripper", p.encode_gripper(GripperCommand(1.0))).ok  # in every state but fault
+    assert not robot.ask("sim_reset_puck", messages.encode_reset_puck(Cell(3, 4))).ok  # the arm is moving
+    assert robot.ask("gripper", messages.encode_gripper(GripperCommand(1.0))).ok  # in every state but fault
     sent = time.monotonic()
-    assert robot.ask("stop", p.encode_stop("operator"), timeout=0.5) == p.Reply(True, None)
+    assert robot.ask("stop", messages.encode_stop("operator"), timeout=0.5) == messages.Reply(True, None)
     figure("stop reply time while executing (ms)", f"{(time.monotonic() - sent) * 1000:.1f}")
     _, result = robot.wait_result(first)
     assert result.outcome == "stopped" and result.error == "stop requested: operator"
@@ -445,7 +449,7 @@ def test_busy_then_stop_then_a_new_trajectory(robot, driver, beating):
     assert robot.wait_result(second)[1].outcome == "succeeded"
     robot.wait_status("idle")
     # stopping an idle arm is not an error; a malformed stop still stops, and says what was wrong
-    assert robot.ask("stop", p.encode_stop(""), timeout=0.5).ok
+    assert robot.ask("stop", messages.encode_stop(""), timeout=0.5).ok
     bad = robot.ask("stop", b"stop!", timeout=0.5)
     assert not bad.ok and "magic" in bad.error and "stopped anyway" in bad.error
 
@@ -518,7 +522,7 @@ def _mutate(rng: np.random.Generator, seed: bytes) -> bytes | None:
         return rng.bytes(int(rng.integers(0, 200)))
     elif op == 6:  # a random magic-prefixed blob
         body = rng.bytes(int(rng.integers(0, 100)))
-        return p.MAGIC + struct.pack(">I", len(body)) + body
+        return framing.MAGIC + struct.pack(">I", len(body)) + body
     else:  # header-level mutations
         (h,) = struct.unpack(">I", seed[4:8])
         header, body = json.loads(seed[8 : 8 + h]), seed[8 + h :]
@@ -543,9 +547,9 @@ def _mutate(rng: np.random.Generator, seed: bytes) -> bytes | None:
             else:
                 i = rng.integers(len(text))
                 text = text[:i] + rng.bytes(int(rng.integers(1, 4))) + text[i:]
-            return p.MAGIC + struct.pack(">I", len(text)) + text + body
+            return framing.MAGIC + struct.pack(">I", len(text)) + text + body
         elif op == 10:  # another kind
-            header["kind"] = p.KINDS[rng.integers(len(p.KINDS))]
+            header["kind"] = framing.KINDS[rng.integers(len(framing.KINDS))]
         elif op == 11 and body:  # trajectory body: one value replaced
             values = bytearray(body)
             i = 8 * rng.integers(len(body) // 8)
@@ -562,17 +566,17 @@ def test_fuzz_leaves_the_bridge_up_and_consistent(robot, driver, bridge, beating
     trajectory = planned_move(driver, DELTA)
     short = smooth_move(q, q + [0.02, 0, 0, 0, 0, 0, 0], 0.05, 0.01)
     seeds = {
-        "trajectory": [p.encode_trajectory("fuzz-1", trajectory), p.encode_trajectory("fuzz-2", short)],
-        "stop": [p.encode_stop("fuzz")],
-        "gripper": [p.encode_gripper(GripperCommand(1.0)), p.encode_gripper(GripperCommand(0.75))],
-        "camera": [p.encode_frame_request()],
-        "sim_reset_puck": [p.encode_reset_puck(Cell(3, 4))],
-        "sim_empty_scene": [p.encode_empty_scene_request()],
+        "trajectory": [messages.encode_trajectory("fuzz-1", trajectory), messages.encode_trajectory("fuzz-2", short)],
+        "stop": [messages.encode_stop("fuzz")],
+        "gripper": [messages.encode_gripper(GripperCommand(1.0)), messages.encode_gripper(GripperCommand(0.75))],
+        "camera": [messages.encode_frame_request()],
+        "sim_reset_puck": [messages.encode_reset_puck(Cell(3, 4))],
+        "sim_empty_scene": [messages.encode_empty_scene_request()],
     }
     names = list(seeds)
     weights = np.array([0.4, 0.1, 0.15, 0.1, 0.15, 0.1])
-    every_kind = [p.encode_heartbeat(p.Heartbeat("c", 1, 1.0)), p.encode_reply(True),
-                  p.encode_status(p.Status("idle", "", 1.0)), p.encode_trajectory_reply("x", True)]
+    every_kind = [messages.encode_heartbeat(messages.Heartbeat("c", 1, 1.0)), messages.encode_reply(True),
+                  messages.encode_status(messages.Status("idle", "", 1.0)), messages.encode_trajectory_reply("x", True)]
 
     corpus, skipped = [], 0
     total = 10_000
@@ -591,17 +595,17 @@ def test_fuzz_leaves_the_bridge_up_and_consistent(robot, driver, bridge, beating
         expect_ok = False
         if message is not None:
             try:
-                decoded = p.parse(message)
-                valid = p.decode(message).kind == {"trajectory": "trajectory", "stop": "stop",
+                decoded = messages.parse(message)
+                valid = framing.decode(message).kind == {"trajectory": "trajectory", "stop": "stop",
                                                    "gripper": "gripper", "camera": "frame_request",
                                                    "sim_reset_puck": "reset_puck",
                                                    "sim_empty_scene": "empty_scene_request"}[name]
-            except p.ProtocolError:
+            except ProtocolError:
                 valid = False
             if valid and name == "trajectory":
                 try:
-                    p.check_trajectory_command(decoded.trajectory, driver.limits, q, bridge.start_tolerance_rad)
-                except p.CommandRefused:
+                    check_trajectory_command(decoded.trajectory, driver.limits, q, bridge.start_tolerance_rad)
+                except CommandRefused:
                     valid = False  # well formed but unsafe: the bridge must refuse it
             if valid and name == "stop":
                 expect_ok = True
@@ -610,7 +614,7 @@ def test_fuzz_leaves_the_bridge_up_and_consistent(robot, driver, bridge, beating
                 continue
         corpus.append((name, message, expect_ok))
 
-    bad_heartbeats = [_mutate(rng, p.encode_heartbeat(p.Heartbeat("fuzzer", 7, 1.0))) for _ in range(1000)]
+    bad_heartbeats = [_mutate(rng, messages.encode_heartbeat(messages.Heartbeat("fuzzer", 7, 1.0))) for _ in range(1000)]
     start = time.monotonic()
     answered = refused_ok = 0
     batch = 200
@@ -623,13 +627,13 @@ def test_fuzz_leaves_the_bridge_up_and_consistent(robot, driver, bridge, beating
             answers = [r.ok.payload.to_bytes() for r in replies]
             assert len(answers) == 1, (name, message)
             if name == "trajectory":
-                answer = p.decode_trajectory_answer(answers[0])
+                answer = messages.decode_trajectory_answer(answers[0])
             elif name == "camera":
-                answer = p.decode_frame_answer(answers[0])
+                answer = messages.decode_frame_answer(answers[0])
             elif name == "sim_empty_scene":
-                answer = p.decode_empty_scene_answer(answers[0])
+                answer = messages.decode_empty_scene_answer(answers[0])
             else:
-                answer = p.decode_reply(answers[0])
+                answer = messages.decode_reply(answers[0])
             assert answer.ok == expect_ok, (name, message, answer)
             assert expect_ok or answer.error, (name, message)
             answered += 1
@@ -687,7 +691,7 @@ def test_two_bridges_do_not_see_each_others_commands(two, driver, other_driver, 
     request_id, reply = a.send(smooth_move(qa, qa + DELTA, 1.0))
     assert reply.ok
     time.sleep(0.2)
-    assert b.ask("stop", p.encode_stop("b only"), timeout=0.5).ok  # stops b, not a
+    assert b.ask("stop", messages.encode_stop("b only"), timeout=0.5).ok  # stops b, not a
     _, result = a.wait_result(request_id)
     assert result.outcome == "succeeded"
     assert not any(r.id == request_id for _, r in b.results)
@@ -705,7 +709,7 @@ def test_a_sim_fault_turns_the_status_to_fault_and_the_bridge_keeps_serving(two,
     time.sleep(0.1)
     # Closing the gripper away from the puck (the arm is retracted from it) is a fault in the
     # simulation: the driver goes to ERROR.
-    reply = b.ask("gripper", p.encode_gripper(GripperCommand(0.0)))
+    reply = b.ask("gripper", messages.encode_gripper(GripperCommand(0.0)))
     assert not reply.ok and "grasp missed the puck" in reply.error
     assert other_driver.state is Lifecycle.ERROR
     status = b.wait_status("fault")
@@ -713,10 +717,10 @@ def test_a_sim_fault_turns_the_status_to_fault_and_the_bridge_keeps_serving(two,
     _, refused = b.send(JointTrajectory(other_driver.scene.arm_joints, [0.0, 1.0], [other_driver.arm_positions()] * 2,
                                         np.zeros((2, 7)), np.zeros((2, 7))))
     assert not refused.ok and refused.error.startswith("bridge in fault")
-    assert not b.ask("gripper", p.encode_gripper(GripperCommand(1.0))).ok
-    frame = b.ask("camera", p.encode_frame_request(), p.decode_frame_answer)
-    assert isinstance(frame, p.Reply) and not frame.ok and "error" in frame.error
-    assert b.ask("stop", p.encode_stop("after fault"), timeout=0.5).ok  # stopping is always allowed
+    assert not b.ask("gripper", messages.encode_gripper(GripperCommand(1.0))).ok
+    frame = b.ask("camera", messages.encode_frame_request(), messages.decode_frame_answer)
+    assert isinstance(frame, messages.Reply) and not frame.ok and "error" in frame.error
+    assert b.ask("stop", messages.encode_stop("after fault"), timeout=0.5).ok  # stopping is always allowed
     assert b.alive()
     assert a.statuses[-1][1].state in ("idle", "holding")  # the other robot is not affected
     # closing the bridge withdraws its token; the other stays

@@ -17,8 +17,9 @@ import pytest
 from drivers.errors import CommandRefusedError
 from drivers.motion.trajectory import JointLimits, plan_through_waypoints
 from drivers.types import EmptyScene, GripperCommand, JointState, JointTrajectory
-from drivers.zenoh_remote import protocol as p
-from drivers.zenoh_remote.protocol import CommandRefused, ProtocolError
+from drivers.zenoh_remote import fields, framing, messages, protocol, safety
+from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
+from drivers.zenoh_remote.keys import KEY_NAMES, Keys, zenoh_config
 from lfp.grid import Cell
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,7 +38,7 @@ HOME = np.array([0.0, -0.55, 0.0, 1.28, 0.0, 0.26, 0.0])
 RID = "0f8fad5b-d9cb-469f-a165-70867728950e"
 
 
-def frame_bytes(header: dict | str | bytes, body: bytes = b"", magic: bytes = p.MAGIC) -> bytes:
+def frame_bytes(header: dict | str | bytes, body: bytes = b"", magic: bytes = framing.MAGIC) -> bytes:
     """Frame a header by hand (no validation), as a foreign or broken sender might."""
     raw = header if isinstance(header, bytes) else (
         header if isinstance(header, str) else json.dumps(header)).encode()
@@ -91,25 +92,25 @@ def joint_state() -> JointState:
 def valid_messages() -> dict[str, bytes]:
     """One small valid message of every kind."""
     return {
-        "joint_state": p.encode_joint_state(joint_state()),
-        "trajectory": p.encode_trajectory(RID, simple_trajectory()),
-        "trajectory_reply": p.encode_trajectory_reply(RID, False, "joint right_s0 over its limit"),
-        "trajectory_result": p.encode_trajectory_result(
-            p.TrajectoryResult(RID, "stopped", "heartbeat lost", NAMES, HOME, 12.0)),
-        "gripper": p.encode_gripper(GripperCommand(0.25)),
-        "stop": p.encode_stop("operator"),
-        "reply": p.encode_reply(True),
-        "frame_request": p.encode_frame_request(),
-        "frame": p.encode_frame(image(3, 4), 5.5),
-        "status": p.encode_status(p.Status("executing", "trajectory 0f8f", 3.25)),
-        "heartbeat": p.encode_heartbeat(p.Heartbeat("client-1", 42, 99.5)),
-        "reset_puck": p.encode_reset_puck(Cell(3, 7)),
-        "empty_scene_request": p.encode_empty_scene_request(),
-        "empty_scene": p.encode_empty_scene(EmptyScene(image(2, 3, 1), image(2, 3, 2), 8.0)),
+        "joint_state": messages.encode_joint_state(joint_state()),
+        "trajectory": messages.encode_trajectory(RID, simple_trajectory()),
+        "trajectory_reply": messages.encode_trajectory_reply(RID, False, "joint right_s0 over its limit"),
+        "trajectory_result": messages.encode_trajectory_result(
+            messages.TrajectoryResult(RID, "stopped", "heartbeat lost", NAMES, HOME, 12.0)),
+        "gripper": messages.encode_gripper(GripperCommand(0.25)),
+        "stop": messages.encode_stop("operator"),
+        "reply": messages.encode_reply(True),
+        "frame_request": messages.encode_frame_request(),
+        "frame": messages.encode_frame(image(3, 4), 5.5),
+        "status": messages.encode_status(messages.Status("executing", "trajectory 0f8f", 3.25)),
+        "heartbeat": messages.encode_heartbeat(messages.Heartbeat("client-1", 42, 99.5)),
+        "reset_puck": messages.encode_reset_puck(Cell(3, 7)),
+        "empty_scene_request": messages.encode_empty_scene_request(),
+        "empty_scene": messages.encode_empty_scene(EmptyScene(image(2, 3, 1), image(2, 3, 2), 8.0)),
     }
 
 
-def refused(data, decoder=p.parse, **kwargs) -> str:
+def refused(data, decoder=messages.parse, **kwargs) -> str:
     with pytest.raises(ProtocolError) as info:
         decoder(data, **kwargs)
     return str(info.value)
@@ -119,9 +120,9 @@ def refused(data, decoder=p.parse, **kwargs) -> str:
 
 
 def test_keys_are_all_under_the_robot_prefix_and_distinct():
-    keys = p.Keys("baxter-1")
+    keys = Keys("baxter-1")
     table = keys.as_dict()
-    assert set(table) == set(p.KEY_NAMES)
+    assert set(table) == set(KEY_NAMES)
     assert len(set(table.values())) == len(table)
     assert all(k.startswith("lfp/baxter-1/") for k in table.values())
     assert table == {
@@ -144,13 +145,13 @@ def test_keys_are_all_under_the_robot_prefix_and_distinct():
                                       "a$b", None, 7])
 def test_invalid_robot_id_is_refused_by_name(robot_id):
     with pytest.raises(ProtocolError) as info:
-        p.Keys(robot_id)
+        Keys(robot_id)
     assert repr(robot_id)[:40] in str(info.value)
     assert "robot id" in str(info.value)
 
 
 def test_longest_robot_id_is_accepted():
-    assert p.Keys("x" * 64).alive == f"lfp/{'x' * 64}/bridge/alive"
+    assert Keys("x" * 64).alive == f"lfp/{'x' * 64}/bridge/alive"
 
 
 # -- round trips -----------------------------------------------------------------------------------
@@ -158,7 +159,7 @@ def test_longest_robot_id_is_accepted():
 
 def test_joint_state_round_trip():
     state = joint_state()
-    back = p.decode_joint_state(p.encode_joint_state(state))
+    back = messages.decode_joint_state(messages.encode_joint_state(state))
     assert back.names == state.names and back.stamp == state.stamp
     np.testing.assert_array_equal(back.position, state.position)
     np.testing.assert_array_equal(back.velocity, state.velocity)
@@ -167,7 +168,7 @@ def test_joint_state_round_trip():
 def test_planned_trajectory_round_trips_bit_for_bit():
     trajectory = planned()
     assert len(trajectory.times) > 100
-    command = p.decode_trajectory(p.encode_trajectory(RID, trajectory))
+    command = messages.decode_trajectory(messages.encode_trajectory(RID, trajectory))
     assert command.id == RID
     back = command.trajectory
     assert back.joint_names == trajectory.joint_names
@@ -176,46 +177,46 @@ def test_planned_trajectory_round_trips_bit_for_bit():
 
 
 def test_largest_trajectory_round_trips():
-    n, names = p.MAX_TRAJECTORY_POINTS, tuple(f"j{i}" for i in range(p.MAX_TRAJECTORY_JOINTS))
+    n, names = messages.MAX_TRAJECTORY_POINTS, tuple(f"j{i}" for i in range(messages.MAX_TRAJECTORY_JOINTS))
     trajectory = simple_trajectory(n, names)
-    data = p.encode_trajectory(p.new_request_id(), trajectory)
-    assert len(data) <= p.max_message_bytes("trajectory")
-    np.testing.assert_array_equal(p.decode_trajectory(data).trajectory.positions, trajectory.positions)
+    data = messages.encode_trajectory(messages.new_request_id(), trajectory)
+    assert len(data) <= framing.max_message_bytes("trajectory")
+    np.testing.assert_array_equal(messages.decode_trajectory(data).trajectory.positions, trajectory.positions)
 
 
 @pytest.mark.parametrize("ok,error", [(True, None), (False, "trajectory starts 0.3 rad away")])
 def test_trajectory_reply_round_trip(ok, error):
-    assert p.decode_trajectory_reply(p.encode_trajectory_reply(RID, ok, error)) == p.TrajectoryReply(RID, ok, error)
+    assert messages.decode_trajectory_reply(messages.encode_trajectory_reply(RID, ok, error)) == messages.TrajectoryReply(RID, ok, error)
 
 
 @pytest.mark.parametrize("outcome,error", [("succeeded", None), ("aborted", "tracking error 0.3 rad"),
                                            ("stopped", "stop requested: operator")])
 def test_trajectory_result_round_trip(outcome, error):
-    result = p.TrajectoryResult(RID, outcome, error, NAMES, HOME + 0.123456789, 17.5)
-    back = p.decode_trajectory_result(p.encode_trajectory_result(result))
+    result = messages.TrajectoryResult(RID, outcome, error, NAMES, HOME + 0.123456789, 17.5)
+    back = messages.decode_trajectory_result(messages.encode_trajectory_result(result))
     assert (back.id, back.outcome, back.error, back.joint_names, back.stamp) == (RID, outcome, error, NAMES, 17.5)
     np.testing.assert_array_equal(back.final_position, result.final_position)
 
 
 @pytest.mark.parametrize("position", [0.0, 0.5, 1.0, 0.3333333333333333])
 def test_gripper_round_trip(position):
-    assert p.decode_gripper(p.encode_gripper(GripperCommand(position))) == GripperCommand(position)
+    assert messages.decode_gripper(messages.encode_gripper(GripperCommand(position))) == GripperCommand(position)
 
 
 def test_stop_reply_and_request_round_trips():
-    assert p.decode_stop(p.encode_stop("operator pressed stop")) == p.Stop("operator pressed stop")
-    assert p.decode_stop(p.encode_stop()) == p.Stop("")
-    assert p.decode_reply(p.encode_reply(True)) == p.Reply(True, None)
-    assert p.decode_reply(p.encode_reply(False, "gripper timed out")) == p.Reply(False, "gripper timed out")
-    assert p.decode_frame_request(p.encode_frame_request()) == p.FrameRequest()
-    assert p.decode_empty_scene_request(p.encode_empty_scene_request()) == p.EmptySceneRequest()
+    assert messages.decode_stop(messages.encode_stop("operator pressed stop")) == messages.Stop("operator pressed stop")
+    assert messages.decode_stop(messages.encode_stop()) == messages.Stop("")
+    assert messages.decode_reply(messages.encode_reply(True)) == messages.Reply(True, None)
+    assert messages.decode_reply(messages.encode_reply(False, "gripper timed out")) == messages.Reply(False, "gripper timed out")
+    assert messages.decode_frame_request(messages.encode_frame_request()) == messages.FrameRequest()
+    assert messages.decode_empty_scene_request(messages.encode_empty_scene_request()) == messages.EmptySceneRequest()
 
 
 @pytest.mark.parametrize("h,w", [(1, 1), (3, 5), (480, 640)])
 def test_frame_round_trip(h, w):
     original = image(h, w)
-    frame = p.decode_frame(p.encode_frame(original, 1712345678.5))
-    assert isinstance(frame, p.Frame) and frame.stamp == 1712345678.5
+    frame = messages.decode_frame(messages.encode_frame(original, 1712345678.5))
+    assert isinstance(frame, messages.Frame) and frame.stamp == 1712345678.5
     assert frame.image.dtype == np.uint8 and frame.image.shape == (h, w, 3)
     np.testing.assert_array_equal(frame.image, original)
     frame.image[0, 0] = 0  # the decoded image is the caller's to change
@@ -225,75 +226,75 @@ def test_frame_round_trip(h, w):
 
 def test_frame_of_a_non_contiguous_image_round_trips():
     original = image(6, 8)[::2, ::2]
-    np.testing.assert_array_equal(p.decode_frame(p.encode_frame(original, 0.0)).image, original)
+    np.testing.assert_array_equal(messages.decode_frame(messages.encode_frame(original, 0.0)).image, original)
 
 
-@pytest.mark.parametrize("state", p.STATES)
+@pytest.mark.parametrize("state", messages.STATES)
 def test_status_round_trip(state):
-    status = p.Status(state, f"detail of {state}", 123.25)
-    assert p.decode_status(p.encode_status(status)) == status
+    status = messages.Status(state, f"detail of {state}", 123.25)
+    assert messages.decode_status(messages.encode_status(status)) == status
 
 
 def test_heartbeat_round_trip():
-    for heartbeat in (p.Heartbeat("c", 0, 0.0), p.Heartbeat("lab_pc-2", p.MAX_SEQ, 1712345678.1)):
-        assert p.decode_heartbeat(p.encode_heartbeat(heartbeat)) == heartbeat
+    for heartbeat in (messages.Heartbeat("c", 0, 0.0), messages.Heartbeat("lab_pc-2", messages.MAX_SEQ, 1712345678.1)):
+        assert messages.decode_heartbeat(messages.encode_heartbeat(heartbeat)) == heartbeat
 
 
 @pytest.mark.parametrize("cell", [Cell(0, 0), Cell(14, 8), Cell(-1, 9)])
 def test_reset_puck_round_trip(cell):
-    assert p.decode_reset_puck(p.encode_reset_puck(cell)) == cell
+    assert messages.decode_reset_puck(messages.encode_reset_puck(cell)) == cell
 
 
 def test_empty_scene_round_trip():
     scene = EmptyScene(image(4, 6, 1), image(4, 6, 2), 42.0)
-    back = p.decode_empty_scene(p.encode_empty_scene(scene))
+    back = messages.decode_empty_scene(messages.encode_empty_scene(scene))
     assert back.stamp == 42.0
     np.testing.assert_array_equal(back.grid_image, scene.grid_image)
     np.testing.assert_array_equal(back.background, scene.background)
 
 
 def test_parse_gives_the_typed_object_of_every_kind():
-    types = {"joint_state": JointState, "trajectory": p.TrajectoryCommand, "trajectory_reply": p.TrajectoryReply,
-             "trajectory_result": p.TrajectoryResult, "gripper": GripperCommand, "stop": p.Stop,
-             "reply": p.Reply, "frame_request": p.FrameRequest, "frame": p.Frame, "status": p.Status,
-             "heartbeat": p.Heartbeat, "reset_puck": Cell, "empty_scene_request": p.EmptySceneRequest,
+    types = {"joint_state": JointState, "trajectory": messages.TrajectoryCommand, "trajectory_reply": messages.TrajectoryReply,
+             "trajectory_result": messages.TrajectoryResult, "gripper": GripperCommand, "stop": messages.Stop,
+             "reply": messages.Reply, "frame_request": messages.FrameRequest, "frame": messages.Frame, "status": messages.Status,
+             "heartbeat": messages.Heartbeat, "reset_puck": Cell, "empty_scene_request": messages.EmptySceneRequest,
              "empty_scene": EmptyScene}
-    messages = valid_messages()
-    assert set(messages) == set(p.KINDS) == set(types)
-    for kind, data in messages.items():
-        assert isinstance(p.parse(data), types[kind]), kind
-        message = p.decode(data)
+    samples = valid_messages()
+    assert set(samples) == set(framing.KINDS) == set(types)
+    for kind, data in samples.items():
+        assert isinstance(messages.parse(data), types[kind]), kind
+        message = framing.decode(data)
         assert message.kind == kind and "v" not in message.header and "kind" not in message.header
-        assert header_of(data)["v"] == p.PROTOCOL_VERSION == 1
+        assert header_of(data)["v"] == framing.PROTOCOL_VERSION == 1
 
 
 def test_decode_accepts_bytearray_and_memoryview():
     data = valid_messages()["frame"]
     for buffer in (bytearray(data), memoryview(data)):
-        np.testing.assert_array_equal(p.decode_frame(buffer).image, image(3, 4))
+        np.testing.assert_array_equal(messages.decode_frame(buffer).image, image(3, 4))
 
 
 def test_generic_encode_and_decode_round_trip():
-    data = p.encode("gripper", {"position": 1})
+    data = messages.encode("gripper", {"position": 1})
     assert data[:4] == b"LFP1" and struct.unpack(">I", data[4:8])[0] == len(data) - 8
-    assert p.decode(data) == p.Message("gripper", {"position": 1}, b"")
+    assert framing.decode(data) == framing.Message("gripper", {"position": 1}, b"")
 
 
 def test_query_answers_are_the_message_or_a_failed_reply():
-    assert isinstance(p.decode_frame_answer(valid_messages()["frame"]), p.Frame)
-    assert p.decode_frame_answer(p.encode_reply(False, "no frame yet")) == p.Reply(False, "no frame yet")
-    assert isinstance(p.decode_empty_scene_answer(valid_messages()["empty_scene"]), EmptyScene)
-    assert p.decode_trajectory_answer(valid_messages()["trajectory_reply"]).id == RID
-    assert p.decode_trajectory_answer(p.encode_reply(False, "not LFP")) == p.Reply(False, "not LFP")
+    assert isinstance(messages.decode_frame_answer(valid_messages()["frame"]), messages.Frame)
+    assert messages.decode_frame_answer(messages.encode_reply(False, "no frame yet")) == messages.Reply(False, "no frame yet")
+    assert isinstance(messages.decode_empty_scene_answer(valid_messages()["empty_scene"]), EmptyScene)
+    assert messages.decode_trajectory_answer(valid_messages()["trajectory_reply"]).id == RID
+    assert messages.decode_trajectory_answer(messages.encode_reply(False, "not LFP")) == messages.Reply(False, "not LFP")
     assert "must be a 'frame' message when ok, got a 'reply' with ok true" in refused(
-        p.encode_reply(True), p.decode_frame_answer)
-    assert "expected a 'frame' or 'reply'" in refused(valid_messages()["status"], p.decode_frame_answer)
-    assert "expected a 'trajectory_reply' or 'reply'" in refused(valid_messages()["frame"], p.decode_trajectory_answer)
+        messages.encode_reply(True), messages.decode_frame_answer)
+    assert "expected a 'frame' or 'reply'" in refused(valid_messages()["status"], messages.decode_frame_answer)
+    assert "expected a 'trajectory_reply' or 'reply'" in refused(valid_messages()["frame"], messages.decode_trajectory_answer)
 
 
 def test_long_free_text_is_clipped_by_the_typed_encoders():
-    reply = p.decode_reply(p.encode_reply(False, "x" * 10_000))
-    assert len(reply.error) == p.MAX_TEXT_CHARS and reply.error.endswith("...")
+    reply = messages.decode_reply(messages.encode_reply(False, "x" * 10_000))
+    assert len(reply.error) == fields.MAX_TEXT_CHARS and reply.error.endswith("...")
 
 
 # -- framing refusals ------------------------------------------------------------------------------
@@ -321,8 +322,8 @@ def test_refuses_header_length_beyond_data():
 
 
 def test_refuses_header_length_over_the_limit():
-    data = p.MAGIC + struct.pack(">I", p.MAX_HEADER_BYTES + 1) + b"{}"
-    assert f"header length {p.MAX_HEADER_BYTES + 1} is over the limit" in refused(data)
+    data = framing.MAGIC + struct.pack(">I", framing.MAX_HEADER_BYTES + 1) + b"{}"
+    assert f"header length {framing.MAX_HEADER_BYTES + 1} is over the limit" in refused(data)
 
 
 def test_refuses_non_utf8_header():
@@ -363,7 +364,7 @@ def test_refuses_missing_and_unknown_kind():
 
 
 def test_refuses_wrong_kind_for_the_decoder():
-    message = refused(valid_messages()["frame"], p.decode_trajectory)
+    message = refused(valid_messages()["frame"], messages.decode_trajectory)
     assert message == "expected a 'trajectory' message, got a 'frame' message"
 
 
@@ -401,14 +402,14 @@ def test_refuses_deeply_nested_json():
 
 def test_refuses_oversized_messages_per_kind():
     status = valid_messages()["status"]
-    padded = status + b" " * (p.DEFAULT_MAX_BYTES)  # a body on a status would be refused later anyway
+    padded = status + b" " * (framing.DEFAULT_MAX_BYTES)  # a body on a status would be refused later anyway
     message = refused(padded)
-    assert f"status message of {len(padded)} bytes is over the limit of {p.DEFAULT_MAX_BYTES} bytes" in message
-    assert f"over the limit of {p.DEFAULT_MAX_BYTES}" in refused(padded, p.decode_status)
+    assert f"status message of {len(padded)} bytes is over the limit of {framing.DEFAULT_MAX_BYTES} bytes" in message
+    assert f"over the limit of {framing.DEFAULT_MAX_BYTES}" in refused(padded, messages.decode_status)
     frame = valid_messages()["frame"]
-    assert f"message of {len(frame)} bytes is over the limit of 40 bytes" in refused(frame, p.decode_frame,
+    assert f"message of {len(frame)} bytes is over the limit of 40 bytes" in refused(frame, messages.decode_frame,
                                                                                       max_bytes=40)
-    assert p.max_message_bytes("frame") == 64 * p.MiB and p.max_message_bytes("status") == 4 * p.MiB
+    assert framing.max_message_bytes("frame") == 64 * framing.MiB and framing.max_message_bytes("status") == 4 * framing.MiB
 
 
 # -- field refusals --------------------------------------------------------------------------------
@@ -434,7 +435,7 @@ def test_refuses_missing_and_unknown_fields():
     ("position", {"a": 1}, "joint_state.position must be an array of numbers, got an object"),
 ])
 def test_joint_state_field_refusals(field, value, expected):
-    assert expected in refused(with_header(valid_messages()["joint_state"], **{field: value}), p.decode_joint_state)
+    assert expected in refused(with_header(valid_messages()["joint_state"], **{field: value}), messages.decode_joint_state)
 
 
 def test_joint_state_refuses_duplicate_and_odd_names():
@@ -447,7 +448,7 @@ def test_joint_state_refuses_duplicate_and_odd_names():
 
 
 def trajectory_message(trajectory=None, request_id=RID) -> bytes:
-    return p.encode_trajectory(request_id, trajectory if trajectory is not None else simple_trajectory())
+    return messages.encode_trajectory(request_id, trajectory if trajectory is not None else simple_trajectory())
 
 
 def test_trajectory_refusals_of_the_header():
@@ -464,15 +465,15 @@ def test_trajectory_refusals_of_the_header():
         "trajectory header is missing the field 'id'": with_header(data, id=DELETE),
     }
     for expected, message in cases.items():
-        assert expected in refused(message, p.decode_trajectory)
+        assert expected in refused(message, messages.decode_trajectory)
 
 
 def test_trajectory_refuses_a_body_of_the_wrong_length():
     data = trajectory_message()
-    message = refused(data[:-8], p.decode_trajectory)
+    message = refused(data[:-8], messages.decode_trajectory)
     size = len(body_of(data))
     assert f"trajectory body is {size - 8} bytes; 5 points of 2 joints take {size}" in message
-    assert "5 points of 3 joints" in refused(with_header(data, joint_names=["a", "b", "c"]), p.decode_trajectory)
+    assert "5 points of 3 joints" in refused(with_header(data, joint_names=["a", "b", "c"]), messages.decode_trajectory)
 
 
 def trajectory_with_body_value(index: int, value: float) -> bytes:
@@ -492,12 +493,12 @@ def trajectory_with_body_value(index: int, value: float) -> bytes:
     (4, 0.05, "times must increase strictly: times[4] = 0.05 follows times[3] = 0.3"),
 ])
 def test_trajectory_refuses_bad_values_in_its_body(index, value, expected):
-    assert expected in refused(trajectory_with_body_value(index, value), p.decode_trajectory)
+    assert expected in refused(trajectory_with_body_value(index, value), messages.decode_trajectory)
 
 
 def test_frame_refusals():
     data = valid_messages()["frame"]
-    assert "frame body is 35 bytes; a 3 x 4 rgb8 image takes 36" in refused(data[:-1], p.decode_frame)
+    assert "frame body is 35 bytes; a 3 x 4 rgb8 image takes 36" in refused(data[:-1], messages.decode_frame)
     assert "frame body is 36 bytes; a 3 x 5 rgb8 image takes 45" in refused(with_header(data, width=5))
     assert "frame.height = 0 is outside [1, 4096]" in refused(with_header(data, height=0))
     assert "frame.width = 4097 is outside [1, 4096]" in refused(with_header(data, width=4097))
@@ -508,7 +509,7 @@ def test_frame_refusals():
 def test_empty_scene_refuses_a_single_image():
     data = valid_messages()["empty_scene"]
     half = body_of(data)[:18]
-    message = refused(frame_bytes(header_of(data), half), p.decode_empty_scene)
+    message = refused(frame_bytes(header_of(data), half), messages.decode_empty_scene)
     assert "empty_scene body is 18 bytes; 2 2 x 3 rgb8 images take 36" in message
 
 
@@ -547,25 +548,25 @@ def test_field_refusals_of_every_kind(kind, changes, expected):
 
 def test_encode_refuses_what_the_receiver_would():
     with pytest.raises(ProtocolError, match="cannot be sent as JSON"):
-        p.encode("gripper", {"position": float("nan")})
+        messages.encode("gripper", {"position": float("nan")})
     with pytest.raises(ProtocolError, match="cannot be sent as JSON"):
-        p.encode("heartbeat", {"client_id": "c", "seq": np.int64(3), "stamp": 0.0})
+        messages.encode("heartbeat", {"client_id": "c", "seq": np.int64(3), "stamp": 0.0})
     with pytest.raises(ProtocolError, match="must not contain 'v'"):
-        p.encode("stop", {"v": 1, "reason": ""})
+        messages.encode("stop", {"v": 1, "reason": ""})
     with pytest.raises(ProtocolError, match="unknown message kind 'move'"):
-        p.encode("move", {})
+        messages.encode("move", {})
     with pytest.raises(ProtocolError, match="gripper.position = 2.0 is above 1.0"):
-        p.encode("gripper", {"position": 2.0})
+        messages.encode("gripper", {"position": 2.0})
     with pytest.raises(ProtocolError, match="joint_state.stamp = -1.0 is below 0.0"):
-        p.encode_joint_state(JointState(("a",), [0.0], [0.0], -1.0))
+        messages.encode_joint_state(JointState(("a",), [0.0], [0.0], -1.0))
     with pytest.raises(ProtocolError, match="trajectory.id = 'no/slash' does not match"):
-        p.encode_trajectory("no/slash", simple_trajectory())
+        messages.encode_trajectory("no/slash", simple_trajectory())
     with pytest.raises(ProtocolError, match="expected a JointTrajectory, got dict"):
-        p.encode_trajectory(RID, {})
+        messages.encode_trajectory(RID, {})
     with pytest.raises(ProtocolError, match=r"frame image must be H x W x 3 uint8, got \(2, 2\) float64"):
-        p.encode_frame(np.zeros((2, 2)), 0.0)
+        messages.encode_frame(np.zeros((2, 2)), 0.0)
     with pytest.raises(ProtocolError, match="status.state must be one of"):
-        p.encode_status(p.Status("napping", "", 0.0))
+        messages.encode_status(messages.Status("napping", "", 0.0))
 
 
 # -- fuzzing ---------------------------------------------------------------------------------------
@@ -573,7 +574,7 @@ def test_encode_refuses_what_the_receiver_would():
 
 def _decode_or_protocol_error(data: bytes, failures: list) -> bool:
     try:
-        p.parse(data)
+        messages.parse(data)
         return True
     except ProtocolError:
         return False
@@ -607,7 +608,7 @@ def _mutate_header(rng, data: bytes) -> bytes:
     elif choice == 3:
         header[f"extra{int(rng.integers(3))}"] = 1
     elif choice == 4:
-        header["kind"] = p.KINDS[int(rng.integers(len(p.KINDS)))]
+        header["kind"] = framing.KINDS[int(rng.integers(len(framing.KINDS)))]
     else:
         header["v"] = int(rng.integers(-1, 4))
     return frame_bytes(header, body)
@@ -641,7 +642,7 @@ def test_fuzz_random_and_mutated_messages_only_raise_protocol_error():
         size = int(rng.integers(0, 160))
         data = rng.bytes(size)
         if i % 2:  # past the magic, so the rest of the decoder is exercised too
-            data = p.MAGIC + struct.pack(">I", int(rng.integers(0, size + 4))) + data
+            data = framing.MAGIC + struct.pack(">I", int(rng.integers(0, size + 4))) + data
         decoded += _decode_or_protocol_error(data, failures)
     originals = list(valid_messages().values())
     for i in range(10_000):
@@ -660,21 +661,21 @@ def test_fuzz_random_and_mutated_messages_only_raise_protocol_error():
 def refusal(trajectory, current=None, tolerance=0.02, **kwargs) -> str:
     current = trajectory.positions[0] if current is None else current
     with pytest.raises(CommandRefused) as info:
-        p.check_trajectory_command(trajectory, LIMITS, current, tolerance, **kwargs)
+        safety.check_trajectory_command(trajectory, LIMITS, current, tolerance, **kwargs)
     return str(info.value)
 
 
 def modified(trajectory: JointTrajectory, **arrays) -> JointTrajectory:
-    fields = {name: getattr(trajectory, name).copy() for name in ("times", "positions", "velocities", "accelerations")}
-    fields.update(arrays)
-    return JointTrajectory(trajectory.joint_names, **fields)
+    values = {name: getattr(trajectory, name).copy() for name in ("times", "positions", "velocities", "accelerations")}
+    values.update(arrays)
+    return JointTrajectory(trajectory.joint_names, **values)
 
 
 def test_a_planned_trajectory_passes_the_check_and_after_the_wire():
     trajectory = planned()
-    p.check_trajectory_command(trajectory, LIMITS, HOME + 0.01, 0.02)
-    received = p.decode_trajectory(p.encode_trajectory(RID, trajectory)).trajectory
-    p.check_trajectory_command(received, LIMITS, HOME, 0.02)
+    safety.check_trajectory_command(trajectory, LIMITS, HOME + 0.01, 0.02)
+    received = messages.decode_trajectory(messages.encode_trajectory(RID, trajectory)).trajectory
+    safety.check_trajectory_command(received, LIMITS, HOME, 0.02)
 
 
 def test_refusal_is_a_command_refused_error():
@@ -689,7 +690,7 @@ def test_refuses_other_joints_or_order():
     message = refusal(swapped)
     assert "trajectory joints ['right_w2'" in message and "are not the arm's joints ['right_s0'" in message
     with pytest.raises(CommandRefused, match="expected a JointTrajectory, got dict"):
-        p.check_trajectory_command({}, LIMITS, HOME, 0.02)
+        safety.check_trajectory_command({}, LIMITS, HOME, 0.02)
 
 
 def test_refuses_a_single_point_and_an_overlong_trajectory():
@@ -697,7 +698,7 @@ def test_refuses_a_single_point_and_an_overlong_trajectory():
     assert "single point (duration 0 s)" in refusal(single)
     slow = JointTrajectory(NAMES, [0.0, 121.0], np.stack([HOME, HOME]), np.zeros((2, 7)), np.zeros((2, 7)))
     assert "trajectory lasts 121.000 s, longer than the 120 s allowed" in refusal(slow)
-    p.check_trajectory_command(slow, LIMITS, HOME, 0.02, max_duration_s=200.0)
+    safety.check_trajectory_command(slow, LIMITS, HOME, 0.02, max_duration_s=200.0)
 
 
 def test_refuses_a_point_outside_the_position_limits():
@@ -713,7 +714,7 @@ def test_refuses_given_velocities_over_the_limit_with_five_percent_slack():
     trajectory = planned()
     velocities = trajectory.velocities.copy()
     velocities[10, 4] = 4.0 * 1.04  # right_w0: 4 rad/s, within the slack
-    p.check_trajectory_command(modified(trajectory, velocities=velocities), LIMITS, trajectory.positions[0], 0.02)
+    safety.check_trajectory_command(modified(trajectory, velocities=velocities), LIMITS, trajectory.positions[0], 0.02)
     velocities[10, 4] = -4.0 * 1.06
     message = refusal(modified(trajectory, velocities=velocities))
     assert "velocity of joint right_w0 is -4.24 rad/s at t = " in message
@@ -728,7 +729,7 @@ def test_refuses_finite_difference_velocities_over_the_limit():
     message = refusal(jumpy)
     assert "finite-difference velocity of joint right_s0 is 2 rad/s between t = 0.0000 and 0.0500 s" in message
     gentle = JointTrajectory(NAMES, times * 1.4, positions, np.zeros((3, 7)), np.zeros((3, 7)))  # 1.43 rad/s
-    p.check_trajectory_command(gentle, LIMITS, HOME, 0.02)
+    safety.check_trajectory_command(gentle, LIMITS, HOME, 0.02)
 
 
 def test_refuses_non_finite_accelerations():
@@ -744,7 +745,7 @@ def test_refuses_a_discontinuous_start():
     trajectory = planned()
     current = trajectory.positions[0].copy()
     current[5] += 0.019
-    p.check_trajectory_command(trajectory, LIMITS, current, 0.02)
+    safety.check_trajectory_command(trajectory, LIMITS, current, 0.02)
     current[5] += 0.2
     message = refusal(trajectory, current=current)
     assert "discontinuous command: trajectory starts 0.2190 rad from the current position of joint right_w1" in message
@@ -762,21 +763,27 @@ def test_refuses_when_the_current_position_is_unusable(current, expected):
 
 def test_check_rejects_bad_tolerances_as_programming_errors():
     with pytest.raises(ValueError, match="start_tolerance_rad"):
-        p.check_trajectory_command(planned(), LIMITS, HOME, float("nan"))
+        safety.check_trajectory_command(planned(), LIMITS, HOME, float("nan"))
 
 
 # -- purity, configuration and documentation -------------------------------------------------------
 
 
-def test_protocol_imports_only_numpy_stdlib_and_plain_types():
-    tree = ast.parse((ROOT / "drivers" / "zenoh_remote" / "protocol.py").read_text())
+PURE_MODULES = ("errors", "fields", "framing", "keys", "messages", "safety", "protocol")
+
+
+def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
+    """What a bridge vendors: the protocol's modules, numpy and three plain-data modules."""
     modules = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            modules.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0:
-            modules.add(node.module)
-    third_party = {m for m in modules if m.split(".")[0] not in sys.stdlib_module_names}
+    for name in PURE_MODULES:
+        tree = ast.parse((ROOT / "drivers" / "zenoh_remote" / f"{name}.py").read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                modules.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                modules.add(node.module)
+    own = {f"drivers.zenoh_remote.{name}" for name in PURE_MODULES} | {"drivers.zenoh_remote"}
+    third_party = {name for name in modules - own if name.split(".")[0] not in sys.stdlib_module_names}
     # drivers.motion.trajectory appears only under TYPE_CHECKING (it imports ruckig).
     assert third_party == {"numpy", "drivers.errors", "drivers.types", "lfp.grid", "drivers.motion.trajectory"}
     code = ("import sys, drivers.zenoh_remote.protocol\n"
@@ -786,15 +793,24 @@ def test_protocol_imports_only_numpy_stdlib_and_plain_types():
     assert result.stdout.strip() == ""
 
 
+def test_the_protocol_facade_is_the_concept_modules():
+    """``protocol`` re-exports: the same objects as the modules that define them."""
+    assert protocol.encode_frame is messages.encode_frame and protocol.decode is framing.decode
+    assert protocol.Keys is Keys and protocol.check_trajectory_command is safety.check_trajectory_command
+    assert protocol.ProtocolError is ProtocolError and protocol.MAX_TEXT_CHARS == fields.MAX_TEXT_CHARS
+    for name in messages.__all__:
+        assert getattr(protocol, name) is getattr(messages, name), name
+
+
 def test_default_zenoh_config_is_loopback_peer_without_scouting():
-    bridge, client = p.zenoh_config("bridge", 7447), p.zenoh_config("client", 7447)
+    bridge, client = zenoh_config("bridge", 7447), zenoh_config("client", 7447)
     assert bridge["mode"] == client["mode"] == "peer"
     assert bridge["listen"]["endpoints"] == client["connect"]["endpoints"] == ["tcp/127.0.0.1:7447"]
     assert bridge["connect"]["endpoints"] == client["listen"]["endpoints"] == []
     for config in (bridge, client):
         assert config["scouting"] == {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
     with pytest.raises(ValueError):
-        p.zenoh_config("router", 7447)
+        zenoh_config("router", 7447)
     zenoh = pytest.importorskip("zenoh")
     for config in (bridge, client):
         zenoh.Config.from_json5(json.dumps(config))
@@ -806,11 +822,12 @@ def _doc_json5_blocks() -> list[str]:
 
 def test_doc_names_every_key_and_kind():
     text = DOC.read_text()
-    for name, key in p.Keys("ROBOT").as_dict().items():
+    for name, key in Keys("ROBOT").as_dict().items():
         assert f"`{key.replace('lfp/ROBOT/', 'lfp/<id>/')}`" in text, name
-    for kind in p.KINDS:
+    for kind in framing.KINDS:
         assert f"`{kind}`" in text, kind
-    assert f"PROTOCOL_VERSION = {p.PROTOCOL_VERSION}" in text or '"v": 1' in text
+    assert f"In the reference implementation: `PROTOCOL_VERSION = {framing.PROTOCOL_VERSION}`." in text
+    assert f"always with `\"v\": {framing.PROTOCOL_VERSION}`" in text
 
 
 def test_doc_zenoh_configs_are_accepted_by_zenoh():

@@ -63,8 +63,11 @@ import zenoh
 
 from drivers.base import Lifecycle
 from drivers.errors import DriverError
-from drivers.zenoh_remote import protocol
-from drivers.zenoh_remote.protocol import CommandRefused, ProtocolError
+from drivers.zenoh_remote import framing, messages
+from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
+from drivers.zenoh_remote.fields import ID_PATTERN
+from drivers.zenoh_remote.keys import Keys, zenoh_config
+from drivers.zenoh_remote.safety import check_trajectory_command
 
 if TYPE_CHECKING:
     from drivers.mujoco_sim import MujocoSimDriver
@@ -73,7 +76,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-IDLE, EXECUTING, HOLDING, FAULT = protocol.STATES
+IDLE, EXECUTING, HOLDING, FAULT = messages.STATES
 CAMERA_TIMEOUT_S = 0.9  # the client waits 1 s for a frame (§6)
 SIM_QUERY_TIMEOUT_S = 9.0  # ... and 10 s for the simulation queries
 STOP_WAIT_S = 0.4  # the client waits 0.5 s for the stop reply
@@ -109,8 +112,8 @@ class _Execution:
 class SimBridge:
     """Serve ``driver`` (a connected MujocoSimDriver) as robot ``robot_id`` over Zenoh.
 
-    ``config`` is a whole Zenoh configuration (a dict as ``protocol.zenoh_config`` returns, e.g.
-    with TLS and access control); by default ``protocol.zenoh_config("bridge", port)``: listen
+    ``config`` is a whole Zenoh configuration (a dict as ``zenoh_config`` returns, e.g.
+    with TLS and access control); by default ``zenoh_config("bridge", port)``: listen
     on tcp/127.0.0.1:port, no scouting. ``watchdog_s``: how long without a valid heartbeat
     stops a running trajectory, and how fresh one must be to accept a trajectory (§7: 0.3 s).
     ``realtime_factor``: simulated time runs at most this many times as fast as wall time while
@@ -142,8 +145,8 @@ class SimBridge:
             raise ValueError(f"realtime_factor must be a finite number >= 0, got {realtime_factor!r}")
         self.driver = driver
         self.recorder = recorder  # logs what is served: frames, motions, resets, refusals
-        self.keys = protocol.Keys(robot_id)
-        self.zenoh_config = config if config is not None else protocol.zenoh_config("bridge", port)
+        self.keys = Keys(robot_id)
+        self.zenoh_config = config if config is not None else zenoh_config("bridge", port)
         self.watchdog_s = float(watchdog_s)
         self.realtime_factor = float(realtime_factor)  # read per trajectory: may be changed between
         self.state_rate_hz = float(state_rate_hz)
@@ -161,7 +164,7 @@ class SimBridge:
         self._published: tuple[str, str] | None = None
         self._published_at = -math.inf
         self._last_heartbeat: float | None = None  # time.monotonic() of the last valid arrival
-        self._heartbeat: protocol.Heartbeat | None = None
+        self._heartbeat: messages.Heartbeat | None = None
 
         self._session: zenoh.Session | None = None
         self._declared: list = []  # keep Zenoh's handles alive while serving
@@ -216,7 +219,7 @@ class SimBridge:
         return self
 
     def _zenoh_config(self) -> zenoh.Config:
-        """A dict (as ``protocol.zenoh_config`` returns) or the path of a JSON5 file (TLS, ACL)."""
+        """A dict (as ``zenoh_config`` returns) or the path of a JSON5 file (TLS, ACL)."""
         if isinstance(self.zenoh_config, (str, os.PathLike)):
             return zenoh.Config.from_file(str(self.zenoh_config))
         return zenoh.Config.from_json5(json.dumps(self.zenoh_config))
@@ -325,7 +328,7 @@ class SimBridge:
                 state = self.driver.read_joint_state()  # all 19 joints; stamp = sim time
         except DriverError:
             return  # the driver is in ERROR: the status says "fault" and why
-        self._joint_states.put(protocol.encode_joint_state(state))
+        self._joint_states.put(messages.encode_joint_state(state))
 
     def _publish_status(self, force: bool = False) -> None:
         with self._lock:
@@ -334,7 +337,7 @@ class SimBridge:
             if not force and current == self._published and now - self._published_at < self.status_period_s:
                 return
             self._published, self._published_at = current, now
-            self._status_pub.put(protocol.encode_status(protocol.Status(*current, stamp=self._clock())))
+            self._status_pub.put(messages.encode_status(messages.Status(*current, stamp=self._clock())))
         if current[0] == FAULT:
             log.debug("status fault: %s", current[1])
 
@@ -377,10 +380,10 @@ class SimBridge:
     def _on_trajectory(self, data: bytes) -> bytes:
         """§5 trajectory: decode, run the checks of §8 in order, start the executor, reply."""
         try:
-            command = protocol.decode_trajectory(data)
+            command = messages.decode_trajectory(data)
         except ProtocolError as error:
             request_id = _request_id(data)  # a trajectory_reply if the request has an id at all
-            answer = (protocol.encode_trajectory_reply(request_id, False, str(error)) if request_id
+            answer = (messages.encode_trajectory_reply(request_id, False, str(error)) if request_id
                       else _failed(str(error)))
             return self._refused(answer, str(error))
         request_id, trajectory = command.id, command.trajectory
@@ -391,16 +394,16 @@ class SimBridge:
                     with self._sim_lock:
                         current = self.driver.read_joint_state().select(self.driver.scene.arm_joints)
                     # §8.2-8.8 against the arm's own limits, never the client's.
-                    protocol.check_trajectory_command(trajectory, self.driver.limits, current,
+                    check_trajectory_command(trajectory, self.driver.limits, current,
                                                       self.start_tolerance_rad)
                 except CommandRefused as error:
                     refusal = str(error) or "trajectory refused"
                 except DriverError as error:
                     refusal = f"cannot read the arm's position: {error}"
             if refusal is not None:
-                return self._refused(protocol.encode_trajectory_reply(request_id, False, refusal), refusal)
+                return self._refused(messages.encode_trajectory_reply(request_id, False, refusal), refusal)
             self._begin(request_id, trajectory)
-        return protocol.encode_trajectory_reply(request_id, True)
+        return messages.encode_trajectory_reply(request_id, True)
 
     def _trajectory_refusal(self) -> str | None:
         if self._closing:
@@ -425,7 +428,7 @@ class SimBridge:
         error = None
         reason = ""
         try:
-            reason = protocol.decode_stop(data).reason
+            reason = messages.decode_stop(data).reason
         except ProtocolError as problem:
             error = f"{problem} (the arm was stopped anyway)"
         finally:
@@ -439,12 +442,12 @@ class SimBridge:
                 f": trajectory {execution.id}" if execution else ", arm idle")
         if error is not None:
             return self._refused(_failed(error), error)
-        return protocol.encode_reply(True)
+        return messages.encode_reply(True)
 
     def _on_gripper(self, data: bytes) -> bytes:
         """§5 gripper: accepted in every state but fault; replies when the fingers have moved."""
         try:
-            command = protocol.decode_gripper(data)
+            command = messages.decode_gripper(data)
         except ProtocolError as error:
             return self._refused(_failed(str(error)), str(error))
         fault = self._fault_reason()
@@ -456,12 +459,12 @@ class SimBridge:
         except DriverError as error:  # if this left the driver in ERROR, the status turns to fault
             self._publish_status()
             return self._refused(_failed(f"gripper: {error}"), str(error))
-        return protocol.encode_reply(True)
+        return messages.encode_reply(True)
 
     def _on_camera(self, data: bytes) -> bytes:
         """§5 frame_request: the latest camera frame, as the camera gives it (arm not removed)."""
         try:
-            protocol.decode_frame_request(data)
+            messages.decode_frame_request(data)
         except ProtocolError as error:
             return self._refused(_failed(str(error)), str(error))
 
@@ -475,12 +478,12 @@ class SimBridge:
             return self._refused(_failed(f"no frame: {_describe(error)}"), str(error))
         if self.recorder is not None:
             self.recorder.log_camera_frame(image, stamp)
-        return protocol.encode_frame(image, stamp)
+        return messages.encode_frame(image, stamp)
 
     def _on_reset_puck(self, data: bytes) -> bytes:
         """sim/reset_puck: the puck into a cell, the arm retracted from it (as ``reset_puck``)."""
         try:
-            cell = protocol.decode_reset_puck(data)
+            cell = messages.decode_reset_puck(data)
         except ProtocolError as error:
             return self._refused(_failed(str(error)), str(error))
 
@@ -496,12 +499,12 @@ class SimBridge:
         except (DriverError, FutureTimeout) as error:
             self._publish_status()
             return self._refused(_failed(f"reset_puck: {_describe(error)}"), str(error))
-        return protocol.encode_reply(True)
+        return messages.encode_reply(True)
 
     def _on_empty_scene(self, data: bytes) -> bytes:
         """sim/empty_scene: grid image and background, the sim's state put back afterwards."""
         try:
-            protocol.decode_empty_scene_request(data)
+            messages.decode_empty_scene_request(data)
         except ProtocolError as error:
             return self._refused(_failed(str(error)), str(error))
 
@@ -514,7 +517,7 @@ class SimBridge:
         except (DriverError, FutureTimeout) as error:
             self._publish_status()
             return self._refused(_failed(f"empty_scene: {_describe(error)}"), str(error))
-        return protocol.encode_empty_scene(scene)
+        return messages.encode_empty_scene(scene)
 
     def _on_gl(self, job, timeout_s: float):
         """Run ``job`` on the GL worker, the one thread that renders."""
@@ -528,7 +531,7 @@ class SimBridge:
         """§7: a valid heartbeat feeds the watchdog (its arrival time, on the bridge's clock)."""
         arrived = time.monotonic()
         try:
-            heartbeat = protocol.decode_heartbeat(sample.payload.to_bytes())
+            heartbeat = messages.decode_heartbeat(sample.payload.to_bytes())
         except ProtocolError as error:  # §6: dropped, logged, does not feed the watchdog
             log.debug("dropped a malformed heartbeat: %s", error)
             return
@@ -591,11 +594,11 @@ class SimBridge:
             self._execution = None
             self._state = IDLE if outcome == "succeeded" else HOLDING
             self._detail = f"trajectory {execution.id} {outcome}" + (f": {error}" if error else "")
-            result = protocol.TrajectoryResult(
+            result = messages.TrajectoryResult(
                 id=execution.id, outcome=outcome, error=error,
                 joint_names=execution.trajectory.joint_names, final_position=final, stamp=self._clock())
             try:
-                self._result_pub.put(protocol.encode_trajectory_result(result))
+                self._result_pub.put(messages.encode_trajectory_result(result))
             except Exception as problem:  # e.g. a measured position that is not finite
                 log.exception("trajectory %s: cannot publish the result", execution.id)
                 self._fault = f"cannot publish the result of trajectory {execution.id}: {problem}"
@@ -608,7 +611,7 @@ class SimBridge:
 
 def _failed(error: str) -> bytes:
     """A ``reply`` with ok false; the reason must not be empty (§5)."""
-    return protocol.encode_reply(False, error or "refused")
+    return messages.encode_reply(False, error or "refused")
 
 
 def _describe(error: BaseException) -> str:
@@ -620,10 +623,10 @@ def _describe(error: BaseException) -> str:
 def _request_id(data: bytes) -> str | None:
     """The id of a trajectory request that did not decode, if its header has a valid one."""
     try:
-        request_id = protocol.decode(data, expect="trajectory").header.get("id")
+        request_id = framing.decode(data, expect="trajectory").header.get("id")
     except ProtocolError:
         return None
-    if isinstance(request_id, str) and re.fullmatch(protocol.ID_PATTERN, request_id):
+    if isinstance(request_id, str) and re.fullmatch(ID_PATTERN, request_id):
         return request_id
     return None
 
