@@ -13,6 +13,8 @@ answers again).
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import itertools
 import json
 import threading
@@ -26,10 +28,12 @@ import zenoh
 from calibration.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
 from calibration.camera_calibration import CameraCalibration, calibrate_camera
 from calibration.camera_pose import project, workspace_camera
+from calibration.puck_locator import PuckLocator
 from calibration.rasterize import fill_triangles
 from calibration.robot_silhouette import RobotSilhouette
 from calibration.table_view import undistort
 from drivers.base import Lifecycle, RobotDriver
+from drivers.closed_loop import perform_grid_action
 from drivers.errors import (
     CommandRefusedError,
     DriverError,
@@ -77,6 +81,7 @@ class ZenohConfig:
     query_timeout_s: float = 1.0  # trajectory / camera / stop replies (docs/zenoh_protocol.md §6)
     slow_query_timeout_s: float = 10.0  # gripper and simulation queries
     result_margin_s: float = 5.0  # a trajectory's result may come this long after its duration
+    placement_tolerance_m: float = 0.005  # the puck must be seen this close to the target's centre
     max_frame_age_s: float = 0.5
     max_state_age_s: float = 0.5
     heartbeat_period_s: float = 0.1
@@ -114,6 +119,7 @@ class ZenohDriver(RobotDriver):
         self._declared = []
         self._puck_cell = self.config.start_cell
         self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
+        self._last_view: tuple[bytes, np.ndarray] | None = None  # (frame + joints digest, robot image)
 
     # -- lifecycle -----------------------------------------------------------------------------
     def _connect(self) -> None:
@@ -141,6 +147,7 @@ class ZenohDriver(RobotDriver):
         self.calibration = self._camera_calibration()
         silhouette = RobotSilhouette(self.calibration.info, self.calibration.pose, self.workspace.table_top_corners())
         self.arm_remover = ArmRemover(silhouette, self.calibration.background, cfg.arm_removal_margin_px)
+        self.locator = PuckLocator(self.calibration, self.workspace)  # where the camera sees the puck
         self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace, puck_visible=self._puck_visible)
         # Retract points chosen by the robot model's silhouette, searched once per cell per machine.
         self._retract_cache = RetractCache(cfg.workspace_file, self.planner.geometry, "silhouette-v1")
@@ -325,8 +332,15 @@ class ZenohDriver(RobotDriver):
         # The same path as the sim's: the camera's frame, the arm removed by the robot model.
         frame = self.read_frame()
         joint_state = self._fresh_state()
-        image = self.arm_remover(frame.image, joint_state).image
-        image = undistort(self.calibration.info, image)
+        # Arm removal takes tens of ms; the same frame with the arm where it was gives the same
+        # image (the policy looks right after the driver located the puck; a simulated camera
+        # repeats its frame while nothing moves, a real one differs by noise and never matches).
+        key = hashlib.blake2b(frame.image.tobytes() + joint_state.position.tobytes(), digest_size=16).digest()
+        if self._last_view is not None and self._last_view[0] == key:
+            image = self._last_view[1].copy()
+        else:
+            image = undistort(self.calibration.info, self.arm_remover(frame.image, joint_state).image)
+            self._last_view = (key, image.copy())
         return Observation(image=image, stamp=frame.stamp, joint_state=joint_state, raw_image=frame.image)
 
     def _capture_empty_scene(self) -> EmptyScene:
@@ -343,16 +357,27 @@ class ZenohDriver(RobotDriver):
         self._await_new_states()  # the sim moved the arm too: plan from where it is now
 
     def _perform(self, action: Action) -> ActionOutcome:
-        start = self._puck_cell
-        target, moved = self.grid.step(start, action)
-        if not moved:
-            return ActionOutcome.off_the_grid(action, start)
+        # Closed through the camera (drivers/closed_loop.py), as in the sim: the puck is picked
+        # where the camera sees it, and the outcome is where the camera sees it afterwards.
         t0 = self._bridge_now()
-        plan = self.planner.plan(self.arm_positions(), start, target)
-        self._execute_pick_place(plan)
-        self._puck_cell = target
-        return ActionOutcome(action, start, target, moved=True, duration_s=self._bridge_now() - t0,
-                             detail={"motion": "arm, over zenoh", "trajectory_s": plan.duration})
+        outcome = perform_grid_action(action, self.grid, self.workspace, self.config.placement_tolerance_m,
+                                      look=self.locate_puck, move=self._move_puck, clear_view=self._clear_view)
+        self._puck_cell = outcome.cell
+        return dataclasses.replace(outcome, duration_s=self._bridge_now() - t0,
+                                   detail={"motion": "arm, over zenoh", **outcome.detail})
+
+    def locate_puck(self):
+        """Where the camera sees the puck now (``calibration.puck_locator.PuckSighting``)."""
+        return self.locator.locate(self._observe().image)
+
+    def _clear_view(self) -> None:
+        """Swing the arm to where it hides nothing from the camera (one trajectory)."""
+        self._run(self.planner.clear_view_motion(self.arm_positions()))
+        self._await_new_states()  # the arm removal of the next look needs the arm's new pose
+
+    def _move_puck(self, cell: Cell, grasp_xy, target: Cell) -> dict:
+        plan = self.planner.plan(self.arm_positions(), cell, target, grasp_xy=grasp_xy)
+        return {"trajectory_s": plan.duration, **self._execute_pick_place(plan)}
 
     def _execute_pick_place(self, plan) -> dict:
         """Run one pick-and-place plan on the robot: to the grasp, close, carry, open, retract.
