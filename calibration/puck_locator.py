@@ -30,8 +30,9 @@ on the table. The method, and why:
    the estimate is moved by the difference; twice is enough (the bias changes by far less than
    a pixel across a puck's width).
 5. **How puck-like.** ``confidence`` is the intersection over union of the blob and the model
-   silhouette at the final estimate: about 0.95 for a whole puck, at most ~0.5 for one half
-   hidden, low for any other shape of the right size. A candidate at or above
+   silhouette at the final estimate: 0.89-0.96 for a whole puck in the sim (the edge pixels of
+   an aliased render), at most ~0.5 for one half hidden, low for any other shape of the right
+   size. A candidate at or above
    ``min_confidence`` is a puck.
 
 One puck gives "found"; two or more give "ambiguous" (all of them in ``candidates``, no

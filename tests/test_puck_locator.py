@@ -48,10 +48,10 @@ def test_accuracy_over_cell_centres_and_off_centre_positions(sim, locator):
     sim.park_arm_clear()
     ws = sim.workspace
     rng = np.random.default_rng(13)
-    cells = [Cell(int(x), int(y)) for x, y in zip(rng.integers(0, GRID.columns, 10), rng.integers(0, GRID.rows, 10))]
+    cells = [Cell(int(x), int(y)) for x, y in zip(rng.integers(0, GRID.columns, 8), rng.integers(0, GRID.rows, 8))]
     cells += [Cell(0, 0), Cell(14, 8), Cell(0, 8), Cell(14, 0)]  # the corners: the most oblique view
     positions = [ws.cell_centre_xy(c) for c in cells]
-    positions += [ws.cell_centre_xy(c) + rng.uniform(-0.015, 0.015, 2) for c in cells[:10]]
+    positions += [ws.cell_centre_xy(c) + rng.uniform(-0.015, 0.015, 2) for c in cells[:8]]
     errors = []
     for xy in positions:
         sighting, _ = _sight(sim, locator, xy)

@@ -1,0 +1,182 @@
+"""Accuracy and cost of the puck locator on the sim's robot images, against the true puck.
+
+    MUJOCO_GL=egl python bench/bench_puck_locator.py [--random 50] [--seed 0] [--arm-cells 15]
+
+Kinematic sim (arm parked clear, arm removal still in the loop): the puck put down by hand on
+all 135 cell centres and at ``--random`` positions anywhere within +-15 mm of the centre of
+random cells; each frame from ``observe()`` is located and compared with ``puck_position()``.
+The same frames are also located without the bias correction (``refine_iterations=0``), to show
+what it is worth. Then the arm sim: ``reset_puck(cell)`` leaves the arm in its retract pose
+beside the puck, which is moved off-centre in that cell by hand. The cost of ``locate`` is timed
+over the sweep's frames on one OpenCV thread (as the other benchmarks) and on OpenCV's default.
+Writes the "Puck locator" section of docs/benchmarks.md. Run it alone: the machine has 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bench.report import machine, write_section  # noqa: E402
+from calibration.puck_locator import PuckLocator  # noqa: E402
+from drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
+from lfp.grid import GRID, Cell  # noqa: E402
+
+OFFSET_M = 0.015
+
+
+def _locate_all(driver, locators, positions, label):
+    """For each xy: put the puck there, observe, locate with every locator. Returns per locator
+    (errors mm, right cell, found) and the frames' first few images for timing."""
+    ws = driver.workspace
+    results = {name: {"errors": [], "right": 0, "found": 0} for name in locators}
+    frames = []
+    t0 = time.perf_counter()
+    for n, xy in enumerate(positions, 1):
+        driver.move_puck_by_hand(xy)
+        image = driver.observe().image
+        if len(frames) < 40 or n % 5 == 0:
+            frames.append(image)
+        truth = driver.puck_position()[:2]
+        true_cell = ws.nearest_cell(truth)[0]
+        for name, locator in locators.items():
+            sighting = locator.locate(image)
+            r = results[name]
+            if sighting.found:
+                r["found"] += 1
+                r["errors"].append(float(np.linalg.norm(sighting.position_xy - truth) * 1000))
+                r["right"] += sighting.cell == true_cell
+            elif name == "locator":
+                print(f"  not found at {np.round(xy, 4).tolist()}: {sighting.detail}", flush=True)
+        if n % 25 == 0 or n == len(positions):
+            e = results["locator"]["errors"]
+            print(f"{label}: {n}/{len(positions)} placed, median {np.median(e):.2f} mm, worst {max(e):.2f} mm "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    return results, frames
+
+
+def _time_locate(locator, frames, repeats: int) -> np.ndarray:
+    for image in frames[:3]:
+        locator.locate(image)
+    times = []
+    for _ in range(repeats):
+        for image in frames:
+            t0 = time.perf_counter()
+            locator.locate(image)
+            times.append((time.perf_counter() - t0) * 1000)
+    return np.array(times)
+
+
+def _row(label, r, total) -> str:
+    e = np.array(r["errors"])
+    return (f"| {label} | {total} | {r['found']} | {np.median(e):.2f} | {np.percentile(e, 95):.2f} | {e.max():.2f} | "
+            f"{r['right']}/{total} |")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--random", type=int, default=50, help="off-centre positions (random cells)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--arm-cells", type=int, default=15, help="cells placed beside the retracted arm")
+    parser.add_argument("--repeats", type=int, default=5, help="timed passes over the kept frames")
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    cells = [Cell(x, y) for y in range(GRID.rows) for x in range(GRID.columns)]
+
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as sim:
+        ws = sim.workspace
+        locators = {"locator": PuckLocator(sim.calibration, ws),
+                    "no bias correction": PuckLocator(sim.calibration, ws, refine_iterations=0)}
+        centres = [ws.cell_centre_xy(c) for c in cells]
+        random_cells = [cells[i] for i in rng.integers(0, len(cells), args.random)]
+        off_centre = [ws.cell_centre_xy(c) + rng.uniform(-OFFSET_M, OFFSET_M, 2) for c in random_cells]
+        print(f"kinematic sim: {len(centres)} cell centres, then {len(off_centre)} off-centre", flush=True)
+        at_centres, frames = _locate_all(sim, locators, centres, "cell centres")
+        at_random, more = _locate_all(sim, locators, off_centre, "off-centre")
+        frames += more
+        print(f"timing locate over {len(frames)} frames x {args.repeats}", flush=True)
+        load = os.getloadavg()[0]
+        default_threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        one_thread = _time_locate(locators["locator"], frames, args.repeats)
+        cv2.setNumThreads(default_threads)
+        threaded = _time_locate(locators["locator"], frames, args.repeats)
+        cv2.setNumThreads(1)
+
+    arm_rows = []
+    with MujocoSimDriver(SimConfig()) as arm:
+        locator = PuckLocator(arm.calibration, arm.workspace)
+        spread = cells[:: max(1, len(cells) // args.arm_cells)][: args.arm_cells]
+        print(f"arm sim: {len(spread)} cells beside the retracted arm", flush=True)
+        for cell in spread:
+            arm.reset_puck(cell)
+            arm.move_puck_by_hand(arm.workspace.cell_centre_xy(cell) + rng.uniform(-OFFSET_M, OFFSET_M, 2))
+            observation = arm.observe()
+            truth = arm.puck_position()[:2]
+            sighting = locator.locate(observation.image)
+            mask = arm.arm_remover.mask(observation.joint_state)
+            # how close the removed arm comes to the puck's edge, in pixels
+            centre = locator._silhouette(truth)[2]
+            free = cv2.distanceTransform((~mask).view(np.uint8), cv2.DIST_L2, 5)
+            radius_px = float(np.sqrt(locator._silhouette(truth)[1] / np.pi))
+            u, v = np.clip(np.round(centre).astype(int), 0, [mask.shape[1] - 1, mask.shape[0] - 1])
+            gap = float(free[v, u]) - radius_px
+            error = float(np.linalg.norm(sighting.position_xy - truth) * 1000) if sighting.found else float("nan")
+            right = sighting.found and sighting.cell == arm.workspace.nearest_cell(truth)[0]
+            arm_rows.append((cell, sighting.status, error, right, int(mask.sum()), gap))
+            print(f"  {cell}: {sighting.status}, {error:.2f} mm, cell {'right' if right else 'WRONG'}, "
+                  f"arm {int(mask.sum())} px, {gap:.0f} px from the puck's edge", flush=True)
+
+    arm_errors = np.array([r[2] for r in arm_rows])
+    lines = [
+        f"Written by `python bench/bench_puck_locator.py --random {args.random} --seed {args.seed} "
+        f"--arm-cells {args.arm_cells}` on {machine()}. `calibration/puck_locator.py` on the frames of "
+        "`observe()` (480 x 640, arm removal in the loop), against the sim's true puck "
+        "(`puck_position()`); the puck put down by hand (`move_puck_by_hand`). Off-centre: uniform within "
+        f"+-{OFFSET_M * 1000:.0f} mm of the centre of random cells, in x and y. Goals: median <= 2 mm, "
+        "worst <= 4 mm, right cell 100 %, <= 5 ms per frame.",
+        "",
+        "| kinematic sim, arm parked clear | positions | found | median mm | p95 mm | worst mm | right cell |",
+        "|---|---|---|---|---|---|---|",
+        _row("cell centres", at_centres["locator"], len(centres)),
+        _row("off-centre", at_random["locator"], len(off_centre)),
+        _row("cell centres, no bias correction", at_centres["no bias correction"], len(centres)),
+        _row("off-centre, no bias correction", at_random["no bias correction"], len(off_centre)),
+        "",
+        "Without the bias correction the silhouette's centroid (top face plus the cylinder's visible "
+        "side) is taken for the top face's centre.",
+        "",
+        f"Beside the retracted arm (`SimConfig()`, `reset_puck(cell)` then the puck moved off-centre by "
+        f"hand), {len(arm_rows)} cells spread over the grid: "
+        f"{sum(r[1] == 'found' for r in arm_rows)} found, {sum(r[3] for r in arm_rows)} in the right cell, "
+        f"error median {np.nanmedian(arm_errors):.2f} mm, worst {np.nanmax(arm_errors):.2f} mm; the removed "
+        f"arm covers {min(r[4] for r in arm_rows)}-{max(r[4] for r in arm_rows)} px of the frame and its mask "
+        f"comes as close as {min(r[5] for r in arm_rows):.0f} px to the puck's rim (median "
+        f"{np.median([r[5] for r in arm_rows]):.0f} px; below 0: the mask's margin touches the rim).",
+        "",
+        f"Cost of one `locate` (480 x 640), {len(one_thread)} calls over {len(frames)} frames, load average "
+        f"{load:.1f} on the {os.cpu_count()} cores as timing began"
+        + (" (other work shared the machine, which shows most in the p95):" if load > 1.5 else ":"),
+        "",
+        "| OpenCV threads | median ms | p95 ms |",
+        "|---|---|---|",
+        f"| 1 | {np.median(one_thread):.2f} | {np.percentile(one_thread, 95):.2f} |",
+        f"| {default_threads} (default) | {np.median(threaded):.2f} | {np.percentile(threaded, 95):.2f} |",
+    ]
+    body = "\n".join(lines)
+    write_section("Puck locator", body)
+    print(body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
