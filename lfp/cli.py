@@ -1,4 +1,5 @@
-"""The ``lfp`` command line: ``collect``, ``train``, ``evaluate``, ``reproduce``, ``calibrate``, ``bridge`` and ``view``."""
+"""The ``lfp`` command line: ``collect``, ``train``, ``evaluate``, ``reproduce``, ``calibrate``, ``bridge``,
+``bridge-check`` and ``view``."""
 
 from __future__ import annotations
 
@@ -235,6 +236,44 @@ def _cmd_bridge(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bridge_check(args: argparse.Namespace) -> int:
+    import json
+    import time
+
+    from drivers.zenoh_remote.conformance import (
+        CHECK_NAMES,
+        MOTION_CHECKS,
+        Settings,
+        format_row,
+        parse_bridge_url,
+        run_conformance,
+        table_header,
+    )
+
+    parse_bridge_url(args.url)  # a bad URL fails here (exit 2), before anything is loaded
+    if not args.connect_timeout > 0:
+        raise ValueError(f"--connect-timeout must be a positive number of seconds, got {args.connect_timeout}")
+    start = time.monotonic()
+    print(f"bridge-check {args.url}" + (" (--no-motion: the arm is not moved)" if args.no_motion else ""), flush=True)
+    print(table_header(), flush=True)
+    results = run_conformance(args.url, motion=not args.no_motion,
+                              settings=Settings(connect_timeout_s=args.connect_timeout),
+                              progress=lambda result: print(format_row(result), flush=True))
+    failed = [r.name for r in results if not r.passed]
+    skipped = [n for n in CHECK_NAMES if args.no_motion and n in MOTION_CHECKS]
+    seconds = time.monotonic() - start
+    if args.json is not None:
+        from lfp.report import write_atomically
+
+        write_atomically(args.json, json.dumps({"url": args.url, "passed": not failed, "seconds": round(seconds, 2),
+                                                "skipped": skipped, "checks": [r.to_dict() for r in results]},
+                                               indent=2))
+    print(f"bridge-check: {len(results) - len(failed)} of {len(results)} checks passed"
+          + (f", FAILED: {', '.join(failed)}" if failed else "")
+          + (f"; skipped (--no-motion): {', '.join(skipped)}" if skipped else "") + f" ({seconds:.1f} s)", flush=True)
+    return 1 if failed else 0
+
+
 RECORD_HELP = ("write a Rerun recording of the loop to FILE.rrd (camera frames, arm removal, predictions, "
                "scores, actions, the arm in 3D); open it with lfp view FILE.rrd")
 
@@ -371,6 +410,17 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--record", type=Path, metavar="FILE.rrd",
                    help="write a Rerun recording of what the bridge serves: frames, motions, resets, refusals")
     b.set_defaults(func=_cmd_bridge)
+
+    bc = sub.add_parser("bridge-check", help="conformance checks a bridge must pass (a real Baxter's too): "
+                        "a pass/fail table; exit 1 if any failed")
+    bc.add_argument("url", metavar="zenoh://HOST:PORT/ROBOT_ID",
+                    help="the bridge, as for --driver (optionally ?config=FILE: a whole Zenoh JSON5 config)")
+    bc.add_argument("--no-motion", action="store_true",
+                    help="skip the checks that move the arm (watchdog and stop: 0.05 rad of the wrist roll)")
+    bc.add_argument("--json", type=Path, metavar="FILE", help="also write the results to FILE (JSON)")
+    bc.add_argument("--connect-timeout", type=float, default=5.0,
+                    help="seconds to wait for the bridge's liveliness token and first joint state (default 5)")
+    bc.set_defaults(func=_cmd_bridge_check)
 
     v = sub.add_parser("view", help="open a Rerun recording in the viewer (or summarise it where there is none)")
     v.add_argument("recording", type=Path, metavar="FILE.rrd")

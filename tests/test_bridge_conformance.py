@@ -1,0 +1,220 @@
+"""The conformance kit (drivers/zenoh_remote/conformance.py, ``lfp bridge-check``) over real Zenoh
+sessions on loopback: the simulation bridge passes every check, and bridges with a fault planted
+in them (test doubles: a disabled watchdog, a missing position-limit check, queries never
+answered) fail the check that covers it. The sim runs in kinematic mode (the bridge's trajectory
+execution is MuJoCo physics either way) and paces trajectories at real time, as a robot would.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from drivers.base import Lifecycle
+from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from drivers.zenoh_remote import protocol
+from drivers.zenoh_remote.bridge import SimBridge
+from drivers.zenoh_remote.conformance import (
+    CHECK_NAMES,
+    MOTION_CHECKS,
+    Settings,
+    default_arm_limits,
+    format_table,
+    parse_bridge_url,
+    run_conformance,
+)
+from drivers.zenoh_remote.process import free_port
+from lfp import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST = Settings(state_window_s=1.0)  # half the default observation window: the rest as a user gets it
+_ids = itertools.count()
+
+
+@pytest.fixture(scope="module")
+def driver():
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as d:
+        yield d
+
+
+@contextmanager
+def serving(driver, bridge_class=SimBridge, **options):
+    """A bridge of ``bridge_class`` for ``driver`` on a free port; yields it and its URL."""
+    port, robot_id = free_port(), f"conformance{next(_ids)}"
+    with bridge_class(driver, robot_id=robot_id, port=port, realtime_factor=1.0, **options) as bridge:
+        yield bridge, f"zenoh://127.0.0.1:{port}/{robot_id}"
+
+
+def by_name(results):
+    return {r.name: r for r in results}
+
+
+class AcceptsBeyondLimits(SimBridge):
+    """Test double: a bridge whose safety check forgot the position limits (it accepts, and
+    starts, a trajectory whose only fault is a point beyond a limit)."""
+
+    def _on_trajectory(self, data: bytes) -> bytes:
+        try:
+            command = protocol.decode_trajectory(data)
+        except protocol.ProtocolError:
+            return super()._on_trajectory(data)
+        limits = self.driver.limits
+        positions = command.trajectory.positions
+        if np.any((positions < limits.lower) | (positions > limits.upper)):
+            with self._lock:
+                self._begin(command.id, command.trajectory)
+            return protocol.encode_trajectory_reply(command.id, True)
+        return super()._on_trajectory(data)
+
+
+# -- the simulation bridge conforms -------------------------------------------------------------
+
+
+def test_the_sim_bridge_passes_every_check(driver):
+    start = driver.arm_positions()
+    with serving(driver) as (_, url):
+        t0 = time.monotonic()
+        results = run_conformance(url, limits=driver.limits, settings=FAST)
+        took = time.monotonic() - t0
+    print(f"\n{format_table(results)}\nkit: {took:.1f} s")
+    assert [r.name for r in results] == list(CHECK_NAMES)
+    failed = [f"{r.name}: {r.detail}" for r in results if not r.passed]
+    assert not failed, failed
+    checks = by_name(results)
+    assert checks["joint_state_rate"].measured >= 40  # a figure measured, not a constant
+    assert 0 <= checks["watchdog_stop"].measured <= 0.5
+    assert "heartbeat" in checks["watchdog_stop"].detail  # the bridge's reason, quoted
+    assert "stop requested" in checks["stop_command"].detail
+    assert all(checks[n].measured == 0.0 for n in CHECK_NAMES if n.startswith("refuse_"))  # nothing moved
+    # The motion checks moved the wrist roll a few hundredths of a radian; the kit put it back.
+    assert driver.state is Lifecycle.ACTIVE
+    np.testing.assert_allclose(driver.arm_positions(), start, atol=2e-3)
+
+
+# -- bridges with a fault planted in them fail ---------------------------------------------------
+
+
+def test_a_bridge_without_a_working_watchdog_fails(driver):
+    with serving(driver, watchdog_s=1000.0) as (bridge, url):
+        results = by_name(run_conformance(url, only=["refuse_without_heartbeat", "watchdog_stop"],
+                                          limits=driver.limits, settings=FAST))
+        time.sleep(0.1)
+        state_after = bridge.state
+    watchdog = results["watchdog_stop"]
+    assert not watchdog.passed and "not stopped" in watchdog.detail, watchdog
+    refusal = results["refuse_without_heartbeat"]
+    assert not refusal.passed and "ACCEPTED" in refusal.detail, refusal
+    # The kit stopped what the bridge let run: the arm is held, not executing any more.
+    assert state_after == "holding" and driver.state is Lifecycle.ACTIVE
+
+
+def test_a_bridge_that_accepts_a_trajectory_beyond_a_limit_fails(driver):
+    before = driver.arm_positions()
+    with serving(driver, AcceptsBeyondLimits) as (_, url):
+        results = by_name(run_conformance(url, only=["refuse_position_limit", "refuse_velocity_limit"],
+                                          limits=driver.limits, settings=FAST))
+    position = results["refuse_position_limit"]
+    assert not position.passed and "ACCEPTED" in position.detail and "sent stop" in position.detail, position
+    # The bad trajectory starts by holding still; the kit's stop came within that hold.
+    assert position.measured is not None and position.measured <= 0.005
+    np.testing.assert_allclose(driver.arm_positions(), before, atol=0.005)
+    assert results["refuse_velocity_limit"].passed  # the rest of its safety check still works
+
+
+def test_a_bridge_that_never_answers_fails_within_the_timeouts():
+    """A token and a joint-state stream, but queries held and never answered: each check that
+    queries fails with "no reply within X s" after that long, and the kit returns."""
+    port, robot_id = free_port(), "hung"
+    keys = protocol.Keys(robot_id)
+    session = zenoh.open(zenoh.Config.from_json5(json.dumps(protocol.zenoh_config("bridge", port))))
+    held, stop = [], threading.Event()
+    names = tuple(f"right_{j}" for j in ("s0", "s1", "e0", "e1", "w0", "w1", "w2"))
+    publisher = session.declare_publisher(keys.joint_states)
+
+    def publish():
+        while not stop.wait(0.02):
+            publisher.put(protocol.encode_joint_state(protocol.JointState(names, np.zeros(7), np.zeros(7), 1.0)))
+
+    thread = threading.Thread(target=publish, daemon=True)
+    try:
+        queryables = [session.declare_queryable(key, held.append) for key in (keys.trajectory, keys.camera)]
+        token = session.liveliness().declare_token(keys.alive)
+        thread.start()
+        t0 = time.monotonic()
+        results = by_name(run_conformance(f"zenoh://127.0.0.1:{port}/{robot_id}",
+                                          only=["bridge_alive", "camera_frame", "refuse_bad_magic"],
+                                          limits=None, frame_size=None, settings=FAST))
+        took = time.monotonic() - t0
+    finally:
+        stop.set()
+        thread.join()
+        held.clear()
+        session.close()
+    assert results["bridge_alive"].passed
+    assert "no reply within 1 s" in results["camera_frame"].detail
+    assert "no reply within 1 s" in results["refuse_bad_magic"].detail
+    assert not results["camera_frame"].passed and not results["refuse_bad_magic"].passed
+    assert took < 6.0  # two 1 s query timeouts, the session, the default limits: bounded
+    del queryables, token
+
+
+# -- lfp bridge-check ------------------------------------------------------------------------------
+
+
+def test_cli_against_the_sim_bridge_exits_0_and_writes_json(driver, tmp_path):
+    out = tmp_path / "check.json"
+    with serving(driver) as (_, url):
+        run = subprocess.run([sys.executable, "-m", "lfp.cli", "bridge-check", url, "--no-motion", "--json", str(out)],
+                             cwd=ROOT, capture_output=True, text=True, timeout=90,
+                             env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+    print(run.stdout)
+    assert run.returncode == 0, run.stdout + run.stderr
+    rows = [line.split() for line in run.stdout.splitlines() if line.split()[:1] and line.split()[0] in CHECK_NAMES]
+    expected = [n for n in CHECK_NAMES if n not in MOTION_CHECKS]
+    assert [row[0] for row in rows] == expected and all(row[1] == "PASS" for row in rows)
+    report = json.loads(out.read_text())
+    assert report["passed"] is True and report["skipped"] == list(MOTION_CHECKS)
+    assert [c["name"] for c in report["checks"]] == expected
+    assert "skipped (--no-motion): watchdog_stop, stop_command" in run.stdout
+
+
+def test_cli_exits_1_when_checks_fail_and_2_on_a_bad_url(capsys):
+    assert cli.main(["bridge-check", f"zenoh://127.0.0.1:{free_port()}/nobody", "--no-motion",
+                     "--connect-timeout", "0.5"]) == 1
+    out = capsys.readouterr().out
+    assert "bridge_alive               FAIL" in out and "not run: no bridge for robot 'nobody'" in out
+    for bad in ("zenoh://localhost", "tcp://127.0.0.1:7447/baxter", "zenoh://127.0.0.1:99999/baxter",
+                "zenoh://127.0.0.1:7447/bad.id", "zenoh://127.0.0.1:7447/baxter?tls=1"):
+        assert cli.main(["bridge-check", bad]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("lfp bridge-check: error: bad bridge URL") and "\n" not in err, err
+
+
+def test_parse_bridge_url():
+    address = parse_bridge_url("zenoh://192.168.1.20:7447/baxter")
+    assert (address.host, address.port, address.robot_id, address.config_file) == ("192.168.1.20", 7447, "baxter",
+                                                                                   None)
+    assert parse_bridge_url("zenoh://127.0.0.1:7447").robot_id == "baxter"  # as --driver
+    with pytest.raises(ValueError, match="no Zenoh config file"):
+        parse_bridge_url("zenoh://127.0.0.1:7447/baxter?config=/nonexistent.json5")
+    with pytest.raises(ValueError, match="unknown check"):
+        run_conformance("zenoh://127.0.0.1:7447/baxter", only=["watchdog"])
+
+
+def test_default_limits_are_the_bridges(driver):
+    """The kit builds its bad commands against the URDF's limits: the ones the sim bridge checks."""
+    mine, bridges = default_arm_limits(), driver.limits
+    assert mine.names == bridges.names
+    for field in ("lower", "upper", "velocity"):
+        np.testing.assert_array_equal(getattr(mine, field), getattr(bridges, field))
