@@ -5,11 +5,12 @@ from __future__ import annotations
 import os
 import platform
 import re
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from lfp.atomic_files import write_text_atomic
 
 BENCHMARKS_MD = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
 _HEADER = "# Benchmarks\n\nEvery figure here was written by the script named in its section, on the machine it names.\n"
@@ -35,8 +36,4 @@ def write_section(title: str, body: str, path: Path = BENCHMARKS_MD) -> None:
     section = f"## {title}\n\n{body.strip()}\n"
     pattern = re.compile(rf"^## {re.escape(title)}\n.*?(?=^## |\Z)", re.S | re.M)
     text = pattern.sub(lambda _: section + "\n", text) if pattern.search(text) else text.rstrip() + "\n\n" + section
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text.rstrip() + "\n")
-    os.replace(tmp, path)
+    write_text_atomic(path, text.rstrip() + "\n")

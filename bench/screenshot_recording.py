@@ -10,8 +10,8 @@ no window, driven by an offscreen egui harness) on a free localhost port, opens 
 through ``rerun.experimental.ViewerClient``, waits until the viewer reports nothing left to load,
 puts the time cursor on the last (or first) time of the active timeline, paused, then takes
 screenshots until two in a row are identical (so camera fit-animations, on-demand chunk
-fetches and start-up toasts have settled) and writes that PNG atomically (temp file +
-``os.replace``). The recording's own blueprint (layout, views, collapsed panels) is used;
+fetches and start-up toasts have settled) and writes that PNG atomically
+(``lfp.atomic_files``). The recording's own blueprint (layout, views, collapsed panels) is used;
 without one the viewer's heuristic layout is shown.
 
 Needs a Vulkan driver for wgpu. On a headless CPU-only Debian 12 box that is Mesa's lavapipe::
@@ -46,6 +46,8 @@ import tempfile
 import time
 
 import numpy as np
+
+from lfp.atomic_files import write_bytes_atomic
 
 
 def _free_port() -> int:
@@ -182,11 +184,7 @@ def screenshot(rrd: str, out: str, size: str, timeout: float, when: str) -> floa
             prev = png
             time.sleep(0.5)
 
-        out_dir = os.path.dirname(os.path.abspath(out))
-        fd, tmp = tempfile.mkstemp(prefix=".shot_", suffix=".png", dir=out_dir)
-        with os.fdopen(fd, "wb") as f:
-            f.write(png)
-        os.replace(tmp, out)
+        write_bytes_atomic(out, png)
         return time.monotonic() - t0
     finally:
         if proc.poll() is None:

@@ -33,6 +33,7 @@ from calibration.camera_info import (
 from calibration.camera_pose import CameraPose, read_camera_pose, write_camera_pose
 from calibration.pose_estimation import calibrate_pose
 from calibration.table_view import grid_corners_px
+from lfp.atomic_files import fsync_dir, fsync_file, write_json_atomic
 
 FILES = ("camera_info.yaml", "camera_pose.yaml", "background.png", "calibration.json")
 
@@ -85,12 +86,15 @@ class CameraCalibration:
             write_camera_pose(staging / "camera_pose.yaml", self.pose)
             if not cv2.imwrite(str(staging / "background.png"), cv2.cvtColor(self.background, cv2.COLOR_RGB2BGR)):
                 raise CalibrationError(f"could not write {staging / 'background.png'}")
-            (staging / "calibration.json").write_text(json.dumps(self.report(), indent=2) + "\n")
+            fsync_file(staging / "background.png")
+            write_json_atomic(staging / "calibration.json", self.report())
+            fsync_dir(staging)  # every file is on disk before the folder takes the calibration's name
             old = None
             if folder.exists():
                 old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
                 os.replace(folder, old)
             os.replace(staging, folder)
+            fsync_dir(folder.parent)
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
         except BaseException:

@@ -10,12 +10,13 @@ coordinates follow OpenCV: pixel centres at integer coordinates.
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
+
+from lfp.atomic_files import write_text_atomic
 
 DISTORTION_MODELS = {"plumb_bob": 5, "rational_polynomial": 8, "equidistant": 4}  # coefficients each
 
@@ -135,21 +136,6 @@ def _block(block, name: str) -> np.ndarray:
         raise CameraInfoError(f"{name}: data must be numbers") from None
 
 
-def write_text_atomically(path: str | os.PathLike, text: str) -> Path:
-    """Write ``path`` whole or not at all."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
 def read_text(path: str | os.PathLike, error: type[ValueError]) -> str:
     """The file's text, or ``error`` naming the file and why it cannot be read."""
     try:
@@ -163,4 +149,4 @@ def read_camera_info(path: str | os.PathLike) -> CameraInfo:
 
 
 def write_camera_info(path: str | os.PathLike, info: CameraInfo) -> Path:
-    return write_text_atomically(path, info.to_yaml())
+    return write_text_atomic(path, info.to_yaml())

@@ -23,8 +23,8 @@ from calibration.camera_info import (
     CameraInfo,
     load_yaml_mapping,
     read_text,
-    write_text_atomically,
 )
+from lfp.atomic_files import write_text_atomic
 
 
 class CameraPoseError(ValueError):
@@ -106,7 +106,7 @@ def read_camera_pose(path: str | os.PathLike) -> CameraPose:
 
 
 def write_camera_pose(path: str | os.PathLike, pose: CameraPose) -> Path:
-    return write_text_atomically(path, pose.to_yaml())
+    return write_text_atomic(path, pose.to_yaml())
 
 
 

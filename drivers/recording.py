@@ -33,6 +33,7 @@ import pyarrow as pa
 import rerun as rr
 
 from drivers.types import ActionOutcome, JointState, Observation
+from lfp.atomic_files import fsync_dir, fsync_file
 
 STEP, TRAJECTORY, SIM_TIME = "step", "trajectory", "sim_time"
 
@@ -123,7 +124,9 @@ class RecordingFile:
         self._closed = True
         self.stream.flush()
         self.stream.disconnect()
+        fsync_file(self.partial)  # on disk before it takes the recording's name
         os.replace(self.partial, self.path)
+        fsync_dir(self.path.parent)
 
     def __enter__(self) -> RecordingFile:
         return self

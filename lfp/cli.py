@@ -8,7 +8,20 @@ import sys
 from pathlib import Path
 
 
+def _check_folder(path: Path | None, option: str) -> None:
+    """Refuse a folder option that names a file (or lies under one), before any work is done."""
+    if path is None:
+        return
+    for existing in (path, *path.parents):
+        if existing.exists():
+            if not existing.is_dir():
+                where = f"{option} {path}" if existing == path else f"{option} {path}: {existing}"
+                raise ValueError(f"{where} is a file, not a folder")
+            return
+
+
 def _cmd_collect(args: argparse.Namespace) -> int:
+    _check_folder(args.out, "--out")  # before the driver starts, not at the first episode written
     from drivers.registry import open_driver
     from lfp.collect import collect
     from lfp.episodes import EpisodeStore
@@ -31,6 +44,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    _check_folder(args.out, "--out")
     import torch
 
     from lfp.episodes import EpisodeStore
@@ -116,22 +130,22 @@ def _merge_training_summary(path: Path, summary: dict) -> None:
     """Add this run's predictors to training.json (several ``lfp train`` may share one folder)."""
     import json
 
-    from lfp.report import write_atomically
+    from lfp.atomic_files import write_json_atomic
 
     try:
         merged = json.loads(path.read_text())
     except (OSError, ValueError):
         merged = {}
     merged.update(summary)
-    write_atomically(path, json.dumps(merged, indent=2))
+    write_json_atomic(path, merged)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    import json
-
+    _check_folder(args.out, "--out")
     import torch
 
     from drivers.registry import open_driver
+    from lfp.atomic_files import write_json_atomic
     from lfp.evaluate import evaluate, summarise
     from lfp.grid import ACTIONS
     from lfp.policy import ActionPredictors, LfPPolicy
@@ -167,7 +181,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 results += evaluate(driver, policy, task, starts, args.max_steps, log, progress=not args.no_progress,
                                     recorder=recorder)
     summary = summarise(results)
-    (args.out / "summary.json").write_text(json.dumps({"metric": args.metric, "tasks": summary}, indent=2))
+    write_json_atomic(args.out / "summary.json", {"metric": args.metric, "tasks": summary})
     for name, by_mode in summary.items():
         for mode, figures in by_mode.items():
             print(f"evaluate {name} {mode}: success {figures['success_rate']:.3f} over "
@@ -176,6 +190,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    _check_folder(args.out, "--out")
+    _check_folder(args.data, "--data")
     import dataclasses
 
     from lfp.reproduce import FULL, QUICK, reproduce

@@ -7,8 +7,9 @@ Layout::
     ROOT/<episode name>/withdrawn_0000.png, ...   (demonstrations: the human's hand drawn back)
 
 An episode is written into a hidden ``ROOT/.partial-<name>-<random>`` folder and renamed into
-place only once its manifest (written last, fsynced) is there, so a folder is complete exactly
-when its manifest parses, has the current ``FORMAT_VERSION`` and names frame files that exist.
+place only once its frames and then its manifest (written last) are fsynced, so a folder is
+complete exactly when its manifest parses, has the current ``FORMAT_VERSION`` and names frame
+files that exist.
 A killed writer leaves only ``.partial-*`` folders, which ``discard_partials`` removes.
 Images in memory are RGB uint8 arrays of shape (H, W, 3).
 """
@@ -28,6 +29,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from lfp.atomic_files import fsync_dir, fsync_file
 from lfp.grid import Action, Cell
 from lfp.tasks import EpisodeSpec, check_episode_name
 
@@ -200,10 +202,12 @@ class EpisodeStore:
                 bgr = cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
                 if not cv2.imwrite(str(partial / file_name), bgr):
                     raise OSError(f"{partial / file_name}: cv2.imwrite failed")
+                fsync_file(partial / file_name)  # every frame is on disk before the manifest says so
             with open(partial / MANIFEST, "w", encoding="utf-8") as f:
                 f.write(manifest_text)
                 f.flush()
                 os.fsync(f.fileno())
+            fsync_dir(partial)  # the folder's entries too, before it is renamed into place
             self._move_into_place(partial, final)
         except BaseException:
             shutil.rmtree(partial, ignore_errors=True)
@@ -229,7 +233,7 @@ class EpisodeStore:
             old = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{final.name}-old-", dir=self.root))
             os.rename(final, old / final.name)
         os.rename(partial, final)
-        _fsync_dir(self.root)
+        fsync_dir(self.root)
         if old is not None:
             shutil.rmtree(old)
 
@@ -315,12 +319,3 @@ def _check_frames(spec: EpisodeSpec, frames: Sequence[np.ndarray], shape, what: 
             raise ValueError(
                 f"episode {spec.name}: {what} {i} has shape {frame.shape}, frame 0 {shape}"
             )
-
-
-def _fsync_dir(path: Path) -> None:
-    # Makes the rename itself durable, not just the files' contents.
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)

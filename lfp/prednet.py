@@ -1,7 +1,8 @@
 """PredNet (Lotter, Kreiman & Cox 2016) in PyTorch, following the authors' Keras code.
 
 This is the hardware-independent learning core: it imports only torch, numpy, safetensors and
-the standard library, and never hard-codes a device (everything defaults to the CPU).
+the standard library (:mod:`lfp.atomic_files` is standard library only), and never hard-codes a
+device (everything defaults to the CPU).
 
 What is faithful to the reference (coxlab/prednet ``prednet.py``, ``kitti_train.py``):
 
@@ -58,7 +59,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -70,6 +70,8 @@ import safetensors.torch
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
+from lfp.atomic_files import write_bytes_atomic
 
 CHECKPOINT_FORMAT_VERSION = 1
 NORMALISATION = "rgb/255"  # A_0 = RGB uint8 / 255, in [0, 1]
@@ -666,20 +668,6 @@ def sidecar_path(path: str | os.PathLike) -> Path:
     return Path(path).with_suffix(".json")
 
 
-def _write_atomically(path: Path, data: bytes) -> None:
-    """Write to a temporary file in the same folder, fsync, then rename over ``path``."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_checkpoint(path: str | os.PathLike, model: PredNet, metadata: dict | None = None) -> Path:
     """Write ``path`` (safetensors state_dict) and its ``.json`` sidecar, each atomically, sidecar last.
 
@@ -703,11 +691,10 @@ def save_checkpoint(path: str | os.PathLike, model: PredNet, metadata: dict | No
     }
     # Serialise first so unserialisable metadata fails before anything is written.
     sidecar_text = json.dumps(sidecar, indent=2, sort_keys=True) + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _write_atomically(path, weights)
+    write_bytes_atomic(path, weights)  # each file whole or not at all
     # The sidecar goes last and records the weights' checksum: a crash in between leaves a pair
     # that load_checkpoint rejects rather than a silently mismatched one.
-    _write_atomically(sidecar_path(path), sidecar_text.encode())
+    write_bytes_atomic(sidecar_path(path), sidecar_text.encode())
     return sidecar_path(path)
 
 

@@ -9,8 +9,6 @@ them) live here, once, so the report can put ours beside them.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from lfp.atomic_files import write_bytes_atomic, write_text_atomic
 from lfp.grid import GRID, Action
 from lfp.trajectory import TrajectoryResult
 from lfp.tasks import TASKS
@@ -46,18 +45,11 @@ RATIO_GOAL = 0.2
 
 
 def write_atomically(path: Path, text: str | bytes) -> None:
-    """Write ``path`` whole or not at all (a temporary file renamed into place)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    data = text.encode() if isinstance(text, str) else text
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write ``path`` whole or not at all (:mod:`lfp.atomic_files`)."""
+    if isinstance(text, str):
+        write_text_atomic(path, text)
+    else:
+        write_bytes_atomic(path, text)
 
 
 def write_png(path: Path, image_rgb: np.ndarray) -> None:

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from lfp.atomic_files import atomic_path
 from lfp.evaluate import summarise
 from lfp.grid import ACTIONS, GRID, Action
 from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy, choose_action
@@ -304,12 +305,11 @@ def train_and_evaluate_stage(data: Path, models: Path, out: Path, config: Reprod
 def merge_recordings(parts: Sequence[Path], target: Path) -> None:
     """Merge ``.rrd`` files into ``target`` (one recording each; Rerun's own ``rrd merge``),
     written beside it and moved into place."""
-    partial = target.with_name(target.name + ".partial")
-    result = subprocess.run([sys.executable, "-m", "rerun", "rrd", "merge", *map(str, parts), "-o", str(partial)],
-                            capture_output=True, text=True, check=False)
-    if result.returncode != 0:
-        raise RuntimeError(f"merging the recordings into {target} failed: {result.stderr.strip()[-500:]}")
-    os.replace(partial, target)
+    with atomic_path(target) as partial:
+        result = subprocess.run([sys.executable, "-m", "rerun", "rrd", "merge", *map(str, parts), "-o", str(partial)],
+                                capture_output=True, text=True, check=False)
+        if result.returncode != 0:
+            raise RuntimeError(f"merging the recordings into {target} failed: {result.stderr.strip()[-500:]}")
 
 
 class _RecordingPolicy:

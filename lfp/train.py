@@ -22,6 +22,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from lfp.atomic_files import write_bytes_atomic, write_json_atomic
 from lfp.prednet import (
     PredNet,
     PredNetConfig,
@@ -251,8 +252,9 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
         save_checkpoint(checkpoint, model, {**training_metadata(predictor, config, train, val, human_arm),
                                             "metrics": result.summary()})
         write_loss_curve(result, Path(checkpoint).with_suffix(".loss.png"))
-        Path(checkpoint).with_suffix(".history.json").write_text(json.dumps(
-            {"train_loss": result.train_loss, "val_history": result.val_history, **result.summary()}))
+        write_json_atomic(Path(checkpoint).with_suffix(".history.json"),
+                          {"train_loss": result.train_loss, "val_history": result.val_history, **result.summary()},
+                          indent=None)
     return model, result
 
 
@@ -281,4 +283,7 @@ def write_loss_curve(result: TrainResult, path: Path, size=(360, 640)) -> None:
         cv2.putText(image, label, (margin + 8 + 150 * k, margin - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1)
     cv2.putText(image, f"{result.predictor}: best val {result.val_mse:.5f} = {result.ratio:.2f} x copy-last "
                 f"(epoch {result.best_epoch})", (margin, h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
-    cv2.imwrite(str(path), image)
+    ok, encoded = cv2.imencode(".png", image)
+    if not ok:
+        raise ValueError(f"could not encode {path} as PNG")
+    write_bytes_atomic(path, encoded.tobytes())

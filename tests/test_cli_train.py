@@ -3,6 +3,7 @@
 import json
 
 import cv2
+import pytest
 
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp.cli import main
@@ -70,3 +71,15 @@ def test_lfp_train_refuses_unknown_predictors_and_missing_data(tmp_path, capsys)
     assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "m"), "--predictors", "up"]) == 2
     err = capsys.readouterr().err
     assert "3 episodes missing" in err and "primitive-up-train-col3" in err and "lfp collect" in err
+
+
+def test_training_json_is_merged_and_a_failed_write_keeps_the_old_one(tmp_path):
+    from lfp.cli import _merge_training_summary
+
+    path = tmp_path / "training.json"
+    _merge_training_summary(path, {"up": {"ratio": 0.5}})
+    _merge_training_summary(path, {"down": {"ratio": 0.4}})  # another lfp train in the same folder
+    with pytest.raises(TypeError):
+        _merge_training_summary(path, {"left": {"ratio": object()}})
+    assert json.loads(path.read_text()) == {"up": {"ratio": 0.5}, "down": {"ratio": 0.4}}
+    assert [p.name for p in tmp_path.iterdir()] == ["training.json"]

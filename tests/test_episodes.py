@@ -321,3 +321,29 @@ def test_unsafe_names_are_refused(tmp_path):
     for bad in ("../outside", ".partial-x", "a/b"):
         with pytest.raises(ValueError, match="bad episode name"):
             store.load(bad)
+
+
+def test_every_frame_is_on_disk_before_the_manifest(tmp_path, monkeypatch):
+    import os
+    from pathlib import Path
+
+    if not Path("/proc/self/fd").is_dir():
+        pytest.skip("needs /proc to name the synced files")
+    synced = []
+    real_fsync = os.fsync
+
+    def recording_fsync(fd):
+        synced.append(Path(os.readlink(f"/proc/self/fd/{fd}")))
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", recording_fsync)
+    spec = get_episode("movetopos-demo-val-01-x12y4")
+    frames = make_frames(len(spec.cells))
+    store = EpisodeStore(tmp_path)
+    store.write(spec, frames, timestamps(len(spec.cells)), CAMERA, SOURCE, withdrawn_frames=make_frames(len(frames), 1))
+    names = [p.name for p in synced]
+    manifest = json.loads((tmp_path / spec.name / "manifest.json").read_text())
+    frame_files = {*manifest["frames"], *manifest["withdrawn_frames"]}
+    assert len(frame_files) == 2 * len(frames)
+    assert frame_files <= set(names[:names.index("manifest.json")])  # every frame, before the manifest
+    assert synced[-1] == tmp_path  # and the rename into place last

@@ -1,6 +1,7 @@
 """The on-disk cache of retract points, shared by parallel drivers and by both backends."""
 
 import numpy as np
+import pytest
 
 from drivers.motion.retract_cache import RetractCache
 from lfp.grid import Cell
@@ -14,6 +15,7 @@ def test_caches_of_parallel_drivers_merge_on_disk(tmp_path, monkeypatch):
     second.save({Cell(1, 0): np.ones(3)})  # another worker, which never saw (0, 0)
     merged = RetractCache(WORKSPACE_FILE, "geometry", "check-v1").load()
     assert set(merged) == {Cell(0, 0), Cell(1, 0)} and merged[Cell(1, 0)].tolist() == [1, 1, 1]
+    assert [p.name for p in tmp_path.iterdir()] == [first.path.name]  # written atomically: no temporaries left
 
 
 def test_keyed_by_what_the_choice_depends_on(tmp_path, monkeypatch):
@@ -29,3 +31,12 @@ def test_a_damaged_file_means_searching_again(tmp_path, monkeypatch):
     cache.path.parent.mkdir(parents=True, exist_ok=True)
     cache.path.write_text("{not json")
     assert cache.load() == {}
+
+
+def test_a_failed_save_keeps_what_was_on_disk(tmp_path, monkeypatch):
+    monkeypatch.setenv("LFP_CACHE_DIR", str(tmp_path))
+    cache = RetractCache(WORKSPACE_FILE, "geometry", "check-v1")
+    cache.save({Cell(0, 0): np.zeros(3)})
+    with pytest.raises(TypeError):
+        cache.save({Cell(1, 0): np.array([object()])})  # not JSON: fails before the file is touched
+    assert set(cache.load()) == {Cell(0, 0)} and [p.name for p in tmp_path.iterdir()] == [cache.path.name]

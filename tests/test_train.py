@@ -46,6 +46,9 @@ def test_training_keeps_the_best_weights_and_writes_a_checkpoint(tmp_path):
     assert curve is not None and curve.shape == (360, 640, 3) and curve.min() < 100
     history = json.loads((tmp_path / "up.history.json").read_text())
     assert history["val_history"] == result.val_history and history["val_mse"] == result.val_mse
+    # Each file written atomically: nothing half-written or temporary is left beside them.
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["up.history.json", "up.json", "up.loss.png",
+                                                          "up.safetensors"]
 
 
 def test_seeds_make_training_repeatable():

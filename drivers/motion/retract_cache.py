@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from lfp.atomic_files import write_json_atomic
 from lfp.grid import Cell
 from robots.baxter import model as baxter
 from robots.cache import cache_dir
@@ -40,9 +39,5 @@ class RetractCache:
             return
         # Merge with what is on disk: several drivers (parallel evaluation workers) share one cache.
         retracts = {**on_disk, **retracts}
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         payload = {"retracts": [[c.x, c.y, p.tolist()] for c, p in sorted(retracts.items())]}
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump(payload, f)
-        os.replace(tmp, self.path)
+        write_json_atomic(self.path, payload, indent=None)

@@ -18,7 +18,6 @@ import hashlib
 import os
 import shutil
 import sys
-import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from functools import lru_cache
@@ -27,6 +26,7 @@ from pathlib import Path
 import example_robot_data
 import numpy as np
 
+from lfp.atomic_files import atomic_path, write_text_atomic
 from robots.cache import cache_dir
 
 RIGHT_ARM_JOINTS: tuple[str, ...] = tuple(
@@ -66,14 +66,8 @@ def _convert_mesh(dae: Path, stl: Path) -> None:
     import trimesh  # only needed when the cache is built
 
     mesh = trimesh.load(str(dae), force="mesh")
-    fd, tmp = tempfile.mkstemp(dir=stl.parent, suffix=".stl.tmp")
-    os.close(fd)
-    try:
+    with atomic_path(stl) as tmp:  # a killed conversion never leaves a half-written mesh
         mesh.export(tmp, file_type="stl")
-        os.replace(tmp, stl)  # atomic: a killed conversion never leaves a half-written mesh
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _visual_meshes(root: ET.Element) -> list[ET.Element]:
@@ -97,7 +91,7 @@ def mesh_cache_dir() -> Path:
             print(f"robot model: converting Baxter's mesh {index}/{len(meshes)} ({dae.name}) into {mesh_dir}",
                   file=sys.stderr, flush=True)
             _convert_mesh(dae, target)
-    stamp.write_text(stamp_text)
+    write_text_atomic(stamp, stamp_text)
     return mesh_dir
 
 
@@ -145,14 +139,9 @@ def _simplified(stl: Path, target: Path, cell: float) -> None:
     vertices = np.column_stack([np.bincount(cluster, weights=mesh.vertices[:, k]) for k in range(3)]) / counts[:, None]
     faces = cluster[mesh.faces]
     keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
-    fd, tmp = tempfile.mkstemp(dir=target.parent, suffix=".glb.tmp")
-    os.close(fd)
-    try:  # glTF binary: indexed, a third of the size of STL's three vertices per triangle
+    # glTF binary: indexed, a third of the size of STL's three vertices per triangle
+    with atomic_path(target) as tmp:
         trimesh.Trimesh(vertices, faces[keep], process=False).export(tmp, file_type="glb")
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def viewer_urdf_path() -> Path:
@@ -172,10 +161,7 @@ def viewer_urdf_path() -> Path:
     text = ET.tostring(root, encoding="unicode")
     urdf = viewer_dir / "baxter_viewer.urdf"
     if not urdf.exists() or urdf.read_text() != text:
-        fd, tmp = tempfile.mkstemp(dir=viewer_dir, suffix=".urdf.tmp")
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, urdf)  # atomic: a reader never sees half a URDF
+        write_text_atomic(urdf, text)  # a reader never sees half a URDF
     return urdf
 
 
