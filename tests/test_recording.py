@@ -117,7 +117,8 @@ def test_the_sim_records_its_frames_arm_removal_motion_and_the_true_puck(recorde
         assert np.abs(image.astype(float) - observation.raw_image).mean() < 2.0
     # The arm's motion: sampled at 15 Hz of simulated time while it follows its trajectory.
     motion = [r for r in read_rows(path, rec.ARM_JOINTS) if t0 < r["sim_time"] < t1 - 1e-9]
-    assert len(motion) == pytest.approx(outcome.detail["trajectory_s"] * 15, abs=3)
+    moving_s = sum(attempt["trajectory_s"] for attempt in outcome.detail["attempts"])
+    assert len(motion) == pytest.approx(moving_s * 15, abs=3)
     assert all(r["step"] == 0 for r in motion)
     spread = np.ptp([r["Scalars:scalars"] for r in motion], axis=0)
     assert spread.max() > 0.1  # the arm really moved
