@@ -253,7 +253,6 @@ def _cmd_bridge(args: argparse.Namespace) -> int:
 
 
 def _cmd_bridge_check(args: argparse.Namespace) -> int:
-    import json
     import time
 
     from drivers.zenoh_remote.conformance import (
@@ -279,11 +278,10 @@ def _cmd_bridge_check(args: argparse.Namespace) -> int:
     skipped = [n for n in CHECK_NAMES if args.no_motion and n in MOTION_CHECKS]
     seconds = time.monotonic() - start
     if args.json is not None:
-        from lfp.report import write_atomically
+        from lfp.atomic_files import write_json_atomic
 
-        write_atomically(args.json, json.dumps({"url": args.url, "passed": not failed, "seconds": round(seconds, 2),
-                                                "skipped": skipped, "checks": [r.to_dict() for r in results]},
-                                               indent=2))
+        write_json_atomic(args.json, {"url": args.url, "passed": not failed, "seconds": round(seconds, 2),
+                                      "skipped": skipped, "checks": [r.to_dict() for r in results]})
     print(f"bridge-check: {len(results) - len(failed)} of {len(results)} checks passed"
           + (f", FAILED: {', '.join(failed)}" if failed else "")
           + (f"; skipped (--no-motion): {', '.join(skipped)}" if skipped else "") + f" ({seconds:.1f} s)", flush=True)

@@ -1,12 +1,13 @@
 """The conformance kit (drivers/zenoh_remote/conformance.py, ``lfp bridge-check``) over real Zenoh
 sessions on loopback: the simulation bridge passes every check, and bridges with a fault planted
-in them (test doubles: a disabled watchdog, a missing position-limit check, queries never
-answered) fail the check that covers it. The sim runs in kinematic mode (the bridge's trajectory
+in them (test doubles: a disabled watchdog, position limits checked against the wrong values,
+queries never answered) fail the check that covers it. The sim runs in kinematic mode (the bridge's trajectory
 execution is MuJoCo physics either way) and paces trajectories at real time, as a robot would.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import os
@@ -60,22 +61,17 @@ def by_name(results):
     return {r.name: r for r in results}
 
 
-class AcceptsBeyondLimits(SimBridge):
-    """Test double: a bridge whose safety check forgot the position limits (it accepts, and
-    starts, a trajectory whose only fault is a point beyond a limit)."""
-
-    def _on_trajectory(self, data: bytes) -> bytes:
-        try:
-            command = protocol.decode_trajectory(data)
-        except protocol.ProtocolError:
-            return super()._on_trajectory(data)
-        limits = self.driver.limits
-        positions = command.trajectory.positions
-        if np.any((positions < limits.lower) | (positions > limits.upper)):
-            with self._lock:
-                self._begin(command.id, command.trajectory)
-            return protocol.encode_trajectory_reply(command.id, True)
-        return super()._on_trajectory(data)
+@contextmanager
+def limits_widened_by(driver, margin_rad: float):
+    """Test double of a bridge with a wrong limit check: while inside, the robot reports position
+    limits ``margin_rad`` wider than its own (the bridge checks against what the robot reports,
+    ``driver.limits``), so a trajectory beyond a true limit passes the bridge's check."""
+    true = driver.limits
+    driver.limits = dataclasses.replace(true, lower=true.lower - margin_rad, upper=true.upper + margin_rad)
+    try:
+        yield true
+    finally:
+        driver.limits = true
 
 
 # -- the simulation bridge conforms -------------------------------------------------------------
@@ -121,9 +117,9 @@ def test_a_bridge_without_a_working_watchdog_fails(driver):
 
 def test_a_bridge_that_accepts_a_trajectory_beyond_a_limit_fails(driver):
     before = driver.arm_positions()
-    with serving(driver, AcceptsBeyondLimits) as (_, url):
+    with serving(driver) as (_, url), limits_widened_by(driver, 1.0) as true_limits:
         results = by_name(run_conformance(url, only=["refuse_position_limit", "refuse_velocity_limit"],
-                                          limits=driver.limits, settings=FAST))
+                                          limits=true_limits, settings=FAST))
     position = results["refuse_position_limit"]
     assert not position.passed and "ACCEPTED" in position.detail and "sent stop" in position.detail, position
     # The bad trajectory starts by holding still; the kit's stop came within that hold.

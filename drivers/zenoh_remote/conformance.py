@@ -279,14 +279,18 @@ class _Client:
         self.alive_since: float | None = None
         self.alive_lost = False
         k, s = self.keys, self.session
-        self._declared = [
-            s.liveliness().declare_subscriber(k.alive, self._on_alive, history=True),
-            s.declare_subscriber(k.joint_states, self._collector("joint_states", protocol.decode_joint_state)),
-            s.declare_subscriber(k.status, self._collector("status", protocol.decode_status)),
-            s.declare_subscriber(k.trajectory_result,
-                                 self._collector("trajectory_result", protocol.decode_trajectory_result)),
-        ]
-        self._heartbeat_pub = s.declare_publisher(k.heartbeat)
+        try:
+            self._declared = [
+                s.liveliness().declare_subscriber(k.alive, self._on_alive, history=True),
+                s.declare_subscriber(k.joint_states, self._collector("joint_states", protocol.decode_joint_state)),
+                s.declare_subscriber(k.status, self._collector("status", protocol.decode_status)),
+                s.declare_subscriber(k.trajectory_result,
+                                     self._collector("trajectory_result", protocol.decode_trajectory_result)),
+            ]
+            self._heartbeat_pub = s.declare_publisher(k.heartbeat)
+        except BaseException:
+            s.close()
+            raise
         self._seq = 0
         self.last_heartbeat_sent: float | None = None
         self._beat_lock = threading.Lock()  # held while a heartbeat is put
