@@ -1,10 +1,11 @@
-"""The robot's mask from its joint state and the calibrated camera, against MuJoCo's own
-segmentation of the robot in the same camera (which the mask never looks at)."""
+"""The robot's mask from its joint state and the calibrated camera (and the camera's true pose),
+against MuJoCo's own segmentation of the robot in the same camera (which the mask never looks at)."""
 
 import mujoco
 import numpy as np
 import pytest
 
+from calibration.camera_pose import workspace_camera
 from calibration.robot_silhouette import JointStateError, RobotSilhouette
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from robots.scene import GROUP_ROBOT, GROUP_WORLD
@@ -41,8 +42,29 @@ def _mujoco_robot_mask(sim, segmenter) -> np.ndarray:
     return (seg[:, :, 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(seg[:, :, 0], robot_geoms)
 
 
+def _into_the_table(sim) -> bool:
+    """Whether a moving part of the robot reaches into the table (where the table, not the mask,
+    hides it from the camera): a pose no real arm takes, left out of the comparison."""
+    model, data, ws = sim.scene.model, sim.data, sim.workspace
+    low, high = ws.table_centre_xy - ws.table_size_xy / 2, ws.table_centre_xy + ws.table_size_xy / 2
+    for g in np.flatnonzero((model.geom_group == GROUP_ROBOT) & (model.geom_type == mujoco.mjtGeom.mjGEOM_MESH)):
+        if model.body_weldid[model.geom_bodyid[g]] == 0:
+            continue  # fixed to the base (the pedestal stands under the table)
+        centre, radius = data.geom_xpos[g], model.geom_rbound[g]
+        if centre[2] - radius >= ws.table_top_z or np.any(centre[:2] + radius <= low) or np.any(centre[:2] - radius >= high):
+            continue  # its bounding sphere is clear of the table: no need to look at its vertices
+        mesh = model.geom_dataid[g]
+        local = model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
+        points = local @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
+        inside = np.all((points[:, :2] > low) & (points[:, :2] < high), axis=1)
+        if np.any(inside & (points[:, 2] < ws.table_top_z)):
+            return True
+    return False
+
+
 def _random_poses_in_view(sim, segmenter, count, seed=0):
-    """Random joint states (both arms, fingers, head) whose right arm the camera sees."""
+    """Random joint states (both arms, fingers, head) whose right arm the camera sees and that
+    keep the robot out of the table."""
     rng = np.random.default_rng(seed)
     model, data, scene = sim.scene.model, sim.data, sim.scene
     joints = [j for j in range(model.njnt) if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE]
@@ -55,6 +77,8 @@ def _random_poses_in_view(sim, segmenter, count, seed=0):
         data.qpos[scene.arm_qpos_adr] = np.clip(untucked + rng.uniform(-0.9, 0.9, 7),
                                                 sim.limits.lower, sim.limits.upper)
         mujoco.mj_forward(model, data)
+        if _into_the_table(sim):
+            continue
         truth = _mujoco_robot_mask(sim, segmenter)
         if base_only is None:  # what the fixed base shows (part of the pedestal beside the table)
             saved = data.qpos.copy()
@@ -70,17 +94,23 @@ def _random_poses_in_view(sim, segmenter, count, seed=0):
 
 
 def test_mask_matches_mujoco_segmentation_over_50_random_poses(sim, silhouette, segmenter):
-    ious, sizes = [], []
+    # The README's figures: with the camera's true pose the mask is the renderer's (the
+    # rasterizer and the robot model against MuJoCo); with the pose calibrated from the image of
+    # the grid, as the sim uses it, calibration error shows at the silhouette's edges.
+    info, pose = workspace_camera(sim.workspace.camera)
+    true_camera = RobotSilhouette(info, pose, sim.workspace.table_top_corners())
+    ious, true_camera_ious, sizes = [], [], []
     try:
         for joint_state, truth in _random_poses_in_view(sim, segmenter, 50):
-            mask = silhouette.mask(joint_state)
-            ious.append((mask & truth).sum() / (mask | truth).sum())
+            for masks, mask in ((ious, silhouette.mask(joint_state)), (true_camera_ious, true_camera.mask(joint_state))):
+                masks.append((mask & truth).sum() / (mask | truth).sum())
             sizes.append(truth.sum())
     finally:
         sim.reset_puck(sim.puck_cell)  # back to the driver's own arm pose
     assert len(ious) == 50
-    assert min(ious) >= 0.95, (min(ious), np.argmin(ious))
-    assert np.median(ious) > 0.99
+    assert min(true_camera_ious) >= 0.9995, (min(true_camera_ious), np.argmin(true_camera_ious))
+    assert min(ious) >= 0.99, (min(ious), np.argmin(ious))
+    assert np.median(ious) >= 0.998
     assert min(sizes) > 3000 and max(sizes) > 40000  # small and large silhouettes were both seen
 
 
