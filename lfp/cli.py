@@ -222,6 +222,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     # The composition root may reach the hardware side; it does so only here, lazily.
     from calibration.command import run_calibrate
 
+    _check_folder(args.out, "--out")  # a file there would be replaced by the calibration folder
     return run_calibrate(args)
 
 

@@ -11,6 +11,7 @@ from lfp.cli import main
     ["evaluate", "--models", "{tmp}", "--out", "{file}"],
     ["reproduce", "--out", "{file}"],
     ["reproduce", "--out", "{tmp}/run", "--data", "{file}"],
+    ["calibrate", "--out", "{file}"],
 ])
 def test_a_folder_option_naming_a_file_is_refused_in_one_line(tmp_path, capsys, argv):
     taken = tmp_path / "taken.txt"
