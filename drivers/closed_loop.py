@@ -48,44 +48,79 @@ def perform_grid_action(
     restores the table behind the arm, never a puck under it). The outcome's ``duration_s`` is
     left for the backend to fill in.
     """
-    cleared = []
-
-    def look_whole():
-        sighting = look()
-        if sighting.found or clear_view is None:
-            return sighting
-        clear_view()
-        cleared.append(sighting.detail)
-        return look()
-
-    before = look_whole()
-    if not before.found:
-        raise MotionError(f"{action.value}: the camera does not see the puck ({before.status}: {before.detail})")
+    looker = _Looker(look, clear_view)
+    before = looker.whole(f"{action.value}: ")
     start = before.cell
     target, moved = grid.step(start, action)
     if not moved:
         blocked = ActionOutcome.off_the_grid(action, start)
         return ActionOutcome(action, start, start, moved=False, detail={**blocked.detail, "seen": _seen(before)})
+    detail = _carry(before, target, workspace, tolerance_m, looker, move, f"{action.value} from {start}")
+    return ActionOutcome(action, start, target, moved=True, detail=detail)
+
+
+def carry_puck(
+    target: Cell,
+    workspace,
+    tolerance_m: float,
+    look: Callable[[], object],
+    move: Callable[[Cell, np.ndarray, Cell], dict],
+    clear_view: Callable[[], None] | None = None,
+) -> dict:
+    """Carry the puck from wherever the camera sees it to the centre of ``target`` (any cell, not
+    only a neighbour): how a real robot resets the puck to a start cell. The same looks,
+    re-grasp and errors as a grid action; a puck seen within tolerance of the centre already
+    is left alone. Returns the detail (seen positions, attempts)."""
+    looker = _Looker(look, clear_view)
+    before = looker.whole(f"carrying the puck to {target}: ")
+    centre = workspace.cell_centre_xy(target)
+    if before.cell == target and np.linalg.norm(before.position_xy - centre) <= tolerance_m:
+        return {"seen_before": _seen(before), "observed_position_xy": before.position_xy.tolist(),
+                "observed_error_m": float(np.linalg.norm(before.position_xy - centre)), "regrasps": 0,
+                "attempts": [], "looked_again_with_the_arm_clear": looker.cleared}
+    return _carry(before, target, workspace, tolerance_m, looker, move, f"carrying the puck from {before.cell}")
+
+
+class _Looker:
+    """Looks; when the puck is not seen, swings the arm clear (if it can) and looks once more."""
+
+    def __init__(self, look, clear_view) -> None:
+        self.look, self.clear_view, self.cleared = look, clear_view, []
+
+    def __call__(self):
+        sighting = self.look()
+        if sighting.found or self.clear_view is None:
+            return sighting
+        self.clear_view()
+        self.cleared.append(sighting.detail)
+        return self.look()
+
+    def whole(self, what: str):
+        sighting = self()
+        if not sighting.found:
+            raise MotionError(f"{what}the camera does not see the puck ({sighting.status}: {sighting.detail})")
+        return sighting
+
+
+def _carry(before, target: Cell, workspace, tolerance_m: float, looker: _Looker, move, what: str) -> dict:
+    """Move, look, and re-grasp once from where the puck is seen, until it lies within
+    ``tolerance_m`` of ``target``'s centre; a second miss is a ``MotionError``."""
     centre = workspace.cell_centre_xy(target)
     attempts, seen = [], before
     while True:
         report = dict(move(seen.cell, seen.position_xy, target))
-        after = look_whole()
-        if not after.found:
-            raise MotionError(f"{action.value} from {start}: after the move the camera does not see the puck "
-                              f"({after.status}: {after.detail})")
+        after = looker.whole(f"{what}: after the move ")
         error = float(np.linalg.norm(after.position_xy - centre))
         attempts.append({"grasp_at_xy": seen.position_xy.tolist(), "seen_after": _seen(after),
                          "error_m": error, **report})
         if after.cell == target and error <= tolerance_m:
-            return ActionOutcome(action, start, target, moved=True, detail={
-                "seen_before": _seen(before), "observed_position_xy": after.position_xy.tolist(),
-                "observed_error_m": error, "regrasps": len(attempts) - 1, "attempts": attempts,
-                "looked_again_with_the_arm_clear": cleared})
+            return {"seen_before": _seen(before), "observed_position_xy": after.position_xy.tolist(),
+                    "observed_error_m": error, "regrasps": len(attempts) - 1, "attempts": attempts,
+                    "looked_again_with_the_arm_clear": looker.cleared}
         if len(attempts) >= MAX_ATTEMPTS:
             first, last = attempts[0]["seen_after"]["position_xy"], after.position_xy
             raise MotionError(
-                f"{action.value} from {start}: the puck is not within {tolerance_m * 1000:.0f} mm of the centre "
+                f"{what}: the puck is not within {tolerance_m * 1000:.0f} mm of the centre "
                 f"of {target} {_mm(centre)} after a re-grasp: seen at {_mm(first)} after the first move "
                 f"and at {_mm(last)} ({after.cell}, {error * 1000:.1f} mm off) after the second")
         seen = after

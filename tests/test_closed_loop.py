@@ -12,7 +12,7 @@ import pytest
 
 from calibration.puck_locator import PuckSighting
 from drivers.base import Lifecycle
-from drivers.closed_loop import perform_grid_action
+from drivers.closed_loop import carry_puck, perform_grid_action
 from drivers.errors import MotionError
 from lfp.grid import GRID, Action, Cell
 
@@ -91,6 +91,15 @@ def test_a_puck_the_arm_hides_is_looked_for_again_with_the_arm_clear(ws):
     hidden["now"] = True  # and without a way to clear the view, an unseen puck is a MotionError
     with pytest.raises(MotionError, match="does not see the puck"):
         perform_grid_action(Action.UP, GRID, ws, 0.005, look, move)
+
+
+def test_carrying_the_puck_to_any_cell_picks_it_where_seen_and_leaves_a_placed_one_alone(ws):
+    table = _Table(ws, ws.cell_centre_xy(Cell(1, 7)) + [0.004, 0.011], landings=[(0.001, -0.002)])
+    detail = carry_puck(Cell(12, 2), ws, 0.005, table.look, table.move)
+    assert [(m[0], m[2]) for m in table.moves] == [(Cell(1, 7), Cell(12, 2))]
+    assert detail["observed_error_m"] == pytest.approx(np.hypot(0.001, 0.002))
+    again = carry_puck(Cell(12, 2), ws, 0.005, table.look, table.move)  # already there: no motion
+    assert len(table.moves) == 1 and again["attempts"] == []
 
 
 def test_a_move_off_the_grid_is_blocked_from_the_seen_cell(ws):
