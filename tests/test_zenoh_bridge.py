@@ -25,14 +25,16 @@ import pytest
 import zenoh
 
 from drivers.base import Lifecycle
+from drivers.errors import DriverError
 from drivers.motion.trajectory import plan_through_waypoints
 from drivers.mujoco_sim import MujocoSimDriver
 from drivers.types import GripperCommand, JointTrajectory
 from drivers.zenoh_remote import framing, messages
-from drivers.zenoh_remote.bridge import SimBridge
+from drivers.zenoh_remote.bridge import Bridge, SimBridge
 from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
 from drivers.zenoh_remote.keys import Keys, zenoh_config
 from drivers.zenoh_remote.process import free_port
+from drivers.zenoh_remote.robot_side import RobotSide
 from drivers.zenoh_remote.safety import check_trajectory_command
 from lfp.grid import Cell
 
@@ -283,7 +285,7 @@ def test_camera_frame_is_the_raw_camera_image(robot, bridge, driver):
     assert frame.stamp == pytest.approx(float(driver.data.time))
     # The camera's frame, arm and all (arm removal is the client's job); rendered on the
     # bridge's GL thread, the only one that may render while the bridge runs.
-    raw = bridge._on_gl(lambda: driver.render("camera"), 5.0)
+    raw = bridge.robot.on_gl(lambda: driver.render("camera"), 5.0)
     np.testing.assert_array_equal(frame.image, raw)
 
 
@@ -304,7 +306,7 @@ def test_simulation_queries(robot, driver, beating):
 
 def test_follow_paces_to_the_wall_clock_and_stops_when_asked(driver, bridge):
     """MujocoSimDriver.follow, the method the bridge's executor runs (here under its lock)."""
-    lock = bridge._sim_lock
+    lock = bridge.robot.lock
     q = driver.arm_positions()
     there = smooth_move(q, q + [0.1, 0, 0, 0.05, 0, 0, 0], 0.4)
     calls = []
@@ -381,8 +383,8 @@ def test_refusals_say_why_and_move_nothing(robot, driver, bridge, beating):
         # name: (payload, expected answer kind, words the error must contain)
         "malformed bytes": (b"\x00\x01garbage", messages.Reply, ["magic"]),
         "no payload": (None, messages.Reply, ["truncated"]),
-        "wrong version": (_raw({"v": 2, "kind": "trajectory", "id": "x", "joint_names": ["a"], "points": 1}),
-                          messages.Reply, ["version 2", "version 1"]),
+        "wrong version": (_raw({"v": 3, "kind": "trajectory", "id": "x", "joint_names": ["a"], "points": 1}),
+                          messages.Reply, ["version 3", "version 2"]),
         "wrong kind": (messages.encode_gripper(GripperCommand(1.0)), messages.Reply, ["expected a 'trajectory'"]),
         "NaN position": (_with_value(good_bytes, n, j, "positions", n // 2, 1, math.nan),
                          messages.TrajectoryReply, ["positions", "not a finite number"]),
@@ -410,7 +412,8 @@ def test_refusals_say_why_and_move_nothing(robot, driver, bridge, beating):
     assert not answer.ok and "heartbeat" in answer.error and answer.id == "refusal-test"
     # malformed heartbeats do not feed the watchdog
     for bad in (_raw({"v": 1, "kind": "heartbeat", "client_id": "c", "seq": -1, "stamp": 0.0}),
-                _raw({"v": 2, "kind": "heartbeat", "client_id": "c", "seq": 1, "stamp": 0.0}), b"beat"):
+                _raw({"v": 1, "kind": "heartbeat", "client_id": "c", "seq": 1, "stamp": 0.0}),
+                _raw({"v": 3, "kind": "heartbeat", "client_id": "c", "seq": 1, "stamp": 0.0}), b"beat"):
         robot.heartbeat_pub.put(bad)
     time.sleep(0.05)
     answer = robot.ask("trajectory", good_bytes, messages.decode_trajectory_answer)
@@ -455,7 +458,7 @@ def test_busy_then_stop_then_a_new_trajectory(robot, driver, beating):
 
 
 def test_watchdog_stops_and_holds_the_arm(robot, driver, bridge, beating):
-    assert bridge.realtime_factor == 1.0
+    assert bridge.robot.realtime_factor == 1.0
     q = driver.arm_positions()
     trajectory = smooth_move(q, q + [0.6, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0], 3.0)
     sent = time.monotonic()
@@ -491,6 +494,160 @@ def test_watchdog_stops_and_holds_the_arm(robot, driver, bridge, beating):
     last = states[-1][1]
     arm_velocity = last.velocity[[last.names.index(name) for name in ARM]]
     assert np.abs(arm_velocity).max() < 0.02
+
+
+# -- pick_place (protocol v2: one message per action) ------------------------------------------
+
+
+def plan_pick_place(bridge, driver, target: Cell):
+    """A PickPlacePlan from where the puck is to ``target``, made on the bridge's GL thread (the
+    retract search may render) while nothing else uses the sim."""
+    def plan():
+        with bridge.robot.lock:
+            return driver.planner.plan(driver.arm_positions(), driver.puck_cell, target)
+
+    return bridge.robot.on_gl(plan, 30.0)
+
+
+def reset_puck(robot, cell: Cell) -> None:
+    assert robot.ask("sim_reset_puck", messages.encode_reset_puck(cell), timeout=10.0).ok
+
+
+def send_pick_place(robot, segments, request_id: str | None = None):
+    request_id = request_id or messages.new_request_id()
+    return request_id, robot.ask("pick_place", messages.encode_pick_place(request_id, segments),
+                                 messages.decode_pick_place_answer)
+
+
+def wait_pick_place_result(robot, request_id: str, timeout: float = 15.0) -> messages.PickPlaceResult:
+    deadline = time.monotonic() + timeout
+    while True:
+        with robot._cond:
+            for _, result in robot.pick_place_results:
+                if result.id == request_id:
+                    return result
+        assert time.monotonic() < deadline, f"no pick_place_result for {request_id}"
+        time.sleep(0.01)
+
+
+@pytest.fixture(scope="module")
+def pick_place_results(robot, session):
+    """The client's subscription to pick_place results (Peer predates protocol v2's result key)."""
+    robot.pick_place_results = []
+    sub = session.declare_subscriber(robot.keys.pick_place_result,
+                                     robot._collect(robot.pick_place_results, messages.decode_pick_place_result))
+    yield robot.pick_place_results
+    sub.undeclare()
+
+
+def test_one_pick_place_message_moves_the_puck_and_gets_one_result(robot, driver, bridge, beating,
+                                                                   pick_place_results):
+    reset_puck(robot, Cell(3, 4))
+    plan = plan_pick_place(bridge, driver, Cell(4, 4))
+    bridge.robot.realtime_factor = 0.0  # not paced: the point is the outcome, not the timing
+    try:
+        clock_before = bridge.robot.clock()
+        request_id, reply = send_pick_place(robot, plan.segments())
+        assert reply == messages.PickPlaceReply(request_id, True, None)
+        result = wait_pick_place_result(robot, request_id)
+    finally:
+        bridge.robot.realtime_factor = 1.0
+    assert result.outcome == "succeeded" and result.error is None and result.segment == 3
+    assert result.closed_on_object is True
+    assert result.started == pytest.approx(clock_before, abs=1e-9)
+    # every segment, plus the two gripper events (0.06 s of simulated time each)
+    assert result.duration == pytest.approx(plan.duration + 0.12, abs=0.05)
+    np.testing.assert_allclose(result.final_position, plan.segments()[2].positions[-1], atol=0.02)
+    assert [r.id for _, r in pick_place_results].count(request_id) == 1  # exactly one result
+    assert not any(r.id == request_id for _, r in robot.results)  # and no trajectory_result
+    cell, error = driver.true_puck_cell()
+    assert cell == Cell(4, 4) and error < 0.005  # the puck really moved
+    assert not driver.holding_puck()
+    assert robot.wait_status("idle").state == "idle"
+
+
+def test_bad_pick_places_are_refused_before_anything_moves(robot, driver, bridge, beating):
+    reset_puck(robot, Cell(3, 4))
+    to_grasp, carry, retract = plan_pick_place(bridge, driver, Cell(3, 5)).segments()
+    q, puck = driver.arm_positions(), driver.puck_position()
+    shifted = JointTrajectory(carry.joint_names, carry.times, carry.positions + [0.0, 0.0, 0.05, 0, 0, 0, 0],
+                              carry.velocities, carry.accelerations)
+    beyond = retract.positions.copy()
+    beyond[len(beyond) // 2, 3] = driver.limits.upper[3] + 0.05
+    out_of_limits = JointTrajectory(retract.joint_names, retract.times, beyond, retract.velocities,
+                                    retract.accelerations)
+    cases = {
+        "discontinuous": ((to_grasp, shifted, retract), ["segment 2 (carry) starts 0.05 rad", "right_e0"]),
+        "out of limits": ((to_grasp, carry, out_of_limits), ["segment 3 (retract)", "right_e1", "outside its limits"]),
+        "not from here": ((carry, retract, retract), ["segment 1 (to the grasp)", "discontinuous command"]),
+    }
+    for name, (segments, words) in cases.items():
+        request_id, answer = send_pick_place(robot, segments)
+        assert isinstance(answer, messages.PickPlaceReply) and not answer.ok and answer.id == request_id, name
+        for word in words:
+            assert word in answer.error, (name, answer.error)
+    bad_body = messages.encode_pick_place("bad-body", (to_grasp, carry, retract))[:-8]
+    answer = robot.ask("pick_place", bad_body, messages.decode_pick_place_answer)
+    assert answer.id == "bad-body" and "pick_place body is" in answer.error
+    time.sleep(0.1)
+    np.testing.assert_array_equal(driver.arm_positions(), q)  # nothing moved
+    np.testing.assert_array_equal(driver.puck_position(), puck)
+    assert bridge.state in ("idle", "holding")
+
+
+def _v1(header: dict) -> bytes:
+    return _raw({"v": 1, **header})
+
+
+def test_a_version_1_client_is_refused_in_version_1_saying_why(robot, driver, bridge, beating):
+    """§9: every v1 query gets a v1 reply (ok false) naming both versions; nothing moves (a stop still stops)."""
+    q = driver.arm_positions()
+    trajectory = planned_move(driver, DELTA)
+    n = len(trajectory.times)
+    v1_trajectory = _v1({"kind": "trajectory", "id": "old-client", "joint_names": list(ARM), "points": n})
+    v1_trajectory += body_of(messages.encode_trajectory("x", trajectory))
+    for name, payload in (("trajectory", v1_trajectory), ("gripper", _v1({"kind": "gripper", "position": 0.0})),
+                          ("camera", _v1({"kind": "frame_request"})), ("stop", _v1({"kind": "stop", "reason": "old"}))):
+        (answer,) = robot.query(name, payload)
+        header = json.loads(answer[8:8 + struct.unpack(">I", answer[4:8])[0]])
+        assert answer[:4] == framing.MAGIC and header["v"] == 1 and header["kind"] == "reply", (name, header)
+        assert header["ok"] is False and set(header) == {"v", "kind", "ok", "error"}
+        assert header["error"].startswith("protocol version 1 received; this side speaks version 2: version 1 "
+                                          "is not supported any more"), header["error"]
+        assert name != "stop" or header["error"].endswith("(the arm was stopped anyway)")
+    np.testing.assert_array_equal(driver.arm_positions(), q)
+
+
+def body_of(data: bytes) -> bytes:
+    return data[8 + struct.unpack(">I", data[4:8])[0]:]
+
+
+def test_stop_and_watchdog_interrupt_a_pick_place_naming_the_segment(robot, driver, bridge, beating,
+                                                                      pick_place_results):
+    assert bridge.robot.realtime_factor == 1.0  # paced: there is time to stop it on the way
+    reset_puck(robot, Cell(3, 4))
+    plan = plan_pick_place(bridge, driver, Cell(4, 4))
+    to_grasp, carry, _ = plan.segments()
+    request_id, reply = send_pick_place(robot, plan.segments())
+    assert reply.ok
+    time.sleep(to_grasp.duration + 0.3 * carry.duration)  # into the carry
+    assert robot.ask("stop", messages.encode_stop("operator"), timeout=0.5).ok
+    result = wait_pick_place_result(robot, request_id)
+    assert (result.outcome, result.segment, result.closed_on_object) == ("stopped", 2, True)
+    assert result.error == "stop requested: operator (in segment 2, carry)"
+    assert robot.wait_status("holding").detail.startswith(f"pick_place {request_id} stopped")
+    assert not np.allclose(result.final_position, carry.positions[-1], atol=0.02)  # stopped on the way
+
+    reset_puck(robot, Cell(3, 4))
+    plan = plan_pick_place(bridge, driver, Cell(3, 5))
+    request_id, reply = send_pick_place(robot, plan.segments())
+    assert reply.ok
+    robot.heartbeats(False)  # the watchdog stops it 0.3 s after the last heartbeat, on the way to the grasp
+    result = wait_pick_place_result(robot, request_id)
+    assert (result.outcome, result.segment, result.closed_on_object) == ("stopped", 1, None)
+    assert result.error.startswith("client heartbeat lost") and result.error.endswith("(in segment 1, to the grasp)")
+    robot.heartbeats(True)
+    reset_puck(robot, Cell(3, 4))
 
 
 # -- fuzz --------------------------------------------------------------------------------------
@@ -591,7 +748,7 @@ def test_fuzz_leaves_the_bridge_up_and_consistent(robot, driver, bridge, beating
         else:
             message = _mutate(rng, pool[rng.integers(len(pool))])
         # Keep what must be refused; valid commands (but stops) are tested elsewhere and would
-        # move the arm (a close of the gripper away from the puck even faults the sim).
+        # move the arm.
         expect_ok = False
         if message is not None:
             try:
@@ -707,13 +864,21 @@ def test_a_sim_fault_turns_the_status_to_fault_and_the_bridge_keeps_serving(two,
     a, b, other = two
     b.heartbeats(True)
     time.sleep(0.1)
-    # Closing the gripper away from the puck (the arm is retracted from it) is a fault in the
-    # simulation: the driver goes to ERROR.
-    reply = b.ask("gripper", messages.encode_gripper(GripperCommand(0.0)))
-    assert not reply.ok and "grasp missed the puck" in reply.error
+    # Closing the gripper on nothing (the arm is retracted from the puck) is no fault, as on a real gripper.
+    assert b.ask("gripper", messages.encode_gripper(GripperCommand(0.0))).ok
+    assert other_driver.state is Lifecycle.ACTIVE and not other_driver.holding_puck()
+    assert b.ask("gripper", messages.encode_gripper(GripperCommand(1.0))).ok
+    # A grid action whose puck the camera cannot find is: the driver goes to ERROR.
+    def lose_the_puck():
+        with other.robot.lock:
+            other_driver.move_puck_by_hand([5.0, 5.0])  # far off the table
+            with pytest.raises(DriverError):
+                other_driver.perform("up")
+
+    other.robot.on_gl(lose_the_puck, 60.0)
     assert other_driver.state is Lifecycle.ERROR
     status = b.wait_status("fault")
-    assert "grasp missed the puck" in status.detail
+    assert status.detail.startswith("driver error: ") and str(other_driver.last_error) in status.detail
     _, refused = b.send(JointTrajectory(other_driver.scene.arm_joints, [0.0, 1.0], [other_driver.arm_positions()] * 2,
                                         np.zeros((2, 7)), np.zeros((2, 7))))
     assert not refused.ok and refused.error.startswith("bridge in fault")
@@ -761,3 +926,126 @@ def test_serve_forever_as_a_program_stops_on_sigterm():
             process.kill()
         if session is not None:
             session.close()
+
+
+# -- the generic bridge over a robot side that is not the simulation ---------------------------
+
+
+class KinematicArm(RobotSide):
+    """A test double below the bridge: an arm that is exactly where it is told, on a wall clock.
+
+    It is what a hardware bridge writes (the RobotSide methods and nothing else), so the bridge
+    serving it shows that the protocol, safety check and watchdog come with ``Bridge`` itself.
+    """
+
+    start_tolerance_rad = 0.01
+
+    def __init__(self, limits) -> None:
+        self._limits = limits
+        self.q = np.array([0.0, -0.55, 0.0, 1.28, 0.0, 0.26, 0.0])
+        self.fingers = 1.0
+        self.events: list[tuple[str, object]] = []  # what the bridge asked, in order
+        self.holding_after_close = True
+        self._t0 = time.monotonic()
+        self._guard = threading.Lock()
+
+    arm_joint_names = property(lambda self: ARM)
+    limits = property(lambda self: self._limits)
+
+    def clock(self) -> float:
+        return 1000.0 + time.monotonic() - self._t0  # not the client's clock: the protocol never compares them
+
+    def joint_state(self):
+        from drivers.types import JointState
+        with self._guard:
+            return JointState(ARM, self.q.copy(), np.zeros(7), self.clock())
+
+    def camera_frame(self):
+        return np.full((4, 6, 3), 7, dtype=np.uint8), self.clock()
+
+    def follow(self, trajectory, keep_going) -> bool:
+        self.events.append(("follow", len(trajectory.times)))
+        start = time.monotonic()
+        while (t := time.monotonic() - start) < trajectory.duration:
+            if not keep_going():
+                self.events.append(("stopped", t))
+                return False
+            with self._guard:
+                self.q = trajectory.sample(t)
+            time.sleep(0.01)
+        with self._guard:
+            self.q = trajectory.positions[-1].copy()
+        return True
+
+    def gripper(self, command) -> bool:
+        self.events.append(("gripper", command.position))
+        self.fingers = command.position
+        return command.closed and self.holding_after_close
+
+    def stop(self) -> None:
+        self.events.append(("stop", None))
+
+    def fault(self):
+        return None
+
+
+@pytest.fixture(scope="module")
+def kinematic(driver):
+    arm = KinematicArm(driver.limits)  # Baxter's arm limits; no simulation behind them
+    with Bridge(arm, robot_id="kinematic", port=free_port()) as served:
+        s = zenoh.open(zenoh.Config.from_json5(json.dumps(client_config(_port(served)))))
+        peer = Peer(s, "kinematic")
+        peer.wait_alive()
+        peer.pick_place_results = []
+        sub = s.declare_subscriber(peer.keys.pick_place_result,
+                                   peer._collect(peer.pick_place_results, messages.decode_pick_place_result))
+        yield arm, served, peer
+        peer.heartbeats(False)
+        sub.undeclare()
+        s.close()
+
+
+def short_move(q0, q1, duration: float = 0.2) -> JointTrajectory:
+    trajectory = smooth_move(q0, q1, duration)
+    velocities = trajectory.velocities.copy()
+    velocities[-1] = 0.0  # exactly at rest at the end: the gripper acts there
+    return JointTrajectory(ARM, trajectory.times, trajectory.positions, velocities, trajectory.accelerations)
+
+
+def test_a_robot_side_is_all_a_hardware_bridge_needs(kinematic):
+    arm, served, peer = kinematic
+    peer.heartbeats(True)
+    time.sleep(0.12)
+    # streams: joint states and status on the robot side's clock
+    state = peer.joint_states[-1][1]
+    np.testing.assert_allclose(state.position, arm.q, atol=1e-12)
+    assert state.stamp >= 1000.0 and peer.wait_status("idle").stamp >= 1000.0
+    frame = peer.ask("camera", messages.encode_frame_request(), messages.decode_frame_answer)
+    assert frame.image.shape == (4, 6, 3) and int(frame.image[0, 0, 0]) == 7
+    # no simulation queries on a robot side without them: nothing answers there
+    assert peer.query("sim_reset_puck", messages.encode_reset_puck(Cell(1, 1)), timeout=0.5) == []
+    assert peer.query("sim_empty_scene", messages.encode_empty_scene_request(), timeout=0.5) == []
+    # the safety check against the robot side's limits and start tolerance (0.01 rad here)
+    q = arm.q.copy()
+    _, refused = peer.send(short_move(q + [0.015, 0, 0, 0, 0, 0, 0], q))
+    assert not refused.ok and "at most 0.01 rad allowed" in refused.error
+    # one pick_place: three follows, close after the first, open after the second, one result
+    a, b = q + [0.1, 0, 0, 0.05, 0, 0, 0], q + [-0.1, 0.05, 0, 0, 0, 0, 0]
+    arm.events.clear()
+    request_id, reply = send_pick_place(peer, (short_move(q, a), short_move(a, b), short_move(b, q)))
+    assert reply.ok
+    result = wait_pick_place_result(peer, request_id, 5.0)
+    assert (result.outcome, result.segment, result.closed_on_object) == ("succeeded", 3, True)
+    assert [e[0] for e in arm.events] == ["follow", "gripper", "follow", "gripper", "follow"]
+    assert [e[1] for e in arm.events if e[0] == "gripper"] == [0.0, 1.0]
+    assert result.duration >= 0.6
+    np.testing.assert_allclose(result.final_position, q, atol=1e-12)
+    # the watchdog is the bridge's: heartbeats stop, the robot side is told to stop, the result says so
+    arm.events.clear()
+    request_id, reply = send_pick_place(peer, (short_move(q, a, 1.0), short_move(a, b), short_move(b, q)))
+    assert reply.ok
+    peer.heartbeats(False)
+    result = wait_pick_place_result(peer, request_id, 5.0)
+    assert (result.outcome, result.segment) == ("stopped", 1) and "heartbeat lost" in result.error
+    assert [e[0] for e in arm.events] == ["follow", "stopped"]
+    assert peer.wait_status("holding").state == "holding"

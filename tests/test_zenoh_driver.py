@@ -49,6 +49,10 @@ def test_the_remote_robot_observes_and_acts_like_the_sim(remote):
     assert darkest_cell(view(before.image)) == Cell(7, 4)
     outcome = remote.perform(Action.UP)
     assert outcome.moved and outcome.cell == Cell(7, 5) and remote.puck_cell == Cell(7, 5)
+    # one pick_place message per move (protocol v2): the bridge's report comes back in the detail
+    move = outcome.detail["attempts"][-1]
+    assert move["gripper_closed_on_puck"] is True
+    assert move["bridge_s"] == pytest.approx(move["trajectory_s"] + 0.12, abs=0.05)  # + two gripper events
     after = remote.observe()
     assert darkest_cell(view(after.image)) == Cell(7, 5)  # the puck really moved, seen by the camera
     remote.reset_puck(Cell(0, 0))

@@ -1,4 +1,4 @@
-"""Zenoh wire protocol v1: round trips, every refusal by name, fuzzing, the bridge's safety check."""
+"""Zenoh wire protocol v2: round trips, every refusal by name, fuzzing, the bridge's safety checks."""
 
 from __future__ import annotations
 
@@ -107,6 +107,10 @@ def valid_messages() -> dict[str, bytes]:
         "reset_puck": messages.encode_reset_puck(Cell(3, 7)),
         "empty_scene_request": messages.encode_empty_scene_request(),
         "empty_scene": messages.encode_empty_scene(EmptyScene(image(2, 3, 1), image(2, 3, 2), 8.0)),
+        "pick_place": messages.encode_pick_place(RID, [simple_trajectory(3), simple_trajectory(4), simple_trajectory(2)]),
+        "pick_place_reply": messages.encode_pick_place_reply(RID, True),
+        "pick_place_result": messages.encode_pick_place_result(
+            messages.PickPlaceResult(RID, "stopped", "stop requested", 2, True, NAMES, HOME, 10.0, 12.5)),
     }
 
 
@@ -132,6 +136,8 @@ def test_keys_are_all_under_the_robot_prefix_and_distinct():
         "camera": "lfp/baxter-1/camera/overhead",
         "trajectory": "lfp/baxter-1/arm/trajectory",
         "trajectory_result": "lfp/baxter-1/arm/trajectory/result",
+        "pick_place": "lfp/baxter-1/arm/pick_place",
+        "pick_place_result": "lfp/baxter-1/arm/pick_place/result",
         "gripper": "lfp/baxter-1/arm/gripper",
         "stop": "lfp/baxter-1/arm/stop",
         "heartbeat": "lfp/baxter-1/client/heartbeat",
@@ -258,14 +264,15 @@ def test_parse_gives_the_typed_object_of_every_kind():
              "trajectory_result": messages.TrajectoryResult, "gripper": GripperCommand, "stop": messages.Stop,
              "reply": messages.Reply, "frame_request": messages.FrameRequest, "frame": messages.Frame, "status": messages.Status,
              "heartbeat": messages.Heartbeat, "reset_puck": Cell, "empty_scene_request": messages.EmptySceneRequest,
-             "empty_scene": EmptyScene}
+             "empty_scene": EmptyScene, "pick_place": messages.PickPlaceCommand,
+             "pick_place_reply": messages.PickPlaceReply, "pick_place_result": messages.PickPlaceResult}
     samples = valid_messages()
     assert set(samples) == set(framing.KINDS) == set(types)
     for kind, data in samples.items():
         assert isinstance(messages.parse(data), types[kind]), kind
         message = framing.decode(data)
         assert message.kind == kind and "v" not in message.header and "kind" not in message.header
-        assert header_of(data)["v"] == framing.PROTOCOL_VERSION == 1
+        assert header_of(data)["v"] == framing.PROTOCOL_VERSION == 2
 
 
 def test_decode_accepts_bytearray_and_memoryview():
@@ -327,10 +334,10 @@ def test_refuses_header_length_over_the_limit():
 
 
 def test_refuses_non_utf8_header():
-    assert "header is not UTF-8" in refused(frame_bytes(b'{"v":1,"kind":"\xff"}'))
+    assert "header is not UTF-8" in refused(frame_bytes(b'{"v":2,"kind":"\xff"}'))
 
 
-@pytest.mark.parametrize("text", ['{"v":1,', "not json", "", '{"v":1} trailing'])
+@pytest.mark.parametrize("text", ['{"v":2,', "not json", "", '{"v":2} trailing'])
 def test_refuses_non_json_header(text):
     assert "header is not valid JSON" in refused(frame_bytes(text))
 
@@ -345,22 +352,46 @@ def test_refuses_missing_version():
     assert "no protocol version 'v'" in refused(frame_bytes({"kind": "stop", "reason": ""}))
 
 
-@pytest.mark.parametrize("version", [2, 0, "1", 1.5, True, None])
+@pytest.mark.parametrize("version", [3, 0, "2", 2.5, True, None])
 def test_refuses_wrong_version_saying_both(version):
     message = refused(frame_bytes({"v": version, "kind": "stop", "reason": ""}))
-    assert f"protocol version {version!r} received" in message and "speaks version 1" in message
+    assert f"protocol version {version!r} received" in message and "speaks version 2" in message
 
 
-def test_one_point_zero_is_not_version_1():
-    # JSON 1.0 parses to a float: the version is the integer 1.
-    assert "protocol version 1.0 received" in refused(frame_bytes('{"v":1.0,"kind":"stop","reason":""}'))
+def test_one_point_zero_is_not_version_2():
+    # JSON 2.0 parses to a float: the version is the integer 2.
+    assert "protocol version 2.0 received" in refused(frame_bytes('{"v":2.0,"kind":"stop","reason":""}'))
+
+
+def test_version_1_is_refused_saying_it_is_not_supported_any_more():
+    v1_gripper = frame_bytes({"v": 1, "kind": "gripper", "position": 1.0})
+    message = refused(v1_gripper)
+    assert message.startswith("protocol version 1 received; this side speaks version 2: version 1 is not "
+                              "supported any more")
+    assert "pick_place" in message
+    assert framing.peek_version(v1_gripper) == 1
+    assert framing.peek_version(messages.encode_stop("x")) == 2
+    for junk in (b"", b"LFP1", b"\x00" * 20, frame_bytes("not json"), frame_bytes({"v": True}), frame_bytes([1])):
+        assert framing.peek_version(junk) is None
+
+
+def test_a_version_1_client_gets_its_refusal_in_version_1():
+    """What a version 1 receiver accepts as a failed reply: v 1, kind reply, ok false, a reason."""
+    data = framing.refusal_for_version(1, "protocol version 1 received; this side speaks version 2")
+    header = header_of(data)
+    assert data[:4] == framing.MAGIC and body_of(data) == b""
+    assert header == {"v": 1, "kind": "reply", "ok": False,
+                      "error": "protocol version 1 received; this side speaks version 2"}
+    assert "speaks version 2" in refused(data)  # and a version 2 receiver refuses it
+    with pytest.raises(ValueError, match="no framing known for protocol version 3"):
+        framing.refusal_for_version(3, "x")
 
 
 def test_refuses_missing_and_unknown_kind():
-    assert "no message 'kind'" in refused(frame_bytes({"v": 1}))
-    message = refused(frame_bytes({"v": 1, "kind": "teleport"}))
+    assert "no message 'kind'" in refused(frame_bytes({"v": 2}))
+    message = refused(frame_bytes({"v": 2, "kind": "teleport"}))
     assert "unknown message kind 'teleport'" in message and "joint_state" in message
-    assert "unknown message kind 3" in refused(frame_bytes({"v": 1, "kind": 3}))
+    assert "unknown message kind 3" in refused(frame_bytes({"v": 2, "kind": 3}))
 
 
 def test_refuses_wrong_kind_for_the_decoder():
@@ -375,28 +406,28 @@ def test_refuses_a_body_on_a_kind_without_one():
 
 @pytest.mark.parametrize("literal", ["NaN", "Infinity", "-Infinity"])
 def test_refuses_json_nan_literals(literal):
-    text = f'{{"v":1,"kind":"status","state":"idle","detail":"","stamp":{literal}}}'
+    text = f'{{"v":2,"kind":"status","state":"idle","detail":"","stamp":{literal}}}'
     assert f"header contains {literal}: numbers must be finite" in refused(frame_bytes(text))
 
 
 @pytest.mark.parametrize("number", ["1e999", "-1e400"])
 def test_refuses_numbers_that_overflow_a_double(number):
-    text = f'{{"v":1,"kind":"gripper","position":{number}}}'
+    text = f'{{"v":2,"kind":"gripper","position":{number}}}'
     assert f"the number '{number}', which is not finite" in refused(frame_bytes(text))
 
 
 def test_refuses_huge_integers():
-    text = '{"v":1,"kind":"heartbeat","client_id":"c","seq":' + "9" * 5000 + ',"stamp":0}'
+    text = '{"v":2,"kind":"heartbeat","client_id":"c","seq":' + "9" * 5000 + ',"stamp":0}'
     assert "an integer of 5000 digits" in refused(frame_bytes(text))
 
 
 def test_refuses_duplicate_fields():
-    text = '{"v":1,"kind":"gripper","position":0,"position":1}'
+    text = '{"v":2,"kind":"gripper","position":0,"position":1}'
     assert "the field 'position' twice" in refused(frame_bytes(text))
 
 
 def test_refuses_deeply_nested_json():
-    text = '{"v":1,"kind":"stop","reason":' + "[" * 100_000 + "]" * 100_000 + "}"
+    text = '{"v":2,"kind":"stop","reason":' + "[" * 100_000 + "]" * 100_000 + "}"
     assert "nested too deeply" in refused(frame_bytes(text))
 
 
@@ -552,7 +583,7 @@ def test_encode_refuses_what_the_receiver_would():
     with pytest.raises(ProtocolError, match="cannot be sent as JSON"):
         messages.encode("heartbeat", {"client_id": "c", "seq": np.int64(3), "stamp": 0.0})
     with pytest.raises(ProtocolError, match="must not contain 'v'"):
-        messages.encode("stop", {"v": 1, "reason": ""})
+        messages.encode("stop", {"v": 2, "reason": ""})
     with pytest.raises(ProtocolError, match="unknown message kind 'move'"):
         messages.encode("move", {})
     with pytest.raises(ProtocolError, match="gripper.position = 2.0 is above 1.0"):
@@ -653,6 +684,117 @@ def test_fuzz_random_and_mutated_messages_only_raise_protocol_error():
     assert failures == [], failures[:5]
     assert 0 < decoded < 20_000  # some mutations stay valid (e.g. flipped pixel bytes), most do not
     assert elapsed < 10.0, f"fuzzing took {elapsed:.1f} s"
+
+
+# -- pick_place (one message per action, version 2) ----------------------------------------------
+
+A = HOME + np.array([0.3, 0.1, -0.2, 0.2, 0.5, -0.1, 0.4])
+B = HOME + np.array([-0.2, 0.15, 0.1, -0.1, 0.0, 0.2, -0.3])
+
+
+def pick_place_segments() -> tuple[JointTrajectory, JointTrajectory, JointTrajectory]:
+    """Three rest-to-rest segments, each starting where the one before ends (as PickPlacePlan's)."""
+    return planned([HOME, A]), planned([A, B]), planned([B, HOME])
+
+
+def test_pick_place_round_trips_bit_for_bit():
+    segments = pick_place_segments()
+    data = messages.encode_pick_place(RID, segments)
+    assert header_of(data)["points"] == [len(s.times) for s in segments]
+    command = messages.decode_pick_place(data)
+    assert command.id == RID and len(command.segments) == 3
+    for sent, back in zip(segments, command.segments):
+        for name in ("times", "positions", "velocities", "accelerations"):
+            np.testing.assert_array_equal(getattr(back, name), getattr(sent, name))
+
+
+@pytest.mark.parametrize("outcome,error,segment,closed", [
+    ("succeeded", None, 3, True), ("succeeded", None, 3, False), ("stopped", "heartbeat lost", 1, None),
+    ("aborted", "gripper: no reply", 2, True)])
+def test_pick_place_result_round_trip(outcome, error, segment, closed):
+    result = messages.PickPlaceResult(RID, outcome, error, segment, closed, NAMES, HOME + 0.5, 3.25, 6.5)
+    back = messages.decode_pick_place_result(messages.encode_pick_place_result(result))
+    assert (back.id, back.outcome, back.error, back.segment, back.closed_on_object, back.joint_names) == (
+        RID, outcome, error, segment, closed, NAMES)
+    assert (back.started, back.stamp, back.duration) == (3.25, 6.5, 3.25)
+    np.testing.assert_array_equal(back.final_position, result.final_position)
+    accepted = messages.decode_pick_place_answer(messages.encode_pick_place_reply(RID, True))
+    assert accepted == messages.PickPlaceReply(RID, True, None)
+    assert messages.decode_pick_place_answer(messages.encode_reply(False, "not LFP")) == messages.Reply(False, "not LFP")
+
+
+def test_pick_place_refusals_name_the_field_and_the_segment():
+    data = valid_messages()["pick_place"]
+    assert "pick_place.points must be an array of 3 point counts (one per segment), got an array [3, 4]" in refused(
+        with_header(data, points=[3, 4]))
+    assert "pick_place.points[1] = 0 is outside [1, 20000]" in refused(with_header(data, points=[3, 0, 2]))
+    assert "pick_place.points[2] must be an integer, got a number 2.0" in refused(with_header(data, points=[3, 4, 2.0]))
+    size = len(body_of(data))
+    assert (f"pick_place body is {size - 8} bytes; segments of 3, 4, 2 points of 2 joints take {size}"
+            in refused(data[:-8]))
+    values = np.frombuffer(body_of(data), dtype="<f8").copy()
+    values[3 * 7 + 4 + 1] = np.nan  # segment 2 (after 3 points of 7 values), positions[0, 1]
+    assert "pick_place segment 2 positions[0, 1] is nan, not a finite number" in refused(
+        frame_bytes(header_of(data), values.tobytes()))
+    values = np.frombuffer(body_of(data), dtype="<f8").copy()
+    values[3 * 7 + 4 * 7] = 0.5  # segment 3's first time
+    assert "pick_place segment 3 times must start at 0" in refused(frame_bytes(header_of(data), values.tobytes()))
+    with pytest.raises(ProtocolError, match="a pick_place has 3 segments"):
+        messages.encode_pick_place(RID, pick_place_segments()[:2])
+    other = simple_trajectory(3, ("a", "c"))
+    with pytest.raises(ProtocolError, match="same joints in the same order"):
+        messages.encode_pick_place(RID, [simple_trajectory(3), other, simple_trajectory(3)])
+
+
+@pytest.mark.parametrize("changes,expected", [
+    ({"outcome": "succeeded", "error": None}, "a succeeded pick_place ran all 3 segments"),
+    ({"outcome": "succeeded", "error": None, "segment": 3, "closed_on_object": None},
+     "closed_on_object = None"),
+    ({"segment": 0}, "pick_place_result.segment = 0 is outside [1, 3]"),
+    ({"closed_on_object": 1}, "pick_place_result.closed_on_object must be true or false, got a number 1"),
+    ({"stamp": 9.0}, "pick_place_result.stamp = 9.0 is before started = 10.0"),
+    ({"outcome": "stopped", "error": None}, "pick_place_result.error is null, but a failure must say why"),
+])
+def test_pick_place_result_refusals(changes, expected):
+    assert expected in refused(with_header(valid_messages()["pick_place_result"], **changes))
+
+
+def pick_place_refusal(segments, current=HOME, tolerance=0.02) -> str:
+    with pytest.raises(CommandRefused) as info:
+        safety.check_pick_place_command(segments, LIMITS, current, tolerance)
+    return str(info.value)
+
+
+def test_a_pick_place_plan_passes_the_check_and_after_the_wire():
+    segments = pick_place_segments()
+    safety.check_pick_place_command(segments, LIMITS, HOME + 0.01, 0.02)
+    received = messages.decode_pick_place(messages.encode_pick_place(RID, segments)).segments
+    safety.check_pick_place_command(received, LIMITS, HOME, 0.02)
+
+
+def test_pick_place_check_refuses_discontinuous_segments_by_name():
+    to_grasp, carry, retract = pick_place_segments()
+    shifted = modified(carry, positions=carry.positions + np.eye(7)[2] * 0.001)
+    message = pick_place_refusal((to_grasp, shifted, retract))
+    assert message.startswith("discontinuous pick-and-place: segment 2 (carry) starts 0.001 rad from where "
+                              "segment 1 (to the grasp) ends, on joint right_e0")
+    message = pick_place_refusal((to_grasp, carry, retract), current=HOME + np.eye(7)[0] * 0.2)
+    assert message.startswith("segment 1 (to the grasp): discontinuous command: trajectory starts 0.2000 rad")
+
+
+def test_pick_place_check_refuses_a_segment_out_of_limits_and_motion_at_a_gripper_event():
+    to_grasp, carry, retract = pick_place_segments()
+    positions = retract.positions.copy()
+    positions[20, 3] = 2.7  # right_e1 upper limit 2.618
+    message = pick_place_refusal((to_grasp, carry, modified(retract, positions=positions)))
+    assert message.startswith("segment 3 (retract): trajectory point 20")
+    assert "joint right_e1 = 2.7 rad is outside its limits" in message
+    velocities = to_grasp.velocities.copy()
+    velocities[-1, 4] = 0.01
+    message = pick_place_refusal((modified(to_grasp, velocities=velocities), carry, retract))
+    assert message == ("segment 1 (to the grasp) ends with joint right_w0 moving at 0.01 rad/s: the gripper acts "
+                       "after it, with the arm at rest")
+    assert "a pick-and-place has 3 segments, got 2" in pick_place_refusal((to_grasp, carry))
 
 
 # -- the bridge's safety check ---------------------------------------------------------------------

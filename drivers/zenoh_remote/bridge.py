@@ -1,47 +1,25 @@
-"""The simulation bridge: a connected MujocoSimDriver served over Zenoh, as the protocol says.
+"""The bridge: a robot served over Zenoh as docs/zenoh_protocol.md says (section numbers are its own).
 
-``docs/zenoh_protocol.md`` is the specification (section numbers below are its own). This is the
-stand-in for the Baxter bridge and the template for it: a real bridge keeps the Zenoh side as it
-is and puts ROS where this one calls the driver:
-
-=====================  ===========================================  ===========================================
-protocol               here (simulation)                            real Baxter bridge (ROS)
-=====================  ===========================================  ===========================================
-joint_states (pub)     ``driver.read_joint_state()`` at 50 Hz       forward each ``/robot/joint_states`` message
-trajectory (query)     ``driver.follow(...)`` in a worker thread    FollowJointTrajectory goal (right limb's
-                                                                    joint trajectory action server)
-stop / watchdog        ``keep_going()`` returns False: the arm      cancel the goal, command the measured
-                       holds the measured position                  position
-trajectory_result      what ``follow`` returned or raised           the action's result / cancellation
-gripper (query)        ``driver.command_gripper``                   the electric gripper's command topic
-camera (query)         ``driver.render("camera")``: the raw frame   the latest ``sensor_msgs/Image`` (rgb8)
-sim/* (queries)        ``driver.reset_puck``,                       not declared: a real bridge has none
-                       ``driver.capture_empty_scene``
-status "fault"         the driver in ERROR (a failed sim command)   robot disabled, e-stop, ROS error
-clock (every stamp)    simulated time, ``driver.data.time``         ROS time
-=====================  ===========================================  ===========================================
+``Bridge(robot_side, ...)`` is everything of the protocol that is the same for every robot:
+the keys, the messages, the safety checks of §8 before anything moves, the heartbeat watchdog,
+the states of §7, one execution (a trajectory or a pick-and-place) at a time and exactly one
+reply per query. What it needs from the robot is the small interface
+``drivers.zenoh_remote.robot_side.RobotSide`` (joint states, a timed trajectory that can be
+interrupted, the gripper, a camera frame, stop, limits, the clock, faults), whose docstring maps
+each method to Baxter's ROS topics. ``SimRobotSide`` implements it with the MuJoCo simulation,
+and ``SimBridge(driver, ...)`` is the bridge over it (what ``lfp bridge`` runs); a Baxter bridge
+implements ``RobotSide`` with ROS and reuses this module as it is.
 
 Threads. Zenoh runs the handlers (``_on_*``) on its own threads, several at once; besides those
-there are the state publisher (joint states, status), one executor per accepted trajectory and
-one "GL" worker that does everything that may render.
-
-* ``_sim_lock`` guards every use of the simulation (MuJoCo is not thread safe): the state
-  thread, the handlers and the executor, which holds it only while it steps one chunk of
-  ``check_every_s`` of simulated time, so the others get in between.
-* ``_lock`` guards the bridge's own state (state, current execution, published status). It may
-  be taken before ``_sim_lock``, never while holding it.
-* MuJoCo's offscreen OpenGL contexts belong to one thread at a time. ``start()`` releases them
-  from the calling thread (which connected the driver, so its contexts are current there) and
-  from then on only the GL worker renders; ``close()`` releases them again, so the caller can
-  render after the bridge is gone. Call ``start()`` from the thread that last rendered.
+there are the state publisher (joint states, status) and one executor per accepted command.
+``_lock`` guards the bridge's own state (state, current execution, published status); the robot
+side guards itself (the simulation: one lock, taken after ``_lock``, never before it).
 
 Every handler answers exactly one reply, never ``reply_err``, and nothing escapes it: a failure is a
 ``reply`` with ``ok`` false and the reason (§6). Each query is dropped as soon as it is answered
-(``_serving``): Zenoh finishes a query for the client only when the Query object goes away.
-
-Simulation specifics: the clock only advances while the sim steps (a trajectory, a gripper
-command), so stamps stay put while the arm is idle; a stopped arm is stepped to rest at once (not
-paced); the driver treats a gripper close with no puck between the fingers as a fault (ERROR).
+(``_serving``): Zenoh finishes a query for the client only when the Query object goes away. A
+query of protocol version 1 is answered in version 1's framing with a failed ``reply`` saying
+that this bridge speaks version 2 (§9), so an old client shows why.
 """
 
 from __future__ import annotations
@@ -55,19 +33,19 @@ import re
 import signal
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
-from concurrent.futures import TimeoutError as FutureTimeout
 from typing import TYPE_CHECKING
 
 import zenoh
 
-from drivers.base import Lifecycle
 from drivers.errors import DriverError
+from drivers.types import GripperCommand
 from drivers.zenoh_remote import framing, messages
 from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
 from drivers.zenoh_remote.fields import ID_PATTERN
 from drivers.zenoh_remote.keys import Keys, zenoh_config
-from drivers.zenoh_remote.safety import check_trajectory_command
+from drivers.zenoh_remote.robot_side import RobotSide
+from drivers.zenoh_remote.safety import check_pick_place_command, check_trajectory_command
+from drivers.zenoh_remote.sim_robot_side import SimRobotSide
 
 if TYPE_CHECKING:
     from drivers.mujoco_sim import MujocoSimDriver
@@ -77,21 +55,28 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 IDLE, EXECUTING, HOLDING, FAULT = messages.STATES
-CAMERA_TIMEOUT_S = 0.9  # the client waits 1 s for a frame (§6)
-SIM_QUERY_TIMEOUT_S = 9.0  # ... and 10 s for the simulation queries
 STOP_WAIT_S = 0.4  # the client waits 0.5 s for the stop reply
 
 
 class _Execution:
-    """One accepted trajectory while it runs: its id, and why it must stop (once asked)."""
+    """One accepted command while it runs: a trajectory, or the three segments of a pick_place,
+    its id, how far it got, and why it must stop (once asked)."""
 
-    def __init__(self, request_id: str, trajectory: JointTrajectory) -> None:
+    def __init__(self, kind: str, request_id: str, segments: tuple[JointTrajectory, ...]) -> None:
+        self.kind = kind  # "trajectory" | "pick_place"
         self.id = request_id
-        self.trajectory = trajectory
+        self.segments = segments
+        self.segment = 1  # the one executing (or just finished, during the gripper event after it)
+        self.closed_on_object: bool | None = None  # what the gripper said after its close
+        self.started = 0.0  # the robot's clock when execution began
         self.stop_reason: str | None = None  # set once, by stop, the watchdog or close
         self.reason_final = threading.Event()  # the stop reason will not change any more
         self.thread: threading.Thread | None = None
         self._guard = threading.Lock()
+
+    @property
+    def duration(self) -> float:
+        return sum(segment.duration for segment in self.segments)
 
     def request_stop(self, reason: str, final: bool = True) -> bool:
         """Ask the executor to stop; True if this was the first request (its reason counts)."""
@@ -109,84 +94,79 @@ class _Execution:
         self.reason_final.set()
 
 
-class SimBridge:
-    """Serve ``driver`` (a connected MujocoSimDriver) as robot ``robot_id`` over Zenoh.
+class Bridge:
+    """Serve ``robot_side`` as robot ``robot_id`` over Zenoh.
 
-    ``config`` is a whole Zenoh configuration (a dict as ``zenoh_config`` returns, e.g.
-    with TLS and access control); by default ``zenoh_config("bridge", port)``: listen
-    on tcp/127.0.0.1:port, no scouting. ``watchdog_s``: how long without a valid heartbeat
-    stops a running trajectory, and how fresh one must be to accept a trajectory (§7: 0.3 s).
-    ``realtime_factor``: simulated time runs at most this many times as fast as wall time while
-    a trajectory executes (0: as fast as the CPU can). ``state_rate_hz``: joint-state rate.
+    ``config`` is a whole Zenoh configuration (a dict as ``keys.zenoh_config`` returns, e.g.
+    with TLS and access control, or the path of a JSON5 file); by default
+    ``zenoh_config("bridge", port)``: listen on tcp/127.0.0.1:port, no scouting. ``watchdog_s``:
+    how long without a valid heartbeat stops a running command, and how fresh one must be to
+    accept one (§7: 0.3 s). ``state_rate_hz``: joint-state rate. ``recorder`` logs what is
+    served (frames, motions, refusals).
 
-    The bridge neither connects nor closes the driver. Use as a context manager, or ``start()``
+    The bridge neither connects nor closes the robot. Use as a context manager, or ``start()``
     and ``close()``; ``serve_forever()`` blocks until SIGINT/SIGTERM or ``close()``.
     """
 
     def __init__(
         self,
-        driver: MujocoSimDriver,
+        robot_side: RobotSide,
         robot_id: str = "baxter",
         port: int = 7447,
         config: dict | str | os.PathLike | None = None,
         watchdog_s: float = 0.3,
-        realtime_factor: float = 0.0,
         state_rate_hz: float = 50.0,
-        check_every_s: float = 0.02,
         status_period_s: float = 0.5,
         recorder: RobotRecorder | None = None,
     ) -> None:
         for name, value in (("watchdog_s", watchdog_s), ("state_rate_hz", state_rate_hz),
-                            ("check_every_s", check_every_s), ("status_period_s", status_period_s)):
+                            ("status_period_s", status_period_s)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
-        if not (isinstance(realtime_factor, (int, float)) and math.isfinite(realtime_factor)
-                and realtime_factor >= 0):
-            raise ValueError(f"realtime_factor must be a finite number >= 0, got {realtime_factor!r}")
-        self.driver = driver
-        self.recorder = recorder  # logs what is served: frames, motions, resets, refusals
+        if not isinstance(robot_side, RobotSide):
+            raise TypeError(f"robot_side must be a RobotSide, got {type(robot_side).__name__}")
+        self.robot = robot_side
+        self.recorder = recorder
         self.keys = Keys(robot_id)
         self.zenoh_config = config if config is not None else zenoh_config("bridge", port)
         self.watchdog_s = float(watchdog_s)
-        self.realtime_factor = float(realtime_factor)  # read per trajectory: may be changed between
         self.state_rate_hz = float(state_rate_hz)
-        self.check_every_s = float(check_every_s)
         self.status_period_s = float(status_period_s)
-        # §8.8: how far the first point may be from the measured position (0.02 rad in the sim).
-        self.start_tolerance_rad = float(driver.config.trajectory_start_tolerance_rad)
 
-        self._sim_lock = threading.Lock()  # every use of the simulation
-        self._lock = threading.RLock()  # the bridge's state below; never taken while holding _sim_lock
+        self._lock = threading.RLock()  # the bridge's state below
         self._state = IDLE  # idle | executing | holding; "fault" is derived (_fault_reason)
         self._detail = ""
         self._execution: _Execution | None = None
-        self._fault: str | None = None  # a failure the driver itself did not record
+        self._exclusive: str | None = None  # a simulation query that must not overlap a motion
+        self._fault: str | None = None  # a failure the robot side itself did not report
         self._published: tuple[str, str] | None = None
         self._published_at = -math.inf
         self._last_heartbeat: float | None = None  # time.monotonic() of the last valid arrival
         self._heartbeat: messages.Heartbeat | None = None
+        self._warned_versions: set[int] = set()
 
         self._session: zenoh.Session | None = None
         self._declared: list = []  # keep Zenoh's handles alive while serving
         self._token = None
-        self._gl: ThreadPoolExecutor | None = None
+        self._robot_open = False
         self._state_thread: threading.Thread | None = None
         self._stopping = threading.Event()  # stops the state thread
         self._shutdown = threading.Event()  # ends serve_forever
         self._closing = False
         self._close_lock = threading.Lock()
 
+    @property
+    def start_tolerance_rad(self) -> float:
+        """§8.8: how far the first point may be from the measured position (the robot side's)."""
+        return float(self.robot.start_tolerance_rad)
+
     # -- lifecycle -----------------------------------------------------------------------------
-    def start(self) -> SimBridge:
+    def start(self) -> Bridge:
         """Declare everything, start publishing, then declare the liveliness token (§7)."""
         if self._session is not None:
             return self
-        if self.driver.state is not Lifecycle.ACTIVE:
-            raise DriverError(f"the bridge needs a connected driver; this one is {self.driver.state.value}")
-        if self.recorder is not None:
-            self.driver.attach_recorder(self.recorder)  # the robot model, the table, the camera
-        _release_gl_context()  # the GL worker renders from now on (see the module's docstring)
-        self._gl = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"bridge-{self.keys.robot_id}-gl")
+        self.robot.open(self.recorder)
+        self._robot_open = True
         self._stopping.clear()
         self._shutdown.clear()
         self._closing = False
@@ -196,12 +176,16 @@ class SimBridge:
             self._joint_states = session.declare_publisher(k.joint_states)
             self._status_pub = session.declare_publisher(k.status)
             self._result_pub = session.declare_publisher(k.trajectory_result)
-            self._declared = [self._joint_states, self._status_pub, self._result_pub,
+            self._pick_place_result_pub = session.declare_publisher(k.pick_place_result)
+            self._declared = [self._joint_states, self._status_pub, self._result_pub, self._pick_place_result_pub,
                               session.declare_subscriber(k.heartbeat, self._on_heartbeat)]
-            for key, handle in ((k.trajectory, self._on_trajectory), (k.stop, self._on_stop),
-                                (k.gripper, self._on_gripper), (k.camera, self._on_camera),
-                                (k.sim_reset_puck, self._on_reset_puck),  # simulation only
-                                (k.sim_empty_scene, self._on_empty_scene)):  # simulation only
+            queryables = [(k.trajectory, self._on_trajectory), (k.pick_place, self._on_pick_place),
+                          (k.stop, self._on_stop), (k.gripper, self._on_gripper), (k.camera, self._on_camera)]
+            if self.robot.serves("reset_puck"):  # simulation only: a real robot side has none
+                queryables.append((k.sim_reset_puck, self._on_reset_puck))
+            if self.robot.serves("empty_scene"):
+                queryables.append((k.sim_empty_scene, self._on_empty_scene))
+            for key, handle in queryables:
                 self._declared.append(session.declare_queryable(key, self._serving(key, handle)))
             self._publish_joint_state()
             self._publish_status(force=True)
@@ -219,43 +203,41 @@ class SimBridge:
         return self
 
     def _zenoh_config(self) -> zenoh.Config:
-        """A dict (as ``zenoh_config`` returns) or the path of a JSON5 file (TLS, ACL)."""
+        """A dict (as ``keys.zenoh_config`` returns) or the path of a JSON5 file (TLS, ACL)."""
         if isinstance(self.zenoh_config, (str, os.PathLike)):
             return zenoh.Config.from_file(str(self.zenoh_config))
         return zenoh.Config.from_json5(json.dumps(self.zenoh_config))
 
     def close(self) -> None:
-        """Withdraw the token, stop a running trajectory (holding the arm), close the session."""
+        """Withdraw the token, stop a running command (holding the arm), close the session."""
         with self._close_lock:
-            if self._session is None and self._gl is None:
+            if self._session is None and not self._robot_open:
                 return
             if self._token is not None:
                 _quietly(self._token.undeclare)
                 self._token = None
             with self._lock:
-                self._closing = True  # refuses new trajectories from now on
+                self._closing = True  # refuses new commands from now on
                 execution = self._execution
             if execution is not None:
                 execution.request_stop("bridge shutting down")
                 if execution.thread is not None:
                     execution.thread.join(timeout=5.0)
-            with self._sim_lock:
-                _quietly(self.driver.stop)
+            _quietly(self.robot.stop)
             self._stopping.set()
             if self._state_thread is not None:
                 self._state_thread.join(timeout=2.0)
                 self._state_thread = None
-            if self._gl is not None:
-                _quietly(lambda: self._gl.submit(_release_gl_context).result(timeout=5.0))
-                self._gl.shutdown(wait=False, cancel_futures=True)
-                self._gl = None
             session, self._session, self._declared = self._session, None, []
             if session is not None:
                 _quietly(session.close)
+            if self._robot_open:
+                self._robot_open = False
+                _quietly(self.robot.close)
             self._shutdown.set()
         log.info("bridge for robot %r closed", self.keys.robot_id)
 
-    def __enter__(self) -> SimBridge:
+    def __enter__(self) -> Bridge:
         return self.start()
 
     def __exit__(self, *exc) -> None:
@@ -283,18 +265,12 @@ class SimBridge:
         return self._status()[0]
 
     def _clock(self) -> float:
-        """The bridge's clock: simulated time (a real bridge: ROS time)."""
-        data = getattr(self.driver, "data", None)
-        return float(data.time) if data is not None else 0.0
+        return self.robot.clock()
 
     def _fault_reason(self) -> str | None:
         if self._fault is not None:
             return self._fault
-        if self.driver.state is Lifecycle.ERROR:
-            return f"driver error: {self.driver.last_error}"
-        if self.driver.state is not Lifecycle.ACTIVE:
-            return f"driver is {self.driver.state.value}"
-        return None
+        return self.robot.fault()
 
     def _status(self) -> tuple[str, str]:
         with self._lock:
@@ -318,16 +294,15 @@ class SimBridge:
                 log.exception("state publisher")
             next_time += period
             delay = next_time - time.monotonic()
-            if delay < 0:  # fell behind (the sim was busy): carry on from now, no burst
+            if delay < 0:  # fell behind (the robot side was busy): carry on from now, no burst
                 next_time, delay = time.monotonic(), 0.0
             self._stopping.wait(delay)
 
     def _publish_joint_state(self) -> None:
         try:
-            with self._sim_lock:
-                state = self.driver.read_joint_state()  # all 19 joints; stamp = sim time
+            state = self.robot.joint_state()
         except DriverError:
-            return  # the driver is in ERROR: the status says "fault" and why
+            return  # the robot is in fault: the status says so and why
         self._joint_states.put(messages.encode_joint_state(state))
 
     def _publish_status(self, force: bool = False) -> None:
@@ -351,9 +326,14 @@ class SimBridge:
                 data = b"" if payload is None else payload.to_bytes()
                 try:
                     answer = handle(data)
-                except Exception as error:  # a bug or an unexpected sim error: say so, keep serving
+                except Exception as error:  # a bug or an unexpected robot error: say so, keep serving
                     log.exception("handler for %s", key)
                     answer = _failed(f"bridge error: {type(error).__name__}: {error}")
+                version = framing.peek_version(data)
+                if version in framing.SUPERSEDED:  # §9: refused in the old client's own framing
+                    why = framing.version_refusal(version)
+                    answer = framing.refusal_for_version(
+                        version, f"{why} (the arm was stopped anyway)" if key == self.keys.stop else why)
                 # Reply on the queryable's own key: it is the query's key for a plain query
                 # and, unlike a wildcard the client may have used, always a valid reply key.
                 query.reply(key, answer)
@@ -379,40 +359,51 @@ class SimBridge:
 
     def _on_trajectory(self, data: bytes) -> bytes:
         """§5 trajectory: decode, run the checks of §8 in order, start the executor, reply."""
+        return self._on_command("trajectory", data, messages.decode_trajectory, messages.encode_trajectory_reply)
+
+    def _on_pick_place(self, data: bytes) -> bytes:
+        """§5 pick_place: decode, check every segment up front (§8), start the executor, reply."""
+        return self._on_command("pick_place", data, messages.decode_pick_place, messages.encode_pick_place_reply)
+
+    def _on_command(self, kind: str, data: bytes, decode, encode_reply) -> bytes:
         try:
-            command = messages.decode_trajectory(data)
+            command = decode(data)
         except ProtocolError as error:
-            request_id = _request_id(data)  # a trajectory_reply if the request has an id at all
-            answer = (messages.encode_trajectory_reply(request_id, False, str(error)) if request_id
-                      else _failed(str(error)))
+            request_id = _request_id(data, kind)  # a <kind>_reply if the request has an id at all
+            answer = encode_reply(request_id, False, str(error)) if request_id else _failed(str(error))
             return self._refused(answer, str(error))
-        request_id, trajectory = command.id, command.trajectory
+        segments = (command.trajectory,) if kind == "trajectory" else command.segments
         with self._lock:  # one decision at a time: two requests cannot both start
-            refusal = self._trajectory_refusal()  # §8.1: state and heartbeat
+            refusal = self._command_refusal()  # §8.1: state and heartbeat
             if refusal is None:
                 try:
-                    with self._sim_lock:
-                        current = self.driver.read_joint_state().select(self.driver.scene.arm_joints)
+                    current = self.robot.arm_position()
                     # §8.2-8.8 against the arm's own limits, never the client's.
-                    check_trajectory_command(trajectory, self.driver.limits, current,
-                                                      self.start_tolerance_rad)
+                    if kind == "trajectory":
+                        check_trajectory_command(command.trajectory, self.robot.limits, current,
+                                                 self.start_tolerance_rad)
+                    else:
+                        check_pick_place_command(command.segments, self.robot.limits, current,
+                                                 self.start_tolerance_rad)
                 except CommandRefused as error:
-                    refusal = str(error) or "trajectory refused"
+                    refusal = str(error) or f"{kind} refused"
                 except DriverError as error:
                     refusal = f"cannot read the arm's position: {error}"
             if refusal is not None:
-                return self._refused(messages.encode_trajectory_reply(request_id, False, refusal), refusal)
-            self._begin(request_id, trajectory)
-        return messages.encode_trajectory_reply(request_id, True)
+                return self._refused(encode_reply(command.id, False, refusal), refusal)
+            self._begin(_Execution(kind, command.id, segments))
+        return encode_reply(command.id, True)
 
-    def _trajectory_refusal(self) -> str | None:
+    def _command_refusal(self) -> str | None:
         if self._closing:
             return "bridge shutting down"
         fault = self._fault_reason()
         if fault:
             return f"bridge in fault: {fault}"
         if self._execution is not None:
-            return f"busy: executing trajectory {self._execution.id}"
+            return f"busy: executing {self._execution.kind} {self._execution.id}"
+        if self._exclusive is not None:
+            return f"busy: {self._exclusive}"
         age = self._heartbeat_age()
         if age is None:
             return f"no client heartbeat received yet (one is needed within the last {self.watchdog_s:g} s)"
@@ -436,10 +427,9 @@ class SimBridge:
                 execution.finish_reason(f"stop requested: {reason}" if reason else "stop requested")
         if execution is not None and execution.thread is not None:
             execution.thread.join(timeout=STOP_WAIT_S)  # the executor holds the arm and reports
-        with self._sim_lock:
-            self.driver.stop()  # command the measured position (allowed in ERROR too)
+        self.robot.stop()  # command the measured position (allowed in fault too)
         log.log(logging.INFO if execution else logging.DEBUG, "stop (%s)%s", reason or "no reason given",
-                f": trajectory {execution.id}" if execution else ", arm idle")
+                f": {execution.kind} {execution.id}" if execution else ", arm idle")
         if error is not None:
             return self._refused(_failed(error), error)
         return messages.encode_reply(True)
@@ -454,9 +444,8 @@ class SimBridge:
         if fault:
             return self._refused(_failed(f"bridge in fault: {fault}"), fault)
         try:
-            with self._sim_lock:
-                self.driver.command_gripper(command)  # steps the sim 0.06 s (a real one: waits, 3 s at most)
-        except DriverError as error:  # if this left the driver in ERROR, the status turns to fault
+            self.robot.gripper(command)
+        except DriverError as error:  # if this put the robot in fault, the status turns to fault
             self._publish_status()
             return self._refused(_failed(f"gripper: {error}"), str(error))
         return messages.encode_reply(True)
@@ -467,15 +456,10 @@ class SimBridge:
             messages.decode_frame_request(data)
         except ProtocolError as error:
             return self._refused(_failed(str(error)), str(error))
-
-        def grab():
-            with self._sim_lock:
-                return self.driver.render("camera"), self._clock()
-
         try:
-            image, stamp = self._on_gl(grab, CAMERA_TIMEOUT_S)
-        except (DriverError, FutureTimeout) as error:
-            return self._refused(_failed(f"no frame: {_describe(error)}"), str(error))
+            image, stamp = self.robot.camera_frame()
+        except DriverError as error:
+            return self._refused(_failed(f"no frame: {error}"), str(error))
         if self.recorder is not None:
             self.recorder.log_camera_frame(image, stamp)
         return messages.encode_frame(image, stamp)
@@ -486,20 +470,7 @@ class SimBridge:
             cell = messages.decode_reset_puck(data)
         except ProtocolError as error:
             return self._refused(_failed(str(error)), str(error))
-
-        def reset():
-            with self._sim_lock:  # no executor steps meanwhile, and none starts before we are done
-                execution = self._execution
-                if execution is not None:
-                    raise CommandRefused(f"busy: executing trajectory {execution.id}")
-                self.driver.reset_puck(cell)  # refuses a cell off the grid
-
-        try:
-            self._on_gl(reset, SIM_QUERY_TIMEOUT_S)
-        except (DriverError, FutureTimeout) as error:
-            self._publish_status()
-            return self._refused(_failed(f"reset_puck: {_describe(error)}"), str(error))
-        return messages.encode_reply(True)
+        return self._exclusively("reset_puck", lambda: self.robot.reset_puck(cell), lambda _: messages.encode_reply(True))
 
     def _on_empty_scene(self, data: bytes) -> bytes:
         """sim/empty_scene: grid image and background, the sim's state put back afterwards."""
@@ -507,33 +478,40 @@ class SimBridge:
             messages.decode_empty_scene_request(data)
         except ProtocolError as error:
             return self._refused(_failed(str(error)), str(error))
+        return self._exclusively("empty_scene", self.robot.empty_scene, messages.encode_empty_scene)
 
-        def capture():
-            with self._sim_lock:
-                return self.driver.capture_empty_scene()
-
+    def _exclusively(self, what: str, job, encode) -> bytes:
+        """Run a simulation query that moves things, with no command executing meanwhile."""
+        with self._lock:
+            busy = (f"busy: executing {self._execution.kind} {self._execution.id}" if self._execution is not None
+                    else f"busy: {self._exclusive}" if self._exclusive is not None else None)
+            if busy is None:
+                self._exclusive = what
+        if busy is not None:
+            return self._refused(_failed(f"{what}: {busy}"), busy)
         try:
-            scene = self._on_gl(capture, SIM_QUERY_TIMEOUT_S)
-        except (DriverError, FutureTimeout) as error:
+            return encode(job())
+        except DriverError as error:
             self._publish_status()
-            return self._refused(_failed(f"empty_scene: {_describe(error)}"), str(error))
-        return messages.encode_empty_scene(scene)
-
-    def _on_gl(self, job, timeout_s: float):
-        """Run ``job`` on the GL worker, the one thread that renders."""
-        worker = self._gl
-        if worker is None:
-            raise DriverError("the bridge is closing")
-        return worker.submit(job).result(timeout=timeout_s)
+            return self._refused(_failed(f"{what}: {error}"), str(error))
+        finally:
+            with self._lock:
+                self._exclusive = None
 
     # -- heartbeat and watchdog ----------------------------------------------------------------
     def _on_heartbeat(self, sample: zenoh.Sample) -> None:
         """§7: a valid heartbeat feeds the watchdog (its arrival time, on the bridge's clock)."""
         arrived = time.monotonic()
         try:
-            heartbeat = messages.decode_heartbeat(sample.payload.to_bytes())
+            data = sample.payload.to_bytes()
+            heartbeat = messages.decode_heartbeat(data)
         except ProtocolError as error:  # §6: dropped, logged, does not feed the watchdog
-            log.debug("dropped a malformed heartbeat: %s", error)
+            version = framing.peek_version(data)
+            if version in framing.SUPERSEDED and version not in self._warned_versions:
+                self._warned_versions.add(version)  # an old client: say so once, loudly
+                log.warning("dropping heartbeats of protocol version %s: %s", version, error)
+            else:
+                log.debug("dropped a malformed heartbeat: %s", error)
             return
         except Exception:
             log.exception("heartbeat")
@@ -544,66 +522,115 @@ class SimBridge:
             log.info("heartbeats from client %s", heartbeat.client_id)
 
     def _keep_going(self, execution: _Execution) -> bool:
-        """Asked by ``follow`` every check_every_s of simulated time: stop requested, or watchdog?"""
+        """Asked by the robot side every ~20 ms while it moves: stop requested, or watchdog?"""
         if execution.stop_reason is not None:
             return False
         age = self._heartbeat_age()
         if age is None or age > self.watchdog_s:
             lost = "none received" if age is None else f"none for {age:.2f} s"
             if execution.request_stop(f"client heartbeat lost: {lost} (watchdog {self.watchdog_s:g} s)"):
-                log.warning("trajectory %s: client heartbeat lost, stopping", execution.id)
+                log.warning("%s %s: client heartbeat lost, stopping", execution.kind, execution.id)
             return False
         return True
 
     # -- execution -----------------------------------------------------------------------------
-    def _begin(self, request_id: str, trajectory: JointTrajectory) -> None:
+    def _begin(self, execution: _Execution) -> None:
         """Called with _lock held, after every check passed."""
-        execution = _Execution(request_id, trajectory)
+        execution.started = self._clock()
         self._execution = execution
-        self._state, self._detail = EXECUTING, request_id
+        self._state, self._detail = EXECUTING, execution.id
         execution.thread = threading.Thread(target=self._execute, args=(execution,), daemon=True,
-                                            name=f"bridge-{self.keys.robot_id}-trajectory")
+                                            name=f"bridge-{self.keys.robot_id}-{execution.kind}")
         execution.thread.start()
         self._publish_status()
-        log.info("executing trajectory %s (%.2f s)", request_id, trajectory.duration)
-        self._note(f"executing trajectory {request_id} ({trajectory.duration:.2f} s)")
+        log.info("executing %s %s (%.2f s)", execution.kind, execution.id, execution.duration)
+        self._note(f"executing {execution.kind} {execution.id} ({execution.duration:.2f} s)")
+
+    def _run_segments(self, execution: _Execution) -> bool:
+        """Each segment in turn, and the gripper event after it; False if stopped on the way."""
+        keep_going = lambda: self._keep_going(execution)  # noqa: E731
+        for k, segment in enumerate(execution.segments, start=1):
+            execution.segment = k
+            if k > 1:  # where the last one really ended: within the start tolerance of this one
+                jump = abs(self.robot.arm_position() - segment.positions[0]).max()
+                if jump > self.start_tolerance_rad:
+                    raise DriverError(f"the arm ended segment {k - 1} {jump:.4f} rad from where segment {k} "
+                                      f"starts (at most {self.start_tolerance_rad:g} rad)")
+            if not self.robot.follow(segment, keep_going):
+                return False
+            if execution.kind == "pick_place" and k in messages.GRIPPER_AFTER_SEGMENT:
+                if not keep_going():
+                    return False
+                position = messages.GRIPPER_AFTER_SEGMENT[k]
+                try:
+                    holding = self.robot.gripper(GripperCommand(position))
+                except DriverError as error:
+                    raise DriverError(f"gripper {'close' if position == 0 else 'open'}: {error}") from None
+                if position == 0:
+                    execution.closed_on_object = bool(holding)
+        return True
 
     def _execute(self, execution: _Execution) -> None:
-        """The executor: follow the trajectory on the sim's own clock, then publish the result."""
+        """The executor: run the command on the robot's own clock, then publish the result."""
         try:
-            finished = self.driver.follow(execution.trajectory, lambda: self._keep_going(execution),
-                                          check_every_s=self.check_every_s,
-                                          realtime_factor=self.realtime_factor, lock=self._sim_lock)
-            if finished:
+            if self._run_segments(execution):
                 outcome, error = "succeeded", None
             else:
                 execution.reason_final.wait(0.1)  # a stop handler may still be parsing its reason
                 outcome, error = "stopped", execution.stop_reason or "stopped"
-        except DriverError as problem:  # tracking failed or the sim failed: the driver may be in ERROR
+        except DriverError as problem:  # tracking failed or the robot failed: it may be in fault now
             outcome, error = "aborted", str(problem) or type(problem).__name__
-        except Exception as problem:  # not the driver's own error: the arm is in an unknown state
+        except Exception as problem:  # not the robot's own error: the arm is in an unknown state
             outcome, error = "aborted", f"bridge error: {type(problem).__name__}: {problem}"
-            log.exception("trajectory %s", execution.id)
+            log.exception("%s %s", execution.kind, execution.id)
             with self._lock:
                 self._fault = error
-        with self._sim_lock:
-            if outcome == "aborted":
-                _quietly(self.driver.stop)  # hold wherever the arm ended up
-            final = self.driver.arm_positions()
+        if outcome == "aborted":
+            _quietly(self.robot.stop)  # hold wherever the arm ended up
+        if error is not None and execution.kind == "pick_place":
+            name = messages.SEGMENTS[execution.segment - 1]
+            error = f"{error} (in segment {execution.segment}, {name})"
+        try:
+            final = self.robot.arm_position()
+        except DriverError:
+            final = execution.segments[-1].positions[-1] * math.nan  # unknown: the result cannot be sent
         with self._lock:
             self._execution = None
             self._state = IDLE if outcome == "succeeded" else HOLDING
-            self._detail = f"trajectory {execution.id} {outcome}" + (f": {error}" if error else "")
-            result = messages.TrajectoryResult(
-                id=execution.id, outcome=outcome, error=error,
-                joint_names=execution.trajectory.joint_names, final_position=final, stamp=self._clock())
+            self._detail = f"{execution.kind} {execution.id} {outcome}" + (f": {error}" if error else "")
+            names, stamp = execution.segments[0].joint_names, self._clock()
             try:
-                self._result_pub.put(messages.encode_trajectory_result(result))
+                if execution.kind == "trajectory":
+                    self._result_pub.put(messages.encode_trajectory_result(messages.TrajectoryResult(
+                        id=execution.id, outcome=outcome, error=error, joint_names=names, final_position=final,
+                        stamp=stamp)))
+                else:
+                    self._pick_place_result_pub.put(messages.encode_pick_place_result(messages.PickPlaceResult(
+                        id=execution.id, outcome=outcome, error=error, segment=execution.segment,
+                        closed_on_object=execution.closed_on_object, joint_names=names, final_position=final,
+                        started=execution.started, stamp=max(stamp, execution.started))))
             except Exception as problem:  # e.g. a measured position that is not finite
-                log.exception("trajectory %s: cannot publish the result", execution.id)
-                self._fault = f"cannot publish the result of trajectory {execution.id}: {problem}"
+                log.exception("%s %s: cannot publish the result", execution.kind, execution.id)
+                self._fault = f"cannot publish the result of {execution.kind} {execution.id}: {problem}"
             self._publish_status()
-        log.info("trajectory %s %s%s", execution.id, outcome, f": {error}" if error else "")
+        log.info("%s %s %s%s", execution.kind, execution.id, outcome, f": {error}" if error else "")
+
+
+class SimBridge(Bridge):
+    """The bridge over the MuJoCo simulation: ``Bridge(SimRobotSide(driver, ...), ...)``.
+
+    ``driver`` is a connected MujocoSimDriver; ``realtime_factor`` and ``check_every_s`` are
+    ``SimRobotSide``'s, the rest ``Bridge``'s. What ``lfp bridge --backend sim`` serves.
+    """
+
+    def __init__(self, driver: MujocoSimDriver, robot_id: str = "baxter", port: int = 7447,
+                 config: dict | str | os.PathLike | None = None, watchdog_s: float = 0.3,
+                 realtime_factor: float = 0.0, state_rate_hz: float = 50.0, check_every_s: float = 0.02,
+                 status_period_s: float = 0.5, recorder: RobotRecorder | None = None) -> None:
+        super().__init__(SimRobotSide(driver, realtime_factor=realtime_factor, check_every_s=check_every_s),
+                         robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s,
+                         state_rate_hz=state_rate_hz, status_period_s=status_period_s, recorder=recorder)
+        self.driver = driver
 
 
 # -- helpers -----------------------------------------------------------------------------------
@@ -614,16 +641,10 @@ def _failed(error: str) -> bytes:
     return messages.encode_reply(False, error or "refused")
 
 
-def _describe(error: BaseException) -> str:
-    if isinstance(error, FutureTimeout):
-        return "timed out (the simulation is busy)"
-    return str(error) or type(error).__name__
-
-
-def _request_id(data: bytes) -> str | None:
-    """The id of a trajectory request that did not decode, if its header has a valid one."""
+def _request_id(data: bytes, kind: str) -> str | None:
+    """The id of a ``kind`` request that did not decode, if its header has a valid one."""
     try:
-        request_id = framing.decode(data, expect="trajectory").header.get("id")
+        request_id = framing.decode(data, expect=kind).header.get("id")
     except ProtocolError:
         return None
     if isinstance(request_id, str) and re.fullmatch(ID_PATTERN, request_id):
@@ -636,33 +657,6 @@ def _quietly(call) -> None:
         call()
     except Exception:
         log.exception("ignored during shutdown/stop")
-
-
-def _release_gl_context() -> None:
-    """Release the OpenGL context current in this thread, so another thread can make it current.
-
-    MuJoCo's offscreen renderers (``mujoco.Renderer``) make their context current in the thread
-    that renders, and an EGL context current in one thread cannot be made current in another
-    (EGL_BAD_ACCESS). Harmless when none is current.
-    """
-    backend = os.environ.get("MUJOCO_GL", "").lower()
-    try:
-        if backend == "egl":
-            from mujoco import egl
-            from mujoco.egl import egl_ext as EGL
-
-            if egl.EGL_DISPLAY is not None:
-                EGL.eglMakeCurrent(egl.EGL_DISPLAY, EGL.EGL_NO_SURFACE, EGL.EGL_NO_SURFACE, EGL.EGL_NO_CONTEXT)
-        elif backend == "osmesa":
-            from OpenGL import GL, osmesa
-
-            osmesa.OSMesaMakeCurrent(None, None, GL.GL_FLOAT, 0, 0)
-        elif backend in ("", "glfw"):
-            import glfw
-
-            glfw.make_context_current(None)
-    except Exception:  # nothing to release, or a backend without the call
-        log.debug("could not release the GL context (MUJOCO_GL=%r)", backend, exc_info=True)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -62,7 +62,7 @@ from lfp.grid import Action, Cell
 from robots.baxter import model as baxter
 from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
 
-_FINGER_OPEN, _FINGER_CLOSED = GripperCommand(1.0), GripperCommand(0.0)
+_GRIPPER_TIMEOUT_S = 3.0  # how long a bridge may take for one gripper event (docs/zenoh_protocol.md §5)
 
 
 class BridgeLostError(DriverError):
@@ -113,7 +113,7 @@ class ZenohDriver(RobotDriver):
         self._latest_state: tuple[JointState, float] | None = None  # (state, local arrival time)
         self._motion_states: list[JointState] | None = None  # states kept while a recorded motion runs
         self._motion_period_s = 0.0  # ... at most one per this much of the bridge's clock
-        self._results: dict[str, wire.TrajectoryResult] = {}
+        self._results: dict[str, wire.TrajectoryResult | wire.PickPlaceResult] = {}  # by request id
         self._result_arrived = threading.Condition(self._state_lock)
         self._stop_heartbeat = threading.Event()
         self._declared = []
@@ -132,7 +132,8 @@ class ZenohDriver(RobotDriver):
         self._declared = [
             s.liveliness().declare_subscriber(k.alive, self._on_liveliness, history=True),
             s.declare_subscriber(k.joint_states, self._on_joint_state),
-            s.declare_subscriber(k.trajectory_result, self._on_result),
+            s.declare_subscriber(k.trajectory_result, self._on_result(wire.decode_trajectory_result)),
+            s.declare_subscriber(k.pick_place_result, self._on_result(wire.decode_pick_place_result)),
         ]
         self._heartbeat = s.declare_publisher(k.heartbeat)
         self._client_id = f"client-{s.zid()}"[:64].replace(":", "-")
@@ -214,14 +215,18 @@ class ZenohDriver(RobotDriver):
             if kept is not None and (not kept or state.stamp - kept[-1].stamp >= self._motion_period_s):
                 kept.append(state)
 
-    def _on_result(self, sample) -> None:
-        try:
-            result = wire.decode_trajectory_result(sample.payload.to_bytes())
-        except ProtocolError:
-            return
-        with self._result_arrived:
-            self._results[result.id] = result
-            self._result_arrived.notify_all()
+    def _on_result(self, decode):
+        """A subscriber's callback for results that ``decode`` decodes (trajectory or pick_place)."""
+        def on_result(sample) -> None:
+            try:
+                result = decode(sample.payload.to_bytes())
+            except ProtocolError:
+                return
+            with self._result_arrived:
+                self._results[result.id] = result
+                self._result_arrived.notify_all()
+
+        return on_result
 
     def _beat(self) -> None:
         for seq in itertools.count():
@@ -380,24 +385,29 @@ class ZenohDriver(RobotDriver):
         return {"trajectory_s": plan.duration, **self._execute_pick_place(plan)}
 
     def _execute_pick_place(self, plan) -> dict:
-        """Run one pick-and-place plan on the robot: to the grasp, close, carry, open, retract.
-        Returns what the bridge reported about it (a detail for the outcome)."""
-        to_grasp, carry, retract = plan.segments()
+        """Run one pick-and-place plan on the robot as one ``pick_place`` message (protocol v2):
+        to the grasp, close, carry, open, retract, executed by the bridge as one unit. Returns what
+        the bridge reported (a detail for the outcome): whether the gripper closed on the puck and
+        how long the bridge executed, on its clock."""
+        segments = plan.segments()
         if self._recorder is not None:  # keep the states the bridge streams while the arm moves
             with self._state_lock:
                 self._motion_states, self._motion_period_s = [], self._recorder.motion_period_s
         try:
-            self._run(to_grasp)
-            self._command_gripper(_FINGER_CLOSED)
-            self._run(carry)
-            self._command_gripper(_FINGER_OPEN)
-            self._run(retract)
+            request_id = wire.new_request_id()
+            # The gripper may take up to its 3 s timeout at each of its two events (§5 gripper).
+            allowance = sum(segment.duration for segment in segments) + 2 * _GRIPPER_TIMEOUT_S
+            result = self._command("pick_place", request_id, wire.encode_pick_place(request_id, segments),
+                                   wire.decode_pick_place_answer, allowance)
         finally:
             with self._state_lock:
                 kept, self._motion_states = self._motion_states, None
             if kept:
                 self._record_motion(kept[0].names, [k.stamp for k in kept], np.stack([k.position for k in kept]))
-        return {}
+        if result.outcome != "succeeded":
+            raise MotionError(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
+                              f"({wire.SEGMENTS[result.segment - 1]}): {result.error}")
+        return {"gripper_closed_on_puck": result.closed_on_object, "bridge_s": result.duration}
 
     def _send_joint_trajectory(self, trajectory: JointTrajectory) -> None:
         self._run(trajectory)
@@ -405,24 +415,30 @@ class ZenohDriver(RobotDriver):
     def _run(self, trajectory: JointTrajectory) -> None:
         """Send one trajectory and wait for its result, for as long as the bridge lives."""
         request_id = wire.new_request_id()
-        answer = wire.decode_trajectory_answer(self._query(self.keys.trajectory, wire.encode_trajectory(request_id, trajectory),
-                                                           self.config.query_timeout_s))
+        result = self._command("trajectory", request_id, wire.encode_trajectory(request_id, trajectory),
+                               wire.decode_trajectory_answer, trajectory.duration)
+        if result.outcome != "succeeded":
+            raise MotionError(f"trajectory {request_id} {result.outcome}: {result.error}")
+
+    def _command(self, kind: str, request_id: str, payload: bytes, decode_answer, duration: float):
+        """Send a trajectory or pick_place request; wait for its result while the bridge's token
+        stands, at most ``duration`` + result_margin_s. Refused: CommandRefusedError."""
+        answer = decode_answer(self._query(getattr(self.keys, kind), payload, self.config.query_timeout_s))
         if not answer.ok:
-            raise CommandRefusedError(f"trajectory refused by the bridge: {answer.error}")
-        deadline = time.monotonic() + trajectory.duration + self.config.result_margin_s
+            raise CommandRefusedError(f"{kind} refused by the bridge: {answer.error}")
+        allowed = duration + self.config.result_margin_s
+        deadline = time.monotonic() + allowed
         with self._result_arrived:
             while request_id not in self._results:
                 if self._lost.is_set():
-                    raise BridgeLostError(f"the bridge went away while executing trajectory {request_id}")
+                    raise BridgeLostError(f"the bridge went away while executing {kind} {request_id}")
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise DriverTimeoutError(f"no result for trajectory {request_id} within "
-                                             f"{trajectory.duration + self.config.result_margin_s:.1f} s")
+                    raise DriverTimeoutError(f"no result for {kind} {request_id} within {allowed:.1f} s")
                 self._result_arrived.wait(min(left, 0.05))
             result = self._results.pop(request_id)
             self._arm_after_command = (np.asarray(result.final_position, dtype=float), time.monotonic())
-        if result.outcome != "succeeded":
-            raise MotionError(f"trajectory {request_id} {result.outcome}: {result.error}")
+        return result
 
     def _command_gripper(self, command: GripperCommand) -> None:
         answer = wire.decode_reply(self._query(self.keys.gripper, wire.encode_gripper(command),

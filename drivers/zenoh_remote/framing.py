@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 from drivers.zenoh_remote.errors import ProtocolError, json_type, show
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
+SUPERSEDED = {1: "version 1 ran a pick-and-place as five queries; version 2 sends it as one pick_place"}
 MAGIC = b"LFP1"  # the framing's magic: it names the layout, not the protocol version ("v")
 PREFIX_BYTES = 8  # magic + header length
 
@@ -35,6 +36,7 @@ MAX_MESSAGE_BYTES = {
     "frame": 64 * MiB,
     "empty_scene": 128 * MiB,
     "trajectory": 16 * MiB,
+    "pick_place": 48 * MiB,  # three trajectories
 }
 
 KINDS = (
@@ -52,8 +54,11 @@ KINDS = (
     "reset_puck",
     "empty_scene_request",
     "empty_scene",
+    "pick_place",
+    "pick_place_reply",
+    "pick_place_result",
 )
-BODY_KINDS = frozenset({"trajectory", "frame", "empty_scene"})
+BODY_KINDS = frozenset({"trajectory", "frame", "empty_scene", "pick_place"})
 
 
 def max_message_bytes(kind: str) -> int:
@@ -172,9 +177,7 @@ def _load_header(raw: bytes) -> dict:
         )
     version = header.pop("v")
     if isinstance(version, bool) or not isinstance(version, int) or version != PROTOCOL_VERSION:
-        raise ProtocolError(
-            f"protocol version {show(version)} received; this side speaks version {PROTOCOL_VERSION}"
-        )
+        raise ProtocolError(version_refusal(version))
     if "kind" not in header:
         raise ProtocolError("header has no message 'kind'")
     _check_kind(header["kind"])
@@ -212,3 +215,44 @@ def _check_kind(kind) -> None:
     if not isinstance(kind, str) or kind not in KINDS:
         raise ProtocolError(f"unknown message kind {show(kind)} (known: {', '.join(KINDS)})")
 
+
+def version_refusal(version) -> str:
+    """Why a message of another protocol version is refused: which version came, which is spoken."""
+    text = f"protocol version {show(version)} received; this side speaks version {PROTOCOL_VERSION}"
+    if not isinstance(version, bool) and isinstance(version, int) and version in SUPERSEDED:
+        text = f"{text}: version {version} is not supported any more ({SUPERSEDED[version]})"
+    return text
+
+
+def peek_version(data) -> int | None:
+    """The integer ``"v"`` of ``data``'s header, or None if there is no such header to read.
+
+    For a bridge that answers a client of an older version in that client's own framing
+    (:func:`refusal_for_version`), so that client can show why it was refused.
+    """
+    try:
+        view = memoryview(data).cast("B")
+        if len(view) < PREFIX_BYTES or view[:4] != MAGIC:
+            return None
+        (length,) = struct.unpack(">I", view[4:8])
+        if length > MAX_HEADER_BYTES or PREFIX_BYTES + length > len(view):
+            return None
+        header = json.loads(bytes(view[PREFIX_BYTES:PREFIX_BYTES + length]))
+    except (TypeError, ValueError, RecursionError):
+        return None
+    version = header.get("v") if isinstance(header, dict) else None
+    return version if isinstance(version, int) and not isinstance(version, bool) else None
+
+
+def refusal_for_version(version: int, error: str) -> bytes:
+    """A failed ``reply`` in the framing of protocol ``version`` (< PROTOCOL_VERSION).
+
+    Version 1's ``reply`` is ``{"v": 1, "kind": "reply", "ok": false, "error": <text>}``, the
+    same fields as today's; every version 1 query accepts it as its answer (§9).
+    """
+    if version not in SUPERSEDED:
+        raise ValueError(f"no framing known for protocol version {version!r}")
+    reason = error if len(error) <= 4096 else error[:4093] + "..."
+    header = json.dumps({"v": version, "kind": "reply", "ok": False, "error": reason or "refused"},
+                        separators=(",", ":")).encode("utf-8")
+    return b"".join([MAGIC, struct.pack(">I", len(header)), header])

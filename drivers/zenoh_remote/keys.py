@@ -30,8 +30,9 @@ class Keys:
     """Every key expression of one robot, all under ``lfp/<robot_id>/``.
 
     Who declares what (P: publication, Q: queryable, L: liveliness token):
-    bridge: alive (L), status (P), joint_states (P), trajectory_result (P), camera, trajectory,
-    gripper, stop, sim_reset_puck, sim_empty_scene (Q; the last two only on simulation bridges);
+    bridge: alive (L), status (P), joint_states (P), trajectory_result (P), pick_place_result (P),
+    camera, trajectory, pick_place, gripper, stop, sim_reset_puck, sim_empty_scene (Q; the last
+    two only on simulation bridges);
     client: heartbeat (P).
     """
 
@@ -74,6 +75,14 @@ class Keys:
         return f"{self.prefix}/arm/trajectory/result"
 
     @property
+    def pick_place(self) -> str:
+        return f"{self.prefix}/arm/pick_place"
+
+    @property
+    def pick_place_result(self) -> str:
+        return f"{self.prefix}/arm/pick_place/result"
+
+    @property
     def gripper(self) -> str:
         return f"{self.prefix}/arm/gripper"
 
@@ -99,8 +108,8 @@ class Keys:
 
 
 KEY_NAMES = (
-    "alive", "status", "joint_states", "camera", "trajectory", "trajectory_result", "gripper",
-    "stop", "heartbeat", "sim_reset_puck", "sim_empty_scene",
+    "alive", "status", "joint_states", "camera", "trajectory", "trajectory_result", "pick_place",
+    "pick_place_result", "gripper", "stop", "heartbeat", "sim_reset_puck", "sim_empty_scene",
 )
 
 

@@ -29,6 +29,9 @@ MAX_CELL_COORDINATE = 10_000
 MAX_SEQ = 2**53 - 1  # exactly representable in every JSON implementation
 
 OUTCOMES = ("succeeded", "aborted", "stopped")
+# A pick_place's segments, in order; the gripper closes after the first and opens after the second.
+SEGMENTS = ("to the grasp", "carry", "retract")
+GRIPPER_AFTER_SEGMENT = {1: 0.0, 2: 1.0}  # segment -> gripper position (0 closed, 1 open)
 STATES = ("idle", "executing", "holding", "fault")
 ENCODINGS = ("rgb8",)
 
@@ -36,17 +39,20 @@ TRAJECTORY_DTYPE = np.dtype("<f8")  # trajectory bodies: little-endian IEEE 754 
 
 
 __all__ = [  # what ``protocol`` re-exports
-    "MAX_STATE_JOINTS", "MAX_TRAJECTORY_JOINTS", "MAX_TRAJECTORY_POINTS", "MAX_IMAGE_SIDE",
-    "MAX_CELL_COORDINATE", "MAX_SEQ", "OUTCOMES", "STATES", "ENCODINGS", "TRAJECTORY_DTYPE", "encode",
+    "MAX_STATE_JOINTS", "MAX_TRAJECTORY_JOINTS", "MAX_TRAJECTORY_POINTS", "MAX_IMAGE_SIDE", "MAX_CELL_COORDINATE",
+    "MAX_SEQ",
+    "OUTCOMES", "SEGMENTS", "GRIPPER_AFTER_SEGMENT", "STATES", "ENCODINGS", "TRAJECTORY_DTYPE", "encode",
     "TrajectoryCommand", "TrajectoryReply", "TrajectoryResult", "Reply", "Stop", "Status", "Heartbeat",
-    "FrameRequest", "EmptySceneRequest", "Frame", "parse", "decode_joint_state", "decode_trajectory",
-    "decode_trajectory_reply", "decode_trajectory_result", "decode_gripper", "decode_stop", "decode_reply",
-    "decode_frame_request", "decode_frame", "decode_status", "decode_heartbeat", "decode_reset_puck",
-    "decode_empty_scene_request", "decode_empty_scene", "decode_trajectory_answer", "decode_frame_answer",
-    "decode_empty_scene_answer", "encode_joint_state", "new_request_id", "encode_trajectory",
-    "encode_trajectory_reply", "encode_trajectory_result", "encode_gripper", "encode_stop", "encode_reply",
-    "encode_frame_request", "encode_frame", "encode_status", "encode_heartbeat", "encode_reset_puck",
-    "encode_empty_scene_request", "encode_empty_scene",
+    "FrameRequest", "EmptySceneRequest", "PickPlaceCommand", "PickPlaceReply", "PickPlaceResult", "Frame",
+    "parse", "decode_joint_state", "decode_trajectory", "decode_trajectory_reply", "decode_trajectory_result",
+    "decode_gripper", "decode_stop", "decode_reply", "decode_frame_request", "decode_frame", "decode_status",
+    "decode_heartbeat", "decode_reset_puck", "decode_empty_scene_request", "decode_empty_scene",
+    "decode_trajectory_answer", "decode_frame_answer", "decode_empty_scene_answer", "encode_joint_state",
+    "new_request_id", "encode_trajectory", "encode_trajectory_reply", "encode_trajectory_result",
+    "encode_gripper", "encode_stop", "encode_reply", "encode_frame_request", "encode_frame", "encode_status",
+    "encode_heartbeat", "encode_reset_puck", "encode_empty_scene_request", "encode_empty_scene",
+    "decode_pick_place", "decode_pick_place_reply", "decode_pick_place_result", "decode_pick_place_answer",
+    "encode_pick_place", "encode_pick_place_reply", "encode_pick_place_result",
 ]
 
 
@@ -91,6 +97,44 @@ class TrajectoryResult:
     joint_names: tuple[str, ...]
     final_position: np.ndarray  # rad, measured when execution ended
     stamp: float
+
+
+@dataclass(frozen=True)
+class PickPlaceCommand:
+    """One pick-and-place (§5): three segments, the gripper closing after the first and opening
+    after the second, executed by the bridge as one unit."""
+
+    id: str
+    segments: tuple[JointTrajectory, JointTrajectory, JointTrajectory]
+
+
+@dataclass(frozen=True)
+class PickPlaceReply:
+    """The bridge's answer to a pick_place request: accepted (ok) or refused, with the reason."""
+
+    id: str
+    ok: bool
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class PickPlaceResult:
+    """Published when the execution of pick_place ``id`` ends."""
+
+    id: str
+    outcome: str  # "succeeded" | "aborted" | "stopped"
+    error: str | None  # None exactly when outcome == "succeeded"
+    segment: int  # 1-3: executing (or just finished, if it ended at the gripper event after it)
+    closed_on_object: bool | None  # after the close: does the gripper hold something; None: not closed
+    joint_names: tuple[str, ...]
+    final_position: np.ndarray  # rad, measured when execution ended
+    started: float  # bridge clock when execution began
+    stamp: float  # ... and when it ended
+
+    @property
+    def duration(self) -> float:
+        """How long the bridge executed, on its own clock."""
+        return self.stamp - self.started
 
 
 @dataclass(frozen=True)
@@ -165,6 +209,12 @@ def _parse_trajectory(h: dict, body: bytes) -> TrajectoryCommand:
             f"(times, positions, velocities, accelerations as float64)"
         )
     values = np.frombuffer(body, dtype=TRAJECTORY_DTYPE).astype(float)
+    return TrajectoryCommand(id=request_id, trajectory=_trajectory_of("trajectory", names, n, values))
+
+
+def _trajectory_of(what: str, names: tuple[str, ...], n: int, values: np.ndarray) -> JointTrajectory:
+    """``n`` points of a trajectory body (times, positions, velocities, accelerations), checked."""
+    j = len(names)
     times = values[:n]
     arrays = {}
     for k, name in enumerate(("positions", "velocities", "accelerations")):
@@ -174,18 +224,85 @@ def _parse_trajectory(h: dict, body: bytes) -> TrajectoryCommand:
         bad = np.argwhere(~np.isfinite(array))
         if len(bad):
             index = ", ".join(str(int(i)) for i in bad[0])
-            raise ProtocolError(f"trajectory {name}[{index}] is {array[tuple(bad[0])]}, not a finite number")
+            raise ProtocolError(f"{what} {name}[{index}] is {array[tuple(bad[0])]}, not a finite number")
     if abs(times[0]) > 1e-9:
-        raise ProtocolError(f"trajectory times must start at 0, got times[0] = {float(times[0]):.9g}")
+        raise ProtocolError(f"{what} times must start at 0, got times[0] = {float(times[0]):.9g}")
     steps = np.flatnonzero(np.diff(times) <= 0)
     if len(steps):
         i = int(steps[0])
         raise ProtocolError(
-            f"trajectory times must increase strictly: times[{i + 1}] = {float(times[i + 1]):.9g} "
+            f"{what} times must increase strictly: times[{i + 1}] = {float(times[i + 1]):.9g} "
             f"follows times[{i}] = {float(times[i]):.9g}"
         )
-    trajectory = _build(JointTrajectory, joint_names=names, times=times, **arrays)
-    return TrajectoryCommand(id=request_id, trajectory=trajectory)
+    return _build(JointTrajectory, joint_names=names, times=times, **arrays)
+
+
+def _trajectory_body(trajectory: JointTrajectory) -> bytes:
+    """Times, positions, velocities, accelerations as little-endian float64, row-major."""
+    return np.concatenate([
+        trajectory.times, trajectory.positions.ravel(), trajectory.velocities.ravel(),
+        trajectory.accelerations.ravel(),
+    ]).astype(TRAJECTORY_DTYPE).tobytes()
+
+
+def _parse_pick_place(h: dict, body: bytes) -> PickPlaceCommand:
+    f.check_fields("pick_place", h, ("id", "joint_names", "points"))
+    request_id = f.text("pick_place.id", h["id"], f.ID_PATTERN)
+    names = f.joint_names("pick_place.joint_names", h["joint_names"], MAX_TRAJECTORY_JOINTS)
+    points = h["points"]
+    if not isinstance(points, list) or len(points) != len(SEGMENTS):
+        raise ProtocolError(f"pick_place.points must be an array of {len(SEGMENTS)} point counts (one per "
+                            f"segment), got {json_type(points)} {show(points)}")
+    counts = [f.integer(f"pick_place.points[{k}]", n, 1, MAX_TRAJECTORY_POINTS) for k, n in enumerate(points)]
+    j = len(names)
+    expected = sum(counts) * (1 + 3 * j) * TRAJECTORY_DTYPE.itemsize
+    if len(body) != expected:
+        raise ProtocolError(
+            f"pick_place body is {len(body)} bytes; segments of {', '.join(map(str, counts))} points of {j} "
+            f"joints take {expected} (each: times, positions, velocities, accelerations as float64)")
+    values = np.frombuffer(body, dtype=TRAJECTORY_DTYPE).astype(float)
+    segments, start = [], 0
+    for k, n in enumerate(counts):
+        size = n * (1 + 3 * j)
+        segments.append(_trajectory_of(f"pick_place segment {k + 1}", names, n, values[start:start + size]))
+        start += size
+    return PickPlaceCommand(id=request_id, segments=tuple(segments))
+
+
+def _parse_pick_place_reply(h: dict, body: bytes) -> PickPlaceReply:
+    f.check_fields("pick_place_reply", h, ("id", "ok", "error"))
+    ok = f.boolean("pick_place_reply.ok", h["ok"])
+    return PickPlaceReply(id=f.text("pick_place_reply.id", h["id"], f.ID_PATTERN), ok=ok,
+                          error=f.error_text("pick_place_reply", ok, h["error"]))
+
+
+def _parse_pick_place_result(h: dict, body: bytes) -> PickPlaceResult:
+    kind = "pick_place_result"
+    f.check_fields(kind, h, ("id", "outcome", "error", "segment", "closed_on_object", "joint_names",
+                             "final_position", "started", "stamp"))
+    outcome = f.choice(f"{kind}.outcome", h["outcome"], OUTCOMES)
+    segment = f.integer(f"{kind}.segment", h["segment"], 1, len(SEGMENTS))
+    closed = h["closed_on_object"]
+    if closed is not None:
+        f.boolean(f"{kind}.closed_on_object", closed)
+    if outcome == "succeeded" and (segment != len(SEGMENTS) or closed is None):
+        raise ProtocolError(f"{kind}: a succeeded pick_place ran all {len(SEGMENTS)} segments and closed the "
+                            f"gripper, but segment = {segment} and closed_on_object = {show(closed)}")
+    names = f.joint_names(f"{kind}.joint_names", h["joint_names"], MAX_TRAJECTORY_JOINTS)
+    started, stamp = f.stamp(f"{kind}.started", h["started"]), f.stamp(f"{kind}.stamp", h["stamp"])
+    if stamp < started:
+        raise ProtocolError(f"{kind}.stamp = {stamp!r} is before started = {started!r}")
+    return PickPlaceResult(
+        id=f.text(f"{kind}.id", h["id"], f.ID_PATTERN),
+        outcome=outcome,
+        error=f.error_text(kind, outcome == "succeeded", h["error"]),
+        segment=segment,
+        closed_on_object=closed,
+        joint_names=names,
+        final_position=f.numbers(f"{kind}.final_position", h["final_position"], len(names), "joint_names"),
+        started=started,
+        stamp=stamp,
+    )
 
 
 def _parse_trajectory_reply(h: dict, body: bytes) -> TrajectoryReply:
@@ -317,6 +434,9 @@ _PARSERS: dict[str, Callable[[dict, bytes], Any]] = {
     "reset_puck": _parse_reset_puck,
     "empty_scene_request": _parse_empty_scene_request,
     "empty_scene": _parse_empty_scene,
+    "pick_place": _parse_pick_place,
+    "pick_place_reply": _parse_pick_place_reply,
+    "pick_place_result": _parse_pick_place_result,
 }
 assert set(_PARSERS) == set(framing.KINDS)
 
@@ -327,7 +447,8 @@ def parse(data, max_bytes: int | None = None):
     Kind -> type: joint_state JointState, trajectory TrajectoryCommand, trajectory_reply
     TrajectoryReply, trajectory_result TrajectoryResult, gripper GripperCommand, stop Stop,
     reply Reply, frame_request FrameRequest, frame Frame, status Status, heartbeat Heartbeat,
-    reset_puck Cell, empty_scene_request EmptySceneRequest, empty_scene EmptyScene.
+    reset_puck Cell, empty_scene_request EmptySceneRequest, empty_scene EmptyScene, pick_place
+    PickPlaceCommand, pick_place_reply PickPlaceReply, pick_place_result PickPlaceResult.
     """
     message = framing.decode(data, max_bytes)
     return _PARSERS[message.kind](message.header, message.body)
@@ -358,12 +479,21 @@ decode_heartbeat = _decoder("heartbeat")
 decode_reset_puck = _decoder("reset_puck")
 decode_empty_scene_request = _decoder("empty_scene_request")
 decode_empty_scene = _decoder("empty_scene")
+decode_pick_place = _decoder("pick_place")
+decode_pick_place_reply = _decoder("pick_place_reply")
+decode_pick_place_result = _decoder("pick_place_result")
 
 
 def decode_trajectory_answer(data, max_bytes: int | None = None) -> TrajectoryReply | Reply:
     """A trajectory query's answer: a TrajectoryReply, or a Reply with ok false (a request too
     malformed to carry an id)."""
     return _decode_one_of(data, max_bytes, "trajectory_reply")
+
+
+def decode_pick_place_answer(data, max_bytes: int | None = None) -> PickPlaceReply | Reply:
+    """A pick_place query's answer: a PickPlaceReply, or a Reply with ok false (a request too
+    malformed to carry an id)."""
+    return _decode_one_of(data, max_bytes, "pick_place_reply")
 
 
 def decode_frame_answer(data, max_bytes: int | None = None) -> Frame | Reply:
@@ -415,10 +545,7 @@ def encode_trajectory(request_id: str, trajectory: JointTrajectory) -> bytes:
     """A trajectory request; the body holds times, positions, velocities, accelerations."""
     _require(trajectory, JointTrajectory, "a JointTrajectory")
     n, j = len(trajectory.times), len(trajectory.joint_names)
-    body = np.concatenate([
-        trajectory.times, trajectory.positions.ravel(), trajectory.velocities.ravel(),
-        trajectory.accelerations.ravel(),
-    ]).astype(TRAJECTORY_DTYPE).tobytes()
+    body = _trajectory_body(trajectory)
     assert len(body) == n * (1 + 3 * j) * 8
     return encode("trajectory", {"id": request_id, "joint_names": list(trajectory.joint_names), "points": n},
                   body)
@@ -438,6 +565,42 @@ def encode_trajectory_result(result: TrajectoryResult) -> bytes:
         "error": None if result.error is None else f.clip(result.error),
         "joint_names": list(result.joint_names),
         "final_position": f.finite_list("trajectory_result.final_position", result.final_position),
+        "stamp": float(result.stamp),
+    })
+
+
+def encode_pick_place(request_id: str, segments) -> bytes:
+    """A pick-and-place request: the three segments (``PickPlacePlan.segments()``), one body."""
+    segments = tuple(segments)
+    if len(segments) != len(SEGMENTS):
+        raise ProtocolError(f"a pick_place has {len(SEGMENTS)} segments ({', '.join(SEGMENTS)}), got {len(segments)}")
+    for segment in segments:
+        _require(segment, JointTrajectory, "a JointTrajectory per segment")
+    names = segments[0].joint_names
+    if any(tuple(s.joint_names) != tuple(names) for s in segments):
+        raise ProtocolError("the segments of a pick_place must command the same joints in the same order")
+    return encode("pick_place", {"id": request_id, "joint_names": list(names),
+                                 "points": [len(s.times) for s in segments]},
+                  b"".join(_trajectory_body(s) for s in segments))
+
+
+def encode_pick_place_reply(request_id: str, ok: bool, error: str | None = None) -> bytes:
+    """Accepted (``ok``) or refused with ``error`` (clipped to MAX_TEXT_CHARS)."""
+    return encode("pick_place_reply", {"id": request_id, "ok": ok,
+                                       "error": None if error is None else f.clip(error)})
+
+
+def encode_pick_place_result(result: PickPlaceResult) -> bytes:
+    _require(result, PickPlaceResult, "a PickPlaceResult")
+    return encode("pick_place_result", {
+        "id": result.id,
+        "outcome": result.outcome,
+        "error": None if result.error is None else f.clip(result.error),
+        "segment": result.segment,
+        "closed_on_object": result.closed_on_object,
+        "joint_names": list(result.joint_names),
+        "final_position": f.finite_list("pick_place_result.final_position", result.final_position),
+        "started": float(result.started),
         "stamp": float(result.stamp),
     })
 

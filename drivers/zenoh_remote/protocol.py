@@ -29,15 +29,22 @@ from drivers.zenoh_remote.framing import (  # noqa: F401
     MAX_MESSAGE_BYTES,
     PREFIX_BYTES,
     PROTOCOL_VERSION,
+    SUPERSEDED,
     Message,
     MiB,
     decode,
     max_message_bytes,
+    peek_version,
+    refusal_for_version,
+    version_refusal,
 )
 from drivers.zenoh_remote.keys import KEY_NAMES, ROBOT_ID_PATTERN, Keys, check_robot_id, zenoh_config  # noqa: F401
 from drivers.zenoh_remote.messages import *  # noqa: F401,F403
 from drivers.zenoh_remote.safety import (  # noqa: F401
+    AT_REST_RAD_S,
     MAX_TRAJECTORY_DURATION_S,
+    SEGMENT_JOIN_TOLERANCE_RAD,
     VELOCITY_SLACK,
+    check_pick_place_command,
     check_trajectory_command,
 )

@@ -14,6 +14,7 @@ import numpy as np
 from drivers.errors import CommandRefusedError
 from drivers.types import JointTrajectory
 from drivers.zenoh_remote.errors import CommandRefused, show
+from drivers.zenoh_remote.messages import SEGMENTS
 
 if TYPE_CHECKING:  # the bridge passes a JointLimits; importing it here would pull in ruckig
     from drivers.motion.trajectory import JointLimits
@@ -117,3 +118,56 @@ def _refuse_excess(excess, values, limits, allowed, slack, when, quantity) -> No
         raise CommandRefused(
             f"{quantity} of joint {limits.names[j]} is {values[i, j]:.6g} rad/s {when(i)}, over the "
             f"{allowed[j]:.6g} rad/s allowed (its limit {float(limits.velocity[j]):.6g} rad/s + {slack})")
+
+
+SEGMENT_JOIN_TOLERANCE_RAD = 1e-6  # a segment starts exactly where the one before it ends
+AT_REST_RAD_S = 1e-6  # the gripper acts with the arm at rest: the segment before it ends at zero velocity
+
+
+def check_pick_place_command(
+    segments,
+    limits: JointLimits,
+    current_position,
+    start_tolerance_rad: float,
+    max_duration_s: float = MAX_TRAJECTORY_DURATION_S,
+    velocity_slack: float = VELOCITY_SLACK,
+    names: tuple[str, ...] = SEGMENTS,
+) -> None:
+    """Refuse, with CommandRefused naming the segment, a pick-and-place the arm must not execute.
+
+    Every segment up front, before anything moves (§8): each passes
+    :func:`check_trajectory_command` (the first from ``current_position`` within
+    ``start_tolerance_rad``); each later one starts where the one before it ends (within
+    SEGMENT_JOIN_TOLERANCE_RAD on every joint); and each segment the gripper acts after (all but
+    the last) ends at rest.
+    """
+    segments = tuple(segments)
+    if len(segments) != len(names):
+        raise CommandRefused(f"a pick-and-place has {len(names)} segments, got {len(segments)}")
+    for k, segment in enumerate(segments):
+        label = f"segment {k + 1} ({names[k]})"
+        if k == 0:
+            start, tolerance = current_position, start_tolerance_rad
+        else:
+            if not isinstance(segment, JointTrajectory):
+                raise CommandRefused(f"{label}: expected a JointTrajectory, got {type(segment).__name__}")
+            before = segments[k - 1].positions[-1]
+            jump = np.abs(segment.positions[0] - before)
+            j = int(np.argmax(jump))
+            if not jump[j] <= SEGMENT_JOIN_TOLERANCE_RAD:
+                raise CommandRefused(
+                    f"discontinuous pick-and-place: {label} starts {jump[j]:.6g} rad from where segment {k} "
+                    f"({names[k - 1]}) ends, on joint {limits.names[j]} ({segment.positions[0, j]:.6f} vs "
+                    f"{before[j]:.6f} rad; at most {SEGMENT_JOIN_TOLERANCE_RAD:g} rad allowed)")
+            start, tolerance = before, SEGMENT_JOIN_TOLERANCE_RAD
+        try:
+            check_trajectory_command(segment, limits, start, tolerance, max_duration_s, velocity_slack)
+        except CommandRefused as error:
+            raise CommandRefused(f"{label}: {error}") from None
+        if k < len(segments) - 1:
+            moving = np.abs(segment.velocities[-1])
+            j = int(np.argmax(moving))
+            if moving[j] > AT_REST_RAD_S:
+                raise CommandRefused(
+                    f"{label} ends with joint {limits.names[j]} moving at {segment.velocities[-1, j]:.6g} rad/s: "
+                    "the gripper acts after it, with the arm at rest")
