@@ -147,41 +147,58 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from drivers.registry import open_driver
     from lfp.atomic_files import write_json_atomic
     from lfp.evaluate import evaluate, summarise
-    from lfp.grid import ACTIONS
-    from lfp.policy import ActionPredictors, LfPPolicy
-    from lfp.prednet import load_checkpoint
+    from lfp.fleet import CheckpointPolicy, Fleet, FleetError
     from lfp.recording import LoopRecorder
     from lfp.tasks import TASKS, get_task
-    from lfp.view import GridView
 
     _check_device(args.device)
     torch.set_num_threads(args.threads)
     tasks = list(TASKS) if args.task == "all" else [get_task(args.task).name]
     modes = ["sequence", "single"] if args.mode == "both" else [args.mode]
-    device = args.device
-    actions = ActionPredictors([load_checkpoint(args.models / f"{a.value}.safetensors", map_location=device)[0]
-                                for a in ACTIONS])
+    specs = args.driver or ["sim"]
+    if len(specs) > 1 and args.record is not None:
+        raise ValueError("--record follows one robot; give one --driver with it")
     # The experts may be built otherwise than the action predictors; the policy checks that all
-    # of them see the same view.
-    experts = {t: load_checkpoint(args.models / f"{t}.safetensors", map_location=device)[0] for t in tasks}
+    # of them see the same view. Every checkpoint is read now: a missing one fails before any robot starts.
+    policies = {mode: CheckpointPolicy(args.models, mode, args.metric, args.device) for mode in modes}
+    for name in tasks:
+        policies[modes[0]].load(name)
     args.out.mkdir(parents=True, exist_ok=True)
-    results = []
-    with LoopRecorder.optional(args.record, f"lfp evaluate {' '.join(tasks)} {'/'.join(modes)} ({args.metric})",
-                               (args.metric,)) as recorder, open_driver(args.driver, args.calibration) as driver:
-        if recorder is not None:
-            recorder.attach(driver)
-        view = GridView.from_camera(driver.describe()["camera"], actions.config.height, actions.config.width)
-        for name in tasks:
-            task = get_task(name)
-            starts = task.starts[:: max(1, len(task.starts) // args.sample)] if args.sample else task.starts
-            for mode in modes:
-                policy = LfPPolicy(experts[name], actions, view, mode=mode, metric=args.metric)
-                log = args.out / f"trajectories-{name}-{mode}.jsonl"
-                log.unlink(missing_ok=True)  # one file per evaluation, not appended across runs
-                results += evaluate(driver, policy, task, starts, args.max_steps, log, progress=not args.no_progress,
-                                    recorder=recorder)
+    plan = [(get_task(name), mode) for name in tasks for mode in modes]
+
+    def starts(task):
+        return task.starts[:: max(1, len(task.starts) // args.sample)] if args.sample else task.starts
+
+    def fresh_log(task, mode):
+        log = args.out / f"trajectories-{task.name}-{mode}.jsonl"
+        log.unlink(missing_ok=True)  # one file per evaluation, not appended across runs
+        return log
+
+    results, robots = [], None
+    if len(specs) == 1:
+        with LoopRecorder.optional(args.record, f"lfp evaluate {' '.join(tasks)} {'/'.join(modes)} ({args.metric})",
+                                   (args.metric,)) as recorder, open_driver(specs[0], args.calibration) as driver:
+            if recorder is not None:
+                recorder.attach(driver)
+            for task, mode in plan:
+                results += evaluate(driver, policies[mode](driver, task), task, starts(task), args.max_steps,
+                                    fresh_log(task, mode), progress=not args.no_progress, recorder=recorder)
+    else:  # a fleet: every evaluation's starts spread over the robots (lfp/fleet.py)
+        try:
+            with Fleet.open(specs, args.calibration, args.threads, progress=not args.no_progress) as fleet:
+                for task, mode in plan:
+                    results += fleet.evaluate(policies[mode], task, starts(task), args.max_steps, fresh_log(task, mode),
+                                              progress=not args.no_progress)
+                robots = fleet.report()
+        except FleetError as error:  # every robot left, or one hit a bug; the logs keep what finished
+            print(f"lfp evaluate: error: {error}", file=sys.stderr)
+            return 1
     summary = summarise(results)
-    write_json_atomic(args.out / "summary.json", {"metric": args.metric, "tasks": summary})
+    write_json_atomic(args.out / "summary.json", {"metric": args.metric, "tasks": summary,
+                                                  **({"robots": robots} if robots is not None else {})})
+    for robot in robots or []:
+        print(f"evaluate: {robot['name']} ran {robot['starts']} starts"
+              + (f"; it left the fleet: {robot['dropped']}" if robot["dropped"] else ""))
     for name, by_mode in summary.items():
         for mode, figures in by_mode.items():
             print(f"evaluate {name} {mode}: success {figures['success_rate']:.3f} over "
@@ -198,11 +215,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from lfp.workers import WorkerError
 
     config = QUICK if args.quick else FULL
-    changes = {k: v for k, v in (("driver", args.driver), ("jobs", args.jobs), ("device", args.device),
-                                 ("seed", args.seed)) if v is not None}
+    changes = {k: v for k, v in (("jobs", args.jobs), ("device", args.device), ("seed", args.seed)) if v is not None}
     if args.device is not None:
         _check_device(args.device)
-    config = dataclasses.replace(config, **changes)
+    config = dataclasses.replace(config, **changes).with_drivers(args.driver or [])
     if args.epochs is not None:
         config = config.with_schedule(max_epochs=args.epochs)
     command = " ".join(["lfp", *sys.argv[1:]]) if sys.argv[0].endswith("lfp") else "lfp reproduce"
@@ -376,8 +392,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--task", choices=("all", "movetopos", "pushpull"), default="all")
     e.add_argument("--mode", choices=("both", "sequence", "single"), default="both")
     e.add_argument("--metric", default="mse-minus-change", help="mse (the paper's) or mse-minus-change")
-    e.add_argument("--driver", default="sim", help="robot backend: sim (default: real arm motion, arm removal), "
-                   "sim+kinematic, sim+robot-hidden (the renderer hides the robot: the oracle)")
+    e.add_argument("--driver", action="append", metavar="SPEC",
+                   help="robot backend: sim (default: real arm motion, arm removal), sim+kinematic, sim+robot-hidden "
+                        "(the renderer hides the robot: the oracle), zenoh://HOST:PORT/ROBOT_ID; given several times, "
+                        "a fleet: the starts spread over the robots (a robot that faults hands its starts to the others)")
     e.add_argument("--calibration", type=Path, help="camera calibration folder (lfp calibrate); default: "
                    "the sim calibrates its camera when it starts")
     e.add_argument("--sample", type=int, default=0, help="evaluate about this many evenly spread starts (0: all)")
@@ -392,7 +410,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, required=True, help="folder for data, models, evaluation and report.md")
     r.add_argument("--quick", action="store_true", help="a smoke run of a few minutes (small networks, few starts)")
     r.add_argument("--data", type=Path, help="episodes folder to use and complete (default: OUT/data)")
-    r.add_argument("--driver", help="robot backend (default: sim, real arm motion)")
+    r.add_argument("--driver", action="append", metavar="SPEC",
+                   help="robot backend (default: sim, real arm motion); given several times, every evaluation "
+                        "spreads over those robots (collection, strips and prediction check stay on the first sim "
+                        "given, else sim: demonstrations need the sim's human)")
     r.add_argument("--jobs", type=int, help="worker processes for training and evaluation (default 2)")
     r.add_argument("--epochs", type=int, help="override the training epochs of every predictor")
     r.add_argument("--seed", type=int, help="seed of every predictor's training (default 0)")

@@ -11,7 +11,10 @@ well). A task's evaluations start as soon as its expert and the action predictor
 Workers write their own files (a checkpoint per predictor, a log per task and mode), so a
 stopped run is resumed by running it again: checkpoints that match what is asked (architecture,
 schedule, seed, training data) are kept, anything else is trained again; evaluations rerun whole.
-Every worker's progress is shown on the terminal as it goes.
+Every worker's progress is shown on the terminal as it goes. With several evaluation drivers
+(``evaluation_drivers``: ``lfp reproduce --driver A --driver B``), each evaluation spreads its
+starts over those robots (:mod:`lfp.fleet`), one evaluation at a time; the collection, the
+strips and the prediction check stay on ``driver`` (the collection needs the sim's human).
 
 With ``record``, the collection and every evaluation worker write a Rerun recording each
 (``OUT/recordings/``), merged at the end into one file with one recording per run.
@@ -34,6 +37,7 @@ import torch
 
 from lfp.atomic_files import atomic_path
 from lfp.evaluate import summarise
+from lfp.fleet import robot_names
 from lfp.grid import ACTIONS, GRID, Action
 from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy, choose_action
 from lfp.prednet import PredNetConfig, StatefulPredictor, load_checkpoint, read_sidecar
@@ -93,7 +97,8 @@ class ReproduceConfig:
     metric: str = DEFAULT_METRIC
     compare_metrics: tuple[str, ...] = (PAPER_METRIC,)  # also evaluated, reported beside
     compare_starts_per_task: int = 0  # 0: every start
-    driver: str = "sim"
+    driver: str = "sim"  # collects (the sim's human demonstrates), draws the strips, checks the predictions
+    evaluation_drivers: tuple[str, ...] = ()  # the robots every evaluation spreads over (lfp.fleet); (): driver
     jobs: int = 2
     threads_per_job: int = 1
     device: str = "cpu"  # where the networks train and run (every published figure: the CPU)
@@ -103,6 +108,7 @@ class ReproduceConfig:
         for name in (self.metric, *self.compare_metrics):
             if name not in METRICS:
                 raise ValueError(f"unknown metric {name!r}; expected one of {sorted(METRICS)}")
+        robot_names(self.evaluation_robots)  # a remote robot given twice fails now
         if self.jobs < 1 or self.threads_per_job < 1:
             raise ValueError("jobs and threads_per_job must be at least 1")
         if set(self.recipes) != set(PREDICTORS):
@@ -114,8 +120,23 @@ class ReproduceConfig:
             raise ValueError(f"every predictor must see one view size, got {sorted(shapes)}")
 
     @property
+    def evaluation_robots(self) -> tuple[str, ...]:
+        """The driver specs the evaluations run on: several make a fleet."""
+        return tuple(self.evaluation_drivers) or (self.driver,)
+
+    @property
     def view_size(self) -> tuple[int, int]:
         return next(iter(self.recipes.values())).model.height, next(iter(self.recipes.values())).model.width
+
+    def with_drivers(self, specs: Sequence[str]) -> ReproduceConfig:
+        """The run on ``specs`` (``lfp reproduce --driver``): one drives every stage, as it always
+        did; several make the evaluations' fleet, and the first simulation among them (else
+        ``driver``) collects, draws the strips and checks the predictions."""
+        specs = tuple(specs)
+        if len(specs) <= 1:
+            return replace(self, driver=specs[0]) if specs else self
+        return replace(self, driver=next((s for s in specs if s.startswith("sim")), self.driver),
+                       evaluation_drivers=specs)
 
     def with_seed(self, seed: int) -> ReproduceConfig:
         return replace(self, seed=seed)
@@ -248,19 +269,49 @@ def _evaluation_runs(config: ReproduceConfig) -> list[tuple[str, int]]:
 
 def _evaluate_jobs(models: Path, out: Path, config: ReproduceConfig, parts: Path | None) -> list[Job]:
     jobs = []
+    robots = config.evaluation_robots
+    drivers = [part for spec in robots for part in ("--driver", spec)]
     for metric, starts in _evaluation_runs(config):
         for task in TASKS:
             for mode in ("sequence", "single"):
                 folder = _evaluation_dir(out, metric) / f"{task}-{mode}"
+                # A fleet's robots serve one evaluation at a time (a robot runs one start at a
+                # time): each evaluation waits for the one before it, and spreads over them all.
+                previous = (jobs[-1].label,) if len(robots) > 1 and jobs else ()
                 jobs.append(Job(f"evaluate {task} {mode} ({metric})",
                                 lfp_command("evaluate", "--models", str(models), "--out", str(folder), "--task", task,
-                                            "--mode", mode, "--metric", metric, "--driver", config.driver,
+                                            "--mode", mode, "--metric", metric, *drivers,
                                             "--sample", str(starts), "--max-steps", str(config.max_steps),
                                             "--threads", str(config.threads_per_job), "--device", config.device,
                                             *_recording_part(parts, f"evaluate-{metric}-{task}-{mode}")),
                                 folder / "evaluate.log",
-                                needs=(f"train {task}", *(f"train {a.value}" for a in ACTIONS))))
+                                needs=(f"train {task}", *(f"train {a.value}" for a in ACTIONS), *previous)))
     return jobs
+
+
+def fleet_report(out: Path, config: ReproduceConfig) -> list[dict] | None:
+    """A fleet's robots over every evaluation (their ``summary.json``): the starts each ran, and
+    in which evaluation and why any left the fleet. None for one robot."""
+    if len(config.evaluation_robots) == 1:
+        return None
+    robots: dict[str, dict] = {}
+    for metric, _ in _evaluation_runs(config):
+        for path in sorted(_evaluation_dir(out, metric).glob("*/summary.json")):
+            for robot in json.loads(path.read_text()).get("robots", []):
+                entry = robots.setdefault(robot["name"], {"name": robot["name"], "starts": 0, "dropped": []})
+                entry["starts"] += robot["starts"]
+                if robot["dropped"]:
+                    entry["dropped"].append(f"evaluate {path.parent.name} ({metric}): {robot['dropped']}")
+    return list(robots.values())
+
+
+def _fleet_note(robots: list[dict]) -> str:
+    ran = ", ".join(f"`{r['name']}` {r['starts']}" for r in robots)
+    note = f"The evaluations spread over {len(robots)} robots (starts run: {ran})."
+    for robot in robots:
+        for why in robot["dropped"]:
+            note += f" `{robot['name']}` left the fleet in {why}; its unfinished starts ran on the others."
+    return note
 
 
 def train_and_evaluate_stage(data: Path, models: Path, out: Path, config: ReproduceConfig,
@@ -433,6 +484,8 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     data = Path(data) if data is not None else out / "data"
     models = out / "models"
     parts = None
+    if record is not None and len(config.evaluation_robots) > 1:
+        raise ValueError("a recording follows one robot; record with one evaluation driver")
     if record is not None:
         from drivers.recording import check_recording_path
 
@@ -465,6 +518,9 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     metrics["errors"] = [{"metric": metric, "task": r.task, "mode": r.mode, "start": r.start.as_list(),
                           "steps": r.steps, "error": r.error}
                          for metric, rs in results.items() for r in rs if r.error is not None]
+    robots = fleet_report(out, config)
+    if robots is not None:  # the robots of a fleet, the starts each ran, and any that left it
+        metrics["robots"] = robots
     heatmaps = []
     for task in TASKS:
         for mode in ("sequence", "single"):
@@ -478,5 +534,7 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     notes = [f"The `{m}` evaluation ran on {config.compare_starts_per_task or 'all'} "
              f"{'evenly spread ' if config.compare_starts_per_task else ''}starts per task, with the same networks "
              "and driver." for m in config.compare_metrics]
+    if robots is not None:
+        notes.append(_fleet_note(robots))
     write_atomically(out / "report.md", report_markdown(metrics, images, command, comparison, notes, check))
     return metrics

@@ -43,6 +43,7 @@ class TrajectoryResult:
     extra_steps: int | None  # steps - ground truth, only for successful deviated trajectories
     first_action_correct: bool
     error: str | None = None  # why the robot could not go on (the trajectory then failed)
+    robot: str | None = None  # which robot of a fleet ran it (lfp.fleet); None: the only one
 
     def to_dict(self) -> dict:
         return {
@@ -56,6 +57,8 @@ class TrajectoryResult:
             "deviated": self.deviated, "extra_steps": self.extra_steps,
             "first_action_correct": self.first_action_correct,
             "error": self.error,
+            # Only a fleet names the robot: one robot's lines stay as they always were.
+            **({"robot": self.robot} if self.robot is not None else {}),
         }
 
     def to_json(self) -> str:
@@ -72,7 +75,7 @@ class TrajectoryResult:
             scores=data["scores"], success=data["success"], steps=data["steps"],
             ground_truth_length=data["ground_truth_length"], deviated=data["deviated"],
             extra_steps=data["extra_steps"], first_action_correct=data["first_action_correct"],
-            error=data.get("error"),
+            error=data.get("error"), robot=data.get("robot"),
         )
 
 

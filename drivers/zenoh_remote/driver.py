@@ -154,10 +154,14 @@ class ZenohDriver(RobotDriver):
         self._retract_cache = RetractCache(cfg.workspace_file, self.planner.geometry, "silhouette-v1")
         self.planner.add_known_retracts(self._retract_cache.load())
 
-    def _wait_for_bridge(self, timeout_s: float) -> None:
+    def _wait_for_bridge(self, timeout_s: float, since: float | None = None) -> None:
+        """Until the bridge's token stands and a joint state is fresh (with ``since``: one that
+        arrived after that time; after a fault, the last state may still look fresh and a dead
+        bridge's token may not be withdrawn yet)."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if self._alive.is_set() and self._fresh_state(raise_if_stale=False) is not None:
+            if self._alive.is_set() and self._fresh_state(raise_if_stale=False) is not None \
+                    and (since is None or self._latest_state[1] > since):
                 self._lost.clear()
                 return
             time.sleep(0.01)
@@ -169,11 +173,11 @@ class ZenohDriver(RobotDriver):
         """Back to ACTIVE from ERROR once a bridge answers again (e.g. after it restarted)."""
         if self.state is not Lifecycle.ERROR:
             raise NotConnectedError(f"reconnect() is for a driver in error, this one is {self.state.value}")
-        self._wait_for_bridge(self.config.connect_timeout_s if timeout_s is None else timeout_s)
+        self._wait_for_bridge(self.config.connect_timeout_s if timeout_s is None else timeout_s, since=time.monotonic())
         self._state, self._error = Lifecycle.ACTIVE, None
 
     def _recover(self) -> None:
-        self._wait_for_bridge(self.config.connect_timeout_s)
+        self._wait_for_bridge(self.config.connect_timeout_s, since=time.monotonic())
 
     def _close(self) -> None:
         self._stop_heartbeat.set()
