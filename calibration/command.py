@@ -49,14 +49,23 @@ def _intrinsics(args, workspace) -> tuple[CameraInfo, str]:
     return info, f"the nominal camera of {args.workspace}"
 
 
+def _ask_the_operator(what: str) -> None:
+    """A real robot's calibration needs a person at the table: say what to do, wait for Enter."""
+    try:
+        input(f"calibrate: {what} [Enter] ")
+    except EOFError:
+        raise SystemExit("lfp calibrate: error: the robot needs an operator at the table "
+                         f"({what}), but there is no terminal to ask on") from None
+
+
 def run_calibrate(args) -> int:
     from drivers.registry import open_driver
 
     args.workspace = args.workspace or DEFAULT_WORKSPACE_FILE
     workspace = load_workspace(args.workspace)
     info, source = _intrinsics(args, workspace)
-    with open_driver(args.driver) as driver:
-        scene = driver.capture_empty_scene()
+    with open_driver(args.driver, operator=_ask_the_operator) as driver:
+        scene = driver.capture_empty_scene()  # a real robot's bridge asks the operator to clear the table
     if scene.grid_image.shape[:2] != (info.height, info.width):
         raise ValueError(f"the camera gives {scene.grid_image.shape[1]} x {scene.grid_image.shape[0]} images, "
                          f"the intrinsics ({source}) are for {info.width} x {info.height}")

@@ -15,6 +15,7 @@ Backends are imported only when chosen, so callers never pay for (or depend on) 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from drivers.base import RobotDriver
@@ -24,11 +25,13 @@ KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robo
 _SIM_OPTIONS = {"arm", "kinematic", "robot-hidden"}
 
 
-def open_driver(spec: str = DEFAULT_DRIVER, calibration_dir: str | Path | None = None) -> RobotDriver:
+def open_driver(spec: str = DEFAULT_DRIVER, calibration_dir: str | Path | None = None,
+                operator: Callable[[str], None] | None = None) -> RobotDriver:
     """A configured (not yet connected) driver for ``spec``.
 
     ``calibration_dir``: a camera calibration written by ``lfp calibrate``; without one the
-    simulation calibrates its camera when it connects.
+    simulation calibrates its camera when it connects. ``operator``: asked (with what to do) when
+    a real robot needs a person, e.g. to clear the table for the empty scene; the sim needs none.
     """
     if spec.startswith("zenoh://"):
         from drivers.zenoh_remote.driver import ZenohConfig, ZenohDriver
@@ -41,7 +44,7 @@ def open_driver(spec: str = DEFAULT_DRIVER, calibration_dir: str | Path | None =
         return ZenohDriver(ZenohConfig(
             robot_id=robot_id or "baxter", endpoint=f"tcp/{address}",
             zenoh_config_file=Path(options["config"]) if "config" in options else None,
-            calibration_dir=Path(calibration_dir) if calibration_dir is not None else None))
+            calibration_dir=Path(calibration_dir) if calibration_dir is not None else None, operator=operator))
     backend, *options = spec.split("+")
     if backend == "sim":
         unknown = set(options) - _SIM_OPTIONS

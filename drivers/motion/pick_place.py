@@ -135,10 +135,12 @@ class PickPlacePlanner:
         above = self.ik.solve(self.gripper_point(cell, self.geometry.hover_height))
         return self.ik.solve(point, TOP_GRASP_ROTATION, seed=above)
 
-    def clear_view_motion(self, q_now: np.ndarray) -> JointTrajectory:
+    def clear_view_motion(self, q_now: np.ndarray) -> JointTrajectory | None:
         """From ``q_now`` to the pose that hides no cell from the camera (the workspace's
-        ``right_clear``): where the arm goes when it may be hiding the puck."""
+        ``right_clear``): where the arm goes when it may be hiding the puck. None: it is there."""
         clear = np.asarray(self.workspace.robot["right_clear"], dtype=float)
+        if np.abs(np.asarray(q_now, dtype=float) - clear).max() < 1e-3:
+            return None
         return plan_through_waypoints([np.asarray(q_now, dtype=float), clear], self.limits,
                                       sample_dt=self.sample_dt).trajectory
 

@@ -348,8 +348,10 @@ class MujocoSimDriver(RobotDriver):
 
     def _clear_view(self) -> None:
         """Swing the arm (a planned, tracked motion) to where it hides nothing from the camera."""
-        self._execute(self.planner.clear_view_motion(self.arm_positions()), events=[])
-        self._settle()
+        motion = self.planner.clear_view_motion(self.arm_positions())
+        if motion is not None:
+            self._execute(motion, events=[])
+            self._settle()
 
     def _move_puck(self, cell: Cell, grasp_xy: np.ndarray, target: Cell) -> dict:
         """Pick the puck seen at ``grasp_xy`` (in ``cell``), place it at the centre of ``target``."""

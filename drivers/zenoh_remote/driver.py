@@ -19,6 +19,7 @@ import itertools
 import json
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,7 +34,7 @@ from calibration.rasterize import fill_triangles
 from calibration.robot_silhouette import RobotSilhouette
 from calibration.table_view import undistort
 from drivers.base import Lifecycle, RobotDriver
-from drivers.closed_loop import perform_grid_action
+from drivers.closed_loop import carry_puck, perform_grid_action
 from drivers.errors import (
     CommandRefusedError,
     DriverError,
@@ -69,6 +70,13 @@ class BridgeLostError(DriverError):
     """The bridge's liveliness token went away (bridge stopped, killed or unreachable)."""
 
 
+class NotServedError(DriverError):
+    """The bridge does not serve this query at all (a real robot's bridge has no ``sim/*``)."""
+
+
+EMPTY_SCENE_FRAMES = 8  # frames averaged into a real camera's empty scene (sensor noise)
+
+
 @dataclass(frozen=True)
 class ZenohConfig:
     robot_id: str = "baxter"
@@ -76,6 +84,9 @@ class ZenohConfig:
     zenoh_config_file: Path | None = None  # a whole Zenoh JSON5 config instead (TLS, access control)
     workspace_file: Path = DEFAULT_WORKSPACE_FILE
     calibration_dir: Path | None = None  # None: calibrate from a simulation bridge's empty scene
+    # Asked to do what a real robot's bridge cannot (clear the table for the empty scene):
+    # called with what to do, returns when it is done. None: such a request is an error.
+    operator: Callable[[str], None] | None = None
     start_cell: Cell = Cell(0, 0)  # where the puck is at connect (a sim bridge puts it there)
     connect_timeout_s: float = 5.0
     query_timeout_s: float = 1.0  # trajectory / camera / stop replies (docs/zenoh_protocol.md §6)
@@ -145,11 +156,12 @@ class ZenohDriver(RobotDriver):
         self.arm_joints = baxter.RIGHT_ARM_JOINTS
         self.limits = arm_joint_limits(self.workspace, arm_model, self.arm_joints)
         self.ik = ArmIK(arm_model, np.array(self.workspace.robot["right_untucked"]))
-        self.calibration = self._camera_calibration()
-        silhouette = RobotSilhouette(self.calibration.info, self.calibration.pose, self.workspace.table_top_corners())
-        self.arm_remover = ArmRemover(silhouette, self.calibration.background, cfg.arm_removal_margin_px)
-        self.locator = PuckLocator(self.calibration, self.workspace)  # where the camera sees the puck
         self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace, puck_visible=self._puck_visible)
+        self.calibration = self._camera_calibration()
+        if self.calibration is not None:
+            silhouette = RobotSilhouette(self.calibration.info, self.calibration.pose, self.workspace.table_top_corners())
+            self.arm_remover = ArmRemover(silhouette, self.calibration.background, cfg.arm_removal_margin_px)
+            self.locator = PuckLocator(self.calibration, self.workspace)  # where the camera sees the puck
         # Retract points chosen by the robot model's silhouette, searched once per cell per machine.
         self._retract_cache = RetractCache(cfg.workspace_file, self.planner.geometry, "silhouette-v1")
         self.planner.add_known_retracts(self._retract_cache.load())
@@ -190,13 +202,25 @@ class ZenohDriver(RobotDriver):
                 pass
             self._session = None
 
-    def _camera_calibration(self) -> CameraCalibration:
+    def _camera_calibration(self) -> CameraCalibration | None:
+        """The calibration named in the config; else one made from a simulation bridge's empty
+        scene; else (a real robot, no calibration given) None: the driver connects, so that
+        ``lfp calibrate`` can capture the empty scene with an operator, and refuses to look."""
         cfg = self.config
         if cfg.calibration_dir is not None:
             return CameraCalibration.load(cfg.calibration_dir)
-        scene = self._capture_empty_scene()
+        try:
+            scene = self._sim_empty_scene()
+        except NotServedError:
+            return None
         info, _ = workspace_camera(self.workspace.camera)
         return calibrate_camera(scene.grid_image, scene.background, info, self.workspace)
+
+    def _require_calibrated(self) -> None:
+        if self.calibration is None:  # refused before anything moves: the driver stays active
+            raise CommandRefusedError(
+                f"robot {self.config.robot_id!r} has no camera calibration and its bridge cannot capture the empty "
+                f"scene itself: run `lfp calibrate --driver zenoh://... --out CAL` and pass `--calibration CAL`")
 
     # -- what arrives from the bridge (Zenoh's threads) --------------------------------------
     def _on_liveliness(self, sample) -> None:
@@ -249,6 +273,7 @@ class ZenohDriver(RobotDriver):
 
     def _query(self, key: str, payload: bytes, timeout_s: float) -> bytes:
         self._require_bridge()
+        asked = time.monotonic()
         replies = self._session.get(key, payload=payload, timeout=timeout_s)
         for reply in replies:
             if reply.ok is not None:
@@ -259,6 +284,8 @@ class ZenohDriver(RobotDriver):
                 break
             raise DriverError(f"{key}: Zenoh answered with an error: {text}")
         self._require_bridge()
+        if time.monotonic() < asked + min(0.5, timeout_s / 2):  # Zenoh ends a query at once when no one serves it
+            raise NotServedError(f"{key}: the bridge for robot {self.config.robot_id!r} does not serve this query")
         raise DriverTimeoutError(f"{key}: no reply from the bridge within {timeout_s:.1f} s")
 
     @staticmethod
@@ -338,6 +365,7 @@ class ZenohDriver(RobotDriver):
 
     # -- hooks ---------------------------------------------------------------------------------
     def _observe(self) -> Observation:
+        self._require_calibrated()
         # The same path as the sim's: the camera's frame, the arm removed by the robot model.
         frame = self.read_frame()
         joint_state = self._fresh_state()
@@ -353,19 +381,52 @@ class ZenohDriver(RobotDriver):
         return Observation(image=image, stamp=frame.stamp, joint_state=joint_state, raw_image=frame.image)
 
     def _capture_empty_scene(self) -> EmptyScene:
+        try:
+            return self._sim_empty_scene()
+        except NotServedError:
+            return self._empty_scene_with_an_operator()
+
+    def _sim_empty_scene(self) -> EmptyScene:
         answer = wire.decode_empty_scene_answer(self._query(self.keys.sim_empty_scene, wire.encode_empty_scene_request(),
                                                             self.config.slow_query_timeout_s))
         self._check_reply(answer, "empty scene capture")
         return answer
 
+    def _empty_scene_with_an_operator(self) -> EmptyScene:
+        """A real robot's empty scene: the arm swung clear of the camera's view, the operator
+        clears the table, frames averaged (the grid image) and their median (the background)."""
+        ask = self.config.operator
+        if ask is None:
+            raise DriverError(f"the bridge for robot {self.config.robot_id!r} cannot clear the table itself: capturing "
+                              "the empty scene needs an operator (`lfp calibrate` asks one)")
+        self._clear_view()
+        ask("take the puck and anything else off the table (the arm is clear of the camera), then confirm")
+        frames = []
+        for _ in range(EMPTY_SCENE_FRAMES):
+            frames.append(self.read_frame().image)
+            time.sleep(0.05)
+        stack = np.stack(frames).astype(np.float32)
+        scene = EmptyScene(grid_image=np.clip(np.rint(stack.mean(axis=0)), 0, 255).astype(np.uint8),
+                           background=np.median(stack, axis=0).astype(np.uint8), stamp=self._bridge_now())
+        ask("put the puck back on the grid, then confirm")
+        return scene
+
     def _reset_puck(self, cell: Cell) -> None:
-        answer = wire.decode_reply(self._query(self.keys.sim_reset_puck, wire.encode_reset_puck(cell),
-                                               self.config.slow_query_timeout_s))
+        try:
+            answer = wire.decode_reply(self._query(self.keys.sim_reset_puck, wire.encode_reset_puck(cell),
+                                                   self.config.slow_query_timeout_s))
+        except NotServedError:  # a real robot: the arm carries the puck there from where it is seen
+            self._require_calibrated()
+            carry_puck(cell, self.workspace, self.config.placement_tolerance_m, self.locate_puck,
+                       self._move_puck, self._clear_view)
+            self._puck_cell = cell
+            return
         self._check_reply(answer, f"reset_puck({cell})")
         self._puck_cell = cell
         self._await_new_states()  # the sim moved the arm too: plan from where it is now
 
     def _perform(self, action: Action) -> ActionOutcome:
+        self._require_calibrated()
         # Closed through the camera (drivers/closed_loop.py), as in the sim: the puck is picked
         # where the camera sees it, and the outcome is where the camera sees it afterwards.
         t0 = self._bridge_now()
@@ -381,8 +442,10 @@ class ZenohDriver(RobotDriver):
 
     def _clear_view(self) -> None:
         """Swing the arm to where it hides nothing from the camera (one trajectory)."""
-        self._run(self.planner.clear_view_motion(self.arm_positions()))
-        self._await_new_states()  # the arm removal of the next look needs the arm's new pose
+        motion = self.planner.clear_view_motion(self.arm_positions())
+        if motion is not None:
+            self._run(motion)
+            self._await_new_states()  # the arm removal of the next look needs the arm's new pose
 
     def _move_puck(self, cell: Cell, grasp_xy, target: Cell) -> dict:
         plan = self.planner.plan(self.arm_positions(), cell, target, grasp_xy=grasp_xy)
@@ -476,6 +539,8 @@ class ZenohDriver(RobotDriver):
 
     def describe(self) -> dict:
         cal = self.calibration
+        camera = (None if cal is None else
+                  cal.camera_description(self.workspace, str(self.config.calibration_dir or "calibrated at connect")))
         return {"backend": "zenoh", "robot_id": self.config.robot_id, "endpoint": self.config.endpoint,
                 "robot_in_images": "removed: robot model + calibrated camera + background (calibration/arm_removal.py)",
-                "camera": cal.camera_description(self.workspace, str(self.config.calibration_dir or "calibrated at connect"))}
+                "camera": camera}
