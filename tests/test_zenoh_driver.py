@@ -159,3 +159,23 @@ def test_a_frozen_bridge_gives_a_clear_error_not_a_hang():
     finally:
         proc.send_signal(signal.SIGCONT)
         stop_bridge(proc)
+
+
+def test_an_observation_reuses_the_cameras_latest_frame_until_something_is_sent(remote):
+    remote.reset_puck(Cell(5, 5))
+    fetched = []
+    real = remote.read_frame
+    remote.read_frame = lambda *a, **k: fetched.append(1) or real(*a, **k)
+    try:
+        first, second = remote.observe(), remote.observe()  # the robot's clock has not moved: one frame
+        assert len(fetched) == 1 and np.array_equal(first.image, second.image)
+        second.image[:] = 0  # a caller's copy: the kept observation is not touched
+        fetched.clear()
+        remote.perform(Action.RIGHT)  # commands: the look after the move fetches a new frame ...
+        assert len(fetched) == 1
+        after = remote.observe()  # ... which is the camera's latest for the policy's look
+        assert len(fetched) == 1 and not np.array_equal(after.image, first.image)
+        remote.reset_puck(Cell(5, 5))  # a command again: the next look fetches
+        assert np.array_equal(remote.observe().image, first.image) and len(fetched) == 2
+    finally:
+        remote.read_frame = real

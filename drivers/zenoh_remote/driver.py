@@ -94,6 +94,9 @@ class ZenohConfig:
     result_margin_s: float = 5.0  # a trajectory's result may come this long after its duration
     placement_tolerance_m: float = 0.005  # the puck must be seen this close to the target's centre
     max_frame_age_s: float = 0.5
+    # A frame younger than this on the robot's clock is the camera's latest (30 fps): while no
+    # command was sent since, observing again reuses it instead of fetching it again.
+    frame_period_s: float = 1.0 / 30.0
     max_state_age_s: float = 0.5
     heartbeat_period_s: float = 0.1
     arm_removal_margin_px: int = DEFAULT_MARGIN_PX
@@ -131,6 +134,8 @@ class ZenohDriver(RobotDriver):
         self._puck_cell = self.config.start_cell
         self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
         self._last_view: tuple[bytes, np.ndarray] | None = None  # (frame + joints digest, robot image)
+        self._commands_sent = 0  # queries that may change the scene (all but camera frames)
+        self._last_observation: tuple[int, Observation] | None = None  # (commands sent then, observation)
 
     # -- lifecycle -----------------------------------------------------------------------------
     def _connect(self) -> None:
@@ -274,6 +279,8 @@ class ZenohDriver(RobotDriver):
     def _query(self, key: str, payload: bytes, timeout_s: float) -> bytes:
         self._require_bridge()
         asked = time.monotonic()
+        if key != self.keys.camera:
+            self._commands_sent += 1
         replies = self._session.get(key, payload=payload, timeout=timeout_s)
         for reply in replies:
             if reply.ok is not None:
@@ -347,6 +354,22 @@ class ZenohDriver(RobotDriver):
                 seen, last = seen + 1, arrived
             time.sleep(0.002)
 
+    def _state_after_commands(self) -> JointState:
+        """The newest joint state, with the arm where the last command's result left it if that
+        result came after the state (a state published before the motion ended can still be on
+        its way; the arm removal must mask the arm where it is)."""
+        state = self._fresh_state()
+        with self._state_lock:
+            arrived = self._latest_state[1]
+            after = self._arm_after_command
+        if after is None or after[1] < arrived:
+            return state
+        index = {name: i for i, name in enumerate(state.names)}
+        position, velocity = state.position.copy(), state.velocity.copy()
+        for name, q in zip(self.arm_joints, after[0]):
+            position[index[name]], velocity[index[name]] = q, 0.0
+        return JointState(state.names, position, velocity, state.stamp)
+
     @property
     def puck_cell(self) -> Cell:
         return self._puck_cell
@@ -366,9 +389,23 @@ class ZenohDriver(RobotDriver):
     # -- hooks ---------------------------------------------------------------------------------
     def _observe(self) -> Observation:
         self._require_calibrated()
+        last = self._last_observation
+        if last is not None and last[0] == self._commands_sent:
+            # Nothing sent since, and the robot's clock (its newest joint state) has not moved on
+            # by a camera frame: that frame is still the camera's latest (the policy looks right
+            # after the driver located the puck, and the next action looks again before it moves).
+            with self._state_lock:
+                newest = self._latest_state[0].stamp if self._latest_state else -np.inf
+            if newest - last[1].stamp <= self.config.frame_period_s:
+                return dataclasses.replace(last[1], image=last[1].image.copy())
+        observation = self._fetch_observation()
+        self._last_observation = (self._commands_sent, observation)
+        return observation
+
+    def _fetch_observation(self) -> Observation:
         # The same path as the sim's: the camera's frame, the arm removed by the robot model.
         frame = self.read_frame()
-        joint_state = self._fresh_state()
+        joint_state = self._state_after_commands()
         # Arm removal takes tens of ms; the same frame with the arm where it was gives the same
         # image (the policy looks right after the driver located the puck; a simulated camera
         # repeats its frame while nothing moves, a real one differs by noise and never matches).
