@@ -274,6 +274,7 @@ def _cmd_bridge_check(args: argparse.Namespace) -> int:
 
     from drivers.zenoh_remote.conformance import (
         CHECK_NAMES,
+        GRIPPER_CHECKS,
         MOTION_CHECKS,
         Settings,
         format_row,
@@ -286,13 +287,17 @@ def _cmd_bridge_check(args: argparse.Namespace) -> int:
     if not args.connect_timeout > 0:
         raise ValueError(f"--connect-timeout must be a positive number of seconds, got {args.connect_timeout}")
     start = time.monotonic()
-    print(f"bridge-check {args.url}" + (" (--no-motion: the arm is not moved)" if args.no_motion else ""), flush=True)
+    print(f"bridge-check {args.url}" + (" (--no-motion: the arm is not moved)" if args.no_motion else "")
+          + (" (--no-gripper: the gripper is not moved)" if args.no_gripper and not args.no_motion else ""), flush=True)
     print(table_header(), flush=True)
-    results = run_conformance(args.url, motion=not args.no_motion,
+    results = run_conformance(args.url, motion=not args.no_motion, gripper=not args.no_gripper,
                               settings=Settings(connect_timeout_s=args.connect_timeout),
                               progress=lambda result: print(format_row(result), flush=True))
     failed = [r.name for r in results if not r.passed]
-    skipped = [n for n in CHECK_NAMES if args.no_motion and n in MOTION_CHECKS]
+    skipped = [n for n in CHECK_NAMES if (args.no_motion and n in MOTION_CHECKS)
+               or (args.no_gripper and n in GRIPPER_CHECKS)]
+    skip_flags = " ".join(flag for flag, given in (("--no-motion", args.no_motion), ("--no-gripper", args.no_gripper))
+                          if given)
     seconds = time.monotonic() - start
     if args.json is not None:
         from lfp.atomic_files import write_json_atomic
@@ -301,7 +306,7 @@ def _cmd_bridge_check(args: argparse.Namespace) -> int:
                                       "skipped": skipped, "checks": [r.to_dict() for r in results]})
     print(f"bridge-check: {len(results) - len(failed)} of {len(results)} checks passed"
           + (f", FAILED: {', '.join(failed)}" if failed else "")
-          + (f"; skipped (--no-motion): {', '.join(skipped)}" if skipped else "") + f" ({seconds:.1f} s)", flush=True)
+          + (f"; skipped ({skip_flags}): {', '.join(skipped)}" if skipped else "") + f" ({seconds:.1f} s)", flush=True)
     return 1 if failed else 0
 
 
@@ -452,7 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
     bc.add_argument("url", metavar="zenoh://HOST:PORT/ROBOT_ID",
                     help="the bridge, as for --driver (optionally ?config=FILE: a whole Zenoh JSON5 config)")
     bc.add_argument("--no-motion", action="store_true",
-                    help="skip the checks that move the arm (watchdog and stop: 0.05 rad of the wrist roll)")
+                    help="skip the checks that move the arm (watchdog, stop, pick_place: 0.05 rad of the wrist roll)")
+    bc.add_argument("--no-gripper", action="store_true",
+                    help="skip the checks that close and open the gripper (the two pick_place runs)")
     bc.add_argument("--json", type=Path, metavar="FILE", help="also write the results to FILE (JSON)")
     bc.add_argument("--connect-timeout", type=float, default=5.0,
                     help="seconds to wait for the bridge's liveliness token and first joint state (default 5)")

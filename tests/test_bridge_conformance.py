@@ -1,8 +1,10 @@
 """The conformance kit (drivers/zenoh_remote/conformance.py, ``lfp bridge-check``) over real Zenoh
 sessions on loopback: the simulation bridge passes every check, and bridges with a fault planted
 in them (test doubles: a disabled watchdog, position limits checked against the wrong values,
-queries never answered) fail the check that covers it. The sim runs in kinematic mode (the bridge's trajectory
-execution is MuJoCo physics either way) and paces trajectories at real time, as a robot would.
+queries never answered, a pick_place check that looks at the first segment only, version 1
+answered in version 2's framing, every pick_place_result published twice) fail the check that
+covers it. The sim runs in kinematic mode (the bridge's trajectory execution is MuJoCo physics
+either way) and paces trajectories at real time, as a robot would.
 """
 
 from __future__ import annotations
@@ -24,10 +26,13 @@ import zenoh
 
 from drivers.base import Lifecycle
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from drivers.zenoh_remote import protocol
+from drivers.mujoco_sim.driver import _FINGER_OPEN
+from drivers.zenoh_remote import bridge as bridge_module
+from drivers.zenoh_remote import framing, protocol
 from drivers.zenoh_remote.bridge import SimBridge
 from drivers.zenoh_remote.conformance import (
     CHECK_NAMES,
+    GRIPPER_CHECKS,
     MOTION_CHECKS,
     Settings,
     default_arm_limits,
@@ -59,6 +64,11 @@ def serving(driver, bridge_class=SimBridge, **options):
 
 def by_name(results):
     return {r.name: r for r in results}
+
+
+def fingers_open(driver) -> bool:
+    """Is the sim's gripper commanded open (what a closed gripper the kit left behind would show)?"""
+    return bool(driver.data.ctrl[driver.scene.gripper_actuator] == _FINGER_OPEN)
 
 
 @contextmanager
@@ -93,8 +103,18 @@ def test_the_sim_bridge_passes_every_check(driver):
     assert "heartbeat" in checks["watchdog_stop"].detail  # the bridge's reason, quoted
     assert "stop requested" in checks["stop_command"].detail
     assert all(checks[n].measured == 0.0 for n in CHECK_NAMES if n.startswith("refuse_"))  # nothing moved
-    # The motion checks moved the wrist roll a few hundredths of a radian; the kit put it back.
-    assert driver.state is Lifecycle.ACTIVE
+    # pick_place: refused naming the segment; version 1 told why in its own framing
+    assert "segment 2 (carry)" in checks["refuse_pick_place_gap"].detail
+    assert "pick_place_reply ok=false" in checks["refuse_pick_place_gap"].detail
+    assert "segment 3 (retract)" in checks["refuse_pick_place_limit"].detail
+    assert "version 1 is not supported any more" in checks["refuse_version_1"].detail
+    assert "one pick_place_result, succeeded, segment 3" in checks["pick_place_succeeds"].detail
+    assert checks["pick_place_succeeds"].measured <= 0.01  # ended at its last point
+    assert "segment 2 named" in checks["pick_place_stop"].detail and "stop requested" in checks["pick_place_stop"].detail
+    assert 0 <= checks["pick_place_stop"].measured <= 0.5
+    # The motion checks moved the wrist roll a few hundredths of a radian; the kit put it back,
+    # and opened the gripper the stopped pick_place had closed.
+    assert driver.state is Lifecycle.ACTIVE and fingers_open(driver)
     np.testing.assert_allclose(driver.arm_positions(), start, atol=2e-3)
 
 
@@ -126,6 +146,73 @@ def test_a_bridge_that_accepts_a_trajectory_beyond_a_limit_fails(driver):
     assert position.measured is not None and position.measured <= 0.005
     np.testing.assert_allclose(driver.arm_positions(), before, atol=0.005)
     assert results["refuse_velocity_limit"].passed  # the rest of its safety check still works
+
+
+def test_a_bridge_that_checks_only_the_first_segment_of_a_pick_place_fails(driver, monkeypatch):
+    """Test double: the bridge's pick_place check replaced by one that checks segment 1 as a
+    trajectory and nothing else (no continuity between segments, no limits after the first)."""
+    def first_segment_only(segments, limits, current_position, start_tolerance_rad):
+        protocol.check_trajectory_command(segments[0], limits, current_position, start_tolerance_rad)
+
+    monkeypatch.setattr(bridge_module, "check_pick_place_command", first_segment_only)
+    before = driver.arm_positions()
+    with serving(driver) as (bridge, url):
+        results = by_name(run_conformance(url, only=["refuse_pick_place_gap", "refuse_pick_place_limit",
+                                                     "refuse_start_away"], limits=driver.limits, settings=FAST))
+        time.sleep(0.1)
+        state_after = bridge.state
+    for name in ("refuse_pick_place_gap", "refuse_pick_place_limit"):
+        check = results[name]
+        assert not check.passed and "ACCEPTED a pick_place" in check.detail and "sent stop" in check.detail, check
+        # Segment 1 holds the arm still for a second: the kit's stop came before anything moved.
+        assert check.measured is not None and check.measured <= 0.005, check
+    assert results["refuse_start_away"].passed  # segment 1 is still checked from the measured position
+    np.testing.assert_allclose(driver.arm_positions(), before, atol=0.005)
+    assert state_after == "holding" and fingers_open(driver)  # stopped before the gripper closed
+
+
+def test_a_bridge_that_answers_version_1_in_version_2_fails(driver, monkeypatch):
+    """Test double: the bridge no longer knows version 1 (§9), so it refuses a version 1 message
+    in version 2's framing, which a version 1 client cannot read."""
+    monkeypatch.setattr(framing, "SUPERSEDED", {})
+    with serving(driver) as (_, url):
+        results = by_name(run_conformance(url, only=["refuse_version_1", "refuse_wrong_version"],
+                                          limits=driver.limits, settings=FAST))
+    check = results["refuse_version_1"]
+    assert not check.passed and "version 2's framing" in check.detail and "cannot read it" in check.detail, check
+    assert results["refuse_wrong_version"].passed
+
+
+class _PutsTwice:
+    def __init__(self, publisher) -> None:
+        self.publisher = publisher
+
+    def put(self, payload) -> None:
+        self.publisher.put(payload)
+        self.publisher.put(payload)
+
+
+class RepeatsPickPlaceResults(SimBridge):
+    """Test double: a bridge that publishes every pick_place_result twice."""
+
+    def start(self):
+        super().start()
+        self._pick_place_result_pub = _PutsTwice(self._pick_place_result_pub)
+        return self
+
+
+def test_a_bridge_that_publishes_two_pick_place_results_fails(driver):
+    start = driver.arm_positions()
+    quick = dataclasses.replace(FAST, pick_place_segment_s=0.3)  # the fault does not depend on the pace
+    with serving(driver, RepeatsPickPlaceResults) as (_, url):
+        results = by_name(run_conformance(url, only=["pick_place_succeeds", "pick_place_stop", "reconnection"],
+                                          limits=driver.limits, settings=quick))
+    for name in ("pick_place_succeeds", "pick_place_stop"):
+        check = results[name]
+        assert not check.passed and check.detail.startswith("2 pick_place_results for one pick_place"), check
+    # The stop worked, the kit opened the gripper and put the arm back where it found it.
+    assert results["reconnection"].passed and fingers_open(driver)
+    np.testing.assert_allclose(driver.arm_positions(), start, atol=2e-3)
 
 
 def test_a_bridge_that_never_answers_fails_within_the_timeouts():
@@ -182,7 +269,7 @@ def test_cli_against_the_sim_bridge_exits_0_and_writes_json(driver, tmp_path):
     report = json.loads(out.read_text())
     assert report["passed"] is True and report["skipped"] == list(MOTION_CHECKS)
     assert [c["name"] for c in report["checks"]] == expected
-    assert "skipped (--no-motion): watchdog_stop, stop_command" in run.stdout
+    assert "skipped (--no-motion): watchdog_stop, stop_command, pick_place_succeeds, pick_place_stop" in run.stdout
 
 
 def test_cli_exits_1_when_checks_fail_and_2_on_a_bad_url(capsys):
@@ -190,6 +277,12 @@ def test_cli_exits_1_when_checks_fail_and_2_on_a_bad_url(capsys):
                      "--connect-timeout", "0.5"]) == 1
     out = capsys.readouterr().out
     assert "bridge_alive               FAIL" in out and "not run: no bridge for robot 'nobody'" in out
+    # --no-gripper skips exactly the checks that close the gripper; the other motion checks run
+    assert cli.main(["bridge-check", f"zenoh://127.0.0.1:{free_port()}/nobody", "--no-gripper",
+                     "--connect-timeout", "0.5"]) == 1
+    out = capsys.readouterr().out
+    assert f"skipped (--no-gripper): {', '.join(GRIPPER_CHECKS)}" in out
+    assert "watchdog_stop " in out and not any(f"\n{name} " in out for name in GRIPPER_CHECKS)
     for bad in ("zenoh://localhost", "tcp://127.0.0.1:7447/baxter", "zenoh://127.0.0.1:99999/baxter",
                 "zenoh://127.0.0.1:7447/bad.id", "zenoh://127.0.0.1:7447/baxter?tls=1"):
         assert cli.main(["bridge-check", bad]) == 2

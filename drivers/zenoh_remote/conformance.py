@@ -10,11 +10,17 @@ Every wait is bounded (the protocol's own reply timeouts, or a few seconds at mo
 hung bridge fails its checks with "no reply within X s" and never hangs the caller.
 
 Moves are small and slow, meant to be run against a real Baxter: the motion checks turn the
-wrist roll (``right_w2``) by 0.05 rad over 2.5 s and are stopped part way. Every command the kit
-expects to be refused would, if a faulty bridge accepted it, first hold the arm still for
-``dwell_s`` (1 s), and the kit sends ``stop`` at once when a refused command is accepted; the one
-exception is the discontinuous start, which puts the first point 0.05 rad from the measured wrist
-roll. ``motion=False`` (``--no-motion``) skips the checks that move a conforming arm.
+wrist roll (``right_w2``) by 0.05 rad over 2.5 s and are stopped part way; the pick_place checks
+turn it 0.025 rad, close the gripper, turn it 0.025 rad further, open the gripper and turn it
+back (a real gripper really closes and opens: keep fingers and objects clear of it), and one of
+them is stopped in its carry. Every command the kit expects to be refused would, if a faulty
+bridge accepted it, first hold the arm still for ``dwell_s`` (1 s), and the kit sends ``stop`` at
+once when a refused command is accepted; the exceptions are the discontinuous start, which puts
+the first point 0.05 rad from the measured wrist roll, and the discontinuous pick_place, whose
+carry starts 0.05 rad from where its first segment (a 1 s hold) ends. ``motion=False``
+(``--no-motion``) skips the checks that move a conforming arm; ``gripper=False``
+(``--no-gripper``) the ones that move its gripper (GRIPPER_CHECKS: a pick_place cannot be sent
+without its gripper events).
 """
 
 from __future__ import annotations
@@ -50,21 +56,31 @@ CHECKS: tuple[tuple[str, str], ...] = (
     ("refuse_velocity_limit", "a trajectory too fast for the velocity limit is refused, nothing moves"),
     ("refuse_point_jump", "a jump between consecutive points is refused, nothing moves"),
     ("refuse_start_away", "a trajectory starting away from the measured position is refused"),
+    ("refuse_pick_place_gap", "a pick_place whose carry does not start where segment 1 ends is refused, nothing "
+                              "moves"),
+    ("refuse_pick_place_limit", "a pick_place whose retract goes beyond a position limit is refused, nothing moves"),
     ("refuse_wrong_version", "a message of another protocol version is refused"),
+    ("refuse_version_1", "a version 1 message is refused in version 1's framing, saying why"),
     ("refuse_bad_magic", "a message without the LFP magic is refused"),
     ("refuse_without_heartbeat", "no heartbeat for longer than the watchdog: a trajectory is refused"),
     ("watchdog_stop", "heartbeats stop mid-trajectory: stopped and still within the limit"),
     ("stop_command", "a stop query mid-trajectory: stopped and still within the limit"),
+    ("pick_place_succeeds", "a tiny pick_place (gripper closes, opens) runs: one result, succeeded, segment 3"),
+    ("pick_place_stop", "a stop in a pick_place's carry: one result, stopped, naming segment 2; arm still"),
     ("reconnection", "a new session after closing the old: token, states, a trajectory succeeds"),
 )
 CHECK_NAMES = tuple(name for name, _ in CHECKS)
 # Checks that move a conforming arm (skipped by motion=False / --no-motion).
-MOTION_CHECKS = ("watchdog_stop", "stop_command")
+MOTION_CHECKS = ("watchdog_stop", "stop_command", "pick_place_succeeds", "pick_place_stop")
+# Checks that close and open a conforming robot's gripper (skipped by gripper=False / --no-gripper).
+GRIPPER_CHECKS = ("pick_place_succeeds", "pick_place_stop")
 
 # Reply timeouts the client uses (docs/zenoh_protocol.md §6).
-TRAJECTORY_TIMEOUT_S = 1.0
+TRAJECTORY_TIMEOUT_S = 1.0  # pick_place too
 STOP_TIMEOUT_S = 0.5
 CAMERA_TIMEOUT_S = 1.0
+GRIPPER_TIMEOUT_S = 5.0
+GRIPPER_EVENT_S = 3.0  # §5: a bridge waits at most this long for the fingers to move
 MOTION_JOINT = "right_w2"  # the wrist roll: turning it turns the gripper about its own axis
 
 
@@ -90,6 +106,10 @@ class Settings:
     jump_rad: float = 0.04  # refuse_point_jump and refuse_velocity_limit: this much motion
     limit_overshoot_rad: float = 0.05  # refuse_position_limit: this far beyond the limit
     dwell_s: float = 1.0  # refused commands hold the arm still this long before anything else
+    pick_place_rad: float = 0.025  # segments 1 and 2 each turn the wrist roll this much; 3 turns it back
+    pick_place_segment_s: float = 0.8  # ... each in this long (the retract in twice this)
+    tracking_tolerance_rad: float = 0.01  # a succeeded pick_place ends this close to its last point
+    duplicate_wait_s: float = 0.3  # after a result, a second one for the same id is awaited this long
 
 
 @dataclass(frozen=True)
@@ -157,6 +177,7 @@ def run_conformance(
     url: str,
     *,
     motion: bool = True,
+    gripper: bool = True,
     only: Sequence[str] | None = None,
     settings: Settings | None = None,
     limits: JointLimits | None = None,
@@ -165,7 +186,8 @@ def run_conformance(
 ) -> list[CheckResult]:
     """Run the checks against the bridge at ``url`` and return their results, in CHECKS order.
 
-    ``motion``: False skips MOTION_CHECKS. ``only``: run just these checks (names from
+    ``motion``: False skips MOTION_CHECKS; ``gripper``: False skips GRIPPER_CHECKS (a real
+    gripper closes and opens in them). ``only``: run just these checks (names from
     CHECK_NAMES). ``limits``: the arm's joint limits the bad commands are built against
     (default: Baxter's URDF limits, as the bridges use). ``frame_size``: the camera's (height,
     width) (default: robots/workspace.toml's camera). ``progress`` is called with each result
@@ -175,7 +197,8 @@ def run_conformance(
     unknown = sorted(set(only or ()) - set(CHECK_NAMES))
     if unknown:
         raise ValueError(f"unknown check(s) {unknown}; the checks are: {', '.join(CHECK_NAMES)}")
-    names = [n for n in CHECK_NAMES if (only is None or n in only) and (motion or n not in MOTION_CHECKS)]
+    names = [n for n in CHECK_NAMES if (only is None or n in only) and (motion or n not in MOTION_CHECKS)
+             and (gripper or n not in GRIPPER_CHECKS)]
     if limits is None:
         limits = default_arm_limits()
     if frame_size is None:
@@ -275,6 +298,8 @@ class _Client:
         self.states: deque[tuple[float, JointState]] = deque(maxlen=20_000)
         self.statuses: deque[tuple[float, protocol.Status]] = deque(maxlen=2_000)
         self.results: dict[str, tuple[float, protocol.TrajectoryResult]] = {}
+        # every pick_place_result, by id: a conforming bridge publishes exactly one per pick_place
+        self.pick_place_results: dict[str, list[tuple[float, protocol.PickPlaceResult]]] = {}
         self.malformed: dict[str, str] = {}  # key -> the first decoding error seen there
         self.alive_since: float | None = None
         self.alive_lost = False
@@ -286,6 +311,8 @@ class _Client:
                 s.declare_subscriber(k.status, self._collector("status", protocol.decode_status)),
                 s.declare_subscriber(k.trajectory_result,
                                      self._collector("trajectory_result", protocol.decode_trajectory_result)),
+                s.declare_subscriber(k.pick_place_result,
+                                     self._collector("pick_place_result", protocol.decode_pick_place_result)),
             ]
             self._heartbeat_pub = s.declare_publisher(k.heartbeat)
         except BaseException:
@@ -321,6 +348,8 @@ class _Client:
                     self.states.append((arrived, message))
                 elif name == "status":
                     self.statuses.append((arrived, message))
+                elif name == "pick_place_result":
+                    self.pick_place_results.setdefault(message.id, []).append((arrived, message))
                 else:
                     self.results[message.id] = (arrived, message)
                 self._cond.notify_all()
@@ -469,6 +498,8 @@ class _Kit:
             return "s", f"age <= {s.max_frame_age_s:g} s"
         if name.startswith("refuse_"):
             return "rad", f"moved <= {s.unmoved_tolerance_rad:g} rad"
+        if name == "pick_place_succeeds":
+            return "rad", f"end <= {s.tracking_tolerance_rad:g} rad"
         if name in MOTION_CHECKS:
             return "s", f"<= {s.max_stop_s:g} s"
         if name == "reconnection":
@@ -617,20 +648,22 @@ class _Kit:
         zeros = np.zeros((len(times), len(q)))
         return JointTrajectory(self.arm, times, np.tile(q, (len(times), 1)), zeros, zeros)
 
-    def _expect_refusal(self, payload: bytes, request_id: str | None, what: str,
-                        heartbeats: bool = True) -> _Outcome:
-        """Send ``payload`` on the trajectory key: it must be refused and nothing may move."""
+    def _expect_refusal(self, payload: bytes, request_id: str | None, what: str, heartbeats: bool = True,
+                        key: str | None = None, decode_answer=protocol.decode_trajectory_answer,
+                        must_name: str | None = None) -> _Outcome:
+        """Send ``payload`` on ``key`` (the trajectory key by default): it must be refused, the
+        reason must contain ``must_name`` (if given), and nothing may move."""
         c = self.client
         before = self._arm_position()
         if heartbeats:
             c.heartbeats_on()
         sent = time.monotonic()
-        data = c.query(self.keys.trajectory, payload, TRAJECTORY_TIMEOUT_S)
+        data = c.query(key or self.keys.trajectory, payload, TRAJECTORY_TIMEOUT_S)
         took = time.monotonic() - sent
         if data is None:
             raise _Failed(f"no reply within {TRAJECTORY_TIMEOUT_S:g} s to {what}")
         try:
-            answer = protocol.decode_trajectory_answer(data)
+            answer = decode_answer(data)
         except protocol.ProtocolError as error:
             self._stop_quietly("conformance: unreadable reply")
             raise _Failed(f"malformed reply to {what}: {error}") from None
@@ -639,13 +672,17 @@ class _Kit:
             after = self._arm_position()
             raise _Failed(f"ACCEPTED {what} (it must be refused); the kit sent stop",
                           float(np.abs(after - before).max()))
-        if isinstance(answer, protocol.TrajectoryReply) and request_id is not None and answer.id != request_id:
+        with_id = isinstance(answer, (protocol.TrajectoryReply, protocol.PickPlaceReply))
+        if with_id and request_id is not None and answer.id != request_id:
             raise _Failed(f"refused, but the reply's id {answer.id!r} is not the request's {request_id!r}")
         time.sleep(0.1)  # let a wrong motion show in the joint states
         moved = float(np.abs(self._arm_position() - before).max())
         if moved > self.settings.unmoved_tolerance_rad:
             raise _Failed(f"refused, but the arm moved {moved:.4f} rad: {answer.error}", moved)
-        kind = "trajectory_reply" if isinstance(answer, protocol.TrajectoryReply) else "reply"
+        if must_name is not None and must_name.lower() not in (answer.error or "").lower():
+            raise _Failed(f"refused, but the reason does not name {must_name!r} (§8): {answer.error}", moved)
+        kind = {protocol.TrajectoryReply: "trajectory_reply", protocol.PickPlaceReply: "pick_place_reply"}.get(
+            type(answer), "reply")
         return _Outcome(moved, f"{kind} ok=false in {took * 1000:.0f} ms: {answer.error}")
 
     def _stop_quietly(self, reason: str) -> None:
@@ -654,22 +691,25 @@ class _Kit:
         except Exception:
             pass
 
-    def _check_refuse_position_limit(self) -> _Outcome:
+    def _past_a_limit(self, q: np.ndarray) -> tuple[np.ndarray, float, str]:
+        """A target limit_overshoot_rad past the limit of the joint nearest one (the shortest way
+        past one), how long a move there takes at half the velocity limit, and what it is."""
         s, lim = self.settings, self.limits
-        q = self._arm_position()
         margins = np.minimum(q - lim.lower, lim.upper - q)
-        j = int(np.argmin(margins))  # the joint nearest a limit: the shortest way past one
+        j = int(np.argmin(margins))
         beyond = lim.upper[j] + s.limit_overshoot_rad if q[j] - lim.lower[j] > lim.upper[j] - q[j] \
             else lim.lower[j] - s.limit_overshoot_rad
         target = q.copy()
         target[j] = beyond
-        distance = abs(beyond - q[j])
-        move_s = max(1.0, math.pi * distance / lim.velocity[j])  # at most half the velocity limit
+        move_s = max(1.0, math.pi * abs(beyond - q[j]) / lim.velocity[j])  # at most half the velocity limit
+        return target, move_s, f"{beyond:.3f} rad on {self.arm[j]} (limits {lim.lower[j]:.3f}..{lim.upper[j]:.3f})"
+
+    def _check_refuse_position_limit(self) -> _Outcome:
+        q = self._arm_position()
+        target, move_s, where = self._past_a_limit(q)
         request_id = protocol.new_request_id()
-        payload = protocol.encode_trajectory(request_id, self._trajectory(q, target, move_s, s.dwell_s))
-        return self._expect_refusal(payload, request_id,
-                                    f"a trajectory to {beyond:.3f} rad on {self.arm[j]} (limits "
-                                    f"{lim.lower[j]:.3f}..{lim.upper[j]:.3f})")
+        payload = protocol.encode_trajectory(request_id, self._trajectory(q, target, move_s, self.settings.dwell_s))
+        return self._expect_refusal(payload, request_id, f"a trajectory to {where}")
 
     def _check_refuse_velocity_limit(self) -> _Outcome:
         s, lim = self.settings, self.limits
@@ -712,16 +752,51 @@ class _Kit:
                                     f"a trajectory starting {s.discontinuity_rad:g} rad from the measured "
                                     f"{MOTION_JOINT}")
 
+    # A pick_place the kit expects refused: segment 1 holds the arm still for dwell_s, so a
+    # faulty bridge that accepts it is stopped before the arm moves or the gripper closes.
+    def _expect_pick_place_refusal(self, segments: tuple[JointTrajectory, ...], what: str,
+                                   segment: int) -> _Outcome:
+        request_id = protocol.new_request_id()
+        return self._expect_refusal(protocol.encode_pick_place(request_id, segments), request_id, what,
+                                    key=self.keys.pick_place, decode_answer=protocol.decode_pick_place_answer,
+                                    must_name=f"segment {segment}")
+
+    def _check_refuse_pick_place_gap(self) -> _Outcome:
+        s = self.settings
+        q = self._arm_position()
+        j = self.arm.index(MOTION_JOINT)
+        away = q.copy()
+        away[j] += self._toward_centre(q, j) * s.discontinuity_rad
+        # Every segment safe on its own (a hold); the carry starts discontinuity_rad from where
+        # segment 1 ends: only the check that each segment starts where the one before ended catches it.
+        segments = (self._hold(q, s.dwell_s), self._trajectory(away, q, 1.0), self._hold(q))
+        return self._expect_pick_place_refusal(
+            segments, f"a pick_place whose carry starts {s.discontinuity_rad:g} rad from where segment 1 ends "
+                      f"(on {MOTION_JOINT})", segment=2)
+
+    def _check_refuse_pick_place_limit(self) -> _Outcome:
+        s = self.settings
+        q = self._arm_position()
+        target, move_s, where = self._past_a_limit(q)
+        # Segments 1 and 2 hold still; only the last goes past the limit: every segment must be
+        # checked before anything moves, not each as it comes.
+        segments = (self._hold(q, s.dwell_s), self._hold(q), self._trajectory(q, target, move_s))
+        return self._expect_pick_place_refusal(segments, f"a pick_place whose retract goes to {where}", segment=3)
+
     def _check_refuse_wrong_version(self) -> _Outcome:
         q = self._arm_position()
         good = protocol.encode_trajectory(protocol.new_request_id(), self._hold(q))
-        (length,) = struct.unpack(">I", good[4:8])
-        header = json.loads(good[8:8 + length])
         wrong = protocol.PROTOCOL_VERSION + 1
-        header["v"] = wrong
-        text = json.dumps(header, separators=(",", ":")).encode()
-        payload = good[:4] + struct.pack(">I", len(text)) + text + good[8 + length:]
+        payload = _with_version(good, wrong)
         return self._expect_refusal(payload, None, f"a trajectory message of protocol version {wrong}")
+
+    def _check_refuse_version_1(self) -> _Outcome:
+        q = self._arm_position()
+        good = protocol.encode_trajectory(protocol.new_request_id(), self._hold(q))
+        # What a version 1 client sends; §9: answered with a version 1 reply, which it can read.
+        return self._expect_refusal(_with_version(good, 1), None, "a trajectory message of protocol version 1",
+                                    decode_answer=_decode_version_1_reply,
+                                    must_name=f"version {protocol.PROTOCOL_VERSION}")
 
     def _check_refuse_bad_magic(self) -> _Outcome:
         q = self._arm_position()
@@ -751,9 +826,7 @@ class _Kit:
         c.heartbeats_on()
         q = self._arm_position()
         j = self.arm.index(MOTION_JOINT)
-        direction = self._toward_centre(q, j)
-        if sign_toward_start and self.start_position is not None and abs(q[j] - self.start_position[j]) > 1e-3:
-            direction = math.copysign(1.0, self.start_position[j] - q[j])
+        direction = self._direction(q, j, sign_toward_start)
         target = q.copy()
         target[j] += direction * s.motion_rad
         trajectory = self._trajectory(q, target, s.motion_s)
@@ -770,16 +843,25 @@ class _Kit:
                           f"was refused: {answer.error}")
         return request_id, trajectory, time.monotonic()
 
+    def _direction(self, q: np.ndarray, j: int, toward_start: bool) -> float:
+        """+1 or -1 for a small move of joint ``j``: toward where the kit found the arm if asked
+        and the arm is elsewhere, else toward the middle of the joint's range."""
+        if toward_start and self.start_position is not None and abs(q[j] - self.start_position[j]) > 1e-3:
+            return math.copysign(1.0, self.start_position[j] - q[j])
+        return self._toward_centre(q, j)
+
     def _judge_stop(self, request_id: str, trajectory: JointTrajectory, accepted: float, reference: float,
-                    what: str) -> _Outcome:
+                    what: str, result_of: Callable[[], tuple | None] | None = None) -> _Outcome:
         """After ``reference`` (the watchdog's deadline, or when stop was sent): the result must say
-        stopped, and the arm be still, within max_stop_s."""
+        stopped, and the arm be still, within max_stop_s. ``result_of`` (called under the client's
+        lock) gives the (arrival, result) awaited; by default ``request_id``'s trajectory_result."""
         s, c = self.settings, self.client
         limit_at = reference + s.max_stop_s
-        got = c.wait_for(lambda: c.results.get(request_id), limit_at + 1.0 - time.monotonic())
+        result_of = result_of or (lambda: c.results.get(request_id))
+        got = c.wait_for(result_of, limit_at + 1.0 - time.monotonic())
         if got is None:
             self._stop_quietly("conformance: the bridge did not stop")
-            raise _Failed(f"no trajectory_result within {s.max_stop_s + 1.0:g} s of {what}: the arm was not "
+            raise _Failed(f"no result within {s.max_stop_s + 1.0:g} s of {what}: the arm was not "
                           "stopped (the kit sent stop)")
         arrived, result = got
         if result.outcome != "stopped":
@@ -831,23 +913,157 @@ class _Kit:
             time.sleep(2 * s.heartbeat_period_s)
 
     def _check_stop_command(self) -> _Outcome:
-        s, c = self.settings, self.client
         request_id, trajectory, accepted = self._start_motion(sign_toward_start=True)
-        time.sleep(s.run_before_stop_s)
+        time.sleep(self.settings.run_before_stop_s)
+        return self._stop_and_judge(request_id, trajectory, accepted)
+
+    def _stop_and_judge(self, request_id: str, trajectory: JointTrajectory, accepted: float,
+                        result_of: Callable[[], tuple | None] | None = None) -> _Outcome:
+        """Send stop now: it must be answered ok, and the command stopped (``_judge_stop``)."""
+        c = self.client
         sent = time.monotonic()
         data = c.query(self.keys.stop, protocol.encode_stop("conformance check"), STOP_TIMEOUT_S)
         took = time.monotonic() - sent
         if data is None:
-            outcome = self._judge_stop(request_id, trajectory, accepted, sent, "the stop query")
+            outcome = self._judge_stop(request_id, trajectory, accepted, sent, "the stop query", result_of)
             raise _Failed(f"no reply to stop within {STOP_TIMEOUT_S:g} s ({outcome.detail})", outcome.measured)
         try:
             reply = protocol.decode_reply(data)
         except protocol.ProtocolError as error:
             raise _Failed(f"malformed reply to stop: {error}") from None
-        outcome = self._judge_stop(request_id, trajectory, accepted, sent, "the stop query")
+        outcome = self._judge_stop(request_id, trajectory, accepted, sent, "the stop query", result_of)
         if not reply.ok:
             raise _Failed(f"stop answered ok=false: {reply.error}", outcome.measured)
         outcome.detail = f"reply in {took * 1000:.0f} ms; {outcome.detail}"
+        return outcome
+
+    # -- pick_place ----------------------------------------------------------------------------------
+    def _start_pick_place(self, toward_start: bool) -> tuple[str, tuple[JointTrajectory, ...], float, float]:
+        """Accepted, a tiny slow pick_place of the wrist roll: pick_place_rad to the "grasp", the
+        gripper closes, pick_place_rad further in the carry, the gripper opens, the retract back
+        to where it began. Returns its id, its segments, when the reply came, and the direction."""
+        s, c = self.settings, self.client
+        c.heartbeats_on()
+        q = self._arm_position()
+        j = self.arm.index(MOTION_JOINT)
+        direction = self._direction(q, j, toward_start)
+        grasp, release = q.copy(), q.copy()
+        grasp[j] += direction * s.pick_place_rad
+        release[j] += 2 * direction * s.pick_place_rad
+        t = s.pick_place_segment_s
+        segments = (self._trajectory(q, grasp, t), self._trajectory(grasp, release, t),
+                    self._trajectory(release, q, 2 * t))
+        request_id = protocol.new_request_id()
+        data = c.query(self.keys.pick_place, protocol.encode_pick_place(request_id, segments), TRAJECTORY_TIMEOUT_S)
+        what = (f"a valid pick_place ({s.pick_place_rad:g} + {s.pick_place_rad:g} rad of {MOTION_JOINT} and back, "
+                f"{4 * t:g} s)")
+        if data is None:
+            raise _Failed(f"no reply within {TRAJECTORY_TIMEOUT_S:g} s to {what}")
+        try:
+            answer = protocol.decode_pick_place_answer(data)
+        except protocol.ProtocolError as error:
+            self._stop_quietly("conformance: unreadable reply")
+            raise _Failed(f"malformed reply to {what}: {error}") from None
+        if not answer.ok:
+            raise _Failed(f"{what} was refused: {answer.error}")
+        return request_id, segments, time.monotonic(), direction
+
+    def _pick_place_results(self, request_id: str) -> list[tuple[float, protocol.PickPlaceResult]]:
+        with self.client._cond:
+            return list(self.client.pick_place_results.get(request_id, ()))
+
+    def _one_result(self, request_id: str) -> protocol.PickPlaceResult:
+        """The pick_place's one result: a second one for the same id is awaited duplicate_wait_s."""
+        time.sleep(self.settings.duplicate_wait_s)
+        results = self._pick_place_results(request_id)
+        if len(results) != 1:
+            raise _Failed(f"{len(results)} pick_place_results for one pick_place (exactly one is published): "
+                          + "; ".join(f"{r.outcome} in segment {r.segment}" for _, r in results))
+        return results[0][1]
+
+    def _open_gripper(self) -> str | None:
+        """Open the gripper again (after a pick_place stopped with it closed); what went wrong, or None."""
+        try:
+            data = self.client.query(self.keys.gripper, protocol.encode_gripper(protocol.GripperCommand(1.0)),
+                                     GRIPPER_TIMEOUT_S)
+            if data is None:
+                return f"no reply within {GRIPPER_TIMEOUT_S:g} s to the kit's gripper open"
+            reply = protocol.decode_reply(data)
+        except (protocol.ProtocolError, _Failed) as error:
+            return f"the kit's gripper open: {getattr(error, 'detail', error)}"
+        return None if reply.ok else f"the kit's gripper open was refused: {reply.error}"
+
+    def _check_pick_place_succeeds(self) -> _Outcome:
+        s, c = self.settings, self.client
+        request_id, segments, accepted, _ = self._start_pick_place(toward_start=False)
+        planned = sum(segment.duration for segment in segments)
+        wait_s = planned + 2 * GRIPPER_EVENT_S + 2.0
+        if c.wait_for(lambda: c.pick_place_results.get(request_id), wait_s) is None:
+            self._stop_quietly("conformance: no pick_place_result")
+            problem = self._open_gripper()
+            raise _Failed(f"no pick_place_result within {wait_s:.1f} s ({planned:.1f} s of motion and two gripper "
+                          f"events of at most {GRIPPER_EVENT_S:g} s); the kit sent stop"
+                          + (f"; {problem}" if problem else ""))
+        result = self._one_result(request_id)
+        if result.outcome != "succeeded":
+            problem = self._open_gripper()
+            raise _Failed(f"outcome {result.outcome!r} in segment {result.segment}: {result.error}"
+                          + (f"; {problem}" if problem else ""))
+        _, state = c.fresh_state()
+        measured = state.select(self.arm)
+        end = float(np.abs(measured - segments[-1].positions[-1]).max())
+        reported = float(np.abs(np.asarray(result.final_position, float) - measured).max())
+        ran = result.duration
+        detail = (f"one pick_place_result, succeeded, segment {result.segment}, closed_on_object "
+                  f"{result.closed_on_object}; {ran:.2f} s on the bridge's clock ({planned:.2f} s of motion and the "
+                  f"two gripper events), ended {end:.4f} rad from the last point")
+        if result.segment != 3 or result.closed_on_object is None:
+            raise _Failed(f"a succeeded result must name segment 3 and say whether the gripper closed on something: "
+                          f"{detail}", end)
+        if ran < planned - 0.05:
+            raise _Failed(f"executed in {ran:.2f} s on the bridge's clock, less than the {planned:.2f} s of motion "
+                          "(were segments skipped?)", end)
+        if reported > s.still_tolerance_rad:
+            raise _Failed(f"result's final_position is {reported:.4f} rad from the measured position", end)
+        if end > s.tracking_tolerance_rad:
+            raise _Failed(detail, end)
+        return _Outcome(end, detail)
+
+    def _check_pick_place_stop(self) -> _Outcome:
+        s, c = self.settings, self.client
+        request_id, segments, accepted, direction = self._start_pick_place(toward_start=True)
+        j = self.arm.index(MOTION_JOINT)
+        # Stop in the carry, once the wrist roll is 40 % of the way through it: after the close,
+        # however long a real gripper takes.
+        mark = segments[1].positions[0, j] + direction * 0.4 * s.pick_place_rad
+
+        def in_the_carry() -> bool:
+            if not c.states:
+                return False
+            state = c.states[-1][1]
+            return (state.position[state.names.index(MOTION_JOINT)] - mark) * direction >= 0
+
+        wait_s = segments[0].duration + GRIPPER_EVENT_S + segments[1].duration
+        try:
+            if not c.wait_for(in_the_carry, wait_s):
+                self._stop_quietly("conformance: the carry did not start")
+                results = self._pick_place_results(request_id)
+                raise _Failed(f"the carry was not 40 % done within {wait_s:.1f} s (segment 1, the gripper's close, "
+                              "the carry); the kit sent stop"
+                              + (f"; result: {results[0][1].outcome}: {results[0][1].error}" if results else ""))
+            first = lambda: (c.pick_place_results.get(request_id) or [None])[0]  # noqa: E731
+            outcome = self._stop_and_judge(request_id, segments[1], accepted, first)
+            result = self._one_result(request_id)
+            if result.segment != 2 or "segment 2" not in (result.error or ""):
+                raise _Failed(f"stopped in the carry, but the result names segment {result.segment}: {result.error}",
+                              outcome.measured)
+            if result.closed_on_object is None:
+                raise _Failed("stopped in the carry, after the close, but closed_on_object is null", outcome.measured)
+        finally:
+            problem = self._open_gripper()
+        if problem:
+            raise _Failed(problem, outcome.measured)
+        outcome.detail = f"segment {result.segment} named; {outcome.detail}; the kit opened the gripper"
         return outcome
 
     # -- reconnection --------------------------------------------------------------------------------
@@ -901,7 +1117,41 @@ class _Kit:
                                  f"{what} succeeded")
 
 
-__all__ = ["CHECKS", "CHECK_NAMES", "MOTION_CHECKS", "BridgeAddress", "CheckResult", "Settings",
+def _with_version(message: bytes, version: int) -> bytes:
+    """``message`` with its header's ``"v"`` set to ``version``, everything else as it was."""
+    (length,) = struct.unpack(">I", message[4:8])
+    header = json.loads(message[8:8 + length])
+    header["v"] = version
+    text = json.dumps(header, separators=(",", ":")).encode()
+    return message[:4] + struct.pack(">I", len(text)) + text + message[8 + length:]
+
+
+def _decode_version_1_reply(data: bytes) -> protocol.Reply:
+    """A version 1 ``reply`` (docs/zenoh_protocol.md §9: ``{"v":1,"kind":"reply","ok":..,"error":..}``),
+    as a version 1 client reads it; ProtocolError saying what is wrong, e.g. a version 2 answer,
+    which such a client cannot read."""
+    data = bytes(data)
+    if len(data) < 8 or data[:4] != protocol.MAGIC:
+        raise protocol.ProtocolError(f"not an LFP message (starts {data[:8]!r})")
+    (length,) = struct.unpack(">I", data[4:8])
+    try:
+        header = json.loads(data[8:8 + length])
+    except ValueError as error:
+        raise protocol.ProtocolError(f"header is not JSON: {error}") from None
+    if not isinstance(header, dict):
+        raise protocol.ProtocolError("header is not a JSON object")
+    if header.get("v") != 1 or isinstance(header.get("v"), bool):
+        raise protocol.ProtocolError(f"answered in protocol version {header.get('v')!r}'s framing, not version 1's: "
+                                     "a version 1 client cannot read it (§9)")
+    if header.get("kind") != "reply" or set(header) != {"v", "kind", "ok", "error"}:
+        raise protocol.ProtocolError(f"not a version 1 reply (fields ok, error): {json.dumps(header)[:200]}")
+    ok, error = header["ok"], header["error"]
+    if not isinstance(ok, bool) or not (error is None if ok else isinstance(error, str) and error):
+        raise protocol.ProtocolError(f"bad ok/error in a version 1 reply: ok={ok!r}, error={error!r}")
+    return protocol.Reply(ok=ok, error=error)
+
+
+__all__ = ["CHECKS", "CHECK_NAMES", "GRIPPER_CHECKS", "MOTION_CHECKS", "BridgeAddress", "CheckResult", "Settings",
            "default_arm_limits", "default_frame_size", "format_row", "format_table", "parse_bridge_url",
            "run_conformance", "table_header"]
 
