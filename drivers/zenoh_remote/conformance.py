@@ -995,7 +995,7 @@ class _Kit:
 
     def _check_pick_place_succeeds(self) -> _Outcome:
         s, c = self.settings, self.client
-        request_id, segments, accepted, _ = self._start_pick_place(toward_start=False)
+        request_id, segments, _, _ = self._start_pick_place(toward_start=False)
         planned = sum(segment.duration for segment in segments)
         wait_s = planned + 2 * GRIPPER_EVENT_S + 2.0
         if c.wait_for(lambda: c.pick_place_results.get(request_id), wait_s) is None:
