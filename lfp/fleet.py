@@ -4,8 +4,10 @@ A :class:`Fleet` holds one :class:`Robot` per driver spec and runs every start o
 whichever robot is free (one queue, one thread per robot). The policy is deterministic given its
 predictors, so a start gives the same trajectory on any of a set of identical robots: the results
 come back in the order of the starts, and the JSON-lines log holds them in that order too, equal
-line for line to one robot's but for the ``robot`` each line names (to the last bit of every
-score where the networks run on as many torch threads: ``lfp evaluate --threads``).
+line for line to one robot's but for the ``robot`` each line names. (The scores are as close as
+one robot's own repeated passes: with real arm motion the puck comes to rest a hair's breadth
+apart run to run, about 1e-5 of scores of 1e-3; the networks must run on as many torch threads,
+``lfp evaluate --threads``, or the sums' order changes their last bits too.)
 
 A robot that faults leaves the fleet: a trajectory that ended in a lost connection
 (:data:`CONNECTION_LOST`), or in a driver error the robot cannot ``recover()`` from, is not a result;

@@ -29,8 +29,18 @@ STARTS = TASK.starts[:: len(TASK.starts) // SAMPLE]
 POLICY = CheckpointPolicy(MODELS, "sequence", "mse-minus-change")
 
 
-def _without_robot(line: dict) -> dict:
-    return {k: v for k, v in line.items() if k != "robot"}
+def _assert_same(lines: list[dict], reference: list[dict]) -> None:
+    """Start for start, the same trajectory and verdict in every field; the scores as close as one
+    robot's own repeated passes come (the arm's physics put the puck down a hair's breadth apart
+    run to run: measured up to 1e-5, against scores of about 1e-3 that differ by as much)."""
+    def fields(line):
+        return {k: v for k, v in line.items() if k not in ("robot", "scores")}
+
+    assert [fields(line) for line in lines] == [fields(line) for line in reference]
+    for line, expected in zip(lines, reference):
+        for step, expected_step in zip(line["scores"], expected["scores"], strict=True):
+            for metric, scores in expected_step.items():
+                assert step[metric] == pytest.approx(scores, abs=5e-5), (line["start"], metric)
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +80,7 @@ def test_two_robots_give_one_robots_results_start_for_start(bridges, reference, 
                  "--driver", a, "--driver", b, "--calibration", str(calibration), "--sample", str(SAMPLE),
                  "--max-steps", str(MAX_STEPS), "--threads", "1", "--no-progress"]) == 0
     lines = [json.loads(line) for line in (out / "trajectories-movetopos-sequence.jsonl").read_text().splitlines()]
-    assert [_without_robot(line) for line in lines] == one_robot  # in the starts' order, every figure equal
+    _assert_same(lines, one_robot)  # in the starts' order
     ran = {name: sum(line["robot"] == name for line in lines) for name in (a, b)}
     assert all(count > 0 for count in ran.values()), ran  # the starts were spread over both
     summary = json.loads((out / "summary.json").read_text())
@@ -118,13 +128,13 @@ def test_a_robot_whose_bridge_dies_hands_its_start_to_the_other(bridges, referen
         results = fleet.evaluate(_KillTheBridgeOf("fleet-b", doomed.pid), TASK, STARTS, MAX_STEPS, log, progress=False)
         report = {robot["name"]: robot for robot in fleet.report()}
     assert doomed.poll() is not None  # it did die
-    assert [_without_robot(r.to_dict()) for r in results] == one_robot
+    _assert_same([r.to_dict() for r in results], one_robot)
     assert report[b]["starts"] == 1, report  # its first start; the second was under way when it died
     assert report[b]["dropped"] is not None and "movetopos from" in report[b]["dropped"], report
     assert report[a] == {"name": a, "starts": len(STARTS) - 1, "dropped": None}
     assert [r.robot for r in results].count(b) == 1
     lines = [json.loads(line) for line in log.read_text().splitlines()]
-    assert [_without_robot(line) for line in lines] == one_robot  # the log too, in the starts' order
+    _assert_same(lines, one_robot)  # the log too, in the starts' order
 
 
 # -- the fleet's rules, with robots that are test doubles --------------------------------------
