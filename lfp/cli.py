@@ -344,7 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     c = sub.add_parser("collect", help="record human demonstrations and robot primitive runs")
     c.add_argument("--out", type=Path, required=True, help="data folder (episodes are added or resumed)")
-    c.add_argument("--driver", default="sim", help="robot backend: sim (default) or sim+kinematic")
+    c.add_argument("--driver", default="sim", help="robot backend: sim (default), sim+kinematic, or "
+                   "zenoh://HOST:PORT/ROBOT_ID for --kind primitive (demonstrations need the sim's human)")
     c.add_argument("--calibration", type=Path, help="camera calibration folder (lfp calibrate); default: "
                    "the sim calibrates its camera when it starts")
     c.add_argument("--kind", choices=("all", "demonstration", "primitive"), default="all")
