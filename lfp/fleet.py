@@ -394,7 +394,7 @@ class Fleet:
             try:
                 robot.begin(make_policy, task)
             except RobotLost as lost:
-                self._drop(robot, f"preparing {task.name} {getattr(make_policy, 'mode', '')}: {lost}".strip())
+                self._drop(robot, f"preparing {task.name}: {lost}")
                 return
             except BaseException as error:
                 with changed:
