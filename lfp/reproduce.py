@@ -361,6 +361,8 @@ def merge_recordings(parts: Sequence[Path], target: Path) -> None:
                                 capture_output=True, text=True, check=False)
         if result.returncode != 0:
             raise RuntimeError(f"merging the recordings into {target} failed: {result.stderr.strip()[-500:]}")
+    # The empty probe ``check_recording_path`` wrote at the start (nothing else writes it here).
+    target.with_name(target.name + ".partial").unlink(missing_ok=True)
 
 
 class _RecordingPolicy:
