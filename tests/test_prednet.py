@@ -658,5 +658,9 @@ def test_module_imports_only_torch_numpy_safetensors_and_stdlib():
     import sys
 
     third_party = {name for name in imported if name not in sys.stdlib_module_names and name != "__future__"}
-    assert third_party <= {"torch", "numpy", "safetensors"}
+    assert third_party <= {"torch", "numpy", "safetensors", "lfp"}
+    # ... and of this project only the atomic writes, which import the standard library alone
+    first_party = {node.module for node in ast.walk(ast.parse(source))
+                   if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module.split(".")[0] == "lfp"}
+    assert first_party <= {"lfp.atomic_files"}
     assert ".cuda(" not in source

@@ -168,7 +168,9 @@ def test_a_bridge_records_what_it_serves_and_the_remote_client_what_it_saw(tmp_p
     inside = [r for r in client_motion if span[0] <= r["sim_time"] <= span[1]]
     assert len(inside) >= 0.8 * len(client_motion)
     log = [r["TextLog:text"][0] for r in read_rows(served, rec.ROBOT_LOG) if r.get("TextLog:text")]
-    assert sum("executing trajectory" in line for line in log) == 3  # to the grasp, the carry, the retract
+    # One pick_place message per grid action (protocol v2): its three segments run as one unit.
+    assert sum("executing pick_place" in line for line in log) == 1
+    assert not any("executing trajectory" in line for line in log)
 
 
 def test_a_killed_run_leaves_a_partial_recording_that_reads_up_to_the_kill(tmp_path):
