@@ -14,7 +14,6 @@ answers again).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import itertools
 import json
 import threading
@@ -133,7 +132,6 @@ class ZenohDriver(RobotDriver):
         self._declared = []
         self._puck_cell = self.config.start_cell
         self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
-        self._last_view: tuple[bytes, np.ndarray] | None = None  # (frame + joints digest, robot image)
         self._commands_sent = 0  # queries that may change the scene (all but camera frames)
         self._last_observation: tuple[int, Observation] | None = None  # (commands sent then, observation)
 
@@ -406,15 +404,7 @@ class ZenohDriver(RobotDriver):
         # The same path as the sim's: the camera's frame, the arm removed by the robot model.
         frame = self.read_frame()
         joint_state = self._state_after_commands()
-        # Arm removal takes tens of ms; the same frame with the arm where it was gives the same
-        # image (the policy looks right after the driver located the puck; a simulated camera
-        # repeats its frame while nothing moves, a real one differs by noise and never matches).
-        key = hashlib.blake2b(frame.image.tobytes() + joint_state.position.tobytes(), digest_size=16).digest()
-        if self._last_view is not None and self._last_view[0] == key:
-            image = self._last_view[1].copy()
-        else:
-            image = undistort(self.calibration.info, self.arm_remover(frame.image, joint_state).image)
-            self._last_view = (key, image.copy())
+        image = undistort(self.calibration.info, self.arm_remover(frame.image, joint_state).image)
         return Observation(image=image, stamp=frame.stamp, joint_state=joint_state, raw_image=frame.image)
 
     def _capture_empty_scene(self) -> EmptyScene:
