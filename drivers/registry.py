@@ -5,6 +5,9 @@
 ``sim+kinematic``        the puck placed directly, no arm motion (fast, experiments only)
 ``sim+robot-hidden``     the robot hidden by the renderer instead of removed: the oracle that
                          arm removal is checked against (combines with ``+kinematic``)
+``sim+perturb=NAME``     the simulated world changed one way (light, table, puck, a distractor,
+                         image noise or blur, the human's sleeve, the camera moved): the names
+                         in ``drivers/mujoco_sim/perturbations.py``; combines with the others
 ``zenoh://HOST:PORT[/ROBOT_ID][?config=FILE]``  a Baxter (or ``lfp bridge``) behind a Zenoh
                          bridge listening at tcp/HOST:PORT, robot id ``baxter`` unless given;
                          ``config``: a whole Zenoh JSON5 config instead (TLS, access control;
@@ -21,7 +24,8 @@ from pathlib import Path
 from drivers.base import RobotDriver
 
 DEFAULT_DRIVER = "sim"
-KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robot-hidden", "zenoh://HOST:PORT[/ROBOT_ID]")
+KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robot-hidden", "sim+perturb=NAME",
+                 "zenoh://HOST:PORT[/ROBOT_ID]")
 _SIM_OPTIONS = {"arm", "kinematic", "robot-hidden"}
 
 
@@ -47,6 +51,10 @@ def open_driver(spec: str = DEFAULT_DRIVER, calibration_dir: str | Path | None =
             calibration_dir=Path(calibration_dir) if calibration_dir is not None else None, operator=operator))
     backend, *options = spec.split("+")
     if backend == "sim":
+        perturbations = [o.partition("=")[2] for o in options if o.startswith("perturb=")]
+        options = [o for o in options if not o.startswith("perturb=")]
+        if len(perturbations) > 1 or "" in perturbations:
+            raise ValueError(f"bad sim options in {spec!r}: at most one perturb=NAME, with a name")
         unknown = set(options) - _SIM_OPTIONS
         if unknown or {"arm", "kinematic"} <= set(options):
             raise ValueError(f"bad sim options in {spec!r}; expected any of: {', '.join(KNOWN_DRIVERS)}")
@@ -56,5 +64,6 @@ def open_driver(spec: str = DEFAULT_DRIVER, calibration_dir: str | Path | None =
             motion="kinematic" if "kinematic" in options else "arm",
             robot_images="hidden" if "robot-hidden" in options else "removed",
             calibration_dir=Path(calibration_dir) if calibration_dir is not None else None,
+            perturbation=perturbations[0] if perturbations else None,
         ))
     raise ValueError(f"unknown driver {spec!r}; expected one of: {', '.join(KNOWN_DRIVERS)}")

@@ -141,7 +141,9 @@ def _add_actuators(spec: mujoco.MjSpec, arm_joints, left_joints) -> None:
     act.set_to_position(kp=200.0, dampratio=1.0)
 
 
-def build_spec(workspace: Workspace | None = None) -> tuple[mujoco.MjSpec, Workspace]:
+def build_spec(workspace: Workspace | None = None, edit=None) -> tuple[mujoco.MjSpec, Workspace]:
+    """The scene's spec; ``edit(spec, workspace)``, if given, changes it last (a perturbed world:
+    ``drivers/mujoco_sim/perturbations.py``)."""
     ws = workspace or load_workspace()
     spec = mujoco.MjSpec.from_string(baxter.mujoco_urdf())
     spec.option.timestep = PHYSICS_TIMESTEP
@@ -159,11 +161,13 @@ def build_spec(workspace: Workspace | None = None) -> tuple[mujoco.MjSpec, Works
     _add_actuators(spec, baxter.RIGHT_ARM_JOINTS, baxter.LEFT_ARM_JOINTS)
     spec.add_equality(name=GRASP_WELD, type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
                       name1=GRIPPER_BODY, name2=PUCK, active=False)
+    if edit is not None:
+        edit(spec, ws)
     return spec, ws
 
 
-def build_scene(workspace: Workspace | None = None) -> Scene:
-    spec, ws = build_spec(workspace)
+def build_scene(workspace: Workspace | None = None, edit=None) -> Scene:
+    spec, ws = build_spec(workspace, edit)
     model = spec.compile()
     arm = baxter.RIGHT_ARM_JOINTS
     actuator = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)  # noqa: E731

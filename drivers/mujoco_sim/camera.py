@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import enum
 import hashlib
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -32,9 +33,12 @@ _GROUPS = {
 
 
 class SimCamera:
-    def __init__(self, scene: Scene) -> None:
+    def __init__(self, scene: Scene, frame_effect: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+        """``frame_effect``: applied to every rendered frame, as a camera's noise or blur would be
+        (a perturbed world, ``drivers/mujoco_sim/perturbations.py``); never cached, so noise is fresh."""
         cam = scene.workspace.camera
         self.scene = scene
+        self._frame_effect = frame_effect
         self.height, self.width = cam.height, cam.width
         self._renderer = mujoco.Renderer(scene.model, height=cam.height, width=cam.width)
         self._segmenter: mujoco.Renderer | None = None
@@ -65,13 +69,16 @@ class SimCamera:
         key = self.pose_key(data)
         last = self._last.get((view, antialias))
         if last is not None and last[0] == key:
-            return last[1].copy()
+            return self._effect(last[1].copy())
         renderer = self._antialiased_renderer() if antialias else self._renderer
         with self._robot_outside_view_skipped(data):
             renderer.update_scene(data, camera=self.scene.camera, scene_option=self._options[view])
         image = renderer.render().copy()
         self._last[view, antialias] = (key, image)
-        return image.copy()
+        return self._effect(image.copy())
+
+    def _effect(self, image: np.ndarray) -> np.ndarray:
+        return image if self._frame_effect is None else self._frame_effect(image)
 
     def pose_key(self, data: mujoco.MjData) -> bytes:
         """A digest of everything that decides what the camera sees: equal keys, equal images."""

@@ -77,8 +77,15 @@ class SimConfig:
     robot_images: str = "removed"
     calibration_dir: Path | None = None  # None: calibrate from the sim's camera at connect
     arm_removal_margin_px: int = DEFAULT_MARGIN_PX
+    # A named change of the simulated world (drivers/mujoco_sim/perturbations.py); the robot's
+    # side keeps the nominal workspace and is never told.
+    perturbation: str | None = None
 
     def __post_init__(self) -> None:
+        if self.perturbation is not None:
+            from drivers.mujoco_sim.perturbations import get_perturbation
+
+            get_perturbation(self.perturbation)  # an unknown name fails here, naming the known ones
         if self.motion not in MOTIONS:
             raise ValueError(f"unknown motion mode {self.motion!r}; expected one of {MOTIONS}")
         if self.robot_images not in ROBOT_IMAGES:
@@ -89,7 +96,14 @@ class MujocoSimDriver(RobotDriver):
     def __init__(self, config: SimConfig | None = None) -> None:
         super().__init__()
         self.config = config or SimConfig()
-        self.workspace = load_workspace(self.config.workspace_file)
+        self.workspace = load_workspace(self.config.workspace_file)  # what the robot knows of its world
+        self.perturbation = None
+        if self.config.perturbation is not None:
+            from drivers.mujoco_sim.perturbations import get_perturbation
+
+            self.perturbation = get_perturbation(self.config.perturbation)
+        # The world the sim builds: the nominal one, or as the perturbation changes it.
+        self.world = self.perturbation.world_workspace(self.workspace) if self.perturbation else self.workspace
         self.grid.require(self.config.start_cell)
         self.scene: Scene | None = None
         self.data: mujoco.MjData | None = None
@@ -100,12 +114,13 @@ class MujocoSimDriver(RobotDriver):
 
     # -- lifecycle -----------------------------------------------------------------------------
     def _connect(self) -> None:
-        scene = build_scene(self.workspace)
+        p = self.perturbation
+        scene = build_scene(self.world, edit=p.spec if p is not None else None)
         self.scene, self.data = scene, mujoco.MjData(scene.model)
         arm_model = baxter.load_arm_model(scene.arm_joints)
         self.limits = arm_joint_limits(self.workspace, arm_model, scene.arm_joints)
         self.ik = ArmIK(arm_model, np.array(self.workspace.robot["right_untucked"]))
-        self.camera = SimCamera(scene)
+        self.camera = SimCamera(scene, frame_effect=p.frame_effect() if p is not None else None)
         self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace,
                                         puck_visible=self._puck_visible)
         self._joint_ids = [j for j in range(scene.model.njnt)
@@ -192,6 +207,7 @@ class MujocoSimDriver(RobotDriver):
         removal = ("removed: robot model + calibrated camera + background (calibration/arm_removal.py)"
                    if self.config.robot_images == "removed" else "hidden by the renderer (test oracle)")
         return {"backend": "mujoco_sim", "motion": self.config.motion, "robot_in_images": removal,
+                **({"perturbation": self.config.perturbation} if self.config.perturbation else {}),
                 "camera": cal.camera_description(self.workspace, str(self.config.calibration_dir or "calibrated at connect"))}
 
     def _recording_scene(self):
@@ -201,7 +217,7 @@ class MujocoSimDriver(RobotDriver):
         return float(self.data.time)
 
     def _true_puck(self):
-        ws = self.workspace
+        ws = self.world  # the truth: the puck as it really is
         return (self.puck_position(), self.true_puck_cell()[0], float(self.data.time),
                 ws.puck_diameter / 2.0, ws.puck_height)
 
