@@ -337,6 +337,36 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    # The composition root: the perturbations live with the sim; the suite gets plain data.
+    _check_folder(args.out, "--out")
+    import torch
+
+    from drivers.mujoco_sim.perturbations import PERTURBATIONS, get_perturbation
+    from drivers.registry import open_driver
+    from lfp.fleet import CheckpointPolicy
+    from lfp.robustness import PerturbationInfo, Robustness, RobustnessConfig, write_report
+
+    _check_device(args.device)
+    torch.set_num_threads(args.threads)
+    names = [n for n in (args.perturb or PERTURBATIONS) if n != "none"]
+    infos = [PerturbationInfo.from_summary(get_perturbation(n).summary()) for n in names]  # unknown: named here
+
+    def calibrate(spec: str, folder: Path) -> None:
+        if main(["calibrate", "--driver", spec, "--out", str(folder)]) != 0:
+            raise RuntimeError(f"lfp calibrate --driver {spec} failed")
+
+    config = RobustnessConfig(models=args.models, out=args.out, perturbations=infos,
+                              tasks=args.task, modes=args.mode, sample=args.sample, metric=args.metric,
+                              max_steps=args.max_steps, driver=args.driver, sleeve_models=args.sleeve_models,
+                              progress=not args.no_progress, device=args.device)
+    results = Robustness(config, open_driver, calibrate,
+                         lambda models, mode: CheckpointPolicy(models, mode, args.metric, args.device)).run()
+    print(f"robustness: {len(results['groups'])} groups in {args.out / 'results.json'}; "
+          f"table in {write_report(results, args.out)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from lfp.sequences import HUMAN_ARM_OPTIONS
 
@@ -440,6 +470,24 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--max-rms", type=float, default=0.5,
                    help="refuse a pose that fits the grid worse than this many pixels RMS (default 0.5)")
     k.set_defaults(func=_cmd_calibrate)
+
+    rb = sub.add_parser("robustness", help="the evaluation under one change of the simulated scene at a time")
+    rb.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
+    rb.add_argument("--out", type=Path, required=True, help="folder for results.json, robustness.md, pictures (resumed)")
+    rb.add_argument("--perturb", nargs="+", metavar="NAME", help="perturbations to run (default: all; "
+                    "the names of drivers/mujoco_sim/perturbations.py); the unperturbed baseline always runs")
+    rb.add_argument("--task", nargs="+", choices=("movetopos", "pushpull"), default=["movetopos", "pushpull"])
+    rb.add_argument("--mode", nargs="+", choices=("sequence", "single"), default=["sequence", "single"])
+    rb.add_argument("--sample", type=int, default=12, help="about this many evenly spread starts (0: all)")
+    rb.add_argument("--metric", default="mse-minus-change")
+    rb.add_argument("--driver", default="sim", help="base sim driver spec (a perturbation adds +perturb=NAME)")
+    rb.add_argument("--sleeve-models", type=Path, help="experts retrained on demonstrations recorded with "
+                    "sim+perturb=sleeve-colour, with the action predictors (sleeve-colour is skipped without)")
+    rb.add_argument("--max-steps", type=int, default=50)
+    rb.add_argument("--threads", type=int, default=1)
+    rb.add_argument("--device", default="cpu")
+    rb.add_argument("--no-progress", action="store_true")
+    rb.set_defaults(func=_cmd_robustness)
 
     b = sub.add_parser("bridge", help="serve a robot over Zenoh (the simulation: the stand-in for the Baxter's bridge)")
     b.add_argument("--backend", default="sim", help="what to serve: sim (the MuJoCo simulation)")
