@@ -76,14 +76,22 @@ class CheckpointPolicy:
     mode: str
     metric: str
     device: str = "cpu"
+    action_predictor: str = "four"  # or "conditional": one action-conditional network (lfp.action_conditional)
 
     def load(self, task: str):
-        """The task's expert and the four action predictors; a missing or bad checkpoint fails here."""
+        """The task's expert and the action predictors; a missing or bad checkpoint fails here."""
+        from lfp.action_conditional import ACTION_PREDICTOR_KINDS, load_conditional
         from lfp.policy import ActionPredictors
         from lfp.prednet import load_checkpoint
 
-        actions = ActionPredictors([load_checkpoint(Path(self.models) / f"{a.value}.safetensors",
-                                                    map_location=self.device)[0] for a in ACTIONS])
+        if self.action_predictor not in ACTION_PREDICTOR_KINDS:
+            raise ValueError(f"unknown action predictor {self.action_predictor!r}; expected one of "
+                             f"{', '.join(ACTION_PREDICTOR_KINDS)}")
+        if self.action_predictor == "conditional":
+            actions = load_conditional(Path(self.models), self.device)
+        else:
+            actions = ActionPredictors([load_checkpoint(Path(self.models) / f"{a.value}.safetensors",
+                                                        map_location=self.device)[0] for a in ACTIONS])
         expert = load_checkpoint(Path(self.models) / f"{task}.safetensors", map_location=self.device)[0]
         return expert, actions
 

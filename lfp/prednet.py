@@ -122,6 +122,12 @@ class PredNetConfig:
     # Dilation of the top layer's ConvLSTM convolutions: widens what the read-out sees (at 2, a
     # 3 x 3 gate on the 9 x 15 top layer spans 5 x 5 of its cells) at no extra cost.
     top_dilation: int = 1
+    # An action-conditional network (0: none, the paper's one network per action). With
+    # ``action_channels = n`` every ConvLSTM input also gets n constant planes holding the
+    # condition (a one-hot action), after the coordinate maps; every forward call then names it
+    # (``actions [B, n]``). Every layer, not the bottom one only: a move of one cell is 4 pixels
+    # at 36 x 60, which only the upper layers' receptive fields span (lfp.action_conditional).
+    action_channels: int = 0
 
     def __post_init__(self) -> None:
         # Accept lists (e.g. from JSON) but store tuples, so the config stays hashable.
@@ -167,6 +173,9 @@ class PredNetConfig:
         if not isinstance(self.top_dilation, (int, np.integer)) or isinstance(self.top_dilation, bool) \
                 or self.top_dilation < 1:
             raise ValueError(f"top_dilation must be a positive integer, got {self.top_dilation!r}")
+        if not isinstance(self.action_channels, (int, np.integer)) or isinstance(self.action_channels, bool) \
+                or self.action_channels < 0:
+            raise ValueError(f"action_channels must be an integer >= 0, got {self.action_channels!r}")
 
     @property
     def num_layers(self) -> int:
@@ -182,8 +191,14 @@ class PredNetConfig:
         return self.top_dilation if layer == self.num_layers - 1 else 1
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (tuples become lists); inverse of :meth:`from_dict`."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        """JSON-ready dict (tuples become lists); inverse of :meth:`from_dict`.
+
+        ``action_channels`` appears only when set: an unconditional network's sidecar stays as
+        it was before the field existed."""
+        data = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        if not data["action_channels"]:
+            del data["action_channels"]
+        return data
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PredNetConfig:
@@ -232,9 +247,10 @@ class PredNet(nn.Module):
         for gate in GATES:
             convs = []
             for l in range(layers):
-                # Input order: R_l, E_l, upsampled R_{l+1} (not on the top layer), coordinates (if any).
+                # Input order: R_l, E_l, upsampled R_{l+1} (not on the top layer), coordinates (if
+                # any), action planes (if any).
                 in_channels = (r_stack[l] + 2 * stack[l] + (r_stack[l + 1] if l < layers - 1 else 0)
-                               + config.coordinate_count)
+                               + config.coordinate_count + config.action_channels)
                 convs.append(_conv(in_channels, r_stack[l], config.r_filter_size, config.dilation(l)))
             self.gates[gate] = nn.ModuleList(convs)
         self.ahat = nn.ModuleList(_conv(r_stack[l], stack[l], config.ahat_filter_size) for l in range(layers))
@@ -249,6 +265,24 @@ class PredNet(nn.Module):
     def coordinates(self, layer: int, batch: int) -> Tensor:
         """Layer ``layer``'s coordinate maps for a batch, ``[batch, 2, h, w]``."""
         return getattr(self, f"coordinates_{layer}").unsqueeze(0).expand(batch, -1, -1, -1)
+
+    def check_actions(self, actions: Tensor | None, batch: int) -> None:
+        """Raise ValueError unless ``actions`` fits the network: ``[batch, action_channels]`` for an
+        action-conditional one, None for any other."""
+        n = self.config.action_channels
+        if n == 0:
+            if actions is not None:
+                raise ValueError("this PredNet is not action-conditional (action_channels = 0); pass no actions")
+            return
+        if actions is None:
+            raise ValueError(f"this PredNet is action-conditional: pass actions [batch, {n}] (e.g. one-hot)")
+        if tuple(actions.shape) != (batch, n):
+            raise ValueError(f"actions must be [{batch}, {n}] (one row per sequence), got {tuple(actions.shape)}")
+
+    def action_planes(self, layer: int, actions: Tensor) -> Tensor:
+        """``actions [B, n]`` as constant planes of layer ``layer``'s size, ``[B, n, h, w]``."""
+        h, w = self.config.height // 2**layer, self.config.width // 2**layer
+        return actions.to(self.ahat[0].weight.dtype)[:, :, None, None].expand(-1, -1, h, w)
 
     @property
     def num_layers(self) -> int:
@@ -266,10 +300,11 @@ class PredNet(nn.Module):
             e.append(torch.zeros(batch, 2 * cfg.stack_sizes[l], h, w, device=device, dtype=dtype))
         return PredNetState(r, c, e)
 
-    def _top_down(self, state: PredNetState) -> _TopDown:
+    def _top_down(self, state: PredNetState, actions: Tensor | None = None) -> _TopDown:
         """ConvLSTM update from the top layer down, and the frame prediction Ahat_0.
 
-        Depends on the previous state only, never on this step's frame.
+        Depends on the previous state (and the condition ``actions``, if the network has one)
+        only, never on this step's frame.
         """
         r_new: list[Tensor] = [None] * self.num_layers  # type: ignore[list-item]
         c_new: list[Tensor] = [None] * self.num_layers  # type: ignore[list-item]
@@ -279,6 +314,8 @@ class PredNet(nn.Module):
                 parts.append(F.interpolate(r_new[l + 1], scale_factor=2, mode="nearest"))
             if self.config.coordinate_channels:
                 parts.append(self.coordinates(l, state.r[l].shape[0]))
+            if actions is not None:
+                parts.append(self.action_planes(l, actions))
             inputs = torch.cat(parts, dim=1)
             # The four gate convolutions run as one conv over their stacked weights: the same
             # result as four calls, about 20% faster on a CPU.
@@ -304,15 +341,15 @@ class PredNet(nn.Module):
                 target = F.max_pool2d(F.relu(self.a[l](errors[l])), 2)
         return errors
 
-    def step(self, frame: Tensor, state: PredNetState) -> tuple[Tensor, PredNetState]:
+    def step(self, frame: Tensor, state: PredNetState, actions: Tensor | None = None) -> tuple[Tensor, PredNetState]:
         """One time step: returns the prediction of ``frame`` (made from ``state`` alone) and the new state."""
-        top_down = self._top_down(state)
+        top_down = self._top_down(state, actions)
         errors = self._bottom_up(frame, top_down)
         return top_down.prediction, PredNetState(top_down.r, top_down.c, errors)
 
-    def predict_next(self, state: PredNetState) -> Tensor:
+    def predict_next(self, state: PredNetState, actions: Tensor | None = None) -> Tensor:
         """The prediction the next step will output, i.e. of the next frame, given the state so far."""
-        return self._top_down(state).prediction
+        return self._top_down(state, actions).prediction
 
     def check_frames(self, frames: Tensor) -> None:
         """Raise ValueError unless ``frames`` ends in (C, H, W) of this model and is floating point."""
@@ -323,8 +360,10 @@ class PredNet(nn.Module):
         if not frames.is_floating_point():
             raise ValueError(f"frames must be floating point in [0, 1] ({NORMALISATION}), got {frames.dtype}")
 
-    def forward(self, frames: Tensor, extrap_start_time: int | None = None) -> tuple[Tensor, Tensor]:
-        """Run a sequence ``[B, T, C, H, W]``.
+    def forward(self, frames: Tensor, extrap_start_time: int | None = None,
+                actions: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """Run a sequence ``[B, T, C, H, W]`` (an action-conditional network: under the condition
+        ``actions [B, action_channels]``, held for the whole sequence).
 
         Returns ``(predictions [B, T, C, H, W], errors [B, T, L])``: the prediction of frame t from
         frames 0..t-1, and each layer's mean error-unit value at each step. With
@@ -337,13 +376,14 @@ class PredNet(nn.Module):
         if extrap_start_time is not None and extrap_start_time < 0:
             raise ValueError(f"extrap_start_time must be >= 0, got {extrap_start_time}")
         batch, steps = frames.shape[:2]
+        self.check_actions(actions, batch)
         state = self.initial_state(batch, frames.device)
         previous_prediction = torch.zeros_like(frames[:, 0])
         predictions, errors = [], []
         for t in range(steps):
             extrapolating = extrap_start_time is not None and t >= extrap_start_time
             frame = previous_prediction if extrapolating else frames[:, t]
-            prediction, state = self.step(frame, state)
+            prediction, state = self.step(frame, state, actions)
             predictions.append(prediction)
             errors.append(torch.stack([e.mean(dim=(1, 2, 3)) for e in state.e], dim=1))
             previous_prediction = prediction
@@ -472,12 +512,22 @@ class SingleImageReadout:
     Network k's channels form group k of every convolution (``groups=n``), so one pass gives all
     n predictions. The weights are copied at construction: later changes to the models do not
     reach this object (build a new one).
+
+    ``actions`` (one entry per model, ``[1, action_channels]`` or None) fixes the condition of
+    action-conditional networks: like the coordinate maps it is a constant input, folded into
+    the constants above. One conditional network given n times under n actions reads out all n
+    actions' predictions in one pass.
     """
 
     @torch.no_grad()
-    def __init__(self, models: Sequence[PredNet]):
+    def __init__(self, models: Sequence[PredNet], actions: Sequence[Tensor | None] | None = None):
         if not models:
             raise ValueError("need at least one PredNet")
+        actions = [None] * len(models) if actions is None else list(actions)
+        if len(actions) != len(models):
+            raise ValueError(f"need one condition per PredNet: {len(models)} PredNets, {len(actions)} actions")
+        for model, action in zip(models, actions):
+            model.check_actions(action, 1)
         config = models[0].config
         for model in models[1:]:
             # Coordinate maps are constant inputs, folded into each network's own gate constant
@@ -488,7 +538,8 @@ class SingleImageReadout:
         weight = models[0].ahat[0].weight
         self.device, self.dtype = weight.device, weight.dtype
         layers = config.num_layers
-        zero = [m._top_down(m.initial_state(1, self.device)) for m in models]
+        zero = [m._top_down(m.initial_state(1, self.device), None if a is None else a.to(self.device))
+                for m, a in zip(models, actions)]
         # Along the channels network after network, as the grouped convolutions need them.
         self.zero_top_down = _TopDown([torch.cat([z.r[l] for z in zero], 1) for l in range(layers)],
                                       [torch.cat([z.c[l] for z in zero], 1) for l in range(layers)],
@@ -501,20 +552,23 @@ class SingleImageReadout:
                     torch.cat([m.a[l].bias for m in models])) for l in range(layers - 1)]
         self._ahat0 = (torch.cat([m.ahat[0].weight for m in models]).contiguous(memory_format=last),
                        torch.cat([m.ahat[0].bias for m in models]))
-        # Gate weights by input: R[0] and the coordinate maps (folded into a constant per network),
-        # E[0], upsampled R[1] (if any).
+        # Gate weights by input: R[0], the coordinate maps and the action planes (folded into a
+        # constant per network), E[0], upsampled R[1] (if any).
         self._gate_constant, self._gate_error_weight, self._gate_up_weight = [], [], []
         self._dilation = [config.dilation(l) for l in range(layers)]
         for l in range(layers):
             r, e = config.r_stack_sizes[l], 2 * config.stack_sizes[l]
             up = config.r_stack_sizes[l + 1] if l < layers - 1 else 0
             weights, constants = [], []
-            for model, z in zip(models, zero):
+            for model, z, action in zip(models, zero, actions):
                 weight, bias = _stacked_gates(model, l)
                 inputs, taps = [z.r[l]], [weight[:, :r]]
                 if model.config.coordinate_channels:
                     inputs.append(model.coordinates(l, 1))
-                    taps.append(weight[:, r + e + up :])
+                if action is not None:
+                    inputs.append(model.action_planes(l, action.to(self.device)))
+                if len(inputs) > 1:
+                    taps.append(weight[:, r + e + up :])  # coordinates, then action planes
                 constants.append(F.conv2d(torch.cat(inputs, 1), torch.cat(taps, 1), bias,
                                           padding=self._dilation[l] * (weight.shape[-1] // 2),
                                           dilation=self._dilation[l]))

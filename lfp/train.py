@@ -103,13 +103,16 @@ def copy_last_mse(sequences: np.ndarray) -> float:
 
 
 @torch.no_grad()
-def validation_mse(model: PredNet, sequences: np.ndarray, device: str = "cpu", batch: int = 16) -> float:
-    """Pixel MSE of the model's predictions of frames t >= 1."""
+def validation_mse(model: PredNet, sequences: np.ndarray, device: str = "cpu", batch: int = 16,
+                   conditions: np.ndarray | None = None) -> float:
+    """Pixel MSE of the model's predictions of frames t >= 1 (an action-conditional model: each
+    sequence under its row of ``conditions``)."""
     model.eval()
     total, count = 0.0, 0
     for i in range(0, len(sequences), batch):
         frames = torch.from_numpy(sequences[i : i + batch]).to(device)
-        predictions, _ = model(frames)
+        actions = None if conditions is None else torch.from_numpy(conditions[i : i + batch]).to(device)
+        predictions, _ = model(frames, actions=actions)
         total += float(((predictions[:, 1:] - frames[:, 1:]) ** 2).sum())
         count += frames[:, 1:].numel()
     return total / count
@@ -119,14 +122,18 @@ def data_fingerprint(sequences: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(sequences).tobytes()).hexdigest()[:16]
 
 
-def _draw_batch(train: np.ndarray, config: TrainConfig, iteration: int, rng: np.random.Generator) -> np.ndarray:
-    """``batch_size`` random windows, cut to this iteration's length at random offsets."""
+def _draw_batch(train: np.ndarray, config: TrainConfig, iteration: int, rng: np.random.Generator,
+                conditions: np.ndarray | None = None):
+    """``batch_size`` random windows, cut to this iteration's length at random offsets; with
+    ``conditions`` (one row per window of ``train``), the windows and their rows."""
     picks = rng.integers(0, len(train), config.batch_size)
     if not config.window_lengths:
-        return train[picks]
-    length = config.window_lengths[iteration % len(config.window_lengths)]
-    offsets = rng.integers(0, train.shape[1] - length + 1, config.batch_size)
-    return np.stack([train[p, o : o + length] for p, o in zip(picks, offsets)])
+        windows = train[picks]
+    else:
+        length = config.window_lengths[iteration % len(config.window_lengths)]
+        offsets = rng.integers(0, train.shape[1] - length + 1, config.batch_size)
+        windows = np.stack([train[p, o : o + length] for p, o in zip(picks, offsets)])
+    return windows if conditions is None else (windows, conditions[picks])
 
 
 def training_metadata(predictor: str, config: TrainConfig, train: np.ndarray, val: np.ndarray,
@@ -184,8 +191,12 @@ def predictor_of(checkpoint: Path) -> str:
 def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_config: PredNetConfig,
                     config: TrainConfig = TrainConfig(), checkpoint: Path | None = None,
                     progress: bool = True, human_arm: str = "keep",
-                    after_epoch: Callable[[int, PredNet], None] | None = None) -> tuple[PredNet, TrainResult]:
+                    after_epoch: Callable[[int, PredNet], None] | None = None,
+                    conditions: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[PredNet, TrainResult]:
     """Train one PredNet on windows ``train`` (N, nt, C, H, W), select it on ``val``.
+
+    ``conditions`` (an action-conditional model, lfp.action_conditional): the condition of each
+    window of ``train`` and of ``val``, ``(N, action_channels)`` arrays.
 
     ``human_arm`` only labels the data in the checkpoint's sidecar (which frames ``train`` holds).
     ``after_epoch(epoch, model)`` is called after each epoch (learning curves; it must leave the
@@ -202,6 +213,10 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
     if config.change_weight > 0 and any(model_config.layer_loss_weights[1:]):
         raise ValueError("change_weight weights layer 0's errors only; it needs layer_loss_weights (1, 0, ...), "
                          f"got {model_config.layer_loss_weights}")
+    if (conditions is not None) != (model_config.action_channels > 0) or conditions is not None and (
+            len(conditions[0]) != len(train) or len(conditions[1]) != len(val)):
+        raise ValueError("an action-conditional model needs one condition per training and validation window, "
+                         "any other model none")
     started = time.perf_counter()
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
@@ -221,8 +236,12 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
         model.train()
         losses = []
         for iteration in range(iterations):
-            batch = torch.from_numpy(_draw_batch(train, config, iteration, rng)).to(device)
-            predictions, errors = model(batch)
+            if conditions is None:
+                batch, actions = torch.from_numpy(_draw_batch(train, config, iteration, rng)).to(device), None
+            else:
+                batch, actions = (torch.from_numpy(x).to(device)
+                                  for x in _draw_batch(train, config, iteration, rng, conditions[0]))
+            predictions, errors = model(batch, actions=actions)
             if config.change_weight > 0:
                 loss = change_weighted_loss(batch, predictions, time_weights[batch.shape[1]], config.change_weight)
             else:
@@ -232,7 +251,7 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
             optimiser.step()
             losses.append(loss.item())
         result.train_loss.append(float(np.mean(losses)))
-        val_mse = validation_mse(model, val, device)
+        val_mse = validation_mse(model, val, device, conditions=None if conditions is None else conditions[1])
         result.val_history.append(val_mse)
         result.epochs_run = epoch + 1
         if val_mse < result.val_mse:
