@@ -1,0 +1,184 @@
+"""drivers/mujoco_sim/perturbations.py: each named change of the simulated world changes what the
+camera sees as it should, and the robot's side is never told (camera-moved: recalibrated from
+the image, the true pose unread; puck size: the locator keeps the nominal one)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from drivers.mujoco_sim.camera import SimCamera, View
+from drivers.mujoco_sim.perturbations import (
+    CAMERA_SHIFT_M, CAMERA_TILT_DEG, DISTRACTOR_CELL, NOISE_SIGMA, PERTURBATIONS, SLEEVE_RGBA, get_perturbation,
+)
+from drivers.registry import open_driver
+from lfp.grid import Cell
+from robots.human_arm import human_arm_pose
+from robots.scene import build_scene
+from robots.workspace import load_workspace
+
+PUCK_CELL = Cell(3, 2)
+NOMINAL = load_workspace()
+
+
+_SCENES = {}
+
+
+def render(name: str | None, puck: Cell = PUCK_CELL, human: bool = False, frames: int = 1):
+    """What the camera sees (robot hidden) in the world ``name`` makes, the puck in ``puck``."""
+    p = get_perturbation(name) if name else None
+    world = p.world_workspace(NOMINAL) if p else NOMINAL
+    builds = name if p is not None and (p.world or p.spec) else None  # a frame effect: the nominal scene
+    if builds not in _SCENES:
+        _SCENES[builds] = build_scene(world, edit=p.spec if p else None)
+    scene = _SCENES[builds]
+    data = mujoco.MjData(scene.model)
+    data.qpos[scene.puck_qpos_adr: scene.puck_qpos_adr + 3] = world.puck_rest_position(puck)
+    data.qpos[scene.puck_qpos_adr + 3: scene.puck_qpos_adr + 7] = [1, 0, 0, 0]
+    for mocap in scene.human_mocap.values():
+        data.mocap_pos[mocap] = [2.0, 0.0, -0.5]
+    if human:
+        h = world.human
+        for pose in human_arm_pose(h["shoulder_m"], world.puck_rest_position(puck), world.puck_diameter / 2,
+                                   world.puck_height, h["upper_arm_m"], h["forearm_m"], h["hand_m"]):
+            data.mocap_pos[scene.human_mocap[pose.name]] = pose.centre
+            data.mocap_quat[scene.human_mocap[pose.name]] = pose.quat
+    mujoco.mj_forward(scene.model, data)
+    camera = SimCamera(scene, frame_effect=p.frame_effect() if p else None)
+    try:
+        images = [camera.render(data, View.WITHOUT_ROBOT).astype(float) for _ in range(frames)]
+    finally:
+        camera.close()
+    return images[0] if frames == 1 else images
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return render(None)
+
+
+def cell_box(cell: Cell, half: float = 0.5):
+    """Pixel rows and columns around ``cell``'s centre (the nominal camera)."""
+    corners = [NOMINAL.cell_centre_xy(cell) + d * NOMINAL.cell_size * half for d in (np.array([-1, -1]), np.array([1, 1]))]
+    uv = NOMINAL.camera.project([[*c, NOMINAL.table_top_z] for c in corners])
+    (u0, u1), (v0, v1) = np.sort(uv[:, 0]).astype(int), np.sort(uv[:, 1]).astype(int)
+    return slice(v0, v1), slice(u0, u1)
+
+
+def dark_pixels(image) -> int:
+    return int(np.count_nonzero(image.max(axis=2) < 50))
+
+
+TABLE_PATCH = (slice(20, 60), slice(20, 80))  # table, off the grid
+
+
+def test_unknown_names_are_refused_naming_the_known_ones():
+    with pytest.raises(ValueError, match="unknown perturbation 'foggy'; known: light-dim, .*camera-moved"):
+        get_perturbation("foggy")
+    with pytest.raises(ValueError, match="unknown perturbation 'foggy'"):
+        open_driver("sim+perturb=foggy")
+    with pytest.raises(ValueError, match="at most one perturb"):
+        open_driver("sim+perturb=noise+perturb=blur")
+
+
+def test_the_suite_names_what_the_issue_asks_for():
+    assert {"light-dim", "light-bright", "light-side", "second-light", "table-colour", "table-texture",
+            "puck-shade", "puck-small", "puck-large", "distractor", "noise", "blur", "sleeve-colour",
+            "camera-moved"} <= set(PERTURBATIONS)
+    assert get_perturbation("camera-moved").recalibrate and get_perturbation("sleeve-colour").demonstrations
+    assert np.linalg.norm(CAMERA_SHIFT_M) <= 0.03 and CAMERA_TILT_DEG <= 3.0
+
+
+def test_lights(nominal):
+    assert render("light-dim").mean() < 0.75 * nominal.mean()
+    assert render("light-bright").mean() > 1.15 * nominal.mean()
+    # From the robot's left (base +y, the image's left): the table's left side lit more than its right.
+    side = render("light-side")
+    def left_minus_right(image):
+        return image[150:330, 20:80].mean() - image[150:330, 560:620].mean()
+    assert left_minus_right(side) > left_minus_right(nominal) + 3 and side.mean() < 0.95 * nominal.mean()
+    second = render("second-light")  # the lamp at the far right corner: the top right brightens most
+    gain = second - nominal
+    assert gain.mean() > 8 and gain[20:60, 560:620].mean() > gain[400:440, 20:80].mean() + 1
+
+
+def test_table(nominal):
+    colour = render("table-colour")[TABLE_PATCH].mean(axis=(0, 1))
+    assert colour[2] > colour[0] and nominal[TABLE_PATCH].mean(axis=(0, 1))[2] < nominal[TABLE_PATCH].mean(axis=(0, 1))[0]
+    texture = render("table-texture")
+    def grain(image):
+        return image[TABLE_PATCH].std(axis=(0, 1)).mean()  # per channel: the flecks, not the colour
+    assert grain(texture) > 3 * grain(nominal) + 3
+
+
+def test_puck(nominal):
+    centre = cell_box(PUCK_CELL, 0.2)
+    shade = render("puck-shade")[centre].mean()
+    assert nominal[centre].mean() + 10 < shade < 0.5 * nominal[TABLE_PATCH].mean()  # grey, still dark
+    for name, scale in (("puck-small", 0.9), ("puck-large", 1.1)):
+        assert dark_pixels(render(name)) / dark_pixels(nominal) == pytest.approx(scale**2, abs=0.06)
+
+
+def test_distractor_stands_on_its_cell_only(nominal):
+    image = render("distractor")
+    blue = (image[..., 2] > image[..., 0] + 60)
+    rows, cols = cell_box(DISTRACTOR_CELL, 0.5)
+    inside = np.count_nonzero(blue[rows, cols])
+    assert inside > 0.5 * blue[rows, cols].size
+    assert np.count_nonzero(blue) - inside < 0.5 * inside  # the block's sides at most, nowhere else
+    assert not np.any(nominal[..., 2] > nominal[..., 0] + 60)
+
+
+def test_noise_and_blur(nominal):
+    first, second = render("noise", frames=2)
+    assert np.std(first - nominal) == pytest.approx(NOISE_SIGMA, rel=0.15)
+    assert np.std(first - second) > NOISE_SIGMA  # fresh noise in every frame
+    def sharpness(image):
+        return np.abs(np.diff(image.mean(axis=2), axis=1)).mean()
+    assert sharpness(render("blur")) < 0.7 * sharpness(nominal)
+
+
+def test_sleeve_colour_dresses_the_arm_not_the_hand():
+    plain, sleeved = render(None, human=True), render("sleeve-colour", human=True)
+    sleeve = np.array(SLEEVE_RGBA[:3]) * 255
+    def sleeve_pixels(image):
+        return np.count_nonzero((image[..., 2] > image[..., 0] + 40) & (image[..., 2] > 60))
+    assert sleeve_pixels(sleeved) > 2000 and sleeve_pixels(plain) == 0
+    assert sleeve[2] > sleeve[0]
+    skin = (sleeved[..., 0] > sleeved[..., 2] + 40) & (sleeved[..., 0] > 150)
+    assert np.count_nonzero(skin) > 100  # the hand stays bare
+
+
+def test_the_robot_keeps_the_nominal_puck_size():
+    driver = open_driver("sim+kinematic+perturb=puck-large")
+    assert driver.world.puck_diameter == pytest.approx(1.1 * NOMINAL.puck_diameter)
+    assert driver.workspace.puck_diameter == NOMINAL.puck_diameter  # what the locator and planner use
+
+
+def test_camera_moved_is_recalibrated_from_its_image_and_the_true_pose_is_never_read(tmp_path):
+    import dataclasses
+
+    from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+
+    # Calibrated from the moved camera's own image of the grid, as `lfp calibrate` does (the sim
+    # does it at connect; `lfp calibrate` writes the same calibration to a folder).
+    with open_driver("sim+kinematic+perturb=camera-moved") as driver:
+        calibration = driver.calibration
+    calibration.save(tmp_path / "cal")
+    np.testing.assert_allclose(calibration.pose.position - NOMINAL.camera.position, CAMERA_SHIFT_M, atol=0.003)
+    turn = calibration.pose.rotation_base_from_optical @ NOMINAL.camera.rotation_base_from_optical.T
+    angle = np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1)))
+    assert angle == pytest.approx(CAMERA_TILT_DEG, abs=0.2)
+    # The robot's side gets by on that calibration alone: with the pose in what it knows of its
+    # world made unreadable (NaN) before it connects, it still locates the puck and describes the
+    # calibrated camera. The world (the sim's truth) keeps the moved camera.
+    driver = MujocoSimDriver(SimConfig(motion="kinematic", perturbation="camera-moved", calibration_dir=tmp_path / "cal"))
+    assert np.allclose(driver.world.camera.position - NOMINAL.camera.position, CAMERA_SHIFT_M)
+    unknown = dataclasses.replace(NOMINAL.camera, position=np.full(3, np.nan), xyaxes=np.full(6, np.nan))
+    driver.workspace = dataclasses.replace(driver.workspace, camera=unknown)
+    with driver:
+        driver.reset_puck(Cell(11, 6))
+        sighting = driver.locate_puck()
+        assert sighting.found and sighting.cell == Cell(11, 6)
+        assert np.allclose(driver.describe()["camera"]["position_m"], calibration.pose.position)
