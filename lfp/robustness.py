@@ -125,8 +125,7 @@ class Robustness:
     def _setup(self) -> dict:
         c = self.config
         return {"version": RESULTS_VERSION, "models": str(c.models), "metric": c.metric, "sample": c.sample,
-                "max_steps": c.max_steps, "driver": c.driver,
-                "sleeve_models": None if c.sleeve_models is None else str(c.sleeve_models)}
+                "max_steps": c.max_steps, "driver": c.driver}
 
     def _load(self) -> dict:
         import json
@@ -149,6 +148,11 @@ class Robustness:
     def key(perturbation: str, task: str, mode: str) -> str:
         return f"{perturbation}/{task}/{mode}"
 
+    def _finished(self, key: str) -> bool:
+        """A group ran (or the robot could not start for it); a skipped one runs when it can."""
+        entry = self.results["groups"].get(key)
+        return entry is not None and "skipped" not in entry
+
     def _say(self, text: str) -> None:
         if self.config.progress:
             print(f"robustness: {text}", file=sys.stderr, flush=True)
@@ -163,13 +167,15 @@ class Robustness:
         for p in infos:
             self.results["perturbations"][p.name] = {"description": p.description,
                                                      "avoid_cells": [x.as_list() for x in p.avoid_cells]}
-        done = sum(self.key(p.name, t.name, m) in self.results["groups"] for p, t, m in groups)
+        done = sum(self._finished(self.key(p.name, t.name, m)) for p, t, m in groups)
         self._say(f"{len(groups)} groups ({len(infos)} scenes x {len(c.tasks)} tasks x {len(c.modes)} modes), "
                   f"{done} kept from {self.path}")
         for p in infos:
-            todo = [(t, m) for q, t, m in groups if q is p and self.key(p.name, t.name, m) not in self.results["groups"]]
+            todo = [(t, m) for q, t, m in groups if q is p and not self._finished(self.key(p.name, t.name, m))]
             picture = c.out / "pictures" / f"{p.name}.png"
-            if todo or (c.pictures and not picture.exists()):
+            could_not_start = any("error" in self.results["groups"].get(self.key(p.name, t.name, m), {})
+                                  for t in map(get_task, c.tasks) for m in c.modes)
+            if todo or (c.pictures and not picture.exists() and not could_not_start):
                 self._run_scene(p, todo, picture)
         self._save()
         return self.results
