@@ -200,6 +200,7 @@ class Robustness:
 
     def _run_scene(self, p: PerturbationInfo, todo, picture: Path) -> None:
         from lfp.evaluate import evaluate, summarise
+        from lfp.tasks import get_task
 
         c = self.config
         if p.demonstrations and c.sleeve_models is None:
@@ -220,7 +221,8 @@ class Robustness:
             return
         try:
             if c.pictures and not picture.exists():
-                write_picture(driver, p, picture, c.picture_cell)
+                task = get_task(c.tasks[0])
+                write_picture(driver, p, picture, c.picture_cell, self.policy_for(models, "sequence")(driver, task), task.name)
             for task, mode in todo:
                 starts = sampled_starts(task, c.sample, p.avoid_cells)
                 key = self.key(p.name, task.name, mode)
@@ -243,9 +245,28 @@ class Robustness:
 
 
 # -- pictures ----------------------------------------------------------------------------------
-def write_picture(driver, p: PerturbationInfo, path: Path, cell: Cell) -> None:
+def _titled(image: np.ndarray, title: str, font: float = 0.55) -> np.ndarray:
+    import cv2
+
+    image = np.ascontiguousarray(image)
+    band = np.full((28, image.shape[1], 3), 255, np.uint8)
+    cv2.putText(band, title, (6, 20), cv2.FONT_HERSHEY_SIMPLEX, font, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.pad(np.vstack([band, image]), ((0, 0), (0, 6), (0, 0)), constant_values=255)
+
+
+def _view_image(view: np.ndarray, scale: int) -> np.ndarray:
+    """A network-resolution (3, h, w) array in [0, 1] as an RGB image, ``scale`` x larger."""
+    import cv2
+
+    image = (np.clip(np.transpose(view, (1, 2, 0)), 0, 1) * 255).round().astype(np.uint8)
+    return cv2.resize(image, (image.shape[1] * scale, image.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
+
+
+def write_picture(driver, p: PerturbationInfo, path: Path, cell: Cell, policy=None, task_name: str = "") -> None:
     """The camera frame under the perturbation, the robot's image made from it, and what the
-    networks see, side by side (a demonstration frame for a perturbation only demonstrations show)."""
+    networks see, side by side (a demonstration frame for a perturbation only demonstrations
+    show); with ``policy``, a second row: its first decision from ``cell`` (the expert's P and
+    every Q(a), each with its score and mean brightness), to show which prediction goes wrong."""
     import cv2
 
     from lfp.atomic_files import atomic_path
@@ -257,38 +278,40 @@ def write_picture(driver, p: PerturbationInfo, path: Path, cell: Cell) -> None:
         human.start(cell)
         frame = human.observe().image
         human.finish()
-        panels = [frame, frame]
-        titles = ["human demonstration (camera frame)", "the same frame (what the expert trains on)"]
-        source = frame
-    else:
-        driver.reset_puck(cell)
-        observation = driver.observe()
+        top = [(frame, "human demonstration (camera frame)"),
+               (_view_image(view(frame), 8), "what the expert trains on (60 x 36)")]
+    driver.reset_puck(cell)
+    observation = driver.observe()
+    if not p.demonstrations:
         raw = observation.raw_image if observation.raw_image is not None else observation.image
-        panels = [raw, observation.image]
-        titles = ["camera frame", "robot image (arm removed)"]
-        source = observation.image
-    seen = (np.transpose(view(source), (1, 2, 0)) * 255).round().astype(np.uint8)
-    height = panels[0].shape[0]
-    scale = max(1, min(height // seen.shape[0], 640 // seen.shape[1]))
-    seen = cv2.resize(seen, (seen.shape[1] * scale, seen.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
-    pad = np.full((height, seen.shape[1], 3), 255, np.uint8)
-    top = (height - seen.shape[0]) // 2
-    pad[top: top + seen.shape[0]] = seen
-    panels.append(pad)
-    titles.append("what the networks see (60 x 36)")
-    strip = []
-    for image, title in zip(panels, titles):
-        image = np.ascontiguousarray(image)
-        band = np.full((28, image.shape[1], 3), 255, np.uint8)
-        cv2.putText(band, title, (6, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
-        strip.append(np.vstack([band, image]))
-    picture = np.hstack([np.pad(s, ((0, 0), (0, 6), (0, 0)), constant_values=255) for s in strip])
-    picture = cv2.resize(picture, (picture.shape[1] // 2, picture.shape[0] // 2), interpolation=cv2.INTER_AREA)
+        top = [(raw, "camera frame"), (observation.image, "robot image (arm removed)"),
+               (_view_image(view(observation.image), 8), "what the networks see (60 x 36)")]
+    height = max(image.shape[0] for image, _ in top)
+    rows = [[_titled(np.pad(image, ((0, height - image.shape[0]), (0, 0), (0, 0)), constant_values=255), title)
+             for image, title in top]]
+    if policy is not None:
+        policy.reset()
+        decision = policy.decide(observation.image)
+        scores = decision.scores
+        panels = [(decision.state_view, f"s_t at {cell.as_list()}, mean {decision.state_view.mean():.3f}"),
+                  (decision.expert_prediction, f"P {task_name}, mean {decision.expert_prediction.mean():.3f}")]
+        for action, q in zip(("up", "down", "left", "right"), decision.action_predictions):
+            mark = " (chosen)" if action == decision.action.value else ""
+            panels.append((q, f"Q({action}) {scores[action]:+.4f}, mean {q.mean():.3f}{mark}"))
+        rows.append([_titled(_view_image(v, 5), t, font=0.42) for v, t in panels])
+    width = max(sum(panel.shape[1] for panel in row) for row in rows)
+    lines = []
+    for row in rows:
+        line = np.hstack(row)
+        lines.append(np.pad(line, ((0, 0), (0, width - line.shape[1]), (0, 0)), constant_values=255))
+    picture = np.vstack(lines)
+    picture = cv2.resize(picture, (picture.shape[1] * 2 // 3, picture.shape[0] * 2 // 3), interpolation=cv2.INTER_AREA)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp) + ".png", cv2.cvtColor(picture, cv2.COLOR_RGB2BGR)):
+        png = tmp.with_name(tmp.name + ".png")
+        if not cv2.imwrite(str(png), cv2.cvtColor(picture, cv2.COLOR_RGB2BGR)):
             raise OSError(f"could not write {path}")
-        Path(str(tmp) + ".png").replace(tmp)
+        png.replace(tmp)
 
 
 # -- the table ---------------------------------------------------------------------------------
