@@ -2,10 +2,14 @@
 + argmin) on the CPU, at step 1 and step 40 of a trajectory, in both modes.
 
     python bench/bench_policy_step.py [--threads 2]
+    python bench/bench_policy_step.py --conditional [--threads 1]
 
 The networks are built as ``lfp reproduce``'s default recipes build them (``lfp.reproduce.FULL``:
 the expert and the action predictors may differ). Writes the "Policy step" section of
 docs/benchmarks.md. The networks are untrained: the cost does not depend on the weights.
+``--conditional``: the step with the four action networks against the step with one
+action-conditional network of the same recipe (lfp/action_conditional.py), measured in turn in
+one run; writes the "Policy step: four action networks vs one action-conditional" section.
 """
 
 from __future__ import annotations
@@ -41,14 +45,82 @@ def time_steps(policy: LfPPolicy, images: list[np.ndarray], repeats: int) -> dic
     return {t: float(np.median(times[:, t])) for t in range(len(images))}
 
 
+CONDITIONAL_SECTION = "Policy step: four action networks vs one action-conditional"
+
+
+def compare_conditional(args: argparse.Namespace) -> str:
+    """The step and the action predictions with the four networks and with the conditional one,
+    taken in turn (trajectory by trajectory) so that a busy machine slows both alike."""
+    from lfp.action_conditional import ConditionalActionPredictor, conditional_config
+
+    expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
+    predictors = {"four": ActionPredictors([PredNet(action_config).eval() for _ in range(4)]),
+                  "conditional": ConditionalActionPredictor(PredNet(conditional_config(action_config)).eval())}
+    height, width = FULL.view_size
+    view = GridView(((96.7, 373.2), (542.3, 373.2), (542.3, 105.8), (96.7, 105.8)), height, width)
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(40)]
+    expert = PredNet(expert_config).eval()
+    rows = {}
+    for mode in ("sequence", "single"):
+        policies = {name: LfPPolicy(expert, actions, view, mode=mode) for name, actions in predictors.items()}
+        for policy in policies.values():
+            time_steps(policy, images[:3], 1)  # warm-up
+        runs = {name: [] for name in policies}
+        for _ in range(args.repeats):
+            for name, policy in policies.items():
+                runs[name].append(time_steps(policy, images, 1))
+        for name in policies:
+            rows[mode, name] = tuple(float(np.median([r[t] for r in runs[name]])) for t in (0, 39))
+    with torch.inference_mode():
+        state = torch.from_numpy(view(images[0]))
+        predict_ms = {name: [] for name in predictors}
+        for _ in range(5):
+            for name, actions in predictors.items():
+                predict_ms[name].append(time_call(lambda: actions.predict(state)))
+        predict_ms = {name: float(np.median(v)) for name, v in predict_ms.items()}
+    networks = {"four": predictors["four"].models, "conditional": [predictors["conditional"].model]}
+    parameters = {name: sum(p.numel() for m in models for p in m.parameters()) for name, models in networks.items()}
+    table = "\n".join(f"| {mode} | {rows[mode, 'four'][0]:.1f} / {rows[mode, 'four'][1]:.1f} | "
+                      f"{rows[mode, 'conditional'][0]:.1f} / {rows[mode, 'conditional'][1]:.1f} |"
+                      for mode in ("sequence", "single"))
+    return f"""
+Command: `python bench/bench_policy_step.py --conditional --threads {args.threads}`
+({machine()}, CPU, {args.threads} torch threads). One `LfPPolicy.decide` on a 480 x 640 image as in
+"Policy step" (the default expert {expert_config.stack_sizes} with coordinate channels), once with the four
+action networks {action_config.stack_sizes} (`ActionPredictors`: one grouped pass) and once with one
+action-conditional network of the same stacks (`ConditionalActionPredictor`: the network under each
+action's one-hot planes as four groups of one read-out pass). The two are timed in turn, trajectory by
+trajectory; median of {args.repeats} trajectories of 40 steps each.
+
+| mode | four networks: step 1 / step 40 (ms) | one conditional network: step 1 / step 40 (ms) |
+|---|---|---|
+{table}
+
+The four action predictions alone: {predict_ms['four']:.2f} ms with the four networks,
+{predict_ms['conditional']:.2f} ms with the conditional one. Parameters: {parameters['four']} (four networks),
+{parameters['conditional']} (the conditional one; its gates take 4 more input channels). In single mode
+the four networks' policy does not fuse the expert into their pass here either: the default expert's
+stacks differ from theirs.
+"""
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--no-write", action="store_true")
+    parser.add_argument("--conditional", action="store_true",
+                        help="compare the four action networks with one action-conditional network")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    if args.conditional:
+        body = compare_conditional(args)
+        print(body)
+        if not args.no_write:
+            write_section(CONDITIONAL_SECTION, body)
+        return 0
     expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
     actions = ActionPredictors([PredNet(action_config).eval() for _ in range(4)])
     height, width = FULL.view_size
