@@ -41,7 +41,7 @@ def expert_nearest(model, task, images) -> tuple[float, dict[int, float]]:
             prediction = expert.predict_single(images[start])
             truths = torch.stack([images[GRID.step(start, a)[0]] for a in ACTIONS])
             nearest = ACTIONS[int(((truths - prediction) ** 2).mean(dim=(1, 2, 3)).argmin())]
-            by_row.setdefault(start.y, []).append(nearest == task.expert_action(start))
+            by_row.setdefault(start.y, []).append(nearest == task.expert_move(start))
     hits = [h for row in by_row.values() for h in row]
     return float(np.mean(hits)), {y: float(np.mean(h)) for y, h in sorted(by_row.items())}
 

@@ -65,9 +65,9 @@ def main() -> int:
             score = METRICS["mse-minus-change"](prediction, predictions, state)
             pick = choose_action(score.tolist())
             chosen[pick.value] += 1
-            if pick != task.expert_action(start):
+            if pick != task.expert_move(start):
                 wrong += 1
-                explained += choose_action((-elsewhere).tolist()) == task.expert_action(start)
+                explained += choose_action((-elsewhere).tolist()) == task.expert_move(start)
     n = len(task.starts)
     print(json.dumps({
         "task": task.name, "models": str(args.models), "starts": n,

@@ -26,7 +26,7 @@ from drivers.types import (
     JointTrajectory,
     Observation,
 )
-from lfp.grid import GRID, Action, Cell
+from lfp.grid import GRID, Action, Cell, HumanMove
 
 if TYPE_CHECKING:  # a recorder is optional; rerun is imported only by whoever attaches one
     from drivers.recording import RobotRecorder
@@ -40,7 +40,7 @@ class Lifecycle(str, enum.Enum):
 
 
 class Demonstrator(ABC):
-    """The human who demonstrates a task by moving the puck one cell per step, in view.
+    """The human who demonstrates a task by moving the puck, one move per step, in view.
 
     The camera is the robot's; the images keep the human's arm (the paper does not remove it).
     """
@@ -50,8 +50,9 @@ class Demonstrator(ABC):
         """The human takes the puck at ``cell``."""
 
     @abstractmethod
-    def move(self, action: Action) -> ActionOutcome:
-        """The human moves the puck one cell (a move off the grid is blocked)."""
+    def move(self, action: HumanMove) -> ActionOutcome:
+        """The human moves the puck: one cell, or (a task whose human moves otherwise) a
+        diagonal step or two cells at once (a move off the grid is blocked)."""
 
     @abstractmethod
     def observe(self) -> Observation:

@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from lfp.atomic_files import fsync_dir, fsync_file
-from lfp.grid import Action, Cell
+from lfp.grid import Cell, HumanMove, parse_move
 from lfp.tasks import EpisodeSpec, check_episode_name
 
 FORMAT_VERSION = 2  # 2: demonstrations also hold frames with the human's hand withdrawn
@@ -83,8 +83,8 @@ class Episode:
         return tuple(Cell.from_sequence(c) for c in self.manifest["cells"])
 
     @property
-    def actions(self) -> tuple[Action, ...]:
-        return tuple(Action.parse(a) for a in self.manifest["actions"])
+    def actions(self) -> tuple[HumanMove, ...]:
+        return tuple(parse_move(a) for a in self.manifest["actions"])
 
     @property
     def timestamps(self) -> tuple[float, ...]:

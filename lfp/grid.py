@@ -1,6 +1,6 @@
 """The task space of the experiment: a 15 x 9 grid of cells and four one-cell actions.
 
-This is the only place the grid's size and the actions are defined. Cell (x, y): x = 0..14 left to
+This is the only place the grid's size, the robot's actions and the human's other moves are defined. Cell (x, y): x = 0..14 left to
 right, y = 0..8 bottom to top as the overhead camera sees it. Metric geometry (cell size, where the
 grid lies on the table) is workspace configuration and lives in ``robots/workspace.toml``.
 """
@@ -67,6 +67,84 @@ ACTIONS: tuple[Action, ...] = (Action.UP, Action.DOWN, Action.LEFT, Action.RIGHT
 
 
 @dataclass(frozen=True)
+class Move:
+    """A move the human can make in one step that is none of the robot's four actions: a
+    diagonal step, or several cells at once (a task file says which its human makes).
+
+    Named by its primitives, vertical first, joined by ``+``: ``up+right`` is one diagonal step,
+    ``right+right`` two cells to the right. The robot, which has only the four actions, needs
+    ``len(primitives)`` steps for it. Use :func:`parse_move`: it gives an :class:`Action` for the
+    four one-cell moves, so each move has one spelling and one type.
+    """
+
+    dx: int
+    dy: int
+
+    def __post_init__(self) -> None:
+        for name in ("dx", "dy"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise TypeError(f"Move.{name} must be an int, got {value!r}")
+        if (self.dx, self.dy) == (0, 0):
+            raise ValueError("a move must change the cell")
+
+    @property
+    def delta(self) -> tuple[int, int]:
+        return self.dx, self.dy
+
+    @property
+    def primitives(self) -> tuple[Action, ...]:
+        vertical = (Action.UP if self.dy > 0 else Action.DOWN,) * abs(self.dy)
+        horizontal = (Action.RIGHT if self.dx > 0 else Action.LEFT,) * abs(self.dx)
+        return vertical + horizontal
+
+    @property
+    def value(self) -> str:
+        return "+".join(a.value for a in self.primitives)
+
+    def __str__(self) -> str:
+        return self.value
+
+
+#: Anything the human may do in one step (the robot: an Action only).
+HumanMove = Action | Move
+
+
+def move_between(start: Cell, end: Cell) -> HumanMove:
+    """The move that takes the puck from ``start`` to ``end`` (an Action where it is one)."""
+    return move_of(end.x - start.x, end.y - start.y)
+
+
+def move_of(dx: int, dy: int) -> HumanMove:
+    """The move with this displacement: an Action for the four one-cell moves, else a Move."""
+    for action in ACTIONS:
+        if action.delta == (dx, dy):
+            return action
+    return Move(dx, dy)
+
+
+def parse_move(value: HumanMove | str) -> HumanMove:
+    """``"up"`` -> Action.UP, ``"up+right"`` -> Move(1, 1); a clear ValueError for anything else."""
+    if isinstance(value, (Action, Move)):
+        return move_of(*value.delta)
+    parts = str(value).lower().split("+")
+    try:
+        actions = [Action.parse(part.strip()) for part in parts]
+    except ValueError:
+        raise ValueError(f"unknown move {value!r}: one of up, down, left, right, or several joined "
+                         "by '+' (up+right: one diagonal step; right+right: two cells)") from None
+    dx, dy = sum(a.delta[0] for a in actions), sum(a.delta[1] for a in actions)
+    if (dx, dy) == (0, 0):
+        raise ValueError(f"move {value!r} goes nowhere")
+    return move_of(dx, dy)
+
+
+def primitives_of(move: HumanMove) -> tuple[Action, ...]:
+    """The robot's actions that together make ``move`` (vertical first)."""
+    return (move,) if isinstance(move, Action) else move.primitives
+
+
+@dataclass(frozen=True)
 class Grid:
     columns: int = 15
     rows: int = 9
@@ -91,13 +169,14 @@ class Grid:
             for x in range(self.columns):
                 yield Cell(x, y)
 
-    def target(self, cell: Cell, action: Action | str) -> Cell:
-        """Where ``action`` would take the puck from ``cell`` (possibly off the grid)."""
-        dx, dy = Action.parse(action).delta
+    def target(self, cell: Cell, action: HumanMove | str) -> Cell:
+        """Where ``action`` (an Action, or a human's Move) would take the puck from ``cell``
+        (possibly off the grid)."""
+        dx, dy = parse_move(action).delta
         return Cell(cell.x + dx, cell.y + dy)
 
-    def step(self, cell: Cell, action: Action | str) -> tuple[Cell, bool]:
-        """Apply ``action`` at ``cell``: (new cell, moved). A move off the grid is blocked."""
+    def step(self, cell: Cell, action: HumanMove | str) -> tuple[Cell, bool]:
+        """Apply ``action`` at ``cell``: (new cell, moved). A move off the grid is blocked whole."""
         self.require(cell)
         target = self.target(cell, action)
         if self.contains(target):

@@ -12,7 +12,9 @@ Pieces:
 * :data:`METRICS` - how Q(a) is compared with P: the paper's ``"mse"``, and
   ``"mse-minus-change"``, which subtracts how little Q(a) changes the current state (plain MSE
   between two imperfect predictions favours the most copy-like one; ``shared/notes/prednet.md``).
-* :class:`LfPPolicy` - the policy: an image in, an action out.
+* :class:`LfPPolicy` - the policy: an image in, an action out (``horizon=2``: a plan of up to two
+  actions, for a human whose one move the robot makes in two; ``recovery``: what the closed loop
+  does when the trajectory stops making progress, :mod:`lfp.recovery`).
 
 The policy only decides: it never sees the goal, a driver or a recorder. The closed loop that
 runs it on a robot and scores the trajectory is :mod:`lfp.trajectory`.
@@ -106,12 +108,27 @@ def mse_minus_change_score(expert: Tensor, actions: Tensor, state: Tensor) -> Te
 METRICS: dict[str, Metric] = {"mse": mse_score, "mse-minus-change": mse_minus_change_score}
 
 
+def choose_index(scores: Sequence[float]) -> int:
+    """The index of the lowest score; ties go to the earlier one."""
+    return min(range(len(scores)), key=lambda k: (float(scores[k]), k))
+
+
 def choose_action(scores: Sequence[float]) -> Action:
     """The action with the lowest score; ties go to the earlier action in ``ACTIONS``."""
     if len(scores) != len(ACTIONS):
         raise ValueError(f"need {len(ACTIONS)} scores, got {len(scores)}")
-    best = min(range(len(ACTIONS)), key=lambda k: (float(scores[k]), k))
-    return ACTIONS[best]
+    return ACTIONS[choose_index(scores)]
+
+
+#: The plans a two-step look-ahead compares with P: every action, then every pair in ACTIONS
+#: order (a pair that undoes itself, up then down, predicts the puck staying put).
+PLANS_1: tuple[tuple[Action, ...], ...] = tuple((a,) for a in ACTIONS)
+PLANS_2: tuple[tuple[Action, ...], ...] = PLANS_1 + tuple((a, b) for a in ACTIONS for b in ACTIONS)
+
+
+def plan_name(plan: Sequence[Action]) -> str:
+    """``"up"``, or ``"up,right"`` for up then right."""
+    return ",".join(a.value for a in plan)
 
 
 # --------------------------------------------------------------------------------------------
@@ -128,11 +145,25 @@ class Decision:
     expert_prediction: np.ndarray  # P, 3 x H x W
     action_predictions: np.ndarray  # Q(a), 4 x 3 x H x W in ACTIONS order
     state_view: np.ndarray  # s_t, 3 x H x W
+    # The actions to perform before the next decision (horizon 2: one or two; ``action`` first),
+    # and every plan's score under ``metric`` (horizon 2 only).
+    plan: tuple[Action, ...] = ()
+    plan_scores: dict[str, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not self.plan:
+            object.__setattr__(self, "plan", (Action.parse(self.action),))
 
     @property
     def scores(self) -> dict[str, float]:
         """The scores under the metric that chose the action."""
         return self.scores_by_metric[self.metric]
+
+    @property
+    def runner_up(self) -> Action:
+        """The best-scoring action other than ``action``: what a recovery takes instead."""
+        chosen = Action.parse(self.action)
+        return min((a for a in ACTIONS if a != chosen), key=lambda a: (self.scores[a.value], ACTIONS.index(a)))
 
 
 class Policy(Protocol):
@@ -141,6 +172,8 @@ class Policy(Protocol):
 
     mode: str
     metric: str
+    # Optional: a :data:`lfp.recovery.RECOVERIES` strategy the closed loop applies (absent: none).
+    # recovery: str | None
 
     def reset(self) -> None: ...
 
@@ -161,7 +194,8 @@ class ExpertPredictor(Protocol):
 
 
 class ActionPredictor(Protocol):
-    """What the policy needs of the action predictors: Q(a) for every action, ``[4, C, H, W]``."""
+    """What the policy needs of the action predictors: Q(a) for every action, ``[4, C, H, W]``
+    (a two-step look-ahead also asks it of its own predictions, one at a time)."""
 
     frame_shape: tuple[int, int, int]
 
@@ -179,14 +213,28 @@ class LfPPolicy:
     ``expert`` and ``actions`` may also be any :class:`ExpertPredictor` / :class:`ActionPredictor`
     (the oracle tests pass the simulator's true images this way).
     Single mode reads the networks' weights when the policy is built (as ActionPredictors does).
+
+    ``horizon=2`` also predicts every pair of actions (Q(b) of Q(a)) and compares all 20 plans
+    with P: a human who moves diagonally, or two cells at once, makes in one move what the robot
+    makes in two, and no single Q(a) looks like it. The plan that scores lowest is performed
+    whole before the next image (the expert, in sequence mode, then sees states like the
+    human's). ``recovery`` names what the closed loop does when the trajectory stops making
+    progress (:data:`lfp.recovery.RECOVERIES`; None: nothing, Algorithm 1 as the paper has it).
     """
 
     def __init__(self, expert: PredNet | ExpertPredictor, actions: ActionPredictors | ActionPredictor,
-                 view: GridView, mode: Mode = "sequence", metric: str = "mse-minus-change"):
+                 view: GridView, mode: Mode = "sequence", metric: str = "mse-minus-change",
+                 horizon: int = 1, recovery: str | None = None):
+        from lfp.recovery import check_recovery
+
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
         if metric not in METRICS:
             raise ValueError(f"unknown metric {metric!r}; expected one of {sorted(METRICS)}")
+        if horizon not in (1, 2):
+            raise ValueError(f"horizon must be 1 (Algorithm 1) or 2 (a two-action look-ahead), got {horizon!r}")
+        self.horizon = horizon
+        self.recovery = check_recovery(recovery)
         self.expert: ExpertPredictor = StatefulPredictor(expert) if isinstance(expert, PredNet) else expert
         expected = tuple(self.expert.frame_shape)
         found = tuple(actions.frame_shape)
@@ -225,15 +273,31 @@ class LfPPolicy:
                                metric(expert_prediction, action_predictions, state).tolist()))
                 for name, metric in METRICS.items()
             }
+            plan, plan_scores = None, None
+            if self.horizon == 2:
+                plan, plan_scores = self._look_ahead(expert_prediction, action_predictions, state)
         chosen = choose_action([scores_by_metric[self.metric][a.value] for a in ACTIONS])
         return Decision(
-            action=chosen,
+            action=chosen if plan is None else plan[0],
             scores_by_metric=scores_by_metric,
             metric=self.metric,
             expert_prediction=expert_prediction.cpu().numpy(),
             action_predictions=action_predictions.cpu().numpy(),
             state_view=state_view,
+            plan=plan or (),
+            plan_scores=plan_scores,
         )
+
+    def _look_ahead(self, expert_prediction: Tensor, action_predictions: Tensor, state: Tensor
+                    ) -> tuple[tuple[Action, ...], dict[str, float]]:
+        """The plan of one or two actions whose predicted outcome scores lowest against P."""
+        if isinstance(self.actions, ActionPredictors):  # all 16 pairs in one grouped pass
+            second = self.actions.predict(action_predictions)
+        else:
+            second = torch.stack([self.actions.predict(q) for q in action_predictions])
+        candidates = torch.cat([action_predictions, second.to(action_predictions).flatten(0, 1)])
+        scores = METRICS[self.metric](expert_prediction, candidates, state).tolist()
+        return PLANS_2[choose_index(scores)], {plan_name(p): s for p, s in zip(PLANS_2, scores)}
 
     def predict(self, state: Tensor) -> tuple[Tensor, Tensor]:
         """P ``[3, H, W]`` and the four Q(a) ``[4, 3, H, W]`` for the view ``state``.

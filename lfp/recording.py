@@ -39,7 +39,7 @@ import rerun.blueprint as rrb
 
 from drivers import recording as robot
 from drivers.recording import RecordingFile, RobotRecorder
-from lfp.grid import ACTIONS, Action, Cell
+from lfp.grid import ACTIONS, Action, Cell, parse_move
 
 VIEW = "images/view"
 EXPERT = "predictions/expert"
@@ -211,7 +211,7 @@ class LoopRecorder:
 
     def log_episode_step(self, episode: str, index: int, action: Action | None, cell: Cell) -> None:
         """A recorded episode's frame ``index``: the action that led to it and the puck's cell."""
-        what = "start" if action is None else Action.parse(action).value
+        what = "start" if action is None else parse_move(action).value
         self.stream.log(DECISION, rr.TextLog(f"{episode} frame {index}: {what}, puck at {cell}"),
                         rr.AnyValues(action=what, step_in_trajectory=index, cell_after=[cell.x, cell.y]))
 

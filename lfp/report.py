@@ -19,7 +19,7 @@ import numpy as np
 from lfp.atomic_files import write_bytes_atomic, write_text_atomic
 from lfp.grid import GRID, Action
 from lfp.trajectory import TrajectoryResult
-from lfp.tasks import TASKS
+from lfp.tasks import get_task
 
 #: Tow et al. (2017): Table I (success in %, no deviation in %, extra steps) and Table II (in %).
 PAPER_FIGURES: dict[str, dict] = {
@@ -102,7 +102,7 @@ def success_heatmap(task: str, results: Iterable[TrajectoryResult], cell_px: int
     """An RGB picture of the 15 x 9 grid as the camera sees it (y up): green where the trajectory
     from that start succeeded, red where it failed, gold at goals, grey elsewhere; each tried
     cell is labelled with its steps taken minus the ground-truth length ("0" = the expert's path)."""
-    goals = TASKS[task].goals
+    goals = get_task(task).goals
     by_start = {r.start: r for r in results if r.task == task}
     top = 28
     image = np.full((top + GRID.rows * cell_px + 1, GRID.columns * cell_px + 1, 3), 255, np.uint8)
@@ -186,14 +186,14 @@ def _met(value: float | None, goal: float) -> str:
 
 def _by_metric(tasks: Mapping[str, dict] | Mapping[str, Mapping[str, dict]]) -> Mapping[str, Mapping[str, dict]]:
     """``{metric: {task: figures}}``; a bare ``{task: figures}`` is one unnamed metric's."""
-    if tasks and set(tasks) <= set(TASKS):
+    if tasks and all(isinstance(v, Mapping) and {"sequence", "single"} & set(v) for v in tasks.values()):
         return {"ours": tasks}
     return tasks
 
 
 def _columns(by_metric: Mapping[str, Mapping[str, dict]]) -> list[tuple[str, str | None]]:
     """(task, metric) per column, the paper's first (metric None) for each task."""
-    task_names = [t for t in TASKS if any(t in tasks for tasks in by_metric.values())]
+    task_names = list(dict.fromkeys(t for tasks in by_metric.values() for t in tasks))
     return [(t, m) for t in task_names for m in (None, *by_metric) if m is None or t in by_metric[m]]
 
 

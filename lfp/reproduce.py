@@ -50,8 +50,8 @@ from lfp.report import (
     write_atomically,
     write_png,
 )
-from lfp.sequences import HUMAN_ARM_OPTIONS, PREDICTORS, is_expert
-from lfp.tasks import TASKS, all_episodes
+from lfp.sequences import HUMAN_ARM_OPTIONS, PREDICTORS, is_expert, predictors_for
+from lfp.tasks import PAPER_TASKS, Task, all_episodes, get_task, task_reference
 from lfp.train import TrainConfig
 from lfp.trajectory import TrajectoryResult, run_trajectory
 from lfp.view import GridView
@@ -89,7 +89,8 @@ class Recipe:
 class ReproduceConfig:
     """Everything that decides a reproduction's figures (written into metrics.json)."""
 
-    recipes: Mapping[str, Recipe]  # one per predictor (PREDICTORS)
+    recipes: Mapping[str, Recipe]  # one per predictor (the tasks' experts and the four actions)
+    tasks: tuple[str, ...] = PAPER_TASKS  # names, or task files' paths (lfp.tasks.get_task)
     human_arm: str = "keep"  # the experts' training frames (lfp.sequences.HUMAN_ARM_OPTIONS)
     seed: int = 0  # of every predictor's training (the sim and the collection are deterministic)
     starts_per_task: int = 0  # 0: every start of the task
@@ -111,13 +112,33 @@ class ReproduceConfig:
         robot_names(self.evaluation_robots)  # a remote robot given twice fails now
         if self.jobs < 1 or self.threads_per_job < 1:
             raise ValueError("jobs and threads_per_job must be at least 1")
-        if set(self.recipes) != set(PREDICTORS):
-            raise ValueError(f"need a recipe for each predictor {list(PREDICTORS)}, got {sorted(self.recipes)}")
+        if set(self.recipes) != set(self.predictors):
+            raise ValueError(f"need a recipe for each predictor {list(self.predictors)}, got {sorted(self.recipes)}")
         if self.human_arm not in HUMAN_ARM_OPTIONS:
             raise ValueError(f"unknown human-arm option {self.human_arm!r}; expected one of {HUMAN_ARM_OPTIONS}")
         shapes = {(r.model.height, r.model.width) for r in self.recipes.values()}
         if len(shapes) != 1:
             raise ValueError(f"every predictor must see one view size, got {sorted(shapes)}")
+
+    @property
+    def task_list(self) -> list[Task]:
+        return [get_task(t) for t in self.tasks]
+
+    @property
+    def predictors(self) -> tuple[str, ...]:
+        """The tasks' experts, then the four action predictors."""
+        return predictors_for(self.tasks)
+
+    def with_tasks(self, tasks: Sequence[str | Task]) -> ReproduceConfig:
+        """The run on other tasks (``lfp reproduce --task``): each expert trains with this run's
+        expert recipe, the action predictors with theirs."""
+        expert = next(r for name, r in self.recipes.items() if is_expert(name))
+        found = [get_task(t) for t in tasks]
+        if len({t.name for t in found}) != len(found):
+            raise ValueError(f"a task is given twice: {[t.name for t in found]}")
+        references = tuple(task_reference(t) for t in found)
+        return replace(self, tasks=references, recipes={name: expert if is_expert(name) else self.recipes[name]
+                                                        for name in predictors_for(references)})
 
     @property
     def evaluation_robots(self) -> tuple[str, ...]:
@@ -218,7 +239,7 @@ def _say(message: str) -> None:
     print(f"reproduce: {message}", file=sys.stderr, flush=True)
 
 
-def collect_stage(data: Path, driver_name: str, record: Path | None = None) -> None:
+def collect_stage(data: Path, driver_name: str, record: Path | None = None, tasks: Sequence[str] = PAPER_TASKS) -> None:
     from drivers.registry import open_driver  # the driver is chosen here, at start-up
     from lfp.collect import collect
     from lfp.episodes import EpisodeStore
@@ -230,16 +251,18 @@ def collect_stage(data: Path, driver_name: str, record: Path | None = None) -> N
             open_driver(driver_name) as driver:
         if recorder is not None:
             recorder.attach(driver)
-        report = collect(driver, EpisodeStore(data), list(all_episodes()), progress=True, recorder=recorder)
+        report = collect(driver, EpisodeStore(data), list(all_episodes(tasks)), progress=True, recorder=recorder)
     _say(f"collect: {len(report.recorded)} episodes recorded, {len(report.skipped)} already complete")
 
 
 def _train_jobs(data: Path, models: Path, config: ReproduceConfig) -> list[Job]:
     jobs = []
-    for name in PREDICTORS:
+    references = {get_task(t).name: t for t in config.tasks}
+    for name in config.predictors:
         recipe = config.recipes[name]
+        task = ["--task", references[name]] if name in references else []
         jobs.append(Job(f"train {name}",
-                        lfp_command("train", "--data", str(data), "--out", str(models), "--predictors", name,
+                        lfp_command("train", "--data", str(data), "--out", str(models), "--predictors", name, *task,
                                     *recipe.train_arguments(), "--human-arm", config.human_arm,
                                     "--seed", str(config.seed), "--threads", str(config.threads_per_job),
                                     "--device", config.device),
@@ -272,14 +295,15 @@ def _evaluate_jobs(models: Path, out: Path, config: ReproduceConfig, parts: Path
     robots = config.evaluation_robots
     drivers = [part for spec in robots for part in ("--driver", spec)]
     for metric, starts in _evaluation_runs(config):
-        for task in TASKS:
+        for reference in config.tasks:
+            task = get_task(reference).name
             for mode in ("sequence", "single"):
                 folder = _evaluation_dir(out, metric) / f"{task}-{mode}"
                 # A fleet's robots serve one evaluation at a time (a robot runs one start at a
                 # time): each evaluation waits for the one before it, and spreads over them all.
                 previous = (jobs[-1].label,) if len(robots) > 1 and jobs else ()
                 jobs.append(Job(f"evaluate {task} {mode} ({metric})",
-                                lfp_command("evaluate", "--models", str(models), "--out", str(folder), "--task", task,
+                                lfp_command("evaluate", "--models", str(models), "--out", str(folder), "--task", reference,
                                             "--mode", mode, "--metric", metric, *drivers,
                                             "--sample", str(starts), "--max-steps", str(config.max_steps),
                                             "--threads", str(config.threads_per_job), "--device", config.device,
@@ -339,7 +363,7 @@ def train_and_evaluate_stage(data: Path, models: Path, out: Path, config: Reprod
     # predictors; evaluations as their networks become ready.
     order = sorted(train, key=lambda j: -_training_cost(config.recipes[j.label.split()[-1]]))
     run_jobs([*order, *evaluate], config.jobs, config.threads_per_job, on_start=on_start, on_done=on_done)
-    predictors = {name: read_sidecar(models / f"{name}.safetensors")["metadata"]["metrics"] for name in PREDICTORS}
+    predictors = {name: read_sidecar(models / f"{name}.safetensors")["metadata"]["metrics"] for name in config.predictors}
     results = {}
     for metric, _ in _evaluation_runs(config):
         lines = []
@@ -391,7 +415,8 @@ def strips_stage(models: Path, out: Path, config: ReproduceConfig) -> list[str]:
     written = []
     with open_driver(config.driver) as driver:
         view = GridView.from_camera(driver.describe()["camera"], *config.view_size)
-        for name, task in TASKS.items():
+        for task in config.task_list:
+            name = task.name
             expert = _load(models, name, config)
             policy = _RecordingPolicy(LfPPolicy(expert, actions, view, mode="sequence", metric=config.metric))
             count = max(1, config.strip_starts)
@@ -432,7 +457,7 @@ def cell_images(driver_name: str, height: int, width: int) -> dict:
     return images
 
 
-def prediction_check(checkpoints: Mapping[str, Path], images: Mapping) -> dict:
+def prediction_check(checkpoints: Mapping[str, Path], images: Mapping, tasks: Sequence[str | Task] = PAPER_TASKS) -> dict:
     """How good each prediction is on its own, from every start, against the simulator's true images.
 
     ``checkpoints``: predictor name -> checkpoint; ``images``: :func:`cell_images`. Per task: the
@@ -444,7 +469,8 @@ def prediction_check(checkpoints: Mapping[str, Path], images: Mapping) -> dict:
     """
     actions = ActionPredictors([load_checkpoint(checkpoints[a.value])[0] for a in ACTIONS])
     check = {}
-    for name, task in TASKS.items():
+    for task in map(get_task, tasks):
+        name = task.name
         expert = StatefulPredictor(load_checkpoint(checkpoints[name])[0])
         expert_hits, action_hits, by_row = 0, 0, {}
         chosen_right = dict.fromkeys(METRICS, 0)
@@ -452,15 +478,18 @@ def prediction_check(checkpoints: Mapping[str, Path], images: Mapping) -> dict:
             for start in task.starts:
                 state = images[start]
                 expert_prediction, action_predictions = expert.predict_single(state), actions.predict(state)
-                truths = torch.stack([images[GRID.step(start, a)[0]] for a in ACTIONS])
-                expert_action = task.expert_action(start)
-                hit = ACTIONS[_nearest(truths, expert_prediction)] == expert_action
+                # The four actions' outcomes, and the expert's where its move is none of them
+                # (a diagonal step, two cells): P must lie nearest the expert's.
+                expert_move = task.expert_move(start)
+                moves = [*ACTIONS, *([] if expert_move in ACTIONS else [expert_move])]
+                truths = torch.stack([images[GRID.step(start, m)[0]] for m in moves])
+                hit = moves[_nearest(truths, expert_prediction)] == expert_move
                 expert_hits += hit
                 by_row.setdefault(start.y, []).append(hit)
-                action_hits += sum(_nearest(truths, action_predictions[k]) == k for k in range(len(ACTIONS)))
+                action_hits += sum(_nearest(truths[:len(ACTIONS)], action_predictions[k]) == k for k in range(len(ACTIONS)))
                 for metric, score in METRICS.items():
                     chosen = choose_action(score(expert_prediction, action_predictions, state).tolist())
-                    chosen_right[metric] += chosen == expert_action
+                    chosen_right[metric] += chosen in task.expert_first_actions(start)
         n = len(task.starts)
         check[name] = {"expert_nearest_true_outcome": expert_hits / n,
                        "expert_nearest_true_outcome_by_row": {str(y): sum(h) / len(h) for y, h in sorted(by_row.items())},
@@ -473,7 +502,7 @@ def prediction_check_stage(models: Path, config: ReproduceConfig) -> dict:
     """:func:`prediction_check` of this run's six predictors."""
     torch.set_num_threads(config.threads_per_job)
     images = cell_images(config.driver, *config.view_size)
-    return prediction_check({name: models / f"{name}.safetensors" for name in PREDICTORS}, images)
+    return prediction_check({name: models / f"{name}.safetensors" for name in config.predictors}, images, config.tasks)
 
 
 def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, command: str = "lfp reproduce",
@@ -498,7 +527,8 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     out.mkdir(parents=True, exist_ok=True)
     clock = Stopwatch()
     started = time.perf_counter()
-    clock.run("collect", collect_stage, data, config.driver, None if parts is None else parts / "collect.rrd")
+    clock.run("collect", collect_stage, data, config.driver, None if parts is None else parts / "collect.rrd",
+              config.tasks)
     predictors, results, stage_times = train_and_evaluate_stage(data, models, out, config, parts)
     clock.timing_s.update(stage_times)
     if parts is not None:
@@ -524,7 +554,7 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     if robots is not None:  # the robots of a fleet, the starts each ran, and any that left it
         metrics["robots"] = robots
     heatmaps = []
-    for task in TASKS:
+    for task in (t.name for t in config.task_list):
         for mode in ("sequence", "single"):
             path = f"heatmap-{task}-{mode}.png"
             write_png(out / path, success_heatmap(task, [r for r in results[config.metric] if r.mode == mode]))
@@ -532,7 +562,7 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     write_atomically(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     images = {"Success by start cell (label: extra steps; x: failed)": heatmaps,
               "Predicted vs actual images along a trajectory": strips,
-              "Loss curves": [os.path.relpath(models / f"{n}.loss.png", out) for n in PREDICTORS]}
+              "Loss curves": [os.path.relpath(models / f"{n}.loss.png", out) for n in config.predictors]}
     notes = [f"The `{m}` evaluation ran on {config.compare_starts_per_task or 'all'} "
              f"{'evenly spread ' if config.compare_starts_per_task else ''}starts per task, with the same networks "
              "and driver." for m in config.compare_metrics]

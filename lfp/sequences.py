@@ -1,7 +1,8 @@
 """Training material for the six predictors: which episodes feed which network, cut into windows.
 
 The paper trains one expert predictor per task (on that task's human demonstrations) and one
-predictor per robot action (on that action's primitive runs), on sequences of nt = 5 frames.
+predictor per robot action (on that action's primitive runs), on sequences of nt = 5 frames. An
+expert is named after its task: the paper's two, or any task file's (``lfp.tasks.get_task``).
 """
 
 from __future__ import annotations
@@ -12,21 +13,32 @@ import numpy as np
 
 from lfp.episodes import Episode, EpisodeStore
 from lfp.grid import ACTIONS
-from lfp.tasks import TASKS, TRAIN, VAL, EpisodeSpec, demonstration_episodes, primitive_episodes
+from lfp.tasks import TASKS, TRAIN, VAL, EpisodeSpec, demonstration_episodes, get_task, primitive_episodes
 from lfp.view import GridView
 
-#: The six networks: one expert per task, then one per action (ACTIONS order).
-PREDICTORS: tuple[str, ...] = (*TASKS, *(a.value for a in ACTIONS))
+ACTION_PREDICTORS: tuple[str, ...] = tuple(a.value for a in ACTIONS)
+#: The paper's six networks: one expert per task, then one per action (ACTIONS order).
+PREDICTORS: tuple[str, ...] = (*TASKS, *ACTION_PREDICTORS)
+
+
+def predictors_for(tasks) -> tuple[str, ...]:
+    """The networks the policy needs for ``tasks`` (names or Tasks): their experts, then the four
+    action predictors."""
+    return (*(get_task(t).name for t in tasks), *ACTION_PREDICTORS)
 
 
 def is_expert(predictor: str) -> bool:
-    return predictor in TASKS
+    return predictor not in ACTION_PREDICTORS
 
 
 def predictor_episodes(predictor: str, split: str) -> tuple[EpisodeSpec, ...]:
     """The episodes a predictor trains (``TRAIN``) or is validated (``VAL``) on."""
-    if predictor not in PREDICTORS:
-        raise ValueError(f"unknown predictor {predictor!r}; expected one of: {', '.join(PREDICTORS)}")
+    if is_expert(predictor):
+        try:
+            get_task(predictor)
+        except ValueError:
+            raise ValueError(f"unknown predictor {predictor!r}: neither an action ({', '.join(ACTION_PREDICTORS)}) "
+                             "nor a known task (give a task file with --task)") from None
     if split not in (TRAIN, VAL):
         raise ValueError(f"split must be {TRAIN!r} or {VAL!r}, got {split!r}")
     specs = demonstration_episodes(predictor) if is_expert(predictor) else primitive_episodes(predictor)

@@ -1,136 +1,110 @@
-"""The two tasks and every recorded episode of the experiment, as data.
+"""The tasks and every recorded episode of the experiment, as data.
 
-All definitions follow ``shared/notes/protocol.md`` (the project's exact reading of Tow et al.
-2017, which leaves these details to its figures): the tasks' goals, expert rules and evaluation
-starts; the human demonstrations (training and validation starts per task); and the robot's
-primitive runs (each action twice across the grid, plus one validation run). Nothing else in the
-code base should restate them.
+A task is a file (``tasks/NAME.toml``, or any path; the format: ``lfp.task_files``): its goal
+cells, its expert rule (which the sim's human follows and the scorer measures against), the moves
+its human can make, its evaluation starts and its demonstrations. The paper's two tasks are
+``tasks/movetopos.toml`` and ``tasks/pushpull.toml``, exactly as ``shared/notes/protocol.md``
+defines them; the robot's primitive runs (each action twice across the grid, plus one validation
+run) are defined here. Nothing else in the code base restates them.
 """
 
 from __future__ import annotations
 
 import functools
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Callable
+from pathlib import Path
 
-from lfp.grid import ACTIONS, GRID, Action, Cell
+from lfp.grid import ACTIONS, GRID, Action, Cell, HumanMove
+from lfp.task_files import load_task_file
+from lfp.task_model import (  # noqa: F401  (re-exported: the task model is part of this module's interface)
+    DEMONSTRATION,
+    FOUR_MOVES,
+    PRIMITIVE,
+    TRAIN,
+    VAL,
+    Demonstration,
+    Region,
+    Rule,
+    Task,
+)
 
 # --------------------------------------------------------------------------------------------
 # Tasks
 
+#: Where the task files live; the paper's two tasks are loaded from here at import.
+TASKS_DIR = Path(__file__).resolve().parents[1] / "tasks"
+PAPER_TASKS: tuple[str, ...] = ("movetopos", "pushpull")
 
-@dataclass(frozen=True)
-class Task:
-    """A task: its goal cells, its evaluation starts and its expert's one-step rule."""
+class _TaskCatalogue:
+    """Every task known to this process: the paper's, then any loaded by name or path."""
 
-    name: str
-    goals: frozenset[Cell]
-    starts: tuple[Cell, ...]
-    # The expert's action at an on-grid, non-goal cell; None where the rule does not apply.
-    rule: Callable[[Cell], Action | None] = field(repr=False, compare=False)
+    def __init__(self) -> None:
+        self.loaded: dict[str, Task] = {}
 
-    def is_goal(self, cell: Cell) -> bool:
-        return cell in self.goals
-
-    def expert_action(self, cell: Cell) -> Action | None:
-        """The expert's action at ``cell``; None at a goal or where the rule does not apply."""
-        GRID.require(cell)
-        if self.is_goal(cell):
-            return None
-        return self.rule(cell)
-
-    def expert_path(self, start: Cell) -> tuple[Cell, ...]:
-        """Cells the expert visits from ``start`` to a goal, both included."""
-        return self._expert_walk(start)[0]
-
-    def expert_actions(self, start: Cell) -> tuple[Action, ...]:
-        """The expert's actions along ``expert_path(start)``."""
-        return self._expert_walk(start)[1]
-
-    def _expert_walk(self, start: Cell) -> tuple[tuple[Cell, ...], tuple[Action, ...]]:
-        cells = [GRID.require(start)]
-        actions: list[Action] = []
-        while not self.is_goal(cells[-1]):
-            action = self.expert_action(cells[-1])
-            if action is None:
-                raise ValueError(
-                    f"task {self.name!r}: no expert path from {start}; "
-                    f"the expert rule does not apply at {cells[-1]}"
-                )
-            cell, moved = GRID.step(cells[-1], action)
-            # Every expert step reaches a new cell; anything else is a broken rule, not bad input.
-            if not moved or len(cells) > GRID.columns * GRID.rows:
-                raise RuntimeError(f"task {self.name!r}: expert rule stalls at {cells[-1]}")
-            cells.append(cell)
-            actions.append(action)
-        return tuple(cells), tuple(actions)
-
-    def ground_truth_length(self, start: Cell) -> int:
-        """Steps on the expert path from ``start``: the protocol's ground-truth length."""
-        return len(self.expert_path(start)) - 1
+    def add(self, task: Task) -> Task:
+        known = self.loaded.get(task.name)
+        if known is not None and known != task:
+            raise ValueError(f"two tasks named {task.name!r}: {known.source} and {task.source}; "
+                             "give one of them another name")
+        return self.loaded.setdefault(task.name, task)
 
 
-MOVETOPOS_GOAL = Cell(GRID.columns - 1, GRID.rows - 1)  # (14, 8), the top-right corner
-PUSHPULL_MIDDLE_ROW = 4  # neither half; not used by pushpull
+_CATALOGUE = _TaskCatalogue()
 
 
-def _movetopos_rule(cell: Cell) -> Action | None:
-    # Right until x = 14, then up until y = 8.
-    if cell.x < MOVETOPOS_GOAL.x:
-        return Action.RIGHT
-    if cell.y < MOVETOPOS_GOAL.y:
-        return Action.UP
-    return None
+def _paper_tasks() -> dict[str, Task]:
+    return {name: _CATALOGUE.add(load_task_file(TASKS_DIR / f"{name}.toml")) for name in PAPER_TASKS}
 
 
-def _pushpull_rule(cell: Cell) -> Action | None:
-    # Upper half pushes right to x = 14, lower half pulls left to x = 0.
-    if cell.y > PUSHPULL_MIDDLE_ROW and cell.x < GRID.columns - 1:
-        return Action.RIGHT
-    if cell.y < PUSHPULL_MIDDLE_ROW and cell.x > 0:
-        return Action.LEFT
-    return None
+def task_files() -> dict[str, Path]:
+    """The task files under ``tasks/``, by file stem."""
+    return {p.stem: p for p in sorted(TASKS_DIR.glob("*.toml"))}
 
 
-_PUSHPULL_GOALS = frozenset(
-    Cell(GRID.columns - 1, y) if y > PUSHPULL_MIDDLE_ROW else Cell(0, y)
-    for y in range(GRID.rows)
-    if y != PUSHPULL_MIDDLE_ROW
-)
-
-TASKS: dict[str, Task] = {
-    "movetopos": Task(
-        name="movetopos",
-        goals=frozenset({MOVETOPOS_GOAL}),
-        starts=tuple(c for c in GRID.cells() if c != MOVETOPOS_GOAL),
-        rule=_movetopos_rule,
-    ),
-    "pushpull": Task(
-        name="pushpull",
-        goals=_PUSHPULL_GOALS,
-        starts=tuple(
-            c for c in GRID.cells() if c.y != PUSHPULL_MIDDLE_ROW and c not in _PUSHPULL_GOALS
-        ),
-        rule=_pushpull_rule,
-    ),
-}
+def get_task(name_or_path: str | Path | Task) -> Task:
+    """A task by name (the paper's, one loaded before, or ``tasks/NAME.toml``) or by the path of
+    its file; a ValueError naming what is known otherwise."""
+    if isinstance(name_or_path, Task):
+        return _CATALOGUE.add(name_or_path)
+    text = str(name_or_path)
+    if text in _CATALOGUE.loaded:
+        return _CATALOGUE.loaded[text]
+    path = Path(text)
+    if text.endswith(".toml") or path.is_file():
+        return _CATALOGUE.add(load_task_file(path))
+    if text in task_files():
+        return _CATALOGUE.add(load_task_file(task_files()[text]))
+    known = ", ".join(dict.fromkeys([*_CATALOGUE.loaded, *task_files()]))
+    raise ValueError(f"unknown task {text!r}; known tasks: {known} (or give a task file's path)")
 
 
-def get_task(name: str) -> Task:
+def task_reference(task: Task) -> str:
+    """How another process finds ``task`` again: its name where the name alone finds this very
+    task there (the paper's, or ``tasks/NAME.toml``), else its file's path."""
+    if TASKS.get(task.name) == task:
+        return task.name
+    shipped = task_files().get(task.name)
+    if shipped is not None and load_task_file(shipped) == task:
+        return task.name
+    if task.source is None:
+        raise ValueError(f"task {task.name!r} has no file that another process could read")
+    return task.source
+
+
+def is_task_name(name: str) -> bool:
+    """Whether ``name`` names a known task (the experts are named after their tasks)."""
     try:
-        return TASKS[name]
-    except KeyError:
-        raise ValueError(f"unknown task {name!r}; known tasks: {', '.join(TASKS)}") from None
+        get_task(name)
+    except ValueError:
+        return False
+    return True
 
 
 # --------------------------------------------------------------------------------------------
 # Episodes
 
-DEMONSTRATION = "demonstration"
-PRIMITIVE = "primitive"
-TRAIN = "train"
-VAL = "val"
 
 _EPISODE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
@@ -155,7 +129,7 @@ class EpisodeSpec:
     action: str | None  # for primitives: the action's value; None for demonstrations
     split: str  # TRAIN or VAL
     cells: tuple[Cell, ...]
-    actions: tuple[Action, ...]
+    actions: tuple[HumanMove, ...]  # a demonstration's may be moves the robot lacks
 
     def __post_init__(self) -> None:
         check_episode_name(self.name)
@@ -180,20 +154,6 @@ class EpisodeSpec:
         return self.kind == DEMONSTRATION
 
 
-# Human demonstrations: each episode is the expert path from its start.
-# pushpull: rows 1 and 3 right to left from x = 14, rows 5 and 7 left to right from x = 0;
-# validation row 2 right to left, row 6 left to right. Rows 0 and 8 are never demonstrated.
-DEMONSTRATION_STARTS: dict[str, dict[str, tuple[Cell, ...]]] = {
-    "movetopos": {
-        TRAIN: (Cell(0, 0), Cell(0, 6), Cell(6, 3), Cell(10, 1)),
-        VAL: (Cell(3, 7), Cell(12, 4)),
-    },
-    "pushpull": {
-        TRAIN: (Cell(14, 1), Cell(14, 3), Cell(0, 5), Cell(0, 7)),
-        VAL: (Cell(14, 2), Cell(0, 6)),
-    },
-}
-
 # Robot primitives, each a full run across the grid: the rows (for left/right) or columns
 # (for up/down) of the training runs, and of the one validation run.
 PRIMITIVE_LINES: dict[Action, dict[str, tuple[int, ...]]] = {
@@ -204,12 +164,15 @@ PRIMITIVE_LINES: dict[Action, dict[str, tuple[int, ...]]] = {
 }
 
 
-def demonstration_episodes(task_name: str) -> tuple[EpisodeSpec, ...]:
-    """The task's demonstrations: training episodes, then validation, in protocol order."""
-    task = get_task(task_name)
+def demonstration_episodes(task: str | Task) -> tuple[EpisodeSpec, ...]:
+    """The task's demonstrations (a task or its name): training episodes, then validation, each
+    split in its file's order."""
+    task = get_task(task)
     specs = []
-    for split, starts in DEMONSTRATION_STARTS[task.name].items():
-        for index, start in enumerate(starts):
+    for split in (TRAIN, VAL):
+        demonstrations = [d for d in task.demonstrations if d.split == split]
+        for index, demonstration in enumerate(demonstrations):
+            start = demonstration.start
             specs.append(
                 EpisodeSpec(
                     name=f"{task.name}-demo-{split}-{index:02d}-x{start.x}y{start.y}",
@@ -217,8 +180,8 @@ def demonstration_episodes(task_name: str) -> tuple[EpisodeSpec, ...]:
                     task=task.name,
                     action=None,
                     split=split,
-                    cells=task.expert_path(start),
-                    actions=task.expert_actions(start),
+                    cells=demonstration.cells,
+                    actions=demonstration.moves,
                 )
             )
     return tuple(specs)
@@ -259,15 +222,24 @@ def primitive_episodes(action: Action | str | None = None) -> tuple[EpisodeSpec,
     )
 
 
+def all_episodes(tasks: Sequence[str | Task] | None = None) -> tuple[EpisodeSpec, ...]:
+    """Every episode to record: the demonstrations of ``tasks`` (default: the paper's two), then
+    the primitives."""
+    return _all_episodes(tuple(get_task(t) for t in (TASKS if tasks is None else tasks)))
+
+
 @functools.cache
-def all_episodes() -> tuple[EpisodeSpec, ...]:
-    """Every episode to record: both tasks' demonstrations, then the primitives."""
-    demos = tuple(spec for name in TASKS for spec in demonstration_episodes(name))
+def _all_episodes(tasks: tuple[Task, ...]) -> tuple[EpisodeSpec, ...]:
+    demos = tuple(spec for task in tasks for spec in demonstration_episodes(task))
     return demos + primitive_episodes()
 
 
-def get_episode(name: str) -> EpisodeSpec:
-    for spec in all_episodes():
+def get_episode(name: str, tasks: Sequence[str | Task] | None = None) -> EpisodeSpec:
+    for spec in all_episodes(tasks):
         if spec.name == name:
             return spec
     raise ValueError(f"unknown episode {name!r}; see lfp.tasks.all_episodes() for the names")
+
+
+#: The paper's two tasks, the ones ``lfp reproduce`` runs unless told otherwise.
+TASKS: dict[str, Task] = _paper_tasks()

@@ -2,8 +2,10 @@
 
 :func:`run_trajectory` puts the puck at a start, then repeats Algorithm 1's step through a driver
 (observe, decide, perform) until the puck reaches the start's own goal or the steps run out.
-The policy (:mod:`lfp.policy`) only decides; the goal is known here, to the scorer, never to the
-policy (``shared/notes/protocol.md``: "A trajectory is successful if the object arrives at the
+The policy (:mod:`lfp.policy`) only decides (an action, or with a look-ahead a plan of two,
+performed whole); where the policy asks for a recovery (:mod:`lfp.recovery`), a step after the
+puck was seen again in a cell it had been in does something else once. The goal is known here,
+to the scorer, never to the policy (``shared/notes/protocol.md``: "A trajectory is successful if the object arrives at the
 ground truth final location"). A driver is anything with ``reset_puck``, ``observe`` and
 ``perform``; one whose observation or motion fails ends the trajectory as a failure that names
 the error, so an evaluation can go on with the next start.
@@ -18,6 +20,7 @@ from typing import TYPE_CHECKING
 from drivers.errors import DriverError  # the driver interface's errors (no backend is imported)
 from lfp.grid import Action, Cell
 from lfp.policy import Policy
+from lfp.recovery import check_recovery, stopped_progressing
 from lfp.tasks import Task
 
 if TYPE_CHECKING:  # type hints only
@@ -44,6 +47,8 @@ class TrajectoryResult:
     first_action_correct: bool
     error: str | None = None  # why the robot could not go on (the trajectory then failed)
     robot: str | None = None  # which robot of a fleet ran it (lfp.fleet); None: the only one
+    recoveries: int = 0  # steps the recovery (lfp.recovery) changed
+    plans: list[list[str]] | None = None  # horizon 2: the actions of each decision, in order
 
     def to_dict(self) -> dict:
         return {
@@ -57,8 +62,11 @@ class TrajectoryResult:
             "deviated": self.deviated, "extra_steps": self.extra_steps,
             "first_action_correct": self.first_action_correct,
             "error": self.error,
-            # Only a fleet names the robot: one robot's lines stay as they always were.
+            # Only a fleet names the robot, only a recovery or a look-ahead adds its fields: a
+            # plain run's lines stay as they always were.
             **({"robot": self.robot} if self.robot is not None else {}),
+            **({"recoveries": self.recoveries} if self.recoveries else {}),
+            **({"plans": self.plans} if self.plans is not None else {}),
         }
 
     def to_json(self) -> str:
@@ -76,6 +84,7 @@ class TrajectoryResult:
             ground_truth_length=data["ground_truth_length"], deviated=data["deviated"],
             extra_steps=data["extra_steps"], first_action_correct=data["first_action_correct"],
             error=data.get("error"), robot=data.get("robot"),
+            recoveries=data.get("recoveries", 0), plans=data.get("plans"),
         )
 
 
@@ -96,32 +105,51 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
         recorder.begin_trajectory(f"{task.name}, {policy.mode} mode, {policy.metric}, from {start} (goal {goal})")
     visited, actions, scores = [start], [], []
     success, error = start == goal, None
+    recovery = check_recovery(getattr(policy, "recovery", None))
+    recoveries, plans = 0, []
     try:
         driver.reset_puck(start)
         policy.reset()
         while not success and len(actions) < max_steps:
             if recorder is not None:
                 recorder.next_step()
+            stuck = recovery is not None and stopped_progressing(visited)
+            if stuck and recovery == "reset-expert":
+                policy.reset()  # the expert reads the current image afresh
             decision = policy.decide(driver.observe().image)
-            outcome = driver.perform(decision.action)
+            plan = decision.plan
+            if stuck:
+                recoveries += 1
+                if recovery == "runner-up":
+                    plan = (decision.runner_up,)
+            before, performed = visited[-1], []
+            plans.append(performed)
+            for action in plan:  # a plan of two (horizon 2) is performed whole
+                outcome = driver.perform(action)
+                performed.append(Action.parse(action).value)
+                visited.append(outcome.cell)
+                actions.append(Action.parse(action))
+                scores.append(decision.scores_by_metric)
+                success = outcome.cell == goal
+                if success or len(actions) >= max_steps:
+                    break
             if recorder is not None:
-                recorder.log_decision(decision, visited[-1], outcome.cell, len(actions))
-            visited.append(outcome.cell)
-            actions.append(Action.parse(decision.action))
-            scores.append(decision.scores_by_metric)
-            success = outcome.cell == goal
+                recorder.log_decision(decision, before, visited[-1], len(actions) - 1)
     except DriverError as failure:
         error = f"{type(failure).__name__}: {failure}"
         success = False
     steps = len(actions)
-    deviated = tuple(visited) != expert_path
+    ground_truth = task.ground_truth_length(start)  # the robot's steps along the expert path
+    deviated = not task.follows_expert(start, visited)
     result = TrajectoryResult(
         task=task.name, mode=policy.mode, metric=policy.metric, start=start,
         visited=visited, actions=actions, scores=scores, success=success, steps=steps,
-        ground_truth_length=len(expert_path) - 1, deviated=deviated,
-        extra_steps=steps - (len(expert_path) - 1) if success and deviated else None,
-        first_action_correct=bool(actions) and actions[0] == task.expert_action(start),
-        error=error,
+        ground_truth_length=ground_truth, deviated=deviated,
+        extra_steps=steps - ground_truth if success and deviated else None,
+        # A human move the robot lacks (a diagonal step) is begun right by either of its parts.
+        first_action_correct=bool(actions) and actions[0] in task.expert_first_actions(start),
+        error=error, recoveries=recoveries,
+        plans=plans if getattr(policy, "horizon", 1) > 1 else None,
     )
     if recorder is not None:
         recorder.log_result(result)

@@ -51,7 +51,7 @@ class OraclePolicy:
 
     def decide(self, image: np.ndarray) -> Decision:
         assert image.dtype == np.uint8 and image.ndim == 3
-        return _decision(self.task.expert_action(self.driver.true_puck_cell()[0]), self.metric)
+        return _decision(self.task.expert_move(self.driver.true_puck_cell()[0]), self.metric)
 
 
 class AlwaysUpPolicy:

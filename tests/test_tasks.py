@@ -42,7 +42,7 @@ def test_pushpull_starts_skip_middle_row():
 def test_every_expert_path_is_one_cell_steps_to_a_goal(task):
     for start in task.starts:
         path = task.expert_path(start)
-        actions = task.expert_actions(start)
+        actions = task.expert_moves(start)
         assert path[0] == start
         assert task.is_goal(path[-1])
         assert not any(task.is_goal(c) for c in path[:-1])
@@ -65,17 +65,17 @@ def test_ground_truth_lengths(task, start, length):
 
 
 def test_expert_rules():
-    assert MOVETOPOS.expert_action(Cell(0, 0)) is Action.RIGHT
-    assert MOVETOPOS.expert_action(Cell(13, 8)) is Action.RIGHT
-    assert MOVETOPOS.expert_action(Cell(14, 0)) is Action.UP
-    assert MOVETOPOS.expert_action(Cell(14, 8)) is None
+    assert MOVETOPOS.expert_move(Cell(0, 0)) is Action.RIGHT
+    assert MOVETOPOS.expert_move(Cell(13, 8)) is Action.RIGHT
+    assert MOVETOPOS.expert_move(Cell(14, 0)) is Action.UP
+    assert MOVETOPOS.expert_move(Cell(14, 8)) is None
     path = (Cell(12, 7), Cell(13, 7), Cell(14, 7), Cell(14, 8))
     assert MOVETOPOS.expert_path(Cell(12, 7)) == path
-    assert PUSHPULL.expert_action(Cell(0, 5)) is Action.RIGHT
-    assert PUSHPULL.expert_action(Cell(14, 3)) is Action.LEFT
-    assert PUSHPULL.expert_action(Cell(0, 3)) is None
-    assert PUSHPULL.expert_action(Cell(14, 8)) is None
-    assert PUSHPULL.expert_actions(Cell(2, 1)) == (Action.LEFT, Action.LEFT)
+    assert PUSHPULL.expert_move(Cell(0, 5)) is Action.RIGHT
+    assert PUSHPULL.expert_move(Cell(14, 3)) is Action.LEFT
+    assert PUSHPULL.expert_move(Cell(0, 3)) is None
+    assert PUSHPULL.expert_move(Cell(14, 8)) is None
+    assert PUSHPULL.expert_moves(Cell(2, 1)) == (Action.LEFT, Action.LEFT)
 
 
 def test_goal_is_its_own_path():
@@ -86,7 +86,7 @@ def test_goal_is_its_own_path():
 def test_pushpull_middle_row_has_no_expert():
     for x in range(GRID.columns):
         cell = Cell(x, 4)
-        assert PUSHPULL.expert_action(cell) is None
+        assert PUSHPULL.expert_move(cell) is None
         with pytest.raises(ValueError, match=r"\(%d, 4\)" % x):
             PUSHPULL.expert_path(cell)
 
@@ -94,7 +94,7 @@ def test_pushpull_middle_row_has_no_expert():
 def test_off_grid_cells_are_rejected():
     for task in TASKS.values():
         with pytest.raises(ValueError, match=r"\(15, 3\)"):
-            task.expert_action(Cell(15, 3))
+            task.expert_move(Cell(15, 3))
         with pytest.raises(ValueError, match=r"\(-1, 0\)"):
             task.expert_path(Cell(-1, 0))
 
@@ -117,7 +117,7 @@ def test_movetopos_demonstrations():
     for s in specs:
         assert (s.kind, s.task, s.action) == ("demonstration", "movetopos", None)
         assert s.cells == MOVETOPOS.expert_path(s.start)
-        assert s.actions == MOVETOPOS.expert_actions(s.start)
+        assert s.actions == MOVETOPOS.expert_moves(s.start)
     assert specs[0].name == "movetopos-demo-train-00-x0y0"
 
 

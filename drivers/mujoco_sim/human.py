@@ -15,7 +15,7 @@ from drivers.base import Demonstrator
 from drivers.errors import CommandRefusedError
 from drivers.mujoco_sim.camera import View
 from drivers.types import ActionOutcome, Observation
-from lfp.grid import Action, Cell
+from lfp.grid import Cell, HumanMove, parse_move
 from robots.human_arm import human_arm_pose
 
 HUMAN_STEP_S = 1.0  # time a human takes for one move (only the timestamps see it)
@@ -33,10 +33,10 @@ class SimHumanDemonstrator(Demonstrator):
         self.cell = cell
         self._hold(cell)
 
-    def move(self, action: Action | str) -> ActionOutcome:
+    def move(self, action: HumanMove | str) -> ActionOutcome:
         if self.cell is None:
             raise CommandRefusedError("the human holds no puck: call start(cell) first")
-        action = Action.parse(action)
+        action = parse_move(action)  # the human may also step diagonally or two cells (a task file says)
         start = self.cell
         target, moved = self.driver.grid.step(start, action)
         if moved:

@@ -1,0 +1,37 @@
+"""Recovering from an incorrect prediction: what the closed loop does when a trajectory stops
+making progress.
+
+The robot's side knows only what its camera saw: the cell the puck was seen in after each action
+(``ActionOutcome.cell``). A trajectory has stopped making progress when the puck is seen in a cell
+it was already seen in during this trajectory: a blocked move (the puck stays put) or a loop. The
+policy's prediction then led it astray once, and following it again would repeat it, so the next
+step does something else, once:
+
+* ``"runner-up"``: perform the action that scored second best at the next step;
+* ``"reset-expert"``: forget the states seen so far and read the expert again from the current
+  image alone (sequence mode: the expert's recurrent state restarts; in single-image mode every
+  step already reads it so, and this changes nothing).
+
+Off by default: Algorithm 1 as the paper has it. The goal is never used (the policy and this
+rule do not know it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from lfp.grid import Cell
+
+RECOVERIES: tuple[str, ...] = ("runner-up", "reset-expert")
+
+
+def check_recovery(recovery: str | None) -> str | None:
+    """``recovery`` if it names a strategy (or is None), else a ValueError listing them."""
+    if recovery is not None and recovery not in RECOVERIES:
+        raise ValueError(f"unknown recovery {recovery!r}; expected one of: {', '.join(RECOVERIES)} (or none)")
+    return recovery
+
+
+def stopped_progressing(seen: Sequence[Cell]) -> bool:
+    """Whether the last cell the puck was seen in was seen before in this trajectory."""
+    return len(seen) > 1 and seen[-1] in seen[:-1]
