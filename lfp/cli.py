@@ -28,7 +28,8 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     from lfp.recording import LoopRecorder
     from lfp.tasks import all_episodes, get_episode
 
-    specs = [get_episode(name) for name in args.only] if args.only else list(all_episodes())
+    tasks = _tasks(args.task)
+    specs = [get_episode(name, tasks) for name in args.only] if args.only else list(all_episodes(tasks))
     if args.kind != "all":
         specs = [s for s in specs if s.kind == args.kind]
     store = EpisodeStore(args.out)
@@ -43,17 +44,28 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tasks(given: list[str] | None):
+    """The tasks ``--task`` names (names, or task files' paths; "all" or none: the paper's two);
+    a bad task file fails here, naming its line."""
+    from lfp.tasks import TASKS, get_task
+
+    if not given or given == ["all"]:
+        return list(TASKS.values())
+    return [get_task(t) for t in given]
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     _check_folder(args.out, "--out")
     import torch
 
     from lfp.episodes import EpisodeStore
-    from lfp.sequences import PREDICTORS, build_sequences, is_expert, load_views, predictor_episodes
+    from lfp.sequences import build_sequences, is_expert, load_views, predictor_episodes, predictors_for
     from lfp.train import TrainConfig, checkpoint_mismatch, train_predictor
 
     _check_device(args.device)
     torch.set_num_threads(args.threads)
-    predictors = PREDICTORS if args.predictors == ["all"] else tuple(args.predictors)
+    tasks = _tasks(args.task)  # task files are read first: an expert named after one is then known
+    predictors = predictors_for(tasks) if args.predictors == ["all"] else tuple(args.predictors)
     # "actions": one action-conditional network on every primitive run (lfp/action_conditional.py).
     from lfp.action_conditional import CONDITIONAL, conditional_episode_names, train_conditional
 
@@ -157,23 +169,22 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from lfp.evaluate import evaluate, summarise
     from lfp.fleet import CheckpointPolicy, Fleet, FleetError
     from lfp.recording import LoopRecorder
-    from lfp.tasks import TASKS, get_task
-
     _check_device(args.device)
     torch.set_num_threads(args.threads)
-    tasks = list(TASKS) if args.task == "all" else [get_task(args.task).name]
+    tasks = _tasks(args.task)
     modes = ["sequence", "single"] if args.mode == "both" else [args.mode]
     specs = args.driver or ["sim"]
     if len(specs) > 1 and args.record is not None:
         raise ValueError("--record follows one robot; give one --driver with it")
     # The experts may be built otherwise than the action predictors; the policy checks that all
     # of them see the same view. Every checkpoint is read now: a missing one fails before any robot starts.
-    policies = {mode: CheckpointPolicy(args.models, mode, args.metric, args.device, args.action_predictor)
+    policies = {mode: CheckpointPolicy(args.models, mode, args.metric, args.device, args.action_predictor,
+                                       args.horizon, None if args.recovery == "none" else args.recovery)
                 for mode in modes}
-    for name in tasks:
-        policies[modes[0]].load(name)
+    for task in tasks:
+        policies[modes[0]].load(task.name)
     args.out.mkdir(parents=True, exist_ok=True)
-    plan = [(get_task(name), mode) for name in tasks for mode in modes]
+    plan = [(task, mode) for task in tasks for mode in modes]
 
     def starts(task):
         return task.starts[:: max(1, len(task.starts) // args.sample)] if args.sample else task.starts
@@ -185,7 +196,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     results, robots = [], None
     if len(specs) == 1:
-        with LoopRecorder.optional(args.record, f"lfp evaluate {' '.join(tasks)} {'/'.join(modes)} ({args.metric})",
+        with LoopRecorder.optional(args.record, f"lfp evaluate {' '.join(t.name for t in tasks)} {'/'.join(modes)} "
+                                                f"({args.metric})",
                                    (args.metric,)) as recorder, open_driver(specs[0], args.calibration) as driver:
             if recorder is not None:
                 recorder.attach(driver)
@@ -228,6 +240,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.device is not None:
         _check_device(args.device)
     config = dataclasses.replace(config, **changes).with_drivers(args.driver or [])
+    if args.task:
+        config = config.with_tasks([t.source or t.name for t in _tasks(args.task)])
     if args.epochs is not None:
         config = config.with_schedule(max_epochs=args.epochs)
     command = " ".join(["lfp", *sys.argv[1:]]) if sys.argv[0].endswith("lfp") else "lfp reproduce"
@@ -346,6 +360,10 @@ def _cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
+TASK_HELP = ("a task: movetopos, pushpull, the name of a file under tasks/ (e.g. centre) or a task file's path "
+             "(format: lfp/task_files.py); given several times, each; default: the paper's two")
+
+
 def _cmd_robustness(args: argparse.Namespace) -> int:
     # The composition root: the perturbations live with the sim; the suite gets plain data.
     _check_folder(args.out, "--out")
@@ -388,6 +406,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--calibration", type=Path, help="camera calibration folder (lfp calibrate); default: "
                    "the sim calibrates its camera when it starts")
     c.add_argument("--kind", choices=("all", "demonstration", "primitive"), default="all")
+    c.add_argument("--task", action="append", metavar="TASK", help="record this task's demonstrations: " + TASK_HELP)
     c.add_argument("--only", nargs="+", metavar="EPISODE", help="record only these episodes (by name)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.add_argument("--record", type=Path, metavar="FILE.rrd", help=RECORD_HELP)
@@ -397,8 +416,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--data", type=Path, required=True, help="folder written by lfp collect")
     t.add_argument("--out", type=Path, required=True, help="folder for checkpoints and loss curves")
     t.add_argument("--predictors", nargs="+", default=["all"],
-                   help="movetopos pushpull up down left right (default: all six), or actions: one "
-                        "action-conditional network on every primitive run, in place of the four")
+                   help="experts (by task name) and actions: movetopos pushpull up down left right (default: the "
+                        "expert of each --task and the four actions), or actions: one action-conditional network "
+                        "on every primitive run, in place of the four")
+    t.add_argument("--task", action="append", metavar="TASK", help="train this task's expert: " + TASK_HELP)
     t.add_argument("--height", type=int, default=36, help="model image height (the grid's 9 rows)")
     t.add_argument("--width", type=int, default=60, help="model image width (the grid's 15 columns)")
     t.add_argument("--stack", default="3,16,32", help="PredNet stack sizes, comma separated")
@@ -435,8 +456,14 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("evaluate", help="run the policy from every start of a task and score it")
     e.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
     e.add_argument("--out", type=Path, required=True, help="folder for trajectories (JSON lines) and summary.json")
-    e.add_argument("--task", choices=("all", "movetopos", "pushpull"), default="all")
+    e.add_argument("--task", action="append", metavar="TASK", help="evaluate this task: " + TASK_HELP)
     e.add_argument("--mode", choices=("both", "sequence", "single"), default="both")
+    e.add_argument("--horizon", type=int, choices=(1, 2), default=1,
+                   help="1: Algorithm 1 (default); 2: also compare P with every pair of actions and perform the best "
+                        "plan whole (for a human who moves diagonally or two cells at once)")
+    e.add_argument("--recovery", choices=("none", "runner-up", "reset-expert"), default="none",
+                   help="when the puck is seen again in a cell it was in (a blocked move, a loop), do something else "
+                        "once: the runner-up action, or the expert read afresh from the current image (default: none)")
     e.add_argument("--metric", default="mse-minus-change", help="mse (the paper's) or mse-minus-change")
     e.add_argument("--action-predictor", choices=("four", "conditional"), default="four",
                    help="four: the four action networks (up, down, left, right.safetensors); conditional: the one "
@@ -463,6 +490,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="robot backend (default: sim, real arm motion); given several times, every evaluation "
                         "spreads over those robots (collection, strips and prediction check stay on the first sim "
                         "given, else sim: demonstrations need the sim's human)")
+    r.add_argument("--task", action="append", metavar="TASK",
+                   help="reproduce on this task (its demonstrations, its expert, its evaluation): " + TASK_HELP)
     r.add_argument("--jobs", type=int, help="worker processes for training and evaluation (default 2)")
     r.add_argument("--epochs", type=int, help="override the training epochs of every predictor")
     r.add_argument("--seed", type=int, help="seed of every predictor's training (default 0)")

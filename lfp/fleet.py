@@ -77,6 +77,8 @@ class CheckpointPolicy:
     metric: str
     device: str = "cpu"
     action_predictor: str = "four"  # or "conditional": one action-conditional network (lfp.action_conditional)
+    horizon: int = 1  # 2: a two-action look-ahead (LfPPolicy)
+    recovery: str | None = None  # lfp.recovery.RECOVERIES; None: Algorithm 1 as the paper has it
 
     def load(self, task: str):
         """The task's expert and the action predictors; a missing or bad checkpoint fails here."""
@@ -101,7 +103,8 @@ class CheckpointPolicy:
 
         expert, actions = self.load(task.name)
         view = GridView.from_camera(driver.describe()["camera"], actions.config.height, actions.config.width)
-        return LfPPolicy(expert, actions, view, mode=self.mode, metric=self.metric)
+        return LfPPolicy(expert, actions, view, mode=self.mode, metric=self.metric, horizon=self.horizon,
+                         recovery=self.recovery)
 
 
 # --------------------------------------------------------------------------------------------
