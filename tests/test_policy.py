@@ -172,3 +172,30 @@ def test_policy_refuses_a_mismatched_view_or_unknown_settings(networks):
         LfPPolicy(expert, actions, full_image_view(), mode="both")
     with pytest.raises(ValueError, match="metric"):
         LfPPolicy(expert, actions, full_image_view(), metric="cosine")
+    with pytest.raises(ValueError, match="horizon"):
+        LfPPolicy(expert, actions, full_image_view(), horizon=3)
+
+
+def test_horizon_two_scores_every_pair_from_the_predicted_images(networks):
+    """Q(a, b) is the action predictor's Q(b) of Q(a); the plan is the argmin over the four
+    actions and the sixteen pairs, the first action its ``action``."""
+    from lfp.policy import PLANS_2, plan_name
+
+    expert, actions = networks
+    view = full_image_view()
+    plain = LfPPolicy(expert, actions, view, mode="single")
+    ahead = LfPPolicy(expert, actions, view, mode="single", horizon=2)
+    image = synthetic_images(1, seed=4)[0]
+    one, two = plain.decide(image), ahead.decide(image)
+    assert one.plan == (one.action,) and one.plan_scores is None
+    np.testing.assert_allclose(two.action_predictions, one.action_predictions, atol=1e-6)
+    assert list(two.plan_scores) == [plan_name(p) for p in PLANS_2] and len(two.plan_scores) == 20
+    state = torch.from_numpy(view(image))
+    first = torch.from_numpy(one.action_predictions)
+    for k, a in enumerate(ACTIONS):  # the single plans score as horizon 1 scores the actions
+        assert two.plan_scores[a.value] == pytest.approx(one.scores[a.value], abs=1e-7)
+    up_then_left = actions.predict(first[ACTIONS.index(Action.UP)])[ACTIONS.index(Action.LEFT)]
+    expected = METRICS["mse-minus-change"](torch.from_numpy(one.expert_prediction), up_then_left[None], state)
+    assert two.plan_scores["up,left"] == pytest.approx(float(expected[0]), abs=1e-7)
+    best = min(two.plan_scores, key=two.plan_scores.get)
+    assert plan_name(two.plan) == best and two.action is two.plan[0]
