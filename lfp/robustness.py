@@ -217,7 +217,10 @@ class Robustness:
             reason = f"{type(error).__name__}: {error}"
             self._say(f"{p.name}: the robot could not start: {reason}")
             for task, mode in todo:
-                self._record(self.key(p.name, task.name, mode), {"error": reason, "figures": {"success_rate": 0.0}})
+                starts = sampled_starts(task, c.sample, p.avoid_cells)  # each a failure: the robot never started
+                self._record(self.key(p.name, task.name, mode), {
+                    "error": reason, "starts": [s.as_list() for s in starts],
+                    "figures": {"trajectories": len(starts), "success_rate": 0.0}})
             return
         try:
             if c.pictures and not picture.exists():
@@ -327,7 +330,8 @@ def table_rows(results: dict) -> list[dict]:
         rows.append({"perturbation": name, "task": task, "mode": mode, "starts": len(entry.get("starts", [])),
                      "success": success, "ratio": ratio,
                      "goal_met": None if ratio is None or name == BASELINE or mode != "sequence" else ratio >= GOAL_RATIO,
-                     "note": entry.get("skipped") or entry.get("error")})
+                     "note": entry.get("skipped") or (f"the robot could not start: {entry['error'].split(':')[0]}"
+                                                      if "error" in entry else None)})
     return rows
 
 
@@ -350,7 +354,7 @@ def markdown_table(results: dict) -> str:
         goal = {None: "-" if row["mode"] != "sequence" or row["perturbation"] == BASELINE else "n/a",
                 True: "met", False: "**missed**"}[row["goal_met"]]
         if row["note"]:
-            goal = f"{goal} ({row['note'][:120]})"
+            goal = f"{goal} ({row['note']})"
         lines.append(f"| {row['perturbation']} | {row['task']} | {row['mode']} | {row['starts']} | "
                      f"{pct(row['success'])} | {pct(row['ratio'])} | {goal} |")
     return "\n".join(lines) + "\n"

@@ -46,7 +46,7 @@ def test_the_table_compares_with_the_baseline_on_the_same_starts():
     rows = {r["perturbation"]: r for r in table_rows(results)}
     assert rows["distractor"]["ratio"] == pytest.approx(0.5) and rows["distractor"]["goal_met"] is False
     assert rows["noise"]["ratio"] == pytest.approx(1.0) and rows["noise"]["goal_met"] is True
-    assert rows["light-bright"]["success"] == 0.0 and rows["light-bright"]["note"].startswith("GridNotFound")
+    assert rows["light-bright"]["success"] == 0.0 and rows["light-bright"]["note"] == "the robot could not start: GridNotFoundError"
     assert rows["sleeve-colour"]["success"] is None and rows[BASELINE]["goal_met"] is None
     table = markdown_table(results)
     assert "| distractor | movetopos | sequence | 2 | 50% | 50% | **missed** |" in table
