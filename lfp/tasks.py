@@ -48,7 +48,10 @@ class _TaskCatalogue:
         if known is not None and known != task:
             raise ValueError(f"two tasks named {task.name!r}: {known.source} and {task.source}; "
                              "give one of them another name")
-        return self.loaded.setdefault(task.name, task)
+        if known is not None and (task.source is None or known.source == task.source):
+            return known
+        self.loaded[task.name] = task  # the same task from another file: the file given last
+        return task
 
 
 _CATALOGUE = _TaskCatalogue()
