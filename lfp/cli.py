@@ -215,6 +215,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             print(f"lfp evaluate: error: {error}", file=sys.stderr)
             return 1
     summary = summarise(results)
+    from lfp.report import success_heatmap, write_png
+
+    for task, mode in plan:  # success by start cell, one picture per evaluation
+        write_png(args.out / f"heatmap-{task.name}-{mode}.png",
+                  success_heatmap(task.name, [r for r in results if r.task == task.name and r.mode == mode]))
     write_json_atomic(args.out / "summary.json", {"metric": args.metric, "tasks": summary,
                                                   **({"robots": robots} if robots is not None else {})})
     for robot in robots or []:
@@ -461,9 +466,10 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--horizon", type=int, choices=(1, 2), default=1,
                    help="1: Algorithm 1 (default); 2: also compare P with every pair of actions and perform the best "
                         "plan whole (for a human who moves diagonally or two cells at once)")
-    e.add_argument("--recovery", choices=("none", "runner-up", "reset-expert"), default="none",
+    e.add_argument("--recovery", choices=("none", "runner-up", "untried", "reset-expert"), default="none",
                    help="when the puck is seen again in a cell it was in (a blocked move, a loop), do something else "
-                        "once: the runner-up action, or the expert read afresh from the current image (default: none)")
+                        "once: the runner-up action, the best action not yet tried from that cell, or the expert read "
+                        "afresh from the current image (default: none; lfp/recovery.py)")
     e.add_argument("--metric", default="mse-minus-change", help="mse (the paper's) or mse-minus-change")
     e.add_argument("--action-predictor", choices=("four", "conditional"), default="four",
                    help="four: the four action networks (up, down, left, right.safetensors); conditional: the one "

@@ -8,6 +8,9 @@ policy's prediction then led it astray once, and following it again would repeat
 step does something else, once:
 
 * ``"runner-up"``: perform the action that scored second best at the next step;
+* ``"untried"``: perform the best-scoring action not yet performed from this cell in this
+  trajectory (the best one again once all four were): a runner-up that itself leads back is not
+  taken twice, which ``"runner-up"`` does when the two best both fail;
 * ``"reset-expert"``: forget the states seen so far and read the expert again from the current
   image alone (sequence mode: the expert's recurrent state restarts; in single-image mode every
   step already reads it so, and this changes nothing).
@@ -20,9 +23,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from lfp.grid import Cell
+from lfp.grid import ACTIONS, Action, Cell
 
-RECOVERIES: tuple[str, ...] = ("runner-up", "reset-expert")
+RECOVERIES: tuple[str, ...] = ("runner-up", "untried", "reset-expert")
 
 
 def check_recovery(recovery: str | None) -> str | None:
@@ -30,6 +33,12 @@ def check_recovery(recovery: str | None) -> str | None:
     if recovery is not None and recovery not in RECOVERIES:
         raise ValueError(f"unknown recovery {recovery!r}; expected one of: {', '.join(RECOVERIES)} (or none)")
     return recovery
+
+
+def best_untried(scores: dict[str, float], tried: set[Action]) -> Action:
+    """The lowest-scoring action not in ``tried`` (ties: ACTIONS order); the best if all were."""
+    ranked = sorted(ACTIONS, key=lambda a: (scores[a.value], ACTIONS.index(a)))
+    return next((a for a in ranked if a not in tried), ranked[0])
 
 
 def stopped_progressing(seen: Sequence[Cell]) -> bool:

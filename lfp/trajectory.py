@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 from drivers.errors import DriverError  # the driver interface's errors (no backend is imported)
 from lfp.grid import Action, Cell
 from lfp.policy import Policy
-from lfp.recovery import check_recovery, stopped_progressing
+from lfp.recovery import best_untried, check_recovery, stopped_progressing
 from lfp.tasks import Task
 
 if TYPE_CHECKING:  # type hints only
@@ -107,6 +107,7 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
     success, error = start == goal, None
     recovery = check_recovery(getattr(policy, "recovery", None))
     recoveries, plans = 0, []
+    tried: dict[Cell, set[Action]] = {}  # the actions performed from each cell the puck was seen in
     try:
         driver.reset_puck(start)
         policy.reset()
@@ -122,6 +123,9 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
                 recoveries += 1
                 if recovery == "runner-up":
                     plan = (decision.runner_up,)
+                elif recovery == "untried":
+                    plan = (best_untried(decision.scores, tried.get(visited[-1], set())),)
+            tried.setdefault(visited[-1], set()).add(Action.parse(plan[0]))
             before, performed = visited[-1], []
             plans.append(performed)
             for action in plan:  # a plan of two (horizon 2) is performed whole

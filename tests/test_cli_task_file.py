@@ -49,6 +49,7 @@ def test_a_task_file_goes_through_collect_train_and_evaluate(tmp_path, capsys):
     lines = (out / "trajectories-column-two-down-single.jsonl").read_text().splitlines()
     assert [json.loads(line)["start"] for line in lines] == [[2, 2], [2, 3]]
     assert [json.loads(line)["ground_truth_length"] for line in lines] == [2, 3]
+    assert (out / "heatmap-column-two-down-single.png").stat().st_size > 0
 
 
 def test_a_bad_task_file_fails_before_any_work_naming_its_line(tmp_path, capsys):

@@ -193,5 +193,31 @@ def test_reset_expert_forgets_the_trajectory_when_stuck(world):
 
 def test_an_unknown_recovery_is_refused(world):
     _, view, images = world
-    with pytest.raises(ValueError, match="unknown recovery 'retry'.*runner-up, reset-expert"):
+    with pytest.raises(ValueError, match="unknown recovery 'retry'.*runner-up, untried, reset-expert"):
         LfPPolicy(OracleExpert(images, TASKS["movetopos"]), OracleActions(images), view, recovery="retry")
+
+
+class _TwoWrongPolicy(_StuckPolicy):
+    """Prefers "down", then "right", then "left": at the bottom edge the runner-up leads away
+    from the goal and back, so taking it once is not enough."""
+
+    def decide(self, image):
+        from lfp.policy import Decision
+
+        scores = {"up": 4.0, "down": 1.0, "left": 3.0, "right": 2.0}
+        return Decision(action=Action.DOWN, scores_by_metric={"mse": scores}, metric="mse",
+                        expert_prediction=None, action_predictions=None, state_view=None)
+
+
+def test_untried_does_not_take_a_failed_runner_up_twice(world):
+    driver, _, _ = world
+    task = TASKS["pushpull"]
+    # In the corner (14, 0) down and right are both blocked: the runner-up is right every time.
+    (runner_up,) = evaluate(driver, _TwoWrongPolicy("runner-up"), task, starts=[Cell(14, 0)], max_steps=8,
+                            progress=False)
+    assert runner_up.visited == [Cell(14, 0)] * 9
+    (untried,) = evaluate(driver, _TwoWrongPolicy("untried"), task, starts=[Cell(14, 0)], max_steps=8,
+                          progress=False)
+    # down, then right (untried there), then left (both tried): out of the corner.
+    assert [a.value for a in untried.actions[:3]] == ["down", "right", "left"]
+    assert untried.visited[3] == Cell(13, 0) and untried.recoveries >= 2
