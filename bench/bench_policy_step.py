@@ -105,6 +105,45 @@ stacks differ from theirs.
 """
 
 
+HORIZON_SECTION = "Policy step: Algorithm 1 vs the two-action look-ahead"
+
+
+def compare_horizons(args: argparse.Namespace) -> str:
+    """The step with horizon 1 (Algorithm 1) and horizon 2 (every pair of actions predicted from
+    the four Q(a), 20 plans scored), taken in turn so that a busy machine slows both alike."""
+    expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
+    actions = ActionPredictors([PredNet(action_config).eval() for _ in range(4)])
+    height, width = FULL.view_size
+    view = GridView(((96.7, 373.2), (542.3, 373.2), (542.3, 105.8), (96.7, 105.8)), height, width)
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(40)]
+    expert = PredNet(expert_config).eval()
+    rows = {}
+    for mode in ("sequence", "single"):
+        policies = {h: LfPPolicy(expert, actions, view, mode=mode, horizon=h) for h in (1, 2)}
+        for policy in policies.values():
+            time_steps(policy, images[:3], 1)  # warm-up
+        runs = {h: [] for h in policies}
+        for _ in range(args.repeats):
+            for h, policy in policies.items():
+                runs[h].append(time_steps(policy, images, 1))
+        for h in policies:
+            rows[mode, h] = tuple(float(np.median([r[t] for r in runs[h]])) for t in (0, 39))
+    table = "\n".join(f"| {mode} | {rows[mode, 1][0]:.1f} / {rows[mode, 1][1]:.1f} | "
+                      f"{rows[mode, 2][0]:.1f} / {rows[mode, 2][1]:.1f} |" for mode in ("sequence", "single"))
+    return f"""
+Command: `python bench/bench_policy_step.py --horizon --threads {args.threads}`
+({machine()}, CPU, {args.threads} torch threads). One `LfPPolicy.decide` as in "Policy step", with
+`horizon=1` (Algorithm 1: P and the four Q(a)) and `horizon=2` (also the sixteen Q(a, b), the
+action predictors run again on the four Q(a) in one grouped pass, and 20 plans scored), timed in
+turn, trajectory by trajectory; median of {args.repeats} trajectories of 40 steps each.
+
+| mode | horizon 1: step 1 / step 40 (ms) | horizon 2: step 1 / step 40 (ms) |
+|---|---|---|
+{table}
+"""
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=2)
@@ -112,9 +151,17 @@ def main() -> int:
     parser.add_argument("--no-write", action="store_true")
     parser.add_argument("--conditional", action="store_true",
                         help="compare the four action networks with one action-conditional network")
+    parser.add_argument("--horizon", action="store_true",
+                        help="compare Algorithm 1 with the two-action look-ahead (LfPPolicy horizon=2)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    if args.horizon:
+        body = compare_horizons(args)
+        print(body)
+        if not args.no_write:
+            write_section(HORIZON_SECTION, body)
+        return 0
     if args.conditional:
         body = compare_conditional(args)
         print(body)
