@@ -241,7 +241,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from lfp.workers import WorkerError
 
     config = QUICK if args.quick else FULL
-    changes = {k: v for k, v in (("jobs", args.jobs), ("device", args.device), ("seed", args.seed)) if v is not None}
+    changes = {k: v for k, v in (("jobs", args.jobs), ("device", args.device), ("seed", args.seed),
+                                 ("recovery", args.recovery)) if v is not None}
     if args.device is not None:
         _check_device(args.device)
     config = dataclasses.replace(config, **changes).with_drivers(args.driver or [])
@@ -466,10 +467,11 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--horizon", type=int, choices=(1, 2), default=1,
                    help="1: Algorithm 1 (default); 2: also compare P with every pair of actions and perform the best "
                         "plan whole (for a human who moves diagonally or two cells at once)")
-    e.add_argument("--recovery", choices=("none", "runner-up", "untried", "reset-expert"), default="none",
+    e.add_argument("--recovery", choices=("none", "runner-up", "untried", "reset-expert"), default="untried",
                    help="when the puck is seen again in a cell it was in (a blocked move, a loop), do something else "
-                        "once: the runner-up action, the best action not yet tried from that cell, or the expert read "
-                        "afresh from the current image (default: none; lfp/recovery.py)")
+                        "once: the runner-up action, the best action not yet tried from that cell (the default), or "
+                        "the expert read afresh from the current image; none: Algorithm 1 as the paper has it "
+                        "(lfp/recovery.py)")
     e.add_argument("--metric", default="mse-minus-change", help="mse (the paper's) or mse-minus-change")
     e.add_argument("--action-predictor", choices=("four", "conditional"), default="four",
                    help="four: the four action networks (up, down, left, right.safetensors); conditional: the one "
@@ -498,6 +500,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "given, else sim: demonstrations need the sim's human)")
     r.add_argument("--task", action="append", metavar="TASK",
                    help="reproduce on this task (its demonstrations, its expert, its evaluation): " + TASK_HELP)
+    r.add_argument("--recovery", choices=("none", "runner-up", "untried", "reset-expert"),
+                   help="what every evaluation does when the puck is seen again in a cell it was in (default: untried; "
+                        "none: Algorithm 1 as the paper has it)")
     r.add_argument("--jobs", type=int, help="worker processes for training and evaluation (default 2)")
     r.add_argument("--epochs", type=int, help="override the training epochs of every predictor")
     r.add_argument("--seed", type=int, help="seed of every predictor's training (default 0)")

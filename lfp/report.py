@@ -296,7 +296,8 @@ def report_markdown(metrics: Mapping, images: Mapping[str, Sequence[str]], comma
         "# Learning from Prediction: reproduction in simulation",
         "",
         f"Command: `{command}`. Driver: `{cfg.get('driver')}`; difference metric: `{cfg.get('metric')}`; "
-        f"{cfg.get('starts_per_task') or 'all'} starts per task; at most {cfg.get('max_steps')} steps.",
+        f"{cfg.get('starts_per_task') or 'all'} starts per task; at most {cfg.get('max_steps')} steps; "
+        f"recovery: `{cfg.get('recovery', 'none')}` (lfp/recovery.py).",
         "Rates are % of trajectories (no-deviation and extra steps: of the successful ones), as "
         "`shared/notes/protocol.md` defines them; the paper's figures are Tow et al. (2017), Tables I and II.",
         "",

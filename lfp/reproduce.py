@@ -50,6 +50,7 @@ from lfp.report import (
     write_atomically,
     write_png,
 )
+from lfp.recovery import check_recovery
 from lfp.sequences import HUMAN_ARM_OPTIONS, PREDICTORS, is_expert, predictors_for
 from lfp.tasks import PAPER_TASKS, Task, all_episodes, get_task, task_reference
 from lfp.train import TrainConfig
@@ -97,6 +98,10 @@ class ReproduceConfig:
     max_steps: int = 50
     metric: str = DEFAULT_METRIC
     compare_metrics: tuple[str, ...] = (PAPER_METRIC,)  # also evaluated, reported beside
+    # What the closed loop does when the puck is seen again in a cell (lfp.recovery): "untried"
+    # helped wherever it triggered and never triggers for the committed predictors
+    # (docs/results/beyond_the_paper.md); "none": Algorithm 1 as the paper has it.
+    recovery: str = "untried"
     compare_starts_per_task: int = 0  # 0: every start
     driver: str = "sim"  # collects (the sim's human demonstrates), draws the strips, checks the predictions
     evaluation_drivers: tuple[str, ...] = ()  # the robots every evaluation spreads over (lfp.fleet); (): driver
@@ -110,6 +115,8 @@ class ReproduceConfig:
             if name not in METRICS:
                 raise ValueError(f"unknown metric {name!r}; expected one of {sorted(METRICS)}")
         robot_names(self.evaluation_robots)  # a remote robot given twice fails now
+        if self.recovery != "none":
+            check_recovery(self.recovery)
         if self.jobs < 1 or self.threads_per_job < 1:
             raise ValueError("jobs and threads_per_job must be at least 1")
         if set(self.recipes) != set(self.predictors):
@@ -304,7 +311,8 @@ def _evaluate_jobs(models: Path, out: Path, config: ReproduceConfig, parts: Path
                 previous = (jobs[-1].label,) if len(robots) > 1 and jobs else ()
                 jobs.append(Job(f"evaluate {task} {mode} ({metric})",
                                 lfp_command("evaluate", "--models", str(models), "--out", str(folder), "--task", reference,
-                                            "--mode", mode, "--metric", metric, *drivers,
+                                            "--mode", mode, "--metric", metric, "--recovery", config.recovery,
+                                            *drivers,
                                             "--sample", str(starts), "--max-steps", str(config.max_steps),
                                             "--threads", str(config.threads_per_job), "--device", config.device,
                                             *_recording_part(parts, f"evaluate-{metric}-{task}-{mode}")),

@@ -13,6 +13,7 @@ the error, so an evaluation can go on with the next start.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -125,6 +126,8 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
                     plan = (decision.runner_up,)
                 elif recovery == "untried":
                     plan = (best_untried(decision.scores, tried.get(visited[-1], set())),)
+                # What was performed is what a recording shows.
+                decision = dataclasses.replace(decision, action=plan[0], plan=plan)
             tried.setdefault(visited[-1], set()).add(Action.parse(plan[0]))
             before, performed = visited[-1], []
             plans.append(performed)

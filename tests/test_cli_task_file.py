@@ -2,6 +2,7 @@
 
 import json
 import textwrap
+from dataclasses import replace
 
 from lfp.cli import main
 from lfp.reproduce import QUICK, _evaluate_jobs, _train_jobs
@@ -72,5 +73,9 @@ def test_reproduce_on_a_task_file_passes_it_to_every_worker(tmp_path):
     assert {job.label for job in evaluations} >= {"evaluate column-two-down sequence (mse-minus-change)",
                                                    "evaluate column-two-down single (mse-minus-change)"}
     assert all(str(task) in job.command for job in evaluations)
+    # Every evaluation recovers as the config says (untried by default; none: the paper's loop).
+    assert all(job.command[job.command.index("--recovery") + 1] == "untried" for job in evaluations)
+    plain = _evaluate_jobs(tmp_path / "m", tmp_path / "o", replace(config, recovery="none"), None)
+    assert all(job.command[job.command.index("--recovery") + 1] == "none" for job in plain)
     # The paper's tasks go by name, as they always did.
     assert QUICK.with_tasks(["movetopos"]).tasks == ("movetopos",)
