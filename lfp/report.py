@@ -180,8 +180,8 @@ def _steps(extra: Mapping | None) -> str:
     return "n/a" if not extra else f"{extra['median']:g} / {extra['max']:g} / {extra['min']:g}"
 
 
-def _met(value: float | None, goal: float) -> str:
-    return "" if value is None else " (met)" if value >= goal else f" (goal {100 * goal:.0f}: missed by {100 * (goal - value):.1f})"
+def _met(value: float | None, goal: float | None) -> str:
+    return "" if value is None or goal is None else " (met)" if value >= goal else f" (goal {100 * goal:.0f}: missed by {100 * (goal - value):.1f})"
 
 
 def _by_metric(tasks: Mapping[str, dict] | Mapping[str, Mapping[str, dict]]) -> Mapping[str, Mapping[str, dict]]:
@@ -192,9 +192,16 @@ def _by_metric(tasks: Mapping[str, dict] | Mapping[str, Mapping[str, dict]]) -> 
 
 
 def _columns(by_metric: Mapping[str, Mapping[str, dict]]) -> list[tuple[str, str | None]]:
-    """(task, metric) per column, the paper's first (metric None) for each task."""
+    """(task, metric) per column, the paper's first (metric None) for each of the paper's tasks
+    (a task of one's own has no paper column)."""
     task_names = list(dict.fromkeys(t for tasks in by_metric.values() for t in tasks))
-    return [(t, m) for t in task_names for m in (None, *by_metric) if m is None or t in by_metric[m]]
+    return [(t, m) for t in task_names for m in (None, *by_metric)
+            if (m is None and t in PAPER_FIGURES) or (m is not None and t in by_metric[m])]
+
+
+def _goal(task: str, key: str) -> float | None:
+    """The project's goal for ``task`` (the paper's tasks only)."""
+    return GOALS.get(task, {}).get(key)
 
 
 def _header(first: str, columns, by_metric) -> list[str]:
@@ -208,12 +215,12 @@ def table_i(tasks: Mapping) -> str:
     by_metric = _by_metric(tasks)
     columns = _columns(by_metric)
     rows = [
-        ("success %, sequence", lambda t, m: _pct(m["sequence"]["success_rate"]) + _met(m["sequence"]["success_rate"], GOALS[t]["sequence"]),
+        ("success %, sequence", lambda t, m: _pct(m["sequence"]["success_rate"]) + _met(m["sequence"]["success_rate"], _goal(t, "sequence")),
          lambda p: f"{p['sequence_success']:.1f}"),
-        ("success %, single image", lambda t, m: _pct(m["single"]["success_rate"]) + _met(m["single"]["success_rate"], GOALS[t]["single"]),
+        ("success %, single image", lambda t, m: _pct(m["single"]["success_rate"]) + _met(m["single"]["success_rate"], _goal(t, "single")),
          lambda p: f"{p['single_success']:.1f}"),
         ("no deviation % (sequence, of successes)",
-         lambda t, m: _pct(m["sequence"]["no_deviation_rate"]) + _met(m["sequence"]["no_deviation_rate"], GOALS[t]["no_deviation"]),
+         lambda t, m: _pct(m["sequence"]["no_deviation_rate"]) + _met(m["sequence"]["no_deviation_rate"], _goal(t, "no_deviation")),
          lambda p: f"{p['no_deviation']:.1f}"),
         ("no deviation % (single, of successes)", lambda t, m: _pct(m["single"]["no_deviation_rate"]), lambda p: "-"),
         ("extra steps median / max / min (sequence)", lambda t, m: _steps(m["sequence"]["extra_steps"]),
@@ -245,7 +252,7 @@ def table_ii(tasks: Mapping) -> str:
             else:
                 figures = by_metric[m][t]
                 ours = figures.get(ours_key) if sub is None else (figures.get(ours_key) or {}).get(sub)
-                goal = GOALS[t]["first_action"] if sub is None else None
+                goal = _goal(t, "first_action") if sub is None else None
                 cells.append(_pct(ours) + ("" if goal is None else _met(ours, goal)))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -267,10 +274,10 @@ def prediction_check_table(check: Mapping[str, Mapping]) -> str:
     for task, figures in check.items():
         goals = GOALS.get(task, {})
         lines.append(f"| {task} | {_pct(figures['expert_nearest_true_outcome'])}"
-                     f"{_met(figures['expert_nearest_true_outcome'], goals.get('expert_nearest', 0))} | "
+                     f"{_met(figures['expert_nearest_true_outcome'], goals.get('expert_nearest'))} | "
                      f"{_pct(figures['actions_nearest_own_outcome'])} | "
                      + " | ".join(_pct(figures["first_action_correct"][m])
-                                  + _met(figures["first_action_correct"][m], goals.get("first_action", 0))
+                                  + _met(figures["first_action_correct"][m], goals.get("first_action"))
                                   for m in metrics) + " |")
     rows = sorted({y for figures in check.values() for y in figures.get("expert_nearest_true_outcome_by_row", {})},
                   key=int)

@@ -132,3 +132,17 @@ def test_prediction_check_table_lists_every_metric():
     assert "first action right, `mse` % | first action right, `mse-minus-change` %" in table
     assert "| movetopos | 95.5 (goal 98: missed by 2.5) | 98.0 | 50.0 (goal 98: missed by 48.0) | 99.0 (met) |" in table
     assert "| task | row 0 | row 8 |" in table and "| movetopos | 100.0 | 50.0 |" in table
+
+
+def test_a_task_of_ones_own_gets_no_paper_column_and_no_goal():
+    from lfp.report import table_i, table_ii
+
+    figures = {"sequence": {"success_rate": 1.0, "no_deviation_rate": 0.5, "extra_steps": None},
+               "single": {"success_rate": 0.5, "no_deviation_rate": 1.0, "extra_steps": None,
+                          "correct_single_image_action_rate": 1.0,
+                          "first_state": {"success_correct": 1.0, "success_incorrect": 0.0,
+                                          "failure_correct": 1.0, "failure_incorrect": 0.0}}}
+    table = table_i({"centre": figures})
+    assert "centre paper" not in table and "| success %, single image | 50.0 |" in table
+    assert "(met)" not in table and "missed" not in table
+    assert "centre paper" not in table_ii({"centre": figures})
