@@ -13,7 +13,7 @@ from __future__ import annotations
 import functools
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from lfp.grid import ACTIONS, GRID, Action, Cell, HumanMove
@@ -36,6 +36,7 @@ from lfp.task_model import (  # noqa: F401  (re-exported: the task model is part
 #: Where the task files live; the paper's two tasks are loaded from here at import.
 TASKS_DIR = Path(__file__).resolve().parents[1] / "tasks"
 PAPER_TASKS: tuple[str, ...] = ("movetopos", "pushpull")
+
 
 class _TaskCatalogue:
     """Every task known to this process: the paper's, then any loaded by name or path."""
@@ -94,15 +95,6 @@ def task_reference(task: Task) -> str:
     if task.source is None:
         raise ValueError(f"task {task.name!r} has no file that another process could read")
     return task.source
-
-
-def is_task_name(name: str) -> bool:
-    """Whether ``name`` names a known task (the experts are named after their tasks)."""
-    try:
-        get_task(name)
-    except ValueError:
-        return False
-    return True
 
 
 # --------------------------------------------------------------------------------------------
