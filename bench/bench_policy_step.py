@@ -45,6 +45,32 @@ def time_steps(policy: LfPPolicy, images: list[np.ndarray], repeats: int) -> dic
     return {t: float(np.median(times[:, t])) for t in range(len(images))}
 
 
+def bench_inputs() -> tuple[GridView, list[np.ndarray]]:
+    """The default view of a 480 x 640 frame and 40 random frames (the cost does not depend on them)."""
+    height, width = FULL.view_size
+    view = GridView(((96.7, 373.2), (542.3, 373.2), (542.3, 105.8), (96.7, 105.8)), height, width)
+    rng = np.random.default_rng(0)
+    return view, [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(40)]
+
+
+def time_in_turn(make_policies, images: list[np.ndarray], repeats: int) -> dict[tuple[str, object], tuple[float, float]]:
+    """(mode, name) -> median ms at step 1 and step 40 of each policy ``make_policies(mode)``
+    gives (name -> policy), timed in turn trajectory by trajectory so that a busy machine slows
+    them alike."""
+    rows = {}
+    for mode in ("sequence", "single"):
+        policies = make_policies(mode)
+        for policy in policies.values():
+            time_steps(policy, images[:3], 1)  # warm-up
+        runs = {name: [] for name in policies}
+        for _ in range(repeats):
+            for name, policy in policies.items():
+                runs[name].append(time_steps(policy, images, 1))
+        for name in policies:
+            rows[mode, name] = tuple(float(np.median([r[t] for r in runs[name]])) for t in (0, len(images) - 1))
+    return rows
+
+
 CONDITIONAL_SECTION = "Policy step: four action networks vs one action-conditional"
 
 
@@ -56,22 +82,10 @@ def compare_conditional(args: argparse.Namespace) -> str:
     expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
     predictors = {"four": ActionPredictors([PredNet(action_config).eval() for _ in range(4)]),
                   "conditional": ConditionalActionPredictor(PredNet(conditional_config(action_config)).eval())}
-    height, width = FULL.view_size
-    view = GridView(((96.7, 373.2), (542.3, 373.2), (542.3, 105.8), (96.7, 105.8)), height, width)
-    rng = np.random.default_rng(0)
-    images = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(40)]
+    view, images = bench_inputs()
     expert = PredNet(expert_config).eval()
-    rows = {}
-    for mode in ("sequence", "single"):
-        policies = {name: LfPPolicy(expert, actions, view, mode=mode) for name, actions in predictors.items()}
-        for policy in policies.values():
-            time_steps(policy, images[:3], 1)  # warm-up
-        runs = {name: [] for name in policies}
-        for _ in range(args.repeats):
-            for name, policy in policies.items():
-                runs[name].append(time_steps(policy, images, 1))
-        for name in policies:
-            rows[mode, name] = tuple(float(np.median([r[t] for r in runs[name]])) for t in (0, 39))
+    rows = time_in_turn(lambda mode: {name: LfPPolicy(expert, actions, view, mode=mode)
+                                      for name, actions in predictors.items()}, images, args.repeats)
     with torch.inference_mode():
         state = torch.from_numpy(view(images[0]))
         predict_ms = {name: [] for name in predictors}
@@ -113,22 +127,10 @@ def compare_horizons(args: argparse.Namespace) -> str:
     the four Q(a), 20 plans scored), taken in turn so that a busy machine slows both alike."""
     expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
     actions = ActionPredictors([PredNet(action_config).eval() for _ in range(4)])
-    height, width = FULL.view_size
-    view = GridView(((96.7, 373.2), (542.3, 373.2), (542.3, 105.8), (96.7, 105.8)), height, width)
-    rng = np.random.default_rng(0)
-    images = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(40)]
+    view, images = bench_inputs()
     expert = PredNet(expert_config).eval()
-    rows = {}
-    for mode in ("sequence", "single"):
-        policies = {h: LfPPolicy(expert, actions, view, mode=mode, horizon=h) for h in (1, 2)}
-        for policy in policies.values():
-            time_steps(policy, images[:3], 1)  # warm-up
-        runs = {h: [] for h in policies}
-        for _ in range(args.repeats):
-            for h, policy in policies.items():
-                runs[h].append(time_steps(policy, images, 1))
-        for h in policies:
-            rows[mode, h] = tuple(float(np.median([r[t] for r in runs[h]])) for t in (0, 39))
+    rows = time_in_turn(lambda mode: {h: LfPPolicy(expert, actions, view, mode=mode, horizon=h) for h in (1, 2)},
+                        images, args.repeats)
     table = "\n".join(f"| {mode} | {rows[mode, 1][0]:.1f} / {rows[mode, 1][1]:.1f} | "
                       f"{rows[mode, 2][0]:.1f} / {rows[mode, 2][1]:.1f} |" for mode in ("sequence", "single"))
     return f"""
@@ -171,9 +173,7 @@ def main() -> int:
     expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
     actions = ActionPredictors([PredNet(action_config).eval() for _ in range(4)])
     height, width = FULL.view_size
-    view = GridView(((96.7, 373.2), (542.3, 373.2), (542.3, 105.8), (96.7, 105.8)), height, width)
-    rng = np.random.default_rng(0)
-    images = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(40)]
+    view, images = bench_inputs()
     rows, policies = {}, {}
     for mode in ("sequence", "single"):
         policy = policies[mode] = LfPPolicy(PredNet(expert_config).eval(), actions, view, mode=mode)

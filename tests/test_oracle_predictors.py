@@ -162,11 +162,12 @@ class _StuckPolicy:
     def reset(self) -> None:
         self.resets += 1
 
+    scores = {"up": 3.0, "down": 1.0, "left": 2.0, "right": 4.0}
+
     def decide(self, image):
         from lfp.policy import Decision
 
-        scores = {"up": 3.0, "down": 1.0, "left": 2.0, "right": 4.0}
-        return Decision(action=Action.DOWN, scores_by_metric={"mse": scores}, metric="mse",
+        return Decision(action=Action.DOWN, scores_by_metric={"mse": dict(self.scores)}, metric="mse",
                         expert_prediction=None, action_predictions=None, state_view=None)
 
 
@@ -201,12 +202,7 @@ class _TwoWrongPolicy(_StuckPolicy):
     """Prefers "down", then "right", then "left": at the bottom edge the runner-up leads away
     from the goal and back, so taking it once is not enough."""
 
-    def decide(self, image):
-        from lfp.policy import Decision
-
-        scores = {"up": 4.0, "down": 1.0, "left": 3.0, "right": 2.0}
-        return Decision(action=Action.DOWN, scores_by_metric={"mse": scores}, metric="mse",
-                        expert_prediction=None, action_predictions=None, state_view=None)
+    scores = {"up": 4.0, "down": 1.0, "left": 3.0, "right": 2.0}
 
 
 def test_untried_does_not_take_a_failed_runner_up_twice(world):
