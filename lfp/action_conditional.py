@@ -29,6 +29,7 @@ from torch import Tensor
 
 from lfp.atomic_files import write_json_atomic
 from lfp.grid import ACTIONS
+from lfp.policy import predict_every_action
 from lfp.prednet import CheckpointError, PredNet, PredNetConfig, SingleImageReadout, load_checkpoint, save_checkpoint
 from lfp.train import (
     TrainConfig,
@@ -95,15 +96,7 @@ class ConditionalActionPredictor:
 
     def predict(self, view: Tensor) -> Tensor:
         """Single-image prediction of every action: ``[3, H, W] -> [4, 3, H, W]`` (``[N, ...]`` -> ``[N, 4, ...]``)."""
-        frames = torch.as_tensor(view)
-        self.model.check_frames(frames)
-        single = frames.ndim == 3
-        if single:
-            frames = frames.unsqueeze(0)
-        frames = frames.to(self.readout.device, self.readout.dtype)
-        with torch.inference_mode():
-            predictions = self.readout(frames.unsqueeze(1).expand(-1, self.readout.n, -1, -1, -1))
-        return predictions[0] if single else predictions
+        return predict_every_action(self.readout, self.model, view)
 
 
 def load_conditional(models: Path, device: str = "cpu") -> ConditionalActionPredictor:

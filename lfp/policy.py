@@ -41,6 +41,20 @@ MODES: tuple[str, ...] = ("sequence", "single")
 # The four action predictors as one grouped network
 
 
+def predict_every_action(readout: SingleImageReadout, model: PredNet, view: Tensor) -> Tensor:
+    """One pass of ``readout`` (one group per action) on ``view`` given to every group:
+    ``[3, H, W] -> [4, 3, H, W]`` (``[N, ...]`` -> ``[N, 4, ...]``); ``model`` checks the frames."""
+    frames = torch.as_tensor(view)
+    model.check_frames(frames)
+    single = frames.ndim == 3
+    if single:
+        frames = frames.unsqueeze(0)
+    frames = frames.to(readout.device, readout.dtype)
+    with torch.inference_mode():
+        predictions = readout(frames.unsqueeze(1).expand(-1, readout.n, -1, -1, -1))
+    return predictions[0] if single else predictions
+
+
 class ActionPredictors:
     """The four action PredNets (in ``ACTIONS`` order) evaluated as ONE batched, grouped pass.
 
@@ -74,15 +88,7 @@ class ActionPredictors:
 
     def predict(self, view: Tensor) -> Tensor:
         """Single-image prediction of every action: ``[3, H, W] -> [4, 3, H, W]`` (``[N, ...]`` -> ``[N, 4, ...]``)."""
-        frames = torch.as_tensor(view)
-        self.models[0].check_frames(frames)
-        single = frames.ndim == 3
-        if single:
-            frames = frames.unsqueeze(0)
-        frames = frames.to(self.readout.device, self.readout.dtype)
-        with torch.inference_mode():
-            predictions = self.readout(frames.unsqueeze(1).expand(-1, self.readout.n, -1, -1, -1))
-        return predictions[0] if single else predictions
+        return predict_every_action(self.readout, self.models[0], view)
 
 
 # --------------------------------------------------------------------------------------------
