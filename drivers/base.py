@@ -210,6 +210,19 @@ class RobotDriver(ABC):
         """What produced the data: backend, mode and camera (stored with recorded episodes)."""
         return {"backend": type(self).__name__}
 
+    def background(self) -> np.ndarray:
+        """The empty scene as this robot's images show it (undistorted, H x W x 3 uint8): what it
+        measured of its room when its camera was calibrated (arm removal's background). The
+        learning side maps its views into the training room's light with it (``lfp.room``)."""
+        self._require_active()
+        calibration = getattr(self, "calibration", None)
+        if calibration is None:
+            raise DriverError(f"{type(self).__name__} has no calibrated camera, so no background of its room "
+                              f"(run lfp calibrate and pass --calibration)")
+        from calibration.table_view import undistort
+
+        return undistort(calibration.info, calibration.background)
+
     def capture_empty_scene(self) -> EmptyScene:
         """Move the arm clear of the camera's view and capture the empty workspace, for camera
         calibration and as arm removal's background. A real robot's operator clears the table

@@ -7,6 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from lfp.room import DEFAULT_NORMALISATION, NORMALISATIONS
+
 
 def _check_folder(path: Path | None, option: str) -> None:
     """Refuse a folder option that names a file (or lies under one), before any work is done."""
@@ -33,15 +35,36 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     if args.kind != "all":
         specs = [s for s in specs if s.kind == args.kind]
     store = EpisodeStore(args.out)
+    rooms = randomised_rooms(args.room_seed, args.driver) if args.randomise_rooms else None
+    if rooms is not None and args.calibration is not None:
+        raise ValueError("--randomise-rooms calibrates in each room (its background differs); leave out --calibration")
     # The recording is opened first: a path that cannot be written fails before the run.
     with LoopRecorder.optional(args.record, f"lfp collect --out {args.out}") as recorder, \
             open_driver(args.driver, args.calibration) as driver:
         if recorder is not None:
             recorder.attach(driver)
-        report = collect(driver, store, specs, progress=not args.no_progress, recorder=recorder)
+        report = collect(driver, store, specs, progress=not args.no_progress, recorder=recorder, rooms=rooms)
+    rooms_note = ""
+    if report.room_connect_s:
+        mean = sum(report.room_connect_s) / len(report.room_connect_s)
+        rooms_note = f", {len(report.room_connect_s)} rooms (connecting took {mean:.1f} s each on average)"
     print(f"collect: {len(report.recorded)} episodes recorded, {len(report.skipped)} already complete, "
-          f"{report.discarded_partials} partial episodes discarded, {report.seconds:.1f} s -> {args.out}")
+          f"{report.discarded_partials} partial episodes discarded{rooms_note}, {report.seconds:.1f} s -> {args.out}")
     return 0
+
+
+def randomised_rooms(seed: int, driver: str):
+    """``lfp collect --randomise-rooms``: each episode's room drawn in the sim
+    (``drivers/mujoco_sim/rooms.py``), recorded through ``driver`` with that room as its perturbation."""
+    from drivers.mujoco_sim.rooms import random_room, room_perturbation
+    from drivers.registry import open_driver
+    from lfp.collect import Rooms
+
+    if not driver.startswith("sim") or "perturb=" in driver:
+        raise ValueError(f"--randomise-rooms needs a sim driver without a perturbation, got {driver!r}")
+    random_room(seed, "any")  # a bad seed fails before any driver starts
+    return Rooms(room_for=lambda name: random_room(seed, name),
+                 open_driver=lambda room: open_driver(f"{driver}+perturb={room_perturbation(room)}"))
 
 
 def _tasks(given: list[str] | None):
@@ -59,7 +82,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     import torch
 
     from lfp.episodes import EpisodeStore
-    from lfp.sequences import build_sequences, is_expert, load_views, predictor_episodes, predictors_for
+    from lfp.sequences import (
+        build_sequences,
+        is_expert,
+        load_views,
+        predictor_episodes,
+        predictors_for,
+        training_room,
+    )
     from lfp.train import TrainConfig, checkpoint_mismatch, train_predictor
 
     _check_device(args.device)
@@ -86,8 +116,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if missing:
         raise ValueError(f"{len(missing)} episodes missing from {args.data}: {', '.join(missing)} "
                          f"(record them with: lfp collect --out {args.data})")
-    views = load_views(store, sorted(needed), args.height, args.width)
+    # Every view is mapped into one room's light (lfp/room.py), which the models keep beside them.
+    room = training_room(store, args.height, args.width, args.normalise)
+    views = load_views(store, sorted(needed), args.height, args.width, room)
     args.out.mkdir(parents=True, exist_ok=True)
+    if room is not None:
+        room.save(args.out)
     summary = {}
     for name in predictors:
         human_arm = args.human_arm if is_expert(name) else "keep"
@@ -179,7 +213,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     # The experts may be built otherwise than the action predictors; the policy checks that all
     # of them see the same view. Every checkpoint is read now: a missing one fails before any robot starts.
     policies = {mode: CheckpointPolicy(args.models, mode, args.metric, args.device, args.action_predictor,
-                                       args.horizon, None if args.recovery == "none" else args.recovery)
+                                       args.horizon, None if args.recovery == "none" else args.recovery,
+                                       args.normalise)
                 for mode in modes}
     for task in tasks:
         policies[modes[0]].load(task.name)
@@ -394,7 +429,8 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
                               max_steps=args.max_steps, driver=args.driver, sleeve_models=args.sleeve_models,
                               progress=not args.no_progress, device=args.device)
     results = Robustness(config, open_driver, calibrate,
-                         lambda models, mode: CheckpointPolicy(models, mode, args.metric, args.device)).run()
+                         lambda models, mode: CheckpointPolicy(models, mode, args.metric, args.device,
+                                                               normalise=args.normalise)).run()
     print(f"robustness: {len(results['groups'])} groups in {args.out / 'results.json'}; "
           f"table in {write_report(results, args.out)}")
     return 0
@@ -416,6 +452,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--only", nargs="+", metavar="EPISODE", help="record only these episodes (by name)")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.add_argument("--record", type=Path, metavar="FILE.rrd", help=RECORD_HELP)
+    c.add_argument("--randomise-rooms", action="store_true",
+                   help="record each episode in a random room of its own (light level, colour and direction, 1-3 "
+                        "lights, the table's colour and speckle, camera noise, blur and JPEG, the puck's shade and "
+                        "size: drivers/mujoco_sim/rooms.py), kept in its manifest; the sim only")
+    c.add_argument("--room-seed", type=int, default=0, metavar="N",
+                   help="with --randomise-rooms: the seed each episode's room is drawn from, with its name (default 0)")
     c.set_defaults(func=_cmd_collect)
 
     t = sub.add_parser("train", help="train the expert and action predictors on collected episodes")
@@ -452,6 +494,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--change-weight", type=float, default=0.0,
                    help="extra loss weight of the pixels that changed since the previous frame (default 0: the "
                         "uniform L_0 loss of the reference PredNet)")
+    t.add_argument("--normalise", choices=NORMALISATIONS, default=DEFAULT_NORMALISATION,
+                   help="map every view into one room's light by the background of the room it was recorded in "
+                        "(lfp/room.py; the room is stored as OUT/room.npz): flat-field (default), gain-offset or none")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu", help="cpu (default) or cuda")
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads")
@@ -472,7 +517,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "once: the runner-up action, the best action not yet tried from that cell (the default), or "
                         "the expert read afresh from the current image; none: Algorithm 1 as the paper has it "
                         "(lfp/recovery.py)")
-    e.add_argument("--metric", default="mse-minus-change", help="mse (the paper's) or mse-minus-change")
+    e.add_argument("--metric", default="mse-minus-change",
+                   help="mse (the paper's), mse-minus-change or mse-minus-local-change (lfp/policy.py)")
+    e.add_argument("--normalise", choices=NORMALISATIONS, default=None,
+                   help="map the robot's views into the light of the room the models learnt in, by the background its "
+                        "calibration measured (lfp/room.py): flat-field, gain-offset or none; default: as the "
+                        "models' room.npz says (none without one)")
     e.add_argument("--action-predictor", choices=("four", "conditional"), default="four",
                    help="four: the four action networks (up, down, left, right.safetensors); conditional: the one "
                         "action-conditional network (actions.safetensors, lfp train --predictors actions)")
@@ -528,11 +578,16 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
     rb.add_argument("--out", type=Path, required=True, help="folder for results.json, robustness.md, pictures (resumed)")
     rb.add_argument("--perturb", nargs="+", metavar="NAME", help="perturbations to run (default: all; "
-                    "the names of drivers/mujoco_sim/perturbations.py); the unperturbed baseline always runs")
+                    "the names of drivers/mujoco_sim/perturbations.py, or parametric KIND=VALUE such as light=0.4, "
+                    "several in one joined by ',': light=0.6,noise=8); the unperturbed baseline always runs")
     rb.add_argument("--task", nargs="+", choices=("movetopos", "pushpull"), default=["movetopos", "pushpull"])
     rb.add_argument("--mode", nargs="+", choices=("sequence", "single"), default=["sequence", "single"])
     rb.add_argument("--sample", type=int, default=12, help="about this many evenly spread starts (0: all)")
     rb.add_argument("--metric", default="mse-minus-change")
+    rb.add_argument("--normalise", choices=NORMALISATIONS, default=None,
+                    help="map the robot's views into the light of the room the models learnt in, by the background its "
+                        "calibration measured (lfp/room.py): flat-field, gain-offset or none; default: as the "
+                        "models' room.npz says (none without one)")
     rb.add_argument("--driver", default="sim", help="base sim driver spec (a perturbation adds +perturb=NAME)")
     rb.add_argument("--sleeve-models", type=Path, help="experts retrained on demonstrations recorded with "
                     "sim+perturb=sleeve-colour, with the action predictors (sleeve-colour is skipped without)")

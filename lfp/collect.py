@@ -4,12 +4,21 @@ Works with any backend of the driver interface. Each episode is written whole (a
 episode store, so an interrupted collect leaves only complete episodes, and a rerun resumes by
 skipping them; an episode that no longer fits its spec or the driver (another format, other
 cells, another backend or image size) is recorded again, with a message saying why.
+
+With :class:`Rooms` (``lfp collect --randomise-rooms``) every episode is recorded in a room of its
+own: a driver opened for that episode's room, which calibrates its camera and takes its background
+in that room as it connects; the room (plain data) is kept in the episode's manifest, and a kept
+episode recorded in another room than the one asked for (or in a room when none is asked for, or
+none when one is) is recorded again.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import time
+from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Iterable
 
@@ -31,6 +40,20 @@ class CollectReport:
     stale: dict[str, str] = field(default_factory=dict)  # name -> why it was recorded again
     discarded_partials: int = 0
     seconds: float = 0.0
+    room_connect_s: list[float] = field(default_factory=list)  # per room driver: how long it took to connect
+
+
+@dataclass(frozen=True)
+class Rooms:
+    """Each episode in a room of its own. The composition root (``lfp.cli``) hands in both: the
+    learning side never sees the simulation, only the rooms as plain data."""
+
+    room_for: Callable[[str], dict]  # episode name -> its room (JSON-able plain data)
+    open_driver: Callable[[dict], RobotDriver]  # a configured, not yet connected driver in that room
+
+    def room(self, name: str) -> dict:
+        """The episode's room as its manifest will hold it (through JSON: lists, not tuples)."""
+        return json.loads(json.dumps(self.room_for(name), allow_nan=False))
 
 
 def record_episode(driver: RobotDriver, spec: EpisodeSpec, recorder=None):
@@ -89,12 +112,13 @@ def record_episode(driver: RobotDriver, spec: EpisodeSpec, recorder=None):
 SOURCE_KEYS = ("backend", "motion", "robot_in_images")
 
 
-def stale_reason(store: EpisodeStore, spec: EpisodeSpec, description: dict) -> str | None:
+def stale_reason(store: EpisodeStore, spec: EpisodeSpec, description: dict, room: dict | None = None) -> str | None:
     """Why the episode of ``spec`` in ``store`` cannot be kept (None: it can).
 
     It must be complete in this format, hold the spec's cells, actions and frames (with the
-    hand withdrawn where the spec asks for them), and come from a source like ``description``
-    (the same backend, motion and robot removal, images of the same size)."""
+    hand withdrawn where the spec asks for them), come from a source like ``description``
+    (the same backend, motion and robot removal, images of the same size), and have been
+    recorded in ``room`` (None: the driver's own world, no random room)."""
     try:
         episode = store.load(spec.name)
     except EpisodeFormatError as error:
@@ -105,6 +129,8 @@ def stale_reason(store: EpisodeStore, spec: EpisodeSpec, description: dict) -> s
     if (manifest["kind"], manifest["task"], manifest["split"], manifest["action"]) != \
             (spec.kind, spec.task, spec.split, spec.action):
         return "its kind, task, split or action differs from the episode's spec"
+    if not episode.has_background:
+        return "it has no background of the room it was recorded in"
     if episode.has_withdrawn_frames != spec.withdrawn_frames:
         return "it lacks the frames with the hand withdrawn" if spec.withdrawn_frames else \
             "it has frames with the hand withdrawn that the spec does not ask for"
@@ -116,23 +142,51 @@ def stale_reason(store: EpisodeStore, spec: EpisodeSpec, description: dict) -> s
     size = [camera.get("height"), camera.get("width")]
     if None not in size and list(episode.image_size) != size:
         return f"its images are {episode.image_size[0]}x{episode.image_size[1]}, the camera's {size[0]}x{size[1]}"
+    recorded = manifest.get("room")
+    if recorded != room:
+        if room is None:
+            return "it was recorded in a random room, none is asked for"
+        if recorded is None:
+            return f"it was recorded without a random room, one is asked for (room seed {room.get('seed')})"
+        return (f"it was recorded in another room (room seed {recorded.get('seed')}), "
+                f"this one is asked for (room seed {room.get('seed')})")
     return None
 
 
+@contextmanager
+def _episode_driver(driver: RobotDriver, rooms: Rooms | None, room: dict | None, recorder, report: CollectReport):
+    """The driver to record one episode with: ``driver``, or a fresh one connected in ``room``."""
+    if rooms is None:
+        yield driver
+        return
+    started = time.perf_counter()
+    with rooms.open_driver(room) as room_driver:
+        report.room_connect_s.append(time.perf_counter() - started)
+        if recorder is not None:
+            recorder.attach(room_driver)
+        try:
+            yield room_driver
+        finally:
+            if recorder is not None:
+                room_driver.attach_recorder(None)
+
+
 def collect(driver: RobotDriver, store: EpisodeStore, episodes: Iterable[EpisodeSpec] | None = None,
-            progress: bool = True, recorder=None) -> CollectReport:
+            progress: bool = True, recorder=None, rooms: Rooms | None = None) -> CollectReport:
     """Record every episode in ``episodes`` (default: all of the protocol's) not yet in ``store``
-    (and, with ``recorder``, into a Rerun recording as they are recorded)."""
+    (and, with ``recorder``, into a Rerun recording as they are recorded). With ``rooms`` each
+    is recorded through a driver of its own room (``driver`` then only describes the source)."""
     started = time.perf_counter()
     report = CollectReport(discarded_partials=store.discard_partials())
     specs = list(all_episodes() if episodes is None else episodes)
     description = driver.describe()
     todo = []
+    asked = {spec.name: rooms.room(spec.name) if rooms is not None else None for spec in specs}
     for spec in specs:
         if not store.path(spec.name).exists():
             todo.append(spec)
             continue
-        reason = stale_reason(store, spec, description)
+        reason = stale_reason(store, spec, description, asked[spec.name])
         if reason is None:
             report.skipped.append(spec.name)
         else:
@@ -145,9 +199,12 @@ def collect(driver: RobotDriver, store: EpisodeStore, episodes: Iterable[Episode
     try:
         for spec in todo:
             bar.set_postfix_str(spec.name)
-            frames, stamps, withdrawn = record_episode(driver, spec, recorder)
-            store.write(spec, frames, stamps, camera=description.get("camera", {}), source=description,
-                        withdrawn_frames=withdrawn)
+            room = asked[spec.name]
+            with _episode_driver(driver, rooms, room, recorder, report) as episode_driver:
+                frames, stamps, withdrawn = record_episode(episode_driver, spec, recorder)
+                source = description if rooms is None else episode_driver.describe()
+                store.write(spec, frames, stamps, camera=source.get("camera", {}), source=source,
+                            withdrawn_frames=withdrawn, background=episode_driver.background(), room=room)
             report.recorded.append(spec.name)
             bar.update(len(frames))
     finally:

@@ -5,6 +5,7 @@ Layout::
     ROOT/<episode name>/manifest.json
     ROOT/<episode name>/frame_0000.png, frame_0001.png, ...
     ROOT/<episode name>/withdrawn_0000.png, ...   (demonstrations: the human's hand drawn back)
+    ROOT/<episode name>/background.png            (the empty scene of the room it was recorded in)
 
 An episode is written into a hidden ``ROOT/.partial-<name>-<random>`` folder and renamed into
 place only once its frames and then its manifest (written last) are fsynced, so a folder is
@@ -35,6 +36,7 @@ from lfp.tasks import EpisodeSpec, check_episode_name
 
 FORMAT_VERSION = 2  # 2: demonstrations also hold frames with the human's hand withdrawn
 MANIFEST = "manifest.json"
+BACKGROUND = "background.png"
 PARTIAL_PREFIX = ".partial-"
 
 _REQUIRED_KEYS = (
@@ -122,6 +124,23 @@ class Episode:
         """All frames (or all frames with the hand withdrawn) as one (T, H, W, 3) RGB uint8 array."""
         return np.stack([self.frame(i, withdrawn) for i in range(len(self))])
 
+    @property
+    def has_background(self) -> bool:
+        return bool(self.manifest.get("background"))
+
+    def background(self) -> np.ndarray:
+        """The empty scene of the room the episode was recorded in, as its frames show it (the
+        robot's calibration background; ``lfp.room`` maps the frames into the training room's
+        light with it)."""
+        if not self.has_background:
+            raise EpisodeFormatError(f"{self.path}: this episode has no background of its room; record it "
+                                     f"again with lfp collect")
+        path = self.path / self.manifest["background"]
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None or bgr.shape[:2] != self.image_size:
+            raise EpisodeFormatError(f"{path}: missing, unreadable or not of the frames' size")
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
 
 class EpisodeStore:
     """The episodes under one root folder."""
@@ -160,11 +179,15 @@ class EpisodeStore:
         camera: dict,
         source: dict,
         withdrawn_frames: Sequence[np.ndarray] = (),
+        background: np.ndarray | None = None,
+        room: dict | None = None,
     ) -> Path:
         """Write one episode atomically, replacing any episode of that name; return its folder.
 
         ``withdrawn_frames``: one per frame, taken after the human withdrew the hand; required
-        exactly for the specs that ask for them (demonstrations)."""
+        exactly for the specs that ask for them (demonstrations). ``background``: the empty scene
+        of the room, as the frames show it (the driver's ``background()``). ``room``: the random room
+        it was recorded in (``lfp collect --randomise-rooms``; plain data), None for the driver's own world."""
         final = self.path(spec.name)
         _check_episode_data(spec, frames, timestamps)
         if spec.withdrawn_frames and len(withdrawn_frames) != len(frames):
@@ -174,6 +197,8 @@ class EpisodeStore:
             raise ValueError(f"episode {spec.name}: a {spec.kind} episode has no frames with the hand withdrawn")
         if len(withdrawn_frames):
             _check_frames(spec, withdrawn_frames, frames[0].shape, "frame with the hand withdrawn")
+        if background is not None:
+            _check_frames(spec, [background], frames[0].shape, "background")
         manifest = {
             "format_version": FORMAT_VERSION,
             "name": spec.name,
@@ -186,9 +211,11 @@ class EpisodeStore:
             "frames": [frame_file_name(i) for i in range(len(frames))],
             "withdrawn_frames": [withdrawn_frame_file_name(i) for i in range(len(withdrawn_frames))],
             "timestamps": [float(t) for t in timestamps],
+            "background": BACKGROUND if background is not None else None,
             "image_size": list(frames[0].shape[:2]),
             "camera": camera,
             "source": source,
+            "room": room,
             "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         }
         # Serialise first so a camera/source dict that JSON cannot hold fails before any I/O.
@@ -198,7 +225,8 @@ class EpisodeStore:
         partial = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{spec.name}-", dir=self.root))
         try:
             for file_name, frame in [*zip(manifest["frames"], frames),
-                                     *zip(manifest["withdrawn_frames"], withdrawn_frames)]:
+                                     *zip(manifest["withdrawn_frames"], withdrawn_frames),
+                                     *([(BACKGROUND, background)] if background is not None else [])]:
                 bgr = cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
                 if not cv2.imwrite(str(partial / file_name), bgr):
                     raise OSError(f"{partial / file_name}: cv2.imwrite failed")
@@ -271,7 +299,8 @@ class EpisodeStore:
             raise EpisodeFormatError(
                 f"{manifest_path}: {len(manifest['withdrawn_frames'])} frames with the hand withdrawn "
                 f"for {counts['frames']} frames")
-        for file_name in manifest["frames"] + manifest["withdrawn_frames"]:
+        for file_name in manifest["frames"] + manifest["withdrawn_frames"] + \
+                ([manifest["background"]] if manifest.get("background") else []):
             if not (path / file_name).is_file():
                 raise EpisodeFormatError(f"{path / file_name}: frame file missing")
         return manifest

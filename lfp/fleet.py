@@ -79,6 +79,8 @@ class CheckpointPolicy:
     action_predictor: str = "four"  # or "conditional": one action-conditional network (lfp.action_conditional)
     horizon: int = 1  # 2: a two-action look-ahead (LfPPolicy)
     recovery: str | None = None  # lfp.recovery.RECOVERIES; None: Algorithm 1 as the paper has it
+    # lfp.room.NORMALISATIONS; None: as the models' room.npz says (none where they have none)
+    normalise: str | None = None
 
     def load(self, task: str):
         """The task's expert and the action predictors; a missing or bad checkpoint fails here."""
@@ -104,7 +106,27 @@ class CheckpointPolicy:
         expert, actions = self.load(task.name)
         view = GridView.from_camera(driver.describe()["camera"], actions.config.height, actions.config.width)
         return LfPPolicy(expert, actions, view, mode=self.mode, metric=self.metric, horizon=self.horizon,
-                         recovery=self.recovery)
+                         recovery=self.recovery, room=room_normaliser(Path(self.models), driver, view, self.normalise))
+
+
+def room_normaliser(models: Path, driver, view, method: str | None = None):
+    """The map of ``driver``'s views into the light of the room the models learnt in
+    (:mod:`lfp.room`), from the models' ``room.npz`` and the background the robot measured of its
+    own room; None where nothing is to be done (``method`` "none", or None with models that have
+    no room reference)."""
+    from lfp.room import RoomError, RoomReference, check_normalisation
+
+    reference = RoomReference.load(models)
+    method = check_normalisation(method) if method is not None else (reference.method if reference else "none")
+    if method == "none":
+        return None
+    if reference is None:
+        raise RoomError(f"{models} has no room.npz (the training room's background): train the models "
+                        f"again with lfp train, or evaluate with --normalise none")
+    if (reference.background.shape[1], reference.background.shape[2]) != (view.height, view.width):
+        raise RoomError(f"{models}/room.npz is for {reference.background.shape[1]}x{reference.background.shape[2]} "
+                        f"views, the models take {view.height}x{view.width}")
+    return reference.normaliser(view(driver.background()), method)
 
 
 # --------------------------------------------------------------------------------------------

@@ -11,7 +11,9 @@ Pieces:
   four single-image predictions come from one forward pass.
 * :data:`METRICS` - how Q(a) is compared with P: the paper's ``"mse"``, and
   ``"mse-minus-change"``, which subtracts how little Q(a) changes the current state (plain MSE
-  between two imperfect predictions favours the most copy-like one; ``shared/notes/prednet.md``).
+  between two imperfect predictions favours the most copy-like one; ``shared/notes/prednet.md``),
+  and ``"mse-minus-local-change"``, the same with the change measured on high-passed images, so
+  a predictor that merely shifts the whole image's brightness gains nothing.
 * :class:`LfPPolicy` - the policy: an image in, an action out (``horizon=2``: a plan of up to two
   actions, for a human whose one move the robot makes in two; ``recovery``: what the closed loop
   does when the trajectory stops making progress, :mod:`lfp.recovery`).
@@ -32,6 +34,7 @@ from torch import Tensor
 
 from lfp.grid import ACTIONS, Action
 from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, share_one_readout
+from lfp.room import RoomNormaliser
 from lfp.view import GridView
 
 Mode = Literal["sequence", "single"]
@@ -111,7 +114,27 @@ def mse_minus_change_score(expert: Tensor, actions: Tensor, state: Tensor) -> Te
     return _mse_to(expert, actions) - _mse_to(state, actions)
 
 
-METRICS: dict[str, Metric] = {"mse": mse_score, "mse-minus-change": mse_minus_change_score}
+#: The high-pass's box: 9 px is about two cells of the 36 x 60 view, wide enough to keep a puck's
+#: move whole and narrow enough that a change of the whole image's light is taken away.
+HIGH_PASS_PX = 9
+
+
+def high_pass(images: Tensor, size: int = HIGH_PASS_PX) -> Tensor:
+    """``images`` less their local mean over ``size`` x ``size`` pixels (``[..., C, H, W]``)."""
+    flat = images.reshape(-1, *images.shape[-3:])
+    local = torch.nn.functional.avg_pool2d(flat, size, stride=1, padding=size // 2, count_include_pad=False)
+    return (flat - local).reshape(images.shape)
+
+
+def mse_minus_local_change_score(expert: Tensor, actions: Tensor, state: Tensor) -> Tensor:
+    """MSE(P, Q(a)) - MSE(hp Q(a), hp s_t): the change term on high-passed images, so a prediction
+    that only shifts the whole image's brightness (a predictor falling back to its training light
+    or table) gains nothing from it; a puck that moves changes the image locally and still does."""
+    return _mse_to(expert, actions) - _mse_to(high_pass(state), high_pass(actions))
+
+
+METRICS: dict[str, Metric] = {"mse": mse_score, "mse-minus-change": mse_minus_change_score,
+                              "mse-minus-local-change": mse_minus_local_change_score}
 
 
 def choose_index(scores: Sequence[float]) -> int:
@@ -226,11 +249,13 @@ class LfPPolicy:
     whole before the next image (the expert, in sequence mode, then sees states like the
     human's). ``recovery`` names what the closed loop does when the trajectory stops making
     progress (:data:`lfp.recovery.RECOVERIES`; None: nothing, Algorithm 1 as the paper has it).
+    ``room`` maps each view into the light of the room the networks learnt in (:mod:`lfp.room`)
+    before they see it; None: the view as the camera gives it.
     """
 
     def __init__(self, expert: PredNet | ExpertPredictor, actions: ActionPredictors | ActionPredictor,
                  view: GridView, mode: Mode = "sequence", metric: str = "mse-minus-change",
-                 horizon: int = 1, recovery: str | None = None):
+                 horizon: int = 1, recovery: str | None = None, room: RoomNormaliser | None = None):
         from lfp.recovery import check_recovery
 
         if mode not in MODES:
@@ -258,6 +283,10 @@ class LfPPolicy:
                 and share_one_readout([self.expert.model, *actions.models]):
             self._single = SingleImageReadout([self.expert.model, *actions.models])
         self.view = view
+        if room is not None and room.gain.shape != expected:
+            raise ValueError(f"the room normaliser maps {'x'.join(map(str, room.gain.shape))} views, "
+                             f"the networks take {'x'.join(map(str, expected))}")
+        self.room = room
         self.mode = mode
         self.metric = metric
 
@@ -268,7 +297,10 @@ class LfPPolicy:
 
     def decide(self, image: np.ndarray) -> Decision:
         """Choose the action for the overhead image ``image`` (H x W x 3 uint8)."""
+        # The camera's image (arm removed) -> the grid's view -> the training room's light.
         state_view = self.view(image)
+        if self.room is not None:
+            state_view = self.room(state_view)
         with torch.inference_mode():
             state = torch.from_numpy(state_view)
             expert_prediction, action_predictions = self.predict(state)

@@ -14,6 +14,7 @@ import numpy as np
 from lfp.episodes import Episode, EpisodeStore
 from lfp.grid import ACTIONS
 from lfp.tasks import TASKS, TRAIN, VAL, EpisodeSpec, demonstration_episodes, get_task, primitive_episodes
+from lfp.room import RoomError, RoomReference, check_normalisation
 from lfp.view import GridView
 
 ACTION_PREDICTORS: tuple[str, ...] = tuple(a.value for a in ACTIONS)
@@ -83,14 +84,39 @@ class EpisodeViews:
     withdrawn: np.ndarray | None = None
 
 
-def load_views(store: EpisodeStore, names, height: int, width: int) -> dict[str, EpisodeViews]:
-    """Each episode's frames seen through the grid view."""
+def training_room(store: EpisodeStore, height: int, width: int, method: str) -> RoomReference | None:
+    """The room the networks learn in (:mod:`lfp.room`): the per-pixel median of the background
+    views of every episode in ``store`` that has one, so every predictor trained from one data
+    folder shares it (however the predictors are split over processes). None: no episode has a
+    background and ``method`` is "none"."""
+    check_normalisation(method)
+    backgrounds = []
+    for name in store.names():
+        episode = store.load(name)
+        if episode.has_background:
+            backgrounds.append(GridView.from_camera(episode.manifest["camera"], height, width)(episode.background()))
+    if not backgrounds:
+        if method == "none":
+            return None
+        raise RoomError(f"no episode in {store.root} holds a background of its room (normalisation {method!r}): "
+                        f"record them again with lfp collect, or train with --normalise none")
+    return RoomReference.from_backgrounds(method, backgrounds)
+
+
+def load_views(store: EpisodeStore, names, height: int, width: int,
+               room: RoomReference | None = None) -> dict[str, EpisodeViews]:
+    """Each episode's frames seen through the grid view; with ``room``, mapped from the light of
+    the room each was recorded in into the room's (by the episode's own background)."""
     views = {}
     for name in names:
         episode: Episode = store.load(name)
         view = GridView.from_camera(episode.manifest["camera"], height, width)
+        frames = view.many(episode.frames())
         withdrawn = view.many(episode.frames(withdrawn=True)) if episode.has_withdrawn_frames else None
-        views[name] = EpisodeViews(view.many(episode.frames()), withdrawn)
+        if room is not None and room.method != "none":
+            normalise = room.normaliser(view(episode.background()))
+            frames, withdrawn = normalise(frames), None if withdrawn is None else normalise(withdrawn)
+        views[name] = EpisodeViews(frames, withdrawn)
     return views
 
 

@@ -6,7 +6,7 @@ import torch
 from prednet_helpers import random_prednet as shared_random_prednet
 
 from lfp.grid import ACTIONS, Action
-from lfp.policy import METRICS, ActionPredictors, LfPPolicy, choose_action
+from lfp.policy import METRICS, ActionPredictors, LfPPolicy, choose_action, high_pass
 from lfp.prednet import PredNet, PredNetConfig
 from lfp.view import GridView
 
@@ -73,6 +73,43 @@ def test_mse_minus_change_fixes_the_copy_like_failure():
     assert choose_action(scores.tolist()) is Action.RIGHT
     change = ((actions[3] - state) ** 2).mean()
     assert scores[3].item() == pytest.approx((((actions[3] - expert) ** 2).mean() - change).item())
+
+
+def _scene(pucks=(), shift=0.0) -> torch.Tensor:
+    """An 18 x 30 table (0.4) brightened by ``shift``, with dark 4 x 4 pucks ((row, column), how dark)."""
+    image = torch.full((3, 18, 30), 0.4 + shift)
+    for (row, column), alpha in pucks:
+        patch = image[:, row:row + 4, column:column + 4]
+        image[:, row:row + 4, column:column + 4] = patch * (1 - alpha) + 0.05 * alpha
+    return image
+
+
+def test_mse_minus_local_change_is_not_fooled_by_a_global_shift():
+    # P half-moves the puck right, in a slightly brighter light (an expert falling back to its
+    # training light); "left" predicts no move at all, only the whole image brighter (an action
+    # predictor falling back the same way). The change term of mse-minus-change rewards that
+    # shift and chooses "left"; measured on high-passed images it does not.
+    state = _scene([((7, 4), 1.0)])
+    expert = _scene([((7, 4), 0.4), ((7, 12), 0.6)], shift=0.05)
+    actions = torch.stack([_scene([((1, 4), 1.0)]), _scene([((13, 4), 1.0)]),
+                           _scene([((7, 4), 1.0)], shift=0.2), _scene([((7, 12), 1.0)])])
+    assert choose_action(METRICS["mse-minus-change"](expert, actions, state).tolist()) is Action.LEFT
+    scores = METRICS["mse-minus-local-change"](expert, actions, state)
+    assert choose_action(scores.tolist()) is Action.RIGHT
+    # a uniform shift has no high-passed change at all
+    assert high_pass(state + 0.2).sub(high_pass(state)).abs().max().item() < 1e-5
+    # and a move keeps its change: the local term of "right" is as large as its plain one, nearly
+    local = ((high_pass(actions[3]) - high_pass(state)) ** 2).mean().item()
+    assert 0.5 * ((actions[3] - state) ** 2).mean().item() < local
+
+
+def test_the_local_change_metric_still_fixes_the_copy_like_failure():
+    state = _scene([((7, 4), 1.0)])
+    expert = _scene([((7, 4), 0.5), ((7, 12), 0.5)])
+    actions = torch.stack([_scene([((1, 4), 1.0)]), _scene([((7, 4), 0.9)]),  # down: a near copy
+                           _scene([((7, 0), 1.0)]), _scene([((7, 12), 1.0)])])
+    assert choose_action(METRICS["mse"](expert, actions, state).tolist()) is Action.DOWN
+    assert choose_action(METRICS["mse-minus-local-change"](expert, actions, state).tolist()) is Action.RIGHT
 
 
 def test_ties_go_to_the_earlier_action():
