@@ -7,7 +7,10 @@
                          arm removal is checked against (combines with ``+kinematic``)
 ``sim+perturb=NAME``     the simulated world changed one way (light, table, puck, a distractor,
                          image noise or blur, the human's sleeve, the camera moved): the names
-                         in ``drivers/mujoco_sim/perturbations.py``; combines with the others
+                         in ``drivers/mujoco_sim/perturbations.py``; combines with the others.
+                         Also parametric (``light=0.6``, ``noise=4``, ``camera-tilt=2``, ...) and
+                         several at once, joined by commas: ``sim+perturb=light=0.6,noise=8,camera-moved``
+                         (at most one ``perturb=``; the syntax: that module's docstring)
 ``zenoh://HOST:PORT[/ROBOT_ID][?config=FILE]``  a Baxter (or ``lfp bridge``) behind a Zenoh
                          bridge listening at tcp/HOST:PORT, robot id ``baxter`` unless given;
                          ``config``: a whole Zenoh JSON5 config instead (TLS, access control;
@@ -24,8 +27,8 @@ from pathlib import Path
 from drivers.base import RobotDriver
 
 DEFAULT_DRIVER = "sim"
-KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robot-hidden", "sim+perturb=NAME",
-                 "zenoh://HOST:PORT[/ROBOT_ID]")
+KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robot-hidden",
+                 "sim+perturb=NAME[,NAME|KIND=VALUE...]", "zenoh://HOST:PORT[/ROBOT_ID]")
 _SIM_OPTIONS = {"arm", "kinematic", "robot-hidden"}
 
 
@@ -54,7 +57,8 @@ def open_driver(spec: str = DEFAULT_DRIVER, calibration_dir: str | Path | None =
         perturbations = [o.partition("=")[2] for o in options if o.startswith("perturb=")]
         options = [o for o in options if not o.startswith("perturb=")]
         if len(perturbations) > 1 or "" in perturbations:
-            raise ValueError(f"bad sim options in {spec!r}: at most one perturb=NAME, with a name")
+            raise ValueError(f"bad sim options in {spec!r}: at most one perturb=NAME, with a name "
+                             "(several perturbations: perturb=A,B,C)")
         unknown = set(options) - _SIM_OPTIONS
         if unknown or {"arm", "kinematic"} <= set(options):
             raise ValueError(f"bad sim options in {spec!r}; expected any of: {', '.join(KNOWN_DRIVERS)}")

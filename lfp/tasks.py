@@ -5,7 +5,8 @@ cells, its expert rule (which the sim's human follows and the scorer measures ag
 its human can make, its evaluation starts and its demonstrations. The paper's two tasks are
 ``tasks/movetopos.toml`` and ``tasks/pushpull.toml``, exactly as ``shared/notes/protocol.md``
 defines them; the robot's primitive runs (each action twice across the grid, plus one validation
-run) are defined here. Nothing else in the code base restates them.
+run, and short runs that push into the grid's edge) are defined here. Nothing else in the code
+base restates them.
 """
 
 from __future__ import annotations
@@ -159,6 +160,21 @@ PRIMITIVE_LINES: dict[Action, dict[str, tuple[int, ...]]] = {
 }
 
 
+# Blocked moves: the full runs stop at the edge, so no action predictor ever saw a move into it
+# (the puck stays, the image is unchanged) and one may predict anything there. Each edge run
+# starts EDGE_APPROACH cells from the edge of the action's direction, reaches it and pushes into
+# it EDGE_BLOCKED times (6 frames: two windows of 5, each with blocked steps), on lines the full
+# runs do not use (the grid's outer lines among them).
+EDGE_LINES: dict[Action, dict[str, tuple[int, ...]]] = {
+    Action.RIGHT: {TRAIN: (0, 5, 8), VAL: (3,)},
+    Action.LEFT: {TRAIN: (0, 5, 8), VAL: (3,)},
+    Action.UP: {TRAIN: (0, 6, 14), VAL: (9,)},
+    Action.DOWN: {TRAIN: (0, 6, 14), VAL: (9,)},
+}
+EDGE_APPROACH = 2
+EDGE_BLOCKED = 3
+
+
 def demonstration_episodes(task: str | Task) -> tuple[EpisodeSpec, ...]:
     """The task's demonstrations (a task or its name): training episodes, then validation, each
     split in its file's order."""
@@ -206,15 +222,35 @@ def _primitive_episode(action: Action, split: str, line: int) -> EpisodeSpec:
     )
 
 
-def primitive_episodes(action: Action | str | None = None) -> tuple[EpisodeSpec, ...]:
-    """The robot's primitive runs (of one action, or all in ACTIONS order), training first."""
-    actions = ACTIONS if action is None else (Action.parse(action),)
-    return tuple(
-        _primitive_episode(a, split, line)
-        for a in actions
-        for split, lines in PRIMITIVE_LINES[a].items()
-        for line in lines
+def _edge_episode(action: Action, split: str, line: int) -> EpisodeSpec:
+    horizontal = action in (Action.LEFT, Action.RIGHT)
+    edge = {Action.RIGHT: GRID.columns - 1, Action.LEFT: 0, Action.UP: GRID.rows - 1, Action.DOWN: 0}[action]
+    away = -1 if action in (Action.RIGHT, Action.UP) else 1
+    start_along = edge + away * EDGE_APPROACH
+    cells = [Cell(start_along, line) if horizontal else Cell(line, start_along)]
+    for _ in range(EDGE_APPROACH + EDGE_BLOCKED):
+        cells.append(GRID.step(cells[-1], action)[0])
+    return EpisodeSpec(
+        name=f"{PRIMITIVE}-{action.value}-{split}-edge-{'row' if horizontal else 'col'}{line}",
+        kind=PRIMITIVE,
+        task=PRIMITIVE,
+        action=action.value,
+        split=split,
+        cells=tuple(cells),
+        actions=(action,) * (EDGE_APPROACH + EDGE_BLOCKED),
     )
+
+
+def primitive_episodes(action: Action | str | None = None, edges: bool = True) -> tuple[EpisodeSpec, ...]:
+    """The robot's primitive runs (of one action, or all in ACTIONS order): per action its full
+    runs across the grid (training first), then with ``edges`` its runs into the edge."""
+    actions = ACTIONS if action is None else (Action.parse(action),)
+    specs = []
+    for a in actions:
+        specs += [_primitive_episode(a, split, line) for split, lines in PRIMITIVE_LINES[a].items() for line in lines]
+        if edges:
+            specs += [_edge_episode(a, split, line) for split, lines in EDGE_LINES[a].items() for line in lines]
+    return tuple(specs)
 
 
 def all_episodes(tasks: Sequence[str | Task] | None = None) -> tuple[EpisodeSpec, ...]:

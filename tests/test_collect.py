@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp.collect import CollectError, collect
+from lfp.collect import CollectError, collect, stale_reason
 from lfp.episodes import FORMAT_VERSION, EpisodeStore
 from lfp.grid import Cell
 from lfp.tasks import all_episodes, get_episode
@@ -142,3 +142,52 @@ def test_lfp_collect_killed_midway_resumes_to_the_full_data_set(tmp_path):
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
     manifest = json.loads((out / PRIMITIVE / "manifest.json").read_text())
     assert manifest["format_version"] == FORMAT_VERSION and manifest["image_size"] == [480, 640]
+
+
+EDGE = "primitive-down-val-edge-col9"  # 2 moves onto the bottom row, then 3 pushes into the edge
+
+
+def test_blocked_edge_primitives_keep_the_puck_and_the_image(tmp_path):
+    from lfp.sequences import windows
+
+    store = EpisodeStore(tmp_path)
+    spec = get_episode(EDGE)
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        report = collect(driver, store, [spec], progress=False)  # each outcome is checked against the spec
+        assert report.recorded == [EDGE] and driver.true_puck_cell()[0] == Cell(9, 0)
+    episode = store.load(EDGE)
+    assert episode.cells == (Cell(9, 2), Cell(9, 1)) + (Cell(9, 0),) * 4
+    frames = episode.frames().astype(int)
+    assert np.abs(frames[2] - frames[1]).max() > 100  # the last move
+    assert all(np.array_equal(frames[2], f) for f in frames[3:])  # against the edge nothing moves
+    # The action predictor's windows end in (image, same image) pairs.
+    cut = windows(frames, 5)
+    assert len(cut) == 2 and all(np.array_equal(w[-2], w[-1]) for w in cut)
+
+
+def test_randomised_rooms_are_recorded_reproducible_and_stale_when_the_seed_changes(tmp_path):
+    from drivers.mujoco_sim.rooms import random_room, room_perturbation
+    from lfp.cli import randomised_rooms
+
+    store = EpisodeStore(tmp_path)
+    specs = [get_episode(EDGE), get_episode("primitive-left-val-edge-row3")]
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        report = collect(driver, store, specs, progress=False, rooms=randomised_rooms(7, "sim+kinematic"))
+        assert report.recorded == [s.name for s in specs] and len(report.room_connect_s) == 2
+        rooms = [store.load(s.name).manifest["room"] for s in specs]
+        assert rooms == [random_room(7, s.name) for s in specs]  # reproducible from (seed, name)
+        assert rooms[0] != rooms[1] and random_room(8, EDGE) != rooms[0]
+        assert random_room(7, EDGE) == random_room(7, EDGE)
+        source = store.load(EDGE).manifest["source"]
+        assert source["perturbation"] == room_perturbation(rooms[0]) and source["motion"] == "kinematic"
+        # Each episode looks like its own room (calibrated there: its background is its own).
+        backgrounds = [store.load(s.name).background().astype(float) for s in specs]
+        assert np.abs(backgrounds[0] - backgrounds[1]).mean() > 5
+        # Kept with the same seed; stale with another seed, or with none.
+        again = collect(driver, store, specs, progress=False, rooms=randomised_rooms(7, "sim+kinematic"))
+        assert again.skipped == [s.name for s in specs] and again.room_connect_s == []
+        description = driver.describe()
+    assert stale_reason(store, specs[0], description, random_room(7, EDGE)) is None
+    assert stale_reason(store, specs[0], description, random_room(8, EDGE)) == \
+        "it was recorded in another room (room seed 7), this one is asked for (room seed 8)"
+    assert stale_reason(store, specs[0], description) == "it was recorded in a random room, none is asked for"

@@ -1,8 +1,11 @@
 """drivers/mujoco_sim/perturbations.py: each named change of the simulated world changes what the
 camera sees as it should, and the robot's side is never told (camera-moved: recalibrated from
-the image, the true pose unread; puck size: the locator keeps the nominal one)."""
+the image, the true pose unread; puck size: the locator keeps the nominal one); the parametric
+ones change it by as much as their value says, and combinations apply all their parts."""
 
 from __future__ import annotations
+
+import json
 
 import mujoco
 import numpy as np
@@ -10,7 +13,8 @@ import pytest
 
 from drivers.mujoco_sim.camera import SimCamera, View
 from drivers.mujoco_sim.perturbations import (
-    CAMERA_SHIFT_M, CAMERA_TILT_DEG, DISTRACTOR_CELL, NOISE_SIGMA, PERTURBATIONS, SLEEVE_RGBA, get_perturbation,
+    CAMERA_SHIFT_M, CAMERA_TILT_AXIS, CAMERA_TILT_DEG, DISTRACTOR_CELL, KINDS, NOISE_SIGMA, PERTURBATIONS,
+    SLEEVE_RGBA, get_perturbation,
 )
 from drivers.registry import open_driver
 from lfp.grid import Cell
@@ -182,3 +186,115 @@ def test_camera_moved_is_recalibrated_from_its_image_and_the_true_pose_is_never_
         sighting = driver.locate_puck()
         assert sighting.found and sighting.cell == Cell(11, 6)
         assert np.allclose(driver.describe()["camera"]["position_m"], calibration.pose.position)
+
+
+# -- parametric perturbations and combinations -------------------------------------------------
+def test_combinations_parse_and_need_what_any_part_needs():
+    assert get_perturbation("noise") is PERTURBATIONS["noise"]  # a name alone: the named scene itself
+    combo = get_perturbation("light=0.6, noise=8 ,camera-moved")
+    assert combo.name == "light=0.6,noise=8,camera-moved"
+    assert combo.recalibrate and not combo.demonstrations and combo.spec and combo.frame and combo.world
+    both = get_perturbation("distractor,sleeve-colour,puck-size=1.2")
+    assert both.avoid_cells == (DISTRACTOR_CELL,) and both.demonstrations and not both.recalibrate
+    summary = both.summary()
+    assert summary == json.loads(json.dumps(summary))
+    assert summary["avoid_cells"] == [[DISTRACTOR_CELL.x, DISTRACTOR_CELL.y]]
+    assert all(get_perturbation(f"camera-{k}=0.01").recalibrate for k in ("shift", "tilt"))
+    assert not any(get_perturbation(t).recalibrate for t in ("light=2", "jpeg=70", "puck-size=0.9"))
+    # World edits in order: the puck's size, the table's colour, the camera moved along the fixed direction.
+    world = get_perturbation("puck-size=1.2,table-rgb=0.1:0.2:0.3,camera-shift=0.05,puck-size=0.5")\
+        .world_workspace(NOMINAL)
+    assert world.puck_diameter == pytest.approx(NOMINAL.puck_diameter * 0.6)
+    np.testing.assert_allclose(world.table_rgba, [0.1, 0.2, 0.3, 1.0])
+    np.testing.assert_allclose(world.camera.position - NOMINAL.camera.position,
+                               0.05 * CAMERA_SHIFT_M / np.linalg.norm(CAMERA_SHIFT_M))
+    # The driver spec carries a combination whole (its parts hold no '+'); nothing connects here.
+    driver = open_driver("sim+kinematic+perturb=light=0.6,noise=8,camera-moved")
+    assert driver.perturbation.recalibrate and driver.config.motion == "kinematic"
+    assert driver.world.camera.position[0] != NOMINAL.camera.position[0]
+
+
+@pytest.mark.parametrize("text, says", [
+    ("light=abc", "'abc' is not a number; expected light=F"),
+    ("light=0", "F must be 0.05..5"),
+    ("noise=-1", "SIGMA must be 0..128"),
+    ("jpeg=50.5", "Q must be a whole number in 1..100"),
+    ("tint=1:1", "expected tint=R:G:B"),
+    ("lamp=0:95:0.2", "EL must be 5..90"),
+    ("light=0.6,fog=3", "bad perturbation part 'fog=3' in 'light=0.6,fog=3': unknown parametric perturbation 'fog'"),
+    ("noise,,blur", "bad perturbation part '' in 'noise,,blur': an empty part"),
+    ("blur,foggy", "unknown perturbation 'foggy'; known: light-dim, .*camera-moved; "
+                   "parametric: light=F, .*camera-tilt=DEGREES"),
+    ("", "no perturbation given"),
+])
+def test_bad_perturbations_are_refused_naming_the_part(text, says):
+    with pytest.raises(ValueError, match=says):
+        get_perturbation(text)
+
+
+def test_bad_parts_fail_in_the_driver_spec_too():
+    with pytest.raises(ValueError, match="bad perturbation part 'noise=x'"):
+        open_driver("sim+perturb=blur,noise=x")
+    with pytest.raises(ValueError, match="at most one perturb"):
+        open_driver("sim+perturb=noise+perturb=blur")
+
+
+def test_every_kind_is_exercised_below():
+    assert set(KINDS) == {"light", "tint", "light-from", "lamp", "table-rgb", "table-speckle", "puck-shade",
+                          "puck-size", "noise", "blur", "jpeg", "camera-shift", "camera-tilt"}
+
+
+def test_parametric_lights(nominal):
+    dim, bright = render("light=0.5"), render("light=1.5")
+    assert dim.mean() == pytest.approx(0.5 * nominal.mean(), rel=0.1)
+    assert render("light=0.6").mean() == pytest.approx(render("light-dim").mean(), abs=0.01)  # the named one
+    assert bright.mean() > 1.25 * nominal.mean()
+    warm = render("tint=1.15:1:0.85")[TABLE_PATCH].mean(axis=(0, 1))
+    plain = nominal[TABLE_PATCH].mean(axis=(0, 1))
+    assert warm[0] / warm[2] > 1.25 * plain[0] / plain[2] and warm[1] == pytest.approx(plain[1], rel=0.05)
+    def left_minus_right(image):
+        return image[150:330, 20:80].mean() - image[150:330, 560:620].mean()
+    # From the robot's left (azimuth 90), low: the image's left side lit more; a lamp adds light.
+    assert left_minus_right(render("light-from=90:40")) > left_minus_right(nominal) + 3
+    assert (render("lamp=-45:40:0.3") - nominal).mean() > 8
+
+
+def test_parametric_table_and_puck(nominal):
+    colour = render("table-rgb=0.2:0.5:0.2")[TABLE_PATCH].mean(axis=(0, 1))
+    assert colour[1] > 1.8 * colour[0] and colour[1] > 1.8 * colour[2]
+    def grain(image):
+        return image[TABLE_PATCH].std(axis=(0, 1)).mean()
+    assert grain(render("table-speckle=0.3")) > grain(render("table-texture")) > 3 * grain(nominal) + 3
+    centre = cell_box(PUCK_CELL, 0.2)
+    assert render("puck-shade=0.12")[centre].mean() == pytest.approx(render("puck-shade")[centre].mean(), abs=0.5)
+    assert render("puck-shade=0.3")[centre].mean() > render("puck-shade=0.12")[centre].mean() + 20
+    assert dark_pixels(render("puck-size=1.2")) / dark_pixels(nominal) == pytest.approx(1.44, abs=0.08)
+
+
+def test_parametric_frame_effects(nominal):
+    assert np.array_equal(render("noise=0"), nominal) and np.array_equal(render("blur=0"), nominal)
+    first, second = render("noise=4", frames=2)
+    assert np.std(first - nominal) == pytest.approx(4, rel=0.15) and np.std(first - second) > 4
+    def sharpness(image):
+        return np.abs(np.diff(image.mean(axis=2), axis=1)).mean()
+    assert sharpness(render("blur=2")) < sharpness(render("blur=0.7")) < 0.9 * sharpness(nominal)
+    coarse, fine = render("jpeg=20"), render("jpeg=95")
+    assert 0 < np.abs(fine - nominal).mean() < np.abs(coarse - nominal).mean() < 5
+    # In order: dimmed, then noise on the dimmed frame.
+    combo = render("light=0.5,noise=4")
+    assert combo.mean() == pytest.approx(render("light=0.5").mean(), abs=0.3)
+    assert np.std(combo - render("light=0.5")) == pytest.approx(4, rel=0.15)
+
+
+def test_camera_shift_and_tilt_are_recovered_by_calibration():
+    with open_driver("sim+kinematic+perturb=camera-shift=0.02,camera-tilt=2") as driver:
+        pose = driver.calibration.pose
+        driver.reset_puck(Cell(2, 7))
+        assert driver.locate_puck().cell == Cell(2, 7)
+    np.testing.assert_allclose(pose.position - NOMINAL.camera.position,
+                               0.02 * CAMERA_SHIFT_M / np.linalg.norm(CAMERA_SHIFT_M), atol=0.003)
+    turn = pose.rotation_base_from_optical @ NOMINAL.camera.rotation_base_from_optical.T
+    angle = np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1)))
+    assert angle == pytest.approx(2.0, abs=0.2)
+    axis = np.array([turn[2, 1] - turn[1, 2], turn[0, 2] - turn[2, 0], turn[1, 0] - turn[0, 1]])
+    assert abs(axis @ CAMERA_TILT_AXIS) / (np.linalg.norm(axis) * np.linalg.norm(CAMERA_TILT_AXIS)) > 0.95

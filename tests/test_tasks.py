@@ -149,7 +149,7 @@ def test_unknown_task_demonstrations():
 
 
 def test_primitives():
-    specs = primitive_episodes()
+    specs = primitive_episodes(edges=False)
     assert len(specs) == 12
     expected = {
         # action: (train lines, val line, moves)
@@ -157,8 +157,8 @@ def test_primitives():
         Action.UP: ({3, 11}, 7, 8), Action.DOWN: ({3, 11}, 7, 8),
     }
     for action, (train_lines, val_line, moves) in expected.items():
-        runs = primitive_episodes(action)
-        assert primitive_episodes(action.value) == runs
+        runs = primitive_episodes(action, edges=False)
+        assert primitive_episodes(action.value, edges=False) == runs
         assert len(runs) == 3 and all(s in specs for s in runs)
         horizontal = action in (Action.LEFT, Action.RIGHT)
         line = (lambda s: s.start.y) if horizontal else (lambda s: s.start.x)
@@ -174,6 +174,24 @@ def test_primitives():
     assert get_episode("primitive-down-val-col7").cells[0] == Cell(7, 8)
 
 
+def test_edge_primitives_push_into_the_edge_and_the_puck_stays():
+    edges = [s for s in primitive_episodes() if "-edge-" in s.name]
+    assert len(edges) == 16 and set(primitive_episodes()) == set(primitive_episodes(edges=False)) | set(edges)
+    for action in ACTIONS:
+        runs = [s for s in edges if s.action == action.value]
+        assert [s.split for s in runs] == ["train"] * 3 + ["val"]
+        horizontal = action in (Action.LEFT, Action.RIGHT)
+        full_lines = {s.start.y if horizontal else s.start.x for s in primitive_episodes(action, edges=False)}
+        assert not {s.start.y if horizontal else s.start.x for s in runs} & full_lines  # other lines
+        for s in runs:
+            assert s.actions == (action,) * 5 and len(s.cells) == 6
+            moved = [GRID.step(c, a)[1] for c, a in zip(s.cells, s.actions)]
+            assert moved == [True, True, False, False, False]  # reaches the edge, then blocked three times
+            assert s.cells[2] == s.cells[3] == s.cells[4] == s.cells[5]
+            assert not GRID.contains(GRID.target(s.cells[-1], action))
+    assert get_episode("primitive-down-train-edge-col6").cells == (Cell(6, 2), Cell(6, 1)) + (Cell(6, 0),) * 4
+
+
 def _opposite(action):
     return {Action.UP: Action.DOWN, Action.DOWN: Action.UP,
             Action.LEFT: Action.RIGHT, Action.RIGHT: Action.LEFT}[action]
@@ -181,7 +199,7 @@ def _opposite(action):
 
 def test_all_episodes_order_names_and_cells():
     specs = all_episodes()
-    assert len(specs) == 6 + 6 + 12
+    assert len(specs) == 6 + 6 + 12 + 16
     demos = demonstration_episodes("movetopos") + demonstration_episodes("pushpull")
     assert specs == demos + primitive_episodes()
     names = [s.name for s in specs]
@@ -191,7 +209,8 @@ def test_all_episodes_order_names_and_cells():
         assert len(s.cells) == len(s.actions) + 1
         assert all(a in ACTIONS for a in s.actions)
         for cell, action, nxt in zip(s.cells, s.actions, s.cells[1:]):
-            assert GRID.step(cell, action) == (nxt, True), s.name
+            # every move moves the puck, but the edge runs' pushes into the edge
+            assert GRID.step(cell, action) == (nxt, "-edge-" not in s.name or nxt != cell), s.name
         assert s.name.replace("-", "").isalnum()
         assert get_episode(s.name) == s
 
