@@ -10,6 +10,14 @@ what it is worth. Then the arm sim: ``reset_puck(cell)`` leaves the arm in its r
 beside the puck, which is moved off-centre in that cell by hand. The cost of ``locate`` is timed
 over the sweep's frames on one OpenCV thread (as the other benchmarks) and on OpenCV's default.
 Writes the "Puck locator" section of docs/benchmarks.md. Run it alone: the machine has 2 cores.
+
+    MUJOCO_GL=egl python bench/bench_puck_locator.py --accuracy [--positions 45] [--baseline REV]
+
+Other pucks in other rooms: the world's puck 80-120 % of the nominal diameter and grey from
+near-black to mid-grey, under each condition (lights at 60 % and 150 %, the speckled table,
+noise, blur), the scene built directly (``PuckScene``) and the background retaken in that room;
+the locator is told only the nominal puck. Each is compared with the locator at git revision
+``REV`` (the one that assumed the nominal size and a dark puck). Writes docs/results/puck_locator.md.
 """
 
 from __future__ import annotations
@@ -32,6 +40,76 @@ from drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
 from lfp.grid import GRID, Cell  # noqa: E402
 
 OFFSET_M = 0.015
+ROOT = Path(__file__).resolve().parents[1]
+BASELINE_REV = "40264f9"  # the locator before it measured the puck and compared colours
+
+
+# -- scenes of other pucks and rooms, rendered directly ----------------------------------------
+SIZES = (0.8, 0.9, 1.0, 1.1, 1.2)  # the world's puck diameter, as a share of the nominal 36 mm
+SHADES = (0.02, 0.12, 0.25, 0.38, 0.5)  # grey of the puck's rgba (0.38: about the table's own brightness)
+CONDITIONS = ("nominal", "light 60%", "light 150%", "table-texture", "noise", "blur")
+
+
+def _scale_lights(factor: float):
+    def edit(spec, ws) -> None:
+        head = spec.visual.headlight
+        head.ambient = list(np.asarray(head.ambient) * factor)
+        head.diffuse = list(np.asarray(head.diffuse) * factor)
+        for light in spec.lights:
+            light.diffuse = list(np.asarray(light.diffuse) * factor)
+    return edit
+
+
+def condition_effects(condition: str, seed: int = 0):
+    """(scene edit, frame effect) of one condition; the perturbations' own for texture, noise, blur."""
+    from drivers.mujoco_sim.perturbations import PERTURBATIONS
+
+    if condition == "nominal":
+        return None, None
+    if condition.startswith("light "):
+        return _scale_lights(float(condition.split()[1].rstrip("%")) / 100.0), None
+    p = PERTURBATIONS[condition]
+    return p.spec, p.frame_effect(seed)
+
+
+class PuckScene:
+    """The sim's world with another puck (size, shade) in one condition, seen by the overhead
+    camera without the robot (the parked arm is out of view; arm removal is tested apart), and
+    the calibration with the background retaken in that room, as the robot would. The robot's
+    side keeps the nominal workspace: ``locator`` is told only the nominal puck."""
+
+    def __init__(self, calibration, workspace, size: float = 1.0, shade: float | None = None,
+                 condition: str = "nominal", seed: int = 0) -> None:
+        import dataclasses
+
+        import mujoco
+
+        from calibration.table_view import undistort
+        from drivers.mujoco_sim.camera import SimCamera, View
+        from robots.scene import build_scene
+
+        self._mujoco, self._undistort, self._view = mujoco, undistort, View.WITHOUT_ROBOT
+        rgba = workspace.puck_rgba if shade is None else np.array([shade, shade, shade, 1.0])
+        self.world = dataclasses.replace(workspace, puck_diameter=workspace.puck_diameter * size, puck_rgba=rgba)
+        edit, effect = condition_effects(condition, seed)
+        self.scene = build_scene(self.world, edit=edit)
+        self.data = mujoco.MjData(self.scene.model)
+        self.data.qpos[self.scene.arm_qpos_adr] = workspace.robot["right_clear"]
+        self.camera = SimCamera(self.scene, frame_effect=effect)
+        self.info = calibration.info
+        self.place([0.0, 3.0], z=-0.5)  # on the floor, out of view
+        self.calibration = dataclasses.replace(calibration, background=self.camera.render(self.data, self._view))
+
+    def place(self, xy, z: float | None = None) -> None:
+        s, d = self.scene, self.data
+        d.qpos[s.puck_qpos_adr : s.puck_qpos_adr + 3] = [xy[0], xy[1], self.world.table_top_z + self.world.puck_height / 2 if z is None else z]
+        d.qpos[s.puck_qpos_adr + 3 : s.puck_qpos_adr + 7] = [1.0, 0.0, 0.0, 0.0]
+        self._mujoco.mj_forward(s.model, d)
+
+    def image(self, xy) -> np.ndarray:
+        """The robot's image (undistorted, as ``observe()`` gives) with the puck's centre at ``xy``."""
+        self.place(xy)
+        return self._undistort(self.info, self.camera.render(self.data, self._view))
 
 
 def _locate_all(driver, locators, positions, label):
@@ -88,7 +166,12 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--arm-cells", type=int, default=15, help="cells placed beside the retracted arm")
     parser.add_argument("--repeats", type=int, default=5, help="timed passes over the kept frames")
+    parser.add_argument("--accuracy", action="store_true", help="the table over puck sizes, shades and rooms")
+    parser.add_argument("--positions", type=int, default=45, help="--accuracy: positions per scene")
+    parser.add_argument("--baseline", default=BASELINE_REV, help="--accuracy: git revision to compare with")
     args = parser.parse_args()
+    if args.accuracy:
+        return accuracy(args)
     rng = np.random.default_rng(args.seed)
     cells = [Cell(x, y) for y in range(GRID.rows) for x in range(GRID.columns)]
 
@@ -175,6 +258,110 @@ def main() -> int:
     body = "\n".join(lines)
     write_section("Puck locator", body)
     print(body)
+    return 0
+
+
+def baseline_locator_class(rev: str):
+    """``PuckLocator`` as it was at git revision ``rev``, loaded beside today's."""
+    import importlib.util
+    import subprocess
+
+    source = subprocess.run(["git", "show", f"{rev}:calibration/puck_locator.py"], cwd=ROOT, check=True,
+                            capture_output=True, text=True).stdout
+    name = f"puck_locator_{rev}"
+    module = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None))
+    sys.modules[name] = module  # dataclasses look their module up
+    exec(compile(source, f"{rev}:calibration/puck_locator.py", "exec"), module.__dict__)
+    return module.PuckLocator
+
+
+def spread_positions(workspace, count: int, rng) -> list[np.ndarray]:
+    """``count`` cells spread evenly over the grid (the corners among them), each with the puck
+    put down uniformly within +-OFFSET_M of the cell's centre."""
+    cells = [Cell(x, y) for y in range(GRID.rows) for x in range(GRID.columns)]
+    picked = [cells[i] for i in np.unique(np.linspace(0, len(cells) - 1, count).round().astype(int))]
+    return [workspace.cell_centre_xy(c) + rng.uniform(-OFFSET_M, OFFSET_M, 2) for c in picked]
+
+
+def sweep(scene: PuckScene, locators: dict, positions, workspace) -> dict:
+    """Per locator: errors (mm) of the found, right cells, IoUs and measured diameters, misses."""
+    out = {name: {"errors": [], "right": 0, "iou": [], "diameter": [], "missed": []} for name in locators}
+    built = {name: make(scene.calibration, workspace) for name, make in locators.items()}
+    for xy in positions:
+        image = scene.image(xy)
+        cell = workspace.nearest_cell(xy)[0]
+        for name, locator in built.items():
+            sighting, r = locator.locate(image), out[name]
+            if sighting.found:
+                r["errors"].append(float(np.linalg.norm(sighting.position_xy - xy) * 1000))
+                r["right"] += sighting.cell == cell
+                r["iou"].append(sighting.confidence)
+                r["diameter"].append(getattr(sighting, "diameter_m", None) or np.nan)
+            else:
+                r["missed"].append(sighting.detail)
+    return out
+
+
+def _cells(r, total) -> str:
+    e = np.array(r["errors"])
+    if not len(e):
+        return f"0/{total} | - | - | 0/{total}"
+    return f"{len(e)}/{total} | {np.median(e):.2f} | {e.max():.2f} | {r['right']}/{total}"
+
+
+def accuracy(args) -> int:
+    rng = np.random.default_rng(args.seed)
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as sim:
+        calibration, ws = sim.calibration, sim.workspace
+    positions = spread_positions(ws, args.positions, rng)
+    locators = {"new": PuckLocator, "old": baseline_locator_class(args.baseline)}
+    scenes = [("nominal", size, shade) for size in SIZES for shade in SHADES]
+    scenes += [(c, size, shade) for c in CONDITIONS[1:] for size in (0.8, 1.0, 1.2) for shade in (0.02, 0.38, 0.5)]
+    rows, all_new, t0 = [], [], time.perf_counter()
+    for condition, size, shade in scenes:
+        scene = PuckScene(calibration, ws, size, shade, condition, seed=args.seed)
+        result = sweep(scene, locators, positions, ws)
+        new, old = result["new"], result["old"]
+        all_new.append(new)
+        iou, diameter = np.array(new["iou"] or [np.nan]), np.array(new["diameter"] or [np.nan]) * 1000
+        rows.append(f"| {condition} | {size:.1f} | {shade:.2f} | {_cells(new, len(positions))} | "
+                    f"{np.nanmin(iou):.2f} | {np.nanmedian(diameter):.1f} ({size * ws.puck_diameter * 1000:.1f}) | "
+                    f"{_cells(old, len(positions))} |")
+        print(rows[-1], f"({time.perf_counter() - t0:.0f} s)", flush=True)
+        for detail in new["missed"][:3]:
+            print("   new missed:", detail, flush=True)
+    errors = np.concatenate([r["errors"] for r in all_new])
+    total = len(scenes) * len(positions)
+    found = sum(len(r["errors"]) for r in all_new)
+    right = sum(r["right"] for r in all_new)
+    lines = [
+        "# Puck locator: other pucks, other rooms",
+        "",
+        f"Written by `MUJOCO_GL=egl python bench/bench_puck_locator.py --accuracy --positions {args.positions} "
+        f"--seed {args.seed} --baseline {args.baseline}` on {machine()}.",
+        "",
+        "The world's puck is changed (diameter as a share of the nominal 36 mm, grey rgba shade; 0.02 is "
+        "the nominal near-black) and the room with it (lights scaled, the `table-texture`, `noise` and "
+        "`blur` perturbations of `drivers/mujoco_sim/perturbations.py`); the background is retaken in "
+        "that room, as the robot does, and the locator is told only the nominal puck. Each scene: "
+        f"{len(positions)} cells spread evenly over the grid (corners included), the puck put down "
+        f"uniformly within +-{OFFSET_M * 1000:.0f} mm of each centre; the robot's image rendered without "
+        "the robot (arm parked clear; arm removal is measured in docs/benchmarks.md). Error: the found "
+        "top-face centre against the true one. *new*: `calibration/puck_locator.py`; *old*: the locator at "
+        f"`{args.baseline}`, which compared every blob with the nominal puck and looked only for dark ones. "
+        "Goals: median <= 2 mm, worst <= 4 mm, 100 % right cell.",
+        "",
+        f"All scenes, new: {found}/{total} found, {right}/{total} in the right cell, error median "
+        f"{np.median(errors):.2f} mm, worst {errors.max():.2f} mm.",
+        "",
+        "| condition | size | shade | new found | median mm | worst mm | right cell | least IoU | measured diameter mm (true) "
+        "| old found | median mm | worst mm | right cell |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+    ]
+    out = ROOT / "docs" / "results" / "puck_locator.md"
+    out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
     return 0
 
 

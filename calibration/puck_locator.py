@@ -4,43 +4,59 @@ The image is what a driver's ``observe()`` gives: the overhead frame with the ro
 lens distortion undone, so the scene differs from the empty background only where something lies
 on the table. The method, and why:
 
-1. **Dark against the background.** A pixel is the puck's if it is much darker than the
-   background at that pixel: darker than ``dark_fraction`` of it *and* by at least
-   ``min_contrast`` grey levels. The puck is near-black; the table is brown and the grid lines
-   white, so a ratio separates it from both, and it ignores what merely differs from the
-   background by a shade (a region the parked arm covered when the background was taken, a
-   lighting drift). Only the table's outline in the image is searched. The per-pixel threshold is
-   made once from the (undistorted) background, so a frame costs one colour conversion, one
-   comparison and one pass of outer-contour tracing (each outer contour is one 8-connected
-   blob; labelling every pixel of the frame would cost ten times as much).
-2. **Puck-sized blobs.** Each 8-connected dark blob is compared with the puck's own silhouette
-   at that place: the camera model projects the cylinder (top and bottom discs, their convex
-   hull) there, so the expected area follows the perspective across the table. A blob within
-   ``min_area_ratio``..``max_area_ratio`` of it is a candidate.
-3. **Sub-pixel centre.** In a small patch around a candidate each pixel is weighted by how much of
-   it the puck covers, ``(background - pixel) / (background - puck)`` clipped to 0..1 (the
-   linear mixing of an edge pixel), and the weighted centroid is taken: a blurred or antialiased
-   edge shifts it by no more than its own share.
+1. **Different from the background, relative to its brightness.** Frame and background are
+   box-filtered (3 x 3: a camera's noise drops threefold, edges stay put), and a pixel is a
+   candidate if its colour differs from the background's at that pixel, summed over the
+   channels, by more than ``min_contrast`` of the background's own brightness there. The ratio
+   holds in a dimmer or brighter room (the background is taken in the same light, so both
+   scale together) and on a speckled table (the speckle is in the background too). It is a
+   colour difference, not a darkness test: a mid-grey puck on the brown table is brighter than
+   it in blue and darker in red, and only the difference sees it. What merely differs (a
+   lighting drift, a region the parked arm covered) is left to the shape test. Only the table's
+   outline in the image is searched. The per-pixel threshold is made once from the background,
+   so a frame costs a box filter, a difference, a channel sum, one comparison and one pass of
+   outer-contour tracing (each outer contour is one 8-connected blob; labelling every pixel of
+   the frame would cost ten times as much).
+2. **Sub-pixel coverage.** In a small patch around a blob each pixel's contrast (as in 1, on
+   the unfiltered frame unless noise shows beyond the blob) is turned into how much of it the
+   puck covers: from the patch's own floor (the median contrast beyond the blob: what noise
+   alone gives) to the contrast the puck's colour (the blob's median) would have against the
+   background at that pixel, clipped to 0..1 (an edge pixel mixes puck and background
+   linearly, so its contrast grows with the covered share; against a white line the full
+   contrast is not what it is against the table). A puck's silhouette is convex: inside the
+   convex hull of what it covers at least half of, every pixel counts as covered (a grey
+   puck's lit side passes through the table's own shade). The weighted centroid is the blob's
+   centre, the weighted sum its area: a blurred or antialiased edge shifts neither by more
+   than its own share.
+3. **The puck measured.** The puck's size is not taken on trust: the camera model projects the
+   cylinder (top and bottom discs, their convex hull) at the estimate, and its radius is fitted
+   until the model's area is the blob's (the perspective across the table included); the
+   measured diameter is reported. A blob measured at ``min_size``..``max_size`` of the nominal
+   diameter is a candidate. Each frame is measured afresh, nothing is kept: a puck exchanged for
+   another, or one sighting of a puck partly hidden, changes no later answer.
 4. **Back to the table, bias removed.** The centroid is mapped through the homography of the
    plane of the puck's top face (``table_top_z + puck_height``). Seen obliquely, the silhouette is
    the top face plus the side of the cylinder that faces the camera, so its centroid lies
    nearer the image centre than the top face's centre (up to ~1 px at the table's edge), and the
-   top face's projection is not centred on it either. The cylinder model is projected at the
-   estimate, the model silhouette's centroid is mapped back through the same homography, and
-   the estimate is moved by the difference; twice is enough (the bias changes by far less than
-   a pixel across a puck's width).
-5. **How puck-like.** ``confidence`` is the intersection over union of the blob and the model
-   silhouette at the final estimate: 0.89-0.96 for a whole puck in the sim (the edge pixels of
-   an aliased render), at most ~0.5 for one half hidden, low for any other shape of the right
-   size. A candidate at or above
+   top face's projection is not centred on it either. The cylinder model (of the measured
+   radius) is projected at the estimate, the model silhouette's centroid is mapped back through
+   the same homography, and the estimate is moved by the difference; twice is enough (the bias
+   changes by far less than a pixel across a puck's width).
+5. **How puck-like.** ``confidence`` is the intersection over union of the blob (its pixels at
+   least half covered) and the model silhouette of the measured size at the final estimate:
+   0.85-0.98 for a whole puck in the sim, 80-120 % of the nominal size, shades from black to
+   mid-grey, dim or bright light, noise or blur (docs/results/puck_locator.md); below
+   ``min_confidence`` for a puck with one half hidden, whose area is that of a disc ~0.7 of the
+   nominal, too small in any case; low for any other shape. A candidate at or above
    ``min_confidence`` is a puck.
 
 One puck gives "found"; two or more give "ambiguous" (all of them in ``candidates``, no
 position); none gives "none". A puck partly hidden (say half of it painted over with the
-background, as arm removal does where the arm covers it) is a blob too small for a puck: it
-gives "none", its size and confidence in ``detail`` and ``confidence``, never a position biased
-towards its visible part. Nothing here reads simulator state: the image, the calibration and
-the workspace's geometry (puck size, table height, grid) are all it uses.
+background, as arm removal does where the arm covers it) is a blob too small or of the wrong
+shape for a puck: it gives "none", its size and confidence in ``detail`` and ``confidence``,
+never a position biased towards its visible part. Nothing here reads simulator state: the image,
+the calibration and the workspace's nominal geometry (puck size, table height, grid) are all it
+uses.
 """
 
 from __future__ import annotations
@@ -57,6 +73,10 @@ from calibration.table_view import table_homography, undistort
 from lfp.grid import Cell
 
 SIGHTING_STATUSES = ("found", "none", "ambiguous")
+_MIN_LEVELS = 8  # summed grey levels: the least difference that counts, however dark the background
+_NOISY = 0.02  # a median contrast beyond a blob above this is noise: measure on the filtered frame
+_RING_PX = 2  # how far around a blob its edge pixels are looked for
+_RADIUS_ITERATIONS = 3  # the radius fit's fixed point converges to < 0.1 % in three
 
 
 @dataclass(frozen=True)
@@ -69,6 +89,7 @@ class PuckSighting:
     confidence: float  # 0..1, blob vs the model silhouette (IoU); see ``PuckLocator.locate``
     candidates: tuple[np.ndarray, ...]  # xy of every puck-sized blob (>= 2 when ambiguous)
     detail: str  # one line for a human: blob sizes, why none or ambiguous
+    diameter_m: float | None = None  # the found puck's measured diameter (None unless found)
 
     def __post_init__(self) -> None:
         if self.status not in SIGHTING_STATUSES:
@@ -87,6 +108,7 @@ class PuckSighting:
             "position_xy": None if self.position_xy is None else [float(v) for v in self.position_xy],
             "cell": None if self.cell is None else self.cell.as_list(),
             "confidence": float(self.confidence),
+            "diameter_m": None if self.diameter_m is None else float(self.diameter_m),
             "candidates": [[float(v) for v in xy] for xy in self.candidates],
             "detail": self.detail,
         }
@@ -94,32 +116,34 @@ class PuckSighting:
 
 @dataclass(frozen=True)
 class _Blob:
-    area_px: int
-    expected_px: float  # the model silhouette's area at this place
+    area_px: float  # coverage-weighted
+    expected_px: float  # the nominal model silhouette's area at this place
     xy: np.ndarray  # refined top-face centre, metres
-    confidence: float  # IoU with the model silhouette at xy
+    diameter_m: float  # measured: the model's radius fitted to the blob's area
+    size: float  # diameter_m as a share of the nominal diameter
+    confidence: float  # IoU with the model silhouette of the measured size at xy
 
     @property
     def area_ratio(self) -> float:
         return self.area_px / self.expected_px
 
     def describe(self) -> str:
-        return (f"{self.area_px} px ({self.area_ratio:.2f} of a puck) at ({self.xy[0]:.3f}, {self.xy[1]:.3f}) m, "
-                f"IoU {self.confidence:.2f}")
+        return (f"{self.area_px:.0f} px ({self.area_ratio:.2f} of a nominal puck), diameter "
+                f"{self.diameter_m * 1000:.1f} mm ({self.size:.2f} of nominal) at "
+                f"({self.xy[0]:.3f}, {self.xy[1]:.3f}) m, IoU {self.confidence:.2f}")
 
 
 class PuckLocator:
     """Finds the puck in the robot's images of one calibrated camera (see the module docstring)."""
 
-    def __init__(self, calibration: CameraCalibration, workspace, *, dark_fraction: float = 0.5,
-                 min_contrast: int = 30, min_area_ratio: float = 0.7, max_area_ratio: float = 1.5,
-                 min_confidence: float = 0.75, refine_iterations: int = 2, outline_points: int = 32) -> None:
-        if not 0.0 < dark_fraction < 1.0:
-            raise ValueError(f"dark_fraction must lie in (0, 1), got {dark_fraction!r}")
-        if not 0 <= min_contrast <= 255:
-            raise ValueError(f"min_contrast must be 0..255 grey levels, got {min_contrast!r}")
-        if not 0.0 < min_area_ratio < 1.0 < max_area_ratio:
-            raise ValueError(f"need 0 < min_area_ratio < 1 < max_area_ratio, got {min_area_ratio!r}, {max_area_ratio!r}")
+    def __init__(self, calibration: CameraCalibration, workspace, *, min_contrast: float = 0.09,
+                 min_size: float = 0.75, max_size: float = 1.3, min_confidence: float = 0.8,
+                 refine_iterations: int = 2, outline_points: int = 32) -> None:
+        if not 0.0 < min_contrast < 1.0:
+            raise ValueError(f"min_contrast must lie in (0, 1) (a share of the background), got {min_contrast!r}")
+        if not 0.0 < min_size < 1.0 < max_size:
+            raise ValueError(f"need 0 < min_size < 1 < max_size (diameters as shares of the nominal), "
+                             f"got {min_size!r}, {max_size!r}")
         if not 0.0 < min_confidence <= 1.0:
             raise ValueError(f"min_confidence must lie in (0, 1], got {min_confidence!r}")
         if int(refine_iterations) != refine_iterations or refine_iterations < 0 or outline_points < 8:
@@ -128,10 +152,10 @@ class PuckLocator:
         self.calibration = calibration
         self.workspace = workspace
         self.shape = (info.height, info.width, 3)
-        self.min_area_ratio, self.max_area_ratio = float(min_area_ratio), float(max_area_ratio)
+        self.min_size, self.max_size = float(min_size), float(max_size)
         self.min_confidence = float(min_confidence)
         self.refine_iterations = int(refine_iterations)
-        self.radius = workspace.puck_diameter / 2.0
+        self.radius = workspace.puck_diameter / 2.0  # nominal: what the puck is measured against
         self.bottom_z = workspace.table_top_z
         self.top_z = workspace.table_top_z + workspace.puck_height
         # The images are undistorted: a pinhole with the calibrated K projects into them.
@@ -141,24 +165,34 @@ class PuckLocator:
         self._position = calibration.pose.position
         self._from_top = np.linalg.inv(table_homography(info, calibration.pose, self.top_z))
         angles = np.linspace(0.0, 2.0 * np.pi, int(outline_points), endpoint=False)
-        self._circle = np.column_stack([np.cos(angles), np.sin(angles)]) * self.radius
+        self._unit_circle = np.column_stack([np.cos(angles), np.sin(angles)])
 
-        background = cv2.cvtColor(undistort(info, calibration.background), cv2.COLOR_RGB2GRAY).astype(np.float32)
+        # Frames and background are compared after the same 3 x 3 box filter: a camera's pixel
+        # noise drops threefold, and an edge stays where it was (the filter is symmetric).
+        raw = undistort(info, calibration.background)
+        background = cv2.blur(raw, (3, 3))
         self._background = background
-        table = np.zeros(background.shape, np.uint8)
+        self._raw_background = raw.astype(np.float32)
+        self._raw_inv_level = 1.0 / np.maximum(raw.sum(axis=2, dtype=np.float32), 1.0)
+        level = background.sum(axis=2, dtype=np.float32)  # the background's brightness, 0..765
+        self._inv_level = 1.0 / np.maximum(level, 1.0)
+        table = np.zeros(level.shape, np.uint8)
         outline = project(self._ideal, calibration.pose, workspace.table_top_corners())
         cv2.fillPoly(table, [np.round(outline).astype(np.int32)], 1)
-        # dark: below both dark_fraction of the background and the background less min_contrast
-        threshold = np.minimum(background * dark_fraction, background - min_contrast)
-        self._threshold = np.where(table > 0, np.clip(np.ceil(threshold), 0, 255), 0).astype(np.uint8)
+        # changed: the summed channel difference above min_contrast of the background's own
+        # brightness (and a few grey levels, for a background near black); never off the table
+        threshold = np.clip(np.ceil(np.maximum(level * min_contrast, _MIN_LEVELS)), 0, 254)
+        self._threshold = np.where(table > 0, threshold, 255).astype(np.uint8)
         self._expected_px = self._silhouette(workspace.grid_centre_xy)[1]
-        self._noise_px = 0.15 * self._expected_px  # smaller dark blobs are not worth a word
-        self._ring = np.ones((3, 3), np.uint8)
+        self._noise_px = 0.15 * self._expected_px  # smaller blobs are not worth a word
+        self._cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+        self._ring = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _RING_PX + 1, 2 * _RING_PX + 1))
 
     # -- the camera model of the puck ------------------------------------------------------------
-    def _silhouette(self, xy) -> tuple[np.ndarray, float, np.ndarray]:
-        """The model puck at ``xy``: its image outline (convex polygon, N x 2), area (px^2), centroid."""
-        rim = self._circle + np.asarray(xy, dtype=float)[:2]
+    def _silhouette(self, xy, radius: float | None = None) -> tuple[np.ndarray, float, np.ndarray]:
+        """The model puck (``radius``, default the nominal) at ``xy``: its image outline (convex
+        polygon, N x 2), area (px^2), centroid."""
+        rim = self._unit_circle * (self.radius if radius is None else radius) + np.asarray(xy, dtype=float)[:2]
         n = len(rim)
         points = np.empty((2 * n, 3))
         points[:n, :2], points[n:, :2] = rim, rim
@@ -177,16 +211,20 @@ class PuckLocator:
     def locate(self, image: np.ndarray) -> PuckSighting:
         """The puck in one robot image (``observe().image``: arm removed, undistorted).
 
-        ``confidence`` is the found puck's IoU with the model silhouette; when ambiguous, the best
-        of the puck-like blobs'; when none, the most puck-like dark blob's (0 with no dark blob).
+        ``confidence`` is the found puck's IoU with the model silhouette of its measured size;
+        when ambiguous, the best of the puck-like blobs'; when none, the most puck-like blob's
+        (0 with no blob).
         """
         self._check(image)
-        gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
-        dark = cv2.compare(gray, self._threshold, cv2.CMP_LT)
+        blurred = cv2.blur(image, (3, 3))
+        diff = cv2.absdiff(blurred, self._background)
+        red, green, blue = cv2.split(diff)
+        total = cv2.add(cv2.add(red, green), blue)  # summed over the channels, saturating at 255
+        changed = cv2.compare(total, self._threshold, cv2.CMP_GT)
         # Each outer contour is one 8-connected blob; far cheaper than labelling the whole frame.
-        contours, _ = cv2.findContours(dark, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        blobs = [blob for contour in contours if (blob := self._measure(gray, dark, contour)) is not None]
-        sized = [b for b in blobs if self.min_area_ratio <= b.area_ratio <= self.max_area_ratio]
+        contours, _ = cv2.findContours(changed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        blobs = [blob for contour in contours if (blob := self._measure(image, changed, contour)) is not None]
+        sized = [b for b in blobs if self.min_size <= b.size <= self.max_size]
         pucks = [b for b in sized if b.confidence >= self.min_confidence]
         candidates = tuple(b.xy for b in sized)
         if len(pucks) == 1:
@@ -196,18 +234,19 @@ class PuckLocator:
             others = len(blobs) - 1
             return PuckSighting("found", puck.xy, cell, puck.confidence, candidates,
                                 f"puck in cell {cell}{where}: {puck.describe()}; "
-                                f"{others} other dark blob{'s' * (others != 1)}")
+                                f"{others} other blob{'s' * (others != 1)}", diameter_m=puck.diameter_m)
         if pucks:
             return PuckSighting("ambiguous", None, None, max(b.confidence for b in pucks), candidates,
                                 f"{len(pucks)} puck-like blobs: " + "; ".join(b.describe() for b in pucks))
         if not blobs:
             return PuckSighting("none", None, None, 0.0, candidates,
-                                f"no dark blob on the table (a puck covers ~{self._expected_px:.0f} px)")
+                                f"no dark blob, nor any other change from the background, on the table "
+                                f"(a puck covers ~{self._expected_px:.0f} px)")
         best = max(blobs, key=lambda b: b.confidence)
-        why = ("too small: partly hidden?" if best.area_ratio < self.min_area_ratio else
-               "too large: not one puck" if best.area_ratio > self.max_area_ratio else "not a puck's shape")
+        why = ("too small: partly hidden?" if best.size < self.min_size else
+               "too large: not one puck" if best.size > self.max_size else "not a puck's shape")
         return PuckSighting("none", None, None, best.confidence, candidates,
-                            f"no puck-like blob among {len(blobs)} dark blob{'s' * (len(blobs) != 1)}; "
+                            f"no puck-like blob among {len(blobs)} blob{'s' * (len(blobs) != 1)}; "
                             f"most puck-like: {best.describe()} ({why})")
 
     def _check(self, image) -> None:
@@ -217,36 +256,71 @@ class PuckLocator:
             raise ValueError(f"expected the camera's {self.shape[0]} x {self.shape[1]} x 3 uint8 RGB image "
                              f"(arm removed, undistorted), got shape {image.shape} dtype {image.dtype}")
 
-    def _measure(self, gray: np.ndarray, dark: np.ndarray, contour: np.ndarray) -> _Blob | None:
+    def _measure(self, image: np.ndarray, changed: np.ndarray, contour: np.ndarray) -> _Blob | None:
         """The blob inside ``contour``, measured and compared with the model; None if it is noise."""
         x, y, w, h = cv2.boundingRect(contour)
         if w * h < self._noise_px:
             return None
-        pad = 4  # room for edge pixels the threshold left out and for the model outline
+        pad = _RING_PX + 3  # room for the edge pixels below the threshold, and background beyond
         x0, y0 = max(x - pad, 0), max(y - pad, 0)
-        x1, y1 = min(x + w + pad, gray.shape[1]), min(y + h + pad, gray.shape[0])
-        blob = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        cv2.drawContours(blob, [contour], 0, 1, thickness=cv2.FILLED, offset=(-x0, -y0))
-        blob &= dark[y0:y1, x0:x1]  # (0 or 255) the contour's holes are not the blob's
-        area = cv2.countNonZero(blob)
-        if area < self._noise_px:
+        x1, y1 = min(x + w + pad, changed.shape[1]), min(y + h + pad, changed.shape[0])
+        filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.drawContours(filled, [contour], 0, 1, thickness=cv2.FILLED, offset=(-x0, -y0))
+        blob = filled & changed[y0:y1, x0:x1]  # (0 or 1) the contour's holes are not the blob's
+        inside = blob > 0
+        if np.count_nonzero(inside) < self._noise_px:
             return None
-        patch = gray[y0:y1, x0:x1].astype(np.float32)
-        background = self._background[y0:y1, x0:x1]
-        # how much of each pixel the puck covers, on the blob and the ring of pixels around it
-        level = float(np.median(patch[blob > 0]))
-        coverage = np.clip((background - patch) / np.maximum(background - level, 1.0), 0.0, 1.0)
-        coverage *= cv2.dilate(blob, self._ring)
+        # contrast: the summed channel difference as a share of the background's brightness
+        # Measured on the frame itself, where it is clean: the box filter would mix a white line's
+        # edge with the table. Where noise shows beyond the blob, on the box-filtered frame.
+        near = cv2.dilate(blob, self._ring)
+        for filtered in (False, True):
+            if filtered:
+                patch = cv2.blur(image[y0:y1, x0:x1], (3, 3)).astype(np.float32)
+                background = self._background[y0:y1, x0:x1].astype(np.float32)
+                inv_level = self._inv_level[y0:y1, x0:x1]
+            else:
+                patch = image[y0:y1, x0:x1].astype(np.float32)
+                background = self._raw_background[y0:y1, x0:x1]
+                inv_level = self._raw_inv_level[y0:y1, x0:x1]
+            contrast = np.abs(patch - background).sum(axis=2) * inv_level
+            beyond = contrast[near == 0]
+            floor = float(np.median(beyond)) if beyond.size >= 8 else 0.0  # what noise alone gives here
+            if floor <= _NOISY:
+                break
+        # The contrast the puck would have at each pixel, from its own colour (the blob's median)
+        # and the background there: against a white line it is not what it is against the table.
+        colour = np.median(patch[inside], axis=0)
+        full = np.abs(background - colour).sum(axis=2) * inv_level
+        full = np.maximum(full - floor, max(0.25 * float(np.median(full[inside])), 1e-3))
+        # how much of each pixel the puck covers: its contrast grows linearly with the covered share
+        coverage = np.clip((contrast - floor) / full, 0.0, 1.0)
+        coverage *= near > 0
+        # A puck's silhouette is convex: within the convex hull of what it covers at least half
+        # of, it covers every pixel, even where a shade of its lit side happens to match the
+        # table (a grey puck's side passes through the table's brightness, which blur widens).
+        seen = np.zeros_like(blob)
+        half = cv2.findNonZero((coverage >= 0.5).view(np.uint8))
+        if half is None:
+            return None
+        cv2.fillConvexPoly(seen, cv2.convexHull(half), 1)
+        coverage[cv2.erode(seen, self._cross) > 0] = 1.0
         m = cv2.moments(coverage)
-        observed = np.array([x0 + m["m10"] / m["m00"], y0 + m["m01"] / m["m00"]])
-        # the estimate moves until the model silhouette's centroid lands where the blob's is
+        area = m["m00"]
+        observed = np.array([x0 + m["m10"] / area, y0 + m["m01"] / area])
+        # The estimate moves until the model silhouette's centroid lands where the blob's is, and
+        # the model's radius until its area is the blob's (the side's share makes it a fixed point).
         target = self._to_top_plane(observed)
-        xy = target.copy()
-        for _ in range(self.refine_iterations):
-            xy = xy + target - self._to_top_plane(self._silhouette(xy)[2])
-        outline, expected_px, _ = self._silhouette(xy)
+        xy, radius = target.copy(), self.radius
+        for i in range(max(self.refine_iterations, _RADIUS_ITERATIONS)):
+            _, model_px, centroid = self._silhouette(xy, radius)
+            if i < self.refine_iterations:
+                xy = xy + target - self._to_top_plane(centroid)
+            radius = float(np.clip(radius * np.sqrt(area / model_px), 0.5 * self.radius, 1.5 * self.radius))
+        outline, _, _ = self._silhouette(xy, radius)
         model = np.zeros_like(blob)
         cv2.fillPoly(model, [np.round((outline - [x0, y0]) * 256).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=8)
-        union = np.count_nonzero(model | blob)
-        iou = np.count_nonzero(model & blob) / union if union else 0.0
-        return _Blob(area, expected_px, xy, float(iou))
+        union = np.count_nonzero(model | seen)
+        iou = np.count_nonzero(model & seen) / union if union else 0.0
+        expected_px = self._silhouette(xy)[1]
+        return _Blob(float(area), expected_px, xy, 2.0 * radius, 2.0 * radius / (2.0 * self.radius), float(iou))

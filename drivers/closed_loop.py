@@ -127,8 +127,9 @@ def _carry(before, target: Cell, workspace, tolerance_m: float, looker: _Looker,
 
 
 def _seen(sighting) -> dict:
+    diameter = getattr(sighting, "diameter_m", None)  # the measured puck, where the locator measures it
     return {"cell": [sighting.cell.x, sighting.cell.y], "position_xy": sighting.position_xy.tolist(),
-            "confidence": float(sighting.confidence)}
+            "confidence": float(sighting.confidence), **({} if diameter is None else {"diameter_m": float(diameter)})}
 
 
 def _mm(xy) -> str:

@@ -1,8 +1,9 @@
 """The puck locator on the sim's real robot images (arm removal in the loop), against the true puck.
 
 One kinematic sim driver serves the module; the puck is put down by hand (``move_puck_by_hand``)
-and the arm is where the test says. The full sweep (135 cell centres, 50 random positions) and
-the cost per frame are in ``bench/bench_puck_locator.py``.
+and the arm is where the test says. Other pucks (size, shade) in other rooms are scenes built
+directly (``bench.bench_puck_locator.PuckScene``), the locator told only the nominal puck. The
+full sweeps and the cost per frame are in ``bench/bench_puck_locator.py``.
 """
 
 import json
@@ -140,11 +141,68 @@ def test_sighting_as_dict_is_json_and_statuses_are_checked(sim, locator):
     data = json.loads(json.dumps(sighting.as_dict()))
     assert data["status"] == "found" and data["cell"] == [1, 1]
     assert np.allclose(data["position_xy"], sighting.position_xy) and len(data["candidates"]) == 1
+    assert abs(data["diameter_m"] - sim.workspace.puck_diameter) < 0.001 and data["diameter_m"] == sighting.diameter_m
     assert set(SIGHTING_STATUSES) == {"found", "none", "ambiguous"}
     with pytest.raises(ValueError, match="unknown sighting status"):
         PuckSighting("maybe", None, None, 0.0, (), "")
     with pytest.raises(ValueError, match="exactly when"):
         PuckSighting("none", np.zeros(2), Cell(0, 0), 0.0, (), "")
+
+
+# Other pucks and rooms: (condition, diameter as a share of the nominal, grey shade or None: nominal black)
+OTHER_PUCKS = [
+    ("nominal", 0.8, None),
+    ("nominal", 1.2, None),
+    ("nominal", 1.0, 0.5),  # mid-grey: brighter than the brown table in every channel
+    ("light 60%", 0.8, 0.5),
+    ("light 150%", 1.2, 0.38),  # about the table's own brightness
+    ("noise", 0.8, 0.38),  # the measured diameter reads ~3.5 % large: noise adds to the edge's contrast
+]
+
+
+@pytest.fixture(scope="module")
+def spread(sim):
+    from bench.bench_puck_locator import spread_positions
+
+    return spread_positions(sim.workspace, 14, np.random.default_rng(3))
+
+
+@pytest.mark.parametrize("condition, size, shade", OTHER_PUCKS)
+def test_other_pucks_in_other_rooms_are_found_and_measured(sim, spread, condition, size, shade):
+    from bench.bench_puck_locator import PuckScene
+
+    ws = sim.workspace
+    scene = PuckScene(sim.calibration, ws, size, shade, condition)
+    locator = PuckLocator(scene.calibration, ws)  # told only the nominal puck
+    errors, diameters = [], []
+    for xy in spread:
+        sighting = locator.locate(scene.image(xy))
+        assert sighting.found, sighting.detail
+        assert sighting.cell == ws.nearest_cell(xy)[0], sighting.detail
+        assert sighting.confidence >= 0.85, sighting.detail
+        errors.append(float(np.linalg.norm(sighting.position_xy - xy) * 1000))
+        diameters.append(sighting.diameter_m)
+    assert np.median(errors) <= 2.0 and max(errors) <= 4.0, errors
+    # measured, not assumed: the median within 2 % of the true diameter (5 % in noise), every
+    # one within 8 % (a grey puck across a white line's crossing loses a little of its edge there)
+    share = np.array(diameters) / (size * ws.puck_diameter)
+    assert abs(np.median(share) - 1.0) <= (0.05 if condition == "noise" else 0.02) and np.all(np.abs(share - 1.0) <= 0.08), np.round(share, 3)
+
+
+def test_a_grey_puck_half_hidden_is_none_too(sim):
+    from bench.bench_puck_locator import PuckScene
+
+    ws = sim.workspace
+    scene = PuckScene(sim.calibration, ws, 1.0, 0.5)
+    locator = PuckLocator(scene.calibration, ws)
+    xy = ws.cell_centre_xy(Cell(9, 2))
+    image = scene.image(xy)
+    assert locator.locate(image).found
+    u, v = np.round(locator._silhouette(xy)[2]).astype(int)
+    background = undistort(scene.calibration.info, scene.calibration.background)
+    image[v - 25 : v + 25, u - 25 : u] = background[v - 25 : v + 25, u - 25 : u]
+    hidden = locator.locate(image)
+    assert hidden.status == "none" and hidden.position_xy is None and hidden.diameter_m is None, hidden.detail
 
 
 def test_the_locator_loads_no_simulator():
