@@ -5,6 +5,7 @@ per trajectory to a log as it goes (so a long run that stops keeps what it finis
 :func:`summarise` turns results into the figures ``shared/notes/protocol.md`` defines, as
 fractions in [0, 1], with None wherever a figure's group is empty. The same evaluation over
 several robots, the starts spread over them: :meth:`lfp.fleet.Fleet.evaluate`.
+:func:`cell_mismatches` counts where the cells the camera saw differ from a simulation's truth.
 """
 
 from __future__ import annotations
@@ -95,3 +96,22 @@ def summarise(results: Iterable[TrajectoryResult]) -> dict:
             raise ValueError(f"{task} {mode}: results of several metrics {metrics}; summarise each on its own")
         summary.setdefault(task, {})[mode] = _figures(group, mode)
     return summary
+
+
+def cell_mismatches(results: Iterable[TrajectoryResult]) -> dict:
+    """Where the cell the camera saw (``visited``, the start's included) differs from the
+    backend's true cell (``TrajectoryResult.true_cells``): ``{"mismatches", "compared",
+    "groups": {"TASK/MODE": {"mismatches", "compared"}}}``. ``mismatches`` is None where nothing
+    had a truth to compare with (a real robot)."""
+    groups: dict[str, list[int]] = {}
+    for result in results:
+        wrong, compared = result.cell_mismatches
+        group = groups.setdefault(f"{result.task}/{result.mode}", [0, 0])
+        group[0] += wrong
+        group[1] += compared
+
+    def entry(wrong: int, compared: int) -> dict:
+        return {"mismatches": wrong if compared else None, "compared": compared}
+
+    return {**entry(sum(w for w, _ in groups.values()), sum(c for _, c in groups.values())),
+            "groups": {key: entry(*counts) for key, counts in sorted(groups.items())}}

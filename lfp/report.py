@@ -91,6 +91,14 @@ def metrics_document(summary: Mapping[str, Mapping[str, dict]], predictors: Mapp
     }
 
 
+def driver_modes(description: Mapping) -> dict:
+    """The motion ("arm" / "kinematic") and robot-image mode ("removed" / "hidden") a driver's
+    ``describe()`` gives; None for what it does not say."""
+    images = str(description.get("robot_in_images") or "")
+    return {"motion": description.get("motion"),
+            "robot_images": next((mode for mode in ("removed", "hidden") if images.startswith(mode)), None)}
+
+
 # --------------------------------------------------------------------------------------------
 # Heatmaps
 
@@ -290,6 +298,18 @@ def prediction_check_table(check: Mapping[str, Mapping]) -> str:
     return "\n".join(lines)
 
 
+def _seen_against_true_line(seen: Mapping | None, run: Mapping | None) -> list[str]:
+    """One line: how many cells the camera saw differ from the sim's true cells (none expected)."""
+    modes = "" if not run else (f" Motion: `{run.get('motion')}`; robot in the images: "
+                                f"`{run.get('robot_images')}`.")
+    if seen is None:
+        return [modes.strip()] if modes else []
+    if seen.get("mismatches") is None:
+        return [f"Cells seen against true cells: no truth to compare with (not a simulation).{modes}"]
+    return [f"Cells seen against true cells: {seen['mismatches']} of {seen['compared']} differ "
+            f"(metrics.json `cells_seen_vs_true`).{modes}"]
+
+
 def report_markdown(metrics: Mapping, images: Mapping[str, Sequence[str]], command: str,
                     comparison: Mapping[str, Mapping] | None = None, notes: Sequence[str] = (),
                     check: Mapping[str, Mapping] | None = None) -> str:
@@ -305,6 +325,7 @@ def report_markdown(metrics: Mapping, images: Mapping[str, Sequence[str]], comma
         f"Command: `{command}`. Driver: `{cfg.get('driver')}`; difference metric: `{cfg.get('metric')}`; "
         f"{cfg.get('starts_per_task') or 'all'} starts per task; at most {cfg.get('max_steps')} steps; "
         f"recovery: `{cfg.get('recovery', 'none')}` (lfp/recovery.py).",
+        *_seen_against_true_line(metrics.get("cells_seen_vs_true"), metrics.get("run")),
         "Rates are % of trajectories (no-deviation and extra steps: of the successful ones), as "
         "`shared/notes/protocol.md` defines them; the paper's figures are Tow et al. (2017), Tables I and II.",
         "",

@@ -36,13 +36,14 @@ import numpy as np
 import torch
 
 from lfp.atomic_files import atomic_path
-from lfp.evaluate import summarise
+from lfp.evaluate import cell_mismatches, summarise
 from lfp.fleet import robot_names
 from lfp.grid import ACTIONS, GRID, Action
 from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy, choose_action
 from lfp.prednet import PredNetConfig, StatefulPredictor, load_checkpoint, read_sidecar
 from lfp.report import (
     StripStep,
+    driver_modes,
     metrics_document,
     prediction_strip,
     report_markdown,
@@ -414,15 +415,17 @@ class _RecordingPolicy:
         return decision
 
 
-def strips_stage(models: Path, out: Path, config: ReproduceConfig) -> list[str]:
-    """Rerun a few sequence-mode trajectories per task, recording what the policy saw and predicted."""
+def strips_stage(models: Path, out: Path, config: ReproduceConfig) -> tuple[list[str], dict]:
+    """Rerun a few sequence-mode trajectories per task, recording what the policy saw and predicted.
+    Returns the strips written and the driver's ``describe()``."""
     from drivers.registry import open_driver
 
     torch.set_num_threads(config.threads_per_job)
     actions = ActionPredictors([_load(models, a.value, config) for a in ACTIONS])
     written = []
     with open_driver(config.driver) as driver:
-        view = GridView.from_camera(driver.describe()["camera"], *config.view_size)
+        description = driver.describe()
+        view = GridView.from_camera(description["camera"], *config.view_size)
         for task in config.task_list:
             name = task.name
             expert = _load(models, name, config)
@@ -441,7 +444,7 @@ def strips_stage(models: Path, out: Path, config: ReproduceConfig) -> list[str]:
                 path = f"strip-{name}-x{start.x}y{start.y}.png"
                 write_png(out / path, prediction_strip(title, steps))
                 written.append(path)
-    return written
+    return written, description
 
 
 def _load(models: Path, name: str, config: ReproduceConfig):
@@ -513,6 +516,15 @@ def prediction_check_stage(models: Path, config: ReproduceConfig) -> dict:
     return prediction_check({name: models / f"{name}.safetensors" for name in config.predictors}, images, config.tasks)
 
 
+def seen_against_true(results: Mapping[str, Sequence[TrajectoryResult]]) -> dict:
+    """Every evaluation's cells the camera saw against the sim's true cells
+    (:func:`lfp.evaluate.cell_mismatches`), by metric and in all; expected: none differ."""
+    by_metric = {metric: cell_mismatches(rs) for metric, rs in results.items()}
+    compared = sum(m["compared"] for m in by_metric.values())
+    return {"mismatches": sum(m["mismatches"] or 0 for m in by_metric.values()) if compared else None,
+            "compared": compared, "by_metric": by_metric}
+
+
 def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, command: str = "lfp reproduce",
               record: Path | None = None) -> dict:
     """Run the whole experiment into ``out``; return the metrics document also written to metrics.json.
@@ -542,7 +554,7 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     if parts is not None:
         clock.run("merge_recordings", merge_recordings, sorted(parts.glob("*.rrd")), record)
     _say("drawing prediction strips")
-    strips = clock.run("strips", strips_stage, models, out, config)
+    strips, description = clock.run("strips", strips_stage, models, out, config)
     _say("checking each prediction against the simulator's true images")
     check = clock.run("prediction_check", prediction_check_stage, models, config)
     clock.timing_s["total"] = round(time.perf_counter() - started, 1)
@@ -554,6 +566,12 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     comparison = {m: metrics_document(summaries[m], predictors, {}, {})["tasks"] for m in config.compare_metrics}
     metrics["metric_comparison"] = comparison
     metrics["prediction_check"] = check
+    # How the evaluations ran: the recovery, and the robot's motion and images as its driver
+    # describes them (the strips' driver; a fleet's robots are not opened here, so not told).
+    one_robot = config.evaluation_robots == (config.driver,)
+    metrics["run"] = {"recovery": config.recovery,
+                      **(driver_modes(description) if one_robot else {"motion": None, "robot_images": None})}
+    metrics["cells_seen_vs_true"] = seen_against_true(results)
     # A trajectory the robot could not finish failed; what went wrong is kept, by trajectory.
     metrics["errors"] = [{"metric": metric, "task": r.task, "mode": r.mode, "start": r.start.as_list(),
                           "steps": r.steps, "error": r.error}

@@ -20,7 +20,9 @@ What each perturbation needs beyond its changed world:
 
 A group's figures are :func:`lfp.evaluate.summarise`'s; every failure keeps its first wrong
 decision (the cell, the action the expert's rule wanted, the one chosen, the scores) so the
-report can say which prediction went wrong.
+report can say which prediction went wrong. Each group also keeps how it ran (``run``: the
+policy's recovery, the driver's motion and robot-image mode) and how many cells the camera saw
+differ from the sim's truth (``cells_seen_vs_true``).
 """
 
 from __future__ import annotations
@@ -199,7 +201,8 @@ class Robustness:
         self._save()
 
     def _run_scene(self, p: PerturbationInfo, todo, picture: Path) -> None:
-        from lfp.evaluate import evaluate, summarise
+        from lfp.evaluate import cell_mismatches, evaluate, summarise
+        from lfp.report import driver_modes
         from lfp.tasks import get_task
 
         c = self.config
@@ -233,11 +236,14 @@ class Robustness:
                 log = c.out / "trajectories" / f"{p.name}-{task.name}-{mode}.jsonl"
                 log.unlink(missing_ok=True)
                 t0 = time.monotonic()
-                results = evaluate(driver, self.policy_for(models, mode)(driver, task), task, starts, c.max_steps,
-                                   log, progress=c.progress)
+                policy = self.policy_for(models, mode)(driver, task)
+                results = evaluate(driver, policy, task, starts, c.max_steps, log, progress=c.progress)
                 figures = summarise(results)[task.name][mode]
+                seen = cell_mismatches(results)
                 self._record(key, {
                     "driver": spec, "calibration": None if calibration is None else str(calibration),
+                    "run": {"recovery": getattr(policy, "recovery", None) or "none", **driver_modes(driver.describe())},
+                    "cells_seen_vs_true": {"mismatches": seen["mismatches"], "compared": seen["compared"]},
                     "models": str(models), "starts": [s.as_list() for s in starts], "figures": figures,
                     "outcomes": [[r.start.x, r.start.y, bool(r.success)] for r in results],
                     "failures": [_failure(task, r) for r in results if not r.success],

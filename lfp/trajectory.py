@@ -9,6 +9,10 @@ to the scorer, never to the policy (``shared/notes/protocol.md``: "A trajectory 
 ground truth final location"). A driver is anything with ``reset_puck``, ``observe`` and
 ``perform``; one whose observation or motion fails ends the trajectory as a failure that names
 the error, so an evaluation can go on with the next start.
+
+A backend that knows where the puck really is (the sim) has its true cell recorded beside each
+cell the camera saw (``TrajectoryResult.true_cells``), to count where they differ; nothing
+decides or scores with it: success is what the camera saw.
 """
 
 from __future__ import annotations
@@ -50,6 +54,15 @@ class TrajectoryResult:
     robot: str | None = None  # which robot of a fleet ran it (lfp.fleet); None: the only one
     recoveries: int = 0  # steps the recovery (lfp.recovery) changed
     plans: list[list[str]] | None = None  # horizon 2: the actions of each decision, in order
+    # Parallel to ``visited``: the backend's true cell of the puck there (the start's after the
+    # reset), None where it has none; None for a backend with no truth at all. Recorded only.
+    true_cells: list[Cell | None] | None = None
+
+    @property
+    def cell_mismatches(self) -> tuple[int, int]:
+        """(cells the camera saw where the truth differs, cells with a truth to compare)."""
+        pairs = [(seen, true) for seen, true in zip(self.visited, self.true_cells or []) if true is not None]
+        return sum(seen != true for seen, true in pairs), len(pairs)
 
     def to_dict(self) -> dict:
         return {
@@ -68,6 +81,8 @@ class TrajectoryResult:
             **({"robot": self.robot} if self.robot is not None else {}),
             **({"recoveries": self.recoveries} if self.recoveries else {}),
             **({"plans": self.plans} if self.plans is not None else {}),
+            **({"true_cells": [None if c is None else c.as_list() for c in self.true_cells]}
+               if self.true_cells is not None else {}),
         }
 
     def to_json(self) -> str:
@@ -86,6 +101,8 @@ class TrajectoryResult:
             extra_steps=data["extra_steps"], first_action_correct=data["first_action_correct"],
             error=data.get("error"), robot=data.get("robot"),
             recoveries=data.get("recoveries", 0), plans=data.get("plans"),
+            true_cells=(None if data.get("true_cells") is None else
+                        [None if c is None else Cell.from_sequence(c) for c in data["true_cells"]]),
         )
 
 
@@ -105,12 +122,14 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
     if recorder is not None:
         recorder.begin_trajectory(f"{task.name}, {policy.mode} mode, {policy.metric}, from {start} (goal {goal})")
     visited, actions, scores = [start], [], []
+    true_cells: list[Cell | None] = [None]  # beside visited: the backend's truth, never decided on
     success, error = start == goal, None
     recovery = check_recovery(getattr(policy, "recovery", None))
     recoveries, plans = 0, []
     tried: dict[Cell, set[Action]] = {}  # the actions performed from each cell the puck was seen in
     try:
         driver.reset_puck(start)
+        true_cells[0] = _true_cell_now(driver)
         policy.reset()
         while not success and len(actions) < max_steps:
             if recorder is not None:
@@ -135,6 +154,7 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
                 outcome = driver.perform(action)
                 performed.append(Action.parse(action).value)
                 visited.append(outcome.cell)
+                true_cells.append(_true_cell(outcome))
                 actions.append(Action.parse(action))
                 scores.append(decision.scores_by_metric)
                 success = outcome.cell == goal
@@ -157,7 +177,21 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
         first_action_correct=bool(actions) and actions[0] in task.expert_first_actions(start),
         error=error, recoveries=recoveries,
         plans=plans if getattr(policy, "horizon", 1) > 1 else None,
+        true_cells=true_cells if any(c is not None for c in true_cells) else None,
     )
     if recorder is not None:
         recorder.log_result(result)
     return result
+
+
+def _true_cell(outcome) -> Cell | None:
+    """The backend's true cell after an action (the sim's ``ActionOutcome.detail["true_cell"]``)."""
+    true = (getattr(outcome, "detail", None) or {}).get("true_cell")
+    return None if true is None else Cell.from_sequence(true)
+
+
+def _true_cell_now(driver) -> Cell | None:
+    """The backend's true cell of the puck now, from a driver that has ``true_puck_cell()``
+    (the sim: (cell, distance to its centre)); None for one that has no truth."""
+    truth = getattr(driver, "true_puck_cell", None)
+    return None if truth is None else truth()[0]

@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp.evaluate import evaluate, summarise
+from drivers.types import ActionOutcome
+from lfp.evaluate import cell_mismatches, evaluate, summarise
 from lfp.grid import ACTIONS, GRID, Action, Cell
 from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy
 from lfp.trajectory import TrajectoryResult
@@ -17,6 +18,7 @@ from lfp.view import GridView
 
 RESULT_FIELDS = {"task", "mode", "metric", "start", "visited", "actions", "scores", "success", "steps",
                  "ground_truth_length", "deviated", "extra_steps", "first_action_correct", "error"}
+SIM_FIELDS = RESULT_FIELDS | {"true_cells"}  # the sim's truth beside what the camera saw
 
 
 @pytest.fixture(autouse=True)
@@ -95,9 +97,14 @@ def test_the_oracle_succeeds_without_deviation_and_is_logged(sim, tmp_path):
     assert len(lines) == len(results)
     for line, result in zip(lines, results):
         data = json.loads(line)
-        assert set(data) == RESULT_FIELDS
+        assert set(data) == SIM_FIELDS
         assert data["start"] == result.start.as_list() and data["steps"] == result.steps
+        assert data["true_cells"] == data["visited"]  # the camera saw the puck where it really was
         assert TrajectoryResult.from_dict(data) == result
+    assert cell_mismatches(results) == {
+        "mismatches": 0, "compared": sum(len(r.visited) for r in results),
+        "groups": {f"{name}/single": {"mismatches": 0, "compared": sum(len(r.visited) for r in results
+                                                                       if r.task == name)} for name in samples}}
 
 
 def test_always_up_fails_after_max_steps_counting_blocked_moves(sim):
@@ -196,3 +203,61 @@ def test_summarise_matches_figures_computed_by_hand():
 def test_summarise_refuses_mixed_metrics():
     with pytest.raises(ValueError, match="metrics"):
         summarise([_result(True, False, None, True), _result(True, False, None, True, metric="mse-minus-change")])
+
+
+class GridDriver:
+    """Test double of a backend with no truth: the puck moves on the grid as asked."""
+
+    def reset_puck(self, cell: Cell) -> None:
+        self.cell = cell
+
+    def observe(self):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(image=np.zeros((4, 4, 3), np.uint8))
+
+    def perform(self, action) -> ActionOutcome:
+        start = self.cell
+        self.cell, moved = GRID.step(start, Action.parse(action))
+        return ActionOutcome(Action.parse(action), start, self.cell, moved, detail=self._truth())
+
+    def _truth(self) -> dict:
+        return {}
+
+
+class WrongTruthDriver(GridDriver):
+    """Test double of a sim whose truth differs from what the camera saw once (after step 2)."""
+
+    def reset_puck(self, cell: Cell) -> None:
+        super().reset_puck(cell)
+        self.steps = 0
+
+    def true_puck_cell(self):
+        return self.cell, 0.0
+
+    def _truth(self) -> dict:
+        self.steps += 1
+        true = Cell(self.cell.x - 1, self.cell.y) if self.steps == 2 else self.cell
+        return {"true_cell": true.as_list()}
+
+
+def test_the_true_cells_are_recorded_beside_the_seen_ones_and_never_scored():
+    from lfp.reproduce import seen_against_true
+
+    task, start = TASKS["movetopos"], Cell(14, 3)  # five steps up reach the goal
+    result = evaluate(WrongTruthDriver(), AlwaysUpPolicy(), task, starts=[start], progress=False)[0]
+    assert result.success and result.steps == 5  # success is what the camera saw
+    assert result.true_cells[0] == start and result.true_cells[2] == Cell(13, 5) != result.visited[2]
+    assert result.cell_mismatches == (1, 6)
+    line = json.loads(result.to_json())
+    assert line["true_cells"][2] == [13, 5] and TrajectoryResult.from_dict(line) == result
+    assert cell_mismatches([result]) == {"mismatches": 1, "compared": 6,
+                                         "groups": {"movetopos/sequence": {"mismatches": 1, "compared": 6}}}
+    assert seen_against_true({"up": [result]})["mismatches"] == 1
+
+    # A backend with no truth: nothing recorded, nothing compared; old lines load as they were.
+    plain = evaluate(GridDriver(), AlwaysUpPolicy(), task, starts=[start], progress=False)[0]
+    assert plain.true_cells is None and "true_cells" not in plain.to_dict()
+    assert cell_mismatches([plain])["mismatches"] is None
+    old = {k: v for k, v in line.items() if k != "true_cells"}
+    assert TrajectoryResult.from_dict(old).true_cells is None

@@ -95,6 +95,21 @@ def test_report_puts_ours_beside_the_papers_figures(results):
     assert "| up | 0.10000 | 0.40000 | 0.250 | missed by 0.050 |" in text
     assert "Whole run: 40.0 min (goal <= 30 min: missed by 10.0 min)." in text
     assert "![heatmap-movetopos-single](heatmap-movetopos-single.png)" in text
+    assert "Cells seen against true cells" not in text  # a document from before they were counted
+    doc["cells_seen_vs_true"] = {"mismatches": 1, "compared": 40, "by_metric": {}}
+    doc["run"] = {"recovery": "untried", "motion": "arm", "robot_images": "removed"}
+    text = report_markdown(doc, {}, "lfp reproduce --out x")
+    assert ("Cells seen against true cells: 1 of 40 differ (metrics.json `cells_seen_vs_true`). Motion: `arm`; "
+            "robot in the images: `removed`.") in text.splitlines()
+
+
+def test_driver_modes_read_the_description():
+    from lfp.report import driver_modes
+
+    assert driver_modes({"motion": "kinematic", "robot_in_images": "hidden by the renderer (test oracle)"}) == {
+        "motion": "kinematic", "robot_images": "hidden"}
+    assert driver_modes({"backend": "zenoh", "robot_in_images": "removed: robot model"}) == {
+        "motion": None, "robot_images": "removed"}
 
 
 def test_report_shows_every_metric_side_by_side(results):

@@ -68,6 +68,10 @@ def test_metrics_json_has_the_issues_shape(quick_run):
         assert set(check["expert_nearest_true_outcome_by_row"]) == {str(c.y) for c in TASKS[task].starts}
         assert set(check["first_action_correct"]) == {QUICK.metric, *QUICK.compare_metrics}
     assert set(metrics["prediction_check"]) == set(TASKS)
+    assert metrics["run"] == {"recovery": QUICK.recovery, "motion": "arm", "robot_images": "removed"}
+    seen = metrics["cells_seen_vs_true"]  # the camera saw every cell where the sim had the puck
+    assert seen["mismatches"] == 0 and seen["compared"] > 0
+    assert set(seen["by_metric"]) == {QUICK.metric, *QUICK.compare_metrics}
 
 
 def test_even_the_smoke_runs_predictors_learn(quick_run):
@@ -146,3 +150,39 @@ def test_the_full_default_keeps_the_papers_protocol_on_the_cpu():
         ReproduceConfig(recipes={"up": FULL.recipes["up"]})
     with pytest.raises(ValueError, match="unknown human-arm option"):
         ReproduceConfig(recipes=FULL.recipes, human_arm="blur")
+
+
+def test_metrics_json_counts_where_the_seen_cells_differ_from_the_true_ones(tmp_path, monkeypatch):
+    # The stages faked (no robot, no network): one evaluated step whose true cell differs from
+    # the seen one must be counted, in its group and in all, and named in report.md.
+    import lfp.reproduce as reproduce
+    from lfp.grid import Action, Cell
+    from lfp.trajectory import TrajectoryResult
+
+    def result(task, mode, metric, true_after):
+        start, after = Cell(0, 0), Cell(1, 0)
+        return TrajectoryResult(task=task, mode=mode, metric=metric, start=start, visited=[start, after],
+                                actions=[Action.RIGHT], scores=[{}], success=False, steps=1, ground_truth_length=3,
+                                deviated=False, extra_steps=None, first_action_correct=True,
+                                true_cells=[start, true_after])
+
+    metrics_run = [QUICK.metric, *QUICK.compare_metrics]
+    results = {m: [result(t, mode, m, Cell(2, 0) if (m, t, mode) == (QUICK.metric, "pushpull", "single") else Cell(1, 0))
+                   for t in TASKS for mode in ("sequence", "single")] for m in metrics_run}
+    predictors = {name: {"val_mse": 0.1, "copy_last_mse": 0.2, "ratio": 0.5} for name in QUICK.predictors}
+    monkeypatch.setattr(reproduce, "collect_stage", lambda *args: None)
+    monkeypatch.setattr(reproduce, "train_and_evaluate_stage",
+                        lambda *args: (predictors, results, {"train": 1.0, "evaluate": 1.0, "train_and_evaluate": 1.0}))
+    monkeypatch.setattr(reproduce, "strips_stage", lambda *args: ([], {
+        "backend": "mujoco_sim", "motion": "kinematic", "robot_in_images": "hidden by the renderer (test oracle)"}))
+    monkeypatch.setattr(reproduce, "prediction_check_stage", lambda *args: {})
+    metrics = reproduce.reproduce(tmp_path, QUICK)
+    written = json.loads((tmp_path / "metrics.json").read_text())
+    assert {k: written[k] for k in ("run", "cells_seen_vs_true")} == {k: metrics[k] for k in ("run", "cells_seen_vs_true")}
+    seen = metrics["cells_seen_vs_true"]
+    assert seen["mismatches"] == 1 and seen["compared"] == 2 * 2 * len(TASKS) * len(metrics_run)
+    assert seen["by_metric"][QUICK.metric]["groups"]["pushpull/single"] == {"mismatches": 1, "compared": 2}
+    assert seen["by_metric"][QUICK.metric]["groups"]["movetopos/single"] == {"mismatches": 0, "compared": 2}
+    assert metrics["run"] == {"recovery": QUICK.recovery, "motion": "kinematic", "robot_images": "hidden"}
+    assert metrics["tasks"]["pushpull"]["single"]["success_rate"] == 0.0  # scored from the seen cells
+    assert f"Cells seen against true cells: 1 of {seen['compared']} differ" in (tmp_path / "report.md").read_text()

@@ -22,7 +22,28 @@ def test_keyed_by_what_the_choice_depends_on(tmp_path, monkeypatch):
     monkeypatch.setenv("LFP_CACHE_DIR", str(tmp_path))
     RetractCache(WORKSPACE_FILE, "geometry", "check-v1").save({Cell(0, 0): np.zeros(3)})
     assert RetractCache(WORKSPACE_FILE, "other geometry", "check-v1").load() == {}
-    assert RetractCache(WORKSPACE_FILE, "geometry", "another-check").load() == {}  # sim vs remote client
+    assert RetractCache(WORKSPACE_FILE, "geometry", "another-check").load() == {}
+    # The calibrated camera the check projects through: a moved camera searches again.
+    RetractCache(WORKSPACE_FILE, "geometry", "check-v1", "camera A").save({Cell(0, 0): np.zeros(3)})
+    assert set(RetractCache(WORKSPACE_FILE, "geometry", "check-v1", "camera A").load()) == {Cell(0, 0)}
+    assert RetractCache(WORKSPACE_FILE, "geometry", "check-v1", "camera B").load() == {}
+
+
+def test_the_camera_key_rounds_a_recalibration_but_not_a_moved_camera(ws):
+    from types import SimpleNamespace
+
+    from calibration.camera_pose import CameraPose, workspace_camera
+    from calibration.puck_visibility import PuckVisibility
+
+    info, pose = workspace_camera(ws.camera)
+
+    def key(position_shift_m):
+        moved = CameraPose(pose.rotation_base_from_optical, pose.position + [position_shift_m, 0.0, 0.0])
+        calibration = SimpleNamespace(info=info, pose=moved)
+        return PuckVisibility(SimpleNamespace(margin_px=2), calibration, ws).cache_key()
+
+    assert key(0.0) == key(0.0001)  # the same camera calibrated again, a tenth of a millimetre off
+    assert key(0.0) != key(0.01)  # moved a centimetre
 
 
 def test_a_damaged_file_means_searching_again(tmp_path, monkeypatch):

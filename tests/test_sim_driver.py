@@ -34,6 +34,25 @@ def test_every_action_from_sampled_cells_lands_in_the_right_cell(driver):
             assert true_cell == expected, (cell, action, true_cell)
             assert distance <= 0.005, (cell, action, distance)
             assert outcome.detail["motion"] == "arm" and outcome.duration_s > 0.5
+            assert outcome.detail["true_cell"] == expected.as_list()  # the truth, beside what was seen
+
+
+def test_retracts_are_chosen_by_the_robot_model_and_leave_the_true_puck_in_view(driver, monkeypatch):
+    # The search renders nothing, as on a real robot: the robot model and the calibrated camera
+    # decide. The sim's segmentation render (its truth) then checks what they chose.
+    planner, cells = driver.planner, CORNERS + EDGES + INTERIOR
+
+    def rendered(*args):
+        raise AssertionError("the retract search looked at the rendered scene")
+
+    with monkeypatch.context() as patched:
+        patched.setattr(driver.camera, "visible_fraction", rendered)
+        for cell in cells:
+            planner._retracts.pop(cell, None)
+            planner._retract_poses.pop(cell, None)
+            planner.retract_pose(cell)
+    for cell in cells:
+        assert driver.true_puck_visible_fraction(cell, planner.retract_pose(cell)) >= 0.99, cell
 
 
 def test_a_run_of_actions_keeps_the_puck_on_the_cell_centres(driver):

@@ -9,8 +9,9 @@ The carry goes straight from the grasp to above B (lift and shift in one segment
 must leave the puck in the overhead camera's view: Baxter's elbow rides high, close to the
 camera, and hides much of the grid from most poses near the puck. So each cell gets the first
 retract point, from a short list ordered by travel time, from which a ``puck_visible(cell, q)``
-check says the camera sees the puck (the sim answers it by rendering; the real robot by the
-model-based robot mask). The next action starts from there, so the arm never travels far.
+check says the camera sees the puck (every backend answers it as a real robot can: the robot
+model's mask through the calibrated camera, ``calibration/puck_visibility.py``). The next action
+starts from there, so the arm never travels far.
 Shared by every backend: the sim executes the trajectory in physics, the Zenoh client sends it
 to the bridge.
 """
@@ -120,7 +121,7 @@ class PickPlacePlanner:
         return dict(self._retracts)
 
     def add_known_retracts(self, retracts: dict[Cell, np.ndarray]) -> None:
-        """Reuse retract points chosen earlier (they depend only on the workspace and model)."""
+        """Reuse retract points chosen earlier (for the same workspace, model and calibrated camera)."""
         self._retracts.update({cell: np.asarray(p, dtype=float) for cell, p in retracts.items()})
 
     def retract_pose(self, cell: Cell) -> np.ndarray:

@@ -1,8 +1,9 @@
 """Retract points found by a visibility check, kept on disk so each cell is searched only once.
 
-Keyed by the workspace file, the candidate list, the Baxter model and the check that chose them
-(the sim's segmentation renders, or the robot model's silhouette on the remote client); written
-atomically and merged with what is there, as several drivers (parallel workers) share one file.
+Keyed by the workspace file, the candidate list, the Baxter model, the check that chose them and
+the calibrated camera the check projects through (a moved, recalibrated camera searches again);
+written atomically and merged with what is there, as several drivers (parallel workers) share
+one file.
 """
 
 from __future__ import annotations
@@ -20,10 +21,12 @@ from robots.cache import cache_dir
 
 
 class RetractCache:
-    def __init__(self, workspace_file: Path, geometry, check: str) -> None:
-        """``check`` names the visibility check (and its version: change it when the check changes)."""
+    def __init__(self, workspace_file: Path, geometry, check: str, camera: str = "") -> None:
+        """``check`` names the visibility check (and its version: change it when the check changes);
+        ``camera``: the calibrated camera it answers through, rounded so that recalibrating an
+        unmoved camera keeps the key (``calibration.puck_visibility.PuckVisibility.cache_key``)."""
         key = hashlib.sha256(check.encode() + Path(workspace_file).read_bytes() + repr(geometry).encode()
-                             + baxter.mesh_fingerprint().encode()).hexdigest()[:16]
+                             + baxter.mesh_fingerprint().encode() + camera.encode()).hexdigest()[:16]
         self.path = cache_dir() / f"retracts-{key}.json"
 
     def load(self) -> dict[Cell, np.ndarray]:

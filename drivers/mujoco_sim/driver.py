@@ -37,6 +37,7 @@ from calibration.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
 from calibration.camera_calibration import CameraCalibration, calibrate_camera
 from calibration.camera_pose import workspace_camera
 from calibration.puck_locator import PuckLocator
+from calibration.puck_visibility import RETRACT_CHECK, PuckVisibility
 from calibration.robot_silhouette import RobotSilhouette
 from calibration.table_view import undistort
 from drivers.base import RobotDriver
@@ -129,13 +130,18 @@ class MujocoSimDriver(RobotDriver):
         self._joint_qpos_adr = np.array([scene.model.jnt_qposadr[j] for j in self._joint_ids])
         self._kp = scene.model.actuator_gainprm[scene.arm_actuators, 0]
         self._kv = -scene.model.actuator_biasprm[scene.arm_actuators, 2]
-        self._retract_cache = RetractCache(self.config.workspace_file, self.planner.geometry, "sim-segmentation-v2")
-        self.planner.add_known_retracts(self._retract_cache.load())
-        self._set_home(self.config.start_cell)
+        # Calibrated first (the arm held clear, the capture moves it anyway): the retract search
+        # projects the robot model through the calibrated camera, as the real robot's does.
+        self._set_home(self.config.start_cell, arm_q=np.array(self.workspace.robot["right_clear"], dtype=float))
         self.calibration = self._camera_calibration()
         silhouette = RobotSilhouette(self.calibration.info, self.calibration.pose, self.workspace.table_top_corners())
         self.arm_remover = ArmRemover(silhouette, self.calibration.background, self.config.arm_removal_margin_px)
         self.locator = PuckLocator(self.calibration, self.workspace)  # where the camera sees the puck
+        self.puck_visibility = PuckVisibility(self.arm_remover, self.calibration, self.workspace)
+        self._retract_cache = RetractCache(self.config.workspace_file, self.planner.geometry, RETRACT_CHECK,
+                                           self.puck_visibility.cache_key())
+        self.planner.add_known_retracts(self._retract_cache.load())
+        self._set_home(self.config.start_cell)
 
     def _camera_calibration(self) -> CameraCalibration:
         """The calibration named in the config, else one made now from the empty scene, with the
@@ -159,16 +165,16 @@ class MujocoSimDriver(RobotDriver):
             self.camera.close()
             self.camera = None
 
-    def _set_home(self, cell: Cell) -> None:
+    def _set_home(self, cell: Cell, arm_q: np.ndarray | None = None) -> None:
         """Left arm tucked, right arm retracted from ``cell`` (or clear of the camera's view in
-        kinematic mode), puck in ``cell``, everything at rest."""
+        kinematic mode; or at ``arm_q``), puck in ``cell``, everything at rest."""
         m, d, s = self.scene.model, self.data, self.scene
         mujoco.mj_resetData(m, d)
         left = np.array(self.workspace.robot["left_tucked"])
         for joint, q in zip(baxter.LEFT_ARM_JOINTS, left):
             d.qpos[m.joint(joint).qposadr[0]] = q
         d.ctrl[s.left_actuators] = left
-        self._set_arm(self._rest_pose(cell))
+        self._set_arm(self._rest_pose(cell) if arm_q is None else arm_q)
         d.ctrl[s.gripper_actuator] = _FINGER_OPEN
         self._place_puck(cell)
 
@@ -305,7 +311,13 @@ class MujocoSimDriver(RobotDriver):
         return self.planner.retract_pose(cell)
 
     def _puck_visible(self, cell: Cell, arm_q: np.ndarray) -> bool:
-        """Does the camera see (nearly) all of a puck in ``cell`` with the arm at ``arm_q``?"""
+        """Does the robot model, posed at ``arm_q``, leave a puck in ``cell`` (nearly) all in view
+        of the calibrated camera? What a real robot can tell, not the rendered truth."""
+        return self.puck_visibility.visible_with_arm(cell, self._read_joint_state(), self.scene.arm_joints, arm_q)
+
+    def true_puck_visible_fraction(self, cell: Cell, arm_q: np.ndarray) -> float:
+        """The share of a puck in ``cell`` the rendered scene shows with the arm at ``arm_q``:
+        the truth the model-based check is tested against."""
         s = self.scene
         probe = mujoco.MjData(s.model)
         probe.qpos[:] = self.data.qpos
@@ -314,7 +326,7 @@ class MujocoSimDriver(RobotDriver):
         probe.qpos[s.puck_qpos_adr + 3 : s.puck_qpos_adr + 7] = [1.0, 0.0, 0.0, 0.0]
         mujoco.mj_kinematics(s.model, probe)
         mujoco.mj_camlight(s.model, probe)  # the camera's pose, which mj_kinematics leaves out
-        return self.camera.visible_fraction(probe, s.puck_body) >= 0.99
+        return float(self.camera.visible_fraction(probe, s.puck_body))
 
     def _place_puck(self, cell: Cell) -> None:
         m, d, s = self.scene.model, self.data, self.scene

@@ -27,9 +27,9 @@ import zenoh
 
 from calibration.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
 from calibration.camera_calibration import CameraCalibration, calibrate_camera
-from calibration.camera_pose import project, workspace_camera
+from calibration.camera_pose import workspace_camera
 from calibration.puck_locator import PuckLocator
-from calibration.rasterize import fill_triangles
+from calibration.puck_visibility import RETRACT_CHECK, PuckVisibility
 from calibration.robot_silhouette import RobotSilhouette
 from calibration.table_view import undistort
 from drivers.base import Lifecycle, RobotDriver
@@ -165,8 +165,11 @@ class ZenohDriver(RobotDriver):
             silhouette = RobotSilhouette(self.calibration.info, self.calibration.pose, self.workspace.table_top_corners())
             self.arm_remover = ArmRemover(silhouette, self.calibration.background, cfg.arm_removal_margin_px)
             self.locator = PuckLocator(self.calibration, self.workspace)  # where the camera sees the puck
-        # Retract points chosen by the robot model's silhouette, searched once per cell per machine.
-        self._retract_cache = RetractCache(cfg.workspace_file, self.planner.geometry, "silhouette-v1")
+            self.puck_visibility = PuckVisibility(self.arm_remover, self.calibration, self.workspace)
+        # Retract points chosen by the robot model's silhouette, searched once per cell and camera
+        # pose per machine (with no calibration yet nothing can be searched, nor found).
+        camera = "uncalibrated" if self.calibration is None else self.puck_visibility.cache_key()
+        self._retract_cache = RetractCache(cfg.workspace_file, self.planner.geometry, RETRACT_CHECK, camera)
         self.planner.add_known_retracts(self._retract_cache.load())
 
     def _wait_for_bridge(self, timeout_s: float, since: float | None = None) -> None:
@@ -548,21 +551,8 @@ class ZenohDriver(RobotDriver):
     # -- the arm must leave the puck in view -----------------------------------------------------
     def _puck_visible(self, cell: Cell, arm_q: np.ndarray) -> bool:
         """Does the robot model, posed at ``arm_q``, leave the puck in ``cell`` (nearly) all in view?"""
-        state = self._fresh_state()
-        q = dict(zip(state.names, state.position))
-        q.update(zip(self.arm_joints, arm_q))
-        robot = self.arm_remover.mask(q)
-        puck = self._puck_mask(cell)
-        return puck.any() and np.count_nonzero(puck & ~robot) >= 0.99 * np.count_nonzero(puck)
-
-    def _puck_mask(self, cell: Cell) -> np.ndarray:
-        ws, info = self.workspace, self.calibration.info
-        centre = ws.puck_rest_position(cell) + [0.0, 0.0, ws.puck_height / 2]  # its top face
-        angles = np.linspace(0.0, 2 * np.pi, 33)[:-1]
-        rim = centre + ws.puck_diameter / 2 * np.column_stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)])
-        uv = project(info, self.calibration.pose, np.vstack([centre, rim]))
-        fan = np.stack([np.repeat(uv[:1], len(rim), axis=0), uv[1:], np.roll(uv[1:], -1, axis=0)], axis=1)
-        return fill_triangles(fan, info.height, info.width)
+        self._require_calibrated()
+        return self.puck_visibility.visible_with_arm(cell, self._fresh_state(), self.arm_joints, arm_q)
 
     def describe(self) -> dict:
         cal = self.calibration

@@ -153,7 +153,7 @@ class SimRobotSide(RobotSide):
             with self.lock:
                 self.driver.reset_puck(cell)
 
-        self.on_gl(reset)  # the driver may render (the retract search checks the puck's visibility)
+        self.on_gl(reset)  # with the scene's other users, one at a time on the GL worker
 
     def empty_scene(self) -> EmptyScene:
         """Grid image and background, the sim's state put back afterwards."""
