@@ -419,6 +419,7 @@ def strips_stage(models: Path, out: Path, config: ReproduceConfig) -> tuple[list
     """Rerun a few sequence-mode trajectories per task, recording what the policy saw and predicted.
     Returns the strips written and the driver's ``describe()``."""
     from drivers.registry import open_driver
+    from lfp.fleet import room_normaliser
 
     torch.set_num_threads(config.threads_per_job)
     actions = ActionPredictors([_load(models, a.value, config) for a in ACTIONS])
@@ -429,7 +430,8 @@ def strips_stage(models: Path, out: Path, config: ReproduceConfig) -> tuple[list
         for task in config.task_list:
             name = task.name
             expert = _load(models, name, config)
-            policy = _RecordingPolicy(LfPPolicy(expert, actions, view, mode="sequence", metric=config.metric))
+            policy = _RecordingPolicy(LfPPolicy(expert, actions, view, mode="sequence", metric=config.metric,
+                                                room=room_normaliser(models, driver, view)))
             count = max(1, config.strip_starts)
             for start in task.starts[len(task.starts) // (2 * count)::max(1, len(task.starts) // count)][:count]:
                 result = run_trajectory(driver, policy, task, start, max_steps=config.max_steps)

@@ -6,6 +6,7 @@ import cv2
 import pytest
 
 from lfp.cli import main
+from lfp.policy import METRICS
 from lfp.reproduce import FULL, QUICK, ReproduceConfig
 from lfp.sequences import PREDICTORS
 from lfp.tasks import TASKS
@@ -66,7 +67,7 @@ def test_metrics_json_has_the_issues_shape(quick_run):
     assert set(metrics["metric_comparison"]) == set(QUICK.compare_metrics)
     for task, check in metrics["prediction_check"].items():
         assert set(check["expert_nearest_true_outcome_by_row"]) == {str(c.y) for c in TASKS[task].starts}
-        assert set(check["first_action_correct"]) == {QUICK.metric, *QUICK.compare_metrics}
+        assert set(check["first_action_correct"]) == set(METRICS)  # every metric's choice from every start
     assert set(metrics["prediction_check"]) == set(TASKS)
     assert metrics["run"] == {"recovery": QUICK.recovery, "motion": "arm", "robot_images": "removed"}
     seen = metrics["cells_seen_vs_true"]  # the camera saw every cell where the sim had the puck
