@@ -414,10 +414,14 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     from drivers.registry import open_driver
     from lfp.fleet import CheckpointPolicy
     from lfp.robustness import PerturbationInfo, Robustness, RobustnessConfig, write_report
+    from lfp.robustness_sweeps import sweep_perturbations
 
     _check_device(args.device)
     torch.set_num_threads(args.threads)
-    names = [n for n in (args.perturb or PERTURBATIONS) if n != "none"]
+    # --sweep alone runs the sweeps; with --perturb, both; neither: the suite's named scenes.
+    named = args.perturb or ([] if args.sweep else list(PERTURBATIONS))
+    chosen = named + (sweep_perturbations() if args.sweep else [])
+    names = [n for n in dict.fromkeys(chosen) if n != "none"]
     infos = [PerturbationInfo.from_summary(get_perturbation(n).summary()) for n in names]  # unknown: named here
 
     def calibrate(spec: str, folder: Path) -> None:
@@ -580,6 +584,10 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--perturb", nargs="+", metavar="NAME", help="perturbations to run (default: all; "
                     "the names of drivers/mujoco_sim/perturbations.py, or parametric KIND=VALUE such as light=0.4, "
                     "several in one joined by ',': light=0.6,noise=8); the unperturbed baseline always runs")
+    rb.add_argument("--sweep", action="store_true", help="run the severity sweeps (light, puck size, noise, blur, "
+                    "camera moved and turned, each at several strengths) and three combinations "
+                    "(lfp/robustness_sweeps.py); with --perturb, those too; the report adds a table per sweep "
+                    "and OUT/sweeps.png")
     rb.add_argument("--task", nargs="+", choices=("movetopos", "pushpull"), default=["movetopos", "pushpull"])
     rb.add_argument("--mode", nargs="+", choices=("sequence", "single"), default=["sequence", "single"])
     rb.add_argument("--sample", type=int, default=12, help="about this many evenly spread starts (0: all)")

@@ -27,9 +27,10 @@ differ from the sim's truth (``cells_seen_vs_true``).
 
 from __future__ import annotations
 
+import re
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,6 +61,13 @@ class PerturbationInfo:
 
 
 BASELINE_INFO = PerturbationInfo(BASELINE, "the nominal scene")
+
+
+def file_name(perturbation: str) -> str:
+    """The perturbation's name as a file or folder name (results stay keyed by the name itself):
+    ``=``, ``,`` and ``.`` are kept (``light=0.6,noise=8``); anything else but letters, digits and
+    ``-`` becomes ``_`` (``tint=1:0.9:0.8``'s colons: not allowed in Windows names, a scheme in links)."""
+    return re.sub(r"[^A-Za-z0-9._=,-]", "_", perturbation)
 
 
 @dataclass
@@ -174,7 +182,7 @@ class Robustness:
                   f"{done} kept from {self.path}")
         for p in infos:
             todo = [(t, m) for q, t, m in groups if q is p and not self._finished(self.key(p.name, t.name, m))]
-            picture = c.out / "pictures" / f"{p.name}.png"
+            picture = c.out / "pictures" / f"{file_name(p.name)}.png"
             could_not_start = any("error" in self.results["groups"].get(self.key(p.name, t.name, m), {})
                                   for t in map(get_task, c.tasks) for m in c.modes)
             if todo or (c.pictures and not picture.exists() and not could_not_start):
@@ -190,7 +198,7 @@ class Robustness:
         spec = c.driver if p.name == BASELINE else f"{c.driver}+perturb={p.name}"
         calibration = None
         if p.recalibrate:
-            calibration = c.out / "calibration" / p.name
+            calibration = c.out / "calibration" / file_name(p.name)
             if not (calibration / "camera_pose.yaml").exists() and not calibration.exists():
                 self._say(f"{p.name}: lfp calibrate --driver {spec} --out {calibration}")
                 self.calibrate(spec, calibration)
@@ -233,7 +241,7 @@ class Robustness:
                 starts = sampled_starts(task, c.sample, p.avoid_cells)
                 key = self.key(p.name, task.name, mode)
                 self._say(f"{key}: {len(starts)} starts")
-                log = c.out / "trajectories" / f"{p.name}-{task.name}-{mode}.jsonl"
+                log = c.out / "trajectories" / f"{file_name(p.name)}-{task.name}-{mode}.jsonl"
                 log.unlink(missing_ok=True)
                 t0 = time.monotonic()
                 policy = self.policy_for(models, mode)(driver, task)
@@ -329,7 +337,7 @@ def table_rows(results: dict) -> list[dict]:
     groups = results["groups"]
     rows = []
     for key, entry in groups.items():
-        name, task, mode = key.split("/")
+        name, task, mode = key.rsplit("/", 2)
         base = _baseline_success(groups.get(f"{BASELINE}/{task}/{mode}", {}), entry.get("starts"))
         success = entry.get("figures", {}).get("success_rate") if "skipped" not in entry else None
         ratio = None if success is None or not base else success / base
@@ -349,14 +357,17 @@ def _baseline_success(baseline: dict, starts) -> float | None:
     return baseline.get("figures", {}).get("success_rate")
 
 
-def markdown_table(results: dict) -> str:
-    """The table perturbation x task x mode, docs-ready."""
-    def pct(value):
-        return "-" if value is None else f"{100 * value:.0f}%"
+def pct(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.0f}%"
 
+
+def markdown_table(results: dict, names: Collection[str] | None = None) -> str:
+    """The table perturbation x task x mode, docs-ready; only the perturbations in ``names`` if given."""
     lines = ["| perturbation | task | mode | starts | success | of unperturbed | goal (>= 90%, sequence) |",
              "|---|---|---|---|---|---|---|"]
     for row in table_rows(results):
+        if names is not None and row["perturbation"] not in names:
+            continue
         goal = {None: "-" if row["mode"] != "sequence" or row["perturbation"] == BASELINE else "n/a",
                 True: "met", False: "**missed**"}[row["goal_met"]]
         if row["note"]:
@@ -367,11 +378,14 @@ def markdown_table(results: dict) -> str:
 
 
 def write_report(results: dict, out: Path) -> Path:
-    """``OUT/robustness.md``: the table and the pictures."""
+    """``OUT/robustness.md``: the table and the pictures; then, where severity sweeps ran, their
+    tables and ``OUT/sweeps.png`` (``lfp/robustness_sweeps.py``)."""
     from lfp.atomic_files import write_text_atomic
+    from lfp.robustness_sweeps import sweep_section
 
-    pictures = "\n".join(f"**{name}** ({info['description']})\n\n![{name}](pictures/{name}.png)\n"
-                         for name, info in results["perturbations"].items() if (out / "pictures" / f"{name}.png").exists())
+    pictures = "\n".join(f"**{name}** ({info['description']})\n\n![{name}](pictures/{file_name(name)}.png)\n"
+                         for name, info in results["perturbations"].items()
+                         if (out / "pictures" / f"{file_name(name)}.png").exists())
     path = out / "robustness.md"
-    write_text_atomic(path, f"# Robustness\n\n{markdown_table(results)}\n{pictures}")
+    write_text_atomic(path, f"# Robustness\n\n{markdown_table(results)}\n{pictures}{sweep_section(results, out)}")
     return path
