@@ -13,10 +13,14 @@ on the table. The method, and why:
    colour difference, not a darkness test: a mid-grey puck on the brown table is brighter than
    it in blue and darker in red, and only the difference sees it. What merely differs (a
    lighting drift, a region the parked arm covered) is left to the shape test. Only the table's
-   outline in the image is searched. The per-pixel threshold is made once from the background,
-   so a frame costs a box filter, a difference, a channel sum, one comparison and one pass of
-   outer-contour tracing (each outer contour is one 8-connected blob; labelling every pixel of
-   the frame would cost ten times as much).
+   outline in the image is searched. The candidates are closed (a 5 x 5 disc) before they are
+   traced: where a puck covers a white grid line, the box-filtered background there mixes line
+   and table, and that mix can match a grey puck's own colour, so a strip 2-4 px wide through
+   the puck would fall below the threshold and split it into two blobs, each too small for a
+   puck. The per-pixel threshold is made once from the background, so a frame costs a box
+   filter, a difference, a channel sum, one comparison, one close and one pass of outer-contour
+   tracing (each outer contour is one 8-connected blob; labelling every pixel of the frame would
+   cost ten times as much).
 2. **Sub-pixel coverage.** In a small patch around a blob each pixel's contrast (as in 1, on
    the unfiltered frame unless noise shows beyond the blob) is turned into how much of it the
    puck covers: from the patch's own floor (the median contrast beyond the blob: what noise
@@ -44,7 +48,7 @@ on the table. The method, and why:
    changes by far less than a pixel across a puck's width).
 5. **How puck-like.** ``confidence`` is the intersection over union of the blob (its pixels at
    least half covered) and the model silhouette of the measured size at the final estimate:
-   0.85-0.98 for a whole puck in the sim, 80-120 % of the nominal size, shades from black to
+   0.82-0.98 for a whole puck in the sim, 80-120 % of the nominal size, shades from black to
    mid-grey, dim or bright light, noise or blur (docs/results/puck_locator.md); below
    ``min_confidence`` for a puck with one half hidden, whose area is that of a disc ~0.7 of the
    nominal, too small in any case; low for any other shape. A candidate at or above
@@ -75,6 +79,7 @@ from lfp.grid import Cell
 SIGHTING_STATUSES = ("found", "none", "ambiguous")
 _MIN_LEVELS = 8  # summed grey levels: the least difference that counts, however dark the background
 _NOISY = 0.02  # a median contrast beyond a blob above this is noise: measure on the filtered frame
+_JOIN_PX = 2  # the close's radius: bridges a gap up to 4 px (a white line under the puck, box-filtered)
 _RING_PX = 2  # how far around a blob its edge pixels are looked for
 _RADIUS_ITERATIONS = 3  # the radius fit's fixed point converges to < 0.1 % in three
 
@@ -185,6 +190,7 @@ class PuckLocator:
         self._threshold = np.where(table > 0, threshold, 255).astype(np.uint8)
         self._expected_px = self._silhouette(workspace.grid_centre_xy)[1]
         self._noise_px = 0.15 * self._expected_px  # smaller blobs are not worth a word
+        self._join = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _JOIN_PX + 1, 2 * _JOIN_PX + 1))
         self._cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
         self._ring = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _RING_PX + 1, 2 * _RING_PX + 1))
 
@@ -221,8 +227,11 @@ class PuckLocator:
         red, green, blue = cv2.split(diff)
         total = cv2.add(cv2.add(red, green), blue)  # summed over the channels, saturating at 255
         changed = cv2.compare(total, self._threshold, cv2.CMP_GT)
+        # Rejoin a puck split by a grid line under it (see the module docstring); two pucks lie
+        # far further apart than the close bridges.
+        joined = cv2.morphologyEx(changed, cv2.MORPH_CLOSE, self._join)
         # Each outer contour is one 8-connected blob; far cheaper than labelling the whole frame.
-        contours, _ = cv2.findContours(changed, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        contours, _ = cv2.findContours(joined, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         blobs = [blob for contour in contours if (blob := self._measure(image, changed, contour)) is not None]
         sized = [b for b in blobs if self.min_size <= b.size <= self.max_size]
         pucks = [b for b in sized if b.confidence >= self.min_confidence]

@@ -189,6 +189,26 @@ def test_other_pucks_in_other_rooms_are_found_and_measured(sim, spread, conditio
     assert abs(np.median(share) - 1.0) <= (0.05 if condition == "noise" else 0.02) and np.all(np.abs(share - 1.0) <= 0.08), np.round(share, 3)
 
 
+@pytest.mark.parametrize("size", [0.8, 1.0])
+def test_a_mid_grey_puck_on_a_grid_line_under_bright_light_is_found_whole(sim, size):
+    # At 150 % light the white lines saturate, and where one runs under a mid-grey puck the
+    # box-filtered line's edge mixes to the puck's own colour: the puck must not split in two.
+    from bench.bench_puck_locator import PuckScene
+
+    ws = sim.workspace
+    scene = PuckScene(sim.calibration, ws, size, 0.5, "light 150%")
+    locator = PuckLocator(scene.calibration, ws)
+    # a line (at half a cell from the centre) 4-12 mm from the puck's centre; one puck by a crossing
+    offsets = [(0.012, 0.0), (0.0, -0.016), (0.008, 0.0), (0.011, 0.011), (-0.014, 0.006)]
+    for cell in (Cell(1, 1), Cell(7, 4), Cell(13, 7), Cell(3, 6)):
+        for offset in offsets:
+            xy = ws.cell_centre_xy(cell) + offset
+            sighting = locator.locate(scene.image(xy))
+            assert sighting.found and sighting.cell == cell, (cell, offset, sighting.detail)
+            assert np.linalg.norm(sighting.position_xy - xy) * 1000 <= 1.0, (cell, offset, sighting.detail)
+            assert abs(sighting.diameter_m / (size * ws.puck_diameter) - 1.0) <= 0.05, (cell, offset, sighting.detail)
+
+
 def test_a_grey_puck_half_hidden_is_none_too(sim):
     from bench.bench_puck_locator import PuckScene
 
