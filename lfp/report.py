@@ -301,7 +301,8 @@ def prediction_check_table(check: Mapping[str, Mapping]) -> str:
 def _seen_against_true_line(seen: Mapping | None, run: Mapping | None) -> list[str]:
     """One line: how many cells the camera saw differ from the sim's true cells (none expected)."""
     modes = "" if not run else (f" Motion: `{run.get('motion')}`; robot in the images: "
-                                f"`{run.get('robot_images')}`.")
+                                f"`{run.get('robot_images')}`; views normalised to the training room: "
+                                f"`{run.get('normalisation', 'none')}`.")
     if seen is None:
         return [modes.strip()] if modes else []
     if seen.get("mismatches") is None:

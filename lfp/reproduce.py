@@ -52,6 +52,7 @@ from lfp.report import (
     write_png,
 )
 from lfp.recovery import check_recovery
+from lfp.room import room_method
 from lfp.sequences import HUMAN_ARM_OPTIONS, PREDICTORS, is_expert, predictors_for
 from lfp.tasks import PAPER_TASKS, Task, all_episodes, get_task, task_reference
 from lfp.train import TrainConfig
@@ -572,7 +573,8 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     # describes them (the strips' driver; a fleet's robots are not opened here, so not told).
     one_robot = config.evaluation_robots == (config.driver,)
     metrics["run"] = {"recovery": config.recovery,
-                      **(driver_modes(description) if one_robot else {"motion": None, "robot_images": None})}
+                      **(driver_modes(description) if one_robot else {"motion": None, "robot_images": None}),
+                      "normalisation": room_method(models)}
     metrics["cells_seen_vs_true"] = seen_against_true(results)
     # A trajectory the robot could not finish failed; what went wrong is kept, by trajectory.
     metrics["errors"] = [{"metric": metric, "task": r.task, "mode": r.mode, "start": r.start.as_list(),

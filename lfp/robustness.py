@@ -250,7 +250,8 @@ class Robustness:
                 seen = cell_mismatches(results)
                 self._record(key, {
                     "driver": spec, "calibration": None if calibration is None else str(calibration),
-                    "run": {"recovery": getattr(policy, "recovery", None) or "none", **driver_modes(driver.describe())},
+                    "run": {"recovery": getattr(policy, "recovery", None) or "none", **driver_modes(driver.describe()),
+                            "normalisation": getattr(getattr(policy, "room", None), "method", "none")},
                     "cells_seen_vs_true": {"mismatches": seen["mismatches"], "compared": seen["compared"]},
                     "models": str(models), "starts": [s.as_list() for s in starts], "figures": figures,
                     "outcomes": [[r.start.x, r.start.y, bool(r.success)] for r in results],

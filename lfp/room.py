@@ -119,6 +119,12 @@ class RoomReference:
             raise RoomError(f"{path}: not a room reference ({error})") from None
 
 
+def room_method(models: str | os.PathLike) -> str:
+    """The normalisation that models' policy uses by default: their room's, else "none"."""
+    reference = RoomReference.load(models)
+    return reference.method if reference is not None else "none"
+
+
 class RoomNormaliser:
     """Maps a view (3, H, W) from today's room into the reference room: ``view * gain + offset``,
     clipped to [0, 1], with ``gain`` and ``offset`` (3, H, W) fixed by the two backgrounds."""

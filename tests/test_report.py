@@ -97,10 +97,10 @@ def test_report_puts_ours_beside_the_papers_figures(results):
     assert "![heatmap-movetopos-single](heatmap-movetopos-single.png)" in text
     assert "Cells seen against true cells" not in text  # a document from before they were counted
     doc["cells_seen_vs_true"] = {"mismatches": 1, "compared": 40, "by_metric": {}}
-    doc["run"] = {"recovery": "untried", "motion": "arm", "robot_images": "removed"}
+    doc["run"] = {"recovery": "untried", "motion": "arm", "robot_images": "removed", "normalisation": "flat-field"}
     text = report_markdown(doc, {}, "lfp reproduce --out x")
     assert ("Cells seen against true cells: 1 of 40 differ (metrics.json `cells_seen_vs_true`). Motion: `arm`; "
-            "robot in the images: `removed`.") in text.splitlines()
+            "robot in the images: `removed`; views normalised to the training room: `flat-field`.") in text.splitlines()
 
 
 def test_driver_modes_read_the_description():

@@ -69,7 +69,8 @@ def test_metrics_json_has_the_issues_shape(quick_run):
         assert set(check["expert_nearest_true_outcome_by_row"]) == {str(c.y) for c in TASKS[task].starts}
         assert set(check["first_action_correct"]) == set(METRICS)  # every metric's choice from every start
     assert set(metrics["prediction_check"]) == set(TASKS)
-    assert metrics["run"] == {"recovery": QUICK.recovery, "motion": "arm", "robot_images": "removed"}
+    assert metrics["run"] == {"recovery": QUICK.recovery, "motion": "arm", "robot_images": "removed",
+                              "normalisation": "flat-field"}  # lfp train's default room, stored with the models
     seen = metrics["cells_seen_vs_true"]  # the camera saw every cell where the sim had the puck
     assert seen["mismatches"] == 0 and seen["compared"] > 0
     assert set(seen["by_metric"]) == {QUICK.metric, *QUICK.compare_metrics}
@@ -184,6 +185,9 @@ def test_metrics_json_counts_where_the_seen_cells_differ_from_the_true_ones(tmp_
     assert seen["mismatches"] == 1 and seen["compared"] == 2 * 2 * len(TASKS) * len(metrics_run)
     assert seen["by_metric"][QUICK.metric]["groups"]["pushpull/single"] == {"mismatches": 1, "compared": 2}
     assert seen["by_metric"][QUICK.metric]["groups"]["movetopos/single"] == {"mismatches": 0, "compared": 2}
-    assert metrics["run"] == {"recovery": QUICK.recovery, "motion": "kinematic", "robot_images": "hidden"}
+    assert metrics["run"] == {"recovery": QUICK.recovery, "motion": "kinematic", "robot_images": "hidden",
+                              "normalisation": "none"}  # no models were trained: no room.npz
     assert metrics["tasks"]["pushpull"]["single"]["success_rate"] == 0.0  # scored from the seen cells
-    assert f"Cells seen against true cells: 1 of {seen['compared']} differ" in (tmp_path / "report.md").read_text()
+    report = (tmp_path / "report.md").read_text()
+    assert f"Cells seen against true cells: 1 of {seen['compared']} differ" in report
+    assert "views normalised to the training room: `none`" in report

@@ -83,7 +83,7 @@ def test_every_group_once_kept_on_rerun_and_only_the_new_one_run(tmp_path):
     groups = results["groups"]
     assert groups["none/movetopos/sequence"]["starts"] == [[0, 0], [7, 4]]
     assert groups["none/movetopos/sequence"]["run"] == {"recovery": "none", "motion": "kinematic",
-                                                        "robot_images": "removed"}
+                                                        "robot_images": "removed", "normalisation": "flat-field"}
     seen = groups["none/movetopos/sequence"]["cells_seen_vs_true"]
     assert seen["mismatches"] == 0 and seen["compared"] == 2 * (1 + 2)  # 2 starts, each reset and 2 steps
     assert "skipped" in groups["sleeve-colour/movetopos/sequence"]  # no --sleeve-models
