@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 
 from calibration import pose_estimation  # noqa: E402
 from calibration.camera_pose import workspace_camera  # noqa: E402
-from drivers.mujoco_sim.perturbations import PERTURBATIONS  # noqa: E402
+from drivers.mujoco_sim.perturbations import PERTURBATIONS, scale_lights  # noqa: E402
 from drivers.mujoco_sim.camera import SimCamera, View  # noqa: E402
 from robots.scene import build_scene  # noqa: E402
 from robots.workspace import load_workspace  # noqa: E402
@@ -38,15 +38,6 @@ from robots.workspace import load_workspace  # noqa: E402
 NOMINAL = load_workspace()
 
 
-def _scale_lights(factor):
-    """Every light scaled: the headlight's ambient and diffuse, each lamp's diffuse."""
-    def edit(spec, ws):
-        head = spec.visual.headlight
-        head.ambient = list(np.asarray(head.ambient) * factor)
-        head.diffuse = list(np.asarray(head.diffuse) * factor)
-        for light in spec.lights:
-            light.diffuse = list(np.asarray(light.diffuse) * factor)
-    return edit
 
 
 def _table(rgb):
@@ -151,7 +142,7 @@ class Condition:
 
 CONDITIONS = [
     Condition("nominal"),
-    *(Condition(f"light x{f:g}", spec=_scale_lights(f)) for f in (0.4, 0.6, 1.35, 2.0)),
+    *(Condition(f"light x{f:g}", spec=scale_lights(f)) for f in (0.4, 0.6, 1.35, 2.0)),
     Condition("light-side", spec=PERTURBATIONS["light-side"].spec),
     Condition("second-light", spec=PERTURBATIONS["second-light"].spec),
     Condition("table-colour", world=PERTURBATIONS["table-colour"].world),
@@ -164,11 +155,11 @@ CONDITIONS = [
     Condition("noise sigma 16", frame=_noise(16)),
     *(Condition(f"blur sigma {s:g} px", frame=_blur(s)) for s in (1, 2, 3)),
     # combinations nobody asked for: the detector should not need each change alone
-    Condition("light x1.35 + noise 8 + blur 1.5", spec=_scale_lights(1.35),
+    Condition("light x1.35 + noise 8 + blur 1.5", spec=scale_lights(1.35),
               frame=lambda image, rng: _noise(8)(_blur(1.5)(image, rng), rng)),
     Condition("JPEG quality 30", frame=_jpeg(30)),
-    Condition("light x0.4 + noise 16", spec=_scale_lights(0.4), frame=_noise(16)),
-    Condition("grey table + light x1.15", world=_table((0.7, 0.7, 0.7)), spec=_scale_lights(1.15)),
+    Condition("light x0.4 + noise 16", spec=scale_lights(0.4), frame=_noise(16)),
+    Condition("grey table + light x1.15", world=_table((0.7, 0.7, 0.7)), spec=scale_lights(1.15)),
     Condition("side light + blur 2", spec=PERTURBATIONS["light-side"].spec, frame=_blur(2)),
     Condition("camera-moved", world=PERTURBATIONS["camera-moved"].world),
     Condition("light speckle (flecks 1.5x)", spec=_speckle(0.35, 1.5)),
@@ -178,7 +169,7 @@ CONDITIONS = [
     Condition("grey sheet over the left third", spec=_sheet((0.5, 0.5, 0.5), 1 / 3), grid=False),
     Condition("white sheet over the grid", spec=_sheet((0.95, 0.95, 0.95)), grid=False),
     Condition("black image", frame=lambda image, rng: np.zeros_like(image), grid=False),
-    Condition("grey table overexposed (light x1.35)", world=_table((0.7, 0.7, 0.7)), spec=_scale_lights(1.35),
+    Condition("grey table overexposed (light x1.35)", world=_table((0.7, 0.7, 0.7)), spec=scale_lights(1.35),
               grid=False),
     Condition("grid partly out of view", world=_camera_away(0.45), grid=False),
     Condition("camera away from the grid", world=_camera_away(0.6), grid=False),

@@ -37,6 +37,7 @@ import numpy as np  # noqa: E402
 from bench.report import machine, write_section  # noqa: E402
 from calibration.puck_locator import PuckLocator  # noqa: E402
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
+from drivers.mujoco_sim.perturbations import scale_lights  # noqa: E402
 from lfp.grid import GRID, Cell  # noqa: E402
 
 OFFSET_M = 0.015
@@ -50,16 +51,6 @@ SHADES = (0.02, 0.12, 0.25, 0.38, 0.5)  # grey of the puck's rgba (0.38: about t
 CONDITIONS = ("nominal", "light 60%", "light 150%", "table-texture", "noise", "blur")
 
 
-def _scale_lights(factor: float):
-    def edit(spec, ws) -> None:
-        head = spec.visual.headlight
-        head.ambient = list(np.asarray(head.ambient) * factor)
-        head.diffuse = list(np.asarray(head.diffuse) * factor)
-        for light in spec.lights:
-            light.diffuse = list(np.asarray(light.diffuse) * factor)
-    return edit
-
-
 def condition_effects(condition: str, seed: int = 0):
     """(scene edit, frame effect) of one condition; the perturbations' own for texture, noise, blur."""
     from drivers.mujoco_sim.perturbations import PERTURBATIONS
@@ -67,7 +58,7 @@ def condition_effects(condition: str, seed: int = 0):
     if condition == "nominal":
         return None, None
     if condition.startswith("light "):
-        return _scale_lights(float(condition.split()[1].rstrip("%")) / 100.0), None
+        return scale_lights(float(condition.split()[1].rstrip("%")) / 100.0), None
     p = PERTURBATIONS[condition]
     return p.spec, p.frame_effect(seed)
 

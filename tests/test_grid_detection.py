@@ -15,22 +15,13 @@ from calibration.camera_pose import workspace_camera
 from calibration.grid_detection import GridNotFoundError, detect_grid_intersections
 from calibration.pose_estimation import calibrate_pose
 from drivers.mujoco_sim.camera import SimCamera, View
-from drivers.mujoco_sim.perturbations import PERTURBATIONS
+from drivers.mujoco_sim.perturbations import PERTURBATIONS, scale_lights
 from robots.scene import build_scene
 from robots.workspace import load_workspace
 
 NOMINAL = load_workspace()
 
 
-def _scale_lights(factor):
-    """Every light scaled: the headlight's ambient and diffuse, each lamp's diffuse."""
-    def edit(spec, ws):
-        head = spec.visual.headlight
-        head.ambient = list(np.asarray(head.ambient) * factor)
-        head.diffuse = list(np.asarray(head.diffuse) * factor)
-        for light in spec.lights:
-            light.diffuse = list(np.asarray(light.diffuse) * factor)
-    return edit
 
 
 def _table(rgb):
@@ -94,7 +85,7 @@ def _camera_back(metres):
 
 CONDITIONS = {
     "nominal": {},
-    **{f"light x{f:g}": {"spec": _scale_lights(f)} for f in (0.4, 0.6, 1.35, 2.0)},
+    **{f"light x{f:g}": {"spec": scale_lights(f)} for f in (0.4, 0.6, 1.35, 2.0)},
     "light-side": _perturbation("light-side"),
     "second-light": _perturbation("second-light"),
     "table-colour": _perturbation("table-colour"),
@@ -114,7 +105,7 @@ REFUSED = {
     "grid covered by a white sheet": _sheet((0.95, 0.95, 0.95), 1.0),
     "grid partly out of view": _camera_back(0.45),
     "no grid in view": _camera_back(0.6),
-    "table overexposed": {**_table((0.7, 0.7, 0.7)), "spec": _scale_lights(1.35)},
+    "table overexposed": {**_table((0.7, 0.7, 0.7)), "spec": scale_lights(1.35)},
 }
 
 

@@ -109,7 +109,7 @@ class Perturbation:
 
 
 # -- lights ------------------------------------------------------------------------------------
-def _scale_lights(factor) -> SpecEdit:
+def scale_lights(factor) -> SpecEdit:
     """Every light's diffuse (and the headlight's ambient) times ``factor``: a number or per channel."""
     def edit(spec: mujoco.MjSpec, ws: Workspace) -> None:
         head = spec.visual.headlight
@@ -253,8 +253,8 @@ _table_texture = _speckle(SPECKLE_DENSITY)
 
 
 PERTURBATIONS: dict[str, Perturbation] = {p.name: p for p in (
-    Perturbation("light-dim", "every light at 60% (headlight and the overhead light)", spec=_scale_lights(0.6)),
-    Perturbation("light-bright", "every light at 135%", spec=_scale_lights(1.35)),
+    Perturbation("light-dim", "every light at 60% (headlight and the overhead light)", spec=scale_lights(0.6)),
+    Perturbation("light-bright", "every light at 135%", spec=scale_lights(1.35)),
     Perturbation("light-side", "the overhead light moved to the robot's left, 40 degrees above the table",
                  spec=_light_from_side),
     Perturbation("second-light", "a second lamp (30% diffuse) at the table's far right corner, 1.2 m up",
@@ -323,9 +323,9 @@ _DIRECTION = (("AZ", -360.0, 360.0), ("EL", 5.0, 90.0))
 
 KINDS: dict[str, Kind] = {k.name: k for k in (
     Kind("light", "every light scaled by F", (("F", 0.05, 5.0),),
-         lambda n, f: Perturbation(n, f"every light at {f * 100:g}%", spec=_scale_lights(f))),
+         lambda n, f: Perturbation(n, f"every light at {f * 100:g}%", spec=scale_lights(f))),
     Kind("tint", "every light's colour scaled per channel", (("R", 0.3, 2.0), ("G", 0.3, 2.0), ("B", 0.3, 2.0)),
-         lambda n, *rgb: Perturbation(n, f"every light tinted {_triple(rgb)}", spec=_scale_lights(np.array(rgb)))),
+         lambda n, *rgb: Perturbation(n, f"every light tinted {_triple(rgb)}", spec=scale_lights(np.array(rgb)))),
     Kind("light-from", "the overhead light from azimuth AZ, elevation EL degrees", _DIRECTION,
          lambda n, az, el: Perturbation(n, f"the overhead light from azimuth {az:g}, {el:g} degrees above the table",
                                         spec=_light_from(az, el))),
