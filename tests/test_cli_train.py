@@ -70,7 +70,7 @@ def test_lfp_train_refuses_unknown_predictors_and_missing_data(tmp_path, capsys)
     assert "unknown predictor 'jump'" in capsys.readouterr().err
     assert main(["train", "--data", str(tmp_path), "--out", str(tmp_path / "m"), "--predictors", "up"]) == 2
     err = capsys.readouterr().err
-    assert "3 episodes missing" in err and "primitive-up-train-col3" in err and "lfp collect" in err
+    assert "7 episodes missing" in err and "primitive-up-train-col3" in err and "lfp collect" in err
 
 
 def test_training_json_is_merged_and_a_failed_write_keeps_the_old_one(tmp_path):

@@ -10,9 +10,10 @@ def test_six_predictors_and_their_episodes():
     demos = predictor_episodes("movetopos", TRAIN)
     assert len(demos) == 4 and all(s.task == "movetopos" and s.kind == "demonstration" for s in demos)
     assert len(predictor_episodes("pushpull", VAL)) == 2
-    ups = predictor_episodes("up", TRAIN)
-    assert len(ups) == 2 and all(s.kind == "primitive" and s.action == "up" for s in ups)
-    assert [s.split for s in predictor_episodes("left", VAL)] == [VAL]
+    ups = predictor_episodes("up", TRAIN)  # two runs across the grid, three into its edge
+    assert len(ups) == 5 and all(s.kind == "primitive" and s.action == "up" for s in ups)
+    assert sum("edge" in s.name for s in ups) == 3
+    assert [s.split for s in predictor_episodes("left", VAL)] == [VAL, VAL]
     with pytest.raises(ValueError, match="unknown predictor 'jump'"):
         predictor_episodes("jump", TRAIN)
     with pytest.raises(ValueError, match="split"):
