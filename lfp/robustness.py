@@ -40,7 +40,7 @@ from lfp.atomic_files import write_json_atomic
 from lfp.grid import GRID, Cell
 
 BASELINE = "none"
-GOAL_RATIO = 0.9  # at least 90% of the unperturbed success rate
+GOAL_RATIO = 0.98  # at least 98% of the unperturbed success rate on the same starts, in every mode
 RESULTS_VERSION = 1
 
 
@@ -344,7 +344,7 @@ def table_rows(results: dict) -> list[dict]:
         ratio = None if success is None or not base else success / base
         rows.append({"perturbation": name, "task": task, "mode": mode, "starts": len(entry.get("starts", [])),
                      "success": success, "ratio": ratio,
-                     "goal_met": None if ratio is None or name == BASELINE or mode != "sequence" else ratio >= GOAL_RATIO,
+                     "goal_met": None if ratio is None or name == BASELINE else ratio >= GOAL_RATIO,
                      "note": entry.get("skipped") or (f"the robot could not start: {entry['error'].split(':')[0]}"
                                                       if "error" in entry else None)})
     return rows
@@ -364,12 +364,12 @@ def pct(value: float | None) -> str:
 
 def markdown_table(results: dict, names: Collection[str] | None = None) -> str:
     """The table perturbation x task x mode, docs-ready; only the perturbations in ``names`` if given."""
-    lines = ["| perturbation | task | mode | starts | success | of unperturbed | goal (>= 90%, sequence) |",
+    lines = [f"| perturbation | task | mode | starts | success | of unperturbed | goal (>= {GOAL_RATIO:.0%}) |",
              "|---|---|---|---|---|---|---|"]
     for row in table_rows(results):
         if names is not None and row["perturbation"] not in names:
             continue
-        goal = {None: "-" if row["mode"] != "sequence" or row["perturbation"] == BASELINE else "n/a",
+        goal = {None: "-" if row["perturbation"] == BASELINE else "n/a",
                 True: "met", False: "**missed**"}[row["goal_met"]]
         if row["note"]:
             goal = f"{goal} ({row['note']})"

@@ -21,7 +21,7 @@ import numpy as np
 from lfp.robustness import BASELINE, markdown_table, pct, table_rows
 
 GOAL_RATIO = 0.95  # over the middle of a sweep's range
-GOAL_MODES = ("sequence",)  # as the suite's own goal: single mode is the paper's weaker baseline
+GOAL_MODES = ("sequence", "single")  # judged in both modes, as the suite's own goal
 
 
 @dataclass(frozen=True)

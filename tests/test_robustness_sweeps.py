@@ -114,7 +114,7 @@ def test_the_goal_over_the_middle_of_the_range_is_missed_where_one_middle_value_
     assert light["points"][1.2] == (0.75, 0.75) and light["goal_met"] is False
     assert rows[("puck-size", "movetopos", "sequence")]["goal_met"] is True  # 0.8 and 1.2 lie outside
     assert rows[("puck-size", "pushpull", "sequence")]["goal_met"] is None  # 1.1 not run yet
-    assert rows[("light", "movetopos", "single")]["goal_met"] is None  # the goal is sequence mode's
+    assert rows[("light", "movetopos", "single")]["goal_met"] is False  # judged in both modes
     assert rows[("noise", "movetopos", "sequence")]["points"] == {0.0: (1.0, 1.0), 8.0: (0.75, 0.75)}
 
     light_sweep = next(s for s in SWEEPS if s.kind == "light")
@@ -122,7 +122,7 @@ def test_the_goal_over_the_middle_of_the_range_is_missed_where_one_middle_value_
     assert table[0].startswith("| task | mode | 0.4 | 0.6 | 0.8 | 1 (none) | 1.2 | 1.5 | 2 | goal: >= 95%")
     assert "| movetopos | sequence | 50% (50%) | 100% (100%) | 100% (100%) | 100% (100%) | 75% (75%) | " \
            "100% (100%) | 25% (25%) | **missed** |" in table
-    assert table[-1].endswith("| 25% (25%) | - |") and "| single |" in table[-1]
+    assert table[-1].endswith("| 25% (25%) | **missed** |") and "| single |" in table[-1]
 
 
 def test_the_report_gets_the_sweep_tables_and_a_plot_with_a_line_per_task_and_mode(tmp_path):
