@@ -31,13 +31,15 @@ one room.
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from lfp.atomic_files import write_bytes_atomic
 
 NORMALISATIONS: tuple[str, ...] = ("flat-field", "gain-offset", "none")
 DEFAULT_NORMALISATION = "flat-field"
@@ -92,19 +94,10 @@ class RoomReference:
 
     def save(self, folder: str | os.PathLike) -> Path:
         """``folder/room.npz``, written atomically."""
-        path = Path(folder) / ROOM_FILE
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{ROOM_FILE}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, method=np.array(self.method), background=self.background)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        buffer = io.BytesIO()
+        np.savez(buffer, method=np.array(self.method), background=self.background)
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        return write_bytes_atomic(Path(folder) / ROOM_FILE, buffer.getvalue())
 
     @classmethod
     def load(cls, folder: str | os.PathLike) -> RoomReference | None:

@@ -86,6 +86,7 @@ def test_room_reference_round_trip_and_a_damaged_file(tmp_path):
     assert np.allclose(room.background, table(0.4))  # the median room
     room.save(tmp_path)
     assert [p.name for p in tmp_path.iterdir()] == [ROOM_FILE]  # no temporary file left
+    assert (tmp_path / ROOM_FILE).stat().st_mode & 0o044  # readable by others, as open() makes it
     loaded = RoomReference.load(tmp_path)
     assert loaded.method == "gain-offset" and np.array_equal(loaded.background, room.background)
     (tmp_path / ROOM_FILE).write_bytes(b"not a room")
