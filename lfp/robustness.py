@@ -303,7 +303,7 @@ def write_picture(driver, p: PerturbationInfo, path: Path, cell: Cell, policy=No
     if not p.demonstrations:
         raw = observation.raw_image if observation.raw_image is not None else observation.image
         top = [(raw, "camera frame"), (observation.image, "robot image (arm removed)"),
-               (_view_image(view(observation.image), 8), "what the networks see (60 x 36)")]
+               (_view_image(view(observation.image), 8), "the grid's view (60 x 36), before the room's light is mapped")]
     height = max(image.shape[0] for image, _ in top)
     rows = [[_titled(np.pad(image, ((0, height - image.shape[0]), (0, 0), (0, 0)), constant_values=255), title)
              for image, title in top]]
@@ -311,6 +311,7 @@ def write_picture(driver, p: PerturbationInfo, path: Path, cell: Cell, policy=No
         policy.reset()
         decision = policy.decide(observation.image)
         scores = decision.scores
+        # s_t is what the networks see: the view in the training room's light (lfp/room.py)
         panels = [(decision.state_view, f"s_t at {cell.as_list()}, mean {decision.state_view.mean():.3f}"),
                   (decision.expert_prediction, f"P {task_name}, mean {decision.expert_prediction.mean():.3f}")]
         for action, q in zip(("up", "down", "left", "right"), decision.action_predictions):
