@@ -430,7 +430,8 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
 
     config = RobustnessConfig(models=args.models, out=args.out, perturbations=infos,
                               tasks=args.task, modes=args.mode, sample=args.sample, metric=args.metric,
-                              max_steps=args.max_steps, driver=args.driver, sleeve_models=args.sleeve_models,
+                              max_steps=args.max_steps, driver=args.driver, normalise=args.normalise,
+                              sleeve_models=args.sleeve_models,
                               progress=not args.no_progress, device=args.device)
     results = Robustness(config, open_driver, calibrate,
                          lambda models, mode: CheckpointPolicy(models, mode, args.metric, args.device,

@@ -41,7 +41,7 @@ from lfp.grid import GRID, Cell
 
 BASELINE = "none"
 GOAL_RATIO = 0.98  # at least 98% of the unperturbed success rate on the same starts, in every mode
-RESULTS_VERSION = 1
+RESULTS_VERSION = 2  # 2: the views' normalisation is part of the setup
 
 
 @dataclass(frozen=True)
@@ -81,6 +81,7 @@ class RobustnessConfig:
     metric: str = "mse-minus-change"
     max_steps: int = 50
     driver: str = "sim"  # the base driver spec; a perturbation adds +perturb=NAME
+    normalise: str | None = None  # lfp.room.NORMALISATIONS; None: as the models' room.npz says
     sleeve_models: Path | None = None
     progress: bool = True
     pictures: bool = True
@@ -135,7 +136,7 @@ class Robustness:
     def _setup(self) -> dict:
         c = self.config
         return {"version": RESULTS_VERSION, "models": str(c.models), "metric": c.metric, "sample": c.sample,
-                "max_steps": c.max_steps, "driver": c.driver}
+                "max_steps": c.max_steps, "driver": c.driver, "normalise": c.normalise}
 
     def _load(self) -> dict:
         import json
