@@ -208,18 +208,16 @@ def _primitive_episode(action: Action, split: str, line: int) -> EpisodeSpec:
         start = Cell(line, 0 if action is Action.UP else GRID.rows - 1)
         moves = GRID.rows - 1
         label = f"col{line}"
+    return _primitive_run(action, split, label, start, moves)
+
+
+def _primitive_run(action: Action, split: str, label: str, start: Cell, moves: int) -> EpisodeSpec:
+    """``moves`` steps of ``action`` from ``start`` (steps into the grid's edge leave the puck)."""
     cells = [start]
     for _ in range(moves):
         cells.append(GRID.step(cells[-1], action)[0])
-    return EpisodeSpec(
-        name=f"{PRIMITIVE}-{action.value}-{split}-{label}",
-        kind=PRIMITIVE,
-        task=PRIMITIVE,
-        action=action.value,
-        split=split,
-        cells=tuple(cells),
-        actions=(action,) * moves,
-    )
+    return EpisodeSpec(name=f"{PRIMITIVE}-{action.value}-{split}-{label}", kind=PRIMITIVE, task=PRIMITIVE,
+                       action=action.value, split=split, cells=tuple(cells), actions=(action,) * moves)
 
 
 def _edge_episode(action: Action, split: str, line: int) -> EpisodeSpec:
@@ -227,18 +225,9 @@ def _edge_episode(action: Action, split: str, line: int) -> EpisodeSpec:
     edge = {Action.RIGHT: GRID.columns - 1, Action.LEFT: 0, Action.UP: GRID.rows - 1, Action.DOWN: 0}[action]
     away = -1 if action in (Action.RIGHT, Action.UP) else 1
     start_along = edge + away * EDGE_APPROACH
-    cells = [Cell(start_along, line) if horizontal else Cell(line, start_along)]
-    for _ in range(EDGE_APPROACH + EDGE_BLOCKED):
-        cells.append(GRID.step(cells[-1], action)[0])
-    return EpisodeSpec(
-        name=f"{PRIMITIVE}-{action.value}-{split}-edge-{'row' if horizontal else 'col'}{line}",
-        kind=PRIMITIVE,
-        task=PRIMITIVE,
-        action=action.value,
-        split=split,
-        cells=tuple(cells),
-        actions=(action,) * (EDGE_APPROACH + EDGE_BLOCKED),
-    )
+    start = Cell(start_along, line) if horizontal else Cell(line, start_along)
+    return _primitive_run(action, split, f"edge-{'row' if horizontal else 'col'}{line}", start,
+                          EDGE_APPROACH + EDGE_BLOCKED)
 
 
 def primitive_episodes(action: Action | str | None = None, edges: bool = True) -> tuple[EpisodeSpec, ...]:
