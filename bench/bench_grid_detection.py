@@ -31,8 +31,7 @@ import numpy as np  # noqa: E402
 from calibration import pose_estimation  # noqa: E402
 from calibration.camera_pose import workspace_camera  # noqa: E402
 from drivers.mujoco_sim.perturbations import PERTURBATIONS, scale_lights  # noqa: E402
-from drivers.mujoco_sim.camera import SimCamera, View  # noqa: E402
-from robots.scene import build_scene  # noqa: E402
+from drivers.mujoco_sim.camera import render_empty_table  # noqa: E402
 from robots.workspace import load_workspace  # noqa: E402
 
 NOMINAL = load_workspace()
@@ -179,17 +178,7 @@ CONDITIONS = [
 def render(condition: Condition, seed: int = 0) -> tuple[np.ndarray, object]:
     """The empty scene's antialiased image under ``condition``, and the world it was built from."""
     world = condition.world(NOMINAL) if condition.world else NOMINAL
-    scene = build_scene(world, edit=condition.spec)
-    data = mujoco.MjData(scene.model)
-    data.qpos[scene.puck_qpos_adr: scene.puck_qpos_adr + 3] = [0.0, 3.0, -0.5]  # on the floor, out of view
-    for mocap in scene.human_mocap.values():
-        data.mocap_pos[mocap] = [2.0, 0.0, -0.5]
-    mujoco.mj_forward(scene.model, data)
-    camera = SimCamera(scene)
-    try:
-        image = camera.render(data, View.WITHOUT_ROBOT, antialias=True)
-    finally:
-        camera.close()
+    image = render_empty_table(world, condition.spec)
     if condition.frame is not None:
         image = condition.frame(image, np.random.default_rng(seed))
     return image, world

@@ -14,9 +14,8 @@ import pytest
 from calibration.camera_pose import workspace_camera
 from calibration.grid_detection import GridNotFoundError, detect_grid_intersections
 from calibration.pose_estimation import calibrate_pose
-from drivers.mujoco_sim.camera import SimCamera, View
+from drivers.mujoco_sim.camera import render_empty_table
 from drivers.mujoco_sim.perturbations import PERTURBATIONS, scale_lights
-from robots.scene import build_scene
 from robots.workspace import load_workspace
 
 NOMINAL = load_workspace()
@@ -112,17 +111,7 @@ REFUSED = {
 def _render(world=None, spec=None, frame=None):
     """The empty scene's antialiased image (as calibration takes it), and the world's workspace."""
     ws = world(NOMINAL) if world else NOMINAL
-    scene = build_scene(ws, edit=spec)
-    data = mujoco.MjData(scene.model)
-    data.qpos[scene.puck_qpos_adr: scene.puck_qpos_adr + 3] = [0.0, 3.0, -0.5]  # off the table
-    for mocap in scene.human_mocap.values():
-        data.mocap_pos[mocap] = [2.0, 0.0, -0.5]
-    mujoco.mj_forward(scene.model, data)
-    camera = SimCamera(scene)
-    try:
-        image = camera.render(data, View.WITHOUT_ROBOT, antialias=True)
-    finally:
-        camera.close()
+    image = render_empty_table(ws, spec)
     return (frame(image) if frame else image), ws
 
 

@@ -143,3 +143,22 @@ class SimCamera:
         for renderer in (self._segmenter, self._antialiased):
             if renderer is not None:
                 renderer.close()
+
+
+def render_empty_table(workspace, edit=None) -> np.ndarray:
+    """The camera's antialiased image of ``workspace``'s scene (``edit``: a scene edit, as
+    ``robots.scene.build_scene`` takes) with the robot hidden and the puck and the human out of
+    view: the empty grid as calibration sees it, for benches and tests of calibration."""
+    from robots.scene import build_scene
+
+    scene = build_scene(workspace, edit=edit)
+    data = mujoco.MjData(scene.model)
+    data.qpos[scene.puck_qpos_adr: scene.puck_qpos_adr + 3] = [0.0, 3.0, -0.5]  # on the floor, out of view
+    for mocap in scene.human_mocap.values():
+        data.mocap_pos[mocap] = [2.0, 0.0, -0.5]
+    mujoco.mj_forward(scene.model, data)
+    camera = SimCamera(scene)
+    try:
+        return camera.render(data, View.WITHOUT_ROBOT, antialias=True)
+    finally:
+        camera.close()
