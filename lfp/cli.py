@@ -108,7 +108,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
                            drop_at_fraction=args.drop_at,
                            window_lengths=_window_lengths(args.window_lengths),
                            first_step_weight=args.first_step_weight, change_weight=args.change_weight,
-                           learning_rate=args.learning_rate, learning_rate_after_drop=args.learning_rate / 10)
+                           learning_rate=args.learning_rate, learning_rate_after_drop=args.learning_rate / 10,
+                           retrain_above_ratio=args.retrain_above_ratio, retrains=args.retrains)
     store = EpisodeStore(args.data)
     needed = {s.name for p in predictors for split in ("train", "val") for s in predictor_episodes(p, split)}
     needed |= {n for split in ("train", "val") for n in conditional_episode_names(split)} if conditional else set()
@@ -499,6 +500,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--change-weight", type=float, default=0.0,
                    help="extra loss weight of the pixels that changed since the previous frame (default 0: the "
                         "uniform L_0 loss of the reference PredNet)")
+    t.add_argument("--retrain-above-ratio", type=float, default=0.0,
+                   help="a predictor whose validation / copy-last ratio ends above this is trained again from "
+                        "another initialisation (seed + 1000 k), up to --retrains times, the best kept (default 0: "
+                        "never)")
+    t.add_argument("--retrains", type=int, default=0, help="at most this many extra runs (--retrain-above-ratio)")
     t.add_argument("--normalise", choices=NORMALISATIONS, default=DEFAULT_NORMALISATION,
                    help="map every view into one room's light by the background of the room it was recorded in "
                         "(lfp/room.py; the room is stored as OUT/room.npz): flat-field (default), gain-offset or none")

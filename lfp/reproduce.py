@@ -85,7 +85,8 @@ class Recipe:
                 "--epochs", str(s.max_epochs), "--samples-per-epoch", str(s.samples_per_epoch),
                 "--patience", str(s.patience_epochs), "--drop-at", str(s.drop_at_fraction),
                 "--learning-rate", str(s.learning_rate),
-                "--first-step-weight", str(s.first_step_weight), "--change-weight", str(s.change_weight)]
+                "--first-step-weight", str(s.first_step_weight), "--change-weight", str(s.change_weight),
+                "--retrain-above-ratio", str(s.retrain_above_ratio), "--retrains", str(s.retrains)]
 
 
 @dataclass(frozen=True)
@@ -206,12 +207,18 @@ def _recipes(expert: Recipe, action: Recipe) -> dict[str, Recipe]:
 #:   windows (the prediction the policy uses, at 2/5 of the cost of nt = 5), with (3, 8, 16) (a
 #:   quarter of the cost of (3, 16, 32)) at a learning rate of 3e-3 (the "down" predictor's
 #:   ratio after 80 epochs: 0.061, against 0.515 at 1e-3).
+#: * both: a predictor whose ratio ends above 0.2 (about twice what the others reach: 0.06-0.12
+#:   over seeds 0-2) is trained again from another initialisation, twice at most, the best kept
+#:   (seed 2's "right" stayed on a plateau until its last epochs, ratio 0.29).
+_RETRAIN = {"retrain_above_ratio": 0.2, "retrains": 2}
 EXPERT_RECIPE = Recipe(_model((3, 16, 32), coordinate_channels=True),
                        TrainConfig(max_epochs=60, patience_epochs=30, drop_at_fraction=0.9, first_step_weight=4.0,
-                                   change_weight=10.0, learning_rate=3e-3, learning_rate_after_drop=3e-3 / 10),
+                                   change_weight=10.0, learning_rate=3e-3, learning_rate_after_drop=3e-3 / 10,
+                                   **_RETRAIN),
                        window=5)
 ACTION_RECIPE = Recipe(_model((3, 8, 16)), TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9,
-                                                     learning_rate=3e-3, learning_rate_after_drop=3e-3 / 10), window=2)
+                                                     learning_rate=3e-3, learning_rate_after_drop=3e-3 / 10,
+                                                     **_RETRAIN), window=2)
 FULL = ReproduceConfig(recipes=_recipes(EXPERT_RECIPE, ACTION_RECIPE), human_arm="both")
 
 #: A smoke run of a few minutes (what CI runs): small networks trained briefly at a higher rate,
@@ -222,9 +229,11 @@ QUICK = replace(
     recipes=_recipes(
         Recipe(replace(EXPERT_RECIPE.model, stack_sizes=(3, 8, 16), r_stack_sizes=(3, 8, 16)),
                replace(EXPERT_RECIPE.schedule, max_epochs=25, samples_per_epoch=32, patience_epochs=25,
-                       learning_rate=5e-3, learning_rate_after_drop=5e-3 / 10), window=3),
+                       learning_rate=5e-3, learning_rate_after_drop=5e-3 / 10, retrain_above_ratio=0.0, retrains=0),
+               window=3),
         Recipe(ACTION_RECIPE.model, replace(ACTION_RECIPE.schedule, max_epochs=25, samples_per_epoch=32,
-                                            patience_epochs=25, learning_rate=5e-3, learning_rate_after_drop=5e-3 / 10),
+                                            patience_epochs=25, learning_rate=5e-3, learning_rate_after_drop=5e-3 / 10,
+                                            retrain_above_ratio=0.0, retrains=0),
                window=2)),
     starts_per_task=3,
     compare_starts_per_task=2,

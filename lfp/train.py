@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -54,6 +55,12 @@ class TrainConfig:
     # Extra loss weight of the pixels that changed since the previous frame (0: the uniform L_0
     # loss of the reference; see lfp.prednet.change_weighted_loss).
     change_weight: float = 0.0
+    # A run that ends on a plateau (its validation / copy-last ratio above this) is trained again
+    # from another initialisation (seed + 1000 k), up to ``retrains`` times; the best run is kept.
+    # 0: never. The first run is the one a schedule without this gives, so it changes nothing where
+    # the first run ends below the ratio.
+    retrain_above_ratio: float = 0.0
+    retrains: int = 0
 
     def __post_init__(self) -> None:
         if self.batch_size < 1 or self.samples_per_epoch < self.batch_size or self.max_epochs < 1:
@@ -68,6 +75,13 @@ class TrainConfig:
             raise ValueError(f"first_step_weight must be a positive number, got {self.first_step_weight}")
         if not (math.isfinite(self.change_weight) and self.change_weight >= 0):
             raise ValueError(f"change_weight must be a number >= 0, got {self.change_weight}")
+        if not (math.isfinite(self.retrain_above_ratio) and self.retrain_above_ratio >= 0) or self.retrains < 0:
+            raise ValueError("retrain_above_ratio must be a number >= 0 and retrains >= 0, got "
+                             f"{self.retrain_above_ratio} and {self.retrains}")
+
+    def attempt_seeds(self) -> list[int]:
+        """The seed of each training run the schedule allows: its own, then one per retrain."""
+        return [self.seed + 1000 * k for k in range(1 + (self.retrains if self.retrain_above_ratio > 0 else 0))]
 
     def time_loss_weights(self, steps: int) -> torch.Tensor:
         """Per-step loss weights for a sequence of ``steps`` frames: 0 at t = 0 (no prediction),
@@ -87,14 +101,19 @@ class TrainResult:
     seconds: float
     train_loss: list[float] = field(default_factory=list)
     val_history: list[float] = field(default_factory=list)
+    attempt_ratios: list[float] = field(default_factory=list)  # every run's ratio, the kept one's included
+    seed: int | None = None  # the kept run's initialisation
 
     @property
     def ratio(self) -> float:
         return self.val_mse / self.copy_last_mse if self.copy_last_mse > 0 else math.inf
 
     def summary(self) -> dict:
-        return {"val_mse": self.val_mse, "copy_last_mse": self.copy_last_mse, "ratio": self.ratio,
-                "best_epoch": self.best_epoch, "epochs_run": self.epochs_run, "seconds": self.seconds}
+        summary = {"val_mse": self.val_mse, "copy_last_mse": self.copy_last_mse, "ratio": self.ratio,
+                   "best_epoch": self.best_epoch, "epochs_run": self.epochs_run, "seconds": self.seconds}
+        if len(self.attempt_ratios) > 1:  # only a retrained run says so: a single run's record is as before
+            summary["attempt_ratios"], summary["kept_seed"] = self.attempt_ratios, self.seed
+        return summary
 
 
 def copy_last_mse(sequences: np.ndarray) -> float:
@@ -150,6 +169,7 @@ def training_metadata(predictor: str, config: TrainConfig, train: np.ndarray, va
 #: Settings that do not change what a training run computes, so a checkpoint trained with other
 #: values of them is still the one asked for.
 _RUNTIME_ONLY = ("device",)
+_RETRAIN_KEYS = ("retrain_above_ratio", "retrains")
 
 
 def checkpoint_mismatch(checkpoint: Path, model_config: PredNetConfig, config: TrainConfig, train: np.ndarray,
@@ -171,6 +191,13 @@ def checkpoint_mismatch(checkpoint: Path, model_config: PredNetConfig, config: T
     wanted = training_metadata(predictor_of(checkpoint), config, train, val, human_arm)
     old_schedule = {k: v for k, v in found.get("train", {}).items() if k not in _RUNTIME_ONLY}
     new_schedule = {k: v for k, v in wanted["train"].items() if k not in _RUNTIME_ONLY}
+    if not any(old_schedule.get(k) for k in _RETRAIN_KEYS) and (
+            config.retrain_above_ratio == 0 or found["metrics"].get("ratio", math.inf) <= config.retrain_above_ratio):
+        # Trained without retraining and ended where the asked-for retraining keeps the first run:
+        # the same computation, whichever way its sidecar spells the (unused) settings.
+        for k in _RETRAIN_KEYS:
+            old_schedule.pop(k, None)
+            new_schedule.pop(k, None)
     if old_schedule != new_schedule:
         changed = sorted(k for k in old_schedule.keys() | new_schedule.keys()
                          if old_schedule.get(k) != new_schedule.get(k))
@@ -218,15 +245,45 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
         raise ValueError("an action-conditional model needs one condition per training and validation window, "
                          "any other model none")
     started = time.perf_counter()
-    torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
+    best: tuple[PredNet, TrainResult] | None = None
+    ratios = []
+    for attempt, seed in enumerate(config.attempt_seeds()):
+        name = predictor if attempt == 0 else f"{predictor} (again, seed {seed})"
+        model, result = _train_run(name, train, val, model_config, config, seed, progress, after_epoch, conditions)
+        ratios.append(result.ratio)
+        if best is None or result.val_mse < best[1].val_mse:
+            best = model, result
+        if result.ratio <= config.retrain_above_ratio or attempt == len(config.attempt_seeds()) - 1:
+            break
+        if progress:
+            print(f"train {predictor}: ratio {result.ratio:.3f} is above {config.retrain_above_ratio:g}: "
+                  f"training again from another initialisation (seed {seed + 1000})", file=sys.stderr, flush=True)
+    model, result = best
+    result.predictor, result.attempt_ratios = predictor, ratios
+    result.seconds = time.perf_counter() - started
+    if checkpoint is not None:
+        save_checkpoint(checkpoint, model, {**training_metadata(predictor, config, train, val, human_arm),
+                                            "metrics": result.summary()})
+        write_loss_curve(result, Path(checkpoint).with_suffix(".loss.png"))
+        write_json_atomic(Path(checkpoint).with_suffix(".history.json"),
+                          {"train_loss": result.train_loss, "val_history": result.val_history, **result.summary()},
+                          indent=None)
+    return model, result
+
+
+def _train_run(predictor: str, train: np.ndarray, val: np.ndarray, model_config: PredNetConfig,
+               config: TrainConfig, seed: int, progress: bool, after_epoch, conditions) -> tuple[PredNet, TrainResult]:
+    """One training run of ``config``'s schedule from the initialisation ``seed`` gives."""
+    started = time.perf_counter()
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
     device = config.device
     model = PredNet(model_config).to(device)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
     drop_epoch = int(config.max_epochs * config.drop_at_fraction)
     iterations = config.samples_per_epoch // config.batch_size
     time_weights = {n: config.time_loss_weights(n).to(device) for n in {train.shape[1], *config.window_lengths}}
-    result = TrainResult(predictor, math.inf, copy_last_mse(val), 0, 0, 0.0)
+    result = TrainResult(predictor, math.inf, copy_last_mse(val), 0, 0, 0.0, seed=seed)
     best_state = None
     bar = tqdm(range(config.max_epochs), desc=f"train {predictor}", disable=not progress, unit="epoch")
     for epoch in bar:
@@ -267,13 +324,6 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
     model.load_state_dict(best_state)
     model.eval()
     result.seconds = time.perf_counter() - started
-    if checkpoint is not None:
-        save_checkpoint(checkpoint, model, {**training_metadata(predictor, config, train, val, human_arm),
-                                            "metrics": result.summary()})
-        write_loss_curve(result, Path(checkpoint).with_suffix(".loss.png"))
-        write_json_atomic(Path(checkpoint).with_suffix(".history.json"),
-                          {"train_loss": result.train_loss, "val_history": result.val_history, **result.summary()},
-                          indent=None)
     return model, result
 
 

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from lfp.prednet import PredNetConfig, load_checkpoint
-from lfp.train import TrainConfig, copy_last_mse, train_predictor, validation_mse
+from lfp.train import TrainConfig, checkpoint_mismatch, copy_last_mse, train_predictor, validation_mse
 
 
 def _moving_dot(rows, frames=5, size=16):
@@ -119,3 +119,60 @@ def test_the_change_weighted_loss_trains_and_is_recorded(tmp_path):
                            layer_loss_weights=(1.0, 0.1))
     with pytest.raises(ValueError, match="layer 0's errors only"):
         train_predictor("up", data, data, deeper, schedule, progress=False)
+
+
+def _tiny():
+    train, val = _moving_dot([3, 7, 11]), _moving_dot([5])
+    config = PredNetConfig(channels=3, height=16, width=16, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+    return train, val, config
+
+
+def test_a_run_that_ends_above_the_ratio_is_trained_again_and_the_best_run_kept(tmp_path):
+    torch.set_num_threads(1)
+    train, val, config = _tiny()
+    plain = TrainConfig(max_epochs=2, samples_per_epoch=8, seed=3)
+    _, first = train_predictor("up", train, val, config, plain, progress=False)
+    # No run reaches a ratio of 1e-9: all three run, each from its own initialisation.
+    gated = TrainConfig(max_epochs=2, samples_per_epoch=8, seed=3, retrain_above_ratio=1e-9, retrains=2)
+    assert gated.attempt_seeds() == [3, 1003, 2003]
+    model, result = train_predictor("up", train, val, config, gated, tmp_path / "up.safetensors", progress=False)
+    assert len(result.attempt_ratios) == 3 and len(set(result.attempt_ratios)) == 3
+    assert result.attempt_ratios[0] == pytest.approx(first.ratio)  # the first run is the ungated run
+    assert result.ratio == pytest.approx(min(result.attempt_ratios))
+    assert validation_mse(model, val) == pytest.approx(result.val_mse, rel=1e-5)
+    metrics = load_checkpoint(tmp_path / "up.safetensors", expect=config)[1]["metadata"]["metrics"]
+    assert metrics["attempt_ratios"] == result.attempt_ratios
+    assert metrics["kept_seed"] == [3, 1003, 2003][result.attempt_ratios.index(min(result.attempt_ratios))]
+
+
+def test_a_run_below_the_ratio_is_kept_as_the_ungated_schedule_gives_it():
+    torch.set_num_threads(1)
+    train, val, config = _tiny()
+    _, plain = train_predictor("up", train, val, config, TrainConfig(max_epochs=2, samples_per_epoch=8, seed=3),
+                               progress=False)
+    gated = TrainConfig(max_epochs=2, samples_per_epoch=8, seed=3, retrain_above_ratio=1e9, retrains=2)
+    _, result = train_predictor("up", train, val, config, gated, progress=False)
+    assert result.val_history == plain.val_history and result.attempt_ratios == [plain.ratio]
+    assert "attempt_ratios" not in result.summary()
+    with pytest.raises(ValueError, match="retrain_above_ratio"):
+        TrainConfig(retrain_above_ratio=-1.0)
+
+
+def test_a_checkpoint_trained_without_retraining_is_kept_where_the_retraining_would_keep_it(tmp_path):
+    torch.set_num_threads(1)
+    train, val, config = _tiny()
+    checkpoint = tmp_path / "up.safetensors"
+    plain = TrainConfig(max_epochs=2, samples_per_epoch=8, seed=3)
+    _, result = train_predictor("up", train, val, config, plain, checkpoint, progress=False)
+    # Its sidecar written as before the setting existed: no retrain keys at all.
+    sidecar_path = checkpoint.with_suffix(".json")
+    sidecar = json.loads(sidecar_path.read_text())
+    for key in ("retrain_above_ratio", "retrains"):
+        del sidecar["metadata"]["train"][key]
+    sidecar_path.write_text(json.dumps(sidecar))
+    above = TrainConfig(max_epochs=2, samples_per_epoch=8, seed=3, retrain_above_ratio=result.ratio * 2, retrains=2)
+    below = TrainConfig(max_epochs=2, samples_per_epoch=8, seed=3, retrain_above_ratio=result.ratio / 2, retrains=2)
+    assert checkpoint_mismatch(checkpoint, config, plain, train, val, "keep") is None
+    assert checkpoint_mismatch(checkpoint, config, above, train, val, "keep") is None
+    why = checkpoint_mismatch(checkpoint, config, below, train, val, "keep")
+    assert why is not None and "retrain_above_ratio None ->" in why
