@@ -247,13 +247,14 @@ def train_predictor(predictor: str, train: np.ndarray, val: np.ndarray, model_co
     started = time.perf_counter()
     best: tuple[PredNet, TrainResult] | None = None
     ratios = []
-    for attempt, seed in enumerate(config.attempt_seeds()):
+    seeds = config.attempt_seeds()
+    for attempt, seed in enumerate(seeds):
         name = predictor if attempt == 0 else f"{predictor} (again, seed {seed})"
         model, result = _train_run(name, train, val, model_config, config, seed, progress, after_epoch, conditions)
         ratios.append(result.ratio)
         if best is None or result.val_mse < best[1].val_mse:
             best = model, result
-        if result.ratio <= config.retrain_above_ratio or attempt == len(config.attempt_seeds()) - 1:
+        if result.ratio <= config.retrain_above_ratio or attempt == len(seeds) - 1:
             break
         if progress:
             print(f"train {predictor}: ratio {result.ratio:.3f} is above {config.retrain_above_ratio:g}: "
