@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from lfp.grid import ACTIONS, Action
+from lfp.grid import ACTIONS, Action, Cell
 from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, share_one_readout
 from lfp.room import RoomNormaliser
 from lfp.view import GridView
@@ -206,7 +206,7 @@ class Policy(Protocol):
 
     def reset(self) -> None: ...
 
-    def decide(self, image: np.ndarray) -> Decision: ...
+    def decide(self, image: np.ndarray, puck_cell: Cell | None = None) -> Decision: ...
 
 
 class ExpertPredictor(Protocol):
@@ -250,7 +250,9 @@ class LfPPolicy:
     human's). ``recovery`` names what the closed loop does when the trajectory stops making
     progress (:data:`lfp.recovery.RECOVERIES`; None: nothing, Algorithm 1 as the paper has it).
     ``room`` maps each view into the light of the room the networks learnt in (:mod:`lfp.room`)
-    before they see it; None: the view as the camera gives it.
+    before they see it, and a puck of another colour into the training puck's
+    (:mod:`lfp.puck_colour`, where the models' room holds it and ``decide`` is told the cell the
+    camera saw the puck in); None: the view as the camera gives it.
     """
 
     def __init__(self, expert: PredNet | ExpertPredictor, actions: ActionPredictors | ActionPredictor,
@@ -287,20 +289,27 @@ class LfPPolicy:
             raise ValueError(f"the room normaliser maps {'x'.join(map(str, room.gain.shape))} views, "
                              f"the networks take {'x'.join(map(str, expected))}")
         self.room = room
+        self.puck = room.puck_recolour() if room is not None else None
         self.mode = mode
         self.metric = metric
 
     def reset(self) -> None:
-        """Start a new trajectory: forget the states seen so far."""
+        """Start a new trajectory: forget the states seen so far (and the puck's colour)."""
         with torch.inference_mode():
             self.expert.reset()
+        if self.puck is not None:
+            self.puck.reset()
 
-    def decide(self, image: np.ndarray) -> Decision:
-        """Choose the action for the overhead image ``image`` (H x W x 3 uint8)."""
-        # The camera's image (arm removed) -> the grid's view -> the training room's light.
+    def decide(self, image: np.ndarray, puck_cell: Cell | None = None) -> Decision:
+        """Choose the action for the overhead image ``image`` (H x W x 3 uint8); ``puck_cell``:
+        where the camera saw the puck (only to find its colour; None: leave it as it is)."""
+        # The camera's image (arm removed) -> the grid's view -> the training room's light
+        # -> the training puck's colour.
         state_view = self.view(image)
         if self.room is not None:
             state_view = self.room(state_view)
+        if self.puck is not None and puck_cell is not None:
+            state_view = self.puck(state_view, puck_cell)
         with torch.inference_mode():
             state = torch.from_numpy(state_view)
             expert_prediction, action_predictions = self.predict(state)

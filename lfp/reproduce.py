@@ -419,8 +419,8 @@ class _RecordingPolicy:
         self.decisions.clear()
         self.policy.reset()
 
-    def decide(self, image: np.ndarray) -> Decision:
-        decision = self.policy.decide(image)
+    def decide(self, image: np.ndarray, puck_cell=None) -> Decision:
+        decision = self.policy.decide(image, puck_cell)
         self.decisions.append(decision)
         return decision
 

@@ -310,7 +310,7 @@ def write_picture(driver, p: PerturbationInfo, path: Path, cell: Cell, policy=No
              for image, title in top]]
     if policy is not None:
         policy.reset()
-        decision = policy.decide(observation.image)
+        decision = policy.decide(observation.image, cell)
         scores = decision.scores
         # s_t is what the networks see: the view in the training room's light (lfp/room.py)
         panels = [(decision.state_view, f"s_t at {cell.as_list()}, mean {decision.state_view.mean():.3f}"),

@@ -20,6 +20,10 @@ are mapped the same way (each by the background of the room it was recorded in):
 ``"none"``
     The view as the camera gives it (the paper).
 
+A puck that is itself another colour than the training puck is a different matter: the room's
+background cannot show it. The training puck's colour is kept beside the room
+(``RoomReference.puck_colour``) and :mod:`lfp.puck_colour` exchanges today's for it.
+
 Everything happens in the networks' view (``lfp.view.GridView``, 36 x 60): there each pixel is
 the mean of dozens of camera pixels, so one noisy background frame is a quiet reference.
 
@@ -40,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from lfp.atomic_files import write_bytes_atomic
+from lfp.puck_colour import PuckRecolour
 
 NORMALISATIONS: tuple[str, ...] = ("flat-field", "gain-offset", "none")
 DEFAULT_NORMALISATION = "flat-field"
@@ -71,15 +76,22 @@ def _check_view(name: str, view: np.ndarray, shape: tuple[int, ...] | None = Non
 
 @dataclass(frozen=True)
 class RoomReference:
-    """The training room: its empty grid's view (3, H, W) in [0, 1] and the normalisation the
-    networks were trained with."""
+    """The training room: its empty grid's view (3, H, W) in [0, 1], the normalisation the
+    networks were trained with and, where measured, the training puck's colour (3,) in that
+    room's light (:mod:`lfp.puck_colour`; None for models trained before it)."""
 
     method: str
     background: np.ndarray
+    puck_colour: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         check_normalisation(self.method)
         object.__setattr__(self, "background", _check_view("the reference background", self.background))
+        if self.puck_colour is not None:
+            colour = np.asarray(self.puck_colour, dtype=np.float32)
+            if colour.shape != (3,) or not np.all(np.isfinite(colour)):
+                raise RoomError(f"the training puck colour must be 3 finite values, got {self.puck_colour!r}")
+            object.__setattr__(self, "puck_colour", colour)
 
     @classmethod
     def from_backgrounds(cls, method: str, backgrounds: Sequence[np.ndarray]) -> RoomReference:
@@ -90,12 +102,14 @@ class RoomReference:
 
     def normaliser(self, background: np.ndarray, method: str | None = None) -> RoomNormaliser:
         """The map of views from the room whose empty-grid view is ``background`` into this one."""
-        return RoomNormaliser(check_normalisation(method or self.method), self.background, background)
+        return RoomNormaliser(check_normalisation(method or self.method), self.background, background,
+                              self.puck_colour)
 
     def save(self, folder: str | os.PathLike) -> Path:
         """``folder/room.npz``, written atomically."""
         buffer = io.BytesIO()
-        np.savez(buffer, method=np.array(self.method), background=self.background)
+        arrays = {} if self.puck_colour is None else {"puck_colour": self.puck_colour}
+        np.savez(buffer, method=np.array(self.method), background=self.background, **arrays)
         Path(folder).mkdir(parents=True, exist_ok=True)
         return write_bytes_atomic(Path(folder) / ROOM_FILE, buffer.getvalue())
 
@@ -107,7 +121,8 @@ class RoomReference:
             return None
         try:
             with np.load(path, allow_pickle=False) as data:
-                return cls(str(data["method"]), data["background"])
+                return cls(str(data["method"]), data["background"],
+                           data["puck_colour"] if "puck_colour" in data.files else None)
         except (OSError, ValueError, KeyError) as error:
             raise RoomError(f"{path}: not a room reference ({error})") from None
 
@@ -120,11 +135,14 @@ def room_method(models: str | os.PathLike) -> str:
 
 class RoomNormaliser:
     """Maps a view (3, H, W) from today's room into the reference room: ``view * gain + offset``,
-    clipped to [0, 1], with ``gain`` and ``offset`` (3, H, W) fixed by the two backgrounds."""
+    clipped to [0, 1], with ``gain`` and ``offset`` (3, H, W) fixed by the two backgrounds.
+    ``puck_colour``: the training puck's (3,), for :meth:`puck_recolour`."""
 
-    def __init__(self, method: str, reference: np.ndarray, background: np.ndarray) -> None:
+    def __init__(self, method: str, reference: np.ndarray, background: np.ndarray,
+                 puck_colour: np.ndarray | None = None) -> None:
         self.method = check_normalisation(method)
         reference = _check_view("the reference background", reference)
+        self.reference, self.puck_colour = reference, puck_colour
         background = _check_view("today's background", background, reference.shape)
         if method == "none":
             gain, offset = np.ones_like(reference), np.zeros_like(reference)
@@ -151,6 +169,13 @@ class RoomNormaliser:
         if self.identity:
             return view
         return np.clip(view * self.gain + self.offset, 0.0, 1.0).astype(np.float32)
+
+    def puck_recolour(self) -> PuckRecolour | None:
+        """A fresh :class:`lfp.puck_colour.PuckRecolour` into the training puck's colour; None
+        without one (models trained before it was measured, or no normalisation at all)."""
+        if self.puck_colour is None or self.method == "none":
+            return None
+        return PuckRecolour(self.reference, self.puck_colour)
 
     def describe(self) -> dict:
         """What it does, for a run's records: the method and the spread of its gains."""

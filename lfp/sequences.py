@@ -7,6 +7,7 @@ expert is named after its task: the paper's two, or any task file's (``lfp.tasks
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +15,7 @@ import numpy as np
 from lfp.episodes import Episode, EpisodeStore
 from lfp.grid import ACTIONS
 from lfp.tasks import TASKS, TRAIN, VAL, EpisodeSpec, demonstration_episodes, get_task, primitive_episodes
+from lfp.puck_colour import COLOUR_TOLERANCE, puck_colour_at
 from lfp.room import RoomError, RoomReference, check_normalisation
 from lfp.view import GridView
 
@@ -88,19 +90,35 @@ def training_room(store: EpisodeStore, height: int, width: int, method: str) -> 
     """The room the networks learn in (:mod:`lfp.room`): the per-pixel median of the background
     views of every episode in ``store`` that has one, so every predictor trained from one data
     folder shares it (however the predictors are split over processes). None: no episode has a
-    background and ``method`` is "none"."""
+    background and ``method`` is "none".
+
+    With a normalisation, also the training puck's colour (:mod:`lfp.puck_colour`): measured in
+    each episode's first view (the hand withdrawn, where the episode has such frames), mapped
+    into the room's light, at the cell the episode starts in. Episodes recorded with pucks of
+    different shades (``lfp collect --randomise-rooms``) have no one training colour: then None,
+    and the policy leaves every puck as it is."""
     check_normalisation(method)
-    backgrounds = []
+    backgrounds, firsts = [], []
     for name in store.names():
         episode = store.load(name)
         if episode.has_background:
-            backgrounds.append(GridView.from_camera(episode.manifest["camera"], height, width)(episode.background()))
+            view = GridView.from_camera(episode.manifest["camera"], height, width)
+            backgrounds.append(view(episode.background()))
+            firsts.append((view(episode.frame(0, withdrawn=episode.has_withdrawn_frames)), episode.cells[0]))
     if not backgrounds:
         if method == "none":
             return None
         raise RoomError(f"no episode in {store.root} holds a background of its room (normalisation {method!r}): "
                         f"record them again with lfp collect, or train with --normalise none")
-    return RoomReference.from_backgrounds(method, backgrounds)
+    room = RoomReference.from_backgrounds(method, backgrounds)
+    if method == "none":
+        return room
+    samples = [(room.normaliser(background)(first), cell) for background, (first, cell) in zip(backgrounds, firsts)]
+    colours = np.stack([puck_colour_at(view, room.background, cell) for view, cell in samples])
+    spread = np.percentile(colours, 90, axis=0) - np.percentile(colours, 10, axis=0)
+    if spread.max() > COLOUR_TOLERANCE:
+        return room
+    return dataclasses.replace(room, puck_colour=np.median(colours, axis=0))
 
 
 def load_views(store: EpisodeStore, names, height: int, width: int,

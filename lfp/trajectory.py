@@ -137,7 +137,7 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
             stuck = recovery is not None and stopped_progressing(visited)
             if stuck and recovery == "reset-expert":
                 policy.reset()  # the expert reads the current image afresh
-            decision = policy.decide(driver.observe().image)
+            decision = policy.decide(driver.observe().image, visited[-1])
             plan = decision.plan
             if stuck:
                 recoveries += 1

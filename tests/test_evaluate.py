@@ -51,7 +51,7 @@ class OraclePolicy:
     def reset(self) -> None:
         self.resets += 1
 
-    def decide(self, image: np.ndarray) -> Decision:
+    def decide(self, image: np.ndarray, puck_cell=None) -> Decision:
         assert image.dtype == np.uint8 and image.ndim == 3
         return _decision(self.task.expert_move(self.driver.true_puck_cell()[0]), self.metric)
 
@@ -63,7 +63,7 @@ class AlwaysUpPolicy:
     def reset(self) -> None:
         pass
 
-    def decide(self, image: np.ndarray) -> Decision:
+    def decide(self, image: np.ndarray, puck_cell=None) -> Decision:
         return _decision(Action.UP, self.metric)
 
 

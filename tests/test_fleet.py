@@ -103,8 +103,8 @@ class _KillsItsBridge:
             os.kill(self.bridge_pid, signal.SIGKILL)
         self.policy.reset()
 
-    def decide(self, image):
-        return self.policy.decide(image)
+    def decide(self, image, puck_cell=None):
+        return self.policy.decide(image, puck_cell)
 
 
 @dataclass(frozen=True)

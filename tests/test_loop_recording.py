@@ -34,8 +34,8 @@ class KeepingPolicy:
     def reset(self):
         self.policy.reset()
 
-    def decide(self, image):
-        self.decisions.append(self.policy.decide(image))
+    def decide(self, image, puck_cell=None):
+        self.decisions.append(self.policy.decide(image, puck_cell))
         return self.decisions[-1]
 
 

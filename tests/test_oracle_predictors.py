@@ -164,7 +164,7 @@ class _StuckPolicy:
 
     scores = {"up": 3.0, "down": 1.0, "left": 2.0, "right": 4.0}
 
-    def decide(self, image):
+    def decide(self, image, puck_cell=None):
         from lfp.policy import Decision
 
         return Decision(action=Action.DOWN, scores_by_metric={"mse": dict(self.scores)}, metric="mse",
