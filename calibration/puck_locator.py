@@ -20,7 +20,15 @@ on the table. The method, and why:
    puck. The per-pixel threshold is made once from the background, so a frame costs a box
    filter, a difference, a channel sum, one comparison, one close and one pass of outer-contour
    tracing (each outer contour is one 8-connected blob; labelling every pixel of the frame would
-   cost ten times as much).
+   cost ten times as much). **A noisy camera raises the threshold:** in a dim room, on a dark
+   table, the camera's noise alone can exceed that share of the background's brightness, and
+   the close joins the noisy pixels into puck-sized blobs (a dark-wood table at sigma 11 gave
+   three "pucks"). So each frame's noise is measured where it shows, in its difference from the
+   background (what lies on the table covers a few per cent of it; the table's own texture
+   cancels): sigma ~ 1.48 x the median absolute difference, background's noise included; no
+   difference counts below ``NOISE_MARGIN`` sigma (about five standard deviations of the
+   box-filtered, channel-summed difference that noise alone gives). A clean camera's frames
+   differ from their background by less than a grey level, and then nothing changes.
 2. **Sub-pixel coverage.** In a small patch around a blob each pixel's contrast (as in 1, on
    the unfiltered frame unless noise shows beyond the blob) is turned into how much of it the
    puck covers: from the patch's own floor (the median contrast beyond the blob: what noise
@@ -82,6 +90,8 @@ _NOISY = 0.02  # a median contrast beyond a blob above this is noise: measure on
 _JOIN_PX = 2  # the close's radius: bridges a gap up to 4 px (a white line under the puck, box-filtered)
 _RING_PX = 2  # how far around a blob its edge pixels are looked for
 _RADIUS_ITERATIONS = 3  # the radius fit's fixed point converges to < 0.1 % in three
+NOISE_MARGIN = 3.0  # x the frame-background difference's sigma: the least difference that counts
+_NOISE_SAMPLES = 20000  # table pixels the noise is measured on (evenly spread), of ~150 000
 
 
 @dataclass(frozen=True)
@@ -188,6 +198,10 @@ class PuckLocator:
         # brightness (and a few grey levels, for a background near black); never off the table
         threshold = np.clip(np.ceil(np.maximum(level * min_contrast, _MIN_LEVELS)), 0, 254)
         self._threshold = np.where(table > 0, threshold, 255).astype(np.uint8)
+        # The table pixels each frame's noise is measured on: an even spread, cheap to take.
+        on_table = np.flatnonzero(table.ravel())
+        self._noise_pixels = on_table[np.linspace(0, len(on_table) - 1, min(_NOISE_SAMPLES, len(on_table))).astype(int)]
+        self._noise_background = raw.reshape(-1, 3)[self._noise_pixels].astype(np.int16)
         self._expected_px = self._silhouette(workspace.grid_centre_xy)[1]
         self._noise_px = 0.15 * self._expected_px  # smaller blobs are not worth a word
         self._join = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _JOIN_PX + 1, 2 * _JOIN_PX + 1))
@@ -226,7 +240,11 @@ class PuckLocator:
         diff = cv2.absdiff(blurred, self._background)
         red, green, blue = cv2.split(diff)
         total = cv2.add(cv2.add(red, green), blue)  # summed over the channels, saturating at 255
-        changed = cv2.compare(total, self._threshold, cv2.CMP_GT)
+        threshold = self._threshold
+        noise_floor = self.noise_floor(image)
+        if noise_floor > _MIN_LEVELS:  # a noisy camera (see the module docstring)
+            threshold = cv2.max(threshold, min(int(np.ceil(noise_floor)), 254))
+        changed = cv2.compare(total, threshold, cv2.CMP_GT)
         # Rejoin a puck split by a grid line under it (see the module docstring); two pucks lie
         # far further apart than the close bridges.
         joined = cv2.morphologyEx(changed, cv2.MORPH_CLOSE, self._join)
@@ -257,6 +275,17 @@ class PuckLocator:
         return PuckSighting("none", None, None, best.confidence, candidates,
                             f"no puck-like blob among {len(blobs)} blob{'s' * (len(blobs) != 1)}; "
                             f"most puck-like: {best.describe()} ({why})")
+
+    def noise_sigma(self, image: np.ndarray) -> float:
+        """The camera noise's sigma (grey levels) in ``image``'s difference from the background,
+        the background's own noise included: 1.48 x the median absolute difference over an even
+        spread of the table's pixels (a puck, a hand cover too few of them to move the median)."""
+        seen = image.reshape(-1, 3)[self._noise_pixels].astype(np.int16)
+        return 1.4826 * float(np.median(np.abs(seen - self._noise_background)))
+
+    def noise_floor(self, image: np.ndarray) -> float:
+        """The least summed channel difference that counts in ``image`` for its noise alone."""
+        return NOISE_MARGIN * self.noise_sigma(image)
 
     def _check(self, image) -> None:
         if not isinstance(image, np.ndarray):

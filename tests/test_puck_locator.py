@@ -229,3 +229,28 @@ def test_the_locator_loads_no_simulator():
     code = "import sys, calibration.puck_locator; print(sorted(m for m in ('mujoco', 'torch') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_a_noisy_camera_over_a_dark_table_sees_one_puck_not_noise(monkeypatch):
+    # A dim room's camera: its noise alone exceeds the share of a dark table's brightness that
+    # counts as a change, and the close joins noisy pixels into puck-sized blobs (a random room
+    # of lfp collect --randomise-rooms gave three "pucks"). Each frame's noise is measured in its
+    # difference from the background, and nothing below NOISE_MARGIN sigma counts.
+    import calibration.puck_locator as puck_locator
+    from drivers.registry import open_driver
+
+    with open_driver("sim+kinematic+perturb=table-rgb=0.3:0.27:0.23,noise=11") as driver:
+        locator = PuckLocator(driver.calibration, driver.workspace)
+        cells = (Cell(14, 7), Cell(2, 1), Cell(7, 4), Cell(11, 6))
+        frames = []
+        for cell in cells:
+            driver.reset_puck(cell)
+            frames.append(driver.observe().image)
+        assert 11 <= locator.noise_sigma(frames[0]) <= 17  # the frame's and the background's noise
+        for cell, image in zip(cells, frames):
+            sighting = locator.locate(image)
+            assert sighting.found and sighting.cell == cell, sighting.detail
+        monkeypatch.setattr(puck_locator, "NOISE_MARGIN", 0.0)  # the same locator without the floor
+        assert not all(locator.locate(image).found for image in frames)
+    clean = PuckLocator(driver.calibration, driver.workspace)
+    assert clean.noise_floor(undistort(driver.calibration.info, driver.calibration.background)) == 0.0
