@@ -286,9 +286,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         config = config.with_tasks([t.source or t.name for t in _tasks(args.task)])
     if args.epochs is not None:
         config = config.with_schedule(max_epochs=args.epochs)
+    rooms = None
+    if args.randomise_rooms:
+        config = dataclasses.replace(config, room_seed=args.room_seed)
+        rooms = randomised_rooms(args.room_seed, config.driver)
     command = " ".join(["lfp", *sys.argv[1:]]) if sys.argv[0].endswith("lfp") else "lfp reproduce"
     try:
-        metrics = reproduce(args.out, config, data=args.data, command=command, record=args.record)
+        metrics = reproduce(args.out, config, data=args.data, command=command, record=args.record, rooms=rooms)
     except WorkerError as error:  # a worker failed; its log says why
         print(f"lfp reproduce: error: {error}", file=sys.stderr)
         return 1
@@ -570,6 +574,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--device", help="cpu (default; every published figure) or cuda, for training and evaluation")
     r.add_argument("--record", type=Path, metavar="FILE.rrd",
                    help=RECORD_HELP + "; the collection and every evaluation run, one recording each, in one file")
+    r.add_argument("--randomise-rooms", action="store_true",
+                   help="record every demonstration and primitive in a random room of its own (as lfp collect "
+                        "--randomise-rooms); the evaluation stays in the driver's room")
+    r.add_argument("--room-seed", type=int, default=0, metavar="N",
+                   help="with --randomise-rooms: the seed each episode's room is drawn from (default 0)")
     r.set_defaults(func=_cmd_reproduce)
 
     k = sub.add_parser("calibrate", help="the overhead camera's pose (and intrinsics) from the empty grid")

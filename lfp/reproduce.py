@@ -112,6 +112,9 @@ class ReproduceConfig:
     threads_per_job: int = 1
     device: str = "cpu"  # where the networks train and run (every published figure: the CPU)
     strip_starts: int = 2  # trajectories per task drawn as prediction strips
+    # The demonstrations and primitives recorded each in a random room of its own, drawn from this
+    # seed (lfp collect --randomise-rooms); None: all in the sim's one nominal room.
+    room_seed: int | None = None
 
     def __post_init__(self) -> None:
         for name in (self.metric, *self.compare_metrics):
@@ -257,7 +260,8 @@ def _say(message: str) -> None:
     print(f"reproduce: {message}", file=sys.stderr, flush=True)
 
 
-def collect_stage(data: Path, driver_name: str, record: Path | None = None, tasks: Sequence[str] = PAPER_TASKS) -> None:
+def collect_stage(data: Path, driver_name: str, record: Path | None = None, tasks: Sequence[str] = PAPER_TASKS,
+                  rooms=None) -> None:
     from drivers.registry import open_driver  # the driver is chosen here, at start-up
     from lfp.collect import collect
     from lfp.episodes import EpisodeStore
@@ -269,8 +273,10 @@ def collect_stage(data: Path, driver_name: str, record: Path | None = None, task
             open_driver(driver_name) as driver:
         if recorder is not None:
             recorder.attach(driver)
-        report = collect(driver, EpisodeStore(data), list(all_episodes(tasks)), progress=True, recorder=recorder)
-    _say(f"collect: {len(report.recorded)} episodes recorded, {len(report.skipped)} already complete")
+        report = collect(driver, EpisodeStore(data), list(all_episodes(tasks)), progress=True, recorder=recorder,
+                         rooms=rooms)
+    in_rooms = f", each in a room of its own ({len(report.room_connect_s)} rooms)" if rooms is not None else ""
+    _say(f"collect: {len(report.recorded)} episodes recorded{in_rooms}, {len(report.skipped)} already complete")
 
 
 def _train_jobs(data: Path, models: Path, config: ReproduceConfig) -> list[Job]:
@@ -538,11 +544,15 @@ def seen_against_true(results: Mapping[str, Sequence[TrajectoryResult]]) -> dict
 
 
 def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, command: str = "lfp reproduce",
-              record: Path | None = None) -> dict:
+              record: Path | None = None, rooms=None) -> dict:
     """Run the whole experiment into ``out``; return the metrics document also written to metrics.json.
 
     ``record``: also write a Rerun recording of the collection and of every evaluation run there.
+    ``rooms``: the random rooms of ``config.room_seed`` (:class:`lfp.collect.Rooms`, which the
+    composition root builds), each episode recorded in its own.
     """
+    if (rooms is None) != (config.room_seed is None):
+        raise ValueError("a reproduction in random rooms needs both config.room_seed and the rooms it draws")
     out = Path(out)
     data = Path(data) if data is not None else out / "data"
     models = out / "models"
@@ -560,7 +570,7 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     clock = Stopwatch()
     started = time.perf_counter()
     clock.run("collect", collect_stage, data, config.driver, None if parts is None else parts / "collect.rrd",
-              config.tasks)
+              config.tasks, rooms)
     predictors, results, stage_times = train_and_evaluate_stage(data, models, out, config, parts)
     clock.timing_s.update(stage_times)
     if parts is not None:

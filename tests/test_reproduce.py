@@ -195,3 +195,40 @@ def test_metrics_json_counts_where_the_seen_cells_differ_from_the_true_ones(tmp_
     report = (tmp_path / "report.md").read_text()
     assert f"Cells seen against true cells: 1 of {seen['compared']} differ" in report
     assert "views normalised to the training room: `none`" in report
+
+
+def test_a_reproduction_in_random_rooms_records_each_episode_in_its_own(tmp_path, monkeypatch):
+    # lfp reproduce --randomise-rooms: the collection gets the rooms the composition root drew,
+    # and metrics.json says which seed; a seed without its rooms (or rooms without a seed) is refused.
+    import dataclasses
+
+    import lfp.reproduce as reproduce
+    from lfp.cli import randomised_rooms
+
+    from lfp.grid import Action, Cell
+    from lfp.trajectory import TrajectoryResult
+
+    def result(task, mode, metric):
+        return TrajectoryResult(task=task, mode=mode, metric=metric, start=Cell(0, 0), visited=[Cell(0, 0), Cell(1, 0)],
+                                actions=[Action.RIGHT], scores=[{}], success=True, steps=1, ground_truth_length=1,
+                                deviated=False, extra_steps=None, first_action_correct=True)
+
+    results = {m: [result(t, mode, m) for t in TASKS for mode in ("sequence", "single")]
+               for m in (QUICK.metric, *QUICK.compare_metrics)}
+    predictors = {name: {"val_mse": 0.1, "copy_last_mse": 0.2, "ratio": 0.5} for name in QUICK.predictors}
+    seen = {}
+    monkeypatch.setattr(reproduce, "collect_stage", lambda *args: seen.setdefault("rooms", args[-1]))
+    monkeypatch.setattr(reproduce, "train_and_evaluate_stage",
+                        lambda *args: (predictors, results, {"train": 1.0, "evaluate": 1.0, "train_and_evaluate": 1.0}))
+    monkeypatch.setattr(reproduce, "strips_stage", lambda *args: ([], {"backend": "mujoco_sim", "motion": "kinematic"}))
+    monkeypatch.setattr(reproduce, "prediction_check_stage", lambda *args: {})
+    config = dataclasses.replace(QUICK, room_seed=3)
+    rooms = randomised_rooms(3, "sim+kinematic")
+    with pytest.raises(ValueError, match="needs both config.room_seed and the rooms"):
+        reproduce.reproduce(tmp_path, config)
+    with pytest.raises(ValueError, match="needs both config.room_seed and the rooms"):
+        reproduce.reproduce(tmp_path, QUICK, rooms=rooms)
+    metrics = reproduce.reproduce(tmp_path, config, rooms=rooms)
+    assert seen["rooms"] is rooms
+    assert rooms.room("movetopos-demo-train-00-x0y0")["seed"] == 3
+    assert metrics["config"]["room_seed"] == 3
