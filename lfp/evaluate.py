@@ -2,7 +2,7 @@
 
 :func:`evaluate` runs :func:`lfp.trajectory.run_trajectory` from each start and appends one JSON line
 per trajectory to a log as it goes (so a long run that stops keeps what it finished).
-:func:`summarise` turns results into the figures ``shared/notes/protocol.md`` defines, as
+:func:`summarise` turns results into the figures ``docs/protocol.md`` defines, as
 fractions in [0, 1], with None wherever a figure's group is empty. The same evaluation over
 several robots, the starts spread over them: :meth:`lfp.fleet.Fleet.evaluate`.
 :func:`cell_mismatches` counts where the cells the camera saw differ from a simulation's truth.

@@ -3,7 +3,7 @@
 At each step the policy views the (arm-removed) overhead image, predicts the expert's next state
 P (from the trajectory so far, or from the current image alone), predicts each action's next
 state Q(a) from the current image alone, and performs the action whose prediction scores lowest
-against P (see ``shared/notes/protocol.md``).
+against P (``docs/protocol.md``).
 
 Pieces:
 
@@ -11,7 +11,7 @@ Pieces:
   four single-image predictions come from one forward pass.
 * :data:`METRICS` - how Q(a) is compared with P: the paper's ``"mse"``, and
   ``"mse-minus-change"``, which subtracts how little Q(a) changes the current state (plain MSE
-  between two imperfect predictions favours the most copy-like one; ``shared/notes/prednet.md``),
+  between two imperfect predictions favours the most copy-like one),
   and ``"mse-minus-local-change"``, the same with the change measured on high-passed images, so
   a predictor that merely shifts the whole image's brightness gains nothing.
 * :class:`LfPPolicy` - the policy: an image in, an action out (``horizon=2``: a plan of up to two

@@ -2,7 +2,7 @@
 
 Everything here is pure presentation of results already computed (:mod:`lfp.evaluate`'s figures,
 the predictors' training summaries, recorded decisions); nothing runs a robot or a network.
-The paper's own figures (Tow et al. 2017, Tables I and II, as ``shared/notes/protocol.md`` reads
+The paper's own figures (Tow et al. 2017, Tables I and II, as ``docs/protocol.md`` reads
 them) live here, once, so the report can put ours beside them.
 """
 

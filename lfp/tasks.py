@@ -3,7 +3,7 @@
 A task is a file (``tasks/NAME.toml``, or any path; the format: ``lfp.task_files``): its goal
 cells, its expert rule (which the sim's human follows and the scorer measures against), the moves
 its human can make, its evaluation starts and its demonstrations. The paper's two tasks are
-``tasks/movetopos.toml`` and ``tasks/pushpull.toml``, exactly as ``shared/notes/protocol.md``
+``tasks/movetopos.toml`` and ``tasks/pushpull.toml``, exactly as ``docs/protocol.md``
 defines them; the robot's primitive runs (each action twice across the grid, plus one validation
 run, and short runs that push into the grid's edge) are defined here. Nothing else in the code
 base restates them.

@@ -5,7 +5,7 @@
 The policy (:mod:`lfp.policy`) only decides (an action, or with a look-ahead a plan of two,
 performed whole); where the policy asks for a recovery (:mod:`lfp.recovery`), a step after the
 puck was seen again in a cell it had been in does something else once. The goal is known here,
-to the scorer, never to the policy (``shared/notes/protocol.md``: "A trajectory is successful if the object arrives at the
+to the scorer, never to the policy (``docs/protocol.md``: "A trajectory is successful if the object arrives at the
 ground truth final location"). A driver is anything with ``reset_puck``, ``observe`` and
 ``perform``; one whose observation or motion fails ends the trajectory as a failure that names
 the error, so an evaluation can go on with the next start.
@@ -35,7 +35,7 @@ if TYPE_CHECKING:  # type hints only
 
 @dataclass
 class TrajectoryResult:
-    """One trajectory and how the scorer judged it (``shared/notes/protocol.md``)."""
+    """One trajectory and how the scorer judged it (``docs/protocol.md``)."""
 
     task: str
     mode: str

@@ -1,7 +1,7 @@
 """Inverse kinematics of Baxter's arm with mink (daqp QP solver).
 
-Targets are gripper positions with the gripper pointing straight down (a top grasp). Lessons from
-shared/notes/stack.md shape this: IK starts from a bent posture (from q = 0 it sticks at joint
+Targets are gripper positions with the gripper pointing straight down (a top grasp). What was
+learnt bringing mink up on this arm shapes this: IK starts from a bent posture (from q = 0 it sticks at joint
 limits), a light posture task keeps solutions near the untucked pose (costs >= 1e-2 bias the
 result by millimetres), limits are passed by keyword, and a warm start that fails falls back to
 a cold start from the posture.
