@@ -111,7 +111,8 @@ class TrainResult:
     def summary(self) -> dict:
         summary = {"val_mse": self.val_mse, "copy_last_mse": self.copy_last_mse, "ratio": self.ratio,
                    "best_epoch": self.best_epoch, "epochs_run": self.epochs_run, "seconds": self.seconds}
-        if len(self.attempt_ratios) > 1:  # only a retrained run records its attempts; a single run's summary has no such keys
+        # Only a retrained run records its attempts; a single run's summary has no such keys.
+        if len(self.attempt_ratios) > 1:
             summary["attempt_ratios"], summary["kept_seed"] = self.attempt_ratios, self.seed
         return summary
 
