@@ -328,7 +328,7 @@ def report_markdown(metrics: Mapping, images: Mapping[str, Sequence[str]], comma
         f"recovery: `{cfg.get('recovery', 'none')}` (lfp/recovery.py).",
         *_seen_against_true_line(metrics.get("cells_seen_vs_true"), metrics.get("run")),
         "Rates are % of trajectories (no-deviation and extra steps: of the successful ones), as "
-        "`shared/notes/protocol.md` defines them; the paper's figures are Tow et al. (2017), Tables I and II.",
+        "the repository's `docs/protocol.md` defines them; the paper's figures are Tow et al. (2017), Tables I and II.",
         "",
         "## Table I",
         "",
