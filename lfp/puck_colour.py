@@ -28,18 +28,10 @@ from __future__ import annotations
 import numpy as np
 
 from lfp.grid import GRID, Cell
+from lfp.view import cell_box
 
 COLOUR_TOLERANCE = 0.15  # of 1, per channel, in the training room's light
 _LEAST_CONTRAST = 1e-3  # |reference - puck|^2 below this: the puck is the table's colour there
-
-
-def cell_box(cell: Cell, height: int, width: int, margin: int) -> tuple[slice, slice]:
-    """The view's rows and columns of ``cell`` and ``margin`` pixels around it (row 0: the top, y = 8)."""
-    cell_h, cell_w = height / GRID.rows, width / GRID.columns
-    top = GRID.rows - 1 - cell.y
-    rows = slice(max(int(top * cell_h) - margin, 0), min(int((top + 1) * cell_h) + margin, height))
-    columns = slice(max(int(cell.x * cell_w) - margin, 0), min(int((cell.x + 1) * cell_w) + margin, width))
-    return rows, columns
 
 
 def puck_shares(view: np.ndarray, reference: np.ndarray, colour: np.ndarray) -> np.ndarray:

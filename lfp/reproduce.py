@@ -31,6 +31,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -59,6 +60,9 @@ from lfp.train import TrainConfig
 from lfp.trajectory import TrajectoryResult, run_trajectory
 from lfp.view import GridView
 from lfp.workers import Job, lfp_command, run_jobs
+
+if TYPE_CHECKING:
+    from lfp.collect import Rooms
 
 DEFAULT_METRIC = "mse-minus-change"
 PAPER_METRIC = "mse"
@@ -261,7 +265,7 @@ def _say(message: str) -> None:
 
 
 def collect_stage(data: Path, driver_name: str, record: Path | None = None, tasks: Sequence[str] = PAPER_TASKS,
-                  rooms=None) -> None:
+                  rooms: Rooms | None = None) -> None:
     from drivers.registry import open_driver  # the driver is chosen here, at start-up
     from lfp.collect import collect
     from lfp.episodes import EpisodeStore
@@ -544,7 +548,7 @@ def seen_against_true(results: Mapping[str, Sequence[TrajectoryResult]]) -> dict
 
 
 def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, command: str = "lfp reproduce",
-              record: Path | None = None, rooms=None) -> dict:
+              record: Path | None = None, rooms: Rooms | None = None) -> dict:
     """Run the whole experiment into ``out``; return the metrics document also written to metrics.json.
 
     ``record``: also write a Rerun recording of the collection and of every evaluation run there.

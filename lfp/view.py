@@ -66,6 +66,15 @@ class GridView:
         return np.stack([self(image) for image in images])
 
 
+def cell_box(cell: Cell, height: int, width: int, margin: int) -> tuple[slice, slice]:
+    """The view's rows and columns of ``cell`` and ``margin`` pixels around it (row 0: the top, y = 8)."""
+    cell_h, cell_w = height / GRID.rows, width / GRID.columns
+    top = GRID.rows - 1 - cell.y
+    rows = slice(max(int(top * cell_h) - margin, 0), min(int((top + 1) * cell_h) + margin, height))
+    columns = slice(max(int(cell.x * cell_w) - margin, 0), min(int((cell.x + 1) * cell_w) + margin, width))
+    return rows, columns
+
+
 def darkest_cell(view_image: np.ndarray) -> Cell:
     """The grid cell whose mean brightness is lowest in a view image (3, H, W) from ``GridView``:
     where the black puck lies. Row 0 of the grid is the view's bottom row."""

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from lfp.grid import Cell
-from lfp.puck_colour import COLOUR_TOLERANCE, PuckRecolour, cell_box, puck_colour_at
+from lfp.puck_colour import COLOUR_TOLERANCE, PuckRecolour, puck_colour_at
 from lfp.room import RoomError, RoomReference
 from lfp.sequences import training_room
+from lfp.view import cell_box
 
 H, W = 36, 60  # the networks' view: 4 x 4 pixels a cell
 TABLE = np.array([0.51, 0.43, 0.34], np.float32)
