@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from bench.report import machine, write_section  # noqa: E402
-from lfp.grid import ACTIONS, GRID, Cell  # noqa: E402
+from core.grid import ACTIONS, GRID, Cell  # noqa: E402
 
 GOAL_WALL_S, GOAL_SIM_S = 0.100, 2.5
 

@@ -38,7 +38,7 @@ from bench.report import machine, write_section  # noqa: E402
 from calibration.puck_locator import PuckLocator  # noqa: E402
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
 from drivers.mujoco_sim.perturbations import scale_lights  # noqa: E402
-from lfp.grid import GRID, Cell  # noqa: E402
+from core.grid import GRID, Cell  # noqa: E402
 
 OFFSET_M = 0.015
 ROOT = Path(__file__).resolve().parents[1]

@@ -31,7 +31,7 @@ import torch  # noqa: E402
 from bench.report import machine, write_section  # noqa: E402
 from drivers.registry import open_driver  # noqa: E402
 from lfp.evaluate import evaluate  # noqa: E402
-from lfp.grid import ACTIONS  # noqa: E402
+from core.grid import ACTIONS  # noqa: E402
 from lfp.policy import ActionPredictors, LfPPolicy  # noqa: E402
 from lfp.prednet import PredNet, PredNetConfig, load_checkpoint  # noqa: E402
 from lfp.recording import LoopRecorder  # noqa: E402

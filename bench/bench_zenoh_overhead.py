@@ -27,7 +27,7 @@ from bench.report import machine, write_section  # noqa: E402
 from drivers.registry import open_driver  # noqa: E402
 from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge  # noqa: E402
 from lfp.evaluate import evaluate  # noqa: E402
-from lfp.grid import Action, Cell  # noqa: E402
+from core.grid import Action, Cell  # noqa: E402
 from lfp.policy import ActionPredictors, LfPPolicy  # noqa: E402
 from lfp.prednet import PredNet, PredNetConfig  # noqa: E402
 from lfp.tasks import get_task  # noqa: E402

@@ -30,7 +30,7 @@ import torch  # noqa: E402
 from lfp.action_conditional import CONDITIONAL, build_conditional_sequences, conditional_episode_names  # noqa: E402
 from lfp.action_conditional import per_action_metrics  # noqa: E402
 from lfp.episodes import EpisodeStore  # noqa: E402
-from lfp.grid import ACTIONS  # noqa: E402
+from core.grid import ACTIONS  # noqa: E402
 from lfp.prednet import PredNet, load_checkpoint, prednet_loss  # noqa: E402
 from lfp.sequences import load_views  # noqa: E402
 from lfp.train import copy_last_mse, validation_mse  # noqa: E402

@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from lfp.episodes import EpisodeStore  # noqa: E402
-from lfp.grid import ACTIONS, GRID  # noqa: E402
+from core.grid import ACTIONS, GRID  # noqa: E402
 from lfp.prednet import StatefulPredictor  # noqa: E402
 from lfp.reproduce import FULL, cell_images  # noqa: E402
 from lfp.sequences import build_sequences, load_views, predictor_episodes  # noqa: E402

@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from lfp.grid import ACTIONS, GRID  # noqa: E402
+from core.grid import ACTIONS, GRID  # noqa: E402
 from lfp.policy import METRICS, ActionPredictors, choose_action  # noqa: E402
 from lfp.prednet import StatefulPredictor, load_checkpoint  # noqa: E402
 from lfp.reproduce import cell_images  # noqa: E402

@@ -33,7 +33,7 @@ from calibration.camera_info import (
 from calibration.camera_pose import CameraPose, read_camera_pose, write_camera_pose
 from calibration.pose_estimation import calibrate_pose
 from calibration.table_view import grid_corners_px
-from lfp.atomic_files import fsync_dir, fsync_file, write_json_atomic
+from core.atomic_files import fsync_dir, fsync_file, write_json_atomic
 
 FILES = ("camera_info.yaml", "camera_pose.yaml", "background.png", "calibration.json")
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from lfp.atomic_files import write_text_atomic
+from core.atomic_files import write_text_atomic
 
 DISTORTION_MODELS = {"plumb_bob": 5, "rational_polynomial": 8, "equidistant": 4}  # coefficients each
 

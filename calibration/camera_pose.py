@@ -24,7 +24,7 @@ from calibration.camera_info import (
     load_yaml_mapping,
     read_text,
 )
-from lfp.atomic_files import write_text_atomic
+from core.atomic_files import write_text_atomic
 
 
 class CameraPoseError(ValueError):

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from lfp.grid import GRID, Grid
+from core.grid import GRID, Grid
 
 
 class GridNotFoundError(ValueError):

@@ -82,7 +82,7 @@ from calibration.camera_calibration import CameraCalibration
 from calibration.camera_info import CameraInfo
 from calibration.camera_pose import project
 from calibration.table_view import table_homography, undistort
-from lfp.grid import Cell
+from core.grid import Cell
 
 SIGHTING_STATUSES = ("found", "none", "ambiguous")
 _MIN_LEVELS = 8  # summed grey levels: the least difference that counts, however dark the background

@@ -59,7 +59,7 @@ def _local_geometry(visual: baxter.Visual) -> trimesh.Trimesh:
 class RobotSilhouette:
     """Masks of the robot in one calibrated camera's image.
 
-    ``mask(joint_state)`` takes the joint state as a ``drivers.types.JointState`` (anything with
+    ``mask(joint_state)`` takes the joint state as a ``core.types.JointState`` (anything with
     ``names`` and ``position``), a mapping from joint name to position, or an array in
     ``joint_names`` order. Every joint of the model must be given, each a finite number.
     """

@@ -17,8 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from drivers.errors import CommandRefusedError, DriverError, NotConnectedError
-from drivers.types import (
+from core.errors import CommandRefusedError, DriverError, NotConnectedError
+from core.types import (
     ActionOutcome,
     EmptyScene,
     GripperCommand,
@@ -26,10 +26,11 @@ from drivers.types import (
     JointTrajectory,
     Observation,
 )
-from lfp.grid import GRID, Action, Cell, HumanMove
+from core.grid import GRID, Action, Cell
+from core.robot import Demonstrator
 
 if TYPE_CHECKING:  # a recorder is optional; rerun is imported only by whoever attaches one
-    from drivers.recording import RobotRecorder
+    from core.recording import RobotRecorder
 
 
 class Lifecycle(str, enum.Enum):
@@ -37,37 +38,6 @@ class Lifecycle(str, enum.Enum):
     ACTIVE = "active"  # connected, accepting commands
     ERROR = "error"  # a read or command failed; only close() is allowed
     CLOSED = "closed"
-
-
-class Demonstrator(ABC):
-    """The human who demonstrates a task by moving the puck, one move per step, in view.
-
-    The camera is the robot's; the images keep the human's arm (the paper does not remove it).
-    """
-
-    @abstractmethod
-    def start(self, cell: Cell) -> None:
-        """The human takes the puck at ``cell``."""
-
-    @abstractmethod
-    def move(self, action: HumanMove) -> ActionOutcome:
-        """The human moves the puck: one cell, or (a task whose human moves otherwise) a
-        diagonal step or two cells at once (a move off the grid is blocked)."""
-
-    @abstractmethod
-    def observe(self) -> Observation:
-        """The overhead image with the human's arm in view."""
-
-    @abstractmethod
-    def observe_withdrawn(self) -> Observation:
-        """The overhead image after the human has drawn the hand back out of view, the puck left
-        where the hand put it; the hand then takes the puck again. These frames show the scene as
-        the robot's arm-removed images do, which the expert predictors can train on beside the
-        paper's frames (``lfp train --human-arm``)."""
-
-    @abstractmethod
-    def finish(self) -> None:
-        """The human lets go and steps out of view."""
 
 
 class RobotDriver(ABC):
@@ -236,7 +206,7 @@ class RobotDriver(ABC):
         """The human demonstrator seen by this robot's camera, where the backend has one."""
         raise DriverError(f"{type(self).__name__} has no human demonstrator")
 
-    # -- recording (drivers/recording.py) --------------------------------------------------------
+    # -- recording (core/recording.py) --------------------------------------------------------
     def attach_recorder(self, recorder: RobotRecorder | None) -> None:
         """Log what this driver sees and does into ``recorder`` (None: stop recording).
 

@@ -22,9 +22,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from drivers.errors import MotionError
-from drivers.types import ActionOutcome
-from lfp.grid import Action, Cell
+from core.errors import MotionError
+from core.types import ActionOutcome
+from core.grid import Action, Cell
 
 MAX_ATTEMPTS = 2  # the move, and one re-grasp from where the puck is seen
 

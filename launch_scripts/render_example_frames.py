@@ -17,7 +17,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from drivers.mujoco_sim import MujocoSimDriver  # noqa: E402
-from lfp.grid import Action, Cell  # noqa: E402
+from core.grid import Action, Cell  # noqa: E402
 
 
 def save(path: Path, rgb: np.ndarray) -> None:

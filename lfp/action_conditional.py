@@ -27,8 +27,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from lfp.atomic_files import write_json_atomic
-from lfp.grid import ACTIONS
+from core.atomic_files import write_json_atomic
+from core.grid import ACTIONS
 from lfp.policy import predict_every_action
 from lfp.prednet import CheckpointError, PredNet, PredNetConfig, SingleImageReadout, load_checkpoint, save_checkpoint
 from lfp.train import (

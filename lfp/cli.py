@@ -185,7 +185,7 @@ def _merge_training_summary(path: Path, summary: dict) -> None:
     """Add this run's predictors to training.json (several ``lfp train`` may share one folder)."""
     import json
 
-    from lfp.atomic_files import write_json_atomic
+    from core.atomic_files import write_json_atomic
 
     try:
         merged = json.loads(path.read_text())
@@ -200,7 +200,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     import torch
 
     from drivers.registry import open_driver
-    from lfp.atomic_files import write_json_atomic
+    from core.atomic_files import write_json_atomic
     from lfp.evaluate import evaluate, summarise
     from lfp.fleet import CheckpointPolicy, Fleet, FleetError
     from lfp.recording import LoopRecorder
@@ -323,7 +323,7 @@ def _cmd_bridge(args: argparse.Namespace) -> int:
                          "bridge speaks ROS: see docs/zenoh_protocol.md)")
     recording = None
     if args.record is not None:  # opened first: a path that cannot be written fails before serving
-        from drivers.recording import RecordingFile, RobotRecorder, bridge_blueprint
+        from core.recording import RecordingFile, RobotRecorder, bridge_blueprint
 
         recording = RecordingFile(args.record, application_id="lfp-bridge", name=f"lfp bridge {args.robot_id}",
                                   blueprint=bridge_blueprint())
@@ -369,7 +369,7 @@ def _cmd_bridge_check(args: argparse.Namespace) -> int:
                           if given)
     seconds = time.monotonic() - start
     if args.json is not None:
-        from lfp.atomic_files import write_json_atomic
+        from core.atomic_files import write_json_atomic
 
         write_json_atomic(args.json, {"url": args.url, "passed": not failed, "seconds": round(seconds, 2),
                                       "skipped": skipped, "checks": [r.to_dict() for r in results]})
@@ -388,7 +388,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
     import shutil
     import subprocess
 
-    from drivers.recording import summarise_recording
+    from core.recording import summarise_recording
 
     if not args.recording.is_file():
         raise ValueError(f"no recording at {args.recording}")

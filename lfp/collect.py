@@ -24,7 +24,7 @@ from typing import Iterable
 
 from tqdm import tqdm
 
-from drivers.base import RobotDriver
+from core.robot import Robot
 from lfp.episodes import EpisodeFormatError, EpisodeStore
 from lfp.tasks import DEMONSTRATION, EpisodeSpec, all_episodes
 
@@ -49,14 +49,14 @@ class Rooms:
     learning side never sees the simulation, only the rooms as plain data."""
 
     room_for: Callable[[str], dict]  # episode name -> its room (JSON-able plain data)
-    open_driver: Callable[[dict], RobotDriver]  # a configured, not yet connected driver in that room
+    open_driver: Callable[[dict], Robot]  # a configured, not yet connected driver in that room
 
     def room(self, name: str) -> dict:
         """The episode's room as its manifest will hold it (through JSON: lists, not tuples)."""
         return json.loads(json.dumps(self.room_for(name), allow_nan=False))
 
 
-def record_episode(driver: RobotDriver, spec: EpisodeSpec, recorder=None):
+def record_episode(driver: Robot, spec: EpisodeSpec, recorder=None):
     """Run one episode on ``driver``: (frames, timestamps, frames with the hand withdrawn).
     Demonstrations use the human; they also capture a frame with the hand withdrawn after each
     frame, where the spec asks for it (primitives: an empty list).
@@ -154,7 +154,7 @@ def stale_reason(store: EpisodeStore, spec: EpisodeSpec, description: dict, room
 
 
 @contextmanager
-def _episode_driver(driver: RobotDriver, rooms: Rooms | None, room: dict | None, recorder, report: CollectReport):
+def _episode_driver(driver: Robot, rooms: Rooms | None, room: dict | None, recorder, report: CollectReport):
     """The driver to record one episode with: ``driver``, or a fresh one connected in ``room``."""
     if rooms is None:
         yield driver
@@ -171,7 +171,7 @@ def _episode_driver(driver: RobotDriver, rooms: Rooms | None, room: dict | None,
                 room_driver.attach_recorder(None)
 
 
-def collect(driver: RobotDriver, store: EpisodeStore, episodes: Iterable[EpisodeSpec] | None = None,
+def collect(driver: Robot, store: EpisodeStore, episodes: Iterable[EpisodeSpec] | None = None,
             progress: bool = True, recorder=None, rooms: Rooms | None = None) -> CollectReport:
     """Record every episode in ``episodes`` (default: all of the protocol's) not yet in ``store``
     (and, with ``recorder``, into a Rerun recording as they are recorded). With ``rooms`` each

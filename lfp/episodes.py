@@ -30,8 +30,8 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from lfp.atomic_files import fsync_dir, fsync_file
-from lfp.grid import Cell, HumanMove, parse_move
+from core.atomic_files import fsync_dir, fsync_file
+from core.grid import Cell, HumanMove, parse_move
 from lfp.tasks import EpisodeSpec, check_episode_name
 
 FORMAT_VERSION = 2  # 2: demonstrations also hold frames with the human's hand withdrawn

@@ -17,7 +17,7 @@ from collections.abc import Iterable, Sequence
 from contextlib import nullcontext
 from pathlib import Path
 
-from lfp.grid import Cell
+from core.grid import Cell
 from lfp.policy import Policy
 from lfp.trajectory import TrajectoryResult, run_trajectory
 from lfp.tasks import Task

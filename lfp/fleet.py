@@ -10,7 +10,7 @@ apart run to run, about 1e-5 of scores of 1e-3; the networks must run on as many
 ``lfp evaluate --threads``, or the sums' order changes their last bits too.)
 
 A robot that faults leaves the fleet: a trajectory that ended in a lost connection
-(:data:`CONNECTION_LOST`), or in a driver error the robot cannot ``recover()`` from, is not a result;
+(``core.errors.NotConnectedError``), or in a driver error the robot cannot ``recover()`` from, is not a result;
 its start goes back to the front of the queue for the others, and the fleet's report names the
 robot and why it left. A trajectory that failed for a task reason (the arm could not move the
 puck, and the robot recovered) is a failure result, as in :func:`lfp.evaluate.evaluate`. The
@@ -43,16 +43,11 @@ from contextlib import nullcontext
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from drivers.errors import DriverError
-from lfp.grid import ACTIONS, Cell
+from core.errors import DriverError
+from core.grid import ACTIONS, Cell
 from lfp.policy import Policy
 from lfp.tasks import Task
 from lfp.trajectory import TrajectoryResult, run_trajectory
-
-#: Errors that mean the robot itself is gone (its bridge stopped, the connection dropped), not
-#: that the task went wrong: the trajectory is run again elsewhere. Names, not classes: the
-#: bridge's error lives with the Zenoh backend, which the learning side never imports.
-CONNECTION_LOST = ("BridgeLostError", "NotConnectedError")
 
 #: What a robot builds its policy from, for one task: ``make_policy(driver, task)``. The driver
 #: gives the robot's own camera (its view of the grid).
@@ -178,7 +173,7 @@ class DriverRobot(Robot):
     def run(self, start: Cell, max_steps: int) -> TrajectoryResult:
         result = run_trajectory(self.driver, self.policy, self.task, start, max_steps=max_steps)
         if result.error is not None:
-            if result.error.partition(":")[0] in CONNECTION_LOST:
+            if result.connection_lost:
                 raise RobotLost(result.error)
             try:
                 self.driver.recover()

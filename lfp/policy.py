@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from lfp.grid import ACTIONS, Action, Cell
+from core.grid import ACTIONS, Action, Cell
 from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, share_one_readout
 from lfp.room import RoomNormaliser
 from lfp.view import GridView

@@ -1,7 +1,7 @@
 """PredNet (Lotter, Kreiman & Cox 2016) in PyTorch, following the authors' Keras code.
 
 This is the hardware-independent learning core: it imports only torch, numpy, safetensors and
-the standard library (:mod:`lfp.atomic_files` is standard library only), and never hard-codes a
+the standard library (:mod:`core.atomic_files` is standard library only), and never hard-codes a
 device (everything defaults to the CPU).
 
 What is faithful to the reference (coxlab/prednet ``prednet.py``, ``kitti_train.py``):
@@ -71,7 +71,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from lfp.atomic_files import write_bytes_atomic
+from core.atomic_files import write_bytes_atomic
 
 CHECKPOINT_FORMAT_VERSION = 1
 NORMALISATION = "rgb/255"  # A_0 = RGB uint8 / 255, in [0, 1]

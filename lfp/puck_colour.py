@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfp.grid import GRID, Cell
+from core.grid import GRID, Cell
 from lfp.view import cell_box
 
 COLOUR_TOLERANCE = 0.15  # of 1, per channel, in the training room's light

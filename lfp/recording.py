@@ -2,7 +2,7 @@
 
 ``--record FILE.rrd`` on ``lfp collect``, ``lfp evaluate`` and ``lfp reproduce`` opens a
 :class:`LoopRecorder`; the driver logs the robot's side into the same file
-(``drivers/recording.py``). One step, in the order the image travels:
+(``core/recording.py``). One step, in the order the image travels:
 
 =========================== ================================================= ===========
 entity                      what                                              logged by
@@ -37,9 +37,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from drivers import recording as robot
-from drivers.recording import RecordingFile, RobotRecorder
-from lfp.grid import ACTIONS, Action, Cell, parse_move
+from core import recording as robot
+from core.recording import RecordingFile, RobotRecorder
+from core.grid import ACTIONS, Action, Cell, parse_move
 
 VIEW = "images/view"
 EXPERT = "predictions/expert"

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from lfp.grid import ACTIONS, Action, Cell
+from core.grid import ACTIONS, Action, Cell
 
 RECOVERIES: tuple[str, ...] = ("runner-up", "untried", "reset-expert")
 

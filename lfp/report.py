@@ -16,8 +16,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from lfp.atomic_files import write_bytes_atomic, write_text_atomic
-from lfp.grid import GRID, Action
+from core.atomic_files import write_bytes_atomic, write_text_atomic
+from core.grid import GRID, Action
 from lfp.trajectory import TrajectoryResult
 from lfp.tasks import get_task
 
@@ -45,7 +45,7 @@ RATIO_GOAL = 0.2
 
 
 def write_atomically(path: Path, text: str | bytes) -> None:
-    """Write ``path`` whole or not at all (:mod:`lfp.atomic_files`)."""
+    """Write ``path`` whole or not at all (:mod:`core.atomic_files`)."""
     if isinstance(text, str):
         write_text_atomic(path, text)
     else:

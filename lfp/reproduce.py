@@ -36,10 +36,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from lfp.atomic_files import atomic_path
+from core.atomic_files import atomic_path
 from lfp.evaluate import cell_mismatches, summarise
 from lfp.fleet import robot_names
-from lfp.grid import ACTIONS, GRID, Action
+from core.grid import ACTIONS, GRID, Action
 from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy, choose_action
 from lfp.prednet import PredNetConfig, StatefulPredictor, load_checkpoint, read_sidecar
 from lfp.report import (
@@ -564,7 +564,7 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     if record is not None and len(config.evaluation_robots) > 1:
         raise ValueError("a recording follows one robot; record with one evaluation driver")
     if record is not None:
-        from drivers.recording import check_recording_path
+        from core.recording import check_recording_path
 
         record = check_recording_path(record)  # before any work: a bad path fails now
         parts = out / "recordings"

@@ -36,8 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lfp.atomic_files import write_json_atomic
-from lfp.grid import GRID, Cell
+from core.atomic_files import write_json_atomic
+from core.grid import GRID, Cell
 
 BASELINE = "none"
 GOAL_RATIO = 0.98  # at least 98% of the unperturbed success rate on the same starts, in every mode
@@ -288,7 +288,7 @@ def write_picture(driver, p: PerturbationInfo, path: Path, cell: Cell, policy=No
     every Q(a), each with its score and mean brightness), to show which prediction goes wrong."""
     import cv2
 
-    from lfp.atomic_files import atomic_path
+    from core.atomic_files import atomic_path
     from lfp.view import GridView
 
     view = GridView.from_camera(driver.describe()["camera"], 36, 60)
@@ -383,7 +383,7 @@ def markdown_table(results: dict, names: Collection[str] | None = None) -> str:
 def write_report(results: dict, out: Path) -> Path:
     """``OUT/robustness.md``: the table and the pictures; then, where severity sweeps ran, their
     tables and ``OUT/sweeps.png`` (``lfp/robustness_sweeps.py``)."""
-    from lfp.atomic_files import write_text_atomic
+    from core.atomic_files import write_text_atomic
     from lfp.robustness_sweeps import sweep_section
 
     pictures = "\n".join(f"**{name}** ({info['description']})\n\n![{name}](pictures/{file_name(name)}.png)\n"

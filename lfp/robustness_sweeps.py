@@ -162,7 +162,7 @@ def write_sweep_plot(rows: list[dict], path: Path) -> Path:
     (an empty one says so), one line per (task, mode), a shared legend on top; drawn with OpenCV."""
     import cv2
 
-    from lfp.atomic_files import write_bytes_atomic
+    from core.atomic_files import write_bytes_atomic
 
     series = list(dict.fromkeys((r["task"], r["mode"]) for r in rows))
     colour = {s: COLOURS[i % len(COLOURS)] for i, s in enumerate(series)}

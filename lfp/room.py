@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfp.atomic_files import write_bytes_atomic
+from core.atomic_files import write_bytes_atomic
 from lfp.puck_colour import PuckRecolour
 
 NORMALISATIONS: tuple[str, ...] = ("flat-field", "gain-offset", "none")

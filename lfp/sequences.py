@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lfp.episodes import Episode, EpisodeStore
-from lfp.grid import ACTIONS
+from core.grid import ACTIONS
 from lfp.tasks import TASKS, TRAIN, VAL, EpisodeSpec, demonstration_episodes, get_task, primitive_episodes
 from lfp.puck_colour import COLOUR_TOLERANCE, puck_colour_at
 from lfp.room import RoomError, RoomReference, check_normalisation

@@ -41,7 +41,7 @@ import tomllib
 from collections.abc import Iterable
 from pathlib import Path
 
-from lfp.grid import ACTIONS, GRID, Cell, HumanMove, move_between, parse_move
+from core.grid import ACTIONS, GRID, Cell, HumanMove, move_between, parse_move
 from lfp.task_model import (
     FOUR_MOVES,
     PRIMITIVE,

@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from lfp.grid import ACTIONS, GRID, Action, Cell, HumanMove, move_between, primitives_of
+from core.grid import ACTIONS, GRID, Action, Cell, HumanMove, move_between, primitives_of
 
 # Episode kinds and splits (an episode's manifest names them).
 DEMONSTRATION = "demonstration"

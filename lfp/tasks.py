@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from lfp.grid import ACTIONS, GRID, Action, Cell, HumanMove
+from core.grid import ACTIONS, GRID, Action, Cell, HumanMove
 from lfp.task_files import load_task_file
 from lfp.task_model import (  # noqa: F401  (re-exported: the task model is part of this module's interface)
     DEMONSTRATION,

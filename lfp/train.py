@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from lfp.atomic_files import write_bytes_atomic, write_json_atomic
+from core.atomic_files import write_bytes_atomic, write_json_atomic
 from lfp.prednet import (
     PredNet,
     PredNetConfig,

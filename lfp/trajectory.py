@@ -22,14 +22,14 @@ import json
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from drivers.errors import DriverError  # the driver interface's errors (no backend is imported)
-from lfp.grid import Action, Cell
+from core.errors import DriverError, NotConnectedError
+from core.grid import Action, Cell
 from lfp.policy import Policy
 from lfp.recovery import best_untried, check_recovery, stopped_progressing
 from lfp.tasks import Task
 
 if TYPE_CHECKING:  # type hints only
-    from drivers.base import RobotDriver
+    from core.robot import Robot
     from lfp.recording import LoopRecorder
 
 
@@ -57,6 +57,9 @@ class TrajectoryResult:
     # Parallel to ``visited``: the backend's true cell of the puck there (the start's after the
     # reset), None where it has none; None for a backend with no truth at all. Recorded only.
     true_cells: list[Cell | None] | None = None
+    # The error was the robot itself going away (``core.errors.NotConnectedError``: a bridge
+    # lost, a driver no longer active), not the task going wrong. Not written to results.
+    connection_lost: bool = False
 
     @property
     def cell_mismatches(self) -> tuple[int, int]:
@@ -106,7 +109,7 @@ class TrajectoryResult:
         )
 
 
-def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
+def run_trajectory(driver: Robot, policy: Policy, task: Task, start: Cell,
                    max_steps: int = 50, recorder: LoopRecorder | None = None) -> TrajectoryResult:
     """Run ``policy`` from ``start`` until the puck reaches the start's own goal or ``max_steps``.
 
@@ -123,7 +126,7 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
         recorder.begin_trajectory(f"{task.name}, {policy.mode} mode, {policy.metric}, from {start} (goal {goal})")
     visited, actions, scores = [start], [], []
     true_cells: list[Cell | None] = [None]  # beside visited: the backend's truth, never decided on
-    success, error = start == goal, None
+    success, error, connection_lost = start == goal, None, False
     recovery = check_recovery(getattr(policy, "recovery", None))
     recoveries, plans = 0, []
     tried: dict[Cell, set[Action]] = {}  # the actions performed from each cell the puck was seen in
@@ -164,7 +167,7 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
                 recorder.log_decision(decision, before, visited[-1], len(actions) - 1)
     except DriverError as failure:
         error = f"{type(failure).__name__}: {failure}"
-        success = False
+        success, connection_lost = False, isinstance(failure, NotConnectedError)
     steps = len(actions)
     ground_truth = task.ground_truth_length(start)  # the robot's steps along the expert path
     deviated = not task.follows_expert(start, visited)
@@ -178,6 +181,7 @@ def run_trajectory(driver: RobotDriver, policy: Policy, task: Task, start: Cell,
         error=error, recoveries=recoveries,
         plans=plans if getattr(policy, "horizon", 1) > 1 else None,
         true_cells=true_cells if any(c is not None for c in true_cells) else None,
+        connection_lost=connection_lost,
     )
     if recorder is not None:
         recorder.log_result(result)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from lfp.grid import GRID, Cell
+from core.grid import GRID, Cell
 
 _SUPERSAMPLE = 4  # warp at 4x the model resolution, then area-average: no aliasing of grid lines
 

@@ -86,7 +86,7 @@ def _add_table(spec: mujoco.MjSpec, ws: Workspace) -> None:
 
 
 def _add_puck(spec: mujoco.MjSpec, ws: Workspace) -> None:
-    from lfp.grid import Cell
+    from core.grid import Cell
 
     body = spec.worldbody.add_body(name=PUCK, pos=ws.puck_rest_position(Cell(0, 0)))
     body.add_freejoint(name="puck_free")

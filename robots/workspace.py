@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfp.grid import GRID, Cell, Grid
+from core.grid import GRID, Cell, Grid
 
 DEFAULT_WORKSPACE_FILE = Path(__file__).resolve().parent / "workspace.toml"
 

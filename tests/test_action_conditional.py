@@ -21,7 +21,7 @@ from lfp.action_conditional import (
 )
 from lfp.cli import main
 from lfp.fleet import CheckpointPolicy
-from lfp.grid import ACTIONS
+from core.grid import ACTIONS
 from lfp.policy import ActionPredictors
 from lfp.prednet import CheckpointError, PredNet, PredNetConfig, load_checkpoint, read_sidecar, save_checkpoint
 from lfp.sequences import EpisodeViews, predictor_episodes

@@ -6,7 +6,7 @@ import pytest
 
 from calibration.arm_removal import ArmRemover
 from drivers.mujoco_sim import MujocoSimDriver
-from lfp.grid import Cell
+from core.grid import Cell
 from lfp.view import GridView, darkest_cell
 
 # Cells whose retract pose leaves the arm over the grid (for some, e.g. (0, 0), it waits beside it).

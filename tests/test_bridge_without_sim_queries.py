@@ -9,13 +9,13 @@ import pytest
 
 from calibration.camera_calibration import calibrate_camera
 from calibration.camera_pose import workspace_camera
-from drivers.errors import CommandRefusedError, DriverError
+from core.errors import CommandRefusedError, DriverError
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from drivers.registry import open_driver
 from drivers.zenoh_remote.bridge import Bridge
 from drivers.zenoh_remote.process import free_port
 from drivers.zenoh_remote.sim_robot_side import SimRobotSide
-from lfp.grid import Action, Cell
+from core.grid import Action, Cell
 
 
 class HardwareLikeSide(SimRobotSide):

@@ -6,7 +6,7 @@ import pytest
 
 from calibration.camera_calibration import FILES, CalibrationError, CameraCalibration
 from calibration.camera_info import CameraInfo, write_camera_info
-from drivers.errors import DriverError
+from core.errors import DriverError
 from drivers.registry import open_driver
 from lfp.cli import main
 

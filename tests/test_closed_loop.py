@@ -13,8 +13,8 @@ import pytest
 from calibration.puck_locator import PuckSighting
 from drivers.base import Lifecycle
 from drivers.closed_loop import carry_puck, perform_grid_action
-from drivers.errors import MotionError
-from lfp.grid import GRID, Action, Cell
+from core.errors import MotionError
+from core.grid import GRID, Action, Cell
 
 
 # -- the loop's rules, on a test double of the robot -------------------------------------------

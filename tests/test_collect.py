@@ -13,7 +13,7 @@ import pytest
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp.collect import CollectError, collect, stale_reason
 from lfp.episodes import FORMAT_VERSION, EpisodeStore
-from lfp.grid import Cell
+from core.grid import Cell
 from lfp.tasks import all_episodes, get_episode
 
 DEMO = "movetopos-demo-val-01-x12y4"  # 6 human moves

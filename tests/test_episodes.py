@@ -11,7 +11,7 @@ from lfp.episodes import (
     EpisodeStore,
     load_episodes,
 )
-from lfp.grid import Action, Cell
+from core.grid import Action, Cell
 from lfp.tasks import EpisodeSpec, get_episode
 
 H, W = 12, 16

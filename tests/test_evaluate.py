@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from drivers.types import ActionOutcome
+from core.types import ActionOutcome
 from lfp.evaluate import cell_mismatches, evaluate, summarise
-from lfp.grid import ACTIONS, GRID, Action, Cell
+from core.grid import ACTIONS, GRID, Action, Cell
 from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy
 from lfp.trajectory import TrajectoryResult
 from lfp.prednet import PredNet, PredNetConfig

@@ -18,7 +18,7 @@ from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
 from lfp.cli import main
 from lfp.evaluate import evaluate
 from lfp.fleet import CheckpointPolicy, Fleet, FleetError, Robot, RobotLost, robot_names
-from lfp.grid import Cell
+from core.grid import Cell
 from lfp.tasks import get_task
 from lfp.trajectory import TrajectoryResult
 

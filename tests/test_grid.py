@@ -1,6 +1,6 @@
 import pytest
 
-from lfp.grid import ACTIONS, GRID, Action, Cell, Grid
+from core.grid import ACTIONS, GRID, Action, Cell, Grid
 
 
 def test_cells_count_and_order():

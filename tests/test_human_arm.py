@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lfp.grid import Cell
+from core.grid import Cell
 from robots.human_arm import SEGMENTS, human_arm_pose, quat_z_to
 from robots.workspace import load_workspace
 

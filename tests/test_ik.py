@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drivers.errors import MotionError
+from core.errors import MotionError
 from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
 from drivers.motion.pick_place import GraspGeometry
-from lfp.grid import Cell
+from core.grid import Cell
 
 POSITION_TOL = 5e-4  # m
 ANGLE_TOL = np.radians(0.5)

@@ -69,9 +69,9 @@ _HARDWARE = ("mujoco", "zenoh", "pinocchio", "mink", "ruckig", "calibration", "r
 _CHECKS = {
     "hardware side": (
         "before = set(sys.modules)\n"
-        "import lfp.atomic_files\n"
+        "import core.atomic_files\n"
         "found['atomic_files'] = sorted(m for m in set(sys.modules) - before\n"
-        "                               if m.split('.')[0] not in (*sys.stdlib_module_names, 'lfp'))\n"
+        "                               if m.split('.')[0] not in (*sys.stdlib_module_names, 'core'))\n"
         f"for name in {_modules('drivers', 'calibration', 'robots')!r}:\n"
         "    importlib.import_module(name)\n"
         "found['torch'] = sorted(m for m in sys.modules if m.split('.')[0] == 'torch')[:3]\n"

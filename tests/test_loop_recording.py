@@ -9,12 +9,12 @@ import pytest
 import rerun as rr
 import torch
 
-from drivers import recording as robot
+from core import recording as robot
 from drivers.mujoco_sim import MujocoSimDriver
-from drivers.recording import read_rows, summarise_recording
+from core.recording import read_rows, summarise_recording
 from lfp import recording as loop
 from lfp.cli import main
-from lfp.grid import ACTIONS, Cell
+from core.grid import ACTIONS, Cell
 from lfp.policy import ActionPredictors, LfPPolicy
 from lfp.trajectory import run_trajectory
 from lfp.prednet import PredNet, PredNetConfig, save_checkpoint

@@ -12,7 +12,7 @@ import torch
 
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp.evaluate import evaluate, summarise
-from lfp.grid import ACTIONS, GRID, Action, Cell
+from core.grid import ACTIONS, GRID, Action, Cell
 from lfp.policy import METRICS, LfPPolicy
 from lfp.tasks import TASKS, get_task
 from lfp.view import GridView

@@ -17,7 +17,7 @@ from drivers.mujoco_sim.perturbations import (
     SLEEVE_RGBA, get_perturbation,
 )
 from drivers.registry import open_driver
-from lfp.grid import Cell
+from core.grid import Cell
 from robots.human_arm import human_arm_pose
 from robots.scene import build_scene
 from robots.workspace import load_workspace

@@ -5,7 +5,7 @@ import pytest
 import torch
 from prednet_helpers import random_prednet as shared_random_prednet
 
-from lfp.grid import ACTIONS, Action
+from core.grid import ACTIONS, Action
 from lfp.policy import METRICS, ActionPredictors, LfPPolicy, choose_action, high_pass
 from lfp.prednet import PredNet, PredNetConfig
 from lfp.view import GridView

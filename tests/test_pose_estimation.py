@@ -9,7 +9,7 @@ from calibration.camera_pose import CameraPose, workspace_camera
 from calibration.grid_detection import GridNotFoundError, detect_grid_intersections
 from calibration.pose_estimation import calibrate_pose
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp.grid import Cell
+from core.grid import Cell
 
 
 @pytest.fixture(scope="module")

@@ -662,5 +662,5 @@ def test_module_imports_only_torch_numpy_safetensors_and_stdlib():
     # ... and of this project only the atomic writes, which import the standard library alone
     first_party = {node.module for node in ast.walk(ast.parse(source))
                    if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module.split(".")[0] == "lfp"}
-    assert first_party <= {"lfp.atomic_files"}
+    assert first_party <= {"core.atomic_files"}
     assert ".cuda(" not in source

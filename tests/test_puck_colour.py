@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lfp.grid import Cell
+from core.grid import Cell
 from lfp.puck_colour import COLOUR_TOLERANCE, PuckRecolour, puck_colour_at
 from lfp.room import RoomError, RoomReference
 from lfp.sequences import training_room
@@ -133,7 +133,7 @@ def _as_image(view: np.ndarray) -> np.ndarray:
 
 def _store(tmp_path, shades):
     from lfp.episodes import EpisodeStore
-    from lfp.grid import Action
+    from core.grid import Action
     from lfp.tasks import EpisodeSpec
 
     store = EpisodeStore(tmp_path)

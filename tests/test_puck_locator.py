@@ -17,7 +17,7 @@ import pytest
 
 from calibration.puck_locator import SIGHTING_STATUSES, PuckLocator, PuckSighting
 from calibration.table_view import undistort
-from lfp.grid import GRID, Cell
+from core.grid import GRID, Cell
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""The robot's side of a Rerun recording (drivers/recording.py), read back with Rerun's own reader:
+"""The robot's side of a Rerun recording (core/recording.py), read back with Rerun's own reader:
 the file's lifecycle, the joint transforms against Rerun's URDF code, and what the simulation
 and a Zenoh bridge log while they observe and act."""
 
@@ -10,9 +10,9 @@ import pytest
 import rerun as rr
 from rerun.urdf import UrdfTree
 
-from drivers import recording as rec
+from core import recording as rec
 from drivers.mujoco_sim import MujocoSimDriver
-from drivers.recording import (
+from core.recording import (
     RecordingError,
     RecordingFile,
     RobotRecorder,
@@ -24,7 +24,7 @@ from drivers.recording import (
 )
 from drivers.registry import open_driver
 from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
-from lfp.grid import Action, Cell
+from core.grid import Action, Cell
 from robots.baxter.model import viewer_urdf_path
 
 
@@ -180,7 +180,7 @@ def test_a_killed_run_leaves_a_partial_recording_that_reads_up_to_the_kill(tmp_p
     path = tmp_path / "killed.rrd"
     child = subprocess.Popen([sys.executable, "-c", (
         "import sys, time, rerun as rr\n"
-        "from drivers.recording import RecordingFile\n"
+        "from core.recording import RecordingFile\n"
         f"r = RecordingFile({str(path)!r})\n"
         "for i in range(300):\n"
         "    r.set_step(i); r.stream.log('x', rr.Scalars(float(i)))\n"
@@ -201,7 +201,7 @@ def test_a_killed_run_leaves_a_partial_recording_that_reads_up_to_the_kill(tmp_p
 def test_a_failed_action_is_in_the_recording(tmp_path):
     import mujoco
 
-    from drivers.errors import MotionError
+    from core.errors import MotionError
 
     path = tmp_path / "failed.rrd"
     with RecordingFile(path) as recording, MujocoSimDriver() as driver:

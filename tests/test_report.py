@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lfp.evaluate import summarise
-from lfp.grid import Action, Cell
+from core.grid import Action, Cell
 from lfp.trajectory import TrajectoryResult
 from lfp.report import (PAPER_FIGURES, StripStep, metrics_document, prediction_check_table, prediction_strip,
                         report_markdown, success_heatmap, task_metrics, write_atomically)

@@ -25,7 +25,7 @@ def quick_run(tmp_path_factory):
 def test_the_recording_holds_the_collection_and_every_evaluation_run(quick_run):
     import rerun as rr
 
-    from drivers.recording import read_rows
+    from core.recording import read_rows
 
     path = quick_run / "run.rrd"
     runs = 1 + len(TASKS) * 2 * (1 + len(QUICK.compare_metrics))  # collect + task x mode x metric
@@ -162,7 +162,7 @@ def test_metrics_json_counts_where_the_seen_cells_differ_from_the_true_ones(tmp_
     # The stages faked (no robot, no network): one evaluated step whose true cell differs from
     # the seen one must be counted, in its group and in all, and named in report.md.
     import lfp.reproduce as reproduce
-    from lfp.grid import Action, Cell
+    from core.grid import Action, Cell
     from lfp.trajectory import TrajectoryResult
 
     def result(task, mode, metric, true_after):
@@ -205,7 +205,7 @@ def test_a_reproduction_in_random_rooms_records_each_episode_in_its_own(tmp_path
     import lfp.reproduce as reproduce
     from lfp.cli import randomised_rooms
 
-    from lfp.grid import Action, Cell
+    from core.grid import Action, Cell
     from lfp.trajectory import TrajectoryResult
 
     def result(task, mode, metric):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from drivers.motion.retract_cache import RetractCache
-from lfp.grid import Cell
+from core.grid import Cell
 from robots.workspace import DEFAULT_WORKSPACE_FILE as WORKSPACE_FILE
 
 

@@ -12,7 +12,7 @@ import pytest
 from drivers.mujoco_sim.perturbations import get_perturbation
 from drivers.registry import open_driver
 from lfp.fleet import CheckpointPolicy
-from lfp.grid import Cell
+from core.grid import Cell
 from lfp.robustness import (
     BASELINE, PerturbationInfo, Robustness, RobustnessConfig, markdown_table, sampled_starts, table_rows,
 )

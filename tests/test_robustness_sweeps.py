@@ -11,7 +11,7 @@ import pytest
 
 from drivers.mujoco_sim.perturbations import get_perturbation
 from lfp.cli import build_parser
-from lfp.grid import Cell
+from core.grid import Cell
 from lfp.robustness import BASELINE, PerturbationInfo, Robustness, RobustnessConfig, file_name, write_report
 from lfp.robustness_sweeps import (
     COLOURS, COMBINATIONS, LEGEND_H, PANEL, SWEEPS, sweep_perturbations, sweep_rows, sweep_table,

@@ -7,7 +7,7 @@ import pytest
 
 from lfp.episodes import EpisodeFormatError, EpisodeStore
 from lfp.fleet import room_normaliser
-from lfp.grid import Action, Cell
+from core.grid import Action, Cell
 from lfp.room import ROOM_FILE, RoomError, RoomNormaliser, RoomReference
 from lfp.sequences import load_views, training_room
 from lfp.tasks import EpisodeSpec

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lfp.grid import Cell
+from core.grid import Cell
 from robots.baxter import model as baxter
 from robots.scene import (
     CAMERA, GRASP_WELD, GRIPPER_BODY, GROUP_HUMAN, GROUP_ROBOT, GROUP_WORLD, PUCK, build_scene,

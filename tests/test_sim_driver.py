@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from drivers.base import Lifecycle
-from drivers.errors import CommandRefusedError, MotionError, NotConnectedError
+from core.errors import CommandRefusedError, MotionError, NotConnectedError
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from drivers.types import GripperCommand, JointTrajectory
-from lfp.grid import ACTIONS, GRID, Action, Cell
+from core.types import GripperCommand, JointTrajectory
+from core.grid import ACTIONS, GRID, Action, Cell
 
 CORNERS = [Cell(0, 0), Cell(14, 0), Cell(0, 8), Cell(14, 8)]
 EDGES = [Cell(7, 0), Cell(0, 4), Cell(14, 4), Cell(7, 8)]

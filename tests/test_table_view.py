@@ -11,7 +11,7 @@ from calibration.camera_pose import project, workspace_camera
 from calibration.pose_estimation import calibrate_pose
 from calibration.table_view import grid_corners_px, table_homography, undistort
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp.grid import Cell
+from core.grid import Cell
 from lfp.view import GridView
 
 

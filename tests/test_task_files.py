@@ -4,7 +4,7 @@ import textwrap
 
 import pytest
 
-from lfp.grid import Action, Cell, Move, parse_move
+from core.grid import Action, Cell, Move, parse_move
 from lfp.task_files import TaskFileError, load_task_file
 from lfp.tasks import TASKS, demonstration_episodes, get_task, task_files, task_reference
 

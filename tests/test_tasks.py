@@ -1,6 +1,6 @@
 import pytest
 
-from lfp.grid import ACTIONS, GRID, Action, Cell
+from core.grid import ACTIONS, GRID, Action, Cell
 from lfp.tasks import (
     TASKS,
     EpisodeSpec,

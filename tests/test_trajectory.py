@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import ruckig
 
-from drivers.errors import CommandRefusedError, MotionError
+from core.errors import CommandRefusedError, MotionError
 from drivers.motion.trajectory import (
     JointLimits,
     _calculate_segment,
@@ -14,7 +14,7 @@ from drivers.motion.trajectory import (
     check_trajectory_within_limits,
     plan_through_waypoints,
 )
-from drivers.types import JointTrajectory
+from core.types import JointTrajectory
 
 NAMES = tuple(f"right_{j}" for j in ("s0", "s1", "e0", "e1", "w0", "w1", "w2"))
 LIMITS = JointLimits(

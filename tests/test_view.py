@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp.grid import Cell
+from core.grid import Cell
 from lfp.view import GridView
 
 H, W = 36, 60  # 4 px per cell

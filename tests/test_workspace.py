@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lfp.grid import GRID, Cell
+from core.grid import GRID, Cell
 from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
 
 RAW = tomllib.loads(DEFAULT_WORKSPACE_FILE.read_text())

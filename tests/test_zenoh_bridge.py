@@ -25,10 +25,10 @@ import pytest
 import zenoh
 
 from drivers.base import Lifecycle
-from drivers.errors import DriverError
+from core.errors import DriverError
 from drivers.motion.trajectory import plan_through_waypoints
 from drivers.mujoco_sim import MujocoSimDriver
-from drivers.types import GripperCommand, JointTrajectory
+from core.types import GripperCommand, JointTrajectory
 from drivers.zenoh_remote import framing, messages
 from drivers.zenoh_remote.bridge import Bridge, SimBridge
 from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
@@ -36,7 +36,7 @@ from drivers.zenoh_remote.keys import Keys, zenoh_config
 from drivers.zenoh_remote.process import free_port
 from drivers.zenoh_remote.robot_side import RobotSide
 from drivers.zenoh_remote.safety import check_trajectory_command
-from lfp.grid import Cell
+from core.grid import Cell
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = "baxter"
@@ -956,7 +956,7 @@ class KinematicArm(RobotSide):
         return 1000.0 + time.monotonic() - self._t0  # not the client's clock: the protocol never compares them
 
     def joint_state(self):
-        from drivers.types import JointState
+        from core.types import JointState
         with self._guard:
             return JointState(ARM, self.q.copy(), np.zeros(7), self.clock())
 

@@ -10,17 +10,17 @@ import numpy as np
 import pytest
 import torch
 
-from drivers.errors import (
+from core.errors import (
     CommandRefusedError,
     DriverError,
     NotConnectedError,
     StaleFrameError,
 )
 from drivers.registry import open_driver
-from drivers.types import JointTrajectory
+from core.types import JointTrajectory
 from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
 from lfp.evaluate import evaluate
-from lfp.grid import Action, Cell
+from core.grid import Action, Cell
 from lfp.policy import ActionPredictors, LfPPolicy
 from lfp.prednet import PredNet, PredNetConfig
 from lfp.tasks import get_task

@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.errors import CommandRefusedError
+from core.errors import CommandRefusedError
 from drivers.motion.trajectory import JointLimits, plan_through_waypoints
-from drivers.types import EmptyScene, GripperCommand, JointState, JointTrajectory
+from core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
 from drivers.zenoh_remote import fields, framing, messages, protocol, safety
 from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
 from drivers.zenoh_remote.keys import KEY_NAMES, Keys, zenoh_config
-from lfp.grid import Cell
+from core.grid import Cell
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "zenoh_protocol.md"
@@ -927,7 +927,7 @@ def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
     own = {f"drivers.zenoh_remote.{name}" for name in PURE_MODULES} | {"drivers.zenoh_remote"}
     third_party = {name for name in modules - own if name.split(".")[0] not in sys.stdlib_module_names}
     # drivers.motion.trajectory appears only under TYPE_CHECKING (it imports ruckig).
-    assert third_party == {"numpy", "drivers.errors", "drivers.types", "lfp.grid", "drivers.motion.trajectory"}
+    assert third_party == {"numpy", "core.errors", "core.types", "core.grid", "drivers.motion.trajectory"}
     code = ("import sys, drivers.zenoh_remote.protocol\n"
             "heavy = ('zenoh', 'torch', 'ruckig', 'mujoco', 'mink', 'pinocchio')\n"
             "print(','.join(m for m in heavy if m in sys.modules))")

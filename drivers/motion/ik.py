@@ -15,7 +15,7 @@ import mink
 import mujoco
 import numpy as np
 
-from drivers.errors import MotionError
+from core.errors import MotionError
 
 #: Gripper frame pointing down, its x axis toward the robot (base -x): the untucked pose's yaw.
 TOP_GRASP_ROTATION = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])

@@ -23,11 +23,11 @@ from typing import Callable
 
 import numpy as np
 
-from drivers.errors import MotionError
+from core.errors import MotionError
 from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
 from drivers.motion.trajectory import JointLimits, PlannedMotion, plan_through_waypoints
-from drivers.types import JointTrajectory
-from lfp.grid import Cell
+from core.types import JointTrajectory
+from core.grid import Cell
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from lfp.atomic_files import write_json_atomic
-from lfp.grid import Cell
+from core.atomic_files import write_json_atomic
+from core.grid import Cell
 from robots.baxter import model as baxter
 from robots.cache import cache_dir
 

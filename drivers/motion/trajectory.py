@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import ruckig
 
-from drivers.errors import CommandRefusedError, MotionError
-from drivers.types import JointTrajectory
+from core.errors import CommandRefusedError, MotionError
+from core.types import JointTrajectory
 
 # Consecutive waypoints closer than this (max |dq|, rad) count as the same: ruckig can fail on
 # near-zero moves, and such a segment would add only a millisecond of jitter.

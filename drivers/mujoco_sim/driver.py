@@ -42,14 +42,14 @@ from calibration.robot_silhouette import RobotSilhouette
 from calibration.table_view import undistort
 from drivers.base import RobotDriver
 from drivers.closed_loop import perform_grid_action
-from drivers.errors import CommandRefusedError, DriverError, MotionError
+from core.errors import CommandRefusedError, DriverError, MotionError
 from drivers.motion.ik import ArmIK
 from drivers.motion.limits import arm_joint_limits
 from drivers.motion.pick_place import PickPlacePlanner
 from drivers.motion.retract_cache import RetractCache
 from drivers.motion.trajectory import check_trajectory_within_limits
 from drivers.mujoco_sim.camera import SimCamera, View
-from drivers.types import (
+from core.types import (
     ActionOutcome,
     EmptyScene,
     GripperCommand,
@@ -57,7 +57,7 @@ from drivers.types import (
     JointTrajectory,
     Observation,
 )
-from lfp.grid import Action, Cell
+from core.grid import Action, Cell
 from robots.baxter import model as baxter
 from robots.scene import Scene, build_scene
 from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace

@@ -11,11 +11,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from drivers.base import Demonstrator
-from drivers.errors import CommandRefusedError
+from core.robot import Demonstrator
+from core.errors import CommandRefusedError
 from drivers.mujoco_sim.camera import View
-from drivers.types import ActionOutcome, Observation
-from lfp.grid import Cell, HumanMove, parse_move
+from core.types import ActionOutcome, Observation
+from core.grid import Cell, HumanMove, parse_move
 from robots.human_arm import human_arm_pose
 
 HUMAN_STEP_S = 1.0  # time a human takes for one move (only the timestamps see it)

@@ -55,7 +55,7 @@ import cv2
 import mujoco
 import numpy as np
 
-from lfp.grid import Cell
+from core.grid import Cell
 from robots.scene import HUMAN_BODY
 from robots.workspace import CameraConfig, Workspace
 

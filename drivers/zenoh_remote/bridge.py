@@ -37,8 +37,8 @@ from typing import TYPE_CHECKING
 
 import zenoh
 
-from drivers.errors import DriverError
-from drivers.types import GripperCommand
+from core.errors import DriverError
+from core.types import GripperCommand
 from drivers.zenoh_remote import framing, messages
 from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
 from drivers.zenoh_remote.fields import ID_PATTERN
@@ -49,8 +49,8 @@ from drivers.zenoh_remote.sim_robot_side import SimRobotSide
 
 if TYPE_CHECKING:
     from drivers.mujoco_sim import MujocoSimDriver
-    from drivers.recording import RobotRecorder
-    from drivers.types import JointTrajectory
+    from core.recording import RobotRecorder
+    from core.types import JointTrajectory
 
 log = logging.getLogger(__name__)
 

@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import zenoh
 
-from drivers.types import JointState, JointTrajectory
+from core.types import JointState, JointTrajectory
 from drivers.zenoh_remote import protocol
 
 if TYPE_CHECKING:

@@ -34,7 +34,7 @@ from calibration.robot_silhouette import RobotSilhouette
 from calibration.table_view import undistort
 from drivers.base import Lifecycle, RobotDriver
 from drivers.closed_loop import carry_puck, perform_grid_action
-from drivers.errors import (
+from core.errors import (
     CommandRefusedError,
     DriverError,
     DriverTimeoutError,
@@ -46,7 +46,7 @@ from drivers.motion.ik import ArmIK
 from drivers.motion.limits import arm_joint_limits
 from drivers.motion.pick_place import PickPlacePlanner
 from drivers.motion.retract_cache import RetractCache
-from drivers.types import (
+from core.types import (
     ActionOutcome,
     EmptyScene,
     GripperCommand,
@@ -58,7 +58,7 @@ from drivers.zenoh_remote import messages as wire
 from drivers.zenoh_remote.errors import ProtocolError
 from drivers.zenoh_remote.keys import Keys, check_robot_id
 from drivers.zenoh_remote.keys import zenoh_config as default_zenoh_config
-from lfp.grid import Action, Cell
+from core.grid import Action, Cell
 from robots.baxter import model as baxter
 from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
 

@@ -7,7 +7,7 @@ A bridge puts ``str(error)`` into its error reply as it is (docs/zenoh_protocol.
 
 from __future__ import annotations
 
-from drivers.errors import CommandRefusedError
+from core.errors import CommandRefusedError
 
 
 class ProtocolError(ValueError):

@@ -1,6 +1,6 @@
 """The messages of docs/zenoh_protocol.md §5: a typed object per kind, its encoder and its decoder.
 
-``encode_<kind>`` turns plain data (``drivers.types``, the dataclasses here) into bytes and
+``encode_<kind>`` turns plain data (``core.types``, the dataclasses here) into bytes and
 ``decode_<kind>`` back, validating every field by the rules of §4 (``fields``); :func:`parse`
 decodes a message of any kind. Everything a decoder refuses raises :class:`ProtocolError`
 saying what is wrong, and nothing an encoder returns is refused on the other side.
@@ -15,11 +15,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from drivers.types import EmptyScene, GripperCommand, JointState, JointTrajectory
+from core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
 from drivers.zenoh_remote import fields as f
 from drivers.zenoh_remote import framing
 from drivers.zenoh_remote.errors import ProtocolError, json_type, show
-from lfp.grid import Cell
+from core.grid import Cell
 
 MAX_STATE_JOINTS = 64
 MAX_TRAJECTORY_JOINTS = 16
@@ -412,7 +412,7 @@ def _parse_reset_puck(h: dict, body: bytes) -> Cell:
 
 
 def _build(cls, **kwargs):
-    """Construct a drivers.types object; its own checks become ProtocolErrors."""
+    """Construct a core.types object; its own checks become ProtocolErrors."""
     try:
         return cls(**kwargs)
     except (TypeError, ValueError) as error:

@@ -10,13 +10,13 @@
 * ``errors``: ``ProtocolError`` and ``CommandRefused``.
 
 None of them imports Zenoh: they need only numpy, the standard library and this repository's
-plain-data modules (``drivers.types``, ``drivers.errors``, ``lfp.grid``), so a bridge can vendor
+plain-data modules (``core.types``, ``core.errors``, ``core.grid``), so a bridge can vendor
 them. This module re-exports their public names (``protocol.Keys``, ``protocol.encode_frame``, ...).
 """
 
 from __future__ import annotations
 
-from drivers.types import EmptyScene, GripperCommand, JointState, JointTrajectory  # noqa: F401
+from core.types import EmptyScene, GripperCommand, JointState, JointTrajectory  # noqa: F401
 from drivers.zenoh_remote.errors import CommandRefused, ProtocolError  # noqa: F401
 from drivers.zenoh_remote.fields import ID_PATTERN, JOINT_NAME_PATTERN, MAX_TEXT_CHARS  # noqa: F401
 from drivers.zenoh_remote.framing import (  # noqa: F401

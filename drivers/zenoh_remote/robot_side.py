@@ -34,7 +34,7 @@ RobotSide                   simulation (``SimRobotSide``)              real Baxt
 Threads: the bridge calls these methods from several threads at once (Zenoh's handlers, its
 state publisher, one executor); an implementation makes itself safe (the simulation: one lock).
 Every method but ``follow`` returns within about a second or raises. Failures are exceptions:
-``drivers.errors.DriverError`` (the bridge reports ``str(error)``); anything else the bridge
+``core.errors.DriverError`` (the bridge reports ``str(error)``); anything else the bridge
 treats as a bug, reports and keeps serving.
 """
 
@@ -46,13 +46,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from drivers.types import GripperCommand, JointState, JointTrajectory
+from core.types import GripperCommand, JointState, JointTrajectory
 
 if TYPE_CHECKING:  # a JointLimits, or anything with its names, lower, upper, velocity, check_positions
     from drivers.motion.trajectory import JointLimits
-    from drivers.recording import RobotRecorder
-    from drivers.types import EmptyScene
-    from lfp.grid import Cell
+    from core.recording import RobotRecorder
+    from core.types import EmptyScene
+    from core.grid import Cell
 
 
 class RobotSide(ABC):

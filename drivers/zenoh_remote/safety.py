@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from drivers.errors import CommandRefusedError
-from drivers.types import JointTrajectory
+from core.errors import CommandRefusedError
+from core.types import JointTrajectory
 from drivers.zenoh_remote.errors import CommandRefused, show
 from drivers.zenoh_remote.messages import SEGMENTS
 

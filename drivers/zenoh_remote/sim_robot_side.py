@@ -28,14 +28,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from drivers.base import Lifecycle
-from drivers.errors import DriverError, DriverTimeoutError
-from drivers.types import EmptyScene, GripperCommand, JointState, JointTrajectory
+from core.errors import DriverError, DriverTimeoutError
+from core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
 from drivers.zenoh_remote.robot_side import RobotSide
 
 if TYPE_CHECKING:
     from drivers.mujoco_sim import MujocoSimDriver
-    from drivers.recording import RobotRecorder
-    from lfp.grid import Cell
+    from core.recording import RobotRecorder
+    from core.grid import Cell
 
 log = logging.getLogger(__name__)
 

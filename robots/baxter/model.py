@@ -26,7 +26,7 @@ from pathlib import Path
 import example_robot_data
 import numpy as np
 
-from lfp.atomic_files import atomic_path, write_text_atomic
+from core.atomic_files import atomic_path, write_text_atomic
 from robots.cache import cache_dir
 
 RIGHT_ARM_JOINTS: tuple[str, ...] = tuple(

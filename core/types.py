@@ -1,7 +1,7 @@
 """Plain data that crosses the driver interface: states, commands and outcomes.
 
-No simulator or transport types appear here, so the learning side (``lfp/``) and remote peers can
-use them without importing MuJoCo or Zenoh.
+No simulator or transport types appear here, so the learning side (``lfp/``), the drivers and
+remote peers share them without importing MuJoCo or Zenoh.
 """
 
 from __future__ import annotations
@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfp.grid import Action, Cell
+from core.grid import Action, Cell
+
+__all__ = ["ActionOutcome", "EmptyScene", "GripperCommand", "JointState", "JointTrajectory", "Observation"]
 
 
 def _as_float_array(name: str, values, shape=None) -> np.ndarray:

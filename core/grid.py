@@ -11,6 +11,9 @@ import enum
 from dataclasses import dataclass
 from typing import Iterator
 
+__all__ = ["ACTIONS", "GRID", "Action", "Cell", "Grid", "HumanMove", "Move", "move_between", "move_of",
+           "parse_move", "primitives_of"]
+
 
 @dataclass(frozen=True, order=True)
 class Cell:

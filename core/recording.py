@@ -32,8 +32,8 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
-from drivers.types import ActionOutcome, JointState, Observation
-from lfp.atomic_files import fsync_dir, fsync_file
+from core.types import ActionOutcome, JointState, Observation
+from core.atomic_files import fsync_dir, fsync_file
 
 STEP, TRAJECTORY, SIM_TIME = "step", "trajectory", "sim_time"
 
