@@ -37,7 +37,7 @@ def main() -> int:
     cells = [Cell(x, y) for y in range(0, GRID.rows, 2) for x in range(0, GRID.columns, 2)]
     cells = cells[:: max(1, len(cells) // (args.poses // 2))][: args.poses // 2]
     with MujocoSimDriver() as sim, MujocoSimDriver(SimConfig(robot_images="hidden")) as oracle:
-        remover = sim.arm_remover
+        remover = sim.perception.arm_remover
         rng = np.random.default_rng(0)
         untucked = np.array(sim.workspace.robot["right_untucked"])
         poses = []
@@ -48,7 +48,7 @@ def main() -> int:
             poses.append(np.clip(untucked + rng.uniform(-0.7, 0.7, 7), sim.limits.lower, sim.limits.upper))
         for q in poses:
             for driver in (sim, oracle):
-                driver._set_arm(q)
+                driver.set_arm(q)
             joint_state = sim.read_joint_state()
             raw = sim.render("camera")
             silhouette = remover.silhouette.mask(joint_state)

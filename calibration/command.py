@@ -58,9 +58,9 @@ def _ask_the_operator(what: str) -> None:
                          f"({what}), but there is no terminal to ask on") from None
 
 
-def run_calibrate(args) -> int:
-    from drivers.registry import open_driver
-
+def run_calibrate(args, open_driver) -> int:
+    """``open_driver(spec, operator=...)``: a configured driver for ``args.driver`` (the caller
+    composes the backends; calibration knows none of them)."""
     args.workspace = args.workspace or DEFAULT_WORKSPACE_FILE
     workspace = load_workspace(args.workspace)
     info, source = _intrinsics(args, workspace)

@@ -27,9 +27,7 @@ def open_driver(spec: str | SimSpec | ZenohSpec = DEFAULT_DRIVER, calibration_di
     if isinstance(parsed, ZenohSpec):
         from drivers.zenoh_remote.driver import ZenohConfig, ZenohDriver
 
-        return ZenohDriver(ZenohConfig(robot_id=parsed.robot_id, endpoint=parsed.endpoint,
-                                       zenoh_config_file=parsed.config_file, calibration_dir=calibration,
-                                       operator=operator))
+        return ZenohDriver(ZenohConfig.from_spec(parsed, calibration_dir=calibration, operator=operator))
     from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 
     return MujocoSimDriver(SimConfig(motion=parsed.motion, robot_images=parsed.robot_images,

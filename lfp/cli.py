@@ -308,15 +308,16 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from calibration.command import run_calibrate
 
     _check_folder(args.out, "--out")  # a file there would be replaced by the calibration folder
-    return run_calibrate(args)
+    from drivers.registry import open_driver
+
+    return run_calibrate(args, open_driver)
 
 
 def _cmd_bridge(args: argparse.Namespace) -> int:
     import json
     from contextlib import nullcontext
 
-    from drivers.registry import open_driver
-    from drivers.zenoh_remote.bridge import SimBridge
+    from drivers.zenoh_remote.serve_sim import sim_bridge
 
     if args.backend != "sim":
         raise ValueError(f"unknown bridge backend {args.backend!r}; this build serves 'sim' (the real Baxter's "
@@ -327,14 +328,16 @@ def _cmd_bridge(args: argparse.Namespace) -> int:
 
         recording = RecordingFile(args.record, application_id="lfp-bridge", name=f"lfp bridge {args.robot_id}",
                                   blueprint=bridge_blueprint())
-    with recording or nullcontext(), open_driver("sim") as driver:
-        bridge = SimBridge(driver, robot_id=args.robot_id, port=args.port, config=args.zenoh_config,
-                           realtime_factor=args.realtime_factor,
-                           recorder=RobotRecorder(recording) if recording is not None else None)
-        with bridge:
-            listen = str(args.zenoh_config) if args.zenoh_config else f"tcp/127.0.0.1:{args.port}"
-            print(json.dumps({"bridge": "sim", "robot_id": args.robot_id, "listen": listen}), flush=True)
-            bridge.serve_forever()
+    with recording or nullcontext():
+        bridge = sim_bridge(args.robot_id, args.port, realtime_factor=args.realtime_factor, config=args.zenoh_config,
+                            recorder=RobotRecorder(recording) if recording is not None else None)
+        try:
+            with bridge:
+                listen = str(args.zenoh_config) if args.zenoh_config else f"tcp/127.0.0.1:{args.port}"
+                print(json.dumps({"bridge": "sim", "robot_id": args.robot_id, "listen": listen}), flush=True)
+                bridge.serve_forever()
+        finally:
+            bridge.hardware.close()
     return 0
 
 

@@ -52,7 +52,7 @@ def test_random_arm_poses_are_removed_over_the_grid(sim):
     seen = 0
     try:
         while seen < 10:
-            sim._set_arm(np.clip(untucked + rng.uniform(-0.7, 0.7, 7), sim.limits.lower, sim.limits.upper))
+            sim.set_arm(np.clip(untucked + rng.uniform(-0.7, 0.7, 7), sim.limits.lower, sim.limits.upper))
             observation, oracle = sim.observe(), sim.render("without-robot")
             arm = np.any(observation.raw_image != oracle, axis=2)[rows, cols]
             if arm.sum() < 3000:
@@ -77,7 +77,7 @@ def test_the_background_is_the_empty_scene(sim):
 
 
 def test_bad_inputs_are_refused(sim):
-    remover = sim.arm_remover
+    remover = sim.perception.arm_remover
     with pytest.raises(ValueError, match="background must be a 480 x 640 x 3 uint8"):
         ArmRemover(remover.silhouette, np.zeros((10, 10, 3), np.uint8))
     with pytest.raises(ValueError, match="margin"):

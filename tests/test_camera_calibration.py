@@ -33,7 +33,7 @@ def test_the_driver_uses_the_calibration_it_is_given(calibrated, ws):
         camera = driver.describe()["camera"]
         assert camera["calibration"]["source"] == str(calibrated)
         np.testing.assert_allclose(camera["grid_corners_px"], cal.grid_corners_px(ws))
-        np.testing.assert_array_equal(driver.arm_remover.background, cal.background)
+        np.testing.assert_array_equal(driver.perception.arm_remover.background, cal.background)
 
 
 def test_a_calibration_for_another_camera_size_is_refused(calibrated, tmp_path):

@@ -135,12 +135,12 @@ class _OffsetOnce:
 @pytest.mark.parametrize("offset", [(0.010, 0.0), (0.0, -0.012), (-0.0085, 0.0085)])
 def test_a_grasp_offset_by_up_to_12_mm_ends_within_tolerance_through_the_regrasp(sim, offset):
     sim.reset_puck(Cell(6, 4))
-    real = sim.locator
-    sim.locator = _OffsetOnce(real, offset)
+    real = sim.perception.locator
+    sim.perception.locator = _OffsetOnce(real, offset)
     try:
         outcome = sim.perform(Action.UP)
     finally:
-        sim.locator = real
+        sim.perception.locator = real
     assert sim.state is Lifecycle.ACTIVE
     assert outcome.cell == Cell(6, 5) and outcome.detail["regrasps"] == 1, outcome.detail
     first = outcome.detail["attempts"][0]
@@ -153,12 +153,12 @@ def test_a_grasp_offset_by_up_to_12_mm_ends_within_tolerance_through_the_regrasp
 
 def test_a_gripper_closed_on_air_is_no_fault_and_the_regrasp_finds_the_puck(sim):
     sim.reset_puck(Cell(9, 2))
-    real = sim.locator
-    sim.locator = _OffsetOnce(real, (0.0, 0.03))  # the first grasp misses the puck by 3 cm
+    real = sim.perception.locator
+    sim.perception.locator = _OffsetOnce(real, (0.0, 0.03))  # the first grasp misses the puck by 3 cm
     try:
         outcome = sim.perform(Action.LEFT)
     finally:
-        sim.locator = real
+        sim.perception.locator = real
     first, second = outcome.detail["attempts"]
     assert not first["gripper_closed_on_puck"] and second["gripper_closed_on_puck"]
     assert first["seen_after"]["cell"] == [9, 2]  # the camera saw the puck still where it was

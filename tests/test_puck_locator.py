@@ -69,10 +69,10 @@ def test_arm_retracted_beside_the_puck_is_removed_and_the_puck_found(sim, locato
     rng = np.random.default_rng(5)
     try:
         for cell in (Cell(2, 6), Cell(7, 4), Cell(13, 1)):
-            sim._set_arm(sim.planner.retract_pose(cell))
+            sim.set_arm(sim.planner.retract_pose(cell))
             sim.move_puck_by_hand(ws.cell_centre_xy(cell) + rng.uniform(-0.015, 0.015, 2))
             observation = sim.observe()
-            assert sim.arm_remover.mask(observation.joint_state).sum() > 5000  # the arm is in view
+            assert sim.perception.arm_remover.mask(observation.joint_state).sum() > 5000  # the arm is in view
             sighting = locator.locate(observation.image)
             assert sighting.found and sighting.cell == cell, sighting.detail
             assert _error_mm(sim, sighting) <= 4.0

@@ -23,13 +23,16 @@ _PARKED = np.array([2.0, 0.0, -0.5])
 
 
 class SimHumanDemonstrator(Demonstrator):
-    def __init__(self, driver) -> None:
-        self.driver = driver
+    """The human beside ``hardware`` (a ``MujocoHardware``); ``driver``, the robot's driver over
+    it, resets the puck (its recorder logs the human's frames too)."""
+
+    def __init__(self, hardware, driver) -> None:
+        self.hardware, self.driver = hardware, driver
         self.cell: Cell | None = None
 
     def start(self, cell: Cell) -> None:
         self.driver.reset_puck(cell)
-        self.driver.park_arm_clear()
+        self.hardware.park_arm_clear()
         self.cell = cell
         self._hold(cell)
 
@@ -41,17 +44,17 @@ class SimHumanDemonstrator(Demonstrator):
         target, moved = self.driver.grid.step(start, action)
         if moved:
             self.driver.reset_puck(target)
-            self.driver.park_arm_clear()
+            self.hardware.park_arm_clear()
             self.cell = target
             self._hold(target)
-        self.driver.data.time += HUMAN_STEP_S
+        with self.hardware.lock:
+            self.hardware.data.time += HUMAN_STEP_S
         return ActionOutcome(action, start, target if moved else start, moved, HUMAN_STEP_S)
 
     def observe(self) -> Observation:
-        driver = self.driver
-        driver._require_active()
-        observation = Observation(image=driver.camera.render(driver.data, View.CAMERA),
-                                  stamp=float(driver.data.time), joint_state=driver.read_joint_state())
+        driver, hardware = self.driver, self.hardware
+        image = driver.render(View.CAMERA)  # refused unless the driver is active
+        observation = Observation(image=image, stamp=hardware.clock(), joint_state=hardware.joint_state())
         if driver.recorder is not None:  # the human's frames are camera frames: nothing is removed
             driver.recorder.log_camera_frame(observation.image, observation.stamp)
             driver.recorder.log_joint_state(observation.joint_state)
@@ -71,7 +74,7 @@ class SimHumanDemonstrator(Demonstrator):
         self._park()
 
     def _hold(self, cell: Cell) -> None:
-        d, s, ws = self.driver.data, self.driver.scene, self.driver.workspace
+        d, s, ws = self.hardware.data, self.hardware.scene, self.driver.workspace
         h = ws.human
         poses = human_arm_pose(h["shoulder_m"], ws.puck_rest_position(cell), ws.puck_diameter / 2,
                                ws.puck_height, h["upper_arm_m"], h["forearm_m"], h["hand_m"])
@@ -82,7 +85,7 @@ class SimHumanDemonstrator(Demonstrator):
         mujoco.mj_forward(s.model, d)
 
     def _park(self) -> None:
-        d, s = self.driver.data, self.driver.scene
+        d, s = self.hardware.data, self.hardware.scene
         for mocap in s.human_mocap.values():
             d.mocap_pos[mocap] = _PARKED
         mujoco.mj_forward(s.model, d)

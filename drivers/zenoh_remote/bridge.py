@@ -1,19 +1,17 @@
 """The bridge: a robot served over Zenoh as docs/zenoh_protocol.md says (section numbers are its own).
 
-``Bridge(robot_side, ...)`` is everything of the protocol that is the same for every robot:
-the keys, the messages, the safety checks of §8 before anything moves, the heartbeat watchdog,
-the states of §7, one execution (a trajectory or a pick-and-place) at a time and exactly one
-reply per query. What it needs from the robot is the small interface
-``drivers.zenoh_remote.robot_side.RobotSide`` (joint states, a timed trajectory that can be
-interrupted, the gripper, a camera frame, stop, limits, the clock, faults), whose docstring maps
-each method to Baxter's ROS topics. ``SimRobotSide`` implements it with the MuJoCo simulation,
-and ``SimBridge(driver, ...)`` is the bridge over it (what ``lfp bridge`` runs); a Baxter bridge
-implements ``RobotSide`` with ROS and reuses this module as it is.
+``Bridge(hardware, ...)`` is everything of the protocol that is the same for every robot: the
+keys, the messages, the safety checks of §8 before anything moves, the heartbeat watchdog, the
+states of §7, one execution (a trajectory or a pick-and-place) at a time and exactly one reply
+per query. It serves any ``drivers.hardware.Hardware`` (joint states, a timed trajectory that
+can be interrupted, the gripper, a camera frame, stop, limits, the clock, faults), whose
+docstring maps each method to Baxter's ROS topics: the simulation's ``MujocoHardware`` (what
+``lfp bridge`` serves, ``drivers.zenoh_remote.serve_sim``), or a Baxter's over ROS.
 
 Threads. Zenoh runs the handlers (``_on_*``) on its own threads, several at once; besides those
 there are the state publisher (joint states, status) and one executor per accepted command.
-``_lock`` guards the bridge's own state (state, current execution, published status); the robot
-side guards itself (the simulation: one lock, taken after ``_lock``, never before it).
+``_lock`` guards the bridge's own state (state, current execution, published status); the
+hardware guards itself (the simulation: one lock, taken after ``_lock``, never before it).
 
 Every handler answers exactly one reply, never ``reply_err``, and nothing escapes it: a failure is a
 ``reply`` with ``ok`` false and the reason (§6). Each query is dropped as soon as it is answered
@@ -24,7 +22,6 @@ that this bridge speaks version 2 (§9), so an old client shows why.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import math
@@ -38,17 +35,14 @@ from typing import TYPE_CHECKING
 import zenoh
 
 from core.errors import DriverError
-from core.types import GripperCommand
+from drivers.hardware import Hardware, PickPlaceMotion
 from drivers.zenoh_remote import framing, messages
 from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
 from drivers.zenoh_remote.fields import ID_PATTERN
 from drivers.zenoh_remote.keys import Keys, zenoh_config
-from drivers.zenoh_remote.robot_side import RobotSide
 from drivers.zenoh_remote.safety import check_pick_place_command, check_trajectory_command
-from drivers.zenoh_remote.sim_robot_side import SimRobotSide
 
 if TYPE_CHECKING:
-    from drivers.mujoco_sim import MujocoSimDriver
     from core.recording import RobotRecorder
     from core.types import JointTrajectory
 
@@ -95,7 +89,7 @@ class _Execution:
 
 
 class Bridge:
-    """Serve ``robot_side`` as robot ``robot_id`` over Zenoh.
+    """Serve ``hardware`` as robot ``robot_id`` over Zenoh.
 
     ``config`` is a whole Zenoh configuration (a dict as ``keys.zenoh_config`` returns, e.g.
     with TLS and access control, or the path of a JSON5 file); by default
@@ -104,13 +98,15 @@ class Bridge:
     accept one (§7: 0.3 s). ``state_rate_hz``: joint-state rate. ``recorder`` logs what is
     served (frames, motions, refusals).
 
-    The bridge neither connects nor closes the robot. Use as a context manager, or ``start()``
-    and ``close()``; ``serve_forever()`` blocks until SIGINT/SIGTERM or ``close()``.
+    The bridge opens the hardware when it starts (``Hardware.open``, which may be called more
+    than once) and leaves it open when it closes: whoever made the hardware closes it. Use as a
+    context manager, or ``start()`` and ``close()``; ``serve_forever()`` blocks until
+    SIGINT/SIGTERM or ``close()``.
     """
 
     def __init__(
         self,
-        robot_side: RobotSide,
+        hardware: Hardware,
         robot_id: str = "baxter",
         port: int = 7447,
         config: dict | str | os.PathLike | None = None,
@@ -123,9 +119,9 @@ class Bridge:
                             ("status_period_s", status_period_s)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
-        if not isinstance(robot_side, RobotSide):
-            raise TypeError(f"robot_side must be a RobotSide, got {type(robot_side).__name__}")
-        self.robot = robot_side
+        if not isinstance(hardware, Hardware):
+            raise TypeError(f"hardware must be a drivers.hardware.Hardware, got {type(hardware).__name__}")
+        self.hardware = hardware
         self.recorder = recorder
         self.keys = Keys(robot_id)
         self.zenoh_config = config if config is not None else zenoh_config("bridge", port)
@@ -157,15 +153,17 @@ class Bridge:
 
     @property
     def start_tolerance_rad(self) -> float:
-        """§8.8: how far the first point may be from the measured position (the robot side's)."""
-        return float(self.robot.start_tolerance_rad)
+        """§8.8: how far the first point may be from the measured position (the hardware's)."""
+        return float(self.hardware.start_tolerance_rad)
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self) -> Bridge:
         """Declare everything, start publishing, then declare the liveliness token (§7)."""
         if self._session is not None:
             return self
-        self.robot.open(self.recorder)
+        if self.recorder is not None:
+            self.hardware.recorder = self.recorder  # the motions it executes
+        self.hardware.open()
         self._robot_open = True
         self._stopping.clear()
         self._shutdown.clear()
@@ -181,9 +179,9 @@ class Bridge:
                               session.declare_subscriber(k.heartbeat, self._on_heartbeat)]
             queryables = [(k.trajectory, self._on_trajectory), (k.pick_place, self._on_pick_place),
                           (k.stop, self._on_stop), (k.gripper, self._on_gripper), (k.camera, self._on_camera)]
-            if self.robot.serves("reset_puck"):  # simulation only: a real robot side has none
+            if self.hardware.serves("reset_puck"):  # simulation only: a real robot has none
                 queryables.append((k.sim_reset_puck, self._on_reset_puck))
-            if self.robot.serves("empty_scene"):
+            if self.hardware.serves("empty_scene"):
                 queryables.append((k.sim_empty_scene, self._on_empty_scene))
             for key, handle in queryables:
                 self._declared.append(session.declare_queryable(key, self._serving(key, handle)))
@@ -223,7 +221,7 @@ class Bridge:
                 execution.request_stop("bridge shutting down")
                 if execution.thread is not None:
                     execution.thread.join(timeout=5.0)
-            _quietly(self.robot.stop)
+            _quietly(self.hardware.stop)
             self._stopping.set()
             if self._state_thread is not None:
                 self._state_thread.join(timeout=2.0)
@@ -231,9 +229,7 @@ class Bridge:
             session, self._session, self._declared = self._session, None, []
             if session is not None:
                 _quietly(session.close)
-            if self._robot_open:
-                self._robot_open = False
-                _quietly(self.robot.close)
+            self._robot_open = False
             self._shutdown.set()
         log.info("bridge for robot %r closed", self.keys.robot_id)
 
@@ -265,12 +261,12 @@ class Bridge:
         return self._status()[0]
 
     def _clock(self) -> float:
-        return self.robot.clock()
+        return self.hardware.clock()
 
     def _fault_reason(self) -> str | None:
         if self._fault is not None:
             return self._fault
-        return self.robot.fault()
+        return self.hardware.fault()
 
     def _status(self) -> tuple[str, str]:
         with self._lock:
@@ -300,7 +296,7 @@ class Bridge:
 
     def _publish_joint_state(self) -> None:
         try:
-            state = self.robot.joint_state()
+            state = self.hardware.joint_state()
         except DriverError:
             return  # the robot is in fault: the status says so and why
         self._joint_states.put(messages.encode_joint_state(state))
@@ -377,13 +373,13 @@ class Bridge:
             refusal = self._command_refusal()  # §8.1: state and heartbeat
             if refusal is None:
                 try:
-                    current = self.robot.arm_position()
+                    current = self.hardware.arm_position()
                     # §8.2-8.8 against the arm's own limits, never the client's.
                     if kind == "trajectory":
-                        check_trajectory_command(command.trajectory, self.robot.limits, current,
+                        check_trajectory_command(command.trajectory, self.hardware.limits, current,
                                                  self.start_tolerance_rad)
                     else:
-                        check_pick_place_command(command.segments, self.robot.limits, current,
+                        check_pick_place_command(command.segments, self.hardware.limits, current,
                                                  self.start_tolerance_rad)
                 except CommandRefused as error:
                     refusal = str(error) or f"{kind} refused"
@@ -427,7 +423,7 @@ class Bridge:
                 execution.finish_reason(f"stop requested: {reason}" if reason else "stop requested")
         if execution is not None and execution.thread is not None:
             execution.thread.join(timeout=STOP_WAIT_S)  # the executor holds the arm and reports
-        self.robot.stop()  # command the measured position (allowed in fault too)
+        self.hardware.stop()  # command the measured position (allowed in fault too)
         log.log(logging.INFO if execution else logging.DEBUG, "stop (%s)%s", reason or "no reason given",
                 f": {execution.kind} {execution.id}" if execution else ", arm idle")
         if error is not None:
@@ -444,7 +440,7 @@ class Bridge:
         if fault:
             return self._refused(_failed(f"bridge in fault: {fault}"), fault)
         try:
-            self.robot.gripper(command)
+            self.hardware.gripper(command)
         except DriverError as error:  # if this put the robot in fault, the status turns to fault
             self._publish_status()
             return self._refused(_failed(f"gripper: {error}"), str(error))
@@ -457,7 +453,8 @@ class Bridge:
         except ProtocolError as error:
             return self._refused(_failed(str(error)), str(error))
         try:
-            image, stamp = self.robot.camera_frame()
+            frame = self.hardware.camera_frame()
+            image, stamp = frame.image, frame.stamp
         except DriverError as error:
             return self._refused(_failed(f"no frame: {error}"), str(error))
         if self.recorder is not None:
@@ -465,12 +462,21 @@ class Bridge:
         return messages.encode_frame(image, stamp)
 
     def _on_reset_puck(self, data: bytes) -> bytes:
-        """sim/reset_puck: the puck into a cell, the arm retracted from it (as ``reset_puck``)."""
+        """sim/reset_puck: the puck into a cell, the arm set where the client's planner put it."""
         try:
-            cell = messages.decode_reset_puck(data)
-        except ProtocolError as error:
+            request = messages.decode_reset_puck(data)
+            arm = request.arm_position
+            if arm is not None:
+                if len(arm) != len(self.hardware.arm_joint_names):
+                    raise CommandRefused(f"reset_puck.arm_position has {len(arm)} values, the arm has "
+                                         f"{len(self.hardware.arm_joint_names)} joints")
+                self.hardware.limits.check_positions(arm, "reset_puck.arm_position")
+        except (ProtocolError, CommandRefused) as error:
             return self._refused(_failed(str(error)), str(error))
-        return self._exclusively("reset_puck", lambda: self.robot.reset_puck(cell), lambda _: messages.encode_reply(True))
+        except DriverError as error:  # a position past a limit
+            return self._refused(_failed(str(error)), str(error))
+        return self._exclusively("reset_puck", lambda: self.hardware.reset_puck(request.cell, arm),
+                                 lambda _: messages.encode_reply(True))
 
     def _on_empty_scene(self, data: bytes) -> bytes:
         """sim/empty_scene: grid image and background, the sim's state put back afterwards."""
@@ -478,7 +484,7 @@ class Bridge:
             messages.decode_empty_scene_request(data)
         except ProtocolError as error:
             return self._refused(_failed(str(error)), str(error))
-        return self._exclusively("empty_scene", self.robot.empty_scene, messages.encode_empty_scene)
+        return self._exclusively("empty_scene", self.hardware.empty_scene, messages.encode_empty_scene)
 
     def _exclusively(self, what: str, job, encode) -> bytes:
         """Run a simulation query that moves things, with no command executing meanwhile."""
@@ -547,28 +553,14 @@ class Bridge:
         self._note(f"executing {execution.kind} {execution.id} ({execution.duration:.2f} s)")
 
     def _run_segments(self, execution: _Execution) -> bool:
-        """Each segment in turn, and the gripper event after it; False if stopped on the way."""
+        """The command on the hardware; False if stopped on the way. A pick_place is handed over
+        whole (``Hardware.pick_place``: the gripper acts between its segments)."""
         keep_going = lambda: self._keep_going(execution)  # noqa: E731
-        for k, segment in enumerate(execution.segments, start=1):
-            execution.segment = k
-            if k > 1:  # where the last one really ended: within the start tolerance of this one
-                jump = abs(self.robot.arm_position() - segment.positions[0]).max()
-                if jump > self.start_tolerance_rad:
-                    raise DriverError(f"the arm ended segment {k - 1} {jump:.4f} rad from where segment {k} "
-                                      f"starts (at most {self.start_tolerance_rad:g} rad)")
-            if not self.robot.follow(segment, keep_going):
-                return False
-            if execution.kind == "pick_place" and k in messages.GRIPPER_AFTER_SEGMENT:
-                if not keep_going():
-                    return False
-                position = messages.GRIPPER_AFTER_SEGMENT[k]
-                try:
-                    holding = self.robot.gripper(GripperCommand(position))
-                except DriverError as error:
-                    raise DriverError(f"gripper {'close' if position == 0 else 'open'}: {error}") from None
-                if position == 0:
-                    execution.closed_on_object = bool(holding)
-        return True
+        if execution.kind == "trajectory":
+            return self.hardware.follow(execution.segments[0], keep_going)
+        report = self.hardware.pick_place(PickPlaceMotion.from_segments(execution.segments), keep_going)
+        execution.segment, execution.closed_on_object = report.segment, report.closed_on_object
+        return report.completed
 
     def _execute(self, execution: _Execution) -> None:
         """The executor: run the command on the robot's own clock, then publish the result."""
@@ -586,12 +578,12 @@ class Bridge:
             with self._lock:
                 self._fault = error
         if outcome == "aborted":
-            _quietly(self.robot.stop)  # hold wherever the arm ended up
+            _quietly(self.hardware.stop)  # hold wherever the arm ended up
         if error is not None and execution.kind == "pick_place":
             name = messages.SEGMENTS[execution.segment - 1]
             error = f"{error} (in segment {execution.segment}, {name})"
         try:
-            final = self.robot.arm_position()
+            final = self.hardware.arm_position()
         except DriverError:
             final = execution.segments[-1].positions[-1] * math.nan  # unknown: the result cannot be sent
         with self._lock:
@@ -614,23 +606,6 @@ class Bridge:
                 self._fault = f"cannot publish the result of {execution.kind} {execution.id}: {problem}"
             self._publish_status()
         log.info("%s %s %s%s", execution.kind, execution.id, outcome, f": {error}" if error else "")
-
-
-class SimBridge(Bridge):
-    """The bridge over the MuJoCo simulation: ``Bridge(SimRobotSide(driver, ...), ...)``.
-
-    ``driver`` is a connected MujocoSimDriver; ``realtime_factor`` and ``check_every_s`` are
-    ``SimRobotSide``'s, the rest ``Bridge``'s. What ``lfp bridge --backend sim`` serves.
-    """
-
-    def __init__(self, driver: MujocoSimDriver, robot_id: str = "baxter", port: int = 7447,
-                 config: dict | str | os.PathLike | None = None, watchdog_s: float = 0.3,
-                 realtime_factor: float = 0.0, state_rate_hz: float = 50.0, check_every_s: float = 0.02,
-                 status_period_s: float = 0.5, recorder: RobotRecorder | None = None) -> None:
-        super().__init__(SimRobotSide(driver, realtime_factor=realtime_factor, check_every_s=check_every_s),
-                         robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s,
-                         state_rate_hz=state_rate_hz, status_period_s=status_period_s, recorder=recorder)
-        self.driver = driver
 
 
 # -- helpers -----------------------------------------------------------------------------------
@@ -657,25 +632,3 @@ def _quietly(call) -> None:
         call()
     except Exception:
         log.exception("ignored during shutdown/stop")
-
-
-def main(argv: list[str] | None = None) -> None:
-    """``python -m drivers.zenoh_remote.bridge``: serve the MuJoCo simulation over Zenoh (as ``lfp bridge``)."""
-    parser = argparse.ArgumentParser(description=main.__doc__)
-    parser.add_argument("--robot-id", default="baxter")
-    parser.add_argument("--port", type=int, default=7447)
-    parser.add_argument("--realtime-factor", type=float, default=0.0,
-                        help="simulated time per wall time while executing (0: as fast as possible)")
-    parser.add_argument("--watchdog", type=float, default=0.3, help="heartbeat watchdog, s")
-    parser.add_argument("--motion", default="arm", choices=("arm", "kinematic"))
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-
-    with MujocoSimDriver(SimConfig(motion=args.motion)) as driver:
-        SimBridge(driver, robot_id=args.robot_id, port=args.port, watchdog_s=args.watchdog,
-                  realtime_factor=args.realtime_factor).serve_forever()
-
-
-if __name__ == "__main__":
-    main()

@@ -43,7 +43,7 @@ __all__ = [  # what ``protocol`` re-exports
     "MAX_SEQ",
     "OUTCOMES", "SEGMENTS", "GRIPPER_AFTER_SEGMENT", "STATES", "ENCODINGS", "TRAJECTORY_DTYPE", "encode",
     "TrajectoryCommand", "TrajectoryReply", "TrajectoryResult", "Reply", "Stop", "Status", "Heartbeat",
-    "FrameRequest", "EmptySceneRequest", "PickPlaceCommand", "PickPlaceReply", "PickPlaceResult", "Frame",
+    "FrameRequest", "ResetPuck", "EmptySceneRequest", "PickPlaceCommand", "PickPlaceReply", "PickPlaceResult", "Frame",
     "parse", "decode_joint_state", "decode_trajectory", "decode_trajectory_reply", "decode_trajectory_result",
     "decode_gripper", "decode_stop", "decode_reply", "decode_frame_request", "decode_frame", "decode_status",
     "decode_heartbeat", "decode_reset_puck", "decode_empty_scene_request", "decode_empty_scene",
@@ -164,6 +164,13 @@ class Heartbeat:
     client_id: str
     seq: int
     stamp: float  # client clock, s
+
+
+class ResetPuck(NamedTuple):
+    """sim/reset_puck: the puck into ``cell``, the arm set at ``arm_position`` (None: left as it is)."""
+
+    cell: Cell
+    arm_position: np.ndarray | None
 
 
 @dataclass(frozen=True)
@@ -401,14 +408,20 @@ def _parse_heartbeat(h: dict, body: bytes) -> Heartbeat:
     )
 
 
-def _parse_reset_puck(h: dict, body: bytes) -> Cell:
-    f.check_fields("reset_puck", h, ("cell",))
+def _parse_reset_puck(h: dict, body: bytes) -> ResetPuck:
+    f.check_fields("reset_puck", h, ("cell", "arm_position"))
     cell = h["cell"]
     if not isinstance(cell, list) or len(cell) != 2:
         raise ProtocolError(f"reset_puck.cell must be an array [x, y], got {json_type(cell)} {show(cell)}")
     x, y = (f.integer(f"reset_puck.cell[{i}]", v, -MAX_CELL_COORDINATE, MAX_CELL_COORDINATE)
             for i, v in enumerate(cell))
-    return Cell(x, y)
+    arm = h["arm_position"]
+    if arm is not None:
+        if not isinstance(arm, list) or not 1 <= len(arm) <= MAX_TRAJECTORY_JOINTS:
+            raise ProtocolError(f"reset_puck.arm_position must be null or an array of 1 to {MAX_TRAJECTORY_JOINTS} numbers, "
+                                f"got {json_type(arm)} {show(arm)}")
+        arm = np.array([f.number(f"reset_puck.arm_position[{i}]", v) for i, v in enumerate(arm)], dtype=float)
+    return ResetPuck(Cell(x, y), arm)
 
 
 def _build(cls, **kwargs):
@@ -649,9 +662,12 @@ def encode_heartbeat(heartbeat: Heartbeat) -> bytes:
                                 "stamp": float(heartbeat.stamp)})
 
 
-def encode_reset_puck(cell: Cell) -> bytes:
+def encode_reset_puck(cell: Cell, arm_position=None) -> bytes:
+    """The puck into ``cell``; the arm set at ``arm_position`` (the arm's joints, in trajectory
+    order), or left where it is (None)."""
     _require(cell, Cell, "a Cell")
-    return encode("reset_puck", {"cell": [cell.x, cell.y]})
+    arm = None if arm_position is None else f.finite_list("reset_puck.arm_position", arm_position)
+    return encode("reset_puck", {"cell": [cell.x, cell.y], "arm_position": arm})
 
 
 def encode_empty_scene_request() -> bytes:

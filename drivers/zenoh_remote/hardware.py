@@ -1,0 +1,428 @@
+"""A robot behind a Zenoh bridge, as ``Hardware``: the wire client (docs/zenoh_protocol.md).
+
+Everything above the hardware (planning, arm removal, the closed loop) runs on this side, in
+``GridArmDriver``; the bridge next to the robot receives whole timed trajectories and
+pick-and-places, answers camera queries and streams joint states; it never plans.
+
+Nothing the bridge does can hang the caller: every query has a timeout, a result is awaited
+only while the bridge's liveliness token stands (a killed bridge is noticed within about a
+second), and ``recover`` waits for a bridge that answers again.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from core.errors import (
+    BridgeLostError,
+    CommandRefusedError,
+    DriverError,
+    DriverTimeoutError,
+    MotionError,
+    NotConnectedError,
+    NotServedError,
+    StaleFrameError,
+)
+from core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
+from drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport
+from drivers.zenoh_remote import messages as wire
+from drivers.zenoh_remote.errors import ProtocolError
+from drivers.zenoh_remote.keys import Keys, check_robot_id
+from drivers.zenoh_remote.keys import zenoh_config as default_zenoh_config
+from robots.baxter import model as baxter
+
+__all__ = ["ZenohHardware", "ZenohLink"]
+
+GRIPPER_TIMEOUT_S = 3.0  # how long a bridge may take for one gripper event (docs/zenoh_protocol.md §5)
+
+
+@dataclass(frozen=True)
+class ZenohLink:
+    """Where the bridge is and how long to wait for it."""
+
+    robot_id: str = "baxter"
+    endpoint: str = "tcp/127.0.0.1:7447"  # where the bridge listens (loopback by default)
+    zenoh_config_file: Path | None = None  # a whole Zenoh JSON5 config instead (TLS, access control)
+    connect_timeout_s: float = 5.0
+    query_timeout_s: float = 1.0  # trajectory / camera / stop replies (docs/zenoh_protocol.md §6)
+    slow_query_timeout_s: float = 10.0  # gripper and simulation queries
+    result_margin_s: float = 5.0  # a trajectory's result may come this long after its duration
+    max_frame_age_s: float = 0.5
+    # A frame younger than this on the robot's clock is the camera's latest (30 fps): while no
+    # command was sent since, looking again gives the same frame instead of fetching it again.
+    frame_period_s: float = 1.0 / 30.0
+    max_state_age_s: float = 0.5
+    heartbeat_period_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        check_robot_id(self.robot_id)
+
+    def zenoh_config(self) -> zenoh.Config:
+        if self.zenoh_config_file is not None:
+            return zenoh.Config.from_file(str(self.zenoh_config_file))
+        host, _, port = self.endpoint.removeprefix("tcp/").rpartition(":")
+        try:
+            return zenoh.Config.from_json5(json.dumps(default_zenoh_config("client", int(port), host=host)))
+        except ValueError as error:
+            raise ValueError(f"bad Zenoh endpoint {self.endpoint!r} (expected tcp/HOST:PORT): {error}") from None
+
+
+class ZenohHardware(Hardware):
+    def __init__(self, link: ZenohLink | None = None) -> None:
+        self.link = link or ZenohLink()
+        self.keys = Keys(self.link.robot_id)
+        self._session: zenoh.Session | None = None
+        self._alive = threading.Event()  # the bridge's liveliness token is up
+        self._lost = threading.Event()  # ... and went away since we last looked
+        self._state_lock = threading.Lock()
+        self._latest_state: tuple[JointState, float] | None = None  # (state, local arrival time)
+        self._motion_states: list[JointState] | None = None  # kept while a recorded motion runs
+        self._results: dict[str, wire.TrajectoryResult | wire.PickPlaceResult] = {}  # by request id
+        self._result_arrived = threading.Condition(self._state_lock)
+        self._stop_heartbeat = threading.Event()
+        self._declared = []
+        self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
+        self._commands_sent = 0  # queries that may change the scene (all but camera frames)
+        self._last_frame: tuple[int, CameraFrame] | None = None  # (commands sent then, frame)
+        self._frames = itertools.count()
+        self._served: dict[str, bool] = {}
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    def open(self) -> None:
+        if self._session is not None:
+            return
+        link = self.link
+        try:
+            self._session = zenoh.open(link.zenoh_config())
+        except Exception as error:  # zenoh raises its own ZError
+            raise NotConnectedError(f"cannot open a Zenoh session for {link.endpoint}: {error}") from None
+        s, k = self._session, self.keys
+        self._declared = [
+            s.liveliness().declare_subscriber(k.alive, self._on_liveliness, history=True),
+            s.declare_subscriber(k.joint_states, self._on_joint_state),
+            s.declare_subscriber(k.trajectory_result, self._on_result(wire.decode_trajectory_result)),
+            s.declare_subscriber(k.pick_place_result, self._on_result(wire.decode_pick_place_result)),
+        ]
+        self._heartbeat = s.declare_publisher(k.heartbeat)
+        self._client_id = f"client-{s.zid()}"[:64].replace(":", "-")
+        self._stop_heartbeat.clear()
+        threading.Thread(target=self._beat, name="lfp-heartbeat", daemon=True).start()
+        self.wait_for_bridge(link.connect_timeout_s)
+
+    def close(self) -> None:
+        self._stop_heartbeat.set()
+        session, self._session = self._session, None
+        if session is not None:
+            try:
+                session.close()
+            except Exception:  # closing a session whose peer vanished must not raise
+                pass
+
+    def wait_for_bridge(self, timeout_s: float, since: float | None = None) -> None:
+        """Until the bridge's token stands and a joint state is fresh (with ``since``: one that
+        arrived after that time; after a fault, the last state may still look fresh and a dead
+        bridge's token may not be withdrawn yet)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self._alive.is_set() and self._fresh_state(raise_if_stale=False) is not None \
+                    and (since is None or self._latest_state[1] > since):
+                self._lost.clear()
+                return
+            time.sleep(0.01)
+        what = "no liveliness token" if not self._alive.is_set() else "no joint states"
+        raise NotConnectedError(f"no bridge for robot {self.link.robot_id!r} at {self.link.endpoint}: "
+                                f"{what} within {timeout_s:.1f} s")
+
+    def recover(self, rest_position: np.ndarray | None = None) -> None:
+        """Wait for a bridge that answers again (e.g. after it restarted)."""
+        self.wait_for_bridge(self.link.connect_timeout_s, since=time.monotonic())
+
+    def fault(self) -> str | None:
+        if self._session is None:
+            return "not connected"
+        if self._lost.is_set() or not self._alive.is_set():
+            return f"the bridge for robot {self.link.robot_id!r} is gone"
+        return None
+
+    def describe(self) -> dict:
+        return {"backend": "zenoh", "robot_id": self.link.robot_id, "endpoint": self.link.endpoint}
+
+    # -- what the robot is ---------------------------------------------------------------------
+    @property
+    def arm_joint_names(self) -> tuple[str, ...]:
+        return baxter.RIGHT_ARM_JOINTS
+
+    @property
+    def limits(self):
+        """Baxter's own limits; the bridge holds every command to its robot's."""
+        from drivers.motion.limits import arm_joint_limits
+        from robots.workspace import load_workspace
+
+        return arm_joint_limits(load_workspace(), baxter.load_arm_model(self.arm_joint_names), self.arm_joint_names)
+
+    # -- what arrives from the bridge (Zenoh's threads) ----------------------------------------
+    def _on_liveliness(self, sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._alive.set()
+        else:
+            self._alive.clear()
+            self._lost.set()
+            with self._result_arrived:
+                self._result_arrived.notify_all()
+
+    def _on_joint_state(self, sample) -> None:
+        try:
+            state = wire.decode_joint_state(sample.payload.to_bytes())
+        except ProtocolError:
+            return  # a malformed state counts as missing (docs/zenoh_protocol.md §6)
+        with self._state_lock:
+            self._latest_state = (state, time.monotonic())
+            kept = self._motion_states
+            if kept is not None and (not kept or state.stamp - kept[-1].stamp >= self.recorder.motion_period_s):
+                kept.append(state)
+
+    def _on_result(self, decode):
+        """A subscriber's callback for results that ``decode`` decodes (trajectory or pick_place)."""
+        def on_result(sample) -> None:
+            try:
+                result = decode(sample.payload.to_bytes())
+            except ProtocolError:
+                return
+            with self._result_arrived:
+                self._results[result.id] = result
+                self._result_arrived.notify_all()
+
+        return on_result
+
+    def _beat(self) -> None:
+        for seq in itertools.count():
+            if self._stop_heartbeat.wait(self.link.heartbeat_period_s):
+                return
+            try:
+                self._heartbeat.put(wire.encode_heartbeat(wire.Heartbeat(self._client_id, seq, time.time())))
+            except Exception:  # the session is closing
+                return
+
+    # -- queries ---------------------------------------------------------------------------------
+    def _require_bridge(self) -> None:
+        if self._session is None:
+            raise NotConnectedError("the Zenoh hardware is not open")
+        if self._lost.is_set() or not self._alive.is_set():
+            raise BridgeLostError(f"the bridge for robot {self.link.robot_id!r} is gone "
+                                  f"(its liveliness token {self.keys.alive} was withdrawn)")
+
+    def query(self, key: str, payload: bytes, timeout_s: float) -> bytes:
+        """The bridge's reply to one query; BridgeLostError, NotServedError (nothing serves
+        ``key``: Zenoh ends such a query at once) or DriverTimeoutError otherwise."""
+        self._require_bridge()
+        asked = time.monotonic()
+        if key != self.keys.camera:
+            self._commands_sent += 1
+        for reply in self._session.get(key, payload=payload, timeout=timeout_s):
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes()
+            # The bridge never answers with an error (docs/zenoh_protocol.md §6): Zenoh does, on a timeout.
+            text = reply.err.payload.to_bytes()[:200].decode("utf-8", "replace")
+            if text.strip().lower() == "timeout":
+                break
+            raise DriverError(f"{key}: Zenoh answered with an error: {text}")
+        self._require_bridge()
+        if time.monotonic() < asked + min(0.5, timeout_s / 2):
+            raise NotServedError(f"{key}: the bridge for robot {self.link.robot_id!r} does not serve this query")
+        raise DriverTimeoutError(f"{key}: no reply from the bridge within {timeout_s:.1f} s")
+
+    @staticmethod
+    def _check_reply(answer, what: str) -> None:
+        if isinstance(answer, wire.Reply) and not answer.ok:
+            raise CommandRefusedError(f"{what} refused by the bridge: {answer.error}")
+
+    def serves(self, name: str) -> bool:
+        """``reset_puck`` and ``empty_scene``: a simulation bridge's queries, asked once with an
+        empty payload (refused at once by a bridge that serves the key; no reply from one that
+        does not)."""
+        key = {"reset_puck": self.keys.sim_reset_puck, "empty_scene": self.keys.sim_empty_scene}.get(name)
+        if key is None:
+            return super().serves(name)
+        if name not in self._served:
+            try:
+                self.query(key, b"", self.link.query_timeout_s)
+                self._served[name] = True
+            except NotServedError:
+                self._served[name] = False
+        return self._served[name]
+
+    # -- state ---------------------------------------------------------------------------------
+    def _fresh_state(self, raise_if_stale: bool = True) -> JointState | None:
+        with self._state_lock:
+            latest = self._latest_state
+        if latest is None or time.monotonic() - latest[1] > self.link.max_state_age_s:
+            if raise_if_stale:
+                self._require_bridge()
+                raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s")
+            return None
+        return latest[0]
+
+    def clock(self) -> float:
+        """The bridge's clock now: the newest state's stamp plus the time since it arrived."""
+        with self._state_lock:
+            if self._latest_state is None:
+                return 0.0
+            state, arrived = self._latest_state
+        return state.stamp + (time.monotonic() - arrived)
+
+    def joint_state(self) -> JointState:
+        """The newest joint state, with the arm where the last command's result left it if that
+        result came after the state (a state published before the motion ended can still be on
+        its way; arm removal must mask the arm where it is)."""
+        state = self._fresh_state()
+        with self._state_lock:
+            arrived = self._latest_state[1]
+            after = self._arm_after_command
+        if after is None or after[1] < arrived:
+            return state
+        index = {name: i for i, name in enumerate(state.names)}
+        position, velocity = state.position.copy(), state.velocity.copy()
+        for name, q in zip(self.arm_joint_names, after[0]):
+            position[index[name]], velocity[index[name]] = q, 0.0
+        return JointState(state.names, position, velocity, state.stamp)
+
+    def _await_new_states(self, count: int = 2) -> None:
+        """Wait until ``count`` joint states have arrived from now on: the later ones were read
+        after whatever the bridge just did (its state thread and its handlers run apart)."""
+        since = time.monotonic()
+        seen, last = 0, None
+        while seen < count:
+            if time.monotonic() > since + self.link.max_state_age_s:
+                self._require_bridge()
+                raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s")
+            with self._state_lock:
+                arrived = self._latest_state[1] if self._latest_state else None
+            if arrived is not None and arrived > since and arrived != last:
+                seen, last = seen + 1, arrived
+            time.sleep(0.002)
+
+    def camera_frame(self, max_age_s: float | None = None) -> CameraFrame:
+        """The camera's latest frame; StaleFrameError if it is older than ``max_age_s``. While
+        nothing was sent since the last frame and the robot's clock has not moved on by a camera
+        frame, that frame is still the camera's latest and is given again."""
+        last = self._last_frame
+        if last is not None and last[0] == self._commands_sent:
+            with self._state_lock:
+                newest = self._latest_state[0].stamp if self._latest_state else -np.inf
+            if newest - last[1].stamp <= self.link.frame_period_s:
+                return last[1]
+        max_age = self.link.max_frame_age_s if max_age_s is None else max_age_s
+        answer = wire.decode_frame_answer(self.query(self.keys.camera, wire.encode_frame_request(),
+                                                     self.link.query_timeout_s))
+        self._check_reply(answer, "camera frame")
+        age = self.clock() - answer.stamp
+        if age > max_age:
+            raise StaleFrameError(f"the camera frame is {age:.3f} s old (at most {max_age} s allowed)")
+        frame = CameraFrame(answer.image, answer.stamp, self.joint_state(), key=("frame", next(self._frames)))
+        self._last_frame = (self._commands_sent, frame)
+        return frame
+
+    # -- commands ------------------------------------------------------------------------------
+    def follow(self, trajectory: JointTrajectory, keep_going: KeepGoing | None = None) -> bool:
+        """Send one trajectory and wait for its result, for as long as the bridge lives."""
+        request_id = wire.new_request_id()
+        result = self._command("trajectory", request_id, wire.encode_trajectory(request_id, trajectory),
+                               wire.decode_trajectory_answer, trajectory.duration, keep_going)
+        if result.outcome == "stopped" and keep_going is not None:
+            return False
+        if result.outcome != "succeeded":
+            raise MotionError(f"trajectory {request_id} {result.outcome}: {result.error}")
+        self._await_new_states()  # arm removal of the next look needs the arm's new pose
+        return True
+
+    def pick_place(self, motion: PickPlaceMotion, keep_going: KeepGoing | None = None) -> PickPlaceReport:
+        """The whole motion as one ``pick_place`` message (protocol v2), executed by the bridge
+        as one unit: to the grasp, close, carry, open, retract."""
+        segments = motion.segments()
+        if self.recorder is not None:  # keep the states the bridge streams while the arm moves
+            with self._state_lock:
+                self._motion_states = []
+        try:
+            request_id = wire.new_request_id()
+            # The gripper may take up to its 3 s timeout at each of its two events (§5 gripper).
+            allowance = sum(segment.duration for segment in segments) + 2 * GRIPPER_TIMEOUT_S
+            result = self._command("pick_place", request_id, wire.encode_pick_place(request_id, segments),
+                                   wire.decode_pick_place_answer, allowance, keep_going)
+        finally:
+            with self._state_lock:
+                kept, self._motion_states = self._motion_states, None
+            if kept and self.recorder is not None:
+                self.recorder.log_motion(kept[0].names, np.array([k.stamp for k in kept]),
+                                         np.stack([k.position for k in kept]))
+        if result.outcome == "stopped" and keep_going is not None:
+            return PickPlaceReport(False, result.segment, result.closed_on_object, result.duration)
+        if result.outcome != "succeeded":
+            raise MotionError(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
+                              f"({wire.SEGMENTS[result.segment - 1]}): {result.error}")
+        return PickPlaceReport(True, 3, result.closed_on_object, result.duration)
+
+    def _command(self, kind: str, request_id: str, payload: bytes, decode_answer, duration: float,
+                 keep_going: KeepGoing | None = None):
+        """Send a trajectory or pick_place request; wait for its result while the bridge's token
+        stands, at most ``duration`` + result_margin_s (a False from ``keep_going`` sends a stop
+        and waits for the stopped result). Refused: CommandRefusedError."""
+        answer = decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
+        if not answer.ok:
+            raise CommandRefusedError(f"{kind} refused by the bridge: {answer.error}")
+        allowed = duration + self.link.result_margin_s
+        deadline = time.monotonic() + allowed
+        stopping = False
+        with self._result_arrived:
+            while request_id not in self._results:
+                if self._lost.is_set():
+                    raise BridgeLostError(f"the bridge went away while executing {kind} {request_id}")
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise DriverTimeoutError(f"no result for {kind} {request_id} within {allowed:.1f} s")
+                if keep_going is not None and not stopping and not keep_going():
+                    stopping = True
+                    self._result_arrived.release()
+                    try:
+                        self.stop()
+                    finally:
+                        self._result_arrived.acquire()
+                    continue
+                self._result_arrived.wait(min(left, 0.02))
+            result = self._results.pop(request_id)
+            self._arm_after_command = (np.asarray(result.final_position, dtype=float), time.monotonic())
+        return result
+
+    def gripper(self, command: GripperCommand) -> bool:
+        """Move the fingers; the bridge's reply does not say whether they hold something (False)."""
+        answer = wire.decode_reply(self.query(self.keys.gripper, wire.encode_gripper(command),
+                                              self.link.slow_query_timeout_s))
+        self._check_reply(answer, "gripper command")
+        return False
+
+    def stop(self) -> None:
+        try:
+            self.query(self.keys.stop, wire.encode_stop("client stop()"), self.link.query_timeout_s)
+        except DriverError:
+            pass  # stopping is best effort; the bridge's watchdog stops the arm without us
+
+    # -- simulation bridges only -----------------------------------------------------------------
+    def reset_puck(self, cell, arm_position: np.ndarray | None = None) -> None:
+        answer = wire.decode_reply(self.query(self.keys.sim_reset_puck, wire.encode_reset_puck(cell, arm_position),
+                                              self.link.slow_query_timeout_s))
+        self._check_reply(answer, f"reset_puck({cell})")
+        self._await_new_states()  # the sim moved the arm too: plan from where it is now
+
+    def empty_scene(self) -> EmptyScene:
+        answer = wire.decode_empty_scene_answer(self.query(self.keys.sim_empty_scene,
+                                                           wire.encode_empty_scene_request(),
+                                                           self.link.slow_query_timeout_s))
+        self._check_reply(answer, "empty scene capture")
+        return answer
