@@ -14,21 +14,51 @@ from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from drivers.registry import open_driver
 from drivers.zenoh_remote.bridge import Bridge
 from drivers.zenoh_remote.process import free_port
-from drivers.zenoh_remote.sim_robot_side import SimRobotSide
+from drivers.hardware import Hardware
 from core.grid import Action, Cell
 
 
-class HardwareLikeSide(SimRobotSide):
-    """The simulation as a real robot's bridge sees it: nothing that only a simulator can do."""
+class HardwareLike(Hardware):
+    """A connected sim driver's hardware as a real robot's bridge sees it: everything but what
+    only a simulator can do (no reset_puck, no empty_scene)."""
 
-    reset_puck = None
-    empty_scene = None
+    def __init__(self, sim) -> None:
+        self.inner = sim.hardware
+        self.lock = self.inner.lock
+        self.start_tolerance_rad = self.inner.start_tolerance_rad
+
+    arm_joint_names = property(lambda self: self.inner.arm_joint_names)
+    limits = property(lambda self: self.inner.limits)
+
+    def joint_state(self):
+        return self.inner.joint_state()
+
+    def clock(self):
+        return self.inner.clock()
+
+    def camera_frame(self):
+        return self.inner.camera_frame()
+
+    def fault(self):
+        return self.inner.fault()
+
+    def follow(self, trajectory, keep_going=None):
+        return self.inner.follow(trajectory, keep_going)
+
+    def pick_place(self, motion, keep_going=None):
+        return self.inner.pick_place(motion, keep_going)
+
+    def gripper(self, command):
+        return self.inner.gripper(command)
+
+    def stop(self):
+        self.inner.stop()
 
 
 @pytest.fixture(scope="module")
 def hardware_like():
     with MujocoSimDriver(SimConfig(motion="kinematic")) as sim:  # the arm still follows trajectories in physics
-        side = HardwareLikeSide(sim)
+        side = HardwareLike(sim)
         port = free_port()
         with Bridge(side, robot_id="hwlike", port=port):
             yield sim, side, f"zenoh://127.0.0.1:{port}/hwlike"

@@ -25,16 +25,16 @@ import pytest
 import zenoh
 
 from drivers.base import Lifecycle
+from drivers.hardware import CameraFrame, Hardware
 from core.errors import DriverError
 from drivers.motion.trajectory import plan_through_waypoints
 from drivers.mujoco_sim import MujocoSimDriver
 from core.types import GripperCommand, JointTrajectory
 from drivers.zenoh_remote import framing, messages
-from drivers.zenoh_remote.bridge import Bridge, SimBridge
+from drivers.zenoh_remote.bridge import Bridge
 from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
 from drivers.zenoh_remote.keys import Keys, zenoh_config
 from drivers.zenoh_remote.process import free_port
-from drivers.zenoh_remote.robot_side import RobotSide
 from drivers.zenoh_remote.safety import check_trajectory_command
 from core.grid import Cell
 
@@ -171,6 +171,13 @@ class Peer:
 # -- fixtures ----------------------------------------------------------------------------------
 
 
+def serve(driver, realtime_factor: float = 0.0, **options) -> Bridge:
+    """A bridge over a connected sim driver's own hardware: the test keeps the driver for the
+    sim's truth and hooks while the bridge serves the physics and the camera."""
+    driver.hardware.realtime_factor = realtime_factor
+    return Bridge(driver.hardware, **options)
+
+
 @pytest.fixture(scope="module")
 def driver():
     with MujocoSimDriver() as d:
@@ -179,7 +186,7 @@ def driver():
 
 @pytest.fixture(scope="module")
 def bridge(driver):
-    with SimBridge(driver, robot_id=ROBOT, port=free_port(), realtime_factor=1.0) as b:
+    with serve(driver, robot_id=ROBOT, port=free_port(), realtime_factor=1.0) as b:
         yield b
 
 
@@ -207,7 +214,7 @@ def beating(robot, bridge):
     robot.heartbeats(True)
 
 
-def _port(bridge: SimBridge) -> int:
+def _port(bridge: Bridge) -> int:
     return int(bridge.zenoh_config["listen"]["endpoints"][0].rsplit(":", 1)[1])
 
 
@@ -283,9 +290,8 @@ def test_camera_frame_is_the_raw_camera_image(robot, bridge, driver):
     cam = driver.workspace.camera
     assert frame.image.shape == (cam.height, cam.width, 3) and frame.image.dtype == np.uint8
     assert frame.stamp == pytest.approx(float(driver.data.time))
-    # The camera's frame, arm and all (arm removal is the client's job); rendered on the
-    # bridge's GL thread, the only one that may render while the bridge runs.
-    raw = bridge.robot.on_gl(lambda: driver.render("camera"), 5.0)
+    # The camera's frame, arm and all (arm removal is the client's job).
+    raw = driver.render("camera")
     np.testing.assert_array_equal(frame.image, raw)
 
 
@@ -293,9 +299,14 @@ def test_simulation_queries(robot, driver, beating):
     scene = robot.ask("sim_empty_scene", messages.encode_empty_scene_request(), messages.decode_empty_scene_answer, 10.0)
     cam = driver.workspace.camera
     assert scene.grid_image.shape == scene.background.shape == (cam.height, cam.width, 3)
-    reply = robot.ask("sim_reset_puck", messages.encode_reset_puck(Cell(3, 4)), timeout=10.0)
+    rest = driver.planner.retract_pose(Cell(3, 4))  # where the client's planner puts the arm
+    reply = robot.ask("sim_reset_puck", messages.encode_reset_puck(Cell(3, 4), rest), timeout=10.0)
     assert reply.ok and reply.error is None
-    assert driver.puck_cell == Cell(3, 4)
+    assert driver.true_puck_cell()[0] == Cell(3, 4)
+    np.testing.assert_allclose(driver.arm_positions(), rest, atol=1e-9)
+    past = rest + [5.0, 0, 0, 0, 0, 0, 0]
+    refused = robot.ask("sim_reset_puck", messages.encode_reset_puck(Cell(3, 4), past), timeout=10.0)
+    assert not refused.ok and "right_s0" in refused.error
     off = robot.ask("sim_reset_puck", messages.encode_reset_puck(Cell(15, 4)), timeout=10.0)
     assert not off.ok and "15" in off.error
     assert robot.ask("gripper", messages.encode_gripper(GripperCommand(1.0))).ok
@@ -305,14 +316,14 @@ def test_simulation_queries(robot, driver, beating):
 
 
 def test_follow_paces_to_the_wall_clock_and_stops_when_asked(driver, bridge):
-    """MujocoSimDriver.follow, the method the bridge's executor runs (here under its lock)."""
-    lock = bridge.robot.lock
+    """MujocoHardware.follow with keep_going, as the bridge's executor runs it."""
+    hardware = bridge.hardware
+    assert hardware.realtime_factor == 1.0 and hardware.check_every_s == 0.02
     q = driver.arm_positions()
     there = smooth_move(q, q + [0.1, 0, 0, 0.05, 0, 0, 0], 0.4)
     calls = []
     wall = time.monotonic()
-    assert driver.follow(there, lambda: calls.append(driver.data.time) or True, check_every_s=0.02,
-                         realtime_factor=1.0, lock=lock)
+    assert hardware.follow(there, lambda: calls.append(driver.data.time) or True)
     wall = time.monotonic() - wall
     assert 0.38 <= wall < 1.5  # simulated time ran no faster than wall time
     steps = math.ceil(0.4 / driver.scene.model.opt.timestep) + 1
@@ -323,12 +334,12 @@ def test_follow_paces_to_the_wall_clock_and_stops_when_asked(driver, bridge):
     back = smooth_move(driver.arm_positions(), q, 0.4)
     answers = iter([True] * 5 + [False])
     start = driver.data.time
-    assert not driver.follow(back, lambda: next(answers), lock=lock)
+    assert not hardware.follow(back, lambda: next(answers))
     assert driver.data.time - start >= 5 * 0.02 - 1e-9
     assert np.abs(driver.data.qvel[driver.scene.arm_dof_adr]).max() < 1e-2  # held, at rest
     assert not np.allclose(driver.arm_positions(), q, atol=0.01)  # stopped on the way back
     # back where the other tests expect the arm: at rest, where it started
-    assert driver.follow(smooth_move(driver.arm_positions(), q, 0.3), lambda: True, lock=lock)
+    assert hardware.follow(smooth_move(driver.arm_positions(), q, 0.3), lambda: True)
 
 
 def test_valid_trajectory_succeeds_and_ends_at_its_last_point(robot, driver, beating):
@@ -458,7 +469,7 @@ def test_busy_then_stop_then_a_new_trajectory(robot, driver, beating):
 
 
 def test_watchdog_stops_and_holds_the_arm(robot, driver, bridge, beating):
-    assert bridge.robot.realtime_factor == 1.0
+    assert bridge.hardware.realtime_factor == 1.0
     q = driver.arm_positions()
     trajectory = smooth_move(q, q + [0.6, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0], 3.0)
     sent = time.monotonic()
@@ -500,17 +511,15 @@ def test_watchdog_stops_and_holds_the_arm(robot, driver, bridge, beating):
 
 
 def plan_pick_place(bridge, driver, target: Cell):
-    """A PickPlacePlan from where the puck is to ``target``, made on the bridge's GL thread (the
-    retract search may render) while nothing else uses the sim."""
-    def plan():
-        with bridge.robot.lock:
-            return driver.planner.plan(driver.arm_positions(), driver.puck_cell, target)
-
-    return bridge.robot.on_gl(plan, 30.0)
+    """A PickPlacePlan from where the puck is to ``target``, made while nothing else uses the sim."""
+    with bridge.hardware.lock:
+        return driver.planner.plan(driver.arm_positions(), driver.true_puck_cell()[0], target)
 
 
-def reset_puck(robot, cell: Cell) -> None:
-    assert robot.ask("sim_reset_puck", messages.encode_reset_puck(cell), timeout=10.0).ok
+def reset_puck(robot, cell: Cell, driver) -> None:
+    """The puck into ``cell``, the arm at its retract point (as the client's planner chose it)."""
+    rest = driver.planner.retract_pose(cell)
+    assert robot.ask("sim_reset_puck", messages.encode_reset_puck(cell, rest), timeout=10.0).ok
 
 
 def send_pick_place(robot, segments, request_id: str | None = None):
@@ -542,21 +551,21 @@ def pick_place_results(robot, session):
 
 def test_one_pick_place_message_moves_the_puck_and_gets_one_result(robot, driver, bridge, beating,
                                                                    pick_place_results):
-    reset_puck(robot, Cell(3, 4))
+    reset_puck(robot, Cell(3, 4), driver)
     plan = plan_pick_place(bridge, driver, Cell(4, 4))
-    bridge.robot.realtime_factor = 0.0  # not paced: the point is the outcome, not the timing
+    bridge.hardware.realtime_factor = 0.0  # not paced: the point is the outcome, not the timing
     try:
-        clock_before = bridge.robot.clock()
+        clock_before = bridge.hardware.clock()
         request_id, reply = send_pick_place(robot, plan.segments())
         assert reply == messages.PickPlaceReply(request_id, True, None)
         result = wait_pick_place_result(robot, request_id)
     finally:
-        bridge.robot.realtime_factor = 1.0
+        bridge.hardware.realtime_factor = 1.0
     assert result.outcome == "succeeded" and result.error is None and result.segment == 3
     assert result.closed_on_object is True
     assert result.started == pytest.approx(clock_before, abs=1e-9)
-    # every segment, plus the two gripper events (0.06 s of simulated time each)
-    assert result.duration == pytest.approx(plan.duration + 0.12, abs=0.05)
+    # the whole motion at once, the gripper acting inside its dwells; then the puck settles
+    assert plan.duration - 1e-9 <= result.duration <= plan.duration + bridge.hardware.max_settle_s + 0.01
     np.testing.assert_allclose(result.final_position, plan.segments()[2].positions[-1], atol=0.02)
     assert [r.id for _, r in pick_place_results].count(request_id) == 1  # exactly one result
     assert not any(r.id == request_id for _, r in robot.results)  # and no trajectory_result
@@ -567,7 +576,7 @@ def test_one_pick_place_message_moves_the_puck_and_gets_one_result(robot, driver
 
 
 def test_bad_pick_places_are_refused_before_anything_moves(robot, driver, bridge, beating):
-    reset_puck(robot, Cell(3, 4))
+    reset_puck(robot, Cell(3, 4), driver)
     to_grasp, carry, retract = plan_pick_place(bridge, driver, Cell(3, 5)).segments()
     q, puck = driver.arm_positions(), driver.puck_position()
     shifted = JointTrajectory(carry.joint_names, carry.times, carry.positions + [0.0, 0.0, 0.05, 0, 0, 0, 0],
@@ -624,8 +633,8 @@ def body_of(data: bytes) -> bytes:
 
 def test_stop_and_watchdog_interrupt_a_pick_place_naming_the_segment(robot, driver, bridge, beating,
                                                                       pick_place_results):
-    assert bridge.robot.realtime_factor == 1.0  # paced: there is time to stop it on the way
-    reset_puck(robot, Cell(3, 4))
+    assert bridge.hardware.realtime_factor == 1.0  # paced: there is time to stop it on the way
+    reset_puck(robot, Cell(3, 4), driver)
     plan = plan_pick_place(bridge, driver, Cell(4, 4))
     to_grasp, carry, _ = plan.segments()
     request_id, reply = send_pick_place(robot, plan.segments())
@@ -638,7 +647,7 @@ def test_stop_and_watchdog_interrupt_a_pick_place_naming_the_segment(robot, driv
     assert robot.wait_status("holding").detail.startswith(f"pick_place {request_id} stopped")
     assert not np.allclose(result.final_position, carry.positions[-1], atol=0.02)  # stopped on the way
 
-    reset_puck(robot, Cell(3, 4))
+    reset_puck(robot, Cell(3, 4), driver)
     plan = plan_pick_place(bridge, driver, Cell(3, 5))
     request_id, reply = send_pick_place(robot, plan.segments())
     assert reply.ok
@@ -647,7 +656,7 @@ def test_stop_and_watchdog_interrupt_a_pick_place_naming_the_segment(robot, driv
     assert (result.outcome, result.segment, result.closed_on_object) == ("stopped", 1, None)
     assert result.error.startswith("client heartbeat lost") and result.error.endswith("(in segment 1, to the grasp)")
     robot.heartbeats(True)
-    reset_puck(robot, Cell(3, 4))
+    reset_puck(robot, Cell(3, 4), driver)
 
 
 # -- fuzz --------------------------------------------------------------------------------------
@@ -825,7 +834,7 @@ def other_driver():
 @pytest.fixture(scope="module")
 def two(bridge, other_driver):
     """Bridges ROBOT and OTHER on two ports, one client session connected to both."""
-    other = SimBridge(other_driver, robot_id=OTHER, port=free_port(), realtime_factor=1.0).start()
+    other = serve(other_driver, robot_id=OTHER, port=free_port(), realtime_factor=1.0).start()
     s = zenoh.open(zenoh.Config.from_json5(json.dumps(client_config(_port(bridge), _port(other)))))
     a, b = Peer(s, ROBOT), Peer(s, OTHER)
     a.wait_alive()
@@ -866,28 +875,26 @@ def test_a_sim_fault_turns_the_status_to_fault_and_the_bridge_keeps_serving(two,
     time.sleep(0.1)
     # Closing the gripper on nothing (the arm is retracted from the puck) is no fault, as on a real gripper.
     assert b.ask("gripper", messages.encode_gripper(GripperCommand(0.0))).ok
-    assert other_driver.state is Lifecycle.ACTIVE and not other_driver.holding_puck()
+    assert other.hardware.fault() is None and not other_driver.holding_puck()
     assert b.ask("gripper", messages.encode_gripper(GripperCommand(1.0))).ok
-    # A grid action whose puck the camera cannot find is: the driver goes to ERROR.
-    def lose_the_puck():
-        with other.robot.lock:
-            other_driver.move_puck_by_hand([5.0, 5.0])  # far off the table
-            with pytest.raises(DriverError):
-                other_driver.perform("up")
-
-    other.robot.on_gl(lose_the_puck, 60.0)
-    assert other_driver.state is Lifecycle.ERROR
+    # An arm that cannot follow its motion is: a 1.5 rad jump in 40 ms, past the bridge's own
+    # checks (sent to the hardware directly, as a faulty controller would).
+    q = other_driver.arm_positions()
+    jump = JointTrajectory(other_driver.scene.arm_joints, [0.0, 0.04], [q, q + [1.5, 0, 0, 0, 0, 0, 0]],
+                           np.zeros((2, 7)), np.zeros((2, 7)))
+    with pytest.raises(DriverError, match="did not follow"):
+        other.hardware.follow(jump)
     status = b.wait_status("fault")
-    assert status.detail.startswith("driver error: ") and str(other_driver.last_error) in status.detail
+    assert "did not follow its trajectory" in status.detail
     _, refused = b.send(JointTrajectory(other_driver.scene.arm_joints, [0.0, 1.0], [other_driver.arm_positions()] * 2,
                                         np.zeros((2, 7)), np.zeros((2, 7))))
     assert not refused.ok and refused.error.startswith("bridge in fault")
     assert not b.ask("gripper", messages.encode_gripper(GripperCommand(1.0))).ok
-    frame = b.ask("camera", messages.encode_frame_request(), messages.decode_frame_answer)
-    assert isinstance(frame, messages.Reply) and not frame.ok and "error" in frame.error
     assert b.ask("stop", messages.encode_stop("after fault"), timeout=0.5).ok  # stopping is always allowed
     assert b.alive()
     assert a.statuses[-1][1].state in ("idle", "holding")  # the other robot is not affected
+    other.hardware.recover(q)  # what an operator does: the arm back at rest
+    assert b.wait_status("idle").state == "idle" or b.statuses[-1][1].state == "holding"
     # closing the bridge withdraws its token; the other stays
     b.heartbeats(False)
     other.close()
@@ -898,10 +905,10 @@ def test_a_sim_fault_turns_the_status_to_fault_and_the_bridge_keeps_serving(two,
 
 
 def test_serve_forever_as_a_program_stops_on_sigterm():
-    """``python -m drivers.zenoh_remote.bridge``: serve_forever in the main thread, SIGTERM ends it."""
+    """``python -m drivers.zenoh_remote.serve_sim``: serve_forever in the main thread, SIGTERM ends it."""
     port = free_port()
     process = subprocess.Popen(
-        [sys.executable, "-m", "drivers.zenoh_remote.bridge", "--robot-id", "program", "--port", str(port)],
+        [sys.executable, "-m", "drivers.zenoh_remote.serve_sim", "--robot-id", "program", "--port", str(port)],
         cwd=ROOT, env={**os.environ, "MUJOCO_GL": "egl"}, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(process.stderr), daemon=True)
@@ -928,13 +935,13 @@ def test_serve_forever_as_a_program_stops_on_sigterm():
             session.close()
 
 
-# -- the generic bridge over a robot side that is not the simulation ---------------------------
+# -- the generic bridge over hardware that is not the simulation ------------------------------
 
 
-class KinematicArm(RobotSide):
+class KinematicArm(Hardware):
     """A test double below the bridge: an arm that is exactly where it is told, on a wall clock.
 
-    It is what a hardware bridge writes (the RobotSide methods and nothing else), so the bridge
+    It is what a robot's hardware implements (the Hardware methods and nothing else), so the bridge
     serving it shows that the protocol, safety check and watchdog come with ``Bridge`` itself.
     """
 
@@ -961,9 +968,10 @@ class KinematicArm(RobotSide):
             return JointState(ARM, self.q.copy(), np.zeros(7), self.clock())
 
     def camera_frame(self):
-        return np.full((4, 6, 3), 7, dtype=np.uint8), self.clock()
+        return CameraFrame(np.full((4, 6, 3), 7, dtype=np.uint8), self.clock(), self.joint_state())
 
-    def follow(self, trajectory, keep_going) -> bool:
+    def follow(self, trajectory, keep_going=None) -> bool:
+        keep_going = keep_going or (lambda: True)
         self.events.append(("follow", len(trajectory.times)))
         start = time.monotonic()
         while (t := time.monotonic() - start) < trajectory.duration:
@@ -1016,13 +1024,13 @@ def test_a_robot_side_is_all_a_hardware_bridge_needs(kinematic):
     arm, served, peer = kinematic
     peer.heartbeats(True)
     time.sleep(0.12)
-    # streams: joint states and status on the robot side's clock
+    # streams: joint states and status on the hardware's clock
     state = peer.joint_states[-1][1]
     np.testing.assert_allclose(state.position, arm.q, atol=1e-12)
     assert state.stamp >= 1000.0 and peer.wait_status("idle").stamp >= 1000.0
     frame = peer.ask("camera", messages.encode_frame_request(), messages.decode_frame_answer)
     assert frame.image.shape == (4, 6, 3) and int(frame.image[0, 0, 0]) == 7
-    # no simulation queries on a robot side without them: nothing answers there
+    # no simulation queries on hardware without them: nothing answers there
     assert peer.query("sim_reset_puck", messages.encode_reset_puck(Cell(1, 1)), timeout=0.5) == []
     assert peer.query("sim_empty_scene", messages.encode_empty_scene_request(), timeout=0.5) == []
     # the safety check against the robot side's limits and start tolerance (0.01 rad here)

@@ -52,7 +52,8 @@ def test_the_remote_robot_observes_and_acts_like_the_sim(remote):
     # one pick_place message per move (protocol v2): the bridge's report comes back in the detail
     move = outcome.detail["attempts"][-1]
     assert move["gripper_closed_on_puck"] is True
-    assert move["bridge_s"] == pytest.approx(move["trajectory_s"] + 0.12, abs=0.05)  # + two gripper events
+    # the bridge's clock: the whole motion, then the puck settles (at most 0.6 s)
+    assert move["trajectory_s"] - 1e-9 <= move["hardware_s"] <= move["trajectory_s"] + 0.61
     after = remote.observe()
     assert darkest_cell(view(after.image)) == Cell(7, 5)  # the puck really moved, seen by the camera
     remote.reset_puck(Cell(0, 0))
@@ -81,11 +82,14 @@ def test_the_same_trajectories_through_the_bridge_as_in_process(remote):
 
 def test_a_bad_trajectory_is_refused_and_the_driver_stays_active(remote):
     q = remote.arm_positions()
-    names = remote.arm_joints
+    names = remote.hardware.arm_joint_names
     far = JointTrajectory(names, np.array([0.0, 1.0]), np.array([q + 0.3, q + 0.3]), np.zeros((2, 7)), np.zeros((2, 7)))
-    with pytest.raises(CommandRefusedError, match="refused by the bridge"):
+    with pytest.raises(CommandRefusedError, match="trajectory starts 0.300 rad"):  # the client checks first
         remote.send_joint_trajectory(far)
     assert remote.state.value == "active"
+    # past the client's own checks (the hardware directly), the bridge refuses it too
+    with pytest.raises(CommandRefusedError, match="refused by the bridge"):
+        remote.hardware.follow(far)
     remote.read_joint_state()
 
 
