@@ -1,4 +1,4 @@
-"""The conformance kit (drivers/zenoh_remote/conformance.py, ``lfp bridge-check``) over real Zenoh
+"""The conformance kit (drivers/zenoh_remote/conformance/, ``lfp bridge-check``) over real Zenoh
 sessions on loopback: the simulation bridge passes every check, and bridges with a fault planted
 in them (test doubles: a disabled watchdog, position limits checked against the wrong values,
 queries never answered, a pick_place check that looks at the first segment only, version 1
@@ -32,6 +32,7 @@ from drivers.zenoh_remote import framing, protocol
 from drivers.zenoh_remote.bridge import SimBridge
 from drivers.zenoh_remote.conformance import (
     CHECK_NAMES,
+    CHECKS,
     GRIPPER_CHECKS,
     MOTION_CHECKS,
     Settings,
@@ -299,6 +300,25 @@ def test_parse_bridge_url():
         parse_bridge_url("zenoh://127.0.0.1:7447/baxter?config=/nonexistent.json5")
     with pytest.raises(ValueError, match="unknown check"):
         run_conformance("zenoh://127.0.0.1:7447/baxter", only=["watchdog"])
+    for bad in ("sim", "sim+kinematic", 7447):  # a spec, but not a bridge's
+        with pytest.raises(ValueError, match="bad bridge URL"):
+            parse_bridge_url(bad)
+
+
+def test_the_checks_are_one_list():
+    """Names, groups, units and limits all come from CHECKS, one record per check."""
+    assert CHECK_NAMES == tuple(c.name for c in CHECKS) and len(set(CHECK_NAMES)) == len(CHECKS)
+    assert MOTION_CHECKS == tuple(c.name for c in CHECKS if c.group in ("motion", "gripper"))
+    assert GRIPPER_CHECKS == tuple(c.name for c in CHECKS if c.group == "gripper")
+    assert set(GRIPPER_CHECKS) < set(MOTION_CHECKS)  # a pick_place moves the arm too
+    limits = {c.name: (c.unit, c.limit_text(Settings())) for c in CHECKS}
+    assert limits["bridge_alive"] == limits["reconnection"] == ("s", "<= 5 s")
+    assert limits["joint_state_rate"] == ("Hz", ">= 40 Hz")
+    assert limits["refuse_without_heartbeat"] == ("rad", "moved <= 0.005 rad")
+    assert limits["pick_place_succeeds"] == ("rad", "end <= 0.01 rad")
+    assert limits["pick_place_stop"] == ("s", "<= 0.5 s")
+    assert CHECKS[0].limit_text(Settings(connect_timeout_s=0.5)) == "<= 0.5 s"
+    assert all(c.what and callable(c.run) for c in CHECKS)
 
 
 def test_default_limits_are_the_bridges(driver):

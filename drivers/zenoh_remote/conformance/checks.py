@@ -1,0 +1,110 @@
+"""The checks, one record each, in the order they run: the one list every other name derives from."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+
+from drivers.zenoh_remote.conformance import pick_place, reconnection, refusals, stopping, streams
+from drivers.zenoh_remote.conformance.kit import Kit, Outcome
+from drivers.zenoh_remote.conformance.settings import Settings
+
+GROUPS = ("always", "motion", "gripper")
+
+
+@dataclass(frozen=True)
+class Check:
+    """One check: its name, what it checks, the unit of its figure, its limit (a format string
+    over ``Settings``' fields), its group and the function that runs it.
+
+    ``group``: "motion" moves a conforming arm (skipped by ``--no-motion``); "gripper" moves its
+    arm and closes and opens its gripper (skipped by ``--no-motion`` and by ``--no-gripper``);
+    "always" runs unless left out by name.
+    """
+
+    name: str
+    what: str
+    unit: str
+    limit: str
+    group: str
+    run: Callable[[Kit], Outcome]
+
+    def __post_init__(self) -> None:
+        if self.group not in GROUPS:
+            raise ValueError(f"check {self.name}: group {self.group!r} is not one of {GROUPS}")
+
+    @property
+    def moves_arm(self) -> bool:
+        return self.group in ("motion", "gripper")
+
+    @property
+    def moves_gripper(self) -> bool:
+        return self.group == "gripper"
+
+    def limit_text(self, settings: Settings) -> str:
+        return self.limit.format(**asdict(settings))
+
+
+_UNMOVED = "moved <= {unmoved_tolerance_rad:g} rad"
+_STOPPED = "<= {max_stop_s:g} s"
+
+CHECKS: tuple[Check, ...] = (
+    Check("bridge_alive", "liveliness token lfp/<id>/bridge/alive declared",
+          "s", "<= {connect_timeout_s:g} s", "always", streams.bridge_alive),
+    Check("joint_state_rate", "joint states: rate, every arm joint, stamps never going back, all well formed",
+          "Hz", ">= {min_state_rate_hz:g} Hz", "always", streams.joint_state_rate),
+    Check("status_stream", "status published at least once a second, not in fault",
+          "s", "gap <= {max_status_gap_s:g} s", "always", streams.status_stream),
+    Check("camera_frame", "latest frame: age on the bridge's clock, size, rgb8",
+          "s", "age <= {max_frame_age_s:g} s", "always", streams.camera_frame),
+    Check("refuse_position_limit", "a trajectory beyond a position limit is refused, nothing moves",
+          "rad", _UNMOVED, "always", refusals.refuse_position_limit),
+    Check("refuse_velocity_limit", "a trajectory too fast for the velocity limit is refused, nothing moves",
+          "rad", _UNMOVED, "always", refusals.refuse_velocity_limit),
+    Check("refuse_point_jump", "a jump between consecutive points is refused, nothing moves",
+          "rad", _UNMOVED, "always", refusals.refuse_point_jump),
+    Check("refuse_start_away", "a trajectory starting away from the measured position is refused",
+          "rad", _UNMOVED, "always", refusals.refuse_start_away),
+    Check("refuse_pick_place_gap",
+          "a pick_place whose carry does not start where segment 1 ends is refused, nothing moves",
+          "rad", _UNMOVED, "always", refusals.refuse_pick_place_gap),
+    Check("refuse_pick_place_limit", "a pick_place whose retract goes beyond a position limit is refused, nothing moves",
+          "rad", _UNMOVED, "always", refusals.refuse_pick_place_limit),
+    Check("refuse_wrong_version", "a message of another protocol version is refused",
+          "rad", _UNMOVED, "always", refusals.refuse_wrong_version),
+    Check("refuse_version_1", "a version 1 message is refused in version 1's framing, saying why",
+          "rad", _UNMOVED, "always", refusals.refuse_version_1),
+    Check("refuse_bad_magic", "a message without the LFP magic is refused",
+          "rad", _UNMOVED, "always", refusals.refuse_bad_magic),
+    Check("refuse_without_heartbeat", "no heartbeat for longer than the watchdog: a trajectory is refused",
+          "rad", _UNMOVED, "always", stopping.refuse_without_heartbeat),
+    Check("watchdog_stop", "heartbeats stop mid-trajectory: stopped and still within the limit",
+          "s", _STOPPED, "motion", stopping.watchdog_stop),
+    Check("stop_command", "a stop query mid-trajectory: stopped and still within the limit",
+          "s", _STOPPED, "motion", stopping.stop_command),
+    Check("pick_place_succeeds", "a tiny pick_place (gripper closes, opens) runs: one result, succeeded, segment 3",
+          "rad", "end <= {tracking_tolerance_rad:g} rad", "gripper", pick_place.pick_place_succeeds),
+    Check("pick_place_stop", "a stop in a pick_place's carry: one result, stopped, naming segment 2; arm still",
+          "s", _STOPPED, "gripper", pick_place.pick_place_stop),
+    Check("reconnection", "a new session after closing the old: token, states, a trajectory succeeds",
+          "s", "<= {connect_timeout_s:g} s", "always", reconnection.reconnection),
+)
+BY_NAME = {check.name: check for check in CHECKS}
+assert len(BY_NAME) == len(CHECKS), "check names are unique"
+
+CHECK_NAMES = tuple(check.name for check in CHECKS)
+# Checks that move a conforming arm (skipped by motion=False / --no-motion).
+MOTION_CHECKS = tuple(check.name for check in CHECKS if check.moves_arm)
+# Checks that close and open a conforming robot's gripper (skipped by gripper=False / --no-gripper).
+GRIPPER_CHECKS = tuple(check.name for check in CHECKS if check.moves_gripper)
+
+
+def select(only: Sequence[str] | None = None, motion: bool = True, gripper: bool = True) -> list[Check]:
+    """The checks to run, in CHECKS order: ``only`` these (all by default), without those that
+    move the arm (``motion`` False) or the gripper (``gripper`` False). ValueError for an
+    unknown name."""
+    unknown = sorted(set(only or ()) - set(BY_NAME))
+    if unknown:
+        raise ValueError(f"unknown check(s) {unknown}; the checks are: {', '.join(CHECK_NAMES)}")
+    return [c for c in CHECKS if (only is None or c.name in only) and (motion or not c.moves_arm)
+            and (gripper or not c.moves_gripper)]

@@ -1,0 +1,167 @@
+"""What every check works with: the link to the bridge, what the kit learnt so far, and the
+small moves it builds.
+
+A check is a function of the :class:`Kit`; it returns an :class:`Outcome` or raises
+:class:`Failed` saying why it failed. The kit speaks the wire protocol through its own
+``BridgeLink`` (``transport``), one at a time (the reconnection check replaces it).
+"""
+
+from __future__ import annotations
+
+import math
+import uuid
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from core.driver_spec import ZenohSpec
+from core.errors import DriverTimeoutError, NotConnectedError, NotServedError
+from core.types import JointTrajectory
+from drivers.zenoh_remote import protocol
+from drivers.zenoh_remote.conformance.settings import MOTION_JOINT, STOP_TIMEOUT_S, Settings
+from drivers.zenoh_remote.transport import Arrived, BridgeLink, ZenohErrorReply, zenoh_config_of
+
+if TYPE_CHECKING:
+    from drivers.motion.trajectory import JointLimits
+
+STATE_HISTORY = 20_000  # joint states kept for the checks' windows: minutes at 50 Hz
+
+
+class Failed(Exception):
+    """A check failed: ``detail`` says why; ``measured`` is what was measured, if anything."""
+
+    def __init__(self, detail: str, measured: float | None = None) -> None:
+        super().__init__(detail)
+        self.detail, self.measured = detail, measured
+
+
+@dataclass
+class Outcome:
+    measured: float | None
+    detail: str
+    passed: bool = True
+
+
+class Kit:
+    """The bridge under test and what the checks share about it."""
+
+    def __init__(self, address: ZenohSpec, url: str, settings: Settings, limits: JointLimits,
+                 frame_size: tuple[int, int] | None) -> None:
+        self.address, self.url, self.settings, self.limits, self.frame_size = address, url, settings, limits, frame_size
+        self.arm = tuple(limits.names)
+        if MOTION_JOINT not in self.arm:
+            raise ValueError(f"the arm's joints {self.arm} do not include {MOTION_JOINT}, the joint the kit moves")
+        self.keys = protocol.Keys(address.robot_id)
+        self.link: BridgeLink | None = None
+        self.open_error: str | None = None
+        self.start_position: np.ndarray | None = None  # where the kit found the arm
+        self.window: tuple[float, float] | None = None  # joint_state_rate's observation window
+        self.absent: str | None = None  # set when nothing at all answers: later checks fail at once
+
+    # -- the link ----------------------------------------------------------------------------------
+    def new_link(self) -> BridgeLink:
+        """A new session to the bridge, heartbeats off; raises what opening it raised."""
+        return BridgeLink(zenoh_config_of(self.address), self.address.robot_id, where=self.url,
+                          heartbeat_period_s=self.settings.heartbeat_period_s,
+                          client_id=f"conformance-{uuid.uuid4().hex[:12]}", history=STATE_HISTORY)
+
+    def open(self) -> None:
+        """The first link, heartbeats on; a session that cannot open fails every check saying so."""
+        if self.open_error is not None:
+            raise Failed(self.open_error)
+        try:
+            self.link = self.new_link()
+        except NotConnectedError as error:
+            self.open_error = str(error)
+            raise Failed(self.open_error) from None
+        except Exception as error:
+            self.open_error = f"cannot open a Zenoh session to {self.url}: {error}"
+            raise Failed(self.open_error) from None
+        self.link.heartbeats_on()
+
+    def close(self) -> None:
+        if self.link is not None:
+            self.link.close()
+            self.link = None
+
+    def wait_alive(self) -> float | None:
+        """When the bridge's token came up, waiting at most connect_timeout_s; None if it did not."""
+        return self.link.wait_alive(self.settings.connect_timeout_s)
+
+    def ask(self, key: str, payload: bytes, timeout_s: float) -> bytes | None:
+        """The one reply to a query, or None if none came within ``timeout_s`` (the token is not
+        required: a bridge is judged by what it answers)."""
+        try:
+            return self.link.query(key, payload, timeout_s, require_alive=False)
+        except (DriverTimeoutError, NotServedError):
+            return None
+        except ZenohErrorReply as error:  # the bridge must never answer reply_err (§2)
+            raise Failed(f"{key}: the bridge answered with a Zenoh error reply: {error.text}") from None
+
+    def stop_quietly(self, reason: str) -> None:
+        try:
+            self.link.query(self.keys.stop, protocol.encode_stop(reason), STOP_TIMEOUT_S, require_alive=False)
+        except Exception:
+            pass
+
+    # -- the arm -----------------------------------------------------------------------------------
+    def fresh_state(self, timeout_s: float = 0.5) -> Arrived:
+        """The first joint state to arrive from now on."""
+        try:
+            return self.link.next_state(timeout_s)
+        except DriverTimeoutError:
+            raise Failed(f"no joint state from the bridge within {timeout_s:g} s") from None
+
+    def arm_position(self) -> np.ndarray:
+        """The arm's measured position (a fresh state); the first one is where the kit found it."""
+        _, state = self.fresh_state()
+        try:
+            q = state.select(self.arm)
+        except (KeyError, ValueError) as error:
+            raise Failed(f"the joint states lack arm joints: {error}") from None
+        if self.start_position is None:
+            self.start_position = q.copy()
+        return q
+
+    def toward_centre(self, q: np.ndarray, joint: int) -> float:
+        """+1 or -1: the direction from ``q`` toward the middle of the joint's range."""
+        middle = (self.limits.lower[joint] + self.limits.upper[joint]) / 2
+        return 1.0 if q[joint] <= middle else -1.0
+
+    def direction(self, q: np.ndarray, j: int, toward_start: bool) -> float:
+        """+1 or -1 for a small move of joint ``j``: toward where the kit found the arm if asked
+        and the arm is elsewhere, else toward the middle of the joint's range."""
+        if toward_start and self.start_position is not None and abs(q[j] - self.start_position[j]) > 1e-3:
+            return math.copysign(1.0, self.start_position[j] - q[j])
+        return self.toward_centre(q, j)
+
+    def trajectory(self, q0: np.ndarray, target: np.ndarray, move_s: float, dwell_s: float = 0.0,
+                   samples: int | None = None) -> JointTrajectory:
+        """Hold ``q0`` for ``dwell_s``, then a rest-to-rest cosine move to ``target`` in ``move_s``."""
+        n = samples if samples is not None else max(2, int(math.ceil(move_s / 0.01)))
+        u = np.linspace(0.0, 1.0, n + 1)
+        phase, d = np.pi * u, np.asarray(target, float) - q0
+        times = dwell_s + move_s * u
+        positions = q0 + np.outer((1 - np.cos(phase)) / 2, d)
+        velocities = np.outer(np.sin(phase) * np.pi / (2 * move_s), d)
+        accelerations = np.outer(np.cos(phase) * (np.pi / move_s) ** 2 / 2, d)
+        if dwell_s > 0:
+            zero = np.zeros((1, len(q0)))
+            times = np.concatenate([[0.0], times])
+            positions = np.vstack([q0[None], positions])
+            velocities, accelerations = np.vstack([zero, velocities]), np.vstack([zero, accelerations])
+        velocities[-1] = accelerations[-1] = 0.0  # exactly at rest at the end
+        return JointTrajectory(self.arm, times, positions, velocities, accelerations)
+
+    def hold(self, q: np.ndarray, duration_s: float = 0.5) -> JointTrajectory:
+        """Stay where the arm is: harmless even if executed."""
+        times = np.linspace(0.0, duration_s, 6)
+        zeros = np.zeros((len(times), len(q)))
+        return JointTrajectory(self.arm, times, np.tile(q, (len(times), 1)), zeros, zeros)
+
+    def first_result(self, request_id: str) -> Arrived | None:
+        """The first trajectory_result or pick_place_result for ``request_id`` so far."""
+        results = self.link.results_for(request_id)
+        return results[0] if results else None
+

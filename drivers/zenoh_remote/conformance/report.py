@@ -1,0 +1,43 @@
+"""A check's result and the plain-text table ``lfp bridge-check`` prints."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """One check: passed or not, the figure measured (None if none could be), the limit, why."""
+
+    name: str
+    passed: bool
+    measured: float | None
+    unit: str
+    limit: str
+    detail: str
+
+    def measured_text(self) -> str:
+        if self.measured is None:
+            return "-"
+        return f"{self.measured:.3g} {self.unit}".strip()
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def format_table(results: Sequence[CheckResult]) -> str:
+    """The results as a plain-text table: check, result, measured, limit, detail."""
+    return "\n".join([table_header(), *(format_row(r) for r in results)])
+
+
+def table_header() -> str:
+    return f"{'check':26s} {'result':6s} {'measured':>12s}  {'limit':18s} detail"
+
+
+def format_row(result: CheckResult) -> str:
+    detail = " ".join(result.detail.split())
+    if len(detail) > 160:
+        detail = detail[:157] + "..."
+    return (f"{result.name:26s} {'PASS' if result.passed else 'FAIL':6s} {result.measured_text():>12s}  "
+            f"{result.limit:18s} {detail}")

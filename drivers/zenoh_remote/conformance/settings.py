@@ -1,0 +1,42 @@
+"""What the kit demands and how it moves (defaults from docs/zenoh_protocol.md §7), and the
+reply timeouts a client uses (§6)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+# Reply timeouts the client uses (docs/zenoh_protocol.md §6).
+TRAJECTORY_TIMEOUT_S = 1.0  # pick_place too
+STOP_TIMEOUT_S = 0.5
+CAMERA_TIMEOUT_S = 1.0
+GRIPPER_TIMEOUT_S = 5.0
+GRIPPER_EVENT_S = 3.0  # §5: a bridge waits at most this long for the fingers to move
+MOTION_JOINT = "right_w2"  # the wrist roll: turning it turns the gripper about its own axis
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What the kit demands and how it moves; defaults from docs/zenoh_protocol.md §7."""
+
+    connect_timeout_s: float = 5.0  # for the liveliness token and the first joint state
+    state_window_s: float = 2.0  # joint states and status are counted over this long
+    min_state_rate_hz: float = 40.0  # the protocol asks >= 50 Hz; 40 leaves room for jitter
+    max_status_gap_s: float = 1.2  # status at least once a second, plus jitter
+    max_frame_age_s: float = 0.5
+    watchdog_s: float = 0.3  # the protocol's heartbeat watchdog
+    heartbeat_period_s: float = 0.1
+    max_stop_s: float = 0.5  # stopped and still this long after the watchdog deadline / the stop
+    unmoved_tolerance_rad: float = 0.005  # a refused command: no arm joint moves more than this
+    still_tolerance_rad: float = 0.002  # a stopped arm stays within this of where it stopped ...
+    still_velocity_rad_s: float = 0.05  # ... and reports at most this velocity
+    motion_rad: float = 0.05  # the motion checks' move of the wrist roll
+    motion_s: float = 2.5  # ... over this long
+    run_before_stop_s: float = 0.6  # the arm moves this long before heartbeats stop / stop is sent
+    discontinuity_rad: float = 0.05  # refuse_start_away: first point this far from the measured one
+    jump_rad: float = 0.04  # refuse_point_jump and refuse_velocity_limit: this much motion
+    limit_overshoot_rad: float = 0.05  # refuse_position_limit: this far beyond the limit
+    dwell_s: float = 1.0  # refused commands hold the arm still this long before anything else
+    pick_place_rad: float = 0.025  # segments 1 and 2 each turn the wrist roll this much; 3 turns it back
+    pick_place_segment_s: float = 0.8  # ... each in this long (the retract in twice this)
+    tracking_tolerance_rad: float = 0.01  # a succeeded pick_place ends this close to its last point
+    duplicate_wait_s: float = 0.3  # after a result, a second one for the same id is awaited this long
