@@ -916,15 +916,18 @@ PURE_MODULES = ("errors", "fields", "framing", "keys", "messages", "safety", "pr
 
 def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
     """What a bridge vendors: the protocol's modules, numpy and three plain-data modules."""
-    modules = set()
+    modules, own = set(), {"drivers.zenoh_remote"}
     for name in PURE_MODULES:
-        tree = ast.parse((ROOT / "drivers" / "zenoh_remote" / f"{name}.py").read_text())
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                modules.update(alias.name for alias in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.level == 0:
-                modules.add(node.module)
-    own = {f"drivers.zenoh_remote.{name}" for name in PURE_MODULES} | {"drivers.zenoh_remote"}
+        here = ROOT / "drivers" / "zenoh_remote"
+        files = sorted((here / name).glob("*.py")) if (here / name).is_dir() else [here / f"{name}.py"]
+        assert files, name
+        for path in files:  # a package: every module of it
+            own.add(f"drivers.zenoh_remote.{name}" + ("" if path.stem in (name, "__init__") else f".{path.stem}"))
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Import):
+                    modules.update(alias.name for alias in node.names)
+                elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                    modules.add(node.module)
     third_party = {name for name in modules - own if name.split(".")[0] not in sys.stdlib_module_names}
     # drivers.motion.trajectory appears only under TYPE_CHECKING (it imports ruckig).
     assert third_party == {"numpy", "core.errors", "core.types", "core.grid", "drivers.motion.trajectory"}

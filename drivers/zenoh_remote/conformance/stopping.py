@@ -66,7 +66,8 @@ def judge_stop(kit: Kit, request_id: str, trajectory: JointTrajectory, accepted:
     got = link.wait_until(lambda: kit.first_result(request_id), limit_at + 1.0 - time.monotonic())
     if got is None:
         kit.stop_quietly("conformance: the bridge did not stop")
-        raise Failed(f"no result within {s.max_stop_s + 1.0:g} s of {what}: the arm was not stopped (the kit sent stop)")
+        raise Failed(f"no result within {s.max_stop_s + 1.0:g} s of {what}: the arm was not "
+                     "stopped (the kit sent stop)")
     arrived, result = got
     if result.outcome != "stopped":
         raise Failed(f"outcome {result.outcome!r}, not 'stopped', after {what}"
