@@ -85,8 +85,8 @@ class StateRecording:
 class BridgeLink:
     """One Zenoh session to the bridge of robot ``robot_id``.
 
-    ``config``: the Zenoh configuration (``zenoh_config_of``); ``where``: how error messages name
-    the bridge. ``heartbeats``: publish heartbeats from the start, every ``heartbeat_period_s``
+    ``config``: the Zenoh configuration (``zenoh_config_of``); ``where``: where the bridge is, for
+    error messages (a URL, an endpoint). ``heartbeats``: publish heartbeats from the start, every ``heartbeat_period_s``
     (``heartbeats_on`` / ``heartbeats_off`` switch them). ``history``: keep this many of the
     newest joint states for ``states_since`` (0: the newest only). NotConnectedError when the
     session cannot be opened.
@@ -99,7 +99,8 @@ class BridgeLink:
             raise ValueError(f"heartbeat_period_s must be a positive number, got {heartbeat_period_s!r}")
         self.keys = Keys(robot_id)
         self.robot_id = robot_id
-        self.where = where or f"robot {robot_id!r}"
+        self.where = where
+        self._at = f" at {where}" if where else ""
         self.heartbeat_period_s = float(heartbeat_period_s)
         self.client_id = client_id or f"client-{uuid.uuid4().hex[:12]}"
         self._cond = threading.Condition(threading.RLock())  # everything below; notified on every arrival
@@ -124,7 +125,7 @@ class BridgeLink:
         try:
             self._session = zenoh.open(config)
         except Exception as error:  # zenoh raises its own ZError
-            raise NotConnectedError(f"cannot open a Zenoh session to {self.where}: {error}") from None
+            raise NotConnectedError(f"cannot open a Zenoh session for robot {robot_id!r}{self._at}: {error}") from None
         self.opened = time.monotonic()
         k, s = self.keys, self._session
         try:
@@ -239,7 +240,7 @@ class BridgeLink:
             raise BridgeLostError(f"the bridge for robot {self.robot_id!r} is gone (its liveliness token "
                                   f"{self.keys.alive} was withdrawn)")
         if not self._alive:
-            raise BridgeLostError(f"no bridge for robot {self.robot_id!r} at {self.where}: no liveliness token "
+            raise BridgeLostError(f"no bridge for robot {self.robot_id!r}{self._at}: no liveliness token "
                                   f"{self.keys.alive}")
 
     def wait_alive(self, timeout_s: float) -> float | None:
@@ -328,7 +329,8 @@ class BridgeLink:
         return got
 
     def states_since(self, since: float, until: float = math.inf) -> list[Arrived]:
-        """The joint states kept (``history``) that arrived between ``since`` and ``until``."""
+        """The joint states kept (the newest ``history``; without one, the newest only) that arrived
+        between ``since`` and ``until``."""
         with self._cond:
             return [a for a in self._history if since <= a.at <= until] if self._keep_history else \
                 [a for a in (self._latest_state,) if a is not None and since <= a.at <= until]
@@ -430,7 +432,7 @@ class BridgeLink:
 
     def _require_open(self) -> None:
         if self._closed.is_set():
-            raise NotConnectedError(f"the link to {self.where} is closed")
+            raise NotConnectedError(f"the link to the bridge for robot {self.robot_id!r} is closed")
 
     def close(self) -> None:
         """Stop heartbeats and close the session; never raises, and closing again does nothing."""
