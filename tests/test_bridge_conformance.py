@@ -1,4 +1,4 @@
-"""The conformance kit (drivers/zenoh_remote/conformance.py, ``lfp bridge-check``) over real Zenoh
+"""The conformance kit (drivers/zenoh_remote/conformance/, ``lfp bridge-check``) over real Zenoh
 sessions on loopback: the simulation bridge passes every check, and bridges with a fault planted
 in them (test doubles: a disabled watchdog, position limits checked against the wrong values,
 queries never answered, a pick_place check that looks at the first segment only, version 1
@@ -26,12 +26,13 @@ import zenoh
 
 from drivers.base import Lifecycle
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from drivers.mujoco_sim.driver import _FINGER_OPEN
+from drivers.mujoco_sim.hardware import FINGER_OPEN
 from drivers.zenoh_remote import bridge as bridge_module
 from drivers.zenoh_remote import framing, protocol
-from drivers.zenoh_remote.bridge import SimBridge
+from drivers.zenoh_remote.bridge import Bridge
 from drivers.zenoh_remote.conformance import (
     CHECK_NAMES,
+    CHECKS,
     GRIPPER_CHECKS,
     MOTION_CHECKS,
     Settings,
@@ -55,10 +56,12 @@ def driver():
 
 
 @contextmanager
-def serving(driver, bridge_class=SimBridge, **options):
-    """A bridge of ``bridge_class`` for ``driver`` on a free port; yields it and its URL."""
+def serving(driver, bridge_class=Bridge, **options):
+    """A bridge of ``bridge_class`` over ``driver``'s hardware on a free port, paced to the wall
+    clock; yields it and its URL."""
     port, robot_id = free_port(), f"conformance{next(_ids)}"
-    with bridge_class(driver, robot_id=robot_id, port=port, realtime_factor=1.0, **options) as bridge:
+    driver.hardware.realtime_factor = 1.0
+    with bridge_class(driver.hardware, robot_id=robot_id, port=port, **options) as bridge:
         yield bridge, f"zenoh://127.0.0.1:{port}/{robot_id}"
 
 
@@ -68,20 +71,21 @@ def by_name(results):
 
 def fingers_open(driver) -> bool:
     """Is the sim's gripper commanded open (what a closed gripper the kit left behind would show)?"""
-    return bool(driver.data.ctrl[driver.scene.gripper_actuator] == _FINGER_OPEN)
+    return bool(driver.data.ctrl[driver.scene.gripper_actuator] == FINGER_OPEN)
 
 
 @contextmanager
 def limits_widened_by(driver, margin_rad: float):
     """Test double of a bridge with a wrong limit check: while inside, the robot reports position
-    limits ``margin_rad`` wider than its own (the bridge checks against what the robot reports,
-    ``driver.limits``), so a trajectory beyond a true limit passes the bridge's check."""
-    true = driver.limits
-    driver.limits = dataclasses.replace(true, lower=true.lower - margin_rad, upper=true.upper + margin_rad)
+    limits ``margin_rad`` wider than its own (the bridge checks against what the hardware reports,
+    ``hardware.limits``), so a trajectory beyond a true limit passes the bridge's check."""
+    hardware = driver.hardware
+    true = hardware.limits
+    hardware._limits = dataclasses.replace(true, lower=true.lower - margin_rad, upper=true.upper + margin_rad)
     try:
         yield true
     finally:
-        driver.limits = true
+        hardware._limits = true
 
 
 # -- the simulation bridge conforms -------------------------------------------------------------
@@ -192,7 +196,7 @@ class _PutsTwice:
         self.publisher.put(payload)
 
 
-class RepeatsPickPlaceResults(SimBridge):
+class RepeatsPickPlaceResults(Bridge):
     """Test double: a bridge that publishes every pick_place_result twice."""
 
     def start(self):
@@ -299,6 +303,25 @@ def test_parse_bridge_url():
         parse_bridge_url("zenoh://127.0.0.1:7447/baxter?config=/nonexistent.json5")
     with pytest.raises(ValueError, match="unknown check"):
         run_conformance("zenoh://127.0.0.1:7447/baxter", only=["watchdog"])
+    for bad in ("sim", "sim+kinematic", 7447):  # a spec, but not a bridge's
+        with pytest.raises(ValueError, match="bad bridge URL"):
+            parse_bridge_url(bad)
+
+
+def test_the_checks_are_one_list():
+    """Names, groups, units and limits all come from CHECKS, one record per check."""
+    assert CHECK_NAMES == tuple(c.name for c in CHECKS) and len(set(CHECK_NAMES)) == len(CHECKS)
+    assert MOTION_CHECKS == tuple(c.name for c in CHECKS if c.group in ("motion", "gripper"))
+    assert GRIPPER_CHECKS == tuple(c.name for c in CHECKS if c.group == "gripper")
+    assert set(GRIPPER_CHECKS) < set(MOTION_CHECKS)  # a pick_place moves the arm too
+    limits = {c.name: (c.unit, c.limit_text(Settings())) for c in CHECKS}
+    assert limits["bridge_alive"] == limits["reconnection"] == ("s", "<= 5 s")
+    assert limits["joint_state_rate"] == ("Hz", ">= 40 Hz")
+    assert limits["refuse_without_heartbeat"] == ("rad", "moved <= 0.005 rad")
+    assert limits["pick_place_succeeds"] == ("rad", "end <= 0.01 rad")
+    assert limits["pick_place_stop"] == ("s", "<= 0.5 s")
+    assert CHECKS[0].limit_text(Settings(connect_timeout_s=0.5)) == "<= 0.5 s"
+    assert all(c.what and callable(c.run) for c in CHECKS)
 
 
 def test_default_limits_are_the_bridges(driver):

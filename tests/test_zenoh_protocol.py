@@ -248,7 +248,10 @@ def test_heartbeat_round_trip():
 
 @pytest.mark.parametrize("cell", [Cell(0, 0), Cell(14, 8), Cell(-1, 9)])
 def test_reset_puck_round_trip(cell):
-    assert messages.decode_reset_puck(messages.encode_reset_puck(cell)) == cell
+    assert messages.decode_reset_puck(messages.encode_reset_puck(cell)) == messages.ResetPuck(cell, None)
+    arm = np.array([0.1, -0.5, 0.0, 1.2, 0.0, 0.3, -0.1])
+    request = messages.decode_reset_puck(messages.encode_reset_puck(cell, arm))
+    assert request.cell == cell and np.array_equal(request.arm_position, arm)
 
 
 def test_empty_scene_round_trip():
@@ -263,7 +266,7 @@ def test_parse_gives_the_typed_object_of_every_kind():
     types = {"joint_state": JointState, "trajectory": messages.TrajectoryCommand, "trajectory_reply": messages.TrajectoryReply,
              "trajectory_result": messages.TrajectoryResult, "gripper": GripperCommand, "stop": messages.Stop,
              "reply": messages.Reply, "frame_request": messages.FrameRequest, "frame": messages.Frame, "status": messages.Status,
-             "heartbeat": messages.Heartbeat, "reset_puck": Cell, "empty_scene_request": messages.EmptySceneRequest,
+             "heartbeat": messages.Heartbeat, "reset_puck": messages.ResetPuck, "empty_scene_request": messages.EmptySceneRequest,
              "empty_scene": EmptyScene, "pick_place": messages.PickPlaceCommand,
              "pick_place_reply": messages.PickPlaceReply, "pick_place_result": messages.PickPlaceResult}
     samples = valid_messages()
@@ -569,6 +572,8 @@ def test_empty_scene_refuses_a_single_image():
     ("reset_puck", {"cell": [1.5, 2]}, "reset_puck.cell[0] must be an integer, got a number 1.5"),
     ("reset_puck", {"cell": [True, 2]}, "reset_puck.cell[0] must be an integer, got a boolean True"),
     ("reset_puck", {"cell": [0, 10**6]}, "reset_puck.cell[1] = 1000000 is outside [-10000, 10000]"),
+    ("reset_puck", {"arm_position": [0.1, "x"]}, "reset_puck.arm_position[1] must be a number"),
+    ("reset_puck", {"arm_position": 3}, "reset_puck.arm_position must be null or an array of 1 to 16 numbers"),
     ("stop", {"reason": 5}, "stop.reason must be a string, got a number 5"),
     ("frame_request", {"age": 1}, "frame_request header has unknown field(s) 'age'"),
     ("empty_scene_request", {"x": 1}, "empty_scene_request header has unknown field(s) 'x'"),
@@ -916,15 +921,18 @@ PURE_MODULES = ("errors", "fields", "framing", "keys", "messages", "safety", "pr
 
 def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
     """What a bridge vendors: the protocol's modules, numpy and three plain-data modules."""
-    modules = set()
+    modules, own = set(), {"drivers.zenoh_remote"}
     for name in PURE_MODULES:
-        tree = ast.parse((ROOT / "drivers" / "zenoh_remote" / f"{name}.py").read_text())
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Import):
-                modules.update(alias.name for alias in node.names)
-            elif isinstance(node, ast.ImportFrom) and node.level == 0:
-                modules.add(node.module)
-    own = {f"drivers.zenoh_remote.{name}" for name in PURE_MODULES} | {"drivers.zenoh_remote"}
+        here = ROOT / "drivers" / "zenoh_remote"
+        files = sorted((here / name).glob("*.py")) if (here / name).is_dir() else [here / f"{name}.py"]
+        assert files, name
+        for path in files:  # a package: every module of it
+            own.add(f"drivers.zenoh_remote.{name}" + ("" if path.stem in (name, "__init__") else f".{path.stem}"))
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.Import):
+                    modules.update(alias.name for alias in node.names)
+                elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                    modules.add(node.module)
     third_party = {name for name in modules - own if name.split(".")[0] not in sys.stdlib_module_names}
     # drivers.motion.trajectory appears only under TYPE_CHECKING (it imports ruckig).
     assert third_party == {"numpy", "core.errors", "core.types", "core.grid", "drivers.motion.trajectory"}
