@@ -1,6 +1,6 @@
 """BridgeLink (drivers/zenoh_remote/transport.py) over real Zenoh sessions on loopback.
 
-Against the simulation bridge (``SimBridge`` over a kinematic ``MujocoSimDriver``, paced at real
+Against the simulation bridge (``Bridge`` over a kinematic ``MujocoSimDriver``'s hardware, paced at real
 time): the token, the streams, heartbeats switched on and off, results by request id, typed
 query errors. Against a bridge that goes away while a result is awaited: closed, its token
 withdrawn, or (a stand-in bridge in a child process) killed; every wait returns or raises
@@ -27,7 +27,7 @@ from core.errors import BridgeLostError, DriverTimeoutError, NotConnectedError, 
 from core.types import JointTrajectory
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from drivers.zenoh_remote import messages as wire
-from drivers.zenoh_remote.bridge import SimBridge
+from drivers.zenoh_remote.bridge import Bridge
 from drivers.zenoh_remote.keys import Keys, zenoh_config
 from drivers.zenoh_remote.process import free_port
 from drivers.zenoh_remote.transport import BridgeLink, ZenohErrorReply, zenoh_config_of
@@ -46,7 +46,8 @@ def sim():
 @contextmanager
 def serving(sim):
     port, robot_id = free_port(), f"link{next(_ids)}"
-    with SimBridge(sim, robot_id=robot_id, port=port, realtime_factor=1.0) as bridge:
+    sim.hardware.realtime_factor = 1.0
+    with Bridge(sim.hardware, robot_id=robot_id, port=port) as bridge:
         yield bridge, f"zenoh://127.0.0.1:{port}/{robot_id}"
 
 

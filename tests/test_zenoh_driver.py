@@ -108,7 +108,7 @@ def test_a_killed_bridge_is_noticed_within_a_second_and_a_restarted_one_serves_a
         q = driver.arm_positions()
         times = np.linspace(0.0, 4.0, 201)
         swing = q + np.outer(np.sin(np.pi * times / 4.0) ** 2, [0.3, 0, 0, 0, 0, 0, 0])
-        trajectory = JointTrajectory(driver.arm_joints, times, swing, np.gradient(swing, times, axis=0),
+        trajectory = JointTrajectory(driver.hardware.arm_joint_names, times, swing, np.gradient(swing, times, axis=0),
                                      np.zeros_like(swing))
         failure = {}
 
@@ -138,12 +138,17 @@ def test_a_killed_bridge_is_noticed_within_a_second_and_a_restarted_one_serves_a
 
 
 def test_a_frame_older_than_the_set_age_is_refused(remote, monkeypatch):
-    assert remote.read_frame(max_age_s=0.5).image.shape == (480, 640, 3)
-    bridge_clock = remote._bridge_now
+    hardware = remote.hardware
+    assert hardware.camera_frame(max_age_s=0.5).image.shape == (480, 640, 3)
+    bridge_clock = hardware.clock
     # As if the bridge's camera had stopped 2 s ago: its latest frame is 2 s behind the bridge's clock.
-    monkeypatch.setattr(remote, "_bridge_now", lambda: bridge_clock() + 2.0)
+    monkeypatch.setattr(hardware, "clock", lambda: bridge_clock() + 2.0)
     with pytest.raises(StaleFrameError, match=r"camera frame is 2\.\d+ s old \(at most 0.5 s"):
-        remote.read_frame(max_age_s=0.5)
+        hardware.camera_frame(max_age_s=0.5)
+    with pytest.raises(StaleFrameError, match="camera frame is 2"):  # the driver's look refuses it too
+        remote.observe()
+    monkeypatch.undo()
+    remote.recover()
 
 
 def test_a_frozen_bridge_gives_a_clear_error_not_a_hang():
@@ -168,8 +173,9 @@ def test_a_frozen_bridge_gives_a_clear_error_not_a_hang():
 def test_an_observation_reuses_the_cameras_latest_frame_until_something_is_sent(remote):
     remote.reset_puck(Cell(5, 5))
     fetched = []
-    real = remote.read_frame
-    remote.read_frame = lambda *a, **k: fetched.append(1) or real(*a, **k)
+    hardware = remote.hardware
+    real = hardware.query  # counted: the camera queries that go out over the wire
+    hardware.query = lambda key, *a, **k: (key == hardware.keys.camera and fetched.append(1)) or real(key, *a, **k)
     try:
         first, second = remote.observe(), remote.observe()  # the robot's clock has not moved: one frame
         assert len(fetched) == 1 and np.array_equal(first.image, second.image)
@@ -182,4 +188,4 @@ def test_an_observation_reuses_the_cameras_latest_frame_until_something_is_sent(
         remote.reset_puck(Cell(5, 5))  # a command again: the next look fetches
         assert np.array_equal(remote.observe().image, first.image) and len(fetched) == 2
     finally:
-        remote.read_frame = real
+        hardware.query = real

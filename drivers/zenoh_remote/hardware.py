@@ -313,13 +313,13 @@ class ZenohHardware(Hardware):
         """The camera's latest frame; StaleFrameError if it is older than ``max_age_s``. While
         nothing was sent since the last frame and the robot's clock has not moved on by a camera
         frame, that frame is still the camera's latest and is given again."""
+        max_age = self.link.max_frame_age_s if max_age_s is None else max_age_s
         last = self._last_frame
         if last is not None and last[0] == self._commands_sent:
             with self._state_lock:
                 newest = self._latest_state[0].stamp if self._latest_state else -np.inf
-            if newest - last[1].stamp <= self.link.frame_period_s:
+            if newest - last[1].stamp <= self.link.frame_period_s and self.clock() - last[1].stamp <= max_age:
                 return last[1]
-        max_age = self.link.max_frame_age_s if max_age_s is None else max_age_s
         answer = wire.decode_frame_answer(self.query(self.keys.camera, wire.encode_frame_request(),
                                                      self.link.query_timeout_s))
         self._check_reply(answer, "camera frame")
