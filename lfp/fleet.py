@@ -16,261 +16,31 @@ robot and why it left. A trajectory that failed for a task reason (the arm could
 puck, and the robot recovered) is a failure result, as in :func:`lfp.evaluate.evaluate`. The
 evaluation ends in a :class:`FleetError` only when no robot is left for the starts still to run.
 
-Two kinds of robot, each driven from a fleet thread:
-
-* :class:`ProcessRobot`: a driver (by its spec) in a child process of its own, what
-  :meth:`Fleet.open` makes of every spec. A simulation needs one: MuJoCo's OpenGL context belongs
-  to the thread that made it. A remote robot needs one too: its client plans the arm's motion,
-  removes the arm from the images and runs the policy, and two such clients in one interpreter
-  starve each other's heartbeat (measured: the bridge's 0.3 s watchdog stopped a pick-and-place,
-  frames went stale). It builds its own policy there, so the policy's recipe (``make_policy``)
-  must be picklable (:class:`CheckpointPolicy` is).
-* :class:`DriverRobot`: a driver object in this process (what the child runs, and what a caller
-  with a connected driver may pass).
+Each robot is driven from a fleet thread: a driver in a child process of its own
+(:class:`ProcessRobot`, what :meth:`Fleet.open` makes of every spec) or one in this process
+(:class:`DriverRobot`); :mod:`lfp.fleet_robots` says why each.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import sys
 import threading
 import time
-import traceback
-from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Callable, Sequence
 from contextlib import nullcontext
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
-from core.errors import DriverError
-from core.grid import ACTIONS, Cell
-from lfp.policy import Policy
+from core.driver_spec import SimSpec, parse_driver_spec
+from core.grid import Cell
+from lfp.checkpoint_policy import CheckpointPolicy, room_normaliser
+from lfp.fleet_robots import DriverRobot, FleetError, PolicyFactory, ProcessRobot, Robot, RobotLost
 from lfp.tasks import Task
-from lfp.trajectory import TrajectoryResult, run_trajectory
+from lfp.trajectory import TrajectoryResult
 
-#: What a robot builds its policy from, for one task: ``make_policy(driver, task)``. The driver
-#: gives the robot's own camera (its view of the grid).
-PolicyFactory = Callable[[object, Task], Policy]
-
-
-class RobotLost(Exception):
-    """The robot left the fleet; the message says why."""
-
-
-class FleetError(RuntimeError):
-    """The evaluation cannot go on: no robot is left, or a robot hit a bug (not a fault)."""
-
-
-@dataclass(frozen=True)
-class CheckpointPolicy:
-    """The LfP policy from ``lfp train``'s checkpoints in ``models``, seen through the robot's own
-    camera. Picklable, so a :class:`ProcessRobot` builds it in its own process."""
-
-    models: Path
-    mode: str
-    metric: str
-    device: str = "cpu"
-    action_predictor: str = "four"  # or "conditional": one action-conditional network (lfp.action_conditional)
-    horizon: int = 1  # 2: a two-action look-ahead (LfPPolicy)
-    recovery: str | None = None  # lfp.recovery.RECOVERIES; None: Algorithm 1 as the paper has it
-    # lfp.room.NORMALISATIONS; None: as the models' room.npz says (none where they have none)
-    normalise: str | None = None
-
-    def load(self, task: str):
-        """The task's expert and the action predictors; a missing or bad checkpoint fails here."""
-        from lfp.action_conditional import ACTION_PREDICTOR_KINDS, load_conditional
-        from lfp.policy import ActionPredictors
-        from lfp.prednet import load_checkpoint
-
-        if self.action_predictor not in ACTION_PREDICTOR_KINDS:
-            raise ValueError(f"unknown action predictor {self.action_predictor!r}; expected one of "
-                             f"{', '.join(ACTION_PREDICTOR_KINDS)}")
-        if self.action_predictor == "conditional":
-            actions = load_conditional(Path(self.models), self.device)
-        else:
-            actions = ActionPredictors([load_checkpoint(Path(self.models) / f"{a.value}.safetensors",
-                                                        map_location=self.device)[0] for a in ACTIONS])
-        expert = load_checkpoint(Path(self.models) / f"{task}.safetensors", map_location=self.device)[0]
-        return expert, actions
-
-    def __call__(self, driver, task: Task) -> Policy:
-        from lfp.policy import LfPPolicy
-        from lfp.view import GridView
-
-        expert, actions = self.load(task.name)
-        view = GridView.from_camera(driver.describe()["camera"], actions.config.height, actions.config.width)
-        return LfPPolicy(expert, actions, view, mode=self.mode, metric=self.metric, horizon=self.horizon,
-                         recovery=self.recovery, room=room_normaliser(Path(self.models), driver, view, self.normalise))
-
-
-def room_normaliser(models: Path, driver, view, method: str | None = None):
-    """The map of ``driver``'s views into the light of the room the models learnt in
-    (:mod:`lfp.room`), from the models' ``room.npz`` and the background the robot measured of its
-    own room; None where nothing is to be done (``method`` "none", or None with models that have
-    no room reference)."""
-    from lfp.room import RoomError, RoomReference, check_normalisation
-
-    reference = RoomReference.load(models)
-    method = check_normalisation(method) if method is not None else (reference.method if reference else "none")
-    if method == "none":
-        return None
-    if reference is None:
-        raise RoomError(f"{models} has no room.npz (the training room's background): train the models "
-                        f"again with lfp train, or evaluate with --normalise none")
-    if (reference.background.shape[1], reference.background.shape[2]) != (view.height, view.width):
-        raise RoomError(f"{models}/room.npz is for {reference.background.shape[1]}x{reference.background.shape[2]} "
-                        f"views, the models take {view.height}x{view.width}")
-    return reference.normaliser(view(driver.background()), method)
-
-
-# --------------------------------------------------------------------------------------------
-# Robots
-
-
-class Robot(ABC):
-    """One member of a fleet: connects once, then runs trajectories of one evaluation at a time."""
-
-    name: str
-
-    @abstractmethod
-    def connect(self) -> None:
-        """Connect to the robot; :class:`RobotLost` if it cannot."""
-
-    @abstractmethod
-    def begin(self, make_policy: PolicyFactory, task: Task) -> None:
-        """Build this robot's policy for ``task`` (a new evaluation)."""
-
-    @abstractmethod
-    def run(self, start: Cell, max_steps: int) -> TrajectoryResult:
-        """One trajectory from ``start``, its result naming this robot; :class:`RobotLost` if the
-        robot faulted and the trajectory must run elsewhere."""
-
-    @abstractmethod
-    def close(self) -> None: ...
-
-
-class DriverRobot(Robot):
-    """A driver in this process (connected already, or connected by :meth:`connect`)."""
-
-    def __init__(self, name: str, driver) -> None:
-        self.name, self.driver = name, driver
-        self.policy: Policy | None = None
-        self.task: Task | None = None
-
-    def connect(self) -> None:
-        try:
-            self.driver.connect()
-        except DriverError as error:
-            raise RobotLost(f"could not connect: {type(error).__name__}: {error}") from None
-
-    def begin(self, make_policy: PolicyFactory, task: Task) -> None:
-        try:
-            self.policy, self.task = make_policy(self.driver, task), task
-        except DriverError as error:  # the robot could not describe its camera
-            raise RobotLost(f"{type(error).__name__}: {error}") from None
-
-    def run(self, start: Cell, max_steps: int) -> TrajectoryResult:
-        result = run_trajectory(self.driver, self.policy, self.task, start, max_steps=max_steps)
-        if result.error is not None:
-            if result.connection_lost:
-                raise RobotLost(result.error)
-            try:
-                self.driver.recover()
-            except DriverError as error:
-                raise RobotLost(f"{result.error}; then it could not recover: {type(error).__name__}: {error}") from None
-            # The robot is back: the trajectory failed for a task reason and counts as a failure.
-            print(f"evaluate: {self.name}: {self.task.name} {result.mode} from {start}: {result.error}; "
-                  "recovered the driver", file=sys.stderr, flush=True)
-        return replace(result, robot=self.name)
-
-    def close(self) -> None:
-        self.driver.close()
-
-
-class ProcessRobot(Robot):
-    """A driver (by its spec, :func:`drivers.registry.open_driver`) in a child process of its own.
-
-    The child runs a :class:`DriverRobot`; what it answers comes back through a pipe. A child that
-    dies (or whose robot faults) is a lost robot; an exception there that is not a driver fault
-    (a bug, a bad checkpoint) is a :class:`FleetError` here, with the child's traceback."""
-
-    def __init__(self, name: str, spec: str, calibration_dir: Path | None = None, threads: int = 1) -> None:
-        self.name, self.spec = name, spec
-        context = multiprocessing.get_context("spawn")  # no fork: torch's and Zenoh's threads do not survive one
-        self._conn, child = context.Pipe()
-        self._process = context.Process(target=_serve_robot, name=f"lfp-robot-{name}", daemon=True,
-                                        args=(child, name, spec, calibration_dir, threads))
-        self._process.start()
-        child.close()
-
-    def connect(self) -> None:
-        self._ask(("connect",))
-
-    def begin(self, make_policy: PolicyFactory, task: Task) -> None:
-        self._ask(("begin", make_policy, task))
-
-    def run(self, start: Cell, max_steps: int) -> TrajectoryResult:
-        return self._ask(("run", start, max_steps))
-
-    def close(self) -> None:
-        if self._process.is_alive():
-            try:
-                self._conn.send(("close",))
-            except OSError:
-                pass
-            self._process.join(30)
-        if self._process.is_alive():
-            self._process.kill()
-            self._process.join()
-        self._conn.close()
-
-    def _ask(self, message: tuple):
-        try:
-            self._conn.send(message)
-            while not self._conn.poll(0.2):
-                if not self._process.is_alive() and not self._conn.poll():
-                    raise EOFError
-            kind, payload = self._conn.recv()
-        except (EOFError, OSError):
-            self._process.join(5)
-            raise RobotLost(f"its process ended (exit code {self._process.exitcode})") from None
-        if kind == "lost":
-            raise RobotLost(payload)
-        if kind == "error":
-            raise FleetError(f"robot {self.name}: {payload}")
-        return payload
-
-
-def _serve_robot(conn, name: str, spec: str, calibration_dir: Path | None, threads: int) -> None:
-    """The child process of a :class:`ProcessRobot`: answer its requests until told to close."""
-    import torch
-
-    from drivers.registry import open_driver  # the backend is imported here, in the child
-
-    torch.set_num_threads(threads)
-    robot = DriverRobot(name, open_driver(spec, calibration_dir))
-    try:
-        while True:
-            try:
-                request, *arguments = conn.recv()
-            except EOFError:  # the fleet went away
-                return
-            if request == "close":
-                return
-            try:
-                handler = {"connect": robot.connect, "begin": robot.begin, "run": robot.run}[request]
-                conn.send(("done", handler(*arguments)))
-            except RobotLost as lost:
-                conn.send(("lost", str(lost)))
-            except Exception:
-                conn.send(("error", traceback.format_exc(limit=8)))
-    finally:
-        robot.close()
-
-
-# --------------------------------------------------------------------------------------------
-# The fleet
+__all__ = ["CheckpointPolicy", "DriverRobot", "Fleet", "FleetError", "PolicyFactory", "ProcessRobot", "Robot",
+           "RobotLost", "RobotTally", "robot_names", "room_normaliser"]
 
 
 @dataclass
@@ -325,7 +95,7 @@ class Fleet:
         """A fleet of one robot per driver spec, each in a process of its own (``threads`` torch
         threads there), connected side by side. A robot that cannot connect is left out (the
         report says why); none at all is a :class:`FleetError`."""
-        from drivers.registry import open_driver
+        from lfp.backends import open_driver
 
         names = robot_names(specs)
         for spec in specs:  # a bad spec fails now, before any process starts
@@ -487,7 +257,7 @@ def robot_names(specs: Sequence[str]) -> list[str]:
     names = []
     for spec in specs:
         count = specs.count(spec)
-        if count > 1 and not spec.startswith("sim"):
+        if count > 1 and not isinstance(parse_driver_spec(spec), SimSpec):
             raise ValueError(f"driver {spec!r} is given {count} times; a robot can run only one start at a time")
         names.append(f"{spec}#{specs[:len(names) + 1].count(spec)}" if count > 1 else spec)
     return names

@@ -37,7 +37,6 @@ a name another task has. The error is a :class:`TaskFileError` naming the file a
 from __future__ import annotations
 
 import re
-import tomllib
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -52,6 +51,9 @@ from lfp.task_model import (
     Rule,
     Task,
 )
+from lfp.toml_lines import TomlReader, read_toml
+
+__all__ = ["TaskFileError", "load_task_file", "parse_task"]
 
 _NAME = re.compile(r"[a-z][a-z0-9_-]*")
 _RESERVED_NAMES = {"all", "actions", PRIMITIVE, *(a.value for a in ACTIONS)}  # predictor names too
@@ -67,69 +69,11 @@ class TaskFileError(ValueError):
     """A task file that cannot be used; the message names the file and the line."""
 
 
-class _Lines:
-    """Where each key of a TOML file is stated: tomllib gives values, not positions."""
+class _Reader(TomlReader):
+    """A task file being checked: the values it writes, each named by its line."""
 
-    _HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.-]+)\s*\]\]?")
-    _KEY = re.compile(r"^\s*([A-Za-z0-9_-]+)\s*=")
-
-    def __init__(self, text: str) -> None:
-        self.text_lines = text.splitlines()
-        self.keys: dict[tuple[str, int | None, str], int] = {}
-        self.tables: dict[tuple[str, int | None], int] = {}
-        table, index, counts = "", None, {}
-        for number, line in enumerate(self.text_lines, 1):
-            header = self._HEADER.match(line)
-            if header:
-                table = header.group(2)
-                if header.group(1) == "[[":
-                    index = counts.get(table, 0)
-                    counts[table] = index + 1
-                else:
-                    index = None
-                self.tables[table, index] = number
-                continue
-            key = self._KEY.match(line)
-            if key:
-                self.keys.setdefault((table, index, key.group(1)), number)
-
-    def of(self, table: str, index: int | None, key: str | None = None) -> int | None:
-        if key is not None and (table, index, key) in self.keys:
-            return self.keys[table, index, key]
-        if key is not None and table == "":  # a top-level key written as a table: [key] or [[key]]
-            found = self.tables.get((key, None)) or self.tables.get((key, 0))
-            if found is not None:
-                return found
-        return self.tables.get((table, index))
-
-    def of_cell(self, line: int | None, cell: Cell) -> int | None:
-        """The line at or after ``line`` (a key's) that writes ``cell`` as ``[x, y]``."""
-        if line is None:
-            return None
-        pattern = re.compile(rf"\[\s*{cell.x}\s*,\s*{cell.y}\s*\]")
-        for number in range(line, min(line + 200, len(self.text_lines)) + 1):
-            if pattern.search(self.text_lines[number - 1]):
-                return number
-            if number > line and self._KEY.match(self.text_lines[number - 1]):
-                break
-        return line
-
-
-class _Reader:
     def __init__(self, path: Path, text: str) -> None:
-        self.path = path
-        self.lines = _Lines(text)
-
-    def fail(self, line: int | None, message: str) -> TaskFileError:
-        where = f"{self.path} line {line}" if line is not None else str(self.path)
-        return TaskFileError(f"{where}: {message}")
-
-    def check_keys(self, data: dict, allowed: Iterable[str], table: str, index: int | None, what: str) -> None:
-        allowed = set(allowed)
-        for key in data:
-            if key not in allowed:
-                raise self.fail(self.lines.of(table, index, key),
-                                f"unknown key {key!r} in {what}; expected one of: {', '.join(sorted(allowed))}")
+        super().__init__(path, text, TaskFileError)
 
     def cell(self, value, line: int | None) -> Cell:
         if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, int) and not isinstance(v, bool)
@@ -186,14 +130,7 @@ def _names(moves: Iterable[HumanMove]) -> str:
 def load_task_file(path: str | Path) -> Task:
     """The task in the TOML file ``path``; a :class:`TaskFileError` naming the line otherwise."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise TaskFileError(f"cannot read task file {path}: {error.strerror or error}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:  # its message names the line and column
-        raise TaskFileError(f"{path}: not valid TOML: {error}") from None
+    data, text = read_toml(path, "task file", TaskFileError)
     return parse_task(data, _Reader(path, text))
 
 

@@ -1,14 +1,18 @@
-"""Worker processes for ``lfp reproduce``: commands (``lfp train``, ``lfp evaluate``) run side by
+"""Worker processes for ``lfp reproduce``: commands (a training, ``lfp evaluate``) run side by
 side, each as soon as the jobs it needs have finished, with their progress on the user's
 terminal the whole way.
 
-Each job is one command whose output goes to its own log file. The pool reads that output as it comes: the last line (or progress-bar update) of every
-running job is shown on one status line, rewritten in place on a terminal and printed every
-``every_s`` seconds otherwise (a log, CI), and each job's end is reported with its last line.
+Each job is one command whose output goes to its own log file: an ``lfp`` command
+(:func:`lfp_command`) or a call of a library function in a process of its own
+(:func:`call_command`). The pool reads that output as it comes: the last line (or progress-bar
+update) of every running job is shown on one status line, rewritten in place on a terminal and
+printed every ``every_s`` seconds otherwise (a log, CI), and each job's end is reported with its
+last line.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 import subprocess
 import sys
@@ -18,10 +22,22 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+__all__ = ["Job", "WorkerError", "call_command", "lfp_command", "run_jobs"]
+
 
 def lfp_command(*arguments: str) -> list[str]:
     """The command line of ``lfp ARGUMENTS`` in this Python environment."""
     return [sys.executable, "-m", "lfp.cli", *arguments]
+
+
+def call_command(target: str, *arguments: str) -> list[str]:
+    """The command line that calls ``target`` ("package.module:function") with the string
+    ``arguments`` in a process of its own, in this Python environment; the function's return
+    value is the process's exit status."""
+    module, _, function = target.partition(":")
+    if not module or not function:
+        raise ValueError(f"a worker's target is 'package.module:function', got {target!r}")
+    return [sys.executable, "-m", "lfp.workers", target, *arguments]
 
 
 @dataclass
@@ -168,3 +184,13 @@ def run_jobs(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 3
             log.close()
     if failed:
         raise WorkerError("; ".join(f"{label} failed, see {log}" for label, log in failed.items()))
+
+
+def _call(argv: list[str]) -> int:
+    """What :func:`call_command`'s process runs: import the target and call it."""
+    module, _, function = argv[0].partition(":")
+    return getattr(importlib.import_module(module), function)(*argv[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(_call(sys.argv[1:]))

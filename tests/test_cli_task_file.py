@@ -5,7 +5,8 @@ import textwrap
 from dataclasses import replace
 
 from lfp.cli import main
-from lfp.reproduce import QUICK, _evaluate_jobs, _train_jobs
+from lfp.reproduce import QUICK, evaluate_jobs, train_jobs
+from lfp.train_models import TrainRequest
 
 # A small task of its own (no code knows it): push the puck down column 2 to the bottom row.
 TASK = """\
@@ -67,15 +68,17 @@ def test_reproduce_on_a_task_file_passes_it_to_every_worker(tmp_path):
     config = QUICK.with_tasks([str(task)])
     assert config.tasks == (str(task),)
     assert config.predictors == ("column-two-down", "up", "down", "left", "right")
-    train = {job.label: job.command for job in _train_jobs(tmp_path / "d", tmp_path / "m", config)}
-    assert str(task) in train["train column-two-down"] and str(task) not in train["train up"]
-    evaluations = _evaluate_jobs(tmp_path / "m", tmp_path / "o", config, None)
+    # Each training worker gets its request (lfp.train_models.train_worker): the expert's names the file.
+    train = {job.label: TrainRequest.from_dict(json.loads(job.command[-1])["request"])
+             for job in train_jobs(tmp_path / "d", tmp_path / "m", config)}
+    assert train["train column-two-down"].tasks == (str(task),) and train["train up"].tasks == ()
+    evaluations = evaluate_jobs(tmp_path / "m", tmp_path / "o", config, None)
     assert {job.label for job in evaluations} >= {"evaluate column-two-down sequence (mse-minus-change)",
                                                    "evaluate column-two-down single (mse-minus-change)"}
     assert all(str(task) in job.command for job in evaluations)
     # Every evaluation recovers as the config says (untried by default; none: the paper's loop).
     assert all(job.command[job.command.index("--recovery") + 1] == "untried" for job in evaluations)
-    plain = _evaluate_jobs(tmp_path / "m", tmp_path / "o", replace(config, recovery="none"), None)
+    plain = evaluate_jobs(tmp_path / "m", tmp_path / "o", replace(config, recovery="none"), None)
     assert all(job.command[job.command.index("--recovery") + 1] == "none" for job in plain)
-    # The paper's tasks go by name, as they always did.
+    # The paper's tasks go by name.
     assert QUICK.with_tasks(["movetopos"]).tasks == ("movetopos",)

@@ -74,12 +74,12 @@ def test_lfp_train_refuses_unknown_predictors_and_missing_data(tmp_path, capsys)
 
 
 def test_training_json_is_merged_and_a_failed_write_keeps_the_old_one(tmp_path):
-    from lfp.cli import _merge_training_summary
+    from lfp.train_models import merge_training_summary
 
     path = tmp_path / "training.json"
-    _merge_training_summary(path, {"up": {"ratio": 0.5}})
-    _merge_training_summary(path, {"down": {"ratio": 0.4}})  # another lfp train in the same folder
+    merge_training_summary(path, {"up": {"ratio": 0.5}})
+    merge_training_summary(path, {"down": {"ratio": 0.4}})  # another lfp train in the same folder
     with pytest.raises(TypeError):
-        _merge_training_summary(path, {"left": {"ratio": object()}})
+        merge_training_summary(path, {"left": {"ratio": object()}})
     assert json.loads(path.read_text()) == {"up": {"ratio": 0.5}, "down": {"ratio": 0.4}}
     assert [p.name for p in tmp_path.iterdir()] == ["training.json"]

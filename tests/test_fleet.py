@@ -196,25 +196,25 @@ def test_robot_names_and_refusals(tmp_path, capsys):
 
 
 def test_reproduce_runs_each_evaluation_over_the_whole_fleet_one_at_a_time(tmp_path):
-    from lfp.reproduce import QUICK, _evaluate_jobs, _evaluation_dir, fleet_report
+    from lfp.reproduce import QUICK, evaluate_jobs, evaluation_dir, fleet_report
 
     a, b = "zenoh://127.0.0.1:7447/baxter-a", "zenoh://127.0.0.1:7448/baxter-b"
-    assert QUICK.with_drivers(["sim+kinematic"]).driver == "sim+kinematic"  # one: every stage, as before
+    assert QUICK.with_drivers(["sim+kinematic"]).driver == "sim+kinematic"  # one: every stage
     assert QUICK.with_drivers(["sim+kinematic"]).evaluation_robots == ("sim+kinematic",)
     config = QUICK.with_drivers([a, b])
     assert config.driver == "sim" and config.evaluation_robots == (a, b)  # the sim's human still collects
-    jobs = _evaluate_jobs(tmp_path / "models", tmp_path, config, None)
+    jobs = evaluate_jobs(tmp_path / "models", tmp_path, config, None)
     for previous, job in zip([None, *jobs], jobs):
         assert [job.command[k + 1] for k, part in enumerate(job.command) if part == "--driver"] == [a, b]
         assert (previous is None) or previous.label in job.needs  # the robots serve one evaluation at a time
-    single = _evaluate_jobs(tmp_path / "models", tmp_path, QUICK, None)
-    assert not any(other.label in job.needs for job in single for other in single)  # side by side, as before
+    single = evaluate_jobs(tmp_path / "models", tmp_path, QUICK, None)
+    assert not any(other.label in job.needs for job in single for other in single)  # one robot each: side by side
     # The report adds up what every evaluation's fleet said.
     for folder, robots in (("movetopos-sequence", [{"name": a, "starts": 2, "dropped": None},
                                                    {"name": b, "starts": 1, "dropped": "BridgeLostError: gone"}]),
                            ("pushpull-single", [{"name": a, "starts": 1, "dropped": None},
                                                 {"name": b, "starts": 2, "dropped": None}])):
-        path = _evaluation_dir(tmp_path, config.metric) / folder / "summary.json"
+        path = evaluation_dir(tmp_path, config.metric) / folder / "summary.json"
         path.parent.mkdir(parents=True)
         path.write_text(json.dumps({"metric": config.metric, "tasks": {}, "robots": robots}))
     assert fleet_report(tmp_path, config) == [

@@ -1,0 +1,131 @@
+"""The composition root of the learning side: the one module of ``lfp/`` that reaches the backends
+(``drivers/``, ``calibration/``, ``robots/``).
+
+Every function imports its backend inside itself, when called: importing this module (or any of
+``lfp/``) loads no simulator, transport or calibration code. Each is a thin call of the backend's
+own API; the rest of ``lfp/`` gets drivers, plain data and callables from here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from core.driver_spec import DriverSpec
+
+if TYPE_CHECKING:
+    import argparse
+
+    from core.recording import RobotRecorder
+
+__all__ = [
+    "bridge_url_check",
+    "calibrate",
+    "conformance_checks",
+    "conformance_table_header",
+    "describe_perturbation",
+    "open_driver",
+    "perturbation_names",
+    "random_room",
+    "room_perturbation",
+    "run_bridge_conformance",
+    "serve_sim_bridge",
+]
+
+
+# -- robots ------------------------------------------------------------------------------------
+def open_driver(spec: str | DriverSpec = "sim", calibration_dir: str | Path | None = None,
+                operator: Callable[[str], None] | None = None):
+    """A configured (not yet connected) driver for ``spec`` (``core.driver_spec``); ValueError
+    for a bad spec. ``calibration_dir``: a camera calibration written by ``lfp calibrate``;
+    ``operator``: asked when a real robot needs a person."""
+    from drivers.registry import open_driver as registry_open
+
+    return registry_open(spec, calibration_dir, operator)
+
+
+# -- the simulated world -----------------------------------------------------------------------
+def perturbation_names() -> list[str]:
+    """The named perturbations of the simulated world (``sim+perturb=NAME``), in the sim's order."""
+    from drivers.mujoco_sim.perturbations import PERTURBATIONS
+
+    return list(PERTURBATIONS)
+
+
+def describe_perturbation(text: str) -> dict:
+    """A perturbation (a name, ``KIND=VALUE`` or several joined by ``,``) as plain data: its name,
+    description, the cells it covers, whether it needs a fresh calibration and new
+    demonstrations. ValueError naming what is known for an unknown one."""
+    from drivers.mujoco_sim.perturbations import get_perturbation
+
+    return get_perturbation(text).summary()
+
+
+def random_room(seed: int, episode: str) -> dict:
+    """The room ``episode`` is recorded in under room seed ``seed`` (plain data); ValueError for a
+    bad seed."""
+    from drivers.mujoco_sim.rooms import random_room as draw
+
+    return draw(seed, episode)
+
+
+def room_perturbation(room: dict) -> str:
+    """A room of :func:`random_room` as a perturbation's text (``sim+perturb=TEXT``)."""
+    from drivers.mujoco_sim.rooms import room_perturbation as as_text
+
+    return as_text(room)
+
+
+# -- camera calibration ------------------------------------------------------------------------
+def calibrate(args: argparse.Namespace) -> int:
+    """``lfp calibrate`` with its parsed options; the exit status."""
+    from calibration.command import run_calibrate
+
+    return run_calibrate(args)
+
+
+# -- Zenoh bridges -----------------------------------------------------------------------------
+def serve_sim_bridge(robot_id: str, port: int, config: Path | None, realtime_factor: float,
+                     recorder: RobotRecorder | None, on_ready: Callable[[], None]) -> None:
+    """Serve the MuJoCo simulation over Zenoh until stopped; ``on_ready()`` once it listens."""
+    from drivers.registry import open_driver as registry_open
+    from drivers.zenoh_remote.bridge import SimBridge
+
+    with registry_open("sim") as driver:
+        bridge = SimBridge(driver, robot_id=robot_id, port=port, config=config, realtime_factor=realtime_factor,
+                           recorder=recorder)
+        with bridge:
+            on_ready()
+            bridge.serve_forever()
+
+
+def bridge_url_check(url: str) -> None:
+    """ValueError for a bridge URL the conformance checks cannot use."""
+    from drivers.zenoh_remote.conformance import parse_bridge_url
+
+    parse_bridge_url(url)
+
+
+def conformance_checks() -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    """The conformance checks by name, in order: all of them, those that move the arm, those
+    that close and open the gripper."""
+    from drivers.zenoh_remote.conformance import CHECK_NAMES, GRIPPER_CHECKS, MOTION_CHECKS
+
+    return tuple(CHECK_NAMES), tuple(MOTION_CHECKS), tuple(GRIPPER_CHECKS)
+
+
+def conformance_table_header() -> str:
+    from drivers.zenoh_remote.conformance import table_header
+
+    return table_header()
+
+
+def run_bridge_conformance(url: str, motion: bool, gripper: bool, connect_timeout_s: float,
+                           on_row: Callable[[str], None]) -> list:
+    """Run the conformance checks against the bridge at ``url``; ``on_row`` gets each result's
+    table row as it is known. The results (``name``, ``passed``, ``to_dict()``), in order."""
+    from drivers.zenoh_remote.conformance import Settings, format_row, run_conformance
+
+    return run_conformance(url, motion=motion, gripper=gripper, settings=Settings(connect_timeout_s=connect_timeout_s),
+                           progress=lambda result: on_row(format_row(result)))

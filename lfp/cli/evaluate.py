@@ -1,0 +1,191 @@
+"""``lfp evaluate`` (the policy from every start of a task, scored; over one robot or a fleet) and
+``lfp robustness`` (that evaluation under one change of the simulated scene at a time)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from lfp.cli.common import RECORD_HELP, TASK_HELP, check_device, check_folder, tasks
+from lfp.room import NORMALISATIONS
+
+__all__ = ["add_evaluate_parser", "add_robustness_parser", "run_evaluate", "run_robustness"]
+
+
+def add_evaluate_parser(sub) -> None:
+    e = sub.add_parser("evaluate", help="run the policy from every start of a task and score it")
+    e.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
+    e.add_argument("--out", type=Path, required=True, help="folder for trajectories (JSON lines) and summary.json")
+    e.add_argument("--task", action="append", metavar="TASK", help="evaluate this task: " + TASK_HELP)
+    e.add_argument("--mode", choices=("both", "sequence", "single"), default="both")
+    e.add_argument("--horizon", type=int, choices=(1, 2), default=1,
+                   help="1: Algorithm 1 (default); 2: also compare P with every pair of actions and perform the best "
+                        "plan whole (for a human who moves diagonally or two cells at once)")
+    e.add_argument("--recovery", choices=("none", "runner-up", "untried", "reset-expert"), default="untried",
+                   help="when the puck is seen again in a cell it was in (a blocked move, a loop), do something else "
+                        "once: the runner-up action, the best action not yet tried from that cell (the default), or "
+                        "the expert read afresh from the current image; none: Algorithm 1 as the paper has it "
+                        "(lfp/recovery.py)")
+    e.add_argument("--metric", default="mse-minus-change",
+                   help="mse (the paper's), mse-minus-change or mse-minus-local-change (lfp/policy.py)")
+    e.add_argument("--normalise", choices=NORMALISATIONS, default=None,
+                   help="map the robot's views into the light of the room the models learnt in, by the background its "
+                        "calibration measured (lfp/room.py): flat-field, gain-offset or none; default: as the "
+                        "models' room.npz says (none without one)")
+    e.add_argument("--action-predictor", choices=("four", "conditional"), default="four",
+                   help="four: the four action networks (up, down, left, right.safetensors); conditional: the one "
+                        "action-conditional network (actions.safetensors, lfp train --predictors actions)")
+    e.add_argument("--driver", action="append", metavar="SPEC",
+                   help="robot backend: sim (default: real arm motion, arm removal), sim+kinematic, sim+robot-hidden "
+                        "(the renderer hides the robot: the oracle), zenoh://HOST:PORT/ROBOT_ID; given several times, "
+                        "a fleet: the starts spread over the robots (a robot that faults hands its starts to the others)")
+    e.add_argument("--calibration", type=Path, help="camera calibration folder (lfp calibrate); default: "
+                   "the sim calibrates its camera when it starts")
+    e.add_argument("--sample", type=int, default=0, help="evaluate about this many evenly spread starts (0: all)")
+    e.add_argument("--max-steps", type=int, default=50)
+    e.add_argument("--threads", type=int, default=2)
+    e.add_argument("--device", default="cpu", help="cpu (default) or cuda: where the networks run")
+    e.add_argument("--no-progress", action="store_true")
+    e.add_argument("--record", type=Path, metavar="FILE.rrd", help=RECORD_HELP)
+    e.set_defaults(func=run_evaluate)
+
+
+def add_robustness_parser(sub) -> None:
+    rb = sub.add_parser("robustness", help="the evaluation under one change of the simulated scene at a time")
+    rb.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
+    rb.add_argument("--out", type=Path, required=True, help="folder for results.json, robustness.md, pictures (resumed)")
+    rb.add_argument("--perturb", nargs="+", metavar="NAME", help="perturbations to run (default: all; "
+                    "the names of drivers/mujoco_sim/perturbations.py, or parametric KIND=VALUE such as light=0.4, "
+                    "several in one joined by ',': light=0.6,noise=8); the unperturbed baseline always runs")
+    rb.add_argument("--sweep", action="store_true", help="run the severity sweeps (light, puck size, noise, blur, "
+                    "camera moved and turned, each at several strengths) and three combinations "
+                    "(lfp/robustness_sweeps.py); with --perturb, those too; the report adds a table per sweep "
+                    "and OUT/sweeps.png")
+    rb.add_argument("--task", nargs="+", choices=("movetopos", "pushpull"), default=["movetopos", "pushpull"])
+    rb.add_argument("--mode", nargs="+", choices=("sequence", "single"), default=["sequence", "single"])
+    rb.add_argument("--sample", type=int, default=12, help="about this many evenly spread starts (0: all)")
+    rb.add_argument("--metric", default="mse-minus-change")
+    rb.add_argument("--normalise", choices=NORMALISATIONS, default=None,
+                    help="map the robot's views into the light of the room the models learnt in, by the background its "
+                        "calibration measured (lfp/room.py): flat-field, gain-offset or none; default: as the "
+                        "models' room.npz says (none without one)")
+    rb.add_argument("--driver", default="sim", help="base sim driver spec (a perturbation adds +perturb=NAME)")
+    rb.add_argument("--sleeve-models", type=Path, help="experts retrained on demonstrations recorded with "
+                    "sim+perturb=sleeve-colour, with the action predictors (sleeve-colour is skipped without)")
+    rb.add_argument("--max-steps", type=int, default=50)
+    rb.add_argument("--threads", type=int, default=1)
+    rb.add_argument("--device", default="cpu")
+    rb.add_argument("--no-progress", action="store_true")
+    rb.set_defaults(func=run_robustness)
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    check_folder(args.out, "--out")
+    import torch
+
+    from core.atomic_files import write_json_atomic
+    from lfp.backends import open_driver
+    from lfp.evaluate import evaluate, summarise
+    from lfp.fleet import CheckpointPolicy, Fleet, FleetError
+    from lfp.recording import LoopRecorder
+
+    check_device(args.device)
+    torch.set_num_threads(args.threads)
+    chosen = tasks(args.task)
+    modes = ["sequence", "single"] if args.mode == "both" else [args.mode]
+    specs = args.driver or ["sim"]
+    if len(specs) > 1 and args.record is not None:
+        raise ValueError("--record follows one robot; give one --driver with it")
+    # The experts may be built otherwise than the action predictors; the policy checks that all
+    # of them see the same view. Every checkpoint is read now: a missing one fails before any robot starts.
+    policies = {mode: CheckpointPolicy(args.models, mode, args.metric, args.device, args.action_predictor,
+                                       args.horizon, None if args.recovery == "none" else args.recovery,
+                                       args.normalise)
+                for mode in modes}
+    for task in chosen:
+        policies[modes[0]].load(task.name)
+    args.out.mkdir(parents=True, exist_ok=True)
+    plan = [(task, mode) for task in chosen for mode in modes]
+
+    def starts(task):
+        return task.starts[:: max(1, len(task.starts) // args.sample)] if args.sample else task.starts
+
+    def fresh_log(task, mode):
+        log = args.out / f"trajectories-{task.name}-{mode}.jsonl"
+        log.unlink(missing_ok=True)  # one file per evaluation, not appended across runs
+        return log
+
+    results, robots = [], None
+    if len(specs) == 1:
+        with LoopRecorder.optional(args.record, f"lfp evaluate {' '.join(t.name for t in chosen)} {'/'.join(modes)} "
+                                                f"({args.metric})",
+                                   (args.metric,)) as recorder, open_driver(specs[0], args.calibration) as driver:
+            if recorder is not None:
+                recorder.attach(driver)
+            for task, mode in plan:
+                results += evaluate(driver, policies[mode](driver, task), task, starts(task), args.max_steps,
+                                    fresh_log(task, mode), progress=not args.no_progress, recorder=recorder)
+    else:  # a fleet: every evaluation's starts spread over the robots (lfp/fleet.py)
+        try:
+            with Fleet.open(specs, args.calibration, args.threads, progress=not args.no_progress) as fleet:
+                for task, mode in plan:
+                    results += fleet.evaluate(policies[mode], task, starts(task), args.max_steps, fresh_log(task, mode),
+                                              progress=not args.no_progress)
+                robots = fleet.report()
+        except FleetError as error:  # every robot left, or one hit a bug; the logs keep what finished
+            print(f"lfp evaluate: error: {error}", file=sys.stderr)
+            return 1
+    summary = summarise(results)
+    from lfp.report import success_heatmap, write_png
+
+    for task, mode in plan:  # success by start cell, one picture per evaluation
+        write_png(args.out / f"heatmap-{task.name}-{mode}.png",
+                  success_heatmap(task.name, [r for r in results if r.task == task.name and r.mode == mode]))
+    write_json_atomic(args.out / "summary.json", {"metric": args.metric, "tasks": summary,
+                                                  **({"robots": robots} if robots is not None else {})})
+    for robot in robots or []:
+        print(f"evaluate: {robot['name']} ran {robot['starts']} starts"
+              + (f"; it left the fleet: {robot['dropped']}" if robot["dropped"] else ""))
+    for name, by_mode in summary.items():
+        for mode, figures in by_mode.items():
+            print(f"evaluate {name} {mode}: success {figures['success_rate']:.3f} over "
+                  f"{figures['trajectories']} starts, no deviation {figures['no_deviation_rate']}")
+    return 0
+
+
+def run_robustness(args: argparse.Namespace) -> int:
+    # The perturbations live with the sim (lfp.backends); the suite gets plain data.
+    check_folder(args.out, "--out")
+    import torch
+
+    from lfp.backends import describe_perturbation, open_driver, perturbation_names
+    from lfp.fleet import CheckpointPolicy
+    from lfp.robustness import PerturbationInfo, Robustness, RobustnessConfig, write_report
+    from lfp.robustness_sweeps import sweep_perturbations
+
+    check_device(args.device)
+    torch.set_num_threads(args.threads)
+    # --sweep alone runs the sweeps; with --perturb, both; neither: the suite's named scenes.
+    named = args.perturb or ([] if args.sweep else perturbation_names())
+    chosen = named + (sweep_perturbations() if args.sweep else [])
+    names = [n for n in dict.fromkeys(chosen) if n != "none"]
+    infos = [PerturbationInfo.from_summary(describe_perturbation(n)) for n in names]  # unknown: named here
+
+    def calibrate(spec: str, folder: Path) -> None:
+        from lfp.cli import main
+
+        if main(["calibrate", "--driver", spec, "--out", str(folder)]) != 0:
+            raise RuntimeError(f"lfp calibrate --driver {spec} failed")
+
+    config = RobustnessConfig(models=args.models, out=args.out, perturbations=infos,
+                              tasks=args.task, modes=args.mode, sample=args.sample, metric=args.metric,
+                              max_steps=args.max_steps, driver=args.driver, normalise=args.normalise,
+                              sleeve_models=args.sleeve_models,
+                              progress=not args.no_progress, device=args.device)
+    results = Robustness(config, open_driver, calibrate,
+                         lambda models, mode: CheckpointPolicy(models, mode, args.metric, args.device,
+                                                               normalise=args.normalise)).run()
+    print(f"robustness: {len(results['groups'])} groups in {args.out / 'results.json'}; "
+          f"table in {write_report(results, args.out)}")
+    return 0

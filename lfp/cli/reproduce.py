@@ -1,0 +1,76 @@
+"""``lfp reproduce``: the paper's experiment end to end (:mod:`lfp.reproduce`), with the recipe
+``--quick`` or the full one (``recipes/``) and the options that change it."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from lfp.cli.common import RECORD_HELP, TASK_HELP, check_device, check_folder, tasks
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub) -> None:
+    r = sub.add_parser("reproduce", help="the paper's experiment end to end: collect, train, evaluate, report")
+    r.add_argument("--out", type=Path, required=True, help="folder for data, models, evaluation and report.md")
+    r.add_argument("--quick", action="store_true", help="a smoke run of a few minutes (small networks, few starts)")
+    r.add_argument("--data", type=Path, help="episodes folder to use and complete (default: OUT/data)")
+    r.add_argument("--driver", action="append", metavar="SPEC",
+                   help="robot backend (default: sim, real arm motion); given several times, every evaluation "
+                        "spreads over those robots (collection, strips and prediction check stay on the first sim "
+                        "given, else sim: demonstrations need the sim's human)")
+    r.add_argument("--task", action="append", metavar="TASK",
+                   help="reproduce on this task (its demonstrations, its expert, its evaluation): " + TASK_HELP)
+    r.add_argument("--recovery", choices=("none", "runner-up", "untried", "reset-expert"),
+                   help="what every evaluation does when the puck is seen again in a cell it was in (default: untried; "
+                        "none: Algorithm 1 as the paper has it)")
+    r.add_argument("--jobs", type=int, help="worker processes for training and evaluation (default 2)")
+    r.add_argument("--epochs", type=int, help="override the training epochs of every predictor")
+    r.add_argument("--seed", type=int, help="seed of every predictor's training (default 0)")
+    r.add_argument("--device", help="cpu (default; every published figure) or cuda, for training and evaluation")
+    r.add_argument("--record", type=Path, metavar="FILE.rrd",
+                   help=RECORD_HELP + "; the collection and every evaluation run, one recording each, in one file")
+    r.add_argument("--randomise-rooms", action="store_true",
+                   help="record every demonstration and primitive in a random room of its own (as lfp collect "
+                        "--randomise-rooms); the evaluation stays in the driver's room")
+    r.add_argument("--room-seed", type=int, default=0, metavar="N",
+                   help="with --randomise-rooms: the seed each episode's room is drawn from (default 0)")
+    r.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    check_folder(args.out, "--out")
+    check_folder(args.data, "--data")
+    import dataclasses
+
+    from lfp.cli.collect import randomised_rooms
+    from lfp.reproduce import FULL, QUICK, reproduce
+    from lfp.workers import WorkerError
+
+    config = QUICK if args.quick else FULL
+    changes = {k: v for k, v in (("jobs", args.jobs), ("device", args.device), ("seed", args.seed),
+                                 ("recovery", args.recovery)) if v is not None}
+    if args.device is not None:
+        check_device(args.device)
+    config = dataclasses.replace(config, **changes).with_drivers(args.driver or [])
+    if args.task:
+        config = config.with_tasks([t.source or t.name for t in tasks(args.task)])
+    if args.epochs is not None:
+        config = config.with_schedule(max_epochs=args.epochs)
+    rooms = None
+    if args.randomise_rooms:
+        config = dataclasses.replace(config, room_seed=args.room_seed)
+        rooms = randomised_rooms(args.room_seed, config.driver)
+    command = " ".join(["lfp", *sys.argv[1:]]) if sys.argv[0].endswith("lfp") else "lfp reproduce"
+    try:
+        metrics = reproduce(args.out, config, data=args.data, command=command, record=args.record, rooms=rooms)
+    except WorkerError as error:  # a worker failed; its log says why
+        print(f"lfp reproduce: error: {error}", file=sys.stderr)
+        return 1
+    for task, figures in metrics["tasks"].items():
+        print(f"reproduce {task}: success {figures['sequence']['success_rate']:.3f} (sequence), "
+              f"{figures['single']['success_rate']:.3f} (single image)")
+    print(f"reproduce: {metrics['timing_s']['total'] / 60:.1f} min; report in {args.out / 'report.md'}")
+    return 0
