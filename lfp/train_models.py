@@ -19,6 +19,7 @@ from pathlib import Path
 
 from lfp.prednet import PredNetConfig
 from lfp.room import DEFAULT_NORMALISATION
+from lfp.tasks import PAPER_TASKS
 from lfp.train import TrainConfig
 
 __all__ = ["TrainRequest", "merge_training_summary", "train_models", "train_worker", "worker_payload"]
@@ -33,7 +34,7 @@ class TrainRequest:
     model: PredNetConfig
     schedule: TrainConfig
     predictors: tuple[str, ...] | None = None  # None: each task's expert, then the four action predictors
-    tasks: tuple[str, ...] = ()  # names or task files' paths (lfp.tasks.get_task); (): the paper's two
+    tasks: tuple[str, ...] = PAPER_TASKS  # names or task files' paths (lfp.tasks.get_task)
     window: int = 5  # frames per training window (nt)
     human_arm: str = "keep"  # the experts' training frames (lfp.sequences.HUMAN_ARM_OPTIONS)
     normalise: str = DEFAULT_NORMALISATION  # lfp.room.NORMALISATIONS
@@ -73,10 +74,10 @@ def train_models(request: TrainRequest, progress: bool = True) -> dict:
         predictors_for,
         training_room,
     )
-    from lfp.tasks import PAPER_TASKS, get_task
+    from lfp.tasks import get_task
     from lfp.train import checkpoint_mismatch, train_predictor
 
-    tasks = [get_task(t) for t in request.tasks or PAPER_TASKS]  # an expert named after a task file is then known
+    tasks = [get_task(t) for t in request.tasks]  # an expert named after a task file is then known
     predictors = predictors_for(tasks) if request.predictors is None else request.predictors
     conditional, predictors = CONDITIONAL in predictors, tuple(p for p in predictors if p != CONDITIONAL)
     for name in predictors:

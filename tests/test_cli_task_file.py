@@ -71,7 +71,7 @@ def test_reproduce_on_a_task_file_passes_it_to_every_worker(tmp_path):
     # Each training worker gets its request (lfp.train_models.train_worker): the expert's names the file.
     train = {job.label: TrainRequest.from_dict(json.loads(job.command[-1])["request"])
              for job in train_jobs(tmp_path / "d", tmp_path / "m", config)}
-    assert train["train column-two-down"].tasks == (str(task),) and train["train up"].tasks == ()
+    assert train["train column-two-down"].tasks == (str(task),) and str(task) not in train["train up"].tasks
     evaluations = evaluate_jobs(tmp_path / "m", tmp_path / "o", config, None)
     assert {job.label for job in evaluations} >= {"evaluate column-two-down sequence (mse-minus-change)",
                                                    "evaluate column-two-down single (mse-minus-change)"}

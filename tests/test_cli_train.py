@@ -83,3 +83,53 @@ def test_training_json_is_merged_and_a_failed_write_keeps_the_old_one(tmp_path):
         merge_training_summary(path, {"left": {"ratio": object()}})
     assert json.loads(path.read_text()) == {"up": {"ratio": 0.5}, "down": {"ratio": 0.4}}
     assert [p.name for p in tmp_path.iterdir()] == ["training.json"]
+
+
+def test_lfp_train_and_reproduces_workers_run_one_library_function(tmp_path, monkeypatch):
+    # lfp train and every training worker of lfp reproduce call lfp.train_models.train_models, with
+    # the same request where they ask for the same training.
+    import torch
+
+    import lfp.train_models
+    from lfp.cli import build_parser
+    from lfp.cli.train import train_request
+    from lfp.reproduce import QUICK, train_jobs
+    from lfp.reproduce.jobs import training_request
+    from lfp.train_models import TrainRequest
+    from lfp.workers import _call
+
+    calls = []
+    monkeypatch.setattr(lfp.train_models, "train_models", lambda request, progress=True: calls.append(request) or {})
+    data, models = tmp_path / "data", tmp_path / "models"
+    args = ["train", "--data", str(data), "--out", str(models), "--predictors", "up", "--epochs", "3"]
+    assert main(args) == 0
+    assert calls == [train_request(build_parser().parse_args(args))]
+    assert calls[0].predictors == ("up",) and calls[0].schedule.max_epochs == 3 and calls[0].tasks == (
+        "movetopos", "pushpull")
+    threads = torch.get_num_threads()
+    try:
+        for job in train_jobs(data, models, QUICK):
+            name = job.label.removeprefix("train ")
+            assert job.command[1:4] == ["-m", "lfp.workers", "lfp.train_models:train_worker"]
+            calls.clear()
+            assert _call(job.command[3:]) == 0  # what the worker process runs
+            assert calls == [training_request(data, models, QUICK, name)]
+            assert TrainRequest.from_dict(json.loads(json.dumps(calls[0].to_dict()))) == calls[0]
+            # The very request lfp train makes of the recipe's options.
+            recipe, task = QUICK.recipes[name], ["--task", name] if name in QUICK.tasks else []
+            options = build_parser().parse_args(
+                ["train", "--data", str(data), "--out", str(models), "--predictors", name, *task,
+                 *recipe.train_arguments(), "--human-arm", QUICK.human_arm, "--seed", str(QUICK.seed)])
+            assert train_request(options) == calls[0]
+    finally:
+        torch.set_num_threads(threads)
+
+
+def test_a_training_worker_reports_a_bad_request_as_lfp_train_does(tmp_path, capsys):
+    from lfp.reproduce import QUICK
+    from lfp.reproduce.jobs import training_request
+    from lfp.train_models import train_worker, worker_payload
+
+    request = training_request(tmp_path / "none", tmp_path / "models", QUICK, "up")
+    assert train_worker(worker_payload(request, threads=1)) == 2
+    assert capsys.readouterr().err.startswith("lfp train: error: 7 episodes missing from ")

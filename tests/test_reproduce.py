@@ -1,6 +1,7 @@
 """``lfp reproduce --quick`` end to end on the MuJoCo sim (real arm motion): the smoke run CI makes."""
 
 import json
+from pathlib import Path
 
 import cv2
 import pytest
@@ -232,3 +233,112 @@ def test_a_reproduction_in_random_rooms_records_each_episode_in_its_own(tmp_path
     assert seen["rooms"] is rooms
     assert rooms.room("movetopos-demo-train-00-x0y0")["seed"] == 3
     assert metrics["config"]["room_seed"] == 3
+
+
+# --------------------------------------------------------------------------------------------
+# Recipe files (recipes/*.toml, lfp/reproduce/recipes.py)
+
+def _recipes_as_code():
+    """FULL and QUICK built in code, value by value, as the recipe files must give them."""
+    from dataclasses import replace
+
+    from lfp.prednet import PredNetConfig
+    from lfp.reproduce import Recipe
+    from lfp.sequences import is_expert
+    from lfp.train import TrainConfig
+
+    def model(stack, **options):
+        return PredNetConfig(channels=3, height=36, width=60, stack_sizes=stack, r_stack_sizes=stack, **options)
+
+    def recipes(expert, action):
+        return {name: expert if is_expert(name) else action for name in PREDICTORS}
+
+    retrain = {"retrain_above_ratio": 0.2, "retrains": 2}
+    expert = Recipe(model((3, 16, 32), coordinate_channels=True),
+                    TrainConfig(max_epochs=60, patience_epochs=30, drop_at_fraction=0.9, first_step_weight=4.0,
+                                change_weight=10.0, learning_rate=3e-3, learning_rate_after_drop=3e-3 / 10, **retrain),
+                    window=5)
+    action = Recipe(model((3, 8, 16)), TrainConfig(max_epochs=80, patience_epochs=40, drop_at_fraction=0.9,
+                                                   learning_rate=3e-3, learning_rate_after_drop=3e-3 / 10, **retrain),
+                    window=2)
+    full = ReproduceConfig(recipes=recipes(expert, action), human_arm="both")
+    quick = replace(
+        full,
+        recipes=recipes(
+            Recipe(replace(expert.model, stack_sizes=(3, 8, 16), r_stack_sizes=(3, 8, 16)),
+                   replace(expert.schedule, max_epochs=25, samples_per_epoch=32, patience_epochs=25,
+                           learning_rate=5e-3, learning_rate_after_drop=5e-3 / 10, retrain_above_ratio=0.0, retrains=0),
+                   window=3),
+            Recipe(action.model, replace(action.schedule, max_epochs=25, samples_per_epoch=32, patience_epochs=25,
+                                         learning_rate=5e-3, learning_rate_after_drop=5e-3 / 10,
+                                         retrain_above_ratio=0.0, retrains=0),
+                   window=2)),
+        starts_per_task=3, compare_starts_per_task=2, max_steps=12, strip_starts=1)
+    return full, quick
+
+
+def test_the_recipe_files_hold_exactly_the_recipes_values():
+    from lfp.reproduce.recipes import RECIPES_DIR, load_recipe, load_recipe_file, recipe_files
+
+    full, quick = _recipes_as_code()
+    assert FULL == full and QUICK == quick
+    assert repr(FULL) == repr(full) and repr(QUICK) == repr(quick)  # every float to the last bit, in order
+    assert json.dumps(FULL.to_dict()) == json.dumps(full.to_dict())  # metrics.json's config
+    assert set(recipe_files()) >= {"full", "quick"}
+    assert load_recipe(RECIPES_DIR / "quick.toml") == load_recipe_file(RECIPES_DIR / "quick.toml") == QUICK
+    with pytest.raises(ValueError, match="no recipe 'fast'; known: .*full.*quick"):
+        load_recipe("fast")
+
+
+GOOD_RECIPE = (Path(__file__).resolve().parents[1] / "recipes" / "quick.toml").read_text()
+
+
+@pytest.mark.parametrize(("change", "message", "on_line"), [
+    (("max_steps = 12", "max_step = 12"), "unknown key 'max_step' in the recipe file; expected one of: .*max_steps",
+     "max_step ="),
+    (("max_steps = 12", 'max_steps = "12"'), "max_steps must be a whole number, got '12'", "max_steps ="),
+    (("max_steps = 12", "max_steps = true"), "max_steps must be a whole number, got True", "max_steps ="),
+    (('metric = "mse-minus-change"', 'metric = "l1"'), "metric: unknown metric 'l1'", "metric ="),
+    (('tasks = ["movetopos", "pushpull"]', 'tasks = ["movetopos", "nowhere"]'), "tasks: .*nowhere", "tasks ="),
+    (("jobs = 2", "jobs = 0"), "jobs: jobs and threads_per_job must be at least 1", "jobs ="),
+    (("max_epochs = 25\n", "max_epochs = 25.5\n"), "expert.schedule.max_epochs must be a whole number, got 25.5",
+     "max_epochs = 25.5"),
+    (("batch_size = 4\n", "batch_size = 4\nseed = 3\n"), "expert.schedule.seed: seed is the run's", "seed = 3"),
+    (("batch_size = 4\n", "batch_size = 4\nepochs = 3\n"),
+     r"unknown key 'epochs' in \[expert.schedule\]; expected one of: .*max_epochs", "epochs = 3"),
+    (("drop_at_fraction = 0.9\n", "drop_at_fraction = 1.5\n"),
+     r"\[expert.schedule\]: drop_at_fraction must lie in \[0, 1\], got 1.5", "[expert.schedule]"),
+    (("stack_sizes = [3, 8, 16]\nheight = 36\nwidth = 60\ncoordinate_channels",
+      "stack_sizes = [4, 8]\nheight = 36\nwidth = 60\ncoordinate_channels"),
+     r"\[expert.model\]: stack_sizes\[0\] = 4 must equal the number of image channels", "[expert.model]"),
+    (("height = 36\n", ""), "expert.model.height is missing", "[expert.model]"),
+    (("[actions]\n", "[action]\n"), "unknown key 'action' in the recipe file", "[action]"),
+])
+def test_a_bad_recipe_file_fails_naming_its_file_line_and_field(tmp_path, change, message, on_line):
+    import re
+
+    from lfp.reproduce.recipes import RecipeFileError, load_recipe_file
+
+    old, new = change
+    assert old in GOOD_RECIPE
+    path = tmp_path / "bad.toml"
+    path.write_text(GOOD_RECIPE.replace(old, new, 1))
+    with pytest.raises(RecipeFileError, match=message) as raised:
+        load_recipe_file(path)
+    where = re.match(rf"{re.escape(str(path))} line (\d+): ", str(raised.value))
+    assert where is not None, raised.value
+    assert path.read_text().splitlines()[int(where.group(1)) - 1].startswith(on_line)  # the line named holds the field
+
+
+def test_a_recipe_file_needs_both_recipes_and_cannot_be_read_where_absent(tmp_path):
+    from lfp.reproduce.recipes import RecipeFileError, load_recipe_file
+
+    path = tmp_path / "half.toml"
+    path.write_text(GOOD_RECIPE[:GOOD_RECIPE.index("[actions]")])
+    with pytest.raises(RecipeFileError, match=r"half.toml: no \[actions\] table: the recipe of the four action"):
+        load_recipe_file(path)
+    with pytest.raises(RecipeFileError, match=r"cannot read recipe file .*missing.toml"):
+        load_recipe_file(tmp_path / "missing.toml")
+    path.write_text(GOOD_RECIPE.replace("max_steps = 12", "max_steps = 12 x"))
+    with pytest.raises(RecipeFileError, match=r"half.toml: not valid TOML"):
+        load_recipe_file(path)

@@ -76,6 +76,8 @@ _evaluate_jobs, _evaluation_dir, _evaluation_runs = evaluate_jobs, evaluation_di
 
 @dataclass
 class Stopwatch:
+    """Each stage's wall time, in seconds (metrics.json's ``timing_s``)."""
+
     timing_s: dict[str, float] = field(default_factory=dict)
 
     def run(self, stage: str, work, *args):
@@ -91,6 +93,7 @@ def _say(message: str) -> None:
 
 def collect_stage(data: Path, driver_name: str, record: Path | None = None, tasks: Sequence[str] = PAPER_TASKS,
                   rooms: Rooms | None = None) -> None:
+    """Record every episode of ``tasks`` (and the primitive runs) not yet complete in ``data``."""
     from lfp.backends import open_driver  # the driver is chosen here, at start-up
     from lfp.collect import collect
     from lfp.episodes import EpisodeStore
@@ -108,7 +111,6 @@ def collect_stage(data: Path, driver_name: str, record: Path | None = None, task
     _say(f"collect: {len(report.recorded)} episodes recorded{in_rooms}, {len(report.skipped)} already complete")
 
 
-
 def merge_recordings(parts: Sequence[Path], target: Path) -> None:
     """Merge ``.rrd`` files into ``target`` (one recording each; Rerun's own ``rrd merge``),
     written beside it and moved into place."""
@@ -119,7 +121,6 @@ def merge_recordings(parts: Sequence[Path], target: Path) -> None:
             raise RuntimeError(f"merging the recordings into {target} failed: {result.stderr.strip()[-500:]}")
     # The empty probe ``check_recording_path`` wrote at the start (nothing else writes it here).
     target.with_name(target.name + ".partial").unlink(missing_ok=True)
-
 
 
 def seen_against_true(results: Mapping[str, Sequence[TrajectoryResult]]) -> dict:

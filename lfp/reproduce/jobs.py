@@ -24,9 +24,9 @@ def training_request(data: Path, models: Path, config: ReproduceConfig, predicto
     """What ``predictor``'s training worker trains: its recipe, with this run's seed and device."""
     recipe = config.recipes[predictor]
     references = {get_task(t).name: t for t in config.tasks}
+    task = {"tasks": (references[predictor],)} if predictor in references else {}  # an expert's own task
     return TrainRequest(data=data, out=models, model=recipe.model, schedule=config.schedule(predictor),
-                        predictors=(predictor,), tasks=(references[predictor],) if predictor in references else (),
-                        window=recipe.window, human_arm=config.human_arm)
+                        predictors=(predictor,), window=recipe.window, human_arm=config.human_arm, **task)
 
 
 def train_jobs(data: Path, models: Path, config: ReproduceConfig) -> list[Job]:
