@@ -129,8 +129,8 @@ class ReproduceConfig:
         specs = tuple(specs)
         if len(specs) <= 1:
             return replace(self, driver=specs[0]) if specs else self
-        return replace(self, driver=next((s for s in specs if isinstance(parse_driver_spec(s), SimSpec)), self.driver),
-                       evaluation_drivers=specs)
+        first_sim = next((s for s in specs if isinstance(parse_driver_spec(s), SimSpec)), self.driver)
+        return replace(self, driver=first_sim, evaluation_drivers=specs)
 
     def with_seed(self, seed: int) -> ReproduceConfig:
         return replace(self, seed=seed)

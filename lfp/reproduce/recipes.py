@@ -127,8 +127,8 @@ def _fields(reader: TomlReader, table: str, data: dict, kind: type, refused: tup
     fields = {f.name: f for f in dataclasses.fields(kind) if f.name not in refused}
     for name in refused:
         if name in data:
-            raise reader.fail(reader.lines.of(table, None, name),
-                              f"{table}.{name}: {name} is the run's, for every predictor: set it at the top of the file")
+            raise reader.fail(reader.lines.of(table, None, name), f"{table}.{name}: {name} is the run's, for every "
+                                                                  "predictor: set it at the top of the file")
     reader.check_keys(data, fields, table, None, f"[{table}]")
     return {name: _value(reader, table, name, value, fields[name].type) for name, value in data.items()}
 
