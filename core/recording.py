@@ -230,13 +230,12 @@ class RobotRecorder:
         self._index: dict[tuple[str, ...], tuple[list[int], list[UrdfJointModel], list[int]]] = {}
 
     # -- what is fixed for the run ---------------------------------------------------------------
-    def log_setup(self, workspace=None, calibration=None) -> None:
-        """Log the robot from its URDF, and the table and the calibrated camera where given."""
+    def log_setup(self, urdf_path, workspace=None, calibration=None) -> None:
+        """Log the robot from its URDF (``robots.baxter.model.viewer_urdf_path()`` for Baxter), and
+        the table and the calibrated camera where given."""
         from rerun.urdf import UrdfTree
 
-        from robots.baxter.model import viewer_urdf_path
-
-        tree = UrdfTree.from_file_path(viewer_urdf_path(), entity_path_prefix=WORLD)
+        tree = UrdfTree.from_file_path(str(urdf_path), entity_path_prefix=WORLD)
         if f"{WORLD}/{tree.name}" != ROBOT:
             raise RecordingError(f"the URDF's robot is {tree.name!r}; recordings lay out {ROBOT!r}")
         tree.log_urdf_to_recording(self.stream)

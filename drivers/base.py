@@ -223,21 +223,17 @@ class RobotDriver(ABC):
         return self._recorder
 
     def _log_setup(self) -> None:
-        workspace, calibration = self._recording_scene()
-        self._recorder.log_setup(workspace, calibration)
+        urdf, workspace, calibration = self._recording_scene()
+        if urdf is not None:
+            self._recorder.log_setup(urdf, workspace, calibration)
 
     def _recording_scene(self):
-        """(workspace, camera calibration) for a recording's static scene; None where unknown."""
-        return None, None
+        """(robot URDF, workspace, camera calibration) for a recording's static scene; None where unknown."""
+        return None, None, None
 
     def _clock(self) -> float:
         """Now, on the clock the driver stamps its states with."""
         return self._call(self._read_joint_state).stamp
-
-    def _record_motion(self, names, stamps, positions) -> None:
-        """For backends: joint positions sampled while the arm moved."""
-        if self._recorder is not None and len(stamps):
-            self._recorder.log_motion(names, np.asarray(stamps), np.asarray(positions))
 
     def _log_true_puck(self) -> None:
         truth = self._true_puck()

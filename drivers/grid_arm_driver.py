@@ -312,7 +312,7 @@ class GridArmDriver(RobotDriver):
         super().attach_recorder(recorder)
 
     def _recording_scene(self):
-        return self.workspace, self.calibration
+        return self.hardware.robot_urdf(), self.workspace, self.calibration
 
     def _clock(self) -> float:
         return self.hardware.clock()

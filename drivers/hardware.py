@@ -37,6 +37,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -231,6 +232,10 @@ class Hardware(ABC):
         reason = self.fault()
         if reason:
             raise DriverError(f"the robot is still in fault: {reason}")
+
+    def robot_urdf(self) -> Path | None:
+        """The robot's URDF for a recording's 3-D view (None: none is logged)."""
+        return None
 
     def describe(self) -> dict:
         """What the hardware is, for the data it produces (stored with recorded episodes)."""

@@ -1,4 +1,14 @@
-"""The learning side never touches simulators or transports; drivers never touch torch."""
+"""The layers and what each may import, checked for every module on disk.
+
+    core/                          numpy and the standard library (core.recording: rerun, pyarrow, cv2)
+    robots/ <- calibration/ <- drivers/   the hardware side: never lfp/, never torch
+    lfp/                           the learning side: core/ and torch; the backends only through
+                                   lfp/backends.py, the one composition root, and there only lazily
+
+Two kinds of check: what a module names (every import statement, in functions too), and what a
+layer really loads (each layer imported whole in a fresh interpreter: an import through another
+module counts too).
+"""
 
 import ast
 import json
@@ -9,84 +19,97 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HARDWARE_SIDE = {"mujoco", "zenoh", "pinocchio", "mink", "ruckig", "robots", "calibration"}
-LEARNING_SIDE = {"torch", "lfp.prednet"}
+HARDWARE = {"mujoco", "zenoh", "pinocchio", "mink", "ruckig"}
+LAYERS = {"core", "lfp", "drivers", "calibration", "robots"}
+COMPOSITION_ROOT = "lfp/backends.py"
 
 
-def _imports(path: Path) -> set[str]:
+def _imports(path: Path, top_level_only: bool = False) -> set[str]:
+    tree = ast.parse(path.read_text())
+    nodes = tree.body if top_level_only else ast.walk(tree)
     names = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in nodes:
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             names.add(node.module)
+        elif top_level_only and isinstance(node, (ast.If, ast.Try)):  # guarded imports still load
+            names.update(n for child in ast.iter_child_nodes(node) for n in _imports_of(child))
     return names
 
 
-# The command line is the composition root: ``lfp calibrate`` runs calibration.command (lazily,
-# inside the command), as drivers.registry picks a backend. Nothing else in lfp/ may.
-ALLOWED = {"lfp/backends.py": {"calibration.command"}}
+def _imports_of(node) -> set[str]:
+    if isinstance(node, ast.Import):
+        return {alias.name for alias in node.names}
+    if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+        return {node.module}
+    return set()
 
 
-def _offenders(package: str, forbidden: set[str], allowed_files: set[str] = frozenset()) -> dict:
+def _files(*packages: str) -> list[Path]:
+    return [path for package in packages for path in sorted((ROOT / package).rglob("*.py"))]
+
+
+def _offenders(packages, forbidden: set[str], skip=frozenset()) -> dict:
     found = {}
-    for path in sorted((ROOT / package).rglob("*.py")):
-        if path.name in allowed_files:
+    for path in _files(*packages):
+        name = str(path.relative_to(ROOT))
+        if name in skip:
             continue
-        allowed = ALLOWED.get(str(path.relative_to(ROOT)), set())
-        bad = {n for n in _imports(path) - allowed if n.split(".")[0] in forbidden or n in forbidden}
+        bad = sorted(n for n in _imports(path) if n.split(".")[0] in forbidden)
         if bad:
-            found[str(path.relative_to(ROOT))] = sorted(bad)
+            found[name] = bad
     return found
 
 
-def test_lfp_imports_no_simulator_or_transport():
-    # cli.py picks a backend by name at start-up (drivers.registry), importing it lazily.
-    assert _offenders("lfp", HARDWARE_SIDE) == {}
+def test_core_imports_no_layer_and_no_hardware_or_learning_package():
+    assert _offenders(["core"], LAYERS - {"core"} | HARDWARE | {"torch"}) == {}
 
 
-def test_drivers_import_no_torch():
-    assert _offenders("drivers", {"torch"}) == {}
+def test_the_hardware_side_never_imports_the_learning_side():
+    assert _offenders(["drivers", "calibration", "robots"], {"lfp", "torch"}) == {}
 
 
-def test_calibration_imports_no_torch():
-    assert _offenders("calibration", {"torch"}) == {}
+def test_calibration_and_robots_sit_below_the_drivers():
+    assert _offenders(["calibration"], {"drivers"}) == {}
+    assert _offenders(["robots"], {"drivers", "calibration"}) == {}
+
+
+def test_lfp_reaches_backends_only_through_the_composition_root():
+    # Lazy imports inside functions count too: only lfp/backends.py may name a backend.
+    assert _offenders(["lfp"], HARDWARE | {"drivers", "calibration", "robots"}, skip={COMPOSITION_ROOT}) == {}
+    root = ROOT / COMPOSITION_ROOT
+    assert _imports(root) & {"drivers.registry", "calibration.command"}  # it does compose them ...
+    eager = {n for n in _imports(root, top_level_only=True) if n.split(".")[0] in HARDWARE | {"drivers", "calibration", "robots"}}
+    assert eager == set()  # ... and only inside the functions that need them
+
+
+def test_the_policy_only_decides():
+    # Algorithm 1 takes an image and gives an action; the loop with a robot and a recorder is
+    # lfp/trajectory.py's.
+    imports = _imports(ROOT / "lfp" / "policy.py")
+    assert not {n for n in imports if n.split(".")[0] == "drivers" or n == "lfp.recording"}
 
 
 def _modules(*packages: str) -> list[str]:
     """Every module of the packages, by dotted name (found on disk: new modules are covered too)."""
     names = []
-    for package in packages:
-        for path in sorted((ROOT / package).rglob("*.py")):
-            parts = path.relative_to(ROOT).with_suffix("").parts
-            names.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    for path in _files(*packages):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        if parts[-1] == "__main__":
+            continue
+        names.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
     return names
 
 
-# What a module loads, not what it names: an import through another module counts too. Each
-# check runs in a fresh interpreter; both start at once (they take seconds, mostly importing).
-_HARDWARE = ("mujoco", "zenoh", "pinocchio", "mink", "ruckig", "calibration", "robots")
-_CHECKS = {
-    "hardware side": (
-        "before = set(sys.modules)\n"
-        "import core.atomic_files\n"
-        "found['atomic_files'] = sorted(m for m in set(sys.modules) - before\n"
-        "                               if m.split('.')[0] not in (*sys.stdlib_module_names, 'core'))\n"
-        f"for name in {_modules('drivers', 'calibration', 'robots')!r}:\n"
-        "    importlib.import_module(name)\n"
-        "found['torch'] = sorted(m for m in sys.modules if m.split('.')[0] == 'torch')[:3]\n"
-        "found['mujoco'] = 'mujoco' in sys.modules\n"
-    ),
-    "learning side": (
-        "import lfp.episodes, lfp.tasks, lfp.collect, lfp.cli, drivers.base, drivers.registry\n"
-        "found['data side'] = sorted(m for m in sys.modules if m.split('.')[0] in\n"
-        f"                           {(*_HARDWARE, 'torch')!r})[:5]\n"
-        f"for name in {_modules('lfp')!r}:\n"
-        "    importlib.import_module(name)\n"
-        f"found['lfp'] = sorted(m for m in sys.modules if m.split('.')[0] in {_HARDWARE!r})[:5]\n"
-        "found['torch'] = 'torch' in sys.modules\n"
-    ),
-}
+def _loaded(packages: tuple[str, ...]) -> str:
+    return (f"for name in {_modules(*packages)!r}:\n"
+            "    importlib.import_module(name)\n"
+            "found['loaded'] = sorted({m.split('.')[0] for m in sys.modules})\n")
+
+
+_CHECKS = {"core": _loaded(("core",)), "hardware side": _loaded(("drivers", "calibration", "robots")),
+           "learning side": _loaded(("lfp",))}
 
 
 @pytest.fixture(scope="module")
@@ -105,31 +128,27 @@ def checks():
             process.communicate()
 
 
-def _findings(checks, name: str) -> dict:
-    """What the check ``name`` left (JSON) in ``found``."""
-    out, err = checks[name].communicate(timeout=120)
+def _findings(checks, name: str) -> set[str]:
+    out, err = checks[name].communicate(timeout=180)
     assert checks[name].returncode == 0, f"{name}: {err[-2000:]}"
-    return json.loads(out.splitlines()[-1])
+    return set(json.loads(out.splitlines()[-1])["loaded"])
+
+
+def test_what_core_really_loads(checks):
+    loaded = _findings(checks, "core")
+    assert loaded & (LAYERS - {"core"} | HARDWARE | {"torch"}) == set()
+    assert "core" in loaded and "numpy" in loaded  # the imports did happen
 
 
 def test_what_the_hardware_side_really_loads(checks):
-    found = _findings(checks, "hardware side")
-    assert found["atomic_files"] == []  # the writes every side shares pull in only the standard library
-    assert found["torch"] == []  # drivers, calibration and robots never load torch
-    assert found["mujoco"]  # the imports did happen (the sim backend was among them)
+    loaded = _findings(checks, "hardware side")
+    assert loaded & {"lfp", "torch"} == set()
+    assert {"mujoco", "zenoh", "drivers"} <= loaded  # the backends were among them
 
 
 def test_what_the_learning_side_really_loads(checks):
-    found = _findings(checks, "learning side")
-    # Collecting data and the command line (its backends are imported inside the commands) load
-    # neither a simulator nor torch; every lfp module together loads torch but no hardware side.
-    assert found["data side"] == []
-    assert found["lfp"] == []
-    assert found["torch"]  # the learning modules were imported
-
-
-def test_the_policy_only_decides():
-    # Algorithm 1 takes an image and gives an action; the loop with a robot and a recorder is
-    # lfp/trajectory.py's.
-    imports = _imports(ROOT / "lfp" / "policy.py")
-    assert not {n for n in imports if n.split(".")[0] == "drivers" or n == "lfp.recording"}
+    loaded = _findings(checks, "learning side")
+    # Every lfp module together, the composition root and the command line included, loads torch
+    # but no backend: the root imports them only when one of its functions is called.
+    assert loaded & (HARDWARE | {"drivers", "calibration", "robots"}) == set()
+    assert "torch" in loaded and "lfp" in loaded

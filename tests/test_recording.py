@@ -66,7 +66,7 @@ def test_the_file_appears_whole_when_closed_and_rows_carry_the_timelines(tmp_pat
         recording.set_step(4, trajectory=2)
         names = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2", "head_pan")
         positions = np.linspace(-0.5, 0.5, 3 * len(names)).reshape(3, len(names))
-        recorder.log_setup()
+        recorder.log_setup(viewer_urdf_path())
         recorder.log_motion(names, np.array([1.0, 1.1, 1.2]), positions)
     assert path.exists() and not recording.partial.exists()
     assert [r.recording_id for r in rr.chunk.RrdReader(path).recordings()] == [recording.stream.get_recording_id()]

@@ -167,6 +167,9 @@ class MujocoHardware(Hardware):
             return self.on_render_thread(lambda: self.camera.render(self.data, View(view), antialias=antialias))
 
     # -- commands ------------------------------------------------------------------------------
+    def robot_urdf(self):
+        return baxter.viewer_urdf_path()
+
     def describe(self) -> dict:
         return {"backend": "mujoco_sim"}
 

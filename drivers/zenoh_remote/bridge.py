@@ -161,9 +161,12 @@ class Bridge:
         """Declare everything, start publishing, then declare the liveliness token (§7)."""
         if self._session is not None:
             return self
+        self.hardware.open()
         if self.recorder is not None:
             self.hardware.recorder = self.recorder  # the motions it executes
-        self.hardware.open()
+            urdf = self.hardware.robot_urdf()
+            if urdf is not None:
+                self.recorder.log_setup(urdf)  # the robot model the motions move
         self._robot_open = True
         self._stopping.clear()
         self._shutdown.clear()

@@ -152,6 +152,9 @@ class ZenohHardware(Hardware):
             return f"the bridge for robot {self.link.robot_id!r} is gone"
         return None
 
+    def robot_urdf(self):
+        return baxter.viewer_urdf_path()
+
     def describe(self) -> dict:
         return {"backend": "zenoh", "robot_id": self.link.robot_id, "endpoint": self.link.endpoint}
 
