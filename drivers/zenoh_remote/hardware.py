@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,8 +33,8 @@ from core.errors import (
 from core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
 from drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport
 from drivers.zenoh_remote import messages as wire
-from drivers.zenoh_remote.errors import ProtocolError
 from drivers.zenoh_remote.keys import Keys, check_robot_id
+from drivers.zenoh_remote.transport import BridgeLink
 from drivers.zenoh_remote.keys import zenoh_config as default_zenoh_config
 from robots.baxter import model as baxter
 
@@ -76,19 +75,13 @@ class ZenohLink:
 
 
 class ZenohHardware(Hardware):
+    """The client end of a bridge (``transport.BridgeLink``: the session, the token, heartbeats,
+    states and results) and what its messages mean for the hardware interface."""
+
     def __init__(self, link: ZenohLink | None = None) -> None:
         self.link = link or ZenohLink()
         self.keys = Keys(self.link.robot_id)
-        self._session: zenoh.Session | None = None
-        self._alive = threading.Event()  # the bridge's liveliness token is up
-        self._lost = threading.Event()  # ... and went away since we last looked
-        self._state_lock = threading.Lock()
-        self._latest_state: tuple[JointState, float] | None = None  # (state, local arrival time)
-        self._motion_states: list[JointState] | None = None  # kept while a recorded motion runs
-        self._results: dict[str, wire.TrajectoryResult | wire.PickPlaceResult] = {}  # by request id
-        self._result_arrived = threading.Condition(self._state_lock)
-        self._stop_heartbeat = threading.Event()
-        self._declared = []
+        self._bridge: BridgeLink | None = None
         self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
         self._commands_sent = 0  # queries that may change the scene (all but camera frames)
         self._last_frame: tuple[int, CameraFrame] | None = None  # (commands sent then, frame)
@@ -97,59 +90,46 @@ class ZenohHardware(Hardware):
 
     # -- lifecycle -----------------------------------------------------------------------------
     def open(self) -> None:
-        if self._session is not None:
+        if self._bridge is not None:
             return
         link = self.link
-        try:
-            self._session = zenoh.open(link.zenoh_config())
-        except Exception as error:  # zenoh raises its own ZError
-            raise NotConnectedError(f"cannot open a Zenoh session for {link.endpoint}: {error}") from None
-        s, k = self._session, self.keys
-        self._declared = [
-            s.liveliness().declare_subscriber(k.alive, self._on_liveliness, history=True),
-            s.declare_subscriber(k.joint_states, self._on_joint_state),
-            s.declare_subscriber(k.trajectory_result, self._on_result(wire.decode_trajectory_result)),
-            s.declare_subscriber(k.pick_place_result, self._on_result(wire.decode_pick_place_result)),
-        ]
-        self._heartbeat = s.declare_publisher(k.heartbeat)
-        self._client_id = f"client-{s.zid()}"[:64].replace(":", "-")
-        self._stop_heartbeat.clear()
-        threading.Thread(target=self._beat, name="lfp-heartbeat", daemon=True).start()
+        self._bridge = BridgeLink(link.zenoh_config(), link.robot_id, where=link.endpoint,
+                                  heartbeat_period_s=link.heartbeat_period_s, heartbeats=True)
         self.wait_for_bridge(link.connect_timeout_s)
 
     def close(self) -> None:
-        self._stop_heartbeat.set()
-        session, self._session = self._session, None
-        if session is not None:
-            try:
-                session.close()
-            except Exception:  # closing a session whose peer vanished must not raise
-                pass
+        bridge, self._bridge = self._bridge, None
+        if bridge is not None:
+            bridge.close()
 
     def wait_for_bridge(self, timeout_s: float, since: float | None = None) -> None:
         """Until the bridge's token stands and a joint state is fresh (with ``since``: one that
         arrived after that time; after a fault, the last state may still look fresh and a dead
         bridge's token may not be withdrawn yet)."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if self._alive.is_set() and self._fresh_state(raise_if_stale=False) is not None \
-                    and (since is None or self._latest_state[1] > since):
-                self._lost.clear()
-                return
-            time.sleep(0.01)
-        what = "no liveliness token" if not self._alive.is_set() else "no joint states"
-        raise NotConnectedError(f"no bridge for robot {self.link.robot_id!r} at {self.link.endpoint}: "
-                                f"{what} within {timeout_s:.1f} s")
+        bridge = self._open_bridge()
+
+        def ready() -> bool:
+            latest = bridge.latest_state()
+            return bool(bridge.alive and bridge.fresh_state(self.link.max_state_age_s) is not None
+                        and (since is None or latest.at > since))
+
+        if not bridge.wait_until(ready, timeout_s):
+            what = "no liveliness token" if not bridge.alive else "no joint states"
+            raise NotConnectedError(f"no bridge for robot {self.link.robot_id!r} at {self.link.endpoint}: "
+                                    f"{what} within {timeout_s:.1f} s")
+        bridge.clear_lost()
 
     def recover(self, rest_position: np.ndarray | None = None) -> None:
         """Wait for a bridge that answers again (e.g. after it restarted)."""
         self.wait_for_bridge(self.link.connect_timeout_s, since=time.monotonic())
 
     def fault(self) -> str | None:
-        if self._session is None:
+        if self._bridge is None:
             return "not connected"
-        if self._lost.is_set() or not self._alive.is_set():
-            return f"the bridge for robot {self.link.robot_id!r} is gone"
+        try:
+            self._bridge.require_alive()
+        except BridgeLostError as error:
+            return str(error)
         return None
 
     def robot_urdf(self):
@@ -171,76 +151,19 @@ class ZenohHardware(Hardware):
 
         return arm_joint_limits(load_workspace(), baxter.load_arm_model(self.arm_joint_names), self.arm_joint_names)
 
-    # -- what arrives from the bridge (Zenoh's threads) ----------------------------------------
-    def _on_liveliness(self, sample) -> None:
-        if sample.kind == zenoh.SampleKind.PUT:
-            self._alive.set()
-        else:
-            self._alive.clear()
-            self._lost.set()
-            with self._result_arrived:
-                self._result_arrived.notify_all()
-
-    def _on_joint_state(self, sample) -> None:
-        try:
-            state = wire.decode_joint_state(sample.payload.to_bytes())
-        except ProtocolError:
-            return  # a malformed state counts as missing (docs/zenoh_protocol.md §6)
-        with self._state_lock:
-            self._latest_state = (state, time.monotonic())
-            kept = self._motion_states
-            if kept is not None and (not kept or state.stamp - kept[-1].stamp >= self.recorder.motion_period_s):
-                kept.append(state)
-
-    def _on_result(self, decode):
-        """A subscriber's callback for results that ``decode`` decodes (trajectory or pick_place)."""
-        def on_result(sample) -> None:
-            try:
-                result = decode(sample.payload.to_bytes())
-            except ProtocolError:
-                return
-            with self._result_arrived:
-                self._results[result.id] = result
-                self._result_arrived.notify_all()
-
-        return on_result
-
-    def _beat(self) -> None:
-        for seq in itertools.count():
-            if self._stop_heartbeat.wait(self.link.heartbeat_period_s):
-                return
-            try:
-                self._heartbeat.put(wire.encode_heartbeat(wire.Heartbeat(self._client_id, seq, time.time())))
-            except Exception:  # the session is closing
-                return
-
     # -- queries ---------------------------------------------------------------------------------
-    def _require_bridge(self) -> None:
-        if self._session is None:
+    def _open_bridge(self) -> BridgeLink:
+        if self._bridge is None:
             raise NotConnectedError("the Zenoh hardware is not open")
-        if self._lost.is_set() or not self._alive.is_set():
-            raise BridgeLostError(f"the bridge for robot {self.link.robot_id!r} is gone "
-                                  f"(its liveliness token {self.keys.alive} was withdrawn)")
+        return self._bridge
 
     def query(self, key: str, payload: bytes, timeout_s: float) -> bytes:
         """The bridge's reply to one query; BridgeLostError, NotServedError (nothing serves
-        ``key``: Zenoh ends such a query at once) or DriverTimeoutError otherwise."""
-        self._require_bridge()
-        asked = time.monotonic()
+        ``key``) or DriverTimeoutError otherwise."""
+        bridge = self._open_bridge()
         if key != self.keys.camera:
             self._commands_sent += 1
-        for reply in self._session.get(key, payload=payload, timeout=timeout_s):
-            if reply.ok is not None:
-                return reply.ok.payload.to_bytes()
-            # The bridge never answers with an error (docs/zenoh_protocol.md §6): Zenoh does, on a timeout.
-            text = reply.err.payload.to_bytes()[:200].decode("utf-8", "replace")
-            if text.strip().lower() == "timeout":
-                break
-            raise DriverError(f"{key}: Zenoh answered with an error: {text}")
-        self._require_bridge()
-        if time.monotonic() < asked + min(0.5, timeout_s / 2):
-            raise NotServedError(f"{key}: the bridge for robot {self.link.robot_id!r} does not serve this query")
-        raise DriverTimeoutError(f"{key}: no reply from the bridge within {timeout_s:.1f} s")
+        return bridge.query(key, payload, timeout_s)
 
     @staticmethod
     def _check_reply(answer, what: str) -> None:
@@ -263,32 +186,25 @@ class ZenohHardware(Hardware):
         return self._served[name]
 
     # -- state ---------------------------------------------------------------------------------
-    def _fresh_state(self, raise_if_stale: bool = True) -> JointState | None:
-        with self._state_lock:
-            latest = self._latest_state
-        if latest is None or time.monotonic() - latest[1] > self.link.max_state_age_s:
-            if raise_if_stale:
-                self._require_bridge()
-                raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s")
-            return None
-        return latest[0]
+    def _fresh_state(self) -> JointState:
+        bridge = self._open_bridge()
+        state = bridge.fresh_state(self.link.max_state_age_s)
+        if state is None:
+            bridge.require_alive()
+            raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s")
+        return state
 
     def clock(self) -> float:
         """The bridge's clock now: the newest state's stamp plus the time since it arrived."""
-        with self._state_lock:
-            if self._latest_state is None:
-                return 0.0
-            state, arrived = self._latest_state
-        return state.stamp + (time.monotonic() - arrived)
+        now = None if self._bridge is None else self._bridge.bridge_now()
+        return 0.0 if now is None else now
 
     def joint_state(self) -> JointState:
         """The newest joint state, with the arm where the last command's result left it if that
         result came after the state (a state published before the motion ended can still be on
         its way; arm removal must mask the arm where it is)."""
         state = self._fresh_state()
-        with self._state_lock:
-            arrived = self._latest_state[1]
-            after = self._arm_after_command
+        arrived, after = self._bridge.latest_state().at, self._arm_after_command
         if after is None or after[1] < arrived:
             return state
         index = {name: i for i, name in enumerate(state.names)}
@@ -300,17 +216,13 @@ class ZenohHardware(Hardware):
     def _await_new_states(self, count: int = 2) -> None:
         """Wait until ``count`` joint states have arrived from now on: the later ones were read
         after whatever the bridge just did (its state thread and its handlers run apart)."""
-        since = time.monotonic()
-        seen, last = 0, None
-        while seen < count:
-            if time.monotonic() > since + self.link.max_state_age_s:
-                self._require_bridge()
-                raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s")
-            with self._state_lock:
-                arrived = self._latest_state[1] if self._latest_state else None
-            if arrived is not None and arrived > since and arrived != last:
-                seen, last = seen + 1, arrived
-            time.sleep(0.002)
+        bridge, after = self._open_bridge(), time.monotonic()
+        for _ in range(count):
+            try:
+                after = bridge.next_state(self.link.max_state_age_s, after=after).at + 1e-9
+            except DriverTimeoutError:
+                bridge.require_alive()
+                raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s") from None
 
     def camera_frame(self, max_age_s: float | None = None) -> CameraFrame:
         """The camera's latest frame; StaleFrameError if it is older than ``max_age_s``. While
@@ -319,8 +231,8 @@ class ZenohHardware(Hardware):
         max_age = self.link.max_frame_age_s if max_age_s is None else max_age_s
         last = self._last_frame
         if last is not None and last[0] == self._commands_sent:
-            with self._state_lock:
-                newest = self._latest_state[0].stamp if self._latest_state else -np.inf
+            latest = self._bridge.latest_state() if self._bridge is not None else None
+            newest = latest.message.stamp if latest is not None else -np.inf
             if newest - last[1].stamp <= self.link.frame_period_s and self.clock() - last[1].stamp <= max_age:
                 return last[1]
         answer = wire.decode_frame_answer(self.query(self.keys.camera, wire.encode_frame_request(),
@@ -350,9 +262,8 @@ class ZenohHardware(Hardware):
         """The whole motion as one ``pick_place`` message (protocol v2), executed by the bridge
         as one unit: to the grasp, close, carry, open, retract."""
         segments = motion.segments()
-        if self.recorder is not None:  # keep the states the bridge streams while the arm moves
-            with self._state_lock:
-                self._motion_states = []
+        # the states the bridge streams while the arm moves, for a recording
+        recording = None if self.recorder is None else self._open_bridge().record_states(self.recorder.motion_period_s)
         try:
             request_id = wire.new_request_id()
             # The gripper may take up to its 3 s timeout at each of its two events (§5 gripper).
@@ -360,8 +271,7 @@ class ZenohHardware(Hardware):
             result = self._command("pick_place", request_id, wire.encode_pick_place(request_id, segments),
                                    wire.decode_pick_place_answer, allowance, keep_going)
         finally:
-            with self._state_lock:
-                kept, self._motion_states = self._motion_states, None
+            kept = [] if recording is None else recording.stop()
             if kept and self.recorder is not None:
                 self.recorder.log_motion(kept[0].names, np.array([k.stamp for k in kept]),
                                          np.stack([k.position for k in kept]))
@@ -380,27 +290,22 @@ class ZenohHardware(Hardware):
         answer = decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
         if not answer.ok:
             raise CommandRefusedError(f"{kind} refused by the bridge: {answer.error}")
+        bridge = self._open_bridge()
         allowed = duration + self.link.result_margin_s
-        deadline = time.monotonic() + allowed
-        stopping = False
-        with self._result_arrived:
-            while request_id not in self._results:
-                if self._lost.is_set():
-                    raise BridgeLostError(f"the bridge went away while executing {kind} {request_id}")
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise DriverTimeoutError(f"no result for {kind} {request_id} within {allowed:.1f} s")
+        deadline, stopping = time.monotonic() + allowed, False
+        while True:
+            try:
+                arrived = bridge.wait_for_result(request_id, min(max(deadline - time.monotonic(), 0.0), 0.02))
+                break
+            except DriverTimeoutError:
+                if time.monotonic() >= deadline:
+                    raise DriverTimeoutError(f"no result for {kind} {request_id} within {allowed:.1f} s") from None
                 if keep_going is not None and not stopping and not keep_going():
                     stopping = True
-                    self._result_arrived.release()
-                    try:
-                        self.stop()
-                    finally:
-                        self._result_arrived.acquire()
-                    continue
-                self._result_arrived.wait(min(left, 0.02))
-            result = self._results.pop(request_id)
-            self._arm_after_command = (np.asarray(result.final_position, dtype=float), time.monotonic())
+                    self.stop()
+        bridge.forget_result(request_id)
+        result = arrived.message
+        self._arm_after_command = (np.asarray(result.final_position, dtype=float), time.monotonic())
         return result
 
     def gripper(self, command: GripperCommand) -> bool:
