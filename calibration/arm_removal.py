@@ -47,11 +47,12 @@ class ArmRemover:
             return mask
         return cv2.dilate(mask.view(np.uint8), self._grow).view(bool)
 
-    def __call__(self, image: np.ndarray, joint_state) -> RemovedArm:
-        """``image`` with the robot (posed as ``joint_state`` says) replaced by the background."""
+    def __call__(self, image: np.ndarray, joint_state, mask: np.ndarray | None = None) -> RemovedArm:
+        """``image`` with the robot (posed as ``joint_state`` says) replaced by the background.
+        ``mask``: ``self.mask(joint_state)`` if the caller already has it."""
         if image.shape != self.background.shape or image.dtype != np.uint8:
             raise ValueError(f"expected a {self.background.shape} uint8 camera image, got {image.shape} {image.dtype}")
-        mask = self.mask(joint_state)
+        mask = self.mask(joint_state) if mask is None else mask
         removed = image.copy()
         removed[mask] = self.background[mask]
         return RemovedArm(removed, mask)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,6 +89,7 @@ class GridArmDriver(RobotDriver):
         self.perception: Perception | None = None
         self._retract_cache: RetractCache | None = None
         self._puck_cell = self.config.start_cell
+        self._mask_maker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="arm-mask")
 
     # -- lifecycle -----------------------------------------------------------------------------
     def _connect(self) -> None:
@@ -128,6 +130,7 @@ class GridArmDriver(RobotDriver):
         return calibrate_camera(scene.grid_image, scene.background, info, self.workspace)
 
     def _close(self) -> None:
+        self._mask_maker.shutdown(wait=False)
         try:
             if self._retract_cache is not None:
                 self._retract_cache.save(self.planner.known_retracts())
@@ -156,8 +159,15 @@ class GridArmDriver(RobotDriver):
 
     def _observe(self) -> Observation:
         self._require_calibrated()
+        # The robot's mask depends on its joint state alone: drawn while the camera's frame is
+        # being taken (a render, a query), and used if the frame shows the arm in that state.
+        state = self.hardware.joint_state()
+        mask = self._mask_maker.submit(self.perception.arm_mask, state) if self.remove_arm else None
         frame = self.hardware.camera_frame()
-        image = self.perception.robot_image(frame)
+        early = None if mask is None else mask.result()
+        same = early is not None and np.array_equal(frame.joint_state.position, state.position) \
+            and frame.joint_state.names == state.names
+        image = self.perception.robot_image(frame, early if same else None)
         return Observation(image=image, stamp=frame.stamp, joint_state=frame.joint_state,
                            raw_image=frame.image.copy() if self.remove_arm else None)
 

@@ -39,17 +39,35 @@ class Perception:
         self.locator = PuckLocator(calibration, workspace)
         self.visibility = PuckVisibility(self.arm_remover, calibration, workspace)
         self._last: tuple[object, np.ndarray] | None = None  # (frame key, robot image)
+        self._last_mask: tuple | None = None  # (joint names, positions, mask)
 
-    def robot_image(self, frame: CameraFrame) -> np.ndarray:
+    def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None) -> np.ndarray:
         """The frame with the arm removed and lens distortion undone (H x W x 3 uint8). A frame
         whose key equals the last one's shows the same scene: its image is reused (removal costs
-        tens of ms, and the driver often looks twice at an unchanged scene)."""
-        if frame.key is not None and self._last is not None and self._last[0] == frame.key:
+        tens of ms, and the driver often looks twice at an unchanged scene). ``mask``: the
+        robot's mask at the frame's joint state (``arm_mask``), if the caller made it already."""
+        if self.is_cached(frame):
             return self._last[1].copy()
-        image = self.arm_remover(frame.image, frame.joint_state).image if self.remove_arm else frame.image
+        image = self.arm_remover(frame.image, frame.joint_state, mask).image if self.remove_arm else frame.image
         image = undistort(self.calibration.info, image)
         self._last = (frame.key, image.copy()) if frame.key is not None else None
         return image
+
+    def is_cached(self, frame: CameraFrame) -> bool:
+        """Is ``frame``'s robot image the one made last (the same scene)?"""
+        return frame.key is not None and self._last is not None and self._last[0] == frame.key
+
+    def arm_mask(self, joint_state: JointState) -> np.ndarray | None:
+        """The pixels arm removal replaces for the robot posed at ``joint_state`` (None: nothing
+        is removed); the last one again for the same joint positions."""
+        if not self.remove_arm:
+            return None
+        last = self._last_mask
+        if last is not None and last[0] == joint_state.names and np.array_equal(last[1], joint_state.position):
+            return last[2]
+        mask = self.arm_remover.mask(joint_state)
+        self._last_mask = (joint_state.names, joint_state.position.copy(), mask)
+        return mask
 
     def locate(self, image: np.ndarray) -> PuckSighting:
         """Where the puck lies in a robot image."""
