@@ -35,11 +35,13 @@ from typing import TYPE_CHECKING
 import zenoh
 
 from core.errors import DriverError
-from drivers.hardware import Hardware, PickPlaceMotion
+from drivers.hardware import Hardware
 from drivers.zenoh_remote import framing, messages
 from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
 from drivers.zenoh_remote.fields import ID_PATTERN
 from drivers.zenoh_remote.keys import Keys, zenoh_config
+from drivers.zenoh_remote.execution import Execution, result_message, run_on
+from drivers.zenoh_remote.heartbeats import HeartbeatWatch
 from drivers.zenoh_remote.safety import check_pick_place_command, check_trajectory_command
 
 if TYPE_CHECKING:
@@ -50,42 +52,6 @@ log = logging.getLogger(__name__)
 
 IDLE, EXECUTING, HOLDING, FAULT = messages.STATES
 STOP_WAIT_S = 0.4  # the client waits 0.5 s for the stop reply
-
-
-class _Execution:
-    """One accepted command while it runs: a trajectory, or the three segments of a pick_place,
-    its id, how far it got, and why it must stop (once asked)."""
-
-    def __init__(self, kind: str, request_id: str, segments: tuple[JointTrajectory, ...]) -> None:
-        self.kind = kind  # "trajectory" | "pick_place"
-        self.id = request_id
-        self.segments = segments
-        self.segment = 1  # the one executing (or just finished, during the gripper event after it)
-        self.closed_on_object: bool | None = None  # what the gripper said after its close
-        self.started = 0.0  # the robot's clock when execution began
-        self.stop_reason: str | None = None  # set once, by stop, the watchdog or close
-        self.reason_final = threading.Event()  # the stop reason will not change any more
-        self.thread: threading.Thread | None = None
-        self._guard = threading.Lock()
-
-    @property
-    def duration(self) -> float:
-        return sum(segment.duration for segment in self.segments)
-
-    def request_stop(self, reason: str, final: bool = True) -> bool:
-        """Ask the executor to stop; True if this was the first request (its reason counts)."""
-        with self._guard:
-            if self.stop_reason is not None:
-                return False
-            self.stop_reason = reason
-        if final:
-            self.reason_final.set()
-        return True
-
-    def finish_reason(self, reason: str) -> None:
-        """The stop handler's reason, once it has parsed the stop message."""
-        self.stop_reason = reason
-        self.reason_final.set()
 
 
 class Bridge:
@@ -132,14 +98,12 @@ class Bridge:
         self._lock = threading.RLock()  # the bridge's state below
         self._state = IDLE  # idle | executing | holding; "fault" is derived (_fault_reason)
         self._detail = ""
-        self._execution: _Execution | None = None
+        self._execution: Execution | None = None
         self._exclusive: str | None = None  # a simulation query that must not overlap a motion
         self._fault: str | None = None  # a failure the robot side itself did not report
         self._published: tuple[str, str] | None = None
         self._published_at = -math.inf
-        self._last_heartbeat: float | None = None  # time.monotonic() of the last valid arrival
-        self._heartbeat: messages.Heartbeat | None = None
-        self._warned_versions: set[int] = set()
+        self._heartbeats = HeartbeatWatch()
 
         self._session: zenoh.Session | None = None
         self._declared: list = []  # keep Zenoh's handles alive while serving
@@ -179,7 +143,7 @@ class Bridge:
             self._result_pub = session.declare_publisher(k.trajectory_result)
             self._pick_place_result_pub = session.declare_publisher(k.pick_place_result)
             self._declared = [self._joint_states, self._status_pub, self._result_pub, self._pick_place_result_pub,
-                              session.declare_subscriber(k.heartbeat, self._on_heartbeat)]
+                              session.declare_subscriber(k.heartbeat, self._heartbeats.on_sample)]
             queryables = [(k.trajectory, self._on_trajectory), (k.pick_place, self._on_pick_place),
                           (k.stop, self._on_stop), (k.gripper, self._on_gripper), (k.camera, self._on_camera)]
             if self.hardware.serves("reset_puck"):  # simulation only: a real robot has none
@@ -277,8 +241,7 @@ class Bridge:
             return (FAULT, fault) if fault else (self._state, self._detail)
 
     def _heartbeat_age(self) -> float | None:
-        last = self._last_heartbeat
-        return None if last is None else time.monotonic() - last
+        return self._heartbeats.age()
 
     # -- publications --------------------------------------------------------------------------
     def _state_loop(self) -> None:
@@ -390,7 +353,7 @@ class Bridge:
                     refusal = f"cannot read the arm's position: {error}"
             if refusal is not None:
                 return self._refused(encode_reply(command.id, False, refusal), refusal)
-            self._begin(_Execution(kind, command.id, segments))
+            self._begin(Execution(kind, command.id, segments))
         return encode_reply(command.id, True)
 
     def _command_refusal(self) -> str | None:
@@ -507,31 +470,9 @@ class Bridge:
             with self._lock:
                 self._exclusive = None
 
-    # -- heartbeat and watchdog ----------------------------------------------------------------
-    def _on_heartbeat(self, sample: zenoh.Sample) -> None:
-        """§7: a valid heartbeat feeds the watchdog (its arrival time, on the bridge's clock)."""
-        arrived = time.monotonic()
-        try:
-            data = sample.payload.to_bytes()
-            heartbeat = messages.decode_heartbeat(data)
-        except ProtocolError as error:  # §6: dropped, logged, does not feed the watchdog
-            version = framing.peek_version(data)
-            if version in framing.SUPERSEDED and version not in self._warned_versions:
-                self._warned_versions.add(version)  # an old client: say so once, loudly
-                log.warning("dropping heartbeats of protocol version %s: %s", version, error)
-            else:
-                log.debug("dropped a malformed heartbeat: %s", error)
-            return
-        except Exception:
-            log.exception("heartbeat")
-            return
-        previous, self._heartbeat = self._heartbeat, heartbeat
-        self._last_heartbeat = arrived
-        if previous is None or previous.client_id != heartbeat.client_id:
-            log.info("heartbeats from client %s", heartbeat.client_id)
-
-    def _keep_going(self, execution: _Execution) -> bool:
-        """Asked by the robot side every ~20 ms while it moves: stop requested, or watchdog?"""
+    # -- watchdog -------------------------------------------------------------------------------
+    def _keep_going(self, execution: Execution) -> bool:
+        """Asked by the hardware every ~20 ms while it moves: stop requested, or watchdog?"""
         if execution.stop_reason is not None:
             return False
         age = self._heartbeat_age()
@@ -543,7 +484,7 @@ class Bridge:
         return True
 
     # -- execution -----------------------------------------------------------------------------
-    def _begin(self, execution: _Execution) -> None:
+    def _begin(self, execution: Execution) -> None:
         """Called with _lock held, after every check passed."""
         execution.started = self._clock()
         self._execution = execution
@@ -555,20 +496,10 @@ class Bridge:
         log.info("executing %s %s (%.2f s)", execution.kind, execution.id, execution.duration)
         self._note(f"executing {execution.kind} {execution.id} ({execution.duration:.2f} s)")
 
-    def _run_segments(self, execution: _Execution) -> bool:
-        """The command on the hardware; False if stopped on the way. A pick_place is handed over
-        whole (``Hardware.pick_place``: the gripper acts between its segments)."""
-        keep_going = lambda: self._keep_going(execution)  # noqa: E731
-        if execution.kind == "trajectory":
-            return self.hardware.follow(execution.segments[0], keep_going)
-        report = self.hardware.pick_place(PickPlaceMotion.from_segments(execution.segments), keep_going)
-        execution.segment, execution.closed_on_object = report.segment, report.closed_on_object
-        return report.completed
-
-    def _execute(self, execution: _Execution) -> None:
+    def _execute(self, execution: Execution) -> None:
         """The executor: run the command on the robot's own clock, then publish the result."""
         try:
-            if self._run_segments(execution):
+            if run_on(self.hardware, execution, lambda: self._keep_going(execution)):
                 outcome, error = "succeeded", None
             else:
                 execution.reason_final.wait(0.1)  # a stop handler may still be parsing its reason
@@ -593,17 +524,9 @@ class Bridge:
             self._execution = None
             self._state = IDLE if outcome == "succeeded" else HOLDING
             self._detail = f"{execution.kind} {execution.id} {outcome}" + (f": {error}" if error else "")
-            names, stamp = execution.segments[0].joint_names, self._clock()
             try:
-                if execution.kind == "trajectory":
-                    self._result_pub.put(messages.encode_trajectory_result(messages.TrajectoryResult(
-                        id=execution.id, outcome=outcome, error=error, joint_names=names, final_position=final,
-                        stamp=stamp)))
-                else:
-                    self._pick_place_result_pub.put(messages.encode_pick_place_result(messages.PickPlaceResult(
-                        id=execution.id, outcome=outcome, error=error, segment=execution.segment,
-                        closed_on_object=execution.closed_on_object, joint_names=names, final_position=final,
-                        started=execution.started, stamp=max(stamp, execution.started))))
+                publisher = self._result_pub if execution.kind == "trajectory" else self._pick_place_result_pub
+                publisher.put(result_message(execution, outcome, error, final, self._clock()))
             except Exception as problem:  # e.g. a measured position that is not finite
                 log.exception("%s %s: cannot publish the result", execution.kind, execution.id)
                 self._fault = f"cannot publish the result of {execution.kind} {execution.id}: {problem}"
