@@ -255,8 +255,7 @@ class ZenohHardware(Hardware):
             return False
         if result.outcome != "succeeded":
             raise MotionError(f"trajectory {request_id} {result.outcome}: {result.error}")
-        self._await_new_states()  # arm removal of the next look needs the arm's new pose
-        return True
+        return True  # where the arm ended: the result's final position (joint_state)
 
     def pick_place(self, motion: PickPlaceMotion, keep_going: KeepGoing | None = None) -> PickPlaceReport:
         """The whole motion as one ``pick_place`` message (protocol v2), executed by the bridge
@@ -326,7 +325,10 @@ class ZenohHardware(Hardware):
         answer = wire.decode_reply(self.query(self.keys.sim_reset_puck, wire.encode_reset_puck(cell, arm_position),
                                               self.link.slow_query_timeout_s))
         self._check_reply(answer, f"reset_puck({cell})")
-        self._await_new_states()  # the sim moved the arm too: plan from where it is now
+        if arm_position is not None:  # the arm is where it was set: no need to wait for a state that says so
+            self._arm_after_command = (np.asarray(arm_position, dtype=float), time.monotonic())
+        else:
+            self._await_new_states()
 
     def empty_scene(self) -> EmptyScene:
         answer = wire.decode_empty_scene_answer(self.query(self.keys.sim_empty_scene,
