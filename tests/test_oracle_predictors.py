@@ -16,23 +16,24 @@ from core.grid import ACTIONS, GRID, Action, Cell
 from lfp.policy import METRICS, LfPPolicy
 from lfp.tasks import TASKS, get_task
 from lfp.view import GridView
+from picture_robot import PictureRobot
 
 HEIGHT, WIDTH = 36, 60
 
 
 @pytest.fixture(scope="module")
 def world():
-    """A kinematic sim, its grid view, and the view of the puck in every cell (robot not shown).
+    """A robot showing the sim's picture of the puck in every cell, its grid view, and each
+    picture as the networks see it.
 
-    The renderer hides the robot (no arm removal, a few ms an image instead of ~60): these tests
-    are about Algorithm 1 and the scoring, and the arm never moves in kinematic mode."""
+    The pictures are the kinematic sim's, the renderer hiding the robot: these tests are about
+    Algorithm 1 and the scoring, so the robot is a test double below them (``PictureRobot``) and
+    the sim's own loop is tested through the real driver elsewhere."""
     with MujocoSimDriver(SimConfig(motion="kinematic", robot_images="hidden")) as driver:
-        view = GridView.from_camera(driver.describe()["camera"], HEIGHT, WIDTH)
-        images = {}
-        for cell in GRID.cells():
-            driver.reset_puck(cell)
-            images[cell] = torch.from_numpy(view(driver.observe().image))
-        yield driver, view, images
+        robot = PictureRobot.of(driver)
+    view = GridView.from_camera(robot.describe()["camera"], HEIGHT, WIDTH)
+    images = {cell: torch.from_numpy(view(picture)) for cell, picture in robot.pictures.items()}
+    yield robot, view, images
 
 
 class _Oracle:
