@@ -31,9 +31,9 @@ from lfp.action_conditional import CONDITIONAL, build_conditional_sequences, con
 from lfp.action_conditional import per_action_metrics  # noqa: E402
 from lfp.episodes import EpisodeStore  # noqa: E402
 from core.grid import ACTIONS  # noqa: E402
-from lfp.prednet import PredNet, load_checkpoint, prednet_loss  # noqa: E402
+from lfp.prednet import PredNet, load_checkpoint  # noqa: E402
 from lfp.sequences import load_views  # noqa: E402
-from lfp.train import copy_last_mse, validation_mse  # noqa: E402
+from lfp.train import copy_last_mse, prednet_loss, validation_mse  # noqa: E402
 
 
 def iteration_ms(models: dict[str, PredNet], windows: np.ndarray, conditions: np.ndarray, iterations: int) -> dict:

@@ -4,9 +4,20 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from prednet_helpers import random_frames, random_model
 
 from lfp.prednet import PredNetConfig, load_checkpoint
-from lfp.train import TrainConfig, checkpoint_mismatch, copy_last_mse, train_predictor, validation_mse
+from lfp.train import (
+    TrainConfig,
+    change_weighted_loss,
+    changed_pixels,
+    checkpoint_mismatch,
+    copy_last_mse,
+    default_time_loss_weights,
+    prednet_loss,
+    train_predictor,
+    validation_mse,
+)
 
 
 def _moving_dot(rows, frames=5, size=16):
@@ -36,7 +47,7 @@ def test_training_keeps_the_best_weights_and_writes_a_checkpoint(tmp_path):
     assert result.epochs_run == 12 and len(result.val_history) == 12
     assert result.val_mse == min(result.val_history)
     assert validation_mse(model, val) == pytest.approx(result.val_mse, rel=1e-5)  # the best, not the last
-    assert result.val_mse < 0.9 * result.val_history[0]  # it learnt (tests/test_prednet.py: how well)
+    assert result.val_mse < 0.9 * result.val_history[0]  # it learnt (tests/test_prednet_model.py: how well)
     assert result.ratio == pytest.approx(result.val_mse / copy_last_mse(val))
     loaded, sidecar = load_checkpoint(tmp_path / "up.safetensors", expect=config)
     assert sidecar["metadata"]["metrics"]["ratio"] == pytest.approx(result.ratio)
@@ -176,3 +187,44 @@ def test_a_checkpoint_trained_without_retraining_is_kept_where_the_retraining_wo
     assert checkpoint_mismatch(checkpoint, config, above, train, val, "keep") is None
     why = checkpoint_mismatch(checkpoint, config, below, train, val, "keep")
     assert why is not None and "retrain_above_ratio None ->" in why
+
+
+# --- losses ----------------------------------------------------------------------------------
+
+
+def test_loss_is_weighted_like_keras():
+    assert torch.allclose(default_time_loss_weights(5), torch.tensor([0.0, 0.25, 0.25, 0.25, 0.25]))
+    errors = torch.rand(4, 5, 3)
+    expected = (errors[:, 1:, 0].sum(dim=1) / 4).mean()
+    assert torch.allclose(prednet_loss(errors, (1.0, 0.0, 0.0)), expected)
+    changed = errors.clone()
+    changed[:, 0] += 10.0  # t = 0 is not a prediction
+    changed[:, :, 1:] += 10.0  # "L_0": higher layers carry no weight
+    assert torch.allclose(prednet_loss(changed, (1.0, 0.0, 0.0)), expected)
+    all_layers = prednet_loss(errors, (1.0, 0.1, 0.1), time_loss_weights=(1, 1, 1, 1, 1))
+    assert torch.allclose(all_layers, (errors @ torch.tensor([1.0, 0.1, 0.1])).sum(dim=1).mean())
+    with pytest.raises(ValueError, match="at least 2 time steps"):
+        prednet_loss(errors[:, :1], (1.0, 0.0, 0.0))
+
+
+def test_change_weighted_loss_without_weight_is_the_reference_loss():
+    model, frames = random_model(), random_frames(3, 4)
+    predictions, errors = model(frames)
+    weights = default_time_loss_weights(4)
+    reference = prednet_loss(errors, (1.0, 0.0, 0.0), weights)
+    assert torch.allclose(change_weighted_loss(frames, predictions, weights, 0.0), reference, atol=1e-7)
+
+
+def test_change_weighted_loss_weighs_the_pixels_that_changed():
+    frames = torch.zeros(1, 2, 3, 8, 12)
+    frames[0, 1, :, 4, 6] = 1.0  # one pixel appears in frame 1
+    changed = changed_pixels(frames)
+    assert changed.shape == (1, 1, 1, 8, 12) and changed.sum() == 9  # grown to 3 x 3
+    predictions = torch.zeros_like(frames)  # misses the new pixel: error 1 there, 0 elsewhere
+    weights = torch.tensor([0.0, 1.0])
+    uniform = change_weighted_loss(frames, predictions, weights, 0.0)
+    assert torch.isclose(uniform, torch.tensor(0.5 / 96))
+    weighted = change_weighted_loss(frames, predictions, weights, 10.0)
+    assert torch.isclose(weighted, torch.tensor(0.5 * 11 / (87 + 9 * 11)))
+    predictions[0, 1, :, 0, 0] = 1.0  # an error where nothing changed counts less than before
+    assert change_weighted_loss(frames, predictions, weights, 10.0) - weighted < 0.5 / 96

@@ -1,0 +1,50 @@
+"""PredNet (Lotter, Kreiman & Cox 2016) in PyTorch: the hardware-independent learning core.
+
+It imports only torch, numpy, safetensors and the standard library (:mod:`core.atomic_files` is
+standard library only), and never hard-codes a device (everything defaults to the CPU).
+
+* :mod:`lfp.prednet.config` - the architecture and resolution (:class:`PredNetConfig`).
+* :mod:`lfp.prednet.model` - the network and the forward pass training runs (:class:`PredNet`).
+* :mod:`lfp.prednet.readout` - n networks' single-image predictions in one grouped pass
+  (:class:`SingleImageReadout`).
+* :mod:`lfp.prednet.stateful` - the predictor the policy steps frame by frame
+  (:class:`StatefulPredictor`).
+* :mod:`lfp.prednet.checkpoints` - safetensors checkpoints with a checked JSON sidecar.
+
+The training losses are training's (:mod:`lfp.train`).
+"""
+
+from lfp.prednet.checkpoints import (
+    CHECKPOINT_FORMAT_VERSION,
+    CheckpointError,
+    load_checkpoint,
+    read_sidecar,
+    save_checkpoint,
+    sidecar_path,
+)
+from lfp.prednet.config import COORDINATE_CHANNELS, KITTI_STACK_SIZES, NORMALISATION, PredNetConfig
+from lfp.prednet.model import GATES, PredNet, PredNetState, coordinate_maps, hard_sigmoid, images_to_frames
+from lfp.prednet.readout import SingleImageReadout, share_one_readout
+from lfp.prednet.stateful import StatefulPredictor
+
+__all__ = [
+    "CHECKPOINT_FORMAT_VERSION",
+    "COORDINATE_CHANNELS",
+    "GATES",
+    "KITTI_STACK_SIZES",
+    "NORMALISATION",
+    "CheckpointError",
+    "PredNet",
+    "PredNetConfig",
+    "PredNetState",
+    "SingleImageReadout",
+    "StatefulPredictor",
+    "coordinate_maps",
+    "hard_sigmoid",
+    "images_to_frames",
+    "load_checkpoint",
+    "read_sidecar",
+    "save_checkpoint",
+    "share_one_readout",
+    "sidecar_path",
+]
