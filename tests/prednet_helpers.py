@@ -31,6 +31,17 @@ def one_thread():
     torch.set_num_threads(threads)
 
 
+@pytest.fixture(params=["onednn", "aten"])
+def conv_backend(request):
+    """Every inference convolution through prepacked oneDNN (where it runs), or through
+    ``F.conv2d``: the results must not depend on which. (A test uses it by naming it.)"""
+    from lfp.prednet.kernels import ConvBank
+
+    ConvBank.use_onednn = request.param == "onednn"
+    yield request.param
+    ConvBank.use_onednn = True
+
+
 def random_model(config: PredNetConfig = SMALL, seed: int = 0) -> PredNet:
     return random_prednet(config, seed)
 

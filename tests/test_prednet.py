@@ -1,5 +1,5 @@
 """The lfp.prednet package: what it exports and what it imports. Each module has its own tests
-(tests/test_prednet_config.py, _model, _readout, _stateful, _checkpoints); the losses are
+(tests/test_prednet_config.py, _model, _kernels, _readout, _stateful, _checkpoints); the losses are
 training's (tests/test_train.py)."""
 
 import ast
@@ -9,7 +9,7 @@ from pathlib import Path
 import lfp.prednet
 
 PACKAGE = Path(__file__).resolve().parents[1] / "lfp" / "prednet"
-MODULES = ("config", "model", "readout", "stateful", "checkpoints")
+MODULES = ("config", "model", "kernels", "readout", "stateful", "checkpoints")
 
 
 def _imports(source: str) -> tuple[set[str], set[str]]:

@@ -2,14 +2,19 @@
 
 import pytest
 import torch
-import torch.nn.functional as F
-from prednet_helpers import SMALL, one_thread, random_frames, random_model, two_step_predictions  # noqa: F401
+from prednet_helpers import (  # noqa: F401
+    SMALL,
+    conv_backend,
+    one_thread,
+    random_frames,
+    random_model,
+    two_step_predictions,
+)
 
 from lfp.prednet import PredNetConfig, SingleImageReadout
-from lfp.prednet.readout import _upsampled_conv_as_transposed
 
 
-def test_networks_with_and_without_coordinates_share_one_grouped_read_out():
+def test_networks_with_and_without_coordinates_share_one_grouped_read_out(conv_backend):
     with_coordinates = PredNetConfig(height=8, width=12, stack_sizes=(3, 4, 6), r_stack_sizes=(3, 5, 6),
                                      coordinate_channels=True)
     models = [random_model(SMALL, seed=1), random_model(with_coordinates, seed=2)]
@@ -29,7 +34,7 @@ READOUT_CONFIGS = [SMALL, PredNetConfig(height=8, width=12, stack_sizes=(3, 4), 
 
 @pytest.mark.parametrize("config", READOUT_CONFIGS)
 @pytest.mark.parametrize("batch", [1, 3])
-def test_single_image_readout_equals_two_plain_steps(config, batch):
+def test_single_image_readout_equals_two_plain_steps(config, batch, conv_backend):
     models = [random_model(config, seed) for seed in range(3)]
     frames = random_frames(batch, 3, config)  # network k reads frames[:, k]
     readout = SingleImageReadout(models)
@@ -44,18 +49,6 @@ def test_single_image_readout_equals_two_plain_steps(config, batch):
     r = config.r_stack_sizes[0]
     torch.testing.assert_close(readout.zero_top_down.r[0][:, r : 2 * r], zero.r[0], atol=0, rtol=0)
     torch.testing.assert_close(readout.zero_top_down.prediction[:, 3:6], zero.prediction, atol=0, rtol=0)
-
-
-@pytest.mark.parametrize("kernel", [1, 3, 5])
-def test_convolution_of_an_upsampled_input_as_one_transposed_convolution(kernel):
-    torch.manual_seed(0)
-    x, weight = torch.rand(2, 6, 4, 5), torch.randn(8, 3, kernel, kernel)  # 2 groups
-    upsampled = F.interpolate(x, scale_factor=2, mode="nearest")
-    expected = F.conv2d(upsampled, weight, padding=kernel // 2, groups=2)
-    transposed = _upsampled_conv_as_transposed(weight, groups=2)
-    assert transposed.shape == (6, 4, kernel + 1, kernel + 1)
-    got = F.conv_transpose2d(x, transposed, stride=2, padding=kernel // 2, groups=2)
-    torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
 
 
 def test_single_image_readout_is_a_copy_of_the_weights():

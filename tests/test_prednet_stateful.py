@@ -2,12 +2,12 @@
 
 import pytest
 import torch
-from prednet_helpers import one_thread, random_frames, random_model, two_step_predictions  # noqa: F401
+from prednet_helpers import conv_backend, one_thread, random_frames, random_model, two_step_predictions  # noqa: F401
 
 from lfp.prednet import PredNetConfig, SingleImageReadout, StatefulPredictor
 
 
-def test_observe_gives_forwards_next_frame_predictions():
+def test_observe_gives_forwards_next_frame_predictions(conv_backend):
     model = random_model()
     frames = random_frames(2, 6)
     with torch.no_grad():
@@ -63,7 +63,7 @@ def test_predict_single_is_step_1_of_a_two_frame_sequence():
 
 @pytest.mark.parametrize("options", [dict(coordinate_channels=True), dict(top_dilation=2),
                                      dict(coordinate_channels=True, top_dilation=2)])
-def test_position_options_keep_the_stateful_and_single_image_read_outs_exact(options):
+def test_position_options_keep_the_stateful_and_single_image_read_outs_exact(options, conv_backend):
     config = PredNetConfig(height=8, width=12, stack_sizes=(3, 4, 6), r_stack_sizes=(3, 5, 6), **options)
     model, frames = random_model(config), random_frames(2, 4, config)
     with torch.no_grad():
@@ -76,7 +76,7 @@ def test_position_options_keep_the_stateful_and_single_image_read_outs_exact(opt
         assert torch.allclose(single, model(frames[:, :2])[0][:, 1], atol=1e-6)
 
 
-def test_stateful_predictor_follows_weight_changes():
+def test_stateful_predictor_follows_weight_changes(conv_backend):
     model = random_model()
     images = random_frames(2, 1)[:, 0]
     predictor = StatefulPredictor(model)

@@ -12,7 +12,15 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from lfp.prednet.config import PredNetConfig
-from lfp.prednet.model import GATES, PredNet, _TopDown, hard_sigmoid
+from lfp.prednet.kernels import (
+    GATE_ROWS_CHANNELS_LAST,
+    ConvBank,
+    gate_affine,
+    lstm_update,
+    max_pool_2x2,
+    upsampled_conv_as_subpixel,
+)
+from lfp.prednet.model import GATES, PredNet, _TopDown
 
 
 def _readout_shape(config: PredNetConfig) -> PredNetConfig:
@@ -32,23 +40,46 @@ def _stacked_gates(model: PredNet, l: int) -> tuple[Tensor, Tensor]:
     return torch.cat([conv.weight for conv in convs]), torch.cat([conv.bias for conv in convs])
 
 
-def _upsampled_conv_as_transposed(weight: Tensor, groups: int) -> Tensor:
-    """Weights of the stride-2 transposed convolution (kernel k + 1, padding k // 2) of x that
-    equals the 'same' k x k convolution ``weight`` of x upsampled 2x by nearest neighbour.
+def gate_constant(model: PredNet, l: int, r: Tensor | None, action: Tensor | None, dtype: torch.dtype) -> Tensor:
+    """The share of layer l's gate pre-activations that is the same at every step: the bias and
+    the taps on the constant inputs (the coordinate maps, the action planes) and, given ``r``, on
+    those R units; ``[1, 4R, h, w]``, with :func:`lfp.prednet.kernels.gate_affine` applied."""
+    config = model.config
+    weight, bias = _stacked_gates(model, l)
+    rows, e = config.r_stack_sizes[l], 2 * config.stack_sizes[l]
+    up = config.r_stack_sizes[l + 1] if l < config.num_layers - 1 else 0
+    h, w = config.height // 2**l, config.width // 2**l
+    inputs, taps = [], []
+    if r is not None:
+        inputs.append(r)
+        taps.append(weight[:, :rows])
+    if config.coordinate_channels:
+        inputs.append(model.coordinates(l, 1))
+    if action is not None:
+        inputs.append(model.action_planes(l, action.to(weight.device)))
+    if len(inputs) > (r is not None):
+        taps.append(weight[:, rows + e + up :])  # coordinates, then action planes
+    if inputs:
+        constant = F.conv2d(torch.cat(inputs, 1), torch.cat(taps, 1), bias, padding=config.dilation(l) * (
+            weight.shape[-1] // 2), dilation=config.dilation(l))
+    else:
+        constant = bias[None, :, None, None].expand(1, -1, h, w)
+    scale, shift = gate_affine(rows, dtype, weight.device)
+    return constant * scale[:, None, None] + shift[:, None, None]
 
-    Output pixel 2i + a (a = 0, 1) of that convolution reads its tap j from input pixel
-    i + (a + j - k // 2) // 2; in the transposed convolution's terms this is tap
-    a + k // 2 - 2 * ((a + j - k // 2) // 2), so each such tap sums the k x k taps that land on
-    it. Same result, (k + 1)^2 / (4 k^2) of the multiplications (4/9 for 3 x 3), no upsampled copy.
-    """
-    k = weight.shape[-1]
-    taps = torch.zeros(k + 1, k, dtype=weight.dtype, device=weight.device)
-    for j in range(k):
-        for a in (0, 1):
-            taps[a + k // 2 - 2 * ((a + j - k // 2) // 2), j] = 1
-    kernel = torch.einsum("ty,sx,oiyx->oits", taps, taps, weight)
-    # conv_transpose2d takes [in, out / groups, ...]: swap in and out within each group.
-    return kernel.unflatten(0, (groups, -1)).transpose(1, 2).flatten(0, 1)
+
+def gate_input_weights(model: PredNet, l: int) -> tuple[Tensor, Tensor, Tensor | None]:
+    """Layer l's gate taps on R_l, on E_l and on the upsampled R_{l+1} (None on the top layer),
+    with :func:`lfp.prednet.kernels.gate_affine`'s scale; the last in its sub-pixel form
+    (:func:`lfp.prednet.kernels.upsampled_conv_as_subpixel`)."""
+    config = model.config
+    weight, _ = _stacked_gates(model, l)
+    rows, e = config.r_stack_sizes[l], 2 * config.stack_sizes[l]
+    weight = weight * gate_affine(rows, weight.dtype, weight.device)[0][:, None, None, None]
+    up = None
+    if l < config.num_layers - 1:
+        up = upsampled_conv_as_subpixel(weight[:, rows + e : rows + e + config.r_stack_sizes[l + 1]])[0]
+    return weight[:, :rows], weight[:, rows : rows + e], up
 
 
 class SingleImageReadout:
@@ -63,8 +94,8 @@ class SingleImageReadout:
     * of step 1 only the top-down half leads to the prediction, and its gates convolve
       ``concat(R[0], E[0], upsampled R[1])`` where R[0] is one of those constants: convolution is
       linear in its input channels, so the R[0] channels' share (plus the bias) is a constant too
-      and only E[0] and the upsampled R[1] are convolved per call, the latter as one transposed
-      convolution of R[1] (:func:`_upsampled_conv_as_transposed`).
+      and only E[0] and the upsampled R[1] are convolved per call, the latter at R[1]'s own
+      resolution (:func:`lfp.prednet.kernels.upsampled_conv_as_subpixel`).
 
     Network k's channels form group k of every convolution (``groups=n``), so one pass gives all
     n predictions. The weights are copied at construction: later changes to the models do not
@@ -92,6 +123,7 @@ class SingleImageReadout:
             if _readout_shape(model.config) != _readout_shape(config):
                 raise ValueError(f"the PredNets must share one architecture: {model.config} != {config}")
         self.config, self.n = config, len(models)
+        n = self.n
         weight = models[0].ahat[0].weight
         self.device, self.dtype = weight.device, weight.dtype
         layers = config.num_layers
@@ -101,78 +133,56 @@ class SingleImageReadout:
         self.zero_top_down = _TopDown([torch.cat([z.r[l] for z in zero], 1) for l in range(layers)],
                                       [torch.cat([z.c[l] for z in zero], 1) for l in range(layers)],
                                       torch.cat([z.prediction for z in zero], 1))
-        self._zero_ahat = [self.zero_top_down.prediction] + [
+        zero_ahat = [self.zero_top_down.prediction] + [
             torch.cat([F.relu(m.ahat[l](z.r[l])) for m, z in zip(models, zero)], 1) for l in range(1, layers)]
-        # Weights in channels-last order: oneDNN then picks its faster NHWC kernels (about 12% on this CPU).
-        last = torch.channels_last
-        self._a = [(torch.cat([m.a[l].weight for m in models]).contiguous(memory_format=last),
-                    torch.cat([m.a[l].bias for m in models])) for l in range(layers - 1)]
-        self._ahat0 = (torch.cat([m.ahat[0].weight for m in models]).contiguous(memory_format=last),
-                       torch.cat([m.ahat[0].bias for m in models]))
-        # Gate weights by input: R[0], the coordinate maps and the action planes (folded into a
-        # constant per network), E[0], upsampled R[1] (if any).
-        self._gate_constant, self._gate_error_weight, self._gate_up_weight = [], [], []
-        self._dilation = [config.dilation(l) for l in range(layers)]
+        # E = relu([Ahat, -Ahat] - [A, -A]) in one multiply-add from these [1, n, 2, C, h, w].
+        self._sign = torch.tensor([1.0, -1.0], dtype=self.dtype, device=self.device).view(1, 1, 2, 1, 1, 1)
+        self._signed_zero_ahat = [z.unflatten(1, (n, 1, -1)) * self._sign[0] for z in zero_ahat]
+        self._zero_c = [c.unflatten(1, (n, -1)) for c in self.zero_top_down.c]
+        self._gate_constant = [torch.cat([gate_constant(m, l, z.r[l], a, self.dtype) for m, z, a in
+                                          zip(models, zero, actions)], 1).contiguous(memory_format=torch.channels_last)
+                               for l in range(layers)]
+        # Per layer: the convolutions of E_l (A_{l+1} and the gates' share), and of R_{l+1}
+        # (the gates' share of its upsampled copy).
+        self._error_convs, self._up_convs = [], []
         for l in range(layers):
-            r, e = config.r_stack_sizes[l], 2 * config.stack_sizes[l]
-            up = config.r_stack_sizes[l + 1] if l < layers - 1 else 0
-            weights, constants = [], []
-            for model, z, action in zip(models, zero, actions):
-                weight, bias = _stacked_gates(model, l)
-                inputs, taps = [z.r[l]], [weight[:, :r]]
-                if model.config.coordinate_channels:
-                    inputs.append(model.coordinates(l, 1))
-                if action is not None:
-                    inputs.append(model.action_planes(l, action.to(self.device)))
-                if len(inputs) > 1:
-                    taps.append(weight[:, r + e + up :])  # coordinates, then action planes
-                constants.append(F.conv2d(torch.cat(inputs, 1), torch.cat(taps, 1), bias,
-                                          padding=self._dilation[l] * (weight.shape[-1] // 2),
-                                          dilation=self._dilation[l]))
-                weights.append(weight[:, r : r + e + up])
-            weight = torch.cat(weights)
-            self._gate_constant.append(torch.cat(constants, 1))
-            self._gate_error_weight.append(weight[:, :e].contiguous(memory_format=last))
+            size = (1, n * 2 * config.stack_sizes[l], config.height // 2**l, config.width // 2**l)
+            taps = [gate_input_weights(m, l) for m in models]
+            parts = [(torch.cat([t[1] for t in taps]), None, config.dilation(l))]
             if l < layers - 1:
-                up_weight = _upsampled_conv_as_transposed(weight[:, e:], self.n)
-                self._gate_up_weight.append(up_weight.contiguous(memory_format=last))
-
-    def _conv(self, x: Tensor, weight: Tensor, bias: Tensor | None, dilation: int = 1) -> Tensor:
-        """Grouped 'same' convolution of ``x [B, n * C, h, w]``."""
-        return F.conv2d(x, weight, bias, padding=dilation * (weight.shape[-1] // 2), dilation=dilation,
-                        groups=self.n)
-
-    def _grouped(self, x: Tensor) -> Tensor:
-        """``[B, n * C, h, w]`` as ``[B, n, C, h, w]``, to concatenate within each network."""
-        return x.unflatten(1, (self.n, -1))
+                parts.insert(0, (torch.cat([m.a[l].weight for m in models]), torch.cat([m.a[l].bias for m in models]), 1))
+                up_size = (1, n * config.r_stack_sizes[l + 1], size[2] // 2, size[3] // 2)
+                self._up_convs.append(ConvBank([(torch.cat([t[2] for t in taps]), None, 1)], n, up_size))
+            # Grouped convolutions of few channels per group run faster apart than stacked.
+            self._error_convs.append(ConvBank(parts, n, size, fuse=n == 1))
+        self._ahat0 = ConvBank([(torch.cat([m.ahat[0].weight for m in models]),
+                                 torch.cat([m.ahat[0].bias for m in models]), 1)],
+                               n, (1, n * config.r_stack_sizes[0], config.height, config.width))
 
     def __call__(self, frames: Tensor) -> Tensor:
         """``frames [B, n, C, H, W]`` (network k sees ``frames[:, k]``) -> predictions ``[B, n, C, H, W]``."""
-        layers = self.config.num_layers
+        layers, n = self.config.num_layers, self.n
         # Step 0, bottom-up half: errors of the frame against the constant zero-state predictions.
-        errors, target = [], frames.flatten(1, 2)
+        # The convolutions' outputs are channels-last (oneDNN's fast layout), where pooling and
+        # pixel shuffles are fast too; elementwise arithmetic slices of few channels (the error
+        # units, layer 0's gates) run on NCHW copies instead, where their runs are long.
+        gate_shares, target = [], frames.unsqueeze(2)
         for l in range(layers):
-            difference = self._grouped(self._zero_ahat[l] - target)
-            error = torch.cat([F.relu(difference), F.relu(-difference)], dim=2).flatten(1, 2)
-            errors.append(error.contiguous(memory_format=torch.channels_last))  # convolved twice
+            error = torch.addcmul(self._signed_zero_ahat[l], self._sign, target, value=-1).relu_().flatten(1, 3)
+            outputs = self._error_convs[l](error)
+            gate_shares.append(outputs[-1])
             if l < layers - 1:
-                weight, bias = self._a[l]
-                target = F.max_pool2d(F.relu(self._conv(errors[l], weight, bias)), 2)
+                pooled = max_pool_2x2(outputs[0]).relu_()
+                target = pooled.contiguous().unflatten(1, (n, 1, -1))
         # Step 1, top-down half, from the constant R[0], C[0] and the new errors.
         r = None
         for l in reversed(range(layers)):
-            pre = self._conv(errors[l], self._gate_error_weight[l], None, self._dilation[l]).add_(self._gate_constant[l])
-            if r is not None:
-                pre.add_(F.conv_transpose2d(r, self._gate_up_weight[l], stride=2,
-                                            padding=self.config.r_filter_size // 2, groups=self.n))
-            # The gate arithmetic in NCHW order: sliced per gate, channels-last tensors of few
-            # channels (3 on layer 0) give short strided runs that elementwise kernels do slowly.
-            pre = pre.contiguous().unflatten(1, (self.n, 4, -1))
-            gates = hard_sigmoid(pre[:, :, :3])  # i, f, o
-            c = gates[:, :, 1] * self._grouped(self.zero_top_down.c[l]) + gates[:, :, 0] * torch.tanh(pre[:, :, 3])
-            r = (gates[:, :, 2] * torch.tanh(c)).flatten(1, 2)
-        weight, bias = self._ahat0
-        prediction = torch.clamp(F.relu(self._conv(r, weight, bias)), max=self.config.pixel_max)
-        # Contiguous (not channels-last) so that callers' reductions over C, H, W run at full speed.
-        return self._grouped(prediction).contiguous()
-
+            if r is None:
+                pre = gate_shares[l] + self._gate_constant[l]
+            else:
+                pre = F.pixel_shuffle(self._up_convs[l](r)[0], 2).add_(gate_shares[l]).add_(self._gate_constant[l])
+            if self.config.r_stack_sizes[l] < GATE_ROWS_CHANNELS_LAST:
+                pre = pre.contiguous()
+            r = lstm_update(pre.unflatten(1, (n, 4, -1)), self._zero_c[l])[0].flatten(1, 2)
+        prediction = self._ahat0(r)[0].clamp_(0.0, self.config.pixel_max)  # relu, then at most pixel_max
+        return prediction.contiguous().unflatten(1, (n, -1))
