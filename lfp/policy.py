@@ -24,7 +24,11 @@ runs it on a robot and scores the trajectory is :mod:`lfp.trajectory`.
 
 from __future__ import annotations
 
+import functools
+import os
+import threading
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -95,6 +99,50 @@ class ActionPredictors:
 
 
 # --------------------------------------------------------------------------------------------
+# Two predictions at once
+
+_WORKER: tuple[int, ThreadPoolExecutor] | None = None
+_WORKER_LOCK = threading.Lock()
+
+
+def _worker() -> ThreadPoolExecutor:
+    """The process's one worker thread for :func:`run_concurrently` (made anew in a forked child)."""
+    global _WORKER
+    with _WORKER_LOCK:
+        if _WORKER is None or _WORKER[0] != os.getpid():
+            _WORKER = (os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="lfp-policy"))
+        return _WORKER[1]
+
+
+def _with_threads(threads: int, fn: Callable[[], Tensor]) -> Tensor:
+    if torch.get_num_threads() != threads:  # this thread's own intra-op count
+        torch.set_num_threads(threads)
+    with torch.inference_mode():
+        return fn()
+
+
+def run_concurrently(first: Callable[[], Tensor], second: Callable[[], Tensor]) -> tuple[Tensor, Tensor]:
+    """``(first(), second())``, the second on a worker thread while this one runs the first, the
+    caller's intra-op threads shared between them (with one thread: one after the other).
+
+    The networks of a policy step are too small to keep two threads busy inside each operator
+    (most of their operators run on one thread whatever the setting), but two networks side by
+    side do."""
+    threads = torch.get_num_threads()
+    if threads < 2:
+        return first(), second()
+    theirs = threads // 2
+    future = _worker().submit(_with_threads, theirs, second)
+    torch.set_num_threads(threads - theirs)
+    try:
+        mine = first()
+    finally:
+        torch.set_num_threads(threads)
+        wait([future])
+    return mine, future.result()
+
+
+# --------------------------------------------------------------------------------------------
 # Difference metrics: score(a) from P [C, H, W], Q [4, C, H, W] and s_t [C, H, W]; lower wins
 
 Metric = Callable[[Tensor, Tensor, Tensor], Tensor]
@@ -119,11 +167,23 @@ def mse_minus_change_score(expert: Tensor, actions: Tensor, state: Tensor) -> Te
 HIGH_PASS_PX = 9
 
 
+@functools.lru_cache(maxsize=16)
+def _box_means(height: int, width: int, size: int, dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor]:
+    """The ``size``-pixel box mean along each axis as a matrix (rows: the mean's taps, clipped at
+    the border and divided by what remains): ``rows @ x @ columns`` is the ``size`` x ``size``
+    box mean of x without the padding, as ``avg_pool2d(..., count_include_pad=False)`` takes it."""
+    def mean(n: int) -> Tensor:
+        index = torch.arange(n)
+        band = ((index[:, None] - index[None, :]).abs() <= size // 2).to(dtype)
+        return (band / band.sum(1, keepdim=True)).to(device)
+
+    return mean(height), mean(width).T.contiguous()
+
+
 def high_pass(images: Tensor, size: int = HIGH_PASS_PX) -> Tensor:
     """``images`` less their local mean over ``size`` x ``size`` pixels (``[..., C, H, W]``)."""
-    flat = images.reshape(-1, *images.shape[-3:])
-    local = torch.nn.functional.avg_pool2d(flat, size, stride=1, padding=size // 2, count_include_pad=False)
-    return (flat - local).reshape(images.shape)
+    rows, columns = _box_means(images.shape[-2], images.shape[-1], size, images.dtype, images.device)
+    return images - rows @ images @ columns
 
 
 def mse_minus_local_change_score(expert: Tensor, actions: Tensor, state: Tensor) -> Tensor:
@@ -135,6 +195,16 @@ def mse_minus_local_change_score(expert: Tensor, actions: Tensor, state: Tensor)
 
 METRICS: dict[str, Metric] = {"mse": mse_score, "mse-minus-change": mse_minus_change_score,
                               "mse-minus-local-change": mse_minus_local_change_score}
+
+
+def score_every_metric(expert: Tensor, actions: Tensor, state: Tensor) -> dict[str, Tensor]:
+    """Every :data:`METRICS` entry's scores, as each metric gives them, computed together: the
+    shared MSE(P, Q(a)) once, and the high pass (linear) of Q(a) - s_t rather than of each."""
+    to_state = actions - state.unsqueeze(0)
+    mse = ((actions - expert.unsqueeze(0)) ** 2).mean(dim=(1, 2, 3))
+    fused = {"mse": mse, "mse-minus-change": mse - (to_state**2).mean(dim=(1, 2, 3)),
+             "mse-minus-local-change": mse - (high_pass(to_state) ** 2).mean(dim=(1, 2, 3))}
+    return {name: fused[name] if name in fused else metric(expert, actions, state) for name, metric in METRICS.items()}
 
 
 def choose_index(scores: Sequence[float]) -> int:
@@ -284,6 +354,11 @@ class LfPPolicy:
         if mode == "single" and isinstance(self.expert, StatefulPredictor) and isinstance(actions, ActionPredictors) \
                 and share_one_readout([self.expert.model, *actions.models]):
             self._single = SingleImageReadout([self.expert.model, *actions.models])
+        # The expert and the action predictors run side by side where both are this module's
+        # networks on the CPU (an oracle may not be safe to call from another thread).
+        readout = getattr(actions, "readout", None)
+        self._concurrent = (isinstance(self.expert, StatefulPredictor) and isinstance(readout, SingleImageReadout)
+                            and self.expert.device.type == "cpu" and readout.device.type == "cpu")
         self.view = view
         if room is not None and room.gain.shape != expected:
             raise ValueError(f"the room normaliser maps {'x'.join(map(str, room.gain.shape))} views, "
@@ -315,11 +390,9 @@ class LfPPolicy:
             expert_prediction, action_predictions = self.predict(state)
             expert_prediction = expert_prediction.to(action_predictions)
             state = state.to(action_predictions)
-            scores_by_metric = {
-                name: dict(zip((a.value for a in ACTIONS),
-                               metric(expert_prediction, action_predictions, state).tolist()))
-                for name, metric in METRICS.items()
-            }
+            scores = score_every_metric(expert_prediction, action_predictions, state)
+            table = torch.stack(list(scores.values())).tolist()  # one read-out of every score
+            scores_by_metric = {name: dict(zip((a.value for a in ACTIONS), row)) for name, row in zip(scores, table)}
             plan, plan_scores = None, None
             if self.horizon == 2:
                 plan, plan_scores = self._look_ahead(expert_prediction, action_predictions, state)
@@ -352,10 +425,11 @@ class LfPPolicy:
         In sequence mode this feeds ``state`` to the expert as the trajectory's next state.
         """
         with torch.inference_mode():
-            if self.mode == "sequence":
-                return self.expert.observe(state), self.actions.predict(state)
-            if self._single is None:
-                return self.expert.predict_single(state), self.actions.predict(state)
-            frames = state.to(self._single.device, self._single.dtype)
-            predictions = self._single(frames.expand(1, self._single.n, *frames.shape))[0]
-            return predictions[0], predictions[1:]
+            if self._single is not None:
+                frames = state.to(self._single.device, self._single.dtype)
+                predictions = self._single(frames.expand(1, self._single.n, *frames.shape))[0]
+                return predictions[0], predictions[1:]
+            expert = self.expert.observe if self.mode == "sequence" else self.expert.predict_single
+            if self._concurrent:
+                return run_concurrently(lambda: expert(state), lambda: self.actions.predict(state))
+            return expert(state), self.actions.predict(state)

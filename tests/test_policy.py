@@ -236,3 +236,72 @@ def test_horizon_two_scores_every_pair_from_the_predicted_images(networks):
     assert two.plan_scores["up,left"] == pytest.approx(float(expected[0]), abs=1e-7)
     best = min(two.plan_scores, key=two.plan_scores.get)
     assert plan_name(two.plan) == best and two.action is two.plan[0]
+
+
+# --- the fast path against the plain networks ------------------------------------------------
+
+
+def test_the_metrics_scored_together_are_each_metric():
+    from lfp.policy import score_every_metric
+
+    torch.manual_seed(3)
+    expert, actions, state = torch.rand(3, H, W), torch.rand(4, 3, H, W), torch.rand(3, H, W)
+    together = score_every_metric(expert, actions, state)
+    assert list(together) == list(METRICS)
+    for name, metric in METRICS.items():
+        torch.testing.assert_close(together[name], metric(expert, actions, state), atol=1e-7, rtol=1e-5)
+
+
+def test_the_high_pass_takes_the_box_mean_without_the_padding():
+    images = torch.rand(2, 4, 3, 18, 30)
+    local = torch.nn.functional.avg_pool2d(images.flatten(0, 1), 9, stride=1, padding=4, count_include_pad=False)
+    torch.testing.assert_close(high_pass(images), images - local.unflatten(0, (2, 4)), atol=1e-6, rtol=0)
+
+
+def test_run_concurrently_gives_both_results_and_restores_the_threads():
+    from lfp.policy import run_concurrently
+
+    torch.set_num_threads(2)
+    seen = []
+    first, second = run_concurrently(lambda: torch.ones(2), lambda: seen.append(torch.get_num_threads()) or torch.zeros(3))
+    assert torch.equal(first, torch.ones(2)) and torch.equal(second, torch.zeros(3))
+    assert seen == [1] and torch.get_num_threads() == 2  # half the threads each, the caller's back after
+    with pytest.raises(RuntimeError, match="boom"):
+        run_concurrently(lambda: (_ for _ in ()).throw(RuntimeError("boom")), lambda: torch.zeros(1))
+    assert torch.get_num_threads() == 2
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("mode", ["sequence", "single"])
+def test_the_policy_step_equals_the_plain_networks(mode, threads):
+    """The default recipes' shapes (an expert with coordinate channels and wider stacks than the
+    action predictors), random weights and biases: over several steps P, every Q(a) and every
+    score equal what PredNet.forward and the metrics give."""
+    from lfp.reproduce import FULL
+
+    expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
+    expert = shared_random_prednet(expert_config, 11, bias_range=0.3)
+    models = [shared_random_prednet(action_config, 20 + k, bias_range=0.3) for k in range(4)]
+    size = (45, 72)
+    h, w = size
+    view = GridView(((-0.5, h - 0.5), (w - 0.5, h - 0.5), (w - 0.5, -0.5), (-0.5, -0.5)),
+                    expert_config.height, expert_config.width)
+    images = synthetic_images(5, seed=7, size=size)
+    frames = torch.from_numpy(view.many(images))
+    torch.set_num_threads(threads)
+    policy = LfPPolicy(expert, ActionPredictors(models), view, mode=mode)
+    policy.reset()
+    with torch.no_grad():  # output t + 1 predicts frame t + 1 from frames 0..t: any last frame will do
+        sequence = expert(torch.cat([frames, frames[:1]])[None])[0][0]
+    for t, image in enumerate(images):
+        decision = policy.decide(image)
+        plain_p = sequence[t + 1] if mode == "sequence" else two_step_predictions(expert, frames[t : t + 1])[0]
+        plain_q = torch.cat([two_step_predictions(m, frames[t : t + 1]) for m in models])
+        np.testing.assert_allclose(decision.expert_prediction, plain_p.numpy(), atol=1e-5, rtol=0)
+        np.testing.assert_allclose(decision.action_predictions, plain_q.numpy(), atol=1e-5, rtol=0)
+        for name, metric in METRICS.items():
+            expected = metric(plain_p, plain_q, frames[t]).tolist()
+            np.testing.assert_allclose([decision.scores_by_metric[name][a.value] for a in ACTIONS], expected,
+                                       atol=1e-5, rtol=0)
+    assert torch.get_num_threads() == threads
+    assert sequence[1:].sub(sequence[:-1]).abs().max() > 1e-2  # the trajectory's predictions do differ
