@@ -30,7 +30,7 @@ from lfp.prednet import PredNet  # noqa: E402
 from lfp.reproduce import FULL  # noqa: E402
 from lfp.view import GridView  # noqa: E402
 
-GOAL_MS = 10.0
+GOAL_MS = 6.0
 
 
 def time_steps(policy: LfPPolicy, images: list[np.ndarray], repeats: int) -> dict[int, float]:
@@ -170,47 +170,111 @@ def main() -> int:
         if not args.no_write:
             write_section(CONDITIONAL_SECTION, body)
         return 0
+    body = policy_step(args)
+    print(body)
+    if not args.no_write:
+        write_section("Policy step", body)
+    return 0
+
+
+def on_threads(threads: int, fn):
+    """``fn`` with ``threads`` intra-op threads, then the caller's again."""
+    def run():
+        before = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            return fn()
+        finally:
+            torch.set_num_threads(before)
+    return run
+
+
+def conv_macs(policy: LfPPolicy, image: np.ndarray) -> int:
+    """Multiply-accumulates of the convolutions one ``decide`` runs, counted call by call from
+    their output sizes (on one thread, so that the count is not shared between two)."""
+    from lfp.prednet import kernels
+
+    counted, plain_call = [0], kernels._FixedConv.__call__
+
+    def counting(conv, x):
+        y = plain_call(conv, x)
+        counted[0] += y.numel() * conv.macs_per_output
+        return y
+
+    kernels._FixedConv.__call__ = counting
+    try:
+        on_threads(1, lambda: policy.decide(image))()
+    finally:
+        kernels._FixedConv.__call__ = plain_call
+    return counted[0]
+
+
+def reference_macs(expert: PredNet, actions: list[PredNet], mode: str) -> int:
+    """Multiply-accumulates of what ``PredNet.forward`` computes for the same predictions: one
+    expert step (sequence mode) or two (single mode), two steps of each action network."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    config = expert.config
+    frames = lambda steps: torch.rand(1, steps, config.channels, config.height, config.width)  # noqa: E731
+    with FlopCounterMode(display=False) as counter, torch.no_grad():
+        expert(frames(1 if mode == "sequence" else 2))
+        for model in actions:
+            model(frames(2))
+    return counter.get_total_flops() // 2  # a multiply-accumulate is two FLOPs
+
+
+def policy_step(args: argparse.Namespace) -> str:
+    """The "Policy step" section: the step's time in both modes, its parts and its arithmetic."""
     expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
-    actions = ActionPredictors([PredNet(action_config).eval() for _ in range(4)])
+    models = [PredNet(action_config).eval() for _ in range(4)]
+    actions = ActionPredictors(models)
     height, width = FULL.view_size
     view, images = bench_inputs()
-    rows, policies = {}, {}
+    rows, policies, macs = {}, {}, {}
     for mode in ("sequence", "single"):
         policy = policies[mode] = LfPPolicy(PredNet(expert_config).eval(), actions, view, mode=mode)
         time_steps(policy, images[:3], 1)  # warm-up
         per_step = time_steps(policy, images, args.repeats)
         rows[mode] = (per_step[0], per_step[39])
+        policy.reset()
+        macs[mode] = (conv_macs(policy, images[0]), reference_macs(policy.expert.model, models, mode))
     view_ms = time_call(lambda: view(images[0]))
+    # Each part as the step runs it: on its share of the threads (lfp.policy.run_concurrently).
+    part = max(1, args.threads // 2)
     with torch.inference_mode():
         state = torch.from_numpy(view(images[0]))
         policies["sequence"].reset()
-        expert_ms = time_call(lambda: policies["sequence"].expert.observe(state))
-        actions_ms = time_call(lambda: actions.predict(state))
-        single_ms = time_call(lambda: policies["single"].predict(state))
+        expert_ms = time_call(on_threads(args.threads - part, lambda: policies["sequence"].expert.observe(state)))
+        actions_ms = time_call(on_threads(part, lambda: actions.predict(state)))
+        single_ms = time_call(on_threads(args.threads - part, lambda: policies["single"].expert.predict_single(state)))
+        predict_ms = {mode: time_call(lambda: policies[mode].predict(state)) for mode in ("sequence", "single")}
 
     worst = max(max(v) for v in rows.values())
-    body = f"""
+    side = "side by side on one thread each" if args.threads >= 2 else "one after the other"
+    mmac = lambda n: f"{n / 1e6:.1f}"  # noqa: E731
+    return f"""
 Command: `python bench/bench_policy_step.py --threads {args.threads}`
 ({machine()}, CPU, {args.threads} torch threads). The default networks: the expert
 {expert_config.stack_sizes} with coordinate channels, the action predictors {action_config.stack_sizes}, at
-{height} x {width}. One `LfPPolicy.decide` on a 480 x 640 image: the grid view, the expert's prediction,
-the four action predictions (one grouped-convolution pass; in single mode one pass of all five
-networks), both metrics and the argmin. Median of {args.repeats} trajectories of 40 steps.
+{height} x {width}. One `LfPPolicy.decide` on a 480 x 640 image: the grid view, the expert's prediction
+and the four action predictions ({side}: `lfp.policy.run_concurrently`; the four in one
+grouped-convolution pass), every metric and the argmin. Median of {args.repeats} trajectories of 40 steps.
 
-| mode | step 1 (ms) | step 40 (ms) | goal |
-|---|---|---|---|
-| sequence | {rows['sequence'][0]:.1f} | {rows['sequence'][1]:.1f} | <= {GOAL_MS:.0f} ms, flat |
-| single | {rows['single'][0]:.1f} | {rows['single'][1]:.1f} | <= {GOAL_MS:.0f} ms, flat |
+| mode | step 1 (ms) | step 40 (ms) | goal | convolutions as run (M multiply-accumulates) | the plain networks' (M MAC) |
+|---|---|---|---|---|---|
+| sequence | {rows['sequence'][0]:.1f} | {rows['sequence'][1]:.1f} | <= {GOAL_MS:.0f} ms, flat | {mmac(macs['sequence'][0])} | {mmac(macs['sequence'][1])} |
+| single | {rows['single'][0]:.1f} | {rows['single'][1]:.1f} | <= {GOAL_MS:.0f} ms, flat | {mmac(macs['single'][0])} | {mmac(macs['single'][1])} |
 
-Of which: grid view {view_ms:.1f} ms; sequence mode: expert step {expert_ms:.1f} ms, four action predictions
-{actions_ms:.1f} ms; single mode: the five networks' single-image predictions {single_ms:.1f} ms.
+Of which: grid view {view_ms:.1f} ms; the predictions {predict_ms['sequence']:.1f} ms (sequence mode) and
+{predict_ms['single']:.1f} ms (single mode), of which each part alone on its threads: the expert's step
+{expert_ms:.1f} ms, its single-image prediction {single_ms:.1f} ms, the four action predictions {actions_ms:.1f} ms.
+The multiply-accumulates are the step's convolutions (the rest is elementwise): as the inference passes
+run them (`lfp.prednet.kernels`: constant inputs' shares folded, upsampled inputs convolved in sub-pixel
+form), and as `PredNet.forward` would for the same predictions (one expert step, or two, and two steps of
+each action network; `torch.utils.flop_counter`).
 Goal {'met' if worst <= GOAL_MS else f'MISSED by {worst - GOAL_MS:.1f} ms (worst {worst:.1f} ms)'}; the step does not grow with
 the trajectory's length (sequence mode keeps the expert's recurrent state: one PredNet step per frame).
 """
-    print(body)
-    if not args.no_write:
-        write_section("Policy step", body)
-    return 0
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ from torch import Tensor
 HARD_SIGMOID_SLOPE, HARD_SIGMOID_SHIFT = 0.2, 0.5
 #: From this many R channels per layer on, the gate arithmetic runs on channels-last tensors
 #: (a copy to NCHW costs more than the shorter runs); below it, on an NCHW copy.
-GATE_ROWS_CHANNELS_LAST = 8
+GATE_ROWS_CHANNELS_LAST = 16
 
 
 #: Dense convolutions of at most this many input channels run faster through ``F.conv2d`` (an
@@ -52,6 +52,7 @@ class _FixedConv:
     def __init__(self, weight: Tensor, bias: Tensor | None, groups: int, dilation: int, input_size: Sequence[int]):
         self.padding = [dilation * (weight.shape[-1] // 2)] * 2
         self.dilation, self.groups = [dilation] * 2, groups
+        self.macs_per_output = weight[0].numel()  # multiply-accumulates per output value
         self.bias = None if bias is None else bias.contiguous()
         self.onednn = _onednn_runs(weight, groups)
         if self.onednn:
@@ -105,6 +106,8 @@ class ConvBank:
             self._calls.append((_FixedConv(weight, bias, groups, parts[members[0]][2], input_size), offset))
 
     def __call__(self, x: Tensor, grouped: bool = False) -> list[Tensor]:
+        if self._calls[0][0].onednn:
+            x = x.contiguous(memory_format=torch.channels_last)  # once, not in every oneDNN call
         outputs = [conv(x) for conv, _ in self._calls]
         parts = []
         for (call, offset), size in zip(self._where, self.sizes):
