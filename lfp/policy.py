@@ -16,7 +16,9 @@ Pieces:
   a predictor that merely shifts the whole image's brightness gains nothing.
 * :class:`LfPPolicy` - the policy: an image in, an action out (``horizon=2``: a plan of up to two
   actions, for a human whose one move the robot makes in two; ``recovery``: what the closed loop
-  does when the trajectory stops making progress, :mod:`lfp.recovery`).
+  does when the trajectory stops making progress, :mod:`lfp.recovery`). With two or more torch
+  threads the expert and the action predictors run side by side
+  (:func:`lfp.prednet.run_concurrently`).
 
 The policy only decides: it never sees the goal, a driver or a recorder. The closed loop that
 runs it on a robot and scores the trajectory is :mod:`lfp.trajectory`.
@@ -25,10 +27,7 @@ runs it on a robot and scores the trajectory is :mod:`lfp.trajectory`.
 from __future__ import annotations
 
 import functools
-import os
-import threading
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -37,7 +36,7 @@ import torch
 from torch import Tensor
 
 from core.grid import ACTIONS, Action, Cell
-from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, share_one_readout
+from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, run_concurrently, share_one_readout
 from lfp.room import RoomNormaliser
 from lfp.view import GridView
 
@@ -96,50 +95,6 @@ class ActionPredictors:
     def predict(self, view: Tensor) -> Tensor:
         """Single-image prediction of every action: ``[3, H, W] -> [4, 3, H, W]`` (``[N, ...]`` -> ``[N, 4, ...]``)."""
         return predict_every_action(self.readout, self.models[0], view)
-
-
-# --------------------------------------------------------------------------------------------
-# Two predictions at once
-
-_WORKER: tuple[int, ThreadPoolExecutor] | None = None
-_WORKER_LOCK = threading.Lock()
-
-
-def _worker() -> ThreadPoolExecutor:
-    """The process's one worker thread for :func:`run_concurrently` (made anew in a forked child)."""
-    global _WORKER
-    with _WORKER_LOCK:
-        if _WORKER is None or _WORKER[0] != os.getpid():
-            _WORKER = (os.getpid(), ThreadPoolExecutor(1, thread_name_prefix="lfp-policy"))
-        return _WORKER[1]
-
-
-def _with_threads(threads: int, fn: Callable[[], Tensor]) -> Tensor:
-    if torch.get_num_threads() != threads:  # this thread's own intra-op count
-        torch.set_num_threads(threads)
-    with torch.inference_mode():
-        return fn()
-
-
-def run_concurrently(first: Callable[[], Tensor], second: Callable[[], Tensor]) -> tuple[Tensor, Tensor]:
-    """``(first(), second())``, the second on a worker thread while this one runs the first, the
-    caller's intra-op threads shared between them (with one thread: one after the other).
-
-    The networks of a policy step are too small to keep two threads busy inside each operator
-    (most of their operators run on one thread whatever the setting), but two networks side by
-    side do."""
-    threads = torch.get_num_threads()
-    if threads < 2:
-        return first(), second()
-    theirs = threads // 2
-    future = _worker().submit(_with_threads, theirs, second)
-    torch.set_num_threads(threads - theirs)
-    try:
-        mine = first()
-    finally:
-        torch.set_num_threads(threads)
-        wait([future])
-    return mine, future.result()
 
 
 # --------------------------------------------------------------------------------------------

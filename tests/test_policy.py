@@ -258,19 +258,6 @@ def test_the_high_pass_takes_the_box_mean_without_the_padding():
     torch.testing.assert_close(high_pass(images), images - local.unflatten(0, (2, 4)), atol=1e-6, rtol=0)
 
 
-def test_run_concurrently_gives_both_results_and_restores_the_threads():
-    from lfp.policy import run_concurrently
-
-    torch.set_num_threads(2)
-    seen = []
-    first, second = run_concurrently(lambda: torch.ones(2), lambda: seen.append(torch.get_num_threads()) or torch.zeros(3))
-    assert torch.equal(first, torch.ones(2)) and torch.equal(second, torch.zeros(3))
-    assert seen == [1] and torch.get_num_threads() == 2  # half the threads each, the caller's back after
-    with pytest.raises(RuntimeError, match="boom"):
-        run_concurrently(lambda: (_ for _ in ()).throw(RuntimeError("boom")), lambda: torch.zeros(1))
-    assert torch.get_num_threads() == 2
-
-
 @pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("mode", ["sequence", "single"])
 def test_the_policy_step_equals_the_plain_networks(mode, threads):

@@ -1,5 +1,5 @@
 """The lfp.prednet package: what it exports and what it imports. Each module has its own tests
-(tests/test_prednet_config.py, _model, _kernels, _readout, _stateful, _checkpoints); the losses are
+(tests/test_prednet_config.py, _model, _kernels, _readout, _stateful, _parallel, _checkpoints); the losses are
 training's (tests/test_train.py)."""
 
 import ast
@@ -9,7 +9,7 @@ from pathlib import Path
 import lfp.prednet
 
 PACKAGE = Path(__file__).resolve().parents[1] / "lfp" / "prednet"
-MODULES = ("config", "model", "kernels", "readout", "stateful", "checkpoints")
+MODULES = ("config", "model", "kernels", "readout", "stateful", "parallel", "checkpoints")
 
 
 def _imports(source: str) -> tuple[set[str], set[str]]:
@@ -50,7 +50,7 @@ def test_the_package_exports_its_public_names():
         assert name.isupper() or value.__module__.startswith("lfp.prednet."), name  # constants aside
     public = {"PredNet", "PredNetConfig", "StatefulPredictor", "SingleImageReadout", "load_checkpoint",
               "save_checkpoint", "read_sidecar", "sidecar_path", "CheckpointError", "images_to_frames",
-              "share_one_readout", "coordinate_maps", "hard_sigmoid"}
+              "share_one_readout", "coordinate_maps", "hard_sigmoid", "run_concurrently"}
     assert public <= set(lfp.prednet.__all__)
     # The losses are training's, not the network's.
     assert not {"prednet_loss", "change_weighted_loss"} & set(dir(lfp.prednet))

@@ -40,13 +40,11 @@ def test_a_conv_bank_gives_each_convolution_of_its_input(groups, fuse, conv_back
              (torch.randn(groups * 3, channels, 3, 3), None, 2)]  # another dilation
     bank = ConvBank(parts, groups, (1, *x.shape[1:]), fuse=fuse)
     assert len(bank._calls) == (3 if fuse else 4)
-    outputs, grouped = bank(x), bank(x, grouped=True)
-    for (weight, bias, dilation), out, view in zip(parts, outputs, grouped):
+    for (weight, bias, dilation), out in zip(parts, bank(x)):
         expected = F.conv2d(x, weight, bias, padding=dilation * (weight.shape[-1] // 2), dilation=dilation,
                             groups=groups)
+        assert out.shape == expected.shape
         torch.testing.assert_close(out, expected, atol=1e-4, rtol=1e-5)
-        assert view.shape == (2, groups, weight.shape[0] // groups, 9, 10)
-        torch.testing.assert_close(view.flatten(1, 2), expected, atol=1e-4, rtol=1e-5)
 
 
 def test_the_conv_bank_prepacks_for_onednn_where_it_runs():

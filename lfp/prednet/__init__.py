@@ -5,13 +5,17 @@ standard library only), and never hard-codes a device (everything defaults to th
 
 * :mod:`lfp.prednet.config` - the architecture and resolution (:class:`PredNetConfig`).
 * :mod:`lfp.prednet.model` - the network and the forward pass training runs (:class:`PredNet`).
+* :mod:`lfp.prednet.kernels` - the building blocks of the inference passes below.
 * :mod:`lfp.prednet.readout` - n networks' single-image predictions in one grouped pass
   (:class:`SingleImageReadout`).
 * :mod:`lfp.prednet.stateful` - the predictor the policy steps frame by frame
   (:class:`StatefulPredictor`).
+* :mod:`lfp.prednet.parallel` - two inference passes on two threads (:func:`run_concurrently`).
 * :mod:`lfp.prednet.checkpoints` - safetensors checkpoints with a checked JSON sidecar.
 
-The training losses are training's (:mod:`lfp.train`).
+Training runs :meth:`PredNet.forward`; the inference passes are rearrangements of it built from
+the trained weights, equal to it up to float rounding. The training losses are training's
+(:mod:`lfp.train`).
 """
 
 from lfp.prednet.checkpoints import (
@@ -24,6 +28,7 @@ from lfp.prednet.checkpoints import (
 )
 from lfp.prednet.config import COORDINATE_CHANNELS, KITTI_STACK_SIZES, NORMALISATION, PredNetConfig
 from lfp.prednet.model import GATES, PredNet, PredNetState, coordinate_maps, hard_sigmoid, images_to_frames
+from lfp.prednet.parallel import run_concurrently
 from lfp.prednet.readout import SingleImageReadout, share_one_readout
 from lfp.prednet.stateful import StatefulPredictor
 
@@ -44,6 +49,7 @@ __all__ = [
     "images_to_frames",
     "load_checkpoint",
     "read_sidecar",
+    "run_concurrently",
     "save_checkpoint",
     "share_one_readout",
     "sidecar_path",

@@ -2,18 +2,22 @@
 
 At 3-16-32 channels and 36 x 60 pixels a PredNet step costs more in per-operator overhead,
 layout changes and poorly vectorised small kernels than in arithmetic, so these blocks keep the
-operator count low and every tensor in plain NCHW order:
+operator count low and each tensor in the layout its consumers run fastest on:
 
 * :class:`ConvBank` - several 'same' convolutions of one input as few oneDNN calls: convolutions
   of one kernel size and dilation share a call (their output channels stacked), with weights
-  reordered once into oneDNN's own layout (float32 on the CPU; elsewhere ``F.conv2d``).
+  reordered once into oneDNN's own layout. Their outputs are channels-last, where pooling and
+  pixel shuffles are fast; float64, GPUs and dense convolutions of few input channels run
+  through ``F.conv2d`` instead.
 * :func:`upsampled_conv_as_subpixel` - a convolution of a 2x nearest-upsampled input as a
   convolution at the low resolution followed by ``pixel_shuffle`` (no upsampled copy; oneDNN
   runs it faster than the equivalent transposed convolution, whose grouped form it runs slowly).
 * :func:`gate_affine` - Keras' hard sigmoid folded into the i, f, o rows of a gate convolution,
   so that the gates need only a clamp.
-* :func:`lstm_update` and :func:`error_units` - the ConvLSTM update and the error units in a few
-  in-place operators.
+* :func:`lstm_update`, :func:`error_units`, :func:`max_pool_2x2` - the ConvLSTM update, the error
+  units and the pooling in a few elementwise operators. Elementwise slices of few channels run
+  slowly on channels-last tensors (short strided runs): the callers give them NCHW copies below
+  :data:`GATE_ROWS_CHANNELS_LAST` channels.
 
 Everything here is a rearrangement of the reference computation: the results equal
 ``PredNet.forward``'s up to float rounding (the tests hold them to 1e-5).
@@ -32,11 +36,14 @@ HARD_SIGMOID_SLOPE, HARD_SIGMOID_SHIFT = 0.2, 0.5
 #: From this many R channels per layer on, the gate arithmetic runs on channels-last tensors
 #: (a copy to NCHW costs more than the shorter runs); below it, on an NCHW copy.
 GATE_ROWS_CHANNELS_LAST = 16
-
-
 #: Dense convolutions of at most this many input channels run faster through ``F.conv2d`` (an
 #: unfold and a matrix product, in NCHW) than through oneDNN.
 SMALL_INPUT_CHANNELS = 8
+
+
+def gate_layout(rows: int) -> torch.memory_format:
+    """The layout a layer of ``rows`` R channels runs its gate arithmetic in."""
+    return torch.channels_last if rows >= GATE_ROWS_CHANNELS_LAST else torch.contiguous_format
 
 
 def _onednn_runs(weight: Tensor, groups: int) -> bool:
@@ -73,9 +80,9 @@ class ConvBank:
     """Convolutions of one input ``[B, n * C, h, w]``, grouped by network (``groups = n``).
 
     ``parts``: ``(weight [n * out, C, k, k], bias [n * out] or None, dilation)`` per output, network
-    after network in every part. Calling the bank returns each part's output ``[B, n * out, h, w]``
-    (``n > 1``: its channels gathered across the networks) or, with ``grouped=True``, as
-    ``[B, n, out, h, w]`` views without the gathering copy.
+    after network in every part. Calling the bank returns each part's output ``[B, n * out, h, w]``;
+    parts of one kernel size and dilation share a call unless ``fuse`` is False (grouped
+    convolutions of few channels per group run faster apart than stacked).
     """
 
     #: False runs every bank through ``F.conv2d`` (the tests compare both).
@@ -85,27 +92,24 @@ class ConvBank:
                  fuse: bool = True):
         self.groups = groups
         self.sizes = [weight.shape[0] // groups for weight, _, _ in parts]
-        # Parts of one kernel size and dilation share a convolution, stacked within each group.
-        keys = [(weight.shape[-1], dilation) for weight, _, dilation in parts]
-        calls: dict[tuple, list[int]] = {}
-        for index, key in enumerate(keys):
-            calls.setdefault(key if fuse else index, []).append(index)
-        self._calls, self._where = [], [None] * len(parts)
+        calls: dict[object, list[int]] = {}
+        for index, (weight, _, dilation) in enumerate(parts):
+            calls.setdefault((weight.shape[-1], dilation) if fuse else index, []).append(index)
+        self._calls, self._where = [], [(0, 0)] * len(parts)
         for members in calls.values():
-            weights = [parts[i][0].unflatten(0, (groups, -1)) for i in members]
-            dtype, device = weights[0].dtype, weights[0].device
-            biases = [parts[i][1] if parts[i][1] is not None else torch.zeros(parts[i][0].shape[0], dtype=dtype,
-                                                                                 device=device) for i in members]
-            has_bias = any(parts[i][1] is not None for i in members)
-            weight = torch.cat(weights, 1).flatten(0, 1)
-            bias = torch.cat([b.unflatten(0, (groups, -1)) for b in biases], 1).flatten() if has_bias else None
+            weight = torch.cat([parts[i][0].unflatten(0, (groups, -1)) for i in members], 1).flatten(0, 1)
+            bias = None
+            if any(parts[i][1] is not None for i in members):
+                biases = [parts[i][1] if parts[i][1] is not None else parts[i][0].new_zeros(parts[i][0].shape[0])
+                          for i in members]
+                bias = torch.cat([b.unflatten(0, (groups, -1)) for b in biases], 1).flatten()
             offset = 0
             for i in members:
                 self._where[i] = (len(self._calls), offset)
                 offset += self.sizes[i]
             self._calls.append((_FixedConv(weight, bias, groups, parts[members[0]][2], input_size), offset))
 
-    def __call__(self, x: Tensor, grouped: bool = False) -> list[Tensor]:
+    def __call__(self, x: Tensor) -> list[Tensor]:
         if self._calls[0][0].onednn:
             x = x.contiguous(memory_format=torch.channels_last)  # once, not in every oneDNN call
         outputs = [conv(x) for conv, _ in self._calls]
@@ -113,12 +117,10 @@ class ConvBank:
         for (call, offset), size in zip(self._where, self.sizes):
             total = self._calls[call][1]
             if total == size:
-                out = outputs[call]
-                parts.append(out.unflatten(1, (self.groups, size)) if grouped else out)
-                continue
-            view = outputs[call].unflatten(1, (self.groups, total))[:, :, offset : offset + size]
-            parts.append(view if grouped else view.flatten(1, 2) if self.groups == 1 else view.reshape(
-                view.shape[0], -1, *view.shape[3:]))
+                parts.append(outputs[call])
+            else:  # a view for one network; the channels gathered for several
+                part = outputs[call].unflatten(1, (self.groups, total))[:, :, offset : offset + size]
+                parts.append(part.reshape(part.shape[0], -1, *part.shape[3:]))
         return parts
 
 

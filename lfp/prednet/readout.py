@@ -13,9 +13,9 @@ from torch import Tensor
 
 from lfp.prednet.config import PredNetConfig
 from lfp.prednet.kernels import (
-    GATE_ROWS_CHANNELS_LAST,
     ConvBank,
     gate_affine,
+    gate_layout,
     lstm_update,
     max_pool_2x2,
     upsampled_conv_as_subpixel,
@@ -138,7 +138,9 @@ class SingleImageReadout:
         # E = relu([Ahat, -Ahat] - [A, -A]) in one multiply-add from these [1, n, 2, C, h, w].
         self._sign = torch.tensor([1.0, -1.0], dtype=self.dtype, device=self.device).view(1, 1, 2, 1, 1, 1)
         self._signed_zero_ahat = [z.unflatten(1, (n, 1, -1)) * self._sign[0] for z in zero_ahat]
-        self._zero_c = [c.unflatten(1, (n, -1)) for c in self.zero_top_down.c]
+        # In the layout of each layer's gate arithmetic (see __call__).
+        self._zero_c = [c.contiguous(memory_format=gate_layout(rows)).unflatten(1, (n, -1))
+                        for c, rows in zip(self.zero_top_down.c, config.r_stack_sizes)]
         self._gate_constant = [torch.cat([gate_constant(m, l, z.r[l], a, self.dtype) for m, z, a in
                                           zip(models, zero, actions)], 1).contiguous(memory_format=torch.channels_last)
                                for l in range(layers)]
@@ -181,8 +183,7 @@ class SingleImageReadout:
                 pre = gate_shares[l] + self._gate_constant[l]
             else:
                 pre = F.pixel_shuffle(self._up_convs[l](r)[0], 2).add_(gate_shares[l]).add_(self._gate_constant[l])
-            if self.config.r_stack_sizes[l] < GATE_ROWS_CHANNELS_LAST:
-                pre = pre.contiguous()
+            pre = pre.contiguous(memory_format=gate_layout(self.config.r_stack_sizes[l]))
             r = lstm_update(pre.unflatten(1, (n, 4, -1)), self._zero_c[l])[0].flatten(1, 2)
         prediction = self._ahat0(r)[0].clamp_(0.0, self.config.pixel_max)  # relu, then at most pixel_max
         return prediction.contiguous().unflatten(1, (n, -1))

@@ -10,7 +10,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from lfp.prednet.kernels import GATE_ROWS_CHANNELS_LAST, ConvBank, error_units, lstm_update, max_pool_2x2
+from lfp.prednet.kernels import ConvBank, error_units, gate_layout, lstm_update, max_pool_2x2
 from lfp.prednet.model import PredNet
 from lfp.prednet.readout import SingleImageReadout, gate_constant, gate_input_weights
 
@@ -27,11 +27,6 @@ class _Parameters:
     def version(self) -> tuple:
         found = (owner._parameters[name] for owner, name in self._slots)
         return tuple((p.data_ptr(), p._version, p.device, p.dtype) for p in found if p is not None)
-
-
-def _weights_version(model: nn.Module) -> tuple:
-    """:meth:`_Parameters.version` of ``model``."""
-    return _Parameters(model).version()
 
 
 class _Pending(NamedTuple):
@@ -53,10 +48,10 @@ class _SequenceStep:
     :meth:`PredNet.step`, in fewer and faster operators.
 
     The gates' convolution of ``concat(R_l, E_l, upsampled R_{l+1}, constant maps)`` is split by
-    input, each share convolved as soon as its input exists and stacked with the other
-    convolutions of that input: E_l's with A_{l+1}'s (``a_l``), R_l's with Ahat_l's and with the
-    share of layer l - 1's gates that its upsampled copy gives (in sub-pixel form, at R_l's
-    resolution); the constant maps' share (with the bias) is computed once.
+    input, each share convolved as soon as its input exists: E_l's in one call with A_{l+1}'s
+    (``a_l``), R_l's in one call with Ahat_l's, the upsampled R_{l+1}'s in sub-pixel form at
+    R_{l+1}'s resolution; the constant maps' share (with the bias) is computed once. So a step
+    convolves each input once, and R_l's shares wait in the pending state for the next frame.
     """
 
     def __init__(self, model: PredNet):
@@ -64,10 +59,8 @@ class _SequenceStep:
         self.config = config
         layers = config.num_layers
         dtype = model.ahat[0].weight.dtype
-        # In the layout of the gate arithmetic (:data:`GATE_ROWS_CHANNELS_LAST`).
         self._gate_constant = [gate_constant(model, l, None, None, dtype).contiguous(
-            memory_format=torch.channels_last if config.r_stack_sizes[l] >= GATE_ROWS_CHANNELS_LAST else
-            torch.contiguous_format) for l in range(layers)]
+            memory_format=gate_layout(config.r_stack_sizes[l])) for l in range(layers)]
         taps = [gate_input_weights(model, l) for l in range(layers)]
         self._error_convs, self._r_convs, self._up_convs = [], [], []
         for l in range(layers):
@@ -79,7 +72,7 @@ class _SequenceStep:
             self._error_convs.append(ConvBank(parts, 1, size))
             parts = [(model.ahat[l].weight, model.ahat[l].bias, 1), (taps[l][0], None, config.dilation(l))]
             self._r_convs.append(ConvBank(parts, 1, (1, r_rows, size[2], size[3])))
-            # Apart: a pixel shuffle of a channel slice is slow.
+            # In a call of its own: a pixel shuffle of a channel slice is slow.
             self._up_convs.append(ConvBank([(taps[l - 1][2], None, 1)], 1, (1, r_rows, size[2], size[3])) if l else None)
 
     def derive(self, r: Tensor, l: int) -> list[Tensor]:
@@ -113,8 +106,7 @@ class _SequenceStep:
             pre = (error_shares[l] + pending.gate_share[l]).add_(self._gate_constant[l])
             if up is not None:
                 pre.add_(F.pixel_shuffle(up, 2))
-            if self.config.r_stack_sizes[l] < GATE_ROWS_CHANNELS_LAST:
-                pre = pre.contiguous()
+            pre = pre.contiguous(memory_format=gate_layout(self.config.r_stack_sizes[l]))
             new_r, new_c = lstm_update(pre.unflatten(1, (1, 4, -1)), pending.c[l].unsqueeze(1))
             r[l], c[l] = new_r.flatten(1, 2), new_c.flatten(1, 2)
             derived = self.derive(r[l], l)
