@@ -1,10 +1,12 @@
 """lfp/prednet/stateful.py: the stateful predictor's outputs equal the plain forward pass."""
 
+from pathlib import Path
+
 import pytest
 import torch
 from prednet_helpers import conv_backend, one_thread, random_frames, random_model, two_step_predictions  # noqa: F401
 
-from lfp.prednet import PredNetConfig, SingleImageReadout, StatefulPredictor
+from lfp.prednet import PredNetConfig, SingleImageReadout, StatefulPredictor, load_checkpoint
 
 
 def test_observe_gives_forwards_next_frame_predictions(conv_backend):
@@ -106,3 +108,21 @@ def test_reset_hands_out_its_own_copy_of_the_zero_state():
     predictor.next_prediction.fill_(7.0)  # a caller scribbling on what it was given
     predictor.reset()
     torch.testing.assert_close(predictor.next_prediction, blank, atol=1e-6, rtol=0)
+
+
+MODELS = Path(__file__).resolve().parents[1] / "docs" / "results" / "models"
+
+
+@pytest.mark.skipif(not (MODELS / "pushpull.safetensors").is_file(), reason="no trained checkpoints in docs/results/models")
+@pytest.mark.parametrize("name", ["pushpull", "up"])
+def test_the_trained_checkpoints_load_and_the_fast_passes_equal_their_forward(name, conv_backend):
+    model, _ = load_checkpoint(MODELS / f"{name}.safetensors")
+    frames = random_frames(1, 5, model.config)
+    with torch.no_grad():
+        predictions, _ = model(frames)
+    predictor = StatefulPredictor(model)
+    predictor.reset()
+    for t in range(4):
+        torch.testing.assert_close(predictor.observe(frames[:, t]), predictions[:, t + 1], atol=1e-5, rtol=0)
+    torch.testing.assert_close(predictor.predict_single(frames[:, 0]), two_step_predictions(model, frames[:, 0]),
+                               atol=1e-5, rtol=0)
