@@ -6,7 +6,9 @@
 
 The networks are built as ``lfp reproduce``'s default recipes build them (``lfp.reproduce.FULL``:
 the expert and the action predictors may differ). Writes the "Policy step" section of
-docs/benchmarks.md. The networks are untrained: the cost does not depend on the weights.
+docs/benchmarks.md: the step's time, its parts, and its multiply-accumulates (the convolutions
+as the inference passes run them, counted call by call, and as ``PredNet.forward`` would compute
+the same predictions). The networks are untrained: the cost does not depend on the weights.
 ``--conditional``: the step with the four action networks against the step with one
 action-conditional network of the same recipe (lfp/action_conditional.py), measured in turn in
 one run; writes the "Policy step: four action networks vs one action-conditional" section.
