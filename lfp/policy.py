@@ -36,7 +36,8 @@ import torch
 from torch import Tensor
 
 from core.grid import ACTIONS, Action, Cell
-from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, run_concurrently, share_one_readout
+from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, share_one_readout
+from lfp.prednet.parallel import one_thread, run_concurrently
 from lfp.room import RoomNormaliser
 from lfp.view import GridView
 
@@ -340,9 +341,10 @@ class LfPPolicy:
             state_view = self.room(state_view)
         if self.puck is not None and puck_cell is not None:
             state_view = self.puck(state_view, puck_cell)
-        with torch.inference_mode():
+        # The arithmetic on one thread; the caller's threads go to the two predictions side by side.
+        with torch.inference_mode(), one_thread() as threads:
             state = torch.from_numpy(state_view)
-            expert_prediction, action_predictions = self.predict(state)
+            expert_prediction, action_predictions = self.predict(state, threads)
             expert_prediction = expert_prediction.to(action_predictions)
             state = state.to(action_predictions)
             scores = score_every_metric(expert_prediction, action_predictions, state)
@@ -350,7 +352,7 @@ class LfPPolicy:
             scores_by_metric = {name: dict(zip((a.value for a in ACTIONS), row)) for name, row in zip(scores, table)}
             plan, plan_scores = None, None
             if self.horizon == 2:
-                plan, plan_scores = self._look_ahead(expert_prediction, action_predictions, state)
+                plan, plan_scores = self._look_ahead(expert_prediction, action_predictions, state, threads)
         chosen = choose_action([scores_by_metric[self.metric][a.value] for a in ACTIONS])
         return Decision(
             action=chosen if plan is None else plan[0],
@@ -363,28 +365,33 @@ class LfPPolicy:
             plan_scores=plan_scores,
         )
 
-    def _look_ahead(self, expert_prediction: Tensor, action_predictions: Tensor, state: Tensor
+    def _look_ahead(self, expert_prediction: Tensor, action_predictions: Tensor, state: Tensor, threads: int
                     ) -> tuple[tuple[Action, ...], dict[str, float]]:
         """The plan of one or two actions whose predicted outcome scores lowest against P."""
-        if isinstance(self.actions, ActionPredictors):  # all 16 pairs in one grouped pass
-            second = self.actions.predict(action_predictions)
+        if isinstance(self.actions, ActionPredictors):  # all 16 pairs in two grouped passes side by side
+            second = torch.cat(run_concurrently(lambda: self.actions.predict(action_predictions[:2]),
+                                                lambda: self.actions.predict(action_predictions[2:]), threads))
         else:
             second = torch.stack([self.actions.predict(q) for q in action_predictions])
         candidates = torch.cat([action_predictions, second.to(action_predictions).flatten(0, 1)])
         scores = METRICS[self.metric](expert_prediction, candidates, state).tolist()
         return PLANS_2[choose_index(scores)], {plan_name(p): s for p, s in zip(PLANS_2, scores)}
 
-    def predict(self, state: Tensor) -> tuple[Tensor, Tensor]:
-        """P ``[3, H, W]`` and the four Q(a) ``[4, 3, H, W]`` for the view ``state``.
+    def predict(self, state: Tensor, threads: int | None = None) -> tuple[Tensor, Tensor]:
+        """P ``[3, H, W]`` and the four Q(a) ``[4, 3, H, W]`` for the view ``state``, on ``threads``
+        intra-op threads (default: the caller's count).
 
         In sequence mode this feeds ``state`` to the expert as the trajectory's next state.
         """
-        with torch.inference_mode():
+        with torch.inference_mode(), one_thread() as caller:
+            threads = caller if threads is None else threads
             if self._single is not None:
+                torch.set_num_threads(threads)
                 frames = state.to(self._single.device, self._single.dtype)
                 predictions = self._single(frames.expand(1, self._single.n, *frames.shape))[0]
                 return predictions[0], predictions[1:]
             expert = self.expert.observe if self.mode == "sequence" else self.expert.predict_single
             if self._concurrent:
-                return run_concurrently(lambda: expert(state), lambda: self.actions.predict(state))
+                return run_concurrently(lambda: expert(state), lambda: self.actions.predict(state), threads)
+            torch.set_num_threads(threads)  # one_thread restores the caller's count after
             return expert(state), self.actions.predict(state)

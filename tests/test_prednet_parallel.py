@@ -53,3 +53,23 @@ def test_with_one_thread_both_run_here_one_after_the_other():
         assert order == [("first", threading.get_ident()), ("second", threading.get_ident())]
     finally:
         torch.set_num_threads(threads)
+
+
+def test_one_thread_sets_one_and_gives_back_the_callers_count(two_threads):
+    from lfp.prednet.parallel import one_thread
+
+    with one_thread() as threads:
+        assert threads == 2 and torch.get_num_threads() == 1
+        torch.set_num_threads(3)  # whatever happens inside
+    assert torch.get_num_threads() == 2
+    with pytest.raises(RuntimeError), one_thread():
+        raise RuntimeError
+    assert torch.get_num_threads() == 2
+
+
+def test_the_thread_budget_can_be_given_and_the_callers_count_is_kept(two_threads):
+    torch.set_num_threads(1)  # e.g. a caller that keeps its own arithmetic on one thread
+    seen = []
+    run_concurrently(lambda: seen.append(torch.get_num_threads()), lambda: seen.append(torch.get_num_threads()),
+                     threads=4)
+    assert sorted(seen) == [2, 2] and torch.get_num_threads() == 1

@@ -8,9 +8,10 @@ networks, one per thread, can.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor, wait
 from typing import TypeVar
 
@@ -39,11 +40,12 @@ def _with_threads(threads: int, fn: Callable[[], U]) -> U:
         return fn()
 
 
-def run_concurrently(first: Callable[[], T], second: Callable[[], U]) -> tuple[T, U]:
+def run_concurrently(first: Callable[[], T], second: Callable[[], U], threads: int | None = None) -> tuple[T, U]:
     """``(first(), second())``: the second on a worker thread (in inference mode) while this one
-    runs the first, the caller's intra-op threads shared between them; with one thread, one
-    after the other. The caller's thread count is restored whatever happens."""
-    threads = torch.get_num_threads()
+    runs the first, ``threads`` intra-op threads (default: the caller's count) shared between
+    them; with one thread, one after the other. The caller's count is restored whatever happens."""
+    before = torch.get_num_threads()
+    threads = before if threads is None else threads
     if threads < 2:
         return first(), second()
     theirs = threads // 2
@@ -52,6 +54,20 @@ def run_concurrently(first: Callable[[], T], second: Callable[[], U]) -> tuple[T
     try:
         mine = first()
     finally:
-        torch.set_num_threads(threads)
+        torch.set_num_threads(before)
         wait([future])
     return mine, future.result()
+
+
+@contextlib.contextmanager
+def one_thread() -> Iterator[int]:
+    """This thread's intra-op count set to one, and restored after; yields the count it had.
+
+    Operators this small run on one thread anyway; when the machine is busy, waking a second
+    only to wait for it costs more than it gives."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield threads
+    finally:
+        torch.set_num_threads(threads)
