@@ -118,7 +118,7 @@ def test_coordinate_maps_run_from_minus_one_to_one():
 
 
 def test_position_options_off_leave_the_computation_as_the_reference():
-    # Old checkpoints (no position fields) load as the reference network, bit for bit.
+    # Checkpoints without the position fields load as the reference network, bit for bit.
     plain = random_model()
     as_json = {k: v for k, v in SMALL.to_dict().items() if k not in ("coordinate_channels", "top_dilation")}
     again = PredNetConfig.from_dict(as_json)
