@@ -326,7 +326,9 @@ class LfPPolicy:
 
     def reset(self) -> None:
         """Start a new trajectory: forget the states seen so far (and the puck's colour)."""
-        with torch.inference_mode():
+        # On one thread, as decide's arithmetic: a second one woken here would still be spinning
+        # (OpenMP waits busily for a while) when the first step wants that core.
+        with torch.inference_mode(), one_thread():
             self.expert.reset()
         if self.puck is not None:
             self.puck.reset()
