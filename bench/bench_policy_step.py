@@ -252,7 +252,7 @@ def policy_step(args: argparse.Namespace) -> str:
         predict_ms = {mode: time_call(lambda: policies[mode].predict(state)) for mode in ("sequence", "single")}
 
     worst = max(max(v) for v in rows.values())
-    side = "side by side on one thread each" if args.threads >= 2 else "one after the other"
+    side = "side by side on one thread each" if args.threads >= 2 else "one after the other on one thread"
     mmac = lambda n: f"{n / 1e6:.1f}"  # noqa: E731
     return f"""
 Command: `python bench/bench_policy_step.py --threads {args.threads}`
