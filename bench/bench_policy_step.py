@@ -241,7 +241,7 @@ def policy_step(args: argparse.Namespace) -> str:
         policy.reset()
         macs[mode] = (conv_macs(policy, images[0]), reference_macs(policy.expert.model, models, mode))
     view_ms = time_call(lambda: view(images[0]))
-    # Each part as the step runs it: on its share of the threads (lfp.policy.run_concurrently).
+    # Each part as the step runs it: on its share of the threads (lfp.prednet.run_concurrently).
     part = max(1, args.threads // 2)
     with torch.inference_mode():
         state = torch.from_numpy(view(images[0]))
@@ -259,7 +259,7 @@ Command: `python bench/bench_policy_step.py --threads {args.threads}`
 ({machine()}, CPU, {args.threads} torch threads). The default networks: the expert
 {expert_config.stack_sizes} with coordinate channels, the action predictors {action_config.stack_sizes}, at
 {height} x {width}. One `LfPPolicy.decide` on a 480 x 640 image: the grid view, the expert's prediction
-and the four action predictions ({side}: `lfp.policy.run_concurrently`; the four in one
+and the four action predictions ({side}: `lfp.prednet.run_concurrently`; the four in one
 grouped-convolution pass), every metric and the argmin. Median of {args.repeats} trajectories of 40 steps.
 
 | mode | step 1 (ms) | step 40 (ms) | goal | convolutions as run (M multiply-accumulates) | the plain networks' (M MAC) |
