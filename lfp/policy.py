@@ -16,7 +16,9 @@ Pieces:
   a predictor that merely shifts the whole image's brightness gains nothing.
 * :class:`LfPPolicy` - the policy: an image in, an action out (``horizon=2``: a plan of up to two
   actions, for a human whose one move the robot makes in two; ``recovery``: what the closed loop
-  does when the trajectory stops making progress, :mod:`lfp.recovery`).
+  does when the trajectory stops making progress, :mod:`lfp.recovery`). With two or more torch
+  threads the expert and the action predictors run side by side
+  (:func:`lfp.prednet.run_concurrently`).
 
 The policy only decides: it never sees the goal, a driver or a recorder. The closed loop that
 runs it on a robot and scores the trajectory is :mod:`lfp.trajectory`.
@@ -24,6 +26,7 @@ runs it on a robot and scores the trajectory is :mod:`lfp.trajectory`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal, Protocol
@@ -34,6 +37,7 @@ from torch import Tensor
 
 from core.grid import ACTIONS, Action, Cell
 from lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, share_one_readout
+from lfp.prednet.parallel import one_thread, run_concurrently
 from lfp.room import RoomNormaliser
 from lfp.view import GridView
 
@@ -119,11 +123,23 @@ def mse_minus_change_score(expert: Tensor, actions: Tensor, state: Tensor) -> Te
 HIGH_PASS_PX = 9
 
 
+@functools.lru_cache(maxsize=16)
+def _box_means(height: int, width: int, size: int, dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor]:
+    """The ``size``-pixel box mean along each axis as a matrix (rows: the mean's taps, clipped at
+    the border and divided by what remains): ``rows @ x @ columns`` is the ``size`` x ``size``
+    box mean of x without the padding, as ``avg_pool2d(..., count_include_pad=False)`` takes it."""
+    def mean(n: int) -> Tensor:
+        index = torch.arange(n)
+        band = ((index[:, None] - index[None, :]).abs() <= size // 2).to(dtype)
+        return (band / band.sum(1, keepdim=True)).to(device)
+
+    return mean(height), mean(width).T.contiguous()
+
+
 def high_pass(images: Tensor, size: int = HIGH_PASS_PX) -> Tensor:
     """``images`` less their local mean over ``size`` x ``size`` pixels (``[..., C, H, W]``)."""
-    flat = images.reshape(-1, *images.shape[-3:])
-    local = torch.nn.functional.avg_pool2d(flat, size, stride=1, padding=size // 2, count_include_pad=False)
-    return (flat - local).reshape(images.shape)
+    rows, columns = _box_means(images.shape[-2], images.shape[-1], size, images.dtype, images.device)
+    return images - rows @ images @ columns
 
 
 def mse_minus_local_change_score(expert: Tensor, actions: Tensor, state: Tensor) -> Tensor:
@@ -135,6 +151,16 @@ def mse_minus_local_change_score(expert: Tensor, actions: Tensor, state: Tensor)
 
 METRICS: dict[str, Metric] = {"mse": mse_score, "mse-minus-change": mse_minus_change_score,
                               "mse-minus-local-change": mse_minus_local_change_score}
+
+
+def score_every_metric(expert: Tensor, actions: Tensor, state: Tensor) -> dict[str, Tensor]:
+    """Every :data:`METRICS` entry's scores, as each metric gives them, computed together: the
+    shared MSE(P, Q(a)) once, and the high pass (linear) of Q(a) - s_t rather than of each."""
+    to_state = actions - state.unsqueeze(0)
+    mse = ((actions - expert.unsqueeze(0)) ** 2).mean(dim=(1, 2, 3))
+    fused = {"mse": mse, "mse-minus-change": mse - (to_state**2).mean(dim=(1, 2, 3)),
+             "mse-minus-local-change": mse - (high_pass(to_state) ** 2).mean(dim=(1, 2, 3))}
+    return {name: fused[name] if name in fused else metric(expert, actions, state) for name, metric in METRICS.items()}
 
 
 def choose_index(scores: Sequence[float]) -> int:
@@ -284,6 +310,11 @@ class LfPPolicy:
         if mode == "single" and isinstance(self.expert, StatefulPredictor) and isinstance(actions, ActionPredictors) \
                 and share_one_readout([self.expert.model, *actions.models]):
             self._single = SingleImageReadout([self.expert.model, *actions.models])
+        # The expert and the action predictors run side by side where both are this module's
+        # networks on the CPU (an oracle may not be safe to call from another thread).
+        readout = getattr(actions, "readout", None)
+        self._concurrent = (isinstance(self.expert, StatefulPredictor) and isinstance(readout, SingleImageReadout)
+                            and self.expert.device.type == "cpu" and readout.device.type == "cpu")
         self.view = view
         if room is not None and room.gain.shape != expected:
             raise ValueError(f"the room normaliser maps {'x'.join(map(str, room.gain.shape))} views, "
@@ -295,7 +326,9 @@ class LfPPolicy:
 
     def reset(self) -> None:
         """Start a new trajectory: forget the states seen so far (and the puck's colour)."""
-        with torch.inference_mode():
+        # On one thread, as decide's arithmetic: a second one woken here would still be spinning
+        # (OpenMP waits busily for a while) when the first step wants that core.
+        with torch.inference_mode(), one_thread():
             self.expert.reset()
         if self.puck is not None:
             self.puck.reset()
@@ -310,19 +343,18 @@ class LfPPolicy:
             state_view = self.room(state_view)
         if self.puck is not None and puck_cell is not None:
             state_view = self.puck(state_view, puck_cell)
-        with torch.inference_mode():
+        # The arithmetic on one thread; the caller's threads go to the two predictions side by side.
+        with torch.inference_mode(), one_thread() as threads:
             state = torch.from_numpy(state_view)
-            expert_prediction, action_predictions = self.predict(state)
+            expert_prediction, action_predictions = self.predict(state, threads)
             expert_prediction = expert_prediction.to(action_predictions)
             state = state.to(action_predictions)
-            scores_by_metric = {
-                name: dict(zip((a.value for a in ACTIONS),
-                               metric(expert_prediction, action_predictions, state).tolist()))
-                for name, metric in METRICS.items()
-            }
+            scores = score_every_metric(expert_prediction, action_predictions, state)
+            table = torch.stack(list(scores.values())).tolist()  # one read-out of every score
+            scores_by_metric = {name: dict(zip((a.value for a in ACTIONS), row)) for name, row in zip(scores, table)}
             plan, plan_scores = None, None
             if self.horizon == 2:
-                plan, plan_scores = self._look_ahead(expert_prediction, action_predictions, state)
+                plan, plan_scores = self._look_ahead(expert_prediction, action_predictions, state, threads)
         chosen = choose_action([scores_by_metric[self.metric][a.value] for a in ACTIONS])
         return Decision(
             action=chosen if plan is None else plan[0],
@@ -335,27 +367,33 @@ class LfPPolicy:
             plan_scores=plan_scores,
         )
 
-    def _look_ahead(self, expert_prediction: Tensor, action_predictions: Tensor, state: Tensor
+    def _look_ahead(self, expert_prediction: Tensor, action_predictions: Tensor, state: Tensor, threads: int
                     ) -> tuple[tuple[Action, ...], dict[str, float]]:
         """The plan of one or two actions whose predicted outcome scores lowest against P."""
-        if isinstance(self.actions, ActionPredictors):  # all 16 pairs in one grouped pass
-            second = self.actions.predict(action_predictions)
+        if isinstance(self.actions, ActionPredictors):  # all 16 pairs in two grouped passes side by side
+            second = torch.cat(run_concurrently(lambda: self.actions.predict(action_predictions[:2]),
+                                                lambda: self.actions.predict(action_predictions[2:]), threads))
         else:
             second = torch.stack([self.actions.predict(q) for q in action_predictions])
         candidates = torch.cat([action_predictions, second.to(action_predictions).flatten(0, 1)])
         scores = METRICS[self.metric](expert_prediction, candidates, state).tolist()
         return PLANS_2[choose_index(scores)], {plan_name(p): s for p, s in zip(PLANS_2, scores)}
 
-    def predict(self, state: Tensor) -> tuple[Tensor, Tensor]:
-        """P ``[3, H, W]`` and the four Q(a) ``[4, 3, H, W]`` for the view ``state``.
+    def predict(self, state: Tensor, threads: int | None = None) -> tuple[Tensor, Tensor]:
+        """P ``[3, H, W]`` and the four Q(a) ``[4, 3, H, W]`` for the view ``state``, on ``threads``
+        intra-op threads (default: the caller's count).
 
         In sequence mode this feeds ``state`` to the expert as the trajectory's next state.
         """
-        with torch.inference_mode():
-            if self.mode == "sequence":
-                return self.expert.observe(state), self.actions.predict(state)
-            if self._single is None:
-                return self.expert.predict_single(state), self.actions.predict(state)
-            frames = state.to(self._single.device, self._single.dtype)
-            predictions = self._single(frames.expand(1, self._single.n, *frames.shape))[0]
-            return predictions[0], predictions[1:]
+        with torch.inference_mode(), one_thread() as caller:
+            threads = caller if threads is None else threads
+            if self._single is not None:
+                torch.set_num_threads(threads)
+                frames = state.to(self._single.device, self._single.dtype)
+                predictions = self._single(frames.expand(1, self._single.n, *frames.shape))[0]
+                return predictions[0], predictions[1:]
+            expert = self.expert.observe if self.mode == "sequence" else self.expert.predict_single
+            if self._concurrent:
+                return run_concurrently(lambda: expert(state), lambda: self.actions.predict(state), threads)
+            torch.set_num_threads(threads)  # one_thread restores the caller's count after
+            return expert(state), self.actions.predict(state)
