@@ -42,7 +42,7 @@ from drivers.motion.ik import ArmIK
 from drivers.motion.limits import arm_joint_limits
 from drivers.motion.pick_place import PickPlacePlanner
 from drivers.motion.retract_cache import RetractCache
-from drivers.motion.trajectory import check_trajectory_within_limits
+from drivers.motion.joint_planning import check_trajectory_within_limits
 from drivers.perception import Perception
 from robots.baxter import model as baxter
 from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace

@@ -49,7 +49,7 @@ if TYPE_CHECKING:
     from core.grid import Cell
     from core.recording import RobotRecorder
     from core.types import EmptyScene
-    from drivers.motion.trajectory import JointLimits
+    from drivers.motion.joint_planning import JointLimits
 
 __all__ = ["CameraFrame", "Hardware", "KeepGoing", "PickPlaceMotion", "PickPlaceReport"]
 

@@ -80,7 +80,7 @@ class TrajectoryResult:
             "first_action_correct": self.first_action_correct,
             "error": self.error,
             # Only a fleet names the robot, only a recovery or a look-ahead adds its fields: a
-            # plain run's lines stay as they always were.
+            # plain run's lines hold only the fields every run has.
             **({"robot": self.robot} if self.robot is not None else {}),
             **({"recoveries": self.recoveries} if self.recoveries else {}),
             **({"plans": self.plans} if self.plans is not None else {}),

@@ -7,7 +7,7 @@ import pytest
 
 from core.errors import MotionError
 from drivers.motion.pick_place import GraspGeometry, PickPlacePlanner
-from drivers.motion.trajectory import check_trajectory_within_limits
+from drivers.motion.joint_planning import check_trajectory_within_limits
 from drivers.motion.limits import arm_joint_limits
 from core.grid import Action, Cell
 

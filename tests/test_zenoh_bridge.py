@@ -27,7 +27,7 @@ import zenoh
 from drivers.base import Lifecycle
 from drivers.hardware import CameraFrame, Hardware
 from core.errors import DriverError
-from drivers.motion.trajectory import plan_through_waypoints
+from drivers.motion.joint_planning import plan_through_waypoints
 from drivers.mujoco_sim import MujocoSimDriver
 from core.types import GripperCommand, JointTrajectory
 from drivers.zenoh_remote import framing, messages

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from core.errors import CommandRefusedError
-from drivers.motion.trajectory import JointLimits, plan_through_waypoints
+from drivers.motion.joint_planning import JointLimits, plan_through_waypoints
 from core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
 from drivers.zenoh_remote import fields, framing, messages, protocol, safety
 from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
@@ -934,8 +934,8 @@ def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
                 elif isinstance(node, ast.ImportFrom) and node.level == 0:
                     modules.add(node.module)
     third_party = {name for name in modules - own if name.split(".")[0] not in sys.stdlib_module_names}
-    # drivers.motion.trajectory appears only under TYPE_CHECKING (it imports ruckig).
-    assert third_party == {"numpy", "core.errors", "core.types", "core.grid", "drivers.motion.trajectory"}
+    # drivers.motion.joint_planning appears only under TYPE_CHECKING (it imports ruckig).
+    assert third_party == {"numpy", "core.errors", "core.types", "core.grid", "drivers.motion.joint_planning"}
     code = ("import sys, drivers.zenoh_remote.protocol\n"
             "heavy = ('zenoh', 'torch', 'ruckig', 'mujoco', 'mink', 'pinocchio')\n"
             "print(','.join(m for m in heavy if m in sys.modules))")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drivers.motion.trajectory import JointLimits
+from drivers.motion.joint_planning import JointLimits
 from robots.baxter import model as baxter
 
 

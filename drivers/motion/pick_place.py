@@ -25,7 +25,7 @@ import numpy as np
 
 from core.errors import MotionError
 from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
-from drivers.motion.trajectory import JointLimits, PlannedMotion, plan_through_waypoints
+from drivers.motion.joint_planning import JointLimits, PlannedMotion, plan_through_waypoints
 from core.types import JointTrajectory
 from core.grid import Cell
 

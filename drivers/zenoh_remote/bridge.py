@@ -256,7 +256,7 @@ class Bridge:
                 log.exception("state publisher")
             next_time += period
             delay = next_time - time.monotonic()
-            if delay < 0:  # fell behind (the robot side was busy): carry on from now, no burst
+            if delay < 0:  # fell behind (the hardware was busy): carry on from now, no burst
                 next_time, delay = time.monotonic(), 0.0
             self._stopping.wait(delay)
 

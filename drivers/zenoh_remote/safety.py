@@ -17,7 +17,7 @@ from drivers.zenoh_remote.errors import CommandRefused, show
 from drivers.zenoh_remote.messages import SEGMENTS
 
 if TYPE_CHECKING:  # the bridge passes a JointLimits; importing it here would pull in ruckig
-    from drivers.motion.trajectory import JointLimits
+    from drivers.motion.joint_planning import JointLimits
 
 MAX_TRAJECTORY_DURATION_S = 120.0
 VELOCITY_SLACK = 0.05
@@ -33,7 +33,7 @@ def check_trajectory_command(
 ) -> None:
     """Refuse, with CommandRefused saying why, a trajectory the arm must not execute.
 
-    ``limits`` is a :class:`drivers.motion.trajectory.JointLimits` of the arm (anything with its
+    ``limits`` is a :class:`drivers.motion.joint_planning.JointLimits` of the arm (anything with its
     ``names``, ``lower``, ``upper``, ``velocity`` and ``check_positions`` will do);
     ``current_position`` the measured positions of ``limits.names`` (rad). In order:
 

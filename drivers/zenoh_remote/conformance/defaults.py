@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from drivers.motion.trajectory import JointLimits
+    from drivers.motion.joint_planning import JointLimits
 
 
 def default_arm_limits() -> JointLimits:
@@ -16,7 +16,7 @@ def default_arm_limits() -> JointLimits:
     compiled MuJoCo model, which takes seconds); acceleration and jerk from the workspace."""
     import xml.etree.ElementTree as ET
 
-    from drivers.motion.trajectory import JointLimits
+    from drivers.motion.joint_planning import JointLimits
     from robots.baxter import model as baxter
     from robots.workspace import load_workspace
 

@@ -23,7 +23,7 @@ from drivers.zenoh_remote.conformance.settings import MOTION_JOINT, STOP_TIMEOUT
 from drivers.zenoh_remote.transport import Arrived, BridgeLink, ZenohErrorReply, zenoh_config_of
 
 if TYPE_CHECKING:
-    from drivers.motion.trajectory import JointLimits
+    from drivers.motion.joint_planning import JointLimits
 
 STATE_HISTORY = 20_000  # joint states kept for the checks' windows: minutes at 50 Hz
 

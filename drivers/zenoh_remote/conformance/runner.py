@@ -13,7 +13,7 @@ from drivers.zenoh_remote.conformance.report import CheckResult
 from drivers.zenoh_remote.conformance.settings import Settings
 
 if TYPE_CHECKING:
-    from drivers.motion.trajectory import JointLimits
+    from drivers.motion.joint_planning import JointLimits
 
 
 def run_conformance(

@@ -7,7 +7,7 @@ import pytest
 import ruckig
 
 from core.errors import CommandRefusedError, MotionError
-from drivers.motion.trajectory import (
+from drivers.motion.joint_planning import (
     JointLimits,
     _calculate_segment,
     _check_segment_extrema,
