@@ -90,6 +90,7 @@ class GridArmDriver(RobotDriver):
         self._retract_cache: RetractCache | None = None
         self._puck_cell = self.config.start_cell
         self._mask_maker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="arm-mask")
+        self._arm_moved = True  # since the last look: its next frame is new
 
     # -- lifecycle -----------------------------------------------------------------------------
     def _connect(self) -> None:
@@ -159,10 +160,15 @@ class GridArmDriver(RobotDriver):
 
     def _observe(self) -> Observation:
         self._require_calibrated()
-        # The robot's mask depends on its joint state alone: drawn while the camera's frame is
-        # being taken (a render, a query), and used if the frame shows the arm in that state.
-        state = self.hardware.joint_state()
-        mask = self._mask_maker.submit(self.perception.arm_mask, state) if self.remove_arm else None
+        # The robot's mask depends on its joint state alone: after the arm has moved it is drawn
+        # while the camera's frame is being taken (a render, a query), and used if the frame shows
+        # the arm in that state. An unmoved arm's look is mostly at a frame seen before, whose
+        # robot image is kept: its mask is drawn only if the frame turns out new.
+        mask = None
+        if self.remove_arm and self._arm_moved:
+            state = self.hardware.joint_state()
+            mask = self._mask_maker.submit(self.perception.arm_mask, state)
+        self._arm_moved = False
         frame = self.hardware.camera_frame()
         early = None if mask is None else mask.result()
         same = early is not None and np.array_equal(frame.joint_state.position, state.position) \
@@ -219,6 +225,7 @@ class GridArmDriver(RobotDriver):
             self.hardware.reset_puck(target)
             return {}
         plan = self.planner.plan(self.hardware.arm_position(), cell, target, grasp_xy=grasp_xy)
+        self._arm_moved = True
         report = self.hardware.pick_place(PickPlaceMotion(plan.motion.trajectory, plan.grasp_time, plan.release_time))
         if not report.completed:
             raise MotionError(f"the pick-and-place from {cell} to {target} was stopped in segment {report.segment}")
@@ -229,6 +236,7 @@ class GridArmDriver(RobotDriver):
         """Swing the arm (a planned motion) to where it hides nothing from the camera."""
         motion = self.planner.clear_view_motion(self.hardware.arm_position())
         if motion is not None:
+            self._arm_moved = True
             if not self.hardware.follow(motion):
                 raise MotionError("the motion clearing the camera's view was stopped")
             self.hardware.settle()
@@ -239,6 +247,7 @@ class GridArmDriver(RobotDriver):
         return self.planner.retract_pose(cell)
 
     def _reset_puck(self, cell: Cell) -> None:
+        self._arm_moved = True
         if self.hardware.serves("reset_puck"):  # a simulation: as if the arm had just placed it there
             self._require_calibrated()
             self.hardware.reset_puck(cell, self._rest_pose(cell))
@@ -281,6 +290,7 @@ class GridArmDriver(RobotDriver):
 
     def _send_joint_trajectory(self, trajectory: JointTrajectory) -> None:
         self.check_trajectory(trajectory)
+        self._arm_moved = True
         if not self.hardware.follow(trajectory):
             raise MotionError("the trajectory was stopped before its end")
 
@@ -304,6 +314,7 @@ class GridArmDriver(RobotDriver):
                                       f"{joints[int(jump.argmax())]} (at most {tolerance} rad allowed)")
 
     def _command_gripper(self, command: GripperCommand) -> None:
+        self._arm_moved = True
         self.hardware.gripper(command)
 
     def _stop(self) -> None:

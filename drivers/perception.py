@@ -48,7 +48,11 @@ class Perception:
         robot's mask at the frame's joint state (``arm_mask``), if the caller made it already."""
         if self.is_cached(frame):
             return self._last[1].copy()
-        image = self.arm_remover(frame.image, frame.joint_state, mask).image if self.remove_arm else frame.image
+        if self.remove_arm:
+            mask = self.arm_mask(frame.joint_state) if mask is None else mask
+            image = self.arm_remover(frame.image, frame.joint_state, mask).image
+        else:
+            image = frame.image
         image = undistort(self.calibration.info, image)
         self._last = (frame.key, image.copy()) if frame.key is not None else None
         return image

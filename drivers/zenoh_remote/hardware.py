@@ -235,13 +235,16 @@ class ZenohHardware(Hardware):
             newest = latest.message.stamp if latest is not None else -np.inf
             if newest - last[1].stamp <= self.link.frame_period_s and self.clock() - last[1].stamp <= max_age:
                 return last[1]
+        # The arm is at rest when the robot looks (after its commands' results): the state read
+        # as the frame is asked for is the one the frame shows.
+        state = self.joint_state()
         answer = wire.decode_frame_answer(self.query(self.keys.camera, wire.encode_frame_request(),
                                                      self.link.query_timeout_s))
         self._check_reply(answer, "camera frame")
         age = self.clock() - answer.stamp
         if age > max_age:
             raise StaleFrameError(f"the camera frame is {age:.3f} s old (at most {max_age} s allowed)")
-        frame = CameraFrame(answer.image, answer.stamp, self.joint_state(), key=("frame", next(self._frames)))
+        frame = CameraFrame(answer.image, answer.stamp, state, key=("frame", next(self._frames)))
         self._last_frame = (self._commands_sent, frame)
         return frame
 
