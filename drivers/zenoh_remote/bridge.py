@@ -531,6 +531,8 @@ class Bridge:
                 log.exception("%s %s: cannot publish the result", execution.kind, execution.id)
                 self._fault = f"cannot publish the result of {execution.kind} {execution.id}: {problem}"
             self._publish_status()
+        # A state measured after the result, at once: the client waits for one before it looks.
+        _quietly(self._publish_joint_state)
         log.info("%s %s %s%s", execution.kind, execution.id, outcome, f": {error}" if error else "")
 
 

@@ -307,7 +307,15 @@ class ZenohHardware(Hardware):
                     self.stop()
         bridge.forget_result(request_id)
         result = arrived.message
-        self._arm_after_command = (np.asarray(result.final_position, dtype=float), time.monotonic())
+        # A state measured after the result: every joint where the command left it (a state from
+        # before can still be on its way, the fingers mid-way), so arm removal masks the robot as
+        # the next frame shows it.
+        if not bridge.wait_until(lambda: (latest := bridge.latest_state()) is not None
+                                 and latest.message.stamp >= result.stamp, self.link.max_state_age_s):
+            bridge.require_alive()
+            raise StaleFrameError(f"no joint state from the bridge after the result of {kind} {request_id} "
+                                  f"within {self.link.max_state_age_s} s")
+        self._arm_after_command = None
         return result
 
     def gripper(self, command: GripperCommand) -> bool:
