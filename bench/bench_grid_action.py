@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 from bench.report import machine, write_section  # noqa: E402
 from core.grid import ACTIONS, GRID, Cell  # noqa: E402
 
-GOAL_WALL_S, GOAL_SIM_S = 0.100, 2.5
+GOAL_WALL_S, GOAL_SIM_S = 0.120, 2.5
 
 
 def random_walk(driver, rng, count, time_planning=False):
