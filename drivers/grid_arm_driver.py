@@ -37,7 +37,7 @@ from core.grid import Action, Cell
 from core.types import ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation
 from drivers.base import RobotDriver
 from drivers.closed_loop import carry_puck, perform_grid_action
-from drivers.hardware import Hardware, PickPlaceMotion
+from drivers.hardware import Hardware
 from drivers.motion.ik import ArmIK
 from drivers.motion.limits import arm_joint_limits
 from drivers.motion.pick_place import PickPlacePlanner
@@ -226,7 +226,7 @@ class GridArmDriver(RobotDriver):
             return {}
         plan = self.planner.plan(self.hardware.arm_position(), cell, target, grasp_xy=grasp_xy)
         self._arm_moved = True
-        report = self.hardware.pick_place(PickPlaceMotion(plan.motion.trajectory, plan.grasp_time, plan.release_time))
+        report = self.hardware.pick_place(plan.pick_place_motion)
         if not report.completed:
             raise MotionError(f"the pick-and-place from {cell} to {target} was stopped in segment {report.segment}")
         return {"trajectory_s": plan.duration, "gripper_closed_on_puck": bool(report.closed_on_object),

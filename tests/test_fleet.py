@@ -116,7 +116,7 @@ class _KillTheBridgeOf:
 
     def __call__(self, driver, task):
         policy = POLICY(driver, task)
-        return _KillsItsBridge(policy, self.bridge_pid) if driver.config.robot_id == self.robot_id else policy
+        return _KillsItsBridge(policy, self.bridge_pid) if driver.config.link.robot_id == self.robot_id else policy
 
 
 def test_a_robot_whose_bridge_dies_hands_its_start_to_the_other(bridges, reference, tmp_path):

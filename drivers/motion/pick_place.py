@@ -24,6 +24,7 @@ from typing import Callable
 import numpy as np
 
 from core.errors import MotionError
+from drivers.hardware import PickPlaceMotion
 from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
 from drivers.motion.joint_planning import JointLimits, PlannedMotion, plan_through_waypoints
 from core.types import JointTrajectory
@@ -61,23 +62,15 @@ class PickPlacePlan:
     def duration(self) -> float:
         return self.motion.trajectory.duration
 
+    @property
+    def pick_place_motion(self) -> PickPlaceMotion:
+        """The plan as the hardware executes it: one motion, the gripper acting at its grasp and release."""
+        return PickPlaceMotion(self.motion.trajectory, self.grasp_time, self.release_time)
+
     def segments(self) -> tuple[JointTrajectory, JointTrajectory, JointTrajectory]:
-        """The motion cut where the gripper acts (the arm is at rest there, in a dwell): to the
-        grasp, the carry to the release, and the retract; each timed from 0. A remote robot runs
-        them one by one, closing the gripper after the first and opening it after the second."""
-        traj = self.motion.trajectory
-        cuts = [0.0, self.grasp_time, self.release_time, traj.duration]
-        pieces = []
-        for t0, t1 in zip(cuts[:-1], cuts[1:]):
-            inside = (traj.times > t0 + 1e-9) & (traj.times < t1 - 1e-9)
-            times = np.concatenate([[t0], traj.times[inside], [t1]])
-            positions = np.vstack([traj.sample(t0), traj.positions[inside], traj.sample(t1)])
-            velocities = np.vstack([np.zeros(len(traj.joint_names)), traj.velocities[inside],
-                                    np.zeros(len(traj.joint_names))])
-            accelerations = np.vstack([np.zeros(len(traj.joint_names)), traj.accelerations[inside],
-                                       np.zeros(len(traj.joint_names))])
-            pieces.append(JointTrajectory(traj.joint_names, times - t0, positions, velocities, accelerations))
-        return tuple(pieces)
+        """The motion cut where the gripper acts (``PickPlaceMotion.segments``): what a
+        ``pick_place`` message carries."""
+        return self.pick_place_motion.segments()
 
 
 PuckVisible = Callable[[Cell, np.ndarray], bool]

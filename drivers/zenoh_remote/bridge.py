@@ -432,14 +432,9 @@ class Bridge:
         try:
             request = messages.decode_reset_puck(data)
             arm = request.arm_position
-            if arm is not None:
-                if len(arm) != len(self.hardware.arm_joint_names):
-                    raise CommandRefused(f"reset_puck.arm_position has {len(arm)} values, the arm has "
-                                         f"{len(self.hardware.arm_joint_names)} joints")
+            if arm is not None:  # the arm's own limits (its joint count too), as for a trajectory
                 self.hardware.limits.check_positions(arm, "reset_puck.arm_position")
-        except (ProtocolError, CommandRefused) as error:
-            return self._refused(_failed(str(error)), str(error))
-        except DriverError as error:  # a position past a limit
+        except (ProtocolError, DriverError) as error:
             return self._refused(_failed(str(error)), str(error))
         return self._exclusively("reset_puck", lambda: self.hardware.reset_puck(request.cell, arm),
                                  lambda _: messages.encode_reply(True))

@@ -11,6 +11,7 @@ second), and ``recover`` waits for a bridge that answers again.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import time
@@ -143,7 +144,7 @@ class ZenohHardware(Hardware):
     def arm_joint_names(self) -> tuple[str, ...]:
         return baxter.RIGHT_ARM_JOINTS
 
-    @property
+    @functools.cached_property
     def limits(self):
         """Baxter's own limits; the bridge holds every command to its robot's."""
         from drivers.motion.limits import arm_joint_limits
