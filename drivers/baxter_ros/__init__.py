@@ -1,0 +1,3 @@
+"""Baxter over ROS 1: the robot's hardware interface for the bridge (``BaxterRosHardware``), the
+message types Baxter speaks (``messages``), and a stand-in for the robot on a real ROS master
+(``stand_in``: the MuJoCo simulation behind Baxter's own topics)."""
