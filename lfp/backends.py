@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from core.recording import RobotRecorder
 
 __all__ = [
+    "baxter_sim_arguments",
     "bridge_url_check",
     "calibrate",
     "conformance_checks",
@@ -28,8 +29,10 @@ __all__ = [
     "open_driver",
     "perturbation_names",
     "random_room",
+    "run_baxter_sim",
     "room_perturbation",
     "run_bridge_conformance",
+    "serve_baxter_bridge",
     "serve_sim_bridge",
 ]
 
@@ -99,6 +102,38 @@ def serve_sim_bridge(robot_id: str, port: int, config: Path | None, realtime_fac
             bridge.serve_forever()
     finally:
         bridge.hardware.close()
+
+
+def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_topic: str | None,
+                        recorder: RobotRecorder | None, on_ready: Callable[[], None]) -> None:
+    """Serve a Baxter over ROS 1 (the master ``ROS_MASTER_URI`` names) over Zenoh until stopped."""
+    from drivers.baxter_ros.hardware import BaxterRosConfig, BaxterRosHardware
+    from drivers.baxter_ros.topics import BaxterTopics
+    from drivers.zenoh_remote.bridge import Bridge
+
+    topics = BaxterTopics(camera=camera_topic) if camera_topic else BaxterTopics()
+    bridge = Bridge(BaxterRosHardware(BaxterRosConfig(topics=topics)), robot_id=robot_id, port=port, config=config,
+                    recorder=recorder)
+    try:
+        with bridge:
+            on_ready()
+            bridge.serve_forever()
+    finally:
+        bridge.hardware.close()
+
+
+def baxter_sim_arguments(parser: argparse.ArgumentParser) -> None:
+    """``lfp baxter-sim``'s options (the stand-in's own)."""
+    from drivers.baxter_ros.stand_in import add_arguments
+
+    add_arguments(parser)
+
+
+def run_baxter_sim(args: argparse.Namespace) -> int:
+    """Run the Baxter stand-in until stopped."""
+    from drivers.baxter_ros.stand_in import run
+
+    return run(args)
 
 
 def bridge_url_check(url: str) -> None:

@@ -1,5 +1,5 @@
 """The ``lfp`` command line: ``collect``, ``train``, ``evaluate``, ``reproduce``, ``calibrate``,
-``robustness``, ``bridge``, ``bridge-check`` and ``view``, one module per group of commands.
+``robustness``, ``bridge``, ``bridge-check``, ``baxter-sim`` and ``view``, one module per group of commands.
 
 Each command imports what it needs when it runs (the backends through :mod:`lfp.backends`):
 importing this package loads neither torch nor a simulator.
@@ -27,6 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_robustness_parser(sub)
     robot.add_bridge_parser(sub)
     robot.add_bridge_check_parser(sub)
+    robot.add_baxter_sim_parser(sub)
     view.add_parser(sub)
     return parser
 

@@ -1,6 +1,7 @@
 """The commands that face a robot's hardware side (through :mod:`lfp.backends`): ``lfp calibrate``
-(the overhead camera from the empty grid), ``lfp bridge`` (the simulation served over Zenoh) and
-``lfp bridge-check`` (the conformance checks a bridge must pass)."""
+(the overhead camera from the empty grid), ``lfp bridge`` (a robot served over Zenoh: the
+simulation, or a Baxter over ROS), ``lfp baxter-sim`` (the simulation as a Baxter on a ROS master)
+and ``lfp bridge-check`` (the conformance checks a bridge must pass)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ from pathlib import Path
 
 from lfp.cli.common import check_folder
 
-__all__ = ["add_bridge_check_parser", "add_bridge_parser", "add_calibrate_parser", "run_bridge", "run_bridge_check",
-           "run_calibrate"]
+__all__ = ["add_baxter_sim_parser", "add_bridge_check_parser", "add_bridge_parser", "add_calibrate_parser",
+           "run_bridge", "run_bridge_check", "run_calibrate"]
 
 
 def add_calibrate_parser(sub) -> None:
@@ -30,7 +31,11 @@ def add_calibrate_parser(sub) -> None:
 
 def add_bridge_parser(sub) -> None:
     b = sub.add_parser("bridge", help="serve a robot over Zenoh (the simulation: the stand-in for the Baxter's bridge)")
-    b.add_argument("--backend", default="sim", help="what to serve: sim (the MuJoCo simulation)")
+    b.add_argument("--backend", default="sim", choices=("sim", "baxter"),
+                   help="what to serve: sim (the MuJoCo simulation) or baxter (a Baxter over ROS 1: the master "
+                        "ROS_MASTER_URI names, a real robot or `lfp baxter-sim`)")
+    b.add_argument("--camera-topic", default=None,
+                   help="baxter: the overhead camera's sensor_msgs/Image topic (default /overhead_camera/image_raw)")
     b.add_argument("--robot-id", default="baxter", help="namespace of every key: lfp/<robot-id>/...")
     b.add_argument("--port", type=int, default=7447, help="listen on tcp/127.0.0.1:PORT (loopback only)")
     b.add_argument("--zenoh-config", type=Path, help="a whole Zenoh JSON5 config instead (TLS, access control: "
@@ -40,6 +45,15 @@ def add_bridge_parser(sub) -> None:
     b.add_argument("--record", type=Path, metavar="FILE.rrd",
                    help="write a Rerun recording of what the bridge serves: frames, motions, resets, refusals")
     b.set_defaults(func=run_bridge)
+
+
+def add_baxter_sim_parser(sub) -> None:
+    from lfp.backends import baxter_sim_arguments, run_baxter_sim
+
+    s = sub.add_parser("baxter-sim", help="the MuJoCo simulation as a Baxter on a ROS master (ROS_MASTER_URI): "
+                       "Baxter's topics and trajectory action, for `lfp bridge --backend baxter`")
+    baxter_sim_arguments(s)
+    s.set_defaults(func=run_baxter_sim)
 
 
 def add_bridge_check_parser(sub) -> None:
@@ -68,11 +82,10 @@ def run_bridge(args: argparse.Namespace) -> int:
     import json
     from contextlib import nullcontext
 
-    from lfp.backends import serve_sim_bridge
+    from lfp.backends import serve_baxter_bridge, serve_sim_bridge
 
-    if args.backend != "sim":
-        raise ValueError(f"unknown bridge backend {args.backend!r}; this build serves 'sim' (the real Baxter's "
-                         "bridge speaks ROS: see docs/zenoh_protocol.md)")
+    if args.backend != "baxter" and args.camera_topic is not None:
+        raise ValueError("--camera-topic is for --backend baxter")
     recording = None
     if args.record is not None:  # opened first: a path that cannot be written fails before serving
         from core.recording import RecordingFile, RobotRecorder, bridge_blueprint
@@ -82,11 +95,14 @@ def run_bridge(args: argparse.Namespace) -> int:
 
     def ready() -> None:
         listen = str(args.zenoh_config) if args.zenoh_config else f"tcp/127.0.0.1:{args.port}"
-        print(json.dumps({"bridge": "sim", "robot_id": args.robot_id, "listen": listen}), flush=True)
+        print(json.dumps({"bridge": args.backend, "robot_id": args.robot_id, "listen": listen}), flush=True)
 
     with recording or nullcontext():
-        serve_sim_bridge(args.robot_id, args.port, args.zenoh_config, args.realtime_factor,
-                         RobotRecorder(recording) if recording is not None else None, ready)
+        recorder = RobotRecorder(recording) if recording is not None else None
+        if args.backend == "baxter":
+            serve_baxter_bridge(args.robot_id, args.port, args.zenoh_config, args.camera_topic, recorder, ready)
+        else:
+            serve_sim_bridge(args.robot_id, args.port, args.zenoh_config, args.realtime_factor, recorder, ready)
     return 0
 
 

@@ -1,0 +1,421 @@
+"""Baxter's hardware interface over ROS 1: what ``lfp bridge --backend baxter`` serves.
+
+Every ``Hardware`` method maps to Baxter's own topics (``drivers.baxter_ros.topics``):
+
+* ``joint_state`` — the latest ``/robot/joint_states``; one older than ``state_timeout_s`` is a
+  fault (the robot, or the link to it, is gone);
+* ``camera_frame`` — the latest ``sensor_msgs/Image`` of the overhead camera, paired with the
+  joint state nearest its stamp; after a motion, only a frame taken after the motion ended;
+* ``follow`` — a ``control_msgs/FollowJointTrajectory`` goal, cancelled (and the arm held) as soon
+  as ``keep_going()`` says False: the bridge's watchdog and ``stop`` end it within ~20 ms;
+* ``gripper`` — an ``EndEffectorCommand`` ``go`` with its sequence number, done when the state
+  echoes that number and is no longer ``moving``; ``gripping`` is whether it holds something;
+* ``stop`` — cancel the goal and send one ``JointCommand`` in ``POSITION_MODE`` at the measured
+  position (the robot holds there once commands stop coming);
+* ``fault`` — ``/robot/state`` (disabled, e-stop, error), a dead trajectory action, stale states;
+* ``recover`` — waits for the operator to release the e-stop and enable the robot (the bridge
+  never enables a robot itself), then opens the gripper and moves the arm slowly to the rest
+  position the driver asks for.
+
+``reset_puck`` and ``empty_scene`` exist only where the robot offers them: the simulation's
+stand-in does (``/baxter_stand_in``), a real Baxter does not, and a bridge over one serves neither.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core.errors import DriverError, DriverTimeoutError, StaleFrameError
+from core.types import GripperCommand, JointState, JointTrajectory
+from drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
+from drivers.baxter_ros.ros_python import import_ros
+from drivers.baxter_ros.topics import BaxterTopics, SimTopics
+from drivers.hardware import CameraFrame, Hardware, check_positive
+
+__all__ = ["BaxterRosConfig", "BaxterRosHardware", "image_to_rgb"]
+
+log = logging.getLogger("baxter_ros")
+
+
+@dataclass(frozen=True)
+class BaxterRosConfig:
+    """How the bridge talks to the robot. The master is ``ROS_MASTER_URI``'s, as for any ROS node."""
+
+    topics: BaxterTopics = field(default_factory=BaxterTopics)
+    sim_topics: SimTopics = field(default_factory=SimTopics)
+    node_name: str = "lfp_baxter_bridge"
+    connect_timeout_s: float = 10.0  # for the first joint state, camera frame and the action server
+    state_timeout_s: float = 0.5  # a joint state older than this: the robot is not talking
+    frame_timeout_s: float = 1.0  # how long to wait for a frame taken after the last motion
+    gripper_timeout_s: float = 3.0
+    recover_timeout_s: float = 120.0  # how long recover() waits for the operator
+    goal_margin_s: float = 2.0  # a goal that has not ended this long after its duration failed
+    recovery_speed: float = 0.2  # recover()'s move to rest, as a share of the velocity limits
+
+    def __post_init__(self) -> None:
+        for name in ("connect_timeout_s", "state_timeout_s", "frame_timeout_s", "gripper_timeout_s",
+                     "recover_timeout_s", "goal_margin_s", "recovery_speed"):
+            check_positive(name, getattr(self, name))
+
+
+def image_to_rgb(msg) -> np.ndarray:
+    """A sensor_msgs/Image as H x W x 3 uint8 RGB (rgb8 or bgr8; a padded ``step`` unpadded)."""
+    if msg.encoding not in ("rgb8", "bgr8"):
+        raise DriverError(f"the camera sends {msg.encoding!r} images; rgb8 or bgr8 is needed")
+    row = msg.width * 3
+    if msg.step < row or len(msg.data) < msg.step * msg.height:
+        raise DriverError(f"a {msg.width}x{msg.height} image with step {msg.step} and {len(msg.data)} bytes is malformed")
+    rows = np.frombuffer(msg.data, dtype=np.uint8, count=msg.step * msg.height).reshape(msg.height, msg.step)
+    image = rows[:, :row].reshape(msg.height, msg.width, 3)
+    return np.ascontiguousarray(image[:, :, ::-1] if msg.encoding == "bgr8" else image)
+
+
+class BaxterRosHardware(Hardware):
+    """Baxter's right arm, gripper and overhead camera over ROS (see the module's docstring)."""
+
+    def __init__(self, config: BaxterRosConfig | None = None, workspace=None) -> None:
+        from robots.baxter import model as baxter
+        from robots.workspace import load_workspace
+        from drivers.motion.limits import arm_joint_limits
+
+        self.config = config or BaxterRosConfig()
+        self._workspace = workspace or load_workspace()
+        self._joints = tuple(baxter.RIGHT_ARM_JOINTS)
+        self._limits = arm_joint_limits(self._workspace, baxter.load_arm_model(self._joints), self._joints)
+        self._urdf = baxter.viewer_urdf_path
+        self._states: deque[JointState] = deque(maxlen=200)  # 2 s at 100 Hz: for pairing frames
+        self._image = None  # (stamp, msg)
+        self._robot_state = None
+        self._gripper_state = None
+        self._sim_replies: dict[str, dict] = {}
+        self._sim_images: dict[str, np.ndarray] = {}
+        self._changed = threading.Condition()
+        self._motion_ended = 0.0  # a frame must be taken after this (ROS time)
+        self._sequence = 0
+        self._goal_lock = threading.Lock()
+        self._has_sim = False
+        self._rospy = None
+
+    # -- what the robot is ---------------------------------------------------------------------
+    @property
+    def arm_joint_names(self) -> tuple[str, ...]:
+        return self._joints
+
+    @property
+    def limits(self):
+        return self._limits
+
+    def robot_urdf(self):
+        return self._urdf()
+
+    def describe(self) -> dict:
+        return {"backend": "baxter_ros", "camera": self.config.topics.camera, "stand_in": self._has_sim}
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    def open(self) -> None:
+        if self._rospy is not None:
+            return
+        rospy = self._rospy = import_ros()
+        import actionlib
+        from sensor_msgs.msg import Image, JointState as RosJointState
+        from std_msgs.msg import String
+
+        m, c, t, s = baxter_core_msgs(), control_msgs(), self.config.topics, self.config.sim_topics
+        self._msgs, self._control = m, c
+        try:
+            rospy.init_node(self.config.node_name, anonymous=True, disable_signals=True)
+        except rospy.exceptions.ROSException as error:
+            if "already" not in str(error):
+                raise DriverError(f"cannot start the ROS node: {error}") from None
+        self._subscribers = [
+            rospy.Subscriber(t.joint_states, RosJointState, self._on_joint_state, queue_size=20, tcp_nodelay=True),
+            rospy.Subscriber(t.camera, Image, self._on_image, queue_size=1, buff_size=2 ** 24, tcp_nodelay=True),
+            rospy.Subscriber(t.robot_state, m.AssemblyState, self._on_robot_state, queue_size=2),
+            rospy.Subscriber(t.gripper_state, m.EndEffectorState, self._on_gripper_state, queue_size=10,
+                             tcp_nodelay=True),
+        ]
+        self._joint_command = rospy.Publisher(t.joint_command, m.JointCommand, queue_size=2, tcp_nodelay=True)
+        self._gripper_command = rospy.Publisher(t.gripper_command, m.EndEffectorCommand, queue_size=2,
+                                                tcp_nodelay=True)
+        self._action = actionlib.SimpleActionClient(t.trajectory_action, c.FollowJointTrajectoryAction)
+        deadline = time.monotonic() + self.config.connect_timeout_s
+        if not self._action.wait_for_server(rospy.Duration(self.config.connect_timeout_s)):
+            raise DriverTimeoutError(f"no trajectory action server at {t.trajectory_action} within "
+                                     f"{self.config.connect_timeout_s:g} s (on a real Baxter: rosrun baxter_interface "
+                                     "joint_trajectory_action_server.py --limb right)")
+        self._wait_for(lambda: self._states and self._image and self._robot_state and self._gripper_state,
+                       max(0.1, deadline - time.monotonic()),
+                       lambda: "no " + ", ".join(name for name, got in (
+                           (t.joint_states, self._states), (t.camera, self._image),
+                           (t.robot_state, self._robot_state), (t.gripper_state, self._gripper_state)) if not got))
+        self._wait_for(lambda: self._joint_command.get_num_connections() > 0
+                       and self._gripper_command.get_num_connections() > 0, max(0.1, deadline - time.monotonic()),
+                       lambda: f"the robot does not listen on {t.joint_command} and {t.gripper_command}")
+        # The simulation's extras, if this is the stand-in (a real Baxter has no such topic).
+        published = dict(rospy.get_published_topics())
+        self._has_sim = s.reply in published
+        if self._has_sim:
+            self._sim_request = rospy.Publisher(s.request, String, queue_size=10)
+            self._subscribers += [rospy.Subscriber(s.reply, String, self._on_sim_reply, queue_size=20),
+                                  rospy.Subscriber(s.images, Image, self._on_sim_image, queue_size=4,
+                                                   buff_size=2 ** 24)]
+            self._wait_for(lambda: self._sim_request.get_num_connections() > 0, self.config.connect_timeout_s,
+                           lambda: f"the stand-in does not listen on {s.request}")
+        if not self._gripper_state.calibrated and not self.fault():
+            log.info("calibrating the gripper (it must be, once after the robot starts)")
+            self._gripper("calibrate", {}, self.config.gripper_timeout_s * 2)
+
+    def close(self) -> None:
+        rospy, self._rospy = self._rospy, None
+        if rospy is None:
+            return
+        try:
+            self._action.cancel_all_goals()
+            for sub in self._subscribers:
+                sub.unregister()
+        except Exception:  # closing never raises
+            pass
+
+    # -- what comes in ---------------------------------------------------------------------------
+    def _on_joint_state(self, msg) -> None:
+        state = JointState(tuple(msg.name), np.array(msg.position), np.array(msg.velocity)
+                           if len(msg.velocity) == len(msg.name) else np.zeros(len(msg.name)), msg.header.stamp.to_sec())
+        with self._changed:
+            self._states.append(state)
+            self._changed.notify_all()
+
+    def _on_image(self, msg) -> None:
+        with self._changed:
+            self._image = msg
+            self._changed.notify_all()
+
+    def _on_robot_state(self, msg) -> None:
+        with self._changed:
+            self._robot_state = msg
+            self._changed.notify_all()
+
+    def _on_gripper_state(self, msg) -> None:
+        with self._changed:
+            self._gripper_state = msg
+            self._changed.notify_all()
+
+    def _on_sim_reply(self, msg) -> None:
+        reply = json.loads(msg.data)
+        with self._changed:
+            self._sim_replies[str(reply.get("id"))] = reply
+            self._changed.notify_all()
+
+    def _on_sim_image(self, msg) -> None:
+        with self._changed:
+            self._sim_images[msg.header.frame_id] = image_to_rgb(msg)
+            self._changed.notify_all()
+
+    def _wait_for(self, ready, timeout_s: float, what) -> None:
+        deadline = time.monotonic() + timeout_s
+        with self._changed:
+            while not ready():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise DriverTimeoutError(f"{what() if callable(what) else what} within {timeout_s:g} s")
+                self._changed.wait(min(left, 0.05))
+
+    # -- state ---------------------------------------------------------------------------------
+    def clock(self) -> float:
+        return self._rospy.get_time() if self._rospy is not None else time.time()
+
+    def joint_state(self) -> JointState:
+        if not self._states:
+            raise DriverError("no joint state from the robot yet")
+        state = self._states[-1]
+        age = self.clock() - state.stamp
+        if age > self.config.state_timeout_s:
+            raise StaleFrameError(f"the latest joint state on {self.config.topics.joint_states} is {age:.2f} s old "
+                                  f"(more than {self.config.state_timeout_s:g} s): the robot is not publishing")
+        return state
+
+    def _state_near(self, stamp: float) -> JointState:
+        with self._changed:
+            states = list(self._states)
+        return min(states, key=lambda s: abs(s.stamp - stamp))
+
+    def camera_frame(self) -> CameraFrame:
+        t = self.config.topics
+        after = self._motion_ended
+        self._wait_for(lambda: self._image is not None and self._image.header.stamp.to_sec() >= after,
+                       self.config.frame_timeout_s,
+                       lambda: f"no frame on {t.camera} taken after the last motion")
+        msg = self._image
+        stamp = msg.header.stamp.to_sec()
+        age = self.clock() - stamp
+        if age > self.config.frame_timeout_s:
+            raise StaleFrameError(f"the latest frame on {t.camera} is {age:.2f} s old")
+        # A frame's joint state: the nearest, or (once the arm is at rest after a motion) any
+        # from then on: the newest is the one its stamp was taken at within the states' period.
+        self._wait_for(lambda: self._states[-1].stamp >= stamp, self.config.state_timeout_s,
+                       lambda: f"no joint state after the frame's stamp on {t.joint_states}")
+        return CameraFrame(image_to_rgb(msg), stamp, self._state_near(stamp), key=(msg.header.seq, stamp))
+
+    def fault(self) -> str | None:
+        state = self._robot_state
+        if state is None:
+            return "no /robot/state from the robot"
+        if state.stopped:
+            button = {1: "pressed", 3: "released, the robot still stopped (reset and enable it)"}.get(
+                state.estop_button, "asserted")
+            return f"e-stop {button}"
+        if state.error:
+            return "the robot reports an error (/robot/state)"
+        if not state.enabled:
+            return "the robot is disabled (enable it: rosrun baxter_tools enable_robot.py -e)"
+        try:
+            self.joint_state()
+        except DriverError as error:
+            return str(error)
+        return None
+
+    # -- commands ------------------------------------------------------------------------------
+    def _goal(self, trajectory: JointTrajectory):
+        from trajectory_msgs.msg import JointTrajectory as RosTrajectory, JointTrajectoryPoint
+
+        rospy = self._rospy
+        goal = self._control.FollowJointTrajectoryGoal()
+        ros = RosTrajectory(joint_names=list(trajectory.joint_names))
+        for i, t in enumerate(trajectory.times):
+            ros.points.append(JointTrajectoryPoint(
+                positions=trajectory.positions[i].tolist(), velocities=trajectory.velocities[i].tolist(),
+                accelerations=trajectory.accelerations[i].tolist(), time_from_start=rospy.Duration.from_sec(float(t))))
+        goal.trajectory = ros  # header stamp 0: start now
+        return goal
+
+    def follow(self, trajectory: JointTrajectory, keep_going=None) -> bool:
+        import actionlib
+
+        status = actionlib.GoalStatus
+        with self._goal_lock:
+            self._action.send_goal(self._goal(trajectory))
+            deadline = time.monotonic() + trajectory.duration + self.config.goal_margin_s
+            try:
+                while True:
+                    if self._action.wait_for_result(self._rospy.Duration(0.01)):
+                        break
+                    if keep_going is not None and not keep_going():
+                        self.stop()
+                        return False
+                    if time.monotonic() > deadline:
+                        self.stop()
+                        raise DriverTimeoutError(f"the trajectory goal did not end within "
+                                                 f"{trajectory.duration + self.config.goal_margin_s:.2f} s")
+                state = self._action.get_state()
+                if state == status.SUCCEEDED:
+                    return True
+                if state == status.PREEMPTED:
+                    return False
+                result = self._action.get_result()
+                why = (result.error_string if result is not None and result.error_string
+                       else self._action.get_goal_status_text())
+                raise DriverError(f"the trajectory failed ({status.to_string(state)}): {self.fault() or why}")
+            finally:
+                self._motion_ended = self.clock()
+
+    def gripper(self, command: GripperCommand) -> bool:
+        state = self._gripper("go", {"position": 100.0 * command.position}, self.config.gripper_timeout_s)
+        self._motion_ended = self.clock()
+        return bool(state.gripping)
+
+    def _gripper(self, command: str, args: dict, timeout_s: float):
+        self._sequence += 1
+        sequence, state = self._sequence, self._gripper_state
+        self._gripper_command.publish(self._msgs.EndEffectorCommand(
+            id=state.id, command=command, args=json.dumps(args), sender="lfp_bridge", sequence=sequence))
+        self._wait_for(lambda: self._gripper_state.command_sequence == sequence and not self._gripper_state.moving,
+                       timeout_s, f"the gripper did not finish {command!r}")
+        state = self._gripper_state
+        if state.error:
+            reason = self.fault() or ("it is not calibrated" if not state.calibrated else "its state reports an error")
+            raise DriverError(f"the gripper did not {command}: {reason}")
+        return state
+
+    def stop(self) -> None:
+        if self._rospy is None:
+            return
+        self._action.cancel_all_goals()
+        try:
+            position = self.arm_position()
+        except (DriverError, KeyError):
+            return  # no state to hold at: the robot holds by itself once commands stop
+        self._joint_command.publish(self._msgs.JointCommand(
+            mode=self._msgs.JointCommand.POSITION_MODE, command=position.tolist(), names=list(self._joints)))
+
+    def settle(self) -> None:
+        """At rest once the joint states say so (the robot's goal ends with the arm still)."""
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            if np.abs(self.joint_state().velocity).max(initial=0.0) < 2e-3:
+                return
+            time.sleep(0.01)
+
+    def recover(self, rest_position: np.ndarray | None = None) -> None:
+        """Wait for the operator to clear the fault (release the e-stop, reset, enable), then open
+        the gripper and move slowly to ``rest_position``."""
+        if self.fault():
+            log.warning("recover: waiting up to %g s for the operator: %s", self.config.recover_timeout_s, self.fault())
+        self._wait_for(lambda: self.fault() is None, self.config.recover_timeout_s,
+                       lambda: f"the robot is still in fault ({self.fault()})")
+        self.gripper(GripperCommand(1.0))
+        if rest_position is not None:
+            here = self.arm_position()
+            target = np.clip(np.asarray(rest_position, dtype=float), self._limits.lower, self._limits.upper)
+            duration = max(0.5, float(np.max(np.abs(target - here) / (self.config.recovery_speed * self._limits.velocity))))
+            times = np.linspace(0.0, duration, 50)
+            s = 0.5 - 0.5 * np.cos(np.pi * times / duration)  # smooth: at rest at both ends
+            ds = 0.5 * np.pi / duration * np.sin(np.pi * times / duration)
+            dds = 0.5 * (np.pi / duration) ** 2 * np.cos(np.pi * times / duration)
+            delta = target - here
+            if not self.follow(JointTrajectory(self._joints, times, here + np.outer(s, delta), np.outer(ds, delta),
+                                               np.outer(dds, delta))):
+                raise DriverError("recover: the move to rest was stopped")
+
+    # -- what only the simulation's stand-in has -------------------------------------------------
+    def serves(self, name: str) -> bool:
+        return name in ("reset_puck", "empty_scene") and self._has_sim
+
+    def _sim(self, op: str, timeout_s: float = 10.0, **fields) -> dict:
+        if not self._has_sim:
+            raise DriverError(f"{op} is the simulation's; this robot has no {self.config.sim_topics.prefix}")
+        self._sequence += 1
+        request_id = f"{self.config.node_name}-{id(self)}-{self._sequence}"
+        self._sim_request.publish(json.dumps({"id": request_id, "op": op, **fields}))
+        self._wait_for(lambda: request_id in self._sim_replies, timeout_s, f"no reply to {op}")
+        reply = self._sim_replies.pop(request_id)
+        if not reply["ok"]:
+            raise DriverError(f"{op}: {reply['error']}")
+        return {"id": request_id, **reply}
+
+    def reset_puck(self, cell, arm_position: np.ndarray | None = None) -> None:
+        self._sim("reset_puck", cell=[int(cell.x), int(cell.y)],
+                  arm_position=None if arm_position is None else np.asarray(arm_position, dtype=float).tolist())
+        self._motion_ended = self.clock()
+        # Every state from now shows the arm where it was put.
+        after = self._motion_ended
+        self._wait_for(lambda: self._states[-1].stamp >= after, self.config.state_timeout_s,
+                       "no joint state after the reset")
+
+    def empty_scene(self):
+        from core.types import EmptyScene
+
+        reply = self._sim("empty_scene")
+        keys = (f"{reply['id']}/grid", f"{reply['id']}/background")
+        self._wait_for(lambda: all(k in self._sim_images for k in keys), 10.0, "no empty-scene images")
+        grid, background = (self._sim_images.pop(k) for k in keys)
+        return EmptyScene(grid_image=grid, background=background, stamp=self.clock())
+
+    def inject(self, fault: str) -> None:
+        """The stand-in's faults on demand (tests): ``estop``, ``release_estop``, ``drop:camera``, ..."""
+        self._sim("inject", fault=fault)

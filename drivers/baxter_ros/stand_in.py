@@ -1,0 +1,453 @@
+"""A Baxter on a real ROS master, played by the MuJoCo simulation: ``lfp baxter-sim``.
+
+A ROS node, registered with a real ``rosmaster``, that publishes and serves the topics and the
+trajectory action a Baxter has (``drivers.baxter_ros.topics``), with their message types,
+backed by the simulation's physics and camera. It is the robot's side of a real Baxter for
+everything above it (the bridge's ``BaxterRosHardware``, then the Zenoh client), not a double
+inside the client. What the real robot enforces, it enforces:
+
+* joint limits: a trajectory goal outside them is rejected (INVALID_GOAL), a joint command is
+  clipped to them;
+* the 0.2 s command timeout: a position-mode command not renewed within 0.2 s stops, the arm
+  holds where it is;
+* disabled and e-stop states (``/robot/state``): nothing moves unless enabled; an e-stop aborts
+  the running goal and holds the arm where it is; after the button is released the operator
+  resets (``/robot/set_super_reset``) and enables (``/robot/set_super_enable``) the robot;
+* the gripper must be calibrated before use (``calibrate`` command); a ``go`` before that is
+  an error in its state.
+
+The trajectory action runs in here rather than in the SDK's ``joint_trajectory_action_server``
+on the workstation, so that the simulation can run faster than real time (``realtime_factor``
+0); on a real robot the SDK's server streams joint commands to the same effect. What only a
+simulation can do (reset the puck, render the empty table, press the e-stop) is on the
+``/baxter_stand_in`` topics (``SimTopics``), which a real robot does not have.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import threading
+import time
+
+import numpy as np
+
+from core.errors import DriverError
+from core.types import GripperCommand, JointTrajectory
+from drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
+from drivers.baxter_ros.ros_python import import_ros
+from drivers.baxter_ros.topics import COMMAND_TIMEOUT_S, JOINT_STATE_RATE_HZ, BaxterTopics, SimTopics
+
+__all__ = ["BaxterStandIn", "main"]
+
+log = logging.getLogger("baxter_stand_in")
+
+GRIPPER_ID = 65538  # the right electric gripper's hardware id (any fixed id; the client reads it from the state)
+_ROBOT_STATE_RATE_HZ = 20.0
+_CAMERA_REPUBLISH_S = 0.1  # an unchanged scene is published again this often (a camera keeps streaming)
+_TOPICS_ONE_CAN_DROP = ("joint_states", "camera", "gripper_state", "robot_state")
+
+
+def ros_trajectory_to_core(trajectory, joint_names: tuple[str, ...]) -> JointTrajectory:
+    """A trajectory_msgs/JointTrajectory as the simulation's JointTrajectory, in ``joint_names``' order;
+    ValueError naming what is wrong."""
+    names = tuple(trajectory.joint_names)
+    if sorted(names) != sorted(joint_names):
+        raise ValueError(f"the goal's joints {names} are not the limb's {joint_names}")
+    order = [names.index(name) for name in joint_names]
+    points = trajectory.points
+    if len(points) < 2:
+        raise ValueError(f"a trajectory needs at least 2 points, got {len(points)}")
+    n = len(names)
+
+    def column(field):
+        rows = [getattr(p, field) for p in points]
+        if any(len(row) != n for row in rows):
+            raise ValueError(f"every point needs {n} {field}")
+        return np.array(rows, dtype=float)[:, order]
+
+    times = np.array([p.time_from_start.to_sec() for p in points])
+    return JointTrajectory(joint_names, times - times[0], column("positions"), column("velocities"),
+                           column("accelerations"))
+
+
+class BaxterStandIn:
+    """The node. ``hardware``: an opened ``MujocoHardware``; the node owns it from ``start``."""
+
+    def __init__(self, hardware, topics: BaxterTopics = BaxterTopics(), sim_topics: SimTopics = SimTopics(),
+                 joint_state_rate_hz: float = JOINT_STATE_RATE_HZ, camera_rate_hz: float = 30.0,
+                 gripper_calibrated: bool = False) -> None:
+        self.hardware = hardware
+        self.topics, self.sim_topics = topics, sim_topics
+        self.joint_state_rate_hz, self.camera_rate_hz = joint_state_rate_hz, camera_rate_hz
+        self._msgs, self._control = baxter_core_msgs(), control_msgs()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        # The robot's state, as /robot/state reports it.
+        self.enabled, self.stopped, self.error = True, False, False
+        self.estop_button = self._msgs.AssemblyState.ESTOP_BUTTON_UNPRESSED
+        self.dropped: set[str] = set()
+        # The gripper's, as its state topic reports it.
+        self.gripper = {"calibrated": bool(gripper_calibrated), "moving": False, "gripping": False, "error": False,
+                        "position": 100.0, "command": "", "sender": "", "sequence": 0}
+        self._position_command: tuple[float, np.ndarray] | None = None  # (wall time, target)
+        self._moving = threading.Lock()  # one motion at a time: a goal or a position command
+        self._threads: list[threading.Thread] = []
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    def start(self, node_name: str = "baxter_stand_in") -> None:
+        rospy = import_ros()
+        import actionlib
+        from sensor_msgs.msg import Image, JointState
+        from std_msgs.msg import Bool, Empty, String
+
+        rospy.init_node(node_name, anonymous=False, disable_signals=True)
+        m, t = self._msgs, self.topics
+        self._rospy = rospy
+        self._pub_joints = rospy.Publisher(t.joint_states, JointState, queue_size=10)
+        self._pub_state = rospy.Publisher(t.robot_state, m.AssemblyState, queue_size=2, latch=True)
+        self._pub_gripper = rospy.Publisher(t.gripper_state, m.EndEffectorState, queue_size=10)
+        self._pub_image = rospy.Publisher(t.camera, Image, queue_size=2)
+        self._pub_reply = rospy.Publisher(self.sim_topics.reply, String, queue_size=20)
+        self._pub_sim_images = rospy.Publisher(self.sim_topics.images, Image, queue_size=4)
+        self._JointState, self._Image, self._String = JointState, Image, String
+        rospy.Subscriber(t.joint_command, m.JointCommand, self._on_joint_command, queue_size=10)
+        rospy.Subscriber(t.gripper_command, m.EndEffectorCommand, self._on_gripper_command, queue_size=10)
+        rospy.Subscriber(t.set_super_enable, Bool, self._on_enable, queue_size=2)
+        rospy.Subscriber(t.set_super_reset, Empty, self._on_reset, queue_size=2)
+        rospy.Subscriber(self.sim_topics.request, String, self._on_sim_request, queue_size=10)
+        self._action = actionlib.SimpleActionServer(t.trajectory_action, self._control.FollowJointTrajectoryAction,
+                                                    execute_cb=self._execute_goal, auto_start=False)
+        self._action.start()
+        for name, loop in (("joint-states", self._joint_state_loop), ("camera", self._camera_loop),
+                           ("robot-state", self._robot_state_loop), ("position-mode", self._position_loop)):
+            thread = threading.Thread(target=loop, name=f"stand-in-{name}", daemon=True)
+            thread.start()
+            self._threads.append(thread)
+        self._publish_robot_state()
+        log.info("Baxter stand-in up: %s (the simulation behind Baxter's topics)", rospy.get_name())
+
+    def shutdown(self) -> None:
+        self._stop.set()
+        for thread in self._threads:
+            thread.join(timeout=2.0)
+        self._rospy.signal_shutdown("stand-in stopped")
+        self.hardware.close()
+
+    # -- what the robot publishes ----------------------------------------------------------------
+    def _now(self):
+        return self._rospy.Time.from_sec(time.time())
+
+    def _joint_state_loop(self) -> None:
+        period = 1.0 / self.joint_state_rate_hz
+        next_time = time.monotonic()
+        while not self._stop.is_set():
+            if "joint_states" not in self.dropped:
+                state = self.hardware.joint_state()
+                msg = self._JointState(name=list(state.names), position=state.position.tolist(),
+                                       velocity=state.velocity.tolist(), effort=[])
+                msg.header.stamp = self._now()
+                self._pub_joints.publish(msg)
+            next_time += period
+            time.sleep(max(0.0, next_time - time.monotonic()))
+            if time.monotonic() - next_time > 0.5:  # fell far behind (a long render): start again from now
+                next_time = time.monotonic()
+
+    def _camera_loop(self) -> None:
+        last_key, last_sent = object(), 0.0
+        while not self._stop.is_set():
+            started = time.monotonic()
+            try:
+                taken = self._now()
+                frame = self.hardware.camera_frame()
+            except DriverError as error:
+                log.warning("camera: %s", error)
+                time.sleep(0.1)
+                continue
+            if "camera" not in self.dropped and (frame.key != last_key or started - last_sent >= _CAMERA_REPUBLISH_S):
+                self._pub_image.publish(self._image_message(frame.image, taken))
+                last_key, last_sent = frame.key, started
+            time.sleep(max(0.0, 1.0 / self.camera_rate_hz - (time.monotonic() - started)))
+
+    def _image_message(self, image: np.ndarray, stamp, frame_id: str = "overhead_camera"):
+        msg = self._Image(height=image.shape[0], width=image.shape[1], encoding="rgb8", is_bigendian=0,
+                          step=image.shape[1] * 3, data=np.ascontiguousarray(image, dtype=np.uint8).tobytes())
+        msg.header.stamp, msg.header.frame_id = stamp, frame_id
+        return msg
+
+    def _robot_state_loop(self) -> None:
+        while not self._stop.wait(1.0 / _ROBOT_STATE_RATE_HZ):
+            self._publish_robot_state()
+            self._publish_gripper_state()
+
+    def _publish_robot_state(self) -> None:
+        if "robot_state" in self.dropped:
+            return
+        A = self._msgs.AssemblyState
+        with self._lock:
+            msg = A(ready=self.enabled and not self.stopped, enabled=self.enabled, stopped=self.stopped,
+                    error=self.error, estop_button=self.estop_button,
+                    estop_source=A.ESTOP_SOURCE_USER if self.stopped else A.ESTOP_SOURCE_NONE)
+        self._pub_state.publish(msg)
+
+    def _publish_gripper_state(self) -> None:
+        if "gripper_state" in self.dropped:
+            return
+        g = self.gripper
+        msg = self._msgs.EndEffectorState(
+            timestamp=self._now(), id=GRIPPER_ID, enabled=int(self.enabled), calibrated=int(g["calibrated"]),
+            ready=int(self.enabled and not g["moving"]), moving=int(g["moving"]), gripping=int(g["gripping"]),
+            missed=0, error=int(g["error"]), reverse=0, position=float(g["position"]), force=0.0,
+            state=json.dumps({"calibrated": g["calibrated"]}), command=g["command"], command_sender=g["sender"],
+            command_sequence=g["sequence"])
+        self._pub_gripper.publish(msg)
+
+    # -- what it is commanded --------------------------------------------------------------------
+    def can_move(self) -> str | None:
+        """Why the arm may not move now, or None."""
+        with self._lock:
+            if self.stopped:
+                return "the robot is e-stopped"
+            if self.error:
+                return "the robot is in error"
+            if not self.enabled:
+                return "the robot is disabled"
+        return None
+
+    def _execute_goal(self, goal) -> None:
+        Result = self._control.FollowJointTrajectoryResult
+        limits = self.hardware.limits
+        try:
+            trajectory = ros_trajectory_to_core(goal.trajectory, tuple(self.hardware.arm_joint_names))
+            outside = (trajectory.positions < limits.lower - 1e-9) | (trajectory.positions > limits.upper + 1e-9)
+            if outside.any():
+                joint = trajectory.joint_names[int(np.argwhere(outside)[0][1])]
+                raise ValueError(f"the trajectory leaves {joint}'s position limits")
+            start_error = float(np.abs(self.hardware.arm_position() - trajectory.positions[0]).max())
+            if start_error > 0.05:  # the SDK's server starts from where the arm is; a jump this big is refused
+                raise ValueError(f"the trajectory starts {start_error:.3f} rad from the arm's position")
+        except ValueError as error:
+            self._action.set_aborted(Result(error_code=Result.INVALID_GOAL, error_string=str(error)), str(error))
+            return
+        reason = self.can_move()
+        if reason:
+            self._action.set_aborted(Result(error_code=Result.INVALID_GOAL, error_string=reason), reason)
+            return
+        self._position_command = None
+        with self._moving:
+            try:
+                completed = self.hardware.follow(
+                    trajectory, keep_going=lambda: not self._action.is_preempt_requested() and self.can_move() is None)
+                if completed:
+                    self.hardware.settle()
+            except DriverError as error:
+                self._action.set_aborted(Result(error_code=Result.PATH_TOLERANCE_VIOLATED, error_string=str(error)),
+                                         str(error))
+                return
+        reason = self.can_move()
+        if completed:
+            self._action.set_succeeded(Result(error_code=Result.SUCCESSFUL))
+        elif reason:  # stopped by the robot itself: the goal is aborted, as the SDK's server does
+            self._action.set_aborted(Result(error_code=Result.PATH_TOLERANCE_VIOLATED, error_string=reason), reason)
+        else:
+            self._action.set_preempted(Result(error_code=Result.SUCCESSFUL, error_string="cancelled"), "cancelled")
+
+    def _on_joint_command(self, msg) -> None:
+        if msg.mode != self._msgs.JointCommand.POSITION_MODE:
+            log.warning("joint command mode %d ignored: this stand-in serves POSITION_MODE only", msg.mode)
+            return
+        names = tuple(self.hardware.arm_joint_names)
+        if sorted(msg.names) != sorted(names) or len(msg.command) != len(msg.names):
+            log.warning("joint command for %s ignored: it must name the limb's joints %s", msg.names, names)
+            return
+        if self.can_move():
+            return  # a disabled robot ignores commands
+        limits = self.hardware.limits
+        target = np.array([msg.command[list(msg.names).index(name)] for name in names], dtype=float)
+        self._position_command = (time.monotonic(), np.clip(target, limits.lower, limits.upper))
+
+    def _position_loop(self) -> None:
+        """Position mode: the arm moves toward the latest command at half its velocity limit, and
+        holds where it is once no command has come for ``COMMAND_TIMEOUT_S``."""
+        limits = self.hardware.limits
+        while not self._stop.wait(0.01):
+            command = self._position_command
+            if command is None:
+                continue
+            issued, target = command
+            if time.monotonic() - issued > COMMAND_TIMEOUT_S:
+                self._position_command = None
+                continue
+            here = self.hardware.arm_position()
+            duration = max(0.02, float(np.max(np.abs(target - here) / (0.5 * limits.velocity))))
+            zero = np.zeros((2, len(target)))
+            step = JointTrajectory(tuple(self.hardware.arm_joint_names), np.array([0.0, duration]),
+                                   np.vstack([here, target]), zero, zero)
+            with self._moving:
+                try:
+                    self.hardware.follow(step, keep_going=lambda: self._position_command is command
+                                         and time.monotonic() - issued <= COMMAND_TIMEOUT_S and self.can_move() is None)
+                except DriverError as error:
+                    log.warning("position command: %s", error)
+            if self._position_command is command:
+                self._position_command = None
+
+    def _on_gripper_command(self, msg) -> None:
+        threading.Thread(target=self._run_gripper_command, args=(msg,), daemon=True).start()
+
+    def _run_gripper_command(self, msg) -> None:
+        C, g = self._msgs.EndEffectorCommand, self.gripper
+        g.update(command=msg.command, sender=msg.sender)
+        try:
+            if not self.enabled or self.stopped:
+                g["error"] = True
+            elif msg.command == C.CMD_CALIBRATE:
+                g.update(moving=True, error=False)
+                self.hardware.gripper(GripperCommand(1.0))
+                g.update(calibrated=True, position=100.0, gripping=False)
+            elif msg.command in (C.CMD_GO, C.CMD_GRIP, C.CMD_RELEASE):
+                if not g["calibrated"]:
+                    g["error"] = True  # the real gripper will not move before it is calibrated
+                else:
+                    if msg.command == C.CMD_GO:
+                        position = float(json.loads(msg.args or "{}").get("position", 100.0))
+                    else:
+                        position = 0.0 if msg.command == C.CMD_GRIP else 100.0
+                    g.update(moving=True, error=False)
+                    holding = self.hardware.gripper(GripperCommand(min(max(position, 0.0), 100.0) / 100.0))
+                    g.update(gripping=bool(holding), position=position)
+            elif msg.command == C.CMD_CLEAR_CALIBRATION:
+                g["calibrated"] = False
+        except DriverError as error:
+            log.warning("gripper: %s", error)
+            g["error"] = True
+        finally:
+            g["moving"] = False
+            g["sequence"] = msg.sequence
+            self._publish_gripper_state()
+
+    def _on_enable(self, msg) -> None:
+        with self._lock:
+            if msg.data and self.stopped:
+                log.warning("enable refused: the robot is e-stopped (release the button, then reset)")
+            else:
+                self.enabled, self.error = bool(msg.data), False if msg.data else self.error
+        self._publish_robot_state()
+
+    def _on_reset(self, msg) -> None:
+        A = self._msgs.AssemblyState
+        with self._lock:
+            if self.estop_button == A.ESTOP_BUTTON_PRESSED:
+                log.warning("reset refused: the e-stop button is still pressed")
+            else:
+                self.stopped, self.error, self.enabled = False, False, False
+                self.estop_button = A.ESTOP_BUTTON_UNPRESSED
+        self._publish_robot_state()
+
+    # -- what only a simulation does -------------------------------------------------------------
+    def _on_sim_request(self, msg) -> None:
+        threading.Thread(target=self._run_sim_request, args=(msg.data,), daemon=True).start()
+
+    def _run_sim_request(self, text: str) -> None:
+        request_id = None
+        try:
+            request = json.loads(text)
+            request_id, op = request["id"], request["op"]
+            if op == "reset_puck":
+                from core.grid import Cell
+
+                arm = request.get("arm_position")
+                with self._moving:
+                    self.hardware.reset_puck(Cell(*request["cell"]), None if arm is None else np.array(arm))
+                self.gripper.update(gripping=False, position=100.0)
+            elif op == "empty_scene":
+                scene = self.hardware.empty_scene()
+                stamp = self._now()
+                self._pub_sim_images.publish(self._image_message(scene.grid_image, stamp, f"{request_id}/grid"))
+                self._pub_sim_images.publish(self._image_message(scene.background, stamp, f"{request_id}/background"))
+            elif op == "inject":
+                self.inject(request["fault"])
+            else:
+                raise ValueError(f"unknown request {op!r}")
+            reply = {"id": request_id, "ok": True}
+        except Exception as error:  # every request gets its one reply, whatever went wrong
+            reply = {"id": request_id, "ok": False, "error": f"{type(error).__name__}: {error}"}
+        self._pub_reply.publish(self._String(data=json.dumps(reply)))
+
+    def inject(self, fault: str) -> None:
+        """Press or release the e-stop, disable the robot, drop or restore a topic:
+        ``estop``, ``release_estop``, ``disable``, ``error``, ``drop:joint_states``, ``restore:camera``, ..."""
+        A = self._msgs.AssemblyState
+        kind, _, topic = fault.partition(":")
+        with self._lock:
+            if kind == "estop":
+                self.stopped, self.enabled, self.estop_button = True, False, A.ESTOP_BUTTON_PRESSED
+            elif kind == "release_estop":
+                if self.stopped:
+                    self.estop_button = A.ESTOP_BUTTON_RELEASED
+            elif kind == "disable":
+                self.enabled = False
+            elif kind == "error":
+                self.error, self.enabled = True, False
+            elif kind in ("drop", "restore"):
+                if topic not in _TOPICS_ONE_CAN_DROP:
+                    raise ValueError(f"can drop only {', '.join(_TOPICS_ONE_CAN_DROP)}, not {topic!r}")
+                (self.dropped.add if kind == "drop" else self.dropped.discard)(topic)
+            else:
+                raise ValueError(f"unknown fault {fault!r} (estop, release_estop, disable, error, drop:T, restore:T)")
+        if kind in ("estop", "disable", "error"):
+            self.hardware.stop()  # brakes on: the arm holds where it is
+        log.warning("fault injected: %s", fault)
+        self._publish_robot_state()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="lfp baxter-sim", description=(
+        "A Baxter on a ROS master, played by the MuJoCo simulation: Baxter's topics and trajectory action "
+        "(ROS_MASTER_URI says which master)."))
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--realtime-factor", type=float, default=1.0,
+                        help="simulated time per wall time while the arm moves (default 1, a real robot; "
+                             "0: as fast as the CPU can)")
+    parser.add_argument("--camera-topic", default=BaxterTopics.camera, help="where the overhead camera's images go")
+    parser.add_argument("--camera-rate", type=float, default=30.0, help="camera frames per second at most")
+    parser.add_argument("--joint-state-rate", type=float, default=JOINT_STATE_RATE_HZ)
+    parser.add_argument("--gripper-calibrated", action="store_true",
+                        help="start with the gripper calibrated (a real one needs its calibrate command)")
+    parser.add_argument("--perturb", default=None, help="a change of the simulated world (lfp perturbations)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from drivers.mujoco_sim.driver import SimConfig, sim_hardware
+    from drivers.mujoco_sim.perturbations import get_perturbation
+    from robots.workspace import load_workspace
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    sim = SimConfig(perturbation=args.perturb)
+    hardware = sim_hardware(sim, load_workspace(sim.workspace_file),
+                            get_perturbation(args.perturb) if args.perturb else None,
+                            realtime_factor=args.realtime_factor, check_every_s=0.01)
+    hardware.open()
+    stand_in = BaxterStandIn(hardware, BaxterTopics(camera=args.camera_topic),
+                             joint_state_rate_hz=args.joint_state_rate, camera_rate_hz=args.camera_rate,
+                             gripper_calibrated=args.gripper_calibrated)
+    stand_in.start()
+    print("baxter-sim: ready", flush=True)  # what a launcher waits for
+    try:
+        while not stand_in._rospy.is_shutdown():
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        stand_in.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
