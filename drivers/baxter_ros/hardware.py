@@ -54,13 +54,14 @@ class BaxterRosConfig:
     connect_timeout_s: float = 10.0  # for the first joint state, camera frame and the action server
     state_timeout_s: float = 0.5  # a joint state older than this: the robot is not talking
     frame_timeout_s: float = 1.0  # how long to wait for a frame taken after the last motion
+    frame_max_age_s: float = 0.5  # an older frame is not the camera's latest: the camera stopped
     gripper_timeout_s: float = 3.0
     recover_timeout_s: float = 120.0  # how long recover() waits for the operator
     goal_margin_s: float = 2.0  # a goal that has not ended this long after its duration failed
     recovery_speed: float = 0.2  # recover()'s move to rest, as a share of the velocity limits
 
     def __post_init__(self) -> None:
-        for name in ("connect_timeout_s", "state_timeout_s", "frame_timeout_s", "gripper_timeout_s",
+        for name in ("connect_timeout_s", "state_timeout_s", "frame_timeout_s", "frame_max_age_s", "gripper_timeout_s",
                      "recover_timeout_s", "goal_margin_s", "recovery_speed"):
             check_positive(name, getattr(self, name))
 
@@ -240,22 +241,35 @@ class BaxterRosHardware(Hardware):
                                   f"(more than {self.config.state_timeout_s:g} s): the robot is not publishing")
         return state
 
+    def _wait_for_state_after(self, stamp: float) -> None:
+        """Until a joint state stamped after ``stamp`` has come: after a command's end, the
+        robot's states show where it left the arm (one already on its way may not)."""
+        self._wait_for(lambda: self._states and self._states[-1].stamp >= stamp, self.config.state_timeout_s,
+                       lambda: f"no joint state on {self.config.topics.joint_states} after the last command")
+
     def _state_near(self, stamp: float) -> JointState:
         with self._changed:
             states = list(self._states)
         return min(states, key=lambda s: abs(s.stamp - stamp))
 
     def camera_frame(self) -> CameraFrame:
-        t = self.config.topics
+        t, config = self.config.topics, self.config
         after = self._motion_ended
-        self._wait_for(lambda: self._image is not None and self._image.header.stamp.to_sec() >= after,
-                       self.config.frame_timeout_s,
-                       lambda: f"no frame on {t.camera} taken after the last motion")
+
+        def fresh() -> bool:
+            msg = self._image
+            stamp = msg.header.stamp.to_sec() if msg is not None else -1.0
+            return stamp >= after and self.clock() - stamp <= config.frame_max_age_s
+
+        try:
+            self._wait_for(fresh, config.frame_timeout_s, "")
+        except DriverTimeoutError:
+            msg = self._image
+            age = f"{self.clock() - msg.header.stamp.to_sec():.2f} s old" if msg is not None else "none yet"
+            raise StaleFrameError(f"no frame on {t.camera} younger than {config.frame_max_age_s:g} s and taken after "
+                                  f"the last motion within {config.frame_timeout_s:g} s (the latest: {age})") from None
         msg = self._image
         stamp = msg.header.stamp.to_sec()
-        age = self.clock() - stamp
-        if age > self.config.frame_timeout_s:
-            raise StaleFrameError(f"the latest frame on {t.camera} is {age:.2f} s old")
         # A frame's joint state: the nearest, or (once the arm is at rest after a motion) any
         # from then on: the newest is the one its stamp was taken at within the states' period.
         self._wait_for(lambda: self._states[-1].stamp >= stamp, self.config.state_timeout_s,
@@ -323,10 +337,12 @@ class BaxterRosHardware(Hardware):
                 raise DriverError(f"the trajectory failed ({status.to_string(state)}): {self.fault() or why}")
             finally:
                 self._motion_ended = self.clock()
+                self._wait_for_state_after(self._motion_ended)
 
     def gripper(self, command: GripperCommand) -> bool:
         state = self._gripper("go", {"position": 100.0 * command.position}, self.config.gripper_timeout_s)
         self._motion_ended = self.clock()
+        self._wait_for_state_after(self._motion_ended)
         return bool(state.gripping)
 
     def _gripper(self, command: str, args: dict, timeout_s: float):
@@ -402,10 +418,7 @@ class BaxterRosHardware(Hardware):
         self._sim("reset_puck", cell=[int(cell.x), int(cell.y)],
                   arm_position=None if arm_position is None else np.asarray(arm_position, dtype=float).tolist())
         self._motion_ended = self.clock()
-        # Every state from now shows the arm where it was put.
-        after = self._motion_ended
-        self._wait_for(lambda: self._states[-1].stamp >= after, self.config.state_timeout_s,
-                       "no joint state after the reset")
+        self._wait_for_state_after(self._motion_ended)
 
     def empty_scene(self):
         from core.types import EmptyScene

@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from drivers.baxter_ros.ros_python import rosmaster_command
 from drivers.zenoh_remote.process import ROOT, free_port, stop_bridge
 
-__all__ = ["ros_environment", "rosmaster", "start_stand_in", "stop_process"]
+__all__ = ["ros_environment", "rosmaster", "start_stand_in", "stop_process", "tell"]
 
 stop_process = stop_bridge  # SIGTERM, then SIGKILL if it lingers
 
@@ -56,11 +56,12 @@ def rosmaster(port: int | None = None, timeout_s: float = 20.0) -> Iterator[str]
 
 
 def start_stand_in(master_uri: str, *extra: str, timeout_s: float = 120.0, log=None) -> subprocess.Popen:
-    """Start ``lfp baxter-sim`` against ``master_uri`` and return once it says it is ready.
-    ``log``: a file its output is copied to (default: dropped)."""
-    proc = subprocess.Popen([sys.executable, "-m", "lfp.cli", "baxter-sim", *extra], cwd=ROOT,
-                            env=ros_environment(master_uri), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    """Start ``lfp baxter-sim --console`` against ``master_uri`` and return once it says it is
+    ready; ``tell(proc, "estop")`` then writes to its console. ``log``: a file its output is
+    copied to (default: dropped)."""
+    proc = subprocess.Popen([sys.executable, "-m", "lfp.cli", "baxter-sim", "--console", *extra], cwd=ROOT,
+                            env=ros_environment(master_uri), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + timeout_s
     lines: list[str] = []
 
@@ -80,3 +81,10 @@ def start_stand_in(master_uri: str, *extra: str, timeout_s: float = 120.0, log=N
             raise RuntimeError(f"the stand-in exited with {proc.returncode}: {''.join(lines)[-3000:]}")
     proc.kill()
     raise RuntimeError(f"the stand-in was not ready within {timeout_s:.0f} s: {''.join(lines)[-3000:]}")
+
+
+def tell(stand_in: subprocess.Popen, *lines: str) -> None:
+    """Type ``lines`` at a stand-in's console (``--console``): faults and the operator's actions."""
+    for line in lines:
+        stand_in.stdin.write(line + "\n")
+    stand_in.stdin.flush()

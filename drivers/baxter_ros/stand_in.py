@@ -95,6 +95,7 @@ class BaxterStandIn:
         self._position_command: tuple[float, np.ndarray] | None = None  # (wall time, target)
         self._moving = threading.Lock()  # one motion at a time: a goal or a position command
         self._threads: list[threading.Thread] = []
+        self._estop_in_carry: float | None = None  # seconds into the next carry to press the e-stop
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self, node_name: str = "baxter_stand_in") -> None:
@@ -236,6 +237,9 @@ class BaxterStandIn:
             self._action.set_aborted(Result(error_code=Result.INVALID_GOAL, error_string=reason), reason)
             return
         self._position_command = None
+        if self._estop_in_carry is not None and self.gripper["gripping"]:
+            delay, self._estop_in_carry = self._estop_in_carry, None
+            threading.Thread(target=self._press_estop_after, args=(delay,), daemon=True).start()
         with self._moving:
             try:
                 completed = self.hardware.follow(
@@ -376,11 +380,40 @@ class BaxterStandIn:
             reply = {"id": request_id, "ok": False, "error": f"{type(error).__name__}: {error}"}
         self._pub_reply.publish(self._String(data=json.dumps(reply)))
 
+    def _press_estop_after(self, delay_s: float) -> None:
+        """Press the e-stop ``delay_s`` into a carry; say when the arm is still (at most 0.01 rad/s)."""
+        time.sleep(delay_s)
+        pressed = time.monotonic()
+        self.inject("estop")
+        while time.monotonic() - pressed < 5.0:
+            if np.abs(self.hardware.joint_state().velocity).max() < 0.01:
+                break
+            time.sleep(0.002)
+        print(f"baxter-sim: e-stop pressed {delay_s:g} s into a carry; the arm still after "
+              f"{time.monotonic() - pressed:.3f} s", flush=True)
+
     def inject(self, fault: str) -> None:
-        """Press or release the e-stop, disable the robot, drop or restore a topic:
-        ``estop``, ``release_estop``, ``disable``, ``error``, ``drop:joint_states``, ``restore:camera``, ..."""
+        """Press or release the e-stop, disable the robot, drop or restore a topic, as told:
+        ``estop``, ``release_estop``, ``disable``, ``error``, ``drop:joint_states``, ``restore:camera``;
+        ``estop_in_carry:0.3`` presses the e-stop 0.3 s into the next carry; ``reset`` and
+        ``enable`` are the operator's (``enable_robot.py -r`` / ``-e``); ``realtime:F`` sets the
+        simulation's pace."""
         A = self._msgs.AssemblyState
         kind, _, topic = fault.partition(":")
+        if kind in ("reset", "enable"):
+            from std_msgs.msg import Bool, Empty
+
+            self._on_reset(Empty()) if kind == "reset" else self._on_enable(Bool(data=True))
+            return
+        if kind in ("realtime", "estop_in_carry"):
+            value = float(topic)
+            if not value >= 0:
+                raise ValueError(f"{kind} needs a number >= 0, got {topic!r}")
+            if kind == "realtime":
+                self.hardware.realtime_factor = value
+            else:
+                self._estop_in_carry = value
+            return
         with self._lock:
             if kind == "estop":
                 self.stopped, self.enabled, self.estop_button = True, False, A.ESTOP_BUTTON_PRESSED
@@ -403,6 +436,22 @@ class BaxterStandIn:
         self._publish_robot_state()
 
 
+def _console(stand_in: BaxterStandIn) -> None:
+    """The operator's console: one fault or operator action per line on stdin (``inject``'s words);
+    the stand-in stops when it closes."""
+    for line in sys.stdin:
+        words = line.strip()
+        if not words:
+            continue
+        try:
+            stand_in.inject(words)
+            print(f"baxter-sim: done: {words}", flush=True)
+        except ValueError as error:
+            print(f"baxter-sim: {error}", flush=True)
+    # The console closed (whoever started this is gone): so does the stand-in.
+    stand_in._rospy.signal_shutdown("the console closed")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="lfp baxter-sim", description=(
         "A Baxter on a ROS master, played by the MuJoCo simulation: Baxter's topics and trajectory action "
@@ -421,6 +470,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gripper-calibrated", action="store_true",
                         help="start with the gripper calibrated (a real one needs its calibrate command)")
     parser.add_argument("--perturb", default=None, help="a change of the simulated world (lfp perturbations)")
+    parser.add_argument("--console", action="store_true",
+                        help="read faults and operator actions from stdin, one per line: estop, release_estop, reset, "
+                             "enable, disable, drop:camera, restore:camera, estop_in_carry:0.3, realtime:1")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -439,6 +491,8 @@ def run(args: argparse.Namespace) -> int:
                              gripper_calibrated=args.gripper_calibrated)
     stand_in.start()
     print("baxter-sim: ready", flush=True)  # what a launcher waits for
+    if args.console:
+        threading.Thread(target=_console, args=(stand_in,), daemon=True).start()
     try:
         while not stand_in._rospy.is_shutdown():
             time.sleep(0.2)

@@ -157,8 +157,15 @@ class MujocoHardware(Hardware):
             last = self._last_frame
             if last is not None and last.key == key:
                 return last
-            image = self.on_render_thread(lambda: self.camera.render(self.data, view))
-            frame = self._last_frame = CameraFrame(image, float(self.data.time), self.joint_state(), key)
+            # Rendered from a copy, the lock let go: a motion goes on while the frame is drawn.
+            snapshot = mujoco.MjData(self.scene.model)
+            mujoco.mj_copyData(snapshot, self.scene.model, self.data)
+            stamp, state = float(self.data.time), self.joint_state()
+        image = self.on_render_thread(lambda: self.camera.render(snapshot, view))
+        frame = CameraFrame(image, stamp, state, key)
+        with self.lock:
+            if self._last_frame is last:
+                self._last_frame = frame
         return frame
 
     def render(self, view: View | str = View.CAMERA, antialias: bool = False) -> np.ndarray:

@@ -18,6 +18,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import logging
+
 import numpy as np
 import zenoh
 
@@ -44,6 +46,9 @@ __all__ = ["ZenohHardware", "ZenohLink"]
 GRIPPER_TIMEOUT_S = 3.0  # how long a bridge may take for one gripper event (docs/zenoh_protocol.md §5)
 
 
+log = logging.getLogger(__name__)
+
+
 @dataclass(frozen=True)
 class ZenohLink:
     """Where the bridge is and how long to wait for it."""
@@ -61,6 +66,7 @@ class ZenohLink:
     frame_period_s: float = 1.0 / 30.0
     max_state_age_s: float = 0.5
     heartbeat_period_s: float = 0.1
+    operator_timeout_s: float = 120.0  # recover(): how long the robot's operator may take to clear a fault
 
     def __post_init__(self) -> None:
         check_robot_id(self.robot_id)
@@ -121,8 +127,24 @@ class ZenohHardware(Hardware):
         bridge.clear_lost()
 
     def recover(self, rest_position: np.ndarray | None = None) -> None:
-        """Wait for a bridge that answers again (e.g. after it restarted)."""
+        """Wait for a bridge that answers again (e.g. after it restarted), then for its robot to
+        leave fault (an e-stop or a disabled robot is cleared by the operator, at the robot: at
+        most ``link.operator_timeout_s``), then open the gripper: whatever it held is let go."""
         self.wait_for_bridge(self.link.connect_timeout_s, since=time.monotonic())
+        bridge = self._bridge
+
+        def fault_reason() -> str | None:
+            latest = bridge.latest_status()
+            return latest.message.detail or "fault" if latest is not None and latest.message.state == "fault" else None
+
+        reason = fault_reason()
+        if reason:
+            log.warning("recover: the robot is in fault (%s); waiting up to %g s for its operator to clear it",
+                        reason, self.link.operator_timeout_s)
+            if not bridge.wait_until(lambda: fault_reason() is None, self.link.operator_timeout_s):
+                raise DriverError(f"the robot is still in fault after {self.link.operator_timeout_s:g} s: "
+                                  f"{fault_reason() or reason} (the operator clears it at the robot)")
+        self.gripper(GripperCommand(1.0))
 
     def fault(self) -> str | None:
         if self._bridge is None:

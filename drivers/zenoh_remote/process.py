@@ -22,11 +22,14 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_bridge(port: int, robot_id: str, *extra: str, timeout_s: float = 120.0) -> subprocess.Popen:
-    """Start ``lfp bridge --backend sim`` and return once it says it serves (it prints one JSON line)."""
+def start_bridge(port: int, robot_id: str, *extra: str, timeout_s: float = 120.0,
+                 env: dict[str, str] | None = None) -> subprocess.Popen:
+    """Start ``lfp bridge`` (``--backend sim`` unless ``extra`` says otherwise) and return once it
+    says it serves (it prints one JSON line). ``env``: its environment (default: this process's)."""
     proc = subprocess.Popen([sys.executable, "-m", "lfp.cli", "bridge", "--port", str(port), "--robot-id", robot_id,
                              *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
+                            env={**(os.environ if env is None else env),
+                                 "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
     deadline = time.monotonic() + timeout_s
     lines = []
     while time.monotonic() < deadline:
