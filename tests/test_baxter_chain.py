@@ -52,32 +52,34 @@ def _one_thread():
 
 @pytest.mark.slow
 def test_an_evaluation_through_ros_equals_the_sim_direct_one(chain):
+    """A sample of starts here (bench/bench_baxter_chain.py runs every pushpull start in
+    single-image mode and a sample of every other group)."""
     url, _, _ = chain
+    groups = [(PUSHPULL, "single", PUSHPULL.starts[::40]), (MOVETOPOS, "sequence", MOVETOPOS.starts[67:68])]
     threads = _one_thread()
     try:
-        groups = [(PUSHPULL, "single", PUSHPULL.starts[::28]), (MOVETOPOS, "sequence", MOVETOPOS.starts[::67])]
-        for task, mode, starts in groups:
-            policy = CheckpointPolicy(MODELS, mode, "mse-minus-change")
-            with open_driver(url) as driver:
-                through_ros = evaluate(driver, policy(driver, task), task, starts, 50, progress=False)
-            with open_driver("sim") as driver:
-                direct = evaluate(driver, policy(driver, task), task, starts, 50, progress=False)
-            assert [r.error for r in through_ros] == [None] * len(starts)
-            assert [(r.start, r.success, r.visited) for r in through_ros] == \
-                [(r.start, r.success, r.visited) for r in direct], (task.name, mode)
-            assert any(r.steps > 1 for r in through_ros)
+        results = {}
+        for name, spec in (("ros", url), ("direct", "sim")):
+            with open_driver(spec) as driver:
+                results[name] = [evaluate(driver, CheckpointPolicy(MODELS, mode, "mse-minus-change")(driver, task),
+                                          task, starts, 50, progress=False) for task, mode, starts in groups]
     finally:
         torch.set_num_threads(threads)
+    for through_ros, direct in zip(results["ros"], results["direct"]):
+        assert [r.error for r in through_ros] == [None] * len(direct)
+        assert [(r.start, r.success, r.visited) for r in through_ros] == [(r.start, r.success, r.visited)
+                                                                           for r in direct]
+    assert any(r.steps > 1 for group in results["ros"] for r in group)
 
 
 @pytest.mark.slow
 def test_the_conformance_kit_passes_the_baxter_bridge(chain):
-    from drivers.zenoh_remote.conformance import run_bridge_conformance
+    from drivers.zenoh_remote.conformance import Settings, run_conformance
 
     url, stand_in, _ = chain
     tell(stand_in, "realtime:1")  # a robot runs in real time; the kit checks stops against it
     try:
-        results = run_bridge_conformance(url, motion=True, gripper=True, connect_timeout_s=10.0)
+        results = run_conformance(url, motion=True, gripper=True, settings=Settings(connect_timeout_s=10.0))
     finally:
         tell(stand_in, "realtime:0")
     failed = [(r.name, r.detail) for r in results if not r.passed]

@@ -51,7 +51,7 @@ class BaxterRosConfig:
     topics: BaxterTopics = field(default_factory=BaxterTopics)
     sim_topics: SimTopics = field(default_factory=SimTopics)
     node_name: str = "lfp_baxter_bridge"
-    connect_timeout_s: float = 10.0  # for the first joint state, camera frame and the action server
+    connect_timeout_s: float = 30.0  # for the first joint state, camera frame and the action server
     state_timeout_s: float = 0.5  # a joint state older than this: the robot is not talking
     frame_timeout_s: float = 1.0  # how long to wait for a frame taken after the last motion
     frame_max_age_s: float = 0.5  # an older frame is not the camera's latest: the camera stopped
