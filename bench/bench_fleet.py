@@ -61,7 +61,7 @@ def main() -> int:
     policy = CheckpointPolicy(MODELS, "sequence", "mse-minus-change")
     wanted = [(free_port(), "bench-a"), (free_port(), "bench-b")]
     with ThreadPoolExecutor(2) as pool:
-        bridges = list(pool.map(lambda port_id: start_bridge(*port_id), wanted))
+        bridges = list(pool.map(lambda port_id: start_bridge(*port_id, "--realtime-factor", "0"), wanted))
     specs = [f"zenoh://127.0.0.1:{port}/{robot_id}" for port, robot_id in wanted]
     times: dict[str, list[float]] = {"one bridge, in-process": [], "one bridge, fleet": [], "two bridges, fleet": []}
     connect_s: dict[str, list[float]] = {label: [] for label in times}

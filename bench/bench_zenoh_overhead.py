@@ -67,7 +67,7 @@ def main() -> int:
     args = parser.parse_args()
     torch.set_num_threads(1)
     port = free_port()
-    bridge = start_bridge(port, "bench")
+    bridge = start_bridge(port, "bench", "--realtime-factor", "0")  # as the figures were measured
     try:
         with open_driver("sim") as local, open_driver(f"zenoh://127.0.0.1:{port}/bench") as remote:
             drivers = {"in-process": local, "remote": remote}

@@ -3,8 +3,10 @@ sessions on loopback: the simulation bridge passes every check, and bridges with
 in them (test doubles: a disabled watchdog, position limits checked against the wrong values,
 queries never answered, a pick_place check that looks at the first segment only, version 1
 answered in version 2's framing, every pick_place_result published twice) fail the check that
-covers it. The sim runs in kinematic mode (the bridge's trajectory execution is MuJoCo physics
-either way) and paces trajectories at real time, as a robot would.
+covers it; every check fails at least one of them (the table in docs/hardware.md, "What
+bridge-check does to the arm"). The sim runs in kinematic mode (the bridge's trajectory execution
+is MuJoCo physics either way) and paces trajectories at real time, as a robot would, looking at
+stop and the watchdog every 10 ms as ``lfp bridge`` does.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import dataclasses
 import itertools
 import json
 import os
+import struct
 import subprocess
 import sys
 import threading
@@ -28,8 +31,10 @@ from drivers.base import Lifecycle
 from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from drivers.mujoco_sim.hardware import FINGER_OPEN
 from drivers.zenoh_remote import bridge as bridge_module
-from drivers.zenoh_remote import framing, protocol
+from drivers.zenoh_remote import framing, messages, protocol
 from drivers.zenoh_remote.bridge import Bridge
+from drivers.zenoh_remote.execution import Execution
+from drivers.zenoh_remote.heartbeats import HeartbeatWatch
 from drivers.zenoh_remote.conformance import (
     CHECK_NAMES,
     CHECKS,
@@ -56,13 +61,17 @@ def driver():
 
 
 @contextmanager
-def serving(driver, bridge_class=Bridge, **options):
+def serving(driver, bridge_class=Bridge, realtime_factor=1.0, **options):
     """A bridge of ``bridge_class`` over ``driver``'s hardware on a free port, paced to the wall
-    clock; yields it and its URL."""
+    clock (``realtime_factor``) and looking at stop every 10 ms of simulated time, as ``lfp
+    bridge`` serves it (``serve_sim.sim_bridge``); yields it and its URL."""
     port, robot_id = free_port(), f"conformance{next(_ids)}"
-    driver.hardware.realtime_factor = 1.0
-    with bridge_class(driver.hardware, robot_id=robot_id, port=port, **options) as bridge:
-        yield bridge, f"zenoh://127.0.0.1:{port}/{robot_id}"
+    driver.hardware.realtime_factor, driver.hardware.check_every_s = realtime_factor, 0.01
+    try:
+        with bridge_class(driver.hardware, robot_id=robot_id, port=port, **options) as bridge:
+            yield bridge, f"zenoh://127.0.0.1:{port}/{robot_id}"
+    finally:
+        driver.hardware.realtime_factor = 1.0
 
 
 def by_name(results):
@@ -102,8 +111,13 @@ def test_the_sim_bridge_passes_every_check(driver):
     failed = [f"{r.name}: {r.detail}" for r in results if not r.passed]
     assert not failed, failed
     checks = by_name(results)
-    assert checks["joint_state_rate"].measured >= 40  # a figure measured, not a constant
-    assert 0 <= checks["watchdog_stop"].measured <= 0.5
+    assert checks["joint_state_rate"].measured >= 45  # a figure measured, not a constant
+    assert checks["joint_state_motion"].measured >= 45 and "0 a new stamp with the positions unchanged" in \
+        checks["joint_state_motion"].detail
+    assert 0.85 <= checks["clock_realtime"].measured <= 1.15  # paced at the wall clock
+    assert "% of pixels changed" in checks["camera_fresh"].detail  # the arm is in the frames
+    assert 0.3 <= checks["watchdog_stop"].measured <= 0.4  # the result came the watchdog's 0.3 s after the last beat
+    assert 0 <= checks["reply_time"].measured <= 0.1 and "the slowest answered in" in checks["reply_time"].detail
     assert "heartbeat" in checks["watchdog_stop"].detail  # the bridge's reason, quoted
     assert "stop requested" in checks["stop_command"].detail
     assert all(checks[n].measured == 0.0 for n in CHECK_NAMES if n.startswith("refuse_"))  # nothing moved
@@ -219,6 +233,168 @@ def test_a_bridge_that_publishes_two_pick_place_results_fails(driver):
     np.testing.assert_allclose(driver.arm_positions(), start, atol=2e-3)
 
 
+class RefusesButMoves(Bridge):
+    """Test double: a bridge that answers every trajectory and pick_place it refuses with ok
+    false, as it must, and then executes it anyway."""
+
+    def _on_command(self, kind, data, decode, encode_reply):
+        answer = super()._on_command(kind, data, decode, encode_reply)
+        try:
+            command = decode(data)
+        except protocol.ProtocolError:
+            return answer
+        with self._lock:
+            if self._execution is None:  # refused: run it all the same
+                segments = (command.trajectory,) if kind == "trajectory" else command.segments
+                self._begin(Execution(kind, command.id, segments))
+        return answer
+
+
+class RepublishesStates(Bridge):
+    """Test double: every other joint state is a copy of the one before, with the same stamp or
+    (``fresh``) a new one: states at 50 Hz, new ones at 25 Hz."""
+
+    fresh = False
+
+    def _publish_joint_state(self):
+        self._count = getattr(self, "_count", 0) + 1
+        last = getattr(self, "_last", None)
+        if self._count % 2 == 0 and last is not None:
+            copy = protocol.JointState(last.names, last.position, last.velocity,
+                                       self._clock() if self.fresh else last.stamp)
+            self._joint_states.put(messages.encode_joint_state(copy))
+            return
+        self._last = self.hardware.joint_state()
+        self._joint_states.put(messages.encode_joint_state(self._last))
+
+
+class RepublishesStatesRestamped(RepublishesStates):
+    fresh = True
+
+
+class RestampsFrames(Bridge):
+    """Test double: the first camera frame, served ever after with the bridge's clock as its stamp."""
+
+    def _on_camera(self, data):
+        if not hasattr(self, "_kept"):
+            self._kept = messages.decode_frame_answer(super()._on_camera(data))
+        return messages.encode_frame(self._kept.image, self._clock())
+
+
+class RepliesLate(Bridge):
+    """Test double: every trajectory and pick_place answered 150 ms after it came."""
+
+    def _on_command(self, kind, data, decode, encode_reply):
+        time.sleep(0.15)
+        return super()._on_command(kind, data, decode, encode_reply)
+
+
+class WithoutToken(Bridge):
+    """Test double: serves and publishes everything but never declares its liveliness token."""
+
+    def start(self):
+        super().start()
+        self._token.undeclare()
+        self._token = None
+        return self
+
+
+class LaxFraming(Bridge):
+    """Test double: reads a trajectory whatever its magic and its protocol version (but 1, which
+    the bridge's query handler answers in version 1's framing before this is asked)."""
+
+    def _on_command(self, kind, data, decode, encode_reply):
+        data = framing.MAGIC + bytes(data[4:])
+        (length,) = struct.unpack(">I", data[4:8])
+        header = json.loads(data[8:8 + length])
+        if header.get("v") in framing.SUPERSEDED:
+            return super()._on_command(kind, data, decode, encode_reply)
+        header["v"] = protocol.PROTOCOL_VERSION
+        text = json.dumps(header, separators=(",", ":")).encode()
+        return super()._on_command(kind, data[:4] + struct.pack(">I", len(text)) + text + data[8 + length:],
+                                   decode, encode_reply)
+
+
+class _FirstClientOnly(HeartbeatWatch):
+    def on_sample(self, sample):
+        try:
+            heartbeat = messages.decode_heartbeat(sample.payload.to_bytes())
+        except protocol.ProtocolError:
+            return super().on_sample(sample)
+        if self._last is None or heartbeat.client_id == self._last.client_id:
+            super().on_sample(sample)
+
+
+class ServesItsFirstClientOnly(Bridge):
+    """Test double: its watchdog is fed by the heartbeats of the first client it heard only, so a
+    client that reconnects (a new session, a new client id) has every command refused."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._heartbeats = _FirstClientOnly()
+
+
+# Each faulty bridge: its class and options, the checks run on it, the checks it must fail (and a
+# phrase of each one's detail), the checks among those run that it must pass.
+FAULTS = {
+    "refuses but moves": (RefusesButMoves, {}, FAST, {
+        **{n: "refused, but the arm moved" for n in ("refuse_position_limit", "refuse_velocity_limit",
+                                                      "refuse_point_jump", "refuse_start_away",
+                                                      "refuse_pick_place_gap", "refuse_pick_place_limit")}},
+        ()),
+    "40 Hz states, no periodic status": (Bridge, {"state_rate_hz": 40.0, "status_period_s": 1000.0}, Settings(), {
+        "joint_state_rate": "Hz)", "status_stream": "no status on"}, ()),
+    "every other state a copy": (RepublishesStates, {}, FAST, {
+        "joint_state_motion": "repeated a stamp"}, ("joint_state_rate", "clock_realtime")),
+    "every other state a copy, re-stamped": (RepublishesStatesRestamped, {}, FAST, {
+        "joint_state_motion": "a new stamp with the positions unchanged"}, ("clock_realtime",)),
+    "a 0.45 s watchdog": (Bridge, {"watchdog_s": 0.45}, FAST, {
+        "watchdog_stop": "later than the protocol's 0.3 s allows"}, ()),
+    "a stale frame re-stamped": (RestampsFrames, {}, FAST, {
+        "camera_fresh": "a stale frame re-stamped"}, ("camera_frame",)),
+    "replies after 150 ms": (RepliesLate, {}, FAST, {
+        "reply_time": "the slowest answered in"}, ("refuse_bad_magic",)),
+    "no liveliness token": (WithoutToken, {}, dataclasses.replace(FAST, connect_timeout_s=0.5), {
+        "bridge_alive": "no liveliness token"}, ()),
+    "lax framing": (LaxFraming, {}, FAST, {
+        "refuse_wrong_version": "ACCEPTED", "refuse_bad_magic": "ACCEPTED"}, ("refuse_version_1",)),
+    "serves its first client only": (ServesItsFirstClientOnly, {}, FAST, {
+        "reconnection": "no valid client heartbeat"}, ()),
+    "the sim faster than real time": (Bridge, {"realtime_factor": 0.0}, FAST, {
+        "clock_realtime": "x the wall clock; a robot runs in real time (sim: --realtime-factor 1)",
+        "stop_command": "did the trajectory run in real time?"}, ()),
+}
+
+
+@pytest.mark.parametrize("fault", list(FAULTS))
+def test_a_faulty_bridge_fails_the_check_that_covers_its_fault(driver, fault):
+    bridge_class, options, settings, failing, passing = FAULTS[fault]
+    with serving(driver, bridge_class, **options) as (bridge, url):
+        results = by_name(run_conformance(url, only=[*failing, *passing], limits=driver.limits, settings=settings))
+        time.sleep(0.1)
+        state_after = bridge.state
+    print("\n" + format_table(list(results.values())))
+    for name, phrase in failing.items():
+        assert not results[name].passed and phrase in results[name].detail, results[name]
+    for name in passing:
+        assert results[name].passed, results[name]
+    assert state_after != "executing"  # the kit stopped whatever the bridge ran
+    assert driver.state is Lifecycle.ACTIVE and fingers_open(driver)
+
+
+def test_the_faulty_bridges_figures(driver):
+    """What the kit measured of two faults: the watchdog's delay, the clock's pace."""
+    with serving(driver, watchdog_s=0.45) as (_, url):
+        watchdog = run_conformance(url, only=["watchdog_stop"], limits=driver.limits, settings=FAST)[0]
+    assert 0.45 <= watchdog.measured <= 0.6 and f"fired {watchdog.measured:.3f} s after" in watchdog.detail
+
+
+def test_lfp_bridge_serves_the_sim_in_real_time_by_default():
+    args = cli.build_parser().parse_args(["bridge", "--backend", "sim"])
+    assert args.realtime_factor == 1.0
+    assert cli.build_parser().parse_args(["bridge", "--realtime-factor", "0"]).realtime_factor == 0.0
+
+
 def test_a_bridge_that_never_answers_fails_within_the_timeouts():
     """A token and a joint-state stream, but queries held and never answered: each check that
     queries fails with "no reply within X s" after that long, and the kit returns."""
@@ -273,7 +449,8 @@ def test_cli_against_the_sim_bridge_exits_0_and_writes_json(driver, tmp_path):
     report = json.loads(out.read_text())
     assert report["passed"] is True and report["skipped"] == list(MOTION_CHECKS)
     assert [c["name"] for c in report["checks"]] == expected
-    assert "skipped (--no-motion): watchdog_stop, stop_command, pick_place_succeeds, pick_place_stop" in run.stdout
+    assert f"skipped (--no-motion): {', '.join(MOTION_CHECKS)}" in run.stdout
+    assert MOTION_CHECKS[:3] == ("clock_realtime", "joint_state_motion", "camera_fresh")
 
 
 def test_cli_exits_1_when_checks_fail_and_2_on_a_bad_url(capsys):
@@ -316,7 +493,9 @@ def test_the_checks_are_one_list():
     assert set(GRIPPER_CHECKS) < set(MOTION_CHECKS)  # a pick_place moves the arm too
     limits = {c.name: (c.unit, c.limit_text(Settings())) for c in CHECKS}
     assert limits["bridge_alive"] == limits["reconnection"] == ("s", "<= 5 s")
-    assert limits["joint_state_rate"] == ("Hz", ">= 40 Hz")
+    assert limits["joint_state_rate"] == limits["joint_state_motion"] == ("Hz", ">= 50 Hz")
+    assert limits["watchdog_stop"] == ("s", "<= 0.4 s") and limits["reply_time"] == ("s", "<= 0.1 s")
+    assert limits["clock_realtime"] == ("x", "1 +- 0.15 x")
     assert limits["refuse_without_heartbeat"] == ("rad", "moved <= 0.005 rad")
     assert limits["pick_place_succeeds"] == ("rad", "end <= 0.01 rad")
     assert limits["pick_place_stop"] == ("s", "<= 0.5 s")

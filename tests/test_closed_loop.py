@@ -201,7 +201,7 @@ def test_the_remote_client_gives_the_same_outcomes_as_the_sim_in_process(sim):
     sim.reset_puck(start)
     local = [sim.perform(a) for a in actions]
     port = free_port()
-    proc = start_bridge(port, "closedloop")
+    proc = start_bridge(port, "closedloop", "--realtime-factor", "0")  # as fast as the sim runs
     try:
         with open_driver(f"zenoh://127.0.0.1:{port}/closedloop") as remote:
             remote.reset_puck(start)

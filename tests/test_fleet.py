@@ -48,7 +48,7 @@ def bridges():
     """Two sim bridges, started side by side (each takes seconds to come up)."""
     wanted = [(free_port(), "fleet-a"), (free_port(), "fleet-b")]
     with ThreadPoolExecutor(2) as pool:
-        procs = list(pool.map(lambda port_id: start_bridge(*port_id), wanted))
+        procs = list(pool.map(lambda port_id: start_bridge(*port_id, "--realtime-factor", "0"), wanted))
     yield [(f"zenoh://127.0.0.1:{port}/{robot_id}", proc) for (port, robot_id), proc in zip(wanted, procs)]
     for proc in procs:
         stop_bridge(proc)

@@ -30,7 +30,7 @@ from lfp.view import GridView, darkest_cell
 @pytest.fixture(scope="module")
 def bridge():
     port = free_port()
-    proc = start_bridge(port, "remote1")
+    proc = start_bridge(port, "remote1", "--realtime-factor", "0")  # as fast as the sim runs
     yield f"zenoh://127.0.0.1:{port}/remote1"
     stop_bridge(proc)
 
@@ -127,7 +127,7 @@ def test_a_killed_bridge_is_noticed_within_a_second_and_a_restarted_one_serves_a
         assert "error" in failure, "the client did not notice the bridge dying"
         assert failure["at"] - killed < 1.0, failure["at"] - killed
         assert driver.state.value == "error"
-        proc = start_bridge(port, robot_id)
+        proc = start_bridge(port, robot_id, "--realtime-factor", "0")
         driver.reconnect(timeout_s=30)
         assert driver.state.value == "active"
         driver.reset_puck(Cell(3, 3))
@@ -153,7 +153,7 @@ def test_a_frame_older_than_the_set_age_is_refused(remote, monkeypatch):
 
 def test_a_frozen_bridge_gives_a_clear_error_not_a_hang():
     port, robot_id = free_port(), "frozen1"
-    proc = start_bridge(port, robot_id)
+    proc = start_bridge(port, robot_id, "--realtime-factor", "0")
     try:
         driver = open_driver(f"zenoh://127.0.0.1:{port}/{robot_id}").connect()
         proc.send_signal(signal.SIGSTOP)  # alive (its socket open) but answering nothing

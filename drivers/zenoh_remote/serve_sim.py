@@ -2,6 +2,11 @@
 
     python -m drivers.zenoh_remote.serve_sim [--robot-id baxter] [--port 7447] [--realtime-factor 1]
 
+From the command line the simulation runs in real time by default (``--realtime-factor 1``), as a
+robot does and as ``lfp bridge-check`` demands (its clock_realtime check); ``--realtime-factor 0``
+runs trajectories as fast as the CPU can (tests, benchmarks). ``sim_bridge`` keeps 0 as its
+default: code that builds a bridge itself says how it wants it paced.
+
 The bridge serves the simulated hardware only (physics and the camera); a client's driver plans,
 removes the arm and closes every grid action through the camera, as it would with a real Baxter.
 """
@@ -19,11 +24,13 @@ __all__ = ["main", "sim_bridge"]
 
 
 def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | None = None,
-               realtime_factor: float = 0.0, check_every_s: float = 0.02, watchdog_s: float = 0.3,
+               realtime_factor: float = 0.0, check_every_s: float = 0.01, watchdog_s: float = 0.3,
                config: dict | str | os.PathLike | None = None, recorder=None) -> Bridge:
     """A bridge (not started) over a new simulated Baxter in the nominal world, or in the world
     ``perturbation`` names. The hardware opens when the bridge starts; close it after the bridge
-    (``bridge.hardware.close()``)."""
+    (``bridge.hardware.close()``). ``check_every_s``: the simulated time between two looks at
+    stop and the watchdog while a trajectory runs, which is also how often the joint states'
+    stamp advances: 10 ms, so that states published at 50 Hz are each a new one."""
     from drivers.mujoco_sim.driver import SimConfig, sim_hardware
     from drivers.mujoco_sim.perturbations import get_perturbation
     from robots.workspace import load_workspace
@@ -40,8 +47,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Serve the MuJoCo simulation over Zenoh (as `lfp bridge`).")
     parser.add_argument("--robot-id", default="baxter")
     parser.add_argument("--port", type=int, default=7447)
-    parser.add_argument("--realtime-factor", type=float, default=0.0,
-                        help="simulated time per wall time while executing (0: as fast as possible)")
+    parser.add_argument("--realtime-factor", type=float, default=1.0,
+                        help="simulated time per wall time while executing (default 1: real time, as a robot; "
+                             "0: as fast as possible)")
     parser.add_argument("--watchdog", type=float, default=0.3, help="heartbeat watchdog, s")
     parser.add_argument("--perturb", default=None, help="a change of the simulated world (lfp perturbations)")
     args = parser.parse_args(argv)

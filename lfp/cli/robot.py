@@ -35,8 +35,9 @@ def add_bridge_parser(sub) -> None:
     b.add_argument("--port", type=int, default=7447, help="listen on tcp/127.0.0.1:PORT (loopback only)")
     b.add_argument("--zenoh-config", type=Path, help="a whole Zenoh JSON5 config instead (TLS, access control: "
                    "docs/zenoh_protocol.md); --port is then ignored")
-    b.add_argument("--realtime-factor", type=float, default=0.0,
-                   help="pace trajectories at this many x real time (default 0: as fast as the sim runs)")
+    b.add_argument("--realtime-factor", type=float, default=1.0,
+                   help="pace trajectories at this many x real time (default 1: real time, as a robot, which "
+                        "lfp bridge-check demands; 0: as fast as the sim runs)")
     b.add_argument("--record", type=Path, metavar="FILE.rrd",
                    help="write a Rerun recording of what the bridge serves: frames, motions, resets, refusals")
     b.set_defaults(func=run_bridge)

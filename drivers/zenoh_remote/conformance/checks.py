@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
-from drivers.zenoh_remote.conformance import pick_place, reconnection, refusals, stopping, streams
+from drivers.zenoh_remote.conformance import moving, pick_place, reconnection, refusals, replies, stopping, streams
 from drivers.zenoh_remote.conformance.kit import Kit, Outcome
 from drivers.zenoh_remote.conformance.settings import Settings
 
@@ -51,8 +51,8 @@ _STOPPED = "<= {max_stop_s:g} s"
 CHECKS: tuple[Check, ...] = (
     Check("bridge_alive", "liveliness token lfp/<id>/bridge/alive declared",
           "s", "<= {connect_timeout_s:g} s", "always", streams.bridge_alive),
-    Check("joint_state_rate", "joint states: rate, every arm joint, stamps never going back, all well formed",
-          "Hz", ">= {min_state_rate_hz:g} Hz", "always", streams.joint_state_rate),
+    Check("joint_state_rate", "joint states: rate (of new stamps, if the clock runs), every arm joint, stamps never "
+          "going back, all well formed", "Hz", ">= {min_state_rate_hz:g} Hz", "always", streams.joint_state_rate),
     Check("status_stream", "status published at least once a second, not in fault",
           "s", "gap <= {max_status_gap_s:g} s", "always", streams.status_stream),
     Check("camera_frame", "latest frame: age on the bridge's clock, size, rgb8",
@@ -79,8 +79,15 @@ CHECKS: tuple[Check, ...] = (
           "rad", _UNMOVED, "always", refusals.refuse_bad_magic),
     Check("refuse_without_heartbeat", "no heartbeat for longer than the watchdog: a trajectory is refused",
           "rad", _UNMOVED, "always", stopping.refuse_without_heartbeat),
-    Check("watchdog_stop", "heartbeats stop mid-trajectory: stopped and still within the limit",
-          "s", _STOPPED, "motion", stopping.watchdog_stop),
+    Check("clock_realtime", "while the arm moves, the bridge's clock runs at the wall clock's pace",
+          "x", "1 +- {clock_tolerance:g} x", "motion", moving.clock_realtime),
+    Check("joint_state_motion", "while the arm moves, new joint states (new stamp, new positions) at the rate",
+          "Hz", ">= {min_state_rate_hz:g} Hz", "motion", moving.joint_state_motion),
+    Check("camera_fresh", "the frame after the arm moved is not the one before re-stamped",
+          "s", "not re-stamped", "motion", moving.camera_fresh),
+    Check("watchdog_stop", "heartbeats stop mid-trajectory: result 'stopped' within the limit of the last "
+          "heartbeat, the arm still within 0.5 s (max_stop_s) of the watchdog's deadline",
+          "s", "<= {max_watchdog_s:g} s", "motion", stopping.watchdog_stop),
     Check("stop_command", "a stop query mid-trajectory: stopped and still within the limit",
           "s", _STOPPED, "motion", stopping.stop_command),
     Check("pick_place_succeeds", "a tiny pick_place (gripper closes, opens) runs: one result, succeeded, segment 3",
@@ -89,6 +96,8 @@ CHECKS: tuple[Check, ...] = (
           "s", _STOPPED, "gripper", pick_place.pick_place_stop),
     Check("reconnection", "a new session after closing the old: token, states, a trajectory succeeds",
           "s", "<= {connect_timeout_s:g} s", "always", reconnection.reconnection),
+    Check("reply_time", "every trajectory_reply and pick_place_reply within the limit of its request",
+          "s", "<= {max_reply_s:g} s", "always", replies.reply_time),
 )
 BY_NAME = {check.name: check for check in CHECKS}
 assert len(BY_NAME) == len(CHECKS), "check names are unique"

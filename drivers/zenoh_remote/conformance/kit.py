@@ -9,6 +9,7 @@ A check is a function of the :class:`Kit`; it returns an :class:`Outcome` or rai
 from __future__ import annotations
 
 import math
+import time
 import uuid
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -36,6 +37,16 @@ class Failed(Exception):
         self.detail, self.measured = detail, measured
 
 
+@dataclass(frozen=True)
+class Answered:
+    """How long one trajectory or pick_place query took to be answered (None: no reply within
+    its timeout), and which check sent it."""
+
+    check: str
+    key: str
+    took_s: float | None
+
+
 @dataclass
 class Outcome:
     measured: float | None
@@ -58,6 +69,9 @@ class Kit:
         self.start_position: np.ndarray | None = None  # where the kit found the arm
         self.window: tuple[float, float] | None = None  # joint_state_rate's observation window
         self.absent: str | None = None  # set when nothing at all answers: later checks fail at once
+        self.current = ""  # the check running now (the runner sets it)
+        self.answered: list[Answered] = []  # every trajectory / pick_place query so far (reply_time)
+        self.observed = None  # moving.ObservedMotion: the motion clock_realtime and the next ones watch
 
     # -- the link ----------------------------------------------------------------------------------
     def new_link(self) -> BridgeLink:
@@ -92,12 +106,17 @@ class Kit:
     def ask(self, key: str, payload: bytes, timeout_s: float) -> bytes | None:
         """The one reply to a query, or None if none came within ``timeout_s`` (the token is not
         required: a bridge is judged by what it answers)."""
+        command = key in (self.keys.trajectory, self.keys.pick_place)
+        sent = time.monotonic()
         try:
-            return self.link.query(key, payload, timeout_s, require_alive=False)
+            data = self.link.query(key, payload, timeout_s, require_alive=False)
         except (DriverTimeoutError, NotServedError):
-            return None
+            data = None
         except ZenohErrorReply as error:  # the bridge must never answer reply_err (§2)
             raise Failed(f"{key}: the bridge answered with a Zenoh error reply: {error.text}") from None
+        if command:  # §5: a trajectory_reply / pick_place_reply within 100 ms (reply_time judges them)
+            self.answered.append(Answered(self.current, key, None if data is None else time.monotonic() - sent))
+        return data
 
     def stop_quietly(self, reason: str) -> None:
         try:

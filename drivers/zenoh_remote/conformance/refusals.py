@@ -4,8 +4,12 @@ broken pick_place, another protocol version, not an LFP message.
 Every such command would, if a faulty bridge accepted it, first hold the arm still for
 ``dwell_s`` (the kit sends ``stop`` at once when one is accepted); the exceptions are the
 discontinuous start, whose first point is ``discontinuity_rad`` from the measured wrist roll, and
-the discontinuous pick_place, whose carry starts that far from where its first segment (a hold)
-ends.
+the hold-only messages of the framing checks. A bridge that answers "refused" but executes the
+command anyway is caught by watching the arm past the dwell, ``refusal_watch_s`` into the motion a
+wrongly executed command would make (the kit sends ``stop`` as soon as it sees it move). The bad
+pick_places' first segment therefore holds for ``dwell_s`` and then turns the wrist roll
+``pick_place_rad`` slowly (a valid move): their faults lie in a later segment, after the gripper's
+close, too late to watch.
 """
 
 from __future__ import annotations
@@ -25,9 +29,11 @@ from drivers.zenoh_remote.conformance.settings import MOTION_JOINT, TRAJECTORY_T
 
 def expect_refusal(kit: Kit, payload: bytes, request_id: str | None, what: str, heartbeats: bool = True,
                    key: str | None = None, decode_answer=protocol.decode_trajectory_answer,
-                   must_name: str | None = None) -> Outcome:
+                   must_name: str | None = None, moves_after_s: float = 0.0) -> Outcome:
     """Send ``payload`` on ``key`` (the trajectory key by default): it must be refused, the
-    reason must contain ``must_name`` (if given), and nothing may move."""
+    reason must contain ``must_name`` (if given), and nothing may move, watched until
+    ``refusal_watch_s`` past ``moves_after_s`` after the reply (when a wrongly executed command
+    would start to move: the end of its dwell)."""
     before = kit.arm_position()
     if heartbeats:
         kit.link.heartbeats_on()
@@ -48,15 +54,42 @@ def expect_refusal(kit: Kit, payload: bytes, request_id: str | None, what: str, 
     with_id = isinstance(answer, (protocol.TrajectoryReply, protocol.PickPlaceReply))
     if with_id and request_id is not None and answer.id != request_id:
         raise Failed(f"refused, but the reply's id {answer.id!r} is not the request's {request_id!r}")
-    time.sleep(0.1)  # let a wrong motion show in the joint states
-    moved = float(np.abs(kit.arm_position() - before).max())
+    watch_s = moves_after_s + kit.settings.refusal_watch_s
+    moved, at = watch_still(kit, before, watch_s)
     if moved > kit.settings.unmoved_tolerance_rad:
-        raise Failed(f"refused, but the arm moved {moved:.4f} rad: {answer.error}", moved)
+        raise Failed(f"refused, but the arm moved {moved:.4f} rad {at:.2f} s after the reply (the kit sent stop): "
+                     f"{answer.error}", moved)
     if must_name is not None and must_name.lower() not in (answer.error or "").lower():
         raise Failed(f"refused, but the reason does not name {must_name!r} (§8): {answer.error}", moved)
     kind = {protocol.TrajectoryReply: "trajectory_reply", protocol.PickPlaceReply: "pick_place_reply"}.get(
         type(answer), "reply")
-    return Outcome(moved, f"{kind} ok=false in {took * 1000:.0f} ms: {answer.error}")
+    return Outcome(moved, f"{kind} ok=false in {took * 1000:.0f} ms, arm still for {watch_s:.1f} s: {answer.error}")
+
+
+def watch_still(kit: Kit, before: np.ndarray, watch_s: float) -> tuple[float, float]:
+    """Watch the joint states for ``watch_s``: the most any arm joint moved from ``before`` and
+    when (s from now). The watch ends, and the kit sends stop, as soon as a joint moves more than
+    unmoved_tolerance_rad."""
+    link, tolerance = kit.link, kit.settings.unmoved_tolerance_rad
+    start = time.monotonic()
+    worst, when = 0.0, 0.0
+
+    def moved() -> bool:
+        nonlocal worst, when
+        latest = link.latest_state()
+        if latest is None or latest.at < start:
+            return False
+        try:
+            q = latest.message.select(kit.arm)
+        except (KeyError, ValueError):
+            return False
+        if float(np.abs(q - before).max()) > worst:
+            worst, when = float(np.abs(q - before).max()), latest.at - start
+        return worst > tolerance
+
+    if link.wait_until(moved, watch_s):
+        kit.stop_quietly("conformance: a refused command moved the arm")
+    return worst, when
 
 
 def _past_a_limit(kit: Kit, q: np.ndarray) -> tuple[np.ndarray, float, str]:
@@ -89,7 +122,7 @@ def refuse_position_limit(kit: Kit) -> Outcome:
     target, move_s, where = _past_a_limit(kit, q)
     request_id = protocol.new_request_id()
     payload = protocol.encode_trajectory(request_id, kit.trajectory(q, target, move_s, kit.settings.dwell_s))
-    return expect_refusal(kit, payload, request_id, f"a trajectory to {where}")
+    return expect_refusal(kit, payload, request_id, f"a trajectory to {where}", moves_after_s=kit.settings.dwell_s)
 
 
 def refuse_velocity_limit(kit: Kit) -> Outcome:
@@ -102,7 +135,7 @@ def refuse_velocity_limit(kit: Kit) -> Outcome:
     trajectory = kit.trajectory(q, _nudged(kit, q, s.jump_rad), move_s, s.dwell_s, samples=6)
     return expect_refusal(kit, protocol.encode_trajectory(request_id, trajectory), request_id,
                           f"a {s.jump_rad:g} rad move of {MOTION_JOINT} in {move_s * 1000:.1f} ms "
-                          f"(peak {2 * allowed:.2f} rad/s)")
+                          f"(peak {2 * allowed:.2f} rad/s)", moves_after_s=s.dwell_s)
 
 
 def refuse_point_jump(kit: Kit) -> Outcome:
@@ -116,7 +149,8 @@ def refuse_point_jump(kit: Kit) -> Outcome:
     trajectory = JointTrajectory(kit.arm, times, positions, zeros, zeros)
     request_id = protocol.new_request_id()
     return expect_refusal(kit, protocol.encode_trajectory(request_id, trajectory), request_id,
-                          f"a {s.jump_rad:g} rad jump of {MOTION_JOINT} between points 2 ms apart")
+                          f"a {s.jump_rad:g} rad jump of {MOTION_JOINT} between points 2 ms apart",
+                          moves_after_s=s.dwell_s)
 
 
 def refuse_start_away(kit: Kit) -> Outcome:
@@ -132,21 +166,31 @@ def refuse_start_away(kit: Kit) -> Outcome:
 
 
 def _expect_pick_place_refusal(kit: Kit, segments: tuple[JointTrajectory, ...], what: str, segment: int) -> Outcome:
-    """Segment 1 holds the arm still for dwell_s: a faulty bridge that accepts it is stopped
-    before the arm moves or the gripper closes."""
+    """Segment 1 (``_first_segment``) holds the arm still for dwell_s: a faulty bridge that
+    accepts it is stopped before the arm moves or the gripper closes; one that refuses it but
+    executes it anyway, as soon as segment 1 moves."""
     request_id = protocol.new_request_id()
     return expect_refusal(kit, protocol.encode_pick_place(request_id, segments), request_id, what,
                           key=kit.keys.pick_place, decode_answer=protocol.decode_pick_place_answer,
-                          must_name=f"segment {segment}")
+                          must_name=f"segment {segment}", moves_after_s=kit.settings.dwell_s)
+
+
+def _first_segment(kit: Kit, q: np.ndarray) -> JointTrajectory:
+    """A bad pick_place's segment 1: hold ``q`` for dwell_s, then turn the wrist roll
+    pick_place_rad in pick_place_segment_s (valid, slow and small)."""
+    s = kit.settings
+    return kit.trajectory(q, _nudged(kit, q, s.pick_place_rad), s.pick_place_segment_s, s.dwell_s)
 
 
 def refuse_pick_place_gap(kit: Kit) -> Outcome:
     s = kit.settings
     q = kit.arm_position()
-    away = _nudged(kit, q, s.discontinuity_rad)
-    # Every segment safe on its own (a hold); the carry starts discontinuity_rad from where
-    # segment 1 ends: only the check that each segment starts where the one before ended catches it.
-    segments = (kit.hold(q, s.dwell_s), kit.trajectory(away, q, 1.0), kit.hold(q))
+    first = _first_segment(kit, q)
+    grasp = first.positions[-1]
+    away = _nudged(kit, grasp, s.discontinuity_rad)
+    # Every segment safe on its own; the carry starts discontinuity_rad from where segment 1
+    # ends: only the check that each segment starts where the one before ended catches it.
+    segments = (first, kit.trajectory(away, grasp, 1.0), kit.hold(grasp))
     return _expect_pick_place_refusal(
         kit, segments, f"a pick_place whose carry starts {s.discontinuity_rad:g} rad from where segment 1 ends "
                        f"(on {MOTION_JOINT})", segment=2)
@@ -154,10 +198,12 @@ def refuse_pick_place_gap(kit: Kit) -> Outcome:
 
 def refuse_pick_place_limit(kit: Kit) -> Outcome:
     q = kit.arm_position()
-    target, move_s, where = _past_a_limit(kit, q)
-    # Segments 1 and 2 hold still; only the last goes past the limit: every segment must be
+    first = _first_segment(kit, q)
+    grasp = first.positions[-1]
+    target, move_s, where = _past_a_limit(kit, grasp)
+    # Segments 1 and 2 are valid; only the last goes past the limit: every segment must be
     # checked before anything moves, not each as it comes.
-    segments = (kit.hold(q, kit.settings.dwell_s), kit.hold(q), kit.trajectory(q, target, move_s))
+    segments = (first, kit.hold(grasp), kit.trajectory(grasp, target, move_s))
     return _expect_pick_place_refusal(kit, segments, f"a pick_place whose retract goes to {where}", segment=3)
 
 

@@ -57,6 +57,7 @@ def run_conformance(
 
 def run_check(kit: Kit, check: Check) -> CheckResult:
     """Run ``check`` (opening the kit's link first if none is open): its result, passed or not."""
+    kit.current = check.name
     try:
         if kit.link is None:
             kit.open()

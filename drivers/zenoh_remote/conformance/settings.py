@@ -20,10 +20,14 @@ class Settings:
 
     connect_timeout_s: float = 5.0  # for the liveliness token and the first joint state
     state_window_s: float = 2.0  # joint states and status are counted over this long
-    min_state_rate_hz: float = 40.0  # the protocol asks >= 50 Hz; 40 leaves room for jitter
+    min_state_rate_hz: float = 50.0  # the protocol's >= 50 Hz, of distinct states
+    rate_slack: float = 0.1  # ... measured over a second: it may read 10 % low (45 Hz), e.g. a simulation's
+    #                          clock stepping 20 ms at a time, sampled at 50 Hz, repeats a stamp now and then
     max_status_gap_s: float = 1.2  # status at least once a second, plus jitter
     max_frame_age_s: float = 0.5
     watchdog_s: float = 0.3  # the protocol's heartbeat watchdog
+    max_watchdog_s: float = 0.4  # the result 'stopped' within this of the last heartbeat (0.3 s, the
+    #                              bridge's 20 ms check, transit): a watchdog of 0.45 s fails
     heartbeat_period_s: float = 0.1
     max_stop_s: float = 0.5  # stopped and still this long after the watchdog deadline / the stop
     unmoved_tolerance_rad: float = 0.005  # a refused command: no arm joint moves more than this
@@ -35,7 +39,13 @@ class Settings:
     discontinuity_rad: float = 0.05  # refuse_start_away: first point this far from the measured one
     jump_rad: float = 0.04  # refuse_point_jump and refuse_velocity_limit: this much motion
     limit_overshoot_rad: float = 0.05  # refuse_position_limit: this far beyond the limit
-    dwell_s: float = 1.0  # refused commands hold the arm still this long before anything else
+    dwell_s: float = 0.5  # refused commands hold the arm still this long before anything else:
+    #                       5 x the reply limit, for the kit to see an acceptance and send stop
+    refusal_watch_s: float = 0.4  # a refused command's arm is watched this long past when a wrongly
+    #                               executed one would start moving (past its dwell)
+    max_reply_s: float = 0.1  # trajectory_reply / pick_place_reply within 100 ms of the request (§5)
+    clock_tolerance: float = 0.15  # while the arm moves, the bridge's clock runs 1 +- this x the wall clock
+    observe_motion_s: float = 1.0  # clock_realtime, joint_state_motion, camera_fresh: a motion watched this long
     pick_place_rad: float = 0.025  # segments 1 and 2 each turn the wrist roll this much; 3 turns it back
     pick_place_segment_s: float = 0.8  # ... each in this long (the retract in twice this)
     tracking_tolerance_rad: float = 0.01  # a succeeded pick_place ends this close to its last point

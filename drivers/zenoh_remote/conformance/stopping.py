@@ -130,11 +130,18 @@ def watchdog_stop(kit: Kit) -> Outcome:
     try:
         time.sleep(s.run_before_stop_s)
         last = link.heartbeats_off()
-        return judge_stop(kit, request_id, trajectory, accepted, last + s.watchdog_s,
-                          f"the last heartbeat + the {s.watchdog_s:g} s watchdog")
+        outcome = judge_stop(kit, request_id, trajectory, accepted, last + s.watchdog_s,
+                             f"the last heartbeat + the {s.watchdog_s:g} s watchdog")
     finally:
         link.heartbeats_on()
         time.sleep(2 * s.heartbeat_period_s)
+    # The watchdog's own delay: the result 'stopped' after the last heartbeat (judge_stop waited for it).
+    fired = kit.first_result(request_id).at - last
+    detail = f"result 'stopped' {fired * 1000:.0f} ms after the last heartbeat; {outcome.detail}"
+    if fired > s.max_watchdog_s:
+        raise Failed(f"the watchdog fired {fired:.3f} s after the last heartbeat, later than the protocol's "
+                     f"{s.watchdog_s:g} s allows (limit {s.max_watchdog_s:g} s): {detail}", fired)
+    return Outcome(fired, detail)
 
 
 def stop_command(kit: Kit) -> Outcome:

@@ -35,15 +35,28 @@ def joint_state_rate(kit: Kit) -> Outcome:
     end = time.monotonic()
     kit.window = (start, end)
     states = link.states_since(start, end)
-    rate = len(states) / (end - start)
+    arrivals = np.array([t for t, _ in states])
+    span = arrivals[-1] - arrivals[0] if len(states) > 1 else 0.0
+    rate = (len(states) - 1) / span if span > 0 else 0.0  # states per second between the first and the last
+    stamps = np.array([st.stamp for _, st in states])
+    steps = np.diff(stamps) if len(stamps) > 1 else np.array([])
+    new = int(np.sum(steps > 0))
+    lowest = s.min_state_rate_hz * (1 - s.rate_slack)
     problems = []
-    if rate < s.min_state_rate_hz:
-        problems.append(f"{len(states)} states in {end - start:.2f} s")
+    if rate < lowest:
+        problems.append(f"{len(states)} states in {end - start:.2f} s ({rate:.1f} Hz)")
+    if len(stamps) > 1 and stamps[-1] > stamps[0]:  # the clock advanced: every state must be a new one
+        if new / span < lowest:
+            problems.append(f"{new + 1} distinct stamps in {len(states)} states ({new / span:.1f} Hz of new states): "
+                            "states re-published")
+        rate = min(rate, new / span)
+        stamped = f"{new + 1} distinct stamps"
+    else:  # a simulation's clock stands still while nothing moves: joint_state_motion counts new states
+        stamped = "the bridge's clock stood still (new states are counted while the arm moves)"
     missing = sorted({n for _, st in states for n in kit.arm if n not in st.names})
     if missing:
         problems.append(f"arm joints missing: {', '.join(missing)}")
-    stamps = np.array([st.stamp for _, st in states])
-    back = np.flatnonzero(np.diff(stamps) < 0) if len(stamps) > 1 else []
+    back = np.flatnonzero(steps < 0)
     if len(back):
         i = int(back[0])
         problems.append(f"stamp went back from {stamps[i]:.6f} to {stamps[i + 1]:.6f}")
@@ -51,9 +64,9 @@ def joint_state_rate(kit: Kit) -> Outcome:
         problems.append(f"malformed joint_state: {link.malformed('joint_states')}")
     if states:
         kit.start_position = states[-1].message.select(kit.arm) if not missing else None
-    gaps = np.diff([t for t, _ in states])
+    gaps = np.diff(arrivals)
     largest = f"largest gap {gaps.max() * 1000:.0f} ms" if len(gaps) else "no gaps measured"
-    detail = f"{len(states)} states in {end - start:.2f} s, {largest}, stamps non-decreasing, all arm joints"
+    detail = f"{len(states)} states in {end - start:.2f} s, {largest}, {stamped}, stamps non-decreasing, all arm joints"
     if problems:
         raise Failed("; ".join(problems), rate)
     return Outcome(rate, detail)
