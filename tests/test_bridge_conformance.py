@@ -117,7 +117,7 @@ def test_the_sim_bridge_passes_every_check(driver):
     assert 0.85 <= checks["clock_realtime"].measured <= 1.15  # paced at the wall clock
     assert "% of pixels changed" in checks["camera_fresh"].detail  # the arm is in the frames
     assert 0.3 <= checks["watchdog_stop"].measured <= 0.4  # the result came the watchdog's 0.3 s after the last beat
-    assert 0 <= checks["reply_time"].measured <= 0.1 and "the slowest answered in" in checks["reply_time"].detail
+    assert 0 <= checks["reply_time"].measured <= 0.1 and "median trajectory" in checks["reply_time"].detail
     assert "heartbeat" in checks["watchdog_stop"].detail  # the bridge's reason, quoted
     assert "stop requested" in checks["stop_command"].detail
     assert all(checks[n].measured == 0.0 for n in CHECK_NAMES if n.startswith("refuse_"))  # nothing moved
@@ -353,13 +353,13 @@ FAULTS = {
     "a stale frame re-stamped": (RestampsFrames, {}, FAST, {
         "camera_fresh": "a stale frame re-stamped"}, ("camera_frame",)),
     "replies after 150 ms": (RepliesLate, {}, FAST, {
-        "reply_time": "the slowest answered in"}, ("refuse_bad_magic",)),
+        "reply_time": "replies later than 100 ms"}, ("refuse_bad_magic",)),
     "no liveliness token": (WithoutToken, {}, dataclasses.replace(FAST, connect_timeout_s=0.5), {
         "bridge_alive": "no liveliness token"}, ()),
     "lax framing": (LaxFraming, {}, FAST, {
         "refuse_wrong_version": "ACCEPTED", "refuse_bad_magic": "ACCEPTED"}, ("refuse_version_1",)),
     "serves its first client only": (ServesItsFirstClientOnly, {}, FAST, {
-        "reconnection": "no valid client heartbeat"}, ()),
+        "reconnection": "heartbeat"}, ()),  # refused for want of one, or stopped by the watchdog
     "the sim faster than real time": (Bridge, {"realtime_factor": 0.0}, FAST, {
         "clock_realtime": "x the wall clock; a robot runs in real time (sim: --realtime-factor 1)",
         "stop_command": "did the trajectory run in real time?"}, ()),

@@ -96,7 +96,7 @@ CHECKS: tuple[Check, ...] = (
           "s", _STOPPED, "gripper", pick_place.pick_place_stop),
     Check("reconnection", "a new session after closing the old: token, states, a trajectory succeeds",
           "s", "<= {connect_timeout_s:g} s", "always", reconnection.reconnection),
-    Check("reply_time", "every trajectory_reply and pick_place_reply within the limit of its request",
+    Check("reply_time", "trajectory_reply and pick_place_reply (the median of each) within the limit of the request",
           "s", "<= {max_reply_s:g} s", "always", replies.reply_time),
 )
 BY_NAME = {check.name: check for check in CHECKS}

@@ -64,6 +64,7 @@ def _frame(kit: Kit) -> protocol.Frame | str:
 def _observe(kit: Kit) -> ObservedMotion:
     s, link = kit.settings, kit.link
     first = _frame(kit)
+    time.sleep(2 * s.heartbeat_period_s)  # fresh heartbeats after the frame (a render may have held this host up)
     before, _ = kit.fresh_state()
     request_id, _, accepted = start_motion(kit, toward_start=False)
     time.sleep(s.observe_motion_s)
@@ -137,6 +138,10 @@ def camera_fresh(kit: Kit) -> Outcome:
     m = observed_motion(kit)
     if m.frame_problem is not None:
         raise Failed(m.frame_problem)
+    _, _, positions = _arm(kit, m.states)
+    if len(positions) < 2 or not np.abs(positions - positions[0]).max() > kit.settings.unmoved_tolerance_rad:
+        raise Failed(f"the arm did not move in {kit.settings.observe_motion_s:g} s of a valid trajectory: the frames "
+                     "before and after cannot be compared")
     a, b = m.frames
     later = b.stamp - a.stamp
     if later < 0:
