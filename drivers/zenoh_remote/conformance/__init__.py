@@ -23,8 +23,8 @@ carry starts 0.05 rad from where its first segment (a 1 s hold) ends. ``motion=F
 without its gripper events).
 
 One module per concept: ``address`` (the URL), ``settings`` (what is demanded), ``kit`` (what the
-checks share), the checks by concern (``streams``, ``refusals``, ``stopping``, ``pick_place``,
-``reconnection``), ``checks`` (the one list of them), ``runner`` and ``report``.
+checks share), the checks by concern (``streams``, ``refusals``, ``stopping``, ``moving``, ``pick_place``,
+``reconnection``, ``replies``), ``checks`` (the one list of them), ``runner`` and ``report``.
 """
 
 from drivers.zenoh_remote.conformance.address import parse_bridge_url
