@@ -223,6 +223,11 @@ class PuckLocator:
         m = cv2.moments(hull)
         return hull, m["m00"], np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
 
+    @property
+    def puck_px(self) -> float:
+        """A whole puck's area in the image (px, the nominal puck at the grid's centre)."""
+        return float(self._expected_px)
+
     def _to_top_plane(self, uv) -> np.ndarray:
         p = self._from_top @ np.array([uv[0], uv[1], 1.0])
         return p[:2] / p[2]

@@ -1,5 +1,5 @@
-"""The small interface the learning side acts through: a robot it observes and commands, and a
-human it watches demonstrate.
+"""The small interface the learning side acts through: a robot it observes and commands, a
+human it watches demonstrate, and a robot that watches a person at its table with its camera.
 
 ``lfp/`` types against these and nothing else of a backend: any object with these methods will
 do (``drivers.base.RobotDriver`` is the one every backend implements; a test double is another).
@@ -13,9 +13,9 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from core.grid import Action, Cell, Grid, HumanMove
-from core.types import ActionOutcome, Observation
+from core.types import ActionOutcome, Observation, TableSighting
 
-__all__ = ["Demonstrator", "Robot"]
+__all__ = ["Demonstrator", "Robot", "TableWatcher"]
 
 
 @runtime_checkable
@@ -76,3 +76,25 @@ class Demonstrator(ABC):
     @abstractmethod
     def finish(self) -> None:
         """The human lets go and steps out of view."""
+
+
+@runtime_checkable
+class TableWatcher(Protocol):
+    """A robot whose camera watches a person demonstrate at its table: what a recorder of
+    demonstrations from the camera alone needs (``lfp.camera_demonstrations``). It is never told
+    when the person moves; it only looks."""
+
+    grid: Grid
+
+    def clear_view(self) -> None:
+        """Swing the arm clear of the camera's view (and of the person's hand), and wait there."""
+
+    def watch_table(self) -> TableSighting:
+        """Look once: the robot's image, how much differs from the empty scene and from the last
+        look's frame, whether a hand is in view, and where the puck is seen."""
+
+    def background(self) -> np.ndarray:
+        """The empty scene as this robot's images show it."""
+
+    def describe(self) -> dict:
+        """What produced the data: backend, mode and camera."""

@@ -13,7 +13,8 @@ import numpy as np
 
 from core.grid import Action, Cell
 
-__all__ = ["ActionOutcome", "EmptyScene", "GripperCommand", "JointState", "JointTrajectory", "Observation"]
+__all__ = ["ActionOutcome", "EmptyScene", "GripperCommand", "JointState", "JointTrajectory", "Observation",
+           "TableSighting"]
 
 
 def _as_float_array(name: str, values, shape=None) -> np.ndarray:
@@ -65,6 +66,27 @@ class Observation:
         _check_image("image", self.image)
         if self.raw_image is not None:
             _check_image("raw_image", self.raw_image)
+
+
+@dataclass(frozen=True)
+class TableSighting:
+    """One look at the table by a robot watching a person demonstrate (``core.robot.TableWatcher``).
+
+    ``observation`` is the robot's image as ``observe()`` gives it; ``changed_px`` how many of its
+    pixels differ from the empty scene of the robot's calibration, ``moved_px`` how many from the
+    frame of the watcher's previous look (-1: none before); ``hand_in_view`` whether more has
+    changed than the puck alone could (a hand, an arm); ``puck_cell`` the cell the puck is seen in
+    (None: not found, or more than one puck-like blob; ``puck_detail`` says which), ``puck_xy`` its
+    position on the table (base frame, metres).
+    """
+
+    observation: Observation
+    changed_px: int
+    moved_px: int
+    hand_in_view: bool
+    puck_cell: Cell | None
+    puck_xy: tuple[float, float] | None
+    puck_detail: str
 
 
 @dataclass(frozen=True)

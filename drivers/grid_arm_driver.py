@@ -34,7 +34,8 @@ from calibration.camera_pose import workspace_camera
 from calibration.puck_visibility import RETRACT_CHECK
 from core.errors import CommandRefusedError, DriverError, MotionError
 from core.grid import Action, Cell
-from core.types import ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation
+from core.types import (ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation,
+                        TableSighting)
 from drivers.base import RobotDriver
 from drivers.closed_loop import carry_puck, perform_grid_action
 from drivers.hardware import Hardware
@@ -91,6 +92,7 @@ class GridArmDriver(RobotDriver):
         self._puck_cell = self.config.start_cell
         self._mask_maker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="arm-mask")
         self._arm_moved = True  # since the last look: its next frame is new
+        self._last_watched: np.ndarray | None = None  # the image of watch_table's last look
 
     # -- lifecycle -----------------------------------------------------------------------------
     def _connect(self) -> None:
@@ -180,6 +182,43 @@ class GridArmDriver(RobotDriver):
     def locate_puck(self):
         """Where the camera sees the puck now (``calibration.puck_locator.PuckSighting``)."""
         return self.perception.locate(self._observe().image)
+
+    # -- watching a person at the table (core.robot.TableWatcher) ------------------------------
+    def watch_table(self) -> TableSighting:
+        """One look at the table while a person demonstrates: the robot's image, its difference
+        from the empty scene (a hand in view) and from the last look's image (still or not), and
+        the puck's sighting in it (``calibration.scene_change``, ``calibration.puck_locator``)."""
+        sighting = self._call(self._watch_table)
+        if self._recorder is not None:
+            self._recorder.log_observation(sighting.observation)
+        return sighting
+
+    def _watch_table(self) -> TableSighting:
+        self._require_calibrated()
+        observation = self._observe()
+        image, change = observation.image, self.perception.scene_change
+        changed = change.changed_px(image)
+        moved = -1 if self._last_watched is None else change.moved_px(self._last_watched, image)
+        self._last_watched = image
+        puck = self.perception.locate(image)
+        return TableSighting(observation=observation, changed_px=changed, moved_px=moved,
+                             hand_in_view=changed > change.hand_min_px,
+                             puck_cell=puck.cell if puck.found and self.grid.contains(puck.cell) else None,
+                             puck_xy=None if puck.position_xy is None else tuple(float(v) for v in puck.position_xy),
+                             puck_detail=puck.detail)
+
+    def clear_view(self) -> None:
+        """Swing the arm clear of the camera's view, where it waits while a person demonstrates
+        (a planned motion; in kinematic mode, on a simulation, the arm is put there)."""
+        self._call(self._clear_view_for_a_person)
+
+    def _clear_view_for_a_person(self) -> None:
+        self._require_calibrated()
+        if self.config.motion == "arm":
+            self._clear_view()
+        elif self.hardware.serves("park_arm_clear"):
+            self._arm_moved = True
+            self.hardware.park_arm_clear()
 
     def _puck_visible(self, cell: Cell, arm_q: np.ndarray) -> bool:
         """Does the robot model, posed at ``arm_q``, leave a puck in ``cell`` (nearly) all in view

@@ -18,6 +18,7 @@ from calibration.camera_calibration import CameraCalibration
 from calibration.puck_locator import PuckLocator, PuckSighting
 from calibration.puck_visibility import PuckVisibility
 from calibration.robot_silhouette import RobotSilhouette
+from calibration.scene_change import HAND_PUCKS, SceneChange
 from calibration.table_view import undistort
 from core.grid import Cell
 from core.types import JointState
@@ -40,6 +41,7 @@ class Perception:
         self.visibility = PuckVisibility(self.arm_remover, calibration, workspace)
         self._last: tuple[object, np.ndarray] | None = None  # (frame key, robot image)
         self._last_mask: tuple | None = None  # (joint names, positions, mask)
+        self._scene_change: SceneChange | None = None
 
     def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None) -> np.ndarray:
         """The frame with the arm removed and lens distortion undone (H x W x 3 uint8). A frame
@@ -80,6 +82,14 @@ class Perception:
     def puck_visible(self, cell: Cell, joint_state: JointState, arm_joints, arm_q: np.ndarray) -> bool:
         """Does the robot model, posed at ``arm_q``, leave a puck in ``cell`` (nearly) all in view?"""
         return self.visibility.visible_with_arm(cell, joint_state, arm_joints, arm_q)
+
+    @property
+    def scene_change(self) -> SceneChange:
+        """Differences of the robot's images from the empty scene and from each other (a hand in
+        view: more changed than ``HAND_PUCKS`` pucks' areas); made at its first use."""
+        if self._scene_change is None:
+            self._scene_change = SceneChange(self.background(), HAND_PUCKS * self.locator.puck_px)
+        return self._scene_change
 
     def background(self) -> np.ndarray:
         """The empty scene as the robot's images show it (undistorted)."""

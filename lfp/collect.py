@@ -10,6 +10,10 @@ own: a driver opened for that episode's room, which calibrates its camera and ta
 in that room as it connects; the room (plain data) is kept in the episode's manifest, and a kept
 episode recorded in another room than the one asked for (or in a room when none is asked for, or
 none when one is) is recorded again.
+
+With :class:`lfp.camera_demonstrations.CameraDemonstrations` (``lfp collect --demonstrator camera``,
+the default for a robot without the simulation's human) each demonstration is watched from the
+camera stream alone, a person moving the puck on their own time; the rest is the same.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ from tqdm import tqdm
 from core.robot import Robot
 from lfp.episodes import EpisodeFormatError, EpisodeStore
 from lfp.tasks import DEMONSTRATION, EpisodeSpec, all_episodes
+
+CAMERA_DEMONSTRATOR = "camera: lfp/camera_demonstrations.py"  # a source's demonstrator, watched from the camera
 
 
 class CollectError(RuntimeError):
@@ -56,13 +62,17 @@ class Rooms:
         return json.loads(json.dumps(self.room_for(name), allow_nan=False))
 
 
-def record_episode(driver: Robot, spec: EpisodeSpec, recorder=None):
+def record_episode(driver: Robot, spec: EpisodeSpec, recorder=None, camera=None, number: int = 1, total: int = 1):
     """Run one episode on ``driver``: (frames, timestamps, frames with the hand withdrawn).
     Demonstrations use the human; they also capture a frame with the hand withdrawn after each
-    frame, where the spec asks for it (primitives: an empty list).
+    frame, where the spec asks for it (primitives: an empty list). With ``camera`` (a
+    :class:`lfp.camera_demonstrations.CameraDemonstrations`) a demonstration is watched from the
+    camera instead, a person moving on their own time (episode ``number`` of ``total``).
 
     ``recorder`` (a :class:`lfp.recording.LoopRecorder` attached to ``driver``) logs each frame's
     step: the driver logs the frame and the arm, this the action and the cell."""
+    if spec.kind == DEMONSTRATION and camera is not None:
+        return camera.record(driver, spec, number, total, recorder)
     if recorder is not None:
         recorder.begin_trajectory(f"{spec.kind} {spec.name} from {spec.start}")
     withdrawn = None
@@ -172,10 +182,14 @@ def _episode_driver(driver: Robot, rooms: Rooms | None, room: dict | None, recor
 
 
 def collect(driver: Robot, store: EpisodeStore, episodes: Iterable[EpisodeSpec] | None = None,
-            progress: bool = True, recorder=None, rooms: Rooms | None = None) -> CollectReport:
+            progress: bool = True, recorder=None, rooms: Rooms | None = None, camera=None) -> CollectReport:
     """Record every episode in ``episodes`` (default: all of the protocol's) not yet in ``store``
     (and, with ``recorder``, into a Rerun recording as they are recorded). With ``rooms`` each
-    is recorded through a driver of its own room (``driver`` then only describes the source)."""
+    is recorded through a driver of its own room (``driver`` then only describes the source).
+    With ``camera`` (a :class:`lfp.camera_demonstrations.CameraDemonstrations`) the
+    demonstrations are watched from the camera stream, a person at the table moving the puck."""
+    if camera is not None and rooms is not None:
+        raise ValueError("demonstrations watched by the camera are recorded at a real table, not in random sim rooms")
     started = time.perf_counter()
     report = CollectReport(discarded_partials=store.discard_partials())
     specs = list(all_episodes() if episodes is None else episodes)
@@ -196,13 +210,18 @@ def collect(driver: Robot, store: EpisodeStore, episodes: Iterable[EpisodeSpec] 
     # Redrawn in place on a terminal; in a log, a line every 30 s.
     bar = tqdm(total=sum(len(s.cells) for s in todo), unit="frame", desc="collect", disable=not progress,
                mininterval=1.0 if sys.stderr.isatty() else 30.0)
+    demonstrations = [spec.name for spec in todo if spec.kind == DEMONSTRATION]
     try:
         for spec in todo:
             bar.set_postfix_str(spec.name)
             room = asked[spec.name]
             with _episode_driver(driver, rooms, room, recorder, report) as episode_driver:
-                frames, stamps, withdrawn = record_episode(episode_driver, spec, recorder)
+                number = demonstrations.index(spec.name) + 1 if spec.name in demonstrations else 1
+                frames, stamps, withdrawn = record_episode(episode_driver, spec, recorder, camera, number,
+                                                           len(demonstrations))
                 source = description if rooms is None else episode_driver.describe()
+                if camera is not None and spec.kind == DEMONSTRATION:
+                    source = {**source, "demonstrator": CAMERA_DEMONSTRATOR}
                 store.write(spec, frames, stamps, camera=source.get("camera", {}), source=source,
                             withdrawn_frames=withdrawn, background=episode_driver.background(), room=room)
             report.recorded.append(spec.name)

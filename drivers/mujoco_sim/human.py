@@ -74,18 +74,30 @@ class SimHumanDemonstrator(Demonstrator):
         self._park()
 
     def _hold(self, cell: Cell) -> None:
-        d, s, ws = self.hardware.data, self.hardware.scene, self.driver.workspace
-        h = ws.human
-        poses = human_arm_pose(h["shoulder_m"], ws.puck_rest_position(cell), ws.puck_diameter / 2,
-                               ws.puck_height, h["upper_arm_m"], h["forearm_m"], h["hand_m"])
+        hold_puck_at(self.hardware, self.driver.workspace, self.driver.workspace.puck_rest_position(cell))
+
+    def _park(self) -> None:
+        park_hand(self.hardware)
+
+
+def hold_puck_at(hardware, workspace, puck_position) -> None:
+    """The human's hand holding the puck at ``puck_position`` (its rest position on the table, base
+    frame): the arm posed from its shoulder; the puck itself is placed by the caller."""
+    d, s, h = hardware.data, hardware.scene, workspace.human
+    poses = human_arm_pose(h["shoulder_m"], np.asarray(puck_position, dtype=float), workspace.puck_diameter / 2,
+                           workspace.puck_height, h["upper_arm_m"], h["forearm_m"], h["hand_m"])
+    with hardware.lock:
         for pose in poses:
             mocap = s.human_mocap[pose.name]
             d.mocap_pos[mocap] = pose.centre
             d.mocap_quat[mocap] = pose.quat
         mujoco.mj_forward(s.model, d)
 
-    def _park(self) -> None:
-        d, s = self.hardware.data, self.hardware.scene
+
+def park_hand(hardware) -> None:
+    """The human's arm drawn back out of the camera's view."""
+    d, s = hardware.data, hardware.scene
+    with hardware.lock:
         for mocap in s.human_mocap.values():
             d.mocap_pos[mocap] = _PARKED
         mujoco.mj_forward(s.model, d)
