@@ -36,7 +36,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path)
     parser.add_argument("--task", action="append")
-    parser.add_argument("--hold", type=float, default=0.5, help="the human's hold and away time, s")
+    parser.add_argument("--hold", type=float, default=1.0, help="the human's hold and away time, s")
     args = parser.parse_args(argv)
     tasks = [get_task(t) for t in args.task] if args.task else list(TASKS.values())
     specs = [s for task in tasks for s in demonstration_episodes(task)]
@@ -46,7 +46,7 @@ def main(argv=None) -> int:
     with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
         driver.park_arm_clear()
         collect(driver, sim, specs, progress=False)
-        camera = CameraDemonstrations(WatchSettings(timeout_s=30), say=lambda m: None)
+        camera = CameraDemonstrations(WatchSettings(timeout_s=30), say=lambda m: print("   ", m, file=sys.stderr))
         for spec in specs:
             started = time.perf_counter()
             with SelfTimedHuman(driver.hardware, spec.cells, timing):
