@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 __all__ = [
     "baxter_sim_arguments",
     "bridge_url_check",
+    "camera_spec_check",
     "calibrate",
     "conformance_checks",
     "conformance_table_header",
@@ -91,11 +92,13 @@ def calibrate(args: argparse.Namespace) -> int:
 
 # -- Zenoh bridges -----------------------------------------------------------------------------
 def serve_sim_bridge(robot_id: str, port: int, config: Path | None, realtime_factor: float,
-                     recorder: RobotRecorder | None, on_ready: Callable[[], None]) -> None:
-    """Serve the MuJoCo simulation over Zenoh until stopped; ``on_ready()`` once it listens."""
+                     recorder: RobotRecorder | None, on_ready: Callable[[], None], camera: str | None = None) -> None:
+    """Serve the MuJoCo simulation over Zenoh until stopped; ``on_ready()`` once it listens.
+    ``camera``: a camera spec whose frames are served instead of the sim's renders."""
     from drivers.zenoh_remote.serve_sim import sim_bridge
 
-    bridge = sim_bridge(robot_id, port, realtime_factor=realtime_factor, config=config, recorder=recorder)
+    bridge = sim_bridge(robot_id, port, realtime_factor=realtime_factor, config=config, recorder=recorder,
+                        camera=camera)
     try:
         with bridge:
             on_ready()
@@ -105,15 +108,22 @@ def serve_sim_bridge(robot_id: str, port: int, config: Path | None, realtime_fac
 
 
 def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_topic: str | None,
-                        recorder: RobotRecorder | None, on_ready: Callable[[], None]) -> None:
-    """Serve a Baxter over ROS 1 (the master ``ROS_MASTER_URI`` names) over Zenoh until stopped."""
+                        recorder: RobotRecorder | None, on_ready: Callable[[], None], camera: str | None = None) -> None:
+    """Serve a Baxter over ROS 1 (the master ``ROS_MASTER_URI`` names) over Zenoh until stopped.
+    Its camera: the ROS image topic ``camera_topic``, or a camera spec ``camera`` (``usb:0``,
+    ``video:PATH``) read by OpenCV on the bridge's machine."""
     from drivers.baxter_ros.hardware import BaxterRosConfig, BaxterRosHardware
     from drivers.baxter_ros.topics import BaxterTopics
     from drivers.zenoh_remote.bridge import Bridge
 
     topics = BaxterTopics(camera=camera_topic) if camera_topic else BaxterTopics()
-    bridge = Bridge(BaxterRosHardware(BaxterRosConfig(topics=topics)), robot_id=robot_id, port=port, config=config,
-                    recorder=recorder)
+    hardware = BaxterRosHardware(BaxterRosConfig(topics=topics))
+    if camera is not None:
+        from drivers.cameras.camera_override import CameraOverride
+        from drivers.cameras.registry import open_camera
+
+        hardware = CameraOverride(hardware, open_camera(camera))
+    bridge = Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder)
     try:
         with bridge:
             on_ready()
@@ -134,6 +144,13 @@ def run_baxter_sim(args: argparse.Namespace) -> int:
     from drivers.baxter_ros.stand_in import run
 
     return run(args)
+
+
+def camera_spec_check(spec: str) -> None:
+    """ValueError for a camera spec (``--camera``) that does not parse."""
+    from drivers.cameras.registry import parse_camera_spec
+
+    parse_camera_spec(spec)
 
 
 def bridge_url_check(url: str) -> None:

@@ -61,7 +61,8 @@ class CameraOverride(Hardware):
                               f"(e.g. usb:0?resize=1) or set its resolution")
         joint_state = self.hardware.joint_state()
         age = time.monotonic() - grabbed.grabbed
-        return CameraFrame(grabbed.image, self.hardware.clock() - age, joint_state, key=None)
+        # A clock that starts at 0 (a simulation's) cannot go back before it.
+        return CameraFrame(grabbed.image, max(0.0, self.hardware.clock() - age), joint_state, key=None)
 
     # -- the rest is the hardware's --------------------------------------------------------------
     @property

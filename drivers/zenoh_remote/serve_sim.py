@@ -25,12 +25,14 @@ __all__ = ["main", "sim_bridge"]
 
 def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | None = None,
                realtime_factor: float = 0.0, check_every_s: float = 0.01, watchdog_s: float = 0.3,
-               config: dict | str | os.PathLike | None = None, recorder=None) -> Bridge:
+               config: dict | str | os.PathLike | None = None, recorder=None, camera: str | None = None) -> Bridge:
     """A bridge (not started) over a new simulated Baxter in the nominal world, or in the world
     ``perturbation`` names. The hardware opens when the bridge starts; close it after the bridge
     (``bridge.hardware.close()``). ``check_every_s``: the simulated time between two looks at
     stop and the watchdog while a trajectory runs, which is also how often the joint states'
-    stamp advances: 10 ms, so that states published at 50 Hz are each a new one."""
+    stamp advances: 10 ms, so that states published at 50 Hz are each a new one. ``camera``: a
+    camera spec (``drivers.cameras.registry``: ``usb:0``, ``video:PATH``) whose frames the bridge
+    serves instead of the simulation's render."""
     from drivers.mujoco_sim.driver import SimConfig, sim_hardware
     from drivers.mujoco_sim.perturbations import get_perturbation
     from robots.workspace import load_workspace
@@ -40,6 +42,11 @@ def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | N
                             get_perturbation(perturbation) if perturbation else None,
                             realtime_factor=check_positive("realtime_factor", realtime_factor, allow_zero=True),
                             check_every_s=check_every_s)
+    if camera is not None:
+        from drivers.cameras.camera_override import CameraOverride
+        from drivers.cameras.registry import open_camera
+
+        hardware = CameraOverride(hardware, open_camera(camera))
     return Bridge(hardware, robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s, recorder=recorder)
 
 

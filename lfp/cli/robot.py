@@ -34,8 +34,12 @@ def add_bridge_parser(sub) -> None:
     b.add_argument("--backend", default="sim", choices=("sim", "baxter"),
                    help="what to serve: sim (the MuJoCo simulation) or baxter (a Baxter over ROS 1: the master "
                         "ROS_MASTER_URI names, a real robot or `lfp baxter-sim`)")
-    b.add_argument("--camera-topic", default=None,
-                   help="baxter: the overhead camera's sensor_msgs/Image topic (default /overhead_camera/image_raw)")
+    camera = b.add_mutually_exclusive_group()
+    camera.add_argument("--camera-topic", default=None,
+                        help="baxter: the overhead camera's sensor_msgs/Image topic (default /overhead_camera/image_raw)")
+    camera.add_argument("--camera", default=None, metavar="SPEC",
+                        help="serve this camera's frames instead, read with OpenCV: usb:N (/dev/videoN) or "
+                             "video:PATH, options ?resize=1 (to the workspace's size), &loop=1, &fps=F")
     b.add_argument("--robot-id", default="baxter", help="namespace of every key: lfp/<robot-id>/...")
     b.add_argument("--port", type=int, default=7447, help="listen on tcp/127.0.0.1:PORT (loopback only)")
     b.add_argument("--zenoh-config", type=Path, help="a whole Zenoh JSON5 config instead (TLS, access control: "
@@ -87,6 +91,10 @@ def run_bridge(args: argparse.Namespace) -> int:
 
     if args.backend != "baxter" and args.camera_topic is not None:
         raise ValueError("--camera-topic is for --backend baxter")
+    if args.camera is not None:
+        from lfp.backends import camera_spec_check
+
+        camera_spec_check(args.camera)  # a bad spec fails here (exit 2), before anything is opened
     recording = None
     if args.record is not None:  # opened first: a path that cannot be written fails before serving
         from core.recording import RecordingFile, RobotRecorder, bridge_blueprint
@@ -101,9 +109,11 @@ def run_bridge(args: argparse.Namespace) -> int:
     with recording or nullcontext():
         recorder = RobotRecorder(recording) if recording is not None else None
         if args.backend == "baxter":
-            serve_baxter_bridge(args.robot_id, args.port, args.zenoh_config, args.camera_topic, recorder, ready)
+            serve_baxter_bridge(args.robot_id, args.port, args.zenoh_config, args.camera_topic, recorder, ready,
+                                camera=args.camera)
         else:
-            serve_sim_bridge(args.robot_id, args.port, args.zenoh_config, args.realtime_factor, recorder, ready)
+            serve_sim_bridge(args.robot_id, args.port, args.zenoh_config, args.realtime_factor, recorder, ready,
+                             camera=args.camera)
     return 0
 
 
