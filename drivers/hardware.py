@@ -25,6 +25,7 @@ Hardware                    simulation (``MujocoHardware``)      real Baxter (RO
 ``empty_scene``             render the empty table               an operator clears the table
 ==========================  ===================================  ======================================
 
+The right-hand column is what ``drivers.baxter_ros.hardware.BaxterRosHardware`` does.
 ``ZenohHardware`` is this interface over the wire: a client of a bridge that serves some other
 ``Hardware``. Threads: a bridge calls these from several threads at once; an implementation
 makes itself safe. Every method but ``follow`` and ``pick_place`` returns within about a second
