@@ -191,7 +191,7 @@ def main() -> int:
         f"{rate['largest_gap_s'] * 1000:.1f} ms); the bridge's Zenoh joint states: {figures['bridge_hz']:.1f} Hz "
         f"over the {figures['evaluation_span_s']:.0f} s of the evaluation.",
         f"An e-stop pressed 0.3 s into a carry at real time: the arm still (<= 0.01 rad/s) after "
-        f"{estop['still_after_s']} s; that start: {estop['first']!r}; the next start, after the operator released, "
+        f"{estop['still_after_s']} s of robot time; that start: {estop['first']!r}; the next start, after the operator released, "
         f"reset and enabled the robot: {'success' if estop['second_success'] else 'failure'}"
         f"{'' if estop['second_error'] is None else ' (' + estop['second_error'] + ')'}.",
         "",

@@ -52,7 +52,7 @@ if TYPE_CHECKING:
     from core.types import EmptyScene
     from drivers.motion.joint_planning import JointLimits
 
-__all__ = ["CameraFrame", "Hardware", "KeepGoing", "PickPlaceMotion", "PickPlaceReport"]
+__all__ = ["CameraFrame", "Hardware", "KeepGoing", "PickPlaceMotion", "PickPlaceReport", "failed_in_segment"]
 
 #: Asked at least every 20 ms while the arm moves; False: stop and hold where it is.
 KeepGoing = Callable[[], bool]
@@ -138,6 +138,15 @@ class PickPlaceReport:
     duration_s: float
 
 
+def failed_in_segment(error: DriverError, segment: int, closed_on_object: bool | None) -> DriverError:
+    """``error``, marked with the pick_place segment it happened in (1 to the grasp, 2 carry, 3
+    retract) and whether the gripper had closed on something (None: never closed), for the
+    result to report; its class is kept (a lost connection stays one)."""
+    if getattr(error, "segment", None) is None:
+        error.segment, error.closed_on_object = segment, closed_on_object
+    return error
+
+
 class Hardware(ABC):
     """A robot's joints, gripper and camera. See the module's docstring for the mapping."""
 
@@ -209,15 +218,19 @@ class Hardware(ABC):
                 if jump > self.start_tolerance_rad:
                     raise DriverError(f"the arm ended segment {number - 1} {jump:.4f} rad from where segment "
                                       f"{number} starts (at most {self.start_tolerance_rad:g} rad)")
-            if not self.follow(segment, keep_going):
-                return PickPlaceReport(False, number, closed, self.clock() - started)
+            try:
+                if not self.follow(segment, keep_going):
+                    return PickPlaceReport(False, number, closed, self.clock() - started)
+            except DriverError as error:
+                raise failed_in_segment(error, number, closed)
             if number < 3:
                 if not keep():
                     return PickPlaceReport(False, number, closed, self.clock() - started)
                 try:
                     holding = self.gripper(GripperCommand(0.0 if number == 1 else 1.0))
                 except DriverError as error:
-                    raise DriverError(f"gripper {'close' if number == 1 else 'open'}: {error}") from None
+                    raise failed_in_segment(DriverError(f"gripper {'close' if number == 1 else 'open'}: {error}"),
+                                            number, closed) from None
                 if number == 1:
                     closed = bool(holding)
         return PickPlaceReport(True, 3, closed, self.clock() - started)

@@ -99,6 +99,8 @@ class BaxterRosHardware(Hardware):
         self._sim_images: dict[str, np.ndarray] = {}
         self._changed = threading.Condition()
         self._motion_ended = 0.0  # a frame must be taken after this (ROS time)
+        self._results = 0  # trajectory results seen, and the robot's stamp of the latest
+        self._result_stamp = 0.0
         self._sequence = 0
         self._goal_lock = threading.Lock()
         self._has_sim = False
@@ -141,6 +143,9 @@ class BaxterRosHardware(Hardware):
             rospy.Subscriber(t.robot_state, m.AssemblyState, self._on_robot_state, queue_size=2),
             rospy.Subscriber(t.gripper_state, m.EndEffectorState, self._on_gripper_state, queue_size=10,
                              tcp_nodelay=True),
+            # The action's results again, for their stamps: when the robot ended the motion, on its clock.
+            rospy.Subscriber(t.trajectory_action + "/result", c.FollowJointTrajectoryActionResult, self._on_result,
+                             queue_size=10, tcp_nodelay=True),
         ]
         self._joint_command = rospy.Publisher(t.joint_command, m.JointCommand, queue_size=2, tcp_nodelay=True)
         self._gripper_command = rospy.Publisher(t.gripper_command, m.EndEffectorCommand, queue_size=2,
@@ -205,6 +210,12 @@ class BaxterRosHardware(Hardware):
     def _on_gripper_state(self, msg) -> None:
         with self._changed:
             self._gripper_state = msg
+            self._changed.notify_all()
+
+    def _on_result(self, msg) -> None:
+        with self._changed:
+            self._results += 1
+            self._result_stamp = msg.header.stamp.to_sec()
             self._changed.notify_all()
 
     def _on_sim_reply(self, msg) -> None:
@@ -313,6 +324,7 @@ class BaxterRosHardware(Hardware):
 
         status = actionlib.GoalStatus
         with self._goal_lock:
+            results_before = self._results
             self._action.send_goal(self._goal(trajectory))
             deadline = time.monotonic() + trajectory.duration + self.config.goal_margin_s
             try:
@@ -336,12 +348,21 @@ class BaxterRosHardware(Hardware):
                        else self._action.get_goal_status_text())
                 raise DriverError(f"the trajectory failed ({status.to_string(state)}): {self.fault() or why}")
             finally:
-                self._motion_ended = self.clock()
-                self._wait_for_state_after(self._motion_ended)
+                self._ended_with_result(results_before)
+
+    def _ended_with_result(self, results_before: int) -> None:
+        """The motion ended when the robot stamped its result (its clock: a camera frame taken
+        after that shows where it ended); the stamp of now where no result came (a cancel)."""
+        try:
+            self._wait_for(lambda: self._results > results_before, 0.2, "")
+            self._motion_ended = self._result_stamp
+        except DriverTimeoutError:
+            self._motion_ended = self.clock()
+        self._wait_for_state_after(self._motion_ended)
 
     def gripper(self, command: GripperCommand) -> bool:
         state = self._gripper("go", {"position": 100.0 * command.position}, self.config.gripper_timeout_s)
-        self._motion_ended = self.clock()
+        self._motion_ended = state.timestamp.to_sec()  # the robot's stamp of the state that says it is done
         self._wait_for_state_after(self._motion_ended)
         return bool(state.gripping)
 
@@ -415,9 +436,9 @@ class BaxterRosHardware(Hardware):
         return {"id": request_id, **reply}
 
     def reset_puck(self, cell, arm_position: np.ndarray | None = None) -> None:
-        self._sim("reset_puck", cell=[int(cell.x), int(cell.y)],
+        reply = self._sim("reset_puck", cell=[int(cell.x), int(cell.y)],
                   arm_position=None if arm_position is None else np.asarray(arm_position, dtype=float).tolist())
-        self._motion_ended = self.clock()
+        self._motion_ended = float(reply.get("stamp", self.clock()))
         self._wait_for_state_after(self._motion_ended)
 
     def empty_scene(self):

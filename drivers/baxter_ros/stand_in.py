@@ -96,6 +96,7 @@ class BaxterStandIn:
         self._moving = threading.Lock()  # one motion at a time: a goal or a position command
         self._threads: list[threading.Thread] = []
         self._estop_in_carry: float | None = None  # seconds into the next carry to press the e-stop
+        self._scene_changed = threading.Event()  # a command ended: the camera takes a frame at once
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self, node_name: str = "baxter_stand_in") -> None:
@@ -157,8 +158,12 @@ class BaxterStandIn:
                 next_time = time.monotonic()
 
     def _camera_loop(self) -> None:
+        """Frames at ``camera_rate_hz`` at most, and one at once when a command has ended (a
+        camera streams anyway; the simulation, faster than real time, would otherwise make the
+        client wait a frame period for the scene a command left)."""
         last_key, last_sent = object(), 0.0
         while not self._stop.is_set():
+            self._scene_changed.clear()
             started = time.monotonic()
             try:
                 taken = self._now()
@@ -170,7 +175,7 @@ class BaxterStandIn:
             if "camera" not in self.dropped and (frame.key != last_key or started - last_sent >= _CAMERA_REPUBLISH_S):
                 self._pub_image.publish(self._image_message(frame.image, taken))
                 last_key, last_sent = frame.key, started
-            time.sleep(max(0.0, 1.0 / self.camera_rate_hz - (time.monotonic() - started)))
+            self._scene_changed.wait(max(0.0, 1.0 / self.camera_rate_hz - (time.monotonic() - started)))
 
     def _image_message(self, image: np.ndarray, stamp, frame_id: str = "overhead_camera"):
         msg = self._Image(height=image.shape[0], width=image.shape[1], encoding="rgb8", is_bigendian=0,
@@ -257,6 +262,7 @@ class BaxterStandIn:
             self._action.set_aborted(Result(error_code=Result.PATH_TOLERANCE_VIOLATED, error_string=reason), reason)
         else:
             self._action.set_preempted(Result(error_code=Result.SUCCESSFUL, error_string="cancelled"), "cancelled")
+        self._scene_changed.set()  # after the result's stamp: the next frame shows where the arm ended
 
     def _on_joint_command(self, msg) -> None:
         if msg.mode != self._msgs.JointCommand.POSITION_MODE:
@@ -331,6 +337,7 @@ class BaxterStandIn:
             g["moving"] = False
             g["sequence"] = msg.sequence
             self._publish_gripper_state()
+            self._scene_changed.set()
 
     def _on_enable(self, msg) -> None:
         with self._lock:
@@ -375,22 +382,27 @@ class BaxterStandIn:
                 self.inject(request["fault"])
             else:
                 raise ValueError(f"unknown request {op!r}")
-            reply = {"id": request_id, "ok": True}
+            reply = {"id": request_id, "ok": True, "stamp": time.time()}
+            self._scene_changed.set()
         except Exception as error:  # every request gets its one reply, whatever went wrong
             reply = {"id": request_id, "ok": False, "error": f"{type(error).__name__}: {error}"}
         self._pub_reply.publish(self._String(data=json.dumps(reply)))
 
     def _press_estop_after(self, delay_s: float) -> None:
-        """Press the e-stop ``delay_s`` into a carry; say when the arm is still (at most 0.01 rad/s)."""
-        time.sleep(delay_s)
-        pressed = time.monotonic()
-        self.inject("estop")
-        while time.monotonic() - pressed < 5.0:
-            if np.abs(self.hardware.joint_state().velocity).max() < 0.01:
-                break
+        """Press the e-stop ``delay_s`` of robot time into a carry; say how long, in robot
+        (simulated) time, until the arm is still (every joint at most 0.01 rad/s)."""
+        started = self.hardware.clock()
+        while self.hardware.clock() - started < delay_s and not self._stop.is_set():
             time.sleep(0.002)
+        pressed, pressed_wall = self.hardware.clock(), time.monotonic()
+        self.inject("estop")
+        while time.monotonic() - pressed_wall < 5.0:
+            state = self.hardware.joint_state()
+            if np.abs(state.velocity).max() < 0.01:
+                break
+            time.sleep(0.001)
         print(f"baxter-sim: e-stop pressed {delay_s:g} s into a carry; the arm still after "
-              f"{time.monotonic() - pressed:.3f} s", flush=True)
+              f"{state.stamp - pressed:.3f} s of robot time ({time.monotonic() - pressed_wall:.3f} s wall)", flush=True)
 
     def inject(self, fault: str) -> None:
         """Press or release the e-stop, disable the robot, drop or restore a topic, as told:

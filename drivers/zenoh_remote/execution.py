@@ -11,6 +11,7 @@ import threading
 
 import numpy as np
 
+from core.errors import DriverError
 from core.types import JointTrajectory
 from drivers.hardware import Hardware, KeepGoing, PickPlaceMotion
 from drivers.zenoh_remote import messages
@@ -58,7 +59,12 @@ def run_on(hardware: Hardware, execution: Execution, keep_going: KeepGoing) -> b
     """Execute the command on ``hardware``; False if ``keep_going`` stopped it on the way."""
     if execution.kind == "trajectory":
         return hardware.follow(execution.segments[0], keep_going)
-    report = hardware.pick_place(PickPlaceMotion.from_segments(execution.segments), keep_going)
+    try:
+        report = hardware.pick_place(PickPlaceMotion.from_segments(execution.segments), keep_going)
+    except DriverError as failure:  # the result names the segment it failed in, where the hardware says
+        if getattr(failure, "segment", None) is not None:
+            execution.segment, execution.closed_on_object = failure.segment, failure.closed_on_object
+        raise
     execution.segment, execution.closed_on_object = report.segment, report.closed_on_object
     return report.completed
 
