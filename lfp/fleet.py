@@ -9,12 +9,16 @@ one robot's own repeated passes: with real arm motion the puck comes to rest a h
 apart run to run, about 1e-5 of scores of 1e-3; the networks must run on as many torch threads,
 ``lfp evaluate --threads``, or the sums' order changes their last bits too.)
 
-A robot that faults leaves the fleet: a trajectory that ended in a lost connection
-(``core.errors.NotConnectedError``), or in a driver error the robot cannot ``recover()`` from, is not a result;
-its start goes back to the front of the queue for the others, and the fleet's report names the
-robot and why it left. A trajectory that failed for a task reason (the arm could not move the
-puck, and the robot recovered) is a failure result, as in :func:`lfp.evaluate.evaluate`. The
-evaluation ends in a :class:`FleetError` only when no robot is left for the starts still to run.
+A robot that faults leaves the fleet. A trajectory that ended in a robot fault
+(``core.errors.RobotFaultError``: a lost connection, ``NotConnectedError``; a robot that stopped
+answering in time, ``DriverTimeoutError``, as a bridge that hangs with its liveliness token still
+up does; stale or re-served camera frames or joint states, ``StaleFrameError``), or in a driver
+error the robot cannot ``recover()`` from, is not a result: its start goes back to the front of
+the queue for the others, to be run again from scratch, and the fleet's report names the robot
+and why it left (the error's class and message). A trajectory that failed for a task reason (the
+arm could not move the puck, a ``MotionError``, and the robot recovered) is a failure result, as
+in :func:`lfp.evaluate.evaluate`. The evaluation ends in a :class:`FleetError` only when no robot
+is left for the starts still to run.
 
 Each robot is driven from a fleet thread: a driver in a child process of its own
 (:class:`ProcessRobot`, what :meth:`Fleet.open` makes of every spec) or one in this process

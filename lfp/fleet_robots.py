@@ -88,8 +88,8 @@ class DriverRobot(Robot):
     def run(self, start: Cell, max_steps: int) -> TrajectoryResult:
         result = run_trajectory(self.driver, self.policy, self.task, start, max_steps=max_steps)
         if result.error is not None:
-            if result.connection_lost:
-                raise RobotLost(result.error)
+            if result.robot_fault:  # lost, hung or stale: the trajectory is no verdict on the policy
+                raise RobotLost(f"robot fault: {result.error}")
             try:
                 self.driver.recover()
             except DriverError as error:

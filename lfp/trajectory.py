@@ -8,7 +8,10 @@ puck was seen again in a cell it had been in does something else once. The goal 
 to the scorer, never to the policy (``docs/protocol.md``: "A trajectory is successful if the object arrives at the
 ground truth final location"). A driver is anything with ``reset_puck``, ``observe`` and
 ``perform``; one whose observation or motion fails ends the trajectory as a failure that names
-the error, so an evaluation can go on with the next start.
+the error, so an evaluation can go on with the next start. Where the error was the robot itself
+failing (``core.errors.RobotFaultError``: a lost link, a robot that stopped answering, stale
+frames or states), the result says so (``TrajectoryResult.robot_fault``): it is then no verdict
+on the policy, and a fleet runs the start again on another robot.
 
 A backend that knows where the puck really is (the sim) has its true cell recorded beside each
 cell the camera saw (``TrajectoryResult.true_cells``), to count where they differ; nothing
@@ -22,7 +25,7 @@ import json
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from core.errors import DriverError, NotConnectedError
+from core.errors import DriverError, RobotFaultError
 from core.grid import Action, Cell
 from lfp.policy import Policy
 from lfp.recovery import best_untried, check_recovery, stopped_progressing
@@ -57,9 +60,10 @@ class TrajectoryResult:
     # Parallel to ``visited``: the backend's true cell of the puck there (the start's after the
     # reset), None where it has none; None for a backend with no truth at all. Recorded only.
     true_cells: list[Cell | None] | None = None
-    # The error was the robot itself going away (``core.errors.NotConnectedError``: a bridge
-    # lost, a driver no longer active), not the task going wrong. Not written to results.
-    connection_lost: bool = False
+    # The error was the robot itself failing (``core.errors.RobotFaultError``: a bridge lost or
+    # hung, a driver no longer active, stale frames or states), not the task going wrong: the
+    # trajectory says nothing of the policy. Not written to results.
+    robot_fault: bool = False
 
     @property
     def cell_mismatches(self) -> tuple[int, int]:
@@ -126,7 +130,7 @@ def run_trajectory(driver: Robot, policy: Policy, task: Task, start: Cell,
         recorder.begin_trajectory(f"{task.name}, {policy.mode} mode, {policy.metric}, from {start} (goal {goal})")
     visited, actions, scores = [start], [], []
     true_cells: list[Cell | None] = [None]  # beside visited: the backend's truth, never decided on
-    success, error, connection_lost = start == goal, None, False
+    success, error, robot_fault = start == goal, None, False
     recovery = check_recovery(getattr(policy, "recovery", None))
     recoveries, plans = 0, []
     tried: dict[Cell, set[Action]] = {}  # the actions performed from each cell the puck was seen in
@@ -167,7 +171,7 @@ def run_trajectory(driver: Robot, policy: Policy, task: Task, start: Cell,
                 recorder.log_decision(decision, before, visited[-1], len(actions) - 1)
     except DriverError as failure:
         error = f"{type(failure).__name__}: {failure}"
-        success, connection_lost = False, isinstance(failure, NotConnectedError)
+        success, robot_fault = False, isinstance(failure, RobotFaultError)
     steps = len(actions)
     ground_truth = task.ground_truth_length(start)  # the robot's steps along the expert path
     deviated = not task.follows_expert(start, visited)
@@ -181,7 +185,7 @@ def run_trajectory(driver: Robot, policy: Policy, task: Task, start: Cell,
         error=error, recoveries=recoveries,
         plans=plans if getattr(policy, "horizon", 1) > 1 else None,
         true_cells=true_cells if any(c is not None for c in true_cells) else None,
-        connection_lost=connection_lost,
+        robot_fault=robot_fault,
     )
     if recorder is not None:
         recorder.log_result(result)

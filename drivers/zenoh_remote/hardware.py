@@ -6,15 +6,21 @@ pick-and-places, answers camera queries and streams joint states; it never plans
 
 Nothing the bridge does can hang the caller: every query has a timeout, a result is awaited
 only while the bridge's liveliness token stands (a killed bridge is noticed within about a
-second), and ``recover`` waits for a bridge that answers again.
+second) and its joint states keep coming (a bridge that hangs with its token up is noticed
+within ``max_state_age_s``), and ``recover`` waits for a bridge that answers again. A frame
+that is not new is refused (``StaleFrameError``): one older than ``max_frame_age_s`` on the
+robot's clock, one stamped before the frame before it, or an image given before while the arm
+stood elsewhere (an old frame re-stamped: a camera's new image of a moved arm is a new image).
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import itertools
 import json
 import time
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +48,8 @@ from robots.baxter import model as baxter
 __all__ = ["ZenohHardware", "ZenohLink"]
 
 GRIPPER_TIMEOUT_S = 3.0  # how long a bridge may take for one gripper event (docs/zenoh_protocol.md §5)
+FRAMES_REMEMBERED = 16  # the newest frames' images (digests) checked against a frame given again
+MOVED_ARM_RAD = 0.05  # an arm joint this far from where it was when an image was taken: not an image of now
 
 
 @dataclass(frozen=True)
@@ -86,6 +94,8 @@ class ZenohHardware(Hardware):
         self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
         self._commands_sent = 0  # queries that may change the scene (all but camera frames)
         self._last_frame: tuple[int, CameraFrame] | None = None  # (commands sent then, frame)
+        # the newest frames fetched: (their image's digest, their stamp, the arm's joints then)
+        self._frames_seen: deque[tuple[bytes, float, np.ndarray]] = deque(maxlen=FRAMES_REMEMBERED)
         self._frames = itertools.count()
         self._served: dict[str, bool] = {}
 
@@ -119,6 +129,7 @@ class ZenohHardware(Hardware):
             raise NotConnectedError(f"no bridge for robot {self.link.robot_id!r} at {self.link.endpoint}: "
                                     f"{what} within {timeout_s:.1f} s")
         bridge.clear_lost()
+        self._frames_seen.clear()  # a bridge that restarted starts its clock (and its frames) again
 
     def recover(self, rest_position: np.ndarray | None = None) -> None:
         """Wait for a bridge that answers again (e.g. after it restarted)."""
@@ -245,9 +256,31 @@ class ZenohHardware(Hardware):
         age = self.clock() - answer.stamp
         if age > max_age:
             raise StaleFrameError(f"the camera frame is {age:.3f} s old (at most {max_age} s allowed)")
+        self._check_new_frame(answer.image, answer.stamp, state)
         frame = CameraFrame(answer.image, answer.stamp, state, key=("frame", next(self._frames)))
         self._last_frame = (self._commands_sent, frame)
         return frame
+
+    def _check_new_frame(self, image: np.ndarray, stamp: float, state: JointState) -> None:
+        """StaleFrameError for a frame that is not the camera's now: stamped before the frame
+        fetched before it, or an image fetched before (the same bytes) while an arm joint stood
+        more than MOVED_ARM_RAD from where it is now (an old frame re-stamped)."""
+        digest = hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest()
+        index = {name: i for i, name in enumerate(state.names)}
+        arm = state.position[[index[name] for name in self.arm_joint_names if name in index]]
+        seen = self._frames_seen
+        if seen and stamp < seen[-1][1]:
+            raise StaleFrameError(f"the camera frame is stamped {stamp:.3f} s, before the frame before it "
+                                  f"({seen[-1][1]:.3f} s): the bridge's frame stamps went backwards")
+        for old_digest, old_stamp, old_arm in seen:
+            if old_digest == digest and old_arm.shape == arm.shape:
+                moved = float(np.abs(arm - old_arm).max(initial=0.0))
+                if moved > MOVED_ARM_RAD:
+                    raise StaleFrameError(
+                        f"the camera frame stamped {stamp:.3f} s is the image already given at {old_stamp:.3f} s, "
+                        f"when the arm stood {moved:.2f} rad (its farthest joint) from where it stands now: the "
+                        "bridge serves an old image re-stamped")
+        seen.append((digest, stamp, arm))
 
     # -- commands ------------------------------------------------------------------------------
     def follow(self, trajectory: JointTrajectory, keep_going: KeepGoing | None = None) -> bool:
@@ -303,6 +336,12 @@ class ZenohHardware(Hardware):
             except DriverTimeoutError:
                 if time.monotonic() >= deadline:
                     raise DriverTimeoutError(f"no result for {kind} {request_id} within {allowed:.1f} s") from None
+                if bridge.fresh_state(self.link.max_state_age_s) is None:  # it hangs, its token up
+                    bridge.require_alive()
+                    self.stop()  # best effort, bounded: the bridge's watchdog holds the arm without it
+                    raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s "
+                                          f"while it executed {kind} {request_id} (its liveliness token stands: "
+                                          "the bridge hangs)") from None
                 if keep_going is not None and not stopping and not keep_going():
                     stopping = True
                     self.stop()
