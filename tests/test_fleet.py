@@ -1,11 +1,16 @@
 """One evaluation over a fleet of robots (lfp/fleet.py): two ``lfp bridge`` sims on loopback,
 each its own process behind a real Zenoh session, driven by the committed predictors. The
 results must be one robot's, start for start, whichever robot ran each start, also when one
-bridge is killed mid-run."""
+bridge is killed mid-run, killed in the middle of a pick-and-place, hangs with its liveliness
+token up, or serves stale frames (real bridges over the real simulation, made faulty)."""
 
 import json
+import multiprocessing
 import os
+import re
 import signal
+import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -14,10 +19,12 @@ import pytest
 import torch
 
 from drivers.registry import open_driver
+from drivers.zenoh_remote import messages
+from drivers.zenoh_remote.bridge import Bridge
 from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
 from lfp.cli import main
 from lfp.evaluate import evaluate
-from lfp.fleet import CheckpointPolicy, Fleet, FleetError, Robot, RobotLost, robot_names
+from lfp.fleet import CheckpointPolicy, DriverRobot, Fleet, FleetError, ProcessRobot, Robot, RobotLost, robot_names
 from core.grid import Cell
 from lfp.tasks import get_task
 from lfp.trajectory import TrajectoryResult
@@ -135,6 +142,249 @@ def test_a_robot_whose_bridge_dies_hands_its_start_to_the_other(bridges, referen
     assert [r.robot for r in results].count(b) == 1
     lines = [json.loads(line) for line in log.read_text().splitlines()]
     _assert_same(lines, one_robot)  # the log too, in the starts' order
+
+
+# -- robot faults: real bridges over the real simulation, made faulty ---------------------------
+
+
+class _FaultyBridge(Bridge):
+    """The real bridge over the real simulated Baxter, which turns faulty as the first
+    pick-and-place after :meth:`arm` begins (the trigger is the bridge's own: nothing races the
+    client), its liveliness token standing throughout unless it is killed:
+
+    * ``hang``: it answers no query from then on (each is held, never answered, so Zenoh does
+      not end it either); the pick-and-place under way finishes, joint states keep coming;
+    * ``freeze``: it hangs whole: the pick-and-place never ends, no joint state, no reply;
+    * ``old-frames``: its camera gives the frame it gave last before, with that frame's stamp;
+    * ``restamped``: that old frame, stamped with the robot's clock now;
+    * ``killed``: its process is killed (SIGKILL) a third of the way into the motion, which
+      takes wall time (the sim at 3 x real time).
+
+    What happened is written to the marker (JSON) as it turns faulty. :meth:`heal` makes it
+    a working bridge again, for the next fault."""
+
+    def __init__(self, hardware, **options):
+        super().__init__(hardware, **options)
+        self.fault, self.marker = None, None
+        self.faulty = threading.Event()
+        self.held = []  # the queries never answered
+        self.frozen = threading.Event()  # what a frozen executor waits for
+        self.last_frame = None
+
+    def arm(self, fault: str, marker: str) -> None:
+        self.heal()
+        self.fault, self.marker = fault, Path(marker)
+        self.hardware.realtime_factor = 3.0 if fault == "killed" else 0.0
+
+    def heal(self) -> None:
+        self.fault, self.last_frame = None, None
+        self.faulty.clear()
+        self.held.clear()  # dropped: Zenoh ends them (their clients are gone)
+        self.frozen.set()  # a frozen motion goes on: the watchdog stops it at once, no client beats
+        self.frozen = threading.Event()
+
+    def _turn_faulty(self, execution) -> None:
+        self.marker.write_text(json.dumps({"fault": self.fault, "pick_place": execution.id,
+                                           "duration": execution.duration}))
+        self.faulty.set()
+
+    def _kill_into(self, execution) -> None:
+        while self.hardware.clock() - execution.started < execution.duration / 3:
+            time.sleep(0.005)
+        self.marker.write_text(json.dumps({"fault": "killed", "pick_place": execution.id, "duration": execution.duration,
+                                           "into": self.hardware.clock() - execution.started,
+                                           "segment": execution.segment}))
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    def _begin(self, execution) -> None:
+        now = self.fault is not None and execution.kind == "pick_place" and not self.faulty.is_set()
+        if now:
+            self._turn_faulty(execution)  # before its executor starts
+        super()._begin(execution)
+        if now and self.fault == "killed":  # once it is under way (its start stamped)
+            threading.Thread(target=self._kill_into, args=(execution,), daemon=True).start()
+
+    def _execute(self, execution) -> None:
+        if self.fault == "freeze" and self.faulty.is_set():
+            self.frozen.wait()  # the motion does not end (until healed): no result
+        super()._execute(execution)
+
+    def _publish_joint_state(self) -> None:
+        if not (self.fault == "freeze" and self.faulty.is_set()):
+            super()._publish_joint_state()
+
+    def _serving(self, key, handle):
+        serve = super()._serving(key, handle)
+
+        def on_query(query) -> None:
+            if self.fault in ("hang", "freeze") and self.faulty.is_set():
+                self.held.append(query)
+            else:
+                serve(query)
+        return on_query
+
+    def _on_camera(self, data: bytes) -> bytes:
+        if self.fault not in ("old-frames", "restamped"):
+            return super()._on_camera(data)
+        if self.faulty.is_set() and self.last_frame is not None:
+            old = self.last_frame
+            return messages.encode_frame(old.image, old.stamp if self.fault == "old-frames" else self.hardware.clock())
+        self.last_frame = self.hardware.camera_frame()  # the sim's own frame, kept (the bridge gives it next)
+        return super()._on_camera(data)
+
+
+def _serve_faulty_bridge(port: int, robot_id: str, control) -> None:
+    """A child process: the sim bridge ``lfp bridge`` serves, made faulty; ``control`` (a pipe)
+    says which fault is next: ("arm", fault, marker) or ("heal",), each answered "ready"."""
+    from drivers.zenoh_remote.serve_sim import sim_bridge
+
+    bridge = _FaultyBridge(sim_bridge(robot_id, port).hardware, robot_id=robot_id, port=port)
+
+    def listen() -> None:
+        while True:
+            request, *arguments = control.recv()
+            getattr(bridge, request)(*arguments)
+            control.send("ready")
+
+    try:
+        bridge.start()
+        threading.Thread(target=listen, daemon=True).start()
+        control.send("ready")
+        bridge.serve_forever()
+    finally:
+        bridge.hardware.close()
+
+
+class _FaultyBridgeProcess:
+    """A :class:`_FaultyBridge` in a process of its own, started again where it was killed."""
+
+    def __init__(self) -> None:
+        self.proc = None
+
+    def arm(self, fault: str, marker: Path) -> str:
+        """Its spec once it is armed with ``fault``."""
+        if self.proc is None or not self.proc.is_alive():
+            self.stop()
+            context = multiprocessing.get_context("spawn")
+            self.port, (self.control, child) = free_port(), context.Pipe()
+            self.proc = context.Process(target=_serve_faulty_bridge, args=(self.port, "faulty", child), daemon=True)
+            self.proc.start()
+            self._wait(f"the faulty bridge did not start (exit code {self.proc.exitcode})")
+        self.control.send(("arm", fault, str(marker)))
+        self._wait(f"the faulty bridge was not armed with {fault}")
+        return f"zenoh://127.0.0.1:{self.port}/faulty"
+
+    def _wait(self, problem: str) -> None:
+        assert self.control.poll(120) and self.control.recv() == "ready", problem
+
+    def stop(self) -> None:
+        if self.proc is not None:
+            self.proc.kill()
+            self.proc.join(10)
+            self.control.close()
+
+
+FAULTS = ("hang", "freeze", "old-frames", "restamped", "killed")
+FAULT_START = STARTS[0]  # its first action is a pick-and-place
+
+
+@pytest.fixture(scope="module")
+def first_robot(bridges, reference):
+    """The first bridge's robot in a process of its own, connected once for every fault below
+    (each fleet there pairs it with a faulty robot; the fleets leave it open)."""
+    robot = ProcessRobot("first", bridges[0][0], reference[1])
+    try:
+        robot.connect()
+        yield robot
+    finally:
+        robot.close()
+
+
+class _Eager(DriverRobot):
+    """A driver in this process that says when it begins its first trajectory."""
+
+    def __init__(self, name, driver):
+        super().__init__(name, driver)
+        self.running = threading.Event()
+
+    def run(self, start, max_steps):
+        self.running.set()
+        return super().run(start, max_steps)
+
+
+class _Second(Robot):
+    """A robot that begins only once ``first`` runs a trajectory: ``first`` takes the first start."""
+
+    def __init__(self, robot, first: _Eager):
+        self.robot, self.first, self.name = robot, first, robot.name
+
+    def connect(self):
+        self.robot.connect()
+
+    def begin(self, make_policy, task):
+        assert self.first.running.wait(120), f"{self.first.name} never began"
+        self.robot.begin(make_policy, task)
+
+    def run(self, start, max_steps):
+        return self.robot.run(start, max_steps)
+
+    def close(self):
+        pass  # the fixture's
+
+
+@pytest.fixture(scope="module")
+def faulty_bridge():
+    bridge = _FaultyBridgeProcess()
+    yield bridge
+    bridge.stop()
+
+
+@pytest.mark.parametrize("fault", FAULTS)  # killed last: the others share one bridge process
+def test_a_robot_fault_mid_trajectory_hands_the_start_to_the_other_robot(first_robot, faulty_bridge, reference,
+                                                                       fault, tmp_path):
+    """A bridge that hangs (its token up), freezes, serves stale or re-stamped frames, or dies in
+    the middle of its first pick-and-place: its start is no failure of the policy but runs again,
+    from scratch, on the other robot; the result is one robot's, the report says why it left."""
+    one_robot, calibration = reference
+    marker = tmp_path / "fault.json"
+    doomed = _Eager(f"faulty-{fault}", open_driver(faulty_bridge.arm(fault, marker), calibration))
+    fleet = Fleet([doomed, _Second(first_robot, doomed)])
+    try:
+        doomed.connect()
+        results = fleet.evaluate(POLICY, TASK, [FAULT_START], MAX_STEPS, progress=False)
+    finally:
+        doomed.close()
+    happened = json.loads(marker.read_text())  # it turned faulty in a pick-and-place
+    assert happened["fault"] == fault and happened["duration"] > 0, happened
+    _assert_same([r.to_dict() for r in results], [one_robot[STARTS.index(FAULT_START)]])  # run again on the first
+    report = {robot["name"]: robot for robot in fleet.report()}
+    assert report["first"] == {"name": "first", "starts": 1, "dropped": None}, report
+    assert report[doomed.name]["starts"] == 0 and report[doomed.name]["dropped"] is not None, report
+    assert re.fullmatch(rf"{TASK.name} from {re.escape(str(FAULT_START))}: {WHY[fault]}.*",
+                        report[doomed.name]["dropped"]), report[doomed.name]
+    proc = faulty_bridge.proc
+    if fault == "killed":  # by SIGKILL, in the middle of the motion
+        proc.join(10)
+        assert proc.exitcode == -signal.SIGKILL, proc.exitcode
+        assert 0 < happened["into"] < happened["duration"], happened
+    else:
+        assert proc.is_alive()  # its token stood to the end: a hang, not a death
+
+
+# How each fault reads in the fleet's report: a robot fault, the error's class and what it says.
+WHY = {
+    "hang": r"robot fault: DriverTimeoutError: \S+: no reply from the bridge within 1 s",
+    "freeze": r"robot fault: StaleFrameError: no joint state from the bridge in the last 0.5 s while it executed "
+              r"pick_place \S+, its liveliness token still up \(a bridge that hangs\)",
+    "old-frames": r"robot fault: StaleFrameError: the camera frame is \d+\.\d+ s old \(at most 0.5 s allowed\)",
+    "restamped": r"robot fault: StaleFrameError: the camera frame stamped \d+\.\d+ s is the image already given at "
+                 r"\d+\.\d+ s, when the arm stood \d\.\d+ rad .* the bridge serves an old image re-stamped",
+    # killed: its token goes with its process, noticed within about a second; where its states
+    # stopping is noticed first (0.5 s), the client says so, the token not yet seen gone
+    "killed": r"robot fault: (BridgeLostError: the bridge for robot '\S+' went away \(liveliness token \S+ withdrawn\) "
+              r"before the result of \S+|StaleFrameError: no joint state from the bridge in the last 0.5 s while "
+              r"it executed pick_place \S+, its liveliness token still up)",
+}
 
 
 # -- the fleet's rules, with robots that are test doubles --------------------------------------

@@ -30,6 +30,7 @@ import zenoh
 from core.errors import (
     BridgeLostError,
     CommandRefusedError,
+    ConnectionLostError,
     DriverError,
     DriverTimeoutError,
     MotionError,
@@ -171,11 +172,18 @@ class ZenohHardware(Hardware):
 
     def query(self, key: str, payload: bytes, timeout_s: float) -> bytes:
         """The bridge's reply to one query; BridgeLostError, NotServedError (nothing serves
-        ``key``) or DriverTimeoutError otherwise."""
+        ``key``) or DriverTimeoutError otherwise. Nothing serving a key that every bridge serves
+        (all but the simulation's) is a bridge gone under the query: ConnectionLostError."""
         bridge = self._open_bridge()
         if key != self.keys.camera:
             self._commands_sent += 1
-        return bridge.query(key, payload, timeout_s)
+        try:
+            return bridge.query(key, payload, timeout_s)
+        except NotServedError as error:
+            if key in (self.keys.sim_reset_puck, self.keys.sim_empty_scene):
+                raise
+            raise ConnectionLostError(f"{error}, which every bridge serves: the bridge went away under the "
+                                      "query (its liveliness token not yet seen withdrawn)") from None
 
     @staticmethod
     def _check_reply(answer, what: str) -> None:
@@ -340,8 +348,8 @@ class ZenohHardware(Hardware):
                     bridge.require_alive()
                     self.stop()  # best effort, bounded: the bridge's watchdog holds the arm without it
                     raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s "
-                                          f"while it executed {kind} {request_id} (its liveliness token stands: "
-                                          "the bridge hangs)") from None
+                                          f"while it executed {kind} {request_id}, its liveliness token still up "
+                                          "(a bridge that hangs)") from None
                 if keep_going is not None and not stopping and not keep_going():
                     stopping = True
                     self.stop()
