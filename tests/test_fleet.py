@@ -288,16 +288,48 @@ FAULTS = ("hang", "freeze", "old-frames", "restamped", "killed")
 FAULT_START = STARTS[0]  # its first action is a pick-and-place
 
 
+class _FirstRobot(Robot):
+    """The first bridge's robot in a process of its own, which begins only once ``doomed`` runs a
+    trajectory (so the faulty robot takes the start first). The process is connected once and
+    shared by the fleets below (``shared``); a fault of its own (a starved machine) closes it, so
+    that the next fleet gets a fresh one instead of failing too."""
+
+    name = "first"
+
+    def __init__(self, shared: dict, spec: str, calibration: Path, doomed: "_Eager"):
+        self.shared, self.spec, self.calibration, self.doomed = shared, spec, calibration, doomed
+
+    def connect(self):
+        if self.shared.get("robot") is None:
+            robot = ProcessRobot(self.name, self.spec, self.calibration)
+            robot.connect()
+            self.shared["robot"] = robot
+
+    def begin(self, make_policy, task):
+        assert self.doomed.running.wait(120), f"{self.doomed.name} never began"
+        self._lost_or(self.shared["robot"].begin, make_policy, task)
+
+    def run(self, start, max_steps):
+        return self._lost_or(self.shared["robot"].run, start, max_steps)
+
+    def _lost_or(self, call, *arguments):
+        try:
+            return call(*arguments)
+        except RobotLost:
+            self.shared.pop("robot").close()
+            raise
+
+    def close(self):
+        pass  # the fixture's
+
+
 @pytest.fixture(scope="module")
 def first_robot(bridges, reference):
-    """The first bridge's robot in a process of its own, connected once for every fault below
-    (each fleet there pairs it with a faulty robot; the fleets leave it open)."""
-    robot = ProcessRobot("first", bridges[0][0], reference[1])
-    try:
-        robot.connect()
-        yield robot
-    finally:
-        robot.close()
+    """Where the faults' fleets keep their first robot (see :class:`_FirstRobot`)."""
+    shared = {}
+    yield shared
+    if shared.get("robot") is not None:
+        shared["robot"].close()
 
 
 class _Eager(DriverRobot):
@@ -312,26 +344,6 @@ class _Eager(DriverRobot):
         return super().run(start, max_steps)
 
 
-class _Second(Robot):
-    """A robot that begins only once ``first`` runs a trajectory: ``first`` takes the first start."""
-
-    def __init__(self, robot, first: _Eager):
-        self.robot, self.first, self.name = robot, first, robot.name
-
-    def connect(self):
-        self.robot.connect()
-
-    def begin(self, make_policy, task):
-        assert self.first.running.wait(120), f"{self.first.name} never began"
-        self.robot.begin(make_policy, task)
-
-    def run(self, start, max_steps):
-        return self.robot.run(start, max_steps)
-
-    def close(self):
-        pass  # the fixture's
-
-
 @pytest.fixture(scope="module")
 def faulty_bridge():
     bridge = _FaultyBridgeProcess()
@@ -340,16 +352,17 @@ def faulty_bridge():
 
 
 @pytest.mark.parametrize("fault", FAULTS)  # killed last: the others share one bridge process
-def test_a_robot_fault_mid_trajectory_hands_the_start_to_the_other_robot(first_robot, faulty_bridge, reference,
-                                                                       fault, tmp_path):
+def test_a_robot_fault_mid_trajectory_hands_the_start_to_the_other_robot(bridges, reference, first_robot,
+                                                                       faulty_bridge, fault, tmp_path):
     """A bridge that hangs (its token up), freezes, serves stale or re-stamped frames, or dies in
     the middle of its first pick-and-place: its start is no failure of the policy but runs again,
     from scratch, on the other robot; the result is one robot's, the report says why it left."""
     one_robot, calibration = reference
     marker = tmp_path / "fault.json"
     doomed = _Eager(f"faulty-{fault}", open_driver(faulty_bridge.arm(fault, marker), calibration))
-    fleet = Fleet([doomed, _Second(first_robot, doomed)])
+    fleet = Fleet([doomed, _FirstRobot(first_robot, bridges[0][0], calibration, doomed)])
     try:
+        fleet.robots[1].connect()
         doomed.connect()
         results = fleet.evaluate(POLICY, TASK, [FAULT_START], MAX_STEPS, progress=False)
     finally:
@@ -378,7 +391,8 @@ WHY = {
               r"pick_place \S+, its liveliness token still up \(a bridge that hangs\)",
     "old-frames": r"robot fault: StaleFrameError: the camera frame is \d+\.\d+ s old \(at most 0.5 s allowed\)",
     "restamped": r"robot fault: StaleFrameError: the camera frame stamped \d+\.\d+ s is the image already given at "
-                 r"\d+\.\d+ s, when the arm stood \d\.\d+ rad .* the bridge serves an old image re-stamped",
+                 r"\d+\.\d+ s, (when the arm stood \d\.\d+ rad \(its farthest joint\) from where it stands now|"
+                 r"before a pick-and-place carried the puck): the bridge serves an old image re-stamped",
     # killed: its token goes with its process, noticed within about a second; where its states
     # stopping is noticed first (0.5 s), the client says so, the token not yet seen gone
     "killed": r"robot fault: (BridgeLostError: the bridge for robot '\S+' went away \(liveliness token \S+ withdrawn\) "

@@ -50,7 +50,7 @@ __all__ = ["ZenohHardware", "ZenohLink"]
 
 GRIPPER_TIMEOUT_S = 3.0  # how long a bridge may take for one gripper event (docs/zenoh_protocol.md §5)
 FRAMES_REMEMBERED = 16  # the newest frames' images (digests) checked against a frame given again
-MOVED_ARM_RAD = 0.05  # an arm joint this far from where it was when an image was taken: not an image of now
+MOVED_ARM_RAD = 0.01  # an arm joint this far from where it was when an image was taken: not an image of now
 
 
 @dataclass(frozen=True)
@@ -95,8 +95,12 @@ class ZenohHardware(Hardware):
         self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
         self._commands_sent = 0  # queries that may change the scene (all but camera frames)
         self._last_frame: tuple[int, CameraFrame] | None = None  # (commands sent then, frame)
-        # the newest frames fetched: (their image's digest, their stamp, the arm's joints then)
-        self._frames_seen: deque[tuple[bytes, float, np.ndarray]] = deque(maxlen=FRAMES_REMEMBERED)
+        # the newest frames fetched: (their image's digest, their stamp, the arm's joints then,
+        # (the sim's puck resets, the pick-and-places since that carried something) by then)
+        self._frames_seen: deque[tuple[bytes, float, np.ndarray, tuple[int, int]]] = deque(maxlen=FRAMES_REMEMBERED)
+        # A pick-and-place whose gripper closed on something changed the scene for good, until
+        # the sim's reset_puck puts back a scene seen before, to the last bit.
+        self._scene = (0, 0)  # (puck resets, pick-and-places that carried something since)
         self._frames = itertools.count()
         self._served: dict[str, bool] = {}
 
@@ -272,7 +276,8 @@ class ZenohHardware(Hardware):
     def _check_new_frame(self, image: np.ndarray, stamp: float, state: JointState) -> None:
         """StaleFrameError for a frame that is not the camera's now: stamped before the frame
         fetched before it, or an image fetched before (the same bytes) while an arm joint stood
-        more than MOVED_ARM_RAD from where it is now (an old frame re-stamped)."""
+        more than MOVED_ARM_RAD from where it is now, or before a pick-and-place carried
+        something (since the sim's last reset_puck): an old frame re-stamped."""
         digest = hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest()
         index = {name: i for i, name in enumerate(state.names)}
         arm = state.position[[index[name] for name in self.arm_joint_names if name in index]]
@@ -280,15 +285,16 @@ class ZenohHardware(Hardware):
         if seen and stamp < seen[-1][1]:
             raise StaleFrameError(f"the camera frame is stamped {stamp:.3f} s, before the frame before it "
                                   f"({seen[-1][1]:.3f} s): the bridge's frame stamps went backwards")
-        for old_digest, old_stamp, old_arm in seen:
-            if old_digest == digest and old_arm.shape == arm.shape:
-                moved = float(np.abs(arm - old_arm).max(initial=0.0))
-                if moved > MOVED_ARM_RAD:
-                    raise StaleFrameError(
-                        f"the camera frame stamped {stamp:.3f} s is the image already given at {old_stamp:.3f} s, "
-                        f"when the arm stood {moved:.2f} rad (its farthest joint) from where it stands now: the "
-                        "bridge serves an old image re-stamped")
-        seen.append((digest, stamp, arm))
+        for old_digest, old_stamp, old_arm, scene in seen:
+            if old_digest != digest:
+                continue
+            moved = float(np.abs(arm - old_arm).max(initial=0.0)) if old_arm.shape == arm.shape else np.inf
+            if moved > MOVED_ARM_RAD or (scene[0] == self._scene[0] and scene[1] < self._scene[1]):
+                since = (f"when the arm stood {moved:.3f} rad (its farthest joint) from where it stands now"
+                         if moved > MOVED_ARM_RAD else "before a pick-and-place carried the puck")
+                raise StaleFrameError(f"the camera frame stamped {stamp:.3f} s is the image already given at "
+                                      f"{old_stamp:.3f} s, {since}: the bridge serves an old image re-stamped")
+        seen.append((digest, stamp, arm, self._scene))
 
     # -- commands ------------------------------------------------------------------------------
     def follow(self, trajectory: JointTrajectory, keep_going: KeepGoing | None = None) -> bool:
@@ -324,6 +330,8 @@ class ZenohHardware(Hardware):
         if result.outcome != "succeeded":
             raise MotionError(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
                               f"({wire.SEGMENTS[result.segment - 1]}): {result.error}")
+        if result.closed_on_object:
+            self._scene = (self._scene[0], self._scene[1] + 1)
         return PickPlaceReport(True, 3, result.closed_on_object, result.duration)
 
     def _command(self, kind: str, request_id: str, payload: bytes, decode_answer, duration: float,
@@ -384,6 +392,7 @@ class ZenohHardware(Hardware):
         answer = wire.decode_reply(self.query(self.keys.sim_reset_puck, wire.encode_reset_puck(cell, arm_position),
                                               self.link.slow_query_timeout_s))
         self._check_reply(answer, f"reset_puck({cell})")
+        self._scene = (self._scene[0] + 1, 0)
         if arm_position is not None:  # the arm is where it was set: no need to wait for a state that says so
             self._arm_after_command = (np.asarray(arm_position, dtype=float), time.monotonic())
         else:
