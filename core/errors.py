@@ -12,8 +12,8 @@ driver error (``MotionError``: the arm could not move the puck) is the task goin
 that still works; it is a failure of the task once the robot recovers.
 """
 
-__all__ = ["DriverError", "RobotFaultError", "NotConnectedError", "ConnectionLostError", "BridgeLostError", "NotServedError",
-           "CommandRefusedError", "DriverTimeoutError", "StaleFrameError", "MotionError"]
+__all__ = ["DriverError", "RobotFaultError", "NotConnectedError", "ConnectionLostError", "BridgeLostError",
+           "NotServedError", "CommandRefusedError", "DriverTimeoutError", "StaleFrameError", "MotionError"]
 
 
 class DriverError(RuntimeError):

@@ -191,9 +191,9 @@ class _FaultyBridge(Bridge):
     def _kill_into(self, execution) -> None:
         while self.hardware.clock() - execution.started < execution.duration / 3:
             time.sleep(0.005)
-        self.marker.write_text(json.dumps({"fault": "killed", "pick_place": execution.id, "duration": execution.duration,
-                                           "into": self.hardware.clock() - execution.started,
-                                           "segment": execution.segment}))
+        self.marker.write_text(json.dumps({"fault": "killed", "pick_place": execution.id,
+                                           "duration": execution.duration, "segment": execution.segment,
+                                           "into": self.hardware.clock() - execution.started}))
         os.kill(os.getpid(), signal.SIGKILL)
 
     def _begin(self, execution) -> None:

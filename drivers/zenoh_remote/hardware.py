@@ -10,7 +10,8 @@ second) and its joint states keep coming (a bridge that hangs with its token up 
 within ``max_state_age_s``), and ``recover`` waits for a bridge that answers again. A frame
 that is not new is refused (``StaleFrameError``): one older than ``max_frame_age_s`` on the
 robot's clock, one stamped before the frame before it, or an image given before while the arm
-stood elsewhere (an old frame re-stamped: a camera's new image of a moved arm is a new image).
+stood elsewhere or before a pick-and-place carried the puck (an old frame re-stamped: a camera's
+image of a changed scene is a new image).
 """
 
 from __future__ import annotations
