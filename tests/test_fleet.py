@@ -14,10 +14,13 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import torch
 
+from core.errors import BridgeLostError, DriverTimeoutError, MotionError, NotConnectedError, StaleFrameError
+from core.grid import Action
 from drivers.registry import open_driver
 from drivers.zenoh_remote import messages
 from drivers.zenoh_remote.bridge import Bridge
@@ -26,6 +29,7 @@ from lfp.cli import main
 from lfp.evaluate import evaluate
 from lfp.fleet import CheckpointPolicy, DriverRobot, Fleet, FleetError, ProcessRobot, Robot, RobotLost, robot_names
 from core.grid import Cell
+from lfp.policy import Decision
 from lfp.tasks import get_task
 from lfp.trajectory import TrajectoryResult
 
@@ -440,6 +444,59 @@ def test_the_run_fails_only_when_no_robot_is_left_and_keeps_its_lines(tmp_path):
         fleet.evaluate(None, TASK, STARTS, 1, log, progress=False)
     lines = [TrajectoryResult.from_dict(json.loads(line)) for line in log.read_text().splitlines()]
     assert sorted(line.start for line in lines) == sorted(STARTS[:3])  # the three that finished, kept
+
+
+class _FailingArm:
+    """A driver double (no transport below it) whose every action fails with ``failure``;
+    ``recover()`` fails with ``recovery`` if one is given."""
+
+    def __init__(self, failure, recovery=None):
+        self.failure, self.recovery, self.recovered = failure, recovery, 0
+
+    def reset_puck(self, cell):
+        pass
+
+    def observe(self):
+        return SimpleNamespace(image=None)  # what the policy double looks at: nothing
+
+    def perform(self, action):
+        raise self.failure
+
+    def recover(self):
+        self.recovered += 1
+        if self.recovery is not None:
+            raise self.recovery
+
+
+class _GoesRight:
+    mode, metric = "sequence", "mse"
+
+    def reset(self):
+        pass
+
+    def decide(self, image, puck_cell=None):
+        return Decision(Action.RIGHT, {"mse": {}}, "mse", None, None, None)
+
+
+@pytest.mark.parametrize("failure, recovery, lost", [
+    (MotionError("the arm did not follow its trajectory"), None, None),  # a task failure: a result
+    (MotionError("the arm did not follow its trajectory"), NotConnectedError("no bridge"), "then it could not recover"),
+    (DriverTimeoutError("no reply from the bridge within 1 s"), None, "robot fault: DriverTimeoutError: no reply"),
+    (StaleFrameError("the camera frame is 2.0 s old"), None, "robot fault: StaleFrameError: the camera frame"),
+    (BridgeLostError("the bridge is gone"), None, "robot fault: BridgeLostError: the bridge is gone"),
+])
+def test_a_robot_fault_is_no_result_but_a_task_failure_is(failure, recovery, lost):
+    arm = _FailingArm(failure, recovery)
+    robot = DriverRobot("r", arm)
+    robot.begin(lambda driver, task: _GoesRight(), TASK)
+    if lost is None:
+        result = robot.run(STARTS[0], MAX_STEPS)  # the robot recovered: the policy failed the task
+        assert (result.success, result.robot, result.error) == (False, "r", f"MotionError: {failure}")
+        assert arm.recovered == 1
+    else:
+        with pytest.raises(RobotLost, match=re.escape(lost)):
+            robot.run(STARTS[0], MAX_STEPS)
+        assert arm.recovered == (recovery is not None)  # a robot fault is not recovered from: it leaves
 
 
 def test_a_bug_in_a_robot_stops_the_run_instead_of_moving_its_starts():
