@@ -20,12 +20,11 @@ import functools
 import hashlib
 import itertools
 import json
+import logging
 import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-
-import logging
 
 import numpy as np
 import zenoh
@@ -89,6 +88,15 @@ class ZenohLink:
             return zenoh.Config.from_json5(json.dumps(default_zenoh_config("client", int(port), host=host)))
         except ValueError as error:
             raise ValueError(f"bad Zenoh endpoint {self.endpoint!r} (expected tcp/HOST:PORT): {error}") from None
+
+
+def _motion_failure(message: str, reason: str | None) -> DriverError:
+    """A command that did not succeed: a ``MotionError``, but for a bridge that stopped it because
+    this client's heartbeats stopped coming (the link, or this machine, stalled), which is the
+    link's fault, not the motion's: ``ConnectionLostError``."""
+    if (reason or "").startswith(("client heartbeat lost", "heartbeat lost")):
+        return ConnectionLostError(f"{message} (the bridge's watchdog: the link to it stalled)")
+    return MotionError(message)
 
 
 class ZenohHardware(Hardware):
@@ -328,7 +336,7 @@ class ZenohHardware(Hardware):
         if result.outcome == "stopped" and keep_going is not None:
             return False
         if result.outcome != "succeeded":
-            raise MotionError(f"trajectory {request_id} {result.outcome}: {result.error}")
+            raise _motion_failure(f"trajectory {request_id} {result.outcome}: {result.error}", result.error)
         return True  # where the arm ended: the result's final position (joint_state)
 
     def pick_place(self, motion: PickPlaceMotion, keep_going: KeepGoing | None = None) -> PickPlaceReport:
@@ -351,8 +359,8 @@ class ZenohHardware(Hardware):
         if result.outcome == "stopped" and keep_going is not None:
             return PickPlaceReport(False, result.segment, result.closed_on_object, result.duration)
         if result.outcome != "succeeded":
-            raise MotionError(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
-                              f"({wire.SEGMENTS[result.segment - 1]}): {result.error}")
+            raise _motion_failure(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
+                                  f"({wire.SEGMENTS[result.segment - 1]}): {result.error}", result.error)
         if result.closed_on_object:
             self._scene = (self._scene[0], self._scene[1] + 1)
         return PickPlaceReport(True, 3, result.closed_on_object, result.duration)
