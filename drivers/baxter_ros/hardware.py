@@ -132,6 +132,10 @@ class BaxterRosHardware(Hardware):
 
         m, c, t, s = baxter_core_msgs(), control_msgs(), self.config.topics, self.config.sim_topics
         self._msgs, self._control = m, c
+        # actionlib's SimpleActionClient logs an error for every status update of a goal it has
+        # finished with once the next is sent (one goal after another is how this is used).
+        logging.getLogger("rosout").addFilter(
+            lambda record: "goal handle that we're not tracking" not in record.getMessage())
         try:
             rospy.init_node(self.config.node_name, anonymous=True, disable_signals=True)
         except rospy.exceptions.ROSException as error:

@@ -165,6 +165,11 @@ class BaxterStandIn:
         while not self._stop.is_set():
             self._scene_changed.clear()
             started = time.monotonic()
+            if self._moving.locked() and self.hardware.realtime_factor == 0:
+                # Faster than real time, a camera could not follow the motion anyway: the frames
+                # worth taking are the ones a command leaves, taken the moment it ends.
+                self._scene_changed.wait(0.1)
+                continue
             try:
                 taken = self._now()
                 frame = self.hardware.camera_frame()
