@@ -97,14 +97,8 @@ def serve_sim_bridge(robot_id: str, port: int, config: Path | None, realtime_fac
     ``camera``: a camera spec whose frames are served instead of the sim's renders."""
     from drivers.zenoh_remote.serve_sim import sim_bridge
 
-    bridge = sim_bridge(robot_id, port, realtime_factor=realtime_factor, config=config, recorder=recorder,
-                        camera=camera)
-    try:
-        with bridge:
-            on_ready()
-            bridge.serve_forever()
-    finally:
-        bridge.hardware.close()
+    _serve(sim_bridge(robot_id, port, realtime_factor=realtime_factor, config=config, recorder=recorder,
+                      camera=camera), on_ready)
 
 
 def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_topic: str | None,
@@ -114,16 +108,16 @@ def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_to
     ``video:PATH``) read by OpenCV on the bridge's machine."""
     from drivers.baxter_ros.hardware import BaxterRosConfig, BaxterRosHardware
     from drivers.baxter_ros.topics import BaxterTopics
+    from drivers.cameras.camera_override import with_camera
     from drivers.zenoh_remote.bridge import Bridge
 
     topics = BaxterTopics(camera=camera_topic) if camera_topic else BaxterTopics()
-    hardware = BaxterRosHardware(BaxterRosConfig(topics=topics))
-    if camera is not None:
-        from drivers.cameras.camera_override import CameraOverride
-        from drivers.cameras.registry import open_camera
+    hardware = with_camera(BaxterRosHardware(BaxterRosConfig(topics=topics)), camera)
+    _serve(Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder), on_ready)
 
-        hardware = CameraOverride(hardware, open_camera(camera))
-    bridge = Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder)
+
+def _serve(bridge, on_ready: Callable[[], None]) -> None:
+    """Serve ``bridge`` until stopped, ``on_ready()`` once it listens; its hardware closed after."""
     try:
         with bridge:
             on_ready()

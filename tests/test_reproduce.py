@@ -122,8 +122,9 @@ def test_the_workers_train_with_the_reproductions_recipes(quick_run):
 
 def test_a_second_run_keeps_what_matches_and_gives_the_same_figures(quick_run, tmp_path, capsys):
     # One more run does both checks: resuming (the data and the action predictors' checkpoints are
-    # there and match, so they are kept) and determinism (the experts train again with the same
-    # seed, and every figure, the evaluations' included, comes out the same).
+    # there and match, so they are kept) and determinism (the expert trains again with the same
+    # seed, and every figure, the evaluations' included, comes out the same). On one of the two
+    # tasks: the other would check the same twice, at a minute of the suite's time.
     import shutil
 
     again = tmp_path / "again"
@@ -134,15 +135,22 @@ def test_a_second_run_keeps_what_matches_and_gives_the_same_figures(quick_run, t
             shutil.copy2(path, again / "models" / path.name)
     mtimes = {n: (again / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in kept}
     capsys.readouterr()
-    assert main(["reproduce", "--quick", "--out", str(again), "--data", str(quick_run / "data")]) == 0
+    task = "pushpull"
+    assert main(["reproduce", "--quick", "--task", task, "--out", str(again), "--data", str(quick_run / "data")]) == 0
     err = capsys.readouterr().err
-    assert f"0 episodes recorded, {len(all_episodes())} already complete" in err
+    assert f"0 episodes recorded, {len(all_episodes([task]))} already complete" in err
     assert {n: (again / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in kept} == mtimes
     assert all(f"train {n}: kept the existing checkpoint" in err for n in kept)
-    assert not any(f"train {n}: kept the existing checkpoint" in err for n in TASKS)  # trained again
+    assert f"train {task}: kept the existing checkpoint" not in err  # trained again
     first, second = (json.loads((path / "metrics.json").read_text()) for path in (quick_run, again))
-    for key in ("tasks", "metric_comparison", "predictors", "prediction_check", "errors"):
-        assert first[key] == second[key], key
+    assert set(second["tasks"]) == {task}
+    for key in ("tasks", "prediction_check"):
+        assert first[key][task] == second[key][task], key
+    for metric, by_task in second["metric_comparison"].items():
+        assert first["metric_comparison"][metric][task] == by_task[task], metric
+    for name, figures in second["predictors"].items():
+        assert first["predictors"][name] == figures, name
+    assert first["errors"] == second["errors"] == []
 
 
 def test_the_full_default_keeps_the_papers_protocol_on_the_cpu():
@@ -273,7 +281,7 @@ def _recipes_as_code():
                                          learning_rate=5e-3, learning_rate_after_drop=5e-3 / 10,
                                          retrain_above_ratio=0.0, retrains=0),
                    window=2)),
-        starts_per_task=3, compare_starts_per_task=2, max_steps=12, strip_starts=1)
+        starts_per_task=3, compare_starts_per_task=1, max_steps=12, strip_starts=1)
     return full, quick
 
 

@@ -143,9 +143,10 @@ class BaxterRosHardware(Hardware):
                 raise DriverError(f"cannot start the ROS node: {error}") from None
         self._subscribers = [
             rospy.Subscriber(t.joint_states, RosJointState, self._on_joint_state, queue_size=20, tcp_nodelay=True),
-            rospy.Subscriber(t.camera, Image, self._on_image, queue_size=1, buff_size=2 ** 24, tcp_nodelay=True),
-            rospy.Subscriber(t.robot_state, m.AssemblyState, self._on_robot_state, queue_size=2),
-            rospy.Subscriber(t.gripper_state, m.EndEffectorState, self._on_gripper_state, queue_size=10,
+            rospy.Subscriber(t.camera, Image, self._keep_latest("_image"), queue_size=1, buff_size=2 ** 24,
+                             tcp_nodelay=True),
+            rospy.Subscriber(t.robot_state, m.AssemblyState, self._keep_latest("_robot_state"), queue_size=2),
+            rospy.Subscriber(t.gripper_state, m.EndEffectorState, self._keep_latest("_gripper_state"), queue_size=10,
                              tcp_nodelay=True),
             # The action's results again, for their stamps: when the robot ended the motion, on its clock.
             rospy.Subscriber(t.trajectory_action + "/result", c.FollowJointTrajectoryActionResult, self._on_result,
@@ -201,20 +202,13 @@ class BaxterRosHardware(Hardware):
             self._states.append(state)
             self._changed.notify_all()
 
-    def _on_image(self, msg) -> None:
-        with self._changed:
-            self._image = msg
-            self._changed.notify_all()
-
-    def _on_robot_state(self, msg) -> None:
-        with self._changed:
-            self._robot_state = msg
-            self._changed.notify_all()
-
-    def _on_gripper_state(self, msg) -> None:
-        with self._changed:
-            self._gripper_state = msg
-            self._changed.notify_all()
+    def _keep_latest(self, attribute: str):
+        """A callback that keeps the latest message in ``attribute`` and wakes whoever waits."""
+        def keep(msg) -> None:
+            with self._changed:
+                setattr(self, attribute, msg)
+                self._changed.notify_all()
+        return keep
 
     def _on_result(self, msg) -> None:
         with self._changed:
@@ -263,8 +257,10 @@ class BaxterRosHardware(Hardware):
                        lambda: f"no joint state on {self.config.topics.joint_states} after the last command")
 
     def _state_near(self, stamp: float) -> JointState:
+        """The joint state nearest ``stamp`` among those since the last motion ended (the arm at
+        rest where it ended: one from before may show it on its way)."""
         with self._changed:
-            states = list(self._states)
+            states = [s for s in self._states if s.stamp >= self._motion_ended] or list(self._states)
         return min(states, key=lambda s: abs(s.stamp - stamp))
 
     def camera_frame(self) -> CameraFrame:

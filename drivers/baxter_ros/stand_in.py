@@ -147,10 +147,11 @@ class BaxterStandIn:
         next_time = time.monotonic()
         while not self._stop.is_set():
             if "joint_states" not in self.dropped:
+                stamp = self._now()  # before the read: a state stamped after a result was read after it
                 state = self.hardware.joint_state()
                 msg = self._JointState(name=list(state.names), position=state.position.tolist(),
                                        velocity=state.velocity.tolist(), effort=[])
-                msg.header.stamp = self._now()
+                msg.header.stamp = stamp
                 self._pub_joints.publish(msg)
             next_time += period
             time.sleep(max(0.0, next_time - time.monotonic()))

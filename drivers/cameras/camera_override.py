@@ -28,7 +28,7 @@ from core.errors import DriverError
 from drivers.cameras.camera import Camera
 from drivers.hardware import CameraFrame, Hardware
 
-__all__ = ["DEFAULT_MAX_AGE_MS", "CameraOverride"]
+__all__ = ["DEFAULT_MAX_AGE_MS", "CameraOverride", "with_camera"]
 
 DEFAULT_MAX_AGE_MS = 500.0  # the protocol's frame age limit (drivers.zenoh_remote.conformance)
 _NOT_OFFERED = frozenset({"empty_scene"})
@@ -134,3 +134,13 @@ class CameraOverride(Hardware):
         if name in _NOT_OFFERED or name.startswith("__") or name in ("hardware", "camera"):
             raise AttributeError(name)
         return getattr(self.hardware, name)
+
+
+def with_camera(hardware: Hardware, spec: str | None) -> Hardware:
+    """``hardware`` seeing through the camera ``spec`` names (``usb:0``, ``video:PATH``; see
+    ``drivers.cameras.registry``), or ``hardware`` itself where ``spec`` is None."""
+    if spec is None:
+        return hardware
+    from drivers.cameras.registry import open_camera
+
+    return CameraOverride(hardware, open_camera(spec))

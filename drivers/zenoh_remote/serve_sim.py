@@ -42,12 +42,9 @@ def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | N
                             get_perturbation(perturbation) if perturbation else None,
                             realtime_factor=check_positive("realtime_factor", realtime_factor, allow_zero=True),
                             check_every_s=check_every_s)
-    if camera is not None:
-        from drivers.cameras.camera_override import CameraOverride
-        from drivers.cameras.registry import open_camera
+    from drivers.cameras.camera_override import with_camera
 
-        hardware = CameraOverride(hardware, open_camera(camera))
-    return Bridge(hardware, robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s, recorder=recorder)
+    return Bridge(with_camera(hardware, camera), robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s, recorder=recorder)
 
 
 def main(argv: list[str] | None = None) -> None:
