@@ -395,8 +395,8 @@ WHY = {
               r"pick_place \S+, its liveliness token still up \(a bridge that hangs\)",
     "old-frames": r"robot fault: StaleFrameError: the camera frame is \d+\.\d+ s old \(at most 0.5 s allowed\)",
     "restamped": r"robot fault: StaleFrameError: the camera frame stamped \d+\.\d+ s is the image already given at "
-                 r"\d+\.\d+ s, (when the arm stood \d\.\d+ rad \(its farthest joint\) from where it stands now|"
-                 r"before a pick-and-place carried the puck): the bridge serves an old image re-stamped",
+                 r"\d+\.\d+ s, when the arm stood \d\.\d+ rad \(its farthest joint\) from where it stands now: "
+                 r"the bridge serves an old image re-stamped",
     # killed: its token goes with its process, noticed within about a second; where its states
     # stopping is noticed first (0.5 s), the client says so, the token not yet seen gone
     "killed": r"robot fault: (BridgeLostError: the bridge for robot '\S+' went away \(liveliness token \S+ withdrawn\) "

@@ -18,6 +18,7 @@ from core.errors import (
 )
 from drivers.registry import open_driver
 from core.types import JointTrajectory
+from drivers.zenoh_remote.hardware import ZenohHardware, ZenohLink
 from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
 from lfp.evaluate import evaluate
 from core.grid import Action, Cell
@@ -189,3 +190,23 @@ def test_an_observation_reuses_the_cameras_latest_frame_until_something_is_sent(
         assert np.array_equal(remote.observe().image, first.image) and len(fetched) == 2
     finally:
         hardware.query = real
+
+
+
+def test_the_same_image_with_the_arm_where_it_was_is_no_stale_frame():
+    # A deterministic simulation renders a puck carried away and put back where it was (the arm
+    # at the same retract) to the same bytes: that is the camera's now. The same bytes with the
+    # arm elsewhere are an old frame re-stamped.
+    from core.types import JointState
+
+    hardware = ZenohHardware(ZenohLink(robot_id="unit"))
+    names = hardware.arm_joint_names
+    image = np.zeros((4, 4, 3), dtype=np.uint8)
+    here = JointState(names, np.zeros(len(names)), np.zeros(len(names)), 0.0)
+    hardware._check_new_frame(image, 1.0, here)
+    hardware._check_new_frame(image, 2.0, here)  # carried away and back: no error
+    moved = JointState(names, np.full(len(names), 0.05), np.zeros(len(names)), 0.0)
+    with pytest.raises(StaleFrameError, match="re-stamped"):
+        hardware._check_new_frame(image, 3.0, moved)
+    with pytest.raises(StaleFrameError, match="went backwards"):
+        hardware._check_new_frame(np.ones((4, 4, 3), dtype=np.uint8), 0.5, here)

@@ -115,7 +115,6 @@ class ZenohHardware(Hardware):
         self._frames_seen: deque[tuple[bytes, float, np.ndarray, tuple[int, int]]] = deque(maxlen=FRAMES_REMEMBERED)
         # A pick-and-place whose gripper closed on something changed the scene for good, until
         # the sim's reset_puck puts back a scene seen before, to the last bit.
-        self._scene = (0, 0)  # (puck resets, pick-and-places that carried something since)
         self._frames = itertools.count()
         self._served: dict[str, bool] = {}
 
@@ -307,8 +306,9 @@ class ZenohHardware(Hardware):
     def _check_new_frame(self, image: np.ndarray, stamp: float, state: JointState) -> None:
         """StaleFrameError for a frame that is not the camera's now: stamped before the frame
         fetched before it, or an image fetched before (the same bytes) while an arm joint stood
-        more than MOVED_ARM_RAD from where it is now, or before a pick-and-place carried
-        something (since the sim's last reset_puck): an old frame re-stamped."""
+        more than MOVED_ARM_RAD from where it is now: an old frame re-stamped. (The same bytes
+        with the arm where it was are no proof: a simulation renders a puck carried away and put
+        back exactly where it was to the same image.)"""
         digest = hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest()
         index = {name: i for i, name in enumerate(state.names)}
         arm = state.position[[index[name] for name in self.arm_joint_names if name in index]]
@@ -316,16 +316,15 @@ class ZenohHardware(Hardware):
         if seen and stamp < seen[-1][1]:
             raise StaleFrameError(f"the camera frame is stamped {stamp:.3f} s, before the frame before it "
                                   f"({seen[-1][1]:.3f} s): the bridge's frame stamps went backwards")
-        for old_digest, old_stamp, old_arm, scene in seen:
+        for old_digest, old_stamp, old_arm in seen:
             if old_digest != digest:
                 continue
             moved = float(np.abs(arm - old_arm).max(initial=0.0)) if old_arm.shape == arm.shape else np.inf
-            if moved > MOVED_ARM_RAD or (scene[0] == self._scene[0] and scene[1] < self._scene[1]):
-                since = (f"when the arm stood {moved:.3f} rad (its farthest joint) from where it stands now"
-                         if moved > MOVED_ARM_RAD else "before a pick-and-place carried the puck")
+            if moved > MOVED_ARM_RAD:
                 raise StaleFrameError(f"the camera frame stamped {stamp:.3f} s is the image already given at "
-                                      f"{old_stamp:.3f} s, {since}: the bridge serves an old image re-stamped")
-        seen.append((digest, stamp, arm, self._scene))
+                                      f"{old_stamp:.3f} s, when the arm stood {moved:.3f} rad (its farthest joint) "
+                                      "from where it stands now: the bridge serves an old image re-stamped")
+        seen.append((digest, stamp, arm))
 
     # -- commands ------------------------------------------------------------------------------
     def follow(self, trajectory: JointTrajectory, keep_going: KeepGoing | None = None) -> bool:
@@ -361,8 +360,6 @@ class ZenohHardware(Hardware):
         if result.outcome != "succeeded":
             raise _motion_failure(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
                                   f"({wire.SEGMENTS[result.segment - 1]}): {result.error}", result.error)
-        if result.closed_on_object:
-            self._scene = (self._scene[0], self._scene[1] + 1)
         return PickPlaceReport(True, 3, result.closed_on_object, result.duration)
 
     def _command(self, kind: str, request_id: str, payload: bytes, decode_answer, duration: float,
@@ -423,7 +420,6 @@ class ZenohHardware(Hardware):
         answer = wire.decode_reply(self.query(self.keys.sim_reset_puck, wire.encode_reset_puck(cell, arm_position),
                                               self.link.slow_query_timeout_s))
         self._check_reply(answer, f"reset_puck({cell})")
-        self._scene = (self._scene[0] + 1, 0)
         if arm_position is not None:  # the arm is where it was set: no need to wait for a state that says so
             self._arm_after_command = (np.asarray(arm_position, dtype=float), time.monotonic())
         else:
