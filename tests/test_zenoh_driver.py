@@ -206,6 +206,7 @@ def test_the_same_image_with_the_arm_where_it_was_is_no_stale_frame():
     hardware._check_new_frame(image, 1.0, here)
     hardware._check_new_frame(image, 2.0, here)  # carried away and back: no error
     moved = JointState(names, np.full(len(names), 0.05), np.zeros(len(names)), 0.0)
+    hardware._check_new_frame(image, 2.0, moved)  # the very frame again: the state read with it may lag
     with pytest.raises(StaleFrameError, match="re-stamped"):
         hardware._check_new_frame(image, 3.0, moved)
     with pytest.raises(StaleFrameError, match="went backwards"):

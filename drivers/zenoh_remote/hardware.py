@@ -305,8 +305,8 @@ class ZenohHardware(Hardware):
 
     def _check_new_frame(self, image: np.ndarray, stamp: float, state: JointState) -> None:
         """StaleFrameError for a frame that is not the camera's now: stamped before the frame
-        fetched before it, or an image fetched before (the same bytes) while an arm joint stood
-        more than MOVED_ARM_RAD from where it is now: an old frame re-stamped. (The same bytes
+        fetched before it, or an image fetched before (the same bytes, another stamp) while an arm
+        joint stood more than MOVED_ARM_RAD from where it is now: an old frame re-stamped. (The same bytes
         with the arm where it was are no proof: a simulation renders a puck carried away and put
         back exactly where it was to the same image.)"""
         digest = hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest()
@@ -316,6 +316,8 @@ class ZenohHardware(Hardware):
         if seen and stamp < seen[-1][1]:
             raise StaleFrameError(f"the camera frame is stamped {stamp:.3f} s, before the frame before it "
                                   f"({seen[-1][1]:.3f} s): the bridge's frame stamps went backwards")
+        if any(old_digest == digest and old_stamp == stamp for old_digest, old_stamp, _ in seen):
+            return  # the very frame given again (no newer one yet): the state read with it may lag
         for old_digest, old_stamp, old_arm in seen:
             if old_digest != digest:
                 continue
