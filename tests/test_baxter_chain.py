@@ -55,7 +55,7 @@ def test_an_evaluation_through_ros_equals_the_sim_direct_one(chain):
     """A sample of starts here (bench/bench_baxter_chain.py runs every pushpull start in
     single-image mode and a sample of every other group)."""
     url, _, _ = chain
-    groups = [(PUSHPULL, "single", PUSHPULL.starts[::40]), (MOVETOPOS, "sequence", MOVETOPOS.starts[67:68])]
+    groups = [(PUSHPULL, "single", PUSHPULL.starts[::56]), (MOVETOPOS, "sequence", MOVETOPOS.starts[67:68])]
     threads = _one_thread()
     try:
         results = {}
