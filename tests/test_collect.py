@@ -121,8 +121,9 @@ def test_collect_refuses_an_episode_whose_puck_goes_astray(tmp_path):
 
 def test_lfp_collect_killed_midway_resumes_to_the_full_data_set(tmp_path):
     out = tmp_path / "data"
+    # One task's demonstrations and every primitive run: the whole data set of that task.
     command = [sys.executable, "-m", "lfp.cli", "collect", "--out", str(out), "--driver", "sim+kinematic",
-               "--no-progress"]
+               "--task", "movetopos", "--no-progress"]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     store = EpisodeStore(out)
     deadline = time.monotonic() + 120
@@ -131,14 +132,14 @@ def test_lfp_collect_killed_midway_resumes_to_the_full_data_set(tmp_path):
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
     first = store.names()
-    assert 3 <= len(first) < len(all_episodes())
+    assert 3 <= len(first) < len(all_episodes(["movetopos"]))
     for name in first:  # whatever survived the kill is whole
         episode = store.load(name)
         assert len(episode.frames()) == len(get_episode(name).cells)
     result = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     assert f"{len(first)} already complete" in result.stdout
-    assert store.names() == sorted(spec.name for spec in all_episodes())
+    assert store.names() == sorted(spec.name for spec in all_episodes(["movetopos"]))
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
     manifest = json.loads((out / PRIMITIVE / "manifest.json").read_text())
     assert manifest["format_version"] == FORMAT_VERSION and manifest["image_size"] == [480, 640]

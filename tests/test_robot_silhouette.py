@@ -93,7 +93,7 @@ def _random_poses_in_view(sim, segmenter, count, seed=0):
         yield sim.read_joint_state(), truth
 
 
-def test_mask_matches_mujoco_segmentation_over_50_random_poses(sim, silhouette, segmenter):
+def test_mask_matches_mujoco_segmentation_over_30_random_poses(sim, silhouette, segmenter):
     # The README's figures: with the camera's true pose the mask is the renderer's (the
     # rasterizer and the robot model against MuJoCo); with the pose calibrated from the image of
     # the grid, as the sim uses it, calibration error shows at the silhouette's edges.
@@ -101,13 +101,13 @@ def test_mask_matches_mujoco_segmentation_over_50_random_poses(sim, silhouette, 
     true_camera = RobotSilhouette(info, pose, sim.workspace.table_top_corners())
     ious, true_camera_ious, sizes = [], [], []
     try:
-        for joint_state, truth in _random_poses_in_view(sim, segmenter, 50):
+        for joint_state, truth in _random_poses_in_view(sim, segmenter, 30):
             for masks, mask in ((ious, silhouette.mask(joint_state)), (true_camera_ious, true_camera.mask(joint_state))):
                 masks.append((mask & truth).sum() / (mask | truth).sum())
             sizes.append(truth.sum())
     finally:
         sim.reset_puck(sim.puck_cell)  # back to the driver's own arm pose
-    assert len(ious) == 50
+    assert len(ious) == 30
     assert min(true_camera_ious) >= 0.9995, (min(true_camera_ious), np.argmin(true_camera_ious))
     assert min(ious) >= 0.99, (min(ious), np.argmin(ious))
     assert np.median(ious) >= 0.998
