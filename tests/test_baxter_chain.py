@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from core.grid import Cell
 from drivers.baxter_ros.processes import ros_environment, rosmaster, start_stand_in, stop_process, tell
 from drivers.registry import open_driver
 from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
@@ -55,7 +56,7 @@ def test_an_evaluation_through_ros_equals_the_sim_direct_one(chain):
     """A sample of starts here (bench/bench_baxter_chain.py runs every pushpull start in
     single-image mode and a sample of every other group)."""
     url, _, _ = chain
-    groups = [(PUSHPULL, "single", PUSHPULL.starts[::56]), (MOVETOPOS, "sequence", MOVETOPOS.starts[67:68])]
+    groups = [(PUSHPULL, "single", (Cell(1, 0), Cell(3, 1))), (MOVETOPOS, "sequence", MOVETOPOS.starts[67:68])]
     threads = _one_thread()
     try:
         results = {}

@@ -14,7 +14,7 @@ from drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp.collect import CollectError, collect, stale_reason
 from lfp.episodes import FORMAT_VERSION, EpisodeStore
 from core.grid import Cell
-from lfp.tasks import all_episodes, get_episode
+from lfp.tasks import demonstration_episodes, get_episode
 
 DEMO = "movetopos-demo-val-01-x12y4"  # 6 human moves
 PRIMITIVE = "primitive-up-val-col7"  # 8 robot moves
@@ -121,9 +121,10 @@ def test_collect_refuses_an_episode_whose_puck_goes_astray(tmp_path):
 
 def test_lfp_collect_killed_midway_resumes_to_the_full_data_set(tmp_path):
     out = tmp_path / "data"
-    # One task's demonstrations and every primitive run: the whole data set of that task.
+    # One task's demonstrations (resuming is the same for every kind of episode).
     command = [sys.executable, "-m", "lfp.cli", "collect", "--out", str(out), "--driver", "sim+kinematic",
-               "--task", "movetopos", "--no-progress"]
+               "--task", "movetopos", "--kind", "demonstration", "--no-progress"]
+    wanted = sorted(spec.name for spec in demonstration_episodes("movetopos"))
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     store = EpisodeStore(out)
     deadline = time.monotonic() + 120
@@ -132,16 +133,16 @@ def test_lfp_collect_killed_midway_resumes_to_the_full_data_set(tmp_path):
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
     first = store.names()
-    assert 3 <= len(first) < len(all_episodes(["movetopos"]))
+    assert 3 <= len(first) < len(wanted)
     for name in first:  # whatever survived the kill is whole
         episode = store.load(name)
         assert len(episode.frames()) == len(get_episode(name).cells)
     result = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     assert f"{len(first)} already complete" in result.stdout
-    assert store.names() == sorted(spec.name for spec in all_episodes(["movetopos"]))
+    assert store.names() == wanted
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
-    manifest = json.loads((out / PRIMITIVE / "manifest.json").read_text())
+    manifest = json.loads((out / wanted[-1] / "manifest.json").read_text())
     assert manifest["format_version"] == FORMAT_VERSION and manifest["image_size"] == [480, 640]
 
 
