@@ -119,16 +119,16 @@ def test_a_joint_command_not_renewed_within_0_2_s_stops_the_arm(robot):
     try:
         before = hardware.arm_position()
         target = before.copy()
-        target[6] += 0.5  # 0.5 rad at half the wrist's velocity limit: about 0.2-0.3 s if it were renewed
+        target[6] += 0.5  # 0.5 rad at half the wrist's velocity limit: about 0.7 s if it were renewed
         sent = time.monotonic()
         hardware._joint_command.publish(msgs.JointCommand(mode=msgs.JointCommand.POSITION_MODE,
                                                           command=target.tolist(), names=list(hardware.arm_joint_names)))
         assert _until(lambda: abs(hardware.arm_position()[6] - before[6]) > 0.01, 2.0)  # it moves ...
-        time.sleep(max(0.0, sent + 0.6 - time.monotonic()))
+        time.sleep(max(0.0, sent + 1.2 - time.monotonic()))  # long enough to have got there
         held = hardware.arm_position()
         time.sleep(0.3)
         assert np.abs(hardware.arm_position() - held).max() < 2e-3  # ... and holds once commands stop
-        assert held[6] - before[6] < 0.5 - 0.05  # it did not get there on one command
+        assert held[6] - before[6] < 0.3  # one command moves it for 0.2 s: about a third of the way
     finally:
         tell(stand_in, "realtime:0")
     assert hardware.follow(_back_to(hardware, before))
