@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from lfp.cli import collect, evaluate, reproduce, robot, train, view
+from lfp.cli import collect, dataset, evaluate, reproduce, robot, train, view
 from lfp.cli.collect import randomised_rooms
 
 __all__ = ["build_parser", "main", "randomised_rooms"]
@@ -29,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     robot.add_bridge_check_parser(sub)
     robot.add_baxter_sim_parser(sub)
     view.add_parser(sub)
+    dataset.add_parsers(sub)
     return parser
 
 
