@@ -257,7 +257,7 @@ def export_lerobot(data: Path | str, out: Path | str, tasks: Sequence[str] | Non
     if fps <= 0:
         raise ValueError(f"--fps must be positive, got {fps}")
     episodes = _load_for_export(data, tasks)
-    _check_out(out, overwrite, "dataset")
+    _check_out(out, overwrite, "dataset", data)
     sizes = {tuple(e.image_size) for e in episodes}
     if len(sizes) != 1:
         raise ValueError(f"{data}: episodes of several image sizes {sorted(sizes)}; a LeRobot dataset's "
@@ -400,7 +400,7 @@ def import_lerobot(dataset: Path | str, out: Path | str, overwrite: bool = False
     if episodes.num_rows != info["total_episodes"]:
         raise LeRobotFormatError(f"{dataset / INFO_PATH}: total_episodes {info['total_episodes']}, the "
                                  f"episodes index holds {episodes.num_rows}")
-    _check_out(out, overwrite, "episodes")
+    _check_out(out, overwrite, "episodes", dataset)
     say = progress or (lambda _line: None)
     rows = episodes.to_pylist()
     names = []
@@ -541,7 +541,12 @@ def _check_columns(dataset: Path, relative: str, table: pa.Table, names: Sequenc
 # Files
 
 
-def _check_out(out: Path, overwrite: bool, what: str) -> None:
+def _check_out(out: Path, overwrite: bool, what: str, source: Path) -> None:
+    # Replacing --out must never remove what is being read.
+    out_full, source_full = out.resolve(), source.resolve()
+    if out_full == source_full or out_full in source_full.parents or source_full in out_full.parents:
+        raise ValueError(f"--out {out}: the same folder as --data {source}, or one holding the other; "
+                         f"write the {what} elsewhere")
     for existing in (out, *out.parents):
         if existing.exists():
             if not existing.is_dir():

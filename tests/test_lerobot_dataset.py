@@ -213,8 +213,27 @@ def test_cli_export_filters_and_refuses_to_overwrite(exported, tmp_path, capsys)
     assert main(["export", "--format", "lerobot", "--data", str(root / "episodes"), "--out", str(out),
                  "--task", "centre"]) == 2
     assert "--task centre: no episodes of it" in capsys.readouterr().err
+    assert main(["export", "--format", "lerobot", "--data", str(root / "episodes"),
+                 "--out", str(root / "episodes" / "lerobot"), "--overwrite"]) == 2
+    assert "the same folder as --data" in capsys.readouterr().err and (root / "episodes").is_dir()
     assert main(["import", "--format", "lerobot", "--data", str(out), "--out", str(tmp_path / "back")]) == 0
     assert EpisodeStore(tmp_path / "back").names() == ["primitive-up-train-edge-col0"]
+
+
+def test_a_dataset_in_several_data_files_comes_back_whole(exported, tmp_path, monkeypatch):
+    from lfp import lerobot_dataset
+
+    root = exported[0]
+    monkeypatch.setattr(lerobot_dataset, "DATA_FILES_SIZE_IN_MB", 1e-6)  # every episode opens a new file
+    summary = export_lerobot(root / "episodes", tmp_path / "dataset")
+    files = sorted(p.name for p in (tmp_path / "dataset/data/chunk-000").iterdir())
+    assert summary.data_files == 3 and files == ["file-000.parquet", "file-001.parquet", "file-002.parquet"]
+    index = _rows(tmp_path / "dataset/meta/episodes/chunk-000/file-000.parquet")
+    assert [e["data/file_index"] for e in index] == [0, 1, 2]
+    assert [e["dataset_from_index"] for e in index] == [0, index[0]["length"], index[0]["length"] + index[1]["length"]]
+    import_lerobot(tmp_path / "dataset", tmp_path / "back")
+    for name in EpisodeStore(root / "episodes").names():
+        assert not filecmp.dircmp(root / "episodes" / name, tmp_path / "back" / name).diff_files
 
 
 def test_export_of_a_broken_episode_leaves_nothing(exported, tmp_path):
