@@ -35,6 +35,7 @@ Only pyarrow, numpy and the standard library: neither LeRobot, pandas nor ``data
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import struct
@@ -51,6 +52,7 @@ import pyarrow.parquet as pq
 from core.atomic_files import fsync_dir, fsync_file
 from core.grid import ACTIONS, move_of, parse_move
 from lfp.episodes import MANIFEST, EpisodeFormatError, EpisodeStore, load_episodes
+from lfp.tasks import check_episode_name
 
 __all__ = ["CODEBASE_VERSION", "DEFAULT_FPS", "ExportSummary", "LeRobotFormatError", "export_lerobot",
            "import_lerobot", "task_string"]
@@ -66,6 +68,7 @@ INFO_PATH = "meta/info.json"
 STATS_PATH = "meta/stats.json"
 TASKS_PATH = "meta/tasks.parquet"
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)  # LeRobot's, as q01 ... q99 in stats.json
+IMAGE_STATS_FRAMES = 100  # about how many frames the image statistics are taken from
 ROBOT_TYPE = "baxter"
 
 IMAGE = "observation.image"
@@ -216,7 +219,8 @@ def _export_order(episodes: list) -> list:
 
 class _RunningStats:
     """Per-feature min, max, mean, std, count and quantiles over every row, as LeRobot's stats.json
-    holds them (images: per channel in [0, 1], shape (3, 1, 1))."""
+    holds them (images: per channel in [0, 1], shape (3, 1, 1), over the sampled frames; their
+    count is the number of frames sampled)."""
 
     def __init__(self) -> None:
         self.values: dict[str, list[np.ndarray]] = {}
@@ -231,7 +235,8 @@ class _RunningStats:
             image = data.ndim == 4  # (N, H, W, 3) samples of frames
             flat = data.reshape(-1, 3) if image else data.reshape(len(data), -1)
             entry = {"min": flat.min(0), "max": flat.max(0), "mean": flat.mean(0), "std": flat.std(0)}
-            entry.update({f"q{int(round(q * 100)):02d}": np.quantile(flat, q, axis=0) for q in QUANTILES})
+            quantiles = np.quantile(flat, QUANTILES, axis=0)  # one partition for all of them
+            entry.update({f"q{int(round(q * 100)):02d}": v for q, v in zip(QUANTILES, quantiles)})
             shape = (3, 1, 1) if image else (flat.shape[1],)
             stats[key] = {k: v.reshape(shape).tolist() for k, v in entry.items()}
             stats[key]["count"] = [int(len(data))]
@@ -267,6 +272,7 @@ def export_lerobot(data: Path | str, out: Path | str, tasks: Sequence[str] | Non
     task_index = {t: i for i, t in enumerate(task_list)}
     say = progress or (lambda _line: None)
 
+    image_stride = max(1, math.ceil(sum(len(e) for e in episodes) / IMAGE_STATS_FRAMES))
     partial = _partial_beside(out)
     try:
         stats = _RunningStats()
@@ -289,7 +295,7 @@ def export_lerobot(data: Path | str, out: Path | str, tasks: Sequence[str] | Non
                 data_files += 1
             writer.write_table(table)  # one row group per episode, as LeRobot writes them
             writer_bytes += table.nbytes
-            _add_stats(stats, table)
+            _add_stats(stats, table, image_stride)
             episode_rows.append(_episode_row(episode, number, task, total, chunk_index, file_index))
             total += len(episode)
             say(f"lfp export: {number + 1}/{len(episodes)} {episode.name} ({len(episode)} frames)")
@@ -349,14 +355,19 @@ def _episode_row(episode, number: int, task: str, first: int, chunk_index: int, 
     }
 
 
-def _add_stats(stats: _RunningStats, table: pa.Table) -> None:
+def _add_stats(stats: _RunningStats, table: pa.Table, image_stride: int) -> None:
     for key in (STATE, ACTION):
         stats.add(key, np.asarray(table.column(key).to_pylist(), dtype=np.float64))
     for key in (CAPTURE_TIME, ACTION_INDEX, DONE, "timestamp", "frame_index", "episode_index", "index",
                 "task_index"):
         stats.add(key, np.asarray(table.column(key).to_pylist(), dtype=np.float64).reshape(-1, 1))
-    for key in (IMAGE, IMAGE_WITHDRAWN):
-        stats.add(key, np.stack([_image_sample(v["bytes"]) for v in table.column(key).to_pylist()]))
+    # Decoding every PNG would dominate the export: the images' statistics come from the frames
+    # whose dataset index is a multiple of image_stride (about IMAGE_STATS_FRAMES of them).
+    sampled = [i for i, index in enumerate(table.column("index").to_pylist()) if index % image_stride == 0]
+    if sampled:
+        for key in (IMAGE, IMAGE_WITHDRAWN):
+            column = table.column(key)
+            stats.add(key, np.stack([_image_sample(column[i].as_py()["bytes"]) for i in sampled]))
 
 
 def _load_for_export(data: Path, tasks: Sequence[str] | None) -> list:
@@ -462,6 +473,12 @@ def _import_episode(dataset: Path, table: pa.Table, row: dict, partial: Path) ->
         problems.append(f"the manifest names {len(manifest.get('frames', ()))} frames")
     if problems:
         raise LeRobotFormatError(f"{where}: {'; '.join(problems)}")
+    try:  # names from the dataset become paths: plain file names only, nothing like ../
+        for file_name in [name, *manifest["frames"], *manifest["withdrawn_frames"],
+                          *([manifest["background"]] if manifest.get("background") else [])]:
+            check_episode_name(file_name)
+    except (KeyError, TypeError, ValueError) as e:
+        raise LeRobotFormatError(f"{where}: its manifest names a file badly: {e}") from None
     folder = partial / name
     try:
         folder.mkdir()

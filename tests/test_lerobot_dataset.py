@@ -195,7 +195,16 @@ def test_bad_input_is_named(exported, tmp_path):
         import_lerobot(dataset, tmp_path / "out")
     assert not (tmp_path / "out").exists() and not list(tmp_path.glob(".partial-*"))
 
+    pq.write_table(data, data_file)
     episodes_file = dataset / "meta/episodes/chunk-000/file-000.parquet"
+    index = pq.read_table(episodes_file)
+    manifests = index.column("lfp/manifest").to_pylist()
+    manifests[0] = json.dumps({**json.loads(manifests[0]), "name": "../escaped"})
+    pq.write_table(index.set_column(index.schema.get_field_index("lfp/manifest"), "lfp/manifest",
+                                    pa.array(manifests)), episodes_file)
+    with pytest.raises(LeRobotFormatError, match="its manifest names a file badly: bad episode name '../escaped'"):
+        import_lerobot(dataset, tmp_path / "out")
+    assert not (tmp_path / "escaped").exists()
     pq.write_table(pq.read_table(episodes_file).drop_columns(["lfp/manifest"]), episodes_file)
     with pytest.raises(LeRobotFormatError, match="no lfp/manifest column: not written by lfp export"):
         import_lerobot(dataset, tmp_path / "out")
