@@ -273,7 +273,7 @@ def export_lerobot(data: Path | str, out: Path | str, tasks: Sequence[str] | Non
     say = progress or (lambda _line: None)
 
     image_stride = max(1, math.ceil(sum(len(e) for e in episodes) / IMAGE_STATS_FRAMES))
-    partial = _partial_beside(out)
+    partial = _partial_beside(out, say)
     try:
         stats = _RunningStats()
         episode_rows, writer, data_files = [], None, 0
@@ -415,7 +415,7 @@ def import_lerobot(dataset: Path | str, out: Path | str, overwrite: bool = False
     say = progress or (lambda _line: None)
     rows = episodes.to_pylist()
     names = []
-    partial = _partial_beside(out)
+    partial = _partial_beside(out, say)
     try:
         tables: dict[tuple[int, int], pa.Table] = {}
         for number, row in enumerate(rows):
@@ -574,8 +574,14 @@ def _check_out(out: Path, overwrite: bool, what: str, source: Path) -> None:
                          f"with the {what}")
 
 
-def _partial_beside(out: Path) -> Path:
+def _partial_beside(out: Path, say: Callable[[str], None]) -> Path:
+    """A new hidden folder beside ``out`` to assemble it in; those a killed run left are removed."""
     out.parent.mkdir(parents=True, exist_ok=True)
+    left = [p for p in out.parent.glob(f".partial-{out.name}-*") if p.is_dir()]
+    for path in left:
+        shutil.rmtree(path)
+    if left:
+        say(f"removed {len(left)} partial folder(s) of {out.name} that an interrupted run left")
     return Path(tempfile.mkdtemp(prefix=f".partial-{out.name}-", dir=out.parent))
 
 

@@ -250,6 +250,9 @@ def test_export_of_a_broken_episode_leaves_nothing(exported, tmp_path):
     shutil.copytree(root / "episodes", tmp_path / "episodes")
     name = EpisodeStore(tmp_path / "episodes").names()[0]
     (tmp_path / "episodes" / name / "frame_0001.png").write_bytes(b"not a png")
+    (tmp_path / ".partial-dataset-killed").mkdir()  # what a killed export leaves
+    lines = []
     with pytest.raises(ValueError, match="frame_0001.png: not a PNG file"):
-        export_lerobot(tmp_path / "episodes", tmp_path / "dataset")
+        export_lerobot(tmp_path / "episodes", tmp_path / "dataset", progress=lines.append)
     assert not (tmp_path / "dataset").exists() and not list(tmp_path.glob(".partial-*"))
+    assert lines[0] == "removed 1 partial folder(s) of dataset that an interrupted run left"
