@@ -275,31 +275,16 @@ def export_lerobot(data: Path | str, out: Path | str, tasks: Sequence[str] | Non
     image_stride = max(1, math.ceil(sum(len(e) for e in episodes) / IMAGE_STATS_FRAMES))
     partial = _partial_beside(out, say)
     try:
-        stats = _RunningStats()
-        episode_rows, writer, data_files = [], None, 0
-        chunk_index = file_index = 0
-        total = 0
+        stats, data_files, episode_rows, total = _RunningStats(), _DataFiles(partial), [], 0
         for number, episode in enumerate(episodes):
             task = task_string(episode.manifest)
             table = _episode_rows(episode, number, total, task_index[task], fps)
-            if writer is not None and writer_bytes + table.nbytes >= DATA_FILES_SIZE_IN_MB * 1024 * 1024:
-                _close(writer, partial / DATA_PATH.format(chunk_index=chunk_index, file_index=file_index))
-                writer = None
-                file_index += 1
-                if file_index == CHUNKS_SIZE:
-                    chunk_index, file_index = chunk_index + 1, 0
-            if writer is None:
-                path = partial / DATA_PATH.format(chunk_index=chunk_index, file_index=file_index)
-                path.parent.mkdir(parents=True, exist_ok=True)
-                writer, writer_bytes = pq.ParquetWriter(path, DATA_SCHEMA, compression="snappy"), 0
-                data_files += 1
-            writer.write_table(table)  # one row group per episode, as LeRobot writes them
-            writer_bytes += table.nbytes
+            chunk_index, file_index = data_files.write(table)
             _add_stats(stats, table, image_stride)
             episode_rows.append(_episode_row(episode, number, task, total, chunk_index, file_index))
             total += len(episode)
             say(f"lfp export: {number + 1}/{len(episodes)} {episode.name} ({len(episode)} frames)")
-        _close(writer, partial / DATA_PATH.format(chunk_index=chunk_index, file_index=file_index))
+        data_files.close()
 
         _write_parquet(pa.Table.from_pylist(episode_rows, schema=_EPISODES_SCHEMA),
                        partial / EPISODES_PATH.format(chunk_index=0, file_index=0))
@@ -329,7 +314,43 @@ def export_lerobot(data: Path | str, out: Path | str, tasks: Sequence[str] | Non
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
-    return ExportSummary(out, len(episodes), total, tuple(task_list), data_files)
+    return ExportSummary(out, len(episodes), total, tuple(task_list), data_files.count)
+
+
+class _DataFiles:
+    """The data parquet files, written as LeRobot writes them: episode after episode, one row group
+    each, an episode never split; the next file once one reaches DATA_FILES_SIZE_IN_MB, the next
+    chunk folder after CHUNKS_SIZE files."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.chunk_index = self.file_index = self.count = 0
+        self.writer: pq.ParquetWriter | None = None
+        self.bytes = 0
+
+    def _path(self) -> Path:
+        return self.root / DATA_PATH.format(chunk_index=self.chunk_index, file_index=self.file_index)
+
+    def write(self, table: pa.Table) -> tuple[int, int]:
+        """Write one episode's rows; return the (chunk, file) index it went to."""
+        if self.writer is not None and self.bytes + table.nbytes >= DATA_FILES_SIZE_IN_MB * 1024 * 1024:
+            self.close()
+            self.file_index += 1
+            if self.file_index == CHUNKS_SIZE:
+                self.chunk_index, self.file_index = self.chunk_index + 1, 0
+        if self.writer is None:
+            self._path().parent.mkdir(parents=True, exist_ok=True)
+            self.writer, self.bytes = pq.ParquetWriter(self._path(), DATA_SCHEMA, compression="snappy"), 0
+            self.count += 1
+        self.writer.write_table(table)
+        self.bytes += table.nbytes
+        return self.chunk_index, self.file_index
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            fsync_file(self._path())
+            self.writer = None
 
 
 _EPISODES_SCHEMA = pa.schema([
@@ -600,12 +621,6 @@ def _move_into_place(partial: Path, out: Path) -> None:
     fsync_dir(out.parent)
     if old is not None:
         shutil.rmtree(old)
-
-
-def _close(writer: pq.ParquetWriter | None, path: Path) -> None:
-    if writer is not None:
-        writer.close()
-        fsync_file(path)
 
 
 def _write_parquet(table: pa.Table, path: Path) -> None:
