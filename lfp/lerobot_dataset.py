@@ -217,30 +217,54 @@ def _export_order(episodes: list) -> list:
     return sorted(episodes, key=lambda e: (e.split != "train", e.name))
 
 
-class _RunningStats:
-    """Per-feature min, max, mean, std, count and quantiles over every row, as LeRobot's stats.json
-    holds them (images: per channel in [0, 1], shape (3, 1, 1), over the sampled frames; their
-    count is the number of frames sampled)."""
+STAT_NAMES = ("min", "max", "mean", "std", *(f"q{int(round(q * 100)):02d}" for q in QUANTILES), "count")
+NUMERIC = (STATE, ACTION, CAPTURE_TIME, ACTION_INDEX, DONE, "timestamp", "frame_index", "episode_index", "index",
+           "task_index")
 
-    def __init__(self) -> None:
-        self.values: dict[str, list[np.ndarray]] = {}
 
-    def add(self, key: str, values: np.ndarray) -> None:
-        self.values.setdefault(key, []).append(values)
+def feature_stats(values: np.ndarray, image: bool) -> dict[str, np.ndarray]:
+    """LeRobot's statistics of one feature's rows (N, ...): min, max, mean, std, q01 ... q99 per
+    dimension and the count of rows; for images (N, H, W, 3) in [0, 1], per channel, shaped (3, 1, 1)."""
+    flat = values.reshape(-1, 3) if image else values.reshape(len(values), -1).astype(np.float64)
+    stats = {"min": flat.min(0), "max": flat.max(0), "mean": flat.mean(0), "std": flat.std(0)}
+    quantiles = np.quantile(flat, QUANTILES, axis=0)  # one partition for all of them
+    stats.update({name: q for name, q in zip(STAT_NAMES[4:-1], quantiles)})
+    shape = (3, 1, 1) if image else (flat.shape[1],)
+    stats = {k: v.reshape(shape) for k, v in stats.items()}
+    stats["count"] = np.array([len(values)])
+    return stats
 
-    def result(self) -> dict[str, dict]:
-        stats = {}
-        for key, parts in self.values.items():
-            data = np.concatenate(parts).astype(np.float64)
-            image = data.ndim == 4  # (N, H, W, 3) samples of frames
-            flat = data.reshape(-1, 3) if image else data.reshape(len(data), -1)
-            entry = {"min": flat.min(0), "max": flat.max(0), "mean": flat.mean(0), "std": flat.std(0)}
-            quantiles = np.quantile(flat, QUANTILES, axis=0)  # one partition for all of them
-            entry.update({f"q{int(round(q * 100)):02d}": v for q, v in zip(QUANTILES, quantiles)})
-            shape = (3, 1, 1) if image else (flat.shape[1],)
-            stats[key] = {k: v.reshape(shape).tolist() for k, v in entry.items()}
-            stats[key]["count"] = [int(len(data))]
-        return stats
+
+class _Stats:
+    """Each episode's statistics (the episodes index's ``stats/<feature>/<stat>`` columns, which
+    LeRobot's dataset tools merge and split with) and the whole dataset's (``meta/stats.json``),
+    from the same rows; images from the sampled frames only."""
+
+    def __init__(self, image_stride: int) -> None:
+        self.image_stride = image_stride
+        self.rows: dict[str, list[np.ndarray]] = {}
+
+    def episode(self, table: pa.Table) -> dict[str, dict[str, np.ndarray]]:
+        values = {key: np.asarray(table.column(key).to_pylist(), dtype=np.float64) for key in NUMERIC}
+        # Decoding every PNG would dominate the export: the images' statistics come from every
+        # image_stride-th frame of each episode (its first among them).
+        sampled = range(0, table.num_rows, self.image_stride)
+        for key in (IMAGE, IMAGE_WITHDRAWN):
+            column = table.column(key)
+            values[key] = np.stack([_image_sample(column[i].as_py()["bytes"]) for i in sampled])
+        for key, rows in values.items():
+            self.rows.setdefault(key, []).append(rows)
+        return {key: feature_stats(rows, key in (IMAGE, IMAGE_WITHDRAWN)) for key, rows in values.items()}
+
+    def dataset(self) -> dict[str, dict[str, list]]:
+        return {key: {k: v.tolist() for k, v in feature_stats(np.concatenate(parts), key in (IMAGE, IMAGE_WITHDRAWN)).items()}
+                for key, parts in self.rows.items()}
+
+
+def _stats_columns(stats: dict[str, dict[str, np.ndarray]]) -> dict[str, list]:
+    # Flat, as LeRobot's flatten_dict names them; images' (3, 1, 1) as 3 values, which its tools reshape.
+    return {f"stats/{key}/{name}": value.reshape(-1).tolist() for key, entry in stats.items()
+            for name, value in entry.items()}
 
 
 def _image_sample(png: bytes) -> np.ndarray:
@@ -272,21 +296,21 @@ def export_lerobot(data: Path | str, out: Path | str, tasks: Sequence[str] | Non
     task_index = {t: i for i, t in enumerate(task_list)}
     say = progress or (lambda _line: None)
 
-    image_stride = max(1, math.ceil(sum(len(e) for e in episodes) / IMAGE_STATS_FRAMES))
+    image_stride = max(1, math.ceil(sum(len(e) for e in episodes) / IMAGE_STATS_FRAMES))  # ~100 frames
     partial = _partial_beside(out, say)
     try:
-        stats, data_files, episode_rows, total = _RunningStats(), _DataFiles(partial), [], 0
+        stats, data_files, episode_rows, total = _Stats(image_stride), _DataFiles(partial), [], 0
         for number, episode in enumerate(episodes):
             task = task_string(episode.manifest)
             table = _episode_rows(episode, number, total, task_index[task], fps)
             chunk_index, file_index = data_files.write(table)
-            _add_stats(stats, table, image_stride)
-            episode_rows.append(_episode_row(episode, number, task, total, chunk_index, file_index))
+            episode_rows.append({**_episode_row(episode, number, task, total, chunk_index, file_index),
+                                 **_stats_columns(stats.episode(table))})
             total += len(episode)
             say(f"lfp export: {number + 1}/{len(episodes)} {episode.name} ({len(episode)} frames)")
         data_files.close()
 
-        _write_parquet(pa.Table.from_pylist(episode_rows, schema=_EPISODES_SCHEMA),
+        _write_parquet(pa.Table.from_pylist(episode_rows, schema=_episodes_schema(episode_rows[0])),
                        partial / EPISODES_PATH.format(chunk_index=0, file_index=0))
         _write_parquet(_tasks_table(task_list), partial / TASKS_PATH)
         n_train = sum(e.split == "train" for e in episodes)
@@ -309,7 +333,7 @@ def export_lerobot(data: Path | str, out: Path | str, tasks: Sequence[str] | Non
             "features": features(next(iter(sizes))),
         }
         _write_json(partial / INFO_PATH, info)
-        _write_json(partial / STATS_PATH, stats.result())
+        _write_json(partial / STATS_PATH, stats.dataset())
         _move_into_place(partial, out)
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
@@ -362,6 +386,12 @@ _EPISODES_SCHEMA = pa.schema([
 ])
 
 
+def _episodes_schema(row: dict) -> pa.Schema:
+    stats = [pa.field(k, pa.list_(pa.int64() if k.endswith("/count") else pa.float64()))
+             for k in row if k.startswith("stats/")]
+    return pa.schema([*_EPISODES_SCHEMA, *stats])
+
+
 def _episode_row(episode, number: int, task: str, first: int, chunk_index: int, file_index: int) -> dict:
     manifest = episode.manifest
     background = _read_bytes(episode.path / manifest["background"]) if manifest.get("background") else None
@@ -374,21 +404,6 @@ def _episode_row(episode, number: int, task: str, first: int, chunk_index: int, 
         MANIFEST_COLUMN: (episode.path / MANIFEST).read_text(encoding="utf-8"),
         BACKGROUND_COLUMN: background,
     }
-
-
-def _add_stats(stats: _RunningStats, table: pa.Table, image_stride: int) -> None:
-    for key in (STATE, ACTION):
-        stats.add(key, np.asarray(table.column(key).to_pylist(), dtype=np.float64))
-    for key in (CAPTURE_TIME, ACTION_INDEX, DONE, "timestamp", "frame_index", "episode_index", "index",
-                "task_index"):
-        stats.add(key, np.asarray(table.column(key).to_pylist(), dtype=np.float64).reshape(-1, 1))
-    # Decoding every PNG would dominate the export: the images' statistics come from the frames
-    # whose dataset index is a multiple of image_stride (about IMAGE_STATS_FRAMES of them).
-    sampled = [i for i, index in enumerate(table.column("index").to_pylist()) if index % image_stride == 0]
-    if sampled:
-        for key in (IMAGE, IMAGE_WITHDRAWN):
-            column = table.column(key)
-            stats.add(key, np.stack([_image_sample(column[i].as_py()["bytes"]) for i in sampled]))
 
 
 def _load_for_export(data: Path, tasks: Sequence[str] | None) -> list:

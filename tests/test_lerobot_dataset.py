@@ -117,6 +117,8 @@ def test_layout_is_lerobot_v3(exported):
         for frame, move in zip(frames, episode.actions):
             assert frame["action"] == [float(d) for d in move.delta]
             assert frame["action.index"] == (ACTIONS.index(move) if move in ACTIONS else -1)
+        assert entry["stats/observation.state/count"] == [len(episode)] and len(entry["stats/observation.image/mean"]) == 3
+        assert entry["stats/observation.state/min"] == np.min(episode.manifest["cells"], axis=0).tolist()
         first = (episode.path / episode.manifest["frames"][0]).read_bytes()
         assert frames[0]["observation.image"]["bytes"] == first
         if not episode.has_withdrawn_frames:  # a primitive: no hand, the frame itself
