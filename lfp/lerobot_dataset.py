@@ -29,7 +29,8 @@ The mapping (docs/data_format.md, "LeRobotDataset v3"), for frame ``t`` of an ep
 * the task: ``"<task>: human demonstration"`` or ``"primitive <action>: the robot pushes the
   puck <action>"``; ``splits``: the train episodes first, then the validation ones.
 
-Only pyarrow, numpy and the standard library: neither LeRobot, pandas nor ``datasets`` is needed.
+pyarrow, numpy and OpenCV (to decode the frames sampled for the statistics) only: neither LeRobot,
+pandas nor ``datasets`` is needed.
 """
 
 from __future__ import annotations
