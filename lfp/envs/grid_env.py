@@ -165,6 +165,11 @@ class GridPuckEnv(gym.Env):
         return self._steps
 
     @property
+    def grid_view(self):
+        """The ``lfp.view.GridView`` of the ``"grid"`` observation (None for ``"image"``)."""
+        return self._view
+
+    @property
     def last_observation(self) -> Observation | None:
         """The driver's last :class:`core.types.Observation` (what a policy decides on)."""
         return self._last
