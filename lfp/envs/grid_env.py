@@ -72,7 +72,7 @@ class GridPuckEnv(gym.Env):
         if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
             raise ValueError(f"max_steps must be a whole number >= 1, got {max_steps!r}")
         self.task = get_task(task)
-        self.spec_text = parse_driver_spec(driver).text  # a bad spec fails here, before any backend loads
+        self.driver_spec = parse_driver_spec(driver).text  # a bad spec fails here, before any backend loads
         self.max_steps = int(max_steps)
         self.observation = observation
         self.render_mode = render_mode
@@ -111,6 +111,7 @@ class GridPuckEnv(gym.Env):
             raise ValueError(f"unknown reset option(s) {unknown}; expected: start")
         start = self._start(options["start"]) if options.get("start") is not None else \
             self.task.starts[int(self.np_random.integers(len(self.task.starts)))]
+        self._over = True  # until the puck is at the start: a reset that fails leaves no episode to step
         if getattr(self.driver, "state", None) is not None and self.driver.state.value == "error":
             self.driver.recover()  # the last episode ended in a fault: back to active, or raise
         self.driver.reset_puck(start)
