@@ -20,12 +20,12 @@ import torch
 from gymnasium.utils.env_checker import check_env
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
-import lfp.envs
 from core.grid import ACTIONS, Cell
 from lfp.checkpoint_policy import CheckpointPolicy
-from lfp.envs import env_id, register_task_file, registered_ids, run_policy
+from lfp.envs import env_id, register_task_file, registered_ids, run_policy  # registers the ids
 from lfp.evaluate import evaluate
 from lfp.tasks import get_task, task_files
+from lfp.trajectory import TrajectoryResult
 from lfp.view import GridView, darkest_cell
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -164,7 +164,8 @@ def test_the_lfp_policy_through_the_env_makes_the_trajectories_of_lfp_evaluate(k
     direct = evaluate(env.driver, policy, task, [Cell(*s) for s in starts], max_steps=MAX_STEPS, progress=False)
     assert [r.to_dict() for r in through_env] == [r.to_dict() for r in direct]  # cells, actions, scores, verdict
     assert all(r.steps >= 1 and r.true_cells for r in through_env)
-    json.loads(through_env[0].to_json())  # the JSON line lfp evaluate writes
+    line = json.loads(through_env[0].to_json())  # the JSON line lfp evaluate writes
+    assert TrajectoryResult.from_dict(line).to_dict() == direct[0].to_dict()
 
 
 def test_with_the_arm_the_grid_view_is_the_networks_view_and_close_closes():
