@@ -1,0 +1,64 @@
+"""Joining a Ray cluster, or starting a one-node one: what every ``--executor ray`` starts from.
+
+:func:`connect` joins the cluster ``RAY_ADDRESS`` names (or ``address``), else starts a Ray
+instance on this machine with as many CPUs as it has. The dashboard is off and Ray's own logging
+is quiet; no ``runtime_env`` is shipped: every node runs the same checkout in the same virtual
+environment (docs/cluster.md), so the workers import ``lfp`` as this process does.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+__all__ = ["RayUnavailableError", "connect", "cluster_cpus", "require_ray"]
+
+
+class RayUnavailableError(RuntimeError):
+    """Ray is not installed (``pip install 'lfp-baxter[ray]'``), or its cluster cannot be reached."""
+
+
+def require_ray():
+    """The ``ray`` module, or a :class:`RayUnavailableError` saying how to install it."""
+    try:
+        import ray
+    except ImportError as error:
+        raise RayUnavailableError("--executor ray needs Ray: pip install 'ray>=2.61,<3' "
+                                  f"(the project's 'ray' extra); {error}") from None
+    return ray
+
+
+def connect(address: str | None = None, progress: bool = True):
+    """The ``ray`` module, initialised: connected to ``address`` (default ``RAY_ADDRESS``; none:
+    a Ray instance started here, one node, all its CPUs). Calling it again while connected is a
+    no-op. A cluster that cannot be reached is a :class:`RayUnavailableError`."""
+    ray = require_ray()
+    if ray.is_initialized():
+        return ray
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    started = time.perf_counter()
+    # The workers run this checkout: the driver's folder first on their path, as it is here.
+    os.environ.setdefault("RAY_DEDUP_LOGS", "1")
+    options = dict(include_dashboard=False, log_to_driver=True, logging_level="ERROR",
+                   configure_logging=True)
+    try:
+        if address is None:
+            ray.init(**options)
+        else:
+            ray.init(address=address, **options)
+    except (ConnectionError, RuntimeError, ValueError) as error:
+        raise RayUnavailableError(f"could not join the Ray cluster at {address}: {error}") from None
+    if progress:
+        where = f"joined the Ray cluster at {address}" if address else "started a one-node Ray instance"
+        resources = ray.cluster_resources()
+        print(f"ray: {where} in {time.perf_counter() - started:.1f} s "
+              f"({len(ray.nodes())} nodes, {resources.get('CPU', 0):g} CPUs)", file=sys.stderr, flush=True)
+    return ray
+
+
+def cluster_cpus() -> int:
+    """The CPUs the connected cluster has in all (at least 1)."""
+    import ray
+
+    return max(1, int(ray.cluster_resources().get("CPU", 1)))
