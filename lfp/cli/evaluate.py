@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from lfp.cli.common import RECORD_HELP, TASK_HELP, check_device, check_folder, tasks
+from lfp.executors import EXECUTORS
 from lfp.room import NORMALISATIONS
 
 __all__ = ["add_evaluate_parser", "add_robustness_parser", "run_evaluate", "run_robustness"]
@@ -48,7 +49,22 @@ def add_evaluate_parser(sub) -> None:
     e.add_argument("--device", default="cpu", help="cpu (default) or cuda: where the networks run")
     e.add_argument("--no-progress", action="store_true")
     e.add_argument("--record", type=Path, metavar="FILE.rrd", help=RECORD_HELP)
+    add_executor_options(e)
     e.set_defaults(func=run_evaluate)
+
+
+def add_executor_options(parser) -> None:
+    """``--executor`` and what the Ray executor takes (docs/cluster.md)."""
+    parser.add_argument("--executor", choices=EXECUTORS, default="local",
+                        help="local: this machine's processes (the default); ray: the starts as tasks on actors of "
+                             "the Ray cluster RAY_ADDRESS names, or of a one-node Ray instance started here "
+                             "(pip install 'lfp-baxter[ray]'; docs/cluster.md)")
+    parser.add_argument("--actors", type=int, default=None,
+                        help="--executor ray with one sim driver: this many sim actors (default: the cluster's "
+                             "CPUs // --threads)")
+    parser.add_argument("--robot-resource", action="append", metavar="NAME",
+                        help="--executor ray with several --driver: the Ray custom resource each robot's actor needs, "
+                             "one per --driver in order (default: a zenoh:// robot's id; a sim: none)")
 
 
 def add_robustness_parser(sub) -> None:
@@ -85,18 +101,18 @@ def run_evaluate(args: argparse.Namespace) -> int:
     import torch
 
     from core.atomic_files import write_json_atomic
-    from lfp.backends import open_driver
-    from lfp.evaluate import evaluate, summarise
-    from lfp.fleet import CheckpointPolicy, Fleet, FleetError
-    from lfp.recording import LoopRecorder
+    from lfp.evaluate import summarise
+    from lfp.fleet import CheckpointPolicy, FleetError
+    from lfp.resume import ResumableLog, evaluation_spec
 
     check_device(args.device)
     torch.set_num_threads(args.threads)
     chosen = tasks(args.task)
     modes = ["sequence", "single"] if args.mode == "both" else [args.mode]
     specs = args.driver or ["sim"]
-    if len(specs) > 1 and args.record is not None:
-        raise ValueError("--record follows one robot; give one --driver with it")
+    progress = not args.no_progress
+    if (len(specs) > 1 or args.executor == "ray") and args.record is not None:
+        raise ValueError("--record follows one robot in this process; give one --driver and --executor local with it")
     # The experts may be built otherwise than the action predictors; the policy checks that all
     # of them see the same view. Every checkpoint is read now: a missing one fails before any robot starts.
     policies = {mode: CheckpointPolicy(args.models, mode, args.metric, args.device, args.action_predictor,
@@ -111,31 +127,23 @@ def run_evaluate(args: argparse.Namespace) -> int:
     def starts(task):
         return task.starts[:: max(1, len(task.starts) // args.sample)] if args.sample else task.starts
 
-    def fresh_log(task, mode):
-        log = args.out / f"trajectories-{task.name}-{mode}.jsonl"
-        log.unlink(missing_ok=True)  # one file per evaluation, not appended across runs
-        return log
-
+    # Each evaluation's log keeps the starts a stopped run finished, where its spec is this run's (lfp/resume.py).
+    logs = {(task.name, mode): ResumableLog.open(
+        args.out / f"trajectories-{task.name}-{mode}.jsonl",
+        evaluation_spec(policies[mode], task, starts(task), args.max_steps, specs, args.calibration),
+        starts(task), progress) for task, mode in plan}
     results, robots = [], None
-    if len(specs) == 1:
-        with LoopRecorder.optional(args.record, f"lfp evaluate {' '.join(t.name for t in chosen)} {'/'.join(modes)} "
-                                                f"({args.metric})",
-                                   (args.metric,)) as recorder, open_driver(specs[0], args.calibration) as driver:
-            if recorder is not None:
-                recorder.attach(driver)
+    try:
+        with _open_executor(args, specs, chosen, modes, max(len(log.todo) for log in logs.values())) as executor:
             for task, mode in plan:
-                results += evaluate(driver, policies[mode](driver, task), task, starts(task), args.max_steps,
-                                    fresh_log(task, mode), progress=not args.no_progress, recorder=recorder)
-    else:  # a fleet: every evaluation's starts spread over the robots (lfp/fleet.py)
-        try:
-            with Fleet.open(specs, args.calibration, args.threads, progress=not args.no_progress) as fleet:
-                for task, mode in plan:
-                    results += fleet.evaluate(policies[mode], task, starts(task), args.max_steps, fresh_log(task, mode),
-                                              progress=not args.no_progress)
-                robots = fleet.report()
-        except FleetError as error:  # every robot left, or one hit a bug; the logs keep what finished
-            print(f"lfp evaluate: error: {error}", file=sys.stderr)
-            return 1
+                log = logs[task.name, mode]
+                ran = (executor.evaluate(policies[mode], task, log.todo, args.max_steps, log.path)
+                       if log.todo else [])
+                results += log.finish(ran)
+            robots = executor.report()
+    except FleetError as error:  # every robot left, or one hit a bug; the logs keep what finished
+        print(f"lfp evaluate: error: {error}", file=sys.stderr)
+        return 1
     summary = summarise(results)
     from lfp.report import success_heatmap, write_png
 
@@ -152,6 +160,32 @@ def run_evaluate(args: argparse.Namespace) -> int:
             print(f"evaluate {name} {mode}: success {figures['success_rate']:.3f} over "
                   f"{figures['trajectories']} starts, no deviation {figures['no_deviation_rate']}")
     return 0
+
+
+def _open_executor(args: argparse.Namespace, specs: list[str], chosen, modes, largest: int):
+    """Where the starts run: one driver here, a fleet of child processes, or Ray actors
+    (lfp/executors); nothing is opened for a run whose every start is kept."""
+    from lfp.executors.local import FleetEvaluator, LocalEvaluator
+
+    progress = not args.no_progress
+    if args.executor == "ray":
+        if largest == 0:
+            return LocalEvaluator(specs[0], args.calibration, progress=progress)  # opens nothing: no start to run
+        from lfp.executors.ray_evaluation import open_ray_fleet
+
+        return FleetEvaluator(open_ray_fleet(specs, args.calibration, args.threads, args.actors, args.robot_resource,
+                                             largest, progress=progress), progress)
+    if args.actors is not None or args.robot_resource:
+        raise ValueError("--actors and --robot-resource are for --executor ray")
+    if len(specs) == 1:
+        return LocalEvaluator(specs[0], args.calibration, args.record,
+                              f"lfp evaluate {' '.join(t.name for t in chosen)} {'/'.join(modes)} ({args.metric})",
+                              (args.metric,), progress)
+    if largest == 0:
+        return LocalEvaluator(specs[0], args.calibration, progress=progress)
+    from lfp.fleet import Fleet  # a fleet: every evaluation's starts spread over the robots (lfp/fleet.py)
+
+    return FleetEvaluator(Fleet.open(specs, args.calibration, args.threads, progress=progress), progress)
 
 
 def run_robustness(args: argparse.Namespace) -> int:
