@@ -65,7 +65,10 @@ class FleetEvaluator:
         return self.fleet.evaluate(make_policy, task, starts, max_steps, jsonl_path, progress=self.progress)
 
     def report(self) -> list[dict]:
-        return self.fleet.report()
+        """The fleet's report; a Ray actor's entry also names the Ray node it ran on."""
+        nodes = {r.name: r.node_id for r in self.fleet.robots if getattr(r, "node_id", None) is not None}
+        return [{**entry, **({"node": nodes[entry["name"]]} if entry["name"] in nodes else {})}
+                for entry in self.fleet.report()]
 
     def close(self) -> None:
         self.fleet.close()

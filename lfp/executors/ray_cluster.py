@@ -38,15 +38,10 @@ def connect(address: str | None = None, progress: bool = True):
         return ray
     address = address or os.environ.get("RAY_ADDRESS") or None
     started = time.perf_counter()
-    # The workers run this checkout: the driver's folder first on their path, as it is here.
-    os.environ.setdefault("RAY_DEDUP_LOGS", "1")
-    options = dict(include_dashboard=False, log_to_driver=True, logging_level="ERROR",
-                   configure_logging=True)
+    options = dict(include_dashboard=False, logging_level="ERROR")
     try:
-        if address is None:
-            ray.init(**options)
-        else:
-            ray.init(address=address, **options)
+        # "local": a new instance, never one that a `ray start` on this machine left running
+        ray.init(address=address or "local", **options)
     except (ConnectionError, RuntimeError, ValueError) as error:
         raise RayUnavailableError(f"could not join the Ray cluster at {address}: {error}") from None
     if progress:

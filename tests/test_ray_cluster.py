@@ -1,0 +1,108 @@
+"""``lfp evaluate --executor ray`` on a two-node Ray cluster on loopback: a head (resource
+``node-a``) and a worker node (``node-b``), each its own raylet process (``ray.cluster_utils.Cluster``,
+Ray's own multi-node test tool). The robots' actors are pinned to the nodes by those resources;
+the trajectories equal the local executor's start for start, and a worker node killed mid-run has
+its start finish on the other node."""
+
+import json
+import os
+import threading
+import time
+
+import pytest
+import torch
+
+ray = pytest.importorskip("ray")
+
+from lfp.cli import main  # noqa: E402
+from lfp.prednet import PredNet, PredNetConfig, save_checkpoint  # noqa: E402
+from lfp.sequences import PREDICTORS  # noqa: E402
+
+LOG = "trajectories-movetopos-sequence.jsonl"
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("models")
+    torch.manual_seed(0)
+    config = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+    for name in PREDICTORS:
+        save_checkpoint(folder / f"{name}.safetensors", PredNet(config), {"predictor": name})
+    return folder
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    from ray.cluster_utils import Cluster
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    # A lost node is noticed within about a second (the default is about 15 s).
+    fast = {"health_check_period_ms": 200, "health_check_timeout_ms": 500, "health_check_failure_threshold": 2}
+    cluster = Cluster(initialize_head=True, head_node_args={
+        "num_cpus": 1, "resources": {"node-a": 1}, "include_dashboard": False, "_system_config": fast})
+    nodes = {"node-a": cluster.head_node, "node-b": cluster.add_node(num_cpus=1, resources={"node-b": 1})}
+    try:
+        cluster.wait_for_nodes()
+        os.environ["RAY_ADDRESS"] = cluster.address  # what the CLI's executor joins
+        yield cluster, nodes
+    finally:
+        os.environ.pop("RAY_ADDRESS", None)
+        ray.shutdown()
+        cluster.shutdown()
+
+
+def arguments(models, out, *extra):
+    return ["evaluate", "--models", str(models), "--out", str(out), "--task", "movetopos", "--mode", "sequence",
+            "--sample", "4", "--max-steps", "4", "--threads", "1", *extra]
+
+
+def without_robot(line: str) -> dict:
+    entry = json.loads(line)
+    entry.pop("robot", None)
+    return entry
+
+
+def test_pinned_robots_give_the_local_trajectories_and_a_killed_node_hands_its_start_over(
+        models, cluster, tmp_path, capsys):
+    _, nodes = cluster
+    assert main(arguments(models, tmp_path / "local", "--driver", "sim+kinematic", "--no-progress")) == 0
+    expected = (tmp_path / "local" / LOG).read_text().splitlines()
+
+    out = tmp_path / "ray"
+    killed = {}
+
+    def kill_node_b_once_the_first_line_is_in() -> None:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not ((out / LOG).exists() and (out / LOG).read_text().strip()):
+            time.sleep(0.02)
+        killed["lines"] = (out / LOG).read_text().count("\n") if (out / LOG).exists() else 0
+        nodes["node-b"].kill_raylet()  # its actor dies with it, mid-trajectory
+
+    killer = threading.Thread(target=kill_node_b_once_the_first_line_is_in, daemon=True)
+    killer.start()
+    code = main(arguments(models, out, "--executor", "ray", "--driver", "sim+kinematic", "--driver", "sim+kinematic",
+                          "--robot-resource", "node-a", "--robot-resource", "node-b"))
+    killer.join(10)
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert 1 <= killed["lines"] < len(expected), "the node was not killed mid-run"
+
+    lines = (out / LOG).read_text().splitlines()
+    assert [without_robot(line) for line in lines] == [without_robot(line) for line in expected]
+    robots = {r["name"]: r for r in json.loads((out / "summary.json").read_text())["robots"]}
+    assert "Ray actor died" in robots["sim+kinematic#2"]["dropped"]  # node-b's robot left the fleet
+    assert robots["sim+kinematic#1"]["dropped"] is None
+    assert robots["sim+kinematic#1"]["starts"] + robots["sim+kinematic#2"]["starts"] == len(expected)
+    by_robot = [json.loads(line)["robot"] for line in lines]
+    assert by_robot.count("sim+kinematic#2") == robots["sim+kinematic#2"]["starts"]
+    assert "goes to the other robots" in err  # the start node-b held finished on node-a
+    # Each robot ran on the node its resource named.
+    assert robots["sim+kinematic#1"]["node"] == nodes["node-a"].node_id
+    assert robots["sim+kinematic#2"]["node"] == nodes["node-b"].node_id
+
+
+def test_a_robot_resource_no_node_has_is_refused_by_name(models, cluster, tmp_path, capsys):
+    assert main(arguments(models, tmp_path / "e", "--executor", "ray", "--driver", "sim+kinematic",
+                          "--driver", "sim+kinematic", "--robot-resource", "node-a",
+                          "--robot-resource", "baxter-z")) == 2
+    assert "no node of the Ray cluster has the resource 'baxter-z'" in capsys.readouterr().err
