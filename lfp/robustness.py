@@ -124,11 +124,15 @@ class Robustness:
     """Runs the groups and keeps ``results.json``; see the module docstring."""
 
     def __init__(self, config: RobustnessConfig, open_driver: Callable, calibrate: Callable[[str, Path], None],
-                 policy_for: Callable[[Path, str], Callable]) -> None:
+                 policy_for: Callable[[Path, str], Callable], run_starts: Callable | None = None) -> None:
         """``open_driver(spec, calibration_dir)``: a configured driver (context manager).
         ``calibrate(spec, folder)``: ``lfp calibrate --driver spec --out folder``.
-        ``policy_for(models, mode)``: a callable ``(driver, task) -> Policy``."""
+        ``policy_for(models, mode)``: a callable ``(driver, task) -> Policy``.
+        ``run_starts(spec, calibration_dir, make_policy, task, starts, max_steps, log)``: where a
+        group's starts run (``--executor ray``: :class:`lfp.executors.ray_evaluation.ScenePools`);
+        None: :func:`lfp.evaluate.evaluate` through the scene's driver here."""
         self.config, self.open_driver, self.calibrate, self.policy_for = config, open_driver, calibrate, policy_for
+        self.run_starts = run_starts
         self.path = config.out / "results.json"
         self.results = self._load()
 
@@ -245,8 +249,12 @@ class Robustness:
                 log = c.out / "trajectories" / f"{file_name(p.name)}-{task.name}-{mode}.jsonl"
                 log.unlink(missing_ok=True)
                 t0 = time.monotonic()
-                policy = self.policy_for(models, mode)(driver, task)
-                results = evaluate(driver, policy, task, starts, c.max_steps, log, progress=c.progress)
+                policy = self.policy_for(models, mode)(driver, task)  # built here too: it describes the run
+                if self.run_starts is None:
+                    results = evaluate(driver, policy, task, starts, c.max_steps, log, progress=c.progress)
+                else:
+                    results = self.run_starts(spec, calibration, self.policy_for(models, mode), task, starts,
+                                              c.max_steps, log)
                 figures = summarise(results)[task.name][mode]
                 seen = cell_mismatches(results)
                 self._record(key, {

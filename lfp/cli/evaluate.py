@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from contextlib import ExitStack
 from pathlib import Path
 
 from lfp.cli.common import RECORD_HELP, TASK_HELP, check_device, check_folder, tasks
@@ -53,7 +54,7 @@ def add_evaluate_parser(sub) -> None:
     e.set_defaults(func=run_evaluate)
 
 
-def add_executor_options(parser) -> None:
+def add_executor_options(parser, fleet: bool = True) -> None:
     """``--executor`` and what the Ray executor takes (docs/cluster.md)."""
     parser.add_argument("--executor", choices=EXECUTORS, default="local",
                         help="local: this machine's processes (the default); ray: the starts as tasks on actors of "
@@ -62,6 +63,8 @@ def add_executor_options(parser) -> None:
     parser.add_argument("--actors", type=int, default=None,
                         help="--executor ray with one sim driver: this many sim actors (default: the cluster's "
                              "CPUs // --threads)")
+    if not fleet:
+        return
     parser.add_argument("--robot-resource", action="append", metavar="NAME",
                         help="--executor ray with several --driver: the Ray custom resource each robot's actor needs, "
                              "one per --driver in order (default: a zenoh:// robot's id; a sim: none)")
@@ -93,6 +96,7 @@ def add_robustness_parser(sub) -> None:
     rb.add_argument("--threads", type=int, default=1)
     rb.add_argument("--device", default="cpu")
     rb.add_argument("--no-progress", action="store_true")
+    add_executor_options(rb, fleet=False)
     rb.set_defaults(func=run_robustness)
 
 
@@ -217,9 +221,17 @@ def run_robustness(args: argparse.Namespace) -> int:
                               max_steps=args.max_steps, driver=args.driver, normalise=args.normalise,
                               sleeve_models=args.sleeve_models,
                               progress=not args.no_progress, device=args.device)
-    results = Robustness(config, open_driver, calibrate,
-                         lambda models, mode: CheckpointPolicy(models, mode, args.metric, args.device,
-                                                               normalise=args.normalise)).run()
+    if args.executor == "local" and args.actors is not None:
+        raise ValueError("--actors is for --executor ray")
+    with ExitStack() as stack:
+        run_starts = None
+        if args.executor == "ray":  # each scene's starts on a pool of sim actors (lfp/executors/ray_evaluation.py)
+            from lfp.executors.ray_evaluation import ScenePools
+
+            run_starts = stack.enter_context(ScenePools(args.threads, args.actors, progress=not args.no_progress))
+        results = Robustness(config, open_driver, calibrate,
+                             lambda models, mode: CheckpointPolicy(models, mode, args.metric, args.device,
+                                                                   normalise=args.normalise), run_starts).run()
     print(f"robustness: {len(results['groups'])} groups in {args.out / 'results.json'}; "
           f"table in {write_report(results, args.out)}")
     return 0

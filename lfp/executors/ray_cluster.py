@@ -15,7 +15,7 @@ import time
 __all__ = ["RayUnavailableError", "connect", "cluster_cpus", "require_ray"]
 
 
-class RayUnavailableError(RuntimeError):
+class RayUnavailableError(ValueError):  # a ValueError: the CLI ends with its one-line message, exit code 2
     """Ray is not installed (``pip install 'lfp-baxter[ray]'``), or its cluster cannot be reached."""
 
 

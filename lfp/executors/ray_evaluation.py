@@ -26,7 +26,7 @@ from core.driver_spec import SimSpec, ZenohSpec, parse_driver_spec
 from lfp.executors.ray_fleet import Placement, make_ray_robots
 from lfp.fleet import Fleet, robot_names
 
-__all__ = ["open_ray_fleet", "placements_for", "pool_size"]
+__all__ = ["ScenePools", "open_ray_fleet", "placements_for", "pool_size", "robot_resource"]
 
 
 def robot_resource(spec: str) -> str | None:
@@ -82,3 +82,32 @@ def open_ray_fleet(specs: Sequence[str], calibration_dir: Path | None = None, th
         fleet.close()
         raise
     return fleet
+
+
+class ScenePools:
+    """``lfp robustness --executor ray``: each scene's groups on a pool of sim actors of that
+    scene's driver spec (the perturbation is in the spec); a new scene closes the last one's pool
+    first, so the cluster's CPUs go to one scene at a time. Use as a context manager."""
+
+    def __init__(self, threads: int = 1, actors: int | None = None, progress: bool = True) -> None:
+        self.threads, self.actors, self.progress = threads, actors, progress
+        self.key, self.fleet = None, None
+
+    def __call__(self, spec: str, calibration_dir: Path | None, make_policy, task, starts, max_steps: int, log: Path):
+        if self.key != (spec, calibration_dir):
+            self.close()
+            self.fleet = open_ray_fleet([spec], calibration_dir, self.threads, self.actors, largest=len(starts),
+                                        progress=self.progress)
+            self.key = (spec, calibration_dir)
+        return self.fleet.evaluate(make_policy, task, starts, max_steps, log, progress=self.progress)
+
+    def close(self) -> None:
+        if self.fleet is not None:
+            self.fleet.close()
+        self.key, self.fleet = None, None
+
+    def __enter__(self) -> ScenePools:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

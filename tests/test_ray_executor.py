@@ -1,0 +1,34 @@
+"""``--executor``'s choices and what the Ray executor makes of the drivers, without a cluster
+(the cluster itself: tests/test_ray_cluster.py)."""
+
+import pytest
+
+from lfp.cli import main
+from lfp.executors.ray_evaluation import placements_for, robot_resource
+
+
+def test_one_sim_makes_a_pool_whose_results_name_no_robot():
+    pool = placements_for(["sim"], None, 3)
+    assert [p.name for p in pool] == ["sim-actor-1", "sim-actor-2", "sim-actor-3"]
+    assert all(p.spec == "sim" and p.resource is None and not p.name_results for p in pool)
+
+
+def test_robots_are_pinned_by_their_resource_or_their_zenoh_robot_id():
+    specs = ["zenoh://10.0.0.5:7447/baxter-a", "zenoh://10.0.0.6:7447/baxter-b", "sim"]
+    robots = placements_for(specs, None, 1)
+    assert [(p.name, p.resource, p.name_results) for p in robots] == [
+        (specs[0], "baxter-a", True), (specs[1], "baxter-b", True), ("sim", None, True)]
+    assert [p.resource for p in placements_for(specs, ["ws-1", "ws-2", "ws-3"], 1)] == ["ws-1", "ws-2", "ws-3"]
+    assert robot_resource("zenoh://h:1") == "baxter"  # the default robot id
+    with pytest.raises(ValueError, match="--robot-resource is given 1 times for 3 --driver"):
+        placements_for(specs, ["ws-1"], 1)
+    with pytest.raises(ValueError, match="given 2 times"):  # one robot cannot run two starts at once
+        placements_for([specs[0], specs[0]], None, 1)
+
+
+def test_the_executor_options_are_checked_before_any_work(tmp_path, capsys):
+    base = ["evaluate", "--models", str(tmp_path), "--out", str(tmp_path / "e")]
+    with pytest.raises(SystemExit):
+        main([*base, "--executor", "dask"])
+    assert "invalid choice: 'dask'" in capsys.readouterr().err
+
