@@ -22,7 +22,9 @@ is left for the starts still to run.
 
 Each robot is driven from a fleet thread: a driver in a child process of its own
 (:class:`ProcessRobot`, what :meth:`Fleet.open` makes of every spec) or one in this process
-(:class:`DriverRobot`); :mod:`lfp.fleet_robots` says why each.
+(:class:`DriverRobot`); :mod:`lfp.fleet_robots` says why each. ``--executor ray`` makes the
+robots Ray actors (:mod:`lfp.executors.ray_fleet`, pinned to their workstations by custom
+resources) and runs this same fleet over them.
 """
 
 from __future__ import annotations

@@ -35,21 +35,19 @@ def arguments(models: Path, out: Path, max_steps: int = 4) -> list[str]:
             "--driver", "sim+kinematic", "--sample", "4", "--max-steps", str(max_steps), "--threads", "1"]
 
 
-def test_a_killed_evaluation_resumes_with_only_the_starts_it_had_not_finished(models, tmp_path, capsys):
-    # The straight run, in a process of its own: the local executor never imports Ray.
+def test_a_killed_evaluation_resumes_with_only_the_starts_it_had_not_finished(models, tmp_path, capsys, monkeypatch):
+    # The straight run. The local executor never imports Ray: here an `import ray` fails.
     straight = tmp_path / "straight"
-    code = ("import sys; from lfp.cli import main; rc = main(sys.argv[1:]); "
-            "assert 'ray' not in sys.modules, 'the local executor imported ray'; sys.exit(rc)")
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    done = subprocess.run([sys.executable, "-c", code, *arguments(models, straight), "--no-progress"],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
+    with monkeypatch.context() as patch:
+        patch.setitem(sys.modules, "ray", None)
+        assert main(arguments(models, straight) + ["--no-progress"]) == 0
     expected = (straight / LOG).read_text().splitlines()
     total = len(expected)
     assert total >= 5
 
     # The same run killed once a few lines are in its log.
     out = tmp_path / "resumed"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     killed = subprocess.Popen([sys.executable, "-m", "lfp.cli", *arguments(models, out), "--no-progress"],
                               cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
