@@ -113,7 +113,7 @@ class ResumableLog:
                 print(f"evaluate: {spec['task']} {spec['mode']}: {len(log.kept)} of {len(log.starts)} starts kept "
                       f"from {path}; running the other {len(log.todo)}", file=sys.stderr, flush=True)
             return log
-        if path.exists() or spec_path(path).exists():
+        if path.exists():  # (a spec whose log was removed: nothing to resume, nothing to say)
             print(f"evaluate: {path} is not resumed ({reason}): starting afresh", file=sys.stderr, flush=True)
         path.unlink(missing_ok=True)
         write_json_atomic(spec_path(path), spec)

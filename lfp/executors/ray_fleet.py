@@ -126,10 +126,10 @@ class RayRobot(Robot):
         import ray
         from ray.exceptions import RayError
 
-        try:
-            ray.get(self.actor.close.remote(), timeout=30)
+        try:  # a close waits for the start under way; then the actor goes (a robot's bridge stops its arm)
+            ray.get(self.actor.close.remote(), timeout=10)
         except RayError:
-            pass  # gone already
+            pass  # gone already, or still busy
         ray.kill(self.actor, no_restart=True)
 
 
