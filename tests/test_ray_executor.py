@@ -32,3 +32,21 @@ def test_the_executor_options_are_checked_before_any_work(tmp_path, capsys):
         main([*base, "--executor", "dask"])
     assert "invalid choice: 'dask'" in capsys.readouterr().err
 
+
+
+def test_without_ray_installed_the_ray_executor_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    import sys
+
+    import torch
+
+    from lfp.prednet import PredNet, PredNetConfig, save_checkpoint
+    from lfp.sequences import PREDICTORS
+
+    config = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+    torch.manual_seed(0)
+    for name in PREDICTORS:
+        save_checkpoint(tmp_path / "models" / f"{name}.safetensors", PredNet(config), {"predictor": name})
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if it were not installed
+    assert main(["evaluate", "--models", str(tmp_path / "models"), "--out", str(tmp_path / "e"), "--task", "movetopos",
+                 "--mode", "single", "--sample", "2", "--executor", "ray"]) == 2
+    assert "--executor ray needs Ray: pip install 'ray>=2.61,<3'" in capsys.readouterr().err
