@@ -29,9 +29,10 @@ def require_ray():
     return ray
 
 
-def connect(address: str | None = None, progress: bool = True):
+def connect(address: str | None = None, progress: bool = True, resources: dict[str, float] | None = None):
     """The ``ray`` module, initialised: connected to ``address`` (default ``RAY_ADDRESS``; none:
-    a Ray instance started here, one node, all its CPUs). Calling it again while connected is a
+    a Ray instance started here, one node, all its CPUs, and the custom ``resources`` given: this
+    machine is then the workstation of every robot). Calling it again while connected is a
     no-op. A cluster that cannot be reached is a :class:`RayUnavailableError`."""
     ray = require_ray()
     if ray.is_initialized():
@@ -41,7 +42,10 @@ def connect(address: str | None = None, progress: bool = True):
     options = dict(include_dashboard=False, logging_level="ERROR")
     try:
         # "local": a new instance, never one that a `ray start` on this machine left running
-        ray.init(address=address or "local", **options)
+        if address is None:
+            ray.init(address="local", resources=resources or None, **options)
+        else:
+            ray.init(address=address, **options)
     except (ConnectionError, RuntimeError, ValueError) as error:
         raise RayUnavailableError(f"could not join the Ray cluster at {address}: {error}") from None
     if progress:

@@ -68,7 +68,9 @@ def open_ray_fleet(specs: Sequence[str], calibration_dir: Path | None = None, th
 
     for spec in specs:  # a bad spec fails now, before Ray starts
         open_driver(spec, calibration_dir)
-    connect(address, progress=progress)
+    # A Ray instance started here has every robot's resource: this machine reaches them all.
+    needed = {p.resource: 1 for p in placements_for(specs, resources, 1) if p.resource is not None}
+    connect(address, progress=progress, resources=needed)
     size = pool_size(actors, threads, largest) if len(specs) == 1 else len(specs)
     placements = placements_for(specs, resources, size)
     robots = make_ray_robots(placements, calibration_dir, threads)
