@@ -31,6 +31,9 @@ def test_the_executor_options_are_checked_before_any_work(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main([*base, "--executor", "dask"])
     assert "invalid choice: 'dask'" in capsys.readouterr().err
+    assert main([*base, "--actors", "2"]) == 2  # the local executor has no actors
+    assert "--actors and --robot-resource are for --executor ray" in capsys.readouterr().err
+    assert not (tmp_path / "e").exists()  # refused before any work
 
 
 

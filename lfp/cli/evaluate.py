@@ -118,6 +118,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
     progress = not args.no_progress
     if (len(specs) > 1 or args.executor == "ray") and args.record is not None:
         raise ValueError("--record follows one robot in this process; give one --driver and --executor local with it")
+    if args.executor == "local" and (args.actors is not None or args.robot_resource):
+        raise ValueError("--actors and --robot-resource are for --executor ray")
     # The experts may be built otherwise than the action predictors; the policy checks that all
     # of them see the same view. Every checkpoint is read now: a missing one fails before any robot starts.
     policies = {mode: CheckpointPolicy(args.models, mode, args.metric, args.device, args.action_predictor,
@@ -180,8 +182,6 @@ def _open_executor(args: argparse.Namespace, specs: list[str], chosen, modes, la
 
         return FleetEvaluator(open_ray_fleet(specs, args.calibration, args.threads, args.actors, args.robot_resource,
                                              largest, progress=progress), progress)
-    if args.actors is not None or args.robot_resource:
-        raise ValueError("--actors and --robot-resource are for --executor ray")
     if len(specs) == 1:
         return LocalEvaluator(specs[0], args.calibration, args.record,
                               f"lfp evaluate {' '.join(t.name for t in chosen)} {'/'.join(modes)} ({args.metric})",
