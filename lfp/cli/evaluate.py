@@ -18,8 +18,9 @@ __all__ = ["add_evaluate_parser", "add_robustness_parser", "run_evaluate", "run_
 def add_evaluate_parser(sub) -> None:
     e = sub.add_parser("evaluate", help="run the policy from every start of a task and score it")
     e.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
-    e.add_argument("--out", type=Path, required=True, help="folder for trajectories (JSON lines) and summary.json; a rerun "
-                   "keeps the starts a stopped run finished with the same models, task and options (lfp/resume.py)")
+    e.add_argument("--out", type=Path, required=True,
+                   help="folder for trajectories (JSON lines) and summary.json; a rerun keeps the starts a stopped run "
+                        "finished with the same models, task and options (lfp/resume.py)")
     e.add_argument("--task", action="append", metavar="TASK", help="evaluate this task: " + TASK_HELP)
     e.add_argument("--mode", choices=("both", "sequence", "single"), default="both")
     e.add_argument("--horizon", type=int, choices=(1, 2), default=1,

@@ -8,11 +8,4 @@ from __future__ import annotations
 
 EXECUTORS = ("local", "ray")
 
-__all__ = ["EXECUTORS", "check_executor"]
-
-
-def check_executor(name: str) -> str:
-    """``name`` if it is an executor, else a ValueError naming the choices."""
-    if name not in EXECUTORS:
-        raise ValueError(f"unknown executor {name!r}; expected one of {', '.join(EXECUTORS)}")
-    return name
+__all__ = ["EXECUTORS"]
