@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import argparse
+import re
 from pathlib import Path
 
-__all__ = ["RECORD_HELP", "TASK_HELP", "check_device", "check_folder", "tasks"]
+__all__ = ["METRICS", "METRIC_HELP", "RECORD_HELP", "TASK_HELP", "check_device", "check_folder",
+           "non_negative_int", "positive_int", "tasks"]
+
+#: The names of :data:`lfp.policy.METRICS` (how Q(a) is compared with P), for ``--metric``'s
+#: choices without importing torch to build the parser; a test keeps the two the same.
+METRICS = ("mse", "mse-minus-change", "mse-minus-local-change")
+METRIC_HELP = ("how each Q(a) is compared with P (lfp/policy.py): mse (the paper's), mse-minus-change (default) or "
+               "mse-minus-local-change (the change term on high-passed images)")
 
 RECORD_HELP = ("write a Rerun recording of the loop to FILE.rrd (camera frames, arm removal, predictions, "
                "scores, actions, the arm in 3D); open it with lfp view FILE.rrd")
@@ -34,11 +43,43 @@ def tasks(given: list[str] | None):
     return [get_task(t) for t in given]
 
 
+_DEVICE = re.compile(r"cpu|cuda(:\d+)?")
+
+
 def check_device(device: str) -> None:
     """Refuse a ``--device`` that is neither the CPU nor an available CUDA device."""
+    if not _DEVICE.fullmatch(device):
+        raise ValueError(f"--device must be cpu or cuda[:N], got {device!r}")
+    if device == "cpu":
+        return
     import torch
 
-    if device.startswith("cuda") and not torch.cuda.is_available():
+    if not torch.cuda.is_available():
         raise ValueError(f"--device {device}: no CUDA device is available here")
-    if not (device == "cpu" or device.startswith("cuda")):
-        raise ValueError(f"--device must be cpu or cuda[:N], got {device!r}")
+    index = int(device.partition(":")[2] or 0)
+    if index >= torch.cuda.device_count():
+        raise ValueError(f"--device {device}: there are {torch.cuda.device_count()} CUDA devices here "
+                         f"(cuda:0 to cuda:{torch.cuda.device_count() - 1})")
+
+
+def positive_int(text: str) -> int:
+    """An option's type: a whole number >= 1 (``--threads``, ``--max-steps``, ``--jobs``, ``--epochs``)."""
+    value = _int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number of at least 1, got {text!r}")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """An option's type: a whole number >= 0 (``--sample``: 0 is all the starts)."""
+    value = _int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number of at least 0, got {text!r}")
+    return value
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
