@@ -75,7 +75,7 @@ class RobustnessConfig:
     models: Path
     out: Path
     perturbations: Sequence[PerturbationInfo]  # the baseline is added first
-    tasks: Sequence[str] = ("movetopos", "pushpull")
+    tasks: Sequence[str] = ("movetopos", "pushpull")  # names or task files' paths (lfp.tasks.get_task)
     modes: Sequence[str] = ("sequence", "single")
     sample: int = 0
     metric: str = "mse-minus-change"

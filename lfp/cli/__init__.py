@@ -88,7 +88,15 @@ def _configure_output(args: argparse.Namespace) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    level = logging.getLogger().level
     _configure_output(args)
+    try:
+        return _run(args)
+    finally:
+        logging.getLogger().setLevel(level)  # a command run in-process (a test, a sweep) leaves it as it was
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         code = args.func(args)
         return OK if code is None else code

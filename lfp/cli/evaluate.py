@@ -7,7 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from lfp.cli.common import RECORD_HELP, TASK_HELP, check_device, check_folder, tasks
+from lfp.cli.common import (METRIC_HELP, METRICS, RECORD_HELP, TASK_HELP, check_device, check_folder, non_negative_int,
+                            positive_int, tasks)
 from lfp.room import NORMALISATIONS
 
 __all__ = ["add_evaluate_parser", "add_robustness_parser", "run_evaluate", "run_robustness"]
@@ -27,8 +28,7 @@ def add_evaluate_parser(sub) -> None:
                         "once: the runner-up action, the best action not yet tried from that cell (the default), or "
                         "the expert read afresh from the current image; none: Algorithm 1 as the paper has it "
                         "(lfp/recovery.py)")
-    e.add_argument("--metric", default="mse-minus-change",
-                   help="mse (the paper's), mse-minus-change or mse-minus-local-change (lfp/policy.py)")
+    e.add_argument("--metric", choices=METRICS, default="mse-minus-change", help=METRIC_HELP)
     e.add_argument("--normalise", choices=NORMALISATIONS, default=None,
                    help="map the robot's views into the light of the room the models learnt in, by the background its "
                         "calibration measured (lfp/room.py): flat-field, gain-offset or none; default: as the "
@@ -42,11 +42,12 @@ def add_evaluate_parser(sub) -> None:
                         "a fleet: the starts spread over the robots (a robot that faults hands its starts to the others)")
     e.add_argument("--calibration", type=Path, help="camera calibration folder (lfp calibrate); default: "
                    "the sim calibrates its camera when it starts")
-    e.add_argument("--sample", type=int, default=0, help="evaluate about this many evenly spread starts (0: all)")
-    e.add_argument("--max-steps", type=int, default=50)
-    e.add_argument("--threads", type=int, default=2)
-    e.add_argument("--device", default="cpu", help="cpu (default) or cuda: where the networks run")
-    e.add_argument("--no-progress", action="store_true")
+    e.add_argument("--sample", type=non_negative_int, default=0,
+                   help="evaluate about this many evenly spread starts (0: all)")
+    e.add_argument("--max-steps", type=positive_int, default=50, help="a start fails after this many actions (default 50)")
+    e.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads (default 2)")
+    e.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N: where the networks run")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar (as -q)")
     e.add_argument("--record", type=Path, metavar="FILE.rrd", help=RECORD_HELP)
     e.set_defaults(func=run_evaluate)
 
@@ -62,10 +63,12 @@ def add_robustness_parser(sub) -> None:
                     "camera moved and turned, each at several strengths) and three combinations "
                     "(lfp/robustness_sweeps.py); with --perturb, those too; the report adds a table per sweep "
                     "and OUT/sweeps.png")
-    rb.add_argument("--task", nargs="+", choices=("movetopos", "pushpull"), default=["movetopos", "pushpull"])
+    rb.add_argument("--task", action="extend", nargs="+", metavar="TASK",
+                    help="run the groups of these tasks: " + TASK_HELP)
     rb.add_argument("--mode", nargs="+", choices=("sequence", "single"), default=["sequence", "single"])
-    rb.add_argument("--sample", type=int, default=12, help="about this many evenly spread starts (0: all)")
-    rb.add_argument("--metric", default="mse-minus-change")
+    rb.add_argument("--sample", type=non_negative_int, default=12,
+                    help="about this many evenly spread starts (default 12; 0: all)")
+    rb.add_argument("--metric", choices=METRICS, default="mse-minus-change", help=METRIC_HELP)
     rb.add_argument("--normalise", choices=NORMALISATIONS, default=None,
                     help="map the robot's views into the light of the room the models learnt in, by the background its "
                         "calibration measured (lfp/room.py): flat-field, gain-offset or none; default: as the "
@@ -73,10 +76,10 @@ def add_robustness_parser(sub) -> None:
     rb.add_argument("--driver", default="sim", help="base sim driver spec (a perturbation adds +perturb=NAME)")
     rb.add_argument("--sleeve-models", type=Path, help="experts retrained on demonstrations recorded with "
                     "sim+perturb=sleeve-colour, with the action predictors (sleeve-colour is skipped without)")
-    rb.add_argument("--max-steps", type=int, default=50)
-    rb.add_argument("--threads", type=int, default=1)
-    rb.add_argument("--device", default="cpu")
-    rb.add_argument("--no-progress", action="store_true")
+    rb.add_argument("--max-steps", type=positive_int, default=50, help="a start fails after this many actions (default 50)")
+    rb.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
+    rb.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N: where the networks run")
+    rb.add_argument("--no-progress", action="store_true", help="no progress lines (as -q)")
     rb.set_defaults(func=run_robustness)
 
 
@@ -163,9 +166,13 @@ def run_robustness(args: argparse.Namespace) -> int:
     from lfp.fleet import CheckpointPolicy
     from lfp.robustness import PerturbationInfo, Robustness, RobustnessConfig, write_report
     from lfp.robustness_sweeps import sweep_perturbations
+    from lfp.tasks import task_reference
 
     check_device(args.device)
     torch.set_num_threads(args.threads)
+    # Task files are read now (a bad one fails, naming its line, before any robot starts); the suite
+    # gets each task as another process finds it again: its name, or its file's path.
+    chosen_tasks = [task_reference(t) for t in tasks(args.task)]
     # --sweep alone runs the sweeps; with --perturb, both; neither: the suite's named scenes.
     named = args.perturb or ([] if args.sweep else perturbation_names())
     chosen = named + (sweep_perturbations() if args.sweep else [])
@@ -173,13 +180,15 @@ def run_robustness(args: argparse.Namespace) -> int:
     infos = [PerturbationInfo.from_summary(describe_perturbation(n)) for n in names]  # unknown: named here
 
     def calibrate(spec: str, folder: Path) -> None:
-        from lfp.cli import main
+        # lfp calibrate's own run, not lfp.cli.main: its errors (and a Ctrl-C) reach the suite as they are
+        from lfp.cli import build_parser
 
-        if main(["calibrate", "--driver", spec, "--out", str(folder)]) != 0:
+        calibration = build_parser().parse_args(["calibrate", "--driver", spec, "--out", str(folder)])
+        if calibration.func(calibration) != 0:
             raise RuntimeError(f"lfp calibrate --driver {spec} failed")
 
     config = RobustnessConfig(models=args.models, out=args.out, perturbations=infos,
-                              tasks=args.task, modes=args.mode, sample=args.sample, metric=args.metric,
+                              tasks=chosen_tasks, modes=args.mode, sample=args.sample, metric=args.metric,
                               max_steps=args.max_steps, driver=args.driver, normalise=args.normalise,
                               sleeve_models=args.sleeve_models,
                               progress=not args.no_progress, device=args.device)

@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from lfp.cli.common import RECORD_HELP, TASK_HELP, check_device, check_folder, tasks
+from lfp.cli.common import RECORD_HELP, TASK_HELP, check_device, check_folder, positive_int, tasks
 
 __all__ = ["add_parser", "run"]
 
@@ -26,10 +26,10 @@ def add_parser(sub) -> None:
     r.add_argument("--recovery", choices=("none", "runner-up", "untried", "reset-expert"),
                    help="what every evaluation does when the puck is seen again in a cell it was in (default: untried; "
                         "none: Algorithm 1 as the paper has it)")
-    r.add_argument("--jobs", type=int, help="worker processes for training and evaluation (default 2)")
-    r.add_argument("--epochs", type=int, help="override the training epochs of every predictor")
+    r.add_argument("--jobs", type=positive_int, help="worker processes for training and evaluation (default 2)")
+    r.add_argument("--epochs", type=positive_int, help="override the training epochs of every predictor")
     r.add_argument("--seed", type=int, help="seed of every predictor's training (default 0)")
-    r.add_argument("--device", help="cpu (default; every published figure) or cuda, for training and evaluation")
+    r.add_argument("--device", help="cpu (default; every published figure), cuda or cuda:N, for training and evaluation")
     r.add_argument("--record", type=Path, metavar="FILE.rrd",
                    help=RECORD_HELP + "; the collection and every evaluation run, one recording each, in one file")
     r.add_argument("--randomise-rooms", action="store_true",

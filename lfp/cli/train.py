@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lfp.cli.common import TASK_HELP, check_device, check_folder, tasks
+from lfp.cli.common import TASK_HELP, check_device, check_folder, positive_int, tasks
 from lfp.room import DEFAULT_NORMALISATION, NORMALISATIONS
 
 __all__ = ["add_parser", "model_config", "run", "train_request"]
@@ -23,16 +23,16 @@ def add_parser(sub) -> None:
                         "expert of each --task and the four actions), or actions: one action-conditional network "
                         "on every primitive run, in place of the four")
     t.add_argument("--task", action="append", metavar="TASK", help="train this task's expert: " + TASK_HELP)
-    t.add_argument("--height", type=int, default=36, help="model image height (the grid's 9 rows)")
-    t.add_argument("--width", type=int, default=60, help="model image width (the grid's 15 columns)")
+    t.add_argument("--height", type=positive_int, default=36, help="model image height (the grid's 9 rows)")
+    t.add_argument("--width", type=positive_int, default=60, help="model image width (the grid's 15 columns)")
     t.add_argument("--stack", default="3,16,32", help="PredNet stack sizes, comma separated")
-    t.add_argument("--window", type=int, default=5, help="frames per training window (nt)")
+    t.add_argument("--window", type=positive_int, default=5, help="frames per training window (nt)")
     t.add_argument("--window-lengths", default="none",
                    help="train on sequences of these lengths in turn, cut from the windows (e.g. 2,3,5); "
                         "none: the whole windows (the paper)")
-    t.add_argument("--epochs", type=int, default=500)
-    t.add_argument("--samples-per-epoch", type=int, default=64)
-    t.add_argument("--patience", type=int, default=60, help="early stopping: epochs without improvement")
+    t.add_argument("--epochs", type=positive_int, default=500)
+    t.add_argument("--samples-per-epoch", type=positive_int, default=64)
+    t.add_argument("--patience", type=positive_int, default=60, help="early stopping: epochs without improvement")
     t.add_argument("--learning-rate", type=float, default=1e-3,
                    help="Adam's learning rate (default 1e-3, the reference's); a tenth of it after the drop")
     t.add_argument("--drop-at", type=float, default=0.5,
@@ -58,10 +58,10 @@ def add_parser(sub) -> None:
                    help="map every view into one room's light by the background of the room it was recorded in "
                         "(lfp/room.py; the room is stored as OUT/room.npz): flat-field (default), gain-offset or none")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--device", default="cpu", help="cpu (default) or cuda")
-    t.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    t.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
+    t.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads")
     t.add_argument("--force", action="store_true", help="retrain even where a fitting checkpoint exists")
-    t.add_argument("--no-progress", action="store_true")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar (as -q)")
     t.set_defaults(func=run)
 
 

@@ -57,6 +57,17 @@ def _viewer() -> str:
     return str(beside) if beside.exists() else (shutil.which("rerun") or str(beside))
 
 
+def _rerun_binary() -> str:
+    """The rerun executable itself: the ``rerun`` script is a Python wrapper that runs it as a child,
+    which stopping the wrapper would leave behind, serving."""
+    try:
+        import rerun_cli
+    except ImportError:
+        return _viewer()
+    binary = Path(rerun_cli.__file__).with_name("rerun")
+    return str(binary) if binary.exists() else _viewer()
+
+
 def run(args: argparse.Namespace) -> int:
     import os
     import subprocess
@@ -112,7 +123,7 @@ def serve_web(recording: Path, web_port: int, grpc_port: int, bind: str, verbose
     env = dict(os.environ)
     if not verbose:
         env.setdefault("RUST_LOG", "warn")  # rerun's INFO lines would repeat what is printed here
-    command = [_viewer(), "--serve-web", str(recording), "--port", str(grpc_port),
+    command = [_rerun_binary(), "--serve-web", str(recording), "--port", str(grpc_port),
                "--web-viewer-port", str(web_port), "--bind", bind]
     server = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL)
 
