@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 
 __all__ = ["METRICS", "METRIC_HELP", "RECORD_HELP", "TASK_HELP", "check_device", "check_folder",
-           "non_negative_int", "positive_int", "tasks"]
+           "non_negative_int", "positive_int", "tasks", "tcp_port"]
 
 #: The names of :data:`lfp.policy.METRICS` (how Q(a) is compared with P), for ``--metric``'s
 #: choices without importing torch to build the parser; a test keeps the two the same.
@@ -76,6 +76,17 @@ def non_negative_int(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be a whole number of at least 0, got {text!r}")
     return value
+
+
+def tcp_port(text: str) -> int:
+    """An option's type: a TCP port, 1 to 65535."""
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"must be a TCP port, 1 to 65535, got {text!r}")
+    return port
 
 
 def _int(text: str) -> int:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lfp.cli.common import check_folder
+from lfp.cli.common import check_folder, tcp_port
 
 __all__ = ["add_baxter_sim_parser", "add_bridge_check_parser", "add_bridge_parser", "add_calibrate_parser",
            "run_bridge", "run_bridge_check", "run_calibrate"]
@@ -41,7 +41,7 @@ def add_bridge_parser(sub) -> None:
                         help="serve this camera's frames instead, read with OpenCV: usb:N (/dev/videoN) or "
                              "video:PATH, options ?resize=1 (to the workspace's size), &loop=1, &fps=F")
     b.add_argument("--robot-id", default="baxter", help="namespace of every key: lfp/<robot-id>/...")
-    b.add_argument("--port", type=int, default=7447, help="listen on tcp/127.0.0.1:PORT (loopback only)")
+    b.add_argument("--port", type=tcp_port, default=7447, help="listen on tcp/127.0.0.1:PORT (loopback only)")
     b.add_argument("--zenoh-config", type=Path, help="a whole Zenoh JSON5 config instead (TLS, access control: "
                    "docs/zenoh_protocol.md); --port is then ignored")
     b.add_argument("--realtime-factor", type=float, default=1.0,

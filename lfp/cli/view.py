@@ -7,19 +7,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from lfp.cli.common import tcp_port
+
 __all__ = ["RRD_MAGIC", "add_parser", "check_recording", "run", "web_viewer_url"]
 
 RRD_MAGIC = b"RRF"  # an .rrd file's first bytes (then the format's version: RRF2 for rerun-sdk 0.41)
-
-
-def _port(text: str) -> int:
-    try:
-        port = int(text)
-    except ValueError:
-        port = -1
-    if not 1 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"must be a TCP port, 1 to 65535, got {text!r}")
-    return port
 
 
 def add_parser(sub) -> None:
@@ -30,8 +22,8 @@ def add_parser(sub) -> None:
     v.add_argument("--web", action="store_true",
                    help="serve Rerun's web viewer over HTTP and the recording over gRPC (a headless machine: open the "
                         "printed URL in a browser elsewhere); Ctrl-C stops it")
-    v.add_argument("--web-port", type=_port, default=9090, help="--web: the web viewer's HTTP port (default 9090)")
-    v.add_argument("--grpc-port", type=_port, default=9876,
+    v.add_argument("--web-port", type=tcp_port, default=9090, help="--web: the web viewer's HTTP port (default 9090)")
+    v.add_argument("--grpc-port", type=tcp_port, default=9876,
                    help="--web: the port the recording is served on, which the browser connects to (default 9876)")
     v.add_argument("--bind", default="127.0.0.1",
                    help="--web: the address to listen on (default 127.0.0.1: reach it through ssh -L WEB:localhost:WEB "
