@@ -56,14 +56,13 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def interrupted(tmp_path_factory):
-    """``lfp robustness`` (resumable) interrupted with SIGINT while it waits for its bridge: the
-    test listens where the bridge should be, and a connection there says that the command is
-    past its imports and waiting. Started by the first test, so it runs beside the others."""
+    """``lfp collect`` (resumable) interrupted with SIGINT while it waits for its bridge: the test
+    listens where the bridge should be, and a connection there says that the command is past its
+    imports and waiting. Started by the first test, so it runs beside the others."""
     listener = socket.create_server(("127.0.0.1", 0))
     listener.settimeout(90)
     out = tmp_path_factory.mktemp("interrupted")
-    run = _lfp("robustness", "--models", str(MODELS), "--out", str(out), "--task", "movetopos", "--mode", "single",
-               "--perturb", "none", "--driver", f"zenoh://127.0.0.1:{listener.getsockname()[1]}/baxter")
+    run = _lfp("collect", "--out", str(out / "data"), "--driver", f"zenoh://127.0.0.1:{listener.getsockname()[1]}/baxter")
     yield listener, run
     listener.close()
     if run.poll() is None:
@@ -93,7 +92,8 @@ def test_a_robot_that_is_not_there_ends_evaluate_in_one_line_and_exit_3(interrup
                                                                        capsys):
     # As the issue's `--driver zenoh://127.0.0.1:1/baxter` (which fails the same way after its 5 s
     # wait for a token): the models are read first, then the robot is not there.
-    code = main(["evaluate", "--models", str(MODELS), "--out", str(tmp_path), "--driver", fast_failing_bridge, "-q"])
+    code = main(["evaluate", "--models", str(MODELS), "--out", str(tmp_path), "--task", "pushpull", "--mode", "single",
+                 "--driver", fast_failing_bridge, "-q"])
     assert code == ROBOT_FAULT
     line = _one_line(capsys.readouterr().err)
     assert line.startswith("lfp evaluate: error: cannot open a Zenoh session for robot 'baxter' at tcp/127.0.0.1:")
@@ -125,7 +125,7 @@ def test_ctrl_c_ends_in_one_line_saying_a_rerun_resumes_and_exit_130(interrupted
     code, (_, err) = run.wait(timeout=60), run.communicate()
     connection.close()
     assert code == INTERRUPTED, err
-    assert _one_line(err) == "lfp robustness: interrupted; rerun to resume"
+    assert _one_line(err) == "lfp collect: interrupted; rerun to resume"
 
 
 def test_a_file_that_is_not_a_recording_is_named_in_one_line_exit_2(tmp_path, capsys):
