@@ -71,7 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name, command in sub.choices.items():
         _add_output_options(command, argparse.SUPPRESS)
         command.formatter_class = argparse.RawDescriptionHelpFormatter  # the examples keep their lines
-        command.epilog = "\n\n".join(filter(None, (epilog(name), command_epilog(name))))
+        # the examples of lfp/cli/examples.py, else those the command's module gave it
+        command.epilog = "\n\n".join(filter(None, (epilog(name) or command.epilog, command_epilog(name))))
     return parser
 
 
