@@ -25,6 +25,8 @@ EXAMPLES: dict[str, tuple[tuple[str, str], ...]] = {
          "lfp evaluate --models docs/results/models --out eval --driver zenoh://127.0.0.1:7447/baxter"),
         ("a fleet of two simulated robots, recorded metric: the paper's",
          "lfp evaluate --models docs/results/models --out eval --driver sim --driver sim --metric mse"),
+        ("on Ray: sim actors of the cluster RAY_ADDRESS names, else of a one-node instance (docs/cluster.md)",
+         "lfp evaluate --models docs/results/models --out eval --task movetopos --executor ray"),
     ),
     "reproduce": (
         ("a smoke run of a few minutes", "lfp reproduce --out results-quick --quick"),
@@ -42,6 +44,8 @@ EXAMPLES: dict[str, tuple[tuple[str, str], ...]] = {
          "lfp robustness --models docs/results/models --out rob-centre --task tasks/centre.toml "
          "--mode single --perturb light=0.6,noise=8"),
         ("the severity sweeps", "lfp robustness --models docs/results/models --out rob-sweeps --sweep"),
+        ("the severity sweeps on Ray (the cluster RAY_ADDRESS names, else a one-node instance)",
+         "lfp robustness --models docs/results/models --out rob-sweeps --sweep --executor ray"),
     ),
     "bridge": (
         ("the simulation over Zenoh on loopback", "lfp bridge --backend sim --port 7447"),
