@@ -1,9 +1,30 @@
 #!/usr/bin/env bash
 # Set up a fresh machine: the Debian libraries MuJoCo needs to render offscreen (EGL/Mesa), then a
-# Python 3.11 virtual environment in .venv with the project and its pinned dependencies.
+# Python 3.11 or 3.12 virtual environment with the project, every extra, and exactly the locked
+# set of dependencies the tests ran with.
+#
+#   bash launch_scripts/setup.sh                                   # Python 3.11, in .venv
+#   PYTHON=python3.12 VENV=/tmp/venv312 bash launch_scripts/setup.sh   # Python 3.12 elsewhere
+#   EXTRAS=bridge bash launch_scripts/setup.sh                     # the robot workstation's bridge only
+#
+# The lock (requirements-py3XX.lock, one per Python) is installed as constraints (-c): the venv gets
+# exactly those versions, while a plain `pip install lfp-baxter` gets pyproject.toml's ranges.
+# Regenerate a lock after changing dependencies, from a venv whose tests pass:
+#   .venv/bin/pip freeze --exclude-editable > requirements-py311.lock
 # Safe to rerun: it installs only what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+PYTHON=${PYTHON:-python3.11}
+VENV=${VENV:-.venv}
+EXTRAS=${EXTRAS:-all,dev}
+command -v "$PYTHON" >/dev/null || PYTHON=python3
+PY_VERSION=$("$PYTHON" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+case "$PY_VERSION" in
+  3.11|3.12) ;;
+  *) echo "setup: Python 3.11 or 3.12 is required ($PYTHON is $PY_VERSION; set PYTHON=python3.12, say)" >&2; exit 2 ;;
+esac
+LOCK="requirements-py${PY_VERSION/./}.lock"
 
 # Offscreen rendering (EGL/Mesa), and ROS 1 from Debian's own packages (the Baxter bridge, its
 # stand-in, a real rosmaster for the tests).
@@ -23,16 +44,28 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-PYTHON=${PYTHON:-python3.11}
-command -v "$PYTHON" >/dev/null || PYTHON=python3
-"$PYTHON" -c 'import sys; assert sys.version_info[:2] == (3, 11), "Python 3.11 is required"'
-[ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
-# torch is pinned to 2.13.0, the CPU build (see README for CUDA).
-.venv/bin/pip install -q --disable-pip-version-check -e '.[dev]' 2>&1 | grep -v "^WARNING: Location" || true
-# The venv sees ROS's own Python packages from Debian, and only those: links in .venv/ros-debian,
+[ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
+CONSTRAINTS=()
+if [ -f "$LOCK" ]; then
+  CONSTRAINTS=(-c "$LOCK")
+else
+  echo "setup: no $LOCK: installing pyproject.toml's ranges, not the tested set" >&2
+fi
+# torch: on Python 3.11 the lock holds the CPU build 2.13.0+cpu (a file on the development machines);
+# on 3.12 PyPI has only the CUDA build (with several GB of nvidia-* wheels). See README for CUDA.
+"$VENV/bin/pip" install -q --disable-pip-version-check "${CONSTRAINTS[@]}" -e ".[$EXTRAS]" 2>&1 \
+  | grep -v "^WARNING: Location" || true
+"$VENV/bin/python" -c "import lfp.cli" || { echo "setup: the install failed (see above)" >&2; exit 1; }
+
+case ",$EXTRAS," in
+  *,all,*) ;;
+  *) echo "setup: ok, extras $EXTRAS"; exit 0 ;;
+esac
+# The venv sees ROS's own Python packages from Debian, and only those: links in $VENV/ros-debian,
 # after the venv's own site-packages on the path (drivers/baxter_ros/ros_python.py lists them).
-ROS_SITE=.venv/ros-debian
-.venv/bin/python -m drivers.baxter_ros.ros_python "$ROS_SITE"
-SITE_PACKAGES=$(.venv/bin/python -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")
-echo "$(pwd)/$ROS_SITE" > "$SITE_PACKAGES/ros_debian.pth"
-.venv/bin/python -c "import mujoco, mink, ruckig, pinocchio, torch, cv2, zenoh, rerun, rospy, actionlib; print('setup: ok, torch', torch.__version__)"
+# Debian builds them for its Python 3.11; they are pure Python and import under 3.12 too.
+ROS_SITE=$(cd "$VENV" && pwd)/ros-debian
+"$VENV/bin/python" -m drivers.baxter_ros.ros_python "$ROS_SITE"
+SITE_PACKAGES=$("$VENV/bin/python" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")
+echo "$ROS_SITE" > "$SITE_PACKAGES/ros_debian.pth"
+"$VENV/bin/python" -c "import mujoco, mink, ruckig, pinocchio, torch, cv2, zenoh, rerun, rospy, actionlib; print('setup: ok, Python', '$PY_VERSION', 'torch', torch.__version__)"

@@ -27,7 +27,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Sequence
 
-import cv2
 import numpy as np
 
 from core.atomic_files import fsync_dir, fsync_file
@@ -109,6 +108,8 @@ class Episode:
         taken after the human withdrew the hand (demonstrations only)."""
         if withdrawn and not self.has_withdrawn_frames:
             raise EpisodeFormatError(f"{self.path}: this episode has no frames with the hand withdrawn")
+        import cv2  # here, not at import: the CLI (lfp bridge on a robot's workstation) imports this module
+
         path = self.path / self.manifest["withdrawn_frames" if withdrawn else "frames"][index]
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
@@ -135,6 +136,8 @@ class Episode:
         if not self.has_background:
             raise EpisodeFormatError(f"{self.path}: this episode has no background of its room; record it "
                                      f"again with lfp collect")
+        import cv2
+
         path = self.path / self.manifest["background"]
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None or bgr.shape[:2] != self.image_size:
@@ -220,6 +223,8 @@ class EpisodeStore:
         }
         # Serialise first so a camera/source dict that JSON cannot hold fails before any I/O.
         manifest_text = json.dumps(manifest, indent=2, allow_nan=False)
+
+        import cv2
 
         self.root.mkdir(parents=True, exist_ok=True)
         partial = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{spec.name}-", dir=self.root))

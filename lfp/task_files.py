@@ -1,6 +1,6 @@
 """Task files: a task as data, read from TOML with errors that name the line.
 
-A task file (``tasks/NAME.toml``; ``tasks/movetopos.toml`` is the paper's first task)::
+A task file (``lfp/data/tasks/NAME.toml``; ``lfp/data/tasks/movetopos.toml`` is the paper's first task)::
 
     name = "centre"                      # lower case; names the task's expert predictor too
     description = "..."                  # optional

@@ -64,8 +64,8 @@ class Demonstration:
 class Task:
     """A task: its goal cells, evaluation starts, expert rule, human and demonstrations.
 
-    Made from a task file (``lfp.task_files``; the paper's two are ``tasks/movetopos.toml`` and
-    ``tasks/pushpull.toml``). The expert is the first :class:`Rule` whose region holds the puck's
+    Made from a task file (``lfp.task_files``; the paper's two are ``lfp/data/tasks/movetopos.toml`` and
+    ``lfp/data/tasks/pushpull.toml``). The expert is the first :class:`Rule` whose region holds the puck's
     cell; the sim's human follows it, and the scorer measures every trajectory against it. The
     human may have moves the robot lacks (``human_moves``): the robot, with its four one-cell
     actions, then needs ``len(primitives_of(move))`` steps per human step.

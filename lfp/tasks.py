@@ -1,9 +1,9 @@
 """The tasks and every recorded episode of the experiment, as data.
 
-A task is a file (``tasks/NAME.toml``, or any path; the format: ``lfp.task_files``): its goal
+A task is a file (``lfp/data/tasks/NAME.toml``, or any path; the format: ``lfp.task_files``): its goal
 cells, its expert rule (which the sim's human follows and the scorer measures against), the moves
 its human can make, its evaluation starts and its demonstrations. The paper's two tasks are
-``tasks/movetopos.toml`` and ``tasks/pushpull.toml``, exactly as ``docs/protocol.md``
+``lfp/data/tasks/movetopos.toml`` and ``lfp/data/tasks/pushpull.toml``, exactly as ``docs/protocol.md``
 defines them; the robot's primitive runs (each action twice across the grid, plus one validation
 run, and short runs that push into the grid's edge) are defined here. Nothing else in the code
 base restates them.
@@ -34,8 +34,9 @@ from lfp.task_model import (  # noqa: F401  (re-exported: the task model is part
 # --------------------------------------------------------------------------------------------
 # Tasks
 
-#: Where the task files live; the paper's two tasks are loaded from here at import.
-TASKS_DIR = Path(__file__).resolve().parents[1] / "tasks"
+#: Where the task files live (inside the package, so an installed wheel has them too); the
+#: paper's two tasks are loaded from here at import.
+TASKS_DIR = Path(__file__).resolve().parent / "data" / "tasks"
 PAPER_TASKS: tuple[str, ...] = ("movetopos", "pushpull")
 
 
@@ -64,12 +65,12 @@ def _paper_tasks() -> dict[str, Task]:
 
 
 def task_files() -> dict[str, Path]:
-    """The task files under ``tasks/``, by file stem."""
+    """The task files under ``lfp/data/tasks/``, by file stem."""
     return {p.stem: p for p in sorted(TASKS_DIR.glob("*.toml"))}
 
 
 def get_task(name_or_path: str | Path | Task) -> Task:
-    """A task by name (the paper's, one loaded before, or ``tasks/NAME.toml``) or by the path of
+    """A task by name (the paper's, one loaded before, or ``lfp/data/tasks/NAME.toml``) or by the path of
     its file; a ValueError naming what is known otherwise."""
     if isinstance(name_or_path, Task):
         return _CATALOGUE.add(name_or_path)
@@ -87,7 +88,7 @@ def get_task(name_or_path: str | Path | Task) -> Task:
 
 def task_reference(task: Task) -> str:
     """How another process finds ``task`` again: its name where the name alone finds this very
-    task there (the paper's, or ``tasks/NAME.toml``), else its file's path."""
+    task there (the paper's, or ``lfp/data/tasks/NAME.toml``), else its file's path."""
     if TASKS.get(task.name) == task:
         return task.name
     shipped = task_files().get(task.name)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from core.grid import GRID, Cell
@@ -37,6 +36,8 @@ class GridView:
         if self.height <= 0 or self.width <= 0:
             raise ValueError(f"view size must be positive, got {self.height} x {self.width}")
         object.__setattr__(self, "corners_px", tuple(map(tuple, corners.tolist())))
+        import cv2  # here, not at import: the CLI (lfp bridge on a robot's workstation) imports this module
+
         big_h, big_w = self.height * _SUPERSAMPLE, self.width * _SUPERSAMPLE
         # Pixel-edge convention: the grid's outer edge maps onto the outer edge of the view.
         target = np.float32([[-0.5, big_h - 0.5], [big_w - 0.5, big_h - 0.5], [big_w - 0.5, -0.5], [-0.5, -0.5]])
@@ -57,6 +58,8 @@ class GridView:
     def __call__(self, image: np.ndarray) -> np.ndarray:
         if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
             raise ValueError(f"expected an H x W x 3 uint8 image, got {image.shape} {image.dtype}")
+        import cv2  # loaded once by __post_init__; this is a dictionary look-up
+
         big = cv2.warpPerspective(image, self._homography, (self.width * _SUPERSAMPLE, self.height * _SUPERSAMPLE),
                                   flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         small = cv2.resize(big, (self.width, self.height), interpolation=cv2.INTER_AREA)

@@ -298,7 +298,7 @@ def test_the_recipe_files_hold_exactly_the_recipes_values():
         load_recipe("fast")
 
 
-GOOD_RECIPE = (Path(__file__).resolve().parents[1] / "recipes" / "quick.toml").read_text()
+GOOD_RECIPE = (Path(__file__).resolve().parents[1] / "lfp" / "data" / "recipes" / "quick.toml").read_text()
 
 
 @pytest.mark.parametrize(("change", "message", "on_line"), [

@@ -81,7 +81,7 @@ def test_a_human_that_moves_two_cells():
 
 
 def test_the_paper_tasks_are_their_files():
-    assert TASKS["movetopos"].source.endswith("tasks/movetopos.toml")
+    assert TASKS["movetopos"].source.endswith("lfp/data/tasks/movetopos.toml")
     assert task_reference(TASKS["pushpull"]) == "pushpull"
 
 

@@ -8,8 +8,8 @@ __all__ = ["RECORD_HELP", "TASK_HELP", "check_device", "check_folder", "tasks"]
 
 RECORD_HELP = ("write a Rerun recording of the loop to FILE.rrd (camera frames, arm removal, predictions, "
                "scores, actions, the arm in 3D); open it with lfp view FILE.rrd")
-TASK_HELP = ("a task: movetopos, pushpull, the name of a file under tasks/ (e.g. centre) or a task file's path "
-             "(format: lfp/task_files.py); given several times, each; default: the paper's two")
+TASK_HELP = ("a task: movetopos, pushpull, the name of a file under lfp/data/tasks/ (e.g. centre) or a task file's "
+             "path (format: lfp/task_files.py); given several times, each; default: the paper's two")
 
 
 def check_folder(path: Path | None, option: str) -> None:

@@ -1,5 +1,5 @@
 """``lfp reproduce``: the paper's experiment end to end (:mod:`lfp.reproduce`), with the recipe
-``--quick`` or the full one (``recipes/``) and the options that change it."""
+``--quick`` or the full one (``lfp/data/recipes/``) and the options that change it."""
 
 from __future__ import annotations
 

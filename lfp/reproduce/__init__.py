@@ -3,7 +3,7 @@
 Stages, each timed: collect the demonstrations and primitive runs (episodes already complete are
 kept), train the six predictors, evaluate both tasks in both modes through the driver (real arm
 motion in the default sim), then draw and write the results (:mod:`lfp.report`). What is built,
-trained and evaluated how is a recipe file (``recipes/full.toml``, ``recipes/quick.toml``:
+trained and evaluated how is a recipe file (``lfp/data/recipes/full.toml``, ``lfp/data/recipes/quick.toml``:
 :data:`FULL`, :data:`QUICK`; :mod:`lfp.reproduce.recipes`).
 
 Training and evaluation run as ``jobs`` worker processes side by side (:mod:`lfp.reproduce.jobs`),
@@ -66,7 +66,8 @@ __all__ = ["DEFAULT_METRIC", "FULL", "PAPER_METRIC", "QUICK", "Recipe", "Reprodu
            "merge_recordings", "prediction_check", "prediction_check_stage", "reproduce", "seen_against_true",
            "strips_stage", "train_and_evaluate_stage", "train_jobs"]
 
-#: The default (``recipes/full.toml``) and the smoke run of ``lfp reproduce --quick`` (``recipes/quick.toml``).
+#: The default (``lfp/data/recipes/full.toml``) and the smoke run of ``lfp reproduce --quick``
+#: (``lfp/data/recipes/quick.toml``).
 FULL = load_recipe("full")
 QUICK = load_recipe("quick")
 

@@ -1,6 +1,6 @@
 """What decides a reproduction's figures: a :class:`Recipe` per predictor (how it is built and
 trained) and the run's :class:`ReproduceConfig` (tasks, evaluation, workers), written whole into
-metrics.json. The recipes ``lfp reproduce`` runs are data files (``recipes/``,
+metrics.json. The recipes ``lfp reproduce`` runs are data files (``lfp/data/recipes/``,
 :mod:`lfp.reproduce.recipes`)."""
 
 from __future__ import annotations

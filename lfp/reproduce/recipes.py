@@ -1,7 +1,7 @@
 """Recipe files: a reproduction's settings as data, read from TOML with errors that name the line.
 
-A recipe file (``recipes/NAME.toml``; ``recipes/full.toml`` is ``lfp reproduce``'s default,
-``recipes/quick.toml`` its ``--quick`` smoke run)::
+A recipe file (``lfp/data/recipes/NAME.toml``; ``lfp/data/recipes/full.toml`` is ``lfp reproduce``'s default,
+``lfp/data/recipes/quick.toml`` its ``--quick`` smoke run)::
 
     description = "..."          # optional
     human_arm = "both"           # any field of ReproduceConfig but its recipes (lfp.reproduce.config);
@@ -34,8 +34,8 @@ from lfp.train import TrainConfig
 
 __all__ = ["RECIPES_DIR", "RecipeFileError", "load_recipe", "load_recipe_file", "recipe_files"]
 
-#: Where the recipe files live.
-RECIPES_DIR = Path(__file__).resolve().parents[2] / "recipes"
+#: Where the recipe files live (inside the package, so an installed wheel has them too).
+RECIPES_DIR = Path(__file__).resolve().parents[1] / "data" / "recipes"
 
 _GROUPS = {"expert": "every task's expert", "actions": "the four action predictors"}
 _RUN_ONLY = ("seed", "device")  # set once for the run, not per predictor
@@ -46,12 +46,12 @@ class RecipeFileError(ValueError):
 
 
 def recipe_files() -> dict[str, Path]:
-    """The recipe files under ``recipes/``, by file stem."""
+    """The recipe files under ``lfp/data/recipes/``, by file stem."""
     return {p.stem: p for p in sorted(RECIPES_DIR.glob("*.toml"))}
 
 
 def load_recipe(name_or_path: str | Path) -> ReproduceConfig:
-    """The reproduction ``recipes/NAME.toml`` (or the recipe file at a path) describes."""
+    """The reproduction ``lfp/data/recipes/NAME.toml`` (or the recipe file at a path) describes."""
     text = str(name_or_path)
     if text in recipe_files():
         return load_recipe_file(recipe_files()[text])
