@@ -84,12 +84,13 @@ class BaxterRosHardware(Hardware):
     def __init__(self, config: BaxterRosConfig | None = None, workspace=None) -> None:
         from robots.baxter import model as baxter
         from robots.workspace import load_workspace
-        from drivers.motion.limits import arm_joint_limits
+        from drivers.motion.limits import shipped_arm_joint_limits
 
         self.config = config or BaxterRosConfig()
         self._workspace = workspace or load_workspace()
         self._joints = tuple(baxter.RIGHT_ARM_JOINTS)
-        self._limits = arm_joint_limits(self._workspace, baxter.load_arm_model(self._joints), self._joints)
+        # The URDF's limits from the shipped table: the bridge's workstation needs no MuJoCo.
+        self._limits = shipped_arm_joint_limits(self._workspace, self._joints)
         self._urdf = baxter.viewer_urdf_path
         self._states: deque[JointState] = deque(maxlen=200)  # 2 s at 100 Hz: for pairing frames
         self._image = None  # (stamp, msg)

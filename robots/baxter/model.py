@@ -23,7 +23,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-import example_robot_data
 import numpy as np
 
 from core.atomic_files import atomic_path, write_text_atomic
@@ -38,10 +37,15 @@ GRIPPER_FRAMES = ("right_gripper", "left_gripper")
 #: Height of Baxter's base frame above the floor on its pedestal.
 BASE_HEIGHT_M = 0.93
 
+#: The arms' joint limits as the URDF gives them, shipped as a table (see the file).
+ARM_LIMITS_FILE = Path(__file__).with_name("arm_limits.toml")
+
 _CONVERTER_VERSION = "1"  # bump to force regeneration of the mesh cache
 
 
 def description_dir() -> Path:
+    import example_robot_data  # here: the bridge's workstation plans with ARM_LIMITS_FILE, without the URDF
+
     root = Path(example_robot_data.getModelPath("baxter_description/urdf/baxter.urdf"))
     return root / "baxter_description"
 
@@ -242,6 +246,18 @@ def load_arm_model(arm_joints: tuple[str, ...] = RIGHT_ARM_JOINTS):
     if names != tuple(arm_joints):
         raise RuntimeError(f"arm model joints {names} differ from {tuple(arm_joints)}")
     return model
+
+
+def shipped_arm_limits(joints: tuple[str, ...] = RIGHT_ARM_JOINTS) -> dict[str, tuple[float, float, float]]:
+    """The URDF's (lower, upper, velocity) limits of ``joints`` from ``ARM_LIMITS_FILE``: no URDF
+    or MuJoCo needed."""
+    import tomllib
+
+    table = tomllib.loads(ARM_LIMITS_FILE.read_text())
+    missing = sorted(set(joints) - set(table))
+    if missing:
+        raise KeyError(f"{ARM_LIMITS_FILE} gives no limits for {missing}")
+    return {joint: tuple(float(x) for x in table[joint]) for joint in joints}
 
 
 def urdf_velocity_limits(joints: tuple[str, ...]) -> dict[str, float]:
