@@ -81,6 +81,7 @@ def main() -> None:
     parser.add_argument("--keep", type=Path, help="make the venv here and keep it (default: a temp dir, removed)")
     args = parser.parse_args()
 
+    load_before = " / ".join(f"{x:.1f}" for x in os.getloadavg())
     work = Path(tempfile.mkdtemp(prefix="lfp-bridge-install-")) if args.keep is None else args.keep
     venv = work / "venv"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
@@ -95,7 +96,7 @@ def main() -> None:
         install_s = time.perf_counter() - t0
         venv_mb = _size_mb(venv)
         site = Path(_run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"]).stdout.strip())
-        packages = sorted(line.split("==")[0] for line in _run([str(pip), "freeze", "--all"], env=env).stdout.split())
+        packages = sorted(p["name"] for p in json.loads(_run([str(pip), "list", "--format=json"], env=env).stdout))
         present = json.loads(_run([str(python), "-c", "import importlib.util, json, sys; "
                                    f"print(json.dumps([m for m in {list(ABSENT)!r} if importlib.util.find_spec(m)]))"],
                                   env=env, cwd=tempfile.gettempdir()).stdout)
@@ -128,6 +129,7 @@ def main() -> None:
         if args.keep is None:
             shutil.rmtree(work, ignore_errors=True)
 
+    load_after = " / ".join(f"{x:.1f}" for x in os.getloadavg())
     goals = [f"venv < {SIZE_GOAL_MB:.0f} MB: {'met' if venv_mb < SIZE_GOAL_MB else 'missed'} ({venv_mb:.1f} MB)",
              f"`lfp bridge --help` < {START_GOAL_S:.0f} s: {'met' if help_s < START_GOAL_S else 'missed'} ({help_s:.2f} s)",
              f"torch, MuJoCo, OpenCV absent: {'met' if not present else 'missed (' + ', '.join(present) + ')'}",
@@ -146,6 +148,8 @@ def main() -> None:
 | of {', '.join(ABSENT)}: installed / loaded by the bridge's imports | {', '.join(present) or 'none'} / {', '.join(loaded) or 'none'} |
 | `lfp bridge-check` | {passed} of {len(checks)} checks passed (exit {check.returncode}) |
 | largest in site-packages (MB) | {largest} |
+
+Load average while it ran: {load_before} before, {load_after} after (the times are only comparable on a quiet machine).
 Goals: {'; '.join(goals)}.
 """
     write_section("Bridge install", body)

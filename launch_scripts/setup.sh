@@ -5,12 +5,12 @@
 #
 #   bash launch_scripts/setup.sh                                   # Python 3.11, in .venv
 #   PYTHON=python3.12 VENV=/tmp/venv312 bash launch_scripts/setup.sh   # Python 3.12 elsewhere
-#   EXTRAS=bridge bash launch_scripts/setup.sh                     # the robot workstation's bridge only
+#   EXTRAS=bridge,ros bash launch_scripts/setup.sh                 # a Baxter's workstation: the bridge only
 #
 # The lock (requirements-py3XX.lock, one per Python) is installed as constraints (-c): the venv gets
 # exactly those versions, while a plain `pip install lfp-baxter` gets pyproject.toml's ranges.
-# Regenerate a lock after changing dependencies, from a venv whose tests pass:
-#   .venv/bin/pip freeze --exclude-editable > requirements-py311.lock
+# Regenerate a lock after changing dependencies, from a venv whose tests pass (docs/packaging.md):
+#   .venv/bin/pip freeze --all --exclude-editable | grep -v '^pip==' > requirements-py311.lock
 # Safe to rerun: it installs only what is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -58,8 +58,8 @@ fi
 "$VENV/bin/python" -c "import lfp.cli" || { echo "setup: the install failed (see above)" >&2; exit 1; }
 
 case ",$EXTRAS," in
-  *,all,*) ;;
-  *) echo "setup: ok, extras $EXTRAS"; exit 0 ;;
+  *,all,*|*,ros,*) ;;
+  *) echo "setup: ok, Python $PY_VERSION, extras $EXTRAS"; exit 0 ;;
 esac
 # The venv sees ROS's own Python packages from Debian, and only those: links in $VENV/ros-debian,
 # after the venv's own site-packages on the path (drivers/baxter_ros/ros_python.py lists them).
@@ -68,4 +68,8 @@ ROS_SITE=$(cd "$VENV" && pwd)/ros-debian
 "$VENV/bin/python" -m drivers.baxter_ros.ros_python "$ROS_SITE"
 SITE_PACKAGES=$("$VENV/bin/python" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")
 echo "$ROS_SITE" > "$SITE_PACKAGES/ros_debian.pth"
-"$VENV/bin/python" -c "import mujoco, mink, ruckig, pinocchio, torch, cv2, zenoh, rerun, rospy, actionlib; print('setup: ok, Python', '$PY_VERSION', 'torch', torch.__version__)"
+case ",$EXTRAS," in
+  *,all,*) CHECK="import mujoco, mink, ruckig, pinocchio, torch, cv2, zenoh, rerun, rospy, actionlib; print('setup: ok, Python $PY_VERSION, torch', torch.__version__)" ;;
+  *) CHECK="import rospy, actionlib; print('setup: ok, Python $PY_VERSION, extras $EXTRAS, with ROS 1')" ;;
+esac
+"$VENV/bin/python" -c "$CHECK"
