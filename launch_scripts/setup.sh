@@ -4,7 +4,7 @@
 # set of dependencies the tests ran with.
 #
 #   bash launch_scripts/setup.sh                                   # Python 3.11, in .venv
-#   PYTHON=python3.12 VENV=/tmp/venv312 bash launch_scripts/setup.sh   # Python 3.12 elsewhere
+#   PYTHON=python3.12 VENV=/tmp/venv312 bash launch_scripts/setup.sh   # Python 3.12 (pyenv's too), elsewhere
 #   EXTRAS=bridge,ros bash launch_scripts/setup.sh                 # a Baxter's workstation: the bridge only
 #
 # The lock (requirements-py3XX.lock, one per Python) is installed as constraints (-c): the venv gets
@@ -18,8 +18,13 @@ cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3.11}
 VENV=${VENV:-.venv}
 EXTRAS=${EXTRAS:-all,dev}
-command -v "$PYTHON" >/dev/null || PYTHON=python3
-PY_VERSION=$("$PYTHON" -c 'import sys; print("%d.%d" % sys.version_info[:2])')
+if ! "$PYTHON" -c '' 2>/dev/null; then
+  # Not on the path, or a pyenv shim for a version pyenv has but has not selected: that version's own binary.
+  candidate=$(ls -d "${PYENV_ROOT:-$HOME/.pyenv}"/versions/*/bin/"$(basename "$PYTHON")" 2>/dev/null | sort -V | tail -1 || true)
+  if [ -n "$candidate" ]; then PYTHON=$candidate; elif [ "$PYTHON" = python3.11 ]; then PYTHON=python3; fi
+fi
+PY_VERSION=$("$PYTHON" -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null) \
+  || { echo "setup: cannot run $PYTHON (set PYTHON to a Python 3.11 or 3.12)" >&2; exit 2; }
 case "$PY_VERSION" in
   3.11|3.12) ;;
   *) echo "setup: Python 3.11 or 3.12 is required ($PYTHON is $PY_VERSION; set PYTHON=python3.12, say)" >&2; exit 2 ;;
