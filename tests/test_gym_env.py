@@ -89,7 +89,7 @@ def test_every_task_file_has_its_id_and_the_module_syntax_registers_them():
 
 
 def test_a_task_file_elsewhere_gets_its_id(tmp_path):
-    text = (ROOT / "tasks" / "centre.toml").read_text().replace('name = "centre"', 'name = "my-centre"')
+    text = (ROOT / "lfp" / "data" / "tasks" / "centre.toml").read_text().replace('name = "centre"', 'name = "my-centre"')
     (tmp_path / "mine.toml").write_text(text)
     assert register_task_file(tmp_path / "mine.toml") == "lfp/MyCentre-v0"
     assert gym.spec("lfp/MyCentre-v0").kwargs == {"task": str((tmp_path / "mine.toml").resolve())}

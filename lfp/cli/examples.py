@@ -1,5 +1,5 @@
 """The examples at the end of each command's ``--help``: real commands, run from the repository's
-root (``docs/results/models`` are the reference run's checkpoints, shipped with it; ``tasks/`` the
+root (``docs/results/models`` are the reference run's checkpoints, shipped with it; ``lfp/data/tasks/`` the
 task files). ``tests/test_cli_behaviour.py`` parses every one with the real parser."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ EXAMPLES: dict[str, tuple[tuple[str, str], ...]] = {
         ("every demonstration and primitive run of the paper's two tasks, in the sim (resumable)",
          "lfp collect --out data"),
         ("one task file's demonstrations only",
-         "lfp collect --out data --task tasks/centre.toml --kind demonstration"),
+         "lfp collect --out data --task lfp/data/tasks/centre.toml --kind demonstration"),
         ("each episode in a random room of its own", "lfp collect --out data-rooms --randomise-rooms --room-seed 3"),
     ),
     "train": (
@@ -31,7 +31,7 @@ EXAMPLES: dict[str, tuple[tuple[str, str], ...]] = {
     "reproduce": (
         ("a smoke run of a few minutes", "lfp reproduce --out results-quick --quick"),
         ("the paper's experiment (about 20 minutes on 2 cores; rerun to resume)", "lfp reproduce --out results"),
-        ("on a task file of your own", "lfp reproduce --out results-centre --task tasks/centre.toml"),
+        ("on a task file of your own", "lfp reproduce --out results-centre --task lfp/data/tasks/centre.toml"),
     ),
     "calibrate": (
         ("the sim's camera", "lfp calibrate --out cal"),
@@ -41,7 +41,7 @@ EXAMPLES: dict[str, tuple[tuple[str, str], ...]] = {
         ("two scene changes on a few starts", "lfp robustness --models docs/results/models --out rob "
                                                "--perturb light-dim camera-moved --sample 4"),
         ("a task file, one mode, a combination",
-         "lfp robustness --models docs/results/models --out rob-centre --task tasks/centre.toml "
+         "lfp robustness --models docs/results/models --out rob-centre --task lfp/data/tasks/centre.toml "
          "--mode single --perturb light=0.6,noise=8"),
         ("the severity sweeps", "lfp robustness --models docs/results/models --out rob-sweeps --sweep"),
         ("the severity sweeps on Ray (the cluster RAY_ADDRESS names, else a one-node instance)",

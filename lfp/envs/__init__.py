@@ -1,7 +1,7 @@
 """Gymnasium environments of the grid's tasks over any driver (``docs/gymnasium.md``).
 
 Importing this package registers ``lfp/PushPull-v0``, ``lfp/MoveToPos-v0`` and one id per task
-file of ``tasks/`` (:mod:`lfp.envs.registration`); ``gymnasium.make("lfp.envs:lfp/PushPull-v0")``
+file of ``lfp/data/tasks/`` (:mod:`lfp.envs.registration`); ``gymnasium.make("lfp.envs:lfp/PushPull-v0")``
 imports it itself. :func:`run_policy` runs the LfP policy through an environment.
 """
 

@@ -6,7 +6,7 @@ module in the id: ``gymnasium.make("lfp.envs:lfp/PushPull-v0")``.
 
 An id is ``lfp/NAME-v0``, NAME the task file's stem in CamelCase: each ``-`` or ``_`` separated
 word capitalised, the paper's two tasks spelt as the paper spells them (``movetopos`` ->
-``MoveToPos``, ``pushpull`` -> ``PushPull``): ``tasks/pushpull-two-cell-odd.toml`` is
+``MoveToPos``, ``pushpull`` -> ``PushPull``): ``lfp/data/tasks/pushpull-two-cell-odd.toml`` is
 ``lfp/PushPullTwoCellOdd-v0``. A task file elsewhere gets its id from :func:`register_task_file`.
 """
 
@@ -58,6 +58,6 @@ def registered_ids() -> dict[str, str]:
 
 
 def register_shipped() -> None:
-    """One id per file of ``tasks/`` (by the file's stem; the environment loads it by name)."""
+    """One id per file of ``lfp/data/tasks/`` (by the file's stem; the environment loads it by name)."""
     for stem in task_files():
         _register(env_id(stem), stem)
