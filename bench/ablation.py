@@ -1,6 +1,7 @@
 """The learning core's ablation: one row per variant of the predictors, same data and seed.
 
-    python bench/ablation.py --data DATA --out DIR [--seed 0] [--jobs 2] [--evaluate ROW ...]
+    python bench/ablation.py --data DATA --out DIR [--seed 0] [--jobs 2] [--executor local|ray]
+                             [--evaluate ROW ...]
                              [--success-from ROW METRICS] [--publish docs/results/ablation.md]
 
 Each row changes one thing on the row before it, from the PredNet the project started with (the
@@ -13,6 +14,10 @@ predictor's validation ratio and the per-prediction check of ``lfp reproduce`` (
 expert's true outcome, Q(a) nearest its own, the first single-image action under each metric);
 ``--evaluate`` also runs Algorithm 1 from every start of both tasks in both modes under both
 metrics through the sim, for the rows named (by their index or key).
+
+``--executor ray`` runs every training and evaluation as a task of the Ray cluster at
+``RAY_ADDRESS`` (else of a one-node instance), as ``lfp reproduce --executor ray`` does; DIR and
+DATA must then be on a path every node sees.
 
 Writes DIR/ablation.json and DIR/ablation.md (and ``--publish``es the table).
 """
@@ -47,7 +52,7 @@ from lfp.sequences import PREDICTORS, is_expert  # noqa: E402
 from lfp.tasks import TASKS  # noqa: E402
 from lfp.train import TrainConfig  # noqa: E402
 from lfp.trajectory import TrajectoryResult  # noqa: E402
-from lfp.workers import Job, lfp_command, run_jobs  # noqa: E402
+from lfp.workers import EXECUTORS, Job, lfp_command, run_jobs  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -120,7 +125,7 @@ def _train_jobs(data: Path, out: Path, rows: list[Variant], seed: int, threads: 
                   * int(j.command[j.command.index("--window") + 1]))
 
 
-def _evaluate(out: Path, variant: Variant, seed: int, jobs: int) -> dict:
+def _evaluate(out: Path, variant: Variant, seed: int, jobs: int, executor: str = "local") -> dict:
     models = out / "rows" / variant.key / "models"
     models.mkdir(parents=True, exist_ok=True)
     for name, checkpoint in _checkpoints(out, variant).items():
@@ -129,7 +134,7 @@ def _evaluate(out: Path, variant: Variant, seed: int, jobs: int) -> dict:
     config = ReproduceConfig(recipes={n: variant.expert if is_expert(n) else variant.actions for n in PREDICTORS},
                              human_arm=variant.human_arm, seed=seed, jobs=jobs)
     evaluations = _evaluate_jobs(models, out / "rows" / variant.key, config, None)
-    run_jobs(evaluations, jobs, 1)
+    run_jobs(evaluations, jobs, 1, executor=executor)
     success = {}
     for metric, _ in _evaluation_runs(config):
         results = [TrajectoryResult.from_dict(json.loads(line))
@@ -185,7 +190,10 @@ def main() -> int:
     parser.add_argument("--data", type=Path, required=True, help="episodes (lfp collect)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--jobs", type=int, default=2, help="trainings and evaluations at a time")
+    parser.add_argument("--executor", choices=EXECUTORS, default="local",
+                        help="local: worker processes here (default); ray: tasks of the Ray cluster at RAY_ADDRESS, "
+                             "else of a one-node instance")
     parser.add_argument("--rows", nargs="+", help="only these rows (index or key); default all")
     parser.add_argument("--evaluate", nargs="+", default=[], help="rows (index or key) to run Algorithm 1 for")
     parser.add_argument("--publish", type=Path, help="also write the table here")
@@ -200,7 +208,7 @@ def main() -> int:
 
     rows = pick(args.rows) if args.rows else all_rows
     args.out.mkdir(parents=True, exist_ok=True)
-    run_jobs(_train_jobs(args.data, args.out, rows, args.seed, 1), args.jobs, 1)
+    run_jobs(_train_jobs(args.data, args.out, rows, args.seed, 1), args.jobs, 1, executor=args.executor)
     height, width = FULL.view_size
     images = cell_images("sim", height, width)
     results_path = args.out / "ablation.json"
@@ -214,7 +222,7 @@ def main() -> int:
                "expert": variant.expert.to_dict(), "actions": variant.actions.to_dict(),
                "ratios": ratios, "check": prediction_check(checkpoints, images)}
         if variant in pick(args.evaluate):
-            row["success"] = _evaluate(args.out, variant, args.seed, args.jobs)
+            row["success"] = _evaluate(args.out, variant, args.seed, args.jobs, args.executor)
         elif variant.key in reference:
             row["success"] = _success_from_metrics(reference[variant.key], variant, args.seed)
         elif variant.key in previous and "success" in previous[variant.key] \

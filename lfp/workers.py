@@ -8,6 +8,10 @@ Each job is one command whose output goes to its own log file: an ``lfp`` comman
 update) of every running job is shown on one status line, rewritten in place on a terminal and
 printed every ``every_s`` seconds otherwise (a log, CI), and each job's end is reported with its
 last line.
+
+Where they run is the executor (:data:`EXECUTORS`): ``local``, processes of this machine (the
+default; nothing of Ray is imported), or ``ray``, every job a Ray task on a cluster's nodes
+(:mod:`lfp.executors.ray_jobs`), with the same logs, status line, order and errors.
 """
 
 from __future__ import annotations
@@ -22,7 +26,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Job", "WorkerError", "call_command", "lfp_command", "run_jobs"]
+from lfp.executors import EXECUTORS  # where run_jobs runs the jobs: processes here, or tasks of a Ray cluster
+
+__all__ = ["EXECUTORS", "Job", "WorkerError", "call_command", "check_jobs", "job_environment", "lfp_command",
+           "run_jobs"]
 
 
 def lfp_command(*arguments: str) -> list[str]:
@@ -103,8 +110,20 @@ def _terminal_columns() -> int:
         return 120
 
 
+def latest_line(pending: bytes, chunk: bytes) -> tuple[bytes, str | None]:
+    """Output ``chunk`` after the unfinished line ``pending``: the new unfinished line, and the
+    latest non-empty finished line in it, if any (tqdm ends its updates with \\r)."""
+    pieces = (pending + chunk).replace(b"\r", b"\n").split(b"\n")
+    pending = pieces.pop()
+    for piece in reversed(pieces):
+        text = piece.decode(errors="replace").strip()
+        if text:
+            return pending, text
+    return pending, None
+
+
 def _follow(process: subprocess.Popen, job: Job, log) -> None:
-    """Copy the job's output into its log, keeping its latest line (tqdm ends updates with \\r)."""
+    """Copy the job's output into its log, keeping its latest line."""
     pending = b""
     while True:
         chunk = process.stdout.read1(4096) if hasattr(process.stdout, "read1") else process.stdout.read(4096)
@@ -112,27 +131,60 @@ def _follow(process: subprocess.Popen, job: Job, log) -> None:
             break
         log.write(chunk)
         log.flush()
-        pending += chunk
-        pieces = pending.replace(b"\r", b"\n").split(b"\n")
-        pending = pieces.pop()
-        for piece in reversed(pieces):
-            text = piece.decode(errors="replace").strip()
-            if text:
-                job.status = text
-                break
+        pending, line = latest_line(pending, chunk)
+        if line is not None:
+            job.status = line
 
 
-def run_jobs(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 30.0,
-             on_start: Callable[[Job], None] | None = None, on_done: Callable[[Job], None] | None = None) -> None:
-    """Run ``jobs``, at most ``workers`` at a time, each once everything it ``needs`` has finished,
-    in the order given among those ready. Raises :class:`WorkerError` naming every failed job
-    (a job whose needs failed is not started)."""
+def check_jobs(jobs: Sequence[Job]) -> None:
+    """ValueError unless the labels are unique and every job needs only others of ``jobs``."""
     labels = [job.label for job in jobs]
     unknown = {need for job in jobs for need in job.needs if need not in labels}
     if unknown or len(set(labels)) != len(labels):
         raise ValueError(f"jobs must have unique labels and need only each other: unknown {sorted(unknown)}")
-    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads),
-           "PYTHONUNBUFFERED": "1"}
+    ordered: set[str] = set()
+    while len(ordered) < len(jobs):  # every job reachable: no job needs itself, even through others
+        free = {job.label for job in jobs if job.label not in ordered and set(job.needs) <= ordered}
+        if not free:
+            raise ValueError("jobs must not need themselves: a cycle among "
+                             f"{sorted(job.label for job in jobs if job.label not in ordered)}")
+        ordered |= free
+
+
+def job_environment(threads: int) -> dict[str, str]:
+    """What a job's process adds to the environment: its thread count, unbuffered output."""
+    return {"OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads), "PYTHONUNBUFFERED": "1"}
+
+
+def end_message(job: Job, code: int | None, seconds: float, why: str = "") -> str:
+    """The line that reports a job's end: done or failed, its time, its log's last line."""
+    try:
+        lines = job.log.read_text(errors="replace").replace("\r", "\n").strip().splitlines()
+    except OSError:
+        lines = []
+    outcome = "done" if code == 0 else f"FAILED ({why or f'exit {code}'})"
+    return f"{job.label}: {outcome} in {seconds:.0f} s{': ' + lines[-1] if lines else ''}"
+
+
+def failure(failed: dict[str, Path]) -> WorkerError:
+    return WorkerError("; ".join(f"{label} failed, see {log}" for label, log in failed.items()))
+
+
+def run_jobs(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 30.0,
+             on_start: Callable[[Job], None] | None = None, on_done: Callable[[Job], None] | None = None,
+             executor: str = "local") -> None:
+    """Run ``jobs``, at most ``workers`` at a time, each once everything it ``needs`` has finished,
+    in the order given among those ready, each on ``threads`` threads. Raises :class:`WorkerError`
+    naming every failed job (a job whose needs failed is not started). ``executor`` "ray" runs
+    them as tasks of a Ray cluster (:func:`lfp.executors.ray_jobs.run_jobs_on_ray`)."""
+    if executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {executor!r}; expected one of: {', '.join(EXECUTORS)}")
+    check_jobs(jobs)
+    if executor == "ray":
+        from lfp.executors.ray_jobs import run_jobs_on_ray
+
+        return run_jobs_on_ray(jobs, workers, threads, every_s, on_start, on_done)
+    env = {**os.environ, **job_environment(threads)}
     status = _Status(every_s if not sys.stderr.isatty() else 1.0)
     waiting, running, done, failed = list(jobs), {}, set(), {}
     last_shown = time.perf_counter()
@@ -164,9 +216,7 @@ def run_jobs(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 3
                 log.close()
                 del running[label], status.running[label]
                 code = process.returncode
-                lines = job.log.read_text(errors="replace").replace("\r", "\n").strip().splitlines()
-                status.message(f"{label}: {'done' if code == 0 else f'FAILED (exit {code})'} in "
-                               f"{time.perf_counter() - started:.0f} s{': ' + lines[-1] if lines else ''}")
+                status.message(end_message(job, code, time.perf_counter() - started))
                 if code == 0:
                     done.add(label)
                     if on_done is not None:
@@ -183,7 +233,7 @@ def run_jobs(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 3
             process.wait()
             log.close()
     if failed:
-        raise WorkerError("; ".join(f"{label} failed, see {log}" for label, log in failed.items()))
+        raise failure(failed)
 
 
 def _call(argv: list[str]) -> int:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from lfp.cli.common import RECORD_HELP, TASK_HELP, check_device, check_folder, positive_int, tasks
+from lfp.executors import EXECUTORS
 
 __all__ = ["add_parser", "run"]
 
@@ -26,7 +27,12 @@ def add_parser(sub) -> None:
     r.add_argument("--recovery", choices=("none", "runner-up", "untried", "reset-expert"),
                    help="what every evaluation does when the puck is seen again in a cell it was in (default: untried; "
                         "none: Algorithm 1 as the paper has it)")
-    r.add_argument("--jobs", type=positive_int, help="worker processes for training and evaluation (default 2)")
+    r.add_argument("--jobs", type=positive_int, help="worker processes for training and evaluation (default 2); with "
+                   "--executor ray, the jobs at a time over the cluster's nodes")
+    r.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="where the trainings and evaluations run: local, worker processes of this machine (default); "
+                        "ray, tasks of the Ray cluster at RAY_ADDRESS, else of a one-node instance started here "
+                        "(every node must see the same paths: the Python environment, the working directory, --out)")
     r.add_argument("--epochs", type=positive_int, help="override the training epochs of every predictor")
     r.add_argument("--seed", type=int, help="seed of every predictor's training (default 0)")
     r.add_argument("--device", help="cpu (default; every published figure), cuda or cuda:N, for training and evaluation")
@@ -65,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
         rooms = randomised_rooms(args.room_seed, config.driver)
     command = " ".join(["lfp", *sys.argv[1:]]) if sys.argv[0].endswith("lfp") else "lfp reproduce"
     try:
-        metrics = reproduce(args.out, config, data=args.data, command=command, record=args.record, rooms=rooms)
+        metrics = reproduce(args.out, config, data=args.data, command=command, record=args.record, rooms=rooms,
+                            executor=args.executor)
     except WorkerError as error:  # a worker failed; its log says why
         print(f"lfp reproduce: error: {error}", file=sys.stderr)
         return 1

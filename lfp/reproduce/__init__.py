@@ -6,7 +6,8 @@ motion in the default sim), then draw and write the results (:mod:`lfp.report`).
 trained and evaluated how is a recipe file (``lfp/data/recipes/full.toml``, ``lfp/data/recipes/quick.toml``:
 :data:`FULL`, :data:`QUICK`; :mod:`lfp.reproduce.recipes`).
 
-Training and evaluation run as ``jobs`` worker processes side by side (:mod:`lfp.reproduce.jobs`),
+Training and evaluation run as ``jobs`` worker processes side by side (:mod:`lfp.reproduce.jobs`;
+or as Ray tasks over a cluster's nodes, ``executor="ray"``: :mod:`lfp.executors.ray_jobs`),
 each a training (:func:`lfp.train_models.train_models`, what ``lfp train`` runs) or an
 ``lfp evaluate`` with one torch thread: on a 2-core CPU, two single-threaded PredNets train faster
 together than one on two threads (the convolutions are too small to split well). A task's
@@ -134,9 +135,11 @@ def seen_against_true(results: Mapping[str, Sequence[TrajectoryResult]]) -> dict
 
 
 def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, command: str = "lfp reproduce",
-              record: Path | None = None, rooms: Rooms | None = None) -> dict:
+              record: Path | None = None, rooms: Rooms | None = None, executor: str = "local") -> dict:
     """Run the whole experiment into ``out``; return the metrics document also written to metrics.json.
 
+    ``executor``: where the trainings and evaluations run (:data:`lfp.workers.EXECUTORS`): worker
+    processes here, or tasks of a Ray cluster.
     ``record``: also write a Rerun recording of the collection and of every evaluation run there.
     ``rooms``: the random rooms of ``config.room_seed`` (:class:`lfp.collect.Rooms`, which the
     composition root builds), each episode recorded in its own.
@@ -161,7 +164,7 @@ def reproduce(out: Path, config: ReproduceConfig, data: Path | None = None, comm
     started = time.perf_counter()
     clock.run("collect", collect_stage, data, config.driver, None if parts is None else parts / "collect.rrd",
               config.tasks, rooms)
-    predictors, results, stage_times = train_and_evaluate_stage(data, models, out, config, parts)
+    predictors, results, stage_times = train_and_evaluate_stage(data, models, out, config, parts, executor)
     clock.timing_s.update(stage_times)
     if parts is not None:
         clock.run("merge_recordings", merge_recordings, sorted(parts.glob("*.rrd")), record)

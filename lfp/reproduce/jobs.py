@@ -108,12 +108,13 @@ def fleet_note(robots: list[dict]) -> str:
 
 
 def train_and_evaluate_stage(data: Path, models: Path, out: Path, config: ReproduceConfig,
-                             parts: Path | None = None) -> tuple[dict[str, dict], dict[str, list[TrajectoryResult]],
-                                                                 dict[str, float]]:
+                             parts: Path | None = None, executor: str = "local"
+                             ) -> tuple[dict[str, dict], dict[str, list[TrajectoryResult]], dict[str, float]]:
     """Train the six predictors and evaluate both tasks in both modes under every metric, as
-    worker processes: a task's evaluations start as soon as its expert and the four action
-    predictors are trained, while the other expert may still train. Returns the predictors'
-    training summaries, the trajectories by metric, and the stages' wall times (they overlap)."""
+    worker processes (or Ray tasks: ``executor``, :func:`lfp.workers.run_jobs`): a task's
+    evaluations start as soon as its expert and the four action predictors are trained, while the
+    other expert may still train. Returns the predictors' training summaries, the trajectories by
+    metric, and the stages' wall times (they overlap)."""
     started = time.perf_counter()
     finished: dict[str, float] = {}
     begun: dict[str, float] = {}
@@ -131,7 +132,8 @@ def train_and_evaluate_stage(data: Path, models: Path, out: Path, config: Reprod
     # The longest first: the experts (the pushpull expert trains longest), then the action
     # predictors; evaluations as their networks become ready.
     order = sorted(train, key=lambda j: -training_cost(config.recipes[j.label.split()[-1]]))
-    run_jobs([*order, *evaluate], config.jobs, config.threads_per_job, on_start=on_start, on_done=on_done)
+    run_jobs([*order, *evaluate], config.jobs, config.threads_per_job, on_start=on_start, on_done=on_done,
+             executor=executor)
     predictors = {name: read_sidecar(models / f"{name}.safetensors")["metadata"]["metrics"] for name in config.predictors}
     results = {}
     for metric, _ in evaluation_runs(config):

@@ -1,0 +1,168 @@
+"""The job graph of :mod:`lfp.workers` on Ray: every :class:`~lfp.workers.Job` (a training of one
+predictor, an ``lfp evaluate``, ...) a Ray task, submitted once the jobs it ``needs`` have finished.
+
+A task runs the job's command line in a process of its own inside a Ray worker, on whichever
+node has the CPUs it asks for (``num_cpus`` = the job's threads), with its output into the job's
+log file, as the local executor does. The driver reads those logs as they grow, so the status
+line on the user's terminal shows every running job's latest line the whole way, and reports
+each end as :func:`lfp.workers.run_jobs` does; a failed job ends the run with the same
+:class:`~lfp.workers.WorkerError` naming it and its log.
+
+Every node must see the same paths: the Python environment (the commands name this one's
+interpreter), the working directory (relative paths in the commands are resolved there), and
+the data, models and output folders (one machine, or a shared filesystem). A task whose worker
+or node dies is run again by Ray (``max_retries``): a job is idempotent (checkpoints and JSON
+files are written atomically, an evaluation starts its log afresh), and the job's process dies
+with its worker, so an old run never writes beside its retry.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from lfp.workers import Job, _Status, end_message, failure, job_environment, latest_line
+
+__all__ = ["MAX_RETRIES", "run_jobs_on_ray"]
+
+#: How often Ray runs a job again whose worker or node died (a job that fails is not retried).
+MAX_RETRIES = 3
+
+# What the driver passes on to a job's process on any node, besides its thread count: this
+# project's settings and the rendering backend (a node's own environment is kept otherwise).
+_PASSED_ON = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "PYTHONPATH")
+
+
+def _connect(address: str | None = None, progress: bool = True):
+    """Join the Ray cluster at ``address`` (else ``RAY_ADDRESS``), or start a one-node instance
+    on this machine; once per process (a second call finds it connected). Returns ``ray``."""
+    try:
+        import ray
+    except ImportError:
+        raise SystemExit("the ray executor needs Ray: pip install 'lfp-baxter[ray]' (ray>=2.61,<3)") from None
+    if not ray.is_initialized():
+        address = address or os.environ.get("RAY_ADDRESS") or None
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
+        if progress:
+            nodes = [n for n in ray.nodes() if n["Alive"]]
+            where = f"joined {address}" if address else "started a one-node instance"
+            print(f"ray: {where}: {len(nodes)} node(s), {ray.cluster_resources().get('CPU', 0):.0f} CPUs",
+                  file=sys.stderr, flush=True)
+    return ray
+
+
+# Looked up before any fork: between fork and exec the child only calls it.
+_PRCTL = ctypes.CDLL(None).prctl if sys.platform.startswith("linux") else None
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In the job's process, before it runs: be killed when the Ray worker that started it ends
+    (a cancelled task, a worker that crashed), so no orphan runs beside a retry."""
+    if _PRCTL is not None:
+        _PRCTL(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def run_command(command: list[str], log: str, cwd: str, env: dict[str, str]) -> int:
+    """What a job's Ray task runs: ``command`` in ``cwd`` with its output into ``log`` (truncated:
+    a retry starts it afresh); its exit status."""
+    Path(log).parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "wb") as out:
+        process = subprocess.Popen(command, cwd=cwd, stdout=out, stderr=subprocess.STDOUT,
+                                   env={**os.environ, **env}, preexec_fn=_die_with_parent)
+        try:
+            return process.wait()
+        finally:  # the task was cancelled (KeyboardInterrupt in the worker): stop the job too
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+
+
+class _Tail:
+    """The growing end of a job's log, read by the driver for the status line."""
+
+    def __init__(self, job: Job):
+        self.job, self.offset, self.pending = job, 0, b""
+
+    def read(self) -> None:
+        try:
+            with open(self.job.log, "rb") as log:
+                log.seek(self.offset)
+                chunk = log.read()
+        except OSError:  # not created yet (the task waits for a node)
+            return
+        if not chunk:
+            return
+        self.offset += len(chunk)
+        self.pending, line = latest_line(self.pending, chunk)
+        if line is not None:
+            self.job.status = line
+
+
+def run_jobs_on_ray(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 30.0,
+                    on_start: Callable[[Job], None] | None = None, on_done: Callable[[Job], None] | None = None,
+                    address: str | None = None) -> None:
+    """:func:`lfp.workers.run_jobs` with every job a Ray task: at most ``workers`` submitted at a
+    time (Ray places them where ``threads`` CPUs are free), each once what it needs has finished,
+    in the order given among those ready. Interrupted, it cancels the tasks (their processes end)."""
+    ray = _connect(address)
+    remote = ray.remote(num_cpus=threads, max_retries=MAX_RETRIES, retry_exceptions=False)(run_command)
+    env = {**{k: v for k, v in os.environ.items() if k in _PASSED_ON or k.startswith("LFP_")},
+           **job_environment(threads)}
+    cwd = os.getcwd()
+    status = _Status(every_s if not sys.stderr.isatty() else 1.0)
+    waiting, running, done, failed = list(jobs), {}, set(), {}
+    last_shown = time.perf_counter()
+    try:
+        while waiting or running:
+            for job in [j for j in waiting if any(n in failed for n in j.needs)]:
+                waiting.remove(job)
+                failed[job.label] = job.log
+                status.message(f"{job.label}: not started, a job it needs failed")
+            while len(running) < workers:
+                ready = next((j for j in waiting if all(n in done for n in j.needs)), None)
+                if ready is None:
+                    break
+                waiting.remove(ready)
+                ready.status = ""
+                reference = remote.options(name=ready.label).remote(list(ready.command), str(ready.log), cwd, env)
+                running[reference] = (ready, _Tail(ready), time.perf_counter())
+                status.running[ready.label] = ready
+                if on_start is not None:
+                    on_start(ready)
+            if running:
+                finished, _ = ray.wait(list(running), num_returns=len(running), timeout=0.2)
+            else:
+                finished = []
+            for reference in finished:
+                job, tail, started = running.pop(reference)
+                del status.running[job.label]
+                tail.read()
+                why = ""
+                try:
+                    code = ray.get(reference)
+                except ray.exceptions.RayError as error:  # its worker or node died past the retries, ...
+                    code, why = None, f"ray: {type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"
+                status.message(end_message(job, code, time.perf_counter() - started, why))
+                if code == 0:
+                    done.add(job.label)
+                    if on_done is not None:
+                        on_done(job)
+                else:
+                    failed[job.label] = job.log
+            for _, tail, _ in running.values():
+                tail.read()
+            if time.perf_counter() - last_shown >= status.every_s:
+                status.show()
+                last_shown = time.perf_counter()
+    finally:
+        for reference in running:  # interrupted: stop the tasks and their processes too
+            ray.cancel(reference, force=True)
+    if failed:
+        raise failure(failed)
