@@ -1,12 +1,16 @@
 """The learning core's evaluation with arm removal in the loop, against the renderer's oracle.
 
-    python bench/compare_arm_removal.py --models MODELS --out DIR [--jobs 2] [--publish docs/results/arm_removal.md]
+    python bench/compare_arm_removal.py --models MODELS --out DIR [--jobs 2] [--executor local|ray]
+                                        [--publish docs/results/arm_removal.md]
 
 Runs ``lfp evaluate`` for both tasks in both modes twice with the same trained predictors: with
 the sim's default robot images (the arm removed by the robot model and the calibrated camera) and
 with ``--driver sim+robot-hidden`` (the robot hidden by the renderer). Evaluations already
 finished in DIR are kept. Writes DIR/comparison.md (and ``--publish``es it): success, no
-deviation and how many trajectories are the same start for start.
+deviation and how many trajectories are the same start for start. The evaluations run as the
+jobs of :mod:`lfp.workers`, ``--jobs`` at a time: worker processes here, or with ``--executor ray``
+tasks of the Ray cluster at ``RAY_ADDRESS`` (else of a one-node instance; MODELS and DIR on a path
+every node sees).
 """
 
 from __future__ import annotations
@@ -14,33 +18,31 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
-import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+os.environ.setdefault("MUJOCO_GL", "egl")
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.report import machine  # noqa: E402
+from lfp.workers import EXECUTORS, Job, lfp_command, run_jobs  # noqa: E402
 
 IMAGES = {"removed": "sim", "hidden": "sim+robot-hidden"}
 RUNS = [(task, mode) for task in ("movetopos", "pushpull") for mode in ("sequence", "single")]
 
 
-def _evaluate(models: Path, out: Path, images: str, task: str, mode: str) -> float:
-    folder = out / images / f"{task}-{mode}"
-    if (folder / "summary.json").exists():
-        return float("nan")
-    folder.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    with open(folder / "evaluate.log", "w") as log:
-        subprocess.run([sys.executable, "-m", "lfp.cli", "evaluate", "--models", str(models), "--out", str(folder),
-                        "--task", task, "--mode", mode, "--driver", IMAGES[images], "--threads", "1",
-                        "--no-progress"], stdout=log, stderr=subprocess.STDOUT, check=True, cwd=ROOT,
-                       env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
-    return time.perf_counter() - start
+def evaluate_jobs(models: Path, out: Path) -> list[Job]:
+    """An ``lfp evaluate`` per robot-image kind, task and mode not finished in ``out`` yet."""
+    jobs = []
+    for task, mode in RUNS:
+        for images in IMAGES:
+            folder = out / images / f"{task}-{mode}"
+            if not (folder / "summary.json").exists():
+                jobs.append(Job(f"evaluate {task} {mode} ({images})", lfp_command(
+                    "evaluate", "--models", str(models), "--out", str(folder), "--task", task, "--mode", mode,
+                    "--driver", IMAGES[images], "--threads", "1"), folder / "evaluate.log"))
+    return jobs
 
 
 def _trajectories(folder: Path, task: str, mode: str) -> dict:
@@ -73,12 +75,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
     parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--jobs", type=int, default=2, help="evaluations at a time")
+    parser.add_argument("--executor", choices=EXECUTORS, default="local",
+                        help="local: worker processes here (default); ray: tasks of the Ray cluster at RAY_ADDRESS, "
+                             "else of a one-node instance")
     parser.add_argument("--publish", type=Path, help="also write the comparison here")
     args = parser.parse_args()
-    jobs = [(images, task, mode) for task, mode in RUNS for images in IMAGES]
-    with ThreadPoolExecutor(args.jobs) as pool:
-        list(pool.map(lambda job: _evaluate(args.models, args.out, *job), jobs))
+    run_jobs(evaluate_jobs(args.models, args.out), args.jobs, 1, executor=args.executor)
     text = "\n".join([
         "# Arm removal in the loop",
         "",

@@ -27,7 +27,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from lfp.workers import Job, _Status, end_message, failure, job_environment, latest_line
+from lfp.workers import ExecutorError, Job, _Status, end_message, failure, job_environment, latest_line
 
 __all__ = ["MAX_RETRIES", "run_jobs_on_ray"]
 
@@ -45,10 +45,14 @@ def _connect(address: str | None = None, progress: bool = True):
     try:
         import ray
     except ImportError:
-        raise SystemExit("the ray executor needs Ray: pip install 'lfp-baxter[ray]' (ray>=2.61,<3)") from None
+        raise ExecutorError("the ray executor needs Ray: pip install 'lfp-baxter[ray]' (ray>=2.61,<3)") from None
     if not ray.is_initialized():
         address = address or os.environ.get("RAY_ADDRESS") or None
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
+        except (ConnectionError, RuntimeError, ValueError) as error:
+            where = f"join the Ray cluster at {address}" if address else "start a one-node Ray instance"
+            raise ExecutorError(f"could not {where}: {str(error).strip().splitlines()[0]}") from None
         if progress:
             nodes = [n for n in ray.nodes() if n["Alive"]]
             where = f"joined {address}" if address else "started a one-node instance"

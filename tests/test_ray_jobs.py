@@ -1,0 +1,157 @@
+"""The job graph on Ray (lfp/executors/ray_jobs.py) against the local executor, on a real one-node
+Ray instance: the same files in the same order, failures named as before, progress shown as the
+jobs go, a crashed worker's job run again, an interrupted run's processes stopped, and a real
+training giving the very weights the local executor gives."""
+
+import hashlib
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from lfp.workers import Job, WorkerError, call_command, run_jobs
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def ray_instance():
+    ray = pytest.importorskip("ray")  # the optional extra: lfp-baxter[ray]
+    from lfp.executors.ray_jobs import _connect
+
+    os.environ.pop("RAY_ADDRESS", None)  # a one-node instance of this test's own
+    was_running = ray.is_initialized()
+    yield _connect(progress=False)
+    if not was_running:
+        ray.shutdown()
+
+
+@pytest.fixture
+def in_root(monkeypatch):
+    monkeypatch.chdir(ROOT)  # the jobs' processes import tests.ray_job_steps from the working directory
+
+
+def _step(function: str, *arguments) -> list[str]:
+    return call_command(f"tests.ray_job_steps:{function}", *map(str, arguments))
+
+
+def _graph(folder: Path) -> list[Job]:
+    first, second = folder / "first.txt", folder / "second.txt"
+    return [Job("second", _step("stamp", second, "second done", 0, first), folder / "second.log", needs=("first",)),
+            Job("first", _step("stamp", first, "first done", 0.15), folder / "first.log"),
+            Job("bad", _step("fail", "boom"), folder / "bad.log"),
+            Job("after bad", _step("stamp", folder / "never.txt", "-"), folder / "after.log", needs=("bad",))]
+
+
+def _read(path: Path) -> dict[str, str]:
+    return dict(line.split(" ", 1) for line in path.read_text().splitlines())
+
+
+def test_a_graph_runs_on_ray_as_it_runs_locally(ray_instance, in_root, tmp_path, capsys):
+    outcome = {}
+    for executor in ("local", "ray"):
+        folder = tmp_path / executor
+        started = []
+        with pytest.raises(WorkerError) as error:
+            run_jobs(_graph(folder), workers=2, threads=1, every_s=0.2, executor=executor,
+                     on_start=lambda job: started.append(job.label))
+        err = capsys.readouterr().err
+        first, second = _read(folder / "first.txt"), _read(folder / "second.txt")
+        assert float(second["start"]) >= float(first["end"])  # after what it needs, and it saw its file
+        assert second["saw"] == f"start {first['start']}"
+        assert sorted(started) == ["bad", "first", "second"] and started[-1] == "second"
+        assert not (folder / "never.txt").exists()
+        assert (folder / "second.log").read_text().endswith("second done\n")
+        assert "bad: FAILED (exit 3)" in err and ": boom" in err and "after bad: not started" in err
+        assert re.search(r"reproduce: \[.*first: step [0-3]/4", err)  # the running job's progress, as it went
+        outcome[executor] = (str(error.value).replace(str(folder), "FOLDER"),
+                             {p.name for p in folder.iterdir()}, first["parent"])
+    assert outcome["ray"][:2] == outcome["local"][:2]
+    assert outcome["local"][0] == "bad failed, see FOLDER/bad.log; after bad failed, see FOLDER/after.log"
+    # Locally this process started the job's; on Ray, a Ray worker did.
+    assert outcome["local"][2] == str(os.getpid()) != outcome["ray"][2]
+
+
+def test_a_job_whose_worker_dies_is_run_again(ray_instance, in_root, tmp_path, capsys):
+    attempts = tmp_path / "attempts.txt"
+    run_jobs([Job("crashes once", _step("crash_once", attempts), tmp_path / "crash.log")], workers=1, threads=1,
+             executor="ray")
+    parents = attempts.read_text().split()
+    assert len(parents) == 2 and parents[0] != parents[1]  # a new worker ran it again
+    assert (tmp_path / "crash.log").read_text().strip() == "attempt 2"  # its log is the retry's alone
+    assert "crashes once: done" in capsys.readouterr().err
+
+
+def test_an_interrupted_ray_run_stops_its_jobs(ray_instance, in_root, tmp_path):
+    marker = tmp_path / "alive"
+
+    def interrupt(job):
+        deadline = time.monotonic() + 20
+        while not marker.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_jobs([Job("forever", _step("forever", marker), tmp_path / "f.log")], workers=1, threads=1,
+                 executor="ray", on_start=interrupt)
+    time.sleep(1.0)
+    last = marker.read_text()
+    time.sleep(0.5)
+    assert marker.read_text() == last  # the job's process is gone with its task
+
+
+def test_a_training_on_ray_gives_the_local_executors_weights(ray_instance, tmp_path):
+    # Training is deterministic on one CPU thread (seeded): the same request gives the same bytes.
+    from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+    from lfp.collect import collect
+    from lfp.episodes import EpisodeStore
+    from lfp.prednet import PredNetConfig
+    from lfp.sequences import predictor_episodes
+    from lfp.train import TrainConfig
+    from lfp.train_models import TrainRequest, worker_payload
+
+    data = tmp_path / "data"
+    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+        collect(driver, EpisodeStore(data), [*predictor_episodes("up", "train"), *predictor_episodes("up", "val")],
+                progress=False)
+    model = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+
+    def job(executor):
+        request = TrainRequest(data=data, out=tmp_path / executor, model=model,
+                               schedule=TrainConfig(max_epochs=1, samples_per_epoch=4), predictors=("up",))
+        return [Job("train up", call_command("lfp.train_models:train_worker", worker_payload(request, 1, False)),
+                    tmp_path / executor / "up.log")]
+
+    # Side by side, one CPU each: the local run in a thread while Ray runs the other.
+    local = threading.Thread(target=run_jobs, args=(job("local"), 1, 1))
+    local.start()
+    run_jobs(job("ray"), 1, 1, executor="ray")
+    local.join()
+    weights = {e: hashlib.sha256((tmp_path / e / "up.safetensors").read_bytes()).hexdigest() for e in ("local", "ray")}
+    assert weights["ray"] == weights["local"]
+    assert "train up: val MSE" in (tmp_path / "ray" / "up.log").read_text()
+
+
+def test_the_local_executor_never_imports_ray(tmp_path):
+    code = ("import sys; from pathlib import Path; from lfp.cli import build_parser; "
+            "import lfp.reproduce, lfp.workers; "
+            f"args = build_parser().parse_args(['reproduce', '--out', {str(tmp_path)!r}]); "
+            "assert args.executor == 'local'; "
+            f"lfp.workers.run_jobs([lfp.workers.Job('a', [sys.executable, '-c', 'pass'], Path({str(tmp_path)!r}) / 'a.log')], "
+            "1, 1, executor=args.executor); print(sorted(m for m in sys.modules if m.split('.')[0] == 'ray'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_an_unknown_executor_or_a_cycle_is_refused(tmp_path):
+    job = Job("a", [sys.executable, "-c", "pass"], tmp_path / "a.log")
+    with pytest.raises(ValueError, match="unknown executor 'dask'; expected one of: local, ray"):
+        run_jobs([job], 1, 1, executor="dask")
+    cycle = [Job("a", job.command, job.log, needs=("b",)), Job("b", job.command, job.log, needs=("a",))]
+    with pytest.raises(ValueError, match=r"a cycle among \['a', 'b'\]"):
+        run_jobs(cycle, 1, 1)
