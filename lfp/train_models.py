@@ -126,15 +126,25 @@ def train_models(request: TrainRequest, progress: bool = True) -> dict:
 
 
 def merge_training_summary(path: Path, summary: dict) -> None:
-    """Add this run's predictors to training.json (several ``lfp train`` may share one folder)."""
+    """Add this run's predictors to training.json (several ``lfp train`` may share one folder, at
+    the same time: the read and the write are one step under a lock on the folder, so one
+    worker's entry is never lost to another's)."""
+    import fcntl
+    import os
+
     from core.atomic_files import write_json_atomic
 
+    folder = os.open(Path(path).parent, os.O_RDONLY)
     try:
-        merged = json.loads(path.read_text())
-    except (OSError, ValueError):
-        merged = {}
-    merged.update(summary)
-    write_json_atomic(path, merged)
+        fcntl.flock(folder, fcntl.LOCK_EX)
+        try:
+            merged = json.loads(path.read_text())
+        except (OSError, ValueError):
+            merged = {}
+        merged.update(summary)
+        write_json_atomic(path, merged)
+    finally:
+        os.close(folder)  # and the lock with it
 
 
 def worker_payload(request: TrainRequest, threads: int, progress: bool = True) -> str:

@@ -4,6 +4,7 @@ jobs go, a crashed worker's job run again, an interrupted run's processes stoppe
 training giving the very weights the local executor gives."""
 
 import hashlib
+import json
 import os
 import re
 import subprocess
@@ -26,7 +27,8 @@ def ray_instance():
 
     os.environ.pop("RAY_ADDRESS", None)  # a one-node instance of this test's own
     was_running = ray.is_initialized()
-    yield _connect(progress=False)
+    _connect(progress=False)
+    yield ray
     if not was_running:
         ray.shutdown()
 
@@ -138,14 +140,20 @@ def test_a_training_on_ray_gives_the_local_executors_weights(ray_instance, tmp_p
 
 
 def test_the_local_executor_never_imports_ray(tmp_path):
-    code = ("import sys; from pathlib import Path; from lfp.cli import build_parser; "
-            "import lfp.reproduce, lfp.workers; "
-            f"args = build_parser().parse_args(['reproduce', '--out', {str(tmp_path)!r}]); "
-            "assert args.executor == 'local'; "
-            f"lfp.workers.run_jobs([lfp.workers.Job('a', [sys.executable, '-c', 'pass'], Path({str(tmp_path)!r}) / 'a.log')], "
-            "1, 1, executor=args.executor); print(sorted(m for m in sys.modules if m.split('.')[0] == 'ray'))")
+    # In a fresh interpreter: lfp reproduce's options and modules, and a job run by the default executor.
+    code = f"""
+import sys
+from pathlib import Path
+import lfp.reproduce
+from lfp.cli import build_parser
+from lfp.workers import Job, run_jobs
+args = build_parser().parse_args(["reproduce", "--out", {str(tmp_path)!r}])
+run_jobs([Job("a", [sys.executable, "-c", "print('ran')"], Path({str(tmp_path)!r}) / "a.log")], 1, 1,
+         executor=args.executor)
+print(args.executor, sorted(m for m in sys.modules if m.split(".")[0] == "ray"))
+"""
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
-    assert out.strip() == "[]"
+    assert out.strip() == "local []" and (tmp_path / "a.log").read_text() == "ran\n"
 
 
 def test_an_unknown_executor_or_a_cycle_is_refused(tmp_path):
@@ -155,3 +163,22 @@ def test_an_unknown_executor_or_a_cycle_is_refused(tmp_path):
     cycle = [Job("a", job.command, job.log, needs=("b",)), Job("b", job.command, job.log, needs=("a",))]
     with pytest.raises(ValueError, match=r"a cycle among \['a', 'b'\]"):
         run_jobs(cycle, 1, 1)
+
+
+def test_training_workers_side_by_side_keep_every_entry_of_training_json(tmp_path):
+    # Jobs training into one models folder at the same time (on any executor) each merge their
+    # predictor into training.json: none may be lost to another's write.
+    from lfp.train_models import merge_training_summary
+
+    path = tmp_path / "training.json"
+
+    def worker(k):
+        for j in range(10):
+            merge_training_summary(path, {f"p{k}-{j}": {"ratio": j}})
+
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(6)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert len(json.loads(path.read_text())) == 60

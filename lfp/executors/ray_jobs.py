@@ -39,9 +39,9 @@ MAX_RETRIES = 3
 _PASSED_ON = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "PYTHONPATH")
 
 
-def _connect(address: str | None = None, progress: bool = True):
+def _connect(address: str | None = None, progress: bool = True) -> None:
     """Join the Ray cluster at ``address`` (else ``RAY_ADDRESS``), or start a one-node instance
-    on this machine; once per process (a second call finds it connected). Returns ``ray``."""
+    on this machine; once per process (a second call finds it connected)."""
     try:
         import ray
     except ImportError:
@@ -58,7 +58,6 @@ def _connect(address: str | None = None, progress: bool = True):
             where = f"joined {address}" if address else "started a one-node instance"
             print(f"ray: {where}: {len(nodes)} node(s), {ray.cluster_resources().get('CPU', 0):.0f} CPUs",
                   file=sys.stderr, flush=True)
-    return ray
 
 
 # Looked up before any fork: between fork and exec the child only calls it.
@@ -115,7 +114,8 @@ def run_jobs_on_ray(jobs: Sequence[Job], workers: int, threads: int, every_s: fl
     """:func:`lfp.workers.run_jobs` with every job a Ray task: at most ``workers`` submitted at a
     time (Ray places them where ``threads`` CPUs are free), each once what it needs has finished,
     in the order given among those ready. Interrupted, it cancels the tasks (their processes end)."""
-    ray = _connect(address)
+    _connect(address)
+    import ray
     remote = ray.remote(num_cpus=threads, max_retries=MAX_RETRIES, retry_exceptions=False)(run_command)
     env = {**{k: v for k, v in os.environ.items() if k in _PASSED_ON or k.startswith("LFP_")},
            **job_environment(threads)}
