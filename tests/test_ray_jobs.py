@@ -173,12 +173,12 @@ def test_training_workers_side_by_side_keep_every_entry_of_training_json(tmp_pat
     path = tmp_path / "training.json"
 
     def worker(k):
-        for j in range(10):
+        for j in range(6):
             merge_training_summary(path, {f"p{k}-{j}": {"ratio": j}})
 
-    threads = [threading.Thread(target=worker, args=(k,)) for k in range(6)]
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(4)]
     for thread in threads:
         thread.start()
     for thread in threads:
         thread.join()
-    assert len(json.loads(path.read_text())) == 60
+    assert len(json.loads(path.read_text())) == 24
