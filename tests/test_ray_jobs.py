@@ -156,6 +156,15 @@ print(args.executor, sorted(m for m in sys.modules if m.split(".")[0] == "ray"))
     assert out.strip() == "local []" and (tmp_path / "a.log").read_text() == "ran\n"
 
 
+def test_reproduce_on_a_ray_cluster_that_is_not_there_fails_before_any_work(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "lfp.cli", "reproduce", "--quick", "--out", str(tmp_path / "out"),
+                          "--executor", "ray"], capture_output=True, text=True, cwd=ROOT,
+                         env={**os.environ, "RAY_ADDRESS": "127.0.0.1:1"}, timeout=60)
+    assert run.returncode == 1
+    assert run.stderr.startswith("lfp reproduce: error: could not join the Ray cluster at 127.0.0.1:1: nothing answers")
+    assert not (tmp_path / "out").exists()  # nothing collected
+
+
 def test_an_unknown_executor_or_a_cycle_is_refused(tmp_path):
     job = Job("a", [sys.executable, "-c", "pass"], tmp_path / "a.log")
     with pytest.raises(ValueError, match="unknown executor 'dask'; expected one of: local, ray"):

@@ -49,11 +49,20 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     check_folder(args.out, "--out")
     check_folder(args.data, "--data")
+    from lfp.workers import WorkerError
+
+    if args.executor == "ray":  # joined (or started) before any work: a cluster not there fails at once
+        from lfp.executors.ray_jobs import _connect
+
+        try:
+            _connect()
+        except WorkerError as error:
+            print(f"lfp reproduce: error: {error}", file=sys.stderr)
+            return 1
     import dataclasses
 
     from lfp.cli.collect import randomised_rooms
     from lfp.reproduce import FULL, QUICK, reproduce
-    from lfp.workers import WorkerError
 
     config = QUICK if args.quick else FULL
     changes = {k: v for k, v in (("jobs", args.jobs), ("device", args.device), ("seed", args.seed),

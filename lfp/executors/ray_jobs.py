@@ -21,6 +21,7 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -48,6 +49,7 @@ def _connect(address: str | None = None, progress: bool = True) -> None:
         raise ExecutorError("the ray executor needs Ray: pip install 'lfp-baxter[ray]' (ray>=2.61,<3)") from None
     if not ray.is_initialized():
         address = address or os.environ.get("RAY_ADDRESS") or None
+        _check_reachable(address)
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
         except (ConnectionError, RuntimeError, ValueError) as error:
@@ -58,6 +60,19 @@ def _connect(address: str | None = None, progress: bool = True) -> None:
             where = f"joined {address}" if address else "started a one-node instance"
             print(f"ray: {where}: {len(nodes)} node(s), {ray.cluster_resources().get('CPU', 0):.0f} CPUs",
                   file=sys.stderr, flush=True)
+
+
+def _check_reachable(address: str | None) -> None:
+    """Refuse a cluster address ("host:port") where nothing answers, at once (Ray itself would
+    wait minutes for it)."""
+    host, _, port = (address or "").rpartition(":")
+    if not host or "://" in address or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=5).close()
+    except OSError as error:
+        raise ExecutorError(f"could not join the Ray cluster at {address}: nothing answers there ({error}); "
+                            "is its head started (ray start --head)?") from None
 
 
 # Looked up before any fork: between fork and exec the child only calls it.
