@@ -21,7 +21,39 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def ray_instance():
+def up_episodes(tmp_path_factory):
+    """The "up" predictor's episodes as the sim records them, in a thread of their own (begun
+    before Ray starts, so the two overlap); call it for their folder."""
+    from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+    from lfp.collect import collect
+    from lfp.episodes import EpisodeStore
+    from lfp.sequences import predictor_episodes
+
+    data, errors = tmp_path_factory.mktemp("episodes"), []
+
+    def record():
+        try:
+            with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
+                collect(driver, EpisodeStore(data), [*predictor_episodes("up", "train"),
+                                                     *predictor_episodes("up", "val")], progress=False)
+        except BaseException as error:  # raised in the test that waits for them
+            errors.append(error)
+
+    thread = threading.Thread(target=record)
+    thread.start()
+
+    def ready() -> Path:
+        thread.join()
+        if errors:
+            raise errors[0]
+        return data
+
+    yield ready
+    thread.join()
+
+
+@pytest.fixture(scope="module")
+def ray_instance(up_episodes):
     ray = pytest.importorskip("ray")  # the optional extra: lfp-baxter[ray]
     from lfp.executors.ray_jobs import _connect
 
@@ -107,20 +139,13 @@ def test_an_interrupted_ray_run_stops_its_jobs(ray_instance, in_root, tmp_path):
     assert marker.read_text() == last  # the job's process is gone with its task
 
 
-def test_a_training_on_ray_gives_the_local_executors_weights(ray_instance, tmp_path):
+def test_a_training_on_ray_gives_the_local_executors_weights(ray_instance, up_episodes, tmp_path):
     # Training is deterministic on one CPU thread (seeded): the same request gives the same bytes.
-    from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-    from lfp.collect import collect
-    from lfp.episodes import EpisodeStore
     from lfp.prednet import PredNetConfig
-    from lfp.sequences import predictor_episodes
     from lfp.train import TrainConfig
     from lfp.train_models import TrainRequest, worker_payload
 
-    data = tmp_path / "data"
-    with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
-        collect(driver, EpisodeStore(data), [*predictor_episodes("up", "train"), *predictor_episodes("up", "val")],
-                progress=False)
+    data = up_episodes()
     model = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
 
     def job(executor):
