@@ -118,7 +118,7 @@ def test_a_job_whose_worker_dies_is_run_again(ray_instance, in_root, tmp_path, c
     parents = attempts.read_text().split()
     assert len(parents) == 2 and parents[0] != parents[1]  # a new worker ran it again
     assert (tmp_path / "crash.log").read_text().strip() == "attempt 2"  # its log is the retry's alone
-    assert "crashes once: done" in capsys.readouterr().err
+    assert re.search(r"crashes once: done in \d+ s: attempt 2", capsys.readouterr().err)
 
 
 def test_an_interrupted_ray_run_stops_its_jobs(ray_instance, in_root, tmp_path):

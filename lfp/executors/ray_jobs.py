@@ -89,8 +89,9 @@ def _die_with_parent() -> None:
 
 def run_command(command: list[str], log: str, cwd: str, env: dict[str, str]) -> int:
     """What a job's Ray task runs: ``command`` in ``cwd`` with its output into ``log`` (truncated:
-    a retry starts it afresh); its exit status."""
-    Path(log).parent.mkdir(parents=True, exist_ok=True)
+    a retry starts it afresh; a relative path is taken in ``cwd``, as the command's); its exit status."""
+    log = Path(cwd, log)
+    log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "wb") as out:
         process = subprocess.Popen(command, cwd=cwd, stdout=out, stderr=subprocess.STDOUT,
                                    env={**os.environ, **env}, preexec_fn=_die_with_parent)
@@ -111,6 +112,8 @@ class _Tail:
     def read(self) -> None:
         try:
             with open(self.job.log, "rb") as log:
+                if os.fstat(log.fileno()).st_size < self.offset:  # a retry started the log afresh
+                    self.offset, self.pending = 0, b""
                 log.seek(self.offset)
                 chunk = log.read()
         except OSError:  # not created yet (the task waits for a node)
@@ -131,6 +134,7 @@ def run_jobs_on_ray(jobs: Sequence[Job], workers: int, threads: int, every_s: fl
     in the order given among those ready. Interrupted, it cancels the tasks (their processes end)."""
     _connect(address)
     import ray
+
     remote = ray.remote(num_cpus=threads, max_retries=MAX_RETRIES, retry_exceptions=False)(run_command)
     env = {**{k: v for k, v in os.environ.items() if k in _PASSED_ON or k.startswith("LFP_")},
            **job_environment(threads)}
