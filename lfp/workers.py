@@ -28,8 +28,8 @@ from pathlib import Path
 
 from lfp.executors import EXECUTORS  # where run_jobs runs the jobs: processes here, or tasks of a Ray cluster
 
-__all__ = ["EXECUTORS", "ExecutorError", "Job", "WorkerError", "call_command", "check_jobs", "job_environment",
-           "lfp_command", "run_jobs"]
+__all__ = ["EXECUTORS", "Job", "WorkerError", "call_command", "check_jobs", "job_environment", "lfp_command",
+           "run_jobs"]
 
 
 def lfp_command(*arguments: str) -> list[str]:
@@ -60,10 +60,6 @@ class Job:
 
 class WorkerError(RuntimeError):
     """A worker failed; its log says why."""
-
-
-class ExecutorError(WorkerError):
-    """The executor could not start: Ray is not installed, or its cluster cannot be joined."""
 
 
 class _Status:

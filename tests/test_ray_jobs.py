@@ -55,11 +55,11 @@ def up_episodes(tmp_path_factory):
 @pytest.fixture(scope="module")
 def ray_instance(up_episodes):
     ray = pytest.importorskip("ray")  # the optional extra: lfp-baxter[ray]
-    from lfp.executors.ray_jobs import _connect
+    from lfp.executors.ray_cluster import connect
 
     os.environ.pop("RAY_ADDRESS", None)  # a one-node instance of this test's own
     was_running = ray.is_initialized()
-    _connect(progress=False)
+    connect(progress=False)
     yield ray
     if not was_running:
         ray.shutdown()
@@ -185,7 +185,7 @@ def test_reproduce_on_a_ray_cluster_that_is_not_there_fails_before_any_work(tmp_
     run = subprocess.run([sys.executable, "-m", "lfp.cli", "reproduce", "--quick", "--out", str(tmp_path / "out"),
                           "--executor", "ray"], capture_output=True, text=True, cwd=ROOT,
                          env={**os.environ, "RAY_ADDRESS": "127.0.0.1:1"}, timeout=60)
-    assert run.returncode == 1
+    assert run.returncode == 2  # bad input
     assert run.stderr.startswith("lfp reproduce: error: could not join the Ray cluster at 127.0.0.1:1: nothing answers")
     assert not (tmp_path / "out").exists()  # nothing collected
 

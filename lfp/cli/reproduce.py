@@ -52,13 +52,9 @@ def run(args: argparse.Namespace) -> int:
     from lfp.workers import WorkerError
 
     if args.executor == "ray":  # joined (or started) before any work: a cluster not there fails at once
-        from lfp.executors.ray_jobs import _connect
+        from lfp.executors.ray_jobs import join
 
-        try:
-            _connect()
-        except WorkerError as error:
-            print(f"lfp reproduce: error: {error}", file=sys.stderr)
-            return 1
+        join()
     import dataclasses
 
     from lfp.cli.collect import randomised_rooms

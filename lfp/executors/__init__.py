@@ -1,5 +1,7 @@
 """Where evaluation work runs: ``local`` (this process, or a fleet's child processes: today's
-code, no Ray import) or ``ray`` (actors on a Ray cluster, :mod:`lfp.executors.ray_evaluation`).
+code, no Ray import) or ``ray`` (actors on a Ray cluster, :mod:`lfp.executors.ray_evaluation`);
+and where the job graph of ``lfp reproduce`` and the sweeps runs (:func:`lfp.workers.run_jobs`:
+worker processes, or Ray tasks, :mod:`lfp.executors.ray_jobs`).
 
 Nothing here imports Ray at module level: ``lfp evaluate --executor local`` never loads it.
 """

@@ -28,9 +28,10 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from lfp.workers import ExecutorError, Job, _Status, end_message, failure, job_environment, latest_line
+from lfp.executors.ray_cluster import RayUnavailableError, connect
+from lfp.workers import Job, _Status, end_message, failure, job_environment, latest_line
 
-__all__ = ["MAX_RETRIES", "run_jobs_on_ray"]
+__all__ = ["MAX_RETRIES", "join", "run_jobs_on_ray"]
 
 #: How often Ray runs a job again whose worker or node died (a job that fails is not retried).
 MAX_RETRIES = 3
@@ -40,26 +41,11 @@ MAX_RETRIES = 3
 _PASSED_ON = ("MUJOCO_GL", "PYOPENGL_PLATFORM", "PYTHONPATH")
 
 
-def _connect(address: str | None = None, progress: bool = True) -> None:
-    """Join the Ray cluster at ``address`` (else ``RAY_ADDRESS``), or start a one-node instance
-    on this machine; once per process (a second call finds it connected)."""
-    try:
-        import ray
-    except ImportError:
-        raise ExecutorError("the ray executor needs Ray: pip install 'lfp-baxter[ray]' (ray>=2.61,<3)") from None
-    if not ray.is_initialized():
-        address = address or os.environ.get("RAY_ADDRESS") or None
-        _check_reachable(address)
-        try:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
-        except (ConnectionError, RuntimeError, ValueError) as error:
-            where = f"join the Ray cluster at {address}" if address else "start a one-node Ray instance"
-            raise ExecutorError(f"could not {where}: {str(error).strip().splitlines()[0]}") from None
-        if progress:
-            nodes = [n for n in ray.nodes() if n["Alive"]]
-            where = f"joined {address}" if address else "started a one-node instance"
-            print(f"ray: {where}: {len(nodes)} node(s), {ray.cluster_resources().get('CPU', 0):.0f} CPUs",
-                  file=sys.stderr, flush=True)
+def join(address: str | None = None, progress: bool = True):
+    """:func:`lfp.executors.ray_cluster.connect`, refusing at once a cluster address where nothing
+    answers. Returns ``ray``."""
+    _check_reachable(address or os.environ.get("RAY_ADDRESS") or None)
+    return connect(address, progress=progress)
 
 
 def _check_reachable(address: str | None) -> None:
@@ -71,8 +57,8 @@ def _check_reachable(address: str | None) -> None:
     try:
         socket.create_connection((host, int(port)), timeout=5).close()
     except OSError as error:
-        raise ExecutorError(f"could not join the Ray cluster at {address}: nothing answers there ({error}); "
-                            "is its head started (ray start --head)?") from None
+        raise RayUnavailableError(f"could not join the Ray cluster at {address}: nothing answers there ({error}); "
+                                  "is its head started (ray start --head)?") from None
 
 
 # Looked up before any fork: between fork and exec the child only calls it.
@@ -132,9 +118,7 @@ def run_jobs_on_ray(jobs: Sequence[Job], workers: int, threads: int, every_s: fl
     """:func:`lfp.workers.run_jobs` with every job a Ray task: at most ``workers`` submitted at a
     time (Ray places them where ``threads`` CPUs are free), each once what it needs has finished,
     in the order given among those ready. Interrupted, it cancels the tasks (their processes end)."""
-    _connect(address)
-    import ray
-
+    ray = join(address)
     remote = ray.remote(num_cpus=threads, max_retries=MAX_RETRIES, retry_exceptions=False)(run_command)
     env = {**{k: v for k, v in os.environ.items() if k in _PASSED_ON or k.startswith("LFP_")},
            **job_environment(threads)}

@@ -1,6 +1,6 @@
 """``lfp reproduce`` on the local executor against Ray's: wall time, and the same figures.
 
-    python bench/bench_executors.py --out DIR [--repeats 2] [--task T ...] [-- EXTRA REPRODUCE OPTIONS]
+    python bench/bench_reproduce_executors.py --out DIR [--repeats 2] [--task T ...] [-- EXTRA REPRODUCE OPTIONS]
 
 Collects the quick recipe's demonstrations once (``DIR/data``, not timed), then runs
 ``lfp reproduce --quick --data DIR/data --out DIR/<executor>-<k> --executor <executor>``
@@ -58,10 +58,10 @@ def main() -> int:
             metrics = json.loads((out / "metrics.json").read_text())
             runs.append({"executor": executor, "wall_s": wall, "stage_s": metrics["timing_s"]["train_and_evaluate"],
                          "tasks": metrics["tasks"]})
-            print(f"bench_executors: {executor} run {k + 1}: {wall:.1f} s", flush=True)
+            print(f"bench_reproduce_executors: {executor} run {k + 1}: {wall:.1f} s", flush=True)
     reference = runs[0]["tasks"]
     median = {e: statistics.median(r["wall_s"] for r in runs if r["executor"] == e) for e in EXECUTORS}
-    lines = [f"`python bench/bench_executors.py --out DIR --repeats {args.repeats}` on {machine()}", "",
+    lines = [f"`python bench/bench_reproduce_executors.py --out DIR --repeats {args.repeats}` on {machine()}", "",
              "| run | executor | wall s | train and evaluate s | figures as local's |", "|---|---|---|---|---|"]
     for index, run in enumerate(runs, 1):
         lines.append(f"| {index} | {run['executor']} | {run['wall_s']:.1f} | {run['stage_s']:.1f} | "
