@@ -32,6 +32,8 @@ EXAMPLES: dict[str, tuple[tuple[str, str], ...]] = {
         ("a smoke run of a few minutes", "lfp reproduce --out results-quick --quick"),
         ("the paper's experiment (about 20 minutes on 2 cores; rerun to resume)", "lfp reproduce --out results"),
         ("on a task file of your own", "lfp reproduce --out results-centre --task lfp/data/tasks/centre.toml"),
+        ("each training and evaluation a task of the Ray cluster RAY_ADDRESS names, else of a one-node instance "
+         "(docs/cluster.md)", "lfp reproduce --out results --executor ray --jobs 8"),
     ),
     "calibrate": (
         ("the sim's camera", "lfp calibrate --out cal"),
