@@ -22,6 +22,7 @@ not know it).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 from core.grid import ACTIONS, Action, Cell
@@ -45,3 +46,35 @@ def best_untried(scores: dict[str, float], tried: set[Action]) -> Action:
 def stopped_progressing(seen: Sequence[Cell]) -> bool:
     """Whether the last cell the puck was seen in was seen before in this trajectory."""
     return len(seen) > 1 and seen[-1] in seen[:-1]
+
+
+class RecoveringDecisions:
+    """The policy's decisions over one trajectory, with its recovery applied: where the puck was
+    seen again in a cell it had been in, the step does something else once (the module's rules).
+    The closed loop (:func:`lfp.trajectory.run_trajectory`) and the Gymnasium agent
+    (:func:`lfp.envs.run_policy`) both decide through this, so they decide alike."""
+
+    def __init__(self, policy) -> None:
+        self.policy = policy
+        self.recovery = check_recovery(getattr(policy, "recovery", None))
+        self.recoveries = 0  # the steps the recovery changed
+        self.tried: dict[Cell, set[Action]] = {}  # the actions performed from each cell the puck was seen in
+
+    def decide(self, image, visited: Sequence[Cell]):
+        """The decision for the step from ``visited[-1]`` (the cells seen so far, the start first)
+        on ``image``; its ``plan`` is what to perform."""
+        stuck = self.recovery is not None and stopped_progressing(visited)
+        if stuck and self.recovery == "reset-expert":
+            self.policy.reset()  # the expert reads the current image afresh
+        decision = self.policy.decide(image, visited[-1])
+        plan = decision.plan
+        if stuck:
+            self.recoveries += 1
+            if self.recovery == "runner-up":
+                plan = (decision.runner_up,)
+            elif self.recovery == "untried":
+                plan = (best_untried(decision.scores, self.tried.get(visited[-1], set())),)
+            # What was performed is what a recording shows.
+            decision = dataclasses.replace(decision, action=plan[0], plan=plan)
+        self.tried.setdefault(visited[-1], set()).add(Action.parse(plan[0]))
+        return decision

@@ -20,7 +20,6 @@ decides or scores with it: success is what the camera saw.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -28,7 +27,7 @@ from typing import TYPE_CHECKING
 from core.errors import DriverError, RobotFaultError
 from core.grid import Action, Cell
 from lfp.policy import Policy
-from lfp.recovery import best_untried, check_recovery, stopped_progressing
+from lfp.recovery import RecoveringDecisions
 from lfp.tasks import Task
 
 if TYPE_CHECKING:  # type hints only
@@ -64,6 +63,28 @@ class TrajectoryResult:
     # hung, a driver no longer active, stale frames or states), not the task going wrong: the
     # trajectory says nothing of the policy. Not written to results.
     robot_fault: bool = False
+
+    @classmethod
+    def scored(cls, task: Task, policy: Policy, start: Cell, visited: list[Cell], actions: list[Action],
+               scores: list, success: bool, error: str | None, recoveries: int, plans: list[list[str]],
+               true_cells: list[Cell | None], robot_fault: bool) -> TrajectoryResult:
+        """A trajectory as the scorer judges it (``docs/protocol.md``): its length against the
+        ground truth, whether it deviated from the expert path, whether its first action was right."""
+        steps = len(actions)
+        ground_truth = task.ground_truth_length(start)  # the robot's steps along the expert path
+        deviated = not task.follows_expert(start, visited)
+        return cls(
+            task=task.name, mode=policy.mode, metric=policy.metric, start=start,
+            visited=visited, actions=actions, scores=scores, success=success, steps=steps,
+            ground_truth_length=ground_truth, deviated=deviated,
+            extra_steps=steps - ground_truth if success and deviated else None,
+            # A human move the robot lacks (a diagonal step) is begun right by either of its parts.
+            first_action_correct=bool(actions) and actions[0] in task.expert_first_actions(start),
+            error=error, recoveries=recoveries,
+            plans=plans if getattr(policy, "horizon", 1) > 1 else None,
+            true_cells=true_cells if any(c is not None for c in true_cells) else None,
+            robot_fault=robot_fault,
+        )
 
     @property
     def cell_mismatches(self) -> tuple[int, int]:
@@ -131,9 +152,7 @@ def run_trajectory(driver: Robot, policy: Policy, task: Task, start: Cell,
     visited, actions, scores = [start], [], []
     true_cells: list[Cell | None] = [None]  # beside visited: the backend's truth, never decided on
     success, error, robot_fault = start == goal, None, False
-    recovery = check_recovery(getattr(policy, "recovery", None))
-    recoveries, plans = 0, []
-    tried: dict[Cell, set[Action]] = {}  # the actions performed from each cell the puck was seen in
+    decisions, plans = RecoveringDecisions(policy), []
     try:
         driver.reset_puck(start)
         true_cells[0] = _true_cell_now(driver)
@@ -141,20 +160,8 @@ def run_trajectory(driver: Robot, policy: Policy, task: Task, start: Cell,
         while not success and len(actions) < max_steps:
             if recorder is not None:
                 recorder.next_step()
-            stuck = recovery is not None and stopped_progressing(visited)
-            if stuck and recovery == "reset-expert":
-                policy.reset()  # the expert reads the current image afresh
-            decision = policy.decide(driver.observe().image, visited[-1])
+            decision = decisions.decide(driver.observe().image, visited)
             plan = decision.plan
-            if stuck:
-                recoveries += 1
-                if recovery == "runner-up":
-                    plan = (decision.runner_up,)
-                elif recovery == "untried":
-                    plan = (best_untried(decision.scores, tried.get(visited[-1], set())),)
-                # What was performed is what a recording shows.
-                decision = dataclasses.replace(decision, action=plan[0], plan=plan)
-            tried.setdefault(visited[-1], set()).add(Action.parse(plan[0]))
             before, performed = visited[-1], []
             plans.append(performed)
             for action in plan:  # a plan of two (horizon 2) is performed whole
@@ -172,21 +179,8 @@ def run_trajectory(driver: Robot, policy: Policy, task: Task, start: Cell,
     except DriverError as failure:
         error = f"{type(failure).__name__}: {failure}"
         success, robot_fault = False, isinstance(failure, RobotFaultError)
-    steps = len(actions)
-    ground_truth = task.ground_truth_length(start)  # the robot's steps along the expert path
-    deviated = not task.follows_expert(start, visited)
-    result = TrajectoryResult(
-        task=task.name, mode=policy.mode, metric=policy.metric, start=start,
-        visited=visited, actions=actions, scores=scores, success=success, steps=steps,
-        ground_truth_length=ground_truth, deviated=deviated,
-        extra_steps=steps - ground_truth if success and deviated else None,
-        # A human move the robot lacks (a diagonal step) is begun right by either of its parts.
-        first_action_correct=bool(actions) and actions[0] in task.expert_first_actions(start),
-        error=error, recoveries=recoveries,
-        plans=plans if getattr(policy, "horizon", 1) > 1 else None,
-        true_cells=true_cells if any(c is not None for c in true_cells) else None,
-        robot_fault=robot_fault,
-    )
+    result = TrajectoryResult.scored(task, policy, start, visited, actions, scores, success, error,
+                                     decisions.recoveries, plans, true_cells, robot_fault)
     if recorder is not None:
         recorder.log_result(result)
     return result
