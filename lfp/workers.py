@@ -25,6 +25,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 from lfp.executors import EXECUTORS  # where run_jobs runs the jobs: processes here, or tasks of a Ray cluster
 
@@ -170,6 +171,100 @@ def failure(failed: dict[str, Path]) -> WorkerError:
     return WorkerError("; ".join(f"{label} failed, see {log}" for label, log in failed.items()))
 
 
+class Launcher(Protocol):
+    """Where the jobs run (:func:`schedule` decides when): the local processes here, or Ray's tasks
+    (:mod:`lfp.executors.ray_jobs`)."""
+
+    def start(self, job: Job) -> None:
+        """Start ``job`` (its output into ``job.log``)."""
+
+    def finished(self) -> list[tuple[Job, int | None, str]]:
+        """The jobs that ended since the last call (waiting a moment when none did): each with
+        its exit status (None: it never gave one) and why, where the status does not say. Also
+        brings every running job's ``status`` up to date."""
+
+    def stop(self) -> None:
+        """Stop every job still running (the run was interrupted)."""
+
+
+def schedule(jobs: Sequence[Job], workers: int, launcher: Launcher, status: _Status,
+             on_start: Callable[[Job], None] | None = None, on_done: Callable[[Job], None] | None = None) -> None:
+    """Run ``jobs`` through ``launcher``, at most ``workers`` at a time, each once everything it
+    ``needs`` has finished, in the order given among those ready; the status line shows them all.
+    Raises :class:`WorkerError` naming every failed job (a job whose needs failed is not started)."""
+    waiting, done, failed = list(jobs), set(), {}
+    started: dict[str, float] = {}
+    last_shown = time.perf_counter()
+    try:
+        while waiting or started:
+            for job in [j for j in waiting if any(n in failed for n in j.needs)]:
+                waiting.remove(job)
+                failed[job.label] = job.log
+                status.message(f"{job.label}: not started, a job it needs failed")
+            while len(started) < workers:
+                ready = next((j for j in waiting if all(n in done for n in j.needs)), None)
+                if ready is None:
+                    break
+                waiting.remove(ready)
+                ready.status = ""
+                launcher.start(ready)
+                started[ready.label] = time.perf_counter()
+                status.running[ready.label] = ready
+                if on_start is not None:
+                    on_start(ready)
+            for job, code, why in launcher.finished():
+                del status.running[job.label]
+                status.message(end_message(job, code, time.perf_counter() - started.pop(job.label), why))
+                if code == 0:
+                    done.add(job.label)
+                    if on_done is not None:
+                        on_done(job)
+                else:
+                    failed[job.label] = job.log
+            if time.perf_counter() - last_shown >= status.every_s:
+                status.show()
+                last_shown = time.perf_counter()
+    finally:
+        if started:  # interrupted: stop the workers too
+            launcher.stop()
+    if failed:
+        raise failure(failed)
+
+
+class _Processes:
+    """The local executor: every job a process of this machine, its output read as it comes."""
+
+    def __init__(self, threads: int) -> None:
+        self.env = {**os.environ, **job_environment(threads)}
+        self.running: dict[str, tuple[Job, subprocess.Popen, threading.Thread, object]] = {}
+
+    def start(self, job: Job) -> None:
+        job.log.parent.mkdir(parents=True, exist_ok=True)
+        log = open(job.log, "wb")
+        process = subprocess.Popen(job.command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=self.env)
+        reader = threading.Thread(target=_follow, args=(process, job, log), daemon=True)
+        reader.start()
+        self.running[job.label] = (job, process, reader, log)
+
+    def finished(self) -> list[tuple[Job, int | None, str]]:
+        time.sleep(0.2)
+        ended = []
+        for label, (job, process, reader, log) in list(self.running.items()):
+            if process.poll() is None:
+                continue
+            reader.join()
+            log.close()
+            del self.running[label]
+            ended.append((job, process.returncode, ""))
+        return ended
+
+    def stop(self) -> None:
+        for _, process, _, log in self.running.values():
+            process.kill()
+            process.wait()
+            log.close()
+
+
 def run_jobs(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 30.0,
              on_start: Callable[[Job], None] | None = None, on_done: Callable[[Job], None] | None = None,
              executor: str = "local") -> None:
@@ -184,56 +279,8 @@ def run_jobs(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 3
         from lfp.executors.ray_jobs import run_jobs_on_ray
 
         return run_jobs_on_ray(jobs, workers, threads, every_s, on_start, on_done)
-    env = {**os.environ, **job_environment(threads)}
-    status = _Status(every_s if not sys.stderr.isatty() else 1.0)
-    waiting, running, done, failed = list(jobs), {}, set(), {}
-    last_shown = time.perf_counter()
-    try:
-        while waiting or running:
-            for job in [j for j in waiting if any(n in failed for n in j.needs)]:
-                waiting.remove(job)
-                failed[job.label] = job.log
-                status.message(f"{job.label}: not started, a job it needs failed")
-            while len(running) < workers:
-                ready = next((j for j in waiting if all(n in done for n in j.needs)), None)
-                if ready is None:
-                    break
-                waiting.remove(ready)
-                ready.log.parent.mkdir(parents=True, exist_ok=True)
-                log = open(ready.log, "wb")
-                process = subprocess.Popen(ready.command, stdout=subprocess.PIPE,
-                                           stderr=subprocess.STDOUT, env=env)
-                reader = threading.Thread(target=_follow, args=(process, ready, log), daemon=True)
-                reader.start()
-                running[ready.label] = (ready, process, reader, log, time.perf_counter())
-                status.running[ready.label] = ready
-                if on_start is not None:
-                    on_start(ready)
-            for label, (job, process, reader, log, started) in list(running.items()):
-                if process.poll() is None:
-                    continue
-                reader.join()
-                log.close()
-                del running[label], status.running[label]
-                code = process.returncode
-                status.message(end_message(job, code, time.perf_counter() - started))
-                if code == 0:
-                    done.add(label)
-                    if on_done is not None:
-                        on_done(job)
-                else:
-                    failed[label] = job.log
-            if time.perf_counter() - last_shown >= status.every_s:
-                status.show()
-                last_shown = time.perf_counter()
-            time.sleep(0.2)
-    finally:
-        for job, process, _, log, _ in running.values():  # interrupted: stop the workers too
-            process.kill()
-            process.wait()
-            log.close()
-    if failed:
-        raise failure(failed)
+    schedule(jobs, workers, _Processes(threads), _Status(every_s if not sys.stderr.isatty() else 1.0),
+             on_start, on_done)
 
 
 def _call(argv: list[str]) -> int:

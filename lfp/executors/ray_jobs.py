@@ -29,7 +29,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from lfp.executors.ray_cluster import RayUnavailableError, connect
-from lfp.workers import Job, _Status, end_message, failure, job_environment, latest_line
+from lfp.workers import Job, _Status, job_environment, latest_line, schedule
 
 __all__ = ["MAX_RETRIES", "join", "run_jobs_on_ray"]
 
@@ -112,6 +112,43 @@ class _Tail:
             self.job.status = line
 
 
+class _RayTasks:
+    """Every job a Ray task (:func:`run_command`), its log's growing end read here for the status line."""
+
+    def __init__(self, ray, threads: int) -> None:
+        self.ray = ray
+        self.remote = ray.remote(num_cpus=threads, max_retries=MAX_RETRIES, retry_exceptions=False)(run_command)
+        self.env = {**{k: v for k, v in os.environ.items() if k in _PASSED_ON or k.startswith("LFP_")},
+                    **job_environment(threads)}
+        self.cwd = os.getcwd()
+        self.running: dict = {}  # Ray's reference -> (job, its log's tail)
+
+    def start(self, job: Job) -> None:
+        reference = self.remote.options(name=job.label).remote(list(job.command), str(job.log), self.cwd, self.env)
+        self.running[reference] = (job, _Tail(job))
+
+    def finished(self) -> list[tuple[Job, int | None, str]]:
+        ray = self.ray
+        ready = ray.wait(list(self.running), num_returns=len(self.running), timeout=0.2)[0] if self.running else []
+        if not self.running:
+            time.sleep(0.2)
+        ended = []
+        for reference in ready:
+            job, tail = self.running.pop(reference)
+            tail.read()
+            try:
+                ended.append((job, ray.get(reference), ""))
+            except ray.exceptions.RayError as error:  # its worker or node died past the retries, ...
+                ended.append((job, None, f"ray: {type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"))
+        for _, tail in self.running.values():
+            tail.read()
+        return ended
+
+    def stop(self) -> None:
+        for reference in self.running:  # and their processes die with their workers
+            self.ray.cancel(reference, force=True)
+
+
 def run_jobs_on_ray(jobs: Sequence[Job], workers: int, threads: int, every_s: float = 30.0,
                     on_start: Callable[[Job], None] | None = None, on_done: Callable[[Job], None] | None = None,
                     address: str | None = None) -> None:
@@ -119,57 +156,5 @@ def run_jobs_on_ray(jobs: Sequence[Job], workers: int, threads: int, every_s: fl
     time (Ray places them where ``threads`` CPUs are free), each once what it needs has finished,
     in the order given among those ready. Interrupted, it cancels the tasks (their processes end)."""
     ray = join(address)
-    remote = ray.remote(num_cpus=threads, max_retries=MAX_RETRIES, retry_exceptions=False)(run_command)
-    env = {**{k: v for k, v in os.environ.items() if k in _PASSED_ON or k.startswith("LFP_")},
-           **job_environment(threads)}
-    cwd = os.getcwd()
-    status = _Status(every_s if not sys.stderr.isatty() else 1.0)
-    waiting, running, done, failed = list(jobs), {}, set(), {}
-    last_shown = time.perf_counter()
-    try:
-        while waiting or running:
-            for job in [j for j in waiting if any(n in failed for n in j.needs)]:
-                waiting.remove(job)
-                failed[job.label] = job.log
-                status.message(f"{job.label}: not started, a job it needs failed")
-            while len(running) < workers:
-                ready = next((j for j in waiting if all(n in done for n in j.needs)), None)
-                if ready is None:
-                    break
-                waiting.remove(ready)
-                ready.status = ""
-                reference = remote.options(name=ready.label).remote(list(ready.command), str(ready.log), cwd, env)
-                running[reference] = (ready, _Tail(ready), time.perf_counter())
-                status.running[ready.label] = ready
-                if on_start is not None:
-                    on_start(ready)
-            if running:
-                finished, _ = ray.wait(list(running), num_returns=len(running), timeout=0.2)
-            else:
-                finished = []
-            for reference in finished:
-                job, tail, started = running.pop(reference)
-                del status.running[job.label]
-                tail.read()
-                why = ""
-                try:
-                    code = ray.get(reference)
-                except ray.exceptions.RayError as error:  # its worker or node died past the retries, ...
-                    code, why = None, f"ray: {type(error).__name__}: {str(error).strip().splitlines()[0][:200]}"
-                status.message(end_message(job, code, time.perf_counter() - started, why))
-                if code == 0:
-                    done.add(job.label)
-                    if on_done is not None:
-                        on_done(job)
-                else:
-                    failed[job.label] = job.log
-            for _, tail, _ in running.values():
-                tail.read()
-            if time.perf_counter() - last_shown >= status.every_s:
-                status.show()
-                last_shown = time.perf_counter()
-    finally:
-        for reference in running:  # interrupted: stop the tasks and their processes too
-            ray.cancel(reference, force=True)
-    if failed:
-        raise failure(failed)
+    schedule(jobs, workers, _RayTasks(ray, threads), _Status(every_s if not sys.stderr.isatty() else 1.0),
+             on_start, on_done)
