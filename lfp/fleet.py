@@ -107,9 +107,14 @@ class Fleet:
         for spec in specs:  # a bad spec fails now, before any process starts
             open_driver(spec, calibration_dir)
         robots = [ProcessRobot(name, spec, calibration_dir, threads) for name, spec in zip(names, specs)]
-        fleet = cls(robots)
         if progress:
             print(f"fleet: connecting {len(robots)} robots: {', '.join(names)}", file=sys.stderr, flush=True)
+        return cls.connected(robots, progress)
+
+    @classmethod
+    def connected(cls, robots: Sequence[Robot], progress: bool = True) -> Fleet:
+        """A fleet of ``robots``, every one connected; closed again if one fails to."""
+        fleet = cls(robots)
         try:
             fleet._on_every_robot(lambda robot: robot.connect(), "connect", progress)
         except BaseException:

@@ -8,6 +8,19 @@ from lfp.prednet import PredNet, PredNetConfig
 SMALL = PredNetConfig(height=8, width=12, stack_sizes=(3, 4, 6), r_stack_sizes=(3, 5, 6))
 
 
+def write_untrained_models(folder):
+    """Six tiny untrained predictors (seed 0) in ``folder``, as ``lfp train`` names them: they
+    wander, so every trajectory runs all its steps, cheaply. Returns ``folder``."""
+    from lfp.prednet import save_checkpoint
+    from lfp.sequences import PREDICTORS
+
+    torch.manual_seed(0)
+    config = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
+    for name in PREDICTORS:
+        save_checkpoint(folder / f"{name}.safetensors", PredNet(config), {"predictor": name})
+    return folder
+
+
 def random_prednet(config: PredNetConfig, seed: int = 0, bias_range: float = 0.5) -> PredNet:
     """A PredNet with random biases too (glorot weights, zero biases by default), so no output is
     trivially zero and a mixed-up bias would show."""

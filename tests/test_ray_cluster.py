@@ -10,25 +10,18 @@ import threading
 import time
 
 import pytest
-import torch
 
 ray = pytest.importorskip("ray")
 
 from lfp.cli import main  # noqa: E402
-from lfp.prednet import PredNet, PredNetConfig, save_checkpoint  # noqa: E402
-from lfp.sequences import PREDICTORS  # noqa: E402
+from prednet_helpers import write_untrained_models  # noqa: E402
 
 LOG = "trajectories-movetopos-sequence.jsonl"
 
 
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("models")
-    torch.manual_seed(0)
-    config = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
-    for name in PREDICTORS:
-        save_checkpoint(folder / f"{name}.safetensors", PredNet(config), {"predictor": name})
-    return folder
+    return write_untrained_models(tmp_path_factory.mktemp("models"))
 
 
 @pytest.fixture(scope="module")

@@ -10,11 +10,9 @@ import time
 from pathlib import Path
 
 import pytest
-import torch
 
 from lfp.cli import main
-from lfp.prednet import PredNet, PredNetConfig, save_checkpoint
-from lfp.sequences import PREDICTORS
+from prednet_helpers import write_untrained_models
 
 ROOT = Path(__file__).resolve().parents[1]
 LOG = "trajectories-movetopos-sequence.jsonl"
@@ -22,12 +20,7 @@ LOG = "trajectories-movetopos-sequence.jsonl"
 
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("models")
-    torch.manual_seed(0)
-    config = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
-    for name in PREDICTORS:  # untrained networks: they wander, so every trajectory runs its steps
-        save_checkpoint(folder / f"{name}.safetensors", PredNet(config), {"predictor": name})
-    return folder
+    return write_untrained_models(tmp_path_factory.mktemp("models"))
 
 
 def arguments(models: Path, out: Path, max_steps: int = 4) -> list[str]:

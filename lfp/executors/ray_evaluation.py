@@ -74,16 +74,10 @@ def open_ray_fleet(specs: Sequence[str], calibration_dir: Path | None = None, th
     size = pool_size(actors, threads, largest) if len(specs) == 1 else len(specs)
     placements = placements_for(specs, resources, size)
     robots = make_ray_robots(placements, calibration_dir, threads)
-    fleet = Fleet(robots)
     if progress:
         print(f"ray: {len(robots)} actors: " + ", ".join(
             p.name + (f" (on {p.resource})" if p.resource else "") for p in placements), file=sys.stderr, flush=True)
-    try:
-        fleet._on_every_robot(lambda robot: robot.connect(), "connect", progress)
-    except BaseException:
-        fleet.close()
-        raise
-    return fleet
+    return Fleet.connected(robots, progress)
 
 
 class ScenePools:
