@@ -8,7 +8,7 @@ alternately for ``local`` and ``ray``, ``--repeats`` times each, every run train
 evaluating from scratch (a fresh out folder). Ray's run includes starting its one-node instance
 (or joining ``RAY_ADDRESS``). Prints a markdown table: each run's wall time and its
 train-and-evaluate stage (metrics.json ``timing_s``), the ratio of the medians, and whether every
-run's success figures are the local executor's.
+run's success figures are the local executor's; writes that table to docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.report import machine  # noqa: E402
+from bench.report import machine, write_section  # noqa: E402
 
 EXECUTORS = ("local", "ray")
 
@@ -69,6 +69,7 @@ def main() -> int:
     lines += ["", f"ray / local (median wall time): {median['ray'] / median['local']:.3f}x"]
     text = "\n".join(lines) + "\n"
     (args.out / "executors.md").write_text(text)
+    write_section("lfp reproduce on the local executor and on Ray", text)
     print(text)
     return 0 if all(run["tasks"] == reference for run in runs) else 1
 
