@@ -57,6 +57,29 @@ def trajectories(out: Path, task: str, mode: str) -> list[dict]:
     return [{k: v for k, v in json.loads(line).items() if k != "robot"} for line in lines]
 
 
+def _path(line: dict) -> tuple:
+    """What a trajectory is, less its scores: where the puck was seen, what was done, the verdict."""
+    return tuple(json.dumps(line.get(key)) for key in ("start", "visited", "actions", "success", "steps", "deviated",
+                                                       "first_action_correct", "error"))
+
+
+def _figures(log: list[dict]) -> tuple[int, int, int]:
+    """(successes, successes without deviation, first actions right): what the tables count."""
+    return (sum(line["success"] for line in log), sum(line["success"] and not line["deviated"] for line in log),
+            sum(line["first_action_correct"] for line in log))
+
+
+def _largest_score_gap(log: list[dict], reference: list[dict]) -> float:
+    """The largest difference of any score between the two logs' lines, start for start."""
+    gap = 0.0
+    for line, other in zip(log, reference):
+        for step, other_step in zip(line["scores"], other["scores"]):
+            for metric, by_action in step.items():
+                for action, score in by_action.items():
+                    gap = max(gap, abs(score - other_step.get(metric, {}).get(action, score)))
+    return gap
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="movetopos")
@@ -98,11 +121,17 @@ def main() -> int:
 
     reference = logs["local"]
     starts = len(reference)
-    same = {label: log == reference for label, log in logs.items()}
+    identical = {label: log == reference for label, log in logs.items()}
+    same_path = {label: [_path(line) for line in log] == [_path(line) for line in reference]
+                 for label, log in logs.items()}
+    figures = {label: _figures(log) for label, log in logs.items()}
+    score_gap = {label: _largest_score_gap(log, reference) for label, log in logs.items()}
     successes = sum(line["success"] for line in reference)
     steps = sum(line["steps"] for line in reference)
     rows = [f"| {label} | {walls[label]:.1f} | {walls[label] / walls['local']:.2f}x | "
-            f"{'yes' if same[label] else '**no**'} |" for label in walls]
+            f"{'yes' if same_path[label] else '**no**'} | {'yes' if figures[label] == figures['local'] else '**no**'} | "
+            f"{'yes' if identical[label] else f'no: scores apart by up to {score_gap[label]:.1e}'} |"
+            for label in walls]
     ratio = walls["ray, one node, 1 actor"] / walls["local"]
     body = "\n".join([
         f"Written by `python bench/bench_executor.py --task {args.task} --mode {args.mode} --sample {args.sample} "
@@ -112,20 +141,23 @@ def main() -> int:
         "each actor. Each wall time is one `lfp evaluate` process from its start to its exit: imports, Ray's "
         "start-up (or joining the cluster), the actors' sims and policies, every start.",
         "",
-        "| executor | wall time s | of local | trajectories equal to local's, start for start |",
-        "|---|---|---|---|",
+        "| executor | wall time s | of local | the same trajectories (cells, actions, verdicts), start for start "
+        "| the same figures | every field of every line equal |",
+        "|---|---|---|---|---|---|",
         *rows,
         "",
         f"Ray on one node with one actor (the local executor's one sim, on Ray) costs **{ratio:.2f}x** the local "
         f"executor's wall time (goal: <= {GOAL}x: {'met' if ratio <= GOAL else '**missed**'}). The default actors "
         "are the node's CPUs // `--threads`; the two-node cluster is a head and a worker node on this machine, "
-        "one CPU each (`ray.cluster_utils.Cluster`, separate raylet processes), one actor on each. Every way gives "
-        f"the same trajectories, so the same figures: {sum(same.values())} of {len(same)}. The machine's load "
+        "one CPU each (`ray.cluster_utils.Cluster`, separate raylet processes), one actor on each. Where several "
+        "sims share the starts, each sim's arm comes to each start from another pose than the one sim's does, so "
+        "the puck comes to rest a hair's breadth apart and the scores differ in their last digits (as between "
+        "two robots of a fleet, lfp/fleet.py); the cells, actions and verdicts do not. The machine's load "
         f"average (1 min) was {load_before:.1f} at the start and {os.getloadavg()[0]:.1f} at the end.",
     ])
     write_section("Executors: local and Ray", body, args.markdown)
     print(body)
-    return 0 if all(same.values()) else 1
+    return 0 if all(same_path.values()) and all(f == figures["local"] for f in figures.values()) else 1
 
 
 if __name__ == "__main__":

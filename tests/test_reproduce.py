@@ -120,37 +120,27 @@ def test_the_workers_train_with_the_reproductions_recipes(quick_run):
         assert data["human_arm"] == (QUICK.human_arm if is_expert(name) else "keep")
 
 
-def test_a_second_run_keeps_what_matches_and_gives_the_same_figures(quick_run, tmp_path, capsys):
-    # One more run does both checks: resuming (the data and the action predictors' checkpoints are
-    # there and match, so they are kept) and determinism (the expert trains again with the same
-    # seed, and every figure, the evaluations' included, comes out the same). On one of the two
-    # tasks: the other would check the same twice, at a minute of the suite's time.
-    import shutil
-
-    again = tmp_path / "again"
-    (again / "models").mkdir(parents=True)
-    kept = [a for a in PREDICTORS if a in ("up", "down", "left", "right")]
-    for name in kept:
-        for path in (quick_run / "models").glob(f"{name}.*"):
-            shutil.copy2(path, again / "models" / path.name)
-    mtimes = {n: (again / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in kept}
+def test_a_second_run_resumes_every_stage_and_gives_the_same_figures(quick_run, capsys):
+    # The same command again, into the same folder: the data, the six checkpoints and every
+    # evaluation's finished starts still match what is asked, so all are kept (nothing is recorded,
+    # trained or run again) and every figure comes out as the first run's. (That a training with
+    # the same seed gives the same weights, byte for byte: tests/test_ray_jobs.py.)
+    logs = {path: path.read_text() for path in (quick_run / "evaluation").glob("*/*/trajectories-*.jsonl")}
+    assert len(logs) == 4 * (1 + len(QUICK.compare_metrics))
+    first = json.loads((quick_run / "metrics.json").read_text())
     capsys.readouterr()
-    task = "pushpull"
-    assert main(["reproduce", "--quick", "--task", task, "--out", str(again), "--data", str(quick_run / "data")]) == 0
+    assert main(["reproduce", "--quick", "--out", str(quick_run)]) == 0
     err = capsys.readouterr().err
-    assert f"0 episodes recorded, {len(all_episodes([task]))} already complete" in err
-    assert {n: (again / "models" / f"{n}.safetensors").stat().st_mtime_ns for n in kept} == mtimes
-    assert all(f"train {n}: kept the existing checkpoint" in err for n in kept)
-    assert f"train {task}: kept the existing checkpoint" not in err  # trained again
-    first, second = (json.loads((path / "metrics.json").read_text()) for path in (quick_run, again))
-    assert set(second["tasks"]) == {task}
-    for key in ("tasks", "prediction_check"):
-        assert first[key][task] == second[key][task], key
-    for metric, by_task in second["metric_comparison"].items():
-        assert first["metric_comparison"][metric][task] == by_task[task], metric
-    for name, figures in second["predictors"].items():
-        assert first["predictors"][name] == figures, name
-    assert first["errors"] == second["errors"] == []
+    assert f"0 episodes recorded, {len(all_episodes(list(QUICK.tasks)))} already complete" in err
+    assert all(f"train {name}: kept the existing checkpoint" in err for name in PREDICTORS)
+    for log, text in logs.items():
+        lines = text.count("\n")
+        assert f"{lines} of {lines} starts kept" in (log.parent / "evaluate.log").read_text(), log
+        assert log.read_text() == text
+    second = json.loads((quick_run / "metrics.json").read_text())
+    for key in ("tasks", "prediction_check", "metric_comparison", "predictors", "errors"):
+        assert first[key] == second[key], key
+    assert first["errors"] == []
 
 
 def test_the_full_default_keeps_the_papers_protocol_on_the_cpu():

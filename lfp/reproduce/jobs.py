@@ -118,10 +118,9 @@ def train_and_evaluate_stage(data: Path, models: Path, out: Path, config: Reprod
     started = time.perf_counter()
     finished: dict[str, float] = {}
     begun: dict[str, float] = {}
+    # An evaluation's log from an earlier run is resumed only where its spec (the models' and the
+    # task's fingerprints, the options) is this run's (lfp/resume.py); any other starts afresh.
     train, evaluate = train_jobs(data, models, config), evaluate_jobs(models, out, config, parts)
-    for job in evaluate:  # an evaluation of this run must not be mistaken for an older one
-        for stale in job.log.parent.glob("trajectories-*.jsonl"):
-            stale.unlink()
 
     def on_start(job: Job) -> None:
         begun[job.label] = time.perf_counter() - started
