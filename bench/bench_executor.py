@@ -133,6 +133,7 @@ def main() -> int:
             f"{'yes' if identical[label] else f'no: scores apart by up to {score_gap[label]:.1e}'} |"
             for label in walls]
     ratio = walls["ray, one node, 1 actor"] / walls["local"]
+    default = walls["ray, one node, default actors"] / walls["local"]
     body = "\n".join([
         f"Written by `python bench/bench_executor.py --task {args.task} --mode {args.mode} --sample {args.sample} "
         f"--driver {args.driver} --max-steps {args.max_steps} --threads {args.threads}` on {machine()}: "
@@ -146,8 +147,9 @@ def main() -> int:
         "|---|---|---|---|---|---|",
         *rows,
         "",
-        f"Ray on one node with one actor (the local executor's one sim, on Ray) costs **{ratio:.2f}x** the local "
-        f"executor's wall time (goal: <= {GOAL}x: {'met' if ratio <= GOAL else '**missed**'}). The default actors "
+        f"`--executor ray` on one node as a user runs it (its default actors) costs **{default:.2f}x** the local "
+        f"executor's wall time (goal: <= {GOAL}x: {'met' if default <= GOAL else '**missed**'}); with one actor (the "
+        f"local executor's one sim, on Ray: Ray's own cost, like for like) **{ratio:.2f}x**. The default actors "
         "are the node's CPUs // `--threads`; the two-node cluster is a head and a worker node on this machine, "
         "one CPU each (`ray.cluster_utils.Cluster`, separate raylet processes), one actor on each. Where several "
         "sims share the starts, each sim's arm comes to each start from another pose than the one sim's does, so "
