@@ -102,19 +102,13 @@ def _run(args: argparse.Namespace) -> int:
     try:
         code = args.func(args)
         return OK if code is None else code
-    except KeyboardInterrupt as error:
+    except (KeyboardInterrupt, Exception) as error:  # noqa: BLE001 - every error ends in one line and its exit code
         if args.debug:
             import traceback
 
             traceback.print_exc()
-        print(interrupted_message(args.command), file=sys.stderr)
-        return code_for(error)
-    except Exception as error:  # noqa: BLE001 - every error ends in one line and its exit code
-        if args.debug:
-            import traceback
-
-            traceback.print_exc()
-        print(f"lfp {args.command}: error: {_one_line(error)}", file=sys.stderr)
+        print(interrupted_message(args.command) if isinstance(error, KeyboardInterrupt)
+              else f"lfp {args.command}: error: {_one_line(error)}", file=sys.stderr)
         return code_for(error)
 
 

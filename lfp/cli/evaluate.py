@@ -179,9 +179,9 @@ def _open_executor(args: argparse.Namespace, specs: list[str], chosen, modes, la
     from lfp.executors.local import FleetEvaluator, LocalEvaluator
 
     progress = not args.no_progress
+    if largest == 0:  # every start kept: a driver opened only when a start runs, so none
+        return LocalEvaluator(specs[0], args.calibration, progress=progress)
     if args.executor == "ray":
-        if largest == 0:
-            return LocalEvaluator(specs[0], args.calibration, progress=progress)  # opens nothing: no start to run
         from lfp.executors.ray_evaluation import open_ray_fleet
 
         return FleetEvaluator(open_ray_fleet(specs, args.calibration, args.threads, args.actors, args.robot_resource,
@@ -190,8 +190,6 @@ def _open_executor(args: argparse.Namespace, specs: list[str], chosen, modes, la
         return LocalEvaluator(specs[0], args.calibration, args.record,
                               f"lfp evaluate {' '.join(t.name for t in chosen)} {'/'.join(modes)} ({args.metric})",
                               (args.metric,), progress)
-    if largest == 0:
-        return LocalEvaluator(specs[0], args.calibration, progress=progress)
     from lfp.fleet import Fleet  # a fleet: every evaluation's starts spread over the robots (lfp/fleet.py)
 
     return FleetEvaluator(Fleet.open(specs, args.calibration, args.threads, progress=progress), progress)

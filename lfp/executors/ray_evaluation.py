@@ -4,8 +4,9 @@ Two shapes, both a :class:`lfp.fleet.Fleet` of :class:`lfp.executors.ray_fleet.R
 
 * **a sim pool** (one ``--driver``, a simulation): ``actors`` copies of the sim, each an actor
   with its driver connected, its calibration and the evaluation's policy built once; the starts
-  go to whichever actor is free; the results name no robot, so the log equals the local
-  executor's line for line. Default size: the cluster's CPUs // ``threads`` (each actor asks
+  go to whichever actor is free; the results name no robot, so the log is the local executor's:
+  the same trajectories start for start (with one actor, or without arm motion, byte for byte;
+  several sims with arm motion differ in the scores' last digits: docs/cluster.md). Default size: the cluster's CPUs // ``threads`` (each actor asks
   for ``threads`` CPUs and runs its networks on as many torch threads), at most one per start.
 * **a fleet of robots** (``--driver`` given several times): one actor per robot, each pinned to
   the node that has its custom resource (``resources[i]``, or for ``zenoh://HOST:PORT/ROBOT_ID``
