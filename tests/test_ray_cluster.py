@@ -44,9 +44,14 @@ def cluster():
         cluster.shutdown()
 
 
-def arguments(models, out, *extra):
+def arguments(models, out, *extra, sample: int = 4):
     return ["evaluate", "--models", str(models), "--out", str(out), "--task", "movetopos", "--mode", "sequence",
-            "--sample", "4", "--max-steps", "4", "--threads", "1", *extra]
+            "--sample", str(sample), "--max-steps", "4", "--threads", "1", *extra]
+
+
+# Enough starts that node-b still holds work when it is killed after the first line is in: with
+# few, a fast machine finished them before the kill took effect (node-b then never left).
+KILL_SAMPLE = 12
 
 
 def without_robot(line: str) -> dict:
@@ -58,7 +63,8 @@ def without_robot(line: str) -> dict:
 def test_pinned_robots_give_the_local_trajectories_and_a_killed_node_hands_its_start_over(
         models, cluster, tmp_path, capsys):
     _, nodes = cluster
-    assert main(arguments(models, tmp_path / "local", "--driver", "sim+kinematic", "--no-progress")) == 0
+    assert main(arguments(models, tmp_path / "local", "--driver", "sim+kinematic", "--no-progress",
+                          sample=KILL_SAMPLE)) == 0
     expected = (tmp_path / "local" / LOG).read_text().splitlines()
 
     out = tmp_path / "ray"
@@ -74,7 +80,7 @@ def test_pinned_robots_give_the_local_trajectories_and_a_killed_node_hands_its_s
     killer = threading.Thread(target=kill_node_b_once_the_first_line_is_in, daemon=True)
     killer.start()
     code = main(arguments(models, out, "--executor", "ray", "--driver", "sim+kinematic", "--driver", "sim+kinematic",
-                          "--robot-resource", "node-a", "--robot-resource", "node-b"))
+                          "--robot-resource", "node-a", "--robot-resource", "node-b", sample=KILL_SAMPLE))
     killer.join(10)
     err = capsys.readouterr().err
     assert code == 0, err
