@@ -5,7 +5,7 @@
                              [--success-from ROW METRICS] [--publish docs/results/ablation.md]
 
 Each row changes one thing on the row before it, from the PredNet the project started with (the
-paper's recipe as the CPU allowed it) to the default of ``lfp reproduce`` (``lfp.reproduce.FULL``).
+paper's recipe as the CPU allowed it) to the default of ``lfp reproduce`` (``lfp_baxter.lfp.app.reproduce.FULL``).
 Every predictor is trained by ``lfp train`` (worker processes, one thread each) into DIR; rows
 that share a predictor's recipe share its checkpoint, and a rerun keeps every checkpoint that
 still matches (so copying a reproduction's ``models/`` into ``DIR/predictors/default`` spares
@@ -36,9 +36,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.report import machine  # noqa: E402
-from lfp.evaluate import summarise  # noqa: E402
-from lfp.prednet import read_sidecar  # noqa: E402
-from lfp.reproduce import (  # noqa: E402
+from lfp_baxter.lfp.evaluation.evaluate import summarise  # noqa: E402
+from lfp_baxter.lfp.prednet import read_sidecar  # noqa: E402
+from lfp_baxter.lfp.app.reproduce import (  # noqa: E402
     FULL,
     Recipe,
     ReproduceConfig,
@@ -48,11 +48,11 @@ from lfp.reproduce import (  # noqa: E402
     cell_images,
     prediction_check,
 )
-from lfp.sequences import PREDICTORS, is_expert  # noqa: E402
-from lfp.tasks import TASKS  # noqa: E402
-from lfp.train import TrainConfig  # noqa: E402
-from lfp.trajectory import TrajectoryResult  # noqa: E402
-from lfp.workers import EXECUTORS, Job, lfp_command, run_jobs  # noqa: E402
+from lfp_baxter.lfp.training.sequences import PREDICTORS, is_expert  # noqa: E402
+from lfp_baxter.lfp.tasks.catalogue import TASKS  # noqa: E402
+from lfp_baxter.lfp.training.predictor import TrainConfig  # noqa: E402
+from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult  # noqa: E402
+from lfp_baxter.lfp.runtime.job_graph import EXECUTORS, Job, lfp_command, run_jobs  # noqa: E402
 
 
 @dataclass(frozen=True)

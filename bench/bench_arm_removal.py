@@ -23,8 +23,8 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bench.report import machine, time_call, write_section  # noqa: E402
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
-from core.grid import GRID, Cell  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
+from lfp_baxter.core.grid import GRID, Cell  # noqa: E402
 
 
 def main() -> int:

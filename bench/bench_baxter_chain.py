@@ -36,13 +36,13 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from bench.report import machine, write_section  # noqa: E402
-from core.grid import Action, Cell  # noqa: E402
-from drivers.baxter_ros.processes import ros_environment, rosmaster, start_stand_in, stop_process, tell  # noqa: E402
-from drivers.registry import open_driver  # noqa: E402
-from drivers.zenoh_remote.process import ROOT, free_port, start_bridge, stop_bridge  # noqa: E402
-from lfp.evaluate import evaluate  # noqa: E402
-from lfp.fleet import CheckpointPolicy  # noqa: E402
-from lfp.tasks import get_task  # noqa: E402
+from lfp_baxter.core.grid import Action, Cell  # noqa: E402
+from lfp_baxter.drivers.baxter_ros.processes import ros_environment, rosmaster, start_stand_in, stop_process, tell  # noqa: E402
+from lfp_baxter.drivers.registry import open_driver  # noqa: E402
+from lfp_baxter.drivers.zenoh_remote.bridge.process import ROOT, free_port, start_bridge, stop_bridge  # noqa: E402
+from lfp_baxter.lfp.evaluation.evaluate import evaluate  # noqa: E402
+from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy  # noqa: E402
+from lfp_baxter.lfp.tasks.catalogue import get_task  # noqa: E402
 
 MODELS = ROOT / "docs" / "results" / "models"
 METRIC = "mse-minus-change"
@@ -79,7 +79,7 @@ def _evaluate_in_turns(drivers: dict, task, mode: str, starts) -> tuple[dict, di
 
 
 def _joint_state_rate(master: str, seconds: float) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "drivers.baxter_ros.topic_rate", "/robot/joint_states",
+    return subprocess.Popen([sys.executable, "-m", "lfp_baxter.drivers.baxter_ros.topic_rate", "/robot/joint_states",
                              str(seconds)], cwd=ROOT, env=ros_environment(master), stdout=subprocess.PIPE, text=True)
 
 

@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.report import machine, write_section  # noqa: E402
-from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge  # noqa: E402
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge  # noqa: E402
 
 SIZE_GOAL_MB = 150.0
 START_GOAL_S = 1.0
@@ -64,11 +64,11 @@ def _median_wall_s(command: list[str], repeats: int, env: dict) -> float:
 
 
 def _import_ms(python: Path, env: dict) -> float:
-    """``python -X importtime``: the cumulative import time (ms) of ``lfp.cli`` and its parser's imports."""
-    result = _run([str(python), "-X", "importtime", "-c", "import lfp.cli; lfp.cli.build_parser()"], env=env,
+    """``python -X importtime``: the cumulative import time (ms) of ``lfp_baxter.lfp.app.cli`` and its parser's imports."""
+    result = _run([str(python), "-X", "importtime", "-c", "import lfp_baxter.lfp.app.cli; lfp_baxter.lfp.app.cli.build_parser()"], env=env,
                   cwd=tempfile.gettempdir())
     cumulative = [int(m.group(1)) for m in re.finditer(r"import time:\s+\d+ \|\s+(\d+) \|\s?(\S+)", result.stderr)
-                  if m.group(2) == "lfp.cli"]
+                  if m.group(2) == "lfp_baxter.lfp.app.cli"]
     return cumulative[-1] / 1000 if cumulative else float("nan")
 
 
@@ -120,8 +120,8 @@ def main() -> None:
         print(check.stdout[-4000:], check.stderr[-2000:], flush=True)
         checks = json.loads(report.read_text())["checks"] if report.exists() else []
         passed = sum(1 for c in checks if c.get("passed"))
-        loaded = json.loads(_run([str(python), "-c", "import json, sys, lfp.cli; lfp.cli.build_parser(); "
-                                  "import lfp.backends, drivers.zenoh_remote.bridge, drivers.baxter_ros.hardware; "
+        loaded = json.loads(_run([str(python), "-c", "import json, sys, lfp_baxter.lfp.app.cli; lfp_baxter.lfp.app.cli.build_parser(); "
+                                  "import lfp_baxter.lfp.app.backends, lfp_baxter.drivers.zenoh_remote.bridge.server, lfp_baxter.drivers.baxter_ros.hardware; "
                                   f"print(json.dumps([m for m in {list(ABSENT)!r} if m in sys.modules]))"],
                                  env=env, cwd=tempfile.gettempdir()).stdout)
         largest = ", ".join(f"{name} {mb:.1f}" for name, mb in _largest(site))
@@ -144,7 +144,7 @@ def main() -> None:
 | `pip install` (s) | {install_s:.1f} |
 | `lfp bridge --help`, median of {args.repeats} (s) | **{help_s:.2f}** |
 | `lfp bridge-check --help`, median of {args.repeats} (s) | {check_help_s:.2f} |
-| `python -X importtime`: `lfp.cli` with its parser (ms) | {import_ms:.0f} |
+| `python -X importtime`: `lfp_baxter.lfp.app.cli` with its parser (ms) | {import_ms:.0f} |
 | of {', '.join(ABSENT)}: installed / loaded by the bridge's imports | {', '.join(present) or 'none'} / {', '.join(loaded) or 'none'} |
 | `lfp bridge-check` | {passed} of {len(checks)} checks passed (exit {check.returncode}) |
 | largest in site-packages (MB) | {largest} |

@@ -40,7 +40,7 @@ GOAL = 1.15  # Ray on one node at most this many times the local executor's wall
 
 def run_evaluate(args, out: Path, extra: list[str], env: dict) -> float:
     """Wall seconds of one ``lfp evaluate`` into ``out``, start-up included."""
-    command = [sys.executable, "-m", "lfp.cli", "evaluate", "--models", str(args.models), "--out", str(out),
+    command = [sys.executable, "-m", "lfp_baxter.lfp.app.cli", "evaluate", "--models", str(args.models), "--out", str(out),
                "--task", args.task, "--mode", args.mode, "--sample", str(args.sample), "--driver", args.driver,
                "--max-steps", str(args.max_steps), "--threads", str(args.threads), "--no-progress", *extra]
     started = time.perf_counter()
@@ -154,7 +154,7 @@ def main() -> int:
         "one CPU each (`ray.cluster_utils.Cluster`, separate raylet processes), one actor on each. Where several "
         "sims share the starts, each sim's arm comes to each start from another pose than the one sim's does, so "
         "the puck comes to rest a hair's breadth apart and the scores differ in their last digits (as between "
-        "two robots of a fleet, lfp/fleet.py); the cells, actions and verdicts do not. The machine's load "
+        "two robots of a fleet, lfp/runtime/fleet.py); the cells, actions and verdicts do not. The machine's load "
         f"average (1 min) was {load_before:.1f} at the start and {os.getloadavg()[0]:.1f} at the end.",
     ])
     write_section("Executors: local and Ray", body, args.markdown)

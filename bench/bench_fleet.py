@@ -4,7 +4,7 @@ arm motion, loopback Zenoh), the committed predictors, the same starts.
     MUJOCO_GL=egl python bench/bench_fleet.py [--starts 12 --max-steps 6 --repeats 3]
 
 Times, in one run: the evaluation on one bridge as ``lfp evaluate --driver A`` runs it (the
-driver in-process), on a fleet of that one robot (``lfp.fleet``: the robot in a child process),
+driver in-process), on a fleet of that one robot (``lfp_baxter.lfp.runtime.fleet``: the robot in a child process),
 and on a fleet of both (``--driver A --driver B``), each after its robots are connected; the
 ratio one bridge / two bridges is the speed-up. Checks that every pass gives the first pass's
 results, start for start. Writes the "Fleet: one evaluation over two robots" section of
@@ -28,11 +28,11 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from bench.report import machine, write_section  # noqa: E402
-from drivers.registry import open_driver  # noqa: E402
-from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge  # noqa: E402
-from lfp.evaluate import evaluate  # noqa: E402
-from lfp.fleet import CheckpointPolicy, Fleet  # noqa: E402
-from lfp.tasks import get_task  # noqa: E402
+from lfp_baxter.drivers.registry import open_driver  # noqa: E402
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge  # noqa: E402
+from lfp_baxter.lfp.evaluation.evaluate import evaluate  # noqa: E402
+from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy, Fleet  # noqa: E402
+from lfp_baxter.lfp.tasks.catalogue import get_task  # noqa: E402
 
 MODELS = ROOT / "docs" / "results" / "models"
 

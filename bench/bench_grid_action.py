@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 from bench.report import machine, write_section  # noqa: E402
-from core.grid import ACTIONS, GRID, Cell  # noqa: E402
+from lfp_baxter.core.grid import ACTIONS, GRID, Cell  # noqa: E402
 
 GOAL_WALL_S, GOAL_SIM_S = 0.120, 2.5
 
@@ -55,7 +55,7 @@ def main() -> int:
     parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args()
 
-    from drivers.mujoco_sim import MujocoSimDriver
+    from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver
 
     rng = np.random.default_rng(args.seed)
     with tempfile.TemporaryDirectory() as cold_cache:
@@ -87,7 +87,7 @@ Command: `python bench/bench_grid_action.py --actions {args.actions} --seed {arg
 MuJoCo rendering through EGL/llvmpipe). A random walk of {args.actions} actions (blocked moves skipped),
 default mode: mink IK for the waypoints, ruckig trajectories, MuJoCo physics at 4 ms steps, every
 action closed through the camera (the puck located before and after the move, picked where it is
-seen; drivers/closed_loop.py), and one 480 x 640 observation after each action as the policy takes
+seen; drivers/grid_arm/closed_loop.py), and one 480 x 640 observation after each action as the policy takes
 it. Wall time per action includes the looks. Placement errors over both walks ({2 * args.actions} actions).
 
 | figure | median / p95 / max | goal |

@@ -3,9 +3,9 @@
     MUJOCO_GL=egl python bench/bench_grid_detection.py [--before FILE] [--cache DIR]
 
 Each condition renders the sim's empty scene once (antialiased, as calibration renders it),
-calibrates the camera's pose from it (``calibration.pose_estimation.calibrate_pose``, the nominal
+calibrates the camera's pose from it (``lfp_baxter.calibration.camera.pose_estimation.calibrate_pose``, the nominal
 intrinsics) and compares the pose with the sim's true camera. ``--before FILE``: another
-``grid_detection.py`` (e.g. an older one, ``git show REV:calibration/grid_detection.py``),
+``grid_detection.py`` (e.g. an older one, ``git show REV:calibration/camera/grid_detection.py``),
 measured on the same images beside the current one. Conditions marked "refuse" show no whole
 grid and must end in GridNotFoundError. Prints a markdown table (docs/results/grid_detection.md);
 run it alone, it renders about 35 scenes (under a minute on one core).
@@ -28,11 +28,11 @@ import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from calibration import pose_estimation  # noqa: E402
-from calibration.camera_pose import workspace_camera  # noqa: E402
-from drivers.mujoco_sim.perturbations import PERTURBATIONS, scale_lights  # noqa: E402
-from drivers.mujoco_sim.camera import render_empty_table  # noqa: E402
-from robots.workspace import load_workspace  # noqa: E402
+from lfp_baxter.calibration.camera import pose_estimation  # noqa: E402
+from lfp_baxter.calibration.camera.camera_pose import workspace_camera  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim.perturbations import PERTURBATIONS, scale_lights  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim.camera import render_empty_table  # noqa: E402
+from lfp_baxter.robots.workspace import load_workspace  # noqa: E402
 
 NOMINAL = load_workspace()
 
@@ -212,7 +212,7 @@ def _cell(result: dict) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--before", help="another grid_detection.py, measured beside calibration/grid_detection.py")
+    parser.add_argument("--before", help="another grid_detection.py, measured beside calibration/camera/grid_detection.py")
     parser.add_argument("--cache", type=Path, help="keep the rendered images in this folder (re-runs skip rendering)")
     args = parser.parse_args()
     detectors = {"this": pose_estimation.detect_grid_intersections}

@@ -27,9 +27,9 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-import lfp.envs  # noqa: E402,F401  (registers the ids)
+import lfp_baxter.lfp.app.envs  # noqa: E402,F401  (registers the ids)
 from bench.report import machine, write_section  # noqa: E402
-from core.grid import ACTIONS, Action  # noqa: E402
+from lfp_baxter.core.grid import ACTIONS, Action  # noqa: E402
 
 GOAL = 1.05  # env.step / (perform + observe)
 SQUARE = (Action.UP, Action.RIGHT, Action.DOWN, Action.LEFT)

@@ -4,13 +4,13 @@
     python bench/bench_policy_step.py [--threads 2]
     python bench/bench_policy_step.py --conditional [--threads 1]
 
-The networks are built as ``lfp reproduce``'s default recipes build them (``lfp.reproduce.FULL``:
+The networks are built as ``lfp reproduce``'s default recipes build them (``lfp_baxter.lfp.app.reproduce.FULL``:
 the expert and the action predictors may differ). Writes the "Policy step" section of
 docs/benchmarks.md: the step's time, its parts, and its multiply-accumulates (the convolutions
 as the inference passes run them, counted call by call, and as ``PredNet.forward`` would compute
 the same predictions). The networks are untrained: the cost does not depend on the weights.
 ``--conditional``: the step with the four action networks against the step with one
-action-conditional network of the same recipe (lfp/action_conditional.py), measured in turn in
+action-conditional network of the same recipe (lfp/experimental/action_conditional.py), measured in turn in
 one run; writes the "Policy step: four action networks vs one action-conditional" section.
 """
 
@@ -27,10 +27,10 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from bench.report import machine, time_call, write_section  # noqa: E402
-from lfp.policy import ActionPredictors, LfPPolicy  # noqa: E402
-from lfp.prednet import PredNet  # noqa: E402
-from lfp.reproduce import FULL  # noqa: E402
-from lfp.view import GridView  # noqa: E402
+from lfp_baxter.lfp.policy.action_selection import ActionPredictors, LfPPolicy  # noqa: E402
+from lfp_baxter.lfp.prednet import PredNet  # noqa: E402
+from lfp_baxter.lfp.app.reproduce import FULL  # noqa: E402
+from lfp_baxter.lfp.observation.grid_view import GridView  # noqa: E402
 
 GOAL_MS = 6.0
 
@@ -79,7 +79,7 @@ CONDITIONAL_SECTION = "Policy step: four action networks vs one action-condition
 def compare_conditional(args: argparse.Namespace) -> str:
     """The step and the action predictions with the four networks and with the conditional one,
     taken in turn (trajectory by trajectory) so that a busy machine slows both alike."""
-    from lfp.action_conditional import ConditionalActionPredictor, conditional_config
+    from lfp_baxter.lfp.experimental.action_conditional import ConditionalActionPredictor, conditional_config
 
     expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
     predictors = {"four": ActionPredictors([PredNet(action_config).eval() for _ in range(4)]),
@@ -194,7 +194,7 @@ def on_threads(threads: int, fn):
 def conv_macs(policy: LfPPolicy, image: np.ndarray) -> int:
     """Multiply-accumulates of the convolutions one ``decide`` runs, counted call by call from
     their output sizes (on one thread, so that the count is not shared between two)."""
-    from lfp.prednet import kernels
+    from lfp_baxter.lfp.prednet import kernels
 
     counted, plain_call = [0], kernels._FixedConv.__call__
 
@@ -241,7 +241,7 @@ def policy_step(args: argparse.Namespace) -> str:
         policy.reset()
         macs[mode] = (conv_macs(policy, images[0]), reference_macs(policy.expert.model, models, mode))
     view_ms = time_call(lambda: view(images[0]))
-    # Each part as the step runs it: on its share of the threads (lfp.prednet.run_concurrently).
+    # Each part as the step runs it: on its share of the threads (lfp_baxter.lfp.prednet.run_concurrently).
     part = max(1, args.threads // 2)
     with torch.inference_mode():
         state = torch.from_numpy(view(images[0]))
@@ -259,7 +259,7 @@ Command: `python bench/bench_policy_step.py --threads {args.threads}`
 ({machine()}, CPU, {args.threads} torch threads). The default networks: the expert
 {expert_config.stack_sizes} with coordinate channels, the action predictors {action_config.stack_sizes}, at
 {height} x {width}. One `LfPPolicy.decide` on a 480 x 640 image: the grid view, the expert's prediction
-and the four action predictions ({side}: `lfp.prednet.run_concurrently`; the four in one
+and the four action predictions ({side}: `lfp_baxter.lfp.prednet.run_concurrently`; the four in one
 grouped-convolution pass), every metric and the argmin. Median of {args.repeats} trajectories of 40 steps.
 
 | mode | step 1 (ms) | step 40 (ms) | goal | convolutions as run (M multiply-accumulates) | the plain networks' (M MAC) |
@@ -271,7 +271,7 @@ Of which: grid view {view_ms:.1f} ms; the predictions {predict_ms['sequence']:.1
 {predict_ms['single']:.1f} ms (single mode), of which each part alone on its threads: the expert's step
 {expert_ms:.1f} ms, its single-image prediction {single_ms:.1f} ms, the four action predictions {actions_ms:.1f} ms.
 The multiply-accumulates are the step's convolutions (the rest is elementwise): as the inference passes
-run them (`lfp.prednet.kernels`: constant inputs' shares folded, upsampled inputs convolved in sub-pixel
+run them (`lfp_baxter.lfp.prednet.kernels`: constant inputs' shares folded, upsampled inputs convolved in sub-pixel
 form), and as `PredNet.forward` would for the same predictions (one expert step, or two, and two steps of
 each action network; `torch.utils.flop_counter`).
 Goal {'met' if worst <= GOAL_MS else f'MISSED by {worst - GOAL_MS:.1f} ms (worst {worst:.1f} ms)'}; the step does not grow with

@@ -35,10 +35,10 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bench.report import machine, write_section  # noqa: E402
-from calibration.puck_locator import PuckLocator  # noqa: E402
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
-from drivers.mujoco_sim.perturbations import scale_lights  # noqa: E402
-from core.grid import GRID, Cell  # noqa: E402
+from lfp_baxter.calibration.perception.puck_locator import PuckLocator  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim.perturbations import scale_lights  # noqa: E402
+from lfp_baxter.core.grid import GRID, Cell  # noqa: E402
 
 OFFSET_M = 0.015
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,7 +53,7 @@ CONDITIONS = ("nominal", "light 60%", "light 150%", "table-texture", "noise", "b
 
 def condition_effects(condition: str, seed: int = 0):
     """(scene edit, frame effect) of one condition; the perturbations' own for texture, noise, blur."""
-    from drivers.mujoco_sim.perturbations import PERTURBATIONS
+    from lfp_baxter.drivers.mujoco_sim.perturbations import PERTURBATIONS
 
     if condition == "nominal":
         return None, None
@@ -75,9 +75,9 @@ class PuckScene:
 
         import mujoco
 
-        from calibration.table_view import undistort
-        from drivers.mujoco_sim.camera import SimCamera, View
-        from robots.scene import build_scene
+        from lfp_baxter.calibration.camera.table_view import undistort
+        from lfp_baxter.drivers.mujoco_sim.camera import SimCamera, View
+        from lfp_baxter.robots.scene import build_scene
 
         self._mujoco, self._undistort, self._view = mujoco, undistort, View.WITHOUT_ROBOT
         rgba = workspace.puck_rgba if shade is None else np.array([shade, shade, shade, 1.0])
@@ -213,7 +213,7 @@ def main() -> int:
     arm_errors = np.array([r[2] for r in arm_rows])
     lines = [
         f"Written by `python bench/bench_puck_locator.py --random {args.random} --seed {args.seed} "
-        f"--arm-cells {args.arm_cells}` on {machine()}. `calibration/puck_locator.py` on the frames of "
+        f"--arm-cells {args.arm_cells}` on {machine()}. `calibration/perception/puck_locator.py` on the frames of "
         "`observe()` (480 x 640, arm removal in the loop), against the sim's true puck "
         "(`puck_position()`); the puck put down by hand (`move_puck_by_hand`). Off-centre: uniform within "
         f"+-{OFFSET_M * 1000:.0f} mm of the centre of random cells, in x and y. Goals: median <= 2 mm, "
@@ -257,12 +257,12 @@ def baseline_locator_class(rev: str):
     import importlib.util
     import subprocess
 
-    source = subprocess.run(["git", "show", f"{rev}:calibration/puck_locator.py"], cwd=ROOT, check=True,
+    source = subprocess.run(["git", "show", f"{rev}:calibration/perception/puck_locator.py"], cwd=ROOT, check=True,
                             capture_output=True, text=True).stdout
     name = f"puck_locator_{rev}"
     module = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None))
     sys.modules[name] = module  # dataclasses look their module up
-    exec(compile(source, f"{rev}:calibration/puck_locator.py", "exec"), module.__dict__)
+    exec(compile(source, f"{rev}:calibration/perception/puck_locator.py", "exec"), module.__dict__)
     return module.PuckLocator
 
 
@@ -338,7 +338,7 @@ def accuracy(args) -> int:
         f"{len(positions)} cells spread evenly over the grid (corners included), the puck put down "
         f"uniformly within +-{OFFSET_M * 1000:.0f} mm of each centre; the robot's image rendered without "
         "the robot (arm parked clear; arm removal is measured in docs/benchmarks.md). Error: the found "
-        "top-face centre against the true one. *new*: `calibration/puck_locator.py`; *old*: the locator at "
+        "top-face centre against the true one. *new*: `calibration/perception/puck_locator.py`; *old*: the locator at "
         f"`{args.baseline}`, which compared every blob with the nominal puck and looked only for dark ones. "
         "Goals: median <= 2 mm, worst <= 4 mm, 100 % right cell.",
         "",

@@ -29,15 +29,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import torch  # noqa: E402
 
 from bench.report import machine, write_section  # noqa: E402
-from drivers.registry import open_driver  # noqa: E402
-from lfp.evaluate import evaluate  # noqa: E402
-from core.grid import ACTIONS  # noqa: E402
-from lfp.policy import ActionPredictors, LfPPolicy  # noqa: E402
-from lfp.prednet import PredNet, PredNetConfig, load_checkpoint  # noqa: E402
-from lfp.recording import LoopRecorder  # noqa: E402
-from lfp.reproduce import DEFAULT_METRIC  # noqa: E402
-from lfp.tasks import TASKS  # noqa: E402
-from lfp.view import GridView  # noqa: E402
+from lfp_baxter.drivers.registry import open_driver  # noqa: E402
+from lfp_baxter.lfp.evaluation.evaluate import evaluate  # noqa: E402
+from lfp_baxter.core.grid import ACTIONS  # noqa: E402
+from lfp_baxter.lfp.policy.action_selection import ActionPredictors, LfPPolicy  # noqa: E402
+from lfp_baxter.lfp.prednet import PredNet, PredNetConfig, load_checkpoint  # noqa: E402
+from lfp_baxter.lfp.evaluation.loop_recording import LoopRecorder  # noqa: E402
+from lfp_baxter.lfp.app.reproduce import DEFAULT_METRIC  # noqa: E402
+from lfp_baxter.lfp.tasks.catalogue import TASKS  # noqa: E402
+from lfp_baxter.lfp.observation.grid_view import GridView  # noqa: E402
 
 GOAL = 1.2
 

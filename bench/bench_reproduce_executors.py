@@ -31,7 +31,7 @@ EXECUTORS = ("local", "ray")
 
 
 def _reproduce(out: Path, data: Path, executor: str, tasks: list[str], extra: list[str]) -> float:
-    command = [sys.executable, "-m", "lfp.cli", "reproduce", "--quick", "--data", str(data), "--out", str(out),
+    command = [sys.executable, "-m", "lfp_baxter.lfp.app.cli", "reproduce", "--quick", "--data", str(data), "--out", str(out),
                "--executor", executor, *(p for t in tasks for p in ("--task", t)), *extra]
     started = time.perf_counter()
     subprocess.run(command, check=True)

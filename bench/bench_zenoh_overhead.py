@@ -24,14 +24,14 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from bench.report import machine, write_section  # noqa: E402
-from drivers.registry import open_driver  # noqa: E402
-from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge  # noqa: E402
-from lfp.evaluate import evaluate  # noqa: E402
-from core.grid import Action, Cell  # noqa: E402
-from lfp.policy import ActionPredictors, LfPPolicy  # noqa: E402
-from lfp.prednet import PredNet, PredNetConfig  # noqa: E402
-from lfp.tasks import get_task  # noqa: E402
-from lfp.view import GridView  # noqa: E402
+from lfp_baxter.drivers.registry import open_driver  # noqa: E402
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge  # noqa: E402
+from lfp_baxter.lfp.evaluation.evaluate import evaluate  # noqa: E402
+from lfp_baxter.core.grid import Action, Cell  # noqa: E402
+from lfp_baxter.lfp.policy.action_selection import ActionPredictors, LfPPolicy  # noqa: E402
+from lfp_baxter.lfp.prednet import PredNet, PredNetConfig  # noqa: E402
+from lfp_baxter.lfp.tasks.catalogue import get_task  # noqa: E402
+from lfp_baxter.lfp.observation.grid_view import GridView  # noqa: E402
 
 GOAL = 1.1  # evaluation, remote / in-process
 ACTION_GOAL = 1.2  # one grid action

@@ -27,13 +27,13 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from lfp.action_conditional import CONDITIONAL, build_conditional_sequences, conditional_episode_names  # noqa: E402
-from lfp.action_conditional import per_action_metrics  # noqa: E402
-from lfp.episodes import EpisodeStore  # noqa: E402
-from core.grid import ACTIONS  # noqa: E402
-from lfp.prednet import PredNet, load_checkpoint  # noqa: E402
-from lfp.sequences import load_views  # noqa: E402
-from lfp.train import copy_last_mse, prednet_loss, validation_mse  # noqa: E402
+from lfp_baxter.lfp.experimental.action_conditional import CONDITIONAL, build_conditional_sequences, conditional_episode_names  # noqa: E402
+from lfp_baxter.lfp.experimental.action_conditional import per_action_metrics  # noqa: E402
+from lfp_baxter.lfp.datasets.episodes import EpisodeStore  # noqa: E402
+from lfp_baxter.core.grid import ACTIONS  # noqa: E402
+from lfp_baxter.lfp.prednet import PredNet, load_checkpoint  # noqa: E402
+from lfp_baxter.lfp.training.sequences import load_views  # noqa: E402
+from lfp_baxter.lfp.training.predictor import copy_last_mse, prednet_loss, validation_mse  # noqa: E402
 
 
 def iteration_ms(models: dict[str, PredNet], windows: np.ndarray, conditions: np.ndarray, iterations: int) -> dict:
@@ -87,7 +87,7 @@ def main() -> int:
               + " | ".join(f"{c[action]:.3f}" for c in columns.values()) + " |")
     print("| training time (s, sidecars) | " + " | ".join(f"{seconds[n]:.0f}" for n in columns) + " |")
     if args.time_iterations:
-        from lfp.action_conditional import conditional_config
+        from lfp_baxter.lfp.experimental.action_conditional import conditional_config
 
         base = four[ACTIONS[0].value][0].config
         models = {"action network": PredNet(base), "conditional network": PredNet(conditional_config(base))}

@@ -8,7 +8,7 @@ the sim's default robot images (the arm removed by the robot model and the calib
 with ``--driver sim+robot-hidden`` (the robot hidden by the renderer). Evaluations already
 finished in DIR are kept. Writes DIR/comparison.md (and ``--publish``es it): success, no
 deviation and how many trajectories are the same start for start. The evaluations run as the
-jobs of :mod:`lfp.workers`, ``--jobs`` at a time: worker processes here, or with ``--executor ray``
+jobs of :mod:`lfp_baxter.lfp.runtime.job_graph`, ``--jobs`` at a time: worker processes here, or with ``--executor ray``
 tasks of the Ray cluster at ``RAY_ADDRESS`` (else of a one-node instance; MODELS and DIR on a path
 every node sees).
 """
@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.report import machine  # noqa: E402
-from lfp.workers import EXECUTORS, Job, lfp_command, run_jobs  # noqa: E402
+from lfp_baxter.lfp.runtime.job_graph import EXECUTORS, Job, lfp_command, run_jobs  # noqa: E402
 
 IMAGES = {"removed": "sim", "hidden": "sim+robot-hidden"}
 RUNS = [(task, mode) for task in ("movetopos", "pushpull") for mode in ("sequence", "single")]

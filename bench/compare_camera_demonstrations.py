@@ -3,7 +3,7 @@
     python bench/compare_camera_demonstrations.py OUT [--task T ...] [--hold S]
 
 Records every demonstration of the tasks (default: the paper's two) twice in one sim: by the sim's
-demonstrator, told each move (``OUT/sim``), and by ``lfp.camera_demonstrations`` watching the sim's
+demonstrator, told each move (``OUT/sim``), and by ``lfp_baxter.lfp.datasets.camera_demonstrations`` watching the sim's
 human move on its own clock (``drivers/mujoco_sim/self_timed_human.py``, ``OUT/camera``), the
 recorder given only the camera's looks. Prints a markdown table per episode: frames, whether the
 cells and moves agree, whether every frame (hand in view, hand withdrawn) is the same pixels, and
@@ -24,12 +24,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
-from drivers.mujoco_sim.self_timed_human import HumanTiming, SelfTimedHuman  # noqa: E402
-from lfp.camera_demonstrations import CameraDemonstrations, WatchSettings  # noqa: E402
-from lfp.collect import collect  # noqa: E402
-from lfp.episodes import EpisodeStore  # noqa: E402
-from lfp.tasks import TASKS, demonstration_episodes, get_task  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim.self_timed_human import HumanTiming, SelfTimedHuman  # noqa: E402
+from lfp_baxter.lfp.datasets.camera_demonstrations import CameraDemonstrations, WatchSettings  # noqa: E402
+from lfp_baxter.lfp.datasets.collect import collect  # noqa: E402
+from lfp_baxter.lfp.datasets.episodes import EpisodeStore  # noqa: E402
+from lfp_baxter.lfp.tasks.catalogue import TASKS, demonstration_episodes, get_task  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -6,7 +6,7 @@ networks, on the same starts (docs/results/action_conditional.md).
 Each EVAL_DIR holds ``<task>/trajectories-<task>-<mode>.jsonl`` (one ``lfp evaluate --task <task>
 --out EVAL_DIR/<task>`` per task). The reference is docs/results/closed-loop's JSON lines under
 the same metric, restricted to the starts each run has. Prints a markdown table: per task and
-mode, the starts that ran, success, no deviation (of the successes, as lfp.evaluate counts it),
+mode, the starts that ran, success, no deviation (of the successes, as lfp_baxter.lfp.evaluation.evaluate counts it),
 first single-image action correct, errors.
 """
 
@@ -29,7 +29,7 @@ def figures(lines: list[dict]) -> str:
     rate = lambda key: f"{sum(bool(l[key]) for l in lines)}/{n}"  # noqa: E731
     first = rate("first_action_correct") if lines and lines[0]["mode"] == "single" else ""
     errors = sum(l["error"] is not None for l in lines)
-    successes = [l for l in lines if l["success"]]  # as lfp.evaluate.summarise: deviation of the successes
+    successes = [l for l in lines if l["success"]]  # as lfp_baxter.lfp.evaluation.evaluate.summarise: deviation of the successes
     return f"{rate('success')} | {sum(not l['deviated'] for l in successes)}/{len(successes)} | {first} | {errors}"
 
 

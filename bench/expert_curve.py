@@ -2,7 +2,7 @@
 
     python bench/expert_curve.py --data DATA --task pushpull [--seed 0] [--every 10] [recipe options]
 
-Trains one expert as ``lfp train`` would (``lfp.train.train_predictor``, the default recipe of
+Trains one expert as ``lfp train`` would (``lfp_baxter.lfp.training.predictor.train_predictor``, the default recipe of
 ``lfp reproduce`` unless options change it) and, every ``--every`` epochs, reports the validation
 ratio and the share of the task's starts whose single-image prediction P lies nearest the
 expert's true outcome (the per-prediction check of ``lfp reproduce``, on the sim's images of the
@@ -24,13 +24,13 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from lfp.episodes import EpisodeStore  # noqa: E402
-from core.grid import ACTIONS, GRID  # noqa: E402
-from lfp.prednet import StatefulPredictor  # noqa: E402
-from lfp.reproduce import FULL, cell_images  # noqa: E402
-from lfp.sequences import build_sequences, load_views, predictor_episodes  # noqa: E402
-from lfp.tasks import TASKS  # noqa: E402
-from lfp.train import copy_last_mse, train_predictor, validation_mse  # noqa: E402
+from lfp_baxter.lfp.datasets.episodes import EpisodeStore  # noqa: E402
+from lfp_baxter.core.grid import ACTIONS, GRID  # noqa: E402
+from lfp_baxter.lfp.prednet import StatefulPredictor  # noqa: E402
+from lfp_baxter.lfp.app.reproduce import FULL, cell_images  # noqa: E402
+from lfp_baxter.lfp.training.sequences import build_sequences, load_views, predictor_episodes  # noqa: E402
+from lfp_baxter.lfp.tasks.catalogue import TASKS  # noqa: E402
+from lfp_baxter.lfp.training.predictor import copy_last_mse, train_predictor, validation_mse  # noqa: E402
 
 
 def expert_nearest(model, task, images) -> tuple[float, dict[int, float]]:

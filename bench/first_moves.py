@@ -25,11 +25,11 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from core.grid import ACTIONS, GRID  # noqa: E402
-from lfp.policy import METRICS, ActionPredictors, choose_action  # noqa: E402
-from lfp.prednet import StatefulPredictor, load_checkpoint  # noqa: E402
-from lfp.reproduce import cell_images  # noqa: E402
-from lfp.tasks import TASKS  # noqa: E402
+from lfp_baxter.core.grid import ACTIONS, GRID  # noqa: E402
+from lfp_baxter.lfp.policy.action_selection import METRICS, ActionPredictors, choose_action  # noqa: E402
+from lfp_baxter.lfp.prednet import StatefulPredictor, load_checkpoint  # noqa: E402
+from lfp_baxter.lfp.app.reproduce import cell_images  # noqa: E402
+from lfp_baxter.lfp.tasks.catalogue import TASKS  # noqa: E402
 
 
 def cell_mask(cell, height: int, width: int, margin: int = 1) -> torch.Tensor:

@@ -1,4 +1,4 @@
-"""The job graph of :mod:`lfp.workers` on a two-node Ray cluster on loopback: spread, and a node that dies.
+"""The job graph of :mod:`lfp_baxter.lfp.runtime.job_graph` on a two-node Ray cluster on loopback: spread, and a node that dies.
 
     python bench/ray_two_nodes.py [--out /tmp/ray-two-nodes]
 
@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from lfp.workers import Job, run_jobs  # noqa: E402
+from lfp_baxter.lfp.runtime.job_graph import Job, run_jobs  # noqa: E402
 
 # A job: records which raylet (node) started the Ray worker that started it, then sleeps.
 STEP = ("import os, subprocess, sys, time; worker = os.getppid(); raylet = subprocess.run("

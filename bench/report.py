@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.atomic_files import write_text_atomic
+from lfp_baxter.core.atomic_files import write_text_atomic
 
 BENCHMARKS_MD = Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"
 _HEADER = "# Benchmarks\n\nEvery figure here was written by the script named in its section, on the machine it names.\n"

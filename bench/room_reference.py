@@ -2,7 +2,7 @@
 
 Such models learnt from one room: the nominal simulation, whose empty grid the sim renders the
 same every time. This takes that background, as the robot's calibration measures it at
-start-up, through the models' view and stores it as their room (``lfp.room``), so the policy
+start-up, through the models' view and stores it as their room (``lfp_baxter.lfp.observation.room_light``), so the policy
 can map another room's views into it::
 
     python bench/room_reference.py --models docs/results/models [--driver sim] [--method flat-field]
@@ -17,9 +17,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from drivers.registry import open_driver  # noqa: E402
-from lfp.room import DEFAULT_NORMALISATION, NORMALISATIONS, RoomReference  # noqa: E402
-from lfp.view import GridView  # noqa: E402
+from lfp_baxter.drivers.registry import open_driver  # noqa: E402
+from lfp_baxter.lfp.observation.room_light import DEFAULT_NORMALISATION, NORMALISATIONS, RoomReference  # noqa: E402
+from lfp_baxter.lfp.observation.grid_view import GridView  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -11,7 +11,7 @@ through ``rerun.experimental.ViewerClient``, waits until the viewer reports noth
 puts the time cursor on the last (or first) time of the active timeline, paused, then takes
 screenshots until two in a row are identical (so camera fit-animations, on-demand chunk
 fetches and start-up toasts have settled) and writes that PNG atomically
-(``core.atomic_files``). The recording's own blueprint (layout, views, collapsed panels) is used;
+(``lfp_baxter.core.atomic_files``). The recording's own blueprint (layout, views, collapsed panels) is used;
 without one the viewer's heuristic layout is shown.
 
 Needs a Vulkan driver for wgpu. On a headless CPU-only Debian 12 box that is Mesa's lavapipe::
@@ -47,7 +47,7 @@ import time
 
 import numpy as np
 
-from core.atomic_files import write_bytes_atomic
+from lfp_baxter.core.atomic_files import write_bytes_atomic
 
 
 def _free_port() -> int:

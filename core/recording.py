@@ -15,7 +15,7 @@ Timelines, set on every row:
 
 This module logs the robot's side (``drivers/`` never imports torch): Baxter from its URDF and its
 joints over time, the table, the calibrated overhead camera and its frames, the arm-removed
-frame, the arm's motions and, in the simulation, where the puck really is. ``lfp/recording.py``
+frame, the arm's motions and, in the simulation, where the puck really is. ``lfp/evaluation/loop_recording.py``
 logs the policy's side into the same stream and lays both out for the viewer.
 """
 
@@ -32,12 +32,12 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 
-from core.types import ActionOutcome, JointState, Observation
-from core.atomic_files import fsync_dir, fsync_file
+from lfp_baxter.core.types import ActionOutcome, JointState, Observation
+from lfp_baxter.core.atomic_files import fsync_dir, fsync_file
 
 STEP, TRAJECTORY, SIM_TIME = "step", "trajectory", "sim_time"
 
-#: The robot's entities (the policy's are in lfp/recording.py).
+#: The robot's entities (the policy's are in lfp/evaluation/loop_recording.py).
 WORLD = "world"  # Baxter's base frame
 ROBOT = "world/baxter"  # Baxter's visual geometry, from its URDF (static; Rerun names it for the robot)
 JOINTS = "world/baxter/joint_transforms"  # per moving joint and time: parent link -> child link
@@ -231,7 +231,7 @@ class RobotRecorder:
 
     # -- what is fixed for the run ---------------------------------------------------------------
     def log_setup(self, urdf_path, workspace=None, calibration=None) -> None:
-        """Log the robot from its URDF (``robots.baxter.model.viewer_urdf_path()`` for Baxter), and
+        """Log the robot from its URDF (``lfp_baxter.robots.baxter.model.viewer_urdf_path()`` for Baxter), and
         the table and the calibrated camera where given."""
         from rerun.urdf import UrdfTree
 

@@ -2,7 +2,7 @@
 human it watches demonstrate, and a robot that watches a person at its table with its camera.
 
 ``lfp/`` types against these and nothing else of a backend: any object with these methods will
-do (``drivers.base.RobotDriver`` is the one every backend implements; a test double is another).
+do (``lfp_baxter.drivers.driver_interface.RobotDriver`` is the one every backend implements; a test double is another).
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from core.grid import Action, Cell, Grid, HumanMove
-from core.types import ActionOutcome, Observation, TableSighting
+from lfp_baxter.core.grid import Action, Cell, Grid, HumanMove
+from lfp_baxter.core.types import ActionOutcome, Observation, TableSighting
 
 __all__ = ["Demonstrator", "Robot", "TableWatcher"]
 
@@ -81,7 +81,7 @@ class Demonstrator(ABC):
 @runtime_checkable
 class TableWatcher(Protocol):
     """A robot whose camera watches a person demonstrate at its table: what a recorder of
-    demonstrations from the camera alone needs (``lfp.camera_demonstrations``). It is never told
+    demonstrations from the camera alone needs (``lfp_baxter.lfp.datasets.camera_demonstrations``). It is never told
     when the person moves; it only looks."""
 
     grid: Grid

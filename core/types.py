@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.grid import Action, Cell
+from lfp_baxter.core.grid import Action, Cell
 
 __all__ = ["ActionOutcome", "EmptyScene", "GripperCommand", "JointState", "JointTrajectory", "Observation",
            "TableSighting"]
@@ -70,7 +70,7 @@ class Observation:
 
 @dataclass(frozen=True)
 class TableSighting:
-    """One look at the table by a robot watching a person demonstrate (``core.robot.TableWatcher``).
+    """One look at the table by a robot watching a person demonstrate (``lfp_baxter.core.robot.TableWatcher``).
 
     ``observation`` is the robot's image as ``observe()`` gives it; ``changed_px`` how many of its
     pixels differ from the empty scene of the robot's calibration, ``moved_px`` how many from the

@@ -2,9 +2,9 @@
 
 As ros2_control keeps a robot's hardware interface (state and command) apart from the
 controllers that use it, this stack keeps what differs between robots here and everything that
-does not in one driver on top (``drivers.grid_arm_driver.GridArmDriver``: the closed loop, the
+does not in one driver on top (``lfp_baxter.drivers.grid_arm.driver.GridArmDriver``: the closed loop, the
 locator, arm removal, planning, the retract cache). A new robot implements ``Hardware`` and gets
-the rest; ``drivers.zenoh_remote.bridge.Bridge(hardware)`` serves any hardware over Zenoh.
+the rest; ``lfp_baxter.drivers.zenoh_remote.bridge.server.Bridge(hardware)`` serves any hardware over Zenoh.
 
 ==========================  ===================================  ======================================
 Hardware                    simulation (``MujocoHardware``)      real Baxter (ROS)
@@ -25,11 +25,11 @@ Hardware                    simulation (``MujocoHardware``)      real Baxter (RO
 ``empty_scene``             render the empty table               an operator clears the table
 ==========================  ===================================  ======================================
 
-The right-hand column is what ``drivers.baxter_ros.hardware.BaxterRosHardware`` does.
+The right-hand column is what ``lfp_baxter.drivers.baxter_ros.hardware.BaxterRosHardware`` does.
 ``ZenohHardware`` is this interface over the wire: a client of a bridge that serves some other
 ``Hardware``. Threads: a bridge calls these from several threads at once; an implementation
 makes itself safe. Every method but ``follow`` and ``pick_place`` returns within about a second
-or raises ``core.errors.DriverError``.
+or raises ``lfp_baxter.core.errors.DriverError``.
 """
 
 from __future__ import annotations
@@ -43,14 +43,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from core.errors import DriverError
-from core.types import GripperCommand, JointState, JointTrajectory
+from lfp_baxter.core.errors import DriverError
+from lfp_baxter.core.types import GripperCommand, JointState, JointTrajectory
 
 if TYPE_CHECKING:
-    from core.grid import Cell
-    from core.recording import RobotRecorder
-    from core.types import EmptyScene
-    from drivers.motion.joint_planning import JointLimits
+    from lfp_baxter.core.grid import Cell
+    from lfp_baxter.core.recording import RobotRecorder
+    from lfp_baxter.core.types import EmptyScene
+    from lfp_baxter.drivers.grid_arm.motion.joint_planning import JointLimits
 
 __all__ = ["CameraFrame", "Hardware", "KeepGoing", "PickPlaceMotion", "PickPlaceReport", "failed_in_segment"]
 

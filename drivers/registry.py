@@ -1,4 +1,4 @@
-"""Open the robot a driver spec names (``core.driver_spec``): the composition of a backend.
+"""Open the robot a driver spec names (``lfp_baxter.core.driver_spec``): the composition of a backend.
 
 Backends are imported only when chosen, so callers never pay for (or depend on) the others.
 """
@@ -8,8 +8,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from core.driver_spec import DEFAULT_DRIVER, KNOWN_DRIVERS, SimSpec, ZenohSpec, parse_driver_spec
-from drivers.base import RobotDriver
+from lfp_baxter.core.driver_spec import DEFAULT_DRIVER, KNOWN_DRIVERS, SimSpec, ZenohSpec, parse_driver_spec
+from lfp_baxter.drivers.driver_interface import RobotDriver
 
 __all__ = ["DEFAULT_DRIVER", "KNOWN_DRIVERS", "open_driver"]
 
@@ -25,10 +25,10 @@ def open_driver(spec: str | SimSpec | ZenohSpec = DEFAULT_DRIVER, calibration_di
     parsed = parse_driver_spec(spec)
     calibration = Path(calibration_dir) if calibration_dir is not None else None
     if isinstance(parsed, ZenohSpec):
-        from drivers.zenoh_remote.driver import ZenohConfig, ZenohDriver
+        from lfp_baxter.drivers.zenoh_remote.client.driver import ZenohConfig, ZenohDriver
 
         return ZenohDriver(ZenohConfig.from_spec(parsed, calibration_dir=calibration, operator=operator))
-    from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+    from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 
     return MujocoSimDriver(SimConfig(motion=parsed.motion, robot_images=parsed.robot_images,
                                      calibration_dir=calibration, perturbation=parsed.perturbation))

@@ -16,8 +16,8 @@ import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from drivers.mujoco_sim import MujocoSimDriver  # noqa: E402
-from core.grid import Action, Cell  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver  # noqa: E402
+from lfp_baxter.core.grid import Action, Cell  # noqa: E402
 
 
 def save(path: Path, rgb: np.ndarray) -> None:

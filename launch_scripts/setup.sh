@@ -60,7 +60,7 @@ fi
 # on 3.12 PyPI has only the CUDA build (with several GB of nvidia-* wheels). See README for CUDA.
 "$VENV/bin/pip" install -q --disable-pip-version-check "${CONSTRAINTS[@]}" -e ".[$EXTRAS]" 2>&1 \
   | grep -v "^WARNING: Location" || true
-"$VENV/bin/python" -c "import lfp.cli" || { echo "setup: the install failed (see above)" >&2; exit 1; }
+"$VENV/bin/python" -c "import lfp_baxter.lfp.app.cli" || { echo "setup: the install failed (see above)" >&2; exit 1; }
 
 case ",$EXTRAS," in
   *,all,*|*,ros,*) ;;
@@ -70,7 +70,7 @@ esac
 # after the venv's own site-packages on the path (drivers/baxter_ros/ros_python.py lists them).
 # Debian builds them for its Python 3.11; they are pure Python and import under 3.12 too.
 ROS_SITE=$(cd "$VENV" && pwd)/ros-debian
-"$VENV/bin/python" -m drivers.baxter_ros.ros_python "$ROS_SITE"
+"$VENV/bin/python" -m lfp_baxter.drivers.baxter_ros.ros_python "$ROS_SITE"
 SITE_PACKAGES=$("$VENV/bin/python" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")
 echo "$ROS_SITE" > "$SITE_PACKAGES/ros_debian.pth"
 case ",$EXTRAS," in

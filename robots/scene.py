@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from robots.baxter import model as baxter
-from robots.human_arm import SEGMENTS
-from robots.workspace import Workspace, load_workspace
+from lfp_baxter.robots.baxter import model as baxter
+from lfp_baxter.robots.human_arm import SEGMENTS
+from lfp_baxter.robots.workspace import Workspace, load_workspace
 
 GROUP_WORLD, GROUP_ROBOT, GROUP_HUMAN = 0, 1, 2
 
@@ -86,7 +86,7 @@ def _add_table(spec: mujoco.MjSpec, ws: Workspace) -> None:
 
 
 def _add_puck(spec: mujoco.MjSpec, ws: Workspace) -> None:
-    from core.grid import Cell
+    from lfp_baxter.core.grid import Cell
 
     body = spec.worldbody.add_body(name=PUCK, pos=ws.puck_rest_position(Cell(0, 0)))
     body.add_freejoint(name="puck_free")

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.grid import GRID, Cell, Grid
+from lfp_baxter.core.grid import GRID, Cell, Grid
 
 DEFAULT_WORKSPACE_FILE = Path(__file__).resolve().parent / "workspace.toml"
 

@@ -8,8 +8,8 @@ import numpy as np
 
 def sim_renders(cells):
     """The sim camera's frames (RGB) with the puck in each of ``cells``, the arm clear of the view."""
-    from drivers.mujoco_sim.hardware import MujocoHardware
-    from robots.workspace import load_workspace
+    from lfp_baxter.drivers.mujoco_sim.hardware import MujocoHardware
+    from lfp_baxter.robots.workspace import load_workspace
 
     hw = MujocoHardware(load_workspace())
     hw.open()

@@ -10,20 +10,20 @@ import pytest  # noqa: E402
 
 @pytest.fixture(scope="session")
 def ws():
-    from robots.workspace import load_workspace
+    from lfp_baxter.robots.workspace import load_workspace
 
     return load_workspace()
 
 
 @pytest.fixture(scope="session")
 def arm_model():
-    from robots.baxter import model as baxter
+    from lfp_baxter.robots.baxter import model as baxter
 
     return baxter.load_arm_model()
 
 
 @pytest.fixture(scope="session")
 def ik(ws, arm_model):
-    from drivers.motion.ik import ArmIK
+    from lfp_baxter.drivers.grid_arm.motion.ik import ArmIK
 
     return ArmIK(arm_model, np.array(ws.robot["right_untucked"]))

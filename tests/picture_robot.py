@@ -1,6 +1,6 @@
 """A test double of the robot for the learning side's tests: the sim's picture of every cell.
 
-``PictureRobot`` implements ``core.robot.Robot`` with numpy alone: the puck sits in a cell, an
+``PictureRobot`` implements ``lfp_baxter.core.robot.Robot`` with numpy alone: the puck sits in a cell, an
 observation is the picture the simulation's camera took of the puck in that cell (recorded once,
 with the same calibration, grid view and arm removal as the real driver), an action moves the
 puck one cell on the grid. Tests of Algorithm 1 and of scoring run through it in a fraction of
@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.errors import CommandRefusedError
-from core.grid import GRID, Action, Cell
-from core.types import ActionOutcome, JointState, Observation
+from lfp_baxter.core.errors import CommandRefusedError
+from lfp_baxter.core.grid import GRID, Action, Cell
+from lfp_baxter.core.types import ActionOutcome, JointState, Observation
 
 STEP_S = 2.0  # the clock's advance per action (the sim's arm takes about this long)
 

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from lfp.prednet import PredNet, PredNetConfig
+from lfp_baxter.lfp.prednet import PredNet, PredNetConfig
 
 SMALL = PredNetConfig(height=8, width=12, stack_sizes=(3, 4, 6), r_stack_sizes=(3, 5, 6))
 
@@ -11,8 +11,8 @@ SMALL = PredNetConfig(height=8, width=12, stack_sizes=(3, 4, 6), r_stack_sizes=(
 def write_untrained_models(folder):
     """Six tiny untrained predictors (seed 0) in ``folder``, as ``lfp train`` names them: they
     wander, so every trajectory runs all its steps, cheaply. Returns ``folder``."""
-    from lfp.prednet import save_checkpoint
-    from lfp.sequences import PREDICTORS
+    from lfp_baxter.lfp.prednet import save_checkpoint
+    from lfp_baxter.lfp.training.sequences import PREDICTORS
 
     torch.manual_seed(0)
     config = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
@@ -48,7 +48,7 @@ def one_thread():
 def conv_backend(request):
     """Every inference convolution through prepacked oneDNN (where it runs), or through
     ``F.conv2d``: the results must not depend on which. (A test uses it by naming it.)"""
-    from lfp.prednet.kernels import ConvBank
+    from lfp_baxter.lfp.prednet.kernels import ConvBank
 
     ConvBank.use_onednn = request.param == "onednn"
     yield request.param

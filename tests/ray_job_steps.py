@@ -1,4 +1,4 @@
-"""Library functions for the jobs of tests/test_ray_jobs.py, run by ``lfp.workers.call_command``
+"""Library functions for the jobs of tests/test_ray_jobs.py, run by ``lfp_baxter.lfp.runtime.job_graph.call_command``
 in a process of their own (the local executor's, or one a Ray worker started)."""
 
 import os

@@ -1,4 +1,4 @@
-"""One action-conditional PredNet in place of the four action networks (lfp/action_conditional.py):
+"""One action-conditional PredNet in place of the four action networks (lfp/experimental/action_conditional.py):
 the network, its read-out as the policy's ActionPredictor, checkpoints, training, and choosing it
 at evaluation."""
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from lfp.action_conditional import (
+from lfp_baxter.lfp.experimental.action_conditional import (
     CONDITIONAL,
     ConditionalActionPredictor,
     build_conditional_sequences,
@@ -19,13 +19,13 @@ from lfp.action_conditional import (
     one_hot,
     train_conditional,
 )
-from lfp.cli import main
-from lfp.fleet import CheckpointPolicy
-from core.grid import ACTIONS
-from lfp.policy import ActionPredictors
-from lfp.prednet import CheckpointError, PredNet, PredNetConfig, load_checkpoint, read_sidecar, save_checkpoint
-from lfp.sequences import EpisodeViews, predictor_episodes
-from lfp.train import TrainConfig
+from lfp_baxter.lfp.app.cli import main
+from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy
+from lfp_baxter.core.grid import ACTIONS
+from lfp_baxter.lfp.policy.action_selection import ActionPredictors
+from lfp_baxter.lfp.prednet import CheckpointError, PredNet, PredNetConfig, load_checkpoint, read_sidecar, save_checkpoint
+from lfp_baxter.lfp.training.sequences import EpisodeViews, predictor_episodes
+from lfp_baxter.lfp.training.predictor import TrainConfig
 from tests.prednet_helpers import random_prednet
 
 MODELS = Path(__file__).resolve().parents[1] / "docs" / "results" / "models"
@@ -118,7 +118,7 @@ def _dot_frames(start: tuple[int, int], step: tuple[int, int], frames: int = 4) 
 
 @pytest.fixture(scope="module")
 def synthetic_views() -> dict:
-    """Views for every primitive run's name (as lfp.sequences.load_views gives them): moving dots."""
+    """Views for every primitive run's name (as lfp_baxter.lfp.training.sequences.load_views gives them): moving dots."""
     rng = np.random.default_rng(0)
     views = {}
     for action in ACTIONS:

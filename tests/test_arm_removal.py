@@ -4,10 +4,10 @@ robot (the oracle), with the arm where the driver's motions leave it and in rand
 import numpy as np
 import pytest
 
-from calibration.arm_removal import ArmRemover
-from drivers.mujoco_sim import MujocoSimDriver
-from core.grid import Cell
-from lfp.view import GridView, darkest_cell
+from lfp_baxter.calibration.perception.arm_removal import ArmRemover
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.lfp.observation.grid_view import GridView, darkest_cell
 
 # Cells whose retract pose leaves the arm over the grid (for some, e.g. (0, 0), it waits beside it).
 CELLS = [Cell(4, 0), Cell(8, 0), Cell(4, 2), Cell(10, 2), Cell(0, 4), Cell(6, 4), Cell(2, 6), Cell(6, 6), Cell(4, 8),

@@ -6,7 +6,7 @@ import stat
 
 import pytest
 
-from core.atomic_files import atomic_path, write_bytes_atomic, write_json_atomic, write_text_atomic
+from lfp_baxter.core.atomic_files import atomic_path, write_bytes_atomic, write_json_atomic, write_text_atomic
 
 
 def _names(folder):

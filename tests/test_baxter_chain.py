@@ -12,13 +12,13 @@ from pathlib import Path
 import pytest
 import torch
 
-from core.grid import Cell
-from drivers.baxter_ros.processes import ros_environment, rosmaster, start_stand_in, stop_process, tell
-from drivers.registry import open_driver
-from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
-from lfp.evaluate import evaluate
-from lfp.fleet import CheckpointPolicy
-from lfp.tasks import get_task
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.drivers.baxter_ros.processes import ros_environment, rosmaster, start_stand_in, stop_process, tell
+from lfp_baxter.drivers.registry import open_driver
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
+from lfp_baxter.lfp.evaluation.evaluate import evaluate
+from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy
+from lfp_baxter.lfp.tasks.catalogue import get_task
 
 MODELS = Path(__file__).resolve().parents[1] / "docs" / "results" / "models"
 PUSHPULL, MOVETOPOS = get_task("pushpull"), get_task("movetopos")
@@ -75,7 +75,7 @@ def test_an_evaluation_through_ros_equals_the_sim_direct_one(chain):
 
 @pytest.mark.slow
 def test_the_conformance_kit_passes_the_baxter_bridge(chain):
-    from drivers.zenoh_remote.conformance import Settings, run_conformance
+    from lfp_baxter.drivers.zenoh_remote.conformance import Settings, run_conformance
 
     url, stand_in, _ = chain
     tell(stand_in, "realtime:1")  # a robot runs in real time; the kit checks stops against it

@@ -5,7 +5,7 @@ import io
 
 import pytest
 
-from drivers.baxter_ros.messages import action_definitions, baxter_core_msgs, control_msgs, message_class, \
+from lfp_baxter.drivers.baxter_ros.messages import action_definitions, baxter_core_msgs, control_msgs, message_class, \
     own_definitions
 
 # The sums the robot's own packages publish: baxter_core_msgs as generated for the robot's

@@ -3,7 +3,7 @@ import numpy as np
 import pinocchio
 import pytest
 
-from robots.baxter import model as baxter
+from lfp_baxter.robots.baxter import model as baxter
 
 
 @pytest.fixture(scope="module")

@@ -11,12 +11,12 @@ import time
 import numpy as np
 import pytest
 
-from core.errors import DriverError, StaleFrameError
-from core.grid import Cell
-from core.types import GripperCommand, JointTrajectory
-from drivers.baxter_ros.hardware import BaxterRosConfig, BaxterRosHardware, image_to_rgb
-from drivers.baxter_ros.processes import ros_environment, rosmaster, start_stand_in, stop_process, tell
-from drivers.baxter_ros.stand_in import ros_trajectory_to_core
+from lfp_baxter.core.errors import DriverError, StaleFrameError
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.core.types import GripperCommand, JointTrajectory
+from lfp_baxter.drivers.baxter_ros.hardware import BaxterRosConfig, BaxterRosHardware, image_to_rgb
+from lfp_baxter.drivers.baxter_ros.processes import ros_environment, rosmaster, start_stand_in, stop_process, tell
+from lfp_baxter.drivers.baxter_ros.stand_in import ros_trajectory_to_core
 
 
 @pytest.fixture(scope="module")

@@ -4,10 +4,10 @@ USB camera at a real table) in place of the robot's own, through the unchanged p
 import numpy as np
 import pytest
 
-from core.grid import Cell
-from drivers.zenoh_remote.hardware import ZenohHardware, ZenohLink
-from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
-from lfp.cli import main
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware, ZenohLink
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
+from lfp_baxter.lfp.app.cli import main
 from tests.camera_video import sim_renders, write_video
 
 

@@ -27,15 +27,15 @@ import numpy as np
 import pytest
 import zenoh
 
-from drivers.base import Lifecycle
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from drivers.mujoco_sim.hardware import FINGER_OPEN
-from drivers.zenoh_remote import bridge as bridge_module
-from drivers.zenoh_remote import framing, messages, protocol
-from drivers.zenoh_remote.bridge import Bridge
-from drivers.zenoh_remote.execution import Execution
-from drivers.zenoh_remote.heartbeats import HeartbeatWatch
-from drivers.zenoh_remote.conformance import (
+from lfp_baxter.drivers.driver_interface import Lifecycle
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.drivers.mujoco_sim.hardware import FINGER_OPEN
+from lfp_baxter.drivers.zenoh_remote.bridge import server as bridge_module
+from lfp_baxter.drivers.zenoh_remote.wire import framing, messages, protocol
+from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+from lfp_baxter.drivers.zenoh_remote.bridge.execution import Execution
+from lfp_baxter.drivers.zenoh_remote.bridge.heartbeats import HeartbeatWatch
+from lfp_baxter.drivers.zenoh_remote.conformance import (
     CHECK_NAMES,
     CHECKS,
     GRIPPER_CHECKS,
@@ -46,8 +46,8 @@ from drivers.zenoh_remote.conformance import (
     parse_bridge_url,
     run_conformance,
 )
-from drivers.zenoh_remote.process import free_port
-from lfp import cli
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
+from lfp_baxter.lfp.app import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = Settings(state_window_s=1.0)  # half the default observation window: the rest as a user gets it
@@ -438,7 +438,7 @@ def test_a_bridge_that_never_answers_fails_within_the_timeouts():
 def test_cli_against_the_sim_bridge_exits_0_and_writes_json(driver, tmp_path):
     out = tmp_path / "check.json"
     with serving(driver) as (_, url):
-        run = subprocess.run([sys.executable, "-m", "lfp.cli", "bridge-check", url, "--no-motion", "--json", str(out)],
+        run = subprocess.run([sys.executable, "-m", "lfp_baxter.lfp.app.cli", "bridge-check", url, "--no-motion", "--json", str(out)],
                              cwd=ROOT, capture_output=True, text=True, timeout=90,
                              env={**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")})
     print(run.stdout)

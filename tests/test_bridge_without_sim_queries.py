@@ -7,15 +7,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from calibration.camera_calibration import calibrate_camera
-from calibration.camera_pose import workspace_camera
-from core.errors import CommandRefusedError, DriverError
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from drivers.registry import open_driver
-from drivers.zenoh_remote.bridge import Bridge
-from drivers.zenoh_remote.process import free_port
-from drivers.hardware import Hardware
-from core.grid import Action, Cell
+from lfp_baxter.calibration.camera.camera_calibration import calibrate_camera
+from lfp_baxter.calibration.camera.camera_pose import workspace_camera
+from lfp_baxter.core.errors import CommandRefusedError, DriverError
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.drivers.registry import open_driver
+from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
+from lfp_baxter.drivers.hardware import Hardware
+from lfp_baxter.core.grid import Action, Cell
 
 
 class HardwareLike(Hardware):

@@ -4,11 +4,11 @@ import cv2
 import numpy as np
 import pytest
 
-from calibration.camera_calibration import FILES, CalibrationError, CameraCalibration
-from calibration.camera_info import CameraInfo, write_camera_info
-from core.errors import DriverError
-from drivers.registry import open_driver
-from lfp.cli import main
+from lfp_baxter.calibration.camera.camera_calibration import FILES, CalibrationError, CameraCalibration
+from lfp_baxter.calibration.camera.camera_info import CameraInfo, write_camera_info
+from lfp_baxter.core.errors import DriverError
+from lfp_baxter.drivers.registry import open_driver
+from lfp_baxter.lfp.app.cli import main
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Demonstrations recorded from the camera stream alone (``lfp/camera_demonstrations.py``).
+"""Demonstrations recorded from the camera stream alone (``lfp/datasets/camera_demonstrations.py``).
 
 The sim's human moves on its own clock (a thread, ``SelfTimedHuman``); the recorder is given only
 the robot's looks at its table, never told when a move happens. What it records must be what the
@@ -8,13 +8,13 @@ sim's demonstrator records when told each move: the same cells, moves and pixels
 import numpy as np
 import pytest
 
-from core.grid import Cell
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from drivers.mujoco_sim.self_timed_human import HumanTiming, SelfTimedHuman
-from lfp.camera_demonstrations import CameraDemonstrations, WatchSettings, rejection
-from lfp.collect import CAMERA_DEMONSTRATOR, CollectError, collect
-from lfp.episodes import EpisodeStore
-from lfp.tasks import get_episode, get_task
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.drivers.mujoco_sim.self_timed_human import HumanTiming, SelfTimedHuman
+from lfp_baxter.lfp.datasets.camera_demonstrations import CameraDemonstrations, WatchSettings, rejection
+from lfp_baxter.lfp.datasets.collect import CAMERA_DEMONSTRATOR, CollectError, collect
+from lfp_baxter.lfp.datasets.episodes import EpisodeStore
+from lfp_baxter.lfp.tasks.catalogue import get_episode, get_task
 
 DEMO = "movetopos-demo-val-01-x12y4"  # (12, 4) right, right, up x 4 to (14, 8)
 TIMING = HumanTiming(take_s=0.2, carry_s=0.2, hold_s=0.6, away_s=1.0)  # a few looks each, on a loaded 2-core CPU too
@@ -83,7 +83,7 @@ def test_a_demonstration_cut_short_leaves_nothing_of_it(driver, tmp_path):
 
 
 def test_lfp_collect_watches_the_camera_where_asked_and_says_when_nothing_happens(tmp_path, capsys):
-    from lfp.cli import main
+    from lfp_baxter.lfp.app.cli import main
 
     out = tmp_path / "data"
     code = main(["collect", "--out", str(out), "--driver", "sim+kinematic", "--kind", "demonstration",

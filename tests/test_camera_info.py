@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import yaml
 
-from calibration.camera_info import (
+from lfp_baxter.calibration.camera.camera_info import (
     CameraInfo,
     CameraInfoError,
     read_camera_info,

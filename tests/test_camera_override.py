@@ -5,12 +5,12 @@ import time
 import numpy as np
 import pytest
 
-from core.errors import DriverError, StaleFrameError
-from core.grid import Cell
-from drivers.cameras.camera_override import CameraOverride
-from drivers.cameras.opencv_camera import OpenCvCamera
-from drivers.mujoco_sim.hardware import MujocoHardware
-from robots.workspace import load_workspace
+from lfp_baxter.core.errors import DriverError, StaleFrameError
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.drivers.cameras.camera_override import CameraOverride
+from lfp_baxter.drivers.cameras.opencv_camera import OpenCvCamera
+from lfp_baxter.drivers.mujoco_sim.hardware import MujocoHardware
+from lfp_baxter.robots.workspace import load_workspace
 from tests.camera_video import sim_renders, write_video
 
 SEEN = Cell(9, 5)  # the puck in the video; the sim's own puck lies elsewhere
@@ -49,9 +49,9 @@ def test_frames_come_from_the_camera_stamped_on_the_robots_clock_with_its_joints
 
 
 def test_a_driver_over_it_locates_the_puck_the_camera_sees(hardware, video, tmp_path):
-    from calibration.camera_calibration import calibrate_camera
-    from calibration.camera_pose import workspace_camera
-    from drivers.grid_arm_driver import GridArmConfig, GridArmDriver
+    from lfp_baxter.calibration.camera.camera_calibration import calibrate_camera
+    from lfp_baxter.calibration.camera.camera_pose import workspace_camera
+    from lfp_baxter.drivers.grid_arm.driver import GridArmConfig, GridArmDriver
 
     workspace = load_workspace()
     scene = hardware.empty_scene()  # the calibration as `lfp calibrate` would have written it

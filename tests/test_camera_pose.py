@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from calibration.camera_info import CameraInfo
-from calibration.camera_pose import (
+from lfp_baxter.calibration.camera.camera_info import CameraInfo
+from lfp_baxter.calibration.camera.camera_pose import (
     CameraPose,
     CameraPoseError,
     project,

@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.errors import DriverError
-from drivers.cameras.registry import CameraSpec, open_camera, parse_camera_spec
+from lfp_baxter.core.errors import DriverError
+from lfp_baxter.drivers.cameras.registry import CameraSpec, open_camera, parse_camera_spec
 from tests.camera_video import write_video
 
 

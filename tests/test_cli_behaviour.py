@@ -19,9 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from lfp.cli import build_parser, main
-from lfp.cli.examples import EXAMPLES
-from lfp.cli.exit_codes import BAD_INPUT, FAILED, INTERRUPTED, ROBOT_FAULT
+from lfp_baxter.lfp.app.cli import build_parser, main
+from lfp_baxter.lfp.app.cli.examples import EXAMPLES
+from lfp_baxter.lfp.app.cli.exit_codes import BAD_INPUT, FAILED, INTERRUPTED, ROBOT_FAULT
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "docs" / "results" / "models"  # the reference run's checkpoints, shipped
@@ -43,7 +43,7 @@ TASK = """\
 
 def _lfp(*args: str, **kwargs) -> subprocess.Popen:
     # SIGINT as a terminal's Ctrl-C sends it, whatever this test process ignores
-    return subprocess.Popen([sys.executable, "-m", "lfp.cli", *args], cwd=ROOT, stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "lfp_baxter.lfp.app.cli", *args], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, **kwargs,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
@@ -139,12 +139,12 @@ def test_a_file_that_is_not_a_recording_is_named_in_one_line_exit_2(tmp_path, ca
 
 
 def test_an_unexpected_error_names_its_class_and_exits_1(tmp_path, capsys, monkeypatch):
-    import lfp.cli.view
+    import lfp_baxter.lfp.app.cli.view
 
     def broken(args):
         raise ZeroDivisionError("division by zero")
 
-    monkeypatch.setattr(lfp.cli.view, "run", broken)  # a bug in a command, as main meets it
+    monkeypatch.setattr(lfp_baxter.lfp.app.cli.view, "run", broken)  # a bug in a command, as main meets it
     assert main(["view", str(tmp_path / "x.rrd")]) == FAILED
     assert _one_line(capsys.readouterr().err) == ("lfp view: error: ZeroDivisionError: division by zero "
                                                   "(an unexpected error; --debug for the traceback)")
@@ -158,8 +158,8 @@ def test_version_is_the_installed_packages(capsys):
 
 
 def test_closed_sets_are_refused_by_argparse_naming_the_choices(tmp_path, capsys):
-    from lfp.cli.common import METRICS
-    from lfp.policy import METRICS as POLICY_METRICS
+    from lfp_baxter.lfp.app.cli.common import METRICS
+    from lfp_baxter.lfp.policy.action_selection import METRICS as POLICY_METRICS
 
     assert set(METRICS) == set(POLICY_METRICS)  # the parser's copy (no torch import) is the policy's
     for command in ("evaluate", "robustness"):
@@ -177,7 +177,7 @@ def test_closed_sets_are_refused_by_argparse_naming_the_choices(tmp_path, capsys
 def test_quiet_and_verbose_go_before_or_after_the_command(tmp_path):
     import logging
 
-    from lfp.cli import _configure_output
+    from lfp_baxter.lfp.app.cli import _configure_output
 
     common = ["--models", str(tmp_path), "--out", str(tmp_path / "o")]
     for argv in (["-q", "evaluate", *common], ["evaluate", *common, "-q"]):

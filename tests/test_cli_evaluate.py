@@ -4,9 +4,9 @@ import json
 
 import torch
 
-from lfp.cli import main
-from lfp.prednet import PredNet, PredNetConfig, save_checkpoint
-from lfp.sequences import PREDICTORS
+from lfp_baxter.lfp.app.cli import main
+from lfp_baxter.lfp.prednet import PredNet, PredNetConfig, save_checkpoint
+from lfp_baxter.lfp.training.sequences import PREDICTORS
 
 
 def test_lfp_evaluate_writes_trajectories_and_the_papers_figures(tmp_path, capsys):

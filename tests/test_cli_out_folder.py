@@ -2,7 +2,7 @@
 
 import pytest
 
-from lfp.cli import main
+from lfp_baxter.lfp.app.cli import main
 
 
 @pytest.mark.parametrize("argv", [

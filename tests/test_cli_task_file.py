@@ -4,9 +4,9 @@ import json
 import textwrap
 from dataclasses import replace
 
-from lfp.cli import main
-from lfp.reproduce import QUICK, evaluate_jobs, train_jobs
-from lfp.train_models import TrainRequest
+from lfp_baxter.lfp.app.cli import main
+from lfp_baxter.lfp.app.reproduce import QUICK, evaluate_jobs, train_jobs
+from lfp_baxter.lfp.training.models_folder import TrainRequest
 
 # A small task of its own (no code knows it): push the puck down column 2 to the bottom row.
 TASK = """\
@@ -39,7 +39,7 @@ def test_a_task_file_goes_through_collect_train_and_evaluate(tmp_path, capsys):
                  "--samples-per-epoch", "4", "--threads", "1", "--no-progress"]) == 0
     assert json.loads((models / "training.json").read_text())["column-two-down"]["epochs_run"] == 2
     # The four action predictors come from elsewhere (here: untrained ones of the same shape).
-    from lfp.prednet import PredNet, PredNetConfig, save_checkpoint
+    from lfp_baxter.lfp.prednet import PredNet, PredNetConfig, save_checkpoint
 
     config = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
     for action in ("up", "down", "left", "right"):
@@ -68,7 +68,7 @@ def test_reproduce_on_a_task_file_passes_it_to_every_worker(tmp_path):
     config = QUICK.with_tasks([str(task)])
     assert config.tasks == (str(task),)
     assert config.predictors == ("column-two-down", "up", "down", "left", "right")
-    # Each training worker gets its request (lfp.train_models.train_worker): the expert's names the file.
+    # Each training worker gets its request (lfp_baxter.lfp.training.models_folder.train_worker): the expert's names the file.
     train = {job.label: TrainRequest.from_dict(json.loads(job.command[-1])["request"])
              for job in train_jobs(tmp_path / "d", tmp_path / "m", config)}
     assert train["train column-two-down"].tasks == (str(task),) and str(task) not in train["train up"].tasks

@@ -5,12 +5,12 @@ import json
 import cv2
 import pytest
 
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp.cli import main
-from lfp.collect import collect
-from lfp.episodes import EpisodeStore
-from lfp.prednet import PredNetConfig, load_checkpoint
-from lfp.sequences import predictor_episodes
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.lfp.app.cli import main
+from lfp_baxter.lfp.datasets.collect import collect
+from lfp_baxter.lfp.datasets.episodes import EpisodeStore
+from lfp_baxter.lfp.prednet import PredNetConfig, load_checkpoint
+from lfp_baxter.lfp.training.sequences import predictor_episodes
 
 
 def test_lfp_train_writes_a_checkpoint_per_predictor_and_keeps_fitting_ones(tmp_path, capsys):
@@ -74,7 +74,7 @@ def test_lfp_train_refuses_unknown_predictors_and_missing_data(tmp_path, capsys)
 
 
 def test_training_json_is_merged_and_a_failed_write_keeps_the_old_one(tmp_path):
-    from lfp.train_models import merge_training_summary
+    from lfp_baxter.lfp.training.models_folder import merge_training_summary
 
     path = tmp_path / "training.json"
     merge_training_summary(path, {"up": {"ratio": 0.5}})
@@ -86,20 +86,20 @@ def test_training_json_is_merged_and_a_failed_write_keeps_the_old_one(tmp_path):
 
 
 def test_lfp_train_and_reproduces_workers_run_one_library_function(tmp_path, monkeypatch):
-    # lfp train and every training worker of lfp reproduce call lfp.train_models.train_models, with
+    # lfp train and every training worker of lfp reproduce call lfp_baxter.lfp.training.models_folder.train_models, with
     # the same request where they ask for the same training.
     import torch
 
-    import lfp.train_models
-    from lfp.cli import build_parser
-    from lfp.cli.train import train_request
-    from lfp.reproduce import QUICK, train_jobs
-    from lfp.reproduce.jobs import training_request
-    from lfp.train_models import TrainRequest
-    from lfp.workers import _call
+    import lfp_baxter.lfp.training.models_folder
+    from lfp_baxter.lfp.app.cli import build_parser
+    from lfp_baxter.lfp.app.cli.train import train_request
+    from lfp_baxter.lfp.app.reproduce import QUICK, train_jobs
+    from lfp_baxter.lfp.app.reproduce.jobs import training_request
+    from lfp_baxter.lfp.training.models_folder import TrainRequest
+    from lfp_baxter.lfp.runtime.job_graph import _call
 
     calls = []
-    monkeypatch.setattr(lfp.train_models, "train_models", lambda request, progress=True: calls.append(request) or {})
+    monkeypatch.setattr(lfp_baxter.lfp.training.models_folder, "train_models", lambda request, progress=True: calls.append(request) or {})
     data, models = tmp_path / "data", tmp_path / "models"
     args = ["train", "--data", str(data), "--out", str(models), "--predictors", "up", "--epochs", "3"]
     assert main(args) == 0
@@ -110,7 +110,7 @@ def test_lfp_train_and_reproduces_workers_run_one_library_function(tmp_path, mon
     try:
         for job in train_jobs(data, models, QUICK):
             name = job.label.removeprefix("train ")
-            assert job.command[1:4] == ["-m", "lfp.workers", "lfp.train_models:train_worker"]
+            assert job.command[1:4] == ["-m", "lfp_baxter.lfp.runtime.job_graph", "lfp_baxter.lfp.training.models_folder:train_worker"]
             calls.clear()
             assert _call(job.command[3:]) == 0  # what the worker process runs
             assert calls == [training_request(data, models, QUICK, name)]
@@ -126,9 +126,9 @@ def test_lfp_train_and_reproduces_workers_run_one_library_function(tmp_path, mon
 
 
 def test_a_training_worker_reports_a_bad_request_as_lfp_train_does(tmp_path, capsys):
-    from lfp.reproduce import QUICK
-    from lfp.reproduce.jobs import training_request
-    from lfp.train_models import train_worker, worker_payload
+    from lfp_baxter.lfp.app.reproduce import QUICK
+    from lfp_baxter.lfp.app.reproduce.jobs import training_request
+    from lfp_baxter.lfp.training.models_folder import train_worker, worker_payload
 
     request = training_request(tmp_path / "none", tmp_path / "models", QUICK, "up")
     assert train_worker(worker_payload(request, threads=1)) == 2

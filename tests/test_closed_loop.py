@@ -1,4 +1,4 @@
-"""Grid actions closed through the camera (drivers/closed_loop.py) on every backend.
+"""Grid actions closed through the camera (drivers/grid_arm/closed_loop.py) on every backend.
 
 The loop's rules on a test double of the robot (what it sees, what a move does), then the real
 thing: the MuJoCo arm picking where the camera sees the puck, re-grasping after an offset grasp,
@@ -10,11 +10,11 @@ import statistics
 import numpy as np
 import pytest
 
-from calibration.puck_locator import PuckSighting
-from drivers.base import Lifecycle
-from drivers.closed_loop import carry_puck, perform_grid_action
-from core.errors import MotionError
-from core.grid import GRID, Action, Cell
+from lfp_baxter.calibration.perception.puck_locator import PuckSighting
+from lfp_baxter.drivers.driver_interface import Lifecycle
+from lfp_baxter.drivers.grid_arm.closed_loop import carry_puck, perform_grid_action
+from lfp_baxter.core.errors import MotionError
+from lfp_baxter.core.grid import GRID, Action, Cell
 
 
 # -- the loop's rules, on a test double of the robot -------------------------------------------
@@ -111,7 +111,7 @@ def test_a_move_off_the_grid_is_blocked_from_the_seen_cell(ws):
 # -- the MuJoCo arm ------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def sim():
-    from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+    from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 
     with MujocoSimDriver(SimConfig()) as driver:
         yield driver
@@ -193,8 +193,8 @@ def test_placements_are_well_inside_the_tolerance_the_driver_enforces(sim):
 
 # -- the Zenoh client: the same outcomes as the sim in-process ---------------------------------
 def test_the_remote_client_gives_the_same_outcomes_as_the_sim_in_process(sim):
-    from drivers.registry import open_driver
-    from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
+    from lfp_baxter.drivers.registry import open_driver
+    from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 
     actions = [Action.UP, Action.RIGHT, Action.RIGHT, Action.DOWN, Action.LEFT]
     start = Cell(3, 2)

@@ -10,11 +10,11 @@ import time
 import numpy as np
 import pytest
 
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp.collect import CollectError, collect, stale_reason
-from lfp.episodes import FORMAT_VERSION, EpisodeStore
-from core.grid import Cell
-from lfp.tasks import demonstration_episodes, get_episode
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.lfp.datasets.collect import CollectError, collect, stale_reason
+from lfp_baxter.lfp.datasets.episodes import FORMAT_VERSION, EpisodeStore
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.lfp.tasks.catalogue import demonstration_episodes, get_episode
 
 DEMO = "movetopos-demo-val-01-x12y4"  # 6 human moves
 PRIMITIVE = "primitive-up-val-col7"  # 8 robot moves
@@ -52,7 +52,7 @@ def test_collect_records_demos_with_the_human_and_primitives_with_the_arm(tmp_pa
 
 
 def test_demonstrations_also_hold_frames_with_the_hand_withdrawn(tmp_path):
-    from lfp.view import GridView
+    from lfp_baxter.lfp.observation.grid_view import GridView
 
     store = EpisodeStore(tmp_path)
     with MujocoSimDriver() as driver:
@@ -122,7 +122,7 @@ def test_collect_refuses_an_episode_whose_puck_goes_astray(tmp_path):
 def test_lfp_collect_killed_midway_resumes_to_the_full_data_set(tmp_path):
     out = tmp_path / "data"
     # One task's demonstrations (resuming is the same for every kind of episode).
-    command = [sys.executable, "-m", "lfp.cli", "collect", "--out", str(out), "--driver", "sim+kinematic",
+    command = [sys.executable, "-m", "lfp_baxter.lfp.app.cli", "collect", "--out", str(out), "--driver", "sim+kinematic",
                "--task", "movetopos", "--kind", "demonstration", "--no-progress"]
     wanted = sorted(spec.name for spec in demonstration_episodes("movetopos"))
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -150,7 +150,7 @@ EDGE = "primitive-down-val-edge-col9"  # 2 moves onto the bottom row, then 3 pus
 
 
 def test_blocked_edge_primitives_keep_the_puck_and_the_image(tmp_path):
-    from lfp.sequences import windows
+    from lfp_baxter.lfp.training.sequences import windows
 
     store = EpisodeStore(tmp_path)
     spec = get_episode(EDGE)
@@ -168,8 +168,8 @@ def test_blocked_edge_primitives_keep_the_puck_and_the_image(tmp_path):
 
 
 def test_randomised_rooms_are_recorded_reproducible_and_stale_when_the_seed_changes(tmp_path):
-    from drivers.mujoco_sim.rooms import random_room, room_perturbation
-    from lfp.cli import randomised_rooms
+    from lfp_baxter.drivers.mujoco_sim.rooms import random_room, room_perturbation
+    from lfp_baxter.lfp.app.cli import randomised_rooms
 
     store = EpisodeStore(tmp_path)
     specs = [get_episode(EDGE), get_episode("primitive-left-val-edge-row3")]

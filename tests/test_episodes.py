@@ -4,15 +4,15 @@ import cv2
 import numpy as np
 import pytest
 
-from lfp.episodes import (
+from lfp_baxter.lfp.datasets.episodes import (
     FORMAT_VERSION,
     Episode,
     EpisodeFormatError,
     EpisodeStore,
     load_episodes,
 )
-from core.grid import Action, Cell
-from lfp.tasks import EpisodeSpec, get_episode
+from lfp_baxter.core.grid import Action, Cell
+from lfp_baxter.lfp.tasks.catalogue import EpisodeSpec, get_episode
 
 H, W = 12, 16
 CAMERA = {

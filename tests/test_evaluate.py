@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from core.types import ActionOutcome
-from lfp.evaluate import cell_mismatches, evaluate, summarise
-from core.grid import ACTIONS, GRID, Action, Cell
-from lfp.policy import METRICS, ActionPredictors, Decision, LfPPolicy
-from lfp.trajectory import TrajectoryResult
-from lfp.prednet import PredNet, PredNetConfig
-from lfp.tasks import TASKS
-from lfp.view import GridView
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.core.types import ActionOutcome
+from lfp_baxter.lfp.evaluation.evaluate import cell_mismatches, evaluate, summarise
+from lfp_baxter.core.grid import ACTIONS, GRID, Action, Cell
+from lfp_baxter.lfp.policy.action_selection import METRICS, ActionPredictors, Decision, LfPPolicy
+from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
+from lfp_baxter.lfp.prednet import PredNet, PredNetConfig
+from lfp_baxter.lfp.tasks.catalogue import TASKS
+from lfp_baxter.lfp.observation.grid_view import GridView
 
 RESULT_FIELDS = {"task", "mode", "metric", "start", "visited", "actions", "scores", "success", "steps",
                  "ground_truth_length", "deviated", "extra_steps", "first_action_correct", "error"}
@@ -242,7 +242,7 @@ class WrongTruthDriver(GridDriver):
 
 
 def test_the_true_cells_are_recorded_beside_the_seen_ones_and_never_scored():
-    from lfp.reproduce import seen_against_true
+    from lfp_baxter.lfp.app.reproduce import seen_against_true
 
     task, start = TASKS["movetopos"], Cell(14, 3)  # five steps up reach the goal
     result = evaluate(WrongTruthDriver(), AlwaysUpPolicy(), task, starts=[start], progress=False)[0]

@@ -1,4 +1,4 @@
-"""One evaluation over a fleet of robots (lfp/fleet.py): two ``lfp bridge`` sims on loopback,
+"""One evaluation over a fleet of robots (lfp/runtime/fleet.py): two ``lfp bridge`` sims on loopback,
 each its own process behind a real Zenoh session, driven by the committed predictors. The
 results must be one robot's, start for start, whichever robot ran each start, also when one
 bridge is killed mid-run, killed in the middle of a pick-and-place, hangs with its liveliness
@@ -19,19 +19,19 @@ from types import SimpleNamespace
 import pytest
 import torch
 
-from core.errors import BridgeLostError, DriverTimeoutError, MotionError, NotConnectedError, StaleFrameError
-from core.grid import Action
-from drivers.registry import open_driver
-from drivers.zenoh_remote import messages
-from drivers.zenoh_remote.bridge import Bridge
-from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
-from lfp.cli import main
-from lfp.evaluate import evaluate
-from lfp.fleet import CheckpointPolicy, DriverRobot, Fleet, FleetError, ProcessRobot, Robot, RobotLost, robot_names
-from core.grid import Cell
-from lfp.policy import Decision
-from lfp.tasks import get_task
-from lfp.trajectory import TrajectoryResult
+from lfp_baxter.core.errors import BridgeLostError, DriverTimeoutError, MotionError, NotConnectedError, StaleFrameError
+from lfp_baxter.core.grid import Action
+from lfp_baxter.drivers.registry import open_driver
+from lfp_baxter.drivers.zenoh_remote.wire import messages
+from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
+from lfp_baxter.lfp.app.cli import main
+from lfp_baxter.lfp.evaluation.evaluate import evaluate
+from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy, DriverRobot, Fleet, FleetError, ProcessRobot, Robot, RobotLost, robot_names
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.lfp.policy.action_selection import Decision
+from lfp_baxter.lfp.tasks.catalogue import get_task
+from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
 
 MODELS = Path(__file__).resolve().parents[1] / "docs" / "results" / "models"
 TASK = get_task("movetopos")
@@ -240,7 +240,7 @@ class _FaultyBridge(Bridge):
 def _serve_faulty_bridge(port: int, robot_id: str, control) -> None:
     """A child process: the sim bridge ``lfp bridge`` serves, made faulty; ``control`` (a pipe)
     says which fault is next: ("arm", fault, marker) or ("heal",), each answered "ready"."""
-    from drivers.zenoh_remote.serve_sim import sim_bridge
+    from lfp_baxter.drivers.zenoh_remote.bridge.serve_sim import sim_bridge
 
     bridge = _FaultyBridge(sim_bridge(robot_id, port).hardware, robot_id=robot_id, port=port)
 
@@ -517,7 +517,7 @@ def test_robot_names_and_refusals(tmp_path, capsys):
 
 
 def test_reproduce_runs_each_evaluation_over_the_whole_fleet_one_at_a_time(tmp_path):
-    from lfp.reproduce import QUICK, evaluate_jobs, evaluation_dir, fleet_report
+    from lfp_baxter.lfp.app.reproduce import QUICK, evaluate_jobs, evaluation_dir, fleet_report
 
     a, b = "zenoh://127.0.0.1:7447/baxter-a", "zenoh://127.0.0.1:7448/baxter-b"
     assert QUICK.with_drivers(["sim+kinematic"]).driver == "sim+kinematic"  # one: every stage

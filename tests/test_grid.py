@@ -1,6 +1,6 @@
 import pytest
 
-from core.grid import ACTIONS, GRID, Action, Cell, Grid
+from lfp_baxter.core.grid import ACTIONS, GRID, Action, Cell, Grid
 
 
 def test_cells_count_and_order():

@@ -1,4 +1,4 @@
-"""calibration/grid_detection.py: the grid is found, and the camera's pose calibrated from it, in
+"""calibration/camera/grid_detection.py: the grid is found, and the camera's pose calibrated from it, in
 rooms unlike the nominal one (light from 40% to 200%, other tables, noise, blur, bright bands that
 are no grid lines), and an image that does not show the whole grid is refused, saying what it saw."""
 
@@ -11,12 +11,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from calibration.camera_pose import workspace_camera
-from calibration.grid_detection import GridNotFoundError, detect_grid_intersections
-from calibration.pose_estimation import calibrate_pose
-from drivers.mujoco_sim.camera import render_empty_table
-from drivers.mujoco_sim.perturbations import PERTURBATIONS, scale_lights
-from robots.workspace import load_workspace
+from lfp_baxter.calibration.camera.camera_pose import workspace_camera
+from lfp_baxter.calibration.camera.grid_detection import GridNotFoundError, detect_grid_intersections
+from lfp_baxter.calibration.camera.pose_estimation import calibrate_pose
+from lfp_baxter.drivers.mujoco_sim.camera import render_empty_table
+from lfp_baxter.drivers.mujoco_sim.perturbations import PERTURBATIONS, scale_lights
+from lfp_baxter.robots.workspace import load_workspace
 
 NOMINAL = load_workspace()
 

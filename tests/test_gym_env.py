@@ -1,6 +1,6 @@
-"""The Gymnasium environments (lfp/envs/) on the real MuJoCo sim: Gymnasium's own checker, the
+"""The Gymnasium environments (lfp/app/envs/) on the real MuJoCo sim: Gymnasium's own checker, the
 ids, the rules of an episode, a driver error, the grid view, and the LfP policy run through an
-environment giving the trajectories lfp.evaluate gives.
+environment giving the trajectories lfp_baxter.lfp.evaluation.evaluate gives.
 
 Most tests share one environment on ``sim+kinematic`` (the sim's puck placed without arm motion:
 check_env resets it a dozen times, which costs seconds more with the arm); one episode runs with
@@ -20,13 +20,13 @@ import torch
 from gymnasium.utils.env_checker import check_env
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
-from core.grid import ACTIONS, Cell
-from lfp.checkpoint_policy import CheckpointPolicy
-from lfp.envs import env_id, register_task_file, registered_ids, run_policy  # registers the ids
-from lfp.evaluate import evaluate
-from lfp.tasks import get_task, task_files
-from lfp.trajectory import TrajectoryResult
-from lfp.view import GridView, darkest_cell
+from lfp_baxter.core.grid import ACTIONS, Cell
+from lfp_baxter.lfp.policy.checkpoint_policy import CheckpointPolicy
+from lfp_baxter.lfp.app.envs import env_id, register_task_file, registered_ids, run_policy  # registers the ids
+from lfp_baxter.lfp.evaluation.evaluate import evaluate
+from lfp_baxter.lfp.tasks.catalogue import get_task, task_files
+from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
+from lfp_baxter.lfp.observation.grid_view import GridView, darkest_cell
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "docs" / "results" / "models"  # the reference run's checkpoints, shipped
@@ -73,12 +73,12 @@ def test_every_task_file_has_its_id_and_the_module_syntax_registers_them():
     assert env_id("pushpull-two-cell-odd") == "lfp/PushPullTwoCellOdd-v0"
     assert env_id("movetopos-diagonal") == "lfp/MoveToPosDiagonal-v0"
     # A fresh interpreter: Gymnasium alone knows no lfp id (it loads no plugins); the module
-    # syntax imports lfp.envs, which loads neither torch nor MuJoCo, and a bad driver is named.
+    # syntax imports lfp_baxter.lfp.app.envs, which loads neither torch nor MuJoCo, and a bad driver is named.
     script = (
         "import sys, gymnasium as gym\n"
         "assert 'lfp/PushPull-v0' not in gym.registry\n"
         "try:\n"
-        "    gym.make('lfp.envs:lfp/PushPull-v0', driver='robot9000')\n"
+        "    gym.make('lfp_baxter.lfp.app.envs:lfp/PushPull-v0', driver='robot9000')\n"
         "except ValueError as error:\n"
         "    print('refused:', error)\n"
         "print('lfp/MoveToPos-v0' in gym.registry, 'torch' in sys.modules, 'mujoco' in sys.modules)\n")

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.grid import Cell
-from robots.human_arm import SEGMENTS, human_arm_pose, quat_z_to
-from robots.workspace import load_workspace
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.robots.human_arm import SEGMENTS, human_arm_pose, quat_z_to
+from lfp_baxter.robots.workspace import load_workspace
 
 WS = load_workspace()
 H = WS.human

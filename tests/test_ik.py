@@ -1,14 +1,14 @@
-"""drivers/motion/ik.py: top grasps over every cell of the grid, cold and warm started."""
+"""drivers/grid_arm/motion/ik.py: top grasps over every cell of the grid, cold and warm started."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from core.errors import MotionError
-from drivers.motion.ik import TOP_GRASP_ROTATION, ArmIK
-from drivers.motion.pick_place import GraspGeometry
-from core.grid import Cell
+from lfp_baxter.core.errors import MotionError
+from lfp_baxter.drivers.grid_arm.motion.ik import TOP_GRASP_ROTATION, ArmIK
+from lfp_baxter.drivers.grid_arm.motion.pick_place import GraspGeometry
+from lfp_baxter.core.grid import Cell
 
 POSITION_TOL = 5e-4  # m
 ANGLE_TOL = np.radians(0.5)

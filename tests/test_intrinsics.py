@@ -6,20 +6,20 @@ import mujoco
 import numpy as np
 import pytest
 
-from calibration import intrinsics
-from calibration.grid_detection import GridIntersections, detect_grid_intersections
-from calibration.intrinsics import (
+from lfp_baxter.calibration.camera import intrinsics
+from lfp_baxter.calibration.camera.grid_detection import GridIntersections, detect_grid_intersections
+from lfp_baxter.calibration.camera.intrinsics import (
     IntrinsicsError,
     calibrate_intrinsics,
     refine_crossings,
 )
-from robots.scene import build_scene
-from robots.workspace import load_workspace
+from lfp_baxter.robots.scene import build_scene
+from lfp_baxter.robots.workspace import load_workspace
 
 # Camera poses: (tilt from straight down in degrees, direction of the tilt (azimuth, degrees, from
 # base +x towards +y), distance from the aim point in metres, roll about the optical axis in
 # degrees, shift of camera and aim point in base x, y). The detector needs the grid's lines
-# within about 3 degrees of the image axes, which bounds tilt and roll (see calibration/intrinsics.py);
+# within about 3 degrees of the image axes, which bounds tilt and roll (see calibration/camera/intrinsics.py);
 # each of these views is still detected, undistorted and distorted, 1 degree and 3 cm either way.
 VIEWS = [
     (10, 0, 1.40, 0.0, (0.0, 0.0)),

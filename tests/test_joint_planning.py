@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 import ruckig
 
-from core.errors import CommandRefusedError, MotionError
-from drivers.motion.joint_planning import (
+from lfp_baxter.core.errors import CommandRefusedError, MotionError
+from lfp_baxter.drivers.grid_arm.motion.joint_planning import (
     JointLimits,
     _calculate_segment,
     _check_segment_extrema,
     check_trajectory_within_limits,
     plan_through_waypoints,
 )
-from core.types import JointTrajectory
+from lfp_baxter.core.types import JointTrajectory
 
 NAMES = tuple(f"right_{j}" for j in ("s0", "s1", "e0", "e1", "w0", "w1", "w2"))
 LIMITS = JointLimits(

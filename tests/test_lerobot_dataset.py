@@ -10,16 +10,16 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from core.grid import ACTIONS, Action
-from lfp.cli import main
-from lfp.episodes import EpisodeStore, load_episodes
-from lfp.lerobot_dataset import (
+from lfp_baxter.core.grid import ACTIONS, Action
+from lfp_baxter.lfp.app.cli import main
+from lfp_baxter.lfp.datasets.episodes import EpisodeStore, load_episodes
+from lfp_baxter.lfp.datasets.lerobot import (
     LeRobotFormatError,
     export_lerobot,
     import_lerobot,
     task_string,
 )
-from lfp.tasks import demonstration_episodes, get_episode
+from lfp_baxter.lfp.tasks.catalogue import demonstration_episodes, get_episode
 
 H, W = 24, 32
 CAMERA = {"size": [H, W], "K": [[30.0, 0.0, 16.0], [0.0, 30.0, 12.0], [0.0, 0.0, 1.0]]}
@@ -138,7 +138,7 @@ def test_layout_is_lerobot_v3(exported):
 def test_rerun_lerobot_loader_reads_the_frames(exported, tmp_path):
     import rerun as rr
 
-    from core.recording import read_rows, summarise_recording
+    from lfp_baxter.core.recording import read_rows, summarise_recording
 
     root, summary, _ = exported
     recording = tmp_path / "dataset.rrd"
@@ -232,7 +232,7 @@ def test_cli_export_filters_and_refuses_to_overwrite(exported, tmp_path, capsys)
 
 
 def test_a_dataset_in_several_data_files_comes_back_whole(exported, tmp_path, monkeypatch):
-    from lfp import lerobot_dataset
+    from lfp_baxter.lfp.datasets import lerobot as lerobot_dataset
 
     root = exported[0]
     monkeypatch.setattr(lerobot_dataset, "DATA_FILES_SIZE_IN_MB", 1e-6)  # every episode opens a new file

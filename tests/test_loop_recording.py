@@ -1,4 +1,4 @@
-"""A recording of the whole loop (lfp/recording.py with the sim driver's side), read back with
+"""A recording of the whole loop (lfp/evaluation/loop_recording.py with the sim driver's side), read back with
 Rerun's reader: what it logged for each step must equal what the policy computed at that step."""
 
 import json
@@ -9,19 +9,19 @@ import pytest
 import rerun as rr
 import torch
 
-from core import recording as robot
-from drivers.mujoco_sim import MujocoSimDriver
-from core.recording import read_rows, summarise_recording
-from lfp import recording as loop
-from lfp.cli import main
-from core.grid import ACTIONS, Cell
-from lfp.policy import ActionPredictors, LfPPolicy
-from lfp.trajectory import run_trajectory
-from lfp.prednet import PredNet, PredNetConfig, save_checkpoint
-from lfp.recording import LoopRecorder
-from lfp.sequences import PREDICTORS
-from lfp.tasks import get_task
-from lfp.view import GridView
+from lfp_baxter.core import recording as robot
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver
+from lfp_baxter.core.recording import read_rows, summarise_recording
+from lfp_baxter.lfp.evaluation import loop_recording as loop
+from lfp_baxter.lfp.app.cli import main
+from lfp_baxter.core.grid import ACTIONS, Cell
+from lfp_baxter.lfp.policy.action_selection import ActionPredictors, LfPPolicy
+from lfp_baxter.lfp.evaluation.trajectory import run_trajectory
+from lfp_baxter.lfp.prednet import PredNet, PredNetConfig, save_checkpoint
+from lfp_baxter.lfp.evaluation.loop_recording import LoopRecorder
+from lfp_baxter.lfp.training.sequences import PREDICTORS
+from lfp_baxter.lfp.tasks.catalogue import get_task
+from lfp_baxter.lfp.observation.grid_view import GridView
 
 
 class KeepingPolicy:

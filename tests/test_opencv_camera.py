@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from core.errors import DriverError, StaleFrameError
-from core.grid import Cell
-from drivers.cameras.opencv_camera import OpenCvCamera
+from lfp_baxter.core.errors import DriverError, StaleFrameError
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.drivers.cameras.opencv_camera import OpenCvCamera
 from tests.camera_video import sim_renders, write_video
 
 CELLS = (Cell(2, 2), Cell(7, 4), Cell(12, 6))

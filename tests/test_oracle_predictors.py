@@ -10,12 +10,12 @@ trajectory a success without deviation.
 import pytest
 import torch
 
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp.evaluate import evaluate, summarise
-from core.grid import ACTIONS, GRID, Action, Cell
-from lfp.policy import METRICS, LfPPolicy
-from lfp.tasks import TASKS, get_task
-from lfp.view import GridView
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.lfp.evaluation.evaluate import evaluate, summarise
+from lfp_baxter.core.grid import ACTIONS, GRID, Action, Cell
+from lfp_baxter.lfp.policy.action_selection import METRICS, LfPPolicy
+from lfp_baxter.lfp.tasks.catalogue import TASKS, get_task
+from lfp_baxter.lfp.observation.grid_view import GridView
 from picture_robot import PictureRobot
 
 HEIGHT, WIDTH = 36, 60
@@ -166,7 +166,7 @@ class _StuckPolicy:
     scores = {"up": 3.0, "down": 1.0, "left": 2.0, "right": 4.0}
 
     def decide(self, image, puck_cell=None):
-        from lfp.policy import Decision
+        from lfp_baxter.lfp.policy.action_selection import Decision
 
         return Decision(action=Action.DOWN, scores_by_metric={"mse": dict(self.scores)}, metric="mse",
                         expert_prediction=None, action_predictions=None, state_view=None)

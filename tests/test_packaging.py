@@ -61,7 +61,7 @@ def test_the_wheel_holds_every_data_file(wheel):
                      "drivers/baxter_ros/definitions/control_msgs/FollowJointTrajectory.action"):
         assert expected in data
     assert sorted(set(data) - names) == []
-    assert "lfp/cli/__init__.py" in names and not any(n.startswith(("tests/", "bench/")) for n in names)
+    assert "lfp/app/cli/__init__.py" in names and not any(n.startswith(("tests/", "bench/")) for n in names)
 
 
 def test_the_unpacked_wheel_finds_its_tasks_recipes_and_definitions(wheel, tmp_path):
@@ -69,9 +69,9 @@ def test_the_unpacked_wheel_finds_its_tasks_recipes_and_definitions(wheel, tmp_p
     zipfile.ZipFile(wheel).extractall(site)
     # From the unpacked wheel alone (PYTHONPATH wins over the checkout's editable install), away
     # from the checkout.
-    code = ("import json; from lfp.tasks import task_files, get_task; from lfp.reproduce.recipes import load_recipe; "
-            "from drivers.baxter_ros.messages import DEFINITIONS; from robots.workspace import DEFAULT_WORKSPACE_FILE; "
-            "from drivers.zenoh_remote.conformance.defaults import default_arm_limits; import lfp; "
+    code = ("import json; from lfp_baxter.lfp.tasks.catalogue import task_files, get_task; from lfp_baxter.lfp.app.reproduce.recipes import load_recipe; "
+            "from lfp_baxter.drivers.baxter_ros.messages import DEFINITIONS; from lfp_baxter.robots.workspace import DEFAULT_WORKSPACE_FILE; "
+            "from lfp_baxter.drivers.zenoh_remote.conformance.defaults import default_arm_limits; import lfp; "
             "print(json.dumps({'lfp': lfp.__file__, 'tasks': sorted(task_files()), 'centre': get_task('centre').name, "
             "'quick': len(load_recipe('quick').recipes), 'definitions': sorted(p.name for p in DEFINITIONS.rglob('*.*')), "
             "'workspace': DEFAULT_WORKSPACE_FILE.is_file(), 'limits': default_arm_limits().upper.tolist()}))")
@@ -107,7 +107,7 @@ def test_the_metadata_keeps_the_base_and_the_bridge_small(wheel):
     assert not [line for line in metadata.get_all("Requires-Dist") if "==" in line.split(";")[0]]
     with zipfile.ZipFile(wheel) as archive:
         entry_points = archive.read(next(n for n in archive.namelist() if n.endswith("entry_points.txt"))).decode()
-    assert "lfp = lfp.cli:main" in entry_points
+    assert "lfp = lfp_baxter.lfp.app.cli:main" in entry_points
 
 
 def test_the_lock_pins_every_range_and_torch_to_the_cpu_build():
@@ -126,7 +126,7 @@ def test_the_lock_pins_every_range_and_torch_to_the_cpu_build():
 
 
 def test_the_shipped_arm_limits_are_the_urdfs():
-    from robots.baxter import model as baxter
+    from lfp_baxter.robots.baxter import model as baxter
 
     joints = baxter.RIGHT_ARM_JOINTS + baxter.LEFT_ARM_JOINTS
     urdf = {j.get("name"): tuple(float(j.find("limit").get(k)) for k in ("lower", "upper", "velocity"))
@@ -139,10 +139,10 @@ def test_the_shipped_arm_limits_are_the_urdfs():
 def test_what_the_bridge_imports_loads_no_torch_mujoco_or_opencv():
     # What `lfp bridge --backend baxter` and `lfp bridge-check` import, run and construct before
     # talking to a robot: the CLI with every command's parser, the Baxter bridge, the checks.
-    code = ("import json, sys; import lfp.cli; lfp.cli.build_parser(); import lfp.backends; "
-            "from drivers.baxter_ros.hardware import BaxterRosHardware; from drivers.zenoh_remote.bridge import Bridge; "
-            "from drivers.cameras.camera_override import with_camera; "
-            "from drivers.zenoh_remote.conformance import run_conformance, default_arm_limits; default_arm_limits(); "
+    code = ("import json, sys; import lfp_baxter.lfp.app.cli; lfp_baxter.lfp.app.cli.build_parser(); import lfp_baxter.lfp.app.backends; "
+            "from lfp_baxter.drivers.baxter_ros.hardware import BaxterRosHardware; from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge; "
+            "from lfp_baxter.drivers.cameras.camera_override import with_camera; "
+            "from lfp_baxter.drivers.zenoh_remote.conformance import run_conformance, default_arm_limits; default_arm_limits(); "
             "hw = BaxterRosHardware(); "
             f"print(json.dumps([m for m in {list(HEAVY)!r} if m in sys.modules]))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)

@@ -11,16 +11,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from drivers.mujoco_sim.camera import SimCamera, View
-from drivers.mujoco_sim.perturbations import (
+from lfp_baxter.drivers.mujoco_sim.camera import SimCamera, View
+from lfp_baxter.drivers.mujoco_sim.perturbations import (
     CAMERA_SHIFT_M, CAMERA_TILT_AXIS, CAMERA_TILT_DEG, DISTRACTOR_CELL, KINDS, NOISE_SIGMA, PERTURBATIONS,
     SLEEVE_RGBA, get_perturbation,
 )
-from drivers.registry import open_driver
-from core.grid import Cell
-from robots.human_arm import human_arm_pose
-from robots.scene import build_scene
-from robots.workspace import load_workspace
+from lfp_baxter.drivers.registry import open_driver
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.robots.human_arm import human_arm_pose
+from lfp_baxter.robots.scene import build_scene
+from lfp_baxter.robots.workspace import load_workspace
 
 PUCK_CELL = Cell(3, 2)
 NOMINAL = load_workspace()
@@ -163,7 +163,7 @@ def test_the_robot_keeps_the_nominal_puck_size():
 def test_camera_moved_is_recalibrated_from_its_image_and_the_true_pose_is_never_read(tmp_path):
     import dataclasses
 
-    from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+    from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 
     # Calibrated from the moved camera's own image of the grid, as `lfp calibrate` does (the sim
     # does it at connect; `lfp calibrate` writes the same calibration to a folder).

@@ -1,15 +1,15 @@
-"""drivers/motion/pick_place.py: one grid action as a timed pick-and-place of the right arm."""
+"""drivers/grid_arm/motion/pick_place.py: one grid action as a timed pick-and-place of the right arm."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from core.errors import MotionError
-from drivers.motion.pick_place import GraspGeometry, PickPlacePlanner
-from drivers.motion.joint_planning import check_trajectory_within_limits
-from drivers.motion.limits import arm_joint_limits
-from core.grid import Action, Cell
+from lfp_baxter.core.errors import MotionError
+from lfp_baxter.drivers.grid_arm.motion.pick_place import GraspGeometry, PickPlacePlanner
+from lfp_baxter.drivers.grid_arm.motion.joint_planning import check_trajectory_within_limits
+from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
+from lfp_baxter.core.grid import Action, Cell
 
 GOAL_DURATION_S = 2.5  # the issue's goal for an adjacent-cell action
 POINT_TOL = 1e-3  # m

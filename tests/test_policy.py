@@ -5,10 +5,10 @@ import pytest
 import torch
 from prednet_helpers import random_prednet as shared_random_prednet
 
-from core.grid import ACTIONS, Action
-from lfp.policy import METRICS, ActionPredictors, LfPPolicy, choose_action, high_pass
-from lfp.prednet import PredNet, PredNetConfig
-from lfp.view import GridView
+from lfp_baxter.core.grid import ACTIONS, Action
+from lfp_baxter.lfp.policy.action_selection import METRICS, ActionPredictors, LfPPolicy, choose_action, high_pass
+from lfp_baxter.lfp.prednet import PredNet, PredNetConfig
+from lfp_baxter.lfp.observation.grid_view import GridView
 
 H, W = 16, 24
 CONFIG = PredNetConfig(height=H, width=W, stack_sizes=(3, 4, 8), r_stack_sizes=(3, 4, 8))
@@ -216,7 +216,7 @@ def test_policy_refuses_a_mismatched_view_or_unknown_settings(networks):
 def test_horizon_two_scores_every_pair_from_the_predicted_images(networks):
     """Q(a, b) is the action predictor's Q(b) of Q(a); the plan is the argmin over the four
     actions and the sixteen pairs, the first action its ``action``."""
-    from lfp.policy import PLANS_2, plan_name
+    from lfp_baxter.lfp.policy.action_selection import PLANS_2, plan_name
 
     expert, actions = networks
     view = full_image_view()
@@ -242,7 +242,7 @@ def test_horizon_two_scores_every_pair_from_the_predicted_images(networks):
 
 
 def test_the_metrics_scored_together_are_each_metric():
-    from lfp.policy import score_every_metric
+    from lfp_baxter.lfp.policy.action_selection import score_every_metric
 
     torch.manual_seed(3)
     expert, actions, state = torch.rand(3, H, W), torch.rand(4, 3, H, W), torch.rand(3, H, W)
@@ -264,7 +264,7 @@ def test_the_policy_step_equals_the_plain_networks(mode, threads):
     """The default recipes' shapes (an expert with coordinate channels and wider stacks than the
     action predictors), random weights and biases: over several steps P, every Q(a) and every
     score equal what PredNet.forward and the metrics give."""
-    from lfp.reproduce import FULL
+    from lfp_baxter.lfp.app.reproduce import FULL
 
     expert_config, action_config = FULL.recipes["pushpull"].model, FULL.recipes["up"].model
     expert = shared_random_prednet(expert_config, 11, bias_range=0.3)

@@ -5,11 +5,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from calibration.camera_pose import CameraPose, workspace_camera
-from calibration.grid_detection import GridNotFoundError, detect_grid_intersections
-from calibration.pose_estimation import calibrate_pose
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from core.grid import Cell
+from lfp_baxter.calibration.camera.camera_pose import CameraPose, workspace_camera
+from lfp_baxter.calibration.camera.grid_detection import GridNotFoundError, detect_grid_intersections
+from lfp_baxter.calibration.camera.pose_estimation import calibrate_pose
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.core.grid import Cell
 
 
 @pytest.fixture(scope="module")

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from lfp.prednet import PredNetConfig, StatefulPredictor
-from lfp.train import TrainConfig, train_predictor
+from lfp_baxter.lfp.prednet import PredNetConfig, StatefulPredictor
+from lfp_baxter.lfp.training.predictor import TrainConfig, train_predictor
 
 ROWS, COLUMNS = 12, 8
 MIDDLE_ROWS = range(3, 9)  # more than the receptive field away from the top and bottom edges

@@ -1,4 +1,4 @@
-"""The lfp.prednet package: what it exports and what it imports. Each module has its own tests
+"""The lfp_baxter.lfp.prednet package: what it exports and what it imports. Each module has its own tests
 (tests/test_prednet_config.py, _model, _kernels, _readout, _stateful, _parallel, _checkpoints); the losses are
 training's (tests/test_train.py)."""
 
@@ -6,7 +6,7 @@ import ast
 import sys
 from pathlib import Path
 
-import lfp.prednet
+import lfp_baxter.lfp.prednet
 
 PACKAGE = Path(__file__).resolve().parents[1] / "lfp" / "prednet"
 MODULES = ("config", "model", "kernels", "readout", "stateful", "parallel", "checkpoints")
@@ -35,7 +35,7 @@ def test_modules_import_only_torch_numpy_safetensors_and_stdlib():
         assert third_party <= {"torch", "numpy", "safetensors", "lfp", "core"}, path.name
         # ... and of this project only the package itself and the atomic writes, which import
         # the standard library alone
-        assert first_party <= {"core.atomic_files", *(f"lfp.prednet.{m}" for m in MODULES)}, path.name
+        assert first_party <= {"lfp_baxter.core.atomic_files", *(f"lfp_baxter.lfp.prednet.{m}" for m in MODULES)}, path.name
         assert ".cuda(" not in source, path.name
 
 
@@ -45,12 +45,12 @@ def test_no_module_is_long():
 
 
 def test_the_package_exports_its_public_names():
-    for name in lfp.prednet.__all__:
-        value = getattr(lfp.prednet, name)
-        assert name.isupper() or value.__module__.startswith("lfp.prednet."), name  # constants aside
+    for name in lfp_baxter.lfp.prednet.__all__:
+        value = getattr(lfp_baxter.lfp.prednet, name)
+        assert name.isupper() or value.__module__.startswith("lfp_baxter.lfp.prednet."), name  # constants aside
     public = {"PredNet", "PredNetConfig", "StatefulPredictor", "SingleImageReadout", "load_checkpoint",
               "save_checkpoint", "read_sidecar", "sidecar_path", "CheckpointError", "images_to_frames",
               "share_one_readout", "coordinate_maps", "hard_sigmoid", "run_concurrently"}
-    assert public <= set(lfp.prednet.__all__)
+    assert public <= set(lfp_baxter.lfp.prednet.__all__)
     # The losses are training's, not the network's.
-    assert not {"prednet_loss", "change_weighted_loss"} & set(dir(lfp.prednet))
+    assert not {"prednet_loss", "change_weighted_loss"} & set(dir(lfp_baxter.lfp.prednet))

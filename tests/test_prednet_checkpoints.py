@@ -7,7 +7,7 @@ import pytest
 import torch
 from prednet_helpers import SMALL, one_thread, random_frames, random_model  # noqa: F401
 
-from lfp.prednet import CheckpointError, PredNet, PredNetConfig, load_checkpoint, save_checkpoint, sidecar_path
+from lfp_baxter.lfp.prednet import CheckpointError, PredNet, PredNetConfig, load_checkpoint, save_checkpoint, sidecar_path
 
 
 @pytest.fixture()

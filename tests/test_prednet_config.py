@@ -5,7 +5,7 @@ import json
 import pytest
 from prednet_helpers import SMALL
 
-from lfp.prednet import PredNetConfig
+from lfp_baxter.lfp.prednet import PredNetConfig
 
 
 @pytest.mark.parametrize(

@@ -5,7 +5,7 @@ import torch
 import torch.nn.functional as F
 from prednet_helpers import conv_backend, one_thread  # noqa: F401
 
-from lfp.prednet.kernels import (
+from lfp_baxter.lfp.prednet.kernels import (
     ConvBank,
     error_units,
     gate_affine,
@@ -13,7 +13,7 @@ from lfp.prednet.kernels import (
     max_pool_2x2,
     upsampled_conv_as_subpixel,
 )
-from lfp.prednet.model import hard_sigmoid
+from lfp_baxter.lfp.prednet.model import hard_sigmoid
 
 
 @pytest.mark.parametrize("kernel", [1, 3, 5, 7])

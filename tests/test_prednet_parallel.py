@@ -5,7 +5,7 @@ import threading
 import pytest
 import torch
 
-from lfp.prednet import run_concurrently
+from lfp_baxter.lfp.prednet import run_concurrently
 
 
 @pytest.fixture()
@@ -56,7 +56,7 @@ def test_with_one_thread_both_run_here_one_after_the_other():
 
 
 def test_one_thread_sets_one_and_gives_back_the_callers_count(two_threads):
-    from lfp.prednet.parallel import one_thread
+    from lfp_baxter.lfp.prednet.parallel import one_thread
 
     with one_thread() as threads:
         assert threads == 2 and torch.get_num_threads() == 1

@@ -11,7 +11,7 @@ from prednet_helpers import (  # noqa: F401
     two_step_predictions,
 )
 
-from lfp.prednet import PredNetConfig, SingleImageReadout
+from lfp_baxter.lfp.prednet import PredNetConfig, SingleImageReadout
 
 
 def test_networks_with_and_without_coordinates_share_one_grouped_read_out(conv_backend):

@@ -6,7 +6,7 @@ import pytest
 import torch
 from prednet_helpers import conv_backend, one_thread, random_frames, random_model, two_step_predictions  # noqa: F401
 
-from lfp.prednet import PredNetConfig, SingleImageReadout, StatefulPredictor, load_checkpoint
+from lfp_baxter.lfp.prednet import PredNetConfig, SingleImageReadout, StatefulPredictor, load_checkpoint
 
 
 def test_observe_gives_forwards_next_frame_predictions(conv_backend):

@@ -1,13 +1,13 @@
-"""lfp/puck_colour.py: a puck of another shade shown to the networks in the training puck's colour."""
+"""lfp/observation/puck_colour.py: a puck of another shade shown to the networks in the training puck's colour."""
 
 import numpy as np
 import pytest
 
-from core.grid import Cell
-from lfp.puck_colour import COLOUR_TOLERANCE, PuckRecolour, puck_colour_at
-from lfp.room import RoomError, RoomReference
-from lfp.sequences import training_room
-from lfp.view import cell_box
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.lfp.observation.puck_colour import COLOUR_TOLERANCE, PuckRecolour, puck_colour_at
+from lfp_baxter.lfp.observation.room_light import RoomError, RoomReference
+from lfp_baxter.lfp.training.sequences import training_room
+from lfp_baxter.lfp.observation.grid_view import cell_box
 
 H, W = 36, 60  # the networks' view: 4 x 4 pixels a cell
 TABLE = np.array([0.51, 0.43, 0.34], np.float32)
@@ -132,9 +132,9 @@ def _as_image(view: np.ndarray) -> np.ndarray:
 
 
 def _store(tmp_path, shades):
-    from lfp.episodes import EpisodeStore
-    from core.grid import Action
-    from lfp.tasks import EpisodeSpec
+    from lfp_baxter.lfp.datasets.episodes import EpisodeStore
+    from lfp_baxter.core.grid import Action
+    from lfp_baxter.lfp.tasks.catalogue import EpisodeSpec
 
     store = EpisodeStore(tmp_path)
     for row, shade in enumerate(shades):
@@ -159,8 +159,8 @@ def test_episodes_of_many_puck_shades_have_no_one_training_colour(tmp_path):
 
 # -- the simulated room: a mid-grey puck, through the robot's own eyes ------------------------------
 def test_a_mid_grey_puck_in_the_sim_looks_like_the_training_puck_once_recoloured():
-    from drivers.registry import open_driver
-    from lfp.view import GridView
+    from lfp_baxter.drivers.registry import open_driver
+    from lfp_baxter.lfp.observation.grid_view import GridView
 
     seen = {}
     for name, spec in (("nominal", "sim+kinematic"), ("grey", "sim+kinematic+perturb=puck-shade=0.3")):

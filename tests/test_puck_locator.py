@@ -15,16 +15,16 @@ import cv2
 import numpy as np
 import pytest
 
-from calibration.puck_locator import SIGHTING_STATUSES, PuckLocator, PuckSighting
-from calibration.table_view import undistort
-from core.grid import GRID, Cell
+from lfp_baxter.calibration.perception.puck_locator import SIGHTING_STATUSES, PuckLocator, PuckSighting
+from lfp_baxter.calibration.camera.table_view import undistort
+from lfp_baxter.core.grid import GRID, Cell
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
 def sim():
-    from drivers.mujoco_sim import MujocoSimDriver, SimConfig
+    from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 
     with MujocoSimDriver(SimConfig(motion="kinematic")) as driver:
         yield driver
@@ -226,7 +226,7 @@ def test_a_grey_puck_half_hidden_is_none_too(sim):
 
 
 def test_the_locator_loads_no_simulator():
-    code = "import sys, calibration.puck_locator; print(sorted(m for m in ('mujoco', 'torch') if m in sys.modules))"
+    code = "import sys, lfp_baxter.calibration.perception.puck_locator; print(sorted(m for m in ('mujoco', 'torch') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 
@@ -236,8 +236,8 @@ def test_a_noisy_camera_over_a_dark_table_sees_one_puck_not_noise(monkeypatch):
     # counts as a change, and the close joins noisy pixels into puck-sized blobs (a random room
     # of lfp collect --randomise-rooms gave three "pucks"). Each frame's noise is measured in its
     # difference from the background, and nothing below NOISE_MARGIN sigma counts.
-    import calibration.puck_locator as puck_locator
-    from drivers.registry import open_driver
+    import lfp_baxter.calibration.perception.puck_locator as puck_locator
+    from lfp_baxter.drivers.registry import open_driver
 
     with open_driver("sim+kinematic+perturb=table-rgb=0.3:0.27:0.23,noise=11") as driver:
         locator = PuckLocator(driver.calibration, driver.workspace)

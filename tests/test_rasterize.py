@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from calibration.rasterize import fill_triangles
+from lfp_baxter.calibration.perception.rasterize import fill_triangles
 
 
 def _brute_force(triangles, h, w):

@@ -13,7 +13,7 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from lfp.cli import main  # noqa: E402
+from lfp_baxter.lfp.app.cli import main  # noqa: E402
 from prednet_helpers import write_untrained_models  # noqa: E402
 
 LOG = "trajectories-movetopos-sequence.jsonl"

@@ -3,8 +3,8 @@
 
 import pytest
 
-from lfp.cli import main
-from lfp.executors.ray_evaluation import placements_for, robot_resource
+from lfp_baxter.lfp.app.cli import main
+from lfp_baxter.lfp.runtime.executors.ray_evaluation import placements_for, robot_resource
 
 
 def test_one_sim_makes_a_pool_whose_results_name_no_robot():
@@ -42,8 +42,8 @@ def test_without_ray_installed_the_ray_executor_says_how_to_install_it(tmp_path,
 
     import torch
 
-    from lfp.prednet import PredNet, PredNetConfig, save_checkpoint
-    from lfp.sequences import PREDICTORS
+    from lfp_baxter.lfp.prednet import PredNet, PredNetConfig, save_checkpoint
+    from lfp_baxter.lfp.training.sequences import PREDICTORS
 
     config = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
     torch.manual_seed(0)

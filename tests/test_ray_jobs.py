@@ -1,4 +1,4 @@
-"""The job graph on Ray (lfp/executors/ray_jobs.py) against the local executor, on a real one-node
+"""The job graph on Ray (lfp/runtime/executors/ray_jobs.py) against the local executor, on a real one-node
 Ray instance: the same files in the same order, failures named as before, progress shown as the
 jobs go, a crashed worker's job run again, an interrupted run's processes stopped, and a real
 training giving the very weights the local executor gives."""
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from lfp.workers import Job, WorkerError, call_command, run_jobs
+from lfp_baxter.lfp.runtime.job_graph import Job, WorkerError, call_command, run_jobs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,10 +24,10 @@ ROOT = Path(__file__).resolve().parents[1]
 def up_episodes(tmp_path_factory):
     """The "up" predictor's episodes as the sim records them, in a thread of their own (begun
     before Ray starts, so the two overlap); call it for their folder."""
-    from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-    from lfp.collect import collect
-    from lfp.episodes import EpisodeStore
-    from lfp.sequences import predictor_episodes
+    from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+    from lfp_baxter.lfp.datasets.collect import collect
+    from lfp_baxter.lfp.datasets.episodes import EpisodeStore
+    from lfp_baxter.lfp.training.sequences import predictor_episodes
 
     data, errors = tmp_path_factory.mktemp("episodes"), []
 
@@ -55,7 +55,7 @@ def up_episodes(tmp_path_factory):
 @pytest.fixture(scope="module")
 def ray_instance(up_episodes):
     ray = pytest.importorskip("ray")  # the optional extra: lfp-baxter[ray]
-    from lfp.executors.ray_cluster import connect
+    from lfp_baxter.lfp.runtime.executors.ray_cluster import connect
 
     os.environ.pop("RAY_ADDRESS", None)  # a one-node instance of this test's own
     was_running = ray.is_initialized()
@@ -141,9 +141,9 @@ def test_an_interrupted_ray_run_stops_its_jobs(ray_instance, in_root, tmp_path):
 
 def test_a_training_on_ray_gives_the_local_executors_weights(ray_instance, up_episodes, tmp_path):
     # Training is deterministic on one CPU thread (seeded): the same request gives the same bytes.
-    from lfp.prednet import PredNetConfig
-    from lfp.train import TrainConfig
-    from lfp.train_models import TrainRequest, worker_payload
+    from lfp_baxter.lfp.prednet import PredNetConfig
+    from lfp_baxter.lfp.training.predictor import TrainConfig
+    from lfp_baxter.lfp.training.models_folder import TrainRequest, worker_payload
 
     data = up_episodes()
     model = PredNetConfig(channels=3, height=12, width=20, stack_sizes=(3, 4), r_stack_sizes=(3, 4))
@@ -151,7 +151,7 @@ def test_a_training_on_ray_gives_the_local_executors_weights(ray_instance, up_ep
     def job(executor):
         request = TrainRequest(data=data, out=tmp_path / executor, model=model,
                                schedule=TrainConfig(max_epochs=1, samples_per_epoch=4), predictors=("up",))
-        return [Job("train up", call_command("lfp.train_models:train_worker", worker_payload(request, 1, False)),
+        return [Job("train up", call_command("lfp_baxter.lfp.training.models_folder:train_worker", worker_payload(request, 1, False)),
                     tmp_path / executor / "up.log")]
 
     # Side by side, one CPU each: the local run in a thread while Ray runs the other.
@@ -169,9 +169,9 @@ def test_the_local_executor_never_imports_ray(tmp_path):
     code = f"""
 import sys
 from pathlib import Path
-import lfp.reproduce
-from lfp.cli import build_parser
-from lfp.workers import Job, run_jobs
+import lfp_baxter.lfp.app.reproduce
+from lfp_baxter.lfp.app.cli import build_parser
+from lfp_baxter.lfp.runtime.job_graph import Job, run_jobs
 args = build_parser().parse_args(["reproduce", "--out", {str(tmp_path)!r}])
 run_jobs([Job("a", [sys.executable, "-c", "print('ran')"], Path({str(tmp_path)!r}) / "a.log")], 1, 1,
          executor=args.executor)
@@ -182,7 +182,7 @@ print(args.executor, sorted(m for m in sys.modules if m.split(".")[0] == "ray"))
 
 
 def test_reproduce_on_a_ray_cluster_that_is_not_there_fails_before_any_work(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "lfp.cli", "reproduce", "--quick", "--out", str(tmp_path / "out"),
+    run = subprocess.run([sys.executable, "-m", "lfp_baxter.lfp.app.cli", "reproduce", "--quick", "--out", str(tmp_path / "out"),
                           "--executor", "ray"], capture_output=True, text=True, cwd=ROOT,
                          env={**os.environ, "RAY_ADDRESS": "127.0.0.1:1"}, timeout=60)
     assert run.returncode == 2  # bad input
@@ -202,7 +202,7 @@ def test_an_unknown_executor_or_a_cycle_is_refused(tmp_path):
 def test_training_workers_side_by_side_keep_every_entry_of_training_json(tmp_path):
     # Jobs training into one models folder at the same time (on any executor) each merge their
     # predictor into training.json: none may be lost to another's write.
-    from lfp.train_models import merge_training_summary
+    from lfp_baxter.lfp.training.models_folder import merge_training_summary
 
     path = tmp_path / "training.json"
 

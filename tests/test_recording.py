@@ -10,9 +10,9 @@ import pytest
 import rerun as rr
 from rerun.urdf import UrdfTree
 
-from core import recording as rec
-from drivers.mujoco_sim import MujocoSimDriver
-from core.recording import (
+from lfp_baxter.core import recording as rec
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver
+from lfp_baxter.core.recording import (
     RecordingError,
     RecordingFile,
     RobotRecorder,
@@ -22,10 +22,10 @@ from core.recording import (
     read_rows,
     summarise_recording,
 )
-from drivers.registry import open_driver
-from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
-from core.grid import Action, Cell
-from robots.baxter.model import viewer_urdf_path
+from lfp_baxter.drivers.registry import open_driver
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
+from lfp_baxter.core.grid import Action, Cell
+from lfp_baxter.robots.baxter.model import viewer_urdf_path
 
 
 def _batch(component) -> list:
@@ -180,7 +180,7 @@ def test_a_killed_run_leaves_a_partial_recording_that_reads_up_to_the_kill(tmp_p
     path = tmp_path / "killed.rrd"
     child = subprocess.Popen([sys.executable, "-c", (
         "import sys, time, rerun as rr\n"
-        "from core.recording import RecordingFile\n"
+        "from lfp_baxter.core.recording import RecordingFile\n"
         f"r = RecordingFile({str(path)!r})\n"
         "for i in range(300):\n"
         "    r.set_step(i); r.stream.log('x', rr.Scalars(float(i)))\n"
@@ -201,7 +201,7 @@ def test_a_killed_run_leaves_a_partial_recording_that_reads_up_to_the_kill(tmp_p
 def test_a_failed_action_is_in_the_recording(tmp_path):
     import mujoco
 
-    from core.errors import MotionError
+    from lfp_baxter.core.errors import MotionError
 
     path = tmp_path / "failed.rrd"
     with RecordingFile(path) as recording, MujocoSimDriver() as driver:

@@ -5,12 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from lfp.evaluate import summarise
-from core.grid import Action, Cell
-from lfp.trajectory import TrajectoryResult
-from lfp.report import (PAPER_FIGURES, StripStep, metrics_document, prediction_check_table, prediction_strip,
+from lfp_baxter.lfp.evaluation.evaluate import summarise
+from lfp_baxter.core.grid import Action, Cell
+from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
+from lfp_baxter.lfp.evaluation.report import (PAPER_FIGURES, StripStep, metrics_document, prediction_check_table, prediction_strip,
                         report_markdown, success_heatmap, task_metrics, write_atomically)
-from lfp.tasks import TASKS
+from lfp_baxter.lfp.tasks.catalogue import TASKS
 
 
 def _result(task, mode, start, success, steps, truth, deviated, first_correct):
@@ -104,7 +104,7 @@ def test_report_puts_ours_beside_the_papers_figures(results):
 
 
 def test_driver_modes_read_the_description():
-    from lfp.report import driver_modes
+    from lfp_baxter.lfp.evaluation.report import driver_modes
 
     assert driver_modes({"motion": "kinematic", "robot_in_images": "hidden by the renderer (test oracle)"}) == {
         "motion": "kinematic", "robot_images": "hidden"}
@@ -150,7 +150,7 @@ def test_prediction_check_table_lists_every_metric():
 
 
 def test_a_task_of_ones_own_gets_no_paper_column_and_no_goal():
-    from lfp.report import table_i, table_ii
+    from lfp_baxter.lfp.evaluation.report import table_i, table_ii
 
     figures = {"sequence": {"success_rate": 1.0, "no_deviation_rate": 0.5, "extra_steps": None},
                "single": {"success_rate": 0.5, "no_deviation_rate": 1.0, "extra_steps": None,

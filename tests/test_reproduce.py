@@ -6,11 +6,11 @@ from pathlib import Path
 import cv2
 import pytest
 
-from lfp.cli import main
-from lfp.policy import METRICS
-from lfp.reproduce import FULL, QUICK, ReproduceConfig
-from lfp.sequences import PREDICTORS
-from lfp.tasks import TASKS, all_episodes
+from lfp_baxter.lfp.app.cli import main
+from lfp_baxter.lfp.policy.action_selection import METRICS
+from lfp_baxter.lfp.app.reproduce import FULL, QUICK, ReproduceConfig
+from lfp_baxter.lfp.training.sequences import PREDICTORS
+from lfp_baxter.lfp.tasks.catalogue import TASKS, all_episodes
 
 MODE_KEYS = {"trajectories", "success_rate", "no_deviation_rate", "extra_steps"}
 TASK_KEYS = {"sequence", "single", "correct_single_image_action_rate", "first_state"}
@@ -26,7 +26,7 @@ def quick_run(tmp_path_factory):
 def test_the_recording_holds_the_collection_and_every_evaluation_run(quick_run):
     import rerun as rr
 
-    from core.recording import read_rows
+    from lfp_baxter.core.recording import read_rows
 
     path = quick_run / "run.rrd"
     runs = 1 + len(TASKS) * 2 * (1 + len(QUICK.compare_metrics))  # collect + task x mode x metric
@@ -107,8 +107,8 @@ def test_report_and_pictures_are_written(quick_run):
 def test_the_workers_train_with_the_reproductions_recipes(quick_run):
     from dataclasses import asdict, replace
 
-    from lfp.prednet import load_checkpoint
-    from lfp.sequences import is_expert
+    from lfp_baxter.lfp.prednet import load_checkpoint
+    from lfp_baxter.lfp.training.sequences import is_expert
 
     for name in PREDICTORS:
         recipe = QUICK.recipes[name]
@@ -160,9 +160,9 @@ def test_the_full_default_keeps_the_papers_protocol_on_the_cpu():
 def test_metrics_json_counts_where_the_seen_cells_differ_from_the_true_ones(tmp_path, monkeypatch):
     # The stages faked (no robot, no network): one evaluated step whose true cell differs from
     # the seen one must be counted, in its group and in all, and named in report.md.
-    import lfp.reproduce as reproduce
-    from core.grid import Action, Cell
-    from lfp.trajectory import TrajectoryResult
+    import lfp_baxter.lfp.app.reproduce as reproduce
+    from lfp_baxter.core.grid import Action, Cell
+    from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
 
     def result(task, mode, metric, true_after):
         start, after = Cell(0, 0), Cell(1, 0)
@@ -201,11 +201,11 @@ def test_a_reproduction_in_random_rooms_records_each_episode_in_its_own(tmp_path
     # and metrics.json says which seed; a seed without its rooms (or rooms without a seed) is refused.
     import dataclasses
 
-    import lfp.reproduce as reproduce
-    from lfp.cli import randomised_rooms
+    import lfp_baxter.lfp.app.reproduce as reproduce
+    from lfp_baxter.lfp.app.cli import randomised_rooms
 
-    from core.grid import Action, Cell
-    from lfp.trajectory import TrajectoryResult
+    from lfp_baxter.core.grid import Action, Cell
+    from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
 
     def result(task, mode, metric):
         return TrajectoryResult(task=task, mode=mode, metric=metric, start=Cell(0, 0), visited=[Cell(0, 0), Cell(1, 0)],
@@ -234,16 +234,16 @@ def test_a_reproduction_in_random_rooms_records_each_episode_in_its_own(tmp_path
 
 
 # --------------------------------------------------------------------------------------------
-# Recipe files (recipes/*.toml, lfp/reproduce/recipes.py)
+# Recipe files (recipes/*.toml, lfp/app/reproduce/recipes.py)
 
 def _recipes_as_code():
     """FULL and QUICK built in code, value by value, as the recipe files must give them."""
     from dataclasses import replace
 
-    from lfp.prednet import PredNetConfig
-    from lfp.reproduce import Recipe
-    from lfp.sequences import is_expert
-    from lfp.train import TrainConfig
+    from lfp_baxter.lfp.prednet import PredNetConfig
+    from lfp_baxter.lfp.app.reproduce import Recipe
+    from lfp_baxter.lfp.training.sequences import is_expert
+    from lfp_baxter.lfp.training.predictor import TrainConfig
 
     def model(stack, **options):
         return PredNetConfig(channels=3, height=36, width=60, stack_sizes=stack, r_stack_sizes=stack, **options)
@@ -276,7 +276,7 @@ def _recipes_as_code():
 
 
 def test_the_recipe_files_hold_exactly_the_recipes_values():
-    from lfp.reproduce.recipes import RECIPES_DIR, load_recipe, load_recipe_file, recipe_files
+    from lfp_baxter.lfp.app.reproduce.recipes import RECIPES_DIR, load_recipe, load_recipe_file, recipe_files
 
     full, quick = _recipes_as_code()
     assert FULL == full and QUICK == quick
@@ -315,7 +315,7 @@ GOOD_RECIPE = (Path(__file__).resolve().parents[1] / "lfp" / "data" / "recipes" 
 def test_a_bad_recipe_file_fails_naming_its_file_line_and_field(tmp_path, change, message, on_line):
     import re
 
-    from lfp.reproduce.recipes import RecipeFileError, load_recipe_file
+    from lfp_baxter.lfp.app.reproduce.recipes import RecipeFileError, load_recipe_file
 
     old, new = change
     assert old in GOOD_RECIPE
@@ -329,7 +329,7 @@ def test_a_bad_recipe_file_fails_naming_its_file_line_and_field(tmp_path, change
 
 
 def test_a_recipe_file_needs_both_recipes_and_cannot_be_read_where_absent(tmp_path):
-    from lfp.reproduce.recipes import RecipeFileError, load_recipe_file
+    from lfp_baxter.lfp.app.reproduce.recipes import RecipeFileError, load_recipe_file
 
     path = tmp_path / "half.toml"
     path.write_text(GOOD_RECIPE[:GOOD_RECIPE.index("[actions]")])

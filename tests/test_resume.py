@@ -1,5 +1,5 @@
 """Resumable ``lfp evaluate``: a run killed with SIGKILL keeps its finished starts, the rerun runs
-only the rest, and the result equals an uninterrupted run's (lfp/resume.py)."""
+only the rest, and the result equals an uninterrupted run's (lfp/evaluation/resume.py)."""
 
 import json
 import os
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from lfp.cli import main
+from lfp_baxter.lfp.app.cli import main
 from prednet_helpers import write_untrained_models
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,7 +41,7 @@ def test_a_killed_evaluation_resumes_with_only_the_starts_it_had_not_finished(mo
     # The same run killed once a few lines are in its log.
     out = tmp_path / "resumed"
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    killed = subprocess.Popen([sys.executable, "-m", "lfp.cli", *arguments(models, out), "--no-progress"],
+    killed = subprocess.Popen([sys.executable, "-m", "lfp_baxter.lfp.app.cli", *arguments(models, out), "--no-progress"],
                               cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 90
@@ -73,9 +73,9 @@ def test_a_killed_evaluation_resumes_with_only_the_starts_it_had_not_finished(mo
 
 
 def test_a_torn_last_line_is_dropped_and_a_spec_change_starts_afresh(tmp_path, capsys):
-    from core.grid import Cell
-    from lfp.resume import ResumableLog, spec_path
-    from lfp.trajectory import TrajectoryResult
+    from lfp_baxter.core.grid import Cell
+    from lfp_baxter.lfp.evaluation.resume import ResumableLog, spec_path
+    from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
 
     def result(x: int) -> TrajectoryResult:
         return TrajectoryResult("movetopos", "single", "mse", Cell(x, 0), [Cell(x, 0)], [], [], False, 0, 3,

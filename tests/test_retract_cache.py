@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from drivers.motion.retract_cache import RetractCache
-from core.grid import Cell
-from robots.workspace import DEFAULT_WORKSPACE_FILE as WORKSPACE_FILE
+from lfp_baxter.drivers.grid_arm.motion.retract_cache import RetractCache
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.robots.workspace import DEFAULT_WORKSPACE_FILE as WORKSPACE_FILE
 
 
 def test_caches_of_parallel_drivers_merge_on_disk(tmp_path, monkeypatch):
@@ -32,8 +32,8 @@ def test_keyed_by_what_the_choice_depends_on(tmp_path, monkeypatch):
 def test_the_camera_key_rounds_a_recalibration_but_not_a_moved_camera(ws):
     from types import SimpleNamespace
 
-    from calibration.camera_pose import CameraPose, workspace_camera
-    from calibration.puck_visibility import PuckVisibility
+    from lfp_baxter.calibration.camera.camera_pose import CameraPose, workspace_camera
+    from lfp_baxter.calibration.perception.puck_visibility import PuckVisibility
 
     info, pose = workspace_camera(ws.camera)
 

@@ -5,10 +5,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from calibration.camera_pose import workspace_camera
-from calibration.robot_silhouette import JointStateError, RobotSilhouette
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from robots.scene import GROUP_ROBOT, GROUP_WORLD
+from lfp_baxter.calibration.camera.camera_pose import workspace_camera
+from lfp_baxter.calibration.perception.robot_silhouette import JointStateError, RobotSilhouette
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.robots.scene import GROUP_ROBOT, GROUP_WORLD
 
 
 @pytest.fixture(scope="module")

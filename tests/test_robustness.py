@@ -1,4 +1,4 @@
-"""lfp/robustness.py: the suite's starts, its table, and the command's plumbing on a tiny run
+"""lfp/evaluation/robustness.py: the suite's starts, its table, and the command's plumbing on a tiny run
 (the kinematic sim, the committed predictors, a few steps): every group once, a rerun keeps
 what finished and runs only what is new, a robot that cannot start is a result."""
 
@@ -9,14 +9,14 @@ from pathlib import Path
 
 import pytest
 
-from drivers.mujoco_sim.perturbations import get_perturbation
-from drivers.registry import open_driver
-from lfp.fleet import CheckpointPolicy
-from core.grid import Cell
-from lfp.robustness import (
+from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
+from lfp_baxter.drivers.registry import open_driver
+from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.lfp.evaluation.robustness import (
     BASELINE, PerturbationInfo, Robustness, RobustnessConfig, markdown_table, sampled_starts, table_rows,
 )
-from lfp.tasks import get_task
+from lfp_baxter.lfp.tasks.catalogue import get_task
 
 MODELS = Path(__file__).resolve().parents[1] / "docs" / "results" / "models"
 DISTRACTOR = PerturbationInfo.from_summary(get_perturbation("distractor").summary())

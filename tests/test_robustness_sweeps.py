@@ -1,4 +1,4 @@
-"""lfp/robustness_sweeps.py: the sweep list parses, a combination's flags reach the suite, and
+"""lfp/evaluation/robustness_sweeps.py: the sweep list parses, a combination's flags reach the suite, and
 the sweep tables, goal verdicts and plot come out of a synthetic results.json (no sim runs)."""
 
 from __future__ import annotations
@@ -9,14 +9,14 @@ import cv2
 import numpy as np
 import pytest
 
-from drivers.mujoco_sim.perturbations import get_perturbation
-from lfp.cli import build_parser
-from core.grid import Cell
-from lfp.robustness import BASELINE, PerturbationInfo, Robustness, RobustnessConfig, file_name, write_report
-from lfp.robustness_sweeps import (
+from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
+from lfp_baxter.lfp.app.cli import build_parser
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.lfp.evaluation.robustness import BASELINE, PerturbationInfo, Robustness, RobustnessConfig, file_name, write_report
+from lfp_baxter.lfp.evaluation.robustness_sweeps import (
     COLOURS, COMBINATIONS, LEGEND_H, PANEL, SWEEPS, sweep_perturbations, sweep_rows, sweep_table,
 )
-from lfp.tasks import get_task
+from lfp_baxter.lfp.tasks.catalogue import get_task
 
 STARTS = [[0, 0], [1, 0], [2, 0], [3, 0]]
 

@@ -1,16 +1,16 @@
-"""lfp/room.py: views mapped into the training room's light by the background each room measured."""
+"""lfp/observation/room_light.py: views mapped into the training room's light by the background each room measured."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from lfp.episodes import EpisodeFormatError, EpisodeStore
-from lfp.fleet import room_normaliser
-from core.grid import Action, Cell
-from lfp.room import ROOM_FILE, RoomError, RoomNormaliser, RoomReference
-from lfp.sequences import load_views, training_room
-from lfp.tasks import EpisodeSpec
+from lfp_baxter.lfp.datasets.episodes import EpisodeFormatError, EpisodeStore
+from lfp_baxter.lfp.runtime.fleet import room_normaliser
+from lfp_baxter.core.grid import Action, Cell
+from lfp_baxter.lfp.observation.room_light import ROOM_FILE, RoomError, RoomNormaliser, RoomReference
+from lfp_baxter.lfp.training.sequences import load_views, training_room
+from lfp_baxter.lfp.tasks.catalogue import EpisodeSpec
 
 H, W = 9, 15
 
@@ -115,7 +115,7 @@ def test_training_views_of_episodes_from_two_rooms_are_mapped_into_one(tmp_path)
     _episode(store, "primitive-right-train-row3", 0.5)  # recorded in a room half as bright
     _episode(store, "primitive-right-train-row4", 1.0)
     room = training_room(store, H, W, "flat-field")
-    from lfp.view import GridView
+    from lfp_baxter.lfp.observation.grid_view import GridView
 
     view = GridView.from_camera(CAMERA, H, W)
     assert np.array_equal(room.background, view(_as_image(table())))  # the median: the bright room
@@ -144,7 +144,7 @@ def test_the_policy_side_refuses_models_without_a_room(tmp_path):
         def background(self):
             return _as_image(table())
 
-    from lfp.view import GridView
+    from lfp_baxter.lfp.observation.grid_view import GridView
 
     view = GridView(tuple(map(tuple, CAMERA["grid_corners_px"])), H, W)
     assert room_normaliser(tmp_path, Driver(), view) is None  # no room.npz: as the paper
@@ -163,8 +163,8 @@ def test_the_policy_side_refuses_models_without_a_room(tmp_path):
 def rooms():
     """The nominal room and one lit from the side, through the robot's own eyes: the background
     its calibration measured at start-up and a frame with the puck."""
-    from drivers.registry import open_driver
-    from lfp.view import GridView
+    from lfp_baxter.drivers.registry import open_driver
+    from lfp_baxter.lfp.observation.grid_view import GridView
 
     seen = {}
     for name, spec in (("nominal", "sim+kinematic"), ("side", "sim+kinematic+perturb=light-side")):

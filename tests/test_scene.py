@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from core.grid import Cell
-from robots.baxter import model as baxter
-from robots.scene import (
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.robots.baxter import model as baxter
+from lfp_baxter.robots.scene import (
     CAMERA, GRASP_WELD, GRIPPER_BODY, GROUP_HUMAN, GROUP_ROBOT, GROUP_WORLD, PUCK, build_scene,
 )
 

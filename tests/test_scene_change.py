@@ -1,10 +1,10 @@
-"""``calibration/scene_change.py``: a hand told from a puck, and a still scene from a moving one."""
+"""``calibration/perception/scene_change.py``: a hand told from a puck, and a still scene from a moving one."""
 
 import cv2
 import numpy as np
 import pytest
 
-from calibration.scene_change import SceneChange
+from lfp_baxter.calibration.perception.scene_change import SceneChange
 
 PUCK_PX = np.pi * 14 ** 2  # a puck 28 px across
 

@@ -5,10 +5,10 @@ import time
 import numpy as np
 import pytest
 
-from core.grid import Cell
-from drivers.mujoco_sim.hardware import MujocoHardware
-from drivers.mujoco_sim.self_timed_human import HumanTiming, SelfTimedHuman
-from robots.workspace import load_workspace
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.drivers.mujoco_sim.hardware import MujocoHardware
+from lfp_baxter.drivers.mujoco_sim.self_timed_human import HumanTiming, SelfTimedHuman
+from lfp_baxter.robots.workspace import load_workspace
 
 SCRIPT = (Cell(3, 3), Cell(4, 3), Cell(4, 4))
 

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from lfp.sequences import PREDICTORS, EpisodeViews, build_sequences, predictor_episodes, windows
-from lfp.tasks import TRAIN, VAL
+from lfp_baxter.lfp.training.sequences import PREDICTORS, EpisodeViews, build_sequences, predictor_episodes, windows
+from lfp_baxter.lfp.tasks.catalogue import TRAIN, VAL
 
 
 def test_six_predictors_and_their_episodes():

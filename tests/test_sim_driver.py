@@ -4,11 +4,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from drivers.base import Lifecycle
-from core.errors import CommandRefusedError, MotionError, NotConnectedError
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from core.types import GripperCommand, JointTrajectory
-from core.grid import ACTIONS, GRID, Action, Cell
+from lfp_baxter.drivers.driver_interface import Lifecycle
+from lfp_baxter.core.errors import CommandRefusedError, MotionError, NotConnectedError
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.core.types import GripperCommand, JointTrajectory
+from lfp_baxter.core.grid import ACTIONS, GRID, Action, Cell
 
 CORNERS = [Cell(0, 0), Cell(14, 0), Cell(0, 8), Cell(14, 8)]
 EDGES = [Cell(7, 0), Cell(0, 4), Cell(14, 4), Cell(7, 8)]

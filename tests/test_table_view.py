@@ -6,13 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from calibration.camera_info import CameraInfo
-from calibration.camera_pose import project, workspace_camera
-from calibration.pose_estimation import calibrate_pose
-from calibration.table_view import grid_corners_px, table_homography, undistort
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from core.grid import Cell
-from lfp.view import GridView
+from lfp_baxter.calibration.camera.camera_info import CameraInfo
+from lfp_baxter.calibration.camera.camera_pose import project, workspace_camera
+from lfp_baxter.calibration.camera.pose_estimation import calibrate_pose
+from lfp_baxter.calibration.camera.table_view import grid_corners_px, table_homography, undistort
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.lfp.observation.grid_view import GridView
 
 
 def test_corners_and_homography_agree_with_the_workspace_camera(ws):

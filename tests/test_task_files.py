@@ -4,9 +4,9 @@ import textwrap
 
 import pytest
 
-from core.grid import Action, Cell, Move, parse_move
-from lfp.task_files import TaskFileError, load_task_file
-from lfp.tasks import TASKS, demonstration_episodes, get_task, task_files, task_reference
+from lfp_baxter.core.grid import Action, Cell, Move, parse_move
+from lfp_baxter.lfp.tasks.files import TaskFileError, load_task_file
+from lfp_baxter.lfp.tasks.catalogue import TASKS, demonstration_episodes, get_task, task_files, task_reference
 
 GOOD = """\
 name = "corner"

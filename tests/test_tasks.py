@@ -1,7 +1,7 @@
 import pytest
 
-from core.grid import ACTIONS, GRID, Action, Cell
-from lfp.tasks import (
+from lfp_baxter.core.grid import ACTIONS, GRID, Action, Cell
+from lfp_baxter.lfp.tasks.catalogue import (
     TASKS,
     EpisodeSpec,
     all_episodes,

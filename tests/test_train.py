@@ -6,8 +6,8 @@ import pytest
 import torch
 from prednet_helpers import random_frames, random_model
 
-from lfp.prednet import PredNetConfig, load_checkpoint
-from lfp.train import (
+from lfp_baxter.lfp.prednet import PredNetConfig, load_checkpoint
+from lfp_baxter.lfp.training.predictor import (
     TrainConfig,
     change_weighted_loss,
     changed_pixels,
@@ -81,7 +81,7 @@ def test_mismatched_data_is_refused():
 
 
 def test_window_lengths_cut_contiguous_sequences_in_turn():
-    from lfp.train import _draw_batch
+    from lfp_baxter.lfp.training.predictor import _draw_batch
 
     windows = np.arange(3 * 5, dtype=np.float32).reshape(3, 5, 1, 1, 1)  # frame value = 5 * window + t
     config = TrainConfig(batch_size=4, samples_per_epoch=8, window_lengths=(2, 3, 5))

@@ -1,4 +1,4 @@
-"""BridgeLink (drivers/zenoh_remote/transport.py) over real Zenoh sessions on loopback.
+"""BridgeLink (drivers/zenoh_remote/client/transport.py) over real Zenoh sessions on loopback.
 
 Against the simulation bridge (``Bridge`` over a kinematic ``MujocoSimDriver``'s hardware, paced at real
 time): the token, the streams, heartbeats switched on and off, results by request id, typed
@@ -23,14 +23,14 @@ import numpy as np
 import pytest
 import zenoh
 
-from core.errors import BridgeLostError, DriverTimeoutError, NotConnectedError, NotServedError
-from core.types import JointTrajectory
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from drivers.zenoh_remote import messages as wire
-from drivers.zenoh_remote.bridge import Bridge
-from drivers.zenoh_remote.keys import Keys, zenoh_config
-from drivers.zenoh_remote.process import free_port
-from drivers.zenoh_remote.transport import BridgeLink, ZenohErrorReply, zenoh_config_of
+from lfp_baxter.core.errors import BridgeLostError, DriverTimeoutError, NotConnectedError, NotServedError
+from lfp_baxter.core.types import JointTrajectory
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
+from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, zenoh_config
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
+from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink, ZenohErrorReply, zenoh_config_of
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2")
@@ -287,8 +287,8 @@ def test_a_bridge_closed_mid_wait_ends_the_wait(sim):
 STAND_IN = """
 import json, sys, time
 import numpy as np, zenoh
-from drivers.zenoh_remote import messages as wire
-from drivers.zenoh_remote.keys import Keys, zenoh_config
+from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
+from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, zenoh_config
 port, robot_id = int(sys.argv[1]), sys.argv[2]
 keys = Keys(robot_id)
 session = zenoh.open(zenoh.Config.from_json5(json.dumps(zenoh_config("bridge", port))))

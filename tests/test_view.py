@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from core.grid import Cell
-from lfp.view import GridView
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.lfp.observation.grid_view import GridView
 
 H, W = 36, 60  # 4 px per cell
 

@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from lfp.workers import Job, WorkerError, run_jobs
+from lfp_baxter.lfp.runtime.job_graph import Job, WorkerError, run_jobs
 
 
 def _python(code: str) -> list[str]:

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.grid import GRID, Cell
-from robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
+from lfp_baxter.core.grid import GRID, Cell
+from lfp_baxter.robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
 
 RAW = tomllib.loads(DEFAULT_WORKSPACE_FILE.read_text())
 CELL = RAW["grid"]["cell_size_m"]

@@ -1,7 +1,7 @@
 """The simulation bridge over real Zenoh sessions on loopback, driven by a raw Zenoh client.
 
 The client here is a bare Zenoh session speaking docs/zenoh_protocol.md through the protocol's
-modules (``drivers.zenoh_remote.messages`` and its neighbours), not the stack's Zenoh driver, so
+modules (``lfp_baxter.drivers.zenoh_remote.wire.messages`` and its neighbours), not the stack's Zenoh driver, so
 what is tested is the wire.
 Measured figures (joint-state rate, fuzz throughput, watchdog reaction) are printed: run with -s.
 """
@@ -24,19 +24,19 @@ import numpy as np
 import pytest
 import zenoh
 
-from drivers.base import Lifecycle
-from drivers.hardware import CameraFrame, Hardware
-from core.errors import DriverError
-from drivers.motion.joint_planning import plan_through_waypoints
-from drivers.mujoco_sim import MujocoSimDriver
-from core.types import GripperCommand, JointTrajectory
-from drivers.zenoh_remote import framing, messages
-from drivers.zenoh_remote.bridge import Bridge
-from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
-from drivers.zenoh_remote.keys import Keys, zenoh_config
-from drivers.zenoh_remote.process import free_port
-from drivers.zenoh_remote.safety import check_trajectory_command
-from core.grid import Cell
+from lfp_baxter.drivers.driver_interface import Lifecycle
+from lfp_baxter.drivers.hardware import CameraFrame, Hardware
+from lfp_baxter.core.errors import DriverError
+from lfp_baxter.drivers.grid_arm.motion.joint_planning import plan_through_waypoints
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver
+from lfp_baxter.core.types import GripperCommand, JointTrajectory
+from lfp_baxter.drivers.zenoh_remote.wire import framing, messages
+from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused, ProtocolError
+from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, zenoh_config
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
+from lfp_baxter.drivers.zenoh_remote.wire.safety import check_trajectory_command
+from lfp_baxter.core.grid import Cell
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = "baxter"
@@ -905,10 +905,10 @@ def test_a_sim_fault_turns_the_status_to_fault_and_the_bridge_keeps_serving(two,
 
 
 def test_serve_forever_as_a_program_stops_on_sigterm():
-    """``python -m drivers.zenoh_remote.serve_sim``: serve_forever in the main thread, SIGTERM ends it."""
+    """``python -m lfp_baxter.drivers.zenoh_remote.bridge.serve_sim``: serve_forever in the main thread, SIGTERM ends it."""
     port = free_port()
     process = subprocess.Popen(
-        [sys.executable, "-m", "drivers.zenoh_remote.serve_sim", "--robot-id", "program", "--port", str(port)],
+        [sys.executable, "-m", "lfp_baxter.drivers.zenoh_remote.bridge.serve_sim", "--robot-id", "program", "--port", str(port)],
         cwd=ROOT, env={**os.environ, "MUJOCO_GL": "egl"}, stderr=subprocess.PIPE, text=True)
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(process.stderr), daemon=True)
@@ -963,7 +963,7 @@ class KinematicArm(Hardware):
         return 1000.0 + time.monotonic() - self._t0  # not the client's clock: the protocol never compares them
 
     def joint_state(self):
-        from core.types import JointState
+        from lfp_baxter.core.types import JointState
         with self._guard:
             return JointState(ARM, self.q.copy(), np.zeros(7), self.clock())
 

@@ -10,22 +10,22 @@ import numpy as np
 import pytest
 import torch
 
-from core.errors import (
+from lfp_baxter.core.errors import (
     CommandRefusedError,
     DriverError,
     NotConnectedError,
     StaleFrameError,
 )
-from drivers.registry import open_driver
-from core.types import JointTrajectory
-from drivers.zenoh_remote.hardware import ZenohHardware, ZenohLink
-from drivers.zenoh_remote.process import free_port, start_bridge, stop_bridge
-from lfp.evaluate import evaluate
-from core.grid import Action, Cell
-from lfp.policy import ActionPredictors, LfPPolicy
-from lfp.prednet import PredNet, PredNetConfig
-from lfp.tasks import get_task
-from lfp.view import GridView, darkest_cell
+from lfp_baxter.drivers.registry import open_driver
+from lfp_baxter.core.types import JointTrajectory
+from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware, ZenohLink
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
+from lfp_baxter.lfp.evaluation.evaluate import evaluate
+from lfp_baxter.core.grid import Action, Cell
+from lfp_baxter.lfp.policy.action_selection import ActionPredictors, LfPPolicy
+from lfp_baxter.lfp.prednet import PredNet, PredNetConfig
+from lfp_baxter.lfp.tasks.catalogue import get_task
+from lfp_baxter.lfp.observation.grid_view import GridView, darkest_cell
 
 
 @pytest.fixture(scope="module")
@@ -197,7 +197,7 @@ def test_the_same_image_with_the_arm_where_it_was_is_no_stale_frame():
     # A deterministic simulation renders a puck carried away and put back where it was (the arm
     # at the same retract) to the same bytes: that is the camera's now. The same bytes with the
     # arm elsewhere are an old frame re-stamped.
-    from core.types import JointState
+    from lfp_baxter.core.types import JointState
 
     hardware = ZenohHardware(ZenohLink(robot_id="unit"))
     names = hardware.arm_joint_names

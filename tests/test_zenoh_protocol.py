@@ -14,13 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.errors import CommandRefusedError
-from drivers.motion.joint_planning import JointLimits, plan_through_waypoints
-from core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
-from drivers.zenoh_remote import fields, framing, messages, protocol, safety
-from drivers.zenoh_remote.errors import CommandRefused, ProtocolError
-from drivers.zenoh_remote.keys import KEY_NAMES, Keys, zenoh_config
-from core.grid import Cell
+from lfp_baxter.core.errors import CommandRefusedError
+from lfp_baxter.drivers.grid_arm.motion.joint_planning import JointLimits, plan_through_waypoints
+from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
+from lfp_baxter.drivers.zenoh_remote.wire import safety
+from lfp_baxter.drivers.zenoh_remote.wire import fields, framing, messages, protocol
+from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused, ProtocolError
+from lfp_baxter.drivers.zenoh_remote.wire.keys import KEY_NAMES, Keys, zenoh_config
+from lfp_baxter.core.grid import Cell
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "zenoh_protocol.md"
@@ -921,22 +922,22 @@ PURE_MODULES = ("errors", "fields", "framing", "keys", "messages", "safety", "pr
 
 def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
     """What a bridge vendors: the protocol's modules, numpy and three plain-data modules."""
-    modules, own = set(), {"drivers.zenoh_remote"}
+    modules, own = set(), {"lfp_baxter.drivers.zenoh_remote"}
     for name in PURE_MODULES:
         here = ROOT / "drivers" / "zenoh_remote"
         files = sorted((here / name).glob("*.py")) if (here / name).is_dir() else [here / f"{name}.py"]
         assert files, name
         for path in files:  # a package: every module of it
-            own.add(f"drivers.zenoh_remote.{name}" + ("" if path.stem in (name, "__init__") else f".{path.stem}"))
+            own.add(f"lfp_baxter.drivers.zenoh_remote.{name}" + ("" if path.stem in (name, "__init__") else f".{path.stem}"))
             for node in ast.walk(ast.parse(path.read_text())):
                 if isinstance(node, ast.Import):
                     modules.update(alias.name for alias in node.names)
                 elif isinstance(node, ast.ImportFrom) and node.level == 0:
                     modules.add(node.module)
     third_party = {name for name in modules - own if name.split(".")[0] not in sys.stdlib_module_names}
-    # drivers.motion.joint_planning appears only under TYPE_CHECKING (it imports ruckig).
-    assert third_party == {"numpy", "core.errors", "core.types", "core.grid", "drivers.motion.joint_planning"}
-    code = ("import sys, drivers.zenoh_remote.protocol\n"
+    # lfp_baxter.drivers.grid_arm.motion.joint_planning appears only under TYPE_CHECKING (it imports ruckig).
+    assert third_party == {"numpy", "lfp_baxter.core.errors", "lfp_baxter.core.types", "lfp_baxter.core.grid", "lfp_baxter.drivers.grid_arm.motion.joint_planning"}
+    code = ("import sys, lfp_baxter.drivers.zenoh_remote.wire.protocol\n"
             "heavy = ('zenoh', 'torch', 'ruckig', 'mujoco', 'mink', 'pinocchio')\n"
             "print(','.join(m for m in heavy if m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)

@@ -1,6 +1,6 @@
 """Baxter's hardware interface over ROS 1: what ``lfp bridge --backend baxter`` serves.
 
-Every ``Hardware`` method maps to Baxter's own topics (``drivers.baxter_ros.topics``):
+Every ``Hardware`` method maps to Baxter's own topics (``lfp_baxter.drivers.baxter_ros.topics``):
 
 * ``joint_state`` — the latest ``/robot/joint_states``; one older than ``state_timeout_s`` is a
   fault (the robot, or the link to it, is gone);
@@ -32,12 +32,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.errors import DriverError, DriverTimeoutError, StaleFrameError
-from core.types import GripperCommand, JointState, JointTrajectory
-from drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
-from drivers.baxter_ros.ros_python import import_ros
-from drivers.baxter_ros.topics import BaxterTopics, SimTopics
-from drivers.hardware import CameraFrame, Hardware, check_positive
+from lfp_baxter.core.errors import DriverError, DriverTimeoutError, StaleFrameError
+from lfp_baxter.core.types import GripperCommand, JointState, JointTrajectory
+from lfp_baxter.drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
+from lfp_baxter.drivers.baxter_ros.ros_python import import_ros
+from lfp_baxter.drivers.baxter_ros.topics import BaxterTopics, SimTopics
+from lfp_baxter.drivers.hardware import CameraFrame, Hardware, check_positive
 
 __all__ = ["BaxterRosConfig", "BaxterRosHardware", "image_to_rgb"]
 
@@ -82,9 +82,9 @@ class BaxterRosHardware(Hardware):
     """Baxter's right arm, gripper and overhead camera over ROS (see the module's docstring)."""
 
     def __init__(self, config: BaxterRosConfig | None = None, workspace=None) -> None:
-        from robots.baxter import model as baxter
-        from robots.workspace import load_workspace
-        from drivers.motion.limits import shipped_arm_joint_limits
+        from lfp_baxter.robots.baxter import model as baxter
+        from lfp_baxter.robots.workspace import load_workspace
+        from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
 
         self.config = config or BaxterRosConfig()
         self._workspace = workspace or load_workspace()
@@ -443,7 +443,7 @@ class BaxterRosHardware(Hardware):
         self._wait_for_state_after(self._motion_ended)
 
     def empty_scene(self):
-        from core.types import EmptyScene
+        from lfp_baxter.core.types import EmptyScene
 
         reply = self._sim("empty_scene")
         keys = (f"{reply['id']}/grid", f"{reply['id']}/background")

@@ -18,7 +18,7 @@ import re
 from pathlib import Path
 from types import SimpleNamespace
 
-from drivers.baxter_ros.ros_python import import_ros
+from lfp_baxter.drivers.baxter_ros.ros_python import import_ros
 
 DEFINITIONS = Path(__file__).with_name("definitions")
 _SEPARATOR = "=" * 80

@@ -15,8 +15,8 @@ import xmlrpc.client
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from drivers.baxter_ros.ros_python import rosmaster_command
-from drivers.zenoh_remote.process import ROOT, free_port, stop_bridge
+from lfp_baxter.drivers.baxter_ros.ros_python import rosmaster_command
+from lfp_baxter.drivers.zenoh_remote.bridge.process import ROOT, free_port, stop_bridge
 
 __all__ = ["ros_environment", "rosmaster", "start_stand_in", "stop_process", "tell"]
 
@@ -59,7 +59,7 @@ def start_stand_in(master_uri: str, *extra: str, timeout_s: float = 120.0, log=N
     """Start ``lfp baxter-sim --console`` against ``master_uri`` and return once it says it is
     ready; ``tell(proc, "estop")`` then writes to its console. ``log``: a file its output is
     copied to (default: dropped)."""
-    proc = subprocess.Popen([sys.executable, "-m", "lfp.cli", "baxter-sim", "--console", *extra], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", "lfp_baxter.lfp.app.cli", "baxter-sim", "--console", *extra], cwd=ROOT,
                             env=ros_environment(master_uri), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + timeout_s

@@ -61,5 +61,5 @@ def link_ros_modules(folder: str, dist_packages: str = "/usr/lib/python3/dist-pa
         link.symlink_to(Path(dist_packages) / name)
 
 
-if __name__ == "__main__":  # python -m drivers.baxter_ros.ros_python FOLDER
+if __name__ == "__main__":  # python -m lfp_baxter.drivers.baxter_ros.ros_python FOLDER
     link_ros_modules(sys.argv[1])

@@ -1,7 +1,7 @@
 """A Baxter on a real ROS master, played by the MuJoCo simulation: ``lfp baxter-sim``.
 
 A ROS node, registered with a real ``rosmaster``, that publishes and serves the topics and the
-trajectory action a Baxter has (``drivers.baxter_ros.topics``), with their message types,
+trajectory action a Baxter has (``lfp_baxter.drivers.baxter_ros.topics``), with their message types,
 backed by the simulation's physics and camera. It is the robot's side of a real Baxter for
 everything above it (the bridge's ``BaxterRosHardware``, then the Zenoh client), not a double
 inside the client. What the real robot enforces, it enforces:
@@ -34,11 +34,11 @@ import time
 
 import numpy as np
 
-from core.errors import DriverError
-from core.types import GripperCommand, JointTrajectory
-from drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
-from drivers.baxter_ros.ros_python import import_ros
-from drivers.baxter_ros.topics import COMMAND_TIMEOUT_S, JOINT_STATE_RATE_HZ, BaxterTopics, SimTopics
+from lfp_baxter.core.errors import DriverError
+from lfp_baxter.core.types import GripperCommand, JointTrajectory
+from lfp_baxter.drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
+from lfp_baxter.drivers.baxter_ros.ros_python import import_ros
+from lfp_baxter.drivers.baxter_ros.topics import COMMAND_TIMEOUT_S, JOINT_STATE_RATE_HZ, BaxterTopics, SimTopics
 
 __all__ = ["BaxterStandIn", "main"]
 
@@ -373,7 +373,7 @@ class BaxterStandIn:
             request = json.loads(text)
             request_id, op = request["id"], request["op"]
             if op == "reset_puck":
-                from core.grid import Cell
+                from lfp_baxter.core.grid import Cell
 
                 arm = request.get("arm_position")
                 with self._moving:
@@ -494,9 +494,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from drivers.mujoco_sim.driver import SimConfig, sim_hardware
-    from drivers.mujoco_sim.perturbations import get_perturbation
-    from robots.workspace import load_workspace
+    from lfp_baxter.drivers.mujoco_sim.driver import SimConfig, sim_hardware
+    from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
+    from lfp_baxter.robots.workspace import load_workspace
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     sim = SimConfig(perturbation=args.perturb)

@@ -1,5 +1,5 @@
 """How often a topic's messages come, as ``rostopic hz`` says, counting distinct header stamps:
-``python -m drivers.baxter_ros.topic_rate /robot/joint_states 5`` prints one JSON line.
+``python -m lfp_baxter.drivers.baxter_ros.topic_rate /robot/joint_states 5`` prints one JSON line.
 
 A node of its own (rospy allows one per process), on the master ``ROS_MASTER_URI`` names.
 """
@@ -11,7 +11,7 @@ import sys
 import threading
 import time
 
-from drivers.baxter_ros.ros_python import import_ros
+from lfp_baxter.drivers.baxter_ros.ros_python import import_ros
 
 __all__ = ["main", "measure_rate"]
 
@@ -47,7 +47,7 @@ def measure_rate(topic: str, seconds: float, message_type=None) -> dict:
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 2:
-        print("usage: python -m drivers.baxter_ros.topic_rate TOPIC SECONDS", file=sys.stderr)
+        print("usage: python -m lfp_baxter.drivers.baxter_ros.topic_rate TOPIC SECONDS", file=sys.stderr)
         return 2
     print(json.dumps(measure_rate(args[0], float(args[1]))), flush=True)
     return 0

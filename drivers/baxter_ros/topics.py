@@ -1,7 +1,7 @@
 """Baxter's ROS interface as this stack uses it: topic names, rates and the robot's own rules.
 
-One place for both sides: the bridge's hardware (``drivers.baxter_ros.hardware``) and the
-stand-in that plays the robot on a real ROS master (``drivers.baxter_ros.stand_in``). The names
+One place for both sides: the bridge's hardware (``lfp_baxter.drivers.baxter_ros.hardware``) and the
+stand-in that plays the robot on a real ROS master (``lfp_baxter.drivers.baxter_ros.stand_in``). The names
 are the Baxter SDK's (baxter_interface); the camera is an external overhead camera's driver.
 """
 

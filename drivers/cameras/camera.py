@@ -1,6 +1,6 @@
 """A camera the robot's frames can come from instead of its own: what every camera class offers.
 
-``read_latest(max_age_ms)`` gives the newest frame, or raises ``core.errors.StaleFrameError`` when
+``read_latest(max_age_ms)`` gives the newest frame, or raises ``lfp_baxter.core.errors.StaleFrameError`` when
 that frame is older than the caller accepts: never old data passed off as new. Frames are RGB,
 H x W x 3 uint8, stamped with the time they were grabbed on ``time.monotonic()``'s clock (whoever
 pairs them with a robot's state maps that onto the robot's clock: ``camera_override``).

@@ -1,7 +1,7 @@
 """Any ``Hardware`` with its camera replaced: the frames come from another camera.
 
-``CameraOverride(hardware, camera)`` is a ``drivers.hardware.Hardware`` whose ``camera_frame()``
-is the newest frame of ``camera`` (a ``drivers.cameras.Camera``: a USB camera over a real table, a
+``CameraOverride(hardware, camera)`` is a ``lfp_baxter.drivers.hardware.Hardware`` whose ``camera_frame()``
+is the newest frame of ``camera`` (a ``lfp_baxter.drivers.cameras.Camera``: a USB camera over a real table, a
 video file), stamped on the hardware's clock and paired with the hardware's joint state as it is
 read with it; everything else (joints, trajectories, gripper, stop, faults) is the wrapped
 hardware's. So ``GridArmDriver(CameraOverride(hw, cam))`` is a robot that sees through ``cam``, and
@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import time
 
-from core.errors import DriverError
-from drivers.cameras.camera import Camera
-from drivers.hardware import CameraFrame, Hardware
+from lfp_baxter.core.errors import DriverError
+from lfp_baxter.drivers.cameras.camera import Camera
+from lfp_baxter.drivers.hardware import CameraFrame, Hardware
 
 __all__ = ["DEFAULT_MAX_AGE_MS", "CameraOverride", "with_camera"]
 
-DEFAULT_MAX_AGE_MS = 500.0  # the protocol's frame age limit (drivers.zenoh_remote.conformance)
+DEFAULT_MAX_AGE_MS = 500.0  # the protocol's frame age limit (lfp_baxter.drivers.zenoh_remote.conformance)
 _NOT_OFFERED = frozenset({"empty_scene"})
 
 
@@ -38,11 +38,11 @@ class CameraOverride(Hardware):
     def __init__(self, hardware: Hardware, camera: Camera, size: tuple[int, int] | None = None,
                  max_age_ms: float = DEFAULT_MAX_AGE_MS) -> None:
         if not isinstance(hardware, Hardware):
-            raise TypeError(f"hardware must be a drivers.hardware.Hardware, got {type(hardware).__name__}")
+            raise TypeError(f"hardware must be a lfp_baxter.drivers.hardware.Hardware, got {type(hardware).__name__}")
         if not isinstance(camera, Camera):
-            raise TypeError(f"camera must be a drivers.cameras.Camera, got {type(camera).__name__}")
+            raise TypeError(f"camera must be a lfp_baxter.drivers.cameras.Camera, got {type(camera).__name__}")
         if size is None:
-            from robots.workspace import load_workspace
+            from lfp_baxter.robots.workspace import load_workspace
 
             cam = load_workspace().camera
             size = (cam.width, cam.height)
@@ -138,9 +138,9 @@ class CameraOverride(Hardware):
 
 def with_camera(hardware: Hardware, spec: str | None) -> Hardware:
     """``hardware`` seeing through the camera ``spec`` names (``usb:0``, ``video:PATH``; see
-    ``drivers.cameras.registry``), or ``hardware`` itself where ``spec`` is None."""
+    ``lfp_baxter.drivers.cameras.registry``), or ``hardware`` itself where ``spec`` is None."""
     if spec is None:
         return hardware
-    from drivers.cameras.registry import open_camera
+    from lfp_baxter.drivers.cameras.registry import open_camera
 
     return CameraOverride(hardware, open_camera(spec))

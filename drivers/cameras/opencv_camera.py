@@ -17,8 +17,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from core.errors import DriverError, StaleFrameError
-from drivers.cameras.camera import Camera, CameraImage
+from lfp_baxter.core.errors import DriverError, StaleFrameError
+from lfp_baxter.drivers.cameras.camera import Camera, CameraImage
 
 __all__ = ["OpenCvCamera"]
 

@@ -6,6 +6,6 @@ import os
 # project installs. A user with another setup (osmesa, glfw) sets MUJOCO_GL themselves.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from drivers.mujoco_sim.driver import MujocoSimDriver, SimConfig  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim.driver import MujocoSimDriver, SimConfig  # noqa: E402
 
 __all__ = ["MujocoSimDriver", "SimConfig"]

@@ -1,7 +1,7 @@
 """The overhead camera of the simulation: offscreen MuJoCo renders of chosen geom groups.
 
 ``View.CAMERA`` is what a real camera would see: everything, the robot included. The robot's
-images are made from it by model-based arm removal (``calibration.arm_removal``), as on the real
+images are made from it by model-based arm removal (``lfp_baxter.calibration.perception.arm_removal``), as on the real
 robot. ``View.WITHOUT_ROBOT`` hides the robot in the renderer: the test oracle for that removal,
 and the quick look the planner takes to check that the arm leaves the puck in view.
 """
@@ -16,7 +16,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from robots.scene import GROUP_HUMAN, GROUP_ROBOT, GROUP_WORLD, Scene
+from lfp_baxter.robots.scene import GROUP_HUMAN, GROUP_ROBOT, GROUP_WORLD, Scene
 
 
 class View(str, enum.Enum):
@@ -147,9 +147,9 @@ class SimCamera:
 
 def render_empty_table(workspace, edit=None) -> np.ndarray:
     """The camera's antialiased image of ``workspace``'s scene (``edit``: a scene edit, as
-    ``robots.scene.build_scene`` takes) with the robot hidden and the puck and the human out of
+    ``lfp_baxter.robots.scene.build_scene`` takes) with the robot hidden and the puck and the human out of
     view: the empty grid as calibration sees it, for benches and tests of calibration."""
-    from robots.scene import build_scene
+    from lfp_baxter.robots.scene import build_scene
 
     scene = build_scene(workspace, edit=edit)
     data = mujoco.MjData(scene.model)

@@ -2,8 +2,8 @@
 
 By default a grid action is a real pick-and-place of the right arm: gripper waypoints solved by
 mink IK, joined by ruckig jerk-limited trajectories, tracked by position servos in MuJoCo physics
-(``drivers.mujoco_sim.hardware``), closed through the camera as on every backend
-(``drivers.grid_arm_driver``). ``SimConfig(motion="kinematic")`` instead places the puck directly,
+(``lfp_baxter.drivers.mujoco_sim.hardware``), closed through the camera as on every backend
+(``lfp_baxter.drivers.grid_arm.driver``). ``SimConfig(motion="kinematic")`` instead places the puck directly,
 with no arm motion: a fast mode for experiments only.
 
 The robot's images are made as on the real robot: the camera's frame (robot and all) has the arm
@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.grid import Cell
-from drivers.grid_arm_driver import GridArmConfig, GridArmDriver
-from drivers.mujoco_sim.camera import View
-from drivers.mujoco_sim.hardware import MujocoHardware
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.drivers.grid_arm.driver import GridArmConfig, GridArmDriver
+from lfp_baxter.drivers.mujoco_sim.camera import View
+from lfp_baxter.drivers.mujoco_sim.hardware import MujocoHardware
 
 __all__ = ["ROBOT_IMAGES", "MujocoSimDriver", "SimConfig"]
 
@@ -40,7 +40,7 @@ class SimConfig(GridArmConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.perturbation is not None:
-            from drivers.mujoco_sim.perturbations import get_perturbation
+            from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
 
             get_perturbation(self.perturbation)  # an unknown name fails here, naming the known ones
         if self.robot_images not in ROBOT_IMAGES:
@@ -63,11 +63,11 @@ class MujocoSimDriver(GridArmDriver):
 
     def __init__(self, config: SimConfig | None = None) -> None:
         config = config or SimConfig()
-        from robots.workspace import load_workspace
+        from lfp_baxter.robots.workspace import load_workspace
 
         self.perturbation = None
         if config.perturbation is not None:
-            from drivers.mujoco_sim.perturbations import get_perturbation
+            from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
 
             self.perturbation = get_perturbation(config.perturbation)
         hardware = sim_hardware(config, load_workspace(config.workspace_file), self.perturbation)
@@ -82,7 +82,7 @@ class MujocoSimDriver(GridArmDriver):
 
     def human_demonstrator(self):
         """The simulated human who demonstrates in view of this robot's camera."""
-        from drivers.mujoco_sim.human import SimHumanDemonstrator
+        from lfp_baxter.drivers.mujoco_sim.human import SimHumanDemonstrator
 
         self._require_active()
         return SimHumanDemonstrator(self.hardware, self)

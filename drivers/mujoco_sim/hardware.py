@@ -24,14 +24,14 @@ from concurrent.futures import TimeoutError as FutureTimeout
 import mujoco
 import numpy as np
 
-from core.errors import CommandRefusedError, DriverError, DriverTimeoutError, MotionError
-from core.grid import GRID, Cell
-from core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
-from drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport, check_positive
-from drivers.motion.limits import arm_joint_limits
-from drivers.mujoco_sim.camera import SimCamera, View
-from robots.baxter import model as baxter
-from robots.scene import Scene, build_scene
+from lfp_baxter.core.errors import CommandRefusedError, DriverError, DriverTimeoutError, MotionError
+from lfp_baxter.core.grid import GRID, Cell
+from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
+from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport, check_positive
+from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
+from lfp_baxter.drivers.mujoco_sim.camera import SimCamera, View
+from lfp_baxter.robots.baxter import model as baxter
+from lfp_baxter.robots.scene import Scene, build_scene
 
 __all__ = ["MujocoHardware"]
 

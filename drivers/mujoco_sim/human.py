@@ -11,12 +11,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from core.robot import Demonstrator
-from core.errors import CommandRefusedError
-from drivers.mujoco_sim.camera import View
-from core.types import ActionOutcome, Observation
-from core.grid import Cell, HumanMove, parse_move
-from robots.human_arm import human_arm_pose
+from lfp_baxter.core.robot import Demonstrator
+from lfp_baxter.core.errors import CommandRefusedError
+from lfp_baxter.drivers.mujoco_sim.camera import View
+from lfp_baxter.core.types import ActionOutcome, Observation
+from lfp_baxter.core.grid import Cell, HumanMove, parse_move
+from lfp_baxter.robots.human_arm import human_arm_pose
 
 HUMAN_STEP_S = 1.0  # time a human takes for one move (only the timestamps see it)
 _PARKED = np.array([2.0, 0.0, -0.5])

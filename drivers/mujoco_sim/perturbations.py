@@ -55,9 +55,9 @@ import cv2
 import mujoco
 import numpy as np
 
-from core.grid import Cell
-from robots.scene import HUMAN_BODY
-from robots.workspace import CameraConfig, Workspace
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.robots.scene import HUMAN_BODY
+from lfp_baxter.robots.workspace import CameraConfig, Workspace
 
 WorldEdit = Callable[[Workspace], Workspace]
 SpecEdit = Callable[[mujoco.MjSpec, Workspace], None]

@@ -2,7 +2,7 @@
 
 ``SimHumanDemonstrator`` moves when the collector asks it to. A person at a real table does not:
 they move when they are ready, and a recorder must see it from the camera alone
-(``lfp.camera_demonstrations``). ``SelfTimedHuman`` is that person in the simulation: a thread
+(``lfp_baxter.lfp.datasets.camera_demonstrations``). ``SelfTimedHuman`` is that person in the simulation: a thread
 that walks the puck through a script of cells with timing of its own. For each cell of the script
 the hand comes in and takes the puck where it lies (``take_s``), carries it (halfway between the
 cells, ``carry_s``), holds it still on the new cell (``hold_s``), then draws back out of view,
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.grid import Cell
-from drivers.mujoco_sim.human import hold_puck_at, park_hand
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.drivers.mujoco_sim.human import hold_puck_at, park_hand
 
 __all__ = ["HumanTiming", "SelfTimedHuman"]
 

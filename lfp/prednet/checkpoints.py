@@ -16,9 +16,9 @@ import safetensors
 import safetensors.torch
 import torch
 
-from core.atomic_files import write_bytes_atomic
-from lfp.prednet.config import NORMALISATION, PredNetConfig
-from lfp.prednet.model import PredNet
+from lfp_baxter.core.atomic_files import write_bytes_atomic
+from lfp_baxter.lfp.prednet.config import NORMALISATION, PredNetConfig
+from lfp_baxter.lfp.prednet.model import PredNet
 
 CHECKPOINT_FORMAT_VERSION = 1
 

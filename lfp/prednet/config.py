@@ -62,7 +62,7 @@ class PredNetConfig:
     # ``action_channels = n`` every ConvLSTM input also gets n constant planes holding the
     # condition (a one-hot action), after the coordinate maps; every forward call then names it
     # (``actions [B, n]``). Every layer, not the bottom one only: a move of one cell is 4 pixels
-    # at 36 x 60, which only the upper layers' receptive fields span (lfp.action_conditional).
+    # at 36 x 60, which only the upper layers' receptive fields span (lfp_baxter.lfp.experimental.action_conditional).
     action_channels: int = 0
 
     def __post_init__(self) -> None:

@@ -1,4 +1,4 @@
-"""Building blocks of the inference passes (:mod:`lfp.prednet.readout`, :mod:`lfp.prednet.stateful`).
+"""Building blocks of the inference passes (:mod:`lfp_baxter.lfp.prednet.readout`, :mod:`lfp_baxter.lfp.prednet.stateful`).
 
 At 3-16-32 channels and 36 x 60 pixels a PredNet step costs more in per-operator overhead,
 layout changes and poorly vectorised small kernels than in arithmetic, so these blocks keep the

@@ -15,9 +15,9 @@ What is faithful to the reference (coxlab/prednet ``prednet.py``, ``kitti_train.
   ``A_{l+1} = maxpool2x2(relu(conv(E_l)))``; ``A_0`` is the frame scaled to [0, 1] ("rgb/255").
 * All states are zero at t = 0, so the output at t = 0 is the same blank prediction whatever the
   input; the output at step t predicts frame t from frames 0..t-1. Predicting the next frame from
-  a single image therefore takes two steps (:meth:`lfp.prednet.StatefulPredictor.predict_single`).
+  a single image therefore takes two steps (:meth:`lfp_baxter.lfp.prednet.StatefulPredictor.predict_single`).
 * The "error" output is the per-layer mean of the error units at each step; the training loss
-  (:func:`lfp.train.prednet_loss`) weights it by layer (default "L_0": (1, 0, ..., 0)) and by
+  (:func:`lfp_baxter.lfp.training.predictor.prednet_loss`) weights it by layer (default "L_0": (1, 0, ..., 0)) and by
   time (1/(nt-1) for t >= 1, 0 at t = 0), averaged over the batch, as ``kitti_train.py`` does.
 * Extrapolation (``extrap_start_time = k``): from step k on, the prediction output at the
   previous step is fed in place of the real frame (zeros before any step), exactly as the Keras
@@ -28,8 +28,8 @@ One deliberate difference, which does not change the computation: the A convolut
 ``2 * stack_sizes[l]`` input channels (the actual size of E_l); the Keras ``build`` sized it
 from ``R_stack_sizes``, which only agrees when both stacks are equal.
 
-This forward pass is what training runs; inference (:mod:`lfp.prednet.readout`,
-:mod:`lfp.prednet.stateful`) runs faster restructurings of it built from its weights.
+This forward pass is what training runs; inference (:mod:`lfp_baxter.lfp.prednet.readout`,
+:mod:`lfp_baxter.lfp.prednet.stateful`) runs faster restructurings of it built from its weights.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from lfp.prednet.config import NORMALISATION, PredNetConfig
+from lfp_baxter.lfp.prednet.config import NORMALISATION, PredNetConfig
 
 GATES = ("i", "f", "o", "c")
 

@@ -11,8 +11,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from lfp.prednet.config import PredNetConfig
-from lfp.prednet.kernels import (
+from lfp_baxter.lfp.prednet.config import PredNetConfig
+from lfp_baxter.lfp.prednet.kernels import (
     ConvBank,
     gate_affine,
     gate_layout,
@@ -20,7 +20,7 @@ from lfp.prednet.kernels import (
     max_pool_2x2,
     upsampled_conv_as_subpixel,
 )
-from lfp.prednet.model import GATES, PredNet, _TopDown
+from lfp_baxter.lfp.prednet.model import GATES, PredNet, _TopDown
 
 
 def _readout_shape(config: PredNetConfig) -> PredNetConfig:
@@ -43,7 +43,7 @@ def _stacked_gates(model: PredNet, l: int) -> tuple[Tensor, Tensor]:
 def gate_constant(model: PredNet, l: int, r: Tensor | None, action: Tensor | None, dtype: torch.dtype) -> Tensor:
     """The share of layer l's gate pre-activations that is the same at every step: the bias and
     the taps on the constant inputs (the coordinate maps, the action planes) and, given ``r``, on
-    those R units; ``[1, 4R, h, w]``, with :func:`lfp.prednet.kernels.gate_affine` applied."""
+    those R units; ``[1, 4R, h, w]``, with :func:`lfp_baxter.lfp.prednet.kernels.gate_affine` applied."""
     config = model.config
     weight, bias = _stacked_gates(model, l)
     rows, e = config.r_stack_sizes[l], 2 * config.stack_sizes[l]
@@ -70,8 +70,8 @@ def gate_constant(model: PredNet, l: int, r: Tensor | None, action: Tensor | Non
 
 def gate_input_weights(model: PredNet, l: int) -> tuple[Tensor, Tensor, Tensor | None]:
     """Layer l's gate taps on R_l, on E_l and on the upsampled R_{l+1} (None on the top layer),
-    with :func:`lfp.prednet.kernels.gate_affine`'s scale; the last in its sub-pixel form
-    (:func:`lfp.prednet.kernels.upsampled_conv_as_subpixel`)."""
+    with :func:`lfp_baxter.lfp.prednet.kernels.gate_affine`'s scale; the last in its sub-pixel form
+    (:func:`lfp_baxter.lfp.prednet.kernels.upsampled_conv_as_subpixel`)."""
     config = model.config
     weight, _ = _stacked_gates(model, l)
     rows, e = config.r_stack_sizes[l], 2 * config.stack_sizes[l]
@@ -95,7 +95,7 @@ class SingleImageReadout:
       ``concat(R[0], E[0], upsampled R[1])`` where R[0] is one of those constants: convolution is
       linear in its input channels, so the R[0] channels' share (plus the bias) is a constant too
       and only E[0] and the upsampled R[1] are convolved per call, the latter at R[1]'s own
-      resolution (:func:`lfp.prednet.kernels.upsampled_conv_as_subpixel`).
+      resolution (:func:`lfp_baxter.lfp.prednet.kernels.upsampled_conv_as_subpixel`).
 
     Network k's channels form group k of every convolution (``groups=n``), so one pass gives all
     n predictions. The weights are copied at construction: later changes to the models do not

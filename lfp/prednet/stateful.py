@@ -10,9 +10,9 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from lfp.prednet.kernels import ConvBank, error_units, gate_layout, lstm_update, max_pool_2x2
-from lfp.prednet.model import PredNet
-from lfp.prednet.readout import SingleImageReadout, gate_constant, gate_input_weights
+from lfp_baxter.lfp.prednet.kernels import ConvBank, error_units, gate_layout, lstm_update, max_pool_2x2
+from lfp_baxter.lfp.prednet.model import PredNet
+from lfp_baxter.lfp.prednet.readout import SingleImageReadout, gate_constant, gate_input_weights
 
 
 class _Parameters:

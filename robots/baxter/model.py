@@ -1,7 +1,7 @@
 """Baxter as shipped by example-robot-data, made loadable by MuJoCo.
 
 MuJoCo reads neither COLLADA (.DAE) meshes nor ``package://`` paths, so the visual meshes are
-converted once to STL (trimesh + pycollada) into the cache folder (``robots.cache``) and the URDF is
+converted once to STL (trimesh + pycollada) into the cache folder (``lfp_baxter.robots.cache``) and the URDF is
 rewritten to point at them. The cache is regenerated whenever it is missing or was written by an
 older converter; it is never committed.
 
@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core.atomic_files import atomic_path, write_text_atomic
-from robots.cache import cache_dir
+from lfp_baxter.core.atomic_files import atomic_path, write_text_atomic
+from lfp_baxter.robots.cache import cache_dir
 
 RIGHT_ARM_JOINTS: tuple[str, ...] = tuple(
     f"right_{name}" for name in ("s0", "s1", "e0", "e1", "w0", "w1", "w2")

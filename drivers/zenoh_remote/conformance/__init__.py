@@ -27,12 +27,12 @@ checks share), the checks by concern (``streams``, ``refusals``, ``stopping``, `
 ``reconnection``, ``replies``), ``checks`` (the one list of them), ``runner`` and ``report``.
 """
 
-from drivers.zenoh_remote.conformance.address import parse_bridge_url
-from drivers.zenoh_remote.conformance.checks import CHECK_NAMES, CHECKS, GRIPPER_CHECKS, MOTION_CHECKS, Check
-from drivers.zenoh_remote.conformance.defaults import default_arm_limits, default_frame_size
-from drivers.zenoh_remote.conformance.report import CheckResult, format_row, format_table, table_header
-from drivers.zenoh_remote.conformance.runner import run_conformance
-from drivers.zenoh_remote.conformance.settings import Settings
+from lfp_baxter.drivers.zenoh_remote.conformance.address import parse_bridge_url
+from lfp_baxter.drivers.zenoh_remote.conformance.checks import CHECK_NAMES, CHECKS, GRIPPER_CHECKS, MOTION_CHECKS, Check
+from lfp_baxter.drivers.zenoh_remote.conformance.defaults import default_arm_limits, default_frame_size
+from lfp_baxter.drivers.zenoh_remote.conformance.report import CheckResult, format_row, format_table, table_header
+from lfp_baxter.drivers.zenoh_remote.conformance.runner import run_conformance
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import Settings
 
 __all__ = ["CHECKS", "CHECK_NAMES", "GRIPPER_CHECKS", "MOTION_CHECKS", "Check", "CheckResult", "Settings",
            "default_arm_limits", "default_frame_size", "format_row", "format_table", "parse_bridge_url",

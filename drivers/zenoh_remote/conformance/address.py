@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from core.driver_spec import ZenohSpec, parse_driver_spec
+from lfp_baxter.core.driver_spec import ZenohSpec, parse_driver_spec
 
 _EXPECTED = "expected zenoh://HOST:PORT[/ROBOT_ID][?config=FILE]"
 

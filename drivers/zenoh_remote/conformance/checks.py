@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
-from drivers.zenoh_remote.conformance import moving, pick_place, reconnection, refusals, replies, stopping, streams
-from drivers.zenoh_remote.conformance.kit import Kit, Outcome
-from drivers.zenoh_remote.conformance.settings import Settings
+from lfp_baxter.drivers.zenoh_remote.conformance import moving, pick_place, reconnection, refusals, replies, stopping, streams
+from lfp_baxter.drivers.zenoh_remote.conformance.kit import Kit, Outcome
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import Settings
 
 GROUPS = ("always", "motion", "gripper")
 

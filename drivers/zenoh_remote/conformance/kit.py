@@ -16,15 +16,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from core.driver_spec import ZenohSpec
-from core.errors import DriverTimeoutError, NotConnectedError, NotServedError
-from core.types import JointTrajectory
-from drivers.zenoh_remote import protocol
-from drivers.zenoh_remote.conformance.settings import MOTION_JOINT, STOP_TIMEOUT_S, Settings
-from drivers.zenoh_remote.transport import Arrived, BridgeLink, ZenohErrorReply, zenoh_config_of
+from lfp_baxter.core.driver_spec import ZenohSpec
+from lfp_baxter.core.errors import DriverTimeoutError, NotConnectedError, NotServedError
+from lfp_baxter.core.types import JointTrajectory
+from lfp_baxter.drivers.zenoh_remote.wire import protocol
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import MOTION_JOINT, STOP_TIMEOUT_S, Settings
+from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived, BridgeLink, ZenohErrorReply, zenoh_config_of
 
 if TYPE_CHECKING:
-    from drivers.motion.joint_planning import JointLimits
+    from lfp_baxter.drivers.grid_arm.motion.joint_planning import JointLimits
 
 STATE_HISTORY = 20_000  # joint states kept for the checks' windows: minutes at 50 Hz
 

@@ -15,11 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.zenoh_remote import protocol
-from drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
-from drivers.zenoh_remote.conformance.settings import CAMERA_TIMEOUT_S, MOTION_JOINT, STOP_TIMEOUT_S
-from drivers.zenoh_remote.conformance.stopping import start_motion
-from drivers.zenoh_remote.transport import Arrived
+from lfp_baxter.drivers.zenoh_remote.wire import protocol
+from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import CAMERA_TIMEOUT_S, MOTION_JOINT, STOP_TIMEOUT_S
+from lfp_baxter.drivers.zenoh_remote.conformance.stopping import start_motion
+from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived
 
 MOVING_AFTER_S = 0.1  # a real arm starts moving this soon after the reply: states counted from then
 

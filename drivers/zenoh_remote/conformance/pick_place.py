@@ -13,16 +13,16 @@ import time
 
 import numpy as np
 
-from core.types import JointTrajectory
-from drivers.zenoh_remote import protocol
-from drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
-from drivers.zenoh_remote.conformance.settings import (
+from lfp_baxter.core.types import JointTrajectory
+from lfp_baxter.drivers.zenoh_remote.wire import protocol
+from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import (
     GRIPPER_EVENT_S,
     GRIPPER_TIMEOUT_S,
     MOTION_JOINT,
     TRAJECTORY_TIMEOUT_S,
 )
-from drivers.zenoh_remote.conformance.stopping import stop_and_judge
+from lfp_baxter.drivers.zenoh_remote.conformance.stopping import stop_and_judge
 
 
 def start_pick_place(kit: Kit, toward_start: bool) -> tuple[str, tuple[JointTrajectory, ...], float, float]:

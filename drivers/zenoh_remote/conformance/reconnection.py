@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 
-from drivers.zenoh_remote import protocol
-from drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
-from drivers.zenoh_remote.conformance.settings import TRAJECTORY_TIMEOUT_S
+from lfp_baxter.drivers.zenoh_remote.wire import protocol
+from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import TRAJECTORY_TIMEOUT_S
 
 
 def reconnection(kit: Kit) -> Outcome:

@@ -21,10 +21,10 @@ import time
 
 import numpy as np
 
-from core.types import JointTrajectory
-from drivers.zenoh_remote import protocol
-from drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
-from drivers.zenoh_remote.conformance.settings import MOTION_JOINT, TRAJECTORY_TIMEOUT_S
+from lfp_baxter.core.types import JointTrajectory
+from lfp_baxter.drivers.zenoh_remote.wire import protocol
+from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import MOTION_JOINT, TRAJECTORY_TIMEOUT_S
 
 
 def expect_refusal(kit: Kit, payload: bytes, request_id: str | None, what: str, heartbeats: bool = True,

@@ -5,15 +5,15 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
-from drivers.zenoh_remote.conformance.address import parse_bridge_url
-from drivers.zenoh_remote.conformance.checks import Check, select
-from drivers.zenoh_remote.conformance.defaults import default_arm_limits, default_frame_size
-from drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
-from drivers.zenoh_remote.conformance.report import CheckResult
-from drivers.zenoh_remote.conformance.settings import Settings
+from lfp_baxter.drivers.zenoh_remote.conformance.address import parse_bridge_url
+from lfp_baxter.drivers.zenoh_remote.conformance.checks import Check, select
+from lfp_baxter.drivers.zenoh_remote.conformance.defaults import default_arm_limits, default_frame_size
+from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
+from lfp_baxter.drivers.zenoh_remote.conformance.report import CheckResult
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import Settings
 
 if TYPE_CHECKING:
-    from drivers.motion.joint_planning import JointLimits
+    from lfp_baxter.drivers.grid_arm.motion.joint_planning import JointLimits
 
 
 def run_conformance(

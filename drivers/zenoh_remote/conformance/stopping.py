@@ -11,11 +11,11 @@ import time
 
 import numpy as np
 
-from core.types import JointTrajectory
-from drivers.zenoh_remote import protocol
-from drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
-from drivers.zenoh_remote.conformance.refusals import expect_refusal
-from drivers.zenoh_remote.conformance.settings import MOTION_JOINT, STOP_TIMEOUT_S, TRAJECTORY_TIMEOUT_S
+from lfp_baxter.core.types import JointTrajectory
+from lfp_baxter.drivers.zenoh_remote.wire import protocol
+from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
+from lfp_baxter.drivers.zenoh_remote.conformance.refusals import expect_refusal
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import MOTION_JOINT, STOP_TIMEOUT_S, TRAJECTORY_TIMEOUT_S
 
 
 def refuse_without_heartbeat(kit: Kit) -> Outcome:

@@ -1,0 +1,369 @@
+"""Where the puck is on the table, from one of the robot's images and the camera calibration.
+
+The image is what a driver's ``observe()`` gives: the overhead frame with the robot removed and
+lens distortion undone, so the scene differs from the empty background only where something lies
+on the table. The method, and why:
+
+1. **Different from the background, relative to its brightness.** Frame and background are
+   box-filtered (3 x 3: a camera's noise drops threefold, edges stay put), and a pixel is a
+   candidate if its colour differs from the background's at that pixel, summed over the
+   channels, by more than ``min_contrast`` of the background's own brightness there. The ratio
+   holds in a dimmer or brighter room (the background is taken in the same light, so both
+   scale together) and on a speckled table (the speckle is in the background too). It is a
+   colour difference, not a darkness test: a mid-grey puck on the brown table is brighter than
+   it in blue and darker in red, and only the difference sees it. What merely differs (a
+   lighting drift, a region the parked arm covered) is left to the shape test. Only the table's
+   outline in the image is searched. The candidates are closed (a 5 x 5 disc) before they are
+   traced: where a puck covers a white grid line, the box-filtered background there mixes line
+   and table, and that mix can match a grey puck's own colour, so a strip 2-4 px wide through
+   the puck would fall below the threshold and split it into two blobs, each too small for a
+   puck. The per-pixel threshold is made once from the background, so a frame costs a box
+   filter, a difference, a channel sum, one comparison, one close and one pass of outer-contour
+   tracing (each outer contour is one 8-connected blob; labelling every pixel of the frame would
+   cost ten times as much). **A noisy camera raises the threshold:** in a dim room, on a dark
+   table, the camera's noise alone can exceed that share of the background's brightness, and
+   the close joins the noisy pixels into puck-sized blobs (a dark-wood table at sigma 11 gave
+   three "pucks"). So each frame's noise is measured where it shows, in its difference from the
+   background (what lies on the table covers a few per cent of it; the table's own texture
+   cancels): sigma ~ 1.48 x the median absolute difference, background's noise included; no
+   difference counts below ``NOISE_MARGIN`` sigma (about five standard deviations of the
+   box-filtered, channel-summed difference that noise alone gives). A clean camera's frames
+   differ from their background by less than a grey level, and then nothing changes.
+2. **Sub-pixel coverage.** In a small patch around a blob each pixel's contrast (as in 1, on
+   the unfiltered frame unless noise shows beyond the blob) is turned into how much of it the
+   puck covers: from the patch's own floor (the median contrast beyond the blob: what noise
+   alone gives) to the contrast the puck's colour (the blob's median) would have against the
+   background at that pixel, clipped to 0..1 (an edge pixel mixes puck and background
+   linearly, so its contrast grows with the covered share; against a white line the full
+   contrast is not what it is against the table). A puck's silhouette is convex: inside the
+   convex hull of what it covers at least half of, every pixel counts as covered (a grey
+   puck's lit side passes through the table's own shade). The weighted centroid is the blob's
+   centre, the weighted sum its area: a blurred or antialiased edge shifts neither by more
+   than its own share.
+3. **The puck measured.** The puck's size is not taken on trust: the camera model projects the
+   cylinder (top and bottom discs, their convex hull) at the estimate, and its radius is fitted
+   until the model's area is the blob's (the perspective across the table included); the
+   measured diameter is reported. A blob measured at ``min_size``..``max_size`` of the nominal
+   diameter is a candidate. Each frame is measured afresh, nothing is kept: a puck exchanged for
+   another, or one sighting of a puck partly hidden, changes no later answer.
+4. **Back to the table, bias removed.** The centroid is mapped through the homography of the
+   plane of the puck's top face (``table_top_z + puck_height``). Seen obliquely, the silhouette is
+   the top face plus the side of the cylinder that faces the camera, so its centroid lies
+   nearer the image centre than the top face's centre (up to ~1 px at the table's edge), and the
+   top face's projection is not centred on it either. The cylinder model (of the measured
+   radius) is projected at the estimate, the model silhouette's centroid is mapped back through
+   the same homography, and the estimate is moved by the difference; twice is enough (the bias
+   changes by far less than a pixel across a puck's width).
+5. **How puck-like.** ``confidence`` is the intersection over union of the blob (its pixels at
+   least half covered) and the model silhouette of the measured size at the final estimate:
+   0.82-0.98 for a whole puck in the sim, 80-120 % of the nominal size, shades from black to
+   mid-grey, dim or bright light, noise or blur (docs/results/puck_locator.md); below
+   ``min_confidence`` for a puck with one half hidden, whose area is that of a disc ~0.7 of the
+   nominal, too small in any case; low for any other shape. A candidate at or above
+   ``min_confidence`` is a puck.
+
+One puck gives "found"; two or more give "ambiguous" (all of them in ``candidates``, no
+position); none gives "none". A puck partly hidden (say half of it painted over with the
+background, as arm removal does where the arm covers it) is a blob too small or of the wrong
+shape for a puck: it gives "none", its size and confidence in ``detail`` and ``confidence``,
+never a position biased towards its visible part. Nothing here reads simulator state: the image,
+the calibration and the workspace's nominal geometry (puck size, table height, grid) are all it
+uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration
+from lfp_baxter.calibration.camera.camera_info import CameraInfo
+from lfp_baxter.calibration.camera.camera_pose import project
+from lfp_baxter.calibration.camera.table_view import table_homography, undistort
+from lfp_baxter.core.grid import Cell
+
+SIGHTING_STATUSES = ("found", "none", "ambiguous")
+_MIN_LEVELS = 8  # summed grey levels: the least difference that counts, however dark the background
+_NOISY = 0.02  # a median contrast beyond a blob above this is noise: measure on the filtered frame
+_JOIN_PX = 2  # the close's radius: bridges a gap up to 4 px (a white line under the puck, box-filtered)
+_RING_PX = 2  # how far around a blob its edge pixels are looked for
+_RADIUS_ITERATIONS = 3  # the radius fit's fixed point converges to < 0.1 % in three
+NOISE_MARGIN = 3.0  # x the frame-background difference's sigma: the least difference that counts
+_NOISE_SAMPLES = 20000  # table pixels the noise is measured on (evenly spread), of ~150 000
+
+
+@dataclass(frozen=True)
+class PuckSighting:
+    """What one image says about the puck. "none" and "ambiguous" are answers, not errors."""
+
+    status: str  # one of SIGHTING_STATUSES
+    position_xy: np.ndarray | None  # the top face's centre, base frame, metres (None unless found)
+    cell: Cell | None  # nearest cell (may lie off the grid: ``Grid.contains`` tells); None unless found
+    confidence: float  # 0..1, blob vs the model silhouette (IoU); see ``PuckLocator.locate``
+    candidates: tuple[np.ndarray, ...]  # xy of every puck-sized blob (>= 2 when ambiguous)
+    detail: str  # one line for a human: blob sizes, why none or ambiguous
+    diameter_m: float | None = None  # the found puck's measured diameter (None unless found)
+
+    def __post_init__(self) -> None:
+        if self.status not in SIGHTING_STATUSES:
+            raise ValueError(f"unknown sighting status {self.status!r}; expected one of {SIGHTING_STATUSES}")
+        if (self.status == "found") != (self.position_xy is not None and self.cell is not None):
+            raise ValueError("a sighting has a position and a cell exactly when its status is 'found'")
+
+    @property
+    def found(self) -> bool:
+        return self.status == "found"
+
+    def as_dict(self) -> dict:
+        """JSON-able (lists and floats), e.g. for an ``ActionOutcome.detail``."""
+        return {
+            "status": self.status,
+            "position_xy": None if self.position_xy is None else [float(v) for v in self.position_xy],
+            "cell": None if self.cell is None else self.cell.as_list(),
+            "confidence": float(self.confidence),
+            "diameter_m": None if self.diameter_m is None else float(self.diameter_m),
+            "candidates": [[float(v) for v in xy] for xy in self.candidates],
+            "detail": self.detail,
+        }
+
+
+@dataclass(frozen=True)
+class _Blob:
+    area_px: float  # coverage-weighted
+    expected_px: float  # the nominal model silhouette's area at this place
+    xy: np.ndarray  # refined top-face centre, metres
+    diameter_m: float  # measured: the model's radius fitted to the blob's area
+    size: float  # diameter_m as a share of the nominal diameter
+    confidence: float  # IoU with the model silhouette of the measured size at xy
+
+    @property
+    def area_ratio(self) -> float:
+        return self.area_px / self.expected_px
+
+    def describe(self) -> str:
+        return (f"{self.area_px:.0f} px ({self.area_ratio:.2f} of a nominal puck), diameter "
+                f"{self.diameter_m * 1000:.1f} mm ({self.size:.2f} of nominal) at "
+                f"({self.xy[0]:.3f}, {self.xy[1]:.3f}) m, IoU {self.confidence:.2f}")
+
+
+class PuckLocator:
+    """Finds the puck in the robot's images of one calibrated camera (see the module docstring)."""
+
+    def __init__(self, calibration: CameraCalibration, workspace, *, min_contrast: float = 0.09,
+                 min_size: float = 0.75, max_size: float = 1.3, min_confidence: float = 0.8,
+                 refine_iterations: int = 2, outline_points: int = 32) -> None:
+        if not 0.0 < min_contrast < 1.0:
+            raise ValueError(f"min_contrast must lie in (0, 1) (a share of the background), got {min_contrast!r}")
+        if not 0.0 < min_size < 1.0 < max_size:
+            raise ValueError(f"need 0 < min_size < 1 < max_size (diameters as shares of the nominal), "
+                             f"got {min_size!r}, {max_size!r}")
+        if not 0.0 < min_confidence <= 1.0:
+            raise ValueError(f"min_confidence must lie in (0, 1], got {min_confidence!r}")
+        if int(refine_iterations) != refine_iterations or refine_iterations < 0 or outline_points < 8:
+            raise ValueError("refine_iterations must be a whole number >= 0 and outline_points >= 8")
+        info = calibration.info
+        self.calibration = calibration
+        self.workspace = workspace
+        self.shape = (info.height, info.width, 3)
+        self.min_size, self.max_size = float(min_size), float(max_size)
+        self.min_confidence = float(min_confidence)
+        self.refine_iterations = int(refine_iterations)
+        self.radius = workspace.puck_diameter / 2.0  # nominal: what the puck is measured against
+        self.bottom_z = workspace.table_top_z
+        self.top_z = workspace.table_top_z + workspace.puck_height
+        # The images are undistorted: a pinhole with the calibrated K projects into them.
+        self._ideal = CameraInfo(width=info.width, height=info.height, K=info.K, camera_name=info.camera_name)
+        self._K = info.K
+        self._r_optical_from_base = calibration.pose.rotation_base_from_optical.T
+        self._position = calibration.pose.position
+        self._from_top = np.linalg.inv(table_homography(info, calibration.pose, self.top_z))
+        angles = np.linspace(0.0, 2.0 * np.pi, int(outline_points), endpoint=False)
+        self._unit_circle = np.column_stack([np.cos(angles), np.sin(angles)])
+
+        # Frames and background are compared after the same 3 x 3 box filter: a camera's pixel
+        # noise drops threefold, and an edge stays where it was (the filter is symmetric).
+        raw = undistort(info, calibration.background)
+        background = cv2.blur(raw, (3, 3))
+        self._background = background
+        self._raw_background = raw.astype(np.float32)
+        self._raw_inv_level = 1.0 / np.maximum(raw.sum(axis=2, dtype=np.float32), 1.0)
+        level = background.sum(axis=2, dtype=np.float32)  # the background's brightness, 0..765
+        self._inv_level = 1.0 / np.maximum(level, 1.0)
+        table = np.zeros(level.shape, np.uint8)
+        outline = project(self._ideal, calibration.pose, workspace.table_top_corners())
+        cv2.fillPoly(table, [np.round(outline).astype(np.int32)], 1)
+        # changed: the summed channel difference above min_contrast of the background's own
+        # brightness (and a few grey levels, for a background near black); never off the table
+        threshold = np.clip(np.ceil(np.maximum(level * min_contrast, _MIN_LEVELS)), 0, 254)
+        self._threshold = np.where(table > 0, threshold, 255).astype(np.uint8)
+        # The table pixels each frame's noise is measured on: an even spread, cheap to take.
+        on_table = np.flatnonzero(table.ravel())
+        self._noise_pixels = on_table[np.linspace(0, len(on_table) - 1, min(_NOISE_SAMPLES, len(on_table))).astype(int)]
+        self._noise_background = raw.reshape(-1, 3)[self._noise_pixels].astype(np.int16)
+        self._expected_px = self._silhouette(workspace.grid_centre_xy)[1]
+        self._noise_px = 0.15 * self._expected_px  # smaller blobs are not worth a word
+        self._join = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _JOIN_PX + 1, 2 * _JOIN_PX + 1))
+        self._cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+        self._ring = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _RING_PX + 1, 2 * _RING_PX + 1))
+
+    # -- the camera model of the puck ------------------------------------------------------------
+    def _silhouette(self, xy, radius: float | None = None) -> tuple[np.ndarray, float, np.ndarray]:
+        """The model puck (``radius``, default the nominal) at ``xy``: its image outline (convex
+        polygon, N x 2), area (px^2), centroid."""
+        rim = self._unit_circle * (self.radius if radius is None else radius) + np.asarray(xy, dtype=float)[:2]
+        n = len(rim)
+        points = np.empty((2 * n, 3))
+        points[:n, :2], points[n:, :2] = rim, rim
+        points[:n, 2], points[n:, 2] = self.top_z, self.bottom_z
+        in_camera = (points - self._position) @ self._r_optical_from_base.T
+        pixels = (in_camera / in_camera[:, 2:3]) @ self._K.T
+        hull = cv2.convexHull(pixels[:, :2].astype(np.float32)).reshape(-1, 2)
+        m = cv2.moments(hull)
+        return hull, m["m00"], np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+
+    @property
+    def puck_px(self) -> float:
+        """A whole puck's area in the image (px, the nominal puck at the grid's centre)."""
+        return float(self._expected_px)
+
+    def _to_top_plane(self, uv) -> np.ndarray:
+        p = self._from_top @ np.array([uv[0], uv[1], 1.0])
+        return p[:2] / p[2]
+
+    # -- one frame -------------------------------------------------------------------------------
+    def locate(self, image: np.ndarray) -> PuckSighting:
+        """The puck in one robot image (``observe().image``: arm removed, undistorted).
+
+        ``confidence`` is the found puck's IoU with the model silhouette of its measured size;
+        when ambiguous, the best of the puck-like blobs'; when none, the most puck-like blob's
+        (0 with no blob).
+        """
+        self._check(image)
+        blurred = cv2.blur(image, (3, 3))
+        diff = cv2.absdiff(blurred, self._background)
+        red, green, blue = cv2.split(diff)
+        total = cv2.add(cv2.add(red, green), blue)  # summed over the channels, saturating at 255
+        threshold = self._threshold
+        noise_floor = self.noise_floor(image)
+        if noise_floor > _MIN_LEVELS:  # a noisy camera (see the module docstring)
+            threshold = cv2.max(threshold, min(int(np.ceil(noise_floor)), 254))
+        changed = cv2.compare(total, threshold, cv2.CMP_GT)
+        # Rejoin a puck split by a grid line under it (see the module docstring); two pucks lie
+        # far further apart than the close bridges.
+        joined = cv2.morphologyEx(changed, cv2.MORPH_CLOSE, self._join)
+        # Each outer contour is one 8-connected blob; far cheaper than labelling the whole frame.
+        contours, _ = cv2.findContours(joined, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        blobs = [blob for contour in contours if (blob := self._measure(image, changed, contour)) is not None]
+        sized = [b for b in blobs if self.min_size <= b.size <= self.max_size]
+        pucks = [b for b in sized if b.confidence >= self.min_confidence]
+        candidates = tuple(b.xy for b in sized)
+        if len(pucks) == 1:
+            puck = pucks[0]
+            cell, _ = self.workspace.nearest_cell(puck.xy)
+            where = "" if self.workspace.grid.contains(cell) else " (off the grid)"
+            others = len(blobs) - 1
+            return PuckSighting("found", puck.xy, cell, puck.confidence, candidates,
+                                f"puck in cell {cell}{where}: {puck.describe()}; "
+                                f"{others} other blob{'s' * (others != 1)}", diameter_m=puck.diameter_m)
+        if pucks:
+            return PuckSighting("ambiguous", None, None, max(b.confidence for b in pucks), candidates,
+                                f"{len(pucks)} puck-like blobs: " + "; ".join(b.describe() for b in pucks))
+        if not blobs:
+            return PuckSighting("none", None, None, 0.0, candidates,
+                                f"no dark blob, nor any other change from the background, on the table "
+                                f"(a puck covers ~{self._expected_px:.0f} px)")
+        best = max(blobs, key=lambda b: b.confidence)
+        why = ("too small: partly hidden?" if best.size < self.min_size else
+               "too large: not one puck" if best.size > self.max_size else "not a puck's shape")
+        return PuckSighting("none", None, None, best.confidence, candidates,
+                            f"no puck-like blob among {len(blobs)} blob{'s' * (len(blobs) != 1)}; "
+                            f"most puck-like: {best.describe()} ({why})")
+
+    def noise_sigma(self, image: np.ndarray) -> float:
+        """The camera noise's sigma (grey levels) in ``image``'s difference from the background,
+        the background's own noise included: 1.48 x the median absolute difference over an even
+        spread of the table's pixels (a puck, a hand cover too few of them to move the median)."""
+        seen = image.reshape(-1, 3)[self._noise_pixels].astype(np.int16)
+        return 1.4826 * float(np.median(np.abs(seen - self._noise_background)))
+
+    def noise_floor(self, image: np.ndarray) -> float:
+        """The least summed channel difference that counts in ``image`` for its noise alone."""
+        return NOISE_MARGIN * self.noise_sigma(image)
+
+    def _check(self, image) -> None:
+        if not isinstance(image, np.ndarray):
+            raise ValueError(f"expected the camera's image as a numpy array, got {type(image).__name__}")
+        if image.shape != self.shape or image.dtype != np.uint8:
+            raise ValueError(f"expected the camera's {self.shape[0]} x {self.shape[1]} x 3 uint8 RGB image "
+                             f"(arm removed, undistorted), got shape {image.shape} dtype {image.dtype}")
+
+    def _measure(self, image: np.ndarray, changed: np.ndarray, contour: np.ndarray) -> _Blob | None:
+        """The blob inside ``contour``, measured and compared with the model; None if it is noise."""
+        x, y, w, h = cv2.boundingRect(contour)
+        if w * h < self._noise_px:
+            return None
+        pad = _RING_PX + 3  # room for the edge pixels below the threshold, and background beyond
+        x0, y0 = max(x - pad, 0), max(y - pad, 0)
+        x1, y1 = min(x + w + pad, changed.shape[1]), min(y + h + pad, changed.shape[0])
+        filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.drawContours(filled, [contour], 0, 1, thickness=cv2.FILLED, offset=(-x0, -y0))
+        blob = filled & changed[y0:y1, x0:x1]  # (0 or 1) the contour's holes are not the blob's
+        inside = blob > 0
+        if np.count_nonzero(inside) < self._noise_px:
+            return None
+        # contrast: the summed channel difference as a share of the background's brightness
+        # Measured on the frame itself, where it is clean: the box filter would mix a white line's
+        # edge with the table. Where noise shows beyond the blob, on the box-filtered frame.
+        near = cv2.dilate(blob, self._ring)
+        for filtered in (False, True):
+            if filtered:
+                patch = cv2.blur(image[y0:y1, x0:x1], (3, 3)).astype(np.float32)
+                background = self._background[y0:y1, x0:x1].astype(np.float32)
+                inv_level = self._inv_level[y0:y1, x0:x1]
+            else:
+                patch = image[y0:y1, x0:x1].astype(np.float32)
+                background = self._raw_background[y0:y1, x0:x1]
+                inv_level = self._raw_inv_level[y0:y1, x0:x1]
+            contrast = np.abs(patch - background).sum(axis=2) * inv_level
+            beyond = contrast[near == 0]
+            floor = float(np.median(beyond)) if beyond.size >= 8 else 0.0  # what noise alone gives here
+            if floor <= _NOISY:
+                break
+        # The contrast the puck would have at each pixel, from its own colour (the blob's median)
+        # and the background there: against a white line it is not what it is against the table.
+        colour = np.median(patch[inside], axis=0)
+        full = np.abs(background - colour).sum(axis=2) * inv_level
+        full = np.maximum(full - floor, max(0.25 * float(np.median(full[inside])), 1e-3))
+        # how much of each pixel the puck covers: its contrast grows linearly with the covered share
+        coverage = np.clip((contrast - floor) / full, 0.0, 1.0)
+        coverage *= near > 0
+        # A puck's silhouette is convex: within the convex hull of what it covers at least half
+        # of, it covers every pixel, even where a shade of its lit side happens to match the
+        # table (a grey puck's side passes through the table's brightness, which blur widens).
+        seen = np.zeros_like(blob)
+        half = cv2.findNonZero((coverage >= 0.5).view(np.uint8))
+        if half is None:
+            return None
+        cv2.fillConvexPoly(seen, cv2.convexHull(half), 1)
+        coverage[cv2.erode(seen, self._cross) > 0] = 1.0
+        m = cv2.moments(coverage)
+        area = m["m00"]
+        observed = np.array([x0 + m["m10"] / area, y0 + m["m01"] / area])
+        # The estimate moves until the model silhouette's centroid lands where the blob's is, and
+        # the model's radius until its area is the blob's (the side's share makes it a fixed point).
+        target = self._to_top_plane(observed)
+        xy, radius = target.copy(), self.radius
+        for i in range(max(self.refine_iterations, _RADIUS_ITERATIONS)):
+            _, model_px, centroid = self._silhouette(xy, radius)
+            if i < self.refine_iterations:
+                xy = xy + target - self._to_top_plane(centroid)
+            radius = float(np.clip(radius * np.sqrt(area / model_px), 0.5 * self.radius, 1.5 * self.radius))
+        outline, _, _ = self._silhouette(xy, radius)
+        model = np.zeros_like(blob)
+        cv2.fillPoly(model, [np.round((outline - [x0, y0]) * 256).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=8)
+        union = np.count_nonzero(model | seen)
+        iou = np.count_nonzero(model & seen) / union if union else 0.0
+        expected_px = self._silhouette(xy)[1]
+        return _Blob(float(area), expected_px, xy, 2.0 * radius, 2.0 * radius / (2.0 * self.radius), float(iou))

@@ -1,0 +1,102 @@
+"""Inverse kinematics of Baxter's arm with mink (daqp QP solver).
+
+Targets are gripper positions with the gripper pointing straight down (a top grasp). What was
+learnt bringing mink up on this arm shapes this: IK starts from a bent posture (from q = 0 it sticks at joint
+limits), a light posture task keeps solutions near the untucked pose (costs >= 1e-2 bias the
+result by millimetres), limits are passed by keyword, and a warm start that fails falls back to
+a cold start from the posture.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mink
+import mujoco
+import numpy as np
+
+from lfp_baxter.core.errors import MotionError
+
+#: Gripper frame pointing down, its x axis toward the robot (base -x): the untucked pose's yaw.
+TOP_GRASP_ROTATION = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+@dataclass(frozen=True)
+class IKSettings:
+    position_tolerance_m: float = 5e-4
+    orientation_tolerance_rad: float = np.radians(0.5)
+    max_iterations: int = 60
+    posture_cost: float = 1e-3
+    damping: float = 1e-3
+    limit_margin_rad: float = 0.02  # keep solutions this far inside the joint limits
+
+
+class ArmIK:
+    """Solves for the arm's joint angles that put ``frame`` at a pose.
+
+    ``model`` must contain only the arm's joints (see ``lfp_baxter.robots.baxter.model.load_arm_model``).
+    """
+
+    def __init__(self, model: mujoco.MjModel, posture: np.ndarray, frame: str = "right_gripper",
+                 settings: IKSettings | None = None) -> None:
+        self.model = model
+        self.settings = settings or IKSettings()
+        self.posture = np.asarray(posture, dtype=float)
+        if self.posture.shape != (model.nq,):
+            raise ValueError(f"posture must have {model.nq} joints, got {self.posture.shape}")
+        self.frame = frame
+        self.lower = model.jnt_range[:, 0] + self.settings.limit_margin_rad
+        self.upper = model.jnt_range[:, 1] - self.settings.limit_margin_rad
+        self._configuration = mink.Configuration(model)
+        self._frame_task = mink.FrameTask(frame_name=frame, frame_type="body",
+                                          position_cost=1.0, orientation_cost=1.0)
+        self._posture_task = mink.PostureTask(model, cost=self.settings.posture_cost)
+        self._posture_task.set_target(self.posture)
+        self._limits = [mink.ConfigurationLimit(model, min_distance_from_limits=self.settings.limit_margin_rad)]
+
+    def forward(self, q: np.ndarray) -> mink.SE3:
+        self._configuration.update(np.asarray(q, dtype=float))
+        return self._configuration.get_transform_frame_to_world(self.frame, "body")
+
+    def solve(self, position, rotation: np.ndarray = TOP_GRASP_ROTATION,
+              seed: np.ndarray | None = None) -> np.ndarray:
+        """Joint angles reaching ``position`` with ``rotation``; raises MotionError if none."""
+        position = np.asarray(position, dtype=float)
+        if position.shape != (3,) or not np.all(np.isfinite(position)):
+            raise MotionError(f"IK target must be 3 finite numbers, got {position!r}")
+        target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rotation), position)
+        self._frame_task.set_target(target)
+        seeds = [self.posture] if seed is None else [np.asarray(seed, dtype=float), self.posture]
+        best = None
+        for start in seeds:
+            q, position_error, angle_error = self._iterate(np.clip(start, self.lower, self.upper), target)
+            if position_error <= self.settings.position_tolerance_m and angle_error <= self.settings.orientation_tolerance_rad:
+                return q
+            if best is None or position_error < best[1]:
+                best = (q, position_error, angle_error)
+        raise MotionError(
+            f"IK found no solution for {self.frame} at {position.round(4).tolist()}: "
+            f"best error {best[1] * 1000:.1f} mm, {np.degrees(best[2]):.2f} deg"
+        )
+
+    def _iterate(self, q0: np.ndarray, target: mink.SE3) -> tuple[np.ndarray, float, float]:
+        configuration = self._configuration
+        configuration.update(q0)
+        tasks = [self._frame_task, self._posture_task]
+        s = self.settings
+        for _ in range(s.max_iterations):
+            error = self._frame_task.compute_error(configuration)
+            position_error = float(np.linalg.norm(error[:3]))
+            angle_error = float(np.linalg.norm(error[3:]))
+            if position_error <= s.position_tolerance_m * 0.2 and angle_error <= s.orientation_tolerance_rad * 0.2:
+                break
+            try:
+                velocity = mink.solve_ik(configuration, tasks, dt=1.0, solver="daqp",
+                                         damping=s.damping, limits=self._limits)
+            except mink.NoSolutionFound:
+                break
+            configuration.integrate_inplace(velocity, 1.0)
+        q = np.clip(configuration.q.copy(), self.lower, self.upper)
+        configuration.update(q)
+        error = self._frame_task.compute_error(configuration)
+        return q, float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))

@@ -1,0 +1,69 @@
+"""Serve the MuJoCo simulation over Zenoh: ``Bridge(MujocoHardware(...))``, what ``lfp bridge`` runs.
+
+    python -m lfp_baxter.drivers.zenoh_remote.bridge.serve_sim [--robot-id baxter] [--port 7447] [--realtime-factor 1]
+
+From the command line the simulation runs in real time by default (``--realtime-factor 1``), as a
+robot does and as ``lfp bridge-check`` demands (its clock_realtime check); ``--realtime-factor 0``
+runs trajectories as fast as the CPU can (tests, benchmarks). ``sim_bridge`` keeps 0 as its
+default: code that builds a bridge itself says how it wants it paced.
+
+The bridge serves the simulated hardware only (physics and the camera); a client's driver plans,
+removes the arm and closes every grid action through the camera, as it would with a real Baxter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+
+from lfp_baxter.drivers.hardware import check_positive
+from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+
+__all__ = ["main", "sim_bridge"]
+
+
+def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | None = None,
+               realtime_factor: float = 0.0, check_every_s: float = 0.01, watchdog_s: float = 0.3,
+               config: dict | str | os.PathLike | None = None, recorder=None, camera: str | None = None) -> Bridge:
+    """A bridge (not started) over a new simulated Baxter in the nominal world, or in the world
+    ``perturbation`` names. The hardware opens when the bridge starts; close it after the bridge
+    (``bridge.hardware.close()``). ``check_every_s``: the simulated time between two looks at
+    stop and the watchdog while a trajectory runs, which is also how often the joint states'
+    stamp advances: 10 ms, so that states published at 50 Hz are each a new one. ``camera``: a
+    camera spec (``lfp_baxter.drivers.cameras.registry``: ``usb:0``, ``video:PATH``) whose frames the bridge
+    serves instead of the simulation's render."""
+    from lfp_baxter.drivers.mujoco_sim.driver import SimConfig, sim_hardware
+    from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
+    from lfp_baxter.robots.workspace import load_workspace
+
+    sim = SimConfig(perturbation=perturbation)
+    hardware = sim_hardware(sim, load_workspace(sim.workspace_file),
+                            get_perturbation(perturbation) if perturbation else None,
+                            realtime_factor=check_positive("realtime_factor", realtime_factor, allow_zero=True),
+                            check_every_s=check_every_s)
+    from lfp_baxter.drivers.cameras.camera_override import with_camera
+
+    return Bridge(with_camera(hardware, camera), robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s, recorder=recorder)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Serve the MuJoCo simulation over Zenoh (as `lfp bridge`).")
+    parser.add_argument("--robot-id", default="baxter")
+    parser.add_argument("--port", type=int, default=7447)
+    parser.add_argument("--realtime-factor", type=float, default=1.0,
+                        help="simulated time per wall time while executing (default 1: real time, as a robot; "
+                             "0: as fast as possible)")
+    parser.add_argument("--watchdog", type=float, default=0.3, help="heartbeat watchdog, s")
+    parser.add_argument("--perturb", default=None, help="a change of the simulated world (lfp perturbations)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    bridge = sim_bridge(args.robot_id, args.port, args.perturb, args.realtime_factor, watchdog_s=args.watchdog)
+    try:
+        bridge.serve_forever()
+    finally:
+        bridge.hardware.close()
+
+
+if __name__ == "__main__":
+    main()

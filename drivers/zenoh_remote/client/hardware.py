@@ -1,0 +1,435 @@
+"""A robot behind a Zenoh bridge, as ``Hardware``: the wire client (docs/zenoh_protocol.md).
+
+Everything above the hardware (planning, arm removal, the closed loop) runs on this side, in
+``GridArmDriver``; the bridge next to the robot receives whole timed trajectories and
+pick-and-places, answers camera queries and streams joint states; it never plans.
+
+Nothing the bridge does can hang the caller: every query has a timeout, a result is awaited
+only while the bridge's liveliness token stands (a killed bridge is noticed within about a
+second) and its joint states keep coming (a bridge that hangs with its token up is noticed
+within ``max_state_age_s``), and ``recover`` waits for a bridge that answers again. A frame
+that is not new is refused (``StaleFrameError``): one older than ``max_frame_age_s`` on the
+robot's clock, one stamped before the frame before it, or an image given before while the arm
+stood elsewhere or before a pick-and-place carried the puck (an old frame re-stamped: a camera's
+image of a changed scene is a new image).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import itertools
+import json
+import logging
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from lfp_baxter.core.errors import (
+    BridgeLostError,
+    CommandRefusedError,
+    ConnectionLostError,
+    DriverError,
+    DriverTimeoutError,
+    MotionError,
+    NotConnectedError,
+    NotServedError,
+    StaleFrameError,
+)
+from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
+from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport
+from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
+from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, check_robot_id
+from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
+from lfp_baxter.drivers.zenoh_remote.wire.keys import zenoh_config as default_zenoh_config
+from lfp_baxter.robots.baxter import model as baxter
+
+__all__ = ["ZenohHardware", "ZenohLink"]
+
+GRIPPER_TIMEOUT_S = 3.0  # how long a bridge may take for one gripper event (docs/zenoh_protocol.md §5)
+FRAMES_REMEMBERED = 16  # the newest frames' images (digests) checked against a frame given again
+MOVED_ARM_RAD = 0.01  # an arm joint this far from where it was when an image was taken: not an image of now
+
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ZenohLink:
+    """Where the bridge is and how long to wait for it."""
+
+    robot_id: str = "baxter"
+    endpoint: str = "tcp/127.0.0.1:7447"  # where the bridge listens (loopback by default)
+    zenoh_config_file: Path | None = None  # a whole Zenoh JSON5 config instead (TLS, access control)
+    connect_timeout_s: float = 5.0
+    query_timeout_s: float = 1.0  # trajectory / camera / stop replies (docs/zenoh_protocol.md §6)
+    slow_query_timeout_s: float = 10.0  # gripper and simulation queries
+    result_margin_s: float = 5.0  # a trajectory's result may come this long after its duration
+    max_frame_age_s: float = 0.5
+    # A frame younger than this on the robot's clock is the camera's latest (30 fps): while no
+    # command was sent since, looking again gives the same frame instead of fetching it again.
+    frame_period_s: float = 1.0 / 30.0
+    max_state_age_s: float = 0.5
+    heartbeat_period_s: float = 0.1
+    operator_timeout_s: float = 120.0  # recover(): how long the robot's operator may take to clear a fault
+
+    def __post_init__(self) -> None:
+        check_robot_id(self.robot_id)
+
+    def zenoh_config(self) -> zenoh.Config:
+        if self.zenoh_config_file is not None:
+            return zenoh.Config.from_file(str(self.zenoh_config_file))
+        host, _, port = self.endpoint.removeprefix("tcp/").rpartition(":")
+        try:
+            return zenoh.Config.from_json5(json.dumps(default_zenoh_config("client", int(port), host=host)))
+        except ValueError as error:
+            raise ValueError(f"bad Zenoh endpoint {self.endpoint!r} (expected tcp/HOST:PORT): {error}") from None
+
+
+def _motion_failure(message: str, reason: str | None) -> DriverError:
+    """A command that did not succeed: a ``MotionError``, but for a bridge that stopped it because
+    this client's heartbeats stopped coming (the link, or this machine, stalled), which is the
+    link's fault, not the motion's: ``ConnectionLostError``."""
+    if (reason or "").startswith(("client heartbeat lost", "heartbeat lost")):
+        return ConnectionLostError(f"{message} (the bridge's watchdog: the link to it stalled)")
+    return MotionError(message)
+
+
+class ZenohHardware(Hardware):
+    """The client end of a bridge (``transport.BridgeLink``: the session, the token, heartbeats,
+    states and results) and what its messages mean for the hardware interface."""
+
+    def __init__(self, link: ZenohLink | None = None) -> None:
+        self.link = link or ZenohLink()
+        self.keys = Keys(self.link.robot_id)
+        self._bridge: BridgeLink | None = None
+        self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
+        self._commands_sent = 0  # queries that may change the scene (all but camera frames)
+        self._last_frame: tuple[int, CameraFrame] | None = None  # (commands sent then, frame)
+        # the newest frames fetched: (their image's digest, their stamp, the arm's joints then,
+        # (the sim's puck resets, the pick-and-places since that carried something) by then)
+        self._frames_seen: deque[tuple[bytes, float, np.ndarray, tuple[int, int]]] = deque(maxlen=FRAMES_REMEMBERED)
+        # A pick-and-place whose gripper closed on something changed the scene for good, until
+        # the sim's reset_puck puts back a scene seen before, to the last bit.
+        self._frames = itertools.count()
+        self._served: dict[str, bool] = {}
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    def open(self) -> None:
+        if self._bridge is not None:
+            return
+        link = self.link
+        self._bridge = BridgeLink(link.zenoh_config(), link.robot_id, where=link.endpoint,
+                                  heartbeat_period_s=link.heartbeat_period_s, heartbeats=True)
+        self.wait_for_bridge(link.connect_timeout_s)
+
+    def close(self) -> None:
+        bridge, self._bridge = self._bridge, None
+        if bridge is not None:
+            bridge.close()
+
+    def wait_for_bridge(self, timeout_s: float, since: float | None = None) -> None:
+        """Until the bridge's token stands and a joint state is fresh (with ``since``: one that
+        arrived after that time; after a fault, the last state may still look fresh and a dead
+        bridge's token may not be withdrawn yet)."""
+        bridge = self._open_bridge()
+
+        def ready() -> bool:
+            latest = bridge.latest_state()
+            return bool(bridge.alive and bridge.fresh_state(self.link.max_state_age_s) is not None
+                        and (since is None or latest.at > since))
+
+        if not bridge.wait_until(ready, timeout_s):
+            what = "no liveliness token" if not bridge.alive else "no joint states"
+            raise NotConnectedError(f"no bridge for robot {self.link.robot_id!r} at {self.link.endpoint}: "
+                                    f"{what} within {timeout_s:.1f} s")
+        bridge.clear_lost()
+        self._frames_seen.clear()  # a bridge that restarted starts its clock (and its frames) again
+
+    def recover(self, rest_position: np.ndarray | None = None) -> None:
+        """Wait for a bridge that answers again (e.g. after it restarted), then for its robot to
+        leave fault (an e-stop or a disabled robot is cleared by the operator, at the robot: at
+        most ``link.operator_timeout_s``), then open the gripper: whatever it held is let go."""
+        self.wait_for_bridge(self.link.connect_timeout_s, since=time.monotonic())
+        bridge = self._bridge
+
+        def fault_reason() -> str | None:
+            latest = bridge.latest_status()
+            return latest.message.detail or "fault" if latest is not None and latest.message.state == "fault" else None
+
+        reason = fault_reason()
+        if reason:
+            log.warning("recover: the robot is in fault (%s); waiting up to %g s for its operator to clear it",
+                        reason, self.link.operator_timeout_s)
+            if not bridge.wait_until(lambda: fault_reason() is None, self.link.operator_timeout_s):
+                raise DriverError(f"the robot is still in fault after {self.link.operator_timeout_s:g} s: "
+                                  f"{fault_reason() or reason} (the operator clears it at the robot)")
+        self.gripper(GripperCommand(1.0))
+
+    def fault(self) -> str | None:
+        if self._bridge is None:
+            return "not connected"
+        try:
+            self._bridge.require_alive()
+        except BridgeLostError as error:
+            return str(error)
+        return None
+
+    def robot_urdf(self):
+        return baxter.viewer_urdf_path()
+
+    def describe(self) -> dict:
+        return {"backend": "zenoh", "robot_id": self.link.robot_id, "endpoint": self.link.endpoint}
+
+    # -- what the robot is ---------------------------------------------------------------------
+    @property
+    def arm_joint_names(self) -> tuple[str, ...]:
+        return baxter.RIGHT_ARM_JOINTS
+
+    @functools.cached_property
+    def limits(self):
+        """Baxter's own limits; the bridge holds every command to its robot's."""
+        from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
+        from lfp_baxter.robots.workspace import load_workspace
+
+        return arm_joint_limits(load_workspace(), baxter.load_arm_model(self.arm_joint_names), self.arm_joint_names)
+
+    # -- queries ---------------------------------------------------------------------------------
+    def _open_bridge(self) -> BridgeLink:
+        if self._bridge is None:
+            raise NotConnectedError("the Zenoh hardware is not open")
+        return self._bridge
+
+    def query(self, key: str, payload: bytes, timeout_s: float) -> bytes:
+        """The bridge's reply to one query; BridgeLostError, NotServedError (nothing serves
+        ``key``) or DriverTimeoutError otherwise. Nothing serving a key that every bridge serves
+        (all but the simulation's) is a bridge gone under the query: ConnectionLostError."""
+        bridge = self._open_bridge()
+        if key != self.keys.camera:
+            self._commands_sent += 1
+        try:
+            return bridge.query(key, payload, timeout_s)
+        except NotServedError as error:
+            if key in (self.keys.sim_reset_puck, self.keys.sim_empty_scene):
+                raise
+            raise ConnectionLostError(f"{error}, which every bridge serves: the bridge went away under the "
+                                      "query (its liveliness token not yet seen withdrawn)") from None
+
+    @staticmethod
+    def _check_reply(answer, what: str) -> None:
+        if isinstance(answer, wire.Reply) and not answer.ok:
+            raise CommandRefusedError(f"{what} refused by the bridge: {answer.error}")
+
+    def serves(self, name: str) -> bool:
+        """``reset_puck`` and ``empty_scene``: a simulation bridge's queries, asked once with an
+        empty payload (refused at once by a bridge that serves the key; no reply from one that
+        does not)."""
+        key = {"reset_puck": self.keys.sim_reset_puck, "empty_scene": self.keys.sim_empty_scene}.get(name)
+        if key is None:
+            return super().serves(name)
+        if name not in self._served:
+            try:
+                self.query(key, b"", self.link.query_timeout_s)
+                self._served[name] = True
+            except NotServedError:
+                self._served[name] = False
+        return self._served[name]
+
+    # -- state ---------------------------------------------------------------------------------
+    def _fresh_state(self) -> JointState:
+        bridge = self._open_bridge()
+        state = bridge.fresh_state(self.link.max_state_age_s)
+        if state is None:
+            bridge.require_alive()
+            raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s")
+        return state
+
+    def clock(self) -> float:
+        """The bridge's clock now: the newest state's stamp plus the time since it arrived."""
+        now = None if self._bridge is None else self._bridge.bridge_now()
+        return 0.0 if now is None else now
+
+    def joint_state(self) -> JointState:
+        """The newest joint state, with the arm where the last command's result left it if that
+        result came after the state (a state published before the motion ended can still be on
+        its way; arm removal must mask the arm where it is)."""
+        state = self._fresh_state()
+        arrived, after = self._bridge.latest_state().at, self._arm_after_command
+        if after is None or after[1] < arrived:
+            return state
+        index = {name: i for i, name in enumerate(state.names)}
+        position, velocity = state.position.copy(), state.velocity.copy()
+        for name, q in zip(self.arm_joint_names, after[0]):
+            position[index[name]], velocity[index[name]] = q, 0.0
+        return JointState(state.names, position, velocity, state.stamp)
+
+    def _await_new_states(self, count: int = 2) -> None:
+        """Wait until ``count`` joint states have arrived from now on: the later ones were read
+        after whatever the bridge just did (its state thread and its handlers run apart)."""
+        bridge, after = self._open_bridge(), time.monotonic()
+        for _ in range(count):
+            try:
+                after = bridge.next_state(self.link.max_state_age_s, after=after).at + 1e-9
+            except DriverTimeoutError:
+                bridge.require_alive()
+                raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s") from None
+
+    def camera_frame(self, max_age_s: float | None = None) -> CameraFrame:
+        """The camera's latest frame; StaleFrameError if it is older than ``max_age_s``. While
+        nothing was sent since the last frame and the robot's clock has not moved on by a camera
+        frame, that frame is still the camera's latest and is given again."""
+        max_age = self.link.max_frame_age_s if max_age_s is None else max_age_s
+        last = self._last_frame
+        if last is not None and last[0] == self._commands_sent:
+            latest = self._bridge.latest_state() if self._bridge is not None else None
+            newest = latest.message.stamp if latest is not None else -np.inf
+            if newest - last[1].stamp <= self.link.frame_period_s and self.clock() - last[1].stamp <= max_age:
+                return last[1]
+        # The arm is at rest when the robot looks (after its commands' results): the state read
+        # as the frame is asked for is the one the frame shows.
+        state = self.joint_state()
+        answer = wire.decode_frame_answer(self.query(self.keys.camera, wire.encode_frame_request(),
+                                                     self.link.query_timeout_s))
+        self._check_reply(answer, "camera frame")
+        age = self.clock() - answer.stamp
+        if age > max_age:
+            raise StaleFrameError(f"the camera frame is {age:.3f} s old (at most {max_age} s allowed)")
+        self._check_new_frame(answer.image, answer.stamp, state)
+        frame = CameraFrame(answer.image, answer.stamp, state, key=("frame", next(self._frames)))
+        self._last_frame = (self._commands_sent, frame)
+        return frame
+
+    def _check_new_frame(self, image: np.ndarray, stamp: float, state: JointState) -> None:
+        """StaleFrameError for a frame that is not the camera's now: stamped before the frame
+        fetched before it, or an image fetched before (the same bytes, another stamp) while an arm
+        joint stood more than MOVED_ARM_RAD from where it is now: an old frame re-stamped. (The same bytes
+        with the arm where it was are no proof: a simulation renders a puck carried away and put
+        back exactly where it was to the same image.)"""
+        digest = hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest()
+        index = {name: i for i, name in enumerate(state.names)}
+        arm = state.position[[index[name] for name in self.arm_joint_names if name in index]]
+        seen = self._frames_seen
+        if seen and stamp < seen[-1][1]:
+            raise StaleFrameError(f"the camera frame is stamped {stamp:.3f} s, before the frame before it "
+                                  f"({seen[-1][1]:.3f} s): the bridge's frame stamps went backwards")
+        if any(old_digest == digest and old_stamp == stamp for old_digest, old_stamp, _ in seen):
+            return  # the very frame given again (no newer one yet): the state read with it may lag
+        for old_digest, old_stamp, old_arm in seen:
+            if old_digest != digest:
+                continue
+            moved = float(np.abs(arm - old_arm).max(initial=0.0)) if old_arm.shape == arm.shape else np.inf
+            if moved > MOVED_ARM_RAD:
+                raise StaleFrameError(f"the camera frame stamped {stamp:.3f} s is the image already given at "
+                                      f"{old_stamp:.3f} s, when the arm stood {moved:.3f} rad (its farthest joint) "
+                                      "from where it stands now: the bridge serves an old image re-stamped")
+        seen.append((digest, stamp, arm))
+
+    # -- commands ------------------------------------------------------------------------------
+    def follow(self, trajectory: JointTrajectory, keep_going: KeepGoing | None = None) -> bool:
+        """Send one trajectory and wait for its result, for as long as the bridge lives."""
+        request_id = wire.new_request_id()
+        result = self._command("trajectory", request_id, wire.encode_trajectory(request_id, trajectory),
+                               wire.decode_trajectory_answer, trajectory.duration, keep_going)
+        if result.outcome == "stopped" and keep_going is not None:
+            return False
+        if result.outcome != "succeeded":
+            raise _motion_failure(f"trajectory {request_id} {result.outcome}: {result.error}", result.error)
+        return True  # where the arm ended: the result's final position (joint_state)
+
+    def pick_place(self, motion: PickPlaceMotion, keep_going: KeepGoing | None = None) -> PickPlaceReport:
+        """The whole motion as one ``pick_place`` message (protocol v2), executed by the bridge
+        as one unit: to the grasp, close, carry, open, retract."""
+        segments = motion.segments()
+        # the states the bridge streams while the arm moves, for a recording
+        recording = None if self.recorder is None else self._open_bridge().record_states(self.recorder.motion_period_s)
+        try:
+            request_id = wire.new_request_id()
+            # The gripper may take up to its 3 s timeout at each of its two events (§5 gripper).
+            allowance = sum(segment.duration for segment in segments) + 2 * GRIPPER_TIMEOUT_S
+            result = self._command("pick_place", request_id, wire.encode_pick_place(request_id, segments),
+                                   wire.decode_pick_place_answer, allowance, keep_going)
+        finally:
+            kept = [] if recording is None else recording.stop()
+            if kept and self.recorder is not None:
+                self.recorder.log_motion(kept[0].names, np.array([k.stamp for k in kept]),
+                                         np.stack([k.position for k in kept]))
+        if result.outcome == "stopped" and keep_going is not None:
+            return PickPlaceReport(False, result.segment, result.closed_on_object, result.duration)
+        if result.outcome != "succeeded":
+            raise _motion_failure(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
+                                  f"({wire.SEGMENTS[result.segment - 1]}): {result.error}", result.error)
+        return PickPlaceReport(True, 3, result.closed_on_object, result.duration)
+
+    def _command(self, kind: str, request_id: str, payload: bytes, decode_answer, duration: float,
+                 keep_going: KeepGoing | None = None):
+        """Send a trajectory or pick_place request; wait for its result while the bridge's token
+        stands, at most ``duration`` + result_margin_s (a False from ``keep_going`` sends a stop
+        and waits for the stopped result). Refused: CommandRefusedError."""
+        answer = decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
+        if not answer.ok:
+            raise CommandRefusedError(f"{kind} refused by the bridge: {answer.error}")
+        bridge = self._open_bridge()
+        allowed = duration + self.link.result_margin_s
+        deadline, stopping = time.monotonic() + allowed, False
+        while True:
+            try:
+                arrived = bridge.wait_for_result(request_id, min(max(deadline - time.monotonic(), 0.0), 0.02))
+                break
+            except DriverTimeoutError:
+                if time.monotonic() >= deadline:
+                    raise DriverTimeoutError(f"no result for {kind} {request_id} within {allowed:.1f} s") from None
+                if bridge.fresh_state(self.link.max_state_age_s) is None:  # it hangs, its token up
+                    bridge.require_alive()
+                    self.stop()  # best effort, bounded: the bridge's watchdog holds the arm without it
+                    raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s "
+                                          f"while it executed {kind} {request_id}, its liveliness token still up "
+                                          "(a bridge that hangs)") from None
+                if keep_going is not None and not stopping and not keep_going():
+                    stopping = True
+                    self.stop()
+        bridge.forget_result(request_id)
+        result = arrived.message
+        # A state measured after the result: every joint where the command left it (a state from
+        # before can still be on its way, the fingers mid-way), so arm removal masks the robot as
+        # the next frame shows it.
+        if not bridge.wait_until(lambda: (latest := bridge.latest_state()) is not None
+                                 and latest.message.stamp >= result.stamp, self.link.max_state_age_s):
+            bridge.require_alive()
+            raise StaleFrameError(f"no joint state from the bridge after the result of {kind} {request_id} "
+                                  f"within {self.link.max_state_age_s} s")
+        self._arm_after_command = None
+        return result
+
+    def gripper(self, command: GripperCommand) -> bool:
+        """Move the fingers; the bridge's reply does not say whether they hold something (False)."""
+        answer = wire.decode_reply(self.query(self.keys.gripper, wire.encode_gripper(command),
+                                              self.link.slow_query_timeout_s))
+        self._check_reply(answer, "gripper command")
+        return False
+
+    def stop(self) -> None:
+        try:
+            self.query(self.keys.stop, wire.encode_stop("client stop()"), self.link.query_timeout_s)
+        except DriverError:
+            pass  # stopping is best effort; the bridge's watchdog stops the arm without us
+
+    # -- simulation bridges only -----------------------------------------------------------------
+    def reset_puck(self, cell, arm_position: np.ndarray | None = None) -> None:
+        answer = wire.decode_reply(self.query(self.keys.sim_reset_puck, wire.encode_reset_puck(cell, arm_position),
+                                              self.link.slow_query_timeout_s))
+        self._check_reply(answer, f"reset_puck({cell})")
+        if arm_position is not None:  # the arm is where it was set: no need to wait for a state that says so
+            self._arm_after_command = (np.asarray(arm_position, dtype=float), time.monotonic())
+        else:
+            self._await_new_states()
+
+    def empty_scene(self) -> EmptyScene:
+        answer = wire.decode_empty_scene_answer(self.query(self.keys.sim_empty_scene,
+                                                           wire.encode_empty_scene_request(),
+                                                           self.link.slow_query_timeout_s))
+        self._check_reply(answer, "empty scene capture")
+        return answer

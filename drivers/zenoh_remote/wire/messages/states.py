@@ -1,0 +1,80 @@
+"""What the bridge streams and the client beats: ``joint_state``, ``status``, ``heartbeat`` (§5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lfp_baxter.core.types import JointState
+from lfp_baxter.drivers.zenoh_remote.wire import fields as f
+from lfp_baxter.drivers.zenoh_remote.wire.messages.codec import build, decoder, encode, require
+
+MAX_STATE_JOINTS = 64
+MAX_SEQ = 2**53 - 1  # exactly representable in every JSON implementation
+STATES = ("idle", "executing", "holding", "fault")
+
+
+@dataclass(frozen=True)
+class Status:
+    state: str  # "idle" | "executing" | "holding" | "fault"
+    detail: str
+    stamp: float
+
+
+@dataclass(frozen=True)
+class Heartbeat:
+    client_id: str
+    seq: int
+    stamp: float  # client clock, s
+
+
+def _parse_joint_state(h: dict, body: bytes) -> JointState:
+    f.check_fields("joint_state", h, ("names", "position", "velocity", "stamp"))
+    names = f.joint_names("joint_state.names", h["names"], MAX_STATE_JOINTS)
+    position = f.numbers("joint_state.position", h["position"], len(names), "names")
+    velocity = f.numbers("joint_state.velocity", h["velocity"], len(names), "names")
+    return build(JointState, names=names, position=position, velocity=velocity,
+                 stamp=f.stamp("joint_state.stamp", h["stamp"]))
+
+
+def _parse_status(h: dict, body: bytes) -> Status:
+    f.check_fields("status", h, ("state", "detail", "stamp"))
+    return Status(
+        state=f.choice("status.state", h["state"], STATES),
+        detail=f.text("status.detail", h["detail"]),
+        stamp=f.stamp("status.stamp", h["stamp"]),
+    )
+
+
+def _parse_heartbeat(h: dict, body: bytes) -> Heartbeat:
+    f.check_fields("heartbeat", h, ("client_id", "seq", "stamp"))
+    return Heartbeat(
+        client_id=f.text("heartbeat.client_id", h["client_id"], f.ID_PATTERN),
+        seq=f.integer("heartbeat.seq", h["seq"], 0, MAX_SEQ),
+        stamp=f.stamp("heartbeat.stamp", h["stamp"]),
+    )
+
+
+decode_joint_state = decoder("joint_state", _parse_joint_state)
+decode_status = decoder("status", _parse_status)
+decode_heartbeat = decoder("heartbeat", _parse_heartbeat)
+
+
+def encode_joint_state(state: JointState) -> bytes:
+    require(state, JointState, "a JointState")
+    return encode("joint_state", {
+        "names": list(state.names),
+        "position": f.finite_list("joint_state.position", state.position),
+        "velocity": f.finite_list("joint_state.velocity", state.velocity),
+        "stamp": float(state.stamp),
+    })
+
+
+def encode_status(status: Status) -> bytes:
+    require(status, Status, "a Status")
+    return encode("status", {"state": status.state, "detail": f.clip(status.detail), "stamp": float(status.stamp)})
+
+
+def encode_heartbeat(heartbeat: Heartbeat) -> bytes:
+    require(heartbeat, Heartbeat, "a Heartbeat")
+    return encode("heartbeat", {"client_id": heartbeat.client_id, "seq": heartbeat.seq,
+                                "stamp": float(heartbeat.stamp)})

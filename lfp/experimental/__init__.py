@@ -1,0 +1,1 @@
+"""Ablations kept beside the product: options only an ablation's script uses."""
