@@ -1,0 +1,92 @@
+"""Benchmarks of two revisions side by side, run back to back on one machine: this checkout and
+another revision checked out into a temporary git worktree (its code found through PYTHONPATH, so
+a revision with another import layout runs too).
+
+    python bench/before_after.py --base REV [--bench "bench_grid_action.py --actions 60" ...]
+
+Each benchmark runs with ``--no-write`` in the base revision, then here, then again in the base
+and here (``--rounds``), so a machine that speeds up or slows down shows as a spread, not as a
+difference between the revisions. The outputs are written to ``docs/benchmarks_before_after.md``
+(``--out``) with the commands, revisions and wall times.
+"""
+
+import argparse
+import os
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from lfp_baxter.core.atomic_files import write_text_atomic
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_BENCHES = ("bench_grid_action.py --actions 60", "bench_policy_step.py", "bench_zenoh_overhead.py",
+                   "bench_puck_locator.py", "bench_recording.py")
+
+
+def _revision(tree: Path) -> str:
+    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=tree, capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
+def run_bench(tree: Path, bench: str, timeout_s: float) -> tuple[float, int, str]:
+    """One benchmark in one tree: (wall seconds, exit status, its output)."""
+    script, *options = shlex.split(bench)
+    env = {**os.environ, "PYTHONPATH": str(tree), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    start = time.monotonic()
+    try:
+        done = subprocess.run([sys.executable, str(tree / "bench" / script), *options, "--no-write"], cwd=tree,
+                              env=env, capture_output=True, text=True, timeout=timeout_s)
+        status, output = done.returncode, done.stdout + done.stderr
+    except subprocess.TimeoutExpired as expired:
+        status, output = 124, f"timed out after {timeout_s:.0f} s\n{expired.stdout or ''}"
+    return time.monotonic() - start, status, output
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--base", required=True, help="the revision to compare against (e.g. a commit)")
+    parser.add_argument("--bench", action="append", help="a benchmark script in bench/ and its options "
+                        f"(default: {', '.join(DEFAULT_BENCHES)})")
+    parser.add_argument("--rounds", type=int, default=1, help="base, here: this many times each")
+    parser.add_argument("--timeout", type=float, default=900.0, help="seconds a benchmark may take")
+    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "benchmarks_before_after.md")
+    args = parser.parse_args()
+    benches = args.bench or list(DEFAULT_BENCHES)
+    with tempfile.TemporaryDirectory(prefix="before-after-") as scratch:
+        base_tree = Path(scratch) / "base"
+        subprocess.run(["git", "worktree", "add", "--detach", str(base_tree), args.base], cwd=ROOT, check=True,
+                       capture_output=True)
+        try:
+            trees = {"base": base_tree, "here": ROOT}
+            revisions = {name: _revision(tree) for name, tree in trees.items()}
+            sections = []
+            for bench in benches:
+                runs = []
+                for round_ in range(args.rounds):
+                    for name, tree in trees.items():
+                        print(f"before_after: {bench} in {name} ({revisions[name]}), round {round_ + 1}", flush=True)
+                        wall, status, output = run_bench(tree, bench, args.timeout)
+                        print(f"before_after:   {wall:.1f} s, exit {status}", flush=True)
+                        runs.append((name, round_, wall, status, output))
+                sections.append((bench, runs))
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(base_tree)], cwd=ROOT, capture_output=True)
+    lines = ["# Benchmarks before and after a change, back to back", "",
+             f"`python bench/before_after.py --base {args.base}`: base {revisions['base']}, here {revisions['here']}"
+             f" (with uncommitted changes, if any), on {os.cpu_count()} cores; each benchmark ran with `--no-write`,"
+             " base first, then here.", ""]
+    for bench, runs in sections:
+        lines += [f"## `python bench/{bench}`", ""]
+        for name, round_, wall, status, output in runs:
+            lines += [f"### {name} ({revisions[name]}), round {round_ + 1}: {wall:.1f} s wall, exit {status}", "",
+                      "```", output.strip()[-4000:], "```", ""]
+    write_text_atomic(args.out, "\n".join(lines))
+    print(f"before_after: wrote {args.out}")
+    return 0 if all(status == 0 for _, runs in sections for *_, status, _ in runs) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
