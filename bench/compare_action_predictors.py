@@ -33,7 +33,8 @@ from lfp_baxter.lfp.datasets.episodes import EpisodeStore  # noqa: E402
 from lfp_baxter.core.grid import ACTIONS  # noqa: E402
 from lfp_baxter.lfp.prednet import PredNet, load_checkpoint  # noqa: E402
 from lfp_baxter.lfp.training.sequences import load_views  # noqa: E402
-from lfp_baxter.lfp.training.predictor import copy_last_mse, prednet_loss, validation_mse  # noqa: E402
+from lfp_baxter.lfp.training.losses import prednet_loss  # noqa: E402
+from lfp_baxter.lfp.training.predictor import copy_last_mse, validation_mse  # noqa: E402
 
 
 def iteration_ms(models: dict[str, PredNet], windows: np.ndarray, conditions: np.ndarray, iterations: int) -> dict:

@@ -8,7 +8,7 @@ import torch
 from prednet_helpers import SMALL, one_thread, random_frames, random_model, reference_step  # noqa: F401
 
 from lfp_baxter.lfp.prednet import PredNet, PredNetConfig, StatefulPredictor, coordinate_maps, hard_sigmoid, images_to_frames
-from lfp_baxter.lfp.training.predictor import prednet_loss
+from lfp_baxter.lfp.training.losses import prednet_loss
 
 # --- the update itself -------------------------------------------------------------------------
 

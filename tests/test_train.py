@@ -7,17 +7,8 @@ import torch
 from prednet_helpers import random_frames, random_model
 
 from lfp_baxter.lfp.prednet import PredNetConfig, load_checkpoint
-from lfp_baxter.lfp.training.predictor import (
-    TrainConfig,
-    change_weighted_loss,
-    changed_pixels,
-    checkpoint_mismatch,
-    copy_last_mse,
-    default_time_loss_weights,
-    prednet_loss,
-    train_predictor,
-    validation_mse,
-)
+from lfp_baxter.lfp.training.losses import change_weighted_loss, changed_pixels, default_time_loss_weights, prednet_loss
+from lfp_baxter.lfp.training.predictor import TrainConfig, checkpoint_mismatch, copy_last_mse, train_predictor, validation_mse
 
 
 def _moving_dot(rows, frames=5, size=16):

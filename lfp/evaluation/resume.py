@@ -4,9 +4,10 @@ An evaluation's JSON-lines log (``trajectories-TASK-MODE.jsonl``) has its *spec*
 (``trajectories-TASK-MODE.spec.json``, written atomically before the first line): what makes its
 trajectories what they are. That is the models' fingerprints (a SHA-256 of every file the policy
 reads: the expert, the action predictors, ``room.npz``), the task (its file's content), the mode,
-the metric, the starts, and the options that change a trajectory (horizon, recovery, normalise,
-action predictor, max steps, the driver specs, the calibration's files). Not in it: where the work
-runs (``--executor``, the number of actors, the torch threads, the device).
+the starts, every field of the policy's :class:`lfp_baxter.lfp.policy.config.PolicyConfig` (metric,
+horizon, recovery, normalise: a field added there is in the spec without a line here), max steps,
+the driver specs and the calibration's files. Not in it: where the work runs (``--executor``, the
+number of actors, the torch threads, the device).
 
 On a rerun, :meth:`ResumableLog.open` reads the log when the spec is the same: a torn last line
 (the run was killed while writing it) is dropped, every finished start is kept, and only the
@@ -25,13 +26,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lfp_baxter.core.atomic_files import write_json_atomic, write_text_atomic
-from lfp_baxter.core.grid import ACTIONS, Cell
+from lfp_baxter.core.grid import Cell
 from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
 
 __all__ = ["SPEC_VERSION", "ResumableLog", "evaluation_spec", "file_digest", "folder_digest",
            "policy_fingerprint", "spec_path", "task_fingerprint"]
 
-SPEC_VERSION = 1
+SPEC_VERSION = 2  # 2: the policy's options as PolicyConfig.spec() gives them
 
 
 def file_digest(path: Path) -> str:
@@ -52,16 +53,8 @@ def folder_digest(folder: Path | None) -> dict[str, str] | None:
 
 def policy_fingerprint(policy, task_name: str) -> dict[str, str]:
     """The SHA-256 of every file a :class:`lfp_baxter.lfp.policy.checkpoint_policy.CheckpointPolicy` reads for
-    ``task_name``: the expert, the action predictors (the four, or the conditional one) and the
-    room reference where there is one."""
-    from lfp_baxter.lfp.experimental.action_conditional import checkpoint_name
-
-    models = Path(policy.models)
-    names = [f"{task_name}.safetensors"]
-    names += ([checkpoint_name()] if policy.action_predictor == "conditional"
-              else [f"{a.value}.safetensors" for a in ACTIONS])
-    names += ["room.npz"] if (models / "room.npz").is_file() else []
-    return {name: file_digest(models / name) for name in names}
+    ``task_name`` (its ``files``: the expert, the action predictors, the room reference)."""
+    return {name: file_digest(Path(policy.models) / name) for name in policy.files(task_name)}
 
 
 def task_fingerprint(task) -> str:
@@ -75,9 +68,9 @@ def evaluation_spec(policy, task, starts: Sequence[Cell], max_steps: int, driver
                     calibration: Path | None = None) -> dict:
     """What makes one (task, mode) evaluation's trajectories what they are (the module docstring)."""
     return {"version": SPEC_VERSION, "task": task.name, "task_sha256": task_fingerprint(task),
-            "mode": policy.mode, "metric": policy.metric, "models": policy_fingerprint(policy, task.name),
-            "action_predictor": policy.action_predictor, "horizon": policy.horizon,
-            "recovery": policy.recovery, "normalise": policy.normalise, "max_steps": max_steps,
+            "mode": policy.mode, "models": policy_fingerprint(policy, task.name),
+            # every field of the policy's config (lfp_baxter.lfp.policy.config.PolicyConfig.spec): one added there is here
+            **policy.config.spec(), "max_steps": max_steps,
             # identical sims in a fleet give one sim's trajectories: the set of specs, not their count
             "drivers": sorted(set(drivers)), "calibration": folder_digest(calibration),
             "starts": [s.as_list() for s in starts]}

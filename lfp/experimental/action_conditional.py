@@ -13,8 +13,10 @@ alone. The extra input channels cost 4 of about 30-50 per gate convolution.
   actions' single-image predictions from one read-out pass (the network under each action as one
   group of a :class:`lfp_baxter.lfp.prednet.SingleImageReadout`, the conditions folded into its constants).
 * :func:`build_conditional_sequences` - every primitive run's windows, each with its run's action.
-* :func:`train_conditional` - ``lfp train --predictors actions``: one network on all of them,
-  ``actions.safetensors`` with the validation MSE and copy-last ratio of each action.
+* :func:`train_conditional` - one network on all of them, ``actions.safetensors`` with the
+  validation MSE and copy-last ratio of each action; :func:`train_with_conditional`: a
+  :class:`lfp_baxter.lfp.training.models_folder.TrainRequest` whose predictors may name it (the
+  experimental ``train --predictors actions``).
 """
 
 from __future__ import annotations
@@ -41,11 +43,10 @@ from lfp_baxter.lfp.training.predictor import (
     write_loss_curve,
 )
 
-#: The conditional network's predictor name: ``lfp train --predictors actions`` writes
-#: ``actions.safetensors``, ``lfp evaluate --action-predictor conditional`` reads it.
+#: The conditional network's predictor name: the experimental ``train --predictors actions``
+#: writes ``actions.safetensors``, ``evaluate --action-predictor conditional`` reads it
+#: (lfp_baxter.lfp.experimental.options).
 CONDITIONAL = "actions"
-#: ``lfp evaluate --action-predictor``: the four networks (the paper's) or the conditional one.
-ACTION_PREDICTOR_KINDS: tuple[str, ...] = ("four", "conditional")
 
 
 def checkpoint_name() -> str:
@@ -203,4 +204,35 @@ def train_conditional(views: dict, out: Path, base: PredNetConfig, schedule: Tra
     for action, figures in summary["per_action"].items():
         print(f"train {CONDITIONAL} ({action}): val MSE {figures['val_mse']:.5f}, copy-last "
               f"{figures['copy_last_mse']:.5f}, ratio {figures['ratio']:.3f}", flush=True)
+    return summary
+
+
+def train_with_conditional(request, progress: bool = True) -> dict:
+    """:func:`lfp_baxter.lfp.training.models_folder.train_models` of ``request``, where its predictors may
+    also name :data:`CONDITIONAL`: that one trained by :func:`train_conditional` on the same
+    room's views."""
+    from lfp_baxter.lfp.datasets.episodes import EpisodeStore
+    from lfp_baxter.lfp.training.models_folder import merge_training_summary, train_models
+    from lfp_baxter.lfp.training.sequences import load_views, training_room
+
+    predictors = request.predictors or ()
+    if CONDITIONAL not in predictors:
+        return train_models(request, progress)
+    others = tuple(p for p in predictors if p != CONDITIONAL)
+    summary = train_models(dataclasses.replace(request, predictors=others), progress) if others else {}
+    store = EpisodeStore(request.data)
+    needed = sorted({n for split in ("train", "val") for n in conditional_episode_names(split)})
+    missing = [n for n in needed if not store.complete(n)]
+    if missing:
+        raise ValueError(f"{len(missing)} episodes missing from {request.data}: {', '.join(missing)} "
+                         f"(record them with: lfp collect --out {request.data})")
+    model = request.model
+    room = training_room(store, model.height, model.width, request.normalise)
+    views = load_views(store, needed, model.height, model.width, room)
+    Path(request.out).mkdir(parents=True, exist_ok=True)
+    if room is not None:
+        room.save(request.out)
+    summary[CONDITIONAL] = train_conditional(views, request.out, model, request.schedule, request.window,
+                                             request.force, progress=progress)
+    merge_training_summary(Path(request.out) / "training.json", {CONDITIONAL: summary[CONDITIONAL]})
     return summary

@@ -9,11 +9,7 @@ Pieces:
 
 * :class:`ActionPredictors` - the four action PredNets fused into one grouped network, so all
   four single-image predictions come from one forward pass.
-* :data:`METRICS` - how Q(a) is compared with P: the paper's ``"mse"``, and
-  ``"mse-minus-change"``, which subtracts how little Q(a) changes the current state (plain MSE
-  between two imperfect predictions favours the most copy-like one),
-  and ``"mse-minus-local-change"``, the same with the change measured on high-passed images, so
-  a predictor that merely shifts the whole image's brightness gains nothing.
+* :data:`METRICS` - how Q(a) is compared with P (:mod:`lfp_baxter.lfp.policy.metrics`).
 * :class:`LfPPolicy` - the policy: an image in, an action out (``horizon=2``: a plan of up to two
   actions, for a human whose one move the robot makes in two; ``recovery``: what the closed loop
   does when the trajectory stops making progress, :mod:`lfp_baxter.lfp.policy.loop_breaking`). With two or more torch
@@ -26,8 +22,7 @@ runs it on a robot and scores the trajectory is :mod:`lfp_baxter.lfp.evaluation.
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
@@ -36,6 +31,7 @@ import torch
 from torch import Tensor
 
 from lfp_baxter.core.grid import ACTIONS, Action, Cell
+from lfp_baxter.lfp.policy.metrics import DEFAULT_METRIC, METRICS, score_every_metric
 from lfp_baxter.lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, share_one_readout
 from lfp_baxter.lfp.prednet.parallel import one_thread, run_concurrently
 from lfp_baxter.lfp.observation.room_light import RoomNormaliser
@@ -96,71 +92,6 @@ class ActionPredictors:
     def predict(self, view: Tensor) -> Tensor:
         """Single-image prediction of every action: ``[3, H, W] -> [4, 3, H, W]`` (``[N, ...]`` -> ``[N, 4, ...]``)."""
         return predict_every_action(self.readout, self.models[0], view)
-
-
-# --------------------------------------------------------------------------------------------
-# Difference metrics: score(a) from P [C, H, W], Q [4, C, H, W] and s_t [C, H, W]; lower wins
-
-Metric = Callable[[Tensor, Tensor, Tensor], Tensor]
-
-
-def _mse_to(reference: Tensor, predictions: Tensor) -> Tensor:
-    return ((predictions - reference.unsqueeze(0)) ** 2).mean(dim=(1, 2, 3))
-
-
-def mse_score(expert: Tensor, actions: Tensor, state: Tensor) -> Tensor:
-    """The paper: MSE(P, Q(a))."""
-    return _mse_to(expert, actions)
-
-
-def mse_minus_change_score(expert: Tensor, actions: Tensor, state: Tensor) -> Tensor:
-    """MSE(P, Q(a)) - MSE(Q(a), s_t): a prediction that barely changes the state gains nothing."""
-    return _mse_to(expert, actions) - _mse_to(state, actions)
-
-
-#: The high-pass's box: 9 px is about two cells of the 36 x 60 view, wide enough to keep a puck's
-#: move whole and narrow enough that a change of the whole image's light is taken away.
-HIGH_PASS_PX = 9
-
-
-@functools.lru_cache(maxsize=16)
-def _box_means(height: int, width: int, size: int, dtype: torch.dtype, device: torch.device) -> tuple[Tensor, Tensor]:
-    """The ``size``-pixel box mean along each axis as a matrix (rows: the mean's taps, clipped at
-    the border and divided by what remains): ``rows @ x @ columns`` is the ``size`` x ``size``
-    box mean of x without the padding, as ``avg_pool2d(..., count_include_pad=False)`` takes it."""
-    def mean(n: int) -> Tensor:
-        index = torch.arange(n)
-        band = ((index[:, None] - index[None, :]).abs() <= size // 2).to(dtype)
-        return (band / band.sum(1, keepdim=True)).to(device)
-
-    return mean(height), mean(width).T.contiguous()
-
-
-def high_pass(images: Tensor, size: int = HIGH_PASS_PX) -> Tensor:
-    """``images`` less their local mean over ``size`` x ``size`` pixels (``[..., C, H, W]``)."""
-    rows, columns = _box_means(images.shape[-2], images.shape[-1], size, images.dtype, images.device)
-    return images - rows @ images @ columns
-
-
-def mse_minus_local_change_score(expert: Tensor, actions: Tensor, state: Tensor) -> Tensor:
-    """MSE(P, Q(a)) - MSE(hp Q(a), hp s_t): the change term on high-passed images, so a prediction
-    that only shifts the whole image's brightness (a predictor falling back to its training light
-    or table) gains nothing from it; a puck that moves changes the image locally and still does."""
-    return _mse_to(expert, actions) - _mse_to(high_pass(state), high_pass(actions))
-
-
-METRICS: dict[str, Metric] = {"mse": mse_score, "mse-minus-change": mse_minus_change_score,
-                              "mse-minus-local-change": mse_minus_local_change_score}
-
-
-def score_every_metric(expert: Tensor, actions: Tensor, state: Tensor) -> dict[str, Tensor]:
-    """Every :data:`METRICS` entry's scores, as each metric gives them, computed together: the
-    shared MSE(P, Q(a)) once, and the high pass (linear) of Q(a) - s_t rather than of each."""
-    to_state = actions - state.unsqueeze(0)
-    mse = ((actions - expert.unsqueeze(0)) ** 2).mean(dim=(1, 2, 3))
-    fused = {"mse": mse, "mse-minus-change": mse - (to_state**2).mean(dim=(1, 2, 3)),
-             "mse-minus-local-change": mse - (high_pass(to_state) ** 2).mean(dim=(1, 2, 3))}
-    return {name: fused[name] if name in fused else metric(expert, actions, state) for name, metric in METRICS.items()}
 
 
 def choose_index(scores: Sequence[float]) -> int:
@@ -282,7 +213,7 @@ class LfPPolicy:
     """
 
     def __init__(self, expert: PredNet | ExpertPredictor, actions: ActionPredictors | ActionPredictor,
-                 view: GridView, mode: Mode = "sequence", metric: str = "mse-minus-change",
+                 view: GridView, mode: Mode = "sequence", metric: str = DEFAULT_METRIC,
                  horizon: int = 1, recovery: str | None = None, room: RoomNormaliser | None = None):
         from lfp_baxter.lfp.policy.loop_breaking import check_recovery
 

@@ -5,54 +5,78 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 from lfp_baxter.core.grid import ACTIONS
 from lfp_baxter.lfp.policy.action_selection import Policy
+from lfp_baxter.lfp.policy.config import PolicyConfig
 from lfp_baxter.lfp.tasks.catalogue import Task
 
-__all__ = ["CheckpointPolicy", "room_normaliser"]
+__all__ = ["ActionNetworks", "CheckpointPolicy", "FourActionNetworks", "room_normaliser"]
+
+
+class ActionNetworks(Protocol):
+    """Which checkpoints of a models folder give the action predictors, and how they are read
+    (picklable: a :class:`CheckpointPolicy` travels to other processes)."""
+
+    def files(self) -> tuple[str, ...]: ...
+
+    def load(self, models: Path, device: str): ...  # an ActionPredictor (lfp_baxter.lfp.policy.action_selection)
+
+
+@dataclass(frozen=True)
+class FourActionNetworks:
+    """The paper's: one PredNet per action, ``up``, ``down``, ``left``, ``right.safetensors``."""
+
+    def files(self) -> tuple[str, ...]:
+        return tuple(f"{a.value}.safetensors" for a in ACTIONS)
+
+    def load(self, models: Path, device: str):
+        from lfp_baxter.lfp.policy.action_selection import ActionPredictors
+        from lfp_baxter.lfp.prednet import load_checkpoint
+
+        return ActionPredictors([load_checkpoint(Path(models) / name, map_location=device)[0] for name in self.files()])
 
 
 @dataclass(frozen=True)
 class CheckpointPolicy:
     """The LfP policy from ``lfp train``'s checkpoints in ``models``, seen through the robot's own
-    camera. Picklable, so a :class:`lfp_baxter.lfp.runtime.fleet_members.ProcessRobot` builds it in its own process."""
+    camera, deciding as ``config`` says. Picklable, so a
+    :class:`lfp_baxter.lfp.runtime.fleet_members.ProcessRobot` builds it in its own process."""
 
     models: Path
     mode: str
-    metric: str
+    config: PolicyConfig = PolicyConfig()
     device: str = "cpu"
-    action_predictor: str = "four"  # or "conditional": one action-conditional network (lfp_baxter.lfp.experimental.action_conditional)
-    horizon: int = 1  # 2: a two-action look-ahead (LfPPolicy)
-    recovery: str | None = None  # lfp_baxter.lfp.policy.loop_breaking.RECOVERIES; None: Algorithm 1 as the paper has it
-    # lfp_baxter.lfp.observation.room_light.NORMALISATIONS; None: as the models' room.npz says (none where they have none)
-    normalise: str | None = None
+    action_networks: ActionNetworks = FourActionNetworks()
+
+    @property
+    def metric(self) -> str:
+        return self.config.metric
+
+    def files(self, task: str) -> tuple[str, ...]:
+        """The files of ``models`` this policy reads for ``task`` (room.npz where there is one)."""
+        room = ("room.npz",) if (Path(self.models) / "room.npz").is_file() else ()
+        return (f"{task}.safetensors", *self.action_networks.files(), *room)
 
     def load(self, task: str):
         """The task's expert and the action predictors; a missing or bad checkpoint fails here."""
-        from lfp_baxter.lfp.experimental.action_conditional import ACTION_PREDICTOR_KINDS, load_conditional
-        from lfp_baxter.lfp.policy.action_selection import ActionPredictors
         from lfp_baxter.lfp.prednet import load_checkpoint
 
-        if self.action_predictor not in ACTION_PREDICTOR_KINDS:
-            raise ValueError(f"unknown action predictor {self.action_predictor!r}; expected one of "
-                             f"{', '.join(ACTION_PREDICTOR_KINDS)}")
-        if self.action_predictor == "conditional":
-            actions = load_conditional(Path(self.models), self.device)
-        else:
-            actions = ActionPredictors([load_checkpoint(Path(self.models) / f"{a.value}.safetensors",
-                                                        map_location=self.device)[0] for a in ACTIONS])
+        actions = self.action_networks.load(Path(self.models), self.device)
         expert = load_checkpoint(Path(self.models) / f"{task}.safetensors", map_location=self.device)[0]
         return expert, actions
 
     def __call__(self, driver, task: Task) -> Policy:
-        from lfp_baxter.lfp.policy.action_selection import LfPPolicy
         from lfp_baxter.lfp.observation.grid_view import GridView
+        from lfp_baxter.lfp.policy.action_selection import LfPPolicy
 
         expert, actions = self.load(task.name)
         view = GridView.from_camera(driver.describe()["camera"], actions.config.height, actions.config.width)
-        return LfPPolicy(expert, actions, view, mode=self.mode, metric=self.metric, horizon=self.horizon,
-                         recovery=self.recovery, room=room_normaliser(Path(self.models), driver, view, self.normalise))
+        c = self.config
+        return LfPPolicy(expert, actions, view, mode=self.mode, metric=c.metric, horizon=c.horizon,
+                         recovery=c.recovery_strategy,
+                         room=room_normaliser(Path(self.models), driver, view, c.normalise))
 
 
 def room_normaliser(models: Path, driver, view, method: str | None = None):

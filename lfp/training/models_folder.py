@@ -2,7 +2,8 @@
 every training worker of ``lfp reproduce`` runs.
 
 A :class:`TrainRequest` says which predictors to train (the tasks' experts and the four action
-predictors, or ``actions``: one action-conditional network in place of the four), how they are
+predictors; the action-conditional network is the experiment's,
+:func:`lfp_baxter.lfp.experimental.action_conditional.train_with_conditional`), how they are
 built and trained, and on which frames. :func:`train_models` checks that every episode they need
 is recorded, maps every view into the data folder's room (``room.npz``, kept with the models),
 then trains each predictor, keeping a checkpoint that already fits what is asked (architecture,
@@ -21,6 +22,7 @@ from lfp_baxter.lfp.prednet import PredNetConfig
 from lfp_baxter.lfp.observation.room_light import DEFAULT_NORMALISATION
 from lfp_baxter.lfp.tasks.catalogue import PAPER_TASKS
 from lfp_baxter.lfp.training.predictor import TrainConfig
+from lfp_baxter.lfp.training.sequences import PRODUCT_HUMAN_ARM
 
 __all__ = ["TrainRequest", "merge_training_summary", "train_models", "train_worker", "worker_payload"]
 
@@ -36,7 +38,7 @@ class TrainRequest:
     predictors: tuple[str, ...] | None = None  # None: each task's expert, then the four action predictors
     tasks: tuple[str, ...] = PAPER_TASKS  # names or task files' paths (lfp_baxter.lfp.tasks.catalogue.get_task)
     window: int = 5  # frames per training window (nt)
-    human_arm: str = "keep"  # the experts' training frames (lfp_baxter.lfp.training.sequences.HUMAN_ARM_OPTIONS)
+    human_arm: str = PRODUCT_HUMAN_ARM  # the experts' training frames (lfp_baxter.lfp.training.sequences.HUMAN_ARM_OPTIONS)
     normalise: str = DEFAULT_NORMALISATION  # lfp_baxter.lfp.observation.room_light.NORMALISATIONS
     force: bool = False  # train even where a fitting checkpoint exists
 
@@ -64,7 +66,6 @@ def train_models(request: TrainRequest, progress: bool = True) -> dict:
     """Train (or keep) every predictor ``request`` names; returns their summaries (what this run
     added to ``training.json``). ValueError for an unknown predictor or missing episodes, before
     any training."""
-    from lfp_baxter.lfp.experimental.action_conditional import CONDITIONAL, conditional_episode_names, train_conditional
     from lfp_baxter.lfp.datasets.episodes import EpisodeStore
     from lfp_baxter.lfp.training.sequences import (
         build_sequences,
@@ -79,13 +80,11 @@ def train_models(request: TrainRequest, progress: bool = True) -> dict:
 
     tasks = [get_task(t) for t in request.tasks]  # an expert named after a task file is then known
     predictors = predictors_for(tasks) if request.predictors is None else request.predictors
-    conditional, predictors = CONDITIONAL in predictors, tuple(p for p in predictors if p != CONDITIONAL)
     for name in predictors:
         predictor_episodes(name, "train")  # unknown names fail here, before any work
     model, schedule, out = request.model, request.schedule, request.out
     store = EpisodeStore(request.data)
     needed = {s.name for p in predictors for split in ("train", "val") for s in predictor_episodes(p, split)}
-    needed |= {n for split in ("train", "val") for n in conditional_episode_names(split)} if conditional else set()
     missing = sorted(n for n in needed if not store.complete(n))
     if missing:
         raise ValueError(f"{len(missing)} episodes missing from {request.data}: {', '.join(missing)} "
@@ -118,9 +117,6 @@ def train_models(request: TrainRequest, progress: bool = True) -> dict:
         print(f"train {name}: val MSE {result.val_mse:.5f}, copy-last {result.copy_last_mse:.5f}, "
               f"ratio {result.ratio:.3f} (best epoch {result.best_epoch} of {result.epochs_run}, "
               f"{result.seconds:.0f} s)", flush=True)
-    if conditional:
-        summary[CONDITIONAL] = train_conditional(views, out, model, schedule, request.window, request.force,
-                                                 progress=progress)
     merge_training_summary(out / "training.json", summary)
     return summary
 

@@ -71,10 +71,13 @@ class SequenceSet:
         return len(self.sequences)
 
 
-#: How the experts' training material treats the human's arm (``lfp train --human-arm``):
-#: ``keep`` the paper's frames, arm in view; ``remove`` the frames taken with the hand withdrawn
-#: (what the robot's arm-removed images look like); ``both`` the windows of each.
+#: How the experts' training material treats the human's arm: ``keep`` the paper's frames, arm in
+#: view; ``remove`` the frames taken with the hand withdrawn (what the robot's arm-removed images
+#: look like); ``both`` the windows of each.
 HUMAN_ARM_OPTIONS: tuple[str, ...] = ("keep", "remove", "both")
+#: What ``lfp train`` and ``lfp reproduce`` train the experts on; the others are the ablation's
+#: (lfp_baxter.lfp.experimental.options).
+PRODUCT_HUMAN_ARM = "both"
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,104 @@
+"""The policy's options, written once: :class:`PolicyConfig`.
+
+Each field carries its command-line option in its metadata (:func:`option`): the flag, the choices
+the product offers, the help. From the fields come ``lfp evaluate``'s and ``lfp robustness``'s
+flags (:func:`add_policy_options`), the config of their arguments (:meth:`PolicyConfig.from_args`)
+and the arguments back (:meth:`PolicyConfig.arguments`, what ``lfp reproduce`` hands its
+evaluation workers), :class:`lfp_baxter.lfp.policy.checkpoint_policy.CheckpointPolicy`'s options and
+the resumable log's spec (:meth:`PolicyConfig.spec`: every field, so a field added here is in it).
+
+A field's metadata ``choices`` are what the product's commands offer; the values the library
+implements beyond them (another metric, recovery or normalisation) are an experiment's
+(:mod:`lfp_baxter.lfp.experimental.options`), and :meth:`PolicyConfig.__post_init__` accepts them.
+Importing this module loads no torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from lfp_baxter.lfp.observation.room_light import NORMALISATIONS
+from lfp_baxter.lfp.policy.loop_breaking import RECOVERIES
+from lfp_baxter.lfp.policy.metrics import DEFAULT_METRIC, METRICS, PAPER_METRIC
+
+__all__ = ["NO_RECOVERY", "PolicyConfig", "add_policy_options", "option"]
+
+#: ``--recovery none``: Algorithm 1 as the paper has it.
+NO_RECOVERY = "none"
+
+
+def option(help: str, choices: tuple | None = None, type=None) -> dict:
+    """A :class:`PolicyConfig` field's metadata: its flag (``--`` and the name with dashes),
+    the product's ``choices``, the value's ``type`` (a converter; default: the choices' type)."""
+    return {"help": help, "choices": choices, "type": type}
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """How the policy decides (Algorithm 1 and what it adds); see the module docstring."""
+
+    metric: str = field(default=DEFAULT_METRIC, metadata=option(
+        f"how each Q(a) is compared with P (lfp/policy/metrics.py): {PAPER_METRIC} (the paper's) or "
+        f"{DEFAULT_METRIC} (default: less how little Q(a) changes the state)", (PAPER_METRIC, DEFAULT_METRIC)))
+    horizon: int = field(default=1, metadata=option(
+        "1: Algorithm 1 (default); 2: also compare P with every pair of actions and perform the best plan whole "
+        "(for a human who moves diagonally or two cells at once)", (1, 2), int))
+    recovery: str = field(default="untried", metadata=option(
+        "when the puck is seen again in a cell it was in (a blocked move, a loop), do something else once: untried, "
+        "the best action not yet tried from that cell (default); none: Algorithm 1 as the paper has it "
+        "(lfp/policy/loop_breaking.py)", ("untried", NO_RECOVERY)))
+    normalise: str | None = field(default=None, metadata=option(
+        "map the robot's views into the light of the room the models learnt in, by the background its calibration "
+        "measured (lfp/observation/room_light.py): flat-field or none; default: as the models' room.npz says "
+        "(none without one)", ("flat-field", "none")))
+
+    def __post_init__(self) -> None:
+        known = {"metric": tuple(METRICS), "horizon": (1, 2), "recovery": (*RECOVERIES, NO_RECOVERY),
+                 "normalise": (*NORMALISATIONS, None)}
+        for name, values in known.items():
+            if getattr(self, name) not in values:
+                raise ValueError(f"unknown {name} {getattr(self, name)!r}; expected one of "
+                                 f"{', '.join(str(v) for v in values if v is not None)}")
+
+    @property
+    def recovery_strategy(self) -> str | None:
+        """The recovery as :class:`lfp_baxter.lfp.policy.action_selection.LfPPolicy` takes it (None: none)."""
+        return None if self.recovery == NO_RECOVERY else self.recovery
+
+    def spec(self) -> dict:
+        """Every field by name: what of a resumable log's spec (lfp/evaluation/resume.py) comes from
+        the policy's options."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace, **fixed) -> PolicyConfig:
+        """The config of parsed options (:func:`add_policy_options`); ``fixed``: fields set otherwise."""
+        return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)
+                      if hasattr(args, f.name) and f.name not in fixed}, **fixed)
+
+    def arguments(self, skip: tuple[str, ...] = ()) -> list[str]:
+        """This config as command-line options (every field but ``skip`` and those that are None)."""
+        return [part for f in dataclasses.fields(self) if f.name not in skip and getattr(self, f.name) is not None
+                for part in (_flag(f), str(getattr(self, f.name)))]
+
+
+def _flag(f: dataclasses.Field) -> str:
+    return "--" + f.name.replace("_", "-")
+
+
+def add_policy_options(parser: argparse.ArgumentParser, config: type[PolicyConfig] = PolicyConfig,
+                       choices: Mapping[str, tuple] | None = None, skip: tuple[str, ...] = ()) -> None:
+    """A flag per field of ``config`` (but ``skip``), its default the field's; ``choices``: other
+    choices than the fields' metadata gives, by field (an experiment's wider ones)."""
+    for f in dataclasses.fields(config):
+        if f.name in skip or "help" not in f.metadata:
+            continue
+        offered = (choices or {}).get(f.name, f.metadata["choices"])
+        convert = f.metadata["type"] or (type(offered[0]) if offered else str)
+        help_text = f.metadata["help"]
+        if offered != f.metadata["choices"]:
+            help_text += f" (here also: {', '.join(str(c) for c in offered if c not in f.metadata['choices'])})"
+        parser.add_argument(_flag(f), type=convert, choices=offered, default=f.default, help=help_text)
