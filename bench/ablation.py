@@ -52,7 +52,8 @@ from lfp_baxter.lfp.training.sequences import PREDICTORS, is_expert  # noqa: E40
 from lfp_baxter.lfp.tasks.catalogue import TASKS  # noqa: E402
 from lfp_baxter.lfp.training.predictor import TrainConfig  # noqa: E402
 from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult  # noqa: E402
-from lfp_baxter.lfp.runtime.job_graph import EXECUTORS, Job, lfp_command, run_jobs  # noqa: E402
+from lfp_baxter.lfp.app.cli.experimental import experimental_command  # noqa: E402
+from lfp_baxter.lfp.runtime.job_graph import EXECUTORS, Job, run_jobs  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -116,7 +117,8 @@ def _train_jobs(data: Path, out: Path, rows: list[Variant], seed: int, threads: 
             recipe = variant.expert if is_expert(name) else variant.actions
             label = f"train {name} ({checkpoint.parent.name})"
             if label not in jobs:
-                jobs[label] = Job(label, lfp_command(
+                # the experimental train: --human-arm keep|remove and --top-dilation are the ablation's
+                jobs[label] = Job(label, experimental_command(
                     "train", "--data", str(data), "--out", str(checkpoint.parent), "--predictors", name,
                     *recipe.train_arguments(), "--human-arm", variant.human_arm if is_expert(name) else "keep",
                     "--seed", str(seed), "--threads", str(threads)), checkpoint.with_suffix(".log"))

@@ -90,15 +90,20 @@ def _flag(f: dataclasses.Field) -> str:
 
 
 def add_policy_options(parser: argparse.ArgumentParser, config: type[PolicyConfig] = PolicyConfig,
-                       choices: Mapping[str, tuple] | None = None, skip: tuple[str, ...] = ()) -> None:
-    """A flag per field of ``config`` (but ``skip``), its default the field's; ``choices``: other
-    choices than the fields' metadata gives, by field (an experiment's wider ones)."""
+                       choices: Mapping[str, tuple] | None = None, only: tuple[str, ...] | None = None,
+                       unset: str | None = None) -> None:
+    """A flag per field of ``config`` (``only``: those), its default the field's; ``choices``: other
+    choices than the fields' metadata gives, by field (an experiment's wider ones); ``unset``: no
+    default (None), this said instead (``lfp reproduce``: the recipe's)."""
     for f in dataclasses.fields(config):
-        if f.name in skip or "help" not in f.metadata:
+        if (only is not None and f.name not in only) or "help" not in f.metadata:
             continue
         offered = (choices or {}).get(f.name, f.metadata["choices"])
         convert = f.metadata["type"] or (type(offered[0]) if offered else str)
         help_text = f.metadata["help"]
         if offered != f.metadata["choices"]:
             help_text += f" (here also: {', '.join(str(c) for c in offered if c not in f.metadata['choices'])})"
-        parser.add_argument(_flag(f), type=convert, choices=offered, default=f.default, help=help_text)
+        if unset is not None:
+            help_text += f"; unset: {unset}"
+        parser.add_argument(_flag(f), type=convert, choices=offered, default=None if unset else f.default,
+                            help=help_text)

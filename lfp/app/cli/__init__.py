@@ -51,19 +51,21 @@ def _add_output_options(parser: argparse.ArgumentParser, default) -> None:
                           help="more detail: the drivers' and bridges' log at INFO (-vv: DEBUG), servers' own output")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lfp", description="Learning from Prediction on a Baxter",
+def build_parser(experimental: bool = False) -> argparse.ArgumentParser:
+    """``lfp``'s parser; ``experimental``: with the options only an ablation uses
+    (lfp_baxter.lfp.experimental.options; ``python -m lfp_baxter.lfp.app.cli.experimental``)."""
+    parser = argparse.ArgumentParser(prog="lfp" if not experimental else "python -m lfp_baxter.lfp.app.cli.experimental", description="Learning from Prediction on a Baxter",
                                      epilog=EPILOG + "\n\nlfp COMMAND --help shows the command's options and examples.",
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"lfp {version()}")
     _add_output_options(parser, None)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     collect.add_parser(sub)
-    train.add_parser(sub)
-    evaluate.add_evaluate_parser(sub)
+    train.add_parser(sub, experimental)
+    evaluate.add_evaluate_parser(sub, experimental)
     reproduce.add_parser(sub)
     robot.add_calibrate_parser(sub)
-    evaluate.add_robustness_parser(sub)
+    evaluate.add_robustness_parser(sub, experimental)
     robot.add_bridge_parser(sub)
     robot.add_bridge_check_parser(sub)
     robot.add_baxter_sim_parser(sub)
@@ -88,8 +90,8 @@ def _configure_output(args: argparse.Namespace) -> None:
     logging.getLogger().setLevel(level)
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def main(argv: list[str] | None = None, experimental: bool = False) -> int:
+    args = build_parser(experimental).parse_args(argv)
     level = logging.getLogger().level
     _configure_output(args)
     try:

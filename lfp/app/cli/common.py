@@ -6,19 +6,23 @@ import argparse
 import re
 from pathlib import Path
 
-__all__ = ["METRICS", "METRIC_HELP", "RECORD_HELP", "TASK_HELP", "check_device", "check_folder",
+__all__ = ["DEFAULT_THREADS", "RECORD_HELP", "TASK_HELP", "add_threads_option", "check_device", "check_folder",
            "non_negative_int", "positive_int", "tasks", "tcp_port"]
-
-#: The names of :data:`lfp_baxter.lfp.policy.action_selection.METRICS` (how Q(a) is compared with P), for ``--metric``'s
-#: choices without importing torch to build the parser; a test keeps the two the same.
-METRICS = ("mse", "mse-minus-change", "mse-minus-local-change")
-METRIC_HELP = ("how each Q(a) is compared with P (lfp/policy/action_selection.py): mse (the paper's), mse-minus-change (default) or "
-               "mse-minus-local-change (the change term on high-passed images)")
 
 RECORD_HELP = ("write a Rerun recording of the loop to FILE.rrd (camera frames, arm removal, predictions, "
                "scores, actions, the arm in 3D); open it with lfp view FILE.rrd")
 TASK_HELP = ("a task: movetopos, pushpull, the name of a file under lfp/data/tasks/ (e.g. centre) or a task file's "
              "path (format: lfp/tasks/files.py); given several times, each; default: the paper's two")
+
+
+#: ``--threads``' default in every command that runs networks: two let the policy's expert and action
+#: predictors run side by side (lfp/policy/action_selection.py); every published figure's command gives its own.
+DEFAULT_THREADS = 2
+
+
+def add_threads_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--threads", type=positive_int, default=DEFAULT_THREADS,
+                        help=f"torch CPU threads (default {DEFAULT_THREADS})")
 
 
 def check_folder(path: Path | None, option: str) -> None:

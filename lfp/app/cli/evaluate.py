@@ -8,15 +8,17 @@ import sys
 from contextlib import ExitStack
 from pathlib import Path
 
-from lfp_baxter.lfp.app.cli.common import (METRIC_HELP, METRICS, RECORD_HELP, TASK_HELP, check_device, check_folder, non_negative_int,
-                            positive_int, tasks)
+from lfp_baxter.lfp.app.cli.common import (RECORD_HELP, TASK_HELP, add_threads_option, check_device, check_folder,
+                                           non_negative_int, positive_int, tasks)
+from lfp_baxter.lfp.experimental.options import ACTION_PREDICTOR_KINDS, POLICY_CHOICES, ExperimentalOptions
+from lfp_baxter.lfp.policy.config import PolicyConfig, add_policy_options
 from lfp_baxter.lfp.runtime.executors import EXECUTORS
-from lfp_baxter.lfp.observation.room_light import NORMALISATIONS
 
 __all__ = ["add_evaluate_parser", "add_robustness_parser", "run_evaluate", "run_robustness"]
 
 
-def add_evaluate_parser(sub) -> None:
+def add_evaluate_parser(sub, experimental: bool = False) -> None:
+    """``experimental``: the choices only an ablation uses too (lfp_baxter.lfp.experimental.options)."""
     e = sub.add_parser("evaluate", help="run the policy from every start of a task and score it")
     e.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
     e.add_argument("--out", type=Path, required=True,
@@ -24,22 +26,11 @@ def add_evaluate_parser(sub) -> None:
                         "finished with the same models, task and options (lfp/evaluation/resume.py)")
     e.add_argument("--task", action="append", metavar="TASK", help="evaluate this task: " + TASK_HELP)
     e.add_argument("--mode", choices=("both", "sequence", "single"), default="both")
-    e.add_argument("--horizon", type=int, choices=(1, 2), default=1,
-                   help="1: Algorithm 1 (default); 2: also compare P with every pair of actions and perform the best "
-                        "plan whole (for a human who moves diagonally or two cells at once)")
-    e.add_argument("--recovery", choices=("none", "runner-up", "untried", "reset-expert"), default="untried",
-                   help="when the puck is seen again in a cell it was in (a blocked move, a loop), do something else "
-                        "once: the runner-up action, the best action not yet tried from that cell (the default), or "
-                        "the expert read afresh from the current image; none: Algorithm 1 as the paper has it "
-                        "(lfp/policy/loop_breaking.py)")
-    e.add_argument("--metric", choices=METRICS, default="mse-minus-change", help=METRIC_HELP)
-    e.add_argument("--normalise", choices=NORMALISATIONS, default=None,
-                   help="map the robot's views into the light of the room the models learnt in, by the background its "
-                        "calibration measured (lfp/observation/room_light.py): flat-field, gain-offset or none; default: as the "
-                        "models' room.npz says (none without one)")
-    e.add_argument("--action-predictor", choices=("four", "conditional"), default="four",
-                   help="four: the four action networks (up, down, left, right.safetensors); conditional: the one "
-                        "action-conditional network (actions.safetensors, lfp train --predictors actions)")
+    add_policy_options(e, choices=POLICY_CHOICES if experimental else None)
+    if experimental:
+        e.add_argument("--action-predictor", choices=ACTION_PREDICTOR_KINDS, default="four",
+                       help="four: the four action networks (up, down, left, right.safetensors); conditional: the one "
+                            "action-conditional network (actions.safetensors, train --predictors actions)")
     e.add_argument("--driver", action="append", metavar="SPEC",
                    help="robot backend: sim (default: real arm motion, arm removal), sim+kinematic, sim+robot-hidden "
                         "(the renderer hides the robot: the oracle), zenoh://HOST:PORT/ROBOT_ID; given several times, "
@@ -49,7 +40,7 @@ def add_evaluate_parser(sub) -> None:
     e.add_argument("--sample", type=non_negative_int, default=0,
                    help="evaluate about this many evenly spread starts (0: all)")
     e.add_argument("--max-steps", type=positive_int, default=50, help="a start fails after this many actions (default 50)")
-    e.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads (default 2)")
+    add_threads_option(e)
     e.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N: where the networks run")
     e.add_argument("--no-progress", action="store_true", help="no progress bar (as -q)")
     e.add_argument("--record", type=Path, metavar="FILE.rrd", help=RECORD_HELP)
@@ -73,7 +64,7 @@ def add_executor_options(parser, fleet: bool = True) -> None:
                              "one per --driver in order (default: a zenoh:// robot's id; a sim: none)")
 
 
-def add_robustness_parser(sub) -> None:
+def add_robustness_parser(sub, experimental: bool = False) -> None:
     rb = sub.add_parser("robustness", help="the evaluation under one change of the simulated scene at a time")
     rb.add_argument("--models", type=Path, required=True, help="folder written by lfp train")
     rb.add_argument("--out", type=Path, required=True, help="folder for results.json, robustness.md, pictures (resumed)")
@@ -89,16 +80,12 @@ def add_robustness_parser(sub) -> None:
     rb.add_argument("--mode", nargs="+", choices=("sequence", "single"), default=["sequence", "single"])
     rb.add_argument("--sample", type=non_negative_int, default=12,
                     help="about this many evenly spread starts (default 12; 0: all)")
-    rb.add_argument("--metric", choices=METRICS, default="mse-minus-change", help=METRIC_HELP)
-    rb.add_argument("--normalise", choices=NORMALISATIONS, default=None,
-                    help="map the robot's views into the light of the room the models learnt in, by the background its "
-                        "calibration measured (lfp/observation/room_light.py): flat-field, gain-offset or none; default: as the "
-                        "models' room.npz says (none without one)")
+    add_policy_options(rb, choices=POLICY_CHOICES if experimental else None)
     rb.add_argument("--driver", default="sim", help="base sim driver spec (a perturbation adds +perturb=NAME)")
     rb.add_argument("--sleeve-models", type=Path, help="experts retrained on demonstrations recorded with "
                     "sim+perturb=sleeve-colour, with the action predictors (sleeve-colour is skipped without)")
     rb.add_argument("--max-steps", type=positive_int, default=50, help="a start fails after this many actions (default 50)")
-    rb.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
+    add_threads_option(rb)
     rb.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N: where the networks run")
     rb.add_argument("--no-progress", action="store_true", help="no progress lines (as -q)")
     add_executor_options(rb, fleet=False)
@@ -126,9 +113,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
         raise ValueError("--actors and --robot-resource are for --executor ray")
     # The experts may be built otherwise than the action predictors; the policy checks that all
     # of them see the same view. Every checkpoint is read now: a missing one fails before any robot starts.
-    policies = {mode: CheckpointPolicy(args.models, mode, args.metric, args.device, args.action_predictor,
-                                       args.horizon, None if args.recovery == "none" else args.recovery,
-                                       args.normalise)
+    networks = ExperimentalOptions(getattr(args, "action_predictor", "four")).action_networks()
+    policies = {mode: CheckpointPolicy(args.models, mode, PolicyConfig.from_args(args), args.device, networks)
                 for mode in modes}
     for task in chosen:
         policies[modes[0]].load(task.name)
@@ -219,12 +205,15 @@ def run_robustness(args: argparse.Namespace) -> int:
 
     def calibrate(spec: str, folder: Path) -> None:
         # lfp calibrate's own run, not lfp_baxter.lfp.app.cli.main: its errors (and a Ctrl-C) reach the suite as they are
-        from lfp_baxter.lfp.app.cli import build_parser
+        from lfp_baxter.lfp.app.cli.robot import add_calibrate_parser
 
-        calibration = build_parser().parse_args(["calibrate", "--driver", spec, "--out", str(folder)])
+        parser = argparse.ArgumentParser(prog="lfp")
+        add_calibrate_parser(parser.add_subparsers(dest="command", required=True))
+        calibration = parser.parse_args(["calibrate", "--driver", spec, "--out", str(folder)])
         if calibration.func(calibration) != 0:
             raise RuntimeError(f"lfp calibrate --driver {spec} failed")
 
+    policy = PolicyConfig.from_args(args)
     config = RobustnessConfig(models=args.models, out=args.out, perturbations=infos,
                               tasks=chosen_tasks, modes=args.mode, sample=args.sample, metric=args.metric,
                               max_steps=args.max_steps, driver=args.driver, normalise=args.normalise,
@@ -239,8 +228,8 @@ def run_robustness(args: argparse.Namespace) -> int:
 
             run_starts = stack.enter_context(ScenePools(args.threads, args.actors, progress=not args.no_progress))
         results = Robustness(config, open_driver, calibrate,
-                             lambda models, mode: CheckpointPolicy(models, mode, args.metric, args.device,
-                                                                   normalise=args.normalise), run_starts).run()
+                             lambda models, mode: CheckpointPolicy(models, mode, policy, args.device),
+                             run_starts).run()
     print(f"robustness: {len(results['groups'])} groups in {args.out / 'results.json'}; "
           f"table in {write_report(results, args.out)}")
     return 0

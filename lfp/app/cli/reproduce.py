@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from lfp_baxter.lfp.app.cli.common import RECORD_HELP, TASK_HELP, check_device, check_folder, positive_int, tasks
+from lfp_baxter.lfp.policy.config import add_policy_options
 from lfp_baxter.lfp.runtime.executors import EXECUTORS
 
 __all__ = ["add_parser", "run"]
@@ -24,9 +25,7 @@ def add_parser(sub) -> None:
                         "given, else sim: demonstrations need the sim's human)")
     r.add_argument("--task", action="append", metavar="TASK",
                    help="reproduce on this task (its demonstrations, its expert, its evaluation): " + TASK_HELP)
-    r.add_argument("--recovery", choices=("none", "runner-up", "untried", "reset-expert"),
-                   help="what every evaluation does when the puck is seen again in a cell it was in (default: untried; "
-                        "none: Algorithm 1 as the paper has it)")
+    add_policy_options(r, only=("recovery",), unset="the recipe's (lfp/data/recipes/)")
     r.add_argument("--jobs", type=positive_int, help="worker processes for training and evaluation (default 2); with "
                    "--executor ray, the jobs at a time over the cluster's nodes")
     r.add_argument("--executor", choices=EXECUTORS, default="local",

@@ -6,22 +6,28 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lfp_baxter.lfp.app.cli.common import TASK_HELP, check_device, check_folder, positive_int, tasks
-from lfp_baxter.lfp.observation.room_light import DEFAULT_NORMALISATION, NORMALISATIONS
+from lfp_baxter.lfp.app.cli.common import TASK_HELP, add_threads_option, check_device, check_folder, positive_int, tasks
+from lfp_baxter.lfp.experimental.options import TRAIN_CHOICES, ExperimentalOptions
+from lfp_baxter.lfp.observation.room_light import DEFAULT_NORMALISATION
+from lfp_baxter.lfp.training.sequences import PRODUCT_HUMAN_ARM
 
 __all__ = ["add_parser", "model_config", "run", "train_request"]
 
 
-def add_parser(sub) -> None:
-    from lfp_baxter.lfp.training.sequences import HUMAN_ARM_OPTIONS
+#: ``--normalise``'s choices in the product (gain-offset: lfp_baxter.lfp.experimental.options).
+NORMALISE_CHOICES = (DEFAULT_NORMALISATION, "none")
 
+
+def add_parser(sub, experimental: bool = False) -> None:
+    """``experimental``: the options only an ablation uses too (lfp_baxter.lfp.experimental.options)."""
     t = sub.add_parser("train", help="train the expert and action predictors on collected episodes")
     t.add_argument("--data", type=Path, required=True, help="folder written by lfp collect")
     t.add_argument("--out", type=Path, required=True, help="folder for checkpoints and loss curves")
     t.add_argument("--predictors", nargs="+", default=["all"],
                    help="experts (by task name) and actions: movetopos pushpull up down left right (default: the "
-                        "expert of each --task and the four actions), or actions: one action-conditional network "
-                        "on every primitive run, in place of the four")
+                        "expert of each --task and the four actions)"
+                        + ("; or actions: one action-conditional network on every primitive run" if experimental
+                           else ""))
     t.add_argument("--task", action="append", metavar="TASK", help="train this task's expert: " + TASK_HELP)
     t.add_argument("--height", type=positive_int, default=36, help="model image height (the grid's 9 rows)")
     t.add_argument("--width", type=positive_int, default=60, help="model image width (the grid's 15 columns)")
@@ -39,10 +45,13 @@ def add_parser(sub) -> None:
                    help="fraction of the epochs after which the learning rate drops 1e-3 -> 1e-4 (KITTI: 0.5)")
     t.add_argument("--coordinates", action="store_true",
                    help="add x, y coordinate maps to every ConvLSTM input (CoordConv): position becomes learnable")
-    t.add_argument("--top-dilation", type=int, default=1, help="dilation of the top layer's gate convolutions")
-    t.add_argument("--human-arm", choices=HUMAN_ARM_OPTIONS, default="keep",
-                   help="the experts' training frames: keep (the paper's, arm in view), remove (the frames with "
-                        "the hand withdrawn, as the robot's images look), both")
+    if experimental:
+        t.add_argument("--top-dilation", type=int, default=ExperimentalOptions.top_dilation,
+                       help="dilation of the top layer's gate convolutions")
+        t.add_argument("--human-arm", choices=TRAIN_CHOICES["human_arm"], default=ExperimentalOptions.human_arm,
+                       help="the experts' training frames: keep (the paper's, arm in view), remove (the frames with "
+                            f"the hand withdrawn, as the robot's images look), both (default: {PRODUCT_HUMAN_ARM}, "
+                            "the product's)")
     t.add_argument("--first-step-weight", type=float, default=1.0,
                    help="loss weight of the first prediction (t = 1, the single-image read-out) against each "
                         "later one (default 1: uniform, the paper's)")
@@ -54,26 +63,32 @@ def add_parser(sub) -> None:
                         "another initialisation (seed + 1000 k), up to --retrains times, the best kept (default 0: "
                         "never)")
     t.add_argument("--retrains", type=int, default=0, help="at most this many extra runs (--retrain-above-ratio)")
-    t.add_argument("--normalise", choices=NORMALISATIONS, default=DEFAULT_NORMALISATION,
+    t.add_argument("--normalise", choices=TRAIN_CHOICES["normalise"] if experimental else NORMALISE_CHOICES,
+                   default=DEFAULT_NORMALISATION,
                    help="map every view into one room's light by the background of the room it was recorded in "
-                        "(lfp/observation/room_light.py; the room is stored as OUT/room.npz): flat-field (default), gain-offset or none")
+                        "(lfp/observation/room_light.py; the room is stored as OUT/room.npz): flat-field (default) "
+                        "or none" + (" (here also: gain-offset)" if experimental else ""))
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
-    t.add_argument("--threads", type=positive_int, default=2, help="torch CPU threads")
+    add_threads_option(t)
     t.add_argument("--force", action="store_true", help="retrain even where a fitting checkpoint exists")
     t.add_argument("--no-progress", action="store_true", help="no progress bar (as -q)")
-    t.set_defaults(func=run)
+    t.set_defaults(func=run, experimental=experimental)
 
 
 def run(args: argparse.Namespace) -> int:
     check_folder(args.out, "--out")
     import torch
 
+    from lfp_baxter.lfp.experimental.action_conditional import train_with_conditional
     from lfp_baxter.lfp.training.models_folder import train_models
 
     check_device(args.device)
     torch.set_num_threads(args.threads)
-    train_models(train_request(args), progress=not args.no_progress)
+    request = train_request(args)
+    # the action-conditional network only where the experimental entry offered it (its --predictors)
+    train = train_with_conditional if args.experimental else train_models
+    train(request, progress=not args.no_progress)
     return 0
 
 
@@ -95,7 +110,8 @@ def train_request(args: argparse.Namespace):
     return TrainRequest(data=args.data, out=args.out, model=model, schedule=schedule,
                         predictors=None if args.predictors == ["all"] else tuple(args.predictors),
                         tasks=tuple(task_reference(t) for t in chosen), window=args.window,
-                        human_arm=args.human_arm, normalise=args.normalise, force=args.force)
+                        human_arm=getattr(args, "human_arm", PRODUCT_HUMAN_ARM), normalise=args.normalise,
+                        force=args.force)
 
 
 def model_config(args: argparse.Namespace):
@@ -107,7 +123,8 @@ def model_config(args: argparse.Namespace):
     except ValueError:
         raise ValueError(f"--stack must be comma-separated integers, got {args.stack!r}") from None
     return PredNetConfig(channels=3, height=args.height, width=args.width, stack_sizes=stack, r_stack_sizes=stack,
-                         coordinate_channels=args.coordinates, top_dilation=args.top_dilation)
+                         coordinate_channels=args.coordinates,
+                         top_dilation=getattr(args, "top_dilation", ExperimentalOptions.top_dilation))
 
 
 def _window_lengths(text: str) -> tuple[int, ...]:

@@ -11,17 +11,15 @@ from dataclasses import asdict, dataclass, replace
 
 from lfp_baxter.core.driver_spec import SimSpec, parse_driver_spec
 from lfp_baxter.lfp.runtime.fleet import robot_names
-from lfp_baxter.lfp.policy.action_selection import METRICS
+from lfp_baxter.lfp.policy.config import PolicyConfig
+from lfp_baxter.lfp.policy.metrics import DEFAULT_METRIC, PAPER_METRIC
 from lfp_baxter.lfp.prednet import PredNetConfig
-from lfp_baxter.lfp.policy.loop_breaking import check_recovery
-from lfp_baxter.lfp.training.sequences import HUMAN_ARM_OPTIONS, is_expert, predictors_for
+from lfp_baxter.lfp.training.sequences import HUMAN_ARM_OPTIONS, PRODUCT_HUMAN_ARM, is_expert, predictors_for
 from lfp_baxter.lfp.tasks.catalogue import PAPER_TASKS, Task, get_task, task_reference
 from lfp_baxter.lfp.training.predictor import TrainConfig
 
 __all__ = ["DEFAULT_METRIC", "PAPER_METRIC", "Recipe", "ReproduceConfig"]
 
-DEFAULT_METRIC = "mse-minus-change"
-PAPER_METRIC = "mse"
 
 
 @dataclass(frozen=True)
@@ -40,7 +38,9 @@ class Recipe:
         """This recipe as ``lfp train`` options."""
         m, s = self.model, self.schedule
         return ["--height", str(m.height), "--width", str(m.width), "--stack", ",".join(map(str, m.stack_sizes)),
-                *(["--coordinates"] if m.coordinate_channels else []), "--top-dilation", str(m.top_dilation),
+                *(["--coordinates"] if m.coordinate_channels else []),
+                # a dilated top layer is the ablation's (the experimental train, lfp_baxter.lfp.experimental.options)
+                *(["--top-dilation", str(m.top_dilation)] if m.top_dilation != 1 else []),
                 "--window", str(self.window), "--window-lengths", ",".join(map(str, s.window_lengths)) or "none",
                 "--epochs", str(s.max_epochs), "--samples-per-epoch", str(s.samples_per_epoch),
                 "--patience", str(s.patience_epochs), "--drop-at", str(s.drop_at_fraction),
@@ -55,16 +55,18 @@ class ReproduceConfig:
 
     recipes: Mapping[str, Recipe]  # one per predictor (the tasks' experts and the four actions)
     tasks: tuple[str, ...] = PAPER_TASKS  # names, or task files' paths (lfp_baxter.lfp.tasks.catalogue.get_task)
-    human_arm: str = "keep"  # the experts' training frames (lfp_baxter.lfp.training.sequences.HUMAN_ARM_OPTIONS)
+    human_arm: str = PRODUCT_HUMAN_ARM  # the experts' training frames (lfp_baxter.lfp.training.sequences.HUMAN_ARM_OPTIONS)
     seed: int = 0  # of every predictor's training (the sim and the collection are deterministic)
     starts_per_task: int = 0  # 0: every start of the task
     max_steps: int = 50
-    metric: str = DEFAULT_METRIC
+    # The policy's options (lfp_baxter.lfp.policy.config.PolicyConfig, its defaults): the metric every
+    # evaluation but the comparisons' uses, and the recovery of all of them.
+    metric: str = PolicyConfig.metric
     compare_metrics: tuple[str, ...] = (PAPER_METRIC,)  # also evaluated, reported beside
     # What the closed loop does when the puck is seen again in a cell (lfp_baxter.lfp.policy.loop_breaking): "untried"
     # helped wherever it triggered and never triggers for the committed predictors
     # (docs/results/beyond_the_paper.md); "none": Algorithm 1 as the paper has it.
-    recovery: str = "untried"
+    recovery: str = PolicyConfig.recovery
     compare_starts_per_task: int = 0  # 0: every start
     driver: str = "sim"  # collects (the sim's human demonstrates), draws the strips, checks the predictions
     evaluation_drivers: tuple[str, ...] = ()  # the robots every evaluation spreads over (lfp_baxter.lfp.runtime.fleet); (): driver
@@ -77,12 +79,9 @@ class ReproduceConfig:
     room_seed: int | None = None
 
     def __post_init__(self) -> None:
-        for name in (self.metric, *self.compare_metrics):
-            if name not in METRICS:
-                raise ValueError(f"unknown metric {name!r}; expected one of {sorted(METRICS)}")
+        for metric in (self.metric, *self.compare_metrics):
+            self.policy(metric)  # an unknown metric or recovery fails now
         robot_names(self.evaluation_robots)  # a remote robot given twice fails now
-        if self.recovery != "none":
-            check_recovery(self.recovery)
         if self.jobs < 1 or self.threads_per_job < 1:
             raise ValueError("jobs and threads_per_job must be at least 1")
         if set(self.recipes) != set(self.predictors):
@@ -92,6 +91,10 @@ class ReproduceConfig:
         shapes = {(r.model.height, r.model.width) for r in self.recipes.values()}
         if len(shapes) != 1:
             raise ValueError(f"every predictor must see one view size, got {sorted(shapes)}")
+
+    def policy(self, metric: str) -> PolicyConfig:
+        """The policy of the evaluations under ``metric`` (the others: PolicyConfig's defaults)."""
+        return PolicyConfig(metric=metric, recovery=self.recovery)
 
     @property
     def task_list(self) -> list[Task]:

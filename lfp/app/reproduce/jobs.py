@@ -72,8 +72,7 @@ def evaluate_jobs(models: Path, out: Path, config: ReproduceConfig, parts: Path 
                 previous = (jobs[-1].label,) if len(robots) > 1 and jobs else ()
                 jobs.append(Job(f"evaluate {task} {mode} ({metric})",
                                 lfp_command("evaluate", "--models", str(models), "--out", str(folder), "--task", reference,
-                                            "--mode", mode, "--metric", metric, "--recovery", config.recovery,
-                                            *drivers,
+                                            "--mode", mode, *config.policy(metric).arguments(), *drivers,
                                             "--sample", str(starts), "--max-steps", str(config.max_steps),
                                             "--threads", str(config.threads_per_job), "--device", config.device,
                                             *_recording_part(parts, f"evaluate-{metric}-{task}-{mode}")),
