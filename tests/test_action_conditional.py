@@ -19,8 +19,11 @@ from lfp_baxter.lfp.experimental.action_conditional import (
     one_hot,
     train_conditional,
 )
-from lfp_baxter.lfp.app.cli import main
+from lfp_baxter.lfp.app.cli import main as product_main
+from lfp_baxter.lfp.app.cli.experimental import main_experimental as main
 from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy
+from lfp_baxter.lfp.experimental.options import ConditionalActionNetwork, ExperimentalOptions
+from lfp_baxter.lfp.policy.config import PolicyConfig
 from lfp_baxter.core.grid import ACTIONS
 from lfp_baxter.lfp.policy.action_selection import ActionPredictors
 from lfp_baxter.lfp.prednet import CheckpointError, PredNet, PredNetConfig, load_checkpoint, read_sidecar, save_checkpoint
@@ -205,7 +208,7 @@ def test_lfp_evaluate_runs_the_conditional_network_and_names_it_when_missing(tmp
     assert main(args) == 2 and "up.safetensors" in capsys.readouterr().err  # the default: the four
     conditional = random_prednet(conditional_config(base), seed=1)
     save_checkpoint(models / "actions.safetensors", conditional, {"predictor": CONDITIONAL})
-    policy = CheckpointPolicy(models, "single", "mse-minus-change", action_predictor="conditional")
+    policy = CheckpointPolicy(models, "single", PolicyConfig(), action_networks=ConditionalActionNetwork())
     _, actions = policy.load("movetopos")
     view = torch.rand(3, 12, 20, generator=torch.Generator().manual_seed(0))
     torch.testing.assert_close(actions.predict(view), ConditionalActionPredictor(conditional).predict(view))
@@ -214,5 +217,8 @@ def test_lfp_evaluate_runs_the_conditional_network_and_names_it_when_missing(tmp
     line = json.loads((tmp_path / "eval" / "trajectories-movetopos-single.jsonl").read_text().splitlines()[0])
     assert len(line["actions"]) == 1
     with pytest.raises(ValueError, match="unknown action predictor 'two'"):
-        CheckpointPolicy(models, "single", "mse", action_predictor="two").load("movetopos")
+        ExperimentalOptions(action_predictor="two").action_networks()
+    # The product's lfp evaluate has no such option: it is the experimental entry's.
+    with pytest.raises(SystemExit):
+        product_main([*args, "--action-predictor", "conditional"])
     shutil.rmtree(models)

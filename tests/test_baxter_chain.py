@@ -18,6 +18,7 @@ from lfp_baxter.drivers.registry import open_driver
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.lfp.evaluation.evaluate import evaluate
 from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy
+from lfp_baxter.lfp.policy.config import PolicyConfig
 from lfp_baxter.lfp.tasks.catalogue import get_task
 
 MODELS = Path(__file__).resolve().parents[1] / "docs" / "results" / "models"
@@ -62,7 +63,7 @@ def test_an_evaluation_through_ros_equals_the_sim_direct_one(chain):
         results = {}
         for name, spec in (("ros", url), ("direct", "sim")):
             with open_driver(spec) as driver:
-                results[name] = [evaluate(driver, CheckpointPolicy(MODELS, mode, "mse-minus-change")(driver, task),
+                results[name] = [evaluate(driver, CheckpointPolicy(MODELS, mode, PolicyConfig(recovery="none"))(driver, task),
                                           task, starts, 50, progress=False) for task, mode, starts in groups]
     finally:
         torch.set_num_threads(threads)
@@ -91,7 +92,7 @@ def test_the_conformance_kit_passes_the_baxter_bridge(chain):
 def test_an_estop_mid_carry_stops_the_arm_fails_that_start_and_the_evaluation_goes_on(chain):
     url, stand_in, log_path = chain
     task, starts = PUSHPULL, PUSHPULL.starts[:2]
-    policy = CheckpointPolicy(MODELS, "single", "mse-minus-change")
+    policy = CheckpointPolicy(MODELS, "single", PolicyConfig(recovery="none"))
     threads = _one_thread()
 
     def operator():

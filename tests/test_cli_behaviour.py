@@ -158,10 +158,6 @@ def test_version_is_the_installed_packages(capsys):
 
 
 def test_closed_sets_are_refused_by_argparse_naming_the_choices(tmp_path, capsys):
-    from lfp_baxter.lfp.app.cli.common import METRICS
-    from lfp_baxter.lfp.policy.action_selection import METRICS as POLICY_METRICS
-
-    assert set(METRICS) == set(POLICY_METRICS)  # the parser's copy (no torch import) is the policy's
     for command in ("evaluate", "robustness"):
         with pytest.raises(SystemExit) as exit_:
             main([command, "--models", str(tmp_path), "--out", str(tmp_path / "o"), "--metric", "mse-minus"])

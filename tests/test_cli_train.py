@@ -119,7 +119,7 @@ def test_lfp_train_and_reproduces_workers_run_one_library_function(tmp_path, mon
             recipe, task = QUICK.recipes[name], ["--task", name] if name in QUICK.tasks else []
             options = build_parser().parse_args(
                 ["train", "--data", str(data), "--out", str(models), "--predictors", name, *task,
-                 *recipe.train_arguments(), "--human-arm", QUICK.human_arm, "--seed", str(QUICK.seed)])
+                 *recipe.train_arguments(), "--seed", str(QUICK.seed)])
             assert train_request(options) == calls[0]
     finally:
         torch.set_num_threads(threads)

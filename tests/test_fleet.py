@@ -28,6 +28,7 @@ from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_brid
 from lfp_baxter.lfp.app.cli import main
 from lfp_baxter.lfp.evaluation.evaluate import evaluate
 from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy, DriverRobot, Fleet, FleetError, ProcessRobot, Robot, RobotLost, robot_names
+from lfp_baxter.lfp.policy.config import PolicyConfig
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.lfp.policy.action_selection import Decision
 from lfp_baxter.lfp.tasks.catalogue import get_task
@@ -37,7 +38,7 @@ MODELS = Path(__file__).resolve().parents[1] / "docs" / "results" / "models"
 TASK = get_task("movetopos")
 SAMPLE, MAX_STEPS = 3, 2  # lfp evaluate --sample 3: four starts spread over the grid
 STARTS = TASK.starts[:: len(TASK.starts) // SAMPLE]
-POLICY = CheckpointPolicy(MODELS, "sequence", "mse-minus-change")
+POLICY = CheckpointPolicy(MODELS, "sequence", PolicyConfig(recovery="none"))
 
 
 def _assert_same(lines: list[dict], reference: list[dict]) -> None:

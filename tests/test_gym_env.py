@@ -22,6 +22,7 @@ from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
 from lfp_baxter.core.grid import ACTIONS, Cell
 from lfp_baxter.lfp.policy.checkpoint_policy import CheckpointPolicy
+from lfp_baxter.lfp.policy.config import PolicyConfig
 from lfp_baxter.lfp.app.envs import env_id, register_task_file, registered_ids, run_policy  # registers the ids
 from lfp_baxter.lfp.evaluation.evaluate import evaluate
 from lfp_baxter.lfp.tasks.catalogue import get_task, task_files
@@ -159,7 +160,7 @@ def test_a_driver_error_ends_the_episode_truncated_and_the_next_reset_recovers(k
 def test_the_lfp_policy_through_the_env_makes_the_trajectories_of_lfp_evaluate(kin_env, mode, starts):
     env = kin_env.unwrapped
     task = env.task
-    policy = CheckpointPolicy(MODELS, mode, "mse-minus-change", recovery="untried")(env.driver, task)
+    policy = CheckpointPolicy(MODELS, mode, PolicyConfig())(env.driver, task)
     through_env = [run_policy(kin_env, policy, start) for start in starts]
     direct = evaluate(env.driver, policy, task, [Cell(*s) for s in starts], max_steps=MAX_STEPS, progress=False)
     assert [r.to_dict() for r in through_env] == [r.to_dict() for r in direct]  # cells, actions, scores, verdict

@@ -6,7 +6,8 @@ import torch
 from prednet_helpers import random_prednet as shared_random_prednet
 
 from lfp_baxter.core.grid import ACTIONS, Action
-from lfp_baxter.lfp.policy.action_selection import METRICS, ActionPredictors, LfPPolicy, choose_action, high_pass
+from lfp_baxter.lfp.policy.action_selection import METRICS, ActionPredictors, LfPPolicy, choose_action
+from lfp_baxter.lfp.policy.metrics import high_pass
 from lfp_baxter.lfp.prednet import PredNet, PredNetConfig
 from lfp_baxter.lfp.observation.grid_view import GridView
 
@@ -242,7 +243,7 @@ def test_horizon_two_scores_every_pair_from_the_predicted_images(networks):
 
 
 def test_the_metrics_scored_together_are_each_metric():
-    from lfp_baxter.lfp.policy.action_selection import score_every_metric
+    from lfp_baxter.lfp.policy.metrics import score_every_metric
 
     torch.manual_seed(3)
     expert, actions, state = torch.rand(3, H, W), torch.rand(4, 3, H, W), torch.rand(3, H, W)

@@ -102,3 +102,32 @@ def test_a_torn_last_line_is_dropped_and_a_spec_change_starts_afresh(tmp_path, c
     path.write_text("not json\n")  # a log that is not one is refused, not silently overwritten
     with pytest.raises(ValueError, match="line 1 is not a trajectory"):
         ResumableLog.open(path, {**spec, "mode": "sequence"}, starts)
+
+
+def test_every_field_of_the_policy_config_reaches_the_spec_a_new_one_too(tmp_path):
+    """The spec is built from PolicyConfig's fields: a field added to it (here by a subclass) is in
+    the spec without a line in resume.py, and a change of its value starts the log afresh."""
+    import dataclasses
+
+    from lfp_baxter.core.grid import Cell
+    from lfp_baxter.lfp.evaluation.resume import evaluation_spec
+    from lfp_baxter.lfp.policy.checkpoint_policy import CheckpointPolicy
+    from lfp_baxter.lfp.policy.config import PolicyConfig
+    from lfp_baxter.lfp.tasks.catalogue import get_task
+
+    models = tmp_path / "models"
+    models.mkdir()
+    for name in ("movetopos", "up", "down", "left", "right"):
+        (models / f"{name}.safetensors").write_bytes(name.encode())
+    Extended = dataclasses.make_dataclass(
+        "Extended", [("patience", int, dataclasses.field(default=3))], bases=(PolicyConfig,), frozen=True)
+    task, starts = get_task("movetopos"), [Cell(0, 0)]
+
+    def spec(config):
+        return evaluation_spec(CheckpointPolicy(models, "single", config), task, starts, 5, ["sim"])
+
+    plain, extended = spec(PolicyConfig(horizon=2)), spec(Extended(horizon=2, patience=4))
+    assert {f.name: plain[f.name] for f in dataclasses.fields(PolicyConfig)} == PolicyConfig(horizon=2).spec()
+    assert extended["patience"] == 4 and "patience" not in plain
+    assert {k: v for k, v in extended.items() if k != "patience"} == plain
+    assert spec(Extended(patience=5)) != spec(Extended(patience=4))

@@ -12,6 +12,7 @@ import pytest
 from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
 from lfp_baxter.drivers.registry import open_driver
 from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy
+from lfp_baxter.lfp.policy.config import PolicyConfig
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.lfp.evaluation.robustness import (
     BASELINE, PerturbationInfo, Robustness, RobustnessConfig, markdown_table, sampled_starts, table_rows,
@@ -71,7 +72,7 @@ def run(out: Path, opener, perturbations) -> dict:
                               modes=("sequence",), sample=2, max_steps=2, driver="sim+kinematic", progress=False)
     def calibrate(spec, folder):
         raise AssertionError("nothing here needs a calibration")
-    return Robustness(config, opener, calibrate, lambda models, mode: CheckpointPolicy(models, mode, config.metric)).run()
+    return Robustness(config, opener, calibrate, lambda models, mode: CheckpointPolicy(models, mode, PolicyConfig(config.metric, recovery="none"))).run()
 
 
 def test_every_group_once_kept_on_rerun_and_only_the_new_one_run(tmp_path):
