@@ -15,8 +15,9 @@ step does something else, once:
   image alone (sequence mode: the expert's recurrent state restarts; in single-image mode every
   step already reads it so, and this changes nothing).
 
-``"untried"`` is the default of ``lfp evaluate`` and ``lfp reproduce``; ``none`` (``--recovery
-none``) runs Algorithm 1 as the paper has it. The goal is never used (the policy and this rule do
+``"untried"`` is the default of every command (:class:`lfp_baxter.lfp.policy.config.PolicyConfig`);
+``none`` (``--recovery none``) runs Algorithm 1 as the paper has it; ``runner-up`` and
+``reset-expert`` are the ablation's (:mod:`lfp_baxter.lfp.experimental.options`). The goal is never used (the policy and this rule do
 not know it).
 """
 
