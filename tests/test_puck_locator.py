@@ -236,7 +236,7 @@ def test_a_noisy_camera_over_a_dark_table_sees_one_puck_not_noise(monkeypatch):
     # counts as a change, and the close joins noisy pixels into puck-sized blobs (a random room
     # of lfp collect --randomise-rooms gave three "pucks"). Each frame's noise is measured in its
     # difference from the background, and nothing below NOISE_MARGIN sigma counts.
-    import lfp_baxter.calibration.perception.puck_locator as puck_locator
+    import lfp_baxter.calibration.perception.background_difference as background_difference
     from lfp_baxter.drivers.registry import open_driver
 
     with open_driver("sim+kinematic+perturb=table-rgb=0.3:0.27:0.23,noise=11") as driver:
@@ -250,7 +250,7 @@ def test_a_noisy_camera_over_a_dark_table_sees_one_puck_not_noise(monkeypatch):
         for cell, image in zip(cells, frames):
             sighting = locator.locate(image)
             assert sighting.found and sighting.cell == cell, sighting.detail
-        monkeypatch.setattr(puck_locator, "NOISE_MARGIN", 0.0)  # the same locator without the floor
+        monkeypatch.setattr(background_difference, "NOISE_MARGIN", 0.0)  # the same locator without the floor
         assert not all(locator.locate(image).found for image in frames)
     clean = PuckLocator(driver.calibration, driver.workspace)
     assert clean.noise_floor(undistort(driver.calibration.info, driver.calibration.background)) == 0.0

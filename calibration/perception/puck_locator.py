@@ -26,8 +26,9 @@ on the table. The method, and why:
    three "pucks"). So each frame's noise is measured where it shows, in its difference from the
    background (what lies on the table covers a few per cent of it; the table's own texture
    cancels): sigma ~ 1.48 x the median absolute difference, background's noise included; no
-   difference counts below ``NOISE_MARGIN`` sigma (about five standard deviations of the
-   box-filtered, channel-summed difference that noise alone gives). A clean camera's frames
+   difference counts below ``NOISE_MARGIN`` sigma (``background_difference``: about five
+   standard deviations of the box-filtered, channel-summed difference that noise alone gives;
+   the scene-change test measures alike). A clean camera's frames
    differ from their background by less than a grey level, and then nothing changes.
 2. **Sub-pixel coverage.** In a small patch around a blob each pixel's contrast (as in 1, on
    the unfiltered frame unless noise shows beyond the blob) is turned into how much of it the
@@ -81,17 +82,16 @@ import numpy as np
 from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration
 from lfp_baxter.calibration.camera.camera_info import CameraInfo
 from lfp_baxter.calibration.camera.camera_pose import project
+from lfp_baxter.calibration.perception.background_difference import (
+    NoiseProbe, box_filtered, changed, check_min_contrast, contrast_threshold)
 from lfp_baxter.calibration.camera.table_view import table_homography, undistort
 from lfp_baxter.core.grid import Cell
 
 SIGHTING_STATUSES = ("found", "none", "ambiguous")
-_MIN_LEVELS = 8  # summed grey levels: the least difference that counts, however dark the background
 _NOISY = 0.02  # a median contrast beyond a blob above this is noise: measure on the filtered frame
 _JOIN_PX = 2  # the close's radius: bridges a gap up to 4 px (a white line under the puck, box-filtered)
 _RING_PX = 2  # how far around a blob its edge pixels are looked for
 _RADIUS_ITERATIONS = 3  # the radius fit's fixed point converges to < 0.1 % in three
-NOISE_MARGIN = 3.0  # x the frame-background difference's sigma: the least difference that counts
-_NOISE_SAMPLES = 20000  # table pixels the noise is measured on (evenly spread), of ~150 000
 
 
 @dataclass(frozen=True)
@@ -154,8 +154,7 @@ class PuckLocator:
     def __init__(self, calibration: CameraCalibration, workspace, *, min_contrast: float = 0.09,
                  min_size: float = 0.75, max_size: float = 1.3, min_confidence: float = 0.8,
                  refine_iterations: int = 2, outline_points: int = 32) -> None:
-        if not 0.0 < min_contrast < 1.0:
-            raise ValueError(f"min_contrast must lie in (0, 1) (a share of the background), got {min_contrast!r}")
+        check_min_contrast(min_contrast)
         if not 0.0 < min_size < 1.0 < max_size:
             raise ValueError(f"need 0 < min_size < 1 < max_size (diameters as shares of the nominal), "
                              f"got {min_size!r}, {max_size!r}")
@@ -182,10 +181,9 @@ class PuckLocator:
         angles = np.linspace(0.0, 2.0 * np.pi, int(outline_points), endpoint=False)
         self._unit_circle = np.column_stack([np.cos(angles), np.sin(angles)])
 
-        # Frames and background are compared after the same 3 x 3 box filter: a camera's pixel
-        # noise drops threefold, and an edge stays where it was (the filter is symmetric).
+        # Frames and background are compared after the same 3 x 3 box filter (background_difference).
         raw = undistort(info, calibration.background)
-        background = cv2.blur(raw, (3, 3))
+        background = box_filtered(raw)
         self._background = background
         self._raw_background = raw.astype(np.float32)
         self._raw_inv_level = 1.0 / np.maximum(raw.sum(axis=2, dtype=np.float32), 1.0)
@@ -196,12 +194,9 @@ class PuckLocator:
         cv2.fillPoly(table, [np.round(outline).astype(np.int32)], 1)
         # changed: the summed channel difference above min_contrast of the background's own
         # brightness (and a few grey levels, for a background near black); never off the table
-        threshold = np.clip(np.ceil(np.maximum(level * min_contrast, _MIN_LEVELS)), 0, 254)
-        self._threshold = np.where(table > 0, threshold, 255).astype(np.uint8)
-        # The table pixels each frame's noise is measured on: an even spread, cheap to take.
-        on_table = np.flatnonzero(table.ravel())
-        self._noise_pixels = on_table[np.linspace(0, len(on_table) - 1, min(_NOISE_SAMPLES, len(on_table))).astype(int)]
-        self._noise_background = raw.reshape(-1, 3)[self._noise_pixels].astype(np.int16)
+        self._threshold = np.where(table > 0, contrast_threshold(level, min_contrast), 255).astype(np.uint8)
+        # Each frame's noise is measured on the table's pixels (an even spread of ~150 000).
+        self._noise = NoiseProbe(raw, np.flatnonzero(table.ravel()))
         self._expected_px = self._silhouette(workspace.grid_centre_xy)[1]
         self._noise_px = 0.15 * self._expected_px  # smaller blobs are not worth a word
         self._join = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _JOIN_PX + 1, 2 * _JOIN_PX + 1))
@@ -241,21 +236,14 @@ class PuckLocator:
         (0 with no blob).
         """
         self._check(image)
-        blurred = cv2.blur(image, (3, 3))
-        diff = cv2.absdiff(blurred, self._background)
-        red, green, blue = cv2.split(diff)
-        total = cv2.add(cv2.add(red, green), blue)  # summed over the channels, saturating at 255
-        threshold = self._threshold
-        noise_floor = self.noise_floor(image)
-        if noise_floor > _MIN_LEVELS:  # a noisy camera (see the module docstring)
-            threshold = cv2.max(threshold, min(int(np.ceil(noise_floor)), 254))
-        changed = cv2.compare(total, threshold, cv2.CMP_GT)
+        # a noisy camera raises the threshold (see the module docstring)
+        changed_mask = changed(box_filtered(image), self._background, self._threshold, self.noise_floor(image))
         # Rejoin a puck split by a grid line under it (see the module docstring); two pucks lie
         # far further apart than the close bridges.
-        joined = cv2.morphologyEx(changed, cv2.MORPH_CLOSE, self._join)
+        joined = cv2.morphologyEx(changed_mask, cv2.MORPH_CLOSE, self._join)
         # Each outer contour is one 8-connected blob; far cheaper than labelling the whole frame.
         contours, _ = cv2.findContours(joined, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        blobs = [blob for contour in contours if (blob := self._measure(image, changed, contour)) is not None]
+        blobs = [blob for contour in contours if (blob := self._measure(image, changed_mask, contour)) is not None]
         sized = [b for b in blobs if self.min_size <= b.size <= self.max_size]
         pucks = [b for b in sized if b.confidence >= self.min_confidence]
         candidates = tuple(b.xy for b in sized)
@@ -285,12 +273,11 @@ class PuckLocator:
         """The camera noise's sigma (grey levels) in ``image``'s difference from the background,
         the background's own noise included: 1.48 x the median absolute difference over an even
         spread of the table's pixels (a puck, a hand cover too few of them to move the median)."""
-        seen = image.reshape(-1, 3)[self._noise_pixels].astype(np.int16)
-        return 1.4826 * float(np.median(np.abs(seen - self._noise_background)))
+        return self._noise.sigma(image)
 
     def noise_floor(self, image: np.ndarray) -> float:
         """The least summed channel difference that counts in ``image`` for its noise alone."""
-        return NOISE_MARGIN * self.noise_sigma(image)
+        return self._noise.floor(image)
 
     def _check(self, image) -> None:
         if not isinstance(image, np.ndarray):
@@ -319,7 +306,7 @@ class PuckLocator:
         near = cv2.dilate(blob, self._ring)
         for filtered in (False, True):
             if filtered:
-                patch = cv2.blur(image[y0:y1, x0:x1], (3, 3)).astype(np.float32)
+                patch = box_filtered(image[y0:y1, x0:x1]).astype(np.float32)
                 background = self._background[y0:y1, x0:x1].astype(np.float32)
                 inv_level = self._inv_level[y0:y1, x0:x1]
             else:

@@ -2,7 +2,7 @@
 
 A person demonstrating at the table is seen by the camera alone: their hand is in view while it
 holds the puck, and out of view once drawn back. Both are told by difference, measured as the
-puck locator measures it (``lfp_baxter.calibration.perception.puck_locator``): frame and reference box-filtered 3 x 3,
+puck locator measures it (``background_difference``): frame and reference box-filtered 3 x 3,
 the colour difference summed over the channels, a pixel changed where it exceeds
 ``min_contrast`` of the background's own brightness there (a dimmer or brighter room scales both;
 a speckled table's speckle is in the background too), at least a few grey levels, and at least
@@ -21,16 +21,14 @@ Nothing here knows a simulator: an image, the background and a threshold are all
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
-from lfp_baxter.calibration.perception.puck_locator import NOISE_MARGIN
+from lfp_baxter.calibration.perception.background_difference import (
+    NoiseProbe, box_filtered, changed, check_min_contrast, contrast_threshold)
 
 __all__ = ["HAND_PUCKS", "SceneChange"]
 
 HAND_PUCKS = 3.0  # a hand in view changes more than this many pucks' areas
-_MIN_LEVELS = 8  # summed grey levels: the least difference that counts, however dark the background
-_NOISE_SAMPLES = 20000  # pixels the noise is measured on (evenly spread)
 
 
 class SceneChange:
@@ -38,23 +36,19 @@ class SceneChange:
 
     def __init__(self, background: np.ndarray, hand_min_px: float, *, min_contrast: float = 0.09) -> None:
         _check(background, None, "background")
-        if not 0.0 < min_contrast < 1.0:
-            raise ValueError(f"min_contrast must lie in (0, 1) (a share of the background), got {min_contrast!r}")
+        check_min_contrast(min_contrast)
         if not hand_min_px > 0:
             raise ValueError(f"hand_min_px must be positive, got {hand_min_px!r}")
         self.shape = background.shape
         self.hand_min_px = float(hand_min_px)
-        self._background = cv2.blur(background, (3, 3))
-        level = self._background.sum(axis=2, dtype=np.float32)
-        self._threshold = np.clip(np.ceil(np.maximum(level * min_contrast, _MIN_LEVELS)), 0, 254).astype(np.uint8)
-        flat = background.reshape(-1, 3)
-        self._noise_pixels = np.linspace(0, len(flat) - 1, min(_NOISE_SAMPLES, len(flat))).astype(int)
-        self._noise_background = flat[self._noise_pixels].astype(np.int16)
+        self._background = box_filtered(background)
+        self._threshold = contrast_threshold(self._background.sum(axis=2, dtype=np.float32), min_contrast)
+        self._noise = NoiseProbe(background)  # over the whole frame, as the search
 
     def changed(self, image: np.ndarray) -> np.ndarray:
         """The pixels of ``image`` that differ from the empty scene (H x W bool)."""
         _check(image, self.shape, "image")
-        return self._differs(cv2.blur(image, (3, 3)), self._background, self._floor(image))
+        return self._differs(box_filtered(image), self._background, self._noise.floor(image))
 
     def changed_px(self, image: np.ndarray) -> int:
         return int(np.count_nonzero(self.changed(image)))
@@ -67,26 +61,17 @@ class SceneChange:
         _check(before, self.shape, "before")
         _check(after, self.shape, "after")
         # Two noisy frames differ by sqrt(2) times one frame's noise from a clean reference.
-        floor = np.sqrt(2.0) * max(self._floor(before), self._floor(after))
-        return int(np.count_nonzero(self._differs(cv2.blur(after, (3, 3)), cv2.blur(before, (3, 3)), floor)))
+        floor = np.sqrt(2.0) * max(self._noise.floor(before), self._noise.floor(after))
+        return int(np.count_nonzero(self._differs(box_filtered(after), box_filtered(before), floor)))
 
     def noise_sigma(self, image: np.ndarray) -> float:
         """The camera noise's sigma (grey levels) in ``image``'s difference from the background:
         1.48 x the median absolute difference over an even spread of pixels (a hand covers too
         few of them to move the median)."""
-        seen = image.reshape(-1, 3)[self._noise_pixels].astype(np.int16)
-        return 1.4826 * float(np.median(np.abs(seen - self._noise_background)))
-
-    def _floor(self, image: np.ndarray) -> float:
-        return NOISE_MARGIN * self.noise_sigma(image)
+        return self._noise.sigma(image)
 
     def _differs(self, a: np.ndarray, b: np.ndarray, floor: float) -> np.ndarray:
-        red, green, blue = cv2.split(cv2.absdiff(a, b))
-        total = cv2.add(cv2.add(red, green), blue)  # summed over the channels, saturating at 255
-        threshold = self._threshold
-        if floor > _MIN_LEVELS:  # a noisy camera: its noise alone must not count
-            threshold = cv2.max(threshold, min(int(np.ceil(floor)), 254))
-        return total > threshold
+        return changed(a, b, self._threshold, floor) > 0
 
 
 def _check(image, shape, name: str) -> None:
