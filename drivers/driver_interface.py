@@ -206,7 +206,7 @@ class RobotDriver(ABC):
         """The human demonstrator seen by this robot's camera, where the backend has one."""
         raise DriverError(f"{type(self).__name__} has no human demonstrator")
 
-    # -- recording (core/recording.py) --------------------------------------------------------
+    # -- recording (core/recording/) ---------------------------------------------------------
     def attach_recorder(self, recorder: RobotRecorder | None) -> None:
         """Log what this driver sees and does into ``recorder`` (None: stop recording).
 

@@ -1,4 +1,4 @@
-"""The robot's side of a Rerun recording (core/recording.py), read back with Rerun's own reader:
+"""The robot's side of a Rerun recording (core/recording/), read back with Rerun's own reader:
 the file's lifecycle, the joint transforms against Rerun's URDF code, and what the simulation
 and a Zenoh bridge log while they observe and act."""
 

@@ -2,7 +2,7 @@
 
 ``--record FILE.rrd`` on ``lfp collect``, ``lfp evaluate`` and ``lfp reproduce`` opens a
 :class:`LoopRecorder`; the driver logs the robot's side into the same file
-(``core/recording.py``). One step, in the order the image travels:
+(``core/recording/``). One step, in the order the image travels:
 
 =========================== ================================================= ===========
 entity                      what                                              logged by
