@@ -1,12 +1,17 @@
-"""Atomic writes: the old file or the whole new one, never half of it, and no temporary left over."""
+"""Atomic writes and folder swaps: the old file or folder or the whole new one, never half of it,
+and no temporary left over."""
 
 import json
 import os
 import stat
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
-from lfp_baxter.core.atomic_files import atomic_path, write_bytes_atomic, write_json_atomic, write_text_atomic
+from lfp_baxter.core.atomic_files import (atomic_folder, atomic_path, exchange_folders, partial_folders,
+                                          write_bytes_atomic, write_json_atomic, write_text_atomic)
 
 
 def _names(folder):
@@ -69,3 +74,126 @@ def test_a_parent_that_is_a_file_is_a_clear_error(tmp_path):
     with pytest.raises(OSError) as error:
         write_text_atomic(tmp_path / "taken" / "summary.json", "{}")
     assert "taken" in str(error.value)
+
+
+# ------------------------------------------------------------------------------------------------
+# Folders
+
+OLD = {"a.txt": b"old a", "sub/b.txt": b"old b"}
+NEW = {"a.txt": b"new a", "sub/b.txt": b"new b", "sub/c.txt": b"new c", "deeper/x/d.bin": bytes(range(256))}
+
+# A child that builds NEW over OLD and is killed (os._exit: no cleanup, as a power cut) just before
+# the Nth file-system step the swap takes: an fsync, a rename, or a removal.
+_KILLED_CHILD = """
+import os, shutil, sys
+from pathlib import Path
+from lfp_baxter.core import atomic_files
+
+path, kill_at, mode, new = Path(sys.argv[1]), int(sys.argv[2]), sys.argv[3], eval(sys.argv[4])
+steps = 0
+
+def killed_at_step(function):
+    def step(*args, **kwargs):
+        global steps
+        steps += 1
+        if steps > kill_at:
+            os._exit(17)
+        return function(*args, **kwargs)
+    return step
+
+if mode == "move aside":
+    atomic_files.exchange_folders = lambda a, b: False
+with atomic_files.atomic_folder(path) as partial:
+    for name, data in new.items():
+        (partial / name).parent.mkdir(parents=True, exist_ok=True)
+        (partial / name).write_bytes(data)
+    for name in ("fsync", "rename", "unlink", "rmdir"):
+        setattr(os, name, killed_at_step(getattr(os, name)))
+    shutil.rmtree = killed_at_step(shutil.rmtree)
+print("done")
+"""
+
+
+def _contents(folder: Path) -> dict:
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def _write(folder: Path, files: dict) -> None:
+    for name, data in files.items():
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_bytes(data)
+
+
+def _can_exchange(tmp_path) -> bool:
+    (tmp_path / "probe-a").mkdir()
+    (tmp_path / "probe-b").mkdir()
+    (tmp_path / "probe-a" / "in-a").touch()
+    try:
+        return exchange_folders(tmp_path / "probe-a", tmp_path / "probe-b") and (tmp_path / "probe-b" / "in-a").exists()
+    finally:
+        for probe in ("probe-a", "probe-b"):
+            for p in (tmp_path / probe).iterdir():
+                p.unlink()
+            (tmp_path / probe).rmdir()
+
+
+@pytest.mark.parametrize("mode", ["exchange", "move aside"])
+def test_a_folder_swap_killed_at_any_step_leaves_the_old_or_the_new_folder_whole(tmp_path, mode):
+    if mode == "exchange" and not _can_exchange(tmp_path):
+        pytest.skip("this system or file system cannot exchange two folders in one step")
+    outcomes = []
+    for kill_at in range(100):
+        run = tmp_path / f"run-{kill_at}"
+        path = run / "dataset"
+        _write(path, OLD)
+        child = subprocess.run([sys.executable, "-c", _KILLED_CHILD, str(path), str(kill_at), mode, repr(NEW)],
+                               capture_output=True, text=True, timeout=60)
+        finished = child.stdout.strip() == "done"
+        assert finished or child.returncode == 17, child.stderr
+        leftovers = partial_folders(run, "dataset")
+        assert sorted(p.name for p in run.iterdir()) == sorted(["dataset"] * path.exists() + [p.name for p in leftovers])
+        if path.exists():
+            outcomes.append("old" if _contents(path) == OLD else "new")
+            assert _contents(path) in (OLD, NEW), f"killed before step {kill_at}: a mixed folder"
+        else:
+            # Only without the exchange, between the two renames: both whole beside the name.
+            assert mode == "move aside", f"killed before step {kill_at}: no folder at its name"
+            whole = sorted("new" if _contents(p) == NEW else "old" if _contents(p / "dataset") == OLD else "part"
+                           for p in leftovers)  # the old one moved aside into .partial-dataset-old-*/dataset
+            assert whole == ["new", "old"], f"killed before step {kill_at}: {whole}"
+            outcomes.append("neither")
+        if finished:
+            assert outcomes[-1] == "new" and leftovers == []
+            break
+    else:
+        pytest.fail("the swap never finished")
+    # the kills fell before, inside and after the swap
+    assert outcomes[0] == "old" and "new" in outcomes[:-1], outcomes
+
+
+def test_a_failing_builder_leaves_the_old_folder_and_no_partial(tmp_path):
+    path = tmp_path / "calibration"
+    _write(path, OLD)
+    with pytest.raises(RuntimeError, match="camera lost"):
+        with atomic_folder(path) as partial:
+            _write(partial, NEW)
+            raise RuntimeError("camera lost")
+    assert _contents(path) == OLD and _names(tmp_path) == ["calibration"]
+
+
+def test_a_first_folder_is_made_with_its_parents_and_replaced_whole(tmp_path):
+    path = tmp_path / "a" / "b" / "episode"
+    with atomic_folder(path) as partial:
+        assert partial.parent == path.parent and partial.name.startswith(".partial-episode-")
+        _write(partial, OLD)
+    with atomic_folder(path) as partial:
+        _write(partial, NEW)
+    assert _contents(path) == NEW and _names(path.parent) == ["episode"]
+
+
+def test_partial_folders_are_what_a_killed_writer_left(tmp_path):
+    for name in (".partial-x-abc", ".partial-x-old-def", ".partial-xy-ghi", "x"):
+        (tmp_path / name).mkdir()
+    (tmp_path / ".partial-x-file").touch()  # a file is no folder being built
+    assert [p.name for p in partial_folders(tmp_path, "x")] == [".partial-x-abc", ".partial-x-old-def"]
+    assert len(partial_folders(tmp_path)) == 3 and partial_folders(tmp_path / "missing") == []

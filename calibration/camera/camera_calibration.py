@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,7 +31,7 @@ from lfp_baxter.calibration.camera.camera_info import (
 from lfp_baxter.calibration.camera.camera_pose import CameraPose, read_camera_pose, write_camera_pose
 from lfp_baxter.calibration.camera.pose_estimation import calibrate_pose
 from lfp_baxter.calibration.camera.table_view import grid_corners_px
-from lfp_baxter.core.atomic_files import fsync_dir, fsync_file, write_json_atomic
+from lfp_baxter.core.atomic_files import atomic_folder, fsync_file, write_json_atomic
 
 FILES = ("camera_info.yaml", "camera_pose.yaml", "background.png", "calibration.json")
 
@@ -79,27 +77,13 @@ class CameraCalibration:
     def save(self, folder: str | os.PathLike) -> Path:
         """Write the calibration into ``folder``, replacing what was there only once all is written."""
         folder = Path(folder)
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
-        try:
+        with atomic_folder(folder) as staging:
             write_camera_info(staging / "camera_info.yaml", self.info)
             write_camera_pose(staging / "camera_pose.yaml", self.pose)
             if not cv2.imwrite(str(staging / "background.png"), cv2.cvtColor(self.background, cv2.COLOR_RGB2BGR)):
                 raise CalibrationError(f"could not write {staging / 'background.png'}")
             fsync_file(staging / "background.png")
             write_json_atomic(staging / "calibration.json", self.report())
-            fsync_dir(staging)  # every file is on disk before the folder takes the calibration's name
-            old = None
-            if folder.exists():
-                old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
-                os.replace(folder, old)
-            os.replace(staging, folder)
-            fsync_dir(folder.parent)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
-        except BaseException:
-            shutil.rmtree(staging, ignore_errors=True)
-            raise
         return folder
 
     @classmethod

@@ -21,7 +21,6 @@ import json
 import math
 import os
 import shutil
-import tempfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -29,14 +28,13 @@ from typing import Sequence
 
 import numpy as np
 
-from lfp_baxter.core.atomic_files import fsync_dir, fsync_file
+from lfp_baxter.core.atomic_files import atomic_folder, fsync_file, partial_folders
 from lfp_baxter.core.grid import Cell, HumanMove, parse_move
 from lfp_baxter.lfp.tasks.catalogue import EpisodeSpec, check_episode_name
 
 FORMAT_VERSION = 2  # 2: demonstrations also hold frames with the human's hand withdrawn
 MANIFEST = "manifest.json"
 BACKGROUND = "background.png"
-PARTIAL_PREFIX = ".partial-"
 
 _REQUIRED_KEYS = (
     "format_version", "name", "task", "kind", "split", "action", "cells", "actions",
@@ -226,9 +224,7 @@ class EpisodeStore:
 
         import cv2
 
-        self.root.mkdir(parents=True, exist_ok=True)
-        partial = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{spec.name}-", dir=self.root))
-        try:
+        with atomic_folder(final) as partial:
             for file_name, frame in [*zip(manifest["frames"], frames),
                                      *zip(manifest["withdrawn_frames"], withdrawn_frames),
                                      *([(BACKGROUND, background)] if background is not None else [])]:
@@ -240,35 +236,14 @@ class EpisodeStore:
                 f.write(manifest_text)
                 f.flush()
                 os.fsync(f.fileno())
-            fsync_dir(partial)  # the folder's entries too, before it is renamed into place
-            self._move_into_place(partial, final)
-        except BaseException:
-            shutil.rmtree(partial, ignore_errors=True)
-            raise
         return final
 
     def discard_partials(self) -> int:
         """Remove ``.partial-*`` folders left by killed writers; return how many."""
-        if not self.root.is_dir():
-            return 0
-        partials = [
-            p for p in self.root.iterdir() if p.is_dir() and p.name.startswith(PARTIAL_PREFIX)
-        ]
+        partials = partial_folders(self.root)
         for p in partials:
             shutil.rmtree(p)
         return len(partials)
-
-    def _move_into_place(self, partial: Path, final: Path) -> None:
-        # A directory cannot be renamed over a non-empty one, so an old folder is first moved
-        # aside under a partial name: a crash in between leaves only discardable partials.
-        old = None
-        if final.exists():
-            old = Path(tempfile.mkdtemp(prefix=f"{PARTIAL_PREFIX}{final.name}-old-", dir=self.root))
-            os.rename(final, old / final.name)
-        os.rename(partial, final)
-        fsync_dir(self.root)
-        if old is not None:
-            shutil.rmtree(old)
 
     @staticmethod
     def _read_manifest(path: Path) -> dict:
