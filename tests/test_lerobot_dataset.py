@@ -232,10 +232,10 @@ def test_cli_export_filters_and_refuses_to_overwrite(exported, tmp_path, capsys)
 
 
 def test_a_dataset_in_several_data_files_comes_back_whole(exported, tmp_path, monkeypatch):
-    from lfp_baxter.lfp.datasets import lerobot as lerobot_dataset
+    from lfp_baxter.lfp.datasets.lerobot import writing
 
     root = exported[0]
-    monkeypatch.setattr(lerobot_dataset, "DATA_FILES_SIZE_IN_MB", 1e-6)  # every episode opens a new file
+    monkeypatch.setattr(writing, "DATA_FILES_SIZE_IN_MB", 1e-6)  # every episode opens a new file
     summary = export_lerobot(root / "episodes", tmp_path / "dataset")
     files = sorted(p.name for p in (tmp_path / "dataset/data/chunk-000").iterdir())
     assert summary.data_files == 3 and files == ["file-000.parquet", "file-001.parquet", "file-002.parquet"]
