@@ -26,7 +26,9 @@ import time
 
 from lfp_baxter.core.errors import DriverError
 from lfp_baxter.drivers.cameras.camera import Camera
+from lfp_baxter.drivers.cameras.registry import open_camera
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware
+from lfp_baxter.robots.workspace import load_workspace
 
 __all__ = ["DEFAULT_MAX_AGE_MS", "CameraOverride", "with_camera"]
 
@@ -42,8 +44,6 @@ class CameraOverride(Hardware):
         if not isinstance(camera, Camera):
             raise TypeError(f"camera must be a lfp_baxter.drivers.cameras.Camera, got {type(camera).__name__}")
         if size is None:
-            from lfp_baxter.robots.workspace import load_workspace
-
             cam = load_workspace().camera
             size = (cam.width, cam.height)
         self.hardware, self.camera = hardware, camera
@@ -141,6 +141,4 @@ def with_camera(hardware: Hardware, spec: str | None) -> Hardware:
     ``lfp_baxter.drivers.cameras.registry``), or ``hardware`` itself where ``spec`` is None."""
     if spec is None:
         return hardware
-    from lfp_baxter.drivers.cameras.registry import open_camera
-
     return CameraOverride(hardware, open_camera(spec))

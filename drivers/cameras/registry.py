@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lfp_baxter.drivers.cameras.camera import Camera
+from lfp_baxter.robots.workspace import load_workspace
 
 __all__ = ["CAMERA_FORMS", "CameraSpec", "open_camera", "parse_camera_spec"]
 
@@ -77,14 +78,14 @@ def parse_camera_spec(spec: str) -> CameraSpec:
 def open_camera(spec: str | CameraSpec, size: tuple[int, int] | None = None) -> Camera:
     """The camera ``spec`` names, grabbing. ``size`` (width, height): what ``resize=1`` resizes to
     (default: the workspace's camera)."""
+    # Here, not at import: OpenCV is loaded only once a camera is opened (lfp bridge without one
+    # never needs it).
     from lfp_baxter.drivers.cameras.opencv_camera import OpenCvCamera
 
     parsed = spec if isinstance(spec, CameraSpec) else parse_camera_spec(spec)
     target = None
     if parsed.resize:
         if size is None:
-            from lfp_baxter.robots.workspace import load_workspace
-
             cam = load_workspace().camera
             size = (cam.width, cam.height)
         target = size

@@ -39,10 +39,12 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
+from tqdm import tqdm
 
 from lfp_baxter.core.grid import Cell, move_between, primitives_of
 from lfp_baxter.core.robot import TableWatcher
 from lfp_baxter.core.types import TableSighting
+from lfp_baxter.lfp.datasets.collect import CollectError
 from lfp_baxter.lfp.tasks.catalogue import EpisodeSpec, get_task
 
 __all__ = ["CameraDemonstrations", "WatchSettings", "rejection"]
@@ -176,8 +178,6 @@ class CameraDemonstrations:
                name: str) -> Iterator[tuple[TableSighting, TableSighting]]:
         """Each time the hand has been withdrawn and the scene is still again: (the last still look
         with the hand in view before, that look), for as long as the caller takes them."""
-        from lfp_baxter.lfp.datasets.collect import CollectError
-
         s = self.settings
         still = 0  # consecutive looks with nothing moved
         last_hand: TableSighting | None = None
@@ -214,7 +214,5 @@ class CameraDemonstrations:
 
 
 def _say(message: str) -> None:
-    from tqdm import tqdm
-
     tqdm.write(message, file=sys.stderr)
     sys.stderr.flush()

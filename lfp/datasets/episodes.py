@@ -134,7 +134,7 @@ class Episode:
         if not self.has_background:
             raise EpisodeFormatError(f"{self.path}: this episode has no background of its room; record it "
                                      f"again with lfp collect")
-        import cv2
+        import cv2  # here, not at import: as in frame()
 
         path = self.path / self.manifest["background"]
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
@@ -221,8 +221,7 @@ class EpisodeStore:
         }
         # Serialise first so a camera/source dict that JSON cannot hold fails before any I/O.
         manifest_text = json.dumps(manifest, indent=2, allow_nan=False)
-
-        import cv2
+        import cv2  # here, not at import: as in frame()
 
         with atomic_folder(final) as partial:
             for file_name, frame in [*zip(manifest["frames"], frames),
