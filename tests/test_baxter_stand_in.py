@@ -1,8 +1,8 @@
-"""The Baxter stand-in on a real rosmaster, driven through the bridge's BaxterRosHardware in this
-process: what the real robot enforces, it enforces (joint limits, the 0.2 s command timeout,
-enable and e-stop, the gripper's calibration), and BaxterRosHardware reports each as the
-robot's fault. (rospy allows one node per process, on one master: the in-process node of this
-module is this test run's only one.)"""
+"""The Baxter stand-in on a real rosmaster, driven through the bridge's hardware in this process
+(BaxterRosHardware with the stand-in's extras): what the real robot enforces, it enforces (joint
+limits, the 0.2 s command timeout, enable and e-stop, the gripper's calibration), and
+BaxterRosHardware reports each as the robot's fault. (rospy allows one node per process, on one
+master: the in-process node of this module is this test run's only one.)"""
 
 import json
 import os
@@ -14,9 +14,10 @@ import pytest
 from lfp_baxter.core.errors import DriverError, StaleFrameError
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.core.types import GripperCommand, JointTrajectory
-from lfp_baxter.drivers.baxter_ros.hardware import BaxterRosConfig, BaxterRosHardware, image_to_rgb
+from lfp_baxter.drivers.baxter_ros.conversions import image_to_rgb, ros_trajectory_to_core
+from lfp_baxter.drivers.baxter_ros.hardware import BaxterRosConfig, BaxterRosHardware
 from lfp_baxter.drivers.baxter_ros.processes import ros_environment, rosmaster, start_stand_in, stop_process, tell
-from lfp_baxter.drivers.baxter_ros.stand_in import ros_trajectory_to_core
+from lfp_baxter.drivers.baxter_ros.stand_in.extras import BaxterWithStandInExtras
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +28,7 @@ def robot(tmp_path_factory):
     with rosmaster() as master, open(log_path, "w") as log:
         stand_in = start_stand_in(master, "--realtime-factor", "0", log=log)
         os.environ.update(ros_environment(master))
-        hardware = BaxterRosHardware(BaxterRosConfig(recover_timeout_s=10.0))
+        hardware = BaxterWithStandInExtras(BaxterRosConfig(recover_timeout_s=10.0))
         try:
             hardware.open()
             yield hardware, stand_in
@@ -69,6 +70,13 @@ def test_the_stand_in_serves_baxters_topics_with_a_calibrated_gripper_and_the_si
     assert abs(frame.joint_state.stamp - frame.stamp) < 0.05
     assert hardware._gripper_state.calibrated  # open() calibrated it, as it must be before use
     assert hardware.serves("reset_puck") and hardware.serves("empty_scene")
+    assert hardware.describe()["stand_in"] is True
+
+
+def test_a_real_baxters_hardware_offers_none_of_the_stand_ins_extras():
+    hardware = BaxterRosHardware()
+    assert not any(hardware.serves(name) for name in ("reset_puck", "empty_scene", "inject"))
+    assert "stand_in" not in hardware.describe()
 
 
 def test_a_trajectory_moves_the_arm_and_the_next_frame_is_taken_after_it(robot):

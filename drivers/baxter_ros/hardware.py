@@ -17,8 +17,10 @@ Every ``Hardware`` method maps to Baxter's own topics (``lfp_baxter.drivers.baxt
   never enables a robot itself), then opens the gripper and moves the arm slowly to the rest
   position the driver asks for.
 
-``reset_puck`` and ``empty_scene`` exist only where the robot offers them: the simulation's
-stand-in does (``/baxter_stand_in``), a real Baxter does not, and a bridge over one serves neither.
+A real Baxter has no ``reset_puck`` nor ``empty_scene`` (the driver carries the puck, an
+operator clears the table), so this hardware offers neither. The simulation's stand-in does, on
+topics of its own: ``lfp_baxter.drivers.baxter_ros.stand_in.extras`` adds them to this class.
+Messages become the stack's types in ``lfp_baxter.drivers.baxter_ros.conversions``.
 """
 
 from __future__ import annotations
@@ -34,12 +36,16 @@ import numpy as np
 
 from lfp_baxter.core.errors import DriverError, DriverTimeoutError, StaleFrameError
 from lfp_baxter.core.types import GripperCommand, JointState, JointTrajectory
+from lfp_baxter.drivers.baxter_ros.conversions import image_to_rgb, trajectory_goal
 from lfp_baxter.drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
 from lfp_baxter.drivers.baxter_ros.ros_python import import_ros
-from lfp_baxter.drivers.baxter_ros.topics import BaxterTopics, SimTopics
+from lfp_baxter.drivers.baxter_ros.topics import BaxterTopics
+from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware, check_positive
+from lfp_baxter.robots.baxter import model as baxter
+from lfp_baxter.robots.workspace import load_workspace
 
-__all__ = ["BaxterRosConfig", "BaxterRosHardware", "image_to_rgb"]
+__all__ = ["BaxterRosConfig", "BaxterRosHardware"]
 
 log = logging.getLogger("baxter_ros")
 
@@ -49,7 +55,6 @@ class BaxterRosConfig:
     """How the bridge talks to the robot. The master is ``ROS_MASTER_URI``'s, as for any ROS node."""
 
     topics: BaxterTopics = field(default_factory=BaxterTopics)
-    sim_topics: SimTopics = field(default_factory=SimTopics)
     node_name: str = "lfp_baxter_bridge"
     connect_timeout_s: float = 30.0  # for the first joint state, camera frame and the action server
     state_timeout_s: float = 0.5  # a joint state older than this: the robot is not talking
@@ -66,26 +71,10 @@ class BaxterRosConfig:
             check_positive(name, getattr(self, name))
 
 
-def image_to_rgb(msg) -> np.ndarray:
-    """A sensor_msgs/Image as H x W x 3 uint8 RGB (rgb8 or bgr8; a padded ``step`` unpadded)."""
-    if msg.encoding not in ("rgb8", "bgr8"):
-        raise DriverError(f"the camera sends {msg.encoding!r} images; rgb8 or bgr8 is needed")
-    row = msg.width * 3
-    if msg.step < row or len(msg.data) < msg.step * msg.height:
-        raise DriverError(f"a {msg.width}x{msg.height} image with step {msg.step} and {len(msg.data)} bytes is malformed")
-    rows = np.frombuffer(msg.data, dtype=np.uint8, count=msg.step * msg.height).reshape(msg.height, msg.step)
-    image = rows[:, :row].reshape(msg.height, msg.width, 3)
-    return np.ascontiguousarray(image[:, :, ::-1] if msg.encoding == "bgr8" else image)
-
-
 class BaxterRosHardware(Hardware):
     """Baxter's right arm, gripper and overhead camera over ROS (see the module's docstring)."""
 
     def __init__(self, config: BaxterRosConfig | None = None, workspace=None) -> None:
-        from lfp_baxter.robots.baxter import model as baxter
-        from lfp_baxter.robots.workspace import load_workspace
-        from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
-
         self.config = config or BaxterRosConfig()
         self._workspace = workspace or load_workspace()
         self._joints = tuple(baxter.RIGHT_ARM_JOINTS)
@@ -96,15 +85,12 @@ class BaxterRosHardware(Hardware):
         self._image = None  # (stamp, msg)
         self._robot_state = None
         self._gripper_state = None
-        self._sim_replies: dict[str, dict] = {}
-        self._sim_images: dict[str, np.ndarray] = {}
         self._changed = threading.Condition()
         self._motion_ended = 0.0  # a frame must be taken after this (ROS time)
         self._results = 0  # trajectory results seen, and the robot's stamp of the latest
         self._result_stamp = 0.0
         self._sequence = 0
         self._goal_lock = threading.Lock()
-        self._has_sim = False
         self._rospy = None
 
     # -- what the robot is ---------------------------------------------------------------------
@@ -120,18 +106,19 @@ class BaxterRosHardware(Hardware):
         return self._urdf()
 
     def describe(self) -> dict:
-        return {"backend": "baxter_ros", "camera": self.config.topics.camera, "stand_in": self._has_sim}
+        return {"backend": "baxter_ros", "camera": self.config.topics.camera}
 
     # -- lifecycle -----------------------------------------------------------------------------
     def open(self) -> None:
         if self._rospy is not None:
             return
         rospy = self._rospy = import_ros()
+        # ROS's Python packages exist only where the ros extra is; this module is imported without
+        # them (the bridge's install imports it before it talks to any robot).
         import actionlib
         from sensor_msgs.msg import Image, JointState as RosJointState
-        from std_msgs.msg import String
 
-        m, c, t, s = baxter_core_msgs(), control_msgs(), self.config.topics, self.config.sim_topics
+        m, c, t = baxter_core_msgs(), control_msgs(), self.config.topics
         self._msgs, self._control = m, c
         # actionlib's SimpleActionClient logs an error for every status update of a goal it has
         # finished with once the next is sent (one goal after another is how this is used).
@@ -170,16 +157,6 @@ class BaxterRosHardware(Hardware):
         self._wait_for(lambda: self._joint_command.get_num_connections() > 0
                        and self._gripper_command.get_num_connections() > 0, max(0.1, deadline - time.monotonic()),
                        lambda: f"the robot does not listen on {t.joint_command} and {t.gripper_command}")
-        # The simulation's extras, if this is the stand-in (a real Baxter has no such topic).
-        published = dict(rospy.get_published_topics())
-        self._has_sim = s.reply in published
-        if self._has_sim:
-            self._sim_request = rospy.Publisher(s.request, String, queue_size=10)
-            self._subscribers += [rospy.Subscriber(s.reply, String, self._on_sim_reply, queue_size=20),
-                                  rospy.Subscriber(s.images, Image, self._on_sim_image, queue_size=4,
-                                                   buff_size=2 ** 24)]
-            self._wait_for(lambda: self._sim_request.get_num_connections() > 0, self.config.connect_timeout_s,
-                           lambda: f"the stand-in does not listen on {s.request}")
         if not self._gripper_state.calibrated and not self.fault():
             log.info("calibrating the gripper (it must be, once after the robot starts)")
             self._gripper("calibrate", {}, self.config.gripper_timeout_s * 2)
@@ -217,17 +194,6 @@ class BaxterRosHardware(Hardware):
             self._result_stamp = msg.header.stamp.to_sec()
             self._changed.notify_all()
 
-    def _on_sim_reply(self, msg) -> None:
-        reply = json.loads(msg.data)
-        with self._changed:
-            self._sim_replies[str(reply.get("id"))] = reply
-            self._changed.notify_all()
-
-    def _on_sim_image(self, msg) -> None:
-        with self._changed:
-            self._sim_images[msg.header.frame_id] = image_to_rgb(msg)
-            self._changed.notify_all()
-
     def _wait_for(self, ready, timeout_s: float, what) -> None:
         deadline = time.monotonic() + timeout_s
         with self._changed:
@@ -251,9 +217,11 @@ class BaxterRosHardware(Hardware):
                                   f"(more than {self.config.state_timeout_s:g} s): the robot is not publishing")
         return state
 
-    def _wait_for_state_after(self, stamp: float) -> None:
-        """Until a joint state stamped after ``stamp`` has come: after a command's end, the
-        robot's states show where it left the arm (one already on its way may not)."""
+    def _moved_until(self, stamp: float) -> None:
+        """The scene changed until ``stamp`` (the robot's clock): frames taken before it are not
+        served, and this returns once a joint state stamped after it has come (one already on
+        its way may show the arm before it stopped)."""
+        self._motion_ended = stamp
         self._wait_for(lambda: self._states and self._states[-1].stamp >= stamp, self.config.state_timeout_s,
                        lambda: f"no joint state on {self.config.topics.joint_states} after the last command")
 
@@ -307,26 +275,13 @@ class BaxterRosHardware(Hardware):
         return None
 
     # -- commands ------------------------------------------------------------------------------
-    def _goal(self, trajectory: JointTrajectory):
-        from trajectory_msgs.msg import JointTrajectory as RosTrajectory, JointTrajectoryPoint
-
-        rospy = self._rospy
-        goal = self._control.FollowJointTrajectoryGoal()
-        ros = RosTrajectory(joint_names=list(trajectory.joint_names))
-        for i, t in enumerate(trajectory.times):
-            ros.points.append(JointTrajectoryPoint(
-                positions=trajectory.positions[i].tolist(), velocities=trajectory.velocities[i].tolist(),
-                accelerations=trajectory.accelerations[i].tolist(), time_from_start=rospy.Duration.from_sec(float(t))))
-        goal.trajectory = ros  # header stamp 0: start now
-        return goal
-
     def follow(self, trajectory: JointTrajectory, keep_going=None) -> bool:
-        import actionlib
+        import actionlib  # the ros extra's (see open)
 
         status = actionlib.GoalStatus
         with self._goal_lock:
             results_before = self._results
-            self._action.send_goal(self._goal(trajectory))
+            self._action.send_goal(trajectory_goal(self._control.FollowJointTrajectoryGoal, trajectory))
             deadline = time.monotonic() + trajectory.duration + self.config.goal_margin_s
             try:
                 while True:
@@ -356,15 +311,14 @@ class BaxterRosHardware(Hardware):
         after that shows where it ended); the stamp of now where no result came (a cancel)."""
         try:
             self._wait_for(lambda: self._results > results_before, 0.2, "")
-            self._motion_ended = self._result_stamp
+            ended = self._result_stamp
         except DriverTimeoutError:
-            self._motion_ended = self.clock()
-        self._wait_for_state_after(self._motion_ended)
+            ended = self.clock()
+        self._moved_until(ended)
 
     def gripper(self, command: GripperCommand) -> bool:
         state = self._gripper("go", {"position": 100.0 * command.position}, self.config.gripper_timeout_s)
-        self._motion_ended = state.timestamp.to_sec()  # the robot's stamp of the state that says it is done
-        self._wait_for_state_after(self._motion_ended)
+        self._moved_until(state.timestamp.to_sec())  # the robot's stamp of the state that says it is done
         return bool(state.gripping)
 
     def _gripper(self, command: str, args: dict, timeout_s: float):
@@ -419,38 +373,3 @@ class BaxterRosHardware(Hardware):
             if not self.follow(JointTrajectory(self._joints, times, here + np.outer(s, delta), np.outer(ds, delta),
                                                np.outer(dds, delta))):
                 raise DriverError("recover: the move to rest was stopped")
-
-    # -- what only the simulation's stand-in has -------------------------------------------------
-    def serves(self, name: str) -> bool:
-        return name in ("reset_puck", "empty_scene") and self._has_sim
-
-    def _sim(self, op: str, timeout_s: float = 10.0, **fields) -> dict:
-        if not self._has_sim:
-            raise DriverError(f"{op} is the simulation's; this robot has no {self.config.sim_topics.prefix}")
-        self._sequence += 1
-        request_id = f"{self.config.node_name}-{id(self)}-{self._sequence}"
-        self._sim_request.publish(json.dumps({"id": request_id, "op": op, **fields}))
-        self._wait_for(lambda: request_id in self._sim_replies, timeout_s, f"no reply to {op}")
-        reply = self._sim_replies.pop(request_id)
-        if not reply["ok"]:
-            raise DriverError(f"{op}: {reply['error']}")
-        return {"id": request_id, **reply}
-
-    def reset_puck(self, cell, arm_position: np.ndarray | None = None) -> None:
-        reply = self._sim("reset_puck", cell=[int(cell.x), int(cell.y)],
-                  arm_position=None if arm_position is None else np.asarray(arm_position, dtype=float).tolist())
-        self._motion_ended = float(reply.get("stamp", self.clock()))
-        self._wait_for_state_after(self._motion_ended)
-
-    def empty_scene(self):
-        from lfp_baxter.core.types import EmptyScene
-
-        reply = self._sim("empty_scene")
-        keys = (f"{reply['id']}/grid", f"{reply['id']}/background")
-        self._wait_for(lambda: all(k in self._sim_images for k in keys), 10.0, "no empty-scene images")
-        grid, background = (self._sim_images.pop(k) for k in keys)
-        return EmptyScene(grid_image=grid, background=background, stamp=self.clock())
-
-    def inject(self, fault: str) -> None:
-        """The stand-in's faults on demand (tests): ``estop``, ``release_estop``, ``drop:camera``, ..."""
-        self._sim("inject", fault=fault)

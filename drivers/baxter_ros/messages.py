@@ -14,6 +14,7 @@ ActionResult, ActionFeedback with their header and status; the Action holding th
 
 from __future__ import annotations
 
+import importlib
 import re
 from pathlib import Path
 from types import SimpleNamespace
@@ -61,7 +62,7 @@ def own_definitions() -> dict[str, str]:
 
 def _field_types(package: str, text: str) -> list[str]:
     """The message types ``text``'s fields use, as full names (builtins left out)."""
-    import genmsg.msgs
+    import genmsg.msgs  # ROS's (the ros extra); DEFINITIONS and the parsing above load without it
 
     used = []
     for line in text.splitlines():
@@ -77,8 +78,6 @@ def _field_types(package: str, text: str) -> list[str]:
 
 def _installed_definitions(type_name: str) -> dict[str, str]:
     """A type Debian ships, and everything it uses, from its class's full text."""
-    import importlib
-
     package, name = type_name.split("/")
     cls = getattr(importlib.import_module(f"{package}.msg"), name)
     chunks = cls._full_text.split("\n" + _SEPARATOR + "\n")
@@ -116,7 +115,7 @@ def _catalogue(type_name: str, own: dict[str, str]) -> str:
 
 def _build() -> dict[str, type]:
     import_ros()
-    import genpy.dynamic
+    import genpy.dynamic  # ROS's, as above
 
     own = own_definitions()
     classes: dict[str, type] = {}

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import shutil
 import sys
+from pathlib import Path
 
 #: ROS's own Python packages that setup.sh links into the venv (Debian's python3-<name> packages).
 ROS_MODULES = ("rospy", "rosgraph", "rosmaster", "roslib", "rospkg", "catkin_pkg", "catkin", "genpy", "genmsg",
@@ -26,7 +27,7 @@ class RosMissing(ImportError):
 def import_ros():
     """``rospy``, or ``RosMissing`` saying how to install it."""
     try:
-        import rospy
+        import rospy  # the point of this function: ROS is the ros extra's, absent elsewhere
     except ImportError as error:
         raise RosMissing(
             f"ROS 1 is not available to {sys.executable} ({error}). Install it with "
@@ -46,8 +47,6 @@ def rosmaster_command() -> list[str]:
 
 def link_ros_modules(folder: str, dist_packages: str = "/usr/lib/python3/dist-packages") -> None:
     """Link ``ROS_MODULES`` from Debian's ``dist_packages`` into ``folder`` (setup.sh's step)."""
-    from pathlib import Path
-
     target = Path(folder)
     target.mkdir(parents=True, exist_ok=True)
     missing = [name for name in ROS_MODULES if not (Path(dist_packages) / name).exists()]

@@ -20,7 +20,7 @@ def measure_rate(topic: str, seconds: float, message_type=None) -> dict:
     """Messages on ``topic`` over ``seconds``: how many, how many distinct stamps, per second."""
     rospy = import_ros()
     if message_type is None:
-        from sensor_msgs.msg import JointState as message_type
+        from sensor_msgs.msg import JointState as message_type  # ROS's, like rospy: only where ROS is
     stamps: list[float] = []
     lock = threading.Lock()
 

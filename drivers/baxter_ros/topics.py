@@ -1,8 +1,8 @@
 """Baxter's ROS interface as this stack uses it: topic names, rates and the robot's own rules.
 
 One place for both sides: the bridge's hardware (``lfp_baxter.drivers.baxter_ros.hardware``) and the
-stand-in that plays the robot on a real ROS master (``lfp_baxter.drivers.baxter_ros.stand_in``). The names
-are the Baxter SDK's (baxter_interface); the camera is an external overhead camera's driver.
+stand-in that plays the robot on a real ROS master (``lfp_baxter.drivers.baxter_ros.stand_in.node``). The
+names are the Baxter SDK's (baxter_interface); the camera is an external overhead camera's driver.
 """
 
 from __future__ import annotations

@@ -106,13 +106,15 @@ def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_to
     """Serve a Baxter over ROS 1 (the master ``ROS_MASTER_URI`` names) over Zenoh until stopped.
     Its camera: the ROS image topic ``camera_topic``, or a camera spec ``camera`` (``usb:0``,
     ``video:PATH``) read by OpenCV on the bridge's machine."""
-    from lfp_baxter.drivers.baxter_ros.hardware import BaxterRosConfig, BaxterRosHardware
+    from lfp_baxter.drivers.baxter_ros.hardware import BaxterRosConfig
+    from lfp_baxter.drivers.baxter_ros.stand_in.extras import BaxterWithStandInExtras
     from lfp_baxter.drivers.baxter_ros.topics import BaxterTopics
     from lfp_baxter.drivers.cameras.camera_override import with_camera
     from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 
     topics = BaxterTopics(camera=camera_topic) if camera_topic else BaxterTopics()
-    hardware = with_camera(BaxterRosHardware(BaxterRosConfig(topics=topics)), camera)
+    # The stand-in's extras (the puck reset, the empty table) where the robot is the stand-in; none on a Baxter.
+    hardware = with_camera(BaxterWithStandInExtras(BaxterRosConfig(topics=topics)), camera)
     _serve(Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder), on_ready)
 
 
@@ -128,14 +130,14 @@ def _serve(bridge, on_ready: Callable[[], None]) -> None:
 
 def baxter_sim_arguments(parser: argparse.ArgumentParser) -> None:
     """``lfp baxter-sim``'s options (the stand-in's own)."""
-    from lfp_baxter.drivers.baxter_ros.stand_in import add_arguments
+    from lfp_baxter.drivers.baxter_ros.stand_in.cli import add_arguments
 
     add_arguments(parser)
 
 
 def run_baxter_sim(args: argparse.Namespace) -> int:
     """Run the Baxter stand-in until stopped."""
-    from lfp_baxter.drivers.baxter_ros.stand_in import run
+    from lfp_baxter.drivers.baxter_ros.stand_in.cli import run
 
     return run(args)
 

@@ -1,18 +1,17 @@
-"""A Baxter on a real ROS master, played by the MuJoCo simulation: ``lfp baxter-sim``.
+"""The stand-in's ROS node: a Baxter on a real ROS master, played by the MuJoCo simulation.
 
 A ROS node, registered with a real ``rosmaster``, that publishes and serves the topics and the
-trajectory action a Baxter has (``lfp_baxter.drivers.baxter_ros.topics``), with their message types,
-backed by the simulation's physics and camera. It is the robot's side of a real Baxter for
-everything above it (the bridge's ``BaxterRosHardware``, then the Zenoh client), not a double
-inside the client. What the real robot enforces, it enforces:
+trajectory action a Baxter has (``lfp_baxter.drivers.baxter_ros.topics``), with their message
+types, backed by the simulation's physics and camera. It is the robot's side of a real Baxter
+for everything above it (the bridge's ``BaxterRosHardware``, then the Zenoh client), not a
+double inside the client. What the real robot enforces, it enforces:
 
 * joint limits: a trajectory goal outside them is rejected (INVALID_GOAL), a joint command is
   clipped to them;
 * the 0.2 s command timeout: a position-mode command not renewed within 0.2 s stops, the arm
   holds where it is;
-* disabled and e-stop states (``/robot/state``): nothing moves unless enabled; an e-stop aborts
-  the running goal and holds the arm where it is; after the button is released the operator
-  resets (``/robot/set_super_reset``) and enables (``/robot/set_super_enable``) the robot;
+* disabled and e-stop states (``/robot/state``, ``robot_state.RobotState``): nothing moves
+  unless enabled; an e-stop aborts the running goal and holds the arm where it is;
 * the gripper must be calibrated before use (``calibrate`` command); a ``go`` before that is
   an error in its state.
 
@@ -25,52 +24,29 @@ simulation can do (reset the puck, render the empty table, press the e-stop) is 
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
-import sys
 import threading
 import time
 
 import numpy as np
 
 from lfp_baxter.core.errors import DriverError
+from lfp_baxter.core.grid import Cell
 from lfp_baxter.core.types import GripperCommand, JointTrajectory
+from lfp_baxter.drivers.baxter_ros.conversions import rgb_to_image, ros_trajectory_to_core
 from lfp_baxter.drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
 from lfp_baxter.drivers.baxter_ros.ros_python import import_ros
+from lfp_baxter.drivers.baxter_ros.stand_in.robot_state import RobotState
 from lfp_baxter.drivers.baxter_ros.topics import COMMAND_TIMEOUT_S, JOINT_STATE_RATE_HZ, BaxterTopics, SimTopics
 
-__all__ = ["BaxterStandIn", "main"]
+__all__ = ["BaxterStandIn"]
 
 log = logging.getLogger("baxter_stand_in")
 
 GRIPPER_ID = 65538  # the right electric gripper's hardware id (any fixed id; the client reads it from the state)
 _ROBOT_STATE_RATE_HZ = 20.0
 _CAMERA_REPUBLISH_S = 0.1  # an unchanged scene is published again this often (a camera keeps streaming)
-_TOPICS_ONE_CAN_DROP = ("joint_states", "camera", "gripper_state", "robot_state")
-
-
-def ros_trajectory_to_core(trajectory, joint_names: tuple[str, ...]) -> JointTrajectory:
-    """A trajectory_msgs/JointTrajectory as the simulation's JointTrajectory, in ``joint_names``' order;
-    ValueError naming what is wrong."""
-    names = tuple(trajectory.joint_names)
-    if sorted(names) != sorted(joint_names):
-        raise ValueError(f"the goal's joints {names} are not the limb's {joint_names}")
-    order = [names.index(name) for name in joint_names]
-    points = trajectory.points
-    if len(points) < 2:
-        raise ValueError(f"a trajectory needs at least 2 points, got {len(points)}")
-    n = len(names)
-
-    def column(field):
-        rows = [getattr(p, field) for p in points]
-        if any(len(row) != n for row in rows):
-            raise ValueError(f"every point needs {n} {field}")
-        return np.array(rows, dtype=float)[:, order]
-
-    times = np.array([p.time_from_start.to_sec() for p in points])
-    return JointTrajectory(joint_names, times - times[0], column("positions"), column("velocities"),
-                           column("accelerations"))
 
 
 class BaxterStandIn:
@@ -83,12 +59,8 @@ class BaxterStandIn:
         self.topics, self.sim_topics = topics, sim_topics
         self.joint_state_rate_hz, self.camera_rate_hz = joint_state_rate_hz, camera_rate_hz
         self._msgs, self._control = baxter_core_msgs(), control_msgs()
-        self._lock = threading.Lock()
         self._stop = threading.Event()
-        # The robot's state, as /robot/state reports it.
-        self.enabled, self.stopped, self.error = True, False, False
-        self.estop_button = self._msgs.AssemblyState.ESTOP_BUTTON_UNPRESSED
-        self.dropped: set[str] = set()
+        self.state = RobotState(self._msgs.AssemblyState)  # as /robot/state reports it
         # The gripper's, as its state topic reports it.
         self.gripper = {"calibrated": bool(gripper_calibrated), "moving": False, "gripping": False, "error": False,
                         "position": 100.0, "command": "", "sender": "", "sequence": 0}
@@ -97,10 +69,13 @@ class BaxterStandIn:
         self._threads: list[threading.Thread] = []
         self._estop_in_carry: float | None = None  # seconds into the next carry to press the e-stop
         self._scene_changed = threading.Event()  # a command ended: the camera takes a frame at once
+        self._rospy = None
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self, node_name: str = "baxter_stand_in") -> None:
         rospy = import_ros()
+        # ROS's Python packages exist only where the ros extra is: imported here, so that this
+        # module (and the command's parser, which imports it) loads without them.
         import actionlib
         from sensor_msgs.msg import Image, JointState
         from std_msgs.msg import Bool, Empty, String
@@ -131,6 +106,14 @@ class BaxterStandIn:
         self._publish_robot_state()
         log.info("Baxter stand-in up: %s (the simulation behind Baxter's topics)", rospy.get_name())
 
+    def is_shutdown(self) -> bool:
+        """Has the node been told to stop (``signal_shutdown``, or by ROS)?"""
+        return self._rospy.is_shutdown()
+
+    def signal_shutdown(self, reason: str) -> None:
+        """Tell the node to stop; ``shutdown`` then stops it."""
+        self._rospy.signal_shutdown(reason)
+
     def shutdown(self) -> None:
         self._stop.set()
         for thread in self._threads:
@@ -146,7 +129,7 @@ class BaxterStandIn:
         period = 1.0 / self.joint_state_rate_hz
         next_time = time.monotonic()
         while not self._stop.is_set():
-            if "joint_states" not in self.dropped:
+            if "joint_states" not in self.state.dropped:
                 stamp = self._now()  # before the read: a state stamped after a result was read after it
                 state = self.hardware.joint_state()
                 msg = self._JointState(name=list(state.names), position=state.position.tolist(),
@@ -178,16 +161,11 @@ class BaxterStandIn:
                 log.warning("camera: %s", error)
                 time.sleep(0.1)
                 continue
-            if "camera" not in self.dropped and (frame.key != last_key or started - last_sent >= _CAMERA_REPUBLISH_S):
-                self._pub_image.publish(self._image_message(frame.image, taken))
+            if "camera" not in self.state.dropped and (frame.key != last_key
+                                                       or started - last_sent >= _CAMERA_REPUBLISH_S):
+                self._pub_image.publish(rgb_to_image(self._Image, frame.image, taken, "overhead_camera"))
                 last_key, last_sent = frame.key, started
             self._scene_changed.wait(max(0.0, 1.0 / self.camera_rate_hz - (time.monotonic() - started)))
-
-    def _image_message(self, image: np.ndarray, stamp, frame_id: str = "overhead_camera"):
-        msg = self._Image(height=image.shape[0], width=image.shape[1], encoding="rgb8", is_bigendian=0,
-                          step=image.shape[1] * 3, data=np.ascontiguousarray(image, dtype=np.uint8).tobytes())
-        msg.header.stamp, msg.header.frame_id = stamp, frame_id
-        return msg
 
     def _robot_state_loop(self) -> None:
         while not self._stop.wait(1.0 / _ROBOT_STATE_RATE_HZ):
@@ -195,39 +173,22 @@ class BaxterStandIn:
             self._publish_gripper_state()
 
     def _publish_robot_state(self) -> None:
-        if "robot_state" in self.dropped:
-            return
-        A = self._msgs.AssemblyState
-        with self._lock:
-            msg = A(ready=self.enabled and not self.stopped, enabled=self.enabled, stopped=self.stopped,
-                    error=self.error, estop_button=self.estop_button,
-                    estop_source=A.ESTOP_SOURCE_USER if self.stopped else A.ESTOP_SOURCE_NONE)
-        self._pub_state.publish(msg)
+        if "robot_state" not in self.state.dropped:
+            self._pub_state.publish(self.state.message())
 
     def _publish_gripper_state(self) -> None:
-        if "gripper_state" in self.dropped:
+        if "gripper_state" in self.state.dropped:
             return
-        g = self.gripper
+        g, enabled = self.gripper, self.state.enabled
         msg = self._msgs.EndEffectorState(
-            timestamp=self._now(), id=GRIPPER_ID, enabled=int(self.enabled), calibrated=int(g["calibrated"]),
-            ready=int(self.enabled and not g["moving"]), moving=int(g["moving"]), gripping=int(g["gripping"]),
+            timestamp=self._now(), id=GRIPPER_ID, enabled=int(enabled), calibrated=int(g["calibrated"]),
+            ready=int(enabled and not g["moving"]), moving=int(g["moving"]), gripping=int(g["gripping"]),
             missed=0, error=int(g["error"]), reverse=0, position=float(g["position"]), force=0.0,
             state=json.dumps({"calibrated": g["calibrated"]}), command=g["command"], command_sender=g["sender"],
             command_sequence=g["sequence"])
         self._pub_gripper.publish(msg)
 
     # -- what it is commanded --------------------------------------------------------------------
-    def can_move(self) -> str | None:
-        """Why the arm may not move now, or None."""
-        with self._lock:
-            if self.stopped:
-                return "the robot is e-stopped"
-            if self.error:
-                return "the robot is in error"
-            if not self.enabled:
-                return "the robot is disabled"
-        return None
-
     def _execute_goal(self, goal) -> None:
         Result = self._control.FollowJointTrajectoryResult
         limits = self.hardware.limits
@@ -243,7 +204,7 @@ class BaxterStandIn:
         except ValueError as error:
             self._action.set_aborted(Result(error_code=Result.INVALID_GOAL, error_string=str(error)), str(error))
             return
-        reason = self.can_move()
+        reason = self.state.can_move()
         if reason:
             self._action.set_aborted(Result(error_code=Result.INVALID_GOAL, error_string=reason), reason)
             return
@@ -254,14 +215,15 @@ class BaxterStandIn:
         with self._moving:
             try:
                 completed = self.hardware.follow(
-                    trajectory, keep_going=lambda: not self._action.is_preempt_requested() and self.can_move() is None)
+                    trajectory,
+                    keep_going=lambda: not self._action.is_preempt_requested() and self.state.can_move() is None)
                 if completed:
                     self.hardware.settle()
             except DriverError as error:
                 self._action.set_aborted(Result(error_code=Result.PATH_TOLERANCE_VIOLATED, error_string=str(error)),
                                          str(error))
                 return
-        reason = self.can_move()
+        reason = self.state.can_move()
         if completed:
             self._action.set_succeeded(Result(error_code=Result.SUCCESSFUL))
         elif reason:  # stopped by the robot itself: the goal is aborted, as the SDK's server does
@@ -278,7 +240,7 @@ class BaxterStandIn:
         if sorted(msg.names) != sorted(names) or len(msg.command) != len(msg.names):
             log.warning("joint command for %s ignored: it must name the limb's joints %s", msg.names, names)
             return
-        if self.can_move():
+        if self.state.can_move():
             return  # a disabled robot ignores commands
         limits = self.hardware.limits
         target = np.array([msg.command[list(msg.names).index(name)] for name in names], dtype=float)
@@ -303,8 +265,8 @@ class BaxterStandIn:
                                    np.vstack([here, target]), zero, zero)
             with self._moving:
                 try:
-                    self.hardware.follow(step, keep_going=lambda: self._position_command is command
-                                         and time.monotonic() - issued <= COMMAND_TIMEOUT_S and self.can_move() is None)
+                    self.hardware.follow(step, keep_going=lambda: self._position_command is command and time.monotonic()
+                                         - issued <= COMMAND_TIMEOUT_S and self.state.can_move() is None)
                 except DriverError as error:
                     log.warning("position command: %s", error)
             if self._position_command is command:
@@ -317,7 +279,7 @@ class BaxterStandIn:
         C, g = self._msgs.EndEffectorCommand, self.gripper
         g.update(command=msg.command, sender=msg.sender)
         try:
-            if not self.enabled or self.stopped:
+            if not self.state.enabled or self.state.stopped:
                 g["error"] = True
             elif msg.command == C.CMD_CALIBRATE:
                 g.update(moving=True, error=False)
@@ -346,21 +308,11 @@ class BaxterStandIn:
             self._scene_changed.set()
 
     def _on_enable(self, msg) -> None:
-        with self._lock:
-            if msg.data and self.stopped:
-                log.warning("enable refused: the robot is e-stopped (release the button, then reset)")
-            else:
-                self.enabled, self.error = bool(msg.data), False if msg.data else self.error
+        self.state.enable(bool(msg.data))
         self._publish_robot_state()
 
     def _on_reset(self, msg) -> None:
-        A = self._msgs.AssemblyState
-        with self._lock:
-            if self.estop_button == A.ESTOP_BUTTON_PRESSED:
-                log.warning("reset refused: the e-stop button is still pressed")
-            else:
-                self.stopped, self.error, self.enabled = False, False, False
-                self.estop_button = A.ESTOP_BUTTON_UNPRESSED
+        self.state.reset()
         self._publish_robot_state()
 
     # -- what only a simulation does -------------------------------------------------------------
@@ -373,8 +325,6 @@ class BaxterStandIn:
             request = json.loads(text)
             request_id, op = request["id"], request["op"]
             if op == "reset_puck":
-                from lfp_baxter.core.grid import Cell
-
                 arm = request.get("arm_position")
                 with self._moving:
                     self.hardware.reset_puck(Cell(*request["cell"]), None if arm is None else np.array(arm))
@@ -382,8 +332,8 @@ class BaxterStandIn:
             elif op == "empty_scene":
                 scene = self.hardware.empty_scene()
                 stamp = self._now()
-                self._pub_sim_images.publish(self._image_message(scene.grid_image, stamp, f"{request_id}/grid"))
-                self._pub_sim_images.publish(self._image_message(scene.background, stamp, f"{request_id}/background"))
+                for name, image in (("grid", scene.grid_image), ("background", scene.background)):
+                    self._pub_sim_images.publish(rgb_to_image(self._Image, image, stamp, f"{request_id}/{name}"))
             elif op == "inject":
                 self.inject(request["fault"])
             else:
@@ -416,110 +366,21 @@ class BaxterStandIn:
         ``estop_in_carry:0.3`` presses the e-stop 0.3 s into the next carry; ``reset`` and
         ``enable`` are the operator's (``enable_robot.py -r`` / ``-e``); ``realtime:F`` sets the
         simulation's pace."""
-        A = self._msgs.AssemblyState
-        kind, _, topic = fault.partition(":")
+        kind, _, value = fault.partition(":")
         if kind in ("reset", "enable"):
-            from std_msgs.msg import Bool, Empty
-
-            self._on_reset(Empty()) if kind == "reset" else self._on_enable(Bool(data=True))
+            self.state.reset() if kind == "reset" else self.state.enable(True)
+            self._publish_robot_state()
             return
         if kind in ("realtime", "estop_in_carry"):
-            value = float(topic)
-            if not value >= 0:
-                raise ValueError(f"{kind} needs a number >= 0, got {topic!r}")
+            number = float(value)
+            if not number >= 0:
+                raise ValueError(f"{kind} needs a number >= 0, got {value!r}")
             if kind == "realtime":
-                self.hardware.realtime_factor = value
+                self.hardware.realtime_factor = number
             else:
-                self._estop_in_carry = value
+                self._estop_in_carry = number
             return
-        with self._lock:
-            if kind == "estop":
-                self.stopped, self.enabled, self.estop_button = True, False, A.ESTOP_BUTTON_PRESSED
-            elif kind == "release_estop":
-                if self.stopped:
-                    self.estop_button = A.ESTOP_BUTTON_RELEASED
-            elif kind == "disable":
-                self.enabled = False
-            elif kind == "error":
-                self.error, self.enabled = True, False
-            elif kind in ("drop", "restore"):
-                if topic not in _TOPICS_ONE_CAN_DROP:
-                    raise ValueError(f"can drop only {', '.join(_TOPICS_ONE_CAN_DROP)}, not {topic!r}")
-                (self.dropped.add if kind == "drop" else self.dropped.discard)(topic)
-            else:
-                raise ValueError(f"unknown fault {fault!r} (estop, release_estop, disable, error, drop:T, restore:T)")
-        if kind in ("estop", "disable", "error"):
+        if self.state.apply(fault):
             self.hardware.stop()  # brakes on: the arm holds where it is
         log.warning("fault injected: %s", fault)
         self._publish_robot_state()
-
-
-def _console(stand_in: BaxterStandIn) -> None:
-    """The operator's console: one fault or operator action per line on stdin (``inject``'s words);
-    the stand-in stops when it closes."""
-    for line in sys.stdin:
-        words = line.strip()
-        if not words:
-            continue
-        try:
-            stand_in.inject(words)
-            print(f"baxter-sim: done: {words}", flush=True)
-        except ValueError as error:
-            print(f"baxter-sim: {error}", flush=True)
-    # The console closed (whoever started this is gone): so does the stand-in.
-    stand_in._rospy.signal_shutdown("the console closed")
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="lfp baxter-sim", description=(
-        "A Baxter on a ROS master, played by the MuJoCo simulation: Baxter's topics and trajectory action "
-        "(ROS_MASTER_URI says which master)."))
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--realtime-factor", type=float, default=1.0,
-                        help="simulated time per wall time while the arm moves (default 1, a real robot; "
-                             "0: as fast as the CPU can)")
-    parser.add_argument("--camera-topic", default=BaxterTopics.camera, help="where the overhead camera's images go")
-    parser.add_argument("--camera-rate", type=float, default=30.0, help="camera frames per second at most")
-    parser.add_argument("--joint-state-rate", type=float, default=JOINT_STATE_RATE_HZ)
-    parser.add_argument("--gripper-calibrated", action="store_true",
-                        help="start with the gripper calibrated (a real one needs its calibrate command)")
-    parser.add_argument("--perturb", default=None, help="a change of the simulated world (lfp perturbations)")
-    parser.add_argument("--console", action="store_true",
-                        help="read faults and operator actions from stdin, one per line: estop, release_estop, reset, "
-                             "enable, disable, drop:camera, restore:camera, estop_in_carry:0.3, realtime:1")
-
-
-def run(args: argparse.Namespace) -> int:
-    from lfp_baxter.drivers.mujoco_sim.driver import SimConfig, sim_hardware
-    from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
-    from lfp_baxter.robots.workspace import load_workspace
-
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    sim = SimConfig(perturbation=args.perturb)
-    hardware = sim_hardware(sim, load_workspace(sim.workspace_file),
-                            get_perturbation(args.perturb) if args.perturb else None,
-                            realtime_factor=args.realtime_factor, check_every_s=0.01)
-    hardware.open()
-    stand_in = BaxterStandIn(hardware, BaxterTopics(camera=args.camera_topic),
-                             joint_state_rate_hz=args.joint_state_rate, camera_rate_hz=args.camera_rate,
-                             gripper_calibrated=args.gripper_calibrated)
-    stand_in.start()
-    print("baxter-sim: ready", flush=True)  # what a launcher waits for
-    if args.console:
-        threading.Thread(target=_console, args=(stand_in,), daemon=True).start()
-    try:
-        while not stand_in._rospy.is_shutdown():
-            time.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        stand_in.shutdown()
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
