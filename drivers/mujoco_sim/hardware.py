@@ -5,7 +5,8 @@ fingers close on the puck and a weld holds it at the offset it had when they clo
 the puck's centre places it off centre); released, it drops and settles by physics. Fingers
 closed on nothing close on air: no fault. The sim also knows its truth (where the puck really
 is), which tests and the evaluation check the camera against, and which the driver never uses to
-decide anything.
+decide anything. The servos' targets, the grasp's weld and the puck's placing are in
+``lfp_baxter.drivers.mujoco_sim.physics``.
 
 Threads: one lock guards the simulation (MuJoCo is not thread safe); an interruptible motion
 holds it only while it steps one chunk, so a bridge's state publisher gets in between. Every
@@ -15,7 +16,6 @@ current in one thread cannot be made current in another).
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -29,13 +29,14 @@ from lfp_baxter.core.grid import GRID, Cell
 from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport, check_positive
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
+from lfp_baxter.drivers.mujoco_sim import physics
 from lfp_baxter.drivers.mujoco_sim.camera import SimCamera, View
+from lfp_baxter.drivers.mujoco_sim.physics import FINGER_OPEN
 from lfp_baxter.robots.baxter import model as baxter
 from lfp_baxter.robots.scene import Scene, build_scene
 
-__all__ = ["MujocoHardware"]
+__all__ = ["FINGER_OPEN", "MujocoHardware"]
 
-FINGER_OPEN, FINGER_CLOSED = 0.020833, 0.0
 GRIP_DELAY_S = 0.054  # the fingers hold the puck this long after the close (inside the planner's 0.06 s dwell)
 RENDER_TIMEOUT_S = 9.0
 _TRACKING_LIMIT_RAD = 0.2  # an arm this far from a motion's last point did not follow it
@@ -118,7 +119,7 @@ class MujocoHardware(Hardware):
         d.ctrl[s.left_actuators] = left
         self.set_arm(np.array(self.world.robot["right_clear"], dtype=float))
         d.ctrl[s.gripper_actuator] = FINGER_OPEN
-        self._place_puck(self.start_cell)
+        physics.put_puck(self.scene, self.data, self.world.puck_rest_position(self.start_cell))
 
     # -- what the robot is ---------------------------------------------------------------------
     @property
@@ -187,33 +188,34 @@ class MujocoHardware(Hardware):
     def settle(self) -> None:
         """Step until the puck and the arm are at rest (or ``max_settle_s`` has passed)."""
         with self.lock:
-            self._settle()
+            physics.settle(self.scene, self.data, self.max_settle_s)
 
     def pick_place(self, motion: PickPlaceMotion, keep_going: KeepGoing | None = None) -> PickPlaceReport:
         """The whole motion tracked at once: the fingers close at the grasp, hold the puck once
         closed, and open at the release; then the puck and the arm settle."""
         self._check_joints(motion.trajectory)
         held, started = [], self.clock()
-        events = [(motion.grasp_time, self._close_fingers),
-                  (motion.grasp_time + GRIP_DELAY_S, lambda: held.append(self._grasp())),
-                  (motion.release_time, self._release)]
+        scene, data = self.scene, self.data
+        events = [(motion.grasp_time, lambda: physics.close_fingers(scene, data)),
+                  (motion.grasp_time + GRIP_DELAY_S, lambda: held.append(physics.grasp(scene, data))),
+                  (motion.release_time, lambda: physics.release(scene, data))]
         completed = self._track(motion.trajectory, events, keep_going)
         t = self.clock() - started
         if completed:
             with self.lock:
-                self._settle()
+                physics.settle(self.scene, self.data, self.max_settle_s)
         segment = 3 if completed else 1 + (t > motion.grasp_time) + (t > motion.release_time)
         return PickPlaceReport(completed, segment, bool(held[0]) if held else None, self.clock() - started)
 
     def gripper(self, command: GripperCommand) -> bool:
         with self.lock:
             if command.closed:
-                self._close_fingers()
-                self._step_for(0.06)  # the fingers close, the arm settles
-                self._grasp()
+                physics.close_fingers(self.scene, self.data)
+                physics.step_for(self.scene, self.data, 0.06)  # the fingers close, the arm settles
+                physics.grasp(self.scene, self.data)
             else:
-                self._release()
-                self._step_for(0.06)
+                physics.release(self.scene, self.data)
+                physics.step_for(self.scene, self.data, 0.06)
             return self.holding_puck()
 
     def stop(self) -> None:
@@ -230,17 +232,17 @@ class MujocoHardware(Hardware):
         except (TypeError, ValueError) as error:
             raise CommandRefusedError(str(error)) from None
         with self.lock:
-            self._release()
+            physics.release(self.scene, self.data)
             if arm_position is not None:
                 self.set_arm(np.asarray(arm_position, dtype=float))
-            self._place_puck(cell)
+            physics.put_puck(self.scene, self.data, self.world.puck_rest_position(cell))
             self._fault = None
 
     def recover(self, rest_position: np.ndarray | None = None) -> None:
         """After a failed motion, as an operator would: let go of the puck where it is and put
         the arm back at rest (at ``rest_position``); the fault is cleared."""
         with self.lock:
-            self._release()
+            physics.release(self.scene, self.data)
             if rest_position is not None:
                 self.set_arm(np.asarray(rest_position, dtype=float))
             self._fault = None
@@ -281,8 +283,9 @@ class MujocoHardware(Hardware):
         if xy.shape != (2,) or not np.all(np.isfinite(xy)):
             raise ValueError(f"xy must be two finite numbers (metres), got {xy!r}")
         with self.lock:
-            self._release()
-            self._put_puck([xy[0], xy[1], self.world.table_top_z + self.world.puck_height / 2.0])
+            physics.release(self.scene, self.data)
+            on_table = self.world.table_top_z + self.world.puck_height / 2.0
+            physics.put_puck(self.scene, self.data, [xy[0], xy[1], on_table])
 
     def puck_position(self) -> np.ndarray:
         return self.data.xpos[self.scene.puck_body].copy()
@@ -316,24 +319,13 @@ class MujocoHardware(Hardware):
         if not isinstance(trajectory, JointTrajectory) or tuple(trajectory.joint_names) != self.scene.arm_joints:
             raise CommandRefusedError(f"a motion must be a JointTrajectory of the arm's joints {self.scene.arm_joints}")
 
-    def _servo_commands(self, trajectory: JointTrajectory) -> tuple[np.ndarray, np.ndarray]:
-        """The servo targets for every physics step of ``trajectory``: (times, controls)."""
-        dt = self.scene.model.opt.timestep
-        steps = int(math.ceil(trajectory.duration / dt)) + 1
-        t = np.minimum(np.arange(1, steps + 1) * dt, trajectory.duration)
-        n = len(self.scene.arm_joints)
-        targets = np.column_stack([np.interp(t, trajectory.times, trajectory.positions[:, j]) for j in range(n)])
-        velocities = np.column_stack([np.interp(t, trajectory.times, trajectory.velocities[:, j]) for j in range(n)])
-        # Velocity feed-forward cancels the servos' damping lag: ctrl = q + (kv / kp) qdot.
-        return t, targets + velocities * (self._kv / self._kp)
-
     def _track(self, trajectory: JointTrajectory, events, keep_going: KeepGoing | None) -> bool:
         """Track ``trajectory`` with the arm's servos, firing ``events`` (time, callback) at their
         step. With ``keep_going``: asked every ``check_every_s`` of simulated time, the lock let go
         in between (and the pace held to ``realtime_factor``); False holds the arm where it is."""
         m, d, s = self.scene.model, self.data, self.scene
         dt = m.opt.timestep
-        t, controls = self._servo_commands(trajectory)
+        t, controls = physics.servo_commands(s, trajectory, self._kp, self._kv)
         pending = sorted(events, key=lambda e: e[0])
         chunk = len(t) if keep_going is None else max(1, int(round(self.check_every_s / dt)))
         every = self._motion_sample_every(dt)
@@ -343,7 +335,7 @@ class MujocoHardware(Hardware):
             for first in range(0, len(t), chunk):
                 if keep_going is not None and not keep_going():
                     with self.lock:
-                        self._hold_still()
+                        physics.hold_still(s, d)
                         if every:
                             samples.append((float(d.time), d.qpos[self._joint_qpos_adr].copy()))
                     return False
@@ -377,64 +369,3 @@ class MujocoHardware(Hardware):
         if self.recorder is None:
             return 0
         return max(1, int(round(self.recorder.motion_period_s / dt)))
-
-    def _hold_still(self) -> None:
-        """Servos to the measured position, stepped until the arm is at rest (0.5 s at most)."""
-        m, d, s = self.scene.model, self.data, self.scene
-        d.ctrl[s.arm_actuators] = d.qpos[s.arm_qpos_adr]
-        for _ in range(int(round(0.5 / m.opt.timestep))):
-            if np.abs(d.qvel[s.arm_dof_adr]).max() < 1e-2:
-                break
-            mujoco.mj_step(m, d)
-
-    def _step_for(self, seconds: float) -> None:
-        for _ in range(int(round(seconds / self.scene.model.opt.timestep))):
-            mujoco.mj_step(self.scene.model, self.data)
-
-    def _settle(self) -> None:
-        """Step until the puck and the arm are at rest (or ``max_settle_s`` has passed)."""
-        m, d, s = self.scene.model, self.data, self.scene
-        for _ in range(int(self.max_settle_s / m.opt.timestep)):
-            puck_speed = np.abs(d.qvel[s.puck_dof_adr: s.puck_dof_adr + 6]).max()
-            arm_speed = np.abs(d.qvel[s.arm_dof_adr]).max()
-            if puck_speed < 2e-3 and arm_speed < 2e-3:
-                return
-            mujoco.mj_step(m, d)
-
-    def _grasp(self) -> bool:
-        """Close the fingers. If the puck lies between them, weld it to the gripper where it is:
-        the offset measured now is kept, so a grasp off the puck's centre carries it off centre.
-        With nothing between the fingers they close on air: no fault; returns whether it holds."""
-        m, d, s = self.scene.model, self.data, self.scene
-        self._close_fingers()
-        offset = self.puck_position() - self.gripper_position()
-        if np.linalg.norm(offset[:2]) > 0.012 or abs(offset[2]) > 0.02:
-            return False
-        gripper_rotation = d.xmat[s.gripper_body].reshape(3, 3)
-        gripper_inverse, relquat = np.zeros(4), np.zeros(4)
-        mujoco.mju_negQuat(gripper_inverse, d.xquat[s.gripper_body])
-        mujoco.mju_mulQuat(relquat, gripper_inverse, d.xquat[s.puck_body])
-        eq = s.grasp_weld  # the weld's target: the puck's pose in the gripper's frame, now
-        m.eq_data[eq, 0:3] = 0.0
-        m.eq_data[eq, 3:6] = gripper_rotation.T @ offset
-        m.eq_data[eq, 6:10] = relquat
-        m.eq_data[eq, 10] = 1.0
-        d.eq_active[eq] = 1
-        return True
-
-    def _close_fingers(self) -> None:
-        self.data.ctrl[self.scene.gripper_actuator] = FINGER_CLOSED
-
-    def _release(self) -> None:
-        self.data.ctrl[self.scene.gripper_actuator] = FINGER_OPEN
-        self.data.eq_active[self.scene.grasp_weld] = 0
-
-    def _place_puck(self, cell: Cell) -> None:
-        self._put_puck(self.world.puck_rest_position(cell))
-
-    def _put_puck(self, position) -> None:
-        m, d, s = self.scene.model, self.data, self.scene
-        d.qpos[s.puck_qpos_adr: s.puck_qpos_adr + 3] = position
-        d.qpos[s.puck_qpos_adr + 3: s.puck_qpos_adr + 7] = [1.0, 0.0, 0.0, 0.0]
-        d.qvel[s.puck_dof_adr: s.puck_dof_adr + 6] = 0.0
-        mujoco.mj_forward(m, d)

@@ -42,6 +42,9 @@ human's demonstrations, so they are recorded again and the experts retrained on 
 ``avoid_cells`` (cells the object stands on: evaluations leave out the starts whose expert path
 crosses them). Random rooms for collection are drawn in ``drivers/mujoco_sim/rooms.py`` and
 written in this syntax.
+
+This module is the catalogue (the names, the kinds and their parameters, how text parses);
+``scene_edits`` holds the edits and frame effects they are made of.
 """
 
 from __future__ import annotations
@@ -51,17 +54,16 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import cv2
-import mujoco
 import numpy as np
 
 from lfp_baxter.core.grid import Cell
-from lfp_baxter.robots.scene import HUMAN_BODY
+from lfp_baxter.drivers.mujoco_sim import scene_edits as edits
+from lfp_baxter.drivers.mujoco_sim.scene_edits import FrameEffect, SpecEdit, WorldEdit, scale_lights, workspace_with
 from lfp_baxter.robots.workspace import CameraConfig, Workspace
 
-WorldEdit = Callable[[Workspace], Workspace]
-SpecEdit = Callable[[mujoco.MjSpec, Workspace], None]
-FrameEffect = Callable[[np.ndarray, np.random.Generator], np.ndarray]
+__all__ = ["CAMERA_SHIFT_M", "CAMERA_TILT_AXIS", "CAMERA_TILT_DEG", "DISTRACTOR_CELL", "KINDS", "NOISE_SIGMA",
+           "PERTURBATIONS", "SLEEVE_RGBA", "Kind", "Perturbation", "combine", "get_perturbation", "moved_camera",
+           "scale_lights"]
 
 # The distractor: a blue block on pushpull's middle row, which pushpull never uses; movetopos
 # leaves out the 8 starts whose path runs along that row through it (see docs/results/robustness.md).
@@ -76,7 +78,6 @@ NOISE_SIGMA = 8.0  # grey levels of 255
 BLUR_SIGMA_PX = 1.5
 SLEEVE_RGBA = (0.15, 0.25, 0.55, 1.0)  # a blue sleeve on the upper arm and forearm; the hand stays bare
 SPECKLE_DENSITY = 0.12
-LIGHT_DISTANCE_M = 1.96  # a moved light or a lamp: this far from the grid's centre (light-side's distance)
 
 
 @dataclass(frozen=True)
@@ -108,177 +109,40 @@ class Perturbation:
                 "recalibrate": self.recalibrate, "demonstrations": self.demonstrations}
 
 
-# -- lights ------------------------------------------------------------------------------------
-def scale_lights(factor) -> SpecEdit:
-    """Every light's diffuse (and the headlight's ambient) times ``factor``: a number or per channel."""
-    def edit(spec: mujoco.MjSpec, ws: Workspace) -> None:
-        head = spec.visual.headlight
-        head.ambient = list(np.asarray(head.ambient) * factor)
-        head.diffuse = list(np.asarray(head.diffuse) * factor)
-        for light in spec.lights:
-            light.diffuse = list(np.asarray(light.diffuse) * factor)
-    return edit
-
-
-def _aimed(position, target) -> list[float]:
-    direction = np.asarray(target, dtype=float) - np.asarray(position, dtype=float)
-    return list(direction / np.linalg.norm(direction))
-
-
-def _light_from_side(spec: mujoco.MjSpec, ws: Workspace) -> None:
-    # The room's main light moved from overhead to the robot's left, 40 degrees above the table.
-    target = [*ws.grid_centre_xy, ws.table_top_z]
-    position = [ws.grid_centre_xy[0], ws.grid_centre_xy[1] + 1.5, ws.table_top_z + 1.26]
-    for light in spec.lights:
-        light.pos = position
-        light.dir = _aimed(position, target)
-
-
-def _second_light(spec: mujoco.MjSpec, ws: Workspace) -> None:
-    # A lamp at the far right corner of the table, 1.2 m up, aimed at the grid.
-    target = [*ws.grid_centre_xy, ws.table_top_z]
-    position = [ws.grid_centre_xy[0] + 0.7, ws.grid_centre_xy[1] - 0.8, ws.table_top_z + 1.2]
-    spec.worldbody.add_light(name="second", pos=position, dir=_aimed(position, target),
-                             diffuse=[0.3, 0.3, 0.3], specular=[0, 0, 0], castshadow=False, cutoff=60)
-
-
-def _light_position(ws: Workspace, azimuth_deg: float, elevation_deg: float) -> tuple[list, list]:
-    az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
-    target = np.array([*ws.grid_centre_xy, ws.table_top_z])
-    position = target + LIGHT_DISTANCE_M * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    return list(position), _aimed(position, target)
-
-
-def _light_from(azimuth_deg: float, elevation_deg: float) -> SpecEdit:
-    def edit(spec: mujoco.MjSpec, ws: Workspace) -> None:
-        spec.light("top").pos, spec.light("top").dir = _light_position(ws, azimuth_deg, elevation_deg)
-    return edit
-
-
-def _lamp(azimuth_deg: float, elevation_deg: float, diffuse: float) -> SpecEdit:
-    def edit(spec: mujoco.MjSpec, ws: Workspace) -> None:
-        position, direction = _light_position(ws, azimuth_deg, elevation_deg)
-        spec.worldbody.add_light(name=f"lamp{len(spec.lights)}", pos=position, dir=direction,
-                                 diffuse=[diffuse] * 3, specular=[0, 0, 0], castshadow=False, cutoff=60)
-    return edit
-
-
-# -- table, puck, distractor, human ------------------------------------------------------------
-def _speckle(density: float) -> SpecEdit:
-    # A speckled surface (as a laminate or worn wood): the table's colour with darker flecks.
-    def edit(spec: mujoco.MjSpec, ws: Workspace) -> None:
-        base = np.asarray(ws.table_rgba[:3])
-        spec.add_texture(name="table_speckle", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                         builtin=mujoco.mjtBuiltin.mjBUILTIN_FLAT, mark=mujoco.mjtMark.mjMARK_RANDOM,
-                         random=density, rgb1=list(base), rgb2=list(base), markrgb=list(base * 0.6),
-                         width=512, height=512)
-        material = spec.add_material(name="table_speckle", texrepeat=[3, 3], texuniform=True)
-        material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "table_speckle"
-        table = spec.geom("table")
-        table.material = "table_speckle"
-        table.rgba = [1, 1, 1, 1]
-    return edit
-
-
-def _distractor(spec: mujoco.MjSpec, ws: Workspace) -> None:
-    # Visual only (no contact): what is tested is seeing it, not the arm's clearance around it.
-    x, y = ws.cell_centre_xy(DISTRACTOR_CELL)
-    half = DISTRACTOR_SIZE_M / 2
-    spec.worldbody.add_geom(name="distractor", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, half, half],
-                            pos=[x, y, ws.table_top_z + half], rgba=list(DISTRACTOR_RGBA),
-                            contype=0, conaffinity=0, group=0)
-
-
-def _sleeve(spec: mujoco.MjSpec, ws: Workspace) -> None:
-    for segment in ("upper_arm", "forearm"):
-        for geom in spec.body(HUMAN_BODY.format(segment)).geoms:
-            geom.rgba = list(SLEEVE_RGBA)
-
-
-def _world(**changes) -> WorldEdit:
-    return lambda ws: dataclasses.replace(ws, **{k: (v(ws) if callable(v) else v) for k, v in changes.items()})
-
-
-def _rotation(axis: np.ndarray, degrees: float) -> np.ndarray:
-    axis = axis / np.linalg.norm(axis)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    angle = np.radians(degrees)
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
-
-
-def _turned(camera: CameraConfig, degrees: float) -> CameraConfig:
-    rotation = _rotation(CAMERA_TILT_AXIS, degrees)
-    return dataclasses.replace(camera, xyaxes=np.concatenate([rotation @ camera.xyaxes[:3],
-                                                              rotation @ camera.xyaxes[3:]]))
-
-
 def moved_camera(camera: CameraConfig) -> CameraConfig:
     """The camera shifted by ``CAMERA_SHIFT_M`` and turned by ``CAMERA_TILT_DEG``."""
-    turned = _turned(camera, CAMERA_TILT_DEG)
+    turned = edits.turned_camera(camera, CAMERA_TILT_AXIS, CAMERA_TILT_DEG)
     return dataclasses.replace(turned, position=camera.position + CAMERA_SHIFT_M)
-
-
-def _shifted_camera(metres: float) -> WorldEdit:
-    direction = CAMERA_SHIFT_M / np.linalg.norm(CAMERA_SHIFT_M)
-    return lambda ws: dataclasses.replace(
-        ws, camera=dataclasses.replace(ws.camera, position=ws.camera.position + metres * direction))
-
-
-# -- frames ------------------------------------------------------------------------------------
-def _noise_of(sigma: float) -> FrameEffect:
-    def effect(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        if sigma <= 0:
-            return image
-        noisy = image.astype(np.float32) + rng.normal(0.0, sigma, image.shape).astype(np.float32)
-        return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
-    return effect
-
-
-def _blur_of(sigma_px: float) -> FrameEffect:
-    return lambda image, rng: cv2.GaussianBlur(image, (0, 0), sigma_px) if sigma_px > 0 else image
-
-
-def _jpeg_of(quality: int) -> FrameEffect:
-    def effect(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        ok, data = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
-        if not ok:
-            raise RuntimeError("cv2.imencode could not JPEG-compress a frame")
-        return cv2.cvtColor(cv2.imdecode(data, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-    return effect
-
-
-_noise = _noise_of(NOISE_SIGMA)
-_blur = _blur_of(BLUR_SIGMA_PX)
-_table_texture = _speckle(SPECKLE_DENSITY)
 
 
 PERTURBATIONS: dict[str, Perturbation] = {p.name: p for p in (
     Perturbation("light-dim", "every light at 60% (headlight and the overhead light)", spec=scale_lights(0.6)),
     Perturbation("light-bright", "every light at 135%", spec=scale_lights(1.35)),
     Perturbation("light-side", "the overhead light moved to the robot's left, 40 degrees above the table",
-                 spec=_light_from_side),
+                 spec=edits.light_from_side),
     Perturbation("second-light", "a second lamp (30% diffuse) at the table's far right corner, 1.2 m up",
-                 spec=_second_light),
+                 spec=edits.second_light),
     Perturbation("table-colour", "the table blue-grey (0.42, 0.45, 0.52) instead of brown (0.45, 0.38, 0.30)",
-                 world=_world(table_rgba=np.array([0.42, 0.45, 0.52, 1.0]))),
+                 world=workspace_with(table_rgba=np.array([0.42, 0.45, 0.52, 1.0]))),
     Perturbation("table-texture", "the table speckled: its brown with darker flecks (12% of texels)",
-                 spec=_table_texture),
+                 spec=edits.speckle(SPECKLE_DENSITY)),
     Perturbation("puck-shade", "the puck dark grey (0.12) instead of near-black (0.02)",
-                 world=_world(puck_rgba=np.array([0.12, 0.12, 0.12, 1.0]))),
+                 world=workspace_with(puck_rgba=np.array([0.12, 0.12, 0.12, 1.0]))),
     Perturbation("puck-small", "the puck's diameter 10% smaller (32.4 mm); the robot assumes 36 mm",
-                 world=_world(puck_diameter=lambda ws: ws.puck_diameter * 0.9)),
+                 world=workspace_with(puck_diameter=lambda ws: ws.puck_diameter * 0.9)),
     Perturbation("puck-large", "the puck's diameter 10% larger (39.6 mm); the robot assumes 36 mm",
-                 world=_world(puck_diameter=lambda ws: ws.puck_diameter * 1.1)),
+                 world=workspace_with(puck_diameter=lambda ws: ws.puck_diameter * 1.1)),
     Perturbation("distractor", f"a blue 3 cm block standing on cell ({DISTRACTOR_CELL.x}, {DISTRACTOR_CELL.y})",
-                 spec=_distractor, avoid_cells=(DISTRACTOR_CELL,)),
+                 spec=edits.block("distractor", DISTRACTOR_CELL, DISTRACTOR_SIZE_M, DISTRACTOR_RGBA),
+                 avoid_cells=(DISTRACTOR_CELL,)),
     Perturbation("noise", f"Gaussian noise on every camera frame, sigma {NOISE_SIGMA:g} grey levels",
-                 frame=_noise),
-    Perturbation("blur", f"Gaussian blur on every camera frame, sigma {BLUR_SIGMA_PX:g} px", frame=_blur),
+                 frame=edits.noise(NOISE_SIGMA)),
+    Perturbation("blur", f"Gaussian blur on every camera frame, sigma {BLUR_SIGMA_PX:g} px", frame=edits.blur(BLUR_SIGMA_PX)),
     Perturbation("sleeve-colour", "the human demonstrator wears a blue sleeve (upper arm and forearm)",
-                 spec=_sleeve, demonstrations=True),
+                 spec=edits.sleeve(SLEEVE_RGBA), demonstrations=True),
     Perturbation("camera-moved", f"the camera moved {np.linalg.norm(CAMERA_SHIFT_M) * 100:.1f} cm and turned "
                  f"{CAMERA_TILT_DEG:g} degrees, then recalibrated from its image (lfp calibrate)",
-                 world=_world(camera=lambda ws: moved_camera(ws.camera)), recalibrate=True),
+                 world=workspace_with(camera=lambda ws: moved_camera(ws.camera)), recalibrate=True),
 )}
 
 
@@ -328,63 +192,34 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
          lambda n, *rgb: Perturbation(n, f"every light tinted {_triple(rgb)}", spec=scale_lights(np.array(rgb)))),
     Kind("light-from", "the overhead light from azimuth AZ, elevation EL degrees", _DIRECTION,
          lambda n, az, el: Perturbation(n, f"the overhead light from azimuth {az:g}, {el:g} degrees above the table",
-                                        spec=_light_from(az, el))),
+                                        spec=edits.light_from(az, el))),
     Kind("lamp", "one more lamp from azimuth AZ, elevation EL degrees, diffuse F", (*_DIRECTION, ("F", 0.0, 2.0)),
          lambda n, az, el, f: Perturbation(n, f"a lamp ({f:g} diffuse) from azimuth {az:g}, {el:g} degrees above "
-                                           "the table", spec=_lamp(az, el, f))),
+                                           "the table", spec=edits.lamp(az, el, f))),
     Kind("table-rgb", "the table's colour", _RGB,
-         lambda n, *rgb: Perturbation(n, f"the table {_triple(rgb)}", world=_world(table_rgba=np.array([*rgb, 1.0])))),
+         lambda n, *rgb: Perturbation(n, f"the table {_triple(rgb)}", world=workspace_with(table_rgba=np.array([*rgb, 1.0])))),
     Kind("table-speckle", "darker flecks on a share D of the table's texels", (("D", 0.001, 1.0),),
-         lambda n, d: Perturbation(n, f"the table speckled ({d * 100:g}% of texels)", spec=_speckle(d))),
+         lambda n, d: Perturbation(n, f"the table speckled ({d * 100:g}% of texels)", spec=edits.speckle(d))),
     Kind("puck-shade", "the puck's grey (nominal 0.02)", (("G", 0.0, 1.0),),
-         lambda n, g: Perturbation(n, f"the puck grey {g:g}", world=_world(puck_rgba=np.array([g, g, g, 1.0])))),
+         lambda n, g: Perturbation(n, f"the puck grey {g:g}", world=workspace_with(puck_rgba=np.array([g, g, g, 1.0])))),
     Kind("puck-size", "the puck's diameter times F", (("F", 0.3, 2.0),),
          lambda n, f: Perturbation(n, f"the puck's diameter x {f:g}; the robot assumes the nominal one",
-                                   world=_world(puck_diameter=lambda ws: ws.puck_diameter * f))),
+                                   world=workspace_with(puck_diameter=lambda ws: ws.puck_diameter * f))),
     Kind("noise", "Gaussian noise on every frame, in grey levels", (("SIGMA", 0.0, 128.0),),
          lambda n, s: Perturbation(n, f"Gaussian noise on every camera frame, sigma {s:g} grey levels",
-                                   frame=_noise_of(s))),
+                                   frame=edits.noise(s))),
     Kind("blur", "Gaussian blur on every frame, in pixels", (("SIGMA_PX", 0.0, 20.0),),
-         lambda n, s: Perturbation(n, f"Gaussian blur on every camera frame, sigma {s:g} px", frame=_blur_of(s))),
+         lambda n, s: Perturbation(n, f"Gaussian blur on every camera frame, sigma {s:g} px", frame=edits.blur(s))),
     Kind("jpeg", "every frame JPEG-compressed at quality Q", (("Q", 1, 100),),
-         lambda n, q: Perturbation(n, f"every camera frame JPEG-compressed at quality {q}", frame=_jpeg_of(q)),
+         lambda n, q: Perturbation(n, f"every camera frame JPEG-compressed at quality {q}", frame=edits.jpeg(q)),
          integer=True),
     Kind("camera-shift", "the camera moved along a fixed oblique direction", (("METRES", -0.2, 0.2),),
          lambda n, m: Perturbation(n, f"the camera moved {m * 100:g} cm, then recalibrated from its image",
-                                   world=_shifted_camera(m), recalibrate=True)),
+                                   world=edits.shifted_camera(CAMERA_SHIFT_M, m), recalibrate=True)),
     Kind("camera-tilt", "the camera turned about a fixed tilted axis", (("DEGREES", -20.0, 20.0),),
          lambda n, d: Perturbation(n, f"the camera turned {d:g} degrees, then recalibrated from its image",
-                                   world=_world(camera=lambda ws: _turned(ws.camera, d)), recalibrate=True)),
+                                   world=workspace_with(camera=lambda ws: edits.turned_camera(ws.camera, CAMERA_TILT_AXIS, d)), recalibrate=True)),
 )}
-
-
-def _compose_world(edits: list[WorldEdit]) -> WorldEdit | None:
-    if not edits:
-        return None
-    def world(ws: Workspace) -> Workspace:
-        for edit in edits:
-            ws = edit(ws)
-        return ws
-    return world
-
-
-def _compose_spec(edits: list[SpecEdit]) -> SpecEdit | None:
-    if not edits:
-        return None
-    def spec(s: mujoco.MjSpec, ws: Workspace) -> None:
-        for edit in edits:
-            edit(s, ws)
-    return spec
-
-
-def _compose_frame(effects: list[FrameEffect]) -> FrameEffect | None:
-    if not effects:
-        return None
-    def frame(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        for effect in effects:
-            image = effect(image, rng)
-        return image
-    return frame
 
 
 def combine(name: str, parts: list[Perturbation]) -> Perturbation:
@@ -393,9 +228,9 @@ def combine(name: str, parts: list[Perturbation]) -> Perturbation:
         return dataclasses.replace(parts[0], name=name) if parts[0].name != name else parts[0]
     return Perturbation(
         name, "; ".join(p.description for p in parts),
-        world=_compose_world([p.world for p in parts if p.world is not None]),
-        spec=_compose_spec([p.spec for p in parts if p.spec is not None]),
-        frame=_compose_frame([p.frame for p in parts if p.frame is not None]),
+        world=edits.compose_world([p.world for p in parts if p.world is not None]),
+        spec=edits.compose_spec([p.spec for p in parts if p.spec is not None]),
+        frame=edits.compose_frame([p.frame for p in parts if p.frame is not None]),
         avoid_cells=tuple(dict.fromkeys(c for p in parts for c in p.avoid_cells)),
         recalibrate=any(p.recalibrate for p in parts), demonstrations=any(p.demonstrations for p in parts))
 

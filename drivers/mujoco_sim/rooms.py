@@ -49,11 +49,12 @@ import hashlib
 
 import numpy as np
 
+from lfp_baxter.drivers.mujoco_sim.scene_edits import FLECK_SHADE
+
 ROOM_VERSION = 1  # bump when the draw changes: every recorded room is then stale
 PUCK_CONTRAST = 0.6
 MAX_TABLE_LEVEL = 235.0  # grey levels of 255
 HEADLIGHT = 0.7  # the headlight's ambient + diffuse (robots/scene.py)
-FLECK_SHADE = 0.6  # a fleck's colour: the table's times this (perturbations._speckle)
 
 TABLE_COLOURS: dict[str, tuple[float, float, float]] = {
     "brown": (0.45, 0.38, 0.30),
