@@ -1,6 +1,9 @@
-"""The one interface every robot backend implements (MuJoCo simulation, Zenoh-remote Baxter).
+"""The driver interface: the robot as the learning side and every tool drive it, whatever is below.
 
-Modelled on LeRobot's ``Robot`` (connect / observe / act / disconnect, used as a context manager)
+It has one implementation, the controller ``lfp_baxter.drivers.grid_arm.driver.GridArmDriver``,
+over one hardware interface (``lfp_baxter.drivers.hardware.Hardware``): the simulation
+(``MujocoSimDriver``) and the Zenoh client (``ZenohDriver``) are that controller over their
+hardware. Modelled on LeRobot's ``Robot`` (connect / observe / act / disconnect, used as a context manager)
 and ros2_control's split into *state* (``read_joint_state``, ``observe``) and *command*
 (``send_joint_trajectory``, ``command_gripper``, ``stop``) interfaces with explicit lifecycle
 states. A failed read or command puts the driver in ``ERROR``: it refuses everything but
@@ -189,6 +192,7 @@ class RobotDriver(ABC):
         if calibration is None:
             raise DriverError(f"{type(self).__name__} has no calibrated camera, so no background of its room "
                               f"(run lfp calibrate and pass --calibration)")
+        # OpenCV's, and a bridge's workstation has none: its `lfp bridge-check` imports this module.
         from lfp_baxter.calibration.camera.table_view import undistort
 
         return undistort(calibration.info, calibration.background)

@@ -25,7 +25,9 @@ Hardware                    simulation (``MujocoHardware``)      real Baxter (RO
 ``empty_scene``             render the empty table               an operator clears the table
 ==========================  ===================================  ======================================
 
-The right-hand column is what ``lfp_baxter.drivers.baxter_ros.hardware.BaxterRosHardware`` does.
+The right-hand column is what ``lfp_baxter.drivers.baxter_ros.hardware.BaxterRosHardware`` does
+(the stand-in that plays a Baxter on a ROS master offers ``reset_puck`` and ``empty_scene``
+besides: ``lfp_baxter.drivers.baxter_ros.stand_in.extras``).
 ``ZenohHardware`` is this interface over the wire: a client of a bridge that serves some other
 ``Hardware``. Threads: a bridge calls these from several threads at once; an implementation
 makes itself safe. Every method but ``follow`` and ``pick_place`` returns within about a second

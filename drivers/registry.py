@@ -24,7 +24,7 @@ def open_driver(spec: str | SimSpec | ZenohSpec = DEFAULT_DRIVER, calibration_di
     """
     parsed = parse_driver_spec(spec)
     calibration = Path(calibration_dir) if calibration_dir is not None else None
-    if isinstance(parsed, ZenohSpec):
+    if isinstance(parsed, ZenohSpec):  # each backend imported here, when chosen (see above)
         from lfp_baxter.drivers.zenoh_remote.client.driver import ZenohConfig, ZenohDriver
 
         return ZenohDriver(ZenohConfig.from_spec(parsed, calibration_dir=calibration, operator=operator))

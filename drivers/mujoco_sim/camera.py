@@ -16,7 +16,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from lfp_baxter.robots.scene import GROUP_HUMAN, GROUP_ROBOT, GROUP_WORLD, Scene
+from lfp_baxter.robots.scene import GROUP_HUMAN, GROUP_ROBOT, GROUP_WORLD, Scene, build_scene
 
 
 class View(str, enum.Enum):
@@ -149,8 +149,6 @@ def render_empty_table(workspace, edit=None) -> np.ndarray:
     """The camera's antialiased image of ``workspace``'s scene (``edit``: a scene edit, as
     ``lfp_baxter.robots.scene.build_scene`` takes) with the robot hidden and the puck and the human out of
     view: the empty grid as calibration sees it, for benches and tests of calibration."""
-    from lfp_baxter.robots.scene import build_scene
-
     scene = build_scene(workspace, edit=edit)
     data = mujoco.MjData(scene.model)
     data.qpos[scene.puck_qpos_adr: scene.puck_qpos_adr + 3] = [0.0, 3.0, -0.5]  # on the floor, out of view

@@ -24,6 +24,9 @@ from lfp_baxter.core.grid import Cell
 from lfp_baxter.drivers.grid_arm.driver import GridArmConfig, GridArmDriver
 from lfp_baxter.drivers.mujoco_sim.camera import View
 from lfp_baxter.drivers.mujoco_sim.hardware import MujocoHardware
+from lfp_baxter.drivers.mujoco_sim.human import SimHumanDemonstrator
+from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
+from lfp_baxter.robots.workspace import load_workspace
 
 __all__ = ["ROBOT_IMAGES", "MujocoSimDriver", "SimConfig"]
 
@@ -40,8 +43,6 @@ class SimConfig(GridArmConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.perturbation is not None:
-            from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
-
             get_perturbation(self.perturbation)  # an unknown name fails here, naming the known ones
         if self.robot_images not in ROBOT_IMAGES:
             raise ValueError(f"unknown robot_images {self.robot_images!r}; expected one of {ROBOT_IMAGES}")
@@ -63,12 +64,8 @@ class MujocoSimDriver(GridArmDriver):
 
     def __init__(self, config: SimConfig | None = None) -> None:
         config = config or SimConfig()
-        from lfp_baxter.robots.workspace import load_workspace
-
         self.perturbation = None
         if config.perturbation is not None:
-            from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
-
             self.perturbation = get_perturbation(config.perturbation)
         hardware = sim_hardware(config, load_workspace(config.workspace_file), self.perturbation)
         super().__init__(hardware, config, remove_arm=config.robot_images == "removed")
@@ -82,8 +79,6 @@ class MujocoSimDriver(GridArmDriver):
 
     def human_demonstrator(self):
         """The simulated human who demonstrates in view of this robot's camera."""
-        from lfp_baxter.drivers.mujoco_sim.human import SimHumanDemonstrator
-
         self._require_active()
         return SimHumanDemonstrator(self.hardware, self)
 
