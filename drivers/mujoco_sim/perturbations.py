@@ -109,9 +109,13 @@ class Perturbation:
                 "recalibrate": self.recalibrate, "demonstrations": self.demonstrations}
 
 
+def _tilted(camera: CameraConfig, degrees: float) -> CameraConfig:
+    return edits.turned_camera(camera, CAMERA_TILT_AXIS, degrees)
+
+
 def moved_camera(camera: CameraConfig) -> CameraConfig:
     """The camera shifted by ``CAMERA_SHIFT_M`` and turned by ``CAMERA_TILT_DEG``."""
-    turned = edits.turned_camera(camera, CAMERA_TILT_AXIS, CAMERA_TILT_DEG)
+    turned = _tilted(camera, CAMERA_TILT_DEG)
     return dataclasses.replace(turned, position=camera.position + CAMERA_SHIFT_M)
 
 
@@ -137,7 +141,8 @@ PERTURBATIONS: dict[str, Perturbation] = {p.name: p for p in (
                  avoid_cells=(DISTRACTOR_CELL,)),
     Perturbation("noise", f"Gaussian noise on every camera frame, sigma {NOISE_SIGMA:g} grey levels",
                  frame=edits.noise(NOISE_SIGMA)),
-    Perturbation("blur", f"Gaussian blur on every camera frame, sigma {BLUR_SIGMA_PX:g} px", frame=edits.blur(BLUR_SIGMA_PX)),
+    Perturbation("blur", f"Gaussian blur on every camera frame, sigma {BLUR_SIGMA_PX:g} px",
+                 frame=edits.blur(BLUR_SIGMA_PX)),
     Perturbation("sleeve-colour", "the human demonstrator wears a blue sleeve (upper arm and forearm)",
                  spec=edits.sleeve(SLEEVE_RGBA), demonstrations=True),
     Perturbation("camera-moved", f"the camera moved {np.linalg.norm(CAMERA_SHIFT_M) * 100:.1f} cm and turned "
@@ -197,11 +202,13 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
          lambda n, az, el, f: Perturbation(n, f"a lamp ({f:g} diffuse) from azimuth {az:g}, {el:g} degrees above "
                                            "the table", spec=edits.lamp(az, el, f))),
     Kind("table-rgb", "the table's colour", _RGB,
-         lambda n, *rgb: Perturbation(n, f"the table {_triple(rgb)}", world=workspace_with(table_rgba=np.array([*rgb, 1.0])))),
+         lambda n, *rgb: Perturbation(n, f"the table {_triple(rgb)}",
+                                      world=workspace_with(table_rgba=np.array([*rgb, 1.0])))),
     Kind("table-speckle", "darker flecks on a share D of the table's texels", (("D", 0.001, 1.0),),
          lambda n, d: Perturbation(n, f"the table speckled ({d * 100:g}% of texels)", spec=edits.speckle(d))),
     Kind("puck-shade", "the puck's grey (nominal 0.02)", (("G", 0.0, 1.0),),
-         lambda n, g: Perturbation(n, f"the puck grey {g:g}", world=workspace_with(puck_rgba=np.array([g, g, g, 1.0])))),
+         lambda n, g: Perturbation(n, f"the puck grey {g:g}",
+                                   world=workspace_with(puck_rgba=np.array([g, g, g, 1.0])))),
     Kind("puck-size", "the puck's diameter times F", (("F", 0.3, 2.0),),
          lambda n, f: Perturbation(n, f"the puck's diameter x {f:g}; the robot assumes the nominal one",
                                    world=workspace_with(puck_diameter=lambda ws: ws.puck_diameter * f))),
@@ -218,7 +225,7 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
                                    world=edits.shifted_camera(CAMERA_SHIFT_M, m), recalibrate=True)),
     Kind("camera-tilt", "the camera turned about a fixed tilted axis", (("DEGREES", -20.0, 20.0),),
          lambda n, d: Perturbation(n, f"the camera turned {d:g} degrees, then recalibrated from its image",
-                                   world=workspace_with(camera=lambda ws: edits.turned_camera(ws.camera, CAMERA_TILT_AXIS, d)), recalibrate=True)),
+                                   world=workspace_with(camera=lambda ws: _tilted(ws.camera, d)), recalibrate=True)),
 )}
 
 
