@@ -60,8 +60,20 @@ def test_the_wheel_holds_every_data_file(wheel):
                      "drivers/baxter_ros/definitions/baxter_core_msgs/JointCommand.msg",
                      "drivers/baxter_ros/definitions/control_msgs/FollowJointTrajectory.action"):
         assert expected in data
-    assert sorted(set(data) - names) == []
-    assert "lfp/app/cli/__init__.py" in names and not any(n.startswith(("tests/", "bench/")) for n in names)
+    # Folder X is the package lfp_baxter.X: the wheel has one import name of ours and nothing else.
+    assert sorted({f"lfp_baxter/{name}" for name in data} - names) == []
+    assert "lfp_baxter/lfp/app/cli/__init__.py" in names
+    assert {n.split("/")[0] for n in names} == {"lfp_baxter", "lfp_baxter-0.1.0.dist-info"}
+
+
+def test_the_package_list_names_every_package_folder():
+    # pyproject.toml lists the packages by hand (each folder X mapped to lfp_baxter.X): a new
+    # sub-package missing from the list would be left out of the wheel.
+    tool = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert tool["package-dir"] == {f"lfp_baxter.{package}": package for package in PACKAGES}
+    folders = {"lfp_baxter." + ".".join(init.parent.relative_to(ROOT).parts)
+               for package in PACKAGES for init in (ROOT / package).rglob("__init__.py")}
+    assert sorted(tool["packages"]) == sorted(folders)
 
 
 def test_the_unpacked_wheel_finds_its_tasks_recipes_and_definitions(wheel, tmp_path):
@@ -71,7 +83,7 @@ def test_the_unpacked_wheel_finds_its_tasks_recipes_and_definitions(wheel, tmp_p
     # from the checkout.
     code = ("import json; from lfp_baxter.lfp.tasks.catalogue import task_files, get_task; from lfp_baxter.lfp.app.reproduce.recipes import load_recipe; "
             "from lfp_baxter.drivers.baxter_ros.messages import DEFINITIONS; from lfp_baxter.robots.workspace import DEFAULT_WORKSPACE_FILE; "
-            "from lfp_baxter.drivers.zenoh_remote.conformance.defaults import default_arm_limits; import lfp; "
+            "from lfp_baxter.drivers.zenoh_remote.conformance.defaults import default_arm_limits; import lfp_baxter.lfp as lfp; "
             "print(json.dumps({'lfp': lfp.__file__, 'tasks': sorted(task_files()), 'centre': get_task('centre').name, "
             "'quick': len(load_recipe('quick').recipes), 'definitions': sorted(p.name for p in DEFINITIONS.rglob('*.*')), "
             "'workspace': DEFAULT_WORKSPACE_FILE.is_file(), 'limits': default_arm_limits().upper.tolist()}))")
