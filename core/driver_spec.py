@@ -26,13 +26,15 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["DEFAULT_DRIVER", "KNOWN_DRIVERS", "DriverSpec", "SimSpec", "ZenohSpec", "parse_driver_spec"]
+__all__ = ["DEFAULT_DRIVER", "KNOWN_DRIVERS", "ROBOT_ID_PATTERN", "DriverSpec", "SimSpec", "ZenohSpec", "parse_driver_spec"]
 
 DEFAULT_DRIVER = "sim"
 KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robot-hidden",
                  "sim+perturb=NAME[,NAME|KIND=VALUE...]", "zenoh://HOST:PORT[/ROBOT_ID][?config=FILE]")
 _ZENOH_FORM = "zenoh://HOST:PORT[/ROBOT_ID][?config=FILE]"
-_ROBOT_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")  # one Zenoh key chunk (docs/zenoh_protocol.md §2)
+# A robot id: one Zenoh key chunk (docs/zenoh_protocol.md §2); the wire's ids (§4) are the same.
+ROBOT_ID_PATTERN = r"[A-Za-z0-9_-]{1,64}"
+_ROBOT_ID = re.compile(ROBOT_ID_PATTERN)
 
 
 @dataclass(frozen=True)

@@ -61,7 +61,7 @@ class Peer:
         self.session, self.keys = session, Keys(robot_id)
         self.joint_states: list[tuple[float, object]] = []  # (arrival, JointState)
         self.statuses: list[tuple[float, messages.Status]] = []
-        self.results: list[tuple[float, messages.TrajectoryResult]] = []
+        self.results: list[tuple[float, messages.TrajectoryExecutionResult]] = []
         self.bad: list[str] = []  # publications that did not decode
         self._cond = threading.Condition()
         k = self.keys
@@ -133,7 +133,7 @@ class Peer:
         return request_id, self.ask("trajectory", messages.encode_trajectory(request_id, trajectory),
                                     messages.decode_trajectory_answer)
 
-    def wait_result(self, request_id: str, timeout: float = 10.0) -> tuple[float, messages.TrajectoryResult]:
+    def wait_result(self, request_id: str, timeout: float = 10.0) -> tuple[float, messages.TrajectoryExecutionResult]:
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:

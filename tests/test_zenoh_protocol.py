@@ -97,7 +97,7 @@ def valid_messages() -> dict[str, bytes]:
         "trajectory": messages.encode_trajectory(RID, simple_trajectory()),
         "trajectory_reply": messages.encode_trajectory_reply(RID, False, "joint right_s0 over its limit"),
         "trajectory_result": messages.encode_trajectory_result(
-            messages.TrajectoryResult(RID, "stopped", "heartbeat lost", NAMES, HOME, 12.0)),
+            messages.TrajectoryExecutionResult(RID, "stopped", "heartbeat lost", NAMES, HOME, 12.0)),
         "gripper": messages.encode_gripper(GripperCommand(0.25)),
         "stop": messages.encode_stop("operator"),
         "reply": messages.encode_reply(True),
@@ -199,7 +199,7 @@ def test_trajectory_reply_round_trip(ok, error):
 @pytest.mark.parametrize("outcome,error", [("succeeded", None), ("aborted", "tracking error 0.3 rad"),
                                            ("stopped", "stop requested: operator")])
 def test_trajectory_result_round_trip(outcome, error):
-    result = messages.TrajectoryResult(RID, outcome, error, NAMES, HOME + 0.123456789, 17.5)
+    result = messages.TrajectoryExecutionResult(RID, outcome, error, NAMES, HOME + 0.123456789, 17.5)
     back = messages.decode_trajectory_result(messages.encode_trajectory_result(result))
     assert (back.id, back.outcome, back.error, back.joint_names, back.stamp) == (RID, outcome, error, NAMES, 17.5)
     np.testing.assert_array_equal(back.final_position, result.final_position)
@@ -265,7 +265,7 @@ def test_empty_scene_round_trip():
 
 def test_parse_gives_the_typed_object_of_every_kind():
     types = {"joint_state": JointState, "trajectory": messages.TrajectoryCommand, "trajectory_reply": messages.TrajectoryReply,
-             "trajectory_result": messages.TrajectoryResult, "gripper": GripperCommand, "stop": messages.Stop,
+             "trajectory_result": messages.TrajectoryExecutionResult, "gripper": GripperCommand, "stop": messages.Stop,
              "reply": messages.Reply, "frame_request": messages.FrameRequest, "frame": messages.Frame, "status": messages.Status,
              "heartbeat": messages.Heartbeat, "reset_puck": messages.ResetPuck, "empty_scene_request": messages.EmptySceneRequest,
              "empty_scene": EmptyScene, "pick_place": messages.PickPlaceCommand,

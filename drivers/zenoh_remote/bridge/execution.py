@@ -73,7 +73,7 @@ def result_message(execution: Execution, outcome: str, error: str | None, final:
     """The ``trajectory_result`` or ``pick_place_result`` that ends ``execution``."""
     names = execution.segments[0].joint_names
     if execution.kind == "trajectory":
-        return messages.encode_trajectory_result(messages.TrajectoryResult(
+        return messages.encode_trajectory_result(messages.TrajectoryExecutionResult(
             id=execution.id, outcome=outcome, error=error, joint_names=names, final_position=final, stamp=stamp))
     return messages.encode_pick_place_result(messages.PickPlaceResult(
         id=execution.id, outcome=outcome, error=error, segment=execution.segment,

@@ -12,9 +12,10 @@ import re
 
 import numpy as np
 
+from lfp_baxter.core.driver_spec import ROBOT_ID_PATTERN
 from lfp_baxter.drivers.zenoh_remote.wire.errors import ProtocolError, json_type, show
 
-ID_PATTERN = r"[A-Za-z0-9_-]{1,64}"  # request ids (a str(uuid.uuid4()) fits), client ids, robot ids
+ID_PATTERN = ROBOT_ID_PATTERN  # §4 *id*: request ids (a str(uuid.uuid4()) fits), client ids; a robot id's characters
 JOINT_NAME_PATTERN = r"[A-Za-z0-9_./-]{1,64}"
 MAX_TEXT_CHARS = 4096  # error, detail and reason strings
 

@@ -9,10 +9,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from lfp_baxter.core.driver_spec import ROBOT_ID_PATTERN  # 1-64 letters, digits, '_' or '-': one key chunk
 from lfp_baxter.drivers.zenoh_remote.wire.errors import ProtocolError, show
-from lfp_baxter.drivers.zenoh_remote.wire.fields import ID_PATTERN
-
-ROBOT_ID_PATTERN = ID_PATTERN  # 1-64 letters, digits, '_' or '-': safe inside a key expression
 
 
 def check_robot_id(robot_id) -> str:

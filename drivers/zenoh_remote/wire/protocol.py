@@ -10,7 +10,7 @@
 * ``errors``: ``ProtocolError`` and ``CommandRefused``.
 
 None of them imports Zenoh: they need only numpy, the standard library and this repository's
-plain-data modules (``lfp_baxter.core.types``, ``lfp_baxter.core.errors``, ``lfp_baxter.core.grid``), so a bridge can vendor
+plain-data modules (``lfp_baxter.core.types``, ``lfp_baxter.core.errors``, ``lfp_baxter.core.grid``, and ``lfp_baxter.core.driver_spec`` for the robot-id pattern), so a bridge can vendor
 them. This module re-exports their public names (``protocol.Keys``, ``protocol.encode_frame``, ...).
 """
 

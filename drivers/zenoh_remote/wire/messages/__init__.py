@@ -24,7 +24,7 @@ from lfp_baxter.drivers.zenoh_remote.wire.messages.commands import (
     decode_pick_place_reply, decode_pick_place_answer, encode_pick_place, encode_pick_place_reply,
 )
 from lfp_baxter.drivers.zenoh_remote.wire.messages.results import (
-    OUTCOMES, TrajectoryResult, PickPlaceResult, decode_trajectory_result, encode_trajectory_result,
+    OUTCOMES, TrajectoryExecutionResult, PickPlaceResult, decode_trajectory_result, encode_trajectory_result,
     decode_pick_place_result, encode_pick_place_result,
 )
 from lfp_baxter.drivers.zenoh_remote.wire.messages.frames import (
@@ -39,7 +39,7 @@ assert not missing_kinds(), f"no parser for {sorted(missing_kinds())}"
 __all__ = [  # what ``protocol`` re-exports
     "MAX_STATE_JOINTS", "MAX_TRAJECTORY_JOINTS", "MAX_TRAJECTORY_POINTS", "MAX_IMAGE_SIDE", "MAX_CELL_COORDINATE",
     "MAX_SEQ", "OUTCOMES", "SEGMENTS", "GRIPPER_AFTER_SEGMENT", "STATES", "ENCODINGS", "TRAJECTORY_DTYPE", "encode",
-    "TrajectoryCommand", "TrajectoryReply", "TrajectoryResult", "Reply", "Stop", "Status", "Heartbeat",
+    "TrajectoryCommand", "TrajectoryReply", "TrajectoryExecutionResult", "Reply", "Stop", "Status", "Heartbeat",
     "FrameRequest", "ResetPuck", "EmptySceneRequest", "PickPlaceCommand", "PickPlaceReply", "PickPlaceResult", "Frame", "parse",
     "decode_joint_state", "decode_trajectory", "decode_trajectory_reply", "decode_trajectory_result",
     "decode_gripper", "decode_stop", "decode_reply", "decode_frame_request", "decode_frame", "decode_status",

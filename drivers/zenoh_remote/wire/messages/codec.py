@@ -33,7 +33,7 @@ def parse(data, max_bytes: int | None = None):
     """Decode a message of any kind into its typed object (JointState, Frame, Reply, ...).
 
     Kind -> type: joint_state JointState, trajectory TrajectoryCommand, trajectory_reply
-    TrajectoryReply, trajectory_result TrajectoryResult, gripper GripperCommand, stop Stop,
+    TrajectoryReply, trajectory_result TrajectoryExecutionResult, gripper GripperCommand, stop Stop,
     reply Reply, frame_request FrameRequest, frame Frame, status Status, heartbeat Heartbeat,
     reset_puck ResetPuck, empty_scene_request EmptySceneRequest, empty_scene EmptyScene, pick_place
     PickPlaceCommand, pick_place_reply PickPlaceReply, pick_place_result PickPlaceResult.

@@ -15,8 +15,9 @@ OUTCOMES = ("succeeded", "aborted", "stopped")
 
 
 @dataclass(frozen=True)
-class TrajectoryResult:
-    """Published when the execution of trajectory ``id`` ends."""
+class TrajectoryExecutionResult:
+    """How the execution of joint trajectory ``id`` ended (the ``trajectory_result`` message;
+    not ``lfp.evaluation``'s result of a whole grid trajectory)."""
 
     id: str
     outcome: str  # "succeeded" | "aborted" | "stopped"
@@ -46,11 +47,11 @@ class PickPlaceResult:
         return self.stamp - self.started
 
 
-def _parse_trajectory_result(h: dict, body: bytes) -> TrajectoryResult:
+def _parse_trajectory_result(h: dict, body: bytes) -> TrajectoryExecutionResult:
     f.check_fields("trajectory_result", h, ("id", "outcome", "error", "joint_names", "final_position", "stamp"))
     outcome = f.choice("trajectory_result.outcome", h["outcome"], OUTCOMES)
     names = f.joint_names("trajectory_result.joint_names", h["joint_names"], MAX_TRAJECTORY_JOINTS)
-    return TrajectoryResult(
+    return TrajectoryExecutionResult(
         id=f.text("trajectory_result.id", h["id"], f.ID_PATTERN),
         outcome=outcome,
         error=f.error_text("trajectory_result", outcome == "succeeded", h["error"]),
@@ -94,8 +95,8 @@ decode_trajectory_result = decoder("trajectory_result", _parse_trajectory_result
 decode_pick_place_result = decoder("pick_place_result", _parse_pick_place_result)
 
 
-def encode_trajectory_result(result: TrajectoryResult) -> bytes:
-    require(result, TrajectoryResult, "a TrajectoryResult")
+def encode_trajectory_result(result: TrajectoryExecutionResult) -> bytes:
+    require(result, TrajectoryExecutionResult, "a TrajectoryExecutionResult")
     return encode("trajectory_result", {
         "id": result.id,
         "outcome": result.outcome,
