@@ -921,7 +921,7 @@ PURE_MODULES = ("errors", "fields", "framing", "keys", "messages", "safety", "pr
 
 
 def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
-    """What a bridge vendors: the protocol's modules, numpy and three plain-data modules."""
+    """What a bridge vendors: the protocol's modules, numpy and four plain-data modules."""
     modules, own = set(), {"lfp_baxter.drivers.zenoh_remote"}
     for name in PURE_MODULES:
         here = ROOT / "drivers" / "zenoh_remote"
@@ -936,7 +936,8 @@ def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
                     modules.add(node.module)
     third_party = {name for name in modules - own if name.split(".")[0] not in sys.stdlib_module_names}
     # lfp_baxter.drivers.grid_arm.motion.joint_planning appears only under TYPE_CHECKING (it imports ruckig).
-    assert third_party == {"numpy", "lfp_baxter.core.errors", "lfp_baxter.core.types", "lfp_baxter.core.grid", "lfp_baxter.drivers.grid_arm.motion.joint_planning"}
+    assert third_party == {"numpy", "lfp_baxter.core.errors", "lfp_baxter.core.types", "lfp_baxter.core.grid",
+                           "lfp_baxter.core.driver_spec", "lfp_baxter.drivers.grid_arm.motion.joint_planning"}
     code = ("import sys, lfp_baxter.drivers.zenoh_remote.wire.protocol\n"
             "heavy = ('zenoh', 'torch', 'ruckig', 'mujoco', 'mink', 'pinocchio')\n"
             "print(','.join(m for m in heavy if m in sys.modules))")
