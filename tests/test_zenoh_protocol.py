@@ -922,13 +922,13 @@ PURE_MODULES = ("errors", "fields", "framing", "keys", "messages", "safety", "pr
 
 def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
     """What a bridge vendors: the protocol's modules, numpy and four plain-data modules."""
-    modules, own = set(), {"lfp_baxter.drivers.zenoh_remote"}
+    modules, own = set(), {"lfp_baxter.drivers.zenoh_remote.wire"}
     for name in PURE_MODULES:
-        here = ROOT / "drivers" / "zenoh_remote"
+        here = ROOT / "drivers" / "zenoh_remote" / "wire"
         files = sorted((here / name).glob("*.py")) if (here / name).is_dir() else [here / f"{name}.py"]
         assert files, name
         for path in files:  # a package: every module of it
-            own.add(f"lfp_baxter.drivers.zenoh_remote.{name}" + ("" if path.stem in (name, "__init__") else f".{path.stem}"))
+            own.add(f"lfp_baxter.drivers.zenoh_remote.wire.{name}" + ("" if path.stem in (name, "__init__") else f".{path.stem}"))
             for node in ast.walk(ast.parse(path.read_text())):
                 if isinstance(node, ast.Import):
                     modules.update(alias.name for alias in node.names)
