@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from lfp_baxter.core.grid import Cell
-from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware, ZenohLink
+from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware
+from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.lfp.app.cli import main
 from tests.camera_video import sim_renders, write_video

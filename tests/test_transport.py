@@ -1,4 +1,5 @@
-"""BridgeLink (drivers/zenoh_remote/client/transport.py) over real Zenoh sessions on loopback.
+"""BridgeLink (drivers/zenoh_remote/client/transport.py) over real Zenoh sessions on loopback, and
+the conformance kit's ProbeLink over it (what a listener sees: every state, status and result).
 
 Against the simulation bridge (``Bridge`` over a kinematic ``MujocoSimDriver``'s hardware, paced at real
 time): the token, the streams, heartbeats switched on and off, results by request id, typed
@@ -30,7 +31,9 @@ from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, zenoh_config
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
-from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink, ZenohErrorReply, zenoh_config_of
+from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
+from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink, ZenohErrorReply
+from lfp_baxter.drivers.zenoh_remote.conformance.probe import ProbeLink
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2")
@@ -57,9 +60,15 @@ def served(sim):
         yield pair
 
 
+def probe(url: str, **options) -> ProbeLink:
+    """A ProbeLink (a BridgeLink that keeps what arrives) to the bridge at ``url``."""
+    options.setdefault("history", 1000)
+    return ProbeLink(ZenohLink.from_spec(url).zenoh_config(), ZenohLink.from_spec(url).robot_id, where=url, **options)
+
+
 @pytest.fixture
 def link(served):
-    with BridgeLink.open(served[1], history=1000) as link:
+    with probe(served[1]) as link:
         assert link.wait_alive(5.0) is not None
         yield link
 
@@ -94,7 +103,7 @@ def arm_now(link: BridgeLink) -> np.ndarray:
 
 
 def test_the_link_sees_the_token_and_the_streams(link):
-    assert link.alive and link.lost_since is None and link.first_alive >= link.opened
+    assert link.alive and link.seen.lost_at is None and link.seen.first_alive >= link.opened
     first = link.next_state(1.0)
     assert first.at >= link.opened and set(ARM) <= set(first.message.names)
     start = time.monotonic()
@@ -112,8 +121,8 @@ def test_the_link_sees_the_token_and_the_streams(link):
 
 
 def test_heartbeats_switch_on_and_off_and_results_come_by_id(link):
-    link.heartbeats_on()
-    assert link.beating
+    link.heartbeats.on()
+    assert link.heartbeats.beating
     time.sleep(0.2)
     request_id, reply = send(link, hold(arm_now(link)))
     assert reply.ok and reply.id == request_id, reply
@@ -121,24 +130,26 @@ def test_heartbeats_switch_on_and_off_and_results_come_by_id(link):
     assert result.message.outcome == "succeeded" and result.message.id == request_id
     assert [r.message for r in link.results_for(request_id)] == [result.message]
 
-    last = link.heartbeats_off()
-    assert last is not None and not link.beating
+    last = link.heartbeats.off()
+    assert last is not None and not link.heartbeats.beating
     time.sleep(0.5)  # past the bridge's 0.3 s watchdog
-    assert link.last_heartbeat_sent == last  # none sent since
+    assert link.heartbeats.last_sent == last  # none sent since
     request_id, reply = send(link, hold(arm_now(link)))
     assert not reply.ok and "heartbeat" in reply.error, reply
 
-    link.heartbeats_on()
+    link.heartbeats.on()
     time.sleep(0.2)
     request_id, reply = send(link, hold(arm_now(link)))
     assert reply.ok, reply
     assert link.wait_for_result(request_id, 3.0).message.outcome == "succeeded"
-    link.forget_result(request_id)
-    assert link.results_for(request_id) == []
+    link.forget_result(request_id)  # the link's own record goes; the probe's listener keeps its
+    with pytest.raises(DriverTimeoutError):
+        link.wait_for_result(request_id, 0.1)
+    assert len(link.results_for(request_id)) == 1
 
 
 def test_a_recording_keeps_states_at_most_one_per_period(link):
-    link.heartbeats_on()
+    link.heartbeats.on()
     time.sleep(0.2)
     recording = link.record_states(period_s=0.05)
     request_id, reply = send(link, hold(arm_now(link), 0.8))  # the sim's clock runs while it executes
@@ -162,7 +173,7 @@ def test_query_errors_are_typed(link):
 
 
 def test_no_bridge_at_all():
-    with BridgeLink.open(f"zenoh://127.0.0.1:{free_port()}/nobody") as link:
+    with probe(f"zenoh://127.0.0.1:{free_port()}/nobody") as link:
         t0 = time.monotonic()
         assert link.wait_alive(0.3) is None and not link.alive
         with pytest.raises(BridgeLostError, match="no bridge for robot 'nobody'"):
@@ -189,7 +200,7 @@ def test_a_query_held_times_out_and_an_error_reply_is_told_apart():
         queryables = [session.declare_queryable(keys.camera, held.append),
                       session.declare_queryable(keys.stop, lambda query: query.reply_err(b"broken on purpose"))]
         token = session.liveliness().declare_token(keys.alive)
-        with BridgeLink(zenoh_config_of(f"zenoh://127.0.0.1:{port}/{robot_id}"), robot_id) as link:
+        with probe(f"zenoh://127.0.0.1:{port}/{robot_id}") as link:
             assert link.wait_alive(5.0) is not None
             t0 = time.monotonic()
             with pytest.raises(DriverTimeoutError, match="no reply from the bridge within 0.6 s"):
@@ -205,25 +216,25 @@ def test_a_query_held_times_out_and_an_error_reply_is_told_apart():
 
 
 def test_a_closed_link_refuses_and_close_never_raises(served):
-    link = BridgeLink.open(served[1], heartbeats=True)
-    assert link.wait_alive(5.0) is not None and link.beating
+    link = probe(served[1], heartbeats_on=True)
+    assert link.wait_alive(5.0) is not None and link.heartbeats.beating
     link.close()
     link.close()
-    assert link.closed and not link.beating
+    assert link.closed and not link.heartbeats.beating
     with pytest.raises(NotConnectedError):
         link.query(link.keys.camera, wire.encode_frame_request(), 1.0)
     with pytest.raises(NotConnectedError):
         link.wait_for_result(wire.new_request_id(), 1.0)
     assert link.wait_until(lambda: False, 5.0) is None  # at once
-    link.heartbeats_on()
-    assert not link.beating
+    link.heartbeats.on()
+    assert not link.heartbeats.beating
 
 
 def test_a_spec_that_is_not_a_zenoh_bridge_is_a_value_error():
     with pytest.raises(ValueError, match="not a Zenoh bridge"):
-        BridgeLink.open("sim")
-    with pytest.raises(ValueError, match="port in 1..65535"):
-        BridgeLink.open("zenoh://127.0.0.1:99999/baxter")
+        ZenohLink.from_spec("sim")
+    with pytest.raises(ValueError, match="port"):
+        ZenohLink.from_spec("zenoh://127.0.0.1:99999/baxter")
 
 
 # -- a bridge that goes away mid-wait --------------------------------------------------------------
@@ -246,7 +257,7 @@ def _waiting(link: BridgeLink, request_id: str) -> tuple[threading.Thread, dict]
 
 
 def test_a_token_withdrawn_mid_wait_raises_bridge_lost_at_once(sim):
-    with serving(sim) as (bridge, url), BridgeLink.open(url, heartbeats=True) as link:
+    with serving(sim) as (bridge, url), probe(url, heartbeats_on=True) as link:
         assert link.wait_alive(5.0) is not None
         time.sleep(0.2)
         request_id, reply = send(link, slow_move(arm_now(link)))
@@ -258,14 +269,14 @@ def test_a_token_withdrawn_mid_wait_raises_bridge_lost_at_once(sim):
         thread.join(5.0)
         assert isinstance(got.get("error"), BridgeLostError), got
         assert got["at"] - withdrawn < 1.0, got["at"] - withdrawn
-        assert not link.alive and link.lost_since >= withdrawn - 0.05
+        assert not link.alive and link.seen.lost_at >= withdrawn - 0.05
         with pytest.raises(BridgeLostError, match="withdrawn"):
             link.query(link.keys.camera, wire.encode_frame_request(), 1.0)
         link.query(link.keys.stop, wire.encode_stop("test over"), 1.0, require_alive=False)
 
 
 def test_a_bridge_closed_mid_wait_ends_the_wait(sim):
-    with serving(sim) as (bridge, url), BridgeLink.open(url, heartbeats=True) as link:
+    with serving(sim) as (bridge, url), probe(url, heartbeats_on=True) as link:
         assert link.wait_alive(5.0) is not None
         time.sleep(0.2)
         request_id, reply = send(link, slow_move(arm_now(link)))
@@ -278,7 +289,7 @@ def test_a_bridge_closed_mid_wait_ends_the_wait(sim):
         # The token goes first, then the stopped command's result: either ends the wait.
         assert isinstance(got.get("error"), BridgeLostError) or got["result"].message.outcome == "stopped", got
         assert got["at"] - closing < 1.5, got["at"] - closing
-        assert link.wait_until(lambda: link.lost_since, 2.0) is not None
+        assert link.wait_until(lambda: link.seen.lost_at, 2.0) is not None
     link.close()  # closed again, after the bridge went: no error
 
 
@@ -312,7 +323,7 @@ def test_a_bridge_killed_mid_wait_raises_bridge_lost_within_a_second():
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert proc.stdout.readline().strip() == "serving", proc.stdout.read()
-        with BridgeLink.open(f"zenoh://127.0.0.1:{port}/{robot_id}", heartbeats=True) as link:
+        with probe(f"zenoh://127.0.0.1:{port}/{robot_id}", heartbeats_on=True) as link:
             assert link.wait_alive(10.0) is not None
             request_id, reply = send(link, hold(np.zeros(7)))
             assert reply.ok, reply

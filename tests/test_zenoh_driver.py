@@ -18,7 +18,8 @@ from lfp_baxter.core.errors import (
 )
 from lfp_baxter.drivers.registry import open_driver
 from lfp_baxter.core.types import JointTrajectory
-from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware, ZenohLink
+from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware
+from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.lfp.evaluation.evaluate import evaluate
 from lfp_baxter.core.grid import Action, Cell

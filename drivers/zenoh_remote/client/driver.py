@@ -16,7 +16,8 @@ from lfp_baxter.core.driver_spec import ZenohSpec
 from lfp_baxter.core.errors import NotConnectedError
 from lfp_baxter.drivers.driver_interface import Lifecycle
 from lfp_baxter.drivers.grid_arm.driver import GridArmConfig, GridArmDriver
-from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware, ZenohLink
+from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware
+from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 
 __all__ = ["ZenohConfig", "ZenohDriver"]
 
@@ -27,8 +28,7 @@ class ZenohConfig(GridArmConfig):
 
     @classmethod
     def from_spec(cls, spec: ZenohSpec, **options) -> ZenohConfig:
-        return cls(link=ZenohLink(robot_id=spec.robot_id, endpoint=spec.endpoint, zenoh_config_file=spec.config_file),
-                   **options)
+        return cls(link=ZenohLink.from_spec(spec), **options)
 
 
 class ZenohDriver(GridArmDriver):

@@ -17,17 +17,11 @@ image of a changed scene is a new image).
 from __future__ import annotations
 
 import functools
-import hashlib
 import itertools
-import json
 import logging
 import time
-from collections import deque
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-import zenoh
 
 from lfp_baxter.core.errors import (
     BridgeLostError,
@@ -41,53 +35,21 @@ from lfp_baxter.core.errors import (
     StaleFrameError,
 )
 from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
+from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport
-from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
-from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, check_robot_id
+from lfp_baxter.drivers.zenoh_remote.client.frames import FramesSeen
+from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
-from lfp_baxter.drivers.zenoh_remote.wire.keys import zenoh_config as default_zenoh_config
+from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
+from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys
 from lfp_baxter.robots.baxter import model as baxter
+from lfp_baxter.robots.workspace import load_workspace
 
-__all__ = ["ZenohHardware", "ZenohLink"]
+__all__ = ["ZenohHardware"]
 
 GRIPPER_TIMEOUT_S = 3.0  # how long a bridge may take for one gripper event (docs/zenoh_protocol.md §5)
-FRAMES_REMEMBERED = 16  # the newest frames' images (digests) checked against a frame given again
-MOVED_ARM_RAD = 0.01  # an arm joint this far from where it was when an image was taken: not an image of now
-
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class ZenohLink:
-    """Where the bridge is and how long to wait for it."""
-
-    robot_id: str = "baxter"
-    endpoint: str = "tcp/127.0.0.1:7447"  # where the bridge listens (loopback by default)
-    zenoh_config_file: Path | None = None  # a whole Zenoh JSON5 config instead (TLS, access control)
-    connect_timeout_s: float = 5.0
-    query_timeout_s: float = 1.0  # trajectory / camera / stop replies (docs/zenoh_protocol.md §6)
-    slow_query_timeout_s: float = 10.0  # gripper and simulation queries
-    result_margin_s: float = 5.0  # a trajectory's result may come this long after its duration
-    max_frame_age_s: float = 0.5
-    # A frame younger than this on the robot's clock is the camera's latest (30 fps): while no
-    # command was sent since, looking again gives the same frame instead of fetching it again.
-    frame_period_s: float = 1.0 / 30.0
-    max_state_age_s: float = 0.5
-    heartbeat_period_s: float = 0.1
-    operator_timeout_s: float = 120.0  # recover(): how long the robot's operator may take to clear a fault
-
-    def __post_init__(self) -> None:
-        check_robot_id(self.robot_id)
-
-    def zenoh_config(self) -> zenoh.Config:
-        if self.zenoh_config_file is not None:
-            return zenoh.Config.from_file(str(self.zenoh_config_file))
-        host, _, port = self.endpoint.removeprefix("tcp/").rpartition(":")
-        try:
-            return zenoh.Config.from_json5(json.dumps(default_zenoh_config("client", int(port), host=host)))
-        except ValueError as error:
-            raise ValueError(f"bad Zenoh endpoint {self.endpoint!r} (expected tcp/HOST:PORT): {error}") from None
 
 
 def _motion_failure(message: str, reason: str | None) -> DriverError:
@@ -110,11 +72,7 @@ class ZenohHardware(Hardware):
         self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
         self._commands_sent = 0  # queries that may change the scene (all but camera frames)
         self._last_frame: tuple[int, CameraFrame] | None = None  # (commands sent then, frame)
-        # the newest frames fetched: (their image's digest, their stamp, the arm's joints then,
-        # (the sim's puck resets, the pick-and-places since that carried something) by then)
-        self._frames_seen: deque[tuple[bytes, float, np.ndarray, tuple[int, int]]] = deque(maxlen=FRAMES_REMEMBERED)
-        # A pick-and-place whose gripper closed on something changed the scene for good, until
-        # the sim's reset_puck puts back a scene seen before, to the last bit.
+        self._frames_seen = FramesSeen(self.arm_joint_names)  # what tells an old frame re-stamped
         self._frames = itertools.count()
         self._served: dict[str, bool] = {}
 
@@ -124,7 +82,7 @@ class ZenohHardware(Hardware):
             return
         link = self.link
         self._bridge = BridgeLink(link.zenoh_config(), link.robot_id, where=link.endpoint,
-                                  heartbeat_period_s=link.heartbeat_period_s, heartbeats=True)
+                                  heartbeat_period_s=link.heartbeat_period_s, heartbeats_on=True)
         self.wait_for_bridge(link.connect_timeout_s)
 
     def close(self) -> None:
@@ -148,7 +106,7 @@ class ZenohHardware(Hardware):
             raise NotConnectedError(f"no bridge for robot {self.link.robot_id!r} at {self.link.endpoint}: "
                                     f"{what} within {timeout_s:.1f} s")
         bridge.clear_lost()
-        self._frames_seen.clear()  # a bridge that restarted starts its clock (and its frames) again
+        self._frames_seen.clear()
 
     def recover(self, rest_position: np.ndarray | None = None) -> None:
         """Wait for a bridge that answers again (e.g. after it restarted), then for its robot to
@@ -193,9 +151,6 @@ class ZenohHardware(Hardware):
     @functools.cached_property
     def limits(self):
         """Baxter's own limits; the bridge holds every command to its robot's."""
-        from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
-        from lfp_baxter.robots.workspace import load_workspace
-
         return arm_joint_limits(load_workspace(), baxter.load_arm_model(self.arm_joint_names), self.arm_joint_names)
 
     # -- queries ---------------------------------------------------------------------------------
@@ -298,35 +253,10 @@ class ZenohHardware(Hardware):
         age = self.clock() - answer.stamp
         if age > max_age:
             raise StaleFrameError(f"the camera frame is {age:.3f} s old (at most {max_age} s allowed)")
-        self._check_new_frame(answer.image, answer.stamp, state)
+        self._frames_seen.check_new(answer.image, answer.stamp, state)
         frame = CameraFrame(answer.image, answer.stamp, state, key=("frame", next(self._frames)))
         self._last_frame = (self._commands_sent, frame)
         return frame
-
-    def _check_new_frame(self, image: np.ndarray, stamp: float, state: JointState) -> None:
-        """StaleFrameError for a frame that is not the camera's now: stamped before the frame
-        fetched before it, or an image fetched before (the same bytes, another stamp) while an arm
-        joint stood more than MOVED_ARM_RAD from where it is now: an old frame re-stamped. (The same bytes
-        with the arm where it was are no proof: a simulation renders a puck carried away and put
-        back exactly where it was to the same image.)"""
-        digest = hashlib.blake2b(np.ascontiguousarray(image).data, digest_size=16).digest()
-        index = {name: i for i, name in enumerate(state.names)}
-        arm = state.position[[index[name] for name in self.arm_joint_names if name in index]]
-        seen = self._frames_seen
-        if seen and stamp < seen[-1][1]:
-            raise StaleFrameError(f"the camera frame is stamped {stamp:.3f} s, before the frame before it "
-                                  f"({seen[-1][1]:.3f} s): the bridge's frame stamps went backwards")
-        if any(old_digest == digest and old_stamp == stamp for old_digest, old_stamp, _ in seen):
-            return  # the very frame given again (no newer one yet): the state read with it may lag
-        for old_digest, old_stamp, old_arm in seen:
-            if old_digest != digest:
-                continue
-            moved = float(np.abs(arm - old_arm).max(initial=0.0)) if old_arm.shape == arm.shape else np.inf
-            if moved > MOVED_ARM_RAD:
-                raise StaleFrameError(f"the camera frame stamped {stamp:.3f} s is the image already given at "
-                                      f"{old_stamp:.3f} s, when the arm stood {moved:.3f} rad (its farthest joint) "
-                                      "from where it stands now: the bridge serves an old image re-stamped")
-        seen.append((digest, stamp, arm))
 
     # -- commands ------------------------------------------------------------------------------
     def follow(self, trajectory: JointTrajectory, keep_going: KeepGoing | None = None) -> bool:

@@ -1,7 +1,7 @@
 """The conformance kit: what a bridge must do to stand in for the robot (docs/zenoh_protocol.md).
 
 ``run_conformance("zenoh://HOST:PORT/ROBOT_ID")`` opens its own Zenoh session to the bridge
-(``transport.BridgeLink``) and speaks the wire protocol directly (``protocol``): it publishes
+(``probe.ProbeLink``: the client's ``BridgeLink``, keeping all that arrives) and speaks the wire protocol directly (``protocol``): it publishes
 heartbeats itself and builds the bad commands byte by byte, so a bridge that misbehaves is caught
 rather than hidden by the client-side checks of ``ZenohDriver``. It returns one
 :class:`CheckResult` per check; ``lfp bridge-check`` prints them as a table.
@@ -22,8 +22,8 @@ carry starts 0.05 rad from where its first segment (a 1 s hold) ends. ``motion=F
 (``--no-gripper``) the ones that move its gripper (GRIPPER_CHECKS: a pick_place cannot be sent
 without its gripper events).
 
-One module per concept: ``address`` (the URL), ``settings`` (what is demanded), ``kit`` (what the
-checks share), the checks by concern (``streams``, ``refusals``, ``stopping``, ``moving``, ``pick_place``,
+One module per concept: ``address`` (the URL), ``settings`` (what is demanded), ``probe`` (the
+link and what arrives on it), ``kit`` (what the checks share), the checks by concern (``streams``, ``refusals``, ``stopping``, ``moving``, ``pick_place``,
 ``reconnection``, ``replies``), ``checks`` (the one list of them), ``runner`` and ``report``.
 """
 

@@ -3,7 +3,8 @@ small moves it builds.
 
 A check is a function of the :class:`Kit`; it returns an :class:`Outcome` or raises
 :class:`Failed` saying why it failed. The kit speaks the wire protocol through its own
-``BridgeLink`` (``transport``), one at a time (the reconnection check replaces it).
+``probe.ProbeLink`` (the client's ``BridgeLink``, keeping all that arrives), one at a time (the
+reconnection check replaces it).
 """
 
 from __future__ import annotations
@@ -19,9 +20,11 @@ import numpy as np
 from lfp_baxter.core.driver_spec import ZenohSpec
 from lfp_baxter.core.errors import DriverTimeoutError, NotConnectedError, NotServedError
 from lfp_baxter.core.types import JointTrajectory
-from lfp_baxter.drivers.zenoh_remote.wire import protocol
+from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
+from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived, ZenohErrorReply
+from lfp_baxter.drivers.zenoh_remote.conformance.probe import ProbeLink
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import MOTION_JOINT, STOP_TIMEOUT_S, Settings
-from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived, BridgeLink, ZenohErrorReply, zenoh_config_of
+from lfp_baxter.drivers.zenoh_remote.wire import protocol
 
 if TYPE_CHECKING:
     from lfp_baxter.drivers.grid_arm.motion.joint_planning import JointLimits
@@ -64,7 +67,7 @@ class Kit:
         if MOTION_JOINT not in self.arm:
             raise ValueError(f"the arm's joints {self.arm} do not include {MOTION_JOINT}, the joint the kit moves")
         self.keys = protocol.Keys(address.robot_id)
-        self.link: BridgeLink | None = None
+        self.link: ProbeLink | None = None
         self.open_error: str | None = None
         self.start_position: np.ndarray | None = None  # where the kit found the arm
         self.window: tuple[float, float] | None = None  # joint_state_rate's observation window
@@ -74,9 +77,9 @@ class Kit:
         self.observed = None  # moving.ObservedMotion: the motion clock_realtime and the next ones watch
 
     # -- the link ----------------------------------------------------------------------------------
-    def new_link(self) -> BridgeLink:
+    def new_link(self) -> ProbeLink:
         """A new session to the bridge, heartbeats off; raises what opening it raised."""
-        return BridgeLink(zenoh_config_of(self.address), self.address.robot_id, where=self.url,
+        return ProbeLink(ZenohLink.from_spec(self.address).zenoh_config(), self.address.robot_id, where=self.url,
                           heartbeat_period_s=self.settings.heartbeat_period_s,
                           client_id=f"conformance-{uuid.uuid4().hex[:12]}", history=STATE_HISTORY)
 
@@ -92,7 +95,7 @@ class Kit:
         except Exception as error:
             self.open_error = f"cannot open a Zenoh session to {self.url}: {error}"
             raise Failed(self.open_error) from None
-        self.link.heartbeats_on()
+        self.link.heartbeats.on()
 
     def close(self) -> None:
         if self.link is not None:

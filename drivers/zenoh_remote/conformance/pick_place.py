@@ -29,7 +29,7 @@ def start_pick_place(kit: Kit, toward_start: bool) -> tuple[str, tuple[JointTraj
     """Accepted, a tiny slow pick_place of the wrist roll. Returns its id, its segments, when the
     reply came, and the direction it turns."""
     s = kit.settings
-    kit.link.heartbeats_on()
+    kit.link.heartbeats.on()
     q = kit.arm_position()
     j = kit.arm.index(MOTION_JOINT)
     direction = kit.direction(q, j, toward_start)

@@ -26,7 +26,7 @@ def reconnection(kit: Kit) -> Outcome:
     if first is None:
         raise Failed(f"no joint state within {s.connect_timeout_s:g} s after reconnecting")
     resumed = first - link.opened
-    link.heartbeats_on()
+    link.heartbeats.on()
     time.sleep(2 * s.heartbeat_period_s)
     q = kit.arm_position()
     # The trivial trajectory: back to where the kit found the arm if the motion checks left it

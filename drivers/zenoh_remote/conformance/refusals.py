@@ -36,7 +36,7 @@ def expect_refusal(kit: Kit, payload: bytes, request_id: str | None, what: str, 
     would start to move: the end of its dwell)."""
     before = kit.arm_position()
     if heartbeats:
-        kit.link.heartbeats_on()
+        kit.link.heartbeats.on()
     sent = time.monotonic()
     data = kit.ask(key or kit.keys.trajectory, payload, TRAJECTORY_TIMEOUT_S)
     took = time.monotonic() - sent

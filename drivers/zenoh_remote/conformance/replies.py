@@ -17,7 +17,7 @@ from lfp_baxter.drivers.zenoh_remote.conformance.settings import TRAJECTORY_TIME
 def reply_time(kit: Kit) -> Outcome:
     s = kit.settings
     if not kit.answered:  # run alone: a harmless command of its own (a hold of the measured position)
-        kit.link.heartbeats_on()
+        kit.link.heartbeats.on()
         request_id = protocol.new_request_id()
         trajectory = kit.hold(kit.arm_position())
         kit.ask(kit.keys.trajectory, protocol.encode_trajectory(request_id, trajectory), TRAJECTORY_TIMEOUT_S)

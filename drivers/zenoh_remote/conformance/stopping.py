@@ -21,14 +21,14 @@ from lfp_baxter.drivers.zenoh_remote.conformance.settings import MOTION_JOINT, S
 def refuse_without_heartbeat(kit: Kit) -> Outcome:
     s, link = kit.settings, kit.link
     q = kit.arm_position()
-    link.heartbeats_off()
+    link.heartbeats.off()
     try:
         time.sleep(s.watchdog_s + 0.2)
         request_id = protocol.new_request_id()
         outcome = expect_refusal(kit, protocol.encode_trajectory(request_id, kit.hold(q)), request_id,
                                  f"a trajectory {s.watchdog_s + 0.2:g} s after the last heartbeat", heartbeats=False)
     finally:
-        link.heartbeats_on()
+        link.heartbeats.on()
         time.sleep(2 * s.heartbeat_period_s)  # fresh heartbeats before the next check
     return outcome
 
@@ -37,7 +37,7 @@ def start_motion(kit: Kit, toward_start: bool) -> tuple[str, JointTrajectory, fl
     """Accepted, a slow small move of the wrist roll; returns its id, the trajectory and when
     the reply came."""
     s = kit.settings
-    kit.link.heartbeats_on()
+    kit.link.heartbeats.on()
     q = kit.arm_position()
     j = kit.arm.index(MOTION_JOINT)
     target = q.copy()
@@ -129,11 +129,11 @@ def watchdog_stop(kit: Kit) -> Outcome:
     request_id, trajectory, accepted = start_motion(kit, toward_start=False)
     try:
         time.sleep(s.run_before_stop_s)
-        last = link.heartbeats_off()
+        last = link.heartbeats.off()
         outcome = judge_stop(kit, request_id, trajectory, accepted, last + s.watchdog_s,
                              f"the last heartbeat + the {s.watchdog_s:g} s watchdog")
     finally:
-        link.heartbeats_on()
+        link.heartbeats.on()
         time.sleep(2 * s.heartbeat_period_s)
     # The watchdog's own delay: the result 'stopped' after the last heartbeat (judge_stop waited for it).
     fired = kit.first_result(request_id).at - last
