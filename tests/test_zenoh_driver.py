@@ -19,6 +19,7 @@ from lfp_baxter.core.errors import (
 from lfp_baxter.drivers.registry import open_driver
 from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware
+from lfp_baxter.drivers.zenoh_remote.client.frames import FramesSeen
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.lfp.evaluation.evaluate import evaluate
@@ -200,15 +201,15 @@ def test_the_same_image_with_the_arm_where_it_was_is_no_stale_frame():
     # arm elsewhere are an old frame re-stamped.
     from lfp_baxter.core.types import JointState
 
-    hardware = ZenohHardware(ZenohLink(robot_id="unit"))
-    names = hardware.arm_joint_names
+    names = ZenohHardware(ZenohLink(robot_id="unit")).arm_joint_names
+    frames = FramesSeen(names)  # what ZenohHardware checks each frame it fetches against
     image = np.zeros((4, 4, 3), dtype=np.uint8)
     here = JointState(names, np.zeros(len(names)), np.zeros(len(names)), 0.0)
-    hardware._check_new_frame(image, 1.0, here)
-    hardware._check_new_frame(image, 2.0, here)  # carried away and back: no error
+    frames.check_new(image, 1.0, here)
+    frames.check_new(image, 2.0, here)  # carried away and back: no error
     moved = JointState(names, np.full(len(names), 0.05), np.zeros(len(names)), 0.0)
-    hardware._check_new_frame(image, 2.0, moved)  # the very frame again: the state read with it may lag
+    frames.check_new(image, 2.0, moved)  # the very frame again: the state read with it may lag
     with pytest.raises(StaleFrameError, match="re-stamped"):
-        hardware._check_new_frame(image, 3.0, moved)
+        frames.check_new(image, 3.0, moved)
     with pytest.raises(StaleFrameError, match="went backwards"):
-        hardware._check_new_frame(np.ones((4, 4, 3), dtype=np.uint8), 0.5, here)
+        frames.check_new(np.ones((4, 4, 3), dtype=np.uint8), 0.5, here)

@@ -17,8 +17,10 @@ import argparse
 import logging
 import os
 
+from lfp_baxter.drivers.cameras.camera_override import with_camera
 from lfp_baxter.drivers.hardware import check_positive
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+from lfp_baxter.robots.workspace import load_workspace
 
 __all__ = ["main", "sim_bridge"]
 
@@ -33,17 +35,16 @@ def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | N
     stamp advances: 10 ms, so that states published at 50 Hz are each a new one. ``camera``: a
     camera spec (``lfp_baxter.drivers.cameras.registry``: ``usb:0``, ``video:PATH``) whose frames the bridge
     serves instead of the simulation's render."""
+    # MuJoCo only when a simulation is served: the bridge installs without it (``lfp bridge
+    # --backend baxter``, tests/test_packaging.py).
     from lfp_baxter.drivers.mujoco_sim.driver import SimConfig, sim_hardware
     from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
-    from lfp_baxter.robots.workspace import load_workspace
 
     sim = SimConfig(perturbation=perturbation)
     hardware = sim_hardware(sim, load_workspace(sim.workspace_file),
                             get_perturbation(perturbation) if perturbation else None,
                             realtime_factor=check_positive("realtime_factor", realtime_factor, allow_zero=True),
                             check_every_s=check_every_s)
-    from lfp_baxter.drivers.cameras.camera_override import with_camera
-
     return Bridge(with_camera(hardware, camera), robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s, recorder=recorder)
 
 

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from lfp_baxter.drivers.grid_arm.motion.joint_planning import JointLimits
+from lfp_baxter.drivers.grid_arm.motion.joint_planning import JointLimits
+from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
+from lfp_baxter.robots.workspace import load_workspace
 
 
 def default_arm_limits() -> JointLimits:
@@ -13,15 +12,10 @@ def default_arm_limits() -> JointLimits:
     ``lfp_baxter.drivers.grid_arm.motion.limits.arm_joint_limits`` gives), from the URDF's table shipped with the
     package (neither the URDF's package nor MuJoCo on the robot's workstation); acceleration and
     jerk from the workspace."""
-    from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
-    from lfp_baxter.robots.workspace import load_workspace
-
     return shipped_arm_joint_limits(load_workspace())
 
 
 def default_frame_size() -> tuple[int, int]:
     """The overhead camera's (height, width) in robots/workspace.toml."""
-    from lfp_baxter.robots.workspace import load_workspace
-
     camera = load_workspace().camera
     return int(camera.height), int(camera.width)
