@@ -7,6 +7,10 @@ covers it; every check fails at least one of them (the table in docs/hardware.md
 bridge-check does to the arm"). The sim runs in kinematic mode (the bridge's trajectory execution
 is MuJoCo physics either way) and paces trajectories at real time, as a robot would, looking at
 stop and the watchdog every 10 ms as ``lfp bridge`` does.
+
+Every faulty bridge is the real ``Bridge`` with one of its documented extension points
+(``answer``, ``publish``, ``limits``, ``check_command``, ``execute``, ``announce``, its
+``heartbeat_watch``) overridden, never a private method.
 """
 
 from __future__ import annotations
@@ -30,10 +34,8 @@ import zenoh
 from lfp_baxter.drivers.driver_interface import Lifecycle
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp_baxter.drivers.mujoco_sim.hardware import FINGER_OPEN
-from lfp_baxter.drivers.zenoh_remote.bridge import server as bridge_module
 from lfp_baxter.drivers.zenoh_remote.wire import framing, messages, protocol
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
-from lfp_baxter.drivers.zenoh_remote.bridge.execution import Execution
 from lfp_baxter.drivers.zenoh_remote.bridge.heartbeats import HeartbeatWatch
 from lfp_baxter.drivers.zenoh_remote.conformance import (
     CHECK_NAMES,
@@ -83,18 +85,14 @@ def fingers_open(driver) -> bool:
     return bool(driver.data.ctrl[driver.scene.gripper_actuator] == FINGER_OPEN)
 
 
-@contextmanager
-def limits_widened_by(driver, margin_rad: float):
-    """Test double of a bridge with a wrong limit check: while inside, the robot reports position
-    limits ``margin_rad`` wider than its own (the bridge checks against what the hardware reports,
-    ``hardware.limits``), so a trajectory beyond a true limit passes the bridge's check."""
-    hardware = driver.hardware
-    true = hardware.limits
-    hardware._limits = dataclasses.replace(true, lower=true.lower - margin_rad, upper=true.upper + margin_rad)
-    try:
-        yield true
-    finally:
-        hardware._limits = true
+class ChecksWidenedLimits(Bridge):
+    """Test double of a bridge with a wrong limit check: it checks commands against position
+    limits 1 rad wider than the robot's own, so a trajectory beyond a true limit passes."""
+
+    @property
+    def limits(self):
+        true = self.hardware.limits
+        return dataclasses.replace(true, lower=true.lower - 1.0, upper=true.upper + 1.0)
 
 
 # -- the simulation bridge conforms -------------------------------------------------------------
@@ -155,9 +153,10 @@ def test_a_bridge_without_a_working_watchdog_fails(driver):
 
 def test_a_bridge_that_accepts_a_trajectory_beyond_a_limit_fails(driver):
     before = driver.arm_positions()
-    with serving(driver) as (_, url), limits_widened_by(driver, 1.0) as true_limits:
+    with serving(driver, ChecksWidenedLimits) as (bridge, url):
+        assert not np.array_equal(bridge.limits.upper, driver.limits.upper)
         results = by_name(run_conformance(url, only=["refuse_position_limit", "refuse_velocity_limit"],
-                                          limits=true_limits, settings=FAST))
+                                          limits=driver.limits, settings=FAST))
     position = results["refuse_position_limit"]
     assert not position.passed and "ACCEPTED" in position.detail and "sent stop" in position.detail, position
     # The bad trajectory starts by holding still; the kit's stop came within that hold.
@@ -166,15 +165,19 @@ def test_a_bridge_that_accepts_a_trajectory_beyond_a_limit_fails(driver):
     assert results["refuse_velocity_limit"].passed  # the rest of its safety check still works
 
 
-def test_a_bridge_that_checks_only_the_first_segment_of_a_pick_place_fails(driver, monkeypatch):
+class ChecksTheFirstSegmentOnly(Bridge):
     """Test double: the bridge's pick_place check replaced by one that checks segment 1 as a
     trajectory and nothing else (no continuity between segments, no limits after the first)."""
-    def first_segment_only(segments, limits, current_position, start_tolerance_rad):
-        protocol.check_trajectory_command(segments[0], limits, current_position, start_tolerance_rad)
 
-    monkeypatch.setattr(bridge_module, "check_pick_place_command", first_segment_only)
+    def check_command(self, kind, command, current):
+        if kind != "pick_place":
+            return super().check_command(kind, command, current)
+        protocol.check_trajectory_command(command.segments[0], self.limits, current, self.start_tolerance_rad)
+
+
+def test_a_bridge_that_checks_only_the_first_segment_of_a_pick_place_fails(driver):
     before = driver.arm_positions()
-    with serving(driver) as (bridge, url):
+    with serving(driver, ChecksTheFirstSegmentOnly) as (bridge, url):
         results = by_name(run_conformance(url, only=["refuse_pick_place_gap", "refuse_pick_place_limit",
                                                      "refuse_start_away"], limits=driver.limits, settings=FAST))
         time.sleep(0.1)
@@ -189,11 +192,20 @@ def test_a_bridge_that_checks_only_the_first_segment_of_a_pick_place_fails(drive
     assert state_after == "holding" and fingers_open(driver)  # stopped before the gripper closed
 
 
-def test_a_bridge_that_answers_version_1_in_version_2_fails(driver, monkeypatch):
+class ForgetsVersion1(Bridge):
     """Test double: the bridge no longer knows version 1 (§9), so it refuses a version 1 message
     in version 2's framing, which a version 1 client cannot read."""
-    monkeypatch.setattr(framing, "SUPERSEDED", {})
-    with serving(driver) as (_, url):
+
+    def answer(self, key, payload):
+        version = framing.peek_version(payload)
+        if version in framing.SUPERSEDED:
+            return messages.encode_reply(False, f"protocol version {version} received; this side speaks "
+                                                f"version {framing.PROTOCOL_VERSION}")
+        return super().answer(key, payload)
+
+
+def test_a_bridge_that_answers_version_1_in_version_2_fails(driver):
+    with serving(driver, ForgetsVersion1) as (_, url):
         results = by_name(run_conformance(url, only=["refuse_version_1", "refuse_wrong_version"],
                                           limits=driver.limits, settings=FAST))
     check = results["refuse_version_1"]
@@ -201,22 +213,13 @@ def test_a_bridge_that_answers_version_1_in_version_2_fails(driver, monkeypatch)
     assert results["refuse_wrong_version"].passed
 
 
-class _PutsTwice:
-    def __init__(self, publisher) -> None:
-        self.publisher = publisher
-
-    def put(self, payload) -> None:
-        self.publisher.put(payload)
-        self.publisher.put(payload)
-
-
 class RepeatsPickPlaceResults(Bridge):
     """Test double: a bridge that publishes every pick_place_result twice."""
 
-    def start(self):
-        super().start()
-        self._pick_place_result_pub = _PutsTwice(self._pick_place_result_pub)
-        return self
+    def publish(self, key, payload):
+        super().publish(key, payload)
+        if key == self.keys.pick_place_result:
+            super().publish(key, payload)
 
 
 def test_a_bridge_that_publishes_two_pick_place_results_fails(driver):
@@ -233,21 +236,28 @@ def test_a_bridge_that_publishes_two_pick_place_results_fails(driver):
     np.testing.assert_allclose(driver.arm_positions(), start, atol=2e-3)
 
 
+def _is_command(bridge: Bridge, key: str) -> bool:
+    return key in (bridge.keys.trajectory, bridge.keys.pick_place)
+
+
 class RefusesButMoves(Bridge):
     """Test double: a bridge that answers every trajectory and pick_place it refuses with ok
     false, as it must, and then executes it anyway."""
 
-    def _on_command(self, kind, data, decode, encode_reply):
-        answer = super()._on_command(kind, data, decode, encode_reply)
+    def answer(self, key, payload):
+        reply = super().answer(key, payload)
+        if not _is_command(self, key):
+            return reply
+        trajectory = key == self.keys.trajectory
+        decode, decode_answer = ((messages.decode_trajectory, messages.decode_trajectory_answer) if trajectory
+                                 else (messages.decode_pick_place, messages.decode_pick_place_answer))
         try:
-            command = decode(data)
+            command = decode(payload)
         except protocol.ProtocolError:
-            return answer
-        with self._lock:
-            if self._execution is None:  # refused: run it all the same
-                segments = (command.trajectory,) if kind == "trajectory" else command.segments
-                self._begin(Execution(kind, command.id, segments))
-        return answer
+            return reply
+        if not decode_answer(reply).ok:  # refused: run it all the same
+            self.execute("trajectory" if trajectory else "pick_place", command)
+        return reply
 
 
 class RepublishesStates(Bridge):
@@ -256,16 +266,18 @@ class RepublishesStates(Bridge):
 
     fresh = False
 
-    def _publish_joint_state(self):
+    def publish(self, key, payload):
+        if key != self.keys.joint_states:
+            return super().publish(key, payload)
         self._count = getattr(self, "_count", 0) + 1
         last = getattr(self, "_last", None)
         if self._count % 2 == 0 and last is not None:
-            copy = protocol.JointState(last.names, last.position, last.velocity,
-                                       self._clock() if self.fresh else last.stamp)
-            self._joint_states.put(messages.encode_joint_state(copy))
-            return
-        self._last = self.hardware.joint_state()
-        self._joint_states.put(messages.encode_joint_state(self._last))
+            state = messages.decode_joint_state(last)
+            copy = protocol.JointState(state.names, state.position, state.velocity,
+                                       self.hardware.clock() if self.fresh else state.stamp)
+            return super().publish(key, messages.encode_joint_state(copy))
+        self._last = payload
+        super().publish(key, payload)
 
 
 class RepublishesStatesRestamped(RepublishesStates):
@@ -275,53 +287,56 @@ class RepublishesStatesRestamped(RepublishesStates):
 class RestampsFrames(Bridge):
     """Test double: the first camera frame, served ever after with the bridge's clock as its stamp."""
 
-    def _on_camera(self, data):
+    def answer(self, key, payload):
+        if key != self.keys.camera:
+            return super().answer(key, payload)
         if not hasattr(self, "_kept"):
-            self._kept = messages.decode_frame_answer(super()._on_camera(data))
-        return messages.encode_frame(self._kept.image, self._clock())
+            self._kept = messages.decode_frame_answer(super().answer(key, payload))
+        return messages.encode_frame(self._kept.image, self.hardware.clock())
 
 
 class RepliesLate(Bridge):
     """Test double: every trajectory and pick_place answered 150 ms after it came."""
 
-    def _on_command(self, kind, data, decode, encode_reply):
-        time.sleep(0.15)
-        return super()._on_command(kind, data, decode, encode_reply)
+    def answer(self, key, payload):
+        if _is_command(self, key):
+            time.sleep(0.15)
+        return super().answer(key, payload)
 
 
 class WithoutToken(Bridge):
     """Test double: serves and publishes everything but never declares its liveliness token."""
 
-    def start(self):
-        super().start()
-        self._token.undeclare()
-        self._token = None
-        return self
+    def announce(self):
+        pass
 
 
 class LaxFraming(Bridge):
     """Test double: reads a trajectory whatever its magic and its protocol version (but 1, which
-    the bridge's query handler answers in version 1's framing before this is asked)."""
+    it still answers in version 1's framing)."""
 
-    def _on_command(self, kind, data, decode, encode_reply):
-        data = framing.MAGIC + bytes(data[4:])
+    def answer(self, key, payload):
+        if not _is_command(self, key):
+            return super().answer(key, payload)
+        data = framing.MAGIC + bytes(payload[4:])
         (length,) = struct.unpack(">I", data[4:8])
         header = json.loads(data[8:8 + length])
         if header.get("v") in framing.SUPERSEDED:
-            return super()._on_command(kind, data, decode, encode_reply)
+            return super().answer(key, data)
         header["v"] = protocol.PROTOCOL_VERSION
         text = json.dumps(header, separators=(",", ":")).encode()
-        return super()._on_command(kind, data[:4] + struct.pack(">I", len(text)) + text + data[8 + length:],
-                                   decode, encode_reply)
+        return super().answer(key, data[:4] + struct.pack(">I", len(text)) + text + data[8 + length:])
 
 
-class _FirstClientOnly(HeartbeatWatch):
+class FirstClientOnly(HeartbeatWatch):
+    """A watchdog fed by the heartbeats of the first client it heard only."""
+
     def on_sample(self, sample):
         try:
             heartbeat = messages.decode_heartbeat(sample.payload.to_bytes())
         except protocol.ProtocolError:
             return super().on_sample(sample)
-        if self._last is None or heartbeat.client_id == self._last.client_id:
+        if self.last is None or heartbeat.client_id == self.last.client_id:
             super().on_sample(sample)
 
 
@@ -330,8 +345,7 @@ class ServesItsFirstClientOnly(Bridge):
     client that reconnects (a new session, a new client id) has every command refused."""
 
     def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self._heartbeats = _FirstClientOnly()
+        super().__init__(*args, heartbeat_watch=FirstClientOnly(), **kwargs)
 
 
 # Each faulty bridge: its class and options, the checks run on it, the checks it must fail (and a

@@ -1,8 +1,10 @@
 """The simulation bridge over real Zenoh sessions on loopback, driven by a raw Zenoh client.
 
-The client here is a bare Zenoh session speaking docs/zenoh_protocol.md through the protocol's
-modules (``lfp_baxter.drivers.zenoh_remote.wire.messages`` and its neighbours), not the stack's Zenoh driver, so
-what is tested is the wire.
+The client here is the stack's one Zenoh client, ``BridgeLink`` (as the conformance kit's
+``ProbeLink``, which keeps all that arrives), sending messages built with the protocol's modules
+(``lfp_baxter.drivers.zenoh_remote.wire.messages`` and its neighbours), not the Zenoh driver, so
+what is tested is the wire. What no client sends (malformed heartbeats, the fuzzer's batches of
+queries, each counted for exactly one reply) goes out on a raw Zenoh session.
 Measured figures (joint-state rate, fuzz throughput, watchdog reaction) are printed: run with -s.
 """
 
@@ -26,7 +28,7 @@ import zenoh
 
 from lfp_baxter.drivers.driver_interface import Lifecycle
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware
-from lfp_baxter.core.errors import DriverError
+from lfp_baxter.core.errors import DriverError, NotServedError
 from lfp_baxter.drivers.grid_arm.motion.joint_planning import plan_through_waypoints
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver
 from lfp_baxter.core.types import GripperCommand, JointTrajectory
@@ -35,12 +37,15 @@ from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused, ProtocolError
 from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, zenoh_config
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
+from lfp_baxter.drivers.zenoh_remote.client.transport import STREAMS
+from lfp_baxter.drivers.zenoh_remote.conformance.probe import ProbeLink
 from lfp_baxter.drivers.zenoh_remote.wire.safety import check_trajectory_command
 from lfp_baxter.core.grid import Cell
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT = "baxter"
 OTHER = "baxter_b"
+STATE_HISTORY = 100_000  # joint states a Peer keeps: the whole module at 50 Hz
 ARM = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2")
 
 
@@ -55,117 +60,68 @@ def client_config(*ports: int) -> dict:
 
 
 class Peer:
-    """One robot as the raw client sees it: its publications, heartbeats and queries."""
+    """One robot as a client sees it, through the one Zenoh client: a ``BridgeLink`` (as the
+    conformance kit's ``ProbeLink``, which keeps every state, status and result that arrives),
+    with the tests' shorthands. Heartbeats every 50 ms while on (the driver's are every 100 ms;
+    faster is allowed)."""
 
-    def __init__(self, session: zenoh.Session, robot_id: str) -> None:
-        self.session, self.keys = session, Keys(robot_id)
-        self.joint_states: list[tuple[float, object]] = []  # (arrival, JointState)
-        self.statuses: list[tuple[float, messages.Status]] = []
-        self.results: list[tuple[float, messages.TrajectoryExecutionResult]] = []
-        self.bad: list[str] = []  # publications that did not decode
-        self._cond = threading.Condition()
-        k = self.keys
-        self._subs = [
-            session.declare_subscriber(k.joint_states, self._collect(self.joint_states, messages.decode_joint_state)),
-            session.declare_subscriber(k.status, self._collect(self.statuses, messages.decode_status)),
-            session.declare_subscriber(k.trajectory_result,
-                                       self._collect(self.results, messages.decode_trajectory_result)),
-        ]
-        self.heartbeat_pub = session.declare_publisher(k.heartbeat)
-        self.client_id = uuid.uuid4().hex
-        self.seq = 0
-        self.last_heartbeat_sent = 0.0
-        self._beating = threading.Event()
-        self._thread = threading.Thread(target=self._beat, daemon=True)
-        self._thread.start()
+    def __init__(self, ports: tuple[int, ...], robot_id: str) -> None:
+        config = zenoh.Config.from_json5(json.dumps(client_config(*ports)))
+        self.link = ProbeLink(config, robot_id, heartbeat_period_s=0.05, history=STATE_HISTORY)
+        self.keys = self.link.keys
 
-    def _collect(self, into: list, decoder):
-        def on_sample(sample):
-            arrived = time.monotonic()
-            try:
-                message = decoder(sample.payload.to_bytes())
-            except ProtocolError as error:
-                self.bad.append(str(error))
-                return
-            with self._cond:
-                into.append((arrived, message))
-                self._cond.notify_all()
-        return on_sample
+    def close(self) -> None:
+        self.link.close()
 
-    # heartbeats, every 50 ms while on (the client's are every 100 ms; faster is allowed)
     def heartbeats(self, on: bool) -> None:
-        if on and not self._beating.is_set():
-            self._send_heartbeat()
-        (self._beating.set if on else self._beating.clear)()
+        self.link.heartbeats.on() if on else self.link.heartbeats.off()
 
-    def _send_heartbeat(self) -> None:
-        self.heartbeat_pub.put(messages.encode_heartbeat(messages.Heartbeat(self.client_id, self.seq, time.time())))
-        self.last_heartbeat_sent = time.monotonic()
-        self.seq += 1
-
-    def _beat(self) -> None:
-        while True:
-            self._beating.wait()
-            time.sleep(0.05)
-            if self._beating.is_set():
-                try:
-                    self._send_heartbeat()
-                except zenoh.ZError:  # the session closed: the test is over
-                    return
+    def malformed(self) -> list[str]:
+        """The publications that did not decode (the first of each stream)."""
+        return [error for stream in STREAMS if (error := self.link.malformed(stream))]
 
     # queries
-    def query(self, name: str, payload: bytes | None, timeout: float = 2.0) -> list[bytes]:
-        key = getattr(self.keys, name)
-        replies = self.session.get(key, payload=payload, timeout=timeout)
-        out = []
-        for reply in replies:
-            assert reply.ok is not None, f"reply_err on {key}: {reply.err}"
-            out.append(reply.ok.payload.to_bytes())
-        return out
+    def query(self, name: str, payload: bytes | None, timeout: float = 2.0) -> bytes:
+        return self.link.query(getattr(self.keys, name), payload, timeout, require_alive=False)
 
     def ask(self, name: str, payload: bytes | None, decoder=messages.decode_reply, timeout: float = 2.0):
-        answers = self.query(name, payload, timeout)
-        assert len(answers) == 1, f"{name}: {len(answers)} replies"
-        return decoder(answers[0])
+        return decoder(self.query(name, payload, timeout))
 
     def send(self, trajectory: JointTrajectory, request_id: str | None = None):
         request_id = request_id or messages.new_request_id()
         return request_id, self.ask("trajectory", messages.encode_trajectory(request_id, trajectory),
                                     messages.decode_trajectory_answer)
 
-    def wait_result(self, request_id: str, timeout: float = 10.0) -> tuple[float, messages.TrajectoryExecutionResult]:
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while True:
-                for arrived, result in self.results:
-                    if result.id == request_id:
-                        return arrived, result
-                left = deadline - time.monotonic()
-                assert left > 0, f"no result for {request_id}"
-                self._cond.wait(left)
+    def wait_result(self, request_id: str, timeout: float = 10.0):
+        """(arrival, result) of the first result for ``request_id``."""
+        return self.link.wait_for_result(request_id, timeout)
 
     def wait_status(self, state: str, timeout: float = 3.0) -> messages.Status:
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while not (self.statuses and self.statuses[-1][1].state == state):
-                left = deadline - time.monotonic()
-                assert left > 0, f"status {self.statuses[-1][1] if self.statuses else None}, not {state}"
-                self._cond.wait(left)
-            return self.statuses[-1][1]
+        def reached():
+            latest = self.link.latest_status()
+            return latest.message if latest is not None and latest.message.state == state else None
+
+        status = self.link.wait_until(reached, timeout)
+        assert status is not None, f"status {self.latest_status()}, not {state}"
+        return status
+
+    def latest_status(self) -> messages.Status | None:
+        latest = self.link.latest_status()
+        return None if latest is None else latest.message
 
     def states_between(self, start: float, end: float):
-        with self._cond:
-            return [(t, s) for t, s in self.joint_states if start <= t <= end]
+        return self.link.states_since(start, end)
 
     def alive(self) -> bool:
-        return any(r.ok is not None and str(r.ok.key_expr) == self.keys.alive
-                   for r in self.session.liveliness().get(self.keys.alive, timeout=1.0))
+        return self.link.alive
 
     def wait_alive(self, timeout: float = 10.0) -> None:
-        deadline = time.monotonic() + timeout
-        while not (self.alive() and self.joint_states):
-            assert time.monotonic() < deadline, f"bridge {self.keys.robot_id} not up"
-            time.sleep(0.05)
+        up = self.link.wait_until(lambda: self.link.alive and self.link.latest_state(), timeout)
+        assert up, f"bridge {self.keys.robot_id} not up"
+
+    def wait_gone(self, timeout: float = 2.0) -> bool:
+        """Has the token gone within ``timeout``?"""
+        return bool(self.link.wait_until(lambda: not self.link.alive, timeout))
 
 
 # -- fixtures ----------------------------------------------------------------------------------
@@ -192,16 +148,25 @@ def bridge(driver):
 
 @pytest.fixture(scope="module")
 def session(bridge):
+    """A raw Zenoh session to the bridge: for what no client sends (malformed heartbeats, the fuzzer)."""
     s = zenoh.open(zenoh.Config.from_json5(json.dumps(client_config(_port(bridge)))))
     yield s
     s.close()
 
 
 @pytest.fixture(scope="module")
-def robot(session, bridge):
-    peer = Peer(session, ROBOT)
+def raw_heartbeats(session):
+    publisher = session.declare_publisher(Keys(ROBOT).heartbeat)
+    yield publisher
+    publisher.undeclare()
+
+
+@pytest.fixture(scope="module")
+def robot(bridge):
+    peer = Peer((_port(bridge),), ROBOT)
     peer.wait_alive()
-    return peer
+    yield peer
+    peer.close()
 
 
 @pytest.fixture
@@ -249,8 +214,8 @@ DELTA = np.array([0.25, 0.0, 0.0, 0.15, 0.0, 0.0, 0.0])
 
 
 def test_liveliness_token_is_visible(robot, session):
-    assert robot.alive()
-    seen = []
+    assert robot.alive() and robot.link.seen.first_alive is not None
+    seen = []  # and on a raw session: the token is on the robot's alive key, and only there
     sub = session.liveliness().declare_subscriber(robot.keys.alive, lambda s: seen.append(str(s.key_expr)),
                                                   history=True)
     deadline = time.monotonic() + 2.0
@@ -267,7 +232,7 @@ def test_joint_states_stream_and_decode(robot, driver):
     rate = len(states) / 1.0
     figure("joint_state rate (Hz, 1 s window, idle)", f"{rate:.1f}")
     assert rate >= 20
-    assert not robot.bad
+    assert not robot.malformed()
     _, last = states[-1]
     assert set(driver.scene.arm_joints) <= set(last.names)
     np.testing.assert_allclose(last.select(driver.scene.arm_joints), driver.arm_positions(), atol=1e-9)
@@ -278,8 +243,7 @@ def test_joint_states_stream_and_decode(robot, driver):
 def test_status_is_published_at_least_every_second(robot):
     start = time.monotonic()
     time.sleep(1.2)
-    with robot._cond:
-        recent = [s for t, s in robot.statuses if t >= start]
+    recent = [s for _, s in robot.link.statuses_since(start)]
     assert len(recent) >= 2
     assert recent[-1].state in ("idle", "holding")
 
@@ -378,7 +342,7 @@ def _raw(header: dict, body: bytes = b"") -> bytes:
     return framing.MAGIC + struct.pack(">I", len(text)) + text + body
 
 
-def test_refusals_say_why_and_move_nothing(robot, driver, bridge, beating):
+def test_refusals_say_why_and_move_nothing(robot, driver, bridge, beating, raw_heartbeats):
     q = driver.arm_positions()
     good = planned_move(driver, DELTA)
     n, j = len(good.times), len(good.joint_names)
@@ -425,7 +389,7 @@ def test_refusals_say_why_and_move_nothing(robot, driver, bridge, beating):
     for bad in (_raw({"v": 1, "kind": "heartbeat", "client_id": "c", "seq": -1, "stamp": 0.0}),
                 _raw({"v": 1, "kind": "heartbeat", "client_id": "c", "seq": 1, "stamp": 0.0}),
                 _raw({"v": 3, "kind": "heartbeat", "client_id": "c", "seq": 1, "stamp": 0.0}), b"beat"):
-        robot.heartbeat_pub.put(bad)
+        raw_heartbeats.put(bad)
     time.sleep(0.05)
     answer = robot.ask("trajectory", good_bytes, messages.decode_trajectory_answer)
     assert not answer.ok and "heartbeat" in answer.error
@@ -478,9 +442,7 @@ def test_watchdog_stops_and_holds_the_arm(robot, driver, bridge, beating):
     time.sleep(1.0)
     moving = robot.states_between(sent, time.monotonic())
     figure("joint_state rate while executing (Hz)", f"{len(moving) / (time.monotonic() - sent):.1f}")
-    robot.heartbeats(False)
-    time.sleep(0.06)  # let a heartbeat already on its way go out: then this is the last one
-    last_heartbeat = robot.last_heartbeat_sent
+    last_heartbeat = robot.link.heartbeats.off()  # the last one: none is sent after this
     arrived, result = robot.wait_result(request_id, 3.0)
     assert result.outcome == "stopped"
     assert "client heartbeat lost" in result.error
@@ -529,28 +491,12 @@ def send_pick_place(robot, segments, request_id: str | None = None):
 
 
 def wait_pick_place_result(robot, request_id: str, timeout: float = 15.0) -> messages.PickPlaceResult:
-    deadline = time.monotonic() + timeout
-    while True:
-        with robot._cond:
-            for _, result in robot.pick_place_results:
-                if result.id == request_id:
-                    return result
-        assert time.monotonic() < deadline, f"no pick_place_result for {request_id}"
-        time.sleep(0.01)
+    result = robot.wait_result(request_id, timeout).message
+    assert isinstance(result, messages.PickPlaceResult), result
+    return result
 
 
-@pytest.fixture(scope="module")
-def pick_place_results(robot, session):
-    """The client's subscription to pick_place results (Peer predates protocol v2's result key)."""
-    robot.pick_place_results = []
-    sub = session.declare_subscriber(robot.keys.pick_place_result,
-                                     robot._collect(robot.pick_place_results, messages.decode_pick_place_result))
-    yield robot.pick_place_results
-    sub.undeclare()
-
-
-def test_one_pick_place_message_moves_the_puck_and_gets_one_result(robot, driver, bridge, beating,
-                                                                   pick_place_results):
+def test_one_pick_place_message_moves_the_puck_and_gets_one_result(robot, driver, bridge, beating):
     reset_puck(robot, Cell(3, 4), driver)
     plan = plan_pick_place(bridge, driver, Cell(4, 4))
     bridge.hardware.realtime_factor = 0.0  # not paced: the point is the outcome, not the timing
@@ -567,8 +513,9 @@ def test_one_pick_place_message_moves_the_puck_and_gets_one_result(robot, driver
     # the whole motion at once, the gripper acting inside its dwells; then the puck settles
     assert plan.duration - 1e-9 <= result.duration <= plan.duration + bridge.hardware.max_settle_s + 0.01
     np.testing.assert_allclose(result.final_position, plan.segments()[2].positions[-1], atol=0.02)
-    assert [r.id for _, r in pick_place_results].count(request_id) == 1  # exactly one result
-    assert not any(r.id == request_id for _, r in robot.results)  # and no trajectory_result
+    time.sleep(0.1)  # a second result would have come by now
+    # exactly one result, and it is a pick_place_result (no trajectory_result)
+    assert [type(r) for _, r in robot.link.results_for(request_id)] == [messages.PickPlaceResult]
     cell, error = driver.true_puck_cell()
     assert cell == Cell(4, 4) and error < 0.005  # the puck really moved
     assert not driver.holding_puck()
@@ -617,7 +564,7 @@ def test_a_version_1_client_is_refused_in_version_1_saying_why(robot, driver, br
     v1_trajectory += body_of(messages.encode_trajectory("x", trajectory))
     for name, payload in (("trajectory", v1_trajectory), ("gripper", _v1({"kind": "gripper", "position": 0.0})),
                           ("camera", _v1({"kind": "frame_request"})), ("stop", _v1({"kind": "stop", "reason": "old"}))):
-        (answer,) = robot.query(name, payload)
+        answer = robot.query(name, payload)
         header = json.loads(answer[8:8 + struct.unpack(">I", answer[4:8])[0]])
         assert answer[:4] == framing.MAGIC and header["v"] == 1 and header["kind"] == "reply", (name, header)
         assert header["ok"] is False and set(header) == {"v", "kind", "ok", "error"}
@@ -631,8 +578,7 @@ def body_of(data: bytes) -> bytes:
     return data[8 + struct.unpack(">I", data[4:8])[0]:]
 
 
-def test_stop_and_watchdog_interrupt_a_pick_place_naming_the_segment(robot, driver, bridge, beating,
-                                                                      pick_place_results):
+def test_stop_and_watchdog_interrupt_a_pick_place_naming_the_segment(robot, driver, bridge, beating):
     assert bridge.hardware.realtime_factor == 1.0  # paced: there is time to stop it on the way
     reset_puck(robot, Cell(3, 4), driver)
     plan = plan_pick_place(bridge, driver, Cell(4, 4))
@@ -726,7 +672,7 @@ def _mutate(rng: np.random.Generator, seed: bytes) -> bytes | None:
     return bytes(data)
 
 
-def test_fuzz_leaves_the_bridge_up_and_consistent(robot, driver, bridge, beating):
+def test_fuzz_leaves_the_bridge_up_and_consistent(robot, driver, bridge, beating, session, raw_heartbeats):
     rng = np.random.default_rng(20240605)
     q = driver.arm_positions()
     trajectory = planned_move(driver, DELTA)
@@ -785,10 +731,10 @@ def test_fuzz_leaves_the_bridge_up_and_consistent(robot, driver, bridge, beating
     answered = refused_ok = 0
     batch = 200
     for first in range(0, total, batch):
-        pending = [(name, message, ok, robot.session.get(getattr(robot.keys, name), payload=message, timeout=10.0))
+        pending = [(name, message, ok, session.get(getattr(robot.keys, name), payload=message, timeout=10.0))
                    for name, message, ok in corpus[first:first + batch]]
         for message in bad_heartbeats[first // batch * 20:(first // batch + 1) * 20]:
-            robot.heartbeat_pub.put(message)
+            raw_heartbeats.put(message)
         for name, message, expect_ok, replies in pending:
             answers = [r.ok.payload.to_bytes() for r in replies]
             assert len(answers) == 1, (name, message)
@@ -812,11 +758,11 @@ def test_fuzz_leaves_the_bridge_up_and_consistent(robot, driver, bridge, beating
     # up and consistent: not in fault, streaming, the driver active, a valid trajectory accepted
     time.sleep(0.1)
     assert bridge.state in ("idle", "holding") and driver.state is Lifecycle.ACTIVE
-    assert robot.statuses[-1][1].state in ("idle", "holding")
+    assert robot.latest_status().state in ("idle", "holding")
     start = time.monotonic()
     time.sleep(0.5)
     assert len(robot.states_between(start, start + 0.5)) >= 10
-    assert not robot.bad
+    assert not robot.malformed()
     request_id, reply = robot.send(planned_move(driver, -DELTA / 2))
     assert reply.ok, reply
     assert robot.wait_result(request_id)[1].outcome == "succeeded"
@@ -833,16 +779,16 @@ def other_driver():
 
 @pytest.fixture(scope="module")
 def two(bridge, other_driver):
-    """Bridges ROBOT and OTHER on two ports, one client session connected to both."""
+    """Bridges ROBOT and OTHER on two ports; a client of each, both connected to both ports."""
     other = serve(other_driver, robot_id=OTHER, port=free_port(), realtime_factor=1.0).start()
-    s = zenoh.open(zenoh.Config.from_json5(json.dumps(client_config(_port(bridge), _port(other)))))
-    a, b = Peer(s, ROBOT), Peer(s, OTHER)
+    a, b = Peer((_port(bridge), _port(other)), ROBOT), Peer((_port(bridge), _port(other)), OTHER)
     a.wait_alive()
     b.wait_alive()
     yield a, b, other
     a.heartbeats(False)
     other.close()
-    s.close()
+    a.close()
+    b.close()
 
 
 def test_two_bridges_do_not_see_each_others_commands(two, driver, other_driver, robot):
@@ -860,12 +806,12 @@ def test_two_bridges_do_not_see_each_others_commands(two, driver, other_driver, 
     assert b.ask("stop", messages.encode_stop("b only"), timeout=0.5).ok  # stops b, not a
     _, result = a.wait_result(request_id)
     assert result.outcome == "succeeded"
-    assert not any(r.id == request_id for _, r in b.results)
+    assert b.link.results_for(request_id) == []
     np.testing.assert_array_equal(other_driver.arm_positions(), qb)
     assert not np.allclose(driver.arm_positions(), qa, atol=0.05)
     assert a.alive() and b.alive()
     # each stream carries its own robot: b's joint states are b's
-    _, last_b = b.joint_states[-1]
+    _, last_b = b.link.latest_state()
     np.testing.assert_allclose(last_b.select(other_driver.scene.arm_joints), qb, atol=1e-9)
 
 
@@ -892,16 +838,13 @@ def test_a_sim_fault_turns_the_status_to_fault_and_the_bridge_keeps_serving(two,
     assert not b.ask("gripper", messages.encode_gripper(GripperCommand(1.0))).ok
     assert b.ask("stop", messages.encode_stop("after fault"), timeout=0.5).ok  # stopping is always allowed
     assert b.alive()
-    assert a.statuses[-1][1].state in ("idle", "holding")  # the other robot is not affected
+    assert a.latest_status().state in ("idle", "holding")  # the other robot is not affected
     other.hardware.recover(q)  # what an operator does: the arm back at rest
-    assert b.wait_status("idle").state == "idle" or b.statuses[-1][1].state == "holding"
+    assert b.wait_status("idle").state == "idle" or b.latest_status().state == "holding"
     # closing the bridge withdraws its token; the other stays
     b.heartbeats(False)
     other.close()
-    deadline = time.monotonic() + 2.0
-    while b.alive() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not b.alive() and a.alive()
+    assert b.wait_gone() and a.alive()
 
 
 def test_serve_forever_as_a_program_stops_on_sigterm():
@@ -913,26 +856,25 @@ def test_serve_forever_as_a_program_stops_on_sigterm():
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(process.stderr), daemon=True)
     reader.start()
-    session = None
+    peer = None
     try:
         deadline = time.monotonic() + 60
         while not any("serving on" in line for line in lines):
             assert process.poll() is None and time.monotonic() < deadline, "".join(lines)
             time.sleep(0.05)
-        session = zenoh.open(zenoh.Config.from_json5(json.dumps(client_config(port))))
-        peer = Peer(session, "program")
+        peer = Peer((port,), "program")
         peer.wait_alive()
         assert peer.wait_status("idle").state == "idle"
         process.send_signal(signal.SIGTERM)
         assert process.wait(timeout=20) == 0, "".join(lines)
         reader.join(timeout=5)
         assert any("closed" in line for line in lines), "".join(lines)
-        assert not peer.alive()
+        assert peer.wait_gone()
     finally:
         if process.poll() is None:
             process.kill()
-        if session is not None:
-            session.close()
+        if peer is not None:
+            peer.close()
 
 
 # -- the generic bridge over hardware that is not the simulation ------------------------------
@@ -1001,16 +943,11 @@ class KinematicArm(Hardware):
 def kinematic(driver):
     arm = KinematicArm(driver.limits)  # Baxter's arm limits; no simulation behind them
     with Bridge(arm, robot_id="kinematic", port=free_port()) as served:
-        s = zenoh.open(zenoh.Config.from_json5(json.dumps(client_config(_port(served)))))
-        peer = Peer(s, "kinematic")
+        peer = Peer((_port(served),), "kinematic")
         peer.wait_alive()
-        peer.pick_place_results = []
-        sub = s.declare_subscriber(peer.keys.pick_place_result,
-                                   peer._collect(peer.pick_place_results, messages.decode_pick_place_result))
         yield arm, served, peer
         peer.heartbeats(False)
-        sub.undeclare()
-        s.close()
+        peer.close()
 
 
 def short_move(q0, q1, duration: float = 0.2) -> JointTrajectory:
@@ -1025,14 +962,16 @@ def test_a_robot_side_is_all_a_hardware_bridge_needs(kinematic):
     peer.heartbeats(True)
     time.sleep(0.12)
     # streams: joint states and status on the hardware's clock
-    state = peer.joint_states[-1][1]
+    state = peer.link.latest_state().message
     np.testing.assert_allclose(state.position, arm.q, atol=1e-12)
     assert state.stamp >= 1000.0 and peer.wait_status("idle").stamp >= 1000.0
     frame = peer.ask("camera", messages.encode_frame_request(), messages.decode_frame_answer)
     assert frame.image.shape == (4, 6, 3) and int(frame.image[0, 0, 0]) == 7
     # no simulation queries on hardware without them: nothing answers there
-    assert peer.query("sim_reset_puck", messages.encode_reset_puck(Cell(1, 1)), timeout=0.5) == []
-    assert peer.query("sim_empty_scene", messages.encode_empty_scene_request(), timeout=0.5) == []
+    with pytest.raises(NotServedError):
+        peer.query("sim_reset_puck", messages.encode_reset_puck(Cell(1, 1)), timeout=0.5)
+    with pytest.raises(NotServedError):
+        peer.query("sim_empty_scene", messages.encode_empty_scene_request(), timeout=0.5)
     # the safety check against the robot side's limits and start tolerance (0.01 rad here)
     q = arm.q.copy()
     _, refused = peer.send(short_move(q + [0.015, 0, 0, 0, 0, 0, 0], q))

@@ -16,12 +16,18 @@ log = logging.getLogger(__name__)
 
 
 class HeartbeatWatch:
-    """When the last valid heartbeat arrived, on the bridge's monotonic clock."""
+    """When the last valid heartbeat arrived, on the bridge's monotonic clock. ``Bridge`` takes
+    one (``heartbeat_watch``): a bridge that feeds its watchdog otherwise overrides ``on_sample``."""
 
     def __init__(self) -> None:
         self._last_arrival: float | None = None
         self._last: messages.Heartbeat | None = None
         self._warned_versions: set[int] = set()
+
+    @property
+    def last(self) -> messages.Heartbeat | None:
+        """The last valid heartbeat (which client sent it), or None before the first."""
+        return self._last
 
     def age(self) -> float | None:
         """Seconds since the last valid heartbeat; None before the first."""
