@@ -523,3 +523,21 @@ def test_default_limits_are_the_bridges(driver):
     assert mine.names == bridges.names
     for field in ("lower", "upper", "velocity"):
         np.testing.assert_array_equal(getattr(mine, field), getattr(bridges, field))
+
+
+# The checks that the faulty bridges outside FAULTS fail, each in its own test above.
+FAILED_IN_THEIR_OWN_TESTS = {
+    "without a working watchdog": ("watchdog_stop", "refuse_without_heartbeat"),
+    "ChecksWidenedLimits": ("refuse_position_limit",),
+    "ChecksTheFirstSegmentOnly": ("refuse_pick_place_gap", "refuse_pick_place_limit"),
+    "ForgetsVersion1": ("refuse_version_1",),
+    "RepeatsPickPlaceResults": ("pick_place_succeeds", "pick_place_stop"),
+    "never answers": ("camera_frame", "refuse_bad_magic"),
+}
+
+
+def test_every_check_fails_at_least_one_faulty_bridge():
+    failed = {name for *_, failing, _ in FAULTS.values() for name in failing}
+    failed |= {name for names in FAILED_IN_THEIR_OWN_TESTS.values() for name in names}
+    assert failed <= set(CHECK_NAMES)
+    assert set(CHECK_NAMES) <= failed, f"no faulty bridge fails {sorted(set(CHECK_NAMES) - failed)}"
