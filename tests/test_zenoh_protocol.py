@@ -97,7 +97,7 @@ def valid_messages() -> dict[str, bytes]:
         "trajectory": messages.encode_trajectory(RID, simple_trajectory()),
         "trajectory_reply": messages.encode_trajectory_reply(RID, False, "joint right_s0 over its limit"),
         "trajectory_result": messages.encode_trajectory_result(
-            messages.TrajectoryResult(RID, "stopped", "heartbeat lost", NAMES, HOME, 12.0)),
+            messages.TrajectoryExecutionResult(RID, "stopped", "heartbeat lost", NAMES, HOME, 12.0)),
         "gripper": messages.encode_gripper(GripperCommand(0.25)),
         "stop": messages.encode_stop("operator"),
         "reply": messages.encode_reply(True),
@@ -199,7 +199,7 @@ def test_trajectory_reply_round_trip(ok, error):
 @pytest.mark.parametrize("outcome,error", [("succeeded", None), ("aborted", "tracking error 0.3 rad"),
                                            ("stopped", "stop requested: operator")])
 def test_trajectory_result_round_trip(outcome, error):
-    result = messages.TrajectoryResult(RID, outcome, error, NAMES, HOME + 0.123456789, 17.5)
+    result = messages.TrajectoryExecutionResult(RID, outcome, error, NAMES, HOME + 0.123456789, 17.5)
     back = messages.decode_trajectory_result(messages.encode_trajectory_result(result))
     assert (back.id, back.outcome, back.error, back.joint_names, back.stamp) == (RID, outcome, error, NAMES, 17.5)
     np.testing.assert_array_equal(back.final_position, result.final_position)
@@ -265,7 +265,7 @@ def test_empty_scene_round_trip():
 
 def test_parse_gives_the_typed_object_of_every_kind():
     types = {"joint_state": JointState, "trajectory": messages.TrajectoryCommand, "trajectory_reply": messages.TrajectoryReply,
-             "trajectory_result": messages.TrajectoryResult, "gripper": GripperCommand, "stop": messages.Stop,
+             "trajectory_result": messages.TrajectoryExecutionResult, "gripper": GripperCommand, "stop": messages.Stop,
              "reply": messages.Reply, "frame_request": messages.FrameRequest, "frame": messages.Frame, "status": messages.Status,
              "heartbeat": messages.Heartbeat, "reset_puck": messages.ResetPuck, "empty_scene_request": messages.EmptySceneRequest,
              "empty_scene": EmptyScene, "pick_place": messages.PickPlaceCommand,
@@ -921,14 +921,14 @@ PURE_MODULES = ("errors", "fields", "framing", "keys", "messages", "safety", "pr
 
 
 def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
-    """What a bridge vendors: the protocol's modules, numpy and three plain-data modules."""
-    modules, own = set(), {"lfp_baxter.drivers.zenoh_remote"}
+    """What a bridge vendors: the protocol's modules, numpy and four plain-data modules."""
+    modules, own = set(), {"lfp_baxter.drivers.zenoh_remote.wire"}
     for name in PURE_MODULES:
-        here = ROOT / "drivers" / "zenoh_remote"
+        here = ROOT / "drivers" / "zenoh_remote" / "wire"
         files = sorted((here / name).glob("*.py")) if (here / name).is_dir() else [here / f"{name}.py"]
         assert files, name
         for path in files:  # a package: every module of it
-            own.add(f"lfp_baxter.drivers.zenoh_remote.{name}" + ("" if path.stem in (name, "__init__") else f".{path.stem}"))
+            own.add(f"lfp_baxter.drivers.zenoh_remote.wire.{name}" + ("" if path.stem in (name, "__init__") else f".{path.stem}"))
             for node in ast.walk(ast.parse(path.read_text())):
                 if isinstance(node, ast.Import):
                     modules.update(alias.name for alias in node.names)
@@ -936,7 +936,8 @@ def test_protocol_modules_import_only_numpy_stdlib_and_plain_types():
                     modules.add(node.module)
     third_party = {name for name in modules - own if name.split(".")[0] not in sys.stdlib_module_names}
     # lfp_baxter.drivers.grid_arm.motion.joint_planning appears only under TYPE_CHECKING (it imports ruckig).
-    assert third_party == {"numpy", "lfp_baxter.core.errors", "lfp_baxter.core.types", "lfp_baxter.core.grid", "lfp_baxter.drivers.grid_arm.motion.joint_planning"}
+    assert third_party == {"numpy", "lfp_baxter.core.errors", "lfp_baxter.core.types", "lfp_baxter.core.grid",
+                           "lfp_baxter.core.driver_spec", "lfp_baxter.drivers.grid_arm.motion.joint_planning"}
     code = ("import sys, lfp_baxter.drivers.zenoh_remote.wire.protocol\n"
             "heavy = ('zenoh', 'torch', 'ruckig', 'mujoco', 'mink', 'pinocchio')\n"
             "print(','.join(m for m in heavy if m in sys.modules))")
