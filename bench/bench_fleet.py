@@ -72,7 +72,7 @@ def main() -> int:
         return driver, lambda: evaluate(driver, policy(driver, task), task, starts, args.max_steps, progress=False)
 
     def fleet_of(robots):  # lfp evaluate --driver A [--driver B]
-        fleet = Fleet.open(robots, progress=False)
+        fleet = Fleet.open(robots, progress=False, open_driver=open_driver)
         return fleet, lambda: fleet.evaluate(policy, task, starts, args.max_steps, progress=False)
 
     ways = {"one bridge, in-process": lambda: in_process(specs[0]),

@@ -27,7 +27,8 @@ from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.lfp.app.cli import main
 from lfp_baxter.lfp.evaluation.evaluate import evaluate
-from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy, DriverRobot, Fleet, FleetError, ProcessRobot, Robot, RobotLost, robot_names
+from lfp_baxter.lfp.runtime.fleet import (CheckpointPolicy, DriverRobot, Fleet, FleetError, FleetMember, ProcessRobot, RobotLost,
+                                          robot_names)
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.lfp.policy.action_selection import Decision
 from lfp_baxter.lfp.tasks.catalogue import get_task
@@ -135,7 +136,7 @@ def test_a_robot_whose_bridge_dies_hands_its_start_to_the_other(bridges, referen
     (a, _), (b, doomed) = bridges
     one_robot, calibration = reference
     log = tmp_path / "trajectories.jsonl"
-    with Fleet.open([a, b], calibration, progress=False) as fleet:
+    with Fleet.open([a, b], calibration, progress=False, open_driver=open_driver) as fleet:
         results = fleet.evaluate(_KillTheBridgeOf("fleet-b", doomed.pid), TASK, STARTS, MAX_STEPS, log, progress=False)
         report = {robot["name"]: robot for robot in fleet.report()}
     assert doomed.poll() is not None  # it did die
@@ -292,7 +293,7 @@ FAULTS = ("hang", "freeze", "old-frames", "restamped", "killed")
 FAULT_START = STARTS[0]  # its first action is a pick-and-place
 
 
-class _FirstRobot(Robot):
+class _FirstRobot(FleetMember):
     """The first bridge's robot in a process of its own, which begins only once ``doomed`` runs a
     trajectory (so the faulty robot takes the start first). The process is connected once and
     shared by the fleets below (``shared``); a fault of its own (a starved machine) closes it, so
@@ -305,7 +306,7 @@ class _FirstRobot(Robot):
 
     def connect(self):
         if self.shared.get("robot") is None:
-            robot = ProcessRobot(self.name, self.spec, self.calibration)
+            robot = ProcessRobot(self.name, self.spec, open_driver, self.calibration)
             robot.connect()
             self.shared["robot"] = robot
 
@@ -414,7 +415,7 @@ def _result(start: Cell, robot: str) -> TrajectoryResult:
                             deviated=True, extra_steps=None, first_action_correct=False, robot=robot)
 
 
-class _Scripted(Robot):
+class _Scripted(FleetMember):
     """Answers each start at once, until ``fails_after`` starts; then fails as told."""
 
     def __init__(self, name, fails_after, failure):

@@ -1,6 +1,6 @@
 """One evaluation over several robots: the starts spread over a fleet, the results as one robot's.
 
-A :class:`Fleet` holds one :class:`Robot` per driver spec and runs every start of an evaluation on
+A :class:`Fleet` holds one :class:`FleetMember` per driver spec and runs every start of an evaluation on
 whichever robot is free (one queue, one thread per robot). The policy is deterministic given its
 predictors, so a start gives the same trajectory on any of a set of identical robots: the results
 come back in the order of the starts, and the JSON-lines log holds them in that order too, equal
@@ -21,8 +21,9 @@ in :func:`lfp_baxter.lfp.evaluation.evaluate.evaluate`. The evaluation ends in a
 is left for the starts still to run.
 
 Each robot is driven from a fleet thread: a driver in a child process of its own
-(:class:`ProcessRobot`, what :meth:`Fleet.open` makes of every spec) or one in this process
-(:class:`DriverRobot`); :mod:`lfp_baxter.lfp.runtime.fleet_members` says why each. ``--executor ray`` makes the
+(:class:`ProcessRobot`, what :meth:`Fleet.open` makes of every spec, opened there by the
+application's ``open_driver``) or one in this process (:class:`DriverRobot`);
+:mod:`lfp_baxter.lfp.runtime.fleet_members` says why each. ``--executor ray`` makes the
 robots Ray actors (:mod:`lfp_baxter.lfp.runtime.executors.ray_fleet`, pinned to their workstations by custom
 resources) and runs this same fleet over them.
 """
@@ -41,11 +42,12 @@ from pathlib import Path
 from lfp_baxter.core.driver_spec import SimSpec, parse_driver_spec
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.lfp.policy.checkpoint_policy import CheckpointPolicy, room_normaliser
-from lfp_baxter.lfp.runtime.fleet_members import DriverRobot, FleetError, PolicyFactory, ProcessRobot, Robot, RobotLost
+from lfp_baxter.lfp.runtime.fleet_members import (DriverOpener, DriverRobot, FleetError, FleetMember, PolicyFactory,
+                                                  ProcessRobot, RobotLost)
 from lfp_baxter.lfp.tasks.catalogue import Task
 from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
 
-__all__ = ["CheckpointPolicy", "DriverRobot", "Fleet", "FleetError", "PolicyFactory", "ProcessRobot", "Robot",
+__all__ = ["CheckpointPolicy", "DriverOpener", "DriverRobot", "Fleet", "FleetError", "FleetMember", "PolicyFactory", "ProcessRobot",
            "RobotLost", "RobotTally", "robot_names", "room_normaliser"]
 
 
@@ -88,7 +90,7 @@ class _OrderedLog:
 class Fleet:
     """Robots that share evaluations. Use as a context manager (closes every robot)."""
 
-    def __init__(self, robots: Sequence[Robot]) -> None:
+    def __init__(self, robots: Sequence[FleetMember]) -> None:
         names = [r.name for r in robots]
         if not robots or len(set(names)) != len(names):
             raise ValueError(f"a fleet needs at least one robot and unique names, got {names}")
@@ -97,22 +99,20 @@ class Fleet:
 
     @classmethod
     def open(cls, specs: Sequence[str], calibration_dir: Path | None = None, threads: int = 1,
-             progress: bool = True) -> Fleet:
-        """A fleet of one robot per driver spec, each in a process of its own (``threads`` torch
-        threads there), connected side by side. A robot that cannot connect is left out (the
-        report says why); none at all is a :class:`FleetError`."""
-        from lfp_baxter.lfp.app.backends import open_driver
-
+             progress: bool = True, *, open_driver: DriverOpener) -> Fleet:
+        """A fleet of one robot per driver spec, each opened by ``open_driver`` in a process of
+        its own (``threads`` torch threads there), connected side by side. A robot that cannot
+        connect is left out (the report says why); none at all is a :class:`FleetError`."""
         names = robot_names(specs)
         for spec in specs:  # a bad spec fails now, before any process starts
             open_driver(spec, calibration_dir)
-        robots = [ProcessRobot(name, spec, calibration_dir, threads) for name, spec in zip(names, specs)]
+        robots = [ProcessRobot(name, spec, open_driver, calibration_dir, threads) for name, spec in zip(names, specs)]
         if progress:
             print(f"fleet: connecting {len(robots)} robots: {', '.join(names)}", file=sys.stderr, flush=True)
         return cls.connected(robots, progress)
 
     @classmethod
-    def connected(cls, robots: Sequence[Robot], progress: bool = True) -> Fleet:
+    def connected(cls, robots: Sequence[FleetMember], progress: bool = True) -> Fleet:
         """A fleet of ``robots``, every one connected; closed again if one fails to."""
         fleet = cls(robots)
         try:
@@ -123,7 +123,7 @@ class Fleet:
         return fleet
 
     @property
-    def active(self) -> list[Robot]:
+    def active(self) -> list[FleetMember]:
         return [r for r in self.robots if self.tallies[r.name].dropped is None]
 
     def report(self) -> list[dict]:
@@ -143,15 +143,15 @@ class Fleet:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _drop(self, robot: Robot, reason: str) -> None:
+    def _drop(self, robot: FleetMember, reason: str) -> None:
         self.tallies[robot.name].dropped = reason
         print(f"fleet: {robot.name} left the fleet: {reason}", file=sys.stderr, flush=True)
 
-    def _on_every_robot(self, work: Callable[[Robot], None], what: str, progress: bool) -> None:
+    def _on_every_robot(self, work: Callable[[FleetMember], None], what: str, progress: bool) -> None:
         """``work`` on every active robot side by side; a robot that is lost is dropped."""
         failures: list[BaseException] = []
 
-        def one(robot: Robot) -> None:
+        def one(robot: FleetMember) -> None:
             started = time.perf_counter()
             try:
                 work(robot)
@@ -199,7 +199,7 @@ class Fleet:
                 state["running"] += 1
                 return queue.popleft()
 
-        def work(robot: Robot) -> None:
+        def work(robot: FleetMember) -> None:
             try:
                 robot.begin(make_policy, task)
             except RobotLost as lost:

@@ -1,5 +1,7 @@
 """The members of a fleet (:mod:`lfp_baxter.lfp.runtime.fleet`): a driver in this process, or one in a child process
-of its own, and how a robot that faults leaves the fleet.
+of its own, and how a robot that faults leaves the fleet. Every driver is opened by the
+application's :data:`DriverOpener` (``lfp_baxter.lfp.app.backends.open_driver``), handed in: the
+library never imports a backend.
 
 * :class:`ProcessRobot`: a driver (by its spec) in a child process of its own, what
   :meth:`lfp_baxter.lfp.runtime.fleet.Fleet.open` makes of every spec. A simulation needs one: MuJoCo's OpenGL
@@ -7,7 +9,8 @@ of its own, and how a robot that faults leaves the fleet.
   arm's motion, removes the arm from the images and runs the policy, and two such clients in one
   interpreter starve each other's heartbeat (measured: the bridge's 0.3 s watchdog stopped a
   pick-and-place, frames went stale). It builds its own policy there, so the policy's recipe
-  (``make_policy``) must be picklable (:class:`lfp_baxter.lfp.policy.checkpoint_policy.CheckpointPolicy` is).
+  (``make_policy``) must be picklable (:class:`lfp_baxter.lfp.policy.checkpoint_policy.CheckpointPolicy` is),
+  and so must the opener (a module-level function is, by reference).
 * :class:`DriverRobot`: a driver object in this process (what the child runs, and what a caller
   with a connected driver may pass).
 """
@@ -22,13 +25,22 @@ from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
+import torch
+
 from lfp_baxter.core.errors import DriverError
 from lfp_baxter.core.grid import Cell
+from lfp_baxter.core.robot import Robot
 from lfp_baxter.lfp.policy.action_selection import Policy
 from lfp_baxter.lfp.tasks.catalogue import Task
 from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult, run_trajectory
 
-__all__ = ["DriverRobot", "FleetError", "PolicyFactory", "ProcessRobot", "Robot", "RobotLost"]
+__all__ = ["DriverOpener", "DriverRobot", "FleetError", "FleetMember", "PolicyFactory", "ProcessRobot", "RobotLost"]
+
+#: How the library gets a driver: ``open_driver(spec, calibration_dir)``, a configured (not yet
+#: connected) driver for a driver spec (``lfp_baxter.core.driver_spec``), ValueError for a bad one.
+#: The application hands it in (``lfp_baxter.lfp.app.backends.open_driver``); it is called in
+#: child processes and Ray actors too, so it must pickle: a module-level function does.
+DriverOpener = Callable[[str, Path | None], Robot]
 
 #: What a robot builds its policy from, for one task: ``make_policy(driver, task)``. The driver
 #: gives the robot's own camera (its view of the grid).
@@ -43,7 +55,7 @@ class FleetError(RuntimeError):
     """The evaluation cannot go on: no robot is left, or a robot hit a bug (not a fault)."""
 
 
-class Robot(ABC):
+class FleetMember(ABC):
     """One member of a fleet: connects once, then runs trajectories of one evaluation at a time."""
 
     name: str
@@ -65,7 +77,7 @@ class Robot(ABC):
     def close(self) -> None: ...
 
 
-class DriverRobot(Robot):
+class DriverRobot(FleetMember):
     """A driver in this process (connected already, or connected by :meth:`connect`)."""
 
     def __init__(self, name: str, driver) -> None:
@@ -103,19 +115,20 @@ class DriverRobot(Robot):
         self.driver.close()
 
 
-class ProcessRobot(Robot):
-    """A driver (by its spec, :func:`lfp_baxter.lfp.app.backends.open_driver`) in a child process of its own.
+class ProcessRobot(FleetMember):
+    """A driver (by its spec, opened by ``open_driver`` there) in a child process of its own.
 
     The child runs a :class:`DriverRobot`; what it answers comes back through a pipe. A child that
     dies (or whose robot faults) is a lost robot; an exception there that is not a driver fault
     (a bug, a bad checkpoint) is a :class:`FleetError` here, with the child's traceback."""
 
-    def __init__(self, name: str, spec: str, calibration_dir: Path | None = None, threads: int = 1) -> None:
+    def __init__(self, name: str, spec: str, open_driver: DriverOpener, calibration_dir: Path | None = None,
+                 threads: int = 1) -> None:
         self.name, self.spec = name, spec
         context = multiprocessing.get_context("spawn")  # no fork: torch's and Zenoh's threads do not survive one
         self._conn, child = context.Pipe()
         self._process = context.Process(target=_serve_robot, name=f"lfp-robot-{name}", daemon=True,
-                                        args=(child, name, spec, calibration_dir, threads))
+                                        args=(child, name, spec, open_driver, calibration_dir, threads))
         self._process.start()
         child.close()
 
@@ -157,12 +170,9 @@ class ProcessRobot(Robot):
         return payload
 
 
-def _serve_robot(conn, name: str, spec: str, calibration_dir: Path | None, threads: int) -> None:
+def _serve_robot(conn, name: str, spec: str, open_driver: DriverOpener, calibration_dir: Path | None,
+                 threads: int) -> None:
     """The child process of a :class:`ProcessRobot`: answer its requests until told to close."""
-    import torch
-
-    from lfp_baxter.lfp.app.backends import open_driver  # the backend is imported here, in the child
-
     torch.set_num_threads(threads)
     robot = DriverRobot(name, open_driver(spec, calibration_dir))
     try:

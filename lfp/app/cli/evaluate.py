@@ -176,23 +176,25 @@ def run_evaluate(args: argparse.Namespace) -> int:
 def _open_executor(args: argparse.Namespace, specs: list[str], chosen, modes, largest: int):
     """Where the starts run: one driver here, a fleet of child processes, or Ray actors
     (lfp/runtime/executors); nothing is opened for a run whose every start is kept."""
+    from lfp_baxter.lfp.app.backends import open_driver
     from lfp_baxter.lfp.runtime.executors.local import FleetEvaluator, LocalEvaluator
 
     progress = not args.no_progress
     if largest == 0:  # every start kept: a driver opened only when a start runs, so none
-        return LocalEvaluator(specs[0], args.calibration, progress=progress)
+        return LocalEvaluator(specs[0], args.calibration, progress=progress, open_driver=open_driver)
     if args.executor == "ray":
         from lfp_baxter.lfp.runtime.executors.ray_evaluation import open_ray_fleet
 
         return FleetEvaluator(open_ray_fleet(specs, args.calibration, args.threads, args.actors, args.robot_resource,
-                                             largest, progress=progress), progress)
+                                             largest, progress=progress, open_driver=open_driver), progress)
     if len(specs) == 1:
         return LocalEvaluator(specs[0], args.calibration, args.record,
                               f"lfp evaluate {' '.join(t.name for t in chosen)} {'/'.join(modes)} ({args.metric})",
-                              (args.metric,), progress)
+                              (args.metric,), progress, open_driver=open_driver)
     from lfp_baxter.lfp.runtime.fleet import Fleet  # a fleet: every evaluation's starts spread over the robots (lfp/runtime/fleet.py)
 
-    return FleetEvaluator(Fleet.open(specs, args.calibration, args.threads, progress=progress), progress)
+    return FleetEvaluator(Fleet.open(specs, args.calibration, args.threads, progress=progress, open_driver=open_driver),
+                          progress)
 
 
 def run_robustness(args: argparse.Namespace) -> int:
@@ -237,7 +239,8 @@ def run_robustness(args: argparse.Namespace) -> int:
         if args.executor == "ray":  # each scene's starts on a pool of sim actors (lfp/runtime/executors/ray_evaluation.py)
             from lfp_baxter.lfp.runtime.executors.ray_evaluation import ScenePools
 
-            run_starts = stack.enter_context(ScenePools(args.threads, args.actors, progress=not args.no_progress))
+            run_starts = stack.enter_context(ScenePools(args.threads, args.actors, progress=not args.no_progress,
+                                                        open_driver=open_driver))
         results = Robustness(config, open_driver, calibrate,
                              lambda models, mode: CheckpointPolicy(models, mode, args.metric, args.device,
                                                                    normalise=args.normalise), run_starts).run()

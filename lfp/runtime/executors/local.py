@@ -1,14 +1,18 @@
 """``--executor local`` (the default): today's code, in this process or a fleet's child processes.
 
-:class:`LocalEvaluator` runs one robot's evaluations through one driver opened here (and a Rerun
-recording of them with ``record``); several ``--driver`` specs make a :class:`lfp_baxter.lfp.runtime.fleet.Fleet` of
-child processes. Nothing here imports Ray.
+:class:`LocalEvaluator` runs one robot's evaluations through one driver opened here by the
+application's ``open_driver`` (and a Rerun recording of them with ``record``); several
+``--driver`` specs make a :class:`lfp_baxter.lfp.runtime.fleet.Fleet` of child processes.
+Nothing here imports Ray.
 """
 
 from __future__ import annotations
 
 from contextlib import ExitStack
 from pathlib import Path
+
+from lfp_baxter.lfp.evaluation.evaluate import evaluate
+from lfp_baxter.lfp.runtime.fleet_members import DriverOpener
 
 __all__ = ["FleetEvaluator", "LocalEvaluator"]
 
@@ -18,24 +22,21 @@ class LocalEvaluator:
     rerun whose every start is kept opens none). Use as a context manager."""
 
     def __init__(self, spec: str, calibration: Path | None, record: Path | None = None, title: str = "",
-                 metrics: tuple[str, ...] = (), progress: bool = True) -> None:
-        self.spec, self.calibration, self.record = spec, calibration, record
+                 metrics: tuple[str, ...] = (), progress: bool = True, *, open_driver: DriverOpener) -> None:
+        self.spec, self.calibration, self.record, self.open_driver = spec, calibration, record, open_driver
         self.title, self.metrics, self.progress = title, metrics, progress
         self._stack = ExitStack()
         self.driver = self.recorder = None
 
     def _open(self) -> None:
-        from lfp_baxter.lfp.app.backends import open_driver
-        from lfp_baxter.lfp.evaluation.loop_recording import LoopRecorder
+        from lfp_baxter.lfp.evaluation.loop_recording import LoopRecorder  # rerun-sdk: the optional 'record' extra
 
         self.recorder = self._stack.enter_context(LoopRecorder.optional(self.record, self.title, self.metrics))
-        self.driver = self._stack.enter_context(open_driver(self.spec, self.calibration))
+        self.driver = self._stack.enter_context(self.open_driver(self.spec, self.calibration))
         if self.recorder is not None:
             self.recorder.attach(self.driver)
 
     def evaluate(self, make_policy, task, starts, max_steps: int, jsonl_path: Path):
-        from lfp_baxter.lfp.evaluation.evaluate import evaluate
-
         if self.driver is None:
             self._open()
         return evaluate(self.driver, make_policy(self.driver, task), task, starts, max_steps, jsonl_path,

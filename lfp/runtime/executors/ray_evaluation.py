@@ -24,8 +24,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from lfp_baxter.core.driver_spec import SimSpec, ZenohSpec, parse_driver_spec
+from lfp_baxter.lfp.runtime.executors.ray_cluster import cluster_cpus, connect
 from lfp_baxter.lfp.runtime.executors.ray_fleet import Placement, make_ray_robots
 from lfp_baxter.lfp.runtime.fleet import Fleet, robot_names
+from lfp_baxter.lfp.runtime.fleet_members import DriverOpener
 
 __all__ = ["ScenePools", "open_ray_fleet", "placements_for", "pool_size", "robot_resource"]
 
@@ -39,8 +41,6 @@ def robot_resource(spec: str) -> str | None:
 def pool_size(actors: int | None, threads: int, largest: int) -> int:
     """How many sim actors: ``actors`` if given, else the cluster's CPUs // ``threads``; at most
     ``largest`` (the most starts any evaluation has), at least 1."""
-    from lfp_baxter.lfp.runtime.executors.ray_cluster import cluster_cpus
-
     if actors is not None and actors < 1:
         raise ValueError(f"--actors must be at least 1, got {actors}")
     wanted = actors if actors is not None else max(1, cluster_cpus() // max(1, threads))
@@ -62,11 +62,9 @@ def placements_for(specs: Sequence[str], resources: Sequence[str] | None, actors
 
 def open_ray_fleet(specs: Sequence[str], calibration_dir: Path | None = None, threads: int = 1,
                    actors: int | None = None, resources: Sequence[str] | None = None, largest: int = 1,
-                   address: str | None = None, progress: bool = True) -> Fleet:
-    """A :class:`lfp_baxter.lfp.runtime.fleet.Fleet` of Ray actors for ``specs`` (the module docstring), connected."""
-    from lfp_baxter.lfp.app.backends import open_driver
-    from lfp_baxter.lfp.runtime.executors.ray_cluster import connect
-
+                   address: str | None = None, progress: bool = True, *, open_driver: DriverOpener) -> Fleet:
+    """A :class:`lfp_baxter.lfp.runtime.fleet.Fleet` of Ray actors for ``specs`` (the module docstring), connected;
+    each actor opens its driver with ``open_driver``."""
     for spec in specs:  # a bad spec fails now, before Ray starts
         open_driver(spec, calibration_dir)
     # A Ray instance started here has every robot's resource: this machine reaches them all.
@@ -74,7 +72,7 @@ def open_ray_fleet(specs: Sequence[str], calibration_dir: Path | None = None, th
     connect(address, progress=progress, resources=needed)
     size = pool_size(actors, threads, largest) if len(specs) == 1 else len(specs)
     placements = placements_for(specs, resources, size)
-    robots = make_ray_robots(placements, calibration_dir, threads)
+    robots = make_ray_robots(placements, open_driver, calibration_dir, threads)
     if progress:
         print(f"ray: {len(robots)} actors: " + ", ".join(
             p.name + (f" (on {p.resource})" if p.resource else "") for p in placements), file=sys.stderr, flush=True)
@@ -86,15 +84,16 @@ class ScenePools:
     scene's driver spec (the perturbation is in the spec); a new scene closes the last one's pool
     first, so the cluster's CPUs go to one scene at a time. Use as a context manager."""
 
-    def __init__(self, threads: int = 1, actors: int | None = None, progress: bool = True) -> None:
-        self.threads, self.actors, self.progress = threads, actors, progress
+    def __init__(self, threads: int = 1, actors: int | None = None, progress: bool = True, *,
+                 open_driver: DriverOpener) -> None:
+        self.threads, self.actors, self.progress, self.open_driver = threads, actors, progress, open_driver
         self.key, self.fleet = None, None
 
     def __call__(self, spec: str, calibration_dir: Path | None, make_policy, task, starts, max_steps: int, log: Path):
         if self.key != (spec, calibration_dir):
             self.close()
             self.fleet = open_ray_fleet([spec], calibration_dir, self.threads, self.actors, largest=len(starts),
-                                        progress=self.progress)
+                                        progress=self.progress, open_driver=self.open_driver)
             self.key = (spec, calibration_dir)
         return self.fleet.evaluate(make_policy, task, starts, max_steps, log, progress=self.progress)
 

@@ -1,7 +1,8 @@
-"""Robots as Ray actors: a fleet member (:class:`lfp_baxter.lfp.runtime.fleet_members.Robot`) whose driver lives in an
-actor on whichever node of the Ray cluster it is placed on.
+"""Robots as Ray actors: a fleet member (:class:`lfp_baxter.lfp.runtime.fleet_members.FleetMember`) whose driver
+lives in an actor on whichever node of the Ray cluster it is placed on.
 
-:class:`RobotActor` is the actor: it opens the driver (``open_driver(spec, calibration)``), keeps
+:class:`RobotActor` is the actor: it opens the driver with the application's opener, shipped to
+it (``open_driver(spec, calibration)``, a module-level function: pickled by reference), keeps
 it connected, builds the policy of each evaluation there (the recipe, a
 :class:`lfp_baxter.lfp.policy.checkpoint_policy.CheckpointPolicy`, is shipped; the checkpoints are read from the
 node's own disk) and runs one start at a time. :class:`RayRobot` is its stand-in in the
@@ -20,10 +21,13 @@ actor asks for ``threads`` CPUs, the torch threads it runs on.
 from __future__ import annotations
 
 import os
+import traceback
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from lfp_baxter.lfp.runtime.fleet_members import FleetError, PolicyFactory, Robot, RobotLost
+import torch
+
+from lfp_baxter.lfp.runtime.fleet_members import DriverOpener, DriverRobot, FleetError, FleetMember, PolicyFactory, RobotLost
 
 __all__ = ["Placement", "RayRobot", "RobotActor", "make_ray_robots"]
 
@@ -45,21 +49,15 @@ class RobotActor:
     """The actor's class (made remote by :func:`make_ray_robots`). Every method answers
     ``(kind, payload)``: ``done``, ``lost`` (the robot faulted) or ``error`` (a bug, with its traceback)."""
 
-    def __init__(self, placement: Placement, calibration_dir: Path | None, threads: int, env: dict) -> None:
-        for key, value in env.items():
+    def __init__(self, placement: Placement, open_driver: DriverOpener, calibration_dir: Path | None, threads: int,
+                 env: dict) -> None:
+        for key, value in env.items():  # before the driver is opened: MUJOCO_GL is read when MuJoCo renders first
             os.environ.setdefault(key, value)
-        import torch
-
-        from lfp_baxter.lfp.app.backends import open_driver
-        from lfp_baxter.lfp.runtime.fleet_members import DriverRobot
-
         torch.set_num_threads(threads)
         self.placement = placement
         self.robot = DriverRobot(placement.name, open_driver(placement.spec, calibration_dir))
 
     def _answer(self, work, *arguments):
-        import traceback
-
         try:
             return "done", work(*arguments)
         except RobotLost as lost:
@@ -68,7 +66,7 @@ class RobotActor:
             return "error", traceback.format_exc(limit=8)
 
     def connect(self):
-        import ray
+        import ray  # Ray is optional (the 'ray' extra): this module is importable without it
 
         def where() -> str:
             self.robot.connect()
@@ -90,7 +88,7 @@ class RobotActor:
         self.robot.close()
 
 
-class RayRobot(Robot):
+class RayRobot(FleetMember):
     """A :class:`RobotActor` seen as a fleet member; ``node_id``: the Ray node it runs on (after connect)."""
 
     def __init__(self, placement: Placement, actor) -> None:
@@ -98,7 +96,7 @@ class RayRobot(Robot):
         self.node_id: str | None = None
 
     def _ask(self, method: str, *arguments):
-        import ray
+        import ray  # optional, as above
         from ray.exceptions import RayActorError, RayTaskError
 
         try:
@@ -123,7 +121,7 @@ class RayRobot(Robot):
         return self._ask("run", start, max_steps)
 
     def close(self) -> None:
-        import ray
+        import ray  # optional, as above
         from ray.exceptions import RayError
 
         try:  # a close waits for the start under way; then the actor goes (a robot's bridge stops its arm)
@@ -138,10 +136,12 @@ def _first_line(error: BaseException) -> str:
     return text.splitlines()[0] if text else "no message"
 
 
-def make_ray_robots(placements: list[Placement], calibration_dir: Path | None, threads: int) -> list[RayRobot]:
+def make_ray_robots(placements: list[Placement], open_driver: DriverOpener, calibration_dir: Path | None,
+                    threads: int) -> list[RayRobot]:
     """An actor per placement (not yet connected), on the connected Ray cluster: ``threads``
-    CPUs each, the placement's custom resource where it names one, spread over the nodes."""
-    import ray
+    CPUs each, the placement's custom resource where it names one, spread over the nodes; each
+    opens its driver with ``open_driver``."""
+    import ray  # optional, as above
 
     if len({p.name for p in placements}) != len(placements):
         raise ValueError(f"robot names must be unique: {[p.name for p in placements]}")
@@ -159,5 +159,6 @@ def make_ray_robots(placements: list[Placement], calibration_dir: Path | None, t
                        scheduling_strategy="SPREAD")
         if placement.resource is not None:
             options["resources"] = {placement.resource: 1}
-        robots.append(RayRobot(placement, remote.options(**options).remote(placement, calibration_dir, threads, env)))
+        actor = remote.options(**options).remote(placement, open_driver, calibration_dir, threads, env)
+        robots.append(RayRobot(placement, actor))
     return robots
