@@ -1,6 +1,7 @@
-"""lfp/evaluation/robustness.py: the suite's starts, its table, and the command's plumbing on a tiny run
-(the kinematic sim, the committed predictors, a few steps): every group once, a rerun keeps
-what finished and runs only what is new, a robot that cannot start is a result."""
+"""lfp/evaluation/robustness.py: the suite's starts, its table (robustness_table.py), and the
+command's plumbing on a tiny run (the kinematic sim, the committed predictors, a few steps): every
+group once, a rerun keeps what finished and runs only what is new, a robot that cannot start is a
+result."""
 
 from __future__ import annotations
 
@@ -13,9 +14,8 @@ from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
 from lfp_baxter.drivers.registry import open_driver
 from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy
 from lfp_baxter.core.grid import Cell
-from lfp_baxter.lfp.evaluation.robustness import (
-    BASELINE, PerturbationInfo, Robustness, RobustnessConfig, markdown_table, sampled_starts, table_rows,
-)
+from lfp_baxter.lfp.evaluation.robustness import PerturbationInfo, Robustness, RobustnessConfig, sampled_starts
+from lfp_baxter.lfp.evaluation.robustness_table import BASELINE, markdown_table, table_rows
 from lfp_baxter.lfp.tasks.catalogue import get_task
 
 MODELS = Path(__file__).resolve().parents[1] / "docs" / "results" / "models"

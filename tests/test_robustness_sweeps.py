@@ -12,7 +12,8 @@ import pytest
 from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
 from lfp_baxter.lfp.app.cli import build_parser
 from lfp_baxter.core.grid import Cell
-from lfp_baxter.lfp.evaluation.robustness import BASELINE, PerturbationInfo, Robustness, RobustnessConfig, file_name, write_report
+from lfp_baxter.lfp.evaluation.robustness import PerturbationInfo, Robustness, RobustnessConfig, file_name, write_report
+from lfp_baxter.lfp.evaluation.robustness_table import BASELINE
 from lfp_baxter.lfp.evaluation.robustness_sweeps import (
     COLOURS, COMBINATIONS, LEGEND_H, PANEL, SWEEPS, sweep_perturbations, sweep_rows, sweep_table,
 )

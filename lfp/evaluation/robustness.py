@@ -23,24 +23,31 @@ decision (the cell, the action the expert's rule wanted, the one chosen, the sco
 report can say which prediction went wrong. Each group also keeps how it ran (``run``: the
 policy's recovery, the driver's motion and robot-image mode) and how many cells the camera saw
 differ from the sim's truth (``cells_seen_vs_true``).
+
+The report (:func:`write_report`) gathers the table (:mod:`lfp_baxter.lfp.evaluation.robustness_table`), the
+scenes' pictures (:mod:`lfp_baxter.lfp.evaluation.robustness_pictures`) and the severity sweeps
+(:mod:`lfp_baxter.lfp.evaluation.robustness_sweeps`).
 """
 
 from __future__ import annotations
 
+import json
 import re
 import sys
 import time
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
-from lfp_baxter.core.atomic_files import write_json_atomic
+from lfp_baxter.core.atomic_files import write_json_atomic, write_text_atomic
 from lfp_baxter.core.grid import GRID, Cell
+from lfp_baxter.lfp.evaluation.evaluate import cell_mismatches, evaluate, summarise
+from lfp_baxter.lfp.evaluation.report import driver_modes
+from lfp_baxter.lfp.evaluation.robustness_pictures import write_picture
+from lfp_baxter.lfp.evaluation.robustness_sweeps import sweep_section
+from lfp_baxter.lfp.evaluation.robustness_table import BASELINE, markdown_table
+from lfp_baxter.lfp.tasks.catalogue import get_task
 
-BASELINE = "none"
-GOAL_RATIO = 0.98  # at least 98% of the unperturbed success rate on the same starts, in every mode
 RESULTS_VERSION = 2  # 2: the views' normalisation is part of the setup
 
 
@@ -143,8 +150,6 @@ class Robustness:
                 "max_steps": c.max_steps, "driver": c.driver, "normalise": c.normalise}
 
     def _load(self) -> dict:
-        import json
-
         setup = self._setup()
         try:
             results = json.loads(self.path.read_text())
@@ -174,8 +179,6 @@ class Robustness:
 
     # -- running -------------------------------------------------------------------------------
     def run(self) -> dict:
-        from lfp_baxter.lfp.tasks.catalogue import get_task
-
         c = self.config
         infos = [BASELINE_INFO, *[p for p in c.perturbations if p.name != BASELINE]]
         groups = [(p, get_task(t), m) for p in infos for t in c.tasks for m in c.modes]
@@ -214,10 +217,6 @@ class Robustness:
         self._save()
 
     def _run_scene(self, p: PerturbationInfo, todo, picture: Path) -> None:
-        from lfp_baxter.lfp.evaluation.evaluate import cell_mismatches, evaluate, summarise
-        from lfp_baxter.lfp.evaluation.report import driver_modes
-        from lfp_baxter.lfp.tasks.catalogue import get_task
-
         c = self.config
         if p.demonstrations and c.sleeve_models is None:
             for task, mode in todo:
@@ -241,7 +240,7 @@ class Robustness:
         try:
             if c.pictures and not picture.exists():
                 task = get_task(c.tasks[0])
-                write_picture(driver, p, picture, c.picture_cell, self.policy_for(models, "sequence")(driver, task), task.name)
+                write_picture(driver, p.demonstrations, picture, c.picture_cell, self.policy_for(models, "sequence")(driver, task), task.name)
             for task, mode in todo:
                 starts = sampled_starts(task, c.sample, p.avoid_cells)
                 key = self.key(p.name, task.name, mode)
@@ -271,129 +270,10 @@ class Robustness:
             driver_context.__exit__(None, None, None)
 
 
-# -- pictures ----------------------------------------------------------------------------------
-def _titled(image: np.ndarray, title: str, font: float = 0.55) -> np.ndarray:
-    import cv2
-
-    image = np.ascontiguousarray(image)
-    band = np.full((28, image.shape[1], 3), 255, np.uint8)
-    cv2.putText(band, title, (6, 20), cv2.FONT_HERSHEY_SIMPLEX, font, (0, 0, 0), 1, cv2.LINE_AA)
-    return np.pad(np.vstack([band, image]), ((0, 0), (0, 6), (0, 0)), constant_values=255)
-
-
-def _view_image(view: np.ndarray, scale: int) -> np.ndarray:
-    """A network-resolution (3, h, w) array in [0, 1] as an RGB image, ``scale`` x larger."""
-    import cv2
-
-    image = (np.clip(np.transpose(view, (1, 2, 0)), 0, 1) * 255).round().astype(np.uint8)
-    return cv2.resize(image, (image.shape[1] * scale, image.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
-
-
-def write_picture(driver, p: PerturbationInfo, path: Path, cell: Cell, policy=None, task_name: str = "") -> None:
-    """The camera frame under the perturbation, the robot's image made from it, and what the
-    networks see, side by side (a demonstration frame for a perturbation only demonstrations
-    show); with ``policy``, a second row: its first decision from ``cell`` (the expert's P and
-    every Q(a), each with its score and mean brightness), to show which prediction goes wrong."""
-    import cv2
-
-    from lfp_baxter.core.atomic_files import atomic_path
-    from lfp_baxter.lfp.observation.grid_view import GridView
-
-    view = GridView.from_camera(driver.describe()["camera"], 36, 60)
-    if p.demonstrations:
-        human = driver.human_demonstrator()
-        human.start(cell)
-        frame = human.observe().image
-        human.finish()
-        top = [(frame, "human demonstration (camera frame)"),
-               (_view_image(view(frame), 8), "what the expert trains on (60 x 36)")]
-    driver.reset_puck(cell)
-    observation = driver.observe()
-    if not p.demonstrations:
-        raw = observation.raw_image if observation.raw_image is not None else observation.image
-        top = [(raw, "camera frame"), (observation.image, "robot image (arm removed)"),
-               (_view_image(view(observation.image), 8), "the grid's view (60 x 36), before the room's light is mapped")]
-    height = max(image.shape[0] for image, _ in top)
-    rows = [[_titled(np.pad(image, ((0, height - image.shape[0]), (0, 0), (0, 0)), constant_values=255), title)
-             for image, title in top]]
-    if policy is not None:
-        policy.reset()
-        decision = policy.decide(observation.image, cell)
-        scores = decision.scores
-        # s_t is what the networks see: the view in the training room's light (lfp/observation/room_light.py)
-        panels = [(decision.state_view, f"s_t at {cell.as_list()}, mean {decision.state_view.mean():.3f}"),
-                  (decision.expert_prediction, f"P {task_name}, mean {decision.expert_prediction.mean():.3f}")]
-        for action, q in zip(("up", "down", "left", "right"), decision.action_predictions):
-            mark = " (chosen)" if action == decision.action.value else ""
-            panels.append((q, f"Q({action}) {scores[action]:+.4f}, mean {q.mean():.3f}{mark}"))
-        rows.append([_titled(_view_image(v, 5), t, font=0.42) for v, t in panels])
-    width = max(sum(panel.shape[1] for panel in row) for row in rows)
-    lines = []
-    for row in rows:
-        line = np.hstack(row)
-        lines.append(np.pad(line, ((0, 0), (0, width - line.shape[1]), (0, 0)), constant_values=255))
-    picture = np.vstack(lines)
-    picture = cv2.resize(picture, (picture.shape[1] * 2 // 3, picture.shape[0] * 2 // 3), interpolation=cv2.INTER_AREA)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        png = tmp.with_name(tmp.name + ".png")
-        if not cv2.imwrite(str(png), cv2.cvtColor(picture, cv2.COLOR_RGB2BGR)):
-            raise OSError(f"could not write {path}")
-        png.replace(tmp)
-
-
-# -- the table ---------------------------------------------------------------------------------
-def table_rows(results: dict) -> list[dict]:
-    """One row per group: success, ratio to the unperturbed group, goal met (sequence mode)."""
-    groups = results["groups"]
-    rows = []
-    for key, entry in groups.items():
-        name, task, mode = key.rsplit("/", 2)
-        base = _baseline_success(groups.get(f"{BASELINE}/{task}/{mode}", {}), entry.get("starts"))
-        success = entry.get("figures", {}).get("success_rate") if "skipped" not in entry else None
-        ratio = None if success is None or not base else success / base
-        rows.append({"perturbation": name, "task": task, "mode": mode, "starts": len(entry.get("starts", [])),
-                     "success": success, "ratio": ratio,
-                     "goal_met": None if ratio is None or name == BASELINE else ratio >= GOAL_RATIO,
-                     "note": entry.get("skipped") or (f"the robot could not start: {entry['error'].split(':')[0]}"
-                                                      if "error" in entry else None)})
-    return rows
-
-
-def _baseline_success(baseline: dict, starts) -> float | None:
-    """The unperturbed success rate over ``starts`` (a perturbation may leave some out)."""
-    outcomes = {(x, y): ok for x, y, ok in baseline.get("outcomes", [])}
-    if starts and outcomes and all(tuple(s) in outcomes for s in starts):
-        return sum(outcomes[tuple(s)] for s in starts) / len(starts)
-    return baseline.get("figures", {}).get("success_rate")
-
-
-def pct(value: float | None) -> str:
-    return "-" if value is None else f"{100 * value:.0f}%"
-
-
-def markdown_table(results: dict, names: Collection[str] | None = None) -> str:
-    """The table perturbation x task x mode, docs-ready; only the perturbations in ``names`` if given."""
-    lines = [f"| perturbation | task | mode | starts | success | of unperturbed | goal (>= {GOAL_RATIO:.0%}) |",
-             "|---|---|---|---|---|---|---|"]
-    for row in table_rows(results):
-        if names is not None and row["perturbation"] not in names:
-            continue
-        goal = {None: "-" if row["perturbation"] == BASELINE else "n/a",
-                True: "met", False: "**missed**"}[row["goal_met"]]
-        if row["note"]:
-            goal = f"{goal} ({row['note']})"
-        lines.append(f"| {row['perturbation']} | {row['task']} | {row['mode']} | {row['starts']} | "
-                     f"{pct(row['success'])} | {pct(row['ratio'])} | {goal} |")
-    return "\n".join(lines) + "\n"
-
-
+# -- the report --------------------------------------------------------------------------------
 def write_report(results: dict, out: Path) -> Path:
     """``OUT/robustness.md``: the table and the pictures; then, where severity sweeps ran, their
     tables and ``OUT/sweeps.png`` (``lfp/evaluation/robustness_sweeps.py``)."""
-    from lfp_baxter.core.atomic_files import write_text_atomic
-    from lfp_baxter.lfp.evaluation.robustness_sweeps import sweep_section
-
     pictures = "\n".join(f"**{name}** ({info['description']})\n\n![{name}](pictures/{file_name(name)}.png)\n"
                          for name, info in results["perturbations"].items()
                          if (out / "pictures" / f"{file_name(name)}.png").exists())

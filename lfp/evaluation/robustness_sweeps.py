@@ -16,9 +16,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
-from lfp_baxter.lfp.evaluation.robustness import BASELINE, markdown_table, pct, table_rows
+from lfp_baxter.core.atomic_files import write_bytes_atomic
+from lfp_baxter.lfp.evaluation.robustness_table import BASELINE, markdown_table, pct, table_rows
 
 GOAL_RATIO = 0.95  # over the middle of a sweep's range
 GOAL_MODES = ("sequence", "single")  # judged in both modes, as the suite's own goal
@@ -160,10 +162,6 @@ COLOURS = [(200, 80, 30), (30, 30, 200), (40, 150, 40), (150, 40, 150), (0, 140,
 def write_sweep_plot(rows: list[dict], path: Path) -> Path:
     """``path``: success (0-100%) against strength, one panel per sweep in ``SWEEPS``'s order
     (an empty one says so), one line per (task, mode), a shared legend on top; drawn with OpenCV."""
-    import cv2
-
-    from lfp_baxter.core.atomic_files import write_bytes_atomic
-
     series = list(dict.fromkeys((r["task"], r["mode"]) for r in rows))
     colour = {s: COLOURS[i % len(COLOURS)] for i, s in enumerate(series)}
     n_rows = -(-len(SWEEPS) // COLUMNS)
@@ -180,8 +178,6 @@ def write_sweep_plot(rows: list[dict], path: Path) -> Path:
 
 
 def _draw_legend(image: np.ndarray, series: list[tuple[str, str]], colour: dict) -> None:
-    import cv2
-
     x = 12
     for task, mode in series:
         c = colour[(task, mode)]
@@ -196,8 +192,6 @@ def _draw_legend(image: np.ndarray, series: list[tuple[str, str]], colour: dict)
 
 def _panel(sweep: Sweep, lines: list[tuple[dict, tuple]]) -> np.ndarray:
     """One sweep's axes (y: 0-100%, x: its strengths, the goal's middle range shaded) and lines."""
-    import cv2
-
     h, w = PANEL
     panel = np.full((h, w, 3), 255, np.uint8)  # its own array: OpenCV draws into contiguous ones only
     left, right, top, bottom = 52, w - 16, 30, h - 48

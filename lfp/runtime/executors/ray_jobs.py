@@ -1,4 +1,4 @@
-"""The job graph of :mod:`lfp_baxter.lfp.runtime.job_graph` on Ray: every :class:`~lfp_baxter.lfp.runtime.job_graph.Job` (a training of one
+"""The job graph of :mod:`lfp_baxter.lfp.runtime.job_graph` on Ray: every :class:`~lfp_baxter.lfp.runtime.job_schedule.Job` (a training of one
 predictor, an ``lfp evaluate``, ...) a Ray task, submitted once the jobs it ``needs`` have finished.
 
 A task runs the job's command line in a process of its own inside a Ray worker, on whichever
@@ -6,7 +6,7 @@ node has the CPUs it asks for (``num_cpus`` = the job's threads), with its outpu
 log file, as the local executor does. The driver reads those logs as they grow, so the status
 line on the user's terminal shows every running job's latest line the whole way, and reports
 each end as :func:`lfp_baxter.lfp.runtime.job_graph.run_jobs` does; a failed job ends the run with the same
-:class:`~lfp_baxter.lfp.runtime.job_graph.WorkerError` naming it and its log.
+:class:`~lfp_baxter.lfp.runtime.job_schedule.WorkerError` naming it and its log.
 
 Every node must see the same paths: the Python environment (the commands name this one's
 interpreter), the working directory (relative paths in the commands are resolved there), and
@@ -29,7 +29,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from lfp_baxter.lfp.runtime.executors.ray_cluster import RayUnavailableError, connect
-from lfp_baxter.lfp.runtime.job_graph import Job, _Status, job_environment, latest_line, schedule
+from lfp_baxter.lfp.runtime.job_schedule import Job, job_environment, latest_line, schedule
 
 __all__ = ["MAX_RETRIES", "join", "run_jobs_on_ray"]
 
@@ -156,5 +156,4 @@ def run_jobs_on_ray(jobs: Sequence[Job], workers: int, threads: int, every_s: fl
     time (Ray places them where ``threads`` CPUs are free), each once what it needs has finished,
     in the order given among those ready. Interrupted, it cancels the tasks (their processes end)."""
     ray = join(address)
-    schedule(jobs, workers, _RayTasks(ray, threads), _Status(every_s if not sys.stderr.isatty() else 1.0),
-             on_start, on_done)
+    schedule(jobs, workers, _RayTasks(ray, threads), every_s, on_start, on_done)
