@@ -33,6 +33,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.report import BENCHMARKS_MD, machine, write_section  # noqa: E402
+from lfp_baxter.lfp.runtime.executors.ray_cluster import LOOPBACK, keep_to_loopback  # noqa: E402
+
+keep_to_loopback()  # this process's Ray and every lfp evaluate it starts (they inherit its environment)
 
 MODELS = ROOT / "docs" / "results" / "models"
 GOAL = 1.15  # Ray on one node at most this many times the local executor's wall time
@@ -111,9 +114,9 @@ def main() -> int:
         from ray.cluster_utils import Cluster
 
         cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "resources": {"node-a": 1},
-                                                                "include_dashboard": False})
+                                                                "include_dashboard": False, "node_ip_address": LOOPBACK})
         try:
-            cluster.add_node(num_cpus=1, resources={"node-b": 1})
+            cluster.add_node(num_cpus=1, resources={"node-b": 1}, node_ip_address=LOOPBACK)
             cluster.wait_for_nodes()
             way("ray, two nodes on loopback", ["--executor", "ray"], {**env, "RAY_ADDRESS": cluster.address})
         finally:

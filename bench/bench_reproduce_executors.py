@@ -26,8 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.report import machine, write_section  # noqa: E402
-
-EXECUTORS = ("local", "ray")
+from lfp_baxter.lfp.runtime.executors import EXECUTORS  # noqa: E402
 
 
 def _reproduce(out: Path, data: Path, executor: str, tasks: list[str], extra: list[str]) -> float:

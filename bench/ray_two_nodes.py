@@ -3,7 +3,7 @@
     python bench/ray_two_nodes.py [--out /tmp/ray-two-nodes]
 
 Starts a head with no CPUs and two worker nodes of one CPU each (``ray.cluster_utils.Cluster``,
-Ray's own multi-node harness, here on one machine), then with ``RAY_ADDRESS`` set to it, as a
+Ray's own multi-node harness, here on one machine, every node bound to 127.0.0.1), then with ``RAY_ADDRESS`` set to it, as a
 user's shell would be: (1) four jobs of 1.5 s through ``run_jobs(executor="ray")``: they must run
 on both nodes (each job records the raylet that started its worker), two at a time; (2) one job of
 4 s whose node is removed while it runs: Ray runs it again on the other node and it finishes, its
@@ -23,6 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from lfp_baxter.lfp.runtime.executors.ray_cluster import LOOPBACK, keep_to_loopback  # noqa: E402
 from lfp_baxter.lfp.runtime.job_graph import Job, run_jobs  # noqa: E402
 
 # A job: records which raylet (node) started the Ray worker that started it, then sleeps.
@@ -40,13 +41,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("/tmp/ray-two-nodes"))
     args = parser.parse_args()
+    keep_to_loopback()  # before ray is imported
     import ray
     from ray.cluster_utils import Cluster
 
     shutil.rmtree(args.out, ignore_errors=True)
     args.out.mkdir(parents=True)
-    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
-    nodes = [cluster.add_node(num_cpus=1), cluster.add_node(num_cpus=1)]
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0, "node_ip_address": LOOPBACK})
+    nodes = [cluster.add_node(num_cpus=1, node_ip_address=LOOPBACK), cluster.add_node(num_cpus=1, node_ip_address=LOOPBACK)]
     cluster.wait_for_nodes()
     os.environ["RAY_ADDRESS"] = cluster.address
     ok = True

@@ -1,16 +1,20 @@
 """``lfp evaluate --executor ray`` on a two-node Ray cluster on loopback: a head (resource
 ``node-a``) and a worker node (``node-b``), each its own raylet process (``ray.cluster_utils.Cluster``,
-Ray's own multi-node test tool). The robots' actors are pinned to the nodes by those resources;
-the trajectories equal the local executor's start for start, and a worker node killed mid-run has
-its start finish on the other node."""
+Ray's own multi-node test tool), every node bound to 127.0.0.1 and reached there. The robots'
+actors are pinned to the nodes by those resources; the trajectories equal the local executor's
+start for start, and a worker node killed mid-run has its start finish on the other node."""
 
 import json
 import os
+import socket
 import threading
 import time
 
 import pytest
 
+from lfp_baxter.lfp.runtime.executors.ray_cluster import LOOPBACK, connect, keep_to_loopback
+
+keep_to_loopback()  # before ray is imported
 ray = pytest.importorskip("ray")
 
 from lfp_baxter.lfp.app.cli import main  # noqa: E402
@@ -32,8 +36,10 @@ def cluster():
     # A lost node is noticed within about a second (the default is about 15 s).
     fast = {"health_check_period_ms": 200, "health_check_timeout_ms": 500, "health_check_failure_threshold": 2}
     cluster = Cluster(initialize_head=True, head_node_args={
-        "num_cpus": 1, "resources": {"node-a": 1}, "include_dashboard": False, "_system_config": fast})
-    nodes = {"node-a": cluster.head_node, "node-b": cluster.add_node(num_cpus=1, resources={"node-b": 1})}
+        "num_cpus": 1, "resources": {"node-a": 1}, "include_dashboard": False, "_system_config": fast,
+        "node_ip_address": LOOPBACK})
+    nodes = {"node-a": cluster.head_node,
+             "node-b": cluster.add_node(num_cpus=1, resources={"node-b": 1}, node_ip_address=LOOPBACK)}
     try:
         cluster.wait_for_nodes()
         os.environ["RAY_ADDRESS"] = cluster.address  # what the CLI's executor joins
@@ -58,6 +64,31 @@ def without_robot(line: str) -> dict:
     entry = json.loads(line)
     entry.pop("robot", None)
     return entry
+
+
+def _listening(process) -> list[str]:
+    """The addresses ``process`` listens on (TCP) or receives on (UDP)."""
+    return [c.laddr.ip for c in process.net_connections(kind="inet")
+            if c.status == "LISTEN" or c.type == socket.SOCK_DGRAM]
+
+
+def test_every_node_binds_and_is_reached_on_loopback(cluster):
+    # First in this file: both nodes are still up.
+    psutil = pytest.importorskip("psutil")
+    the_cluster, nodes = cluster
+    connect(progress=False)  # as the CLI's executor joins RAY_ADDRESS
+    assert the_cluster.address.startswith(f"{LOOPBACK}:")
+    assert ray.get_runtime_context().gcs_address.startswith(f"{LOOPBACK}:")
+    assert sorted(n["NodeManagerAddress"] for n in ray.nodes() if n["Alive"]) == [LOOPBACK, LOOPBACK]
+    assert ray.util.get_node_ip_address() == LOOPBACK  # the driver's own node address
+    processes = []
+    for node in nodes.values():
+        for infos in node.all_processes.values():
+            for info in infos:
+                process = psutil.Process(info.process.pid)
+                processes += [process, *process.children(recursive=True)]  # a raylet's workers too
+    listening = {address for process in processes for address in _listening(process)}
+    assert listening and listening <= {LOOPBACK, f"::ffff:{LOOPBACK}"}, listening
 
 
 def test_pinned_robots_give_the_local_trajectories_and_a_killed_node_hands_its_start_over(

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from lfp_baxter.lfp.runtime.executors.ray_cluster import LOOPBACK, connect, keep_to_loopback
 from lfp_baxter.lfp.runtime.job_graph import Job, WorkerError, call_command, run_jobs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,8 +55,8 @@ def up_episodes(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def ray_instance(up_episodes):
+    keep_to_loopback()  # before ray is imported
     ray = pytest.importorskip("ray")  # the optional extra: lfp-baxter[ray]
-    from lfp_baxter.lfp.runtime.executors.ray_cluster import connect
 
     os.environ.pop("RAY_ADDRESS", None)  # a one-node instance of this test's own
     was_running = ray.is_initialized()
@@ -84,6 +85,11 @@ def _graph(folder: Path) -> list[Job]:
 
 def _read(path: Path) -> dict[str, str]:
     return dict(line.split(" ", 1) for line in path.read_text().splitlines())
+
+
+def test_the_one_node_instance_is_bound_to_loopback(ray_instance):
+    assert [n["NodeManagerAddress"] for n in ray_instance.nodes()] == [LOOPBACK]
+    assert ray_instance.get_runtime_context().gcs_address.startswith(f"{LOOPBACK}:")
 
 
 def test_a_graph_runs_on_ray_as_it_runs_locally(ray_instance, in_root, tmp_path, capsys):
