@@ -48,7 +48,7 @@ def main() -> int:
     shutil.rmtree(args.out, ignore_errors=True)
     args.out.mkdir(parents=True)
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0, "node_ip_address": LOOPBACK})
-    nodes = [cluster.add_node(num_cpus=1, node_ip_address=LOOPBACK), cluster.add_node(num_cpus=1, node_ip_address=LOOPBACK)]
+    nodes = [cluster.add_node(num_cpus=1, node_ip_address=LOOPBACK) for _ in range(2)]
     cluster.wait_for_nodes()
     os.environ["RAY_ADDRESS"] = cluster.address
     ok = True

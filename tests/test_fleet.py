@@ -27,8 +27,8 @@ from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.lfp.app.cli import main
 from lfp_baxter.lfp.evaluation.evaluate import evaluate
-from lfp_baxter.lfp.runtime.fleet import (CheckpointPolicy, DriverRobot, Fleet, FleetError, FleetMember, ProcessRobot, RobotLost,
-                                          robot_names)
+from lfp_baxter.lfp.runtime.fleet import (CheckpointPolicy, DriverRobot, Fleet, FleetError, FleetMember, ProcessRobot,
+                                          RobotLost, robot_names)
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.lfp.policy.action_selection import Decision
 from lfp_baxter.lfp.tasks.catalogue import get_task

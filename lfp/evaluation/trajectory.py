@@ -26,12 +26,12 @@ from typing import TYPE_CHECKING
 
 from lfp_baxter.core.errors import DriverError, RobotFaultError
 from lfp_baxter.core.grid import Action, Cell
+from lfp_baxter.core.robot import Robot
 from lfp_baxter.lfp.policy.action_selection import Policy
 from lfp_baxter.lfp.policy.loop_breaking import RecoveringDecisions
 from lfp_baxter.lfp.tasks.catalogue import Task
 
-if TYPE_CHECKING:  # type hints only
-    from lfp_baxter.core.robot import Robot
+if TYPE_CHECKING:  # a type hint only: loop_recording imports rerun-sdk, the optional 'record' extra
     from lfp_baxter.lfp.evaluation.loop_recording import LoopRecorder
 
 

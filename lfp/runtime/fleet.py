@@ -47,8 +47,8 @@ from lfp_baxter.lfp.runtime.fleet_members import (DriverOpener, DriverRobot, Fle
 from lfp_baxter.lfp.tasks.catalogue import Task
 from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
 
-__all__ = ["CheckpointPolicy", "DriverOpener", "DriverRobot", "Fleet", "FleetError", "FleetMember", "PolicyFactory", "ProcessRobot",
-           "RobotLost", "RobotTally", "robot_names", "room_normaliser"]
+__all__ = ["CheckpointPolicy", "DriverOpener", "DriverRobot", "Fleet", "FleetError", "FleetMember", "PolicyFactory",
+           "ProcessRobot", "RobotLost", "RobotTally", "robot_names", "room_normaliser"]
 
 
 @dataclass

@@ -27,7 +27,8 @@ from pathlib import Path
 
 import torch
 
-from lfp_baxter.lfp.runtime.fleet_members import DriverOpener, DriverRobot, FleetError, FleetMember, PolicyFactory, RobotLost
+from lfp_baxter.lfp.runtime.fleet_members import (DriverOpener, DriverRobot, FleetError, FleetMember, PolicyFactory,
+                                                  RobotLost)
 
 __all__ = ["Placement", "RayRobot", "RobotActor", "make_ray_robots"]
 
