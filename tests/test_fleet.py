@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 import torch
 
@@ -23,6 +24,7 @@ from lfp_baxter.core.errors import BridgeLostError, DriverTimeoutError, MotionEr
 from lfp_baxter.core.grid import Action
 from lfp_baxter.drivers.registry import open_driver
 from lfp_baxter.drivers.zenoh_remote.wire import messages
+from lfp_baxter.drivers.zenoh_remote.bridge.replies import failed
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.lfp.app.cli import main
@@ -155,12 +157,14 @@ def test_a_robot_whose_bridge_dies_hands_its_start_to_the_other(bridges, referen
 
 class _FaultyBridge(Bridge):
     """The real bridge over the real simulated Baxter, which turns faulty as the first
-    pick-and-place after :meth:`arm` begins (the trigger is the bridge's own: nothing races the
-    client), its liveliness token standing throughout unless it is killed:
+    pick-and-place after :meth:`arm` is handed to it (the trigger is the bridge's own: nothing
+    races the client), its liveliness token standing throughout unless it is killed. Built on the
+    bridge's public extension points only (``answer``, ``publish``, ``execute``):
 
-    * ``hang``: it answers no query from then on (each is held, never answered, so Zenoh does
-      not end it either); the pick-and-place under way finishes, joint states keep coming;
-    * ``freeze``: it hangs whole: the pick-and-place never ends, no joint state, no reply;
+    * ``hang``: it answers no query from then on (each waits, unanswered, until :meth:`heal`,
+      and is then refused); the pick-and-place under way finishes, joint states keep coming;
+    * ``freeze``: it hangs whole: the pick-and-place is accepted but never ends, nothing is
+      published, no query is answered;
     * ``old-frames``: its camera gives the frame it gave last before, with that frame's stamp;
     * ``restamped``: that old frame, stamped with the robot's clock now;
     * ``killed``: its process is killed (SIGKILL) a third of the way into the motion, which
@@ -173,8 +177,7 @@ class _FaultyBridge(Bridge):
         super().__init__(hardware, **options)
         self.fault, self.marker = None, None
         self.faulty = threading.Event()
-        self.held = []  # the queries never answered
-        self.frozen = threading.Event()  # what a frozen executor waits for
+        self.healed = threading.Event()  # what the unanswered queries wait for
         self.last_frame = None
 
     def arm(self, fault: str, marker: str) -> None:
@@ -185,58 +188,52 @@ class _FaultyBridge(Bridge):
     def heal(self) -> None:
         self.fault, self.last_frame = None, None
         self.faulty.clear()
-        self.held.clear()  # dropped: Zenoh ends them (their clients are gone)
-        self.frozen.set()  # a frozen motion goes on: the watchdog stops it at once, no client beats
-        self.frozen = threading.Event()
+        self.healed.set()  # the queries held so far are refused (their clients are gone)
+        self.healed = threading.Event()
 
-    def _turn_faulty(self, execution) -> None:
-        self.marker.write_text(json.dumps({"fault": self.fault, "pick_place": execution.id,
-                                           "duration": execution.duration}))
+    def _turn_faulty(self, command, duration: float) -> None:
+        self.marker.write_text(json.dumps({"fault": self.fault, "pick_place": command.id, "duration": duration}))
         self.faulty.set()
 
-    def _kill_into(self, execution) -> None:
-        while self.hardware.clock() - execution.started < execution.duration / 3:
+    def _kill_into(self, command, started: float, duration: float) -> None:
+        ends = np.cumsum([segment.duration for segment in command.segments])
+        while self.hardware.clock() - started < duration / 3:
             time.sleep(0.005)
-        self.marker.write_text(json.dumps({"fault": "killed", "pick_place": execution.id,
-                                           "duration": execution.duration, "segment": execution.segment,
-                                           "into": self.hardware.clock() - execution.started}))
+        into = self.hardware.clock() - started
+        self.marker.write_text(json.dumps({"fault": "killed", "pick_place": command.id, "duration": duration,
+                                           "segment": int(np.searchsorted(ends, into)) + 1, "into": into}))
         os.kill(os.getpid(), signal.SIGKILL)
 
-    def _begin(self, execution) -> None:
-        now = self.fault is not None and execution.kind == "pick_place" and not self.faulty.is_set()
-        if now:
-            self._turn_faulty(execution)  # before its executor starts
-        super()._begin(execution)
-        if now and self.fault == "killed":  # once it is under way (its start stamped)
-            threading.Thread(target=self._kill_into, args=(execution,), daemon=True).start()
+    def execute(self, kind: str, command) -> bool:
+        if not (self.fault is not None and kind == "pick_place" and not self.faulty.is_set()):
+            return super().execute(kind, command)
+        duration = sum(segment.duration for segment in command.segments)
+        started = self.hardware.clock()
+        self._turn_faulty(command, duration)  # before anything moves
+        if self.fault == "freeze":
+            return True  # accepted, and it never ends: no result
+        begun = super().execute(kind, command)
+        if self.fault == "killed":  # once it is under way
+            threading.Thread(target=self._kill_into, args=(command, started, duration), daemon=True).start()
+        return begun
 
-    def _execute(self, execution) -> None:
-        if self.fault == "freeze" and self.faulty.is_set():
-            self.frozen.wait()  # the motion does not end (until healed): no result
-        super()._execute(execution)
-
-    def _publish_joint_state(self) -> None:
+    def publish(self, key: str, payload: bytes) -> None:
         if not (self.fault == "freeze" and self.faulty.is_set()):
-            super()._publish_joint_state()
+            super().publish(key, payload)
 
-    def _serving(self, key, handle):
-        serve = super()._serving(key, handle)
-
-        def on_query(query) -> None:
-            if self.fault in ("hang", "freeze") and self.faulty.is_set():
-                self.held.append(query)
-            else:
-                serve(query)
-        return on_query
-
-    def _on_camera(self, data: bytes) -> bytes:
-        if self.fault not in ("old-frames", "restamped"):
-            return super()._on_camera(data)
+    def answer(self, key: str, payload: bytes) -> bytes:
+        if self.fault in ("hang", "freeze") and self.faulty.is_set():
+            healed = self.healed
+            healed.wait()  # unanswered while the fault lasts
+            return failed("the query was held by a hung bridge")
+        if key != self.keys.camera or self.fault not in ("old-frames", "restamped"):
+            return super().answer(key, payload)
         if self.faulty.is_set() and self.last_frame is not None:
             old = self.last_frame
             return messages.encode_frame(old.image, old.stamp if self.fault == "old-frames" else self.hardware.clock())
-        self.last_frame = self.hardware.camera_frame()  # the sim's own frame, kept (the bridge gives it next)
-        return super()._on_camera(data)
+        reply = super().answer(key, payload)
+        self.last_frame = messages.decode_frame_answer(reply)  # the frame it gave, kept for later
+        return reply
 
 
 def _serve_faulty_bridge(port: int, robot_id: str, control) -> None:
