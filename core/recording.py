@@ -213,8 +213,8 @@ def _jpeg(image: np.ndarray, quality: int) -> rr.EncodedImage:
 class RobotRecorder:
     """What a driver logs into a :class:`RecordingFile`.
 
-    Camera frames are stored as JPEG (``jpeg_quality``; a 640 x 480 frame is ~15-30 kB instead of
-    900 kB); motions are logged ``motion_rate_hz`` times per second of the driver's clock.
+    Camera frames are stored as JPEG (``jpeg_quality``; a small fraction of the raw frame's size);
+    motions are logged ``motion_rate_hz`` times per second of the driver's clock.
     """
 
     def __init__(self, recording: RecordingFile, jpeg_quality: int = 90, motion_rate_hz: float = 15.0) -> None:

@@ -14,9 +14,9 @@ that it mostly refuses the view, but it can also pair crossings with the wrong l
 are refused here (``_require_plane_view``) rather than let them bend K.
 
 Only the plumb_bob model (k1, k2, p1, p2; k3 = 0) is offered. The grid covers the middle of the
-image, where higher radial terms are barely seen: left free, k3 comes out at 3 to 6 for a lens
-with none, and the rational model's k1..k6 in the hundreds, terms that cancel over the grid and
-say nothing trustworthy about the image outside it (K stays within 0.1 % either way).
+image, where higher radial terms are barely seen: left free, k3 and the rational model's
+k1..k6 come out large for a lens with none, terms that cancel over the grid and say nothing
+trustworthy about the image outside it (K barely changes either way).
 """
 
 from __future__ import annotations
@@ -105,8 +105,8 @@ def _require_plane_view(k: int, points: np.ndarray, plane_xy: np.ndarray) -> Non
 
     The detector can count the right number of lines yet pair them wrongly (a line split in two
     where it runs askew, another missed), and calibrateCamera would silently bend K and D to fit.
-    A homography fits every good view to under 0.1 px rms, 0.3 px through a k1 = -0.15 lens; a crossing
-    paired with the wrong line is a cell (about 30 px) off, and such views fit to 5 px or worse.
+    A homography fits every good view to a fraction of a pixel, also through a distorting lens; a
+    crossing paired with the wrong line is a whole cell off, and such views fit to several pixels.
     """
     homography, _ = cv2.findHomography(plane_xy.astype(np.float64), points, 0)
     fitted = cv2.perspectiveTransform(plane_xy.reshape(-1, 1, 2).astype(np.float64), homography).reshape(-1, 2)
@@ -132,10 +132,10 @@ def refine_crossings(image: np.ndarray, points: np.ndarray) -> np.ndarray:
     from the lines next to each one only.
 
     The detector fits one straight line to each whole grid line, but lens distortion bends the
-    lines (k1 = -0.15 on this camera bends the outer ones by about a pixel), and straightened
-    lines put the crossings where an undistorted camera would see them: calibrateCamera then
-    finds too little distortion (k1 = -0.11 for -0.15). Over the cell either side of a
-    crossing a line is straight to well under 0.05 px, so two short fits meet at the true crossing.
+    lines (the outer ones most), and straightened lines put the crossings where an undistorted
+    camera would see them: calibrateCamera then finds too little distortion. Over the cell
+    either side of a crossing a line is nearly straight, so two short fits meet at the true
+    crossing.
     """
     brightness = image.min(axis=2).astype(float)  # as the detector measures white paint
     background = float(np.median(brightness))

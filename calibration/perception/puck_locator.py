@@ -20,10 +20,9 @@ on the table. The method, and why:
    puck. The per-pixel threshold is made once from the background, so a frame costs a box
    filter, a difference, a channel sum, one comparison, one close and one pass of outer-contour
    tracing (each outer contour is one 8-connected blob; labelling every pixel of the frame would
-   cost ten times as much). **A noisy camera raises the threshold:** in a dim room, on a dark
+   cost far more). **A noisy camera raises the threshold:** in a dim room, on a dark
    table, the camera's noise alone can exceed that share of the background's brightness, and
-   the close joins the noisy pixels into puck-sized blobs (a dark-wood table at sigma 11 gave
-   three "pucks"). So each frame's noise is measured where it shows, in its difference from the
+   the close joins the noisy pixels into puck-sized blobs (docs/results/robustness.md). So each frame's noise is measured where it shows, in its difference from the
    background (what lies on the table covers a few per cent of it; the table's own texture
    cancels): sigma ~ 1.48 x the median absolute difference, background's noise included; no
    difference counts below ``NOISE_MARGIN`` sigma (about five standard deviations of the
@@ -56,8 +55,8 @@ on the table. The method, and why:
    changes by far less than a pixel across a puck's width).
 5. **How puck-like.** ``confidence`` is the intersection over union of the blob (its pixels at
    least half covered) and the model silhouette of the measured size at the final estimate:
-   0.82-0.98 for a whole puck in the sim, 80-120 % of the nominal size, shades from black to
-   mid-grey, dim or bright light, noise or blur (docs/results/puck_locator.md); below
+   high for a whole puck, also of another size or shade, in dim or bright light, with noise or
+   blur (measured: docs/results/puck_locator.md); below
    ``min_confidence`` for a puck with one half hidden, whose area is that of a disc ~0.7 of the
    nominal, too small in any case; low for any other shape. A candidate at or above
    ``min_confidence`` is a puck.

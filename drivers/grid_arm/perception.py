@@ -45,8 +45,8 @@ class Perception:
 
     def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None) -> np.ndarray:
         """The frame with the arm removed and lens distortion undone (H x W x 3 uint8). A frame
-        whose key equals the last one's shows the same scene: its image is reused (removal costs
-        tens of ms, and the driver often looks twice at an unchanged scene). ``mask``: the
+        whose key equals the last one's shows the same scene: its image is reused (removal is the
+        costly step, and the driver often looks twice at an unchanged scene). ``mask``: the
         robot's mask at the frame's joint state (``arm_mask``), if the caller made it already."""
         if self.is_cached(frame):
             return self._last[1].copy()

@@ -92,7 +92,7 @@ class SimCamera:
         """Leave out robot geoms wholly outside the camera's view (MuJoCo skips alpha-0 geoms).
 
         Frustum culling, as a GPU engine does: the pedestal, torso and tucked arm never reach
-        the image, yet drawing them would double the cost of a render on a software renderer.
+        the image, yet drawing them costs a software renderer much of a render's time.
         """
         model = self.scene.model
         centre = data.geom_xpos[self._robot_geoms] - data.cam_xpos[self.scene.camera]

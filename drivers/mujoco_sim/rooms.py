@@ -35,9 +35,7 @@ by a Lambert model of the table's centre (headlight ambient and diffuse 0.35 eac
 light's diffuse times the sine of its elevation, times ``light`` and ``tint``), the table's
 brightest channel must stay below ``MAX_TABLE_LEVEL`` (a saturated table hides the white grid
 lines the calibration finds) and the table must read at least ``10 + 4 * noise`` grey levels
-brighter than the puck (the locator tells the puck from the noise). Measured in the sim: a
-light-grey table saturates above light 1.3, and a puck at 40 grey levels below the table is lost
-in noise 12 but found in noise 7.
+brighter than the puck (the locator tells the puck from the noise).
 
 Numbers are rounded (4 decimals) so the room, its manifest entry and its perturbation text say
 exactly the same.

@@ -2,10 +2,10 @@
 
 The networks learnt one puck: near-black on the table. Room normalisation (:mod:`lfp_baxter.lfp.observation.room_light`)
 maps the light and the table into the training room's, but a puck that is itself another
-colour keeps its own contrast: a mid-grey puck differs from the table by a quarter of what the
+colour keeps its own contrast: a mid-grey puck differs from the table by much less than the
 training puck does, the predictions of P and of every Q(a) barely move it, the scores come
-within a few per cent of each other, and the choice falls to whichever prediction blurs least
-(docs/results/robustness.md, "scenes no suite names": 8 / 46 % success).
+close to each other, and the choice falls to whichever prediction blurs least
+(docs/results/robustness.md, "scenes no suite names").
 
 The robot measures its own puck, as it measures its room: in the first view of a trajectory,
 in the cell the camera saw it in, the pixel that is most puck is the puck's colour
@@ -18,8 +18,7 @@ edges keep their share, and what is not the puck (``rest``: noise, a distractor)
 Only the puck's neighbourhood (the seen cell and one cell around it) is touched.
 
 A puck within ``COLOUR_TOLERANCE`` of the training colour in every channel is left as it is:
-those are pucks the networks hold unchanged (a dark-grey 0.12 puck, 0.11 from the training
-colour in the normalised view: 100 % of every start, robustness.md), and exchanging the colour
+those are pucks the networks hold unchanged (docs/results/robustness.md), and exchanging the colour
 of a puck that is nearly right would only add the measurement's noise.
 """
 

@@ -6,10 +6,9 @@ Stack sizes and image size are configuration. The KITTI recipe used (3, 48, 96, 
 
 * 36 x 60 is 4 pixels per grid cell, the puck about 4 x 4 pixels: enough to place it, and the
   size must divide by 2**(layers - 1) = 4.
-* One training step (batch 4, nt = 5, forward + backward + Adam) costs 0.25 s on one thread at
-  (3, 16, 32), 0.45 s at (3, 24, 48), 0.71 s at (3, 32, 64); the KITTI sizes take seconds. Six
-  networks must train in about 18 of the reproduction's 30 minutes, which (3, 16, 32) allows for
-  80 epochs of the paper's 64 samples; the larger stacks would allow under 30.
+* A training step's cost grows quickly with the stacks, and six networks must train within the
+  reproduction's time budget: (3, 16, 32) leaves room for the recipes' epochs of the paper's
+  64 samples, where the larger stacks would leave room for far fewer.
 * Three layers (not four) because 36 does not divide by 8; the top layer at 9 x 15 still gives
   the two-step read-out a receptive field of about +-15 pixels (nearly 4 cells).
 

@@ -164,7 +164,7 @@ def lstm_update(pre: Tensor, c: Tensor) -> tuple[Tensor, Tensor]:
 
 def max_pool_2x2(x: Tensor) -> Tensor:
     """``F.max_pool2d(x, 2)`` as two elementwise maxima of strided views: as fast whatever the
-    layout (the pooling kernel slows down tenfold on NCHW tensors and on channel slices)."""
+    layout (the pooling kernel is slow on NCHW tensors and on channel slices)."""
     rows = torch.maximum(x[:, :, 0::2], x[:, :, 1::2])
     return torch.maximum(rows[:, :, :, 0::2], rows[:, :, :, 1::2])
 

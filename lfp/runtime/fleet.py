@@ -6,7 +6,7 @@ predictors, so a start gives the same trajectory on any of a set of identical ro
 come back in the order of the starts, and the JSON-lines log holds them in that order too, equal
 line for line to one robot's but for the ``robot`` each line names. (The scores are as close as
 one robot's own repeated passes: with real arm motion the puck comes to rest a hair's breadth
-apart run to run, about 1e-5 of scores of 1e-3; the networks must run on as many torch threads,
+apart run to run, which moves the scores in their last digits; the networks must run on as many torch threads,
 ``lfp evaluate --threads``, or the sums' order changes their last bits too.)
 
 A robot that faults leaves the fleet. A trajectory that ended in a robot fault
