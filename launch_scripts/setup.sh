@@ -57,7 +57,7 @@ else
   echo "setup: no $LOCK: installing pyproject.toml's ranges, not the tested set" >&2
 fi
 # torch: on Python 3.11 the lock holds the CPU build 2.13.0+cpu (a file on the development machines);
-# on 3.12 PyPI has only the CUDA build (with several GB of nvidia-* wheels). See README for CUDA.
+# on 3.12 PyPI has only the CUDA build (with several GB of nvidia-* wheels). See docs/packaging.md for CUDA.
 "$VENV/bin/pip" install -q --disable-pip-version-check "${CONSTRAINTS[@]}" -e ".[$EXTRAS]" 2>&1 \
   | grep -v "^WARNING: Location" || true
 "$VENV/bin/python" -c "import lfp_baxter.lfp.app.cli" || { echo "setup: the install failed (see above)" >&2; exit 1; }

@@ -90,7 +90,7 @@ def _one_line(stderr: str) -> str:
 
 def test_a_robot_that_is_not_there_ends_evaluate_in_one_line_and_exit_3(interrupted, fast_failing_bridge, tmp_path,
                                                                        capsys):
-    # As the issue's `--driver zenoh://127.0.0.1:1/baxter` (which fails the same way after its 5 s
+    # As a user's `--driver zenoh://127.0.0.1:1/baxter` (which fails the same way after its 5 s
     # wait for a token): the models are read first, then the robot is not there.
     code = main(["evaluate", "--models", str(MODELS), "--out", str(tmp_path), "--task", "pushpull", "--mode", "single",
                  "--driver", fast_failing_bridge, "-q"])

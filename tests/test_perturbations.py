@@ -86,7 +86,7 @@ def test_unknown_names_are_refused_naming_the_known_ones():
         open_driver("sim+perturb=noise+perturb=blur")
 
 
-def test_the_suite_names_what_the_issue_asks_for():
+def test_the_suite_holds_the_fourteen_scene_changes_and_moves_the_camera_at_most_3_cm_and_3_degrees():
     assert {"light-dim", "light-bright", "light-side", "second-light", "table-colour", "table-texture",
             "puck-shade", "puck-small", "puck-large", "distractor", "noise", "blur", "sleeve-colour",
             "camera-moved"} <= set(PERTURBATIONS)

@@ -11,7 +11,7 @@ from lfp_baxter.drivers.grid_arm.motion.joint_planning import check_trajectory_w
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.core.grid import Action, Cell
 
-GOAL_DURATION_S = 2.5  # the goal for an adjacent-cell action
+GOAL_DURATION_S = 2.5  # the longest simulated duration an adjacent-cell action may take
 POINT_TOL = 1e-3  # m
 WAYPOINTS = ("now", "above_start", "grasp", "above_target", "place", "retract")
 

@@ -33,7 +33,7 @@ def results():
     ]
 
 
-def test_metrics_document_has_the_issues_shape(results):
+def test_metrics_document_holds_tables_i_and_ii_per_task_and_mode_and_the_predictor_ratios(results):
     predictors = {"up": {"val_mse": 0.1, "copy_last_mse": 0.4, "ratio": 0.25, "seconds": 3.0}}
     doc = metrics_document(summarise(results), predictors, {"collect": 1.0, "total": 2.0}, {"seed": 0})
     assert set(doc) == {"tasks", "predictors", "timing_s", "config"}

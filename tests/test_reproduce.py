@@ -39,7 +39,7 @@ def test_the_recording_holds_the_collection_and_every_evaluation_run(quick_run):
     assert sorted(logged) == sorted(actions) and len(actions) > 0
 
 
-def test_metrics_json_has_the_issues_shape(quick_run):
+def test_metrics_json_holds_every_figure_and_each_rate_agrees_with_the_trajectory_logs(quick_run):
     metrics = json.loads((quick_run / "metrics.json").read_text())
     assert {"tasks", "predictors", "timing_s", "config"} <= set(metrics)
     assert set(metrics["tasks"]) == set(TASKS)

@@ -94,7 +94,7 @@ def _random_poses_in_view(sim, segmenter, count, seed=0):
 
 
 def test_mask_matches_mujoco_segmentation_over_30_random_poses(sim, silhouette, segmenter):
-    # The README's figures: with the camera's true pose the mask is the renderer's (the
+    # docs/results/arm_removal.md's figures: with the camera's true pose the mask is the renderer's (the
     # rasterizer and the robot model against MuJoCo); with the pose calibrated from the image of
     # the grid, as the sim uses it, calibration error shows at the silhouette's edges.
     info, pose = workspace_camera(sim.workspace.camera)
