@@ -10,7 +10,7 @@ VENV=${VENV:-/tmp/lfp-venv312}
 PYTHON=${PYTHON:-python3.12} VENV=$VENV bash launch_scripts/setup.sh
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 exec "$VENV/bin/python" -m pytest -q -p no:cacheprovider \
-  tests/test_layering.py tests/test_packaging.py tests/test_task_files.py tests/test_tasks.py tests/test_grid.py \
-  tests/test_prednet.py tests/test_prednet_model.py tests/test_sim_driver.py tests/test_episodes.py tests/test_view.py \
-  tests/test_zenoh_protocol.py tests/test_zenoh_driver.py tests/test_bridge_conformance.py \
-  tests/test_baxter_messages.py tests/test_baxter_stand_in.py "$@"
+  tests/test_layering.py tests/test_packaging.py tests/lfp/tasks/test_task_files.py tests/lfp/tasks/test_tasks.py tests/core/test_grid.py \
+  tests/lfp/prednet/test_prednet.py tests/lfp/prednet/test_prednet_model.py tests/drivers/mujoco_sim/test_sim_driver.py tests/lfp/datasets/test_episodes.py tests/integration/test_view.py \
+  tests/drivers/zenoh_remote/test_zenoh_protocol.py tests/integration/test_zenoh_driver.py tests/integration/test_bridge_conformance.py \
+  tests/drivers/baxter_ros/test_baxter_messages.py tests/drivers/baxter_ros/test_baxter_stand_in.py "$@"

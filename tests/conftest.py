@@ -8,6 +8,12 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 
+def pytest_collection_modifyitems(config, items):
+    for item in items:  # tests/integration/: the two sides together (tests/integration/__init__.py)
+        if "integration" in item.path.relative_to(config.rootpath).parts[:2]:
+            item.add_marker(pytest.mark.integration)
+
+
 @pytest.fixture(scope="session")
 def ws():
     from lfp_baxter.robots.workspace import load_workspace

@@ -189,3 +189,21 @@ def test_what_the_application_really_loads(checks):
     loaded = _findings(checks, "application")
     assert loaded & (HARDWARE | {"drivers", "calibration", "robots"}) == set()
     assert {"torch", "lfp", "lfp.app"} <= loaded
+
+
+def test_the_tests_mirror_the_packages_and_a_unit_test_imports_one_side():
+    # tests/lfp/ may not import the hardware side, tests/{core,robots,calibration,drivers}/ not the
+    # learning side; what tests both is in tests/integration/ (marked `integration`).
+    hardware_side = {"drivers", "calibration", "robots", *HARDWARE, "rospy"}
+    learning_side = {"lfp", "lfp.app", "torch"}
+    found, folders = {}, set()
+    for path in sorted((ROOT / "tests").rglob("test_*.py")):
+        folder = path.relative_to(ROOT / "tests").parts[0]
+        folders.add(folder if path.parent != ROOT / "tests" else "")
+        forbidden = {"lfp": hardware_side, "core": hardware_side | learning_side}.get(
+            folder, learning_side if folder in ("robots", "calibration", "drivers") else set())
+        bad = sorted(n for n in imports_of(path) if _layer(n) in forbidden)
+        if bad:
+            found[str(path.relative_to(ROOT))] = bad
+    assert found == {}
+    assert folders == {"", "core", "robots", "calibration", "drivers", "lfp", "integration"}

@@ -6,7 +6,7 @@ definitions are written out here as the robot's SDK has them, and genpy builds t
 from them when this module is first imported (``genpy.dynamic``, what rosbag does with a bag's
 types): no build step, and the classes are genpy's own. A ROS master refuses a connection whose
 MD5 sum differs from the other side's, so the sums must equal the real robot's;
-``tests/test_baxter_messages.py`` compares them with the published ones.
+``tests/drivers/baxter_ros/test_baxter_messages.py`` compares them with the published ones.
 
 The ``.action`` file is expanded as ``genaction`` does (Goal, Result, Feedback; ActionGoal,
 ActionResult, ActionFeedback with their header and status; the Action holding the three).

@@ -28,7 +28,7 @@ run records it again from its start; episodes already written are kept).
 
 The frames are the robot's images (``observe()``: its own arm removed, lens distortion undone) with
 the arm swung clear of the view (``clear_view``), which is what the simulation's demonstrator
-stores too; in the simulation they are the same pixels (``tests/test_camera_demonstrations.py``).
+stores too; in the simulation they are the same pixels (``tests/integration/test_camera_demonstrations.py``).
 """
 
 from __future__ import annotations

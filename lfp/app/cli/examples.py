@@ -1,6 +1,6 @@
 """The examples at the end of each command's ``--help``: real commands, run from the repository's
 root (``docs/results/models`` are the reference run's checkpoints, shipped with it; ``lfp/data/tasks/`` the
-task files). ``tests/test_cli_behaviour.py`` parses every one with the real parser."""
+task files). ``tests/lfp/app/test_cli_behaviour.py`` parses every one with the real parser."""
 
 from __future__ import annotations
 
