@@ -35,7 +35,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.report import machine  # noqa: E402
+from bench.report import machine, publish  # noqa: E402
+from lfp_baxter.core.atomic_files import write_json_atomic  # noqa: E402
 from lfp_baxter.lfp.evaluation.evaluate import summarise  # noqa: E402
 from lfp_baxter.lfp.prednet import read_sidecar  # noqa: E402
 from lfp_baxter.lfp.app.reproduce import (  # noqa: E402
@@ -235,16 +236,12 @@ def main() -> int:
               flush=True)
     merged = {**previous, **{r["key"]: r for r in out_rows}}
     ordered = [merged[v.key] for v in all_rows if v.key in merged]
-    (args.out / "ablation.json").write_text(json.dumps({"seed": args.seed, "data": str(args.data), "rows": ordered},
-                                                       indent=2))
+    write_json_atomic(args.out / "ablation.json", {"seed": args.seed, "data": str(args.data), "rows": ordered})
     text = (f"Command: `python bench/ablation.py --data DATA --out DIR --seed {args.seed}` ({machine()}, CPU). "
             "Ratios: validation MSE / copy-last MSE. P nearest, first action: % of each task's starts, single "
             "image, against the simulator's true images. Success: % of every start, sequence / single image.\n\n"
             + table(ordered) + "\n")
-    (args.out / "ablation.md").write_text(text)
-    if args.publish:
-        args.publish.write_text(text)
-    print(text)
+    publish(text, args.out / "ablation.md", args.publish)
     return 0
 
 

@@ -34,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from bench.report import machine, write_section  # noqa: E402
+from bench.report import machine, publish, write_section  # noqa: E402
 from lfp_baxter.calibration.perception.puck_locator import PuckLocator  # noqa: E402
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
 from lfp_baxter.drivers.mujoco_sim.perturbations import scale_lights  # noqa: E402
@@ -350,9 +350,7 @@ def accuracy(args) -> int:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
     ]
-    out = ROOT / "docs" / "results" / "puck_locator.md"
-    out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    publish("\n".join(lines) + "\n", ROOT / "docs" / "results" / "puck_locator.md")
     return 0
 
 

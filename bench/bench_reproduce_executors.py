@@ -25,7 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.report import machine, write_section  # noqa: E402
+from bench.report import machine, publish, write_section  # noqa: E402
 from lfp_baxter.lfp.runtime.executors import EXECUTORS  # noqa: E402
 
 
@@ -67,9 +67,8 @@ def main() -> int:
                      f"{'yes' if run['tasks'] == reference else 'NO'} |")
     lines += ["", f"ray / local (median wall time): {median['ray'] / median['local']:.3f}x"]
     text = "\n".join(lines) + "\n"
-    (args.out / "executors.md").write_text(text)
     write_section("lfp reproduce on the local executor and on Ray", text)
-    print(text)
+    publish(text, args.out / "executors.md")
     return 0 if all(run["tasks"] == reference for run in runs) else 1
 
 

@@ -25,7 +25,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.report import machine  # noqa: E402
+from bench.report import machine, publish  # noqa: E402
 from lfp_baxter.lfp.runtime.job_graph import EXECUTORS, Job, lfp_command, run_jobs  # noqa: E402
 
 IMAGES = {"removed": "sim", "hidden": "sim+robot-hidden"}
@@ -93,10 +93,7 @@ def main() -> int:
         comparison(args.out),
         "",
     ])
-    (args.out / "comparison.md").write_text(text)
-    if args.publish:
-        args.publish.write_text(text)
-    print(text)
+    publish(text, args.out / "comparison.md", args.publish)
     return 0
 
 

@@ -31,6 +31,14 @@ def time_call(fn, repeats: int = 20) -> float:
     return float(np.median(times))
 
 
+def publish(text: str, *paths: Path | None) -> None:
+    """A benchmark's page: written whole (atomically) to each of ``paths`` given, and printed."""
+    for path in paths:
+        if path is not None:
+            write_text_atomic(path, text)
+    print(text)
+
+
 def write_section(title: str, body: str, path: Path = BENCHMARKS_MD) -> None:
     text = path.read_text() if path.exists() else _HEADER
     section = f"## {title}\n\n{body.strip()}\n"

@@ -30,6 +30,7 @@ import numpy as np
 
 from lfp_baxter.core.atomic_files import atomic_folder, fsync_file, partial_folders
 from lfp_baxter.core.grid import Cell, HumanMove, parse_move
+from lfp_baxter.core.json_files import read_json_object
 from lfp_baxter.lfp.tasks.catalogue import EpisodeSpec, check_episode_name
 
 FORMAT_VERSION = 2  # 2: demonstrations also hold frames with the human's hand withdrawn
@@ -252,12 +253,7 @@ class EpisodeStore:
             raise EpisodeFormatError(f"{path}: no such episode folder")
         if not manifest_path.is_file():
             raise EpisodeFormatError(f"{manifest_path}: missing (episode incomplete)")
-        try:
-            manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise EpisodeFormatError(f"{manifest_path}: unreadable manifest: {e}") from e
-        if not isinstance(manifest, dict):
-            raise EpisodeFormatError(f"{manifest_path}: manifest is not a JSON object")
+        manifest = read_json_object(manifest_path, EpisodeFormatError, f"{manifest_path}: manifest")
         if manifest.get("format_version") != FORMAT_VERSION:
             raise EpisodeFormatError(
                 f"{manifest_path}: format_version {manifest.get('format_version')!r}, "

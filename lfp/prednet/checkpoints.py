@@ -17,6 +17,7 @@ import safetensors.torch
 import torch
 
 from lfp_baxter.core.atomic_files import write_bytes_atomic
+from lfp_baxter.core.json_files import read_json_object
 from lfp_baxter.lfp.prednet.config import NORMALISATION, PredNetConfig
 from lfp_baxter.lfp.prednet.model import PredNet
 
@@ -74,12 +75,7 @@ def read_sidecar(path: str | os.PathLike) -> dict:
     side = sidecar_path(path)
     if not side.is_file():
         raise CheckpointError(f"checkpoint {path}: sidecar {side} is missing")
-    try:
-        sidecar = json.loads(side.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"checkpoint {path}: sidecar {side} is corrupt: {exc}") from exc
-    if not isinstance(sidecar, dict):
-        raise CheckpointError(f"checkpoint {path}: sidecar {side} is corrupt: not a JSON object")
+    sidecar = read_json_object(side, CheckpointError, f"checkpoint {path}: sidecar {side} is corrupt")
     version = sidecar.get("format_version")
     if version != CHECKPOINT_FORMAT_VERSION:
         raise CheckpointError(

@@ -14,6 +14,7 @@ import pyarrow.parquet as pq
 
 from lfp_baxter.core.atomic_files import atomic_folder, fsync_dir, fsync_file
 from lfp_baxter.core.grid import move_of
+from lfp_baxter.core.json_files import read_json_object
 from lfp_baxter.lfp.datasets.episodes import MANIFEST, EpisodeStore
 from lfp_baxter.lfp.datasets.lerobot.layout import (
     ACTION, BACKGROUND_COLUMN, CAPTURE_TIME, CODEBASE_VERSION, DATA_SCHEMA, EPISODES_PATH, EPISODES_SCHEMA, IMAGE,
@@ -143,12 +144,7 @@ def _read_info(dataset: Path) -> dict:
     path = dataset / INFO_PATH
     if not path.is_file():
         raise LeRobotFormatError(f"{path}: missing: {dataset} is not a LeRobot dataset")
-    try:
-        info = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise LeRobotFormatError(f"{path}: unreadable: {e}") from None
-    if not isinstance(info, dict):
-        raise LeRobotFormatError(f"{path}: not a JSON object")
+    info = read_json_object(path, LeRobotFormatError)
     version = info.get("codebase_version")
     if version != CODEBASE_VERSION:
         raise LeRobotFormatError(f"{path}: codebase_version {version!r}; this reads LeRobotDataset "

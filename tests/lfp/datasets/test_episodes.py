@@ -246,7 +246,7 @@ def test_corrupt_manifest_is_rejected(tmp_path):
     path = write(store)
     (path / "manifest.json").write_text('{"format_version": 1, ')
     assert not store.complete(path.name)
-    with pytest.raises(EpisodeFormatError, match="unreadable manifest"):
+    with pytest.raises(EpisodeFormatError, match="manifest: unreadable"):
         store.load(path.name)
 
 

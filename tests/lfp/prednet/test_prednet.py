@@ -35,7 +35,8 @@ def test_modules_import_only_torch_numpy_safetensors_and_stdlib():
         assert third_party <= {"torch", "numpy", "safetensors", "lfp_baxter"}, path.name
         # ... and of this project only the package itself and the atomic writes, which import
         # the standard library alone
-        assert first_party <= {"lfp_baxter.core.atomic_files", *(f"lfp_baxter.lfp.prednet.{m}" for m in MODULES)}, path.name
+        assert first_party <= {"lfp_baxter.core.atomic_files", "lfp_baxter.core.json_files",
+                               *(f"lfp_baxter.lfp.prednet.{m}" for m in MODULES)}, path.name
         assert ".cuda(" not in source, path.name
 
 
