@@ -30,31 +30,16 @@ import numpy as np  # noqa: E402
 
 from lfp_baxter.calibration.camera import pose_estimation  # noqa: E402
 from lfp_baxter.calibration.camera.camera_pose import workspace_camera  # noqa: E402
-from lfp_baxter.drivers.mujoco_sim.perturbations import PERTURBATIONS, scale_lights  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim.perturbations import PERTURBATIONS  # noqa: E402
+from lfp_baxter.drivers.mujoco_sim.scene_edits import scale_lights, speckle  # noqa: E402
 from lfp_baxter.drivers.mujoco_sim.camera import render_empty_table  # noqa: E402
 from lfp_baxter.robots.workspace import load_workspace  # noqa: E402
 
 NOMINAL = load_workspace()
 
 
-
-
 def _table(rgb):
     return lambda ws: dataclasses.replace(ws, table_rgba=np.array([*rgb, 1.0]))
-
-
-def _speckle(fraction: float, shade: float):
-    def edit(spec, ws):
-        base = np.asarray(ws.table_rgba[:3])
-        spec.add_texture(name="speckle", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                         builtin=mujoco.mjtBuiltin.mjBUILTIN_FLAT, mark=mujoco.mjtMark.mjMARK_RANDOM,
-                         random=fraction, rgb1=list(base), rgb2=list(base), markrgb=list(base * shade),
-                         width=512, height=512)
-        material = spec.add_material(name="speckle", texrepeat=[3, 3], texuniform=True)
-        material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "speckle"
-        spec.geom("table").material = "speckle"
-        spec.geom("table").rgba = [1, 1, 1, 1]
-    return edit
 
 
 def _grain(streaks: int, brightness: float, seed: int = 1):
@@ -148,7 +133,7 @@ CONDITIONS = [
     Condition("table light grey 0.7", world=_table((0.7, 0.7, 0.7))),
     Condition("table dark green", world=_table((0.10, 0.30, 0.12))),
     Condition("table-texture", spec=PERTURBATIONS["table-texture"].spec),
-    Condition("speckle 35% at 0.35", spec=_speckle(0.35, 0.35)),
+    Condition("speckle 35% at 0.35", spec=speckle(0.35, 0.35)),
     Condition("distractor", spec=PERTURBATIONS["distractor"].spec),
     Condition("noise sigma 8", frame=_noise(8)),
     Condition("noise sigma 16", frame=_noise(16)),
@@ -161,7 +146,7 @@ CONDITIONS = [
     Condition("grey table + light x1.15", world=_table((0.7, 0.7, 0.7)), spec=scale_lights(1.15)),
     Condition("side light + blur 2", spec=PERTURBATIONS["light-side"].spec, frame=_blur(2)),
     Condition("camera-moved", world=PERTURBATIONS["camera-moved"].world),
-    Condition("light speckle (flecks 1.5x)", spec=_speckle(0.35, 1.5)),
+    Condition("light speckle (flecks 1.5x)", spec=speckle(0.35, 1.5)),
     Condition("wood grain along the columns", spec=_grain(40, 1.8)),
     Condition("white tape beside the grid", spec=_tape(-1.5)),
     Condition("white tape across a row of cells", spec=_tape(4.5)),

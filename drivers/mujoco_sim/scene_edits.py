@@ -88,14 +88,14 @@ def lamp(azimuth_deg: float, elevation_deg: float, diffuse: float) -> SpecEdit:
 
 
 # -- table, objects, human ---------------------------------------------------------------------
-def speckle(density: float) -> SpecEdit:
-    """A speckled surface (as a laminate or worn wood): the table's colour with darker flecks on
-    a share ``density`` of the texels."""
+def speckle(density: float, shade: float = FLECK_SHADE) -> SpecEdit:
+    """A speckled surface (as a laminate or worn wood): the table's colour with flecks of
+    ``shade`` times it (darker below 1) on a share ``density`` of the texels."""
     def edit(spec: mujoco.MjSpec, ws: Workspace) -> None:
         base = np.asarray(ws.table_rgba[:3])
         spec.add_texture(name="table_speckle", type=mujoco.mjtTexture.mjTEXTURE_2D,
                          builtin=mujoco.mjtBuiltin.mjBUILTIN_FLAT, mark=mujoco.mjtMark.mjMARK_RANDOM,
-                         random=density, rgb1=list(base), rgb2=list(base), markrgb=list(base * FLECK_SHADE),
+                         random=density, rgb1=list(base), rgb2=list(base), markrgb=list(base * shade),
                          width=512, height=512)
         material = spec.add_material(name="table_speckle", texrepeat=[3, 3], texuniform=True)
         material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "table_speckle"

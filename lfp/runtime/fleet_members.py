@@ -55,6 +55,26 @@ class FleetError(RuntimeError):
     """The evaluation cannot go on: no robot is left, or a robot hit a bug (not a fault)."""
 
 
+def remote_reply(work, *arguments) -> tuple[str, object]:
+    """What a robot in another process or on a Ray actor answers for ``work(*arguments)``:
+    ``("done", result)``, ``("lost", why)`` (the robot faulted) or ``("error", traceback)`` (a bug)."""
+    try:
+        return "done", work(*arguments)
+    except RobotLost as lost:
+        return "lost", str(lost)
+    except Exception:  # noqa: BLE001 - handed back whole, to stop the evaluation with its traceback
+        return "error", traceback.format_exc(limit=8)
+
+
+def reply_payload(robot: str, kind: str, payload):
+    """The result a :func:`remote_reply` carries, or the error it stands for."""
+    if kind == "lost":
+        raise RobotLost(payload)
+    if kind == "error":
+        raise FleetError(f"robot {robot}: {payload}")
+    return payload
+
+
 class FleetMember(ABC):
     """One member of a fleet: connects once, then runs trajectories of one evaluation at a time."""
 
@@ -163,11 +183,7 @@ class ProcessRobot(FleetMember):
         except (EOFError, OSError):
             self._process.join(5)
             raise RobotLost(f"its process ended (exit code {self._process.exitcode})") from None
-        if kind == "lost":
-            raise RobotLost(payload)
-        if kind == "error":
-            raise FleetError(f"robot {self.name}: {payload}")
-        return payload
+        return reply_payload(self.name, kind, payload)
 
 
 def _serve_robot(conn, name: str, spec: str, open_driver: DriverOpener, calibration_dir: Path | None,
@@ -183,12 +199,7 @@ def _serve_robot(conn, name: str, spec: str, open_driver: DriverOpener, calibrat
                 return
             if request == "close":
                 return
-            try:
-                handler = {"connect": robot.connect, "begin": robot.begin, "run": robot.run}[request]
-                conn.send(("done", handler(*arguments)))
-            except RobotLost as lost:
-                conn.send(("lost", str(lost)))
-            except Exception:
-                conn.send(("error", traceback.format_exc(limit=8)))
+            handler = {"connect": robot.connect, "begin": robot.begin, "run": robot.run}[request]
+            conn.send(remote_reply(handler, *arguments))
     finally:
         robot.close()

@@ -21,14 +21,13 @@ actor asks for ``threads`` CPUs, the torch threads it runs on.
 from __future__ import annotations
 
 import os
-import traceback
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
 
-from lfp_baxter.lfp.runtime.fleet_members import (DriverOpener, DriverRobot, FleetError, FleetMember, PolicyFactory,
-                                                  RobotLost)
+from lfp_baxter.lfp.runtime.fleet_members import (DriverOpener, DriverRobot, FleetError, FleetMember,
+                                                  PolicyFactory, RobotLost, remote_reply, reply_payload)
 
 __all__ = ["Placement", "RayRobot", "RobotActor", "make_ray_robots"]
 
@@ -58,14 +57,6 @@ class RobotActor:
         self.placement = placement
         self.robot = DriverRobot(placement.name, open_driver(placement.spec, calibration_dir))
 
-    def _answer(self, work, *arguments):
-        try:
-            return "done", work(*arguments)
-        except RobotLost as lost:
-            return "lost", str(lost)
-        except Exception:  # noqa: BLE001 - handed back whole, to stop the evaluation with its traceback
-            return "error", traceback.format_exc(limit=8)
-
     def connect(self):
         import ray  # Ray is optional (the 'ray' extra): this module is importable without it
 
@@ -73,17 +64,17 @@ class RobotActor:
             self.robot.connect()
             return ray.get_runtime_context().get_node_id()
 
-        return self._answer(where)
+        return remote_reply(where)
 
     def begin(self, make_policy: PolicyFactory, task):
-        return self._answer(self.robot.begin, make_policy, task)
+        return remote_reply(self.robot.begin, make_policy, task)
 
     def run(self, start, max_steps: int):
         def one():
             result = self.robot.run(start, max_steps)
             return result if self.placement.name_results else replace(result, robot=None)
 
-        return self._answer(one)
+        return remote_reply(one)
 
     def close(self) -> None:
         self.robot.close()
@@ -106,11 +97,7 @@ class RayRobot(FleetMember):
             raise RobotLost(f"its Ray actor died ({type(error).__name__}: {_first_line(error)})") from None
         except RayTaskError as error:
             raise FleetError(f"robot {self.name}: {error}") from None
-        if kind == "lost":
-            raise RobotLost(payload)
-        if kind == "error":
-            raise FleetError(f"robot {self.name}: {payload}")
-        return payload
+        return reply_payload(self.name, kind, payload)
 
     def connect(self) -> None:
         self.node_id = self._ask("connect")
