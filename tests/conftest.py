@@ -1,4 +1,5 @@
 import os
+from pathlib import Path
 
 # MuJoCo picks its GL backend at import time; the tests render offscreen through EGL (Mesa).
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -27,3 +28,45 @@ def ik(ws, arm_model):
     from lfp_baxter.drivers.grid_arm.motion.ik import ArmIK
 
     return ArmIK(arm_model, np.array(ws.robot["right_untucked"]))
+
+
+# Parallel runs (pytest-xdist; pyproject.toml's addopts give -n and --dist loadfile). Each test
+# file is one unit of work, so a module's fixtures (a sim, bridges, trained networks, `lfp
+# reproduce --quick`) are set up once, on one worker; the files of a group below share one unit.
+SHARED_WORKER = {
+    # Their assertions are about time (the conformance kit's rates, watchdog and stop times, reply
+    # times, a stop part of the way): one such file at a time, never two against each other.
+    "realtime": ("test_bridge_conformance.py", "test_zenoh_bridge.py", "test_zenoh_driver.py",
+                 "test_baxter_stand_in.py", "test_baxter_chain.py"),
+    # Each starts Ray instances (a raylet, a GCS, workers): one of this suite's at a time.
+    "ray": ("test_ray_cluster.py", "test_ray_executor.py", "test_ray_jobs.py"),
+}
+# The longest units, started first so that no worker is left with one at the end (measured, on two
+# cores; a scheduling hint only: a stale entry costs time, never a result). The rest keep their order.
+LONGEST_FIRST = ("test_reproduce.py", "realtime", "test_fleet.py", "ray", "test_oracle_predictors.py",
+                 "test_collect.py", "test_layering.py", "test_camera_demonstrations.py")
+
+
+def _unit(file_name: str) -> str:
+    return next((group for group, files in SHARED_WORKER.items() if file_name in files), file_name)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    # (xdist's own --dist loadgroup cannot group here: it renames tests through a private attribute
+    # that pytest 9.2 no longer reads.)
+    if config.getvalue("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
+    class LoadUnitScheduling(LoadFileScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            return _unit(Path(super()._split_scope(nodeid)).name)
+
+    return LoadUnitScheduling(config, log)
+
+
+def pytest_collection_modifyitems(config, items):
+    if hasattr(config, "workerinput"):  # an xdist worker: the order the units are handed out in
+        rank = {unit: k for k, unit in enumerate(LONGEST_FIRST)}
+        items.sort(key=lambda item: rank.get(_unit(item.path.name), len(rank)))  # stable: the rest as collected
