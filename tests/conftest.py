@@ -35,16 +35,19 @@ def ik(ws, arm_model):
 # reproduce --quick`) are set up once, on one worker; the files of a group below share one unit.
 SHARED_WORKER = {
     # Their assertions are about time (the conformance kit's rates, watchdog and stop times, reply
-    # times, a stop part of the way): one such file at a time, never two against each other.
+    # times, a stop part of the way): one such file at a time, never two against each other, and
+    # never beside `lfp reproduce --quick`'s two training processes (there the stand-in's refusal
+    # of a goal outside the limits missed its 3 s, twice in two runs).
     "realtime": ("test_bridge_conformance.py", "test_zenoh_bridge.py", "test_zenoh_driver.py",
-                 "test_baxter_stand_in.py", "test_baxter_chain.py"),
+                 "test_baxter_stand_in.py", "test_baxter_chain.py", "test_reproduce.py"),
     # Each starts Ray instances (a raylet, a GCS, workers): one of this suite's at a time.
     "ray": ("test_ray_cluster.py", "test_ray_executor.py", "test_ray_jobs.py"),
 }
-# The longest units, started first so that no worker is left with one at the end (measured, on two
-# cores; a scheduling hint only: a stale entry costs time, never a result). The rest keep their order.
-LONGEST_FIRST = ("test_reproduce.py", "realtime", "test_fleet.py", "ray", "test_oracle_predictors.py",
-                 "test_collect.py", "test_layering.py", "test_camera_demonstrations.py")
+# The longest units, handed out first so that no worker is left with one at the end (measured on
+# two cores: "realtime" is half the suite; a scheduling hint only: a stale entry costs time, never
+# a result). The rest keep their order.
+LONGEST_FIRST = ("realtime", "test_fleet.py", "ray", "test_collect.py", "test_camera_demonstrations.py",
+                 "test_robot_silhouette.py", "test_oracle_predictors.py")
 
 
 def _unit(file_name: str) -> str:
@@ -64,6 +67,17 @@ def pytest_xdist_make_scheduler(config, log):
             return _unit(Path(super()._split_scope(nodeid)).name)
 
     return LoadUnitScheduling(config, log)
+
+
+def pytest_configure(config):
+    # torch's default is a thread per core: on each of N workers that is N times the cores, and the
+    # threads spin against each other. A worker gets its share (tests that need a count set it).
+    if hasattr(config, "workerinput"):
+        try:
+            import torch
+        except ImportError:
+            return
+        torch.set_num_threads(max(1, len(os.sched_getaffinity(0)) // config.workerinput["workercount"]))
 
 
 def pytest_collection_modifyitems(config, items):
