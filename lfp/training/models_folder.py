@@ -13,16 +13,23 @@ figures. :func:`train_worker` runs one request in a worker process (:mod:`lfp_ba
 
 from __future__ import annotations
 
+import fcntl
 import json
+import os
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from lfp_baxter.lfp.prednet import PredNetConfig
+import torch
+
+from lfp_baxter.core.atomic_files import write_json_atomic
+from lfp_baxter.lfp.datasets.episodes import EpisodeStore
 from lfp_baxter.lfp.observation.room_light import DEFAULT_NORMALISATION
-from lfp_baxter.lfp.tasks.catalogue import PAPER_TASKS
-from lfp_baxter.lfp.training.predictor import TrainConfig
-from lfp_baxter.lfp.training.sequences import PRODUCT_HUMAN_ARM
+from lfp_baxter.lfp.prednet import PredNetConfig, read_sidecar
+from lfp_baxter.lfp.tasks.catalogue import PAPER_TASKS, get_task
+from lfp_baxter.lfp.training.predictor import TrainConfig, checkpoint_mismatch, train_predictor
+from lfp_baxter.lfp.training.sequences import (PRODUCT_HUMAN_ARM, build_sequences, is_expert, load_views,
+                                               predictor_episodes, predictors_for, training_room)
 
 __all__ = ["TrainRequest", "merge_training_summary", "train_models", "train_worker", "worker_payload"]
 
@@ -66,18 +73,6 @@ def train_models(request: TrainRequest, progress: bool = True) -> dict:
     """Train (or keep) every predictor ``request`` names; returns their summaries (what this run
     added to ``training.json``). ValueError for an unknown predictor or missing episodes, before
     any training."""
-    from lfp_baxter.lfp.datasets.episodes import EpisodeStore
-    from lfp_baxter.lfp.training.sequences import (
-        build_sequences,
-        is_expert,
-        load_views,
-        predictor_episodes,
-        predictors_for,
-        training_room,
-    )
-    from lfp_baxter.lfp.tasks.catalogue import get_task
-    from lfp_baxter.lfp.training.predictor import checkpoint_mismatch, train_predictor
-
     tasks = [get_task(t) for t in request.tasks]  # an expert named after a task file is then known
     predictors = predictors_for(tasks) if request.predictors is None else request.predictors
     for name in predictors:
@@ -105,8 +100,6 @@ def train_models(request: TrainRequest, progress: bool = True) -> dict:
         if checkpoint.exists() and not request.force:
             why = checkpoint_mismatch(checkpoint, model, schedule, train.sequences, val.sequences, human_arm)
             if why is None:
-                from lfp_baxter.lfp.prednet import read_sidecar
-
                 summary[name] = read_sidecar(checkpoint)["metadata"]["metrics"]
                 print(f"train {name}: kept the existing checkpoint (use --force to retrain)", flush=True)
                 continue
@@ -125,11 +118,6 @@ def merge_training_summary(path: Path, summary: dict) -> None:
     """Add this run's predictors to training.json (several ``lfp train`` may share one folder, at
     the same time: the read and the write are one step under a lock on the folder, so one
     worker's entry is never lost to another's)."""
-    import fcntl
-    import os
-
-    from lfp_baxter.core.atomic_files import write_json_atomic
-
     folder = os.open(Path(path).parent, os.O_RDONLY)
     try:
         fcntl.flock(folder, fcntl.LOCK_EX)
@@ -152,8 +140,6 @@ def train_worker(payload: str) -> int:
     """A worker process's training (``lfp_baxter.lfp.runtime.job_graph.call_command``): :func:`train_models` of the
     request in ``payload`` (:func:`worker_payload`); the exit status, 2 with the error on
     stderr as ``lfp train`` gives it."""
-    import torch
-
     given = json.loads(payload)
     torch.set_num_threads(given["threads"])
     try:
