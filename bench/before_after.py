@@ -4,10 +4,12 @@ a revision with another import layout runs too).
 
     python bench/before_after.py --base REV [--bench "bench_grid_action.py --actions 60" ...]
 
-Each benchmark runs with ``--no-write`` in the base revision, then here, then again in the base
-and here (``--rounds``), so a machine that speeds up or slows down shows as a spread, not as a
-difference between the revisions. The outputs are written to ``docs/benchmarks_before_after.md``
-(``--out``) with the commands, revisions and wall times.
+Each benchmark runs in the base revision, then here (``--rounds`` times each), so a machine that
+speeds up or slows down shows as a spread, not as a difference between the revisions. A benchmark
+writes its own section of docs/benchmarks.md in the tree it runs in: the base's into its
+temporary worktree (discarded), this checkout's into this checkout's, so the committed sections
+are today's code's. Both outputs go to ``docs/benchmarks_before_after.md`` (``--out``) with the
+commands, revisions and wall times.
 """
 
 import argparse
@@ -23,7 +25,7 @@ from lfp_baxter.core.atomic_files import write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_BENCHES = ("bench_grid_action.py --actions 60", "bench_policy_step.py", "bench_zenoh_overhead.py",
-                   "bench_puck_locator.py", "bench_recording.py")
+                   "bench_recording.py", "bench_puck_locator.py")
 
 
 def _revision(tree: Path) -> str:
@@ -37,7 +39,7 @@ def run_bench(tree: Path, bench: str, timeout_s: float) -> tuple[float, int, str
     env = {**os.environ, "PYTHONPATH": str(tree), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     start = time.monotonic()
     try:
-        done = subprocess.run([sys.executable, str(tree / "bench" / script), *options, "--no-write"], cwd=tree,
+        done = subprocess.run([sys.executable, str(tree / "bench" / script), *options], cwd=tree,
                               env=env, capture_output=True, text=True, timeout=timeout_s)
         status, output = done.returncode, done.stdout + done.stderr
     except subprocess.TimeoutExpired as expired:
@@ -76,8 +78,8 @@ def main() -> int:
             subprocess.run(["git", "worktree", "remove", "--force", str(base_tree)], cwd=ROOT, capture_output=True)
     lines = ["# Benchmarks before and after a change, back to back", "",
              f"`python bench/before_after.py --base {args.base}`: base {revisions['base']}, here {revisions['here']}"
-             f" (with uncommitted changes, if any), on {os.cpu_count()} cores; each benchmark ran with `--no-write`,"
-             " base first, then here.", ""]
+             f" (with uncommitted changes, if any), on {os.cpu_count()} cores; each benchmark ran base first, then here.",
+             ""]
     for bench, runs in sections:
         lines += [f"## `python bench/{bench}`", ""]
         for name, round_, wall, status, output in runs:
