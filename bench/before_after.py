@@ -33,6 +33,19 @@ def _revision(tree: Path) -> str:
                           check=True).stdout.strip()
 
 
+def _sections(path: Path) -> dict[str, list[str]]:
+    """The benchmarks' sections of an earlier page (title line -> its lines), in their order."""
+    found: dict[str, list[str]] = {}
+    if path.exists():
+        title = None
+        for line in path.read_text().splitlines():
+            if line.startswith("## "):
+                title, found[line] = line, []
+            elif title is not None and (found[title] or line):
+                found[title].append(line)
+    return found
+
+
 def run_bench(tree: Path, bench: str, timeout_s: float) -> tuple[float, int, str]:
     """One benchmark in one tree: (wall seconds, exit status, its output)."""
     script, *options = shlex.split(bench)
@@ -76,15 +89,19 @@ def main() -> int:
                 sections.append((bench, runs))
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(base_tree)], cwd=ROOT, capture_output=True)
-    lines = ["# Benchmarks before and after a change, back to back", "",
-             f"`python bench/before_after.py --base {args.base}`: base {revisions['base']}, here {revisions['here']}"
-             f" (with uncommitted changes, if any), on {os.cpu_count()} cores; each benchmark ran base first, then here.",
-             ""]
+    header = ["# Benchmarks before and after a change, back to back", "",
+              f"Written by `python bench/before_after.py --base {args.base}` (base {revisions['base']}), on "
+              f"{os.cpu_count()} cores; each benchmark ran base first, then here (`here` names this checkout's "
+              "commit; uncommitted changes, if any, ran too). A later run of some benchmarks replaces their "
+              "sections only.", ""]
+    kept = _sections(args.out)
     for bench, runs in sections:
-        lines += [f"## `python bench/{bench}`", ""]
+        body = []
         for name, round_, wall, status, output in runs:
-            lines += [f"### {name} ({revisions[name]}), round {round_ + 1}: {wall:.1f} s wall, exit {status}", "",
-                      "```", output.strip()[-4000:], "```", ""]
+            body += [f"### {name} ({revisions[name]}), round {round_ + 1}: {wall:.1f} s wall, exit {status}", "",
+                     "```", output.strip()[-4000:], "```", ""]
+        kept[f"## `python bench/{bench}`"] = body
+    lines = header + [line for title, body in kept.items() for line in (title, "", *body)]
     write_text_atomic(args.out, "\n".join(lines))
     print(f"before_after: wrote {args.out}")
     return 0 if all(status == 0 for _, runs in sections for *_, status, _ in runs) else 1

@@ -197,7 +197,7 @@ def main() -> int:
             observation = arm.observe()
             truth = arm.puck_position()[:2]
             sighting = locator.locate(observation.image)
-            mask = arm.arm_remover.mask(observation.joint_state)
+            mask = arm.perception.arm_mask(observation.joint_state)
             # how close the removed arm comes to the puck's edge, in pixels
             centre = locator._silhouette(truth)[2]
             free = cv2.distanceTransform((~mask).view(np.uint8), cv2.DIST_L2, 5)

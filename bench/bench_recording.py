@@ -45,7 +45,8 @@ GOAL = 1.2
 def _networks(models: Path | None):
     if models is not None:
         actions = ActionPredictors([load_checkpoint(models / f"{a.value}.safetensors")[0] for a in ACTIONS])
-        experts = {t: load_checkpoint(models / f"{t}.safetensors", expect=actions.config)[0] for t in TASKS}
+        # an expert may be built otherwise than the action predictors (the recipes differ): no expect
+        experts = {t: load_checkpoint(models / f"{t}.safetensors")[0] for t in TASKS}
         return experts, actions
     torch.manual_seed(0)
     config = PredNetConfig(channels=3, height=36, width=60, stack_sizes=(3, 16, 32), r_stack_sizes=(3, 16, 32))
