@@ -19,17 +19,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lfp_baxter.lfp.observation.room_light import NORMALISATIONS
-from lfp_baxter.lfp.policy.config import NO_RECOVERY
-from lfp_baxter.lfp.policy.loop_breaking import RECOVERIES
-from lfp_baxter.lfp.policy.metrics import METRICS
+from lfp_baxter.lfp.policy.config import IMPLEMENTED
 from lfp_baxter.lfp.training.sequences import HUMAN_ARM_OPTIONS, PRODUCT_HUMAN_ARM
 
 __all__ = ["ACTION_PREDICTOR_KINDS", "ConditionalActionNetwork", "ExperimentalOptions", "POLICY_CHOICES",
            "PRODUCT_HUMAN_ARM", "TRAIN_CHOICES"]
 
 #: PolicyConfig's fields with every value the library implements (the product offers fewer).
-POLICY_CHOICES: dict[str, tuple] = {"metric": tuple(METRICS), "recovery": (NO_RECOVERY, *RECOVERIES),
-                                    "normalise": NORMALISATIONS}
+POLICY_CHOICES: dict[str, tuple] = {name: IMPLEMENTED[name] for name in ("metric", "recovery", "normalise")}
 #: ``train``'s: every normalisation of the training room, every human-arm option.
 TRAIN_CHOICES: dict[str, tuple] = {"normalise": NORMALISATIONS, "human_arm": HUMAN_ARM_OPTIONS}
 #: ``evaluate --action-predictor``: the four networks (the paper's, the product's) or the conditional one.

@@ -31,6 +31,7 @@ import torch
 from torch import Tensor
 
 from lfp_baxter.core.grid import ACTIONS, Action, Cell
+from lfp_baxter.lfp.policy.config import HORIZONS
 from lfp_baxter.lfp.policy.metrics import DEFAULT_METRIC, METRICS, score_every_metric
 from lfp_baxter.lfp.prednet import PredNet, SingleImageReadout, StatefulPredictor, share_one_readout
 from lfp_baxter.lfp.prednet.parallel import one_thread, run_concurrently
@@ -221,7 +222,7 @@ class LfPPolicy:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
         if metric not in METRICS:
             raise ValueError(f"unknown metric {metric!r}; expected one of {sorted(METRICS)}")
-        if horizon not in (1, 2):
+        if horizon not in HORIZONS:
             raise ValueError(f"horizon must be 1 (Algorithm 1) or 2 (a two-action look-ahead), got {horizon!r}")
         self.horizon = horizon
         self.recovery = check_recovery(recovery)

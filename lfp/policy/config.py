@@ -24,10 +24,16 @@ from lfp_baxter.lfp.observation.room_light import NORMALISATIONS
 from lfp_baxter.lfp.policy.loop_breaking import RECOVERIES
 from lfp_baxter.lfp.policy.metrics import DEFAULT_METRIC, METRICS, PAPER_METRIC
 
-__all__ = ["NO_RECOVERY", "PolicyConfig", "add_policy_options", "option"]
+__all__ = ["HORIZONS", "IMPLEMENTED", "NO_RECOVERY", "PolicyConfig", "add_policy_options", "option"]
 
 #: ``--recovery none``: Algorithm 1 as the paper has it.
 NO_RECOVERY = "none"
+#: 1: Algorithm 1; 2: a two-action look-ahead.
+HORIZONS: tuple[int, ...] = (1, 2)
+#: Every value the library implements, by field; the product's commands offer the fields'
+#: metadata ``choices``, the experimental entry all of these (lfp/experimental/options.py).
+IMPLEMENTED: dict[str, tuple] = {"metric": tuple(METRICS), "horizon": HORIZONS,
+                                 "recovery": (NO_RECOVERY, *RECOVERIES), "normalise": NORMALISATIONS}
 
 
 def option(help: str, choices: tuple | None = None, type=None) -> dict:
@@ -45,7 +51,7 @@ class PolicyConfig:
         f"{DEFAULT_METRIC} (default: less how little Q(a) changes the state)", (PAPER_METRIC, DEFAULT_METRIC)))
     horizon: int = field(default=1, metadata=option(
         "1: Algorithm 1 (default); 2: also compare P with every pair of actions and perform the best plan whole "
-        "(for a human who moves diagonally or two cells at once)", (1, 2), int))
+        "(for a human who moves diagonally or two cells at once)", HORIZONS, int))
     recovery: str = field(default="untried", metadata=option(
         "when the puck is seen again in a cell it was in (a blocked move, a loop), do something else once: untried, "
         "the best action not yet tried from that cell (default); none: Algorithm 1 as the paper has it "
@@ -56,12 +62,11 @@ class PolicyConfig:
         "(none without one)", ("flat-field", "none")))
 
     def __post_init__(self) -> None:
-        known = {"metric": tuple(METRICS), "horizon": (1, 2), "recovery": (*RECOVERIES, NO_RECOVERY),
-                 "normalise": (*NORMALISATIONS, None)}
-        for name, values in known.items():
-            if getattr(self, name) not in values:
-                raise ValueError(f"unknown {name} {getattr(self, name)!r}; expected one of "
-                                 f"{', '.join(str(v) for v in values if v is not None)}")
+        for f in dataclasses.fields(self):
+            value, values = getattr(self, f.name), IMPLEMENTED.get(f.name)
+            # (a field whose default is None may stay None: normalise, "as the models' room.npz says")
+            if values is not None and value not in values and not (value is None and f.default is None):
+                raise ValueError(f"unknown {f.name} {value!r}; expected one of {', '.join(map(str, values))}")
 
     @property
     def recovery_strategy(self) -> str | None:
