@@ -46,9 +46,10 @@ from lfp_baxter.lfp.evaluation.report import driver_modes
 from lfp_baxter.lfp.evaluation.robustness_pictures import write_picture
 from lfp_baxter.lfp.evaluation.robustness_sweeps import sweep_section
 from lfp_baxter.lfp.evaluation.robustness_table import BASELINE, markdown_table
+from lfp_baxter.lfp.policy.config import PolicyConfig
 from lfp_baxter.lfp.tasks.catalogue import get_task
 
-RESULTS_VERSION = 2  # 2: the views' normalisation is part of the setup
+RESULTS_VERSION = 3  # 2: the views' normalisation is part of the setup; 3: every policy option (PolicyConfig) is
 
 
 @dataclass(frozen=True)
@@ -85,10 +86,9 @@ class RobustnessConfig:
     tasks: Sequence[str] = ("movetopos", "pushpull")  # names or task files' paths (lfp_baxter.lfp.tasks.catalogue.get_task)
     modes: Sequence[str] = ("sequence", "single")
     sample: int = 0
-    metric: str = "mse-minus-change"
+    policy: PolicyConfig = field(default_factory=PolicyConfig)  # every option of it is part of the setup
     max_steps: int = 50
     driver: str = "sim"  # the base driver spec; a perturbation adds +perturb=NAME
-    normalise: str | None = None  # lfp_baxter.lfp.observation.room_light.NORMALISATIONS; None: as the models' room.npz says
     sleeve_models: Path | None = None
     progress: bool = True
     pictures: bool = True
@@ -134,7 +134,8 @@ class Robustness:
                  policy_for: Callable[[Path, str], Callable], run_starts: Callable | None = None) -> None:
         """``open_driver(spec, calibration_dir)``: a configured driver (context manager).
         ``calibrate(spec, folder)``: ``lfp calibrate --driver spec --out folder``.
-        ``policy_for(models, mode)``: a callable ``(driver, task) -> Policy``.
+        ``policy_for(models, mode)``: a callable ``(driver, task) -> Policy`` (the one of
+        ``config.policy``).
         ``run_starts(spec, calibration_dir, make_policy, task, starts, max_steps, log)``: where a
         group's starts run (``--executor ray``: :class:`lfp_baxter.lfp.runtime.executors.ray_evaluation.ScenePools`);
         None: :func:`lfp_baxter.lfp.evaluation.evaluate.evaluate` through the scene's driver here."""
@@ -146,8 +147,8 @@ class Robustness:
     # -- bookkeeping ---------------------------------------------------------------------------
     def _setup(self) -> dict:
         c = self.config
-        return {"version": RESULTS_VERSION, "models": str(c.models), "metric": c.metric, "sample": c.sample,
-                "max_steps": c.max_steps, "driver": c.driver, "normalise": c.normalise}
+        return {"version": RESULTS_VERSION, "models": str(c.models), "sample": c.sample, "max_steps": c.max_steps,
+                "driver": c.driver, "policy": c.policy.spec()}
 
     def _load(self) -> dict:
         setup = self._setup()

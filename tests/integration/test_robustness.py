@@ -69,10 +69,11 @@ class CountingOpener:
 
 def run(out: Path, opener, perturbations) -> dict:
     config = RobustnessConfig(models=MODELS, out=out, perturbations=perturbations, tasks=("movetopos",),
-                              modes=("sequence",), sample=2, max_steps=2, driver="sim+kinematic", progress=False)
+                              modes=("sequence",), sample=2, max_steps=2, driver="sim+kinematic", progress=False,
+                              policy=PolicyConfig(recovery="none"))
     def calibrate(spec, folder):
         raise AssertionError("nothing here needs a calibration")
-    return Robustness(config, opener, calibrate, lambda models, mode: CheckpointPolicy(models, mode, PolicyConfig(config.metric, recovery="none"))).run()
+    return Robustness(config, opener, calibrate, lambda models, mode: CheckpointPolicy(models, mode, config.policy)).run()
 
 
 def test_every_group_once_kept_on_rerun_and_only_the_new_one_run(tmp_path):

@@ -215,11 +215,9 @@ def run_robustness(args: argparse.Namespace) -> int:
         if calibration.func(calibration) != 0:
             raise RuntimeError(f"lfp calibrate --driver {spec} failed")
 
-    policy = PolicyConfig.from_args(args)
     config = RobustnessConfig(models=args.models, out=args.out, perturbations=infos,
-                              tasks=chosen_tasks, modes=args.mode, sample=args.sample, metric=args.metric,
-                              max_steps=args.max_steps, driver=args.driver, normalise=args.normalise,
-                              sleeve_models=args.sleeve_models,
+                              tasks=chosen_tasks, modes=args.mode, sample=args.sample, policy=PolicyConfig.from_args(args),
+                              max_steps=args.max_steps, driver=args.driver, sleeve_models=args.sleeve_models,
                               progress=not args.no_progress, device=args.device)
     if args.executor == "local" and args.actors is not None:
         raise ValueError("--actors is for --executor ray")
@@ -231,7 +229,7 @@ def run_robustness(args: argparse.Namespace) -> int:
             run_starts = stack.enter_context(ScenePools(args.threads, args.actors, progress=not args.no_progress,
                                                         open_driver=open_driver))
         results = Robustness(config, open_driver, calibrate,
-                             lambda models, mode: CheckpointPolicy(models, mode, policy, args.device),
+                             lambda models, mode: CheckpointPolicy(models, mode, config.policy, args.device),
                              run_starts).run()
     print(f"robustness: {len(results['groups'])} groups in {args.out / 'results.json'}; "
           f"table in {write_report(results, args.out)}")
