@@ -13,7 +13,7 @@ that still works; it is a failure of the task once the robot recovers.
 """
 
 __all__ = ["DriverError", "RobotFaultError", "NotConnectedError", "ConnectionLostError", "BridgeLostError",
-           "NotServedError", "CommandRefusedError", "DriverTimeoutError", "StaleFrameError", "MotionError"]
+           "NotServedError", "CommandRefusedError", "DriverTimeoutError", "StaleFrameError", "MotionError", "RoomChangedError"]
 
 
 class DriverError(RuntimeError):
@@ -55,3 +55,9 @@ class StaleFrameError(RobotFaultError):
 
 class MotionError(DriverError):
     """Motion planning or execution failed (IK found no solution, tracking diverged)."""
+
+
+class RoomChangedError(DriverError):
+    """The room changed past what the robot can follow while it works (the camera moved or turned
+    too far, the grid hidden, the light beyond what the camera can measure): the message names the
+    change and its size; nothing is right until the robot is calibrated again."""

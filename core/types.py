@@ -14,7 +14,7 @@ import numpy as np
 from lfp_baxter.core.grid import Action, Cell
 
 __all__ = ["ActionOutcome", "EmptyScene", "GripperCommand", "JointState", "JointTrajectory", "Observation",
-           "TableSighting"]
+           "TableSighting", "ViewCheck"]
 
 
 def _as_float_array(name: str, values, shape=None) -> np.ndarray:
@@ -49,18 +49,41 @@ class JointState:
 
 
 @dataclass(frozen=True)
+class ViewCheck:
+    """What the robot checked of its room in one view, and what it corrected since the view before.
+
+    ``camera_residual_px``: how far (median, image pixels) the grid's lines lie from where the
+    camera pose the robot now holds puts them (None: not checked). ``light``: the room's light now
+    as a share of the light at calibration, per RGB channel, measured on the empty table's pixels
+    (None: not measured). ``corrections``: each correction made (plain data: its ``kind``, e.g.
+    "camera-pose" or "background", and its size), oldest first.
+    """
+
+    camera_residual_px: float | None = None
+    light: tuple[float, float, float] | None = None
+    corrections: tuple[dict, ...] = ()
+
+    def to_dict(self) -> dict:
+        return {"camera_residual_px": self.camera_residual_px,
+                "light": None if self.light is None else [float(v) for v in self.light],
+                "corrections": [dict(c) for c in self.corrections]}
+
+
+@dataclass(frozen=True)
 class Observation:
     """What the robot sees and feels at one instant.
 
     ``image`` is the overhead RGB image (H x W x 3, uint8) as the robot's pipeline produces it: with
     the robot's own arm removed. ``raw_image``, where the backend keeps it, is the camera's frame
     before removal (for debugging and recordings). ``stamp`` is the capture time on the driver's clock.
+    ``check``: the camera's pose and the room's light as the robot checked them in this view.
     """
 
     image: np.ndarray
     stamp: float
     joint_state: JointState
     raw_image: np.ndarray | None = None
+    check: ViewCheck | None = None  # what the robot checked of its room in this view (None: nothing)
 
     def __post_init__(self) -> None:
         _check_image("image", self.image)
