@@ -4,7 +4,7 @@ camera pose and robot model, coupled with a background image of the environment"
 The robot's mask comes from its joint state alone (:mod:`lfp_baxter.calibration.perception.robot_silhouette`), grown
 by a small margin for what the model and the calibration miss (a cable, a sub-pixel pose error),
 and the masked pixels are replaced by the background: the empty scene, captured when the camera
-was calibrated. What the arm hides cannot be recovered, so the robot's motions end with the
+was calibrated, or the room as it is now (``use_background``). What the arm hides cannot be recovered, so the robot's motions end with the
 gripper clear of the puck (see ``drivers/grid_arm/motion/pick_place.py``).
 """
 
@@ -39,6 +39,14 @@ class ArmRemover:
         self.margin_px = int(margin_px)
         size = 2 * self.margin_px + 1
         self._grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)) if margin_px else None
+
+    def use_background(self, background: np.ndarray) -> None:
+        """Fill from ``background`` from now on (the empty scene as it is now,
+        ``lfp_baxter.calibration.perception.room_model``)."""
+        if background.shape != self.background.shape or background.dtype != np.uint8:
+            raise ValueError(f"the background must be a {self.background.shape} uint8 image like the camera's, "
+                             f"got {background.shape} {background.dtype}")
+        self.background = background
 
     def mask(self, joint_state) -> np.ndarray:
         """The pixels to replace: the robot's silhouette grown by the margin."""

@@ -180,27 +180,37 @@ class PuckLocator:
         angles = np.linspace(0.0, 2.0 * np.pi, int(outline_points), endpoint=False)
         self._unit_circle = np.column_stack([np.cos(angles), np.sin(angles)])
 
+        table = np.zeros((info.height, info.width), np.uint8)
+        outline = project(self._ideal, calibration.pose, workspace.table_top_corners())
+        cv2.fillPoly(table, [np.round(outline).astype(np.int32)], 1)
+        self._table = table > 0
+        self._table_pixels = np.flatnonzero(table.ravel())
+        self._min_contrast = float(min_contrast)
+        self.use_background(undistort(info, calibration.background))
+        self._expected_px = self._silhouette(workspace.grid_centre_xy)[1]
+        self._noise_px = 0.15 * self._expected_px  # smaller blobs are not worth a word
+        self._join = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _JOIN_PX + 1, 2 * _JOIN_PX + 1))
+        self._cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+        self._ring = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _RING_PX + 1, 2 * _RING_PX + 1))
+
+    def use_background(self, raw: np.ndarray) -> None:
+        """Compare the frames from now on with ``raw`` (H x W x 3 uint8, the empty scene as the
+        robot's images show it: the calibration's, or the room as it is now,
+        ``lfp_baxter.calibration.perception.room_model``)."""
+        if raw.shape != self.shape or raw.dtype != np.uint8:
+            raise ValueError(f"the background must be a {self.shape} uint8 image, got {raw.shape} {raw.dtype}")
         # Frames and background are compared after the same 3 x 3 box filter (background_difference).
-        raw = undistort(info, calibration.background)
         background = box_filtered(raw)
         self._background = background
         self._raw_background = raw.astype(np.float32)
         self._raw_inv_level = 1.0 / np.maximum(raw.sum(axis=2, dtype=np.float32), 1.0)
         level = background.sum(axis=2, dtype=np.float32)  # the background's brightness, 0..765
         self._inv_level = 1.0 / np.maximum(level, 1.0)
-        table = np.zeros(level.shape, np.uint8)
-        outline = project(self._ideal, calibration.pose, workspace.table_top_corners())
-        cv2.fillPoly(table, [np.round(outline).astype(np.int32)], 1)
         # changed: the summed channel difference above min_contrast of the background's own
         # brightness (and a few grey levels, for a background near black); never off the table
-        self._threshold = np.where(table > 0, contrast_threshold(level, min_contrast), 255).astype(np.uint8)
+        self._threshold = np.where(self._table, contrast_threshold(level, self._min_contrast), 255).astype(np.uint8)
         # Each frame's noise is measured on the table's pixels (an even spread of ~150 000).
-        self._noise = NoiseProbe(raw, np.flatnonzero(table.ravel()))
-        self._expected_px = self._silhouette(workspace.grid_centre_xy)[1]
-        self._noise_px = 0.15 * self._expected_px  # smaller blobs are not worth a word
-        self._join = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _JOIN_PX + 1, 2 * _JOIN_PX + 1))
-        self._cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-        self._ring = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _RING_PX + 1, 2 * _RING_PX + 1))
+        self._noise = NoiseProbe(raw, self._table_pixels)
 
     # -- the camera model of the puck ------------------------------------------------------------
     def _silhouette(self, xy, radius: float | None = None) -> tuple[np.ndarray, float, np.ndarray]:

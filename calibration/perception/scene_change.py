@@ -9,7 +9,8 @@ a speckled table's speckle is in the background too), at least a few grey levels
 ``NOISE_MARGIN`` times the camera's noise as the frame shows it. The whole frame is searched, not
 only the table: an arm reaching in crosses the image's edge.
 
-* ``changed_px(image)``: the pixels that differ from the empty scene (the calibration's background).
+* ``changed_px(image)``: the pixels that differ from the empty scene (the calibration's background,
+  or the room as it is now: ``use_background``).
   The puck alone changes about a puck's area; a hand and arm in view many times that.
 * ``moved_px(before, after)``: the pixels that differ between two frames; none (or a camera's
   noise, which the threshold holds back) while the scene is still.
@@ -41,8 +42,15 @@ class SceneChange:
             raise ValueError(f"hand_min_px must be positive, got {hand_min_px!r}")
         self.shape = background.shape
         self.hand_min_px = float(hand_min_px)
+        self._min_contrast = float(min_contrast)
+        self.use_background(background)
+
+    def use_background(self, background: np.ndarray) -> None:
+        """Compare the frames from now on with ``background`` (the empty scene as it is now,
+        ``lfp_baxter.calibration.perception.room_model``)."""
+        _check(background, self.shape, "background")
         self._background = box_filtered(background)
-        self._threshold = contrast_threshold(self._background.sum(axis=2, dtype=np.float32), min_contrast)
+        self._threshold = contrast_threshold(self._background.sum(axis=2, dtype=np.float32), self._min_contrast)
         self._noise = NoiseProbe(background)  # over the whole frame, as the search
 
     def changed(self, image: np.ndarray) -> np.ndarray:

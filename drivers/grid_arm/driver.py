@@ -177,7 +177,8 @@ class GridArmDriver(RobotDriver):
             and frame.joint_state.names == state.names
         image = self.perception.robot_image(frame, early if same else None)
         return Observation(image=image, stamp=frame.stamp, joint_state=frame.joint_state,
-                           raw_image=frame.image.copy() if self.remove_arm else None)
+                           raw_image=frame.image.copy() if self.remove_arm else None,
+                           check=self.perception.view_check())
 
     def locate_puck(self):
         """Where the camera sees the puck now (``lfp_baxter.calibration.perception.puck_locator.PuckSighting``)."""
@@ -231,7 +232,7 @@ class GridArmDriver(RobotDriver):
         if self.perception is None:
             raise DriverError("this robot has no calibrated camera, so no background of its room "
                               "(run lfp calibrate and pass --calibration)")
-        return self.perception.background()
+        return self.perception.background()  # the room as it is now (its light followed)
 
     # -- grid actions --------------------------------------------------------------------------
     def _perform(self, action: Action) -> ActionOutcome:

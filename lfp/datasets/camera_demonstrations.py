@@ -26,6 +26,14 @@ movetopos-demo-train-02-x6y3, frame 1/9: put the puck on (6, 3) ...", "saw the p
 frame is seen (atomically: an interrupted recording leaves nothing of that episode, and the next
 run records it again from its start; episodes already written are kept).
 
+**The room's light as it was then.** A light that changes while the person demonstrates (a lamp
+switched on, the daylight fading) changes every frame's pixels, and the episode keeps one
+background of its room (the one its frames are mapped by for training, taken once the episode is
+done). The robot keeps its background current (``background()``: the room as it is now), so each
+kept frame is mapped from the room as it was when it was seen into the room as it is at the end,
+per pixel and channel (``into_room``: frame x background now / background then, what the camera
+sees being light times reflectance); a frame seen in the same room is kept as it is.
+
 The frames are the robot's images (``observe()``: its own arm removed, lens distortion undone) with
 the arm swung clear of the view (``clear_view``), which is what the simulation's demonstrator
 stores too; in the simulation they are the same pixels (``tests/integration/test_camera_demonstrations.py``).
@@ -47,7 +55,7 @@ from lfp_baxter.core.types import TableSighting
 from lfp_baxter.lfp.datasets.collect import CollectError
 from lfp_baxter.lfp.tasks.catalogue import EpisodeSpec, get_task
 
-__all__ = ["CameraDemonstrations", "WatchSettings", "rejection"]
+__all__ = ["CameraDemonstrations", "WatchSettings", "into_room", "rejection"]
 
 @dataclass(frozen=True)
 class WatchSettings:
@@ -110,6 +118,7 @@ class CameraDemonstrations:
         frames: list[np.ndarray] = []
         stamps: list[float] = []
         withdrawn: list[np.ndarray] = []
+        rooms: list[tuple[np.ndarray, np.ndarray]] = []  # each frame's room then (hand, withdrawn)
         back_to: Cell | None = None  # after a rejected move: the cell the puck must go back to
         head = f"episode {number}/{total} {spec.name}"
 
@@ -129,7 +138,7 @@ class CameraDemonstrations:
         if recorder is not None:
             recorder.begin_trajectory(f"demonstration {spec.name} from {spec.start}, watched by the camera")
         self.say(instruction())
-        for hand, away in self._moves(watcher, instruction, spec.name):
+        for (hand, hand_room), (away, away_room) in self._moves(watcher, instruction, spec.name):
             cell = away.puck_cell
             if cell is None:
                 self.say(f"{where()}: the hand is out of view but the puck is not seen on the grid "
@@ -164,41 +173,46 @@ class CameraDemonstrations:
             frames.append(hand.observation.image)
             stamps.append(hand.observation.stamp)
             withdrawn.append(away.observation.image)
+            rooms.append((hand_room, away_room))
             if recorder is not None:
                 recorder.next_step()
                 action = None if len(frames) == 1 else move_between(spec.cells[len(frames) - 2], cell)
                 recorder.log_episode_step(spec.name, len(frames) - 1, action, cell)
             if len(frames) == length:
                 self.say(f"{head}: done, {length} frames")
-                return frames, stamps, withdrawn
+                now = watcher.background()  # the room the episode keeps
+                return ([into_room(f, then, now) for f, (then, _) in zip(frames, rooms)], stamps,
+                        [into_room(f, then, now) for f, (_, then) in zip(withdrawn, rooms)])
             self.say(instruction())
         raise AssertionError("unreachable: the watch ends only by a timeout")
 
     def _moves(self, watcher: TableWatcher, instruction: Callable[[], str],
-               name: str) -> Iterator[tuple[TableSighting, TableSighting]]:
+               name: str) -> Iterator[tuple[tuple[TableSighting, np.ndarray], tuple[TableSighting, np.ndarray]]]:
         """Each time the hand has been withdrawn and the scene is still again: (the last still look
-        with the hand in view before, that look), for as long as the caller takes them."""
+        with the hand in view before, that look), each with the background as it was then (the
+        room's light), for as long as the caller takes them."""
         s = self.settings
         still = 0  # consecutive looks with nothing moved
-        last_hand: TableSighting | None = None
+        last_hand: tuple[TableSighting, np.ndarray] | None = None
         settled = True  # the hand-free still scene has been handled (or none was seen yet)
         progress = reminded = self.clock()
         while True:
             started = self.clock()
             sighting = watcher.watch_table()
+            room = watcher.background()  # the room as this look saw it (the same array while it stays)
             still = still + 1 if 0 <= sighting.moved_px <= s.still_px else 0
             is_still = still >= s.still_looks - 1
             if sighting.hand_in_view:
                 settled = False
                 if is_still:
-                    last_hand = sighting
+                    last_hand = (sighting, room)
             elif is_still and not settled:
                 settled = True
                 if last_hand is None:
                     self.say("the scene changed without a hand held still in it: hold the puck still a moment "
                              "before drawing your hand back")
                 else:
-                    pair, last_hand = (last_hand, sighting), None
+                    pair, last_hand = (last_hand, (sighting, room)), None
                     yield pair
                     progress = reminded = self.clock()
             now = self.clock()
@@ -211,6 +225,17 @@ class CameraDemonstrations:
             pause = s.look_period_s - (self.clock() - started)
             if pause > 0:
                 time.sleep(pause)
+
+
+def into_room(frame: np.ndarray, then: np.ndarray, now: np.ndarray) -> np.ndarray:
+    """``frame``, seen when the empty scene was ``then``, as the room ``now`` shows it: per pixel
+    and channel frame x now / then (H x W x 3 uint8 each); ``frame`` itself where the room is the same."""
+    if then is now or np.array_equal(then, now):
+        return frame
+    if not (frame.shape == then.shape == now.shape):
+        raise ValueError(f"a {frame.shape} frame with backgrounds {then.shape} then and {now.shape} now")
+    gain = now.astype(np.float32) / np.maximum(then, 1).astype(np.float32)
+    return np.clip(np.rint(frame * gain), 0, 255).astype(np.uint8)
 
 
 def _say(message: str) -> None:

@@ -24,6 +24,11 @@ A puck that is itself another colour than the training puck is a different matte
 background cannot show it. The training puck's colour is kept beside the room
 (``RoomReference.puck_colour``) and :mod:`lfp_baxter.lfp.observation.puck_colour` exchanges today's for it.
 
+The robot keeps its background current as the room's light changes during a run (its
+``background()`` is the room as it is now): :class:`FollowedRoom` keeps that source and remakes
+its :class:`RoomNormaliser` whenever the background changed, so each view is mapped by the room
+as it is then.
+
 Everything happens in the networks' view (``lfp_baxter.lfp.observation.grid_view.GridView``, 36 x 60): there each pixel is
 the mean of dozens of camera pixels, so one noisy background frame is a quiet reference.
 
@@ -37,7 +42,7 @@ from __future__ import annotations
 
 import io
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -182,3 +187,57 @@ class RoomNormaliser:
         return {"method": self.method, "gain_mean": float(self.gain.mean()),
                 "gain_min": float(self.gain.min()), "gain_max": float(self.gain.max()),
                 "offset_mean": float(self.offset.mean())}
+
+
+class FollowedRoom:
+    """A :class:`RoomNormaliser` into ``reference`` that follows today's room: before each view it
+    asks ``background`` (a callable, e.g. a robot's ``background``: the empty scene as it is now,
+    the camera's full image) and, where that changed, remakes the map from ``to_view`` of it (the
+    networks' view of a camera image). While the background stays the same array, nothing is
+    remade nor compared."""
+
+    def __init__(self, reference: RoomReference, background: Callable[[], np.ndarray],
+                 to_view: Callable[[np.ndarray], np.ndarray], method: str | None = None) -> None:
+        self.reference = reference
+        self.method = check_normalisation(method or reference.method)
+        self._source, self._to_view = background, to_view
+        self._seen: np.ndarray | None = None  # the background the map was made from
+        self._current: RoomNormaliser | None = None
+        self.remade = -1  # times the map was remade for a changed background
+        self.follow()
+
+    def follow(self) -> RoomNormaliser:
+        """The map for the room as it is now."""
+        background = self._source()
+        if self._seen is not None and (background is self._seen or np.array_equal(background, self._seen)):
+            self._seen = background
+            return self._current
+        self._current = self.reference.normaliser(self._to_view(background), self.method)
+        self._seen, self.remade = background, self.remade + 1
+        return self._current
+
+    @property
+    def gain(self) -> np.ndarray:
+        return self._current.gain
+
+    @property
+    def offset(self) -> np.ndarray:
+        return self._current.offset
+
+    @property
+    def identity(self) -> bool:
+        return self._current.identity
+
+    @property
+    def puck_colour(self) -> np.ndarray | None:
+        return self.reference.puck_colour
+
+    def __call__(self, view: np.ndarray) -> np.ndarray:
+        """One view (3, H, W) or many (N, 3, H, W), mapped by the room as it is now."""
+        return self.follow()(view)
+
+    def puck_recolour(self) -> PuckRecolour | None:
+        return self._current.puck_recolour()
+
+    def describe(self) -> dict:
+        return {**self._current.describe(), "followed": True, "remade": self.remade}

@@ -84,7 +84,7 @@ def room_normaliser(models: Path, driver, view, method: str | None = None):
     (:mod:`lfp_baxter.lfp.observation.room_light`), from the models' ``room.npz`` and the background the robot measured of its
     own room; None where nothing is to be done (``method`` "none", or None with models that have
     no room reference)."""
-    from lfp_baxter.lfp.observation.room_light import RoomError, RoomReference, check_normalisation
+    from lfp_baxter.lfp.observation.room_light import FollowedRoom, RoomError, RoomReference, check_normalisation
 
     reference = RoomReference.load(models)
     method = check_normalisation(method) if method is not None else (reference.method if reference else "none")
@@ -96,4 +96,5 @@ def room_normaliser(models: Path, driver, view, method: str | None = None):
     if (reference.background.shape[1], reference.background.shape[2]) != (view.height, view.width):
         raise RoomError(f"{models}/room.npz is for {reference.background.shape[1]}x{reference.background.shape[2]} "
                         f"views, the models take {view.height}x{view.width}")
-    return reference.normaliser(view(driver.background()), method)
+    # The robot's background is its room as it is now: the map follows it view by view.
+    return FollowedRoom(reference, driver.background, view, method)

@@ -1,0 +1,213 @@
+"""The empty table as the camera sees it now: the calibration's background kept current while
+the room's light changes during a run.
+
+Calibration measures the empty grid once (``CameraCalibration.background``); arm removal, the
+puck locator and the scene-change test compare every frame with it. A light that fades, a lamp
+switched on, a flicker or a passing shadow changes every pixel of the table the same way a
+lower or higher exposure would: light times reflectance. So the room is modelled as the
+calibration's background times a **light field**: a gain per RGB channel on a coarse grid of
+table blocks, smooth across the table (a lamp's light falls off slowly), fitted on each view.
+
+Each view is reduced ``REDUCTION`` times (area means: the camera's noise averages away), divided
+by the equally reduced calibration background, and the ratio's median taken per block and channel
+over the table's pixels that show the empty table: off the table, what the caller excludes (the
+arm's removed pixels), and what the background itself cannot measure (near black or saturated)
+do not count. A pixel whose ratio strays from the table's median by more than ``STRAY_SHARE``
+(the puck, a hand, an object put down), or then from the field fitted to the rest by more than
+``FIT_SHARE``, and its neighbours, show no table; each block's gain is the mean over the rest (a
+block with too little of it takes the table's). A view with too few blocks of table gives no update.
+
+The background changes only when a block's gain moved by more than ``FOLLOW_TOLERANCE`` since the
+background was last made: with no change in the room the background is the calibration's, pixel
+for pixel. It is made at full resolution only when asked for (``background``), once per change.
+
+Beyond what can be followed, the table too dark or too saturated in a view to measure its light,
+``update`` raises ``RoomChangedError`` naming it.
+
+What the model does not follow: a change of the table itself (an object left on it, a stain):
+that stays a difference from the background, which the locator's shape test judges.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from lfp_baxter.core.errors import RoomChangedError
+
+__all__ = ["BLOCK", "FOLLOW_TOLERANCE", "LARGE_CHANGE", "REDUCTION", "RoomModel", "RoomUpdate"]
+
+REDUCTION = 8  # the view is measured reduced this many times per side (80 x 60 for 640 x 480)
+BLOCK = 8  # reduced pixels per side of one block of the light field (64 camera pixels)
+FOLLOW_TOLERANCE = 0.01  # a block's gain must move by more than this share to change the background
+LARGE_CHANGE = 0.05  # a change of the background this large in one view is reported as a correction
+STRAY_SHARE = 0.35  # a pixel whose ratio strays this far from the table's median shows no table
+FIT_SHARE = 0.06  # ... or this far from the light field fitted to the rest
+MIN_BLOCK_SHARE = 0.25  # of a block's table pixels that must show the table for its gain to count
+MIN_TABLE_BLOCKS = 0.5  # of the table's blocks that must give a gain for the view to update the model
+DARKEST_LEVEL = 15.0  # summed grey levels (of 765): a table darker than this cannot be measured
+SATURATED = 250  # a channel this bright is (near) saturated: its ratio says nothing of the light
+MAX_SATURATED_SHARE = 0.5  # of the table's pixels saturated in a view: too bright to measure
+_MEASURABLE_LEVEL = 20  # a background channel below this (grey levels) is too dark to divide by
+
+
+@dataclass(frozen=True)
+class RoomUpdate:
+    """What one view told of the room: ``light`` (per RGB channel, the table's light now as a
+    share of calibration's: the median over its pixels), whether the background changed, and the
+    correction made when it changed by more than ``LARGE_CHANGE`` (None otherwise)."""
+
+    light: tuple[float, float, float]
+    changed: bool = False
+    correction: dict | None = None
+
+
+class RoomModel:
+    """The room of one camera: ``background`` (H x W x 3 uint8, the calibration's empty scene as
+    the camera's frames show it) and ``table`` (H x W bool, the table's pixels in those frames)."""
+
+    def __init__(self, background: np.ndarray, table: np.ndarray) -> None:
+        if not isinstance(background, np.ndarray) or background.dtype != np.uint8 or background.ndim != 3 \
+                or background.shape[2] != 3:
+            raise ValueError(f"the background must be an H x W x 3 uint8 image, got "
+                             f"{getattr(background, 'shape', type(background).__name__)}")
+        height, width = background.shape[:2]
+        if table.shape != (height, width):
+            raise ValueError(f"the table mask is {table.shape}, the background {height} x {width}")
+        self.shape = background.shape
+        self._small_size = (max(width // REDUCTION, 1), max(height // REDUCTION, 1))
+        self._calibration = background.copy()
+        self._calibration.flags.writeable = False
+        small = self._reduce(background).astype(np.float32)
+        # a reduced pixel counts only if all of it lies on the table (the table's edge mixes the floor)
+        on_table = cv2.resize(table.astype(np.float32), self._small_size, interpolation=cv2.INTER_AREA) >= 1.0
+        self._measurable = on_table[..., None] & (small >= _MEASURABLE_LEVEL) & (small < SATURATED)
+        self._table = on_table & self._measurable.any(axis=2)
+        if not self._table.any():
+            raise ValueError("no pixel of the table can be measured in the background (off the image, black or saturated)")
+        self._small = np.maximum(small, 1.0)
+        rows, cols = self._small_size[1], self._small_size[0]
+        self._blocks = (-(-rows // BLOCK), -(-cols // BLOCK))
+        self._pad = (self._blocks[0] * BLOCK - rows, self._blocks[1] * BLOCK - cols)
+        share = self._block_means(self._table.astype(np.float32))  # of each block on the table
+        self._block_table = share > 0  # blocks with any table pixel
+        self._block_size = np.maximum(share, 1e-6)
+        self._neighbours = np.ones((3, 3), np.uint8)
+        self._gain = np.ones((*self._blocks, 3), np.float32)  # the light field the background is made of
+        self._background = self._calibration
+        self._made = True  # is _background made from _gain?
+        self.version = 0  # counts the changes of the background
+        self.light: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    @property
+    def calibration_background(self) -> np.ndarray:
+        return self._calibration
+
+    @property
+    def background(self) -> np.ndarray:
+        """The empty scene now (H x W x 3 uint8, read-only): the calibration's background times
+        the light field; the same array until the model changes."""
+        if not self._made:
+            field = cv2.resize(self._gain, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR)
+            made = np.clip(np.rint(self._calibration * field), 0, 255).astype(np.uint8)
+            made.flags.writeable = False
+            self._background, self._made = made, True
+        return self._background
+
+    @property
+    def unchanged(self) -> bool:
+        """Is the background still the calibration's (no change of the light followed)?"""
+        return self.version == 0 or bool(np.all(self._gain == 1.0))
+
+    def update(self, image: np.ndarray, exclude: np.ndarray | None = None) -> RoomUpdate:
+        """Measure the light in ``image`` (a frame like the background's, the arm removed) on the
+        table pixels not in ``exclude`` (H x W bool: what shows no table, e.g. the arm's removed
+        pixels) and follow it. Raises ``RoomChangedError`` where the table is too dark or too
+        bright to measure."""
+        if not isinstance(image, np.ndarray) or image.shape != self.shape or image.dtype != np.uint8:
+            raise ValueError(f"expected a {self.shape} uint8 frame, got {getattr(image, 'shape', None)}")
+        small = self._reduce(image)
+        valid = self._table
+        if exclude is not None:
+            if exclude.shape != self.shape[:2]:
+                raise ValueError(f"the excluded pixels are {exclude.shape}, the frames {self.shape[:2]}")
+            covered = cv2.resize(exclude.view(np.uint8), self._small_size, interpolation=cv2.INTER_AREA) > 0
+            valid = valid & ~covered
+        if not valid.any():
+            return RoomUpdate(self.light)
+        seen = small[valid]
+        level = float(np.median(seen.astype(np.float32).sum(axis=1)))
+        if level < DARKEST_LEVEL:
+            raise RoomChangedError(f"the table is too dark to measure its light: {level:.0f} summed grey levels "
+                                   f"(at least {DARKEST_LEVEL:.0f} needed; {self._calibration_level():.0f} at "
+                                   f"calibration): recalibrate in more light")
+        saturated = float(np.mean(seen.max(axis=1) >= SATURATED))
+        if saturated > MAX_SATURATED_SHARE:
+            raise RoomChangedError(f"the table is too bright to measure its light: {saturated:.0%} of its pixels "
+                                   f"saturated (at most {MAX_SATURATED_SHARE:.0%}): recalibrate in less light "
+                                   f"or with a shorter exposure")
+        ratio = small.astype(np.float32) / self._small  # exactly 1 where nothing changed
+        usable = valid[..., None] & self._measurable & (small < SATURATED)
+        light = np.array([np.median(ratio[..., c][usable[..., c]]) if usable[..., c].any() else np.nan
+                          for c in range(3)], np.float32)
+        light = np.where(np.isfinite(light), light, np.nanmean(light) if np.isfinite(light).any() else 1.0)
+        self.light = tuple(float(v) for v in light)
+        gain = self._block_gains(ratio, usable, light)
+        if gain is None:
+            return RoomUpdate(self.light)
+        change = float(np.max(np.abs(gain - self._gain)))
+        if change <= FOLLOW_TOLERANCE:
+            return RoomUpdate(self.light)
+        self._gain, self._made = gain, False
+        self.version += 1
+        correction = {"kind": "light", "size": round(change, 4), "light": [round(v, 4) for v in self.light]} \
+            if change > LARGE_CHANGE else None
+        return RoomUpdate(self.light, True, correction)
+
+    def _block_gains(self, ratio: np.ndarray, usable: np.ndarray, light: np.ndarray) -> np.ndarray | None:
+        """The light field measured in a view (blocks x 3), or None with too little table in view.
+        Per block the mean ratio over the pixels that show the table: first those within
+        ``STRAY_SHARE`` of the table's median (the puck, a hand, an object stray further), then
+        those within ``FIT_SHARE`` of that first field (a grey puck's, a shadow's edge), each time
+        with their neighbours (a dark thing's edge mixes it with the table). A mean of what is
+        left has a median's robustness at a sum's cost."""
+        coarse = self._block_mean(ratio, usable & self._near(ratio, light, STRAY_SHARE))
+        if coarse is None:
+            return None
+        field = cv2.resize(coarse, self._small_size, interpolation=cv2.INTER_LINEAR)
+        fine = self._block_mean(ratio, usable & self._near(ratio, field, FIT_SHARE))
+        gain = coarse if fine is None else np.where(np.isfinite(fine), fine, coarse)
+        return cv2.GaussianBlur(gain.astype(np.float32), (3, 3), 0.8, borderType=cv2.BORDER_REPLICATE)
+
+    def _block_mean(self, ratio: np.ndarray, table: np.ndarray) -> np.ndarray | None:
+        """Per block and channel the mean ratio over ``table``; where a block shows too little
+        table, the mean over all of it; None with too few blocks of table."""
+        table = np.broadcast_to(table, ratio.shape).astype(np.float32)
+        shown = self._block_means(table)  # shares of each block
+        total = self._block_means(table * ratio)
+        good = shown >= MIN_BLOCK_SHARE * self._block_size[..., None]
+        if np.count_nonzero(good & self._block_table[..., None]) < MIN_TABLE_BLOCKS * 3 * np.count_nonzero(self._block_table):
+            return None
+        overall = total.sum(axis=(0, 1)) / np.maximum(shown.sum(axis=(0, 1)), 1e-6)
+        return np.where(good, total / np.maximum(shown, 1e-6), overall).astype(np.float32)
+
+    def _near(self, ratio: np.ndarray, expected: np.ndarray, share: float) -> np.ndarray:
+        """The pixels (reduced, H x W x 1) whose every channel's ratio lies within ``share`` of
+        ``expected``, and whose neighbours' do too."""
+        stray = (np.abs(ratio - expected) > share * expected).any(axis=2)
+        return (cv2.dilate(stray.view(np.uint8), self._neighbours) == 0)[..., None]
+
+    def _block_means(self, values: np.ndarray) -> np.ndarray:
+        """Per block the mean of ``values`` (reduced, float32), the padding beyond the image as 0."""
+        if any(self._pad):
+            values = cv2.copyMakeBorder(values, 0, self._pad[0], 0, self._pad[1], cv2.BORDER_CONSTANT, value=0)
+        means = cv2.resize(values, (self._blocks[1], self._blocks[0]), interpolation=cv2.INTER_AREA)
+        return means.reshape(*self._blocks, *values.shape[2:])
+
+    def _reduce(self, image: np.ndarray) -> np.ndarray:
+        return cv2.resize(image, self._small_size, interpolation=cv2.INTER_AREA)
+
+    def _calibration_level(self) -> float:
+        return float(np.median(self._small[self._table].sum(axis=1)))
