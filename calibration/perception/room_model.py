@@ -15,7 +15,7 @@ arm's removed pixels), and what the background itself cannot measure (near black
 do not count. A pixel whose ratio strays from the table's median by more than ``STRAY_SHARE``
 (the puck, a hand, an object put down), or then from the field fitted to the rest by more than
 ``FIT_SHARE``, and its neighbours, show no table; each block's gain is the mean over the rest (a
-block with too little of it takes the table's). A view with too few blocks of table gives no update.
+block with too little of it keeps its own, scaled as the table's light changed). A view with too few blocks of table gives no update.
 
 The background changes only when a block's gain moved by more than ``FOLLOW_TOLERANCE`` since the
 background was last made: with no change in the room the background is the calibration's, pixel
@@ -47,7 +47,7 @@ STRAY_SHARE = 0.35  # a pixel whose ratio strays this far from the table's media
 FIT_SHARE = 0.06  # ... or this far from the light field fitted to the rest
 MIN_BLOCK_SHARE = 0.25  # of a block's table pixels that must show the table for its gain to count
 MIN_TABLE_BLOCKS = 0.5  # of the table's blocks that must give a gain for the view to update the model
-DARKEST_LEVEL = 15.0  # summed grey levels (of 765): a table darker than this cannot be measured
+DARKEST_LEVEL = 24.0  # summed grey levels (of 765): darker, a grey level is over 1/8 of the table's light
 SATURATED = 250  # a channel this bright is (near) saturated: its ratio says nothing of the light
 MAX_SATURATED_SHARE = 0.5  # of the table's pixels saturated in a view: too bright to measure
 _MEASURABLE_LEVEL = 20  # a background channel below this (grey levels) is too dark to divide by
@@ -96,6 +96,7 @@ class RoomModel:
         self._block_size = np.maximum(share, 1e-6)
         self._neighbours = np.ones((3, 3), np.uint8)
         self._gain = np.ones((*self._blocks, 3), np.float32)  # the light field the background is made of
+        self._light_of_gain = np.ones(3, np.float32)  # the table's light when it was measured
         self._background = self._calibration
         self._made = True  # is _background made from _gain?
         self.version = 0  # counts the changes of the background
@@ -160,7 +161,7 @@ class RoomModel:
         change = float(np.max(np.abs(gain - self._gain)))
         if change <= FOLLOW_TOLERANCE:
             return RoomUpdate(self.light)
-        self._gain, self._made = gain, False
+        self._gain, self._light_of_gain, self._made = gain, light, False
         self.version += 1
         correction = {"kind": "light", "size": round(change, 4), "light": [round(v, 4) for v in self.light]} \
             if change > LARGE_CHANGE else None
@@ -173,25 +174,26 @@ class RoomModel:
         those within ``FIT_SHARE`` of that first field (a grey puck's, a shadow's edge), each time
         with their neighbours (a dark thing's edge mixes it with the table). A mean of what is
         left has a median's robustness at a sum's cost."""
-        coarse = self._block_mean(ratio, usable & self._near(ratio, light, STRAY_SHARE))
+        # a block showing too little table keeps its gain, scaled as the whole table's light changed
+        kept = self._gain * (light / self._light_of_gain)
+        coarse = self._block_mean(ratio, usable & self._near(ratio, light, STRAY_SHARE), kept)
         if coarse is None:
             return None
         field = cv2.resize(coarse, self._small_size, interpolation=cv2.INTER_LINEAR)
-        fine = self._block_mean(ratio, usable & self._near(ratio, field, FIT_SHARE))
-        gain = coarse if fine is None else np.where(np.isfinite(fine), fine, coarse)
+        fine = self._block_mean(ratio, usable & self._near(ratio, field, FIT_SHARE), coarse)
+        gain = coarse if fine is None else fine
         return cv2.GaussianBlur(gain.astype(np.float32), (3, 3), 0.8, borderType=cv2.BORDER_REPLICATE)
 
-    def _block_mean(self, ratio: np.ndarray, table: np.ndarray) -> np.ndarray | None:
-        """Per block and channel the mean ratio over ``table``; where a block shows too little
-        table, the mean over all of it; None with too few blocks of table."""
+    def _block_mean(self, ratio: np.ndarray, table: np.ndarray, fallback: np.ndarray) -> np.ndarray | None:
+        """Per block and channel the mean ratio over ``table``; ``fallback`` where a block shows
+        too little table; None with too few blocks of table."""
         table = np.broadcast_to(table, ratio.shape).astype(np.float32)
         shown = self._block_means(table)  # shares of each block
         total = self._block_means(table * ratio)
         good = shown >= MIN_BLOCK_SHARE * self._block_size[..., None]
         if np.count_nonzero(good & self._block_table[..., None]) < MIN_TABLE_BLOCKS * 3 * np.count_nonzero(self._block_table):
             return None
-        overall = total.sum(axis=(0, 1)) / np.maximum(shown.sum(axis=(0, 1)), 1e-6)
-        return np.where(good, total / np.maximum(shown, 1e-6), overall).astype(np.float32)
+        return np.where(good, total / np.maximum(shown, 1e-6), fallback).astype(np.float32)
 
     def _near(self, ratio: np.ndarray, expected: np.ndarray, share: float) -> np.ndarray:
         """The pixels (reduced, H x W x 1) whose every channel's ratio lies within ``share`` of

@@ -1,0 +1,122 @@
+"""The robot's perception follows the room's light (``lfp_baxter.drivers.grid_arm.perception``),
+on the simulation's renders: calibrated in the nominal room, then run in a room whose light
+changed after calibration."""
+
+import time
+
+import numpy as np
+import pytest
+
+from lfp_baxter.calibration.camera.table_view import undistort
+from lfp_baxter.core.errors import RoomChangedError
+from lfp_baxter.core.grid import Cell
+from lfp_baxter.drivers.grid_arm.perception import Perception
+from lfp_baxter.drivers.hardware import CameraFrame
+from lfp_baxter.drivers.registry import open_driver
+
+
+@pytest.fixture(scope="module")
+def calibration(tmp_path_factory):
+    """The nominal room's calibration, as `lfp calibrate` stores it, and the room's background."""
+    folder = tmp_path_factory.mktemp("calibration")
+    with open_driver("sim+kinematic") as driver:
+        driver.calibration.save(folder)
+        return folder, driver.background().copy()
+
+
+def _own_background(spec: str) -> np.ndarray:
+    """The background a driver of ``spec`` measures when it calibrates in its own room."""
+    with open_driver(spec) as driver:
+        return driver.background().copy()
+
+
+@pytest.mark.parametrize("light", [0.7, 1.25], ids=["faded to 70%", "a lamp on: 125%"])
+def test_a_light_changed_after_calibration_is_followed(calibration, light):
+    folder, nominal = calibration
+    spec = f"sim+kinematic+perturb=light={light}"
+    with open_driver(spec, calibration_dir=folder) as driver:
+        for cell in (Cell(5, 4), Cell(0, 0), Cell(12, 8)):
+            driver.reset_puck(cell)
+            observation = driver.observe()
+            np.testing.assert_allclose(observation.check.light, light, rtol=0.03)
+            sighting = driver.perception.locate(observation.image)
+            assert sighting.found and sighting.cell == cell, sighting.detail
+        # the first view followed a step of the light: a correction of about its size
+        assert driver.perception.room.version >= 1
+        background = driver.background().astype(float)
+    dimmed = _own_background(spec).astype(float)
+    assert np.abs(background - dimmed).mean() < 2.0  # grey levels; the calibration's is far off
+    assert np.abs(nominal - dimmed).mean() > 10.0
+
+
+def test_the_first_view_after_a_step_reports_the_correction(calibration):
+    folder, _ = calibration
+    with open_driver("sim+kinematic+perturb=light=0.7", calibration_dir=folder) as driver:
+        driver.reset_puck(Cell(3, 3))
+        first = driver.observe().check
+        (correction,) = first.corrections
+        assert correction["kind"] == "light" and correction["size"] == pytest.approx(0.3, abs=0.03)
+        driver.reset_puck(Cell(4, 3))
+        assert driver.observe().check.corrections == ()  # followed: nothing more to correct
+
+
+def test_with_no_change_in_the_room_images_and_sightings_are_as_calibrated(calibration):
+    folder, nominal = calibration
+    with open_driver("sim", calibration_dir=folder) as driver:  # the arm in view, removed
+        perception = driver.perception
+        calibrated = undistort(perception.calibration.info, perception.calibration.background)
+        for cell in (Cell(6, 4), Cell(10, 2)):
+            driver.reset_puck(cell)
+            frame = driver.hardware.camera_frame()
+            image = perception.robot_image(frame)
+            # today's pipeline: the arm filled from the calibration's background, lens undone
+            removed = perception.arm_remover(frame.image, frame.joint_state).image
+            assert np.array_equal(image, undistort(perception.calibration.info, removed))
+            assert perception.view_check().light == (1.0, 1.0, 1.0)
+            assert perception.locate(image).cell == cell
+        assert perception.room.version == 0
+        assert np.array_equal(driver.background(), calibrated) and np.array_equal(driver.background(), nominal)
+
+
+def test_a_dark_object_passing_over_the_table_is_neither_absorbed_nor_taken_for_the_puck(calibration):
+    folder, _ = calibration
+    with open_driver("sim+kinematic+perturb=light=0.7", calibration_dir=folder) as driver:
+        driver.reset_puck(Cell(2, 2))
+        perception = driver.perception
+        driver.observe()  # the step of the light followed
+        version, background = perception.room.version, driver.background().copy()
+        frame = driver.hardware.camera_frame()
+        for step in range(6):  # a dark box (a sleeve, a tool) 90 x 70 px, crossing the table
+            image = frame.image.copy()
+            u = 330 + 40 * step
+            image[200:270, u:u + 90] = (25, 22, 20)
+            seen = perception.robot_image(CameraFrame(image, frame.stamp, frame.joint_state))
+            sighting = perception.locate(seen)
+            assert sighting.found and sighting.cell == Cell(2, 2), sighting.detail
+        assert perception.room.version == version
+        assert np.array_equal(driver.background(), background)
+        # gone again: the puck alone, as before
+        assert perception.locate(perception.robot_image(frame)).cell == Cell(2, 2)
+
+
+@pytest.mark.parametrize("light, named", [(0.05, "too dark"), (3.0, "too bright")])
+def test_a_table_too_dark_or_bright_to_measure_is_named(calibration, light, named):
+    folder, _ = calibration
+    with open_driver(f"sim+kinematic+perturb=light={light}", calibration_dir=folder) as driver:
+        with pytest.raises(RoomChangedError, match=named):
+            driver.observe()
+
+
+def test_the_room_model_costs_little_per_view(calibration):
+    folder, _ = calibration
+    with open_driver("sim+kinematic+perturb=light=0.7", calibration_dir=folder) as driver:
+        driver.reset_puck(Cell(7, 5))
+        perception: Perception = driver.perception
+        image = driver.hardware.camera_frame().image
+        perception.room.update(image)
+        runs = 100
+        started = time.perf_counter()
+        for _ in range(runs):
+            perception.room.update(image)
+        per_view_ms = (time.perf_counter() - started) / runs * 1e3
+    assert per_view_ms < 4.0  # its budget is 1.5 ms; the slack is for a shared machine
