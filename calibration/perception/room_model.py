@@ -24,17 +24,20 @@ for pixel. It is made at full resolution only when asked for (``background``), o
 Beyond what can be followed, the table too dark or too saturated in a view to measure its light,
 ``update`` raises ``RoomChangedError`` naming it.
 
-What the model does not follow: a change of the table itself (an object left on it, a stain):
-that stays a difference from the background, which the locator's shape test judges.
+A change of the table itself that stays (an object left on it, or taken away) is taken into the
+background once it has lasted (``lasting_change``), except where the caller keeps it out (the
+puck's place): the background is then the calibration's with that change, times the light field.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from lfp_baxter.calibration.perception.lasting_change import LastingChange
 from lfp_baxter.core.errors import RoomChangedError
 
 __all__ = ["BLOCK", "FOLLOW_TOLERANCE", "LARGE_CHANGE", "REDUCTION", "RoomModel", "RoomUpdate"]
@@ -57,11 +60,13 @@ _MEASURABLE_LEVEL = 20  # a background channel below this (grey levels) is too d
 class RoomUpdate:
     """What one view told of the room: ``light`` (per RGB channel, the table's light now as a
     share of calibration's: the median over its pixels), whether the background changed, and the
-    correction made when it changed by more than ``LARGE_CHANGE`` (None otherwise)."""
+    corrections made: the light field's when it changed by more than ``LARGE_CHANGE`` ("light",
+    its largest change of a block's gain), a lasting change taken in ("background", the camera
+    pixels)."""
 
     light: tuple[float, float, float]
     changed: bool = False
-    correction: dict | None = None
+    corrections: tuple[dict, ...] = ()
 
 
 class RoomModel:
@@ -80,14 +85,14 @@ class RoomModel:
         self._small_size = (max(width // REDUCTION, 1), max(height // REDUCTION, 1))
         self._calibration = background.copy()
         self._calibration.flags.writeable = False
-        small = self._reduce(background).astype(np.float32)
         # a reduced pixel counts only if all of it lies on the table (the table's edge mixes the floor)
-        on_table = cv2.resize(table.astype(np.float32), self._small_size, interpolation=cv2.INTER_AREA) >= 1.0
-        self._measurable = on_table[..., None] & (small >= _MEASURABLE_LEVEL) & (small < SATURATED)
-        self._table = on_table & self._measurable.any(axis=2)
+        self._on_table = cv2.resize(table.astype(np.float32), self._small_size, interpolation=cv2.INTER_AREA) >= 1.0
+        self._use_base(self._calibration.astype(np.float32))
         if not self._table.any():
             raise ValueError("no pixel of the table can be measured in the background (off the image, black or saturated)")
-        self._small = np.maximum(small, 1.0)
+        self._lasting = LastingChange(self._small_size)
+        # the table's median brightness (summed grey levels) in the calibration's light
+        self._calibration_level = float(np.median(self._small[self._table].sum(axis=1)))
         rows, cols = self._small_size[1], self._small_size[0]
         self._blocks = (-(-rows // BLOCK), -(-cols // BLOCK))
         self._pad = (self._blocks[0] * BLOCK - rows, self._blocks[1] * BLOCK - cols)
@@ -98,7 +103,7 @@ class RoomModel:
         self._gain = np.ones((*self._blocks, 3), np.float32)  # the light field the background is made of
         self._light_of_gain = np.ones(3, np.float32)  # the table's light when it was measured
         self._background = self._calibration
-        self._made = True  # is _background made from _gain?
+        self._made = True  # is _background made from _base and _gain?
         self.version = 0  # counts the changes of the background
         self.light: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
@@ -108,27 +113,26 @@ class RoomModel:
 
     @property
     def background(self) -> np.ndarray:
-        """The empty scene now (H x W x 3 uint8, read-only): the calibration's background times
-        the light field; the same array until the model changes."""
+        """The empty scene now (H x W x 3 uint8, read-only): the calibration's background, with
+        the table's lasting changes taken in, times the light field; the same array until the
+        model changes."""
         if not self._made:
             field = cv2.resize(self._gain, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR)
-            made = np.clip(np.rint(self._calibration * field), 0, 255).astype(np.uint8)
+            made = np.clip(np.rint(self._base * field), 0, 255).astype(np.uint8)
             made.flags.writeable = False
             self._background, self._made = made, True
         return self._background
 
-    @property
-    def unchanged(self) -> bool:
-        """Is the background still the calibration's (no change of the light followed)?"""
-        return self.version == 0 or bool(np.all(self._gain == 1.0))
-
-    def update(self, image: np.ndarray, exclude: np.ndarray | None = None) -> RoomUpdate:
-        """Measure the light in ``image`` (a frame like the background's, the arm removed) on the
-        table pixels not in ``exclude`` (H x W bool: what shows no table, e.g. the arm's removed
-        pixels) and follow it. Raises ``RoomChangedError`` where the table is too dark or too
-        bright to measure."""
+    def update(self, image: np.ndarray, exclude: np.ndarray | None = None, keep: Sequence[tuple] = (),
+               stamp: float | None = None) -> RoomUpdate:
+        """Measure the light in ``image`` (a frame like the background's, the arm removed,
+        stamped ``stamp`` seconds) on the table pixels not in ``exclude`` (H x W bool: what shows
+        no table, e.g. the arm's removed pixels) and follow it; take the table's lasting changes
+        in, except within ``keep`` (circles ``(u, v, radius)`` in pixels: the puck's place).
+        Raises ``RoomChangedError`` where the table is too dark or too bright to measure."""
         if not isinstance(image, np.ndarray) or image.shape != self.shape or image.dtype != np.uint8:
             raise ValueError(f"expected a {self.shape} uint8 frame, got {getattr(image, 'shape', None)}")
+        version = self.version
         small = self._reduce(image)
         valid = self._table
         if exclude is not None:
@@ -138,34 +142,74 @@ class RoomModel:
             valid = valid & ~covered
         if not valid.any():
             return RoomUpdate(self.light)
-        seen = small[valid]
-        level = float(np.median(seen.astype(np.float32).sum(axis=1)))
-        if level < DARKEST_LEVEL:
-            raise RoomChangedError(f"the table is too dark to measure its light: {level:.0f} summed grey levels "
-                                   f"(at least {DARKEST_LEVEL:.0f} needed; {self._calibration_level():.0f} at "
-                                   f"calibration): recalibrate in more light")
-        saturated = float(np.mean(seen.max(axis=1) >= SATURATED))
+        bright = small.max(axis=2) >= SATURATED
+        saturated = np.count_nonzero(bright & valid) / np.count_nonzero(valid)
         if saturated > MAX_SATURATED_SHARE:
             raise RoomChangedError(f"the table is too bright to measure its light: {saturated:.0%} of its pixels "
                                    f"saturated (at most {MAX_SATURATED_SHARE:.0%}): recalibrate in less light "
                                    f"or with a shorter exposure")
         ratio = small.astype(np.float32) / self._small  # exactly 1 where nothing changed
-        usable = valid[..., None] & self._measurable & (small < SATURATED)
+        usable = (valid & ~bright)[..., None] & self._measurable
         light = np.array([np.median(ratio[..., c][usable[..., c]]) if usable[..., c].any() else np.nan
                           for c in range(3)], np.float32)
         light = np.where(np.isfinite(light), light, np.nanmean(light) if np.isfinite(light).any() else 1.0)
+        level = float(np.mean(light)) * self._calibration_level
+        if level < DARKEST_LEVEL:
+            raise RoomChangedError(f"the table is too dark to measure its light: {level:.0f} summed grey levels "
+                                   f"(at least {DARKEST_LEVEL:.0f} needed; {self._calibration_level:.0f} at "
+                                   f"calibration): recalibrate in more light")
         self.light = tuple(float(v) for v in light)
+        corrections = []
         gain = self._block_gains(ratio, usable, light)
-        if gain is None:
+        if gain is None:  # too little of the table in view to tell light from what covers it
             return RoomUpdate(self.light)
         change = float(np.max(np.abs(gain - self._gain)))
-        if change <= FOLLOW_TOLERANCE:
-            return RoomUpdate(self.light)
-        self._gain, self._light_of_gain, self._made = gain, light, False
+        if change > FOLLOW_TOLERANCE:
+            self._gain, self._light_of_gain = gain, light
+            self._changed()
+            if change > LARGE_CHANGE:
+                corrections.append({"kind": "light", "size": round(change, 4), "light": [round(v, 4) for v in self.light]})
+        # what stays different from the light-corrected background, away from what is excluded
+        field = cv2.resize(self._gain, self._small_size, interpolation=cv2.INTER_LINEAR)
+        differs = (np.abs(ratio - field) > FIT_SHARE * field).any(axis=2) & self._absorbable(valid, keep)
+        lasting = self._lasting.lasting(small, differs, stamp)
+        if lasting is not None:
+            corrections.append({"kind": "background", "size": self._take_in(image, lasting)})
+        return RoomUpdate(self.light, self.version != version, tuple(corrections))
+
+    def _changed(self) -> None:
         self.version += 1
-        correction = {"kind": "light", "size": round(change, 4), "light": [round(v, 4) for v in self.light]} \
-            if change > LARGE_CHANGE else None
-        return RoomUpdate(self.light, True, correction)
+        self._made = False
+
+    def _use_base(self, base: np.ndarray) -> None:
+        """Make ``base`` (H x W x 3 float32, in the calibration's light) what the views are measured against."""
+        self._base = base
+        # reduced as a frame is (from uint8): where a frame equals the background, their ratio is 1
+        small = self._reduce(np.clip(np.rint(base), 0, 255).astype(np.uint8)).astype(np.float32)
+        self._measurable = self._on_table[..., None] & (small >= _MEASURABLE_LEVEL) & (small < SATURATED)
+        self._table = self._on_table & self._measurable.any(axis=2)
+        self._small = np.maximum(small, 1.0)
+
+    def _absorbable(self, valid: np.ndarray, keep: Sequence[tuple]) -> np.ndarray:
+        """The reduced pixels a lasting change may be taken in at: ``valid`` and its neighbours
+        (an excluded region's edge mixes it in), none within the circles ``keep``."""
+        absorbable = cv2.erode(valid.view(np.uint8), self._neighbours)
+        for u, v, radius in keep:
+            cv2.circle(absorbable, (int(round(u / REDUCTION)), int(round(v / REDUCTION))),
+                       int(np.ceil(radius / REDUCTION)) + 1, 0, thickness=-1)
+        return absorbable > 0
+
+    def _take_in(self, image: np.ndarray, lasting: np.ndarray) -> int:
+        """Take ``image`` into the background (in the calibration's light) where ``lasting``
+        (reduced), and its neighbours, say; the camera pixels taken in."""
+        region = cv2.dilate(lasting.view(np.uint8), self._neighbours)
+        full = cv2.resize(region, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_NEAREST) > 0
+        field = cv2.resize(self._gain, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR)
+        base = self._base.copy()
+        base[full] = image[full] / np.maximum(field[full], 1e-3)
+        self._use_base(base)
+        self._changed()
+        return int(np.count_nonzero(full))
 
     def _block_gains(self, ratio: np.ndarray, usable: np.ndarray, light: np.ndarray) -> np.ndarray | None:
         """The light field measured in a view (blocks x 3), or None with too little table in view.
@@ -210,6 +254,3 @@ class RoomModel:
 
     def _reduce(self, image: np.ndarray) -> np.ndarray:
         return cv2.resize(image, self._small_size, interpolation=cv2.INTER_AREA)
-
-    def _calibration_level(self) -> float:
-        return float(np.median(self._small[self._table].sum(axis=1)))

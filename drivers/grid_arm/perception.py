@@ -51,6 +51,9 @@ class Perception:
         self._room_update = RoomUpdate(self.room.light)  # what the last new frame told of the room
         self._located_version = self._changes_version = 0  # the room's version the locator, scene change use
         self._undistorted: tuple[int, np.ndarray] | None = None  # (room version, background())
+        self._puck_places: tuple[tuple[float, float, float], ...] = ()  # where the room keeps its changes out
+        # around a puck seen: twice its size (u, v, radius in the camera's frames)
+        self._puck_radius_px = 2.0 * np.sqrt(self.locator.puck_px / np.pi)
 
     def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None) -> np.ndarray:
         """The frame with the arm removed and lens distortion undone (H x W x 3 uint8). A frame
@@ -64,7 +67,7 @@ class Perception:
             image = self.arm_remover(frame.image, frame.joint_state, mask).image
         else:
             image = frame.image
-        self._room_update = self.room.update(image, mask)
+        self._room_update = self.room.update(image, mask, self._puck_places, frame.stamp)
         if self._room_update.changed and self.remove_arm:  # the arm's pixels filled from the room as it is now
             self.arm_remover.use_background(self.room.background)
             image = self.arm_remover(frame.image, frame.joint_state, mask).image
@@ -89,16 +92,21 @@ class Perception:
         return mask
 
     def view_check(self) -> ViewCheck:
-        """What the last new frame told of the room: its light, and the correction made (if large)."""
-        correction = self._room_update.correction
-        return ViewCheck(light=self._room_update.light, corrections=() if correction is None else (correction,))
+        """What the last new frame told of the room: its light, and the corrections made."""
+        return ViewCheck(light=self._room_update.light, corrections=self._room_update.corrections)
 
     def locate(self, image: np.ndarray) -> PuckSighting:
         """Where the puck lies in a robot image, against the empty scene as it is now."""
         if self._located_version != self.room.version:
             self.locator.use_background(self.background())
             self._located_version = self.room.version
-        return self.locator.locate(image)
+        sighting = self.locator.locate(image)
+        places = [sighting.position_xy] if sighting.found else list(sighting.candidates)
+        if places:  # the puck stays put for long: its place is never taken into the room's background
+            top = self.locator.top_z
+            uv = project(self.calibration.info, self.calibration.pose, [(x, y, top) for x, y in places])
+            self._puck_places = tuple((float(u), float(v), self._puck_radius_px) for u, v in uv)
+        return sighting
 
     def puck_visible(self, cell: Cell, joint_state: JointState, arm_joints, arm_q: np.ndarray) -> bool:
         """Does the robot model, posed at ``arm_q``, leave a puck in ``cell`` (nearly) all in view?"""

@@ -254,3 +254,18 @@ def test_a_noisy_camera_over_a_dark_table_sees_one_puck_not_noise(monkeypatch):
         assert not all(locator.locate(image).found for image in frames)
     clean = PuckLocator(driver.calibration, driver.workspace)
     assert clean.noise_floor(undistort(driver.calibration.info, driver.calibration.background)) == 0.0
+
+
+def test_a_dimmed_room_is_seen_against_the_background_it_is_given(sim):
+    """Today's background (the room as it is now, ``use_background``): the puck in a room at 70 %
+    of the calibration's light is found against it; against the calibration's, the whole table differs."""
+    locator = PuckLocator(sim.calibration, sim.workspace)
+    sim.move_puck_by_hand(sim.workspace.cell_centre_xy(Cell(5, 4)))
+    dimmed = np.rint(sim.observe().image * 0.7).astype(np.uint8)
+    assert not locator.locate(dimmed).found
+    empty = undistort(sim.calibration.info, sim.calibration.background)
+    locator.use_background(np.rint(empty * 0.7).astype(np.uint8))
+    sighting = locator.locate(dimmed)
+    assert sighting.found and sighting.cell == Cell(5, 4)
+    with pytest.raises(ValueError, match="background"):
+        locator.use_background(empty[:100])

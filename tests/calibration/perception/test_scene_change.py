@@ -77,3 +77,16 @@ def test_images_of_another_size_or_kind_are_refused():
         change.changed_px(np.zeros((480, 640), np.uint8))
     with pytest.raises(ValueError, match="hand_min_px must be positive"):
         SceneChange(_table(), hand_min_px=0)
+
+
+def test_the_background_it_is_given_is_what_it_compares_with():
+    background = _table()
+    change = SceneChange(background, hand_min_px=3 * PUCK_PX)
+    dimmed = _lit(background, 0.7)
+    change.use_background(dimmed)
+    assert change.changed_px(dimmed) == 0
+    puck = _with_puck(dimmed)
+    assert 0.8 * PUCK_PX < change.changed_px(puck) < 1.3 * PUCK_PX and not change.hand_in_view(puck)
+    assert change.hand_in_view(_with_hand(puck))
+    with pytest.raises(ValueError, match="background"):
+        change.use_background(background[:100])
