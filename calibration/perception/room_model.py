@@ -13,9 +13,9 @@ by the equally reduced calibration background, and the ratio's median taken per 
 over the table's pixels that show the empty table: off the table, what the caller excludes (the
 arm's removed pixels), and what the background itself cannot measure (near black or saturated)
 do not count. A pixel whose ratio strays from the table's median by more than ``STRAY_SHARE``
-(the puck, a hand, an object put down), or then from the field fitted to the rest by more than
-``FIT_SHARE``, and its neighbours, show no table; each block's gain is the mean over the rest (a
-block with too little of it keeps its own, scaled as the table's light changed). A view with too few blocks of table gives no update.
+(the puck, a hand, an object put down), and its neighbours, show no table; each block's gain is
+the median over the rest (a block with too little of it keeps its own, scaled as the table's
+light changed). A view with too few blocks of table gives no update.
 
 The background changes only when a block's gain moved by more than ``FOLLOW_TOLERANCE`` since the
 background was last made: with no change in the room the background is the calibration's, pixel
@@ -44,11 +44,11 @@ __all__ = ["BLOCK", "FOLLOW_TOLERANCE", "LARGE_CHANGE", "REDUCTION", "RoomModel"
 
 REDUCTION = 8  # the view is measured reduced this many times per side (80 x 60 for 640 x 480)
 BLOCK = 8  # reduced pixels per side of one block of the light field (64 camera pixels)
-FOLLOW_TOLERANCE = 0.01  # a block's gain must move by more than this share to change the background
+FOLLOW_TOLERANCE = 0.02  # a block's gain must move by more than this share to change the background
 LARGE_CHANGE = 0.05  # a change of the background this large in one view is reported as a correction
 STRAY_SHARE = 0.35  # a pixel whose ratio strays this far from the table's median shows no table
-FIT_SHARE = 0.06  # ... or this far from the light field fitted to the rest
-MIN_BLOCK_SHARE = 0.25  # of a block's table pixels that must show the table for its gain to count
+FIT_SHARE = 0.06  # a pixel this far from the light field differs from the table (a lasting change?)
+MIN_BLOCK_SHARE = 0.5  # of a block's table pixels that must show the table for its gain to count
 MIN_TABLE_BLOCKS = 0.5  # of the table's blocks that must give a gain for the view to update the model
 DARKEST_LEVEL = 24.0  # summed grey levels (of 765): darker, a grey level is over 1/8 of the table's light
 SATURATED = 250  # a channel this bright is (near) saturated: its ratio says nothing of the light
@@ -71,9 +71,11 @@ class RoomUpdate:
 
 class RoomModel:
     """The room of one camera: ``background`` (H x W x 3 uint8, the calibration's empty scene as
-    the camera's frames show it) and ``table`` (H x W bool, the table's pixels in those frames)."""
+    the camera's frames show it) and ``table`` (H x W bool, the table's pixels in those frames).
+    A lasting change of the table covering fewer than ``least_lasting_px`` camera pixels is never
+    taken in (a few pucks' area: a puck whose place nobody told is never taken for the table)."""
 
-    def __init__(self, background: np.ndarray, table: np.ndarray) -> None:
+    def __init__(self, background: np.ndarray, table: np.ndarray, least_lasting_px: float = 0.0) -> None:
         if not isinstance(background, np.ndarray) or background.dtype != np.uint8 or background.ndim != 3 \
                 or background.shape[2] != 3:
             raise ValueError(f"the background must be an H x W x 3 uint8 image, got "
@@ -91,6 +93,7 @@ class RoomModel:
         if not self._table.any():
             raise ValueError("no pixel of the table can be measured in the background (off the image, black or saturated)")
         self._lasting = LastingChange(self._small_size)
+        self._least_lasting = float(least_lasting_px) / REDUCTION ** 2  # reduced pixels
         # the table's median brightness (summed grey levels) in the calibration's light
         self._calibration_level = float(np.median(self._small[self._table].sum(axis=1)))
         rows, cols = self._small_size[1], self._small_size[0]
@@ -172,7 +175,7 @@ class RoomModel:
         # what stays different from the light-corrected background, away from what is excluded
         field = cv2.resize(self._gain, self._small_size, interpolation=cv2.INTER_LINEAR)
         differs = (np.abs(ratio - field) > FIT_SHARE * field).any(axis=2) & self._absorbable(valid, keep)
-        lasting = self._lasting.lasting(small, differs, stamp)
+        lasting = self._large_enough(self._lasting.lasting(small, differs, stamp))
         if lasting is not None:
             corrections.append({"kind": "background", "size": self._take_in(image, lasting)})
         return RoomUpdate(self.light, self.version != version, tuple(corrections))
@@ -199,6 +202,15 @@ class RoomModel:
                        int(np.ceil(radius / REDUCTION)) + 1, 0, thickness=-1)
         return absorbable > 0
 
+    def _large_enough(self, lasting: np.ndarray | None) -> np.ndarray | None:
+        """``lasting`` without its regions (8-connected) smaller than ``least_lasting_px``; None if none is left."""
+        if lasting is None or not self._least_lasting:
+            return lasting
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(lasting.view(np.uint8), connectivity=8)
+        large = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= self._least_lasting) + 1
+        kept = np.isin(labels, large)
+        return kept if kept.any() else None
+
     def _take_in(self, image: np.ndarray, lasting: np.ndarray) -> int:
         """Take ``image`` into the background (in the calibration's light) where ``lasting``
         (reduced), and its neighbours, say; the camera pixels taken in."""
@@ -212,32 +224,37 @@ class RoomModel:
         return int(np.count_nonzero(full))
 
     def _block_gains(self, ratio: np.ndarray, usable: np.ndarray, light: np.ndarray) -> np.ndarray | None:
-        """The light field measured in a view (blocks x 3), or None with too little table in view.
-        Per block the mean ratio over the pixels that show the table: first those within
-        ``STRAY_SHARE`` of the table's median (the puck, a hand, an object stray further), then
-        those within ``FIT_SHARE`` of that first field (a grey puck's, a shadow's edge), each time
-        with their neighbours (a dark thing's edge mixes it with the table). A mean of what is
-        left has a median's robustness at a sum's cost."""
+        """The light field measured in a view (blocks x 3), or None with too little table in view:
+        per block and channel the median ratio over the pixels within ``STRAY_SHARE`` of the
+        table's median, and whose neighbours are (the puck, a hand, an object stray further, and
+        their edges mix them with the table); the median ignores what of them is left (a hand's
+        shaded side can match the table's colour) while it covers less than half of the rest."""
         # a block showing too little table keeps its gain, scaled as the whole table's light changed
         kept = self._gain * (light / self._light_of_gain)
-        coarse = self._block_mean(ratio, usable & self._near(ratio, light, STRAY_SHARE), kept)
-        if coarse is None:
+        gain = self._block_median(ratio, usable & self._near(ratio, light, STRAY_SHARE), kept)
+        if gain is None:
             return None
-        field = cv2.resize(coarse, self._small_size, interpolation=cv2.INTER_LINEAR)
-        fine = self._block_mean(ratio, usable & self._near(ratio, field, FIT_SHARE), coarse)
-        gain = coarse if fine is None else fine
-        return cv2.GaussianBlur(gain.astype(np.float32), (3, 3), 0.8, borderType=cv2.BORDER_REPLICATE)
+        return cv2.GaussianBlur(gain, (3, 3), 0.8, borderType=cv2.BORDER_REPLICATE)
 
-    def _block_mean(self, ratio: np.ndarray, table: np.ndarray, fallback: np.ndarray) -> np.ndarray | None:
-        """Per block and channel the mean ratio over ``table``; ``fallback`` where a block shows
+    def _block_median(self, ratio: np.ndarray, table: np.ndarray, fallback: np.ndarray) -> np.ndarray | None:
+        """Per block and channel the median ratio over ``table``; ``fallback`` where a block shows
         too little table; None with too few blocks of table."""
-        table = np.broadcast_to(table, ratio.shape).astype(np.float32)
-        shown = self._block_means(table)  # shares of each block
-        total = self._block_means(table * ratio)
-        good = shown >= MIN_BLOCK_SHARE * self._block_size[..., None]
+        values = np.where(table, ratio, np.inf).astype(np.float32)  # left out: sorted past the rest
+        if any(self._pad):
+            values = cv2.copyMakeBorder(values, 0, self._pad[0], 0, self._pad[1], cv2.BORDER_CONSTANT,
+                                        value=(np.inf,) * 3)
+        by, bx = self._blocks
+        blocks = np.sort(values.reshape(by, BLOCK, bx, BLOCK, 3).transpose(0, 2, 4, 1, 3)
+                         .reshape(by, bx, 3, BLOCK * BLOCK), axis=-1)
+        shown = np.isfinite(blocks).sum(axis=-1)
+        lower = np.take_along_axis(blocks, np.maximum((shown - 1) // 2, 0)[..., None], -1)[..., 0]
+        upper = np.take_along_axis(blocks, (shown // 2)[..., None], -1)[..., 0]
+        good = shown >= MIN_BLOCK_SHARE * (BLOCK * BLOCK) * self._block_size[..., None]
         if np.count_nonzero(good & self._block_table[..., None]) < MIN_TABLE_BLOCKS * 3 * np.count_nonzero(self._block_table):
             return None
-        return np.where(good, total / np.maximum(shown, 1e-6), fallback).astype(np.float32)
+        with np.errstate(invalid="ignore"):  # inf - inf in blocks showing nothing (not good)
+            median = 0.5 * (lower + upper)
+        return np.where(good, median, fallback).astype(np.float32)
 
     def _near(self, ratio: np.ndarray, expected: np.ndarray, share: float) -> np.ndarray:
         """The pixels (reduced, H x W x 1) whose every channel's ratio lies within ``share`` of

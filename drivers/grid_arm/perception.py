@@ -29,7 +29,9 @@ from lfp_baxter.core.grid import Cell
 from lfp_baxter.core.types import JointState, ViewCheck
 from lfp_baxter.drivers.hardware import CameraFrame
 
-__all__ = ["Perception"]
+__all__ = ["LASTING_PUCKS", "Perception"]
+
+LASTING_PUCKS = 3.0  # a lasting change of the table smaller than this many pucks is never taken in
 
 
 class Perception:
@@ -47,7 +49,8 @@ class Perception:
         self._last: tuple[object, np.ndarray] | None = None  # (frame key, robot image)
         self._last_mask: tuple | None = None  # (joint names, positions, mask)
         self._scene_change: SceneChange | None = None
-        self.room = RoomModel(calibration.background, table_in_frames(calibration, workspace))
+        self.room = RoomModel(calibration.background, table_in_frames(calibration, workspace),
+                              least_lasting_px=LASTING_PUCKS * self.locator.puck_px)
         self._room_update = RoomUpdate(self.room.light)  # what the last new frame told of the room
         self._located_version = self._changes_version = 0  # the room's version the locator, scene change use
         self._undistorted: tuple[int, np.ndarray] | None = None  # (room version, background())

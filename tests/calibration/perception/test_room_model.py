@@ -153,3 +153,11 @@ def test_bad_input_is_refused(model):
         model.update(BACKGROUND[:100])
     with pytest.raises(ValueError, match="excluded"):
         model.update(BACKGROUND, exclude=np.zeros((10, 10), bool))
+
+
+def test_a_lasting_change_smaller_than_asked_is_never_taken_in():
+    model = RoomModel(BACKGROUND, _table_mask(), least_lasting_px=3 * np.pi * PUCK[1] ** 2)
+    frame = _with_puck(BACKGROUND)  # a puck whose place nobody told the model
+    for i in range(3 * LASTING_VIEWS):
+        assert model.update(frame, stamp=2.0 * i).corrections == ()
+    assert model.version == 0
