@@ -14,7 +14,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["MIN_LEVELS", "NOISE_MARGIN", "NoiseProbe", "box_filtered", "changed", "check_min_contrast",
+__all__ = ["MIN_LEVELS", "NOISE_MARGIN", "NoiseProbe", "box_filtered", "changed", "channel_sum", "check_min_contrast",
            "contrast_threshold"]
 
 MIN_LEVELS = 8  # summed grey levels: the least difference that counts, however dark the background
@@ -26,6 +26,13 @@ _MAD_TO_SIGMA = 1.4826  # a normal distribution's sigma per median absolute devi
 def box_filtered(image: np.ndarray) -> np.ndarray:
     """``image`` box-filtered 3 x 3, as every difference here compares it."""
     return cv2.blur(image, (3, 3))
+
+
+def channel_sum(image: np.ndarray) -> np.ndarray:
+    """Per pixel, ``image``'s channels summed (H x W float32): its brightness, 0..765 for uint8.
+    (numpy's sum over a last axis of three is several times slower, and this is made at every
+    change of the room's background.)"""
+    return cv2.transform(image.astype(np.float32), np.ones((1, 3), np.float32))
 
 
 def check_min_contrast(min_contrast: float) -> None:

@@ -38,7 +38,8 @@ class LastingChange:
         previous, self._previous = self._previous, small
         if previous is None:
             return None
-        steady = differs & (cv2.absdiff(small, previous).max(axis=2) <= STEADY_LEVELS)
+        moved = cv2.absdiff(small, previous)
+        steady = differs & (np.maximum(np.maximum(moved[..., 0], moved[..., 1]), moved[..., 2]) <= STEADY_LEVELS)
         started = steady & (self._views == 0)
         self._views = np.where(steady, self._views + 1, 0)
         if stamp is not None:

@@ -82,7 +82,7 @@ from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration
 from lfp_baxter.calibration.camera.camera_info import CameraInfo
 from lfp_baxter.calibration.camera.camera_pose import project
 from lfp_baxter.calibration.perception.background_difference import (
-    NoiseProbe, box_filtered, changed, check_min_contrast, contrast_threshold)
+    NoiseProbe, box_filtered, changed, channel_sum, check_min_contrast, contrast_threshold)
 from lfp_baxter.calibration.camera.table_view import table_homography, undistort
 from lfp_baxter.core.grid import Cell
 
@@ -203,8 +203,8 @@ class PuckLocator:
         background = box_filtered(raw)
         self._background = background
         self._raw_background = raw.astype(np.float32)
-        self._raw_inv_level = 1.0 / np.maximum(raw.sum(axis=2, dtype=np.float32), 1.0)
-        level = background.sum(axis=2, dtype=np.float32)  # the background's brightness, 0..765
+        self._raw_inv_level = 1.0 / np.maximum(channel_sum(raw), 1.0)
+        level = channel_sum(background)  # the background's brightness, 0..765
         self._inv_level = 1.0 / np.maximum(level, 1.0)
         # changed: the summed channel difference above min_contrast of the background's own
         # brightness (and a few grey levels, for a background near black); never off the table

@@ -40,7 +40,7 @@ import numpy as np
 from lfp_baxter.calibration.perception.lasting_change import LastingChange
 from lfp_baxter.core.errors import RoomChangedError
 
-__all__ = ["BLOCK", "FOLLOW_TOLERANCE", "LARGE_CHANGE", "REDUCTION", "RoomModel", "RoomUpdate"]
+__all__ = ["BLOCK", "channel_max", "FOLLOW_TOLERANCE", "LARGE_CHANGE", "REDUCTION", "RoomModel", "RoomUpdate"]
 
 REDUCTION = 8  # the view is measured reduced this many times per side (80 x 60 for 640 x 480)
 BLOCK = 8  # reduced pixels per side of one block of the light field (64 camera pixels)
@@ -67,6 +67,12 @@ class RoomUpdate:
     light: tuple[float, float, float]
     changed: bool = False
     corrections: tuple[dict, ...] = ()
+
+
+def channel_max(image: np.ndarray) -> np.ndarray:
+    """Per pixel the largest of ``image``'s three channels (numpy's max over a last axis of
+    three is several times slower)."""
+    return np.maximum(np.maximum(image[..., 0], image[..., 1]), image[..., 2])
 
 
 class RoomModel:
@@ -145,7 +151,7 @@ class RoomModel:
             valid = valid & ~covered
         if not valid.any():
             return RoomUpdate(self.light)
-        bright = small.max(axis=2) >= SATURATED
+        bright = channel_max(small) >= SATURATED
         saturated = np.count_nonzero(bright & valid) / np.count_nonzero(valid)
         if saturated > MAX_SATURATED_SHARE:
             raise RoomChangedError(f"the table is too bright to measure its light: {saturated:.0%} of its pixels "
@@ -174,7 +180,8 @@ class RoomModel:
                 corrections.append({"kind": "light", "size": round(change, 4), "light": [round(v, 4) for v in self.light]})
         # what stays different from the light-corrected background, away from what is excluded
         field = cv2.resize(self._gain, self._small_size, interpolation=cv2.INTER_LINEAR)
-        differs = (np.abs(ratio - field) > FIT_SHARE * field).any(axis=2) & self._absorbable(valid, keep)
+        differs = channel_max(np.abs(ratio - field) - FIT_SHARE * field) > 0
+        differs &= self._absorbable(valid, keep)
         lasting = self._large_enough(self._lasting.lasting(small, differs, stamp))
         if lasting is not None:
             corrections.append({"kind": "background", "size": self._take_in(image, lasting)})
@@ -259,7 +266,7 @@ class RoomModel:
     def _near(self, ratio: np.ndarray, expected: np.ndarray, share: float) -> np.ndarray:
         """The pixels (reduced, H x W x 1) whose every channel's ratio lies within ``share`` of
         ``expected``, and whose neighbours' do too."""
-        stray = (np.abs(ratio - expected) > share * expected).any(axis=2)
+        stray = channel_max(np.abs(ratio - expected) - share * expected) > 0
         return (cv2.dilate(stray.view(np.uint8), self._neighbours) == 0)[..., None]
 
     def _block_means(self, values: np.ndarray) -> np.ndarray:

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from lfp_baxter.calibration.perception.background_difference import (
-    NoiseProbe, box_filtered, changed, check_min_contrast, contrast_threshold)
+    NoiseProbe, box_filtered, changed, channel_sum, check_min_contrast, contrast_threshold)
 
 __all__ = ["HAND_PUCKS", "SceneChange"]
 
@@ -50,7 +50,7 @@ class SceneChange:
         ``lfp_baxter.calibration.perception.room_model``)."""
         _check(background, self.shape, "background")
         self._background = box_filtered(background)
-        self._threshold = contrast_threshold(self._background.sum(axis=2, dtype=np.float32), self._min_contrast)
+        self._threshold = contrast_threshold(channel_sum(self._background), self._min_contrast)
         self._noise = NoiseProbe(background)  # over the whole frame, as the search
 
     def changed(self, image: np.ndarray) -> np.ndarray:

@@ -63,7 +63,8 @@ class Perception:
         whose key equals the last one's shows the same scene: its image is reused (removal is the
         costly step, and the driver often looks twice at an unchanged scene). ``mask``: the
         robot's mask at the frame's joint state (``arm_mask``), if the caller made it already."""
-        if self.is_cached(frame):
+        if self.is_cached(frame):  # the same scene: nothing more corrected since
+            self._room_update = RoomUpdate(self._room_update.light)
             return self._last[1].copy()
         if self.remove_arm:
             mask = self.arm_mask(frame.joint_state) if mask is None else mask

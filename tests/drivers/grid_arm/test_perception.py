@@ -56,6 +56,8 @@ def test_the_first_view_after_a_step_reports_the_correction(calibration):
         first = driver.observe().check
         (correction,) = first.corrections
         assert correction["kind"] == "light" and correction["size"] == pytest.approx(0.3, abs=0.03)
+        again = driver.observe().check  # the same scene looked at again: corrected once, not twice
+        assert again.corrections == () and again.light == first.light
         driver.reset_puck(Cell(4, 3))
         assert driver.observe().check.corrections == ()  # followed: nothing more to correct
 
