@@ -147,8 +147,9 @@ class RoomModel:
         if exclude is not None:
             if exclude.shape != self.shape[:2]:
                 raise ValueError(f"the excluded pixels are {exclude.shape}, the frames {self.shape[:2]}")
-            covered = cv2.resize(exclude.view(np.uint8), self._small_size, interpolation=cv2.INTER_AREA) > 0
-            valid = valid & ~covered
+            covered = cv2.resize(exclude.view(np.uint8), self._small_size, interpolation=cv2.INTER_AREA)
+            # (the reduced pixels at least half excluded, and their neighbours: those less so)
+            valid = valid & (cv2.dilate(covered, self._neighbours) == 0)
         if not valid.any():
             return RoomUpdate(self.light)
         bright = channel_max(small) >= SATURATED
