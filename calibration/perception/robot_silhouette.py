@@ -12,6 +12,7 @@ robot geometry wholly below the table top is masked only where the table does no
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -67,7 +68,7 @@ class RobotSilhouette:
     def __init__(self, info: CameraInfo, pose: CameraPose, table_top: np.ndarray | None = None) -> None:
         """``table_top``: the table top's four corners (4 x 3, base frame, in order around it),
         if a table hides the robot's lower parts (``lfp_baxter.robots.workspace.Workspace.table_top_corners``)."""
-        self.info, self.pose = info, pose
+        self.info = info
         self.model = baxter.load_pinocchio_model()
         self._data = self.model.createData()
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
@@ -87,18 +88,35 @@ class RobotSilhouette:
             normals = np.cross(b - a, c - a)
             offsets = np.einsum("ij,ij->i", normals, a)
             self._parts.append(_Part(frame, vertices, faces, normals, offsets, corners, static))
-        # Base frame -> optical frame, applied to every posed vertex.
-        self._rotation = pose.rotation_base_from_optical.T
-        self._translation = -self._rotation @ pose.position
-        self._rvec = np.zeros(3)
-        self._table_z, self._table_mask = None, None
+        self._table_top = None
         if table_top is not None:
             corners = np.asarray(table_top, dtype=float)
             if corners.shape != (4, 3) or not np.all(np.isfinite(corners)):
                 raise ValueError(f"table_top must be 4 finite base-frame corners (4 x 3), got shape {corners.shape}")
+            self._table_top = corners
+        self._rvec = np.zeros(3)
+        self._place_camera(pose)
+
+    def with_pose(self, pose: CameraPose) -> RobotSilhouette:
+        """The same robot model seen from a camera at ``pose`` (the model's geometry shared, not loaded again)."""
+        moved = copy.copy(self)
+        moved._data = self.model.createData()  # forward kinematics' scratch: one per silhouette
+        moved._place_camera(pose)
+        return moved
+
+    def _place_camera(self, pose: CameraPose) -> None:
+        """Everything that follows from the camera's pose: the transform into its optical frame,
+        the table's outline and the parts fixed to the base, drawn once."""
+        self.pose = pose
+        # Base frame -> optical frame, applied to every posed vertex.
+        self._rotation = pose.rotation_base_from_optical.T
+        self._translation = -self._rotation @ pose.position
+        self._table_z, self._table_mask = None, None
+        if self._table_top is not None:
+            corners = self._table_top
             self._table_z = float(corners[:, 2].max())
             uv = self._project(self._to_optical(corners))
-            self._table_mask = fill_triangles(uv[[[0, 1, 2], [0, 2, 3]]], info.height, info.width)
+            self._table_mask = fill_triangles(uv[[[0, 1, 2], [0, 2, 3]]], self.info.height, self.info.width)
         # Parts fixed to the base (pedestal, torso) look the same in every image: draw them once.
         pin.framesForwardKinematics(self.model, self._data, pin.neutral(self.model))
         self._static_mask = self._draw([part for part in self._parts if part.static])

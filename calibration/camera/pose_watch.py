@@ -1,0 +1,127 @@
+"""The camera's pose watched in every view: checked against the grid, re-estimated when it moved.
+
+Each view's frame is checked against the pose the robot holds (``grid_residual``: where the
+grid's painted lines lie from where the pose puts them). Past ``RESIDUAL_LIMIT_PX``, or with the
+paint missing from most of the lines where nothing hides them, the pose is estimated again from
+that frame (``pose_estimation.calibrate_pose`` with the arm, the puck's cell and whatever else the
+caller names painted over) and taken when the grid's lines lie on it; each such correction is
+said as plain data (``CameraPoseWatch.check``'s ``correction``), with the move's size against the
+calibration and against the pose before.
+
+A move past ``MAX_MOVE_M`` or ``MAX_TURN_DEG`` since calibration, or a grid that cannot be found
+in ``LOST_AFTER_VIEWS`` views in a row while the check says it moved, is past following: a
+``RoomChangedError`` naming it, and the same error for every check after, until the robot is
+calibrated again (a new watch).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration
+from lfp_baxter.calibration.camera.camera_pose import CameraPose
+from lfp_baxter.calibration.camera.grid_detection import GridNotFoundError
+from lfp_baxter.calibration.camera.grid_residual import GridLineSampler, GridResidual
+from lfp_baxter.calibration.camera.pose_estimation import calibrate_pose
+from lfp_baxter.calibration.camera.table_plane_change import carry_frame
+from lfp_baxter.core.errors import RoomChangedError
+
+__all__ = ["LOST_AFTER_VIEWS", "MAX_MOVE_M", "MAX_TURN_DEG", "RESIDUAL_LIMIT_PX", "CameraPoseWatch", "PoseCheck",
+           "pose_change"]
+
+RESIDUAL_LIMIT_PX = 1.0  # above the unmoved camera's residual (arm moving, noise), below a 1 mm move's
+MIN_FOUND_SHARE = 0.5  # of the unhidden samples, those where paint is found: fewer, the lines moved away
+MAX_MOVE_M = 0.015  # past this since calibration the table's view has changed too much to follow
+MAX_TURN_DEG = 3.0
+LOST_AFTER_VIEWS = 3  # views in a row with the grid moved and not found: not a passing hand
+IGNORE_GROWTH_PX = 8  # the masks the caller gives are drawn for the pose before: the move's room
+
+
+@dataclass(frozen=True)
+class PoseCheck:
+    """One view's check: the residual against the pose held after it, and the correction made (None: none)."""
+
+    residual: GridResidual
+    correction: dict | None = None
+
+
+def pose_change(before: CameraPose, after: CameraPose) -> tuple[float, float]:
+    """(metres, degrees): how far the camera's optical centre moved and how far it turned."""
+    turn = after.rotation_base_from_optical @ before.rotation_base_from_optical.T
+    angle = np.degrees(np.arccos(np.clip((np.trace(turn) - 1.0) / 2.0, -1.0, 1.0)))
+    return float(np.linalg.norm(after.position - before.position)), float(angle)
+
+
+class CameraPoseWatch:
+    """The camera's pose as the robot holds it now (``pose``), starting from ``calibration``'s."""
+
+    def __init__(self, calibration: CameraCalibration, workspace) -> None:
+        self.calibration, self.workspace = calibration, workspace
+        self.pose = calibration.pose
+        self.background = calibration.background  # the empty scene as the held pose sees it
+        self.sampler = GridLineSampler(calibration.info, self.pose, workspace, self.background)
+        self.lost: str | None = None  # why the robot cannot follow the camera any more
+        self._unfound_views = 0
+        self._grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * IGNORE_GROWTH_PX + 1,) * 2)
+
+    @property
+    def moved(self) -> bool:
+        return self.pose is not self.calibration.pose
+
+    def check(self, image: np.ndarray, excluded: np.ndarray | None = None) -> PoseCheck:
+        """Check the camera's frame ``image`` against the held pose, re-estimating the pose when
+        it is off. ``excluded`` (H x W bool): pixels that may hide the grid, drawn for the held
+        pose. Raises ``RoomChangedError`` when the camera is past following (and from then on)."""
+        if self.lost is not None:
+            raise RoomChangedError(self.lost)
+        residual = self.sampler.measure(image, excluded)
+        if not self._off(residual):
+            self._unfound_views = 0
+            return PoseCheck(residual)
+        ignore = None if excluded is None else cv2.dilate(excluded.view(np.uint8), self._grow).view(bool)
+        try:
+            estimate = calibrate_pose(image, self.calibration.info, self.workspace, ignore=ignore).pose
+        except GridNotFoundError as error:
+            return self._unfound(residual, str(error))
+        background = carry_frame(self.calibration.info, self.calibration.background, self.calibration.pose,
+                                 estimate, self.workspace.table_top_z)
+        sampler = GridLineSampler(self.calibration.info, estimate, self.workspace, background)
+        after = sampler.measure(image, excluded)
+        if after.residual_px is None or after.residual_px > RESIDUAL_LIMIT_PX:
+            return self._unfound(residual, "the grid found does not lie on its lines")
+        moved_m, turned_deg = pose_change(self.calibration.pose, estimate)
+        if moved_m > MAX_MOVE_M or turned_deg > MAX_TURN_DEG:
+            return self._lose(f"the camera moved {moved_m * 100:.1f} cm and {turned_deg:.1f} degrees since "
+                              f"calibration (at most {MAX_MOVE_M * 100:.1f} cm and {MAX_TURN_DEG:.1f} degrees "
+                              "can be followed): recalibrate")
+        step_m, step_deg = pose_change(self.pose, estimate)
+        correction = {"kind": "camera-pose", "residual_before_px": residual.residual_px,
+                      "residual_after_px": after.residual_px,
+                      "moved_cm": moved_m * 100, "turned_deg": turned_deg,  # against the calibration
+                      "step_cm": step_m * 100, "step_deg": step_deg,  # against the pose before
+                      "position_m": estimate.position.tolist()}
+        self.pose, self.background, self.sampler = estimate, background, sampler
+        self._unfound_views = 0
+        return PoseCheck(after, correction)
+
+    def _off(self, residual: GridResidual) -> bool:
+        if residual.residual_px is not None and residual.residual_px > RESIDUAL_LIMIT_PX:
+            return True
+        # the lines not where the pose puts them at all (a move past the profiles' reach)
+        return residual.unhidden >= self.sampler.samples // 4 and residual.found_share < MIN_FOUND_SHARE
+
+    def _unfound(self, residual: GridResidual, why: str) -> PoseCheck:
+        self._unfound_views += 1
+        if self._unfound_views >= LOST_AFTER_VIEWS:
+            off = ("not found" if residual.residual_px is None
+                   else f"{residual.residual_px:.1f} px") + " from where the camera's pose puts them"
+            return self._lose(f"the camera's view of the grid is lost: its lines are {off} and the grid cannot be found ({why}) "
+                              f"in {self._unfound_views} views in a row: clear the table's view or recalibrate")
+        return PoseCheck(residual)
+
+    def _lose(self, why: str):
+        self.lost = why
+        raise RoomChangedError(why)
