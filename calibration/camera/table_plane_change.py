@@ -3,7 +3,8 @@
 When the camera has moved, what lies on the table (the grid, the puck's footprint, the empty
 table's background) appears in the new view where the plane-to-image homographies of the two
 poses put it. ``table_plane_change`` is that map between undistorted images; ``carry_frame``
-applies it to the camera's own (possibly distorted) frames, ``register`` to undistorted ones.
+applies it to the camera's own (possibly distorted) frames, ``register`` to undistorted ones,
+and ``ViewRegistration`` carries what differs from the empty table.
 Only the table plane maps exactly: what stands above it (the arm) is not carried, but drawn
 anew for the pose it is seen from.
 """
@@ -22,6 +23,43 @@ def table_plane_change(info: CameraInfo, from_pose: CameraPose, to_pose: CameraP
     """H (3 x 3): an undistorted pixel of the table seen from ``from_pose`` -> where ``to_pose`` sees it."""
     h = table_homography(info, to_pose, table_z) @ np.linalg.inv(table_homography(info, from_pose, table_z))
     return h / h[2, 2]
+
+
+MATCH_TOLERANCE = 12  # grey levels past its neighbourhood's range a pixel may differ from the empty table's
+
+
+class ViewRegistration:
+    """Undistorted images of the moved camera carried into the calibrated camera's view.
+
+    Resampling blurs the grid's thin lines, and a pose found again is right to a fraction of a
+    pixel, not exactly: carried as it is, every line would differ from the calibrated view's
+    empty scene. So only what differs from the empty table is carried: a pixel that lies within
+    its 3 x 3 neighbourhood's range in the empty scene as the moved camera sees it (widened by
+    ``MATCH_TOLERANCE``, and upwards by half the range, for a line's lowered peak) shows the
+    calibrated empty scene; the rest (the puck, a hand) the frame.
+    """
+
+    def __init__(self, change: np.ndarray, empty_here: np.ndarray, empty_there: np.ndarray) -> None:
+        """``change``: undistorted pixels here -> there (``table_plane_change``); ``empty_here``,
+        ``empty_there``: the empty scene, undistorted, in this view and in the calibrated one."""
+        box = np.ones((3, 3), np.uint8)
+        self.change, self.empty_there = change, empty_there
+        low, high = cv2.erode(empty_here, box).astype(np.int16), cv2.dilate(empty_here, box).astype(np.int16)
+        self._low = low - MATCH_TOLERANCE
+        # resampling lowers a thin line's peak: a sharp line may stand above the blurred one's
+        self._high = high + MATCH_TOLERANCE + (high - low) // 2
+        self._grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))  # a changed pixel's soft rim
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        pixels = image.astype(np.int16)
+        changed = ((pixels < self._low) | (pixels > self._high)).any(axis=2).view(np.uint8)
+        changed = cv2.dilate(changed, self._grow)
+        height, width = self.empty_there.shape[:2]
+        there = cv2.warpPerspective(changed, self.change, (width, height), flags=cv2.INTER_NEAREST).view(bool)
+        carried = register(image, self.change, self.empty_there)
+        out = self.empty_there.copy()
+        out[there] = carried[there]
+        return out
 
 
 def register(image: np.ndarray, change: np.ndarray, fill: np.ndarray) -> np.ndarray:

@@ -175,9 +175,11 @@ class GridArmDriver(RobotDriver):
         early = None if mask is None else mask.result()
         same = early is not None and np.array_equal(frame.joint_state.position, state.position) \
             and frame.joint_state.names == state.names
-        image = self.perception.robot_image(frame, early if same else None)
+        # the puck's cell left out of the camera's check of its pose (RoomChangedError: past following)
+        image = self.perception.robot_image(frame, early if same else None, puck_cell=self._puck_cell)
         return Observation(image=image, stamp=frame.stamp, joint_state=frame.joint_state,
-                           raw_image=frame.image.copy() if self.remove_arm else None)
+                           raw_image=frame.image.copy() if self.remove_arm else None,
+                           check=self.perception.last_check)
 
     def locate_puck(self):
         """Where the camera sees the puck now (``lfp_baxter.calibration.perception.puck_locator.PuckSighting``)."""

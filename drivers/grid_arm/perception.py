@@ -3,7 +3,14 @@
 One frame's way from the camera to the learning side: the camera's frame (the robot in view)
 has the arm removed by the robot model posed at the frame's joint state and the calibrated
 camera, the removed pixels filled from the background captured at calibration
-(``lfp_baxter.calibration.perception.arm_removal``); then lens distortion is undone. The puck is located in that image
+(``lfp_baxter.calibration.perception.arm_removal``); then lens distortion is undone.
+
+The camera's pose is checked in every frame against the grid (``CameraPoseWatch``) and followed
+when it moves: arm removal then uses the current pose (the arm is drawn for it, the background
+carried into its view), and each robot image is registered back into the calibrated camera's
+view by the table plane's homography, so that everything made in the calibrated geometry (the
+learning side's grid view, the locator, the scene change) stays valid. The check of each view is
+``last_check``. The puck is located in that image
 (``lfp_baxter.calibration.perception.puck_locator``), and the planner asks here whether a pose of the arm would leave
 the puck in view (``lfp_baxter.calibration.perception.puck_visibility``). Every backend shares this, so a real robot's
 images are made exactly as the simulation's.
@@ -14,14 +21,21 @@ from __future__ import annotations
 import numpy as np
 
 from lfp_baxter.calibration.perception.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
+import dataclasses
+
+import cv2
+
 from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration
+from lfp_baxter.calibration.camera.camera_pose import project
+from lfp_baxter.calibration.camera.pose_watch import CameraPoseWatch
+from lfp_baxter.calibration.camera.table_plane_change import ViewRegistration, table_plane_change
 from lfp_baxter.calibration.perception.puck_locator import PuckLocator, PuckSighting
 from lfp_baxter.calibration.perception.puck_visibility import PuckVisibility
 from lfp_baxter.calibration.perception.robot_silhouette import RobotSilhouette
 from lfp_baxter.calibration.perception.scene_change import HAND_PUCKS, SceneChange
 from lfp_baxter.calibration.camera.table_view import undistort
 from lfp_baxter.core.grid import Cell
-from lfp_baxter.core.types import JointState
+from lfp_baxter.core.types import JointState, ViewCheck
 from lfp_baxter.drivers.hardware import CameraFrame
 
 __all__ = ["Perception"]
@@ -33,31 +47,72 @@ class Perception:
 
     def __init__(self, calibration: CameraCalibration, workspace, remove_arm: bool = True,
                  margin_px: int = DEFAULT_MARGIN_PX) -> None:
-        self.calibration = calibration
+        self.calibration, self.workspace = calibration, workspace
         self.remove_arm = bool(remove_arm)
         silhouette = RobotSilhouette(calibration.info, calibration.pose, workspace.table_top_corners())
         self.arm_remover = ArmRemover(silhouette, calibration.background, margin_px)
         self.locator = PuckLocator(calibration, workspace)
         self.visibility = PuckVisibility(self.arm_remover, calibration, workspace)
+        self.camera_watch = CameraPoseWatch(calibration, workspace)
+        self.camera = calibration  # the camera as it is now: the calibration's, or with the pose it moved to
+        self.last_check: ViewCheck | None = None  # what the last robot image's view checked of the camera
+        self._registration: ViewRegistration | None = None  # once the camera has moved
+        self._cell_masks: dict[Cell, np.ndarray] = {}
         self._last: tuple[object, np.ndarray] | None = None  # (frame key, robot image)
         self._last_mask: tuple | None = None  # (joint names, positions, mask)
         self._scene_change: SceneChange | None = None
 
-    def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None) -> np.ndarray:
-        """The frame with the arm removed and lens distortion undone (H x W x 3 uint8). A frame
-        whose key equals the last one's shows the same scene: its image is reused (removal is the
-        costly step, and the driver often looks twice at an unchanged scene). ``mask``: the
-        robot's mask at the frame's joint state (``arm_mask``), if the caller made it already."""
+    def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None, puck_cell: Cell | None = None) -> np.ndarray:
+        """The frame with the arm removed and lens distortion undone (H x W x 3 uint8), in the
+        calibrated camera's view. A frame whose key equals the last one's shows the same scene:
+        its image is reused (removal is the costly step, and the driver often looks twice at an
+        unchanged scene). ``mask``: the robot's mask at the frame's joint state (``arm_mask``), if
+        the caller made it already. ``puck_cell``: where the puck is believed to be (left out of
+        the camera's check). Raises ``RoomChangedError`` when the camera moved past following."""
         if self.is_cached(frame):
+            self.last_check = dataclasses.replace(self.last_check, corrections=()) if self.last_check else None
             return self._last[1].copy()
         if self.remove_arm:
             mask = self.arm_mask(frame.joint_state) if mask is None else mask
-            image = self.arm_remover(frame.image, frame.joint_state, mask).image
-        else:
-            image = frame.image
+        check = self.camera_watch.check(frame.image, self._hidden(mask, puck_cell))
+        if check.correction is not None:
+            self._follow_camera()
+            mask = self.arm_mask(frame.joint_state) if self.remove_arm else None
+        self.last_check = ViewCheck(camera_residual_px=check.residual.residual_px,
+                                    corrections=() if check.correction is None else (check.correction,))
+        image = self.arm_remover(frame.image, frame.joint_state, mask).image if self.remove_arm else frame.image
         image = undistort(self.calibration.info, image)
+        if self._registration is not None:
+            image = self._registration(image)
         self._last = (frame.key, image.copy()) if frame.key is not None else None
         return image
+
+    def _hidden(self, arm: np.ndarray | None, puck_cell: Cell | None) -> np.ndarray | None:
+        """What may hide the grid in the camera's frame: the arm's mask and the puck's cell."""
+        if puck_cell is None:
+            return arm
+        cell = self._cell_masks.get(puck_cell)
+        if cell is None:
+            info, ws = self.calibration.info, self.workspace
+            half = ws.cell_size / 2 * np.array([ws.column_axis, ws.row_axis])
+            corners = ws.cell_centre_xy(puck_cell) + np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) @ half
+            uv = project(info, self.camera.pose, np.column_stack([corners, np.full(4, ws.table_top_z)]))
+            canvas = np.zeros((info.height, info.width), np.uint8)
+            cv2.fillConvexPoly(canvas, np.rint(uv).astype(np.int32), 1)
+            cell = self._cell_masks[puck_cell] = cv2.dilate(canvas, np.ones((5, 5), np.uint8)).view(bool)
+        return cell if arm is None else arm | cell
+
+    def _follow_camera(self) -> None:
+        """Take the pose the watch holds now: arm removal and what projects into the camera's
+        frames (puck visibility) drawn for it, the robot's images registered back into the calibrated view."""
+        watch, cal = self.camera_watch, self.calibration
+        self.camera = dataclasses.replace(cal, pose=watch.pose, background=watch.background)
+        remover = self.arm_remover
+        self.arm_remover = ArmRemover(remover.silhouette.with_pose(watch.pose), watch.background, remover.margin_px)
+        self.visibility = PuckVisibility(self.arm_remover, self.camera, self.workspace, self.visibility.min_fraction)
+        change = table_plane_change(cal.info, watch.pose, cal.pose, self.workspace.table_top_z)
+        self._registration = ViewRegistration(change, undistort(cal.info, watch.background), self.background())
+        self._last_mask, self._cell_masks = None, {}
 
     def is_cached(self, frame: CameraFrame) -> bool:
         """Is ``frame``'s robot image the one made last (the same scene)?"""
