@@ -9,7 +9,8 @@ said as plain data (``CameraPoseWatch.check``'s ``correction``), with the move's
 calibration and against the pose before.
 
 A move past ``MAX_MOVE_M`` or ``MAX_TURN_DEG`` since calibration, or a grid that cannot be found
-in ``LOST_AFTER_VIEWS`` views in a row while the check says it moved, is past following: a
+in ``LOST_AFTER_VIEWS`` views in a row while the check says it moved (and the arm hides none of
+it: then a later view is waited for), is past following: a
 ``RoomChangedError`` naming it, and the same error for every check after, until the robot is
 calibrated again (a new watch).
 """
@@ -27,6 +28,7 @@ from lfp_baxter.calibration.camera.grid_detection import GridNotFoundError
 from lfp_baxter.calibration.camera.grid_residual import GridLineSampler, GridResidual
 from lfp_baxter.calibration.camera.pose_estimation import calibrate_pose
 from lfp_baxter.calibration.camera.table_plane_change import carry_frame
+from lfp_baxter.calibration.camera.table_view import grid_corners_px
 from lfp_baxter.core.errors import RoomChangedError
 
 __all__ = ["LOST_AFTER_VIEWS", "MAX_MOVE_M", "MAX_TURN_DEG", "RESIDUAL_LIMIT_PX", "CameraPoseWatch", "PoseCheck",
@@ -60,31 +62,47 @@ class CameraPoseWatch:
 
     def __init__(self, calibration: CameraCalibration, workspace) -> None:
         self.calibration, self.workspace = calibration, workspace
-        self.pose = calibration.pose
-        self.background = calibration.background  # the empty scene as the held pose sees it
-        self.sampler = GridLineSampler(calibration.info, self.pose, workspace, self.background)
         self.lost: str | None = None  # why the robot cannot follow the camera any more
-        self._unfound_views = 0
         self._grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * IGNORE_GROWTH_PX + 1,) * 2)
+        self._hold(calibration.pose, calibration.background,
+                   GridLineSampler(calibration.info, calibration.pose, workspace, calibration.background))
+
+    def _hold(self, pose: CameraPose, background: np.ndarray, sampler: GridLineSampler) -> None:
+        info = self.calibration.info
+        self.pose = pose
+        self.background = background  # the empty scene as the held pose sees it
+        self.sampler = sampler
+        self._unfound_views = 0
+        # the grid's area, and the move's room around it: where a hidden line can fail the detection
+        outline = grid_corners_px(info, pose, self.workspace)
+        area = np.zeros((info.height, info.width), np.uint8)
+        cv2.fillConvexPoly(area, np.rint(outline).astype(np.int32), 1)
+        self._grid_area = cv2.dilate(area, self._grow, iterations=2).view(bool)
 
     @property
     def moved(self) -> bool:
         return self.pose is not self.calibration.pose
 
-    def check(self, image: np.ndarray, excluded: np.ndarray | None = None) -> PoseCheck:
+    def check(self, image: np.ndarray, excluded: np.ndarray | None = None, hiding: np.ndarray | None = None) -> PoseCheck:
         """Check the camera's frame ``image`` against the held pose, re-estimating the pose when
-        it is off. ``excluded`` (H x W bool): pixels that may hide the grid, drawn for the held
-        pose. Raises ``RoomChangedError`` when the camera is past following (and from then on)."""
+        it is off. ``excluded`` (H x W bool, drawn for the held pose): pixels left out of the
+        check (the arm, the puck's cell); ``hiding``: those of them that may also hide a line from
+        the grid's detection (the arm: not the dark puck, which adds no line and breaks none in its
+        cell), ``excluded`` if not given. Raises ``RoomChangedError`` when the camera is past
+        following (and from then on)."""
         if self.lost is not None:
             raise RoomChangedError(self.lost)
         residual = self.sampler.measure(image, excluded)
         if not self._off(residual):
             self._unfound_views = 0
             return PoseCheck(residual)
-        ignore = None if excluded is None else cv2.dilate(excluded.view(np.uint8), self._grow).view(bool)
+        hiding = excluded if hiding is None else hiding
+        ignore = None if hiding is None else cv2.dilate(hiding.view(np.uint8), self._grow).view(bool)
         try:
             estimate = calibrate_pose(image, self.calibration.info, self.workspace, ignore=ignore).pose
         except GridNotFoundError as error:
+            if ignore is not None and (ignore & self._grid_area).any():
+                return PoseCheck(residual)  # the arm hides part of the grid: a later view will show it
             return self._unfound(residual, str(error))
         background = carry_frame(self.calibration.info, self.calibration.background, self.calibration.pose,
                                  estimate, self.workspace.table_top_z)
@@ -103,8 +121,7 @@ class CameraPoseWatch:
                       "moved_cm": moved_m * 100, "turned_deg": turned_deg,  # against the calibration
                       "step_cm": step_m * 100, "step_deg": step_deg,  # against the pose before
                       "position_m": estimate.position.tolist()}
-        self.pose, self.background, self.sampler = estimate, background, sampler
-        self._unfound_views = 0
+        self._hold(estimate, background, sampler)
         return PoseCheck(after, correction)
 
     def _off(self, residual: GridResidual) -> bool:

@@ -93,6 +93,7 @@ class GridArmDriver(RobotDriver):
         self._mask_maker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="arm-mask")
         self._arm_moved = True  # since the last look: its next frame is new
         self._last_watched: np.ndarray | None = None  # the image of watch_table's last look
+        self._unsaid_corrections: list[dict] = []  # of the camera's pose, since the last view given out
 
     # -- lifecycle -----------------------------------------------------------------------------
     def _connect(self) -> None:
@@ -161,6 +162,14 @@ class GridArmDriver(RobotDriver):
         return self._puck_cell
 
     def _observe(self) -> Observation:
+        """A view for the caller: its check says every correction made since the last view it was
+        given (looks inside grid actions included)."""
+        observation = self._look()
+        check = dataclasses.replace(observation.check, corrections=tuple(self._unsaid_corrections))
+        self._unsaid_corrections.clear()
+        return dataclasses.replace(observation, check=check)
+
+    def _look(self) -> Observation:
         self._require_calibrated()
         # The robot's mask depends on its joint state alone: after the arm has moved it is drawn
         # while the camera's frame is being taken (a render, a query), and used if the frame shows
@@ -177,13 +186,19 @@ class GridArmDriver(RobotDriver):
             and frame.joint_state.names == state.names
         # the puck's cell left out of the camera's check of its pose (RoomChangedError: past following)
         image = self.perception.robot_image(frame, early if same else None, puck_cell=self._puck_cell)
+        check = self.perception.last_check
+        for correction in check.corrections:
+            self._unsaid_corrections.append(correction)
+            if self._recorder is not None:
+                self._recorder.log_event(f"the camera moved: its pose corrected by {correction['step_cm']:.2f} cm "
+                                         f"and {correction['step_deg']:.2f} degrees ({correction['moved_cm']:.2f} cm "
+                                         f"and {correction['turned_deg']:.2f} degrees since calibration)")
         return Observation(image=image, stamp=frame.stamp, joint_state=frame.joint_state,
-                           raw_image=frame.image.copy() if self.remove_arm else None,
-                           check=self.perception.last_check)
+                           raw_image=frame.image.copy() if self.remove_arm else None, check=check)
 
     def locate_puck(self):
         """Where the camera sees the puck now (``lfp_baxter.calibration.perception.puck_locator.PuckSighting``)."""
-        return self.perception.locate(self._observe().image)
+        return self.perception.locate(self._look().image)
 
     # -- watching a person at the table (lfp_baxter.core.robot.TableWatcher) ------------------------------
     def watch_table(self) -> TableSighting:

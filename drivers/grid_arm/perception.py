@@ -74,7 +74,7 @@ class Perception:
             return self._last[1].copy()
         if self.remove_arm:
             mask = self.arm_mask(frame.joint_state) if mask is None else mask
-        check = self.camera_watch.check(frame.image, self._hidden(mask, puck_cell))
+        check = self.camera_watch.check(frame.image, self._hidden(mask, puck_cell), hiding=mask)
         if check.correction is not None:
             self._follow_camera()
             mask = self.arm_mask(frame.joint_state) if self.remove_arm else None
