@@ -86,3 +86,18 @@ def test_an_image_without_the_grid_is_refused(sim):
         calibrate_pose(half, info, sim.workspace)
     with pytest.raises(ValueError, match="camera_info says 640 x 480"):
         calibrate_pose(half[:240], info, sim.workspace)
+
+
+def test_pixels_to_ignore_are_painted_over_and_the_pose_still_found(sim):
+    info, true_pose = workspace_camera(sim.workspace.camera)
+    image = sim.render("without-robot", antialias=True).copy()
+    image[150:330, 250:330] = 255  # a bright bar across the grid (an arm): its edges are no lines
+    ignore = np.zeros(image.shape[:2], bool)
+    ignore[145:335, 245:335] = True
+    result = calibrate_pose(image, info, sim.workspace, ignore=ignore)
+    position_mm, rotation_deg = _pose_errors(result.pose, true_pose)
+    assert position_mm < 2.0 and rotation_deg < 0.2
+    with pytest.raises(GridNotFoundError, match="every pixel of the image is to be ignored"):
+        calibrate_pose(image, info, sim.workspace, ignore=np.ones(image.shape[:2], bool))
+    with pytest.raises(ValueError, match="480 x 640 bool mask"):
+        calibrate_pose(image, info, sim.workspace, ignore=np.ones((4, 4), bool))

@@ -135,3 +135,16 @@ def test_bad_joint_states_are_refused_with_a_clear_error(sim, silhouette):
         silhouette.mask({n: p for n, p in zip(joint_state.names, joint_state.position) if n != "head_pan"})
     with pytest.raises(JointStateError, match="NaN"):
         silhouette.mask(np.full(19, np.inf))
+
+
+def test_the_same_model_re_posed_for_a_moved_camera_draws_what_a_new_one_would(sim, silhouette):
+    import dataclasses
+
+    cal = sim.calibration
+    moved = dataclasses.replace(cal.pose, position=cal.pose.position + [0.004, -0.003, 0.002])
+    joint_state = sim.read_joint_state()
+    again = silhouette.with_pose(moved)
+    fresh = RobotSilhouette(cal.info, moved, sim.workspace.table_top_corners())
+    np.testing.assert_array_equal(again.mask(joint_state), fresh.mask(joint_state))
+    assert (again.mask(joint_state) != silhouette.mask(joint_state)).any()  # it did move
+    assert silhouette.pose is cal.pose and again.pose is moved  # the original is left as it was
