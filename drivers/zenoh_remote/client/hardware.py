@@ -69,7 +69,7 @@ class ZenohHardware(Hardware):
         self.link = link or ZenohLink()
         self.keys = Keys(self.link.robot_id)
         self._bridge: BridgeLink | None = None
-        self._arm_after_command: tuple[np.ndarray, float] | None = None  # (position, local time)
+        self._arm_after_command: tuple[np.ndarray, float, float | None] | None = None  # (position, replied, first state after)
         self._commands_sent = 0  # queries that may change the scene (all but camera frames)
         self._last_frame: tuple[int, CameraFrame] | None = None  # (commands sent then, frame)
         self._frames_seen = FramesSeen(self.arm_joint_names)  # what tells an old frame re-stamped
@@ -209,18 +209,29 @@ class ZenohHardware(Hardware):
         return 0.0 if now is None else now
 
     def joint_state(self) -> JointState:
-        """The newest joint state, with the arm where the last command's result left it if that
-        result came after the state (a state published before the motion ended can still be on
-        its way; arm removal must mask the arm where it is)."""
+        """The newest joint state, with the arm where the last command's result left it until a
+        state read after that result has come (a state published before the motion ended can
+        still be on its way; arm removal must mask the arm where it is)."""
         state = self._fresh_state()
-        arrived, after = self._bridge.latest_state().at, self._arm_after_command
-        if after is None or after[1] < arrived:
+        after = self._arm_after_command
+        if after is None:
+            return state
+        arrived = self._bridge.latest_state().at
+        position, replied, first = after
+        # The bridge's state thread and its handlers run apart: the first state to come after the
+        # reply may have been read before the arm was set (on a loaded machine it is, at times);
+        # the one after it was read after.
+        if first is None and arrived > replied:
+            first = arrived
+            self._arm_after_command = (position, replied, first)
+        if first is not None and arrived > first:
+            self._arm_after_command = None
             return state
         index = {name: i for i, name in enumerate(state.names)}
-        position, velocity = state.position.copy(), state.velocity.copy()
-        for name, q in zip(self.arm_joint_names, after[0]):
-            position[index[name]], velocity[index[name]] = q, 0.0
-        return JointState(state.names, position, velocity, state.stamp)
+        position_now, velocity = state.position.copy(), state.velocity.copy()
+        for name, q in zip(self.arm_joint_names, position):
+            position_now[index[name]], velocity[index[name]] = q, 0.0
+        return JointState(state.names, position_now, velocity, state.stamp)
 
     def _await_new_states(self, count: int = 2) -> None:
         """Wait until ``count`` joint states have arrived from now on: the later ones were read
@@ -353,7 +364,7 @@ class ZenohHardware(Hardware):
                                               self.link.slow_query_timeout_s))
         self._check_reply(answer, f"reset_puck({cell})")
         if arm_position is not None:  # the arm is where it was set: no need to wait for a state that says so
-            self._arm_after_command = (np.asarray(arm_position, dtype=float), time.monotonic())
+            self._arm_after_command = (np.asarray(arm_position, dtype=float), time.monotonic(), None)
         else:
             self._await_new_states()
 
