@@ -23,5 +23,9 @@ PUCK = "world/puck"  # where the puck really is (simulation only)
 ARM_REMOVED = "images/arm_removed"  # the frame with the robot's arm removed: what lfp/ gets
 ARM_JOINTS = "plots/arm_joints"  # the right arm's seven joint angles (rad) over time
 ROBOT_LOG = "log/robot"  # motions, resets and the puck's true cell, as text
+ROOM_PLOTS = "plots/room"  # what the robot checked of its room in each view:
+CAMERA_RESIDUAL = f"{ROOM_PLOTS}/camera_residual_px"  # the grid's lines off the camera's pose (px)
+LIGHT = f"{ROOM_PLOTS}/light"  # each view: the light as a share of calibration's, per channel (R, G, B)
+ROOM_LOG = "log/room"  # every correction of the robot's view of its room (the camera's pose, the light)
 
 RIGHT_ARM = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2")

@@ -15,10 +15,10 @@ import rerun.blueprint as rrb
 from rerun.urdf import UrdfTree
 
 from lfp_baxter.core.recording.entities import (ARM_JOINTS, ARM_REMOVED, CAMERA, JOINTS, PUCK, RIGHT_ARM, ROBOT,
-                                                ROBOT_LOG, SIM_TIME, TABLE, WORLD)
+                                                CAMERA_RESIDUAL, LIGHT, ROBOT_LOG, ROOM_LOG, SIM_TIME, TABLE, WORLD)
 from lfp_baxter.core.recording.joint_transforms import UrdfJointModel, joint_transforms
 from lfp_baxter.core.recording.recording_file import RecordingError, RecordingFile
-from lfp_baxter.core.types import ActionOutcome, JointState, Observation
+from lfp_baxter.core.types import ActionOutcome, JointState, Observation, ViewCheck
 
 
 def _jpeg(image: np.ndarray, quality: int) -> rr.EncodedImage:
@@ -143,6 +143,21 @@ class RobotRecorder:
             self.stream.log(CAMERA, _jpeg(observation.raw_image, self.jpeg_quality))
         self.stream.log(ARM_REMOVED, _jpeg(observation.image, self.jpeg_quality))
         self.log_joint_state(observation.joint_state)
+        if observation.check is not None:
+            self.log_view_check(observation.check)
+
+    def log_view_check(self, check: ViewCheck) -> None:
+        """What the robot checked of its room in a view, on the timeline: the camera's residual
+        and the light as plots, each correction as a line of the room's log."""
+        if check.camera_residual_px is not None:
+            self.stream.log(CAMERA_RESIDUAL, rr.Scalars(float(check.camera_residual_px)))
+        if check.light is not None:
+            self.stream.log(LIGHT, rr.Scalars([float(v) for v in check.light]))
+        for correction in check.corrections:
+            fields = ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
+                               for k, v in correction.items() if k != "kind")
+            self.stream.log(ROOM_LOG, rr.TextLog(f"{correction.get('kind', 'correction')}: {fields}",
+                                                 level=rr.TextLogLevel.WARN))
 
     def log_outcome(self, outcome: ActionOutcome, stamp: float) -> None:
         self.recording.set_sim_time(stamp)

@@ -17,8 +17,10 @@ from collections.abc import Iterable, Sequence
 from contextlib import nullcontext
 from pathlib import Path
 
+from lfp_baxter.core.errors import RoomChangedError
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.lfp.policy.action_selection import Policy
+from lfp_baxter.lfp.evaluation.room_changes import room_figures
 from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult, run_trajectory
 from lfp_baxter.lfp.tasks.catalogue import Task
 
@@ -30,7 +32,10 @@ def evaluate(driver, policy: Policy, task: Task, starts: Sequence[Cell] | None =
     (and, with ``recorder``, a :class:`lfp_baxter.lfp.evaluation.loop_recording.LoopRecorder`, to a Rerun recording).
 
     A trajectory that ends in a driver error counts as a failure with its reason
-    (``TrajectoryResult.error``); the driver is recovered and the next start runs."""
+    (``TrajectoryResult.error``); the driver is recovered and the next start runs. A robot that
+    cannot recover because its room changed past what it can follow (``RoomChangedError``: the
+    camera moved too far, say) stops the evaluation there, saying so once: the starts left are
+    not run (fewer results than starts), not failed one by one."""
     starts = task.starts if starts is None else tuple(starts)
     if jsonl_path is not None:
         Path(jsonl_path).parent.mkdir(parents=True, exist_ok=True)
@@ -39,12 +44,16 @@ def evaluate(driver, policy: Policy, task: Task, starts: Sequence[Cell] | None =
         for index, start in enumerate(starts, 1):
             result = run_trajectory(driver, policy, task, start, max_steps=max_steps, recorder=recorder)
             results.append(result)
+            stopped = None
             if result.error is not None:
                 # The trajectory failed with its reason; the robot is brought back to go on with
                 # the next start (a driver that cannot recover stops the evaluation here).
                 print(f"evaluate: {task.name} {result.mode} from {start}: {result.error}; recovering the driver",
                       file=sys.stderr, flush=True)
-                driver.recover()
+                try:
+                    driver.recover()
+                except RoomChangedError as fault:
+                    stopped = fault
             if log is not None:  # append and flush per trajectory: a stopped run keeps its lines
                 log.write(result.to_json() + "\n")
                 log.flush()
@@ -53,6 +62,10 @@ def evaluate(driver, policy: Policy, task: Task, starts: Sequence[Cell] | None =
                 print(f"[{index}/{len(starts)}] {task.name} {result.mode} from {start}: {verdict} "
                       f"in {result.steps} steps (ground truth {result.ground_truth_length})",
                       file=sys.stderr, flush=True)
+            if stopped is not None:
+                print(f"evaluate: {task.name} {result.mode}: stopped, {len(starts) - index} of {len(starts)} starts "
+                      f"not run: {type(stopped).__name__}: {stopped}", file=sys.stderr, flush=True)
+                break
     return results
 
 
@@ -71,6 +84,9 @@ def _figures(results: list[TrajectoryResult], mode: str) -> dict:
         "extra_steps": ({"median": statistics.median(extra), "max": max(extra), "min": min(extra)}
                         if extra else None),
     }
+    room = room_figures(results)
+    if room is not None:  # the drift record's figures (lfp_baxter.lfp.evaluation.room_changes)
+        figures["room"] = room
     if mode == "single":  # Table II
         success_correct = _share([r.first_action_correct for r in successes])
         failure_correct = _share([r.first_action_correct for r in failures])

@@ -17,6 +17,12 @@ What each perturbation needs beyond its changed world:
   (``--sleeve-models``: a folder with those experts and the unchanged action predictors) in the
   unperturbed world; without that folder its groups are skipped, saying why.
 * ``avoid_cells`` (distractor): the starts whose expert path crosses those cells are left out.
+* ``over_time`` (a light ramp, the camera knocked, ...: the room changes while the robot works,
+  counted in its own frames): each group runs on a driver of its own, calibrated in the room as
+  it was, so that every group meets the change at the same point; no picture is drawn. A group
+  that stops on a change the robot cannot follow (``RoomChangedError``) counts the starts it did
+  not run as failures and says so (``figures.not_run``); the drift record's figures
+  (:mod:`lfp_baxter.lfp.evaluation.room_changes`) are in ``figures.room``.
 
 A group's figures are :func:`lfp_baxter.lfp.evaluation.evaluate.summarise`'s; every failure keeps its first wrong
 decision (the cell, the action the expert's rule wanted, the one chosen, the scores) so the
@@ -61,11 +67,12 @@ class PerturbationInfo:
     avoid_cells: tuple[Cell, ...] = ()
     recalibrate: bool = False
     demonstrations: bool = False
+    over_time: bool = False  # the room changes during the run (counted in the robot's frames or sim time)
 
     @classmethod
     def from_summary(cls, summary: dict) -> PerturbationInfo:
         return cls(summary["name"], summary["description"], tuple(Cell(x, y) for x, y in summary["avoid_cells"]),
-                   bool(summary["recalibrate"]), bool(summary["demonstrations"]))
+                   bool(summary["recalibrate"]), bool(summary["demonstrations"]), bool(summary.get("over_time")))
 
 
 BASELINE_INFO = PerturbationInfo(BASELINE, "the nominal scene")
@@ -194,7 +201,10 @@ class Robustness:
             picture = c.out / "pictures" / f"{file_name(p.name)}.png"
             could_not_start = any("error" in self.results["groups"].get(self.key(p.name, t.name, m), {})
                                   for t in map(get_task, c.tasks) for m in c.modes)
-            if todo or (c.pictures and not picture.exists() and not could_not_start):
+            if p.over_time:  # a change over time runs on each group's own frames: a driver of its own each
+                for group in todo:
+                    self._run_scene(p, [group], None)
+            elif todo or (c.pictures and not picture.exists() and not could_not_start):
                 self._run_scene(p, todo, picture)
         self._save()
         return self.results
@@ -239,7 +249,7 @@ class Robustness:
                     "figures": {"trajectories": len(starts), "success_rate": 0.0}})
             return
         try:
-            if c.pictures and not picture.exists():
+            if c.pictures and picture is not None and not picture.exists():
                 task = get_task(c.tasks[0])
                 write_picture(driver, p.demonstrations, picture, c.picture_cell, self.policy_for(models, "sequence")(driver, task), task.name)
             for task, mode in todo:
@@ -256,6 +266,11 @@ class Robustness:
                     results = self.run_starts(spec, calibration, self.policy_for(models, mode), task, starts,
                                               c.max_steps, log)
                 figures = summarise(results)[task.name][mode]
+                not_run = starts[len(results):]  # the robot stopped on a change it could not follow
+                if not_run:  # those count against it: the success is over every start it was given
+                    figures = {**figures, "trajectories": len(starts), "not_run": len(not_run),
+                               "success_rate": sum(r.success for r in results) / len(starts)}
+                    figures["room"] = {**figures.get("room", {}), "not_run": len(not_run)}
                 seen = cell_mismatches(results)
                 self._record(key, {
                     "driver": spec, "calibration": None if calibration is None else str(calibration),
@@ -263,7 +278,8 @@ class Robustness:
                             "normalisation": getattr(getattr(policy, "room", None), "method", "none")},
                     "cells_seen_vs_true": {"mismatches": seen["mismatches"], "compared": seen["compared"]},
                     "models": str(models), "starts": [s.as_list() for s in starts], "figures": figures,
-                    "outcomes": [[r.start.x, r.start.y, bool(r.success)] for r in results],
+                    "outcomes": [[r.start.x, r.start.y, bool(r.success)] for r in results]
+                                + [[s.x, s.y, False] for s in not_run],
                     "failures": [_failure(task, r) for r in results if not r.success],
                     "wall_s": round(time.monotonic() - t0, 1)})
                 self._say(f"{key}: success {figures['success_rate']:.3f} over {len(starts)} starts")

@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from lfp_baxter.core.atomic_files import write_bytes_atomic
@@ -28,19 +27,25 @@ GOAL_MODES = ("sequence", "single")  # judged in both modes, as the suite's own 
 
 @dataclass(frozen=True)
 class Sweep:
-    kind: str  # the parametric perturbation's kind (``light`` for ``light=F``)
+    kind: str  # what is swept, the panel's title (the perturbation's kind: ``light`` for ``light=F``)
     label: str  # the x axis
     values: tuple[float, ...]
     nominal: float  # the unperturbed scene's value: the baseline group
     middle: tuple[float, float] | None = None  # the goal's range, ends included
+    # The perturbation of one strength, ``{}`` where it goes; None: ``KIND={}``.
+    template: str | None = None
+    family: str = "static"  # "over-time": the room changes during the run (SWEEP_FAMILIES)
 
     def name(self, value: float) -> str:
-        return f"{self.kind}={value:g}"
+        return (self.template or f"{self.kind}={{}}").format(f"{value:g}")
 
     def value_of(self, perturbation: str) -> float | None:
         """The strength a group's perturbation name gives this sweep, or None if not one of its points."""
-        kind, equals, text = perturbation.partition("=")
-        if kind != self.kind or not equals or "," in text or ":" in text:
+        head, _, tail = (self.template or f"{self.kind}={{}}").partition("{}")
+        if not (perturbation.startswith(head) and perturbation.endswith(tail)) or len(perturbation) <= len(head + tail):
+            return None
+        text = perturbation[len(head): len(perturbation) - len(tail)]
+        if "," in text or ":" in text:
             return None
         try:
             return float(text)
@@ -55,14 +60,27 @@ SWEEPS = (
     Sweep("blur", "image blur sigma, px", (1, 2, 3), 0.0),
     Sweep("camera-shift", "camera moved, m (recalibrated)", (0.01, 0.03, 0.06), 0.0),
     Sweep("camera-tilt", "camera turned, degrees (recalibrated)", (1, 3, 6), 0.0),
+    # The room changing while the robot works, after it calibrated (drivers/mujoco_sim's changes
+    # over time, counted in the robot's frames): it must follow, or say once what it cannot.
+    Sweep("light-ramp", "light after a ramp over 50 frames, x calibration's", (0.4, 0.6, 0.8, 1.25, 1.5, 2.0), 1.0,
+          (0.6, 1.5), "light-ramp={}:50", "over-time"),
+    Sweep("knock-shift", "camera knocked at frame 40: image shift, px", (1, 2, 4, 8), 0.0, (2, 4),
+          "camera-knock={}:0:40", "over-time"),
+    Sweep("knock-tilt", "camera knocked at frame 40: turned, degrees", (0.5, 1, 2, 4), 0.0, (1, 2),
+          "camera-knock=0:{}:40", "over-time"),
 )
+SWEEP_FAMILIES = ("static", "over-time")
 COMBINATIONS = ("light=0.6,noise=8,camera-moved", "table-texture,puck-size=0.9,blur=1.5",
                 "light-side,distractor,table-colour")
 
 
-def sweep_perturbations() -> list[str]:
-    """What ``--sweep`` runs: every sweep's points, then the combinations."""
-    return [s.name(v) for s in SWEEPS for v in s.values] + list(COMBINATIONS)
+def sweep_perturbations(family: str = "static") -> list[str]:
+    """What ``--sweep FAMILY`` runs: every point of the family's sweeps; the static family then
+    the combinations."""
+    if family not in SWEEP_FAMILIES:
+        raise ValueError(f"unknown sweep family {family!r}: choose from {', '.join(SWEEP_FAMILIES)}")
+    points = [s.name(v) for s in SWEEPS if s.family == family for v in s.values]
+    return points + (list(COMBINATIONS) if family == "static" else [])
 
 
 # -- the figures -------------------------------------------------------------------------------
@@ -74,16 +92,19 @@ def sweep_rows(results: dict) -> list[dict]:
     out = []
     for sweep in SWEEPS:
         points: dict[tuple[str, str], dict[float, tuple]] = {}
+        rooms: dict[tuple[str, str], dict[float, dict]] = {}
         for r in rows:
             value = sweep.value_of(r["perturbation"])
             if value is not None:
                 points.setdefault((r["task"], r["mode"]), {})[value] = (r["success"], r["ratio"])
+                if r.get("room") is not None:
+                    rooms.setdefault((r["task"], r["mode"]), {})[value] = r["room"]
         for (task, mode), found in points.items():
             base = baseline.get((task, mode))
             if base is not None:
                 found[sweep.nominal] = (base["success"], 1.0 if base["success"] else None)
             out.append({"sweep": sweep, "task": task, "mode": mode, "points": dict(sorted(found.items())),
-                        "goal_met": middle_goal(sweep, mode, found)})
+                        "rooms": rooms.get((task, mode), {}), "goal_met": middle_goal(sweep, mode, found)})
     return out
 
 
@@ -116,17 +137,26 @@ def sweep_table(sweep: Sweep, rows: list[dict]) -> str:
             f"({', '.join(GOAL_MODES)})" if sweep.middle else "goal")
     lines = [f"| task | mode | {' | '.join(heads)} | {goal} |", "|---|---|" + "---|" * (len(values) + 1)]
     for r in rows:
-        cells = [_cell(r["points"].get(v)) for v in values]
+        cells = [_cell(r["points"].get(v), r.get("rooms", {}).get(v)) for v in values]
         lines.append(f"| {r['task']} | {r['mode']} | {' | '.join(cells)} | "
                      f"{_goal_text(sweep, r['mode'], r['goal_met'])} |")
     return "\n".join(lines) + "\n"
 
 
-def _cell(point: tuple | None) -> str:
+def _cell(point: tuple | None, room: dict | None = None) -> str:
+    """Success (of unperturbed); where the room changed during the run, the starts lost after the
+    change and whether the robot stopped on a fault it named."""
     if point is None:
         return "-"
     success, ratio = point
-    return f"{pct(success)} ({pct(ratio)})" if success is not None else "-"
+    if success is None:
+        return "-"
+    text = f"{pct(success)} ({pct(ratio)})"
+    if room is not None and room.get("change_at") is not None:
+        text += f", lost {room['lost_after_change']}"
+        if room.get("faults"):
+            text += f", fault ({room.get('not_run', 0)} not run)"
+    return text
 
 
 def sweep_section(results: dict, out: Path) -> str:
@@ -139,7 +169,9 @@ def sweep_section(results: dict, out: Path) -> str:
     if rows:
         write_sweep_plot(rows, out / "sweeps.png")
         parts.append("Success against strength, a panel per sweep (the nominal strength: the unperturbed "
-                     "scene); each cell: success (of the unperturbed success on the same starts).\n\n"
+                     "scene); each cell: success (of the unperturbed success on the same starts); where the room "
+                     "changed during the run, the starts lost after the change, and a fault where the robot "
+                     "stopped on a change it named (the starts it did not run count as failures).\n\n"
                      "![success against severity](sweeps.png)\n")
     for sweep in SWEEPS:
         mine = [r for r in rows if r["sweep"] is sweep]
@@ -160,14 +192,19 @@ COLOURS = [(200, 80, 30), (30, 30, 200), (40, 150, 40), (150, 40, 150), (0, 140,
 
 
 def write_sweep_plot(rows: list[dict], path: Path) -> Path:
-    """``path``: success (0-100%) against strength, one panel per sweep in ``SWEEPS``'s order
-    (an empty one says so), one line per (task, mode), a shared legend on top; drawn with OpenCV."""
+    """``path``: success (0-100%) against strength, one panel per sweep in ``SWEEPS``'s order of
+    each family that ran (an empty one says so), one line per (task, mode), a shared legend on
+    top; drawn with OpenCV."""
+    import cv2  # here: the CLI that parses --sweep imports this module
+
     series = list(dict.fromkeys((r["task"], r["mode"]) for r in rows))
     colour = {s: COLOURS[i % len(COLOURS)] for i, s in enumerate(series)}
-    n_rows = -(-len(SWEEPS) // COLUMNS)
+    families = {r["sweep"].family for r in rows}
+    shown = [sweep for sweep in SWEEPS if sweep.family in families]
+    n_rows = -(-len(shown) // COLUMNS)
     image = np.full((LEGEND_H + n_rows * PANEL[0], COLUMNS * PANEL[1], 3), 255, np.uint8)
     _draw_legend(image, series, colour)
-    for k, sweep in enumerate(SWEEPS):
+    for k, sweep in enumerate(shown):
         top, left = LEGEND_H + (k // COLUMNS) * PANEL[0], (k % COLUMNS) * PANEL[1]
         image[top:top + PANEL[0], left:left + PANEL[1]] = _panel(
             sweep, [(r, colour[(r["task"], r["mode"])]) for r in rows if r["sweep"] is sweep])
@@ -178,6 +215,8 @@ def write_sweep_plot(rows: list[dict], path: Path) -> Path:
 
 
 def _draw_legend(image: np.ndarray, series: list[tuple[str, str]], colour: dict) -> None:
+    import cv2  # here: the CLI that parses --sweep imports this module
+
     x = 12
     for task, mode in series:
         c = colour[(task, mode)]
@@ -192,6 +231,8 @@ def _draw_legend(image: np.ndarray, series: list[tuple[str, str]], colour: dict)
 
 def _panel(sweep: Sweep, lines: list[tuple[dict, tuple]]) -> np.ndarray:
     """One sweep's axes (y: 0-100%, x: its strengths, the goal's middle range shaded) and lines."""
+    import cv2  # here: the CLI that parses --sweep imports this module
+
     h, w = PANEL
     panel = np.full((h, w, 3), 255, np.uint8)  # its own array: OpenCV draws into contiguous ones only
     left, right, top, bottom = 52, w - 16, 30, h - 48

@@ -24,6 +24,7 @@ def table_rows(results: dict) -> list[dict]:
         rows.append({"perturbation": name, "task": task, "mode": mode, "starts": len(entry.get("starts", [])),
                      "success": success, "ratio": ratio,
                      "goal_met": None if ratio is None or name == BASELINE else ratio >= GOAL_RATIO,
+                     "room": entry.get("figures", {}).get("room"),  # the drift record's (room_changes)
                      "note": entry.get("skipped") or (f"the robot could not start: {entry['error'].split(':')[0]}"
                                                       if "error" in entry else None)})
     return rows

@@ -16,6 +16,12 @@ on the policy, and a fleet runs the start again on another robot.
 A backend that knows where the puck really is (the sim) has its true cell recorded beside each
 cell the camera saw (``TrajectoryResult.true_cells``), to count where they differ; nothing
 decides or scores with it: success is what the camera saw.
+
+The drift record: where the driver checks its room in each view (``Observation.check``: the
+camera's residual against its pose, the light against calibration's, the corrections it made),
+each decision's check is kept (``TrajectoryResult.checks``); a backend that knows how its room
+was changed (the sim's changes over time) has that truth kept at the trajectory's end
+(``TrajectoryResult.true_room``), recorded only, to tell the starts run after a change.
 """
 
 from __future__ import annotations
@@ -63,11 +69,23 @@ class TrajectoryResult:
     # hung, a driver no longer active, stale frames or states), not the task going wrong: the
     # trajectory says nothing of the policy. Not written to results.
     robot_fault: bool = False
+    # Per decision: what the driver checked of its room in the view decided on
+    # (``lfp_baxter.core.types.ViewCheck.to_dict``); None for a driver that checks nothing.
+    checks: list[dict] | None = None
+    # The backend's truth of how its room has been changed so far, at the trajectory's end (the
+    # sim's changes over time); None for a backend with no truth. Recorded only.
+    true_room: dict | None = None
+
+    @property
+    def corrections(self) -> list[dict]:
+        """Every correction the driver made of its view of the room during the trajectory."""
+        return [c for check in self.checks or [] for c in check.get("corrections", [])]
 
     @classmethod
     def scored(cls, task: Task, policy: Policy, start: Cell, visited: list[Cell], actions: list[Action],
                scores: list, success: bool, error: str | None, recoveries: int, plans: list[list[str]],
-               true_cells: list[Cell | None], robot_fault: bool) -> TrajectoryResult:
+               true_cells: list[Cell | None], robot_fault: bool, checks: list[dict] | None = None,
+               true_room: dict | None = None) -> TrajectoryResult:
         """A trajectory as the scorer judges it (``docs/protocol.md``): its length against the
         ground truth, whether it deviated from the expert path, whether its first action was right."""
         steps = len(actions)
@@ -84,6 +102,7 @@ class TrajectoryResult:
             plans=plans if getattr(policy, "horizon", 1) > 1 else None,
             true_cells=true_cells if any(c is not None for c in true_cells) else None,
             robot_fault=robot_fault,
+            checks=checks if checks else None, true_room=true_room,
         )
 
     @property
@@ -111,6 +130,8 @@ class TrajectoryResult:
             **({"plans": self.plans} if self.plans is not None else {}),
             **({"true_cells": [None if c is None else c.as_list() for c in self.true_cells]}
                if self.true_cells is not None else {}),
+            **({"checks": self.checks} if self.checks is not None else {}),
+            **({"true_room": self.true_room} if self.true_room is not None else {}),
         }
 
     def to_json(self) -> str:
@@ -131,6 +152,7 @@ class TrajectoryResult:
             recoveries=data.get("recoveries", 0), plans=data.get("plans"),
             true_cells=(None if data.get("true_cells") is None else
                         [None if c is None else Cell.from_sequence(c) for c in data["true_cells"]]),
+            checks=data.get("checks"), true_room=data.get("true_room"),
         )
 
 
@@ -149,7 +171,7 @@ def run_trajectory(driver: Robot, policy: Policy, task: Task, start: Cell,
     goal = expert_path[-1]
     if recorder is not None:
         recorder.begin_trajectory(f"{task.name}, {policy.mode} mode, {policy.metric}, from {start} (goal {goal})")
-    visited, actions, scores = [start], [], []
+    visited, actions, scores, checks = [start], [], [], []
     true_cells: list[Cell | None] = [None]  # beside visited: the backend's truth, never decided on
     success, error, robot_fault = start == goal, None, False
     decisions, plans = RecoveringDecisions(policy), []
@@ -160,7 +182,11 @@ def run_trajectory(driver: Robot, policy: Policy, task: Task, start: Cell,
         while not success and len(actions) < max_steps:
             if recorder is not None:
                 recorder.next_step()
-            decision = decisions.decide(driver.observe().image, visited)
+            observation = driver.observe()
+            check = getattr(observation, "check", None)  # a driver that checks nothing has none
+            if check is not None:
+                checks.append(check.to_dict())
+            decision = decisions.decide(observation.image, visited)
             plan = decision.plan
             before, performed = visited[-1], []
             plans.append(performed)
@@ -180,7 +206,8 @@ def run_trajectory(driver: Robot, policy: Policy, task: Task, start: Cell,
         error = f"{type(failure).__name__}: {failure}"
         success, robot_fault = False, isinstance(failure, RobotFaultError)
     result = TrajectoryResult.scored(task, policy, start, visited, actions, scores, success, error,
-                                     decisions.recoveries, plans, true_cells, robot_fault)
+                                     decisions.recoveries, plans, true_cells, robot_fault, checks,
+                                     _true_room(driver))
     if recorder is not None:
         recorder.log_result(result)
     return result
@@ -190,6 +217,13 @@ def _true_cell(outcome) -> Cell | None:
     """The backend's true cell after an action (the sim's ``ActionOutcome.detail["true_cell"]``)."""
     true = (getattr(outcome, "detail", None) or {}).get("true_cell")
     return None if true is None else Cell.from_sequence(true)
+
+
+def _true_room(driver) -> dict | None:
+    """The backend's truth of its room's changes so far (the sim's ``true_room_change()``); None
+    for one that has none."""
+    truth = getattr(driver, "true_room_change", None)
+    return None if truth is None else truth()
 
 
 def _true_cell_now(driver) -> Cell | None:

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.core.errors import RoomChangedError
 from lfp_baxter.core.types import ActionOutcome
 from lfp_baxter.lfp.evaluation.evaluate import cell_mismatches, evaluate, summarise
 from lfp_baxter.core.grid import ACTIONS, GRID, Action, Cell
@@ -261,3 +262,65 @@ def test_the_true_cells_are_recorded_beside_the_seen_ones_and_never_scored():
     assert cell_mismatches([plain])["mismatches"] is None
     old = {k: v for k, v in line.items() if k != "true_cells"}
     assert TrajectoryResult.from_dict(old).true_cells is None
+
+
+class DriftingDriver(GridDriver):
+    """Test double of a backend whose room changes: each view says what the robot checked; the
+    camera is knocked as the second trajectory begins, corrected once, and knocked again past
+    what can be corrected during the third; the truth says when."""
+
+    def __init__(self):
+        self.trajectory, self.views, self.fault = 0, 0, None
+
+    def reset_puck(self, cell: Cell) -> None:
+        if self.fault is not None:
+            raise self.fault
+        super().reset_puck(cell)
+        self.trajectory += 1
+        self.looks_in_this_trajectory = 0
+
+    def observe(self):
+        from lfp_baxter.core.types import JointState, Observation, ViewCheck
+
+        self.views += 1
+        self.looks_in_this_trajectory += 1
+        first_look = self.looks_in_this_trajectory == 1
+        corrections = ({"kind": "camera-pose", "moved_m": 0.004},) if self.trajectory == 2 and first_look else ()
+        if self.trajectory == 3 and self.looks_in_this_trajectory == 2:
+            self.fault = RoomChangedError("the camera moved 4.0 cm and 6.0 degrees since calibration: recalibrate")
+            raise self.fault
+        return Observation(np.zeros((4, 4, 3), np.uint8), float(self.views), JointState((), [], [], 0.0),
+                           check=ViewCheck(0.2 if self.trajectory == 1 else 0.3, (0.9, 0.9, 0.92), corrections))
+
+    def recover(self) -> None:
+        if self.fault is not None:
+            raise self.fault
+
+    def true_room_change(self) -> dict:
+        return {"changed": self.trajectory >= 2, "frame": self.views}
+
+
+def test_the_drift_record_keeps_each_views_check_and_a_room_fault_stops_the_run_once(tmp_path, capsys):
+    task = TASKS["movetopos"]
+    starts = [Cell(14, 3), Cell(14, 4), Cell(14, 5), Cell(14, 6), Cell(14, 7)]
+    log = tmp_path / "log.jsonl"
+    results = evaluate(DriftingDriver(), AlwaysUpPolicy(), task, starts=starts, jsonl_path=log, progress=False)
+    assert len(results) == 3  # stopped on the fault: the last two starts not run
+    assert results[0].success and results[1].success and not results[2].success
+    assert results[2].error.startswith("RoomChangedError: the camera moved 4.0 cm")
+    assert [c["camera_residual_px"] for c in results[0].checks] == [0.2] * results[0].steps
+    assert results[1].corrections == [{"kind": "camera-pose", "moved_m": 0.004}]
+    assert results[0].true_room == {"changed": False, "frame": 5} and results[1].true_room["changed"]
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert len(lines) == 3 and lines[1]["checks"][0]["corrections"][0]["kind"] == "camera-pose"
+    assert TrajectoryResult.from_dict(lines[1]) == results[1]
+    assert "stopped, 2 of 5 starts not run: RoomChangedError: the camera moved" in capsys.readouterr().err
+    room = summarise(results)["movetopos"]["sequence"]["room"]
+    assert room["corrections"] == {"camera-pose": 1} and room["faults"] == 1
+    assert room["change_at"] == 1 and room["lost_after_change"] == 1  # the one under way when it faulted
+    assert room["fault"].startswith("RoomChangedError: the camera moved 4.0 cm")
+    assert room["camera_residual_px_max"] == 0.3 and room["light_range"] == [0.9, 0.92]
+    from lfp_baxter.lfp.evaluation.room_changes import room_figures
+    assert room_figures(results, starts_planned=len(starts))["not_run"] == 2
+    assert "room" not in summarise([r for r in evaluate(GridDriver(), AlwaysUpPolicy(), task, starts=starts[:1],
+                                                          progress=False)])["movetopos"]["sequence"]

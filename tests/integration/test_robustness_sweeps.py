@@ -40,9 +40,28 @@ def test_file_names_keep_the_syntax_and_replace_what_a_path_or_link_cannot_hold(
     assert file_name("tint=1:0.9:0.8") == "tint=1_0.9_0.8"
 
 
-def test_the_cli_takes_sweep():
+def test_the_cli_takes_sweep_and_its_family():
     args = build_parser().parse_args(["robustness", "--models", "m", "--out", "o", "--sweep"])
-    assert args.sweep is True and args.perturb is None
+    assert args.sweep == "static" and args.perturb is None
+    args = build_parser().parse_args(["robustness", "--models", "m", "--out", "o", "--sweep", "over-time"])
+    assert args.sweep == "over-time"
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["robustness", "--models", "m", "--out", "o", "--sweep", "sideways"])
+
+
+def test_the_over_time_sweeps_name_their_points_and_read_them_back():
+    names = sweep_perturbations("over-time")
+    assert names[:6] == ["light-ramp=0.4:50", "light-ramp=0.6:50", "light-ramp=0.8:50", "light-ramp=1.25:50",
+                         "light-ramp=1.5:50", "light-ramp=2:50"]
+    assert "camera-knock=4:0:40" in names and "camera-knock=0:0.5:40" in names and len(names) == 6 + 4 + 4
+    by_kind = {s.kind: s for s in SWEEPS}
+    assert by_kind["knock-shift"].value_of("camera-knock=4:0:40") == 4.0
+    assert by_kind["knock-shift"].value_of("camera-knock=0:0.5:40") is None
+    assert by_kind["knock-tilt"].value_of("camera-knock=0:0.5:40") == 0.5
+    assert by_kind["light-ramp"].value_of("light-ramp=1.25:50") == 1.25
+    assert by_kind["light"].value_of("light-ramp=1.25:50") is None and by_kind["light"].value_of("light=0.4") == 0.4
+    with pytest.raises(ValueError, match="unknown sweep family 'sideways'"):
+        sweep_perturbations("sideways")
 
 
 def test_a_combination_is_recalibrated_and_avoids_its_cells_in_the_suite(tmp_path):

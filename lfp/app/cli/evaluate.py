@@ -12,6 +12,7 @@ from lfp_baxter.lfp.app.cli.common import (RECORD_HELP, TASK_HELP, add_threads_o
                                            non_negative_int, positive_int, tasks)
 from lfp_baxter.lfp.experimental.options import ACTION_PREDICTOR_KINDS, POLICY_CHOICES, ExperimentalOptions
 from lfp_baxter.lfp.policy.config import PolicyConfig, add_policy_options
+from lfp_baxter.lfp.evaluation.robustness_sweeps import SWEEP_FAMILIES
 from lfp_baxter.lfp.runtime.executors import EXECUTORS
 
 __all__ = ["add_evaluate_parser", "add_robustness_parser", "run_evaluate", "run_robustness"]
@@ -71,10 +72,11 @@ def add_robustness_parser(sub, experimental: bool = False) -> None:
     rb.add_argument("--perturb", nargs="+", metavar="NAME", help="perturbations to run (default: all; "
                     "the names of drivers/mujoco_sim/perturbations.py, or parametric KIND=VALUE such as light=0.4, "
                     "several in one joined by ',': light=0.6,noise=8); the unperturbed baseline always runs")
-    rb.add_argument("--sweep", action="store_true", help="run the severity sweeps (light, puck size, noise, blur, "
-                    "camera moved and turned, each at several strengths) and three combinations "
-                    "(lfp/evaluation/robustness_sweeps.py); with --perturb, those too; the report adds a table per sweep "
-                    "and OUT/sweeps.png")
+    rb.add_argument("--sweep", nargs="?", const="static", choices=SWEEP_FAMILIES, metavar="FAMILY",
+                    help="run the severity sweeps (lfp/evaluation/robustness_sweeps.py): 'static' (the default: light, "
+                    "puck size, noise, blur, camera moved and turned, each at several strengths, and three "
+                    "combinations) or 'over-time' (the room changing while the robot works: a light ramp, the camera "
+                    "knocked); with --perturb, those too; the report adds a table per sweep and OUT/sweeps.png")
     rb.add_argument("--task", action="extend", nargs="+", metavar="TASK",
                     help="run the groups of these tasks: " + TASK_HELP)
     rb.add_argument("--mode", nargs="+", choices=("sequence", "single"), default=["sequence", "single"])
@@ -201,7 +203,7 @@ def run_robustness(args: argparse.Namespace) -> int:
     chosen_tasks = [task_reference(t) for t in tasks(args.task)]
     # --sweep alone runs the sweeps; with --perturb, both; neither: the suite's named scenes.
     named = args.perturb or ([] if args.sweep else perturbation_names())
-    chosen = named + (sweep_perturbations() if args.sweep else [])
+    chosen = named + (sweep_perturbations(args.sweep) if args.sweep else [])
     names = [n for n in dict.fromkeys(chosen) if n != "none"]
     infos = [PerturbationInfo.from_summary(describe_perturbation(n)) for n in names]  # unknown: named here
 
