@@ -80,6 +80,27 @@ def test_the_file_appears_whole_when_closed_and_rows_carry_the_timelines(tmp_pat
     assert "/world/baxter/visual_geometries/right_lower_forearm/visual_0" in summarise_recording(path)
 
 
+def test_what_the_robot_checked_of_its_room_is_on_the_timeline(tmp_path):
+    from lfp_baxter.core.types import JointState, Observation, ViewCheck
+
+    path = tmp_path / "room.rrd"
+    with RecordingFile(path, name="unit") as recording:
+        recorder = RobotRecorder(recording)
+        for step, (residual, light, corrections) in enumerate([
+                (0.2, (1.0, 1.0, 1.0), ()),
+                (3.1, (0.8, 0.82, 0.85), ({"kind": "camera-pose", "moved_m": 0.004, "turned_deg": 0.5},))]):
+            recording.set_step(step, 0)
+            recorder.log_observation(Observation(np.zeros((4, 4, 3), np.uint8), float(step),
+                                                 JointState((), [], [], float(step)),
+                                                 check=ViewCheck(residual, light, corrections)))
+    residuals = read_rows(path, rec.CAMERA_RESIDUAL)
+    assert [r["step"] for r in residuals] == [0, 1]
+    assert np.allclose([r["Scalars:scalars"] for r in residuals], [[0.2], [3.1]])
+    assert np.allclose(read_rows(path, rec.LIGHT)[1]["Scalars:scalars"], [0.8, 0.82, 0.85])
+    (room,) = [r for r in read_rows(path, rec.ROOM_LOG) if r.get("TextLog:text")]
+    assert room["step"] == 1 and room["TextLog:text"][0] == "camera-pose: moved_m 0.004, turned_deg 0.5"
+
+
 @pytest.fixture(scope="module")
 def recorded_sim(tmp_path_factory):
     """A sim driver that reset the puck, observed, moved it with the arm and observed again, recorded."""
