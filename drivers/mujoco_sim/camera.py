@@ -48,6 +48,7 @@ class SimCamera:
         aspect = cam.width / cam.height
         self._tan_half_fov = np.array([aspect, 1.0]) * np.tan(np.radians(scene.model.cam_fovy[scene.camera]) / 2.0)
         self._last: dict[tuple[View, bool], tuple[bytes, np.ndarray]] = {}  # the last render per kind
+        self._shade: tuple[bytes, np.ndarray] | None = None  # a shadow's light factor per pixel (set_shade)
         self._options = {}
         for view, groups in _GROUPS.items():
             option = mujoco.MjvOption()
@@ -65,25 +66,42 @@ class SimCamera:
         view = View(view)
         # A software renderer takes tens of ms; the scene often has not moved since the last
         # render (the policy looks right after the driver looked to locate the puck). What is
-        # drawn is fixed by the geoms' and the camera's poses: the same poses, the same image.
-        key = self.pose_key(data)
+        # drawn is fixed by the geoms' and the camera's poses and the lights: the same, the same image.
+        key = self._drawn_key(data)
         last = self._last.get((view, antialias))
         if last is not None and last[0] == key:
-            return self._effect(last[1].copy())
+            return self._effect(self._shaded(last[1].copy()))
         renderer = self._antialiased_renderer() if antialias else self._renderer
         with self._robot_outside_view_skipped(data):
             renderer.update_scene(data, camera=self.scene.camera, scene_option=self._options[view])
         image = renderer.render().copy()
         self._last[view, antialias] = (key, image)
-        return self._effect(image.copy())
+        return self._effect(self._shaded(image.copy()))
 
     def _effect(self, image: np.ndarray) -> np.ndarray:
         return image if self._frame_effect is None else self._frame_effect(image)
 
+    def set_shade(self, key: bytes, factor: np.ndarray | None) -> None:
+        """Every later image times ``factor`` (H x W: a shadow on the table, ``changing_world``),
+        before the frame effect; None: no shade. ``key``: what the shade is, for ``pose_key``."""
+        self._shade = None if factor is None else (key, factor[..., None])
+
+    def _shaded(self, image: np.ndarray) -> np.ndarray:
+        if self._shade is None:
+            return image
+        return np.clip(np.rint(image * self._shade[1]), 0, 255).astype(np.uint8)
+
     def pose_key(self, data: mujoco.MjData) -> bytes:
         """A digest of everything that decides what the camera sees: equal keys, equal images."""
+        drawn = self._drawn_key(data)
+        return drawn if self._shade is None else hashlib.blake2b(drawn + self._shade[0], digest_size=16).digest()
+
+    def _drawn_key(self, data: mujoco.MjData) -> bytes:
+        """What the renderer draws: the geoms' and the camera's poses, the colours, the lights."""
+        model = self.scene.model
         digest = hashlib.blake2b(digest_size=16)
-        for array in (data.geom_xpos, data.geom_xmat, data.cam_xpos, data.cam_xmat, self.scene.model.geom_rgba):
+        for array in (data.geom_xpos, data.geom_xmat, data.cam_xpos, data.cam_xmat, model.geom_rgba,
+                      model.light_diffuse, model.vis.headlight.ambient, model.vis.headlight.diffuse):
             digest.update(np.ascontiguousarray(array).tobytes())
         return digest.digest()
 

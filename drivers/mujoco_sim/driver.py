@@ -56,7 +56,8 @@ def sim_hardware(config: SimConfig, nominal_workspace, perturbation=None, **opti
     return MujocoHardware(world, start_cell=config.start_cell, edit=p.spec if p is not None else None,
                           frame_effect=p.frame_effect() if p is not None else None,
                           robot_in_frames=config.robot_images == "removed", max_settle_s=config.max_settle_s,
-                          start_tolerance_rad=config.trajectory_start_tolerance_rad, **options)
+                          start_tolerance_rad=config.trajectory_start_tolerance_rad,
+                          changes=p.over_time if p is not None else (), **options)
 
 
 class MujocoSimDriver(GridArmDriver):

@@ -12,6 +12,11 @@ Threads: one lock guards the simulation (MuJoCo is not thread safe); an interrup
 holds it only while it steps one chunk, so a bridge's state publisher gets in between. Every
 render runs on one thread of its own, which owns the offscreen GL contexts (an EGL context
 current in one thread cannot be made current in another).
+
+A perturbation's changes over time (``changes_over_time``) advance at each ``camera_frame()``:
+the frame's count and simulated time decide the room it shows, made by ``changing_world`` (on
+the render thread, before that frame's render); ``world_change_state()`` says what they have
+done so far (tests and the evaluation's truth checks; the robot's side never asks).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPl
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.drivers.mujoco_sim import physics
 from lfp_baxter.drivers.mujoco_sim.camera import SimCamera, View
+from lfp_baxter.drivers.mujoco_sim.changing_world import ChangingWorld
 from lfp_baxter.drivers.mujoco_sim.physics import FINGER_OPEN
 from lfp_baxter.robots.baxter import model as baxter
 from lfp_baxter.robots.scene import Scene, build_scene
@@ -48,14 +54,17 @@ class MujocoHardware(Hardware):
     hides the robot in the renderer (the oracle arm removal is tested against).
     ``realtime_factor``: an interruptible motion's simulated time runs at most this many times
     as fast as wall time (0: as fast as the CPU can); ``check_every_s``: how much simulated time
-    passes between two questions to ``keep_going``."""
+    passes between two questions to ``keep_going``. ``changes``: a perturbation's changes
+    over time (``Perturbation.over_time``)."""
 
     def __init__(self, world, start_cell: Cell = Cell(0, 0), edit=None, frame_effect=None,
                  robot_in_frames: bool = True, max_settle_s: float = 0.6, start_tolerance_rad: float = 0.02,
-                 realtime_factor: float = 0.0, check_every_s: float = 0.02) -> None:
+                 realtime_factor: float = 0.0, check_every_s: float = 0.02, changes=()) -> None:
         self.world = world
         self.start_cell = start_cell
         self._edit, self._frame_effect = edit, frame_effect
+        self.changes = tuple(changes)
+        self._changing: ChangingWorld | None = None
         self.robot_in_frames = bool(robot_in_frames)
         self.max_settle_s = check_positive("max_settle_s", max_settle_s)
         self.start_tolerance_rad = check_positive("start_tolerance_rad", start_tolerance_rad)
@@ -84,6 +93,7 @@ class MujocoHardware(Hardware):
         self._kv = -scene.model.actuator_biasprm[scene.arm_actuators, 2]
         self._render_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mujoco-render")
         self.camera = self.on_render_thread(lambda: SimCamera(scene, frame_effect=self._frame_effect))
+        self._changing = ChangingWorld(scene, self.camera, self.changes)
         self._set_home()
 
     def close(self) -> None:
@@ -154,6 +164,9 @@ class MujocoHardware(Hardware):
         render takes tens of ms, and the driver often looks twice at an unchanged scene)."""
         view = View.CAMERA if self.robot_in_frames else View.WITHOUT_ROBOT
         with self.lock:
+            room, data = self._changing.next_frame(float(self.data.time)), self.data
+            if room is not None:  # this frame's room differs from the one shown: shown before it renders
+                self.on_render_thread(lambda: self._changing.apply(room, data))
             key = self.camera.pose_key(self.data)
             last = self._last_frame
             if last is not None and last.key == key:
@@ -168,6 +181,12 @@ class MujocoHardware(Hardware):
             if self._last_frame is last:
                 self._last_frame = frame
         return frame
+
+    def world_change_state(self) -> dict:
+        """What the changes over time have done so far (tests and truth checks only;
+        ``ChangingWorld.state``)."""
+        with self.lock:
+            return self._changing.state()
 
     def render(self, view: View | str = View.CAMERA, antialias: bool = False) -> np.ndarray:
         """The camera's image of the current state (``View.WITHOUT_ROBOT``: the test oracle)."""

@@ -57,13 +57,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from lfp_baxter.core.grid import Cell
+from lfp_baxter.drivers.mujoco_sim import changes_over_time as over_time
 from lfp_baxter.drivers.mujoco_sim import scene_edits as edits
+from lfp_baxter.drivers.mujoco_sim.changes_over_time import Change, Moment
 from lfp_baxter.drivers.mujoco_sim.scene_edits import FrameEffect, SpecEdit, WorldEdit, scale_lights, workspace_with
 from lfp_baxter.robots.workspace import CameraConfig, Workspace
 
-__all__ = ["CAMERA_SHIFT_M", "CAMERA_TILT_AXIS", "CAMERA_TILT_DEG", "DISTRACTOR_CELL", "KINDS", "NOISE_SIGMA",
-           "PERTURBATIONS", "SLEEVE_RGBA", "Kind", "Perturbation", "combine", "get_perturbation", "moved_camera",
-           "scale_lights"]
+__all__ = ["CAMERA_SHIFT_M", "CAMERA_TILT_AXIS", "CAMERA_TILT_DEG", "DISTRACTOR_CELL", "KINDS", "KNOCK_IMAGE_DIRECTION",
+           "MOMENT", "NOISE_SIGMA", "PERTURBATIONS", "SLEEVE_RGBA", "Kind", "Perturbation", "combine",
+           "get_perturbation", "moved_camera", "scale_lights"]
 
 # The distractor: a blue block on pushpull's middle row, which pushpull never uses; movetopos
 # leaves out the 8 starts whose path runs along that row through it (see docs/results/robustness.md).
@@ -74,6 +76,7 @@ DISTRACTOR_RGBA = (0.15, 0.30, 0.75, 1.0)
 CAMERA_SHIFT_M = np.array([0.02, -0.015, 0.015])
 CAMERA_TILT_DEG = 3.0
 CAMERA_TILT_AXIS = np.array([0.6, 0.8, 0.0])
+KNOCK_IMAGE_DIRECTION = (0.8, 0.6)  # camera-knock: the grid's image moves along this (u right, v down)
 NOISE_SIGMA = 8.0  # grey levels of 255
 BLUR_SIGMA_PX = 1.5
 SLEEVE_RGBA = (0.15, 0.25, 0.55, 1.0)  # a blue sleeve on the upper arm and forearm; the hand stays bare
@@ -90,6 +93,7 @@ class Perturbation:
     avoid_cells: tuple[Cell, ...] = ()  # cells an object stands on
     recalibrate: bool = False  # evaluate with `lfp calibrate` run through the perturbed driver
     demonstrations: bool = False  # only the human's demonstrations show it: record them again
+    over_time: tuple[Change, ...] = ()  # changes of the world during the run (changes_over_time)
 
     def world_workspace(self, nominal: Workspace) -> Workspace:
         """The workspace the sim builds its world from (the robot keeps ``nominal``)."""
@@ -106,7 +110,8 @@ class Perturbation:
         """Plain data for the learning side (which never imports this module)."""
         return {"name": self.name, "description": self.description,
                 "avoid_cells": [[c.x, c.y] for c in self.avoid_cells],
-                "recalibrate": self.recalibrate, "demonstrations": self.demonstrations}
+                "recalibrate": self.recalibrate, "demonstrations": self.demonstrations,
+                "changes_over_time": [c.name for c in self.over_time]}
 
 
 def _tilted(camera: CameraConfig, degrees: float) -> CameraConfig:
@@ -152,35 +157,52 @@ PERTURBATIONS: dict[str, Perturbation] = {p.name: p for p in (
 
 
 # -- parametric kinds --------------------------------------------------------------------------
+MOMENT = "moment"  # a field's fourth element: a frame count, or with a trailing 's' simulated seconds
+
+
 @dataclass(frozen=True)
 class Kind:
-    """A parametric perturbation ``NAME=VALUE``: its numbers (``A:B:C``), each named and in range."""
+    """A parametric perturbation ``NAME=VALUE``: its numbers (``A:B:C``), each named and in range.
+    A field ``(symbol, lo, hi, MOMENT)`` is a moment (``changes_over_time.Moment``): a whole
+    number of frames, or ``Xs`` seconds of simulated time; one part's moments share their unit."""
 
     name: str
     what: str  # what the value sets, for messages
-    fields: tuple[tuple[str, float, float], ...]  # (symbol, lo, hi) per number
+    fields: tuple[tuple, ...]  # (symbol, lo, hi) per number; (symbol, lo, hi, MOMENT) per moment
     make: Callable[..., Perturbation]  # (name, *numbers) -> the perturbation
     integer: bool = False
 
     @property
     def syntax(self) -> str:
-        return f"{self.name}={':'.join(symbol for symbol, _, _ in self.fields)}"
+        return f"{self.name}={':'.join(field[0] for field in self.fields)}"
 
     def parse(self, part: str, text: str) -> Perturbation:
         values = text.split(":")
         if len(values) != len(self.fields):
             raise ValueError(f"expected {self.syntax} ({self.what})")
-        numbers = []
-        for value, (symbol, lo, hi) in zip(values, self.fields):
-            try:
-                number = float(value)
-            except ValueError:
-                raise ValueError(f"{value!r} is not a number; expected {self.syntax} ({self.what})") from None
-            if not (math.isfinite(number) and lo <= number <= hi) or (self.integer and number != int(number)):
-                whole = "a whole number in " if self.integer else ""
-                raise ValueError(f"{symbol} must be {whole}{lo:g}..{hi:g}, got {value} ({self.syntax}: {self.what})")
-            numbers.append(int(number) if self.integer else number)
+        numbers = [self._number(value, *field) for value, field in zip(values, self.fields)]
+        moments = [n for n in numbers if isinstance(n, Moment)]
+        if len({m.seconds for m in moments}) > 1:
+            symbols = " and ".join(f[0] for f in self.fields if len(f) > 3)
+            raise ValueError(f"{symbols} must be all frames or all seconds, got {text!r} ({self.syntax}: {self.what})")
         return self.make(part, *numbers)
+
+    def _number(self, value: str, symbol: str, lo: float, hi: float, moment: str | None = None):
+        seconds = moment == MOMENT and value.endswith("s")
+        try:
+            number = float(value[:-1] if seconds else value)
+        except ValueError:
+            raise ValueError(f"{value!r} is not a number; expected {self.syntax} ({self.what})") from None
+        whole = (self.integer or moment == MOMENT) and not seconds
+        if not (math.isfinite(number) and lo <= number <= hi) or (whole and number != int(number)):
+            if moment == MOMENT:
+                allowed = f"a whole number of frames in {lo:g}..{hi:g}, or seconds ({lo:g}s..{hi:g}s)"
+            else:
+                allowed = f"{'a whole number in ' if whole else ''}{lo:g}..{hi:g}"
+            raise ValueError(f"{symbol} must be {allowed}, got {value} ({self.syntax}: {self.what})")
+        if moment == MOMENT:
+            return Moment(number, seconds)
+        return int(number) if self.integer else number
 
 
 def _triple(values) -> str:
@@ -188,6 +210,7 @@ def _triple(values) -> str:
 
 
 _RGB = (("R", 0.0, 1.0), ("G", 0.0, 1.0), ("B", 0.0, 1.0))
+_LONGEST = 1e6  # frames, or seconds: a moment's upper bound
 _DIRECTION = (("AZ", -360.0, 360.0), ("EL", 5.0, 90.0))
 
 KINDS: dict[str, Kind] = {k.name: k for k in (
@@ -226,11 +249,38 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
     Kind("camera-tilt", "the camera turned about a fixed tilted axis", (("DEGREES", -20.0, 20.0),),
          lambda n, d: Perturbation(n, f"the camera turned {d:g} degrees, then recalibrated from its image",
                                    world=workspace_with(camera=lambda ws: _tilted(ws.camera, d)), recalibrate=True)),
+    # -- changes during the run (changes_over_time): N, K, P frames, or Ns simulated seconds --
+    Kind("light-ramp", "every light scaled from 1 to F linearly over the first N frames, then held at F",
+         (("F", 0.05, 5.0), ("N", 1, _LONGEST, MOMENT)),
+         lambda n, f, over: Perturbation(n, f"every light from 100% to {f * 100:g}% over the first {over}, then held",
+                                         over_time=(over_time.LightRamp(n, f, over),))),
+    Kind("light-step", "every light times F from frame K on", (("F", 0.05, 5.0), ("K", 0, _LONGEST, MOMENT)),
+         lambda n, f, k: Perturbation(n, f"every light at {f * 100:g}% from {k.point()} on",
+                                      over_time=(over_time.LightStep(n, f, k),))),
+    Kind("flicker", "every light times 1 + A sin(2 pi frame / P)", (("A", 0.0, 0.95), ("P", 2, _LONGEST, MOMENT)),
+         lambda n, a, p: Perturbation(n, f"every light flickering by {a * 100:g}% with a period of {p}",
+                                      over_time=(over_time.Flicker(n, a, p),))),
+    Kind("camera-knock", "at frame K the grid's image moved PX pixels and the camera turned DEG degrees",
+         (("PX", 0.0, 50.0), ("DEG", -20.0, 20.0), ("K", 0, _LONGEST, MOMENT)),
+         lambda n, px, deg, k: Perturbation(
+             n, f"at {k.point()} the camera knocked: the grid's image moved {px:g} px, the camera turned {deg:g} "
+                "degrees (the robot keeps its calibration)",
+             over_time=(over_time.CameraKnock(n, px, deg, k, tuple(CAMERA_TILT_AXIS), KNOCK_IMAGE_DIRECTION),))),
+    Kind("shadow", "from frame K over N frames a shadow of depth D passes across the table",
+         (("D", 0.0, 1.0), ("K", 0, _LONGEST, MOMENT), ("N", 1, _LONGEST, MOMENT)),
+         lambda n, d, k, over: Perturbation(
+             n, f"from {k.point()} over {over} a shadow (light x {1 - d:g}, a third of the table wide) "
+                "passes across the table", over_time=(over_time.Shadow(n, d, k, over),))),
+    Kind("object-drop", "at frame K a red block put down beside the grid", (("K", 0, _LONGEST, MOMENT),),
+         lambda n, k: Perturbation(n, f"at {k.point()} a red 6 x 4 cm block put down on the table beside the grid",
+                                   spec=edits.dropped_object, over_time=(over_time.ObjectDrop(n, k),))),
 )}
 
 
 def combine(name: str, parts: list[Perturbation]) -> Perturbation:
     """The perturbation of all ``parts`` at once, called ``name`` (see the module docstring)."""
+    if sum(isinstance(c, over_time.ObjectDrop) for p in parts for c in p.over_time) > 1:
+        raise ValueError(f"bad perturbation {name!r}: at most one object-drop (there is one object to put down)")
     if len(parts) == 1:
         return dataclasses.replace(parts[0], name=name) if parts[0].name != name else parts[0]
     return Perturbation(
@@ -239,7 +289,8 @@ def combine(name: str, parts: list[Perturbation]) -> Perturbation:
         spec=edits.compose_spec([p.spec for p in parts if p.spec is not None]),
         frame=edits.compose_frame([p.frame for p in parts if p.frame is not None]),
         avoid_cells=tuple(dict.fromkeys(c for p in parts for c in p.avoid_cells)),
-        recalibrate=any(p.recalibrate for p in parts), demonstrations=any(p.demonstrations for p in parts))
+        recalibrate=any(p.recalibrate for p in parts), demonstrations=any(p.demonstrations for p in parts),
+        over_time=tuple(c for p in parts for c in p.over_time))
 
 
 def _known() -> str:

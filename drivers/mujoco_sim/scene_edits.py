@@ -14,12 +14,13 @@ import mujoco
 import numpy as np
 
 from lfp_baxter.core.grid import Cell
-from lfp_baxter.robots.scene import HUMAN_BODY
+from lfp_baxter.robots.scene import GROUP_WORLD, HUMAN_BODY
 from lfp_baxter.robots.workspace import CameraConfig, Workspace
 
-__all__ = ["FLECK_SHADE", "LIGHT_DISTANCE_M", "FrameEffect", "SpecEdit", "WorldEdit", "blur", "block", "compose_frame",
-           "compose_spec", "compose_world", "jpeg", "lamp", "light_from", "light_from_side", "noise", "scale_lights",
-           "second_light", "shifted_camera", "sleeve", "speckle", "turned_camera", "workspace_with"]
+__all__ = ["DROPPED_OBJECT", "FLECK_SHADE", "LIGHT_DISTANCE_M", "FrameEffect", "SpecEdit", "WorldEdit", "blur", "block",
+           "compose_frame", "compose_spec", "compose_world", "dropped_object", "dropped_object_xy", "jpeg", "lamp",
+           "light_from", "light_from_side", "noise", "rotation", "scale_lights", "second_light", "shifted_camera",
+           "sleeve", "speckle", "turned_camera", "workspace_with"]
 
 WorldEdit = Callable[[Workspace], Workspace]
 SpecEdit = Callable[[mujoco.MjSpec, Workspace], None]
@@ -27,6 +28,12 @@ FrameEffect = Callable[[np.ndarray, np.random.Generator], np.ndarray]
 
 LIGHT_DISTANCE_M = 1.96  # a moved light or a lamp: this far from the grid's centre (light-side's distance)
 FLECK_SHADE = 0.6  # a speckled table's flecks: the table's colour times this
+# object-drop's object: a red block (not the puck's dark disc), on the table beside the grid's
+# column 0 (the robot's left), where no cell's path goes; hidden (alpha 0) until it is put down.
+DROPPED_OBJECT = "dropped_object"
+DROPPED_OBJECT_HALF_M = (0.03, 0.02, 0.0175)  # 6 x 4 cm, 3.5 cm tall
+DROPPED_OBJECT_RGBA = (0.80, 0.20, 0.12, 1.0)
+DROPPED_OBJECT_GAP_M = 0.06  # from the grid's edge to the block's centre
 
 
 # -- lights ------------------------------------------------------------------------------------
@@ -116,6 +123,21 @@ def block(name: str, cell: Cell, size_m: float, rgba) -> SpecEdit:
     return edit
 
 
+def dropped_object_xy(ws: Workspace) -> np.ndarray:
+    """Where object-drop puts its block: beside the grid's column 0, level with the grid's centre."""
+    beside = ws.grid.columns * ws.cell_size / 2.0 + DROPPED_OBJECT_GAP_M
+    return ws.grid_centre_xy - beside * ws.column_axis
+
+
+def dropped_object(spec: mujoco.MjSpec, ws: Workspace) -> None:
+    """object-drop's block, in place but hidden (MuJoCo draws no alpha-0 geom: no cost) until
+    ``changing_world`` shows it. Visual only (no contact), as the distractor."""
+    half = DROPPED_OBJECT_HALF_M
+    spec.worldbody.add_geom(name=DROPPED_OBJECT, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half),
+                            pos=[*dropped_object_xy(ws), ws.table_top_z + half[2]],
+                            rgba=[*DROPPED_OBJECT_RGBA[:3], 0.0], contype=0, conaffinity=0, group=GROUP_WORLD)
+
+
 def sleeve(rgba) -> SpecEdit:
     """The human's upper arm and forearm in ``rgba`` (the hand stays bare)."""
     def edit(spec: mujoco.MjSpec, ws: Workspace) -> None:
@@ -131,7 +153,8 @@ def workspace_with(**changes) -> WorldEdit:
 
 
 # -- the camera --------------------------------------------------------------------------------
-def _rotation(axis: np.ndarray, degrees: float) -> np.ndarray:
+def rotation(axis: np.ndarray, degrees: float) -> np.ndarray:
+    """The rotation by ``degrees`` about ``axis`` (Rodrigues)."""
     axis = axis / np.linalg.norm(axis)
     k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
     angle = np.radians(degrees)
@@ -140,9 +163,9 @@ def _rotation(axis: np.ndarray, degrees: float) -> np.ndarray:
 
 def turned_camera(camera: CameraConfig, axis: np.ndarray, degrees: float) -> CameraConfig:
     """``camera`` turned by ``degrees`` about ``axis`` (its position kept)."""
-    rotation = _rotation(axis, degrees)
-    return dataclasses.replace(camera, xyaxes=np.concatenate([rotation @ camera.xyaxes[:3],
-                                                              rotation @ camera.xyaxes[3:]]))
+    turn = rotation(axis, degrees)
+    return dataclasses.replace(camera, xyaxes=np.concatenate([turn @ camera.xyaxes[:3],
+                                                              turn @ camera.xyaxes[3:]]))
 
 
 def shifted_camera(direction: np.ndarray, metres: float) -> WorldEdit:
