@@ -9,6 +9,9 @@ calibrates its camera, and takes the background for arm removal, from the pertur
 image (frame effects included), as a real robot calibrates in its room. Chosen with the driver
 spec ``sim+perturb=TEXT``.
 
+Some change the world *during* the run instead (``light-ramp``, ``light-step``, ``flicker``,
+``camera-knock``, ``shadow``, ``object-drop``), by the robot's frames or by simulated time.
+
 ``TEXT`` is one part or several joined by commas (no ``+``, so it sits inside a driver spec):
 ``sim+perturb=light=0.6,noise=8,camera-moved``. Each part is a name (``PERTURBATIONS``, the
 suite's 14 scenes) or ``KIND=VALUE`` (``KINDS``; a triple is written ``A:B:C``):
@@ -28,12 +31,42 @@ suite's 14 scenes) or ``KIND=VALUE`` (``KINDS``; a triple is written ``A:B:C``):
 ``jpeg=Q``                  every frame JPEG-compressed at quality Q (1-100) and decoded
 ``camera-shift=METRES``     the camera moved that far along ``CAMERA_SHIFT_M``'s direction (recalibrate)
 ``camera-tilt=DEGREES``     the camera turned about ``CAMERA_TILT_AXIS`` (recalibrate)
+--------------------------  ----------------------------------------------------------------
+*during the run*            (``changes_over_time``: ``N``, ``K``, ``P`` are frames; ``Ns``: seconds)
+``light-ramp=F:N``          every light (as built so far) scaled from 1 to F linearly over the
+                            first N frames, then held at F
+``light-step=F:K``          every light x F from frame K on (a lamp switched on: F > 1; off: F < 1)
+``flicker=A:P``             every light x (1 + A sin(2 pi frame / P)), A < 1 (mains, a cloud)
+``camera-knock=PX:DEG:K``   at frame K the camera moved parallel to its image plane so the grid's
+                            centre moves PX pixels along ``KNOCK_IMAGE_DIRECTION``, and turned DEG
+                            degrees about ``CAMERA_TILT_AXIS`` (about its own position); the robot
+                            keeps its calibration
+``shadow=D:K:N``            from frame K over N frames a shadow (light x (1 - D), soft edges, a
+                            third of the table wide) passes across the table from the robot's
+                            left (the image's left) to its right, then is gone
+``object-drop=K``           at frame K a red 6 x 4 x 3.5 cm block is put down on the table beside
+                            the grid's column 0 (on no cell), and stays
 ==========================  ================================================================
+
+A *frame* is one call of the sim hardware's ``camera_frame()`` after the driver connected and
+calibrated: each look the robot takes (``observe``, each puck sighting of an action, each watch
+of the table) and each frame a bridge serves; the first is frame 0, and a frame served again
+unchanged counts too. The calibration's captures of the empty scene (``empty_scene``, also a
+recalibration's mid-run: it sees the room as it is then) and the test oracle's ``render()`` do
+not count. ``Ns`` is N seconds of simulated time since frame 0; one part's moments share their
+unit (``shadow=0.5:10s:4s``). Each driver counts its own frames, so every process of a run sees
+the same room at the same frame; nothing is random (a ROS stand-in's camera node polls
+``camera_frame()`` on a wall clock: there, use seconds). The robot is never told: the driver keeps
+its nominal calibration. ``MujocoHardware.world_change_state()`` says what the changes have done
+so far (tests and the evaluation's truth checks only), ``Perturbation.summary()`` names them
+(``changes_over_time``).
 
 A combination applies its parts' world edits (in order), then their spec edits in order (a part
 sees the scene as the parts before it left it: ``lamp=...,light=0.5`` dims the lamp too), and
-their frame effects in order; it needs what any part needs (its flags are the OR, its avoided
-cells the union). Its name is the text as given, parts stripped of spaces.
+their frame effects in order; its changes over time start from the scene so built and multiply
+(the lights), add up (the knocks) or overlap (the shadows), at most one ``object-drop``. It needs
+what any part needs (its flags are the OR, its avoided cells the union). Its name is the text as
+given, parts stripped of spaces.
 
 Where a perturbation needs more than the changed world, it says so:
 ``recalibrate`` (the camera moved: run ``lfp calibrate`` through the perturbed driver and evaluate

@@ -226,10 +226,50 @@ def test_combinations_parse_and_need_what_any_part_needs():
     ("blur,foggy", "unknown perturbation 'foggy'; known: light-dim, .*camera-moved; "
                    "parametric: light=F, .*camera-tilt=DEGREES"),
     ("", "no perturbation given"),
+    ("light-ramp=0.4", "expected light-ramp=F:N"),
+    ("light-ramp=0.4:0", "N must be a whole number of frames in 1..1e\\+06, or seconds"),
+    ("light-ramp=0.4:2.5", "N must be a whole number of frames"),
+    ("light-ramp=9:50", "F must be 0.05..5"),
+    ("light-ramp=0.4:xs", "'xs' is not a number; expected light-ramp=F:N"),
+    ("light-step=2:-1", "K must be a whole number of frames in 0..1e\\+06"),
+    ("flicker=1.5:10", "A must be 0..0.95"),
+    ("flicker=0.2:1", "P must be a whole number of frames in 2..1e\\+06"),
+    ("camera-knock=1:0", "expected camera-knock=PX:DEG:K"),
+    ("camera-knock=-1:0:40", "PX must be 0..50"),
+    ("camera-knock=1:30:40", "DEG must be -20..20"),
+    ("shadow=0.5:10:2s", "K and N must be all frames or all seconds"),
+    ("shadow=1.5:10:20", "D must be 0..1"),
+    ("noise=3,object-drop=4.5", "bad perturbation part 'object-drop=4.5' in 'noise=3,object-drop=4.5': K must be a whole"),
+    ("object-drop=3,object-drop=5", "at most one object-drop"),
 ])
 def test_bad_perturbations_are_refused_naming_the_part(text, says):
     with pytest.raises(ValueError, match=says):
         get_perturbation(text)
+
+
+def test_changes_over_time_parse_into_their_parts_and_the_summary_names_them():
+    from lfp_baxter.drivers.mujoco_sim import changes_over_time as over_time
+    from lfp_baxter.drivers.mujoco_sim.perturbations import KNOCK_IMAGE_DIRECTION
+    ramp = get_perturbation("light-ramp=0.4:50")
+    assert ramp.over_time == (over_time.LightRamp("light-ramp=0.4:50", 0.4, over_time.Moment(50)),)
+    assert not (ramp.spec or ramp.world or ramp.frame or ramp.recalibrate)  # nothing before the run
+    assert get_perturbation("light-ramp=2:30s").over_time[0].over == over_time.Moment(30.0, seconds=True)
+    assert get_perturbation("light-step=0.5:12s").over_time[0].start == over_time.Moment(12.0, seconds=True)
+    knock = get_perturbation("camera-knock=0:0.5:40").over_time[0]
+    assert (knock.pixels, knock.degrees, knock.start) == (0.0, 0.5, over_time.Moment(40))
+    assert knock.axis == tuple(CAMERA_TILT_AXIS) and knock.image_direction == KNOCK_IMAGE_DIRECTION
+    assert np.hypot(*KNOCK_IMAGE_DIRECTION) == pytest.approx(1) and min(np.abs(KNOCK_IMAGE_DIRECTION)) > 0.3
+    shadow = get_perturbation("shadow=0.6:5s:3s").over_time[0]
+    assert (shadow.depth, shadow.start, shadow.over) == (0.6, over_time.Moment(5, True), over_time.Moment(3, True))
+    drop = get_perturbation("object-drop=7")
+    assert drop.spec is not None and drop.avoid_cells == ()  # the block is built hidden, beside the grid
+    combo = get_perturbation("light=0.6,flicker=0.1:20,noise=4,camera-knock=2:0:40")
+    assert combo.spec and combo.frame and [type(c) for c in combo.over_time] == [over_time.Flicker,
+                                                                                 over_time.CameraKnock]
+    summary = combo.summary()
+    assert summary["changes_over_time"] == ["flicker=0.1:20", "camera-knock=2:0:40"]
+    assert summary == json.loads(json.dumps(summary)) and get_perturbation("noise").summary()["changes_over_time"] == []
+    assert "the robot keeps its calibration" in get_perturbation("camera-knock=2:0:40").description
 
 
 def test_bad_parts_fail_in_the_driver_spec_too():
@@ -241,7 +281,9 @@ def test_bad_parts_fail_in_the_driver_spec_too():
 
 def test_every_kind_is_exercised_below():
     assert set(KINDS) == {"light", "tint", "light-from", "lamp", "table-rgb", "table-speckle", "puck-shade",
-                          "puck-size", "noise", "blur", "jpeg", "camera-shift", "camera-tilt"}
+                          "puck-size", "noise", "blur", "jpeg", "camera-shift", "camera-tilt",
+                          # changes over time: rendered in test_changing_world.py
+                          "light-ramp", "light-step", "flicker", "camera-knock", "shadow", "object-drop"}
 
 
 def test_parametric_lights(nominal):
