@@ -185,6 +185,8 @@ class MujocoHardware(Hardware):
     def world_change_state(self) -> dict:
         """What the changes over time have done so far (tests and truth checks only;
         ``ChangingWorld.state``)."""
+        if self._changing is None:
+            raise DriverError("the simulation is not open")
         with self.lock:
             return self._changing.state()
 

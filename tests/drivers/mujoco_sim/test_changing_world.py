@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+from lfp_baxter.core.errors import DriverError
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.drivers.mujoco_sim import physics
 from lfp_baxter.drivers.mujoco_sim.changing_world import SHADOW_WIDTH_SHARE
@@ -189,6 +190,12 @@ def test_with_no_change_active_the_frames_are_as_before_and_served_again(nominal
             assert hardware.world_change_state()["frames"] == 2
         finally:
             hardware.close()
+
+
+def test_the_state_of_an_unopened_sim_is_refused():
+    hardware = sim_hardware(SimConfig(), NOMINAL, get_perturbation("light-step=2:1"))
+    with pytest.raises(DriverError, match="the simulation is not open"):
+        hardware.world_change_state()
 
 
 def test_the_robot_keeps_its_calibration_and_only_its_frames_count():
