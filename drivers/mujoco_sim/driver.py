@@ -108,6 +108,18 @@ class MujocoSimDriver(GridArmDriver):
         """The cell nearest to the puck's simulated position, and the distance to its centre."""
         return self.hardware.true_puck_cell()
 
+    def true_room_change(self) -> dict | None:
+        """How the sim's changes over time have changed its room so far (``world_change_state``),
+        with ``changed``: whether anything the camera sees differs yet from the room the robot
+        calibrated in; None for a room that does not change during the run. The evaluation's
+        truth check only (which starts ran after a change), never the robot's."""
+        if self.perturbation is None or not self.perturbation.over_time:
+            return None
+        state = self.hardware.world_change_state()
+        changed = (state["light_factor"] != 1.0 or state["camera_moved_m"] > 0.0 or state["camera_turned_deg"] > 0.0
+                   or bool(state["shadows"]) or bool(state["object_dropped"]))
+        return {**state, "changed": changed}
+
     def gripper_position(self) -> np.ndarray:
         return self.hardware.gripper_position()
 

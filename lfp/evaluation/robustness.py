@@ -72,7 +72,7 @@ class PerturbationInfo:
     @classmethod
     def from_summary(cls, summary: dict) -> PerturbationInfo:
         return cls(summary["name"], summary["description"], tuple(Cell(x, y) for x, y in summary["avoid_cells"]),
-                   bool(summary["recalibrate"]), bool(summary["demonstrations"]), bool(summary.get("over_time")))
+                   bool(summary["recalibrate"]), bool(summary["demonstrations"]), bool(summary.get("changes_over_time")))
 
 
 BASELINE_INFO = PerturbationInfo(BASELINE, "the nominal scene")

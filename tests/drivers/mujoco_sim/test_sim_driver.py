@@ -234,3 +234,18 @@ def test_unknown_motion_mode_is_refused():
     with pytest.raises(ValueError, match="unknown motion mode 'teleport'"):
         SimConfig(motion="teleport")
 
+
+
+def test_the_sims_truth_of_its_room_changes_says_when_the_room_changed():
+    from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+
+    with MujocoSimDriver(SimConfig(perturbation="light-step=0.8:2")) as driver:
+        assert driver.true_room_change()["changed"] is False and driver.true_room_change()["frames"] == 0
+        driver.observe()
+        driver.observe()
+        assert driver.true_room_change()["changed"] is False  # frames 0 and 1: not yet
+        driver.observe()
+        truth = driver.true_room_change()
+        assert truth["changed"] is True and truth["light_factor"] == 0.8 and truth["frames"] == 3
+    with MujocoSimDriver(SimConfig(perturbation="light=0.8", motion="kinematic")) as driver:
+        assert driver.true_room_change() is None  # a static change: nothing changes during the run
