@@ -45,3 +45,38 @@ def test_a_camera_moved_past_the_limit_is_one_error_that_recover_does_not_clear(
         driver.recover()
         with pytest.raises(RoomChangedError, match="recalibrate"):
             driver.perform("up")
+
+
+def test_a_camera_knocked_mid_run_is_followed_from_the_view_it_moved_in(calibration_dir):
+    with open_driver("sim+kinematic+perturb=camera-knock=3:1.5:4", calibration_dir=calibration_dir) as driver:
+        said = []
+        for cell in (Cell(3, 2), Cell(4, 2), Cell(5, 2), Cell(9, 4), Cell(12, 7)):
+            driver.reset_puck(cell)
+            check = driver.observe().check  # one frame, then the locator's look: another
+            said.append([c["kind"] for c in check.corrections])
+            assert check.camera_residual_px < 1.0
+            sighting = driver.locate_puck()
+            assert sighting.found and sighting.cell == cell, sighting.detail
+        assert said == [[], [], ["camera-pose"], [], []]  # the knock (frame 4) said once
+
+
+def test_grid_actions_after_a_knock_mid_run_start_as_before(calibration_dir):
+    with open_driver("sim+perturb=camera-knock=3:1:3", calibration_dir=calibration_dir) as driver:
+        driver.reset_puck(Cell(6, 4))
+        for action, cell in (("right", Cell(7, 4)), ("up", Cell(7, 5)), ("left", Cell(6, 5)), ("down", Cell(6, 4))):
+            outcome = driver.perform(action)
+            assert outcome.cell == cell and outcome.detail["true_cell"] == [cell.x, cell.y]
+        (correction,) = driver.observe().check.corrections
+        assert 0.5 < correction["turned_deg"] < 1.5
+
+
+def test_a_knock_past_the_limit_mid_run_raises_from_the_view_it_happened_in(calibration_dir):
+    with open_driver("sim+kinematic+perturb=camera-knock=40:4:4", calibration_dir=calibration_dir) as driver:
+        assert driver.observe().check.corrections == ()  # before the knock: all is well
+        with pytest.raises(RoomChangedError, match=r"the camera moved \d+\.\d cm and 4\.\d degrees since calibration"):
+            for cell in (Cell(3, 3), Cell(4, 4), Cell(5, 5), Cell(6, 6)):
+                driver.reset_puck(cell)
+                driver.observe()
+        driver.recover()
+        with pytest.raises(RoomChangedError, match="recalibrate"):
+            driver.locate_puck()
