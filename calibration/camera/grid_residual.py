@@ -11,8 +11,9 @@ turned camera shows in it, pixel noise and a few odd samples do not.
 A sample is left out where anything may hide the line: a pixel of ``excluded`` (the arm's
 silhouette, the puck's cell) anywhere on its profile, a profile whose ends are not the empty
 table's colour (a hand, a sleeve), or a profile that is no narrow bright peak on an even table. A profile spans less
-than half a cell, so an offset of more than that reads as a smaller one of the next line: still
-far past any threshold for the first half cell of a move, which is the move a watch must catch.
+than half a cell, so an offset of more than that reads as a smaller one of the next line; a move
+of about a whole cell shows instead in the samples one cell past the grid's outer lines, where
+there is no paint unless the grid moved (``paint_beyond_share``).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 from lfp_baxter.calibration.camera.camera_info import CameraInfo
 from lfp_baxter.calibration.camera.camera_pose import CameraPose, project
 
-SAMPLES_PER_SEGMENT = 2  # points on each line between two crossings
+SAMPLES_PER_SEGMENT = 1  # points on each line between two crossings
 PROFILE_HALF_PX = 10  # a profile runs this far either side of the line: under half a cell
 MIN_PAINT_CONTRAST = 24.0  # grey levels (darkest channel) a line's paint stands above the table
 MIN_SAMPLES = 12  # per direction, for a residual at all
@@ -43,6 +44,13 @@ class GridResidual:
     vertical_px: float | None
     measured: tuple[int, int]  # (horizontal, vertical) samples where the paint was found
     unhidden: int  # samples nothing hid: where the paint should have been found
+    beyond: tuple[int, int] = (0, 0)  # one cell past the outer lines: (samples with paint, samples unhidden)
+
+    @property
+    def paint_beyond_share(self) -> float:
+        """Of the unhidden samples one cell past the grid's outer lines, the share with paint
+        (none where the grid is where the pose puts it: some, a grid moved by about a cell)."""
+        return self.beyond[0] / self.beyond[1] if self.beyond[1] else 0.0
 
     @property
     def found_share(self) -> float:
@@ -51,7 +59,8 @@ class GridResidual:
 
     def as_dict(self) -> dict:
         return {"residual_px": self.residual_px, "horizontal_px": self.horizontal_px,
-                "vertical_px": self.vertical_px, "measured": list(self.measured), "unhidden": self.unhidden}
+                "vertical_px": self.vertical_px, "measured": list(self.measured), "unhidden": self.unhidden,
+                "beyond": list(self.beyond)}
 
 
 class GridLineSampler:
@@ -61,13 +70,16 @@ class GridLineSampler:
         """``background``: the empty scene as this pose's camera sees it (its frames' geometry)."""
         crossings = np.asarray(workspace.grid_line_intersections(), dtype=float)  # (rows + 1, columns + 1, 3)
         fractions = (np.arange(SAMPLES_PER_SEGMENT) + 0.5) / SAMPLES_PER_SEGMENT
-        along_rows = _between(crossings, fractions)  # points on the horizontal lines
-        along_columns = _between(crossings.transpose(1, 0, 2), fractions)
+        # one cell beyond the outer lines, where no line is: paint there is the grid moved by a cell
+        beyond = np.stack([2 * crossings[0] - crossings[1], 2 * crossings[-1] - crossings[-2]])
+        beyond_columns = np.stack([2 * crossings[:, 0] - crossings[:, 1], 2 * crossings[:, -1] - crossings[:, -2]])
+        groups = [_between(crossings, fractions), _between(crossings.transpose(1, 0, 2), fractions),
+                  _between(beyond, fractions), _between(beyond_columns, fractions)]
+        row_step, column_step = crossings[0, 1] - crossings[0, 0], crossings[1, 0] - crossings[0, 0]
         self.info, self.pose = info, pose
-        self._horizontal = len(along_rows)
-        points = np.vstack([along_rows, along_columns])
-        directions = np.vstack([np.tile(crossings[0, 1] - crossings[0, 0], (len(along_rows), 1)),
-                                np.tile(crossings[1, 0] - crossings[0, 0], (len(along_columns), 1))])
+        points = np.vstack(groups)
+        group = np.concatenate([np.full(len(g), k) for k, g in enumerate(groups)])
+        directions = np.where((group % 2 == 0)[:, None], row_step, column_step)
         step = 0.2 * directions / np.linalg.norm(directions, axis=1, keepdims=True) * np.linalg.norm(
             crossings[0, 1] - crossings[0, 0])  # a fifth of a cell along the line
         uv = project(info, pose, points)
@@ -78,7 +90,8 @@ class GridLineSampler:
         inside = np.all((positions >= 0) & (positions <= [info.width - 1.001, info.height - 1.001]), axis=(1, 2))
         self._offsets = offsets.astype(np.float32)
         positions = positions[inside]
-        self._horizontal = int(inside[: len(along_rows)].sum())
+        group = group[inside]
+        self._horizontal, self._vertical, self._beyond = group == 0, group == 1, group >= 2
         corner = np.floor(positions).astype(np.int64)
         u0, v0 = corner[..., 0], corner[..., 1]
         self._corners = np.stack([(v0 + dv) * info.width + u0 + du for dv in (0, 1) for du in (0, 1)])
@@ -94,7 +107,8 @@ class GridLineSampler:
 
     @property
     def samples(self) -> int:
-        return self._corners.shape[1]
+        """Samples on the grid's lines (those one cell past them not counted)."""
+        return int(np.count_nonzero(~self._beyond))
 
     def measure(self, image: np.ndarray, excluded: np.ndarray | None = None) -> GridResidual:
         """The paint's residual in ``image`` (the camera's frame, H x W x 3 uint8), leaving out the
@@ -125,14 +139,16 @@ class GridLineSampler:
         total = weights.sum(axis=1)
         good &= (total > 0) & ~hidden
         offset = (weights @ self._offsets) / np.where(total > 0, total, 1.0)
-        h = self._horizontal
-        horizontal, vertical = np.abs(offset[:h][good[:h]]), np.abs(offset[h:][good[h:]])
+        horizontal = np.abs(offset[good & self._horizontal])
+        vertical = np.abs(offset[good & self._vertical])
         counts = (len(horizontal), len(vertical))
-        seen = int(np.count_nonzero(~hidden))
+        lines = ~self._beyond
+        seen = int(np.count_nonzero(~hidden & lines))
+        beyond = (int(np.count_nonzero(good & self._beyond)), int(np.count_nonzero(~hidden & self._beyond)))
         if min(counts) < MIN_SAMPLES:
-            return GridResidual(None, None, None, counts, seen)
+            return GridResidual(None, None, None, counts, seen, beyond)
         dv, du = float(np.median(horizontal)), float(np.median(vertical))
-        return GridResidual(float(np.hypot(dv, du)), dv, du, counts, seen)
+        return GridResidual(float(np.hypot(dv, du)), dv, du, counts, seen, beyond)
 
     def _chroma(self, image: np.ndarray) -> np.ndarray:
         """(n, 2, 3): the colour, as shares of its brightness, at each profile's two ends (3 pixels each)."""

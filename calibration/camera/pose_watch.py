@@ -36,6 +36,7 @@ __all__ = ["LOST_AFTER_VIEWS", "MAX_MOVE_M", "MAX_TURN_DEG", "RESIDUAL_LIMIT_PX"
 
 RESIDUAL_LIMIT_PX = 1.0  # above the unmoved camera's residual (arm moving, noise), below a 1 mm move's
 MIN_FOUND_SHARE = 0.5  # of the unhidden samples, those where paint is found: fewer, the lines moved away
+MAX_PAINT_BEYOND_SHARE = 0.15  # of the samples one cell past the grid's outer lines (one side: a quarter of them)
 MAX_MOVE_M = 0.015  # past this since calibration the table's view has changed too much to follow
 MAX_TURN_DEG = 3.0
 LOST_AFTER_VIEWS = 3  # views in a row with the grid moved and not found: not a passing hand
@@ -127,6 +128,8 @@ class CameraPoseWatch:
     def _off(self, residual: GridResidual) -> bool:
         if residual.residual_px is not None and residual.residual_px > RESIDUAL_LIMIT_PX:
             return True
+        if residual.paint_beyond_share > MAX_PAINT_BEYOND_SHARE:
+            return True  # moved by about a cell: every line lies on the next one's place
         # the lines not where the pose puts them at all (a move past the profiles' reach)
         return residual.unhidden >= self.sampler.samples // 4 and residual.found_share < MIN_FOUND_SHARE
 

@@ -37,7 +37,7 @@ def sampler(scenes, ws):
 def test_the_unmoved_camera_s_lines_lie_where_its_pose_puts_them(sampler, scenes):
     check = sampler.measure(scenes[1]["nominal"])
     assert check.residual_px < 0.5
-    assert check.found_share > 0.95 and min(check.measured) > 200
+    assert check.found_share > 0.95 and min(check.measured) > 100
 
 
 def test_the_residual_grows_with_the_camera_s_move(sampler, scenes):
@@ -87,3 +87,13 @@ def test_a_view_s_check_costs_well_under_a_millisecond(sampler, scenes):
         sampler.measure(frame, excluded)
         costs.append(time.perf_counter() - start)
     assert min(costs) < 1e-3, min(costs)  # the fastest: what it costs on an unloaded machine
+
+
+def test_a_grid_moved_by_a_whole_cell_shows_paint_past_its_outer_lines(sampler, scenes, ws):
+    frame = scenes[1]["nominal"]
+    assert sampler.measure(frame).paint_beyond_share == 0.0
+    cell_px = np.linalg.norm(np.diff(ws.grid_image_corners()[:2], axis=0)) / ws.grid.columns
+    moved = np.roll(frame, int(round(cell_px)), axis=1)  # every line on the next one's place
+    check = sampler.measure(moved)
+    assert check.residual_px < 1.0  # the lines' residual alone cannot tell
+    assert check.paint_beyond_share > 0.15

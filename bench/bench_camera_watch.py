@@ -1,0 +1,131 @@
+"""The camera's pose watched in every view: its residual on an unmoved camera, and what it costs.
+
+    MUJOCO_GL=egl python bench/bench_camera_watch.py [--actions 8] [--seed 0]
+
+The arm sim, calibrated at connect, walks ``--actions`` random grid actions; every view the
+driver takes (the looks inside each action included) is checked against the calibrated pose
+(``lfp_baxter.calibration.camera.pose_watch``): the residual's spread on these unmoved frames,
+with the arm about, is what ``RESIDUAL_LIMIT_PX`` must stand well above, and no correction may
+fire. The watch's cost per view is timed there (the check and its masks, one OpenCV thread).
+Then a kinematic sim whose camera is shifted 4 mm after that calibration: the cost of the view
+that re-estimates the pose, and of a robot image once the camera has moved (registered into the
+calibrated view) against an unmoved one. Writes the "Camera pose watch" section of docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bench.report import machine, time_call, write_section  # noqa: E402
+from lfp_baxter.calibration.camera.pose_watch import RESIDUAL_LIMIT_PX  # noqa: E402
+from lfp_baxter.core.grid import ACTIONS, Cell  # noqa: E402
+from lfp_baxter.drivers.registry import open_driver  # noqa: E402
+
+
+def _timed_watch(perception, residuals: list, costs: list, corrections: list) -> None:
+    """Every check of ``perception``'s watch recorded: its residual, its cost (with the masks), its correction."""
+    check, hidden = perception.camera_watch.check, perception._hidden
+
+    def masks(*args):
+        start = time.perf_counter()
+        out = hidden(*args)
+        costs.append(time.perf_counter() - start)
+        return out
+
+    def timed(*args, **kwargs):
+        start = time.perf_counter()
+        result = check(*args, **kwargs)
+        costs[-1] += time.perf_counter() - start
+        residuals.append(result.residual.residual_px)
+        corrections.append(result.correction)
+        return result
+
+    perception.camera_watch.check, perception._hidden = timed, masks
+
+
+def _stats(values) -> str:
+    values = np.asarray(values, dtype=float)
+    return f"{np.median(values):.2f} / {np.percentile(values, 95):.2f} / {values.max():.2f}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--actions", type=int, default=8)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    rng = np.random.default_rng(args.seed)
+    residuals, costs, corrections = [], [], []
+    folder = Path(tempfile.mkdtemp()) / "cal"
+    with open_driver("sim") as driver:
+        driver.calibration.save(folder)
+        _timed_watch(driver.perception, residuals, costs, corrections)
+        driver.reset_puck(Cell(7, 4))
+        done = 0
+        while done < args.actions:
+            action = ACTIONS[rng.integers(len(ACTIONS))]
+            dx, dy = action.delta
+            if not driver.grid.contains(Cell(driver.puck_cell.x + dx, driver.puck_cell.y + dy)):
+                continue
+            driver.perform(action)
+            driver.observe()
+            done += 1
+    unmoved = [r for r in residuals if r is not None]
+    fired = sum(c is not None for c in corrections)
+
+    with open_driver("sim+kinematic", calibration_dir=folder) as driver:
+        driver.reset_puck(Cell(4, 3))
+        frame = _unkeyed(driver.hardware.camera_frame())
+        nominal_ms = time_call(lambda: driver.perception.robot_image(frame))
+    with open_driver("sim+kinematic+perturb=camera-shift=0.004", calibration_dir=folder) as driver:
+        driver.reset_puck(Cell(4, 3))
+        frame = _unkeyed(driver.hardware.camera_frame())
+        start = time.perf_counter()
+        driver.perception.robot_image(frame)
+        correcting_ms = (time.perf_counter() - start) * 1000
+        (correction,) = driver.perception.last_check.corrections
+        moved_ms = time_call(lambda: driver.perception.robot_image(frame))
+
+    body = f"""Command: `python bench/bench_camera_watch.py --actions {args.actions} --seed {args.seed}` ({machine()},
+one OpenCV thread). The arm sim calibrated at connect, {done} random grid actions; every view the
+driver took ({len(residuals)}, the looks inside the actions included, the arm in view at its
+retract points) checked against the calibrated pose: the grid's paint sampled across each
+projected line at {driver.perception.camera_watch.sampler.samples} points, the arm's silhouette and the puck's cell left out.
+
+| figure | median / p95 / max | |
+|---|---|---|
+| residual on the unmoved camera (px) | {_stats(unmoved)} | the limit: {RESIDUAL_LIMIT_PX} px |
+| the watch's cost per view: check and masks (ms) | {_stats(np.array(costs) * 1000)} | |
+
+Corrections fired on the unmoved camera: {fired} of {len(residuals)} views.
+The camera shifted 4 mm after calibration (kinematic sim): the view that re-estimates the pose
+took {correcting_ms:.0f} ms (grid detection, pose, the background carried into the new view, the
+arm's model re-posed), and found a move of {correction['moved_cm']:.2f} cm and
+{correction['turned_deg']:.2f} degrees. A robot image (arm removal, undistortion, the watch) then
+costs {moved_ms:.1f} ms registered into the calibrated view, against {nominal_ms:.1f} ms with the
+camera unmoved.
+"""
+    write_section("Camera pose watch", body)
+    print(body)
+
+
+def _unkeyed(frame):
+    """The frame as a new one each time (no key: its robot image is made again, not reused)."""
+    import dataclasses
+
+    return dataclasses.replace(frame, key=None)
+
+
+if __name__ == "__main__":
+    main()
