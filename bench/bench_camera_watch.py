@@ -6,7 +6,7 @@ The arm sim, calibrated at connect, walks ``--actions`` random grid actions; eve
 driver takes (the looks inside each action included) is checked against the calibrated pose
 (``lfp_baxter.calibration.camera.pose_watch``): the residual's spread on these unmoved frames,
 with the arm about, is what ``RESIDUAL_LIMIT_PX`` must stand well above, and no correction may
-fire. The watch's cost per view is timed there (the check and its masks, one OpenCV thread).
+fire. The watch's cost per view is timed there (one OpenCV thread).
 Then a kinematic sim whose camera is shifted 4 mm after that calibration: the cost of the view
 that re-estimates the pose, and of a robot image once the camera has moved (registered into the
 calibrated view) against an unmoved one. Writes the "Camera pose watch" section of docs/benchmarks.md.
@@ -34,24 +34,18 @@ from lfp_baxter.drivers.registry import open_driver  # noqa: E402
 
 
 def _timed_watch(perception, residuals: list, costs: list, corrections: list) -> None:
-    """Every check of ``perception``'s watch recorded: its residual, its cost (with the masks), its correction."""
-    check, hidden = perception.camera_watch.check, perception._hidden
-
-    def masks(*args):
-        start = time.perf_counter()
-        out = hidden(*args)
-        costs.append(time.perf_counter() - start)
-        return out
+    """Every check of ``perception``'s watch recorded: its residual, its cost, its correction."""
+    check = perception.camera_watch.check
 
     def timed(*args, **kwargs):
         start = time.perf_counter()
         result = check(*args, **kwargs)
-        costs[-1] += time.perf_counter() - start
+        costs.append(time.perf_counter() - start)
         residuals.append(result.residual.residual_px)
         corrections.append(result.correction)
         return result
 
-    perception.camera_watch.check, perception._hidden = timed, masks
+    perception.camera_watch.check = timed
 
 
 def _stats(values) -> str:
@@ -106,7 +100,7 @@ projected line at {driver.perception.camera_watch.sampler.samples} points, the a
 | figure | median / p95 / max | |
 |---|---|---|
 | residual on the unmoved camera (px) | {_stats(unmoved)} | the limit: {RESIDUAL_LIMIT_PX} px |
-| the watch's cost per view: check and masks (ms) | {_stats(np.array(costs) * 1000)} | |
+| the watch's cost per view (ms) | {_stats(np.array(costs) * 1000)} | |
 
 Corrections fired on the unmoved camera: {fired} of {len(residuals)} views.
 The camera shifted 4 mm after calibration (kinematic sim): the view that re-estimates the pose

@@ -9,7 +9,7 @@ the horizontal and the vertical lines (a shift moves only one set) and combined:
 turned camera shows in it, pixel noise and a few odd samples do not.
 
 A sample is left out where anything may hide the line: a pixel of ``excluded`` (the arm's
-silhouette, the puck's cell) anywhere on its profile, a profile whose ends are not the empty
+silhouette) anywhere on its profile, a profile near the puck's cell, a profile whose ends are not the empty
 table's colour (a hand, a sleeve), or a profile that is no narrow bright peak on an even table. A profile spans less
 than half a cell, so an offset of more than that reads as a smaller one of the next line; a move
 of about a whole cell shows instead in the samples one cell past the grid's outer lines, where
@@ -24,6 +24,7 @@ import numpy as np
 
 from lfp_baxter.calibration.camera.camera_info import CameraInfo
 from lfp_baxter.calibration.camera.camera_pose import CameraPose, project
+from lfp_baxter.core.grid import Cell
 
 SAMPLES_PER_SEGMENT = 1  # points on each line between two crossings
 PROFILE_HALF_PX = 10  # a profile runs this far either side of the line: under half a cell
@@ -76,7 +77,7 @@ class GridLineSampler:
         groups = [_between(crossings, fractions), _between(crossings.transpose(1, 0, 2), fractions),
                   _between(beyond, fractions), _between(beyond_columns, fractions)]
         row_step, column_step = crossings[0, 1] - crossings[0, 0], crossings[1, 0] - crossings[0, 0]
-        self.info, self.pose = info, pose
+        self.info, self.pose, self.workspace = info, pose, workspace
         points = np.vstack(groups)
         group = np.concatenate([np.full(len(g), k) for k, g in enumerate(groups)])
         directions = np.where((group % 2 == 0)[:, None], row_step, column_step)
@@ -91,6 +92,13 @@ class GridLineSampler:
         self._offsets = offsets.astype(np.float32)
         positions = positions[inside]
         group = group[inside]
+        # each sample's place in cells (cell (0, 0)'s centre at 0, 0), and a profile's reach in cells
+        relative = points[inside, :2] - workspace.grid_centre_xy
+        self._grid_xy = np.column_stack([relative @ workspace.column_axis / workspace.cell_size,
+                                         relative @ workspace.row_axis / workspace.cell_size])
+        self._grid_xy += [(workspace.grid.columns - 1) / 2.0, (workspace.grid.rows - 1) / 2.0]
+        cell_px = np.linalg.norm(tangent, axis=1).mean() / 0.4  # the tangent spans two fifths of a cell
+        self._reach = (PROFILE_HALF_PX + 3) / cell_px
         self._horizontal, self._vertical, self._beyond = group == 0, group == 1, group >= 2
         corner = np.floor(positions).astype(np.int64)
         u0, v0 = corner[..., 0], corner[..., 1]
@@ -110,9 +118,15 @@ class GridLineSampler:
         """Samples on the grid's lines (those one cell past them not counted)."""
         return int(np.count_nonzero(~self._beyond))
 
-    def measure(self, image: np.ndarray, excluded: np.ndarray | None = None) -> GridResidual:
+    def near_cell(self, cell: Cell) -> np.ndarray:
+        """Which samples' profiles come within a few pixels of ``cell`` (where the puck may lie)."""
+        return np.all(np.abs(self._grid_xy - [cell.x, cell.y]) <= 0.5 + self._reach, axis=1)
+
+    def measure(self, image: np.ndarray, excluded: np.ndarray | None = None, left_out: np.ndarray | None = None
+                ) -> GridResidual:
         """The paint's residual in ``image`` (the camera's frame, H x W x 3 uint8), leaving out the
-        samples whose profile touches a pixel of ``excluded`` (H x W bool)."""
+        samples whose profile touches a pixel of ``excluded`` (H x W bool) and those ``left_out``
+        says (a bool per sample, e.g. ``near_cell``'s)."""
         info = self.info
         if image.shape != (info.height, info.width, 3) or image.dtype != np.uint8:
             raise ValueError(f"expected a {info.height} x {info.width} x 3 uint8 camera frame, got "
@@ -137,6 +151,8 @@ class GridLineSampler:
             hidden |= excluded.reshape(-1).take(self._nearest).any(axis=1)
         weights = np.clip(profiles - (table + contrast / 2)[:, None], 0, None)
         total = weights.sum(axis=1)
+        if left_out is not None:
+            hidden |= left_out
         good &= (total > 0) & ~hidden
         offset = (weights @ self._offsets) / np.where(total > 0, total, 1.0)
         horizontal = np.abs(offset[good & self._horizontal])

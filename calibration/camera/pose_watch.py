@@ -4,7 +4,7 @@ Each view's frame is checked against the pose the robot holds (``grid_residual``
 grid's painted lines lie from where the pose puts them). Past ``RESIDUAL_LIMIT_PX``, or with the
 paint missing from most of the lines where nothing hides them, the pose is estimated again from
 that frame (``pose_estimation.calibrate_pose`` with the arm, the puck's cell and whatever else the
-caller names painted over) and taken when the grid's lines lie on it; each such correction is
+arm painted over) and taken when the grid's lines lie on it; each such correction is
 said as plain data (``CameraPoseWatch.check``'s ``correction``), with the move's size against the
 calibration and against the pose before.
 
@@ -30,6 +30,7 @@ from lfp_baxter.calibration.camera.pose_estimation import calibrate_pose
 from lfp_baxter.calibration.camera.table_plane_change import carry_frame
 from lfp_baxter.calibration.camera.table_view import grid_corners_px
 from lfp_baxter.core.errors import RoomChangedError
+from lfp_baxter.core.grid import Cell
 
 __all__ = ["LOST_AFTER_VIEWS", "MAX_MOVE_M", "MAX_TURN_DEG", "RESIDUAL_LIMIT_PX", "CameraPoseWatch", "PoseCheck",
            "pose_change"]
@@ -84,21 +85,19 @@ class CameraPoseWatch:
     def moved(self) -> bool:
         return self.pose is not self.calibration.pose
 
-    def check(self, image: np.ndarray, excluded: np.ndarray | None = None, hiding: np.ndarray | None = None) -> PoseCheck:
+    def check(self, image: np.ndarray, arm: np.ndarray | None = None, puck_cell: Cell | None = None) -> PoseCheck:
         """Check the camera's frame ``image`` against the held pose, re-estimating the pose when
-        it is off. ``excluded`` (H x W bool, drawn for the held pose): pixels left out of the
-        check (the arm, the puck's cell); ``hiding``: those of them that may also hide a line from
-        the grid's detection (the arm: not the dark puck, which adds no line and breaks none in its
-        cell), ``excluded`` if not given. Raises ``RoomChangedError`` when the camera is past
-        following (and from then on)."""
+        it is off. ``arm`` (H x W bool, drawn for the held pose): the pixels the arm covers, left
+        out of the check and painted over for the grid's detection; ``puck_cell``: where the puck
+        is believed to be, left out of the check (the dark puck adds no line to the detection).
+        Raises ``RoomChangedError`` when the camera is past following (and from then on)."""
         if self.lost is not None:
             raise RoomChangedError(self.lost)
-        residual = self.sampler.measure(image, excluded)
+        residual = self._measure(self.sampler, image, arm, puck_cell)
         if not self._off(residual):
             self._unfound_views = 0
             return PoseCheck(residual)
-        hiding = excluded if hiding is None else hiding
-        ignore = None if hiding is None else cv2.dilate(hiding.view(np.uint8), self._grow).view(bool)
+        ignore = None if arm is None else cv2.dilate(arm.view(np.uint8), self._grow).view(bool)
         try:
             estimate = calibrate_pose(image, self.calibration.info, self.workspace, ignore=ignore).pose
         except GridNotFoundError as error:
@@ -108,7 +107,7 @@ class CameraPoseWatch:
         background = carry_frame(self.calibration.info, self.calibration.background, self.calibration.pose,
                                  estimate, self.workspace.table_top_z)
         sampler = GridLineSampler(self.calibration.info, estimate, self.workspace, background)
-        after = sampler.measure(image, excluded)
+        after = self._measure(sampler, image, arm, puck_cell)
         if after.residual_px is None or after.residual_px > RESIDUAL_LIMIT_PX:
             return self._unfound(residual, "the grid found does not lie on its lines")
         moved_m, turned_deg = pose_change(self.calibration.pose, estimate)
@@ -124,6 +123,10 @@ class CameraPoseWatch:
                       "position_m": estimate.position.tolist()}
         self._hold(estimate, background, sampler)
         return PoseCheck(after, correction)
+
+    @staticmethod
+    def _measure(sampler: GridLineSampler, image, arm, puck_cell) -> GridResidual:
+        return sampler.measure(image, arm, None if puck_cell is None else sampler.near_cell(puck_cell))
 
     def _off(self, residual: GridResidual) -> bool:
         if residual.residual_px is not None and residual.residual_px > RESIDUAL_LIMIT_PX:

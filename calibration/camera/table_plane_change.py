@@ -45,20 +45,20 @@ class ViewRegistration:
         box = np.ones((3, 3), np.uint8)
         self.change, self.empty_there = change, empty_there
         low, high = cv2.erode(empty_here, box).astype(np.int16), cv2.dilate(empty_here, box).astype(np.int16)
-        self._low = low - MATCH_TOLERANCE
+        self._low = np.clip(low - MATCH_TOLERANCE, 0, 255).astype(np.uint8)
         # resampling lowers a thin line's peak: a sharp line may stand above the blurred one's
-        self._high = high + MATCH_TOLERANCE + (high - low) // 2
+        self._high = np.clip(high + MATCH_TOLERANCE + (high - low) // 2, 0, 255).astype(np.uint8)
         self._grow = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))  # a changed pixel's soft rim
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
-        pixels = image.astype(np.int16)
-        changed = ((pixels < self._low) | (pixels > self._high)).any(axis=2).view(np.uint8)
-        changed = cv2.dilate(changed, self._grow)
+        changed = cv2.dilate(255 - cv2.inRange(image, self._low, self._high), self._grow)
         height, width = self.empty_there.shape[:2]
-        there = cv2.warpPerspective(changed, self.change, (width, height), flags=cv2.INTER_NEAREST).view(bool)
-        carried = register(image, self.change, self.empty_there)
+        there = cv2.warpPerspective(changed, self.change, (width, height), flags=cv2.INTER_NEAREST)
         out = self.empty_there.copy()
-        out[there] = carried[there]
+        # only what changed is resampled: the rest is the calibrated view's empty scene as it is
+        carried = cv2.warpPerspective(image, self.change, (width, height), flags=cv2.INTER_LINEAR,
+                                      borderMode=cv2.BORDER_CONSTANT)
+        cv2.copyTo(carried, there, out)
         return out
 
 

@@ -23,10 +23,7 @@ import numpy as np
 from lfp_baxter.calibration.perception.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
 import dataclasses
 
-import cv2
-
 from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration
-from lfp_baxter.calibration.camera.camera_pose import project
 from lfp_baxter.calibration.camera.pose_watch import CameraPoseWatch
 from lfp_baxter.calibration.camera.table_plane_change import ViewRegistration, table_plane_change
 from lfp_baxter.calibration.perception.puck_locator import PuckLocator, PuckSighting
@@ -57,7 +54,6 @@ class Perception:
         self.camera = calibration  # the camera as it is now: the calibration's, or with the pose it moved to
         self.last_check: ViewCheck | None = None  # what the last robot image's view checked of the camera
         self._registration: ViewRegistration | None = None  # once the camera has moved
-        self._cell_masks: dict[Cell, np.ndarray] = {}
         self._last: tuple[object, np.ndarray] | None = None  # (frame key, robot image)
         self._last_mask: tuple | None = None  # (joint names, positions, mask)
         self._scene_change: SceneChange | None = None
@@ -74,7 +70,7 @@ class Perception:
             return self._last[1].copy()
         if self.remove_arm:
             mask = self.arm_mask(frame.joint_state) if mask is None else mask
-        check = self.camera_watch.check(frame.image, self._hidden(mask, puck_cell), hiding=mask)
+        check = self.camera_watch.check(frame.image, mask, puck_cell)
         if check.correction is not None:
             self._follow_camera()
             mask = self.arm_mask(frame.joint_state) if self.remove_arm else None
@@ -87,21 +83,6 @@ class Perception:
         self._last = (frame.key, image.copy()) if frame.key is not None else None
         return image
 
-    def _hidden(self, arm: np.ndarray | None, puck_cell: Cell | None) -> np.ndarray | None:
-        """What may hide the grid in the camera's frame: the arm's mask and the puck's cell."""
-        if puck_cell is None:
-            return arm
-        cell = self._cell_masks.get(puck_cell)
-        if cell is None:
-            info, ws = self.calibration.info, self.workspace
-            half = ws.cell_size / 2 * np.array([ws.column_axis, ws.row_axis])
-            corners = ws.cell_centre_xy(puck_cell) + np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) @ half
-            uv = project(info, self.camera.pose, np.column_stack([corners, np.full(4, ws.table_top_z)]))
-            canvas = np.zeros((info.height, info.width), np.uint8)
-            cv2.fillConvexPoly(canvas, np.rint(uv).astype(np.int32), 1)
-            cell = self._cell_masks[puck_cell] = cv2.dilate(canvas, np.ones((5, 5), np.uint8)).view(bool)
-        return cell if arm is None else arm | cell
-
     def _follow_camera(self) -> None:
         """Take the pose the watch holds now: arm removal and what projects into the camera's
         frames (puck visibility) drawn for it, the robot's images registered back into the calibrated view."""
@@ -112,7 +93,7 @@ class Perception:
         self.visibility = PuckVisibility(self.arm_remover, self.camera, self.workspace, self.visibility.min_fraction)
         change = table_plane_change(cal.info, watch.pose, cal.pose, self.workspace.table_top_z)
         self._registration = ViewRegistration(change, undistort(cal.info, watch.background), self.background())
-        self._last_mask, self._cell_masks = None, {}
+        self._last_mask = None
 
     def is_cached(self, frame: CameraFrame) -> bool:
         """Is ``frame``'s robot image the one made last (the same scene)?"""

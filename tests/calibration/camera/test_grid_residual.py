@@ -97,3 +97,13 @@ def test_a_grid_moved_by_a_whole_cell_shows_paint_past_its_outer_lines(sampler, 
     check = sampler.measure(moved)
     assert check.residual_px < 1.0  # the lines' residual alone cannot tell
     assert check.paint_beyond_share > 0.15
+
+
+def test_the_puck_s_cell_is_left_out(sampler, scenes):
+    frame = scenes[1]["nominal"]  # the puck in (3, 2)
+    near = sampler.near_cell(Cell(10, 6))
+    assert 2 <= near.sum() <= 12  # the four lines round the cell, and those the grown cell touches
+    everything, without = sampler.measure(frame), sampler.measure(frame, left_out=near)
+    assert sum(without.measured) == sum(everything.measured) - near.sum()
+    assert without.unhidden == everything.unhidden - near.sum()
+    assert not sampler.near_cell(Cell(3, 2))[near].any()  # another cell, other samples
