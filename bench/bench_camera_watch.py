@@ -82,6 +82,11 @@ def main() -> None:
         driver.reset_puck(Cell(4, 3))
         frame = _unkeyed(driver.hardware.camera_frame())
         nominal_ms = time_call(lambda: driver.perception.robot_image(frame))
+        repeated = []
+        for _ in range(200):  # the check alone, one frame over and over: the machine's load shows less
+            start = time.perf_counter()
+            driver.perception.camera_watch.check(frame.image, None, Cell(4, 3))
+            repeated.append((time.perf_counter() - start) * 1000)
     with open_driver("sim+kinematic+perturb=camera-shift=0.004", calibration_dir=folder) as driver:
         driver.reset_puck(Cell(4, 3))
         frame = _unkeyed(driver.hardware.camera_frame())
@@ -102,6 +107,8 @@ projected line at {driver.perception.camera_watch.sampler.samples} points, the a
 | residual on the unmoved camera (px) | {_stats(unmoved)} | the limit: {RESIDUAL_LIMIT_PX} px |
 | the watch's cost per view (ms) | {_stats(np.array(costs) * 1000)} | |
 
+The same check on one frame 200 times over: median {np.median(repeated):.2f} ms, fastest
+{min(repeated):.2f} ms (load average {os.getloadavg()[0]:.1f} on the machine's cores while it ran).
 Corrections fired on the unmoved camera: {fired} of {len(residuals)} views.
 The camera shifted 4 mm after calibration (kinematic sim): the view that re-estimates the pose
 took {correcting_ms:.0f} ms (grid detection, pose, the background carried into the new view, the
