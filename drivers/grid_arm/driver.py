@@ -31,6 +31,7 @@ import numpy as np
 from lfp_baxter.calibration.perception.arm_removal import DEFAULT_MARGIN_PX
 from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration, calibrate_camera
 from lfp_baxter.calibration.camera.camera_pose import workspace_camera
+from lfp_baxter.calibration.camera.pose_watch import describe_correction
 from lfp_baxter.calibration.perception.puck_visibility import RETRACT_CHECK
 from lfp_baxter.core.errors import CommandRefusedError, DriverError, MotionError
 from lfp_baxter.core.grid import Action, Cell
@@ -162,8 +163,7 @@ class GridArmDriver(RobotDriver):
         return self._puck_cell
 
     def _observe(self) -> Observation:
-        """A view for the caller: its check says every correction made since the last view it was
-        given (looks inside grid actions included)."""
+        """A view for the caller: its check names every correction since the last one given out."""
         observation = self._look()
         check = dataclasses.replace(observation.check, corrections=tuple(self._unsaid_corrections))
         self._unsaid_corrections.clear()
@@ -187,12 +187,9 @@ class GridArmDriver(RobotDriver):
         # the puck's cell left out of the camera's check of its pose (RoomChangedError: past following)
         image = self.perception.robot_image(frame, early if same else None, puck_cell=self._puck_cell)
         check = self.perception.last_check
-        for correction in check.corrections:
-            self._unsaid_corrections.append(correction)
-            if self._recorder is not None:
-                self._recorder.log_event(f"the camera moved: its pose corrected by {correction['step_cm']:.2f} cm "
-                                         f"and {correction['step_deg']:.2f} degrees ({correction['moved_cm']:.2f} cm "
-                                         f"and {correction['turned_deg']:.2f} degrees since calibration)")
+        self._unsaid_corrections.extend(check.corrections)
+        for correction in check.corrections if self._recorder is not None else ():
+            self._recorder.log_event(describe_correction(correction))
         return Observation(image=image, stamp=frame.stamp, joint_state=frame.joint_state,
                            raw_image=frame.image.copy() if self.remove_arm else None, check=check)
 
