@@ -10,7 +10,7 @@ when it moves: arm removal then uses the current pose (the arm is drawn for it, 
 carried into its view), and each robot image is registered back into the calibrated camera's
 view by the table plane's homography, so that everything made in the calibrated geometry (the
 learning side's grid view, the locator, the scene change) stays valid. The check of each view is
-``last_check``. The puck is located in that image
+``last_check``. The puck is located in the robot image
 (``lfp_baxter.calibration.perception.puck_locator``), and the planner asks here whether a pose of the arm would leave
 the puck in view (``lfp_baxter.calibration.perception.puck_visibility``). Every backend shares this, so a real robot's
 images are made exactly as the simulation's.
