@@ -132,6 +132,15 @@ class RoomModel:
             self._background, self._made = made, True
         return self._background
 
+    def relit(self, image: np.ndarray) -> np.ndarray:
+        """``image`` (H x W x 3 uint8, an empty scene in the calibration's light, e.g. the camera's
+        own frame of it before its lens is undone) in the light as it is now: times the light
+        field; ``image`` itself while the light is the calibration's."""
+        if np.all(self._gain == 1.0):
+            return image
+        field = cv2.resize(self._gain, (self.shape[1], self.shape[0]), interpolation=cv2.INTER_LINEAR)
+        return np.clip(np.rint(image * field), 0, 255).astype(np.uint8)
+
     def update(self, image: np.ndarray, exclude: np.ndarray | None = None, keep: Sequence[tuple] = (),
                stamp: float | None = None) -> RoomUpdate:
         """Measure the light in ``image`` (a frame like the background's, the arm removed,

@@ -31,6 +31,7 @@ import numpy as np
 from lfp_baxter.calibration.perception.arm_removal import DEFAULT_MARGIN_PX
 from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration, calibrate_camera
 from lfp_baxter.calibration.camera.camera_pose import workspace_camera
+from lfp_baxter.calibration.camera.pose_watch import describe_correction
 from lfp_baxter.calibration.perception.puck_visibility import RETRACT_CHECK
 from lfp_baxter.core.errors import CommandRefusedError, DriverError, MotionError
 from lfp_baxter.core.grid import Action, Cell
@@ -93,6 +94,7 @@ class GridArmDriver(RobotDriver):
         self._mask_maker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="arm-mask")
         self._arm_moved = True  # since the last look: its next frame is new
         self._last_watched: np.ndarray | None = None  # the image of watch_table's last look
+        self._unsaid_corrections: list[dict] = []  # of the camera's pose, since the last view given out
 
     # -- lifecycle -----------------------------------------------------------------------------
     def _connect(self) -> None:
@@ -161,6 +163,13 @@ class GridArmDriver(RobotDriver):
         return self._puck_cell
 
     def _observe(self) -> Observation:
+        """A view for the caller: its check names every correction since the last one given out."""
+        observation = self._look()
+        check = dataclasses.replace(observation.check, corrections=tuple(self._unsaid_corrections))
+        self._unsaid_corrections.clear()
+        return dataclasses.replace(observation, check=check)
+
+    def _look(self) -> Observation:
         self._require_calibrated()
         # The robot's mask depends on its joint state alone: after the arm has moved it is drawn
         # while the camera's frame is being taken (a render, a query), and used if the frame shows
@@ -175,14 +184,18 @@ class GridArmDriver(RobotDriver):
         early = None if mask is None else mask.result()
         same = early is not None and np.array_equal(frame.joint_state.position, state.position) \
             and frame.joint_state.names == state.names
-        image = self.perception.robot_image(frame, early if same else None)
+        # the puck's cell left out of the camera's check of its pose (RoomChangedError: past following)
+        image = self.perception.robot_image(frame, early if same else None, puck_cell=self._puck_cell)
+        check = self.perception.last_check
+        self._unsaid_corrections.extend(check.corrections)
+        for correction in check.corrections if self._recorder is not None else ():
+            self._recorder.log_event(describe_correction(correction))
         return Observation(image=image, stamp=frame.stamp, joint_state=frame.joint_state,
-                           raw_image=frame.image.copy() if self.remove_arm else None,
-                           check=self.perception.view_check())
+                           raw_image=frame.image.copy() if self.remove_arm else None, check=check)
 
     def locate_puck(self):
         """Where the camera sees the puck now (``lfp_baxter.calibration.perception.puck_locator.PuckSighting``)."""
-        return self.perception.locate(self._observe().image)
+        return self.perception.locate(self._look().image)
 
     # -- watching a person at the table (lfp_baxter.core.robot.TableWatcher) ------------------------------
     def watch_table(self) -> TableSighting:

@@ -2,10 +2,21 @@
 
 One frame's way from the camera to the learning side: the camera's frame (the robot in view)
 has the arm removed by the robot model posed at the frame's joint state and the calibrated
-camera, the removed pixels filled from the empty scene as it is now; then lens distortion is
-undone. The empty scene is the calibration's background kept current as the room's light changes
-(``lfp_baxter.calibration.perception.room_model``, updated from every new frame, the arm's pixels
-left out); arm removal, the locator and the scene-change test all use the room as it is now. The puck is located in that image
+camera, the removed pixels filled from the empty scene as it is now
+(``lfp_baxter.calibration.perception.arm_removal``); then lens distortion is undone.
+
+The camera's pose is checked in every frame against the grid (``CameraPoseWatch``) and followed
+when it moves: arm removal then uses the current pose (the arm is drawn for it, the background
+carried into its view), and each robot image is registered back into the calibrated camera's
+view by the table plane's homography, so that everything made in the calibrated geometry (the
+learning side's grid view, the locator, the scene change) stays valid. The check of each view is
+``last_check``.
+
+The room's light is followed too (``lfp_baxter.calibration.perception.room_model``): the empty
+scene of the calibrated view (the calibration's background, undistorted) is kept current from
+every new robot image, the arm's pixels and the puck's place left out, and the locator, the scene
+change, ``background()`` and arm removal (its background relit by the same light field) use the
+room as it is now. The puck is located in the robot image
 (``lfp_baxter.calibration.perception.puck_locator``), and the planner asks here whether a pose of the arm would leave
 the puck in view (``lfp_baxter.calibration.perception.puck_visibility``). Every backend shares this, so a real robot's
 images are made exactly as the simulation's.
@@ -13,16 +24,21 @@ images are made exactly as the simulation's.
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 
 from lfp_baxter.calibration.perception.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
 from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration
+from lfp_baxter.calibration.camera.camera_info import CameraInfo
 from lfp_baxter.calibration.camera.camera_pose import project
-from lfp_baxter.calibration.perception.room_model import RoomModel, RoomUpdate
+from lfp_baxter.calibration.camera.pose_watch import CameraPoseWatch
+from lfp_baxter.calibration.camera.table_plane_change import ViewRegistration, table_plane_change
 from lfp_baxter.calibration.perception.puck_locator import PuckLocator, PuckSighting
 from lfp_baxter.calibration.perception.puck_visibility import PuckVisibility
 from lfp_baxter.calibration.perception.robot_silhouette import RobotSilhouette
+from lfp_baxter.calibration.perception.room_model import RoomModel, RoomUpdate
 from lfp_baxter.calibration.perception.scene_change import HAND_PUCKS, SceneChange
 from lfp_baxter.calibration.camera.table_view import undistort
 from lfp_baxter.core.grid import Cell
@@ -40,44 +56,79 @@ class Perception:
 
     def __init__(self, calibration: CameraCalibration, workspace, remove_arm: bool = True,
                  margin_px: int = DEFAULT_MARGIN_PX) -> None:
-        self.calibration = calibration
+        self.calibration, self.workspace = calibration, workspace
         self.remove_arm = bool(remove_arm)
         silhouette = RobotSilhouette(calibration.info, calibration.pose, workspace.table_top_corners())
         self.arm_remover = ArmRemover(silhouette, calibration.background, margin_px)
         self.locator = PuckLocator(calibration, workspace)
         self.visibility = PuckVisibility(self.arm_remover, calibration, workspace)
+        self.camera_watch = CameraPoseWatch(calibration, workspace)
+        self.camera = calibration  # the camera as it is now: the calibration's, or with the pose it moved to
+        self.last_check: ViewCheck | None = None  # what the last robot image's view checked of the camera
+        self._registration: ViewRegistration | None = None  # once the camera has moved
         self._last: tuple[object, np.ndarray] | None = None  # (frame key, robot image)
         self._last_mask: tuple | None = None  # (joint names, positions, mask)
         self._scene_change: SceneChange | None = None
-        self.room = RoomModel(calibration.background, table_in_frames(calibration, workspace),
+        # The room as it is now, in the calibrated view (where the robot images are)
+        self._ideal = CameraInfo(width=calibration.info.width, height=calibration.info.height, K=calibration.info.K,
+                                 camera_name=calibration.info.camera_name)
+        self.room = RoomModel(undistort(calibration.info, calibration.background), self._table_in_view(),
                               least_lasting_px=LASTING_PUCKS * self.locator.puck_px)
         self._room_update = RoomUpdate(self.room.light)  # what the last new frame told of the room
-        self._located_version = self._changes_version = 0  # the room's version the locator, scene change use
-        self._undistorted: tuple[int, np.ndarray] | None = None  # (room version, background())
+        self._located_version = self._changes_version = self._removal_version = 0  # the room's, each uses
         self._puck_places: tuple[tuple[float, float, float], ...] = ()  # where the room keeps its changes out
-        # around a puck seen: twice its size (u, v, radius in the camera's frames)
+        # around a puck seen: twice its size (u, v, radius in the robot's images)
         self._puck_radius_px = 2.0 * np.sqrt(self.locator.puck_px / np.pi)
 
-    def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None) -> np.ndarray:
-        """The frame with the arm removed and lens distortion undone (H x W x 3 uint8). A frame
-        whose key equals the last one's shows the same scene: its image is reused (removal is the
-        costly step, and the driver often looks twice at an unchanged scene). ``mask``: the
-        robot's mask at the frame's joint state (``arm_mask``), if the caller made it already."""
+    def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None, puck_cell: Cell | None = None) -> np.ndarray:
+        """The frame with the arm removed and lens distortion undone (H x W x 3 uint8), in the
+        calibrated camera's view. A frame whose key equals the last one's shows the same scene:
+        its image is reused (removal is the costly step, and the driver often looks twice at an
+        unchanged scene). ``mask``: the robot's mask at the frame's joint state (``arm_mask``), if
+        the caller made it already. ``puck_cell``: where the puck is believed to be (left out of
+        the camera's check). Raises ``RoomChangedError`` when the camera moved past following."""
         if self.is_cached(frame):  # the same scene: nothing more corrected since
-            self._room_update = RoomUpdate(self._room_update.light)
+            self.last_check = dataclasses.replace(self.last_check, corrections=()) if self.last_check else None
             return self._last[1].copy()
         if self.remove_arm:
             mask = self.arm_mask(frame.joint_state) if mask is None else mask
-            image = self.arm_remover(frame.image, frame.joint_state, mask).image
-        else:
-            image = frame.image
-        self._room_update = self.room.update(image, mask, self._puck_places, frame.stamp)
-        if self._room_update.changed and self.remove_arm:  # the arm's pixels filled from the room as it is now
-            self.arm_remover.use_background(self.room.background)
-            image = self.arm_remover(frame.image, frame.joint_state, mask).image
-        image = undistort(self.calibration.info, image)
+        check = self.camera_watch.check(frame.image, mask, puck_cell)
+        if check.correction is not None:
+            self._follow_camera()
+            mask = self.arm_mask(frame.joint_state) if self.remove_arm else None
+        image = self._robot_view(frame, mask)
+        self._room_update = update = self.room.update(image, mask, self._puck_places, frame.stamp)
+        if update.changed and self.remove_arm:  # the arm's pixels filled from the room as it is now
+            image = self._robot_view(frame, mask)
+        camera = () if check.correction is None else (check.correction,)
+        self.last_check = ViewCheck(camera_residual_px=check.residual.residual_px, light=update.light,
+                                    corrections=camera + update.corrections)
         self._last = (frame.key, image.copy()) if frame.key is not None else None
         return image
+
+    def _robot_view(self, frame: CameraFrame, mask: np.ndarray | None) -> np.ndarray:
+        """The frame, the arm removed (filled from the room as it is now), lens undone, in the calibrated view."""
+        if self.remove_arm and self._removal_version != self.room.version:
+            self.arm_remover.use_background(self.room.relit(self.camera.background))
+            self._removal_version = self.room.version
+        image = self.arm_remover(frame.image, frame.joint_state, mask).image if self.remove_arm else frame.image
+        image = undistort(self.calibration.info, image)
+        if self._registration is not None:
+            image = self._registration(image)
+        return image
+
+    def _follow_camera(self) -> None:
+        """Take the pose the watch holds now: arm removal and what projects into the camera's
+        frames (puck visibility) drawn for it, the robot's images registered back into the calibrated view."""
+        watch, cal = self.camera_watch, self.calibration
+        self.camera = dataclasses.replace(cal, pose=watch.pose, background=watch.background)
+        remover = self.arm_remover
+        self.arm_remover = ArmRemover(remover.silhouette.with_pose(watch.pose), watch.background, remover.margin_px)
+        self._removal_version = -1  # its background relit by the room's light at its next use
+        self.visibility = PuckVisibility(self.arm_remover, self.camera, self.workspace, self.visibility.min_fraction)
+        change = table_plane_change(cal.info, watch.pose, cal.pose, self.workspace.table_top_z)
+        self._registration = ViewRegistration(change, undistort(cal.info, watch.background), self.room.calibration_background)
+        self._last_mask = None
 
     def is_cached(self, frame: CameraFrame) -> bool:
         """Is ``frame``'s robot image the one made last (the same scene)?"""
@@ -95,10 +146,6 @@ class Perception:
         self._last_mask = (joint_state.names, joint_state.position.copy(), mask)
         return mask
 
-    def view_check(self) -> ViewCheck:
-        """What the last new frame told of the room: its light, and the corrections made."""
-        return ViewCheck(light=self._room_update.light, corrections=self._room_update.corrections)
-
     def locate(self, image: np.ndarray) -> PuckSighting:
         """Where the puck lies in a robot image, against the empty scene as it is now."""
         if self._located_version != self.room.version:
@@ -107,8 +154,7 @@ class Perception:
         sighting = self.locator.locate(image)
         places = [sighting.position_xy] if sighting.found else list(sighting.candidates)
         if places:  # the puck stays put for long: its place is never taken into the room's background
-            top = self.locator.top_z
-            uv = project(self.calibration.info, self.calibration.pose, [(x, y, top) for x, y in places])
+            uv = project(self._ideal, self.calibration.pose, [(x, y, self.locator.top_z) for x, y in places])
             self._puck_places = tuple((float(u), float(v), self._puck_radius_px) for u, v in uv)
         return sighting
 
@@ -131,21 +177,16 @@ class Perception:
     def background(self) -> np.ndarray:
         """The empty scene as the robot's images show it now (undistorted, read-only): the
         calibration's until the room's light changes; the same array until it changes again."""
-        if self._undistorted is None or self._undistorted[0] != self.room.version:
-            image = undistort(self.calibration.info, self.room.background)
-            image.flags.writeable = False
-            self._undistorted = (self.room.version, image)
-        return self._undistorted[1]
+        return self.room.background
+
+    def _table_in_view(self) -> np.ndarray:
+        """The table top's pixels (H x W bool) in the robot's images (the calibrated view, lens undone)."""
+        info = self._ideal
+        table = np.zeros((info.height, info.width), np.uint8)
+        outline = project(info, self.calibration.pose, self.workspace.table_top_corners())
+        cv2.fillPoly(table, [np.round(outline).astype(np.int32)], 1)
+        return table > 0
 
     def cache_key(self) -> str:
         """The calibrated camera, for caches of what was searched through it (retract points)."""
         return self.visibility.cache_key()
-
-
-def table_in_frames(calibration: CameraCalibration, workspace) -> np.ndarray:
-    """The table top's pixels (H x W bool) in the camera's own frames (lens distortion and all)."""
-    info = calibration.info
-    table = np.zeros((info.height, info.width), np.uint8)
-    outline = project(info, calibration.pose, workspace.table_top_corners())
-    cv2.fillPoly(table, [np.round(outline).astype(np.int32)], 1)
-    return table > 0
