@@ -43,10 +43,10 @@ from lfp_baxter.core.errors import RoomChangedError
 __all__ = ["BLOCK", "channel_max", "FOLLOW_TOLERANCE", "LARGE_CHANGE", "REDUCTION", "RoomModel", "RoomUpdate"]
 
 REDUCTION = 8  # the view is measured reduced this many times per side (80 x 60 for 640 x 480)
-BLOCK = 8  # reduced pixels per side of one block of the light field (64 camera pixels)
+BLOCK = 4  # reduced pixels per side of one block of the light field (32 camera pixels)
 FOLLOW_TOLERANCE = 0.02  # a block's gain must move by more than this share to change the background
 LARGE_CHANGE = 0.05  # a change of the background this large in one view is reported as a correction
-STRAY_SHARE = 0.35  # a pixel whose ratio strays this far from the table's median shows no table
+STRAY_SHARE = 0.5  # a pixel whose ratio strays this far from the table's median shows no table
 FIT_SHARE = 0.06  # a pixel this far from the light field differs from the table (a lasting change?)
 MIN_BLOCK_SHARE = 0.5  # of a block's table pixels that must show the table for its gain to count
 MIN_TABLE_BLOCKS = 0.5  # of the table's blocks that must give a gain for the view to update the model
@@ -93,8 +93,10 @@ class RoomModel:
         self._small_size = (max(width // REDUCTION, 1), max(height // REDUCTION, 1))
         self._calibration = background.copy()
         self._calibration.flags.writeable = False
-        # a reduced pixel counts only if all of it lies on the table (the table's edge mixes the floor)
-        self._on_table = cv2.resize(table.astype(np.float32), self._small_size, interpolation=cv2.INTER_AREA) >= 1.0
+        # a reduced pixel counts only if all of it and its neighbours lie on the table (the table's
+        # edge mixes the floor in, and moves when the camera is knocked)
+        on_table = cv2.resize(table.astype(np.float32), self._small_size, interpolation=cv2.INTER_AREA) >= 1.0
+        self._on_table = cv2.erode(on_table.view(np.uint8), np.ones((3, 3), np.uint8)) > 0
         self._use_base(self._calibration.astype(np.float32))
         if not self._table.any():
             raise ValueError("no pixel of the table can be measured in the background (off the image, black or saturated)")

@@ -79,6 +79,7 @@ class Perception:
         self._puck_places: tuple[tuple[float, float, float], ...] = ()  # where the room keeps its changes out
         # around a puck seen: twice its size (u, v, radius in the robot's images)
         self._puck_radius_px = 2.0 * np.sqrt(self.locator.puck_px / np.pi)
+        self._puck_top_z = workspace.table_top_z + workspace.puck_height
 
     def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None, puck_cell: Cell | None = None) -> np.ndarray:
         """The frame with the arm removed and lens distortion undone (H x W x 3 uint8), in the
@@ -154,7 +155,7 @@ class Perception:
         sighting = self.locator.locate(image)
         places = [sighting.position_xy] if sighting.found else list(sighting.candidates)
         if places:  # the puck stays put for long: its place is never taken into the room's background
-            uv = project(self._ideal, self.calibration.pose, [(x, y, self.locator.top_z) for x, y in places])
+            uv = project(self._ideal, self.calibration.pose, [(x, y, self._puck_top_z) for x, y in places])
             self._puck_places = tuple((float(u), float(v), self._puck_radius_px) for u, v in uv)
         return sighting
 

@@ -181,3 +181,32 @@ def test_the_room_model_costs_little_per_view(calibration):
             perception.room.update(image)
         per_view_ms = (time.perf_counter() - started) / runs * 1e3
     assert per_view_ms < 4.0  # its budget is 1.5 ms; the slack is for a shared machine
+
+
+# the sim's changes during a run, by its frames: each look locates the puck where it was put
+CHANGES_OVER_TIME = {
+    "light-ramp=0.7:12": 0.7,  # the light fading to 70 % over 12 frames, then held
+    "light-step=1.25:4": 1.25,  # a lamp switched on at frame 4
+    "flicker=0.15:6": None,  # mains flicker
+    # a shadow passing over the table: its soft edge (~100 px) is sharper than the light field
+    # follows, and the renderer's grid lines do not darken in proportion: a band along the edge
+    # differs by more than the locator's contrast, and joins into a blob too large for a puck
+    "shadow=0.25:3:10": pytest.mark.xfail(strict=True, reason="a shadow's moving edge is not yet followed"),
+    "object-drop=4": 1.0,  # a red block put down beside the grid, and left
+}
+
+
+@pytest.mark.parametrize("change", [pytest.param(c, marks=v) if isinstance(v, pytest.MarkDecorator) else c
+                                    for c, v in CHANGES_OVER_TIME.items()], ids=str)
+def test_the_sims_changes_during_a_run_are_followed(calibration, change):
+    folder, _ = calibration
+    cells = [Cell(1 + (i * 5) % 14, (i * 3) % 9) for i in range(16)]
+    with open_driver(f"sim+kinematic+perturb={change}", calibration_dir=folder) as driver:
+        for cell in cells:
+            driver.reset_puck(cell)
+            observation = driver.observe()
+            sighting = driver.perception.locate(observation.image)
+            assert sighting.found and sighting.cell == cell, (change, sighting.detail)
+        light = CHANGES_OVER_TIME[change]
+        if isinstance(light, float):
+            np.testing.assert_allclose(observation.check.light, light, rtol=0.03)
