@@ -43,9 +43,13 @@ on the table. The method, and why:
 3. **The puck measured.** The puck's size is not taken on trust: the camera model projects the
    cylinder (top and bottom discs, their convex hull) at the estimate, and its radius is fitted
    until the model's area is the blob's (the perspective across the table included); the
-   measured diameter is reported. A blob measured at ``min_size``..``max_size`` of the nominal
-   diameter is a candidate. Each frame is measured afresh, nothing is kept: a puck exchanged for
-   another, or one sighting of a puck partly hidden, changes no later answer.
+   measured diameter is reported. A blob measured at ``min_size``..``max_size`` of the known
+   puck's diameter is a candidate. The known puck is the workspace file's until the robot has
+   measured its own (``use_puck_size``, once at start-up from ``survey``, which gates at
+   ``puck_size.SURVEY_SIZES`` of the file's diameter: ``calibration/perception/puck_size.py``);
+   from then on sightings are gated against, and modelled with, the measured puck. Each frame is
+   measured afresh, nothing is kept from one frame to the next: a puck exchanged for another of
+   about its size, or one sighting of a puck partly hidden, changes no later answer.
 4. **Back to the table, bias removed.** The centroid is mapped through the homography of the
    plane of the puck's top face (``table_top_z + puck_height``). Seen obliquely, the silhouette is
    the top face plus the side of the cylinder that faces the camera, so its centroid lies
@@ -67,8 +71,8 @@ position); none gives "none". A puck partly hidden (say half of it painted over 
 background, as arm removal does where the arm covers it) is a blob too small or of the wrong
 shape for a puck: it gives "none", its size and confidence in ``detail`` and ``confidence``,
 never a position biased towards its visible part. Nothing here reads simulator state: the image,
-the calibration and the workspace's nominal geometry (puck size, table height, grid) are all it
-uses.
+the calibration, the workspace's nominal geometry (puck size, table height, grid) and the puck
+the robot measured are all it uses.
 """
 
 from __future__ import annotations
@@ -84,6 +88,7 @@ from lfp_baxter.calibration.camera.camera_pose import project
 from lfp_baxter.calibration.perception.background_difference import (
     NoiseProbe, box_filtered, changed, check_min_contrast, contrast_threshold)
 from lfp_baxter.calibration.camera.table_view import table_homography, undistort
+from lfp_baxter.calibration.perception.puck_size import SURVEY_SIZES, PuckSize, nominal_puck
 from lfp_baxter.core.grid import Cell
 
 SIGHTING_STATUSES = ("found", "none", "ambiguous")
@@ -91,6 +96,10 @@ _NOISY = 0.02  # a median contrast beyond a blob above this is noise: measure on
 _JOIN_PX = 2  # the close's radius: bridges a gap up to 4 px (a white line under the puck, box-filtered)
 _RING_PX = 2  # how far around a blob its edge pixels are looked for
 _RADIUS_ITERATIONS = 3  # the radius fit's fixed point converges to < 0.1 % in three
+# The radius fit is clipped to these shares of the reference puck's radius (the known puck's; the
+# file's when surveying): wider than the gate, so that what is too small or large reads so.
+_FIT_RANGE = (0.5, 1.5)
+_SURVEY_FIT_RANGE = (2.0 / 3.0 * SURVEY_SIZES[0], 1.25 * SURVEY_SIZES[1])
 
 
 @dataclass(frozen=True)
@@ -131,19 +140,20 @@ class PuckSighting:
 @dataclass(frozen=True)
 class _Blob:
     area_px: float  # coverage-weighted
-    expected_px: float  # the nominal model silhouette's area at this place
+    expected_px: float  # the reference puck's model silhouette's area at this place
     xy: np.ndarray  # refined top-face centre, metres
     diameter_m: float  # measured: the model's radius fitted to the blob's area
-    size: float  # diameter_m as a share of the nominal diameter
+    size: float  # diameter_m as a share of the reference puck's diameter
     confidence: float  # IoU with the model silhouette of the measured size at xy
+    reference: str  # the reference puck, for a human: "nominal", "the measured 27.0 mm"
 
     @property
     def area_ratio(self) -> float:
         return self.area_px / self.expected_px
 
     def describe(self) -> str:
-        return (f"{self.area_px:.0f} px ({self.area_ratio:.2f} of a nominal puck), diameter "
-                f"{self.diameter_m * 1000:.1f} mm ({self.size:.2f} of nominal) at "
+        return (f"{self.area_px:.0f} px ({self.area_ratio:.2f} of a {self.reference.removeprefix('the ')} puck), diameter "
+                f"{self.diameter_m * 1000:.1f} mm ({self.size:.2f} of {self.reference}) at "
                 f"({self.xy[0]:.3f}, {self.xy[1]:.3f}) m, IoU {self.confidence:.2f}")
 
 
@@ -168,7 +178,9 @@ class PuckLocator:
         self.min_size, self.max_size = float(min_size), float(max_size)
         self.min_confidence = float(min_confidence)
         self.refine_iterations = int(refine_iterations)
-        self.radius = workspace.puck_diameter / 2.0  # nominal: what the puck is measured against
+        self.nominal_radius = workspace.puck_diameter / 2.0  # the workspace file's
+        self.puck_size = nominal_puck(workspace.puck_diameter)  # the known puck: what sightings are gated against
+        self.radius = self.nominal_radius  # the known puck's
         self.bottom_z = workspace.table_top_z
         self.top_z = workspace.table_top_z + workspace.puck_height
         # The images are undistorted: a pinhole with the calibrated K projects into them.
@@ -196,15 +208,34 @@ class PuckLocator:
         self._threshold = np.where(table > 0, contrast_threshold(level, min_contrast), 255).astype(np.uint8)
         # Each frame's noise is measured on the table's pixels (an even spread of ~150 000).
         self._noise = NoiseProbe(raw, np.flatnonzero(table.ravel()))
-        self._expected_px = self._silhouette(workspace.grid_centre_xy)[1]
-        self._noise_px = 0.15 * self._expected_px  # smaller blobs are not worth a word
+        self._use_radius(self.radius)
         self._join = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _JOIN_PX + 1, 2 * _JOIN_PX + 1))
         self._cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
         self._ring = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _RING_PX + 1, 2 * _RING_PX + 1))
 
+    # -- the known puck --------------------------------------------------------------------------
+    def use_puck_size(self, size: PuckSize) -> None:
+        """From now on, gate sightings against (and model) the puck ``size`` (the one measured
+        at start-up, ``puck_size.measured_puck``)."""
+        if not isinstance(size, PuckSize):
+            raise TypeError(f"expected a lfp_baxter.calibration.perception.puck_size.PuckSize, got {type(size).__name__}")
+        if abs(size.nominal_m - 2.0 * self.nominal_radius) > 1e-9:
+            raise ValueError(f"the puck size is measured against a {size.nominal_m * 1000:.1f} mm nominal puck, "
+                             f"this workspace's is {self.nominal_radius * 2000:.1f} mm")
+        self.puck_size = size
+        self._use_radius(size.diameter_m / 2.0)
+
+    def _use_radius(self, radius: float) -> None:
+        self.radius = float(radius)
+        self._expected_px = self._silhouette(self.workspace.grid_centre_xy)[1]
+        self._noise_px = 0.15 * self._expected_px  # smaller blobs are not worth a word
+
+    def _reference(self, radius: float) -> str:
+        return "nominal" if radius == self.nominal_radius else f"the measured {2000 * radius:.1f} mm"
+
     # -- the camera model of the puck ------------------------------------------------------------
     def _silhouette(self, xy, radius: float | None = None) -> tuple[np.ndarray, float, np.ndarray]:
-        """The model puck (``radius``, default the nominal) at ``xy``: its image outline (convex
+        """The model puck (``radius``, default the known puck's) at ``xy``: its image outline (convex
         polygon, N x 2), area (px^2), centroid."""
         rim = self._unit_circle * (self.radius if radius is None else radius) + np.asarray(xy, dtype=float)[:2]
         n = len(rim)
@@ -219,7 +250,7 @@ class PuckLocator:
 
     @property
     def puck_px(self) -> float:
-        """A whole puck's area in the image (px, the nominal puck at the grid's centre)."""
+        """A whole puck's area in the image (px, the known puck at the grid's centre)."""
         return float(self._expected_px)
 
     def _to_top_plane(self, uv) -> np.ndarray:
@@ -232,8 +263,18 @@ class PuckLocator:
 
         ``confidence`` is the found puck's IoU with the model silhouette of its measured size;
         when ambiguous, the best of the puck-like blobs'; when none, the most puck-like blob's
-        (0 with no blob).
+        (0 with no blob). Blobs of ``min_size``..``max_size`` of the known puck are candidates.
         """
+        return self._sight(image, self.radius, self.min_size, self.max_size, _FIT_RANGE)
+
+    def survey(self, image: np.ndarray) -> PuckSighting:
+        """As ``locate``, with blobs of ``puck_size.SURVEY_SIZES`` of the workspace file's
+        diameter as candidates: the look that measures a puck not yet known (module docstring, 3)."""
+        return self._sight(image, self.nominal_radius, *SURVEY_SIZES, _SURVEY_FIT_RANGE)
+
+    def _sight(self, image: np.ndarray, reference: float, min_size: float, max_size: float,
+               fit_range: tuple[float, float]) -> PuckSighting:
+        """The sighting in ``image`` of a puck of ``min_size``..``max_size`` of ``reference`` (a radius)."""
         self._check(image)
         # a noisy camera raises the threshold (see the module docstring)
         changed_mask = changed(box_filtered(image), self._background, self._threshold, self.noise_floor(image))
@@ -242,8 +283,9 @@ class PuckLocator:
         joined = cv2.morphologyEx(changed_mask, cv2.MORPH_CLOSE, self._join)
         # Each outer contour is one 8-connected blob; far cheaper than labelling the whole frame.
         contours, _ = cv2.findContours(joined, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        blobs = [blob for contour in contours if (blob := self._measure(image, changed_mask, contour)) is not None]
-        sized = [b for b in blobs if self.min_size <= b.size <= self.max_size]
+        blobs = [blob for contour in contours
+                 if (blob := self._measure(image, changed_mask, contour, reference, fit_range)) is not None]
+        sized = [b for b in blobs if min_size <= b.size <= max_size]
         pucks = [b for b in sized if b.confidence >= self.min_confidence]
         candidates = tuple(b.xy for b in sized)
         if len(pucks) == 1:
@@ -262,8 +304,8 @@ class PuckLocator:
                                 f"no dark blob, nor any other change from the background, on the table "
                                 f"(a puck covers ~{self._expected_px:.0f} px)")
         best = max(blobs, key=lambda b: b.confidence)
-        why = ("too small: partly hidden?" if best.size < self.min_size else
-               "too large: not one puck" if best.size > self.max_size else "not a puck's shape")
+        why = ("too small: partly hidden?" if best.size < min_size else
+               "too large: not one puck" if best.size > max_size else "not a puck's shape")
         return PuckSighting("none", None, None, best.confidence, candidates,
                             f"no puck-like blob among {len(blobs)} blob{'s' * (len(blobs) != 1)}; "
                             f"most puck-like: {best.describe()} ({why})")
@@ -285,8 +327,10 @@ class PuckLocator:
             raise ValueError(f"expected the camera's {self.shape[0]} x {self.shape[1]} x 3 uint8 RGB image "
                              f"(arm removed, undistorted), got shape {image.shape} dtype {image.dtype}")
 
-    def _measure(self, image: np.ndarray, changed: np.ndarray, contour: np.ndarray) -> _Blob | None:
-        """The blob inside ``contour``, measured and compared with the model; None if it is noise."""
+    def _measure(self, image: np.ndarray, changed: np.ndarray, contour: np.ndarray, reference: float,
+                 fit_range: tuple[float, float]) -> _Blob | None:
+        """The blob inside ``contour``, measured and compared with the model (its size a share of
+        ``reference``, a radius, fitted within ``fit_range`` of it); None if it is noise."""
         x, y, w, h = cv2.boundingRect(contour)
         if w * h < self._noise_px:
             return None
@@ -340,16 +384,16 @@ class PuckLocator:
         # The estimate moves until the model silhouette's centroid lands where the blob's is, and
         # the model's radius until its area is the blob's (the side's share makes it a fixed point).
         target = self._to_top_plane(observed)
-        xy, radius = target.copy(), self.radius
+        xy, radius = target.copy(), reference
         for i in range(max(self.refine_iterations, _RADIUS_ITERATIONS)):
             _, model_px, centroid = self._silhouette(xy, radius)
             if i < self.refine_iterations:
                 xy = xy + target - self._to_top_plane(centroid)
-            radius = float(np.clip(radius * np.sqrt(area / model_px), 0.5 * self.radius, 1.5 * self.radius))
+            radius = float(np.clip(radius * np.sqrt(area / model_px), fit_range[0] * reference, fit_range[1] * reference))
         outline, _, _ = self._silhouette(xy, radius)
         model = np.zeros_like(blob)
         cv2.fillPoly(model, [np.round((outline - [x0, y0]) * 256).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=8)
         union = np.count_nonzero(model | seen)
         iou = np.count_nonzero(model & seen) / union if union else 0.0
-        expected_px = self._silhouette(xy)[1]
-        return _Blob(float(area), expected_px, xy, 2.0 * radius, 2.0 * radius / (2.0 * self.radius), float(iou))
+        expected_px = self._silhouette(xy, reference)[1]
+        return _Blob(float(area), expected_px, xy, 2.0 * radius, radius / reference, float(iou), self._reference(reference))

@@ -7,7 +7,9 @@ Both drivers choose their retract poses with it (``drivers/grid_arm/motion/pick_
 
 The puck is drawn whole, as a cylinder resting on the table at the cell's centre (top face,
 bottom face and the side between): from an oblique camera its side shows too, and an arm that
-hides the side hides part of what the locator may use.
+hides the side hides part of what the locator may use. Its diameter is the puck the robot knows
+(``use_puck_size``: the one measured at start-up, ``calibration/perception/puck_size.py``): a
+retract pose that leaves a nominal puck in view may hide the edge of a larger one.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from lfp_baxter.calibration.camera.camera_pose import project
+from lfp_baxter.calibration.perception.puck_size import PuckSize, nominal_puck
 from lfp_baxter.calibration.perception.rasterize import fill_triangles
 
 MIN_VISIBLE_FRACTION = 0.99
@@ -26,10 +29,12 @@ RETRACT_CHECK = "model-silhouette-v2"
 _RIM_POINTS = 32
 
 
-def puck_mask(calibration, workspace, cell) -> np.ndarray:
-    """(height, width) bool: the pixels of a puck resting at the centre of ``cell``."""
+def puck_mask(calibration, workspace, cell, diameter_m: float | None = None) -> np.ndarray:
+    """(height, width) bool: the pixels of a puck (``diameter_m``, default the workspace's)
+    resting at the centre of ``cell``."""
     info = calibration.info
-    radius, height = workspace.puck_diameter / 2, workspace.puck_height
+    radius = (workspace.puck_diameter if diameter_m is None else diameter_m) / 2
+    height = workspace.puck_height
     bottom_centre = workspace.puck_rest_position(cell) - [0.0, 0.0, height / 2]
     angles = np.linspace(0.0, 2 * np.pi, _RIM_POINTS + 1)[:-1]
     rim = radius * np.column_stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)])
@@ -55,10 +60,17 @@ class PuckVisibility:
     def __init__(self, arm_remover, calibration, workspace, min_fraction: float = MIN_VISIBLE_FRACTION) -> None:
         self.arm_remover, self.calibration, self.workspace = arm_remover, calibration, workspace
         self.min_fraction = float(min_fraction)
+        self.puck_size = nominal_puck(workspace.puck_diameter)
+
+    def use_puck_size(self, size: PuckSize) -> None:
+        """From now on, check the view of the puck ``size`` (the one measured at start-up)."""
+        if not isinstance(size, PuckSize):
+            raise TypeError(f"expected a lfp_baxter.calibration.perception.puck_size.PuckSize, got {type(size).__name__}")
+        self.puck_size = size
 
     def visible_fraction(self, cell, joint_state) -> float:
         """The share of the puck's pixels the robot's mask leaves; 0 for a puck wholly out of the image."""
-        puck = puck_mask(self.calibration, self.workspace, cell)
+        puck = puck_mask(self.calibration, self.workspace, cell, self.puck_size.diameter_m)
         total = np.count_nonzero(puck)
         if total == 0:
             return 0.0
@@ -82,14 +94,18 @@ class PuckVisibility:
     def cache_key(self) -> str:
         """What the answers depend on beyond the workspace and the robot model: the calibrated
         camera, rounded (1 mm, 1e-3 of rotation, 1e-2 px of focal length) so that the same
-        calibration made again finds the same key and a moved camera does not."""
+        calibration made again finds the same key and a moved camera does not; and the puck's
+        diameter (0.1 mm) where the robot measured another than the workspace file's."""
         cal = self.calibration
 
         def rounded(values, decimals):
             return (np.round(np.asarray(values, dtype=float), decimals) + 0.0).tolist()  # + 0.0: no "-0.0"
 
-        return repr({"position_m": rounded(cal.pose.position, 3),
-                     "rotation": rounded(cal.pose.rotation_base_from_optical, 3),
-                     "size": [cal.info.width, cal.info.height], "K": rounded(cal.info.K, 2),
-                     "D": rounded(cal.info.D, 4), "margin_px": self.arm_remover.margin_px,
-                     "min_fraction": self.min_fraction})
+        key = {"position_m": rounded(cal.pose.position, 3),
+               "rotation": rounded(cal.pose.rotation_base_from_optical, 3),
+               "size": [cal.info.width, cal.info.height], "K": rounded(cal.info.K, 2),
+               "D": rounded(cal.info.D, 4), "margin_px": self.arm_remover.margin_px,
+               "min_fraction": self.min_fraction}
+        if not self.puck_size.is_nominal:  # the nominal puck's key is what it always was
+            key["puck_diameter_mm"] = round(self.puck_size.diameter_m * 1000, 1)
+        return repr(key)

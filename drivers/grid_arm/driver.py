@@ -31,6 +31,7 @@ import numpy as np
 from lfp_baxter.calibration.perception.arm_removal import DEFAULT_MARGIN_PX
 from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration, calibrate_camera
 from lfp_baxter.calibration.camera.camera_pose import workspace_camera
+from lfp_baxter.calibration.perception.puck_size import PuckSizeError
 from lfp_baxter.calibration.perception.puck_visibility import RETRACT_CHECK
 from lfp_baxter.core.errors import CommandRefusedError, DriverError, MotionError
 from lfp_baxter.core.grid import Action, Cell
@@ -106,6 +107,10 @@ class GridArmDriver(RobotDriver):
         self.calibration = self._camera_calibration()
         if self.calibration is not None:
             self.perception = Perception(self.calibration, self.workspace, self.remove_arm, cfg.arm_removal_margin_px)
+            try:  # once, before the retract points (they must leave this puck in view) and any start
+                self.perception.measure_puck(lambda: self._observe().image, self._clear_view_for_a_person)
+            except PuckSizeError as error:
+                raise DriverError(f"the robot could not measure its puck at start-up: {error}") from None
         # Retract points chosen by the robot model's silhouette, searched once per cell and camera
         # pose per machine (with no calibration nothing can be searched, nor found).
         camera = "uncalibrated" if self.perception is None else self.perception.cache_key()
@@ -365,7 +370,9 @@ class GridArmDriver(RobotDriver):
                    if self.remove_arm else "hidden by the renderer (test oracle)")
         camera = (None if self.calibration is None else self.calibration.camera_description(
             self.workspace, str(self.config.calibration_dir or "calibrated at connect")))
-        return {**self.hardware.describe(), "motion": self.config.motion, "robot_in_images": removal, "camera": camera}
+        puck = None if self.perception is None else self.perception.puck_size.as_dict()  # what the robot measured
+        return {**self.hardware.describe(), "motion": self.config.motion, "robot_in_images": removal, "camera": camera,
+                "puck": puck}
 
     def attach_recorder(self, recorder) -> None:
         self.hardware.recorder = recorder  # the hardware logs the motions it executes

@@ -5,17 +5,21 @@ has the arm removed by the robot model posed at the frame's joint state and the 
 camera, the removed pixels filled from the background captured at calibration
 (``lfp_baxter.calibration.perception.arm_removal``); then lens distortion is undone. The puck is located in that image
 (``lfp_baxter.calibration.perception.puck_locator``), and the planner asks here whether a pose of the arm would leave
-the puck in view (``lfp_baxter.calibration.perception.puck_visibility``). Every backend shares this, so a real robot's
-images are made exactly as the simulation's.
+the puck in view (``lfp_baxter.calibration.perception.puck_visibility``); both know the puck measured once at
+start-up (``measure_puck``, ``lfp_baxter.calibration.perception.puck_size``). Every backend shares
+this, so a real robot's images are made exactly as the simulation's.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
 from lfp_baxter.calibration.perception.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
 from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration
 from lfp_baxter.calibration.perception.puck_locator import PuckLocator, PuckSighting
+from lfp_baxter.calibration.perception.puck_size import SURVEY_SIGHTINGS, PuckSize, PuckSizeError, measured_puck
 from lfp_baxter.calibration.perception.puck_visibility import PuckVisibility
 from lfp_baxter.calibration.perception.robot_silhouette import RobotSilhouette
 from lfp_baxter.calibration.perception.scene_change import HAND_PUCKS, SceneChange
@@ -78,6 +82,31 @@ class Perception:
     def locate(self, image: np.ndarray) -> PuckSighting:
         """Where the puck lies in a robot image."""
         return self.locator.locate(image)
+
+    def measure_puck(self, look: Callable[[], np.ndarray], clear_view: Callable[[], None] | None = None) -> PuckSize:
+        """Measure the puck in ``SURVEY_SIGHTINGS`` robot images ``look()`` gives (one whole puck
+        alone in view), and gate and model it so from now on. When they show no whole puck (the
+        arm may hide part of it), ``clear_view()`` and look again. Raises
+        ``puck_size.PuckSizeError`` (saying what was seen), changing nothing, when no puck's size
+        can be trusted. Once, at start-up: every later sighting is of this puck."""
+        def measured() -> PuckSize:
+            return measured_puck([self.locator.survey(look()) for _ in range(SURVEY_SIGHTINGS)],
+                                 self.locator.nominal_radius * 2.0)
+        try:
+            size = measured()
+        except PuckSizeError:
+            if clear_view is None:
+                raise
+            clear_view()
+            size = measured()
+        self.locator.use_puck_size(size)
+        self.visibility.use_puck_size(size)
+        return size
+
+    @property
+    def puck_size(self) -> PuckSize:
+        """The puck the robot knows (the workspace file's until ``measure_puck``)."""
+        return self.locator.puck_size
 
     def puck_visible(self, cell: Cell, joint_state: JointState, arm_joints, arm_q: np.ndarray) -> bool:
         """Does the robot model, posed at ``arm_q``, leave a puck in ``cell`` (nearly) all in view?"""
