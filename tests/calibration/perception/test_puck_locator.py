@@ -254,3 +254,64 @@ def test_a_noisy_camera_over_a_dark_table_sees_one_puck_not_noise(monkeypatch):
         assert not all(locator.locate(image).found for image in frames)
     clean = PuckLocator(driver.calibration, driver.workspace)
     assert clean.noise_floor(undistort(driver.calibration.info, driver.calibration.background)) == 0.0
+
+
+# -- the puck the robot measured (calibration/perception/puck_size.py) ---------------------------
+
+@pytest.mark.parametrize("share", [0.5, 0.75, 1.5, 2.0])
+def test_a_puck_of_another_size_is_surveyed_then_gated_against_its_measured_size(sim, share):
+    from bench.bench_puck_locator import PuckScene
+    from lfp_baxter.calibration.perception.puck_size import measured_puck
+
+    ws = sim.workspace
+    scene = PuckScene(sim.calibration, ws, share)
+    locator = PuckLocator(scene.calibration, ws)  # told the nominal puck: refuses this one
+    xy = ws.cell_centre_xy(Cell(3, 6))
+    image = scene.image(xy)
+    refused = locator.locate(image)
+    assert refused.status == "none" and ("too small" if share < 1 else "too large") in refused.detail, refused.detail
+    surveyed = locator.survey(image)
+    assert surveyed.found and surveyed.cell == Cell(3, 6) and surveyed.confidence >= 0.9, surveyed.detail
+    size = measured_puck([surveyed, locator.survey(image)], ws.puck_diameter)
+    assert abs(size.diameter_m / (share * ws.puck_diameter) - 1.0) <= 0.03, size
+    locator.use_puck_size(size)
+    assert locator.radius == size.diameter_m / 2 and locator.puck_size is size
+    for cell in (Cell(0, 0), Cell(14, 8), Cell(9, 2), Cell(12, 1)):  # corners: the most oblique views
+        xy = ws.cell_centre_xy(cell) + [0.004, -0.006]
+        sighting = locator.locate(scene.image(xy))
+        assert sighting.found and sighting.cell == cell, sighting.detail
+        assert np.linalg.norm(sighting.position_xy - xy) * 1000 <= 1.0 and sighting.confidence >= 0.85, sighting.detail
+        assert "of the measured" in sighting.detail
+    # half of the measured puck hidden, as arm removal paints it: too small for it, as for the nominal one
+    xy = ws.cell_centre_xy(Cell(9, 2))
+    image = scene.image(xy)
+    u, v = np.round(locator._silhouette(xy)[2]).astype(int)
+    r = int(np.ceil(40 * share))
+    image[v - r : v + r, u - r : u] = undistort(scene.calibration.info, scene.calibration.background)[v - r : v + r, u - r : u]
+    assert locator.locate(image).status == "none"
+
+
+def test_the_survey_takes_no_part_of_a_puck_for_a_small_whole_one(sim, locator):
+    sighting, image = _sight(sim, locator, sim.workspace.cell_centre_xy(Cell(9, 2)))
+    u, v = np.round(locator._silhouette(sighting.position_xy)[2]).astype(int)
+    image[v - 25 : v + 25, u - 25 : u] = undistort(sim.calibration.info, sim.calibration.background)[v - 25 : v + 25, u - 25 : u]
+    surveyed = locator.survey(image)  # half a puck: in the survey's size range, not its shape
+    assert not surveyed.found and surveyed.confidence < 0.8, surveyed.detail
+
+
+def test_the_nominal_puck_measured_gives_the_sightings_of_today(sim):
+    from lfp_baxter.calibration.perception.puck_size import measured_puck
+
+    today, measured = PuckLocator(sim.calibration, sim.workspace), PuckLocator(sim.calibration, sim.workspace)
+    sim.park_arm_clear()
+    sim.move_puck_by_hand(sim.workspace.cell_centre_xy(Cell(5, 5)))
+    image = sim.observe().image
+    size = measured_puck([measured.survey(image)] * 2, sim.workspace.puck_diameter)
+    measured.use_puck_size(size)
+    assert size.is_nominal and size.measured_m != size.diameter_m
+    for xy in ([0.52, -0.17], [0.77, -0.41], [0.481, 0.021], [0.0, 3.0]):
+        sim.move_puck_by_hand(xy)
+        image = sim.observe().image
+        assert measured.locate(image).as_dict() == today.locate(image).as_dict()
+    with pytest.raises(TypeError, match="PuckSize"):
+        measured.use_puck_size(0.03)
