@@ -25,7 +25,7 @@ suite's 14 scenes) or ``KIND=VALUE`` (``KINDS``; a triple is written ``A:B:C``):
 ``table-rgb=R:G:B``         the table's colour
 ``table-speckle=D``         the table speckled with darker flecks, D the share of texels
 ``puck-shade=G``            the puck grey G (nominal 0.02)
-``puck-size=F``             the puck's diameter x F (the robot still assumes the nominal one)
+``puck-size=F``             the puck's diameter x F (the robot is told the nominal one, and measures its own)
 ``noise=SIGMA``             Gaussian noise on every frame, SIGMA grey levels of 255
 ``blur=SIGMA_PX``           Gaussian blur on every frame
 ``jpeg=Q``                  every frame JPEG-compressed at quality Q (1-100) and decoded
@@ -266,7 +266,7 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
          lambda n, g: Perturbation(n, f"the puck grey {g:g}",
                                    world=workspace_with(puck_rgba=np.array([g, g, g, 1.0])))),
     Kind("puck-size", "the puck's diameter times F", (("F", 0.3, 2.0),),
-         lambda n, f: Perturbation(n, f"the puck's diameter x {f:g}; the robot assumes the nominal one",
+         lambda n, f: Perturbation(n, f"the puck's diameter x {f:g}; the robot is told the nominal one",
                                    world=workspace_with(puck_diameter=lambda ws: ws.puck_diameter * f))),
     Kind("noise", "Gaussian noise on every frame, in grey levels", (("SIGMA", 0.0, 128.0),),
          lambda n, s: Perturbation(n, f"Gaussian noise on every camera frame, sigma {s:g} grey levels",
