@@ -96,8 +96,7 @@ _NOISY = 0.02  # a median contrast beyond a blob above this is noise: measure on
 _JOIN_PX = 2  # the close's radius: bridges a gap up to 4 px (a white line under the puck, box-filtered)
 _RING_PX = 2  # how far around a blob its edge pixels are looked for
 _RADIUS_ITERATIONS = 3  # the radius fit's fixed point converges to < 0.1 % in three
-# The radius fit is clipped to these shares of the reference puck's radius (the known puck's; the
-# file's when surveying): wider than the gate, so that what is too small or large reads so.
+# the radius fit's clip, shares of the reference radius (the known puck's; surveying, the file's)
 _FIT_RANGE = (0.5, 1.5)
 _SURVEY_FIT_RANGE = (2.0 / 3.0 * SURVEY_SIZES[0], 1.25 * SURVEY_SIZES[1])
 
@@ -180,7 +179,6 @@ class PuckLocator:
         self.refine_iterations = int(refine_iterations)
         self.nominal_radius = workspace.puck_diameter / 2.0  # the workspace file's
         self.puck_size = nominal_puck(workspace.puck_diameter)  # the known puck: what sightings are gated against
-        self.radius = self.nominal_radius  # the known puck's
         self.bottom_z = workspace.table_top_z
         self.top_z = workspace.table_top_z + workspace.puck_height
         # The images are undistorted: a pinhole with the calibrated K projects into them.
@@ -208,7 +206,8 @@ class PuckLocator:
         self._threshold = np.where(table > 0, contrast_threshold(level, min_contrast), 255).astype(np.uint8)
         # Each frame's noise is measured on the table's pixels (an even spread of ~150 000).
         self._noise = NoiseProbe(raw, np.flatnonzero(table.ravel()))
-        self._use_radius(self.radius)
+        self._use_radius(self.nominal_radius)  # the known puck's radius, area, least blob
+        self.nominal_puck_px = float(self._expected_px)  # the file's puck's area at the grid's centre
         self._join = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _JOIN_PX + 1, 2 * _JOIN_PX + 1))
         self._cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
         self._ring = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * _RING_PX + 1, 2 * _RING_PX + 1))

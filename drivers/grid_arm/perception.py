@@ -101,6 +101,7 @@ class Perception:
             size = measured()
         self.locator.use_puck_size(size)
         self.visibility.use_puck_size(size)
+        self._scene_change = None  # its hand threshold counts pucks' areas
         return size
 
     @property
@@ -117,7 +118,10 @@ class Perception:
         """Differences of the robot's images from the empty scene and from each other (a hand in
         view: more changed than ``HAND_PUCKS`` pucks' areas); made at its first use."""
         if self._scene_change is None:
-            self._scene_change = SceneChange(self.background(), HAND_PUCKS * self.locator.puck_px)
+            # the larger of the measured and the file's puck: a big puck alone is no hand, and a
+            # small one makes the watch no more jumpy than the file's
+            puck_px = max(self.locator.puck_px, self.locator.nominal_puck_px)
+            self._scene_change = SceneChange(self.background(), HAND_PUCKS * puck_px)
         return self._scene_change
 
     def background(self) -> np.ndarray:

@@ -10,6 +10,7 @@ import pytest
 
 from lfp_baxter.calibration.camera.table_view import undistort
 from lfp_baxter.calibration.perception.puck_size import MEASURED, PuckSizeError
+from lfp_baxter.calibration.perception.scene_change import HAND_PUCKS
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.drivers.grid_arm.perception import Perception
 
@@ -57,6 +58,10 @@ def test_a_puck_partly_hidden_at_start_up_is_measured_once_the_view_is_clear(sim
     sighting = perception.locate(scene.image(ws.cell_centre_xy(Cell(6, 3))))
     assert sighting.found and sighting.cell == Cell(6, 3), sighting.detail
     assert "puck_diameter_mm" in perception.cache_key()
+    # a hand changes more than three pucks' areas: the measured puck's when larger, so that it
+    # alone is no hand; the file's when smaller, so that the watch is no more jumpy than today
+    larger = max(share, 1.0) ** 2 * perception.locator.nominal_puck_px
+    assert abs(perception.scene_change.hand_min_px / (HAND_PUCKS * larger) - 1.0) < 0.1
 
 
 def test_a_puck_hidden_even_with_the_view_clear_is_an_error_naming_what_was_seen(sim):
