@@ -15,7 +15,10 @@ shade or light reads 0.87-0.95, half of one 0.5-0.7), and the sightings must agr
 (within ``SIZES_AGREE``): on a real camera they are separate frames, so a hand or a moving shadow
 shows as a disagreement. A measurement within ``NOMINAL_WITHIN`` of the file's diameter is the
 file's puck: the robot then works exactly as with the nominal puck (the same gates, models and
-retract points), as the measurement's own spread (~1 %) cannot tell them apart.
+retract points), as the measurement's own spread (~1 %) cannot tell them apart. Where no size
+can be trusted but the locator's usual gate sees the file's puck (a blurred mid-grey puck's IoU
+can read 0.82), the robot keeps the file's puck, as before, and its record says why
+(``drivers/grid_arm/perception.py``).
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ class PuckSize:
 
     diameter_m: float  # what the locator gates and models against
     nominal_m: float  # the workspace file's
-    source: str  # MEASURED or NOT_MEASURED
+    source: str  # MEASURED, or NOT_MEASURED (with why, where a measurement failed)
     measured_m: float | None = None  # what the camera measured (None: not measured)
 
     def __post_init__(self) -> None:
@@ -71,9 +74,10 @@ class PuckSize:
                 "source": self.source}
 
 
-def nominal_puck(nominal_m: float) -> PuckSize:
-    """The workspace file's puck, taken on trust (before, or without, a measurement)."""
-    return PuckSize(float(nominal_m), float(nominal_m), NOT_MEASURED)
+def nominal_puck(nominal_m: float, why: str | None = None) -> PuckSize:
+    """The workspace file's puck, taken on trust: before a measurement, or (``why``: the
+    ``PuckSizeError``'s message) where none could be trusted and the file's puck was seen."""
+    return PuckSize(float(nominal_m), float(nominal_m), NOT_MEASURED if why is None else f"{NOT_MEASURED}: {why}")
 
 
 def measured_puck(sightings: Sequence, nominal_m: float) -> PuckSize:

@@ -19,7 +19,7 @@ import numpy as np
 from lfp_baxter.calibration.perception.arm_removal import DEFAULT_MARGIN_PX, ArmRemover
 from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration
 from lfp_baxter.calibration.perception.puck_locator import PuckLocator, PuckSighting
-from lfp_baxter.calibration.perception.puck_size import SURVEY_SIGHTINGS, PuckSize, PuckSizeError, measured_puck
+from lfp_baxter.calibration.perception.puck_size import SURVEY_SIGHTINGS, PuckSize, PuckSizeError, measured_puck, nominal_puck
 from lfp_baxter.calibration.perception.puck_visibility import PuckVisibility
 from lfp_baxter.calibration.perception.robot_silhouette import RobotSilhouette
 from lfp_baxter.calibration.perception.scene_change import HAND_PUCKS, SceneChange
@@ -86,9 +86,10 @@ class Perception:
     def measure_puck(self, look: Callable[[], np.ndarray], clear_view: Callable[[], None] | None = None) -> PuckSize:
         """Measure the puck in ``SURVEY_SIGHTINGS`` robot images ``look()`` gives (one whole puck
         alone in view), and gate and model it so from now on. When they show no whole puck (the
-        arm may hide part of it), ``clear_view()`` and look again. Raises
-        ``puck_size.PuckSizeError`` (saying what was seen), changing nothing, when no puck's size
-        can be trusted. Once, at start-up: every later sighting is of this puck."""
+        arm may hide part of it), ``clear_view()`` and look again; when the size still cannot be
+        trusted but the workspace file's puck is seen, it is that puck (the source says why).
+        Raises ``puck_size.PuckSizeError`` (saying what was seen), changing nothing, when no puck
+        is seen. Once, at start-up: every later sighting is of this puck."""
         def measured() -> PuckSize:
             return measured_puck([self.locator.survey(look()) for _ in range(SURVEY_SIGHTINGS)],
                                  self.locator.nominal_radius * 2.0)
@@ -98,7 +99,13 @@ class Perception:
             if clear_view is None:
                 raise
             clear_view()
-            size = measured()
+            try:
+                size = measured()
+            except PuckSizeError as error:
+                if not self.locator.locate(look()).found:
+                    raise
+                # the file's puck is in view, only its size could not be trusted: as before
+                size = nominal_puck(self.locator.nominal_radius * 2.0, str(error))
         self.locator.use_puck_size(size)
         self.visibility.use_puck_size(size)
         self._scene_change = None  # its hand threshold counts pucks' areas

@@ -74,3 +74,16 @@ def test_a_puck_hidden_even_with_the_view_clear_is_an_error_naming_what_was_seen
     with pytest.raises(PuckSizeError, match=r"no puck to measure .*IoU 0\.[4-7]"):
         perception.measure_puck(lambda: hidden, lambda: None)
     assert perception.puck_size.source != MEASURED
+
+
+def test_a_size_that_cannot_be_trusted_keeps_the_files_puck_when_the_usual_gate_sees_it(sim):
+    from bench.bench_puck_locator import PuckScene
+
+    ws = sim.workspace
+    xy = ws.cell_centre_xy(Cell(5, 2))
+    nominal, larger = PuckScene(sim.calibration, ws, 1.0), PuckScene(sim.calibration, ws, 1.06)
+    perception = Perception(nominal.calibration, ws, remove_arm=False)
+    looks = iter([nominal.image(xy), larger.image(xy)] * 3)  # two looks that disagree on the size, each time
+    size = perception.measure_puck(lambda: next(looks), lambda: None)
+    assert size.is_nominal and size.measured_m is None and perception.puck_size is size
+    assert size.source.startswith("the workspace file's (not measured): the puck's size changed between 2 looks")
