@@ -2,7 +2,7 @@
 
 The sightings here are plain ``PuckSighting`` values (what ``PuckLocator.survey`` answers); the
 locator's survey on real renders is in test_puck_locator.py, the driver's start-up in
-tests/drivers/grid_arm/test_puck_measurement.py.
+tests/drivers/grid_arm/test_perception.py and test_driver.py.
 """
 
 import json
