@@ -17,7 +17,8 @@ shows as a disagreement. A measurement within ``NOMINAL_WITHIN`` of the file's d
 file's puck: the robot then works exactly as with the nominal puck (the same gates, models and
 retract points), as the measurement's own spread (~1 %) cannot tell them apart. Where no size
 can be trusted but the locator's usual gate sees the file's puck (a blurred mid-grey puck's IoU
-can read 0.82), the robot keeps the file's puck, as before, and its record says why
+can read 0.82), or more of the view has changed than a puck explains (a room changed before the
+first look), the robot keeps the file's puck, as before, and its record says why
 (``drivers/grid_arm/perception.py``).
 """
 

@@ -86,13 +86,16 @@ class Perception:
     def measure_puck(self, look: Callable[[], np.ndarray], clear_view: Callable[[], None] | None = None) -> PuckSize:
         """Measure the puck in ``SURVEY_SIGHTINGS`` robot images ``look()`` gives (one whole puck
         alone in view), and gate and model it so from now on. When they show no whole puck (the
-        arm may hide part of it), ``clear_view()`` and look again; when the size still cannot be
-        trusted but the workspace file's puck is seen, it is that puck (the source says why).
-        Raises ``puck_size.PuckSizeError`` (saying what was seen), changing nothing, when no puck
-        is seen. Once, at start-up: every later sighting is of this puck."""
+        arm may hide part of it), ``clear_view()`` and look again. Still none: the workspace
+        file's puck where the usual gate sees a puck (its size not to be trusted), or where more
+        of the view has changed than a puck explains (the room changed since calibration, a
+        hand: the room's watch judges that); its source says why. Else raises
+        ``puck_size.PuckSizeError`` (what was seen), changing nothing. Once, at start-up."""
+        images: list[np.ndarray] = []
+
         def measured() -> PuckSize:
-            return measured_puck([self.locator.survey(look()) for _ in range(SURVEY_SIGHTINGS)],
-                                 self.locator.nominal_radius * 2.0)
+            images[:] = [look() for _ in range(SURVEY_SIGHTINGS)]
+            return measured_puck([self.locator.survey(image) for image in images], self.locator.nominal_radius * 2.0)
         try:
             size = measured()
         except PuckSizeError:
@@ -102,9 +105,8 @@ class Perception:
             try:
                 size = measured()
             except PuckSizeError as error:
-                if not self.locator.locate(look()).found:
+                if not (self.locator.locate(images[-1]).found or self.scene_change.hand_in_view(images[-1])):
                     raise
-                # the file's puck is in view, only its size could not be trusted: as before
                 size = nominal_puck(self.locator.nominal_radius * 2.0, str(error))
         self.locator.use_puck_size(size)
         self.visibility.use_puck_size(size)

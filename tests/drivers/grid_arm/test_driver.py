@@ -53,3 +53,12 @@ def test_no_puck_in_view_at_start_up_is_a_clear_error():
     with pytest.raises(DriverError, match=r"could not measure its puck at start-up: the camera sees no puck to "
                                           r"measure \(one whole puck of 45%-220% of the workspace file's 36.0 mm\)"):
         driver.connect()
+
+
+def test_a_room_changed_at_the_first_frame_keeps_the_files_puck_and_says_why():
+    # the camera knocked before the robot's first look: the whole view differs from the
+    # calibrated room, which is for the room's watch to judge, not a puck of another size
+    with open_driver("sim+kinematic+perturb=camera-knock=0:2:0") as driver:
+        puck = driver.describe()["puck"]
+        assert puck["diameter_mm"] == 36.0 and puck["measured_mm"] is None
+        assert puck["source"].startswith("the workspace file's (not measured): the camera sees no puck to measure")

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+from lfp_baxter.calibration.perception.puck_size import SURVEY_SIGHTINGS
 from lfp_baxter.core.errors import DriverError
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.drivers.mujoco_sim import physics
@@ -200,9 +201,12 @@ def test_the_state_of_an_unopened_sim_is_refused():
 
 def test_the_robot_keeps_its_calibration_and_only_its_frames_count():
     with open_driver("sim+kinematic+perturb=camera-knock=0:2:0") as driver:
-        assert driver.hardware.world_change_state()["frames"] == 0  # calibrating took none
+        # calibrating took none; measuring the puck took its looks (calibration/perception/puck_size.py),
+        # twice here: the knocked camera's view is no puck, so the arm was cleared and it looked again
+        start_up = driver.hardware.world_change_state()["frames"]
+        assert start_up == 2 * SURVEY_SIGHTINGS
         np.testing.assert_allclose(driver.calibration.pose.position, NOMINAL.camera.position, atol=0.003)
         driver.observe()
         state = driver.hardware.world_change_state()
-        assert state["frames"] == 1 and state["camera_turned_deg"] == pytest.approx(2.0, abs=1e-3)
+        assert state["frames"] == start_up + 1 and state["camera_turned_deg"] == pytest.approx(2.0, abs=1e-3)
         assert driver.perturbation.summary()["changes_over_time"] == ["camera-knock=0:2:0"]

@@ -239,13 +239,14 @@ def test_unknown_motion_mode_is_refused():
 def test_the_sims_truth_of_its_room_changes_says_when_the_room_changed():
     from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 
-    with MujocoSimDriver(SimConfig(perturbation="light-step=0.8:2")) as driver:
-        assert driver.true_room_change()["changed"] is False and driver.true_room_change()["frames"] == 0
+    with MujocoSimDriver(SimConfig(perturbation="light-step=0.8:4")) as driver:
+        # frames 0 and 1: the robot's two looks at connect that measure its puck (puck_size.SURVEY_SIGHTINGS)
+        assert driver.true_room_change()["changed"] is False and driver.true_room_change()["frames"] == 2
         driver.observe()
         driver.observe()
-        assert driver.true_room_change()["changed"] is False  # frames 0 and 1: not yet
+        assert driver.true_room_change()["changed"] is False  # frames 2 and 3: not yet
         driver.observe()
         truth = driver.true_room_change()
-        assert truth["changed"] is True and truth["light_factor"] == 0.8 and truth["frames"] == 3
+        assert truth["changed"] is True and truth["light_factor"] == 0.8 and truth["frames"] == 5
     with MujocoSimDriver(SimConfig(perturbation="light=0.8", motion="kinematic")) as driver:
         assert driver.true_room_change() is None  # a static change: nothing changes during the run
