@@ -110,7 +110,7 @@ class GridArmDriver(RobotDriver):
         if self.calibration is not None:
             self.perception = Perception(self.calibration, self.workspace, self.remove_arm, cfg.arm_removal_margin_px)
             try:  # once, before the retract points (they must leave this puck in view) and any start
-                self.perception.measure_puck(lambda: self._observe().image, self._clear_view_for_a_person)
+                self.perception.measure_puck(lambda: self._look().image, self._clear_view_for_a_person)
             except PuckSizeError as error:
                 raise DriverError(f"the robot could not measure its puck at start-up: {error}") from None
         # Retract points chosen by the robot model's silhouette, searched once per cell and camera

@@ -42,11 +42,18 @@ def test_grid_actions_go_on_with_the_camera_knocked_by_a_few_pixels(calibration_
 
 
 def test_a_camera_moved_past_the_limit_is_one_error_that_recover_does_not_clear(calibration_dir):
-    with open_driver("sim+kinematic+perturb=camera-shift=0.03", calibration_dir=calibration_dir) as driver:
-        with pytest.raises(RoomChangedError, match=r"the camera moved 3\.\d cm and \d\.\d degrees since calibration"):
+    # moved before the robot connects: its start-up looks (the puck's measurement) say so
+    with pytest.raises(RoomChangedError, match=r"the camera moved 3\.\d cm and \d\.\d degrees since calibration"):
+        with open_driver("sim+kinematic+perturb=camera-shift=0.03", calibration_dir=calibration_dir):
+            pass
+    # moved once it works (frame 3: after the start-up looks): the view it happened in says so
+    with open_driver("sim+kinematic+perturb=camera-knock=40:4:3",
+                     calibration_dir=calibration_dir) as driver:
+        driver.observe()
+        with pytest.raises(RoomChangedError, match=r"the camera moved \d\.\d cm and \d\.\d degrees since calibration"):
             driver.observe()
         driver.recover()
-        with pytest.raises(RoomChangedError, match=r"the camera moved 3\.\d cm"):
+        with pytest.raises(RoomChangedError, match=r"the camera moved \d\.\d cm"):  # the same error again
             driver.locate_puck()
         driver.recover()
         with pytest.raises(RoomChangedError, match="recalibrate"):
@@ -54,7 +61,8 @@ def test_a_camera_moved_past_the_limit_is_one_error_that_recover_does_not_clear(
 
 
 def test_a_camera_knocked_mid_run_is_followed_from_the_view_it_moved_in(calibration_dir):
-    with open_driver("sim+kinematic+perturb=camera-knock=3:1.5:4", calibration_dir=calibration_dir) as driver:
+    # frames 0-1: the start-up looks; then two a cell: the knock at frame 6 is the third cell's first
+    with open_driver("sim+kinematic+perturb=camera-knock=3:1.5:6", calibration_dir=calibration_dir) as driver:
         said = []
         for cell in (Cell(3, 2), Cell(4, 2), Cell(5, 2), Cell(9, 4), Cell(12, 7)):
             driver.reset_puck(cell)
@@ -63,7 +71,7 @@ def test_a_camera_knocked_mid_run_is_followed_from_the_view_it_moved_in(calibrat
             assert check.camera_residual_px < 1.0
             sighting = driver.locate_puck()
             assert sighting.found and sighting.cell == cell, sighting.detail
-        assert said == [[], [], ["camera-pose"], [], []]  # the knock (frame 4) said once
+        assert said == [[], [], ["camera-pose"], [], []]  # the knock (frame 6) said once
 
 
 def test_grid_actions_after_a_knock_mid_run_start_as_before(calibration_dir):
@@ -128,10 +136,10 @@ def test_no_puck_in_view_at_start_up_is_a_clear_error():
         driver.connect()
 
 
-def test_a_room_changed_at_the_first_frame_keeps_the_files_puck_and_says_why():
-    # the camera knocked before the robot's first look: the whole view differs from the
-    # calibrated room, which is for the room's watch to judge, not a puck of another size
+def test_a_camera_knocked_before_the_first_look_is_followed_before_the_puck_is_measured():
+    # the camera's watch corrects the pose in the start-up looks themselves: the puck is measured
+    # in views registered into the calibrated camera's, as the file's puck
     with open_driver("sim+kinematic+perturb=camera-knock=0:2:0") as driver:
         puck = driver.describe()["puck"]
-        assert puck["diameter_mm"] == 36.0 and puck["measured_mm"] is None
-        assert puck["source"].startswith("the workspace file's (not measured): the camera sees no puck to measure")
+        assert puck["diameter_mm"] == 36.0 and puck["source"] == "measured at start-up"
+        assert abs(puck["measured_mm"] / 36.0 - 1.0) <= 0.03

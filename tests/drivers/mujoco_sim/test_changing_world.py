@@ -202,9 +202,9 @@ def test_the_state_of_an_unopened_sim_is_refused():
 def test_the_robot_keeps_its_calibration_and_only_its_frames_count():
     with open_driver("sim+kinematic+perturb=camera-knock=0:2:0") as driver:
         # calibrating took none; measuring the puck took its looks (calibration/perception/puck_size.py),
-        # twice here: the knocked camera's view is no puck, so the arm was cleared and it looked again
+        # once: the camera's watch followed the knock in the first of them
         start_up = driver.hardware.world_change_state()["frames"]
-        assert start_up == 2 * SURVEY_SIGHTINGS
+        assert start_up == SURVEY_SIGHTINGS
         np.testing.assert_allclose(driver.calibration.pose.position, NOMINAL.camera.position, atol=0.003)
         driver.observe()
         state = driver.hardware.world_change_state()
