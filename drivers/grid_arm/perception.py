@@ -18,13 +18,15 @@ every new robot image, the arm's pixels and the puck's place left out, and the l
 change, ``background()`` and arm removal (its background relit by the same light field) use the
 room as it is now. The puck is located in the robot image
 (``lfp_baxter.calibration.perception.puck_locator``), and the planner asks here whether a pose of the arm would leave
-the puck in view (``lfp_baxter.calibration.perception.puck_visibility``). Every backend shares this, so a real robot's
-images are made exactly as the simulation's.
+the puck in view (``lfp_baxter.calibration.perception.puck_visibility``); both know the puck measured once at
+start-up (``measure_puck``, ``lfp_baxter.calibration.perception.puck_size``). Every backend shares
+this, so a real robot's images are made exactly as the simulation's.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -36,6 +38,7 @@ from lfp_baxter.calibration.camera.camera_pose import project
 from lfp_baxter.calibration.camera.pose_watch import CameraPoseWatch
 from lfp_baxter.calibration.camera.table_plane_change import ViewRegistration, table_plane_change
 from lfp_baxter.calibration.perception.puck_locator import PuckLocator, PuckSighting
+from lfp_baxter.calibration.perception.puck_size import SURVEY_SIGHTINGS, PuckSize, PuckSizeError, measured_puck, nominal_puck
 from lfp_baxter.calibration.perception.puck_visibility import PuckVisibility
 from lfp_baxter.calibration.perception.robot_silhouette import RobotSilhouette
 from lfp_baxter.calibration.perception.room_model import RoomModel, RoomUpdate
@@ -76,9 +79,7 @@ class Perception:
                               least_lasting_px=LASTING_PUCKS * self.locator.puck_px)
         self._room_update = RoomUpdate(self.room.light)  # what the last new frame told of the room
         self._located_version = self._changes_version = self._removal_version = 0  # the room's, each uses
-        self._puck_places: tuple[tuple[float, float, float], ...] = ()  # where the room keeps its changes out
-        # around a puck seen: twice its size (u, v, radius in the robot's images)
-        self._puck_radius_px = 2.0 * np.sqrt(self.locator.puck_px / np.pi)
+        self._puck_places: tuple[tuple[float, float, float], ...] = ()  # (u, v, radius px) kept out of the room
         self._puck_top_z = workspace.table_top_z + workspace.puck_height
 
     def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None, puck_cell: Cell | None = None) -> np.ndarray:
@@ -156,8 +157,44 @@ class Perception:
         places = [sighting.position_xy] if sighting.found else list(sighting.candidates)
         if places:  # the puck stays put for long: its place is never taken into the room's background
             uv = project(self._ideal, self.calibration.pose, [(x, y, self._puck_top_z) for x, y in places])
-            self._puck_places = tuple((float(u), float(v), self._puck_radius_px) for u, v in uv)
+            radius = 2.0 * np.sqrt(max(self.locator.puck_px, self.locator.nominal_puck_px) / np.pi)  # twice its size
+            self._puck_places = tuple((float(u), float(v), radius) for u, v in uv)
         return sighting
+
+    def measure_puck(self, look: Callable[[], np.ndarray], clear_view: Callable[[], None] | None = None) -> PuckSize:
+        """Measure the puck in ``SURVEY_SIGHTINGS`` robot images ``look()`` gives (one whole puck
+        alone in view), and gate and model it so from now on. When they show no whole puck (the
+        arm may hide part of it), ``clear_view()`` and look again. Still none: the workspace
+        file's puck where the usual gate sees a puck (its size not to be trusted), or where more
+        of the view has changed than a puck explains (the room changed since calibration, a
+        hand: the room's watch judges that); its source says why. Else raises
+        ``puck_size.PuckSizeError`` (what was seen), changing nothing. Once, at start-up."""
+        images: list[np.ndarray] = []
+
+        def measured() -> PuckSize:
+            images[:] = [look() for _ in range(SURVEY_SIGHTINGS)]
+            return measured_puck([self.locator.survey(image) for image in images], self.locator.nominal_radius * 2.0)
+        try:
+            size = measured()
+        except PuckSizeError:
+            if clear_view is None:
+                raise
+            clear_view()
+            try:
+                size = measured()
+            except PuckSizeError as error:
+                if not (self.locator.locate(images[-1]).found or self.scene_change.hand_in_view(images[-1])):
+                    raise
+                size = nominal_puck(self.locator.nominal_radius * 2.0, str(error))
+        self.locator.use_puck_size(size)
+        self.visibility.use_puck_size(size)
+        self._scene_change = None  # its hand threshold counts pucks' areas
+        return size
+
+    @property
+    def puck_size(self) -> PuckSize:
+        """The puck the robot knows (the workspace file's until ``measure_puck``)."""
+        return self.locator.puck_size
 
     def puck_visible(self, cell: Cell, joint_state: JointState, arm_joints, arm_q: np.ndarray) -> bool:
         """Does the robot model, posed at ``arm_q``, leave a puck in ``cell`` (nearly) all in view?"""
@@ -168,7 +205,10 @@ class Perception:
         """Differences of the robot's images from the empty scene and from each other (a hand in
         view: more changed than ``HAND_PUCKS`` pucks' areas); made at its first use."""
         if self._scene_change is None:
-            self._scene_change = SceneChange(self.background(), HAND_PUCKS * self.locator.puck_px)
+            # the larger of the measured and the file's puck: a big puck alone is no hand, and a
+            # small one makes the watch no more jumpy than the file's
+            puck_px = max(self.locator.puck_px, self.locator.nominal_puck_px)
+            self._scene_change = SceneChange(self.background(), HAND_PUCKS * puck_px)
             self._changes_version = self.room.version
         elif self._changes_version != self.room.version:
             self._scene_change.use_background(self.background())
