@@ -148,12 +148,16 @@ class Perception:
         self._last_mask = (joint_state.names, joint_state.position.copy(), mask)
         return mask
 
-    def locate(self, image: np.ndarray) -> PuckSighting:
-        """Where the puck lies in a robot image, against the empty scene as it is now."""
+    def _current_locator(self) -> PuckLocator:
+        """The locator, comparing with the empty scene as it is now."""
         if self._located_version != self.room.version:
             self.locator.use_background(self.background())
             self._located_version = self.room.version
-        sighting = self.locator.locate(image)
+        return self.locator
+
+    def locate(self, image: np.ndarray) -> PuckSighting:
+        """Where the puck lies in a robot image, against the empty scene as it is now."""
+        sighting = self._current_locator().locate(image)
         places = [sighting.position_xy] if sighting.found else list(sighting.candidates)
         if places:  # the puck stays put for long: its place is never taken into the room's background
             uv = project(self._ideal, self.calibration.pose, [(x, y, self._puck_top_z) for x, y in places])
@@ -173,7 +177,8 @@ class Perception:
 
         def measured() -> PuckSize:
             images[:] = [look() for _ in range(SURVEY_SIGHTINGS)]
-            return measured_puck([self.locator.survey(image) for image in images], self.locator.nominal_radius * 2.0)
+            return measured_puck([self._current_locator().survey(image) for image in images],
+                                 self.locator.nominal_radius * 2.0)
         try:
             size = measured()
         except PuckSizeError:
@@ -183,7 +188,7 @@ class Perception:
             try:
                 size = measured()
             except PuckSizeError as error:
-                if not (self.locator.locate(images[-1]).found or self.scene_change.hand_in_view(images[-1])):
+                if not (self._current_locator().locate(images[-1]).found or self.scene_change.hand_in_view(images[-1])):
                     raise
                 size = nominal_puck(self.locator.nominal_radius * 2.0, str(error))
         self.locator.use_puck_size(size)
