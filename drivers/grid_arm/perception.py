@@ -81,6 +81,7 @@ class Perception:
         self._located_version = self._changes_version = self._removal_version = 0  # the room's, each uses
         self._puck_places: tuple[tuple[float, float, float], ...] = ()  # (u, v, radius px) kept out of the room
         self._puck_top_z = workspace.table_top_z + workspace.puck_height
+        self._keep_around(self.locator.puck_px)
 
     def robot_image(self, frame: CameraFrame, mask: np.ndarray | None = None, puck_cell: Cell | None = None) -> np.ndarray:
         """The frame with the arm removed and lens distortion undone (H x W x 3 uint8), in the
@@ -148,6 +149,10 @@ class Perception:
         self._last_mask = (joint_state.names, joint_state.position.copy(), mask)
         return mask
 
+    def _keep_around(self, puck_px: float) -> None:
+        """Keep the room's lasting changes out of twice a puck's size (``puck_px``: its area) around it."""
+        self._puck_keep_px = 2.0 * np.sqrt(puck_px / np.pi)
+
     def _current_locator(self) -> PuckLocator:
         """The locator, comparing with the empty scene as it is now."""
         if self._located_version != self.room.version:
@@ -161,8 +166,7 @@ class Perception:
         places = [sighting.position_xy] if sighting.found else list(sighting.candidates)
         if places:  # the puck stays put for long: its place is never taken into the room's background
             uv = project(self._ideal, self.calibration.pose, [(x, y, self._puck_top_z) for x, y in places])
-            radius = 2.0 * np.sqrt(max(self.locator.puck_px, self.locator.nominal_puck_px) / np.pi)  # twice its size
-            self._puck_places = tuple((float(u), float(v), radius) for u, v in uv)
+            self._puck_places = tuple((float(u), float(v), self._puck_keep_px) for u, v in uv)
         return sighting
 
     def measure_puck(self, look: Callable[[], np.ndarray], clear_view: Callable[[], None] | None = None) -> PuckSize:
@@ -193,6 +197,7 @@ class Perception:
                 size = nominal_puck(self.locator.nominal_radius * 2.0, str(error))
         self.locator.use_puck_size(size)
         self.visibility.use_puck_size(size)
+        self._keep_around(max(self.locator.puck_px, self.locator.nominal_puck_px))
         self._scene_change = None  # its hand threshold counts pucks' areas
         return size
 
