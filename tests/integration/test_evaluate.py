@@ -19,7 +19,7 @@ from lfp_baxter.lfp.observation.grid_view import GridView
 
 RESULT_FIELDS = {"task", "mode", "metric", "start", "visited", "actions", "scores", "success", "steps",
                  "ground_truth_length", "deviated", "extra_steps", "first_action_correct", "error"}
-SIM_FIELDS = RESULT_FIELDS | {"true_cells"}  # the sim's truth beside what the camera saw
+SIM_FIELDS = RESULT_FIELDS | {"true_cells", "checks"}  # the sim's truth beside what the camera saw; its checks
 
 
 @pytest.fixture(autouse=True)

@@ -12,7 +12,7 @@ from lfp_baxter.lfp.app.reproduce import FULL, QUICK, ReproduceConfig
 from lfp_baxter.lfp.training.sequences import PREDICTORS
 from lfp_baxter.lfp.tasks.catalogue import TASKS, all_episodes
 
-MODE_KEYS = {"trajectories", "success_rate", "no_deviation_rate", "extra_steps"}
+MODE_KEYS = {"trajectories", "success_rate", "no_deviation_rate", "extra_steps", "room"}  # room: the drift record's
 TASK_KEYS = {"sequence", "single", "correct_single_image_action_rate", "first_state"}
 
 
@@ -53,6 +53,12 @@ def test_metrics_json_holds_every_figure_and_each_rate_agrees_with_the_trajector
             assert len(lines) == figures[mode]["trajectories"] > 0
             assert figures[mode]["success_rate"] == sum(line["success"] for line in lines) / len(lines)
             assert all(len(line["actions"]) <= QUICK.max_steps for line in lines)
+            # the nominal room: every decision's view checked, nothing corrected, no start lost
+            room = figures[mode]["room"]
+            assert room["corrections"] == {} and room["faults"] == 0 and room["lost_after_change"] == 0
+            assert all(len(line.get("checks", [])) <= len(line["scores"]) for line in lines)  # one a decision
+            assert any(line.get("checks") for line in lines)
+            assert room["camera_residual_px_max"] < 1.0
         assert set(figures["first_state"]) == {"success_correct", "success_incorrect", "failure_correct",
                                                "failure_incorrect"}
     assert set(metrics["predictors"]) == set(PREDICTORS)

@@ -18,7 +18,9 @@ out: the agent decides, the environment performs and scores. It opens its driver
   the observation. ``truncated``: ``max_steps`` steps without it, or a driver error.
 * Reward: 1.0 on the step that reaches the goal, else 0.0 (the paper's success, nothing shaped).
 * ``info``: ``cell`` (where the camera saw the puck), ``true_cell`` (the backend's truth where it
-  has one, the sim; else None), ``steps``, ``start``, ``moved``, ``error`` and ``robot_fault``.
+  has one, the sim; else None), ``steps``, ``start``, ``moved``, ``error``, ``robot_fault`` and
+  ``check`` (what the driver checked of its room in the last view: the drift record's entry,
+  ``lfp_baxter.core.types.ViewCheck.to_dict``; None where it checks nothing).
 * A driver error in ``step`` (the arm could not move the puck, the camera failed, a lost bridge)
   ends the episode as ``run_trajectory`` ends a trajectory: no exception, ``truncated`` with
   ``info["error"]`` naming it (``info["robot_fault"]``: the robot itself failed, so the episode
@@ -210,7 +212,13 @@ class GridPuckEnv(gym.Env):
               robot_fault: bool = False) -> dict[str, Any]:
         return {"cell": (cell.x, cell.y), "true_cell": None if true_cell is None else (true_cell.x, true_cell.y),
                 "steps": self._steps, "start": (self.start.x, self.start.y) if self.start else None,
-                "moved": bool(moved), "error": error, "robot_fault": robot_fault}
+                "moved": bool(moved), "error": error, "robot_fault": robot_fault,
+                "check": self._check()}
+
+    def _check(self) -> dict | None:
+        """What the driver checked of its room in the last view (``ViewCheck.to_dict``), or None."""
+        check = getattr(self._last, "check", None) if self._last is not None else None
+        return None if check is None else check.to_dict()
 
 
 def _action(action) -> Action:

@@ -41,12 +41,14 @@ def run_policy(env: gym.Env, policy: Policy, start: Cell | tuple[int, int] | Non
     options = None if start is None else {"start": tuple(start) if not isinstance(start, Cell) else start}
     image, info = env.reset(seed=seed, options=options)
     begin = Cell.from_sequence(info["start"])
-    visited, actions, scores = [begin], [], []
+    visited, actions, scores, checks = [begin], [], [], []
     true_cells = [None if info["true_cell"] is None else Cell.from_sequence(info["true_cell"])]
     decisions, plans = RecoveringDecisions(policy), []
     success, over = False, False
     policy.reset()
     while not over:
+        if info.get("check") is not None:  # the drift record, as run_trajectory keeps it
+            checks.append(info["check"])
         decision = decisions.decide(image, visited)
         plan = decision.plan
         performed = []
@@ -63,5 +65,7 @@ def run_policy(env: gym.Env, policy: Policy, start: Cell | tuple[int, int] | Non
             scores.append(decision.scores_by_metric)
             if over:
                 break
+    truth = getattr(inner.driver, "true_room_change", None)
     return TrajectoryResult.scored(task, policy, begin, visited, actions, scores, success, info["error"],
-                                   decisions.recoveries, plans, true_cells, bool(info["robot_fault"]))
+                                   decisions.recoveries, plans, true_cells, bool(info["robot_fault"]), checks,
+                                   None if truth is None else truth())
