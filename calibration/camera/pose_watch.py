@@ -32,8 +32,7 @@ from lfp_baxter.calibration.camera.table_view import grid_corners_px
 from lfp_baxter.core.errors import RoomChangedError
 from lfp_baxter.core.grid import Cell
 
-__all__ = ["LOST_AFTER_VIEWS", "MAX_MOVE_M", "MAX_TURN_DEG", "RESIDUAL_LIMIT_PX", "CameraPoseWatch", "PoseCheck",
-           "describe_correction", "pose_change"]
+__all__ = ["LOST_AFTER_VIEWS", "MAX_MOVE_M", "MAX_TURN_DEG", "RESIDUAL_LIMIT_PX", "CameraPoseWatch", "PoseCheck", "pose_change"]
 
 RESIDUAL_LIMIT_PX = 1.0  # above the unmoved camera's residual (arm moving, noise), below a 1 mm move's
 MIN_FOUND_SHARE = 0.5  # of the unhidden samples, those where paint is found: fewer, the lines moved away
@@ -57,12 +56,6 @@ def pose_change(before: CameraPose, after: CameraPose) -> tuple[float, float]:
     turn = after.rotation_base_from_optical @ before.rotation_base_from_optical.T
     angle = np.degrees(np.arccos(np.clip((np.trace(turn) - 1.0) / 2.0, -1.0, 1.0)))
     return float(np.linalg.norm(after.position - before.position)), float(angle)
-
-
-def describe_correction(correction: dict) -> str:
-    """A camera-pose correction in words, for a recording's log."""
-    return (f"the camera moved: its pose corrected by {correction['step_cm']:.2f} cm and {correction['step_deg']:.2f} "
-            f"degrees ({correction['moved_cm']:.2f} cm and {correction['turned_deg']:.2f} degrees since calibration)")
 
 
 class CameraPoseWatch:

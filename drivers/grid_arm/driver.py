@@ -2,7 +2,8 @@
 
 Everything that is the same for every robot lives here once, above the hardware interface:
 
-  camera frame  ->  ``Perception`` (arm removed by the robot model, lens undone)  ->  Observation
+  camera frame  ->  ``Perception`` (the camera's pose and the room's light checked, the arm
+                    removed by the robot model, lens undone)  ->  Observation (and its check)
   grid action   ->  look (the puck located in the robot's image)
                 ->  ``PickPlacePlanner`` (mink IK, ruckig) plans a pick where the puck is seen and
                     a place at the target's centre, ending at a retract point from which the
@@ -11,18 +12,17 @@ Everything that is the same for every robot lives here once, above the hardware 
                 ->  look again: the outcome is the cell the camera sees the puck in
                     (``lfp_baxter.drivers.grid_arm.closed_loop``: a re-grasp from where it is seen, then a MotionError)
 
-The simulation (``lfp_baxter.drivers.mujoco_sim``) and the Zenoh client (``lfp_baxter.drivers.zenoh_remote``) are this
-driver over their hardware; a new robot needs only a ``Hardware``. Where the hardware knows the
-truth (the simulation's puck), it is added to an outcome's detail beside what the camera saw;
-nothing is decided by it.
+The sim (``lfp_baxter.drivers.mujoco_sim``) and the Zenoh client are this driver over their
+hardware; a new robot needs only a ``Hardware``. The hardware's truth (the sim's puck) goes in an
+outcome's detail beside what the camera saw; nothing is decided by it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,7 +31,6 @@ import numpy as np
 from lfp_baxter.calibration.perception.arm_removal import DEFAULT_MARGIN_PX
 from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration, calibrate_camera
 from lfp_baxter.calibration.camera.camera_pose import workspace_camera
-from lfp_baxter.calibration.camera.pose_watch import describe_correction
 from lfp_baxter.calibration.perception.puck_size import PuckSizeError
 from lfp_baxter.calibration.perception.puck_visibility import RETRACT_CHECK
 from lfp_baxter.core.errors import CommandRefusedError, DriverError, MotionError
@@ -114,7 +113,7 @@ class GridArmDriver(RobotDriver):
             except PuckSizeError as error:
                 raise DriverError(f"the robot could not measure its puck at start-up: {error}") from None
         # Retract points chosen by the robot model's silhouette, searched once per cell and camera
-        # pose per machine (with no calibration nothing can be searched, nor found).
+        # pose per machine (none without a calibration).
         camera = "uncalibrated" if self.perception is None else self.perception.cache_key()
         self._retract_cache = RetractCache(cfg.workspace_file, self.planner.geometry, RETRACT_CHECK, camera)
         self.planner.add_known_retracts(self._retract_cache.load())
@@ -148,8 +147,7 @@ class GridArmDriver(RobotDriver):
             self.hardware.close()
 
     def _recover(self) -> None:
-        # After a failed motion the hardware lets go of the puck and the arm goes back to rest
-        # (an operator's job on a real robot); the next reset_puck places the puck again.
+        # The hardware lets go of the puck, the arm back to rest (on a real robot an operator's job)
         self.hardware.recover(self._rest_pose(self._puck_cell) if self.planner_ready else None)
 
     @property
@@ -176,10 +174,9 @@ class GridArmDriver(RobotDriver):
 
     def _look(self) -> Observation:
         self._require_calibrated()
-        # The robot's mask depends on its joint state alone: after the arm has moved it is drawn
-        # while the camera's frame is being taken (a render, a query), and used if the frame shows
-        # the arm in that state. An unmoved arm's look is mostly at a frame seen before, whose
-        # robot image is kept: its mask is drawn only if the frame turns out new.
+        # The robot's mask depends on its joint state alone: after the arm moved it is drawn while
+        # the frame is taken (a render, a query), used if the frame shows the arm in that state;
+        # an unmoved arm's look is mostly at a frame seen before, whose robot image is kept.
         mask = None
         if self.remove_arm and self._arm_moved:
             state = self.hardware.joint_state()
@@ -192,9 +189,7 @@ class GridArmDriver(RobotDriver):
         # the puck's cell left out of the camera's check of its pose (RoomChangedError: past following)
         image = self.perception.robot_image(frame, early if same else None, puck_cell=self._puck_cell)
         check = self.perception.last_check
-        self._unsaid_corrections.extend(check.corrections)
-        for correction in check.corrections if self._recorder is not None else ():
-            self._recorder.log_event(describe_correction(correction))
+        self._unsaid_corrections.extend(check.corrections)  # a recording logs them with the view given out
         return Observation(image=image, stamp=frame.stamp, joint_state=frame.joint_state,
                            raw_image=frame.image.copy() if self.remove_arm else None, check=check)
 
@@ -385,8 +380,8 @@ class GridArmDriver(RobotDriver):
         camera = (None if self.calibration is None else self.calibration.camera_description(
             self.workspace, str(self.config.calibration_dir or "calibrated at connect")))
         puck = None if self.perception is None else self.perception.puck_size.as_dict()  # what the robot measured
-        return {**self.hardware.describe(), "motion": self.config.motion, "robot_in_images": removal, "camera": camera,
-                "puck": puck}
+        return {**self.hardware.describe(), "motion": self.config.motion, "robot_in_images": removal,
+                "camera": camera, "puck": puck}
 
     def attach_recorder(self, recorder) -> None:
         self.hardware.recorder = recorder  # the hardware logs the motions it executes
@@ -399,8 +394,7 @@ class GridArmDriver(RobotDriver):
         return self.hardware.clock()
 
     def _true_puck(self):
-        hw = self.hardware
-        if getattr(hw, "true_puck_cell", None) is None:
+        if getattr(hw := self.hardware, "true_puck_cell", None) is None:
             return None
         world = hw.world  # the truth: the puck as it really is
         return hw.puck_position(), hw.true_puck_cell()[0], hw.clock(), world.puck_diameter / 2.0, world.puck_height

@@ -105,10 +105,3 @@ def test_the_arm_masked_out_is_not_taken_for_a_move(scenes, ws):
     excluded[195:305, 145:455] = True
     assert watch.check(frame, excluded).correction is None
 
-
-def test_a_correction_in_words():
-    from lfp_baxter.calibration.camera.pose_watch import describe_correction
-
-    text = describe_correction({"step_cm": 0.4, "step_deg": 0.1, "moved_cm": 0.6, "turned_deg": 1.25})
-    assert text == ("the camera moved: its pose corrected by 0.40 cm and 0.10 degrees "
-                    "(0.60 cm and 1.25 degrees since calibration)")
