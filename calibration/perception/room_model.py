@@ -193,7 +193,8 @@ class RoomModel:
         # what stays different from the light-corrected background, away from what is excluded
         field = cv2.resize(self._gain, self._small_size, interpolation=cv2.INTER_LINEAR)
         differs = channel_max(np.abs(ratio - field) - FIT_SHARE * field) > 0
-        differs &= self._absorbable(valid, keep)
+        clipping = self._small_peak * field.max(axis=2) >= SATURATED  # see _use_base
+        differs &= self._absorbable(valid, keep) & ~clipping
         lasting = self._large_enough(self._lasting.lasting(small, differs, stamp))
         if lasting is not None:
             corrections.append({"kind": "background", "size": self._take_in(image, lasting)})
@@ -209,6 +210,13 @@ class RoomModel:
         # reduced as a frame is (from uint8): where a frame equals the background, their ratio is 1
         small = self._reduce(np.clip(np.rint(base), 0, 255).astype(np.uint8)).astype(np.float32)
         self._measurable = self._on_table[..., None] & (small >= _MEASURABLE_LEVEL) & (small < SATURATED)
+        # Each reduced pixel's brightest channel of the base: where the light now would saturate
+        # it (the grid's white paint under a brighter lamp) it cannot brighten, so it differs
+        # from the relit background for as long as the light stays, which is no change of the
+        # table to take in (taken in, its dilation took in the edge of a puck beside a line: a
+        # ghost puck in the background).
+        peak = cv2.dilate(base.max(axis=2), np.ones((REDUCTION, REDUCTION), np.uint8))
+        self._small_peak = cv2.resize(peak, self._small_size, interpolation=cv2.INTER_NEAREST)
         self._table = self._on_table & self._measurable.any(axis=2)
         self._small = np.maximum(small, 1.0)
 

@@ -100,7 +100,8 @@ class Perception:
             self._follow_camera()
             mask = self.arm_mask(frame.joint_state) if self.remove_arm else None
         image = self._robot_view(frame, mask)
-        self._room_update = update = self.room.update(image, mask, self._puck_places, frame.stamp)
+        self._room_update = update = self.room.update(image, mask, self._puck_places + self._believed_place(puck_cell),
+                                                      frame.stamp)
         if update.changed and self.remove_arm:  # the arm's pixels filled from the room as it is now
             image = self._robot_view(frame, mask)
         camera = () if check.correction is None else (check.correction,)
@@ -148,6 +149,15 @@ class Perception:
         mask = self.arm_remover.mask(joint_state)
         self._last_mask = (joint_state.names, joint_state.position.copy(), mask)
         return mask
+
+    def _believed_place(self, cell: Cell | None) -> tuple[tuple[float, float, float], ...]:
+        """Where the puck is believed to be (a cell just reset to, not yet located), kept out of
+        the room's lasting changes as its sightings are."""
+        if cell is None:
+            return ()
+        x, y = self.workspace.cell_centre_xy(cell)
+        (u, v), = project(self._ideal, self.calibration.pose, [(x, y, self._puck_top_z)])
+        return ((float(u), float(v), self._puck_keep_px),)
 
     def _keep_around(self, puck_px: float) -> None:
         """Keep the room's lasting changes out of twice a puck's size (``puck_px``: its area) around it."""

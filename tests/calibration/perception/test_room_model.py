@@ -155,6 +155,15 @@ def test_bad_input_is_refused(model):
         model.update(BACKGROUND, exclude=np.zeros((10, 10), bool))
 
 
+def test_paint_a_brighter_light_saturates_is_no_lasting_change(model):
+    # a lamp on (+25 %): the grid's lines (235) clip at 255 and stay dimmer than the relit
+    # background for as long as the light stays; nothing of the table changed
+    lit = _with_puck(_lit(1.25))
+    views = max(LASTING_VIEWS, int(LASTING_S)) + 2
+    corrections = [c for i in range(3 * views) for c in model.update(lit, keep=KEEP, stamp=0.5 * i).corrections]
+    assert [c["kind"] for c in corrections] == ["light"]  # the step, and no background taken in
+
+
 def test_a_lasting_change_smaller_than_asked_is_never_taken_in():
     model = RoomModel(BACKGROUND, _table_mask(), least_lasting_px=3 * np.pi * PUCK[1] ** 2)
     frame = _with_puck(BACKGROUND)  # a puck whose place nobody told the model
