@@ -20,7 +20,7 @@ from pathlib import Path
 from lfp_baxter.core.errors import RoomChangedError
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.lfp.policy.action_selection import Policy
-from lfp_baxter.lfp.evaluation.room_changes import room_figures
+from lfp_baxter.lfp.evaluation.room_changes import is_room_fault, room_figures
 from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult, run_trajectory
 from lfp_baxter.lfp.tasks.catalogue import Task
 
@@ -32,10 +32,11 @@ def evaluate(driver, policy: Policy, task: Task, starts: Sequence[Cell] | None =
     (and, with ``recorder``, a :class:`lfp_baxter.lfp.evaluation.loop_recording.LoopRecorder`, to a Rerun recording).
 
     A trajectory that ends in a driver error counts as a failure with its reason
-    (``TrajectoryResult.error``); the driver is recovered and the next start runs. A robot that
-    cannot recover because its room changed past what it can follow (``RoomChangedError``: the
-    camera moved too far, say) stops the evaluation there, saying so once: the starts left are
-    not run (fewer results than starts), not failed one by one."""
+    (``TrajectoryResult.error``); the driver is recovered and the next start runs. A trajectory
+    that ends because the room changed past what the robot can follow (``RoomChangedError``: the
+    camera moved too far, the table too bright to measure), or a robot that cannot recover for
+    that reason, stops the evaluation there, saying so once: the starts left are not run (fewer
+    results than starts), not failed one by one."""
     starts = task.starts if starts is None else tuple(starts)
     if jsonl_path is not None:
         Path(jsonl_path).parent.mkdir(parents=True, exist_ok=True)
@@ -44,8 +45,8 @@ def evaluate(driver, policy: Policy, task: Task, starts: Sequence[Cell] | None =
         for index, start in enumerate(starts, 1):
             result = run_trajectory(driver, policy, task, start, max_steps=max_steps, recorder=recorder)
             results.append(result)
-            stopped = None
-            if result.error is not None:
+            stopped = RoomChangedError(result.error.partition(": ")[2]) if is_room_fault(result) else None
+            if result.error is not None and stopped is None:
                 # The trajectory failed with its reason; the robot is brought back to go on with
                 # the next start (a driver that cannot recover stops the evaluation here).
                 print(f"evaluate: {task.name} {result.mode} from {start}: {result.error}; recovering the driver",
