@@ -279,6 +279,9 @@ class BaxterRosHardware(Hardware):
         import actionlib  # the ros extra's (see open)
 
         status = actionlib.GoalStatus
+        state = self._robot_state
+        if state is not None and state.stopped:  # refused here: a stopped robot's server may take long to abort
+            raise DriverError(f"the trajectory was not sent: {self.fault()}")
         with self._goal_lock:
             results_before = self._results
             self._action.send_goal(trajectory_goal(self._control.FollowJointTrajectoryGoal, trajectory))
