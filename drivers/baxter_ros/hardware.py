@@ -37,8 +37,9 @@ import numpy as np
 from lfp_baxter.core.errors import DriverError, DriverTimeoutError, StaleFrameError
 from lfp_baxter.core.types import GripperCommand, JointState, JointTrajectory
 from lfp_baxter.drivers.baxter_ros.conversions import image_to_rgb, trajectory_goal
+from lfp_baxter.drivers.baxter_ros.master_watch import MasterWatch
 from lfp_baxter.drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
-from lfp_baxter.drivers.baxter_ros.ros_python import import_ros
+from lfp_baxter.drivers.baxter_ros.ros_python import import_ros, init_node
 from lfp_baxter.drivers.baxter_ros.topics import BaxterTopics
 from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware, check_positive
@@ -92,6 +93,7 @@ class BaxterRosHardware(Hardware):
         self._sequence = 0
         self._goal_lock = threading.Lock()
         self._rospy = None
+        self._master_watch: MasterWatch | None = None
 
     # -- what the robot is ---------------------------------------------------------------------
     @property
@@ -125,7 +127,7 @@ class BaxterRosHardware(Hardware):
         logging.getLogger("rosout").addFilter(
             lambda record: "goal handle that we're not tracking" not in record.getMessage())
         try:
-            rospy.init_node(self.config.node_name, anonymous=True, disable_signals=True)
+            init_node(rospy, self.config.node_name, anonymous=True, disable_signals=True)
         except rospy.exceptions.ROSException as error:
             if "already" not in str(error):
                 raise DriverError(f"cannot start the ROS node: {error}") from None
@@ -144,6 +146,7 @@ class BaxterRosHardware(Hardware):
         self._gripper_command = rospy.Publisher(t.gripper_command, m.EndEffectorCommand, queue_size=2,
                                                 tcp_nodelay=True)
         self._action = actionlib.SimpleActionClient(t.trajectory_action, c.FollowJointTrajectoryAction)
+        self._master_watch = MasterWatch(rospy).start()  # a restarted rosmaster would not know this node
         deadline = time.monotonic() + self.config.connect_timeout_s
         if not self._action.wait_for_server(rospy.Duration(self.config.connect_timeout_s)):
             raise DriverTimeoutError(f"no trajectory action server at {t.trajectory_action} within "
@@ -165,6 +168,8 @@ class BaxterRosHardware(Hardware):
         rospy, self._rospy = self._rospy, None
         if rospy is None:
             return
+        if self._master_watch is not None:
+            self._master_watch.stop()
         try:
             self._action.cancel_all_goals()
             for sub in self._subscribers:
@@ -325,6 +330,10 @@ class BaxterRosHardware(Hardware):
         return bool(state.gripping)
 
     def _gripper(self, command: str, args: dict, timeout_s: float):
+        if command != "calibrate" and not self._gripper_state.calibrated and not self.fault():
+            # The robot restarted since open (its gripper forgets its calibration): calibrate again.
+            log.warning("the gripper is no longer calibrated (the robot restarted?): calibrating it")
+            self._gripper("calibrate", {}, self.config.gripper_timeout_s * 2)
         self._sequence += 1
         sequence, state = self._sequence, self._gripper_state
         self._gripper_command.publish(self._msgs.EndEffectorCommand(

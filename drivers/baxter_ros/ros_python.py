@@ -8,6 +8,7 @@ that has not been done, instead of an ImportError deep inside a node.
 
 from __future__ import annotations
 
+import logging
 import shutil
 import sys
 from pathlib import Path
@@ -17,7 +18,7 @@ ROS_MODULES = ("rospy", "rosgraph", "rosmaster", "roslib", "rospkg", "catkin_pkg
                "actionlib", "actionlib_msgs", "std_msgs", "sensor_msgs", "trajectory_msgs", "geometry_msgs",
                "rosgraph_msgs", "roscpp")
 
-__all__ = ["ROS_MODULES", "RosMissing", "import_ros", "link_ros_modules", "rosmaster_command"]
+__all__ = ["ROS_MODULES", "RosMissing", "import_ros", "init_node", "link_ros_modules", "rosmaster_command"]
 
 
 class RosMissing(ImportError):
@@ -34,6 +35,22 @@ def import_ros():
             "launch_scripts/setup.sh (Debian: apt-get install python3-rospy python3-rosmaster python3-actionlib "
             "python3-sensor-msgs python3-trajectory-msgs; the venv sees them through .venv/ros-debian)") from None
     return rospy
+
+
+def init_node(rospy, name: str, **options) -> None:
+    """``rospy.init_node(name, **options)``, this process's logging left as it was.
+
+    rospy configures Python's logging from /etc/ros/python_logging.conf, whose root logger
+    writes to a file under ~/.ros/log only: every warning of the bridge and the stand-in would
+    leave the terminal (and ``lfp -v``'s INFO lines with them). The root's handlers and level
+    from before are put back beside ROS's file."""
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level
+    rospy.init_node(name, **options)
+    for handler in handlers:
+        if handler not in root.handlers:
+            root.addHandler(handler)
+    root.setLevel(level)
 
 
 def rosmaster_command() -> list[str]:

@@ -14,6 +14,7 @@ import time
 
 from lfp_baxter.drivers.baxter_ros.stand_in.console import start_console
 from lfp_baxter.drivers.baxter_ros.stand_in.node import BaxterStandIn
+from lfp_baxter.drivers.baxter_ros.stand_in.robot_state import DROPPABLE_TOPICS
 from lfp_baxter.drivers.baxter_ros.topics import JOINT_STATE_RATE_HZ, BaxterTopics
 
 __all__ = ["add_arguments", "main", "run"]
@@ -31,7 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--perturb", default=None, help="a change of the simulated world (lfp perturbations)")
     parser.add_argument("--console", action="store_true",
                         help="read faults and operator actions from stdin, one per line: estop, release_estop, reset, "
-                             "enable, disable, drop:camera, restore:camera, estop_in_carry:0.3, realtime:1")
+                             "enable, disable, error, drop:TOPIC, restore:TOPIC, drop_for:TOPIC:SECONDS, estop_in_carry:0.3, "
+                             f"in_carry:0.3 FAULT, realtime:1 (TOPIC: {', '.join(DROPPABLE_TOPICS)})")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -36,7 +36,9 @@ from lfp_baxter.core.grid import Cell
 from lfp_baxter.core.types import GripperCommand, JointTrajectory
 from lfp_baxter.drivers.baxter_ros.conversions import rgb_to_image, ros_trajectory_to_core
 from lfp_baxter.drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
-from lfp_baxter.drivers.baxter_ros.ros_python import import_ros
+from lfp_baxter.drivers.baxter_ros.master_watch import MasterWatch
+from lfp_baxter.drivers.baxter_ros.ros_python import import_ros, init_node
+from lfp_baxter.drivers.baxter_ros.stand_in.carry_faults import CarryFaults
 from lfp_baxter.drivers.baxter_ros.stand_in.robot_state import RobotState
 from lfp_baxter.drivers.baxter_ros.topics import COMMAND_TIMEOUT_S, JOINT_STATE_RATE_HZ, BaxterTopics, SimTopics
 
@@ -67,9 +69,10 @@ class BaxterStandIn:
         self._position_command: tuple[float, np.ndarray] | None = None  # (wall time, target)
         self._moving = threading.Lock()  # one motion at a time: a goal or a position command
         self._threads: list[threading.Thread] = []
-        self._estop_in_carry: float | None = None  # seconds into the next carry to press the e-stop
         self._scene_changed = threading.Event()  # a command ended: the camera takes a frame at once
+        self.carry_faults = CarryFaults(self.inject, hardware)
         self._rospy = None
+        self._master_watch: MasterWatch | None = None
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self, node_name: str = "baxter_stand_in") -> None:
@@ -80,7 +83,7 @@ class BaxterStandIn:
         from sensor_msgs.msg import Image, JointState
         from std_msgs.msg import Bool, Empty, String
 
-        rospy.init_node(node_name, anonymous=False, disable_signals=True)
+        init_node(rospy, node_name, anonymous=False, disable_signals=True)
         m, t = self._msgs, self.topics
         self._rospy = rospy
         self._pub_joints = rospy.Publisher(t.joint_states, JointState, queue_size=10)
@@ -104,6 +107,7 @@ class BaxterStandIn:
             thread.start()
             self._threads.append(thread)
         self._publish_robot_state()
+        self._master_watch = MasterWatch(rospy).start()  # a restarted rosmaster would not know this node
         log.info("Baxter stand-in up: %s (the simulation behind Baxter's topics)", rospy.get_name())
 
     def is_shutdown(self) -> bool:
@@ -116,6 +120,8 @@ class BaxterStandIn:
 
     def shutdown(self) -> None:
         self._stop.set()
+        if self._master_watch is not None:
+            self._master_watch.stop()
         for thread in self._threads:
             thread.join(timeout=2.0)
         self._rospy.signal_shutdown("stand-in stopped")
@@ -208,10 +214,14 @@ class BaxterStandIn:
         if reason:
             self._action.set_aborted(Result(error_code=Result.INVALID_GOAL, error_string=reason), reason)
             return
+        while "trajectory_action" in self.state.dropped:  # the action server stalled: no result, no motion
+            if self._action.is_preempt_requested() or self._stop.wait(0.01):
+                self._action.set_preempted(Result(error_code=Result.SUCCESSFUL, error_string="cancelled"), "cancelled")
+                return
         self._position_command = None
-        if self._estop_in_carry is not None and self.gripper["gripping"]:
-            delay, self._estop_in_carry = self._estop_in_carry, None
-            threading.Thread(target=self._press_estop_after, args=(delay,), daemon=True).start()
+        carrying = bool(self.gripper["gripping"])
+        if carrying:
+            self.carry_faults.carry_started()
         with self._moving:
             try:
                 completed = self.hardware.follow(
@@ -220,9 +230,13 @@ class BaxterStandIn:
                 if completed:
                     self.hardware.settle()
             except DriverError as error:
+                if carrying:
+                    self.carry_faults.carry_ended()
                 self._action.set_aborted(Result(error_code=Result.PATH_TOLERANCE_VIOLATED, error_string=str(error)),
                                          str(error))
                 return
+        if carrying:
+            self.carry_faults.carry_ended()
         reason = self.state.can_move()
         if completed:
             self._action.set_succeeded(Result(error_code=Result.SUCCESSFUL))
@@ -344,41 +358,26 @@ class BaxterStandIn:
             reply = {"id": request_id, "ok": False, "error": f"{type(error).__name__}: {error}"}
         self._pub_reply.publish(self._String(data=json.dumps(reply)))
 
-    def _press_estop_after(self, delay_s: float) -> None:
-        """Press the e-stop ``delay_s`` of robot time into a carry; say how long, in robot
-        (simulated) time, until the arm is still (every joint at most 0.01 rad/s)."""
-        started = self.hardware.clock()
-        while self.hardware.clock() - started < delay_s and not self._stop.is_set():
-            time.sleep(0.002)
-        pressed, pressed_wall = self.hardware.clock(), time.monotonic()
-        self.inject("estop")
-        while time.monotonic() - pressed_wall < 5.0:
-            state = self.hardware.joint_state()
-            if np.abs(state.velocity).max() < 0.01:
-                break
-            time.sleep(0.001)
-        print(f"baxter-sim: e-stop pressed {delay_s:g} s into a carry; the arm still after "
-              f"{state.stamp - pressed:.3f} s of robot time ({time.monotonic() - pressed_wall:.3f} s wall)", flush=True)
-
     def inject(self, fault: str) -> None:
         """Press or release the e-stop, disable the robot, drop or restore a topic, as told:
         ``estop``, ``release_estop``, ``disable``, ``error``, ``drop:joint_states``, ``restore:camera``;
-        ``estop_in_carry:0.3`` presses the e-stop 0.3 s into the next carry; ``reset`` and
+        ``estop_in_carry:0.3``, ``in_carry:0.3 FAULT`` and ``drop_for:TOPIC:S`` are timed
+        (``carry_faults``); ``reset`` and
         ``enable`` are the operator's (``enable_robot.py -r`` / ``-e``); ``realtime:F`` sets the
         simulation's pace."""
+        if self.carry_faults.handles(fault):
+            self.carry_faults.take(fault)
+            return
         kind, _, value = fault.partition(":")
         if kind in ("reset", "enable"):
             self.state.reset() if kind == "reset" else self.state.enable(True)
             self._publish_robot_state()
             return
-        if kind in ("realtime", "estop_in_carry"):
+        if kind == "realtime":
             number = float(value)
             if not number >= 0:
                 raise ValueError(f"{kind} needs a number >= 0, got {value!r}")
-            if kind == "realtime":
-                self.hardware.realtime_factor = number
-            else:
-                self._estop_in_carry = number
+            self.hardware.realtime_factor = number
             return
         if self.state.apply(fault):
             self.hardware.stop()  # brakes on: the arm holds where it is

@@ -16,7 +16,8 @@ __all__ = ["DROPPABLE_TOPICS", "RobotState"]
 log = logging.getLogger("baxter_stand_in")
 
 #: The topics a fault can silence (``drop:T``) and bring back (``restore:T``).
-DROPPABLE_TOPICS = ("joint_states", "camera", "gripper_state", "robot_state")
+#: ``trajectory_action``: the action server stalls (a goal gets no status nor result, nothing moves).
+DROPPABLE_TOPICS = ("joint_states", "camera", "gripper_state", "robot_state", "trajectory_action")
 #: The faults after which the arm is braked where it is.
 BRAKING_FAULTS = ("estop", "disable", "error")
 
