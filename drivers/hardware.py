@@ -20,6 +20,7 @@ Hardware                    simulation (``MujocoHardware``)      real Baxter (RO
 ``stop()``                  servos to the measured position      cancel the goal, hold the position
 ``clock()``                 simulated time                       ROS time
 ``fault()``                 a failed physics command             disabled, e-stop, ``/robot/state`` error
+                            (the operator's)                     (the operator's); stale states (transient)
 ``limits``                  the URDF's                           the URDF's
 ``reset_puck``,             place the puck (and the arm);        none: the driver carries the puck,
 ``empty_scene``             render the empty table               an operator clears the table
@@ -54,10 +55,54 @@ if TYPE_CHECKING:
     from lfp_baxter.core.types import EmptyScene
     from lfp_baxter.drivers.grid_arm.motion.joint_planning import JointLimits
 
-__all__ = ["CameraFrame", "Hardware", "KeepGoing", "PickPlaceMotion", "PickPlaceReport", "failed_in_segment"]
+__all__ = ["FAULT_KINDS", "CameraFrame", "Fault", "Hardware", "KeepGoing", "PickPlaceMotion", "PickPlaceReport",
+           "as_fault", "failed_in_segment"]
 
 #: Asked at least every 20 ms while the arm moves; False: stop and hold where it is.
 KeepGoing = Callable[[], bool]
+
+#: What a fault needs to pass: nothing ("transient": its cause goes away by itself and the robot
+#: side clears it then) or a person at the robot ("operator").
+FAULT_KINDS = ("transient", "operator")
+
+
+class Fault(str):
+    """What ``Hardware.fault()`` returns: why the robot cannot be commanded (it is that text, a
+    ``str``) and its ``kind``, one of ``FAULT_KINDS``. "transient": a topic that stopped and comes
+    back, a stale state, a camera that paused; "operator": an e-stop, an error the robot reports,
+    a disabled robot, its text saying what to do. A plain ``str`` from ``fault()`` (a hardware
+    that does not say) reads as "operator", what every fault meant before faults had kinds."""
+
+    kind: str
+
+    def __new__(cls, reason: str, kind: str = "operator") -> Fault:
+        if kind not in FAULT_KINDS:
+            raise ValueError(f"a fault's kind is one of {', '.join(FAULT_KINDS)}, got {kind!r}")
+        if not reason:
+            raise ValueError("a fault must say why")
+        fault = super().__new__(cls, reason)
+        fault.kind = kind
+        return fault
+
+    @classmethod
+    def transient(cls, reason: str) -> Fault:
+        """A fault that passes by itself once its cause is gone."""
+        return cls(reason, "transient")
+
+    @classmethod
+    def operator(cls, reason: str) -> Fault:
+        """A fault that needs a person at the robot; ``reason`` says what to do."""
+        return cls(reason, "operator")
+
+    def __reduce__(self):
+        return type(self), (str(self), self.kind)
+
+
+def as_fault(reason: str | None) -> Fault | None:
+    """``Hardware.fault()``'s answer as a ``Fault`` (a plain ``str``: one that needs the operator)."""
+    if not reason:
+        return None
+    return reason if isinstance(reason, Fault) else Fault.operator(reason)
 
 
 @dataclass(frozen=True)
@@ -189,8 +234,10 @@ class Hardware(ABC):
         """The camera's latest frame (H x W x 3 uint8 RGB, the robot in view)."""
 
     @abstractmethod
-    def fault(self) -> str | None:
-        """Why the robot cannot be commanded (disabled, e-stop, a failed command), or None."""
+    def fault(self) -> Fault | str | None:
+        """Why the robot cannot be commanded (disabled, e-stop, a failed command, a stale state),
+        or None: a ``Fault`` saying whether it passes by itself (a plain ``str``: it needs the
+        operator)."""
 
     # -- commands ------------------------------------------------------------------------------
     @abstractmethod
@@ -215,12 +262,12 @@ class Hardware(ABC):
         keep = keep_going or (lambda: True)
         started, closed = self.clock(), None
         for number, segment in enumerate(motion.segments(), start=1):
-            if number > 1:
-                jump = float(np.abs(self.arm_position() - segment.positions[0]).max())
-                if jump > self.start_tolerance_rad:
-                    raise DriverError(f"the arm ended segment {number - 1} {jump:.4f} rad from where segment "
-                                      f"{number} starts (at most {self.start_tolerance_rad:g} rad)")
             try:
+                if number > 1:
+                    jump = float(np.abs(self.arm_position() - segment.positions[0]).max())
+                    if jump > self.start_tolerance_rad:
+                        raise DriverError(f"the arm ended segment {number - 1} {jump:.4f} rad from where segment "
+                                          f"{number} starts (at most {self.start_tolerance_rad:g} rad)")
                 if not self.follow(segment, keep_going):
                     return PickPlaceReport(False, number, closed, self.clock() - started)
             except DriverError as error:

@@ -41,7 +41,7 @@ from lfp_baxter.drivers.baxter_ros.messages import baxter_core_msgs, control_msg
 from lfp_baxter.drivers.baxter_ros.ros_python import import_ros
 from lfp_baxter.drivers.baxter_ros.topics import BaxterTopics
 from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
-from lfp_baxter.drivers.hardware import CameraFrame, Hardware, check_positive
+from lfp_baxter.drivers.hardware import CameraFrame, Fault, Hardware, check_positive
 from lfp_baxter.robots.baxter import model as baxter
 from lfp_baxter.robots.workspace import load_workspace
 
@@ -256,22 +256,26 @@ class BaxterRosHardware(Hardware):
                        lambda: f"no joint state after the frame's stamp on {t.joint_states}")
         return CameraFrame(image_to_rgb(msg), stamp, self._state_near(stamp), key=(msg.header.seq, stamp))
 
-    def fault(self) -> str | None:
+    def fault(self) -> Fault | None:
+        """What the robot says (e-stop, error, disabled) needs its operator; a topic that went
+        quiet (no /robot/state, stale joint states) passes by itself once it comes back."""
         state = self._robot_state
         if state is None:
-            return "no /robot/state from the robot"
+            return Fault.transient(f"no {self.config.topics.robot_state} from the robot")
         if state.stopped:
-            button = {1: "pressed", 3: "released, the robot still stopped (reset and enable it)"}.get(
-                state.estop_button, "asserted")
-            return f"e-stop {button}"
+            button = {1: "pressed (release it, then reset and enable the robot)",
+                      3: "released, the robot still stopped (reset and enable it)"}.get(
+                state.estop_button, "asserted (release it, then reset and enable the robot)")
+            return Fault.operator(f"e-stop {button}")
         if state.error:
-            return "the robot reports an error (/robot/state)"
+            return Fault.operator(f"the robot reports an error ({self.config.topics.robot_state}): clear it at the "
+                                  "robot, then reset and enable it (rosrun baxter_tools enable_robot.py -r, then -e)")
         if not state.enabled:
-            return "the robot is disabled (enable it: rosrun baxter_tools enable_robot.py -e)"
+            return Fault.operator("the robot is disabled (enable it: rosrun baxter_tools enable_robot.py -e)")
         try:
             self.joint_state()
         except DriverError as error:
-            return str(error)
+            return Fault.transient(str(error))
         return None
 
     # -- commands ------------------------------------------------------------------------------

@@ -32,7 +32,8 @@ import numpy as np
 from lfp_baxter.core.errors import CommandRefusedError, DriverError, DriverTimeoutError, MotionError
 from lfp_baxter.core.grid import GRID, Cell
 from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
-from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport, check_positive
+from lfp_baxter.drivers.hardware import (CameraFrame, Fault, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport,
+                                         check_positive)
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.drivers.mujoco_sim import physics
 from lfp_baxter.drivers.mujoco_sim.camera import SimCamera, View
@@ -154,10 +155,12 @@ class MujocoHardware(Hardware):
         with self.lock:
             return self.data.qpos[self.scene.arm_qpos_adr].copy()
 
-    def fault(self) -> str | None:
+    def fault(self) -> Fault | None:
+        """Both need whoever runs the simulation: it is opened, and a failed motion is cleared by
+        ``recover`` or ``reset_puck`` (the simulation's operator)."""
         if self.scene is None:
-            return "the simulation is not open"
-        return self._fault
+            return Fault.operator("the simulation is not open")
+        return None if self._fault is None else Fault.operator(f"{self._fault} (recover or reset the puck to clear it)")
 
     def camera_frame(self) -> CameraFrame:
         """The camera's frame; the same frame again while nothing drawn has moved (a software

@@ -8,8 +8,8 @@ may start, the one execution at a time on its own thread, the watchdog it runs u
 from __future__ import annotations
 
 import logging
-import math
 import threading
+import time
 
 import numpy as np
 
@@ -20,12 +20,13 @@ from lfp_baxter.drivers.zenoh_remote.wire import messages
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused, ProtocolError
 from lfp_baxter.drivers.zenoh_remote.wire.safety import check_pick_place_command, check_trajectory_command
 
-__all__ = ["STOP_WAIT_S", "CommandHandling"]
+__all__ = ["FINAL_STATE_WAIT_S", "STOP_WAIT_S", "CommandHandling"]
 
 log = logging.getLogger(__name__)
 
 IDLE, EXECUTING, HOLDING, FAULT = messages.STATES
 STOP_WAIT_S = 0.4  # the client waits 0.5 s for the stop reply
+FINAL_STATE_WAIT_S = 1.0  # how long a result waits for a state that says where the arm ended
 
 
 class CommandHandling:
@@ -161,28 +162,49 @@ class CommandHandling:
         except Exception as problem:  # not the robot's own error: the arm is in an unknown state
             outcome, error = "aborted", f"bridge error: {type(problem).__name__}: {problem}"
             log.exception("%s %s", execution.kind, execution.id)
-            with self._lock:
-                self._fault = error
+            self._faults.latch(f"{error} (the arm may be anywhere: check it, then restart the bridge)")
         if outcome == "aborted":
             quietly(self.hardware.stop)  # hold wherever the arm ended up
+        final, unmeasured = self._final_position()
+        if final is None:  # a missing state is a fault, not a number: the result says so
+            note = f"the arm's final position could not be measured within {FINAL_STATE_WAIT_S:g} s: {unmeasured}"
+            outcome, error = ("aborted", note) if outcome == "succeeded" else (outcome, f"{error}; {note}")
         if error is not None and execution.kind == "pick_place":
             name = messages.SEGMENTS[execution.segment - 1]
             error = f"{error} (in segment {execution.segment}, {name})"
-        try:
-            final = self.hardware.arm_position()
-        except DriverError:
-            final = execution.segments[-1].positions[-1] * math.nan  # unknown: the result cannot be sent
+        key = self.keys.trajectory_result if execution.kind == "trajectory" else self.keys.pick_place_result
         with self._lock:
             self._execution = None
             self._state = IDLE if outcome == "succeeded" else HOLDING
             self._detail = f"{execution.kind} {execution.id} {outcome}" + (f": {error}" if error else "")
+            stamp = self._clock()
             try:
-                key = self.keys.trajectory_result if execution.kind == "trajectory" else self.keys.pick_place_result
-                self.publish(key, result_message(execution, outcome, error, final, self._clock()))
-            except Exception as problem:  # e.g. a measured position that is not finite
-                log.exception("%s %s: cannot publish the result", execution.kind, execution.id)
-                self._fault = f"cannot publish the result of {execution.kind} {execution.id}: {problem}"
+                payload = result_message(execution, outcome, error, final, stamp)
+            except ProtocolError as problem:  # a bug here must not cost the client its result
+                log.exception("%s %s: cannot encode the result", execution.kind, execution.id)
+                payload = result_message(execution, "aborted", f"bridge error: the result could not be encoded: "
+                                         f"{problem}", None, stamp)
+            try:
+                self.publish(key, payload)
+            except Exception as problem:  # retried by the state thread, a transient fault meanwhile
+                self._faults.unpublished(key, payload, f"{execution.kind} {execution.id}", problem)
             self._publish_status()
         # A state measured after the result, at once: the client waits for one before it looks.
         quietly(self._publish_joint_state)
         log.info("%s %s %s%s", execution.kind, execution.id, outcome, f": {error}" if error else "")
+
+    def _final_position(self) -> tuple[np.ndarray | None, str | None]:
+        """Where the arm ended, measured (a state that cannot be read is waited for, at most
+        FINAL_STATE_WAIT_S); else (None, why not)."""
+        deadline = time.monotonic() + FINAL_STATE_WAIT_S
+        while True:
+            try:
+                position = np.asarray(self.hardware.arm_position(), dtype=float)
+                if np.all(np.isfinite(position)):
+                    return position, None
+                why = "the measured position is not finite"
+            except DriverError as error:
+                why = str(error) or type(error).__name__
+            if time.monotonic() >= deadline or self._closing:
+                return None, why
+            time.sleep(0.02)

@@ -69,8 +69,10 @@ def run_on(hardware: Hardware, execution: Execution, keep_going: KeepGoing) -> b
     return report.completed
 
 
-def result_message(execution: Execution, outcome: str, error: str | None, final: np.ndarray, stamp: float) -> bytes:
-    """The ``trajectory_result`` or ``pick_place_result`` that ends ``execution``."""
+def result_message(execution: Execution, outcome: str, error: str | None, final: np.ndarray | None,
+                   stamp: float) -> bytes:
+    """The ``trajectory_result`` or ``pick_place_result`` that ends ``execution``; ``final``: the
+    measured position where it ended, None when it could not be measured (never a success)."""
     names = execution.segments[0].joint_names
     if execution.kind == "trajectory":
         return messages.encode_trajectory_result(messages.TrajectoryExecutionResult(

@@ -18,9 +18,13 @@ is a ``reply`` with ``ok`` false and the reason (§6; ``replies``). A query of p
 answered in version 1's framing with a failed ``reply`` saying that this bridge speaks version 2
 (§9), so an old client shows why.
 
+Faults (§7): the status reports the hardware's (``Hardware.fault()``) and the bridge's own
+(``faults.BridgeFaults``), each with its kind: one that passes by itself (a stale state, a
+result not yet published) clears when its cause is gone; only one that needs a person latches.
+
 By concern: this module (lifecycle, streams, the extension points), ``commands`` (trajectory,
 pick_place, stop, the executor and the watchdog), ``device_queries`` (gripper, camera, the
-simulation's queries), ``replies`` (one reply per query), ``heartbeats``, ``execution``.
+simulation's queries), ``replies`` (one reply per query), ``heartbeats``, ``execution``, ``faults``.
 
 Extension points, public and documented, for a bridge that differs (a robot with more to check,
 another way to announce itself; the conformance kit's tests build their faulty bridges on them):
@@ -44,13 +48,15 @@ from typing import TYPE_CHECKING
 import zenoh
 
 from lfp_baxter.core.errors import DriverError
-from lfp_baxter.drivers.hardware import Hardware
+from lfp_baxter.drivers.hardware import Fault, Hardware
 from lfp_baxter.drivers.zenoh_remote.bridge.commands import CommandHandling
 from lfp_baxter.drivers.zenoh_remote.bridge.device_queries import DeviceQueries
 from lfp_baxter.drivers.zenoh_remote.bridge.execution import Execution
+from lfp_baxter.drivers.zenoh_remote.bridge.faults import BridgeFaults
 from lfp_baxter.drivers.zenoh_remote.bridge.heartbeats import HeartbeatWatch
 from lfp_baxter.drivers.zenoh_remote.bridge.replies import answering, quietly
 from lfp_baxter.drivers.zenoh_remote.wire import framing, messages
+from lfp_baxter.drivers.zenoh_remote.wire.errors import ProtocolError
 from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, zenoh_config
 
 if TYPE_CHECKING:
@@ -110,8 +116,8 @@ class Bridge(CommandHandling, DeviceQueries):
         self._detail = ""
         self._execution: Execution | None = None
         self._exclusive: str | None = None  # a simulation query that must not overlap a motion
-        self._fault: str | None = None  # a failure the robot side itself did not report
-        self._published: tuple[str, str] | None = None
+        self._faults = BridgeFaults()  # what the bridge itself sees wrong, besides the hardware's fault()
+        self._published: tuple[str, str, str | None] | None = None
         self._published_at = -math.inf
         self._heartbeats = heartbeat_watch if heartbeat_watch is not None else HeartbeatWatch()
 
@@ -249,15 +255,15 @@ class Bridge(CommandHandling, DeviceQueries):
     def _clock(self) -> float:
         return self.hardware.clock()
 
-    def _fault_reason(self) -> str | None:
-        if self._fault is not None:
-            return self._fault
-        return self.hardware.fault()
+    def _fault_reason(self) -> Fault | None:
+        """The fault the status reports (``faults.BridgeFaults.current``), or None."""
+        return self._faults.current(self.hardware.fault())
 
-    def _status(self) -> tuple[str, str]:
+    def _status(self) -> tuple[str, str, str | None]:
+        """(state, detail, fault kind: None unless in fault)."""
         with self._lock:
             fault = self._fault_reason()
-            return (FAULT, fault) if fault else (self._state, self._detail)
+            return (FAULT, str(fault), fault.kind) if fault else (self._state, self._detail, None)
 
     def _heartbeat_age(self) -> float | None:
         return self._heartbeats.age()
@@ -270,6 +276,7 @@ class Bridge(CommandHandling, DeviceQueries):
         while not self._stopping.is_set():
             try:
                 self._publish_joint_state()
+                self._faults.retry(self.publish)
                 self._publish_status()
             except Exception:  # keep publishing whatever happens
                 log.exception("state publisher")
@@ -280,20 +287,29 @@ class Bridge(CommandHandling, DeviceQueries):
             self._stopping.wait(delay)
 
     def _publish_joint_state(self) -> None:
+        """The robot's joint state now; a state that cannot be read (or is not finite) is not
+        sent but is a fault, until one is again."""
         try:
-            state = self.hardware.joint_state()
-        except DriverError:
-            return  # the robot is in fault: the status says so and why
-        self.publish(self.keys.joint_states, messages.encode_joint_state(state))
+            payload = messages.encode_joint_state(self.hardware.joint_state())
+        except (DriverError, ProtocolError) as error:
+            self._faults.state_read(str(error) or type(error).__name__)
+            return
+        self.publish(self.keys.joint_states, payload)
+        self._faults.state_read(None)
 
     def _publish_status(self, force: bool = False) -> None:
         with self._lock:
             current = self._status()
             now = time.monotonic()
-            if not force and current == self._published and now - self._published_at < self.status_period_s:
+            # A new state (or fault kind) goes out at once; a new detail alone (a fault's text
+            # that counts its age) with the next period's.
+            same = self._published is not None and (current[0], current[2]) == (self._published[0], self._published[2])
+            if not force and same and now - self._published_at < self.status_period_s:
                 return
             self._published, self._published_at = current, now
-            self.publish(self.keys.status, messages.encode_status(messages.Status(*current, stamp=self._clock())))
+            state, detail, kind = current
+            self.publish(self.keys.status, messages.encode_status(
+                messages.Status(state, detail, stamp=self._clock(), fault_kind=kind)))
         if current[0] == FAULT:
             log.debug("status fault: %s", current[1])
 

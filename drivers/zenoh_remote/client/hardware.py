@@ -38,6 +38,7 @@ from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointT
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport
 from lfp_baxter.drivers.zenoh_remote.client.frames import FramesSeen
+from lfp_baxter.drivers.zenoh_remote.client.recovery import await_no_fault
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
@@ -110,22 +111,14 @@ class ZenohHardware(Hardware):
 
     def recover(self, rest_position: np.ndarray | None = None) -> None:
         """Wait for a bridge that answers again (e.g. after it restarted), then for its robot to
-        leave fault (an e-stop or a disabled robot is cleared by the operator, at the robot: at
-        most ``link.operator_timeout_s``), then open the gripper: whatever it held is let go."""
+        leave fault (``recovery.await_no_fault``: a fault that passes by itself, such as a topic
+        that dropped, at most ``link.transient_timeout_s``; one the operator clears at the robot,
+        an e-stop or a disabled robot, at most ``link.operator_timeout_s``; what it waits for is
+        logged every few seconds), then for joint states again, then open the gripper: whatever
+        it held is let go."""
+        self._open_bridge()
+        await_no_fault(self._bridge, self.link, since=time.monotonic())
         self.wait_for_bridge(self.link.connect_timeout_s, since=time.monotonic())
-        bridge = self._bridge
-
-        def fault_reason() -> str | None:
-            latest = bridge.latest_status()
-            return latest.message.detail or "fault" if latest is not None and latest.message.state == "fault" else None
-
-        reason = fault_reason()
-        if reason:
-            log.warning("recover: the robot is in fault (%s); waiting up to %g s for its operator to clear it",
-                        reason, self.link.operator_timeout_s)
-            if not bridge.wait_until(lambda: fault_reason() is None, self.link.operator_timeout_s):
-                raise DriverError(f"the robot is still in fault after {self.link.operator_timeout_s:g} s: "
-                                  f"{fault_reason() or reason} (the operator clears it at the robot)")
         self.gripper(GripperCommand(1.0))
 
     def fault(self) -> str | None:
@@ -323,12 +316,11 @@ class ZenohHardware(Hardware):
             except DriverTimeoutError:
                 if time.monotonic() >= deadline:
                     raise DriverTimeoutError(f"no result for {kind} {request_id} within {allowed:.1f} s") from None
-                if bridge.fresh_state(self.link.max_state_age_s) is None:  # it hangs, its token up
+                if bridge.fresh_state(self.link.max_state_age_s) is None:  # it hangs, or its robot went quiet
                     bridge.require_alive()
                     self.stop()  # best effort, bounded: the bridge's watchdog holds the arm without it
                     raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s "
-                                          f"while it executed {kind} {request_id}, its liveliness token still up "
-                                          "(a bridge that hangs)") from None
+                                          f"while it executed {kind} {request_id}{self._why_no_states()}") from None
                 if keep_going is not None and not stopping and not keep_going():
                     stopping = True
                     self.stop()
@@ -344,6 +336,15 @@ class ZenohHardware(Hardware):
                                   f"within {self.link.max_state_age_s} s")
         self._arm_after_command = None
         return result
+
+    def _why_no_states(self) -> str:
+        """What a bridge that sends no joint states says of it: a recent status of a robot in
+        fault (a state it cannot read), or nothing (a bridge that hangs, its token up)."""
+        latest = self._open_bridge().latest_status()
+        if latest is not None and latest.message.state == "fault" and time.monotonic() - latest.at <= 1.0:
+            kind = "it passes by itself" if latest.message.transient_fault else "it needs the operator"
+            return f": the bridge reports a fault ({kind}): {latest.message.detail}"
+        return ", its liveliness token still up (a bridge that hangs)"
 
     def gripper(self, command: GripperCommand) -> bool:
         """Move the fingers; the bridge's reply does not say whether they hold something (False)."""

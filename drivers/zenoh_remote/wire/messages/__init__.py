@@ -13,8 +13,8 @@ gripper, stop and their replies), ``results`` (trajectory_result, pick_place_res
 
 from lfp_baxter.drivers.zenoh_remote.wire.messages.codec import encode, missing_kinds, parse
 from lfp_baxter.drivers.zenoh_remote.wire.messages.states import (
-    MAX_STATE_JOINTS, MAX_SEQ, STATES, Status, Heartbeat, decode_joint_state, decode_status, decode_heartbeat,
-    encode_joint_state, encode_status, encode_heartbeat,
+    MAX_STATE_JOINTS, MAX_SEQ, STATES, FAULT_KINDS, Status, Heartbeat, decode_joint_state, decode_status,
+    decode_heartbeat, encode_joint_state, encode_status, encode_heartbeat,
 )
 from lfp_baxter.drivers.zenoh_remote.wire.messages.commands import (
     MAX_TRAJECTORY_JOINTS, MAX_TRAJECTORY_POINTS, SEGMENTS, GRIPPER_AFTER_SEGMENT, TRAJECTORY_DTYPE,
@@ -38,7 +38,8 @@ assert not missing_kinds(), f"no parser for {sorted(missing_kinds())}"
 
 __all__ = [  # what ``protocol`` re-exports
     "MAX_STATE_JOINTS", "MAX_TRAJECTORY_JOINTS", "MAX_TRAJECTORY_POINTS", "MAX_IMAGE_SIDE", "MAX_CELL_COORDINATE",
-    "MAX_SEQ", "OUTCOMES", "SEGMENTS", "GRIPPER_AFTER_SEGMENT", "STATES", "ENCODINGS", "TRAJECTORY_DTYPE", "encode",
+    "MAX_SEQ", "OUTCOMES", "SEGMENTS", "GRIPPER_AFTER_SEGMENT", "STATES", "FAULT_KINDS", "ENCODINGS", "TRAJECTORY_DTYPE",
+    "encode",
     "TrajectoryCommand", "TrajectoryReply", "TrajectoryExecutionResult", "Reply", "Stop", "Status", "Heartbeat",
     "FrameRequest", "ResetPuck", "EmptySceneRequest", "PickPlaceCommand", "PickPlaceReply", "PickPlaceResult", "Frame", "parse",
     "decode_joint_state", "decode_trajectory", "decode_trajectory_reply", "decode_trajectory_result",

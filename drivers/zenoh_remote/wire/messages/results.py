@@ -23,7 +23,7 @@ class TrajectoryExecutionResult:
     outcome: str  # "succeeded" | "aborted" | "stopped"
     error: str | None  # None exactly when outcome == "succeeded"
     joint_names: tuple[str, ...]
-    final_position: np.ndarray  # rad, measured when execution ended
+    final_position: np.ndarray | None  # rad, measured when execution ended; None: could not be (never when succeeded)
     stamp: float
 
 
@@ -37,7 +37,7 @@ class PickPlaceResult:
     segment: int  # 1-3: executing (or just finished, if it ended at the gripper event after it)
     closed_on_object: bool | None  # after the close: does the gripper hold something; None: not closed
     joint_names: tuple[str, ...]
-    final_position: np.ndarray  # rad, measured when execution ended
+    final_position: np.ndarray | None  # rad, measured when execution ended; None: could not be (never when succeeded)
     started: float  # bridge clock when execution began
     stamp: float  # ... and when it ended
 
@@ -45,6 +45,19 @@ class PickPlaceResult:
     def duration(self) -> float:
         """How long the bridge executed, on its own clock."""
         return self.stamp - self.started
+
+
+def _final_position(kind: str, succeeded: bool, value, names: tuple[str, ...]) -> np.ndarray | None:
+    """Where the arm ended, measured; null when it could not be measured, never for a success."""
+    if value is None:
+        if succeeded:
+            raise ProtocolError(f"{kind}.final_position is null, but a succeeded command says where the arm ended")
+        return None
+    return f.numbers(f"{kind}.final_position", value, len(names), "joint_names")
+
+
+def _encoded_final_position(kind: str, final: np.ndarray | None):
+    return None if final is None else f.finite_list(f"{kind}.final_position", final)
 
 
 def _parse_trajectory_result(h: dict, body: bytes) -> TrajectoryExecutionResult:
@@ -56,8 +69,7 @@ def _parse_trajectory_result(h: dict, body: bytes) -> TrajectoryExecutionResult:
         outcome=outcome,
         error=f.error_text("trajectory_result", outcome == "succeeded", h["error"]),
         joint_names=names,
-        final_position=f.numbers("trajectory_result.final_position", h["final_position"], len(names),
-                                "joint_names"),
+        final_position=_final_position("trajectory_result", outcome == "succeeded", h["final_position"], names),
         stamp=f.stamp("trajectory_result.stamp", h["stamp"]),
     )
 
@@ -85,7 +97,7 @@ def _parse_pick_place_result(h: dict, body: bytes) -> PickPlaceResult:
         segment=segment,
         closed_on_object=closed,
         joint_names=names,
-        final_position=f.numbers(f"{kind}.final_position", h["final_position"], len(names), "joint_names"),
+        final_position=_final_position(kind, outcome == "succeeded", h["final_position"], names),
         started=started,
         stamp=stamp,
     )
@@ -102,7 +114,7 @@ def encode_trajectory_result(result: TrajectoryExecutionResult) -> bytes:
         "outcome": result.outcome,
         "error": None if result.error is None else f.clip(result.error),
         "joint_names": list(result.joint_names),
-        "final_position": f.finite_list("trajectory_result.final_position", result.final_position),
+        "final_position": _encoded_final_position("trajectory_result", result.final_position),
         "stamp": float(result.stamp),
     })
 
@@ -116,7 +128,7 @@ def encode_pick_place_result(result: PickPlaceResult) -> bytes:
         "segment": result.segment,
         "closed_on_object": result.closed_on_object,
         "joint_names": list(result.joint_names),
-        "final_position": f.finite_list("pick_place_result.final_position", result.final_position),
+        "final_position": _encoded_final_position("pick_place_result", result.final_position),
         "started": float(result.started),
         "stamp": float(result.stamp),
     })

@@ -6,11 +6,15 @@ from dataclasses import dataclass
 
 from lfp_baxter.core.types import JointState
 from lfp_baxter.drivers.zenoh_remote.wire import fields as f
+from lfp_baxter.drivers.zenoh_remote.wire.errors import ProtocolError
 from lfp_baxter.drivers.zenoh_remote.wire.messages.codec import build, decoder, encode, require
 
 MAX_STATE_JOINTS = 64
 MAX_SEQ = 2**53 - 1  # exactly representable in every JSON implementation
 STATES = ("idle", "executing", "holding", "fault")
+# A fault passes by itself or needs a person at the robot: the words of
+# lfp_baxter.drivers.hardware.FAULT_KINDS (the protocol imports no driver; a test holds them equal).
+FAULT_KINDS = ("transient", "operator")
 
 
 @dataclass(frozen=True)
@@ -18,6 +22,14 @@ class Status:
     state: str  # "idle" | "executing" | "holding" | "fault"
     detail: str
     stamp: float
+    # With state "fault": "transient" (passes by itself) or "operator" (needs a person); None
+    # otherwise, and for the fault of an older bridge, which does not say (it reads as "operator").
+    fault_kind: str | None = None
+
+    @property
+    def transient_fault(self) -> bool:
+        """In a fault that the bridge says passes by itself."""
+        return self.state == "fault" and self.fault_kind == "transient"
 
 
 @dataclass(frozen=True)
@@ -37,11 +49,18 @@ def _parse_joint_state(h: dict, body: bytes) -> JointState:
 
 
 def _parse_status(h: dict, body: bytes) -> Status:
-    f.check_fields("status", h, ("state", "detail", "stamp"))
+    f.check_fields("status", h, ("state", "detail", "stamp", *(("fault_kind",) if "fault_kind" in h else ())))
+    state = f.choice("status.state", h["state"], STATES)
+    kind = None
+    if "fault_kind" in h:  # an older bridge's status has none
+        if state != "fault":
+            raise ProtocolError(f"status.fault_kind is sent only with state 'fault', not {state!r}")
+        kind = f.choice("status.fault_kind", h["fault_kind"], FAULT_KINDS)
     return Status(
-        state=f.choice("status.state", h["state"], STATES),
+        state=state,
         detail=f.text("status.detail", h["detail"]),
         stamp=f.stamp("status.stamp", h["stamp"]),
+        fault_kind=kind,
     )
 
 
@@ -71,7 +90,10 @@ def encode_joint_state(state: JointState) -> bytes:
 
 def encode_status(status: Status) -> bytes:
     require(status, Status, "a Status")
-    return encode("status", {"state": status.state, "detail": f.clip(status.detail), "stamp": float(status.stamp)})
+    header = {"state": status.state, "detail": f.clip(status.detail), "stamp": float(status.stamp)}
+    if status.fault_kind is not None:
+        header["fault_kind"] = status.fault_kind
+    return encode("status", header)
 
 
 def encode_heartbeat(heartbeat: Heartbeat) -> bytes:
