@@ -329,15 +329,15 @@ class BaxterRosHardware(Hardware):
         self._moved_until(ended)
 
     def gripper(self, command: GripperCommand) -> bool:
+        if not self._gripper_state.calibrated and not self.fault():
+            # The robot restarted since open (its gripper forgets its calibration): calibrate again.
+            log.warning("the gripper is no longer calibrated (the robot restarted?): calibrating it")
+            self._gripper("calibrate", {}, self.config.gripper_timeout_s * 2)
         state = self._gripper("go", {"position": 100.0 * command.position}, self.config.gripper_timeout_s)
         self._moved_until(state.timestamp.to_sec())  # the robot's stamp of the state that says it is done
         return bool(state.gripping)
 
     def _gripper(self, command: str, args: dict, timeout_s: float):
-        if command != "calibrate" and not self._gripper_state.calibrated and not self.fault():
-            # The robot restarted since open (its gripper forgets its calibration): calibrate again.
-            log.warning("the gripper is no longer calibrated (the robot restarted?): calibrating it")
-            self._gripper("calibrate", {}, self.config.gripper_timeout_s * 2)
         self._sequence += 1
         sequence, state = self._sequence, self._gripper_state
         self._gripper_command.publish(self._msgs.EndEffectorCommand(

@@ -173,13 +173,13 @@ def test_an_estop_is_a_fault_until_the_operator_releases_resets_and_enables(robo
     assert hardware.follow(_wrist_turn(hardware, 0.02)) and hardware.follow(_wrist_turn(hardware, -0.02))
 
 
-def test_an_uncalibrated_gripper_refuses_to_move(robot):
+def test_an_uncalibrated_gripper_refuses_to_move_and_the_bridge_calibrates_it_again(robot):
     hardware, _ = robot
-    hardware._gripper("clear_calibration", {}, 3.0)
+    hardware._gripper("clear_calibration", {}, 3.0)  # as after the robot restarted
     with pytest.raises(DriverError, match="not calibrated"):
-        hardware.gripper(GripperCommand(0.0))
-    hardware._gripper("calibrate", {}, 6.0)
-    assert hardware.gripper(GripperCommand(1.0)) is False  # calibrated again: it moves, holding nothing
+        hardware._gripper("go", {"position": 0.0}, 3.0)
+    assert hardware.gripper(GripperCommand(1.0)) is False  # calibrated first: it moves, holding nothing
+    assert hardware._gripper_state.calibrated
 
 
 def test_dropped_topics_are_the_robots_fault(robot):
@@ -200,6 +200,20 @@ def test_dropped_topics_are_the_robots_fault(robot):
     finally:
         tell(stand_in, "restore:camera")
     assert hardware.camera_frame().image.shape == (480, 640, 3)
+
+
+def test_the_stand_ins_timed_faults_land_in_a_carry_and_end_by_themselves(robot, tmp_path):
+    hardware, stand_in = robot
+    tell(stand_in, "drop_for:joint_states:1.0")  # past the 0.5 s a joint state may be old
+    assert _until(lambda: "not publishing" in str(hardware.fault() or ""), 2.0)
+    assert _until(lambda: hardware.fault() is None, 3.0)  # restored by the stand-in itself
+    tell(stand_in, "drop:trajectory_action")  # a stalled action server: the goal gets no result
+    try:
+        with pytest.raises(DriverError, match="did not end"):
+            hardware.follow(_wrist_turn(hardware, 0.05, 0.2))
+    finally:
+        tell(stand_in, "restore:trajectory_action")
+    assert hardware.follow(_wrist_turn(hardware, -0.05, 0.2)) is True
 
 
 def test_the_sims_extras_reset_the_puck_and_render_the_empty_table(robot):
