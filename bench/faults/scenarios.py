@@ -90,6 +90,7 @@ def short_settings() -> Settings:
     the simulation as fast as it goes."""
     faults = (Fault("ros", "drop", "joint_states", 0.5), Fault("ros", "drop", "camera", 0.5),
               Fault("ros", "kill", "stand_in", DOWN_SECONDS), Fault("ros", "kill", "rosmaster", DOWN_SECONDS),
-              Fault("ros", "pause", "bridge", PAUSE_SECONDS), Fault("ros", "cut", "link", 0.5),
-              Fault("sim", "kill", "bridge", DOWN_SECONDS), Fault("sim", "cut", "link", 0.5))
+              Fault("ros", "kill", "bridge", DOWN_SECONDS), Fault("ros", "pause", "bridge", PAUSE_SECONDS),
+              Fault("ros", "cut", "link", 0.5),
+              Fault("sim", "pause", "bridge", PAUSE_SECONDS), Fault("sim", "cut", "link", 0.5))
     return Settings(faults, sample=3, realtime_factor=0.0, client_timeout_s=150.0)
