@@ -15,14 +15,19 @@ import sys
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from contextlib import nullcontext
+from dataclasses import replace
 from pathlib import Path
 
-from lfp_baxter.core.errors import RoomChangedError
+from lfp_baxter.core.errors import DriverError, RoomChangedError
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.lfp.policy.action_selection import Policy
 from lfp_baxter.lfp.evaluation.room_changes import is_room_fault, room_figures
 from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult, run_trajectory
 from lfp_baxter.lfp.tasks.catalogue import Task
+
+
+#: A start that ended in a robot fault runs again, from scratch, at most this many times.
+MAX_HAND_BACKS = 2
 
 
 def evaluate(driver, policy: Policy, task: Task, starts: Sequence[Cell] | None = None,
@@ -31,43 +36,67 @@ def evaluate(driver, policy: Policy, task: Task, starts: Sequence[Cell] | None =
     """One trajectory per start (default: all of ``task.starts``), logged to ``jsonl_path``
     (and, with ``recorder``, a :class:`lfp_baxter.lfp.evaluation.loop_recording.LoopRecorder`, to a Rerun recording).
 
-    A trajectory that ends in a driver error counts as a failure with its reason
-    (``TrajectoryResult.error``); the driver is recovered and the next start runs. A trajectory
-    that ends because the room changed past what the robot can follow (``RoomChangedError``: the
-    camera moved too far, the table too bright to measure), or a robot that cannot recover for
-    that reason, stops the evaluation there, saying so once: the starts left are not run (fewer
-    results than starts), not failed one by one."""
+    A trajectory that ends in a driver error is followed by ``driver.recover()``. Where the error
+    was the robot itself failing (``RobotFaultError``: a stream that stopped, a link lost, a
+    robot that stopped answering), the trajectory says nothing of the policy: the start is handed
+    back, run again from scratch once the robot recovered, at most ``MAX_HAND_BACKS`` times; the
+    result kept says which faults ended the runs before it (``TrajectoryResult.handed_back``),
+    and a start whose every run ended so counts as a failure with its reason. Any other driver
+    error (the arm could not move the puck) is a failure of the task, with its reason
+    (``TrajectoryResult.error``). Every start is scored exactly once.
+
+    A trajectory that ends because the room changed past what the robot can follow
+    (``RoomChangedError``: the camera moved too far, the table too bright to measure), or a robot
+    that cannot recover, stops the evaluation there, saying so once: the starts left are not run
+    (fewer results than starts), not failed one by one."""
     starts = task.starts if starts is None else tuple(starts)
     if jsonl_path is not None:
         Path(jsonl_path).parent.mkdir(parents=True, exist_ok=True)
     results = []
     with open(jsonl_path, "a", encoding="utf-8") if jsonl_path is not None else nullcontext() as log:
         for index, start in enumerate(starts, 1):
-            result = run_trajectory(driver, policy, task, start, max_steps=max_steps, recorder=recorder)
+            result, stopped = _run_start(driver, policy, task, start, max_steps, recorder, progress)
             results.append(result)
-            stopped = RoomChangedError(result.error.partition(": ")[2]) if is_room_fault(result) else None
-            if result.error is not None and stopped is None:
-                # The trajectory failed with its reason; the robot is brought back to go on with
-                # the next start (a driver that cannot recover stops the evaluation here).
-                print(f"evaluate: {task.name} {result.mode} from {start}: {result.error}; recovering the driver",
-                      file=sys.stderr, flush=True)
-                try:
-                    driver.recover()
-                except RoomChangedError as fault:
-                    stopped = fault
             if log is not None:  # append and flush per trajectory: a stopped run keeps its lines
                 log.write(result.to_json() + "\n")
                 log.flush()
             if progress:
                 verdict = "success" if result.success else "failure"
+                again = f", after {len(result.handed_back)} handed back" if result.handed_back else ""
                 print(f"[{index}/{len(starts)}] {task.name} {result.mode} from {start}: {verdict} "
-                      f"in {result.steps} steps (ground truth {result.ground_truth_length})",
+                      f"in {result.steps} steps (ground truth {result.ground_truth_length}){again}",
                       file=sys.stderr, flush=True)
             if stopped is not None:
                 print(f"evaluate: {task.name} {result.mode}: stopped, {len(starts) - index} of {len(starts)} starts "
                       f"not run: {type(stopped).__name__}: {stopped}", file=sys.stderr, flush=True)
                 break
     return results
+
+
+def _run_start(driver, policy: Policy, task: Task, start: Cell, max_steps: int, recorder,
+               progress: bool) -> tuple[TrajectoryResult, DriverError | None]:
+    """The one result of ``start`` (its robot-fault runs handed back) and, where the evaluation
+    must stop after it, why."""
+    handed_back: list[str] = []
+    while True:
+        result = run_trajectory(driver, policy, task, start, max_steps=max_steps, recorder=recorder)
+        if is_room_fault(result):
+            return replace(result, handed_back=tuple(handed_back)), RoomChangedError(result.error.partition(": ")[2])
+        if result.error is None:
+            return replace(result, handed_back=tuple(handed_back)), None
+        # The robot is brought back to go on (a driver that cannot recover stops the evaluation).
+        print(f"evaluate: {task.name} {result.mode} from {start}: {result.error}; recovering the driver",
+              file=sys.stderr, flush=True)
+        try:
+            driver.recover()
+        except DriverError as fault:
+            return replace(result, handed_back=tuple(handed_back)), fault
+        if not result.robot_fault or len(handed_back) >= MAX_HAND_BACKS:
+            return replace(result, handed_back=tuple(handed_back)), None
+        handed_back.append(result.error)
+        if progress:
+            print(f"evaluate: {task.name} {result.mode} from {start}: handed back ({len(handed_back)} of at most "
+                  f"{MAX_HAND_BACKS}): the robot recovered, the start runs again", file=sys.stderr, flush=True)
 
 
 def _share(flags: list[bool]) -> float | None:

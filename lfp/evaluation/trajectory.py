@@ -75,6 +75,9 @@ class TrajectoryResult:
     # The backend's truth of how its room has been changed so far, at the trajectory's end (the
     # sim's changes over time); None for a backend with no truth. Recorded only.
     true_room: dict | None = None
+    # The robot faults that ended earlier runs of this start, in order: each was handed back (the
+    # driver recovered, the start ran again from scratch) and none is scored (lfp_baxter.lfp.evaluation.evaluate).
+    handed_back: tuple[str, ...] = ()
 
     @property
     def corrections(self) -> list[dict]:
@@ -132,6 +135,7 @@ class TrajectoryResult:
                if self.true_cells is not None else {}),
             **({"checks": self.checks} if self.checks is not None else {}),
             **({"true_room": self.true_room} if self.true_room is not None else {}),
+            **({"handed_back": list(self.handed_back)} if self.handed_back else {}),
         }
 
     def to_json(self) -> str:
@@ -153,6 +157,7 @@ class TrajectoryResult:
             true_cells=(None if data.get("true_cells") is None else
                         [None if c is None else Cell.from_sequence(c) for c in data["true_cells"]]),
             checks=data.get("checks"), true_room=data.get("true_room"),
+            handed_back=tuple(data.get("handed_back", ())),
         )
 
 

@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp_baxter.core.errors import RoomChangedError
+from lfp_baxter.core.errors import DriverError, RoomChangedError, StaleFrameError
 from lfp_baxter.core.types import ActionOutcome
-from lfp_baxter.lfp.evaluation.evaluate import cell_mismatches, evaluate, summarise
+from lfp_baxter.lfp.evaluation.evaluate import MAX_HAND_BACKS, cell_mismatches, evaluate, summarise
 from lfp_baxter.core.grid import ACTIONS, GRID, Action, Cell
 from lfp_baxter.lfp.policy.action_selection import METRICS, ActionPredictors, Decision, LfPPolicy
 from lfp_baxter.lfp.evaluation.trajectory import TrajectoryResult
@@ -324,3 +324,60 @@ def test_the_drift_record_keeps_each_views_check_and_a_room_fault_stops_the_run_
     assert room_figures(results, starts_planned=len(starts))["not_run"] == 2
     assert "room" not in summarise([r for r in evaluate(GridDriver(), AlwaysUpPolicy(), task, starts=starts[:1],
                                                           progress=False)])["movetopos"]["sequence"]
+
+
+class FlakyRobotDriver(GridDriver):
+    """Test double of a robot whose stream stops now and then: the first ``faults`` trajectories
+    from ``flaky_start`` end in a robot fault mid-way; ``recover`` works unless told it cannot."""
+
+    def __init__(self, flaky_start: Cell, faults: int, recovers: bool = True):
+        self.flaky_start, self.faults_left, self.recovers = flaky_start, faults, recovers
+        self.recovered = 0
+
+    def reset_puck(self, cell: Cell) -> None:
+        super().reset_puck(cell)
+        self.start = cell
+
+    def perform(self, action) -> ActionOutcome:
+        if self.start == self.flaky_start and self.faults_left:
+            self.faults_left -= 1
+            raise StaleFrameError("no joint state from the bridge in the last 0.5 s")
+        return super().perform(action)
+
+    def recover(self) -> None:
+        if not self.recovers:
+            raise DriverError("the robot is still in fault: e-stop pressed (release it, reset and enable the robot)")
+        self.recovered += 1
+
+
+def test_a_start_ended_by_a_robot_fault_is_handed_back_and_scored_once(tmp_path, capsys):
+    task, starts = TASKS["movetopos"], [Cell(14, 3), Cell(14, 4), Cell(14, 5)]
+    log = tmp_path / "log.jsonl"
+    driver = FlakyRobotDriver(Cell(14, 4), faults=1)
+    results = evaluate(driver, AlwaysUpPolicy(), task, starts=starts, jsonl_path=log)
+    assert [r.start for r in results] == starts and all(r.success for r in results)
+    assert results[1].handed_back == ("StaleFrameError: no joint state from the bridge in the last 0.5 s",)
+    assert results[0].handed_back == () == results[2].handed_back and driver.recovered == 1
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [line["start"] for line in lines] == [s.as_list() for s in starts]  # each start once
+    assert "handed_back" not in lines[0] and TrajectoryResult.from_dict(lines[1]) == results[1]
+    err = capsys.readouterr().err
+    assert "handed back (1 of at most 2)" in err and "after 1 handed back" in err
+
+
+def test_a_start_whose_every_run_ends_in_a_robot_fault_is_one_failure_with_its_reason():
+    task, start = TASKS["movetopos"], Cell(14, 4)
+    driver = FlakyRobotDriver(start, faults=10)
+    result, = evaluate(driver, AlwaysUpPolicy(), task, starts=[start], progress=False)
+    assert not result.success and result.error.startswith("StaleFrameError: no joint state")
+    assert len(result.handed_back) == MAX_HAND_BACKS and driver.recovered == MAX_HAND_BACKS + 1
+
+
+def test_a_robot_that_cannot_recover_stops_the_run_once_keeping_the_failed_start(tmp_path, capsys):
+    task, starts = TASKS["movetopos"], [Cell(14, 3), Cell(14, 4), Cell(14, 5)]
+    log = tmp_path / "log.jsonl"
+    results = evaluate(FlakyRobotDriver(Cell(14, 4), faults=1, recovers=False), AlwaysUpPolicy(), task,
+                       starts=starts, jsonl_path=log, progress=False)
+    assert len(results) == 2 and results[0].success and results[1].error.startswith("StaleFrameError")
+    assert len(log.read_text().splitlines()) == 2  # the failed start is kept, the last not run
+    assert "stopped, 1 of 3 starts not run: DriverError: the robot is still in fault: e-stop" in capsys.readouterr().err

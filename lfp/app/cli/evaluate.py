@@ -138,11 +138,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
                 log = logs[task.name, mode]
                 ran = (executor.evaluate(policies[mode], task, log.todo, args.max_steps, log.path)
                        if log.todo else [])
-                if len(ran) < len(log.todo):  # the robot stopped on a change of its room it cannot follow
+                if len(ran) < len(log.todo):  # a change of its room it cannot follow, or a robot that cannot recover
                     print(f"lfp evaluate: error: {task.name} {mode}: the robot stopped: "
                           f"{ran[-1].error if ran else 'no trajectory ran'}; {len(log.todo) - len(ran)} starts not run "
-                          f"({log.path} keeps those that ran: calibrate again, then the same command goes on)",
-                          file=sys.stderr)
+                          f"({log.path} keeps those that ran: deal with the cause (calibrate again for a room that "
+                          "changed), then the same command goes on)", file=sys.stderr)
                     return 1
                 results += log.finish(ran)
             robots = executor.report()
