@@ -203,8 +203,8 @@ class CommandHandling:
                 if np.all(np.isfinite(position)):
                     return position, None
                 why = "the measured position is not finite"
-            except DriverError as error:
-                why = str(error) or type(error).__name__
+            except Exception as error:  # whatever stops a state being read: it is not measured
+                why = str(error) if isinstance(error, DriverError) and str(error) else f"{type(error).__name__}: {error}"
             if time.monotonic() >= deadline or self._closing:
                 return None, why
             time.sleep(0.02)

@@ -291,8 +291,9 @@ class Bridge(CommandHandling, DeviceQueries):
         sent but is a fault, until one is again."""
         try:
             payload = messages.encode_joint_state(self.hardware.joint_state())
-        except (DriverError, ProtocolError) as error:
-            self._faults.state_read(str(error) or type(error).__name__)
+        except Exception as error:  # a DriverError, a ProtocolError (not finite), a hardware's own bug
+            self._faults.state_read(str(error) if isinstance(error, (DriverError, ProtocolError)) and str(error)
+                                    else f"{type(error).__name__}: {error}")
             return
         self.publish(self.keys.joint_states, payload)
         self._faults.state_read(None)

@@ -49,6 +49,9 @@ from lfp_baxter.robots.workspace import load_workspace
 __all__ = ["ZenohHardware"]
 
 GRIPPER_TIMEOUT_S = 3.0  # how long a bridge may take for one gripper event (docs/zenoh_protocol.md §5)
+# The bridge's refusals for want of this client's heartbeats (§8.1), and how long they are retried.
+HEARTBEAT_REFUSALS = ("no client heartbeat received yet", "no valid client heartbeat")
+HEARTBEAT_ROUTE_S = 2.0
 
 log = logging.getLogger(__name__)
 
@@ -304,6 +307,13 @@ class ZenohHardware(Hardware):
         stands, at most ``duration`` + result_margin_s (a False from ``keep_going`` sends a stop
         and waits for the stopped result). Refused: CommandRefusedError."""
         answer = decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
+        # A bridge just (re)started may not hear this client's heartbeats for a moment (Zenoh
+        # routes them once it has the bridge's subscription): a refusal for that changes nothing
+        # on the robot, so the request is sent again, for a bounded time.
+        heard_by = time.monotonic() + HEARTBEAT_ROUTE_S
+        while not answer.ok and answer.error.startswith(HEARTBEAT_REFUSALS) and time.monotonic() < heard_by:
+            time.sleep(self.link.heartbeat_period_s)
+            answer = decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
         if not answer.ok:
             raise CommandRefusedError(f"{kind} refused by the bridge: {answer.error}")
         bridge = self._open_bridge()

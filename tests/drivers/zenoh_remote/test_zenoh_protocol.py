@@ -234,6 +234,58 @@ def test_status_round_trip(state):
     assert messages.decode_status(messages.encode_status(status)) == status
 
 
+@pytest.mark.parametrize("kind", messages.FAULT_KINDS)
+def test_a_fault_status_says_its_kind_and_an_older_bridges_reads_as_the_operators(kind):
+    status = messages.Status("fault", "e-stop pressed", 5.0, fault_kind=kind)
+    back = messages.decode_status(messages.encode_status(status))
+    assert back == status and back.transient_fault == (kind == "transient")
+    older = messages.encode_status(messages.Status("fault", "e-stop pressed", 5.0))  # no field at all
+    assert "fault_kind" not in header_of(older)
+    assert messages.decode_status(older).fault_kind is None and not messages.decode_status(older).transient_fault
+    assert "fault_kind" not in header_of(messages.encode_status(messages.Status("idle", "", 5.0)))
+
+
+def test_a_status_fault_kind_is_one_of_the_kinds_and_only_with_a_fault():
+    data = messages.encode_status(messages.Status("fault", "stale", 5.0, fault_kind="transient"))
+    assert "status.fault_kind must be one of transient, operator; got 'soon'" in refused(
+        with_header(data, fault_kind="soon"))
+    assert "status.fault_kind is sent only with state 'fault', not 'idle'" in refused(
+        with_header(data, state="idle"))
+    with pytest.raises(ProtocolError, match="only with state 'fault'"):
+        messages.encode_status(messages.Status("holding", "", 5.0, fault_kind="operator"))
+
+
+def test_the_fault_kinds_are_the_hardwares():
+    from lfp_baxter.drivers.hardware import FAULT_KINDS
+
+    assert messages.FAULT_KINDS == FAULT_KINDS
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_result_never_carries_a_non_finite_position(bad):
+    final = HOME.copy()
+    final[2] = bad
+    with pytest.raises(ProtocolError, match="final_position contains NaN or infinite values"):
+        messages.encode_trajectory_result(messages.TrajectoryExecutionResult(RID, "aborted", "x", NAMES, final, 1.0))
+    with pytest.raises(ProtocolError, match="final_position contains NaN or infinite values"):
+        messages.encode_pick_place_result(messages.PickPlaceResult(RID, "aborted", "x", 2, True, NAMES, final, 1.0, 2.0))
+
+
+def test_a_result_whose_position_could_not_be_measured_carries_null_never_for_a_success():
+    unmeasured = messages.TrajectoryExecutionResult(RID, "aborted", "the arm's final position could not be measured",
+                                                    NAMES, None, 1.0)
+    assert messages.decode_trajectory_result(messages.encode_trajectory_result(unmeasured)) == unmeasured
+    back = messages.decode_pick_place_result(messages.encode_pick_place_result(
+        messages.PickPlaceResult(RID, "stopped", "stop requested", 2, True, NAMES, None, 1.0, 2.0)))
+    assert back.final_position is None and back.segment == 2
+    data = messages.encode_trajectory_result(messages.TrajectoryExecutionResult(RID, "succeeded", None, NAMES, HOME, 1.0))
+    assert ("trajectory_result.final_position is null, but a succeeded command says where the arm ended"
+            in refused(with_header(data, final_position=None)))
+    assert "pick_place_result.final_position is null, but a succeeded" in refused(
+        with_header(valid_messages()["pick_place_result"], outcome="succeeded", error=None, segment=3,
+                    closed_on_object=True, final_position=None))
+
+
 def test_heartbeat_round_trip():
     for heartbeat in (messages.Heartbeat("c", 0, 0.0), messages.Heartbeat("lab_pc-2", messages.MAX_SEQ, 1712345678.1)):
         assert messages.decode_heartbeat(messages.encode_heartbeat(heartbeat)) == heartbeat
