@@ -16,6 +16,7 @@ alone: the machine has 2 cores.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shutil
@@ -108,10 +109,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", metavar="TEXT", help="only the faults whose name holds TEXT (no docs written)")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results" / "fault_suite.json",
                         help="the results JSON (default: docs/results/fault_suite.json)")
+    parser.add_argument("--realtime-factor", type=float, help="the simulation's pace instead of the settings' "
+                        "(1 in the full settings, 0 in the short ones)")
     parser.add_argument("--keep", type=Path, help="keep the logs and evaluations in this folder (default: removed)")
     parser.add_argument("--no-docs", action="store_true", help="do not write docs/hardware.md")
     args = parser.parse_args(argv)
     settings = short_settings() if args.short else full_settings()
+    if args.realtime_factor is not None:
+        settings = dataclasses.replace(settings, realtime_factor=args.realtime_factor)
     folder = Path(args.keep or tempfile.mkdtemp(prefix="fault-suite-"))
     folder.mkdir(parents=True, exist_ok=True)
     say(f"logs in {folder}")
@@ -120,7 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if args.keep is None:
             shutil.rmtree(folder, ignore_errors=True)
-    command = "python bench/fault_suite.py" + (" --short" if args.short else "")
+    command = "python bench/fault_suite.py" + (" --short" if args.short else "") + (
+        f" --realtime-factor {args.realtime_factor:g}" if args.realtime_factor is not None else "")
     write_json_atomic(args.out, {"command": command, "machine": machine(), "settings": {
         "task": settings.task, "mode": settings.mode, "sample": settings.sample,
         "realtime_factor": settings.realtime_factor}, "faults": verdicts})

@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.faults.chain import RosChain, lfp_command  # noqa: E402
 from bench.faults.inject import land  # noqa: E402
-from bench.faults.judge import read_evaluation  # noqa: E402
+from bench.faults.judge import handed_back, read_evaluation  # noqa: E402
 from bench.faults.logged_process import LoggedProcess  # noqa: E402
 from bench.faults.process_stats import process_stats  # noqa: E402
 from bench.faults.resources import summarise_samples  # noqa: E402
@@ -67,7 +67,7 @@ def _judge_evaluation(out: Path, task: str, mode: str, finished: bool) -> dict:
     return {"task": task, "mode": mode, "finished": finished, "starts": len(starts), "scored": len(lines),
             "lost": [s for s in expected if counts[tuple(s)] == 0], "twice": [list(s) for s, n in counts.items() if n > 1],
             "failed": sum(1 for line in lines if line.get("error")),
-            "handed_back": sum(int(line.get("handed_back", 0)) for line in lines)}
+            "handed_back": sum(handed_back(line) for line in lines)}
 
 
 class Sampler:

@@ -28,13 +28,13 @@ def summarise_samples(samples: list[dict], warm_s: float = 60.0) -> dict:
         warm = [s for s in life if s["t"] - start >= warm_s] or life
         t = np.array([s["t"] for s in warm]) - start
         rss = np.array([s["rss_mb"] for s in warm])
-        slope = float(np.polyfit(t / 3600.0, rss, 1)[0]) if len(warm) >= 3 and t.ptp() > 0 else None
+        slope = float(np.polyfit(t / 3600.0, rss, 1)[0]) if len(warm) >= 3 and np.ptp(t) > 0 else None
         figures[role] = {
             "lives": sum(1 for r, _ in lives if r == role), "seconds": round(life[-1]["t"] - start, 1),
             "samples": len(life),
             **{name: {"warm": warm[0][name], "last": warm[-1][name], "max": max(s[name] for s in warm)}
                for name in ("threads", "open_fds", "children")},
-            "rss_mb": {"warm": round(rss[0], 1), "last": round(rss[-1], 1), "max_minus_min": round(float(rss.ptp()), 1),
+            "rss_mb": {"warm": round(rss[0], 1), "last": round(rss[-1], 1), "max_minus_min": round(float(np.ptp(rss)), 1),
                        "slope_mb_per_hour": None if slope is None else round(slope, 1)},
         }
     return figures

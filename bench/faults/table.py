@@ -13,20 +13,23 @@ def _cell(text: str) -> str:
 
 def render(verdicts: list[dict], command: str, machine: str) -> str:
     """The section's body: how it was measured, the table, and the goals met or not."""
-    rows = ["| fault | chain | landed in carry | recorded | went on | recovery s | starts lost / twice |",
-            "|---|---|---|---|---|---|---|"]
+    rows = ["| fault | chain | landed in carry | recorded | went on | recovery s | to success s | starts lost / twice |",
+            "|---|---|---|---|---|---|---|---|"]
     for v in verdicts:
         landed = {True: "yes", False: "no", None: "no carry"}[v["landed"]["in_carry"]]
         recovery = "—" if v["recovery_s"] is None else f"{v['recovery_s']:.2f}"
+        success = "—" if v["succeeded_s"] is None else f"{v['succeeded_s']:.2f}"
         went_on = "yes" if v["went_on"] else ("hung" if v["hung"] else f"no (exit {v['client_exit']})")
         rows.append(f"| {_cell(v['fault']['name'])} | {v['fault']['chain']} | {landed} | {_cell(v['recorded'])} | "
-                    f"{went_on} | {recovery} | {len(v['lost'])} / {len(v['twice'])} |")
+                    f"{went_on} | {recovery} | {success} | {len(v['lost'])} / {len(v['twice'])} |")
     passed = sum(v["passed"] for v in verdicts)
     return "\n".join([
         f"Measured with `{command}` on {machine}. Each fault lands while the arm carries the puck (see "
         "bench/faults/inject.py for how it is timed) during an `lfp evaluate` through the chain; *recovery s* is "
-        "from the fault's end (topic restored, process up again, link restored) to the bridge's next command that "
-        "succeeded; *recorded* is what the evaluation's JSON lines say.", "",
+        "from the fault's end (topic restored, process up again, link restored) to the start of the bridge's next "
+        "command that succeeded (0: one in flight through the fault succeeded), *to success s* to that command's "
+        "success (it includes the command's own length, ~1.9 s for a pick-and-place at real time); *recorded* is "
+        "what the evaluation's JSON lines say (a start *handed back* ran again from scratch and was scored once).", "",
         *rows, "",
         f"Goals (every fault ends in a run that went on with at most one failed start, with its reason; no start "
         f"lost or scored twice; recovery within 2 s): {passed} of {len(verdicts)} faults meet them."])
