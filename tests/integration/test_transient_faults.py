@@ -194,7 +194,7 @@ def test_a_result_that_cannot_be_measured_says_so_and_never_carries_nan(healthy)
     faulty, bridge, client, everything = healthy
     started = time.monotonic()
     faulty.stale_states_during_next("follow", after_s=0.6, for_s=FINAL_STATE_WAIT_S + 2.5)
-    with pytest.raises(DriverError):
+    with pytest.raises(StaleFrameError):  # a robot fault (an evaluation hands the start back), not the motion's
         client.follow(smooth_move(client.arm_position(), client.arm_position() + [0.1, 0, 0, 0, 0, 0, 0], 1.0))
     deadline = time.monotonic() + 5.0
     while not everything.results_since(started) and time.monotonic() < deadline:
@@ -262,3 +262,77 @@ def test_a_bridge_that_restarts_is_found_again(healthy):
         restart.join()
     q = client.arm_position()  # and commands it at once (its heartbeats reach the new bridge meanwhile)
     assert client.follow(smooth_move(q, q + [0.05, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 0.5))
+
+
+# -- through the ROS chain -----------------------------------------------------------------------
+
+
+@pytest.fixture
+def ros_chain(tmp_path):
+    """rosmaster, the Baxter stand-in in real time and ``lfp bridge --backend baxter`` (as
+    tests/integration/test_baxter_chain.py starts them); yields the stand-in, the client and a watcher."""
+    from lfp_baxter.drivers.baxter_ros.processes import ros_environment, rosmaster, start_stand_in, stop_process
+    from lfp_baxter.drivers.zenoh_remote.bridge.process import start_bridge, stop_bridge
+
+    with rosmaster() as master, open(tmp_path / "stand_in.log", "w") as log:
+        stand_in = start_stand_in(master, "--realtime-factor", "1", log=log)
+        port, bridge = free_port(), None
+        try:
+            bridge = start_bridge(port, "rostransient", "--backend", "baxter", env=ros_environment(master))
+            client = ZenohHardware(ZenohLink(robot_id="rostransient", endpoint=f"tcp/127.0.0.1:{port}",
+                                             connect_timeout_s=30.0, transient_timeout_s=30.0))
+            client.open()
+            watcher, everything = watch(port, "rostransient")
+            try:
+                yield stand_in, client, everything
+            finally:
+                watcher.close()
+                client.close()
+        finally:
+            if bridge is not None:
+                stop_bridge(bridge)
+            stop_process(stand_in)
+
+
+@pytest.mark.slow
+def test_joint_states_dropped_mid_carry_through_ros_and_the_chain_recovers_by_itself(ros_chain):
+    from lfp_baxter.drivers.baxter_ros.processes import tell
+
+    stand_in, client, everything = ros_chain
+    seconds, dropped_for = 1.5, 3.0
+    dropped = {}
+
+    def robot_side():
+        """Once the pick_place executes: its carry begins after segment 1 and the gripper's close."""
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and not any(s.state == "executing" for _, s in everything.statuses_since(started)):
+            time.sleep(0.01)
+        time.sleep(seconds + 1.0)  # into the carry
+        tell(stand_in, "drop:joint_states")
+        dropped["at"] = time.monotonic()
+        time.sleep(dropped_for)
+        tell(stand_in, "restore:joint_states")
+        dropped["back"] = time.monotonic()
+
+    helper = threading.Thread(target=robot_side, daemon=True)
+    started = time.monotonic()
+    helper.start()
+    with pytest.raises(DriverError) as failure:  # no state mid-carry: this pick_place fails, saying why
+        client.pick_place(pick_place_from(client.arm_position(), seconds))
+    figure("ROS chain: the client's error", f"{type(failure.value).__name__}: {failure.value}")
+    client.recover()  # no restart, nobody at the robot
+    recovered = time.monotonic()
+    helper.join(timeout=10)
+    assert "back" in dropped
+    results = everything.results_since(started)
+    assert len(results) == 1 and no_nan(results[0]) and results[0].outcome != "succeeded", results
+    figure("ROS chain: the pick_place's result", f"{results[0].outcome}: {results[0].error}")
+    assert not everything.malformed
+    faults = [s for _, s in everything.statuses_since(started) if s.state == "fault"]
+    assert faults and all(s.fault_kind == "transient" for s in faults), faults
+    back = _back_after(everything, dropped["back"])
+    assert back is not None and back[0] - dropped["back"] <= BACK_WITHIN_S, back
+    figure("ROS chain: status out of fault after restore:joint_states (s)", f"{back[0] - dropped['back']:.2f}")
+    figure("ROS chain: recover() returned after restore:joint_states (s)", f"{recovered - dropped['back']:.2f}")
+    q = client.arm_position()
+    assert client.follow(smooth_move(q, q + [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 1.0))

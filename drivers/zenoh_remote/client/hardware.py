@@ -38,7 +38,7 @@ from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointT
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport
 from lfp_baxter.drivers.zenoh_remote.client.frames import FramesSeen
-from lfp_baxter.drivers.zenoh_remote.client.recovery import await_no_fault
+from lfp_baxter.drivers.zenoh_remote.client.recovery import await_no_fault, recent_fault
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
@@ -56,12 +56,16 @@ HEARTBEAT_ROUTE_S = 2.0
 log = logging.getLogger(__name__)
 
 
-def _motion_failure(message: str, reason: str | None) -> DriverError:
+def _motion_failure(message: str, reason: str | None, state_missing: bool = False) -> DriverError:
     """A command that did not succeed: a ``MotionError``, but for a bridge that stopped it because
     this client's heartbeats stopped coming (the link, or this machine, stalled), which is the
-    link's fault, not the motion's: ``ConnectionLostError``."""
+    link's fault, not the motion's: ``ConnectionLostError``; and for one that ended while the
+    robot's state was missing (``state_missing``: its result could not say where the arm ended,
+    or the bridge reports a fault that passes by itself), the robot's: ``StaleFrameError``."""
     if (reason or "").startswith(("client heartbeat lost", "heartbeat lost")):
         return ConnectionLostError(f"{message} (the bridge's watchdog: the link to it stalled)")
+    if state_missing:
+        return StaleFrameError(f"{message} (the robot's state was missing: a fault that passes by itself)")
     return MotionError(message)
 
 
@@ -274,7 +278,8 @@ class ZenohHardware(Hardware):
         if result.outcome == "stopped" and keep_going is not None:
             return False
         if result.outcome != "succeeded":
-            raise _motion_failure(f"trajectory {request_id} {result.outcome}: {result.error}", result.error)
+            raise _motion_failure(f"trajectory {request_id} {result.outcome}: {result.error}", result.error,
+                                  self._state_was_missing(result))
         return True  # where the arm ended: the result's final position (joint_state)
 
     def pick_place(self, motion: PickPlaceMotion, keep_going: KeepGoing | None = None) -> PickPlaceReport:
@@ -298,7 +303,8 @@ class ZenohHardware(Hardware):
             return PickPlaceReport(False, result.segment, result.closed_on_object, result.duration)
         if result.outcome != "succeeded":
             raise _motion_failure(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
-                                  f"({wire.SEGMENTS[result.segment - 1]}): {result.error}", result.error)
+                                  f"({wire.SEGMENTS[result.segment - 1]}): {result.error}", result.error,
+                                  self._state_was_missing(result))
         return PickPlaceReport(True, 3, result.closed_on_object, result.duration)
 
     def _command(self, kind: str, request_id: str, payload: bytes, decode_answer, duration: float,
@@ -347,14 +353,19 @@ class ZenohHardware(Hardware):
         self._arm_after_command = None
         return result
 
+    def _state_was_missing(self, result) -> bool:
+        """Did ``result`` end while the robot's state was missing (see ``_motion_failure``)?"""
+        fault = recent_fault(self._open_bridge())
+        return result.final_position is None or (fault is not None and fault.transient_fault)
+
     def _why_no_states(self) -> str:
-        """What a bridge that sends no joint states says of it: a recent status of a robot in
-        fault (a state it cannot read), or nothing (a bridge that hangs, its token up)."""
-        latest = self._open_bridge().latest_status()
-        if latest is not None and latest.message.state == "fault" and time.monotonic() - latest.at <= 1.0:
-            kind = "it passes by itself" if latest.message.transient_fault else "it needs the operator"
-            return f": the bridge reports a fault ({kind}): {latest.message.detail}"
-        return ", its liveliness token still up (a bridge that hangs)"
+        """What a bridge that sends no joint states says of it: a fault (a state it cannot read),
+        or nothing (a bridge that hangs, its token up)."""
+        fault = recent_fault(self._open_bridge())
+        if fault is None:
+            return ", its liveliness token still up (a bridge that hangs)"
+        kind = "it passes by itself" if fault.transient_fault else "it needs the operator"
+        return f": the bridge reports a fault ({kind}): {fault.detail}"
 
     def gripper(self, command: GripperCommand) -> bool:
         """Move the fingers; the bridge's reply does not say whether they hold something (False)."""

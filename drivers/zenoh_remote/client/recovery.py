@@ -1,4 +1,5 @@
-"""Waiting, on the client, for a robot to leave fault (docs/zenoh_protocol.md §7): ``await_no_fault``.
+"""The robot's fault as the client sees it (docs/zenoh_protocol.md §7): ``recent_fault``, and
+waiting for the robot to leave fault, ``await_no_fault``.
 
 The bridge's status says whether its fault passes by itself ("transient": a topic that dropped, a
 stale state, a result not yet published) or needs a person ("operator": an e-stop, a disabled
@@ -19,12 +20,20 @@ from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
 
-__all__ = ["PROGRESS_PERIOD_S", "STATUS_MAX_AGE_S", "await_no_fault"]
+__all__ = ["PROGRESS_PERIOD_S", "STATUS_MAX_AGE_S", "await_no_fault", "recent_fault"]
 
 log = logging.getLogger(__name__)
 
 PROGRESS_PERIOD_S = 3.0  # how often a wait says what it waits for
 STATUS_MAX_AGE_S = 3.0  # a bridge publishes its status at least once a second (§7): older, it has gone quiet
+
+
+def recent_fault(bridge: BridgeLink, within_s: float = 1.0) -> wire.Status | None:
+    """The bridge's status if it arrived within ``within_s`` and says fault, else None."""
+    latest = bridge.latest_status()
+    if latest is None or latest.message.state != "fault" or time.monotonic() - latest.at > within_s:
+        return None
+    return latest.message
 
 
 def _status_now(bridge: BridgeLink, link: ZenohLink, after: float | None = None) -> wire.Status:
