@@ -12,15 +12,14 @@ Every ``Hardware`` method maps to Baxter's own topics (``lfp_baxter.drivers.baxt
   echoes that number and is no longer ``moving``; ``gripping`` is whether it holds something;
 * ``stop`` — cancel the goal and send one ``JointCommand`` in ``POSITION_MODE`` at the measured
   position (the robot holds there once commands stop coming);
-* ``fault`` — ``/robot/state`` (disabled, e-stop, error), a dead trajectory action, stale states;
+* ``fault`` — ``/robot/state`` (disabled, e-stop, error); stale joint states, a silent topic;
 * ``recover`` — waits for the operator to release the e-stop and enable the robot (the bridge
   never enables a robot itself), then opens the gripper and moves the arm slowly to the rest
   position the driver asks for.
 
-A real Baxter has no ``reset_puck`` nor ``empty_scene`` (the driver carries the puck, an
-operator clears the table), so this hardware offers neither. The simulation's stand-in does, on
-topics of its own: ``lfp_baxter.drivers.baxter_ros.stand_in.extras`` adds them to this class.
-Messages become the stack's types in ``lfp_baxter.drivers.baxter_ros.conversions``.
+A real Baxter has no ``reset_puck`` nor ``empty_scene``: the stand-in's extras add them
+(``stand_in.extras``). Messages become the stack's types in ``conversions``; a restarted
+rosmaster learns this node again through ``master_watch``.
 """
 
 from __future__ import annotations
@@ -39,7 +38,9 @@ from lfp_baxter.core.types import GripperCommand, JointState, JointTrajectory
 from lfp_baxter.drivers.baxter_ros.conversions import image_to_rgb, trajectory_goal
 from lfp_baxter.drivers.baxter_ros.master_watch import MasterWatch
 from lfp_baxter.drivers.baxter_ros.messages import baxter_core_msgs, control_msgs
+from lfp_baxter.drivers.baxter_ros.rest_move import move_to_rest
 from lfp_baxter.drivers.baxter_ros.ros_python import import_ros, init_node
+from lfp_baxter.drivers.baxter_ros.silence import TopicSilence
 from lfp_baxter.drivers.baxter_ros.topics import BaxterTopics
 from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
 from lfp_baxter.drivers.hardware import CameraFrame, Fault, Hardware, check_positive
@@ -59,15 +60,20 @@ class BaxterRosConfig:
     node_name: str = "lfp_baxter_bridge"
     connect_timeout_s: float = 30.0  # for the first joint state, camera frame and the action server
     state_timeout_s: float = 0.5  # a joint state older than this: the robot is not talking
-    frame_timeout_s: float = 1.0  # how long to wait for a frame taken after the last motion
+    # How long to wait for a frame taken after the last motion: under the client's 1 s query
+    # timeout, so that a stopped camera is the bridge's StaleFrameError, not the client's timeout.
+    frame_timeout_s: float = 0.6
     frame_max_age_s: float = 0.5  # an older frame is not the camera's latest: the camera stopped
+    # A topic silent this long is a fault that passes by itself (robot state, gripper state, camera).
+    topic_timeout_s: float = 1.0
     gripper_timeout_s: float = 3.0
     recover_timeout_s: float = 120.0  # how long recover() waits for the operator
     goal_margin_s: float = 2.0  # a goal that has not ended this long after its duration failed
     recovery_speed: float = 0.2  # recover()'s move to rest, as a share of the velocity limits
 
     def __post_init__(self) -> None:
-        for name in ("connect_timeout_s", "state_timeout_s", "frame_timeout_s", "frame_max_age_s", "gripper_timeout_s",
+        for name in ("connect_timeout_s", "state_timeout_s", "frame_timeout_s", "frame_max_age_s", "topic_timeout_s",
+                     "gripper_timeout_s",
                      "recover_timeout_s", "goal_margin_s", "recovery_speed"):
             check_positive(name, getattr(self, name))
 
@@ -84,6 +90,7 @@ class BaxterRosHardware(Hardware):
         self._urdf = baxter.viewer_urdf_path
         self._states: deque[JointState] = deque(maxlen=200)  # 2 s at 100 Hz: for pairing frames
         self._image = None  # (stamp, msg)
+        self._silence = TopicSilence(self.config.topic_timeout_s)
         self._robot_state = None
         self._gripper_state = None
         self._changed = threading.Condition()
@@ -118,6 +125,7 @@ class BaxterRosHardware(Hardware):
         # ROS's Python packages exist only where the ros extra is; this module is imported without
         # them (the bridge's install imports it before it talks to any robot).
         import actionlib
+        from actionlib_msgs.msg import GoalStatusArray
         from sensor_msgs.msg import Image, JointState as RosJointState
 
         m, c, t = baxter_core_msgs(), control_msgs(), self.config.topics
@@ -131,13 +139,16 @@ class BaxterRosHardware(Hardware):
         except rospy.exceptions.ROSException as error:
             if "already" not in str(error):
                 raise DriverError(f"cannot start the ROS node: {error}") from None
+        def watched(topic, message_type, attribute, **options):  # the latest kept, its silence watched
+            return rospy.Subscriber(topic, message_type, self._keep_latest(attribute, topic), **options)
+
         self._subscribers = [
             rospy.Subscriber(t.joint_states, RosJointState, self._on_joint_state, queue_size=20, tcp_nodelay=True),
-            rospy.Subscriber(t.camera, Image, self._keep_latest("_image"), queue_size=1, buff_size=2 ** 24,
-                             tcp_nodelay=True),
-            rospy.Subscriber(t.robot_state, m.AssemblyState, self._keep_latest("_robot_state"), queue_size=2),
-            rospy.Subscriber(t.gripper_state, m.EndEffectorState, self._keep_latest("_gripper_state"), queue_size=10,
-                             tcp_nodelay=True),
+            watched(t.camera, Image, "_image", queue_size=1, buff_size=2 ** 24, tcp_nodelay=True),
+            watched(t.robot_state, m.AssemblyState, "_robot_state", queue_size=2),
+            watched(t.gripper_state, m.EndEffectorState, "_gripper_state", queue_size=10, tcp_nodelay=True),
+            # The action server's status (5 Hz from actionlib): silent, the server is gone or hangs.
+            watched(t.trajectory_action + "/status", GoalStatusArray, "_action_status", queue_size=2),
             # The action's results again, for their stamps: when the robot ended the motion, on its clock.
             rospy.Subscriber(t.trajectory_action + "/result", c.FollowJointTrajectoryActionResult, self._on_result,
                              queue_size=10, tcp_nodelay=True),
@@ -185,9 +196,12 @@ class BaxterRosHardware(Hardware):
             self._states.append(state)
             self._changed.notify_all()
 
-    def _keep_latest(self, attribute: str):
-        """A callback that keeps the latest message in ``attribute`` and wakes whoever waits."""
+    def _keep_latest(self, attribute: str, topic: str | None = None):
+        """A callback that keeps the latest message in ``attribute`` and wakes whoever waits (and
+        notes that ``topic`` spoke)."""
         def keep(msg) -> None:
+            if topic is not None:
+                self._silence.heard(topic)
             with self._changed:
                 setattr(self, attribute, msg)
                 self._changed.notify_all()
@@ -277,6 +291,9 @@ class BaxterRosHardware(Hardware):
                                   "robot, then reset and enable it (rosrun baxter_tools enable_robot.py -r, then -e)")
         if not state.enabled:
             return Fault.operator("the robot is disabled (enable it: rosrun baxter_tools enable_robot.py -e)")
+        quiet = self._silence.first_silent()
+        if quiet is not None:
+            return Fault.transient(quiet)
         try:
             self.joint_state()
         except DriverError as error:
@@ -378,14 +395,6 @@ class BaxterRosHardware(Hardware):
                        lambda: f"the robot is still in fault ({self.fault()})")
         self.gripper(GripperCommand(1.0))
         if rest_position is not None:
-            here = self.arm_position()
-            target = np.clip(np.asarray(rest_position, dtype=float), self._limits.lower, self._limits.upper)
-            duration = max(0.5, float(np.max(np.abs(target - here) / (self.config.recovery_speed * self._limits.velocity))))
-            times = np.linspace(0.0, duration, 50)
-            s = 0.5 - 0.5 * np.cos(np.pi * times / duration)  # smooth: at rest at both ends
-            ds = 0.5 * np.pi / duration * np.sin(np.pi * times / duration)
-            dds = 0.5 * (np.pi / duration) ** 2 * np.cos(np.pi * times / duration)
-            delta = target - here
-            if not self.follow(JointTrajectory(self._joints, times, here + np.outer(s, delta), np.outer(ds, delta),
-                                               np.outer(dds, delta))):
+            move = move_to_rest(self._joints, self.arm_position(), rest_position, self._limits, self.config.recovery_speed)
+            if not self.follow(move):
                 raise DriverError("recover: the move to rest was stopped")

@@ -101,6 +101,9 @@ class BaxterStandIn:
         self._action = actionlib.SimpleActionServer(t.trajectory_action, self._control.FollowJointTrajectoryAction,
                                                     execute_cb=self._execute_goal, auto_start=False)
         self._action.start()
+        # A stalled server (drop:trajectory_action) says nothing: actionlib's 5 Hz status stops too.
+        status, publish_status = self._action.action_server.status_pub, self._action.action_server.status_pub.publish
+        status.publish = lambda msg: None if "trajectory_action" in self.state.dropped else publish_status(msg)
         for name, loop in (("joint-states", self._joint_state_loop), ("camera", self._camera_loop),
                            ("robot-state", self._robot_state_loop), ("position-mode", self._position_loop)):
             thread = threading.Thread(target=loop, name=f"stand-in-{name}", daemon=True)
