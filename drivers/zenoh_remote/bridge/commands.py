@@ -15,6 +15,7 @@ import numpy as np
 
 from lfp_baxter.core.errors import DriverError
 from lfp_baxter.drivers.zenoh_remote.bridge.execution import Execution, result_message, run_on
+from lfp_baxter.drivers.zenoh_remote.bridge.faults import why_unread
 from lfp_baxter.drivers.zenoh_remote.bridge.replies import failed, quietly, request_id_of
 from lfp_baxter.drivers.zenoh_remote.wire import messages
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused, ProtocolError
@@ -204,7 +205,7 @@ class CommandHandling:
                     return position, None
                 why = "the measured position is not finite"
             except Exception as error:  # whatever stops a state being read: it is not measured
-                why = str(error) if isinstance(error, DriverError) and str(error) else f"{type(error).__name__}: {error}"
+                why = why_unread(error)
             if time.monotonic() >= deadline or self._closing:
                 return None, why
             time.sleep(0.02)

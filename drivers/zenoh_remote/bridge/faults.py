@@ -18,13 +18,23 @@ import threading
 import time
 from collections.abc import Callable
 
+from lfp_baxter.core.errors import DriverError
 from lfp_baxter.drivers.hardware import Fault, as_fault
+from lfp_baxter.drivers.zenoh_remote.wire.errors import ProtocolError
 
-__all__ = ["RESULT_RETRY_S", "BridgeFaults"]
+__all__ = ["RESULT_RETRY_S", "BridgeFaults", "why_unread"]
 
 log = logging.getLogger(__name__)
 
 RESULT_RETRY_S = 5.0  # the client waits a command's duration plus 5 s for its result (ZenohLink.result_margin_s)
+
+
+def why_unread(error: Exception) -> str:
+    """Why a state could not be read, for a fault's text: a driver's own words (a DriverError, a
+    ProtocolError), or any other exception's class and words (a hardware's bug)."""
+    if isinstance(error, (DriverError, ProtocolError)) and str(error):
+        return str(error)
+    return f"{type(error).__name__}: {error}"
 
 
 class BridgeFaults:

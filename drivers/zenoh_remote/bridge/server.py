@@ -47,16 +47,14 @@ from typing import TYPE_CHECKING
 
 import zenoh
 
-from lfp_baxter.core.errors import DriverError
 from lfp_baxter.drivers.hardware import Fault, Hardware
 from lfp_baxter.drivers.zenoh_remote.bridge.commands import CommandHandling
 from lfp_baxter.drivers.zenoh_remote.bridge.device_queries import DeviceQueries
 from lfp_baxter.drivers.zenoh_remote.bridge.execution import Execution
-from lfp_baxter.drivers.zenoh_remote.bridge.faults import BridgeFaults
+from lfp_baxter.drivers.zenoh_remote.bridge.faults import BridgeFaults, why_unread
 from lfp_baxter.drivers.zenoh_remote.bridge.heartbeats import HeartbeatWatch
 from lfp_baxter.drivers.zenoh_remote.bridge.replies import answering, quietly
 from lfp_baxter.drivers.zenoh_remote.wire import framing, messages
-from lfp_baxter.drivers.zenoh_remote.wire.errors import ProtocolError
 from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, zenoh_config
 
 if TYPE_CHECKING:
@@ -252,6 +250,12 @@ class Bridge(CommandHandling, DeviceQueries):
         """idle, executing, holding or fault (what ``status`` publishes)."""
         return self._status()[0]
 
+    @property
+    def fault(self) -> Fault | None:
+        """The fault the status reports now, with its kind (``Fault.kind``), or None."""
+        with self._lock:
+            return self._fault_reason()
+
     def _clock(self) -> float:
         return self.hardware.clock()
 
@@ -292,8 +296,7 @@ class Bridge(CommandHandling, DeviceQueries):
         try:
             payload = messages.encode_joint_state(self.hardware.joint_state())
         except Exception as error:  # a DriverError, a ProtocolError (not finite), a hardware's own bug
-            self._faults.state_read(str(error) if isinstance(error, (DriverError, ProtocolError)) and str(error)
-                                    else f"{type(error).__name__}: {error}")
+            self._faults.state_read(why_unread(error))
             return
         self.publish(self.keys.joint_states, payload)
         self._faults.state_read(None)

@@ -91,6 +91,9 @@ def judge_stop(kit: Kit, request_id: str, trajectory: JointTrajectory, accepted:
         raise Failed(f"the arm still reports {velocities[-1]:.3f} rad/s", None)
     still_from = times[moving[-1] + 1] if len(moving) else times[0]
     measured = max(arrived, still_from) - reference
+    if result.final_position is None:  # allowed by the protocol, but a robot standing still is measurable
+        raise Failed(f"result's final_position is null: the bridge could not measure where the arm stopped "
+                     f"({result.error})", None)
     final = np.asarray(result.final_position, dtype=float)
     left = float(np.abs(trajectory.positions[-1, j] - positions[-1, j]))
     detail = (f"result 'stopped' {(arrived - reference) * 1000:+.0f} ms, arm still (within "
