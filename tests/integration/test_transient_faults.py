@@ -284,7 +284,7 @@ def ros_chain(tmp_path):
             client.open()
             watcher, everything = watch(port, "rostransient")
             try:
-                yield stand_in, client, everything
+                yield stand_in, client, everything, watcher, f"zenoh://127.0.0.1:{port}/rostransient"
             finally:
                 watcher.close()
                 client.close()
@@ -298,7 +298,7 @@ def ros_chain(tmp_path):
 def test_joint_states_dropped_mid_carry_through_ros_and_the_chain_recovers_by_itself(ros_chain):
     from lfp_baxter.drivers.baxter_ros.processes import tell
 
-    stand_in, client, everything = ros_chain
+    stand_in, client, everything, _, _ = ros_chain
     seconds, dropped_for = 1.5, 3.0
     dropped = {}
 
@@ -336,3 +336,86 @@ def test_joint_states_dropped_mid_carry_through_ros_and_the_chain_recovers_by_it
     figure("ROS chain: recover() returned after restore:joint_states (s)", f"{recovered - dropped['back']:.2f}")
     q = client.arm_position()
     assert client.follow(smooth_move(q, q + [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 1.0))
+
+
+class CarryWatch(LinkListener):
+    """Calls ``then`` (once, on its own thread) when a carry begins: within one execution, the arm
+    moved, came to rest (the grasp: the gripper closes) and moves again."""
+
+    def __init__(self, then) -> None:
+        self.then, self.fired, self._phase, self._rest_since = then, False, 0, None
+        self._executing = False
+
+    def on_status(self, arrived) -> None:
+        executing = arrived.message.state == "executing"
+        if executing != self._executing:
+            self._executing, self._phase = executing, 0
+
+    def on_joint_state(self, arrived) -> None:
+        if self.fired or not self._executing:
+            return
+        state = arrived.message
+        velocity = state.velocity[[state.names.index(name) for name in ARM_NAMES]]
+        moving = float(np.abs(velocity).max()) > 0.05
+        if self._phase == 0 and moving:
+            self._phase = 1
+        elif self._phase == 1 and not moving:
+            self._phase, self._rest_since = 2, arrived.at
+        elif self._phase == 2 and moving:
+            if arrived.at - self._rest_since >= 0.2:  # the gripper's close, not a slow turn
+                self.fired = True
+                threading.Thread(target=self.then, daemon=True).start()
+            else:
+                self._phase = 1
+
+
+@pytest.mark.slow
+def test_an_evaluation_through_ros_runs_every_start_though_joint_states_drop_mid_carry(ros_chain):
+    """What the independent check saw, end to end: joint states gone for 3 s in a carry; the
+    evaluation goes on through every start, nobody restarting anything."""
+    from pathlib import Path
+
+    import torch
+
+    from lfp_baxter.drivers.baxter_ros.processes import tell
+    from lfp_baxter.drivers.registry import open_driver
+    from lfp_baxter.lfp.evaluation.evaluate import evaluate
+    from lfp_baxter.lfp.policy.config import PolicyConfig
+    from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy
+    from lfp_baxter.lfp.tasks.catalogue import get_task
+
+    stand_in, _, everything, watcher, url = ros_chain
+    task = get_task("pushpull")
+    starts = task.starts[:2]
+    policy = CheckpointPolicy(Path(__file__).resolve().parents[2] / "docs" / "results" / "models", "single",
+                              PolicyConfig(recovery="none"))
+    dropped = {}
+
+    def drop_for_3_s():
+        time.sleep(0.3)
+        tell(stand_in, "drop:joint_states")
+        dropped["at"] = time.monotonic()
+        time.sleep(3.0)
+        tell(stand_in, "restore:joint_states")
+        dropped["back"] = time.monotonic()
+
+    carry = CarryWatch(drop_for_3_s)
+    watcher.add_listener(carry)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with open_driver(url) as driver:
+            results = evaluate(driver, policy(driver, task), task, starts, 50, progress=False)
+        watcher.remove_listener(carry)
+        with open_driver("sim") as driver:
+            direct = evaluate(driver, policy(driver, task), task, starts[1:], 50, progress=False)
+    finally:
+        torch.set_num_threads(threads)
+    assert "back" in dropped, "no carry seen"
+    assert len(results) == len(starts), results  # every start run: the robot side recovered by itself
+    first = results[0]  # failed as a robot fault, or handed back and run again (lfp.evaluation.evaluate)
+    assert first.error is None or first.error.startswith("StaleFrameError"), first.error
+    assert results[1].error is None and (results[1].success, results[1].visited) == (direct[0].success,
+                                                                                       direct[0].visited)
+    faults = [s for at, s in list(everything.statuses) if s.state == "fault" and at >= dropped["at"]]
+    assert faults and all(s.fault_kind == "transient" for s in faults), faults
