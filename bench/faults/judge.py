@@ -45,8 +45,10 @@ class Verdict:
 
     @property
     def passed(self) -> bool:
+        # No command after the fault's end while nothing failed: the run never needed to recover.
+        unneeded = self.recovery_s is None and not self.failed and not self.handed_back
         return (not self.lost and not self.twice and not self.hung and len(self.failed) <= 1 and self.went_on
-                and self.recovery_s is not None and self.recovery_s <= RECOVERY_GOAL_S)
+                and (unneeded or self.recovery_s is not None and self.recovery_s <= RECOVERY_GOAL_S))
 
     def to_dict(self) -> dict:
         return {**asdict(self), "passed": self.passed}

@@ -82,7 +82,8 @@ def scenarios(chain: str) -> list[Fault]:
 
 
 def full_settings() -> Settings:
-    return Settings(tuple(scenarios("ros") + scenarios("sim")))
+    """Every fault, at a robot's pace, on 2 starts (the fault in the first; 14 steps after it)."""
+    return Settings(tuple(scenarios("ros") + scenarios("sim")), sample=2)
 
 
 def short_settings() -> Settings:

@@ -17,7 +17,8 @@ def render(verdicts: list[dict], command: str, machine: str) -> str:
             "|---|---|---|---|---|---|---|---|"]
     for v in verdicts:
         landed = {True: "yes", False: "no", None: "no carry"}[v["landed"]["in_carry"]]
-        recovery = "—" if v["recovery_s"] is None else f"{v['recovery_s']:.2f}"
+        recovery = ("— (none needed)" if not (v["failed"] or v["handed_back"]) else "—") if v["recovery_s"] is None \
+            else f"{v['recovery_s']:.2f}"
         success = "—" if v["succeeded_s"] is None else f"{v['succeeded_s']:.2f}"
         went_on = "yes" if v["went_on"] else ("hung" if v["hung"] else f"no (exit {v['client_exit']})")
         rows.append(f"| {_cell(v['fault']['name'])} | {v['fault']['chain']} | {landed} | {_cell(v['recorded'])} | "

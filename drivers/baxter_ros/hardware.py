@@ -100,7 +100,7 @@ class BaxterRosHardware(Hardware):
         self._sequence = 0
         self._goal_lock = threading.Lock()
         self._rospy = None
-        self._master_watch: MasterWatch | None = None
+        self._master_watch = MasterWatch()
 
     # -- what the robot is ---------------------------------------------------------------------
     @property
@@ -139,13 +139,14 @@ class BaxterRosHardware(Hardware):
         except rospy.exceptions.ROSException as error:
             if "already" not in str(error):
                 raise DriverError(f"cannot start the ROS node: {error}") from None
+
         def watched(topic, message_type, attribute, **options):  # the latest kept, its silence watched
             return rospy.Subscriber(topic, message_type, self._keep_latest(attribute, topic), **options)
 
         self._subscribers = [
             rospy.Subscriber(t.joint_states, RosJointState, self._on_joint_state, queue_size=20, tcp_nodelay=True),
             watched(t.camera, Image, "_image", queue_size=1, buff_size=2 ** 24, tcp_nodelay=True),
-            watched(t.robot_state, m.AssemblyState, "_robot_state", queue_size=2),
+            rospy.Subscriber(t.robot_state, m.AssemblyState, self._keep_latest("_robot_state"), queue_size=2),  # silence.py
             watched(t.gripper_state, m.EndEffectorState, "_gripper_state", queue_size=10, tcp_nodelay=True),
             # The action server's status (5 Hz from actionlib): silent, the server is gone or hangs.
             watched(t.trajectory_action + "/status", GoalStatusArray, "_action_status", queue_size=2),
@@ -157,7 +158,7 @@ class BaxterRosHardware(Hardware):
         self._gripper_command = rospy.Publisher(t.gripper_command, m.EndEffectorCommand, queue_size=2,
                                                 tcp_nodelay=True)
         self._action = actionlib.SimpleActionClient(t.trajectory_action, c.FollowJointTrajectoryAction)
-        self._master_watch = MasterWatch(rospy).start()  # a restarted rosmaster would not know this node
+        self._master_watch.start(rospy)  # a restarted rosmaster would not know this node
         deadline = time.monotonic() + self.config.connect_timeout_s
         if not self._action.wait_for_server(rospy.Duration(self.config.connect_timeout_s)):
             raise DriverTimeoutError(f"no trajectory action server at {t.trajectory_action} within "
@@ -179,8 +180,7 @@ class BaxterRosHardware(Hardware):
         rospy, self._rospy = self._rospy, None
         if rospy is None:
             return
-        if self._master_watch is not None:
-            self._master_watch.stop()
+        self._master_watch.stop()
         try:
             self._action.cancel_all_goals()
             for sub in self._subscribers:

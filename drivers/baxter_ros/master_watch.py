@@ -21,22 +21,26 @@ log = logging.getLogger("baxter_ros")
 
 
 class MasterWatch:
-    """``rospy``: the module, after ``init_node``. ``start`` runs the watch on a daemon thread."""
+    """``start(rospy)`` (the module, after ``init_node``) runs the watch on a daemon thread."""
 
-    def __init__(self, rospy, period_s: float = 0.5) -> None:
+    def __init__(self, period_s: float = 0.5) -> None:
         if not period_s > 0:
             raise ValueError(f"period_s must be > 0, got {period_s!r}")
-        self._rospy, self.period_s = rospy, period_s
+        self.period_s = period_s
+        self._rospy = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.registrations = 0  # times this node registered again with a restarted master
 
-    def start(self) -> MasterWatch:
+    def start(self, rospy) -> MasterWatch:
+        self._rospy = rospy
+        self._stop.clear()
         self._thread = threading.Thread(target=self._watch, name="ros-master-watch", daemon=True)
         self._thread.start()
         return self
 
     def stop(self) -> None:
+        """Stop watching (a no-op when not started)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)

@@ -1,9 +1,10 @@
 """Which of the robot's topics has gone silent: a fault that passes by itself once it speaks again.
 
-``BaxterRosHardware`` notes each message of the topics it watches this way (the robot state, the
-gripper's state, the camera, the trajectory action server's status); the joint states have
-their own, shorter bound (``state_timeout_s``). A topic never heard is not silent: ``open``
-waits for the first of each.
+``BaxterRosHardware`` notes each message of the topics it watches this way (the gripper's
+state, the camera, the trajectory action server's status); the joint states have their own,
+shorter bound (``state_timeout_s``); ``/robot/state`` is not watched (Baxter enforces its e-stop
+itself, and a bridge in fault would refuse every command until it spoke again). A topic never
+heard is not silent: ``open`` waits for the first of each.
 """
 
 from __future__ import annotations

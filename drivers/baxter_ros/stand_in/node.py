@@ -72,7 +72,7 @@ class BaxterStandIn:
         self._scene_changed = threading.Event()  # a command ended: the camera takes a frame at once
         self.carry_faults = CarryFaults(self.inject, hardware)
         self._rospy = None
-        self._master_watch: MasterWatch | None = None
+        self._master_watch = MasterWatch()
 
     # -- lifecycle -----------------------------------------------------------------------------
     def start(self, node_name: str = "baxter_stand_in") -> None:
@@ -110,7 +110,7 @@ class BaxterStandIn:
             thread.start()
             self._threads.append(thread)
         self._publish_robot_state()
-        self._master_watch = MasterWatch(rospy).start()  # a restarted rosmaster would not know this node
+        self._master_watch.start(rospy)  # a restarted rosmaster would not know this node
         log.info("Baxter stand-in up: %s (the simulation behind Baxter's topics)", rospy.get_name())
 
     def is_shutdown(self) -> bool:
@@ -123,8 +123,7 @@ class BaxterStandIn:
 
     def shutdown(self) -> None:
         self._stop.set()
-        if self._master_watch is not None:
-            self._master_watch.stop()
+        self._master_watch.stop()
         for thread in self._threads:
             thread.join(timeout=2.0)
         self._rospy.signal_shutdown("stand-in stopped")

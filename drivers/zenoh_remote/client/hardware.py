@@ -260,7 +260,9 @@ class ZenohHardware(Hardware):
         state = self.joint_state()
         answer = wire.decode_frame_answer(self.query(self.keys.camera, wire.encode_frame_request(),
                                                      self.link.query_timeout_s))
-        self._check_reply(answer, "camera frame")
+        if isinstance(answer, wire.Reply) and not answer.ok:
+            # A frame request has nothing to refuse: the camera failed (a robot fault, handed back).
+            raise StaleFrameError(f"the bridge has no camera frame: {answer.error}")
         age = self.clock() - answer.stamp
         if age > max_age:
             raise StaleFrameError(f"the camera frame is {age:.3f} s old (at most {max_age} s allowed)")

@@ -59,9 +59,12 @@ def test_a_command_in_flight_through_the_fault_that_succeeded_is_no_wait(tmp_pat
     assert verdict.recovery_s == 0.0 and verdict.succeeded_s < 0.4
 
 
-def test_no_command_after_the_fault_is_no_recovery(tmp_path):
+def test_no_command_after_the_fault_is_no_recovery_which_only_a_failure_needs(tmp_path):
     _evaluation(tmp_path / "ev", [[1, 0]], [{"start": [1, 0], "error": None}])
     bridge = _bridge(tmp_path)
     late = Landed(bridge.lines[-1][0] + 1, bridge.lines[-1][0] + 2, False)
+    verdict = judge(Fault("sim", "cut", "link", 0.5), late, tmp_path / "ev", "pushpull", "single", bridge, 0, False)
+    assert verdict.recovery_s is None and verdict.passed  # nothing failed: nothing to recover from
+    _evaluation(tmp_path / "ev", [[1, 0]], [{"start": [1, 0], "error": "StaleFrameError: old"}])
     verdict = judge(Fault("sim", "cut", "link", 0.5), late, tmp_path / "ev", "pushpull", "single", bridge, 0, False)
     assert verdict.recovery_s is None and not verdict.passed

@@ -25,7 +25,7 @@ LISTENER = textwrap.dedent("""
     rospy.init_node("watched_listener", disable_signals=True)
     rospy.Subscriber("/chatter", String, lambda m: print("heard", m.data, flush=True))
     pub = rospy.Publisher("/listener_alive", String, queue_size=1)
-    MasterWatch(rospy, period_s=0.2).start()
+    MasterWatch(period_s=0.2).start(rospy)
     print("ready", flush=True)
     sys.stdin.read()
 """)
@@ -74,4 +74,4 @@ def test_a_restarted_master_learns_the_node_again_and_a_late_publisher_reaches_i
 
 def test_the_period_must_be_positive():
     with pytest.raises(ValueError, match="period_s"):
-        MasterWatch(object(), period_s=0)
+        MasterWatch(period_s=0)
