@@ -90,12 +90,17 @@ def run_suite(settings: Settings, folder: Path, chains=("ros", "sim"), only: str
             continue
         say(f"starting the {name} chain")
         with CHAINS[name](folder / f"{name}-chain", settings.realtime_factor) as chain:
+            previous = None
             for fault in mine:
+                if previous is not None and not previous.went_on:
+                    say("  the last run stopped: the puck put back first")
+                    chain.reset_scene()
                 done += 1
                 say(f"[{done}/{len(faults)}] {name}: {fault.name}")
                 started = time.monotonic()
                 verdict = run_fault(fault, chain, settings, folder / f"{done:02d}-{name}-{fault.kind}-{fault.target}")
                 verdicts.append(verdict.to_dict())
+                previous = verdict
                 say(f"  {'ok' if verdict.passed else 'NOT MET'}: recorded {verdict.recorded}; went on "
                     f"{verdict.went_on}; recovery {verdict.recovery_s} s; lost {len(verdict.lost)}, twice "
                     f"{len(verdict.twice)} ({time.monotonic() - started:.0f} s)")

@@ -102,6 +102,7 @@ def soak(minutes: float, seed: int, every_s: float, realtime_factor: float, samp
     faults = scenarios("ros")
     drawn: list[dict] = []
     evaluations: list[dict] = []
+    stops: list[dict] = []  # evaluations that stopped and were run again
     state = {"client": None}
     chain = RosChain(folder / "chain", realtime_factor).start()
     sampler = Sampler(chain, lambda: state["client"], sample_every_s).start()
@@ -112,10 +113,18 @@ def soak(minutes: float, seed: int, every_s: float, realtime_factor: float, samp
     try:
         while time.monotonic() < end:
             client = state["client"]
-            if client is None or not client.alive:
-                if current is not None:  # the last one finished (or failed): judged, the next begins
-                    evaluations.append({**_judge_evaluation(*current, finished=True), "exit": client.proc.returncode})
-                    say(f"evaluation {current[1]} {current[2]}: {json.dumps(evaluations[-1])}")
+            if client is not None and not client.alive and client.proc.returncode != 0:
+                # It stopped (a robot that did not recover in time): the operator puts the puck
+                # back and runs it again, which resumes what it finished.
+                stops.append({"evaluation": f"{current[1]} {current[2]}", "exit": client.proc.returncode,
+                              "why": _last_error(client)})
+                say(f"  it stopped ({stops[-1]['why'][:200]}): the puck put back, the evaluation run again")
+                chain.reset_scene()
+                client.start()
+            elif client is None or not client.alive:
+                if current is not None:  # the last one finished: judged, the next begins
+                    evaluations.append(_judge_evaluation(*current, finished=True))
+                    say(f"evaluation {current[1]} {current[2]}: {_brief(evaluations[-1])}")
                 task, mode = next(plan)
                 out = folder / f"evaluation-{len(evaluations):02d}-{task}-{mode}"
                 current = (out, task, mode)
@@ -133,7 +142,8 @@ def soak(minutes: float, seed: int, every_s: float, realtime_factor: float, samp
         client = state["client"]
         if client is not None:
             client.stop()
-            evaluations.append({**_judge_evaluation(*current, finished=False), "exit": client.proc.returncode})
+            evaluations.append(_judge_evaluation(*current, finished=False))
+            say(f"evaluation {current[1]} {current[2]}, stopped at the end: {_brief(evaluations[-1])}")
     finally:
         sampler.stop()
         pids = [p.pid for p in [*chain.processes.values(), state["client"]] if p is not None and p.pid is not None]
@@ -141,10 +151,19 @@ def soak(minutes: float, seed: int, every_s: float, realtime_factor: float, samp
     time.sleep(1.0)
     left_behind = [pid for pid in pids if Path(f"/proc/{pid}").exists() and _not_zombie(pid)]
     return {"minutes": minutes, "seed": seed, "every_s": every_s, "realtime_factor": realtime_factor,
-            "faults": drawn, "evaluations": evaluations, "resources": summarise_samples(sampler.samples),
+            "faults": drawn, "evaluations": evaluations, "stops": stops, "resources": summarise_samples(sampler.samples),
             "left_behind": left_behind, "samples": sampler.samples,
             "scored": sum(e["scored"] for e in evaluations), "lost": sum(len(e["lost"]) for e in evaluations),
             "twice": sum(len(e["twice"]) for e in evaluations)}
+
+
+def _last_error(client: LoggedProcess) -> str:
+    lines = [line.strip() for _, line in client.lines[-20:] if "error" in line]
+    return lines[-1] if lines else "no error said"
+
+
+def _brief(evaluation: dict) -> str:
+    return json.dumps({**evaluation, "lost": len(evaluation["lost"]), "twice": len(evaluation["twice"])})
 
 
 def _not_zombie(pid: int) -> bool:
@@ -170,8 +189,10 @@ def render(result: dict, command: str) -> str:
         f"chain at realtime factor {result['realtime_factor']:g}, {len(result['faults'])} faults drawn (seed "
         f"{result['seed']}): " + ", ".join(f"{name} ×{n}" for name, n in sorted(kinds.items())) + ".", "",
         f"Starts scored: {result['scored']} over {len(result['evaluations'])} evaluations; lost {result['lost']}, "
-        f"scored twice {result['twice']}; failed {failed}, handed back {handed}. Processes of the chain left behind "
-        f"after it closed: {len(result['left_behind'])}.", "",
+        f"scored twice {result['twice']}; failed {failed}, handed back {handed}; evaluations that stopped (the robot "
+        f"did not recover in time) and were run again, resuming: {len(result['stops'])}"
+        + "".join(f"\n  * {s['evaluation']}: {s['why'][:300]}" for s in result["stops"]) + "\n\n"
+        f"Processes of the chain left behind after it closed: {len(result['left_behind'])}.", "",
         "Each process's longest life (a killed one starts a new life), from its first sample a minute in:", "", *rows])
 
 

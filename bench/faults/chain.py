@@ -28,6 +28,8 @@ __all__ = ["CARRY_STARTED", "COMMAND_SUCCEEDED", "Chain", "RosChain", "SimChain"
 
 #: The bridge's log line (``lfp -v bridge``) for a command that succeeded: "<kind> <id> succeeded".
 COMMAND_SUCCEEDED = " succeeded"
+#: Where the operator puts the puck back after a run stopped (the simulation's start cell).
+PUCK_BACK = (0, 0)
 #: The stand-in's line as a carry begins (``lfp_baxter.drivers.baxter_ros.stand_in.carry_faults``).
 CARRY_STARTED = "baxter-sim: carry started"
 
@@ -78,6 +80,11 @@ class Chain:
             self.proxy.restore()
         return started
 
+    def reset_scene(self) -> None:
+        """What the operator does after a run that stopped mid-carry: the puck back on the grid
+        (an evaluation's start-up measures the puck where it lies)."""
+        raise NotImplementedError
+
     def close(self) -> None:
         for role in reversed(self.roles):
             self.processes[role].stop()
@@ -101,6 +108,10 @@ class SimChain(Chain):
                                   "--realtime-factor", f"{realtime_factor:g}"),
             self.folder / "bridge.log", ready='"bridge"', env=env, cwd=ROOT)
 
+    def reset_scene(self) -> None:
+        self.bridge.stop()  # the simulation is the bridge's: a new one has the puck at its start
+        self.ensure_up()
+
 
 class RosChain(Chain):
     name, roles = "ros", ("rosmaster", "stand_in", "bridge")
@@ -123,6 +134,13 @@ class RosChain(Chain):
     @property
     def stand_in(self) -> LoggedProcess:
         return self.processes["stand_in"]
+
+    def reset_scene(self) -> None:
+        self.ensure_up()
+        asked = time.time()
+        self.stand_in.tell(f"puck:{PUCK_BACK[0]},{PUCK_BACK[1]}")
+        if self.stand_in.wait_for("done: puck:", asked, 30.0) is None:
+            raise RuntimeError(f"the stand-in did not put the puck back (see {self.stand_in.log_path})")
 
     def start_role(self, role: str) -> None:
         super().start_role(role)

@@ -364,13 +364,22 @@ class BaxterStandIn:
         """Press or release the e-stop, disable the robot, drop or restore a topic, as told:
         ``estop``, ``release_estop``, ``disable``, ``error``, ``drop:joint_states``, ``restore:camera``;
         ``estop_in_carry:0.3``, ``in_carry:0.3 FAULT`` and ``drop_for:TOPIC:S`` are timed
-        (``carry_faults``); ``reset`` and
-        ``enable`` are the operator's (``enable_robot.py -r`` / ``-e``); ``realtime:F`` sets the
-        simulation's pace."""
+        (``carry_faults``); ``reset`` and ``enable`` are the operator's (``enable_robot.py -r`` /
+        ``-e``), ``puck:X,Y`` too (the puck put back on the grid, the gripper emptied);
+        ``realtime:F`` sets the simulation's pace."""
         if self.carry_faults.handles(fault):
             self.carry_faults.take(fault)
             return
         kind, _, value = fault.partition(":")
+        if kind == "puck":
+            try:
+                cell = Cell(*(int(v) for v in value.split(",")))
+            except (TypeError, ValueError):
+                raise ValueError(f"puck needs a cell X,Y, got {value!r}") from None
+            with self._moving:
+                self.hardware.reset_puck(cell, None)
+            self.gripper.update(gripping=False, position=100.0)
+            return
         if kind in ("reset", "enable"):
             self.state.reset() if kind == "reset" else self.state.enable(True)
             self._publish_robot_state()

@@ -125,7 +125,10 @@ def zenoh_config(role: str, port: int, host: str = "127.0.0.1") -> dict:
     return {
         "mode": "peer",
         "listen": {"endpoints": endpoint if role == "bridge" else []},
-        "connect": {"endpoints": endpoint if role == "client" else []},
+        # Zenoh retries a lost link at 1 s, 2 s, then every 4 s by default: a link back after 3 s was
+        # found ~7 s later, past the client's connect timeout. A retry every 0.25-0.5 s instead.
+        "connect": {"endpoints": endpoint if role == "client" else [],
+                    "retry": {"period_init_ms": 250, "period_max_ms": 500, "period_increase_factor": 1.5}},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
     }
 
