@@ -9,7 +9,8 @@ an ``lfp evaluate --driver zenoh://...`` through the chain's link proxy, the fau
 first carry and ended (``bench/faults/inject.py``), the evaluation waited for, and judged
 (``bench/faults/judge.py``): what it recorded, whether it went on by itself, how long until the
 next command succeeded, every start exactly once. Writes the results JSON (atomically) and the
-"Faults the robot side recovers from" section of docs/hardware.md (not with ``--only``). Run it
+"Faults the robot side recovers from" section of docs/hardware.md (with ``--only``, only with
+``--update``: those faults replaced in the results already there). Run it
 alone: the machine has 2 cores.
 """
 
@@ -111,12 +112,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--short", action="store_true", help="the tests' settings: a few faults, short drops")
     parser.add_argument("--chain", action="append", choices=tuple(CHAINS), help="only this chain (repeatable)")
-    parser.add_argument("--only", metavar="TEXT", help="only the faults whose name holds TEXT (no docs written)")
+    parser.add_argument("--only", metavar="TEXT", help="only the faults whose name holds TEXT (docs written only with --update)")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results" / "fault_suite.json",
                         help="the results JSON (default: docs/results/fault_suite.json)")
     parser.add_argument("--realtime-factor", type=float, help="the simulation's pace instead of the settings' "
                         "(1 in the full settings, 0 in the short ones)")
     parser.add_argument("--keep", type=Path, help="keep the logs and evaluations in this folder (default: removed)")
+    parser.add_argument("--update", action="store_true", help="replace the faults run (with --only) in the results "
+                        "JSON already at --out, and write the docs from the whole")
     parser.add_argument("--no-docs", action="store_true", help="do not write docs/hardware.md")
     args = parser.parse_args(argv)
     settings = short_settings() if args.short else full_settings()
@@ -132,10 +135,16 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(folder, ignore_errors=True)
     command = "python bench/fault_suite.py" + (" --short" if args.short else "") + (
         f" --realtime-factor {args.realtime_factor:g}" if args.realtime_factor is not None else "")
+    if args.update and args.out.exists():
+        previous = json.loads(args.out.read_text())
+        ran = {(v["fault"]["chain"], v["fault"]["kind"], v["fault"]["target"], v["fault"]["seconds"]): v for v in verdicts}
+        verdicts = [ran.pop((v["fault"]["chain"], v["fault"]["kind"], v["fault"]["target"], v["fault"]["seconds"]), v)
+                    for v in previous["faults"]] + list(ran.values())
+        command = previous["command"] + f" (then --only {args.only!r} --update)"
     write_json_atomic(args.out, {"command": command, "machine": machine(), "settings": {
         "task": settings.task, "mode": settings.mode, "sample": settings.sample,
         "realtime_factor": settings.realtime_factor}, "faults": verdicts})
-    if not (args.only or args.no_docs):
+    if not args.no_docs and (args.update or not args.only):
         write_section(SECTION, render(verdicts, command, machine()), HARDWARE_MD)
     met = sum(v["passed"] for v in verdicts)
     say(f"{met} of {len(verdicts)} faults met the goals; results in {args.out}")

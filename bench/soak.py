@@ -190,8 +190,8 @@ def render(result: dict, command: str) -> str:
         f"{result['seed']}): " + ", ".join(f"{name} ×{n}" for name, n in sorted(kinds.items())) + ".", "",
         f"Starts scored: {result['scored']} over {len(result['evaluations'])} evaluations; lost {result['lost']}, "
         f"scored twice {result['twice']}; failed {failed}, handed back {handed}; evaluations that stopped (the robot "
-        f"did not recover in time) and were run again, resuming: {len(result['stops'])}"
-        + "".join(f"\n  * {s['evaluation']}: {s['why'][:300]}" for s in result["stops"]) + "\n\n"
+        f"did not recover in time) and were run again, resuming: {len(result['stops'])}.", "",
+        *[f"* {s['evaluation']}: {s['why'][:300]}" for s in result["stops"]], *([""] if result["stops"] else []),
         f"Processes of the chain left behind after it closed: {len(result['left_behind'])}.", "",
         "Each process's longest life (a killed one starts a new life), from its first sample a minute in:", "", *rows])
 

@@ -65,6 +65,9 @@ def land(fault: Fault, chain: Chain, client: LoggedProcess, armed_at: float, tim
             process.kill()
             time.sleep(fault.seconds)
             if fault.target == "client":
+                # The arm held the puck where the client left it (the bridge's watchdog stopped it):
+                # whoever starts the evaluation again puts the puck back, as on a real robot.
+                chain.reset_scene()
                 process.start()
             else:
                 chain.start_role(fault.target)

@@ -52,7 +52,9 @@ class Fault:
     def name(self) -> str:
         what = {"drop": f"drop {self.target}", "kill": f"kill {self.target}", "pause": f"SIGSTOP {self.target}",
                 "cut": "cut the Zenoh link"}[self.kind]
-        return f"{what} {self.seconds:g} s" if self.kind != "kill" else f"{what}, restart after {self.seconds:g} s"
+        if self.kind != "kill":
+            return f"{what} {self.seconds:g} s"
+        return f"{what}, restart after {self.seconds:g} s" + (" (the puck put back)" if self.target == "client" else "")
 
     def to_dict(self) -> dict:
         return {**asdict(self), "name": self.name}
