@@ -120,8 +120,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--keep", type=Path, help="keep the logs and evaluations in this folder (default: removed)")
     parser.add_argument("--update", action="store_true", help="replace the faults run (with --only) in the results "
                         "JSON already at --out, and write the docs from the whole")
+    parser.add_argument("--render", action="store_true", help="only write the docs' table from the results at --out")
     parser.add_argument("--no-docs", action="store_true", help="do not write docs/hardware.md")
     args = parser.parse_args(argv)
+    if args.render:
+        results = json.loads(args.out.read_text())
+        write_section(SECTION, render(results["faults"], results["command"], results["machine"]), HARDWARE_MD)
+        return 0
     settings = short_settings() if args.short else full_settings()
     if args.realtime_factor is not None:
         settings = dataclasses.replace(settings, realtime_factor=args.realtime_factor)
