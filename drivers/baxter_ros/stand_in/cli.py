@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--console", action="store_true",
                         help="read faults and operator actions from stdin, one per line: estop, release_estop, reset, "
                              "enable, disable, error, drop:TOPIC, restore:TOPIC, drop_for:TOPIC:SECONDS, estop_in_carry:0.3, "
-                             f"in_carry:0.3 FAULT, realtime:1 (TOPIC: {', '.join(DROPPABLE_TOPICS)})")
+                             f"in_carry:0.3 FAULT, puck:X,Y, realtime:1 (TOPIC: {', '.join(DROPPABLE_TOPICS)})")
 
 
 def run(args: argparse.Namespace) -> int:
