@@ -2,12 +2,14 @@
 
 ``read_latest(max_age_ms)`` gives the newest frame, or raises ``lfp_baxter.core.errors.StaleFrameError`` when
 that frame is older than the caller accepts: never old data passed off as new. Frames are RGB,
-H x W x 3 uint8, stamped with the time they were grabbed on ``time.monotonic()``'s clock (whoever
-pairs them with a robot's state maps that onto the robot's clock: ``camera_override``).
+H x W x 3 uint8, stamped with the time they were captured on ``time.monotonic()``'s clock, so a
+frame's age is known (whoever pairs them with a robot's state maps that onto the robot's clock:
+``camera_override``).
 """
 
 from __future__ import annotations
 
+import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -18,11 +20,15 @@ __all__ = ["Camera", "CameraImage"]
 
 @dataclass(frozen=True)
 class CameraImage:
-    """One grabbed frame: RGB, the monotonic time it was grabbed, and its number (from 0)."""
+    """One frame: RGB, the monotonic time it was captured, and its number (from 0)."""
 
     image: np.ndarray
-    grabbed: float
+    captured: float
     sequence: int
+
+    def age_s(self, now: float | None = None) -> float:
+        """Seconds since it was captured (at ``now``, ``time.monotonic()``'s clock; default: now)."""
+        return (time.monotonic() if now is None else now) - self.captured
 
 
 class Camera(ABC):
@@ -30,7 +36,7 @@ class Camera(ABC):
 
     @abstractmethod
     def read_latest(self, max_age_ms: float) -> CameraImage:
-        """The newest frame; ``StaleFrameError`` if it was grabbed more than ``max_age_ms`` ago
+        """The newest frame; ``StaleFrameError`` if it was captured more than ``max_age_ms`` ago
         (or none has come yet), ``DriverError`` if the camera has failed."""
 
     @abstractmethod

@@ -7,7 +7,7 @@ read with it; everything else (joints, trajectories, gripper, stop, faults) is t
 hardware's. So ``GridArmDriver(CameraOverride(hw, cam))`` is a robot that sees through ``cam``, and
 ``Bridge(CameraOverride(hw, cam))`` serves it over Zenoh.
 
-* **Stamps.** A frame grabbed ``a`` seconds ago (on the monotonic clock) is stamped
+* **Stamps.** A frame captured ``a`` seconds ago (on the monotonic clock) is stamped
   ``hardware.clock() - a``: the moment it was grabbed, on the robot's clock.
 * **Stale frames** are refused, not served: a frame older than ``max_age_ms`` raises
   ``StaleFrameError`` (a ``DriverError``).
@@ -21,8 +21,6 @@ hardware's. So ``GridArmDriver(CameraOverride(hw, cam))`` is a robot that sees t
 """
 
 from __future__ import annotations
-
-import time
 
 from lfp_baxter.core.errors import DriverError
 from lfp_baxter.drivers.cameras.camera import Camera
@@ -60,7 +58,7 @@ class CameraOverride(Hardware):
                               f"the workspace's camera is {self.size[0]} x {self.size[1]}: open it to resize "
                               f"(e.g. usb:0?resize=1) or set its resolution")
         joint_state = self.hardware.joint_state()
-        age = time.monotonic() - grabbed.grabbed
+        age = grabbed.age_s()
         # A clock that starts at 0 (a simulation's) cannot go back before it.
         return CameraFrame(grabbed.image, max(0.0, self.hardware.clock() - age), joint_state, key=None)
 
