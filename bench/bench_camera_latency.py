@@ -75,11 +75,11 @@ class _PlainLoop:
 def _ages_ms(video: Path, decode_s: float, reads: int, every: float, drained: bool) -> list[float]:
     capture = LiveVideoCapture(video, queue=QUEUE, retrieve_s=decode_s)
     reader = OpenCvCamera(capture) if drained else _PlainLoop(capture)
-    ages = []
+    ages, phase = [], np.random.default_rng(1)
     try:
         time.sleep(0.5)
         for _ in range(reads):
-            time.sleep(every)
+            time.sleep(every + phase.uniform(0, 1 / FPS))  # each read at another point of the camera's period
             sequence = reader.read_latest(1000).sequence if drained else reader.newest()
             ages.append((time.monotonic() - capture.capture_times[sequence]) * 1000)
     finally:
@@ -131,7 +131,7 @@ def main() -> int:
         f"`python bench/bench_camera_latency.py --reads {args.reads} --every {args.every}` on {machine()}. A live camera "
         f"at {FPS:g} fps (period {period_ms:.0f} ms) with a driver queue of {QUEUE} frames "
         "(`LiveVideoCapture`, drivers/cameras/live_video.py); a reader asking every "
-        f"{args.every * 1000:.0f} ms. Age: from the frame's capture to the reader having it (ms), {args.reads} reads.",
+        f"{args.every * 1000:.0f} ms plus up to a period (at every phase of the camera's). Age: from the frame's capture to the reader having it (ms), {args.reads} reads.",
         "",
         "| reader | median | p95 | max |",
         "|---|---|---|---|",

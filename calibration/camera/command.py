@@ -15,11 +15,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from lfp_baxter.calibration.camera.camera_calibration import calibrate_camera
+from lfp_baxter.calibration.camera.camera_calibration import FILES, calibrate_camera
 from lfp_baxter.calibration.camera.camera_info import CameraInfo, read_camera_info
 from lfp_baxter.calibration.camera.camera_pose import workspace_camera
 from lfp_baxter.calibration.camera.intrinsics import calibrate_intrinsics
+from lfp_baxter.core.output_folder import OutputLayout, check_output_folder
 from lfp_baxter.robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
+
+# The calibration replaces its folder whole: anything there but a calibration's own files would be lost.
+CALIBRATION_OUTPUT = OutputLayout("lfp calibrate", ("*",), lambda path: path.name in FILES)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
@@ -61,6 +65,7 @@ def _ask_the_operator(what: str) -> None:
 def run_calibrate(args, open_driver) -> int:
     """``open_driver(spec, operator=...)``: a configured driver for ``args.driver`` (the caller
     composes the backends; calibration knows none of them)."""
+    check_output_folder(args.out, CALIBRATION_OUTPUT)  # before the operator is asked to clear the table
     args.workspace = args.workspace or DEFAULT_WORKSPACE_FILE
     workspace = load_workspace(args.workspace)
     info, source = _intrinsics(args, workspace)

@@ -7,7 +7,8 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from lfp_baxter.lfp.app.cli.common import RECORD_HELP, TASK_HELP, check_folder, tasks
+from lfp_baxter.core.output_folder import OutputLayout, check_output_folder, json_has_keys, mark_output_folder
+from lfp_baxter.lfp.app.cli.common import RECORD_HELP, TASK_HELP, tasks
 
 __all__ = ["DEMONSTRATORS", "add_parser", "demonstrations_from_camera", "randomised_rooms", "run"]
 
@@ -42,8 +43,19 @@ def add_parser(sub) -> None:
     c.set_defaults(func=run)
 
 
+def collect_output(episodes) -> OutputLayout:
+    """What lfp collect writes in its folder: a folder per episode of ``episodes`` (names), each
+    recorded in a hidden partial folder first (lfp/datasets/episodes.py); an episode folder is its
+    own when its manifest names it."""
+    from lfp_baxter.core.atomic_files import PARTIAL_PREFIX
+    from lfp_baxter.lfp.datasets.episodes import MANIFEST
+
+    return OutputLayout("lfp collect", (*episodes, f"{PARTIAL_PREFIX}*"),
+                        lambda path: path.name.startswith(PARTIAL_PREFIX)
+                        or json_has_keys(path / MANIFEST, "name", "frames"))
+
+
 def run(args: argparse.Namespace) -> int:
-    check_folder(args.out, "--out")  # before the driver starts, not at the first episode written
     from lfp_baxter.lfp.app.backends import open_driver
     from lfp_baxter.lfp.datasets.collect import CollectError, collect
     from lfp_baxter.lfp.datasets.episodes import EpisodeStore
@@ -54,12 +66,15 @@ def run(args: argparse.Namespace) -> int:
     specs = [get_episode(name, chosen) for name in args.only] if args.only else list(all_episodes(chosen))
     if args.kind != "all":
         specs = [s for s in specs if s.kind == args.kind]
+    output = collect_output(s.name for s in specs)
+    check_output_folder(args.out, output)  # before the driver starts, not at the first episode written
     store = EpisodeStore(args.out)
     rooms = randomised_rooms(args.room_seed, args.driver) if args.randomise_rooms else None
     if rooms is not None and args.calibration is not None:
         raise ValueError("--randomise-rooms calibrates in each room (its background differs); leave out --calibration")
     if args.watch_timeout is not None and not args.watch_timeout > 0:
         raise ValueError(f"--watch-timeout must be a positive number of seconds, got {args.watch_timeout}")
+    mark_output_folder(args.out, output)
     # The recording is opened first: a path that cannot be written fails before the run.
     with LoopRecorder.optional(args.record, f"lfp collect --out {args.out}") as recorder, \
             open_driver(args.driver, args.calibration) as driver:

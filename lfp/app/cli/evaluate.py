@@ -8,14 +8,37 @@ import sys
 from contextlib import ExitStack
 from pathlib import Path
 
-from lfp_baxter.lfp.app.cli.common import (RECORD_HELP, TASK_HELP, add_threads_option, check_device, check_folder,
-                                           non_negative_int, positive_int, tasks)
+from lfp_baxter.core.output_folder import OutputLayout, check_output_folder, json_has_keys, mark_output_folder
+from lfp_baxter.lfp.app.cli.common import (RECORD_HELP, TASK_HELP, add_threads_option, check_device, non_negative_int,
+                                           positive_int, tasks)
 from lfp_baxter.lfp.experimental.options import ACTION_PREDICTOR_KINDS, POLICY_CHOICES, ExperimentalOptions
 from lfp_baxter.lfp.policy.config import PolicyConfig, add_policy_options
 from lfp_baxter.lfp.evaluation.robustness_sweeps import SWEEP_FAMILIES
 from lfp_baxter.lfp.runtime.executors import EXECUTORS
 
-__all__ = ["add_evaluate_parser", "add_robustness_parser", "run_evaluate", "run_robustness"]
+__all__ = ["EVALUATE_OUTPUT", "ROBUSTNESS_OUTPUT", "add_evaluate_parser", "add_robustness_parser", "run_evaluate",
+           "run_robustness"]
+
+_SPEC_KEYS = ("version", "task", "mode", "starts")  # an evaluation's spec (lfp/evaluation/resume.py)
+
+
+def _evaluation_file(path: Path) -> bool:
+    """Whether ``path`` is what lfp evaluate writes, by its content: a log's spec, the log or
+    heatmap of an evaluation whose spec is beside it, the summary."""
+    if path.name == "summary.json":
+        return json_has_keys(path, "metric", "tasks")
+    if path.name.endswith(".spec.json"):
+        return json_has_keys(path, *_SPEC_KEYS)
+    key = path.name.removeprefix("trajectories-").removeprefix("heatmap-").rsplit(".", 1)[0]
+    return path.is_file() and json_has_keys(path.with_name(f"trajectories-{key}.spec.json"), *_SPEC_KEYS)
+
+
+EVALUATE_OUTPUT = OutputLayout("lfp evaluate", ("trajectories-*.jsonl", "trajectories-*.spec.json", "heatmap-*.png",
+                                                "summary.json"), _evaluation_file)
+ROBUSTNESS_OUTPUT = OutputLayout(
+    "lfp robustness", ("results.json", "robustness.md", "pictures", "calibration", "trajectories", "sweeps.png"),
+    # a folder from before the mark: its results.json is the suite's (lfp/evaluation/robustness.py)
+    lambda path: json_has_keys(path.parent / "results.json", "groups", "perturbations"))
 
 
 def add_evaluate_parser(sub, experimental: bool = False) -> None:
@@ -95,7 +118,7 @@ def add_robustness_parser(sub, experimental: bool = False) -> None:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    check_folder(args.out, "--out")
+    check_output_folder(args.out, EVALUATE_OUTPUT)  # before anything runs: a file not its own is refused
     import torch
 
     from lfp_baxter.core.atomic_files import write_json_atomic
@@ -120,7 +143,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
                 for mode in modes}
     for task in chosen:
         policies[modes[0]].load(task.name)
-    args.out.mkdir(parents=True, exist_ok=True)
+    mark_output_folder(args.out, EVALUATE_OUTPUT)
     plan = [(task, mode) for task in chosen for mode in modes]
 
     def starts(task):
@@ -193,7 +216,7 @@ def _open_executor(args: argparse.Namespace, specs: list[str], chosen, modes, la
 
 def run_robustness(args: argparse.Namespace) -> int:
     # The perturbations live with the sim (lfp_baxter.lfp.app.backends); the suite gets plain data.
-    check_folder(args.out, "--out")
+    check_output_folder(args.out, ROBUSTNESS_OUTPUT)
     import torch
 
     from lfp_baxter.lfp.app.backends import describe_perturbation, open_driver, perturbation_names
@@ -229,6 +252,7 @@ def run_robustness(args: argparse.Namespace) -> int:
                               progress=not args.no_progress, device=args.device)
     if args.executor == "local" and args.actors is not None:
         raise ValueError("--actors is for --executor ray")
+    mark_output_folder(args.out, ROBUSTNESS_OUTPUT)
     with ExitStack() as stack:
         run_starts = None
         if args.executor == "ray":  # each scene's starts on a pool of sim actors (lfp/runtime/executors/ray_evaluation.py)

@@ -7,11 +7,21 @@ import argparse
 import sys
 from pathlib import Path
 
+from lfp_baxter.core.output_folder import OutputLayout, check_output_folder, json_has_keys, mark_output_folder
 from lfp_baxter.lfp.app.cli.common import RECORD_HELP, TASK_HELP, check_device, check_folder, positive_int, tasks
 from lfp_baxter.lfp.policy.config import add_policy_options
 from lfp_baxter.lfp.runtime.executors import EXECUTORS
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "reproduce_output", "run"]
+
+
+def reproduce_output(data_inside: bool) -> OutputLayout:
+    """What lfp reproduce writes in its folder (lfp/app/reproduce/): the data (unless ``--data`` puts it
+    elsewhere), models, evaluations, recordings' parts, metrics, report and pictures; a folder from
+    before the mark is its own when its metrics.json is a reproduction's."""
+    return OutputLayout("lfp reproduce", (*(("data",) if data_inside else ()), "models", "evaluation", "recordings",
+                                          "metrics.json", "report.md", "heatmap-*.png", "strip-*.png"),
+                        lambda path: json_has_keys(path.parent / "metrics.json", "tasks", "timing_s"))
 
 
 def add_parser(sub) -> None:
@@ -46,7 +56,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_folder(args.out, "--out")
+    output = reproduce_output(data_inside=args.data is None)
+    check_output_folder(args.out, output)
     check_folder(args.data, "--data")
     from lfp_baxter.lfp.runtime.job_graph import WorkerError
 
@@ -74,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
         config = dataclasses.replace(config, room_seed=args.room_seed)
         rooms = randomised_rooms(args.room_seed, config.driver)
     command = " ".join(["lfp", *sys.argv[1:]]) if sys.argv[0].endswith("lfp") else "lfp reproduce"
+    mark_output_folder(args.out, output)
     try:
         metrics = reproduce(args.out, config, data=args.data, command=command, record=args.record, rooms=rooms,
                             executor=args.executor)

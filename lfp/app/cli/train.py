@@ -6,9 +6,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lfp_baxter.lfp.app.cli.common import TASK_HELP, add_threads_option, check_device, check_folder, positive_int, tasks
+from lfp_baxter.core.output_folder import OutputLayout, check_output_folder, json_has_keys, mark_output_folder
+from lfp_baxter.lfp.app.cli.common import TASK_HELP, add_threads_option, check_device, positive_int, tasks
 from lfp_baxter.lfp.experimental.options import TRAIN_CHOICES, ExperimentalOptions
-from lfp_baxter.lfp.observation.room_light import DEFAULT_NORMALISATION
+from lfp_baxter.lfp.observation.room_light import DEFAULT_NORMALISATION, ROOM_FILE
 from lfp_baxter.lfp.training.sequences import PRODUCT_HUMAN_ARM
 
 __all__ = ["add_parser", "model_config", "run", "train_request"]
@@ -76,8 +77,23 @@ def add_parser(sub, experimental: bool = False) -> None:
     t.set_defaults(func=run, experimental=experimental)
 
 
+def _models_file(path: Path) -> bool:
+    """Whether ``path`` is what lfp train writes, by its content: a checkpoint with its sidecar
+    (``NAME.safetensors``, ``NAME.json``), what it writes beside one (``NAME.history.json``,
+    ``NAME.loss.png``), the summary (``training.json``), the room (``room.npz``)."""
+    if path.name == "training.json":
+        return json_has_keys(path)
+    if path.name == ROOM_FILE:
+        return path.is_file() and path.read_bytes()[:2] == b"PK"  # an .npz is a zip
+    stem = path.name.split(".", 1)[0]
+    return json_has_keys(path.with_name(f"{stem}.json"), "metadata") and path.with_name(f"{stem}.safetensors").is_file()
+
+
+TRAIN_OUTPUT = OutputLayout("lfp train", ("*.safetensors", "*.json", "*.png", ROOM_FILE), _models_file)
+
+
 def run(args: argparse.Namespace) -> int:
-    check_folder(args.out, "--out")
+    check_output_folder(args.out, TRAIN_OUTPUT)
     import torch
 
     from lfp_baxter.lfp.experimental.action_conditional import train_with_conditional
@@ -88,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
     request = train_request(args)
     # the action-conditional network only where the experimental entry offered it (its --predictors)
     train = train_with_conditional if args.experimental else train_models
+    mark_output_folder(args.out, TRAIN_OUTPUT)
     train(request, progress=not args.no_progress)
     return 0
 
