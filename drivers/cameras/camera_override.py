@@ -8,7 +8,7 @@ hardware's. So ``GridArmDriver(CameraOverride(hw, cam))`` is a robot that sees t
 ``Bridge(CameraOverride(hw, cam))`` serves it over Zenoh.
 
 * **Stamps.** A frame captured ``a`` seconds ago (on the monotonic clock) is stamped
-  ``hardware.clock() - a``: the moment it was grabbed, on the robot's clock.
+  ``hardware.clock() - a``: the moment it was captured, on the robot's clock.
 * **Stale frames** are refused, not served: a frame older than ``max_age_ms`` raises
   ``StaleFrameError`` (a ``DriverError``).
 * **Size.** Frames must be ``size`` (width, height; default: the workspace's camera,
@@ -51,16 +51,16 @@ class CameraOverride(Hardware):
 
     # -- the camera ------------------------------------------------------------------------------
     def camera_frame(self) -> CameraFrame:
-        grabbed = self.camera.read_latest(self.max_age_ms)
-        height, width = grabbed.image.shape[:2]
+        latest = self.camera.read_latest(self.max_age_ms)
+        height, width = latest.image.shape[:2]
         if (width, height) != self.size:
             raise DriverError(f"the camera ({self.camera.describe().get('source')}) gives {width} x {height} frames, "
                               f"the workspace's camera is {self.size[0]} x {self.size[1]}: open it to resize "
                               f"(e.g. usb:0?resize=1) or set its resolution")
         joint_state = self.hardware.joint_state()
-        age = grabbed.age_s()
+        age = latest.age_s()
         # A clock that starts at 0 (a simulation's) cannot go back before it.
-        return CameraFrame(grabbed.image, max(0.0, self.hardware.clock() - age), joint_state, key=None)
+        return CameraFrame(latest.image, max(0.0, self.hardware.clock() - age), joint_state, key=None)
 
     # -- the rest is the hardware's --------------------------------------------------------------
     @property

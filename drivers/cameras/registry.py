@@ -1,6 +1,7 @@
 """A camera named by a spec string, for a ``--camera`` option: ``open_camera("usb:0")``.
 
-``usb:N``                 the USB (V4L2) camera with index N (``/dev/videoN``)
+``usb:N``                 the USB (V4L2) camera with index N (``/dev/videoN``), always its newest frame
+                          (its driver's queue drained: ``opencv_camera``)
 ``video:PATH``            a video file, its frames paced at its frame rate (ends: stale frames)
 options after ``?``, joined by ``&``:
 ``resize=1``              resize every frame to the workspace's camera (``robots/workspace.toml``),

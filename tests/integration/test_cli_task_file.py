@@ -4,6 +4,7 @@ import json
 import textwrap
 from dataclasses import replace
 
+from lfp_baxter.core.output_folder import MARK
 from lfp_baxter.lfp.app.cli import main
 from lfp_baxter.lfp.app.reproduce import QUICK, evaluate_jobs, train_jobs
 from lfp_baxter.lfp.training.models_folder import TrainRequest
@@ -33,7 +34,7 @@ def test_a_task_file_goes_through_collect_train_and_evaluate(tmp_path, capsys):
     assert main(["collect", "--out", str(data), "--driver", "sim+kinematic", "--kind", "demonstration",
                  *common, "--no-progress"]) == 0
     recorded = sorted(p.name for p in data.iterdir())
-    assert recorded == ["column-two-down-demo-train-00-x2y3", "column-two-down-demo-val-00-x2y2"]
+    assert recorded == [MARK, "column-two-down-demo-train-00-x2y3", "column-two-down-demo-val-00-x2y2"]
     assert main(["train", "--data", str(data), "--out", str(models), *common, "--predictors", "column-two-down",
                  "--stack", "3,4", "--height", "12", "--width", "20", "--window", "3", "--epochs", "2",
                  "--samples-per-epoch", "4", "--threads", "1", "--no-progress"]) == 0

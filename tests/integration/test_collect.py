@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from lfp_baxter.core.output_folder import MARK
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp_baxter.lfp.datasets.collect import CollectError, collect, stale_reason
 from lfp_baxter.lfp.datasets.episodes import FORMAT_VERSION, EpisodeStore
@@ -141,7 +142,7 @@ def test_lfp_collect_killed_midway_resumes_to_the_full_data_set(tmp_path):
     assert result.returncode == 0, result.stderr
     assert f"{len(first)} already complete" in result.stdout
     assert store.names() == wanted
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    assert not [p for p in out.iterdir() if p.name.startswith(".") and p.name != MARK]  # no partial left; the mark
     manifest = json.loads((out / wanted[-1] / "manifest.json").read_text())
     assert manifest["format_version"] == FORMAT_VERSION and manifest["image_size"] == [480, 640]
 
