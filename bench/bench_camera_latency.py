@@ -138,7 +138,7 @@ def main() -> int:
         *rows,
         "",
         f"The bound `OpenCvCamera` is held to (tests/drivers/cameras/test_opencv_camera.py): one period plus the "
-        f"decode plus {MARGIN_S * 1000:.0f} ms. A camera that stops delivering, `read_latest(period + "
+        f"decode (two decodes where a decode is slower than a period) plus {MARGIN_S * 1000:.0f} ms. A camera that stops delivering, `read_latest(period + "
         f"{MARGIN_S * 1000:.0f} ms)`: refused {np.median(refusals):.0f} ms (median, max {max(refusals):.0f}) after its "
         f"last frame was captured, over {len(refusals)} stops.",
     ])

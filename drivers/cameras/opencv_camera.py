@@ -12,7 +12,9 @@ that ended without ``loop``). Every frame is stamped with the time it was captur
   waiting (it returned at once, under a quarter of a period; or, on V4L2, the buffer's own
   timestamp is older than three quarters of one) is dropped and the next grabbed, until one had to
   be waited for: that one, just captured, is retrieved and kept. So the frame handed out is at most
-  about one camera period old, plus the time to decode it, whatever the reader's rate.
+  about one camera period plus its decode old, whatever the reader's rate (a decode slower than a
+  period: a period plus two decodes, the frame that came during one decode being dropped for the
+  next).
   ``CAP_PROP_BUFFERSIZE`` is not relied on: only some backends honour it (V4L2; with one buffer
   some drivers halve the frame rate, having nowhere to put the next frame while one is read) and
   the others ignore it, while draining works on every backend. ``buffering`` counts what was found

@@ -74,7 +74,8 @@ def test_a_slow_reader_of_a_live_camera_gets_the_newest_frame_not_a_queued_one(v
             latest = camera.read_latest(max_age_ms=1000)
             now = time.monotonic()
             made = capture.capture_times[latest.sequence]  # when the double made the frame handed out
-            assert now - made <= period + capture.retrieve_s + MARGIN_S, "a queued frame was handed out"
+            # a decode slower than a period: the newest is up to a period and two decodes old (opencv_camera)
+            assert now - made <= period + 2 * capture.retrieve_s + MARGIN_S, "a queued frame was handed out"
             assert 0 <= latest.captured - made <= period + MARGIN_S  # its stamp is its capture, not its read
             assert latest.age_s(now) == pytest.approx(now - latest.captured)
             sequences.append(latest.sequence)
