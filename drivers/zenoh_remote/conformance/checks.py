@@ -5,7 +5,18 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
-from lfp_baxter.drivers.zenoh_remote.conformance import moving, pick_place, reconnection, refusals, replies, stopping, streams
+from lfp_baxter.drivers.zenoh_remote.conformance import (
+    camera_latency,
+    gripper_motion,
+    moving,
+    pick_place,
+    reconnection,
+    refusals,
+    replies,
+    stopping,
+    streams,
+    tracking,
+)
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Kit, Outcome
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import Settings
 
@@ -47,6 +58,7 @@ class Check:
 
 _UNMOVED = "moved <= {unmoved_tolerance_rad:g} rad"
 _STOPPED = "<= {max_stop_s:g} s"
+_TRACKED = "rms<={max_tracking_rms_rad:g} max<={max_tracking_error_rad:g} end<={tracking_tolerance_rad:g}"
 
 CHECKS: tuple[Check, ...] = (
     Check("bridge_alive", "liveliness token lfp/<id>/bridge/alive declared",
@@ -90,8 +102,29 @@ CHECKS: tuple[Check, ...] = (
           "s", "<= {max_watchdog_s:g} s", "motion", stopping.watchdog_stop),
     Check("stop_command", "a stop query mid-trajectory: stopped and still within the limit",
           "s", _STOPPED, "motion", stopping.stop_command),
+    # What the robot does: one turn of the wrist roll run to its end, frames taken all along.
+    Check("trajectory_tracking", "a trajectory run to its end: measured joint positions against the commanded ones "
+          "over time (on the robot's clock, from the execution's start), and where it ended",
+          "rad", _TRACKED,
+          "motion", tracking.trajectory_tracking),
+    Check("trajectory_timing", "the motion's duration on the robot's clock and on the wall clock against the "
+          "trajectory's", "x", "1 +- {timing_tolerance:g} x", "motion", tracking.trajectory_timing),
+    Check("velocity_measured", "speeds measured while the arm moves: within the commanded peak and the velocity limits",
+          "rad/s", "<= {velocity_factor:g} x cmd + {velocity_noise_rad_s:g}", "motion", tracking.velocity_measured),
+    Check("camera_latency", "frames against their stamps: when they show the arm where the joint states had it, "
+          "as it starts and stops moving", "s", "|lag| <= {max_image_latency_s:g} s", "motion",
+          camera_latency.camera_latency),
+    Check("frame_age_moving", "a frame's age when delivered while the arm moves (the median)",
+          "s", "<= {max_frame_age_s:g} s", "motion", camera_latency.frame_age_moving),
+    Check("gripper_moves", "gripper close and open: the finger joints in the joint states move",
+          "m", ">= {min_finger_travel:g} m", "gripper", gripper_motion.gripper_moves),
     Check("pick_place_succeeds", "a tiny pick_place (gripper closes, opens) runs: one result, succeeded, segment 3",
           "rad", "end <= {tracking_tolerance_rad:g} rad", "gripper", pick_place.pick_place_succeeds),
+    Check("pick_place_tracking", "that pick_place: measured joint positions against its segments over time",
+          "rad", _TRACKED,
+          "gripper", tracking.pick_place_tracking),
+    Check("pick_place_grasp", "that pick_place: the fingers close with the arm at the grasp, open at the release",
+          "rad", "<= {tracking_tolerance_rad:g} rad", "gripper", gripper_motion.pick_place_grasp),
     Check("pick_place_stop", "a stop in a pick_place's carry: one result, stopped, naming segment 2; arm still",
           "s", _STOPPED, "gripper", pick_place.pick_place_stop),
     Check("reconnection", "a new session after closing the old: token, states, a trajectory succeeds",

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import time
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -33,11 +33,12 @@ STATE_HISTORY = 20_000  # joint states kept for the checks' windows: minutes at 
 
 
 class Failed(Exception):
-    """A check failed: ``detail`` says why; ``measured`` is what was measured, if anything."""
+    """A check failed: ``detail`` says why; ``measured`` is what was measured, if anything;
+    ``figures`` the other figures measured, by name (the report's JSON carries them)."""
 
-    def __init__(self, detail: str, measured: float | None = None) -> None:
+    def __init__(self, detail: str, measured: float | None = None, figures: dict[str, float] | None = None) -> None:
         super().__init__(detail)
-        self.detail, self.measured = detail, measured
+        self.detail, self.measured, self.figures = detail, measured, dict(figures or {})
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,7 @@ class Outcome:
     measured: float | None
     detail: str
     passed: bool = True
+    figures: dict[str, float] = field(default_factory=dict)  # the other figures measured, by name
 
 
 class Kit:
@@ -75,6 +77,8 @@ class Kit:
         self.current = ""  # the check running now (the runner sets it)
         self.answered: list[Answered] = []  # every trajectory / pick_place query so far (reply_time)
         self.observed = None  # moving.ObservedMotion: the motion clock_realtime and the next ones watch
+        self.watched = None  # watched_motion.WatchedMotion: a motion run to its end, frames taken all along
+        self.pick_placed = None  # pick_place.ExecutedPickPlace: the pick_place run to its end
 
     # -- the link ----------------------------------------------------------------------------------
     def new_link(self) -> ProbeLink:

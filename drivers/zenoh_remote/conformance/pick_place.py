@@ -10,10 +10,12 @@ pick_place that stopped with it closed.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from lfp_baxter.core.types import JointTrajectory
+from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import (
@@ -76,9 +78,35 @@ def open_gripper(kit: Kit) -> str | None:
     return None if reply.ok else f"the kit's gripper open was refused: {reply.error}"
 
 
-def pick_place_succeeds(kit: Kit) -> Outcome:
-    s, link = kit.settings, kit.link
-    request_id, segments, _, _ = start_pick_place(kit, toward_start=False)
+@dataclass(frozen=True)
+class ExecutedPickPlace:
+    """The pick_place of ``pick_place_succeeds`` (shared with the checks of what the robot did
+    in it): its segments, when its reply came (monotonic), its one result, succeeded, and the
+    joint states from before it was sent to one stamped after its result."""
+
+    segments: tuple[JointTrajectory, ...]
+    accepted: float
+    result: protocol.PickPlaceResult
+    states: list[Arrived]
+
+
+def executed_pick_place(kit: Kit) -> ExecutedPickPlace:
+    """The pick_place run to its end; made by the first check that needs it."""
+    if isinstance(kit.pick_placed, Failed):
+        raise Failed(kit.pick_placed.detail)
+    if kit.pick_placed is None:
+        try:
+            kit.pick_placed = _execute(kit)
+        except Failed as failure:
+            kit.pick_placed = failure
+            raise
+    return kit.pick_placed
+
+
+def _execute(kit: Kit) -> ExecutedPickPlace:
+    link = kit.link
+    since = time.monotonic()
+    request_id, segments, accepted, _ = start_pick_place(kit, toward_start=False)
     planned = sum(segment.duration for segment in segments)
     wait_s = planned + 2 * GRIPPER_EVENT_S + 2.0
     if link.wait_until(lambda: link.results_for(request_id), wait_s) is None:
@@ -92,6 +120,20 @@ def pick_place_succeeds(kit: Kit) -> Outcome:
         problem = open_gripper(kit)
         raise Failed(f"outcome {result.outcome!r} in segment {result.segment}: {result.error}"
                      + (f"; {problem}" if problem else ""))
+
+    def stamped_after_result() -> bool:
+        latest = link.latest_state()
+        return latest is not None and latest.message.stamp >= result.stamp
+
+    link.wait_until(stamped_after_result, 1.0)  # the bridge publishes one right after the result (§7)
+    return ExecutedPickPlace(segments, accepted, result, link.states_since(since))
+
+
+def pick_place_succeeds(kit: Kit) -> Outcome:
+    s = kit.settings
+    p = executed_pick_place(kit)
+    segments, result = p.segments, p.result
+    planned = sum(segment.duration for segment in segments)
     _, state = kit.fresh_state()
     measured = state.select(kit.arm)
     end = float(np.abs(measured - segments[-1].positions[-1]).max())

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+
+LIMIT_WIDTH = 32  # the limit column: the longest limit text fits
 
 
 @dataclass(frozen=True)
 class CheckResult:
-    """One check: passed or not, the figure measured (None if none could be), the limit, why."""
+    """One check: passed or not, the figure measured (None if none could be), the limit, why, and
+    the other figures it measured, by name with their unit (``rms_rad``, ``start_s``)."""
 
     name: str
     passed: bool
@@ -16,6 +19,7 @@ class CheckResult:
     unit: str
     limit: str
     detail: str
+    figures: dict[str, float] = field(default_factory=dict)
 
     def measured_text(self) -> str:
         if self.measured is None:
@@ -32,12 +36,12 @@ def format_table(results: Sequence[CheckResult]) -> str:
 
 
 def table_header() -> str:
-    return f"{'check':26s} {'result':6s} {'measured':>12s}  {'limit':18s} detail"
+    return f"{'check':26s} {'result':6s} {'measured':>12s}  {'limit':{LIMIT_WIDTH}s} detail"
 
 
 def format_row(result: CheckResult) -> str:
     detail = " ".join(result.detail.split())
-    if len(detail) > 160:
-        detail = detail[:157] + "..."
+    if len(detail) > 240:
+        detail = detail[:237] + "..."
     return (f"{result.name:26s} {'PASS' if result.passed else 'FAIL':6s} {result.measured_text():>12s}  "
-            f"{result.limit:18s} {detail}")
+            f"{result.limit:{LIMIT_WIDTH}s} {detail}")

@@ -65,9 +65,10 @@ def run_check(kit: Kit, check: Check) -> CheckResult:
             raise Failed(f"not run: {kit.absent}")
         outcome = check.run(kit)
     except Failed as failure:
-        outcome = Outcome(failure.measured, failure.detail, passed=False)
+        outcome = Outcome(failure.measured, failure.detail, passed=False, figures=failure.figures)
     except Exception as error:  # a check never takes the kit down; say what broke
         outcome = Outcome(None, f"kit error: {type(error).__name__}: {error}", passed=False)
     measured = None if outcome.measured is None else float(outcome.measured)
+    figures = {name: round(float(value), 6) for name, value in outcome.figures.items()}
     return CheckResult(check.name, outcome.passed, measured, check.unit, check.limit_text(kit.settings),
-                       outcome.detail)
+                       outcome.detail, figures)

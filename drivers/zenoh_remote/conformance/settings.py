@@ -12,6 +12,8 @@ CAMERA_TIMEOUT_S = 1.0
 GRIPPER_TIMEOUT_S = 5.0
 GRIPPER_EVENT_S = 3.0  # §5: a bridge waits at most this long for the fingers to move
 MOTION_JOINT = "right_w2"  # the wrist roll: turning it turns the gripper about its own axis
+# Where the joint states show the gripper: Baxter's right electric gripper's fingers (prismatic, m).
+GRIPPER_JOINTS = ("r_gripper_l_finger_joint", "r_gripper_r_finger_joint")
 
 
 @dataclass(frozen=True)
@@ -50,3 +52,20 @@ class Settings:
     pick_place_segment_s: float = 0.8  # ... each in this long (the retract in twice this)
     tracking_tolerance_rad: float = 0.01  # a succeeded pick_place ends this close to its last point
     duplicate_wait_s: float = 0.3  # after a result, a second one for the same id is awaited this long
+    # What the robot does (tracking, timing, velocity, camera): one turn of the wrist roll run to its end.
+    watch_rad: float = 0.06  # the turn ...
+    watch_s: float = 2.0  # ... in this long (peak 0.047 rad/s)
+    frames_before_s: float = 0.5  # frames asked for this long with the arm at rest before the turn ...
+    frames_after_s: float = 1.0  # ... and after its result (well past the latency limit)
+    frame_period_s: float = 0.05  # frames asked for at most this often
+    max_tracking_rms_rad: float = 0.006  # measured against commanded over the motion: RMS of the worst joint ...
+    max_tracking_error_rad: float = 0.015  # ... and the largest error (a Baxter's elastic joints lag a little)
+    timing_tolerance: float = 0.2  # the motion lasts 1 +- this x its trajectory's duration, robot and wall clock
+    velocity_factor: float = 1.3  # measured speeds <= this x the commanded peak (and the velocity limit) ...
+    velocity_noise_rad_s: float = 0.01  # ... plus this, for a real arm's noise
+    velocity_window_s: float = 0.1  # speeds measured over this long (a real encoder's noise averaged)
+    max_image_latency_s: float = 0.2  # frames show the arm where the joint states had it this long before their stamp
+    pixel_threshold: int = 25  # a pixel changed: a channel differs by more than this (a real camera's noise is less)
+    min_changed_pixels: int = 20  # a frame differs from another: more pixels changed than this
+    min_finger_travel: float = 0.003  # commanded to close or open, a finger joint moves at least this (m)
+    gripper_settle_s: float = 0.3  # after a gripper reply, the fingers' state is read this much later
