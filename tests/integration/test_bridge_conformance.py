@@ -50,6 +50,8 @@ from lfp_baxter.drivers.zenoh_remote.conformance import (
 )
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
 from lfp_baxter.lfp.app import cli
+from lfp_baxter.core.types import JointTrajectory
+from tests.support.faulty_robots import DeadGripper, LaggingCamera, RunsFast, StopsShort
 
 ROOT = Path(__file__).resolve().parents[2]
 FAST = Settings(state_window_s=1.0)  # half the default observation window: the rest as a user gets it
@@ -59,18 +61,24 @@ _ids = itertools.count()
 @pytest.fixture(scope="module")
 def driver():
     with MujocoSimDriver(SimConfig(motion="kinematic")) as d:
+        # A second of physics holding the arm: the fingers reach the opening their servo holds
+        # (a fresh simulation's are closed), so that only the kit's motions change the frames.
+        q, zeros = d.hardware.arm_position(), np.zeros((2, len(d.hardware.arm_joint_names)))
+        d.hardware.follow(JointTrajectory(d.hardware.arm_joint_names, np.array([0.0, 1.0]), np.tile(q, (2, 1)),
+                                          zeros, zeros))
         yield d
 
 
 @contextmanager
-def serving(driver, bridge_class=Bridge, realtime_factor=1.0, **options):
-    """A bridge of ``bridge_class`` over ``driver``'s hardware on a free port, paced to the wall
-    clock (``realtime_factor``) and looking at stop every 10 ms of simulated time, as ``lfp
-    bridge`` serves it (``serve_sim.sim_bridge``); yields it and its URL."""
+def serving(driver, bridge_class=Bridge, realtime_factor=1.0, hardware=None, **options):
+    """A bridge of ``bridge_class`` over ``hardware`` (by default ``driver``'s hardware; else a
+    faulty robot wrapping it) on a free port, paced to the wall clock (``realtime_factor``) and
+    looking at stop every 10 ms of simulated time, as ``lfp bridge`` serves it
+    (``serve_sim.sim_bridge``); yields it and its URL."""
     port, robot_id = free_port(), f"conformance{next(_ids)}"
     driver.hardware.realtime_factor, driver.hardware.check_every_s = realtime_factor, 0.01
     try:
-        with bridge_class(driver.hardware, robot_id=robot_id, port=port, **options) as bridge:
+        with bridge_class(hardware or driver.hardware, robot_id=robot_id, port=port, **options) as bridge:
             yield bridge, f"zenoh://127.0.0.1:{port}/{robot_id}"
     finally:
         driver.hardware.realtime_factor = 1.0
@@ -128,6 +136,16 @@ def test_the_sim_bridge_passes_every_check(driver):
     assert checks["pick_place_succeeds"].measured <= 0.01  # ended at its last point
     assert "segment 2 named" in checks["pick_place_stop"].detail and "stop requested" in checks["pick_place_stop"].detail
     assert 0 <= checks["pick_place_stop"].measured <= 0.5
+    # What the robot did, measured: the sim tracks, keeps time, and its camera shows the arm when stamped.
+    tracking, timing = checks["trajectory_tracking"], checks["trajectory_timing"]
+    assert tracking.figures["max_rad"] <= 0.002 and tracking.figures["end_rad"] <= 0.002, tracking
+    assert 0.95 <= timing.figures["robot_s"] / timing.figures["planned_s"] <= 1.05, timing
+    assert abs(checks["camera_latency"].measured) <= 0.1 and checks["camera_latency"].figures["frames"] >= 20
+    assert checks["frame_age_moving"].measured <= 0.2
+    assert checks["velocity_measured"].measured <= 1.1 * checks["velocity_measured"].figures["commanded_peak_rad_s"]
+    assert checks["gripper_moves"].figures["close_m"] >= 0.003 and checks["gripper_moves"].figures["open_m"] >= 0.003
+    assert checks["pick_place_tracking"].figures["max_rad"] <= 0.002
+    assert abs(checks["pick_place_grasp"].figures["close_after_grasp_time_s"]) <= 0.2
     # The motion checks moved the wrist roll a few hundredths of a radian; the kit put it back,
     # and opened the gripper the stopped pick_place had closed.
     assert driver.state is Lifecycle.ACTIVE and fingers_open(driver)
@@ -396,6 +414,44 @@ def test_a_faulty_bridge_fails_the_check_that_covers_its_fault(driver, fault):
     assert driver.state is Lifecycle.ACTIVE and fingers_open(driver)
 
 
+# Robots that misbehave behind a correct bridge (tests/support/faulty_robots.py, each wrapping the
+# simulation's hardware): the robot, its options, the checks it must fail (a phrase of each
+# one's detail), the checks among those run that it must pass.
+FAULTY_ROBOTS = {
+    "stops short of the goal, says succeeded": (StopsShort, {}, {
+        "trajectory_tracking": "ended over 0.01 rad from its last point",
+        "pick_place_tracking": "ended over 0.01 rad from its last point"},
+        ("trajectory_timing", "velocity_measured", "camera_latency", "frame_age_moving")),
+    "runs trajectories twice as fast": (RunsFast, {}, {
+        "trajectory_timing": "faster than its timing", "velocity_measured": "faster than commanded",
+        "trajectory_tracking": "RMS error over"}, ("frame_age_moving",)),
+    "camera buffered 0.6 s, frames re-stamped": (LaggingCamera, {}, {
+        "camera_latency": "frames are stamped +0."},
+        ("trajectory_tracking", "trajectory_timing", "velocity_measured", "frame_age_moving")),
+    "camera delivering frames 0.6 s late": (LaggingCamera, {"restamp": False}, {
+        "frame_age_moving": "frames arrive old"}, ("camera_latency", "trajectory_tracking")),
+    "gripper acknowledges, never moves": (DeadGripper, {}, {
+        "gripper_moves": "its fingers barely moved", "pick_place_grasp": "the fingers did not close"},
+        ("pick_place_succeeds", "pick_place_tracking")),
+}
+
+
+@pytest.mark.parametrize("fault", list(FAULTY_ROBOTS))
+def test_a_faulty_robot_fails_the_check_that_covers_its_fault(driver, fault):
+    robot_class, options, failing, passing = FAULTY_ROBOTS[fault]
+    robot = robot_class(driver.hardware, **options)
+    with serving(driver, hardware=robot) as (bridge, url):
+        results = by_name(run_conformance(url, only=[*failing, *passing], limits=driver.limits, settings=FAST))
+        time.sleep(0.1)
+        state_after = bridge.state
+    print("\n" + format_table(list(results.values())))
+    for name, phrase in failing.items():
+        assert not results[name].passed and phrase in results[name].detail, results[name]
+    for name in passing:
+        assert results[name].passed, results[name]
+    assert state_after != "executing" and driver.state is Lifecycle.ACTIVE and fingers_open(driver)
+
+
 def test_the_faulty_bridges_figures(driver):
     """What the kit measured of two faults: the watchdog's delay, the clock's pace."""
     with serving(driver, watchdog_s=0.45) as (_, url):
@@ -513,6 +569,10 @@ def test_the_checks_are_one_list():
     assert limits["refuse_without_heartbeat"] == ("rad", "moved <= 0.005 rad")
     assert limits["pick_place_succeeds"] == ("rad", "end <= 0.01 rad")
     assert limits["pick_place_stop"] == ("s", "<= 0.5 s")
+    assert limits["trajectory_tracking"] == limits["pick_place_tracking"] == (
+        "rad", "rms<=0.006 max<=0.015 end<=0.01")
+    assert limits["trajectory_timing"] == ("x", "1 +- 0.2 x") and limits["camera_latency"] == ("s", "|lag| <= 0.2 s")
+    assert limits["gripper_moves"] == ("m", ">= 0.003 m") and limits["frame_age_moving"] == ("s", "<= 0.5 s")
     assert CHECKS[0].limit_text(Settings(connect_timeout_s=0.5)) == "<= 0.5 s"
     assert all(c.what and callable(c.run) for c in CHECKS)
 
@@ -538,6 +598,7 @@ FAILED_IN_THEIR_OWN_TESTS = {
 
 def test_every_check_fails_at_least_one_faulty_bridge():
     failed = {name for *_, failing, _ in FAULTS.values() for name in failing}
+    failed |= {name for *_, failing, _ in FAULTY_ROBOTS.values() for name in failing}
     failed |= {name for names in FAILED_IN_THEIR_OWN_TESTS.values() for name in names}
     assert failed <= set(CHECK_NAMES)
     assert set(CHECK_NAMES) <= failed, f"no faulty bridge fails {sorted(set(CHECK_NAMES) - failed)}"

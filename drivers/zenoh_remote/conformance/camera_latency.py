@@ -86,8 +86,8 @@ def camera_latency(kit: Kit) -> Outcome:
                      f"the latency cannot be measured", None)
     start, stop = (float(np.median(latencies[k])) for k in ("start", "stop"))
     figure = max(start, stop, key=abs)
-    detail = (f"frames show the arm {start * 1000:+.0f} ms (as it starts, {len(latencies['start'])} frames) and "
-              f"{stop * 1000:+.0f} ms (as it stops, {len(latencies['stop'])} frames) after the joint states; "
+    detail = (f"frames show the arm {start * 1000:+.0f} ms (as it sets off, {len(latencies['start'])} frames) and "
+              f"{stop * 1000:+.0f} ms (as it comes to rest, {len(latencies['stop'])} frames) after the joint states; "
               f"{len(m.frames)} frames, {total} pixels changed by the turn")
     figures = {"start_s": start, "stop_s": stop, "frames": len(m.frames)}
     if abs(figure) > s.max_image_latency_s:
