@@ -3,7 +3,9 @@ sessions on loopback: the simulation bridge passes every check, and bridges with
 in them (test doubles: a disabled watchdog, position limits checked against the wrong values,
 queries never answered, a pick_place check that looks at the first segment only, version 1
 answered in version 2's framing, every pick_place_result published twice) fail the check that
-covers it; every check fails at least one of them (the table in docs/hardware.md, "What
+covers it, and so do robots with a fault behind the real bridge (tests/support/faulty_robots.py:
+an arm that stops short and says succeeded, one that runs trajectories too fast, a buffering
+camera, a late camera, a gripper that never moves); every check fails at least one of them (the table in docs/hardware.md, "What
 bridge-check does to the arm"). The sim runs in kinematic mode (the bridge's trajectory execution
 is MuJoCo physics either way) and paces trajectories at real time, as a robot would, looking at
 stop and the watchdog every 10 ms as ``lfp bridge`` does.

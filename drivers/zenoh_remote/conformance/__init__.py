@@ -17,14 +17,19 @@ them is stopped in its carry. Every command the kit expects to be refused would,
 bridge accepted it, first hold the arm still for ``dwell_s`` (1 s), and the kit sends ``stop`` at
 once when a refused command is accepted; the exceptions are the discontinuous start, which puts
 the first point 0.05 rad from the measured wrist roll, and the discontinuous pick_place, whose
-carry starts 0.05 rad from where its first segment (a 1 s hold) ends. ``motion=False``
+carry starts 0.05 rad from where its first segment (a 1 s hold) ends. The checks of what the
+robot does (tracking, timing, measured speeds, the camera's latency and frame age) watch one turn
+of the wrist roll run to its end, 0.06 rad in 2 s, frames taken all along; ``gripper_moves``
+closes and opens the gripper, and the pick_place of ``pick_place_succeeds`` is judged for its
+tracking and for when the fingers act (``pick_place_tracking``, ``pick_place_grasp``). ``motion=False``
 (``--no-motion``) skips the checks that move a conforming arm; ``gripper=False``
 (``--no-gripper``) the ones that move its gripper (GRIPPER_CHECKS: a pick_place cannot be sent
 without its gripper events).
 
 One module per concept: ``address`` (the URL), ``settings`` (what is demanded), ``probe`` (the
 link and what arrives on it), ``kit`` (what the checks share), the checks by concern (``streams``, ``refusals``, ``stopping``, ``moving``, ``pick_place``,
-``reconnection``, ``replies``), ``checks`` (the one list of them), ``runner`` and ``report``.
+``reconnection``, ``replies``; what the robot does: ``watched_motion`` (the motion they share),
+``tracking``, ``camera_latency``, ``gripper_motion``), ``checks`` (the one list of them), ``runner`` and ``report``.
 """
 
 from lfp_baxter.drivers.zenoh_remote.conformance.address import parse_bridge_url

@@ -67,9 +67,10 @@ def add_bridge_check_parser(sub) -> None:
     bc.add_argument("url", metavar="zenoh://HOST:PORT/ROBOT_ID",
                     help="the bridge, as for --driver (optionally ?config=FILE: a whole Zenoh JSON5 config)")
     bc.add_argument("--no-motion", action="store_true",
-                    help="skip the checks that move the arm (watchdog, stop, pick_place: 0.05 rad of the wrist roll)")
+                    help="skip the checks that move the arm (watchdog, stop, tracking, camera latency, pick_place: "
+                         "a few hundredths of a radian of the wrist roll)")
     bc.add_argument("--no-gripper", action="store_true",
-                    help="skip the checks that close and open the gripper (the two pick_place runs)")
+                    help="skip the checks that close and open the gripper (gripper_moves and the pick_place runs)")
     bc.add_argument("--json", type=Path, metavar="FILE", help="also write the results to FILE (JSON)")
     bc.add_argument("--connect-timeout", type=float, default=5.0,
                     help="seconds to wait for the bridge's liveliness token and first joint state (default 5)")
