@@ -27,11 +27,14 @@ from lfp_baxter.drivers.zenoh_remote.wire import protocol
 
 __all__ = ["TakenFrame", "WatchedMotion", "execution_start", "watched_motion"]
 
+KEPT_WIDTH = 640  # frames are kept at most about this wide (a few seconds of HD frames would be GBs)
+
 
 @dataclass(frozen=True)
 class TakenFrame:
     """A frame as it arrived: when (``time.monotonic()``), its stamp, its age then on the
-    bridge's clock (None: no joint state yet), its image."""
+    bridge's clock (None: no joint state yet), its image (every n-th pixel of a frame wider
+    than ``KEPT_WIDTH``)."""
 
     at: float
     stamp: float
@@ -112,8 +115,9 @@ class _FrameTaker:
             if isinstance(answer, protocol.Reply):
                 self.problem = self.problem or f"no frame: {answer.error}"
             elif answer is not None:
+                stride = max(1, -(-answer.image.shape[1] // KEPT_WIDTH))  # pixels changed are counted on every stride-th
                 self.frames.append(TakenFrame(now, answer.stamp, None if bridge_now is None else bridge_now - answer.stamp,
-                                              answer.image))
+                                              answer.image[::stride, ::stride].copy()))
             self._stop.wait(max(0.0, self.period_s - (time.monotonic() - asked)))
 
 
