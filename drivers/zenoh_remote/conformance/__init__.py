@@ -27,9 +27,10 @@ tracking and for when the fingers act (``pick_place_tracking``, ``pick_place_gra
 without its gripper events).
 
 One module per concept: ``address`` (the URL), ``settings`` (what is demanded), ``probe`` (the
-link and what arrives on it), ``kit`` (what the checks share), the checks by concern (``streams``, ``refusals``, ``stopping``, ``moving``, ``pick_place``,
-``reconnection``, ``replies``; what the robot does: ``watched_motion`` (the motion they share),
-``tracking``, ``camera_latency``, ``gripper_motion``), ``checks`` (the one list of them), ``runner`` and ``report``.
+link and what arrives on it), ``kit`` (what the checks share), the checks by concern (``streams``,
+``refusals``, ``stopping``, ``moving``, ``pick_place``, ``reconnection``, ``replies``; what the
+robot does: ``watched_motion`` (the motion they share), ``tracking``, ``camera_latency``,
+``gripper_motion``), ``checks`` (the one list of them), ``runner`` and ``report``.
 """
 
 from lfp_baxter.drivers.zenoh_remote.conformance.address import parse_bridge_url

@@ -103,7 +103,8 @@ def frame_age_moving(kit: Kit) -> Outcome:
     if not ages:
         raise Failed(f"no frame delivered while the arm moved ({m.frame_problem or f'{len(m.frames)} frames in all'})")
     median, worst = float(np.median(ages)), float(np.max(ages))
-    detail = f"{len(ages)} frames while the arm moved: median age {median * 1000:.0f} ms, the oldest {worst * 1000:.0f} ms"
+    detail = (f"{len(ages)} frames while the arm moved: median age {median * 1000:.0f} ms, "
+              f"the oldest {worst * 1000:.0f} ms")
     figures = {"median_s": median, "max_s": worst}
     if median > s.max_frame_age_s:
         raise Failed(f"frames arrive old: {detail}", median, figures)

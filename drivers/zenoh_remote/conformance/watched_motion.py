@@ -115,9 +115,9 @@ class _FrameTaker:
             if isinstance(answer, protocol.Reply):
                 self.problem = self.problem or f"no frame: {answer.error}"
             elif answer is not None:
-                stride = max(1, -(-answer.image.shape[1] // KEPT_WIDTH))  # pixels changed are counted on every stride-th
-                self.frames.append(TakenFrame(now, answer.stamp, None if bridge_now is None else bridge_now - answer.stamp,
-                                              answer.image[::stride, ::stride].copy()))
+                stride = max(1, -(-answer.image.shape[1] // KEPT_WIDTH))  # changed pixels: every stride-th counted
+                age = None if bridge_now is None else bridge_now - answer.stamp
+                self.frames.append(TakenFrame(now, answer.stamp, age, answer.image[::stride, ::stride].copy()))
             self._stop.wait(max(0.0, self.period_s - (time.monotonic() - asked)))
 
 
