@@ -1,0 +1,98 @@
+"""Typed access to the safety envelope a lab configures (``robots/safety_envelope.toml``, or the
+file ``lfp bridge --envelope`` names): the margins, the gripper's box, how finely a trajectory
+is checked, where the other arm is assumed to be. The table itself is the workspace file's
+``[table]`` (named by the envelope file), never restated here."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lfp_baxter.robots.workspace import load_workspace
+
+__all__ = ["DEFAULT_ENVELOPE_FILE", "EnvelopeConfig", "load_envelope_config"]
+
+DEFAULT_ENVELOPE_FILE = Path(__file__).resolve().parent / "safety_envelope.toml"
+
+
+@dataclass(frozen=True)
+class EnvelopeConfig:
+    """What the envelope holds a trajectory to (docs/zenoh_protocol.md §8.9), in the base frame."""
+
+    source: Path  # the file it came from
+    table_top_z: float  # the table's plane (from the workspace file)
+    table_lower_xy: np.ndarray  # its footprint
+    table_upper_xy: np.ndarray
+    gripper_table_margin: float  # the gripper frame at least this far above the table's plane
+    box_lower: np.ndarray  # and inside this box
+    box_upper: np.ndarray
+    link_table_margin: float  # every link (but the fingers) this far above the table top, where over it
+    body_margin: float  # every link this far from the body and the other arm
+    self_margin: float  # and from the arm's own links (but its neighbours)
+    max_point_step: float  # between two checked samples no point of the arm moves more than this
+    other_arm_posture: np.ndarray  # where the other arm is when the robot does not report it
+    other_arm_posture_name: str
+
+
+def _number(table: dict, key: str, where: str, positive: bool = False) -> float:
+    value = table.get(key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or value < 0 or (positive and value == 0):
+        raise ValueError(f"{where}: {key} must be a finite number {'> 0' if positive else '>= 0'} (metres), got {value!r}")
+    return float(value)
+
+
+def _vector(table: dict, key: str, n: int, where: str) -> np.ndarray:
+    value = np.asarray(table.get(key), dtype=float)
+    if value.shape != (n,) or not np.all(np.isfinite(value)):
+        raise ValueError(f"{where}: {key} must be {n} finite numbers (metres), got {table.get(key)!r}")
+    return value
+
+
+def load_envelope_config(path: str | Path = DEFAULT_ENVELOPE_FILE) -> EnvelopeConfig:
+    """The envelope of ``path``; ValueError naming the entry that is missing or wrong."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"safety envelope file not found: {path}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ValueError(f"safety envelope file {path} is not valid TOML: {error}") from None
+    where = f"safety envelope {path}"
+    try:
+        workspace_file = path.parent / raw["workspace_file"]
+        gripper, links, sampling, other = raw["gripper"], raw["links"], raw["sampling"], raw["other_arm"]
+        workspace = load_workspace(workspace_file)
+        lower, upper = _vector(gripper, "box_lower_m", 3, where), _vector(gripper, "box_upper_m", 3, where)
+        if np.any(lower >= upper):
+            raise ValueError(f"{where}: the gripper's box_lower_m {lower.tolist()} must lie below box_upper_m "
+                             f"{upper.tolist()} on every axis")
+        posture_name = str(other["assumed_posture"])
+        if posture_name not in workspace.robot:
+            raise ValueError(f"{where}: other_arm.assumed_posture {posture_name!r} is not a posture of "
+                             f"{workspace_file}'s [robot] ({', '.join(sorted(workspace.robot))})")
+        half = workspace.table_size_xy / 2
+        config = EnvelopeConfig(
+            source=path,
+            table_top_z=workspace.table_top_z,
+            table_lower_xy=workspace.table_centre_xy - half,
+            table_upper_xy=workspace.table_centre_xy + half,
+            gripper_table_margin=_number(gripper, "table_margin_m", where),
+            box_lower=lower, box_upper=upper,
+            link_table_margin=_number(links, "table_margin_m", where),
+            body_margin=_number(links, "body_margin_m", where),
+            self_margin=_number(links, "self_margin_m", where),
+            max_point_step=_number(sampling, "max_point_step_m", where, positive=True),
+            other_arm_posture=np.asarray(workspace.robot[posture_name], dtype=float),
+            other_arm_posture_name=posture_name,
+        )
+    except KeyError as error:
+        raise ValueError(f"{where} lacks the entry {error}") from None
+    if not config.box_lower[2] <= config.table_top_z + config.gripper_table_margin < config.box_upper[2]:
+        raise ValueError(f"{where}: the gripper's box (z {config.box_lower[2]:g}..{config.box_upper[2]:g} m) must "
+                         f"take in the lowest height the table allows it ({config.table_top_z + config.gripper_table_margin:g} m)")
+    return config
