@@ -92,20 +92,24 @@ def calibrate(args: argparse.Namespace) -> int:
 
 # -- Zenoh bridges -----------------------------------------------------------------------------
 def serve_sim_bridge(robot_id: str, port: int, config: Path | None, realtime_factor: float,
-                     recorder: RobotRecorder | None, on_ready: Callable[[], None], camera: str | None = None) -> None:
+                     recorder: RobotRecorder | None, on_ready: Callable[[], None], camera: str | None = None,
+                     envelope: Path | None = None) -> None:
     """Serve the MuJoCo simulation over Zenoh until stopped; ``on_ready()`` once it listens.
-    ``camera``: a camera spec whose frames are served instead of the sim's renders."""
+    ``camera``: a camera spec whose frames are served instead of the sim's renders;
+    ``envelope``: the safety envelope's file (default: robots/safety_envelope.toml)."""
     from lfp_baxter.drivers.zenoh_remote.bridge.serve_sim import sim_bridge
 
     _serve(sim_bridge(robot_id, port, realtime_factor=realtime_factor, config=config, recorder=recorder,
-                      camera=camera), on_ready)
+                      camera=camera, **_envelope_argument(envelope)), on_ready)
 
 
 def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_topic: str | None,
-                        recorder: RobotRecorder | None, on_ready: Callable[[], None], camera: str | None = None) -> None:
+                        recorder: RobotRecorder | None, on_ready: Callable[[], None], camera: str | None = None,
+                        envelope: Path | None = None) -> None:
     """Serve a Baxter over ROS 1 (the master ``ROS_MASTER_URI`` names) over Zenoh until stopped.
     Its camera: the ROS image topic ``camera_topic``, or a camera spec ``camera`` (``usb:0``,
-    ``video:PATH``) read by OpenCV on the bridge's machine."""
+    ``video:PATH``) read by OpenCV on the bridge's machine; ``envelope``: the safety envelope's
+    file (default: robots/safety_envelope.toml)."""
     from lfp_baxter.drivers.baxter_ros.hardware import BaxterRosConfig
     from lfp_baxter.drivers.baxter_ros.stand_in.extras import BaxterWithStandInExtras
     from lfp_baxter.drivers.baxter_ros.topics import BaxterTopics
@@ -115,7 +119,22 @@ def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_to
     topics = BaxterTopics(camera=camera_topic) if camera_topic else BaxterTopics()
     # The stand-in's extras (the puck reset, the empty table) where the robot is the stand-in; none on a Baxter.
     hardware = with_camera(BaxterWithStandInExtras(BaxterRosConfig(topics=topics)), camera)
-    _serve(Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder), on_ready)
+    _serve(Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder,
+                  **_envelope_argument(envelope)), on_ready)
+
+
+def _envelope_argument(envelope: Path | None) -> dict:
+    """The bridge's envelope argument: the file named, or the bridge's default."""
+    return {} if envelope is None else {"envelope": envelope}
+
+
+def envelope_check(path: Path) -> None:
+    """Load the safety envelope of ``path`` (ValueError / FileNotFoundError saying what is
+    wrong), before anything is opened."""
+    from lfp_baxter.drivers.zenoh_remote.wire.envelope import load_envelope
+    from lfp_baxter.robots.baxter.model import RIGHT_ARM_JOINTS
+
+    load_envelope(RIGHT_ARM_JOINTS, path)
 
 
 def _serve(bridge, on_ready: Callable[[], None]) -> None:

@@ -61,14 +61,21 @@ class CommandHandling:
         return encode_reply(command.id, True)
 
     def check_command(self, kind: str, command, current: np.ndarray) -> None:
-        """§8.2-8.8 for a decoded ``trajectory`` or ``pick_place`` command, the arm measured at
+        """§8.2-8.9 for a decoded ``trajectory`` or ``pick_place`` command, the arm measured at
         ``current``: against ``limits`` (the arm's own, never the client's) and the start
-        tolerance. Raises CommandRefused saying why. An extension point: a bridge whose robot
-        needs more checks adds them here."""
+        tolerance, then the safety envelope (the lab's, the robot's own model; the other arm
+        where the robot's joint states say). Raises CommandRefused saying why. An extension
+        point: a bridge whose robot needs more checks adds them here."""
         if kind == "trajectory":
             check_trajectory_command(command.trajectory, self.limits, current, self.start_tolerance_rad)
         else:
             check_pick_place_command(command.segments, self.limits, current, self.start_tolerance_rad)
+        if self.envelope is not None:
+            state = self.hardware.joint_state()
+            if kind == "trajectory":
+                self.envelope.check_trajectory(command.trajectory, state)
+            else:
+                self.envelope.check_pick_place(command.segments, state)
 
     def execute(self, kind: str, command) -> bool:
         """Start executing a decoded ``trajectory`` or ``pick_place`` command on its own thread,

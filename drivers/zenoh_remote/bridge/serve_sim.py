@@ -20,6 +20,7 @@ import os
 from lfp_baxter.drivers.cameras.camera_override import with_camera
 from lfp_baxter.drivers.hardware import check_positive
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+from lfp_baxter.robots.safety_envelope import DEFAULT_ENVELOPE_FILE
 from lfp_baxter.robots.workspace import load_workspace
 
 __all__ = ["main", "sim_bridge"]
@@ -27,14 +28,15 @@ __all__ = ["main", "sim_bridge"]
 
 def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | None = None,
                realtime_factor: float = 0.0, check_every_s: float = 0.01, watchdog_s: float = 0.3,
-               config: dict | str | os.PathLike | None = None, recorder=None, camera: str | None = None) -> Bridge:
+               config: dict | str | os.PathLike | None = None, recorder=None, camera: str | None = None,
+               envelope: str | os.PathLike | None = DEFAULT_ENVELOPE_FILE) -> Bridge:
     """A bridge (not started) over a new simulated Baxter in the nominal world, or in the world
     ``perturbation`` names. The hardware opens when the bridge starts; close it after the bridge
     (``bridge.hardware.close()``). ``check_every_s``: the simulated time between two looks at
     stop and the watchdog while a trajectory runs, which is also how often the joint states'
     stamp advances: 10 ms, so that states published at 50 Hz are each a new one. ``camera``: a
     camera spec (``lfp_baxter.drivers.cameras.registry``: ``usb:0``, ``video:PATH``) whose frames the bridge
-    serves instead of the simulation's render."""
+    serves instead of the simulation's render. ``envelope``: the safety envelope's file (§8.9; None: none)."""
     # MuJoCo only when a simulation is served: the bridge installs without it (``lfp bridge
     # --backend baxter``, tests/test_packaging.py).
     from lfp_baxter.drivers.mujoco_sim.driver import SimConfig, sim_hardware
@@ -45,7 +47,8 @@ def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | N
                             get_perturbation(perturbation) if perturbation else None,
                             realtime_factor=check_positive("realtime_factor", realtime_factor, allow_zero=True),
                             check_every_s=check_every_s)
-    return Bridge(with_camera(hardware, camera), robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s, recorder=recorder)
+    return Bridge(with_camera(hardware, camera), robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s,
+                  recorder=recorder, envelope=envelope)
 
 
 def main(argv: list[str] | None = None) -> None:

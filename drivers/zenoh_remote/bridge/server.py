@@ -51,7 +51,9 @@ from lfp_baxter.drivers.zenoh_remote.bridge.execution import Execution
 from lfp_baxter.drivers.zenoh_remote.bridge.heartbeats import HeartbeatWatch
 from lfp_baxter.drivers.zenoh_remote.bridge.replies import answering, quietly
 from lfp_baxter.drivers.zenoh_remote.wire import framing, messages
+from lfp_baxter.drivers.zenoh_remote.wire.envelope import Envelope, load_envelope
 from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, zenoh_config
+from lfp_baxter.robots.safety_envelope import DEFAULT_ENVELOPE_FILE
 
 if TYPE_CHECKING:
     from lfp_baxter.core.recording import RobotRecorder
@@ -71,7 +73,10 @@ class Bridge(CommandHandling, DeviceQueries):
     how long without a valid heartbeat stops a running command, and how fresh one must be to
     accept one (§7: 0.3 s). ``state_rate_hz``: joint-state rate. ``recorder`` logs what is
     served (frames, motions, refusals). ``heartbeat_watch``: what feeds the watchdog (by default
-    a ``HeartbeatWatch``: every valid heartbeat, from any client).
+    a ``HeartbeatWatch``: every valid heartbeat, from any client). ``envelope``: the safety
+    envelope every command is held to after its limits (§8.9), an ``Envelope`` or the lab's file
+    of one (by default robots/safety_envelope.toml), for the hardware's arm; None: none (a
+    bridge whose robot has no table or body to keep clear of).
 
     The bridge opens the hardware when it starts (``Hardware.open``, which may be called more
     than once) and leaves it open when it closes: whoever made the hardware closes it. Use as a
@@ -90,6 +95,7 @@ class Bridge(CommandHandling, DeviceQueries):
         status_period_s: float = 0.5,
         recorder: RobotRecorder | None = None,
         heartbeat_watch: HeartbeatWatch | None = None,
+        envelope: Envelope | str | os.PathLike | None = DEFAULT_ENVELOPE_FILE,
     ) -> None:
         for name, value in (("watchdog_s", watchdog_s), ("state_rate_hz", state_rate_hz),
                             ("status_period_s", status_period_s)):
@@ -104,6 +110,8 @@ class Bridge(CommandHandling, DeviceQueries):
         self.watchdog_s = float(watchdog_s)
         self.state_rate_hz = float(state_rate_hz)
         self.status_period_s = float(status_period_s)
+        self.envelope = envelope if isinstance(envelope, Envelope) or envelope is None \
+            else load_envelope(hardware.arm_joint_names, envelope)
 
         self._lock = threading.RLock()  # the bridge's state below
         self._state = IDLE  # idle | executing | holding; "fault" is derived (_fault_reason)

@@ -5,7 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
-from lfp_baxter.drivers.zenoh_remote.conformance import moving, pick_place, reconnection, refusals, replies, stopping, streams
+from lfp_baxter.drivers.zenoh_remote.conformance import (envelope_refusals, moving, pick_place, reconnection, refusals,
+                                                         replies, stopping, streams)
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Kit, Outcome
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import Settings
 
@@ -71,6 +72,12 @@ CHECKS: tuple[Check, ...] = (
     Check("refuse_pick_place_limit",
           "a pick_place whose retract goes beyond a position limit is refused, nothing moves",
           "rad", _UNMOVED, "always", refusals.refuse_pick_place_limit),
+    Check("refuse_gripper_below_table", "a slow trajectory within the limits taking the gripper below the table's "
+          "plane is refused, nothing moves", "rad", _UNMOVED, "always", envelope_refusals.refuse_gripper_below_table),
+    Check("refuse_gripper_outside_box", "a slow trajectory within the limits taking the gripper out of its box is "
+          "refused, nothing moves", "rad", _UNMOVED, "always", envelope_refusals.refuse_gripper_outside_box),
+    Check("refuse_body_collision", "a slow trajectory within the limits driving an arm link into the robot's body "
+          "is refused, nothing moves", "rad", _UNMOVED, "always", envelope_refusals.refuse_body_collision),
     Check("refuse_wrong_version", "a message of another protocol version is refused",
           "rad", _UNMOVED, "always", refusals.refuse_wrong_version),
     Check("refuse_version_1", "a version 1 message is refused in version 1's framing, saying why",

@@ -14,8 +14,8 @@ held, in this order, to:
 5. every capsule of the arm clear of its own (all but its neighbours), by the self margin;
 
 each clearance with the sampling's allowance added. The first sample that breaks one is
-refused with CommandRefused naming the trajectory point (index and t), the link (or the pair)
-and the distance. Runs on the bridge, before anything moves; the configuration is the lab's
+refused with CommandRefused naming the trajectory point (index and t), the link (or the pair),
+the distance, and how far short the trajectory falls at its worst. Runs on the bridge, before anything moves; the configuration is the lab's
 (``robots/safety_envelope.toml``), never the client's.
 """
 
@@ -139,41 +139,38 @@ class Envelope:
         b = transform_points(frames[:, self._frames], self._b)
         radius = self._radius
 
-        bad = {}  # rule -> per-sample boolean, and what to say of the worst at a sample
+        short = {}  # rule -> per sample, how much clearance it lacks (> 0: the rule is broken)
         height = gripper[:, 2] - c.table_top_z
-        bad[1] = height < c.gripper_table_margin + allowance
+        short[1] = c.gripper_table_margin + allowance - height
         outside = np.maximum(c.box_lower + allowance - gripper, gripper - (c.box_upper - allowance))  # S x 3
-        bad[2] = (outside > 0).any(axis=1)
+        short[2] = outside.max(axis=1)
         grow = (radius + c.link_table_margin + allowance)[:, None]
         over = segment_height_over_rectangle(a, b, c.table_lower_xy - grow, c.table_upper_xy + grow, c.table_top_z)
         link_clear = np.where(self._over_table, over - radius, np.inf)  # S x C
-        bad[3] = (link_clear < c.link_table_margin + allowance).any(axis=1)
+        short[3] = (c.link_table_margin + allowance - link_clear).max(axis=1)
         sa, sb, sr = self._static_capsules(other_arm)
         moving = _Capsules(a, b, radius)
-        static = _Capsules(sa[None], sb[None], sr)
         i, k = self._body_pairs.T
-        body_clear = _pair_clearances(moving, i, static, k, c.body_margin + allowance)
-        bad[4] = (body_clear < c.body_margin + allowance).any(axis=1)
+        body_clear = _pair_clearances(moving, i, _Capsules(sa[None], sb[None], sr), k, c.body_margin + allowance)
+        short[4] = (c.body_margin + allowance - body_clear).max(axis=1, initial=-np.inf)
         i2, j2 = self._self_pairs.T
         self_clear = _pair_clearances(moving, i2, moving, j2, c.self_margin + allowance)
-        bad[5] = (self_clear < c.self_margin + allowance).any(axis=1)
+        short[5] = (c.self_margin + allowance - self_clear).max(axis=1, initial=-np.inf)
 
-        any_bad = np.zeros(len(samples.times), dtype=bool)
-        for rule_bad in bad.values():
-            any_bad |= rule_bad
-        if not any_bad.any():
+        broken = np.stack([short[r] > 0 for r in sorted(short)])  # rules x S
+        if not broken.any():
             return None
-        s = int(np.argmax(any_bad))
-        rule = next(r for r in sorted(bad) if bad[r][s])
+        s = int(np.argmax(broken.any(axis=0)))
+        rule = sorted(short)[int(np.argmax(broken[:, s]))]
         g = self.gripper
-        plus = f" (+ {allowance:.4f} m for the motion between checked samples)"
+        plus = f" (and the {allowance:.4f} m the arm may move between checked samples)"
         if rule == 1:
-            what = (f"{g} {c.gripper_table_margin - height[s]:.3f} m below the table's plane plus its "
-                    f"{c.gripper_table_margin:g} m margin{plus}: {height[s]:.3f} m above the table top")
+            what = (f"{g} {short[1][s]:.3f} m below the table's plane plus its {c.gripper_table_margin:g} m "
+                    f"margin{plus}: {height[s]:.3f} m above the table's top")
         elif rule == 2:
             axis = int(np.argmax(outside[s]))
             what = (f"{g} at ({', '.join(f'{v:.3f}' for v in gripper[s])}) m is outside the gripper's box: "
-                    f"{'xyz'[axis]} {outside[s, axis]:.3f} m past {c.box_lower[axis]:g}..{c.box_upper[axis]:g} m{plus}")
+                    f"{outside[s, axis]:.3f} m past {'xyz'[axis]} {c.box_lower[axis]:g}..{c.box_upper[axis]:g} m{plus}")
         elif rule == 3:
             n = int(np.argmin(link_clear[s]))
             what = (f"{self._names[n]} {link_clear[s, n]:.3f} m above the table's top, less than its "
@@ -181,14 +178,15 @@ class Envelope:
         elif rule == 4:
             p = int(np.argmin(body_clear[s]))
             other = self._static_names[k[p]]
-            into = "the other arm" if other in {x.name for x in getattr(self.other_arm, "capsules", ())} \
-                else "the robot's body"
+            into = "the robot's body" if k[p] < len(self.model.body) else "the other arm"
             what = (f"{self._names[i[p]]} {body_clear[s, p]:.3f} m from {into} ({other}), less than the "
                     f"{c.body_margin:g} m margin{plus}")
         else:
             p = int(np.argmin(self_clear[s]))
             what = (f"self-collision: {self._names[i2[p]]} {self_clear[s, p]:.3f} m from {self._names[j2[p]]}, "
                     f"less than the {c.self_margin:g} m margin{plus}")
+        worst = int(np.argmax(short[rule]))
+        what += f"; {short[rule][worst]:.3f} m short at worst, at t = {samples.times[worst]:.3f} s"
         return Violation(rule, s, int(samples.after[s]), float(samples.times[s]), bool(samples.exact[s]), what)
 
     def _static_capsules(self, other_arm: np.ndarray | None):

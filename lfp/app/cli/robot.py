@@ -49,6 +49,9 @@ def add_bridge_parser(sub) -> None:
                         "lfp bridge-check demands; 0: as fast as the sim runs)")
     b.add_argument("--record", type=Path, metavar="FILE.rrd",
                    help="write a Rerun recording of what the bridge serves: frames, motions, resets, refusals")
+    b.add_argument("--envelope", type=Path, metavar="FILE.toml",
+                   help="the safety envelope every trajectory is held to before it moves: the lab's table margins "
+                        "and the gripper's box (default robots/safety_envelope.toml; docs/hardware.md)")
     b.set_defaults(func=run_bridge)
 
 
@@ -95,6 +98,10 @@ def run_bridge(args: argparse.Namespace) -> int:
         from lfp_baxter.lfp.app.backends import camera_spec_check
 
         camera_spec_check(args.camera)  # a bad spec fails here (exit 2), before anything is opened
+    if args.envelope is not None:
+        from lfp_baxter.lfp.app.backends import envelope_check
+
+        envelope_check(args.envelope)  # a bad envelope file fails here (exit 2), before anything is opened
     recording = None
     if args.record is not None:  # opened first: a path that cannot be written fails before serving
         from lfp_baxter.core.recording import RecordingFile, RobotRecorder, bridge_blueprint
@@ -110,10 +117,10 @@ def run_bridge(args: argparse.Namespace) -> int:
         recorder = RobotRecorder(recording) if recording is not None else None
         if args.backend == "baxter":
             serve_baxter_bridge(args.robot_id, args.port, args.zenoh_config, args.camera_topic, recorder, ready,
-                                camera=args.camera)
+                                camera=args.camera, envelope=args.envelope)
         else:
             serve_sim_bridge(args.robot_id, args.port, args.zenoh_config, args.realtime_factor, recorder, ready,
-                             camera=args.camera)
+                             camera=args.camera, envelope=args.envelope)
     return 0
 
 

@@ -891,7 +891,7 @@ class KinematicArm(Hardware):
 
     def __init__(self, limits) -> None:
         self._limits = limits
-        self.q = np.array([0.0, -0.55, 0.0, 1.28, 0.0, 0.26, 0.0])
+        self.q = np.array([0.08, -1.0, 1.19, 1.94, -0.67, 1.03, 0.50])  # untucked: inside the safety envelope
         self.fingers = 1.0
         self.events: list[tuple[str, object]] = []  # what the bridge asked, in order
         self.holding_after_close = True
