@@ -32,7 +32,7 @@ TABLE_DEPTH_M = 0.02  # "through the table": the gripper frame this far below it
 # URDF's collision spheres (radius 0.22 m).
 TORSO_CORE = (np.array([-0.11, -0.12, 0.25]), np.array([0.05, 0.12, 0.55]))
 HEAD_CORE = (np.array([0.04, 0.0, 0.75]), 0.15)
-CENTRE_LINE_FRAMES = ("right_lower_elbow", "right_lower_forearm", "right_wrist", "right_hand", "right_gripper")
+CENTRE_LINE_FRAMES = ("right_lower_elbow", "right_lower_forearm", "right_wrist", "right_hand_link", "right_gripper")
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,9 @@ class EnvelopeConfig:
 
 
 def _number(table: dict, key: str, where: str, positive: bool = False) -> float:
-    value = table.get(key)
+    if key not in table:
+        raise ValueError(f"{where} lacks the entry {key!r}")
+    value = table[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
             or value < 0 or (positive and value == 0):
         raise ValueError(f"{where}: {key} must be a finite number {'> 0' if positive else '>= 0'} (metres), got {value!r}")

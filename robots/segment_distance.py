@@ -23,17 +23,21 @@ def segment_distances(a1, b1, a2, b2) -> np.ndarray:
     c = np.einsum("...i,...i", d1, r)
     b = np.einsum("...i,...i", d1, d2)
     a, b, c, e, f = np.broadcast_arrays(a, b, c, e, f)
+    point1, point2 = a <= _TINY, e <= _TINY
+    a_safe, e_safe = np.where(point1, 1.0, a), np.where(point2, 1.0, e)
     denominator = a * e - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # s on the first segment for the closest points of the two lines (parallel: 0)
-        s = np.where(denominator > _TINY * np.maximum(a * e, _TINY), np.clip((b * f - c * e) / denominator, 0, 1), 0.0)
-        s = np.where(a <= _TINY, 0.0, s)
-        t = np.where(e <= _TINY, 0.0, (b * s + f) / np.where(e <= _TINY, 1.0, e))
-        # t outside [0, 1]: clamp it, recompute s for the clamped t
-        s = np.where(t < 0, np.clip(-c / np.where(a <= _TINY, 1.0, a), 0, 1), s)
-        s = np.where(t > 1, np.clip((b - c) / np.where(a <= _TINY, 1.0, a), 0, 1), s)
-        s = np.where(a <= _TINY, 0.0, s)
+    parallel = denominator <= _TINY * np.maximum(a * e, _TINY)
+    # the closest points of the two lines (parallel: any s, take 0), s clamped to the first segment
+    s = np.where(parallel, 0.0, np.clip((b * f - c * e) / np.where(parallel, 1.0, denominator), 0, 1))
+    t = (b * s + f) / e_safe
+    # t outside the second segment: clamp it and take the s nearest that end
+    s = np.where(t < 0, np.clip(-c / a_safe, 0, 1), np.where(t > 1, np.clip((b - c) / a_safe, 0, 1), s))
     t = np.clip(t, 0, 1)
+    # a segment that is a point: the other's point nearest it
+    s = np.where(point2, np.clip(-c / a_safe, 0, 1), s)
+    t = np.where(point2, 0.0, t)
+    s = np.where(point1, 0.0, s)
+    t = np.where(point1, np.where(point2, 0.0, np.clip(f / e_safe, 0, 1)), t)
     gap = (a1 + s[..., None] * d1) - (a2 + t[..., None] * d2)
     return np.sqrt(np.einsum("...i,...i", gap, gap))
 

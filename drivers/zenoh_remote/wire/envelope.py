@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from lfp_baxter.core.types import JointState, JointTrajectory
-from lfp_baxter.drivers.zenoh_remote.wire.envelope_sampling import CheckedSamples, checked_samples, spline_allowance
+from lfp_baxter.drivers.zenoh_remote.wire.envelope_sampling import checked_samples, spline_allowance
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused
 from lfp_baxter.drivers.zenoh_remote.wire.messages import SEGMENTS
 from lfp_baxter.robots.baxter.collision_model import (COLLISION_MODEL_FILE, CollisionModel, forward_kinematics,
@@ -35,7 +35,10 @@ from lfp_baxter.robots.baxter.collision_model import (COLLISION_MODEL_FILE, Coll
 from lfp_baxter.robots.safety_envelope import DEFAULT_ENVELOPE_FILE, EnvelopeConfig, load_envelope_config
 from lfp_baxter.robots.segment_distance import segment_distances, segment_height_over_rectangle
 
-__all__ = ["Envelope", "Violation", "load_envelope"]
+__all__ = ["COARSE", "RULES", "Envelope", "Violation", "load_envelope"]
+
+RULES = (1, 2, 3, 4, 5)  # in the order the module's docstring lists them
+COARSE = 4  # the first pass's step, in fine steps (at least 2: see Envelope.first_violation)
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,24 @@ class Violation:
 
     def __str__(self) -> str:
         return f"{self.where()}: {self.what}"
+
+
+@dataclass(frozen=True)
+class _Evaluation:
+    """Every rule's clearances at S configurations (metres)."""
+
+    gripper: np.ndarray  # S x 3
+    height: np.ndarray  # S: the gripper frame above the table's top
+    outside: np.ndarray  # S x 3: how far past the box (allowance added), per axis
+    link_clear: np.ndarray  # S x C: each capsule above the table's top, where over it
+    body_clear: np.ndarray  # S x P: each (capsule, body or other arm's capsule) pair
+    self_clear: np.ndarray  # S x P: each pair of the arm's own
+    short: dict[int, np.ndarray]  # rule -> S: how much clearance it lacks (> 0: broken)
+
+    @property
+    def broken(self) -> np.ndarray:
+        """rules x S: which samples break which rule."""
+        return np.stack([self.short[rule] > 0 for rule in RULES])
 
 
 class Envelope:
@@ -116,78 +137,96 @@ class Envelope:
         return self.config.other_arm_posture
 
     def first_violation(self, trajectory: JointTrajectory, state: JointState | None = None) -> Violation | None:
-        """The first checked sample of ``trajectory`` outside the envelope, or None."""
+        """The first checked sample of ``trajectory`` outside the envelope, or None.
+
+        Two passes, for speed: samples COARSE times farther apart, each with COARSE times the
+        allowance, clear most of the path; only between coarse samples that do not clear by that
+        much are the fine samples checked. Sound because a fine step is at most half a coarse
+        one: whatever the coarse pass clears, it clears by more than the fine step."""
         if tuple(trajectory.joint_names) != self.arm.joints:
             raise CommandRefused(f"the safety envelope is for joints {list(self.arm.joints)}, the trajectory "
                                  f"names {list(trajectory.joint_names)}")
+        step = self.config.max_point_step
         try:
-            samples = checked_samples(trajectory.times, trajectory.positions, self.reach, self.config.max_point_step)
+            fine = checked_samples(trajectory.times, trajectory.positions, self.reach, step)
+            coarse = checked_samples(trajectory.times, trajectory.positions, self.reach, COARSE * step)
         except ValueError as error:
             raise CommandRefused(f"safety envelope: {error}") from None
-        allowance = self.config.max_point_step / 2 + spline_allowance(
-            trajectory.times, trajectory.positions, trajectory.velocities, self.reach)
-        return self.first_violation_of(samples, allowance, self.other_arm_position(state))
+        spline = spline_allowance(trajectory.times, trajectory.positions, trajectory.velocities, self.reach)
+        other = self.other_arm_position(state)
+        flagged = self._evaluate(coarse.positions, COARSE * step / 2 + spline, other).broken.any(axis=0)
+        if not flagged.any():
+            return None
+        interval = np.clip(np.searchsorted(coarse.times, fine.times, side="right") - 1, 0, len(coarse.times) - 1)
+        refine = np.nonzero(flagged[interval] | flagged[np.minimum(interval + 1, len(coarse.times) - 1)])[0]
+        allowance = step / 2 + spline
+        evaluation = self._evaluate(fine.positions[refine], allowance, other)
+        broken = evaluation.broken
+        if not broken.any():
+            return None
+        s = int(np.argmax(broken.any(axis=0)))
+        rule = RULES[int(np.argmax(broken[:, s]))]
+        at = int(refine[s])
+        worst = int(np.argmax(evaluation.short[rule]))
+        what = (self._describe(evaluation, rule, s, allowance)
+                + f"; {evaluation.short[rule][worst]:.3f} m short at worst, at t = {fine.times[refine[worst]]:.3f} s")
+        return Violation(rule, at, int(fine.after[at]), float(fine.times[at]), bool(fine.exact[at]), what)
 
-    def first_violation_of(self, samples: CheckedSamples, allowance: float,
-                           other_arm: np.ndarray | None) -> Violation | None:
-        """The first of ``samples`` that breaks a rule, clearances with ``allowance`` added."""
+    def _evaluate(self, positions: np.ndarray, allowance: float, other_arm: np.ndarray | None) -> _Evaluation:
+        """Every rule's clearances at the configurations ``positions`` (S x J), ``allowance`` added."""
         c = self.config
-        frames = forward_kinematics(self.arm, samples.positions)
+        frames = forward_kinematics(self.arm, positions)
         joint, xyz = self.arm.points[self.gripper]
         gripper = transform_points(frames[:, [joint]], xyz[None])[:, 0]  # S x 3
         a = transform_points(frames[:, self._frames], self._a)  # S x C x 3
         b = transform_points(frames[:, self._frames], self._b)
         radius = self._radius
-
-        short = {}  # rule -> per sample, how much clearance it lacks (> 0: the rule is broken)
         height = gripper[:, 2] - c.table_top_z
-        short[1] = c.gripper_table_margin + allowance - height
         outside = np.maximum(c.box_lower + allowance - gripper, gripper - (c.box_upper - allowance))  # S x 3
-        short[2] = outside.max(axis=1)
         grow = (radius + c.link_table_margin + allowance)[:, None]
         over = segment_height_over_rectangle(a, b, c.table_lower_xy - grow, c.table_upper_xy + grow, c.table_top_z)
         link_clear = np.where(self._over_table, over - radius, np.inf)  # S x C
-        short[3] = (c.link_table_margin + allowance - link_clear).max(axis=1)
         sa, sb, sr = self._static_capsules(other_arm)
         moving = _Capsules(a, b, radius)
         i, k = self._body_pairs.T
         body_clear = _pair_clearances(moving, i, _Capsules(sa[None], sb[None], sr), k, c.body_margin + allowance)
-        short[4] = (c.body_margin + allowance - body_clear).max(axis=1, initial=-np.inf)
         i2, j2 = self._self_pairs.T
         self_clear = _pair_clearances(moving, i2, moving, j2, c.self_margin + allowance)
-        short[5] = (c.self_margin + allowance - self_clear).max(axis=1, initial=-np.inf)
+        short = {  # rule -> per sample, how much clearance it lacks (> 0: the rule is broken)
+            1: c.gripper_table_margin + allowance - height,
+            2: outside.max(axis=1),
+            3: (c.link_table_margin + allowance - link_clear).max(axis=1),
+            4: (c.body_margin + allowance - body_clear).max(axis=1, initial=-np.inf),
+            5: (c.self_margin + allowance - self_clear).max(axis=1, initial=-np.inf),
+        }
+        return _Evaluation(gripper, height, outside, link_clear, body_clear, self_clear, short)
 
-        broken = np.stack([short[r] > 0 for r in sorted(short)])  # rules x S
-        if not broken.any():
-            return None
-        s = int(np.argmax(broken.any(axis=0)))
-        rule = sorted(short)[int(np.argmax(broken[:, s]))]
-        g = self.gripper
+    def _describe(self, e: _Evaluation, rule: int, s: int, allowance: float) -> str:
+        """What sample ``s`` of evaluation ``e`` does that breaks ``rule``."""
+        c, g = self.config, self.gripper
         plus = f" (and the {allowance:.4f} m the arm may move between checked samples)"
         if rule == 1:
-            what = (f"{g} {short[1][s]:.3f} m below the table's plane plus its {c.gripper_table_margin:g} m "
-                    f"margin{plus}: {height[s]:.3f} m above the table's top")
-        elif rule == 2:
-            axis = int(np.argmax(outside[s]))
-            what = (f"{g} at ({', '.join(f'{v:.3f}' for v in gripper[s])}) m is outside the gripper's box: "
-                    f"{outside[s, axis]:.3f} m past {'xyz'[axis]} {c.box_lower[axis]:g}..{c.box_upper[axis]:g} m{plus}")
-        elif rule == 3:
-            n = int(np.argmin(link_clear[s]))
-            what = (f"{self._names[n]} {link_clear[s, n]:.3f} m above the table's top, less than its "
+            return (f"{g} {e.short[1][s]:.3f} m below the table's plane plus its {c.gripper_table_margin:g} m "
+                    f"margin{plus}: {e.height[s]:.3f} m above the table's top")
+        if rule == 2:
+            axis = int(np.argmax(e.outside[s]))
+            return (f"{g} at ({', '.join(f'{v:.3f}' for v in e.gripper[s])}) m is outside the gripper's box: "
+                    f"{e.outside[s, axis]:.3f} m past {'xyz'[axis]} {c.box_lower[axis]:g}..{c.box_upper[axis]:g} m"
+                    f"{plus}")
+        if rule == 3:
+            n = int(np.argmin(e.link_clear[s]))
+            return (f"{self._names[n]} {e.link_clear[s, n]:.3f} m above the table's top, less than its "
                     f"{c.link_table_margin:g} m margin{plus}")
-        elif rule == 4:
-            p = int(np.argmin(body_clear[s]))
-            other = self._static_names[k[p]]
+        if rule == 4:
+            i, k = self._body_pairs.T
+            p = int(np.argmin(e.body_clear[s]))
             into = "the robot's body" if k[p] < len(self.model.body) else "the other arm"
-            what = (f"{self._names[i[p]]} {body_clear[s, p]:.3f} m from {into} ({other}), less than the "
-                    f"{c.body_margin:g} m margin{plus}")
-        else:
-            p = int(np.argmin(self_clear[s]))
-            what = (f"self-collision: {self._names[i2[p]]} {self_clear[s, p]:.3f} m from {self._names[j2[p]]}, "
-                    f"less than the {c.self_margin:g} m margin{plus}")
-        worst = int(np.argmax(short[rule]))
-        what += f"; {short[rule][worst]:.3f} m short at worst, at t = {samples.times[worst]:.3f} s"
-        return Violation(rule, s, int(samples.after[s]), float(samples.times[s]), bool(samples.exact[s]), what)
+            return (f"{self._names[i[p]]} {e.body_clear[s, p]:.3f} m from {into} ({self._static_names[k[p]]}), "
+                    f"less than the {c.body_margin:g} m margin{plus}")
+        i, j = self._self_pairs.T
+        p = int(np.argmin(e.self_clear[s]))
+        return (f"self-collision: {self._names[i[p]]} {e.self_clear[s, p]:.3f} m from {self._names[j[p]]}, "
+                f"less than the {c.self_margin:g} m margin{plus}")
 
     def _static_capsules(self, other_arm: np.ndarray | None):
         key = None if other_arm is None else tuple(np.round(other_arm, 6))
