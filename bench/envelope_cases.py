@@ -137,15 +137,15 @@ def _ground_truth():
     return positions
 
 
-def bad_trajectories(count: int = 300, seed: int = 0) -> list[tuple[str, JointTrajectory]]:
-    """``count`` random trajectories through the table or the body (half each), labelled."""
+def bad_configurations(count: int = 300, seed: int = 0) -> list[tuple[str, np.ndarray]]:
+    """``count`` random configurations within the joint limits through the table or in the body
+    (half each), labelled "table #k" / "body #k"."""
     workspace = load_workspace()
     limits = baxter.shipped_arm_limits(baxter.RIGHT_ARM_JOINTS)
     lower = np.array([limits[j][0] for j in baxter.RIGHT_ARM_JOINTS])
     upper = np.array([limits[j][1] for j in baxter.RIGHT_ARM_JOINTS])
     half = workspace.table_size_xy / 2
     table_lo, table_hi = workspace.table_centre_xy - half, workspace.table_centre_xy + half
-    starts = [np.asarray(workspace.robot[k], float) for k in ("right_untucked", "right_clear")]
     frames_at = _ground_truth()
     rng = np.random.default_rng(seed)
 
@@ -158,7 +158,7 @@ def bad_trajectories(count: int = 300, seed: int = 0) -> list[tuple[str, JointTr
         in_head = np.linalg.norm(points - HEAD_CORE[0], axis=1) < HEAD_CORE[1]
         return bool(np.any(in_torso | in_head))
 
-    found: list[tuple[str, JointTrajectory]] = []
+    found: list[tuple[str, np.ndarray]] = []
     wanted = {"table": count - count // 2, "body": count // 2}
     have = {"table": 0, "body": 0}
     while sum(have.values()) < count:
@@ -167,8 +167,19 @@ def bad_trajectories(count: int = 300, seed: int = 0) -> list[tuple[str, JointTr
         kind = "table" if through_table(points) else "body" if into_body(points) else None
         if kind is None or have[kind] >= wanted[kind]:
             continue
-        start = starts[rng.integers(len(starts))]
-        waypoints = [start, q] + ([start] if have[kind] % 2 else [])
-        found.append((f"{kind} #{have[kind]}", cosine_trajectory(waypoints)))
+        found.append((f"{kind} #{have[kind]}", q))
         have[kind] += 1
+    return found
+
+
+def bad_trajectories(count: int = 300, seed: int = 0) -> list[tuple[str, JointTrajectory]]:
+    """A trajectory to each of ``bad_configurations(count, seed)`` from a pose the evaluation
+    uses (untucked or clear, at random), every other one coming back out."""
+    workspace = load_workspace()
+    starts = [np.asarray(workspace.robot[k], float) for k in ("right_untucked", "right_clear")]
+    rng = np.random.default_rng(seed + 1)
+    found = []
+    for k, (label, q) in enumerate(bad_configurations(count, seed)):
+        start = starts[rng.integers(len(starts))]
+        found.append((label, cosine_trajectory([start, q] + ([start] if k % 4 >= 2 else []))))
     return found

@@ -533,6 +533,8 @@ FAILED_IN_THEIR_OWN_TESTS = {
     "ForgetsVersion1": ("refuse_version_1",),
     "RepeatsPickPlaceResults": ("pick_place_succeeds", "pick_place_stop"),
     "never answers": ("camera_frame", "refuse_bad_magic"),
+    # tests/integration/test_envelope_refusals.py
+    "without a safety envelope": ("refuse_gripper_below_table", "refuse_gripper_outside_box", "refuse_body_collision"),
 }
 
 
