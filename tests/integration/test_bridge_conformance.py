@@ -153,7 +153,7 @@ def test_a_bridge_without_a_working_watchdog_fails(driver):
 
 def test_a_bridge_that_accepts_a_trajectory_beyond_a_limit_fails(driver):
     before = driver.arm_positions()
-    with serving(driver, ChecksWidenedLimits) as (bridge, url):
+    with serving(driver, ChecksWidenedLimits, envelope=None) as (bridge, url):  # the envelope would refuse it too
         assert not np.array_equal(bridge.limits.upper, driver.limits.upper)
         results = by_name(run_conformance(url, only=["refuse_position_limit", "refuse_velocity_limit"],
                                           limits=driver.limits, settings=FAST))

@@ -110,7 +110,7 @@ def test_a_killed_bridge_is_noticed_within_a_second_and_a_restarted_one_serves_a
         driver = open_driver(f"zenoh://127.0.0.1:{port}/{robot_id}").connect()
         q = driver.arm_positions()
         times = np.linspace(0.0, 4.0, 201)
-        swing = q + np.outer(np.sin(np.pi * times / 4.0) ** 2, [0.3, 0, 0, 0, 0, 0, 0])
+        swing = q + np.outer(np.sin(np.pi * times / 4.0) ** 2, [-0.3, 0, 0, 0, 0, 0, 0])  # outward: inside the safety envelope
         trajectory = JointTrajectory(driver.hardware.arm_joint_names, times, swing, np.gradient(swing, times, axis=0),
                                      np.zeros_like(swing))
         failure = {}

@@ -36,8 +36,8 @@ def test_a_lab_file_elsewhere_names_its_workspace(tmp_path):
 
 @pytest.mark.parametrize("old, new, message", [
     ("box_lower_m = [0.25", "box_lower_m = [1.5", "must lie below box_upper_m"),
-    ("box_lower_m = [0.25, -0.85, -0.03]", "box_lower_m = [0.25, -0.85]", "3 finite numbers"),
-    ("box_lower_m = [0.25, -0.85, -0.03]", "box_lower_m = [0.25, -0.85, 0.2]", "lowest height the table allows"),
+    ("box_lower_m = [0.25, -0.81, -0.03]", "box_lower_m = [0.25, -0.85]", "3 finite numbers"),
+    ("box_lower_m = [0.25, -0.81, -0.03]", "box_lower_m = [0.25, -0.81, 0.2]", "lowest height the table allows"),
     ("body_margin_m = 0.01", "body_margin_m = -0.01", "body_margin_m must be a finite number >= 0"),
     ("max_point_step_m = 0.004", "max_point_step_m = 0", "max_point_step_m must be a finite number > 0"),
     ('assumed_posture = "left_tucked"', 'assumed_posture = "left_waving"', "not a posture"),

@@ -39,6 +39,7 @@ __all__ = ["COARSE", "RULES", "Envelope", "Violation", "load_envelope"]
 
 RULES = (1, 2, 3, 4, 5)  # in the order the module's docstring lists them
 COARSE = 4  # the first pass's step, in fine steps (at least 2: see Envelope.first_violation)
+CHUNK = 256  # fine samples checked at a time, in time order
 
 
 @dataclass(frozen=True)
@@ -154,22 +155,29 @@ class Envelope:
             raise CommandRefused(f"safety envelope: {error}") from None
         spline = spline_allowance(trajectory.times, trajectory.positions, trajectory.velocities, self.reach)
         other = self.other_arm_position(state)
-        flagged = self._evaluate(coarse.positions, COARSE * step / 2 + spline, other).broken.any(axis=0)
+        rough = self._evaluate(coarse.positions, COARSE * step / 2 + spline, other)
+        flagged = rough.broken.any(axis=0)
         if not flagged.any():
             return None
         interval = np.clip(np.searchsorted(coarse.times, fine.times, side="right") - 1, 0, len(coarse.times) - 1)
         refine = np.nonzero(flagged[interval] | flagged[np.minimum(interval + 1, len(coarse.times) - 1)])[0]
         allowance = step / 2 + spline
-        evaluation = self._evaluate(fine.positions[refine], allowance, other)
-        broken = evaluation.broken
-        if not broken.any():
+        for start in range(0, len(refine), CHUNK):  # in time order: stop at the first chunk that breaks a rule
+            chunk = refine[start:start + CHUNK]
+            evaluation = self._evaluate(fine.positions[chunk], allowance, other)
+            broken = evaluation.broken
+            if broken.any():
+                break
+        else:
             return None
         s = int(np.argmax(broken.any(axis=0)))
         rule = RULES[int(np.argmax(broken[:, s]))]
-        at = int(refine[s])
-        worst = int(np.argmax(evaluation.short[rule]))
+        at = int(chunk[s])
+        # how far short at worst: the coarse pass's figure, its larger allowance taken back
+        worst = int(np.argmax(rough.short[rule]))
+        excess = max(float(rough.short[rule][worst]) - (COARSE - 1) * step / 2, float(evaluation.short[rule][s]))
         what = (self._describe(evaluation, rule, s, allowance)
-                + f"; {evaluation.short[rule][worst]:.3f} m short at worst, at t = {fine.times[refine[worst]]:.3f} s")
+                + f"; {excess:.3f} m short at worst, near t = {coarse.times[worst]:.3f} s")
         return Violation(rule, at, int(fine.after[at]), float(fine.times[at]), bool(fine.exact[at]), what)
 
     def _evaluate(self, positions: np.ndarray, allowance: float, other_arm: np.ndarray | None) -> _Evaluation:

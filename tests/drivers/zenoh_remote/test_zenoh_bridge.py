@@ -207,7 +207,7 @@ def smooth_move(q0, q1, duration: float, dt: float = 0.01) -> JointTrajectory:
     )
 
 
-DELTA = np.array([0.25, 0.0, 0.0, 0.15, 0.0, 0.0, 0.0])
+DELTA = np.array([-0.25, -0.1, 0.0, 0.0, 0.0, 0.0, 0.0])  # outward and up: clear of the table and the body (the safety envelope)
 
 
 # -- presence and streams ----------------------------------------------------------------------
@@ -435,7 +435,7 @@ def test_busy_then_stop_then_a_new_trajectory(robot, driver, beating):
 def test_watchdog_stops_and_holds_the_arm(robot, driver, bridge, beating):
     assert bridge.hardware.realtime_factor == 1.0
     q = driver.arm_positions()
-    trajectory = smooth_move(q, q + [0.6, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0], 3.0)
+    trajectory = smooth_move(q, q + [-0.6, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 3.0)  # outward: inside the safety envelope
     sent = time.monotonic()
     request_id, reply = robot.send(trajectory)
     assert reply.ok
