@@ -101,8 +101,8 @@ def main() -> int:
     body = f"""`MUJOCO_GL=egl python bench/bench_envelope.py` ({machine()}; the 2 cores shared with other work).
 The bridge checks every trajectory and every pick_place segment against the envelope before anything
 moves (docs/zenoh_protocol.md §8.9): configurations sampled so that no point of the arm moves more
-than {c.max_point_step * 1000:g} mm between two checked ones, first every {COARSE * c.max_point_step * 1000:g} mm
-with {COARSE} times the allowance, then finely only where that pass cannot clear.
+than {c.max_point_step * 1000:g} mm between two checked ones (first every {COARSE * c.max_point_step * 1000:g} mm with
+{COARSE} times the allowance, then finely only where that pass cannot clear).
 
 | | commands | cost per command, ms (median / p95 / max) | outcome | goal |
 |---|---|---|---|---|
@@ -112,8 +112,8 @@ with {COARSE} times the allowance, then finely only where that pass cannot clear
 
 The evaluation's motions: every cell and action of movetopos and pushpull (the four grid actions over
 the whole grid), from each of the first {args.retract_choices} retract points of a cell and from the
-camera-clearing pose. A segment is checked at {int(np.median(samples))} configurations (median; at most
-{max(samples)}) of the fine step. The random bad ones: {args.bad} configurations within the joint limits,
+camera-clearing pose. A segment's path has {int(np.median(samples))} samples of the fine step (median; at most
+{max(samples)}): the first pass checks one in {COARSE}, the second only those where the first cannot clear. The random bad ones: {args.bad} configurations within the joint limits,
 the gripper frame at least 2 cm under the table top over the table or a point of the arm's centre line
 in the torso's or the head's core (judged by pinocchio and the URDF), reached by a cosine move from the
 untucked or the clear pose at half the velocity limits. Goals: {'met' if own_rate == 100 else 'MISSED'}

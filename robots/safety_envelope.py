@@ -68,7 +68,10 @@ def load_envelope_config(path: str | Path = DEFAULT_ENVELOPE_FILE) -> EnvelopeCo
     try:
         workspace_file = path.parent / raw["workspace_file"]
         gripper, links, sampling, other = raw["gripper"], raw["links"], raw["sampling"], raw["other_arm"]
-        workspace = load_workspace(workspace_file)
+        try:
+            workspace = load_workspace(workspace_file)
+        except (FileNotFoundError, ValueError) as error:
+            raise ValueError(f"{where}: its workspace_file (the table): {error}") from None
         lower, upper = _vector(gripper, "box_lower_m", 3, where), _vector(gripper, "box_upper_m", 3, where)
         if np.any(lower >= upper):
             raise ValueError(f"{where}: the gripper's box_lower_m {lower.tolist()} must lie below box_upper_m "

@@ -49,6 +49,9 @@ def test_bad_entries_are_refused_naming_them(tmp_path, old, new, message):
 
 
 def test_a_missing_or_broken_file(tmp_path):
+    (tmp_path / "alone.toml").write_text(DEFAULT_ENVELOPE_FILE.read_text())  # its workspace.toml is not beside it
+    with pytest.raises(ValueError, match="workspace_file .the table.: workspace file not found"):
+        load_envelope_config(tmp_path / "alone.toml")
     with pytest.raises(FileNotFoundError, match="safety envelope file not found"):
         load_envelope_config(tmp_path / "none.toml")
     (tmp_path / "bad.toml").write_text("[[[")

@@ -67,3 +67,4 @@ def test_a_pick_place_is_refused_naming_the_segment_and_a_safe_one_runs(served, 
     assert _still(sim, q) < 1e-4
     assert client.follow(there) and client.follow(back)  # inside the envelope: executed
     np.testing.assert_allclose(sim.hardware.arm_position(), q, atol=0.01)
+
