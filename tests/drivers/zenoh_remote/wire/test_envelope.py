@@ -1,7 +1,8 @@
 """wire/envelope.py: every random trajectory through the table or the robot's body is refused
 (judged by pinocchio and the URDF, not by the envelope's capsules: bench/envelope_cases.py);
-every motion the grid driver plans for the evaluation passes; a refusal names the point, the
-link and the distance; the other arm is where the robot says."""
+every motion the grid driver plans for the evaluation passes, and so do recover()'s moves back
+to rest from anywhere on them; a refusal names the point, the link and the distance; the other
+arm is where the robot says."""
 
 import dataclasses
 import re
@@ -11,11 +12,11 @@ import pytest
 
 from bench.envelope_cases import bad_trajectories, cosine_trajectory, evaluation_motions
 from lfp_baxter.core.grid import GRID, Cell
-from lfp_baxter.core.types import JointState
+from lfp_baxter.core.types import JointState, JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.wire.envelope import Envelope, load_envelope
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused
 from lfp_baxter.robots.baxter.collision_model import load_collision_model
-from lfp_baxter.robots.baxter.model import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS
+from lfp_baxter.robots.baxter.model import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS, shipped_arm_limits
 from lfp_baxter.robots.safety_envelope import load_envelope_config
 
 BAD_COUNT, BAD_SEED = 300, 0
@@ -109,3 +110,30 @@ def test_margins_come_from_the_lab_file(envelope, ws):
     violation = Envelope(strict, load_collision_model(), RIGHT_ARM_JOINTS).first_violation(lower)
     assert violation is not None and violation.rule == 1 and "its 0.15 m margin" in str(violation)
     assert load_envelope_config().gripper_table_margin == envelope.config.gripper_table_margin
+
+
+@pytest.mark.slow
+def test_recovers_moves_to_rest_from_anywhere_on_the_evaluations_pick_places_pass(envelope):
+    """BaxterRosHardware.recover() moves the arm from wherever a fault left it straight (in joint
+    space, a cosine at ``recovery_speed`` of the velocity limits, 50 points) to the rest pose
+    the driver names: the retract pose the pick_place started from."""
+    from lfp_baxter.drivers.baxter_ros.hardware import BaxterRosConfig
+
+    speed = BaxterRosConfig().recovery_speed
+    velocity = np.array([limit[2] for limit in shipped_arm_limits(RIGHT_ARM_JOINTS).values()])
+    rng = np.random.default_rng(0)
+    motions = [m for m in evaluation_motions(retract_choices=1) if m.kind == "pick_place" and "retract" in m.label]
+    refused = []
+    for motion in motions[::4]:
+        rest = motion.segments[0].positions[0]
+        on_the_way = np.vstack([s.positions for s in motion.segments])
+        for here in on_the_way[rng.integers(len(on_the_way), size=3)]:
+            duration = max(0.5, float(np.max(np.abs(rest - here) / (speed * velocity))))
+            times = np.linspace(0.0, duration, 50)
+            s = 0.5 - 0.5 * np.cos(np.pi * times / duration)
+            ds = 0.5 * np.pi / duration * np.sin(np.pi * times / duration)
+            move = JointTrajectory(RIGHT_ARM_JOINTS, times, here + np.outer(s, rest - here), np.outer(ds, rest - here),
+                                   np.zeros((50, 7)))
+            if (violation := envelope.first_violation(move)) is not None:
+                refused.append(f"{motion.label}: {violation}")
+    assert not refused, refused[:5]
