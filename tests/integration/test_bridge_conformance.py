@@ -173,7 +173,7 @@ def test_a_bridge_without_a_working_watchdog_fails(driver):
 
 def test_a_bridge_that_accepts_a_trajectory_beyond_a_limit_fails(driver):
     before = driver.arm_positions()
-    with serving(driver, ChecksWidenedLimits) as (bridge, url):
+    with serving(driver, ChecksWidenedLimits, envelope=None) as (bridge, url):  # the envelope would refuse it too
         assert not np.array_equal(bridge.limits.upper, driver.limits.upper)
         results = by_name(run_conformance(url, only=["refuse_position_limit", "refuse_velocity_limit"],
                                           limits=driver.limits, settings=FAST))
@@ -595,6 +595,8 @@ FAILED_IN_THEIR_OWN_TESTS = {
     "ForgetsVersion1": ("refuse_version_1",),
     "RepeatsPickPlaceResults": ("pick_place_succeeds", "pick_place_stop"),
     "never answers": ("camera_frame", "refuse_bad_magic"),
+    # tests/integration/test_envelope_refusals.py
+    "without a safety envelope": ("refuse_gripper_below_table", "refuse_gripper_outside_box", "refuse_body_collision"),
 }
 
 

@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass
 
 from lfp_baxter.drivers.zenoh_remote.conformance import (
     camera_latency,
+    envelope_refusals,
     gripper_motion,
     moving,
     pick_place,
@@ -83,6 +84,12 @@ CHECKS: tuple[Check, ...] = (
     Check("refuse_pick_place_limit",
           "a pick_place whose retract goes beyond a position limit is refused, nothing moves",
           "rad", _UNMOVED, "always", refusals.refuse_pick_place_limit),
+    Check("refuse_gripper_below_table", "a slow trajectory within the limits taking the gripper below the table's "
+          "plane is refused, nothing moves", "rad", _UNMOVED, "always", envelope_refusals.refuse_gripper_below_table),
+    Check("refuse_gripper_outside_box", "a slow trajectory within the limits taking the gripper out of its box is "
+          "refused, nothing moves", "rad", _UNMOVED, "always", envelope_refusals.refuse_gripper_outside_box),
+    Check("refuse_body_collision", "a slow trajectory within the limits driving an arm link into the robot's body "
+          "is refused, nothing moves", "rad", _UNMOVED, "always", envelope_refusals.refuse_body_collision),
     Check("refuse_wrong_version", "a message of another protocol version is refused",
           "rad", _UNMOVED, "always", refusals.refuse_wrong_version),
     Check("refuse_version_1", "a version 1 message is refused in version 1's framing, saying why",
