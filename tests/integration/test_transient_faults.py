@@ -167,6 +167,14 @@ def test_a_transient_that_does_not_pass_ends_recover_within_its_bound_naming_it(
         impatient.close()
 
 
+def test_recover_opens_a_gripper_that_answers_again(healthy):
+    faulty, bridge, client, everything = healthy
+    faulty.stop_gripper(for_s=1.5)
+    started = time.monotonic()
+    client.recover()  # the bridge is not in fault: the gripper does not answer, then it does
+    assert 1.5 <= time.monotonic() - started < 1.5 + 2.0
+
+
 def test_a_camera_that_stops_serves_frames_again_by_itself(healthy):
     faulty, bridge, client, everything = healthy
     faulty.stop_camera(for_s=1.5)

@@ -2,7 +2,9 @@
 
 It wraps another ``Hardware`` (the simulation's) through its public interface only and adds, on
 request: joint states that go stale for N s (a ROS topic that drops), a camera that stops for N s,
-and a fault that needs the operator (an e-stop: pressed until released). A window may be armed to
+a gripper that does not answer for N s (its state topic dropped: BaxterRosHardware's gripper
+waits for a state that does not come, and its ``fault()`` does not see it), and a fault that
+needs the operator (an e-stop: pressed until released). A window may be armed to
 open some time into the next pick_place or trajectory ("mid-carry"). While states are stale,
 ``joint_state`` raises as a robot's does (BaxterRosHardware: "the robot is not publishing") and
 ``fault`` says so, as a fault that passes by itself; the motion itself goes on, as a robot's does.
@@ -26,6 +28,7 @@ class FaultyHardware(Hardware):
         self._lock = threading.Lock()
         self._stale_from = self._stale_until = -1.0  # monotonic window of stale joint states
         self._camera_from = self._camera_until = -1.0  # ... of a stopped camera
+        self._gripper_from = self._gripper_until = -1.0  # ... of a gripper that does not answer
         self._armed: tuple[str, float, float] | None = None  # (command, after_s, for_s)
         self._estop: str | None = None
         self.stale_windows: list[tuple[float, float]] = []  # every window of stale states, as it opened
@@ -47,6 +50,11 @@ class FaultyHardware(Hardware):
         start = time.monotonic() + after_s
         with self._lock:
             self._camera_from, self._camera_until = start, start + for_s
+
+    def stop_gripper(self, for_s: float, after_s: float = 0.0) -> None:
+        start = time.monotonic() + after_s
+        with self._lock:
+            self._gripper_from, self._gripper_until = start, start + for_s
 
     def press_estop(self) -> None:
         with self._lock:
@@ -126,6 +134,11 @@ class FaultyHardware(Hardware):
 
     def gripper(self, command) -> bool:
         self._refuse_in_estop()
+        now = time.monotonic()
+        with self._lock:
+            silent = self._gripper_from <= now < self._gripper_until
+        if silent:
+            raise DriverError("the gripper did not finish 'go' within 3 s (no gripper state)")
         return self.inner.gripper(command)
 
     def stop(self) -> None:

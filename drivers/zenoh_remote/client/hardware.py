@@ -38,7 +38,8 @@ from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointT
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport
 from lfp_baxter.drivers.zenoh_remote.client.frames import FramesSeen
-from lfp_baxter.drivers.zenoh_remote.client.recovery import await_no_fault, recent_fault
+from lfp_baxter.drivers.zenoh_remote.client.recovery import (await_no_fault, recent_fault, until_it_works,
+                                                              why_no_states)
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
@@ -117,16 +118,19 @@ class ZenohHardware(Hardware):
         self._frames_seen.clear()
 
     def recover(self, rest_position: np.ndarray | None = None) -> None:
-        """Wait for a bridge that answers again (e.g. after it restarted), then for its robot to
-        leave fault (``recovery.await_no_fault``: a fault that passes by itself, such as a topic
-        that dropped, at most ``link.transient_timeout_s``; one the operator clears at the robot,
-        an e-stop or a disabled robot, at most ``link.operator_timeout_s``; what it waits for is
-        logged every few seconds), then for joint states again, then open the gripper: whatever
-        it held is let go."""
+        """Wait for a bridge that answers again (e.g. restarted), for its robot to leave fault
+        (``recovery.await_no_fault``: one that passes by itself, a topic that dropped, at most
+        ``link.transient_timeout_s``; one the operator clears, an e-stop, at most
+        ``link.operator_timeout_s``; logged every few seconds) and for joint states, then open the
+        gripper (whatever it held is let go), all again while that fails (``recovery.until_it_works``)."""
         self._open_bridge()
-        await_no_fault(self._bridge, self.link, since=time.monotonic())
-        self.wait_for_bridge(self.link.connect_timeout_s, since=time.monotonic())
-        self.gripper(GripperCommand(1.0))
+
+        def ready_and_open() -> None:
+            await_no_fault(self._bridge, self.link, since=time.monotonic())
+            self.wait_for_bridge(self.link.connect_timeout_s, since=time.monotonic())
+            self.gripper(GripperCommand(1.0))
+
+        until_it_works(ready_and_open, "open the gripper", self.link.transient_timeout_s)
 
     def fault(self) -> str | None:
         if self._bridge is None:
@@ -336,7 +340,7 @@ class ZenohHardware(Hardware):
                     bridge.require_alive()
                     self.stop()  # best effort, bounded: the bridge's watchdog holds the arm without it
                     raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s "
-                                          f"while it executed {kind} {request_id}{self._why_no_states()}") from None
+                                          f"while it executed {kind} {request_id}{why_no_states(self._open_bridge())}") from None
                 if keep_going is not None and not stopping and not keep_going():
                     stopping = True
                     self.stop()
@@ -357,15 +361,6 @@ class ZenohHardware(Hardware):
         """Did ``result`` end while the robot's state was missing (see ``_motion_failure``)?"""
         fault = recent_fault(self._open_bridge())
         return result.final_position is None or (fault is not None and fault.transient_fault)
-
-    def _why_no_states(self) -> str:
-        """What a bridge that sends no joint states says of it: a fault (a state it cannot read),
-        or nothing (a bridge that hangs, its token up)."""
-        fault = recent_fault(self._open_bridge())
-        if fault is None:
-            return ", its liveliness token still up (a bridge that hangs)"
-        kind = "it passes by itself" if fault.transient_fault else "it needs the operator"
-        return f": the bridge reports a fault ({kind}): {fault.detail}"
 
     def gripper(self, command: GripperCommand) -> bool:
         """Move the fingers; the bridge's reply does not say whether they hold something (False)."""

@@ -1,5 +1,6 @@
-"""The robot's fault as the client sees it (docs/zenoh_protocol.md §7): ``recent_fault``, and
-waiting for the robot to leave fault, ``await_no_fault``.
+"""The robot's fault as the client sees it (docs/zenoh_protocol.md §7): ``recent_fault``;
+waiting for the robot to leave fault, ``await_no_fault``; and ``until_it_works``, a step of
+recovery tried again while what it needs comes back.
 
 The bridge's status says whether its fault passes by itself ("transient": a topic that dropped, a
 stale state, a result not yet published) or needs a person ("operator": an e-stop, a disabled
@@ -15,16 +16,20 @@ from __future__ import annotations
 import logging
 import time
 
-from lfp_baxter.core.errors import DriverTimeoutError, NotConnectedError
+from collections.abc import Callable
+
+from lfp_baxter.core.errors import CommandRefusedError, DriverError, DriverTimeoutError, NotConnectedError
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
 
-__all__ = ["PROGRESS_PERIOD_S", "STATUS_MAX_AGE_S", "await_no_fault", "recent_fault"]
+__all__ = ["PROGRESS_PERIOD_S", "RETRY_PERIOD_S", "STATUS_MAX_AGE_S", "await_no_fault", "recent_fault",
+           "until_it_works", "why_no_states"]
 
 log = logging.getLogger(__name__)
 
 PROGRESS_PERIOD_S = 3.0  # how often a wait says what it waits for
+RETRY_PERIOD_S = 0.5  # until_it_works: the pause between tries
 STATUS_MAX_AGE_S = 3.0  # a bridge publishes its status at least once a second (§7): older, it has gone quiet
 
 
@@ -34,6 +39,16 @@ def recent_fault(bridge: BridgeLink, within_s: float = 1.0) -> wire.Status | Non
     if latest is None or latest.message.state != "fault" or time.monotonic() - latest.at > within_s:
         return None
     return latest.message
+
+
+def why_no_states(bridge: BridgeLink) -> str:
+    """The end of an error for a bridge that sends no joint states: what its fault says (a state
+    it cannot read), or that it says nothing (a bridge that hangs, its token up)."""
+    fault = recent_fault(bridge)
+    if fault is None:
+        return ", its liveliness token still up (a bridge that hangs)"
+    kind = "it passes by itself" if fault.transient_fault else "it needs the operator"
+    return f": the bridge reports a fault ({kind}): {fault.detail}"
 
 
 def _status_now(bridge: BridgeLink, link: ZenohLink, after: float | None = None) -> wire.Status:
@@ -81,3 +96,28 @@ def await_no_fault(bridge: BridgeLink, link: ZenohLink, since: float) -> wire.St
     if first_seen:
         log.warning("recover: the robot left fault after %.1f s", time.monotonic() - min(first_seen.values()))
     return status
+
+
+def until_it_works(step: Callable[[], None], what: str, bound_s: float) -> None:
+    """Do ``step`` again while it fails with a DriverError that is not a bound's own (a gripper
+    whose state topic dropped does not answer until it is back; the bridge says no fault), at most
+    ``bound_s`` from the first failure, logging every ``PROGRESS_PERIOD_S``; then its last error.
+    A ``DriverTimeoutError`` from ``await_no_fault`` (a fault past its bound) ends it at once."""
+    first_failure, logged_at = None, -float("inf")
+    while True:
+        try:
+            step()
+            return
+        except (DriverTimeoutError, NotConnectedError):
+            raise  # a bound of its own has passed: it said what it waited for
+        except DriverError as error:
+            now = time.monotonic()
+            first_failure = now if first_failure is None else first_failure
+            if now - first_failure >= bound_s:
+                raise DriverTimeoutError(f"recover: could not {what} within {bound_s:g} s: {error}") from None
+            if now - logged_at >= PROGRESS_PERIOD_S:
+                logged_at = now
+                kind = "refused" if isinstance(error, CommandRefusedError) else "failed"
+                log.warning("recover: %s %s (%s); trying again (%.0f s of at most %g s)", what, kind, error,
+                            now - first_failure, bound_s)
+        time.sleep(RETRY_PERIOD_S)
