@@ -141,7 +141,7 @@ def test_an_estop_latches_until_the_operator_releases_it_and_recover_says_what_t
     assert "the operator clears it at the robot" in str(error.value)
     assert time.monotonic() - started < 2.0 + 1.5  # bounded
     time.sleep(0.5)
-    assert bridge.state == "fault" and bridge.fault.kind == "operator"  # nothing clears it by itself
+    assert bridge.state == "fault" and bridge.current_fault.kind == "operator"  # nothing clears it by itself
     status = everything.statuses[-1][1]
     assert status.state == "fault" and status.fault_kind == "operator" and "release it" in status.detail
     with pytest.raises(DriverError, match="e-stop pressed"):  # commands are refused, saying why

@@ -251,7 +251,7 @@ class Bridge(CommandHandling, DeviceQueries):
         return self._status()[0]
 
     @property
-    def fault(self) -> Fault | None:
+    def current_fault(self) -> Fault | None:
         """The fault the status reports now, with its kind (``Fault.kind``), or None."""
         with self._lock:
             return self._fault_reason()
