@@ -38,6 +38,8 @@ from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointT
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport
 from lfp_baxter.drivers.zenoh_remote.client.frames import FramesSeen
+from lfp_baxter.drivers.zenoh_remote.client.recovery import (await_no_fault, recent_fault, until_it_works,
+                                                              why_no_states)
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
@@ -48,16 +50,23 @@ from lfp_baxter.robots.workspace import load_workspace
 __all__ = ["ZenohHardware"]
 
 GRIPPER_TIMEOUT_S = 3.0  # how long a bridge may take for one gripper event (docs/zenoh_protocol.md §5)
+# The bridge's refusals for want of this client's heartbeats (§8.1), and how long they are retried.
+HEARTBEAT_REFUSALS = ("no client heartbeat received yet", "no valid client heartbeat")
+HEARTBEAT_ROUTE_S = 2.0
 
 log = logging.getLogger(__name__)
 
 
-def _motion_failure(message: str, reason: str | None) -> DriverError:
+def _motion_failure(message: str, reason: str | None, state_missing: bool = False) -> DriverError:
     """A command that did not succeed: a ``MotionError``, but for a bridge that stopped it because
     this client's heartbeats stopped coming (the link, or this machine, stalled), which is the
-    link's fault, not the motion's: ``ConnectionLostError``."""
+    link's fault, not the motion's: ``ConnectionLostError``; and for one that ended while the
+    robot's state was missing (``state_missing``: its result could not say where the arm ended,
+    or the bridge reports a fault that passes by itself), the robot's: ``StaleFrameError``."""
     if (reason or "").startswith(("client heartbeat lost", "heartbeat lost")):
         return ConnectionLostError(f"{message} (the bridge's watchdog: the link to it stalled)")
+    if state_missing:
+        return StaleFrameError(f"{message} (the robot's state was missing: a fault that passes by itself)")
     return MotionError(message)
 
 
@@ -109,24 +118,19 @@ class ZenohHardware(Hardware):
         self._frames_seen.clear()
 
     def recover(self, rest_position: np.ndarray | None = None) -> None:
-        """Wait for a bridge that answers again (e.g. after it restarted), then for its robot to
-        leave fault (an e-stop or a disabled robot is cleared by the operator, at the robot: at
-        most ``link.operator_timeout_s``), then open the gripper: whatever it held is let go."""
-        self.wait_for_bridge(self.link.connect_timeout_s, since=time.monotonic())
-        bridge = self._bridge
+        """Wait for a bridge that answers again (e.g. restarted), for its robot to leave fault
+        (``recovery.await_no_fault``: one that passes by itself, a topic that dropped, at most
+        ``link.transient_timeout_s``; one the operator clears, an e-stop, at most
+        ``link.operator_timeout_s``; logged every few seconds) and for joint states, then open the
+        gripper (whatever it held is let go), all again while that fails (``recovery.until_it_works``)."""
+        self._open_bridge()
 
-        def fault_reason() -> str | None:
-            latest = bridge.latest_status()
-            return latest.message.detail or "fault" if latest is not None and latest.message.state == "fault" else None
+        def ready_and_open() -> None:
+            await_no_fault(self._bridge, self.link, since=time.monotonic())
+            self.wait_for_bridge(self.link.connect_timeout_s, since=time.monotonic())
+            self.gripper(GripperCommand(1.0))
 
-        reason = fault_reason()
-        if reason:
-            log.warning("recover: the robot is in fault (%s); waiting up to %g s for its operator to clear it",
-                        reason, self.link.operator_timeout_s)
-            if not bridge.wait_until(lambda: fault_reason() is None, self.link.operator_timeout_s):
-                raise DriverError(f"the robot is still in fault after {self.link.operator_timeout_s:g} s: "
-                                  f"{fault_reason() or reason} (the operator clears it at the robot)")
-        self.gripper(GripperCommand(1.0))
+        until_it_works(ready_and_open, "open the gripper", self.link.transient_timeout_s)
 
     def fault(self) -> str | None:
         if self._bridge is None:
@@ -278,7 +282,8 @@ class ZenohHardware(Hardware):
         if result.outcome == "stopped" and keep_going is not None:
             return False
         if result.outcome != "succeeded":
-            raise _motion_failure(f"trajectory {request_id} {result.outcome}: {result.error}", result.error)
+            raise _motion_failure(f"trajectory {request_id} {result.outcome}: {result.error}", result.error,
+                                  self._state_was_missing(result))
         return True  # where the arm ended: the result's final position (joint_state)
 
     def pick_place(self, motion: PickPlaceMotion, keep_going: KeepGoing | None = None) -> PickPlaceReport:
@@ -302,7 +307,8 @@ class ZenohHardware(Hardware):
             return PickPlaceReport(False, result.segment, result.closed_on_object, result.duration)
         if result.outcome != "succeeded":
             raise _motion_failure(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
-                                  f"({wire.SEGMENTS[result.segment - 1]}): {result.error}", result.error)
+                                  f"({wire.SEGMENTS[result.segment - 1]}): {result.error}", result.error,
+                                  self._state_was_missing(result))
         return PickPlaceReport(True, 3, result.closed_on_object, result.duration)
 
     def _command(self, kind: str, request_id: str, payload: bytes, decode_answer, duration: float,
@@ -311,6 +317,13 @@ class ZenohHardware(Hardware):
         stands, at most ``duration`` + result_margin_s (a False from ``keep_going`` sends a stop
         and waits for the stopped result). Refused: CommandRefusedError."""
         answer = decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
+        # A bridge just (re)started may not hear this client's heartbeats for a moment (Zenoh
+        # routes them once it has the bridge's subscription): a refusal for that changes nothing
+        # on the robot, so the request is sent again, for a bounded time.
+        heard_by = time.monotonic() + HEARTBEAT_ROUTE_S
+        while not answer.ok and answer.error.startswith(HEARTBEAT_REFUSALS) and time.monotonic() < heard_by:
+            time.sleep(self.link.heartbeat_period_s)
+            answer = decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
         if not answer.ok:
             raise CommandRefusedError(f"{kind} refused by the bridge: {answer.error}")
         bridge = self._open_bridge()
@@ -323,12 +336,11 @@ class ZenohHardware(Hardware):
             except DriverTimeoutError:
                 if time.monotonic() >= deadline:
                     raise DriverTimeoutError(f"no result for {kind} {request_id} within {allowed:.1f} s") from None
-                if bridge.fresh_state(self.link.max_state_age_s) is None:  # it hangs, its token up
+                if bridge.fresh_state(self.link.max_state_age_s) is None:  # it hangs, or its robot went quiet
                     bridge.require_alive()
                     self.stop()  # best effort, bounded: the bridge's watchdog holds the arm without it
                     raise StaleFrameError(f"no joint state from the bridge in the last {self.link.max_state_age_s} s "
-                                          f"while it executed {kind} {request_id}, its liveliness token still up "
-                                          "(a bridge that hangs)") from None
+                                          f"while it executed {kind} {request_id}{why_no_states(self._open_bridge())}") from None
                 if keep_going is not None and not stopping and not keep_going():
                     stopping = True
                     self.stop()
@@ -344,6 +356,11 @@ class ZenohHardware(Hardware):
                                   f"within {self.link.max_state_age_s} s")
         self._arm_after_command = None
         return result
+
+    def _state_was_missing(self, result) -> bool:
+        """Did ``result`` end while the robot's state was missing (see ``_motion_failure``)?"""
+        fault = recent_fault(self._open_bridge())
+        return result.final_position is None or (fault is not None and fault.transient_fault)
 
     def gripper(self, command: GripperCommand) -> bool:
         """Move the fingers; the bridge's reply does not say whether they hold something (False)."""
