@@ -85,7 +85,7 @@ def test_a_stale_state_mid_pick_place_passes_and_the_next_command_succeeds(healt
     figure("recover() returned after the state came back (s)", f"{recovered - window_end:.2f}")
     # and the robot goes on: the next command succeeds
     q = client.arm_position()
-    assert client.follow(smooth_move(q, q + [0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 0.8))
+    assert client.follow(smooth_move(q, q + [-0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 0.8))
     assert bridge.state == "idle"
 
 
@@ -101,7 +101,7 @@ def test_a_stale_state_mid_trajectory_leaves_a_succeeded_result_and_idle(healthy
         request_id = messages.new_request_id()
         faulty.stale_states_during_next("follow", after_s=0.5, for_s=1.5)
         answer = messages.decode_trajectory_answer(watcher.query(
-            watcher.keys.trajectory, messages.encode_trajectory(request_id, smooth_move(q, q + [0.2, 0, 0, 0, 0, 0, 0],
+            watcher.keys.trajectory, messages.encode_trajectory(request_id, smooth_move(q, q + [-0.2, 0, 0, 0, 0, 0, 0],
                                                                                        3.5)), 2.0))
         assert answer.ok, answer
         arrived = watcher.wait_for_result(request_id, 10.0)
@@ -122,7 +122,7 @@ def test_a_result_that_cannot_be_measured_says_so_and_never_carries_nan(healthy)
     started = time.monotonic()
     faulty.stale_states_during_next("follow", after_s=0.6, for_s=FINAL_STATE_WAIT_S + 2.5)
     with pytest.raises(StaleFrameError):  # a robot fault (an evaluation hands the start back), not the motion's
-        client.follow(smooth_move(client.arm_position(), client.arm_position() + [0.1, 0, 0, 0, 0, 0, 0], 1.0))
+        client.follow(smooth_move(client.arm_position(), client.arm_position() + [-0.1, 0, 0, 0, 0, 0, 0], 1.0))
     deadline = time.monotonic() + 5.0
     while not everything.results_since(started) and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -196,4 +196,4 @@ def test_a_bridge_that_restarts_is_found_again(healthy):
     finally:
         restart.join()
     q = client.arm_position()  # and commands it at once (its heartbeats reach the new bridge meanwhile)
-    assert client.follow(smooth_move(q, q + [0.05, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 0.5))
+    assert client.follow(smooth_move(q, q + [-0.05, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 0.5))

@@ -24,7 +24,7 @@ from lfp_baxter.drivers.zenoh_remote.wire import messages
 from lfp_baxter.drivers.zenoh_remote.wire.keys import zenoh_config
 from tests.support.arm_limits import LIMITS, NAMES
 
-HOME = np.array([0.0, -0.55, 0.0, 1.28, 0.0, 0.26, 0.0])
+HOME = np.array([0.08, -1.0, 1.19, 1.94, -0.67, 1.03, 0.50])  # untucked: inside the safety envelope
 
 
 # -- BridgeFaults --------------------------------------------------------------------------------
