@@ -74,10 +74,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--randomise-rooms calibrates in each room (its background differs); leave out --calibration")
     if args.watch_timeout is not None and not args.watch_timeout > 0:
         raise ValueError(f"--watch-timeout must be a positive number of seconds, got {args.watch_timeout}")
-    mark_output_folder(args.out, output)
-    # The recording is opened first: a path that cannot be written fails before the run.
+    # The recording is opened first: a path that cannot be written fails before the run (and
+    # before the folder is made and marked).
     with LoopRecorder.optional(args.record, f"lfp collect --out {args.out}") as recorder, \
             open_driver(args.driver, args.calibration) as driver:
+        mark_output_folder(args.out, output)
         if recorder is not None:
             recorder.attach(driver)
         camera = None
