@@ -17,14 +17,15 @@ import time
 
 from lfp_baxter.core.errors import DriverError, StaleFrameError
 from lfp_baxter.drivers.hardware import Fault, Hardware
+from tests.support.faulty_robots import Delegating
 
 
-class FaultyHardware(Hardware):
-    """``inner`` with faults switched on and off (see the module's docstring)."""
+class FaultyHardware(Delegating):
+    """``inner`` with faults switched on and off (see the module's docstring); what is not
+    faulty is ``Delegating``'s."""
 
     def __init__(self, inner: Hardware) -> None:
-        self.inner = inner
-        self.start_tolerance_rad = inner.start_tolerance_rad
+        super().__init__(inner)
         self._lock = threading.Lock()
         self._stale_from = self._stale_until = -1.0  # monotonic window of stale joint states
         self._camera_from = self._camera_until = -1.0  # ... of a stopped camera
@@ -79,27 +80,12 @@ class FaultyHardware(Hardware):
             self._armed = None
         self.stale_states(armed[2], after_s=armed[1])
 
-    # -- what the robot is ---------------------------------------------------------------------
-    @property
-    def arm_joint_names(self):
-        return self.inner.arm_joint_names
-
-    @property
-    def limits(self):
-        return self.inner.limits
-
-    def open(self) -> None:
-        self.inner.open()
-
     # -- state ---------------------------------------------------------------------------------
     def joint_state(self):
         stale = self._stale_for()
         if stale is not None:
             raise StaleFrameError(f"the latest joint state is {stale + 0.02:.2f} s old: the robot is not publishing")
         return self.inner.joint_state()
-
-    def clock(self) -> float:
-        return self.inner.clock()
 
     def camera_frame(self):
         now = time.monotonic()
@@ -140,12 +126,6 @@ class FaultyHardware(Hardware):
         if silent:
             raise DriverError("the gripper did not finish 'go' within 3 s (no gripper state)")
         return self.inner.gripper(command)
-
-    def stop(self) -> None:
-        self.inner.stop()
-
-    def settle(self) -> None:
-        self.inner.settle()
 
     def _refuse_in_estop(self) -> None:
         with self._lock:
