@@ -7,8 +7,8 @@ read with it; everything else (joints, trajectories, gripper, stop, faults) is t
 hardware's. So ``GridArmDriver(CameraOverride(hw, cam))`` is a robot that sees through ``cam``, and
 ``Bridge(CameraOverride(hw, cam))`` serves it over Zenoh.
 
-* **Stamps.** A frame grabbed ``a`` seconds ago (on the monotonic clock) is stamped
-  ``hardware.clock() - a``: the moment it was grabbed, on the robot's clock.
+* **Stamps.** A frame captured ``a`` seconds ago (on the monotonic clock) is stamped
+  ``hardware.clock() - a``: the moment it was captured, on the robot's clock.
 * **Stale frames** are refused, not served: a frame older than ``max_age_ms`` raises
   ``StaleFrameError`` (a ``DriverError``).
 * **Size.** Frames must be ``size`` (width, height; default: the workspace's camera,
@@ -21,8 +21,6 @@ hardware's. So ``GridArmDriver(CameraOverride(hw, cam))`` is a robot that sees t
 """
 
 from __future__ import annotations
-
-import time
 
 from lfp_baxter.core.errors import DriverError
 from lfp_baxter.drivers.cameras.camera import Camera
@@ -53,16 +51,16 @@ class CameraOverride(Hardware):
 
     # -- the camera ------------------------------------------------------------------------------
     def camera_frame(self) -> CameraFrame:
-        grabbed = self.camera.read_latest(self.max_age_ms)
-        height, width = grabbed.image.shape[:2]
+        latest = self.camera.read_latest(self.max_age_ms)
+        height, width = latest.image.shape[:2]
         if (width, height) != self.size:
             raise DriverError(f"the camera ({self.camera.describe().get('source')}) gives {width} x {height} frames, "
                               f"the workspace's camera is {self.size[0]} x {self.size[1]}: open it to resize "
                               f"(e.g. usb:0?resize=1) or set its resolution")
         joint_state = self.hardware.joint_state()
-        age = time.monotonic() - grabbed.grabbed
+        age = latest.age_s()
         # A clock that starts at 0 (a simulation's) cannot go back before it.
-        return CameraFrame(grabbed.image, max(0.0, self.hardware.clock() - age), joint_state, key=None)
+        return CameraFrame(latest.image, max(0.0, self.hardware.clock() - age), joint_state, key=None)
 
     # -- the rest is the hardware's --------------------------------------------------------------
     @property

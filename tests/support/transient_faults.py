@@ -2,7 +2,9 @@
 
 It wraps another ``Hardware`` (the simulation's) through its public interface only and adds, on
 request: joint states that go stale for N s (a ROS topic that drops), a camera that stops for N s,
-and a fault that needs the operator (an e-stop: pressed until released). A window may be armed to
+a gripper that does not answer for N s (its state topic dropped: BaxterRosHardware's gripper
+waits for a state that does not come, and its ``fault()`` does not see it), and a fault that
+needs the operator (an e-stop: pressed until released). A window may be armed to
 open some time into the next pick_place or trajectory ("mid-carry"). While states are stale,
 ``joint_state`` raises as a robot's does (BaxterRosHardware: "the robot is not publishing") and
 ``fault`` says so, as a fault that passes by itself; the motion itself goes on, as a robot's does.
@@ -15,17 +17,19 @@ import time
 
 from lfp_baxter.core.errors import DriverError, StaleFrameError
 from lfp_baxter.drivers.hardware import Fault, Hardware
+from tests.support.faulty_robots import Delegating
 
 
-class FaultyHardware(Hardware):
-    """``inner`` with faults switched on and off (see the module's docstring)."""
+class FaultyHardware(Delegating):
+    """``inner`` with faults switched on and off (see the module's docstring); what is not
+    faulty is ``Delegating``'s."""
 
     def __init__(self, inner: Hardware) -> None:
-        self.inner = inner
-        self.start_tolerance_rad = inner.start_tolerance_rad
+        super().__init__(inner)
         self._lock = threading.Lock()
         self._stale_from = self._stale_until = -1.0  # monotonic window of stale joint states
         self._camera_from = self._camera_until = -1.0  # ... of a stopped camera
+        self._gripper_from = self._gripper_until = -1.0  # ... of a gripper that does not answer
         self._armed: tuple[str, float, float] | None = None  # (command, after_s, for_s)
         self._estop: str | None = None
         self.stale_windows: list[tuple[float, float]] = []  # every window of stale states, as it opened
@@ -47,6 +51,11 @@ class FaultyHardware(Hardware):
         start = time.monotonic() + after_s
         with self._lock:
             self._camera_from, self._camera_until = start, start + for_s
+
+    def stop_gripper(self, for_s: float, after_s: float = 0.0) -> None:
+        start = time.monotonic() + after_s
+        with self._lock:
+            self._gripper_from, self._gripper_until = start, start + for_s
 
     def press_estop(self) -> None:
         with self._lock:
@@ -71,27 +80,12 @@ class FaultyHardware(Hardware):
             self._armed = None
         self.stale_states(armed[2], after_s=armed[1])
 
-    # -- what the robot is ---------------------------------------------------------------------
-    @property
-    def arm_joint_names(self):
-        return self.inner.arm_joint_names
-
-    @property
-    def limits(self):
-        return self.inner.limits
-
-    def open(self) -> None:
-        self.inner.open()
-
     # -- state ---------------------------------------------------------------------------------
     def joint_state(self):
         stale = self._stale_for()
         if stale is not None:
             raise StaleFrameError(f"the latest joint state is {stale + 0.02:.2f} s old: the robot is not publishing")
         return self.inner.joint_state()
-
-    def clock(self) -> float:
-        return self.inner.clock()
 
     def camera_frame(self):
         now = time.monotonic()
@@ -126,13 +120,12 @@ class FaultyHardware(Hardware):
 
     def gripper(self, command) -> bool:
         self._refuse_in_estop()
+        now = time.monotonic()
+        with self._lock:
+            silent = self._gripper_from <= now < self._gripper_until
+        if silent:
+            raise DriverError("the gripper did not finish 'go' within 3 s (no gripper state)")
         return self.inner.gripper(command)
-
-    def stop(self) -> None:
-        self.inner.stop()
-
-    def settle(self) -> None:
-        self.inner.settle()
 
     def _refuse_in_estop(self) -> None:
         with self._lock:
