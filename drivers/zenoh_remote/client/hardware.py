@@ -23,23 +23,15 @@ import time
 
 import numpy as np
 
-from lfp_baxter.core.errors import (
-    BridgeLostError,
-    CommandRefusedError,
-    ConnectionLostError,
-    DriverError,
-    DriverTimeoutError,
-    MotionError,
-    NotConnectedError,
-    NotServedError,
-    StaleFrameError,
-)
+from lfp_baxter.core.errors import (BridgeLostError, CommandRefusedError, ConnectionLostError, DriverError,
+                                    DriverTimeoutError, NotConnectedError, NotServedError, StaleFrameError)
 from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport
+from lfp_baxter.drivers.zenoh_remote.client.abandoned import AbandonedCommands
 from lfp_baxter.drivers.zenoh_remote.client.frames import FramesSeen
-from lfp_baxter.drivers.zenoh_remote.client.recovery import (await_no_fault, recent_fault, until_it_works,
-                                                              why_no_states)
+from lfp_baxter.drivers.zenoh_remote.client.recovery import (await_no_fault, motion_failure, recent_fault,
+                                                              until_it_works, why_no_states)
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
@@ -57,19 +49,6 @@ HEARTBEAT_ROUTE_S = 2.0
 log = logging.getLogger(__name__)
 
 
-def _motion_failure(message: str, reason: str | None, state_missing: bool = False) -> DriverError:
-    """A command that did not succeed: a ``MotionError``, but for a bridge that stopped it because
-    this client's heartbeats stopped coming (the link, or this machine, stalled), which is the
-    link's fault, not the motion's: ``ConnectionLostError``; and for one that ended while the
-    robot's state was missing (``state_missing``: its result could not say where the arm ended,
-    or the bridge reports a fault that passes by itself), the robot's: ``StaleFrameError``."""
-    if (reason or "").startswith(("client heartbeat lost", "heartbeat lost")):
-        return ConnectionLostError(f"{message} (the bridge's watchdog: the link to it stalled)")
-    if state_missing:
-        return StaleFrameError(f"{message} (the robot's state was missing: a fault that passes by itself)")
-    return MotionError(message)
-
-
 class ZenohHardware(Hardware):
     """The client end of a bridge (``transport.BridgeLink``: the session, the token, heartbeats,
     states and results) and what its messages mean for the hardware interface."""
@@ -84,6 +63,7 @@ class ZenohHardware(Hardware):
         self._frames_seen = FramesSeen(self.arm_joint_names)  # what tells an old frame re-stamped
         self._frames = itertools.count()
         self._served: dict[str, bool] = {}
+        self._abandoned = AbandonedCommands()  # commands whose reply never came
 
     # -- lifecycle -----------------------------------------------------------------------------
     def open(self) -> None:
@@ -128,6 +108,7 @@ class ZenohHardware(Hardware):
         def ready_and_open() -> None:
             await_no_fault(self._bridge, self.link, since=time.monotonic())
             self.wait_for_bridge(self.link.connect_timeout_s, since=time.monotonic())
+            self._abandoned.stop_executing(self._bridge, self.stop)
             self.gripper(GripperCommand(1.0))
 
         until_it_works(ready_and_open, "open the gripper", self.link.transient_timeout_s)
@@ -284,7 +265,7 @@ class ZenohHardware(Hardware):
         if result.outcome == "stopped" and keep_going is not None:
             return False
         if result.outcome != "succeeded":
-            raise _motion_failure(f"trajectory {request_id} {result.outcome}: {result.error}", result.error,
+            raise motion_failure(f"trajectory {request_id} {result.outcome}: {result.error}", result.error,
                                   self._state_was_missing(result))
         return True  # where the arm ended: the result's final position (joint_state)
 
@@ -308,7 +289,7 @@ class ZenohHardware(Hardware):
         if result.outcome == "stopped" and keep_going is not None:
             return PickPlaceReport(False, result.segment, result.closed_on_object, result.duration)
         if result.outcome != "succeeded":
-            raise _motion_failure(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
+            raise motion_failure(f"pick_place {request_id} {result.outcome} in segment {result.segment} "
                                   f"({wire.SEGMENTS[result.segment - 1]}): {result.error}", result.error,
                                   self._state_was_missing(result))
         return PickPlaceReport(True, 3, result.closed_on_object, result.duration)
@@ -318,14 +299,21 @@ class ZenohHardware(Hardware):
         """Send a trajectory or pick_place request; wait for its result while the bridge's token
         stands, at most ``duration`` + result_margin_s (a False from ``keep_going`` sends a stop
         and waits for the stopped result). Refused: CommandRefusedError."""
-        answer = decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
+        def ask():
+            try:
+                return decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
+            except DriverTimeoutError:
+                self._abandoned.add(request_id)  # a bridge only held up may still start it (abandoned.py)
+                raise
+
+        answer = self._past_abandoned(ask)
         # A bridge just (re)started may not hear this client's heartbeats for a moment (Zenoh
         # routes them once it has the bridge's subscription): a refusal for that changes nothing
         # on the robot, so the request is sent again, for a bounded time.
         heard_by = time.monotonic() + HEARTBEAT_ROUTE_S
         while not answer.ok and answer.error.startswith(HEARTBEAT_REFUSALS) and time.monotonic() < heard_by:
             time.sleep(self.link.heartbeat_period_s)
-            answer = decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
+            answer = ask()
         if not answer.ok:
             raise CommandRefusedError(f"{kind} refused by the bridge: {answer.error}")
         bridge = self._open_bridge()
@@ -359,8 +347,17 @@ class ZenohHardware(Hardware):
         self._arm_after_command = None
         return result
 
+    def _past_abandoned(self, ask):
+        """``ask()``'s answer; asked again where it was refused as busy with a command this client
+        gave up on, once that is stopped (abandoned.py)."""
+        answer = ask()
+        if not answer.ok and self._abandoned.busy_with(answer.error):
+            self._abandoned.stop_executing(self._open_bridge(), self.stop, answer.error)
+            answer = ask()
+        return answer
+
     def _state_was_missing(self, result) -> bool:
-        """Did ``result`` end while the robot's state was missing (see ``_motion_failure``)?"""
+        """Did ``result`` end while the robot's state was missing (see ``recovery.motion_failure``)?"""
         fault = recent_fault(self._open_bridge())
         return result.final_position is None or (fault is not None and fault.transient_fault)
 
@@ -379,8 +376,11 @@ class ZenohHardware(Hardware):
 
     # -- simulation bridges only -----------------------------------------------------------------
     def reset_puck(self, cell, arm_position: np.ndarray | None = None) -> None:
-        answer = wire.decode_reply(self.query(self.keys.sim_reset_puck, wire.encode_reset_puck(cell, arm_position),
-                                              self.link.slow_query_timeout_s))
+        def ask():
+            return wire.decode_reply(self.query(self.keys.sim_reset_puck, wire.encode_reset_puck(cell, arm_position),
+                                                self.link.slow_query_timeout_s))
+
+        answer = self._past_abandoned(ask)
         self._check_reply(answer, f"reset_puck({cell})")
         if arm_position is not None:  # the arm is where it was set: no need to wait for a state that says so
             self._arm_after_command = (np.asarray(arm_position, dtype=float), time.monotonic(), None)

@@ -18,13 +18,14 @@ import time
 
 from collections.abc import Callable
 
-from lfp_baxter.core.errors import CommandRefusedError, DriverError, DriverTimeoutError, NotConnectedError
+from lfp_baxter.core.errors import (CommandRefusedError, ConnectionLostError, DriverError, DriverTimeoutError,
+                                    MotionError, NotConnectedError, StaleFrameError)
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
 
 __all__ = ["PROGRESS_PERIOD_S", "RETRY_PERIOD_S", "STATUS_MAX_AGE_S", "await_no_fault", "recent_fault",
-           "until_it_works", "why_no_states"]
+           "motion_failure", "until_it_works", "why_no_states"]
 
 log = logging.getLogger(__name__)
 
@@ -121,3 +122,16 @@ def until_it_works(step: Callable[[], None], what: str, bound_s: float) -> None:
                 log.warning("recover: %s %s (%s); trying again (%.0f s of at most %g s)", what, kind, error,
                             now - first_failure, bound_s)
         time.sleep(RETRY_PERIOD_S)
+
+
+def motion_failure(message: str, reason: str | None, state_missing: bool = False) -> DriverError:
+    """A command that did not succeed: a ``MotionError``, but for a bridge that stopped it because
+    this client's heartbeats stopped coming (the link, or this machine, stalled), which is the
+    link's fault, not the motion's: ``ConnectionLostError``; and for one that ended while the
+    robot's state was missing (``state_missing``: its result could not say where the arm ended,
+    or the bridge reports a fault that passes by itself), the robot's: ``StaleFrameError``."""
+    if (reason or "").startswith(("client heartbeat lost", "heartbeat lost")):
+        return ConnectionLostError(f"{message} (the bridge's watchdog: the link to it stalled)")
+    if state_missing:
+        return StaleFrameError(f"{message} (the robot's state was missing: a fault that passes by itself)")
+    return MotionError(message)
