@@ -15,7 +15,7 @@ import time
 
 import pytest
 
-from lfp_baxter.core.errors import DriverError, DriverTimeoutError, StaleFrameError
+from lfp_baxter.core.errors import DriverError, DriverTimeoutError, RobotFaultError, StaleFrameError
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver
 from lfp_baxter.drivers.zenoh_remote.bridge.commands import FINAL_STATE_WAIT_S
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
@@ -144,7 +144,8 @@ def test_an_estop_latches_until_the_operator_releases_it_and_recover_says_what_t
     assert bridge.state == "fault" and bridge.current_fault.kind == "operator"  # nothing clears it by itself
     status = everything.statuses[-1][1]
     assert status.state == "fault" and status.fault_kind == "operator" and "release it" in status.detail
-    with pytest.raises(DriverError, match="e-stop pressed"):  # commands are refused, saying why
+    # Commands are refused, saying why, as a fault of the robot (the driver recovers), not of the command.
+    with pytest.raises(RobotFaultError, match="refused by the bridge: bridge in fault: e-stop pressed"):
         client.follow(smooth_move(client.arm_position(), client.arm_position(), 0.5))
     threading.Timer(1.0, faulty.release_estop).start()  # the operator, at the robot
     client.recover()

@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from lfp_baxter.core.errors import (BridgeLostError, CommandRefusedError, ConnectionLostError, DriverError,
+from lfp_baxter.core.errors import (BridgeLostError, ConnectionLostError, DriverError,
                                     DriverTimeoutError, NotConnectedError, NotServedError, StaleFrameError)
 from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
@@ -31,7 +31,7 @@ from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPl
 from lfp_baxter.drivers.zenoh_remote.client.abandoned import AbandonedCommands
 from lfp_baxter.drivers.zenoh_remote.client.frames import FramesSeen
 from lfp_baxter.drivers.zenoh_remote.client.recovery import (await_no_fault, motion_failure, recent_fault,
-                                                              until_it_works, why_no_states)
+                                                              refusal, until_it_works, why_no_states)
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
@@ -162,7 +162,7 @@ class ZenohHardware(Hardware):
     @staticmethod
     def _check_reply(answer, what: str) -> None:
         if isinstance(answer, wire.Reply) and not answer.ok:
-            raise CommandRefusedError(f"{what} refused by the bridge: {answer.error}")
+            raise refusal(f"{what} refused by the bridge: {answer.error}", answer.error)
 
     def serves(self, name: str) -> bool:
         """``reset_puck`` and ``empty_scene``: a simulation bridge's queries, asked once with an
@@ -298,7 +298,7 @@ class ZenohHardware(Hardware):
                  keep_going: KeepGoing | None = None):
         """Send a trajectory or pick_place request; wait for its result while the bridge's token
         stands, at most ``duration`` + result_margin_s (a False from ``keep_going`` sends a stop
-        and waits for the stopped result). Refused: CommandRefusedError."""
+        and waits for the stopped result). Refused: ``recovery.refusal``."""
         def ask():
             try:
                 return decode_answer(self.query(getattr(self.keys, kind), payload, self.link.query_timeout_s))
@@ -315,7 +315,7 @@ class ZenohHardware(Hardware):
             time.sleep(self.link.heartbeat_period_s)
             answer = ask()
         if not answer.ok:
-            raise CommandRefusedError(f"{kind} refused by the bridge: {answer.error}")
+            raise refusal(f"{kind} refused by the bridge: {answer.error}", answer.error)
         bridge = self._open_bridge()
         allowed = duration + self.link.result_margin_s
         deadline, stopping = time.monotonic() + allowed, False

@@ -19,13 +19,13 @@ import time
 from collections.abc import Callable
 
 from lfp_baxter.core.errors import (CommandRefusedError, ConnectionLostError, DriverError, DriverTimeoutError,
-                                    MotionError, NotConnectedError, StaleFrameError)
+                                    MotionError, NotConnectedError, RobotFaultError, StaleFrameError)
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
 
 __all__ = ["PROGRESS_PERIOD_S", "RETRY_PERIOD_S", "STATUS_MAX_AGE_S", "await_no_fault", "recent_fault",
-           "motion_failure", "until_it_works", "why_no_states"]
+           "motion_failure", "refusal", "until_it_works", "why_no_states"]
 
 log = logging.getLogger(__name__)
 
@@ -135,3 +135,12 @@ def motion_failure(message: str, reason: str | None, state_missing: bool = False
     if state_missing:
         return StaleFrameError(f"{message} (the robot's state was missing: a fault that passes by itself)")
     return MotionError(message)
+
+
+def refusal(message: str, reason: str) -> DriverError:
+    """A command the bridge refused: a ``CommandRefusedError`` (the command's fault: nothing
+    moved, the driver goes on), but for one refused because the robot is in fault (§8.1), which
+    is the robot's: ``RobotFaultError`` (the driver then recovers, waiting for the fault to pass)."""
+    if reason.startswith("bridge in fault"):
+        return RobotFaultError(message)
+    return CommandRefusedError(message)
