@@ -98,7 +98,9 @@ class ZenohHardware(Hardware):
         self._frames_seen.clear()
 
     def recover(self, rest_position: np.ndarray | None = None) -> None:
-        """Wait for a bridge that answers again (e.g. restarted), for its robot to leave fault
+        """Wait for a bridge that answers again (restarted, its link back: at most
+        ``link.transient_timeout_s``), stop a command it runs that this client gave up on
+        (``abandoned``), wait for its robot to leave fault
         (``recovery.await_no_fault``: one that passes by itself, a topic that dropped, at most
         ``link.transient_timeout_s``; one the operator clears, an e-stop, at most
         ``link.operator_timeout_s``; logged every few seconds) and for joint states, then open the
@@ -111,7 +113,8 @@ class ZenohHardware(Hardware):
             self._abandoned.stop_executing(self._bridge, self.stop)
             self.gripper(GripperCommand(1.0))
 
-        until_it_works(ready_and_open, "open the gripper", self.link.transient_timeout_s)
+        until_it_works(ready_and_open, "find the bridge free of faults and open the gripper",
+                       self.link.transient_timeout_s)
 
     def fault(self) -> str | None:
         if self._bridge is None:

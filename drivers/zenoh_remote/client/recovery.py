@@ -101,7 +101,8 @@ def await_no_fault(bridge: BridgeLink, link: ZenohLink, since: float) -> wire.St
 
 def until_it_works(step: Callable[[], None], what: str, bound_s: float) -> None:
     """Do ``step`` again while it fails with a DriverError that is not a bound's own (a gripper
-    whose state topic dropped does not answer until it is back; the bridge says no fault), at most
+    whose state topic dropped does not answer until it is back; the bridge says no fault; a bridge
+    gone for longer than the connect timeout, whose link was cut or which restarts slowly), at most
     ``bound_s`` from the first failure, logging every ``PROGRESS_PERIOD_S``; then its last error.
     A ``DriverTimeoutError`` from ``await_no_fault`` (a fault past its bound) ends it at once."""
     first_failure, logged_at = None, -float("inf")
@@ -109,8 +110,8 @@ def until_it_works(step: Callable[[], None], what: str, bound_s: float) -> None:
         try:
             step()
             return
-        except (DriverTimeoutError, NotConnectedError):
-            raise  # a bound of its own has passed: it said what it waited for
+        except DriverTimeoutError:
+            raise  # a fault past its kind's bound: it said what it waited for
         except DriverError as error:
             now = time.monotonic()
             first_failure = now if first_failure is None else first_failure

@@ -33,7 +33,8 @@ class ZenohLink:
     max_state_age_s: float = 0.5
     heartbeat_period_s: float = 0.1
     operator_timeout_s: float = 120.0  # recover(): how long the robot's operator may take to clear a fault
-    # recover(): how long a fault that passes by itself may take (a topic that dropped for 30 s, with margin)
+    # recover(): how long a fault that passes by itself may take (a topic that dropped for 30 s, with
+    # margin), and a bridge gone meanwhile (a link cut, a restart)
     transient_timeout_s: float = 60.0
 
     def __post_init__(self) -> None:
