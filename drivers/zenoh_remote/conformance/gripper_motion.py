@@ -37,14 +37,7 @@ def _command(kit: Kit, position: float) -> float:
     before = fingers(kit.fresh_state().message)
     what = "close" if position == 0.0 else "open"
     data = kit.ask(kit.keys.gripper, protocol.encode_gripper(protocol.GripperCommand(position)), GRIPPER_TIMEOUT_S)
-    if data is None:
-        raise Failed(f"no reply within {GRIPPER_TIMEOUT_S:g} s to a gripper {what}")
-    try:
-        reply = protocol.decode_reply(data)
-    except protocol.ProtocolError as error:
-        raise Failed(f"malformed reply to a gripper {what}: {error}") from None
-    if not reply.ok:
-        raise Failed(f"a gripper {what} was refused: {reply.error}")
+    kit.accepted(data, protocol.decode_reply, f"a gripper {what}", GRIPPER_TIMEOUT_S)
     time.sleep(kit.settings.gripper_settle_s)
     return float(np.abs(fingers(kit.fresh_state().message) - before).max())
 

@@ -125,6 +125,22 @@ class Kit:
             self.answered.append(Answered(self.current, key, None if data is None else time.monotonic() - sent))
         return data
 
+    def accepted(self, data: bytes | None, decode, what: str, timeout_s: float, stop_if_unreadable: bool = False):
+        """The decoded answer to a command the kit needs accepted (``data``: ``ask``'s reply);
+        Failed for no reply within ``timeout_s``, an unreadable one (the arm stopped first where
+        asked: it may have been accepted) or a refusal, each naming ``what`` was asked."""
+        if data is None:
+            raise Failed(f"no reply within {timeout_s:g} s to {what}")
+        try:
+            answer = decode(data)
+        except protocol.ProtocolError as error:
+            if stop_if_unreadable:
+                self.stop_quietly("conformance: unreadable reply")
+            raise Failed(f"malformed reply to {what}: {error}") from None
+        if not answer.ok:
+            raise Failed(f"{what} was refused: {answer.error}")
+        return answer
+
     def stop_quietly(self, reason: str) -> None:
         try:
             self.link.query(self.keys.stop, protocol.encode_stop(reason), STOP_TIMEOUT_S, require_alive=False)

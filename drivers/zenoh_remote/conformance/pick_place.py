@@ -44,15 +44,7 @@ def start_pick_place(kit: Kit, toward_start: bool) -> tuple[str, tuple[JointTraj
     data = kit.ask(kit.keys.pick_place, protocol.encode_pick_place(request_id, segments), TRAJECTORY_TIMEOUT_S)
     what = (f"a valid pick_place ({s.pick_place_rad:g} + {s.pick_place_rad:g} rad of {MOTION_JOINT} and back, "
             f"{4 * t:g} s)")
-    if data is None:
-        raise Failed(f"no reply within {TRAJECTORY_TIMEOUT_S:g} s to {what}")
-    try:
-        answer = protocol.decode_pick_place_answer(data)
-    except protocol.ProtocolError as error:
-        kit.stop_quietly("conformance: unreadable reply")
-        raise Failed(f"malformed reply to {what}: {error}") from None
-    if not answer.ok:
-        raise Failed(f"{what} was refused: {answer.error}")
+    kit.accepted(data, protocol.decode_pick_place_answer, what, TRAJECTORY_TIMEOUT_S, stop_if_unreadable=True)
     return request_id, segments, time.monotonic(), direction
 
 

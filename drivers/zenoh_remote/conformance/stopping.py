@@ -45,15 +45,8 @@ def start_motion(kit: Kit, toward_start: bool) -> tuple[str, JointTrajectory, fl
     trajectory = kit.trajectory(q, target, s.motion_s)
     request_id = protocol.new_request_id()
     data = kit.ask(kit.keys.trajectory, protocol.encode_trajectory(request_id, trajectory), TRAJECTORY_TIMEOUT_S)
-    if data is None:
-        raise Failed(f"no reply within {TRAJECTORY_TIMEOUT_S:g} s to a valid trajectory")
-    try:
-        answer = protocol.decode_trajectory_answer(data)
-    except protocol.ProtocolError as error:
-        raise Failed(f"malformed reply to a valid trajectory: {error}") from None
-    if not answer.ok:
-        raise Failed(f"a valid trajectory ({s.motion_rad:g} rad of {MOTION_JOINT} in {s.motion_s:g} s) "
-                     f"was refused: {answer.error}")
+    kit.accepted(data, protocol.decode_trajectory_answer,
+                 f"a valid trajectory ({s.motion_rad:g} rad of {MOTION_JOINT} in {s.motion_s:g} s)", TRAJECTORY_TIMEOUT_S)
     return request_id, trajectory, time.monotonic()
 
 

@@ -136,15 +136,7 @@ def _watch(kit: Kit) -> WatchedMotion:
         before, _ = kit.fresh_state()
         data = kit.ask(kit.keys.trajectory, protocol.encode_trajectory(request_id, trajectory), TRAJECTORY_TIMEOUT_S)
         accepted = time.monotonic()
-        if data is None:
-            raise Failed(f"no reply within {TRAJECTORY_TIMEOUT_S:g} s to {what}")
-        try:
-            answer = protocol.decode_trajectory_answer(data)
-        except protocol.ProtocolError as error:
-            kit.stop_quietly("conformance: unreadable reply")
-            raise Failed(f"malformed reply to {what}: {error}") from None
-        if not answer.ok:
-            raise Failed(f"{what} was refused: {answer.error}")
+        kit.accepted(data, protocol.decode_trajectory_answer, what, TRAJECTORY_TIMEOUT_S, stop_if_unreadable=True)
         wait_s = trajectory.duration + 3.0
         got = link.wait_until(lambda: kit.first_result(request_id), wait_s)
         if got is None:
