@@ -6,13 +6,12 @@ is checked, where the other arm is assumed to be. The table itself is the worksp
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from lfp_baxter.robots.workspace import load_workspace
+from lfp_baxter.robots.workspace import load_workspace, read_toml
 
 __all__ = ["DEFAULT_ENVELOPE_FILE", "EnvelopeConfig", "load_envelope_config"]
 
@@ -58,12 +57,7 @@ def _vector(table: dict, key: str, n: int, where: str) -> np.ndarray:
 def load_envelope_config(path: str | Path = DEFAULT_ENVELOPE_FILE) -> EnvelopeConfig:
     """The envelope of ``path``; ValueError naming the entry that is missing or wrong."""
     path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"safety envelope file not found: {path}") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ValueError(f"safety envelope file {path} is not valid TOML: {error}") from None
+    raw = read_toml(path, "safety envelope")
     where = f"safety envelope {path}"
     try:
         workspace_file = path.parent / raw["workspace_file"]

@@ -154,14 +154,20 @@ class Workspace:
         )
 
 
-def load_workspace(path: str | Path = DEFAULT_WORKSPACE_FILE) -> Workspace:
+def read_toml(path: str | Path, what: str) -> dict:
+    """The TOML file ``path`` (a ``what`` file, for the errors): FileNotFoundError or ValueError naming it."""
     path = Path(path)
     try:
-        raw = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise FileNotFoundError(f"workspace file not found: {path}") from None
+        raise FileNotFoundError(f"{what} file not found: {path}") from None
     except tomllib.TOMLDecodeError as error:
-        raise ValueError(f"workspace file {path} is not valid TOML: {error}") from None
+        raise ValueError(f"{what} file {path} is not valid TOML: {error}") from None
+
+
+def load_workspace(path: str | Path = DEFAULT_WORKSPACE_FILE) -> Workspace:
+    path = Path(path)
+    raw = read_toml(path, "workspace")
     try:
         g, t, p, c = raw["grid"], raw["table"], raw["puck"], raw["camera"]
         camera = CameraConfig(
