@@ -46,7 +46,7 @@ SHARED_WORKER = {
 # The longest units, handed out first so that no worker is left with one at the end (measured on
 # two cores: "realtime" is half the suite; a scheduling hint only: a stale entry costs time, never
 # a result). The rest keep their order.
-LONGEST_FIRST = ("realtime", "test_fleet.py", "ray", "test_collect.py", "test_camera_demonstrations.py",
+LONGEST_FIRST = ("realtime", "test_fault_injection.py", "test_fleet.py", "ray", "test_collect.py", "test_camera_demonstrations.py",
                  "test_robot_silhouette.py", "test_oracle_predictors.py")
 
 
