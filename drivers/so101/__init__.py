@@ -1,0 +1,8 @@
+"""The SO-101 over its real servo bus: six Feetech STS3215 servos on one half-duplex UART.
+
+``sts3215``: the servo's memory table; ``servo_bus``: ``ServoBus``, the client over the vendor's
+SDK (``scservo_sdk``, the ``so101`` extra); ``bus_faults``: what a servo's failure raises;
+``calibration``: joint radians <-> ticks and the calibration file; ``calibration_recording``:
+recording one with a person at the arm; ``stand_in/``: a servo bus on a pseudo-terminal. See
+docs/so101.md. Nothing here imports torch, MuJoCo or pinocchio.
+"""
