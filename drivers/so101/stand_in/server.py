@@ -15,6 +15,7 @@ import tty
 from collections.abc import Callable, Iterable
 
 from lfp_baxter.drivers.so101.stand_in.bus_model import ServoBusModel
+from lfp_baxter.drivers.so101.stand_in.faults import ServoFaults
 from lfp_baxter.drivers.so101.stand_in.plant import FirstOrderPlant, ServoPlant
 from lfp_baxter.drivers.so101.stand_in.protocol import PacketReader
 from lfp_baxter.drivers.so101.sts3215 import SO101_SERVO_IDS, TICKS_PER_TURN
@@ -87,6 +88,12 @@ class ServoBusStandIn:
         """The servo reports ``error_bits`` (``sts3215.ERROR_BITS``; 0 clears them)."""
         with self._lock:
             self.model.set_errors(servo_id, error_bits)
+
+    def heal(self, servo_id: int) -> None:
+        """The servo's injected faults gone: it hears, answers well and reports no error."""
+        with self._lock:
+            self.model.faults[servo_id] = ServoFaults()
+            self.model.set_errors(servo_id, 0)
 
     @property
     def bad_checksums(self) -> int:
