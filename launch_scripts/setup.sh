@@ -74,7 +74,7 @@ ROS_SITE=$(cd "$VENV" && pwd)/ros-debian
 SITE_PACKAGES=$("$VENV/bin/python" -c "import sysconfig; print(sysconfig.get_paths()['purelib'])")
 echo "$ROS_SITE" > "$SITE_PACKAGES/ros_debian.pth"
 case ",$EXTRAS," in
-  *,all,*) CHECK="import mujoco, mink, ruckig, pinocchio, torch, cv2, zenoh, rerun, rospy, actionlib; print('setup: ok, Python $PY_VERSION, torch', torch.__version__)" ;;
+  *,all,*) CHECK="import mujoco, mink, ruckig, pinocchio, torch, cv2, zenoh, rerun, rospy, actionlib, scservo_sdk, serial; print('setup: ok, Python $PY_VERSION, torch', torch.__version__)" ;;
   *) CHECK="import rospy, actionlib; print('setup: ok, Python $PY_VERSION, extras $EXTRAS, with ROS 1')" ;;
 esac
 "$VENV/bin/python" -c "$CHECK"
