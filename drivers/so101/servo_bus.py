@@ -173,9 +173,12 @@ class ServoBus:
                 reader.addParam(servo_id)
             result = reader.txRxPacket()
             # The SDK fills the servos in order and stops at the first that fails: that one is
-            # the first whose data is short (a fresh reader's data starts empty).
-            failed = next((i for i in ids if len(reader.data_dict[i]) < length), ids[0])
-            return {i: bytes(reader.data_dict[i][:length]) for i in ids}, result, 0, failed
+            # the first whose data is short (a fresh reader's data starts empty). An answer of
+            # another length (a stray packet of that servo's) is as bad as a corrupt one.
+            short = [i for i in ids if len(reader.data_dict[i]) != length]
+            if short and result == self._scs.COMM_SUCCESS:
+                result = self._scs.COMM_RX_CORRUPT
+            return {i: bytes(reader.data_dict[i]) for i in ids}, result, 0, (short or ids)[0]
 
         return self._attempt(None, "sync read", read_all, "transient")
 
@@ -186,6 +189,8 @@ class ServoBus:
 
         def read():
             data, result, error = self._packets.readTxRx(self._open_port(), servo_id, register.address, register.size)
+            if result == self._scs.COMM_SUCCESS and len(data) != register.size:
+                result = self._scs.COMM_RX_CORRUPT
             return data, result, error
 
         data = self._attempt(servo_id, f"read of {name}", read, "transient")
@@ -246,14 +251,20 @@ class ServoBus:
                         "let it cool, check its load and supply, then power it again", "operator")
 
     def _drop_input(self) -> None:
-        self._port.is_using = False
-        self._port.ser.reset_input_buffer()
+        port = self._open_port()
+        port.is_using = False
+        port.ser.reset_input_buffer()
 
     def _once(self, what: str, send) -> None:
         """A packet that gets no answer (sync write, broadcast): sent once, its sending checked."""
         with self._lock:
-            result = send()
-            self._port.is_using = False
+            port = self._open_port()
+            try:
+                result = send()
+            except OSError as problem:
+                raise NotConnectedError(f"servo bus {self.port_name}: lost: {problem}") from problem
+            finally:
+                port.is_using = False
         if result != self._scs.COMM_SUCCESS:
             raise NotConnectedError(f"servo bus {self.port_name}: {what} failed: {self._packets.getTxRxResult(result)}")
 
@@ -263,11 +274,19 @@ class ServoBus:
 
     def _attempt(self, servo_id: int | None, what: str, transaction, kind: str, advice: str = ""):
         """Run ``transaction`` (-> value, SDK result, error byte[, failed id]) until an answer comes
-        or the bound is spent; then the failure, of ``kind``, naming the servo."""
+        or the bound is spent; then the failure, of ``kind``, naming the servo. The port's input
+        is dropped before each try: an answer that came too late for the one before is not taken
+        for this one's."""
         deadline = time.monotonic() + self.timeout_s
         for attempt in range(1, self.attempts + 1):
             with self._lock:
-                value, result, error, *failed = transaction()
+                try:
+                    self._drop_input()
+                    value, result, error, *failed = transaction()
+                except IndexError:  # the SDK indexing an answer shorter than it asked for
+                    value, result, error, failed = None, self._scs.COMM_RX_CORRUPT, 0, []
+                except OSError as problem:  # pyserial's SerialException: the adapter went away
+                    raise NotConnectedError(f"servo bus {self.port_name}: lost: {problem}") from problem
                 if result != self._scs.COMM_SUCCESS:
                     self._drop_input()
             if result == self._scs.COMM_SUCCESS:

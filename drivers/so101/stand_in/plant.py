@@ -91,4 +91,4 @@ class FirstOrderPlant:
             dt -= run
             error = goal - position
         error *= math.exp(-dt / self._tau)
-        return goal - error, error / self._tau
+        return goal - error, math.copysign(min(self._limit, abs(error) / self._tau), error)

@@ -27,11 +27,14 @@ _READ_CHUNK = 4096
 
 class ServoBusStandIn:
     """Servos ``ids`` behind a pty, moved by ``plant`` (a ``FirstOrderPlant`` with every shaft at
-    mid-turn when None). ``start()`` opens it; ``port`` is then the path to give the SDK."""
+    mid-turn when None). ``start()`` opens it; ``port`` is then the path to give the SDK.
+    ``latency_s``: how long every answer takes to come back (a USB adapter's latency timer,
+    say; settable while it runs)."""
 
     def __init__(self, ids: Iterable[int] = SO101_SERVO_IDS.values(), plant: ServoPlant | None = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, latency_s: float = 0.0) -> None:
         ids = sorted(set(ids))
+        self.latency_s = latency_s
         if plant is None:
             plant = FirstOrderPlant(dict.fromkeys(ids, TICKS_PER_TURN // 2), clock=clock)
         self.model = ServoBusModel(plant, ids, clock)
@@ -112,6 +115,8 @@ class ServoBusStandIn:
             with self._lock:
                 replies = b"".join(self.model.answer(packet) for packet in self._reader.feed(data))
             if replies:
+                if self.latency_s > 0:
+                    time.sleep(self.latency_s)
                 os.write(self._master, replies)
 
 
