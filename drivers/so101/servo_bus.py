@@ -11,6 +11,7 @@ answer is never read as the next one. Thread-safe: one transaction at a time.
 
 from __future__ import annotations
 
+import numbers
 import threading
 import time
 from collections.abc import Iterable, Mapping
@@ -79,7 +80,7 @@ class ServoBus:
         port = self._scs.PortHandler(self.port_name)
         try:
             opened = port.setBaudRate(self.baudrate)
-        except Exception as problem:  # pyserial's SerialException, an OSError
+        except (OSError, ValueError) as problem:  # pyserial's SerialException is an OSError
             raise NotConnectedError(f"servo bus {self.port_name}: cannot open it: {problem}") from problem
         if not opened:
             raise ValueError(f"servo bus {self.port_name}: the SDK does not support {self.baudrate} baud")
@@ -111,7 +112,8 @@ class ServoBus:
     def enable_torque(self, ids: Iterable[int] | None = None) -> None:
         """Torque on: each servo first gets its present position as its goal, so it holds there."""
         ids = self._known(ids)
-        self.write_goals({i: self.read_states()[i].position for i in ids}, check_range=False)
+        states = self.read_states()
+        self.write_goals({i: states[i].position for i in ids})
         for servo_id in ids:
             self.write_register(servo_id, "Torque_Enable", 1)
 
@@ -128,14 +130,15 @@ class ServoBus:
             self.write_register(servo_id, "Torque_Enable", 0)
 
     # -- motion -----------------------------------------------------------------------------------
-    def write_goals(self, ticks: Mapping[int, int], check_range: bool = True) -> None:
+    def write_goals(self, ticks: Mapping[int, int]) -> None:
         """Goal_Position of each servo named, in one sync-write packet (no answer comes back: a
         servo's trouble shows in the next read). Ids unknown or ticks outside 0..4095 are refused
         before anything is written."""
         goals = {}
         for servo_id, value in ticks.items():
             self._known([servo_id])
-            if isinstance(value, bool) or int(value) != value or (check_range and not 0 <= value < TICKS_PER_TURN):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+                    0 <= value < TICKS_PER_TURN) or value != int(value):
                 raise CommandRefusedError(f"goal of servo {servo_id}: {value!r} is not a position 0..{TICKS_PER_TURN - 1}")
             goals[servo_id] = int(value)
         if not goals:

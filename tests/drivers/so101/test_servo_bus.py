@@ -118,7 +118,7 @@ def test_an_overload_the_servo_reports_is_an_operator_fault(bus, stand_in):
 
 def test_goals_off_the_turn_or_for_unknown_servos_are_refused_before_anything_is_sent(bus, stand_in):
     bus.enable_torque()
-    for goals in ({1: 4096}, {1: -1}, {1: 10.5}, {9: 100}, {1: 1000, 2: True}):
+    for goals in ({1: 4096}, {1: -1}, {1: 10.5}, {1: float("nan")}, {1: "100"}, {9: 100}, {1: 1000, 2: True}):
         with pytest.raises(CommandRefusedError):
             bus.write_goals(goals)
     time.sleep(0.1)
