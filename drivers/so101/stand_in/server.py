@@ -11,6 +11,7 @@ import os
 import select
 import threading
 import time
+import traceback
 import tty
 from collections.abc import Callable, Iterable
 
@@ -35,6 +36,8 @@ class ServoBusStandIn:
                  clock: Callable[[], float] = time.monotonic, latency_s: float = 0.0) -> None:
         ids = sorted(set(ids))
         self.latency_s = latency_s
+        #: What a packet's handling raised (a plant's bug, say): printed, kept here, and the bus serves on.
+        self.failures: list[Exception] = []
         if plant is None:
             plant = FirstOrderPlant(dict.fromkeys(ids, TICKS_PER_TURN // 2), clock=clock)
         self.model = ServoBusModel(plant, ids, clock)
@@ -49,6 +52,7 @@ class ServoBusStandIn:
         for fd in (master, slave):
             tty.setraw(fd)
         # The slave stays open here too: with no slave open, reading the master fails (EIO).
+        os.set_blocking(master, False)  # never stuck writing answers nobody reads
         self._master, self._slave = master, slave
         self._wake_read, self._wake_write = os.pipe()
         self.port = os.ttyname(slave)
@@ -110,14 +114,25 @@ class ServoBusStandIn:
                 return
             try:
                 data = os.read(self._master, _READ_CHUNK)
+            except BlockingIOError:
+                continue
             except OSError:
                 return
+            replies = b""
             with self._lock:
-                replies = b"".join(self.model.answer(packet) for packet in self._reader.feed(data))
+                for packet in self._reader.feed(data):
+                    try:
+                        replies += self.model.answer(packet)
+                    except Exception as problem:  # a plant's bug: that packet goes unanswered, the bus serves on
+                        self.failures.append(problem)
+                        traceback.print_exc()
             if replies:
                 if self.latency_s > 0:
                     time.sleep(self.latency_s)
-                os.write(self._master, replies)
+                try:
+                    os.write(self._master, replies)
+                except BlockingIOError:
+                    pass  # nobody reads the port and its buffer is full: the answers are lost, as on a wire
 
 
 def start_stand_in(ids: Iterable[int] = SO101_SERVO_IDS.values(), plant: ServoPlant | None = None,

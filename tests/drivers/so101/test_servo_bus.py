@@ -1,5 +1,7 @@
 """ServoBus: the vendor's SDK, unmodified, against the stand-in over its pty."""
 
+import subprocess
+import sys
 import time
 
 import pytest
@@ -149,3 +151,20 @@ def test_answers_that_come_too_late_are_a_fault_and_never_taken_for_a_later_ones
     time.sleep(0.5)  # the 3 late answers are in the port's input now
     assert bus.read_positions() == dict.fromkeys(bus.ids, 2048)
     assert bus.read_register(3, "Present_Position") == 2048
+
+
+def test_a_servo_silent_from_a_time_on_answers_until_then(bus, stand_in):
+    stand_in.silence(6, from_time=time.monotonic() + 0.15)
+    assert bus.read_positions()[6] == 2048
+    time.sleep(0.2)
+    with pytest.raises(ServoTimeoutError, match=r"servo 6 \(gripper\)"):
+        bus.read_positions()
+
+
+def test_the_bus_and_the_stand_in_load_no_torch_mujoco_pinocchio_or_learning_side():
+    modules = ["servo_bus", "calibration_recording", "calibrate", "stand_in.server", "stand_in.__main__"]
+    code = ("import sys\n" + "".join(f"import lfp_baxter.drivers.so101.{m}\n" for m in modules) +
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'torch', 'mujoco', 'pinocchio', 'cv2', 'zenoh'}),"
+            " [m for m in sys.modules if m.startswith('lfp_baxter.lfp')])")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.stdout.strip() == "[] []", result.stderr

@@ -9,6 +9,7 @@ import tty
 
 import pytest
 
+from lfp_baxter.drivers.so101.stand_in.plant import FirstOrderPlant
 from lfp_baxter.drivers.so101.stand_in.server import start_stand_in
 
 
@@ -21,12 +22,33 @@ def _exchange(port_fd: int, request: bytes, wait_s: float = 0.2) -> bytes:
     return answer
 
 
+def _open(path: str) -> int:
+    fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
+    tty.setraw(fd)
+    return fd
+
+
 @pytest.fixture
 def port(stand_in):
-    fd = os.open(stand_in.port, os.O_RDWR | os.O_NOCTTY)
-    tty.setraw(fd)
+    fd = _open(stand_in.port)
     yield fd
     os.close(fd)
+
+
+@pytest.fixture
+def port_of():
+    """A stand-in of the given plant and ids, and its port opened."""
+    opened = []
+
+    def start(plant, ids):
+        stand_in = start_stand_in(ids, plant)
+        opened.append((stand_in, _open(stand_in.port)))
+        return opened[-1]
+
+    yield start
+    for stand_in, fd in opened:
+        os.close(fd)
+        stand_in.close()
 
 
 def test_the_answers_to_known_packets_are_the_manuals_bytes(port):
@@ -55,3 +77,28 @@ def test_an_idle_stand_in_uses_no_cpu_and_closes_at_once(plant):
     stand_in.close()
     assert time.monotonic() - started < 0.5
     assert not any(t.name.startswith("so101-stand-in") for t in threading.enumerate())
+
+
+class BrokenPlant:
+    """A plant whose goals raise: the stand-in reports it and keeps serving."""
+
+    def __init__(self):
+        self.inner = FirstOrderPlant({1: 2048})
+
+    def set_goals(self, goals):
+        raise RuntimeError("the plant broke")
+
+    def present(self):
+        return self.inner.present()
+
+    def torque(self, servo_id, on):
+        self.inner.torque(servo_id, on)
+
+
+def test_a_plant_that_raises_leaves_that_packet_unanswered_and_the_bus_served(port_of, capsys):
+    stand_in, port = port_of(BrokenPlant(), ids=[1])
+    # WRITE of Goal_Position (42) = 0x0400 to servo 1: ~(01+05+03+2A+00+04) = ~0x37 = C8.
+    assert _exchange(port, bytes.fromhex("ffff0105032a0004c8"), wait_s=0.1) == b""
+    assert [str(f) for f in stand_in.failures] == ["the plant broke"]
+    assert "the plant broke" in capsys.readouterr().err
+    assert _exchange(port, bytes.fromhex("ffff010201fb")) == bytes.fromhex("ffff010200fc")
