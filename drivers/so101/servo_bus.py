@@ -206,15 +206,24 @@ class ServoBus:
         self._known([servo_id])
         if register.access != "RW":
             raise CommandRefusedError(f"{name} is read-only")
-        raw = encode_sign_magnitude(value, register.sign_bit) if register.sign_bit is not None else int(value)
+        try:
+            raw = encode_sign_magnitude(value, register.sign_bit) if register.sign_bit is not None else int(value)
+        except (TypeError, ValueError):
+            raw = -1
         if not 0 <= raw < 1 << 8 * register.size:
-            raise CommandRefusedError(f"{name} of servo {servo_id}: {value!r} does not fit {register.size} byte(s)")
-        if register.eeprom:
-            self.write_register(servo_id, "Lock", 0)
-        self._attempt(servo_id, f"write of {name}", lambda: (None, *self._packets.writeTxRx(
-            self._open_port(), servo_id, register.address, register.size, self._bytes(raw, register.size))),
-            "transient")
-        if register.eeprom:
+            raise CommandRefusedError(f"{name} of servo {servo_id}: {value!r} does not fit the register")
+
+        def write():
+            return None, *self._packets.writeTxRx(self._open_port(), servo_id, register.address, register.size,
+                                                  self._bytes(raw, register.size))
+
+        if not register.eeprom:
+            self._attempt(servo_id, f"write of {name}", write, "transient")
+            return
+        self.write_register(servo_id, "Lock", 0)
+        try:
+            self._attempt(servo_id, f"write of {name}", write, "transient")
+        finally:
             self.write_register(servo_id, "Lock", 1)
 
     # -- the machinery --------------------------------------------------------------------------------

@@ -168,3 +168,11 @@ def test_the_bus_and_the_stand_in_load_no_torch_mujoco_pinocchio_or_learning_sid
             " [m for m in sys.modules if m.startswith('lfp_baxter.lfp')])")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert result.stdout.strip() == "[] []", result.stderr
+
+
+def test_a_register_value_that_does_not_fit_or_a_read_only_register_is_refused(bus):
+    with pytest.raises(CommandRefusedError, match="Homing_Offset of servo 1: 5000 does not fit"):
+        bus.write_register(1, "Homing_Offset", 5000)
+    with pytest.raises(CommandRefusedError, match="Present_Position is read-only"):
+        bus.write_register(1, "Present_Position", 5)
+    assert bus.read_register(1, "Lock") == 1
