@@ -12,9 +12,10 @@ from lfp_baxter.drivers.so101.servo_bus import ServoBus
 from lfp_baxter.drivers.so101.stand_in.server import ServoBusStandIn
 from lfp_baxter.drivers.so101.sts3215 import SO101_SERVO_IDS
 
-# One try is bounded by the SDK's packet timeout (about 35 ms); a call by its timeout_s. The
-# margin is for a loaded machine.
-BOUND_S = 0.2 + 0.1
+# One try is bounded by the SDK's packet timeout (about 35 ms); a call by its timeout_s (0.2 s)
+# and the try under way when it runs out. What is checked is "bounded, not hung": the margin is
+# for a machine loaded by training beside the suite (0.1 s failed there once in 8 runs).
+BOUND_S = 0.2 + 1.0
 
 
 @pytest.fixture
