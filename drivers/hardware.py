@@ -48,6 +48,7 @@ import numpy as np
 
 from lfp_baxter.core.errors import DriverError
 from lfp_baxter.core.types import GripperCommand, JointState, JointTrajectory
+from lfp_baxter.robots.description import RobotDescription, load_robot
 
 if TYPE_CHECKING:
     from lfp_baxter.core.grid import Cell
@@ -203,6 +204,13 @@ class Hardware(ABC):
     recorder: RobotRecorder | None = None
 
     # -- what the robot is ---------------------------------------------------------------------
+    @property
+    def robot(self) -> RobotDescription:
+        """The robot of the catalogue (``robots/<name>/robot.toml``) this hardware is: what the
+        driver above plans, removes from images and retracts with. Known once ``open`` returned
+        (a remote robot says it then); Baxter unless the hardware says otherwise."""
+        return load_robot()
+
     @property
     @abstractmethod
     def arm_joint_names(self) -> tuple[str, ...]:

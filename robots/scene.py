@@ -1,8 +1,10 @@
-"""The simulated table-top world: Baxter, the table with its 15 x 9 grid, the puck, the overhead
-camera, lights tuned so the puck reads dark, and the human demonstrator's arm.
+"""The simulated table-top world: a robot of the catalogue (Baxter by default), the table with its
+15 x 9 grid, the puck, the overhead camera, lights tuned so the puck reads dark, and the human
+demonstrator's arm.
 
-Everything is built with ``mujoco.MjSpec`` from ``robots/workspace.toml`` and Baxter's URDF;
-nothing is hand-written MJCF. World frame = Baxter's base frame.
+Everything is built with ``mujoco.MjSpec`` from the robot's workspace file and its URDF at its
+``[base]`` (``lfp_baxter.robots.robot_model.placed_spec``); nothing is hand-written MJCF. World
+frame = the workspace's. The robot's servos, held joints and gripper come from its description.
 
 Geom groups (used to choose what a render shows):
   0 table, grid, puck, floor · 1 robot (URDF visuals) · 2 human arm
@@ -15,23 +17,20 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from lfp_baxter.robots.baxter import model as baxter
+from lfp_baxter.robots import robot_model
+from lfp_baxter.robots.description import RobotDescription, load_robot
 from lfp_baxter.robots.human_arm import SEGMENTS
-from lfp_baxter.robots.workspace import Workspace, load_workspace
+from lfp_baxter.robots.workspace import Workspace
 
 GROUP_WORLD, GROUP_ROBOT, GROUP_HUMAN = 0, 1, 2
 
 CAMERA = "overhead"
 PUCK = "puck"
 GRASP_WELD = "grasp_weld"
-GRIPPER_BODY = "right_gripper"
-GRIPPER_FINGER = "r_gripper_l_finger_joint"
 HUMAN_BODY = "human_{}"
+SERVO = "{}_servo"  # the position actuator of a joint
 
-# Servo gains of the position actuators (per joint group). With gravity compensation on the arm,
-# these track the planned trajectories to well under a millimetre at the gripper.
-_ARM_KP = {"s0": 1500.0, "s1": 3000.0, "e0": 1000.0, "e1": 1500.0, "w0": 300.0, "w1": 300.0, "w2": 100.0}
-_DAMPING_RATIO = 1.0
+_DAMPING_RATIO = 1.0  # every servo critically damped
 PHYSICS_TIMESTEP = 0.004
 
 
@@ -39,16 +38,18 @@ PHYSICS_TIMESTEP = 0.004
 class Scene:
     model: mujoco.MjModel
     workspace: Workspace
+    robot: RobotDescription
     arm_joints: tuple[str, ...]
     arm_qpos_adr: np.ndarray
     arm_dof_adr: np.ndarray
     arm_actuators: np.ndarray
-    left_actuators: np.ndarray
-    gripper_actuator: int
+    held_qpos_adr: np.ndarray  # [held]'s joints, in its order
+    held_actuators: np.ndarray
+    gripper_actuators: np.ndarray  # one per actuated finger joint
     puck_body: int
     puck_qpos_adr: int
     puck_dof_adr: int
-    gripper_body: int
+    gripper_body: int  # the IK frame's body: the grasp weld holds the puck to it
     grasp_weld: int
     camera: int
     human_mocap: dict[str, int]
@@ -56,9 +57,8 @@ class Scene:
 
 def _add_table(spec: mujoco.MjSpec, ws: Workspace) -> None:
     world = spec.worldbody
-    floor_z = -baxter.BASE_HEIGHT_M
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1],
-                   pos=[0, 0, floor_z], rgba=[0.5, 0.5, 0.52, 1], group=GROUP_WORLD)
+                   pos=[0, 0, ws.floor_z], rgba=[0.5, 0.5, 0.52, 1], group=GROUP_WORLD)
     half = ws.table_thickness / 2.0
     world.add_geom(
         name="table", type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -129,28 +129,31 @@ def _add_human(spec: mujoco.MjSpec, ws: Workspace) -> None:
                           rgba=h["rgba"], contype=0, conaffinity=0, group=GROUP_HUMAN)
 
 
-def _add_actuators(spec: mujoco.MjSpec, arm_joints, left_joints) -> None:
-    for joint in (*arm_joints, *left_joints, "head_pan"):
-        short = joint.split("_", 1)[1] if "_" in joint else joint
-        kp = _ARM_KP.get(short, 500.0)
-        act = spec.add_actuator(name=f"{joint}_servo", target=joint,
-                                trntype=mujoco.mjtTrn.mjTRN_JOINT)
+def _add_actuators(spec: mujoco.MjSpec, robot: RobotDescription) -> None:
+    """Position servos: the arm's, the held joints', then the gripper's (the order of the ctrl vector)."""
+    gains = [*zip(robot.arm_joints, robot.servo_kp), *zip(robot.held_joints, robot.held_servo_kp),
+             *((joint, robot.gripper_kp) for joint in robot.gripper_joints)]
+    names = {j.name for j in spec.joints}
+    for joint, kp in gains:
+        if joint not in names:
+            raise ValueError(f"{robot.robot_file}: joint {joint!r} is not in the URDF {robot.urdf}")
+        act = spec.add_actuator(name=SERVO.format(joint), target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=kp, dampratio=_DAMPING_RATIO)
-    act = spec.add_actuator(name="right_gripper_servo", target=GRIPPER_FINGER,
-                            trntype=mujoco.mjtTrn.mjTRN_JOINT)
-    act.set_to_position(kp=200.0, dampratio=1.0)
 
 
-def build_spec(workspace: Workspace | None = None, edit=None) -> tuple[mujoco.MjSpec, Workspace]:
-    """The scene's spec; ``edit(spec, workspace)``, if given, changes it last (a perturbed world:
+def build_spec(workspace: Workspace | None = None, edit=None,
+               robot: RobotDescription | None = None) -> tuple[mujoco.MjSpec, Workspace]:
+    """The scene's spec with ``robot`` (default: Baxter) in ``workspace`` (default: the robot's);
+    ``edit(spec, workspace)``, if given, changes it last (a perturbed world:
     ``drivers/mujoco_sim/perturbations.py``)."""
-    ws = workspace or load_workspace()
-    spec = mujoco.MjSpec.from_string(baxter.mujoco_urdf())
+    robot = robot or load_robot()
+    ws = workspace or robot.workspace()
+    spec = robot_model.placed_spec(robot)
     spec.option.timestep = PHYSICS_TIMESTEP
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     for body in spec.bodies:
         if body.name and body.name != "world":
-            body.gravcomp = 1.0  # Baxter's controllers compensate gravity; so does the sim
+            body.gravcomp = 1.0  # the robots' controllers compensate gravity; so does the sim
     for joint in spec.joints:
         joint.armature = max(joint.armature, 0.05)
         joint.damping[0] = max(joint.damping[0], 0.5)
@@ -158,33 +161,39 @@ def build_spec(workspace: Workspace | None = None, edit=None) -> tuple[mujoco.Mj
     _add_puck(spec, ws)
     _add_camera_and_lights(spec, ws)
     _add_human(spec, ws)
-    _add_actuators(spec, baxter.RIGHT_ARM_JOINTS, baxter.LEFT_ARM_JOINTS)
+    _add_actuators(spec, robot)
+    if robot.ik_frame not in {b.name for b in spec.bodies}:
+        raise ValueError(f"{robot.robot_file}: ik.frame {robot.ik_frame!r} is no link of the URDF {robot.urdf}")
     spec.add_equality(name=GRASP_WELD, type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
-                      name1=GRIPPER_BODY, name2=PUCK, active=False)
+                      name1=robot.ik_frame, name2=PUCK, active=False)
     if edit is not None:
         edit(spec, ws)
     return spec, ws
 
 
-def build_scene(workspace: Workspace | None = None, edit=None) -> Scene:
-    spec, ws = build_spec(workspace, edit)
+def build_scene(workspace: Workspace | None = None, edit=None, robot: RobotDescription | None = None) -> Scene:
+    robot = robot or load_robot()
+    spec, ws = build_spec(workspace, edit, robot)
     model = spec.compile()
-    arm = baxter.RIGHT_ARM_JOINTS
-    actuator = lambda name: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)  # noqa: E731
+    arm, held = robot.arm_joints, tuple(robot.held_joints)
+    actuators = lambda joints: np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, SERVO.format(j))  # noqa: E731
+                                         for j in joints], dtype=int)
     puck_joint = model.body(PUCK).jntadr[0]
     return Scene(
         model=model,
         workspace=ws,
+        robot=robot,
         arm_joints=arm,
         arm_qpos_adr=np.array([model.joint(j).qposadr[0] for j in arm]),
         arm_dof_adr=np.array([model.joint(j).dofadr[0] for j in arm]),
-        arm_actuators=np.array([actuator(f"{j}_servo") for j in arm]),
-        left_actuators=np.array([actuator(f"{j}_servo") for j in baxter.LEFT_ARM_JOINTS]),
-        gripper_actuator=actuator("right_gripper_servo"),
+        arm_actuators=actuators(arm),
+        held_qpos_adr=np.array([model.joint(j).qposadr[0] for j in held], dtype=int),
+        held_actuators=actuators(held),
+        gripper_actuators=actuators(robot.gripper_joints),
         puck_body=model.body(PUCK).id,
         puck_qpos_adr=int(model.jnt_qposadr[puck_joint]),
         puck_dof_adr=int(model.jnt_dofadr[puck_joint]),
-        gripper_body=model.body(GRIPPER_BODY).id,
+        gripper_body=model.body(robot.ik_frame).id,
         grasp_weld=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, GRASP_WELD),
         camera=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA),
         human_mocap={s: int(model.body_mocapid[model.body(HUMAN_BODY.format(s)).id]) for s in SEGMENTS},

@@ -1,4 +1,6 @@
-"""Typed access to ``robots/workspace.toml``: the table, the grid on it, the puck, the camera."""
+"""Typed access to ``robots/workspace.toml``: the floor, the table, the grid on it, the puck, the
+camera, the human's arm. The robot's own facts are its ``robots/<name>/robot.toml``
+(``lfp_baxter.robots.description``)."""
 
 from __future__ import annotations
 
@@ -89,7 +91,7 @@ class Workspace:
     puck_rgba: np.ndarray
     camera: CameraConfig
     human: dict
-    robot: dict
+    floor_z: float
 
     # The grid's image axes in the base frame (see workspace.toml).
     column_axis = np.array([0.0, -1.0])  # grid +x
@@ -194,7 +196,7 @@ def load_workspace(path: str | Path = DEFAULT_WORKSPACE_FILE) -> Workspace:
             puck_rgba=_vec(p["rgba"], 4, "puck.rgba"),
             camera=camera,
             human=dict(raw["human"]),
-            robot=dict(raw["robot"]),
+            floor_z=float(raw["floor"]["z_m"]),
         )
     except KeyError as error:
         raise ValueError(f"workspace file {path} lacks the entry {error}") from None

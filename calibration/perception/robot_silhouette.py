@@ -1,7 +1,8 @@
 """Where the robot appears in the calibrated camera's image, from its joint state alone.
 
-Baxter's visual geometry as example-robot-data ships it (the URDF's meshes and primitives) is
-placed by pinocchio forward kinematics, moved into the camera's optical frame by the calibrated
+The robot's visual geometry as example-robot-data ships it (the URDF's meshes and primitives,
+``lfp_baxter.robots.robot_model``) is placed by pinocchio forward kinematics (the robot's root at
+its ``[base]`` in the world), moved into the camera's optical frame by the calibrated
 pose, projected with the calibrated intrinsics (distortion included) and rasterised. Nothing here
 looks at the image: the mask is what the robot model says the camera must see.
 
@@ -24,7 +25,8 @@ import trimesh
 from lfp_baxter.calibration.camera.camera_info import CameraInfo
 from lfp_baxter.calibration.camera.camera_pose import CameraPose
 from lfp_baxter.calibration.perception.rasterize import fill_triangles
-from lfp_baxter.robots.baxter import model as baxter
+from lfp_baxter.robots import robot_model
+from lfp_baxter.robots.description import RobotDescription, load_robot
 
 _NEAR_M = 0.02  # geometry closer to the camera than this is not drawn (it cannot be in focus)
 _CYLINDER_SECTIONS = 48  # a smooth renderer's cylinder differs from this polygon by < 0.1 px
@@ -45,7 +47,7 @@ class _Part:
     static: bool  # fixed to the base: its mask never changes
 
 
-def _local_geometry(visual: baxter.Visual) -> trimesh.Trimesh:
+def _local_geometry(visual: robot_model.Visual) -> trimesh.Trimesh:
     if visual.kind == "mesh":
         mesh = trimesh.load(str(visual.mesh_file), force="mesh")
         mesh.apply_scale(visual.size)
@@ -65,15 +67,18 @@ class RobotSilhouette:
     ``joint_names`` order. Every joint of the model must be given, each a finite number.
     """
 
-    def __init__(self, info: CameraInfo, pose: CameraPose, table_top: np.ndarray | None = None) -> None:
-        """``table_top``: the table top's four corners (4 x 3, base frame, in order around it),
-        if a table hides the robot's lower parts (``lfp_baxter.robots.workspace.Workspace.table_top_corners``)."""
+    def __init__(self, info: CameraInfo, pose: CameraPose, table_top: np.ndarray | None = None,
+                 robot: RobotDescription | None = None) -> None:
+        """``table_top``: the table top's four corners (4 x 3, world frame, in order around it),
+        if a table hides the robot's lower parts (``lfp_baxter.robots.workspace.Workspace.table_top_corners``);
+        ``robot``: the robot of the catalogue (default: Baxter)."""
         self.info = info
-        self.model = baxter.load_pinocchio_model()
+        self.robot = robot or load_robot()
+        self.model = robot_model.load_pinocchio_model(self.robot)
         self._data = self.model.createData()
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
         self._parts = []
-        for visual in baxter.visuals():
+        for visual in robot_model.visuals(self.robot):
             mesh = _local_geometry(visual)
             origin = pin.SE3(pin.rpy.rpyToMatrix(*visual.rpy), np.array(visual.xyz))
             vertices = np.asarray(mesh.vertices) @ origin.rotation.T + origin.translation
@@ -134,13 +139,13 @@ class RobotSilhouette:
         if isinstance(joint_state, Mapping):
             missing = [name for name in self.joint_names if name not in joint_state]
             if missing:
-                raise JointStateError(f"the joint state lacks {len(missing)} of Baxter's {len(self.joint_names)} "
-                                      f"joints: {missing}")
+                raise JointStateError(f"the joint state lacks {len(missing)} of {self.robot.name}'s "
+                                      f"{len(self.joint_names)} joints: {missing}")
             q = np.array([float(joint_state[name]) for name in self.joint_names])
         else:
             q = np.asarray(joint_state, dtype=float)
             if q.shape != (self.model.nq,):
-                raise JointStateError(f"a joint position array must hold Baxter's {self.model.nq} joints "
+                raise JointStateError(f"a joint position array must hold {self.robot.name}'s {self.model.nq} joints "
                                       f"({', '.join(self.joint_names)}), got shape {q.shape}")
         bad = [name for name, value in zip(self.joint_names, q) if not np.isfinite(value)]
         if bad:

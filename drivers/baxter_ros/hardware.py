@@ -45,7 +45,7 @@ from lfp_baxter.drivers.baxter_ros.topics import BaxterTopics
 from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
 from lfp_baxter.drivers.hardware import CameraFrame, Fault, Hardware, check_positive
 from lfp_baxter.robots.baxter import model as baxter
-from lfp_baxter.robots.workspace import load_workspace
+from lfp_baxter.robots.viewer_urdf import viewer_urdf_path
 
 __all__ = ["BaxterRosConfig", "BaxterRosHardware"]
 
@@ -81,13 +81,12 @@ class BaxterRosConfig:
 class BaxterRosHardware(Hardware):
     """Baxter's right arm, gripper and overhead camera over ROS (see the module's docstring)."""
 
-    def __init__(self, config: BaxterRosConfig | None = None, workspace=None) -> None:
+    def __init__(self, config: BaxterRosConfig | None = None) -> None:
         self.config = config or BaxterRosConfig()
-        self._workspace = workspace or load_workspace()
-        self._joints = tuple(baxter.RIGHT_ARM_JOINTS)
+        self._robot = baxter.baxter()  # this backend drives a Baxter, always
+        self._joints = self._robot.arm_joints
         # The URDF's limits from the shipped table: the bridge's workstation needs no MuJoCo.
-        self._limits = shipped_arm_joint_limits(self._workspace, self._joints)
-        self._urdf = baxter.viewer_urdf_path
+        self._limits = shipped_arm_joint_limits(self._robot)
         self._states: deque[JointState] = deque(maxlen=200)  # 2 s at 100 Hz: for pairing frames
         self._image = None  # (stamp, msg)
         self._silence = TopicSilence(self.config.topic_timeout_s)
@@ -108,11 +107,15 @@ class BaxterRosHardware(Hardware):
         return self._joints
 
     @property
+    def robot(self):
+        return self._robot
+
+    @property
     def limits(self):
         return self._limits
 
     def robot_urdf(self):
-        return self._urdf()
+        return viewer_urdf_path(self._robot)
 
     def describe(self) -> dict:
         return {"backend": "baxter_ros", "camera": self.config.topics.camera}

@@ -64,6 +64,10 @@ class CameraOverride(Hardware):
 
     # -- the rest is the hardware's --------------------------------------------------------------
     @property
+    def robot(self):
+        return self.hardware.robot
+
+    @property
     def arm_joint_names(self):
         return self.hardware.arm_joint_names
 

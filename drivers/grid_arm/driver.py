@@ -46,7 +46,7 @@ from lfp_baxter.drivers.grid_arm.motion.pick_place import PickPlacePlanner
 from lfp_baxter.drivers.grid_arm.motion.retract_cache import RetractCache
 from lfp_baxter.drivers.grid_arm.motion.joint_planning import check_trajectory_within_limits
 from lfp_baxter.drivers.grid_arm.perception import Perception
-from lfp_baxter.robots.baxter import model as baxter
+from lfp_baxter.robots.robot_model import load_arm_model
 from lfp_baxter.robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
 
 __all__ = ["EMPTY_SCENE_FRAMES", "MOTIONS", "GridArmConfig", "GridArmDriver"]
@@ -57,7 +57,8 @@ EMPTY_SCENE_FRAMES = 8  # frames averaged into a real camera's empty scene (sens
 
 @dataclass(frozen=True)
 class GridArmConfig:
-    workspace_file: Path = DEFAULT_WORKSPACE_FILE  # what the robot knows of its world
+    # What the robot knows of its world; None: its robot's workspace file (robot.toml's workspace).
+    workspace_file: Path | None = None
     # "arm": a grid action is a pick-and-place of the arm; "kinematic": the hardware places the
     # puck directly (a simulation only; fast, for experiments).
     motion: str = "arm"
@@ -86,7 +87,10 @@ class GridArmDriver(RobotDriver):
         self.config = config or GridArmConfig()
         self.remove_arm = bool(remove_arm)
         self.grid.require(self.config.start_cell)
-        self.workspace = load_workspace(self.config.workspace_file)
+        # The robot (and so its own table) is known once the hardware is open (a remote robot
+        # says which it is then); until then the workspace is the config's or the shared table.
+        self.robot = None
+        self.workspace = load_workspace(self.config.workspace_file or DEFAULT_WORKSPACE_FILE)
         self.calibration: CameraCalibration | None = None
         self.perception: Perception | None = None
         self._retract_cache: RetractCache | None = None
@@ -100,14 +104,19 @@ class GridArmDriver(RobotDriver):
     def _connect(self) -> None:
         hw, cfg = self.hardware, self.config
         hw.open()
-        joints = hw.arm_joint_names
-        arm_model = baxter.load_arm_model(joints)
-        self.limits = arm_joint_limits(self.workspace, arm_model, joints)
-        self.ik = ArmIK(arm_model, np.array(self.workspace.robot["right_untucked"]))
-        self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace, puck_visible=self._puck_visible)
+        robot = self.robot = hw.robot
+        if hw.arm_joint_names != robot.arm_joints:
+            raise DriverError(f"the hardware's arm {hw.arm_joint_names} is not {robot.name}'s {robot.arm_joints}")
+        self.workspace = load_workspace(self.workspace_file)
+        arm_model = load_arm_model(robot)
+        self.limits = arm_joint_limits(robot, arm_model)
+        self.ik = ArmIK.for_robot(robot, arm_model)
+        self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace, puck_visible=self._puck_visible,
+                                        clear_posture=robot.clear_posture)
         self.calibration = self._camera_calibration()
         if self.calibration is not None:
-            self.perception = Perception(self.calibration, self.workspace, self.remove_arm, cfg.arm_removal_margin_px)
+            self.perception = Perception(self.calibration, self.workspace, self.remove_arm, cfg.arm_removal_margin_px,
+                                         robot)
             try:  # once, before the retract points (they must leave this puck in view) and any start
                 self.perception.measure_puck(lambda: self._look().image, self._clear_view_for_a_person)
             except PuckSizeError as error:
@@ -115,10 +124,17 @@ class GridArmDriver(RobotDriver):
         # Retract points chosen by the robot model's silhouette, searched once per cell and camera
         # pose per machine (none without a calibration).
         camera = "uncalibrated" if self.perception is None else self.perception.cache_key()
-        self._retract_cache = RetractCache(cfg.workspace_file, self.planner.geometry, RETRACT_CHECK, camera)
+        self._retract_cache = RetractCache(self.workspace_file, self.planner.geometry, RETRACT_CHECK, camera, robot)
         self.planner.add_known_retracts(self._retract_cache.load())
         if hw.serves("reset_puck") and self.perception is not None:
             hw.reset_puck(cfg.start_cell, self._rest_pose(cfg.start_cell))  # as if the arm had just put it there
+
+    @property
+    def workspace_file(self) -> Path:
+        """The workspace file the robot works at: the config's, else its robot's (once connected)."""
+        if self.config.workspace_file is not None:
+            return Path(self.config.workspace_file)
+        return DEFAULT_WORKSPACE_FILE if self.robot is None else self.robot.workspace_file
 
     def _camera_calibration(self) -> CameraCalibration | None:
         """The calibration named in the config; else one made now from the hardware's empty
@@ -296,7 +312,7 @@ class GridArmDriver(RobotDriver):
 
     def _rest_pose(self, cell: Cell) -> np.ndarray:
         if self.config.motion == "kinematic":
-            return np.array(self.workspace.robot["right_clear"], dtype=float)
+            return np.array(self.robot.clear_posture, dtype=float)
         return self.planner.retract_pose(cell)
 
     def _reset_puck(self, cell: Cell) -> None:

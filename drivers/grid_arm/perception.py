@@ -58,10 +58,11 @@ class Perception:
     simulation's oracle camera), so nothing is removed."""
 
     def __init__(self, calibration: CameraCalibration, workspace, remove_arm: bool = True,
-                 margin_px: int = DEFAULT_MARGIN_PX) -> None:
+                 margin_px: int = DEFAULT_MARGIN_PX, robot=None) -> None:
+        """``robot``: the ``RobotDescription`` whose silhouette is removed (default: Baxter)."""
         self.calibration, self.workspace = calibration, workspace
         self.remove_arm = bool(remove_arm)
-        silhouette = RobotSilhouette(calibration.info, calibration.pose, workspace.table_top_corners())
+        silhouette = RobotSilhouette(calibration.info, calibration.pose, workspace.table_top_corners(), robot)
         self.arm_remover = ArmRemover(silhouette, calibration.background, margin_px)
         self.locator = PuckLocator(calibration, workspace)
         self.visibility = PuckVisibility(self.arm_remover, calibration, workspace)

@@ -1,6 +1,7 @@
 """The MuJoCo simulation behind the driver interface: ``GridArmDriver`` over ``MujocoHardware``.
 
-By default a grid action is a real pick-and-place of the right arm: gripper waypoints solved by
+The robot is one of the catalogue (``SimConfig.robot``, Baxter by default; ``robots/<name>/``).
+By default a grid action is a real pick-and-place of its arm: gripper waypoints solved by
 mink IK, joined by ruckig jerk-limited trajectories, tracked by position servos in MuJoCo physics
 (``lfp_baxter.drivers.mujoco_sim.hardware``), closed through the camera as on every backend
 (``lfp_baxter.drivers.grid_arm.driver``). ``SimConfig(motion="kinematic")`` instead places the puck directly,
@@ -26,9 +27,10 @@ from lfp_baxter.drivers.mujoco_sim.camera import View
 from lfp_baxter.drivers.mujoco_sim.hardware import MujocoHardware
 from lfp_baxter.drivers.mujoco_sim.human import SimHumanDemonstrator
 from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
+from lfp_baxter.robots.description import DEFAULT_ROBOT, load_robot
 from lfp_baxter.robots.workspace import load_workspace
 
-__all__ = ["ROBOT_IMAGES", "MujocoSimDriver", "SimConfig"]
+__all__ = ["ROBOT_IMAGES", "MujocoSimDriver", "SimConfig", "robot_workspace", "sim_hardware"]
 
 ROBOT_IMAGES = ("removed", "hidden")  # arm removal (default), or the renderer's oracle
 
@@ -39,36 +41,45 @@ class SimConfig(GridArmConfig):
     trajectory_start_tolerance_rad: float = 0.02  # a commanded trajectory must start here
     robot_images: str = "removed"
     perturbation: str | None = None  # a named change of the simulated world
+    robot: str = DEFAULT_ROBOT  # which robot of the catalogue (robots/<name>/robot.toml) is simulated
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        load_robot(self.robot)  # an unknown name fails here, naming the catalogue's robots
         if self.perturbation is not None:
             get_perturbation(self.perturbation)  # an unknown name fails here, naming the known ones
         if self.robot_images not in ROBOT_IMAGES:
             raise ValueError(f"unknown robot_images {self.robot_images!r}; expected one of {ROBOT_IMAGES}")
 
 
+def robot_workspace(config: SimConfig):
+    """The world ``config``'s robot works at: the config's workspace file, else its robot's."""
+    return load_workspace(config.workspace_file or load_robot(config.robot).workspace_file)
+
+
 def sim_hardware(config: SimConfig, nominal_workspace, perturbation=None, **options) -> MujocoHardware:
-    """The simulated hardware ``config`` describes: the nominal world, or as ``perturbation``
-    changes it. ``options``: ``MujocoHardware``'s (a bridge's realtime_factor, check_every_s)."""
+    """The simulated hardware ``config`` describes (its robot): the nominal world, or as
+    ``perturbation`` changes it. ``options``: ``MujocoHardware``'s (a bridge's realtime_factor,
+    check_every_s)."""
     p = perturbation
     world = p.world_workspace(nominal_workspace) if p is not None else nominal_workspace
     return MujocoHardware(world, start_cell=config.start_cell, edit=p.spec if p is not None else None,
                           frame_effect=p.frame_effect() if p is not None else None,
                           robot_in_frames=config.robot_images == "removed", max_settle_s=config.max_settle_s,
                           start_tolerance_rad=config.trajectory_start_tolerance_rad,
-                          changes=p.over_time if p is not None else (), **options)
+                          changes=p.over_time if p is not None else (), robot=load_robot(config.robot),
+                          **options)
 
 
 class MujocoSimDriver(GridArmDriver):
-    """The driver over the simulated Baxter, with the simulation's truth and test hooks beside it."""
+    """The driver over a simulated robot (``SimConfig.robot``), with the simulation's truth and test hooks beside it."""
 
     def __init__(self, config: SimConfig | None = None) -> None:
         config = config or SimConfig()
         self.perturbation = None
         if config.perturbation is not None:
             self.perturbation = get_perturbation(config.perturbation)
-        hardware = sim_hardware(config, load_workspace(config.workspace_file), self.perturbation)
+        hardware = sim_hardware(config, robot_workspace(config), self.perturbation)
         super().__init__(hardware, config, remove_arm=config.robot_images == "removed")
         self.world = hardware.world  # the world the sim builds (the robot knows ``workspace``)
 

@@ -1,4 +1,4 @@
-"""The simulated Baxter as hardware: MuJoCo physics and an offscreen camera, nothing above them.
+"""A simulated robot of the catalogue (Baxter by default) as hardware: MuJoCo physics and an offscreen camera, nothing above them.
 
 The arm's position servos track a trajectory in physics (with velocity feed-forward); the
 fingers close on the puck and a weld holds it at the offset it had when they closed (a grasp off
@@ -38,11 +38,12 @@ from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.drivers.mujoco_sim import physics
 from lfp_baxter.drivers.mujoco_sim.camera import SimCamera, View
 from lfp_baxter.drivers.mujoco_sim.changing_world import ChangingWorld
-from lfp_baxter.drivers.mujoco_sim.physics import FINGER_OPEN
-from lfp_baxter.robots.baxter import model as baxter
+from lfp_baxter.robots import robot_model
+from lfp_baxter.robots.description import RobotDescription, load_robot
 from lfp_baxter.robots.scene import Scene, build_scene
+from lfp_baxter.robots.viewer_urdf import viewer_urdf_path
 
-__all__ = ["FINGER_OPEN", "MujocoHardware"]
+__all__ = ["MujocoHardware"]
 
 GRIP_DELAY_S = 0.054  # the fingers hold the puck this long after the close (inside the planner's 0.06 s dwell)
 RENDER_TIMEOUT_S = 9.0
@@ -56,12 +57,15 @@ class MujocoHardware(Hardware):
     ``realtime_factor``: an interruptible motion's simulated time runs at most this many times
     as fast as wall time (0: as fast as the CPU can); ``check_every_s``: how much simulated time
     passes between two questions to ``keep_going``. ``changes``: a perturbation's changes
-    over time (``Perturbation.over_time``)."""
+    over time (``Perturbation.over_time``). ``robot``: the robot of the catalogue simulated
+    (default: Baxter)."""
 
     def __init__(self, world, start_cell: Cell = Cell(0, 0), edit=None, frame_effect=None,
                  robot_in_frames: bool = True, max_settle_s: float = 0.6, start_tolerance_rad: float = 0.02,
-                 realtime_factor: float = 0.0, check_every_s: float = 0.02, changes=()) -> None:
+                 realtime_factor: float = 0.0, check_every_s: float = 0.02, changes=(),
+                 robot: RobotDescription | None = None) -> None:
         self.world = world
+        self._robot = robot or load_robot()
         self.start_cell = start_cell
         self._edit, self._frame_effect = edit, frame_effect
         self.changes = tuple(changes)
@@ -83,9 +87,9 @@ class MujocoHardware(Hardware):
     def open(self) -> None:
         if self.scene is not None:
             return
-        scene = self.scene = build_scene(self.world, edit=self._edit)
+        scene = self.scene = build_scene(self.world, edit=self._edit, robot=self.robot)
         self.data = mujoco.MjData(scene.model)
-        self._limits = arm_joint_limits(self.world, baxter.load_arm_model(scene.arm_joints), scene.arm_joints)
+        self._limits = arm_joint_limits(self.robot, robot_model.load_arm_model(self.robot))
         self._joint_ids = [j for j in range(scene.model.njnt) if scene.model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE]
         self.joint_names = tuple(scene.model.joint(j).name for j in self._joint_ids)
         self._joint_qpos_adr = np.array([scene.model.jnt_qposadr[j] for j in self._joint_ids])
@@ -120,22 +124,25 @@ class MujocoHardware(Hardware):
             raise DriverTimeoutError(f"no render within {timeout_s:g} s (the simulation is busy)") from None
 
     def _set_home(self) -> None:
-        """Left arm tucked, right arm clear of the camera's view, gripper open, puck in the start
-        cell, everything at rest."""
+        """The held joints where the robot holds them (Baxter's left arm tucked), the arm clear of
+        the camera's view, gripper open, puck in the start cell, everything at rest."""
         m, d, s = self.scene.model, self.data, self.scene
         mujoco.mj_resetData(m, d)
-        left = np.array(self.world.robot["left_tucked"])
-        for joint, q in zip(baxter.LEFT_ARM_JOINTS, left):
-            d.qpos[m.joint(joint).qposadr[0]] = q
-        d.ctrl[s.left_actuators] = left
-        self.set_arm(np.array(self.world.robot["right_clear"], dtype=float))
-        d.ctrl[s.gripper_actuator] = FINGER_OPEN
+        held = np.array(list(self.robot.held_joints.values()), dtype=float)
+        d.qpos[s.held_qpos_adr] = held
+        d.ctrl[s.held_actuators] = held
+        self.set_arm(np.array(self.robot.clear_posture, dtype=float))
+        d.ctrl[s.gripper_actuators] = self.robot.gripper_open
         physics.put_puck(self.scene, self.data, self.world.puck_rest_position(self.start_cell))
 
     # -- what the robot is ---------------------------------------------------------------------
     @property
+    def robot(self) -> RobotDescription:
+        return self._robot
+
+    @property
     def arm_joint_names(self) -> tuple[str, ...]:
-        return baxter.RIGHT_ARM_JOINTS if self.scene is None else self.scene.arm_joints
+        return self.robot.arm_joints
 
     @property
     def limits(self):
@@ -200,10 +207,10 @@ class MujocoHardware(Hardware):
 
     # -- commands ------------------------------------------------------------------------------
     def robot_urdf(self):
-        return baxter.viewer_urdf_path()
+        return viewer_urdf_path(self.robot)
 
     def describe(self) -> dict:
-        return {"backend": "mujoco_sim"}
+        return {"backend": "mujoco_sim", "robot": self.robot.name}
 
     def follow(self, trajectory: JointTrajectory, keep_going: KeepGoing | None = None) -> bool:
         self._check_joints(trajectory)
@@ -297,8 +304,8 @@ class MujocoHardware(Hardware):
             mujoco.mj_forward(s.model, d)
 
     def park_arm_clear(self) -> None:
-        """Swing the right arm out of the camera's view (where it waits while a human demonstrates)."""
-        self.set_arm(np.array(self.world.robot["right_clear"], dtype=float))
+        """Swing the arm out of the camera's view (where it waits while a human demonstrates)."""
+        self.set_arm(np.array(self.robot.clear_posture, dtype=float))
 
     def move_puck_by_hand(self, xy) -> None:
         """Put the puck down at ``xy`` (base frame, metres) as a person would: on the table,
@@ -319,7 +326,8 @@ class MujocoHardware(Hardware):
         return self.world.nearest_cell(self.puck_position()[:2])
 
     def gripper_position(self) -> np.ndarray:
-        return self.data.xpos[self.scene.gripper_body].copy()
+        """The robot's grasp point (its TCP) in the world."""
+        return physics.grasp_point(self.scene, self.data).copy()
 
     def holding_puck(self) -> bool:
         """Is the puck held by the gripper (welded to it) now?"""

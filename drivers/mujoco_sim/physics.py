@@ -14,10 +14,15 @@ import numpy as np
 from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.robots.scene import Scene
 
-__all__ = ["FINGER_CLOSED", "FINGER_OPEN", "close_fingers", "grasp", "hold_still", "put_puck", "release",
+__all__ = ["close_fingers", "grasp_point", "grasp", "hold_still", "put_puck", "release",
            "servo_commands", "settle", "step_for"]
 
-FINGER_OPEN, FINGER_CLOSED = 0.020833, 0.0
+
+
+def grasp_point(scene: Scene, data: mujoco.MjData) -> np.ndarray:
+    """Where the fingers close (the robot's TCP): its offset in the IK frame's body, in the world."""
+    body = scene.gripper_body
+    return data.xpos[body] + data.xmat[body].reshape(3, 3) @ np.asarray(scene.robot.tcp_offset_m)
 
 
 def servo_commands(scene: Scene, trajectory: JointTrajectory, kp: np.ndarray,
@@ -66,9 +71,10 @@ def grasp(scene: Scene, data: mujoco.MjData) -> bool:
     With nothing between the fingers they close on air: no fault; returns whether it holds."""
     m, d, s = scene.model, data, scene
     close_fingers(scene, data)
-    offset = d.xpos[s.puck_body] - d.xpos[s.gripper_body]
-    if np.linalg.norm(offset[:2]) > 0.012 or abs(offset[2]) > 0.02:
+    between = d.xpos[s.puck_body] - grasp_point(scene, data)
+    if np.linalg.norm(between[:2]) > 0.012 or abs(between[2]) > 0.02:
         return False
+    offset = d.xpos[s.puck_body] - d.xpos[s.gripper_body]
     gripper_rotation = d.xmat[s.gripper_body].reshape(3, 3)
     gripper_inverse, relquat = np.zeros(4), np.zeros(4)
     mujoco.mju_negQuat(gripper_inverse, d.xquat[s.gripper_body])
@@ -83,12 +89,12 @@ def grasp(scene: Scene, data: mujoco.MjData) -> bool:
 
 
 def close_fingers(scene: Scene, data: mujoco.MjData) -> None:
-    data.ctrl[scene.gripper_actuator] = FINGER_CLOSED
+    data.ctrl[scene.gripper_actuators] = scene.robot.gripper_closed
 
 
 def release(scene: Scene, data: mujoco.MjData) -> None:
     """Open the fingers and let go of the puck (the weld off)."""
-    data.ctrl[scene.gripper_actuator] = FINGER_OPEN
+    data.ctrl[scene.gripper_actuators] = scene.robot.gripper_open
     data.eq_active[scene.grasp_weld] = 0
 
 

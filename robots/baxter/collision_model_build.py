@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from lfp_baxter.core.atomic_files import write_text_atomic
+from lfp_baxter.robots import robot_model
 from lfp_baxter.robots.baxter import model as baxter
 from lfp_baxter.robots.baxter.collision_model import (COLLISION_MODEL_FILE, forward_kinematics, parse_collision_model,
                                                       rotation_from_rpy, transform_from_xyz_rpy, transform_points)
@@ -220,7 +221,7 @@ def _body(urdf: _Urdf) -> list[dict]:
     meshes, capsules = {}, []
     for name, mesh, (z0, z1), axis in BODY_BANDS:
         if mesh not in meshes:
-            meshes[mesh] = trimesh.load(str(baxter.description_dir() / "meshes" / mesh), force="mesh").vertices
+            meshes[mesh] = trimesh.load(str(robot_model.urdf_path(baxter.baxter()).parent.parent / "meshes" / mesh), force="mesh").vertices
         vertices = meshes[mesh]
         a, b, radius = _enclosing_capsule(vertices[(vertices[:, 2] >= z0) & (vertices[:, 2] <= z1)], axis)
         capsules.append({"name": name, "a": a, "b": b, "radius": radius})
@@ -242,7 +243,7 @@ def _ignored_pairs(text: str) -> list[list[str]]:
     rng = np.random.default_rng(SEED)
     pairs = []
     for arm in model.arms.values():
-        limits = baxter.shipped_arm_limits(arm.joints)
+        limits = baxter.baxter().shipped_limits(arm.joints)
         lower, upper = (np.array([limits[j][i] for j in arm.joints]) for i in (0, 1))
         frames = forward_kinematics(arm, rng.uniform(lower, upper, (SAMPLES, len(arm.joints))))
         ends = {}
@@ -282,11 +283,11 @@ def _table(header: str, entry: dict) -> str:
 
 def generate() -> str:
     """The text of ``collision_model.toml`` as the URDF gives it now."""
-    urdf = _Urdf(baxter.urdf_path())
+    urdf = _Urdf(robot_model.urdf_path(baxter.baxter()))
     lines = ["# Baxter's arms and body for the bridge's safety envelope: GENERATED from the URDF of",
              "# example-robot-data by robots/baxter/collision_model_build.py (see there for what comes",
              "# from where); do not edit. Frames: Baxter's base frame; metres, radians.",
-             f'source = "baxter_description/urdf/baxter.urdf sha256:{baxter.mesh_fingerprint()}"', ""]
+             f'source = "baxter_description/urdf/baxter.urdf sha256:{robot_model.mesh_fingerprint(baxter.baxter())}"', ""]
     for side in SIDES:
         arm = _arm(urdf, side)
         lines.append(f"[[arm]]\nside = \"{side}\"\n")

@@ -31,6 +31,10 @@ class Delegating(Hardware):
         self.inner = inner
 
     @property
+    def robot(self):
+        return self.inner.robot
+
+    @property
     def arm_joint_names(self):
         return self.inner.arm_joint_names
 

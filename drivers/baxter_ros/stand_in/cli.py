@@ -39,13 +39,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     # The simulation here, not at the top: the CLI builds every command's parser with
     # add_arguments, and `lfp bridge` on a workstation without MuJoCo must not load it to do so.
-    from lfp_baxter.drivers.mujoco_sim.driver import SimConfig, sim_hardware
+    from lfp_baxter.drivers.mujoco_sim.driver import SimConfig, robot_workspace, sim_hardware
     from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
-    from lfp_baxter.robots.workspace import load_workspace
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    sim = SimConfig(perturbation=args.perturb)
-    hardware = sim_hardware(sim, load_workspace(sim.workspace_file),
+    sim = SimConfig(perturbation=args.perturb)  # the stand-in plays a Baxter: the default robot
+    hardware = sim_hardware(sim, robot_workspace(sim),
                             get_perturbation(args.perturb) if args.perturb else None,
                             realtime_factor=args.realtime_factor, check_every_s=0.01)
     hardware.open()

@@ -1,7 +1,8 @@
-"""Inverse kinematics of Baxter's arm with mink (daqp QP solver).
+"""Inverse kinematics of a robot's arm with mink (daqp QP solver).
 
-Targets are gripper positions with the gripper pointing straight down (a top grasp). What was
-learnt bringing mink up on this arm shapes this: IK starts from a bent posture (from q = 0 it sticks at joint
+Targets are grasp points (the robot's TCP, ``[ik].tcp_offset_m`` in its IK frame) with the
+gripper at the robot's top-grasp rotation (``[ik].grasp_rotation``). What was learnt bringing
+mink up on Baxter's arm shapes this: IK starts from a bent posture (from q = 0 it sticks at joint
 limits), a light posture task keeps solutions near the untucked pose (costs >= 1e-2 bias the
 result by millimetres), limits are passed by keyword, and a warm start that fails falls back to
 a cold start from the posture.
@@ -16,9 +17,7 @@ import mujoco
 import numpy as np
 
 from lfp_baxter.core.errors import MotionError
-
-#: Gripper frame pointing down, its x axis toward the robot (base -x): the untucked pose's yaw.
-TOP_GRASP_ROTATION = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
+from lfp_baxter.robots.description import RobotDescription
 
 
 @dataclass(frozen=True)
@@ -34,12 +33,18 @@ class IKSettings:
 class ArmIK:
     """Solves for the arm's joint angles that put ``frame`` at a pose.
 
-    ``model`` must contain only the arm's joints (see ``lfp_baxter.robots.baxter.model.load_arm_model``).
+    ``model`` must contain only the arm's joints (see ``lfp_baxter.robots.robot_model.load_arm_model``);
+    ``grasp_rotation``: the frame's rotation when none is asked for; ``tcp_offset``: the point
+    placed, in the frame (zero: the frame's origin).
     """
 
-    def __init__(self, model: mujoco.MjModel, posture: np.ndarray, frame: str = "right_gripper",
-                 settings: IKSettings | None = None) -> None:
+    def __init__(self, model: mujoco.MjModel, posture: np.ndarray, frame: str,
+                 settings: IKSettings | None = None, grasp_rotation=np.eye(3), tcp_offset=(0.0, 0.0, 0.0)) -> None:
         self.model = model
+        self.grasp_rotation = np.asarray(grasp_rotation, dtype=float)
+        self.tcp_offset = np.asarray(tcp_offset, dtype=float)
+        if self.grasp_rotation.shape != (3, 3) or self.tcp_offset.shape != (3,):
+            raise ValueError("grasp_rotation must be 3 x 3 and tcp_offset 3 numbers")
         self.settings = settings or IKSettings()
         self.posture = np.asarray(posture, dtype=float)
         if self.posture.shape != (model.nq,):
@@ -54,17 +59,26 @@ class ArmIK:
         self._posture_task.set_target(self.posture)
         self._limits = [mink.ConfigurationLimit(model, min_distance_from_limits=self.settings.limit_margin_rad)]
 
+    @classmethod
+    def for_robot(cls, robot: RobotDescription, model: mujoco.MjModel) -> ArmIK:
+        """The IK the robot's description sets: its frame, TCP, top-grasp rotation and posture."""
+        return cls(model, np.array(robot.ik_posture), robot.ik_frame, IKSettings(posture_cost=robot.posture_cost),
+                   grasp_rotation=robot.grasp_rotation, tcp_offset=robot.tcp_offset_m)
+
     def forward(self, q: np.ndarray) -> mink.SE3:
         self._configuration.update(np.asarray(q, dtype=float))
         return self._configuration.get_transform_frame_to_world(self.frame, "body")
 
-    def solve(self, position, rotation: np.ndarray = TOP_GRASP_ROTATION,
+    def solve(self, position, rotation: np.ndarray | None = None,
               seed: np.ndarray | None = None) -> np.ndarray:
-        """Joint angles reaching ``position`` with ``rotation``; raises MotionError if none."""
+        """Joint angles putting the TCP at ``position`` with the frame at ``rotation`` (default:
+        the grasp rotation); raises MotionError if none."""
         position = np.asarray(position, dtype=float)
         if position.shape != (3,) or not np.all(np.isfinite(position)):
             raise MotionError(f"IK target must be 3 finite numbers, got {position!r}")
-        target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rotation), position)
+        rotation = self.grasp_rotation if rotation is None else np.asarray(rotation, dtype=float)
+        frame_position = position - rotation @ self.tcp_offset
+        target = mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(rotation), frame_position)
         self._frame_task.set_target(target)
         seeds = [self.posture] if seed is None else [np.asarray(seed, dtype=float), self.posture]
         best = None

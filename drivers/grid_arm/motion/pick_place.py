@@ -25,7 +25,7 @@ import numpy as np
 
 from lfp_baxter.core.errors import MotionError
 from lfp_baxter.drivers.hardware import PickPlaceMotion
-from lfp_baxter.drivers.grid_arm.motion.ik import TOP_GRASP_ROTATION, ArmIK
+from lfp_baxter.drivers.grid_arm.motion.ik import ArmIK
 from lfp_baxter.drivers.grid_arm.motion.joint_planning import JointLimits, PlannedMotion, plan_through_waypoints
 from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.core.grid import Cell
@@ -78,8 +78,11 @@ PuckVisible = Callable[[Cell, np.ndarray], bool]
 
 class PickPlacePlanner:
     def __init__(self, ik: ArmIK, limits: JointLimits, workspace, geometry: GraspGeometry | None = None,
-                 puck_visible: PuckVisible | None = None, sample_dt: float = 0.002) -> None:
+                 puck_visible: PuckVisible | None = None, sample_dt: float = 0.002,
+                 clear_posture=None) -> None:
+        """``clear_posture``: the robot's arm out of the camera's view (its ``[postures].clear``)."""
         self.ik = ik
+        self.clear_posture = None if clear_posture is None else np.asarray(clear_posture, dtype=float)
         self.limits = limits
         self.workspace = workspace
         self.geometry = geometry or GraspGeometry()
@@ -127,12 +130,14 @@ class PickPlacePlanner:
 
     def _retract_solution(self, cell: Cell, point: np.ndarray) -> np.ndarray:
         above = self.ik.solve(self.gripper_point(cell, self.geometry.hover_height))
-        return self.ik.solve(point, TOP_GRASP_ROTATION, seed=above)
+        return self.ik.solve(point, seed=above)
 
     def clear_view_motion(self, q_now: np.ndarray) -> JointTrajectory | None:
-        """From ``q_now`` to the pose that hides no cell from the camera (the workspace's
-        ``right_clear``): where the arm goes when it may be hiding the puck. None: it is there."""
-        clear = np.asarray(self.workspace.robot["right_clear"], dtype=float)
+        """From ``q_now`` to the pose that hides no cell from the camera (the robot's
+        ``clear_posture``): where the arm goes when it may be hiding the puck. None: it is there."""
+        if self.clear_posture is None:
+            raise MotionError("this planner was given no clear posture (the robot's [postures].clear)")
+        clear = self.clear_posture
         if np.abs(np.asarray(q_now, dtype=float) - clear).max() < 1e-3:
             return None
         return plan_through_waypoints([np.asarray(q_now, dtype=float), clear], self.limits,
@@ -158,7 +163,7 @@ class PickPlacePlanner:
         q = np.asarray(q_now, dtype=float)
         joint_waypoints = [q]
         for point in points.values():
-            q = self.ik.solve(point, TOP_GRASP_ROTATION, seed=q)
+            q = self.ik.solve(point, seed=q)
             joint_waypoints.append(q)
         joint_waypoints.append(self.retract_pose(target))  # the checked configuration, see there
         points["retract"] = self.retract_point(target)

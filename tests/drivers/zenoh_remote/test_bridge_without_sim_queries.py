@@ -27,6 +27,7 @@ class HardwareLike(Hardware):
         self.lock = self.inner.lock
         self.start_tolerance_rad = self.inner.start_tolerance_rad
 
+    robot = property(lambda self: self.inner.robot)
     arm_joint_names = property(lambda self: self.inner.arm_joint_names)
     limits = property(lambda self: self.inner.limits)
 
