@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 from bench.report import machine, time_call, write_section  # noqa: E402
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
 from lfp_baxter.core.grid import GRID, Cell  # noqa: E402
+from lfp_baxter.robots.description import load_robot  # noqa: E402
 
 
 def main() -> int:
@@ -39,7 +40,7 @@ def main() -> int:
     with MujocoSimDriver() as sim, MujocoSimDriver(SimConfig(robot_images="hidden")) as oracle:
         remover = sim.perception.arm_remover
         rng = np.random.default_rng(0)
-        untucked = np.array(sim.workspace.robot["right_untucked"])
+        untucked = np.array(load_robot().ik_posture)
         poses = []
         for cell in cells:
             sim.reset_puck(cell)

@@ -36,6 +36,7 @@ from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused  # noqa: 
 from lfp_baxter.robots.baxter.collision_model import forward_kinematics, transform_points  # noqa: E402
 from lfp_baxter.robots.baxter.model import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS  # noqa: E402
 from lfp_baxter.robots.workspace import load_workspace  # noqa: E402
+from lfp_baxter.robots.description import load_robot  # noqa: E402
 
 
 def _timed(check) -> tuple[float, bool]:
@@ -61,11 +62,11 @@ def main() -> int:
     parser.add_argument("--no-write", action="store_true", help="print only; leave docs/benchmarks.md alone")
     args = parser.parse_args()
 
-    envelope = load_envelope(RIGHT_ARM_JOINTS)
+    envelope = load_envelope(load_robot())
     workspace = load_workspace()
     # the robot reports both arms, the left tucked: the bridge's joint state as the sim serves it
     state = JointState(RIGHT_ARM_JOINTS + LEFT_ARM_JOINTS,
-                       np.concatenate([workspace.robot["right_untucked"], workspace.robot["left_tucked"]]),
+                       np.concatenate([load_robot().ik_posture, [load_robot().held_joints[j] for j in LEFT_ARM_JOINTS]]),
                        np.zeros(14), 0.0)
     motions = evaluation_motions(args.retract_choices, progress=lambda text: print(text, file=sys.stderr, flush=True))
     costs = {"trajectory": [], "pick_place": []}

@@ -39,6 +39,7 @@ from lfp_baxter.calibration.perception.puck_locator import PuckLocator  # noqa: 
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
 from lfp_baxter.drivers.mujoco_sim.perturbations import scale_lights  # noqa: E402
 from lfp_baxter.core.grid import GRID, Cell  # noqa: E402
+from lfp_baxter.robots.description import load_robot  # noqa: E402
 
 OFFSET_M = 0.015
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,7 +86,7 @@ class PuckScene:
         edit, effect = condition_effects(condition, seed)
         self.scene = build_scene(self.world, edit=edit)
         self.data = mujoco.MjData(self.scene.model)
-        self.data.qpos[self.scene.arm_qpos_adr] = workspace.robot["right_clear"]
+        self.data.qpos[self.scene.arm_qpos_adr] = load_robot().clear_posture
         self.camera = SimCamera(self.scene, frame_effect=effect)
         self.info = calibration.info
         self.place([0.0, 3.0], z=-0.5)  # on the floor, out of view

@@ -23,6 +23,7 @@ import numpy as np
 
 from lfp_baxter.core.grid import ACTIONS, GRID
 from lfp_baxter.core.types import JointTrajectory
+from lfp_baxter.robots import robot_model
 from lfp_baxter.robots.baxter import model as baxter
 from lfp_baxter.robots.workspace import load_workspace
 
@@ -65,14 +66,14 @@ def evaluation_motions(retract_choices: int = 3, progress=None) -> list[Motion]:
     from lfp_baxter.drivers.grid_arm.motion.pick_place import PickPlacePlanner
 
     workspace = load_workspace()
-    joints = baxter.RIGHT_ARM_JOINTS
-    model = baxter.load_arm_model(joints)
-    limits = arm_joint_limits(workspace, model, joints)
-    clear = np.asarray(workspace.robot["right_clear"], dtype=float)
+    robot = baxter.baxter()
+    model = robot_model.load_arm_model(robot)
+    limits = arm_joint_limits(robot, model)
+    clear = np.asarray(robot.clear_posture, dtype=float)
     motions = []
     for choice in range(1, retract_choices + 1):
-        planner = PickPlacePlanner(ArmIK(model, np.array(workspace.robot["right_untucked"])), limits, workspace,
-                                   puck_visible=_NthVisible(choice))
+        planner = PickPlacePlanner(ArmIK.for_robot(robot, model), limits, workspace,
+                                   puck_visible=_NthVisible(choice), clear_posture=robot.clear_posture)
         for cell in GRID.cells():
             try:
                 rest = planner.retract_pose(cell)
@@ -100,7 +101,7 @@ def evaluation_motions(retract_choices: int = 3, progress=None) -> list[Motion]:
 def cosine_trajectory(waypoints, speed_fraction: float = 0.5, dt: float = 0.01) -> JointTrajectory:
     """Rest-to-rest cosine moves through ``waypoints``, each joint at most ``speed_fraction``
     of its velocity limit."""
-    limits = baxter.shipped_arm_limits(baxter.RIGHT_ARM_JOINTS)
+    limits = baxter.baxter().shipped_limits()
     velocity = np.array([limits[j][2] for j in baxter.RIGHT_ARM_JOINTS]) * speed_fraction
     times, positions, velocities = [np.zeros(1)], [np.asarray(waypoints[0], float)[None]], [np.zeros((1, 7))]
     t0 = 0.0
@@ -122,7 +123,7 @@ def _ground_truth():
     """(frame positions of a configuration by pinocchio, the frames' names): the judge."""
     import pinocchio
 
-    model = baxter.load_pinocchio_model()
+    model = robot_model.load_pinocchio_model(baxter.baxter())
     data = model.createData()
     index = [model.joints[model.getJointId(j)].idx_q for j in baxter.RIGHT_ARM_JOINTS]
     frames = [model.getFrameId(f) for f in CENTRE_LINE_FRAMES]
@@ -141,7 +142,7 @@ def bad_configurations(count: int = 300, seed: int = 0) -> list[tuple[str, np.nd
     """``count`` random configurations within the joint limits through the table or in the body
     (half each), labelled "table #k" / "body #k"."""
     workspace = load_workspace()
-    limits = baxter.shipped_arm_limits(baxter.RIGHT_ARM_JOINTS)
+    limits = baxter.baxter().shipped_limits()
     lower = np.array([limits[j][0] for j in baxter.RIGHT_ARM_JOINTS])
     upper = np.array([limits[j][1] for j in baxter.RIGHT_ARM_JOINTS])
     half = workspace.table_size_xy / 2
@@ -175,8 +176,8 @@ def bad_configurations(count: int = 300, seed: int = 0) -> list[tuple[str, np.nd
 def bad_trajectories(count: int = 300, seed: int = 0) -> list[tuple[str, JointTrajectory]]:
     """A trajectory to each of ``bad_configurations(count, seed)`` from a pose the evaluation
     uses (untucked or clear, at random), every other one coming back out."""
-    workspace = load_workspace()
-    starts = [np.asarray(workspace.robot[k], float) for k in ("right_untucked", "right_clear")]
+    robot = baxter.baxter()
+    starts = [np.asarray(posture, float) for posture in (robot.ik_posture, robot.clear_posture)]
     rng = np.random.default_rng(seed + 1)
     found = []
     for k, (label, q) in enumerate(bad_configurations(count, seed)):

@@ -5,6 +5,9 @@
 ``sim+kinematic``        the puck placed directly, no arm motion (fast, experiments only)
 ``sim+robot-hidden``     the robot hidden by the renderer instead of removed: the oracle that
                          arm removal is checked against (combines with ``+kinematic``)
+``sim+robot=NAME``       another robot of the catalogue simulated (``robots/NAME/robot.toml``;
+                         default ``baxter``); combines with the others. The name is checked
+                         when the sim opens (an unknown one names the catalogue's robots)
 ``sim+perturb=NAME``     the simulated world changed one way (light, table, puck, a distractor,
                          image noise or blur, the human's sleeve, the camera moved): the names
                          in ``drivers/mujoco_sim/perturbations.py``; combines with the others.
@@ -26,30 +29,35 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["DEFAULT_DRIVER", "KNOWN_DRIVERS", "ROBOT_ID_PATTERN", "DriverSpec", "SimSpec", "ZenohSpec", "parse_driver_spec"]
+__all__ = ["DEFAULT_DRIVER", "DEFAULT_SIM_ROBOT", "KNOWN_DRIVERS", "ROBOT_ID_PATTERN", "DriverSpec", "SimSpec", "ZenohSpec", "parse_driver_spec"]
 
 DEFAULT_DRIVER = "sim"
-KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robot-hidden",
+KNOWN_DRIVERS = ("sim", "sim+kinematic", "sim+robot-hidden", "sim+kinematic+robot-hidden", "sim+robot=NAME",
                  "sim+perturb=NAME[,NAME|KIND=VALUE...]", "zenoh://HOST:PORT[/ROBOT_ID][?config=FILE]")
+DEFAULT_SIM_ROBOT = "baxter"  # = lfp_baxter.robots.description.DEFAULT_ROBOT (core imports no robots; a test holds them equal)
 _ZENOH_FORM = "zenoh://HOST:PORT[/ROBOT_ID][?config=FILE]"
 # A robot id: one Zenoh key chunk (docs/zenoh_protocol.md §2); the wire's ids (§4) are the same.
 ROBOT_ID_PATTERN = r"[A-Za-z0-9_-]{1,64}"
 _ROBOT_ID = re.compile(ROBOT_ID_PATTERN)
+_ROBOT_NAME = re.compile(r"[A-Za-z0-9_-]{1,64}")
 
 
 @dataclass(frozen=True)
 class SimSpec:
     """The MuJoCo simulation: ``motion`` "arm" or "kinematic", ``robot_images`` "removed" or
-    "hidden" (the renderer's oracle), and a change of the simulated world, if any."""
+    "hidden" (the renderer's oracle), a change of the simulated world, if any, and the robot of
+    the catalogue simulated."""
 
     motion: str = "arm"
     robot_images: str = "removed"
     perturbation: str | None = None
+    robot: str = DEFAULT_SIM_ROBOT
 
     @property
     def text(self) -> str:
         parts = ["sim"] + (["kinematic"] if self.motion == "kinematic" else []) \
             + (["robot-hidden"] if self.robot_images == "hidden" else []) \
+            + ([f"robot={self.robot}"] if self.robot != DEFAULT_SIM_ROBOT else []) \
             + ([f"perturb={self.perturbation}"] if self.perturbation else [])
         return "+".join(parts)
 
@@ -89,16 +97,21 @@ def parse_driver_spec(spec: str | SimSpec | ZenohSpec) -> SimSpec | ZenohSpec:
     if backend != "sim":
         raise ValueError(f"unknown driver {spec!r}; expected one of: {', '.join(KNOWN_DRIVERS)}")
     perturbations = [o.partition("=")[2] for o in options if o.startswith("perturb=")]
-    flags = [o for o in options if not o.startswith("perturb=")]
+    robots = [o.partition("=")[2] for o in options if o.startswith("robot=")]
+    flags = [o for o in options if not o.startswith(("perturb=", "robot="))]
     if len(perturbations) > 1 or "" in perturbations:
         raise ValueError(f"bad sim options in {spec!r}: at most one perturb=NAME, with a name "
                          "(several perturbations: perturb=A,B,C)")
+    if len(robots) > 1 or not all(_ROBOT_NAME.fullmatch(r) for r in robots):
+        raise ValueError(f"bad sim options in {spec!r}: at most one robot=NAME, NAME a robot of the catalogue "
+                         "(a folder of robots/: letters, digits, _ and -)")
     unknown = sorted(set(flags) - {"arm", "kinematic", "robot-hidden"})
     if unknown or {"arm", "kinematic"} <= set(flags) or len(set(flags)) != len(flags):
         raise ValueError(f"bad sim options in {spec!r}; expected any of: {', '.join(KNOWN_DRIVERS)}")
     return SimSpec(motion="kinematic" if "kinematic" in flags else "arm",
                    robot_images="hidden" if "robot-hidden" in flags else "removed",
-                   perturbation=perturbations[0] if perturbations else None)
+                   perturbation=perturbations[0] if perturbations else None,
+                   robot=robots[0] if robots else DEFAULT_SIM_ROBOT)
 
 
 def _parse_zenoh(spec: str) -> ZenohSpec:

@@ -227,13 +227,14 @@ class RobotDriver(ABC):
         return self._recorder
 
     def _log_setup(self) -> None:
-        urdf, workspace, calibration = self._recording_scene()
+        urdf, workspace, calibration, arm_joints = self._recording_scene()
         if urdf is not None:
-            self._recorder.log_setup(urdf, workspace, calibration)
+            self._recorder.log_setup(urdf, workspace, calibration, arm_joints)
 
     def _recording_scene(self):
-        """(robot URDF, workspace, camera calibration) for a recording's static scene; None where unknown."""
-        return None, None, None
+        """(robot URDF, workspace, camera calibration, the arm's joints) for a recording's static
+        scene; None where unknown."""
+        return None, None, None, None
 
     def _clock(self) -> float:
         """Now, on the clock the driver stamps its states with."""

@@ -31,4 +31,5 @@ def open_driver(spec: str | SimSpec | ZenohSpec = DEFAULT_DRIVER, calibration_di
     from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 
     return MujocoSimDriver(SimConfig(motion=parsed.motion, robot_images=parsed.robot_images,
-                                     calibration_dir=calibration, perturbation=parsed.perturbation))
+                                     calibration_dir=calibration, perturbation=parsed.perturbation,
+                                     robot=parsed.robot))

@@ -176,7 +176,7 @@ def load_robot_file(path: str | Path, catalogue: Path = CATALOGUE_DIR) -> RobotD
         raw.fail("name", f"must be the folder's name {folder.name!r}, got {description.name!r}")
     overlap = set(joints) & (set(description.held_joints) | set(description.gripper_joints))
     if overlap:
-        raw.fail("held", f"joints of the arm cannot be held or be the gripper's: {sorted(overlap)}")
+        raw.fail("[held] or gripper.joints", f"must not name the arm's joints: {sorted(overlap)}")
     if description.collision_model_file is not None and not description.collision_model_file.is_file():
         raw.fail("collision_model", f"names no file: {description.collision_model_file}")
     return description

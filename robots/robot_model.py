@@ -34,7 +34,8 @@ from lfp_baxter.robots.cache import cache_dir
 from lfp_baxter.robots.description import RobotDescription
 
 __all__ = ["Visual", "clear_mesh_cache", "fingerprint", "load_arm_model", "load_pinocchio_model", "mesh_cache_dir",
-           "mesh_fingerprint", "mesh_names", "mujoco_urdf", "placed_spec", "robots_dir", "urdf_limits", "urdf_path", "visuals"]
+           "in_example_robot_data", "mesh_fingerprint", "mesh_names", "mujoco_urdf", "placed_spec", "urdf_limits",
+           "urdf_path", "visuals"]
 
 _CONVERTER_VERSION = "1"  # bump to force regeneration of the mesh cache
 _PACKAGE = "package://"
@@ -42,26 +43,31 @@ _ERD_PACKAGE = "package://example-robot-data/robots/"
 _MUJOCO_MESHES = (".stl", ".obj")  # MuJoCo reads these as they are
 
 
-def robots_dir(robot: RobotDescription) -> Path:
-    """example-robot-data's robots/ folder (imported here: the bridge's workstation plans with the
-    shipped limits table, without the URDF's package)."""
+def in_example_robot_data(subpath: str) -> Path:
+    """``subpath`` inside example-robot-data's robots/ folder (imported here: the bridge's
+    workstation plans with the shipped limits table, without the URDF's package)."""
     import example_robot_data
 
-    return Path(example_robot_data.getModelPath(robot.urdf))
+    try:
+        return Path(example_robot_data.getModelPath(subpath)) / subpath
+    except OSError:
+        raise FileNotFoundError(f"{subpath} is not in example-robot-data") from None
 
 
 def urdf_path(robot: RobotDescription) -> Path:
-    path = robots_dir(robot) / robot.urdf
-    if not path.is_file():
-        raise FileNotFoundError(f"{robot.robot_file}: urdf {robot.urdf!r} is not in example-robot-data ({path})")
-    return path
+    """The robot's URDF: ``urdf`` inside example-robot-data (or an absolute path, a test's)."""
+    if Path(robot.urdf).is_absolute():
+        return Path(robot.urdf)
+    try:
+        return in_example_robot_data(robot.urdf)
+    except FileNotFoundError as error:
+        raise FileNotFoundError(f"{robot.robot_file}: urdf {robot.urdf!r}: {error}") from None
 
 
 def _mesh_path(robot: RobotDescription, filename: str) -> Path:
-    if filename.startswith(_ERD_PACKAGE):
-        return robots_dir(robot) / filename[len(_ERD_PACKAGE):]
-    if filename.startswith(_PACKAGE):
-        return robots_dir(robot) / filename[len(_PACKAGE):]
+    for prefix in (_ERD_PACKAGE, _PACKAGE):  # a package is a folder of example-robot-data's robots/
+        if filename.startswith(prefix):
+            return in_example_robot_data(filename[len(prefix):])
     path = Path(filename)
     return path if path.is_absolute() else urdf_path(robot).parent / path
 

@@ -1,7 +1,7 @@
 """Typed access to the safety envelope a lab configures (``robots/safety_envelope.toml``, or the
 file ``lfp bridge --envelope`` names): the margins, the gripper's box, how finely a trajectory
-is checked, where the other arm is assumed to be. The table itself is the workspace file's
-``[table]`` (named by the envelope file), never restated here."""
+is checked, where the other arm is assumed to be (the robot's ``[held]`` joints). The table
+itself is the workspace file's ``[table]`` (named by the envelope file), never restated here."""
 
 from __future__ import annotations
 
@@ -11,9 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
+from lfp_baxter.robots.description import RobotDescription, load_robot
 from lfp_baxter.robots.workspace import load_workspace, read_toml
 
-__all__ = ["DEFAULT_ENVELOPE_FILE", "EnvelopeConfig", "load_envelope_config"]
+__all__ = ["ASSUMED_POSTURES", "DEFAULT_ENVELOPE_FILE", "EnvelopeConfig", "load_envelope_config"]
+
+#: Where the other arm may be assumed: where the robot holds it (its robot.toml's [held]).
+ASSUMED_POSTURES = ("held",)
 
 DEFAULT_ENVELOPE_FILE = Path(__file__).resolve().parent / "safety_envelope.toml"
 
@@ -33,7 +37,7 @@ class EnvelopeConfig:
     body_margin: float  # every link this far from the body and the other arm
     self_margin: float  # and from the arm's own links (but its neighbours)
     max_point_step: float  # between two checked samples no point of the arm moves more than this
-    other_arm_posture: np.ndarray  # where the other arm is when the robot does not report it
+    other_arm_posture: dict[str, float]  # joint -> where it is when the robot does not report it
     other_arm_posture_name: str
 
 
@@ -54,9 +58,12 @@ def _vector(table: dict, key: str, n: int, where: str) -> np.ndarray:
     return value
 
 
-def load_envelope_config(path: str | Path = DEFAULT_ENVELOPE_FILE) -> EnvelopeConfig:
-    """The envelope of ``path``; ValueError naming the entry that is missing or wrong."""
+def load_envelope_config(path: str | Path = DEFAULT_ENVELOPE_FILE,
+                         robot: RobotDescription | None = None) -> EnvelopeConfig:
+    """The envelope of ``path`` for ``robot`` (default: Baxter); ValueError naming the entry that
+    is missing or wrong."""
     path = Path(path)
+    robot = robot or load_robot()
     raw = read_toml(path, "safety envelope")
     where = f"safety envelope {path}"
     try:
@@ -71,9 +78,9 @@ def load_envelope_config(path: str | Path = DEFAULT_ENVELOPE_FILE) -> EnvelopeCo
             raise ValueError(f"{where}: the gripper's box_lower_m {lower.tolist()} must lie below box_upper_m "
                              f"{upper.tolist()} on every axis")
         posture_name = str(other["assumed_posture"])
-        if posture_name not in workspace.robot:
-            raise ValueError(f"{where}: other_arm.assumed_posture {posture_name!r} is not a posture of "
-                             f"{workspace_file}'s [robot] ({', '.join(sorted(workspace.robot))})")
+        if posture_name not in ASSUMED_POSTURES:
+            raise ValueError(f"{where}: other_arm.assumed_posture {posture_name!r} is not one of {ASSUMED_POSTURES} "
+                             f"(held: where {robot.robot_file}'s [held] holds the joints)")
         half = workspace.table_size_xy / 2
         config = EnvelopeConfig(
             source=path,
@@ -86,7 +93,7 @@ def load_envelope_config(path: str | Path = DEFAULT_ENVELOPE_FILE) -> EnvelopeCo
             body_margin=_number(links, "body_margin_m", where),
             self_margin=_number(links, "self_margin_m", where),
             max_point_step=_number(sampling, "max_point_step_m", where, positive=True),
-            other_arm_posture=np.asarray(workspace.robot[posture_name], dtype=float),
+            other_arm_posture=robot.held_joints,
             other_arm_posture_name=posture_name,
         )
     except KeyError as error:

@@ -17,17 +17,25 @@ def ws():
 
 
 @pytest.fixture(scope="session")
-def arm_model():
-    from lfp_baxter.robots.baxter import model as baxter
+def baxter():
+    """Baxter's description (robots/baxter/robot.toml)."""
+    from lfp_baxter.robots.description import load_robot
 
-    return baxter.load_arm_model()
+    return load_robot("baxter")
 
 
 @pytest.fixture(scope="session")
-def ik(ws, arm_model):
+def arm_model(baxter):
+    from lfp_baxter.robots.robot_model import load_arm_model
+
+    return load_arm_model(baxter)
+
+
+@pytest.fixture(scope="session")
+def ik(baxter, arm_model):
     from lfp_baxter.drivers.grid_arm.motion.ik import ArmIK
 
-    return ArmIK(arm_model, np.array(ws.robot["right_untucked"]))
+    return ArmIK.for_robot(baxter, arm_model)
 
 
 # Parallel runs (pytest-xdist; pyproject.toml's addopts give -n and --dist loadfile). Each test

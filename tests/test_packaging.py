@@ -138,14 +138,18 @@ def test_the_lock_pins_every_range_and_torch_to_the_cpu_build():
 
 
 def test_the_shipped_arm_limits_are_the_urdfs():
+    """Baxter's table holds both arms (the envelope's build reads the left's); every robot's arm
+    is checked in tests/robots/test_arm_limits.py."""
+    from lfp_baxter.robots import robot_model
     from lfp_baxter.robots.baxter import model as baxter
 
     joints = baxter.RIGHT_ARM_JOINTS + baxter.LEFT_ARM_JOINTS
+    robot = baxter.baxter()
     urdf = {j.get("name"): tuple(float(j.find("limit").get(k)) for k in ("lower", "upper", "velocity"))
-            for j in ET.parse(baxter.urdf_path()).getroot().iter("joint") if j.get("name") in joints}
-    assert baxter.shipped_arm_limits(joints) == urdf
-    with pytest.raises(KeyError, match="head_pan"):
-        baxter.shipped_arm_limits(("head_pan",))
+            for j in ET.parse(robot_model.urdf_path(robot)).getroot().iter("joint") if j.get("name") in joints}
+    assert robot.shipped_limits(joints) == urdf
+    with pytest.raises(ValueError, match="head_pan"):
+        robot.shipped_limits(("head_pan",))
 
 
 def test_what_the_bridge_imports_loads_no_torch_mujoco_or_opencv():

@@ -46,19 +46,23 @@ class RobotRecorder:
         self.motion_period_s = 1.0 / motion_rate_hz
         self._joints: dict[str, UrdfJointModel] = {}
         self._index: dict[tuple[str, ...], tuple[list[int], list[UrdfJointModel], list[int]]] = {}
+        self._robot_entity, self._joints_entity, self._arm = ROBOT, JOINTS, RIGHT_ARM
 
     # -- what is fixed for the run ---------------------------------------------------------------
-    def log_setup(self, urdf_path, workspace=None, calibration=None) -> None:
-        """Log the robot from its URDF (``lfp_baxter.robots.baxter.model.viewer_urdf_path()`` for Baxter), and
-        the table and the calibrated camera where given."""
+    def log_setup(self, urdf_path, workspace=None, calibration=None, arm_joints: Sequence[str] | None = None) -> None:
+        """Log the robot from its URDF (``lfp_baxter.robots.viewer_urdf.viewer_urdf_path(robot)``: its
+        root placed in the world), and the table and the calibrated camera where given.
+        ``arm_joints``: the commanded arm's joints, plotted (default: Baxter's right arm)."""
         tree = UrdfTree.from_file_path(str(urdf_path), entity_path_prefix=WORLD)
-        if f"{WORLD}/{tree.name}" != ROBOT:
-            raise RecordingError(f"the URDF's robot is {tree.name!r}; recordings lay out {ROBOT!r}")
+        self._robot_entity = f"{WORLD}/{tree.name}"  # ROBOT for Baxter
+        self._joints_entity = f"{self._robot_entity}/joint_transforms"  # JOINTS for Baxter
+        self._arm = RIGHT_ARM if arm_joints is None else tuple(arm_joints)
+        self._index.clear()
         tree.log_urdf_to_recording(self.stream)
-        # The URDF's frames hang from its root link; hang that from the world entity (the base
-        # frame is the world frame of every scene here).
-        self.stream.log(ROBOT, rr.Transform3D(parent_frame=f"tf#/{WORLD}", child_frame=tree.root_link().name),
-                        static=True)
+        # The URDF's frames hang from its root link; hang that from the world entity (the viewer's
+        # URDF has its root at the robot's base in the world frame).
+        self.stream.log(self._robot_entity, rr.Transform3D(parent_frame=f"tf#/{WORLD}",
+                                                           child_frame=tree.root_link().name), static=True)
         self._joints = {j.name: UrdfJointModel.from_rerun(j) for j in tree.joints()
                         if j.joint_type in ("revolute", "continuous", "prismatic")}
         if workspace is not None:
@@ -88,7 +92,7 @@ class RobotRecorder:
         key = tuple(names)
         if key not in self._index:
             known = [i for i, n in enumerate(key) if n in self._joints]
-            arm = [key.index(n) for n in RIGHT_ARM if n in key]
+            arm = [key.index(n) for n in self._arm if n in key]
             self._index[key] = (known, [self._joints[key[i]] for i in known], arm)
         return self._index[key]
 
@@ -120,7 +124,7 @@ class RobotRecorder:
         # One row per (time, joint): every joint's transform names its own frames.
         times = np.repeat(stamps, j)
         self.stream.send_columns(
-            JOINTS,
+            self._joints_entity,
             indexes=[rr.TimeColumn(SIM_TIME, duration=times), *self.recording.step_indexes(n * j)],
             columns=rr.Transform3D.columns(translation=translations.reshape(-1, 3),
                                            quaternion=quaternions.reshape(-1, 4),

@@ -404,7 +404,7 @@ class GridArmDriver(RobotDriver):
         super().attach_recorder(recorder)
 
     def _recording_scene(self):
-        return self.hardware.robot_urdf(), self.workspace, self.calibration
+        return self.hardware.robot_urdf(), self.workspace, self.calibration, self.hardware.arm_joint_names
 
     def _clock(self) -> float:
         return self.hardware.clock()

@@ -93,19 +93,21 @@ def calibrate(args: argparse.Namespace) -> int:
 # -- Zenoh bridges -----------------------------------------------------------------------------
 def serve_sim_bridge(robot_id: str, port: int, config: Path | None, realtime_factor: float,
                      recorder: RobotRecorder | None, on_ready: Callable[[], None], camera: str | None = None,
-                     envelope: Path | None = None) -> None:
+                     envelope: Path | None = None, no_envelope: bool = False, robot: str | None = None) -> None:
     """Serve the MuJoCo simulation over Zenoh until stopped; ``on_ready()`` once it listens.
     ``camera``: a camera spec whose frames are served instead of the sim's renders;
-    ``envelope``: the safety envelope's file (default: robots/safety_envelope.toml)."""
+    ``envelope``: the safety envelope's file (default: robots/safety_envelope.toml; ``no_envelope``:
+    none); ``robot``: the robot of the catalogue simulated (default: the catalogue's default)."""
     from lfp_baxter.drivers.zenoh_remote.bridge.serve_sim import sim_bridge
 
     _serve(sim_bridge(robot_id, port, realtime_factor=realtime_factor, config=config, recorder=recorder,
-                      camera=camera, **_envelope_argument(envelope)), on_ready)
+                      camera=camera, **_envelope_argument(envelope, no_envelope), **_robot_argument(robot)),
+           on_ready)
 
 
 def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_topic: str | None,
                         recorder: RobotRecorder | None, on_ready: Callable[[], None], camera: str | None = None,
-                        envelope: Path | None = None) -> None:
+                        envelope: Path | None = None, no_envelope: bool = False) -> None:
     """Serve a Baxter over ROS 1 (the master ``ROS_MASTER_URI`` names) over Zenoh until stopped.
     Its camera: the ROS image topic ``camera_topic``, or a camera spec ``camera`` (``usb:0``,
     ``video:PATH``) read by OpenCV on the bridge's machine; ``envelope``: the safety envelope's
@@ -120,21 +122,36 @@ def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_to
     # The stand-in's extras (the puck reset, the empty table) where the robot is the stand-in; none on a Baxter.
     hardware = with_camera(BaxterWithStandInExtras(BaxterRosConfig(topics=topics)), camera)
     _serve(Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder,
-                  **_envelope_argument(envelope)), on_ready)
+                  **_envelope_argument(envelope, no_envelope)), on_ready)
 
 
-def _envelope_argument(envelope: Path | None) -> dict:
-    """The bridge's envelope argument: the file named, or the bridge's default."""
+def _envelope_argument(envelope: Path | None, no_envelope: bool = False) -> dict:
+    """The bridge's envelope argument: none, the file named, or the bridge's default."""
+    if no_envelope:
+        return {"envelope": None}
     return {} if envelope is None else {"envelope": envelope}
 
 
-def envelope_check(path: Path) -> None:
-    """Load the safety envelope of ``path`` (ValueError / FileNotFoundError saying what is
-    wrong), before anything is opened."""
-    from lfp_baxter.drivers.zenoh_remote.wire.envelope import load_envelope
-    from lfp_baxter.robots.baxter.model import RIGHT_ARM_JOINTS
+def _robot_argument(robot: str | None) -> dict:
+    return {} if robot is None else {"robot": robot}
 
-    load_envelope(RIGHT_ARM_JOINTS, path)
+
+def robot_check(name: str) -> None:
+    """ValueError naming the catalogue's robots for a robot name it lacks."""
+    from lfp_baxter.robots.description import load_robot
+
+    load_robot(name)
+
+
+def envelope_check(path: Path | None, robot: str | None = None) -> None:
+    """Load the safety envelope of ``path`` (default: the lab's) for ``robot`` (default: the
+    catalogue's default): ValueError / FileNotFoundError saying what is wrong (a robot without
+    a collision model included), before anything is opened."""
+    from lfp_baxter.drivers.zenoh_remote.wire.envelope import load_envelope
+    from lfp_baxter.robots.description import load_robot
+    from lfp_baxter.robots.safety_envelope import DEFAULT_ENVELOPE_FILE
+
+    load_envelope(load_robot(robot) if robot else load_robot(), path or DEFAULT_ENVELOPE_FILE)
 
 
 def _serve(bridge, on_ready: Callable[[], None]) -> None:

@@ -25,7 +25,8 @@ from lfp_baxter.core.recording import (
 from lfp_baxter.drivers.registry import open_driver
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.core.grid import Action, Cell
-from lfp_baxter.robots.baxter.model import viewer_urdf_path
+from lfp_baxter.robots.description import load_robot
+from lfp_baxter.robots.viewer_urdf import viewer_urdf_path
 
 
 def _batch(component) -> list:
@@ -33,7 +34,7 @@ def _batch(component) -> list:
 
 
 def test_joint_transforms_equal_reruns_own_urdf_code():
-    tree = UrdfTree.from_file_path(viewer_urdf_path())
+    tree = UrdfTree.from_file_path(viewer_urdf_path(load_robot()))
     moving = [j for j in tree.joints() if j.joint_type != "fixed"]
     assert len(moving) == 19  # head pan, 7 per arm, 2 fingers per gripper
     values = np.linspace(-1.3, 1.9, 5 * len(moving)).reshape(5, len(moving))  # every joint, all at once
@@ -66,7 +67,7 @@ def test_the_file_appears_whole_when_closed_and_rows_carry_the_timelines(tmp_pat
         recording.set_step(4, trajectory=2)
         names = ("right_s0", "right_s1", "right_e0", "right_e1", "right_w0", "right_w1", "right_w2", "head_pan")
         positions = np.linspace(-0.5, 0.5, 3 * len(names)).reshape(3, len(names))
-        recorder.log_setup(viewer_urdf_path())
+        recorder.log_setup(viewer_urdf_path(load_robot()))
         recorder.log_motion(names, np.array([1.0, 1.1, 1.2]), positions)
     assert path.exists() and not recording.partial.exists()
     assert [r.recording_id for r in rr.chunk.RrdReader(path).recordings()] == [recording.stream.get_recording_id()]

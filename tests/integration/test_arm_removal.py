@@ -8,6 +8,7 @@ from lfp_baxter.calibration.perception.arm_removal import ArmRemover
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.lfp.observation.grid_view import GridView, darkest_cell
+from lfp_baxter.robots.description import load_robot
 
 # Cells whose retract pose leaves the arm over the grid (for some, e.g. (0, 0), it waits beside it).
 CELLS = [Cell(4, 0), Cell(8, 0), Cell(4, 2), Cell(10, 2), Cell(0, 4), Cell(6, 4), Cell(2, 6), Cell(6, 6), Cell(4, 8),
@@ -47,7 +48,7 @@ def test_after_an_action_the_image_is_the_scene_without_the_robot(sim, cell):
 def test_random_arm_poses_are_removed_over_the_grid(sim):
     rng = np.random.default_rng(1)
     rows, cols = _grid_box(sim)
-    untucked = np.array(sim.workspace.robot["right_untucked"])
+    untucked = np.array(load_robot().ik_posture)
     sim.reset_puck(Cell(7, 4))
     seen = 0
     try:

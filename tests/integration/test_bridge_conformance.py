@@ -35,7 +35,6 @@ import zenoh
 
 from lfp_baxter.drivers.driver_interface import Lifecycle
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp_baxter.drivers.mujoco_sim.hardware import FINGER_OPEN
 from lfp_baxter.drivers.zenoh_remote.wire import framing, messages, protocol
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.bridge.heartbeats import HeartbeatWatch
@@ -92,7 +91,7 @@ def by_name(results):
 
 def fingers_open(driver) -> bool:
     """Is the sim's gripper commanded open (what a closed gripper the kit left behind would show)?"""
-    return bool(driver.data.ctrl[driver.scene.gripper_actuator] == FINGER_OPEN)
+    return bool(np.all(driver.data.ctrl[driver.scene.gripper_actuators] == driver.scene.robot.gripper_open))
 
 
 class ChecksWidenedLimits(Bridge):

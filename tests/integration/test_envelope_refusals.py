@@ -62,8 +62,9 @@ def test_a_bridge_without_an_envelope_fails_them_and_the_kit_stops_the_arm(drive
 def test_the_kits_moves_are_slow_within_the_limits_and_break_their_rule_late(driver, ws):
     kit = Kit(ZenohSpec("127.0.0.1", 1, "unused"), "unused", Settings(), driver.limits, None)
     limits = driver.limits
-    for start in ("right_clear", "right_untucked"):
-        q = np.array(ws.robot[start])
+    robot = driver.hardware.robot
+    for start, posture in (("clear", robot.clear_posture), ("ik", robot.ik_posture)):
+        q = np.array(posture)
         for rule in (BELOW_TABLE, OUTSIDE_BOX, INTO_BODY):
             trajectory, violation = breaking_move(kit, rule, q)
             assert violation.rule == rule and violation.t > kit.settings.dwell_s

@@ -5,6 +5,7 @@ import numpy as np
 import pinocchio
 import pytest
 
+from lfp_baxter.robots import robot_model
 from lfp_baxter.robots.baxter import collision_model_build, model as baxter
 from lfp_baxter.robots.baxter.collision_model import (COLLISION_MODEL_FILE, forward_kinematics, load_collision_model,
                                                       parse_collision_model, transform_points)
@@ -38,7 +39,7 @@ def test_both_arms_chains_and_the_body(shipped):
 
 
 def test_forward_kinematics_match_pinocchio_at_random_configurations(shipped):
-    pin = baxter.load_pinocchio_model()
+    pin = robot_model.load_pinocchio_model(baxter.baxter())
     data = pin.createData()
     rng = np.random.default_rng(0)
     worst_position, worst_rotation = 0.0, 0.0
@@ -66,7 +67,7 @@ def test_a_joints_reach_bounds_how_far_a_turn_moves_any_capsule(shipped):
     reach = arm.reach()
     assert np.all(np.diff(reach) < 0)  # nearer the hand, less arm to swing
     rng = np.random.default_rng(1)
-    limits = baxter.shipped_arm_limits(arm.joints)
+    limits = baxter.baxter().shipped_limits(arm.joints)
     lower, upper = (np.array([limits[j][i] for j in arm.joints]) for i in (0, 1))
     q = rng.uniform(lower, upper, (500, 7))
     dq = rng.normal(0.0, 0.02, (500, 7))

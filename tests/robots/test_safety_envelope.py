@@ -4,6 +4,7 @@ entries refused naming them."""
 import numpy as np
 import pytest
 
+from lfp_baxter.robots.description import load_robot
 from lfp_baxter.robots.safety_envelope import DEFAULT_ENVELOPE_FILE, load_envelope_config
 from lfp_baxter.robots.workspace import DEFAULT_WORKSPACE_FILE, load_workspace
 
@@ -13,7 +14,8 @@ def test_the_shipped_envelope_takes_its_table_from_the_workspace():
     workspace = load_workspace()
     assert config.table_top_z == workspace.table_top_z
     np.testing.assert_allclose(config.table_upper_xy - config.table_lower_xy, workspace.table_size_xy)
-    np.testing.assert_allclose(config.other_arm_posture, workspace.robot["left_tucked"])
+    assert config.other_arm_posture == load_robot("baxter").held_joints  # Baxter's left arm tucked
+    assert config.other_arm_posture["left_s1"] == -2.07
     assert "top_z" not in DEFAULT_ENVELOPE_FILE.read_text()  # the table's height is written once
     assert config.box_lower[2] <= config.table_top_z < config.box_upper[2]
 
@@ -40,7 +42,7 @@ def test_a_lab_file_elsewhere_names_its_workspace(tmp_path):
     ("box_lower_m = [0.25, -0.81, -0.03]", "box_lower_m = [0.25, -0.81, 0.2]", "lowest height the table allows"),
     ("body_margin_m = 0.01", "body_margin_m = -0.01", "body_margin_m must be a finite number >= 0"),
     ("max_point_step_m = 0.004", "max_point_step_m = 0", "max_point_step_m must be a finite number > 0"),
-    ('assumed_posture = "left_tucked"', 'assumed_posture = "left_waving"', "not a posture"),
+    ('assumed_posture = "held"', 'assumed_posture = "left_waving"', "is not one of"),
     ("self_margin_m = 0.0\n", "", "lacks the entry 'self_margin_m'"),
 ])
 def test_bad_entries_are_refused_naming_them(tmp_path, old, new, message):

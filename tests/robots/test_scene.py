@@ -9,7 +9,7 @@ import pytest
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.robots.baxter import model as baxter
 from lfp_baxter.robots.scene import (
-    CAMERA, GRASP_WELD, GRIPPER_BODY, GROUP_HUMAN, GROUP_ROBOT, GROUP_WORLD, PUCK, build_scene,
+    CAMERA, GRASP_WELD, GROUP_HUMAN, GROUP_ROBOT, GROUP_WORLD, PUCK, build_scene,
 )
 
 DARK, WHITE = 60, 200
@@ -96,9 +96,22 @@ def test_grasp_weld_starts_inactive(scene):
     eq = scene.grasp_weld
     assert eq == mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, GRASP_WELD) >= 0
     assert m.eq_type[eq] == mujoco.mjtEq.mjEQ_WELD
-    assert {m.eq_obj1id[eq], m.eq_obj2id[eq]} == {m.body(GRIPPER_BODY).id, scene.puck_body}
+    assert {m.eq_obj1id[eq], m.eq_obj2id[eq]} == {m.body("right_gripper").id, scene.puck_body}  # the IK frame's body
+    assert scene.gripper_body == m.body(scene.robot.ik_frame).id
     assert not m.eq_active0[eq]
     assert not mujoco.MjData(m).eq_active[eq]
+
+
+def test_the_held_joints_and_the_gripper_have_their_servos(scene):
+    """Baxter's left arm and head held by servos at robot.toml's gains, the finger by its own."""
+    m, robot = scene.model, scene.robot
+    held = [m.actuator_trnid[a, 0] for a in scene.held_actuators]
+    assert held == [m.joint(j).id for j in robot.held_joints]
+    assert tuple(m.actuator_gainprm[scene.held_actuators, 0]) == robot.held_servo_kp
+    assert [m.actuator_trnid[a, 0] for a in scene.gripper_actuators] == [m.joint("r_gripper_l_finger_joint").id]
+    assert m.actuator_gainprm[scene.gripper_actuators[0], 0] == 200.0
+    np.testing.assert_array_equal(m.actuator_gainprm[scene.arm_actuators, 0], robot.servo_kp)
+    assert list(scene.arm_actuators) + list(scene.held_actuators) + list(scene.gripper_actuators) == list(range(m.nu))
 
 
 def test_right_arm_has_position_servos(scene):
@@ -141,7 +154,7 @@ def test_world_frame_is_baxters_base(scene):
     np.testing.assert_allclose(d.xmat[base].reshape(3, 3), np.eye(3), atol=1e-12)
     floor = m.geom("floor").id
     assert m.geom_type[floor] == mujoco.mjtGeom.mjGEOM_PLANE
-    assert d.geom_xpos[floor][2] == pytest.approx(-baxter.BASE_HEIGHT_M)
+    assert d.geom_xpos[floor][2] == pytest.approx(-0.93) == pytest.approx(scene.workspace.floor_z)
     # The pedestal's mesh reaches down to the floor (its model ends a few mm above it).
     pedestal = body_geoms(m, [m.body("pedestal").id])
     lowest = min(
@@ -149,7 +162,7 @@ def test_world_frame_is_baxters_base(scene):
          @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g])[:, 2].min()
         for g in pedestal if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH
     )
-    assert abs(lowest + baxter.BASE_HEIGHT_M) < 0.015
+    assert abs(lowest - scene.workspace.floor_z) < 0.015
 
 
 # -- rendering ---------------------------------------------------------------------------------

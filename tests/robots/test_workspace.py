@@ -40,7 +40,7 @@ def test_default_file_parses(ws):
     assert ws.puck_diameter == pytest.approx(RAW["puck"]["diameter_m"])
     assert ws.camera.width == RAW["camera"]["width"]
     assert ws.camera.height == RAW["camera"]["height"]
-    assert len(ws.robot["right_untucked"]) == 7
+    assert ws.floor_z == RAW["floor"]["z_m"] == -0.93
     # The declared axes are the ones the toml's comment describes.
     np.testing.assert_allclose(ws.column_axis, COLUMN_AXIS)
     np.testing.assert_allclose(ws.row_axis, ROW_AXIS)

@@ -21,7 +21,7 @@ from lfp_baxter.drivers.cameras.camera_override import with_camera
 from lfp_baxter.drivers.hardware import check_positive
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.robots.safety_envelope import DEFAULT_ENVELOPE_FILE
-from lfp_baxter.robots.workspace import load_workspace
+from lfp_baxter.robots.description import DEFAULT_ROBOT
 
 __all__ = ["main", "sim_bridge"]
 
@@ -29,9 +29,9 @@ __all__ = ["main", "sim_bridge"]
 def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | None = None,
                realtime_factor: float = 0.0, check_every_s: float = 0.01, watchdog_s: float = 0.3,
                config: dict | str | os.PathLike | None = None, recorder=None, camera: str | None = None,
-               envelope: str | os.PathLike | None = DEFAULT_ENVELOPE_FILE) -> Bridge:
-    """A bridge (not started) over a new simulated Baxter in the nominal world, or in the world
-    ``perturbation`` names. The hardware opens when the bridge starts; close it after the bridge
+               envelope: str | os.PathLike | None = DEFAULT_ENVELOPE_FILE, robot: str = DEFAULT_ROBOT) -> Bridge:
+    """A bridge (not started) over a new simulated ``robot`` of the catalogue (Baxter by default)
+    in the nominal world, or in the world ``perturbation`` names. The hardware opens when the bridge starts; close it after the bridge
     (``bridge.hardware.close()``). ``check_every_s``: the simulated time between two looks at
     stop and the watchdog while a trajectory runs, which is also how often the joint states'
     stamp advances: 10 ms, so that states published at 50 Hz are each a new one. ``camera``: a
@@ -39,11 +39,11 @@ def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | N
     serves instead of the simulation's render. ``envelope``: the safety envelope's file (§8.9; None: none)."""
     # MuJoCo only when a simulation is served: the bridge installs without it (``lfp bridge
     # --backend baxter``, tests/test_packaging.py).
-    from lfp_baxter.drivers.mujoco_sim.driver import SimConfig, sim_hardware
+    from lfp_baxter.drivers.mujoco_sim.driver import SimConfig, robot_workspace, sim_hardware
     from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
 
-    sim = SimConfig(perturbation=perturbation)
-    hardware = sim_hardware(sim, load_workspace(sim.workspace_file),
+    sim = SimConfig(perturbation=perturbation, robot=robot)
+    hardware = sim_hardware(sim, robot_workspace(sim),
                             get_perturbation(perturbation) if perturbation else None,
                             realtime_factor=check_positive("realtime_factor", realtime_factor, allow_zero=True),
                             check_every_s=check_every_s)
@@ -60,9 +60,11 @@ def main(argv: list[str] | None = None) -> None:
                              "0: as fast as possible)")
     parser.add_argument("--watchdog", type=float, default=0.3, help="heartbeat watchdog, s")
     parser.add_argument("--perturb", default=None, help="a change of the simulated world (lfp perturbations)")
+    parser.add_argument("--robot", default=DEFAULT_ROBOT, help="the robot of the catalogue simulated (robots/NAME/)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    bridge = sim_bridge(args.robot_id, args.port, args.perturb, args.realtime_factor, watchdog_s=args.watchdog)
+    bridge = sim_bridge(args.robot_id, args.port, args.perturb, args.realtime_factor, watchdog_s=args.watchdog,
+                        robot=args.robot)
     try:
         bridge.serve_forever()
     finally:

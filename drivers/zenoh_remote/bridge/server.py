@@ -114,8 +114,9 @@ class Bridge(CommandHandling, DeviceQueries):
         self.watchdog_s = float(watchdog_s)
         self.state_rate_hz = float(state_rate_hz)
         self.status_period_s = float(status_period_s)
+        self.robot_name = hardware.robot.name  # every status says it (§5 status.robot)
         self.envelope = envelope if isinstance(envelope, Envelope) or envelope is None \
-            else load_envelope(hardware.arm_joint_names, envelope)
+            else load_envelope(hardware.robot, envelope)
 
         self._lock = threading.RLock()  # the bridge's state below
         self._state = IDLE  # idle | executing | holding; "fault" is derived (_fault_reason)
@@ -159,7 +160,7 @@ class Bridge(CommandHandling, DeviceQueries):
             self.hardware.recorder = self.recorder  # the motions it executes
             urdf = self.hardware.robot_urdf()
             if urdf is not None:
-                self.recorder.log_setup(urdf)  # the robot model the motions move
+                self.recorder.log_setup(urdf, arm_joints=self.hardware.arm_joint_names)  # the robot the motions move
         self._robot_open = True
         self._stopping.clear()
         self._shutdown.clear()
@@ -321,7 +322,7 @@ class Bridge(CommandHandling, DeviceQueries):
             self._published, self._published_at = current, now
             state, detail, kind = current
             self.publish(self.keys.status, messages.encode_status(
-                messages.Status(state, detail, stamp=self._clock(), fault_kind=kind)))
+                messages.Status(state, detail, stamp=self._clock(), fault_kind=kind, robot=self.robot_name)))
         if current[0] == FAULT:
             log.debug("status fault: %s", current[1])
 

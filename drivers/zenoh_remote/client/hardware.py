@@ -16,7 +16,6 @@ image of a changed scene is a new image).
 
 from __future__ import annotations
 
-import functools
 import itertools
 import logging
 import time
@@ -26,9 +25,9 @@ import numpy as np
 from lfp_baxter.core.errors import (BridgeLostError, ConnectionLostError, DriverError,
                                     DriverTimeoutError, NotConnectedError, NotServedError, StaleFrameError)
 from lfp_baxter.core.types import EmptyScene, GripperCommand, JointState, JointTrajectory
-from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
-from lfp_baxter.drivers.hardware import CameraFrame, Hardware, KeepGoing, PickPlaceMotion, PickPlaceReport
+from lfp_baxter.drivers.hardware import CameraFrame, KeepGoing, PickPlaceMotion, PickPlaceReport
 from lfp_baxter.drivers.zenoh_remote.client.abandoned import AbandonedCommands
+from lfp_baxter.drivers.zenoh_remote.client.bridge_robot import RobotNamedByBridge
 from lfp_baxter.drivers.zenoh_remote.client.frames import FramesSeen
 from lfp_baxter.drivers.zenoh_remote.client.recovery import (await_no_fault, motion_failure, recent_fault,
                                                               refusal, until_it_works, why_no_states)
@@ -36,8 +35,6 @@ from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import BridgeLink
 from lfp_baxter.drivers.zenoh_remote.wire import messages as wire
 from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys
-from lfp_baxter.robots.baxter import model as baxter
-from lfp_baxter.robots.workspace import load_workspace
 
 __all__ = ["ZenohHardware"]
 
@@ -49,9 +46,10 @@ HEARTBEAT_ROUTE_S = 2.0
 log = logging.getLogger(__name__)
 
 
-class ZenohHardware(Hardware):
+class ZenohHardware(RobotNamedByBridge):
     """The client end of a bridge (``transport.BridgeLink``: the session, the token, heartbeats,
-    states and results) and what its messages mean for the hardware interface."""
+    states and results) and what its messages mean for the hardware interface; the robot is
+    the one the bridge names (``bridge_robot``)."""
 
     def __init__(self, link: ZenohLink | None = None) -> None:
         self.link = link or ZenohLink()
@@ -60,7 +58,7 @@ class ZenohHardware(Hardware):
         self._arm_after_command: tuple[np.ndarray, float, float | None] | None = None  # (position, replied, first state after)
         self._commands_sent = 0  # queries that may change the scene (all but camera frames)
         self._last_frame: tuple[int, CameraFrame] | None = None  # (commands sent then, frame)
-        self._frames_seen = FramesSeen(self.arm_joint_names)  # what tells an old frame re-stamped
+        self._frames_seen: FramesSeen | None = None  # what tells an old frame re-stamped
         self._frames = itertools.count()
         self._served: dict[str, bool] = {}
         self._abandoned = AbandonedCommands()  # commands whose reply never came
@@ -73,6 +71,8 @@ class ZenohHardware(Hardware):
         self._bridge = BridgeLink(link.zenoh_config(), link.robot_id, where=link.endpoint,
                                   heartbeat_period_s=link.heartbeat_period_s, heartbeats_on=True)
         self.wait_for_bridge(link.connect_timeout_s)
+        self.learn_robot(self._bridge, link.connect_timeout_s)
+        self._frames_seen = FramesSeen(self.arm_joint_names)
 
     def close(self) -> None:
         bridge, self._bridge = self._bridge, None
@@ -95,7 +95,8 @@ class ZenohHardware(Hardware):
             raise NotConnectedError(f"no bridge for robot {self.link.robot_id!r} at {self.link.endpoint}: "
                                     f"{what} within {timeout_s:.1f} s")
         bridge.clear_lost()
-        self._frames_seen.clear()
+        if self._frames_seen is not None:
+            self._frames_seen.clear()
 
     def recover(self, rest_position: np.ndarray | None = None) -> None:
         """Wait for a bridge that answers again (restarted, its link back: at most
@@ -125,21 +126,8 @@ class ZenohHardware(Hardware):
             return str(error)
         return None
 
-    def robot_urdf(self):
-        return baxter.viewer_urdf_path()
-
     def describe(self) -> dict:
         return {"backend": "zenoh", "robot_id": self.link.robot_id, "endpoint": self.link.endpoint}
-
-    # -- what the robot is ---------------------------------------------------------------------
-    @property
-    def arm_joint_names(self) -> tuple[str, ...]:
-        return baxter.RIGHT_ARM_JOINTS
-
-    @functools.cached_property
-    def limits(self):
-        """Baxter's own limits; the bridge holds every command to its robot's."""
-        return arm_joint_limits(load_workspace(), baxter.load_arm_model(self.arm_joint_names), self.arm_joint_names)
 
     # -- queries ---------------------------------------------------------------------------------
     def _open_bridge(self) -> BridgeLink:

@@ -38,7 +38,8 @@ REASON = {BELOW_TABLE: "below the table's plane", OUTSIDE_BOX: "outside the grip
 
 
 def _envelope(kit: Kit) -> Envelope:
-    return load_envelope(kit.arm)
+    """The lab's envelope as the bridge builds it, for the robot the kit drives (the bridge's)."""
+    return load_envelope(kit.robot)
 
 
 def _how_far(envelope: Envelope, rule: int, q: np.ndarray) -> float:

@@ -25,6 +25,7 @@ from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived, ZenohError
 from lfp_baxter.drivers.zenoh_remote.conformance.probe import ProbeLink
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import MOTION_JOINT, STOP_TIMEOUT_S, Settings
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
+from lfp_baxter.robots.description import RobotDescription, load_robot
 
 if TYPE_CHECKING:
     from lfp_baxter.drivers.grid_arm.motion.joint_planning import JointLimits
@@ -63,8 +64,11 @@ class Kit:
     """The bridge under test and what the checks share about it."""
 
     def __init__(self, address: ZenohSpec, url: str, settings: Settings, limits: JointLimits,
-                 frame_size: tuple[int, int] | None) -> None:
+                 frame_size: tuple[int, int] | None, robot: RobotDescription | None = None) -> None:
+        """``robot``: the robot of the catalogue the bridge serves (default: Baxter, whose arm
+        the kit's moves are made for): the envelope's refusals are searched with its collision model."""
         self.address, self.url, self.settings, self.limits, self.frame_size = address, url, settings, limits, frame_size
+        self.robot = robot or load_robot()
         self.arm = tuple(limits.names)
         if MOTION_JOINT not in self.arm:
             raise ValueError(f"the arm's joints {self.arm} do not include {MOTION_JOINT}, the joint the kit moves")

@@ -3,7 +3,8 @@ limits keep the arm clear of the table, of the robot's body and of itself?
 
 Every configuration of the trajectory's path (``envelope_sampling``: finely enough that between
 two checked samples no point of the arm moves more than the configured step) is posed by the
-robot's own kinematics (``robots/baxter/collision_model.toml``, numpy forward kinematics) and
+robot's own kinematics (its collision model, robot.toml's ``collision_model``: Baxter's
+``robots/baxter/collision_model.toml``; numpy forward kinematics) and
 held, in this order, to:
 
 1. the gripper frame above the table's plane by its margin;
@@ -30,12 +31,13 @@ from lfp_baxter.core.types import JointState, JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.wire.envelope_sampling import checked_samples, spline_allowance
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused
 from lfp_baxter.drivers.zenoh_remote.wire.messages import SEGMENTS
-from lfp_baxter.robots.baxter.collision_model import (COLLISION_MODEL_FILE, CollisionModel, forward_kinematics,
-                                                      load_collision_model, transform_points)
+from lfp_baxter.robots.baxter.collision_model import (CollisionModel, forward_kinematics, load_collision_model,
+                                                      transform_points)
+from lfp_baxter.robots.description import RobotDescription
 from lfp_baxter.robots.safety_envelope import DEFAULT_ENVELOPE_FILE, EnvelopeConfig, load_envelope_config
 from lfp_baxter.robots.segment_distance import segment_distances, segment_height_over_rectangle
 
-__all__ = ["COARSE", "RULES", "Envelope", "Violation", "load_envelope"]
+__all__ = ["COARSE", "RULES", "Envelope", "NoCollisionModel", "Violation", "load_envelope"]
 
 RULES = (1, 2, 3, 4, 5)  # in the order the module's docstring lists them
 COARSE = 4  # the first pass's step, in fine steps (at least 2: see Envelope.first_violation)
@@ -89,9 +91,13 @@ class Envelope:
         self.arm = model.arm_of(arm_joints)
         others = [a for a in model.arms.values() if a is not self.arm]
         self.other_arm = others[0] if others else None
-        if self.other_arm is not None and len(config.other_arm_posture) != len(self.other_arm.joints):
-            raise ValueError(f"{config.source}: the other arm's posture {config.other_arm_posture_name} has "
-                             f"{len(config.other_arm_posture)} values, the arm {len(self.other_arm.joints)} joints")
+        self.other_arm_posture = None
+        if self.other_arm is not None:
+            missing = [j for j in self.other_arm.joints if j not in config.other_arm_posture]
+            if missing:
+                raise ValueError(f"{config.source}: the other arm's posture ({config.other_arm_posture_name}) "
+                                 f"gives no value for {missing}")
+            self.other_arm_posture = np.array([config.other_arm_posture[j] for j in self.other_arm.joints])
         self.reach = self.arm.reach()
         self.gripper = next(name for name in self.arm.points if name.endswith("gripper"))
         capsules = self.arm.capsules
@@ -135,7 +141,7 @@ class Envelope:
             measured = state.select(self.other_arm.joints)
             if np.all(np.isfinite(measured)):
                 return measured
-        return self.config.other_arm_posture
+        return self.other_arm_posture
 
     def first_violation(self, trajectory: JointTrajectory, state: JointState | None = None) -> Violation | None:
         """The first checked sample of ``trajectory`` outside the envelope, or None.
@@ -297,7 +303,18 @@ def _pair_clearances(first: _Capsules, i: np.ndarray, second: _Capsules, j: np.n
     return clear
 
 
-def load_envelope(arm_joints, path: str | Path = DEFAULT_ENVELOPE_FILE,
-                  model_path: str | Path = COLLISION_MODEL_FILE) -> Envelope:
-    """The envelope a lab configured in ``path`` for the arm whose joints are ``arm_joints``."""
-    return Envelope(load_envelope_config(path), load_collision_model(model_path), arm_joints)
+class NoCollisionModel(ValueError):
+    """The robot has no collision model: no envelope can be built for it."""
+
+
+def load_envelope(robot: RobotDescription, path: str | Path = DEFAULT_ENVELOPE_FILE) -> Envelope:
+    """The envelope a lab configured in ``path`` for ``robot``'s arm, posed by its collision
+    model; NoCollisionModel for a robot without one (docs/hardware.md: such a bridge serves
+    without an envelope only when told to, ``lfp bridge --no-envelope``)."""
+    if robot.collision_model_file is None:
+        raise NoCollisionModel(f"robot {robot.name!r} has no collision model ({robot.robot_file} names no "
+                               "collision_model): the bridge cannot build the safety envelope for it; serve it "
+                               "without one (lfp bridge --no-envelope: its commands held to its joint limits and "
+                               "the other checks of docs/zenoh_protocol.md §8 only)")
+    return Envelope(load_envelope_config(path, robot), load_collision_model(robot.collision_model_file),
+                    robot.arm_joints)

@@ -49,9 +49,16 @@ def add_bridge_parser(sub) -> None:
                         "lfp bridge-check demands; 0: as fast as the sim runs)")
     b.add_argument("--record", type=Path, metavar="FILE.rrd",
                    help="write a Rerun recording of what the bridge serves: frames, motions, resets, refusals")
-    b.add_argument("--envelope", type=Path, metavar="FILE.toml",
-                   help="the safety envelope every trajectory is held to before it moves: the lab's table margins "
-                        "and the gripper's box (default robots/safety_envelope.toml; docs/hardware.md)")
+    b.add_argument("--robot", default=None, metavar="NAME",
+                   help="sim: the robot of the catalogue simulated (a folder robots/NAME/ with its robot.toml; "
+                        "default baxter); --backend baxter serves a Baxter always")
+    envelope = b.add_mutually_exclusive_group()
+    envelope.add_argument("--envelope", type=Path, metavar="FILE.toml",
+                          help="the safety envelope every trajectory is held to before it moves: the lab's table "
+                               "margins and the gripper's box (default robots/safety_envelope.toml; docs/hardware.md)")
+    envelope.add_argument("--no-envelope", action="store_true",
+                          help="serve without a safety envelope (for a robot without a collision model: its commands "
+                               "held to its joint limits and the protocol's other checks only; docs/hardware.md)")
     b.set_defaults(func=run_bridge)
 
 
@@ -99,10 +106,17 @@ def run_bridge(args: argparse.Namespace) -> int:
         from lfp_baxter.lfp.app.backends import camera_spec_check
 
         camera_spec_check(args.camera)  # a bad spec fails here (exit 2), before anything is opened
-    if args.envelope is not None:
+    if args.robot is not None:
+        if args.backend == "baxter" and args.robot != "baxter":
+            raise ValueError(f"--backend baxter serves a Baxter; --robot {args.robot} is for --backend sim")
+        from lfp_baxter.lfp.app.backends import robot_check
+
+        robot_check(args.robot)  # an unknown robot fails here (exit 2), naming the catalogue's
+    if not args.no_envelope:
         from lfp_baxter.lfp.app.backends import envelope_check
 
-        envelope_check(args.envelope)  # a bad envelope file fails here (exit 2), before anything is opened
+        # A bad envelope file, or a robot it cannot be built for, fails here (exit 2), before anything is opened.
+        envelope_check(args.envelope, args.robot if args.backend == "sim" else None)
     recording = None
     if args.record is not None:  # opened first: a path that cannot be written fails before serving
         from lfp_baxter.core.recording import RecordingFile, RobotRecorder, bridge_blueprint
@@ -118,10 +132,11 @@ def run_bridge(args: argparse.Namespace) -> int:
         recorder = RobotRecorder(recording) if recording is not None else None
         if args.backend == "baxter":
             serve_baxter_bridge(args.robot_id, args.port, args.zenoh_config, args.camera_topic, recorder, ready,
-                                camera=args.camera, envelope=args.envelope)
+                                camera=args.camera, envelope=args.envelope, no_envelope=args.no_envelope)
         else:
             serve_sim_bridge(args.robot_id, args.port, args.zenoh_config, args.realtime_factor, recorder, ready,
-                             camera=args.camera, envelope=args.envelope)
+                             camera=args.camera, envelope=args.envelope, no_envelope=args.no_envelope,
+                             robot=args.robot)
     return 0
 
 

@@ -9,6 +9,7 @@ from lfp_baxter.calibration.camera.camera_pose import workspace_camera
 from lfp_baxter.calibration.perception.robot_silhouette import JointStateError, RobotSilhouette
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp_baxter.robots.scene import GROUP_ROBOT, GROUP_WORLD
+from lfp_baxter.robots.description import load_robot
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +69,7 @@ def _random_poses_in_view(sim, segmenter, count, seed=0):
     rng = np.random.default_rng(seed)
     model, data, scene = sim.scene.model, sim.data, sim.scene
     joints = [j for j in range(model.njnt) if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE]
-    untucked = np.array(sim.workspace.robot["right_untucked"])
+    untucked = np.array(load_robot().ik_posture)
     base_only = None
     while count:
         for j in joints:
@@ -82,7 +83,7 @@ def _random_poses_in_view(sim, segmenter, count, seed=0):
         truth = _mujoco_robot_mask(sim, segmenter)
         if base_only is None:  # what the fixed base shows (part of the pedestal beside the table)
             saved = data.qpos.copy()
-            data.qpos[scene.arm_qpos_adr] = sim.workspace.robot["right_clear"]
+            data.qpos[scene.arm_qpos_adr] = load_robot().clear_posture
             mujoco.mj_forward(model, data)
             base_only = _mujoco_robot_mask(sim, segmenter).sum()
             data.qpos[:] = saved
@@ -131,7 +132,7 @@ def test_bad_joint_states_are_refused_with_a_clear_error(sim, silhouette):
         bad = dict(zip(joint_state.names, joint_state.position))
         bad["right_e1"] = float("nan")
         silhouette.mask(bad)
-    with pytest.raises(JointStateError, match="lacks 1 of Baxter's 19 joints: \\['head_pan'\\]"):
+    with pytest.raises(JointStateError, match="lacks 1 of baxter's 19 joints: \\['head_pan'\\]"):
         silhouette.mask({n: p for n, p in zip(joint_state.names, joint_state.position) if n != "head_pan"})
     with pytest.raises(JointStateError, match="NaN"):
         silhouette.mask(np.full(19, np.inf))

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from lfp_baxter.core.errors import MotionError
-from lfp_baxter.drivers.grid_arm.motion.ik import TOP_GRASP_ROTATION, ArmIK
+from lfp_baxter.drivers.grid_arm.motion.ik import ArmIK
 from lfp_baxter.drivers.grid_arm.motion.pick_place import GraspGeometry
 from lfp_baxter.core.grid import Cell
+from lfp_baxter.robots.description import load_robot
 
 POSITION_TOL = 5e-4  # m
 ANGLE_TOL = np.radians(0.5)
@@ -32,12 +33,13 @@ def assert_reaches(ik, arm_model, q, point) -> None:
     pose = ik.forward(q)
     error = np.linalg.norm(pose.translation() - point)
     assert error < POSITION_TOL, f"{error * 1000:.2f} mm from {point}"
-    angle = rotation_angle(pose.rotation().as_matrix(), TOP_GRASP_ROTATION)
+    angle = rotation_angle(pose.rotation().as_matrix(), ik.grasp_rotation)
     assert angle < ANGLE_TOL, f"{np.degrees(angle):.2f} deg off the top grasp at {point}"
 
 
-def test_top_grasp_rotation_points_down():
-    R = TOP_GRASP_ROTATION
+def test_top_grasp_rotation_points_down(ik):
+    R = ik.grasp_rotation
+    np.testing.assert_array_equal(R, [[-1, 0, 0], [0, 1, 0], [0, 0, -1]])  # Baxter's, as before the catalogue
     np.testing.assert_allclose(R.T @ R, np.eye(3))
     assert np.linalg.det(R) == pytest.approx(1.0)
     np.testing.assert_allclose(R[:, 2], [0, 0, -1])  # gripper z (approach) straight down
@@ -54,7 +56,7 @@ def test_every_cell_cold_start(ws, ik, arm_model, height):
 
 def test_warm_started_chain(ws, ik, arm_model):
     """Row by row, alternating direction, grasp then hover at each cell, each seeded by the last."""
-    q = np.array(ws.robot["right_untucked"])
+    q = np.array(load_robot().ik_posture)  # the IK's own posture: its seed
     count = 0
     for y in range(ws.grid.rows):
         xs = range(ws.grid.columns) if y % 2 == 0 else reversed(range(ws.grid.columns))
@@ -108,4 +110,15 @@ def test_unreachable_target_raises(ws, ik):
 @pytest.mark.parametrize("size", [6, 8])
 def test_posture_of_wrong_size(arm_model, size):
     with pytest.raises(ValueError, match="posture must have 7 joints"):
-        ArmIK(arm_model, np.zeros(size))
+        ArmIK(arm_model, np.zeros(size), "right_gripper")
+
+
+def test_a_tcp_offset_puts_that_point_at_the_target(baxter, arm_model):
+    """With a TCP 5 cm along the frame's z, the frame stops 5 cm short of the target, along the
+    grasp's approach (z down): the TCP is on the target."""
+    offset = ArmIK(arm_model, np.array(baxter.ik_posture), baxter.ik_frame, grasp_rotation=baxter.grasp_rotation,
+                   tcp_offset=(0.0, 0.0, 0.05))
+    point = np.array([0.64, -0.26, 0.1])
+    pose = offset.forward(offset.solve(point))
+    np.testing.assert_allclose(pose.translation() + pose.rotation().as_matrix() @ [0, 0, 0.05], point, atol=POSITION_TOL)
+    np.testing.assert_allclose(pose.translation(), point + [0, 0, 0.05], atol=2 * POSITION_TOL)

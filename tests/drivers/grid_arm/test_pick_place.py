@@ -10,6 +10,7 @@ from lfp_baxter.drivers.grid_arm.motion.pick_place import GraspGeometry, PickPla
 from lfp_baxter.drivers.grid_arm.motion.joint_planning import check_trajectory_within_limits
 from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
 from lfp_baxter.core.grid import Action, Cell
+from lfp_baxter.robots.description import load_robot
 
 GOAL_DURATION_S = 2.5  # the longest simulated duration an adjacent-cell action may take
 POINT_TOL = 1e-3  # m
@@ -28,12 +29,12 @@ MOVES = [
 
 @pytest.fixture(scope="module")
 def limits(ws, arm_model):
-    return arm_joint_limits(ws, arm_model)
+    return arm_joint_limits(load_robot(), arm_model)
 
 
 @pytest.fixture(scope="module")
 def planner(ik, limits, ws):
-    return PickPlacePlanner(ik, limits, ws)
+    return PickPlacePlanner(ik, limits, ws, clear_posture=load_robot().clear_posture)
 
 
 @pytest.fixture(scope="module")
@@ -176,4 +177,4 @@ def test_no_visible_retract_raises(ik, limits, ws):
         planner.retract_point(CELL)
     assert len(refused) == len(planner.geometry.retract_candidates)
     with pytest.raises(MotionError):
-        planner.plan(np.array(ws.robot["right_untucked"]), Cell(7, 3), CELL)
+        planner.plan(np.array(load_robot().ik_posture), Cell(7, 3), CELL)

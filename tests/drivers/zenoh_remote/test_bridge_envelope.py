@@ -16,6 +16,7 @@ from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
+from lfp_baxter.robots.description import load_robot
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +58,7 @@ def test_trajectories_through_the_table_or_the_body_are_refused_and_nothing_move
 def test_a_pick_place_is_refused_naming_the_segment_and_a_safe_one_runs(served, ws):
     sim, _, client = served
     q = client.joint_state().select(client.arm_joint_names)
-    untucked = np.array(ws.robot["right_untucked"])
+    untucked = np.array(load_robot().ik_posture)
     _, below = next((label, c) for label, c in bad_configurations(8, seed=3) if label.startswith("table"))
     there, back = cosine_trajectory([q, untucked]), cosine_trajectory([untucked, q])
     plunge = cosine_trajectory([untucked, below])

@@ -13,7 +13,7 @@ gripper, stop and their replies), ``results`` (trajectory_result, pick_place_res
 
 from lfp_baxter.drivers.zenoh_remote.wire.messages.codec import encode, missing_kinds, parse
 from lfp_baxter.drivers.zenoh_remote.wire.messages.states import (
-    MAX_STATE_JOINTS, MAX_SEQ, STATES, FAULT_KINDS, Status, Heartbeat, decode_joint_state, decode_status,
+    MAX_STATE_JOINTS, MAX_SEQ, STATES, FAULT_KINDS, ROBOT_UNSAID, Status, Heartbeat, decode_joint_state, decode_status,
     decode_heartbeat, encode_joint_state, encode_status, encode_heartbeat,
 )
 from lfp_baxter.drivers.zenoh_remote.wire.messages.commands import (
@@ -38,7 +38,7 @@ assert not missing_kinds(), f"no parser for {sorted(missing_kinds())}"
 
 __all__ = [  # what ``protocol`` re-exports
     "MAX_STATE_JOINTS", "MAX_TRAJECTORY_JOINTS", "MAX_TRAJECTORY_POINTS", "MAX_IMAGE_SIDE", "MAX_CELL_COORDINATE",
-    "MAX_SEQ", "OUTCOMES", "SEGMENTS", "GRIPPER_AFTER_SEGMENT", "STATES", "FAULT_KINDS", "ENCODINGS", "TRAJECTORY_DTYPE",
+    "MAX_SEQ", "OUTCOMES", "SEGMENTS", "GRIPPER_AFTER_SEGMENT", "STATES", "FAULT_KINDS", "ROBOT_UNSAID", "ENCODINGS", "TRAJECTORY_DTYPE",
     "encode",
     "TrajectoryCommand", "TrajectoryReply", "TrajectoryExecutionResult", "Reply", "Stop", "Status", "Heartbeat",
     "FrameRequest", "ResetPuck", "EmptySceneRequest", "PickPlaceCommand", "PickPlaceReply", "PickPlaceResult", "Frame", "parse",

@@ -15,6 +15,8 @@ STATES = ("idle", "executing", "holding", "fault")
 # A fault passes by itself or needs a person at the robot: the words of
 # lfp_baxter.drivers.hardware.FAULT_KINDS (the protocol imports no driver; a test holds them equal).
 FAULT_KINDS = ("transient", "operator")
+# The robot a status without ``robot`` speaks for: what every bridge before the field served.
+ROBOT_UNSAID = "baxter"
 
 
 @dataclass(frozen=True)
@@ -25,6 +27,9 @@ class Status:
     # With state "fault": "transient" (passes by itself) or "operator" (needs a person); None
     # otherwise, and for the fault of an older bridge, which does not say (it reads as "operator").
     fault_kind: str | None = None
+    # The robot of the catalogue the bridge serves (robots/<name>/); sent only for a robot other
+    # than ROBOT_UNSAID, so a Baxter bridge's status is what it was before the field.
+    robot: str = ROBOT_UNSAID
 
     @property
     def transient_fault(self) -> bool:
@@ -49,18 +54,25 @@ def _parse_joint_state(h: dict, body: bytes) -> JointState:
 
 
 def _parse_status(h: dict, body: bytes) -> Status:
-    f.check_fields("status", h, ("state", "detail", "stamp", *(("fault_kind",) if "fault_kind" in h else ())))
+    optional = tuple(key for key in ("fault_kind", "robot") if key in h)
+    f.check_fields("status", h, ("state", "detail", "stamp", *optional))
     state = f.choice("status.state", h["state"], STATES)
     kind = None
     if "fault_kind" in h:  # an older bridge's status has none
         if state != "fault":
             raise ProtocolError(f"status.fault_kind is sent only with state 'fault', not {state!r}")
         kind = f.choice("status.fault_kind", h["fault_kind"], FAULT_KINDS)
+    robot = ROBOT_UNSAID
+    if "robot" in h:  # a bridge serving another robot than Baxter says which
+        robot = f.text("status.robot", h["robot"], f.ID_PATTERN)
+        if robot == ROBOT_UNSAID:
+            raise ProtocolError(f"status.robot is sent only for a robot other than {ROBOT_UNSAID!r}")
     return Status(
         state=state,
         detail=f.text("status.detail", h["detail"]),
         stamp=f.stamp("status.stamp", h["stamp"]),
         fault_kind=kind,
+        robot=robot,
     )
 
 
@@ -93,6 +105,8 @@ def encode_status(status: Status) -> bytes:
     header = {"state": status.state, "detail": f.clip(status.detail), "stamp": float(status.stamp)}
     if status.fault_kind is not None:
         header["fault_kind"] = status.fault_kind
+    if status.robot != ROBOT_UNSAID:
+        header["robot"] = f.text("status.robot", status.robot, f.ID_PATTERN)
     return encode("status", header)
 
 

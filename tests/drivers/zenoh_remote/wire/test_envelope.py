@@ -16,15 +16,16 @@ from lfp_baxter.core.types import JointState, JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.wire.envelope import Envelope, load_envelope
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused
 from lfp_baxter.robots.baxter.collision_model import load_collision_model
-from lfp_baxter.robots.baxter.model import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS, shipped_arm_limits
+from lfp_baxter.robots.baxter.model import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS
 from lfp_baxter.robots.safety_envelope import load_envelope_config
+from lfp_baxter.robots.description import load_robot
 
 BAD_COUNT, BAD_SEED = 300, 0
 
 
 @pytest.fixture(scope="module")
 def envelope():
-    return load_envelope(RIGHT_ARM_JOINTS)
+    return load_envelope(load_robot())
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +72,7 @@ def test_every_motion_the_evaluation_plans_passes(envelope):
 
 
 def test_a_refusal_names_the_point_the_link_and_the_distance(envelope, ws, ik):
-    untucked = np.array(ws.robot["right_untucked"])
+    untucked = np.array(load_robot().ik_posture)
     x, y = ws.cell_centre_xy(GRID.require(Cell(7, 4)))
     down = ik.solve(np.array([x, y, ws.table_top_z - 0.05]))  # a grasp planned 5 cm too low
     with pytest.raises(CommandRefused) as refused:
@@ -91,7 +92,7 @@ def test_a_refusal_names_the_point_the_link_and_the_distance(envelope, ws, ik):
 
 
 def test_the_other_arm_is_where_the_robot_reports_it(envelope, ws):
-    untucked = np.array(ws.robot["right_untucked"])
+    untucked = np.array(load_robot().ik_posture)
     swing = cosine_trajectory([untucked, untucked + [0.6, 0, 0, 0, 0, 0, 0]])  # across, toward the left arm
     assert envelope.first_violation(swing) is None  # the left arm tucked, as assumed
     mirrored = untucked * [-1, 1, -1, 1, -1, 1, -1]  # the left arm reaching out the same way
@@ -99,11 +100,11 @@ def test_the_other_arm_is_where_the_robot_reports_it(envelope, ws):
     violation = envelope.first_violation(swing, state)
     assert violation is not None and violation.rule == 4 and "from the other arm (left_" in str(violation)
     right_only = JointState(RIGHT_ARM_JOINTS, untucked, np.zeros(7), 0.0)  # a robot that reports one arm
-    np.testing.assert_array_equal(envelope.other_arm_position(right_only), ws.robot["left_tucked"])
+    np.testing.assert_array_equal(envelope.other_arm_position(right_only), [load_robot().held_joints[j] for j in LEFT_ARM_JOINTS])
 
 
 def test_margins_come_from_the_lab_file(envelope, ws):
-    untucked = np.array(ws.robot["right_untucked"])
+    untucked = np.array(load_robot().ik_posture)
     lower = cosine_trajectory([untucked, untucked + [0, 0.35, 0, 0, 0, 0, 0]])
     assert envelope.first_violation(lower) is None
     strict = dataclasses.replace(envelope.config, gripper_table_margin=0.15)
@@ -120,7 +121,7 @@ def test_recovers_moves_to_rest_from_anywhere_on_the_evaluations_pick_places_pas
     from lfp_baxter.drivers.baxter_ros.hardware import BaxterRosConfig
 
     speed = BaxterRosConfig().recovery_speed
-    velocity = np.array([limit[2] for limit in shipped_arm_limits(RIGHT_ARM_JOINTS).values()])
+    velocity = np.array([limit[2] for limit in load_robot().shipped_limits().values()])
     rng = np.random.default_rng(0)
     motions = [m for m in evaluation_motions(retract_choices=1) if m.kind == "pick_place" and "retract" in m.label]
     refused = []

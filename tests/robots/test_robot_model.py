@@ -3,13 +3,15 @@ import numpy as np
 import pinocchio
 import pytest
 
+from lfp_baxter.robots import robot_model
 from lfp_baxter.robots.baxter import model as baxter
 
 
 @pytest.fixture(scope="module")
 def models():
-    mj = mujoco.MjModel.from_xml_string(baxter.mujoco_urdf())
-    pin = baxter.load_pinocchio_model()
+    robot = baxter.baxter()
+    mj = mujoco.MjModel.from_xml_string(robot_model.mujoco_urdf(robot))
+    pin = robot_model.load_pinocchio_model(robot)
     return mj, pin
 
 
