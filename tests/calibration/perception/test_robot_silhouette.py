@@ -149,3 +149,34 @@ def test_the_same_model_re_posed_for_a_moved_camera_draws_what_a_new_one_would(s
     np.testing.assert_array_equal(again.mask(joint_state), fresh.mask(joint_state))
     assert (again.mask(joint_state) != silhouette.mask(joint_state)).any()  # it did move
     assert silhouette.pose is cal.pose and again.pose is moved  # the original is left as it was
+
+
+def test_a_robot_placed_by_its_base_is_masked_where_mujoco_renders_it(tmp_path):
+    """Baxter moved 10 cm forward and turned 3 degrees (a test-only robot.toml): its silhouette,
+    posed by pinocchio at the placement, is MuJoCo's segmentation of the moved robot."""
+    from lfp_baxter.drivers.mujoco_sim.hardware import MujocoHardware
+    from lfp_baxter.robots.workspace import load_workspace
+    from tests.support.moved_robot import moved_baxter
+
+    moved = moved_baxter(tmp_path, (0.1, 0.0, 0.0), 3.0)
+    workspace = load_workspace(moved.workspace_file)
+    hardware = MujocoHardware(workspace, robot=moved)
+    hardware.open()
+    renderer = mujoco.Renderer(hardware.scene.model, workspace.camera.height, workspace.camera.width)
+    renderer.enable_segmentation_rendering()
+    try:
+        info, pose = workspace_camera(workspace.camera)
+        placed = RobotSilhouette(info, pose, workspace.table_top_corners(), robot=moved)
+        at_home = RobotSilhouette(info, pose, workspace.table_top_corners())
+        rng = np.random.default_rng(3)
+        for _ in range(4):
+            hardware.set_arm(np.array(moved.ik_posture) + rng.uniform(-0.3, 0.3, 7))
+            truth = _mujoco_robot_mask(hardware, renderer)
+            state = hardware.joint_state()
+            mask, home = placed.mask(state), at_home.mask(state)
+            assert truth.sum() > 3000
+            assert (mask & truth).sum() / (mask | truth).sum() >= 0.999
+            assert (home & truth).sum() / (home | truth).sum() < 0.95  # it did move
+    finally:
+        renderer.close()
+        hardware.close()

@@ -28,7 +28,7 @@ import zenoh
 
 from lfp_baxter.drivers.driver_interface import Lifecycle
 from lfp_baxter.drivers.hardware import CameraFrame, Hardware
-from lfp_baxter.core.errors import DriverError, NotServedError
+from lfp_baxter.core.errors import DriverError, NotConnectedError, NotServedError
 from lfp_baxter.drivers.grid_arm.motion.joint_planning import plan_through_waypoints
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver
 from lfp_baxter.core.types import GripperCommand, JointTrajectory
@@ -37,6 +37,8 @@ from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused, ProtocolError
 from lfp_baxter.drivers.zenoh_remote.wire.keys import Keys, zenoh_config
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
+from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware
+from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import STREAMS
 from lfp_baxter.drivers.zenoh_remote.conformance.probe import ProbeLink
 from lfp_baxter.drivers.zenoh_remote.wire.safety import check_trajectory_command
@@ -246,6 +248,51 @@ def test_status_is_published_at_least_every_second(robot):
     recent = [s for _, s in robot.link.statuses_since(start)]
     assert len(recent) >= 2
     assert recent[-1].state in ("idle", "holding")
+
+
+def test_a_client_learns_the_bridges_robot_from_its_status(robot, bridge):
+    """A Baxter bridge's status says nothing of its robot (as before the field): the client
+    reads Baxter, and plans with Baxter's arm."""
+    start = time.monotonic()
+    time.sleep(0.6)
+    assert {s.robot for _, s in robot.link.statuses_since(start)} == {"baxter"}
+    client = ZenohHardware(ZenohLink(robot_id=ROBOT, endpoint=f"tcp/127.0.0.1:{_port(bridge)}"))
+    with pytest.raises(NotConnectedError, match="says which robot it serves"):
+        client.arm_joint_names
+    client.open()
+    try:
+        assert client.robot.name == "baxter" and client.arm_joint_names == bridge.hardware.arm_joint_names
+    finally:
+        client.close()
+
+
+def test_a_bridge_says_its_robot_and_a_client_without_it_is_told_so(driver, tmp_path):
+    from tests.support.faulty_robots import Delegating
+    from tests.support.moved_robot import moved_baxter
+
+    elsewhere = moved_baxter(tmp_path, (0.1, 0.0, 0.0), name="baxter_elsewhere")
+
+    class Elsewhere(Delegating):  # the sim's Baxter, said to be a robot of another catalogue
+        robot = property(lambda self: elsewhere)
+
+    port = free_port()
+    with Bridge(Elsewhere(driver.hardware), robot_id="elsewhere", port=port, envelope=None) as served:
+        assert served.robot_name == "baxter_elsewhere"
+        peer = Peer((port,), "elsewhere")
+        try:
+            peer.wait_alive()
+            start = time.monotonic()
+            time.sleep(0.6)
+            assert {s.robot for _, s in peer.link.statuses_since(start)} == {"baxter_elsewhere"}
+        finally:
+            peer.close()
+        client = ZenohHardware(ZenohLink(robot_id="elsewhere", endpoint=f"tcp/127.0.0.1:{port}"))
+        try:
+            with pytest.raises(DriverError, match="serves the robot 'baxter_elsewhere', which this client's catalogue "
+                                                  "\\(robots/\\) lacks \\(it holds: .*baxter"):
+                client.open()
+        finally:
+            client.close()
 
 
 def test_camera_frame_is_the_raw_camera_image(robot, bridge, driver):

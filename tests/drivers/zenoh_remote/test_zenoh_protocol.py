@@ -255,6 +255,17 @@ def test_a_status_fault_kind_is_one_of_the_kinds_and_only_with_a_fault():
         messages.encode_status(messages.Status("holding", "", 5.0, fault_kind="operator"))
 
 
+def test_a_status_names_a_robot_other_than_baxter_and_a_baxter_bridges_is_as_before():
+    panda = messages.Status("idle", "", 5.0, robot="panda")
+    assert header_of(messages.encode_status(panda))["robot"] == "panda"
+    assert messages.decode_status(messages.encode_status(panda)) == panda
+    baxter = messages.encode_status(messages.Status("idle", "", 5.0))
+    assert set(header_of(baxter)) == {"v", "kind", "state", "detail", "stamp"}  # byte for byte an older bridge's
+    assert messages.decode_status(baxter).robot == messages.ROBOT_UNSAID == "baxter"
+    assert "status.robot is sent only for a robot other than 'baxter'" in refused(with_header(baxter, robot="baxter"))
+    assert "does not match" in refused(with_header(baxter, robot="pan da"))
+
+
 def test_the_fault_kinds_are_the_hardwares():
     from lfp_baxter.drivers.hardware import FAULT_KINDS
 
