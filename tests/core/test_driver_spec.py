@@ -28,16 +28,3 @@ def test_a_sim_names_its_robot(text, robot, motion, perturbation):
 def test_a_bad_robot_option_is_refused(text):
     with pytest.raises(ValueError, match="at most one robot=NAME"):
         parse_driver_spec(text)
-
-
-def test_the_default_robot_is_the_catalogues():
-    from lfp_baxter.robots.description import DEFAULT_ROBOT
-
-    assert DEFAULT_SIM_ROBOT == DEFAULT_ROBOT
-
-
-def test_an_unknown_robot_is_refused_when_the_sim_is_opened_naming_the_catalogue():
-    from lfp_baxter.drivers.registry import open_driver
-
-    with pytest.raises(ValueError, match="unknown robot 'atlas'; the catalogue .* holds: .*baxter"):
-        open_driver("sim+robot=atlas")

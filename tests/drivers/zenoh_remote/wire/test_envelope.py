@@ -138,3 +138,11 @@ def test_recovers_moves_to_rest_from_anywhere_on_the_evaluations_pick_places_pas
             if (violation := envelope.first_violation(move)) is not None:
                 refused.append(f"{motion.label}: {violation}")
     assert not refused, refused[:5]
+
+
+def test_a_robot_without_a_collision_model_gets_no_envelope_and_is_told_why():
+    from lfp_baxter.drivers.zenoh_remote.wire.envelope import NoCollisionModel
+
+    bare = dataclasses.replace(load_robot(), collision_model_file=None)
+    with pytest.raises(NoCollisionModel, match="has no collision model .*lfp bridge --no-envelope"):
+        load_envelope(bare)
