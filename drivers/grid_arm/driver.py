@@ -29,8 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from lfp_baxter.calibration.perception.arm_removal import DEFAULT_MARGIN_PX
-from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration, calibrate_camera
-from lfp_baxter.calibration.camera.camera_pose import workspace_camera
+from lfp_baxter.calibration.camera.camera_calibration import CameraCalibration
 from lfp_baxter.calibration.perception.puck_size import PuckSizeError
 from lfp_baxter.calibration.perception.puck_visibility import RETRACT_CHECK
 from lfp_baxter.core.errors import CommandRefusedError, DriverError, MotionError
@@ -38,6 +37,7 @@ from lfp_baxter.core.grid import Action, Cell
 from lfp_baxter.core.types import (ActionOutcome, EmptyScene, GripperCommand, JointState, JointTrajectory, Observation,
                         TableSighting)
 from lfp_baxter.drivers.driver_interface import RobotDriver
+from lfp_baxter.drivers.grid_arm.camera_setup import start_calibration
 from lfp_baxter.drivers.grid_arm.closed_loop import carry_puck, perform_grid_action
 from lfp_baxter.drivers.hardware import Hardware
 from lfp_baxter.drivers.grid_arm.motion.ik import ArmIK
@@ -113,7 +113,7 @@ class GridArmDriver(RobotDriver):
         self.ik = ArmIK.for_robot(robot, arm_model)
         self.planner = PickPlacePlanner(self.ik, self.limits, self.workspace, puck_visible=self._puck_visible,
                                         clear_posture=robot.clear_posture)
-        self.calibration = self._camera_calibration()
+        self.calibration = start_calibration(hw, self.workspace, cfg.calibration_dir)
         if self.calibration is not None:
             self.perception = Perception(self.calibration, self.workspace, self.remove_arm, cfg.arm_removal_margin_px,
                                          robot)
@@ -135,24 +135,6 @@ class GridArmDriver(RobotDriver):
         if self.config.workspace_file is not None:
             return Path(self.config.workspace_file)
         return DEFAULT_WORKSPACE_FILE if self.robot is None else self.robot.workspace_file
-
-    def _camera_calibration(self) -> CameraCalibration | None:
-        """The calibration named in the config; else one made now from the hardware's empty
-        scene; else (hardware that cannot clear its table) None: the driver connects, so that
-        ``lfp calibrate`` can capture the empty scene with an operator, and refuses to look."""
-        cam = self.workspace.camera
-        if self.config.calibration_dir is not None:
-            calibration = CameraCalibration.load(self.config.calibration_dir)
-            if (calibration.info.width, calibration.info.height) != (cam.width, cam.height):
-                raise DriverError(f"the calibration in {self.config.calibration_dir} is for a "
-                                  f"{calibration.info.width} x {calibration.info.height} camera, "
-                                  f"this one is {cam.width} x {cam.height}")
-            return calibration
-        if not self.hardware.serves("empty_scene"):
-            return None
-        scene = self.hardware.empty_scene()
-        info, _ = workspace_camera(cam)
-        return calibrate_camera(scene.grid_image, scene.background, info, self.workspace)
 
     def _close(self) -> None:
         self._mask_maker.shutdown(wait=False)

@@ -163,11 +163,12 @@ class SimCamera:
                 renderer.close()
 
 
-def render_empty_table(workspace, edit=None) -> np.ndarray:
+def render_empty_table(workspace, edit=None, robot=None) -> np.ndarray:
     """The camera's antialiased image of ``workspace``'s scene (``edit``: a scene edit, as
     ``lfp_baxter.robots.scene.build_scene`` takes) with the robot hidden and the puck and the human out of
-    view: the empty grid as calibration sees it, for benches and tests of calibration."""
-    scene = build_scene(workspace, edit=edit)
+    view: the empty grid as calibration sees it, for benches and tests of calibration. ``robot``:
+    the robot of the catalogue in the scene (default: Baxter)."""
+    scene = build_scene(workspace, edit=edit, robot=robot)
     data = mujoco.MjData(scene.model)
     data.qpos[scene.puck_qpos_adr: scene.puck_qpos_adr + 3] = [0.0, 3.0, -0.5]  # on the floor, out of view
     for mocap in scene.human_mocap.values():

@@ -57,8 +57,7 @@ class MujocoHardware(Hardware):
     ``realtime_factor``: an interruptible motion's simulated time runs at most this many times
     as fast as wall time (0: as fast as the CPU can); ``check_every_s``: how much simulated time
     passes between two questions to ``keep_going``. ``changes``: a perturbation's changes
-    over time (``Perturbation.over_time``). ``robot``: the robot of the catalogue simulated
-    (default: Baxter)."""
+    over time (``Perturbation.over_time``); ``robot``: the robot simulated (default: Baxter)."""
 
     def __init__(self, world, start_cell: Cell = Cell(0, 0), edit=None, frame_effect=None,
                  robot_in_frames: bool = True, max_settle_s: float = 0.6, start_tolerance_rad: float = 0.02,
@@ -124,8 +123,8 @@ class MujocoHardware(Hardware):
             raise DriverTimeoutError(f"no render within {timeout_s:g} s (the simulation is busy)") from None
 
     def _set_home(self) -> None:
-        """The held joints where the robot holds them (Baxter's left arm tucked), the arm clear of
-        the camera's view, gripper open, puck in the start cell, everything at rest."""
+        """Held joints held (Baxter's left arm tucked), the arm clear of the camera's view,
+        gripper open, puck in the start cell, everything at rest."""
         m, d, s = self.scene.model, self.data, self.scene
         mujoco.mj_resetData(m, d)
         held = np.array(list(self.robot.held_joints.values()), dtype=float)
@@ -136,9 +135,7 @@ class MujocoHardware(Hardware):
         physics.put_puck(self.scene, self.data, self.world.puck_rest_position(self.start_cell))
 
     # -- what the robot is ---------------------------------------------------------------------
-    @property
-    def robot(self) -> RobotDescription:
-        return self._robot
+    robot = property(lambda self: self._robot)
 
     @property
     def arm_joint_names(self) -> tuple[str, ...]:
@@ -325,8 +322,7 @@ class MujocoHardware(Hardware):
         """The cell nearest to the puck's simulated position, and the distance to its centre."""
         return self.world.nearest_cell(self.puck_position()[:2])
 
-    def gripper_position(self) -> np.ndarray:
-        """The robot's grasp point (its TCP) in the world."""
+    def gripper_position(self) -> np.ndarray:  # the grasp point (the robot's TCP), world frame
         return physics.grasp_point(self.scene, self.data).copy()
 
     def holding_puck(self) -> bool:
