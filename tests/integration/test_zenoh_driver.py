@@ -18,9 +18,7 @@ from lfp_baxter.core.errors import (
 )
 from lfp_baxter.drivers.registry import open_driver
 from lfp_baxter.core.types import JointTrajectory
-from lfp_baxter.drivers.zenoh_remote.client.hardware import ZenohHardware
 from lfp_baxter.drivers.zenoh_remote.client.frames import FramesSeen
-from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.lfp.evaluation.evaluate import evaluate
 from lfp_baxter.core.grid import Action, Cell
@@ -200,8 +198,9 @@ def test_the_same_image_with_the_arm_where_it_was_is_no_stale_frame():
     # at the same retract) to the same bytes: that is the camera's now. The same bytes with the
     # arm elsewhere are an old frame re-stamped.
     from lfp_baxter.core.types import JointState
+    from lfp_baxter.robots.description import load_robot
 
-    names = ZenohHardware(ZenohLink(robot_id="unit")).arm_joint_names
+    names = load_robot("baxter").arm_joints  # what a Baxter bridge's client checks against
     frames = FramesSeen(names)  # what ZenohHardware checks each frame it fetches against
     image = np.zeros((4, 4, 3), dtype=np.uint8)
     here = JointState(names, np.zeros(len(names)), np.zeros(len(names)), 0.0)

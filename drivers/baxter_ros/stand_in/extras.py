@@ -26,9 +26,8 @@ _EXTRAS = ("reset_puck", "empty_scene")
 
 
 class BaxterWithStandInExtras(BaxterRosHardware):
-    def __init__(self, config: BaxterRosConfig | None = None, workspace=None,
-                 sim_topics: SimTopics = SimTopics()) -> None:
-        super().__init__(config, workspace)
+    def __init__(self, config: BaxterRosConfig | None = None, sim_topics: SimTopics = SimTopics()) -> None:
+        super().__init__(config)
         self.sim_topics = sim_topics
         self.on_stand_in = False  # known once open
         self._replies: dict[str, dict] = {}

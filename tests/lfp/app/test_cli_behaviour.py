@@ -235,3 +235,10 @@ def test_view_web_serves_reruns_web_viewer_and_the_recording(tmp_path):
     finally:
         if server.poll() is None:
             server.kill()
+
+
+def test_lfp_bridge_refuses_a_robot_the_catalogue_lacks_or_the_baxter_backend_cannot_serve(capsys):
+    assert main(["bridge", "--robot", "atlas", "--port", "1"]) == BAD_INPUT  # before anything is opened
+    assert "unknown robot 'atlas'; the catalogue" in capsys.readouterr().err
+    assert main(["bridge", "--backend", "baxter", "--robot", "panda", "--port", "1"]) == BAD_INPUT
+    assert "--backend baxter serves a Baxter" in capsys.readouterr().err
