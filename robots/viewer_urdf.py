@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -38,7 +39,7 @@ def _simplified(source: Path, target: Path, cell: float) -> None:
 
 
 def _root_link(root: ET.Element) -> str:
-    children = {j.find("child").get("link") for j in root.iter("joint") if j.find("child") is not None}
+    children = {j.find("child").get("link") for j in root.findall("joint")}
     roots = [link.get("name") for link in root.iter("link") if link.get("name") not in children]
     if len(roots) != 1:
         raise ValueError(f"a URDF has one root link, this one {roots}")
@@ -77,7 +78,9 @@ def viewer_urdf_path(robot: RobotDescription) -> Path:
     if not robot.base.is_identity:
         _place(root, robot)
     text = ET.tostring(root, encoding="unicode")
-    urdf = viewer_dir / f"{robot.name}_viewer.urdf"
+    # One file per placement: the same robot placed elsewhere (a test's) never rewrites another's.
+    placed = "" if robot.base.is_identity else "_" + hashlib.sha256(repr(robot.base).encode()).hexdigest()[:8]
+    urdf = viewer_dir / f"{robot.name}{placed}_viewer.urdf"
     if not urdf.exists() or urdf.read_text() != text:
         write_text_atomic(urdf, text)  # a reader never sees half a URDF
     return urdf
