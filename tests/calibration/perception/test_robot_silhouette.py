@@ -9,6 +9,7 @@ from lfp_baxter.calibration.camera.camera_pose import workspace_camera
 from lfp_baxter.calibration.perception.robot_silhouette import JointStateError, RobotSilhouette
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp_baxter.robots.scene import GROUP_ROBOT, GROUP_WORLD
+from lfp_baxter.robots.description import load_robot
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +69,7 @@ def _random_poses_in_view(sim, segmenter, count, seed=0):
     rng = np.random.default_rng(seed)
     model, data, scene = sim.scene.model, sim.data, sim.scene
     joints = [j for j in range(model.njnt) if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_FREE]
-    untucked = np.array(sim.workspace.robot["right_untucked"])
+    untucked = np.array(load_robot().ik_posture)
     base_only = None
     while count:
         for j in joints:
@@ -82,7 +83,7 @@ def _random_poses_in_view(sim, segmenter, count, seed=0):
         truth = _mujoco_robot_mask(sim, segmenter)
         if base_only is None:  # what the fixed base shows (part of the pedestal beside the table)
             saved = data.qpos.copy()
-            data.qpos[scene.arm_qpos_adr] = sim.workspace.robot["right_clear"]
+            data.qpos[scene.arm_qpos_adr] = load_robot().clear_posture
             mujoco.mj_forward(model, data)
             base_only = _mujoco_robot_mask(sim, segmenter).sum()
             data.qpos[:] = saved
@@ -131,7 +132,7 @@ def test_bad_joint_states_are_refused_with_a_clear_error(sim, silhouette):
         bad = dict(zip(joint_state.names, joint_state.position))
         bad["right_e1"] = float("nan")
         silhouette.mask(bad)
-    with pytest.raises(JointStateError, match="lacks 1 of Baxter's 19 joints: \\['head_pan'\\]"):
+    with pytest.raises(JointStateError, match="lacks 1 of baxter's 19 joints: \\['head_pan'\\]"):
         silhouette.mask({n: p for n, p in zip(joint_state.names, joint_state.position) if n != "head_pan"})
     with pytest.raises(JointStateError, match="NaN"):
         silhouette.mask(np.full(19, np.inf))
@@ -148,3 +149,34 @@ def test_the_same_model_re_posed_for_a_moved_camera_draws_what_a_new_one_would(s
     np.testing.assert_array_equal(again.mask(joint_state), fresh.mask(joint_state))
     assert (again.mask(joint_state) != silhouette.mask(joint_state)).any()  # it did move
     assert silhouette.pose is cal.pose and again.pose is moved  # the original is left as it was
+
+
+def test_a_robot_placed_by_its_base_is_masked_where_mujoco_renders_it(tmp_path):
+    """Baxter moved 10 cm forward and turned 3 degrees (a test-only robot.toml): its silhouette,
+    posed by pinocchio at the placement, is MuJoCo's segmentation of the moved robot."""
+    from lfp_baxter.drivers.mujoco_sim.hardware import MujocoHardware
+    from lfp_baxter.robots.workspace import load_workspace
+    from tests.support.moved_robot import moved_baxter
+
+    moved = moved_baxter(tmp_path, (0.1, 0.0, 0.0), 3.0)
+    workspace = load_workspace(moved.workspace_file)
+    hardware = MujocoHardware(workspace, robot=moved)
+    hardware.open()
+    renderer = mujoco.Renderer(hardware.scene.model, workspace.camera.height, workspace.camera.width)
+    renderer.enable_segmentation_rendering()
+    try:
+        info, pose = workspace_camera(workspace.camera)
+        placed = RobotSilhouette(info, pose, workspace.table_top_corners(), robot=moved)
+        at_home = RobotSilhouette(info, pose, workspace.table_top_corners())
+        rng = np.random.default_rng(3)
+        for _ in range(4):
+            hardware.set_arm(np.array(moved.ik_posture) + rng.uniform(-0.3, 0.3, 7))
+            truth = _mujoco_robot_mask(hardware, renderer)
+            state = hardware.joint_state()
+            mask, home = placed.mask(state), at_home.mask(state)
+            assert truth.sum() > 3000
+            assert (mask & truth).sum() / (mask | truth).sum() >= 0.999
+            assert (home & truth).sum() / (home | truth).sum() < 0.95  # it did move
+    finally:
+        renderer.close()
+        hardware.close()
