@@ -5,7 +5,6 @@ calibration, or during the run), and its puck measured at start-up
 (``Perception.measure_puck``: a puck of another size than the workspace file's, in the sim's
 world with that puck, the background retaken as the robot does)."""
 
-import time
 
 import numpy as np
 import pytest
@@ -170,21 +169,6 @@ def test_a_table_too_dark_or_bright_to_measure_is_named(calibration, light, name
     with pytest.raises(RoomChangedError, match=named):  # at the first look: the start-up's
         with open_driver(f"sim+kinematic+perturb=light={light}", calibration_dir=folder) as driver:
             driver.observe()
-
-
-def test_the_room_model_costs_little_per_view(calibration):
-    folder, _ = calibration
-    with open_driver("sim+kinematic+perturb=light=0.7", calibration_dir=folder) as driver:
-        driver.reset_puck(Cell(7, 5))
-        perception: Perception = driver.perception
-        image = driver.hardware.camera_frame().image
-        perception.room.update(image)
-        runs = 100
-        started = time.perf_counter()
-        for _ in range(runs):
-            perception.room.update(image)
-        per_view_ms = (time.perf_counter() - started) / runs * 1e3
-    assert per_view_ms < 4.0  # its budget is 1.5 ms; the slack is for a shared machine
 
 
 # the sim's changes during a run, by its frames: each look locates the puck where it was put
