@@ -306,7 +306,7 @@ class So101Hardware(Hardware):
 
     def _holding(self, jaw_radians: float) -> bool:
         closed, opened = self._robot.gripper_closed, self._robot.gripper_open
-        return (jaw_radians - closed) * np.sign(opened - closed) > HOLDING_MARGIN_RAD
+        return bool((jaw_radians - closed) * np.sign(opened - closed) > HOLDING_MARGIN_RAD)
 
     def _refuse_in_fault(self) -> None:
         if self._latched is not None:

@@ -35,6 +35,7 @@ __all__ = [
     "run_bridge_conformance",
     "serve_baxter_bridge",
     "serve_sim_bridge",
+    "serve_so101_bridge",
 ]
 
 
@@ -121,6 +122,20 @@ def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_to
     topics = BaxterTopics(camera=camera_topic) if camera_topic else BaxterTopics()
     # The stand-in's extras (the puck reset, the empty table) where the robot is the stand-in; none on a Baxter.
     hardware = with_camera(BaxterWithStandInExtras(BaxterRosConfig(topics=topics)), camera)
+    _serve(Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder,
+                  **_envelope_argument(envelope, no_envelope)), on_ready)
+
+
+def serve_so101_bridge(robot_id: str, port: int, config: Path | None, serial: str | None, calibration: Path | None,
+                       camera: str | None, stand_in: bool, recorder: RobotRecorder | None,
+                       on_ready: Callable[[], None], envelope: Path | None = None, no_envelope: bool = False) -> None:
+    """Serve an SO-101 over its servo bus ``serial`` (its ``calibration`` file, the camera spec
+    ``camera``) over Zenoh until stopped; ``stand_in``: the sim-backed stand-in started here
+    instead (its pty, calibration and camera unless given)."""
+    from lfp_baxter.drivers.so101.serve import so101_hardware
+    from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+
+    hardware = so101_hardware(serial, calibration, camera, stand_in=stand_in)
     _serve(Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder,
                   **_envelope_argument(envelope, no_envelope)), on_ready)
 
