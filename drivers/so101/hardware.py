@@ -54,8 +54,10 @@ log = logging.getLogger(__name__)
 
 #: Goals a second while a trajectory runs: the interface asks ``keep_going`` at least every 20 ms.
 DEFAULT_RATE_HZ = 50.0
-#: A jaw this far short of its closed goal once it stopped closed on something (0.05 rad: 3.6 mm of gap).
-HOLDING_MARGIN_RAD = 0.05
+#: A jaw stopped this far short of its closed goal closed on something. The SO-101's closed goal is
+#: 1 mm into each side of the puck (robots/so101/robot.toml): a jaw stalled on it stops about
+#: 0.025 rad short; 0.015 rad (10 ticks) leaves room for the servo's backlash. Not measured on an arm.
+HOLDING_MARGIN_RAD = 0.015
 _CAMERA_MAX_AGE_MS = 500.0  # the protocol's frame age limit, as drivers.cameras.camera_override's
 
 
