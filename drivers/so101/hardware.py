@@ -146,9 +146,12 @@ class So101Hardware(Hardware):
         return time.monotonic()
 
     def joint_state(self) -> JointState:
+        """Stamped halfway through its sync read: each servo answers with its position somewhere
+        between the request and the last answer (a loaded host's late return does not shift it)."""
         with self._lock:
+            asked = self.clock()
             states = self._bus_states()
-            stamp = self.clock()
+            stamp = (asked + self.clock()) / 2.0
         position = [self._joints[n].to_radians(states[self._joints[n].servo_id].position) for n in self.joint_names]
         velocity = [self._joints[n].direction * ticks_to_radians(states[self._joints[n].servo_id].speed)
                     for n in self.joint_names]
