@@ -12,7 +12,7 @@ Hardware                    SO-101 (six STS3215 servos, ``ServoBus`` over the ve
                             stopped short of its closed goal (closed on something)
 ``pick_place(motion)``      one stream of the whole motion, the jaw's goal changed in the same sync
                             write at the grasp and the release times
-``stop()``                  every servo's goal set to its present position
+``stop()``                  every arm servo's goal set to its present position
 ``fault()``                 a servo that does not answer (transient: clears at the next good read);
                             an error a servo reports (overload, overheat...) or a servo that did not
                             follow (operator: latched until ``recover()``)
@@ -231,7 +231,7 @@ class So101Hardware(Hardware):
         return bool(command.closed and last is not None and self._holding(last))
 
     def stop(self) -> None:
-        """Every servo's goal at its present position (a running motion ends at its next tick)."""
+        """Every arm servo's goal at its present position (a running motion ends at its next tick)."""
         self._stop_requested.set()
         with self._lock:
             try:
@@ -295,7 +295,12 @@ class So101Hardware(Hardware):
         self._bus.write_goals(self.calibration.to_ticks(goals))
 
     def _hold(self) -> None:
-        self._write(self._read())
+        """The arm's goals at its present position; the jaw's left as they were (a jaw stalled on
+        the puck keeps squeezing it)."""
+        self._write(self._arm_only(self._read()))
+
+    def _arm_only(self, positions) -> dict[str, float]:
+        return {name: positions[name] for name in self.arm_joint_names}
 
     def _hold_quietly(self) -> None:
         """Hold where the servos are; if they cannot be read, where they were last read."""
@@ -305,7 +310,7 @@ class So101Hardware(Hardware):
             except DriverError:
                 if self._last_read is not None:
                     try:
-                        self._write(self._last_read)
+                        self._write(self._arm_only(self._last_read))
                     except DriverError as error:
                         log.warning("SO-101: could not hold the arm: %s", error)
 

@@ -47,7 +47,7 @@ class SimServoPlant:
         if sim.scene is None:
             raise ValueError("open the simulation before its plant")
         self.sim, self.clock, self.max_catch_up_s = sim, clock, float(max_catch_up_s)
-        model, scene = sim.scene.model, sim.scene
+        model = sim.scene.model
         self.names = {servo_id: name for name, servo_id in SO101_SERVO_IDS.items()}
         self.mounting = {int(i): (int(z), int(d)) for i, (z, d) in mounting.items()}
         joints = {i: model.joint(self.names[i]) for i in self.names}
@@ -63,7 +63,6 @@ class SimServoPlant:
         self._wall_origin, self._sim_origin = clock(), float(sim.data.time)
         self.lagged_s = 0.0
         self._dt = float(model.opt.timestep)
-        del scene
 
     @staticmethod
     def _actuator_of(model, joint_id: int) -> int:

@@ -208,3 +208,13 @@ def test_a_calibration_without_every_joint_is_refused():
     partial = ArmCalibration(_calibration().joints[:5])
     with pytest.raises(ValueError, match="gripper"):
         So101Hardware("/dev/null", partial)
+
+
+def test_stop_holds_the_arm_and_leaves_the_jaws_goal(hardware, stand_in):
+    hardware.gripper(GripperCommand(0.0))
+    jaw_goal = stand_in.model.memories[6].get("Goal_Position")
+    stand_in.model.memories[6].set("Goal_Position", jaw_goal - 40)  # as if squeezing: set on the servo's side
+    hardware.stop()
+    assert stand_in.model.memories[6].get("Goal_Position") == jaw_goal - 40
+    arm = [stand_in.model.memories[i].get("Goal_Position") for i in range(1, 6)]
+    assert arm == [stand_in.model.memories[i].get("Present_Position") for i in range(1, 6)]
