@@ -63,10 +63,16 @@ def run_on(hardware: Hardware, execution: Execution, keep_going: KeepGoing) -> b
         report = hardware.pick_place(PickPlaceMotion.from_segments(execution.segments), keep_going)
     except DriverError as failure:  # the result names the segment it failed in, where the hardware says
         if getattr(failure, "segment", None) is not None:
-            execution.segment, execution.closed_on_object = failure.segment, failure.closed_on_object
+            execution.segment, execution.closed_on_object = int(failure.segment), _plain(failure.closed_on_object)
         raise
-    execution.segment, execution.closed_on_object = report.segment, report.closed_on_object
+    execution.segment, execution.closed_on_object = int(report.segment), _plain(report.closed_on_object)
     return report.completed
+
+
+def _plain(said: object) -> bool | None:
+    # A hardware may answer with numpy's bool; the wire takes Python's, and a result that cannot
+    # be encoded would cost the client its answer.
+    return None if said is None else bool(said)
 
 
 def result_message(execution: Execution, outcome: str, error: str | None, final: np.ndarray | None,
