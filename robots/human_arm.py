@@ -12,6 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 
 SEGMENTS = ("upper_arm", "forearm", "hand")
+# The hand's pose at the reference 4 cm cell (times ``scale``, the table's ``Workspace.scale``):
+# the fingertips this far above the puck's top, the wrist this much higher than the fingertips.
+FINGERTIPS_ABOVE_PUCK_M = 0.012
+WRIST_RISE_M = 0.025
 
 
 @dataclass(frozen=True)
@@ -50,9 +54,10 @@ def quat_z_to(direction) -> np.ndarray:
 
 def human_arm_pose(
     shoulder, puck_centre, puck_radius: float, puck_height: float,
-    upper_arm: float, forearm: float, hand: float,
+    upper_arm: float, forearm: float, hand: float, scale: float = 1.0,
 ) -> tuple[SegmentPose, SegmentPose, SegmentPose]:
-    """Segment poses for a hand holding the puck whose centre is ``puck_centre``.
+    """Segment poses for a hand holding the puck whose centre is ``puck_centre``; ``scale``: the
+    table's against the reference table (``Workspace.scale``).
 
     Raises ValueError when the puck is out of the arm's reach.
     """
@@ -62,10 +67,11 @@ def human_arm_pose(
     towards_human /= np.linalg.norm(towards_human)
     # Fingertips on the puck's rim nearest the human (the hand hides little of the puck), the
     # wrist further back and a little higher.
-    tip = np.array([*(puck[:2] + 0.85 * puck_radius * towards_human), puck[2] + puck_height / 2 + 0.012])
-    # The hand segment is exactly ``hand`` long: rise 2.5 cm (at most the hand's length), the rest
-    # of it horizontal.
-    rise = min(0.025, hand)
+    tip = np.array([*(puck[:2] + 0.85 * puck_radius * towards_human),
+                    puck[2] + puck_height / 2 + FINGERTIPS_ABOVE_PUCK_M * scale])
+    # The hand segment is exactly ``hand`` long: it rises WRIST_RISE_M (at most the hand's length),
+    # the rest of it horizontal.
+    rise = min(WRIST_RISE_M * scale, hand)
     wrist = tip + np.array([*(np.sqrt(hand**2 - rise**2) * towards_human), rise])
     reach = wrist - shoulder
     distance = float(np.linalg.norm(reach))

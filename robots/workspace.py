@@ -14,6 +14,10 @@ import numpy as np
 from lfp_baxter.core.grid import GRID, Cell, Grid
 
 DEFAULT_WORKSPACE_FILE = Path(__file__).resolve().parent / "workspace.toml"
+# The cell every length written in code (grasp heights, tolerances, the hand's pose, the
+# perturbations' sizes) was chosen for: Baxter's table's. On another table they scale by
+# ``Workspace.scale`` (the one rule: robots/workspace.toml's header, docs/architecture.md).
+REFERENCE_CELL_SIZE_M = 0.04
 
 
 def _vec(values, n: int, name: str) -> np.ndarray:
@@ -97,6 +101,13 @@ class Workspace:
     column_axis = np.array([0.0, -1.0])  # grid +x
     row_axis = np.array([1.0, 0.0])  # grid +y
     line_thickness = 0.0004  # the grid lines are painted strips this thick on the table top
+
+    @property
+    def scale(self) -> float:
+        """This table's size against the reference table's (``cell_size / REFERENCE_CELL_SIZE_M``):
+        the factor on every length written in code for a 4 cm cell (1.0 on Baxter's table, so its
+        values are unchanged bit for bit)."""
+        return self.cell_size / REFERENCE_CELL_SIZE_M
 
     def grid_line_intersections(self) -> np.ndarray:
         """Base-frame centres of the painted line crossings, ``[j, i]`` = column line i x row line j

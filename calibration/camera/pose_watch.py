@@ -37,7 +37,9 @@ __all__ = ["LOST_AFTER_VIEWS", "MAX_MOVE_M", "MAX_TURN_DEG", "RESIDUAL_LIMIT_PX"
 RESIDUAL_LIMIT_PX = 1.0  # above the unmoved camera's residual (arm moving, noise), below a 1 mm move's
 MIN_FOUND_SHARE = 0.5  # of the unhidden samples, those where paint is found: fewer, the lines moved away
 MAX_PAINT_BEYOND_SHARE = 0.15  # of the samples one cell past the grid's outer lines (one side: a quarter of them)
-MAX_MOVE_M = 0.015  # past this since calibration the table's view has changed too much to follow
+# Past this since calibration the table's view has changed too much to follow (at the reference
+# 4 cm cell: times the table's Workspace.scale).
+MAX_MOVE_M = 0.015
 MAX_TURN_DEG = 3.0
 LOST_AFTER_VIEWS = 3  # views in a row with the grid moved and not found: not a passing hand
 IGNORE_GROWTH_PX = 8  # the masks the caller gives are drawn for the pose before: the move's room
@@ -110,9 +112,10 @@ class CameraPoseWatch:
         if after.residual_px is None or after.residual_px > RESIDUAL_LIMIT_PX:
             return self._unfound(residual, "the grid found does not lie on its lines")
         moved_m, turned_deg = pose_change(self.calibration.pose, estimate)
-        if moved_m > MAX_MOVE_M or turned_deg > MAX_TURN_DEG:
+        max_move_m = MAX_MOVE_M * self.workspace.scale
+        if moved_m > max_move_m or turned_deg > MAX_TURN_DEG:
             return self._lose(f"the camera moved {moved_m * 100:.1f} cm and {turned_deg:.1f} degrees since "
-                              f"calibration (at most {MAX_MOVE_M * 100:.1f} cm and {MAX_TURN_DEG:.1f} degrees "
+                              f"calibration (at most {max_move_m * 100:.1f} cm and {MAX_TURN_DEG:.1f} degrees "
                               "can be followed): recalibrate")
         step_m, step_deg = pose_change(self.pose, estimate)
         correction = {"kind": "camera-pose", "residual_before_px": residual.residual_px,

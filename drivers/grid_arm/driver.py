@@ -63,7 +63,7 @@ class GridArmConfig:
     # puck directly (a simulation only; fast, for experiments).
     motion: str = "arm"
     start_cell: Cell = field(default_factory=lambda: Cell(0, 0))  # where the puck is at connect
-    placement_tolerance_m: float = 0.005  # the puck must be seen this close to the target's centre
+    placement_tolerance_m: float = 0.005  # seen this close to the target: at a 4 cm cell, x Workspace.scale
     calibration_dir: Path | None = None  # None: calibrate from the hardware's empty scene at connect
     # Asked to do what the hardware cannot (clear the table for the empty scene): called with
     # what to do, returns when it is done. None: such a request is an error.
@@ -249,7 +249,7 @@ class GridArmDriver(RobotDriver):
     def _perform(self, action: Action) -> ActionOutcome:
         self._require_calibrated()
         t0 = self.hardware.clock()
-        outcome = perform_grid_action(action, self.grid, self.workspace, self.config.placement_tolerance_m,
+        outcome = perform_grid_action(action, self.grid, self.workspace, self.config.placement_tolerance_m * self.workspace.scale,
                                       look=self.locate_puck, move=self._move_puck,
                                       clear_view=self._clear_view if self.config.motion == "arm" else None)
         self._puck_cell = outcome.cell
@@ -304,7 +304,7 @@ class GridArmDriver(RobotDriver):
             self.hardware.reset_puck(cell, self._rest_pose(cell))
         else:  # a real robot: the arm carries the puck there from where it is seen
             self._require_calibrated()
-            carry_puck(cell, self.workspace, self.config.placement_tolerance_m, self.locate_puck,
+            carry_puck(cell, self.workspace, self.config.placement_tolerance_m * self.workspace.scale, self.locate_puck,
                        self._move_puck, self._clear_view)
         self._puck_cell = cell
 

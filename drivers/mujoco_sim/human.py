@@ -85,7 +85,7 @@ def hold_puck_at(hardware, workspace, puck_position) -> None:
     frame): the arm posed from its shoulder; the puck itself is placed by the caller."""
     d, s, h = hardware.data, hardware.scene, workspace.human
     poses = human_arm_pose(h["shoulder_m"], np.asarray(puck_position, dtype=float), workspace.puck_diameter / 2,
-                           workspace.puck_height, h["upper_arm_m"], h["forearm_m"], h["hand_m"])
+                           workspace.puck_height, h["upper_arm_m"], h["forearm_m"], h["hand_m"], workspace.scale)
     with hardware.lock:
         for pose in poses:
             mocap = s.human_mocap[pose.name]

@@ -29,7 +29,7 @@ suite's 14 scenes) or ``KIND=VALUE`` (``KINDS``; a triple is written ``A:B:C``):
 ``noise=SIGMA``             Gaussian noise on every frame, SIGMA grey levels of 255
 ``blur=SIGMA_PX``           Gaussian blur on every frame
 ``jpeg=Q``                  every frame JPEG-compressed at quality Q (1-100) and decoded
-``camera-shift=METRES``     the camera moved that far along ``CAMERA_SHIFT_M``'s direction (recalibrate)
+``camera-shift=METRES``     the camera moved METRES x Workspace.scale along ``CAMERA_SHIFT_M``'s direction (recalibrate)
 ``camera-tilt=DEGREES``     the camera turned about ``CAMERA_TILT_AXIS`` (recalibrate)
 --------------------------  ----------------------------------------------------------------
 *during the run*            (``changes_over_time``: ``N``, ``K``, ``P`` are frames; ``Ns``: seconds)
@@ -103,6 +103,7 @@ __all__ = ["CAMERA_SHIFT_M", "CAMERA_TILT_AXIS", "CAMERA_TILT_DEG", "DISTRACTOR_
 # The distractor: a blue block on pushpull's middle row, which pushpull never uses; movetopos
 # leaves out the 8 starts whose path runs along that row through it (see docs/results/robustness.md).
 DISTRACTOR_CELL = Cell(7, 4)
+# Lengths in metres are for the reference 4 cm cell, used times the table's Workspace.scale.
 DISTRACTOR_SIZE_M = 0.03
 DISTRACTOR_RGBA = (0.15, 0.30, 0.75, 1.0)
 # camera-moved: 2.9 cm and 3.0 degrees, about a tilted axis (neither along the image's axes).
@@ -151,10 +152,11 @@ def _tilted(camera: CameraConfig, degrees: float) -> CameraConfig:
     return edits.turned_camera(camera, CAMERA_TILT_AXIS, degrees)
 
 
-def moved_camera(camera: CameraConfig) -> CameraConfig:
-    """The camera shifted by ``CAMERA_SHIFT_M`` and turned by ``CAMERA_TILT_DEG``."""
+def moved_camera(camera: CameraConfig, scale: float = 1.0) -> CameraConfig:
+    """The camera shifted by ``CAMERA_SHIFT_M`` (times ``scale``, the table's ``Workspace.scale``)
+    and turned by ``CAMERA_TILT_DEG``."""
     turned = _tilted(camera, CAMERA_TILT_DEG)
-    return dataclasses.replace(turned, position=camera.position + CAMERA_SHIFT_M)
+    return dataclasses.replace(turned, position=camera.position + CAMERA_SHIFT_M * scale)
 
 
 PERTURBATIONS: dict[str, Perturbation] = {p.name: p for p in (
@@ -185,7 +187,7 @@ PERTURBATIONS: dict[str, Perturbation] = {p.name: p for p in (
                  spec=edits.sleeve(SLEEVE_RGBA), demonstrations=True),
     Perturbation("camera-moved", f"the camera moved {np.linalg.norm(CAMERA_SHIFT_M) * 100:.1f} cm and turned "
                  f"{CAMERA_TILT_DEG:g} degrees, then recalibrated from its image (lfp calibrate)",
-                 world=workspace_with(camera=lambda ws: moved_camera(ws.camera)), recalibrate=True),
+                 world=workspace_with(camera=lambda ws: moved_camera(ws.camera, ws.scale)), recalibrate=True),
 )}
 
 

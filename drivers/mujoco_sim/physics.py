@@ -17,6 +17,11 @@ from lfp_baxter.robots.scene import Scene
 __all__ = ["close_fingers", "grasp_point", "grasp", "hold_still", "put_puck", "release",
            "servo_commands", "settle", "step_for"]
 
+# The fingers hold the puck when its centre lies this close to the TCP (across, along the
+# approach), at the reference 4 cm cell; times the table's ``Workspace.scale``.
+GRASP_REACH_XY_M = 0.012
+GRASP_REACH_Z_M = 0.02
+
 
 
 def grasp_point(scene: Scene, data: mujoco.MjData) -> np.ndarray:
@@ -72,7 +77,8 @@ def grasp(scene: Scene, data: mujoco.MjData) -> bool:
     m, d, s = scene.model, data, scene
     close_fingers(scene, data)
     between = d.xpos[s.puck_body] - grasp_point(scene, data)
-    if np.linalg.norm(between[:2]) > 0.012 or abs(between[2]) > 0.02:
+    scale = s.workspace.scale  # the distances below are for the reference 4 cm cell
+    if np.linalg.norm(between[:2]) > GRASP_REACH_XY_M * scale or abs(between[2]) > GRASP_REACH_Z_M * scale:
         return False
     offset = d.xpos[s.puck_body] - d.xpos[s.gripper_body]
     gripper_rotation = d.xmat[s.gripper_body].reshape(3, 3)

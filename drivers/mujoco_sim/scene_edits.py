@@ -26,6 +26,8 @@ WorldEdit = Callable[[Workspace], Workspace]
 SpecEdit = Callable[[mujoco.MjSpec, Workspace], None]
 FrameEffect = Callable[[np.ndarray, np.random.Generator], np.ndarray]
 
+# The metre lengths below are for the reference 4 cm cell: each is used times the table's
+# ``Workspace.scale``, so an edit looks the same on every table.
 LIGHT_DISTANCE_M = 1.96  # a moved light or a lamp: this far from the grid's centre (light-side's distance)
 FLECK_SHADE = 0.6  # a speckled table's flecks: the table's colour times this
 # object-drop's object: a red block (not the puck's dark disc), on the table beside the grid's
@@ -56,16 +58,17 @@ def _aimed(position, target) -> list[float]:
 def light_from_side(spec: mujoco.MjSpec, ws: Workspace) -> None:
     """The room's main light moved from overhead to the robot's left, 40 degrees above the table."""
     target = [*ws.grid_centre_xy, ws.table_top_z]
-    position = [ws.grid_centre_xy[0], ws.grid_centre_xy[1] + 1.5, ws.table_top_z + 1.26]
+    position = [ws.grid_centre_xy[0], ws.grid_centre_xy[1] + 1.5 * ws.scale, ws.table_top_z + 1.26 * ws.scale]
     for light in spec.lights:
         light.pos = position
         light.dir = _aimed(position, target)
 
 
 def second_light(spec: mujoco.MjSpec, ws: Workspace) -> None:
-    """A lamp at the far right corner of the table, 1.2 m up, aimed at the grid."""
+    """A lamp at the far right corner of the table, 1.2 m up (on the reference table), aimed at the grid."""
     target = [*ws.grid_centre_xy, ws.table_top_z]
-    position = [ws.grid_centre_xy[0] + 0.7, ws.grid_centre_xy[1] - 0.8, ws.table_top_z + 1.2]
+    position = [ws.grid_centre_xy[0] + 0.7 * ws.scale, ws.grid_centre_xy[1] - 0.8 * ws.scale,
+                ws.table_top_z + 1.2 * ws.scale]
     spec.worldbody.add_light(name="second", pos=position, dir=_aimed(position, target),
                              diffuse=[0.3, 0.3, 0.3], specular=[0, 0, 0], castshadow=False, cutoff=60)
 
@@ -73,7 +76,7 @@ def second_light(spec: mujoco.MjSpec, ws: Workspace) -> None:
 def _light_position(ws: Workspace, azimuth_deg: float, elevation_deg: float) -> tuple[list, list]:
     az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
     target = np.array([*ws.grid_centre_xy, ws.table_top_z])
-    position = target + LIGHT_DISTANCE_M * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    position = target + LIGHT_DISTANCE_M * ws.scale * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     return list(position), _aimed(position, target)
 
 
@@ -113,11 +116,11 @@ def speckle(density: float, shade: float = FLECK_SHADE) -> SpecEdit:
 
 
 def block(name: str, cell: Cell, size_m: float, rgba) -> SpecEdit:
-    """A cube of side ``size_m`` standing on ``cell``. Visual only (no contact): what is tested
+    """A cube of side ``size_m`` (on the reference table) standing on ``cell``. Visual only (no contact): what is tested
     is seeing it, not the arm's clearance around it."""
     def edit(spec: mujoco.MjSpec, ws: Workspace) -> None:
         x, y = ws.cell_centre_xy(cell)
-        half = size_m / 2
+        half = size_m * ws.scale / 2
         spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, half, half],
                                 pos=[x, y, ws.table_top_z + half], rgba=list(rgba), contype=0, conaffinity=0, group=0)
     return edit
@@ -125,14 +128,14 @@ def block(name: str, cell: Cell, size_m: float, rgba) -> SpecEdit:
 
 def dropped_object_xy(ws: Workspace) -> np.ndarray:
     """Where object-drop puts its block: beside the grid's column 0, level with the grid's centre."""
-    beside = ws.grid.columns * ws.cell_size / 2.0 + DROPPED_OBJECT_GAP_M
+    beside = ws.grid.columns * ws.cell_size / 2.0 + DROPPED_OBJECT_GAP_M * ws.scale
     return ws.grid_centre_xy - beside * ws.column_axis
 
 
 def dropped_object(spec: mujoco.MjSpec, ws: Workspace) -> None:
     """object-drop's block, in place but hidden (MuJoCo draws no alpha-0 geom: no cost) until
     ``changing_world`` shows it. Visual only (no contact), as the distractor."""
-    half = DROPPED_OBJECT_HALF_M
+    half = [h * ws.scale for h in DROPPED_OBJECT_HALF_M]
     spec.worldbody.add_geom(name=DROPPED_OBJECT, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half),
                             pos=[*dropped_object_xy(ws), ws.table_top_z + half[2]],
                             rgba=[*DROPPED_OBJECT_RGBA[:3], 0.0], contype=0, conaffinity=0, group=GROUP_WORLD)
@@ -169,10 +172,10 @@ def turned_camera(camera: CameraConfig, axis: np.ndarray, degrees: float) -> Cam
 
 
 def shifted_camera(direction: np.ndarray, metres: float) -> WorldEdit:
-    """The camera moved ``metres`` along ``direction``."""
+    """The camera moved ``metres`` (on the reference table) along ``direction``."""
     unit = direction / np.linalg.norm(direction)
     return lambda ws: dataclasses.replace(
-        ws, camera=dataclasses.replace(ws.camera, position=ws.camera.position + metres * unit))
+        ws, camera=dataclasses.replace(ws.camera, position=ws.camera.position + metres * ws.scale * unit))
 
 
 # -- frames ------------------------------------------------------------------------------------

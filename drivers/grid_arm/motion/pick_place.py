@@ -33,7 +33,8 @@ from lfp_baxter.core.grid import Cell
 
 @dataclass(frozen=True)
 class GraspGeometry:
-    """Heights (above the table top) and offsets of the gripper frame's waypoints, metres."""
+    """Heights (above the table top) and offsets of the gripper frame's waypoints, metres. The
+    defaults are for the reference table's 4 cm cell: ``for_workspace`` scales them to a table."""
 
     grasp_height: float = 0.010  # gripper frame (finger tips) at the grasp
     place_height: float = 0.011  # a millimetre higher: the puck drops onto the table, never into it
@@ -47,6 +48,18 @@ class GraspGeometry:
         (0.0, -0.08, 0.14), (-0.08, 0.08, 0.14), (-0.08, -0.16, 0.06), (-0.08, -0.16, 0.14),
         (-0.16, 0.0, 0.14), (-0.16, -0.16, 0.14),
     )
+
+    def scaled(self, factor: float) -> GraspGeometry:
+        """Every length times ``factor`` (the dwell time unchanged)."""
+        return GraspGeometry(
+            grasp_height=self.grasp_height * factor, place_height=self.place_height * factor,
+            hover_height=self.hover_height * factor, dwell_s=self.dwell_s,
+            retract_candidates=tuple(tuple(v * factor for v in c) for c in self.retract_candidates))
+
+    @classmethod
+    def for_workspace(cls, workspace) -> GraspGeometry:
+        """The defaults scaled to ``workspace``'s table (``Workspace.scale``; 1.0 on Baxter's)."""
+        return cls().scaled(workspace.scale)
 
 
 @dataclass(frozen=True)
@@ -85,7 +98,7 @@ class PickPlacePlanner:
         self.clear_posture = None if clear_posture is None else np.asarray(clear_posture, dtype=float)
         self.limits = limits
         self.workspace = workspace
-        self.geometry = geometry or GraspGeometry()
+        self.geometry = geometry or GraspGeometry.for_workspace(workspace)
         self.puck_visible = puck_visible
         self.sample_dt = sample_dt
         self._retracts: dict[Cell, np.ndarray] = {}
