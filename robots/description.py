@@ -19,13 +19,14 @@ import numpy as np
 
 from lfp_baxter.robots.workspace import Workspace, load_workspace, read_toml
 
-__all__ = ["CATALOGUE_DIR", "DEFAULT_ROBOT", "Base", "RobotDescription", "load_robot", "load_robot_file",
+__all__ = ["CATALOGUE_DIR", "DEFAULT_ROBOT", "IK_ORIENTATIONS", "Base", "RobotDescription", "load_robot", "load_robot_file",
            "read_arm_limits", "robot_names"]
 
 CATALOGUE_DIR = Path(__file__).resolve().parent
 DEFAULT_ROBOT = "baxter"
 ROBOT_FILE = "robot.toml"
 ARM_LIMITS_FILE = "arm_limits.toml"
+IK_ORIENTATIONS = ("full", "down-axis")  # [ik] orientation's values, the default first
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,9 @@ class RobotDescription:
     gripper_kp: float
     arm_limits: tuple[tuple[str, float, float, float], ...]  # (joint, lower, upper, velocity), arm order
     collision_model_file: Path | None  # the bridge's safety envelope's capsules; None: none
+    # [ik] orientation: "full" (the frame's whole rotation is grasp_rotation) or "down-axis" (only
+    # its z, the approach axis, is grasp_rotation's third column; the turn about it is free)
+    ik_orientation: str = IK_ORIENTATIONS[0]
 
     @property
     def held_joints(self) -> dict[str, float]:
@@ -171,6 +175,7 @@ def load_robot_file(path: str | Path, catalogue: Path = CATALOGUE_DIR) -> RobotD
         gripper_kp=raw.number(gripper, "gripper.kp", positive=True),
         arm_limits=tuple((j, *limits) for j, limits in read_arm_limits(folder / ARM_LIMITS_FILE, joints).items()),
         collision_model_file=None if collision is None else folder / raw.text(raw.data, "collision_model"),
+        ik_orientation=raw.choice(ik, "ik.orientation", IK_ORIENTATIONS, default=IK_ORIENTATIONS[0]),
     )
     if description.name != folder.name:
         raw.fail("name", f"must be the folder's name {folder.name!r}, got {description.name!r}")
@@ -261,6 +266,12 @@ class _Fields:
             shape = "3 rows of 3 numbers" if nested else f"{n} finite numbers{' > 0' if positive else ''}"
             self.fail(field, f"must be {shape}, got {value!r}")
         return [float(v) for v in flat]
+
+    def choice(self, table: dict, field: str, choices: tuple[str, ...], default: str) -> str:
+        value = self._get(table, field, default=default)
+        if value not in choices:
+            self.fail(field, f"must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
+        return value
 
     def names(self, table: dict, field: str) -> tuple[str, ...]:
         value = self._get(table, field)

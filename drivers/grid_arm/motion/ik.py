@@ -6,6 +6,12 @@ mink up on Baxter's arm shapes this: IK starts from a bent posture (from q = 0 i
 limits), a light posture task keeps solutions near the untucked pose (costs >= 1e-2 bias the
 result by millimetres), limits are passed by keyword, and a warm start that fails falls back to
 a cold start from the posture.
+
+``orientation`` ``"down-axis"`` (a 5-joint arm's top grasp): only the frame's z axis, the approach,
+is held to the grasp rotation's; the turn about it is left free (mink's orientation cost
+``[1, 1, 0]`` in the frame's own axes) to the posture task. The TCP then turns with that free
+yaw, so each iteration aims the frame at the TCP target through the frame's current yaw, and the
+tolerance is the angle between the frame's z and the grasp rotation's third column.
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ import mujoco
 import numpy as np
 
 from lfp_baxter.core.errors import MotionError
-from lfp_baxter.robots.description import RobotDescription
+from lfp_baxter.robots.description import IK_ORIENTATIONS, RobotDescription
 
 
 @dataclass(frozen=True)
@@ -35,11 +41,16 @@ class ArmIK:
 
     ``model`` must contain only the arm's joints (see ``lfp_baxter.robots.robot_model.load_arm_model``);
     ``grasp_rotation``: the frame's rotation when none is asked for; ``tcp_offset``: the point
-    placed, in the frame (zero: the frame's origin).
+    placed, in the frame (zero: the frame's origin); ``orientation``: one of ``IK_ORIENTATIONS``
+    (the module's docstring).
     """
 
     def __init__(self, model: mujoco.MjModel, posture: np.ndarray, frame: str,
-                 settings: IKSettings | None = None, grasp_rotation=np.eye(3), tcp_offset=(0.0, 0.0, 0.0)) -> None:
+                 settings: IKSettings | None = None, grasp_rotation=np.eye(3), tcp_offset=(0.0, 0.0, 0.0),
+                 orientation: str = IK_ORIENTATIONS[0]) -> None:
+        if orientation not in IK_ORIENTATIONS:
+            raise ValueError(f"IK orientation must be one of {IK_ORIENTATIONS}, got {orientation!r}")
+        self.orientation = orientation
         self.model = model
         self.grasp_rotation = np.asarray(grasp_rotation, dtype=float)
         self.tcp_offset = np.asarray(tcp_offset, dtype=float)
@@ -53,8 +64,8 @@ class ArmIK:
         self.lower = model.jnt_range[:, 0] + self.settings.limit_margin_rad
         self.upper = model.jnt_range[:, 1] - self.settings.limit_margin_rad
         self._configuration = mink.Configuration(model)
-        self._frame_task = mink.FrameTask(frame_name=frame, frame_type="body",
-                                          position_cost=1.0, orientation_cost=1.0)
+        self._frame_task = mink.FrameTask(frame_name=frame, frame_type="body", position_cost=1.0,
+                                          orientation_cost=[1.0, 1.0, 0.0] if self._free_yaw else 1.0)
         self._posture_task = mink.PostureTask(model, cost=self.settings.posture_cost)
         self._posture_task.set_target(self.posture)
         self._limits = [mink.ConfigurationLimit(model, min_distance_from_limits=self.settings.limit_margin_rad)]
@@ -63,7 +74,12 @@ class ArmIK:
     def for_robot(cls, robot: RobotDescription, model: mujoco.MjModel) -> ArmIK:
         """The IK the robot's description sets: its frame, TCP, top-grasp rotation and posture."""
         return cls(model, np.array(robot.ik_posture), robot.ik_frame, IKSettings(posture_cost=robot.posture_cost),
-                   grasp_rotation=robot.grasp_rotation, tcp_offset=robot.tcp_offset_m)
+                   grasp_rotation=robot.grasp_rotation, tcp_offset=robot.tcp_offset_m,
+                   orientation=robot.ik_orientation)
+
+    @property
+    def _free_yaw(self) -> bool:
+        return self.orientation == "down-axis"
 
     def forward(self, q: np.ndarray) -> mink.SE3:
         self._configuration.update(np.asarray(q, dtype=float))
@@ -83,7 +99,9 @@ class ArmIK:
         seeds = [self.posture] if seed is None else [np.asarray(seed, dtype=float), self.posture]
         best = None
         for start in seeds:
-            q, position_error, angle_error = self._iterate(np.clip(start, self.lower, self.upper), target)
+            q0 = np.clip(start, self.lower, self.upper)
+            q, position_error, angle_error = (self._iterate_down_axis(q0, position, rotation[:, 2]) if self._free_yaw
+                                              else self._iterate(q0, target))
             if position_error <= self.settings.position_tolerance_m and angle_error <= self.settings.orientation_tolerance_rad:
                 return q
             if best is None or position_error < best[1]:
@@ -114,3 +132,41 @@ class ArmIK:
         configuration.update(q)
         error = self._frame_task.compute_error(configuration)
         return q, float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))
+
+    def _iterate_down_axis(self, q0: np.ndarray, position: np.ndarray,
+                           approach: np.ndarray) -> tuple[np.ndarray, float, float]:
+        configuration = self._configuration
+        configuration.update(q0)
+        tasks = [self._frame_task, self._posture_task]
+        s = self.settings
+        for _ in range(s.max_iterations):
+            position_error, angle_error = self._aim(position, approach)
+            if position_error <= s.position_tolerance_m * 0.2 and angle_error <= s.orientation_tolerance_rad * 0.2:
+                break
+            try:
+                velocity = mink.solve_ik(configuration, tasks, dt=1.0, solver="daqp",
+                                         damping=s.damping, limits=self._limits)
+            except mink.NoSolutionFound:
+                break
+            configuration.integrate_inplace(velocity, 1.0)
+        q = np.clip(configuration.q.copy(), self.lower, self.upper)
+        configuration.update(q)
+        return (q, *self._aim(position, approach))
+
+    def _aim(self, position: np.ndarray, approach: np.ndarray) -> tuple[float, float]:
+        """The frame task's target from the frame's pose now: its rotation turned the least way that
+        puts its z on ``approach`` (its yaw kept), placed so that the TCP lies at ``position``.
+        Returns the TCP's distance from ``position`` and the angle from the frame's z to ``approach``."""
+        frame = self._configuration.get_transform_frame_to_world(self.frame, "body")
+        rotation = frame.rotation().as_matrix()
+        z = rotation[:, 2]
+        axis = np.cross(z, approach)
+        angle = float(np.arctan2(np.linalg.norm(axis), z @ approach))
+        if np.linalg.norm(axis) < 1e-9:  # z on approach (nothing to turn) or opposite it (any axis across)
+            axis = rotation[:, 0]
+        turn = mink.SO3.exp(axis / np.linalg.norm(axis) * angle)
+        aimed = turn.as_matrix() @ rotation
+        self._frame_task.set_target(mink.SE3.from_rotation_and_translation(
+            mink.SO3.from_matrix(aimed), position - aimed @ self.tcp_offset))
+        tcp = frame.translation() + rotation @ self.tcp_offset
+        return float(np.linalg.norm(tcp - position)), angle
