@@ -93,6 +93,8 @@ def test_a_copy_elsewhere_reads_the_same_but_for_its_folder(tmp_path):
     ("head_pan = 500.0\n", "", "held_servo_kp must give a gain for exactly the joints of \\[held\\]"),
     ('joints = ["r_gripper_l_finger_joint"]', 'joints = ["right_w2"]', "\\[held\\] or gripper.joints must not name the arm's joints: \\['right_w2'\\]"),
     ("[gripper]", "[grip]", "\\[gripper\\] is missing"),
+    ('frame = "right_gripper"\n', 'frame = "right_gripper"\norientation = "sideways"\n',
+     "ik.orientation must be one of 'full', 'down-axis', got 'sideways'"),
     ('workspace = "/', 'workspace = "/nowhere', "workspace workspace file not found"),
 ])
 def test_bad_fields_are_refused_naming_the_file_and_the_field(tmp_path, old, new, message):
@@ -121,3 +123,11 @@ def test_the_description_reads_without_mujoco_pinocchio_or_the_urdf():
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "right_s0"
+
+
+def test_the_ik_orientation_is_full_unless_the_file_says_down_axis(tmp_path):
+    assert load_robot("baxter").ik_orientation == "full" and load_robot("panda").ik_orientation == "full"
+    assert load_robot("so101").ik_orientation == "down-axis"
+    down = load_robot_file(_write(tmp_path, {'frame = "right_gripper"\n':
+                                             'frame = "right_gripper"\norientation = "down-axis"\n'}), tmp_path)
+    assert down.ik_orientation == "down-axis"

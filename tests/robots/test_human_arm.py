@@ -82,3 +82,18 @@ def test_puck_too_close_to_the_shoulder_raises():
     puck = shoulder + [-(H["hand_m"] + 0.55 * PUCK_RADIUS), 0.0, -(WS.puck_height / 2 + 0.012 + 0.025)]
     with pytest.raises(ValueError, match="reach"):
         pose_for(puck)
+
+
+def test_the_hands_pose_scales_with_the_table():
+    """On a table of half the size (every length halved, ``scale`` 0.5) the pose is the reference
+    pose halved about the origin: the camera sees the same hand over the same cells."""
+    puck = WS.puck_rest_position(Cell(7, 4))
+    full = pose_for(puck)
+    half = human_arm_pose(np.asarray(H["shoulder_m"]) / 2, puck / 2, PUCK_RADIUS / 2, WS.puck_height / 2,
+                          H["upper_arm_m"] / 2, H["forearm_m"] / 2, H["hand_m"] / 2, scale=0.5)
+    for a, b in zip(full, half):
+        np.testing.assert_allclose(b.start, a.start / 2, atol=1e-12)
+        np.testing.assert_allclose(b.end, a.end / 2, atol=1e-12)
+    unscaled = human_arm_pose(np.asarray(H["shoulder_m"]) / 2, puck / 2, PUCK_RADIUS / 2, WS.puck_height / 2,
+                              H["upper_arm_m"] / 2, H["forearm_m"] / 2, H["hand_m"] / 2)
+    assert abs(unscaled[2].end[2] - half[2].end[2]) > 0.005  # without it the fingertips float high

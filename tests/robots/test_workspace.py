@@ -194,3 +194,15 @@ def test_optical_rotation_is_proper_and_looks_down(ws):
     # The camera sits above the table top, over the grid centre.
     assert ws.camera.position[2] > ws.table_top_z
     np.testing.assert_allclose(ws.camera.position[:2], CENTRE, atol=1e-12)
+
+
+def test_the_scale_is_the_cell_against_the_reference_cell(ws):
+    """Baxter's table is the reference: its scale is exactly 1, so every length written for a 4 cm
+    cell is used as it is; the SO-101's table (1.8 cm cells) scales them by 0.45."""
+    from lfp_baxter.robots.description import load_robot
+    from lfp_baxter.robots.workspace import REFERENCE_CELL_SIZE_M
+
+    assert ws.scale == 1.0 and REFERENCE_CELL_SIZE_M == ws.cell_size
+    so101 = load_robot("so101").workspace()
+    assert so101.scale == pytest.approx(0.45, abs=1e-12)
+    assert so101.scale * REFERENCE_CELL_SIZE_M == pytest.approx(so101.cell_size, abs=1e-15)

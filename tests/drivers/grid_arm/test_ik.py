@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lfp_baxter.core.errors import MotionError
-from lfp_baxter.drivers.grid_arm.motion.ik import ArmIK
+from lfp_baxter.drivers.grid_arm.motion.ik import ArmIK, IKSettings
 from lfp_baxter.drivers.grid_arm.motion.pick_place import GraspGeometry
 from lfp_baxter.core.grid import Cell
 from lfp_baxter.robots.description import load_robot
@@ -122,3 +122,64 @@ def test_a_tcp_offset_puts_that_point_at_the_target(baxter, arm_model):
     pose = offset.forward(offset.solve(point))
     np.testing.assert_allclose(pose.translation() + pose.rotation().as_matrix() @ [0, 0, 0.05], point, atol=POSITION_TOL)
     np.testing.assert_allclose(pose.translation(), point + [0, 0, 0.05], atol=2 * POSITION_TOL)
+
+
+@pytest.fixture(scope="module")
+def so101():
+    from lfp_baxter.robots.robot_model import load_arm_model
+
+    robot = load_robot("so101")
+    return robot, robot.workspace(), load_arm_model(robot)
+
+
+def approach_angle(ik, q) -> float:
+    """The angle between the IK frame's z (the approach) and the grasp rotation's."""
+    z = ik.forward(q).rotation().as_matrix()[:, 2]
+    return float(np.arccos(np.clip(z @ ik.grasp_rotation[:, 2], -1.0, 1.0)))
+
+
+def tcp(ik, q) -> np.ndarray:
+    pose = ik.forward(q)
+    return pose.translation() + pose.rotation().as_matrix() @ ik.tcp_offset
+
+
+def test_a_five_joint_arm_reaches_every_cell_top_down_with_the_yaw_free(so101):
+    """The SO-101 (``[ik] orientation = "down-axis"``): grasp, place and hover over all 135 cells of
+    its table (heights scaled to it), each seeded from the hover as the planner does, the TCP within
+    0.5 mm, the approach within 0.5 degrees of straight down, inside the joint limits."""
+    robot, ws, model = so101
+    ik = ArmIK.for_robot(robot, model)
+    assert ik.orientation == "down-axis"
+    geometry = GraspGeometry.for_workspace(ws)
+    yaws = []
+    for cell in ws.grid.cells():
+        hover_point = target(ws, cell, geometry.hover_height)
+        hover = ik.solve(hover_point)
+        for point, q in [(hover_point, hover)] + [
+                (p, ik.solve(p, seed=hover)) for p in (target(ws, cell, h) for h in (geometry.grasp_height,
+                                                                                   geometry.place_height))]:
+            assert np.all(q >= model.jnt_range[:, 0]) and np.all(q <= model.jnt_range[:, 1])
+            assert np.linalg.norm(tcp(ik, q) - point) < POSITION_TOL, (cell, point)
+            assert approach_angle(ik, q) < ANGLE_TOL, cell
+        yaws.append(rotation_angle(ik.forward(hover).rotation().as_matrix(), ik.grasp_rotation))
+    assert max(yaws) > np.radians(20)  # the yaw is free indeed: the jaw turns with the arm
+
+
+def test_full_orientation_on_five_joints_holds_one_yaw(so101):
+    """The same arm with ``"full"``: the frame's whole rotation is the grasp rotation (what the
+    down-axis mode gives up), so the mode is what changes the result."""
+    robot, ws, model = so101
+    full = ArmIK(model, np.array(robot.ik_posture), robot.ik_frame, IKSettings(posture_cost=robot.posture_cost),
+                 grasp_rotation=robot.grasp_rotation, tcp_offset=robot.tcp_offset_m)
+    down = ArmIK.for_robot(robot, model)
+    point = target(ws, Cell(0, 0), GraspGeometry.for_workspace(ws).grasp_height)  # a near corner: pan -1 rad
+    q_full, q_down = full.solve(point), down.solve(point)
+    assert rotation_angle(full.forward(q_full).rotation().as_matrix(), full.grasp_rotation) < ANGLE_TOL
+    assert rotation_angle(down.forward(q_down).rotation().as_matrix(), down.grasp_rotation) > np.radians(30)
+    assert np.linalg.norm(tcp(down, q_down) - point) < POSITION_TOL
+    assert abs(q_down[4]) < 0.5 * abs(q_full[4])  # wrist_roll spent holding the yaw in full mode
+
+
+def test_an_unknown_orientation_is_refused(arm_model, baxter):
+    with pytest.raises(ValueError, match="IK orientation must be one of .*'sideways'"):
+        ArmIK(arm_model, np.array(baxter.ik_posture), baxter.ik_frame, orientation="sideways")

@@ -178,3 +178,16 @@ def test_no_visible_retract_raises(ik, limits, ws):
     assert len(refused) == len(planner.geometry.retract_candidates)
     with pytest.raises(MotionError):
         planner.plan(np.array(load_robot().ik_posture), Cell(7, 3), CELL)
+
+
+def test_the_grasp_geometry_scales_with_the_table(ws, planner):
+    """On Baxter's table (the reference, scale 1) the planner's geometry is the defaults exactly;
+    on the SO-101's every height and retract offset is 0.45 of them, the dwell unchanged."""
+    assert GraspGeometry.for_workspace(ws) == GraspGeometry() and planner.geometry == GraspGeometry()
+    small = GraspGeometry.for_workspace(load_robot("so101").workspace())
+    reference = GraspGeometry()
+    for name in ("grasp_height", "place_height", "hover_height"):
+        assert getattr(small, name) == pytest.approx(0.45 * getattr(reference, name), abs=1e-12), name
+    np.testing.assert_allclose(small.retract_candidates, 0.45 * np.array(reference.retract_candidates), atol=1e-12)
+    assert small.dwell_s == reference.dwell_s
+    assert small.place_height > small.grasp_height  # still above the grasp: the puck drops, never into the table
