@@ -32,6 +32,7 @@ SERVO = "{}_servo"  # the position actuator of a joint
 
 _DAMPING_RATIO = 1.0  # every servo critically damped
 PHYSICS_TIMESTEP = 0.004
+TOP_LIGHT_ABOVE_TABLE_M = 2.03  # the overhead light, on the reference table (times Workspace.scale)
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,10 @@ def _add_camera_and_lights(spec: mujoco.MjSpec, ws: Workspace) -> None:
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
     spec.visual.headlight.specular = [0.0, 0.0, 0.0]
-    spec.worldbody.add_light(name="top", pos=[*ws.grid_centre_xy, 2.0], dir=[0, 0, -1],
+    # The light's height sets how its spot dims toward the grid's edges: scaled with the table
+    # (on Baxter's, 2.03 m above the top: z = 2.0, the same to the renderer's float precision).
+    top = ws.table_top_z + TOP_LIGHT_ABOVE_TABLE_M * ws.scale
+    spec.worldbody.add_light(name="top", pos=[*ws.grid_centre_xy, top], dir=[0, 0, -1],
                              diffuse=[0.45, 0.45, 0.45], specular=[0, 0, 0], castshadow=False)
     spec.visual.quality.shadowsize = 0
     spec.visual.quality.offsamples = 0

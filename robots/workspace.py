@@ -18,6 +18,7 @@ DEFAULT_WORKSPACE_FILE = Path(__file__).resolve().parent / "workspace.toml"
 # perturbations' sizes) was chosen for: Baxter's table's. On another table they scale by
 # ``Workspace.scale`` (the one rule: robots/workspace.toml's header, docs/architecture.md).
 REFERENCE_CELL_SIZE_M = 0.04
+LINE_THICKNESS_M = 0.0004  # the painted grid lines' thickness, at the reference cell
 
 
 def _vec(values, n: int, name: str) -> np.ndarray:
@@ -100,7 +101,11 @@ class Workspace:
     # The grid's image axes in the base frame (see workspace.toml).
     column_axis = np.array([0.0, -1.0])  # grid +x
     row_axis = np.array([1.0, 0.0])  # grid +y
-    line_thickness = 0.0004  # the grid lines are painted strips this thick on the table top
+
+    @property
+    def line_thickness(self) -> float:
+        """The grid lines are painted strips this thick on the table top (0.4 mm on the reference table)."""
+        return LINE_THICKNESS_M * self.scale
 
     @property
     def scale(self) -> float:
