@@ -66,10 +66,12 @@ def run_calibrate(args, open_driver) -> int:
     """``open_driver(spec, operator=...)``: a configured driver for ``args.driver`` (the caller
     composes the backends; calibration knows none of them)."""
     check_output_folder(args.out, CALIBRATION_OUTPUT)  # before the operator is asked to clear the table
-    args.workspace = args.workspace or DEFAULT_WORKSPACE_FILE
-    workspace = load_workspace(args.workspace)
-    info, source = _intrinsics(args, workspace)
     with open_driver(args.driver, operator=_ask_the_operator) as driver:
+        # The table is the one given, else the robot's own (its robot.toml's workspace, known once
+        # connected: an SO-101's table is not Baxter's).
+        args.workspace = args.workspace or getattr(driver, "workspace_file", DEFAULT_WORKSPACE_FILE)
+        workspace = load_workspace(args.workspace)
+        info, source = _intrinsics(args, workspace)
         scene = driver.capture_empty_scene()  # a real robot's bridge asks the operator to clear the table
     if scene.grid_image.shape[:2] != (info.height, info.width):
         raise ValueError(f"the camera gives {scene.grid_image.shape[1]} x {scene.grid_image.shape[0]} images, "

@@ -19,7 +19,7 @@ def add_calibrate_parser(sub) -> None:
     k.add_argument("--out", type=Path, required=True, help="calibration folder to write (replaced whole)")
     k.add_argument("--driver", default="sim", help="robot backend whose camera to calibrate (default: sim)")
     k.add_argument("--workspace", type=Path, help="workspace config with the grid's geometry "
-                   "(default: robots/workspace.toml)")
+                   "(default: the driver's robot's own, robots/workspace.toml for Baxter)")
     source = k.add_mutually_exclusive_group()
     source.add_argument("--camera-info", type=Path, help="known intrinsics, a ROS camera_info YAML")
     source.add_argument("--intrinsics-images", type=Path,
