@@ -1,9 +1,10 @@
 """Wall time of one grid action in the default mode (IK + trajectory + physics + render) and the
 simulated duration of the move, on a random walk over the grid.
 
-    python bench/bench_grid_action.py [--actions 100] [--seed 0]
+    python bench/bench_grid_action.py [--actions 100] [--seed 0] [--robot NAME]
 
-Writes the "Grid action (sim, real arm motion)" section of docs/benchmarks.md.
+Writes the "Grid action (sim, real arm motion)" section of docs/benchmarks.md (another robot
+than Baxter: its own section, "... : NAME", on its own table).
 """
 
 from __future__ import annotations
@@ -52,16 +53,19 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--actions", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--robot", default="baxter", help="the robot of the catalogue (default: baxter)")
     parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args()
 
-    from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver
+    from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+
+    config = SimConfig(robot=args.robot)
 
     rng = np.random.default_rng(args.seed)
     with tempfile.TemporaryDirectory() as cold_cache:
         os.environ["LFP_CACHE_DIR"] = cold_cache  # first visits: meshes converted, retracts searched
         t0 = time.perf_counter()
-        driver = MujocoSimDriver().connect()
+        driver = MujocoSimDriver(config).connect()
         connect_cold = time.perf_counter() - t0
         cold = random_walk(driver, rng, args.actions)
         searched_rest = len(list(GRID.cells())) - len(driver.planner.known_retracts())
@@ -71,7 +75,8 @@ def main() -> int:
         search_rest = time.perf_counter() - t0
         driver.close()
         t0 = time.perf_counter()
-        driver = MujocoSimDriver().connect()  # the same cache, now warm
+        tolerance_mm = config.placement_tolerance_m * driver.workspace.scale * 1000
+        driver = MujocoSimDriver(config).connect()  # the same cache, now warm
         connect_warm = time.perf_counter() - t0
         driver.reset_puck(Cell(7, 4))
         warm = random_walk(driver, rng, args.actions, time_planning=True)
@@ -81,9 +86,10 @@ def main() -> int:
         return f"{np.median(column) * 1000:.1f} / {np.percentile(column, 95) * 1000:.1f} / {column.max() * 1000:.1f}"
 
     both = np.vstack([cold, warm])  # placement does not depend on the cache
+    robot_option = "" if args.robot == "baxter" else f" --robot {args.robot}"
     wall_med, sim_med, sim_max = np.median(warm[:, 0]), np.median(warm[:, 1]), warm[:, 1].max()
     body = f"""
-Command: `python bench/bench_grid_action.py --actions {args.actions} --seed {args.seed}` ({machine()}, CPU only,
+Command: `python bench/bench_grid_action.py --actions {args.actions} --seed {args.seed}{robot_option}` ({machine()}, CPU only,
 MuJoCo rendering through EGL/llvmpipe). A random walk of {args.actions} actions (blocked moves skipped),
 default mode: mink IK for the waypoints, ruckig trajectories, MuJoCo physics at 4 ms steps, every
 action closed through the camera (the puck located before and after the move, picked where it is
@@ -97,7 +103,7 @@ it. Wall time per action includes the looks. Placement errors over both walks ({
 | of which: planning, IK + ruckig (ms) | {stats(warm[:, 2])} | |
 | of which: observation render (ms) | {stats(warm[:, 3])} | |
 | wall time per grid action, first visit of each cell (ms) | {stats(cold[:, 0])} | |
-| placement error: the puck's true rest position to the target cell's centre (mm) | {stats(both[:, 4])} | driver enforces <= 5 (as seen) |
+| placement error: the puck's true rest position to the target cell's centre (mm) | {stats(both[:, 4])} | driver enforces <= {tolerance_mm:g} (as seen) |
 | the camera's position of the puck vs the truth after the move (mm) | {stats(both[:, 5])} | <= 2 median, <= 4 worst |
 | actions that needed a re-grasp | {int(np.count_nonzero(both[:, 6]))} of {len(both)} | |
 
@@ -112,7 +118,7 @@ simulated duration {'met' if sim_max <= GOAL_SIM_S else f'met at the median ({si
 """
     print(body)
     if not args.no_write:
-        write_section("Grid action (sim, real arm motion)", body)
+        write_section("Grid action (sim, real arm motion)" + ("" if args.robot == "baxter" else f": {args.robot}"), body)
     return 0
 
 
