@@ -67,13 +67,20 @@ def test_a_followed_trajectory_moves_the_sims_arm_in_real_time(hardware, stand_i
 
 def test_the_jaw_closing_on_the_puck_grasps_it_and_opening_lets_go(hardware, stand_in):
     sim = stand_in.sim
-    with sim.lock:  # the world's side: the puck put between the open jaws
+    puck = sim.scene.puck_body
+    with sim.lock:  # the world's side: a person holds the puck between the open jaws (it would
+        # fall the scaled table's 9 mm of grasp reach before the bus's close arrives)
+        sim.scene.model.body_gravcomp[puck] = 1.0
         physics.put_puck(sim.scene, sim.data, physics.grasp_point(sim.scene, sim.data))
-    stand_in.plant.resynchronise()
-    hardware.gripper(GripperCommand(0.0))
-    assert sim.holding_puck()
-    hardware.gripper(GripperCommand(1.0))
-    assert not sim.holding_puck()
+    try:
+        stand_in.plant.resynchronise()
+        hardware.gripper(GripperCommand(0.0))
+        assert sim.holding_puck()
+        hardware.gripper(GripperCommand(1.0))
+        assert not sim.holding_puck()
+    finally:
+        with sim.lock:
+            sim.scene.model.body_gravcomp[puck] = 0.0
 
 
 def test_torque_off_leaves_the_arm_limp_where_it_is(hardware, stand_in):
