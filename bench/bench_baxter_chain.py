@@ -41,6 +41,7 @@ from lfp_baxter.drivers.baxter_ros.processes import ros_environment, rosmaster, 
 from lfp_baxter.drivers.registry import open_driver  # noqa: E402
 from lfp_baxter.drivers.zenoh_remote.bridge.process import ROOT, free_port, start_bridge, stop_bridge  # noqa: E402
 from lfp_baxter.lfp.evaluation.evaluate import evaluate  # noqa: E402
+from lfp_baxter.lfp.policy.config import PolicyConfig  # noqa: E402
 from lfp_baxter.lfp.runtime.fleet import CheckpointPolicy  # noqa: E402
 from lfp_baxter.lfp.tasks.catalogue import get_task  # noqa: E402
 
@@ -69,7 +70,7 @@ def _evaluate_in_turns(drivers: dict, task, mode: str, starts) -> tuple[dict, di
     wall = {name: 0.0 for name in drivers}
     for first in range(0, len(starts), CHUNK):
         for name, driver in drivers.items():
-            policy = CheckpointPolicy(MODELS, mode, METRIC)(driver, task)
+            policy = CheckpointPolicy(MODELS, mode, PolicyConfig(metric=METRIC))(driver, task)
             t0 = time.perf_counter()
             results[name] += evaluate(driver, policy, task, starts[first:first + CHUNK], 50, progress=False)
             wall[name] += time.perf_counter() - t0
@@ -99,7 +100,7 @@ def _estop(url: str, stand_in, log_path: Path) -> dict:
     helper = threading.Thread(target=operator, daemon=True)
     helper.start()
     with open_driver(url) as driver:
-        results = evaluate(driver, CheckpointPolicy(MODELS, "single", METRIC)(driver, task), task, starts, 50,
+        results = evaluate(driver, CheckpointPolicy(MODELS, "single", PolicyConfig(metric=METRIC))(driver, task), task, starts, 50,
                            progress=False)
     helper.join(timeout=5)
     tell(stand_in, "realtime:0")
