@@ -9,7 +9,7 @@ from lfp_baxter.calibration.camera.camera_pose import workspace_camera
 from lfp_baxter.calibration.perception.robot_silhouette import JointStateError, RobotSilhouette
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp_baxter.robots.scene import GROUP_ROBOT, GROUP_WORLD
-from lfp_baxter.robots.description import load_robot
+from lfp_baxter.robots.description import load_robot, robot_names
 
 
 @pytest.fixture(scope="module")
@@ -180,3 +180,37 @@ def test_a_robot_placed_by_its_base_is_masked_where_mujoco_renders_it(tmp_path):
     finally:
         renderer.close()
         hardware.close()
+
+
+@pytest.mark.parametrize("name", [n for n in robot_names() if n != "baxter"])
+def test_every_other_robot_of_the_catalogue_is_masked_from_its_own_meshes(name):
+    """The Panda's (the SO-101's) silhouette from its own URDF's visuals, posed by its joint
+    state at its base, against MuJoCo's segmentation of the same robot: with the camera's true
+    pose and with the pose the sim calibrated from its image of the grid (as the driver uses it)."""
+    with MujocoSimDriver(SimConfig(robot=name, motion="kinematic")) as sim:
+        renderer = mujoco.Renderer(sim.scene.model, sim.workspace.camera.height, sim.workspace.camera.width)
+        renderer.enable_segmentation_rendering()
+        try:
+            robot, cal = sim.robot, sim.calibration
+            calibrated = RobotSilhouette(cal.info, cal.pose, sim.workspace.table_top_corners(), robot=robot)
+            info, pose = workspace_camera(sim.workspace.camera)
+            true_camera = RobotSilhouette(info, pose, sim.workspace.table_top_corners(), robot=robot)
+            rng = np.random.default_rng(5)
+            ious, true_camera_ious = [], []
+            while len(ious) < 8:
+                sim.set_arm(np.clip(np.array(robot.ik_posture) + rng.uniform(-0.6, 0.6, len(robot.arm_joints)),
+                                    sim.limits.lower, sim.limits.upper))
+                if _into_the_table(sim):
+                    continue
+                truth = _mujoco_robot_mask(sim, renderer)
+                if truth.sum() < 3000:  # the arm must be in view
+                    continue
+                state = sim.read_joint_state()
+                for masks, silhouette in ((ious, calibrated), (true_camera_ious, true_camera)):
+                    mask = silhouette.mask(state)
+                    masks.append((mask & truth).sum() / (mask | truth).sum())
+        finally:
+            renderer.close()
+            sim.reset_puck(sim.puck_cell)
+    assert min(true_camera_ious) >= 0.999, true_camera_ious
+    assert min(ious) >= 0.99, ious
