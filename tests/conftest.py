@@ -46,7 +46,7 @@ SHARED_WORKER = {
     # times, a stop part of the way): one such file at a time, never two against each other, and
     # never beside `lfp reproduce --quick`'s two training processes (there the stand-in's refusal
     # of a goal outside the limits missed its 3 s, twice in two runs).
-    "realtime": ("test_bridge_conformance.py", "test_zenoh_bridge.py", "test_zenoh_driver.py",
+    "realtime": ("test_bridge_conformance.py", "test_bridge_conformance_robots.py", "test_zenoh_bridge.py", "test_zenoh_driver.py",
                  "test_baxter_stand_in.py", "test_baxter_chain.py", "test_reproduce.py"),
     # Each starts Ray instances (a raylet, a GCS, workers): one of this suite's at a time.
     "ray": ("test_ray_cluster.py", "test_ray_executor.py", "test_ray_jobs.py"),

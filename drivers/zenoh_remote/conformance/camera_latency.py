@@ -18,7 +18,6 @@ from __future__ import annotations
 import numpy as np
 
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
-from lfp_baxter.drivers.zenoh_remote.conformance.settings import MOTION_JOINT
 from lfp_baxter.drivers.zenoh_remote.conformance.tracking import arm_series
 from lfp_baxter.drivers.zenoh_remote.conformance.watched_motion import TakenFrame, watched_motion
 
@@ -58,7 +57,7 @@ def camera_latency(kit: Kit) -> Outcome:
         raise Failed(f"the frames at rest before and after the turn differ by {total} pixels (two frames at rest by "
                      f"{noise}): the camera does not show the gripper turning")
     stamps, positions = arm_series(kit, m.states)
-    j = kit.arm.index(MOTION_JOINT)
+    j = kit.arm.index(kit.motion_joint)
     q = positions[:, j]
     q0, q1 = q[0], q[-1]  # where it was and where it came to rest (not where it was told: that is tracking's)
     if abs(q1 - q0) <= s.unmoved_tolerance_rad:

@@ -91,6 +91,11 @@ def breaking_move(kit: Kit, rule: int, q: np.ndarray, envelope: Envelope | None 
 
 
 def _expect_envelope_refusal(kit: Kit, rule: int) -> Outcome:
+    robot = kit.robot
+    if robot.collision_model_file is None:  # no envelope can be built for it: its bridge serves without one
+        return Outcome(None, f"skipped: {robot.name} has no collision model ({robot.robot_file.name} names none), so "
+                             "its bridge serves without a safety envelope (lfp bridge --no-envelope) and there is "
+                             "no envelope to refuse by", skipped=True)
     trajectory, violation = breaking_move(kit, rule, kit.arm_position())
     request_id = protocol.new_request_id()
     return expect_refusal(kit, protocol.encode_trajectory(request_id, trajectory), request_id,

@@ -1,8 +1,8 @@
 """The gripper acts: commanded to close and to open, its fingers move; in a pick_place, they close
 with the arm at the grasp and open with it at the release.
 
-What shows the gripper is the joint states' finger joints (``GRIPPER_JOINTS``: Baxter publishes
-its electric gripper's two fingers on ``/robot/joint_states``, in m); a bridge whose joint states
+What shows the gripper is the joint states' finger joints (the robot's ``[gripper] joints``:
+Baxter's electric gripper's finger on ``/robot/joint_states``, in m; the Panda's finger1); a bridge whose joint states
 carry none of them fails these checks, saying so. A reply alone says nothing: a gripper that
 acknowledges every command and never moves answers ok.
 """
@@ -16,30 +16,31 @@ import numpy as np
 from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
 from lfp_baxter.drivers.zenoh_remote.conformance.pick_place import executed_pick_place
-from lfp_baxter.drivers.zenoh_remote.conformance.settings import GRIPPER_JOINTS, GRIPPER_TIMEOUT_S
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import GRIPPER_TIMEOUT_S
 from lfp_baxter.drivers.zenoh_remote.conformance.tracking import arm_series
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
 
 __all__ = ["fingers", "gripper_moves", "pick_place_grasp"]
 
 
-def fingers(state: protocol.JointState) -> np.ndarray:
-    """The finger joints' positions in ``state``; Failed if it carries none."""
-    present = [n for n in GRIPPER_JOINTS if n in state.names]
+def fingers(state: protocol.JointState, joints: tuple[str, ...]) -> np.ndarray:
+    """The finger joints' positions in ``state`` (``joints``: the robot's, ``Kit.gripper_joints``);
+    Failed if it carries none."""
+    present = [n for n in joints if n in state.names]
     if not present:
-        raise Failed(f"the joint states carry no finger joint ({', '.join(GRIPPER_JOINTS)}): what the gripper does "
+        raise Failed(f"the joint states carry no finger joint ({', '.join(joints)}): what the gripper does "
                      "cannot be seen")
     return np.array([state.position[state.names.index(n)] for n in present], dtype=float)
 
 
 def _command(kit: Kit, position: float) -> float:
     """Send the gripper to ``position`` (0 closed, 1 open); how far the fingers moved (the most of any)."""
-    before = fingers(kit.fresh_state().message)
+    before = fingers(kit.fresh_state().message, kit.gripper_joints)
     what = "close" if position == 0.0 else "open"
     data = kit.ask(kit.keys.gripper, protocol.encode_gripper(protocol.GripperCommand(position)), GRIPPER_TIMEOUT_S)
     kit.accepted(data, protocol.decode_reply, f"a gripper {what}", GRIPPER_TIMEOUT_S)
     time.sleep(kit.settings.gripper_settle_s)
-    return float(np.abs(fingers(kit.fresh_state().message) - before).max())
+    return float(np.abs(fingers(kit.fresh_state().message, kit.gripper_joints) - before).max())
 
 
 def gripper_moves(kit: Kit) -> Outcome:
@@ -48,7 +49,7 @@ def gripper_moves(kit: Kit) -> Outcome:
     closed = _command(kit, 0.0)
     opened = _command(kit, 1.0)
     travel = min(closed, opened)
-    detail = (f"the fingers ({', '.join(n for n in GRIPPER_JOINTS)} in the joint states) moved {closed * 1000:.1f} mm "
+    detail = (f"the fingers ({', '.join(kit.gripper_joints)} in the joint states) moved {closed * 1000:.1f} mm "
               f"closing and {opened * 1000:.1f} mm opening")
     figures = {"close_m": closed, "open_m": opened}
     if travel < s.min_finger_travel:
@@ -77,14 +78,14 @@ def _opens(stamps: np.ndarray, opening: np.ndarray, since: float, threshold: flo
     return float(stamps[after[0] + moved[0]]) if len(moved) else None
 
 
-def _opening(states: list[Arrived]) -> tuple[np.ndarray, np.ndarray]:
+def _opening(states: list[Arrived], joints: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     """Stamps (each once) and how far open the fingers are (the mean of their |position|: Baxter's
     two fingers move in opposite senses, 0 closed)."""
     stamps, values = [], []
     for a in states:
         if a.message.stamp not in stamps[-1:]:
             stamps.append(a.message.stamp)
-            values.append(np.abs(fingers(a.message)).mean())
+            values.append(np.abs(fingers(a.message, joints)).mean())
     return np.array(stamps), np.array(values)
 
 
@@ -92,7 +93,7 @@ def pick_place_grasp(kit: Kit) -> Outcome:
     s = kit.settings
     p = executed_pick_place(kit)
     stamps, positions = arm_series(kit, p.states)
-    finger_stamps, opening = _opening(p.states)
+    finger_stamps, opening = _opening(p.states, kit.gripper_joints)
     grasp, release = p.segments[0].positions[-1], p.segments[1].positions[-1]
     half = s.min_finger_travel / 2  # the fingers "act" once they have moved half the travel demanded
     closes = _closes(finger_stamps, opening, p.result.started, half)

@@ -18,12 +18,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lfp_baxter.core.driver_spec import ZenohSpec
-from lfp_baxter.core.errors import DriverTimeoutError, NotConnectedError, NotServedError
+from lfp_baxter.core.errors import DriverError, DriverTimeoutError, NotConnectedError, NotServedError
 from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived, ZenohErrorReply
 from lfp_baxter.drivers.zenoh_remote.conformance.probe import ProbeLink
-from lfp_baxter.drivers.zenoh_remote.conformance.settings import MOTION_JOINT, STOP_TIMEOUT_S, Settings
+from lfp_baxter.drivers.zenoh_remote.client.bridge_robot import bridge_robot
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import STOP_TIMEOUT_S, Settings, motion_joint
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
 from lfp_baxter.robots.description import RobotDescription, load_robot
 
@@ -58,20 +59,26 @@ class Outcome:
     detail: str
     passed: bool = True
     figures: dict[str, float] = field(default_factory=dict)  # the other figures measured, by name
+    skipped: bool = False  # the check does not apply to this robot (``detail`` says why); not a failure
 
 
 class Kit:
     """The bridge under test and what the checks share about it."""
 
-    def __init__(self, address: ZenohSpec, url: str, settings: Settings, limits: JointLimits,
+    def __init__(self, address: ZenohSpec, url: str, settings: Settings, limits: JointLimits | None,
                  frame_size: tuple[int, int] | None, robot: RobotDescription | None = None) -> None:
-        """``robot``: the robot of the catalogue the bridge serves (default: Baxter, whose arm
-        the kit's moves are made for): the envelope's refusals are searched with its collision model."""
-        self.address, self.url, self.settings, self.limits, self.frame_size = address, url, settings, limits, frame_size
-        self.robot = robot or load_robot()
-        self.arm = tuple(limits.names)
-        if MOTION_JOINT not in self.arm:
-            raise ValueError(f"the arm's joints {self.arm} do not include {MOTION_JOINT}, the joint the kit moves")
+        """``robot``: the robot of the catalogue the bridge serves; default: the one its status
+        names (docs/zenoh_protocol.md §5 ``status.robot``), learnt when the kit first connects.
+        ``limits``: the arm's limits the bad commands are built against; default: that robot's
+        (its shipped ``arm_limits.toml``, as a bridge plans with them). The kit moves the arm's
+        last joint (``settings.motion_joint``)."""
+        self.address, self.url, self.settings, self.frame_size = address, url, settings, frame_size
+        self.robot: RobotDescription | None = robot
+        self.limits: JointLimits | None = None
+        self.arm: tuple[str, ...] = ()
+        self.motion_joint = ""
+        if limits is not None or robot is not None:
+            self._use(robot or load_robot(), limits)
         self.keys = protocol.Keys(address.robot_id)
         self.link: ProbeLink | None = None
         self.open_error: str | None = None
@@ -104,6 +111,34 @@ class Kit:
             self.open_error = f"cannot open a Zenoh session to {self.url}: {error}"
             raise Failed(self.open_error) from None
         self.link.heartbeats.on()
+        if self.limits is None:
+            self._use(self._robot_named_by_bridge(), None)
+
+    def _robot_named_by_bridge(self) -> RobotDescription:
+        """The robot the bridge's status names; Baxter if no status comes (the checks then fail
+        saying what is missing) or the status names none (a Baxter bridge's, §5)."""
+        try:
+            return bridge_robot(self.link, self.settings.connect_timeout_s)
+        except NotConnectedError:
+            return load_robot()
+        except DriverError as error:  # a robot this kit's catalogue lacks: no check can be built for it
+            self.open_error = str(error)
+            raise Failed(self.open_error) from None
+
+    def _use(self, robot: RobotDescription, limits: JointLimits | None) -> None:
+        if limits is None:
+            from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
+
+            limits = shipped_arm_joint_limits(robot)
+        self.robot, self.limits, self.arm = robot, limits, tuple(limits.names)
+        self.motion_joint = motion_joint(self.arm)
+        if not set(robot.arm_joints) <= set(self.arm):
+            raise ValueError(f"the limits' joints {self.arm} are not {robot.name}'s arm {robot.arm_joints}")
+
+    @property
+    def gripper_joints(self) -> tuple[str, ...]:
+        """Where the joint states show the gripper: the robot's gripper joints (robot.toml)."""
+        return self.robot.gripper_joints
 
     def close(self) -> None:
         if self.link is not None:

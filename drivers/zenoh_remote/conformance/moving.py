@@ -17,7 +17,7 @@ import numpy as np
 
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
-from lfp_baxter.drivers.zenoh_remote.conformance.settings import CAMERA_TIMEOUT_S, MOTION_JOINT, STOP_TIMEOUT_S
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import CAMERA_TIMEOUT_S, STOP_TIMEOUT_S
 from lfp_baxter.drivers.zenoh_remote.conformance.stopping import start_motion
 from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived
 
@@ -126,7 +126,7 @@ def joint_state_motion(kit: Kit) -> Outcome:
     new_position = np.abs(positions[window] - positions[window - 1]).max(axis=1) > 0
     distinct = int(np.sum(new_stamp & new_position))
     rate = distinct / span
-    detail = (f"{distinct} new states of {len(window)} in {span:.2f} s while {MOTION_JOINT} turned "
+    detail = (f"{distinct} new states of {len(window)} in {span:.2f} s while {kit.motion_joint} turned "
               f"({int(np.sum(~new_stamp))} repeated a stamp, {int(np.sum(new_stamp & ~new_position))} "
               f"a new stamp with the positions unchanged)")
     if rate < s.min_state_rate_hz * (1 - s.rate_slack):

@@ -21,7 +21,6 @@ from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import (
     GRIPPER_EVENT_S,
     GRIPPER_TIMEOUT_S,
-    MOTION_JOINT,
     TRAJECTORY_TIMEOUT_S,
 )
 from lfp_baxter.drivers.zenoh_remote.conformance.stopping import stop_and_judge
@@ -33,7 +32,7 @@ def start_pick_place(kit: Kit, toward_start: bool) -> tuple[str, tuple[JointTraj
     s = kit.settings
     kit.link.heartbeats.on()
     q = kit.arm_position()
-    j = kit.arm.index(MOTION_JOINT)
+    j = kit.arm.index(kit.motion_joint)
     direction = kit.direction(q, j, toward_start)
     grasp, release = q.copy(), q.copy()
     grasp[j] += direction * s.pick_place_rad
@@ -42,7 +41,7 @@ def start_pick_place(kit: Kit, toward_start: bool) -> tuple[str, tuple[JointTraj
     segments = (kit.trajectory(q, grasp, t), kit.trajectory(grasp, release, t), kit.trajectory(release, q, 2 * t))
     request_id = protocol.new_request_id()
     data = kit.ask(kit.keys.pick_place, protocol.encode_pick_place(request_id, segments), TRAJECTORY_TIMEOUT_S)
-    what = (f"a valid pick_place ({s.pick_place_rad:g} + {s.pick_place_rad:g} rad of {MOTION_JOINT} and back, "
+    what = (f"a valid pick_place ({s.pick_place_rad:g} + {s.pick_place_rad:g} rad of {kit.motion_joint} and back, "
             f"{4 * t:g} s)")
     kit.accepted(data, protocol.decode_pick_place_answer, what, TRAJECTORY_TIMEOUT_S, stop_if_unreadable=True)
     return request_id, segments, time.monotonic(), direction
@@ -150,7 +149,7 @@ def pick_place_succeeds(kit: Kit) -> Outcome:
 def pick_place_stop(kit: Kit) -> Outcome:
     s, link = kit.settings, kit.link
     request_id, segments, accepted, direction = start_pick_place(kit, toward_start=True)
-    j = kit.arm.index(MOTION_JOINT)
+    j = kit.arm.index(kit.motion_joint)
     # Stop in the carry, once the wrist roll is 40 % of the way through it: after the close,
     # however long a real gripper takes.
     mark = segments[1].positions[0, j] + direction * 0.4 * s.pick_place_rad
@@ -160,7 +159,7 @@ def pick_place_stop(kit: Kit) -> Outcome:
         if latest is None:
             return False
         state = latest.message
-        return (state.position[state.names.index(MOTION_JOINT)] - mark) * direction >= 0
+        return (state.position[state.names.index(kit.motion_joint)] - mark) * direction >= 0
 
     wait_s = segments[0].duration + GRIPPER_EVENT_S + segments[1].duration
     try:

@@ -24,7 +24,7 @@ import numpy as np
 from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
-from lfp_baxter.drivers.zenoh_remote.conformance.settings import MOTION_JOINT, TRAJECTORY_TIMEOUT_S
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import TRAJECTORY_TIMEOUT_S
 
 
 def expect_refusal(kit: Kit, payload: bytes, request_id: str | None, what: str, heartbeats: bool = True,
@@ -108,7 +108,7 @@ def _past_a_limit(kit: Kit, q: np.ndarray) -> tuple[np.ndarray, float, str]:
 
 def _nudged(kit: Kit, q: np.ndarray, rad: float) -> np.ndarray:
     """``q`` with the wrist roll ``rad`` toward the middle of its range."""
-    j = kit.arm.index(MOTION_JOINT)
+    j = kit.arm.index(kit.motion_joint)
     moved = q.copy()
     moved[j] += kit.toward_centre(q, j) * rad
     return moved
@@ -128,13 +128,13 @@ def refuse_position_limit(kit: Kit) -> Outcome:
 def refuse_velocity_limit(kit: Kit) -> Outcome:
     s, lim = kit.settings, kit.limits
     q = kit.arm_position()
-    j = kit.arm.index(MOTION_JOINT)
+    j = kit.arm.index(kit.motion_joint)
     allowed = lim.velocity[j] * (1 + protocol.VELOCITY_SLACK)
     move_s = math.pi / 2 * s.jump_rad / (2 * allowed)  # a cosine move peaking at twice the allowed
     request_id = protocol.new_request_id()
     trajectory = kit.trajectory(q, _nudged(kit, q, s.jump_rad), move_s, s.dwell_s, samples=6)
     return expect_refusal(kit, protocol.encode_trajectory(request_id, trajectory), request_id,
-                          f"a {s.jump_rad:g} rad move of {MOTION_JOINT} in {move_s * 1000:.1f} ms "
+                          f"a {s.jump_rad:g} rad move of {kit.motion_joint} in {move_s * 1000:.1f} ms "
                           f"(peak {2 * allowed:.2f} rad/s)", moves_after_s=s.dwell_s)
 
 
@@ -149,7 +149,7 @@ def refuse_point_jump(kit: Kit) -> Outcome:
     trajectory = JointTrajectory(kit.arm, times, positions, zeros, zeros)
     request_id = protocol.new_request_id()
     return expect_refusal(kit, protocol.encode_trajectory(request_id, trajectory), request_id,
-                          f"a {s.jump_rad:g} rad jump of {MOTION_JOINT} between points 2 ms apart",
+                          f"a {s.jump_rad:g} rad jump of {kit.motion_joint} between points 2 ms apart",
                           moves_after_s=s.dwell_s)
 
 
@@ -159,7 +159,7 @@ def refuse_start_away(kit: Kit) -> Outcome:
     request_id = protocol.new_request_id()
     payload = protocol.encode_trajectory(request_id, kit.hold(away, s.dwell_s))
     return expect_refusal(kit, payload, request_id,
-                          f"a trajectory starting {s.discontinuity_rad:g} rad from the measured {MOTION_JOINT}")
+                          f"a trajectory starting {s.discontinuity_rad:g} rad from the measured {kit.motion_joint}")
 
 
 # -- pick_place --------------------------------------------------------------------------------------
@@ -193,7 +193,7 @@ def refuse_pick_place_gap(kit: Kit) -> Outcome:
     segments = (first, kit.trajectory(away, grasp, 1.0), kit.hold(grasp))
     return _expect_pick_place_refusal(
         kit, segments, f"a pick_place whose carry starts {s.discontinuity_rad:g} rad from where segment 1 ends "
-                       f"(on {MOTION_JOINT})", segment=2)
+                       f"(on {kit.motion_joint})", segment=2)
 
 
 def refuse_pick_place_limit(kit: Kit) -> Outcome:

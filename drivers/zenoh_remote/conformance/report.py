@@ -20,11 +20,16 @@ class CheckResult:
     limit: str
     detail: str
     figures: dict[str, float] = field(default_factory=dict)
+    skipped: bool = False  # the check does not apply to the bridge's robot (``detail`` says why)
 
     def measured_text(self) -> str:
         if self.measured is None:
             return "-"
         return f"{self.measured:.3g} {self.unit}".strip()
+
+    @property
+    def verdict(self) -> str:
+        return "SKIP" if self.skipped else "PASS" if self.passed else "FAIL"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -43,5 +48,5 @@ def format_row(result: CheckResult) -> str:
     detail = " ".join(result.detail.split())
     if len(detail) > 240:
         detail = detail[:237] + "..."
-    return (f"{result.name:26s} {'PASS' if result.passed else 'FAIL':6s} {result.measured_text():>12s}  "
+    return (f"{result.name:26s} {result.verdict:6s} {result.measured_text():>12s}  "
             f"{result.limit:{LIMIT_WIDTH}s} {detail}")

@@ -11,9 +11,13 @@ STOP_TIMEOUT_S = 0.5
 CAMERA_TIMEOUT_S = 1.0
 GRIPPER_TIMEOUT_S = 5.0
 GRIPPER_EVENT_S = 3.0  # §5: a bridge waits at most this long for the fingers to move
-MOTION_JOINT = "right_w2"  # the wrist roll: turning it turns the gripper about its own axis
-# Where the joint states show the gripper: Baxter's right electric gripper's fingers (prismatic, m).
-GRIPPER_JOINTS = ("r_gripper_l_finger_joint", "r_gripper_r_finger_joint")
+
+
+def motion_joint(arm_joints) -> str:
+    """The joint the kit moves: the arm's last, its wrist roll on every arm of the catalogue
+    (Baxter's right_w2, the Panda's panda_joint7, the SO-101's wrist_roll): turning it turns the
+    gripper about its own axis and carries nothing toward the table or the body."""
+    return tuple(arm_joints)[-1]
 
 
 @dataclass(frozen=True)

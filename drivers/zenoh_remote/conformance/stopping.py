@@ -15,7 +15,7 @@ from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
 from lfp_baxter.drivers.zenoh_remote.conformance.refusals import expect_refusal
-from lfp_baxter.drivers.zenoh_remote.conformance.settings import MOTION_JOINT, STOP_TIMEOUT_S, TRAJECTORY_TIMEOUT_S
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import STOP_TIMEOUT_S, TRAJECTORY_TIMEOUT_S
 
 
 def refuse_without_heartbeat(kit: Kit) -> Outcome:
@@ -39,14 +39,14 @@ def start_motion(kit: Kit, toward_start: bool) -> tuple[str, JointTrajectory, fl
     s = kit.settings
     kit.link.heartbeats.on()
     q = kit.arm_position()
-    j = kit.arm.index(MOTION_JOINT)
+    j = kit.arm.index(kit.motion_joint)
     target = q.copy()
     target[j] += kit.direction(q, j, toward_start) * s.motion_rad
     trajectory = kit.trajectory(q, target, s.motion_s)
     request_id = protocol.new_request_id()
     data = kit.ask(kit.keys.trajectory, protocol.encode_trajectory(request_id, trajectory), TRAJECTORY_TIMEOUT_S)
     kit.accepted(data, protocol.decode_trajectory_answer,
-                 f"a valid trajectory ({s.motion_rad:g} rad of {MOTION_JOINT} in {s.motion_s:g} s)", TRAJECTORY_TIMEOUT_S)
+                 f"a valid trajectory ({s.motion_rad:g} rad of {kit.motion_joint} in {s.motion_s:g} s)", TRAJECTORY_TIMEOUT_S)
     return request_id, trajectory, time.monotonic()
 
 
@@ -68,7 +68,7 @@ def judge_stop(kit: Kit, request_id: str, trajectory: JointTrajectory, accepted:
                      + (f": {result.error}" if result.error else ""), arrived - reference)
     time.sleep(0.4)  # watch the arm stay still
     states = link.states_since(accepted)
-    j = kit.arm.index(MOTION_JOINT)
+    j = kit.arm.index(kit.motion_joint)
     positions = np.array([st.select(kit.arm) for _, st in states])
     velocities = np.array([np.abs(st.velocity[[st.names.index(n) for n in kit.arm]]).max() for _, st in states])
     times = np.array([t for t, _ in states])

@@ -18,7 +18,7 @@ from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
 from lfp_baxter.drivers.zenoh_remote.conformance.pick_place import executed_pick_place
-from lfp_baxter.drivers.zenoh_remote.conformance.settings import GRIPPER_EVENT_S, MOTION_JOINT
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import GRIPPER_EVENT_S
 from lfp_baxter.drivers.zenoh_remote.conformance.watched_motion import watched_motion
 
 __all__ = ["arm_series", "commanded", "pick_place_tracking", "trajectory_timing", "trajectory_tracking",
@@ -84,7 +84,7 @@ def trajectory_tracking(kit: Kit) -> Outcome:
     stamps, positions = arm_series(kit, m.states)
     errors = _errors(stamps, positions, m.trajectory, m.start_stamp)
     end = _final_error(kit, m.states, m.result.stamp, m.trajectory.positions[-1])
-    return _judge_tracking(kit, errors, end, f"a {m.trajectory.duration:g} s turn of {MOTION_JOINT}")
+    return _judge_tracking(kit, errors, end, f"a {m.trajectory.duration:g} s turn of {kit.motion_joint}")
 
 
 def trajectory_timing(kit: Kit) -> Outcome:
@@ -161,5 +161,5 @@ def pick_place_tracking(kit: Kit) -> Outcome:
     end = _final_error(kit, p.states, p.result.stamp, p.segments[-1].positions[-1])
     gaps = ", ".join(f"{b - a:.2f}" for a, b in zip(starts, starts[1:]))
     outcome = _judge_tracking(kit, np.concatenate(errors), end,
-                              f"a pick_place of {MOTION_JOINT} (segments starting {gaps} s apart)")
+                              f"a pick_place of {kit.motion_joint} (segments starting {gaps} s apart)")
     return outcome

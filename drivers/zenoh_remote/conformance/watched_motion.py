@@ -22,7 +22,7 @@ import numpy as np
 from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit
-from lfp_baxter.drivers.zenoh_remote.conformance.settings import CAMERA_TIMEOUT_S, MOTION_JOINT, TRAJECTORY_TIMEOUT_S
+from lfp_baxter.drivers.zenoh_remote.conformance.settings import CAMERA_TIMEOUT_S, TRAJECTORY_TIMEOUT_S
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
 
 __all__ = ["TakenFrame", "WatchedMotion", "execution_start", "watched_motion"]
@@ -125,11 +125,11 @@ def _watch(kit: Kit) -> WatchedMotion:
     s, link = kit.settings, kit.link
     link.heartbeats.on()
     q = kit.arm_position()
-    j = kit.arm.index(MOTION_JOINT)
+    j = kit.arm.index(kit.motion_joint)
     target = q.copy()
     target[j] += kit.direction(q, j, toward_start=True) * s.watch_rad
     trajectory = kit.trajectory(q, target, s.watch_s)
-    what = f"a valid trajectory ({s.watch_rad:g} rad of {MOTION_JOINT} in {s.watch_s:g} s)"
+    what = f"a valid trajectory ({s.watch_rad:g} rad of {kit.motion_joint} in {s.watch_s:g} s)"
     request_id = protocol.new_request_id()
     with _FrameTaker(kit, s.frame_period_s) as taker:
         time.sleep(s.frames_before_s)

@@ -155,6 +155,7 @@ def run_bridge_check(args: argparse.Namespace) -> int:
     results = run_bridge_conformance(args.url, motion=not args.no_motion, gripper=not args.no_gripper,
                                      connect_timeout_s=args.connect_timeout, on_row=lambda row: print(row, flush=True))
     failed = [r.name for r in results if not r.passed]
+    not_applicable = [r.name for r in results if getattr(r, "skipped", False)]  # e.g. no envelope for this robot
     names, motion_checks, gripper_checks = conformance_checks()
     skipped = [n for n in names if (args.no_motion and n in motion_checks) or (args.no_gripper and n in gripper_checks)]
     skip_flags = " ".join(flag for flag, given in (("--no-motion", args.no_motion), ("--no-gripper", args.no_gripper))
@@ -164,8 +165,9 @@ def run_bridge_check(args: argparse.Namespace) -> int:
         from lfp_baxter.core.atomic_files import write_json_atomic
 
         write_json_atomic(args.json, {"url": args.url, "passed": not failed, "seconds": round(seconds, 2),
-                                      "skipped": skipped, "checks": [r.to_dict() for r in results]})
-    print(f"bridge-check: {len(results) - len(failed)} of {len(results)} checks passed"
+                                      "skipped": skipped, "not_applicable": not_applicable, "checks": [r.to_dict() for r in results]})
+    print(f"bridge-check: {len(results) - len(failed) - len(not_applicable)} of {len(results)} checks passed"
           + (f", FAILED: {', '.join(failed)}" if failed else "")
+          + (f"; not applicable to the bridge's robot: {', '.join(not_applicable)}" if not_applicable else "")
           + (f"; skipped ({skip_flags}): {', '.join(skipped)}" if skipped else "") + f" ({seconds:.1f} s)", flush=True)
     return 1 if failed else 0

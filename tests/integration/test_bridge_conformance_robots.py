@@ -1,0 +1,47 @@
+"""The conformance kit against the sim bridge of another robot of the catalogue (the Panda), over
+real Zenoh sessions on loopback, as ``lfp bridge --backend sim --robot panda`` serves it: the kit
+learns the robot from the bridge's status (its limits, the joint it moves, its fingers) and every
+check passes, but the safety envelope's, which do not apply to a robot without a collision model
+(its bridge serves without an envelope) and say so."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lfp_baxter.core.types import JointTrajectory
+from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
+from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+from lfp_baxter.drivers.zenoh_remote.conformance import CHECK_NAMES, Settings, format_table, run_conformance
+
+ENVELOPE_CHECKS = ("refuse_gripper_below_table", "refuse_gripper_outside_box", "refuse_body_collision")
+
+
+@pytest.fixture(scope="module")
+def panda():
+    with MujocoSimDriver(SimConfig(robot="panda", motion="kinematic")) as d:
+        # A second of physics holding the arm: the fingers reach the opening their servo holds.
+        q, zeros = d.hardware.arm_position(), np.zeros((2, len(d.hardware.arm_joint_names)))
+        d.hardware.follow(JointTrajectory(d.hardware.arm_joint_names, np.array([0.0, 1.0]), np.tile(q, (2, 1)),
+                                          zeros, zeros))
+        yield d
+
+
+def test_the_panda_bridge_passes_every_check_that_applies_to_it(panda):
+    assert panda.robot.collision_model_file is None  # else its envelope checks must run, and pass
+    port = free_port()
+    panda.hardware.realtime_factor, panda.hardware.check_every_s = 1.0, 0.01
+    with Bridge(panda.hardware, robot_id="panda", port=port, envelope=None):
+        results = run_conformance(f"zenoh://127.0.0.1:{port}/panda", settings=Settings(state_window_s=1.0))
+    print(f"\n{format_table(results)}")
+    assert [r.name for r in results] == list(CHECK_NAMES)
+    failed = [f"{r.name}: {r.detail}" for r in results if not r.passed]
+    assert not failed, failed
+    checks = {r.name: r for r in results}
+    assert [r.name for r in results if r.skipped] == list(ENVELOPE_CHECKS)
+    assert "no collision model" in checks["refuse_body_collision"].detail
+    # The Panda's own joints, not Baxter's: its limits, its wrist, its finger.
+    assert "panda_joint4" in checks["refuse_position_limit"].detail
+    assert "panda_joint7" in checks["trajectory_tracking"].detail
+    assert "panda_finger_joint1" in checks["gripper_moves"].detail
