@@ -39,7 +39,7 @@ from lfp_baxter.calibration.perception.puck_locator import PuckLocator  # noqa: 
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
 from lfp_baxter.drivers.mujoco_sim.perturbations import scale_lights  # noqa: E402
 from lfp_baxter.core.grid import GRID, Cell  # noqa: E402
-from lfp_baxter.robots.description import load_robot  # noqa: E402
+from lfp_baxter.robots.description import DEFAULT_ROBOT, load_robot, robot_names  # noqa: E402
 
 OFFSET_M = 0.015
 ROOT = Path(__file__).resolve().parents[1]
@@ -154,6 +154,8 @@ def _row(label, r, total) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", default=DEFAULT_ROBOT, choices=robot_names(),
+                        help="a robot of the catalogue (not with --accuracy: that table is Baxter's room)")
     parser.add_argument("--random", type=int, default=50, help="off-centre positions (random cells)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--arm-cells", type=int, default=15, help="cells placed beside the retracted arm")
@@ -163,11 +165,13 @@ def main() -> int:
     parser.add_argument("--baseline", default=BASELINE_REV, help="--accuracy: git revision to compare with")
     args = parser.parse_args()
     if args.accuracy:
+        if args.robot != DEFAULT_ROBOT:
+            parser.error("--accuracy measures Baxter's room; give no --robot with it")
         return accuracy(args)
     rng = np.random.default_rng(args.seed)
     cells = [Cell(x, y) for y in range(GRID.rows) for x in range(GRID.columns)]
 
-    with MujocoSimDriver(SimConfig(motion="kinematic")) as sim:
+    with MujocoSimDriver(SimConfig(motion="kinematic", robot=args.robot)) as sim:
         ws = sim.workspace
         locators = {"locator": PuckLocator(sim.calibration, ws),
                     "no bias correction": PuckLocator(sim.calibration, ws, refine_iterations=0)}
@@ -188,7 +192,7 @@ def main() -> int:
         cv2.setNumThreads(1)
 
     arm_rows = []
-    with MujocoSimDriver(SimConfig()) as arm:
+    with MujocoSimDriver(SimConfig(robot=args.robot)) as arm:
         locator = PuckLocator(arm.calibration, arm.workspace)
         spread = cells[:: max(1, len(cells) // args.arm_cells)][: args.arm_cells]
         print(f"arm sim: {len(spread)} cells beside the retracted arm", flush=True)
@@ -212,9 +216,10 @@ def main() -> int:
                   f"arm {int(mask.sum())} px, {gap:.0f} px from the puck's edge", flush=True)
 
     arm_errors = np.array([r[2] for r in arm_rows])
+    robot_flag = "" if args.robot == DEFAULT_ROBOT else f" --robot {args.robot}"
     lines = [
-        f"Written by `python bench/bench_puck_locator.py --random {args.random} --seed {args.seed} "
-        f"--arm-cells {args.arm_cells}` on {machine()}. `calibration/perception/puck_locator.py` on the frames of "
+        f"Written by `python bench/bench_puck_locator.py{robot_flag} --random {args.random} --seed {args.seed} "
+        f"--arm-cells {args.arm_cells}` on {machine()}, {load_robot(args.robot).title}. `calibration/perception/puck_locator.py` on the frames of "
         "`observe()` (480 x 640, arm removal in the loop), against the sim's true puck "
         "(`puck_position()`); the puck put down by hand (`move_puck_by_hand`). Off-centre: uniform within "
         f"+-{OFFSET_M * 1000:.0f} mm of the centre of random cells, in x and y. Goals: median <= 2 mm, "
@@ -230,7 +235,7 @@ def main() -> int:
         "Without the bias correction the silhouette's centroid (top face plus the cylinder's visible "
         "side) is taken for the top face's centre.",
         "",
-        f"Beside the retracted arm (`SimConfig()`, `reset_puck(cell)` then the puck moved off-centre by "
+        f"Beside the retracted arm (`SimConfig({'' if args.robot == DEFAULT_ROBOT else f'robot={args.robot!r}'})`, `reset_puck(cell)` then the puck moved off-centre by "
         f"hand), {len(arm_rows)} cells spread over the grid: "
         f"{sum(r[1] == 'found' for r in arm_rows)} found, {sum(r[3] for r in arm_rows)} in the right cell, "
         f"error median {np.nanmedian(arm_errors):.2f} mm, worst {np.nanmax(arm_errors):.2f} mm; the removed "
@@ -248,7 +253,7 @@ def main() -> int:
         f"| {default_threads} (default) | {np.median(threaded):.2f} | {np.percentile(threaded, 95):.2f} |",
     ]
     body = "\n".join(lines)
-    write_section("Puck locator", body)
+    write_section("Puck locator" if args.robot == DEFAULT_ROBOT else f"Puck locator: {args.robot}", body)
     print(body)
     return 0
 
