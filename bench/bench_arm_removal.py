@@ -136,7 +136,10 @@ def main() -> int:
         f"{np.percentile(observe['hidden'], 90):.1f} |",
         "",
         "Rendering the robot is part of the difference: on this software renderer (llvmpipe) drawing the "
-        "arm's triangles costs about as much as removing it again.",
+        "arm's triangles costs about as much as removing it again."
+        + (" Here under 1 ms: the sim and the driver served the last frame and robot image again (an arm "
+           "put at a pose and viewed repeatedly is an unchanged scene), so these rows time that cache, "
+           "not a render." if np.median(observe["removed"]) < 1.0 else ""),
         "",
         f"The mask (undilated, the calibrated camera) against MuJoCo's segmentation of the robot, intersection "
         f"over union over the {len(rows['iou'])} poses where the robot covers >= {MIN_ROBOT_PX} px: median {np.median(rows['iou']):.4f}, worst {min(rows['iou']):.4f}.",
