@@ -19,3 +19,11 @@ def test_every_limit_fits_its_column():
     header, row = table_header(), format_row(CheckResult("trajectory_tracking", True, 1e-4, "rad",
                                                          CHECKS[0].limit_text(Settings()), "detail"))
     assert header.index("detail") == row.index("detail")  # the columns line up
+
+
+def test_a_check_that_does_not_apply_reads_skip_with_its_reason():
+    result = CheckResult("refuse_body_collision", True, None, "rad", "moved <= 0.005 rad",
+                         "skipped: panda has no collision model", skipped=True)
+    assert format_row(result).split()[:3] == ["refuse_body_collision", "SKIP", "-"]
+    assert result.to_dict()["skipped"] is True
+    assert CheckResult("x", False, None, "s", "<= 1 s", "why").verdict == "FAIL"

@@ -57,3 +57,4 @@ def test_fit_start_finds_where_a_segment_began(kit):
     assert fit_start(kit, stamps, positions, segment, 0.5, 3.0) == pytest.approx(began, abs=0.011)
     # Never before the earliest allowed: the segment before it must have ended.
     assert fit_start(kit, stamps, positions, segment, 1.6, 3.0) == pytest.approx(1.6, abs=1e-9)
+
