@@ -116,9 +116,18 @@ class Kit:
 
     def _robot_named_by_bridge(self) -> RobotDescription:
         """The robot the bridge's status names; Baxter if no status comes (the checks then fail
-        saying what is missing) or the status names none (a Baxter bridge's, §5)."""
+        saying what is missing) or the status names none (a Baxter bridge's, §5). Waits for the
+        status at most the connect timeout, and no longer than a status's longest gap once joint
+        states flow: a bridge that streams states but no status is not waited for."""
+        link, s = self.link, self.settings
+
+        def status_or_given_up():
+            first = link.first_state_at
+            return link.latest_status() is not None or (first is not None and time.monotonic() - first > s.max_status_gap_s)
+
+        link.wait_until(status_or_given_up, s.connect_timeout_s)
         try:
-            return bridge_robot(self.link, self.settings.connect_timeout_s)
+            return bridge_robot(link, 0.0)
         except NotConnectedError:
             return load_robot()
         except DriverError as error:  # a robot this kit's catalogue lacks: no check can be built for it
