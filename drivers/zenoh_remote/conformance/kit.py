@@ -23,6 +23,7 @@ from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived, ZenohErrorReply
 from lfp_baxter.drivers.zenoh_remote.conformance.probe import ProbeLink
+from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
 from lfp_baxter.drivers.zenoh_remote.client.bridge_robot import bridge_robot
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import STOP_TIMEOUT_S, Settings, motion_joint
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
@@ -136,8 +137,6 @@ class Kit:
 
     def _use(self, robot: RobotDescription, limits: JointLimits | None) -> None:
         if limits is None:
-            from lfp_baxter.drivers.grid_arm.motion.limits import shipped_arm_joint_limits
-
             limits = shipped_arm_joint_limits(robot)
         self.robot, self.limits, self.arm = robot, limits, tuple(limits.names)
         self.motion_joint = motion_joint(self.arm)

@@ -155,7 +155,7 @@ def run_bridge_check(args: argparse.Namespace) -> int:
     results = run_bridge_conformance(args.url, motion=not args.no_motion, gripper=not args.no_gripper,
                                      connect_timeout_s=args.connect_timeout, on_row=lambda row: print(row, flush=True))
     failed = [r.name for r in results if not r.passed]
-    not_applicable = [r.name for r in results if getattr(r, "skipped", False)]  # e.g. no envelope for this robot
+    not_applicable = [r.name for r in results if r.skipped]  # e.g. the envelope's, for a robot without one
     names, motion_checks, gripper_checks = conformance_checks()
     skipped = [n for n in names if (args.no_motion and n in motion_checks) or (args.no_gripper and n in gripper_checks)]
     skip_flags = " ".join(flag for flag, given in (("--no-motion", args.no_motion), ("--no-gripper", args.no_gripper))
