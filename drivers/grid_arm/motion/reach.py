@@ -62,7 +62,7 @@ def grid_reach(robot: RobotDescription, workspace=None, geometry: GraspGeometry 
     """Every cell's (default: all of the grid's) hover, grasp and place on ``robot``'s arm, at its
     own workspace (default: the robot's) and the planner's heights (``geometry``)."""
     workspace = workspace if workspace is not None else robot.workspace()
-    geometry = geometry or GraspGeometry()
+    geometry = geometry or GraspGeometry.for_workspace(workspace)  # the planner's heights on this table
     model = load_arm_model(robot)
     ik = ArmIK.for_robot(robot, model)
     lower, upper = model.jnt_range[:, 0], model.jnt_range[:, 1]

@@ -14,8 +14,9 @@ from lfp_baxter.robots.description import load_robot, robot_names
 
 # Room left to every joint limit at every point: more than the IK's own 0.02 rad keep-out, so a
 # servo's overshoot or a puck seen off its cell's centre is still reachable (the SO-101's wrist,
-# the tightest of the catalogue, keeps 0.057 rad; the Panda 0.38, Baxter 0.34).
-MIN_MARGIN_RAD = 0.05
+# the tightest of the catalogue at its table's scaled heights, keeps 0.199 rad; the Panda 0.38,
+# Baxter 0.34).
+MIN_MARGIN_RAD = 0.1
 
 
 @pytest.fixture(scope="module", params=robot_names())
