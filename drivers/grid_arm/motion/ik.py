@@ -100,8 +100,8 @@ class ArmIK:
         best = None
         for start in seeds:
             q0 = np.clip(start, self.lower, self.upper)
-            q, position_error, angle_error = (self._iterate_down_axis(q0, position, rotation[:, 2]) if self._free_yaw
-                                              else self._iterate(q0, target))
+            errors = (lambda: self._aim(position, rotation[:, 2])) if self._free_yaw else self._frame_error
+            q, position_error, angle_error = self._iterate(q0, errors)
             if position_error <= self.settings.position_tolerance_m and angle_error <= self.settings.orientation_tolerance_rad:
                 return q
             if best is None or position_error < best[1]:
@@ -111,15 +111,15 @@ class ArmIK:
             f"best error {best[1] * 1000:.1f} mm, {np.degrees(best[2]):.2f} deg"
         )
 
-    def _iterate(self, q0: np.ndarray, target: mink.SE3) -> tuple[np.ndarray, float, float]:
+    def _iterate(self, q0: np.ndarray, errors) -> tuple[np.ndarray, float, float]:
+        """mink's steps from ``q0`` until ``errors()`` (the TCP's distance and the angle left, as
+        the orientation mode measures them) are well inside the tolerances; then clipped."""
         configuration = self._configuration
         configuration.update(q0)
         tasks = [self._frame_task, self._posture_task]
         s = self.settings
         for _ in range(s.max_iterations):
-            error = self._frame_task.compute_error(configuration)
-            position_error = float(np.linalg.norm(error[:3]))
-            angle_error = float(np.linalg.norm(error[3:]))
+            position_error, angle_error = errors()
             if position_error <= s.position_tolerance_m * 0.2 and angle_error <= s.orientation_tolerance_rad * 0.2:
                 break
             try:
@@ -130,28 +130,12 @@ class ArmIK:
             configuration.integrate_inplace(velocity, 1.0)
         q = np.clip(configuration.q.copy(), self.lower, self.upper)
         configuration.update(q)
-        error = self._frame_task.compute_error(configuration)
-        return q, float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))
+        return (q, *errors())
 
-    def _iterate_down_axis(self, q0: np.ndarray, position: np.ndarray,
-                           approach: np.ndarray) -> tuple[np.ndarray, float, float]:
-        configuration = self._configuration
-        configuration.update(q0)
-        tasks = [self._frame_task, self._posture_task]
-        s = self.settings
-        for _ in range(s.max_iterations):
-            position_error, angle_error = self._aim(position, approach)
-            if position_error <= s.position_tolerance_m * 0.2 and angle_error <= s.orientation_tolerance_rad * 0.2:
-                break
-            try:
-                velocity = mink.solve_ik(configuration, tasks, dt=1.0, solver="daqp",
-                                         damping=s.damping, limits=self._limits)
-            except mink.NoSolutionFound:
-                break
-            configuration.integrate_inplace(velocity, 1.0)
-        q = np.clip(configuration.q.copy(), self.lower, self.upper)
-        configuration.update(q)
-        return (q, *self._aim(position, approach))
+    def _frame_error(self) -> tuple[float, float]:
+        """The frame task's position and angle errors now (full orientation)."""
+        error = self._frame_task.compute_error(self._configuration)
+        return float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:]))
 
     def _aim(self, position: np.ndarray, approach: np.ndarray) -> tuple[float, float]:
         """The frame task's target from the frame's pose now: its rotation turned the least way that
