@@ -8,7 +8,8 @@ import pytest
 from lfp_baxter.calibration.camera.camera_pose import workspace_camera
 from lfp_baxter.calibration.perception.robot_silhouette import JointStateError, RobotSilhouette
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp_baxter.robots.scene import GROUP_ROBOT, GROUP_WORLD
+from lfp_baxter.robots.scene import GROUP_ROBOT
+from tests.support.robot_segmentation import mujoco_robot_mask
 from lfp_baxter.robots.description import load_robot, robot_names
 
 
@@ -30,17 +31,6 @@ def segmenter(sim):
     renderer.enable_segmentation_rendering()
     yield renderer
     renderer.close()
-
-
-def _mujoco_robot_mask(sim, segmenter) -> np.ndarray:
-    model = sim.scene.model
-    option = mujoco.MjvOption()
-    option.geomgroup[:] = 0
-    option.geomgroup[GROUP_WORLD] = option.geomgroup[GROUP_ROBOT] = 1
-    segmenter.update_scene(sim.data, camera=sim.scene.camera, scene_option=option)
-    seg = segmenter.render()
-    robot_geoms = np.flatnonzero(model.geom_group == GROUP_ROBOT)
-    return (seg[:, :, 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(seg[:, :, 0], robot_geoms)
 
 
 def _into_the_table(sim) -> bool:
@@ -80,12 +70,12 @@ def _random_poses_in_view(sim, segmenter, count, seed=0):
         mujoco.mj_forward(model, data)
         if _into_the_table(sim):
             continue
-        truth = _mujoco_robot_mask(sim, segmenter)
+        truth = mujoco_robot_mask(sim, segmenter)
         if base_only is None:  # what the fixed base shows (part of the pedestal beside the table)
             saved = data.qpos.copy()
             data.qpos[scene.arm_qpos_adr] = load_robot().clear_posture
             mujoco.mj_forward(model, data)
-            base_only = _mujoco_robot_mask(sim, segmenter).sum()
+            base_only = mujoco_robot_mask(sim, segmenter).sum()
             data.qpos[:] = saved
             mujoco.mj_forward(model, data)
         if truth.sum() < base_only + 3000:  # the arm itself must be in view
@@ -171,7 +161,7 @@ def test_a_robot_placed_by_its_base_is_masked_where_mujoco_renders_it(tmp_path):
         rng = np.random.default_rng(3)
         for _ in range(4):
             hardware.set_arm(np.array(moved.ik_posture) + rng.uniform(-0.3, 0.3, 7))
-            truth = _mujoco_robot_mask(hardware, renderer)
+            truth = mujoco_robot_mask(hardware, renderer)
             state = hardware.joint_state()
             mask, home = placed.mask(state), at_home.mask(state)
             assert truth.sum() > 3000
@@ -202,7 +192,7 @@ def test_every_other_robot_of_the_catalogue_is_masked_from_its_own_meshes(name):
                                     sim.limits.lower, sim.limits.upper))
                 if _into_the_table(sim):
                     continue
-                truth = _mujoco_robot_mask(sim, renderer)
+                truth = mujoco_robot_mask(sim, renderer)
                 if truth.sum() < 3000:  # the arm must be in view
                     continue
                 state = sim.read_joint_state()

@@ -8,7 +8,7 @@ import pytest
 from lfp_baxter.calibration.camera.camera_pose import workspace_camera
 from lfp_baxter.calibration.perception.robot_silhouette import RobotSilhouette
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp_baxter.robots.scene import GROUP_ROBOT, GROUP_WORLD
+from tests.support.robot_segmentation import mujoco_robot_mask
 
 POSES = 12
 
@@ -25,17 +25,6 @@ def segmenter(sim):
     renderer.enable_segmentation_rendering()
     yield renderer
     renderer.close()
-
-
-def mujoco_robot_mask(sim, segmenter) -> np.ndarray:
-    model = sim.scene.model
-    option = mujoco.MjvOption()
-    option.geomgroup[:] = 0
-    option.geomgroup[GROUP_WORLD] = option.geomgroup[GROUP_ROBOT] = 1
-    segmenter.update_scene(sim.data, camera=sim.scene.camera, scene_option=option)
-    seg = segmenter.render()
-    robot_geoms = np.flatnonzero(model.geom_group == GROUP_ROBOT)
-    return (seg[:, :, 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(seg[:, :, 0], robot_geoms)
 
 
 def random_poses(sim, segmenter, count, seed=0):
