@@ -106,13 +106,8 @@ class BaxterRosHardware(Hardware):
     def arm_joint_names(self) -> tuple[str, ...]:
         return self._joints
 
-    @property
-    def robot(self):
-        return self._robot
-
-    @property
-    def limits(self):
-        return self._limits
+    robot = property(lambda self: self._robot)
+    limits = property(lambda self: self._limits)
 
     def robot_urdf(self):
         return viewer_urdf_path(self._robot)
