@@ -1,5 +1,7 @@
 """What MuJoCo's segmentation render says the robot covers: the truth a silhouette is checked against."""
 
+from contextlib import contextmanager
+
 import mujoco
 import numpy as np
 
@@ -17,3 +19,14 @@ def mujoco_robot_mask(sim, segmenter: mujoco.Renderer) -> np.ndarray:
     seg = segmenter.render()
     robot_geoms = np.flatnonzero(model.geom_group == GROUP_ROBOT)
     return (seg[:, :, 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(seg[:, :, 0], robot_geoms)
+
+
+@contextmanager
+def segmentation_renderer(sim):
+    """A renderer of ``sim``'s camera image size that draws segmentation, closed afterwards."""
+    renderer = mujoco.Renderer(sim.scene.model, sim.workspace.camera.height, sim.workspace.camera.width)
+    renderer.enable_segmentation_rendering()
+    try:
+        yield renderer
+    finally:
+        renderer.close()

@@ -9,7 +9,7 @@ from lfp_baxter.calibration.camera.camera_pose import workspace_camera
 from lfp_baxter.calibration.perception.robot_silhouette import JointStateError, RobotSilhouette
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp_baxter.robots.scene import GROUP_ROBOT
-from tests.support.robot_segmentation import mujoco_robot_mask
+from tests.support.robot_segmentation import mujoco_robot_mask, segmentation_renderer
 from lfp_baxter.robots.description import load_robot, robot_names
 
 
@@ -27,10 +27,8 @@ def silhouette(sim):
 
 @pytest.fixture(scope="module")
 def segmenter(sim):
-    renderer = mujoco.Renderer(sim.scene.model, sim.workspace.camera.height, sim.workspace.camera.width)
-    renderer.enable_segmentation_rendering()
-    yield renderer
-    renderer.close()
+    with segmentation_renderer(sim) as renderer:
+        yield renderer
 
 
 def _into_the_table(sim) -> bool:

@@ -1,14 +1,13 @@
 """The SO-101's mask from its own meshes (robots/so101, pinocchio and the rasterizer) through its
 calibrated camera, against MuJoCo's segmentation of the same robot (which the mask never sees)."""
 
-import mujoco
 import numpy as np
 import pytest
 
 from lfp_baxter.calibration.camera.camera_pose import workspace_camera
 from lfp_baxter.calibration.perception.robot_silhouette import RobotSilhouette
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from tests.support.robot_segmentation import mujoco_robot_mask
+from tests.support.robot_segmentation import mujoco_robot_mask, segmentation_renderer
 
 POSES = 12
 
@@ -21,10 +20,8 @@ def sim():
 
 @pytest.fixture(scope="module")
 def segmenter(sim):
-    renderer = mujoco.Renderer(sim.scene.model, sim.workspace.camera.height, sim.workspace.camera.width)
-    renderer.enable_segmentation_rendering()
-    yield renderer
-    renderer.close()
+    with segmentation_renderer(sim) as renderer:
+        yield renderer
 
 
 def random_poses(sim, segmenter, count, seed=0):
