@@ -20,10 +20,11 @@ if TYPE_CHECKING:
     from lfp_baxter.core.recording import RobotRecorder
 
 __all__ = [
+    "add_bridge_arguments",
     "baxter_sim_arguments",
     "bridge_url_check",
-    "camera_spec_check",
     "calibrate",
+    "check_bridge_arguments",
     "conformance_checks",
     "conformance_table_header",
     "describe_perturbation",
@@ -33,9 +34,7 @@ __all__ = [
     "run_baxter_sim",
     "room_perturbation",
     "run_bridge_conformance",
-    "serve_baxter_bridge",
-    "serve_sim_bridge",
-    "serve_so101_bridge",
+    "serve_bridge",
 ]
 
 
@@ -92,81 +91,27 @@ def calibrate(args: argparse.Namespace) -> int:
 
 
 # -- Zenoh bridges -----------------------------------------------------------------------------
-def serve_sim_bridge(robot_id: str, port: int, config: Path | None, realtime_factor: float,
-                     recorder: RobotRecorder | None, on_ready: Callable[[], None], camera: str | None = None,
-                     envelope: Path | None = None, no_envelope: bool = False, robot: str | None = None) -> None:
-    """Serve the MuJoCo simulation over Zenoh until stopped; ``on_ready()`` once it listens.
-    ``camera``: a camera spec whose frames are served instead of the sim's renders;
-    ``envelope``: the safety envelope's file (default: robots/safety_envelope.toml; ``no_envelope``:
-    none); ``robot``: the robot of the catalogue simulated (default: the catalogue's default)."""
-    from lfp_baxter.drivers.zenoh_remote.bridge.serve_sim import sim_bridge
+def add_bridge_arguments(parser: argparse.ArgumentParser) -> None:
+    """``lfp bridge``'s ``--backend``, ``--robot``, ``--camera`` and each backend's own options
+    (``lfp_baxter.drivers.registry.BRIDGE_BACKENDS``)."""
+    from lfp_baxter.drivers.registry import add_bridge_arguments as add
 
-    _serve(sim_bridge(robot_id, port, realtime_factor=realtime_factor, config=config, recorder=recorder,
-                      camera=camera, **_envelope_argument(envelope, no_envelope), **_robot_argument(robot)),
-           on_ready)
+    add(parser)
 
 
-def serve_baxter_bridge(robot_id: str, port: int, config: Path | None, camera_topic: str | None,
-                        recorder: RobotRecorder | None, on_ready: Callable[[], None], camera: str | None = None,
-                        envelope: Path | None = None, no_envelope: bool = False) -> None:
-    """Serve a Baxter over ROS 1 (the master ``ROS_MASTER_URI`` names) over Zenoh until stopped.
-    Its camera: the ROS image topic ``camera_topic``, or a camera spec ``camera`` (``usb:0``,
-    ``video:PATH``) read by OpenCV on the bridge's machine; ``envelope``: the safety envelope's
-    file (default: robots/safety_envelope.toml)."""
-    from lfp_baxter.drivers.baxter_ros.hardware import BaxterRosConfig
-    from lfp_baxter.drivers.baxter_ros.stand_in.extras import BaxterWithStandInExtras
-    from lfp_baxter.drivers.baxter_ros.topics import BaxterTopics
-    from lfp_baxter.drivers.cameras.camera_override import with_camera
-    from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+def check_bridge_arguments(args: argparse.Namespace) -> None:
+    """ValueError naming the option, robot, camera spec or envelope that does not fit, before
+    anything is opened."""
+    from lfp_baxter.drivers.registry import check_bridge_arguments as check
 
-    topics = BaxterTopics(camera=camera_topic) if camera_topic else BaxterTopics()
-    # The stand-in's extras (the puck reset, the empty table) where the robot is the stand-in; none on a Baxter.
-    hardware = with_camera(BaxterWithStandInExtras(BaxterRosConfig(topics=topics)), camera)
-    _serve(Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder,
-                  **_envelope_argument(envelope, no_envelope)), on_ready)
+    check(args)
 
 
-def serve_so101_bridge(robot_id: str, port: int, config: Path | None, serial: str | None, calibration: Path | None,
-                       camera: str | None, stand_in: bool, recorder: RobotRecorder | None,
-                       on_ready: Callable[[], None], envelope: Path | None = None, no_envelope: bool = False) -> None:
-    """Serve an SO-101 over its servo bus ``serial`` (its ``calibration`` file, the camera spec
-    ``camera``) over Zenoh until stopped; ``stand_in``: the sim-backed stand-in started here
-    instead (its pty, calibration and camera unless given)."""
-    from lfp_baxter.drivers.so101.serve import so101_hardware
-    from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
+def serve_bridge(args: argparse.Namespace, recorder: RobotRecorder | None, on_ready: Callable[[], None]) -> None:
+    """Serve the robot ``args`` name over Zenoh until stopped; ``on_ready()`` once it listens."""
+    from lfp_baxter.drivers.registry import bridge_for
 
-    hardware = so101_hardware(serial, calibration, camera, stand_in=stand_in)
-    _serve(Bridge(hardware, robot_id=robot_id, port=port, config=config, recorder=recorder,
-                  **_envelope_argument(envelope, no_envelope)), on_ready)
-
-
-def _envelope_argument(envelope: Path | None, no_envelope: bool = False) -> dict:
-    """The bridge's envelope argument: none, the file named, or the bridge's default."""
-    if no_envelope:
-        return {"envelope": None}
-    return {} if envelope is None else {"envelope": envelope}
-
-
-def _robot_argument(robot: str | None) -> dict:
-    return {} if robot is None else {"robot": robot}
-
-
-def robot_check(name: str) -> None:
-    """ValueError naming the catalogue's robots for a robot name it lacks."""
-    from lfp_baxter.robots.description import load_robot
-
-    load_robot(name)
-
-
-def envelope_check(path: Path | None, robot: str | None = None) -> None:
-    """Load the safety envelope of ``path`` (default: the lab's) for ``robot`` (default: the
-    catalogue's default): ValueError / FileNotFoundError saying what is wrong (a robot without
-    a collision model included), before anything is opened."""
-    from lfp_baxter.drivers.zenoh_remote.wire.envelope import load_envelope
-    from lfp_baxter.robots.description import load_robot
-    from lfp_baxter.robots.safety_envelope import DEFAULT_ENVELOPE_FILE
-
-    load_envelope(load_robot(robot) if robot else load_robot(), path or DEFAULT_ENVELOPE_FILE)
+    _serve(bridge_for(args, recorder), on_ready)
 
 
 def _serve(bridge, on_ready: Callable[[], None]) -> None:
@@ -191,13 +136,6 @@ def run_baxter_sim(args: argparse.Namespace) -> int:
     from lfp_baxter.drivers.baxter_ros.stand_in.cli import run
 
     return run(args)
-
-
-def camera_spec_check(spec: str) -> None:
-    """ValueError for a camera spec (``--camera``) that does not parse."""
-    from lfp_baxter.drivers.cameras.registry import parse_camera_spec
-
-    parse_camera_spec(spec)
 
 
 def bridge_url_check(url: str) -> None:

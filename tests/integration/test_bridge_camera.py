@@ -31,5 +31,5 @@ def test_the_bridge_serves_the_video_files_frames(tmp_path):
 def test_a_bad_camera_spec_is_refused_before_anything_starts(capsys):
     assert main(["bridge", "--camera", "webcam:0"]) == 2
     assert "camera" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(["bridge", "--camera", "usb:0", "--camera-topic", "/image"])
+    assert main(["bridge", "--backend", "baxter", "--camera", "usb:0", "--camera-topic", "/image"]) == 2
+    assert "--camera-topic and --camera" in capsys.readouterr().err

@@ -17,8 +17,7 @@ import argparse
 import logging
 import os
 
-from lfp_baxter.drivers.cameras.camera_override import with_camera
-from lfp_baxter.drivers.hardware import check_positive
+from lfp_baxter.drivers.zenoh_remote.bridge.sim_backend import served_sim_hardware
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.robots.safety_envelope import DEFAULT_ENVELOPE_FILE
 from lfp_baxter.robots.description import DEFAULT_ROBOT
@@ -33,21 +32,10 @@ def sim_bridge(robot_id: str = "baxter", port: int = 7447, perturbation: str | N
     """A bridge (not started) over a new simulated ``robot`` of the catalogue (Baxter by default)
     in the nominal world, or in the world ``perturbation`` names. The hardware opens when the bridge starts; close it after the bridge
     (``bridge.hardware.close()``). ``check_every_s``: the simulated time between two looks at
-    stop and the watchdog while a trajectory runs, which is also how often the joint states'
-    stamp advances: 10 ms, so that states published at 50 Hz are each a new one. ``camera``: a
-    camera spec (``lfp_baxter.drivers.cameras.registry``: ``usb:0``, ``video:PATH``) whose frames the bridge
-    serves instead of the simulation's render. ``envelope``: the safety envelope's file (§8.9; None: none)."""
-    # MuJoCo only when a simulation is served: the bridge installs without it (``lfp bridge
-    # --backend baxter``, tests/test_packaging.py).
-    from lfp_baxter.drivers.mujoco_sim.driver import SimConfig, robot_workspace, sim_hardware
-    from lfp_baxter.drivers.mujoco_sim.perturbations import get_perturbation
-
-    sim = SimConfig(perturbation=perturbation, robot=robot)
-    hardware = sim_hardware(sim, robot_workspace(sim),
-                            get_perturbation(perturbation) if perturbation else None,
-                            realtime_factor=check_positive("realtime_factor", realtime_factor, allow_zero=True),
-                            check_every_s=check_every_s)
-    return Bridge(with_camera(hardware, camera), robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s,
+    stop and the watchdog while a trajectory runs; ``camera``: a camera spec served instead of the
+    render (both: ``served_sim_hardware``). ``envelope``: the safety envelope's file (§8.9; None: none)."""
+    hardware = served_sim_hardware(robot, perturbation, realtime_factor, check_every_s, camera)
+    return Bridge(hardware, robot_id=robot_id, port=port, config=config, watchdog_s=watchdog_s,
                   recorder=recorder, envelope=envelope)
 
 

@@ -1,6 +1,6 @@
 """The commands that face a robot's hardware side (through :mod:`lfp_baxter.lfp.app.backends`): ``lfp calibrate``
-(the overhead camera from the empty grid), ``lfp bridge`` (a robot served over Zenoh: the
-simulation, a Baxter over ROS, or an SO-101 over its servo bus), ``lfp baxter-sim`` (the simulation as a Baxter on a ROS master)
+(the overhead camera from the empty grid), ``lfp bridge`` (a robot served over Zenoh: a backend of
+``lfp_baxter.drivers.registry``), ``lfp baxter-sim`` (the simulation as a Baxter on a ROS master)
 and ``lfp bridge-check`` (the conformance checks a bridge must pass)."""
 
 from __future__ import annotations
@@ -30,37 +30,16 @@ def add_calibrate_parser(sub) -> None:
 
 
 def add_bridge_parser(sub) -> None:
+    from lfp_baxter.lfp.app.backends import add_bridge_arguments
+
     b = sub.add_parser("bridge", help="serve a robot over Zenoh (the simulation: the stand-in for the Baxter's bridge)")
-    b.add_argument("--backend", default="sim", choices=("sim", "baxter", "so101"),
-                   help="what to serve: sim (the MuJoCo simulation), baxter (a Baxter over ROS 1: the master "
-                        "ROS_MASTER_URI names, a real robot or `lfp baxter-sim`) or so101 (an SO-101 over its "
-                        "Feetech servo bus: --serial and --calibration, or --stand-in; docs/so101.md)")
-    camera = b.add_mutually_exclusive_group()
-    camera.add_argument("--camera-topic", default=None,
-                        help="baxter: the overhead camera's sensor_msgs/Image topic (default /overhead_camera/image_raw)")
-    camera.add_argument("--camera", default=None, metavar="SPEC",
-                        help="serve this camera's frames instead, read with OpenCV: usb:N (/dev/videoN) or "
-                             "video:PATH, options ?resize=1 (to the workspace's size), &loop=1, &fps=F")
-    so101 = b.add_argument_group("so101", "the SO-101's servo bus (--backend so101)")
-    so101_bus = so101.add_mutually_exclusive_group()
-    so101_bus.add_argument("--serial", metavar="PATH", help="the servo bus's port: /dev/ttyACM0 (or /dev/ttyUSB0)")
-    so101_bus.add_argument("--stand-in", action="store_true",
-                           help="start the sim-backed stand-in in this process and serve it (its pty, calibration and "
-                                "camera, with the sim's puck reset and empty table): tests and bring-up without an arm")
-    so101.add_argument("--calibration", type=Path, metavar="FILE",
-                       help="the servos' calibration (python -m lfp_baxter.drivers.so101.calibrate; --stand-in: its own)")
+    add_bridge_arguments(b)  # --backend, --robot, --camera and each backend's own options
     b.add_argument("--robot-id", default="baxter", help="namespace of every key: lfp/<robot-id>/...")
     b.add_argument("--port", type=tcp_port, default=7447, help="listen on tcp/127.0.0.1:PORT (loopback only)")
     b.add_argument("--zenoh-config", type=Path, help="a whole Zenoh JSON5 config instead (TLS, access control: "
                    "docs/zenoh_protocol.md); --port is then ignored")
-    b.add_argument("--realtime-factor", type=float, default=1.0,
-                   help="pace trajectories at this many x real time (default 1: real time, as a robot, which "
-                        "lfp bridge-check demands; 0: as fast as the sim runs)")
     b.add_argument("--record", type=Path, metavar="FILE.rrd",
                    help="write a Rerun recording of what the bridge serves: frames, motions, resets, refusals")
-    b.add_argument("--robot", default=None, metavar="NAME",
-                   help="sim: the robot of the catalogue simulated (a folder robots/NAME/ with its robot.toml; "
-                        "default baxter); --backend baxter serves a Baxter always")
     envelope = b.add_mutually_exclusive_group()
     envelope.add_argument("--envelope", type=Path, metavar="FILE.toml",
                           help="the safety envelope every trajectory is held to before it moves: the lab's table "
@@ -107,29 +86,11 @@ def run_bridge(args: argparse.Namespace) -> int:
     import json
     from contextlib import nullcontext
 
-    from lfp_baxter.lfp.app.backends import serve_baxter_bridge, serve_sim_bridge, serve_so101_bridge
+    from lfp_baxter.lfp.app.backends import check_bridge_arguments, serve_bridge
 
-    if args.backend != "baxter" and args.camera_topic is not None:
-        raise ValueError("--camera-topic is for --backend baxter")
-    if args.backend != "so101" and (args.serial is not None or args.stand_in or args.calibration is not None):
-        raise ValueError("--serial, --stand-in and --calibration are for --backend so101")
-    if args.backend == "so101" and args.robot not in (None, "so101"):
-        raise ValueError(f"--backend so101 serves an SO-101; --robot {args.robot} is for --backend sim")
-    if args.camera is not None:
-        from lfp_baxter.lfp.app.backends import camera_spec_check
-
-        camera_spec_check(args.camera)  # a bad spec fails here (exit 2), before anything is opened
-    if args.robot is not None:
-        if args.backend == "baxter" and args.robot != "baxter":
-            raise ValueError(f"--backend baxter serves a Baxter; --robot {args.robot} is for --backend sim")
-        from lfp_baxter.lfp.app.backends import robot_check
-
-        robot_check(args.robot)  # an unknown robot fails here (exit 2), naming the catalogue's
-    if not args.no_envelope:
-        from lfp_baxter.lfp.app.backends import envelope_check
-
-        # A bad envelope file, or a robot it cannot be built for, fails here (exit 2), before anything is opened.
-        envelope_check(args.envelope, {"sim": args.robot, "so101": "so101"}.get(args.backend))
+    # A foreign option, an unknown robot, a bad camera spec or an envelope that cannot be built for
+    # the robot fails here (exit 2), before anything is opened.
+    check_bridge_arguments(args)
     recording = None
     if args.record is not None:  # opened first: a path that cannot be written fails before serving
         from lfp_baxter.core.recording import RecordingFile, RobotRecorder, bridge_blueprint
@@ -143,16 +104,7 @@ def run_bridge(args: argparse.Namespace) -> int:
 
     with recording or nullcontext():
         recorder = RobotRecorder(recording) if recording is not None else None
-        if args.backend == "so101":
-            serve_so101_bridge(args.robot_id, args.port, args.zenoh_config, args.serial, args.calibration, args.camera,
-                               args.stand_in, recorder, ready, envelope=args.envelope, no_envelope=args.no_envelope)
-        elif args.backend == "baxter":
-            serve_baxter_bridge(args.robot_id, args.port, args.zenoh_config, args.camera_topic, recorder, ready,
-                                camera=args.camera, envelope=args.envelope, no_envelope=args.no_envelope)
-        else:
-            serve_sim_bridge(args.robot_id, args.port, args.zenoh_config, args.realtime_factor, recorder, ready,
-                             camera=args.camera, envelope=args.envelope, no_envelope=args.no_envelope,
-                             robot=args.robot)
+        serve_bridge(args, recorder, ready)
     return 0
 
 

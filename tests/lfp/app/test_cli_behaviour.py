@@ -241,14 +241,14 @@ def test_lfp_bridge_refuses_a_robot_the_catalogue_lacks_or_the_baxter_backend_ca
     assert main(["bridge", "--robot", "atlas", "--port", "1"]) == BAD_INPUT  # before anything is opened
     assert "unknown robot 'atlas'; the catalogue" in capsys.readouterr().err
     assert main(["bridge", "--backend", "baxter", "--robot", "panda", "--port", "1"]) == BAD_INPUT
-    assert "--backend baxter serves a Baxter" in capsys.readouterr().err
+    assert "--backend baxter serves the baxter only" in capsys.readouterr().err
 
 
 def test_lfp_bridge_so101_options_are_refused_where_they_do_not_belong(capsys, tmp_path):
     assert main(["bridge", "--serial", "/dev/ttyACM0", "--port", "1"]) == BAD_INPUT
-    assert "--serial, --stand-in and --calibration are for --backend so101" in capsys.readouterr().err
+    assert "--serial: for --backend so101, not sim" in capsys.readouterr().err
     assert main(["bridge", "--backend", "so101", "--robot", "panda", "--port", "1"]) == BAD_INPUT
-    assert "--backend so101 serves an SO-101" in capsys.readouterr().err
+    assert "--backend so101 serves the so101 only" in capsys.readouterr().err
     assert main(["bridge", "--backend", "so101", "--stand-in", "--port", "1"]) == BAD_INPUT
     assert "no collision model" in capsys.readouterr().err  # before the stand-in starts
     assert main(["bridge", "--backend", "so101", "--no-envelope", "--port", "1"]) == BAD_INPUT
