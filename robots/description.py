@@ -87,6 +87,9 @@ class RobotDescription:
     # [ik] orientation: "full" (the frame's whole rotation is grasp_rotation) or "down-axis" (only
     # its z, the approach axis, is grasp_rotation's third column; the turn about it is free)
     ik_orientation: str = IK_ORIENTATIONS[0]
+    # [silhouette] cell_m: the arm mask's meshes simplified by vertex clustering in cubes this big
+    # (lfp_baxter.robots.mesh_simplification); None: the meshes as the URDF ships them
+    silhouette_cell_m: float | None = None
 
     @property
     def held_joints(self) -> dict[str, float]:
@@ -149,6 +152,7 @@ def load_robot_file(path: str | Path, catalogue: Path = CATALOGUE_DIR) -> RobotD
         raw.fail("ik.grasp_rotation", "must be a rotation matrix (orthonormal rows, determinant +1)")
     base = raw.table("base", required=False)
     collision = raw.data.get("collision_model")
+    silhouette = raw.table("silhouette", required=False)
     description = RobotDescription(
         name=raw.text(raw.data, "name"),
         title=raw.text(raw.data, "title"),
@@ -176,6 +180,7 @@ def load_robot_file(path: str | Path, catalogue: Path = CATALOGUE_DIR) -> RobotD
         arm_limits=tuple((j, *limits) for j, limits in read_arm_limits(folder / ARM_LIMITS_FILE, joints).items()),
         collision_model_file=None if collision is None else folder / raw.text(raw.data, "collision_model"),
         ik_orientation=raw.choice(ik, "ik.orientation", IK_ORIENTATIONS, default=IK_ORIENTATIONS[0]),
+        silhouette_cell_m=raw.number(silhouette, "silhouette.cell_m", positive=True) if "cell_m" in silhouette else None,
     )
     if description.name != folder.name:
         raw.fail("name", f"must be the folder's name {folder.name!r}, got {description.name!r}")

@@ -27,6 +27,7 @@ from lfp_baxter.calibration.camera.camera_pose import CameraPose
 from lfp_baxter.calibration.perception.rasterize import fill_triangles
 from lfp_baxter.robots import robot_model
 from lfp_baxter.robots.description import RobotDescription, load_robot
+from lfp_baxter.robots.mesh_simplification import simplified_mesh
 
 _NEAR_M = 0.02  # geometry closer to the camera than this is not drawn (it cannot be in focus)
 _CYLINDER_SECTIONS = 48  # a smooth renderer's cylinder differs from this polygon by < 0.1 px
@@ -47,16 +48,29 @@ class _Part:
     static: bool  # fixed to the base: its mask never changes
 
 
-def _local_geometry(visual: robot_model.Visual) -> trimesh.Trimesh:
+def _read_mesh(path) -> tuple[np.ndarray, np.ndarray]:
+    mesh = trimesh.load(str(path), force="mesh")
+    return np.asarray(mesh.vertices), np.asarray(mesh.faces)
+
+
+def _local_geometry(visual: robot_model.Visual, cell_m: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, faces) of ``visual`` in its own frame; a mesh clustered at ``cell_m`` when the
+    robot asks for it (the cell is the mesh file's: its scale applied after)."""
+    if visual.kind == "mesh" and cell_m is not None:
+        vertices, faces = simplified_mesh(visual.mesh_file, cell_m, _read_mesh)
+        scale = np.asarray(visual.size, dtype=float)
+        # A mirroring scale turns the faces inside out: wound the other way, they face out again.
+        return vertices * scale, (faces[:, ::-1] if np.prod(scale) < 0 else faces)
     if visual.kind == "mesh":
         mesh = trimesh.load(str(visual.mesh_file), force="mesh")
         mesh.apply_scale(visual.size)
-        return mesh
-    if visual.kind == "box":
-        return trimesh.creation.box(extents=visual.size)
-    if visual.kind == "cylinder":  # the URDF's cylinder axis is z, as trimesh's
-        return trimesh.creation.cylinder(radius=visual.size[0], height=visual.size[1], sections=_CYLINDER_SECTIONS)
-    return trimesh.creation.icosphere(subdivisions=2, radius=visual.size[0])
+    elif visual.kind == "box":
+        mesh = trimesh.creation.box(extents=visual.size)
+    elif visual.kind == "cylinder":  # the URDF's cylinder axis is z, as trimesh's
+        mesh = trimesh.creation.cylinder(radius=visual.size[0], height=visual.size[1], sections=_CYLINDER_SECTIONS)
+    else:
+        mesh = trimesh.creation.icosphere(subdivisions=2, radius=visual.size[0])
+    return np.asarray(mesh.vertices), np.asarray(mesh.faces)
 
 
 class RobotSilhouette:
@@ -79,15 +93,15 @@ class RobotSilhouette:
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
         self._parts = []
         for visual in robot_model.visuals(self.robot):
-            mesh = _local_geometry(visual)
+            vertices, faces = _local_geometry(visual, self.robot.silhouette_cell_m)
             origin = pin.SE3(pin.rpy.rpyToMatrix(*visual.rpy), np.array(visual.xyz))
-            vertices = np.asarray(mesh.vertices) @ origin.rotation.T + origin.translation
+            vertices = vertices @ origin.rotation.T + origin.translation
             lo, hi = vertices.min(axis=0), vertices.max(axis=0)
             corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
             frame = self.model.getFrameId(visual.link, pin.FrameType.BODY)
             if frame >= self.model.nframes:
                 raise ValueError(f"the pinocchio model has no link {visual.link!r} for its visual")
-            faces = np.asarray(mesh.faces, dtype=np.int64)
+            faces = np.asarray(faces, dtype=np.int64)
             a, b, c = (vertices[faces[:, k]] for k in range(3))
             static = self.model.frames[frame].parentJoint == 0
             normals = np.cross(b - a, c - a)
