@@ -28,10 +28,10 @@ import numpy as np
 from lfp_baxter.core.atomic_files import write_bytes_atomic
 from lfp_baxter.robots.cache import cache_dir
 
-__all__ = ["SIMPLIFIED_MESH_FOLDER", "cluster_vertices", "simplified_mesh"]
+__all__ = ["METHOD_VERSION", "SIMPLIFIED_MESH_FOLDER", "cluster_vertices", "simplified_mesh"]
 
 SIMPLIFIED_MESH_FOLDER = "simplified_meshes"  # below the cache folder
-_METHOD_VERSION = "1"  # bump when the method changes: cached results made by another are not read
+METHOD_VERSION = "1"  # bump when the method changes: cached results made by another are not read
 # Singular values of a cube's quadric below this share of its largest are a direction the faces
 # do not pin down (along a flat face, along an edge): there the vertex stays at the cube's mean.
 _RANK_SHARE = 1e-3
@@ -107,7 +107,7 @@ def simplified_mesh(mesh_file: str | Path, cell_m: float, read_mesh) -> tuple[np
     file's (vertices, faces) when it must be simplified."""
     mesh_file = Path(mesh_file)
     digest = hashlib.sha256(mesh_file.read_bytes()).hexdigest()[:16]
-    cached = cache_dir() / SIMPLIFIED_MESH_FOLDER / f"{digest}-{cell_m * 1000:g}mm-v{_METHOD_VERSION}.npz"
+    cached = cache_dir() / SIMPLIFIED_MESH_FOLDER / f"{digest}-{cell_m * 1000:g}mm-v{METHOD_VERSION}.npz"
     if cached.is_file():
         try:
             with np.load(cached) as stored:

@@ -7,11 +7,11 @@ import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-import numpy as np
 
 from lfp_baxter.core.atomic_files import atomic_path, write_text_atomic
 from lfp_baxter.robots import robot_model
 from lfp_baxter.robots.description import RobotDescription
+from lfp_baxter.robots.mesh_simplification import METHOD_VERSION, cluster_vertices
 
 __all__ = ["VIEWER_MESH_CELL_M", "viewer_urdf_path"]
 
@@ -22,20 +22,14 @@ WORLD_LINK = "world"  # the link a placed robot's root hangs from (the viewer's 
 
 
 def _simplified(source: Path, target: Path, cell: float) -> None:
-    """Vertex clustering: snap vertices to a ``cell`` grid, merge each cluster to its mean, drop
-    the triangles that collapse. Crude but enough for a debugging view of the arm."""
+    """Vertex clustering (``lfp_baxter.robots.mesh_simplification``), written as glTF binary."""
     import trimesh
 
     mesh = trimesh.load(str(source), force="mesh")
-    _, cluster = np.unique(np.round(mesh.vertices / cell), axis=0, return_inverse=True)
-    cluster = cluster.ravel()
-    counts = np.bincount(cluster)
-    vertices = np.column_stack([np.bincount(cluster, weights=mesh.vertices[:, k]) for k in range(3)]) / counts[:, None]
-    faces = cluster[mesh.faces]
-    keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])
+    vertices, faces = cluster_vertices(mesh.vertices, mesh.faces, cell)
     # glTF binary: indexed, a third of the size of STL's three vertices per triangle
     with atomic_path(target) as tmp:
-        trimesh.Trimesh(vertices, faces[keep], process=False).export(tmp, file_type="glb")
+        trimesh.Trimesh(vertices, faces, process=False).export(tmp, file_type="glb")
 
 
 def _root_link(root: ET.Element) -> str:
@@ -59,10 +53,10 @@ def _place(root: ET.Element, robot: RobotDescription) -> None:
 
 def viewer_urdf_path(robot: RobotDescription) -> Path:
     """The URDF rewritten for viewers: absolute paths to simplified copies of the converted
-    meshes (``VIEWER_MESH_CELL_M``), no collision elements, the root at the robot's base. Cached
+    meshes (clustered at ``VIEWER_MESH_CELL_M``), no collision elements, the root at the robot's base. Cached
     beside the meshes and rewritten when they change."""
     mesh_dir = robot_model.mesh_cache_dir(robot)
-    viewer_dir = mesh_dir / f"viewer-{VIEWER_MESH_CELL_M * 1000:g}mm"
+    viewer_dir = mesh_dir / f"viewer-{VIEWER_MESH_CELL_M * 1000:g}mm-v{METHOD_VERSION}"
     viewer_dir.mkdir(exist_ok=True)
     root = ET.parse(robot_model.urdf_path(robot)).getroot()
     for link in root.iter("link"):

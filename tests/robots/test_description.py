@@ -131,3 +131,13 @@ def test_the_ik_orientation_is_full_unless_the_file_says_down_axis(tmp_path):
     down = load_robot_file(_write(tmp_path, {'frame = "right_gripper"\n':
                                              'frame = "right_gripper"\norientation = "down-axis"\n'}), tmp_path)
     assert down.ik_orientation == "down-axis"
+
+
+def test_the_silhouette_meshes_are_simplified_only_where_the_file_asks(tmp_path):
+    assert load_robot("baxter").silhouette_cell_m is None
+    assert load_robot("so101").silhouette_cell_m == 0.001 and load_robot("panda").silhouette_cell_m == 0.003
+    asked = load_robot_file(_write(tmp_path, {"[gripper]": "[silhouette]\ncell_m = 0.002\n\n[gripper]"}), tmp_path)
+    assert asked.silhouette_cell_m == 0.002
+    path = _write(tmp_path, {"[gripper]": "[silhouette]\ncell_m = 0\n\n[gripper]"})
+    with pytest.raises(ValueError, match=f"{re.escape(str(path))}: silhouette.cell_m must be a finite number > 0"):
+        load_robot_file(path, tmp_path)
