@@ -9,8 +9,10 @@ The arm of ``--robot`` (a robot of the catalogue) is posed where the driver's mo
 compositing are timed separately, then a whole ``observe()`` with removal against one with the
 robot hidden by the renderer (the oracle). The silhouette (in the camera calibrated from the
 image of the grid, as the driver uses it) is compared with MuJoCo's segmentation of the robot's
-geoms in the same camera: intersection over union. Writes the "Arm removal" section of
-docs/benchmarks.md (Baxter's), "Arm removal: ROBOT" for another. Run it alone: the machine has 2 cores.
+geoms in the same camera: intersection over union, and the robot's pixels the mask leaves
+uncovered, as drawn and grown by the margin (what arm removal would leave of the arm). Writes the
+"Arm removal" section of docs/benchmarks.md (Baxter's), "Arm removal: ROBOT" for another
+(``--no-write``: print only). Run it alone: the machine has 2 cores.
 """
 
 from __future__ import annotations
@@ -67,9 +69,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robot", default=DEFAULT_ROBOT, choices=robot_names(), help="a robot of the catalogue")
     parser.add_argument("--poses", type=int, default=40, help="arm poses to time (half retract, half random)")
+    parser.add_argument("--no-write", action="store_true", help="print only")
     args = parser.parse_args()
     cv2.setNumThreads(1)
-    rows = {"silhouette": [], "dilate": [], "composite": [], "pixels": [], "iou": []}
+    rows = {"silhouette": [], "dilate": [], "composite": [], "pixels": [], "iou": [], "missed": [], "missed_grown": []}
     observe = {"removed": [], "hidden": []}
     cells = [Cell(x, y) for y in range(0, GRID.rows, 2) for x in range(0, GRID.columns, 2)]
     cells = cells[:: max(1, len(cells) // (args.poses // 2))][: args.poses // 2]
@@ -77,6 +80,9 @@ def main() -> int:
     with (MujocoSimDriver(SimConfig(robot=args.robot)) as sim,
           MujocoSimDriver(SimConfig(robot=args.robot, robot_images="hidden")) as oracle):
         remover = sim.perception.arm_remover
+        triangles = remover.silhouette.triangle_count
+        meshes = ("meshes as the URDF ships them" if robot.silhouette_cell_m is None
+                  else f"meshes clustered in {robot.silhouette_cell_m * 1000:g} mm cubes, robots/mesh_simplification.py")
         segmentation = RobotSegmentation(sim)
         rng = np.random.default_rng(0)
         untucked = np.array(robot.ik_posture)
@@ -95,6 +101,8 @@ def main() -> int:
             truth = segmentation.mask()
             if truth.sum() >= MIN_ROBOT_PX:  # the arm in view: a few pixels of a fingertip would say little
                 rows["iou"].append(float((silhouette & truth).sum() / (silhouette | truth).sum()))
+            rows["missed"].append(int((truth & ~silhouette).sum()))
+            rows["missed_grown"].append(int((truth & ~remover.mask(joint_state)).sum()))
             rows["silhouette"].append(time_call(lambda: remover.silhouette.mask(joint_state), repeats=5))
             rows["dilate"].append(time_call(lambda: cv2.dilate(silhouette.view(np.uint8), remover._grow), repeats=5))
             mask = remover.mask(joint_state)
@@ -112,10 +120,11 @@ def main() -> int:
     med = {k: float(np.median(v)) for k, v in rows.items()}
     lines = [
         f"Written by `python bench/bench_arm_removal.py --robot {args.robot} --poses {args.poses}` on {machine()} "
-        f"(OpenCV on one thread), {robot.title}, "
+        f"(OpenCV on one thread, load average {os.getloadavg()[0]:.1f}), {robot.title}, "
         f"{len(poses)} arm poses ({len(cells)} retract poses of evenly spread cells, the rest random in view); "
         f"the robot covers {min(rows['pixels'])}-{max(rows['pixels'])} px (median {int(med['pixels'])}) of the "
-        "480 x 640 image. Median of 5 timed calls per pose, then median (and 90th percentile) over the poses.",
+        f"480 x 640 image; the silhouette draws {triangles} triangles ({meshes}). Median of 5 timed calls per pose, "
+        "then median (and 90th percentile) over the poses.",
         "",
         "| step | median ms | p90 ms |",
         "|---|---|---|",
@@ -142,10 +151,14 @@ def main() -> int:
            "not a render." if np.median(observe["removed"]) < 1.0 else ""),
         "",
         f"The mask (undilated, the calibrated camera) against MuJoCo's segmentation of the robot, intersection "
-        f"over union over the {len(rows['iou'])} poses where the robot covers >= {MIN_ROBOT_PX} px: median {np.median(rows['iou']):.4f}, worst {min(rows['iou']):.4f}.",
+        f"over union over the {len(rows['iou'])} poses where the robot covers >= {MIN_ROBOT_PX} px: median {np.median(rows['iou']):.4f}, worst {min(rows['iou']):.4f}. "
+        f"The robot's pixels (MuJoCo's) outside the mask, over all {len(poses)} poses: as drawn median "
+        f"{np.median(rows['missed']):.0f}, worst {max(rows['missed'])}; grown by the {remover.margin_px} px margin (the pixels "
+        f"arm removal replaces) {sum(rows['missed_grown'])} in all.",
     ]
     body = "\n".join(lines)
-    write_section(section_title(args.robot), body)
+    if not args.no_write:
+        write_section(section_title(args.robot), body)
     print(body)
     return 0
 

@@ -116,6 +116,11 @@ class RobotSilhouette:
         self._rvec = np.zeros(3)
         self._place_camera(pose)
 
+    @property
+    def triangle_count(self) -> int:
+        """The triangles the model is drawn with (the simplified meshes' where the robot asks)."""
+        return sum(len(part.faces) for part in self._parts)
+
     def with_pose(self, pose: CameraPose) -> RobotSilhouette:
         """The same robot model seen from a camera at ``pose`` (the model's geometry shared, not loaded again)."""
         moved = copy.copy(self)

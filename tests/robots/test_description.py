@@ -134,8 +134,8 @@ def test_the_ik_orientation_is_full_unless_the_file_says_down_axis(tmp_path):
 
 
 def test_the_silhouette_meshes_are_simplified_only_where_the_file_asks(tmp_path):
-    assert load_robot("baxter").silhouette_cell_m is None
-    assert load_robot("so101").silhouette_cell_m == 0.001 and load_robot("panda").silhouette_cell_m == 0.003
+    assert load_robot("baxter").silhouette_cell_m is None and load_robot("panda").silhouette_cell_m is None
+    assert load_robot("so101").silhouette_cell_m == 0.001
     asked = load_robot_file(_write(tmp_path, {"[gripper]": "[silhouette]\ncell_m = 0.002\n\n[gripper]"}), tmp_path)
     assert asked.silhouette_cell_m == 0.002
     path = _write(tmp_path, {"[gripper]": "[silhouette]\ncell_m = 0\n\n[gripper]"})
