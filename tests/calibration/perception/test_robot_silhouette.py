@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from lfp_baxter.calibration.camera.camera_pose import workspace_camera
+from lfp_baxter.calibration.perception.arm_removal import ArmRemover
 from lfp_baxter.calibration.perception.robot_silhouette import JointStateError, RobotSilhouette
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp_baxter.robots.scene import GROUP_ROBOT
@@ -170,35 +171,46 @@ def test_a_robot_placed_by_its_base_is_masked_where_mujoco_renders_it(tmp_path):
         hardware.close()
 
 
-@pytest.mark.parametrize("name", [n for n in robot_names() if n != "baxter"])
-def test_every_other_robot_of_the_catalogue_is_masked_from_its_own_meshes(name):
-    """The Panda's (the SO-101's) silhouette from its own URDF's visuals, posed by its joint
-    state at its base, against MuJoCo's segmentation of the same robot: with the camera's true
-    pose and with the pose the sim calibrated from its image of the grid (as the driver uses it)."""
-    with MujocoSimDriver(SimConfig(robot=name, motion="kinematic")) as sim:
-        renderer = mujoco.Renderer(sim.scene.model, sim.workspace.camera.height, sim.workspace.camera.width)
-        renderer.enable_segmentation_rendering()
-        try:
-            robot, cal = sim.robot, sim.calibration
-            calibrated = RobotSilhouette(cal.info, cal.pose, sim.workspace.table_top_corners(), robot=robot)
-            info, pose = workspace_camera(sim.workspace.camera)
-            true_camera = RobotSilhouette(info, pose, sim.workspace.table_top_corners(), robot=robot)
-            rng = np.random.default_rng(5)
-            ious, true_camera_ious = [], []
-            while len(ious) < 8:
-                sim.set_arm(np.clip(np.array(robot.ik_posture) + rng.uniform(-0.6, 0.6, len(robot.arm_joints)),
-                                    sim.limits.lower, sim.limits.upper))
-                if _into_the_table(sim):
-                    continue
-                truth = mujoco_robot_mask(sim, renderer)
-                if truth.sum() < 3000:  # the arm must be in view
-                    continue
-                state = sim.read_joint_state()
-                for masks, silhouette in ((ious, calibrated), (true_camera_ious, true_camera)):
-                    mask = silhouette.mask(state)
-                    masks.append((mask & truth).sum() / (mask | truth).sum())
-        finally:
-            renderer.close()
-            sim.reset_puck(sim.puck_cell)
+@pytest.fixture(scope="module", params=[n for n in robot_names() if n != "baxter"])
+def other_robot(request):
+    """A kinematic sim of each other robot of the catalogue, and a segmentation renderer of it."""
+    with MujocoSimDriver(SimConfig(robot=request.param, motion="kinematic")) as other, \
+            segmentation_renderer(other) as renderer:
+        yield other, renderer
+
+
+def test_every_other_robot_of_the_catalogue_is_masked_from_its_own_meshes(other_robot):
+    """The Panda's (the SO-101's) silhouette from its own URDF's visuals (simplified where its
+    robot.toml asks), posed by its joint state at its base, against MuJoCo's segmentation of the
+    same robot: with the camera's true pose and with the pose the sim calibrated from its image
+    of the grid (as the driver uses it); grown by the arm remover's margin, it covers every robot
+    pixel."""
+    sim, renderer = other_robot
+    robot, cal = sim.robot, sim.calibration
+    calibrated = RobotSilhouette(cal.info, cal.pose, sim.workspace.table_top_corners(), robot=robot)
+    info, pose = workspace_camera(sim.workspace.camera)
+    true_camera = RobotSilhouette(info, pose, sim.workspace.table_top_corners(), robot=robot)
+    grown = ArmRemover(calibrated, cal.background)
+    rng = np.random.default_rng(5)
+    ious, true_camera_ious, uncovered = [], [], []
+    try:
+        while len(ious) < 8:
+            sim.set_arm(np.clip(np.array(robot.ik_posture) + rng.uniform(-0.6, 0.6, len(robot.arm_joints)),
+                                sim.limits.lower, sim.limits.upper))
+            if _into_the_table(sim):
+                continue
+            truth = mujoco_robot_mask(sim, renderer)
+            if truth.sum() < 3000:  # the arm must be in view
+                continue
+            state = sim.read_joint_state()
+            for masks, silhouette in ((ious, calibrated), (true_camera_ious, true_camera)):
+                mask = silhouette.mask(state)
+                masks.append((mask & truth).sum() / (mask | truth).sum())
+            uncovered.append(int((truth & ~grown.mask(state)).sum()))
+    finally:
+        sim.reset_puck(sim.puck_cell)
+    print(f"{robot.name}: IoU calibrated min {min(ious):.4f} median {np.median(ious):.4f}; "
+          f"true camera min {min(true_camera_ious):.4f}; uncovered {uncovered}")
     assert min(true_camera_ious) >= 0.999, true_camera_ious
-    assert min(ious) >= 0.99, ious
+    assert min(ious) >= 0.995 and np.median(ious) >= 0.998, ious
+    assert max(uncovered) == 0, uncovered  # arm removal leaves no pixel of the arm
