@@ -18,6 +18,7 @@ uncovered, as drawn and grown by the margin (what arm removal would leave of the
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from pathlib import Path
@@ -30,6 +31,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bench.report import machine, time_call, write_section  # noqa: E402
+from lfp_baxter.calibration.perception.arm_removal import ArmRemover  # noqa: E402
+from lfp_baxter.calibration.perception.robot_silhouette import RobotSilhouette  # noqa: E402
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig  # noqa: E402
 from lfp_baxter.core.grid import GRID, Cell  # noqa: E402
 from lfp_baxter.robots.description import DEFAULT_ROBOT, load_robot, robot_names  # noqa: E402
@@ -70,6 +73,9 @@ def main() -> int:
     parser.add_argument("--robot", default=DEFAULT_ROBOT, choices=robot_names(), help="a robot of the catalogue")
     parser.add_argument("--poses", type=int, default=40, help="arm poses to time (half retract, half random)")
     parser.add_argument("--no-write", action="store_true", help="print only")
+    parser.add_argument("--cell", type=float, default=None,
+                        help="mask with the meshes clustered at this cell (m; 0: as the URDF ships them) instead "
+                             "of robot.toml's [silhouette] cell_m; implies --no-write")
     args = parser.parse_args()
     cv2.setNumThreads(1)
     rows = {"silhouette": [], "dilate": [], "composite": [], "pixels": [], "iou": [], "missed": [], "missed_grown": []}
@@ -77,9 +83,16 @@ def main() -> int:
     cells = [Cell(x, y) for y in range(0, GRID.rows, 2) for x in range(0, GRID.columns, 2)]
     cells = cells[:: max(1, len(cells) // (args.poses // 2))][: args.poses // 2]
     robot = load_robot(args.robot)
+    if args.cell is not None:  # a candidate cell, tried: the robot's own file is not what is timed
+        robot = dataclasses.replace(robot, silhouette_cell_m=args.cell or None)
+        args.no_write = True
     with (MujocoSimDriver(SimConfig(robot=args.robot)) as sim,
           MujocoSimDriver(SimConfig(robot=args.robot, robot_images="hidden")) as oracle):
         remover = sim.perception.arm_remover
+        if args.cell is not None:
+            cal = sim.calibration
+            remover = ArmRemover(RobotSilhouette(cal.info, cal.pose, sim.workspace.table_top_corners(), robot),
+                                 cal.background, remover.margin_px)
         triangles = remover.silhouette.triangle_count
         meshes = ("meshes as the URDF ships them" if robot.silhouette_cell_m is None
                   else f"meshes clustered in {robot.silhouette_cell_m * 1000:g} mm cubes, robots/mesh_simplification.py")
@@ -119,7 +132,8 @@ def main() -> int:
     total = np.array(rows["silhouette"]) + np.array(rows["dilate"]) + np.array(rows["composite"])
     med = {k: float(np.median(v)) for k, v in rows.items()}
     lines = [
-        f"Written by `python bench/bench_arm_removal.py --robot {args.robot} --poses {args.poses}` on {machine()} "
+        f"Written by `python bench/bench_arm_removal.py --robot {args.robot} --poses {args.poses}"
+        f"{'' if args.cell is None else f' --cell {args.cell:g}'}` on {machine()} "
         f"(OpenCV on one thread, load average {os.getloadavg()[0]:.1f}), {robot.title}, "
         f"{len(poses)} arm poses ({len(cells)} retract poses of evenly spread cells, the rest random in view); "
         f"the robot covers {min(rows['pixels'])}-{max(rows['pixels'])} px (median {int(med['pixels'])}) of the "
