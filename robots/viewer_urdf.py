@@ -7,7 +7,6 @@ import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-
 from lfp_baxter.core.atomic_files import atomic_path, write_text_atomic
 from lfp_baxter.robots import robot_model
 from lfp_baxter.robots.description import RobotDescription
