@@ -48,9 +48,11 @@ def cluster_vertices(vertices: np.ndarray, faces: np.ndarray, cell_m: float) -> 
         raise ValueError(f"the clustering cell must be a length > 0 in metres, got {cell_m!r}")
     if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
         raise ValueError(f"faces index vertices 0..{len(vertices) - 1}, got {faces.min()}..{faces.max()}")
+    if not len(faces):
+        return vertices[:0], faces
     _, cluster = np.unique(np.floor(vertices / cell_m).astype(np.int64), axis=0, return_inverse=True)
     cluster = cluster.ravel()
-    count = int(cluster.max()) + 1 if len(cluster) else 0
+    count = int(cluster.max()) + 1
     members = np.bincount(cluster, minlength=count)[:, None]
     mean = np.column_stack([np.bincount(cluster, weights=vertices[:, k], minlength=count) for k in range(3)])
     mean /= np.maximum(members, 1)

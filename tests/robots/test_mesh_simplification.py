@@ -63,6 +63,18 @@ def test_a_cell_finer_than_the_mesh_changes_nothing():
     assert sorted(map(tuple, np.round(merged, 12))) == sorted(map(tuple, np.round(vertices, 12)))
 
 
+def test_a_mesh_without_faces_or_with_flat_ones_simplifies_to_what_can_be_drawn():
+    vertices, faces = cluster_vertices(np.zeros((0, 3)), np.zeros((0, 3), dtype=int), 0.001)
+    assert vertices.shape == (0, 3) and faces.shape == (0, 3)
+    # A zero-area sliver (three points on a line) beside a real triangle: its plane is none, and
+    # no vertex becomes NaN; in a coarse cell both collapse, in a fine one both stay.
+    line = np.array([[0.0, 0.0, 0.0], [1e-4, 0.0, 0.0], [2e-4, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    vertices, faces = cluster_vertices(line, np.array([[0, 1, 2], [0, 1, 3]]), 0.01)
+    assert np.all(np.isfinite(vertices)) and len(faces) == 0
+    vertices, faces = cluster_vertices(line, np.array([[0, 1, 2], [0, 1, 3]]), 1e-5)
+    assert np.all(np.isfinite(vertices)) and len(faces) == 2
+
+
 @pytest.mark.parametrize("cell", [0.0, -0.001, float("nan"), float("inf")])
 def test_a_cell_that_is_no_length_is_refused(cell):
     vertices, faces = _fine_box(splits=0)
