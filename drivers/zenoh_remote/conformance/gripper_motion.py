@@ -2,9 +2,11 @@
 with the arm at the grasp and open with it at the release.
 
 What shows the gripper is the joint states' finger joints (the robot's ``[gripper] joints``:
-Baxter's electric gripper's finger on ``/robot/joint_states``, in m; the Panda's finger1); a bridge whose joint states
-carry none of them fails these checks, saying so. A reply alone says nothing: a gripper that
-acknowledges every command and never moves answers ok.
+Baxter's electric gripper's finger on ``/robot/joint_states``, in m; the Panda's finger1; the
+SO-101's jaw, in rad); a bridge whose joint states carry none of them fails these checks, saying
+so. A reply alone says nothing: a gripper that acknowledges every command and never moves answers
+ok. How far open the gripper is: the share of the way from the robot's ``[gripper] closed`` (0)
+to its ``open`` (1), whatever the joint's unit and sense (the SO-101's jaw closes through 0).
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ from lfp_baxter.drivers.zenoh_remote.conformance.pick_place import executed_pick
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import GRIPPER_TIMEOUT_S
 from lfp_baxter.drivers.zenoh_remote.conformance.tracking import arm_series
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
+from lfp_baxter.robots.description import RobotDescription
 
-__all__ = ["fingers", "gripper_moves", "pick_place_grasp"]
+__all__ = ["fingers", "gripper_moves", "opening", "pick_place_grasp"]
 
 
 def fingers(state: protocol.JointState, joints: tuple[str, ...]) -> np.ndarray:
@@ -57,35 +60,41 @@ def gripper_moves(kit: Kit) -> Outcome:
     return Outcome(travel, detail, figures=figures)
 
 
-def _closes(stamps: np.ndarray, opening: np.ndarray, since: float, threshold: float) -> float | None:
-    """The first stamp at or after ``since`` where the fingers' ``opening`` is more than
+def _closes(stamps: np.ndarray, share_open: np.ndarray, since: float, threshold: float) -> float | None:
+    """The first stamp at or after ``since`` where the gripper's ``share_open`` is more than
     ``threshold`` below what it was at ``since``; None if it never is."""
     start = np.flatnonzero(stamps >= since)
     if not len(start):
         return None
-    moved = np.flatnonzero(opening[start[0]:] < opening[start[0]] - threshold)
+    moved = np.flatnonzero(share_open[start[0]:] < share_open[start[0]] - threshold)
     return float(stamps[start[0] + moved[0]]) if len(moved) else None
 
 
-def _opens(stamps: np.ndarray, opening: np.ndarray, since: float, threshold: float) -> float | None:
-    """The first stamp after ``since`` where ``opening`` is more than ``threshold`` above the
+def _opens(stamps: np.ndarray, share_open: np.ndarray, since: float, threshold: float) -> float | None:
+    """The first stamp after ``since`` where ``share_open`` is more than ``threshold`` above the
     least it has been since then; None if it never is."""
     after = np.flatnonzero(stamps >= since)
     if not len(after):
         return None
-    tail = opening[after[0]:]
+    tail = share_open[after[0]:]
     moved = np.flatnonzero(tail > np.minimum.accumulate(tail) + threshold)
     return float(stamps[after[0] + moved[0]]) if len(moved) else None
 
 
-def _opening(states: list[Arrived], joints: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Stamps (each once) and how far open the fingers are (the mean of their |position|: Baxter's
-    two fingers move in opposite senses, 0 closed)."""
+def opening(state: protocol.JointState, robot: RobotDescription) -> float:
+    """How far open ``robot``'s gripper is in ``state``: 0 at its ``[gripper] closed``, 1 at its
+    ``open`` (the mean over its finger joints); Failed if the state carries none of them."""
+    closed, open_ = robot.gripper_closed, robot.gripper_open
+    return float(((fingers(state, robot.gripper_joints) - closed) / (open_ - closed)).mean())
+
+
+def _openings(states: list[Arrived], robot: RobotDescription) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps (each once) and how far open the gripper is at each (``opening``)."""
     stamps, values = [], []
     for a in states:
         if a.message.stamp not in stamps[-1:]:
             stamps.append(a.message.stamp)
-            values.append(np.abs(fingers(a.message, joints)).mean())
+            values.append(opening(a.message, robot))
     return np.array(stamps), np.array(values)
 
 
@@ -93,15 +102,15 @@ def pick_place_grasp(kit: Kit) -> Outcome:
     s = kit.settings
     p = executed_pick_place(kit)
     stamps, positions = arm_series(kit, p.states)
-    finger_stamps, opening = _opening(p.states, kit.gripper_joints)
+    finger_stamps, share_open = _openings(p.states, kit.robot)
     grasp, release = p.segments[0].positions[-1], p.segments[1].positions[-1]
-    half = s.min_finger_travel / 2  # the fingers "act" once they have moved half the travel demanded
-    closes = _closes(finger_stamps, opening, p.result.started, half)
-    opens = None if closes is None else _opens(finger_stamps, opening, closes, half)
+    acted = s.finger_act_share
+    closes = _closes(finger_stamps, share_open, p.result.started, acted)
+    opens = None if closes is None else _opens(finger_stamps, share_open, closes, acted)
     if closes is None or opens is None:
         raise Failed(f"the fingers did not {'close' if closes is None else 'open'} in a succeeded pick_place "
-                     f"(they moved at most {np.ptp(opening) * 1000:.2f} mm in all): the gripper answered but did "
-                     "not act", None)
+                     f"(they moved at most {np.ptp(share_open) * 100:.1f} % of their travel from closed to open in "
+                     "all): the gripper answered but did not act", None)
 
     def off(at: float, point: np.ndarray) -> float:  # how far the arm was from ``point`` at ``at``
         i = min(int(np.searchsorted(stamps, at)), len(stamps) - 1)

@@ -22,6 +22,11 @@ from lfp_baxter.drivers.zenoh_remote.conformance.stopping import start_motion
 from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived
 
 MOVING_AFTER_S = 0.1  # a real arm starts moving this soon after the reply: states counted from then
+# A joint's positions are quantized (an encoder's ticks) when every change between states is a
+# whole number of the smallest one, within this share of it, over at least QUANTIZED_MIN_CHANGES
+# changes; a simulation's or a Baxter's change by any amount.
+QUANTIZED_TOLERANCE = 0.02
+QUANTIZED_MIN_CHANGES = 5
 
 
 @dataclass(frozen=True)
@@ -111,6 +116,33 @@ def clock_realtime(kit: Kit) -> Outcome:
     return Outcome(ratio, detail)
 
 
+def position_resolution(values: np.ndarray) -> float | None:
+    """The resolution of a joint's successive positions ``values``: the smallest change between
+    two of them, if every change is a whole number of it (an encoder's ticks: the SO-101's
+    STS3215 reads 4096 a turn); None where they change by any amount (continuous positions) or
+    change too seldom to tell."""
+    changes = np.abs(np.diff(np.asarray(values, dtype=float)))
+    changes = changes[changes > 0]
+    if len(changes) < QUANTIZED_MIN_CHANGES:
+        return None
+    step = float(changes.min())
+    steps = changes / step
+    return step if np.all(np.abs(steps - np.round(steps)) <= QUANTIZED_TOLERANCE) else None
+
+
+def below_resolution(values: np.ndarray, unchanged: np.ndarray, step: float) -> np.ndarray:
+    """Which states of ``unchanged`` (bool, one per value) repeat the joint's position only
+    because it had not moved a whole ``step`` yet: the next change of ``values`` after each is
+    one step. A bridge that re-stamps an old state shows the motion since in one jump of more."""
+    values = np.asarray(values, dtype=float)
+    excused = np.zeros(len(values), dtype=bool)
+    for i in np.flatnonzero(unchanged):
+        later = np.flatnonzero(values[i + 1:] != values[i])
+        if len(later):
+            excused[i] = abs(values[i + 1 + later[0]] - values[i]) <= step * (1 + QUANTIZED_TOLERANCE)
+    return excused
+
+
 def joint_state_motion(kit: Kit) -> Outcome:
     s = kit.settings
     m = observed_motion(kit)
@@ -124,11 +156,22 @@ def joint_state_motion(kit: Kit) -> Outcome:
     span = at[window[-1]] - at[window[0] - 1]
     new_stamp = stamps[window] > stamps[window - 1]
     new_position = np.abs(positions[window] - positions[window - 1]).max(axis=1) > 0
-    distinct = int(np.sum(new_stamp & new_position))
+    # Positions read in an encoder's steps stay put while the joint turns less than a step
+    # between states: such a state is new if the next change is one step.
+    turned = positions[:, kit.arm.index(kit.motion_joint)]
+    step = position_resolution(turned[window[0] - 1:window[-1] + 1])
+    excused = np.zeros(len(window), dtype=bool)
+    if step is not None:
+        unchanged = np.zeros(len(turned), dtype=bool)
+        unchanged[window] = new_stamp & ~new_position
+        excused = below_resolution(turned, unchanged, step)[window]
+    distinct = int(np.sum(new_stamp & (new_position | excused)))
     rate = distinct / span
     detail = (f"{distinct} new states of {len(window)} in {span:.2f} s while {kit.motion_joint} turned "
-              f"({int(np.sum(~new_stamp))} repeated a stamp, {int(np.sum(new_stamp & ~new_position))} "
-              f"a new stamp with the positions unchanged)")
+              f"({int(np.sum(~new_stamp))} repeated a stamp, {int(np.sum(new_stamp & ~new_position & ~excused))} "
+              f"a new stamp with the positions unchanged")
+    detail += ")" if step is None else (f"; {int(np.sum(excused))} unchanged below the joint states' "
+                                        f"resolution, {step * 1000:.2f} mrad steps, the next change one step)")
     if rate < s.min_state_rate_hz * (1 - s.rate_slack):
         raise Failed(detail, rate)
     return Outcome(rate, detail)

@@ -72,4 +72,6 @@ class Settings:
     pixel_threshold: int = 25  # a pixel changed: a channel differs by more than this (a real camera's noise is less)
     min_changed_pixels: int = 20  # a frame differs from another: more pixels changed than this
     min_finger_travel: float = 0.003  # commanded to close or open, a finger joint moves at least this (m)
+    finger_act_share: float = 0.07  # in a pick_place the fingers act once they have moved this share of
+    #                                 their travel, closed to open (Baxter's: 1.5 mm of 20.8, half the above)
     gripper_settle_s: float = 0.3  # after a gripper reply, the fingers' state is read this much later
