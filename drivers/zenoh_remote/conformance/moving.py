@@ -5,7 +5,10 @@ The three checks watch one motion, the first of them to run makes it (``observed
 motion checks' turn of the wrist roll, watched ``observe_motion_s`` and then stopped. A robot's
 clock runs at the wall clock's pace; a simulation may run faster unless paced (``lfp bridge
 --realtime-factor 1``). A simulation's clock may stand still while nothing moves, so new states
-(a new stamp, and new positions) are counted while the arm moves.
+(a new stamp, and new positions) are counted while the arm moves. Positions read in an
+encoder's steps (the SO-101's) repeat while the slow turn is less than a step between states:
+such a state is new where the joint's next change is one step (a re-stamped state shows the
+motion since in a larger jump); continuous positions must change in every state.
 """
 
 from __future__ import annotations
