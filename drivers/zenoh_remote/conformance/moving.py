@@ -20,16 +20,12 @@ import numpy as np
 
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
+from lfp_baxter.drivers.zenoh_remote.conformance.resolution import below_resolution, position_resolution
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import CAMERA_TIMEOUT_S, STOP_TIMEOUT_S
 from lfp_baxter.drivers.zenoh_remote.conformance.stopping import start_motion
 from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived
 
 MOVING_AFTER_S = 0.1  # a real arm starts moving this soon after the reply: states counted from then
-# A joint's positions are quantized (an encoder's ticks) when every change between states is a
-# whole number of the smallest one, within this share of it, over at least QUANTIZED_MIN_CHANGES
-# changes; a simulation's or a Baxter's change by any amount.
-QUANTIZED_TOLERANCE = 0.02
-QUANTIZED_MIN_CHANGES = 5
 
 
 @dataclass(frozen=True)
@@ -117,33 +113,6 @@ def clock_realtime(kit: Kit) -> Outcome:
         raise Failed(f"the bridge's clock runs {ratio:.3g} x the wall clock; a robot runs in real time "
                      f"(sim: --realtime-factor 1): {detail}", ratio)
     return Outcome(ratio, detail)
-
-
-def position_resolution(values: np.ndarray) -> float | None:
-    """The resolution of a joint's successive positions ``values``: the smallest change between
-    two of them, if every change is a whole number of it (an encoder's ticks: the SO-101's
-    STS3215 reads 4096 a turn); None where they change by any amount (continuous positions) or
-    change too seldom to tell."""
-    changes = np.abs(np.diff(np.asarray(values, dtype=float)))
-    changes = changes[changes > 0]
-    if len(changes) < QUANTIZED_MIN_CHANGES:
-        return None
-    step = float(changes.min())
-    steps = changes / step
-    return step if np.all(np.abs(steps - np.round(steps)) <= QUANTIZED_TOLERANCE) else None
-
-
-def below_resolution(values: np.ndarray, unchanged: np.ndarray, step: float) -> np.ndarray:
-    """Which states of ``unchanged`` (bool, one per value) repeat the joint's position only
-    because it had not moved a whole ``step`` yet: the next change of ``values`` after each is
-    one step. A bridge that re-stamps an old state shows the motion since in one jump of more."""
-    values = np.asarray(values, dtype=float)
-    excused = np.zeros(len(values), dtype=bool)
-    for i in np.flatnonzero(unchanged):
-        later = np.flatnonzero(values[i + 1:] != values[i])
-        if len(later):
-            excused[i] = abs(values[i + 1 + later[0]] - values[i]) <= step * (1 + QUANTIZED_TOLERANCE)
-    return excused
 
 
 def joint_state_motion(kit: Kit) -> Outcome:

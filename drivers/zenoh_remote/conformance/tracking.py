@@ -17,6 +17,7 @@ import numpy as np
 from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
+from lfp_baxter.drivers.zenoh_remote.conformance.resolution import position_resolution
 from lfp_baxter.drivers.zenoh_remote.conformance.pick_place import executed_pick_place
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import GRIPPER_EVENT_S
 from lfp_baxter.drivers.zenoh_remote.conformance.watched_motion import watched_motion
@@ -120,12 +121,17 @@ def velocity_measured(kit: Kit) -> Outcome:
     speeds = np.abs(positions[b] - positions[a]) / (stamps[b] - stamps[a])[:, None]
     measured = speeds.max(axis=0)
     peak_commanded = np.abs(m.trajectory.velocities).max(axis=0)
-    allowed = np.minimum(s.velocity_factor * peak_commanded + s.velocity_noise_rad_s, 1.05 * kit.limits.velocity)
+    # Positions in an encoder's steps: a span's speed is off by up to a step over the span.
+    steps = np.array([position_resolution(positions[:, j]) or 0.0 for j in range(len(kit.arm))])
+    allowed = np.minimum(s.velocity_factor * peak_commanded + s.velocity_noise_rad_s + steps / s.velocity_window_s,
+                         1.05 * kit.limits.velocity)
     worst = int(np.argmax(measured / allowed))
     reported = [np.abs(a_.message.velocity[[a_.message.names.index(n) for n in kit.arm]]).max()
                 for a_ in m.states if len(a_.message.velocity) == len(a_.message.names)]
     detail = (f"{kit.arm[worst]} at most {measured[worst]:.4f} rad/s over {s.velocity_window_s:g} s spans (commanded "
-              f"peak {peak_commanded[worst]:.4f}, allowed {allowed[worst]:.4f}, velocity limit "
+              f"peak {peak_commanded[worst]:.4f}, allowed {allowed[worst]:.4f}"
+              + (f" with a {steps[worst] * 1000:.2f} mrad step of its positions" if steps[worst] else "")
+              + f", velocity limit "
               f"{kit.limits.velocity[worst]:g}); the joint states' own velocities at most "
               f"{max(reported, default=0.0):.4f} rad/s")
     figures = {"measured_rad_s": measured[worst], "commanded_peak_rad_s": peak_commanded[worst],

@@ -1,9 +1,9 @@
-"""joint_state_motion's reading of positions in an encoder's steps: a state that repeats the
-position because the joint has not turned a whole step yet is new; one re-stamped by a bridge is not."""
+"""Positions in an encoder's steps: their resolution, and a state that repeats the position because
+the joint has not turned a whole step yet (new) against one re-stamped by a bridge (not)."""
 
 import numpy as np
 
-from lfp_baxter.drivers.zenoh_remote.conformance.moving import below_resolution, position_resolution
+from lfp_baxter.drivers.zenoh_remote.conformance.resolution import below_resolution, position_resolution
 
 TICK = 2 * np.pi / 4096  # the SO-101's STS3215
 
@@ -29,9 +29,12 @@ def test_a_state_unchanged_below_a_step_is_new_a_restamped_one_is_not():
     unchanged = np.r_[False, np.diff(read) == 0]
     assert unchanged.sum() > 30
     excused = below_resolution(read, unchanged, TICK)
-    last_change = np.flatnonzero(np.diff(read))[-1] + 1
-    assert excused[:last_change][unchanged[:last_change]].all()  # each run ends in one tick ...
-    assert not excused[last_change:].any()  # ... but the last, whose end is not seen
+    assert excused[unchanged].all()  # each run ends in one tick; the last no longer than the one before
+    # Positions frozen for good, with new stamps: the run after the last change is not all excused.
+    frozen = np.r_[read[:20], np.full(25, read[19])]
+    frozen_unchanged = np.r_[False, np.diff(frozen) == 0]
+    frozen_excused = below_resolution(frozen, frozen_unchanged, TICK)
+    assert frozen_excused[:19][frozen_unchanged[:19]].all() and frozen_excused[20:].sum() < 6
     # A bridge that sends every fourth reading, re-stamped in between, while the joint turns two
     # ticks a state: each run ends in a jump of eight.
     fast = encoder(np.linspace(0.0, 90 * TICK, 45))
