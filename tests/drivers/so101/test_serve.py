@@ -29,19 +29,27 @@ def served():
     envelope = {} if hardware.robot.collision_model_file is not None else {"envelope": None}
     try:
         with Bridge(hardware, robot_id=ROBOT, port=port, **envelope) as bridge:
-            client = ZenohHardware(ZenohLink(robot_id=ROBOT, endpoint=f"tcp/127.0.0.1:{port}",
-                                             transient_timeout_s=5.0, operator_timeout_s=2.0))
-            client.open()
-            try:
-                yield hardware, bridge, client, port
-            finally:
-                client.close()
+            yield hardware, bridge, port
     finally:
         hardware.close()
 
 
+@pytest.fixture(scope="module")
+def client(served):
+    """The real client on the bridge; opened after the kit's test (its heartbeats, which any
+    client's keep the bridge's watchdog fed, would spoil the kit's watchdog checks)."""
+    _, _, port = served
+    opened = ZenohHardware(ZenohLink(robot_id=ROBOT, endpoint=f"tcp/127.0.0.1:{port}",
+                                     transient_timeout_s=5.0, operator_timeout_s=2.0))
+    opened.open()
+    try:
+        yield opened
+    finally:
+        opened.close()
+
+
 def test_the_bridge_passes_every_check_of_the_kit_that_applies(served):
-    hardware, _, _, port = served
+    hardware, _, port = served
     results = run_conformance(f"zenoh://127.0.0.1:{port}/{ROBOT}", settings=Settings(state_window_s=1.0))
     print(f"\n{format_table(results)}")
     assert [r.name for r in results] == list(CHECK_NAMES)
@@ -60,8 +68,8 @@ def test_the_bridge_passes_every_check_of_the_kit_that_applies(served):
     assert checks["pick_place_grasp"].figures["close_off_rad"] <= Settings().tracking_tolerance_rad
 
 
-def test_the_client_sees_the_so101_and_moves_it_through_the_servo_bus(served):
-    hardware, _, client, _ = served
+def test_the_client_sees_the_so101_and_moves_it_through_the_servo_bus(served, client):
+    hardware, _, _ = served
     assert client.robot.name == "so101" and client.arm_joint_names == hardware.robot.arm_joints
     start = client.arm_position()
     goal = start + np.array([0.0, 0.0, 0.0, 0.0, 0.1])
@@ -71,8 +79,8 @@ def test_the_client_sees_the_so101_and_moves_it_through_the_servo_bus(served):
     assert not hardware.serves("nothing") and client.serves("reset_puck")  # the stand-in's extras
 
 
-def test_a_silent_servo_shows_as_a_transient_fault_and_passes(served):
-    hardware, bridge, client, _ = served
+def test_a_silent_servo_shows_as_a_transient_fault_and_passes(served, client):
+    hardware, bridge, _ = served
     hardware.stand_in.bus.silence(5)
     deadline = time.monotonic() + 3.0
     while bridge.state != "fault" and time.monotonic() < deadline:
