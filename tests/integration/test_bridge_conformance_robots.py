@@ -2,7 +2,8 @@
 real Zenoh sessions on loopback, as ``lfp bridge --backend sim --robot panda`` serves it: the kit
 learns the robot from the bridge's status (its limits, the joint it moves, its fingers) and every
 check passes, but the safety envelope's, which do not apply to a robot without a collision model
-(its bridge serves without an envelope) and say so."""
+(its bridge serves without an envelope) and say so. The SO-101's stand-in bridge against the kit:
+tests/drivers/so101/test_serve.py (on that module's one bridge)."""
 
 from __future__ import annotations
 
@@ -45,3 +46,6 @@ def test_the_panda_bridge_passes_every_check_that_applies_to_it(panda):
     assert "panda_joint4" in checks["refuse_position_limit"].detail
     assert "panda_joint7" in checks["trajectory_tracking"].detail
     assert "panda_finger_joint1" in checks["gripper_moves"].detail
+    # Its positions are continuous: no state excused below a step, no step allowed in the speeds.
+    assert "resolution" not in checks["joint_state_motion"].detail
+    assert "step of its positions" not in checks["velocity_measured"].detail

@@ -100,7 +100,8 @@ CHECKS: tuple[Check, ...] = (
           "rad", _UNMOVED, "always", stopping.refuse_without_heartbeat),
     Check("clock_realtime", "while the arm moves, the bridge's clock runs at the wall clock's pace",
           "x", "1 +- {clock_tolerance:g} x", "motion", moving.clock_realtime),
-    Check("joint_state_motion", "while the arm moves, new joint states (new stamp, new positions) at the rate",
+    Check("joint_state_motion", "while the arm moves, new joint states (new stamp, new positions, or the same "
+          "below an encoder's step) at the rate",
           "Hz", ">= {min_state_rate_hz:g} Hz", "motion", moving.joint_state_motion),
     Check("camera_fresh", "the frame after the arm moved is not the one before re-stamped",
           "s", "not re-stamped", "motion", moving.camera_fresh),

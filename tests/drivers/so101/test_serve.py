@@ -65,6 +65,7 @@ def test_the_bridge_passes_every_check_of_the_kit_that_applies(served):
     assert "gripper" in checks["gripper_moves"].detail
     assert "pixels changed by the turn" in checks["camera_latency"].detail
     assert "below the joint states' resolution" in checks["joint_state_motion"].detail
+    assert "1.53 mrad step of its positions" in checks["velocity_measured"].detail
     assert checks["pick_place_grasp"].figures["close_off_rad"] <= Settings().tracking_tolerance_rad
 
 
