@@ -1,9 +1,10 @@
-"""The conformance kit against the sim bridge of another robot of the catalogue (the Panda), over
-real Zenoh sessions on loopback, as ``lfp bridge --backend sim --robot panda`` serves it: the kit
-learns the robot from the bridge's status (its limits, the joint it moves, its fingers) and every
-check passes, but the safety envelope's, which do not apply to a robot without a collision model
-(its bridge serves without an envelope) and say so. The SO-101's stand-in bridge against the kit:
-tests/drivers/so101/test_serve.py (on that module's one bridge)."""
+"""The conformance kit against the bridges of the catalogue's other robots, over real Zenoh
+sessions on loopback: the Panda's sim bridge (as ``lfp bridge --backend sim --robot panda`` serves
+it) and the SO-101's over its servo-bus stand-in (``lfp bridge --backend so101 --stand-in``, in
+its own process as a user runs it). The kit learns the robot from the bridge's status (its
+limits, the joint it moves, its fingers) and every check passes, but the safety envelope's,
+which do not apply to a robot without a collision model (its bridge serves without an envelope)
+and say so."""
 
 from __future__ import annotations
 
@@ -12,9 +13,10 @@ import pytest
 
 from lfp_baxter.core.types import JointTrajectory
 from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
-from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
+from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.conformance import CHECK_NAMES, Settings, format_table, run_conformance
+from lfp_baxter.robots.description import load_robot
 
 ENVELOPE_CHECKS = ("refuse_gripper_below_table", "refuse_gripper_outside_box", "refuse_body_collision")
 
@@ -49,3 +51,29 @@ def test_the_panda_bridge_passes_every_check_that_applies_to_it(panda):
     # Its positions are continuous: no state excused below a step, no step allowed in the speeds.
     assert "resolution" not in checks["joint_state_motion"].detail
     assert "step of its positions" not in checks["velocity_measured"].detail
+
+
+def test_the_so101_stand_ins_bridge_passes_every_check_that_applies_to_it():
+    so101 = load_robot("so101")
+    # The lab's envelope once the SO-101 has a collision model; until then none (--no-envelope).
+    envelope = () if so101.collision_model_file is not None else ("--no-envelope",)
+    port = free_port()
+    bridge = start_bridge(port, "so101", "--backend", "so101", "--stand-in", *envelope)
+    try:
+        results = run_conformance(f"zenoh://127.0.0.1:{port}/so101", settings=Settings(state_window_s=1.0))
+    finally:
+        stop_bridge(bridge)
+    print(f"\n{format_table(results)}")
+    assert [r.name for r in results] == list(CHECK_NAMES)
+    failed = [f"{r.name}: {r.detail}" for r in results if not r.passed]
+    assert not failed, failed
+    checks = {r.name: r for r in results}
+    assert [r.name for r in results if r.skipped] == (list(ENVELOPE_CHECKS) if envelope else [])
+    # What failed before the kit knew the SO-101: the wrist's turn unseen at its clear posture, its
+    # encoder's steps (states repeating the positions; speeds off by a step), its jaw closing
+    # through 0.
+    assert "wrist_roll" in checks["trajectory_tracking"].detail and "gripper" in checks["gripper_moves"].detail
+    assert "pixels changed by the turn" in checks["camera_latency"].detail
+    assert "below the joint states' resolution, 1.53 mrad steps" in checks["joint_state_motion"].detail
+    assert "1.53 mrad step of its positions" in checks["velocity_measured"].detail
+    assert checks["pick_place_grasp"].figures["close_off_rad"] <= Settings().tracking_tolerance_rad
