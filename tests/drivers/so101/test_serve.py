@@ -18,8 +18,8 @@ from lfp_baxter.drivers.zenoh_remote.client.settings import ZenohLink
 from lfp_baxter.drivers.zenoh_remote.conformance import Settings, run_conformance
 
 ROBOT = "so101test"
-#: The kit's checks that pass whatever robot it assumes (the rest take the arm's joints from the
-#: robot the bridge names once the kit does: docs/so101.md).
+#: A few of the kit's checks on this module's bridge; the whole kit against the stand-in's bridge,
+#: in its own process: tests/integration/test_bridge_conformance_robots.py.
 KIT_SUBSET = ["bridge_alive", "status_stream", "camera_frame"]
 
 
