@@ -5,7 +5,10 @@ The three checks watch one motion, the first of them to run makes it (``observed
 motion checks' turn of the wrist roll, watched ``observe_motion_s`` and then stopped. A robot's
 clock runs at the wall clock's pace; a simulation may run faster unless paced (``lfp bridge
 --realtime-factor 1``). A simulation's clock may stand still while nothing moves, so new states
-(a new stamp, and new positions) are counted while the arm moves.
+(a new stamp, and new positions) are counted while the arm moves. Positions read in an
+encoder's steps (the SO-101's) repeat while the slow turn is less than a step between states:
+such a state is new where the joint's next change is one step (a re-stamped state shows the
+motion since in a larger jump); continuous positions must change in every state.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import numpy as np
 
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
 from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
+from lfp_baxter.drivers.zenoh_remote.conformance.resolution import below_resolution, position_resolution
 from lfp_baxter.drivers.zenoh_remote.conformance.settings import CAMERA_TIMEOUT_S, STOP_TIMEOUT_S
 from lfp_baxter.drivers.zenoh_remote.conformance.stopping import start_motion
 from lfp_baxter.drivers.zenoh_remote.client.transport import Arrived
@@ -124,11 +128,22 @@ def joint_state_motion(kit: Kit) -> Outcome:
     span = at[window[-1]] - at[window[0] - 1]
     new_stamp = stamps[window] > stamps[window - 1]
     new_position = np.abs(positions[window] - positions[window - 1]).max(axis=1) > 0
-    distinct = int(np.sum(new_stamp & new_position))
+    # Positions read in an encoder's steps stay put while the joint turns less than a step
+    # between states: such a state is new if the next change is one step.
+    turned = positions[:, kit.arm.index(kit.motion_joint)]
+    step = position_resolution(turned[window[0] - 1:window[-1] + 1])
+    excused = np.zeros(len(window), dtype=bool)
+    if step is not None:
+        unchanged = np.zeros(len(turned), dtype=bool)
+        unchanged[window] = new_stamp & ~new_position
+        excused = below_resolution(turned, unchanged, step)[window]
+    distinct = int(np.sum(new_stamp & (new_position | excused)))
     rate = distinct / span
     detail = (f"{distinct} new states of {len(window)} in {span:.2f} s while {kit.motion_joint} turned "
-              f"({int(np.sum(~new_stamp))} repeated a stamp, {int(np.sum(new_stamp & ~new_position))} "
-              f"a new stamp with the positions unchanged)")
+              f"({int(np.sum(~new_stamp))} repeated a stamp, {int(np.sum(new_stamp & ~new_position & ~excused))} "
+              f"a new stamp with the positions unchanged")
+    detail += ")" if step is None else (f"; {int(np.sum(excused))} unchanged below the joint states' "
+                                        f"resolution, {step * 1000:.2f} mrad steps, the next change one step)")
     if rate < s.min_state_rate_hz * (1 - s.rate_slack):
         raise Failed(detail, rate)
     return Outcome(rate, detail)
