@@ -1,32 +1,31 @@
-"""Baxter's kinematics and collision capsules as shipped data (``collision_model.toml``), and
-numpy forward kinematics over them: what the bridge's safety envelope needs, without the URDF's
-package, pinocchio or MuJoCo.
+"""A robot's kinematics and collision capsules as shipped data (``robots/<name>/collision_model.toml``,
+named by its robot.toml's ``collision_model``), and numpy forward kinematics over them: what the
+bridge's safety envelope needs, without the URDF's package, pinocchio or MuJoCo.
 
-The file is generated from the URDF by ``collision_model_build`` (``python -m
-lfp_baxter.robots.baxter.collision_model_build``); tests/robots/test_collision_model.py checks
-that it equals what the generator makes now and that the forward kinematics here match
-pinocchio's. Frames: Baxter's ``base`` frame, as everywhere (robots/baxter/model.py).
+Each file is generated from the robot's URDF by ``robots/collision_model_build.py`` (``python -m
+lfp_baxter.robots.collision_model_build --robot NAME``); tests/robots/test_collision_model.py
+checks that it equals what the generator makes now and that the forward kinematics here match
+pinocchio's. Frames: the URDF's root frame (Baxter's ``base``, the Panda's ``panda_link0``, the
+SO-101's ``base_link``); ``CollisionModel.placed(base)`` puts it where robot.toml's ``[base]``
+stands the robot in the workspace frame, the frame the envelope's table and box are in.
 
 An arm is a serial chain of revolute joints; every capsule and point of the arm rides on the
 child link of one joint (``joint`` its index in the chain), in that link's frame. The body's
-capsules (torso, head, pedestal) are fixed in the base frame.
+capsules (Baxter's torso, head, pedestal; a single arm's fixed base) are fixed in the base frame.
 """
 
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COLLISION_MODEL_FILE", "ArmChain", "Capsule", "CollisionModel", "forward_kinematics",
+__all__ = ["ArmChain", "Capsule", "CollisionModel", "forward_kinematics",
            "load_collision_model", "parse_collision_model",
            "rotation_from_rpy", "transform_from_xyz_rpy", "transform_points"]
-
-COLLISION_MODEL_FILE = Path(__file__).with_name("collision_model.toml")
-
 
 @dataclass(frozen=True)
 class Capsule:
@@ -76,13 +75,27 @@ class ArmChain:
 
 @dataclass(frozen=True)
 class CollisionModel:
-    """Both arms, the body's capsules, and the pairs never checked (they touch by construction:
-    neighbours along an arm, and the shoulder's links in their housing on the torso)."""
+    """The arms (Baxter's two, or one), the body's capsules, and the pairs never checked (they
+    touch by construction: neighbours along an arm, Baxter's shoulders in their housings)."""
 
     arms: dict[str, ArmChain]
     body: tuple[Capsule, ...]
     ignored_pairs: frozenset[frozenset[str]]
     source: str
+
+    def placed(self, rotation: np.ndarray, position) -> CollisionModel:
+        """The model with its root frame at ``position`` turned by ``rotation`` (3 x 3) in the
+        frame it is wanted in (the workspace's: robot.toml's ``[base]``); itself where that is
+        the identity."""
+        rotation, position = np.asarray(rotation, dtype=float), np.asarray(position, dtype=float)
+        if np.array_equal(rotation, np.eye(3)) and not position.any():
+            return self
+        root = np.eye(4)
+        root[:3, :3], root[:3, 3] = rotation, position
+        arms = {side: replace(arm, origins=np.concatenate([(root @ arm.origins[0])[None], arm.origins[1:]]))
+                for side, arm in self.arms.items()}
+        body = tuple(replace(c, a=rotation @ c.a + position, b=rotation @ c.b + position) for c in self.body)
+        return replace(self, arms=arms, body=body)
 
     def arm_of(self, joints) -> ArmChain:
         """The arm whose joints are ``joints`` (same names, same order); ValueError otherwise."""
@@ -158,7 +171,7 @@ def parse_collision_model(text: str, where: str = "collision model") -> Collisio
 
 
 @lru_cache(maxsize=4)
-def load_collision_model(path: str | Path = COLLISION_MODEL_FILE) -> CollisionModel:
+def load_collision_model(path: str | Path) -> CollisionModel:
     path = Path(path)
     try:
         text = path.read_text()
