@@ -33,7 +33,7 @@ from lfp_baxter.core.types import JointState  # noqa: E402
 from lfp_baxter.drivers.zenoh_remote.wire.envelope import COARSE, load_envelope  # noqa: E402
 from lfp_baxter.drivers.zenoh_remote.wire.envelope_sampling import checked_samples  # noqa: E402
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused  # noqa: E402
-from lfp_baxter.robots.baxter.collision_model import forward_kinematics, transform_points  # noqa: E402
+from lfp_baxter.robots.collision_model import forward_kinematics, transform_points  # noqa: E402
 from lfp_baxter.robots.baxter.model import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS  # noqa: E402
 from lfp_baxter.robots.workspace import load_workspace  # noqa: E402
 from lfp_baxter.robots.description import load_robot  # noqa: E402

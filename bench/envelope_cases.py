@@ -57,16 +57,17 @@ class _NthVisible:
         return self.asked[cell] == self.n
 
 
-def evaluation_motions(retract_choices: int = 3, progress=None) -> list[Motion]:
+def evaluation_motions(retract_choices: int = 3, progress=None, robot=None) -> list[Motion]:
     """The grid driver's motions for every cell and action (see the module's docstring), with
-    each cell's first ``retract_choices`` reachable retract points."""
+    each cell's first ``retract_choices`` reachable retract points, for ``robot`` (default:
+    Baxter) on its own table."""
     from lfp_baxter.core.errors import MotionError
     from lfp_baxter.drivers.grid_arm.motion.ik import ArmIK
     from lfp_baxter.drivers.grid_arm.motion.limits import arm_joint_limits
     from lfp_baxter.drivers.grid_arm.motion.pick_place import PickPlacePlanner
 
-    workspace = load_workspace()
-    robot = baxter.baxter()
+    robot = robot or baxter.baxter()
+    workspace = robot.workspace()
     model = robot_model.load_arm_model(robot)
     limits = arm_joint_limits(robot, model)
     clear = np.asarray(robot.clear_posture, dtype=float)

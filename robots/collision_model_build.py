@@ -10,8 +10,11 @@ What comes from where:
 * each arm link's capsules (riding on the revolute joint the link is rigidly attached to): a
   collision cylinder as a capsule with the same axis segment and radius; the rest of the link's
   collision geometry (meshes' vertices, boxes' and spheres' corners) enclosed by ``enclose``: a
-  capsule along the vertices' principal axis, its radius the farthest vertex from that axis, or
-  up to MAX_PIECES such capsules along it where they enclose far less volume;
+  capsule around their convex hull along the direction (their principal axes, the link frame's
+  axes) that gives the least volume, its line through the centre of the smallest circle around
+  the vertices seen along it, its radius the farthest vertex from that line; or the hull cut
+  in two (the cut's place and direction searched) with a capsule each, where that encloses
+  markedly less volume (PIECE_GAIN);
 * the fingers: the collision geometry of the links the gripper's joints move (children of the
   build file's ``hand`` link), over their travel from the URDF's lower limit to the widest the
   robot opens them (robot.toml's ``gripper.open``, or the URDF's upper limit), enclosed by one
@@ -27,7 +30,9 @@ What comes from where:
   configurations of SAMPLES (within arm_limits.toml) find in contact in at least ALWAYS of them
   (neighbours along the arm, whose capsules overlap at the joint between them); and the build
   file's ``mounted_joints``: capsules on the axis of one of the arm's first such joints (they
-  only turn in place, in the body's housing) against the body's.
+  only turn in place, in the body's housing) against the body's;
+* ``not_over_table``: the build file's links whose capsules are not held to the table (a link that only turns
+  about a vertical axis on the base keeps its height whatever the joints do).
 
 Frames: the URDF's root frame (the envelope places it by robot.toml's ``[base]``). Needs the
 ``sim`` extra (example-robot-data, trimesh + pycollada for the meshes); the bridge reads only the
@@ -57,8 +62,9 @@ BUILD_FILE = "collision_model_build.toml"  # in the robot's folder
 SAMPLES = 4000  # random configurations for the ignored pairs
 ALWAYS = 0.99
 SEED = 0
-MAX_PIECES = 3  # capsules per link at most
-PIECE_GAIN = 0.75  # one more piece only where it leaves at most this much of the volume
+MAX_PIECES = 2  # capsules per link at most (a third never paid on the catalogue's meshes)
+PIECE_GAIN = 0.85  # one more piece only where it leaves at most this much of the volume
+CUT_STEPS = {2: 20, 3: 10}  # a link is cut at multiples of 1/steps of its length
 AXIS_STEPS = 41  # the lengths a band's capsule is tried at
 REVOLUTE_FINGER_STEPS = 9  # a turning finger's travel is sampled (a sliding one's two ends suffice)
 
@@ -175,42 +181,143 @@ def _rpy(rotation: np.ndarray) -> np.ndarray:
     return rpy
 
 
-def _principal_capsule(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """The capsule along ``points``' principal axis through their mean, its radius the farthest
-    point from that axis, its segment as short as that radius allows."""
-    centre = points.mean(axis=0)
-    axis = np.linalg.svd(points - centre, full_matrices=False)[2][0] if len(points) > 1 else np.array([0.0, 0.0, 1.0])
-    along = (points - centre) @ axis
-    across = np.linalg.norm(points - centre - along[:, None] * axis, axis=1)
-    radius = float(across.max())
+def _hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The convex hull of ``points``: its vertices and its edges (index pairs)."""
+    from scipy.spatial import ConvexHull  # the sim extra's (trimesh's hulls)
+
+    hull = ConvexHull(points)
+    edges = np.unique(np.sort(np.concatenate([hull.simplices[:, [0, 1]], hull.simplices[:, [1, 2]],
+                                              hull.simplices[:, [0, 2]]]), axis=1), axis=0)
+    return points, edges
+
+
+def _slab(hull: tuple[np.ndarray, np.ndarray], axis: np.ndarray, low: float, high: float) -> np.ndarray:
+    """The vertices of the hull cut to ``low <= points . axis <= high``: the hull's vertices
+    there and where its edges cross the two planes (a convex capsule enclosing these encloses
+    the cut hull)."""
+    points, edges = hull
+    along = points @ axis
+    found = [points[(along >= low) & (along <= high)]]
+    p, q = points[edges[:, 0]], points[edges[:, 1]]
+    ap, aq = along[edges[:, 0]], along[edges[:, 1]]
+    for plane in (low, high):
+        crossing = (ap - plane) * (aq - plane) < 0
+        s = (plane - ap[crossing]) / (aq[crossing] - ap[crossing])
+        found.append(p[crossing] + s[:, None] * (q[crossing] - p[crossing]))
+    return np.vstack(found)
+
+
+def _smallest_circle(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """The smallest circle around 2-D ``points``: Welzl's incremental algorithm on a core set
+    (the extreme points in 8 directions), grown by the farthest point left outside until none
+    is (exact, and fast on meshes of thousands of vertices)."""
+    directions = np.array([[np.cos(a), np.sin(a)] for a in np.arange(8) * np.pi / 4])
+    core = list(np.unique(np.argmax(points @ directions.T, axis=0)))
+    while True:
+        centre, radius = _welzl(points[core])
+        distance = np.linalg.norm(points - centre, axis=1)
+        farthest = int(np.argmax(distance))
+        if distance[farthest] <= radius * (1 + 1e-9) + 1e-12 or farthest in core:
+            return centre, float(distance.max())
+        core.append(farthest)
+
+
+def _welzl(p: np.ndarray) -> tuple[np.ndarray, float]:
+    """The smallest circle around the few 2-D points ``p`` (Welzl's incremental algorithm)."""
+    def outside(k, centre, radius):
+        return np.linalg.norm(p[k] - centre) > radius * (1 + 1e-12) + 1e-15
+
+    centre, radius = p[0].copy(), 0.0
+    for i in range(1, len(p)):
+        if not outside(i, centre, radius):
+            continue
+        centre, radius = p[i].copy(), 0.0
+        for j in range(i):
+            if not outside(j, centre, radius):
+                continue
+            centre, radius = (p[i] + p[j]) / 2, float(np.linalg.norm(p[i] - p[j])) / 2
+            for k in range(j):
+                if outside(k, centre, radius):
+                    centre = _circumcentre(p[i], p[j], p[k], centre)
+                    radius = float(np.linalg.norm(p[i] - centre))
+    return centre, radius
+
+
+def _circumcentre(a, b, c, fallback):
+    d = 2 * (a[0] * (b[1] - c[1]) + b[0] * (c[1] - a[1]) + c[0] * (a[1] - b[1]))
+    if abs(d) < 1e-18:  # collinear: the circle on the farthest two
+        pairs = [(a, b), (a, c), (b, c)]
+        u, v = max(pairs, key=lambda uv: np.linalg.norm(uv[0] - uv[1]))
+        return (u + v) / 2
+    sa, sb, sc = a @ a, b @ b, c @ c
+    return np.array([sa * (b[1] - c[1]) + sb * (c[1] - a[1]) + sc * (a[1] - b[1]),
+                     sa * (c[0] - b[0]) + sb * (a[0] - c[0]) + sc * (b[0] - a[0])]) / d
+
+
+def _capsule_along(points: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """The thinnest capsule along ``axis`` enclosing ``points``: its line through the centre of
+    the smallest circle around the points seen along the axis, its segment as short as that
+    radius allows."""
+    axis = axis / np.linalg.norm(axis)
+    u = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    flat = np.stack([points @ u, points @ v], axis=1)
+    centre, radius = _smallest_circle(flat)
+    across = np.linalg.norm(flat - centre, axis=1)
+    along = points @ axis
     reach = np.sqrt(np.maximum(radius ** 2 - across ** 2, 0.0))  # how far along the cap still covers a point
     low, high = float((along + reach).min()), float((along - reach).max())
     if low > high:
         low = high = (low + high) / 2
-    return centre + low * axis, centre + high * axis, radius
+    line = centre[0] * u + centre[1] * v
+    return line + low * axis, line + high * axis, radius
 
 
 def _volume(capsules) -> float:
     return sum(np.pi * r * r * float(np.linalg.norm(b - a)) + 4 / 3 * np.pi * r ** 3 for a, b, r in capsules)
 
 
+def _axes(points: np.ndarray) -> np.ndarray:
+    """The directions a capsule is tried along: the points' principal axes and the frame's."""
+    principal = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)[2]
+    return np.vstack([principal, np.eye(3)])
+
+
+def _thinnest(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    return min((_capsule_along(points, axis) for axis in _axes(points)), key=lambda c: _volume([c]))
+
+
+def _cuts(pieces: int) -> list[tuple[float, ...]]:
+    """The cut positions tried for ``pieces`` pieces, as fractions of the length cut."""
+    steps = CUT_STEPS[pieces]
+    grid = [k / steps for k in range(1, steps)]
+    if pieces == 2:
+        return [(c,) for c in grid]
+    return [(c, d) for c in grid for d in grid if d > c]
+
+
 def enclose(points: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """Capsules (a, b, radius) enclosing every one of ``points`` (N x 3): one along their
-    principal axis, or 2..MAX_PIECES along it (the points cut in equal lengths of that axis)
-    where each more piece leaves at most PIECE_GAIN of the volume."""
-    best = [_principal_capsule(points)]
-    centre = points.mean(axis=0)
-    axis = np.linalg.svd(points - centre, full_matrices=False)[2][0]
-    along = (points - centre) @ axis
+    """Capsules (a, b, radius) enclosing the convex hull of ``points`` (N x 3): the one of least
+    volume along their principal axes or the frame's, its radius the farthest point from its
+    axis; or the hull cut across one of those axes into 2..MAX_PIECES slabs (the cuts tried on
+    a grid), a capsule each, where each more piece leaves at most PIECE_GAIN of the volume."""
+    hull = _hull(points)
+    points = hull[0][np.unique(hull[1])]
+    best = [_thinnest(points)]
     for pieces in range(2, MAX_PIECES + 1):
-        edges = np.linspace(along.min(), along.max(), pieces + 1)
-        band = np.clip(np.searchsorted(edges, along, side="right") - 1, 0, pieces - 1)
-        if any(np.count_nonzero(band == k) < 2 for k in range(pieces)):
+        found = None
+        for axis in _axes(points):
+            along = points @ axis
+            low, length = along.min(), along.max() - along.min()
+            for cuts in _cuts(pieces):
+                edges = [low] + [low + c * length for c in cuts] + [low + length]
+                split = [_thinnest(_slab(hull, axis, edges[k], edges[k + 1])) for k in range(pieces)]
+                if found is None or _volume(split) < _volume(found):
+                    found = split
+        if _volume(found) > PIECE_GAIN * _volume(best):
             break
-        split = [_principal_capsule(points[band == k]) for k in range(pieces)]
-        if _volume(split) > PIECE_GAIN * _volume(best):
-            break
-        best = split
+        best = found
     return best
 
 
@@ -276,7 +383,7 @@ def _tip(robot: RobotDescription, arm: dict) -> tuple[str, np.ndarray, str]:
     return arm["tip"], np.zeros(3), arm["tip"]
 
 
-def _arm(urdf: _Urdf, spec: dict, first: bool) -> dict:
+def _arm(urdf: _Urdf, spec: dict, first: bool, not_over_table=()) -> dict:
     robot = urdf.robot
     tip_link, tip_offset, point_name = _tip(robot, spec)
     revolute = [j for j in urdf.path_to(tip_link) if j.get("type") == "revolute"]
@@ -307,15 +414,18 @@ def _arm(urdf: _Urdf, spec: dict, first: bool) -> dict:
                 tip = urdf.rigid_links(link)[tip_link]
                 b = pose[:3, :3] @ (tip[:3, :3] @ tip_offset + tip[:3, 3]) + pose[:3, 3]
                 corners = pose[:3, :3] @ _finger_points(urdf, link).T + pose[:3, 3:4]
-                if fingers.get("hand_vertices", False) and len(rest):
-                    past = (rest - a) @ (b - a) > 0
-                    corners, rest = np.hstack([corners, rest[past].T]), rest[~past]
+                if fingers.get("hand_vertices", False) and len(rest):  # the hand's part past start: a fixed jaw
+                    hull, axis = _hull(rest), (b - a) / np.linalg.norm(b - a)
+                    cut, far = float(a @ axis), float(np.abs(rest).max() * 4 + np.abs(a).max())
+                    corners = np.hstack([corners, _slab(hull, axis, cut, cut + far).T])
+                    rest = _slab(hull, axis, cut - far, cut)
                 radius = float(_segment_distance(corners.T, a, b).max())
                 capsules.append({"name": fingers.get("name", f"{spec['side']}_fingers"), "frame": frame, "a": a, "b": b,
                                  "radius": radius, "table": False})
             if len(rest):
                 for name, (a, b, r) in _named(link, enclose(rest)):
-                    capsules.append({"name": name, "frame": frame, "a": a, "b": b, "radius": r, "table": True})
+                    capsules.append({"name": name, "frame": frame, "a": a, "b": b, "radius": r,
+                                     "table": link not in not_over_table})
             if link == tip_link:
                 points.append({"name": point_name, "frame": frame, "xyz": pose[:3, :3] @ tip_offset + pose[:3, 3]})
     if not points:
@@ -414,7 +524,7 @@ def generate(robot: RobotDescription) -> str:
     lines = [f"# {line}" if line else "#" for line in spec["header"]]
     lines += [f'source = "{robot.urdf} sha256:{robot_model.mesh_fingerprint(robot)}"', ""]
     for k, arm_spec in enumerate(spec["arm"]):
-        arm = _arm(urdf, arm_spec, first=k == 0)
+        arm = _arm(urdf, arm_spec, first=k == 0, not_over_table=spec.get("not_over_table", ()))
         lines.append(f"[[arm]]\nside = \"{arm['side']}\"\n")
         lines += [_table("arm.joint", j) for j in arm["joint"]]
         lines += [_table("arm.capsule", c) for c in arm["capsule"]]

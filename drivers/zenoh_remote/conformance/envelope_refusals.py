@@ -22,7 +22,7 @@ from lfp_baxter.drivers.zenoh_remote.conformance.kit import Failed, Kit, Outcome
 from lfp_baxter.drivers.zenoh_remote.conformance.refusals import expect_refusal
 from lfp_baxter.drivers.zenoh_remote.wire import protocol
 from lfp_baxter.drivers.zenoh_remote.wire.envelope import Envelope, load_envelope
-from lfp_baxter.robots.baxter.collision_model import forward_kinematics, transform_points
+from lfp_baxter.robots.collision_model import forward_kinematics, transform_points
 
 __all__ = ["refuse_body_collision", "refuse_gripper_outside_box", "refuse_gripper_below_table"]
 

@@ -3,15 +3,16 @@ limits keep the arm clear of the table, of the robot's body and of itself?
 
 Every configuration of the trajectory's path (``envelope_sampling``: finely enough that between
 two checked samples no point of the arm moves more than the configured step) is posed by the
-robot's own kinematics (its collision model, robot.toml's ``collision_model``: Baxter's
-``robots/baxter/collision_model.toml``; numpy forward kinematics) and
-held, in this order, to:
+robot's own kinematics (its collision model, robot.toml's ``collision_model``:
+``robots/<name>/collision_model.toml``; numpy forward kinematics; placed in the workspace frame by
+robot.toml's ``[base]``) and held, in this order, to:
 
 1. the gripper frame above the table's plane by its margin;
 2. the gripper frame inside the box;
 3. every capsule of the arm but the fingers above the table's top, where over it, by its margin;
-4. every capsule of the arm clear of the body's (torso, head, pedestal) and of the other arm's
-   (where the robot reports it, else at the configured posture), by the body margin;
+4. every capsule of the arm clear of the body's (Baxter's torso, head, pedestal; a single arm's
+   fixed base) and of the other arm's (where the robot reports it, else at the configured
+   posture), by the body margin;
 5. every capsule of the arm clear of its own (all but its neighbours), by the self margin;
 
 each clearance with the sampling's allowance added. The first sample that breaks one is
@@ -31,8 +32,8 @@ from lfp_baxter.core.types import JointState, JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.wire.envelope_sampling import checked_samples, spline_allowance
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused
 from lfp_baxter.drivers.zenoh_remote.wire.messages import SEGMENTS
-from lfp_baxter.robots.baxter.collision_model import (CollisionModel, forward_kinematics, load_collision_model,
-                                                      transform_points)
+from lfp_baxter.robots.collision_model import (CollisionModel, forward_kinematics, load_collision_model,
+                                               transform_points)
 from lfp_baxter.robots.description import RobotDescription
 from lfp_baxter.robots.safety_envelope import DEFAULT_ENVELOPE_FILE, EnvelopeConfig, load_envelope_config
 from lfp_baxter.robots.segment_distance import segment_distances, segment_height_over_rectangle
@@ -316,5 +317,5 @@ def load_envelope(robot: RobotDescription, path: str | Path = DEFAULT_ENVELOPE_F
                                "collision_model): the bridge cannot build the safety envelope for it; serve it "
                                "without one (lfp bridge --no-envelope: its commands held to its joint limits and "
                                "the other checks of docs/zenoh_protocol.md §8 only)")
-    return Envelope(load_envelope_config(path, robot), load_collision_model(robot.collision_model_file),
-                    robot.arm_joints)
+    model = load_collision_model(robot.collision_model_file).placed(robot.base.rotation, robot.base.position_m)
+    return Envelope(load_envelope_config(path, robot), model, robot.arm_joints)

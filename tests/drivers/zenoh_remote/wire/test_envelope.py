@@ -15,7 +15,7 @@ from lfp_baxter.core.grid import GRID, Cell
 from lfp_baxter.core.types import JointState, JointTrajectory
 from lfp_baxter.drivers.zenoh_remote.wire.envelope import Envelope, load_envelope
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused
-from lfp_baxter.robots.baxter.collision_model import load_collision_model
+from lfp_baxter.robots.collision_model import load_collision_model
 from lfp_baxter.robots.baxter.model import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS
 from lfp_baxter.robots.safety_envelope import load_envelope_config
 from lfp_baxter.robots.description import load_robot

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lfp_baxter.drivers.zenoh_remote.wire.envelope_sampling import MAX_SAMPLES, checked_samples, spline_allowance
-from lfp_baxter.robots.baxter.collision_model import load_collision_model
+from lfp_baxter.robots.collision_model import load_collision_model
 
 REACH = load_collision_model().arms["right"].reach()
 STEP = 0.004
