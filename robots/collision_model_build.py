@@ -297,7 +297,7 @@ def _cuts(pieces: int) -> list[tuple[float, ...]]:
     return [(c, d) for c in grid for d in grid if d > c]
 
 
-def enclose(points: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
+def enclose(points: np.ndarray, max_pieces: int = MAX_PIECES, gain: float = PIECE_GAIN) -> list[tuple[np.ndarray, np.ndarray, float]]:
     """Capsules (a, b, radius) enclosing the convex hull of ``points`` (N x 3): the one of least
     volume along their principal axes or the frame's, its radius the farthest point from its
     axis; or the hull cut across one of those axes into 2..MAX_PIECES slabs (the cuts tried on
@@ -305,7 +305,7 @@ def enclose(points: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
     hull = _hull(points)
     points = hull[0][np.unique(hull[1])]
     best = [_thinnest(points)]
-    for pieces in range(2, MAX_PIECES + 1):
+    for pieces in range(2, max_pieces + 1):
         found = None
         for axis in _axes(points):
             along = points @ axis
@@ -315,7 +315,7 @@ def enclose(points: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
                 split = [_thinnest(_slab(hull, axis, edges[k], edges[k + 1])) for k in range(pieces)]
                 if found is None or _volume(split) < _volume(found):
                     found = split
-        if _volume(found) > PIECE_GAIN * _volume(best):
+        if _volume(found) > gain * _volume(best):
             break
         best = found
     return best
@@ -383,7 +383,7 @@ def _tip(robot: RobotDescription, arm: dict) -> tuple[str, np.ndarray, str]:
     return arm["tip"], np.zeros(3), arm["tip"]
 
 
-def _arm(urdf: _Urdf, spec: dict, first: bool, not_over_table=()) -> dict:
+def _arm(urdf: _Urdf, spec: dict, first: bool, not_over_table=(), fit=(MAX_PIECES, PIECE_GAIN)) -> dict:
     robot = urdf.robot
     tip_link, tip_offset, point_name = _tip(robot, spec)
     revolute = [j for j in urdf.path_to(tip_link) if j.get("type") == "revolute"]
@@ -419,11 +419,15 @@ def _arm(urdf: _Urdf, spec: dict, first: bool, not_over_table=()) -> dict:
                     cut, far = float(a @ axis), float(np.abs(rest).max() * 4 + np.abs(a).max())
                     corners = np.hstack([corners, _slab(hull, axis, cut, cut + far).T])
                     rest = _slab(hull, axis, cut - far, cut)
-                radius = float(_segment_distance(corners.T, a, b).max())
-                capsules.append({"name": fingers.get("name", f"{spec['side']}_fingers"), "frame": frame, "a": a, "b": b,
-                                 "radius": radius, "table": False})
+                name = fingers.get("name", f"{spec['side']}_fingers")
+                if fingers.get("fit", "segment") == "segment":
+                    pieces = [(name, (a, b, float(_segment_distance(corners.T, a, b).max())))]
+                else:  # enclosed as a link is
+                    pieces = _named(name, enclose(corners.T, *fit))
+                for name, (pa, pb, radius) in pieces:
+                    capsules.append({"name": name, "frame": frame, "a": pa, "b": pb, "radius": radius, "table": False})
             if len(rest):
-                for name, (a, b, r) in _named(link, enclose(rest)):
+                for name, (a, b, r) in _named(link, enclose(rest, *fit)):
                     capsules.append({"name": name, "frame": frame, "a": a, "b": b, "radius": r,
                                      "table": link not in not_over_table})
             if link == tip_link:
@@ -433,7 +437,7 @@ def _arm(urdf: _Urdf, spec: dict, first: bool, not_over_table=()) -> dict:
     return {"side": spec["side"], "joint": joints, "capsule": capsules, "point": points}
 
 
-def _body(urdf: _Urdf, spec: dict) -> list[dict]:
+def _body(urdf: _Urdf, spec: dict, fit=(MAX_PIECES, PIECE_GAIN)) -> list[dict]:
     capsules = []
     meshes = robot_model.urdf_path(urdf.robot).parent.parent / "meshes"
     for band in spec.get("band", []):
@@ -455,7 +459,7 @@ def _body(urdf: _Urdf, spec: dict) -> list[dict]:
     for link in spec.get("links", []):
         if link not in poses:
             raise ValueError(f"{urdf.path}: body link {link!r} is not fixed to the root {root!r}")
-        for name, (a, b, r) in _named(link, enclose(urdf.points(link, poses[link]))):
+        for name, (a, b, r) in _named(link, enclose(urdf.points(link, poses[link]), *fit)):
             capsules.append({"name": name, "a": a, "b": b, "radius": r})
     return capsules
 
@@ -521,16 +525,17 @@ def generate(robot: RobotDescription) -> str:
     """The text of ``robot``'s ``collision_model.toml`` as its URDF and build file give it now."""
     spec = build_spec(robot)
     urdf = _Urdf(robot)
+    fit = (int(spec.get("max_pieces", MAX_PIECES)), float(spec.get("piece_gain", PIECE_GAIN)))
     lines = [f"# {line}" if line else "#" for line in spec["header"]]
     lines += [f'source = "{robot.urdf} sha256:{robot_model.mesh_fingerprint(robot)}"', ""]
     for k, arm_spec in enumerate(spec["arm"]):
-        arm = _arm(urdf, arm_spec, first=k == 0, not_over_table=spec.get("not_over_table", ()))
+        arm = _arm(urdf, arm_spec, first=k == 0, not_over_table=spec.get("not_over_table", ()), fit=fit)
         lines.append(f"[[arm]]\nside = \"{arm['side']}\"\n")
         lines += [_table("arm.joint", j) for j in arm["joint"]]
         lines += [_table("arm.capsule", c) for c in arm["capsule"]]
         lines += [_table("arm.point", p) for p in arm["point"]]
     lines.append("[body]")
-    lines += [_table("body.capsule", c) for c in _body(urdf, spec["body"])]
+    lines += [_table("body.capsule", c) for c in _body(urdf, spec["body"], fit)]
     text = "\n".join(lines) + "\n[ignored_pairs]\npairs = []\n"
     pairs = _ignored_pairs(robot, text, int(spec.get("mounted_joints", 0)))
     return text.replace("pairs = []\n", "pairs = [\n" + "".join(f'    ["{a}", "{b}"],\n' for a, b in pairs) + "]\n")

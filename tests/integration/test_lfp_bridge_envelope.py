@@ -14,17 +14,17 @@ from lfp_baxter.robots.workspace import DEFAULT_WORKSPACE_FILE
 
 
 def test_lfp_bridge_holds_commands_to_the_envelope_file_it_is_given(tmp_path, capsys):
+    elsewhere = tmp_path / "elsewhere.toml"  # a lab's own table, named relative to the file: not there
+    elsewhere.write_text('workspace_file = "workspace.toml"\n' + DEFAULT_ENVELOPE_FILE.read_text())
+    assert main(["bridge", "--envelope", str(elsewhere)]) == 2  # refused before anything is opened
+    assert "workspace_file (the table): workspace file not found" in capsys.readouterr().err
+    (tmp_path / "workspace.toml").write_text(DEFAULT_WORKSPACE_FILE.read_text())
     broken = tmp_path / "broken.toml"
     broken.write_text(DEFAULT_ENVELOPE_FILE.read_text().replace("body_margin_m = 0.01", "body_margin_m = -1"))
-    assert main(["bridge", "--envelope", str(broken)]) == 2  # refused before anything is opened
-    assert "workspace_file (the table): workspace file not found" in capsys.readouterr().err  # no workspace.toml there
-    (tmp_path / "workspace.toml").write_text(DEFAULT_WORKSPACE_FILE.read_text())
     assert main(["bridge", "--envelope", str(broken)]) == 2
     assert "body_margin_m must be a finite number >= 0" in capsys.readouterr().err
     strict = tmp_path / "strict.toml"  # the gripper 15 cm above the table: more than the sim's start pose has
-    strict.write_text(DEFAULT_ENVELOPE_FILE.read_text()
-                      .replace('workspace_file = "workspace.toml"', f'workspace_file = "{DEFAULT_WORKSPACE_FILE}"')
-                      .replace("table_margin_m = 0.005", "table_margin_m = 0.15"))
+    strict.write_text(DEFAULT_ENVELOPE_FILE.read_text().replace("table_margin_m = 0.005", "table_margin_m = 0.15"))
     port = free_port()
     bridge = start_bridge(port, "strict", "--realtime-factor", "0", "--envelope", str(strict))
     client = ZenohHardware(ZenohLink(robot_id="strict", endpoint=f"tcp/127.0.0.1:{port}"))
