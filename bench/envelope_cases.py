@@ -99,12 +99,14 @@ def evaluation_motions(retract_choices: int = 3, progress=None, robot=None) -> l
     return motions
 
 
-def cosine_trajectory(waypoints, speed_fraction: float = 0.5, dt: float = 0.01) -> JointTrajectory:
+def cosine_trajectory(waypoints, speed_fraction: float = 0.5, dt: float = 0.01, robot=None) -> JointTrajectory:
     """Rest-to-rest cosine moves through ``waypoints``, each joint at most ``speed_fraction``
-    of its velocity limit."""
-    limits = baxter.baxter().shipped_limits()
-    velocity = np.array([limits[j][2] for j in baxter.RIGHT_ARM_JOINTS]) * speed_fraction
-    times, positions, velocities = [np.zeros(1)], [np.asarray(waypoints[0], float)[None]], [np.zeros((1, 7))]
+    of its velocity limit, for ``robot``'s arm (default: Baxter's right)."""
+    robot = robot or baxter.baxter()
+    limits = robot.shipped_limits()
+    velocity = np.array([limits[j][2] for j in robot.arm_joints]) * speed_fraction
+    n = len(robot.arm_joints)
+    times, positions, velocities = [np.zeros(1)], [np.asarray(waypoints[0], float)[None]], [np.zeros((1, n))]
     t0 = 0.0
     for q0, q1 in zip(waypoints[:-1], waypoints[1:]):
         d = np.asarray(q1, float) - np.asarray(q0, float)
@@ -116,7 +118,7 @@ def cosine_trajectory(waypoints, speed_fraction: float = 0.5, dt: float = 0.01) 
         t0 += move
     positions, velocities = np.vstack(positions), np.vstack(velocities)
     velocities[-1] = 0.0
-    return JointTrajectory(baxter.RIGHT_ARM_JOINTS, np.concatenate(times), positions, velocities,
+    return JointTrajectory(robot.arm_joints, np.concatenate(times), positions, velocities,
                            np.zeros_like(positions))
 
 

@@ -1,8 +1,9 @@
 """The conformance kit against the sim bridge of another robot of the catalogue (the Panda), over
 real Zenoh sessions on loopback, as ``lfp bridge --backend sim --robot panda`` serves it: the kit
 learns the robot from the bridge's status (its limits, the joint it moves, its fingers) and every
-check passes, but the safety envelope's, which do not apply to a robot without a collision model
-(its bridge serves without an envelope) and say so."""
+check passes, the safety envelope's three included: the bridge holds commands to the Panda's own
+collision model (robots/panda/collision_model.toml) on its table, and the kit finds moves that
+break it."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.conformance import CHECK_NAMES, Settings, format_table, run_conformance
+from lfp_baxter.drivers.zenoh_remote.wire.envelope import load_envelope
 
 ENVELOPE_CHECKS = ("refuse_gripper_below_table", "refuse_gripper_outside_box", "refuse_body_collision")
 
@@ -28,19 +30,20 @@ def panda():
         yield d
 
 
-def test_the_panda_bridge_passes_every_check_that_applies_to_it(panda):
-    assert panda.robot.collision_model_file is None  # else its envelope checks must run, and pass
+def test_the_panda_bridge_passes_every_check_its_envelope_s_included(panda):
     port = free_port()
     panda.hardware.realtime_factor, panda.hardware.check_every_s = 1.0, 0.01
-    with Bridge(panda.hardware, robot_id="panda", port=port, envelope=None):
+    with Bridge(panda.hardware, robot_id="panda", port=port, envelope=load_envelope(panda.robot)):
         results = run_conformance(f"zenoh://127.0.0.1:{port}/panda", settings=Settings(state_window_s=1.0))
     print(f"\n{format_table(results)}")
     assert [r.name for r in results] == list(CHECK_NAMES)
     failed = [f"{r.name}: {r.detail}" for r in results if not r.passed]
     assert not failed, failed
     checks = {r.name: r for r in results}
-    assert [r.name for r in results if r.skipped] == list(ENVELOPE_CHECKS)
-    assert "no collision model" in checks["refuse_body_collision"].detail
+    assert not [r.name for r in results if r.skipped]
+    for name in ENVELOPE_CHECKS:  # refused by the bridge's envelope, naming the Panda's own parts
+        assert "ok=false" in checks[name].detail, checks[name].detail
+    assert "panda_link0" in checks["refuse_body_collision"].detail
     # The Panda's own joints, not Baxter's: its limits, its wrist, its finger.
     assert "panda_joint4" in checks["refuse_position_limit"].detail
     assert "panda_joint7" in checks["trajectory_tracking"].detail

@@ -1,24 +1,24 @@
-"""robots/baxter/collision_model.py: the shipped data is what the URDF gives now, its numpy forward
-kinematics agree with pinocchio's, and each joint's reach bounds how far a turn moves the arm."""
+"""robots/collision_model.py: each robot's shipped model reads, its numpy forward kinematics agree
+with pinocchio's (placed where robot.toml's [base] stands the robot), and each joint's reach
+bounds how far a turn moves the arm. That each file is what the generator makes now:
+test_collision_model_build.py."""
 
 import numpy as np
 import pinocchio
 import pytest
 
 from lfp_baxter.robots import robot_model
-from lfp_baxter.robots.baxter import collision_model_build, model as baxter
-from lfp_baxter.robots.baxter.collision_model import (COLLISION_MODEL_FILE, forward_kinematics, load_collision_model,
-                                                      parse_collision_model, transform_points)
+from lfp_baxter.robots.baxter import model as baxter
+from lfp_baxter.robots.collision_model import forward_kinematics, load_collision_model, parse_collision_model, transform_points
+from lfp_baxter.robots.description import load_robot
+
+ROBOTS = ("baxter", "panda", "so101")
+COLLISION_MODEL_FILE = load_robot("baxter").collision_model_file
 
 
 @pytest.fixture(scope="module")
 def shipped():
-    return load_collision_model()
-
-
-def test_the_shipped_file_is_what_the_generator_makes_now():
-    assert COLLISION_MODEL_FILE.read_text() == collision_model_build.generate(), \
-        "robots/baxter/collision_model.toml is stale: run python -m lfp_baxter.robots.baxter.collision_model_build"
+    return load_collision_model(COLLISION_MODEL_FILE)
 
 
 def test_both_arms_chains_and_the_body(shipped):
@@ -38,17 +38,22 @@ def test_both_arms_chains_and_the_body(shipped):
     assert frozenset(("right_wrist", "torso_top")) not in shipped.ignored_pairs
 
 
-def test_forward_kinematics_match_pinocchio_at_random_configurations(shipped):
-    pin = robot_model.load_pinocchio_model(baxter.baxter())
+@pytest.mark.parametrize("name", ROBOTS)
+def test_forward_kinematics_match_pinocchio_at_random_configurations(name):
+    robot = load_robot(name)
+    model = load_collision_model(robot.collision_model_file).placed(robot.base.rotation, robot.base.position_m)
+    pin = robot_model.load_pinocchio_model(robot)  # placed at [base] too
     data = pin.createData()
     rng = np.random.default_rng(0)
     worst_position, worst_rotation = 0.0, 0.0
-    for side, arm in shipped.arms.items():
+    for side, arm in model.arms.items():
         index = [pin.joints[pin.getJointId(j)].idx_q for j in arm.joints]
-        q = rng.uniform(pin.lowerPositionLimit[index], pin.upperPositionLimit[index], (200, len(index)))
-        frames = forward_kinematics(arm, q)  # all 200 at once
-        gripper = pin.getFrameId(f"{side}_gripper")
-        joint, xyz = arm.points[f"{side}_gripper"]
+        q = rng.uniform(pin.lowerPositionLimit[index], pin.upperPositionLimit[index], (100, len(index)))
+        frames = forward_kinematics(arm, q)  # all at once
+        tip = next(p for p in arm.points if p.endswith("gripper"))
+        joint, xyz = arm.points[tip]
+        frame = pin.getFrameId(tip if tip != "gripper" else robot.ik_frame)
+        offset = np.zeros(3) if tip != "gripper" else np.asarray(robot.tcp_offset_m)
         for n in range(len(q)):
             full = pinocchio.neutral(pin)
             full[index] = q[n]
@@ -58,8 +63,37 @@ def test_forward_kinematics_match_pinocchio_at_random_configurations(shipped):
                 worst_position = max(worst_position, np.abs(frames[n, j, :3, 3] - placement.translation).max())
                 worst_rotation = max(worst_rotation, np.abs(frames[n, j, :3, :3] - placement.rotation).max())
             point = transform_points(frames[n:n + 1, [joint]], xyz[None])[0, 0]
-            worst_position = max(worst_position, np.abs(point - data.oMf[gripper].translation).max())
+            expected = data.oMf[frame].rotation @ offset + data.oMf[frame].translation
+            worst_position = max(worst_position, np.abs(point - expected).max())
     assert worst_position < 1e-6 and worst_rotation < 1e-6, (worst_position, worst_rotation)
+
+
+@pytest.mark.parametrize("name", ("panda", "so101"))
+def test_a_single_arm_robot_has_one_arm_its_fingers_and_its_base(name):
+    robot = load_robot(name)
+    model = load_collision_model(robot.collision_model_file)
+    arm = model.arm_of(robot.arm_joints)
+    assert list(model.arms) == ["arm"] and "gripper" in arm.points
+    fingers = [c for c in arm.capsules if c.name.startswith("fingers")]
+    assert fingers and not any(c.table for c in fingers)  # they grasp on the table
+    assert all(c.radius > 0 for c in arm.capsules) and len(model.body) >= 1
+    # the first link turns on the base: ignored against it; the hand is not
+    assert any(frozenset((c.name, model.body[0].name)) in model.ignored_pairs for c in arm.capsules if c.joint == 0)
+    assert not any(frozenset((f.name, model.body[0].name)) in model.ignored_pairs for f in fingers)
+
+
+def test_placed_moves_the_root_and_the_body_not_the_chain():
+    robot = load_robot("panda")
+    model = load_collision_model(robot.collision_model_file)
+    turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    placed = model.placed(turn, [1.0, 2.0, 3.0])
+    assert model.placed(np.eye(3), [0, 0, 0]) is model
+    q = np.array(robot.ik_posture)
+    here = forward_kinematics(model.arms["arm"], q)[0, -1, :3, 3]
+    there = forward_kinematics(placed.arms["arm"], q)[0, -1, :3, 3]
+    np.testing.assert_allclose(there, turn @ here + [1.0, 2.0, 3.0], atol=1e-12)
+    np.testing.assert_allclose(placed.body[0].a, turn @ model.body[0].a + [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(placed.arms["arm"].reach(), model.arms["arm"].reach())
 
 
 def test_a_joints_reach_bounds_how_far_a_turn_moves_any_capsule(shipped):

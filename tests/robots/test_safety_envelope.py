@@ -1,4 +1,5 @@
-"""robots/safety_envelope.py: the lab's file read, the table taken from the workspace file, bad
+"""robots/safety_envelope.py: the lab's file read, the table taken from the robot's workspace
+file (or the lab's own), the box drawn around it, the lengths scaled to the robot's table, bad
 entries refused naming them."""
 
 import numpy as np
@@ -18,11 +19,24 @@ def test_the_shipped_envelope_takes_its_table_from_the_workspace():
     assert config.other_arm_posture["left_s1"] == -2.07
     assert "top_z" not in DEFAULT_ENVELOPE_FILE.read_text()  # the table's height is written once
     assert config.box_lower[2] <= config.table_top_z < config.box_upper[2]
+    # Baxter's box as it was written before it was drawn around the table
+    np.testing.assert_allclose(config.box_lower, [0.25, -0.81, -0.03], atol=1e-12)
+    np.testing.assert_allclose(config.box_upper, [1.07, 0.29, 0.57], atol=1e-12)
+
+
+def test_each_robot_gets_its_own_table_and_the_lengths_scaled_to_it():
+    baxter, panda, so101 = (load_envelope_config(robot=load_robot(n)) for n in ("baxter", "panda", "so101"))
+    np.testing.assert_array_equal(panda.box_lower, baxter.box_lower)  # the same table
+    workspace = load_robot("so101").workspace()
+    assert so101.table_top_z == workspace.table_top_z and workspace.scale == pytest.approx(0.45)
+    np.testing.assert_allclose(so101.table_upper_xy - so101.table_lower_xy, workspace.table_size_xy)
+    for field in ("gripper_table_margin", "link_table_margin", "body_margin", "max_point_step"):
+        assert getattr(so101, field) == pytest.approx(getattr(baxter, field) * 0.45)
+    assert so101.box_upper[2] - so101.table_top_z == pytest.approx(0.60 * 0.45)
 
 
 def _copy(tmp_path, replace=None):
-    text = DEFAULT_ENVELOPE_FILE.read_text().replace('workspace_file = "workspace.toml"',
-                                                     f'workspace_file = "{DEFAULT_WORKSPACE_FILE}"')
+    text = f'workspace_file = "{DEFAULT_WORKSPACE_FILE}"\n' + DEFAULT_ENVELOPE_FILE.read_text()
     for old, new in (replace or {}).items():
         assert old in text
         text = text.replace(old, new)
@@ -37,9 +51,9 @@ def test_a_lab_file_elsewhere_names_its_workspace(tmp_path):
 
 
 @pytest.mark.parametrize("old, new, message", [
-    ("box_lower_m = [0.25", "box_lower_m = [1.5", "must lie below box_upper_m"),
-    ("box_lower_m = [0.25, -0.81, -0.03]", "box_lower_m = [0.25, -0.85]", "3 finite numbers"),
-    ("box_lower_m = [0.25, -0.81, -0.03]", "box_lower_m = [0.25, -0.81, 0.2]", "lowest height the table allows"),
+    ("box_beyond_table_m = 0.10", "box_beyond_table_m = -0.1", "box_beyond_table_m must be a finite number >= 0"),
+    ("box_height_m = 0.60", "box_height_m = 0", "box_height_m must be a finite number > 0"),
+    ("box_height_m = 0.60", "box_height_m = 0.004", "lowest height the table allows"),
     ("body_margin_m = 0.01", "body_margin_m = -0.01", "body_margin_m must be a finite number >= 0"),
     ("max_point_step_m = 0.004", "max_point_step_m = 0", "max_point_step_m must be a finite number > 0"),
     ('assumed_posture = "held"', 'assumed_posture = "left_waving"', "is not one of"),
@@ -51,7 +65,7 @@ def test_bad_entries_are_refused_naming_them(tmp_path, old, new, message):
 
 
 def test_a_missing_or_broken_file(tmp_path):
-    (tmp_path / "alone.toml").write_text(DEFAULT_ENVELOPE_FILE.read_text())  # its workspace.toml is not beside it
+    (tmp_path / "alone.toml").write_text('workspace_file = "workspace.toml"\n' + DEFAULT_ENVELOPE_FILE.read_text())
     with pytest.raises(ValueError, match="workspace_file .the table.: workspace file not found"):
         load_envelope_config(tmp_path / "alone.toml")
     with pytest.raises(FileNotFoundError, match="safety envelope file not found"):

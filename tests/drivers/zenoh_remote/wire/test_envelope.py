@@ -108,7 +108,7 @@ def test_margins_come_from_the_lab_file(envelope, ws):
     lower = cosine_trajectory([untucked, untucked + [0, 0.35, 0, 0, 0, 0, 0]])
     assert envelope.first_violation(lower) is None
     strict = dataclasses.replace(envelope.config, gripper_table_margin=0.15)
-    violation = Envelope(strict, load_collision_model(), RIGHT_ARM_JOINTS).first_violation(lower)
+    violation = Envelope(strict, load_collision_model(load_robot().collision_model_file), RIGHT_ARM_JOINTS).first_violation(lower)
     assert violation is not None and violation.rule == 1 and "its 0.15 m margin" in str(violation)
     assert load_envelope_config().gripper_table_margin == envelope.config.gripper_table_margin
 

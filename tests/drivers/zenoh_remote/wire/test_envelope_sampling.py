@@ -6,8 +6,9 @@ import pytest
 
 from lfp_baxter.drivers.zenoh_remote.wire.envelope_sampling import MAX_SAMPLES, checked_samples, spline_allowance
 from lfp_baxter.robots.collision_model import load_collision_model
+from lfp_baxter.robots.description import load_robot
 
-REACH = load_collision_model().arms["right"].reach()
+REACH = load_collision_model(load_robot().collision_model_file).arms["right"].reach()
 STEP = 0.004
 
 
