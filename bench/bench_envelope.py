@@ -1,7 +1,7 @@
 """The bridge's safety envelope (docs/zenoh_protocol.md §8.9): what it costs per command, and that
 it refuses every bad trajectory and none of the evaluation's own.
 
-    MUJOCO_GL=egl python bench/bench_envelope.py [--bad 300] [--retract-choices 3] [--no-write]
+    MUJOCO_GL=egl python bench/bench_envelope.py [--robot NAME] [--bad 300] [--retract-choices 3] [--no-write]
 
 Measured (bench/envelope_cases.py says what the cases are): the envelope's check of every motion
 the grid driver plans for the evaluation (the pick_places of every cell and action, from each of
@@ -11,7 +11,9 @@ adds to a reply) and the pass rate (goal 100 %); ``--bad`` random trajectories w
 limits through the table or the robot's body: the cost and the refusal rate (goal 100 %); how
 many configurations a command is checked at; where the evaluation takes the gripper (what the
 gripper's box in robots/safety_envelope.toml is drawn around). Writes the "Safety envelope"
-section of docs/benchmarks.md. Run it alone: the machine has 2 cores.
+section of docs/benchmarks.md (another robot's: "Safety envelope: NAME", its own motions on its
+own table; the random bad ones are Baxter's, judged against its torso and head, and are not run
+for it). Run it alone: the machine has 2 cores.
 """
 
 from __future__ import annotations
@@ -35,8 +37,7 @@ from lfp_baxter.drivers.zenoh_remote.wire.envelope_sampling import checked_sampl
 from lfp_baxter.drivers.zenoh_remote.wire.errors import CommandRefused  # noqa: E402
 from lfp_baxter.robots.collision_model import forward_kinematics, transform_points  # noqa: E402
 from lfp_baxter.robots.baxter.model import LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS  # noqa: E402
-from lfp_baxter.robots.workspace import load_workspace  # noqa: E402
-from lfp_baxter.robots.description import load_robot  # noqa: E402
+from lfp_baxter.robots.description import DEFAULT_ROBOT, load_robot, robot_names  # noqa: E402
 
 
 def _timed(check) -> tuple[float, bool]:
@@ -60,15 +61,21 @@ def main() -> int:
     parser.add_argument("--retract-choices", type=int, default=3,
                         help="retract points per cell the evaluation's motions start from (default 3)")
     parser.add_argument("--no-write", action="store_true", help="print only; leave docs/benchmarks.md alone")
+    parser.add_argument("--robot", default=DEFAULT_ROBOT, choices=robot_names(), help="the robot (default baxter)")
     args = parser.parse_args()
 
-    envelope = load_envelope(load_robot())
-    workspace = load_workspace()
-    # the robot reports both arms, the left tucked: the bridge's joint state as the sim serves it
-    state = JointState(RIGHT_ARM_JOINTS + LEFT_ARM_JOINTS,
-                       np.concatenate([load_robot().ik_posture, [load_robot().held_joints[j] for j in LEFT_ARM_JOINTS]]),
-                       np.zeros(14), 0.0)
-    motions = evaluation_motions(args.retract_choices, progress=lambda text: print(text, file=sys.stderr, flush=True))
+    robot = load_robot(args.robot)
+    envelope = load_envelope(robot)
+    if robot.name == DEFAULT_ROBOT:
+        # the robot reports both arms, the left tucked: the bridge's joint state as the sim serves it
+        state = JointState(RIGHT_ARM_JOINTS + LEFT_ARM_JOINTS,
+                           np.concatenate([robot.ik_posture, [robot.held_joints[j] for j in LEFT_ARM_JOINTS]]),
+                           np.zeros(14), 0.0)
+    else:
+        state = JointState(robot.arm_joints, np.asarray(robot.ik_posture), np.zeros(len(robot.arm_joints)), 0.0)
+        args.bad = 0
+    motions = evaluation_motions(args.retract_choices, progress=lambda text: print(text, file=sys.stderr, flush=True),
+                                 robot=robot)
     costs = {"trajectory": [], "pick_place": []}
     refused_own, samples, gripper = [], [], []
     for k, motion in enumerate(motions):
@@ -87,7 +94,7 @@ def main() -> int:
                                             xyz[None])[:, 0])
         if k % 500 == 0:
             print(f"evaluation's motions: {k}/{len(motions)} checked", file=sys.stderr, flush=True)
-    bad = bad_trajectories(args.bad)
+    bad = bad_trajectories(args.bad) if args.bad else []
     bad_costs, passed_bad = [], []
     for label, trajectory in bad:
         took, refused = _timed(lambda: envelope.check_trajectory(trajectory, state))
@@ -97,8 +104,10 @@ def main() -> int:
     gripper = np.vstack(gripper)
     low, high = gripper.min(axis=0), gripper.max(axis=0)
     own_rate = 100.0 * (1 - len(refused_own) / len(motions))
-    bad_rate = 100.0 * (1 - len(passed_bad) / len(bad))
+    bad_rate = 100.0 * (1 - len(passed_bad) / len(bad)) if bad else 100.0
     c = envelope.config
+    if robot.name != DEFAULT_ROBOT:
+        return _other_robot(robot, args, envelope, costs, own_rate, refused_own, samples, low, high)
     body = f"""`MUJOCO_GL=egl python bench/bench_envelope.py` ({machine()}; the 2 cores shared with other work).
 The bridge checks every trajectory and every pick_place segment against the envelope before anything
 moves (docs/zenoh_protocol.md §8.9): configurations sampled so that no point of the arm moves more
@@ -134,6 +143,34 @@ is drawn around it, robots/safety_envelope.toml.
     if not args.no_write:
         write_section("Safety envelope", body, BENCHMARKS_MD)
     return 0 if not refused_own and not passed_bad else 1
+
+
+def _other_robot(robot, args, envelope, costs, own_rate, refused_own, samples, low, high) -> int:
+    """The section for a robot other than Baxter: its own motions on its own table."""
+    c = envelope.config
+    rules = {}
+    for label in refused_own:
+        rules[label.split(":")[0]] = rules.get(label.split(":")[0], 0) + 1
+    body = f"""`MUJOCO_GL=egl python bench/bench_envelope.py --robot {robot.name} --retract-choices {args.retract_choices}` ({machine()}; the 2 cores shared with other work).
+{robot.title} on its table (the envelope's lengths times its table's scale {robot.workspace().scale:g}): the
+grid driver's motions as for Baxter, checked against robots/{robot.name}/collision_model.toml.
+
+| | commands | cost per command, ms (median / p95 / max) | outcome | goal |
+|---|---|---|---|---|
+| the evaluation's pick_places (3 segments) | {len(costs['pick_place'])} | {_ms(costs['pick_place'])} | {own_rate:.1f} % of all its motions pass | 100 % |
+| the evaluation's camera-clearing trajectories | {len(costs['trajectory'])} | {_ms(costs['trajectory']) if costs['trajectory'] else '-'} | (with the above) | |
+
+A segment's path has {int(np.median(samples))} samples of the fine step ({c.max_point_step * 1000:g} mm; median; at most {max(samples)}).
+Goal {'met' if own_rate == 100 else 'MISSED'}. Where the evaluation takes the TCP: x {low[0]:.3f}..{high[0]:.3f}, y {low[1]:.3f}..{high[1]:.3f},
+z {low[2]:.3f}..{high[2]:.3f} m (its table's top at z = {c.table_top_z:g} m; the box x {c.box_lower[0]:.3g}..{c.box_upper[0]:.3g},
+y {c.box_lower[1]:.3g}..{c.box_upper[1]:.3g}, z {c.box_lower[2]:.3g}..{c.box_upper[2]:.3g}).
+"""
+    if refused_own:
+        body += f"\nRefused of the evaluation's own ({len(refused_own)}), the first: " + "; ".join(refused_own[:3]) + "\n"
+    print(body)
+    if not args.no_write:
+        write_section(f"Safety envelope: {robot.name}", body, BENCHMARKS_MD)
+    return 0 if not refused_own else 1
 
 
 if __name__ == "__main__":
