@@ -7,36 +7,29 @@ What comes from where:
 * each arm joint's origin and axis: the URDF's ``<joint>`` elements along the chain to the arm's
   tip, the fixed joints between two revolute ones folded into the next origin; the first arm's
   chain must be robot.toml's ``arm.joints``, another arm's joints robot.toml's ``[held]`` ones;
-* each arm link's capsules (riding on the revolute joint the link is rigidly attached to): a
-  collision cylinder as a capsule with the same axis segment and radius; the rest of the link's
-  collision geometry (meshes' vertices, boxes' and spheres' corners) enclosed by ``enclose``: a
-  capsule around their convex hull along the direction (their principal axes, the link frame's
-  axes) that gives the least volume, its line through the centre of the smallest circle around
-  the vertices seen along it, its radius the farthest vertex from that line; or the hull cut
-  in two (the cut's place and direction searched) with a capsule each, where that encloses
-  markedly less volume (PIECE_GAIN);
+* each arm link's capsules (on the revolute joint the link is rigidly attached to): a collision
+  cylinder as a capsule with its axis segment and radius; the rest of the link's geometry
+  (meshes' vertices, boxes' and spheres' corners) enclosed by capsule_fit.enclose: the thinnest
+  capsule around their convex hull, or two on the hull cut in two where that saves volume;
 * the fingers: the collision geometry of the links the gripper's joints move (children of the
   build file's ``hand`` link), over their travel from the URDF's lower limit to the widest the
   robot opens them (robot.toml's ``gripper.open``, or the URDF's upper limit), enclosed by one
   capsule from ``start`` to the arm's tip (the point every grasp is planned for), ``table =
   false`` (they grasp on the table: the tip's own rule holds them); with ``hand_vertices``, the
   hand's own mesh vertices past ``start`` (a fixed jaw) go to the fingers too;
-* the arm's tip: a link of the URDF, or ``"ik"``: robot.toml's IK frame plus its TCP offset
-  (named ``gripper``);
+* the arm's tip: a link, or ``"ik"``: robot.toml's IK frame plus its TCP offset (``gripper``);
 * the body: the build file's bands of a mesh (a capsule each, along a given axis or between
   given endpoints), its sphere groups (one capsule through the spheres' centres), its links
   (their collision geometry enclosed, in the root frame);
-* ignored pairs: every pair of an arm's capsules, or of an arm's and the body's, that the random
-  configurations of SAMPLES (within arm_limits.toml) find in contact in at least ALWAYS of them
-  (neighbours along the arm, whose capsules overlap at the joint between them); and the build
+* ignored pairs: every pair of an arm's capsules, or of an arm's and the body's, in contact in at
+  least ALWAYS of SAMPLES random configurations (neighbours along the arm); and the build
   file's ``mounted_joints``: capsules on the axis of one of the arm's first such joints (they
   only turn in place, in the body's housing) against the body's;
 * ``not_over_table``: the build file's links whose capsules are not held to the table (a link that only turns
   about a vertical axis on the base keeps its height whatever the joints do).
 
-Frames: the URDF's root frame (the envelope places it by robot.toml's ``[base]``). Needs the
-``sim`` extra (example-robot-data, trimesh + pycollada for the meshes); the bridge reads only the
-generated file (robots/collision_model.py).
+Frames: the URDF's root frame (the envelope places it by ``[base]``). Needs the ``sim`` extra; the
+bridge reads only the generated file (robots/collision_model.py). The fitting: robots/capsule_fit.py.
 """
 
 from __future__ import annotations
@@ -50,22 +43,20 @@ import numpy as np
 
 from lfp_baxter.core.atomic_files import write_text_atomic
 from lfp_baxter.robots import robot_model
+from lfp_baxter.robots.capsule_fit import (MAX_PIECES, PIECE_GAIN, along_axis_capsule, convex_hull, enclose,
+                                           hull_slab, segment_distance)
 from lfp_baxter.robots.collision_model import (forward_kinematics, parse_collision_model, rotation_from_rpy,
                                                transform_from_xyz_rpy, transform_points)
 from lfp_baxter.robots.description import RobotDescription, load_robot, robot_names
 from lfp_baxter.robots.segment_distance import segment_distances
 from lfp_baxter.robots.workspace import read_toml
 
-__all__ = ["BUILD_FILE", "ALWAYS", "MAX_PIECES", "SAMPLES", "build_spec", "enclose", "generate", "main", "robots_with_models"]
+__all__ = ["BUILD_FILE", "ALWAYS", "SAMPLES", "build_spec", "generate", "main", "robots_with_models"]
 
 BUILD_FILE = "collision_model_build.toml"  # in the robot's folder
 SAMPLES = 4000  # random configurations for the ignored pairs
 ALWAYS = 0.99
 SEED = 0
-MAX_PIECES = 2  # capsules per link at most (a third never paid on the catalogue's meshes)
-PIECE_GAIN = 0.85  # one more piece only where it leaves at most this much of the volume
-CUT_STEPS = {2: 20, 3: 10}  # a link is cut at multiples of 1/steps of its length
-AXIS_STEPS = 41  # the lengths a band's capsule is tried at
 REVOLUTE_FINGER_STEPS = 9  # a turning finger's travel is sampled (a sliding one's two ends suffice)
 
 
@@ -79,7 +70,7 @@ def _origin(joint: ET.Element) -> np.ndarray:
     return transform_from_xyz_rpy(_numbers(origin, "xyz"), _numbers(origin, "rpy"))
 
 
-def _corners(half: np.ndarray) -> np.ndarray:
+def _corners(half: np.ndarray) -> np.ndarray:  # a box's 8 corners
     return np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).T.reshape(-1, 3) * half
 
 
@@ -162,12 +153,6 @@ class _Urdf:
         return np.vstack(found) if found else np.zeros((0, 3))
 
 
-def _segment_distance(points: np.ndarray, a, b) -> np.ndarray:
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    s = np.clip((points - a) @ (b - a) / max(float((b - a) @ (b - a)), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(points - (a + s[:, None] * (b - a)), axis=1)
-
-
 def _rpy(rotation: np.ndarray) -> np.ndarray:
     """Roll, pitch, yaw of ``rotation`` (URDF's convention), exactly invertible by rotation_from_rpy."""
     pitch = np.arcsin(-np.clip(rotation[2, 0], -1.0, 1.0))
@@ -181,166 +166,6 @@ def _rpy(rotation: np.ndarray) -> np.ndarray:
     return rpy
 
 
-def _hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The convex hull of ``points``: its vertices and its edges (index pairs)."""
-    from scipy.spatial import ConvexHull  # the sim extra's (trimesh's hulls)
-
-    hull = ConvexHull(points)
-    edges = np.unique(np.sort(np.concatenate([hull.simplices[:, [0, 1]], hull.simplices[:, [1, 2]],
-                                              hull.simplices[:, [0, 2]]]), axis=1), axis=0)
-    return points, edges
-
-
-def _slab(hull: tuple[np.ndarray, np.ndarray], axis: np.ndarray, low: float, high: float) -> np.ndarray:
-    """The vertices of the hull cut to ``low <= points . axis <= high``: the hull's vertices
-    there and where its edges cross the two planes (a convex capsule enclosing these encloses
-    the cut hull)."""
-    points, edges = hull
-    along = points @ axis
-    found = [points[(along >= low) & (along <= high)]]
-    p, q = points[edges[:, 0]], points[edges[:, 1]]
-    ap, aq = along[edges[:, 0]], along[edges[:, 1]]
-    for plane in (low, high):
-        crossing = (ap - plane) * (aq - plane) < 0
-        s = (plane - ap[crossing]) / (aq[crossing] - ap[crossing])
-        found.append(p[crossing] + s[:, None] * (q[crossing] - p[crossing]))
-    return np.vstack(found)
-
-
-def _smallest_circle(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """The smallest circle around 2-D ``points``: Welzl's incremental algorithm on a core set
-    (the extreme points in 8 directions), grown by the farthest point left outside until none
-    is (exact, and fast on meshes of thousands of vertices)."""
-    directions = np.array([[np.cos(a), np.sin(a)] for a in np.arange(8) * np.pi / 4])
-    core = list(np.unique(np.argmax(points @ directions.T, axis=0)))
-    while True:
-        centre, radius = _welzl(points[core])
-        distance = np.linalg.norm(points - centre, axis=1)
-        farthest = int(np.argmax(distance))
-        if distance[farthest] <= radius * (1 + 1e-9) + 1e-12 or farthest in core:
-            return centre, float(distance.max())
-        core.append(farthest)
-
-
-def _welzl(p: np.ndarray) -> tuple[np.ndarray, float]:
-    """The smallest circle around the few 2-D points ``p`` (Welzl's incremental algorithm)."""
-    def outside(k, centre, radius):
-        return np.linalg.norm(p[k] - centre) > radius * (1 + 1e-12) + 1e-15
-
-    centre, radius = p[0].copy(), 0.0
-    for i in range(1, len(p)):
-        if not outside(i, centre, radius):
-            continue
-        centre, radius = p[i].copy(), 0.0
-        for j in range(i):
-            if not outside(j, centre, radius):
-                continue
-            centre, radius = (p[i] + p[j]) / 2, float(np.linalg.norm(p[i] - p[j])) / 2
-            for k in range(j):
-                if outside(k, centre, radius):
-                    centre = _circumcentre(p[i], p[j], p[k], centre)
-                    radius = float(np.linalg.norm(p[i] - centre))
-    return centre, radius
-
-
-def _circumcentre(a, b, c, fallback):
-    d = 2 * (a[0] * (b[1] - c[1]) + b[0] * (c[1] - a[1]) + c[0] * (a[1] - b[1]))
-    if abs(d) < 1e-18:  # collinear: the circle on the farthest two
-        pairs = [(a, b), (a, c), (b, c)]
-        u, v = max(pairs, key=lambda uv: np.linalg.norm(uv[0] - uv[1]))
-        return (u + v) / 2
-    sa, sb, sc = a @ a, b @ b, c @ c
-    return np.array([sa * (b[1] - c[1]) + sb * (c[1] - a[1]) + sc * (a[1] - b[1]),
-                     sa * (c[0] - b[0]) + sb * (a[0] - c[0]) + sc * (b[0] - a[0])]) / d
-
-
-def _capsule_along(points: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """The thinnest capsule along ``axis`` enclosing ``points``: its line through the centre of
-    the smallest circle around the points seen along the axis, its segment as short as that
-    radius allows."""
-    axis = axis / np.linalg.norm(axis)
-    u = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(axis, u)
-    flat = np.stack([points @ u, points @ v], axis=1)
-    centre, radius = _smallest_circle(flat)
-    across = np.linalg.norm(flat - centre, axis=1)
-    along = points @ axis
-    reach = np.sqrt(np.maximum(radius ** 2 - across ** 2, 0.0))  # how far along the cap still covers a point
-    low, high = float((along + reach).min()), float((along - reach).max())
-    if low > high:
-        low = high = (low + high) / 2
-    line = centre[0] * u + centre[1] * v
-    return line + low * axis, line + high * axis, radius
-
-
-def _volume(capsules) -> float:
-    return sum(np.pi * r * r * float(np.linalg.norm(b - a)) + 4 / 3 * np.pi * r ** 3 for a, b, r in capsules)
-
-
-def _axes(points: np.ndarray) -> np.ndarray:
-    """The directions a capsule is tried along: the points' principal axes and the frame's."""
-    principal = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)[2]
-    return np.vstack([principal, np.eye(3)])
-
-
-def _thinnest(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    return min((_capsule_along(points, axis) for axis in _axes(points)), key=lambda c: _volume([c]))
-
-
-def _cuts(pieces: int) -> list[tuple[float, ...]]:
-    """The cut positions tried for ``pieces`` pieces, as fractions of the length cut."""
-    steps = CUT_STEPS[pieces]
-    grid = [k / steps for k in range(1, steps)]
-    if pieces == 2:
-        return [(c,) for c in grid]
-    return [(c, d) for c in grid for d in grid if d > c]
-
-
-def enclose(points: np.ndarray, max_pieces: int = MAX_PIECES, gain: float = PIECE_GAIN) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """Capsules (a, b, radius) enclosing the convex hull of ``points`` (N x 3): the one of least
-    volume along their principal axes or the frame's, its radius the farthest point from its
-    axis; or the hull cut across one of those axes into 2..MAX_PIECES slabs (the cuts tried on
-    a grid), a capsule each, where each more piece leaves at most PIECE_GAIN of the volume."""
-    hull = _hull(points)
-    points = hull[0][np.unique(hull[1])]
-    best = [_thinnest(points)]
-    for pieces in range(2, max_pieces + 1):
-        found = None
-        for axis in _axes(points):
-            along = points @ axis
-            low, length = along.min(), along.max() - along.min()
-            for cuts in _cuts(pieces):
-                edges = [low] + [low + c * length for c in cuts] + [low + length]
-                split = [_thinnest(_slab(hull, axis, edges[k], edges[k + 1])) for k in range(pieces)]
-                if found is None or _volume(split) < _volume(found):
-                    found = split
-        if _volume(found) > gain * _volume(best):
-            break
-        best = found
-    return best
-
-
-def _along_axis_capsule(vertices: np.ndarray, axis) -> tuple[np.ndarray, np.ndarray, float]:
-    """A capsule enclosing ``vertices``: on the given endpoints, or along ``axis`` ("x", "y",
-    "z") through the middle of their bounding box, the length giving the smallest radius."""
-    if not isinstance(axis, str):
-        a, b = (np.array(v, dtype=float) for v in axis)
-        return a, b, float(_segment_distance(vertices, a, b).max())
-    k = "xyz".index(axis)
-    middle = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
-    half_extent = (vertices[:, k].max() - vertices[:, k].min()) / 2
-    best = None
-    for half in np.linspace(0.0, half_extent, AXIS_STEPS):
-        a, b = middle.copy(), middle.copy()
-        a[k] -= half
-        b[k] += half
-        radius = float(_segment_distance(vertices, a, b).max())
-        if best is None or radius < best[2] - 1e-12:
-            best = (a, b, radius)
-    return best
-
-
 def _named(name: str, pieces: list) -> list[tuple[str, tuple]]:
     if len(pieces) == 1:
         return [(name, pieces[0])]
@@ -348,8 +173,7 @@ def _named(name: str, pieces: list) -> list[tuple[str, tuple]]:
 
 
 def _finger_points(urdf: _Urdf, hand: str) -> np.ndarray:
-    """The collision geometry of the links the gripper's joints move (children of ``hand``), in
-    ``hand``'s frame, over their travel (module docstring)."""
+    """The geometry the gripper's joints move (children of ``hand``), in its frame, over their travel."""
     robot, points = urdf.robot, []
     for finger_joint in (j for j in urdf.child_joints.get(hand, []) if j.get("type") in ("prismatic", "revolute")):
         axis = np.array(_numbers(finger_joint.find("axis"), "xyz", "1 0 0"))
@@ -415,13 +239,13 @@ def _arm(urdf: _Urdf, spec: dict, first: bool, not_over_table=(), fit=(MAX_PIECE
                 b = pose[:3, :3] @ (tip[:3, :3] @ tip_offset + tip[:3, 3]) + pose[:3, 3]
                 corners = pose[:3, :3] @ _finger_points(urdf, link).T + pose[:3, 3:4]
                 if fingers.get("hand_vertices", False) and len(rest):  # the hand's part past start: a fixed jaw
-                    hull, axis = _hull(rest), (b - a) / np.linalg.norm(b - a)
+                    hull, axis = convex_hull(rest), (b - a) / np.linalg.norm(b - a)
                     cut, far = float(a @ axis), float(np.abs(rest).max() * 4 + np.abs(a).max())
-                    corners = np.hstack([corners, _slab(hull, axis, cut, cut + far).T])
-                    rest = _slab(hull, axis, cut - far, cut)
+                    corners = np.hstack([corners, hull_slab(hull, axis, cut, cut + far).T])
+                    rest = hull_slab(hull, axis, cut - far, cut)
                 name = fingers.get("name", f"{spec['side']}_fingers")
                 if fingers.get("fit", "segment") == "segment":
-                    pieces = [(name, (a, b, float(_segment_distance(corners.T, a, b).max())))]
+                    pieces = [(name, (a, b, float(segment_distance(corners.T, a, b).max())))]
                 else:  # enclosed as a link is
                     pieces = _named(name, enclose(corners.T, *fit))
                 for name, (pa, pb, radius) in pieces:
@@ -443,7 +267,7 @@ def _body(urdf: _Urdf, spec: dict, fit=(MAX_PIECES, PIECE_GAIN)) -> list[dict]:
     for band in spec.get("band", []):
         vertices = urdf.mesh_vertices(meshes / band["mesh"])
         z0, z1 = band["z"]
-        a, b, radius = _along_axis_capsule(vertices[(vertices[:, 2] >= z0) & (vertices[:, 2] <= z1)], band["axis"])
+        a, b, radius = along_axis_capsule(vertices[(vertices[:, 2] >= z0) & (vertices[:, 2] <= z1)], band["axis"])
         capsules.append({"name": band["name"], "a": a, "b": b, "radius": radius})
     for group in spec.get("spheres", []):  # spheres fixed to the root: one capsule through the centres
         centres, radii = [], []

@@ -1,6 +1,6 @@
-"""robots/collision_model_build.py: every robot's shipped collision_model.toml is what the
-generator makes now from its URDF and build file; the capsules enclose what they stand for; a
-robot without a build file is told what is missing."""
+"""robots/collision_model_build.py (and robots/capsule_fit.py, its capsules): every robot's shipped
+collision_model.toml is what the generator makes now from its URDF and build file; the capsules
+enclose what they stand for; a robot without a build file is told what is missing."""
 
 import dataclasses
 
@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from lfp_baxter.robots import collision_model_build as build
+from lfp_baxter.robots.capsule_fit import enclose
 from lfp_baxter.robots.baxter import collision_model_build as baxter_build
 from lfp_baxter.robots.description import load_robot
 
@@ -38,14 +39,14 @@ def _inside(points, capsules) -> np.ndarray:
 def test_enclose_takes_in_every_point_and_the_solid_between_them():
     rng = np.random.default_rng(0)
     box = rng.uniform(-1, 1, (400, 3)) * [0.1, 0.03, 0.02]  # a long thin box: one capsule along x
-    capsules = build.enclose(box)
+    capsules = enclose(box)
     assert _inside(box, capsules).all()
     a, b, r = capsules[0]
     assert r < 0.04 and abs((b - a)[0]) > 0.1  # along the long side, about the short sides' diagonal
     # an L: two bars; cut in two, a capsule each, far thinner than one around both
     ell = np.vstack([rng.uniform(-1, 1, (300, 3)) * [0.1, 0.01, 0.01] + [0.1, 0, 0],
                      rng.uniform(-1, 1, (300, 3)) * [0.01, 0.1, 0.01] + [0, 0.1, 0]])
-    pieces = build.enclose(ell, max_pieces=2, gain=0.85)
+    pieces = enclose(ell, max_pieces=2, gain=0.85)
     assert len(pieces) == 2 and _inside(ell, pieces).all()
     # points inside the hull (not only the vertices) are enclosed: the cut's faces are covered
     inner = ell[rng.integers(len(ell), size=(2000, 2))]
