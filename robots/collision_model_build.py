@@ -125,7 +125,7 @@ class _Urdf:
             origin = collision.find("origin")
             yield collision.find("geometry")[0], pose @ transform_from_xyz_rpy(_numbers(origin, "xyz"), _numbers(origin, "rpy"))
 
-    def cylinders(self, link: str, pose: np.ndarray):
+    def cylinders(self, link: str, pose: np.ndarray):  # (a, b, radius) of each collision cylinder
         for shape, t in self.collisions(link, pose):
             if shape.tag == "cylinder":
                 half = float(shape.get("length")) / 2
@@ -192,7 +192,7 @@ def _finger_points(urdf: _Urdf, hand: str) -> np.ndarray:
     return np.vstack(points)
 
 
-def _turn(axis: np.ndarray, angle: float) -> np.ndarray:
+def _turn(axis: np.ndarray, angle: float) -> np.ndarray:  # Rodrigues' formula
     k = axis / np.linalg.norm(axis)
     skew = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
     t = np.eye(4)
@@ -365,8 +365,7 @@ def generate(robot: RobotDescription) -> str:
     return text.replace("pairs = []\n", "pairs = [\n" + "".join(f'    ["{a}", "{b}"],\n' for a, b in pairs) + "]\n")
 
 
-def robots_with_models() -> tuple[str, ...]:
-    """The catalogue's robots that name a collision model."""
+def robots_with_models() -> tuple[str, ...]:  # the catalogue's robots that name a collision model
     return tuple(n for n in robot_names() if load_robot(n).collision_model_file is not None)
 
 
@@ -394,7 +393,7 @@ def main(argv: list[str] | None = None, robot: str | None = None) -> int:
             continue
         write_text_atomic(out, text)
         print(f"wrote {out}", file=sys.stderr)
-    return 1 if stale else 0
+    return int(stale > 0)
 
 
 if __name__ == "__main__":
