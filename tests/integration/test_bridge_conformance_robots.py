@@ -2,9 +2,9 @@
 sessions on loopback: the Panda's sim bridge (as ``lfp bridge --backend sim --robot panda`` serves
 it) and the SO-101's over its servo-bus stand-in (``lfp bridge --backend so101 --stand-in``, in
 its own process as a user runs it). The kit learns the robot from the bridge's status (its
-limits, the joint it moves, its fingers) and every check passes, but the safety envelope's,
-which do not apply to a robot without a collision model (its bridge serves without an envelope)
-and say so."""
+limits, the joint it moves, its fingers) and every check passes, the safety envelope's three
+included: each bridge holds commands to the robot's own collision model on its own table
+(robots/NAME/collision_model.toml), and the kit finds moves that break it."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from lfp_baxter.drivers.mujoco_sim import MujocoSimDriver, SimConfig
 from lfp_baxter.drivers.zenoh_remote.bridge.process import free_port, start_bridge, stop_bridge
 from lfp_baxter.drivers.zenoh_remote.bridge.server import Bridge
 from lfp_baxter.drivers.zenoh_remote.conformance import CHECK_NAMES, Settings, format_table, run_conformance
-from lfp_baxter.robots.description import load_robot
+from lfp_baxter.drivers.zenoh_remote.wire.envelope import load_envelope
 
 ENVELOPE_CHECKS = ("refuse_gripper_below_table", "refuse_gripper_outside_box", "refuse_body_collision")
 
@@ -31,19 +31,20 @@ def panda():
         yield d
 
 
-def test_the_panda_bridge_passes_every_check_that_applies_to_it(panda):
-    assert panda.robot.collision_model_file is None  # else its envelope checks must run, and pass
+def test_the_panda_bridge_passes_every_check_its_envelope_s_included(panda):
     port = free_port()
     panda.hardware.realtime_factor, panda.hardware.check_every_s = 1.0, 0.01
-    with Bridge(panda.hardware, robot_id="panda", port=port, envelope=None):
+    with Bridge(panda.hardware, robot_id="panda", port=port, envelope=load_envelope(panda.robot)):
         results = run_conformance(f"zenoh://127.0.0.1:{port}/panda", settings=Settings(state_window_s=1.0))
     print(f"\n{format_table(results)}")
     assert [r.name for r in results] == list(CHECK_NAMES)
     failed = [f"{r.name}: {r.detail}" for r in results if not r.passed]
     assert not failed, failed
     checks = {r.name: r for r in results}
-    assert [r.name for r in results if r.skipped] == list(ENVELOPE_CHECKS)
-    assert "no collision model" in checks["refuse_body_collision"].detail
+    assert not [r.name for r in results if r.skipped]
+    for name in ENVELOPE_CHECKS:  # refused by the bridge's envelope, naming the Panda's own parts
+        assert "ok=false" in checks[name].detail, checks[name].detail
+    assert "panda_link0" in checks["refuse_body_collision"].detail
     # The Panda's own joints, not Baxter's: its limits, its wrist, its finger.
     assert "panda_joint4" in checks["refuse_position_limit"].detail
     assert "panda_joint7" in checks["trajectory_tracking"].detail
@@ -53,12 +54,9 @@ def test_the_panda_bridge_passes_every_check_that_applies_to_it(panda):
     assert "step of its positions" not in checks["velocity_measured"].detail
 
 
-def test_the_so101_stand_ins_bridge_passes_every_check_that_applies_to_it():
-    so101 = load_robot("so101")
-    # The lab's envelope once the SO-101 has a collision model; until then none (--no-envelope).
-    envelope = () if so101.collision_model_file is not None else ("--no-envelope",)
+def test_the_so101_stand_ins_bridge_passes_every_check_its_envelope_s_included():
     port = free_port()
-    bridge = start_bridge(port, "so101", "--backend", "so101", "--stand-in", *envelope)
+    bridge = start_bridge(port, "so101", "--backend", "so101", "--stand-in")  # the lab's envelope
     try:
         results = run_conformance(f"zenoh://127.0.0.1:{port}/so101", settings=Settings(state_window_s=1.0))
     finally:
@@ -68,7 +66,9 @@ def test_the_so101_stand_ins_bridge_passes_every_check_that_applies_to_it():
     failed = [f"{r.name}: {r.detail}" for r in results if not r.passed]
     assert not failed, failed
     checks = {r.name: r for r in results}
-    assert [r.name for r in results if r.skipped] == (list(ENVELOPE_CHECKS) if envelope else [])
+    assert not [r.name for r in results if r.skipped]
+    for name in ENVELOPE_CHECKS:  # refused by the bridge's envelope
+        assert "ok=false" in checks[name].detail, checks[name].detail
     # What failed before the kit knew the SO-101: the wrist's turn unseen at its clear posture, its
     # encoder's steps (states repeating the positions; speeds off by a step), its jaw closing
     # through 0.
