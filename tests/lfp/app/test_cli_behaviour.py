@@ -249,8 +249,9 @@ def test_lfp_bridge_so101_options_are_refused_where_they_do_not_belong(capsys, t
     assert "--serial: for --backend so101, not sim" in capsys.readouterr().err
     assert main(["bridge", "--backend", "so101", "--robot", "panda", "--port", "1"]) == BAD_INPUT
     assert "--backend so101 serves the so101 only" in capsys.readouterr().err
-    assert main(["bridge", "--backend", "so101", "--stand-in", "--port", "1"]) == BAD_INPUT
-    assert "no collision model" in capsys.readouterr().err  # before the stand-in starts
+    missing_envelope = str(tmp_path / "none.toml")
+    assert main(["bridge", "--backend", "so101", "--stand-in", "--envelope", missing_envelope, "--port", "1"]) == BAD_INPUT
+    assert "none.toml" in capsys.readouterr().err  # before the stand-in starts
     assert main(["bridge", "--backend", "so101", "--no-envelope", "--port", "1"]) == BAD_INPUT
     assert "--serial PORT" in capsys.readouterr().err
     missing = str(tmp_path / "ttyNONE")
