@@ -21,6 +21,20 @@ from lfp_baxter.drivers.zenoh_remote.wire.envelope import load_envelope
 ENVELOPE_CHECKS = ("refuse_gripper_below_table", "refuse_gripper_outside_box", "refuse_body_collision")
 
 
+def _every_check_passed(results) -> dict:
+    """The results by name, once every check ran and passed, none skipped, the envelope's three
+    refused by the bridge's envelope."""
+    print(f"\n{format_table(results)}")
+    assert [r.name for r in results] == list(CHECK_NAMES)
+    failed = [f"{r.name}: {r.detail}" for r in results if not r.passed]
+    assert not failed, failed
+    assert not [r.name for r in results if r.skipped]
+    checks = {r.name: r for r in results}
+    for name in ENVELOPE_CHECKS:
+        assert "ok=false" in checks[name].detail, checks[name].detail
+    return checks
+
+
 @pytest.fixture(scope="module")
 def panda():
     with MujocoSimDriver(SimConfig(robot="panda", motion="kinematic")) as d:
@@ -36,15 +50,8 @@ def test_the_panda_bridge_passes_every_check_its_envelope_s_included(panda):
     panda.hardware.realtime_factor, panda.hardware.check_every_s = 1.0, 0.01
     with Bridge(panda.hardware, robot_id="panda", port=port, envelope=load_envelope(panda.robot)):
         results = run_conformance(f"zenoh://127.0.0.1:{port}/panda", settings=Settings(state_window_s=1.0))
-    print(f"\n{format_table(results)}")
-    assert [r.name for r in results] == list(CHECK_NAMES)
-    failed = [f"{r.name}: {r.detail}" for r in results if not r.passed]
-    assert not failed, failed
-    checks = {r.name: r for r in results}
-    assert not [r.name for r in results if r.skipped]
-    for name in ENVELOPE_CHECKS:  # refused by the bridge's envelope, naming the Panda's own parts
-        assert "ok=false" in checks[name].detail, checks[name].detail
-    assert "panda_link0" in checks["refuse_body_collision"].detail
+    checks = _every_check_passed(results)
+    assert "panda_link0" in checks["refuse_body_collision"].detail  # the Panda's own parts
     # The Panda's own joints, not Baxter's: its limits, its wrist, its finger.
     assert "panda_joint4" in checks["refuse_position_limit"].detail
     assert "panda_joint7" in checks["trajectory_tracking"].detail
@@ -61,14 +68,7 @@ def test_the_so101_stand_ins_bridge_passes_every_check_its_envelope_s_included()
         results = run_conformance(f"zenoh://127.0.0.1:{port}/so101", settings=Settings(state_window_s=1.0))
     finally:
         stop_bridge(bridge)
-    print(f"\n{format_table(results)}")
-    assert [r.name for r in results] == list(CHECK_NAMES)
-    failed = [f"{r.name}: {r.detail}" for r in results if not r.passed]
-    assert not failed, failed
-    checks = {r.name: r for r in results}
-    assert not [r.name for r in results if r.skipped]
-    for name in ENVELOPE_CHECKS:  # refused by the bridge's envelope
-        assert "ok=false" in checks[name].detail, checks[name].detail
+    checks = _every_check_passed(results)
     # What failed before the kit knew the SO-101: the wrist's turn unseen at its clear posture, its
     # encoder's steps (states repeating the positions; speeds off by a step), its jaw closing
     # through 0.
