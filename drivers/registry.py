@@ -84,7 +84,7 @@ def add_bridge_arguments(parser: argparse.ArgumentParser) -> None:
     owned = {}
     for name, module in modules.items():
         group = parser.add_argument_group(name, f"--backend {name} only")
-        before = len(group._group_actions)
+        before = len(group._group_actions)  # argparse has no public list of a group's options
         module.add_arguments(group)
         owned[name] = tuple(group._group_actions[before:])
     parser.set_defaults(**{_OPTIONS_ATTRIBUTE: owned})
