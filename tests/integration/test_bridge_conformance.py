@@ -441,7 +441,9 @@ FAULTY_ROBOTS = {
 def test_a_faulty_robot_fails_the_check_that_covers_its_fault(driver, fault):
     robot_class, options, failing, passing = FAULTY_ROBOTS[fault]
     robot = robot_class(driver.hardware, **options)
-    with serving(driver, hardware=robot) as (bridge, url):
+    # None of these checks is the watchdog's: a watchdog of 1 s (not 0.3) keeps a heartbeat that a
+    # loaded CI machine delays (0.38 s seen once) from stopping the motion they judge.
+    with serving(driver, hardware=robot, watchdog_s=1.0) as (bridge, url):
         results = by_name(run_conformance(url, only=[*failing, *passing], limits=driver.limits, settings=FAST))
         time.sleep(0.1)
         state_after = bridge.state
